@@ -1,0 +1,116 @@
+/// \file model.h
+/// The dynamic model of the paper: planar rigid-body dynamics with added mass
+/// (5)-(7), Lighthill's large-amplitude elongated-body theory for a rigid tail
+/// (8)-(18), body drag, lift and drag moment (19)-(24), tail beat (25), with the
+/// variants of Secs 3.4 and 4 and the physical effects that discovery tests.
+///
+/// State y = [X, Y, psi, u, v, r] (pool position m, heading rad, body-frame
+/// surge and sway velocity m/s, yaw rate rad/s), plus the tail angle alpha
+/// (rad) as y[6] when the servo lag is on. With a water current the body-frame
+/// velocities in the state are those relative to the water.
+#ifndef TAILBEAT_MODEL_H
+#define TAILBEAT_MODEL_H
+
+#include <stdbool.h>
+
+#include "tailbeat/robot.h"
+#include "tailbeat/status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define TB_NSTATE_MAX 7
+
+/// An open-loop tail-beat pattern (25): alpha(t) = bias + amp sin(2 pi f t + phase).
+typedef struct tb_pattern {
+    double bias_rad;
+    double amp_rad;
+    double freq_hz;
+    double phase_rad;
+} tb_pattern;
+
+/// Builds a pattern from degrees and hertz.
+tb_pattern tb_pattern_deg(double bias_deg, double amp_deg, double freq_hz);
+
+/// Checks a pattern (finite, 0 < freq <= 20 Hz, |bias| + amp < 90 deg, amp >= 0).
+tb_status tb_pattern_validate(const tb_pattern *p);
+
+typedef enum tb_drag_law {
+    TB_DRAG_FIXED,   ///< constant C_D, K_D
+    TB_DRAG_ADAPTED  ///< (29)-(30): C_D = C'_D0 + C'_D1 a0^2, K_D = K'_D0 + K'_D1 |a0|
+} tb_drag_law;
+
+typedef enum tb_lift_law {
+    TB_LIFT_BETA,    ///< (20): F_L = 1/2 rho |V|^2 S C_Lb beta
+    TB_LIFT_BIAS     ///< (31): F_L = 1/2 rho |V|^2 S C'_Lb alpha0
+} tb_lift_law;
+
+/// Physical effects beyond the paper's model (shared/formats.md, discovery).
+/// The defaults (tb_effects_none()) switch every one off.
+typedef struct tb_effects {
+    double current_vx_mps, current_vy_mps; ///< uniform water current, pool frame
+    double servo_tau_s;      ///< first-order servo lag; 0: the tail follows exactly
+    double bias_offset_rad;  ///< servo zero offset added to the bias
+    double aoa_cd1;          ///< extra C_D per bias^2 (1/rad^2), using |alpha0|
+    double aoa_kd1_kgm2;     ///< extra K_D per |bias| (kg m^2/rad)
+    double linear_drag_nspm; ///< added linear surge damping b (N s/m)
+    double flex_gain;        ///< tail amplitude gain (1: rigid)
+    double flex_lag_rad;     ///< tail phase lag (0: rigid)
+    double timebase_scale;   ///< true time / recorded time (1: exact clock)
+} tb_effects;
+
+tb_effects tb_effects_none(void);
+
+/// Model variant options.
+typedef struct tb_model_opts {
+    tb_drag_law drag;        ///< default TB_DRAG_FIXED
+    tb_lift_law lift;        ///< default TB_LIFT_BETA
+    bool body_motion;        ///< tail force with body motion (13) or without (27); default true
+    tb_effects fx;           ///< default none
+} tb_model_opts;
+
+tb_model_opts tb_model_opts_default(void);
+
+/// The resolved model: coefficients fixed for one pattern and variant.
+typedef struct tb_model {
+    tb_pattern pat;          ///< commanded pattern
+    tb_model_opts opts;
+    int nstate;              ///< 6, or 7 with the servo lag
+    // resolved constants
+    double m1, m2, J3;       ///< m_b - X_dVx, m_b - Y_dVy, J_bz - N_dw
+    double mt;               ///< tail virtual mass per length, pi/4 rho d^2
+    double L, c;             ///< tail length, joint distance
+    double qS;               ///< 1/2 rho S
+    double cd, kd, cl;       ///< drag, moment and lift coefficients in use
+    double alpha0_eff;       ///< effective bias (bias + offset)
+} tb_model;
+
+/// Forces and kinematics at one instant (for output and averages).
+typedef struct tb_forces {
+    double alpha, alpha_dot;  ///< tail angle and rate actually realised
+    double beta;              ///< angle of attack, atan2(v, u) (0 at rest)
+    double fhx, fhy, mhz;     ///< tail force (16)-(17) and moment (18), body frame
+    double fx, fy, mz;        ///< totals (22)-(24)
+    double vdot[3];           ///< du/dt, dv/dt, dr/dt
+} tb_forces;
+
+/// Resolves the model; validates robot and pattern.
+tb_status tb_model_init(tb_model *m, const tb_robot *robot, const tb_pattern *pat,
+                        const tb_model_opts *opts);
+
+/// Commanded tail angle and its first two derivatives at time t (25), with
+/// the tail-flex gain and lag applied.
+void tb_model_tail_cmd(const tb_model *m, double t, double a[3]);
+
+/// Right-hand side dy/dt = f(t, y). `out` (may be NULL) receives the forces.
+/// Returns 0, or >0 when the state is not finite (recoverable for CVODE).
+int tb_model_rhs(const tb_model *m, double t, const double *y, double *ydot, tb_forces *out);
+
+/// Kinetic energy 1/2 (m1 u^2 + m2 v^2 + J3 r^2) of the body with added mass.
+double tb_model_energy(const tb_model *m, const double *y);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,56 @@
+/// \file sim.h
+/// Time integration of the model with SUNDIALS CVODES (BDF, dense Newton).
+#ifndef TAILBEAT_SIM_H
+#define TAILBEAT_SIM_H
+
+#include <stdbool.h>
+
+#include "tailbeat/model.h"
+#include "tailbeat/traj.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/// Integration options.
+typedef struct tb_sim_opts {
+    double rtol;           ///< relative tolerance (default 1e-8)
+    double atol;           ///< absolute tolerance (default 1e-10)
+    double t0_s;           ///< start time (default 0)
+    double t1_s;           ///< end time (default 30)
+    double dt_out_s;       ///< output interval (default 1/30 s)
+    bool has_y0;           ///< start from y0 instead of rest at the origin
+    double y0[TB_NSTATE_MAX]; ///< initial state (X, Y, psi, u, v, r[, alpha])
+    long max_steps;        ///< per output interval (default 50000)
+} tb_sim_opts;
+
+tb_sim_opts tb_sim_opts_default(void);
+
+/// A reusable integrator for one model (opaque).
+typedef struct tb_integrator tb_integrator;
+
+/// Creates an integrator; `out` receives it. Destroy with tb_integrator_destroy().
+tb_status tb_integrator_create(const tb_model *m, double rtol, double atol, tb_integrator **out);
+/// Frees it; accepts NULL.
+void tb_integrator_destroy(tb_integrator *it);
+/// Replaces the model (same number of states).
+tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m);
+
+/// Integrates from (t0, y0) to t1. When `nsamp` > 0 the states at the times
+/// ts[0..nsamp-1] (increasing, inside [t0, t1]) are written to
+/// ys[k * nstate + i]. y1 (may alias y0) receives the state at t1.
+tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, double t1, double *y1,
+                            int nsamp, const double *ts, double *ys);
+
+/// Number of internal steps taken since creation (for benchmarks).
+long tb_integrator_steps(const tb_integrator *it);
+
+/// Simulates and writes a trajectory with columns t, x, y, psi, u, v, r,
+/// alpha, beta, fhx, fhy, mhz (u, v relative to the ground). Times in the
+/// trajectory are recorded times (true time / timebase scale).
+tb_status tb_simulate(const tb_model *m, const tb_sim_opts *o, tb_traj *out);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

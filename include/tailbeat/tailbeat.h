@@ -1,0 +1,13 @@
+/// \file tailbeat.h
+/// Umbrella header: the whole public API of libtailbeat.
+#ifndef TAILBEAT_H
+#define TAILBEAT_H
+
+#include "tailbeat/status.h"
+#include "tailbeat/robot.h"
+#include "tailbeat/model.h"
+#include "tailbeat/sim.h"
+#include "tailbeat/steady.h"
+#include "tailbeat/traj.h"
+
+#endif

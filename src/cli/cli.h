@@ -1,0 +1,58 @@
+// Command-line front end (private to the tailbeat binary).
+#ifndef TB_CLI_H
+#define TB_CLI_H
+
+#include <stdbool.h>
+#include <stdio.h>
+
+#include "tailbeat/tailbeat.h"
+
+// Exit statuses of every subcommand (shared/formats.md).
+enum { TB_EXIT_OK = 0, TB_EXIT_INPUT = 1, TB_EXIT_USAGE = 2 };
+
+// Subcommands: argv[0] is the subcommand name.
+int tb_cmd_steady(int argc, char **argv);
+int tb_cmd_sim(int argc, char **argv);
+int tb_cmd_sweep(int argc, char **argv);
+int tb_cmd_orbit(int argc, char **argv);
+int tb_cmd_track(int argc, char **argv);
+int tb_cmd_calib(int argc, char **argv);
+int tb_cmd_render(int argc, char **argv);
+int tb_cmd_batch(int argc, char **argv);
+int tb_cmd_compare(int argc, char **argv);
+int tb_cmd_identify(int argc, char **argv);
+int tb_cmd_report(int argc, char **argv);
+int tb_cmd_import(int argc, char **argv);
+int tb_cmd_discover(int argc, char **argv);
+int tb_cmd_synth(int argc, char **argv);
+
+// Prints "tailbeat CMD: message" to stderr and returns TB_EXIT_USAGE.
+int tb_usage_error(const char *cmd, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+// Prints "tailbeat CMD: <last error>" and returns the exit status for `st`.
+int tb_report_error(const char *cmd, tb_status st);
+// Parses a finite number for option `opt`; false (with a message) when invalid.
+bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out);
+bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out);
+
+// Model options shared by steady, sim, sweep: --robot, --drag, --lift,
+// --no-body-motion and the effect switches. Returns 1 if `opt` was consumed
+// (with *err set on bad values), 0 if it is not a model option.
+typedef struct tb_cli_model {
+    tb_robot robot;
+    tb_model_opts opts;
+    const char *robot_path;
+} tb_cli_model;
+void tb_cli_model_init(tb_cli_model *cm);
+// getopt_long option ids for model options start here.
+enum { TB_OPT_MODEL_BASE = 1000 };
+extern const char TB_CLI_MODEL_HELP[];
+int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *arg, bool *err);
+// Appends the model options to a getopt_long table; returns the new count.
+struct option;
+int tb_cli_model_longopts(struct option *opts, int n);
+
+#endif

@@ -1,0 +1,139 @@
+// Helpers shared by the subcommands: messages, number parsing, model options.
+#include <getopt.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli.h"
+#include "csv.h"
+
+int tb_usage_error(const char *cmd, const char *fmt, ...)
+{
+    va_list ap;
+    fprintf(stderr, "tailbeat %s: ", cmd);
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fprintf(stderr, " (see tailbeat %s --help)\n", cmd);
+    return TB_EXIT_USAGE;
+}
+
+int tb_report_error(const char *cmd, tb_status st)
+{
+    fprintf(stderr, "tailbeat %s: %s\n", cmd, tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
+    return st == TB_ERR_USAGE ? TB_EXIT_USAGE : TB_EXIT_INPUT;
+}
+
+bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out)
+{
+    if (!s || !tb_parse_double(s, out) || isnan(*out)) {
+        fprintf(stderr, "tailbeat %s: %s: '%s' is not a finite number\n", cmd, opt, s ? s : "");
+        return false;
+    }
+    return true;
+}
+
+bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out)
+{
+    char *end;
+    long v = s ? strtol(s, &end, 10) : 0;
+    if (!s || end == s || *end || v < lo || v > hi) {
+        fprintf(stderr, "tailbeat %s: %s: '%s' is not a whole number in [%ld, %ld]\n", cmd, opt, s ? s : "", lo, hi);
+        return false;
+    }
+    *out = v;
+    return true;
+}
+
+void tb_cli_model_init(tb_cli_model *cm)
+{
+    cm->robot = tb_robot_default();
+    cm->opts = tb_model_opts_default();
+    cm->robot_path = NULL;
+}
+
+enum {
+    O_ROBOT = TB_OPT_MODEL_BASE, O_DRAG, O_LIFT, O_NOBODY, O_CURRENT, O_SERVO, O_OFFSET, O_AOA, O_LINDRAG,
+    O_FLEX, O_TIMEBASE, O_END
+};
+
+const char TB_CLI_MODEL_HELP[] =
+    "model options:\n"
+    "  --robot FILE          robot parameters (INI; default: the paper's Table 1 robot)\n"
+    "  --drag fixed|adapted  constant drag (Sec 3.2) or bias-adapted drag (29)-(30)\n"
+    "  --lift beta|bias      lift from the angle of attack (20) or from the bias (31)\n"
+    "  --no-body-motion      tail force without the body motion (27) instead of (13)\n"
+    "effects (model extensions):\n"
+    "  --current VX,VY       uniform water current, pool frame, m/s\n"
+    "  --servo-tau S         first-order servo lag, s\n"
+    "  --bias-offset-deg D   servo zero offset added to the bias, deg\n"
+    "  --aoa-drag CD1,KD1    extra drag C_D += CD1 a0^2, K_D += KD1 |a0|\n"
+    "  --linear-drag B       added linear surge damping, N s/m\n"
+    "  --tail-flex GAIN,LAG  tail amplitude gain and phase lag (rad)\n"
+    "  --timebase S          true time / recorded time\n";
+
+int tb_cli_model_longopts(struct option *o, int n)
+{
+    static const struct option M[] = {
+        {"robot", required_argument, 0, O_ROBOT},     {"drag", required_argument, 0, O_DRAG},
+        {"lift", required_argument, 0, O_LIFT},       {"no-body-motion", no_argument, 0, O_NOBODY},
+        {"current", required_argument, 0, O_CURRENT}, {"servo-tau", required_argument, 0, O_SERVO},
+        {"bias-offset-deg", required_argument, 0, O_OFFSET}, {"aoa-drag", required_argument, 0, O_AOA},
+        {"linear-drag", required_argument, 0, O_LINDRAG}, {"tail-flex", required_argument, 0, O_FLEX},
+        {"timebase", required_argument, 0, O_TIMEBASE},
+    };
+    for (size_t i = 0; i < sizeof M / sizeof M[0]; i++) o[n++] = M[i];
+    return n;
+}
+
+static bool pair(const char *cmd, const char *opt, const char *arg, double *a, double *b)
+{
+    const char *comma = arg ? strchr(arg, ',') : NULL;
+    if (!comma) {
+        fprintf(stderr, "tailbeat %s: %s: expected two numbers 'A,B', got '%s'\n", cmd, opt, arg ? arg : "");
+        return false;
+    }
+    char first[64];
+    size_t len = (size_t)(comma - arg);
+    if (len >= sizeof first) len = sizeof first - 1;
+    memcpy(first, arg, len);
+    first[len] = '\0';
+    return tb_arg_double(cmd, opt, first, a) && tb_arg_double(cmd, opt, comma + 1, b);
+}
+
+int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *arg, bool *err)
+{
+    tb_effects *e = &cm->opts.fx;
+    *err = false;
+    switch (id) {
+    case O_ROBOT: {
+        cm->robot_path = arg;
+        tb_status st = tb_robot_load(arg, &cm->robot);
+        if (st) { tb_report_error(cmd, st); *err = true; }
+        return 1;
+    }
+    case O_DRAG:
+        if (strcmp(arg, "fixed") == 0) cm->opts.drag = TB_DRAG_FIXED;
+        else if (strcmp(arg, "adapted") == 0) cm->opts.drag = TB_DRAG_ADAPTED;
+        else { fprintf(stderr, "tailbeat %s: --drag must be 'fixed' or 'adapted', got '%s'\n", cmd, arg); *err = true; }
+        return 1;
+    case O_LIFT:
+        if (strcmp(arg, "beta") == 0) cm->opts.lift = TB_LIFT_BETA;
+        else if (strcmp(arg, "bias") == 0) cm->opts.lift = TB_LIFT_BIAS;
+        else { fprintf(stderr, "tailbeat %s: --lift must be 'beta' or 'bias', got '%s'\n", cmd, arg); *err = true; }
+        return 1;
+    case O_NOBODY: cm->opts.body_motion = false; return 1;
+    case O_CURRENT: *err = !pair(cmd, "--current", arg, &e->current_vx_mps, &e->current_vy_mps); return 1;
+    case O_SERVO: *err = !tb_arg_double(cmd, "--servo-tau", arg, &e->servo_tau_s); return 1;
+    case O_OFFSET:
+        *err = !tb_arg_double(cmd, "--bias-offset-deg", arg, &e->bias_offset_rad);
+        e->bias_offset_rad *= M_PI / 180;
+        return 1;
+    case O_AOA: *err = !pair(cmd, "--aoa-drag", arg, &e->aoa_cd1, &e->aoa_kd1_kgm2); return 1;
+    case O_LINDRAG: *err = !tb_arg_double(cmd, "--linear-drag", arg, &e->linear_drag_nspm); return 1;
+    case O_FLEX: *err = !pair(cmd, "--tail-flex", arg, &e->flex_gain, &e->flex_lag_rad); return 1;
+    case O_TIMEBASE: *err = !tb_arg_double(cmd, "--timebase", arg, &e->timebase_scale); return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,54 @@
+// Atomic output files: write to "path.tmp.PID", rename on success.
+#include "outfile.h"
+
+#include <errno.h>
+#include <string.h>
+#include <unistd.h>
+
+tb_status tb_out_open(tb_outfile *o, const char *path)
+{
+    memset(o, 0, sizeof *o);
+    if (!path || strcmp(path, "-") == 0) {
+        o->f = stdout;
+        strcpy(o->path, "-");
+        return TB_OK;
+    }
+    if (strlen(path) >= sizeof o->path) return tb_fail(TB_ERR_INPUT, "%s: path too long", path);
+    strcpy(o->path, path);
+    snprintf(o->tmp, sizeof o->tmp, "%s.tmp.%ld", path, (long)getpid());
+    o->f = fopen(o->tmp, "wb");
+    if (!o->f) return tb_fail(TB_ERR_IO, "%s: cannot write: %s", path, strerror(errno));
+    return TB_OK;
+}
+
+tb_status tb_out_commit(tb_outfile *o)
+{
+    if (!o->f) return tb_fail(TB_ERR_USAGE, "output file not open");
+    if (o->f == stdout) {
+        o->f = NULL;
+        return fflush(stdout) == 0 ? TB_OK : tb_fail(TB_ERR_IO, "stdout: write failed");
+    }
+    int bad = ferror(o->f);
+    if (fclose(o->f) != 0) bad = 1;
+    o->f = NULL;
+    if (bad) {
+        remove(o->tmp);
+        return tb_fail(TB_ERR_IO, "%s: write failed", o->path);
+    }
+    if (rename(o->tmp, o->path) != 0) {
+        int e = errno;
+        remove(o->tmp);
+        return tb_fail(TB_ERR_IO, "%s: cannot rename into place: %s", o->path, strerror(e));
+    }
+    return TB_OK;
+}
+
+void tb_out_abort(tb_outfile *o)
+{
+    if (!o || !o->f) return;
+    if (o->f != stdout) {
+        fclose(o->f);
+        remove(o->tmp);
+    }
+    o->f = NULL;
+}

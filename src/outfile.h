@@ -1,0 +1,24 @@
+// Output files written through a temporary and renamed on success, so that an
+// interrupted or failed run never leaves a truncated result (private).
+#ifndef TB_OUTFILE_H
+#define TB_OUTFILE_H
+
+#include <stdio.h>
+
+#include "tailbeat/status.h"
+
+typedef struct tb_outfile {
+    FILE *f;          // write here
+    char path[4096];  // final path ("-" for stdout)
+    char tmp[4120];   // temporary path
+} tb_outfile;
+
+// Opens `path` for writing ("-" or NULL: stdout).
+tb_status tb_out_open(tb_outfile *o, const char *path);
+// Flushes, closes and renames into place. On failure the temporary is removed.
+tb_status tb_out_commit(tb_outfile *o);
+// Discards what was written (the final path is left untouched). Accepts a
+// never-opened or already committed outfile.
+void tb_out_abort(tb_outfile *o);
+
+#endif

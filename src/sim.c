@@ -1,0 +1,207 @@
+// Time integration with SUNDIALS CVODES: the only file that includes SUNDIALS.
+// Builds on SUNDIALS 6 and 7 (SUNContext_Create's first argument changed type;
+// realtype became sunrealtype).
+#include "tailbeat/sim.h"
+
+#include <cvodes/cvodes.h>
+#include <math.h>
+#include <nvector/nvector_serial.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sundials/sundials_context.h>
+#include <sundials/sundials_version.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#if SUNDIALS_VERSION_MAJOR >= 7
+#define TB_SUN_COMM SUN_COMM_NULL
+#else
+#define TB_SUN_COMM NULL
+typedef realtype sunrealtype;
+#endif
+
+struct tb_integrator {
+    tb_model model;
+    SUNContext ctx;
+    void *cvode;
+    N_Vector y;
+    SUNMatrix A;
+    SUNLinearSolver LS;
+    double rtol, atol;
+    int initialised;
+    long steps;
+    int n;
+};
+
+tb_sim_opts tb_sim_opts_default(void)
+{
+    tb_sim_opts o;
+    memset(&o, 0, sizeof o);
+    o.rtol = 1e-8;
+    o.atol = 1e-10;
+    o.t1_s = 30;
+    o.dt_out_s = 1.0 / 30;
+    o.max_steps = 50000;
+    return o;
+}
+
+// CVODE's contract: 0 ok, > 0 recoverable, < 0 fatal.
+static int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user)
+{
+    const tb_integrator *it = user;
+    return tb_model_rhs(&it->model, t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), NULL);
+}
+
+static void silent_handler(int code, const char *module, const char *function, char *msg, void *data)
+{
+    (void)code; (void)module; (void)function; (void)msg; (void)data; // reported by return codes
+}
+
+void tb_integrator_destroy(tb_integrator *it)
+{
+    if (!it) return;
+    if (it->cvode) CVodeFree(&it->cvode);
+    if (it->LS) SUNLinSolFree(it->LS);
+    if (it->A) SUNMatDestroy(it->A);
+    if (it->y) N_VDestroy(it->y);
+    if (it->ctx) SUNContext_Free(&it->ctx);
+    free(it);
+}
+
+tb_status tb_integrator_create(const tb_model *m, double rtol, double atol, tb_integrator **out)
+{
+    *out = NULL;
+    if (!(rtol > 0) || !(atol > 0)) return tb_fail(TB_ERR_INPUT, "integrator: tolerances must be > 0");
+    tb_integrator *it = calloc(1, sizeof *it);
+    if (!it) return tb_fail(TB_ERR_NOMEM, "integrator: out of memory");
+    it->model = *m;
+    it->n = m->nstate;
+    it->rtol = rtol;
+    it->atol = atol;
+    if (SUNContext_Create(TB_SUN_COMM, &it->ctx) != 0) goto fail;
+    it->y = N_VNew_Serial(it->n, it->ctx);
+    it->A = SUNDenseMatrix(it->n, it->n, it->ctx);
+    it->LS = it->y && it->A ? SUNLinSol_Dense(it->y, it->A, it->ctx) : NULL;
+    it->cvode = CVodeCreate(CV_ADAMS, it->ctx);
+    if (!it->y || !it->A || !it->LS || !it->cvode) goto fail;
+    N_VConst(0, it->y);
+    if (CVodeInit(it->cvode, rhs, 0, it->y) != CV_SUCCESS) goto fail;
+    if (CVodeSStolerances(it->cvode, rtol, atol) != CV_SUCCESS) goto fail;
+    if (CVodeSetUserData(it->cvode, it) != CV_SUCCESS) goto fail;
+    if (CVodeSetLinearSolver(it->cvode, it->LS, it->A) != CV_SUCCESS) goto fail;
+    CVodeSetErrHandlerFn(it->cvode, silent_handler, NULL);
+    CVodeSetMaxNumSteps(it->cvode, 100000);
+    CVodeSetMaxOrd(it->cvode, 12);
+    *out = it;
+    return TB_OK;
+fail:
+    tb_integrator_destroy(it);
+    return tb_fail(TB_ERR_NOMEM, "integrator: SUNDIALS could not be set up");
+}
+
+tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m)
+{
+    if (m->nstate != it->n) return tb_fail(TB_ERR_USAGE, "integrator: model has %d states, integrator %d", m->nstate, it->n);
+    it->model = *m;
+    return TB_OK;
+}
+
+long tb_integrator_steps(const tb_integrator *it) { return it->steps; }
+
+tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, double t1, double *y1,
+                            int nsamp, const double *ts, double *ys)
+{
+    double *yy = N_VGetArrayPointer(it->y);
+    memcpy(yy, y0, (size_t)it->n * sizeof(double));
+    if (CVodeReInit(it->cvode, t0, it->y) != CV_SUCCESS)
+        return tb_fail(TB_ERR_SOLVER, "integrator: CVodeReInit failed");
+    CVodeSetStopTime(it->cvode, t1);
+    sunrealtype t = t0;
+    int k = 0;
+    while (k < nsamp && ts[k] <= t0) { memcpy(ys + (size_t)k * it->n, y0, (size_t)it->n * sizeof(double)); k++; }
+    for (; k <= nsamp; k++) {
+        double target = k < nsamp ? ts[k] : t1;
+        if (target > t1) target = t1;
+        if (target > t) {
+            int flag = CVode(it->cvode, target, it->y, &t, CV_NORMAL);
+            if (flag < 0) {
+                long ns = 0;
+                CVodeGetNumSteps(it->cvode, &ns);
+                it->steps += ns;
+                return tb_fail(TB_ERR_SOLVER, "integrator: CVODE failed at t = %.6g s (flag %d: %s)", (double)t, flag,
+                               CVodeGetReturnFlagName(flag));
+            }
+        }
+        if (k < nsamp) memcpy(ys + (size_t)k * it->n, yy, (size_t)it->n * sizeof(double));
+    }
+    long ns = 0;
+    CVodeGetNumSteps(it->cvode, &ns);
+    it->steps += ns;
+    memcpy(y1, yy, (size_t)it->n * sizeof(double));
+    return TB_OK;
+}
+
+tb_status tb_simulate(const tb_model *m, const tb_sim_opts *o, tb_traj *out)
+{
+    if (!(o->t1_s > o->t0_s)) return tb_fail(TB_ERR_INPUT, "sim: end time %g must be after start time %g", o->t1_s, o->t0_s);
+    if (!(o->dt_out_s > 0)) return tb_fail(TB_ERR_INPUT, "sim: output interval must be > 0, got %g", o->dt_out_s);
+    double nout_d = floor((o->t1_s - o->t0_s) / o->dt_out_s + 1e-9) + 1;
+    if (nout_d > 5e7) return tb_fail(TB_ERR_INPUT, "sim: %g output samples is too many", nout_d);
+    size_t nout = (size_t)nout_d;
+    const int n = m->nstate;
+    double y[TB_NSTATE_MAX] = {0};
+    if (o->has_y0) memcpy(y, o->y0, sizeof y);
+    else if (n == 7) y[6] = m->alpha0_eff; // servo at its zero, bias applied
+    for (int i = 0; i < n; i++)
+        if (!isfinite(y[i])) return tb_fail(TB_ERR_INPUT, "sim: initial state component %d is not finite", i);
+    const double cx = m->opts.fx.current_vx_mps, cy = m->opts.fx.current_vy_mps;
+    if (o->has_y0 && (cx != 0 || cy != 0)) { // given ground velocities -> relative to the water
+        double cp = cos(y[2]), sp = sin(y[2]);
+        y[3] -= cp * cx + sp * cy;
+        y[4] -= -sp * cx + cp * cy;
+    }
+    tb_integrator *it = NULL;
+    tb_status st = tb_integrator_create(m, o->rtol, o->atol, &it);
+    if (st) return st;
+    unsigned mask = 0;
+    for (int c = TB_COL_PSI; c <= TB_COL_MHZ; c++) mask |= 1u << c;
+    if ((st = tb_traj_init(out, mask)) == TB_OK) st = tb_traj_reserve(out, nout);
+    double scale = m->opts.fx.timebase_scale;
+    double *ts = malloc(nout * sizeof *ts), *ys = malloc(nout * (size_t)n * sizeof *ys);
+    if (!ts || !ys) st = st ? st : tb_fail(TB_ERR_NOMEM, "sim: out of memory for %zu samples", nout);
+    if (st == TB_OK) {
+        for (size_t k = 0; k < nout; k++) ts[k] = o->t0_s + (double)k * o->dt_out_s;
+        st = tb_integrator_run(it, o->t0_s, y, ts[nout - 1], y, (int)nout, ts, ys);
+        if (st) tb_error_prefix("sim");
+    }
+    for (size_t k = 0; k < nout && st == TB_OK; k++) {
+        const double *yk = ys + k * (size_t)n;
+        double yd[TB_NSTATE_MAX];
+        tb_forces fo;
+        if (tb_model_rhs(m, ts[k], yk, yd, &fo) != 0) {
+            st = tb_fail(TB_ERR_SOLVER, "sim: state not finite at t = %g s", ts[k]);
+            break;
+        }
+        double cp = cos(yk[2]), sp = sin(yk[2]);
+        double row[TB_NCOL];
+        for (int c = 0; c < TB_NCOL; c++) row[c] = NAN;
+        row[TB_COL_T] = ts[k] / scale;
+        row[TB_COL_X] = yk[0];
+        row[TB_COL_Y] = yk[1];
+        row[TB_COL_PSI] = yk[2];
+        row[TB_COL_U] = yk[3] + cp * cx + sp * cy;  // ground-relative, as measured
+        row[TB_COL_V] = yk[4] - sp * cx + cp * cy;
+        row[TB_COL_R] = yk[5];
+        row[TB_COL_ALPHA] = fo.alpha;
+        row[TB_COL_BETA] = fo.beta;
+        row[TB_COL_FHX] = fo.fhx;
+        row[TB_COL_FHY] = fo.fhy;
+        row[TB_COL_MHZ] = fo.mhz;
+        st = tb_traj_push(out, row);
+    }
+    free(ts);
+    free(ys);
+    tb_integrator_destroy(it);
+    if (st) tb_traj_free(out);
+    return st;
+}

@@ -1,0 +1,205 @@
+// Trajectory container and its CSV reader/writer (formats.md, "Trajectory CSV").
+#include "tailbeat/traj.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "csv.h"
+#include "outfile.h"
+
+static const char *const COL_NAMES[TB_NCOL] = {
+    "t", "x", "y", "psi", "u", "v", "r", "alpha", "beta", "fhx", "fhy", "mhz",
+    "px", "py", "ok", "area_px", "peak",
+};
+
+const char *tb_col_name(tb_col c) { return (c >= 0 && c < TB_NCOL) ? COL_NAMES[c] : "?"; }
+
+tb_status tb_traj_init(tb_traj *tr, unsigned mask)
+{
+    memset(tr, 0, sizeof *tr);
+    mask |= 1u << TB_COL_T | 1u << TB_COL_X | 1u << TB_COL_Y;
+    for (int c = 0; c < TB_NCOL; c++)
+        if (mask & (1u << c)) {
+            tr->col[c] = malloc(sizeof(double));
+            if (!tr->col[c]) { tb_traj_free(tr); return tb_fail(TB_ERR_NOMEM, "trajectory: out of memory"); }
+        }
+    tr->cap = 1;
+    return TB_OK;
+}
+
+void tb_traj_free(tb_traj *tr)
+{
+    if (!tr) return;
+    for (int c = 0; c < TB_NCOL; c++) free(tr->col[c]);
+    for (int i = 0; i < tr->nmeta; i++) { free(tr->meta_key[i]); free(tr->meta_val[i]); }
+    memset(tr, 0, sizeof *tr);
+}
+
+tb_status tb_traj_reserve(tb_traj *tr, size_t n)
+{
+    if (n <= tr->cap) return TB_OK;
+    size_t ncap = tr->cap ? tr->cap : 16;
+    while (ncap < n) ncap *= 2;
+    for (int c = 0; c < TB_NCOL; c++) {
+        if (!tr->col[c]) continue;
+        double *p = realloc(tr->col[c], ncap * sizeof(double));
+        if (!p) return tb_fail(TB_ERR_NOMEM, "trajectory: out of memory for %zu samples", ncap);
+        tr->col[c] = p;
+    }
+    tr->cap = ncap;
+    return TB_OK;
+}
+
+tb_status tb_traj_push(tb_traj *tr, const double row[TB_NCOL])
+{
+    tb_status st = tb_traj_reserve(tr, tr->n + 1);
+    if (st) return st;
+    for (int c = 0; c < TB_NCOL; c++)
+        if (tr->col[c]) tr->col[c][tr->n] = row[c];
+    tr->n++;
+    return TB_OK;
+}
+
+tb_status tb_traj_add_col(tb_traj *tr, tb_col c)
+{
+    if (tr->col[c]) return TB_OK;
+    size_t cap = tr->cap ? tr->cap : 1;
+    tr->col[c] = malloc(cap * sizeof(double));
+    if (!tr->col[c]) return tb_fail(TB_ERR_NOMEM, "trajectory: out of memory");
+    for (size_t i = 0; i < tr->n; i++) tr->col[c][i] = NAN;
+    return TB_OK;
+}
+
+int tb_traj_valid(const tb_traj *tr, size_t i)
+{
+    if (tr->col[TB_COL_OK] && !(tr->col[TB_COL_OK][i] > 0.5)) return 0;
+    return isfinite(tr->col[TB_COL_X][i]) && isfinite(tr->col[TB_COL_Y][i]);
+}
+
+tb_status tb_traj_set_meta(tb_traj *tr, const char *key, const char *val)
+{
+    for (int i = 0; i < tr->nmeta; i++)
+        if (strcmp(tr->meta_key[i], key) == 0) {
+            char *v = strdup(val);
+            if (!v) return TB_ERR_NOMEM;
+            free(tr->meta_val[i]);
+            tr->meta_val[i] = v;
+            return TB_OK;
+        }
+    if (tr->nmeta == TB_TRAJ_MAX_META) return tb_fail(TB_ERR_INPUT, "trajectory: more than %d metadata keys", TB_TRAJ_MAX_META);
+    tr->meta_key[tr->nmeta] = strdup(key);
+    tr->meta_val[tr->nmeta] = strdup(val);
+    if (!tr->meta_key[tr->nmeta] || !tr->meta_val[tr->nmeta]) return TB_ERR_NOMEM;
+    tr->nmeta++;
+    return TB_OK;
+}
+
+tb_status tb_traj_set_meta_num(tb_traj *tr, const char *key, double val)
+{
+    char buf[64];
+    snprintf(buf, sizeof buf, "%.17g", val);
+    return tb_traj_set_meta(tr, key, buf);
+}
+
+const char *tb_traj_meta(const tb_traj *tr, const char *key)
+{
+    for (int i = 0; i < tr->nmeta; i++)
+        if (strcmp(tr->meta_key[i], key) == 0) return tr->meta_val[i];
+    return NULL;
+}
+
+tb_status tb_traj_meta_num(const tb_traj *tr, const char *key, double fallback, double *out)
+{
+    const char *s = tb_traj_meta(tr, key);
+    if (!s || !*s) { *out = fallback; return TB_OK; }
+    if (!tb_parse_double(s, out) || isnan(*out))
+        return tb_fail(TB_ERR_INPUT, "metadata '%s' is not a number: '%.40s'", key, s);
+    return TB_OK;
+}
+
+tb_status tb_traj_read(const char *path, tb_traj *out)
+{
+    tb_csv c;
+    tb_status st = tb_csv_open(&c, path);
+    if (st) return st;
+    int idx[TB_NCOL];
+    unsigned mask = 0;
+    for (int k = 0; k < TB_NCOL; k++) {
+        idx[k] = tb_csv_col(&c, COL_NAMES[k]);
+        if (idx[k] >= 0) mask |= 1u << k;
+    }
+    for (int k = TB_COL_T; k <= TB_COL_Y; k++)
+        if (idx[k] < 0) {
+            tb_csv_close(&c);
+            return tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c.line, COL_NAMES[k]);
+        }
+    if ((st = tb_traj_init(out, mask))) { tb_csv_close(&c); return st; }
+    for (int i = 0; i < c.nmeta && st == TB_OK; i++) st = tb_traj_set_meta(out, c.meta_key[i], c.meta_val[i]);
+    double row[TB_NCOL];
+    bool eof = false;
+    while (st == TB_OK) {
+        if ((st = tb_csv_next(&c, &eof)) || eof) break;
+        for (int k = 0; k < TB_NCOL && st == TB_OK; k++) {
+            row[k] = NAN;
+            if (idx[k] >= 0) st = tb_csv_num(&c, idx[k], k != TB_COL_T, &row[k]);
+        }
+        if (st) break;
+        if (out->n > 0 && !(row[TB_COL_T] > out->col[TB_COL_T][out->n - 1])) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: time %.9g is not after the previous %.9g (times must increase)",
+                         path, c.line, row[TB_COL_T], out->col[TB_COL_T][out->n - 1]);
+            break;
+        }
+        if (idx[TB_COL_OK] >= 0 && !isnan(row[TB_COL_OK]) && row[TB_COL_OK] != 0 && row[TB_COL_OK] != 1) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: ok must be 0 or 1, got %g", path, c.line, row[TB_COL_OK]);
+            break;
+        }
+        // A missing x or y makes the sample missing (ok = 0), never guessed.
+        if (!isfinite(row[TB_COL_X]) || !isfinite(row[TB_COL_Y])) {
+            row[TB_COL_X] = row[TB_COL_Y] = NAN;
+            if (idx[TB_COL_OK] >= 0) row[TB_COL_OK] = 0;
+        }
+        if (idx[TB_COL_OK] >= 0 && isnan(row[TB_COL_OK])) row[TB_COL_OK] = isfinite(row[TB_COL_X]) ? 1 : 0;
+        st = tb_traj_push(out, row);
+    }
+    tb_csv_close(&c);
+    if (st == TB_OK && out->n == 0) st = tb_fail(TB_ERR_INPUT, "%s: no data rows", path);
+    if (st) tb_traj_free(out);
+    return st;
+}
+
+static void put_num(FILE *f, double v)
+{
+    if (isfinite(v)) fprintf(f, "%.10g", v);
+}
+
+tb_status tb_traj_write(FILE *f, const tb_traj *tr)
+{
+    for (int i = 0; i < tr->nmeta; i++) fprintf(f, "# %s: %s\n", tr->meta_key[i], tr->meta_val[i]);
+    int first = 1;
+    for (int k = 0; k < TB_NCOL; k++)
+        if (tr->col[k]) { fprintf(f, "%s%s", first ? "" : ",", COL_NAMES[k]); first = 0; }
+    fputc('\n', f);
+    for (size_t i = 0; i < tr->n; i++) {
+        first = 1;
+        for (int k = 0; k < TB_NCOL; k++) {
+            if (!tr->col[k]) continue;
+            if (!first) fputc(',', f);
+            first = 0;
+            if (k == TB_COL_OK) fprintf(f, "%d", tr->col[k][i] > 0.5);
+            else put_num(f, tr->col[k][i]);
+        }
+        fputc('\n', f);
+    }
+    return ferror(f) ? tb_fail(TB_ERR_IO, "trajectory: write failed") : TB_OK;
+}
+
+tb_status tb_traj_save(const char *path, const tb_traj *tr)
+{
+    tb_outfile o;
+    tb_status st = tb_out_open(&o, path);
+    if (st) return st;
+    st = tb_traj_write(o.f, tr);
+    if (st) { tb_out_abort(&o); return st; }
+    return tb_out_commit(&o);
+}

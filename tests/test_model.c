@@ -1,0 +1,236 @@
+// Physics core: the paper's published numbers, closed-form limits, symmetry,
+// and the shooting solution against brute-force simulation.
+#include "harness.h"
+
+static tb_status steady_for(double bias_deg, double amp_deg, double f, const tb_model_opts *o, tb_steady *s)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(bias_deg, amp_deg, f);
+    tb_model m;
+    tb_status st = tb_model_init(&m, &rb, &p, o);
+    return st ? st : tb_steady_solve(&m, NULL, s);
+}
+
+// Sec 3.4: 0.755 mN with body motion, 1.188 mN without (bias 0, 15 deg, 0.9 Hz).
+static int test_paper_thrust_sec34(void)
+{
+    tb_model_opts o = tb_model_opts_default();
+    tb_steady s;
+    CHECK_OK(steady_for(0, 15, 0.9, &o, &s));
+    CHECK(s.straight);
+    CHECK_NEAR(s.thrust_n, 0.755e-3, 0.01 * 0.755e-3);
+    o.body_motion = false;
+    tb_steady s2;
+    CHECK_OK(steady_for(0, 15, 0.9, &o, &s2));
+    CHECK_NEAR(s2.thrust_n, 1.188e-3, 0.01 * 1.188e-3);
+    // Fig 8: ignoring body motion over-estimates the speed by about 25 %.
+    double over = s2.speed_mps / s.speed_mps - 1;
+    CHECK(over > 0.18 && over < 0.32);
+    return 0;
+}
+
+// Sec 3.3 / Fig 5: radius about 27.5 cm at bias 20, 15 deg, 0.9 Hz.
+static int test_paper_radius_bias20(void)
+{
+    tb_model_opts o = tb_model_opts_default();
+    tb_steady s;
+    CHECK_OK(steady_for(20, 15, 0.9, &o, &s));
+    CHECK(!s.straight);
+    CHECK_NEAR(s.radius_m, 0.275, 0.005);
+    return 0;
+}
+
+// Figs 4-6: radius nearly independent of amplitude and frequency, period
+// falling with both; radius and period falling with bias.
+static int test_paper_trends_figs4to6(void)
+{
+    tb_model_opts o = tb_model_opts_default();
+    tb_steady s, prev;
+    CHECK_OK(steady_for(20, 5, 0.9, &o, &prev));
+    for (double a = 10; a <= 25; a += 5) {
+        CHECK_OK(steady_for(20, a, 0.9, &o, &s));
+        CHECK(s.period_s < prev.period_s);
+        CHECK(fabs(s.radius_m / prev.radius_m - 1) < 0.05);
+        prev = s;
+    }
+    CHECK_OK(steady_for(20, 15, 0.5, &o, &prev));
+    for (double f = 0.7; f <= 1.31; f += 0.2) {
+        CHECK_OK(steady_for(20, 15, f, &o, &s));
+        CHECK(s.period_s < prev.period_s);
+        CHECK(fabs(s.radius_m / prev.radius_m - 1) < 0.05);
+        prev = s;
+    }
+    CHECK_OK(steady_for(10, 15, 0.9, &o, &prev));
+    for (double b = 15; b <= 40; b += 5) {
+        CHECK_OK(steady_for(b, 15, 0.9, &o, &s));
+        CHECK(s.radius_m < prev.radius_m);
+        CHECK(s.period_s < prev.period_s);
+        prev = s;
+    }
+    return 0;
+}
+
+// Kirchhoff coasting: zero tail, no drag or lift -> kinetic energy conserved.
+static int test_energy_conserved_coasting(void)
+{
+    tb_robot rb = tb_robot_default();
+    rb.tail_length_m = 0; // no tail at all: no length and no virtual mass
+    rb.tail_depth_m = 0;
+    rb.cd = rb.cl_beta = rb.kd_kgm2 = 0;
+    tb_pattern p = tb_pattern_deg(0, 15, 0.9);
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
+    tb_sim_opts so = tb_sim_opts_default();
+    so.has_y0 = true;
+    so.y0[3] = 0.1; so.y0[4] = 0.03; so.y0[5] = 0.4;
+    so.t1_s = 20;
+    so.rtol = 1e-10; so.atol = 1e-12;
+    tb_traj tr;
+    CHECK_OK(tb_simulate(&m, &so, &tr));
+    double e0 = tb_model_energy(&m, so.y0);
+    double worst = 0;
+    for (size_t i = 0; i < tr.n; i++) {
+        double y[6] = {0, 0, 0, tr.col[TB_COL_U][i], tr.col[TB_COL_V][i], tr.col[TB_COL_R][i]};
+        double d = fabs(tb_model_energy(&m, y) / e0 - 1);
+        if (d > worst) worst = d;
+    }
+    tb_traj_free(&tr);
+    if (!(worst < 1e-7)) fprintf(stderr, "  worst relative energy change %g\n", worst);
+    CHECK(worst < 1e-7);
+    return 0;
+}
+
+// Mirrored bias gives the mirrored orbit.
+static int test_mirror_symmetry(void)
+{
+    tb_model_opts o = tb_model_opts_default();
+    for (int drag = 0; drag < 2; drag++) {
+        o.drag = drag ? TB_DRAG_ADAPTED : TB_DRAG_FIXED;
+        tb_steady a, b;
+        CHECK_OK(steady_for(25, 15, 0.9, &o, &a));
+        CHECK_OK(steady_for(-25, 15, 0.9, &o, &b));
+        CHECK_NEAR(a.radius_m, b.radius_m, 1e-7 * a.radius_m);
+        CHECK_NEAR(a.period_s, b.period_s, 1e-7 * a.period_s);
+        CHECK_NEAR(a.yaw_rate_radps, -b.yaw_rate_radps, 1e-7 * fabs(a.yaw_rate_radps));
+        CHECK(a.yaw_rate_radps < 0); // positive bias turns clockwise
+    }
+    return 0;
+}
+
+static int test_tolerance_halving(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(30, 20, 1.1);
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
+    tb_steady_opts so = tb_steady_opts_default();
+    tb_steady a, b;
+    CHECK_OK(tb_steady_solve(&m, &so, &a));
+    so.rtol *= 0.5; so.atol *= 0.5;
+    CHECK_OK(tb_steady_solve(&m, &so, &b));
+    CHECK(fabs(a.radius_m / b.radius_m - 1) < 1e-6);
+    CHECK(fabs(a.period_s / b.period_s - 1) < 1e-6);
+    return 0;
+}
+
+// Circle through stroboscopic points by the Kasa least-squares fit (an
+// independent method from the rigid-motion formula used by the solver).
+static void kasa_fit(const double *x, const double *y, int n, double *cx, double *cy, double *r)
+{
+    double S[3][3] = {{0}}, b[3] = {0};
+    for (int i = 0; i < n; i++) {
+        double row[3] = {x[i], y[i], 1}, rhs = x[i] * x[i] + y[i] * y[i];
+        for (int a = 0; a < 3; a++) { b[a] += row[a] * rhs; for (int c = 0; c < 3; c++) S[a][c] += row[a] * row[c]; }
+    }
+    // Solve S p = b (Cramer).
+    double d = S[0][0] * (S[1][1] * S[2][2] - S[1][2] * S[2][1]) - S[0][1] * (S[1][0] * S[2][2] - S[1][2] * S[2][0]) +
+               S[0][2] * (S[1][0] * S[2][1] - S[1][1] * S[2][0]);
+    double p[3];
+    for (int k = 0; k < 3; k++) {
+        double M[3][3];
+        memcpy(M, S, sizeof M);
+        for (int a = 0; a < 3; a++) M[a][k] = b[a];
+        p[k] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+                M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / d;
+    }
+    *cx = p[0] / 2; *cy = p[1] / 2;
+    *r = sqrt(p[2] + *cx * *cx + *cy * *cy);
+}
+
+// The shooting solution agrees with a long brute-force simulation.
+static int test_slow_shooting_vs_bruteforce(void)
+{
+    const double pats[][3] = {{20, 15, 0.9}, {35, 20, 1.2}, {10, 10, 0.6}};
+    for (int k = 0; k < 3; k++) {
+        tb_robot rb = tb_robot_default();
+        tb_pattern p = tb_pattern_deg(pats[k][0], pats[k][1], pats[k][2]);
+        tb_model m;
+        CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
+        tb_steady s;
+        CHECK_OK(tb_steady_solve(&m, NULL, &s));
+        double T = 1 / p.freq_hz;
+        tb_sim_opts so = tb_sim_opts_default();
+        so.rtol = 1e-10; so.atol = 1e-12;
+        so.dt_out_s = T;        // stroboscopic samples
+        so.t1_s = fmax(400 * T, 4 * s.period_s); // many drag time constants
+        tb_traj tr;
+        CHECK_OK(tb_simulate(&m, &so, &tr));
+        // Use the last revolution and a half of stroboscopic points.
+        int per_rev = (int)ceil(s.period_s / T);
+        int n = per_rev * 3 / 2 + 2;
+        CHECK((size_t)n < tr.n / 2);
+        const double *x = tr.col[TB_COL_X] + tr.n - n, *y = tr.col[TB_COL_Y] + tr.n - n;
+        double cx, cy, r;
+        kasa_fit(x, y, n, &cx, &cy, &r);
+        // Period from the heading advance over the same points.
+        const double *psi = tr.col[TB_COL_PSI] + tr.n - n;
+        double period = 2 * M_PI * (n - 1) * T / fabs(psi[n - 1] - psi[0]);
+        tb_traj_free(&tr);
+        CHECK(fabs(r / s.radius_strobe_m - 1) < 1e-3);
+        CHECK(fabs(period / s.period_s - 1) < 1e-3);
+    }
+    return 0;
+}
+
+// Bias-adapted drag (29)-(30) reproduces Table 2's C_D at bias 20 approximately
+// and changes the radius in the direction the paper reports (Fig 10).
+static int test_adapted_coefficients(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(20, 15, 0.9);
+    tb_model_opts o = tb_model_opts_default();
+    o.drag = TB_DRAG_ADAPTED;
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &p, &o));
+    double a0 = 20 * M_PI / 180;
+    CHECK_NEAR(m.cd, 0.1936 + 0.1412 * a0 * a0, 1e-12);
+    CHECK_NEAR(m.kd, 9.655e-4 + 4.383e-4 * a0, 1e-15);
+    p = tb_pattern_deg(0, 15, 0.9);
+    CHECK_OK(tb_model_init(&m, &rb, &p, &o));
+    CHECK_NEAR(m.cd, 0.1936, 1e-12); // Sec 4.1: C_D = 0.1936 at bias 0
+    o.lift = TB_LIFT_BIAS;
+    o.drag = TB_DRAG_FIXED;
+    CHECK_OK(tb_model_init(&m, &rb, &p, &o));
+    CHECK_NEAR(m.cl, 0.935, 1e-12);
+    CHECK_NEAR(m.cd, 0.2131, 1e-12);
+    o.drag = TB_DRAG_ADAPTED; // lift (31) with adaptation needs identified coefficients
+    CHECK(tb_model_init(&m, &rb, &p, &o) == TB_ERR_INPUT);
+    return 0;
+}
+
+static int test_pattern_validation(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_model m;
+    tb_pattern p = tb_pattern_deg(20, 15, 0);
+    CHECK(tb_model_init(&m, &rb, &p, NULL) == TB_ERR_INPUT);
+    p = tb_pattern_deg(20, 75, 1);
+    CHECK(tb_model_init(&m, &rb, &p, NULL) == TB_ERR_INPUT);
+    p = tb_pattern_deg(NAN, 15, 1);
+    CHECK(tb_model_init(&m, &rb, &p, NULL) == TB_ERR_INPUT);
+    p = tb_pattern_deg(20, 15, 1);
+    rb.mass_kg = -0.3;
+    CHECK(tb_model_init(&m, &rb, &p, NULL) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "mass") != NULL);
+    return 0;
+}
