@@ -9,5 +9,7 @@
 #include "tailbeat/sim.h"
 #include "tailbeat/steady.h"
 #include "tailbeat/traj.h"
+#include "tailbeat/orbit.h"
+#include "tailbeat/video.h"
 
 #endif
