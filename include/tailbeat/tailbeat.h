@@ -10,6 +10,7 @@
 #include "tailbeat/steady.h"
 #include "tailbeat/traj.h"
 #include "tailbeat/orbit.h"
+#include "tailbeat/campaign.h"
 #include "tailbeat/video.h"
 
 #endif

@@ -1,0 +1,254 @@
+// Trial manifest and measured summary readers (formats.md).
+#include "tailbeat/campaign.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "csv.h"
+#include "outfile.h"
+#include "tailbeat/model.h"
+
+static const char *const MANIFEST_COLS[] = {"trial", "bias_deg", "amp_deg", "freq_hz", "source",
+                                            "phase_deg", "t_start", "calib", "group", "kind"};
+
+static tb_status add_error(tb_manifest *m, const char *fmt, ...)
+{
+    char buf[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    char **e = realloc(m->errors, (size_t)(m->nerr + 1) * sizeof *e);
+    if (!e) return tb_fail(TB_ERR_NOMEM, "manifest: out of memory");
+    m->errors = e;
+    if (!(e[m->nerr] = strdup(buf))) return tb_fail(TB_ERR_NOMEM, "manifest: out of memory");
+    m->nerr++;
+    return TB_OK;
+}
+
+static void resolve(char *dst, size_t cap, const char *dir, const char *rel)
+{
+    if (rel[0] == '/' || !dir[0]) snprintf(dst, cap, "%s", rel);
+    else snprintf(dst, cap, "%s/%s", dir, rel);
+}
+
+static bool ends_with(const char *s, const char *suffix)
+{
+    size_t n = strlen(s), k = strlen(suffix);
+    return n >= k && strcasecmp(s + n - k, suffix) == 0;
+}
+
+void tb_manifest_free(tb_manifest *m)
+{
+    if (!m) return;
+    free(m->trials);
+    for (int i = 0; i < m->nerr; i++) free(m->errors[i]);
+    free(m->errors);
+    memset(m, 0, sizeof *m);
+}
+
+tb_status tb_manifest_read(const char *path, tb_manifest *out)
+{
+    memset(out, 0, sizeof *out);
+    snprintf(out->path, sizeof out->path, "%s", path);
+    tb_csv c;
+    tb_status st = tb_csv_open(&c, path);
+    if (st) return st;
+    for (int i = 0; i < c.ncol; i++) {
+        bool known = false;
+        for (size_t k = 0; k < sizeof MANIFEST_COLS / sizeof MANIFEST_COLS[0]; k++)
+            if (strcmp(c.names[i], MANIFEST_COLS[k]) == 0) known = true;
+        if (!known) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown column '%s' (known: trial, bias_deg, amp_deg, freq_hz, source, "
+                                       "phase_deg, t_start, calib, group, kind)", path, c.line, c.names[i]);
+            tb_csv_close(&c);
+            return st;
+        }
+    }
+    int col[10];
+    for (int k = 0; k < 10; k++) col[k] = tb_csv_col(&c, MANIFEST_COLS[k]);
+    for (int k = 0; k < 5; k++)
+        if (col[k] < 0) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c.line, MANIFEST_COLS[k]);
+            tb_csv_close(&c);
+            return st;
+        }
+    char dir[4096];
+    snprintf(dir, sizeof dir, "%s", path);
+    char *slash = strrchr(dir, '/');
+    if (slash) *slash = '\0';
+    else dir[0] = '\0';
+    size_t cap = 0;
+    bool eof = false;
+    while (st == TB_OK) {
+        st = tb_csv_next(&c, &eof);
+        if (st == TB_ERR_INPUT) { // a malformed row is skipped with its reason
+            st = add_error(out, "%s", tb_last_error());
+            continue;
+        }
+        if (st || eof) break;
+        tb_trial t;
+        memset(&t, 0, sizeof t);
+        t.line = c.line;
+        snprintf(t.id, sizeof t.id, "%s", tb_csv_str(&c, col[0]));
+        if (!t.id[0]) { st = add_error(out, "%s:%d: empty trial id", path, c.line); continue; }
+        const char *what = NULL;
+        double *dst[] = {&t.bias_deg, &t.amp_deg, &t.freq_hz};
+        for (int k = 1; k <= 3 && !what; k++)
+            if (tb_csv_num(&c, col[k], false, dst[k - 1])) what = tb_last_error();
+        t.phase_deg = 0;
+        t.t_start_s = 0;
+        if (!what && col[5] >= 0 && tb_csv_num(&c, col[5], true, &t.phase_deg)) what = tb_last_error();
+        if (!what && col[6] >= 0 && tb_csv_num(&c, col[6], true, &t.t_start_s)) what = tb_last_error();
+        if (isnan(t.phase_deg)) t.phase_deg = 0;
+        if (isnan(t.t_start_s)) t.t_start_s = 0;
+        if (what) { st = add_error(out, "%s (trial '%s' skipped)", what, t.id); continue; }
+        tb_pattern p = tb_pattern_deg(t.bias_deg, t.amp_deg, t.freq_hz);
+        if (tb_pattern_validate(&p)) {
+            st = add_error(out, "%s:%d: trial '%s' skipped: %s", path, c.line, t.id, tb_last_error());
+            continue;
+        }
+        const char *src = tb_csv_str(&c, col[4]);
+        if (!src[0]) { st = add_error(out, "%s:%d: trial '%s' skipped: empty source", path, c.line, t.id); continue; }
+        resolve(t.source, sizeof t.source, dir, src);
+        struct stat sb;
+        if (stat(t.source, &sb) != 0) {
+            st = add_error(out, "%s:%d: trial '%s' skipped: source '%s' not found", path, c.line, t.id, t.source);
+            continue;
+        }
+        t.is_video = !ends_with(t.source, ".csv");
+        if (col[7] >= 0 && tb_csv_str(&c, col[7])[0]) {
+            resolve(t.calib, sizeof t.calib, dir, tb_csv_str(&c, col[7]));
+            if (stat(t.calib, &sb) != 0) {
+                st = add_error(out, "%s:%d: trial '%s' skipped: calib '%s' not found", path, c.line, t.id, t.calib);
+                continue;
+            }
+        }
+        if (col[8] >= 0 && tb_csv_str(&c, col[8])[0]) snprintf(t.group, sizeof t.group, "%s", tb_csv_str(&c, col[8]));
+        else snprintf(t.group, sizeof t.group, "b%g_a%g_f%g", t.bias_deg, t.amp_deg, t.freq_hz);
+        t.kind = t.bias_deg == 0 ? TB_TRIAL_FORWARD : TB_TRIAL_TURN;
+        if (col[9] >= 0 && tb_csv_str(&c, col[9])[0]) {
+            const char *k = tb_csv_str(&c, col[9]);
+            if (strcmp(k, "turn") == 0) t.kind = TB_TRIAL_TURN;
+            else if (strcmp(k, "forward") == 0) t.kind = TB_TRIAL_FORWARD;
+            else { st = add_error(out, "%s:%d: trial '%s' skipped: kind must be 'turn' or 'forward', got '%s'", path, c.line, t.id, k); continue; }
+        }
+        bool dup = false;
+        for (size_t i = 0; i < out->n; i++)
+            if (strcmp(out->trials[i].id, t.id) == 0) {
+                st = add_error(out, "%s:%d: trial '%s' skipped: duplicate id (first on line %d)", path, c.line, t.id, out->trials[i].line);
+                dup = true;
+                break;
+            }
+        if (dup) continue;
+        if (out->n == cap) {
+            size_t ncap = cap ? 2 * cap : 16;
+            tb_trial *nt = realloc(out->trials, ncap * sizeof *nt);
+            if (!nt) { st = tb_fail(TB_ERR_NOMEM, "manifest: out of memory"); break; }
+            out->trials = nt;
+            cap = ncap;
+        }
+        out->trials[out->n++] = t;
+    }
+    tb_csv_close(&c);
+    if (st) tb_manifest_free(out);
+    return st;
+}
+
+void tb_summary_free(tb_summary *s)
+{
+    if (!s) return;
+    free(s->rows);
+    memset(s, 0, sizeof *s);
+}
+
+tb_status tb_summary_read(const char *path, tb_summary *out)
+{
+    memset(out, 0, sizeof *out);
+    tb_csv c;
+    tb_status st = tb_csv_open(&c, path);
+    if (st) return st;
+    static const char *const req[] = {"bias_deg", "amp_deg", "freq_hz", "n", "radius_m", "radius_sd_m", "period_s", "period_sd_s"};
+    int col[8];
+    for (int k = 0; k < 8; k++)
+        if ((col[k] = tb_csv_col(&c, req[k])) < 0) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c.line, req[k]);
+            tb_csv_close(&c);
+            return st;
+        }
+    int cs = tb_csv_col(&c, "speed_mps"), cb = tb_csv_col(&c, "beta0_rad"), cg = tb_csv_col(&c, "group");
+    size_t cap = 0;
+    bool eof = false;
+    while (st == TB_OK) {
+        if ((st = tb_csv_next(&c, &eof)) || eof) break;
+        tb_summary_row r;
+        memset(&r, 0, sizeof r);
+        double n = 0;
+        double *dst[8] = {&r.bias_deg, &r.amp_deg, &r.freq_hz, &n, &r.radius_m, &r.radius_sd_m, &r.period_s, &r.period_sd_s};
+        for (int k = 0; k < 8 && st == TB_OK; k++) st = tb_csv_num(&c, col[k], k >= 4, dst[k]);
+        r.speed_mps = r.beta0_rad = NAN;
+        if (st == TB_OK && cs >= 0) st = tb_csv_num(&c, cs, true, &r.speed_mps);
+        if (st == TB_OK && cb >= 0) st = tb_csv_num(&c, cb, true, &r.beta0_rad);
+        if (st) break;
+        if (n < 1 || n != floor(n) || n > 1e6) { st = tb_fail(TB_ERR_INPUT, "%s:%d: n must be a whole number >= 1, got %g", path, c.line, n); break; }
+        r.n = (int)n;
+        tb_pattern p = tb_pattern_deg(r.bias_deg, r.amp_deg, r.freq_hz);
+        if (tb_pattern_validate(&p)) { st = tb_fail(TB_ERR_INPUT, "%s:%d: %s", path, c.line, tb_last_error()); break; }
+        if ((isfinite(r.radius_m) && !(r.radius_m > 0)) || (isfinite(r.period_s) && !(r.period_s > 0)) ||
+            (isfinite(r.radius_sd_m) && r.radius_sd_m < 0) || (isfinite(r.period_sd_s) && r.period_sd_s < 0)) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: radius and period must be > 0 and their sd >= 0", path, c.line);
+            break;
+        }
+        if (cg >= 0) snprintf(r.group, sizeof r.group, "%s", tb_csv_str(&c, cg));
+        if (out->n == cap) {
+            size_t ncap = cap ? 2 * cap : 16;
+            tb_summary_row *nr = realloc(out->rows, ncap * sizeof *nr);
+            if (!nr) { st = tb_fail(TB_ERR_NOMEM, "summary: out of memory"); break; }
+            out->rows = nr;
+            cap = ncap;
+        }
+        out->rows[out->n++] = r;
+    }
+    tb_csv_close(&c);
+    if (st == TB_OK && out->n == 0) st = tb_fail(TB_ERR_INPUT, "%s: no data rows", path);
+    if (st) tb_summary_free(out);
+    return st;
+}
+
+static void num(FILE *f, double v, const char *sep)
+{
+    if (isfinite(v)) fprintf(f, "%.8g", v);
+    fputs(sep, f);
+}
+
+void tb_summary_write(FILE *f, const tb_summary *s)
+{
+    fprintf(f, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s,speed_mps,beta0_rad,group\n");
+    for (size_t i = 0; i < s->n; i++) {
+        const tb_summary_row *r = &s->rows[i];
+        num(f, r->bias_deg, ",");
+        num(f, r->amp_deg, ",");
+        num(f, r->freq_hz, ",");
+        fprintf(f, "%d,", r->n);
+        num(f, r->radius_m, ",");
+        num(f, r->radius_sd_m, ",");
+        num(f, r->period_s, ",");
+        num(f, r->period_sd_s, ",");
+        num(f, r->speed_mps, ",");
+        num(f, r->beta0_rad, ",");
+        fprintf(f, "%s\n", r->group);
+    }
+}
+
+tb_status tb_summary_save(const char *path, const tb_summary *s)
+{
+    tb_outfile o;
+    tb_status st = tb_out_open(&o, path);
+    if (st) return st;
+    tb_summary_write(o.f, s);
+    return tb_out_commit(&o);
+}

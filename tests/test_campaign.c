@@ -1,0 +1,109 @@
+// Manifest and summary readers: good rows kept, bad rows named and skipped.
+#include "harness.h"
+
+static void put(const char *dir, const char *name, const char *text)
+{
+    char p[800];
+    snprintf(p, sizeof p, "%s/%s", dir, name);
+    FILE *f = fopen(p, "w");
+    if (f) { fputs(text, f); fclose(f); }
+}
+
+static int test_manifest_rows_skipped_with_reasons(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "a.csv", "t,x,y\n0,0,0\n");
+    put(d, "m.csv",
+        "trial,bias_deg,amp_deg,freq_hz,source,kind\n"
+        "t1,20,15,0.9,a.csv,\n"           // ok
+        "t2,20,15,0.9,missing.csv,\n"     // missing file
+        "t1,30,15,0.9,a.csv,\n"           // duplicate id
+        "t3,abc,15,0.9,a.csv,\n"          // non-numeric
+        "t4,80,15,0.9,a.csv,\n"           // outside the model's range
+        "t5,0,15,0.9,a.csv,forward\n"     // ok
+        "t6,10,15,0.9,a.csv,sideways\n"); // bad kind
+    char path[800];
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    CHECK(m.n == 2);
+    CHECK(strcmp(m.trials[0].id, "t1") == 0 && m.trials[0].kind == TB_TRIAL_TURN && !m.trials[0].is_video);
+    CHECK(m.trials[1].kind == TB_TRIAL_FORWARD);
+    CHECK(m.nerr == 5);
+    CHECK(strstr(m.errors[0], "m.csv:3") && strstr(m.errors[0], "not found"));
+    CHECK(strstr(m.errors[1], "m.csv:4") && strstr(m.errors[1], "duplicate"));
+    CHECK(strstr(m.errors[2], "m.csv:5") && strstr(m.errors[2], "bias_deg"));
+    CHECK(strstr(m.errors[3], "m.csv:6") && strstr(m.errors[3], "90 deg"));
+    CHECK(strstr(m.errors[4], "m.csv:8") && strstr(m.errors[4], "kind"));
+    tb_manifest_free(&m);
+    put(d, "u.csv", "trial,bias_deg,amp_deg,freq_hz,source,colour\n");
+    snprintf(path, sizeof path, "%s/u.csv", d);
+    CHECK(tb_manifest_read(path, &m) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "unknown column 'colour'"));
+    return 0;
+}
+
+static int test_summary_read_write(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "s.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+                    "20,15,0.9,6,0.27,0.01,68,2\n0,15,0.9,6,,,,\n");
+    char path[800];
+    snprintf(path, sizeof path, "%s/s.csv", d);
+    tb_summary s;
+    CHECK_OK(tb_summary_read(path, &s));
+    CHECK(s.n == 2 && s.rows[0].n == 6);
+    CHECK_NEAR(s.rows[0].radius_m, 0.27, 0);
+    CHECK(isnan(s.rows[1].radius_m));
+    char p2[800];
+    snprintf(p2, sizeof p2, "%s/s2.csv", d);
+    CHECK_OK(tb_summary_save(p2, &s));
+    tb_summary s2;
+    CHECK_OK(tb_summary_read(p2, &s2));
+    CHECK(s2.n == 2);
+    CHECK_NEAR(s2.rows[0].period_sd_s, 2, 0);
+    tb_summary_free(&s);
+    tb_summary_free(&s2);
+    put(d, "b.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n20,15,0.9,6,-1,0,60,1\n");
+    snprintf(path, sizeof path, "%s/b.csv", d);
+    CHECK(tb_summary_read(path, &s) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "b.csv:2"));
+    return 0;
+}
+
+static int test_traj_reader_errors(void)
+{
+    const char *d = tb_test_tmpdir();
+    static const struct { const char *text, *needle; } cases[] = {
+        {"", "no header"},
+        {"t,x\n0,1\n", "required column 'y'"},
+        {"t,x,y\n0,1,2\n0,1,2\n", "f.csv:3: time 0 is not after"},
+        {"t,x,y\n1,1,2\n0,1,2\n", "f.csv:3"},
+        {"t,x,y\n0,1,2,3\n", "f.csv:2: 4 fields"},
+        {"t,x,y\n0,abc,2\n", "f.csv:2: x is not a finite number"},
+        {"t,x,y\n,1,2\n", "f.csv:2: t is empty"},
+        {"t,x,y\n", "no data rows"},
+    };
+    char path[800];
+    snprintf(path, sizeof path, "%s/f.csv", d);
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        put(d, "f.csv", cases[i].text);
+        tb_traj tr;
+        tb_status st = tb_traj_read(path, &tr);
+        if (st == TB_OK || !strstr(tb_last_error(), cases[i].needle)) {
+            fprintf(stderr, "  case %zu: status %d message '%s' wanted '%s'\n", i, st, tb_last_error(), cases[i].needle);
+            return 1;
+        }
+    }
+    // Missing samples are kept as missing, never guessed.
+    put(d, "f.csv", "# bias_deg: 20\nt,x,y,ok\n0,1,2,1\n0.1,,,0\n0.2,nan,3,\n0.3,1,2,\n");
+    tb_traj tr;
+    CHECK_OK(tb_traj_read(path, &tr));
+    CHECK(tr.n == 4);
+    CHECK(tb_traj_valid(&tr, 0) && !tb_traj_valid(&tr, 1) && !tb_traj_valid(&tr, 2) && tb_traj_valid(&tr, 3));
+    double b;
+    CHECK_OK(tb_traj_meta_num(&tr, "bias_deg", NAN, &b));
+    CHECK_NEAR(b, 20, 0);
+    tb_traj_free(&tr);
+    return 0;
+}
