@@ -12,5 +12,6 @@
 #include "tailbeat/orbit.h"
 #include "tailbeat/campaign.h"
 #include "tailbeat/video.h"
+#include "tailbeat/discover.h"
 
 #endif

@@ -13,6 +13,8 @@ typedef struct command {
 static const command COMMANDS[] = {
     {"steady", tb_cmd_steady, "periodic steady state of a tail-beat pattern (radius, period, speed, thrust)"},
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
+    {"discover", tb_cmd_discover, "what the model gets wrong on a campaign, which effect explains it, the gain"},
+    {"synth", tb_cmd_synth, "synthetic campaign from the model with one hidden effect (truth beside it)"},
 };
 
 static void usage(FILE *f)

@@ -1,0 +1,102 @@
+// Whole-trajectory fitting of the model to a campaign (private to analysis/):
+// the trials as loaded for discovery, the simulate-and-align evaluator run on
+// worker threads, and a GSL nonlinear least-squares fit of any subset of the
+// base coefficients and effect parameters.
+#ifndef TB_TRAJFIT_H
+#define TB_TRAJFIT_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "tailbeat/campaign.h"
+#include "tailbeat/model.h"
+#include "tailbeat/robot.h"
+
+// Everything the evaluator varies: the base coefficients and the effects.
+typedef struct dz_params {
+    double cd, kd, cl;   // C_D, K_D (kg m^2), C_Lbeta (1/rad)
+    tb_effects fx;
+} dz_params;
+
+// One trial's samples after t_start (valid positions only).
+typedef struct dz_trial {
+    int index;           // manifest row
+    tb_pattern pat;
+    size_t n;
+    double *t;           // recorded time since t_start (s)
+    double *x, *y;       // measured position (m)
+    double *psi;         // measured heading (rad) or NULL
+    double uvr0[3];      // initial body velocities (measured, else rest)
+    bool heldout;
+    int group;
+    double fs_hz;        // median sampling rate
+} dz_trial;
+
+typedef struct dz_campaign {
+    int n;
+    dz_trial *tr;
+    int ngroups;
+    tb_robot robot;      // masses and geometry; cd, kd, cl_beta come from dz_params
+    double rtol;
+    int threads;
+    long nsim;           // simulations run (updated under the job lock)
+    size_t nmax;         // largest trial
+} dz_campaign;
+
+// Aligned model track of one trial (arrays of tr->n, caller-owned).
+typedef struct dz_track {
+    double *x, *y, *psi; // model position and heading after the rigid alignment
+    double *u, *r;       // model surge speed (m/s, water-relative) and yaw rate
+    double theta, px, py; // alignment: rotation (rad) and translation (m)
+} dz_track;
+
+// One simulation job: trial `trial` under `p`; `res` (2 n, may be NULL)
+// receives (meas - model) x, y interleaved; `track` (may be NULL) the track.
+typedef struct dz_job {
+    const dz_params *p;
+    int trial;
+    double *res;
+    dz_track *track;
+    double ss;           // sum of squared residuals
+    int st;              // tb_status
+} dz_job;
+
+// Runs the jobs on c->threads threads. Failed jobs have st != 0 and their
+// residuals set to a large penalty (so a fit rejects the step).
+void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs);
+
+// A free parameter: a double inside dz_params, fitted as x = value / scale,
+// reflected at `lo` (value = 2 lo - v below it) to keep it physical.
+typedef struct dz_pdesc {
+    const char *name;
+    size_t off;
+    double scale, lo;
+} dz_pdesc;
+
+#define DZ_MAXP 8
+
+typedef struct dz_fit_result {
+    int np;
+    double value[DZ_MAXP], se[DZ_MAXP], vif[DZ_MAXP];
+    double rss;          // m^2
+    size_t nobs;         // residuals
+    double rho1, n_eff;
+    int iterations;
+    bool converged;
+    int status;
+} dz_fit_result;
+
+// Fits the parameters `d` (np of them) on the trials `idx` (nidx), starting
+// from and updating *p. SEs use s^2 = RSS/(nobs - np - 3 nidx) inflated by
+// nobs / n_eff.
+int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
+           dz_fit_result *r);
+
+// Evaluates p on the trials idx: total squared 2-D error, sample count, and
+// lag-1 autocorrelation of the residuals. Returns a tb_status.
+int dz_score(dz_campaign *c, const int *idx, int nidx, const dz_params *p, double *ss, size_t *nsamp, double *rho1);
+
+// Effective sample size from lag-1 autocorrelation (AR(1)): n (1 - rho)/(1 + rho).
+double dz_n_eff(size_t n, double rho1, int k);
+
+#endif

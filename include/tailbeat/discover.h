@@ -1,0 +1,195 @@
+/// \file discover.h
+/// Model discovery (issue 6): where and how the paper's model disagrees with a
+/// campaign of measured trajectories, which physical effect explains it, its
+/// fitted parameters, and the gain on trials the fit never saw. Also the
+/// generator of synthetic campaigns with one hidden effect that tests it.
+///
+/// Procedure (tb_discover): every trial is simulated from rest at its t_start
+/// with its commanded pattern; each simulated track is aligned to the measured
+/// one by the rigid motion (start position and heading) that fits it best, in
+/// closed form; the base model's coefficients C_D, K_D, C_Lbeta and then, in
+/// turn, each effect's parameters together with them are fitted to the
+/// training trials' positions with GSL nonlinear least squares
+/// (gsl_multifit_nlinear, trust-region Levenberg-Marquardt). Candidates are
+/// scored by AICc, BIC and a nested-model F test whose sample size is the
+/// effective number of independent residuals (lag-1 autocorrelation), and by
+/// the RMS position error on held-out trials.
+#ifndef TAILBEAT_DISCOVER_H
+#define TAILBEAT_DISCOVER_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdio.h>
+
+#include "tailbeat/campaign.h"
+#include "tailbeat/model.h"
+#include "tailbeat/robot.h"
+#include "tailbeat/status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/// Candidate effects, named as in shared/formats.md.
+typedef enum tb_effect_id {
+    TB_EFFECT_NONE, TB_EFFECT_CURRENT, TB_EFFECT_SERVO_LAG, TB_EFFECT_BIAS_OFFSET, TB_EFFECT_AOA_DRAG,
+    TB_EFFECT_LINEAR_DRAG, TB_EFFECT_TAIL_FLEX, TB_EFFECT_TIMEBASE,
+    TB_EFFECT_COUNT
+} tb_effect_id;
+
+#define TB_EFFECT_MAX_PARAMS 2
+#define TB_BASE_NPARAMS 3  ///< C_D, K_D (kg m^2), C_Lbeta (1/rad)
+
+/// "none", "current", "servo_lag", ... (never NULL).
+const char *tb_effect_name(tb_effect_id e);
+/// Parses a name; TB_ERR_INPUT (message lists the names) when unknown.
+tb_status tb_effect_parse(const char *name, tb_effect_id *out);
+/// Number of parameters (0 for none).
+int tb_effect_nparams(tb_effect_id e);
+/// Parameter name as in formats.md ("vx", "tau", "delta", "cd1", ...).
+const char *tb_effect_param_name(tb_effect_id e, int i);
+/// Sets the effect's fields of `fx` from its parameters in formats.md units
+/// (delta and lag in rad, scale true/recorded time).
+void tb_effect_set(tb_effect_id e, const double *params, tb_effects *fx);
+/// Reads the effect's parameters back from `fx`.
+void tb_effect_get(tb_effect_id e, const tb_effects *fx, double *params);
+
+/// How the held-out trials are chosen.
+typedef enum tb_holdout_mode {
+    TB_HOLDOUT_REP,      ///< the last repetition of every pattern with two or more (default)
+    TB_HOLDOUT_PATTERN,  ///< leave one pattern out: one refit per pattern, errors pooled
+    TB_HOLDOUT_SPLIT     ///< the trials or groups listed in `split`
+} tb_holdout_mode;
+
+/// Options; start from tb_discover_opts_default().
+typedef struct tb_discover_opts {
+    tb_robot robot;            ///< robot; its cd, kd, cl_beta are the starting base coefficients
+    bool fit_base;             ///< fit C_D, K_D, C_Lbeta (default true)
+    tb_holdout_mode holdout;
+    char split[2048];          ///< TB_HOLDOUT_SPLIT: comma-separated trial ids or group names
+    double alpha;              ///< family-wise significance level over the candidates (default 0.01)
+    double min_gain_pct;       ///< held-out RMS reduction needed to name an effect (default 2 %)
+    double daicc_indist;       ///< candidates within this AICc of the best are indistinguishable (default 6)
+    double vif_max;            ///< variance inflation above which a parameter is not identifiable (default 1e3)
+    int threads;               ///< worker threads for simulations (default 2)
+    int max_iter;              ///< Levenberg-Marquardt iterations per fit (default 40)
+    double rtol;               ///< integrator relative tolerance (default 1e-7)
+    double max_duration_s;     ///< use at most this much of each trial after t_start (default 60 s)
+    unsigned effects_mask;     ///< candidates to try (bit 1<<id; default all)
+    bool verbose;              ///< progress on stderr
+    char plot_dir[1024];       ///< when set, SVG plots of the residual analysis go here (created)
+} tb_discover_opts;
+
+tb_discover_opts tb_discover_opts_default(void);
+
+/// One fitted model (the base model or base + one effect) and its scores.
+typedef struct tb_candidate {
+    tb_effect_id effect;
+    bool fitted;               ///< false when skipped (see reason)
+    bool identifiable;         ///< the campaign can reveal this effect
+    char reason[320];          ///< why not identifiable / why not fitted ("" otherwise)
+    int np;                    ///< effect parameters
+    double params[TB_EFFECT_MAX_PARAMS], params_se[TB_EFFECT_MAX_PARAMS];
+    double base[TB_BASE_NPARAMS], base_se[TB_BASE_NPARAMS]; ///< C_D, K_D, C_Lbeta fitted with it
+    double vif[TB_EFFECT_MAX_PARAMS]; ///< variance inflation of each effect parameter
+    double rss_m2;             ///< training residual sum of squares (m^2)
+    double rms_m;              ///< training RMS position error per coordinate (m)
+    double rho1;               ///< lag-1 autocorrelation of the residuals
+    double n_eff;              ///< effective number of independent residuals
+    int k;                     ///< fitted parameters (model + 3 pose per training trial)
+    double aicc, bic;          ///< with the common effective sample size
+    double f_stat, p_value;    ///< nested F test against the base model (NaN for the base)
+    double lr_p_value;         ///< likelihood-ratio (chi-square) p-value, same n_eff
+    double heldout_rms_m;      ///< RMS position error (2-D distance) on held-out trials
+    double reduction_pct;      ///< held-out reduction against the base model
+    bool significant, improves;
+    int iterations;
+} tb_candidate;
+
+/// Residual figures of one trial under the base model (and the chosen effect).
+typedef struct tb_trial_residual {
+    int trial;                 ///< index into the manifest
+    bool heldout;
+    size_t n;                  ///< samples used
+    double duration_s;
+    double rms_base_m, rms_best_m;      ///< RMS 2-D position error after aligning the pose
+    double heading_rms_base_rad;        ///< NaN when heading was not measured
+    double radius_meas_m, radius_model_m; ///< circle through the second half (NaN: straight or < 1/4 turn)
+    double period_meas_s, period_model_s; ///< 2 pi / mean turn rate about that centre
+    double drift_meas_x_mps, drift_meas_y_mps; ///< orbit-centre drift (pool frame)
+    double drift_model_x_mps, drift_model_y_mps;
+    double resid_drift_x_mps, resid_drift_y_mps; ///< slope of the base model's position residual (pool frame)
+    double dist_meas_m, dist_model_m;   ///< path length of the cycle-averaged track
+    double turn_meas_rad, turn_model_rad; ///< net heading change of the cycle-averaged track
+} tb_trial_residual;
+
+/// Result of tb_discover.
+typedef struct tb_discovery {
+    tb_effect_id effect;       ///< the named effect, or TB_EFFECT_NONE
+    tb_candidate cand[TB_EFFECT_COUNT]; ///< cand[0] is the base model
+    bool indist[TB_EFFECT_COUNT];       ///< candidates the data cannot tell apart from the named one
+    int n_trials, n_train, n_heldout;
+    size_t n_obs;              ///< training residuals (2 per sample)
+    double noise_m;            ///< measurement noise per coordinate from second differences
+    double n_eff_common;
+    char holdout_desc[256];
+    char metric[256];
+    char signature[2048];
+    char base_desc[256];
+    tb_trial_residual *trials; ///< n_trials rows
+    double elapsed_s;
+    long simulations;
+} tb_discovery;
+
+/// Runs discovery on the manifest's trajectory trials (video sources are an
+/// error: track them first). `out` is freed with tb_discovery_free().
+tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out);
+void tb_discovery_free(tb_discovery *d);
+
+/// Writes the Discovery result JSON of shared/formats.md (and more fields).
+void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d);
+/// Writes the per-trial residual table (CSV) to `path` (atomically).
+tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, const tb_discovery *d);
+
+/// Synthetic campaign designs.
+typedef enum tb_synth_design {
+    TB_SYNTH_FULL,        ///< both turn directions, forward swimming, 3 frequencies, 3 amplitudes
+    TB_SYNTH_POSITIVE,    ///< positive biases only, no forward swimming
+    TB_SYNTH_SINGLE_FREQ  ///< like FULL at one frequency (1 Hz)
+} tb_synth_design;
+
+/// Generator options; start from tb_synth_opts_default().
+typedef struct tb_synth_opts {
+    tb_effect_id effect;       ///< hidden effect (TB_EFFECT_NONE: none)
+    bool params_given;         ///< use `params` instead of drawing them from the seed
+    double params[TB_EFFECT_MAX_PARAMS];
+    unsigned long long seed;
+    tb_synth_design design;
+    int reps;                  ///< repetitions per pattern (default 2)
+    double duration_s;         ///< recorded seconds after t_start (default 15)
+    double fps;                ///< samples per recorded second (default 30)
+    double noise_m;            ///< tracking noise per coordinate, SD (default 2.5 mm)
+    double missing_frac;       ///< fraction of missing frames, in bursts (default 0.03)
+    double base_jitter;        ///< truth's C_D, K_D, C_Lbeta drawn within +- this fraction (default 0.1)
+    int npatterns;             ///< use the first n patterns of the design (0: all)
+    tb_robot robot;
+} tb_synth_opts;
+
+tb_synth_opts tb_synth_opts_default(void);
+
+/// The hidden truth of a synthetic campaign (written to truth.json).
+typedef struct tb_synth_truth {
+    tb_effect_id effect;
+    double params[TB_EFFECT_MAX_PARAMS];
+    double cd, kd_kgm2, cl_beta;
+    int n_trials;
+} tb_synth_truth;
+
+/// Writes DIR/manifest.csv, DIR/trials/<id>.csv (labelled `# synthetic: true`)
+/// and the truth in DIR/truth.json, which discovery never reads.
+tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *o, tb_synth_truth *truth);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

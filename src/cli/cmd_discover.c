@@ -1,0 +1,252 @@
+// tailbeat discover and tailbeat synth.
+#include <getopt.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli.h"
+#include "outfile.h"
+#include "tailbeat/discover.h"
+
+enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
+       O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
+       O_PARAMS, O_JITTER };
+
+static const char DISCOVER_HELP[] =
+    "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
+    "Finds what the paper's model gets wrong on a campaign of trajectory trials, which\n"
+    "candidate effect explains it (current, servo_lag, bias_offset, aoa_drag,\n"
+    "linear_drag, tail_flex, timebase) and the gain on held-out trials.\n"
+    "Every trial is simulated from rest at its t_start and aligned to the measured\n"
+    "track by a rigid motion; C_D, K_D, C_Lbeta and each effect are fitted by GSL\n"
+    "nonlinear least squares; candidates are scored by AICc, BIC, an F test with the\n"
+    "effective (autocorrelation-corrected) sample size, and held-out RMS error.\n"
+    "  --json              the Discovery result JSON (shared/formats.md)\n"
+    "  -o FILE             write the result to FILE (default stdout)\n"
+    "  --plot DIR          SVG plots of the residual analysis\n"
+    "  --table FILE        per-trial residual table (CSV)\n"
+    "  --holdout rep       hold out the last repetition of each pattern (default)\n"
+    "  --holdout pattern   leave one pattern out (one refit per pattern; slower)\n"
+    "  --holdout split=A,B hold out the listed trial ids or groups\n"
+    "  --robot FILE        robot INI (masses, geometry, starting coefficients)\n"
+    "  --no-fit-base       keep C_D, K_D, C_Lbeta at the robot's values\n"
+    "  --effects LIST      candidates to try (comma-separated; default all)\n"
+    "  --alpha A           family-wise significance level (default 0.01)\n"
+    "  --min-gain PCT      held-out reduction needed to name an effect (default 2)\n"
+    "  --max-duration S    use at most S seconds of each trial (default 60)\n"
+    "  --threads N         worker threads (default 2)\n"
+    "  --verbose           progress on stderr\n";
+
+static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
+{
+    char buf[512];
+    snprintf(buf, sizeof buf, "%s", arg);
+    *mask = 0;
+    char *save = NULL;
+    for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+        tb_effect_id e;
+        if (tb_effect_parse(tok, &e)) {
+            fprintf(stderr, "tailbeat %s: --effects: %s\n", cmd, tb_last_error());
+            return false;
+        }
+        *mask |= 1u << e;
+    }
+    return true;
+}
+
+static void print_text(FILE *f, const tb_discovery *d)
+{
+    const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
+    fprintf(f, "effect: %s\n", tb_effect_name(d->effect));
+    for (int i = 0; i < n->np; i++)
+        fprintf(f, "  %s = %.6g +- %.2g\n", tb_effect_param_name(d->effect, i), n->params[i], n->params_se[i]);
+    fprintf(f, "held-out RMS: %.2f mm -> %.2f mm (%.1f %%)\n", 1e3 * b->heldout_rms_m, 1e3 * n->heldout_rms_m,
+            d->effect ? n->reduction_pct : 0.0);
+    fprintf(f, "%-12s %10s %10s %10s %10s %9s %s\n", "candidate", "rms_mm", "dAICc", "heldout_mm", "p_value", "gain_%", "");
+    for (int e = 0; e < TB_EFFECT_COUNT; e++) {
+        const tb_candidate *c = &d->cand[e];
+        if (!c->fitted) {
+            fprintf(f, "%-12s %s\n", tb_effect_name((tb_effect_id)e), c->reason);
+            continue;
+        }
+        fprintf(f, "%-12s %10.3f %10.1f %10.3f %10.2g %9.1f %s%s%s\n", e ? tb_effect_name((tb_effect_id)e) : "base",
+                1e3 * c->rms_m, c->aicc - b->aicc, 1e3 * c->heldout_rms_m, c->p_value, c->reduction_pct,
+                c->identifiable ? "" : "not identifiable ", d->indist[e] ? "indistinguishable " : "",
+                e && e == (int)d->effect ? "<- named" : "");
+    }
+    fprintf(f, "\n%s\n", d->signature);
+}
+
+int tb_cmd_discover(int argc, char **argv)
+{
+    const char *cmd = "discover";
+    static const struct option lo[] = {
+        {"json", no_argument, 0, O_JSON},          {"help", no_argument, 0, O_HELP},
+        {"plot", required_argument, 0, O_PLOT},    {"table", required_argument, 0, O_TABLE},
+        {"holdout", required_argument, 0, O_HOLDOUT}, {"robot", required_argument, 0, O_ROBOT},
+        {"no-fit-base", no_argument, 0, O_NOBASE}, {"alpha", required_argument, 0, O_ALPHA},
+        {"min-gain", required_argument, 0, O_GAIN}, {"threads", required_argument, 0, O_THREADS},
+        {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
+        {"verbose", no_argument, 0, O_VERBOSE},    {0, 0, 0, 0},
+    };
+    tb_discover_opts o = tb_discover_opts_default();
+    bool json = false;
+    const char *outpath = NULL, *table = NULL;
+    long lv;
+    int c;
+    optind = 1;
+    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+        switch (c) {
+        case 'h':
+        case O_HELP: printf("%s", DISCOVER_HELP); return TB_EXIT_OK;
+        case 'o': outpath = optarg; break;
+        case O_JSON: json = true; break;
+        case O_PLOT: snprintf(o.plot_dir, sizeof o.plot_dir, "%s", optarg); break;
+        case O_TABLE: table = optarg; break;
+        case O_HOLDOUT:
+            if (strcmp(optarg, "rep") == 0) o.holdout = TB_HOLDOUT_REP;
+            else if (strcmp(optarg, "pattern") == 0) o.holdout = TB_HOLDOUT_PATTERN;
+            else if (strncmp(optarg, "split=", 6) == 0 && optarg[6]) {
+                o.holdout = TB_HOLDOUT_SPLIT;
+                snprintf(o.split, sizeof o.split, "%s", optarg + 6);
+            } else return tb_usage_error(cmd, "--holdout must be rep, pattern or split=ID,..., got '%s'", optarg);
+            break;
+        case O_ROBOT: {
+            tb_status st = tb_robot_load(optarg, &o.robot);
+            if (st) return tb_report_error(cmd, st);
+            break;
+        }
+        case O_NOBASE: o.fit_base = false; break;
+        case O_ALPHA:
+            if (!tb_arg_double(cmd, "--alpha", optarg, &o.alpha) || !(o.alpha > 0 && o.alpha < 1))
+                return tb_usage_error(cmd, "--alpha must be in (0, 1)");
+            break;
+        case O_GAIN: if (!tb_arg_double(cmd, "--min-gain", optarg, &o.min_gain_pct)) return TB_EXIT_USAGE; break;
+        case O_THREADS: if (!tb_arg_int(cmd, "--threads", optarg, 1, 16, &lv)) return TB_EXIT_USAGE; o.threads = (int)lv; break;
+        case O_EFFECTS: if (!parse_effects(cmd, optarg, &o.effects_mask)) return TB_EXIT_USAGE; break;
+        case O_MAXDUR:
+            if (!tb_arg_double(cmd, "--max-duration", optarg, &o.max_duration_s) || !(o.max_duration_s > 0))
+                return tb_usage_error(cmd, "--max-duration must be > 0");
+            break;
+        case O_VERBOSE: o.verbose = true; break;
+        default: return tb_usage_error(cmd, "unknown option");
+        }
+    }
+    if (optind + 1 != argc) return tb_usage_error(cmd, "expected one MANIFEST argument");
+    tb_manifest man;
+    tb_status st = tb_manifest_read(argv[optind], &man);
+    if (st) return tb_report_error(cmd, st);
+    for (int i = 0; i < man.nerr; i++) fprintf(stderr, "tailbeat %s: %s\n", cmd, man.errors[i]);
+    tb_discovery d;
+    st = tb_discover(&man, &o, &d);
+    if (st) {
+        tb_manifest_free(&man);
+        return tb_report_error(cmd, st);
+    }
+    tb_outfile of;
+    if ((st = tb_out_open(&of, outpath)) == TB_OK) {
+        if (json) tb_discovery_write_json(of.f, &man, &d);
+        else print_text(of.f, &d);
+        st = tb_out_commit(&of);
+    }
+    if (st == TB_OK && table) st = tb_discovery_write_table(table, &man, &d);
+    int nerr = man.nerr;
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    if (st) return tb_report_error(cmd, st);
+    return nerr ? TB_EXIT_INPUT : TB_EXIT_OK;
+}
+
+static const char SYNTH_HELP[] =
+    "usage: tailbeat synth --effect NAME|none --seed N -o DIR [options]\n"
+    "Writes a synthetic campaign made by the model with one hidden effect: DIR/manifest.csv,\n"
+    "DIR/trials/*.csv (t,x,y,ok at ~30 Hz, labelled '# synthetic: true') and the truth in\n"
+    "DIR/truth.json. The robot starts at rest in the water at a random pose and phase; the\n"
+    "effect's parameters and the base coefficients (+-10 %) are drawn from the seed.\n"
+    "  --design full|positive|single-freq  patterns (default full: both turn directions,\n"
+    "                      forward swimming, 0.7-1.4 Hz, 15-25 deg)\n"
+    "  --patterns N        first N patterns of the design (default 6)\n"
+    "  --reps N            repetitions of each pattern (default 2)\n"
+    "  --duration S        seconds after t_start (default 15)\n"
+    "  --noise-mm X        tracking noise SD per coordinate (default 2.5)\n"
+    "  --missing F         fraction of missing frames, in bursts (default 0.03)\n"
+    "  --fps F             sampling rate (default 30)\n"
+    "  --params A[,B]      effect parameters instead of random ones (formats.md units)\n"
+    "  --base-jitter F     relative spread of the true C_D, K_D, C_Lbeta (default 0.1)\n"
+    "  --robot FILE        robot INI\n";
+
+int tb_cmd_synth(int argc, char **argv)
+{
+    const char *cmd = "synth";
+    static const struct option lo[] = {
+        {"help", no_argument, 0, O_HELP},          {"effect", required_argument, 0, O_EFFECT},
+        {"seed", required_argument, 0, O_SEED},    {"design", required_argument, 0, O_DESIGN},
+        {"reps", required_argument, 0, O_REPS},    {"duration", required_argument, 0, O_DURATION},
+        {"patterns", required_argument, 0, O_PATTERNS}, {"noise-mm", required_argument, 0, O_NOISE},
+        {"missing", required_argument, 0, O_MISSING}, {"fps", required_argument, 0, O_FPS},
+        {"params", required_argument, 0, O_PARAMS}, {"base-jitter", required_argument, 0, O_JITTER},
+        {"robot", required_argument, 0, O_ROBOT},  {0, 0, 0, 0},
+    };
+    tb_synth_opts o = tb_synth_opts_default();
+    const char *dir = NULL;
+    bool have_effect = false;
+    long lv;
+    double v;
+    int c;
+    optind = 1;
+    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+        switch (c) {
+        case 'h':
+        case O_HELP: printf("%s", SYNTH_HELP); return TB_EXIT_OK;
+        case 'o': dir = optarg; break;
+        case O_EFFECT:
+            if (tb_effect_parse(optarg, &o.effect)) return tb_usage_error(cmd, "%s", tb_last_error());
+            have_effect = true;
+            break;
+        case O_SEED: {
+            char *end;
+            o.seed = strtoull(optarg, &end, 10);
+            if (end == optarg || *end) return tb_usage_error(cmd, "--seed must be a whole number, got '%s'", optarg);
+            break;
+        }
+        case O_DESIGN:
+            if (strcmp(optarg, "full") == 0) o.design = TB_SYNTH_FULL;
+            else if (strcmp(optarg, "positive") == 0) o.design = TB_SYNTH_POSITIVE;
+            else if (strcmp(optarg, "single-freq") == 0) o.design = TB_SYNTH_SINGLE_FREQ;
+            else return tb_usage_error(cmd, "--design must be full, positive or single-freq, got '%s'", optarg);
+            break;
+        case O_REPS: if (!tb_arg_int(cmd, "--reps", optarg, 1, 50, &lv)) return TB_EXIT_USAGE; o.reps = (int)lv; break;
+        case O_PATTERNS: if (!tb_arg_int(cmd, "--patterns", optarg, 1, 100, &lv)) return TB_EXIT_USAGE; o.npatterns = (int)lv; break;
+        case O_DURATION: if (!tb_arg_double(cmd, "--duration", optarg, &o.duration_s)) return TB_EXIT_USAGE; break;
+        case O_NOISE: if (!tb_arg_double(cmd, "--noise-mm", optarg, &v)) return TB_EXIT_USAGE; o.noise_m = v * 1e-3; break;
+        case O_MISSING: if (!tb_arg_double(cmd, "--missing", optarg, &o.missing_frac)) return TB_EXIT_USAGE; break;
+        case O_FPS: if (!tb_arg_double(cmd, "--fps", optarg, &o.fps)) return TB_EXIT_USAGE; break;
+        case O_JITTER: if (!tb_arg_double(cmd, "--base-jitter", optarg, &o.base_jitter)) return TB_EXIT_USAGE; break;
+        case O_PARAMS: {
+            char buf[256];
+            snprintf(buf, sizeof buf, "%s", optarg);
+            char *save = NULL;
+            int k = 0;
+            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save), k++)
+                if (k >= TB_EFFECT_MAX_PARAMS || !tb_arg_double(cmd, "--params", tok, &o.params[k])) return TB_EXIT_USAGE;
+            o.params_given = true;
+            break;
+        }
+        case O_ROBOT: {
+            tb_status st = tb_robot_load(optarg, &o.robot);
+            if (st) return tb_report_error(cmd, st);
+            break;
+        }
+        default: return tb_usage_error(cmd, "unknown option");
+        }
+    }
+    if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
+    if (!dir) return tb_usage_error(cmd, "-o DIR is required");
+    if (!have_effect) return tb_usage_error(cmd, "--effect NAME|none is required");
+    tb_synth_truth tr;
+    tb_status st = tb_synth_campaign(dir, &o, &tr);
+    if (st) return tb_report_error(cmd, st);
+    fprintf(stderr, "tailbeat synth: wrote %d trials to %s/manifest.csv (hidden effect: see %s/truth.json)\n", tr.n_trials,
+            dir, dir);
+    return TB_EXIT_OK;
+}
