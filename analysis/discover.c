@@ -95,7 +95,7 @@ tb_discover_opts tb_discover_opts_default(void)
     o.fit_base = true;
     o.holdout = TB_HOLDOUT_REP;
     o.alpha = 0.01;
-    o.min_gain_pct = 2;
+    o.min_gain_pct = 1;
     o.daicc_indist = 6;
     o.vif_max = 1e3;
     o.threads = 2;

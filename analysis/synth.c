@@ -78,7 +78,7 @@ static void draw_effect(tb_effect_id e, unsigned long long *s, double *p)
     case TB_EFFECT_AOA_DRAG: p[0] = uni(s, 0.3, 0.8); p[1] = uni(s, 2e-4, 6e-4); break;
     case TB_EFFECT_LINEAR_DRAG: p[0] = uni(s, 0.005, 0.015); break;
     case TB_EFFECT_TAIL_FLEX: p[0] = uni(s, 0.75, 0.9); p[1] = uni(s, 0.2, 0.6); break;
-    case TB_EFFECT_TIMEBASE: p[0] = 1 + sign * uni(s, 0.015, 0.04); break;
+    case TB_EFFECT_TIMEBASE: p[0] = 1 + sign * uni(s, 0.03, 0.08); break;
     default: break;
     }
 }
@@ -103,7 +103,7 @@ static tb_status write_trial(const char *path, const tb_model *m, const tb_synth
     double cp = cos(pose[2]), sp = sin(pose[2]);
     so.y0[3] = cp * fx->current_vx_mps + sp * fx->current_vy_mps;
     so.y0[4] = -sp * fx->current_vx_mps + cp * fx->current_vy_mps;
-    so.y0[6] = m->alpha0_eff;
+    so.y0[6] = tb_model_tail_periodic(m, 0); // the tail starts beating on its periodic response
     tb_traj sim, out;
     tb_status st = tb_simulate(m, &so, &sim);
     if (st) return st;

@@ -63,7 +63,7 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
         for (size_t k = 0; k < t->n; k++) w->ts[k] = scale * t->t[k];
         double y0[TB_NSTATE_MAX] = {0}, y1[TB_NSTATE_MAX];
         memcpy(y0 + 3, t->uvr0, sizeof t->uvr0);
-        if (ns == 7) y0[6] = m.alpha0_eff;
+        if (ns == 7) y0[6] = tb_model_tail_periodic(&m, 0); // tail already beating, as without servo lag
         st = tb_integrator_run(it, 0, y0, w->ts[t->n - 1], y1, (int)t->n, w->ts, w->ys);
     }
     tb_integrator_destroy(it);

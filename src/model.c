@@ -144,6 +144,15 @@ void tb_model_tail_cmd(const tb_model *m, double t, double a[3])
     a[2] = -A * w * w * s;
 }
 
+double tb_model_tail_periodic(const tb_model *m, double t)
+{
+    const tb_effects *e = &m->opts.fx;
+    double w = 2 * M_PI * m->pat.freq_hz, A = m->pat.amp_rad * e->flex_gain;
+    double wt = m->nstate == 7 ? w * e->servo_tau_s : 0;
+    // First-order lag tau adot = cmd - alpha on a sinusoid: gain 1/sqrt(1+(w tau)^2), delay atan(w tau).
+    return m->alpha0_eff + A / sqrt(1 + wt * wt) * sin(w * t + m->pat.phase_rad - e->flex_lag_rad - atan(wt));
+}
+
 // Tail angle, rate and acceleration actually realised: the command, or the
 // first-order servo response tau adot = cmd - alpha.
 static void tail_kinematics(const tb_model *m, double t, const double *y, double k[3])

@@ -103,6 +103,13 @@ tb_status tb_model_init(tb_model *m, const tb_robot *robot, const tb_pattern *pa
 /// the tail-flex gain and lag applied.
 void tb_model_tail_cmd(const tb_model *m, double t, double a[3]);
 
+/// Tail angle (rad) at time t on the servo's periodic response to the
+/// command: alpha0 + A g sin(w t + phase - lag - atan(w tau)), g = 1/sqrt(1 +
+/// (w tau)^2). The initial y[6] for a tail that is already beating, as the
+/// model without servo lag assumes; with it the servo-lag model tends to the
+/// rigid-servo model as tau -> 0. Without servo lag: the commanded angle.
+double tb_model_tail_periodic(const tb_model *m, double t);
+
 /// Right-hand side dy/dt = f(t, y). `out` (may be NULL) receives the forces.
 /// Returns 0, or >0 when the state is not finite (recoverable for CVODE).
 int tb_model_rhs(const tb_model *m, double t, const double *y, double *ydot, tb_forces *out);

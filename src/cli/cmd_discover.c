@@ -32,9 +32,9 @@ static const char DISCOVER_HELP[] =
     "  --no-fit-base       keep C_D, K_D, C_Lbeta at the robot's values\n"
     "  --effects LIST      candidates to try (comma-separated; default all)\n"
     "  --alpha A           family-wise significance level (default 0.01)\n"
-    "  --min-gain PCT      held-out reduction needed to name an effect (default 2)\n"
+    "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
     "  --max-duration S    use at most S seconds of each trial (default 60)\n"
-    "  --threads N         worker threads (default 2)\n"
+    "  --threads N         worker threads (default 1)\n"
     "  --verbose           progress on stderr\n";
 
 static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
@@ -166,7 +166,7 @@ static const char SYNTH_HELP[] =
     "  --design full|positive|single-freq  patterns (default full: both turn directions,\n"
     "                      forward swimming, 0.7-1.4 Hz, 15-25 deg)\n"
     "  --patterns N        first N patterns of the design (default 6)\n"
-    "  --reps N            repetitions of each pattern (default 2)\n"
+    "  --reps N            repetitions of each pattern (default 1)\n"
     "  --duration S        seconds after t_start (default 15)\n"
     "  --noise-mm X        tracking noise SD per coordinate (default 2.5)\n"
     "  --missing F         fraction of missing frames, in bursts (default 0.03)\n"

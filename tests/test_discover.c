@@ -1,0 +1,375 @@
+// Model discovery: synthetic campaigns with one hidden effect (the truth is
+// read here, by the test, from truth.json; discovery only sees the manifest
+// and the trajectories), campaigns with none (false-alarm rate measured over
+// seeds), a design that cannot reveal an effect, a single-frequency design
+// that confounds two, and the real tanlab-koopman trajectories.
+#include <sys/stat.h>
+
+#include "harness.h"
+
+// --- small JSON helpers (the result is read as text, as a user's script would) ---
+
+// The text of the JSON value that follows "key": after position `from`.
+static const char *dz_after(const char *json, const char *key)
+{
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\"", key);
+    const char *p = strstr(json, pat);
+    return p ? p + strlen(pat) : NULL;
+}
+
+static int dz_json_str(const char *json, const char *key, char *out, size_t cap)
+{
+    const char *p = dz_after(json, key);
+    out[0] = '\0';
+    if (!p) return 1;
+    p = strchr(p, '"');
+    if (!p) return 1;
+    const char *e = strchr(p + 1, '"');
+    if (!e) return 1;
+    size_t n = (size_t)(e - p - 1) < cap - 1 ? (size_t)(e - p - 1) : cap - 1;
+    memcpy(out, p + 1, n);
+    out[n] = '\0';
+    return 0;
+}
+
+// Number for `key` inside the object that follows "obj":.
+static double dz_json_in(const char *json, const char *obj, const char *key)
+{
+    const char *p = dz_after(json, obj);
+    return p ? tb_test_json_num(p, key) : NAN;
+}
+
+// True when the array "arr": [...] mentions "name".
+static int dz_json_array_has(const char *json, const char *arr, const char *name)
+{
+    const char *p = dz_after(json, arr);
+    if (!p) return 0;
+    p = strchr(p, '[');
+    if (!p) return 0;
+    // The array ends at the bracket that closes it (strings hold no brackets).
+    int depth = 0;
+    const char *e = p;
+    for (; *e; e++) {
+        if (*e == '[') depth++;
+        else if (*e == ']' && --depth == 0) break;
+    }
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\"", name);
+    const char *hit = strstr(p, pat);
+    return hit && hit < e;
+}
+
+static char *dz_slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *buf = malloc((size_t)n + 1);
+    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
+    if (buf) buf[n] = '\0';
+    fclose(f);
+    return buf;
+}
+
+// Generates a campaign with the real binary and runs discovery on its files;
+// result JSON in *json (malloc'd), truth JSON in *truth.
+static int dz_run(const char *synth_args, const char *disc_args, char **json, char **truth)
+{
+    const char *dir = tb_test_tmpdir();
+    static int k;
+    char camp[1024], res[1100], tp[1100];
+    snprintf(camp, sizeof camp, "%s/camp%d", dir, ++k);
+    snprintf(res, sizeof res, "%s/result.json", camp);
+    snprintf(tp, sizeof tp, "%s/truth.json", camp);
+    if (tb_test_sh("'%s' synth %s -o '%s' 2>/dev/null", tb_test_bin(), synth_args, camp) != 0) {
+        fprintf(stderr, "  synth %s failed\n", synth_args);
+        return 1;
+    }
+    // Discovery sees the manifest and trajectories only: hide the truth from it.
+    char hidden[1200];
+    snprintf(hidden, sizeof hidden, "%s/../truth_camp%d.json", camp, k);
+    if (rename(tp, hidden) != 0) return 1;
+    int rc = tb_test_sh("'%s' discover '%s/manifest.csv' --json %s -o '%s'", tb_test_bin(), camp, disc_args, res);
+    if (rc != 0) {
+        fprintf(stderr, "  discover exited with %d\n", rc);
+        return 1;
+    }
+    *json = dz_slurp(res);
+    *truth = dz_slurp(hidden);
+    return !*json || !*truth;
+}
+
+static void dz_print(const char *what, const char *json)
+{
+    char eff[64];
+    dz_json_str(json, "effect", eff, sizeof eff);
+    fprintf(stderr, "  %s: effect %s, held-out %.2f -> %.2f mm (%.1f %%)\n", what, eff,
+            1e3 * dz_json_in(json, "gain", "heldout_rms_before"), 1e3 * dz_json_in(json, "gain", "heldout_rms_after"),
+            dz_json_in(json, "gain", "reduction_pct"));
+}
+
+// Requires the named effect, every parameter within 3 SE of the truth, and
+// a held-out error reduction.
+static int dz_check_effect(const char *effect, const char *synth_extra)
+{
+    char sargs[512], *json = NULL, *truth = NULL;
+    int san = tb_test_san();
+    snprintf(sargs, sizeof sargs, "--effect %s %s %s", effect, synth_extra,
+             san ? "--patterns 4 --duration 8" : "--duration 12");
+    if (dz_run(sargs, "", &json, &truth)) { free(json); free(truth); return 1; }
+    char eff[64];
+    dz_json_str(json, "effect", eff, sizeof eff);
+    dz_print(effect, json);
+    int ok = strcmp(eff, effect) == 0;
+    if (!ok) fprintf(stderr, "  named '%s', hidden '%s'\n", eff, effect);
+    tb_effect_id id;
+    tb_effect_parse(effect, &id);
+    for (int i = 0; ok && i < tb_effect_nparams(id); i++) {
+        const char *pn = tb_effect_param_name(id, i);
+        double v = dz_json_in(json, "params", pn), se = dz_json_in(json, "params_se", pn);
+        double t = dz_json_in(truth, "params", pn);
+        fprintf(stderr, "  %s: fitted %.6g +- %.2g, truth %.6g (%.2f SE)\n", pn, v, se, t, (v - t) / se);
+        if (!(fabs(v - t) <= 3 * se)) ok = 0;
+    }
+    double red = dz_json_in(json, "gain", "reduction_pct");
+    if (!(red > 0)) ok = 0;
+    free(json);
+    free(truth);
+    CHECK(ok);
+    return 0;
+}
+
+// --- tests ----------------------------------------------------------------------
+
+// Effect names and parameter mapping follow shared/formats.md.
+static int test_discover_effect_table(void)
+{
+    const char *names[] = {"none", "current", "servo_lag", "bias_offset", "aoa_drag", "linear_drag", "tail_flex", "timebase"};
+    const int np[] = {0, 2, 1, 1, 2, 1, 2, 1};
+    for (int e = 0; e < TB_EFFECT_COUNT; e++) {
+        CHECK(strcmp(tb_effect_name((tb_effect_id)e), names[e]) == 0);
+        CHECK(tb_effect_nparams((tb_effect_id)e) == np[e]);
+        tb_effect_id id;
+        CHECK_OK(tb_effect_parse(names[e], &id));
+        CHECK(id == (tb_effect_id)e);
+    }
+    tb_effect_id id;
+    CHECK(tb_effect_parse("servo", &id) == TB_ERR_INPUT);
+    tb_effects fx = tb_effects_none();
+    double p[2] = {0.004, -0.002};
+    tb_effect_set(TB_EFFECT_CURRENT, p, &fx);
+    CHECK(fx.current_vx_mps == 0.004 && fx.current_vy_mps == -0.002);
+    double q[2] = {0.8, 0.3};
+    tb_effect_set(TB_EFFECT_TAIL_FLEX, q, &fx);
+    CHECK(fx.flex_gain == 0.8 && fx.flex_lag_rad == 0.3 && fx.current_vx_mps == 0.004);
+    CHECK(strcmp(tb_effect_param_name(TB_EFFECT_AOA_DRAG, 1), "kd1") == 0);
+    CHECK(strcmp(tb_effect_param_name(TB_EFFECT_TIMEBASE, 0), "scale") == 0);
+    return 0;
+}
+
+// The servo state's periodic response (the initial tail angle discovery and
+// the generator use) against integrating tau adot = cmd - alpha for many time
+// constants with a fine explicit scheme.
+static int test_discover_servo_periodic_response(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(20, 25, 1.3);
+    p.phase_rad = 0.7;
+    tb_model_opts o = tb_model_opts_default();
+    o.fx.servo_tau_s = 0.12;
+    o.fx.flex_gain = 0.9;
+    o.fx.flex_lag_rad = 0.2;
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &p, &o));
+    double a = m.alpha0_eff, t = 0, h = 1e-5;
+    for (; t < 3.0; t += h) { // RK2 on tau adot = cmd - alpha
+        double c0[3], c1[3];
+        tb_model_tail_cmd(&m, t, c0);
+        double k1 = (c0[0] - a) / 0.12;
+        tb_model_tail_cmd(&m, t + h, c1);
+        double k2 = (c1[0] - (a + h * k1)) / 0.12;
+        a += 0.5 * h * (k1 + k2);
+    }
+    CHECK_NEAR(a, tb_model_tail_periodic(&m, t), 1e-6);
+    // Without servo lag it is the command itself.
+    o.fx.servo_tau_s = 0;
+    CHECK_OK(tb_model_init(&m, &rb, &p, &o));
+    double c[3];
+    tb_model_tail_cmd(&m, 0.37, c);
+    CHECK_NEAR(tb_model_tail_periodic(&m, 0.37), c[0], 1e-15);
+    return 0;
+}
+
+// End to end with the real binary: a hidden water current (small campaign,
+// also run under the sanitizers).
+static int test_discover_current_e2e(void) { return dz_check_effect("current", "--seed 21"); }
+
+static int test_slow_discover_servo_lag(void) { return dz_check_effect("servo_lag", "--seed 22"); }
+static int test_slow_discover_bias_offset(void) { return dz_check_effect("bias_offset", "--seed 23"); }
+static int test_slow_discover_aoa_drag(void) { return dz_check_effect("aoa_drag", "--seed 24"); }
+static int test_slow_discover_linear_drag(void) { return dz_check_effect("linear_drag", "--seed 25"); }
+static int test_slow_discover_tail_flex(void) { return dz_check_effect("tail_flex", "--seed 26"); }
+static int test_slow_discover_timebase(void) { return dz_check_effect("timebase", "--seed 27"); }
+
+// No hidden effect: `none` on every seed; the false-alarm rate is measured
+// and printed (through the library API, on the files the generator wrote).
+static int test_slow_discover_none_false_alarm(void)
+{
+    const int nseeds = tb_test_san() ? 1 : 5;
+    int alarms = 0;
+    for (int s = 0; s < nseeds; s++) {
+        char dir[1024], man_path[1100];
+        snprintf(dir, sizeof dir, "%s/none%d", tb_test_tmpdir(), s);
+        tb_synth_opts so = tb_synth_opts_default();
+        so.seed = 100 + (unsigned long long)s;
+        so.duration_s = 12;
+        CHECK_OK(tb_synth_campaign(dir, &so, NULL));
+        snprintf(man_path, sizeof man_path, "%s/truth.json", dir);
+        CHECK(remove(man_path) == 0); // nothing for discovery to peek at
+        snprintf(man_path, sizeof man_path, "%s/manifest.csv", dir);
+        tb_manifest man;
+        CHECK_OK(tb_manifest_read(man_path, &man));
+        CHECK(man.nerr == 0);
+        tb_discover_opts o = tb_discover_opts_default();
+        tb_discovery d;
+        tb_status st = tb_discover(&man, &o, &d);
+        if (st) { tb_manifest_free(&man); CHECK_OK(st); }
+        double pmin = 1;
+        int arg = 0;
+        for (int e = 1; e < TB_EFFECT_COUNT; e++)
+            if (d.cand[e].fitted && d.cand[e].p_value < pmin) { pmin = d.cand[e].p_value; arg = e; }
+        fprintf(stderr, "  seed %d: effect %s (smallest p %.3g for %s, base RMS %.2f mm, noise %.2f mm)\n", 100 + s,
+                tb_effect_name(d.effect), pmin, tb_effect_name((tb_effect_id)arg), 1e3 * d.cand[0].rms_m, 1e3 * d.noise_m);
+        alarms += d.effect != TB_EFFECT_NONE;
+        tb_discovery_free(&d);
+        tb_manifest_free(&man);
+    }
+    fprintf(stderr, "  false-alarm rate: %d of %d campaigns without a hidden effect named one (%.0f %%)\n", alarms, nseeds,
+            100.0 * alarms / nseeds);
+    CHECK(alarms == 0);
+    return 0;
+}
+
+// Only positive biases and no forward swimming: a servo zero offset cannot be
+// told from the drag and lift coefficients; it must be reported as not
+// identifiable, not guessed.
+static int test_slow_discover_bias_offset_not_identifiable(void)
+{
+    char *json = NULL, *truth = NULL;
+    if (dz_run("--effect bias_offset --seed 31 --design positive --duration 12", "", &json, &truth)) {
+        free(json); free(truth); return 1;
+    }
+    char eff[64];
+    dz_json_str(json, "effect", eff, sizeof eff);
+    dz_print("bias_offset, positive biases only", json);
+    int ok = strcmp(eff, "bias_offset") != 0 && dz_json_array_has(json, "not_identifiable", "bias_offset");
+    free(json);
+    free(truth);
+    CHECK(ok);
+    return 0;
+}
+
+// At a single tail-beat frequency a first-order servo lag is exactly a tail
+// amplitude gain and phase lag: both must be reported as indistinguishable.
+static int test_slow_discover_single_freq_confounded(void)
+{
+    char *json = NULL, *truth = NULL;
+    if (dz_run("--effect servo_lag --seed 32 --design single-freq --duration 12", "", &json, &truth)) {
+        free(json); free(truth); return 1;
+    }
+    char eff[64];
+    dz_json_str(json, "effect", eff, sizeof eff);
+    dz_print("servo_lag at one frequency", json);
+    int ok = (strcmp(eff, "servo_lag") == 0 || strcmp(eff, "tail_flex") == 0) &&
+             dz_json_array_has(json, "indistinguishable", "servo_lag") &&
+             dz_json_array_has(json, "indistinguishable", "tail_flex");
+    free(json);
+    free(truth);
+    CHECK(ok);
+    return 0;
+}
+
+// The real robot (tanlab-koopman, 1 Hz, biases -50..50): the STATES files are
+// converted to trajectory CSVs and a manifest here; discovery must run to
+// completion and say what the model gets wrong and what explains it best.
+static int test_slow_discover_real_tanlab(void)
+{
+    const char *sh = tb_test_shared();
+    char root[1200];
+    snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
+    struct stat sb;
+    if (!sh || stat(root, &sb) != 0) SKIP("shared/real/tanlab-koopman/trainingData not found");
+    const char *dir = tb_test_tmpdir();
+    char path[1700];
+    snprintf(path, sizeof path, "%s/real.csv", dir);
+    FILE *man = fopen(path, "w");
+    CHECK(man);
+    fprintf(man, "# real: tanlab-koopman trainingData (converted by test_discover.c)\n");
+    fprintf(man, "trial,bias_deg,amp_deg,freq_hz,phase_deg,t_start,source,group\n");
+    int ntr = 0;
+    const int amps[] = {15, 20, 25, 30}, biases[] = {-50, -40, -30, -20, 0, 20, 30, 40, 50};
+    for (int ia = 0; ia < 4; ia++)
+        for (int ib = 0; ib < 9; ib++)
+            for (int k = 1; k <= 3; k++) {
+                char src[1400];
+                snprintf(src, sizeof src, "%s/Amp%dBias%d/STATES%d.txt", root, amps[ia], biases[ib], k);
+                FILE *f = fopen(src, "r");
+                if (!f) continue;
+                char out[1500];
+                snprintf(out, sizeof out, "%s/a%d_b%d_%d.csv", dir, amps[ia], biases[ib], k);
+                FILE *g = fopen(out, "w");
+                if (!g) { fclose(f); CHECK(g); }
+                fprintf(g, "# source: %s\n# bias_deg: %d\n# amp_deg: %d\n# freq_hz: 1\nt,x,y,psi,u,v,r\n", src, biases[ib], amps[ia]);
+                double t, v1, v2, om, psi, x, y, t0 = NAN;
+                while (fscanf(f, "%lf %lf %lf %lf %lf %lf %lf", &t, &v1, &v2, &om, &psi, &x, &y) == 7) {
+                    if (isnan(t0)) t0 = t;
+                    fprintf(g, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n", t, x, y, psi, v1, v2, om);
+                }
+                fclose(f);
+                fclose(g);
+                if (isnan(t0)) continue;
+                fprintf(man, "a%d_b%d_%d,%d,%d,1,0,%.6f,a%d_b%d_%d.csv,a%d_b%d\n", amps[ia], biases[ib], k, biases[ib], amps[ia],
+                        t0, amps[ia], biases[ib], k, amps[ia], biases[ib]);
+                ntr++;
+            }
+    fclose(man);
+    CHECK(ntr >= 20);
+    char res[1500], plots[1500], table[1500];
+    snprintf(res, sizeof res, "%s/result.json", dir);
+    snprintf(plots, sizeof plots, "%s/plots", dir);
+    snprintf(table, sizeof table, "%s/table.csv", dir);
+    CHECK(tb_test_sh("'%s' discover '%s' --json -o '%s' --plot '%s' --table '%s'", tb_test_bin(), path, res, plots, table) == 0);
+    char *json = dz_slurp(res);
+    CHECK(json);
+    char eff[64], sig[2048];
+    dz_json_str(json, "effect", eff, sizeof eff);
+    dz_json_str(json, "residual_signature", sig, sizeof sig);
+    fprintf(stderr, "  real data, %d trials: effect %s\n  %s\n", ntr, eff, sig);
+    dz_print("real", json);
+    double before = dz_json_in(json, "gain", "heldout_rms_before"), after = dz_json_in(json, "gain", "heldout_rms_after");
+    double cd = dz_json_in(json, "coefficients", "cd");
+    fprintf(stderr, "  base model refitted: C_D %.4g K_D %.4g C_Lbeta %.4g\n", cd, dz_json_in(json, "coefficients", "kd"),
+            dz_json_in(json, "coefficients", "cl_beta"));
+    int ok = eff[0] && strlen(sig) > 50 && isfinite(before) && isfinite(after) && after <= before + 1e-12 && isfinite(cd);
+    free(json);
+    snprintf(path, sizeof path, "%s/rms_per_trial.svg", plots);
+    CHECK(stat(path, &sb) == 0 && sb.st_size > 500);
+    CHECK(stat(table, &sb) == 0 && sb.st_size > 500);
+    CHECK(ok);
+    return 0;
+}
+
+// Bad input is rejected with a message and exit status 1 or 2.
+static int test_discover_cli_errors(void)
+{
+    const char *dir = tb_test_tmpdir();
+    CHECK(tb_test_sh("'%s' discover 2>/dev/null", tb_test_bin()) == 2);
+    CHECK(tb_test_sh("'%s' discover '%s/none.csv' --json 2>/dev/null", tb_test_bin(), dir) == 1);
+    CHECK(tb_test_sh("'%s' discover x.csv --holdout sometimes 2>/dev/null", tb_test_bin()) == 2);
+    CHECK(tb_test_sh("'%s' synth --effect wind -o '%s/c' 2>/dev/null", tb_test_bin(), dir) == 2);
+    CHECK(tb_test_sh("'%s' synth --effect none 2>/dev/null", tb_test_bin()) == 2);
+    return 0;
+}
