@@ -472,7 +472,9 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
         desc_for((tb_effect_id)e, o.fit_base, d, &np);
         dz_fit_result fr;
         if ((st = dz_fit(&c, train, ntrain, &p, np, d, o.max_iter, &fr))) goto done;
-        if (o.fit_base && !near_nominal(&base, &nominal)) {
+        // A fit already at the measurement noise needs no second start.
+        bool at_noise = fr.rss / (double)fr.nobs < pow(1.05 * out->noise_m, 2);
+        if (o.fit_base && !near_nominal(&base, &nominal) && !at_noise) {
             dz_params p2;
             dz_fit_result fr2;
             start_params(&nominal, (tb_effect_id)e, &p2);

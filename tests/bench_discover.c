@@ -1,0 +1,58 @@
+// make bench, discovery: a 30-trial synthetic campaign of trajectories (10
+// patterns x 3 repetitions, 20 s each at 30 Hz) with a hidden water current,
+// full discovery (base fit, seven candidates, held-out scoring, residual
+// analysis) on 2 threads. Printed, never asserted.
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "tailbeat/tailbeat.h"
+
+static double bench_discover_now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+void bench_discover(void)
+{
+    char dir[] = "/tmp/tailbeat-bench-discover.XXXXXX";
+    if (!mkdtemp(dir)) {
+        printf("discovery bench: cannot create a temporary folder\n");
+        return;
+    }
+    tb_synth_opts so = tb_synth_opts_default();
+    so.effect = TB_EFFECT_CURRENT;
+    so.seed = 7;
+    so.npatterns = 10;
+    so.reps = 3;
+    so.duration_s = 20;
+    char path[256];
+    tb_manifest man;
+    tb_discovery d;
+    tb_status st = tb_synth_campaign(dir, &so, NULL);
+    snprintf(path, sizeof path, "%s/manifest.csv", dir);
+    if (st == TB_OK) st = tb_manifest_read(path, &man);
+    if (st) {
+        printf("discovery bench: %s\n", tb_last_error());
+        return;
+    }
+    tb_discover_opts o = tb_discover_opts_default();
+    o.threads = 2;
+    double t0 = bench_discover_now();
+    st = tb_discover(&man, &o, &d);
+    double t1 = bench_discover_now();
+    if (st) printf("discovery bench: %s\n", tb_last_error());
+    else
+        printf("discovery, 30 trials x 20 s (%zu residuals, %ld simulations, 2 threads): %.1f s (target < 60 s); "
+               "named %s, held-out %.2f -> %.2f mm\n",
+               d.n_obs, d.simulations, t1 - t0, tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m,
+               1e3 * d.cand[d.effect].heldout_rms_m);
+    if (st == TB_OK) tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    if (system(cmd) != 0) printf("discovery bench: could not remove %s\n", dir);
+}
