@@ -50,6 +50,7 @@ static const dz_pdesc BASE_PD[TB_BASE_NPARAMS] = {
     {"cd", OFF(cd), 0.05, 1e-3},
     {"kd", OFF(kd), 3e-4, 1e-6},
     {"cl_beta", OFF(cl), 1.0, 0},
+    {"tail_depth", OFF(tail_d), 0.005, 1e-3},
 };
 
 const char *tb_effect_name(tb_effect_id e) { return e >= 0 && e < TB_EFFECT_COUNT ? EFFECTS[e].name : "?"; }
@@ -291,11 +292,10 @@ static bool structurally_identifiable(const dz_campaign *c, const int *idx, int 
     return true;
 }
 
-static void desc_for(tb_effect_id e, bool with_base, dz_pdesc *d, int *np)
+static void desc_for(tb_effect_id e, int nbase, dz_pdesc *d, int *np)
 {
     int n = 0;
-    if (with_base)
-        for (int i = 0; i < TB_BASE_NPARAMS; i++) d[n++] = BASE_PD[i];
+    for (int i = 0; i < nbase; i++) d[n++] = BASE_PD[i];
     for (int i = 0; i < EFFECTS[e].np; i++) d[n++] = EFFECTS[e].pd[i];
     *np = n;
 }
@@ -313,7 +313,8 @@ static void get_effect(const dz_params *p, tb_effect_id e, double *v)
 
 static bool near_nominal(const dz_params *a, const dz_params *b)
 {
-    return fabs(a->cd / b->cd - 1) < 0.05 && fabs(a->kd / b->kd - 1) < 0.05 && fabs(a->cl / b->cl - 1) < 0.05;
+    return fabs(a->cd / b->cd - 1) < 0.05 && fabs(a->kd / b->kd - 1) < 0.05 && fabs(a->cl / b->cl - 1) < 0.05 &&
+           fabs(a->tail_d / b->tail_d - 1) < 0.05;
 }
 
 // Sum of squared 2-D errors of p on the held-out trials `idx`.
@@ -414,36 +415,42 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
              "position and heading (rigid fit); models fitted on the training trials only");
 
     // Base model.
-    dz_params base = {.cd = o.robot.cd, .kd = o.robot.kd_kgm2, .cl = o.robot.cl_beta, .fx = tb_effects_none()};
+    dz_params base = {.cd = o.robot.cd, .kd = o.robot.kd_kgm2, .cl = o.robot.cl_beta, .tail_d = o.robot.tail_depth_m,
+                      .fx = tb_effects_none()};
     const dz_params nominal = base;
+    const int nb = o.fit_base ? (o.fit_tail_depth ? 4 : 3) : 0; // fitted base parameters
     dz_pdesc d[DZ_MAXP];
     int np;
     tb_candidate *cb = &out->cand[TB_EFFECT_NONE];
     cb->effect = TB_EFFECT_NONE;
     cb->identifiable = true;
     if (o.fit_base) {
-        desc_for(TB_EFFECT_NONE, true, d, &np);
+        desc_for(TB_EFFECT_NONE, nb, d, &np);
         dz_fit_result fr;
         if ((st = dz_fit(&c, train, ntrain, &base, np, d, o.max_iter, &fr))) goto done;
-        for (int i = 0; i < TB_BASE_NPARAMS; i++) { cb->base[i] = fr.value[i]; cb->base_se[i] = fr.se[i]; }
+        for (int i = 0; i < TB_BASE_NPARAMS; i++) {
+            cb->base[i] = i == 0 ? base.cd : i == 1 ? base.kd : i == 2 ? base.cl : base.tail_d;
+            cb->base_se[i] = i < nb ? fr.se[i] : 0;
+        }
         cb->rss_m2 = fr.rss;
         cb->rho1 = fr.rho1;
         cb->n_eff = fr.n_eff;
         cb->iterations = fr.iterations;
         out->n_obs = fr.nobs;
         snprintf(out->base_desc, sizeof out->base_desc,
-                 "paper model (13)-(24), constant drag, lift (20); C_D, K_D, C_Lbeta fitted to the training trials");
+                 "paper model (13)-(24), constant drag, lift (20); C_D, K_D, C_Lbeta%s fitted to the training trials",
+                 nb == 4 ? " and the tail depth (the robot's masses are unknown)" : "");
     } else {
         size_t ns;
         if ((st = dz_score(&c, train, ntrain, &base, &cb->rss_m2, &ns, &cb->rho1))) goto done;
         out->n_obs = 2 * ns;
         cb->n_eff = dz_n_eff(out->n_obs, cb->rho1, 3 * ntrain);
-        cb->base[0] = base.cd; cb->base[1] = base.kd; cb->base[2] = base.cl;
+        cb->base[0] = base.cd; cb->base[1] = base.kd; cb->base[2] = base.cl; cb->base[3] = base.tail_d;
         for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = 0;
         snprintf(out->base_desc, sizeof out->base_desc, "paper model (13)-(24) with the robot's coefficients (not refitted)");
     }
     cb->fitted = true;
-    cb->k = (o.fit_base ? TB_BASE_NPARAMS : 0) + 1;
+    cb->k = nb + 1;
     fitted[TB_EFFECT_NONE] = base;
     if (o.verbose)
         fprintf(stderr, "discover: base model: RMS %.2f mm (noise %.2f mm), C_D %.4g K_D %.4g C_Lb %.4g (%.1f s)\n",
@@ -469,7 +476,7 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
         // the effect, a poor start for the extended model).
         dz_params p;
         start_params(&base, (tb_effect_id)e, &p);
-        desc_for((tb_effect_id)e, o.fit_base, d, &np);
+        desc_for((tb_effect_id)e, nb, d, &np);
         dz_fit_result fr;
         if ((st = dz_fit(&c, train, ntrain, &p, np, d, o.max_iter, &fr))) goto done;
         // A fit already at the measurement noise needs no second start.
@@ -484,10 +491,9 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
                 fr = fr2;
             }
         }
-        int nb = o.fit_base ? TB_BASE_NPARAMS : 0;
         for (int i = 0; i < TB_BASE_NPARAMS; i++) {
-            ca->base[i] = i == 0 ? p.cd : i == 1 ? p.kd : p.cl;
-            ca->base_se[i] = o.fit_base ? fr.se[i] : 0;
+            ca->base[i] = i == 0 ? p.cd : i == 1 ? p.kd : i == 2 ? p.cl : p.tail_d;
+            ca->base_se[i] = i < nb ? fr.se[i] : 0;
         }
         for (int i = 0; i < ca->np; i++) {
             ca->params[i] = fr.value[nb + i];
@@ -527,7 +533,7 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
             for (int e = 0; e < TB_EFFECT_COUNT && st == TB_OK; e++) {
                 if (!out->cand[e].fitted) continue;
                 dz_params p = fitted[e];
-                desc_for((tb_effect_id)e, o.fit_base, d, &np);
+                desc_for((tb_effect_id)e, nb, d, &np);
                 if (np > 0) {
                     dz_fit_result fr;
                     if ((st = dz_fit(&c, train, ntr, &p, np, d, o.max_iter / 3 + 3, &fr))) break;

@@ -33,6 +33,7 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
     rb.cd = p->cd;
     rb.kd_kgm2 = p->kd;
     rb.cl_beta = p->cl;
+    rb.tail_depth_m = p->tail_d;
     tb_model_opts o = tb_model_opts_default();
     o.fx = p->fx;
     // The track is simulated in the water's frame; the current's drift is

@@ -15,6 +15,7 @@
 // Everything the evaluator varies: the base coefficients and the effects.
 typedef struct dz_params {
     double cd, kd, cl;   // C_D, K_D (kg m^2), C_Lbeta (1/rad)
+    double tail_d;       // tail depth (m): sets the tail's virtual mass
     tb_effects fx;
 } dz_params;
 

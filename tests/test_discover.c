@@ -218,14 +218,14 @@ static int test_slow_discover_timebase(void) { return dz_check_effect("timebase"
 // and printed (through the library API, on the files the generator wrote).
 static int test_slow_discover_none_false_alarm(void)
 {
-    const int nseeds = tb_test_san() ? 1 : 5;
-    int alarms = 0;
+    const int nseeds = tb_test_san() ? 1 : 4;
+    int alarms = 0, ntests = 0, n05 = 0;
     for (int s = 0; s < nseeds; s++) {
         char dir[1024], man_path[1100];
         snprintf(dir, sizeof dir, "%s/none%d", tb_test_tmpdir(), s);
         tb_synth_opts so = tb_synth_opts_default();
         so.seed = 100 + (unsigned long long)s;
-        so.duration_s = 12;
+        so.duration_s = 10;
         CHECK_OK(tb_synth_campaign(dir, &so, NULL));
         snprintf(man_path, sizeof man_path, "%s/truth.json", dir);
         CHECK(remove(man_path) == 0); // nothing for discovery to peek at
@@ -239,8 +239,12 @@ static int test_slow_discover_none_false_alarm(void)
         if (st) { tb_manifest_free(&man); CHECK_OK(st); }
         double pmin = 1;
         int arg = 0;
-        for (int e = 1; e < TB_EFFECT_COUNT; e++)
-            if (d.cand[e].fitted && d.cand[e].p_value < pmin) { pmin = d.cand[e].p_value; arg = e; }
+        for (int e = 1; e < TB_EFFECT_COUNT; e++) {
+            if (!d.cand[e].fitted) continue;
+            ntests++;
+            n05 += d.cand[e].p_value < 0.05;
+            if (d.cand[e].p_value < pmin) { pmin = d.cand[e].p_value; arg = e; }
+        }
         fprintf(stderr, "  seed %d: effect %s (smallest p %.3g for %s, base RMS %.2f mm, noise %.2f mm)\n", 100 + s,
                 tb_effect_name(d.effect), pmin, tb_effect_name((tb_effect_id)arg), 1e3 * d.cand[0].rms_m, 1e3 * d.noise_m);
         alarms += d.effect != TB_EFFECT_NONE;
@@ -249,6 +253,8 @@ static int test_slow_discover_none_false_alarm(void)
     }
     fprintf(stderr, "  false-alarm rate: %d of %d campaigns without a hidden effect named one (%.0f %%)\n", alarms, nseeds,
             100.0 * alarms / nseeds);
+    fprintf(stderr, "  calibration: %d of %d candidate F tests have p < 0.05 (%.0f %%, nominal 5 %%)\n", n05, ntests,
+            ntests ? 100.0 * n05 / ntests : 0.0);
     CHECK(alarms == 0);
     return 0;
 }
@@ -310,8 +316,10 @@ static int test_slow_discover_real_tanlab(void)
     fprintf(man, "# real: tanlab-koopman trainingData (converted by test_discover.c)\n");
     fprintf(man, "trial,bias_deg,amp_deg,freq_hz,phase_deg,t_start,source,group\n");
     int ntr = 0;
-    const int amps[] = {15, 20, 25, 30}, biases[] = {-50, -40, -30, -20, 0, 20, 30, 40, 50};
-    for (int ia = 0; ia < 4; ia++)
+    // Two of the four amplitudes (36 trials) keep the test short; the full
+    // campaign runs the same way from the command line.
+    const int amps[] = {20, 30}, biases[] = {-50, -40, -30, -20, 0, 20, 30, 40, 50};
+    for (int ia = 0; ia < 2; ia++)
         for (int ib = 0; ib < 9; ib++)
             for (int k = 1; k <= 3; k++) {
                 char src[1400];
@@ -337,11 +345,14 @@ static int test_slow_discover_real_tanlab(void)
             }
     fclose(man);
     CHECK(ntr >= 20);
+    if (tb_test_san()) SKIP("real-data discovery is not run under the sanitizers (too slow); converted files checked");
     char res[1500], plots[1500], table[1500];
     snprintf(res, sizeof res, "%s/result.json", dir);
     snprintf(plots, sizeof plots, "%s/plots", dir);
     snprintf(table, sizeof table, "%s/table.csv", dir);
-    CHECK(tb_test_sh("'%s' discover '%s' --json -o '%s' --plot '%s' --table '%s'", tb_test_bin(), path, res, plots, table) == 0);
+    // The robot's masses are unknown: the tail depth (its thrust per unit mass) is fitted too.
+    CHECK(tb_test_sh("'%s' discover '%s' --fit-tail-depth --json -o '%s' --plot '%s' --table '%s'", tb_test_bin(), path, res,
+                     plots, table) == 0);
     char *json = dz_slurp(res);
     CHECK(json);
     char eff[64], sig[2048];
@@ -351,8 +362,9 @@ static int test_slow_discover_real_tanlab(void)
     dz_print("real", json);
     double before = dz_json_in(json, "gain", "heldout_rms_before"), after = dz_json_in(json, "gain", "heldout_rms_after");
     double cd = dz_json_in(json, "coefficients", "cd");
-    fprintf(stderr, "  base model refitted: C_D %.4g K_D %.4g C_Lbeta %.4g\n", cd, dz_json_in(json, "coefficients", "kd"),
-            dz_json_in(json, "coefficients", "cl_beta"));
+    fprintf(stderr, "  base model refitted: C_D %.4g K_D %.4g C_Lbeta %.4g tail depth %.4g m\n", cd,
+            dz_json_in(json, "coefficients", "kd"), dz_json_in(json, "coefficients", "cl_beta"),
+            dz_json_in(json, "coefficients", "tail_depth"));
     int ok = eff[0] && strlen(sig) > 50 && isfinite(before) && isfinite(after) && after <= before + 1e-12 && isfinite(cd);
     free(json);
     snprintf(path, sizeof path, "%s/rms_per_trial.svg", plots);

@@ -38,7 +38,7 @@ typedef enum tb_effect_id {
 } tb_effect_id;
 
 #define TB_EFFECT_MAX_PARAMS 2
-#define TB_BASE_NPARAMS 3  ///< C_D, K_D (kg m^2), C_Lbeta (1/rad)
+#define TB_BASE_NPARAMS 4  ///< C_D, K_D (kg m^2), C_Lbeta (1/rad), tail depth d (m)
 
 /// "none", "current", "servo_lag", ... (never NULL).
 const char *tb_effect_name(tb_effect_id e);
@@ -65,6 +65,8 @@ typedef enum tb_holdout_mode {
 typedef struct tb_discover_opts {
     tb_robot robot;            ///< robot; its cd, kd, cl_beta are the starting base coefficients
     bool fit_base;             ///< fit C_D, K_D, C_Lbeta (default true)
+    bool fit_tail_depth;       ///< also fit the tail depth d, i.e. the tail's virtual mass pi/4 rho d^2, for a robot
+                               ///< whose masses are not known (default false)
     tb_holdout_mode holdout;
     char split[2048];          ///< TB_HOLDOUT_SPLIT: comma-separated trial ids or group names
     double alpha;              ///< family-wise significance level over the candidates (default 0.01)
@@ -90,7 +92,7 @@ typedef struct tb_candidate {
     char reason[320];          ///< why not identifiable / why not fitted ("" otherwise)
     int np;                    ///< effect parameters
     double params[TB_EFFECT_MAX_PARAMS], params_se[TB_EFFECT_MAX_PARAMS];
-    double base[TB_BASE_NPARAMS], base_se[TB_BASE_NPARAMS]; ///< C_D, K_D, C_Lbeta fitted with it
+    double base[TB_BASE_NPARAMS], base_se[TB_BASE_NPARAMS]; ///< C_D, K_D, C_Lbeta, d fitted with it (SE 0: held fixed)
     double vif[TB_EFFECT_MAX_PARAMS]; ///< variance inflation of each effect parameter
     double rss_m2;             ///< training residual sum of squares (m^2)
     double rms_m;              ///< training RMS position error per coordinate (m)

@@ -10,7 +10,7 @@
 
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
-       O_PARAMS, O_JITTER };
+       O_PARAMS, O_JITTER, O_FITTAIL };
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -30,6 +30,8 @@ static const char DISCOVER_HELP[] =
     "  --holdout split=A,B hold out the listed trial ids or groups\n"
     "  --robot FILE        robot INI (masses, geometry, starting coefficients)\n"
     "  --no-fit-base       keep C_D, K_D, C_Lbeta at the robot's values\n"
+    "  --fit-tail-depth    also fit the tail depth (the tail's virtual mass, hence the\n"
+    "                      thrust per unit body mass) for a robot whose masses are unknown\n"
     "  --effects LIST      candidates to try (comma-separated; default all)\n"
     "  --alpha A           family-wise significance level (default 0.01)\n"
     "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
@@ -87,7 +89,8 @@ int tb_cmd_discover(int argc, char **argv)
         {"no-fit-base", no_argument, 0, O_NOBASE}, {"alpha", required_argument, 0, O_ALPHA},
         {"min-gain", required_argument, 0, O_GAIN}, {"threads", required_argument, 0, O_THREADS},
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
-        {"verbose", no_argument, 0, O_VERBOSE},    {0, 0, 0, 0},
+        {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
+        {0, 0, 0, 0},
     };
     tb_discover_opts o = tb_discover_opts_default();
     bool json = false;
@@ -117,6 +120,7 @@ int tb_cmd_discover(int argc, char **argv)
             break;
         }
         case O_NOBASE: o.fit_base = false; break;
+        case O_FITTAIL: o.fit_tail_depth = true; break;
         case O_ALPHA:
             if (!tb_arg_double(cmd, "--alpha", optarg, &o.alpha) || !(o.alpha > 0 && o.alpha < 1))
                 return tb_usage_error(cmd, "--alpha must be in (0, 1)");
