@@ -101,7 +101,7 @@ tb_discover_opts tb_discover_opts_default(void)
     o.vif_max = 1e3;
     o.threads = 2;
     o.max_iter = 40;
-    o.rtol = 1e-7;
+    o.rtol = 1e-6;
     o.max_duration_s = 60;
     o.effects_mask = ~0u;
     return o;
@@ -482,10 +482,13 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
         // A fit already at the measurement noise needs no second start.
         bool at_noise = fr.rss / (double)fr.nobs < pow(1.05 * out->noise_m, 2);
         if (o.fit_base && !near_nominal(&base, &nominal) && !at_noise) {
+            // A few iterations show whether this start leads anywhere better;
+            // only then is it carried to convergence.
             dz_params p2;
             dz_fit_result fr2;
             start_params(&nominal, (tb_effect_id)e, &p2);
-            if ((st = dz_fit(&c, train, ntrain, &p2, np, d, o.max_iter, &fr2))) goto done;
+            if ((st = dz_fit(&c, train, ntrain, &p2, np, d, 5, &fr2))) goto done;
+            if (fr2.rss < 0.97 * fr.rss && (st = dz_fit(&c, train, ntrain, &p2, np, d, o.max_iter, &fr2))) goto done;
             if (fr2.rss < fr.rss) {
                 p = p2;
                 fr = fr2;
@@ -516,8 +519,9 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
                          "campaign cannot separate it", EFFECTS[e].pd[i].name, ca->vif[i]);
             }
         if (o.verbose)
-            fprintf(stderr, "discover: %-12s RMS %.3f mm, %s = %.4g (%d iterations, %.1f s)\n", EFFECTS[e].name,
-                    1e3 * sqrt(fr.rss / (double)fr.nobs), EFFECTS[e].pd[0].name, ca->params[0], fr.iterations, now_s() - t0);
+            fprintf(stderr, "discover: %-12s RMS %.3f mm, %s = %.4g (%d iterations, %ld simulations, %.1f s)\n",
+                    EFFECTS[e].name, 1e3 * sqrt(fr.rss / (double)fr.nobs), EFFECTS[e].pd[0].name, ca->params[0],
+                    fr.iterations, c.nsim, now_s() - t0);
     }
 
     // Held-out errors.

@@ -319,7 +319,7 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
 {
     memset(r, 0, sizeof *r);
     r->np = np;
-    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = 5e-3};
+    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = 1e-2};
     for (int i = 0; i < nidx; i++) f.ntot += 2 * c->tr[idx[i]].n;
     if (np < 1 || np > DZ_MAXP || nidx < 1) return tb_fail(TB_ERR_USAGE, "discover: fit of %d parameters on %d trials", np, nidx);
     if (f.ntot <= (size_t)(np + 3 * nidx)) return tb_fail(TB_ERR_INPUT, "discover: too few samples (%zu) for %d parameters", f.ntot, np);
@@ -348,7 +348,7 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     }
     gsl_multifit_nlinear_init(x0, &fdf, w);
     int info = 0;
-    int gs = gsl_multifit_nlinear_driver((size_t)(max_iter > 0 ? max_iter : 1), 1e-6, 1e-8, 1e-10, NULL, NULL, &info, w);
+    int gs = gsl_multifit_nlinear_driver((size_t)(max_iter > 0 ? max_iter : 1), 1e-4, 1e-6, 1e-7, NULL, NULL, &info, w);
     r->converged = gs == GSL_SUCCESS;
     r->iterations = (int)gsl_multifit_nlinear_niter(w);
     const gsl_vector *xs = gsl_multifit_nlinear_position(w);

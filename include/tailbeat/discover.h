@@ -75,7 +75,7 @@ typedef struct tb_discover_opts {
     double vif_max;            ///< variance inflation above which a parameter is not identifiable (default 1e3)
     int threads;               ///< worker threads for simulations (default 2)
     int max_iter;              ///< Levenberg-Marquardt iterations per fit (default 40)
-    double rtol;               ///< integrator relative tolerance (default 1e-7)
+    double rtol;               ///< integrator relative tolerance (default 1e-6: micrometres over a trial)
     double max_duration_s;     ///< use at most this much of each trial after t_start (default 60 s)
     unsigned effects_mask;     ///< candidates to try (bit 1<<id; default all)
     bool verbose;              ///< progress on stderr
