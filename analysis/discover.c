@@ -737,6 +737,10 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_num(&j, "n_eff_common", d->n_eff_common);
     tb_json_num(&j, "noise_m", d->noise_m);
     tb_json_int(&j, "simulations", d->simulations);
+    tb_json_obj(&j, "residual_correlation");
+    tb_json_num(&j, "along_track_vs_surge", d->corr_along_u);
+    tb_json_num(&j, "cross_track_vs_yaw_rate", d->corr_cross_r);
+    tb_json_end(&j, '}');
     tb_json_num(&j, "elapsed_s", d->elapsed_s);
     tb_json_end(&j, '}');
     tb_json_arr(&j, "trials");
@@ -753,6 +757,11 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
         tb_json_num(&j, "period_model_s", r->period_model_s);
         tb_json_num(&j, "resid_drift_x_mps", r->resid_drift_x_mps);
         tb_json_num(&j, "resid_drift_y_mps", r->resid_drift_y_mps);
+        tb_json_num(&j, "heading_rms_base_rad", r->heading_rms_base_rad);
+        tb_json_num(&j, "dist_meas_m", r->dist_meas_m);
+        tb_json_num(&j, "dist_model_m", r->dist_model_m);
+        tb_json_num(&j, "turn_meas_rad", r->turn_meas_rad);
+        tb_json_num(&j, "turn_model_rad", r->turn_model_rad);
         tb_json_end(&j, '}');
     }
     tb_json_end(&j, ']');

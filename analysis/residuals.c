@@ -303,6 +303,8 @@ int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params
     dz_run_jobs(c, jobs, 2 * n);
     double ss_all = 0;
     size_t n_all = 0;
+    double sc[2][5] = {{0}}; // pooled sums for (along, u) and (cross, r): a, b, aa, bb, ab
+    size_t nsc = 0;
     for (int i = 0; i < n; i++) {
         const dz_trial *t = &c->tr[i];
         tb_trial_residual *r = &d->trials[i];
@@ -324,7 +326,17 @@ int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params
         }
         double *rx = work, *ry = work + c->nmax, *mxa = work + 2 * c->nmax, *mya = work + 3 * c->nmax,
                *xa = work + 4 * c->nmax, *ya = work + 5 * c->nmax;
-        for (size_t k = 0; k < t->n; k++) { rx[k] = t->x[k] - kb[i].t.x[k]; ry[k] = t->y[k] - kb[i].t.y[k]; }
+        for (size_t k = 0; k < t->n; k++) {
+            rx[k] = t->x[k] - kb[i].t.x[k];
+            ry[k] = t->y[k] - kb[i].t.y[k];
+            double ch = cos(kb[i].t.psi[k]), sh = sin(kb[i].t.psi[k]);
+            double pr[2][2] = {{rx[k] * ch + ry[k] * sh, kb[i].t.u[k]}, {-rx[k] * sh + ry[k] * ch, kb[i].t.r[k]}};
+            for (int q = 0; q < 2; q++) {
+                sc[q][0] += pr[q][0]; sc[q][1] += pr[q][1];
+                sc[q][2] += pr[q][0] * pr[q][0]; sc[q][3] += pr[q][1] * pr[q][1]; sc[q][4] += pr[q][0] * pr[q][1];
+            }
+            nsc++;
+        }
         r->resid_drift_x_mps = slope(t->t, rx, t->n);
         r->resid_drift_y_mps = slope(t->t, ry, t->n);
         double T = 1.0 / t->pat.freq_hz;
@@ -360,6 +372,14 @@ int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params
         absb[i] = fabs(bias[i]);
         sgn[i] = bias[i] > 0 ? 1 : bias[i] < 0 ? -1 : NAN;
         fwd[i] = bias[i] == 0 ? r->turn_meas_rad : NAN;
+    }
+
+    for (int q = 0; q < 2; q++) {
+        double m = (double)nsc, va = sc[q][2] - sc[q][0] * sc[q][0] / m, vb = sc[q][3] - sc[q][1] * sc[q][1] / m;
+        double cab = sc[q][4] - sc[q][0] * sc[q][1] / m;
+        double r = va > 0 && vb > 0 ? cab / sqrt(va * vb) : NAN;
+        if (q == 0) d->corr_along_u = r;
+        else d->corr_cross_r = r;
     }
 
     // The paragraph.
@@ -437,6 +457,15 @@ int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params
                 findings++;
             }
         }
+    }
+    if (rms >= 1.3 * d->noise_m && fabs(d->corr_along_u) > 0.3) {
+        append(s, cap, " The along-track error is correlated with the model's surge speed (r = %.2f)%s.", d->corr_along_u,
+               d->corr_along_u > 0 ? ": the robot gets ahead where the model swims fast" : ": the robot falls behind where the model swims fast");
+        findings++;
+    }
+    if (rms >= 1.3 * d->noise_m && fabs(d->corr_cross_r) > 0.3) {
+        append(s, cap, " The cross-track error is correlated with the model's yaw rate (r = %.2f).", d->corr_cross_r);
+        findings++;
     }
     if (!findings && rms >= 1.3 * d->noise_m)
         append(s, cap, " The error shows no simple dependence on bias, amplitude, frequency or turn direction.");

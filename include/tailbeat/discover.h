@@ -134,6 +134,10 @@ typedef struct tb_discovery {
     size_t n_obs;              ///< training residuals (2 per sample)
     double noise_m;            ///< measurement noise per coordinate from second differences
     double n_eff_common;
+    /// Pooled over every sample: correlation of the base model's along-track
+    /// position error with its surge speed, and of the cross-track error with
+    /// its yaw rate (residual correlation with the states).
+    double corr_along_u, corr_cross_r;
     char holdout_desc[256];
     char metric[256];
     char signature[2048];
