@@ -12,5 +12,7 @@
 #include "tailbeat/orbit.h"
 #include "tailbeat/campaign.h"
 #include "tailbeat/video.h"
+#include "tailbeat/identify.h"
+#include "tailbeat/compare.h"
 
 #endif

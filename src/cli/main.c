@@ -13,6 +13,7 @@ typedef struct command {
 static const command COMMANDS[] = {
     {"steady", tb_cmd_steady, "periodic steady state of a tail-beat pattern (radius, period, speed, thrust)"},
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
+    {"identify", tb_cmd_identify, "identify hydrodynamic coefficients (Secs 3.2, 4.1, 4.2) and fit any parameters"},
 };
 
 static void usage(FILE *f)

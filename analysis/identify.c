@@ -1,0 +1,718 @@
+// Parameter identification: the linear fit of the adaptation law (29)-(30)
+// (Sec 4.1), and nonlinear least squares with GSL's gsl_multifit_nlinear
+// (trust region, Levenberg-Marquardt steps, finite-difference Jacobian) of any
+// subset of parameters to steady turning (radius, period, beta0 (28), speed)
+// and to whole trajectories (positions at the measured times). Bounds enter
+// through a change of variables: p = lo + exp(z), p = hi - exp(z), or a
+// logistic between both, so GSL works on an unconstrained z.
+#include "tailbeat/identify.h"
+
+#include <gsl/gsl_blas.h>
+#include <gsl/gsl_errno.h>
+#include <gsl/gsl_matrix.h>
+#include <gsl/gsl_multifit_nlinear.h>
+#include <gsl/gsl_vector.h>
+#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "csv.h"
+#include "tailbeat/sim.h"
+
+// ---------------------------------------------------------------------------
+// Parameter names
+
+typedef struct param_def {
+    const char *name;
+    int in_fx;          // 0: tb_robot, 1: tb_effects
+    size_t off;
+    double lo;          // default lower bound (NaN: none)
+} param_def;
+
+#define R(n, f) {n, 0, offsetof(tb_robot, f), 0}
+#define E(n, f, lo) {n, 1, offsetof(tb_effects, f), lo}
+static const param_def PARAMS[] = {
+    R("body.mass", mass_kg), R("body.c", c_m), R("body.area", area_m2), R("body.inertia", inertia_kgm2),
+    R("body.added_mass_x", added_mass_x_kg), R("body.added_mass_y", added_mass_y_kg),
+    R("body.added_inertia", added_inertia_kgm2), R("tail.length", tail_length_m), R("tail.depth", tail_depth_m),
+    R("water.density", rho_kgm3), R("hydro.cd", cd), R("hydro.cl_beta", cl_beta), R("hydro.kd", kd_kgm2),
+    R("adapt.cd0", cd0), R("adapt.cd1", cd1), R("adapt.kd0", kd0_kgm2), R("adapt.kd1", kd1_kgm2),
+    R("bias_lift.cl_bias", cl_bias), R("bias_lift.cd", cd_bias), R("bias_lift.kd", kd_bias_kgm2),
+    R("bias_lift.cd0", cd0_bias), R("bias_lift.cd1", cd1_bias), R("bias_lift.kd0", kd0_bias_kgm2),
+    R("bias_lift.kd1", kd1_bias_kgm2),
+    E("effect.current_vx", current_vx_mps, NAN), E("effect.current_vy", current_vy_mps, NAN),
+    E("effect.servo_tau", servo_tau_s, 0), E("effect.bias_offset", bias_offset_rad, NAN),
+    E("effect.aoa_cd1", aoa_cd1, NAN), E("effect.aoa_kd1", aoa_kd1_kgm2, NAN),
+    E("effect.linear_drag", linear_drag_nspm, 0), E("effect.flex_gain", flex_gain, 0),
+    E("effect.flex_lag", flex_lag_rad, NAN), E("effect.timebase", timebase_scale, 0),
+};
+#undef R
+#undef E
+#define NPARAMS (sizeof PARAMS / sizeof PARAMS[0])
+
+static const param_def *find_param(const char *name)
+{
+    for (size_t i = 0; i < NPARAMS; i++)
+        if (strcmp(PARAMS[i].name, name) == 0) return &PARAMS[i];
+    return NULL;
+}
+
+double *tb_param_ref(const char *name, tb_robot *robot, tb_effects *fx)
+{
+    const param_def *d = name ? find_param(name) : NULL;
+    if (!d) return NULL;
+    return (double *)((char *)(d->in_fx ? (void *)fx : (void *)robot) + d->off);
+}
+
+const char *const *tb_param_names(void)
+{
+    static const char *names[NPARAMS + 1];
+    for (size_t i = 0; i < NPARAMS; i++) names[i] = PARAMS[i].name;
+    names[NPARAMS] = NULL;
+    return names;
+}
+
+// ---------------------------------------------------------------------------
+// Sec 4.1: straight-line least squares y = a + b x
+
+typedef struct line_fit { double a, b, a_se, b_se, rms, corr; } line_fit;
+
+static void fit_line(const double *x, const double *y, size_t n, line_fit *o)
+{
+    double xm = 0, ym = 0;
+    for (size_t i = 0; i < n; i++) { xm += x[i]; ym += y[i]; }
+    xm /= (double)n;
+    ym /= (double)n;
+    double sxx = 0, sxy = 0;
+    for (size_t i = 0; i < n; i++) { sxx += (x[i] - xm) * (x[i] - xm); sxy += (x[i] - xm) * (y[i] - ym); }
+    o->b = sxy / sxx;
+    o->a = ym - o->b * xm;
+    double rss = 0;
+    for (size_t i = 0; i < n; i++) { double r = y[i] - o->a - o->b * x[i]; rss += r * r; }
+    o->rms = sqrt(rss / (double)n);
+    double s2 = n > 2 ? rss / (double)(n - 2) : NAN;
+    o->b_se = sqrt(s2 / sxx);
+    o->a_se = sqrt(s2 * (1.0 / (double)n + xm * xm / sxx));
+    o->corr = -xm / sqrt(xm * xm + sxx / (double)n);
+}
+
+tb_status tb_adapt_fit(const tb_adapt_row *rows, size_t n, tb_adapt_law *out)
+{
+    memset(out, 0, sizeof *out);
+    if (n < 2) return tb_fail(TB_ERR_INPUT, "adaptation law (29)-(30): needs at least 2 biases, got %zu", n);
+    double *x2 = malloc(3 * n * sizeof *x2);
+    if (!x2) return tb_fail(TB_ERR_NOMEM, "adaptation law: out of memory");
+    double *x1 = x2 + n, *y = x2 + 2 * n;
+    tb_status st = TB_OK;
+    for (size_t i = 0; i < n && st == TB_OK; i++) {
+        if (!isfinite(rows[i].bias_deg) || !isfinite(rows[i].cd) || !isfinite(rows[i].kd_kgm2))
+            st = tb_fail(TB_ERR_INPUT, "adaptation law: row %zu (bias %g deg) is not finite", i + 1, rows[i].bias_deg);
+        double a = fabs(rows[i].bias_deg) * M_PI / 180;
+        x2[i] = a * a;
+        x1[i] = a;
+    }
+    bool distinct = false;
+    for (size_t i = 1; i < n && st == TB_OK; i++)
+        if (fabs(x1[i] - x1[0]) > 1e-12) distinct = true;
+    if (st == TB_OK && !distinct)
+        st = tb_fail(TB_ERR_INPUT, "adaptation law (29)-(30): needs at least 2 distinct |bias| values");
+    if (st == TB_OK) {
+        line_fit f;
+        for (size_t i = 0; i < n; i++) y[i] = rows[i].cd;
+        fit_line(x2, y, n, &f);                                   // (29)
+        out->cd0 = f.a; out->cd1 = f.b; out->cd0_se = f.a_se; out->cd1_se = f.b_se;
+        out->cd_rms = f.rms; out->cd_corr = f.corr;
+        for (size_t i = 0; i < n; i++) y[i] = rows[i].kd_kgm2;
+        fit_line(x1, y, n, &f);                                   // (30)
+        out->kd0_kgm2 = f.a; out->kd1_kgm2 = f.b; out->kd0_se_kgm2 = f.a_se; out->kd1_se_kgm2 = f.b_se;
+        out->kd_rms_kgm2 = f.rms; out->kd_corr = f.corr;
+        out->n = (int)n;
+    }
+    free(x2);
+    return st;
+}
+
+tb_status tb_adapt_table_read(const char *path, tb_adapt_row **rows, size_t *n)
+{
+    *rows = NULL;
+    *n = 0;
+    tb_csv c;
+    tb_status st = tb_csv_open(&c, path);
+    if (st) return st;
+    int cb = tb_csv_col(&c, "bias_deg"), cc = tb_csv_col(&c, "cd"), ck = tb_csv_col(&c, "kd");
+    for (int i = 0; i < c.ncol && st == TB_OK; i++)
+        if (i != cb && i != cc && i != ck)
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown column '%s' (expected bias_deg, cd, kd)", path, c.line, c.names[i]);
+    if (st == TB_OK && (cb < 0 || cc < 0 || ck < 0))
+        st = tb_fail(TB_ERR_INPUT, "%s:%d: columns bias_deg, cd, kd are required", path, c.line);
+    size_t cap = 0;
+    bool eof = false;
+    while (st == TB_OK) {
+        if ((st = tb_csv_next(&c, &eof)) || eof) break;
+        if (*n == cap) {
+            cap = cap ? 2 * cap : 16;
+            tb_adapt_row *r = realloc(*rows, cap * sizeof *r);
+            if (!r) { st = tb_fail(TB_ERR_NOMEM, "%s: out of memory", path); break; }
+            *rows = r;
+        }
+        tb_adapt_row *r = &(*rows)[*n];
+        if ((st = tb_csv_num(&c, cb, false, &r->bias_deg)) || (st = tb_csv_num(&c, cc, false, &r->cd)) ||
+            (st = tb_csv_num(&c, ck, false, &r->kd_kgm2)))
+            break;
+        (*n)++;
+    }
+    if (st == TB_OK && *n == 0) st = tb_fail(TB_ERR_INPUT, "%s: no data rows", path);
+    tb_csv_close(&c);
+    if (st) { free(*rows); *rows = NULL; *n = 0; }
+    return st;
+}
+
+// ---------------------------------------------------------------------------
+// Targets
+
+tb_target_steady tb_target_from_summary(const tb_summary_row *r)
+{
+    tb_target_steady t;
+    t.pat = tb_pattern_deg(r->bias_deg, r->amp_deg, r->freq_hz);
+    t.radius_m = r->radius_m;
+    t.radius_sd_m = r->radius_sd_m;
+    t.period_s = r->period_s;
+    t.period_sd_s = r->period_sd_s;
+    t.beta0_rad = r->beta0_rad;
+    t.speed_mps = isnan(r->radius_m) ? r->speed_mps : NAN;
+    return t;
+}
+
+// Index of the first valid sample at or after t_start, and one past the last
+// inside the window.
+static void traj_window(const tb_target_traj *t, size_t *i0, size_t *i1)
+{
+    const tb_traj *tr = t->traj;
+    const double *ts = tr->col[TB_COL_T];
+    size_t a = 0;
+    while (a < tr->n && (ts[a] < t->t_start_s - 1e-9 || !tb_traj_valid(tr, a))) a++;
+    size_t b = a;
+    while (b < tr->n && !(ts[b] > t->t_end_s)) b++; // NaN t_end: to the end
+    *i0 = a;
+    *i1 = b;
+}
+
+static double col_at(const tb_traj *tr, tb_col c, size_t i)
+{
+    return tr->col[c] ? tr->col[c][i] : NAN;
+}
+
+tb_status tb_predict_traj(const tb_robot *robot, const tb_model_opts *mopts, const tb_target_traj *t, double rtol,
+                          double *xs, double *ys)
+{
+    const tb_traj *tr = t->traj;
+    for (size_t i = 0; i < tr->n; i++) xs[i] = ys[i] = NAN;
+    size_t i0, i1;
+    traj_window(t, &i0, &i1);
+    if (i1 < i0 + 2) return tb_fail(TB_ERR_INPUT, "trajectory: fewer than 2 valid samples after t_start = %g s", t->t_start_s);
+    const double *T = tr->col[TB_COL_T], *X = tr->col[TB_COL_X], *Y = tr->col[TB_COL_Y];
+    tb_model m;
+    tb_status st = tb_model_init(&m, robot, &t->pat, mopts);
+    if (st) return st;
+    double psi0 = col_at(tr, TB_COL_PSI, i0);
+    bool have_psi = isfinite(psi0);
+    tb_sim_opts so = tb_sim_opts_default();
+    so.rtol = rtol > 0 ? rtol : 1e-8;
+    so.atol = so.rtol * 1e-2;
+    double scale = m.opts.fx.timebase_scale;
+    // Simulation time is measured from the first tail beat (25).
+    so.t0_s = (T[i0] - t->t_start_s) * scale;
+    so.t1_s = (T[i1 - 1] - t->t_start_s) * scale;
+    double dt_meas = (T[i1 - 1] - T[i0]) / (double)(i1 - i0 - 1);
+    so.dt_out_s = fmin(dt_meas, 1.0 / 30) * 0.5 * scale;
+    if (so.t1_s <= so.t0_s) return tb_fail(TB_ERR_INPUT, "trajectory: empty time window");
+    so.t1_s += so.dt_out_s; // the last sample inside the output
+    // Without a measured state the robot starts at rest in the water (moving
+    // with the current) at the origin, and is aligned below.
+    so.has_y0 = true;
+    memset(so.y0, 0, sizeof so.y0);
+    so.y0[2] = have_psi ? psi0 : 0;
+    const double cx = m.opts.fx.current_vx_mps, cy = m.opts.fx.current_vy_mps;
+    so.y0[3] = cos(so.y0[2]) * cx + sin(so.y0[2]) * cy; // ground velocity of water at rest
+    so.y0[4] = -sin(so.y0[2]) * cx + cos(so.y0[2]) * cy;
+    if (have_psi) {
+        so.y0[0] = X[i0];
+        so.y0[1] = Y[i0];
+        double u = col_at(tr, TB_COL_U, i0), v = col_at(tr, TB_COL_V, i0), r = col_at(tr, TB_COL_R, i0);
+        if (isfinite(u) && isfinite(v) && isfinite(r)) { so.y0[3] = u; so.y0[4] = v; so.y0[5] = r; }
+    }
+    if (m.nstate == 7) so.y0[6] = m.alpha0_eff;
+    tb_traj sim;
+    if ((st = tb_simulate(&m, &so, &sim))) return st;
+    const double *sx = sim.col[TB_COL_X], *sy = sim.col[TB_COL_Y], *stt = sim.col[TB_COL_T];
+    double t_rec0 = stt[0], dts = sim.n > 1 ? stt[1] - stt[0] : 1;
+    // Model positions at the measured times (linear interpolation of a finer grid).
+    for (size_t i = i0; i < i1; i++) {
+        if (!tb_traj_valid(tr, i)) continue;
+        double s = (T[i] - t->t_start_s - t_rec0) / dts;
+        if (s < 0) s = 0;
+        size_t k = (size_t)s;
+        if (k >= sim.n - 1) { k = sim.n - 2; s = (double)k + 1; }
+        double w = s - (double)k;
+        xs[i] = (1 - w) * sx[k] + w * sx[k + 1];
+        ys[i] = (1 - w) * sy[k] + w * sy[k + 1];
+    }
+    tb_traj_free(&sim);
+    if (!have_psi) {
+        // Align the start: a rigid least-squares registration (rotation and
+        // translation) of the model path onto the measured one over the
+        // window, so that neither the noise of the first fix nor an unknown
+        // initial heading biases the comparison.
+        double ax = 0, ay = 0, mx = 0, my = 0, cnt = 0;
+        for (size_t i = i0; i < i1; i++) {
+            if (isnan(xs[i])) continue;
+            ax += xs[i]; ay += ys[i]; mx += X[i]; my += Y[i]; cnt++;
+        }
+        ax /= cnt; ay /= cnt; mx /= cnt; my /= cnt;
+        double sxy = 0, sdot = 0;
+        for (size_t i = i0; i < i1; i++) {
+            if (isnan(xs[i])) continue;
+            double dx = xs[i] - ax, dy = ys[i] - ay, ex = X[i] - mx, ey = Y[i] - my;
+            sdot += dx * ex + dy * ey;
+            sxy += dx * ey - dy * ex;
+        }
+        double th = sxy == 0 && sdot == 0 ? 0 : atan2(sxy, sdot), c = cos(th), s = sin(th);
+        for (size_t i = i0; i < i1; i++) {
+            if (isnan(xs[i])) continue;
+            double dx = xs[i] - ax, dy = ys[i] - ay;
+            xs[i] = mx + c * dx - s * dy;
+            ys[i] = my + s * dx + c * dy;
+        }
+    }
+    return TB_OK;
+}
+
+// ---------------------------------------------------------------------------
+// Nonlinear least squares
+
+tb_fit_opts tb_fit_opts_default(void)
+{
+    tb_fit_opts o;
+    memset(&o, 0, sizeof o);
+    for (int i = 0; i < TB_FIT_MAX_PARAM; i++) o.lo[i] = o.hi[i] = NAN;
+    o.model = tb_model_opts_default();
+    o.weight = TB_WEIGHT_RELATIVE;
+    o.pos_sd_m = 0.01;
+    o.starts = 1;
+    o.spread = 0.7;
+    o.seed = 1;
+    o.max_iter = 60;
+    o.rtol = 1e-9;
+    o.quiet = true;
+    return o;
+}
+
+tb_status tb_fit_opts_add(tb_fit_opts *o, const char *name)
+{
+    const param_def *d = find_param(name);
+    if (!d) return tb_fail(TB_ERR_INPUT, "unknown parameter '%s' (see tailbeat identify fit --list-params)", name);
+    if (o->nparam >= TB_FIT_MAX_PARAM) return tb_fail(TB_ERR_INPUT, "at most %d parameters can be fitted", TB_FIT_MAX_PARAM);
+    for (int i = 0; i < o->nparam; i++)
+        if (strcmp(o->param[i], d->name) == 0) return tb_fail(TB_ERR_INPUT, "parameter '%s' given twice", name);
+    o->param[o->nparam] = d->name;
+    o->lo[o->nparam] = d->lo;
+    o->hi[o->nparam] = NAN;
+    o->nparam++;
+    return TB_OK;
+}
+
+typedef struct fit_ctx {
+    const tb_fit_opts *o;
+    tb_robot work;
+    tb_model_opts mo;
+    double *ref[TB_FIT_MAX_PARAM];
+    const tb_target_steady *st;
+    size_t nst;
+    const tb_target_traj *tt;
+    size_t ntt;
+    double *xs, *ys;      // scratch, max trajectory length
+    // predictions of the last evaluation (when record)
+    double *pred;         // nst * 4: radius, period, beta0, speed
+    int record;
+    int failures;
+} fit_ctx;
+
+static double to_p(double z, double lo, double hi)
+{
+    if (isfinite(lo) && isfinite(hi)) return lo + (hi - lo) / (1 + exp(-z));
+    if (isfinite(lo)) return lo + exp(z);
+    if (isfinite(hi)) return hi - exp(z);
+    return z;
+}
+
+static double to_z(double p, double lo, double hi)
+{
+    if (isfinite(lo) && isfinite(hi)) return log((p - lo) / (hi - p));
+    if (isfinite(lo)) return log(p - lo);
+    if (isfinite(hi)) return log(hi - p);
+    return p;
+}
+
+static double dp_dz(double p, double lo, double hi)
+{
+    if (isfinite(lo) && isfinite(hi)) return (p - lo) * (hi - p) / (hi - lo);
+    if (isfinite(lo)) return p - lo;
+    if (isfinite(hi)) return hi - p;
+    return 1;
+}
+
+// Moves p strictly inside the bounds.
+static double inside(double p, double lo, double hi)
+{
+    double w = isfinite(lo) && isfinite(hi) ? 1e-3 * (hi - lo) : 1e-3 * fmax(fabs(p), 1e-6);
+    if (isfinite(lo) && p <= lo) p = lo + (isfinite(hi) ? w : fmax(1e-3 * fabs(lo), 1e-9));
+    if (isfinite(hi) && p >= hi) p = hi - (isfinite(lo) ? w : fmax(1e-3 * fabs(hi), 1e-9));
+    return p;
+}
+
+static int count_residuals(const fit_ctx *c)
+{
+    int n = 0;
+    for (size_t i = 0; i < c->nst; i++) {
+        const tb_target_steady *t = &c->st[i];
+        n += isfinite(t->radius_m) + isfinite(t->period_s) + isfinite(t->beta0_rad) + isfinite(t->speed_mps);
+    }
+    for (size_t k = 0; k < c->ntt; k++) {
+        size_t i0, i1;
+        traj_window(&c->tt[k], &i0, &i1);
+        for (size_t i = i0; i < i1; i++) n += 2 * tb_traj_valid(c->tt[k].traj, i);
+    }
+    return n;
+}
+
+static double wres(const fit_ctx *c, double model, double meas, double sd)
+{
+    if (!isfinite(model)) return 10; // a failed or straight prediction: large, bounded penalty
+    double s = c->o->weight == TB_WEIGHT_SD && sd > 0 ? sd : fabs(meas);
+    return (model - meas) / s;
+}
+
+static int residuals(const gsl_vector *z, void *data, gsl_vector *f)
+{
+    fit_ctx *c = data;
+    const tb_fit_opts *o = c->o;
+    for (int j = 0; j < o->nparam; j++) *c->ref[j] = to_p(gsl_vector_get(z, (size_t)j), o->lo[j], o->hi[j]);
+    size_t r = 0;
+    tb_steady_opts so = tb_steady_opts_default();
+    so.rtol = o->rtol;
+    so.atol = o->rtol * 1e-2;
+    so.newton_tol = fmax(1e-10, o->rtol);
+    for (size_t i = 0; i < c->nst; i++) {
+        const tb_target_steady *t = &c->st[i];
+        tb_model m;
+        tb_steady s;
+        bool ok = tb_model_init(&m, &c->work, &t->pat, &c->mo) == TB_OK && tb_steady_solve(&m, &so, &s) == TB_OK;
+        if (!ok) { c->failures++; memset(&s, 0, sizeof s); s.radius_m = s.period_s = s.beta0_rad = s.speed_mps = NAN; }
+        double rad = ok && !s.straight ? s.radius_m : NAN, per = ok && !s.straight ? s.period_s : NAN;
+        if (c->record) {
+            c->pred[4 * i + 0] = rad;
+            c->pred[4 * i + 1] = per;
+            c->pred[4 * i + 2] = ok ? s.beta0_rad : NAN;
+            c->pred[4 * i + 3] = ok ? s.speed_mps : NAN;
+        }
+        if (isfinite(t->radius_m)) gsl_vector_set(f, r++, wres(c, rad, t->radius_m, t->radius_sd_m));
+        if (isfinite(t->period_s)) gsl_vector_set(f, r++, wres(c, per, t->period_s, t->period_sd_s));
+        if (isfinite(t->beta0_rad)) gsl_vector_set(f, r++, wres(c, ok ? s.beta0_rad : NAN, t->beta0_rad, NAN));
+        if (isfinite(t->speed_mps)) gsl_vector_set(f, r++, wres(c, ok ? s.speed_mps : NAN, t->speed_mps, NAN));
+    }
+    for (size_t k = 0; k < c->ntt; k++) {
+        const tb_target_traj *t = &c->tt[k];
+        size_t i0, i1;
+        traj_window(t, &i0, &i1);
+        bool ok = tb_predict_traj(&c->work, &c->mo, t, o->rtol, c->xs, c->ys) == TB_OK;
+        if (!ok) c->failures++;
+        const double *X = t->traj->col[TB_COL_X], *Y = t->traj->col[TB_COL_Y];
+        for (size_t i = i0; i < i1; i++) {
+            if (!tb_traj_valid(t->traj, i)) continue;
+            double ex = ok ? (c->xs[i] - X[i]) / o->pos_sd_m : NAN, ey = ok ? (c->ys[i] - Y[i]) / o->pos_sd_m : NAN;
+            gsl_vector_set(f, r++, isfinite(ex) ? ex : 100);
+            gsl_vector_set(f, r++, isfinite(ey) ? ey : 100);
+        }
+    }
+    return GSL_SUCCESS;
+}
+
+static double uniform01(unsigned long long *s)
+{
+    unsigned long long zz = (*s += 0x9E3779B97F4A7C15ull);
+    zz = (zz ^ (zz >> 30)) * 0xBF58476D1CE4E5B9ull;
+    zz = (zz ^ (zz >> 27)) * 0x94D049BB133111EBull;
+    zz ^= zz >> 31;
+    return (double)(zz >> 11) * (1.0 / 9007199254740992.0);
+}
+
+// Fit quality over the recorded predictions of the final evaluation.
+static void quality(fit_ctx *c, tb_fit_result *res)
+{
+    double sr = 0, sp = 0, sb = 0, nr = 0, np = 0, nb = 0;
+    double dr = 0, dp = 0, er = 0, ep = 0, rm = 0, pm = 0;
+    for (size_t i = 0; i < c->nst; i++) {
+        if (isfinite(c->st[i].radius_m)) { rm += c->st[i].radius_m; nr++; }
+        if (isfinite(c->st[i].period_s)) { pm += c->st[i].period_s; np++; }
+    }
+    rm /= nr > 0 ? nr : 1;
+    pm /= np > 0 ? np : 1;
+    for (size_t i = 0; i < c->nst; i++) {
+        const tb_target_steady *t = &c->st[i];
+        const double *p = &c->pred[4 * i];
+        if (isfinite(t->radius_m)) {
+            double e = (p[0] - t->radius_m) / t->radius_m;
+            sr += e * e;
+            er += (p[0] - t->radius_m) * (p[0] - t->radius_m);
+            dr += (t->radius_m - rm) * (t->radius_m - rm);
+        }
+        if (isfinite(t->period_s)) {
+            double e = (p[1] - t->period_s) / t->period_s;
+            sp += e * e;
+            ep += (p[1] - t->period_s) * (p[1] - t->period_s);
+            dp += (t->period_s - pm) * (t->period_s - pm);
+        }
+        if (isfinite(t->beta0_rad)) { double e = (p[2] - t->beta0_rad) / t->beta0_rad; sb += e * e; nb++; }
+    }
+    res->rms_radius_rel = nr > 0 ? sqrt(sr / nr) : NAN;
+    res->rms_period_rel = np > 0 ? sqrt(sp / np) : NAN;
+    res->rms_beta0_rel = nb > 0 ? sqrt(sb / nb) : NAN;
+    double fr = nr >= 2 && dr > 0 ? 100 * (1 - sqrt(er / dr)) : NAN, fp = np >= 2 && dp > 0 ? 100 * (1 - sqrt(ep / dp)) : NAN;
+    res->fit_pct = isfinite(fr) && isfinite(fp) ? 0.5 * (fr + fp) : isfinite(fr) ? fr : fp;
+    res->rms_pos_m = NAN;
+    if (c->ntt) {
+        double se = 0, sd = 0, n = 0;
+        for (size_t k = 0; k < c->ntt; k++) {
+            const tb_target_traj *t = &c->tt[k];
+            size_t i0, i1;
+            traj_window(t, &i0, &i1);
+            if (tb_predict_traj(&c->work, &c->mo, t, c->o->rtol, c->xs, c->ys)) continue;
+            const double *X = t->traj->col[TB_COL_X], *Y = t->traj->col[TB_COL_Y];
+            double mx = 0, my = 0, m = 0;
+            for (size_t i = i0; i < i1; i++)
+                if (tb_traj_valid(t->traj, i)) { mx += X[i]; my += Y[i]; m++; }
+            if (m == 0) continue;
+            mx /= m;
+            my /= m;
+            for (size_t i = i0; i < i1; i++) {
+                if (!tb_traj_valid(t->traj, i) || isnan(c->xs[i])) continue;
+                se += (c->xs[i] - X[i]) * (c->xs[i] - X[i]) + (c->ys[i] - Y[i]) * (c->ys[i] - Y[i]);
+                sd += (X[i] - mx) * (X[i] - mx) + (Y[i] - my) * (Y[i] - my);
+                n++;
+            }
+        }
+        if (n > 0) {
+            res->rms_pos_m = sqrt(se / n);
+            res->fit_pct = sd > 0 ? 100 * (1 - sqrt(se / sd)) : NAN;
+        }
+    }
+}
+
+tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target_steady *steady, size_t nsteady,
+                 const tb_target_traj *traj, size_t ntraj, tb_fit_result *res, tb_robot *fitted)
+{
+    memset(res, 0, sizeof *res);
+    const tb_fit_opts *o = opts;
+    const int np = o->nparam;
+    if (np < 1 || np > TB_FIT_MAX_PARAM) return tb_fail(TB_ERR_INPUT, "fit: 1 to %d parameters, got %d", TB_FIT_MAX_PARAM, np);
+    if (o->starts < 1 || o->max_iter < 1 || !(o->rtol > 0) || !(o->pos_sd_m > 0))
+        return tb_fail(TB_ERR_INPUT, "fit: starts, max_iter, rtol and pos_sd_m must be positive");
+    fit_ctx c;
+    memset(&c, 0, sizeof c);
+    c.o = o;
+    c.work = *robot;
+    c.mo = o->model;
+    c.st = steady;
+    c.nst = nsteady;
+    c.tt = traj;
+    c.ntt = ntraj;
+    double p0[TB_FIT_MAX_PARAM];
+    for (int j = 0; j < np; j++) {
+        if (!(c.ref[j] = tb_param_ref(o->param[j], &c.work, &c.mo.fx)))
+            return tb_fail(TB_ERR_INPUT, "fit: unknown parameter '%s'", o->param[j]);
+        for (int k = 0; k < j; k++)
+            if (c.ref[k] == c.ref[j]) return tb_fail(TB_ERR_INPUT, "fit: parameter '%s' given twice", o->param[j]);
+        if (!isfinite(*c.ref[j]))
+            return tb_fail(TB_ERR_INPUT, "fit: parameter '%s' has no starting value (NaN): set it in the robot file", o->param[j]);
+        if (isfinite(o->lo[j]) && isfinite(o->hi[j]) && !(o->hi[j] > o->lo[j]))
+            return tb_fail(TB_ERR_INPUT, "fit: parameter '%s': upper bound %g must exceed lower bound %g", o->param[j], o->hi[j], o->lo[j]);
+        p0[j] = inside(*c.ref[j], o->lo[j], o->hi[j]);
+    }
+    for (size_t i = 0; i < nsteady; i++)
+        if (o->weight == TB_WEIGHT_SD && ((isfinite(steady[i].radius_m) && !(steady[i].radius_sd_m > 0)) ||
+                                          (isfinite(steady[i].period_s) && !(steady[i].period_sd_s > 0))))
+            return tb_fail(TB_ERR_INPUT, "fit: SD weighting needs SD > 0 for every pattern (pattern %zu has none)", i + 1);
+    const int nres = count_residuals(&c);
+    if (nres < np) return tb_fail(TB_ERR_INPUT, "fit: %d residuals for %d parameters: not enough data", nres, np);
+    size_t maxn = 1;
+    for (size_t k = 0; k < ntraj; k++) if (traj[k].traj->n > maxn) maxn = traj[k].traj->n;
+    c.xs = malloc(2 * maxn * sizeof *c.xs);
+    c.pred = malloc((4 * nsteady + 1) * sizeof *c.pred);
+    gsl_vector *z = gsl_vector_alloc((size_t)np);
+    gsl_matrix *cov = gsl_matrix_alloc((size_t)np, (size_t)np);
+    gsl_multifit_nlinear_parameters fp = gsl_multifit_nlinear_default_parameters();
+    fp.trs = gsl_multifit_nlinear_trs_lm;
+    // Residuals carry integrator noise ~rtol: a difference step far above it.
+    fp.h_df = fmax(1e-6, sqrt(o->rtol));
+    gsl_multifit_nlinear_workspace *w =
+        gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &fp, (size_t)nres, (size_t)np);
+    tb_status st = TB_OK;
+    if (!c.xs || !c.pred || !z || !cov || !w) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
+    c.ys = c.xs ? c.xs + maxn : NULL;
+    gsl_error_handler_t *old = gsl_set_error_handler_off();
+    gsl_multifit_nlinear_fdf fdf = {residuals, NULL, NULL, (size_t)nres, (size_t)np, &c, 0, 0, 0};
+    double best = INFINITY, bestz[TB_FIT_MAX_PARAM] = {0};
+    unsigned long long rng = o->seed * 0x2545F4914F6CDD1Dull + 7;
+    for (int s = 0; s < o->starts && st == TB_OK; s++) {
+        double ps[TB_FIT_MAX_PARAM];
+        for (int j = 0; j < np; j++) {
+            double u = 2 * uniform01(&rng) - 1;
+            ps[j] = p0[j];
+            if (s > 0) {
+                bool bounded_below = isfinite(o->lo[j]) || isfinite(o->hi[j]);
+                ps[j] = bounded_below && p0[j] != 0 ? p0[j] * exp(o->spread * u) : p0[j] + o->spread * u * fmax(fabs(p0[j]), 1e-3);
+                ps[j] = inside(ps[j], o->lo[j], o->hi[j]);
+            }
+            gsl_vector_set(z, (size_t)j, to_z(ps[j], o->lo[j], o->hi[j]));
+        }
+        int info = 0;
+        if (gsl_multifit_nlinear_init(z, &fdf, w) != GSL_SUCCESS) continue;
+        int gst = gsl_multifit_nlinear_driver((size_t)o->max_iter, 1e-10, 1e-10, 1e-12, NULL, NULL, &info, w);
+        gsl_vector *f = gsl_multifit_nlinear_residual(w);
+        double chi2;
+        gsl_blas_ddot(f, f, &chi2);
+        bool conv = gst == GSL_SUCCESS;
+        if (conv) res->starts_ok++;
+        if (!o->quiet)
+            fprintf(stderr, "fit: start %d: cost %.6g after %zu iterations (%s)\n", s + 1, 0.5 * chi2,
+                    gsl_multifit_nlinear_niter(w), gsl_strerror(gst));
+        if (0.5 * chi2 < best) {
+            best = 0.5 * chi2;
+            gsl_vector *x = gsl_multifit_nlinear_position(w);
+            for (int j = 0; j < np; j++) bestz[j] = gsl_vector_get(x, (size_t)j);
+            for (int j = 0; j < np; j++) res->start_value[j] = ps[j];
+            res->start = s;
+            res->iterations = (int)gsl_multifit_nlinear_niter(w);
+            res->converged = conv;
+            snprintf(res->message, sizeof res->message, "%s", conv ? (info == 1 ? "converged (small step)" : info == 2 ? "converged (small gradient)" : "converged") : gsl_strerror(gst));
+        }
+    }
+    if (st == TB_OK && !isfinite(best)) st = tb_fail(TB_ERR_SOLVER, "fit: no starting point could be evaluated");
+    if (st == TB_OK) {
+        // Jacobian and covariance at the best point (re-initialised there).
+        for (int j = 0; j < np; j++) gsl_vector_set(z, (size_t)j, bestz[j]);
+        gsl_multifit_nlinear_init(z, &fdf, w);
+        gsl_matrix *J = gsl_multifit_nlinear_jac(w);
+        int cst = gsl_multifit_nlinear_covar(J, 1e-12, cov);
+        res->nparam = np;
+        res->nres = nres;
+        res->dof = nres - np;
+        res->cost = best;
+        res->rms = sqrt(2 * best / nres);
+        double s2 = res->dof > 0 ? 2 * best / res->dof : NAN;
+        double d[TB_FIT_MAX_PARAM];
+        for (int j = 0; j < np; j++) {
+            res->value[j] = to_p(bestz[j], o->lo[j], o->hi[j]);
+            d[j] = dp_dz(res->value[j], o->lo[j], o->hi[j]);
+        }
+        for (int a = 0; a < np; a++) {
+            double caa = gsl_matrix_get(cov, (size_t)a, (size_t)a);
+            res->se[a] = cst == GSL_SUCCESS ? fabs(d[a]) * sqrt(caa * s2) : NAN;
+            for (int b = 0; b < np; b++) {
+                double cbb = gsl_matrix_get(cov, (size_t)b, (size_t)b), cab = gsl_matrix_get(cov, (size_t)a, (size_t)b);
+                res->corr[a][b] = cst == GSL_SUCCESS && caa > 0 && cbb > 0 ? cab / sqrt(caa * cbb) : NAN;
+            }
+        }
+        // Final evaluation at the estimates, recording predictions.
+        for (int j = 0; j < np; j++) *c.ref[j] = res->value[j];
+        gsl_vector *f = gsl_vector_alloc((size_t)nres);
+        c.record = 1;
+        if (f) residuals(z, &c, f);
+        gsl_vector_free(f);
+        quality(&c, res);
+        if (!res->converged && !o->quiet) fprintf(stderr, "fit: warning: %s\n", res->message);
+        if (c.failures && strlen(res->message) < 150)
+            snprintf(res->message + strlen(res->message), sizeof res->message - strlen(res->message),
+                     "; %d model evaluations failed during the fit (penalised)", c.failures);
+        if (fitted) *fitted = c.work;
+    }
+    gsl_set_error_handler(old);
+    gsl_multifit_nlinear_free(w);
+    gsl_matrix_free(cov);
+    gsl_vector_free(z);
+    free(c.xs);
+    free(c.pred);
+    return st;
+}
+
+// ---------------------------------------------------------------------------
+// The paper's procedure
+
+tb_status tb_identify_reference(const tb_robot *robot, tb_lift_law lift, const tb_target_steady *ref,
+                                tb_fit_result *res, tb_robot *out)
+{
+    if (!isfinite(ref->radius_m) || !isfinite(ref->period_s))
+        return tb_fail(TB_ERR_INPUT, "identify: the reference pattern needs a measured radius and period");
+    tb_fit_opts o = tb_fit_opts_default();
+    o.model.lift = lift;
+    o.model.drag = TB_DRAG_FIXED;
+    bool beta = lift == TB_LIFT_BETA;
+    tb_fit_opts_add(&o, beta ? "hydro.cd" : "bias_lift.cd");
+    tb_fit_opts_add(&o, beta ? "hydro.kd" : "bias_lift.kd");
+    if (isfinite(ref->beta0_rad)) tb_fit_opts_add(&o, beta ? "hydro.cl_beta" : "bias_lift.cl_bias");
+    tb_target_steady t = *ref;
+    t.speed_mps = NAN;
+    tb_status st = tb_fit(robot, &o, &t, 1, NULL, 0, res, out);
+    if (st == TB_OK && !(res->rms < 1e-6)) { // not matched: try more starting points
+        tb_fit_result r2;
+        tb_robot o2;
+        o.starts = 6;
+        o.seed = 11;
+        if (tb_fit(robot, &o, &t, 1, NULL, 0, &r2, &o2) == TB_OK && r2.cost < res->cost) { *res = r2; *out = o2; }
+    }
+    return st;
+}
+
+tb_status tb_identify_adapt(const tb_robot *robot, tb_lift_law lift, const tb_target_steady *t, size_t n,
+                            tb_adapt_row *table, tb_adapt_law *law, tb_robot *out)
+{
+    bool beta = lift == TB_LIFT_BETA;
+    tb_robot work = *robot;
+    for (size_t i = 0; i < n; i++) {
+        tb_fit_opts o = tb_fit_opts_default();
+        o.model.lift = lift;
+        o.model.drag = TB_DRAG_FIXED;
+        tb_fit_opts_add(&o, beta ? "hydro.cd" : "bias_lift.cd");
+        tb_fit_opts_add(&o, beta ? "hydro.kd" : "bias_lift.kd");
+        tb_target_steady ti = t[i];
+        ti.beta0_rad = ti.speed_mps = NAN;
+        tb_fit_result r;
+        tb_robot fitted;
+        tb_status st = tb_fit(&work, &o, &ti, 1, NULL, 0, &r, &fitted);
+        if (st == TB_OK && !(r.rms < 1e-4)) {
+            tb_fit_result r2;
+            tb_robot f2;
+            o.starts = 6;
+            o.seed = 5 + i;
+            if (tb_fit(&work, &o, &ti, 1, NULL, 0, &r2, &f2) == TB_OK && r2.cost < r.cost) { r = r2; fitted = f2; }
+        }
+        if (st) {
+            tb_error_prefix("identify adapt");
+            return st;
+        }
+        table[i].bias_deg = t[i].pat.bias_rad * 180 / M_PI;
+        table[i].cd = beta ? fitted.cd : fitted.cd_bias;
+        table[i].kd_kgm2 = beta ? fitted.kd_kgm2 : fitted.kd_bias_kgm2;
+    }
+    tb_status st = tb_adapt_fit(table, n, law);
+    if (st) return st;
+    *out = *robot;
+    if (beta) {
+        out->cd0 = law->cd0; out->cd1 = law->cd1; out->kd0_kgm2 = law->kd0_kgm2; out->kd1_kgm2 = law->kd1_kgm2;
+    } else {
+        out->cd0_bias = law->cd0; out->cd1_bias = law->cd1; out->kd0_bias_kgm2 = law->kd0_kgm2; out->kd1_bias_kgm2 = law->kd1_kgm2;
+    }
+    return TB_OK;
+}

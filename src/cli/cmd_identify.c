@@ -1,0 +1,497 @@
+// tailbeat identify: adapt | table | reference | paper | fit.
+#include <getopt.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli.h"
+#include "csv.h"
+#include "json.h"
+#include "outfile.h"
+
+static const char HELP[] =
+    "usage: tailbeat identify adapt TABLE.csv [--json] [-o FILE]\n"
+    "       tailbeat identify table SUMMARY.csv|BATCH_OUTDIR [--lift beta|bias] [--biases LIST] [--robot FILE] [-o TABLE.csv] [--json]\n"
+    "       tailbeat identify reference SUMMARY.csv|BATCH_OUTDIR [--pattern B,A,F] [--lift beta|bias] [--robot FILE] [--robot-out FILE] [--json]\n"
+    "       tailbeat identify paper SUMMARY.csv|BATCH_OUTDIR [--pattern B,A,F] [--biases LIST] [--robot FILE] [--robot-out FILE] [--json]\n"
+    "       tailbeat identify fit SUMMARY.csv|BATCH_OUTDIR|MANIFEST.csv --params LIST [options] [--json]\n"
+    "\n"
+    "adapt      Sec 4.1: fits C_D = cd0 + cd1 a0^2 (29) and K_D = kd0 + kd1 |a0| (30) (a0 in rad) to a table with\n"
+    "           columns bias_deg,cd,kd by linear least squares; prints cd0, cd1, kd0, kd1 and standard errors.\n"
+    "table      Sec 4.1 (lift beta) or 4.2 (lift bias): with the lift coefficient fixed, fits C_D and K_D to each\n"
+    "           bias of the bias sweep (radius and period), writes the TABLE (bias_deg,cd,kd) and fits the law.\n"
+    "reference  Sec 3.2 (lift beta: C_D, C_Lbeta, K_D) or 4.2 (lift bias: C'_Lbeta, C_D, K_D) fitted to one\n"
+    "           pattern's radius, period and, when the summary has beta0_rad, cycle-averaged |beta|.\n"
+    "paper      the whole procedure: reference (both lifts), then the per-bias tables and both laws.\n"
+    "fit        general nonlinear least squares (GSL) of any parameters to summaries (radius, period, beta0,\n"
+    "           speed) or, with a manifest of trajectory CSVs, to whole trajectories (positions).\n"
+    "\n"
+    "options:\n"
+    "  --pattern B,A,F      reference pattern (default: the pattern shared by the sweeps)\n"
+    "  --biases LIST        biases (deg) for the per-bias fits (default: the bias sweep; the paper used 20,30,40)\n"
+    "  --lift beta|bias     lift form (20) or (31) (default beta)\n"
+    "  --robot FILE         starting robot (INI; default the paper's)\n"
+    "  --robot-out FILE     write the identified robot as INI\n"
+    "  --params LIST        fit: parameter names, e.g. hydro.cd,hydro.kd,effect.current_vx (--list-params)\n"
+    "  --bounds LIST        fit: NAME=LO:HI,... (empty side: none), e.g. hydro.cd=0.05:1\n"
+    "  --starts N           fit: starting points (default 1: the robot's values; more: random factors)\n"
+    "  --spread S           fit: log-spread of extra starts (default 0.7)\n"
+    "  --weight rel|sd      fit: residuals relative to the measurement (default) or divided by its SD\n"
+    "  --pos-sd M           fit: trajectory position scale, m (default 0.01)\n"
+    "  --drag, --lift, --no-body-motion, effect options: the model variant for fit (see tailbeat steady --help)\n"
+    "  --max-iter N         fit: iterations per start (default 60)\n"
+    "  --rtol R             integrator tolerance (default 1e-9)\n"
+    "  --verbose            progress of each start on stderr\n"
+    "  --json               one JSON object on stdout\n"
+    "  -o FILE              output (TABLE for 'table', else the result)\n";
+
+enum { O_JSON = 1, O_HELP, O_PATTERN, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPREAD, O_WEIGHT, O_POSSD,
+       O_MAXIT, O_RTOL, O_VERBOSE, O_LIST };
+
+typedef struct args {
+    const char *sub, *input, *out, *robot_out;
+    bool json, verbose, have_pattern, lift_set;
+    double pattern[3];
+    int nbias;
+    double biases[32];
+    tb_cli_model cm;
+    tb_fit_opts fo;
+    const char *bounds;
+} args;
+
+static int parse_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n)
+{
+    char buf[1024];
+    snprintf(buf, sizeof buf, "%s", s);
+    *n = 0;
+    char *save = NULL;
+    for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+        if (*n >= max) { fprintf(stderr, "tailbeat %s: %s: at most %d values\n", cmd, opt, max); return 0; }
+        if (!tb_arg_double(cmd, opt, tok, &v[(*n)++])) return 0;
+    }
+    return *n > 0;
+}
+
+static void json_law(tb_json *j, const tb_adapt_law *l)
+{
+    tb_json_num(j, "cd0", l->cd0);
+    tb_json_num(j, "cd1", l->cd1);
+    tb_json_num(j, "kd0", l->kd0_kgm2);
+    tb_json_num(j, "kd1", l->kd1_kgm2);
+    tb_json_num(j, "cd0_se", l->cd0_se);
+    tb_json_num(j, "cd1_se", l->cd1_se);
+    tb_json_num(j, "kd0_se", l->kd0_se_kgm2);
+    tb_json_num(j, "kd1_se", l->kd1_se_kgm2);
+    tb_json_num(j, "cd_rms", l->cd_rms);
+    tb_json_num(j, "kd_rms", l->kd_rms_kgm2);
+    tb_json_num(j, "cd_corr", l->cd_corr);
+    tb_json_num(j, "kd_corr", l->kd_corr);
+    tb_json_int(j, "n", l->n);
+}
+
+static void text_law(FILE *f, const tb_adapt_law *l, const char *what)
+{
+    fprintf(f, "%s (%d biases):\n  C'_D0 = %.4g +- %.2g\n  C'_D1 = %.4g +- %.2g /rad^2\n  K'_D0 = %.4g +- %.2g kg m^2\n"
+               "  K'_D1 = %.4g +- %.2g kg m^2/rad\n", what, l->n, l->cd0, l->cd0_se, l->cd1, l->cd1_se, l->kd0_kgm2,
+            l->kd0_se_kgm2, l->kd1_kgm2, l->kd1_se_kgm2);
+}
+
+static void json_fit(tb_json *j, const char *key, const tb_fit_opts *o, const tb_fit_result *r)
+{
+    tb_json_obj(j, key);
+    tb_json_obj(j, "params");
+    for (int i = 0; i < r->nparam; i++) tb_json_num(j, o->param[i], r->value[i]);
+    tb_json_end(j, '}');
+    tb_json_obj(j, "params_se");
+    for (int i = 0; i < r->nparam; i++) tb_json_num(j, o->param[i], r->se[i]);
+    tb_json_end(j, '}');
+    tb_json_arr(j, "correlation");
+    for (int a = 0; a < r->nparam; a++) {
+        tb_json_arr(j, NULL);
+        for (int b = 0; b < r->nparam; b++) tb_json_num(j, NULL, r->corr[a][b]);
+        tb_json_end(j, ']');
+    }
+    tb_json_end(j, ']');
+    tb_json_obj(j, "start");
+    for (int i = 0; i < r->nparam; i++) tb_json_num(j, o->param[i], r->start_value[i]);
+    tb_json_end(j, '}');
+    tb_json_int(j, "residuals", r->nres);
+    tb_json_int(j, "dof", r->dof);
+    tb_json_num(j, "cost", r->cost);
+    tb_json_num(j, "rms", r->rms);
+    tb_json_num(j, "rms_radius_rel", r->rms_radius_rel);
+    tb_json_num(j, "rms_period_rel", r->rms_period_rel);
+    tb_json_num(j, "rms_beta0_rel", r->rms_beta0_rel);
+    tb_json_num(j, "rms_pos_m", r->rms_pos_m);
+    tb_json_num(j, "fit_pct", r->fit_pct);
+    tb_json_int(j, "iterations", r->iterations);
+    tb_json_int(j, "starts_converged", r->starts_ok);
+    tb_json_int(j, "best_start", r->start + 1);
+    tb_json_bool(j, "converged", r->converged);
+    tb_json_str(j, "message", r->message);
+    tb_json_end(j, '}');
+}
+
+static void text_fit(FILE *f, const tb_fit_opts *o, const tb_fit_result *r)
+{
+    for (int i = 0; i < r->nparam; i++) fprintf(f, "  %-20s %.6g +- %.3g\n", o->param[i], r->value[i], r->se[i]);
+    fprintf(f, "  rms %.4g (%d residuals, dof %d)", r->rms, r->nres, r->dof);
+    if (isfinite(r->rms_radius_rel)) fprintf(f, ", radius %.2f %%", 100 * r->rms_radius_rel);
+    if (isfinite(r->rms_period_rel)) fprintf(f, ", period %.2f %%", 100 * r->rms_period_rel);
+    if (isfinite(r->rms_pos_m)) fprintf(f, ", position %.4f m", r->rms_pos_m);
+    if (isfinite(r->fit_pct)) fprintf(f, ", fit %.1f %%", r->fit_pct);
+    fprintf(f, "; %s\n", r->message);
+}
+
+static tb_status save_robot(const char *path, const tb_robot *rb)
+{
+    if (!path) return TB_OK;
+    tb_outfile o;
+    tb_status st = tb_out_open(&o, path);
+    if (st) return st;
+    tb_robot_write(o.f, rb);
+    return tb_out_commit(&o);
+}
+
+// Targets of the bias sweep (at the reference amplitude and frequency).
+static tb_status bias_targets(const tb_summary *s, const tb_sweeps *sw, const args *a, tb_target_steady *t, int *n)
+{
+    *n = 0;
+    for (size_t i = 0; i < s->n && *n < 32; i++) {
+        const tb_summary_row *r = &s->rows[i];
+        if (!(tb_sweeps_of(sw, r->bias_deg, r->amp_deg, r->freq_hz) & TB_SWEEP_BIAS)) continue;
+        if (!isfinite(r->radius_m) || !isfinite(r->period_s)) continue;
+        bool want = a->nbias == 0;
+        for (int k = 0; k < a->nbias; k++) want |= fabs(a->biases[k] - r->bias_deg) < 1e-6;
+        if (want) t[(*n)++] = tb_target_from_summary(r);
+    }
+    if (*n < 2) return tb_fail(TB_ERR_INPUT, "identify: %d usable biases in the bias sweep (amp %g deg, %g Hz); need 2 or more",
+                               *n, sw->ref_amp_deg, sw->ref_freq_hz);
+    return TB_OK;
+}
+
+static tb_status reference_target(const tb_summary *s, args *a, tb_sweeps *sw, tb_target_steady *t)
+{
+    tb_status st = tb_sweeps_find(s, sw);
+    if (st) return st;
+    if (a->have_pattern) {
+        sw->ref_bias_deg = a->pattern[0];
+        sw->ref_amp_deg = a->pattern[1];
+        sw->ref_freq_hz = a->pattern[2];
+    }
+    for (size_t i = 0; i < s->n; i++) {
+        const tb_summary_row *r = &s->rows[i];
+        if (fabs(r->bias_deg - sw->ref_bias_deg) < 1e-6 && fabs(r->amp_deg - sw->ref_amp_deg) < 1e-6 &&
+            fabs(r->freq_hz - sw->ref_freq_hz) < 1e-6) {
+            *t = tb_target_from_summary(r);
+            return TB_OK;
+        }
+    }
+    return tb_fail(TB_ERR_INPUT, "identify: no summary row for the pattern bias %g deg, amp %g deg, %g Hz", sw->ref_bias_deg,
+                   sw->ref_amp_deg, sw->ref_freq_hz);
+}
+
+static bool looks_like_manifest(const char *path)
+{
+    tb_csv c;
+    if (tb_csv_open(&c, path)) { tb_clear_error(); return false; }
+    bool m = tb_csv_col(&c, "trial") >= 0;
+    tb_csv_close(&c);
+    return m;
+}
+
+static tb_status apply_bounds(tb_fit_opts *o, const char *spec)
+{
+    if (!spec) return TB_OK;
+    char buf[2048];
+    snprintf(buf, sizeof buf, "%s", spec);
+    char *save = NULL;
+    for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+        char *eq = strchr(tok, '='), *colon = eq ? strchr(eq, ':') : NULL;
+        if (!eq || !colon) return tb_fail(TB_ERR_USAGE, "--bounds: expected NAME=LO:HI, got '%s'", tok);
+        *eq = *colon = '\0';
+        int k = -1;
+        for (int i = 0; i < o->nparam; i++) if (strcmp(o->param[i], tok) == 0) k = i;
+        if (k < 0) return tb_fail(TB_ERR_USAGE, "--bounds: '%s' is not in --params", tok);
+        double lo = NAN, hi = NAN;
+        if (eq[1] && !tb_parse_double(eq + 1, &lo)) return tb_fail(TB_ERR_USAGE, "--bounds: bad lower bound '%s'", eq + 1);
+        if (colon[1] && !tb_parse_double(colon + 1, &hi)) return tb_fail(TB_ERR_USAGE, "--bounds: bad upper bound '%s'", colon + 1);
+        o->lo[k] = lo;
+        o->hi[k] = hi;
+    }
+    return TB_OK;
+}
+
+static int run_adapt(args *a, FILE *f)
+{
+    tb_adapt_row *rows;
+    size_t n;
+    tb_status st = tb_adapt_table_read(a->input, &rows, &n);
+    tb_adapt_law law;
+    if (st == TB_OK) st = tb_adapt_fit(rows, n, &law);
+    free(rows);
+    if (st) return tb_report_error("identify", st);
+    if (a->json) {
+        tb_json j;
+        tb_json_init(&j, f, true);
+        tb_json_obj(&j, NULL);
+        json_law(&j, &law);
+        tb_json_end(&j, '}');
+        tb_json_finish(&j);
+    } else text_law(f, &law, "adaptation law (29)-(30)");
+    return 0;
+}
+
+static int run_table_or_paper(args *a, FILE *f, bool paper)
+{
+    tb_summary s;
+    tb_status st = tb_summary_load(a->input, &s);
+    if (st) return tb_report_error("identify", st);
+    tb_sweeps sw;
+    tb_target_steady ref, t[32];
+    int n = 0;
+    tb_robot rb = a->cm.robot, r_beta = rb, r_bias = rb;
+    tb_fit_result fr_beta, fr_bias;
+    tb_adapt_row tab_beta[32], tab_bias[32];
+    tb_adapt_law law_beta, law_bias;
+    bool ref_only = !paper && strcmp(a->sub, "reference") == 0;
+    tb_lift_law lift = a->cm.opts.lift;
+    st = reference_target(&s, a, &sw, &ref);
+    if (st == TB_OK && !ref_only) st = bias_targets(&s, &sw, a, t, &n);
+    if (st == TB_OK && (paper || ref_only)) {
+        // Sec 3.2 and the first step of Sec 4.2.
+        if (paper || lift == TB_LIFT_BETA) st = tb_identify_reference(&rb, TB_LIFT_BETA, &ref, &fr_beta, &r_beta);
+        if (st == TB_OK && (paper || lift == TB_LIFT_BIAS)) st = tb_identify_reference(&r_beta, TB_LIFT_BIAS, &ref, &fr_bias, &r_bias);
+        r_bias.cd = r_beta.cd; r_bias.kd_kgm2 = r_beta.kd_kgm2; r_bias.cl_beta = r_beta.cl_beta;
+    }
+    if (st == TB_OK && paper) {
+        st = tb_identify_adapt(&r_bias, TB_LIFT_BETA, t, (size_t)n, tab_beta, &law_beta, &r_bias);
+        if (st == TB_OK) st = tb_identify_adapt(&r_bias, TB_LIFT_BIAS, t, (size_t)n, tab_bias, &law_bias, &r_bias);
+    } else if (st == TB_OK && !ref_only) {
+        st = tb_identify_adapt(&rb, lift, t, (size_t)n, lift == TB_LIFT_BETA ? tab_beta : tab_bias,
+                               lift == TB_LIFT_BETA ? &law_beta : &law_bias, &r_bias);
+    }
+    tb_summary_free(&s);
+    if (st) return tb_report_error("identify", st);
+    const tb_robot *final = ref_only ? (lift == TB_LIFT_BETA ? &r_beta : &r_bias) : &r_bias;
+    if ((st = save_robot(a->robot_out, final))) return tb_report_error("identify", st);
+    bool wrote_table = false;
+    if (!paper && !ref_only && a->out && !a->json) {
+        // `table -o FILE` writes the TABLE CSV itself (for identify adapt).
+        tb_adapt_row *tab = lift == TB_LIFT_BETA ? tab_beta : tab_bias;
+        fprintf(f, "bias_deg,cd,kd\n");
+        for (int i = 0; i < n; i++) fprintf(f, "%.9g,%.9g,%.9g\n", tab[i].bias_deg, tab[i].cd, tab[i].kd_kgm2);
+        wrote_table = true;
+    }
+    if (wrote_table) return 0;
+    static const char *const REF_BETA[3] = {"hydro.cd", "hydro.kd", "hydro.cl_beta"};
+    static const char *const REF_BIAS[3] = {"bias_lift.cd", "bias_lift.kd", "bias_lift.cl_bias"};
+    tb_fit_opts ob = tb_fit_opts_default(), oc = tb_fit_opts_default();
+    for (int i = 0; i < 3; i++) { ob.param[i] = REF_BETA[i]; oc.param[i] = REF_BIAS[i]; }
+    bool do_beta = paper || (ref_only && lift == TB_LIFT_BETA), do_bias = paper || (ref_only && lift == TB_LIFT_BIAS);
+    bool tab_b = paper || (!ref_only && lift == TB_LIFT_BETA), tab_l = paper || (!ref_only && lift == TB_LIFT_BIAS);
+    if (a->json) {
+        tb_json j;
+        tb_json_init(&j, f, true);
+        tb_json_obj(&j, NULL);
+        tb_json_obj(&j, "reference_pattern");
+        tb_json_num(&j, "bias_deg", sw.ref_bias_deg);
+        tb_json_num(&j, "amp_deg", sw.ref_amp_deg);
+        tb_json_num(&j, "freq_hz", sw.ref_freq_hz);
+        tb_json_bool(&j, "beta0_measured", isfinite(ref.beta0_rad));
+        tb_json_end(&j, '}');
+        if (do_beta) json_fit(&j, "sec32_lift_beta", &ob, &fr_beta);
+        if (do_bias) json_fit(&j, "sec42_lift_bias", &oc, &fr_bias);
+        for (int w = 0; w < 2; w++) {
+            if (!(w ? tab_l : tab_b)) continue;
+            tb_json_obj(&j, w ? "adapt_lift_bias" : "adapt_lift_beta");
+            tb_json_arr(&j, "table");
+            const tb_adapt_row *tab = w ? tab_bias : tab_beta;
+            for (int i = 0; i < n; i++) {
+                tb_json_obj(&j, NULL);
+                tb_json_num(&j, "bias_deg", tab[i].bias_deg);
+                tb_json_num(&j, "cd", tab[i].cd);
+                tb_json_num(&j, "kd", tab[i].kd_kgm2);
+                tb_json_end(&j, '}');
+            }
+            tb_json_end(&j, ']');
+            json_law(&j, w ? &law_bias : &law_beta);
+            tb_json_end(&j, '}');
+        }
+        tb_json_end(&j, '}');
+        tb_json_finish(&j);
+    } else {
+        fprintf(f, "reference pattern: bias %g deg, amplitude %g deg, %g Hz%s\n", sw.ref_bias_deg, sw.ref_amp_deg,
+                sw.ref_freq_hz, isfinite(ref.beta0_rad) ? "" : " (no beta0 measured: lift coefficient kept)");
+        if (do_beta) { fprintf(f, "Sec 3.2 (lift 20):\n"); text_fit(f, &ob, &fr_beta); }
+        if (do_bias) { fprintf(f, "Sec 4.2 (lift 31):\n"); text_fit(f, &oc, &fr_bias); }
+        for (int w = 0; w < 2; w++) {
+            if (!(w ? tab_l : tab_b)) continue;
+            const tb_adapt_row *tab = w ? tab_bias : tab_beta;
+            fprintf(f, "per-bias C_D, K_D with lift (%s):\n", w ? "31" : "20");
+            for (int i = 0; i < n; i++) fprintf(f, "  %6g deg  C_D %.4f  K_D %.4e\n", tab[i].bias_deg, tab[i].cd, tab[i].kd_kgm2);
+            text_law(f, w ? &law_bias : &law_beta, w ? "law with lift (31)" : "law (29)-(30) with lift (20)");
+        }
+    }
+    return 0;
+}
+
+static int run_fit(args *a, FILE *f)
+{
+    tb_fit_opts *o = &a->fo;
+    o->model = a->cm.opts;
+    o->quiet = !a->verbose;
+    tb_status st = apply_bounds(o, a->bounds);
+    if (st) return tb_report_error("identify", st);
+    tb_summary s = {0};
+    tb_manifest m = {0};
+    tb_traj *tr = NULL;
+    tb_target_traj *tt = NULL;
+    tb_target_steady *ts = NULL;
+    size_t ntt = 0;
+    int rc = 0;
+    if (looks_like_manifest(a->input)) {
+        st = tb_manifest_read(a->input, &m);
+        for (int i = 0; st == TB_OK && i < m.nerr; i++) fprintf(stderr, "tailbeat identify: skipped: %s\n", m.errors[i]);
+        if (st == TB_OK) {
+            tr = calloc(m.n + 1, sizeof *tr);
+            tt = calloc(m.n + 1, sizeof *tt);
+            if (!tr || !tt) st = tb_fail(TB_ERR_NOMEM, "identify: out of memory");
+        }
+        for (size_t i = 0; st == TB_OK && i < m.n; i++) {
+            const tb_trial *t = &m.trials[i];
+            if (t->is_video) { fprintf(stderr, "tailbeat identify: %s: video source: run tailbeat batch first and fit its outputs\n", t->id); continue; }
+            if (tb_traj_read(t->source, &tr[ntt])) { fprintf(stderr, "tailbeat identify: skipped: %s\n", tb_last_error()); rc = 1; continue; }
+            tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
+            p.phase_rad = t->phase_deg * M_PI / 180;
+            tt[ntt] = (tb_target_traj){&tr[ntt], p, t->t_start_s, NAN};
+            ntt++;
+        }
+        if (st == TB_OK && ntt == 0) st = tb_fail(TB_ERR_INPUT, "%s: no trajectory to fit", a->input);
+    } else {
+        st = tb_summary_load(a->input, &s);
+        if (st == TB_OK && !(ts = calloc(s.n + 1, sizeof *ts))) st = tb_fail(TB_ERR_NOMEM, "identify: out of memory");
+        for (size_t i = 0; st == TB_OK && i < s.n; i++) ts[i] = tb_target_from_summary(&s.rows[i]);
+    }
+    tb_fit_result r;
+    tb_robot fitted;
+    if (st == TB_OK) st = tb_fit(&a->cm.robot, o, ts, s.n, tt, ntt, &r, &fitted);
+    if (st == TB_OK) st = save_robot(a->robot_out, &fitted);
+    if (st == TB_OK) {
+        if (a->json) {
+            tb_json j;
+            tb_json_init(&j, f, true);
+            tb_json_obj(&j, NULL);
+            tb_json_str(&j, "input", a->input);
+            tb_json_int(&j, "patterns", (long)s.n);
+            tb_json_int(&j, "trajectories", (long)ntt);
+            json_fit(&j, "fit", o, &r);
+            tb_json_end(&j, '}');
+            tb_json_finish(&j);
+        } else {
+            fprintf(f, "fit of %d parameter(s) to %zu pattern(s), %zu trajector%s:\n", o->nparam, s.n, ntt, ntt == 1 ? "y" : "ies");
+            text_fit(f, o, &r);
+        }
+    }
+    for (size_t i = 0; i < ntt; i++) tb_traj_free(&tr[i]);
+    free(tr);
+    free(tt);
+    free(ts);
+    tb_summary_free(&s);
+    tb_manifest_free(&m);
+    if (st) return tb_report_error("identify", st);
+    return rc;
+}
+
+int tb_cmd_identify(int argc, char **argv)
+{
+    const char *cmd = "identify";
+    struct option lo[48] = {
+        {"json", no_argument, 0, O_JSON},          {"help", no_argument, 0, O_HELP},
+        {"pattern", required_argument, 0, O_PATTERN}, {"biases", required_argument, 0, O_BIASES},
+        {"robot-out", required_argument, 0, O_ROBOT_OUT}, {"params", required_argument, 0, O_PARAMS},
+        {"bounds", required_argument, 0, O_BOUNDS}, {"starts", required_argument, 0, O_STARTS},
+        {"spread", required_argument, 0, O_SPREAD}, {"weight", required_argument, 0, O_WEIGHT},
+        {"pos-sd", required_argument, 0, O_POSSD}, {"max-iter", required_argument, 0, O_MAXIT},
+        {"rtol", required_argument, 0, O_RTOL},    {"verbose", no_argument, 0, O_VERBOSE},
+        {"list-params", no_argument, 0, O_LIST},
+    };
+    int nlo = tb_cli_model_longopts(lo, 15);
+    memset(&lo[nlo], 0, sizeof lo[nlo]);
+    args a;
+    memset(&a, 0, sizeof a);
+    tb_cli_model_init(&a.cm);
+    a.fo = tb_fit_opts_default();
+    bool err = false;
+    int c;
+    long l;
+    optind = 1;
+    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+        switch (c) {
+        case 'h': case O_HELP: printf("%s", HELP); return 0;
+        case O_LIST:
+            for (const char *const *p = tb_param_names(); *p; p++) printf("%s\n", *p);
+            return 0;
+        case 'o': a.out = optarg; break;
+        case O_JSON: a.json = true; break;
+        case O_VERBOSE: a.verbose = true; break;
+        case O_ROBOT_OUT: a.robot_out = optarg; break;
+        case O_PATTERN: {
+            int n;
+            if (!parse_list(cmd, "--pattern", optarg, a.pattern, 3, &n) || n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F");
+            a.have_pattern = true;
+            break;
+        }
+        case O_BIASES: if (!parse_list(cmd, "--biases", optarg, a.biases, 32, &a.nbias)) return TB_EXIT_USAGE; break;
+        case O_PARAMS: {
+            char buf[1024];
+            snprintf(buf, sizeof buf, "%s", optarg);
+            char *save = NULL;
+            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+                tb_status st = tb_fit_opts_add(&a.fo, tok);
+                if (st) return tb_usage_error(cmd, "%s", tb_last_error());
+            }
+            break;
+        }
+        case O_BOUNDS: a.bounds = optarg; break;
+        case O_STARTS: if (!tb_arg_int(cmd, "--starts", optarg, 1, 1000, &l)) return TB_EXIT_USAGE; a.fo.starts = (int)l; break;
+        case O_MAXIT: if (!tb_arg_int(cmd, "--max-iter", optarg, 1, 100000, &l)) return TB_EXIT_USAGE; a.fo.max_iter = (int)l; break;
+        case O_SPREAD: if (!tb_arg_double(cmd, "--spread", optarg, &a.fo.spread)) return TB_EXIT_USAGE; break;
+        case O_POSSD:
+            if (!tb_arg_double(cmd, "--pos-sd", optarg, &a.fo.pos_sd_m) || !(a.fo.pos_sd_m > 0)) return tb_usage_error(cmd, "--pos-sd must be > 0");
+            break;
+        case O_RTOL:
+            if (!tb_arg_double(cmd, "--rtol", optarg, &a.fo.rtol) || !(a.fo.rtol > 0)) return tb_usage_error(cmd, "--rtol must be > 0");
+            break;
+        case O_WEIGHT:
+            if (strcmp(optarg, "rel") == 0) a.fo.weight = TB_WEIGHT_RELATIVE;
+            else if (strcmp(optarg, "sd") == 0) a.fo.weight = TB_WEIGHT_SD;
+            else return tb_usage_error(cmd, "--weight must be 'rel' or 'sd', got '%s'", optarg);
+            break;
+        default:
+            if (tb_cli_model_option(&a.cm, cmd, c, optarg, &err)) {
+                if (err) return TB_EXIT_USAGE;
+                break;
+            }
+            return tb_usage_error(cmd, "unknown option");
+        }
+    }
+    if (optind + 2 != argc) return tb_usage_error(cmd, "expected a subcommand (adapt, table, reference, paper, fit) and one input");
+    a.sub = argv[optind];
+    a.input = argv[optind + 1];
+    bool is_fit = strcmp(a.sub, "fit") == 0;
+    if (!is_fit && a.fo.nparam) return tb_usage_error(cmd, "--params is for 'identify fit'");
+    if (is_fit && a.fo.nparam == 0) return tb_usage_error(cmd, "identify fit needs --params");
+    if (strcmp(a.sub, "adapt") && strcmp(a.sub, "table") && strcmp(a.sub, "reference") && strcmp(a.sub, "paper") && !is_fit)
+        return tb_usage_error(cmd, "unknown subcommand '%s'", a.sub);
+    tb_outfile of;
+    tb_status st = tb_out_open(&of, a.out);
+    if (st) return tb_report_error(cmd, st);
+    int rc;
+    if (strcmp(a.sub, "adapt") == 0) rc = run_adapt(&a, of.f);
+    else if (is_fit) rc = run_fit(&a, of.f);
+    else rc = run_table_or_paper(&a, of.f, strcmp(a.sub, "paper") == 0);
+    if (rc == TB_EXIT_USAGE || (rc && !is_fit)) { tb_out_abort(&of); return rc; }
+    if ((st = tb_out_commit(&of))) return tb_report_error(cmd, st);
+    return rc;
+}

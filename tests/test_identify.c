@@ -1,0 +1,211 @@
+// Identification: the paper's Table 2 -> (29)-(30), closed-loop recovery of
+// known coefficients from model-generated summaries and trajectories.
+#include "harness.h"
+
+static tb_status model_steady(const tb_robot *rb, tb_model_opts o, double b, double a, double f, tb_steady *s)
+{
+    tb_pattern p = tb_pattern_deg(b, a, f);
+    tb_model m;
+    tb_status st = tb_model_init(&m, rb, &p, &o);
+    return st ? st : tb_steady_solve(&m, NULL, s);
+}
+
+// Sec 4.1: least squares on Table 2 gives the printed coefficients.
+static int test_identify_adapt_table2(void)
+{
+    const tb_adapt_row t2[] = {{20, 0.2231, 1.129e-3}, {30, 0.2112, 1.174e-3}, {40, 0.2712, 1.282e-3}};
+    tb_adapt_law law;
+    CHECK_OK(tb_adapt_fit(t2, 3, &law));
+    CHECK_NEAR(law.cd0, 0.1936, 0.00005);
+    CHECK_NEAR(law.cd1, 0.1412, 0.00005);
+    CHECK_NEAR(law.kd0_kgm2, 9.655e-4, 0.0005e-4);
+    CHECK_NEAR(law.kd1_kgm2, 4.383e-4, 0.0005e-4);
+    CHECK(law.cd1_se > 0 && law.kd1_se_kgm2 > 0 && law.n == 3);
+    // The standard error of a slope: closed form s / sqrt(Sxx).
+    double a[3], xm = 0, sxx = 0, rss = 0;
+    for (int i = 0; i < 3; i++) { a[i] = t2[i].bias_deg * M_PI / 180; xm += a[i] / 3; }
+    for (int i = 0; i < 3; i++) {
+        sxx += (a[i] - xm) * (a[i] - xm);
+        double r = t2[i].kd_kgm2 - law.kd0_kgm2 - law.kd1_kgm2 * a[i];
+        rss += r * r;
+    }
+    CHECK_NEAR(law.kd1_se_kgm2, sqrt(rss / 1) / sqrt(sxx), 1e-12);
+    // Two equal biases cannot identify a slope.
+    const tb_adapt_row same[] = {{20, 0.2, 1e-3}, {-20, 0.21, 1e-3}};
+    CHECK(tb_adapt_fit(same, 2, &law) == TB_ERR_INPUT);
+    return 0;
+}
+
+// The CLI on a TABLE file, as formats.md specifies.
+static int test_identify_adapt_cli(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[4096];
+    snprintf(path, sizeof path, "%s/table2.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,cd,kd\n20,0.2231,1.129e-3\n30,0.2112,1.174e-3\n40,0.2712,1.282e-3\n", f);
+    fclose(f);
+    CHECK(tb_test_capture(out, sizeof out, "%s identify adapt %s --json", tb_test_bin(), path) == 0);
+    CHECK_NEAR(tb_test_json_num(out, "cd0"), 0.1936, 0.00005);
+    CHECK_NEAR(tb_test_json_num(out, "cd1"), 0.1412, 0.00005);
+    CHECK_NEAR(tb_test_json_num(out, "kd0"), 9.655e-4, 0.0005e-4);
+    CHECK_NEAR(tb_test_json_num(out, "kd1"), 4.383e-4, 0.0005e-4);
+    CHECK(tb_test_json_num(out, "cd1_se") > 0);
+    f = fopen(path, "w");
+    fputs("bias_deg,cd,kd\n20,0.2231,x\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s identify adapt %s --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "table2.csv:2"));
+    return 0;
+}
+
+// Sec 3.2 closed loop: radius, period and beta0 made by the model with the
+// paper's coefficients; the fit from a distant start recovers them.
+static int test_identify_reference_closed_loop(void)
+{
+    tb_robot truth = tb_robot_default();
+    tb_steady s;
+    CHECK_OK(model_steady(&truth, tb_model_opts_default(), 20, 15, 0.9, &s));
+    tb_target_steady t = {tb_pattern_deg(20, 15, 0.9), s.radius_m, NAN, s.period_s, NAN, s.beta0_rad, NAN};
+    tb_robot start = truth;
+    start.cd = 0.30;
+    start.cl_beta = 3.0;
+    start.kd_kgm2 = 8e-4;
+    tb_fit_result r;
+    tb_robot fitted;
+    CHECK_OK(tb_identify_reference(&start, TB_LIFT_BETA, &t, &r, &fitted));
+    CHECK_NEAR(fitted.cd, 0.2231, 0.2231 * 1e-4);
+    CHECK_NEAR(fitted.cl_beta, 4.50, 4.50 * 1e-4);
+    CHECK_NEAR(fitted.kd_kgm2, 11.29e-4, 11.29e-4 * 1e-4);
+    CHECK(r.nparam == 3 && r.dof == 0 && r.rms < 1e-6);
+    return 0;
+}
+
+// Sec 4.1 closed loop: summaries at biases 20, 30, 40 made with the adapted
+// model; per-bias fits with C_Lbeta fixed then (29)-(30) recover the law, and
+// the per-bias table equals the law evaluated at each bias.
+static int test_identify_adapt_closed_loop(void)
+{
+    tb_robot truth = tb_robot_default();
+    tb_model_opts ad = tb_model_opts_default();
+    ad.drag = TB_DRAG_ADAPTED;
+    const double biases[3] = {20, 30, 40};
+    tb_target_steady t[3];
+    for (int i = 0; i < 3; i++) {
+        tb_steady s;
+        CHECK_OK(model_steady(&truth, ad, biases[i], 15, 0.9, &s));
+        t[i] = (tb_target_steady){tb_pattern_deg(biases[i], 15, 0.9), s.radius_m, NAN, s.period_s, NAN, NAN, NAN};
+    }
+    tb_adapt_row table[3];
+    tb_adapt_law law;
+    tb_robot out;
+    CHECK_OK(tb_identify_adapt(&truth, TB_LIFT_BETA, t, 3, table, &law, &out));
+    for (int i = 0; i < 3; i++) {
+        double a = biases[i] * M_PI / 180;
+        CHECK_NEAR(table[i].cd, truth.cd0 + truth.cd1 * a * a, 1e-5);
+        CHECK_NEAR(table[i].kd_kgm2, truth.kd0_kgm2 + truth.kd1_kgm2 * a, 1e-8);
+    }
+    CHECK_NEAR(law.cd0, 0.1936, 1e-4);
+    CHECK_NEAR(law.cd1, 0.1412, 1e-4);
+    CHECK_NEAR(law.kd0_kgm2, 9.655e-4, 1e-7);
+    CHECK_NEAR(law.kd1_kgm2, 4.383e-4, 1e-7);
+    CHECK_NEAR(out.cd0, law.cd0, 0);
+    return 0;
+}
+
+// General fit on whole trajectories: a drag coefficient and a water current
+// recovered from noisy simulated trajectories (positions only, no heading),
+// with standard errors consistent with the noise.
+static int test_identify_fit_trajectories(void)
+{
+    tb_robot truth = tb_robot_default();
+    truth.cd = 0.26;
+    tb_model_opts mo = tb_model_opts_default();
+    mo.fx.current_vx_mps = 0.004;
+    const double biases[2] = {25, -30};
+    tb_traj tr[2];
+    tb_target_traj tt[2];
+    unsigned long long rng = 42;
+    const double sd = 0.002;
+    for (int k = 0; k < 2; k++) {
+        tb_pattern p = tb_pattern_deg(biases[k], 15, 0.9);
+        tb_model m;
+        CHECK_OK(tb_model_init(&m, &truth, &p, &mo));
+        tb_sim_opts so = tb_sim_opts_default();
+        so.t1_s = tb_test_san() ? 8 : 20;
+        so.dt_out_s = 0.1;
+        CHECK_OK(tb_simulate(&m, &so, &tr[k]));
+        for (size_t i = 0; i < tr[k].n; i++) {
+            tr[k].col[TB_COL_X][i] += sd * tb_test_normal(&rng);
+            tr[k].col[TB_COL_Y][i] += sd * tb_test_normal(&rng);
+        }
+        // positions only, as a tracker gives
+        for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr[k].col[c]); tr[k].col[c] = NULL; }
+        tt[k] = (tb_target_traj){&tr[k], p, 0, NAN};
+    }
+    tb_fit_opts o = tb_fit_opts_default();
+    CHECK_OK(tb_fit_opts_add(&o, "hydro.cd"));
+    CHECK_OK(tb_fit_opts_add(&o, "effect.current_vx"));
+    o.pos_sd_m = sd;
+    o.rtol = 1e-7;
+    o.starts = 2;
+    tb_robot start = tb_robot_default();
+    tb_fit_result r;
+    CHECK_OK(tb_fit(&start, &o, NULL, 0, tt, 2, &r, NULL));
+    fprintf(stderr, "  cd %.5f +- %.5f, vx %.5f +- %.5f, rms %.4f m, fit %.2f %%\n", r.value[0], r.se[0], r.value[1],
+            r.se[1], r.rms_pos_m, r.fit_pct);
+    CHECK(r.converged);
+    CHECK(fabs(r.value[0] - 0.26) < 4 * r.se[0] + 1e-4);
+    CHECK(fabs(r.value[1] - 0.004) < 4 * r.se[1] + 1e-5);
+    CHECK(r.se[0] > 0 && r.se[0] < 0.01);
+    // The residual reduces to the noise (sd per coordinate)
+    CHECK(r.rms_pos_m < 2.0 * sd && r.rms_pos_m > 0.5 * sd);
+    CHECK(r.fit_pct > 95);
+    CHECK(fabs(r.corr[0][1]) <= 1 && r.corr[0][0] > 0.999);
+    for (int k = 0; k < 2; k++) tb_traj_free(&tr[k]);
+    return 0;
+}
+
+// Bounds hold, several starts, and SD weighting on a summary over a sweep.
+static int test_identify_fit_bounds_starts(void)
+{
+    tb_robot truth = tb_robot_default();
+    const double biases[4] = {15, 25, 35, 45};
+    tb_target_steady t[4];
+    for (int i = 0; i < 4; i++) {
+        tb_steady s;
+        CHECK_OK(model_steady(&truth, tb_model_opts_default(), biases[i], 15, 0.9, &s));
+        t[i] = (tb_target_steady){tb_pattern_deg(biases[i], 15, 0.9), s.radius_m, 0.01, s.period_s, 1.0, NAN, NAN};
+    }
+    tb_fit_opts o = tb_fit_opts_default();
+    CHECK_OK(tb_fit_opts_add(&o, "hydro.cd"));
+    CHECK_OK(tb_fit_opts_add(&o, "hydro.kd"));
+    o.weight = TB_WEIGHT_SD;
+    o.starts = 2;
+    tb_robot start = truth;
+    start.cd = 0.15;
+    start.kd_kgm2 = 2e-3;
+    tb_fit_result r;
+    CHECK_OK(tb_fit(&start, &o, t, 4, NULL, 0, &r, NULL));
+    CHECK_NEAR(r.value[0], 0.2231, 1e-4);
+    CHECK_NEAR(r.value[1], 11.29e-4, 1e-7);
+    CHECK(r.dof == 6 && r.fit_pct > 99.9);
+    // An upper bound below the truth: the estimate stays inside it.
+    o.hi[0] = 0.2;
+    o.weight = TB_WEIGHT_RELATIVE;
+    o.starts = 1;
+    CHECK_OK(tb_fit(&start, &o, t, 4, NULL, 0, &r, NULL));
+    CHECK(r.value[0] < 0.2 && r.value[0] > 0.19);
+    CHECK(r.rms > 1e-3);
+    // Unknown parameter and too little data are errors.
+    tb_fit_opts bad = tb_fit_opts_default();
+    CHECK(tb_fit_opts_add(&bad, "hydro.colour") == TB_ERR_INPUT);
+    CHECK_OK(tb_fit_opts_add(&bad, "hydro.cd"));
+    CHECK_OK(tb_fit_opts_add(&bad, "hydro.kd"));
+    CHECK_OK(tb_fit_opts_add(&bad, "hydro.cl_beta"));
+    t[0].beta0_rad = NAN;
+    CHECK(tb_fit(&start, &bad, t, 1, NULL, 0, &r, NULL) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "not enough data"));
+    return 0;
+}
