@@ -168,7 +168,7 @@ static int test_identify_fit_trajectories(void)
 }
 
 // Bounds hold, several starts, and SD weighting on a summary over a sweep.
-static int test_identify_fit_bounds_starts(void)
+static int test_slow_identify_fit_bounds_starts(void)
 {
     tb_robot truth = tb_robot_default();
     const double biases[4] = {15, 25, 35, 45};
