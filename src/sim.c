@@ -1,4 +1,6 @@
 // Time integration with SUNDIALS CVODES: the only file that includes SUNDIALS.
+// The model is not stiff (its fastest time scale is the tail beat), so the
+// integrator is Adams-Moulton with fixed-point iteration: no Jacobian needed.
 // Builds on SUNDIALS 6 and 7 (SUNContext_Create's first argument changed type;
 // realtype became sunrealtype).
 #include "tailbeat/sim.h"
@@ -10,8 +12,7 @@
 #include <string.h>
 #include <sundials/sundials_context.h>
 #include <sundials/sundials_version.h>
-#include <sunlinsol/sunlinsol_dense.h>
-#include <sunmatrix/sunmatrix_dense.h>
+#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 
 #if SUNDIALS_VERSION_MAJOR >= 7
 #define TB_SUN_COMM SUN_COMM_NULL
@@ -25,8 +26,7 @@ struct tb_integrator {
     SUNContext ctx;
     void *cvode;
     N_Vector y;
-    SUNMatrix A;
-    SUNLinearSolver LS;
+    SUNNonlinearSolver NLS;
     double rtol, atol;
     int initialised;
     long steps;
@@ -61,8 +61,7 @@ void tb_integrator_destroy(tb_integrator *it)
 {
     if (!it) return;
     if (it->cvode) CVodeFree(&it->cvode);
-    if (it->LS) SUNLinSolFree(it->LS);
-    if (it->A) SUNMatDestroy(it->A);
+    if (it->NLS) SUNNonlinSolFree(it->NLS);
     if (it->y) N_VDestroy(it->y);
     if (it->ctx) SUNContext_Free(&it->ctx);
     free(it);
@@ -80,23 +79,32 @@ tb_status tb_integrator_create(const tb_model *m, double rtol, double atol, tb_i
     it->atol = atol;
     if (SUNContext_Create(TB_SUN_COMM, &it->ctx) != 0) goto fail;
     it->y = N_VNew_Serial(it->n, it->ctx);
-    it->A = SUNDenseMatrix(it->n, it->n, it->ctx);
-    it->LS = it->y && it->A ? SUNLinSol_Dense(it->y, it->A, it->ctx) : NULL;
+    it->NLS = it->y ? SUNNonlinSol_FixedPoint(it->y, 0, it->ctx) : NULL;
     it->cvode = CVodeCreate(CV_ADAMS, it->ctx);
-    if (!it->y || !it->A || !it->LS || !it->cvode) goto fail;
+    if (!it->y || !it->NLS || !it->cvode) goto fail;
     N_VConst(0, it->y);
+    N_VEnableFusedOps_Serial(it->y, SUNTRUE); // fewer calls per step for this tiny system
     if (CVodeInit(it->cvode, rhs, 0, it->y) != CV_SUCCESS) goto fail;
     if (CVodeSStolerances(it->cvode, rtol, atol) != CV_SUCCESS) goto fail;
     if (CVodeSetUserData(it->cvode, it) != CV_SUCCESS) goto fail;
-    if (CVodeSetLinearSolver(it->cvode, it->LS, it->A) != CV_SUCCESS) goto fail;
+    if (CVodeSetNonlinearSolver(it->cvode, it->NLS) != CV_SUCCESS) goto fail;
     CVodeSetErrHandlerFn(it->cvode, silent_handler, NULL);
     CVodeSetMaxNumSteps(it->cvode, 100000);
-    CVodeSetMaxOrd(it->cvode, 12);
+    CVodeSetMaxOrd(it->cvode, 5);
     *out = it;
     return TB_OK;
 fail:
     tb_integrator_destroy(it);
     return tb_fail(TB_ERR_NOMEM, "integrator: SUNDIALS could not be set up");
+}
+
+tb_status tb_integrator_set_tolerances(tb_integrator *it, double rtol, double atol)
+{
+    if (!(rtol > 0) || !(atol > 0)) return tb_fail(TB_ERR_INPUT, "integrator: tolerances must be > 0");
+    it->rtol = rtol;
+    it->atol = atol;
+    return CVodeSStolerances(it->cvode, rtol, atol) == CV_SUCCESS ? TB_OK
+                                                                 : tb_fail(TB_ERR_SOLVER, "integrator: CVodeSStolerances failed");
 }
 
 tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m)
@@ -116,6 +124,7 @@ tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, doub
     if (CVodeReInit(it->cvode, t0, it->y) != CV_SUCCESS)
         return tb_fail(TB_ERR_SOLVER, "integrator: CVodeReInit failed");
     CVodeSetStopTime(it->cvode, t1);
+    CVodeSetInitStep(it->cvode, (t1 - t0) * 1e-3); // skips most of the start-up ramp
     sunrealtype t = t0;
     int k = 0;
     while (k < nsamp && ts[k] <= t0) { memcpy(ys + (size_t)k * it->n, y0, (size_t)it->n * sizeof(double)); k++; }

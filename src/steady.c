@@ -1,28 +1,37 @@
 // Periodic steady state by Newton shooting on the body-frame state.
 //
 // In steady turning the body-frame state z = (u, v, r[, alpha]) is periodic
-// with the tail-beat period T: z = P(z), where P integrates one cycle. Newton
-// solves P(z) - z = 0 with a finite-difference Jacobian. The body's pose then
-// changes by the same rigid motion (rotation dpsi, displacement d) every
-// cycle, which is a rotation about a fixed centre: radius and turning period
-// follow exactly from (dpsi, d).
+// with the tail-beat period T: z = P(z), where P integrates one cycle. We solve
+// F(z) = P(z) - z = 0 by quasi-Newton shooting: a finite-difference Jacobian
+// once, then Broyden's rank-one updates (one cycle per iteration), first with
+// loose integrator tolerances to get near the orbit cheaply, then with the
+// requested tolerances to polish. The body's pose then changes by the same
+// rigid motion (rotation dpsi, displacement d) every cycle, which is a
+// rotation about a fixed centre: radius and turning period follow exactly.
 #include "tailbeat/steady.h"
 
 #include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "tailbeat/sim.h"
 
+enum { NZ_MAX = 4, NSAMP_MAX = 4096 };
+
 tb_steady_opts tb_steady_opts_default(void)
 {
-    tb_steady_opts o = {.rtol = 1e-10, .atol = 1e-12, .newton_tol = 1e-10, .max_iter = 30, .warmup_cycles = 2, .samples = 256};
+    tb_steady_opts o = {.rtol = 1e-8, .atol = 1e-10, .newton_tol = 1e-9, .max_iter = 40, .warmup_cycles = 1, .samples = 128};
     return o;
 }
 
 // Solves the small dense system J x = b (n <= 4) by Gaussian elimination with
-// partial pivoting. Returns 1 when singular.
-static int solve_dense(int n, double J[4][4], double b[4], double x[4])
+// partial pivoting; J and b are not modified. Returns 1 when singular.
+static int solve_dense(int n, const double Jin[NZ_MAX][NZ_MAX], const double bin[NZ_MAX], double x[NZ_MAX])
 {
+    double J[NZ_MAX][NZ_MAX], b[NZ_MAX];
+    memcpy(J, Jin, sizeof J);
+    memcpy(b, bin, sizeof b);
     for (int k = 0; k < n; k++) {
         int p = k;
         for (int i = k + 1; i < n; i++) if (fabs(J[i][k]) > fabs(J[p][k])) p = i;
@@ -45,103 +54,154 @@ static int solve_dense(int n, double J[4][4], double b[4], double x[4])
     return 0;
 }
 
-// One cycle from body state z (pose at the origin): returns the end state.
-static tb_status cycle(tb_integrator *it, const tb_model *m, double T, const double *z, double *yend)
+typedef struct shooter {
+    tb_integrator *it;
+    const tb_model *m;
+    double T;
+    int nz;
+    double scale[NZ_MAX];   // residual scales
+    int ns;                 // samples per cycle when sampling
+    double *ts, *ys;        // sample buffers (thread-local storage)
+    long cycles;
+} shooter;
+
+// F = P(z) - z; *res its scaled RMS norm; yend the full end state. With
+// `sample` the cycle's states are stored in sh->ys.
+static tb_status residual(shooter *sh, const double *z, double *F, double *res, double *yend, int sample)
 {
     double y[TB_NSTATE_MAX] = {0};
-    int nz = m->nstate - 3;
-    memcpy(y + 3, z, (size_t)nz * sizeof(double));
-    return tb_integrator_run(it, 0, y, T, yend, 0, NULL, NULL);
+    memcpy(y + 3, z, (size_t)sh->nz * sizeof(double));
+    sh->cycles++;
+    tb_status st = tb_integrator_run(sh->it, 0, y, sh->T, yend, sample ? sh->ns : 0, sh->ts, sh->ys);
+    if (st) return st;
+    double s = 0;
+    for (int i = 0; i < sh->nz; i++) {
+        F[i] = yend[3 + i] - z[i];
+        double q = F[i] / sh->scale[i];
+        s += q * q;
+    }
+    *res = sqrt(s / sh->nz);
+    return isfinite(*res) ? TB_OK : tb_fail(TB_ERR_SOLVER, "steady: the state diverged during shooting");
 }
 
-static double scaled_norm(int nz, const double *r, const double *scale)
+// Forward-difference Jacobian of F at z (F0 = F(z) given). The step is well
+// above the integration error (rtol) so that the difference is not noise.
+static tb_status jacobian(shooter *sh, const double *z, const double *F0, double J[NZ_MAX][NZ_MAX], double rtol)
 {
-    double s = 0;
-    for (int i = 0; i < nz; i++) { double q = r[i] / scale[i]; s += q * q; }
-    return sqrt(s / nz);
+    for (int j = 0; j < sh->nz; j++) {
+        double zp[NZ_MAX], Fp[NZ_MAX], yend[TB_NSTATE_MAX], r;
+        memcpy(zp, z, sizeof zp);
+        double h = fmax(1e-7, 0.3 * sqrt(rtol)) * sh->scale[j];
+        zp[j] += h;
+        tb_status st = residual(sh, zp, Fp, &r, yend, 0);
+        if (st) return st;
+        for (int i = 0; i < sh->nz; i++) J[i][j] = (Fp[i] - F0[i]) / h;
+    }
+    return TB_OK;
+}
+
+// Quasi-Newton iterations until the scaled residual is below tol. On entry
+// F, res hold F(z); J a Jacobian estimate, refreshed by finite differences when
+// a step fails to reduce the residual.
+static tb_status iterate(shooter *sh, double *z, double *F, double *res, double J[NZ_MAX][NZ_MAX], double tol,
+                         double rtol, int sample, int max_iter, int *iters, double *yend)
+{
+    const int nz = sh->nz;
+    int fresh = 0; // J is a finite-difference Jacobian at the current z
+    while (*res >= tol) {
+        if (*iters >= max_iter)
+            return tb_fail(TB_ERR_SOLVER, "steady: Newton shooting did not converge in %d iterations (residual %.3g)",
+                           *iters, *res);
+        (*iters)++;
+        double b[NZ_MAX], dz[NZ_MAX];
+        for (int i = 0; i < nz; i++) b[i] = -F[i];
+        if (solve_dense(nz, J, b, dz)) return tb_fail(TB_ERR_SOLVER, "steady: singular shooting Jacobian");
+        double lam = 1, zt[NZ_MAX], Ft[NZ_MAX], rt = INFINITY, yt[TB_NSTATE_MAX];
+        for (int h = 0; h < 8; h++, lam *= 0.5) {
+            for (int i = 0; i < nz; i++) zt[i] = z[i] + lam * dz[i];
+            tb_status st = residual(sh, zt, Ft, &rt, yt, sample);
+            if (st) return st;
+            if (rt < *res) break;
+            if (!fresh) break; // a Broyden Jacobian may be poor: refresh it first
+        }
+        if (!(rt < *res)) {
+            if (fresh) return tb_fail(TB_ERR_SOLVER, "steady: Newton shooting stalled at residual %.3g", *res);
+            tb_status st = jacobian(sh, z, F, J, rtol);
+            if (st) return st;
+            fresh = 1;
+            continue;
+        }
+        if (rt > 0.5 * *res) {
+            // Slow progress: Broyden has drifted from the true Jacobian; take a
+            // fresh finite-difference one at the new point.
+            tb_status st = jacobian(sh, zt, Ft, J, rtol);
+            if (st) return st;
+            memcpy(z, zt, sizeof zt);
+            memcpy(F, Ft, sizeof Ft);
+            memcpy(yend, yt, sizeof yt);
+            *res = rt;
+            fresh = 1;
+            continue;
+        }
+        // Broyden's update J += ((Ft - F) - J s) s' / (s' s), with s = zt - z.
+        double s[NZ_MAX], ss = 0;
+        for (int i = 0; i < nz; i++) { s[i] = zt[i] - z[i]; ss += s[i] * s[i]; }
+        if (ss > 0)
+            for (int i = 0; i < nz; i++) {
+                double Js = 0;
+                for (int j = 0; j < nz; j++) Js += J[i][j] * s[j];
+                double d = (Ft[i] - F[i] - Js) / ss;
+                for (int j = 0; j < nz; j++) J[i][j] += d * s[j];
+            }
+        fresh = 0;
+        memcpy(z, zt, sizeof zt);
+        memcpy(F, Ft, sizeof Ft);
+        memcpy(yend, yt, sizeof yt);
+        *res = rt;
+    }
+    return TB_OK;
 }
 
 tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_steady *out)
 {
+    static _Thread_local double ts_buf[NSAMP_MAX], ys_buf[NSAMP_MAX * TB_NSTATE_MAX];
     tb_steady_opts o = opts ? *opts : tb_steady_opts_default();
     memset(out, 0, sizeof *out);
-    const double T = 1.0 / m->pat.freq_hz;
-    const int nz = m->nstate - 3;
-    tb_integrator *it = NULL;
-    tb_status st = tb_integrator_create(m, o.rtol, o.atol, &it);
+    shooter sh = {.m = m, .T = 1.0 / m->pat.freq_hz, .nz = m->nstate - 3, .ts = ts_buf, .ys = ys_buf};
+    sh.ns = o.samples < 16 ? 16 : o.samples > NSAMP_MAX ? NSAMP_MAX : o.samples;
+    for (int k = 0; k < sh.ns; k++) sh.ts[k] = sh.T * k / sh.ns;
+    // Residual scales: body speeds ~ tail-tip speed, yaw rate ~ tail rate.
+    const double wA = 2 * M_PI * m->pat.freq_hz * (m->pat.amp_rad + 0.05);
+    sh.scale[0] = sh.scale[1] = wA * (m->L + m->c);
+    sh.scale[2] = wA;
+    sh.scale[3] = m->pat.amp_rad + 0.05;
+    const double loose_rtol = fmax(o.rtol, 1e-6);
+    tb_status st = tb_integrator_create(m, loose_rtol, loose_rtol * 1e-2, &sh.it);
     if (st) return st;
 
-    // Warm-up from rest: a few plain cycles put Newton near the orbit.
-    double z[4] = {0}, y[TB_NSTATE_MAX];
-    if (nz == 4) z[3] = m->alpha0_eff;
+    double z[NZ_MAX] = {0}, F[NZ_MAX], J[NZ_MAX][NZ_MAX], y[TB_NSTATE_MAX], res = INFINITY;
+    if (sh.nz == 4) z[3] = m->alpha0_eff;
+    int iters = 0;
+    // Warm-up from rest: plain cycles put the shooting near the orbit.
     for (int k = 0; k < o.warmup_cycles && st == TB_OK; k++) {
-        st = cycle(it, m, T, z, y);
-        memcpy(z, y + 3, (size_t)nz * sizeof(double));
+        st = residual(&sh, z, F, &res, y, 0);
+        memcpy(z, y + 3, (size_t)sh.nz * sizeof(double));
     }
-    // Residual scales: speeds ~ tail speed, yaw rate ~ tail rate.
-    double vtail = 2 * M_PI * m->pat.freq_hz * (m->pat.amp_rad + 0.05) * (m->L + m->c);
-    double scale[4] = {vtail, vtail, 2 * M_PI * m->pat.freq_hz * (m->pat.amp_rad + 0.05), m->pat.amp_rad + 0.05};
-    double res = INFINITY;
-    int iter = 0;
-    // y holds P(z) for the current z throughout the loop.
-    if (st == TB_OK) st = cycle(it, m, T, z, y);
-    while (st == TB_OK) {
-        double F[4];
-        for (int i = 0; i < nz; i++) F[i] = y[3 + i] - z[i];
-        res = scaled_norm(nz, F, scale);
-        if (res < o.newton_tol) break;
-        if (iter >= o.max_iter) {
-            st = tb_fail(TB_ERR_SOLVER, "steady: Newton shooting did not converge in %d iterations (residual %.3g)", iter, res);
-            break;
-        }
-        iter++;
-        // Finite-difference Jacobian of P(z) - z.
-        double J[4][4];
-        for (int j = 0; j < nz && st == TB_OK; j++) {
-            double zp[4];
-            memcpy(zp, z, sizeof zp);
-            double h = 1e-6 * scale[j];
-            zp[j] += h;
-            double yp[TB_NSTATE_MAX];
-            st = cycle(it, m, T, zp, yp);
-            for (int i = 0; i < nz; i++) J[i][j] = (yp[3 + i] - y[3 + i]) / h - (i == j);
-        }
-        if (st) break;
-        double b[4], dz[4];
-        for (int i = 0; i < nz; i++) b[i] = -F[i];
-        if (solve_dense(nz, J, b, dz)) {
-            st = tb_fail(TB_ERR_SOLVER, "steady: singular shooting Jacobian");
-            break;
-        }
-        // Damped step: halve until the residual decreases (at most 6 halvings).
-        double lam = 1;
-        for (int h = 0; h < 6; h++) {
-            double zt[4], yt[TB_NSTATE_MAX], Ft[4];
-            for (int i = 0; i < nz; i++) zt[i] = z[i] + lam * dz[i];
-            if ((st = cycle(it, m, T, zt, yt))) break;
-            for (int i = 0; i < nz; i++) Ft[i] = yt[3 + i] - zt[i];
-            if (scaled_norm(nz, Ft, scale) < res || h == 5) {
-                memcpy(z, zt, sizeof zt);
-                memcpy(y, yt, sizeof yt);
-                break;
-            }
-            lam *= 0.5;
-        }
-    }
+    if (st == TB_OK) st = residual(&sh, z, F, &res, y, 0);
+    if (st == TB_OK) st = jacobian(&sh, z, F, J, loose_rtol);
+    // Loose tolerances first, then the requested ones.
+    if (st == TB_OK && loose_rtol > o.rtol)
+        st = iterate(&sh, z, F, &res, J, fmax(1e-5, o.newton_tol), loose_rtol, 0, o.max_iter, &iters, y);
+    if (st == TB_OK) st = tb_integrator_set_tolerances(sh.it, o.rtol, o.atol);
+    if (st == TB_OK) st = residual(&sh, z, F, &res, y, 1);
+    if (st == TB_OK) st = iterate(&sh, z, F, &res, J, o.newton_tol, o.rtol, 1, o.max_iter, &iters, y);
     if (st) goto done;
 
-    // Final cycle, sampled, for the averages and the weave about the orbit.
     {
-        enum { NMAX = 4096 };
-        int ns = o.samples < 16 ? 16 : o.samples > NMAX ? NMAX : o.samples;
-        static _Thread_local double ts[NMAX], ys[NMAX * TB_NSTATE_MAX];
-        for (int k = 0; k < ns; k++) ts[k] = T * k / ns;
-        double y0[TB_NSTATE_MAX] = {0};
-        memcpy(y0 + 3, z, (size_t)nz * sizeof(double));
-        double yT[TB_NSTATE_MAX];
-        if ((st = tb_integrator_run(it, 0, y0, T, yT, ns, ts, ys))) goto done;
-        const int n = m->nstate;
-        double dpsi = yT[2], dX = yT[0], dY = yT[1];
+        // The last accepted evaluation sampled the periodic cycle from z.
+        const int n = m->nstate, ns = sh.ns;
+        const double *ys = sh.ys, T = sh.T;
+        double dpsi = y[2], dX = y[0], dY = y[1];
         out->dpsi_rad = dpsi;
         out->dx_m = dX;
         out->dy_m = dY;
@@ -160,7 +220,7 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
             const double *yk = ys + (size_t)k * n;
             double yd[TB_NSTATE_MAX];
             tb_forces f;
-            tb_model_rhs(m, ts[k], yk, yd, &f);
+            tb_model_rhs(m, sh.ts[k], yk, yd, &f);
             sum_absb += fabs(f.beta);
             sum_b += f.beta;
             sum_V += sqrt(yk[3] * yk[3] + yk[4] * yk[4]);
@@ -170,13 +230,14 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
             sum_FY += f.fhx * sp + f.fhy * cp;
             if (!out->straight) sum_rad += hypot(yk[0] - cx, yk[1] - cy);
         }
-        out->beta0_rad = sum_absb / ns;
+        // Periodic trapezoid rule over one cycle: plain means of the samples.
+        out->beta0_rad = sum_absb / ns;            // (28)
         out->beta_mean_rad = sum_b / ns;
         out->speed_abs_mps = sum_V / ns;
         double psi0 = sum_psi / ns;
         out->thrust_n = (cos(psi0) * sum_FX + sin(psi0) * sum_FY) / ns; // (26)
-        memcpy(out->state + 3, z, (size_t)nz * sizeof(double));
-        out->iterations = iter;
+        memcpy(out->state + 3, z, (size_t)sh.nz * sizeof(double));
+        out->iterations = iters;
         out->residual = res;
         if (out->straight) {
             out->radius_m = out->radius_strobe_m = out->period_s = NAN;
@@ -190,6 +251,7 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
             out->period_s = 2 * M_PI * T / fabs(dpsi);
             out->speed_mps = out->radius_m * fabs(dpsi) / T;
         }
+        out->cycles = sh.cycles;
     }
 done:
     if (st) {
@@ -198,6 +260,6 @@ done:
                  m->pat.amp_rad * 180 / M_PI, m->pat.freq_hz);
         tb_error_prefix(pat);
     }
-    tb_integrator_destroy(it);
+    tb_integrator_destroy(sh.it);
     return st;
 }

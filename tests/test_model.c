@@ -2,13 +2,21 @@
 // and the shooting solution against brute-force simulation.
 #include "harness.h"
 
-static tb_status steady_for(double bias_deg, double amp_deg, double f, const tb_model_opts *o, tb_steady *s)
+static tb_status steady_tol(double bias_deg, double amp_deg, double f, const tb_model_opts *o, double rtol,
+                            tb_steady *s)
 {
     tb_robot rb = tb_robot_default();
     tb_pattern p = tb_pattern_deg(bias_deg, amp_deg, f);
     tb_model m;
+    tb_steady_opts so = tb_steady_opts_default();
+    if (rtol > 0) { so.rtol = rtol; so.atol = rtol * 1e-2; }
     tb_status st = tb_model_init(&m, &rb, &p, o);
-    return st ? st : tb_steady_solve(&m, NULL, s);
+    return st ? st : tb_steady_solve(&m, &so, s);
+}
+
+static tb_status steady_for(double bias_deg, double amp_deg, double f, const tb_model_opts *o, tb_steady *s)
+{
+    return steady_tol(bias_deg, amp_deg, f, o, 0, s);
 }
 
 // Sec 3.4: 0.755 mN with body motion, 1.188 mN without (bias 0, 15 deg, 0.9 Hz).
@@ -107,8 +115,9 @@ static int test_mirror_symmetry(void)
     for (int drag = 0; drag < 2; drag++) {
         o.drag = drag ? TB_DRAG_ADAPTED : TB_DRAG_FIXED;
         tb_steady a, b;
-        CHECK_OK(steady_for(25, 15, 0.9, &o, &a));
-        CHECK_OK(steady_for(-25, 15, 0.9, &o, &b));
+        // Tight tolerances: any asymmetry left is integration error.
+        CHECK_OK(steady_tol(25, 15, 0.9, &o, 1e-11, &a));
+        CHECK_OK(steady_tol(-25, 15, 0.9, &o, 1e-11, &b));
         CHECK_NEAR(a.radius_m, b.radius_m, 1e-7 * a.radius_m);
         CHECK_NEAR(a.period_s, b.period_s, 1e-7 * a.period_s);
         CHECK_NEAR(a.yaw_rate_radps, -b.yaw_rate_radps, 1e-7 * fabs(a.yaw_rate_radps));

@@ -1,5 +1,5 @@
 /// \file sim.h
-/// Time integration of the model with SUNDIALS CVODES (BDF, dense Newton).
+/// Time integration of the model with SUNDIALS CVODES (Adams, fixed-point).
 #ifndef TAILBEAT_SIM_H
 #define TAILBEAT_SIM_H
 
@@ -33,6 +33,8 @@ typedef struct tb_integrator tb_integrator;
 tb_status tb_integrator_create(const tb_model *m, double rtol, double atol, tb_integrator **out);
 /// Frees it; accepts NULL.
 void tb_integrator_destroy(tb_integrator *it);
+/// Changes the tolerances (takes effect at the next run).
+tb_status tb_integrator_set_tolerances(tb_integrator *it, double rtol, double atol);
 /// Replaces the model (same number of states).
 tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m);
 

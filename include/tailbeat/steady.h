@@ -14,11 +14,11 @@ extern "C" {
 #endif
 
 typedef struct tb_steady_opts {
-    double rtol, atol;       ///< integrator tolerances (default 1e-10, 1e-12)
-    double newton_tol;       ///< on the scaled periodicity residual (default 1e-10)
-    int max_iter;            ///< Newton iterations (default 30)
-    int warmup_cycles;       ///< plain cycles from rest before Newton (default 2)
-    int samples;             ///< samples of the final cycle for averages (default 256)
+    double rtol, atol;       ///< integrator tolerances (default 1e-8, 1e-10)
+    double newton_tol;       ///< on the scaled periodicity residual (default 1e-9)
+    int max_iter;            ///< quasi-Newton iterations (default 40)
+    int warmup_cycles;       ///< plain cycles from rest before Newton (default 1)
+    int samples;             ///< samples of the final cycle for averages (default 128)
 } tb_steady_opts;
 
 tb_steady_opts tb_steady_opts_default(void);
@@ -38,7 +38,8 @@ typedef struct tb_steady {
     double dx_m, dy_m;       ///< displacement per cycle in the body frame at phase 0
     double state[TB_NSTATE_MAX]; ///< periodic body state (u, v, r[, alpha]) at t = 0 in state[3..]
     double center_x_m, center_y_m; ///< orbit centre when the cycle starts at the origin, heading 0
-    int iterations;          ///< Newton iterations used
+    int iterations;          ///< quasi-Newton iterations used
+    long cycles;             ///< tail-beat cycles integrated in all
     double residual;         ///< final scaled periodicity residual
 } tb_steady;
 

@@ -110,6 +110,7 @@ int tb_cmd_steady(int argc, char **argv)
         tb_json_str(&j, "lift", cm.opts.lift == TB_LIFT_BETA ? "beta" : "bias");
         tb_json_bool(&j, "body_motion", cm.opts.body_motion);
         tb_json_int(&j, "newton_iterations", s.iterations);
+        tb_json_int(&j, "cycles_integrated", s.cycles);
         tb_json_num(&j, "residual", s.residual);
         tb_json_end(&j, '}');
         tb_json_finish(&j);
