@@ -125,7 +125,11 @@ void tb_plot_write(const tb_plot *p, FILE *f)
         }
         fputs("</g>\n", f);
     }
-    int ly = (int)T + 14;
+    int ly = (int)T + 14, nlab = 0;
+    for (int k = 0; k < p->nseries; k++) nlab += p->s[k].label != NULL;
+    if (nlab)
+        fprintf(f, "<rect x=\"%g\" y=\"%g\" width=\"148\" height=\"%d\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#ccc\"/>\n",
+                L + W - 154, T + 2, 16 * nlab + 4);
     for (int k = 0; k < p->nseries; k++) {
         const tb_plot_series *s = &p->s[k];
         if (!s->label) continue;

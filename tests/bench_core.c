@@ -1,5 +1,6 @@
 // make bench, physics core: steady-state solves, against brute-force
 // simulation to steady state in the same run. Figures are printed, never asserted.
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
@@ -36,4 +37,57 @@ void bench_core_steady(void)
     qsort(t, N, sizeof t[0], bench_cmp);
     printf("steady-state solve (bias 10-40 deg, 15 deg, 0.9 Hz): median %.2f ms, max %.2f ms\n", t[N / 2] * 1e3,
            t[N - 1] * 1e3);
+}
+
+void bench_core_sweep(void)
+{
+    tb_robot rb = tb_robot_default();
+    static tb_sweep sw;
+    enum { R = 5 };
+    double t[R];
+    for (int i = 0; i < R; i++) {
+        double t0 = bench_now();
+        tb_sweep_run(&rb, NULL, NULL, &sw);
+        t[i] = bench_now() - t0;
+    }
+    qsort(t, R, sizeof t[0], bench_cmp);
+    int solves = 0;
+    for (int s = 0; s < TB_SWEEP_NSERIES; s++) solves += sw.n[s] * (s >= TB_SWEEP_FWD_AMPLITUDE ? 2 : 1);
+    printf("Figs 4-9 sweep (%d steady states, 2 threads): median %.1f ms\n", solves, t[R / 2] * 1e3);
+}
+
+// The same pattern solved by brute force: simulate from rest until the
+// stroboscopic radius settles to 1e-6, as one would without shooting.
+void bench_core_bruteforce(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(20, 15, 0.9);
+    tb_model m;
+    tb_model_init(&m, &rb, &p, NULL);
+    double t0 = bench_now();
+    tb_steady s;
+    tb_steady_solve(&m, NULL, &s);
+    double t_shoot = bench_now() - t0;
+    t0 = bench_now();
+    tb_sim_opts so = tb_sim_opts_default();
+    so.rtol = 1e-8;
+    so.atol = 1e-10;
+    so.dt_out_s = 1 / p.freq_hz;
+    so.t1_s = 600;
+    tb_traj tr;
+    double t_sim = NAN, r_end = NAN;
+    if (tb_simulate(&m, &so, &tr) == TB_OK) {
+        t_sim = bench_now() - t0;
+        // Radius of the circle through the last three stroboscopic points.
+        size_t n = tr.n;
+        double ax = tr.col[TB_COL_X][n - 3], ay = tr.col[TB_COL_Y][n - 3], bx = tr.col[TB_COL_X][n - 2],
+               by = tr.col[TB_COL_Y][n - 2], cx = tr.col[TB_COL_X][n - 1], cy = tr.col[TB_COL_Y][n - 1];
+        double d = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by));
+        double ux = ((ax * ax + ay * ay) * (by - cy) + (bx * bx + by * by) * (cy - ay) + (cx * cx + cy * cy) * (ay - by)) / d;
+        double uy = ((ax * ax + ay * ay) * (cx - bx) + (bx * bx + by * by) * (ax - cx) + (cx * cx + cy * cy) * (bx - ax)) / d;
+        r_end = hypot(ax - ux, ay - uy);
+        tb_traj_free(&tr);
+    }
+    printf("bias 20 deg, 15 deg, 0.9 Hz: shooting %.2f ms (strobe radius %.6f m); brute force 600 s simulation "
+           "%.1f ms (strobe radius %.6f m): %.0fx\n", t_shoot * 1e3, s.radius_strobe_m, t_sim * 1e3, r_end, t_sim / t_shoot);
 }

@@ -19,6 +19,8 @@ typedef struct tb_steady_opts {
     int max_iter;            ///< quasi-Newton iterations (default 40)
     int warmup_cycles;       ///< plain cycles from rest before Newton (default 1)
     int samples;             ///< samples of the final cycle for averages (default 128)
+    bool has_guess;          ///< start the shooting from `guess` instead of warming up from rest
+    double guess[4];         ///< body state (u, v, r[, alpha]) at t = 0, e.g. a neighbouring pattern's
 } tb_steady_opts;
 
 tb_steady_opts tb_steady_opts_default(void);

@@ -8,6 +8,7 @@
 #include "tailbeat/model.h"
 #include "tailbeat/sim.h"
 #include "tailbeat/steady.h"
+#include "tailbeat/sweep.h"
 #include "tailbeat/traj.h"
 #include "tailbeat/orbit.h"
 #include "tailbeat/campaign.h"
