@@ -45,7 +45,10 @@ typedef struct tb_cli_model {
     tb_robot robot;
     tb_model_opts opts;
     const char *robot_path;
+    bool input_error;   // the robot file could not be used (exit 1, not 2)
 } tb_cli_model;
+// Exit status for an error reported by tb_cli_model_option().
+int tb_cli_model_exit(const tb_cli_model *cm);
 void tb_cli_model_init(tb_cli_model *cm);
 // getopt_long option ids for model options start here.
 enum { TB_OPT_MODEL_BASE = 1000 };

@@ -70,7 +70,7 @@ int tb_cmd_steady(int argc, char **argv)
         if (c == O_JSON) { json = true; continue; }
         if (c == O_RTOL) { if (!tb_arg_double(cmd, "--rtol", optarg, &so.rtol) || !(so.rtol > 0)) return TB_EXIT_USAGE; so.atol = so.rtol * 1e-2; continue; }
         if (pattern_option(&pa, cmd, c, optarg, &err) || tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-            if (err) return TB_EXIT_USAGE;
+            if (err) return tb_cli_model_exit(&cm);
             continue;
         }
         return tb_usage_error(cmd, "unknown option");
@@ -172,7 +172,7 @@ int tb_cmd_sim(int argc, char **argv)
             continue;
         }
         if (pattern_option(&pa, cmd, c, optarg, &err) || tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-            if (err) return TB_EXIT_USAGE;
+            if (err) return tb_cli_model_exit(&cm);
             continue;
         }
         return tb_usage_error(cmd, "unknown option");

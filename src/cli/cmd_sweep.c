@@ -113,7 +113,7 @@ int tb_cmd_sweep(int argc, char **argv)
             continue;
         }
         if (tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-            if (err) return TB_EXIT_USAGE;
+            if (err) return tb_cli_model_exit(&cm);
             continue;
         }
         return tb_usage_error(cmd, "unknown option");

@@ -51,7 +51,10 @@ void tb_cli_model_init(tb_cli_model *cm)
     cm->robot = tb_robot_default();
     cm->opts = tb_model_opts_default();
     cm->robot_path = NULL;
+    cm->input_error = false;
 }
+
+int tb_cli_model_exit(const tb_cli_model *cm) { return cm->input_error ? TB_EXIT_INPUT : TB_EXIT_USAGE; }
 
 enum {
     O_ROBOT = TB_OPT_MODEL_BASE, O_DRAG, O_LIFT, O_NOBODY, O_CURRENT, O_SERVO, O_OFFSET, O_AOA, O_LINDRAG,
@@ -110,7 +113,7 @@ int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *a
     case O_ROBOT: {
         cm->robot_path = arg;
         tb_status st = tb_robot_load(arg, &cm->robot);
-        if (st) { tb_report_error(cmd, st); *err = true; }
+        if (st) { tb_report_error(cmd, st); *err = true; cm->input_error = true; }
         return 1;
     }
     case O_DRAG:

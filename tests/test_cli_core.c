@@ -1,0 +1,162 @@
+// The physics commands run as a user runs them: exit codes, JSON contract,
+// errors that name the file or option, no half-written outputs.
+#include <sys/stat.h>
+
+#include "harness.h"
+
+static int exists(const char *p)
+{
+    struct stat sb;
+    return stat(p, &sb) == 0;
+}
+
+static int test_cli_steady_json_contract(void)
+{
+    static char out[8192];
+    int rc = tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --json", tb_test_bin());
+    CHECK(rc == 0);
+    CHECK_NEAR(tb_test_json_num(out, "radius_m"), 0.275, 0.005);
+    CHECK(tb_test_json_num(out, "period_s") > 0);
+    CHECK(tb_test_json_num(out, "speed_mps") > 0);
+    CHECK(tb_test_json_num(out, "beta0_rad") > 0);
+    CHECK(isfinite(tb_test_json_num(out, "thrust_n")));
+    CHECK(strstr(out, "\"straight\": false"));
+    rc = tb_test_capture(out, sizeof out, "%s steady --bias-deg 0 --amp-deg 15 --freq-hz 0.9 --json", tb_test_bin());
+    CHECK(rc == 0);
+    CHECK(strstr(out, "\"radius_m\": null") && strstr(out, "\"straight\": true"));
+    CHECK_NEAR(tb_test_json_num(out, "thrust_n"), 0.755e-3, 0.01 * 0.755e-3);
+    rc = tb_test_capture(out, sizeof out, "%s steady --bias-deg 0 --amp-deg 15 --freq-hz 0.9 --no-body-motion --json",
+                         tb_test_bin());
+    CHECK(rc == 0);
+    CHECK_NEAR(tb_test_json_num(out, "thrust_n"), 1.188e-3, 0.01 * 1.188e-3);
+    rc = tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --drag adapted --lift bias --json 2>&1",
+                         tb_test_bin());
+    CHECK(rc == 1 && strstr(out, "identify"));
+    return 0;
+}
+
+static int test_cli_bad_usage_and_input(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin();
+    CHECK(tb_test_capture(out, sizeof out, "%s 2>&1", b) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s frobnicate 2>&1", b) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 2>&1", b) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg x --amp-deg 15 --freq-hz 1 2>&1", b) == 2);
+    CHECK(strstr(out, "--bias-deg"));
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 0 2>&1", b) == 1);
+    CHECK(strstr(out, "frequency"));
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 95 --freq-hz 1 2>&1", b) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg nan --amp-deg 15 --freq-hz 1 2>&1", b) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 1 --drag sticky 2>&1", b) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --help", b) == 0 && strstr(out, "usage"));
+    // A robot file with a typo is an error naming the file and line.
+    char ini[700], traj[700];
+    snprintf(ini, sizeof ini, "%s/r.ini", tb_test_tmpdir());
+    snprintf(traj, sizeof traj, "%s/t.csv", tb_test_tmpdir());
+    FILE *f = fopen(ini, "w");
+    CHECK(f);
+    fputs("[body]\nmass = 0.3\n[tail]\nlenght = 0.08\n", f);
+    fclose(f);
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --bias-deg 20 --amp-deg 15 --freq-hz 1 --robot %s -o %s 2>&1", b, ini, traj) == 1);
+    CHECK(strstr(out, "r.ini:4") && strstr(out, "lenght"));
+    CHECK(!exists(traj)); // nothing half-written
+    f = fopen(ini, "w");
+    CHECK(f);
+    fputs("[body]\nmass = -1\n", f);
+    fclose(f);
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 1 --robot %s 2>&1", b, ini) == 1);
+    CHECK(strstr(out, "r.ini:2") && strstr(out, "mass must be > 0"));
+    return 0;
+}
+
+static int test_cli_sim_writes_trajectory(void)
+{
+    char traj[700];
+    snprintf(traj, sizeof traj, "%s/t.csv", tb_test_tmpdir());
+    CHECK(tb_test_sh("%s sim --bias-deg 30 --amp-deg 15 --freq-hz 1 --t-end 20 --dt 0.05 -o %s", tb_test_bin(), traj) == 0);
+    tb_traj tr;
+    CHECK_OK(tb_traj_read(traj, &tr));
+    CHECK(tr.n == 401);
+    CHECK(tr.col[TB_COL_PSI] && tr.col[TB_COL_U] && tr.col[TB_COL_ALPHA] && tr.col[TB_COL_BETA] && tr.col[TB_COL_FHX]);
+    CHECK(tb_traj_meta(&tr, "synthetic") != NULL);
+    double bias;
+    CHECK_OK(tb_traj_meta_num(&tr, "bias_deg", NAN, &bias));
+    CHECK_NEAR(bias, 30, 0);
+    // Tail angle follows (25) exactly: alpha(t) = bias + amp sin(2 pi f t).
+    for (size_t i = 0; i < tr.n; i++) {
+        double t = tr.col[TB_COL_T][i];
+        CHECK_NEAR(tr.col[TB_COL_ALPHA][i], (30 + 15 * sin(2 * M_PI * t)) * M_PI / 180, 1e-8);
+    }
+    // Starts from rest at the origin; positive bias turns clockwise once the
+    // start-up transient (an initial counter-clockwise swing) is over.
+    CHECK_NEAR(tr.col[TB_COL_X][0], 0, 0);
+    CHECK(tr.col[TB_COL_PSI][tr.n - 1] < 0);
+    tb_traj_free(&tr);
+    return 0;
+}
+
+// Velocity columns of sim agree with differentiated positions (independent check
+// of the kinematics and of the current handling: u, v are ground velocities).
+static int test_sim_kinematics_with_current(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(20, 15, 1);
+    tb_model_opts o = tb_model_opts_default();
+    o.fx.current_vx_mps = 0.01;
+    o.fx.current_vy_mps = -0.005;
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &p, &o));
+    tb_sim_opts so = tb_sim_opts_default();
+    so.t1_s = 10;
+    so.dt_out_s = 0.001;
+    so.rtol = 1e-10;
+    so.atol = 1e-12;
+    tb_traj tr;
+    CHECK_OK(tb_simulate(&m, &so, &tr));
+    for (size_t i = 1000; i + 1 < tr.n; i += 997) {
+        double dx = (tr.col[TB_COL_X][i + 1] - tr.col[TB_COL_X][i - 1]) / 0.002;
+        double dy = (tr.col[TB_COL_Y][i + 1] - tr.col[TB_COL_Y][i - 1]) / 0.002;
+        double psi = tr.col[TB_COL_PSI][i];
+        double u = cos(psi) * dx + sin(psi) * dy, v = -sin(psi) * dx + cos(psi) * dy;
+        CHECK_NEAR(tr.col[TB_COL_U][i], u, 1e-5);
+        CHECK_NEAR(tr.col[TB_COL_V][i], v, 1e-5);
+    }
+    tb_traj_free(&tr);
+    // With a current, the steady orbit is the still-water orbit carried along:
+    // the periodic body-frame state relative to the water is unchanged.
+    tb_steady a, b;
+    CHECK_OK(tb_steady_solve(&m, NULL, &a));
+    CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
+    CHECK_OK(tb_steady_solve(&m, NULL, &b));
+    CHECK_NEAR(a.period_s, b.period_s, 1e-6 * b.period_s);
+    return 0;
+}
+
+static int test_cli_sweep_outputs(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s sweep -o %s/sw --points 5 2>/dev/null", tb_test_bin(), d) == 0);
+    char p[800];
+    snprintf(p, sizeof p, "%s/sw/fig7_8_forward_amplitude.csv", d);
+    FILE *f = fopen(p, "r");
+    CHECK(f);
+    char line[512];
+    int rows = 0, ok = 1;
+    while (fgets(line, sizeof line, f)) {
+        double b, a, fr, th, th0, sp, sp0;
+        if (sscanf(line, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", &b, &a, &fr, &th, &th0, &sp, &sp0) == 7) {
+            rows++;
+            if (!(th0 > th && sp0 > sp)) ok = 0; // ignoring body motion over-estimates (Sec 3.4)
+            if (a == 15) CHECK_NEAR(th, 0.755e-3, 0.01 * 0.755e-3);
+        }
+    }
+    fclose(f);
+    CHECK(rows == 5 && ok);
+    const char *svgs[] = {"fig4a", "fig5b", "fig6a", "fig7b", "fig8a", "fig9c"};
+    for (size_t i = 0; i < sizeof svgs / sizeof svgs[0]; i++) {
+        snprintf(p, sizeof p, "%s/sw/%s.svg", d, svgs[i]);
+        CHECK(exists(p));
+    }
+    return 0;
+}
