@@ -136,19 +136,20 @@ bench: deps all $(BENCHBIN)
 demo: deps all
 	sh scripts/demo.sh $(abspath $(BIN))
 
-# libFuzzer targets for the INI, CSV, manifest and summary readers.
+# libFuzzer targets for the INI, CSV, manifest and summary readers. Only the
+# reader sources are instrumented; each target has its own seed corpus.
 FUZZ_DIR = build/fuzz
+FUZZ_SRC = src/csv.c src/traj.c src/robot.c src/status.c src/outfile.c src/model.c analysis/campaign.c
 FUZZ_TARGETS = $(patsubst tests/fuzz/fuzz_%.c,$(FUZZ_DIR)/fuzz_%,$(wildcard tests/fuzz/fuzz_*.c))
-$(FUZZ_DIR)/fuzz_%: tests/fuzz/fuzz_%.c $(LIB_C) $(wildcard src/*.h analysis/*.h)
+$(FUZZ_DIR)/fuzz_%: tests/fuzz/fuzz_%.c $(FUZZ_SRC) $(wildcard src/*.h include/tailbeat/*.h)
 	@mkdir -p $(dir $@)
-	clang $(CPPFLAGS) -std=c11 -g -O1 -fsanitize=fuzzer,address,undefined $(PKG_CFLAGS) \
-	  -o $@ $< $(wildcard src/*.c analysis/*.c) $(SUN_LIBS) $(GSL_LIBS) -lm
+	clang $(CPPFLAGS) -std=c11 -g -O1 -fsanitize=fuzzer,address,undefined -o $@ $< $(FUZZ_SRC) -lm
 fuzz: $(FUZZ_TARGETS)
-	@for f in $(FUZZ_TARGETS); do echo "fuzz: $$f (60 s)"; mkdir -p $$f.corpus; \
-	  $$f -max_total_time=60 $$f.corpus tests/fuzz/corpus || exit 1; done
+	@for f in $(FUZZ_TARGETS); do n=$$(basename $$f | sed 's/^fuzz_//'); echo "fuzz: $$f (60 s)"; \
+	  mkdir -p $$f.corpus; $$f -max_total_time=60 $$f.corpus tests/fuzz/corpus/$$n || exit 1; done
 fuzz-smoke: $(FUZZ_TARGETS)
-	@for f in $(FUZZ_TARGETS); do echo "fuzz smoke: $$f (5 s)"; mkdir -p $$f.corpus; \
-	  $$f -max_total_time=5 -print_final_stats=0 $$f.corpus tests/fuzz/corpus >$$f.log 2>&1 \
+	@for f in $(FUZZ_TARGETS); do n=$$(basename $$f | sed 's/^fuzz_//'); echo "fuzz smoke: $$f (5 s)"; \
+	  mkdir -p $$f.corpus; $$f -max_total_time=5 $$f.corpus tests/fuzz/corpus/$$n >$$f.log 2>&1 \
 	  || { tail -40 $$f.log; exit 1; }; done
 
 install: all
