@@ -8,6 +8,7 @@
 #include <cvodes/cvodes.h>
 #include <math.h>
 #include <nvector/nvector_serial.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sundials/sundials_context.h>
@@ -178,10 +179,15 @@ tb_status tb_simulate(const tb_model *m, const tb_sim_opts *o, tb_traj *out)
     double scale = m->opts.fx.timebase_scale;
     double *ts = malloc(nout * sizeof *ts), *ys = malloc(nout * (size_t)n * sizeof *ys);
     if (!ts || !ys) st = st ? st : tb_fail(TB_ERR_NOMEM, "sim: out of memory for %zu samples", nout);
-    if (st == TB_OK) {
+    if (st == TB_OK && nout > 0) {
         for (size_t k = 0; k < nout; k++) ts[k] = o->t0_s + (double)k * o->dt_out_s;
         st = tb_integrator_run(it, o->t0_s, y, ts[nout - 1], y, (int)nout, ts, ys);
-        if (st) tb_error_prefix("sim");
+        if (st) {
+            char where[160];
+            snprintf(where, sizeof where, "sim (pattern bias %g deg, amplitude %g deg, %g Hz)",
+                     m->pat.bias_rad * 180 / M_PI, m->pat.amp_rad * 180 / M_PI, m->pat.freq_hz);
+            tb_error_prefix(where);
+        }
     }
     for (size_t k = 0; k < nout && st == TB_OK; k++) {
         const double *yk = ys + k * (size_t)n;
