@@ -207,7 +207,10 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
         // The last accepted evaluation sampled the periodic cycle from z.
         const int n = m->nstate, ns = sh.ns;
         const double *ys = sh.ys, T = sh.T;
-        double dpsi = y[2], dX = y[0], dY = y[1];
+        // The orbit is closed in the water's frame: take the current out of
+        // the positions (a uniform current only carries the orbit along).
+        const double cvx = m->opts.fx.current_vx_mps, cvy = m->opts.fx.current_vy_mps;
+        double dpsi = y[2], dX = y[0] - cvx * T, dY = y[1] - cvy * T;
         out->dpsi_rad = dpsi;
         out->dx_m = dX;
         out->dy_m = dY;
@@ -234,7 +237,7 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
             double cp = cos(yk[2]), sp = sin(yk[2]);
             sum_FX += f.fhx * cp - f.fhy * sp;
             sum_FY += f.fhx * sp + f.fhy * cp;
-            if (!out->straight) sum_rad += hypot(yk[0] - cx, yk[1] - cy);
+            if (!out->straight) sum_rad += hypot(yk[0] - cvx * sh.ts[k] - cx, yk[1] - cvy * sh.ts[k] - cy);
         }
         // Periodic trapezoid rule over one cycle: plain means of the samples.
         out->beta0_rad = sum_absb / ns;            // (28)
@@ -258,6 +261,14 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
             out->speed_mps = out->radius_m * fabs(dpsi) / T;
         }
         out->cycles = sh.cycles;
+        out->drift_vx_mps = cvx;
+        out->drift_vy_mps = cvy;
+        // Report in recorded time, as tb_simulate does (timebase effect).
+        const double k = m->opts.fx.timebase_scale;
+        out->period_s /= k;
+        out->speed_mps *= k;
+        out->speed_abs_mps *= k;
+        out->yaw_rate_radps *= k;
     }
 done:
     if (st) {

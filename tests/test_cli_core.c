@@ -130,6 +130,16 @@ static int test_sim_kinematics_with_current(void)
     CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
     CHECK_OK(tb_steady_solve(&m, NULL, &b));
     CHECK_NEAR(a.period_s, b.period_s, 1e-6 * b.period_s);
+    CHECK_NEAR(a.radius_m, b.radius_m, 1e-5 * b.radius_m);
+    CHECK_NEAR(a.drift_vx_mps, 0.01, 0);
+    CHECK_NEAR(a.drift_vy_mps, -0.005, 0);
+    // A clock running fast by `scale` shortens recorded periods by 1/scale.
+    o = tb_model_opts_default();
+    o.fx.timebase_scale = 1.03;
+    CHECK_OK(tb_model_init(&m, &rb, &p, &o));
+    CHECK_OK(tb_steady_solve(&m, NULL, &a));
+    CHECK_NEAR(a.period_s, b.period_s / 1.03, 1e-6 * b.period_s);
+    CHECK_NEAR(a.radius_m, b.radius_m, 1e-6 * b.radius_m);
     return 0;
 }
 

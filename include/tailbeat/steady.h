@@ -39,13 +39,17 @@ typedef struct tb_steady {
     double dpsi_rad;         ///< heading change per tail-beat cycle
     double dx_m, dy_m;       ///< displacement per cycle in the body frame at phase 0
     double state[TB_NSTATE_MAX]; ///< periodic body state (u, v, r[, alpha]) at t = 0 in state[3..]
-    double center_x_m, center_y_m; ///< orbit centre when the cycle starts at the origin, heading 0
+    double center_x_m, center_y_m; ///< orbit centre (water frame) when the cycle starts at the origin, heading 0
+    double drift_vx_mps, drift_vy_mps; ///< drift of the orbit centre in the pool (the water current)
     int iterations;          ///< quasi-Newton iterations used
     long cycles;             ///< tail-beat cycles integrated in all
     double residual;         ///< final scaled periodicity residual
 } tb_steady;
 
-/// Solves for the periodic orbit of `m`. Fails with TB_ERR_SOLVER (message
+/// Solves for the periodic orbit of `m`. Radius and centre are those of the
+/// orbit in the water's frame (with a current the pool-frame orbit drifts at
+/// drift_vx/vy); times, rates and speeds are in recorded time (true time /
+/// timebase scale), as tb_simulate() writes them. Fails with TB_ERR_SOLVER (message
 /// naming the pattern) when Newton does not converge.
 tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *o, tb_steady *out);
 

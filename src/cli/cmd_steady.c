@@ -103,6 +103,8 @@ int tb_cmd_steady(int argc, char **argv)
         tb_json_num(&j, "thrust_n", s.thrust_n);
         tb_json_num(&j, "yaw_rate_radps", s.yaw_rate_radps);
         tb_json_num(&j, "dpsi_per_cycle_rad", s.dpsi_rad);
+        tb_json_num(&j, "drift_vx_mps", s.drift_vx_mps);
+        tb_json_num(&j, "drift_vy_mps", s.drift_vy_mps);
         tb_json_num(&j, "cd", m.cd);
         tb_json_num(&j, "kd", m.kd);
         tb_json_num(&j, "cl", m.cl);
