@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static char *trim(char *s)
+char *tb_trim(char *s)
 {
     while (*s && isspace((unsigned char)*s)) s++;
     char *e = s + strlen(s);
@@ -117,7 +117,7 @@ static tb_status split(tb_csv *c)
         while (*p && *p != ',') p++;
         char sepch = *p;
         *p = '\0';
-        c->field[c->nfield++] = trim(start);
+        c->field[c->nfield++] = tb_trim(start);
         if (sepch == '\0') break;
         p++;
     }
@@ -143,15 +143,15 @@ tb_status tb_csv_open(tb_csv *c, const char *path)
             if (st == TB_OK) st = tb_fail(TB_ERR_INPUT, "%s:%d: no header line (empty file?)", path, c->line + 1);
             goto fail;
         }
-        char *s = trim(c->buf);
+        char *s = tb_trim(c->buf);
         if (*s == '\0') continue;
         if (*s == '#') {
-            char *kv = trim(s + 1);
+            char *kv = tb_trim(s + 1);
             char *colon = strchr(kv, ':');
             if (colon && c->nmeta < TB_CSV_MAX_META) {
                 *colon = '\0';
-                c->meta_key[c->nmeta] = strdup(trim(kv));
-                c->meta_val[c->nmeta] = strdup(trim(colon + 1));
+                c->meta_key[c->nmeta] = strdup(tb_trim(kv));
+                c->meta_val[c->nmeta] = strdup(tb_trim(colon + 1));
                 if (!c->meta_key[c->nmeta] || !c->meta_val[c->nmeta]) { st = TB_ERR_NOMEM; goto fail; }
                 c->nmeta++;
             }
@@ -216,7 +216,7 @@ tb_status tb_csv_next(tb_csv *c, bool *eof)
             if (st == TB_OK) *eof = true;
             return st;
         }
-        char *s = trim(c->buf);
+        char *s = tb_trim(c->buf);
         if (*s == '\0' || *s == '#') continue;
         memmove(c->buf, s, strlen(s) + 1);
         break;

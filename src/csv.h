@@ -48,6 +48,9 @@ const char *tb_csv_str(const tb_csv *c, int col);
 // A metadata value, or NULL.
 const char *tb_csv_meta(const tb_csv *c, const char *key);
 
+// Trims leading and trailing white space in place; returns the new start.
+char *tb_trim(char *s);
+
 // Parses a whole string as a finite or NaN double; returns false when it is not
 // a number. Leading/trailing blanks are allowed.
 bool tb_parse_double(const char *s, double *out);

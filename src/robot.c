@@ -87,13 +87,6 @@ tb_status tb_robot_validate(const tb_robot *r, const char *where)
     return TB_OK;
 }
 
-static char *trim(char *s)
-{
-    while (*s && isspace((unsigned char)*s)) s++;
-    char *e = s + strlen(s);
-    while (e > s && isspace((unsigned char)e[-1])) *--e = '\0';
-    return s;
-}
 
 tb_status tb_robot_load(const char *path, tb_robot *out)
 {
@@ -111,13 +104,13 @@ tb_status tb_robot_load(const char *path, tb_robot *out)
         if ((size_t)len != strlen(line)) { st = tb_fail(TB_ERR_INPUT, "%s:%d: NUL byte: not a text file", path, lineno); break; }
         char *c = strpbrk(line, ";#");
         if (c) *c = '\0';
-        char *s = trim(line);
+        char *s = tb_trim(line);
         if (*s == '\0') continue;
         if (*s == '[') {
             char *e = strchr(s, ']');
-            if (!e || trim(e + 1)[0] != '\0') { st = tb_fail(TB_ERR_INPUT, "%s:%d: malformed section header '%s'", path, lineno, s); break; }
+            if (!e || tb_trim(e + 1)[0] != '\0') { st = tb_fail(TB_ERR_INPUT, "%s:%d: malformed section header '%s'", path, lineno, s); break; }
             *e = '\0';
-            char *name = trim(s + 1);
+            char *name = tb_trim(s + 1);
             int known = 0;
             for (size_t i = 0; i < NKEYS; i++) if (strcmp(KEYS[i].section, name) == 0) known = 1;
             if (!known) { st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown section [%s] (known: body, tail, water, hydro, adapt, bias_lift)", path, lineno, name); break; }
@@ -127,7 +120,7 @@ tb_status tb_robot_load(const char *path, tb_robot *out)
         char *eq = strchr(s, '=');
         if (!eq) { st = tb_fail(TB_ERR_INPUT, "%s:%d: expected 'key = value', got '%s'", path, lineno, s); break; }
         *eq = '\0';
-        char *key = trim(s), *val = trim(eq + 1);
+        char *key = tb_trim(s), *val = tb_trim(eq + 1);
         if (!section[0]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: key '%s' before any [section]", path, lineno, key); break; }
         size_t i;
         for (i = 0; i < NKEYS; i++)

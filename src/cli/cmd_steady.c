@@ -26,6 +26,55 @@ static int pattern_option(pattern_args *p, const char *cmd, int id, const char *
     return 0;
 }
 
+// Options shared by steady and sim: the pattern, the model, -o, --rtol, --help.
+typedef struct common_args {
+    pattern_args pa;
+    tb_cli_model cm;
+    const char *outpath;
+    double rtol;          // NaN: the command's default
+} common_args;
+
+static int common_longopts(struct option *lo)
+{
+    static const struct option C[] = {
+        {"bias-deg", required_argument, 0, O_BIAS}, {"amp-deg", required_argument, 0, O_AMP},
+        {"freq-hz", required_argument, 0, O_FREQ},  {"phase-deg", required_argument, 0, O_PHASE},
+        {"help", no_argument, 0, O_HELP},           {"rtol", required_argument, 0, O_RTOL},
+    };
+    int n = 0;
+    for (size_t i = 0; i < sizeof C / sizeof C[0]; i++) lo[n++] = C[i];
+    return tb_cli_model_longopts(lo, n);
+}
+
+static void common_init(common_args *ca)
+{
+    memset(ca, 0, sizeof *ca);
+    tb_cli_model_init(&ca->cm);
+    ca->rtol = NAN;
+}
+
+// Handles option `c`: returns 1 when consumed, 0 when not the common kind,
+// and -1 with *exit_code set when the command must stop.
+static int common_option(common_args *ca, const char *cmd, const char *help, int c, const char *arg, int *exit_code)
+{
+    bool err = false;
+    if (c == O_HELP || c == 'h') {
+        printf("%s\n%s", help, TB_CLI_MODEL_HELP);
+        *exit_code = 0;
+        return -1;
+    }
+    if (c == 'o') { ca->outpath = arg; return 1; }
+    if (c == O_RTOL) {
+        if (!tb_arg_double(cmd, "--rtol", arg, &ca->rtol) || !(ca->rtol > 0)) { *exit_code = TB_EXIT_USAGE; return -1; }
+        return 1;
+    }
+    if (pattern_option(&ca->pa, cmd, c, arg, &err) || tb_cli_model_option(&ca->cm, cmd, c, arg, &err)) {
+        if (err) { *exit_code = tb_cli_model_exit(&ca->cm); return -1; }
+        return 1;
+    }
+    return 0;
+}
+
 // Validates the pattern and builds the model; prints the error itself.
 static int make_model(const char *cmd, const pattern_args *pa, const tb_cli_model *cm, tb_model *m)
 {
@@ -43,42 +92,35 @@ static const char STEADY_HELP[] =
     "radius_m, period_s, speed_mps, beta0_rad (28), thrust_n (26); a straight\n"
     "pattern gives radius_m null and straight true.\n"
     "  --phase-deg P   tail-beat phase (25)\n"
-    "  --rtol R        integrator relative tolerance (default 1e-10)\n";
+    "  --rtol R        integrator relative tolerance (default 1e-8)\n";
 
 int tb_cmd_steady(int argc, char **argv)
 {
     const char *cmd = "steady";
-    struct option lo[40] = {
-        {"bias-deg", required_argument, 0, O_BIAS}, {"amp-deg", required_argument, 0, O_AMP},
-        {"freq-hz", required_argument, 0, O_FREQ},  {"phase-deg", required_argument, 0, O_PHASE},
-        {"json", no_argument, 0, O_JSON},           {"help", no_argument, 0, O_HELP},
-        {"rtol", required_argument, 0, O_RTOL},
-    };
-    int n = tb_cli_model_longopts(lo, 7);
+    struct option lo[40];
+    int n = common_longopts(lo);
+    lo[n++] = (struct option){"json", no_argument, 0, O_JSON};
     memset(&lo[n], 0, sizeof lo[n]);
-    pattern_args pa = {0};
-    tb_cli_model cm;
-    tb_cli_model_init(&cm);
-    tb_steady_opts so = tb_steady_opts_default();
-    bool json = false, err = false;
-    const char *outpath = NULL;
-    int c;
+    common_args ca;
+    common_init(&ca);
+    bool json = false;
+    int c, rc;
     optind = 1;
     while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
-        if (c == O_HELP || c == 'h') { printf("%s\n%s", STEADY_HELP, TB_CLI_MODEL_HELP); return 0; }
-        if (c == 'o') { outpath = optarg; continue; }
+        int k = common_option(&ca, cmd, STEADY_HELP, c, optarg, &rc);
+        if (k < 0) return rc;
+        if (k) continue;
         if (c == O_JSON) { json = true; continue; }
-        if (c == O_RTOL) { if (!tb_arg_double(cmd, "--rtol", optarg, &so.rtol) || !(so.rtol > 0)) return TB_EXIT_USAGE; so.atol = so.rtol * 1e-2; continue; }
-        if (pattern_option(&pa, cmd, c, optarg, &err) || tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-            if (err) return tb_cli_model_exit(&cm);
-            continue;
-        }
         return tb_usage_error(cmd, "unknown option");
     }
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
+    tb_steady_opts so = tb_steady_opts_default();
+    if (!isnan(ca.rtol)) { so.rtol = ca.rtol; so.atol = ca.rtol * 1e-2; }
+    const pattern_args pa = ca.pa;
+    const tb_cli_model cm = ca.cm;
+    const char *outpath = ca.outpath;
     tb_model m;
-    int rc = make_model(cmd, &pa, &cm, &m);
-    if (rc) return rc;
+    if ((rc = make_model(cmd, &pa, &cm, &m))) return rc;
     tb_steady s;
     tb_status st = tb_steady_solve(&m, &so, &s);
     if (st) return tb_report_error(cmd, st);
@@ -139,50 +181,43 @@ static const char SIM_HELP[] =
 int tb_cmd_sim(int argc, char **argv)
 {
     const char *cmd = "sim";
-    struct option lo[40] = {
-        {"bias-deg", required_argument, 0, O_BIAS}, {"amp-deg", required_argument, 0, O_AMP},
-        {"freq-hz", required_argument, 0, O_FREQ},  {"phase-deg", required_argument, 0, O_PHASE},
-        {"help", no_argument, 0, O_HELP},           {"t-end", required_argument, 0, O_TEND},
-        {"dt", required_argument, 0, O_DT},         {"from", required_argument, 0, O_FROM},
-        {"rtol", required_argument, 0, O_RTOL},
-    };
-    int n = tb_cli_model_longopts(lo, 9);
+    struct option lo[40];
+    int n = common_longopts(lo);
+    lo[n++] = (struct option){"t-end", required_argument, 0, O_TEND};
+    lo[n++] = (struct option){"dt", required_argument, 0, O_DT};
+    lo[n++] = (struct option){"from", required_argument, 0, O_FROM};
     memset(&lo[n], 0, sizeof lo[n]);
-    pattern_args pa = {0};
-    tb_cli_model cm;
-    tb_cli_model_init(&cm);
+    common_args ca;
+    common_init(&ca);
     tb_sim_opts so = tb_sim_opts_default();
-    bool err = false;
-    const char *outpath = NULL;
-    int c;
+    int c, rc;
     optind = 1;
     while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
-        if (c == O_HELP || c == 'h') { printf("%s\n%s", SIM_HELP, TB_CLI_MODEL_HELP); return 0; }
-        if (c == 'o') { outpath = optarg; continue; }
+        int k = common_option(&ca, cmd, SIM_HELP, c, optarg, &rc);
+        if (k < 0) return rc;
+        if (k) continue;
         if (c == O_TEND) { if (!tb_arg_double(cmd, "--t-end", optarg, &so.t1_s)) return TB_EXIT_USAGE; continue; }
         if (c == O_DT) { if (!tb_arg_double(cmd, "--dt", optarg, &so.dt_out_s)) return TB_EXIT_USAGE; continue; }
-        if (c == O_RTOL) { if (!tb_arg_double(cmd, "--rtol", optarg, &so.rtol) || !(so.rtol > 0)) return TB_EXIT_USAGE; so.atol = so.rtol * 1e-2; continue; }
         if (c == O_FROM) {
             char buf[256];
             snprintf(buf, sizeof buf, "%s", optarg);
-            int k = 0;
+            int k6 = 0;
             char *save = NULL;
-            for (char *tok = strtok_r(buf, ",", &save); tok && k < 6; tok = strtok_r(NULL, ",", &save), k++)
-                if (!tb_arg_double(cmd, "--from", tok, &so.y0[k])) return TB_EXIT_USAGE;
-            if (k != 6) return tb_usage_error(cmd, "--from needs six numbers X,Y,PSI,U,V,R");
+            for (char *tok = strtok_r(buf, ",", &save); tok && k6 < 6; tok = strtok_r(NULL, ",", &save), k6++)
+                if (!tb_arg_double(cmd, "--from", tok, &so.y0[k6])) return TB_EXIT_USAGE;
+            if (k6 != 6) return tb_usage_error(cmd, "--from needs six numbers X,Y,PSI,U,V,R");
             so.has_y0 = true;
-            continue;
-        }
-        if (pattern_option(&pa, cmd, c, optarg, &err) || tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-            if (err) return tb_cli_model_exit(&cm);
             continue;
         }
         return tb_usage_error(cmd, "unknown option");
     }
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
+    if (!isnan(ca.rtol)) { so.rtol = ca.rtol; so.atol = ca.rtol * 1e-2; }
+    const pattern_args pa = ca.pa;
+    const tb_cli_model cm = ca.cm;
+    const char *outpath = ca.outpath;
     tb_model m;
-    int rc = make_model(cmd, &pa, &cm, &m);
-    if (rc) return rc;
+    if ((rc = make_model(cmd, &pa, &cm, &m))) return rc;
     if (so.has_y0 && m.nstate == 7) so.y0[6] = m.alpha0_eff;
     tb_traj tr;
     tb_status st = tb_simulate(&m, &so, &tr);
