@@ -70,9 +70,9 @@ tb_status tb_sweeps_find(const tb_summary *s, tb_sweeps *out)
 unsigned tb_sweeps_of(const tb_sweeps *sw, double b, double a, double f)
 {
     unsigned m = 0;
-    if (same(a, sw->ref_amp_deg) && same(f, sw->ref_freq_hz)) m |= TB_SWEEP_BIAS;
-    if (same(b, sw->ref_bias_deg) && same(f, sw->ref_freq_hz)) m |= TB_SWEEP_AMP;
-    if (same(b, sw->ref_bias_deg) && same(a, sw->ref_amp_deg)) m |= TB_SWEEP_FREQ;
+    if (same(a, sw->ref_amp_deg) && same(f, sw->ref_freq_hz)) m |= TB_IN_SWEEP_BIAS;
+    if (same(b, sw->ref_bias_deg) && same(f, sw->ref_freq_hz)) m |= TB_IN_SWEEP_AMP;
+    if (same(b, sw->ref_bias_deg) && same(a, sw->ref_amp_deg)) m |= TB_IN_SWEEP_FREQ;
     return m;
 }
 
@@ -109,7 +109,7 @@ static void identify_bias_law(const tb_summary *s, const tb_compare_opts *o, tb_
     char used[160] = "";
     for (size_t i = 0; i < s->n && n < 32; i++) {
         const tb_summary_row *r = &s->rows[i];
-        if (!(tb_sweeps_of(&c->sw, r->bias_deg, r->amp_deg, r->freq_hz) & TB_SWEEP_BIAS)) continue;
+        if (!(tb_sweeps_of(&c->sw, r->bias_deg, r->amp_deg, r->freq_hz) & TB_IN_SWEEP_BIAS)) continue;
         if (!isfinite(r->radius_m) || !isfinite(r->period_s) || r->bias_deg == 0) continue;
         bool want = o->n_adapt_bias == 0;
         for (int k = 0; k < o->n_adapt_bias; k++) want |= same(o->adapt_bias_deg[k], r->bias_deg);

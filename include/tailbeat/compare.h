@@ -25,7 +25,7 @@ tb_status tb_summary_load(const char *path, tb_summary *out);
 /// The three sweeps of a campaign (paper Figs 4-6): the reference pattern is
 /// the turning pattern that shares two of its three settings with the most
 /// other rows (bias 20 deg, 15 deg, 0.9 Hz in the paper).
-enum { TB_SWEEP_BIAS = 1, TB_SWEEP_AMP = 2, TB_SWEEP_FREQ = 4 };
+enum { TB_IN_SWEEP_BIAS = 1, TB_IN_SWEEP_AMP = 2, TB_IN_SWEEP_FREQ = 4 };
 typedef struct tb_sweeps {
     double ref_bias_deg, ref_amp_deg, ref_freq_hz;
     int ref_row;                 ///< index of the reference row, -1 when there is none
@@ -33,7 +33,7 @@ typedef struct tb_sweeps {
 
 /// Finds the reference pattern. TB_ERR_INPUT when no row turns.
 tb_status tb_sweeps_find(const tb_summary *s, tb_sweeps *out);
-/// Bit set of the sweeps (TB_SWEEP_*) a pattern belongs to.
+/// Bit set of the sweeps (TB_IN_SWEEP_*) a pattern belongs to.
 unsigned tb_sweeps_of(const tb_sweeps *sw, double bias_deg, double amp_deg, double freq_hz);
 
 enum { TB_VAR_FIXED_BETA, TB_VAR_ADAPTED_BETA, TB_VAR_FIXED_BIAS, TB_VAR_ADAPTED_BIAS, TB_NVARIANT };
@@ -62,7 +62,7 @@ typedef struct tb_compare_row {
     double radius_m, radius_sd_m, period_s, period_sd_s; ///< measured (NaN radius: straight)
     double radius_model_m, period_model_s;   ///< NaN when the model swims straight or fails
     double radius_err_m, radius_rel, period_err_s, period_rel; ///< model - measured (rel: / measured)
-    unsigned sweeps;                         ///< TB_SWEEP_* bits
+    unsigned sweeps;                         ///< TB_IN_SWEEP_* bits
     char note[128];                          ///< why a prediction is missing
 } tb_compare_row;
 

@@ -159,7 +159,7 @@ static tb_status bias_targets(const tb_summary *s, const tb_sweeps *sw, const ar
     *n = 0;
     for (size_t i = 0; i < s->n && *n < 32; i++) {
         const tb_summary_row *r = &s->rows[i];
-        if (!(tb_sweeps_of(sw, r->bias_deg, r->amp_deg, r->freq_hz) & TB_SWEEP_BIAS)) continue;
+        if (!(tb_sweeps_of(sw, r->bias_deg, r->amp_deg, r->freq_hz) & TB_IN_SWEEP_BIAS)) continue;
         if (!isfinite(r->radius_m) || !isfinite(r->period_s)) continue;
         bool want = a->nbias == 0;
         for (int k = 0; k < a->nbias; k++) want |= fabs(a->biases[k] - r->bias_deg) < 1e-6;
