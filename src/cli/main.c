@@ -14,6 +14,7 @@ static const command COMMANDS[] = {
     {"steady", tb_cmd_steady, "periodic steady state of a tail-beat pattern (radius, period, speed, thrust)"},
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
     {"sweep", tb_cmd_sweep, "the paper's Figs 4-9 sweeps as CSV and SVG"},
+    {"compare", tb_cmd_compare, "model variants against measured radius, period and forward swimming; best variant"},
     {"identify", tb_cmd_identify, "identify hydrodynamic coefficients (Secs 3.2, 4.1, 4.2) and fit any parameters"},
 };
 
