@@ -15,5 +15,6 @@
 #include "tailbeat/video.h"
 #include "tailbeat/identify.h"
 #include "tailbeat/compare.h"
+#include "tailbeat/import.h"
 
 #endif

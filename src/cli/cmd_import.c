@@ -1,0 +1,82 @@
+// tailbeat import: real trajectories into tailbeat's formats.
+#include <getopt.h>
+#include <string.h>
+
+#include "cli.h"
+#include "json.h"
+
+static const char HELP[] =
+    "usage: tailbeat import tanlab DIR -o MANIFEST.csv [--amp LIST] [--bias LIST] [--json]\n"
+    "Converts the Tan lab robotic-fish trajectories (DIR: shared/real/tanlab-koopman or its trainingData)\n"
+    "into one Trajectory CSV per trial (t,x,y,psi,u,v,r; pattern in the metadata) in the manifest's folder\n"
+    "under traj/, and a Trial manifest. Never writes inside DIR. Prints what the trials can and cannot\n"
+    "identify (they are short: steady turning is not reached).\n"
+    "  --amp LIST    amplitudes to import, deg (e.g. 15,20; default all)\n"
+    "  --bias LIST   biases to import, deg (default all)\n"
+    "  --json        the import figures as JSON on stdout\n";
+
+static int parse_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n)
+{
+    char buf[512];
+    snprintf(buf, sizeof buf, "%s", s);
+    char *save = NULL;
+    *n = 0;
+    for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
+        if (*n == max || !tb_arg_double(cmd, opt, t, &v[(*n)++])) return 0;
+    }
+    return *n > 0;
+}
+
+int tb_cmd_import(int argc, char **argv)
+{
+    const char *cmd = "import";
+    enum { O_HELP = 1, O_AMP, O_BIAS, O_JSON };
+    static const struct option lo[] = {
+        {"help", no_argument, 0, O_HELP}, {"amp", required_argument, 0, O_AMP},
+        {"bias", required_argument, 0, O_BIAS}, {"json", no_argument, 0, O_JSON}, {0, 0, 0, 0},
+    };
+    tb_import_opts o = tb_import_opts_default();
+    const char *out = NULL;
+    bool json = false;
+    int c;
+    optind = 1;
+    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+        switch (c) {
+        case 'h': case O_HELP: printf("%s", HELP); return 0;
+        case 'o': out = optarg; break;
+        case O_JSON: json = true; break;
+        case O_AMP: if (!parse_list(cmd, "--amp", optarg, o.amp_deg, 16, &o.namp)) return TB_EXIT_USAGE; break;
+        case O_BIAS: if (!parse_list(cmd, "--bias", optarg, o.bias_deg, 32, &o.nbias)) return TB_EXIT_USAGE; break;
+        default: return tb_usage_error(cmd, "unknown option");
+        }
+    }
+    if (optind + 2 != argc) return tb_usage_error(cmd, "expected a format (tanlab) and a DIR");
+    if (strcmp(argv[optind], "tanlab") != 0) return tb_usage_error(cmd, "unknown format '%s' (known: tanlab)", argv[optind]);
+    if (!out) return tb_usage_error(cmd, "-o MANIFEST.csv is required");
+    tb_import_stats s;
+    tb_status st = tb_import_tanlab(argv[optind + 1], out, &o, &s);
+    if (st) return tb_report_error(cmd, st);
+    char text[4096];
+    tb_import_explain(&s, text, sizeof text);
+    if (json) {
+        tb_json j;
+        tb_json_init(&j, stdout, true);
+        tb_json_obj(&j, NULL);
+        tb_json_str(&j, "manifest", out);
+        tb_json_int(&j, "folders", s.folders);
+        tb_json_int(&j, "trials", s.trials);
+        tb_json_int(&j, "skipped", s.skipped);
+        tb_json_num(&j, "min_duration_s", s.min_duration_s);
+        tb_json_num(&j, "max_duration_s", s.max_duration_s);
+        tb_json_num(&j, "mean_duration_s", s.mean_duration_s);
+        tb_json_int(&j, "turning", s.turning);
+        tb_json_int(&j, "full_revolution", s.full_revolution);
+        tb_json_num(&j, "max_revolutions", s.max_revolutions);
+        tb_json_num(&j, "mean_speed_mps", s.mean_speed_mps);
+        tb_json_bool(&j, "steady_turning_reached", s.full_revolution > 0);
+        tb_json_str(&j, "identifiability", text);
+        tb_json_end(&j, '}');
+        tb_json_finish(&j);
+    } else fputs(text, stdout);
+    return s.skipped ? TB_EXIT_INPUT : 0;
+}
