@@ -8,6 +8,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "csv.h"
 #include "json.h"
 #include "outfile.h"
 #include "plot.h"
@@ -39,6 +40,79 @@ tb_status tb_summary_load(const char *path, tb_summary *out)
         return tb_summary_read(p, out);
     }
     return tb_summary_read(path, out);
+}
+
+tb_status tb_forward_set_add(tb_forward_set *s, const char *path, const char *trial, double t_start_s)
+{
+    tb_traj *tr = calloc(1, sizeof *tr);
+    if (!tr) return tb_fail(TB_ERR_NOMEM, "compare: out of memory");
+    tb_status st = tb_traj_read(path, tr);
+    if (st) { free(tr); return st; }
+    double b, a, f, ph, t0;
+    if ((st = tb_traj_meta_num(tr, "bias_deg", 0, &b)) == TB_OK && (st = tb_traj_meta_num(tr, "amp_deg", NAN, &a)) == TB_OK &&
+        (st = tb_traj_meta_num(tr, "freq_hz", NAN, &f)) == TB_OK && (st = tb_traj_meta_num(tr, "phase_deg", 0, &ph)) == TB_OK &&
+        (st = tb_traj_meta_num(tr, "t_start", 0, &t0)) == TB_OK && (!isfinite(a) || !isfinite(f)))
+        st = tb_fail(TB_ERR_INPUT, "%s: a forward trajectory needs '# amp_deg:' and '# freq_hz:' metadata", path);
+    tb_traj **nt = st ? NULL : realloc(s->traj, (s->n + 1) * sizeof *nt);
+    if (!st && nt) s->traj = nt;
+    tb_forward_input *ni = st || !nt ? NULL : realloc(s->in, (s->n + 1) * sizeof *ni);
+    if (!st && ni) s->in = ni;
+    char *name = st || !ni ? NULL : strdup(trial ? trial : path);
+    if (!st && !name) st = tb_fail(TB_ERR_NOMEM, "compare: out of memory");
+    if (st) { tb_traj_free(tr); free(tr); return st; }
+    s->traj[s->n] = tr;
+    tb_forward_input *in = &s->in[s->n];
+    in->target.traj = tr;
+    in->target.pat = tb_pattern_deg(b, a, f);
+    in->target.pat.phase_rad = ph * M_PI / 180;
+    in->target.t_start_s = isfinite(t_start_s) ? t_start_s : t0;
+    in->target.t_end_s = NAN;
+    in->trial = name;
+    s->n++;
+    return TB_OK;
+}
+
+tb_status tb_forward_set_add_batch(tb_forward_set *s, const char *dir)
+{
+    char p[4200];
+    snprintf(p, sizeof p, "%s/trials.csv", dir);
+    struct stat sb;
+    if (stat(p, &sb) != 0) return TB_OK;
+    tb_csv c;
+    tb_status st = tb_csv_open(&c, p);
+    if (st) return st;
+    int ck = tb_csv_col(&c, "kind"), cs = tb_csv_col(&c, "status"), ct = tb_csv_col(&c, "traj"), ci = tb_csv_col(&c, "trial"),
+        c0 = tb_csv_col(&c, "t_start");
+    if (ck < 0 || cs < 0 || ct < 0 || ci < 0 || c0 < 0) {
+        tb_csv_close(&c);
+        return tb_fail(TB_ERR_INPUT, "%s: not a tailbeat batch trials.csv", p);
+    }
+    bool eof = false;
+    while ((st = tb_csv_next(&c, &eof)) == TB_OK && !eof) {
+        if (strcmp(tb_csv_str(&c, ck), "forward") || strcmp(tb_csv_str(&c, cs), "ok")) continue;
+        const char *t = tb_csv_str(&c, ct);
+        char full[8400];
+        if (t[0] == '/') snprintf(full, sizeof full, "%s", t);
+        else snprintf(full, sizeof full, "%s/%s", dir, t);
+        double t0 = NAN;
+        if ((st = tb_csv_num(&c, c0, true, &t0))) break;
+        if ((st = tb_forward_set_add(s, full, tb_csv_str(&c, ci), t0))) break;
+    }
+    tb_csv_close(&c);
+    return st;
+}
+
+void tb_forward_set_free(tb_forward_set *s)
+{
+    if (!s) return;
+    for (size_t k = 0; k < s->n; k++) {
+        tb_traj_free(s->traj[k]);
+        free(s->traj[k]);
+        free((char *)s->in[k].trial);
+    }
+    free(s->traj);
+    free(s->in);
+    memset(s, 0, sizeof *s);
 }
 
 static bool same(double a, double b) { return fabs(a - b) <= 1e-6 * fmax(1, fabs(a)); }

@@ -112,6 +112,22 @@ typedef struct tb_forward_input {
     const char *trial;
 } tb_forward_input;
 
+/// A set of forward trials (owning their trajectories).
+typedef struct tb_forward_set {
+    size_t n;
+    tb_traj **traj;
+    tb_forward_input *in;    ///< in[k].target.traj == traj[k]; in[k].trial owned
+} tb_forward_set;
+
+/// Adds a trajectory CSV; the pattern comes from its metadata (bias_deg,
+/// amp_deg, freq_hz, phase_deg), the first tail beat from `t_start_s` or,
+/// when NaN, from its `t_start` metadata (default 0).
+tb_status tb_forward_set_add(tb_forward_set *s, const char *traj_path, const char *trial, double t_start_s);
+/// Adds the forward trials of a batch output directory (trials.csv rows with
+/// kind forward and status ok); none when there is no trials.csv.
+tb_status tb_forward_set_add_batch(tb_forward_set *s, const char *outdir);
+void tb_forward_set_free(tb_forward_set *s);
+
 /// Runs every variant on every pattern of `s` and on the forward trials.
 tb_status tb_compare_run(const tb_summary *s, const tb_forward_input *fw, size_t nfw, const tb_compare_opts *o,
                          tb_compare *out);

@@ -7,7 +7,6 @@
 #include <sys/stat.h>
 
 #include "cli.h"
-#include "csv.h"
 #include "outfile.h"
 
 static const char HELP[] =
@@ -31,41 +30,6 @@ static const char HELP[] =
     "  --json                 the JSON result on stdout (else a text table)\n";
 
 enum { O_JSON = 1, O_HELP, O_FORWARD, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CURVE, O_RTOL };
-
-// Forward trials listed in a batch directory's trials.csv.
-static tb_status batch_forward(const char *dir, char ***paths, char ***names, double **tstart, size_t *n)
-{
-    char p[4200];
-    snprintf(p, sizeof p, "%s/trials.csv", dir);
-    struct stat sb;
-    if (stat(p, &sb) != 0) return TB_OK;
-    tb_csv c;
-    tb_status st = tb_csv_open(&c, p);
-    if (st) return st;
-    int ck = tb_csv_col(&c, "kind"), cs = tb_csv_col(&c, "status"), ct = tb_csv_col(&c, "traj"), ci = tb_csv_col(&c, "trial"),
-        c0 = tb_csv_col(&c, "t_start");
-    if (ck < 0 || cs < 0 || ct < 0 || ci < 0 || c0 < 0) { tb_csv_close(&c); return tb_fail(TB_ERR_INPUT, "%s: not a tailbeat batch trials.csv", p); }
-    bool eof = false;
-    while ((st = tb_csv_next(&c, &eof)) == TB_OK && !eof) {
-        if (strcmp(tb_csv_str(&c, ck), "forward") || strcmp(tb_csv_str(&c, cs), "ok")) continue;
-        const char *t = tb_csv_str(&c, ct);
-        char full[4200];
-        if (t[0] == '/') snprintf(full, sizeof full, "%s", t);
-        else snprintf(full, sizeof full, "%s/%s", dir, t);
-        double t0 = 0;
-        tb_csv_num(&c, c0, true, &t0);
-        *paths = realloc(*paths, (*n + 1) * sizeof **paths);
-        *names = realloc(*names, (*n + 1) * sizeof **names);
-        *tstart = realloc(*tstart, (*n + 1) * sizeof **tstart);
-        if (!*paths || !*names || !*tstart) { st = tb_fail(TB_ERR_NOMEM, "compare: out of memory"); break; }
-        (*paths)[*n] = strdup(full);
-        (*names)[*n] = strdup(tb_csv_str(&c, ci));
-        (*tstart)[*n] = isfinite(t0) ? t0 : 0;
-        (*n)++;
-    }
-    tb_csv_close(&c);
-    return st;
-}
 
 static void print_text(FILE *f, const tb_compare *c)
 {
@@ -104,9 +68,8 @@ int tb_cmd_compare(int argc, char **argv)
     tb_compare_opts co = tb_compare_opts_default();
     bool json = false, noplots = false, err = false;
     const char *out = NULL, *plots = NULL;
-    char **paths = NULL, **names = NULL;
-    double *tstart = NULL;
-    size_t nfw = 0;
+    tb_forward_set fs = {0, NULL, NULL};
+    tb_status st = TB_OK;
     int c, rc = 0;
     long l;
     optind = 1;
@@ -132,14 +95,7 @@ int tb_cmd_compare(int argc, char **argv)
             break;
         }
         case O_FORWARD:
-            paths = realloc(paths, (nfw + 1) * sizeof *paths);
-            names = realloc(names, (nfw + 1) * sizeof *names);
-            tstart = realloc(tstart, (nfw + 1) * sizeof *tstart);
-            if (!paths || !names || !tstart) return tb_report_error(cmd, tb_fail(TB_ERR_NOMEM, "out of memory"));
-            paths[nfw] = strdup(optarg);
-            names[nfw] = strdup(optarg);
-            tstart[nfw] = NAN; // from the metadata
-            nfw++;
+            if (st == TB_OK) st = tb_forward_set_add(&fs, optarg, optarg, NAN);
             break;
         default:
             if (tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
@@ -159,31 +115,12 @@ int tb_cmd_compare(int argc, char **argv)
     if (!plots && is_dir) { snprintf(defplots, sizeof defplots, "%s/compare", input); plots = defplots; }
     if (noplots) plots = NULL;
     tb_summary s = {0};
-    tb_status st = tb_summary_load(input, &s);
-    if (st == TB_OK && is_dir) st = batch_forward(input, &paths, &names, &tstart, &nfw);
-    tb_traj *tr = calloc(nfw + 1, sizeof *tr);
-    tb_forward_input *fw = calloc(nfw + 1, sizeof *fw);
-    size_t nok = 0;
-    if (!tr || !fw) st = tb_fail(TB_ERR_NOMEM, "out of memory");
-    for (size_t k = 0; k < nfw && st == TB_OK; k++) {
-        if ((st = tb_traj_read(paths[k], &tr[nok]))) break;
-        double b, a, f, ph, t0;
-        if ((st = tb_traj_meta_num(&tr[nok], "bias_deg", 0, &b)) || (st = tb_traj_meta_num(&tr[nok], "amp_deg", NAN, &a)) ||
-            (st = tb_traj_meta_num(&tr[nok], "freq_hz", NAN, &f)) || (st = tb_traj_meta_num(&tr[nok], "phase_deg", 0, &ph)) ||
-            (st = tb_traj_meta_num(&tr[nok], "t_start", 0, &t0))) { nok++; break; }
-        if (!isfinite(a) || !isfinite(f)) { st = tb_fail(TB_ERR_INPUT, "%s: needs '# amp_deg:' and '# freq_hz:' metadata", paths[k]); nok++; break; }
-        fw[nok].target.traj = &tr[nok];
-        fw[nok].target.pat = tb_pattern_deg(b, a, f);
-        fw[nok].target.pat.phase_rad = ph * M_PI / 180;
-        fw[nok].target.t_start_s = isfinite(tstart[k]) ? tstart[k] : t0;
-        fw[nok].target.t_end_s = NAN;
-        fw[nok].trial = names[k];
-        nok++;
-    }
+    if (st == TB_OK) st = tb_summary_load(input, &s);
+    if (st == TB_OK && is_dir) st = tb_forward_set_add_batch(&fs, input);
     tb_compare res;
     memset(&res, 0, sizeof res);
     bool have = false;
-    if (st == TB_OK) { st = tb_compare_run(&s, fw, nok, &co, &res); have = st == TB_OK; }
+    if (st == TB_OK) { st = tb_compare_run(&s, fs.in, fs.n, &co, &res); have = st == TB_OK; }
     if (st == TB_OK && plots) st = tb_compare_save(&res, plots);
     tb_outfile of;
     if (st == TB_OK && (st = tb_out_open(&of, out)) == TB_OK) {
@@ -193,13 +130,7 @@ int tb_cmd_compare(int argc, char **argv)
     }
     if (st) rc = tb_report_error(cmd, st);
     if (have) tb_compare_free(&res);
-    for (size_t k = 0; k < nok; k++) tb_traj_free(&tr[k]);
-    for (size_t k = 0; k < nfw; k++) { free(paths[k]); free(names[k]); }
-    free(paths);
-    free(names);
-    free(tstart);
-    free(tr);
-    free(fw);
+    tb_forward_set_free(&fs);
     tb_summary_free(&s);
     return rc;
 }
