@@ -16,5 +16,6 @@
 #include "tailbeat/identify.h"
 #include "tailbeat/compare.h"
 #include "tailbeat/import.h"
+#include "tailbeat/report.h"
 
 #endif

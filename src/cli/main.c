@@ -15,6 +15,7 @@ static const command COMMANDS[] = {
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
     {"sweep", tb_cmd_sweep, "the paper's Figs 4-9 sweeps as CSV and SVG"},
     {"compare", tb_cmd_compare, "model variants against measured radius, period and forward swimming; best variant"},
+    {"report", tb_cmd_report, "self-contained HTML report of a batch output directory"},
     {"import", tb_cmd_import, "import real trajectories (tanlab) as trajectory CSVs and a manifest"},
     {"identify", tb_cmd_identify, "identify hydrodynamic coefficients (Secs 3.2, 4.1, 4.2) and fit any parameters"},
 };
