@@ -148,3 +148,21 @@ tb_status tb_plot_save(const tb_plot *p, const char *path)
     tb_plot_write(p, o.f);
     return tb_out_commit(&o);
 }
+
+tb_status tb_plot_save_stack(const tb_plot *const *p, int n, const char *path)
+{
+    int w = 0, h = 0;
+    for (int k = 0; k < n; k++) { if (p[k]->width > w) w = p[k]->width; h += p[k]->height; }
+    tb_outfile o;
+    tb_status st = tb_out_open(&o, path);
+    if (st) return st;
+    fprintf(o.f, "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%d\" height=\"%d\" viewBox=\"0 0 %d %d\">\n", w, h, w, h);
+    // Each panel is a nested <svg> viewport moved into place.
+    for (int k = 0, y = 0; k < n; y += p[k]->height, k++) {
+        fprintf(o.f, "<g transform=\"translate(0,%d)\">\n", y);
+        tb_plot_write(p[k], o.f);
+        fputs("</g>\n", o.f);
+    }
+    fputs("</svg>\n", o.f);
+    return tb_out_commit(&o);
+}

@@ -37,5 +37,7 @@ int tb_plot_add(tb_plot *p, tb_plot_kind kind, const double *x, const double *y,
 tb_status tb_plot_save(const tb_plot *p, const char *path);
 // Writes the SVG element to an open stream (for embedding in HTML).
 void tb_plot_write(const tb_plot *p, FILE *f);
+// Writes `n` plots stacked top to bottom as one SVG document (atomically).
+tb_status tb_plot_save_stack(const tb_plot *const *p, int n, const char *path);
 
 #endif

@@ -30,6 +30,7 @@ typedef struct tb_orbit_opts {
     unsigned long seed;       ///< bootstrap seed
     tb_orbit_protocol protocol;
     size_t min_points;        ///< fewer valid points is an error (default 20)
+    double straight_turn_rad; ///< a window turning less than this is straight swimming (default 30 deg)
 } tb_orbit_opts;
 
 tb_orbit_opts tb_orbit_opts_default(void);
@@ -55,6 +56,24 @@ typedef struct tb_orbit {
     int nrev;                 ///< complete revolutions with per-revolution figures
     double rev_radius_m[TB_ORBIT_MAX_REV], rev_period_s[TB_ORBIT_MAX_REV];
     double radius_rev_sd_m, period_rev_sd_s;
+    // Added by the orbit analysis (issue 3).
+    double t_center_s;        ///< time at which center_x/y_m hold: centre(t) = centre + drift (t - t_center)
+    double center_se_x_m, center_se_y_m; ///< standard errors of the centre components
+    double radius_fit_m, radius_fit_se_m; ///< circle/trochoid fit radius (= radius_m unless yardstick)
+    double period_fit_s, period_fit_se_s; ///< angle-regression period (= period_s unless yardstick)
+    double radius_raw_m;      ///< geometric fit radius before the sigma^2/(2R) bias correction
+    double noise_m;           ///< white tracking-noise SD from second differences of the residuals
+    double beat_hz;           ///< tail-beat frequency used (NaN when unknown)
+    double heading_drift_se_radps; ///< standard error of heading_drift_radps
+    int block_len;            ///< bootstrap block length, samples (0: naive iid errors)
+    int bootstrap;            ///< bootstrap replicates used (0: naive iid errors)
+    double rev_t_s[TB_ORBIT_MAX_REV + 1]; ///< revolution boundary times (nrev + 1 of them)
+    /// Yardstick protocol (Sec 3.1): the line through the leftmost and
+    /// rightmost points, and each entry/exit pair (A, B) of one half-plane.
+    double yard_line_m[4];    ///< x0, y0, x1, y1 of the yardstick
+    int nchord;               ///< chords measured (one per half-revolution)
+    double chord_ax_m[TB_ORBIT_MAX_REV], chord_ay_m[TB_ORBIT_MAX_REV], chord_ta_s[TB_ORBIT_MAX_REV];
+    double chord_bx_m[TB_ORBIT_MAX_REV], chord_by_m[TB_ORBIT_MAX_REV], chord_tb_s[TB_ORBIT_MAX_REV];
 } tb_orbit;
 
 /// Analyses one trajectory. Too few valid points is TB_ERR_INPUT with a
@@ -64,6 +83,27 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *o, tb_orbit *out)
 /// Geometric circle fit (orthogonal distances, GSL nonlinear least squares),
 /// seeded by an algebraic (Hyper/Taubin) fit. c = {cx, cy, r}; se may be NULL.
 tb_status tb_circle_fit(const double *x, const double *y, size_t n, double c[3], double se[3]);
+
+/// Position of the (drifting) orbit centre at time t_s (m); NaN when straight.
+void tb_orbit_center_at(const tb_orbit *o, double t_s, double *cx_m, double *cy_m);
+
+/// Algebraic "Hyper" circle fit (Al-Sharadqah & Chernov 2009, free of the
+/// essential bias) on centred and scaled data; c = {cx, cy, r} (m). Fewer than
+/// 3 points, identical points and collinear points are TB_ERR_INPUT.
+tb_status tb_circle_hyper(const double *x, const double *y, size_t n, double c[3]);
+
+/// Everything tb_circle_fit knows about one fit.
+typedef struct tb_circle {
+    double cx_m, cy_m, r_m;   ///< geometric (orthogonal distance) fit
+    double se[3];             ///< SE of cx, cy, r for independent noise: sigma^2 (J'J)^-1; NaN if n <= 3
+    double sigma_m;           ///< residual SD, sqrt(RSS / (n - 3))
+    double r_unbiased_m;      ///< r - sigma^2 / (2 r): the fit's essential bias removed
+    double seed[3];           ///< the algebraic (Hyper) seed: cx, cy, r
+    int iterations;           ///< Levenberg-Marquardt iterations
+} tb_circle;
+
+/// tb_circle_fit with its full result.
+tb_status tb_circle_fit_ex(const double *x, const double *y, size_t n, tb_circle *out);
 
 #ifdef __cplusplus
 }

@@ -13,6 +13,7 @@ typedef struct command {
 static const command COMMANDS[] = {
     {"steady", tb_cmd_steady, "periodic steady state of a tail-beat pattern (radius, period, speed, thrust)"},
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
+    {"orbit", tb_cmd_orbit, "turning radius, period and drift of a trajectory, with standard errors"},
 };
 
 static void usage(FILE *f)
