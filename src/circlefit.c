@@ -13,6 +13,7 @@
 #include <math.h>
 #include <string.h>
 
+#include <gsl/gsl_blas.h>
 #include <gsl/gsl_eigen.h>
 #include <gsl/gsl_errno.h>
 #include <gsl/gsl_linalg.h>
@@ -148,11 +149,19 @@ typedef struct lm_data {
     double mx, my, s, ts;
 } lm_data;
 
+#define SHIFT 1.0
+
+// Internal parameters to scaled circle parameters.
+static void unshift(const gsl_vector *p, int np, double *par)
+{
+    for (int k = 0; k < np; k++) par[k] = gsl_vector_get(p, (size_t)k) - (k == TB_GP_R ? 0 : SHIFT);
+}
+
 static int lm_f(const gsl_vector *p, void *vd, gsl_vector *f)
 {
     const lm_data *d = vd;
     double par[TB_GP_MAX];
-    for (int k = 0; k < d->np; k++) par[k] = gsl_vector_get(p, (size_t)k);
+    unshift(p, d->np, par);
     for (size_t i = 0; i < d->n; i++) {
         double tau = d->tau ? d->tau[i] / d->ts : 0;
         gsl_vector_set(f, i, tb_geom_resid(par, d->np, (d->x[i] - d->mx) / d->s, (d->y[i] - d->my) / d->s, tau, NULL));
@@ -164,7 +173,7 @@ static int lm_df(const gsl_vector *p, void *vd, gsl_matrix *Jm)
 {
     const lm_data *d = vd;
     double par[TB_GP_MAX], J[TB_GP_MAX];
-    for (int k = 0; k < d->np; k++) par[k] = gsl_vector_get(p, (size_t)k);
+    unshift(p, d->np, par);
     for (size_t i = 0; i < d->n; i++) {
         double tau = d->tau ? d->tau[i] / d->ts : 0;
         tb_geom_resid(par, d->np, (d->x[i] - d->mx) / d->s, (d->y[i] - d->my) / d->s, tau, J);
@@ -188,11 +197,14 @@ tb_status tb_geom_fit(const double *x, const double *y, const double *tau, size_
         for (size_t i = 0; i < n; i++) tmax = fmax(tmax, fabs(tau[i]));
         d.ts = tmax > 0 ? tmax : 1;
     }
+    // Internal parameters are O(1) (offset by SHIFT), because GSL's step test
+    // |dx| <= xtol (|x| + xtol) is relative: a centre at the centroid or a
+    // drift of zero would otherwise never pass it.
     double p0[TB_GP_MAX];
-    p0[TB_GP_CX] = (par[TB_GP_CX] - d.mx) / d.s;
-    p0[TB_GP_CY] = (par[TB_GP_CY] - d.my) / d.s;
+    p0[TB_GP_CX] = (par[TB_GP_CX] - d.mx) / d.s + SHIFT;
+    p0[TB_GP_CY] = (par[TB_GP_CY] - d.my) / d.s + SHIFT;
     p0[TB_GP_R] = par[TB_GP_R] / d.s;
-    if (np == 5) { p0[TB_GP_VX] = par[TB_GP_VX] * d.ts / d.s; p0[TB_GP_VY] = par[TB_GP_VY] * d.ts / d.s; }
+    if (np == 5) { p0[TB_GP_VX] = par[TB_GP_VX] * d.ts / d.s + SHIFT; p0[TB_GP_VY] = par[TB_GP_VY] * d.ts / d.s + SHIFT; }
 
     gsl_multifit_nlinear_parameters fp = gsl_multifit_nlinear_default_parameters();
     fp.trs = gsl_multifit_nlinear_trs_lm;
@@ -209,7 +221,11 @@ tb_status tb_geom_fit(const double *x, const double *y, const double *tau, size_
     gsl_vector_view x0 = gsl_vector_view_array(p0, (size_t)np);
     tb_status st = TB_OK;
     int info = 0, gs = gsl_multifit_nlinear_init(&x0.vector, &fdf, w);
-    if (gs == GSL_SUCCESS) gs = gsl_multifit_nlinear_driver(200, 1e-12, 1e-12, 0, NULL, NULL, &info, w);
+    // A seed that already fits to rounding error (exact data) admits no
+    // decreasing step, and LM would spin to its iteration limit.
+    double f0 = gsl_blas_dnrm2(gsl_multifit_nlinear_residual(w)) / sqrt((double)n);
+    if (gs == GSL_SUCCESS && !(f0 < 1e-13)) gs = gsl_multifit_nlinear_driver(200, 1e-12, 1e-12, 0, NULL, NULL, &info, w);
+    if (gs == GSL_EMAXITER && gsl_blas_dnrm2(gsl_multifit_nlinear_residual(w)) / sqrt((double)n) < 1e-12) gs = GSL_SUCCESS;
     gsl_vector *sol = gsl_multifit_nlinear_position(w);
     double q[TB_GP_MAX];
     for (int k = 0; k < np; k++) q[k] = gsl_vector_get(sol, (size_t)k);
@@ -217,10 +233,10 @@ tb_status tb_geom_fit(const double *x, const double *y, const double *tau, size_
     if ((gs != GSL_SUCCESS && gs != GSL_ENOPROG) || !isfinite(q[TB_GP_R])) {
         st = tb_fail(TB_ERR_SOLVER, "geometric fit of %zu points did not converge: %s", n, gsl_strerror(gs));
     } else {
-        par[TB_GP_CX] = d.mx + d.s * q[TB_GP_CX];
-        par[TB_GP_CY] = d.my + d.s * q[TB_GP_CY];
+        par[TB_GP_CX] = d.mx + d.s * (q[TB_GP_CX] - SHIFT);
+        par[TB_GP_CY] = d.my + d.s * (q[TB_GP_CY] - SHIFT);
         par[TB_GP_R] = d.s * fabs(q[TB_GP_R]); // R and -R describe the same circle
-        if (np == 5) { par[TB_GP_VX] = q[TB_GP_VX] * d.s / d.ts; par[TB_GP_VY] = q[TB_GP_VY] * d.s / d.ts; }
+        if (np == 5) { par[TB_GP_VX] = (q[TB_GP_VX] - SHIFT) * d.s / d.ts; par[TB_GP_VY] = (q[TB_GP_VY] - SHIFT) * d.s / d.ts; }
         if (iters) *iters = (int)gsl_multifit_nlinear_niter(w);
     }
     gsl_multifit_nlinear_free(w);

@@ -140,8 +140,8 @@ static double line_fit(const double *x, const double *y, size_t n, double *a, do
 // Centroids of consecutive blocks of duration D (blocks with fewer than 3
 // samples are skipped): one tail-beat cycle per block averages the weave out,
 // so the centroids trace the cycle-averaged path. Returns the count.
-static size_t centroids(const double *t, const double *x, const double *y, size_t n, double D, double *tc,
-                        double *xc, double *yc)
+static size_t centroids(const double *t, const double *x, const double *y, size_t n, double D, double dt,
+                        double *tc, double *xc, double *yc)
 {
     size_t nb = 0, i = 0;
     while (i < n) {
@@ -149,7 +149,9 @@ static size_t centroids(const double *t, const double *x, const double *y, size_
         size_t j = i;
         double st = 0, sx = 0, sy = 0;
         while (j < n && t[j] < tend) { st += t[j]; sx += x[j]; sy += y[j]; j++; }
-        if (j - i >= 3) {
+        // A block cut short by the end of the record is not a whole cycle.
+        bool cut = j == n && t[n - 1] + 1.5 * dt < tend;
+        if (j - i >= 3 && !cut) {
             tc[nb] = st / (double)(j - i);
             xc[nb] = sx / (double)(j - i);
             yc[nb] = sy / (double)(j - i);
@@ -202,7 +204,8 @@ static bool heading_drift(const double *tc, const double *xc, const double *yc, 
 // path are stationary once the start-up transient has died out; the
 // stationary values are the medians over the second half, the tolerance four
 // robust SDs (at least 2 %). Steady turning starts after the last sustained
-// (two consecutive) departure. Returns -INFINITY when nothing is dropped.
+// (two consecutive) departure in the first two thirds of the record.
+// Returns -INFINITY when nothing is dropped.
 static double steady_start(const double *tc, const double *xc, const double *yc, size_t nb, double *scratch)
 {
     if (nb < 12) return -INFINITY;
@@ -227,8 +230,10 @@ static double steady_start(const double *tc, const double *xc, const double *yc,
     double wref = median_of(ws + half, nh, buf), sref = median_of(ss + half, nh, buf);
     double wsd = mad_sd(ws + half, nh, wref, buf), ssd = mad_sd(ss + half, nh, sref, buf);
     double tolw = fmax(fmax(4 * wsd, 0.02 * fabs(wref)), 1e-12), tols = fmax(fmax(4 * ssd, 0.02 * sref), 1e-12);
+    // Only the first two thirds can hold a start-up transient: a departure
+    // later on is something else (a wall, a tracking glitch).
     long last = -1;
-    for (size_t k = 0; k < nw; k++) {
+    for (size_t k = 0; k < 2 * nw / 3; k++) {
         bool bad = fabs(ws[k] - wref) > tolw || fabs(ss[k] - sref) > tols;
         bool badprev = k > 0 && (fabs(ws[k - 1] - wref) > tolw || fabs(ss[k - 1] - sref) > tols);
         if (bad && (badprev || k == 0)) last = (long)k;
@@ -434,7 +439,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     // --- steady-turning window ---
     size_t off = 0;
     if (isnan(o.t_from_s)) {
-        size_t nb = centroids(w.t, w.x, w.y, n, D, tc, xc, yc);
+        size_t nb = centroids(w.t, w.x, w.y, n, D, dt_med, tc, xc, yc);
         double *det = malloc((7 * nb + 8) * sizeof(double));
         if (!det) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
         double ts = steady_start(tc, xc, yc, nb, det);
@@ -459,7 +464,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     // --- straight swimming? ---
     heading_stats hs;
     double omega_h;
-    size_t nb = centroids(t, x, y, n, D, tc, xc, yc);
+    size_t nb = centroids(t, x, y, n, D, dt_med, tc, xc, yc);
     bool have_h = heading_drift(tc, xc, yc, nb, hh, htm, &hs);
     omega_h = hs.rate;
     out->speed_mps = hs.speed;

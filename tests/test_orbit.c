@@ -253,3 +253,281 @@ static int test_orbit_no_drift_false_alarms(void)
     CHECK(flagged <= 0.05 * M);
     return 0;
 }
+
+// Trajectories of the model itself, with a few millimetres of tracking noise,
+// from rest (start-up transient included): the automatic window, the fits
+// and the angle regression give the radius and period of the Newton-shooting
+// steady state within 0.5 %, through the weave and cycle-averaged.
+static int test_orbit_model_vs_steady(void)
+{
+    const double pats[][3] = {{20, 15, 0.9}, {-30, 20, 1.1}, {40, 20, 1.2}};
+    int npat = tb_test_san() ? 1 : 3;
+    unsigned long long rng = 2024;
+    for (int k = 0; k < npat; k++) {
+        tb_robot rb = tb_robot_default();
+        tb_pattern p = tb_pattern_deg(pats[k][0], pats[k][1], pats[k][2]);
+        tb_model m;
+        CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
+        tb_steady ss;
+        CHECK_OK(tb_steady_solve(&m, NULL, &ss));
+        CHECK(!ss.straight);
+        tb_sim_opts so = tb_sim_opts_default();
+        so.t1_s = 40 + 4 * ss.period_s;
+        tb_traj tr;
+        CHECK_OK(tb_simulate(&m, &so, &tr));
+        for (size_t i = 0; i < tr.n; i++) {
+            tr.col[TB_COL_X][i] += 0.003 * tb_test_normal(&rng);
+            tr.col[TB_COL_Y][i] += 0.003 * tb_test_normal(&rng);
+        }
+        CHECK_OK(tb_traj_set_meta_num(&tr, "freq_hz", pats[k][2]));
+        for (int avg = 0; avg < 2; avg++) {
+            tb_orbit_opts o = tb_orbit_opts_default();
+            o.cycle_average = avg;
+            tb_orbit r;
+            tb_status st = tb_orbit_fit(&tr, &o, &r);
+            if (st) tb_traj_free(&tr);
+            CHECK_OK(st);
+            if (getenv("TB_VERBOSE"))
+                fprintf(stderr, "  %g/%g/%g avg %d: R %.6g vs %.6g (SE %.2g), T %.6g vs %.6g (SE %.2g), from %.3g s, %s\n",
+                        pats[k][0], pats[k][1], pats[k][2], avg, r.radius_m, ss.radius_m, r.radius_se_m, r.period_s,
+                        ss.period_s, r.period_se_s, r.t_from_s, r.warning);
+            CHECK(!r.straight);
+            CHECK(fabs(r.radius_m / ss.radius_m - 1) < 0.005);
+            CHECK(fabs(r.period_s / ss.period_s - 1) < 0.005);
+            CHECK(r.t_from_s > 5);               // the start-up transient is dropped
+            CHECK(r.yaw_sign * ss.yaw_rate_radps > 0); // turning sense
+            CHECK(r.nrev >= 3);
+            CHECK(!r.drift_significant || fabs(r.drift_vx_mps) < 1e-4); // still water
+        }
+        tb_traj_free(&tr);
+    }
+    return 0;
+}
+
+// A synthetic start-up transient (radius and turn rate relaxing to steady
+// values with a 3 s time constant) is dropped; --from/--to override it.
+static int test_orbit_window(void)
+{
+    tb_traj tr;
+    CHECK_OK(tb_traj_init(&tr, 0));
+    unsigned long long rng = 5;
+    double R = 0.25, w0 = 2 * M_PI / 10, th = 0, row[TB_NCOL];
+    for (int k = 0; k < TB_NCOL; k++) row[k] = NAN;
+    for (int i = 0; i <= 60 * 30; i++) {
+        double t = i / 30.0, relax = exp(-t / 3);
+        double r = R * (1 + 2 * relax);
+        th += w0 * (1 - 0.6 * relax) / 30;
+        row[TB_COL_T] = t;
+        row[TB_COL_X] = r * cos(th) + 0.002 * tb_test_normal(&rng);
+        row[TB_COL_Y] = r * sin(th) + 0.002 * tb_test_normal(&rng);
+        CHECK_OK(tb_traj_push(&tr, row));
+    }
+    CHECK_OK(tb_traj_set_meta_num(&tr, "freq_hz", 1.0));
+    tb_orbit r;
+    tb_orbit_opts o = tb_orbit_opts_default();
+    tb_status st = tb_orbit_fit(&tr, &o, &r);
+    if (st == TB_OK && getenv("TB_VERBOSE")) fprintf(stderr, "  from %g s, R %g (SE %g), T %g\n", r.t_from_s, r.radius_m, r.radius_se_m, r.period_s);
+    // Steady to 2 % (the detection's tolerance) once exp(-t/3) < 0.01: t > 14 s.
+    if (st == TB_OK && !(r.t_from_s > 8 && r.t_from_s < 30)) st = tb_fail(TB_ERR_INPUT, "window from %g s", r.t_from_s);
+    if (st == TB_OK && !(fabs(r.radius_m / R - 1) < 0.003)) st = tb_fail(TB_ERR_INPUT, "radius %g", r.radius_m);
+    if (st == TB_OK && !(fabs(r.period_s / 10 - 1) < 0.003)) st = tb_fail(TB_ERR_INPUT, "period %g", r.period_s);
+    // The override: exactly the samples in [from, to].
+    o.t_from_s = 20;
+    o.t_to_s = 50;
+    if (st == TB_OK) st = tb_orbit_fit(&tr, &o, &r);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    CHECK(r.t_from_s >= 20 && r.t_from_s < 20 + 1.0 / 30);
+    CHECK(r.t_to_s <= 50 && r.t_to_s > 50 - 1.0 / 30);
+    CHECK(r.n_used == 901);
+    return 0;
+}
+
+// Missing samples (ok = 0, empty x and y) are skipped: the count used is the
+// number of valid samples, and the result is unchanged within its SE.
+static int test_orbit_missing_samples(void)
+{
+    orbit_spec s = spec_default();
+    s.t1 = 30;
+    s.noise = 0.004;
+    s.missing = 0.3;
+    unsigned long long rng = 31;
+    tb_traj tr;
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    // A long gap of 3 s as well (the robot hidden).
+    size_t valid = 0;
+    for (size_t i = 0; i < tr.n; i++) {
+        if (tr.col[TB_COL_T][i] > 10 && tr.col[TB_COL_T][i] < 13) {
+            tr.col[TB_COL_OK][i] = 0;
+            tr.col[TB_COL_X][i] = tr.col[TB_COL_Y][i] = NAN;
+        }
+        valid += tr.col[TB_COL_OK][i] > 0.5;
+    }
+    tb_orbit_opts o = opts_window(0, s.t1);
+    tb_orbit r;
+    tb_status st = tb_orbit_fit(&tr, &o, &r);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    CHECK(r.n_used == valid);
+    CHECK_NEAR(r.radius_m, s.R, 4 * r.radius_se_m);
+    CHECK_NEAR(r.period_s, s.period, 4 * r.period_se_s);
+    CHECK_NEAR(r.revolutions, 2.5, 0.01);
+    CHECK(r.nrev == 2);
+    return 0;
+}
+
+// Less than a revolution: a result, a warning, and a wider uncertainty than
+// the same sampling over two revolutions.
+static int test_orbit_partial_revolution(void)
+{
+    orbit_spec s = spec_default();
+    s.noise = 0.003;
+    unsigned long long rng = 8;
+    tb_traj tr;
+    tb_orbit full, part;
+    s.t1 = 24;
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    tb_orbit_opts o = opts_window(0, s.t1);
+    tb_status st = tb_orbit_fit(&tr, &o, &full);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    s.t1 = 7.2; // 0.6 revolution
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    o = opts_window(0, s.t1);
+    st = tb_orbit_fit(&tr, &o, &part);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    CHECK(!part.straight);
+    CHECK(strstr(part.warning, "less than one revolution") != NULL);
+    CHECK(full.warning[0] == '\0' || strstr(full.warning, "less than") == NULL);
+    CHECK_NEAR(part.revolutions, 0.6, 0.01);
+    CHECK(part.radius_se_m > 1.5 * full.radius_se_m);
+    CHECK(part.period_se_s > 1.5 * full.period_se_s);
+    CHECK_NEAR(part.radius_m, s.R, 4 * part.radius_se_m);
+    CHECK(!isfinite(part.drift_vx_mps)); // drift is not identifiable from a partial turn
+    return 0;
+}
+
+// Straight swimming with a tail-beat weave: reported as straight, with its
+// speed, heading drift and a radius lower bound, not as a huge circle; a
+// gently curving path (R = 20 m) too, and its lower bound holds.
+static int test_orbit_straight(void)
+{
+    unsigned long long rng = 3;
+    const double Rtrue[] = {INFINITY, 20};
+    for (int k = 0; k < 2; k++) {
+        tb_traj tr;
+        CHECK_OK(tb_traj_init(&tr, 0));
+        double row[TB_NCOL], v = 0.08;
+        for (int c = 0; c < TB_NCOL; c++) row[c] = NAN;
+        for (int i = 0; i <= 20 * 30; i++) {
+            double t = i / 30.0, s = v * t, lat = 0.01 * sin(2 * M_PI * 0.9 * t), x, y;
+            if (isfinite(Rtrue[k])) {
+                double a = s / Rtrue[k];
+                x = (Rtrue[k] - lat) * sin(a);
+                y = Rtrue[k] - (Rtrue[k] - lat) * cos(a);
+            } else {
+                x = s;
+                y = lat;
+            }
+            row[TB_COL_T] = t;
+            row[TB_COL_X] = 0.2 + x + 0.002 * tb_test_normal(&rng);
+            row[TB_COL_Y] = -0.1 + y + 0.002 * tb_test_normal(&rng);
+            CHECK_OK(tb_traj_push(&tr, row));
+        }
+        CHECK_OK(tb_traj_set_meta_num(&tr, "freq_hz", 0.9));
+        tb_orbit r;
+        tb_status st = tb_orbit_fit(&tr, NULL, &r);
+        tb_traj_free(&tr);
+        CHECK_OK(st);
+        if (getenv("TB_VERBOSE")) fprintf(stderr, "  R %g: speed %g, drift %g +- %g, lower bound %g; %s\n", Rtrue[k], r.speed_mps, r.heading_drift_radps, r.heading_drift_se_radps, r.radius_lower_bound_m, r.warning);
+        CHECK(r.straight);
+        CHECK(isnan(r.radius_m) && isnan(r.period_s));
+        CHECK(strstr(r.warning, "straight") != NULL);
+        CHECK_NEAR(r.speed_mps, v, 0.02 * v);
+        CHECK(r.radius_lower_bound_m > 2);    // informative: far beyond the pool
+        CHECK(r.radius_lower_bound_m < Rtrue[k]); // and a true bound
+        CHECK_NEAR(r.heading_drift_radps, isfinite(Rtrue[k]) ? v / Rtrue[k] : 0, 4 * r.heading_drift_se_radps);
+    }
+    return 0;
+}
+
+// The paper's yardstick protocol on a known circle: the line through the
+// leftmost and rightmost points is the horizontal diameter, so every chord
+// AB is 2 R long and takes half a period (closed form).
+static int test_orbit_yardstick(void)
+{
+    orbit_spec s = spec_default();
+    s.cx = 0.4;
+    s.cy = -0.2;
+    s.t1 = 40;
+    s.dt = 1.0 / 60;
+    s.period = -12; // clockwise
+    unsigned long long rng = 1;
+    tb_traj tr;
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    tb_orbit_opts o = opts_window(0, s.t1);
+    o.protocol = TB_ORBIT_YARDSTICK;
+    tb_orbit r;
+    tb_status st = tb_orbit_fit(&tr, &o, &r);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    CHECK(strstr(r.method, "yardstick") != NULL);
+    // Starting on the line at the rightmost point, the robot crosses it at
+    // t = 6, 12, ..., 36 s: five complete half-plane sojourns between crossings.
+    if (r.nchord != 5) fprintf(stderr, "  %d chords\n", r.nchord);
+    CHECK(r.nchord == 5);
+    CHECK_NEAR(r.yard_line_m[1], s.cy, 1e-3 * s.R); // the line is the diameter
+    CHECK_NEAR(r.yard_line_m[3], s.cy, 1e-3 * s.R);
+    for (int k = 0; k < r.nchord; k++) {
+        CHECK_NEAR(fabs(r.chord_bx_m[k] - r.chord_ax_m[k]), 2 * s.R, 1e-4 * s.R);
+        CHECK_NEAR(r.chord_tb_s[k] - r.chord_ta_s[k], 6, 1e-3);
+    }
+    CHECK_NEAR(r.radius_m, s.R, 1e-4 * s.R);
+    CHECK_NEAR(r.period_s, 12, 2e-3);
+    CHECK(r.yaw_sign < 0);
+    // The fit is still reported alongside.
+    CHECK_NEAR(r.radius_fit_m, s.R, 1e-9);
+    CHECK_NEAR(r.period_fit_s, 12, 1e-6);
+    return 0;
+}
+
+// Cycle averaging: a weaving circle (1.5 cm at the tail-beat frequency) and
+// a box of one beat that spans 0.5 rad of orbit; the box's gain on the orbit
+// (G, a closed form) is divided out, so the radius is R, not R G.
+static int test_orbit_cycle_average(void)
+{
+    orbit_spec s = spec_default();
+    s.period = 12;
+    s.t1 = 36;
+    s.weave_m = 0.015;
+    s.weave_hz = 1 / (0.5 * 12 / (2 * M_PI)); // one beat = 0.5 rad of orbit
+    unsigned long long rng = 2;
+    tb_traj tr;
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    tb_orbit_opts o = opts_window(0, s.t1);
+    o.cycle_average = true;
+    o.freq_hz = s.weave_hz;
+    tb_orbit avg, raw, none;
+    tb_status st = tb_orbit_fit(&tr, &o, &avg);
+    o.cycle_average = false;
+    if (st == TB_OK) st = tb_orbit_fit(&tr, &o, &raw);
+    // Without the frequency, cycle averaging is refused with a reason.
+    o.cycle_average = true;
+    o.freq_hz = NAN;
+    tb_status st2 = tb_orbit_fit(&tr, &o, &none);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    CHECK(st2 == TB_ERR_INPUT && strstr(tb_last_error(), "freq") != NULL);
+    CHECK(strstr(avg.method, "cycle-averaged") != NULL);
+    // The uncorrected averaged radius would be R sin(0.25)/0.25 = 0.9896 R.
+    CHECK_NEAR(avg.radius_m, s.R, 2e-4 * s.R);
+    CHECK_NEAR(avg.period_s, 12, 1e-4);
+    // Noise-free weave: the averaged path is a clean circle, the raw one is not.
+    if (getenv("TB_VERBOSE")) fprintf(stderr, "  rms avg %g raw %g, R avg %.8g raw %.8g\n", avg.rms_residual_m, raw.rms_residual_m, avg.radius_m, raw.radius_m);
+    CHECK(avg.rms_residual_m < 0.1 * raw.rms_residual_m);
+    // Through the weave: its mean over a non-integer number of beats (37.7)
+    // leaves ~ a / (2 pi 37.7) = 6e-5 m.
+    CHECK_NEAR(raw.radius_m, s.R, 5e-4 * s.R);
+    return 0;
+}
