@@ -170,9 +170,12 @@ static void trials_table(FILE *f, const char *outdir)
         thumbnail(f, outdir, co >= 0 ? tb_csv_str(&c, co) : "", ct >= 0 ? tb_csv_str(&c, ct) : "");
         fputs("</td>", f);
         for (int k = 0; k < NC; k++) {
-            fputs("<td>", f);
-            if (col[k] >= 0) esc(f, tb_csv_str(&c, col[k]));
-            fputs("</td>", f);
+            // figures rounded for reading (trials.csv keeps every digit)
+            static const int DIG[NC] = {0, 0, 0, 0, 0, 0, 0, -4, 2, -2, 2, -2, 0, -4, 0, 0};
+            double v;
+            const char *txt = col[k] >= 0 ? tb_csv_str(&c, col[k]) : "";
+            if (DIG[k] && txt[0] && tb_parse_double(txt, &v)) td_num(f, v, DIG[k]);
+            else { fputs("<td>", f); esc(f, txt); fputs("</td>", f); }
         }
         fputs("</tr>\n", f);
         n++;

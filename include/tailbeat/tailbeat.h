@@ -17,5 +17,6 @@
 #include "tailbeat/compare.h"
 #include "tailbeat/import.h"
 #include "tailbeat/report.h"
+#include "tailbeat/batch.h"
 
 #endif

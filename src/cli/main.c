@@ -14,10 +14,12 @@ static const command COMMANDS[] = {
     {"steady", tb_cmd_steady, "periodic steady state of a tail-beat pattern (radius, period, speed, thrust)"},
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
     {"sweep", tb_cmd_sweep, "the paper's Figs 4-9 sweeps as CSV and SVG"},
+    {"orbit", tb_cmd_orbit, "turning radius, period and drift of a trajectory, with standard errors"},
+    {"batch", tb_cmd_batch, "track and analyse every trial of a manifest in parallel; summary CSV"},
     {"compare", tb_cmd_compare, "model variants against measured radius, period and forward swimming; best variant"},
+    {"identify", tb_cmd_identify, "identify hydrodynamic coefficients (Secs 3.2, 4.1, 4.2) and fit any parameters"},
     {"report", tb_cmd_report, "self-contained HTML report of a batch output directory"},
     {"import", tb_cmd_import, "import real trajectories (tanlab) as trajectory CSVs and a manifest"},
-    {"identify", tb_cmd_identify, "identify hydrodynamic coefficients (Secs 3.2, 4.1, 4.2) and fit any parameters"},
 };
 
 static void usage(FILE *f)
