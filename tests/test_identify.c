@@ -133,7 +133,7 @@ static int test_identify_fit_trajectories(void)
         tb_model m;
         CHECK_OK(tb_model_init(&m, &truth, &p, &mo));
         tb_sim_opts so = tb_sim_opts_default();
-        so.t1_s = tb_test_san() ? 8 : 20;
+        so.t1_s = 20;
         so.dt_out_s = 0.1;
         CHECK_OK(tb_simulate(&m, &so, &tr[k]));
         for (size_t i = 0; i < tr[k].n; i++) {
