@@ -72,7 +72,7 @@ tb_status tb_forward_set_add(tb_forward_set *s, const char *path, const char *tr
     return TB_OK;
 }
 
-tb_status tb_forward_set_add_batch(tb_forward_set *s, const char *dir)
+tb_status tb_forward_set_add_batch(tb_forward_set *s, const char *dir, bool forward_only)
 {
     char p[4200];
     snprintf(p, sizeof p, "%s/trials.csv", dir);
@@ -89,7 +89,7 @@ tb_status tb_forward_set_add_batch(tb_forward_set *s, const char *dir)
     }
     bool eof = false;
     while ((st = tb_csv_next(&c, &eof)) == TB_OK && !eof) {
-        if (strcmp(tb_csv_str(&c, ck), "forward") || strcmp(tb_csv_str(&c, cs), "ok")) continue;
+        if ((forward_only && strcmp(tb_csv_str(&c, ck), "forward")) || strcmp(tb_csv_str(&c, cs), "ok")) continue;
         const char *t = tb_csv_str(&c, ct);
         char full[8400];
         if (t[0] == '/') snprintf(full, sizeof full, "%s", t);

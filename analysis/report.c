@@ -366,7 +366,7 @@ tb_status tb_report_write(const char *outdir, const char *html, const tb_report_
     char sumpath[4300];
     snprintf(sumpath, sizeof sumpath, "%s/summary.csv", outdir);
     tb_status st = tb_summary_read(sumpath, &s);
-    if (st == TB_OK) st = tb_forward_set_add_batch(&fs, outdir);
+    if (st == TB_OK) st = tb_forward_set_add_batch(&fs, outdir, true);
     // A comparison that cannot be made is reported on the page, not fatal.
     bool have_c = false;
     char cmp_err[1024] = "";

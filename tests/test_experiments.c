@@ -317,3 +317,51 @@ static int test_experiments_identify_paper_cli(void)
     CHECK(isfinite(back.cd0_bias) && isfinite(back.kd1_bias_kgm2));
     return 0;
 }
+
+// identify fit through the CLI on whole trajectories of a manifest: bounds,
+// two starts, parameter SEs and correlations, fit quality in the JSON.
+static int test_experiments_identify_fit_cli(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[900];
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    FILE *m = fopen(path, "w");
+    CHECK(m);
+    fputs("trial,bias_deg,amp_deg,freq_hz,phase_deg,source\n", m);
+    unsigned long long rng = 5;
+    tb_model_opts mo = tb_model_opts_default();
+    const double biases[2] = {25, 40};
+    for (int i = 0; i < 2; i++) {
+        char tp[900];
+        snprintf(tp, sizeof tp, "%s/t%d.csv", d, i);
+        CHECK_OK(exp_trial(tp, &mo, biases[i], 15, 0.9, 30, &rng, 0.001));
+        // the phase is in the trajectory's metadata; the manifest repeats it
+        tb_traj tr;
+        double ph;
+        CHECK_OK(tb_traj_read(tp, &tr));
+        CHECK_OK(tb_traj_meta_num(&tr, "phase_deg", 0, &ph));
+        tb_traj_free(&tr);
+        fprintf(m, "t%d,%g,15,0.9,%.17g,t%d.csv\n", i, biases[i], ph, i);
+    }
+    fclose(m);
+    static char out[1 << 16];
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s --params hydro.cd,hydro.kd --bounds hydro.cd=0.05:1,hydro.kd=: "
+                                           "--starts 2 --rtol 1e-7 --pos-sd 0.001 --robot-out %s/fit.ini --json",
+                          tb_test_bin(), path, d) == 0);
+    const char *p = strstr(out, "\"params\"");
+    CHECK(p);
+    CHECK_NEAR(tb_test_json_num(p, "hydro.cd"), 0.2231, 0.005);
+    CHECK_NEAR(tb_test_json_num(p, "hydro.kd"), 11.29e-4, 0.3e-4);
+    const char *se = strstr(out, "\"params_se\"");
+    CHECK(se && tb_test_json_num(se, "hydro.cd") > 0);
+    CHECK(strstr(out, "\"correlation\"") && tb_test_json_num(out, "trajectories") == 2);
+    CHECK(tb_test_json_num(out, "fit_pct") > 90 && tb_test_json_num(out, "rms_pos_m") < 0.003);
+    // bad usage: unknown parameter, bounds on a parameter not fitted
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.colour 2>/dev/null", tb_test_bin(), path) == 2);
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --bounds hydro.kd=0:1 2>/dev/null", tb_test_bin(), path) == 2);
+    snprintf(path, sizeof path, "%s/fit.ini", d);
+    tb_robot back;
+    CHECK_OK(tb_robot_load(path, &back));
+    CHECK_NEAR(back.cd, 0.2231, 0.005);
+    return 0;
+}

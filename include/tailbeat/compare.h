@@ -123,9 +123,10 @@ typedef struct tb_forward_set {
 /// amp_deg, freq_hz, phase_deg), the first tail beat from `t_start_s` or,
 /// when NaN, from its `t_start` metadata (default 0).
 tb_status tb_forward_set_add(tb_forward_set *s, const char *traj_path, const char *trial, double t_start_s);
-/// Adds the forward trials of a batch output directory (trials.csv rows with
-/// kind forward and status ok); none when there is no trials.csv.
-tb_status tb_forward_set_add_batch(tb_forward_set *s, const char *outdir);
+/// Adds the trials of a batch output directory (trials.csv rows with status
+/// ok; only those of kind forward when `forward_only`); none when there is
+/// no trials.csv.
+tb_status tb_forward_set_add_batch(tb_forward_set *s, const char *outdir, bool forward_only);
 void tb_forward_set_free(tb_forward_set *s);
 
 /// Runs every variant on every pattern of `s` and on the forward trials.

@@ -116,7 +116,7 @@ int tb_cmd_compare(int argc, char **argv)
     if (noplots) plots = NULL;
     tb_summary s = {0};
     if (st == TB_OK) st = tb_summary_load(input, &s);
-    if (st == TB_OK && is_dir) st = tb_forward_set_add_batch(&fs, input);
+    if (st == TB_OK && is_dir) st = tb_forward_set_add_batch(&fs, input, true);
     tb_compare res;
     memset(&res, 0, sizeof res);
     bool have = false;

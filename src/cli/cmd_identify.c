@@ -3,6 +3,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "cli.h"
 #include "csv.h"
@@ -14,7 +15,7 @@ static const char HELP[] =
     "       tailbeat identify table SUMMARY.csv|BATCH_OUTDIR [--lift beta|bias] [--biases LIST] [--robot FILE] [-o TABLE.csv] [--json]\n"
     "       tailbeat identify reference SUMMARY.csv|BATCH_OUTDIR [--pattern B,A,F] [--lift beta|bias] [--robot FILE] [--robot-out FILE] [--json]\n"
     "       tailbeat identify paper SUMMARY.csv|BATCH_OUTDIR [--pattern B,A,F] [--biases LIST] [--robot FILE] [--robot-out FILE] [--json]\n"
-    "       tailbeat identify fit SUMMARY.csv|BATCH_OUTDIR|MANIFEST.csv --params LIST [options] [--json]\n"
+    "       tailbeat identify fit SUMMARY.csv|BATCH_OUTDIR|MANIFEST.csv --params LIST [--trajectories] [options] [--json]\n"
     "\n"
     "adapt      Sec 4.1: fits C_D = cd0 + cd1 a0^2 (29) and K_D = kd0 + kd1 |a0| (30) (a0 in rad) to a table with\n"
     "           columns bias_deg,cd,kd by linear least squares; prints cd0, cd1, kd0, kd1 and standard errors.\n"
@@ -24,7 +25,8 @@ static const char HELP[] =
     "           pattern's radius, period and, when the summary has beta0_rad, cycle-averaged |beta|.\n"
     "paper      the whole procedure: reference (both lifts), then the per-bias tables and both laws.\n"
     "fit        general nonlinear least squares (GSL) of any parameters to summaries (radius, period, beta0,\n"
-    "           speed) or, with a manifest of trajectory CSVs, to whole trajectories (positions).\n"
+    "           speed) or, with a manifest of trajectory CSVs or a batch directory and --trajectories, to whole\n"
+    "           trajectories (positions at the measured times, from the first tail beat).\n"
     "\n"
     "options:\n"
     "  --pattern B,A,F      reference pattern (default: the pattern shared by the sweeps)\n"
@@ -38,6 +40,7 @@ static const char HELP[] =
     "  --spread S           fit: log-spread of extra starts (default 0.7)\n"
     "  --weight rel|sd      fit: residuals relative to the measurement (default) or divided by its SD\n"
     "  --pos-sd M           fit: trajectory position scale, m (default 0.01)\n"
+    "  --trajectories       fit: with a batch directory, fit its trials' trajectories instead of summary.csv\n"
     "  --drag, --lift, --no-body-motion, effect options: the model variant for fit (see tailbeat steady --help)\n"
     "  --max-iter N         fit: iterations per start (default 60)\n"
     "  --rtol R             integrator tolerance (default 1e-9)\n"
@@ -46,11 +49,11 @@ static const char HELP[] =
     "  -o FILE              output (TABLE for 'table', else the result)\n";
 
 enum { O_JSON = 1, O_HELP, O_PATTERN, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPREAD, O_WEIGHT, O_POSSD,
-       O_MAXIT, O_RTOL, O_VERBOSE, O_LIST };
+       O_MAXIT, O_RTOL, O_VERBOSE, O_LIST, O_TRAJ };
 
 typedef struct args {
     const char *sub, *input, *out, *robot_out;
-    bool json, verbose, have_pattern, lift_set;
+    bool json, verbose, have_pattern, lift_set, trajectories;
     double pattern[3];
     int nbias;
     double biases[32];
@@ -350,7 +353,17 @@ static int run_fit(args *a, FILE *f)
     tb_target_steady *ts = NULL;
     size_t ntt = 0;
     int rc = 0;
-    if (looks_like_manifest(a->input)) {
+    struct stat sb;
+    tb_forward_set fs = {0, NULL, NULL};
+    if (a->trajectories && !(stat(a->input, &sb) == 0 && S_ISDIR(sb.st_mode))) {
+        st = tb_fail(TB_ERR_USAGE, "--trajectories needs a batch output directory");
+    } else if (a->trajectories) {
+        st = tb_forward_set_add_batch(&fs, a->input, false);
+        if (st == TB_OK && fs.n == 0) st = tb_fail(TB_ERR_INPUT, "%s: no successful trial in trials.csv", a->input);
+        if (st == TB_OK && !(tt = calloc(fs.n, sizeof *tt))) st = tb_fail(TB_ERR_NOMEM, "identify: out of memory");
+        for (size_t i = 0; st == TB_OK && i < fs.n; i++) tt[i] = fs.in[i].target;
+        ntt = fs.n;
+    } else if (looks_like_manifest(a->input)) {
         st = tb_manifest_read(a->input, &m);
         for (int i = 0; st == TB_OK && i < m.nerr; i++) fprintf(stderr, "tailbeat identify: skipped: %s\n", m.errors[i]);
         if (st == TB_OK) {
@@ -393,7 +406,8 @@ static int run_fit(args *a, FILE *f)
             text_fit(f, o, &r);
         }
     }
-    for (size_t i = 0; i < ntt; i++) tb_traj_free(&tr[i]);
+    for (size_t i = 0; tr && i < ntt; i++) tb_traj_free(&tr[i]);
+    tb_forward_set_free(&fs);
     free(tr);
     free(tt);
     free(ts);
@@ -414,9 +428,9 @@ int tb_cmd_identify(int argc, char **argv)
         {"spread", required_argument, 0, O_SPREAD}, {"weight", required_argument, 0, O_WEIGHT},
         {"pos-sd", required_argument, 0, O_POSSD}, {"max-iter", required_argument, 0, O_MAXIT},
         {"rtol", required_argument, 0, O_RTOL},    {"verbose", no_argument, 0, O_VERBOSE},
-        {"list-params", no_argument, 0, O_LIST},
+        {"list-params", no_argument, 0, O_LIST},   {"trajectories", no_argument, 0, O_TRAJ},
     };
-    int nlo = tb_cli_model_longopts(lo, 15);
+    int nlo = tb_cli_model_longopts(lo, 16);
     memset(&lo[nlo], 0, sizeof lo[nlo]);
     args a;
     memset(&a, 0, sizeof a);
@@ -435,6 +449,7 @@ int tb_cmd_identify(int argc, char **argv)
         case 'o': a.out = optarg; break;
         case O_JSON: a.json = true; break;
         case O_VERBOSE: a.verbose = true; break;
+        case O_TRAJ: a.trajectories = true; break;
         case O_ROBOT_OUT: a.robot_out = optarg; break;
         case O_PATTERN: {
             int n;
