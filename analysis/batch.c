@@ -23,7 +23,7 @@
 #include "csv.h"
 #include "outfile.h"
 
-#define BATCH_VERSION "tailbeat-batch-1"
+#define BATCH_VERSION "tailbeat-batch-2"
 
 tb_batch_opts tb_batch_opts_default(void)
 {
@@ -32,6 +32,7 @@ tb_batch_opts tb_batch_opts_default(void)
     o.jobs = 1;
     o.aggregate = true;
     o.overlay = true;
+    o.min_revolutions = 0.75;
     o.orbit = tb_orbit_opts_default();
     memset(&o.track, 0, sizeof o.track);
     o.track.threshold = NAN;
@@ -64,13 +65,14 @@ typedef struct result {
     bool have_orbit;
     double beta0_rad;         // cycle mean |beta| over the window (needs psi)
     double duration_s, valid_fraction;
+    int steady;               // 1: a turning trial whose window covers min_revolutions (summarised)
 } result;
 
 static const char *const RESULT_COLS[] = {
     "trial", "group", "kind", "bias_deg", "amp_deg", "freq_hz", "phase_deg", "t_start", "source", "traj", "overlay",
     "status", "message", "radius_m", "radius_se_m", "period_s", "period_se_s", "center_x", "center_y", "drift_vx",
     "drift_vy", "drift_significant", "revolutions", "t_from", "t_to", "n_used", "rms_residual_m", "speed_mps",
-    "straight", "beta0_rad", "duration_s", "valid_fraction", "warning", "method"};
+    "straight", "beta0_rad", "duration_s", "valid_fraction", "warning", "method", "steady"};
 #define NRESULT_COLS (sizeof RESULT_COLS / sizeof RESULT_COLS[0])
 
 static void put_text(FILE *f, const char *s)
@@ -111,6 +113,8 @@ static void write_result_row(FILE *f, const tb_trial *t, const result *r)
     put_num(f, r->valid_fraction); fputc(',', f);
     put_text(f, h ? o->warning : ""); fputc(',', f);
     put_text(f, h ? o->method : "");
+    fputc(',', f);
+    fputs(r->steady ? "1" : "0", f);
     fputc('\n', f);
 }
 
@@ -134,10 +138,10 @@ static void settings_key(const tb_trial *t, const tb_batch_opts *o, char *out, s
     const tb_orbit_opts *a = &o->orbit;
     const tb_track_opts *k = &o->track;
     snprintf(buf, sizeof buf, "%s|%s|%s|%.17g|%.17g|%.17g|%.17g|%.17g|%s|%s|%d|orbit %.17g %.17g %d %d %.17g %d %lu %d %zu|"
-             "track %d %d %d %.17g %.17g %d", BATCH_VERSION, t->id, t->group, t->bias_deg, t->amp_deg, t->freq_hz,
+             "track %d %d %d %.17g %.17g %d|min_rev %.17g", BATCH_VERSION, t->id, t->group, t->bias_deg, t->amp_deg, t->freq_hz,
              t->phase_deg, t->t_start_s, t->source, t->calib, (int)t->kind, a->t_from_s, a->t_to_s, a->fit_drift,
              a->cycle_average, a->freq_hz, a->bootstrap, a->seed, (int)a->protocol, a->min_points, k->dark_target,
-             k->use_mog2, k->bg_samples, k->threshold, k->max_speed_px_s, o->overlay);
+             k->use_mog2, k->bg_samples, k->threshold, k->max_speed_px_s, o->overlay, o->min_revolutions);
     snprintf(out, cap, "%016llx", (unsigned long long)fnv(1469598103934665603ull, buf, strlen(buf)));
 }
 
@@ -242,6 +246,11 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
     }
     if (st == TB_OK && t->kind == TB_TRIAL_TURN && r.have_orbit && r.orb.straight)
         snprintf(r.message, sizeof r.message, "swims straight: no turning radius");
+    else if (st == TB_OK && t->kind == TB_TRIAL_TURN && r.have_orbit && !(r.orb.revolutions >= o->min_revolutions))
+        snprintf(r.message, sizeof r.message, "not steady turning: the window covers %.2f of the %.2f revolutions needed; "
+                 "radius and period not summarised", r.orb.revolutions, o->min_revolutions);
+    else if (st == TB_OK && t->kind == TB_TRIAL_TURN && r.have_orbit && isfinite(r.orb.radius_m) && isfinite(r.orb.period_s))
+        r.steady = 1;
     if (st) {
         snprintf(r.status, sizeof r.status, "failed");
         snprintf(r.message, sizeof r.message, "%s", tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
@@ -327,7 +336,7 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
                 tb_csv_num(&c, tb_csv_col(&c, "period_s"), true, &per);
                 tb_csv_num(&c, tb_csv_col(&c, "speed_mps"), true, &spd);
                 tb_csv_num(&c, tb_csv_col(&c, "beta0_rad"), true, &b0);
-                bool straight = strcmp(tb_csv_str(&c, tb_csv_col(&c, "straight")), "1") == 0;
+                bool steady = strcmp(tb_csv_str(&c, tb_csv_col(&c, "steady")), "1") == 0;
                 size_t k;
                 for (k = 0; k < ng; k++) if (strcmp(g[k].group, t->group) == 0) break;
                 if (k == ng) {
@@ -338,7 +347,7 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
                 if (ok) {
                     agg *a = &g[k];
                     a->n++;
-                    if (t->kind == TB_TRIAL_TURN && !straight && isfinite(rad) && isfinite(per)) {
+                    if (t->kind == TB_TRIAL_TURN && steady && isfinite(rad) && isfinite(per)) {
                         a->nr++; a->sr += rad; a->srr += rad * rad;
                         a->np++; a->sp += per; a->spp += per * per;
                     }

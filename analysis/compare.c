@@ -348,7 +348,7 @@ tb_status tb_compare_run(const tb_summary *s, const tb_forward_input *fw, size_t
                          tb_compare *out)
 {
     memset(out, 0, sizeof *out);
-    out->best = -1;
+    out->best = out->best_forward = -1;
     tb_compare_opts def = tb_compare_opts_default();
     if (!o) o = &def;
     tb_status st = TB_OK;
@@ -369,7 +369,9 @@ tb_status tb_compare_run(const tb_summary *s, const tb_forward_input *fw, size_t
         }
         if (v == TB_VAR_ADAPTED_BIAS) {
             cv->present = false;
-            if (o->identify_bias_law && out->sw.ref_row >= 0) identify_bias_law(s, o, out, cv);
+            if (o->identify_bias_law && out->sw.ref_row < 0)
+                snprintf(cv->note, sizeof cv->note, "absent: no steady-turning pattern to identify its law from");
+            else if (o->identify_bias_law) identify_bias_law(s, o, out, cv);
             else if (isfinite(r->cd0_bias) && isfinite(r->cd1_bias) && isfinite(r->kd0_bias_kgm2) && isfinite(r->kd1_bias_kgm2)) {
                 cv->present = true;
                 snprintf(cv->note, sizeof cv->note, "law (29)-(30) with lift (31) from the robot file");
@@ -391,6 +393,15 @@ tb_status tb_compare_run(const tb_summary *s, const tb_forward_input *fw, size_t
         if (!(out->fw = calloc(nfw, sizeof *out->fw))) st = tb_fail(TB_ERR_NOMEM, "compare: out of memory");
         for (size_t k = 0; k < nfw && st == TB_OK; k++, out->nfw++) st = run_forward(&fw[k], out, o, &out->fw[k]);
     }
+    // The variant closest to the forward trials (mean RMS position error).
+    out->best_forward = -1;
+    double bf = INFINITY;
+    for (int v = 0; v < TB_NVARIANT && st == TB_OK && out->nfw; v++) {
+        double sum = 0;
+        size_t n = 0;
+        for (size_t k = 0; k < out->nfw; k++) if (isfinite(out->fw[k].rms_m[v])) { sum += out->fw[k].rms_m[v]; n++; }
+        if (n == out->nfw && sum / (double)n < bf) { bf = sum / (double)n; out->best_forward = v; }
+    }
     if (st) tb_compare_free(out);
     return st;
 }
@@ -402,7 +413,7 @@ void tb_compare_free(tb_compare *c)
     for (size_t k = 0; k < c->nfw; k++) free(c->fw[k].t);
     free(c->fw);
     memset(c, 0, sizeof *c);
-    c->best = -1;
+    c->best = c->best_forward = -1;
 }
 
 // ---------------------------------------------------------------------------
@@ -431,6 +442,9 @@ void tb_compare_write_json(const tb_compare *c, FILE *f)
     tb_json_obj(&j, NULL);
     if (c->best >= 0) tb_json_str(&j, "best", VNAME[c->best]);
     else tb_json_null(&j, "best");
+    if (c->best_forward >= 0) tb_json_str(&j, "best_forward", VNAME[c->best_forward]);
+    else tb_json_null(&j, "best_forward");
+    tb_json_bool(&j, "steady_patterns", c->sw.ref_row >= 0);
     tb_json_obj(&j, "reference");
     tb_json_num(&j, "bias_deg", c->sw.ref_bias_deg);
     tb_json_num(&j, "amp_deg", c->sw.ref_amp_deg);

@@ -212,9 +212,13 @@ static void summary_table(FILE *f, const tb_summary *s)
 
 static void compare_section(FILE *f, const tb_compare *c, const char *cdir)
 {
-    fprintf(f, "<p>Reference pattern: bias %g&deg;, amplitude %g&deg;, %g Hz. Best variant (lowest RMS relative error "
-               "of radius and period): <b>%s</b>.</p>\n", c->sw.ref_bias_deg, c->sw.ref_amp_deg, c->sw.ref_freq_hz,
-            c->best >= 0 ? tb_variant_name(c->best) : "none");
+    if (c->sw.ref_row < 0) fputs("<p>No steady-turning pattern in the summary (no trial covers the revolutions needed): "
+                                 "forward swimming only.</p>\n", f);
+    else fprintf(f, "<p>Reference pattern: bias %g&deg;, amplitude %g&deg;, %g Hz. Best variant (lowest RMS relative error "
+                    "of radius and period): <b>%s</b>.</p>\n", c->sw.ref_bias_deg, c->sw.ref_amp_deg, c->sw.ref_freq_hz,
+                 c->best >= 0 ? tb_variant_name(c->best) : "none");
+    if (c->best_forward >= 0)
+        fprintf(f, "<p>Closest to the forward trials (mean RMS position error): <b>%s</b>.</p>\n", tb_variant_name(c->best_forward));
     fputs("<table><tr><th>variant</th><th>radius RMS %</th><th>period RMS %</th><th>overall %</th><th>bias sweep %</th>"
           "<th>amplitude sweep %</th><th>frequency sweep %</th><th>coefficients</th></tr>\n", f);
     for (int v = 0; v < TB_NVARIANT; v++) {

@@ -76,7 +76,7 @@ static tb_status exp_campaign(const char *dir, bool bad)
             snprintf(id, sizeof id, "b%g_a%g_f%g_r%d", p->b, p->a, p->f, r);
             snprintf(path, sizeof path, "%s/%s.csv", dir, id);
             // long enough for more than one revolution at the slowest turn
-            st = exp_trial(path, &mo, p->b, p->a, p->f, 110, &rng, 0.001);
+            st = exp_trial(path, &mo, p->b, p->a, p->f, 150, &rng, 0.001);
             fprintf(m, "%s,%g,%g,%g,0,%s.csv,turn\n", id, p->b, p->a, p->f, id);
         }
         tb_robot rb = tb_robot_default();

@@ -31,6 +31,9 @@ typedef struct tb_batch_opts {
     bool aggregate;           ///< write trials.csv and summary.csv (default true)
     bool overlay;             ///< overlay thumbnails for video trials (default true)
     bool quiet;               ///< no per-trial progress on stderr
+    double min_revolutions;   ///< a turning trial's radius and period enter the summary only when its
+                              ///< analysis window (steady part, found by the orbit fit) covers this many
+                              ///< turns (default 0.75)
     tb_orbit_opts orbit;      ///< orbit analysis (freq_hz is set per trial)
     tb_track_opts track;      ///< tracking (overlay_path is set per trial)
 } tb_batch_opts;

@@ -99,6 +99,7 @@ typedef struct tb_compare {
     tb_sweeps sw;
     tb_compare_variant v[TB_NVARIANT];
     int best;                    ///< variant with the lowest rms_rel (-1: none)
+    int best_forward;            ///< variant with the lowest mean forward RMS position error (-1: none)
     int nbias_table;
     tb_adapt_row bias_table[32]; ///< per-bias C_D, K_D with lift (31) (Sec 4.2)
     tb_adapt_law bias_law;       ///< adapted_bias's law

@@ -23,6 +23,7 @@ static const char HELP[] =
     "  --no-aggregate      do not write trials.csv and summary.csv\n"
     "  --no-overlay        no overlay thumbnails for video trials\n"
     "  --quiet             no per-trial progress\n"
+    "  --min-revolutions R a turning trial enters the summary when its window covers R turns (default 0.75)\n"
     "orbit analysis (see tailbeat orbit --help):\n"
     "  --window T0,T1      analysis window, s (default: automatic steady-turning detection)\n"
     "  --no-drift          fit a fixed centre\n"
@@ -35,7 +36,7 @@ static const char HELP[] =
     "  --threshold T       difference threshold (default automatic)\n";
 
 enum { O_HELP = 1, O_ONLY, O_LIST, O_FORCE, O_NOAGG, O_NOOVL, O_QUIET, O_WINDOW, O_NODRIFT, O_CYCLE, O_BOOT, O_YARD,
-       O_DARK, O_MOG2, O_THRESH };
+       O_DARK, O_MOG2, O_THRESH, O_MINREV };
 
 int tb_cmd_batch(int argc, char **argv)
 {
@@ -49,6 +50,7 @@ int tb_cmd_batch(int argc, char **argv)
         {"cycle-average", no_argument, 0, O_CYCLE}, {"bootstrap", required_argument, 0, O_BOOT},
         {"yardstick", no_argument, 0, O_YARD},   {"dark-target", no_argument, 0, O_DARK},
         {"mog2", no_argument, 0, O_MOG2},        {"threshold", required_argument, 0, O_THRESH},
+        {"min-revolutions", required_argument, 0, O_MINREV},
         {0, 0, 0, 0},
     };
     tb_batch_opts o = tb_batch_opts_default();
@@ -73,6 +75,10 @@ int tb_cmd_batch(int argc, char **argv)
         case O_YARD: o.orbit.protocol = TB_ORBIT_YARDSTICK; break;
         case O_BOOT: if (!tb_arg_int(cmd, "--bootstrap", optarg, 0, 100000, &l)) return TB_EXIT_USAGE; o.orbit.bootstrap = (int)l; break;
         case O_DARK: o.track.dark_target = true; break;
+        case O_MINREV:
+            if (!tb_arg_double(cmd, "--min-revolutions", optarg, &o.min_revolutions) || o.min_revolutions < 0)
+                return tb_usage_error(cmd, "--min-revolutions must be >= 0");
+            break;
         case O_MOG2: o.track.use_mog2 = true; break;
         case O_THRESH: if (!tb_arg_double(cmd, "--threshold", optarg, &o.track.threshold)) return TB_EXIT_USAGE; break;
         case O_WINDOW: {

@@ -33,7 +33,8 @@ enum { O_JSON = 1, O_HELP, O_FORWARD, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CUR
 
 static void print_text(FILE *f, const tb_compare *c)
 {
-    fprintf(f, "reference pattern: bias %g deg, amplitude %g deg, %g Hz\n", c->sw.ref_bias_deg, c->sw.ref_amp_deg, c->sw.ref_freq_hz);
+    if (c->sw.ref_row < 0) fprintf(f, "no steady-turning pattern in the summary: forward swimming only\n");
+    else fprintf(f, "reference pattern: bias %g deg, amplitude %g deg, %g Hz\n", c->sw.ref_bias_deg, c->sw.ref_amp_deg, c->sw.ref_freq_hz);
     fprintf(f, "%-13s %10s %10s %10s %10s %10s %10s\n", "variant", "radius %", "period %", "all %", "bias %", "amp %", "freq %");
     for (int v = 0; v < TB_NVARIANT; v++) {
         const tb_compare_variant *cv = &c->v[v];
@@ -43,6 +44,7 @@ static void print_text(FILE *f, const tb_compare *c)
                 100 * cv->sweep_rms_rel[2]);
     }
     if (c->best >= 0) fprintf(f, "best: %s\n", tb_variant_name(c->best));
+    if (c->best_forward >= 0) fprintf(f, "best for forward swimming: %s\n", tb_variant_name(c->best_forward));
     for (size_t k = 0; k < c->nfw; k++) {
         fprintf(f, "forward %s:", c->fw[k].trial);
         for (int v = 0; v < TB_NVARIANT; v++)
