@@ -11,13 +11,14 @@
 
 #include <float.h>
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <gsl/gsl_blas.h>
 #include <gsl/gsl_eigen.h>
 #include <gsl/gsl_errno.h>
 #include <gsl/gsl_linalg.h>
-#include <gsl/gsl_multifit_nlinear.h>
+#include <gsl/gsl_multilarge_nlinear.h>
 
 #include "tailbeat/orbit.h"
 
@@ -129,7 +130,7 @@ double tb_geom_resid(const double *par, int np, double x, double y, double tau, 
 {
     double cx = par[TB_GP_CX], cy = par[TB_GP_CY];
     if (np == 5) { cx += par[TB_GP_VX] * tau; cy += par[TB_GP_VY] * tau; }
-    double dx = x - cx, dy = y - cy, d = hypot(dx, dy);
+    double dx = x - cx, dy = y - cy, d = sqrt(dx * dx + dy * dy);
     if (J) {
         // A point at the centre has no orthogonal direction; it adds no gradient.
         double ux = d > 0 ? dx / d : 0, uy = d > 0 ? dy / d : 0;
@@ -141,15 +142,20 @@ double tb_geom_resid(const double *par, int np, double x, double y, double tau, 
     return d - par[TB_GP_R];
 }
 
-// The fit runs on centred and scaled coordinates: (x - mx) / s, tau / ts.
+// The fit runs on centred and scaled coordinates: (x - mx) / s, tau / ts,
+// copied once into u, v, w.
 typedef struct lm_data {
     const double *x, *y, *tau;
     size_t n;
     int np;
     double mx, my, s, ts;
+    double *u, *v, *w;
 } lm_data;
 
 #define SHIFT 1.0
+// Step and gradient tolerance in scaled units (radius 1): far below any
+// standard error the data can support.
+#define XTOL 1e-10
 
 // Internal parameters to scaled circle parameters.
 static void unshift(const gsl_vector *p, int np, double *par)
@@ -162,24 +168,83 @@ static int lm_f(const gsl_vector *p, void *vd, gsl_vector *f)
     const lm_data *d = vd;
     double par[TB_GP_MAX];
     unshift(p, d->np, par);
-    for (size_t i = 0; i < d->n; i++) {
-        double tau = d->tau ? d->tau[i] / d->ts : 0;
-        gsl_vector_set(f, i, tb_geom_resid(par, d->np, (d->x[i] - d->mx) / d->s, (d->y[i] - d->my) / d->s, tau, NULL));
-    }
+    double *fd = f->data;
+    const size_t fs = f->stride;
+    for (size_t i = 0; i < d->n; i++) fd[i * fs] = tb_geom_resid(par, d->np, d->u[i], d->v[i], d->w[i], NULL);
     return GSL_SUCCESS;
 }
 
-static int lm_df(const gsl_vector *p, void *vd, gsl_matrix *Jm)
+// Jacobian products for GSL's large-problem interface: v = J' u or J u, and
+// J'J, accumulated in one pass without storing the n x np Jacobian (10^5
+// samples: the stored Jacobian's memory traffic cost more than the fit).
+static int lm_df(CBLAS_TRANSPOSE_t trans, const gsl_vector *p, const gsl_vector *u, void *vd, gsl_vector *v,
+                 gsl_matrix *JTJ)
 {
     const lm_data *d = vd;
-    double par[TB_GP_MAX], J[TB_GP_MAX];
+    double par[TB_GP_MAX], J[TB_GP_MAX], jtj[TB_GP_MAX * TB_GP_MAX] = {0}, jtu[TB_GP_MAX] = {0};
     unshift(p, d->np, par);
+    const int np = d->np;
+    double up[TB_GP_MAX] = {0};
+    if (u && v && trans != CblasTrans)
+        for (int a = 0; a < np; a++) up[a] = gsl_vector_get(u, (size_t)a);
     for (size_t i = 0; i < d->n; i++) {
-        double tau = d->tau ? d->tau[i] / d->ts : 0;
-        tb_geom_resid(par, d->np, (d->x[i] - d->mx) / d->s, (d->y[i] - d->my) / d->s, tau, J);
-        for (int k = 0; k < d->np; k++) gsl_matrix_set(Jm, i, (size_t)k, J[k]);
+        tb_geom_resid(par, np, d->u[i], d->v[i], d->w[i], J);
+        if (u && v) {
+            if (trans == CblasTrans) {
+                double ui = u->data[i * u->stride];
+                for (int a = 0; a < np; a++) jtu[a] += J[a] * ui;
+            } else {
+                double s = 0;
+                for (int a = 0; a < np; a++) s += J[a] * up[a];
+                v->data[i * v->stride] = s;
+            }
+        }
+        if (JTJ)
+            for (int a = 0; a < np; a++)
+                for (int b = 0; b <= a; b++) jtj[a * np + b] += J[a] * J[b];
     }
+    if (u && v && trans == CblasTrans)
+        for (int a = 0; a < np; a++) gsl_vector_set(v, (size_t)a, jtu[a]);
+    if (JTJ)
+        for (int a = 0; a < np; a++)
+            for (int b = 0; b <= a; b++) {
+                gsl_matrix_set(JTJ, (size_t)a, (size_t)b, jtj[a * np + b]);
+                gsl_matrix_set(JTJ, (size_t)b, (size_t)a, jtj[a * np + b]);
+            }
     return GSL_SUCCESS;
+}
+
+// One Levenberg-Marquardt run on the prescaled points of d; q (internal
+// parameters) holds the seed and receives the fit.
+static int lm_run(lm_data *d, double *q, size_t *iters)
+{
+    const size_t n = d->n, np = (size_t)d->np;
+    gsl_multilarge_nlinear_parameters fp = gsl_multilarge_nlinear_default_parameters();
+    fp.trs = gsl_multilarge_nlinear_trs_lm;
+    fp.solver = gsl_multilarge_nlinear_solver_cholesky; // normal equations: n >> np
+    gsl_multilarge_nlinear_workspace *w = gsl_multilarge_nlinear_alloc(gsl_multilarge_nlinear_trust, &fp, n, np);
+    if (!w) return GSL_ENOMEM;
+    gsl_multilarge_nlinear_fdf fdf;
+    memset(&fdf, 0, sizeof fdf);
+    fdf.f = lm_f;
+    fdf.df = lm_df;
+    fdf.n = n;
+    fdf.p = np;
+    fdf.params = d;
+    gsl_vector_view x0 = gsl_vector_view_array(q, np);
+    int info = 0, gs = gsl_multilarge_nlinear_init(&x0.vector, &fdf, w);
+    // A seed that already fits to rounding error (exact data) admits no
+    // decreasing step, and LM would spin to its iteration limit.
+    double f0 = gsl_blas_dnrm2(gsl_multilarge_nlinear_residual(w)) / sqrt((double)n);
+    if (gs == GSL_SUCCESS && !(f0 < 1e-13)) gs = gsl_multilarge_nlinear_driver(200, XTOL, XTOL, 0, NULL, NULL, &info, w);
+    if (gs == GSL_EMAXITER && gsl_blas_dnrm2(gsl_multilarge_nlinear_residual(w)) / sqrt((double)n) < 1e-12) gs = GSL_SUCCESS;
+    // GSL_ENOPROG: no further decrease possible, i.e. converged to rounding.
+    if (gs == GSL_ENOPROG) gs = GSL_SUCCESS;
+    gsl_vector *sol = gsl_multilarge_nlinear_position(w);
+    for (size_t k = 0; k < np; k++) q[k] = gsl_vector_get(sol, k);
+    *iters += gsl_multilarge_nlinear_niter(w);
+    gsl_multilarge_nlinear_free(w);
+    return gs;
 }
 
 tb_status tb_geom_fit(const double *x, const double *y, const double *tau, size_t n, int np, double *par, int *iters)
@@ -187,7 +252,7 @@ tb_status tb_geom_fit(const double *x, const double *y, const double *tau, size_
     if (np != 3 && np != 5) return tb_fail(TB_ERR_USAGE, "geometric fit: np must be 3 or 5, got %d", np);
     if (n <= (size_t)np) return tb_fail(TB_ERR_INPUT, "geometric fit: %zu points for %d parameters", n, np);
     gsl_set_error_handler_off(); // GSL's default handler aborts; errors here are values
-    lm_data d = {x, y, np == 5 ? tau : NULL, n, np, 0, 0, 1, 1};
+    lm_data d = {x, y, np == 5 ? tau : NULL, n, np, 0, 0, 1, 1, NULL, NULL, NULL};
     for (size_t i = 0; i < n; i++) { d.mx += x[i]; d.my += y[i]; }
     d.mx /= (double)n;
     d.my /= (double)n;
@@ -197,50 +262,36 @@ tb_status tb_geom_fit(const double *x, const double *y, const double *tau, size_
         for (size_t i = 0; i < n; i++) tmax = fmax(tmax, fabs(tau[i]));
         d.ts = tmax > 0 ? tmax : 1;
     }
+    d.u = malloc(3 * n * sizeof(double));
+    if (!d.u) return tb_fail(TB_ERR_NOMEM, "geometric fit: out of memory for %zu points", n);
+    d.v = d.u + n;
+    d.w = d.v + n;
+    for (size_t i = 0; i < n; i++) {
+        d.u[i] = (x[i] - d.mx) / d.s;
+        d.v[i] = (y[i] - d.my) / d.s;
+        d.w[i] = np == 5 ? tau[i] / d.ts : 0;
+    }
     // Internal parameters are O(1) (offset by SHIFT), because GSL's step test
     // |dx| <= xtol (|x| + xtol) is relative: a centre at the centroid or a
     // drift of zero would otherwise never pass it.
-    double p0[TB_GP_MAX];
-    p0[TB_GP_CX] = (par[TB_GP_CX] - d.mx) / d.s + SHIFT;
-    p0[TB_GP_CY] = (par[TB_GP_CY] - d.my) / d.s + SHIFT;
-    p0[TB_GP_R] = par[TB_GP_R] / d.s;
-    if (np == 5) { p0[TB_GP_VX] = par[TB_GP_VX] * d.ts / d.s + SHIFT; p0[TB_GP_VY] = par[TB_GP_VY] * d.ts / d.s + SHIFT; }
-
-    gsl_multifit_nlinear_parameters fp = gsl_multifit_nlinear_default_parameters();
-    fp.trs = gsl_multifit_nlinear_trs_lm;
-    fp.solver = gsl_multifit_nlinear_solver_cholesky; // normal equations: n >> np
-    gsl_multifit_nlinear_workspace *w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &fp, n, (size_t)np);
-    if (!w) return tb_fail(TB_ERR_NOMEM, "geometric fit: out of memory for %zu points", n);
-    gsl_multifit_nlinear_fdf fdf;
-    memset(&fdf, 0, sizeof fdf);
-    fdf.f = lm_f;
-    fdf.df = lm_df;
-    fdf.n = n;
-    fdf.p = (size_t)np;
-    fdf.params = &d;
-    gsl_vector_view x0 = gsl_vector_view_array(p0, (size_t)np);
-    tb_status st = TB_OK;
-    int info = 0, gs = gsl_multifit_nlinear_init(&x0.vector, &fdf, w);
-    // A seed that already fits to rounding error (exact data) admits no
-    // decreasing step, and LM would spin to its iteration limit.
-    double f0 = gsl_blas_dnrm2(gsl_multifit_nlinear_residual(w)) / sqrt((double)n);
-    if (gs == GSL_SUCCESS && !(f0 < 1e-13)) gs = gsl_multifit_nlinear_driver(200, 1e-12, 1e-12, 0, NULL, NULL, &info, w);
-    if (gs == GSL_EMAXITER && gsl_blas_dnrm2(gsl_multifit_nlinear_residual(w)) / sqrt((double)n) < 1e-12) gs = GSL_SUCCESS;
-    gsl_vector *sol = gsl_multifit_nlinear_position(w);
     double q[TB_GP_MAX];
-    for (int k = 0; k < np; k++) q[k] = gsl_vector_get(sol, (size_t)k);
-    // GSL_ENOPROG: no further decrease possible, i.e. converged to rounding.
-    if ((gs != GSL_SUCCESS && gs != GSL_ENOPROG) || !isfinite(q[TB_GP_R])) {
-        st = tb_fail(TB_ERR_SOLVER, "geometric fit of %zu points did not converge: %s", n, gsl_strerror(gs));
-    } else {
-        par[TB_GP_CX] = d.mx + d.s * (q[TB_GP_CX] - SHIFT);
-        par[TB_GP_CY] = d.my + d.s * (q[TB_GP_CY] - SHIFT);
-        par[TB_GP_R] = d.s * fabs(q[TB_GP_R]); // R and -R describe the same circle
-        if (np == 5) { par[TB_GP_VX] = (q[TB_GP_VX] - SHIFT) * d.s / d.ts; par[TB_GP_VY] = (q[TB_GP_VY] - SHIFT) * d.s / d.ts; }
-        if (iters) *iters = (int)gsl_multifit_nlinear_niter(w);
-    }
-    gsl_multifit_nlinear_free(w);
-    return st;
+    q[TB_GP_CX] = (par[TB_GP_CX] - d.mx) / d.s + SHIFT;
+    q[TB_GP_CY] = (par[TB_GP_CY] - d.my) / d.s + SHIFT;
+    q[TB_GP_R] = par[TB_GP_R] / d.s;
+    if (np == 5) { q[TB_GP_VX] = par[TB_GP_VX] * d.ts / d.s + SHIFT; q[TB_GP_VY] = par[TB_GP_VY] * d.ts / d.s + SHIFT; }
+    size_t it = 0;
+    int gs = GSL_SUCCESS;
+    gs = lm_run(&d, q, &it);
+    free(d.u);
+    if (gs == GSL_ENOMEM) return tb_fail(TB_ERR_NOMEM, "geometric fit: out of memory for %zu points", n);
+    if (gs != GSL_SUCCESS || !isfinite(q[TB_GP_R]))
+        return tb_fail(TB_ERR_SOLVER, "geometric fit of %zu points did not converge: %s", n, gsl_strerror(gs));
+    par[TB_GP_CX] = d.mx + d.s * (q[TB_GP_CX] - SHIFT);
+    par[TB_GP_CY] = d.my + d.s * (q[TB_GP_CY] - SHIFT);
+    par[TB_GP_R] = d.s * fabs(q[TB_GP_R]); // R and -R describe the same circle
+    if (np == 5) { par[TB_GP_VX] = (q[TB_GP_VX] - SHIFT) * d.s / d.ts; par[TB_GP_VY] = (q[TB_GP_VY] - SHIFT) * d.s / d.ts; }
+    if (iters) *iters = (int)it;
+    return TB_OK;
 }
 
 tb_status tb_circle_fit_ex(const double *x, const double *y, size_t n, tb_circle *out)

@@ -345,7 +345,7 @@ typedef struct work {
     double *ft, *fx, *fy, *ftau; // points fitted (raw or cycle-averaged) and their times - t_center
     size_t *fidx;                // sample index of each fitted point
     double *th, *eth, *rr;       // per sample: unwrapped angle, its residual, radial residual
-    double *psi, *pre;           // influence of each sample on the estimates, and prefix sums
+    double *psi, *pre;           // influence of each sample on the estimates, and block sums
     double *scratch;             // n * 8 doubles
     double *rep;                 // bootstrap replicates
 } work;
@@ -557,25 +557,19 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     for (size_t j = 0; j < nf; j++) w.ftau[j] = w.ft[j] - tcen;
     out->radius_raw_m = seed[2];
 
-    // --- geometric fit, fixed centre ---
+    // --- provisional turns about the algebraic centre: is drift identifiable? ---
     double par[TB_GP_MAX] = {seed[0], seed[1], seed[2], 0, 0};
-    int np = 3;
-    if ((st = tb_geom_fit(w.fx, w.fy, NULL, nf, 3, par, NULL))) goto done;
     double omega_prov = have_h ? omega_h : NAN, a0, tbar, stt;
     unwrap_angles(t, x, y, n, par, 3, tcen, omega_prov, w.th);
     double omega = line_fit(t, w.th, n, &a0, &tbar, &stt);
     double revs = fabs(omega) * dur / TWO_PI;
     if (revs < 1) warn(out, "less than one revolution (%.2f): radius and period from a partial orbit, wider uncertainty", revs);
+    int np = o.fit_drift && revs >= 1 ? 5 : 3;
+    if (o.fit_drift && np == 3) warn(out, "drift not fitted: it needs at least one revolution");
 
-    // --- geometric fit, centre moving at constant velocity (trochoid) ---
-    if (o.fit_drift && revs >= 1) {
-        double p5[TB_GP_MAX] = {par[0], par[1], par[2], 0, 0};
-        if ((st = tb_geom_fit(w.fx, w.fy, w.ftau, nf, 5, p5, NULL))) goto done;
-        memcpy(par, p5, sizeof par);
-        np = 5;
-    } else if (o.fit_drift) {
-        warn(out, "drift not fitted: it needs at least one revolution");
-    }
+    // --- geometric fit: fixed centre, or one moving at constant velocity (a
+    // trochoid), seeded by the algebraic fit with no drift ---
+    if ((st = tb_geom_fit(w.fx, w.fy, w.ftau, nf, np, par, NULL))) goto done;
     int q = np + 1; // estimates: circle parameters, then the angular rate
 
     // --- period: regression of the unwrapped angle about the moving centre ---
@@ -685,32 +679,36 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     double nblocks_eff = (double)n / (double)blk;
     if (o.bootstrap > 0) {
         int B = o.bootstrap;
-        w.pre = calloc((n + 1) * (size_t)q, sizeof(double));
+        // Circular blocks (Politis & Romano 1992): every sample is drawn equally
+        // often, so the first and last samples, which weigh most on the drift
+        // and the period, are not under-represented as in plain moving blocks.
+        // Blocks start on a lattice of step blk/8 (a negligible restriction),
+        // so that their sums, computed in one sliding pass, stay in cache for
+        // the random draws.
+        size_t step = blk / 8 ? blk / 8 : 1, ns = (n + step - 1) / step, nbk = (n + blk - 1) / blk;
+        w.pre = malloc(ns * (size_t)q * sizeof(double));
         w.rep = malloc((size_t)B * (size_t)q * sizeof(double));
         rng = gsl_rng_alloc(gsl_rng_mt19937);
         if (!w.pre || !w.rep || !rng) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
         gsl_rng_set(rng, o.seed);
-        for (size_t i = 0; i < n; i++)
-            for (int a = 0; a < q; a++) w.pre[(i + 1) * (size_t)q + (size_t)a] = w.pre[i * (size_t)q + (size_t)a] + w.psi[i * (size_t)q + (size_t)a];
-        // Circular blocks (Politis & Romano 1992): every sample is drawn equally
-        // often, so the first and last samples, which weigh most on the drift
-        // and the period, are not under-represented as in plain moving blocks.
-        size_t nbk = (n + blk - 1) / blk;
-        const double *pn = w.pre + n * (size_t)q;
+        double S[TB_GP_MAX + 1] = {0};
+        for (size_t i = 0; i < blk; i++)
+            for (int a = 0; a < q; a++) S[a] += w.psi[i * (size_t)q + (size_t)a];
+        for (size_t k = 0; k < ns; k++) {
+            memcpy(w.pre + k * (size_t)q, S, (size_t)q * sizeof(double));
+            size_t s0 = k * step;
+            for (size_t j = 0; j < step; j++) {
+                const double *in = w.psi + ((s0 + blk + j) % n) * (size_t)q, *outp = w.psi + ((s0 + j) % n) * (size_t)q;
+                for (int a = 0; a < q; a++) S[a] += in[a] - outp[a];
+            }
+        }
         double mean[TB_GP_MAX + 1] = {0};
         for (int b = 0; b < B; b++) {
             double *rp = w.rep + (size_t)b * (size_t)q;
             for (int a = 0; a < q; a++) rp[a] = 0;
             for (size_t k = 0; k < nbk; k++) {
-                size_t s0 = (size_t)gsl_rng_uniform_int(rng, n), s1 = s0 + blk;
-                const double *p0 = w.pre + s0 * (size_t)q;
-                if (s1 <= n) {
-                    const double *p1 = w.pre + s1 * (size_t)q;
-                    for (int a = 0; a < q; a++) rp[a] += p1[a] - p0[a];
-                } else {
-                    const double *p1 = w.pre + (s1 - n) * (size_t)q;
-                    for (int a = 0; a < q; a++) rp[a] += pn[a] - p0[a] + p1[a];
-                }
+                const double *sk = w.pre + (size_t)gsl_rng_uniform_int(rng, ns) * (size_t)q;
+                for (int a = 0; a < q; a++) rp[a] += sk[a];
             }
             for (int a = 0; a < q; a++) mean[a] += rp[a] / B;
         }
@@ -804,11 +802,11 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
                 px[m] = w.fx[jj] - (np == 5 ? par[TB_GP_VX] * w.ftau[jj] : 0);
                 py[m] = w.fy[jj] - (np == 5 ? par[TB_GP_VY] * w.ftau[jj] : 0);
             }
-            tb_circle cf;
-            if (m >= 6 && tb_circle_fit_ex(px, py, m, &cf) == TB_OK)
-                out->rev_radius_m[k] = (cf.r_m - var_fit / (2 * cf.r_m)) / G;
-            else
-                out->rev_radius_m[k] = NAN;
+            // The Hyper fit has no essential bias (Al-Sharadqah & Chernov 2009),
+            // so per revolution it needs no sigma^2 / (2 R) correction, and it
+            // costs one pass over the points.
+            double cf[3];
+            out->rev_radius_m[k] = m >= 6 && tb_circle_hyper(px, py, m, cf) == TB_OK ? cf[2] / G : NAN;
         }
         tb_clear_error();
         if (out->nrev >= 2) {

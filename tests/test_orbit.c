@@ -531,3 +531,196 @@ static int test_orbit_cycle_average(void)
     CHECK_NEAR(raw.radius_m, s.R, 5e-4 * s.R);
     return 0;
 }
+
+// Too few valid points is an error that says how many were found and needed.
+static int test_orbit_too_few_points(void)
+{
+    orbit_spec s = spec_default();
+    s.t1 = 40 * s.dt;
+    s.missing = 0; // 41 samples, 30 of them then removed
+    unsigned long long rng = 1;
+    tb_traj tr;
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    for (size_t i = 0; i < 30; i++) { tr.col[TB_COL_OK][i] = 0; tr.col[TB_COL_X][i] = NAN; }
+    tb_orbit r;
+    tb_status st = tb_orbit_fit(&tr, NULL, &r);
+    tb_traj_free(&tr);
+    CHECK(st == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "11 valid samples") != NULL);
+    CHECK(strstr(tb_last_error(), "30 missing") != NULL);
+    CHECK(strstr(tb_last_error(), "at least 20") != NULL);
+    return 0;
+}
+
+// Bad trajectories given through the API: clear errors or a labelled
+// degenerate result, never a crash.
+static int test_orbit_bad_input_api(void)
+{
+    tb_traj tr;
+    tb_orbit r;
+    double row[TB_NCOL];
+    for (int k = 0; k < TB_NCOL; k++) row[k] = NAN;
+    // Empty.
+    CHECK_OK(tb_traj_init(&tr, 0));
+    CHECK(tb_orbit_fit(&tr, NULL, &r) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "0 valid samples") != NULL);
+    // All points identical.
+    for (int i = 0; i < 50; i++) { row[TB_COL_T] = i; row[TB_COL_X] = 0.5; row[TB_COL_Y] = 0.25; CHECK_OK(tb_traj_push(&tr, row)); }
+    CHECK(tb_orbit_fit(&tr, NULL, &r) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "same position") != NULL);
+    // Collinear points: straight, labelled degenerate.
+    for (size_t i = 0; i < tr.n; i++) { tr.col[TB_COL_X][i] = 0.01 * (double)i; tr.col[TB_COL_Y][i] = 0.02 * (double)i; }
+    CHECK_OK(tb_orbit_fit(&tr, NULL, &r));
+    CHECK(r.straight && isnan(r.radius_m));
+    CHECK(strstr(r.warning, "collinear") != NULL);
+    // Duplicate and decreasing times.
+    tr.col[TB_COL_T][10] = tr.col[TB_COL_T][9];
+    CHECK(tb_orbit_fit(&tr, NULL, &r) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "sample 10") != NULL);
+    tr.col[TB_COL_T][10] = 8;
+    CHECK(tb_orbit_fit(&tr, NULL, &r) == TB_ERR_INPUT);
+    tr.col[TB_COL_T][10] = NAN;
+    CHECK(tb_orbit_fit(&tr, NULL, &r) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "not finite") != NULL);
+    tr.col[TB_COL_T][10] = 10;
+    // NaN positions are missing samples; all missing is "0 valid".
+    for (size_t i = 0; i < tr.n; i++) tr.col[TB_COL_X][i] = NAN;
+    CHECK(tb_orbit_fit(&tr, NULL, &r) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "0 valid samples (50 missing)") != NULL);
+    // Bad options.
+    tb_orbit_opts o = tb_orbit_opts_default();
+    o.t_from_s = 5;
+    o.t_to_s = 2;
+    CHECK(tb_orbit_fit(&tr, &o, &r) == TB_ERR_INPUT);
+    o = tb_orbit_opts_default();
+    o.freq_hz = -1;
+    CHECK(tb_orbit_fit(&tr, &o, &r) == TB_ERR_INPUT);
+    tb_traj_free(&tr);
+    // Circle fits on degenerate sets.
+    double x[3] = {0, 1, 2}, y[3] = {0, 1, 2}, c[3];
+    CHECK(tb_circle_fit(x, y, 3, c, NULL) == TB_ERR_INPUT);
+    CHECK(tb_circle_fit(x, y, 2, c, NULL) == TB_ERR_INPUT);
+    return 0;
+}
+
+// Writes a file under the test's temporary directory; returns its path.
+static const char *orbit_write_file(const char *name, const char *text)
+{
+    static char path[1024];
+    snprintf(path, sizeof path, "%s/%s", tb_test_tmpdir(), name);
+    FILE *f = fopen(path, "w");
+    if (!f) return NULL;
+    fputs(text, f);
+    fclose(f);
+    return path;
+}
+
+// Bad files through the real binary: exit 1 with a message naming the file
+// (and the line), exit 2 for bad usage, never a crash.
+static int test_orbit_bad_input_cli(void)
+{
+    const char *bin = tb_test_bin();
+    char out[4096];
+    struct { const char *name, *text, *msg; } cases[] = {
+        {"empty.csv", "", "empty.csv"},
+        {"nocol.csv", "t,x\n0,1\n1,2\n", "'y' missing"},
+        {"back.csv", "t,x,y\n0,1,1\n2,1,2\n1,2,2\n", "back.csv:4"},
+        {"dup.csv", "t,x,y\n0,1,1\n1,1,2\n1,2,2\n", "not after"},
+        {"nanrows.csv", "t,x,y\n0,nan,nan\n1,,\n2,nan,nan\n", "0 valid samples (3 missing)"},
+        {"nant.csv", "t,x,y\n0,1,1\nnan,nan,nan\n", "nant.csv:3"},
+        {"same.csv", "t,x,y\n0,1,1\n1,1,1\n2,1,1\n3,1,1\n4,1,1\n5,1,1\n6,1,1\n7,1,1\n8,1,1\n9,1,1\n10,1,1\n"
+                     "11,1,1\n12,1,1\n13,1,1\n14,1,1\n15,1,1\n16,1,1\n17,1,1\n18,1,1\n19,1,1\n20,1,1\n", "same position"},
+        {"text.csv", "t,x,y\n0,1,abc\n", "text.csv:2"},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        const char *p = orbit_write_file(cases[k].name, cases[k].text);
+        CHECK(p != NULL);
+        int rc = tb_test_capture(out, sizeof out, "'%s' orbit '%s' --json 2>&1", bin, p);
+        if (rc != 1 || !strstr(out, cases[k].msg)) fprintf(stderr, "  %s: rc %d: %s\n", cases[k].name, rc, out);
+        CHECK(rc == 1);
+        CHECK(strstr(out, cases[k].msg) != NULL);
+    }
+    CHECK(tb_test_capture(out, sizeof out, "'%s' orbit /nonexistent/traj.csv 2>&1", bin) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "'%s' orbit 2>&1", bin) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "'%s' orbit x.csv --protocol hand 2>&1", bin) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "'%s' orbit x.csv --bootstrap -3 2>&1", bin) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "'%s' orbit x.csv --from 5 --to 1 2>&1", bin) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "'%s' orbit x.csv --bogus 2>&1", bin) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "'%s' orbit --help", bin) == 0);
+    CHECK(strstr(out, "--protocol") != NULL && strstr(out, "--cycle-average") != NULL);
+    return 0;
+}
+
+// End to end: a tracked-looking CSV (ok column, missing frames, metadata)
+// through the real binary, JSON read back and compared with the known orbit.
+static int test_orbit_cli_end_to_end(void)
+{
+    orbit_spec s = spec_default();
+    s.t1 = 40;
+    s.cx = 0.9;
+    s.cy = 0.8;
+    s.vx = 0.002;
+    s.noise = 0.003;
+    s.weave_m = 0.008;
+    s.weave_hz = 0.9;
+    s.missing = 0.05;
+    unsigned long long rng = 77;
+    tb_traj tr;
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    CHECK_OK(tb_traj_set_meta_num(&tr, "freq_hz", 0.9));
+    char path[1024], svg[1024], json[1024];
+    snprintf(path, sizeof path, "%s/traj.csv", tb_test_tmpdir());
+    snprintf(svg, sizeof svg, "%s/orbit.svg", tb_test_tmpdir());
+    snprintf(json, sizeof json, "%s/orbit.json", tb_test_tmpdir());
+    tb_status st = tb_traj_save(path, &tr);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    const char *bin = tb_test_bin();
+    static char out[65536];
+    int rc = tb_test_capture(out, sizeof out, "'%s' orbit '%s' --json --plot '%s' --from 0 2>/dev/null", bin, path, svg);
+    CHECK(rc == 0);
+    const char *keys[] = {"radius_m", "radius_se_m", "period_s", "period_se_s", "center_x", "center_y", "drift_vx",
+                          "drift_vy", "revolutions", "t_from", "t_to"};
+    for (size_t k = 0; k < sizeof keys / sizeof keys[0]; k++) CHECK(isfinite(tb_test_json_num(out, keys[k])));
+    double R = tb_test_json_num(out, "radius_m"), Rse = tb_test_json_num(out, "radius_se_m");
+    double T = tb_test_json_num(out, "period_s"), Tse = tb_test_json_num(out, "period_se_s");
+    double vx = tb_test_json_num(out, "drift_vx"), vxse = tb_test_json_num(out, "drift_se_vx");
+    double tc = tb_test_json_num(out, "t_center");
+    CHECK_NEAR(R, s.R, 4 * Rse);
+    CHECK_NEAR(T, s.period, 4 * Tse);
+    CHECK_NEAR(vx, s.vx, 4 * vxse);
+    CHECK_NEAR(tb_test_json_num(out, "center_x"), s.cx + s.vx * tc, 0.005);
+    CHECK_NEAR(tb_test_json_num(out, "revolutions"), 40.0 / 12, 0.02);
+    CHECK(strstr(out, "\"drift_significant\": true") != NULL);
+    CHECK(strstr(out, "\"method\": \"geometric fit through the weave, drifting centre\"") != NULL);
+    FILE *f = fopen(svg, "r");
+    CHECK(f != NULL);
+    char head[256] = {0};
+    size_t got = fread(head, 1, sizeof head - 1, f);
+    fclose(f);
+    CHECK(got > 0 && strstr(head, "<svg") != NULL);
+    // -o, text output, the other options.
+    CHECK(tb_test_sh("'%s' orbit '%s' --json -o '%s' --cycle-average --no-drift --bootstrap 50 --seed 3 2>/dev/null", bin, path, json) == 0);
+    f = fopen(json, "r");
+    CHECK(f != NULL);
+    got = fread(out, 1, sizeof out - 1, f);
+    out[got] = '\0';
+    fclose(f);
+    CHECK(strstr(out, "cycle-averaged path, fixed centre") != NULL);
+    CHECK(strstr(out, "\"drift_vx\": null") != NULL);
+    CHECK(tb_test_json_num(out, "bootstrap") == 50);
+    // A fixed centre on a drifting orbit (7 cm over the record) is the wrong
+    // model: the radius is a little off and the blocks grow with the misfit.
+    CHECK_NEAR(tb_test_json_num(out, "radius_m"), s.R, 0.01);
+    CHECK(tb_test_json_num(out, "block_len") > 34);
+    rc = tb_test_capture(out, sizeof out, "'%s' orbit '%s' --protocol yardstick --json --plot '%s'", bin, path, svg);
+    CHECK(rc == 0);
+    CHECK(strstr(out, "yardstick protocol") != NULL);
+    CHECK_NEAR(tb_test_json_num(out, "radius_m"), s.R, 0.01);
+    CHECK_NEAR(tb_test_json_num(out, "period_s"), s.period, 0.3);
+    rc = tb_test_capture(out, sizeof out, "'%s' orbit '%s' --from 5 --to 30 --bootstrap 0", bin, path);
+    CHECK(rc == 0);
+    CHECK(strstr(out, "radius_m: ") != NULL && strstr(out, "naive") != NULL);
+    CHECK(strstr(out, "window: 5") != NULL);
+    return 0;
+}
