@@ -126,7 +126,9 @@ done:
     return st;
 }
 
-double tb_geom_resid(const double *par, int np, double x, double y, double tau, double *J)
+// Inlined into the fit's passes over the points; tb_geom_resid is its
+// external face.
+static inline double geom_resid(const double *par, int np, double x, double y, double tau, double *J)
 {
     double cx = par[TB_GP_CX], cy = par[TB_GP_CY];
     if (np == 5) { cx += par[TB_GP_VX] * tau; cy += par[TB_GP_VY] * tau; }
@@ -140,6 +142,11 @@ double tb_geom_resid(const double *par, int np, double x, double y, double tau, 
         if (np == 5) { J[TB_GP_VX] = -ux * tau; J[TB_GP_VY] = -uy * tau; }
     }
     return d - par[TB_GP_R];
+}
+
+double tb_geom_resid(const double *par, int np, double x, double y, double tau, double *J)
+{
+    return geom_resid(par, np, x, y, tau, J);
 }
 
 // The fit runs on centred and scaled coordinates: (x - mx) / s, tau / ts,
@@ -170,7 +177,7 @@ static int lm_f(const gsl_vector *p, void *vd, gsl_vector *f)
     unshift(p, d->np, par);
     double *fd = f->data;
     const size_t fs = f->stride;
-    for (size_t i = 0; i < d->n; i++) fd[i * fs] = tb_geom_resid(par, d->np, d->u[i], d->v[i], d->w[i], NULL);
+    for (size_t i = 0; i < d->n; i++) fd[i * fs] = geom_resid(par, d->np, d->u[i], d->v[i], d->w[i], NULL);
     return GSL_SUCCESS;
 }
 
@@ -188,7 +195,7 @@ static int lm_df(CBLAS_TRANSPOSE_t trans, const gsl_vector *p, const gsl_vector 
     if (u && v && trans != CblasTrans)
         for (int a = 0; a < np; a++) up[a] = gsl_vector_get(u, (size_t)a);
     for (size_t i = 0; i < d->n; i++) {
-        tb_geom_resid(par, np, d->u[i], d->v[i], d->w[i], J);
+        geom_resid(par, np, d->u[i], d->v[i], d->w[i], J);
         if (u && v) {
             if (trans == CblasTrans) {
                 double ui = u->data[i * u->stride];

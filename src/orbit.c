@@ -244,22 +244,32 @@ static double steady_start(const double *tc, const double *xc, const double *yc,
     return kb < nb ? tc[kb] : tc[nb - 1];
 }
 
-// First lag (1, 2, 4, ...) at which the autocorrelation of r drops below 1/e:
-// a cheap O(n log n) correlation time for choosing the bootstrap block length.
-static size_t corr_time(const double *r, size_t n)
+// Correlation time of r (samples): the lag at which its autocorrelation
+// falls to 1/e, interpolated in log between the lags 1, 2, 4, ... that bracket
+// it (O(n log n)). 0 for white noise.
+static double corr_time(const double *r, size_t n)
 {
     double m = 0, v = 0;
     for (size_t i = 0; i < n; i++) m += r[i];
     m /= (double)n;
     for (size_t i = 0; i < n; i++) v += (r[i] - m) * (r[i] - m);
-    if (!(v > 0)) return 1;
-    size_t L = 1;
-    for (; L < n / 4; L *= 2) {
+    if (!(v > 0)) return 0;
+    double prev_lag = 0, prev_c = 1;
+    for (size_t L = 1; L < n / 4; L *= 2) {
         double c = 0;
         for (size_t i = 0; i + L < n; i++) c += (r[i] - m) * (r[i + L] - m);
-        if (c / v * (double)n / (double)(n - L) < exp(-1)) return L;
+        c = c / v * (double)n / (double)(n - L);
+        if (c < exp(-1)) {
+            if (L == 1 && c < 0.05) return 0;
+            if (!(c > 0)) return 0.5 * (prev_lag + (double)L);
+            // log c is linear in the lag for an exponential decay.
+            double f = (-1 - log(prev_c)) / (log(c) - log(prev_c));
+            return prev_lag + f * ((double)L - prev_lag);
+        }
+        prev_lag = (double)L;
+        prev_c = c;
     }
-    return L;
+    return (double)(n / 4);
 }
 
 // Unwrapped angle of each point about the (moving) centre, unwrapping with the
@@ -342,11 +352,11 @@ static void mean_sd(const double *v, int n, double *mean, double *sd)
 
 typedef struct work {
     double *t, *x, *y;           // valid samples of the trajectory (then of the window)
-    double *ft, *fx, *fy, *ftau; // points fitted (raw or cycle-averaged) and their times - t_center
+    double *ft, *fx, *fy, *ftau; // cycle-averaged points, and times - t_center of the fitted points
     size_t *fidx;                // sample index of each fitted point
     double *th, *eth, *rr;       // per sample: unwrapped angle, its residual, radial residual
     double *psi, *pre;           // influence of each sample on the estimates, and block sums
-    double *scratch;             // n * 8 doubles
+    double *scratch;             // n * 5 doubles
     double *rep;                 // bootstrap replicates
 } work;
 
@@ -392,7 +402,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     w.t = malloc(nall * sizeof(double));
     w.x = malloc(nall * sizeof(double));
     w.y = malloc(nall * sizeof(double));
-    w.scratch = malloc(8 * (nall + 8) * sizeof(double));
+    w.scratch = malloc(5 * (nall + 8) * sizeof(double));
     if (!w.t || !w.x || !w.y || !w.scratch) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
 
     // --- valid samples inside the requested bounds (missing ones skipped) ---
@@ -433,8 +443,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     double D = isfinite(beat) ? 1 / beat : dur / 40;
     if (dur / D < 8) D = dur / 8;
     if (D < 3 * dt_med) D = 3 * dt_med;
-    double *tc = sc, *xc = tc + n, *yc = xc + n, *hh = yc + n, *htm = hh + n, *rest = htm + n;
-    (void)rest;
+    double *tc = sc, *xc = tc + n, *yc = xc + n, *hh = yc + n, *htm = hh + n;
 
     // --- steady-turning window ---
     size_t off = 0;
@@ -495,15 +504,14 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     }
 
     // --- points to fit: raw samples, or the path averaged over one tail-beat cycle ---
-    w.ft = malloc(n * sizeof(double));
-    w.fx = malloc(n * sizeof(double));
-    w.fy = malloc(n * sizeof(double));
+    // Raw points are fitted in place (ft = t, ...); averaged ones get buffers.
+    const double *ft = t, *fx = x, *fy = y;
+    const size_t *fidx = NULL; // sample index of fitted point j (NULL: j itself)
     w.ftau = malloc(n * sizeof(double));
-    w.fidx = malloc(n * sizeof(size_t));
     w.th = malloc(n * sizeof(double));
     w.eth = malloc(n * sizeof(double));
     w.rr = malloc(n * sizeof(double));
-    if (!w.ft || !w.fx || !w.fy || !w.ftau || !w.fidx || !w.th || !w.eth || !w.rr) {
+    if (!w.ftau || !w.th || !w.eth || !w.rr) {
         st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory");
         goto done;
     }
@@ -526,6 +534,11 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         hm = (size_t)floor((Nf - 1) / 2);
         wend = (Nf - (double)(2 * hm + 1)) / 2;
         noise_gain = ((double)(2 * hm + 1) + 2 * wend * wend) / (Nf * Nf);
+        w.ft = malloc(n * sizeof(double));
+        w.fx = malloc(n * sizeof(double));
+        w.fy = malloc(n * sizeof(double));
+        w.fidx = malloc(n * sizeof(size_t));
+        if (!w.ft || !w.fx || !w.fy || !w.fidx) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
         size_t e = hm + 1;
         for (size_t i = e; i + e < n; i++) {
             // Only where the box holds every sample, evenly spaced: missing
@@ -546,15 +559,15 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
                          nf, min_points);
             goto done;
         }
-        if ((st = tb_circle_hyper(w.fx, w.fy, nf, seed))) goto done;
+        ft = w.ft;
+        fx = w.fx;
+        fy = w.fy;
+        fidx = w.fidx;
+        if ((st = tb_circle_hyper(fx, fy, nf, seed))) goto done;
     } else {
-        memcpy(w.ft, t, n * sizeof(double));
-        memcpy(w.fx, x, n * sizeof(double));
-        memcpy(w.fy, y, n * sizeof(double));
-        for (size_t i = 0; i < n; i++) w.fidx[i] = i;
         nf = n;
     }
-    for (size_t j = 0; j < nf; j++) w.ftau[j] = w.ft[j] - tcen;
+    for (size_t j = 0; j < nf; j++) w.ftau[j] = ft[j] - tcen;
     out->radius_raw_m = seed[2];
 
     // --- provisional turns about the algebraic centre: is drift identifiable? ---
@@ -569,7 +582,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
 
     // --- geometric fit: fixed centre, or one moving at constant velocity (a
     // trochoid), seeded by the algebraic fit with no drift ---
-    if ((st = tb_geom_fit(w.fx, w.fy, w.ftau, nf, np, par, NULL))) goto done;
+    if ((st = tb_geom_fit(fx, fy, w.ftau, nf, np, par, NULL))) goto done;
     int q = np + 1; // estimates: circle parameters, then the angular rate
 
     // --- period: regression of the unwrapped angle about the moving centre ---
@@ -619,7 +632,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     if (!w.psi) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
     double JtJ[TB_GP_MAX * TB_GP_MAX] = {0}, Jr[TB_GP_MAX], rss = 0;
     for (size_t j = 0; j < nf; j++) {
-        double r = tb_geom_resid(par, np, w.fx[j], w.fy[j], w.ftau[j], Jr);
+        double r = tb_geom_resid(par, np, fx[j], fy[j], w.ftau[j], Jr);
         rss += r * r;
         for (int a = 0; a < np; a++)
             for (int b = 0; b < np; b++) JtJ[a * np + b] += Jr[a] * Jr[b];
@@ -644,8 +657,8 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         if (np == 5) { gv[TB_GP_VX] += wgt * tau * dy / r2; gv[TB_GP_VY] -= wgt * tau * dx / r2; }
     }
     for (size_t j = 0; j < nf; j++) {
-        double r = tb_geom_resid(par, np, w.fx[j], w.fy[j], w.ftau[j], Jr);
-        double *p = w.psi + w.fidx[j] * (size_t)q;
+        double r = tb_geom_resid(par, np, fx[j], fy[j], w.ftau[j], Jr);
+        double *p = w.psi + (fidx ? fidx[j] : j) * (size_t)q;
         for (int a = 0; a < np; a++) {
             double s = 0;
             for (int b = 0; b < np; b++) s -= Hi[a * np + b] * Jr[b] * r;
@@ -659,13 +672,12 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     // Resampling blocks of consecutive samples keeps their autocorrelation
     // (Kuensch 1989); resampling the estimating equations rather than refitting
     // is the estimating-function bootstrap (Hu & Kalbfleisch 2000), cheap
-    // enough for 10^5 samples. Block length: at least n^(1/3), twice the
-    // residuals' correlation time and one tail-beat cycle.
+    // enough for 10^5 samples. Block length: at least n^(1/3), three
+    // correlation times of the residuals, and whole tail-beat cycles.
     double cov[(TB_GP_MAX + 1) * (TB_GP_MAX + 1)] = {0};
     size_t blk = (size_t)ceil(cbrt((double)n));
-    size_t ctau = corr_time(w.rr, n), cth = corr_time(w.eth, n);
-    if (2 * ctau > blk) blk = 2 * ctau;
-    if (2 * cth > blk) blk = 2 * cth;
+    double tau_r = corr_time(w.rr, n), ctau = fmax(tau_r, corr_time(w.eth, n));
+    if (3 * ctau > (double)blk) blk = (size_t)ceil(3 * ctau);
     if (isfinite(beat)) {
         size_t per = (size_t)ceil(1 / (beat * dt_med));
         blk = per * ((blk + per - 1) / per);
@@ -676,6 +688,16 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     // influences fall short by a factor 1 - np blk / n; undo it. With blk = 1
     // this is the usual n / (n - p) degrees-of-freedom factor.
     double dof = (double)n / (double)(n - (size_t)np * blk);
+    // A block of length l holds only the fraction 1 - (tau / l)(1 - e^(-l/tau))
+    // of the long-run variance of errors with exponential correlation time tau
+    // (the covariance reaching across block boundaries is lost). That matters
+    // for the radius, whose influence sums the radial residuals with constant
+    // weight (zero-frequency variance); the centre, drift and rate influences
+    // carry weights that rotate with the orbit and lose much less (checked by
+    // Monte Carlo with AR(1) tracking errors). Restore it for the radius.
+    double keep_r = tau_r > 0.5 ? fmax(0.5, 1 - tau_r / (double)blk * (1 - exp(-(double)blk / tau_r))) : 1;
+    double gain[TB_GP_MAX + 1];
+    for (int a = 0; a < q; a++) gain[a] = a == TB_GP_R ? 1 / sqrt(keep_r) : 1;
     double nblocks_eff = (double)n / (double)blk;
     if (o.bootstrap > 0) {
         int B = o.bootstrap;
@@ -717,7 +739,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         for (int b = 0; b < B; b++) {
             const double *rp = w.rep + (size_t)b * (size_t)q;
             for (int a = 0; a < q; a++)
-                for (int c = 0; c < q; c++) cov[a * q + c] += (rp[a] - mean[a]) * (rp[c] - mean[c]) * scale;
+                for (int c = 0; c < q; c++) cov[a * q + c] += (rp[a] - mean[a]) * (rp[c] - mean[c]) * scale * gain[a] * gain[c];
         }
         out->bootstrap = B;
         out->block_len = (int)blk;
@@ -796,11 +818,11 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         size_t j = 0;
         for (int k = 0; k < out->nrev; k++) {
             out->rev_period_s[k] = out->rev_t_s[k + 1] - out->rev_t_s[k];
-            while (j < nf && w.ft[j] < out->rev_t_s[k]) j++;
+            while (j < nf && ft[j] < out->rev_t_s[k]) j++;
             size_t m = 0;
-            for (size_t jj = j; jj < nf && w.ft[jj] < out->rev_t_s[k + 1]; jj++, m++) {
-                px[m] = w.fx[jj] - (np == 5 ? par[TB_GP_VX] * w.ftau[jj] : 0);
-                py[m] = w.fy[jj] - (np == 5 ? par[TB_GP_VY] * w.ftau[jj] : 0);
+            for (size_t jj = j; jj < nf && ft[jj] < out->rev_t_s[k + 1]; jj++, m++) {
+                px[m] = fx[jj] - (np == 5 ? par[TB_GP_VX] * w.ftau[jj] : 0);
+                py[m] = fy[jj] - (np == 5 ? par[TB_GP_VY] * w.ftau[jj] : 0);
             }
             // The Hyper fit has no essential bias (Al-Sharadqah & Chernov 2009),
             // so per revolution it needs no sigma^2 / (2 R) correction, and it

@@ -8,10 +8,10 @@
 
 #include "tailbeat/tailbeat.h"
 
-static double bench_orbit_now(void)
+static double bench_orbit_clock(clockid_t id)
 {
     struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
+    clock_gettime(id, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
@@ -49,17 +49,18 @@ void bench_orbit(void)
     tb_traj_set_meta_num(&tr, "freq_hz", 0.9);
     tb_orbit_opts o = tb_orbit_opts_default();
     static tb_orbit r;
-    double best = INFINITY;
+    double best = INFINITY, best_cpu = INFINITY;
     tb_status st = TB_OK;
     for (int rep = 0; rep < 5 && st == TB_OK; rep++) {
-        double t0 = bench_orbit_now();
+        double t0 = bench_orbit_clock(CLOCK_MONOTONIC), c0 = bench_orbit_clock(CLOCK_PROCESS_CPUTIME_ID);
         st = tb_orbit_fit(&tr, &o, &r);
-        double dt = bench_orbit_now() - t0;
+        double dt = bench_orbit_clock(CLOCK_MONOTONIC) - t0, dc = bench_orbit_clock(CLOCK_PROCESS_CPUTIME_ID) - c0;
         if (dt < best) best = dt;
+        if (dc < best_cpu) best_cpu = dc;
     }
     if (st) printf("orbit analysis failed: %s\n", tb_last_error());
     else
-        printf("orbit analysis of %d samples (window from %.0f s, drift fit, %d bootstrap replicates): %.1f ms "
-               "(best of 5; target < 100 ms)\n", N, r.t_from_s, r.bootstrap, best * 1e3);
+        printf("orbit analysis of %d samples (window from %.0f s, drift fit, %d bootstrap replicates): %.1f ms wall, "
+               "%.1f ms CPU (best of 5; target < 100 ms)\n", N, r.t_from_s, r.bootstrap, best * 1e3, best_cpu * 1e3);
     tb_traj_free(&tr);
 }

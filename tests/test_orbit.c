@@ -54,6 +54,15 @@ static tb_orbit_opts opts_window(double from, double to)
     return o;
 }
 
+// Tolerance on SE / observed scatter: 20 %, or three times the sampling
+// error of an SD from M draws, 1 / sqrt(2 (M - 1)), when M is small (the
+// reduced sanitizer run).
+static double se_tolerance(int M)
+{
+    double t = 3 / sqrt(2.0 * (M - 1));
+    return t > 0.2 ? t : 0.2;
+}
+
 // Gander, Golub & Strebel (BIT 1994), Table/Fig. for their six points:
 // geometric fit centre (4.7398, 2.9835), radius 4.7142.
 static int test_orbit_ggs_geometric_fit(void)
@@ -132,12 +141,12 @@ static int test_orbit_mc_circle_fit(void)
                 sumse += f.se[2];
             }
             double mean = sum / M, sd = sqrt((sum2 - M * mean * mean) / (M - 1)), se = sumse / M;
-            double bias = mean - R, mc = sd / sqrt(M);
-            if (getenv("TB_VERBOSE") || !(fabs(bias) < 0.1 * se + 2.5 * mc) || !(fabs(se / sd - 1) < 0.2))
+            double bias = mean - R, mc = sd / sqrt(M), tol = se_tolerance(M);
+            if (getenv("TB_VERBOSE") || !(fabs(bias) < 0.1 * se + 2.5 * mc) || !(fabs(se / sd - 1) < tol))
                 fprintf(stderr, "  arc %g deg, noise %g R: bias %.3g (SE %.3g, MC %.3g), SE/scatter %.3f\n", arcs_deg[a],
                         noise_rel[k], bias, se, mc, se / sd);
             CHECK(fabs(bias) < 0.1 * se + 2.5 * mc);
-            CHECK(fabs(se / sd - 1) < 0.2);
+            CHECK(fabs(se / sd - 1) < tol);
             if (a == 0 && k == 2 && !tb_test_san()) {
                 // Essential bias of the plain geometric fit on the full circle.
                 CHECK_NEAR(sumraw / M - R, sig * sig / (2 * R), 0.3 * sig * sig / (2 * R) + 2.5 * mc);
@@ -177,13 +186,14 @@ static int test_orbit_mc_orbit_se(void)
             }
             double mr = sr / M, sdr = sqrt((sr2 - M * mr * mr) / (M - 1)), se_r = ser / M;
             double mp = sp / M, sdp = sqrt((sp2 - M * mp * mp) / (M - 1)), se_p = sep / M;
-            if (getenv("TB_VERBOSE") || !(fabs(se_r / sdr - 1) < 0.2) || !(fabs(se_p / sdp - 1) < 0.2))
+            double tol = se_tolerance(M);
+            if (getenv("TB_VERBOSE") || !(fabs(se_r / sdr - 1) < tol) || !(fabs(se_p / sdp - 1) < tol))
                 fprintf(stderr, "  %g turns, noise %g R: radius bias %.3g (SE %.3g) SE/scatter %.3f; "
                         "period bias %.3g (SE %.3g) SE/scatter %.3f\n", turns[a], noise_rel[k], mr - s.R, se_r,
                         se_r / sdr, mp - s.period, se_p, se_p / sdp);
             CHECK(fabs(mr - s.R) < 0.1 * se_r + 2.5 * sdr / sqrt(M));
-            CHECK(fabs(se_r / sdr - 1) < 0.2);
-            CHECK(fabs(se_p / sdp - 1) < 0.2);
+            CHECK(fabs(se_r / sdr - 1) < tol);
+            CHECK(fabs(se_p / sdp - 1) < tol);
         }
     return 0;
 }
@@ -722,5 +732,57 @@ static int test_orbit_cli_end_to_end(void)
     CHECK(rc == 0);
     CHECK(strstr(out, "radius_m: ") != NULL && strstr(out, "naive") != NULL);
     CHECK(strstr(out, "window: 5") != NULL);
+    return 0;
+}
+
+// Autocorrelated tracking error (AR(1), correlation time ~1 s, as a blob
+// tracker wandering over the body gives): the bootstrap SEs of radius and
+// period still match the scatter, where the naive ones fall short by more
+// than half.
+static int test_orbit_autocorrelated_noise(void)
+{
+    const int M = tb_test_san() ? 40 : 300;
+    const double rho = exp(-1.0 / 30), sig = 0.006;
+    unsigned long long rng = 6060;
+    double stat[2][2][3] = {{{0}}}; // [naive/boot][radius/period][sum, sum2, sum se]
+    for (int m = 0; m < M; m++) {
+        orbit_spec s = spec_default();
+        s.t1 = 30;
+        tb_traj tr;
+        CHECK_OK(make_orbit(&s, &rng, &tr));
+        double ex = 0, ey = 0;
+        for (size_t i = 0; i < tr.n; i++) {
+            ex = rho * ex + sig * sqrt(1 - rho * rho) * tb_test_normal(&rng);
+            ey = rho * ey + sig * sqrt(1 - rho * rho) * tb_test_normal(&rng);
+            tr.col[TB_COL_X][i] += ex;
+            tr.col[TB_COL_Y][i] += ey;
+        }
+        for (int b = 0; b < 2; b++) {
+            tb_orbit_opts o = opts_window(0, s.t1);
+            o.bootstrap = b ? (tb_test_san() ? 50 : 200) : 0;
+            o.seed = (unsigned long)m + 1;
+            tb_orbit r;
+            tb_status st = tb_orbit_fit(&tr, &o, &r);
+            if (st) tb_traj_free(&tr);
+            CHECK_OK(st);
+            double v[2] = {r.radius_m, r.period_s}, se[2] = {r.radius_se_m, r.period_se_s};
+            for (int k = 0; k < 2; k++) {
+                stat[b][k][0] += v[k];
+                stat[b][k][1] += v[k] * v[k];
+                stat[b][k][2] += se[k];
+            }
+        }
+        tb_traj_free(&tr);
+    }
+    for (int k = 0; k < 2; k++) {
+        double ratio[2];
+        for (int b = 0; b < 2; b++) {
+            double mean = stat[b][k][0] / M, sd = sqrt((stat[b][k][1] - M * mean * mean) / (M - 1));
+            ratio[b] = stat[b][k][2] / M / sd;
+        }
+        if (getenv("TB_VERBOSE")) fprintf(stderr, "  %s: SE/scatter naive %.3f, bootstrap %.3f\n", k ? "period" : "radius", ratio[0], ratio[1]);
+        CHECK(ratio[0] < 0.5);
+        CHECK(fabs(ratio[1] - 1) < se_tolerance(M));
+    }
     return 0;
 }
