@@ -417,8 +417,9 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         n++;
     }
     if (n < min_points) {
-        st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) in the window [%g, %g] s, need at least %zu",
-                     n, nmiss, lo, hi, min_points);
+        char where[96] = "in the trajectory";
+        if (isfinite(lo) || isfinite(hi)) snprintf(where, sizeof where, "in the window [%g, %g] s", lo, hi);
+        st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) %s, need at least %zu", n, nmiss, where, min_points);
         goto done;
     }
     {
@@ -472,10 +473,8 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
 
     // --- straight swimming? ---
     heading_stats hs;
-    double omega_h;
     size_t nb = centroids(t, x, y, n, D, dt_med, tc, xc, yc);
     bool have_h = heading_drift(tc, xc, yc, nb, hh, htm, &hs);
-    omega_h = hs.rate;
     out->speed_mps = hs.speed;
     out->heading_drift_radps = hs.rate;
     out->heading_drift_se_radps = hs.rate_se;
@@ -568,11 +567,10 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         nf = n;
     }
     for (size_t j = 0; j < nf; j++) w.ftau[j] = ft[j] - tcen;
-    out->radius_raw_m = seed[2];
 
     // --- provisional turns about the algebraic centre: is drift identifiable? ---
     double par[TB_GP_MAX] = {seed[0], seed[1], seed[2], 0, 0};
-    double omega_prov = have_h ? omega_h : NAN, a0, tbar, stt;
+    double omega_prov = have_h ? hs.rate : NAN, a0, tbar, stt;
     unwrap_angles(t, x, y, n, par, 3, tcen, omega_prov, w.th);
     double omega = line_fit(t, w.th, n, &a0, &tbar, &stt);
     double revs = fabs(omega) * dur / TWO_PI;

@@ -741,7 +741,7 @@ static int test_orbit_cli_end_to_end(void)
 // than half.
 static int test_orbit_autocorrelated_noise(void)
 {
-    const int M = tb_test_san() ? 40 : 300;
+    const int M = 300; // cheap enough for the sanitizer run too
     const double rho = exp(-1.0 / 30), sig = 0.006;
     unsigned long long rng = 6060;
     double stat[2][2][3] = {{{0}}}; // [naive/boot][radius/period][sum, sum2, sum se]
@@ -759,7 +759,7 @@ static int test_orbit_autocorrelated_noise(void)
         }
         for (int b = 0; b < 2; b++) {
             tb_orbit_opts o = opts_window(0, s.t1);
-            o.bootstrap = b ? (tb_test_san() ? 50 : 200) : 0;
+            o.bootstrap = b ? 200 : 0;
             o.seed = (unsigned long)m + 1;
             tb_orbit r;
             tb_status st = tb_orbit_fit(&tr, &o, &r);

@@ -22,29 +22,33 @@ typedef enum tb_orbit_protocol {
 
 /// Options; start from tb_orbit_opts_default().
 typedef struct tb_orbit_opts {
-    double t_from_s, t_to_s;  ///< analysis window; NaN: automatic steady-turning detection
-    bool fit_drift;           ///< fit a centre moving at constant velocity (default true)
-    bool cycle_average;       ///< fit the cycle-averaged path instead of through the weave
-    double freq_hz;           ///< tail-beat frequency for averaging; NaN: from metadata
-    int bootstrap;            ///< block-bootstrap replicates (default 200)
-    unsigned long seed;       ///< bootstrap seed
-    tb_orbit_protocol protocol;
-    size_t min_points;        ///< fewer valid points is an error (default 20)
+    double t_from_s, t_to_s;  ///< analysis window, s; NaN t_from_s: start after the start-up transient
+                              ///< (never before `# t_start:`), NaN t_to_s: to the end
+    bool fit_drift;           ///< fit a centre moving at constant velocity (default true; needs >= 1 revolution)
+    bool cycle_average;       ///< fit the path averaged over each tail-beat cycle instead of through the weave
+    double freq_hz;           ///< tail-beat frequency, Hz (averaging, window blocks); NaN: `# freq_hz:` metadata
+    int bootstrap;            ///< block-bootstrap replicates (default 200; 0: naive errors for independent noise)
+    unsigned long seed;       ///< bootstrap seed (default 1)
+    tb_orbit_protocol protocol; ///< TB_ORBIT_FIT (default) or TB_ORBIT_YARDSTICK
+    size_t min_points;        ///< fewer valid points is an error (default 20, at least 6)
     double straight_turn_rad; ///< a window turning less than this is straight swimming (default 30 deg)
 } tb_orbit_opts;
 
 tb_orbit_opts tb_orbit_opts_default(void);
 
-/// Result. Fields are NaN where they do not apply.
+/// Result. Fields are NaN where they do not apply. Standard errors come from
+/// a circular block bootstrap of the fit's estimating equations, so they hold
+/// for autocorrelated tracking errors.
 typedef struct tb_orbit {
-    bool straight;            ///< straight swimming: no meaningful circle
+    bool straight;            ///< straight swimming: no meaningful circle (radius, period NaN)
     bool drift_significant;   ///< drift differs from zero at the 5 % level
     char warning[256];        ///< e.g. "less than one revolution"; "" when none
-    char method[64];          ///< "geometric fit through the weave", ...
-    double radius_m, radius_se_m;
-    double period_s, period_se_s;
-    double center_x_m, center_y_m, center_se_m;
-    double drift_vx_mps, drift_vy_mps, drift_se_vx_mps, drift_se_vy_mps, drift_p_value;
+    char method[64];          ///< "geometric fit through the weave, drifting centre", ...
+    double radius_m, radius_se_m; ///< geometric fit with its sigma^2/(2R) bias removed (or yardstick)
+    double period_s, period_se_s; ///< 2 pi / |rate| of the angle about the moving centre (or yardstick)
+    double center_x_m, center_y_m, center_se_m; ///< centre at t_center_s; center_se_m: RMS of the two SEs
+    double drift_vx_mps, drift_vy_mps, drift_se_vx_mps, drift_se_vy_mps; ///< centre velocity (NaN: not fitted)
+    double drift_p_value;     ///< Wald/Hotelling test of zero drift
     double revolutions;       ///< turns covered by the window
     double t_from_s, t_to_s;  ///< window used
     size_t n_used;            ///< valid samples used
