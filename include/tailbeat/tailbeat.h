@@ -8,8 +8,14 @@
 #include "tailbeat/model.h"
 #include "tailbeat/sim.h"
 #include "tailbeat/steady.h"
+#include "tailbeat/sweep.h"
 #include "tailbeat/traj.h"
 #include "tailbeat/orbit.h"
+#include "tailbeat/campaign.h"
 #include "tailbeat/video.h"
+#include "tailbeat/identify.h"
+#include "tailbeat/compare.h"
+#include "tailbeat/import.h"
+#include "tailbeat/report.h"
 
 #endif

@@ -1,0 +1,136 @@
+// tailbeat compare: model variants against a measured summary (and forward
+// swimming trajectories).
+#include <getopt.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "cli.h"
+#include "outfile.h"
+
+static const char HELP[] =
+    "usage: tailbeat compare SUMMARY.csv|BATCH_OUTDIR [options] [--json] [-o FILE]\n"
+    "Runs the model variants fixed_beta (Sec 3.2), adapted_beta ((29)-(30), lift (20)), fixed_bias (lift (31),\n"
+    "Sec 4.2) and adapted_bias (lift (31) with its adaptation law identified from the bias sweep; absent when it\n"
+    "cannot be) on every measured pattern: predicted vs measured radius and period, absolute and relative errors,\n"
+    "RMS relative error per sweep (bias, amplitude, frequency) and overall, and the best variant. Forward\n"
+    "trials (from a batch directory's trials.csv, or --forward) are compared as in Fig 11: X(t), Y(t), path and\n"
+    "position error after aligning the start (time of the first tail beat; pose by rigid registration).\n"
+    "  --forward TRAJ.csv     a forward-swimming trajectory (repeatable; pattern from its metadata)\n"
+    "  --plots DIR            write compare.json, compare.csv, sweeps.csv, forward.csv and SVG figures to DIR\n"
+    "                         (default for a batch directory: BATCH_OUTDIR/compare)\n"
+    "  --no-plots             write no files besides the output\n"
+    "  --adapt-biases LIST    biases (deg) used to identify adapted_bias's law (default: the whole bias sweep)\n"
+    "  --no-identify          use [bias_lift] cd0..kd1 from the robot file instead of identifying them\n"
+    "  --curve-points N       model-curve points per sweep in the figures (default 13, 0: none)\n"
+    "  --rtol R               steady-state tolerance (default 1e-9)\n"
+    "  --robot FILE           robot and coefficients of every variant (default: the paper's)\n"
+    "  --no-body-motion, --current, --servo-tau, ... model effects shared by every variant\n"
+    "  --json                 the JSON result on stdout (else a text table)\n";
+
+enum { O_JSON = 1, O_HELP, O_FORWARD, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CURVE, O_RTOL };
+
+static void print_text(FILE *f, const tb_compare *c)
+{
+    fprintf(f, "reference pattern: bias %g deg, amplitude %g deg, %g Hz\n", c->sw.ref_bias_deg, c->sw.ref_amp_deg, c->sw.ref_freq_hz);
+    fprintf(f, "%-13s %10s %10s %10s %10s %10s %10s\n", "variant", "radius %", "period %", "all %", "bias %", "amp %", "freq %");
+    for (int v = 0; v < TB_NVARIANT; v++) {
+        const tb_compare_variant *cv = &c->v[v];
+        if (!cv->present) { fprintf(f, "%-13s %s\n", tb_variant_name(v), cv->note); continue; }
+        fprintf(f, "%-13s %10.2f %10.2f %10.2f %10.2f %10.2f %10.2f\n", tb_variant_name(v), 100 * cv->rms_radius_rel,
+                100 * cv->rms_period_rel, 100 * cv->rms_rel, 100 * cv->sweep_rms_rel[0], 100 * cv->sweep_rms_rel[1],
+                100 * cv->sweep_rms_rel[2]);
+    }
+    if (c->best >= 0) fprintf(f, "best: %s\n", tb_variant_name(c->best));
+    for (size_t k = 0; k < c->nfw; k++) {
+        fprintf(f, "forward %s:", c->fw[k].trial);
+        for (int v = 0; v < TB_NVARIANT; v++)
+            if (c->fw[k].err[v]) fprintf(f, " %s rms %.4f m", tb_variant_name(v), c->fw[k].rms_m[v]);
+        fputc('\n', f);
+    }
+}
+
+int tb_cmd_compare(int argc, char **argv)
+{
+    const char *cmd = "compare";
+    struct option lo[40] = {
+        {"json", no_argument, 0, O_JSON},          {"help", no_argument, 0, O_HELP},
+        {"forward", required_argument, 0, O_FORWARD}, {"plots", required_argument, 0, O_PLOTS},
+        {"no-plots", no_argument, 0, O_NOPLOTS},   {"adapt-biases", required_argument, 0, O_ABIAS},
+        {"no-identify", no_argument, 0, O_NOID},   {"curve-points", required_argument, 0, O_CURVE},
+        {"rtol", required_argument, 0, O_RTOL},
+    };
+    int nlo = tb_cli_model_longopts(lo, 9);
+    memset(&lo[nlo], 0, sizeof lo[nlo]);
+    tb_cli_model cm;
+    tb_cli_model_init(&cm);
+    tb_compare_opts co = tb_compare_opts_default();
+    bool json = false, noplots = false, err = false;
+    const char *out = NULL, *plots = NULL;
+    tb_forward_set fs = {0, NULL, NULL};
+    tb_status st = TB_OK;
+    int c, rc = 0;
+    long l;
+    optind = 1;
+    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+        switch (c) {
+        case 'h': case O_HELP: printf("%s", HELP); return 0;
+        case 'o': out = optarg; break;
+        case O_JSON: json = true; break;
+        case O_PLOTS: plots = optarg; break;
+        case O_NOPLOTS: noplots = true; break;
+        case O_NOID: co.identify_bias_law = false; break;
+        case O_CURVE: if (!tb_arg_int(cmd, "--curve-points", optarg, 0, 64, &l)) return TB_EXIT_USAGE; co.curve_points = (int)l; break;
+        case O_RTOL: if (!tb_arg_double(cmd, "--rtol", optarg, &co.rtol) || !(co.rtol > 0)) return TB_EXIT_USAGE; break;
+        case O_ABIAS: {
+            char buf[1024];
+            snprintf(buf, sizeof buf, "%s", optarg);
+            char *save = NULL;
+            co.n_adapt_bias = 0;
+            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+                if (co.n_adapt_bias == 32) return tb_usage_error(cmd, "--adapt-biases: at most 32 values");
+                if (!tb_arg_double(cmd, "--adapt-biases", tok, &co.adapt_bias_deg[co.n_adapt_bias++])) return TB_EXIT_USAGE;
+            }
+            break;
+        }
+        case O_FORWARD:
+            if (st == TB_OK) st = tb_forward_set_add(&fs, optarg, optarg, NAN);
+            break;
+        default:
+            if (tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
+                if (err) return TB_EXIT_USAGE;
+                break;
+            }
+            return tb_usage_error(cmd, "unknown option");
+        }
+    }
+    if (optind + 1 != argc) return tb_usage_error(cmd, "expected one SUMMARY.csv or batch output directory");
+    const char *input = argv[optind];
+    co.robot = cm.robot;
+    co.model = cm.opts;
+    struct stat sb;
+    bool is_dir = stat(input, &sb) == 0 && S_ISDIR(sb.st_mode);
+    char defplots[4200];
+    if (!plots && is_dir) { snprintf(defplots, sizeof defplots, "%s/compare", input); plots = defplots; }
+    if (noplots) plots = NULL;
+    tb_summary s = {0};
+    if (st == TB_OK) st = tb_summary_load(input, &s);
+    if (st == TB_OK && is_dir) st = tb_forward_set_add_batch(&fs, input);
+    tb_compare res;
+    memset(&res, 0, sizeof res);
+    bool have = false;
+    if (st == TB_OK) { st = tb_compare_run(&s, fs.in, fs.n, &co, &res); have = st == TB_OK; }
+    if (st == TB_OK && plots) st = tb_compare_save(&res, plots);
+    tb_outfile of;
+    if (st == TB_OK && (st = tb_out_open(&of, out)) == TB_OK) {
+        if (json) tb_compare_write_json(&res, of.f);
+        else print_text(of.f, &res);
+        st = tb_out_commit(&of);
+    }
+    if (st) rc = tb_report_error(cmd, st);
+    if (have) tb_compare_free(&res);
+    tb_forward_set_free(&fs);
+    tb_summary_free(&s);
+    return rc;
+}
