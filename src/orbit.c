@@ -205,10 +205,12 @@ static bool heading_drift(const double *tc, const double *xc, const double *yc, 
 // stationary values are the medians over the second half, the tolerance four
 // robust SDs (at least 2 %). Steady turning starts after the last sustained
 // (two consecutive) departure in the first two thirds of the record.
-// Returns -INFINITY when nothing is dropped.
+// Returns -INFINITY when nothing is dropped, NaN when the record is too short
+// (fewer than 12 blocks) to tell.
 static double steady_start(const double *tc, const double *xc, const double *yc, size_t nb, double *scratch)
 {
-    if (nb < 12) return -INFINITY;
+    if (nb < 12) return NAN; // too short to tell
+
     double *h = scratch, *tm = h + nb, *w = tm + nb, *s = w + nb, *ws = s + nb, *ss = ws + nb, *buf = ss + nb;
     for (size_t k = 0; k + 1 < nb; k++) {
         double dx = xc[k + 1] - xc[k], dy = yc[k + 1] - yc[k];
@@ -454,6 +456,10 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         if (!det) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
         double ts = steady_start(tc, xc, yc, nb, det);
         free(det);
+        if (isnan(ts)) {
+            warn(out, "too short to detect the start-up transient (%zu blocks): none dropped", nb);
+            ts = -INFINITY;
+        }
         if (t_start > ts) ts = t_start;
         while (off < n && w.t[off] < ts) off++;
         if (n - off < min_points) {
@@ -574,9 +580,9 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     unwrap_angles(t, x, y, n, par, 3, tcen, omega_prov, w.th);
     double omega = line_fit(t, w.th, n, &a0, &tbar, &stt);
     double revs = fabs(omega) * dur / TWO_PI;
-    if (revs < 1) warn(out, "less than one revolution (%.2f): radius and period from a partial orbit, wider uncertainty", revs);
+    if (revs < 1) warn(out, "less than one revolution (%.2f): partial orbit, wider uncertainty", revs);
     int np = o.fit_drift && revs >= 1 ? 5 : 3;
-    if (o.fit_drift && np == 3) warn(out, "drift not fitted: it needs at least one revolution");
+    if (o.fit_drift && np == 3) warn(out, "drift not fitted (needs one revolution)");
 
     // --- geometric fit: fixed centre, or one moving at constant velocity (a
     // trochoid), seeded by the algebraic fit with no drift ---
@@ -742,7 +748,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         out->bootstrap = B;
         out->block_len = (int)blk;
         if (nblocks_eff < 10)
-            warn(out, "only %.0f independent blocks of %zu samples: standard errors are rough", nblocks_eff, blk);
+            warn(out, "only %.0f independent blocks of %zu samples: rough standard errors", nblocks_eff, blk);
     } else {
         // Naive errors for independent noise: sigma^2 (J'J)^-1 and the regression SE.
         double s2 = rss / (double)(nf - (size_t)np), se2 = 0;
