@@ -786,3 +786,29 @@ static int test_orbit_autocorrelated_noise(void)
     }
     return 0;
 }
+
+// More revolutions than the per-revolution arrays hold: capped, not overrun
+// (the sanitizer run checks the bounds), with the whole record still used.
+static int test_orbit_many_revolutions(void)
+{
+    orbit_spec s = spec_default();
+    s.period = 1;
+    s.t1 = 300;
+    s.dt = 0.02;
+    s.noise = 0.002;
+    unsigned long long rng = 12;
+    tb_traj tr;
+    CHECK_OK(make_orbit(&s, &rng, &tr));
+    tb_orbit_opts o = opts_window(0, s.t1);
+    o.protocol = TB_ORBIT_YARDSTICK;
+    tb_orbit r;
+    tb_status st = tb_orbit_fit(&tr, &o, &r);
+    tb_traj_free(&tr);
+    CHECK_OK(st);
+    CHECK(r.nrev == TB_ORBIT_MAX_REV);
+    CHECK(r.nchord == TB_ORBIT_MAX_REV);
+    CHECK_NEAR(r.revolutions, 300, 0.01);
+    CHECK_NEAR(r.period_fit_s, 1, 4 * r.period_fit_se_s);
+    CHECK_NEAR(r.radius_m, s.R, 4 * r.radius_se_m);
+    return 0;
+}
