@@ -237,30 +237,39 @@ static int test_orbit_trochoid_drift(void)
     return 0;
 }
 
-// A fixed orbit: significant drift reported in at most 5 % of noisy draws.
+// A fixed orbit: significant drift reported in at most 5 % of noisy draws,
+// with a tail-beat weave and tracking noise. With white noise alone the test
+// is exactly sized (5 % expected), so there the observed rate may exceed 5 %
+// by its binomial error (2 SE) and no more.
 static int test_orbit_no_drift_false_alarms(void)
 {
-    const int M = tb_test_san() ? 40 : 400;
-    orbit_spec s = spec_default();
-    s.t1 = 36;
-    s.noise = 0.005;
-    s.weave_m = 0.01;
-    s.weave_hz = 0.9;
-    tb_orbit_opts o = opts_window(0, s.t1);
-    unsigned long long rng = 4242;
-    int flagged = 0;
-    for (int m = 0; m < M; m++) {
-        tb_traj tr;
-        tb_orbit r;
-        CHECK_OK(make_orbit(&s, &rng, &tr));
-        o.seed = (unsigned long)m;
-        tb_status st = tb_orbit_fit(&tr, &o, &r);
-        tb_traj_free(&tr);
-        CHECK_OK(st);
-        flagged += r.drift_significant;
+    const int M = tb_test_san() ? 100 : 400;
+    for (int weave = 1; weave >= 0; weave--) {
+        orbit_spec s = spec_default();
+        s.t1 = 36;
+        s.noise = 0.005;
+        s.weave_m = weave ? 0.01 : 0;
+        s.weave_hz = 0.9;
+        tb_orbit_opts o = opts_window(0, s.t1);
+        o.freq_hz = weave ? 0.9 : NAN;
+        unsigned long long rng = 4242;
+        int flagged = 0;
+        for (int m = 0; m < M; m++) {
+            tb_traj tr;
+            tb_orbit r;
+            CHECK_OK(make_orbit(&s, &rng, &tr));
+            o.seed = (unsigned long)m;
+            tb_status st = tb_orbit_fit(&tr, &o, &r);
+            tb_traj_free(&tr);
+            CHECK_OK(st);
+            flagged += r.drift_significant;
+        }
+        if (getenv("TB_VERBOSE")) fprintf(stderr, "  weave %d: false alarms %d/%d\n", weave, flagged, M);
+        if (weave) CHECK(flagged <= 0.05 * M);
+        else CHECK(flagged <= (0.05 + 2 * sqrt(0.05 * 0.95 / M)) * M);
+        // And not absurdly conservative (the test keeps its power).
+        if (!weave) CHECK(flagged >= 0.01 * M);
     }
-    if (getenv("TB_VERBOSE")) fprintf(stderr, "  false alarms %d/%d\n", flagged, M);
-    CHECK(flagged <= 0.05 * M);
     return 0;
 }
 
