@@ -307,7 +307,8 @@ tb_status tb_circle_fit_ex(const double *x, const double *y, size_t n, tb_circle
     tb_status st = tb_circle_hyper(x, y, n, out->seed);
     if (st) return st;
     double par[3] = {out->seed[0], out->seed[1], out->seed[2]};
-    if ((st = tb_geom_fit(x, y, NULL, n, 3, par, &out->iterations))) return st;
+    // Three points determine the circle: the algebraic fit is exact.
+    if (n > 3 && (st = tb_geom_fit(x, y, NULL, n, 3, par, &out->iterations))) return st;
     out->cx_m = par[0];
     out->cy_m = par[1];
     out->r_m = par[2];

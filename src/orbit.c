@@ -371,6 +371,7 @@ static void work_free(work *w)
 
 tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *out)
 {
+    if (!out) return tb_fail(TB_ERR_USAGE, "orbit: no result to fill");
     tb_orbit_opts o = opts ? *opts : tb_orbit_opts_default();
     clear_result(out);
     gsl_set_error_handler_off(); // GSL's default handler aborts; errors here are values

@@ -109,6 +109,12 @@ static int test_orbit_exact_circles(void)
             CHECK_NEAR((f.cx_m - cx) / R, 0, 1e-8);
             CHECK_NEAR((f.cy_m - cy) / R, 0, 1e-8);
         }
+    // Three points: the circumcircle, (0,0), (2,0), (0,2) -> centre (1,1), r sqrt 2.
+    double x3[3] = {0, 2, 0}, y3[3] = {0, 0, 2}, c[3];
+    CHECK_OK(tb_circle_fit(x3, y3, 3, c, NULL));
+    CHECK_NEAR(c[0], 1, 1e-12);
+    CHECK_NEAR(c[1], 1, 1e-12);
+    CHECK_NEAR(c[2], sqrt(2), 1e-12);
     return 0;
 }
 
