@@ -1,8 +1,673 @@
 // OpenCV bridge: the one C++ file; exposes cv_bridge.h's C API.
+// Every entry point catches cv::Exception (and std::exception) and turns it
+// into a tb_status with OpenCV's message.
 #include "cv_bridge.h"
 
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/background_segm.hpp>
+#include <opencv2/videoio.hpp>
+
+struct tb_cv_image {
+    cv::Mat m;
+};
+
+#define CV_TRY try {
+#define CV_CATCH(where_)                                                                   \
+    }                                                                                    \
+    catch (const cv::Exception &e) {                                                     \
+        return tb_fail(TB_ERR_INPUT, "%s: OpenCV: %s", (where_), e.err.c_str());           \
+    }                                                                                    \
+    catch (const std::bad_alloc &) {                                                     \
+        return tb_fail(TB_ERR_NOMEM, "%s: out of memory", (where_));                     \
+    }                                                                                    \
+    catch (const std::exception &e) {                                                    \
+        return tb_fail(TB_ERR_INPUT, "%s: %s", (where_), e.what());                      \
+    }
+
+static cv::Rect clip_rect(tb_cv_rect r, const cv::Mat &m)
+{
+    return cv::Rect(r.x, r.y, r.w, r.h) & cv::Rect(0, 0, m.cols, m.rows);
+}
+
+tb_status tb_cv_image_create(int w, int h, int channels, tb_cv_depth depth, tb_cv_image **out)
+{
+    *out = nullptr;
+    if (w <= 0 || h <= 0 || (channels != 1 && channels != 3))
+        return tb_fail(TB_ERR_USAGE, "image: invalid size %dx%d or channels %d", w, h, channels);
+    CV_TRY
+    tb_cv_image *im = new tb_cv_image;
+    int type = depth == TB_CV_F32 ? CV_MAKETYPE(CV_32F, channels) : CV_MAKETYPE(CV_8U, channels);
+    im->m = cv::Mat::zeros(h, w, type);
+    *out = im;
+    return TB_OK;
+    CV_CATCH("image")
+}
+
+void tb_cv_image_destroy(tb_cv_image *im) { delete im; }
+
+void tb_cv_image_info(const tb_cv_image *im, int *w, int *h, int *channels)
+{
+    if (w) *w = im->m.cols;
+    if (h) *h = im->m.rows;
+    if (channels) *channels = im->m.channels();
+}
+
+unsigned char *tb_cv_image_data(tb_cv_image *im, size_t *stride)
+{
+    if (stride) *stride = im->m.step[0];
+    return im->m.data;
+}
+
+const unsigned char *tb_cv_image_cdata(const tb_cv_image *im, size_t *stride)
+{
+    if (stride) *stride = im->m.step[0];
+    return im->m.data;
+}
+
+tb_status tb_cv_image_convert(const tb_cv_image *src, tb_cv_image *dst)
+{
+    CV_TRY
+    int sc = src->m.channels(), dc = dst->m.channels();
+    if (sc == dc) src->m.copyTo(dst->m);
+    else if (sc == 3 && dc == 1) cv::cvtColor(src->m, dst->m, cv::COLOR_BGR2GRAY);
+    else cv::cvtColor(src->m, dst->m, cv::COLOR_GRAY2BGR);
+    return TB_OK;
+    CV_CATCH("image convert")
+}
+
+tb_status tb_cv_imread(const char *path, bool grey, tb_cv_image **out)
+{
+    *out = nullptr;
+    CV_TRY
+    cv::Mat m = cv::imread(path, grey ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR);
+    if (m.empty()) return tb_fail(TB_ERR_INPUT, "%s: cannot read as an image", path);
+    *out = new tb_cv_image{m};
+    return TB_OK;
+    CV_CATCH(path)
+}
 
 // ---- video reading, background and detection (tracker) ----
 
+struct tb_cv_reader {
+    cv::VideoCapture cap;
+    std::string path;
+    int w = 0, h = 0;
+    double fps = 0;
+    long nframes = -1;
+    cv::Mat bgr;   // decode buffer, reused
+};
+
+static tb_status reader_reopen(tb_cv_reader *r)
+{
+    r->cap.release();
+    if (!r->cap.open(r->path, cv::CAP_FFMPEG))
+        return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (unknown format, unsupported codec or no video stream)",
+                       r->path.c_str());
+    return TB_OK;
+}
+
+tb_status tb_cv_reader_open(const char *path, tb_cv_reader **out)
+{
+    *out = nullptr;
+    struct stat sb;
+    if (stat(path, &sb) != 0) return tb_fail(TB_ERR_IO, "%s: no such file", path);
+    if (!S_ISREG(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: not a regular file", path);
+    if (sb.st_size == 0) return tb_fail(TB_ERR_INPUT, "%s: empty file (zero frames)", path);
+    CV_TRY
+    tb_cv_reader *r = new tb_cv_reader;
+    r->path = path;
+    tb_status st = reader_reopen(r);
+    if (st == TB_OK) {
+        r->w = (int)r->cap.get(cv::CAP_PROP_FRAME_WIDTH);
+        r->h = (int)r->cap.get(cv::CAP_PROP_FRAME_HEIGHT);
+        r->fps = r->cap.get(cv::CAP_PROP_FPS);
+        double n = r->cap.get(cv::CAP_PROP_FRAME_COUNT);
+        r->nframes = n > 0 ? (long)std::llround(n) : -1;
+        // A first frame proves the codec works; then start again.
+        if (!r->cap.read(r->bgr) || r->bgr.empty())
+            st = tb_fail(TB_ERR_INPUT, "%s: no decodable frame (zero frames, unsupported codec or corrupt data)", path);
+        else if (r->w <= 0 || r->h <= 0) { r->w = r->bgr.cols; r->h = r->bgr.rows; }
+        if (st == TB_OK) st = reader_reopen(r);
+    }
+    if (st) { delete r; return st; }
+    *out = r;
+    return TB_OK;
+    CV_CATCH(path)
+}
+
+void tb_cv_reader_destroy(tb_cv_reader *r) { delete r; }
+
+void tb_cv_reader_info(const tb_cv_reader *r, int *w, int *h, double *fps, long *nframes)
+{
+    if (w) *w = r->w;
+    if (h) *h = r->h;
+    if (fps) *fps = r->fps;
+    if (nframes) *nframes = r->nframes;
+}
+
+tb_status tb_cv_reader_read(tb_cv_reader *r, tb_cv_image *frame, double *t_s, bool *eof)
+{
+    CV_TRY
+    *eof = false;
+    if (!r->cap.read(r->bgr) || r->bgr.empty()) { *eof = true; return TB_OK; }
+    // OpenCV reports 0 for frames it has no timestamp for (those drained
+    // from the decoder after the last packet): NaN says so.
+    double ms = r->cap.get(cv::CAP_PROP_POS_MSEC), pos = r->cap.get(cv::CAP_PROP_POS_FRAMES);
+    *t_s = (ms == 0 && pos > 1) ? NAN : ms * 1e-3;
+    if (frame->m.channels() == 1) cv::cvtColor(r->bgr, frame->m, cv::COLOR_BGR2GRAY);
+    else if (r->bgr.type() == CV_8UC3) r->bgr.copyTo(frame->m);
+    else cv::cvtColor(r->bgr, frame->m, cv::COLOR_GRAY2BGR);
+    return TB_OK;
+    CV_CATCH(r->path.c_str())
+}
+
+tb_status tb_cv_reader_rewind(tb_cv_reader *r)
+{
+    CV_TRY
+    return reader_reopen(r);
+    CV_CATCH(r->path.c_str())
+}
+
+tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg, double *noise)
+{
+    CV_TRY
+    if (nsamples < 3) nsamples = 3;
+    if (nsamples > 255) nsamples = 255;
+    long n = r->nframes;
+    tb_status st = TB_OK;
+    std::vector<cv::Mat> samples;
+    cv::Mat grey;
+    if (n < 0) { // unknown length: count by decoding once
+        n = 0;
+        while (r->cap.grab()) n++;
+        if ((st = reader_reopen(r))) return st;
+    }
+    if (n < nsamples) nsamples = (int)std::max(1L, n);
+    std::vector<long> want((size_t)nsamples);
+    for (int i = 0; i < nsamples; i++) want[(size_t)i] = (long)((i + 0.5) * (double)n / nsamples);
+    // Seeking an H.264 stream decodes from the previous key frame, so reading
+    // in order is cheaper unless the samples are far apart.
+    bool sequential = n <= 60L * nsamples;
+    if (!sequential) {
+        for (int i = 0; i < nsamples; i++) {
+            r->cap.set(cv::CAP_PROP_POS_FRAMES, (double)want[(size_t)i]);
+            if (!r->cap.read(r->bgr) || r->bgr.empty()) break; // the declared length may be too long
+            cv::cvtColor(r->bgr, grey, cv::COLOR_BGR2GRAY);
+            samples.push_back(grey.clone());
+        }
+        if ((int)samples.size() < std::min(nsamples, 3)) { samples.clear(); sequential = true; }
+        if ((st = reader_reopen(r))) return st;
+    }
+    if (sequential) {
+        long k = 0;
+        size_t next = 0;
+        while (next < want.size() && r->cap.grab()) {
+            if (k == want[next]) {
+                r->cap.retrieve(r->bgr);
+                cv::cvtColor(r->bgr, grey, cv::COLOR_BGR2GRAY);
+                samples.push_back(grey.clone());
+                next++;
+            }
+            k++;
+        }
+        if ((st = reader_reopen(r))) return st;
+    }
+    if (samples.empty()) return tb_fail(TB_ERR_INPUT, "%s: no frame could be read for the background", r->path.c_str());
+    const int H = samples[0].rows, W = samples[0].cols, S = (int)samples.size();
+    bg->m.create(H, W, CV_8UC1);
+    std::vector<unsigned char> v((size_t)S);
+    for (int y = 0; y < H; y++) {
+        unsigned char *out = bg->m.ptr<unsigned char>(y);
+        for (int x = 0; x < W; x++) {
+            for (int s = 0; s < S; s++) v[(size_t)s] = samples[(size_t)s].ptr<unsigned char>(y)[x];
+            std::nth_element(v.begin(), v.begin() + S / 2, v.end());
+            out[x] = v[(size_t)(S / 2)];
+        }
+    }
+    // Noise: median absolute deviation of a few samples from the median.
+    long hist[256] = {0}, total = 0;
+    for (int s = 0; s < std::min(S, 4); s++)
+        for (int y = 0; y < H; y++) {
+            const unsigned char *a = samples[(size_t)s].ptr<unsigned char>(y), *b = bg->m.ptr<unsigned char>(y);
+            for (int x = 0; x < W; x++) { hist[std::abs((int)a[x] - (int)b[x])]++; total++; }
+        }
+    long acc = 0;
+    int med = 0;
+    for (med = 0; med < 256; med++) { acc += hist[med]; if (2 * acc >= total) break; }
+    // With integer levels a MAD of 0 still means about half a level of noise.
+    *noise = 1.4826 * std::max(0.5, (double)med);
+    return TB_OK;
+    CV_CATCH(r->path.c_str())
+}
+
+tb_status tb_cv_background_diff(const tb_cv_image *frame, const tb_cv_image *bg, const tb_cv_image *mask,
+                                tb_cv_rect rect, int polarity, tb_cv_image *diff, double *max_diff)
+{
+    CV_TRY
+    cv::Rect rc = clip_rect(rect, frame->m);
+    *max_diff = 0;
+    if (rc.area() == 0) return TB_OK;
+    cv::Mat d = diff->m(rc);
+    if (frame->m.channels() == 3) cv::cvtColor(frame->m(rc), d, cv::COLOR_BGR2GRAY);
+    else frame->m(rc).copyTo(d);
+    if (polarity >= 0) cv::subtract(d, bg->m(rc), d);
+    else cv::subtract(bg->m(rc), d, d);
+    if (mask) cv::bitwise_and(d, mask->m(rc), d);
+    cv::minMaxLoc(d, nullptr, max_diff);
+    return TB_OK;
+    CV_CATCH("background difference")
+}
+
+struct tb_cv_blobber {
+    std::vector<unsigned char> seen;  // per pixel of the last image size
+    std::vector<int> queue;
+    std::vector<tb_cv_blob> all;
+    int w = 0, h = 0;
+};
+
+tb_status tb_cv_blobber_create(tb_cv_blobber **out)
+{
+    *out = nullptr;
+    CV_TRY
+    *out = new tb_cv_blobber;
+    return TB_OK;
+    CV_CATCH("blobs")
+}
+
+void tb_cv_blobber_destroy(tb_cv_blobber *b) { delete b; }
+
+tb_status tb_cv_blobs(tb_cv_blobber *b, const tb_cv_image *diff, tb_cv_rect rect, double threshold, int min_area,
+                      tb_cv_blob *out, int max, int *n)
+{
+    CV_TRY
+    const cv::Mat &d = diff->m;
+    *n = 0;
+    if (b->w != d.cols || b->h != d.rows) {
+        b->w = d.cols;
+        b->h = d.rows;
+        b->seen.assign((size_t)d.cols * d.rows, 0);
+        b->queue.resize((size_t)d.cols * d.rows);
+        b->all.reserve(256);
+    }
+    cv::Rect rc = clip_rect(rect, d);
+    if (rc.area() == 0) return TB_OK;
+    const int x0 = rc.x, y0 = rc.y, x1 = rc.x + rc.width, y1 = rc.y + rc.height, W = d.cols;
+    for (int y = y0; y < y1; y++) std::memset(&b->seen[(size_t)y * W + x0], 0, (size_t)rc.width);
+    b->all.clear();
+    // Flood fill (8-connectivity) of the pixels above threshold, with the
+    // sums for area, peak and the difference-weighted centroid.
+    for (int y = y0; y < y1; y++) {
+        const unsigned char *row = d.ptr<unsigned char>(y);
+        for (int x = x0; x < x1; x++) {
+            if (row[x] <= threshold || b->seen[(size_t)y * W + x]) continue;
+            size_t head = 0, tail = 0;
+            b->queue[tail++] = y * W + x;
+            b->seen[(size_t)y * W + x] = 1;
+            double sw = 0, swx = 0, swy = 0, peak = 0;
+            int area = 0, bx0 = x, bx1 = x, by0 = y, by1 = y;
+            while (head < tail) {
+                int p = b->queue[head++], py = p / W, px = p % W;
+                double v = d.ptr<unsigned char>(py)[px];
+                sw += v; swx += v * px; swy += v * py;
+                if (v > peak) peak = v;
+                area++;
+                bx0 = std::min(bx0, px); bx1 = std::max(bx1, px);
+                by0 = std::min(by0, py); by1 = std::max(by1, py);
+                for (int dy = -1; dy <= 1; dy++) {
+                    int qy = py + dy;
+                    if (qy < y0 || qy >= y1) continue;
+                    const unsigned char *qrow = d.ptr<unsigned char>(qy);
+                    for (int dx = -1; dx <= 1; dx++) {
+                        int qx = px + dx;
+                        if (qx < x0 || qx >= x1) continue;
+                        size_t q = (size_t)qy * W + qx;
+                        if (b->seen[q] || qrow[qx] <= threshold) continue;
+                        b->seen[q] = 1;
+                        b->queue[tail++] = (int)q;
+                    }
+                }
+            }
+            if (area < min_area) continue;
+            tb_cv_blob bl;
+            bl.cx = swx / sw;
+            bl.cy = swy / sw;
+            bl.area_px = area;
+            bl.peak = peak;
+            bl.mass = sw;
+            bl.box = tb_cv_rect{bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1};
+            bl.touches_edge = (bx0 == x0 && x0 > 0) || (by0 == y0 && y0 > 0) || (bx1 == x1 - 1 && x1 < d.cols) ||
+                              (by1 == y1 - 1 && y1 < d.rows);
+            b->all.push_back(bl);
+        }
+    }
+    std::sort(b->all.begin(), b->all.end(), [](const tb_cv_blob &p, const tb_cv_blob &q) { return p.mass > q.mass; });
+    int k = std::min(max, (int)b->all.size());
+    for (int i = 0; i < k; i++) out[i] = b->all[(size_t)i];
+    *n = k;
+    return TB_OK;
+    CV_CATCH("blobs")
+}
+
+struct tb_cv_mog2 {
+    cv::Ptr<cv::BackgroundSubtractorMOG2> m;
+    cv::Mat grey, fg;
+};
+
+tb_status tb_cv_mog2_create(int history, double var_threshold, tb_cv_mog2 **out)
+{
+    *out = nullptr;
+    CV_TRY
+    tb_cv_mog2 *g = new tb_cv_mog2;
+    g->m = cv::createBackgroundSubtractorMOG2(history, var_threshold, false);
+    *out = g;
+    return TB_OK;
+    CV_CATCH("MOG2")
+}
+
+void tb_cv_mog2_destroy(tb_cv_mog2 *m) { delete m; }
+
+tb_status tb_cv_mog2_apply(tb_cv_mog2 *m, const tb_cv_image *frame, double learning_rate)
+{
+    CV_TRY
+    if (frame->m.channels() == 3) cv::cvtColor(frame->m, m->grey, cv::COLOR_BGR2GRAY);
+    else frame->m.copyTo(m->grey);
+    m->m->apply(m->grey, m->fg, learning_rate);
+    return TB_OK;
+    CV_CATCH("MOG2")
+}
+
+tb_status tb_cv_mog2_background(tb_cv_mog2 *m, tb_cv_image *bg)
+{
+    CV_TRY
+    m->m->getBackgroundImage(bg->m);
+    if (bg->m.channels() == 3) cv::cvtColor(bg->m, bg->m, cv::COLOR_BGR2GRAY);
+    return TB_OK;
+    CV_CATCH("MOG2")
+}
+
+tb_status tb_cv_find_circle(const tb_cv_image *grey, double min_r, double max_r, double *cx, double *cy, double *r)
+{
+    CV_TRY
+    cv::Mat g;
+    if (grey->m.channels() == 3) cv::cvtColor(grey->m, g, cv::COLOR_BGR2GRAY);
+    else g = grey->m.clone();
+    cv::GaussianBlur(g, g, cv::Size(0, 0), 2.0);
+    std::vector<cv::Vec3f> c;
+    // Canny thresholds low enough for a faint rim; one circle wanted.
+    cv::HoughCircles(g, c, cv::HOUGH_GRADIENT, 1.0, (double)g.rows, 40, 30, (int)min_r, (int)max_r);
+    if (c.empty()) return tb_fail(TB_ERR_INPUT, "no circle (pool rim) found with radius %.0f-%.0f px", min_r, max_r);
+    *cx = c[0][0];
+    *cy = c[0][1];
+    *r = c[0][2];
+    return TB_OK;
+    CV_CATCH("circle")
+}
+
+tb_status tb_cv_fill_polygon(tb_cv_image *mask, const double *xy, int npts)
+{
+    CV_TRY
+    std::vector<cv::Point> p((size_t)npts);
+    for (int i = 0; i < npts; i++) p[(size_t)i] = cv::Point((int)std::lround(xy[2 * i]), (int)std::lround(xy[2 * i + 1]));
+    mask->m.setTo(0);
+    std::vector<std::vector<cv::Point>> pp{p};
+    cv::fillPoly(mask->m, pp, cv::Scalar(255));
+    return TB_OK;
+    CV_CATCH("polygon")
+}
+
 // ---- video writing, drawing, calibration (renderer, calib) ----
+
+struct tb_cv_writer {
+    cv::VideoWriter w;
+    std::string path;
+    int width = 0, height = 0;
+};
+
+tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const char **codec, tb_cv_writer **out)
+{
+    *out = nullptr;
+    CV_TRY
+    tb_cv_writer *wr = new tb_cv_writer;
+    wr->path = path;
+    wr->width = w;
+    wr->height = h;
+    const char *used = "h264 (avc1)";
+    if (!wr->w.open(path, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('a', 'v', 'c', '1'), fps, cv::Size(w, h), true)) {
+        used = "mpeg4 (mp4v)";
+        if (!wr->w.open(path, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps, cv::Size(w, h), true)) {
+            delete wr;
+            return tb_fail(TB_ERR_IO, "%s: cannot open a video writer (neither H.264 nor MPEG-4 available)", path);
+        }
+    }
+    if (codec) *codec = used;
+    *out = wr;
+    return TB_OK;
+    CV_CATCH(path)
+}
+
+tb_status tb_cv_writer_write(tb_cv_writer *wr, const tb_cv_image *frame)
+{
+    CV_TRY
+    if (frame->m.cols != wr->width || frame->m.rows != wr->height)
+        return tb_fail(TB_ERR_USAGE, "%s: frame %dx%d does not match the video %dx%d", wr->path.c_str(), frame->m.cols,
+                       frame->m.rows, wr->width, wr->height);
+    if (frame->m.type() == CV_8UC3) wr->w.write(frame->m);
+    else {
+        cv::Mat c;
+        cv::cvtColor(frame->m, c, cv::COLOR_GRAY2BGR);
+        wr->w.write(c);
+    }
+    return TB_OK;
+    CV_CATCH(wr->path.c_str())
+}
+
+tb_status tb_cv_writer_close(tb_cv_writer *wr)
+{
+    CV_TRY
+    wr->w.release();
+    struct stat sb;
+    if (stat(wr->path.c_str(), &sb) != 0 || sb.st_size == 0)
+        return tb_fail(TB_ERR_IO, "%s: the video was not written", wr->path.c_str());
+    return TB_OK;
+    CV_CATCH(wr->path.c_str())
+}
+
+void tb_cv_writer_destroy(tb_cv_writer *wr) { delete wr; }
+
+tb_status tb_cv_imwrite(const char *path, const tb_cv_image *im)
+{
+    CV_TRY
+    if (!cv::imwrite(path, im->m)) return tb_fail(TB_ERR_IO, "%s: cannot write the image", path);
+    return TB_OK;
+    CV_CATCH(path)
+}
+
+static const int SHIFT = 4; // sub-pixel drawing: coordinates in 1/16 px
+
+static cv::Point sub(double x, double y) { return cv::Point((int)std::lround(x * 16), (int)std::lround(y * 16)); }
+
+void tb_cv_draw_circle(tb_cv_image *im, double x, double y, double r, const unsigned char c[3], int thickness)
+{
+    try {
+        cv::circle(im->m, sub(x, y), (int)std::lround(r * 16), cv::Scalar(c[0], c[1], c[2]), thickness, cv::LINE_AA, SHIFT);
+    } catch (const cv::Exception &) {
+    }
+}
+
+void tb_cv_draw_line(tb_cv_image *im, double x0, double y0, double x1, double y1, const unsigned char c[3], int thickness)
+{
+    try {
+        cv::line(im->m, sub(x0, y0), sub(x1, y1), cv::Scalar(c[0], c[1], c[2]), thickness, cv::LINE_AA, SHIFT);
+    } catch (const cv::Exception &) {
+    }
+}
+
+void tb_cv_draw_text(tb_cv_image *im, double x, double y, const char *text, const unsigned char c[3])
+{
+    try {
+        cv::putText(im->m, text, cv::Point((int)x, (int)y), cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(c[0], c[1], c[2]), 1,
+                    cv::LINE_AA);
+    } catch (const cv::Exception &) {
+    }
+}
+
+void tb_cv_add_noise(tb_cv_image *im, double sigma, unsigned long long seed)
+{
+    if (!(sigma > 0)) return;
+    try {
+        cv::RNG rng((uint64)seed);
+        cv::Mat noise(im->m.size(), CV_MAKETYPE(CV_16S, im->m.channels()));
+        rng.fill(noise, cv::RNG::NORMAL, 0, sigma);
+        cv::add(im->m, noise, im->m, cv::noArray(), im->m.type());
+    } catch (const cv::Exception &) {
+    }
+}
+
+void tb_cv_blur(tb_cv_image *im, double sigma)
+{
+    if (!(sigma > 0)) return;
+    try {
+        cv::GaussianBlur(im->m, im->m, cv::Size(0, 0), sigma);
+    } catch (const cv::Exception &) {
+    }
+}
+
+tb_status tb_cv_fit_ellipse(const double *x, const double *y, int n, double *cx, double *cy, double *a, double *b,
+                            double *angle_rad)
+{
+    if (n < 5) return tb_fail(TB_ERR_INPUT, "ellipse fit: %d points, at least 5 needed", n);
+    CV_TRY
+    std::vector<cv::Point2f> p((size_t)n);
+    for (int i = 0; i < n; i++) p[(size_t)i] = cv::Point2f((float)x[i], (float)y[i]);
+    cv::RotatedRect e = cv::fitEllipseDirect(p);
+    *cx = e.center.x;
+    *cy = e.center.y;
+    double w = e.size.width, h = e.size.height, ang = e.angle * CV_PI / 180;
+    // RotatedRect: width along the angle direction.
+    if (w >= h) { *a = w; *b = h; *angle_rad = ang; }
+    else { *a = h; *b = w; *angle_rad = ang + CV_PI / 2; }
+    return TB_OK;
+    CV_CATCH("ellipse fit")
+}
+
+tb_status tb_cv_find_homography(const double *src, const double *dst, int n, double H[9])
+{
+    if (n < 4) return tb_fail(TB_ERR_INPUT, "homography: %d points, at least 4 needed", n);
+    CV_TRY
+    std::vector<cv::Point2d> s((size_t)n), d((size_t)n);
+    for (int i = 0; i < n; i++) {
+        s[(size_t)i] = cv::Point2d(src[2 * i], src[2 * i + 1]);
+        d[(size_t)i] = cv::Point2d(dst[2 * i], dst[2 * i + 1]);
+    }
+    cv::Mat h = cv::findHomography(s, d, 0);
+    if (h.empty()) return tb_fail(TB_ERR_INPUT, "homography: the points are degenerate (collinear or repeated)");
+    for (int i = 0; i < 9; i++) H[i] = h.at<double>(i / 3, i % 3);
+    return TB_OK;
+    CV_CATCH("homography")
+}
+
+static cv::Mat camera_matrix(const tb_cv_camera *c)
+{
+    return (cv::Mat_<double>(3, 3) << c->fx, 0, c->cx, 0, c->fy, c->cy, 0, 0, 1);
+}
+
+static cv::Mat dist_coeffs(const tb_cv_camera *c) { return (cv::Mat_<double>(1, 5) << c->k1, c->k2, c->p1, c->p2, c->k3); }
+
+tb_status tb_cv_undistort_points(const tb_cv_camera *cam, const double *in, double *out, int n)
+{
+    CV_TRY
+    if (n <= 0) return TB_OK;
+    cv::Mat src(n, 1, CV_64FC2, const_cast<double *>(in)), dst;
+    cv::Mat K = camera_matrix(cam);
+    cv::undistortPoints(src, dst, K, dist_coeffs(cam), cv::noArray(), K,
+                        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
+    std::memcpy(out, dst.ptr<double>(), sizeof(double) * 2 * (size_t)n);
+    return TB_OK;
+    CV_CATCH("undistort")
+}
+
+struct tb_cv_chessboard {
+    cv::Size size;
+    double square_m = 0;
+    std::vector<std::vector<cv::Point2f>> views;
+    cv::Mat grey;
+};
+
+tb_status tb_cv_chessboard_create(int cols, int rows, double square_m, tb_cv_chessboard **out)
+{
+    *out = nullptr;
+    if (cols < 3 || rows < 3 || !(square_m > 0))
+        return tb_fail(TB_ERR_INPUT, "checkerboard: need at least 3x3 inner corners and a positive square size");
+    CV_TRY
+    tb_cv_chessboard *cb = new tb_cv_chessboard;
+    cb->size = cv::Size(cols, rows);
+    cb->square_m = square_m;
+    *out = cb;
+    return TB_OK;
+    CV_CATCH("checkerboard")
+}
+
+void tb_cv_chessboard_destroy(tb_cv_chessboard *cb) { delete cb; }
+
+tb_status tb_cv_chessboard_add(tb_cv_chessboard *cb, const tb_cv_image *frame, bool *found)
+{
+    CV_TRY
+    if (frame->m.channels() == 3) cv::cvtColor(frame->m, cb->grey, cv::COLOR_BGR2GRAY);
+    else frame->m.copyTo(cb->grey);
+    std::vector<cv::Point2f> c;
+    *found = cv::findChessboardCorners(cb->grey, cb->size, c,
+                                       cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK);
+    if (*found) {
+        cv::cornerSubPix(cb->grey, c, cv::Size(5, 5), cv::Size(-1, -1),
+                         cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 50, 1e-3));
+        cb->views.push_back(c);
+    }
+    return TB_OK;
+    CV_CATCH("checkerboard")
+}
+
+int tb_cv_chessboard_views(const tb_cv_chessboard *cb) { return (int)cb->views.size(); }
+
+tb_status tb_cv_chessboard_calibrate(tb_cv_chessboard *cb, int w, int h, int nradial, bool tangential, tb_cv_camera *cam,
+                                     double *rms_px)
+{
+    if (cb->views.size() < 3)
+        return tb_fail(TB_ERR_INPUT, "checkerboard: found in %zu frames, at least 3 needed", cb->views.size());
+    CV_TRY
+    std::vector<cv::Point3f> obj;
+    for (int r = 0; r < cb->size.height; r++)
+        for (int c = 0; c < cb->size.width; c++) obj.emplace_back((float)(c * cb->square_m), (float)(r * cb->square_m), 0.f);
+    std::vector<std::vector<cv::Point3f>> objs(cb->views.size(), obj);
+    cv::Mat K, D;
+    std::vector<cv::Mat> rv, tv;
+    int flags = 0;
+    if (!tangential) flags |= cv::CALIB_ZERO_TANGENT_DIST;
+    if (nradial < 3) flags |= cv::CALIB_FIX_K3;
+    if (nradial < 2) flags |= cv::CALIB_FIX_K2;
+    *rms_px = cv::calibrateCamera(objs, cb->views, cv::Size(w, h), K, D, rv, tv, flags,
+                                  cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
+    cam->fx = K.at<double>(0, 0);
+    cam->fy = K.at<double>(1, 1);
+    cam->cx = K.at<double>(0, 2);
+    cam->cy = K.at<double>(1, 2);
+    const double *d = D.ptr<double>();
+    cam->k1 = d[0];
+    cam->k2 = d[1];
+    cam->p1 = d[2];
+    cam->p2 = d[3];
+    cam->k3 = D.total() > 4 ? d[4] : 0;
+    return TB_OK;
+    CV_CATCH("checkerboard calibration")
+}

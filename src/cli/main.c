@@ -13,6 +13,9 @@ typedef struct command {
 static const command COMMANDS[] = {
     {"steady", tb_cmd_steady, "periodic steady state of a tail-beat pattern (radius, period, speed, thrust)"},
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
+    {"track", tb_cmd_track, "track the LED in an overhead video: trajectory CSV (t,x,y,px,py,ok)"},
+    {"calib", tb_cmd_calib, "pixel -> pool calibration from the rim, surveyed points or a checkerboard"},
+    {"render", tb_cmd_render, "render a synthetic pool video (and its truth) from a trajectory"},
 };
 
 static void usage(FILE *f)

@@ -1,0 +1,787 @@
+// Pixel -> pool calibration: (a) the pool rim as a circle or an ellipse of a
+// known diameter, (b) a homography from surveyed points, (c) camera
+// intrinsics and lens distortion from a checkerboard clip, applied first.
+// Every method ends as one map: undistort (camera, when present), then a
+// homography H from undistorted pixels to pool metres. Pool frame: origin at
+// the pool centre for (a), x to the image right, y to the image top.
+#include "tailbeat/video.h"
+
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "csv.h"
+#include "cv_bridge.h"
+#include "outfile.h"
+
+struct tb_calib {
+    int width, height;        // image size, px
+    bool has_camera;
+    tb_camera cam;
+    bool has_pool;
+    char method[32];
+    double diameter_m;        // (a) only; NaN otherwise
+    double H[9], Hinv[9];     // undistorted px -> pool m, and back
+    double rms_px, rms_mm;    // reprojection errors of the fit
+    int roi_n;
+    double *roi_xy;
+};
+
+tb_calib_opts tb_calib_opts_default(void)
+{
+    tb_calib_opts o = {0};
+    o.pool_diameter_m = 1.75;
+    o.board_cols = 9;
+    o.board_rows = 6;
+    o.square_m = 0.05;
+    o.nradial = 2;
+    return o;
+}
+
+void tb_calib_destroy(tb_calib *c)
+{
+    if (!c) return;
+    free(c->roi_xy);
+    free(c);
+}
+
+void tb_calib_image_size(const tb_calib *c, int *width, int *height)
+{
+    *width = c->width;
+    *height = c->height;
+}
+
+bool tb_calib_camera(const tb_calib *c, tb_camera *out)
+{
+    if (c->has_camera && out) *out = c->cam;
+    return c->has_camera;
+}
+
+bool tb_calib_has_pool(const tb_calib *c) { return c->has_pool; }
+
+int tb_calib_roi(const tb_calib *c, const double **xy)
+{
+    *xy = c->roi_xy;
+    return c->roi_n;
+}
+
+// ---- camera model (OpenCV's): normalised coordinates <-> pixels ----
+
+static void distort_norm(const tb_camera *k, double x, double y, double *u, double *v)
+{
+    double r2 = x * x + y * y;
+    double rad = 1 + r2 * (k->k1 + r2 * (k->k2 + r2 * k->k3));
+    double xd = x * rad + 2 * k->p1 * x * y + k->p2 * (r2 + 2 * x * x);
+    double yd = y * rad + k->p1 * (r2 + 2 * y * y) + 2 * k->p2 * x * y;
+    *u = k->fx * xd + k->cx;
+    *v = k->fy * yd + k->cy;
+}
+
+// Inverse of distort_norm by fixed-point iteration (as cv::undistortPoints),
+// result in undistorted pixels of the same camera matrix.
+static void undistort_px(const tb_camera *k, double u, double v, double *uu, double *vv)
+{
+    double x0 = (u - k->cx) / k->fx, y0 = (v - k->cy) / k->fy, x = x0, y = y0;
+    for (int it = 0; it < 50; it++) {
+        double r2 = x * x + y * y;
+        double icd = 1 / (1 + r2 * (k->k1 + r2 * (k->k2 + r2 * k->k3)));
+        double dx = 2 * k->p1 * x * y + k->p2 * (r2 + 2 * x * x);
+        double dy = k->p1 * (r2 + 2 * y * y) + 2 * k->p2 * x * y;
+        double nx = (x0 - dx) * icd, ny = (y0 - dy) * icd;
+        double step = fabs(nx - x) + fabs(ny - y);
+        x = nx;
+        y = ny;
+        if (step < 1e-14) break;
+    }
+    *uu = x * k->fx + k->cx;
+    *vv = y * k->fy + k->cy;
+}
+
+static void apply_h(const double H[9], double x, double y, double *X, double *Y)
+{
+    double w = H[6] * x + H[7] * y + H[8];
+    *X = (H[0] * x + H[1] * y + H[2]) / w;
+    *Y = (H[3] * x + H[4] * y + H[5]) / w;
+}
+
+static bool invert3(const double a[9], double inv[9])
+{
+    double det = a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6]) + a[2] * (a[3] * a[7] - a[4] * a[6]);
+    if (!isfinite(det) || fabs(det) < 1e-300) return false;
+    inv[0] = (a[4] * a[8] - a[5] * a[7]) / det;
+    inv[1] = (a[2] * a[7] - a[1] * a[8]) / det;
+    inv[2] = (a[1] * a[5] - a[2] * a[4]) / det;
+    inv[3] = (a[5] * a[6] - a[3] * a[8]) / det;
+    inv[4] = (a[0] * a[8] - a[2] * a[6]) / det;
+    inv[5] = (a[2] * a[3] - a[0] * a[5]) / det;
+    inv[6] = (a[3] * a[7] - a[4] * a[6]) / det;
+    inv[7] = (a[1] * a[6] - a[0] * a[7]) / det;
+    inv[8] = (a[0] * a[4] - a[1] * a[3]) / det;
+    return true;
+}
+
+void tb_calib_to_pool(const tb_calib *c, double px, double py, double *x_m, double *y_m)
+{
+    if (!c->has_pool || !isfinite(px) || !isfinite(py)) { *x_m = *y_m = NAN; return; }
+    double u = px, v = py;
+    if (c->has_camera) undistort_px(&c->cam, px, py, &u, &v);
+    apply_h(c->H, u, v, x_m, y_m);
+}
+
+void tb_calib_to_image(const tb_calib *c, double x_m, double y_m, double *px, double *py)
+{
+    if (!c->has_pool) { *px = *py = NAN; return; }
+    double u, v;
+    apply_h(c->Hinv, x_m, y_m, &u, &v);
+    if (c->has_camera) {
+        const tb_camera *k = &c->cam;
+        distort_norm(k, (u - k->cx) / k->fx, (v - k->cy) / k->fy, px, py);
+    } else {
+        *px = u;
+        *py = v;
+    }
+}
+
+// ---- the INI file ----
+
+tb_status tb_calib_save(const tb_calib *c, const char *path)
+{
+    tb_outfile of;
+    tb_status st = tb_out_open(&of, path);
+    if (st) return st;
+    FILE *f = of.f;
+    fprintf(f, "; tailbeat calibration (tailbeat calib): pixel -> pool metres\n");
+    fprintf(f, "[image]\nwidth = %d\nheight = %d\n", c->width, c->height);
+    if (c->has_camera) {
+        const tb_camera *k = &c->cam;
+        fprintf(f, "\n[camera]          ; pinhole + OpenCV distortion, px\n");
+        fprintf(f, "fx = %.12g\nfy = %.12g\ncx = %.12g\ncy = %.12g\n", k->fx, k->fy, k->cx, k->cy);
+        fprintf(f, "k1 = %.12g\nk2 = %.12g\np1 = %.12g\np2 = %.12g\nk3 = %.12g\n", k->k1, k->k2, k->p1, k->p2, k->k3);
+    }
+    if (c->has_pool) {
+        fprintf(f, "\n[pool]            ; homography from undistorted px to pool m (row major)\n");
+        fprintf(f, "method = %s\n", c->method);
+        if (isfinite(c->diameter_m)) fprintf(f, "diameter_m = %.12g\n", c->diameter_m);
+        fprintf(f, "h =");
+        for (int i = 0; i < 9; i++) fprintf(f, " %.17g", c->H[i]);
+        fprintf(f, "\n");
+        if (isfinite(c->rms_px)) fprintf(f, "rms_px = %.6g\n", c->rms_px);
+        if (isfinite(c->rms_mm)) fprintf(f, "rms_mm = %.6g\n", c->rms_mm);
+    }
+    if (c->roi_n > 0) {
+        fprintf(f, "\n[roi]             ; polygon, x y pairs in px\npolygon =");
+        for (int i = 0; i < c->roi_n; i++) fprintf(f, " %.2f %.2f", c->roi_xy[2 * i], c->roi_xy[2 * i + 1]);
+        fprintf(f, "\n");
+    }
+    return tb_out_commit(&of);
+}
+
+static char *trim(char *s)
+{
+    while (*s && isspace((unsigned char)*s)) s++;
+    char *e = s + strlen(s);
+    while (e > s && isspace((unsigned char)e[-1])) *--e = '\0';
+    return s;
+}
+
+// Parses up to `max` numbers separated by blanks; returns how many, or -1.
+static int parse_list(char *s, double *out, int max)
+{
+    int n = 0;
+    char *save = NULL;
+    for (char *tok = strtok_r(s, " \t,", &save); tok; tok = strtok_r(NULL, " \t,", &save)) {
+        if (n == max) return -1;
+        if (!tb_parse_double(tok, &out[n]) || !isfinite(out[n])) return -1;
+        n++;
+    }
+    return n;
+}
+
+enum { MAX_ROI = 1024 };
+
+static tb_status set_roi(tb_calib *c, const double *xy, int n)
+{
+    free(c->roi_xy);
+    c->roi_xy = NULL;
+    c->roi_n = 0;
+    if (n <= 0) return TB_OK;
+    c->roi_xy = malloc(sizeof(double) * 2 * (size_t)n);
+    if (!c->roi_xy) return tb_fail(TB_ERR_NOMEM, "calibration: out of memory");
+    memcpy(c->roi_xy, xy, sizeof(double) * 2 * (size_t)n);
+    c->roi_n = n;
+    return TB_OK;
+}
+
+static tb_calib *calib_new(void)
+{
+    tb_calib *c = calloc(1, sizeof *c);
+    if (!c) return NULL;
+    c->diameter_m = c->rms_px = c->rms_mm = NAN;
+    return c;
+}
+
+tb_status tb_calib_load(const char *path, tb_calib **out)
+{
+    *out = NULL;
+    FILE *f = fopen(path, "rb");
+    if (!f) return tb_fail(TB_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    tb_calib *c = calib_new();
+    double *roi = malloc(sizeof(double) * 2 * MAX_ROI);
+    char *line = NULL, section[32] = "";
+    size_t cap = 0;
+    ssize_t len;
+    int lineno = 0, ncam = 0, have_h = 0;
+    tb_status st = (c && roi) ? TB_OK : tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
+    while (st == TB_OK && (len = getline(&line, &cap, f)) != -1) {
+        lineno++;
+        if ((size_t)len != strlen(line)) { st = tb_fail(TB_ERR_INPUT, "%s:%d: NUL byte: not a text file", path, lineno); break; }
+        char *semi = strpbrk(line, ";#");
+        if (semi) *semi = '\0';
+        char *s = trim(line);
+        if (!*s) continue;
+        if (*s == '[') {
+            char *e = strchr(s, ']');
+            if (!e) { st = tb_fail(TB_ERR_INPUT, "%s:%d: malformed section header '%s'", path, lineno, s); break; }
+            *e = '\0';
+            char *name = trim(s + 1);
+            if (strcmp(name, "image") && strcmp(name, "camera") && strcmp(name, "pool") && strcmp(name, "roi")) {
+                st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown section [%s] (known: image, camera, pool, roi)", path, lineno, name);
+                break;
+            }
+            snprintf(section, sizeof section, "%s", name);
+            continue;
+        }
+        char *eq = strchr(s, '=');
+        if (!eq) { st = tb_fail(TB_ERR_INPUT, "%s:%d: expected 'key = value', got '%s'", path, lineno, s); break; }
+        *eq = '\0';
+        char *key = trim(s), *val = trim(eq + 1);
+        if (!section[0]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: key '%s' before any [section]", path, lineno, key); break; }
+        double v[9];
+        if (strcmp(section, "pool") == 0 && strcmp(key, "method") == 0) {
+            if (strcmp(val, "circle") && strcmp(val, "ellipse") && strcmp(val, "homography")) {
+                st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] method must be circle, ellipse or homography, got '%s'", path, lineno, val);
+                break;
+            }
+            snprintf(c->method, sizeof c->method, "%s", val);
+            continue;
+        }
+        if (strcmp(section, "roi") == 0 && strcmp(key, "polygon") == 0) {
+            int n = parse_list(val, roi, 2 * MAX_ROI);
+            if (n < 6 || n % 2) {
+                st = tb_fail(TB_ERR_INPUT, "%s:%d: [roi] polygon needs at least 3 x y pairs of finite numbers", path, lineno);
+                break;
+            }
+            st = set_roi(c, roi, n / 2);
+            continue;
+        }
+        if (strcmp(section, "pool") == 0 && strcmp(key, "h") == 0) {
+            if (parse_list(val, c->H, 9) != 9) { st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] h needs 9 finite numbers", path, lineno); break; }
+            have_h = 1;
+            continue;
+        }
+        if (parse_list(val, v, 1) != 1) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number", path, lineno, section, key, val);
+            break;
+        }
+        double x = v[0];
+        bool ok = true;
+        if (strcmp(section, "image") == 0) {
+            if (strcmp(key, "width") == 0) c->width = (int)x;
+            else if (strcmp(key, "height") == 0) c->height = (int)x;
+            else ok = false;
+            if (ok && (x < 1 || x > 100000 || x != floor(x))) {
+                st = tb_fail(TB_ERR_INPUT, "%s:%d: [image] %s must be a whole number of pixels, got %g", path, lineno, key, x);
+                break;
+            }
+        } else if (strcmp(section, "camera") == 0) {
+            double *dst = strcmp(key, "fx") == 0 ? &c->cam.fx : strcmp(key, "fy") == 0 ? &c->cam.fy
+                        : strcmp(key, "cx") == 0 ? &c->cam.cx : strcmp(key, "cy") == 0 ? &c->cam.cy
+                        : strcmp(key, "k1") == 0 ? &c->cam.k1 : strcmp(key, "k2") == 0 ? &c->cam.k2
+                        : strcmp(key, "k3") == 0 ? &c->cam.k3 : strcmp(key, "p1") == 0 ? &c->cam.p1
+                        : strcmp(key, "p2") == 0 ? &c->cam.p2 : NULL;
+            if (!dst) ok = false;
+            else {
+                *dst = x;
+                ncam |= (dst == &c->cam.fx) | (dst == &c->cam.fy) << 1 | (dst == &c->cam.cx) << 2 | (dst == &c->cam.cy) << 3;
+                if ((dst == &c->cam.fx || dst == &c->cam.fy) && !(x > 0)) {
+                    st = tb_fail(TB_ERR_INPUT, "%s:%d: [camera] %s must be > 0, got %g", path, lineno, key, x);
+                    break;
+                }
+            }
+        } else if (strcmp(section, "pool") == 0) {
+            if (strcmp(key, "diameter_m") == 0) c->diameter_m = x;
+            else if (strcmp(key, "rms_px") == 0) c->rms_px = x;
+            else if (strcmp(key, "rms_mm") == 0) c->rms_mm = x;
+            else ok = false;
+        } else ok = false;
+        if (!ok) { st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown key '%s' in [%s]", path, lineno, key, section); break; }
+    }
+    if (st == TB_OK && ferror(f)) st = tb_fail(TB_ERR_IO, "%s: read error", path);
+    if (st == TB_OK && (c->width <= 0 || c->height <= 0))
+        st = tb_fail(TB_ERR_INPUT, "%s: [image] width and height are required", path);
+    if (st == TB_OK && ncam && ncam != 15)
+        st = tb_fail(TB_ERR_INPUT, "%s: [camera] needs fx, fy, cx and cy", path);
+    if (st == TB_OK && !ncam && !have_h)
+        st = tb_fail(TB_ERR_INPUT, "%s: neither [camera] nor [pool] h: not a calibration", path);
+    if (st == TB_OK && have_h && !c->method[0]) snprintf(c->method, sizeof c->method, "homography");
+    if (st == TB_OK && have_h && !invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "%s: [pool] h is singular", path);
+    if (st == TB_OK) {
+        c->has_camera = ncam == 15;
+        c->cam.width = c->width;
+        c->cam.height = c->height;
+        c->has_pool = have_h;
+    }
+    free(line);
+    free(roi);
+    fclose(f);
+    if (st) { tb_calib_destroy(c); return st; }
+    *out = c;
+    return TB_OK;
+}
+
+// ---- building a calibration ----
+
+static bool is_image_path(const char *p)
+{
+    const char *dot = strrchr(p, '.');
+    if (!dot) return false;
+    return !strcasecmp(dot, ".png") || !strcasecmp(dot, ".jpg") || !strcasecmp(dot, ".jpeg") || !strcasecmp(dot, ".bmp") ||
+           !strcasecmp(dot, ".tif") || !strcasecmp(dot, ".tiff");
+}
+
+// A grey still of the scene: the image itself, or a video's median background.
+static tb_status load_still(const char *path, tb_cv_image **out)
+{
+    if (is_image_path(path)) {
+        tb_status st = tb_cv_imread(path, true, out);
+        if (st) tb_error_prefix("calib");
+        return st;
+    }
+    tb_cv_reader *r = NULL;
+    tb_status st = tb_cv_reader_open(path, &r);
+    int w = 0, h = 0;
+    double noise;
+    if (st == TB_OK) { tb_cv_reader_info(r, &w, &h, NULL, NULL); st = tb_cv_image_create(w, h, 1, TB_CV_U8, out); }
+    if (st == TB_OK) st = tb_cv_median_background(r, 25, *out, &noise);
+    tb_cv_reader_destroy(r);
+    return st;
+}
+
+static double bilinear(const unsigned char *d, size_t stride, int w, int h, double x, double y)
+{
+    if (!(x >= 0 && y >= 0 && x <= w - 1.001 && y <= h - 1.001)) return NAN;
+    int ix = (int)x, iy = (int)y;
+    double fx = x - ix, fy = y - iy;
+    const unsigned char *p = d + (size_t)iy * stride + ix;
+    return (1 - fy) * ((1 - fx) * p[0] + fx * p[1]) + fy * ((1 - fx) * p[stride] + fx * p[stride + 1]);
+}
+
+// Parabolic sub-sample position of the maximum of f around index i.
+static double subsample_peak(const double *f, int i)
+{
+    double a = f[i - 1], b = f[i], c = f[i + 1], den = a - 2 * b + c;
+    return den < 0 ? i + 0.5 * (a - c) / den : i;
+}
+
+enum { RIM_ANGLES = 360, RIM_STEPS = 161 };
+
+// Rim points along rays from a coarse circle: the crest of a bright rim line
+// when the pool has one, else the strongest edge. Returns the number found.
+static int rim_points(const tb_cv_image *grey, double cx, double cy, double r, double *xs, double *ys)
+{
+    int w, h;
+    size_t stride;
+    tb_cv_image_info(grey, &w, &h, NULL);
+    const unsigned char *d = tb_cv_image_cdata(grey, &stride);
+    double prof[RIM_STEPS], grad[RIM_STEPS];
+    double s0 = 0.85 * r, ds = 0.3 * r / (RIM_STEPS - 1);
+    int n = 0, ridges = 0;
+    double crest[RIM_ANGLES], edge[RIM_ANGLES];
+    for (int a = 0; a < RIM_ANGLES; a++) {
+        double th = 2 * M_PI * a / RIM_ANGLES, c = cos(th), s = sin(th);
+        bool inside = true;
+        for (int k = 0; k < RIM_STEPS; k++) {
+            prof[k] = bilinear(d, stride, w, h, cx + (s0 + k * ds) * c, cy + (s0 + k * ds) * s);
+            if (isnan(prof[k])) inside = false;
+        }
+        crest[a] = edge[a] = NAN;
+        if (!inside) continue;
+        int kr = -1, kg = -1;
+        double best_r = 0, best_g = 0;
+        int off = (int)ceil(3.0 / ds); // a rim line is a few pixels wide
+        for (int k = 1; k < RIM_STEPS - 1; k++) {
+            grad[k] = fabs(prof[k + 1] - prof[k - 1]) / (2 * ds);
+            if (grad[k] > best_g) { best_g = grad[k]; kg = k; }
+            if (k - 2 * off < 0 || k + 2 * off >= RIM_STEPS) continue;
+            double lo = fmax((prof[k - off] + prof[k - 2 * off]) / 2, (prof[k + off] + prof[k + 2 * off]) / 2);
+            if (prof[k] - lo > best_r) { best_r = prof[k] - lo; kr = k; }
+        }
+        if (kr > 0 && best_r > 6) { crest[a] = s0 + subsample_peak(prof, kr) * ds; ridges++; }
+        if (kg > 1 && kg < RIM_STEPS - 2) edge[a] = s0 + subsample_peak(grad, kg) * ds;
+    }
+    bool use_ridge = ridges > RIM_ANGLES / 2;
+    for (int a = 0; a < RIM_ANGLES; a++) {
+        double rho = use_ridge ? crest[a] : edge[a];
+        if (isnan(rho)) continue;
+        double th = 2 * M_PI * a / RIM_ANGLES;
+        xs[n] = cx + rho * cos(th);
+        ys[n] = cy + rho * sin(th);
+        n++;
+    }
+    return n;
+}
+
+// Circle through points: algebraic (Kasa) fit refined by Gauss-Newton on the
+// orthogonal distances. c = {cx, cy, r}.
+static bool fit_circle(const double *x, const double *y, const unsigned char *use, int n, double c[3])
+{
+    double mx = 0, my = 0;
+    int m = 0;
+    for (int i = 0; i < n; i++) if (use[i]) { mx += x[i]; my += y[i]; m++; }
+    if (m < 3) return false;
+    mx /= m;
+    my /= m;
+    double suu = 0, suv = 0, svv = 0, suuu = 0, svvv = 0, suvv = 0, svuu = 0;
+    for (int i = 0; i < n; i++) {
+        if (!use[i]) continue;
+        double u = x[i] - mx, v = y[i] - my;
+        suu += u * u; suv += u * v; svv += v * v;
+        suuu += u * u * u; svvv += v * v * v; suvv += u * v * v; svuu += v * u * u;
+    }
+    double det = suu * svv - suv * suv;
+    if (fabs(det) < 1e-12) return false;
+    double bu = 0.5 * (suuu + suvv), bv = 0.5 * (svvv + svuu);
+    double uc = (bu * svv - bv * suv) / det, vc = (suu * bv - suv * bu) / det;
+    c[0] = uc + mx;
+    c[1] = vc + my;
+    c[2] = sqrt(uc * uc + vc * vc + (suu + svv) / m);
+    for (int it = 0; it < 20; it++) {
+        double A[3][3] = {{0}}, g[3] = {0};
+        for (int i = 0; i < n; i++) {
+            if (!use[i]) continue;
+            double dx = x[i] - c[0], dy = y[i] - c[1], d = hypot(dx, dy);
+            if (d == 0) continue;
+            double J[3] = {-dx / d, -dy / d, -1}, res = d - c[2];
+            for (int a = 0; a < 3; a++) {
+                g[a] += J[a] * res;
+                for (int b = 0; b < 3; b++) A[a][b] += J[a] * J[b];
+            }
+        }
+        double Ai[9], Af[9] = {A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]};
+        if (!invert3(Af, Ai)) break;
+        double step = 0;
+        for (int a = 0; a < 3; a++) {
+            double da = -(Ai[3 * a] * g[0] + Ai[3 * a + 1] * g[1] + Ai[3 * a + 2] * g[2]);
+            c[a] += da;
+            step += fabs(da);
+        }
+        if (step < 1e-10) break;
+    }
+    return isfinite(c[0]) && isfinite(c[1]) && c[2] > 0;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+// Pool map from the rim (method a): points are undistorted px.
+static tb_status calib_from_rim(tb_calib *c, const tb_calib_opts *o, const double *x, const double *y, int n,
+                                tb_calib_report *rep)
+{
+    const double R = o->pool_diameter_m / 2;
+    unsigned char *use = malloc((size_t)n);
+    double *res = malloc(sizeof(double) * (size_t)n);
+    tb_status st = (use && res) ? TB_OK : tb_fail(TB_ERR_NOMEM, "calib: out of memory");
+    double circ[3] = {0};
+    if (st == TB_OK) {
+        memset(use, 1, (size_t)n);
+        // Two passes: fit, drop points beyond 4 robust SDs (a ladder, a shadow), refit.
+        for (int pass = 0; pass < 2 && st == TB_OK; pass++) {
+            if (!fit_circle(x, y, use, n, circ)) { st = tb_fail(TB_ERR_INPUT, "calib: the rim points do not fit a circle"); break; }
+            int m = 0;
+            for (int i = 0; i < n; i++) if (use[i]) res[m++] = fabs(hypot(x[i] - circ[0], y[i] - circ[1]) - circ[2]);
+            qsort(res, (size_t)m, sizeof(double), cmp_double);
+            double lim = fmax(0.5, 4 * 1.4826 * res[m / 2]);
+            for (int i = 0; i < n; i++) use[i] = fabs(hypot(x[i] - circ[0], y[i] - circ[1]) - circ[2]) <= lim;
+        }
+    }
+    double H[9] = {0};
+    double ecx = 0, ecy = 0, ea = 0, eb = 0, eang = 0;
+    if (st == TB_OK && o->ellipse) {
+        int m = 0;
+        for (int i = 0; i < n; i++) if (use[i]) m++;
+        double *xx = malloc(sizeof(double) * (size_t)m), *yy = malloc(sizeof(double) * (size_t)m);
+        if (!xx || !yy) st = tb_fail(TB_ERR_NOMEM, "calib: out of memory");
+        else {
+            m = 0;
+            for (int i = 0; i < n; i++) if (use[i]) { xx[m] = x[i]; yy[m] = y[i]; m++; }
+            st = tb_cv_fit_ellipse(xx, yy, m, &ecx, &ecy, &ea, &eb, &eang);
+        }
+        free(xx);
+        free(yy);
+        if (st == TB_OK) {
+            // pool = flipY * Rot(ang) * diag(2R/a, 2R/b) * Rot(-ang) * (p - centre)
+            double ca = cos(eang), sa = sin(eang), sA = 2 * R / ea, sB = 2 * R / eb;
+            double M00 = ca * ca * sA + sa * sa * sB, M01 = ca * sa * (sA - sB), M11 = sa * sa * sA + ca * ca * sB;
+            double M[4] = {M00, M01, M01, M11};
+            H[0] = M[0]; H[1] = M[1]; H[2] = -(M[0] * ecx + M[1] * ecy);
+            H[3] = -M[2]; H[4] = -M[3]; H[5] = (M[2] * ecx + M[3] * ecy);
+            H[8] = 1;
+        }
+    } else if (st == TB_OK) {
+        double s = circ[2] / R; // px per m
+        H[0] = 1 / s; H[2] = -circ[0] / s;
+        H[4] = -1 / s; H[5] = circ[1] / s;
+        H[8] = 1;
+    }
+    if (st == TB_OK) {
+        memcpy(c->H, H, sizeof H);
+        if (!invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "calib: degenerate rim fit");
+    }
+    if (st == TB_OK) {
+        // Reprojection: each rim point against the rim in pool metres, and
+        // back in pixels through the local scale.
+        double scale = o->ellipse ? sqrt(ea * eb) / (2 * R) : circ[2] / R;
+        double ss = 0, smax = 0;
+        int m = 0;
+        for (int i = 0; i < n; i++) {
+            if (!use[i]) continue;
+            double X, Y;
+            apply_h(c->H, x[i], y[i], &X, &Y);
+            double e = fabs(hypot(X, Y) - R);
+            ss += e * e;
+            if (e * scale > smax) smax = e * scale;
+            m++;
+        }
+        c->rms_mm = 1e3 * sqrt(ss / m);
+        c->rms_px = c->rms_mm * 1e-3 * scale;
+        c->has_pool = true;
+        c->diameter_m = o->pool_diameter_m;
+        snprintf(c->method, sizeof c->method, "%s", o->ellipse ? "ellipse" : "circle");
+        rep->npoints = m;
+        rep->max_px = smax;
+        rep->scale_px_per_m = scale;
+    }
+    free(use);
+    free(res);
+    return st;
+}
+
+// Surveyed points (method b): CSV px,py,x,y.
+static tb_status read_points(const char *path, double **img, double **pool, int *n)
+{
+    tb_csv csv;
+    tb_status st = tb_csv_open(&csv, path);
+    if (st) return st;
+    int ic[4] = {tb_csv_col(&csv, "px"), tb_csv_col(&csv, "py"), tb_csv_col(&csv, "x"), tb_csv_col(&csv, "y")};
+    if (ic[0] < 0 || ic[1] < 0 || ic[2] < 0 || ic[3] < 0) {
+        st = tb_fail(TB_ERR_INPUT, "%s:%d: columns px, py, x, y are required", path, csv.line);
+        tb_csv_close(&csv);
+        return st;
+    }
+    size_t cap = 16;
+    int m = 0;
+    *img = malloc(sizeof(double) * 2 * cap);
+    *pool = malloc(sizeof(double) * 2 * cap);
+    if (!*img || !*pool) st = tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
+    bool eof = false;
+    while (st == TB_OK) {
+        if ((st = tb_csv_next(&csv, &eof)) || eof) break;
+        if ((size_t)m == cap) {
+            cap *= 2;
+            double *a = realloc(*img, sizeof(double) * 2 * cap), *b = a ? realloc(*pool, sizeof(double) * 2 * cap) : NULL;
+            if (a) *img = a;
+            if (b) *pool = b;
+            if (!a || !b) { st = tb_fail(TB_ERR_NOMEM, "%s: out of memory", path); break; }
+        }
+        double v[4];
+        for (int k = 0; k < 4 && st == TB_OK; k++) st = tb_csv_num(&csv, ic[k], false, &v[k]);
+        if (st) break;
+        (*img)[2 * m] = v[0];
+        (*img)[2 * m + 1] = v[1];
+        (*pool)[2 * m] = v[2];
+        (*pool)[2 * m + 1] = v[3];
+        m++;
+    }
+    if (st == TB_OK && m < 4) st = tb_fail(TB_ERR_INPUT, "%s: %d points, a homography needs at least 4", path, m);
+    tb_csv_close(&csv);
+    *n = m;
+    return st;
+}
+
+static tb_status calib_from_points(tb_calib *c, const tb_calib_opts *o, tb_calib_report *rep)
+{
+    double *img = NULL, *pool = NULL, *und = NULL;
+    int n = 0;
+    tb_status st = read_points(o->points_path, &img, &pool, &n);
+    if (st == TB_OK && !(und = malloc(sizeof(double) * 2 * (size_t)n))) st = tb_fail(TB_ERR_NOMEM, "calib: out of memory");
+    for (int i = 0; st == TB_OK && i < n; i++) {
+        if (img[2 * i] < -0.5 || img[2 * i + 1] < -0.5 || img[2 * i] > c->width - 0.5 || img[2 * i + 1] > c->height - 0.5) {
+            st = tb_fail(TB_ERR_INPUT, "%s: point %d (%.1f, %.1f) px is outside the %dx%d image", o->points_path, i + 1,
+                         img[2 * i], img[2 * i + 1], c->width, c->height);
+            break;
+        }
+        und[2 * i] = img[2 * i];
+        und[2 * i + 1] = img[2 * i + 1];
+        if (c->has_camera) undistort_px(&c->cam, img[2 * i], img[2 * i + 1], &und[2 * i], &und[2 * i + 1]);
+    }
+    if (st == TB_OK) st = tb_cv_find_homography(und, pool, n, c->H);
+    if (st == TB_OK && !invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "%s: degenerate homography", o->points_path);
+    if (st == TB_OK) {
+        c->has_pool = true;
+        snprintf(c->method, sizeof c->method, "homography");
+        double spx = 0, smm = 0, mx = 0;
+        for (int i = 0; i < n; i++) {
+            double px, py, X, Y;
+            tb_calib_to_image(c, pool[2 * i], pool[2 * i + 1], &px, &py);
+            tb_calib_to_pool(c, img[2 * i], img[2 * i + 1], &X, &Y);
+            double e = hypot(px - img[2 * i], py - img[2 * i + 1]);
+            spx += e * e;
+            if (e > mx) mx = e;
+            e = hypot(X - pool[2 * i], Y - pool[2 * i + 1]) * 1e3;
+            smm += e * e;
+        }
+        c->rms_px = sqrt(spx / n);
+        c->rms_mm = sqrt(smm / n);
+        rep->npoints = n;
+        rep->max_px = mx;
+        double x0, y0, x1, y1, cxp = c->width / 2.0, cyp = c->height / 2.0;
+        tb_calib_to_pool(c, cxp - 5, cyp, &x0, &y0);
+        tb_calib_to_pool(c, cxp + 5, cyp, &x1, &y1);
+        rep->scale_px_per_m = 10 / hypot(x1 - x0, y1 - y0);
+    }
+    free(img);
+    free(pool);
+    free(und);
+    return st;
+}
+
+static tb_status camera_from_checkerboard(const tb_calib_opts *o, tb_camera *cam, tb_calib_report *rep)
+{
+    tb_cv_chessboard *cb = NULL;
+    tb_cv_reader *r = NULL;
+    tb_cv_image *frame = NULL;
+    int w = 0, h = 0;
+    bool found = false;
+    tb_status st = tb_cv_chessboard_create(o->board_cols, o->board_rows, o->square_m, &cb);
+    if (st == TB_OK && is_image_path(o->checkerboard)) {
+        if ((st = tb_cv_imread(o->checkerboard, true, &frame)) == TB_OK) {
+            tb_cv_image_info(frame, &w, &h, NULL);
+            st = tb_cv_chessboard_add(cb, frame, &found);
+        }
+    } else if (st == TB_OK) {
+        long nf = 0;
+        st = tb_cv_reader_open(o->checkerboard, &r);
+        if (st == TB_OK) { tb_cv_reader_info(r, &w, &h, NULL, &nf); st = tb_cv_image_create(w, h, 1, TB_CV_U8, &frame); }
+        // At most about 80 attempts and 40 views: enough for the fit and fast.
+        long stride = nf > 80 ? nf / 80 : 1;
+        for (long k = 0; st == TB_OK && tb_cv_chessboard_views(cb) < 40; k++) {
+            bool eof = false;
+            double t;
+            if ((st = tb_cv_reader_read(r, frame, &t, &eof)) || eof) break;
+            if (k % stride == 0) st = tb_cv_chessboard_add(cb, frame, &found);
+        }
+    }
+    if (st == TB_OK) {
+        tb_cv_camera cc;
+        st = tb_cv_chessboard_calibrate(cb, w, h, o->nradial, false, &cc, &rep->camera_rms_px);
+        if (st) tb_error_prefix(o->checkerboard);
+        else {
+            *cam = (tb_camera){cc.fx, cc.fy, cc.cx, cc.cy, cc.k1, cc.k2, cc.p1, cc.p2, cc.k3, w, h};
+            rep->camera_views = tb_cv_chessboard_views(cb);
+        }
+    }
+    tb_cv_image_destroy(frame);
+    tb_cv_reader_destroy(r);
+    tb_cv_chessboard_destroy(cb);
+    return st;
+}
+
+tb_status tb_calib_create(const tb_calib_opts *o, tb_calib **out, tb_calib_report *rep)
+{
+    *out = NULL;
+    memset(rep, 0, sizeof *rep);
+    rep->rms_px = rep->rms_mm = rep->max_px = rep->camera_rms_px = rep->scale_px_per_m = NAN;
+    if (o->rim_source && o->points_path) return tb_fail(TB_ERR_USAGE, "calib: give the rim or surveyed points, not both");
+    if (!o->rim_source && !o->points_path && !o->checkerboard && !o->camera_path)
+        return tb_fail(TB_ERR_USAGE, "calib: nothing to calibrate from (rim, points, checkerboard or camera)");
+    if (o->checkerboard && o->camera_path) return tb_fail(TB_ERR_USAGE, "calib: give a checkerboard or a camera file, not both");
+    if (!(o->pool_diameter_m > 0) || !isfinite(o->pool_diameter_m))
+        return tb_fail(TB_ERR_INPUT, "calib: pool diameter must be a positive number of metres, got %g", o->pool_diameter_m);
+    if (o->nradial < 1 || o->nradial > 3) return tb_fail(TB_ERR_INPUT, "calib: radial terms must be 1-3, got %d", o->nradial);
+    tb_calib *c = calib_new();
+    tb_calib *cam_file = NULL;
+    tb_cv_image *still = NULL;
+    double *xs = NULL, *ys = NULL;
+    tb_status st = c ? TB_OK : tb_fail(TB_ERR_NOMEM, "calib: out of memory");
+    if (st == TB_OK && o->camera_path) {
+        if ((st = tb_calib_load(o->camera_path, &cam_file)) == TB_OK && !tb_calib_camera(cam_file, &c->cam))
+            st = tb_fail(TB_ERR_INPUT, "%s: has no [camera] section", o->camera_path);
+        if (st == TB_OK) { c->has_camera = true; c->width = c->cam.width; c->height = c->cam.height; }
+    }
+    if (st == TB_OK && o->checkerboard && (st = camera_from_checkerboard(o, &c->cam, rep)) == TB_OK) {
+        c->has_camera = true;
+        c->width = c->cam.width;
+        c->height = c->cam.height;
+    }
+    if (st == TB_OK && o->rim_source) {
+        int w, h;
+        double cx, cy, r;
+        if ((st = load_still(o->rim_source, &still)) == TB_OK) tb_cv_image_info(still, &w, &h, NULL);
+        if (st == TB_OK && c->width && (w != c->width || h != c->height))
+            st = tb_fail(TB_ERR_INPUT, "%s: image is %dx%d but the camera calibration is for %dx%d", o->rim_source, w, h, c->width, c->height);
+        if (st == TB_OK) { c->width = w; c->height = h; }
+        int m = w < h ? w : h, M = w > h ? w : h;
+        if (st == TB_OK && (st = tb_cv_find_circle(still, 0.25 * m, 0.75 * M, &cx, &cy, &r))) tb_error_prefix(o->rim_source);
+        if (st == TB_OK) {
+            xs = malloc(sizeof(double) * RIM_ANGLES);
+            ys = malloc(sizeof(double) * RIM_ANGLES);
+            if (!xs || !ys) st = tb_fail(TB_ERR_NOMEM, "calib: out of memory");
+        }
+        int n = 0;
+        if (st == TB_OK && (n = rim_points(still, cx, cy, r, xs, ys)) < RIM_ANGLES / 4)
+            st = tb_fail(TB_ERR_INPUT, "%s: the pool rim is visible at only %d of %d angles", o->rim_source, n, RIM_ANGLES);
+        if (st == TB_OK) {
+            // ROI: the rim as seen (distorted px), 3 % larger, every 5 degrees.
+            double roi[2 * 72];
+            int k = 0;
+            for (int i = 0; i < n && k < 72; i += (n + 71) / 72, k++) {
+                roi[2 * k] = cx + 1.03 * (xs[i] - cx);
+                roi[2 * k + 1] = cy + 1.03 * (ys[i] - cy);
+            }
+            st = set_roi(c, roi, k);
+            for (int i = 0; st == TB_OK && c->has_camera && i < n; i++) undistort_px(&c->cam, xs[i], ys[i], &xs[i], &ys[i]);
+        }
+        if (st == TB_OK) st = calib_from_rim(c, o, xs, ys, n, rep);
+    }
+    if (st == TB_OK && o->points_path) {
+        if (!c->width) { c->width = o->width; c->height = o->height; }
+        if (c->width <= 0 || c->height <= 0)
+            st = tb_fail(TB_ERR_USAGE, "calib: the image size is needed with --points alone (give --video or --image-size)");
+        else if (o->width > 0 && (o->width != c->width || o->height != c->height))
+            st = tb_fail(TB_ERR_INPUT, "calib: image size %dx%d does not match the camera calibration %dx%d", o->width, o->height,
+                         c->width, c->height);
+        if (st == TB_OK) st = calib_from_points(c, o, rep);
+    }
+    if (st == TB_OK && o->roi_xy && o->roi_npts >= 3) st = set_roi(c, o->roi_xy, o->roi_npts);
+    if (st == TB_OK) {
+        c->cam.width = c->width;
+        c->cam.height = c->height;
+        snprintf(rep->method, sizeof rep->method, "%s", c->has_pool ? c->method : "camera");
+        rep->rms_px = c->rms_px;
+        rep->rms_mm = c->rms_mm;
+        rep->has_camera = c->has_camera;
+        rep->camera = c->cam;
+    }
+    free(xs);
+    free(ys);
+    tb_cv_image_destroy(still);
+    tb_calib_destroy(cam_file);
+    if (st) { tb_calib_destroy(c); return st; }
+    *out = c;
+    return TB_OK;
+}
