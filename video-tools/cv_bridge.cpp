@@ -5,6 +5,8 @@
 
 #include <sys/stat.h>
 
+#include <cstdio>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -161,14 +163,14 @@ tb_status tb_cv_reader_read(tb_cv_reader *r, tb_cv_image *frame, double *t_s, bo
 {
     CV_TRY
     *eof = false;
-    if (!r->cap.read(r->bgr) || r->bgr.empty()) { *eof = true; return TB_OK; }
+    // Colour frames are decoded straight into the caller's buffer.
+    cv::Mat &dst = frame->m.channels() == 3 ? frame->m : r->bgr;
+    if (!r->cap.read(dst) || dst.empty()) { *eof = true; return TB_OK; }
     // OpenCV reports 0 for frames it has no timestamp for (those drained
     // from the decoder after the last packet): NaN says so.
     double ms = r->cap.get(cv::CAP_PROP_POS_MSEC), pos = r->cap.get(cv::CAP_PROP_POS_FRAMES);
     *t_s = (ms == 0 && pos > 1) ? NAN : ms * 1e-3;
     if (frame->m.channels() == 1) cv::cvtColor(r->bgr, frame->m, cv::COLOR_BGR2GRAY);
-    else if (r->bgr.type() == CV_8UC3) r->bgr.copyTo(frame->m);
-    else cv::cvtColor(r->bgr, frame->m, cv::COLOR_GRAY2BGR);
     return TB_OK;
     CV_CATCH(r->path.c_str())
 }
@@ -178,6 +180,39 @@ tb_status tb_cv_reader_rewind(tb_cv_reader *r)
     CV_TRY
     return reader_reopen(r);
     CV_CATCH(r->path.c_str())
+}
+
+// Key frames of the whole video, decoded by the ffmpeg binary (which can skip
+// every other frame, unlike OpenCV: sampling a long H.264 video costs a
+// fraction of a second instead of decoding from a key frame per sample).
+// Keeps at most 2 * nsamples frames evenly spread. False if ffmpeg fails.
+static bool key_frames(const std::string &path, int w, int h, int nsamples, std::vector<cv::Mat> &out)
+{
+    std::string q;
+    for (char ch : path) { if (ch == '\'') q += "'\\''"; else q += ch; }
+    std::string cmd = "ffmpeg -v error -nostdin -skip_frame nokey -discard nokey -i '" + q +
+                      "' -an -vsync 0 -f rawvideo -pix_fmt bgr24 - 2>/dev/null";
+    FILE *p = popen(cmd.c_str(), "r");
+    if (!p) return false;
+    cv::Mat bgr(h, w, CV_8UC3), grey;
+    std::vector<cv::Mat> kept;
+    long idx = 0, stride = 1;
+    const size_t need = (size_t)w * h * 3;
+    while (bgr.isContinuous() && fread(bgr.data, 1, need, p) == need) {
+        if (idx++ % stride) continue;
+        cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+        kept.push_back(grey.clone());
+        if (kept.size() == (size_t)(2 * nsamples)) { // decimate: every other one
+            for (size_t i = 0; 2 * i < kept.size(); i++) kept[i] = kept[2 * i];
+            kept.resize(kept.size() / 2);
+            stride *= 2;
+        }
+    }
+    bool ok = pclose(p) == 0;
+    if (!ok) return false;
+    size_t m = kept.size(), take = std::min(m, (size_t)nsamples);
+    for (size_t i = 0; i < take; i++) out.push_back(kept[(size_t)((i + 0.5) * (double)m / (double)take)]);
+    return true;
 }
 
 tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg, double *noise)
@@ -199,8 +234,13 @@ tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg
     for (int i = 0; i < nsamples; i++) want[(size_t)i] = (long)((i + 0.5) * (double)n / nsamples);
     // Seeking an H.264 stream decodes from the previous key frame, so reading
     // in order is cheaper unless the samples are far apart.
-    bool sequential = n <= 60L * nsamples;
-    if (!sequential) {
+    // Key frames first (cheap); then, if there are too few of them, reading
+    // in order for short videos, seeking for long ones.
+    bool keys = n > 4L * nsamples && key_frames(r->path, r->w, r->h, nsamples, samples) &&
+                (int)samples.size() >= std::max(3, nsamples / 2);
+    if (!keys) samples.clear();
+    bool sequential = !keys && n <= 60L * nsamples;
+    if (!keys && !sequential) {
         for (int i = 0; i < nsamples; i++) {
             r->cap.set(cv::CAP_PROP_POS_FRAMES, (double)want[(size_t)i]);
             if (!r->cap.read(r->bgr) || r->bgr.empty()) break; // the declared length may be too long

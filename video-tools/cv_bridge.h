@@ -65,8 +65,9 @@ tb_status tb_cv_reader_rewind(tb_cv_reader *r);
 
 // Per-pixel median (grey) of `nsamples` frames spread evenly over the video,
 // which is robust to a target passing through (it covers each pixel in fewer
-// than half of the samples). Short videos are read sequentially, long ones by
-// seeking. `bg` (1 channel, 8-bit, frame size) receives the median; `noise`
+// than half of the samples). The samples are key frames decoded by the ffmpeg
+// binary when the video has enough of them (fast); otherwise frames read in
+// order (short videos) or by seeking (long ones). `bg` (1 channel, 8-bit, frame size) receives the median; `noise`
 // the robust standard deviation (1.4826 MAD) of sample - median in grey
 // levels. Leaves the reader rewound.
 tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg, double *noise);
