@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 
 #include <cstdio>
+#include <cstdlib>
 
 #include <algorithm>
 #include <cmath>
@@ -123,6 +124,9 @@ static tb_status reader_reopen(tb_cv_reader *r)
 tb_status tb_cv_reader_open(const char *path, tb_cv_reader **out)
 {
     *out = nullptr;
+    // FFmpeg's own messages about corrupt data would duplicate ours; the
+    // variable (read once by OpenCV) can still be set by the user.
+    setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", 0);
     struct stat sb;
     if (stat(path, &sb) != 0) return tb_fail(TB_ERR_IO, "%s: no such file", path);
     if (!S_ISREG(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: not a regular file", path);

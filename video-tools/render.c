@@ -274,13 +274,14 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
     make_camera(o, &c);
     double *rays = NULL;
     float *scene = NULL;
-    unsigned char *occluded = NULL;
+    unsigned char *occluded = NULL, *scene8 = NULL;
     tb_cv_image *frame = NULL;
     tb_cv_writer *wr = NULL;
     tb_outfile tf = {0}, sf = {0};
     const char *codec = NULL;
     if (st == TB_OK) st = pixel_rays(&c.k, w, h, 1, &rays);
     if (st == TB_OK && !(scene = malloc(sizeof(float) * 3 * (size_t)w * h))) st = tb_fail(TB_ERR_NOMEM, "render: out of memory");
+    if (st == TB_OK && !(scene8 = malloc(3 * (size_t)w * h))) st = tb_fail(TB_ERR_NOMEM, "render: out of memory");
     if (st == TB_OK && !(occluded = calloc((size_t)nframes, 1))) st = tb_fail(TB_ERR_NOMEM, "render: out of memory");
     if (st == TB_OK) st = tb_cv_image_create(w, h, 3, TB_CV_U8, &frame);
     if (st == TB_OK) st = tb_cv_writer_open(video_path, w, h, o->fps, &codec, &wr);
@@ -288,6 +289,7 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
     if (st == TB_OK && survey_path) st = tb_out_open(&sf, survey_path);
     if (st == TB_OK) {
         render_scene(o, &c, rays, scene);
+        scene_to_u8(scene, w, h, scene8, 3 * (size_t)w);
         // Occlusions: a Poisson process of events with uniform durations.
         uint64_t rng = o->seed * 0x2545F4914F6CDD1Dull + 7;
         double t = 0, T = (double)(nframes - 1) / o->fps;
@@ -321,7 +323,7 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
     size_t hint = 0;
     for (long i = 0; st == TB_OK && i < nframes; i++) {
         double tv = (double)i / o->fps, x = interp(tr, TB_COL_X, t0 + tv, &hint), y = interp(tr, TB_COL_Y, t0 + tv, &hint);
-        scene_to_u8(scene, w, h, data, stride);
+        for (int row = 0; row < h; row++) memcpy(data + (size_t)row * stride, scene8 + (size_t)row * 3 * w, 3 * (size_t)w);
         double u = NAN, v = NAN, gu = NAN, gv = NAN;
         bool visible = isfinite(x) && isfinite(y) && !occluded[i];
         if (isfinite(x) && isfinite(y)) {
@@ -352,6 +354,7 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
     tb_cv_writer_destroy(wr);
     tb_cv_image_destroy(frame);
     free(occluded);
+    free(scene8);
     free(scene);
     free(rays);
     return st;

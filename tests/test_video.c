@@ -1,0 +1,527 @@
+// Video: the tracker, the calibration and the renderer, end to end through
+// the real binary (render a video, calibrate, track, compare with the truth),
+// the real mouse video against two published trackers, and bad input.
+#include <sys/stat.h>
+
+#include "csv.h"
+
+// Runs the binary with arguments, output to a log in the test directory;
+// returns the exit status.
+#define VID_RUN(...) tb_test_sh("%s " __VA_ARGS__)
+
+static const char *vid_dir(void) { return tb_test_tmpdir(); }
+
+static long vid_file_size(const char *path)
+{
+    struct stat sb;
+    return stat(path, &sb) == 0 ? (long)sb.st_size : -1;
+}
+
+// Reads a whole small file into buf (NUL-terminated).
+static void vid_slurp(const char *path, char *buf, size_t cap)
+{
+    buf[0] = '\0';
+    FILE *f = fopen(path, "rb");
+    if (!f) return;
+    size_t n = fread(buf, 1, cap - 1, f);
+    buf[n] = '\0';
+    fclose(f);
+}
+
+// Truth CSV of tailbeat render: per frame exact LED pixel / pool position,
+// occlusion and the ghost (reflection) position.
+typedef struct vid_truth {
+    size_t n;
+    double *t, *x, *y, *px, *py, *gx, *gy;
+    int *occluded;
+} vid_truth;
+
+static void vid_truth_free(vid_truth *v)
+{
+    free(v->t); free(v->x); free(v->y); free(v->px); free(v->py); free(v->gx); free(v->gy); free(v->occluded);
+    memset(v, 0, sizeof *v);
+}
+
+static int vid_truth_read(const char *path, vid_truth *v)
+{
+    memset(v, 0, sizeof *v);
+    tb_csv c;
+    if (tb_csv_open(&c, path)) return 1;
+    const char *names[7] = {"t", "x", "y", "px", "py", "ghost_px", "ghost_py"};
+    int idx[7], io = tb_csv_col(&c, "occluded");
+    for (int k = 0; k < 7; k++) idx[k] = tb_csv_col(&c, names[k]);
+    size_t cap = 4096;
+    double **cols[7] = {&v->t, &v->x, &v->y, &v->px, &v->py, &v->gx, &v->gy};
+    for (int k = 0; k < 7; k++) *cols[k] = malloc(sizeof(double) * cap);
+    v->occluded = malloc(sizeof(int) * cap);
+    bool eof = false;
+    int bad = io < 0 || !tb_csv_meta(&c, "synthetic");
+    while (!bad && tb_csv_next(&c, &eof) == TB_OK && !eof) {
+        if (v->n == cap) {
+            cap *= 2;
+            for (int k = 0; k < 7; k++) *cols[k] = realloc(*cols[k], sizeof(double) * cap);
+            v->occluded = realloc(v->occluded, sizeof(int) * cap);
+        }
+        for (int k = 0; k < 7; k++) if (idx[k] < 0 || tb_csv_num(&c, idx[k], true, &(*cols[k])[v->n])) bad = 1;
+        double o;
+        if (tb_csv_num(&c, io, false, &o)) bad = 1;
+        v->occluded[v->n] = o > 0.5;
+        v->n++;
+    }
+    tb_csv_close(&c);
+    return bad;
+}
+
+// A tracked CSV read column by column (tb_traj_read turns a row without x, y
+// into a missing one, and uncalibrated tracks have no x, y).
+typedef struct vid_track {
+    size_t n;
+    double *t, *x, *y, *px, *py, *ok;
+} vid_track;
+
+static void vid_track_free(vid_track *v)
+{
+    free(v->t); free(v->x); free(v->y); free(v->px); free(v->py); free(v->ok);
+    memset(v, 0, sizeof *v);
+}
+
+static int vid_track_read(const char *path, vid_track *v)
+{
+    memset(v, 0, sizeof *v);
+    tb_csv c;
+    if (tb_csv_open(&c, path)) { fprintf(stderr, "  %s\n", tb_last_error()); return 1; }
+    const char *names[6] = {"t", "x", "y", "px", "py", "ok"};
+    double **cols[6] = {&v->t, &v->x, &v->y, &v->px, &v->py, &v->ok};
+    int idx[6], bad = 0;
+    size_t cap = 1024;
+    for (int k = 0; k < 6; k++) {
+        idx[k] = tb_csv_col(&c, names[k]);
+        bad |= idx[k] < 0;
+        *cols[k] = malloc(sizeof(double) * cap);
+    }
+    bool eof = false;
+    while (!bad && tb_csv_next(&c, &eof) == TB_OK && !eof) {
+        if (v->n == cap) {
+            cap *= 2;
+            for (int k = 0; k < 6; k++) *cols[k] = realloc(*cols[k], sizeof(double) * cap);
+        }
+        for (int k = 0; k < 6; k++) if (tb_csv_num(&c, idx[k], k != 0, &(*cols[k])[v->n])) bad = 1;
+        v->n++;
+    }
+    tb_csv_close(&c);
+    return bad;
+}
+
+// Renders the standard synthetic test clip of a trajectory made with
+// `tailbeat sim SIMARGS`, a checkerboard clip from the same camera, and a
+// calibration from both (intrinsics + the 8 surveyed marks). Files in dir:
+// sim.csv, pool.mp4, truth.csv, survey.csv, board.mp4, calib.ini.
+static int vid_make_scene(const char *dir, const char *simargs)
+{
+    const char *b = tb_test_bin();
+    if (VID_RUN("sim %s -o %s/sim.csv", b, simargs, dir)) return 1;
+    if (VID_RUN("render %s/sim.csv -o %s/pool.mp4 --truth %s/truth.csv --survey %s/survey.csv", b, dir, dir, dir, dir)) return 1;
+    if (VID_RUN("render --checkerboard -o %s/board.mp4", b, dir)) return 1;
+    if (VID_RUN("calib --checkerboard %s/board.mp4 --points %s/survey.csv -o %s/calib.ini 2>%s/calib.log", b, dir, dir, dir, dir))
+        return 1;
+    return 0;
+}
+
+// Default impairments, 640x480, 30 fps, the 1.75 m pool filling the frame:
+// calibrated RMS error against the truth <= 2 mm, no frame on the reflection,
+// occluded frames missing.
+static int test_slow_video_synthetic_accuracy(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    // Start away from the pool centre: the ghost mirrors the LED through the
+    // image centre, so there the two would be one blob.
+    CHECK(vid_make_scene(d, "--bias-deg 30 --amp-deg 20 --freq-hz 1.1 --t-end 14 --from 0.35,-0.25,0.6,0,0,0") == 0);
+    CHECK(VID_RUN("track %s/pool.mp4 --calib %s/calib.ini -o %s/track.csv --quiet", b, d, d, d) == 0);
+    char path[1024];
+    snprintf(path, sizeof path, "%s/track.csv", d);
+    tb_traj tr;
+    CHECK_OK(tb_traj_read(path, &tr));
+    snprintf(path, sizeof path, "%s/truth.csv", d);
+    vid_truth tu;
+    int rc = vid_truth_read(path, &tu);
+    CHECK(rc == 0);
+    CHECK(tr.n == tu.n);
+    size_t visible = 0, found = 0, occluded = 0, on_ghost = 0, far = 0;
+    double ss = 0, worst_px = 0;
+    for (size_t i = 0; i < tr.n; i++) {
+        CHECK_NEAR(tr.col[TB_COL_T][i], tu.t[i], 1e-3); // presentation times
+        int ok = tr.col[TB_COL_OK][i] > 0.5;
+        if (tu.occluded[i]) {
+            occluded++;
+            if (ok) fprintf(stderr, "  frame %zu is occluded but has a fix\n", i);
+            CHECK(!ok);
+            CHECK(isnan(tr.col[TB_COL_X][i]));
+            continue;
+        }
+        visible++;
+        if (!ok) continue;
+        found++;
+        double e_px = hypot(tr.col[TB_COL_PX][i] - tu.px[i], tr.col[TB_COL_PY][i] - tu.py[i]);
+        double e_ghost = hypot(tr.col[TB_COL_PX][i] - tu.gx[i], tr.col[TB_COL_PY][i] - tu.gy[i]);
+        if (e_ghost < e_px) on_ghost++;
+        if (e_px > 2) far++;
+        if (e_px > worst_px) worst_px = e_px;
+        double e = hypot(tr.col[TB_COL_X][i] - tu.x[i], tr.col[TB_COL_Y][i] - tu.y[i]);
+        ss += e * e;
+    }
+    double rms_mm = 1e3 * sqrt(ss / (double)found);
+    fprintf(stderr, "  %zu frames: %zu visible, %zu found, %zu occluded; RMS %.2f mm, worst %.2f px\n", tr.n, visible, found,
+            occluded, rms_mm, worst_px);
+    CHECK(occluded > 0);          // the clip does exercise occlusions
+    CHECK(on_ghost == 0);
+    CHECK(far == 0);
+    CHECK(found >= visible - visible / 100);
+    CHECK(rms_mm <= 2.0);
+    tb_traj_free(&tr);
+    vid_truth_free(&tu);
+    return 0;
+}
+
+// Radius and period from `tailbeat orbit` on the tracked trajectory of a
+// rendered steady turn, within 1 % of the pattern's steady state.
+static int test_slow_video_orbit_of_rendered_turn(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    if (tb_test_sh("%s orbit --help >/dev/null 2>&1", b) != 0) SKIP("tailbeat orbit is not in this build (orbit branch not merged)");
+    char js[4096];
+    CHECK(tb_test_capture(js, sizeof js, "%s steady --bias-deg 40 --amp-deg 25 --freq-hz 1.3 --json", b) == 0);
+    double r0 = tb_test_json_num(js, "radius_m"), p0 = tb_test_json_num(js, "period_s");
+    CHECK(vid_make_scene(d, "--bias-deg 40 --amp-deg 25 --freq-hz 1.3 --t-end 50 --from 0.3,-0.25,0.6,0,0,0") == 0);
+    CHECK(VID_RUN("track %s/pool.mp4 --calib %s/calib.ini -o %s/track.csv --quiet", b, d, d, d) == 0);
+    // The tracked file carries no pattern metadata: give the tail-beat frequency.
+    CHECK(tb_test_capture(js, sizeof js, "%s orbit %s/track.csv --freq-hz 1.3 --json", b, d) == 0);
+    double r = tb_test_json_num(js, "radius_m"), p = tb_test_json_num(js, "period_s");
+    fprintf(stderr, "  steady radius %.4f m period %.3f s; tracked video: radius %.4f m period %.3f s\n", r0, p0, r, p);
+    CHECK_NEAR(r, r0, 0.01 * r0);
+    CHECK_NEAR(p, p0, 0.01 * p0);
+    return 0;
+}
+
+// The real mouse video: >= 99 % detected; median distance to Tracktor and to
+// idtracker.ai <= 3 px, 95th percentile <= 8 px.
+static int vid_cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static int test_slow_video_mouse_against_published(void)
+{
+    const char *sh = tb_test_shared();
+    if (!sh) SKIP("shared/ folder absent: no real mouse video");
+    char video[1100], ref1[1100], ref2[1100];
+    snprintf(video, sizeof video, "%s/real/tracktor-mouse/mouse_video.mp4", sh);
+    snprintf(ref1, sizeof ref1, "%s/real/tracktor-mouse/mouse_video_tracked.csv", sh);
+    snprintf(ref2, sizeof ref2, "%s/real/tracktor-mouse/mouse_video_idtracked.txt", sh);
+    if (vid_file_size(video) <= 0) SKIP("shared/real/tracktor-mouse/mouse_video.mp4 absent");
+    const char *d = vid_dir();
+    CHECK(tb_test_sh("%s track '%s' --dark-target -o %s/mouse.csv --quiet", tb_test_bin(), video, d) == 0);
+    char path[1024];
+    snprintf(path, sizeof path, "%s/mouse.csv", d);
+    vid_track tr;
+    int rc = vid_track_read(path, &tr);
+    CHECK(rc == 0);
+    size_t det = 0;
+    for (size_t i = 0; i < tr.n; i++) det += tr.ok[i] > 0.5;
+    fprintf(stderr, "  %zu frames, %zu detected (%.2f %%)\n", tr.n, det, 100.0 * (double)det / (double)tr.n);
+    CHECK(tr.n == 10000);
+    CHECK(det >= tr.n * 99 / 100);
+    double *dist = malloc(sizeof(double) * tr.n);
+    CHECK(dist != NULL);
+    for (int which = 0; which < 2; which++) {
+        size_t m = 0;
+        FILE *f = fopen(which == 0 ? ref1 : ref2, "r");
+        CHECK(f != NULL);
+        char line[512];
+        long row = -1;
+        while (fgets(line, sizeof line, f)) {
+            double fx, fy, frame;
+            long i;
+            if (which == 0) { // Tracktor: ",frame,pos_x,pos_y", frame 1-based
+                long idx;
+                if (sscanf(line, "%ld,%lf,%lf,%lf", &idx, &frame, &fx, &fy) != 4) continue;
+                i = (long)frame - 1;
+            } else {          // idtracker.ai: "X Y ProbId", one row per frame from 0, NaN when missing
+                if (row++ < 0) continue; // header
+                char a[64], bb[64];
+                if (sscanf(line, "%63s %63s", a, bb) != 2 || !tb_parse_double(a, &fx) || !tb_parse_double(bb, &fy) ||
+                    isnan(fx))
+                    continue;
+                i = row - 1;
+            }
+            if (i < 0 || (size_t)i >= tr.n || tr.ok[i] < 0.5) continue;
+            dist[m++] = hypot(tr.px[i] - fx, tr.py[i] - fy);
+        }
+        fclose(f);
+        CHECK(m > tr.n * 9 / 10);
+        qsort(dist, m, sizeof(double), vid_cmp_double);
+        double med = dist[m / 2], p95 = dist[(size_t)(0.95 * (double)m)];
+        fprintf(stderr, "  vs %s: %zu frames, median %.2f px, 95th percentile %.2f px\n", which ? "idtracker.ai" : "Tracktor", m,
+                med, p95);
+        if (med > 3 || p95 > 8) { free(dist); vid_track_free(&tr); }
+        CHECK(med <= 3);
+        CHECK(p95 <= 8);
+    }
+    free(dist);
+    vid_track_free(&tr);
+    return 0;
+}
+
+// Checkerboard calibration recovers the renderer's focal length within 1 %
+// and its distortion coefficient within 10 %.
+static int test_slow_video_checkerboard_recovers_camera(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    // A different camera from the default, so nothing is tuned to one model.
+    CHECK(VID_RUN("render --checkerboard --focal-px 580 --k1 -0.18 --k2 0 --frames 50 -o %s/board.mp4", b, d) == 0);
+    CHECK(VID_RUN("calib --checkerboard %s/board.mp4 -o %s/cam.ini --json > %s/cam.json", b, d, d, d) == 0);
+    char js[4096], path[1024];
+    snprintf(path, sizeof path, "%s/cam.json", d);
+    vid_slurp(path, js, sizeof js);
+    double fx = tb_test_json_num(js, "fx"), fy = tb_test_json_num(js, "fy"), k1 = tb_test_json_num(js, "k1");
+    fprintf(stderr, "  fx %.2f fy %.2f (580), k1 %.4f (-0.18)\n", fx, fy, k1);
+    CHECK_NEAR(fx, 580, 5.8);
+    CHECK_NEAR(fy, 580, 5.8);
+    CHECK_NEAR(k1, -0.18, 0.018);
+    // The file loads back as a camera-only calibration.
+    snprintf(path, sizeof path, "%s/cam.ini", d);
+    tb_calib *c = NULL;
+    CHECK_OK(tb_calib_load(path, &c));
+    tb_camera cam;
+    CHECK(tb_calib_camera(c, &cam));
+    CHECK(!tb_calib_has_pool(c));
+    CHECK_NEAR(cam.fx, fx, 1e-6 * fx);
+    tb_calib_destroy(c);
+    return 0;
+}
+
+// Rim calibration on an ideal camera (no tilt, no distortion): the circle
+// gives the pool scale, and positions within a few mm.
+static int test_video_rim_circle_calibration(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1.1 --t-end 3 --from 0.2,0.1,0,0,0,0 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv --ideal --noise 2 -o %s/pool.mp4 --truth %s/truth.csv", b, d, d, d) == 0);
+    CHECK(VID_RUN("calib --rim %s/pool.mp4 -o %s/rim.ini --json > %s/rim.json", b, d, d, d) == 0);
+    char js[4096], path[1024];
+    snprintf(path, sizeof path, "%s/rim.json", d);
+    vid_slurp(path, js, sizeof js);
+    // Ideal camera: 630 px focal length, 2.5 m above the water.
+    double scale = tb_test_json_num(js, "scale_px_per_m");
+    fprintf(stderr, "  rim: %.2f px/m (expected %.2f), RMS %.3f px\n", scale, 630 / 2.5, tb_test_json_num(js, "rms_px"));
+    CHECK_NEAR(scale, 630 / 2.5, 0.003 * 630 / 2.5);
+    CHECK(tb_test_json_num(js, "rms_px") < 0.5);
+    tb_calib *c = NULL;
+    snprintf(path, sizeof path, "%s/rim.ini", d);
+    CHECK_OK(tb_calib_load(path, &c));
+    const double *roi;
+    CHECK(tb_calib_roi(c, &roi) >= 36); // the rim is stored as the tracker's ROI
+    double x, y, px, py;
+    tb_calib_to_pool(c, 320, 240, &x, &y); // image centre = pool centre
+    CHECK_NEAR(x, 0, 0.003);
+    CHECK_NEAR(y, 0, 0.003);
+    tb_calib_to_pool(c, 320 + 0.5 * 630 / 2.5, 240, &x, &y); // 0.5 m along +x
+    CHECK_NEAR(x, 0.5, 0.004);
+    CHECK_NEAR(y, 0, 0.003);
+    tb_calib_to_image(c, 0.5, -0.3, &px, &py);
+    tb_calib_to_pool(c, px, py, &x, &y);
+    CHECK_NEAR(x, 0.5, 1e-9);
+    CHECK_NEAR(y, -0.3, 1e-9);
+    tb_calib_destroy(c);
+    return 0;
+}
+
+// Timestamps are the presentation times (also at another frame rate), the
+// truth is labelled synthetic with its parameters, and the tracker finds the
+// LED on a short uncalibrated clip (x, y empty, px, py set).
+static int test_video_render_and_track_short_clip(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1.1 --t-end 2 --from 0.3,-0.2,0.5,0.12,0,0 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv --fps 25 --led-color red --occlusion-rate-hz 0 -o %s/pool.mp4 --truth %s/truth.csv", b, d,
+                  d, d) == 0);
+    char path[1024], txt[8192];
+    snprintf(path, sizeof path, "%s/truth.csv", d);
+    vid_slurp(path, txt, sizeof txt);
+    CHECK(strstr(txt, "# synthetic: true") != NULL);
+    CHECK(strstr(txt, "# render_k1: -0.12") != NULL);
+    CHECK(strstr(txt, "# render_led_bgr: 0 0 255") != NULL);
+    CHECK(VID_RUN("track %s/pool.mp4 -o %s/track.csv --overlay %s/overlay.png --quiet", b, d, d, d) == 0);
+    snprintf(path, sizeof path, "%s/overlay.png", d);
+    CHECK(vid_file_size(path) > 1000);
+    snprintf(path, sizeof path, "%s/track.csv", d);
+    vid_track tr;
+    int rc = vid_track_read(path, &tr);
+    CHECK(rc == 0);
+    vid_truth tu;
+    snprintf(path, sizeof path, "%s/truth.csv", d);
+    rc = vid_truth_read(path, &tu);
+    CHECK(rc == 0);
+    CHECK(tr.n == 51 && tu.n == 51);
+    for (size_t i = 0; i < tr.n; i++) {
+        CHECK_NEAR(tr.t[i], i / 25.0, 1e-3);
+        CHECK(tr.ok[i] > 0.5);
+        CHECK(isnan(tr.x[i]));
+        CHECK_NEAR(tr.px[i], tu.px[i], 1.5);
+        CHECK_NEAR(tr.py[i], tu.py[i], 1.5);
+    }
+    vid_track_free(&tr);
+    vid_truth_free(&tu);
+    // --mog2 and an overlay video work on the same clip.
+    CHECK(VID_RUN("track %s/pool.mp4 --mog2 -o %s/mog.csv --overlay %s/overlay.mp4 --quiet", b, d, d, d) == 0);
+    snprintf(path, sizeof path, "%s/overlay.mp4", d);
+    CHECK(vid_file_size(path) > 1000);
+    return 0;
+}
+
+// Bad input: missing file, not a video, zero frames, a truncated video (what
+// was read is written, where it stopped is said, exit 1), no target, a
+// calibration for another image size, bad usage.
+static int test_video_bad_input(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[8192];
+    snprintf(path, sizeof path, "%s/err.log", d);
+    CHECK(VID_RUN("track %s/none.mp4 -o %s/t.csv 2>%s/err.log", b, d, d, d) == 1);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "none.mp4") && strstr(log, "no such file"));
+    CHECK(tb_test_sh("echo 'not a video' > %s/text.mp4", d) == 0);
+    CHECK(VID_RUN("track %s/text.mp4 -o %s/t.csv 2>%s/err.log", b, d, d, d) == 1);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "text.mp4") && strstr(log, "not a video"));
+    CHECK(tb_test_sh(": > %s/empty.mp4", d) == 0);
+    CHECK(VID_RUN("track %s/empty.mp4 -o %s/t.csv 2>%s/err.log", b, d, d, d) == 1);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "zero frames"));
+    // A container with a video stream but no frames.
+    char zero[1024];
+    snprintf(zero, sizeof zero, "%s/zero.mp4", d);
+    if (tb_test_sh("ffmpeg -v error -f lavfi -i color=black:s=64x64:r=30 -frames:v 0 -c:v libx264 -y %s 2>/dev/null", zero) == 0 &&
+        vid_file_size(zero) > 0) {
+        int rc = VID_RUN("track %s/zero.mp4 -o %s/t.csv 2>%s/err.log", b, d, d, d);
+        vid_slurp(path, log, sizeof log);
+        fprintf(stderr, "  zero-frame container: %s", log);
+        CHECK(rc == 1);
+    }
+    // Usage errors exit 2.
+    CHECK(VID_RUN("track 2>/dev/null", b) == 2);
+    CHECK(VID_RUN("track a.mp4 --threshold -3 2>/dev/null", b) == 2);
+    CHECK(VID_RUN("render --bogus 2>/dev/null", b) == 2);
+    CHECK(VID_RUN("calib -o x.ini 2>/dev/null", b) == 2);
+    CHECK(VID_RUN("track --help >/dev/null", b) == 0);
+    CHECK(VID_RUN("calib --help >/dev/null", b) == 0);
+    CHECK(VID_RUN("render --help >/dev/null", b) == 0);
+
+    // A 3 s clip, then cut: the moov atom first so that the cut file opens.
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1.1 --t-end 3 --from 0.3,-0.2,0.5,0.12,0,0 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv --occlusion-rate-hz 0 -o %s/pool.mp4", b, d, d) == 0);
+    CHECK(tb_test_sh("ffmpeg -v error -i %s/pool.mp4 -c copy -movflags +faststart -y %s/fast.mp4", d, d) == 0);
+    char fast[1024];
+    snprintf(fast, sizeof fast, "%s/fast.mp4", d);
+    long size = vid_file_size(fast);
+    CHECK(size > 0);
+    CHECK(tb_test_sh("head -c %ld %s > %s/cut.mp4", size * 6 / 10, fast, d) == 0);
+    CHECK(VID_RUN("track %s/cut.mp4 -o %s/cut.csv 2>%s/err.log", b, d, d, d) == 1);
+    vid_slurp(path, log, sizeof log);
+    fprintf(stderr, "  truncated: %s", log);
+    CHECK(strstr(log, "ends early") && strstr(log, "stopped after frame"));
+    vid_track tr;
+    snprintf(path, sizeof path, "%s/cut.csv", d);
+    int rc = vid_track_read(path, &tr);
+    CHECK(rc == 0);
+    CHECK(tr.n > 10 && tr.n < 91);
+    size_t found = 0;
+    for (size_t i = 0; i < tr.n; i++) found += tr.ok[i] > 0.5;
+    CHECK(found > tr.n / 2);
+    vid_track_free(&tr);
+    snprintf(path, sizeof path, "%s/err.log", d);
+
+    // No target: an LED of zero brightness.
+    CHECK(VID_RUN("render %s/sim.csv --led-gain 0 --halo-gain 0 -o %s/dark.mp4", b, d, d) == 0);
+    CHECK(VID_RUN("track %s/dark.mp4 -o %s/t.csv 2>%s/err.log", b, d, d, d) == 1);
+    vid_slurp(path, log, sizeof log);
+    fprintf(stderr, "  no target: %s", log);
+    CHECK(strstr(log, "no target found") && strstr(log, "difference") && strstr(log, "threshold"));
+
+    // A calibration for another image size.
+    CHECK(tb_test_sh("printf '[image]\\nwidth = 320\\nheight = 240\\n[pool]\\nh = 1 0 0 0 1 0 0 0 1\\n' > %s/small.ini", d) == 0);
+    CHECK(VID_RUN("track %s/pool.mp4 --calib %s/small.ini -o %s/t.csv 2>%s/err.log", b, d, d, d, d) == 1);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "small.ini") && strstr(log, "640x480") && strstr(log, "320x240"));
+    return 0;
+}
+
+// Calibration files: errors name the file and the line; a saved file loads
+// back to the same map.
+static int test_video_calib_file_errors(void)
+{
+    const char *d = vid_dir();
+    char path[1024];
+    snprintf(path, sizeof path, "%s/bad.ini", d);
+    const char *cases[][2] = {
+        {"[image]\nwidth = 640\nheight = 480\n[pool]\nh = 1 0 0 0 1\n", ":5:"},
+        {"[image]\nwidth = 640\nheigth = 480\n", ":3: unknown key 'heigth'"},
+        {"[image]\nwidth = 640\nheight = 480\n[lens]\n", ":4: unknown section"},
+        {"[image]\nwidth = 640\nheight = 480\n[camera]\nfx = -3\n", ":5:"},
+        {"[image]\nwidth = 64.5\n", ":2:"},
+        {"[image]\nwidth = 640\nheight = 480\n", "not a calibration"},
+        {"[image]\nwidth = 640\nheight = 480\n[pool]\nh = 0 0 0 0 0 0 0 0 0\n", "singular"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        FILE *f = fopen(path, "w");
+        CHECK(f != NULL);
+        fputs(cases[i][0], f);
+        fclose(f);
+        tb_calib *c = NULL;
+        tb_status st = tb_calib_load(path, &c);
+        if (st == TB_OK || !strstr(tb_last_error(), cases[i][1]) || !strstr(tb_last_error(), "bad.ini"))
+            fprintf(stderr, "  case %zu: '%s'\n", i, tb_last_error());
+        CHECK(st == TB_ERR_INPUT);
+        CHECK(c == NULL);
+        CHECK(strstr(tb_last_error(), "bad.ini") != NULL);
+        CHECK(strstr(tb_last_error(), cases[i][1]) != NULL);
+    }
+    CHECK(tb_calib_load("/nonexistent/calib.ini", &(tb_calib *){NULL}) == TB_ERR_IO);
+    // Surveyed points, saved and loaded back.
+    char pts[1024], out[1024];
+    snprintf(pts, sizeof pts, "%s/points.csv", d);
+    FILE *f = fopen(pts, "w");
+    CHECK(f != NULL);
+    fputs("px,py,x,y\n100,100,-0.5,0.5\n540,100,0.5,0.5\n540,380,0.5,-0.5\n100,380,-0.5,-0.5\n320,240,0,0\n", f);
+    fclose(f);
+    tb_calib_opts o = tb_calib_opts_default();
+    o.points_path = pts;
+    o.width = 640;
+    o.height = 480;
+    tb_calib *c = NULL;
+    tb_calib_report rep;
+    CHECK_OK(tb_calib_create(&o, &c, &rep));
+    CHECK(rep.npoints == 5);
+    CHECK(rep.rms_px < 1e-6);
+    snprintf(out, sizeof out, "%s/pts.ini", d);
+    CHECK_OK(tb_calib_save(c, out));
+    tb_calib *c2 = NULL;
+    CHECK_OK(tb_calib_load(out, &c2));
+    double x, y;
+    tb_calib_to_pool(c2, 430, 170, &x, &y);
+    CHECK_NEAR(x, 0.25, 1e-9);
+    CHECK_NEAR(y, 0.25, 1e-9);
+    int w, h;
+    tb_calib_image_size(c2, &w, &h);
+    CHECK(w == 640 && h == 480);
+    tb_calib_destroy(c);
+    tb_calib_destroy(c2);
+    // Too few points, and a point outside the image.
+    f = fopen(pts, "w");
+    CHECK(f != NULL);
+    fputs("px,py,x,y\n100,100,-0.5,0.5\n540,100,0.5,0.5\n700,380,0.5,-0.5\n100,380,-0.5,-0.5\n", f);
+    fclose(f);
+    CHECK(tb_calib_create(&o, &c, &rep) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "outside") != NULL);
+    return 0;
+}
