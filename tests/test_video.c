@@ -333,6 +333,12 @@ static int test_video_rim_circle_calibration(void)
     CHECK_NEAR(x, 0.5, 1e-9);
     CHECK_NEAR(y, -0.3, 1e-9);
     tb_calib_destroy(c);
+    // The ellipse fit agrees on an untilted camera.
+    CHECK(VID_RUN("calib --rim %s/pool.mp4 --ellipse -o %s/ell.ini --json > %s/ell.json", b, d, d, d) == 0);
+    snprintf(path, sizeof path, "%s/ell.json", d);
+    vid_slurp(path, js, sizeof js);
+    CHECK(strstr(js, "\"ellipse\"") != NULL);
+    CHECK_NEAR(tb_test_json_num(js, "scale_px_per_m"), scale, 0.002 * scale);
     return 0;
 }
 
@@ -371,7 +377,17 @@ static int test_video_render_and_track_short_clip(void)
         CHECK_NEAR(tr.py[i], tu.py[i], 1.5);
     }
     vid_track_free(&tr);
+    // Every tracker option is accepted and still finds the LED; a polygon ROI
+    // that excludes the LED finds nothing.
+    CHECK(VID_RUN("track %s/pool.mp4 --bg-samples 15 --threshold 30 --max-speed 300 --min-area 3 --lost-after 0.2 "
+                  "--roi full -o %s/opt.csv --quiet", b, d, d) == 0);
+    snprintf(path, sizeof path, "%s/opt.csv", d);
+    rc = vid_track_read(path, &tr);
+    CHECK(rc == 0);
+    for (size_t i = 0; i < tr.n; i++) CHECK(tr.ok[i] > 0.5 && fabs(tr.px[i] - tu.px[i]) < 1.5);
+    vid_track_free(&tr);
     vid_truth_free(&tu);
+    CHECK(VID_RUN("track %s/pool.mp4 --roi 10,10,100,10,100,100 -o %s/roi.csv --quiet 2>/dev/null", b, d, d) == 1);
     // --mog2 and an overlay video work on the same clip.
     CHECK(VID_RUN("track %s/pool.mp4 --mog2 -o %s/mog.csv --overlay %s/overlay.mp4 --quiet", b, d, d, d) == 0);
     snprintf(path, sizeof path, "%s/overlay.mp4", d);
@@ -440,6 +456,22 @@ static int test_video_bad_input(void)
     CHECK(found > tr.n / 2);
     vid_track_free(&tr);
     snprintf(path, sizeof path, "%s/err.log", d);
+
+    // Corrupt in the middle: a quarter of the file zeroed after its half.
+    CHECK(tb_test_sh("cp %s %s/mid.mp4", fast, d) == 0);
+    char mid[1024];
+    snprintf(mid, sizeof mid, "%s/mid.mp4", d);
+    FILE *mf = fopen(mid, "r+b");
+    CHECK(mf != NULL);
+    fseek(mf, size / 2, SEEK_SET);
+    for (long i = 0; i < size / 4; i++) fputc(0, mf);
+    fclose(mf);
+    CHECK(VID_RUN("track %s/mid.mp4 -o %s/mid.csv 2>%s/err.log", b, d, d, d) == 1);
+    vid_slurp(path, log, sizeof log);
+    fprintf(stderr, "  corrupt: %s", log);
+    CHECK(strstr(log, "corrupt") && strstr(log, "stopped after frame"));
+    snprintf(mid, sizeof mid, "%s/mid.csv", d);
+    CHECK(vid_file_size(mid) > 100);
 
     // No target: an LED of zero brightness.
     CHECK(VID_RUN("render %s/sim.csv --led-gain 0 --halo-gain 0 -o %s/dark.mp4", b, d, d) == 0);
