@@ -19,6 +19,9 @@ static const command COMMANDS[] = {
     {"report", tb_cmd_report, "self-contained HTML report of a batch output directory"},
     {"import", tb_cmd_import, "import real trajectories (tanlab) as trajectory CSVs and a manifest"},
     {"identify", tb_cmd_identify, "identify hydrodynamic coefficients (Secs 3.2, 4.1, 4.2) and fit any parameters"},
+    {"track", tb_cmd_track, "track the LED in an overhead video: trajectory CSV (t,x,y,px,py,ok)"},
+    {"calib", tb_cmd_calib, "pixel -> pool calibration from the rim, surveyed points or a checkerboard"},
+    {"render", tb_cmd_render, "render a synthetic pool video (and its truth) from a trajectory"},
 };
 
 static void usage(FILE *f)
