@@ -34,8 +34,7 @@ tb_batch_opts tb_batch_opts_default(void)
     o.overlay = true;
     o.min_revolutions = 0.75;
     o.orbit = tb_orbit_opts_default();
-    memset(&o.track, 0, sizeof o.track);
-    o.track.threshold = NAN;
+    o.track = tb_track_opts_default();
     o.track.quiet = true;
     return o;
 }
@@ -215,8 +214,32 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
     if (t->is_video) {
         snprintf(traj_path, sizeof traj_path, "%s/traj/%s.csv", outdir, fname);
         snprintf(ovl_path, sizeof ovl_path, "%s/overlay/%s.png", outdir, fname);
-        st = tb_fail(TB_ERR_INPUT, "video source: this build has no video tracker yet (the video branch is not merged); "
-                                   "track it with another build and list the trajectory CSV in the manifest");
+        tb_calib *cal = NULL;
+        if (t->calib[0]) st = tb_calib_load(t->calib, &cal);
+        else st = tb_fail(TB_ERR_INPUT, "video source needs a calib file (manifest column 'calib') for metres");
+        tb_track_opts to = o->track;
+        to.overlay_path = o->overlay ? ovl_path : NULL;
+        char partial[600] = "";
+        if (st == TB_OK) {
+            st = tb_track_video(t->source, cal, &to, &tr);
+            // A video that ends early keeps what was read: analyse that, say so.
+            if (st == TB_ERR_INPUT && tr.n > 0) {
+                snprintf(partial, sizeof partial, "tracking stopped early (%.500s)", tb_last_error());
+                st = TB_OK;
+            }
+        }
+        tb_calib_destroy(cal);
+        if (st == TB_OK) {
+            if (partial[0]) tb_traj_set_meta(&tr, "track_note", partial);
+            tb_traj_set_meta_num(&tr, "bias_deg", t->bias_deg);
+            tb_traj_set_meta_num(&tr, "amp_deg", t->amp_deg);
+            tb_traj_set_meta_num(&tr, "freq_hz", t->freq_hz);
+            tb_traj_set_meta_num(&tr, "phase_deg", t->phase_deg);
+            tb_traj_set_meta_num(&tr, "t_start", t->t_start_s);
+            tb_traj_set_meta(&tr, "source", t->source);
+            st = tb_traj_save(traj_path, &tr);
+        }
+        if (partial[0]) snprintf(r.message, sizeof r.message, "%s", partial);
         rel_to(outdir, traj_path, r.traj, sizeof r.traj);
         if (o->overlay && !isnan(mtime_of(ovl_path))) rel_to(outdir, ovl_path, r.overlay, sizeof r.overlay);
     } else {

@@ -205,10 +205,12 @@ static bool heading_drift(const double *tc, const double *xc, const double *yc, 
 // stationary values are the medians over the second half, the tolerance four
 // robust SDs (at least 2 %). Steady turning starts after the last sustained
 // (two consecutive) departure in the first two thirds of the record.
-// Returns -INFINITY when nothing is dropped.
+// Returns -INFINITY when nothing is dropped, NaN when the record is too short
+// (fewer than 12 blocks) to tell.
 static double steady_start(const double *tc, const double *xc, const double *yc, size_t nb, double *scratch)
 {
-    if (nb < 12) return -INFINITY;
+    if (nb < 12) return NAN; // too short to tell
+
     double *h = scratch, *tm = h + nb, *w = tm + nb, *s = w + nb, *ws = s + nb, *ss = ws + nb, *buf = ss + nb;
     for (size_t k = 0; k + 1 < nb; k++) {
         double dx = xc[k + 1] - xc[k], dy = yc[k + 1] - yc[k];
@@ -244,22 +246,32 @@ static double steady_start(const double *tc, const double *xc, const double *yc,
     return kb < nb ? tc[kb] : tc[nb - 1];
 }
 
-// First lag (1, 2, 4, ...) at which the autocorrelation of r drops below 1/e:
-// a cheap O(n log n) correlation time for choosing the bootstrap block length.
-static size_t corr_time(const double *r, size_t n)
+// Correlation time of r (samples): the lag at which its autocorrelation
+// falls to 1/e, interpolated in log between the lags 1, 2, 4, ... that bracket
+// it (O(n log n)). 0 for white noise.
+static double corr_time(const double *r, size_t n)
 {
     double m = 0, v = 0;
     for (size_t i = 0; i < n; i++) m += r[i];
     m /= (double)n;
     for (size_t i = 0; i < n; i++) v += (r[i] - m) * (r[i] - m);
-    if (!(v > 0)) return 1;
-    size_t L = 1;
-    for (; L < n / 4; L *= 2) {
+    if (!(v > 0)) return 0;
+    double prev_lag = 0, prev_c = 1;
+    for (size_t L = 1; L < n / 4; L *= 2) {
         double c = 0;
         for (size_t i = 0; i + L < n; i++) c += (r[i] - m) * (r[i + L] - m);
-        if (c / v * (double)n / (double)(n - L) < exp(-1)) return L;
+        c = c / v * (double)n / (double)(n - L);
+        if (c < exp(-1)) {
+            if (L == 1 && c < 0.05) return 0;
+            if (!(c > 0)) return 0.5 * (prev_lag + (double)L);
+            // log c is linear in the lag for an exponential decay.
+            double f = (-1 - log(prev_c)) / (log(c) - log(prev_c));
+            return prev_lag + f * ((double)L - prev_lag);
+        }
+        prev_lag = (double)L;
+        prev_c = c;
     }
-    return L;
+    return (double)(n / 4);
 }
 
 // Unwrapped angle of each point about the (moving) centre, unwrapping with the
@@ -342,11 +354,11 @@ static void mean_sd(const double *v, int n, double *mean, double *sd)
 
 typedef struct work {
     double *t, *x, *y;           // valid samples of the trajectory (then of the window)
-    double *ft, *fx, *fy, *ftau; // points fitted (raw or cycle-averaged) and their times - t_center
+    double *ft, *fx, *fy, *ftau; // cycle-averaged points, and times - t_center of the fitted points
     size_t *fidx;                // sample index of each fitted point
     double *th, *eth, *rr;       // per sample: unwrapped angle, its residual, radial residual
-    double *psi, *pre;           // influence of each sample on the estimates, and prefix sums
-    double *scratch;             // n * 8 doubles
+    double *psi, *pre;           // influence of each sample on the estimates, and block sums
+    double *scratch;             // n * 5 doubles
     double *rep;                 // bootstrap replicates
 } work;
 
@@ -359,6 +371,7 @@ static void work_free(work *w)
 
 tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *out)
 {
+    if (!out) return tb_fail(TB_ERR_USAGE, "orbit: no result to fill");
     tb_orbit_opts o = opts ? *opts : tb_orbit_opts_default();
     clear_result(out);
     gsl_set_error_handler_off(); // GSL's default handler aborts; errors here are values
@@ -392,7 +405,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     w.t = malloc(nall * sizeof(double));
     w.x = malloc(nall * sizeof(double));
     w.y = malloc(nall * sizeof(double));
-    w.scratch = malloc(8 * (nall + 8) * sizeof(double));
+    w.scratch = malloc(5 * (nall + 8) * sizeof(double));
     if (!w.t || !w.x || !w.y || !w.scratch) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
 
     // --- valid samples inside the requested bounds (missing ones skipped) ---
@@ -407,8 +420,9 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         n++;
     }
     if (n < min_points) {
-        st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) in the window [%g, %g] s, need at least %zu",
-                     n, nmiss, lo, hi, min_points);
+        char where[96] = "in the trajectory";
+        if (isfinite(lo) || isfinite(hi)) snprintf(where, sizeof where, "in the window [%g, %g] s", lo, hi);
+        st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) %s, need at least %zu", n, nmiss, where, min_points);
         goto done;
     }
     {
@@ -433,8 +447,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     double D = isfinite(beat) ? 1 / beat : dur / 40;
     if (dur / D < 8) D = dur / 8;
     if (D < 3 * dt_med) D = 3 * dt_med;
-    double *tc = sc, *xc = tc + n, *yc = xc + n, *hh = yc + n, *htm = hh + n, *rest = htm + n;
-    (void)rest;
+    double *tc = sc, *xc = tc + n, *yc = xc + n, *hh = yc + n, *htm = hh + n;
 
     // --- steady-turning window ---
     size_t off = 0;
@@ -444,6 +457,10 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         if (!det) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
         double ts = steady_start(tc, xc, yc, nb, det);
         free(det);
+        if (isnan(ts)) {
+            warn(out, "too short to detect the start-up transient (%zu blocks): none dropped", nb);
+            ts = -INFINITY;
+        }
         if (t_start > ts) ts = t_start;
         while (off < n && w.t[off] < ts) off++;
         if (n - off < min_points) {
@@ -463,10 +480,8 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
 
     // --- straight swimming? ---
     heading_stats hs;
-    double omega_h;
     size_t nb = centroids(t, x, y, n, D, dt_med, tc, xc, yc);
     bool have_h = heading_drift(tc, xc, yc, nb, hh, htm, &hs);
-    omega_h = hs.rate;
     out->speed_mps = hs.speed;
     out->heading_drift_radps = hs.rate;
     out->heading_drift_se_radps = hs.rate_se;
@@ -495,15 +510,14 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     }
 
     // --- points to fit: raw samples, or the path averaged over one tail-beat cycle ---
-    w.ft = malloc(n * sizeof(double));
-    w.fx = malloc(n * sizeof(double));
-    w.fy = malloc(n * sizeof(double));
+    // Raw points are fitted in place (ft = t, ...); averaged ones get buffers.
+    const double *ft = t, *fx = x, *fy = y;
+    const size_t *fidx = NULL; // sample index of fitted point j (NULL: j itself)
     w.ftau = malloc(n * sizeof(double));
-    w.fidx = malloc(n * sizeof(size_t));
     w.th = malloc(n * sizeof(double));
     w.eth = malloc(n * sizeof(double));
     w.rr = malloc(n * sizeof(double));
-    if (!w.ft || !w.fx || !w.fy || !w.ftau || !w.fidx || !w.th || !w.eth || !w.rr) {
+    if (!w.ftau || !w.th || !w.eth || !w.rr) {
         st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory");
         goto done;
     }
@@ -526,6 +540,11 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         hm = (size_t)floor((Nf - 1) / 2);
         wend = (Nf - (double)(2 * hm + 1)) / 2;
         noise_gain = ((double)(2 * hm + 1) + 2 * wend * wend) / (Nf * Nf);
+        w.ft = malloc(n * sizeof(double));
+        w.fx = malloc(n * sizeof(double));
+        w.fy = malloc(n * sizeof(double));
+        w.fidx = malloc(n * sizeof(size_t));
+        if (!w.ft || !w.fx || !w.fy || !w.fidx) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
         size_t e = hm + 1;
         for (size_t i = e; i + e < n; i++) {
             // Only where the box holds every sample, evenly spaced: missing
@@ -546,36 +565,29 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
                          nf, min_points);
             goto done;
         }
-        if ((st = tb_circle_hyper(w.fx, w.fy, nf, seed))) goto done;
+        ft = w.ft;
+        fx = w.fx;
+        fy = w.fy;
+        fidx = w.fidx;
+        if ((st = tb_circle_hyper(fx, fy, nf, seed))) goto done;
     } else {
-        memcpy(w.ft, t, n * sizeof(double));
-        memcpy(w.fx, x, n * sizeof(double));
-        memcpy(w.fy, y, n * sizeof(double));
-        for (size_t i = 0; i < n; i++) w.fidx[i] = i;
         nf = n;
     }
-    for (size_t j = 0; j < nf; j++) w.ftau[j] = w.ft[j] - tcen;
-    out->radius_raw_m = seed[2];
+    for (size_t j = 0; j < nf; j++) w.ftau[j] = ft[j] - tcen;
 
-    // --- geometric fit, fixed centre ---
+    // --- provisional turns about the algebraic centre: is drift identifiable? ---
     double par[TB_GP_MAX] = {seed[0], seed[1], seed[2], 0, 0};
-    int np = 3;
-    if ((st = tb_geom_fit(w.fx, w.fy, NULL, nf, 3, par, NULL))) goto done;
-    double omega_prov = have_h ? omega_h : NAN, a0, tbar, stt;
+    double omega_prov = have_h ? hs.rate : NAN, a0, tbar, stt;
     unwrap_angles(t, x, y, n, par, 3, tcen, omega_prov, w.th);
     double omega = line_fit(t, w.th, n, &a0, &tbar, &stt);
     double revs = fabs(omega) * dur / TWO_PI;
-    if (revs < 1) warn(out, "less than one revolution (%.2f): radius and period from a partial orbit, wider uncertainty", revs);
+    if (revs < 1) warn(out, "less than one revolution (%.2f): partial orbit, wider uncertainty", revs);
+    int np = o.fit_drift && revs >= 1 ? 5 : 3;
+    if (o.fit_drift && np == 3) warn(out, "drift not fitted (needs one revolution)");
 
-    // --- geometric fit, centre moving at constant velocity (trochoid) ---
-    if (o.fit_drift && revs >= 1) {
-        double p5[TB_GP_MAX] = {par[0], par[1], par[2], 0, 0};
-        if ((st = tb_geom_fit(w.fx, w.fy, w.ftau, nf, 5, p5, NULL))) goto done;
-        memcpy(par, p5, sizeof par);
-        np = 5;
-    } else if (o.fit_drift) {
-        warn(out, "drift not fitted: it needs at least one revolution");
-    }
+    // --- geometric fit: fixed centre, or one moving at constant velocity (a
+    // trochoid), seeded by the algebraic fit with no drift ---
+    if ((st = tb_geom_fit(fx, fy, w.ftau, nf, np, par, NULL))) goto done;
     int q = np + 1; // estimates: circle parameters, then the angular rate
 
     // --- period: regression of the unwrapped angle about the moving centre ---
@@ -625,7 +637,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     if (!w.psi) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
     double JtJ[TB_GP_MAX * TB_GP_MAX] = {0}, Jr[TB_GP_MAX], rss = 0;
     for (size_t j = 0; j < nf; j++) {
-        double r = tb_geom_resid(par, np, w.fx[j], w.fy[j], w.ftau[j], Jr);
+        double r = tb_geom_resid(par, np, fx[j], fy[j], w.ftau[j], Jr);
         rss += r * r;
         for (int a = 0; a < np; a++)
             for (int b = 0; b < np; b++) JtJ[a * np + b] += Jr[a] * Jr[b];
@@ -650,8 +662,8 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         if (np == 5) { gv[TB_GP_VX] += wgt * tau * dy / r2; gv[TB_GP_VY] -= wgt * tau * dx / r2; }
     }
     for (size_t j = 0; j < nf; j++) {
-        double r = tb_geom_resid(par, np, w.fx[j], w.fy[j], w.ftau[j], Jr);
-        double *p = w.psi + w.fidx[j] * (size_t)q;
+        double r = tb_geom_resid(par, np, fx[j], fy[j], w.ftau[j], Jr);
+        double *p = w.psi + (fidx ? fidx[j] : j) * (size_t)q;
         for (int a = 0; a < np; a++) {
             double s = 0;
             for (int b = 0; b < np; b++) s -= Hi[a * np + b] * Jr[b] * r;
@@ -665,13 +677,12 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     // Resampling blocks of consecutive samples keeps their autocorrelation
     // (Kuensch 1989); resampling the estimating equations rather than refitting
     // is the estimating-function bootstrap (Hu & Kalbfleisch 2000), cheap
-    // enough for 10^5 samples. Block length: at least n^(1/3), twice the
-    // residuals' correlation time and one tail-beat cycle.
+    // enough for 10^5 samples. Block length: at least n^(1/3), three
+    // correlation times of the residuals, and whole tail-beat cycles.
     double cov[(TB_GP_MAX + 1) * (TB_GP_MAX + 1)] = {0};
     size_t blk = (size_t)ceil(cbrt((double)n));
-    size_t ctau = corr_time(w.rr, n), cth = corr_time(w.eth, n);
-    if (2 * ctau > blk) blk = 2 * ctau;
-    if (2 * cth > blk) blk = 2 * cth;
+    double tau_r = corr_time(w.rr, n), ctau = fmax(tau_r, corr_time(w.eth, n));
+    if (3 * ctau > (double)blk) blk = (size_t)ceil(3 * ctau);
     if (isfinite(beat)) {
         size_t per = (size_t)ceil(1 / (beat * dt_med));
         blk = per * ((blk + per - 1) / per);
@@ -682,35 +693,49 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     // influences fall short by a factor 1 - np blk / n; undo it. With blk = 1
     // this is the usual n / (n - p) degrees-of-freedom factor.
     double dof = (double)n / (double)(n - (size_t)np * blk);
+    // A block of length l holds only the fraction 1 - (tau / l)(1 - e^(-l/tau))
+    // of the long-run variance of errors with exponential correlation time tau
+    // (the covariance reaching across block boundaries is lost). That matters
+    // for the radius, whose influence sums the radial residuals with constant
+    // weight (zero-frequency variance); the centre, drift and rate influences
+    // carry weights that rotate with the orbit and lose much less (checked by
+    // Monte Carlo with AR(1) tracking errors). Restore it for the radius.
+    double keep_r = tau_r > 0.5 ? fmax(0.5, 1 - tau_r / (double)blk * (1 - exp(-(double)blk / tau_r))) : 1;
+    double gain[TB_GP_MAX + 1];
+    for (int a = 0; a < q; a++) gain[a] = a == TB_GP_R ? 1 / sqrt(keep_r) : 1;
     double nblocks_eff = (double)n / (double)blk;
     if (o.bootstrap > 0) {
         int B = o.bootstrap;
-        w.pre = calloc((n + 1) * (size_t)q, sizeof(double));
+        // Circular blocks (Politis & Romano 1992): every sample is drawn equally
+        // often, so the first and last samples, which weigh most on the drift
+        // and the period, are not under-represented as in plain moving blocks.
+        // Blocks start on a lattice of step blk/8 (a negligible restriction),
+        // so that their sums, computed in one sliding pass, stay in cache for
+        // the random draws.
+        size_t step = blk / 8 ? blk / 8 : 1, ns = (n + step - 1) / step, nbk = (n + blk - 1) / blk;
+        w.pre = malloc(ns * (size_t)q * sizeof(double));
         w.rep = malloc((size_t)B * (size_t)q * sizeof(double));
         rng = gsl_rng_alloc(gsl_rng_mt19937);
         if (!w.pre || !w.rep || !rng) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
         gsl_rng_set(rng, o.seed);
-        for (size_t i = 0; i < n; i++)
-            for (int a = 0; a < q; a++) w.pre[(i + 1) * (size_t)q + (size_t)a] = w.pre[i * (size_t)q + (size_t)a] + w.psi[i * (size_t)q + (size_t)a];
-        // Circular blocks (Politis & Romano 1992): every sample is drawn equally
-        // often, so the first and last samples, which weigh most on the drift
-        // and the period, are not under-represented as in plain moving blocks.
-        size_t nbk = (n + blk - 1) / blk;
-        const double *pn = w.pre + n * (size_t)q;
+        double S[TB_GP_MAX + 1] = {0};
+        for (size_t i = 0; i < blk; i++)
+            for (int a = 0; a < q; a++) S[a] += w.psi[i * (size_t)q + (size_t)a];
+        for (size_t k = 0; k < ns; k++) {
+            memcpy(w.pre + k * (size_t)q, S, (size_t)q * sizeof(double));
+            size_t s0 = k * step;
+            for (size_t j = 0; j < step; j++) {
+                const double *in = w.psi + ((s0 + blk + j) % n) * (size_t)q, *outp = w.psi + ((s0 + j) % n) * (size_t)q;
+                for (int a = 0; a < q; a++) S[a] += in[a] - outp[a];
+            }
+        }
         double mean[TB_GP_MAX + 1] = {0};
         for (int b = 0; b < B; b++) {
             double *rp = w.rep + (size_t)b * (size_t)q;
             for (int a = 0; a < q; a++) rp[a] = 0;
             for (size_t k = 0; k < nbk; k++) {
-                size_t s0 = (size_t)gsl_rng_uniform_int(rng, n), s1 = s0 + blk;
-                const double *p0 = w.pre + s0 * (size_t)q;
-                if (s1 <= n) {
-                    const double *p1 = w.pre + s1 * (size_t)q;
-                    for (int a = 0; a < q; a++) rp[a] += p1[a] - p0[a];
-                } else {
-                    const double *p1 = w.pre + (s1 - n) * (size_t)q;
-                    for (int a = 0; a < q; a++) rp[a] += pn[a] - p0[a] + p1[a];
-                }
+                const double *sk = w.pre + (size_t)gsl_rng_uniform_int(rng, ns) * (size_t)q;
+                for (int a = 0; a < q; a++) rp[a] += sk[a];
             }
             for (int a = 0; a < q; a++) mean[a] += rp[a] / B;
         }
@@ -719,12 +744,12 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         for (int b = 0; b < B; b++) {
             const double *rp = w.rep + (size_t)b * (size_t)q;
             for (int a = 0; a < q; a++)
-                for (int c = 0; c < q; c++) cov[a * q + c] += (rp[a] - mean[a]) * (rp[c] - mean[c]) * scale;
+                for (int c = 0; c < q; c++) cov[a * q + c] += (rp[a] - mean[a]) * (rp[c] - mean[c]) * scale * gain[a] * gain[c];
         }
         out->bootstrap = B;
         out->block_len = (int)blk;
         if (nblocks_eff < 10)
-            warn(out, "only %.0f independent blocks of %zu samples: standard errors are rough", nblocks_eff, blk);
+            warn(out, "only %.0f independent blocks of %zu samples: rough standard errors", nblocks_eff, blk);
     } else {
         // Naive errors for independent noise: sigma^2 (J'J)^-1 and the regression SE.
         double s2 = rss / (double)(nf - (size_t)np), se2 = 0;
@@ -798,17 +823,17 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         size_t j = 0;
         for (int k = 0; k < out->nrev; k++) {
             out->rev_period_s[k] = out->rev_t_s[k + 1] - out->rev_t_s[k];
-            while (j < nf && w.ft[j] < out->rev_t_s[k]) j++;
+            while (j < nf && ft[j] < out->rev_t_s[k]) j++;
             size_t m = 0;
-            for (size_t jj = j; jj < nf && w.ft[jj] < out->rev_t_s[k + 1]; jj++, m++) {
-                px[m] = w.fx[jj] - (np == 5 ? par[TB_GP_VX] * w.ftau[jj] : 0);
-                py[m] = w.fy[jj] - (np == 5 ? par[TB_GP_VY] * w.ftau[jj] : 0);
+            for (size_t jj = j; jj < nf && ft[jj] < out->rev_t_s[k + 1]; jj++, m++) {
+                px[m] = fx[jj] - (np == 5 ? par[TB_GP_VX] * w.ftau[jj] : 0);
+                py[m] = fy[jj] - (np == 5 ? par[TB_GP_VY] * w.ftau[jj] : 0);
             }
-            tb_circle cf;
-            if (m >= 6 && tb_circle_fit_ex(px, py, m, &cf) == TB_OK)
-                out->rev_radius_m[k] = (cf.r_m - var_fit / (2 * cf.r_m)) / G;
-            else
-                out->rev_radius_m[k] = NAN;
+            // The Hyper fit has no essential bias (Al-Sharadqah & Chernov 2009),
+            // so per revolution it needs no sigma^2 / (2 R) correction, and it
+            // costs one pass over the points.
+            double cf[3];
+            out->rev_radius_m[k] = m >= 6 && tb_circle_hyper(px, py, m, cf) == TB_OK ? cf[2] / G : NAN;
         }
         tb_clear_error();
         if (out->nrev >= 2) {
