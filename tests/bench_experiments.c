@@ -1,6 +1,7 @@
 // make bench, experiments layer: batch throughput with 1 and 2 worker
 // processes on a synthetic campaign of trajectory CSVs (30 Hz, as a tracker
-// gives), and the full identification of Secs 3.2 and 4.1. Printed, never asserted.
+// gives) and on the sample campaign of videos, and the full identification of
+// Secs 3.2 and 4.1. Printed, never asserted.
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -91,6 +92,30 @@ void bench_experiments(void)
             printf("\n");
         }
     }
+    // The sample campaign (rendered videos: tracking + orbit), when present.
+    const char *sample = "sample-data/campaign/manifest.csv";
+    FILE *sf = fopen(sample, "r");
+    if (sf) {
+        fclose(sf);
+        char sout[700];
+        snprintf(sout, sizeof sout, "%s/sample", dir);
+        double ts1 = NAN;
+        for (int jobs = 1; jobs <= 2; jobs++) {
+            tb_batch_opts o = tb_batch_opts_default();
+            o.jobs = jobs;
+            o.force = true;
+            o.quiet = true;
+            tb_batch_stats bs;
+            double t0 = bx_now();
+            tb_status st = tb_batch_run(sample, sout, &o, &bs);
+            double dt = bx_now() - t0;
+            if (jobs == 1) ts1 = dt;
+            if (st) { printf("batch sample campaign -j %d: failed: %s\n", jobs, tb_last_error()); break; }
+            printf("batch sample campaign (%d videos: track + orbit) -j %d: %.2f s, %.2f trials/s", bs.trials, jobs, dt, bs.trials / dt);
+            if (jobs == 2) printf(", speed-up %.2f", ts1 / dt);
+            printf("\n");
+        }
+    } else printf("batch sample campaign: %s not found (run from the repository)\n", sample);
     // Secs 3.2 and 4.1 from the batch's own summary.
     char sum[700];
     snprintf(sum, sizeof sum, "%s/summary.csv", out);

@@ -365,3 +365,41 @@ static int test_experiments_identify_fit_cli(void)
     CHECK_NEAR(back.cd, 0.2231, 0.005);
     return 0;
 }
+
+// Video end to end: a rendered pool video (model trajectory, bias 40 deg),
+// calibrated from its rim, tracked and analysed by batch; the radius matches
+// the model's steady state and the report embeds the overlay thumbnail.
+static int test_slow_experiments_video_batch(void)
+{
+    const char *d = tb_test_tmpdir();
+    const char *b = tb_test_bin();
+    CHECK(tb_test_sh("%s sim --bias-deg 40 --amp-deg 15 --freq-hz 0.9 --t-end 60 --dt 0.01 -o %s/s40.csv", b, d) == 0);
+    CHECK(tb_test_sh("%s render %s/s40.csv -o %s/b40.mp4 --ideal 2>/dev/null", b, d, d) == 0);
+    CHECK(tb_test_sh("%s calib --rim %s/b40.mp4 -o %s/calib.ini 2>/dev/null", b, d, d) == 0);
+    char path[900];
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("# synthetic: true (rendered from a model trajectory)\ntrial,bias_deg,amp_deg,freq_hz,source,calib\n"
+          "v40,40,15,0.9,b40.mp4,calib.ini\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s batch %s -o %s/out --quiet", b, path, d) == 0);
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(40, 15, 0.9);
+    tb_model m;
+    tb_steady s;
+    CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
+    CHECK_OK(tb_steady_solve(&m, NULL, &s));
+    snprintf(path, sizeof path, "%s/out/summary.csv", d);
+    tb_summary sum;
+    CHECK_OK(tb_summary_read(path, &sum));
+    CHECK(sum.n == 1);
+    CHECK_NEAR(sum.rows[0].radius_m, s.radius_m, 0.02 * s.radius_m);
+    CHECK_NEAR(sum.rows[0].period_s, s.period_s, 0.02 * s.period_s);
+    tb_summary_free(&sum);
+    CHECK(tb_test_sh("test -s %s/out/overlay/v40.png && head -c 4 %s/out/overlay/v40.png | grep -q PNG", d, d) == 0);
+    CHECK(tb_test_sh("grep -q '^t,x,y' %s/out/traj/v40.csv", d) == 0);
+    CHECK(tb_test_sh("grep -q ',traj/v40.csv,overlay/v40.png,ok,' %s/out/trials.csv", d) == 0);
+    CHECK(tb_test_sh("%s report %s/out --no-identify && grep -q 'src=\"data:image/png;base64,iVBOR' %s/out/report.html", b, d, d) == 0);
+    return 0;
+}
