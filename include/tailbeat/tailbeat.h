@@ -18,5 +18,6 @@
 #include "tailbeat/import.h"
 #include "tailbeat/report.h"
 #include "tailbeat/batch.h"
+#include "tailbeat/discover.h"
 
 #endif

@@ -23,6 +23,8 @@ static const command COMMANDS[] = {
     {"track", tb_cmd_track, "track the LED in an overhead video: trajectory CSV (t,x,y,px,py,ok)"},
     {"calib", tb_cmd_calib, "pixel -> pool calibration from the rim, surveyed points or a checkerboard"},
     {"render", tb_cmd_render, "render a synthetic pool video (and its truth) from a trajectory"},
+    {"discover", tb_cmd_discover, "what the model gets wrong on a campaign, which effect explains it, the gain"},
+    {"synth", tb_cmd_synth, "synthetic campaign from the model with one hidden effect (truth beside it)"},
 };
 
 static void usage(FILE *f)
