@@ -14,11 +14,13 @@ extern "C" {
 #endif
 
 typedef struct tb_steady_opts {
-    double rtol, atol;       ///< integrator tolerances (default 1e-10, 1e-12)
-    double newton_tol;       ///< on the scaled periodicity residual (default 1e-10)
-    int max_iter;            ///< Newton iterations (default 30)
-    int warmup_cycles;       ///< plain cycles from rest before Newton (default 2)
-    int samples;             ///< samples of the final cycle for averages (default 256)
+    double rtol, atol;       ///< integrator tolerances (default 1e-8, 1e-10)
+    double newton_tol;       ///< on the scaled periodicity residual (default 1e-9)
+    int max_iter;            ///< quasi-Newton iterations (default 40)
+    int warmup_cycles;       ///< plain cycles from rest before Newton (default 1)
+    int samples;             ///< samples of the final cycle for averages (default 128)
+    bool has_guess;          ///< start the shooting from `guess` instead of warming up from rest
+    double guess[4];         ///< body state (u, v, r[, alpha]) at t = 0, e.g. a neighbouring pattern's
 } tb_steady_opts;
 
 tb_steady_opts tb_steady_opts_default(void);
@@ -37,12 +39,17 @@ typedef struct tb_steady {
     double dpsi_rad;         ///< heading change per tail-beat cycle
     double dx_m, dy_m;       ///< displacement per cycle in the body frame at phase 0
     double state[TB_NSTATE_MAX]; ///< periodic body state (u, v, r[, alpha]) at t = 0 in state[3..]
-    double center_x_m, center_y_m; ///< orbit centre when the cycle starts at the origin, heading 0
-    int iterations;          ///< Newton iterations used
+    double center_x_m, center_y_m; ///< orbit centre (water frame) when the cycle starts at the origin, heading 0
+    double drift_vx_mps, drift_vy_mps; ///< drift of the orbit centre in the pool (the water current)
+    int iterations;          ///< quasi-Newton iterations used
+    long cycles;             ///< tail-beat cycles integrated in all
     double residual;         ///< final scaled periodicity residual
 } tb_steady;
 
-/// Solves for the periodic orbit of `m`. Fails with TB_ERR_SOLVER (message
+/// Solves for the periodic orbit of `m`. Radius and centre are those of the
+/// orbit in the water's frame (with a current the pool-frame orbit drifts at
+/// drift_vx/vy); times, rates and speeds are in recorded time (true time /
+/// timebase scale), as tb_simulate() writes them. Fails with TB_ERR_SOLVER (message
 /// naming the pattern) when Newton does not converge.
 tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *o, tb_steady *out);
 

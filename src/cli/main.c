@@ -13,6 +13,16 @@ typedef struct command {
 static const command COMMANDS[] = {
     {"steady", tb_cmd_steady, "periodic steady state of a tail-beat pattern (radius, period, speed, thrust)"},
     {"sim", tb_cmd_sim, "simulate the model and write a trajectory CSV"},
+    {"sweep", tb_cmd_sweep, "the paper's Figs 4-9 sweeps as CSV and SVG"},
+    {"orbit", tb_cmd_orbit, "turning radius, period and drift of a trajectory, with standard errors"},
+    {"batch", tb_cmd_batch, "track and analyse every trial of a manifest in parallel; summary CSV"},
+    {"compare", tb_cmd_compare, "model variants against measured radius, period and forward swimming; best variant"},
+    {"identify", tb_cmd_identify, "identify hydrodynamic coefficients (Secs 3.2, 4.1, 4.2) and fit any parameters"},
+    {"report", tb_cmd_report, "self-contained HTML report of a batch output directory"},
+    {"import", tb_cmd_import, "import real trajectories (tanlab) as trajectory CSVs and a manifest"},
+    {"track", tb_cmd_track, "track the LED in an overhead video: trajectory CSV (t,x,y,px,py,ok)"},
+    {"calib", tb_cmd_calib, "pixel -> pool calibration from the rim, surveyed points or a checkerboard"},
+    {"render", tb_cmd_render, "render a synthetic pool video (and its truth) from a trajectory"},
     {"discover", tb_cmd_discover, "what the model gets wrong on a campaign, which effect explains it, the gain"},
     {"synth", tb_cmd_synth, "synthetic campaign from the model with one hidden effect (truth beside it)"},
 };
