@@ -298,9 +298,9 @@ static int test_slow_discover_single_freq_confounded(void)
     return 0;
 }
 
-// The real robot (tanlab-koopman, 1 Hz, biases -50..50): the STATES files are
-// converted to trajectory CSVs and a manifest here; discovery must run to
-// completion and say what the model gets wrong and what explains it best.
+// The real robot (tanlab-koopman, 1 Hz, biases -50..50), imported with
+// `tailbeat import tanlab`: discovery must run to completion and say what the
+// model gets wrong and what explains it best, with the gain.
 static int test_slow_discover_real_tanlab(void)
 {
     const char *sh = tb_test_shared();
@@ -309,44 +309,17 @@ static int test_slow_discover_real_tanlab(void)
     struct stat sb;
     if (!sh || stat(root, &sb) != 0) SKIP("shared/real/tanlab-koopman/trainingData not found");
     const char *dir = tb_test_tmpdir();
-    char path[1700];
-    snprintf(path, sizeof path, "%s/real.csv", dir);
-    FILE *man = fopen(path, "w");
-    CHECK(man);
-    fprintf(man, "# real: tanlab-koopman trainingData (converted by test_discover.c)\n");
-    fprintf(man, "trial,bias_deg,amp_deg,freq_hz,phase_deg,t_start,source,group\n");
-    int ntr = 0;
+    char path[2000];
+    snprintf(path, sizeof path, "%s/real/manifest.csv", dir);
     // Two of the four amplitudes (36 trials) keep the test short; the full
     // campaign runs the same way from the command line.
-    const int amps[] = {20, 30}, biases[] = {-50, -40, -30, -20, 0, 20, 30, 40, 50};
-    for (int ia = 0; ia < 2; ia++)
-        for (int ib = 0; ib < 9; ib++)
-            for (int k = 1; k <= 3; k++) {
-                char src[1400];
-                snprintf(src, sizeof src, "%s/Amp%dBias%d/STATES%d.txt", root, amps[ia], biases[ib], k);
-                FILE *f = fopen(src, "r");
-                if (!f) continue;
-                char out[1500];
-                snprintf(out, sizeof out, "%s/a%d_b%d_%d.csv", dir, amps[ia], biases[ib], k);
-                FILE *g = fopen(out, "w");
-                if (!g) { fclose(f); CHECK(g); }
-                fprintf(g, "# source: %s\n# bias_deg: %d\n# amp_deg: %d\n# freq_hz: 1\nt,x,y,psi,u,v,r\n", src, biases[ib], amps[ia]);
-                double t, v1, v2, om, psi, x, y, t0 = NAN;
-                while (fscanf(f, "%lf %lf %lf %lf %lf %lf %lf", &t, &v1, &v2, &om, &psi, &x, &y) == 7) {
-                    if (isnan(t0)) t0 = t;
-                    fprintf(g, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n", t, x, y, psi, v1, v2, om);
-                }
-                fclose(f);
-                fclose(g);
-                if (isnan(t0)) continue;
-                fprintf(man, "a%d_b%d_%d,%d,%d,1,0,%.6f,a%d_b%d_%d.csv,a%d_b%d\n", amps[ia], biases[ib], k, biases[ib], amps[ia],
-                        t0, amps[ia], biases[ib], k, amps[ia], biases[ib]);
-                ntr++;
-            }
-    fclose(man);
+    CHECK(tb_test_sh("'%s' import tanlab '%s' --amp 20,30 -o '%s' >/dev/null 2>&1", tb_test_bin(), root, path) == 0);
+    tb_manifest man;
+    CHECK_OK(tb_manifest_read(path, &man));
+    int ntr = (int)man.n;
+    tb_manifest_free(&man);
     CHECK(ntr >= 20);
-    if (tb_test_san()) SKIP("real-data discovery is not run under the sanitizers (too slow); converted files checked");
-    char res[1500], plots[1500], table[1500];
+    char res[1800], plots[1800], table[1800];
     snprintf(res, sizeof res, "%s/result.json", dir);
     snprintf(plots, sizeof plots, "%s/plots", dir);
     snprintf(table, sizeof table, "%s/table.csv", dir);
