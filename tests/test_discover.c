@@ -347,6 +347,31 @@ static int test_slow_discover_real_tanlab(void)
     return 0;
 }
 
+// The other held-out designs: leave one pattern out (a refit per pattern)
+// and a declared split; both must still find a hidden current on held-out data.
+static int test_slow_discover_holdout_modes(void)
+{
+    const char *modes[] = {"--holdout pattern", "--holdout split=p2"};
+    for (int k = 0; k < 2; k++) {
+        char *json = NULL, *truth = NULL, dargs[128];
+        snprintf(dargs, sizeof dargs, "%s --effects current,timebase", modes[k]);
+        if (dz_run("--effect current --seed 41 --patterns 3 --duration 8", dargs, &json, &truth)) {
+            free(json); free(truth); return 1;
+        }
+        char eff[64], hold[256];
+        dz_json_str(json, "effect", eff, sizeof eff);
+        dz_json_str(json, "holdout", hold, sizeof hold);
+        dz_print(modes[k], json);
+        fprintf(stderr, "  held out: %s\n", hold);
+        int ok = strcmp(eff, "current") == 0 && dz_json_in(json, "gain", "reduction_pct") > 0 &&
+                 (k == 0 ? strstr(hold, "leave one pattern out") != NULL : strstr(hold, "declared split") != NULL);
+        free(json);
+        free(truth);
+        CHECK(ok);
+    }
+    return 0;
+}
+
 // Bad input is rejected with a message and exit status 1 or 2.
 static int test_discover_cli_errors(void)
 {
