@@ -306,11 +306,6 @@ static void start_params(const dz_params *base, tb_effect_id e, dz_params *p)
     for (int i = 0; i < EFFECTS[e].np; i++) *(double *)((char *)p + EFFECTS[e].pd[i].off) = EFFECTS[e].start[i];
 }
 
-static void get_effect(const dz_params *p, tb_effect_id e, double *v)
-{
-    for (int i = 0; i < EFFECTS[e].np; i++) v[i] = *(const double *)((const char *)p + EFFECTS[e].pd[i].off);
-}
-
 static bool near_nominal(const dz_params *a, const dz_params *b)
 {
     return fabs(a->cd / b->cd - 1) < 0.05 && fabs(a->kd / b->kd - 1) < 0.05 && fabs(a->cl / b->cl - 1) < 0.05 &&
@@ -625,7 +620,6 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
     if (st) goto done;
     out->simulations = c.nsim;
     out->elapsed_s = now_s() - t0;
-    (void)get_effect;
 done:
     gsl_set_error_handler(old_handler);
     campaign_free(&c);

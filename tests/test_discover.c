@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 
 #include "harness.h"
+#include "trajfit.h"
 
 // --- small JSON helpers (the result is read as text, as a user's script would) ---
 
@@ -200,6 +201,73 @@ static int test_discover_servo_periodic_response(void)
     double c[3];
     tb_model_tail_cmd(&m, 0.37, c);
     CHECK_NEAR(tb_model_tail_periodic(&m, 0.37), c[0], 1e-15);
+    return 0;
+}
+
+// The evaluator (simulation in the water frame from the origin, closed-form
+// rigid alignment, current and clock added afterwards) against the generator
+// (tb_simulate from the true pose, in the pool frame): without noise the
+// true parameters leave a fraction of a micrometre (here with a current).
+static int test_discover_alignment_exact(void)
+{
+    char dir[1024], man_path[1100];
+    snprintf(dir, sizeof dir, "%s/exact", tb_test_tmpdir());
+    tb_synth_opts so = tb_synth_opts_default();
+    so.effect = TB_EFFECT_CURRENT;
+    so.params_given = true;
+    so.params[0] = 0.006;
+    so.params[1] = -0.004;
+    so.noise_m = 0;
+    so.missing_frac = 0;
+    so.base_jitter = 0;
+    so.npatterns = 3;
+    so.duration_s = 8;
+    CHECK_OK(tb_synth_campaign(dir, &so, NULL));
+    snprintf(man_path, sizeof man_path, "%s/manifest.csv", dir);
+    tb_manifest man;
+    CHECK_OK(tb_manifest_read(man_path, &man));
+    tb_discover_opts o = tb_discover_opts_default();
+    o.fit_base = false;
+    o.effects_mask = 1u << TB_EFFECT_CURRENT;
+    tb_discovery d;
+    tb_status st = tb_discover(&man, &o, &d);
+    tb_manifest_free(&man);
+    CHECK_OK(st);
+    fprintf(stderr, "  base RMS %.3g m, with the current %.3g m; current (%.6g, %.6g) m/s\n", d.cand[0].rms_m,
+            d.cand[TB_EFFECT_CURRENT].rms_m, d.cand[TB_EFFECT_CURRENT].params[0], d.cand[TB_EFFECT_CURRENT].params[1]);
+    CHECK(d.cand[TB_EFFECT_CURRENT].rms_m < 2e-5);
+    CHECK(d.cand[0].rms_m > 50 * d.cand[TB_EFFECT_CURRENT].rms_m);
+    CHECK_NEAR(d.cand[TB_EFFECT_CURRENT].params[0], 0.006, 2e-5);
+    CHECK_NEAR(d.cand[TB_EFFECT_CURRENT].params[1], -0.004, 2e-5);
+    tb_discovery_free(&d);
+    return 0;
+}
+
+// Effective sample size from the lag-1 autocorrelation: for an AR(1) series
+// the variance of the mean over many realisations is sigma^2 / n_eff.
+static int test_discover_effective_sample_size(void)
+{
+    unsigned long long rng = 12345;
+    const int n = 2000, reps = 400;
+    const double rho = 0.8;
+    double s = 0, ss = 0;
+    for (int r = 0; r < reps; r++) {
+        double x = tb_test_normal(&rng), m = 0;
+        for (int k = 0; k < n; k++) {
+            m += x;
+            x = rho * x + sqrt(1 - rho * rho) * tb_test_normal(&rng);
+        }
+        m /= n;
+        s += m;
+        ss += m * m;
+    }
+    double var = ss / reps - (s / reps) * (s / reps);
+    double ne = dz_n_eff((size_t)n, rho, 1);
+    CHECK_NEAR(ne, n * 0.2 / 1.8, 1e-9);
+    // var = 1 / n_eff within the Monte-Carlo error (about 7 % for 400 replicates).
+    CHECK_NEAR(var * ne, 1.0, 0.25);
+    CHECK_NEAR(dz_n_eff(1000, 0, 3), 1000, 1e-9);
+    CHECK(dz_n_eff(1000, 0.9999, 3) >= 13);
     return 0;
 }
 

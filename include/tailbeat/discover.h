@@ -148,7 +148,9 @@ typedef struct tb_discovery {
 } tb_discovery;
 
 /// Runs discovery on the manifest's trajectory trials (video sources are an
-/// error: track them first). `out` is freed with tb_discovery_free().
+/// error: track them first). `out` is freed with tb_discovery_free(). Turns
+/// GSL's abort-on-error handler off for its duration (restored on return), so
+/// do not run it concurrently with other code that sets GSL's handler.
 tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out);
 void tb_discovery_free(tb_discovery *d);
 
