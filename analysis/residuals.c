@@ -474,6 +474,10 @@ int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params
                tb_effect_name(d->effect), d->cand[d->effect].reduction_pct);
     else
         append(s, cap, " No candidate effect gives a significant and held-out improvement.");
+    double best_rms = d->cand[d->effect].rms_m;
+    if (d->effect && best_rms > 2 * d->noise_m)
+        append(s, cap, " Even so it leaves %.1f mm RMS on the training trials against %.1f mm of noise: part of the "
+               "disagreement is not explained by any single candidate.", 1e3 * best_rms, 1e3 * d->noise_m);
     if (plot_dir && plot_dir[0]) st = write_plots(plot_dir, c, man, d, kb, ke, es, et, freq, bias);
 done:
     if (kb) for (int i = 0; i < n; i++) free(kb[i].buf);
