@@ -242,12 +242,17 @@ static int write_plots(const char *dir, dz_campaign *c, const tb_manifest *man, 
     if (!st) st = tb_plot_save(&p, path);
     double *pt = malloc((size_t)n * sizeof(double));
     if (!pt) { free(ix); return tb_fail(TB_ERR_NOMEM, "discover: out of memory"); }
-    for (int i = 0; i < n; i++) pt[i] = 100 * et[i];
+    // Only trials that turn enough for a ratio (no NaN points in the plot).
+    double *pb = malloc((size_t)n * sizeof(double));
+    if (!pb) { free(pt); free(ix); return tb_fail(TB_ERR_NOMEM, "discover: out of memory"); }
+    size_t m = 0;
+    for (int i = 0; i < n; i++)
+        if (isfinite(et[i])) { pt[m] = 100 * et[i]; pb[m] = bias[i]; m++; }
     p = tb_plot_default();
     p.title = "Net turn: measured / base model - 1";
     p.xlabel = "bias (deg)";
     p.ylabel = "turn error (%)";
-    tb_plot_add(&p, TB_PLOT_POINTS, bias, pt, (size_t)n, "turning trials", "#1f77b4");
+    tb_plot_add(&p, TB_PLOT_POINTS, pb, pt, m, "turning trials", "#1f77b4");
     snprintf(path, sizeof path, "%s/turn_error_vs_bias.svg", dir);
     if (!st) st = tb_plot_save(&p, path);
     p = tb_plot_default();
@@ -273,6 +278,7 @@ static int write_plots(const char *dir, dz_campaign *c, const tb_manifest *man, 
         snprintf(path, sizeof path, "%s/track_%d.svg", dir, i + 1);
         st = tb_plot_save(&p, path);
     }
+    free(pb);
     free(pt);
     free(ix);
     return st;
