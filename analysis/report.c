@@ -1,6 +1,7 @@
 // The HTML report of a batch output directory: one self-contained page.
 #include "tailbeat/report.h"
 
+#include <dirent.h>
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
@@ -345,6 +346,93 @@ static void identify_section(FILE *f, const tb_summary *s, const tb_compare *c, 
     fputs("</table>\n", f);
 }
 
+static int cmp_str(const void *a, const void *b)
+{
+    return strcmp(*(char *const *)a, *(char *const *)b);
+}
+
+// The first value of "key" in a JSON text, as text (string without quotes);
+// "" when absent. Enough for the top-level fields of tailbeat's own output.
+static void json_first(const char *json, const char *key, char *buf, size_t cap)
+{
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\"", key);
+    buf[0] = '\0';
+    const char *p = strstr(json, pat);
+    if (!p) return;
+    p += strlen(pat);
+    while (*p == ' ' || *p == ':' || *p == '\n') p++;
+    size_t n = 0;
+    if (*p == '"') {
+        for (p++; *p && *p != '"' && n + 1 < cap; p++) {
+            if (*p == '\\' && p[1]) p++;
+            buf[n++] = *p;
+        }
+    } else {
+        while (*p && *p != ',' && *p != '}' && *p != '\n' && n + 1 < cap) buf[n++] = *p++;
+    }
+    buf[n] = '\0';
+}
+
+// Discovery (tailbeat discover --plot OUTDIR/discover -o OUTDIR/discover/discover.json),
+// when it was run on this batch: the named effect, the gain, the residual
+// signature, the residual plots and the whole result.
+static void discover_section(FILE *f, const char *outdir)
+{
+    char dir[4300], path[4400];
+    snprintf(dir, sizeof dir, "%s/discover", outdir);
+    snprintf(path, sizeof path, "%s/discover.json", dir);
+    char *js = slurp(path, NULL);
+    if (!js) {
+        fputs("<p>Not run on this batch (<code>tailbeat discover MANIFEST --plot OUTDIR/discover -o "
+              "OUTDIR/discover/discover.json</code> adds it here).</p>\n", f);
+        return;
+    }
+    char effect[128], sig[2048], before[64], after[64], red[64], metric[512];
+    json_first(js, "effect", effect, sizeof effect);
+    json_first(js, "residual_signature", sig, sizeof sig);
+    json_first(js, "heldout_rms_before", before, sizeof before);
+    json_first(js, "heldout_rms_after", after, sizeof after);
+    json_first(js, "reduction_pct", red, sizeof red);
+    json_first(js, "metric", metric, sizeof metric);
+    fputs("<p>Effect named: <b>", f);
+    esc(f, effect);
+    fputs("</b>. Held-out error before ", f);
+    esc(f, before);
+    fputs(", after ", f);
+    esc(f, after);
+    fputs(" (reduction ", f);
+    esc(f, red);
+    fputs(" %; ", f);
+    esc(f, metric);
+    fputs(").</p>\n<p>", f);
+    esc(f, sig);
+    fputs("</p>\n", f);
+    DIR *d = opendir(dir);
+    if (d) {
+        char *names[64];
+        int n = 0;
+        struct dirent *e;
+        while ((e = readdir(d)) && n < 64) {
+            size_t len = strlen(e->d_name);
+            if (len > 4 && strcmp(e->d_name + len - 4, ".svg") == 0) names[n++] = strdup(e->d_name);
+        }
+        closedir(d);
+        qsort(names, (size_t)n, sizeof names[0], cmp_str);
+        for (int i = 0; i < n; i++) {
+            if (names[i]) {
+                snprintf(path, sizeof path, "%s/%s", dir, names[i]);
+                inline_svg_file(f, path);
+            }
+            free(names[i]);
+        }
+    }
+    fputs("<details><summary>the whole discovery result (JSON)</summary><pre>", f);
+    esc(f, js);
+    fputs("</pre></details>\n", f);
+    free(js);
+}
+
 static const char CSS[] =
     "body{font-family:sans-serif;margin:2em;color:#222;max-width:1400px}"
     "table{border-collapse:collapse;margin:1em 0;font-size:13px}"
@@ -408,6 +496,8 @@ tb_status tb_report_write(const char *outdir, const char *html, const tb_report_
         if (!have_c) fputs("<p>Not identified (no comparison).</p>\n", f);
         else if (o->identify) identify_section(f, &s, &c, o);
         else fputs("<p>Identification skipped (--no-identify).</p>\n", f);
+        fputs("<h2>What the model gets wrong (discovery)</h2>\n", f);
+        discover_section(f, outdir);
         snprintf(path, sizeof path, "%s/errors.txt", outdir);
         char *errs = slurp(path, NULL);
         if (errs && errs[0]) {
