@@ -137,7 +137,10 @@ static void json_fit(tb_json *j, const char *key, const tb_fit_opts *o, const tb
 
 static void text_fit(FILE *f, const tb_fit_opts *o, const tb_fit_result *r)
 {
-    for (int i = 0; i < r->nparam; i++) fprintf(f, "  %-20s %.6g +- %.3g\n", o->param[i], r->value[i], r->se[i]);
+    for (int i = 0; i < r->nparam; i++) {
+        if (isfinite(r->se[i])) fprintf(f, "  %-20s %.6g +- %.3g\n", o->param[i], r->value[i], r->se[i]);
+        else fprintf(f, "  %-20s %.6g (no SE: %s)\n", o->param[i], r->value[i], r->dof == 0 ? "exact fit, dof 0" : "singular");
+    }
     fprintf(f, "  rms %.4g (%d residuals, dof %d)", r->rms, r->nres, r->dof);
     if (isfinite(r->rms_radius_rel)) fprintf(f, ", radius %.2f %%", 100 * r->rms_radius_rel);
     if (isfinite(r->rms_period_rel)) fprintf(f, ", period %.2f %%", 100 * r->rms_period_rel);
