@@ -403,3 +403,33 @@ static int test_slow_experiments_video_batch(void)
     CHECK(tb_test_sh("%s report %s/out --no-identify && grep -q 'src=\"data:image/png;base64,iVBOR' %s/out/report.html", b, d, d) == 0);
     return 0;
 }
+
+// An interrupted batch (SIGKILL to the batch and its workers) leaves only
+// complete results: every per-trial file that exists parses, and the next
+// run finishes the campaign.
+static int test_experiments_batch_interrupted(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK_OK(exp_campaign(d, false));
+    CHECK(tb_test_sh("setsid sh -c 'echo $$ > %s/pgid; exec %s batch %s/manifest.csv -j 2 -o %s/out --quiet' & "
+                     "for i in $(seq 200); do [ $(ls %s/out/trials 2>/dev/null | grep -c 'csv$') -ge 3 ] && break; sleep 0.02; done; "
+                     "kill -9 -$(cat %s/pgid) 2>/dev/null; wait; true", d, tb_test_bin(), d, d, d, d) == 0);
+    char path[900];
+    int complete = 0;
+    for (size_t i = 0; i < EXP_NPAT; i++)
+        for (int r = 1; r <= 2; r++) {
+            snprintf(path, sizeof path, "%s/out/trials/b%g_a%g_f%g_r%d.csv", d, EXP_PATTERNS[i].b, EXP_PATTERNS[i].a,
+                     EXP_PATTERNS[i].f, r);
+            FILE *f = fopen(path, "r");
+            if (!f) continue;
+            fclose(f);
+            // a result is whole: header, one row ending in the steady flag
+            CHECK(tb_test_sh("tail -1 %s | grep -Eq ',(0|1)$'", path) == 0);
+            complete++;
+        }
+    fprintf(stderr, "  %d results complete when killed\n", complete);
+    CHECK(complete >= 3);
+    CHECK(tb_test_sh("%s batch %s/manifest.csv -j 2 -o %s/out --quiet", tb_test_bin(), d, d) == 0);
+    CHECK(tb_test_sh("test $(grep -c ',ok,' %s/out/trials.csv) -eq 15", d) == 0);
+    return 0;
+}
