@@ -67,6 +67,7 @@ tb_status tb_forward_set_add(tb_forward_set *s, const char *path, const char *tr
     in->target.pat.phase_rad = ph * M_PI / 180;
     in->target.t_start_s = isfinite(t_start_s) ? t_start_s : t0;
     in->target.t_end_s = NAN;
+    in->target.align = TB_ALIGN_PATH;
     in->trial = name;
     s->n++;
     return TB_OK;
@@ -326,7 +327,9 @@ static tb_status run_forward(const tb_forward_input *in, tb_compare *c, const tb
     fw->n = m;
     for (int v = 0; v < TB_NVARIANT; v++) {
         if (!c->v[v].present) continue;
-        if (tb_predict_traj(&c->v[v].robot, &c->v[v].opts, &in->target, 1e-8, sx, sy)) continue;
+        tb_target_traj tg = in->target;
+        tg.align = o->align;
+        if (tb_predict_traj(&c->v[v].robot, &c->v[v].opts, &tg, 1e-8, sx, sy)) continue;
         fw->xm[v] = buf + (3 + 3 * v) * n;
         fw->ym[v] = fw->xm[v] + n;
         fw->err[v] = fw->ym[v] + n;
@@ -340,7 +343,6 @@ static tb_status run_forward(const tb_forward_input *in, tb_compare *c, const tb
         }
         fw->rms_m[v] = rms_of(ss, cnt);
     }
-    (void)o;
     return TB_OK;
 }
 

@@ -260,7 +260,29 @@ tb_status tb_predict_traj(const tb_robot *robot, const tb_model_opts *mopts, con
         ys[i] = (1 - w) * sy[k] + w * sy[k + 1];
     }
     tb_traj_free(&sim);
-    if (!have_psi) {
+    if (!have_psi && t->align == TB_ALIGN_START) {
+        // The measured start: the robot at rest before its first tail beat.
+        double px0 = 0, py0 = 0, ns = 0;
+        for (size_t i = 0; i <= i0; i++)
+            if (tb_traj_valid(tr, i) && T[i] <= t->t_start_s + 1e-9) { px0 += X[i]; py0 += Y[i]; ns++; }
+        if (ns == 0) { px0 = X[i0]; py0 = Y[i0]; ns = 1; }
+        px0 /= ns;
+        py0 /= ns;
+        // Heading: the measured chord from the start to the first sample 10 cm
+        // away, against the model's chord over the same time.
+        size_t k = i1 - 1;
+        for (size_t i = i0 + 1; i < i1; i++)
+            if (tb_traj_valid(tr, i) && hypot(X[i] - px0, Y[i] - py0) >= 0.10) { k = i; break; }
+        while (k > i0 && (!tb_traj_valid(tr, k) || isnan(xs[k]))) k--;
+        double am = atan2(Y[k] - py0, X[k] - px0), as = atan2(ys[k] - ys[i0], xs[k] - xs[i0]);
+        double th = k > i0 && isfinite(as) ? am - as : 0, c = cos(th), s = sin(th), bx = xs[i0], by = ys[i0];
+        for (size_t i = i0; i < i1; i++) {
+            if (isnan(xs[i])) continue;
+            double dx = xs[i] - bx, dy = ys[i] - by;
+            xs[i] = px0 + c * dx - s * dy;
+            ys[i] = py0 + s * dx + c * dy;
+        }
+    } else if (!have_psi) {
         // Align the start: a rigid least-squares registration (rotation and
         // translation) of the model path onto the measured one over the
         // window, so that neither the noise of the first fix nor an unknown

@@ -177,6 +177,16 @@ static int test_compare_forward_cli(void)
     fprintf(stderr, "  forward RMS: fixed %.4f m, adapted %.4f m\n", e_fixed, e_adapt);
     CHECK(e_adapt < 0.002);
     CHECK(e_fixed > 3 * e_adapt);
+    // Aligned on the start instead (position at rest, heading from the first 10 cm): same verdict.
+    CHECK(tb_test_capture(out, sizeof out, "%s compare %s --forward %s --curve-points 0 --no-plots --align start --json",
+                          tb_test_bin(), sum, fwd) == 0);
+    f = strstr(out, "\"forward\"");
+    CHECK(f);
+    double s_fixed = tb_test_json_num(strstr(f, "\"fixed_beta\""), "rms_pos_m");
+    double s_adapt = tb_test_json_num(strstr(f, "\"adapted_beta\""), "rms_pos_m");
+    fprintf(stderr, "  forward RMS aligned on the start: fixed %.4f m, adapted %.4f m\n", s_fixed, s_adapt);
+    CHECK(s_adapt < 0.004 && s_fixed > 3 * s_adapt);
+    CHECK(tb_test_sh("%s compare %s --align sideways 2>/dev/null", tb_test_bin(), sum) == 2);
     static const char *const files[] = {"compare.json", "compare.csv", "sweeps.csv", "forward.csv", "radius_bias.svg",
                                         "period_bias.svg", "radius_amp.svg", "period_freq.svg", "forward_x.svg",
                                         "forward_y.svg", "forward_path.svg", "forward_err.svg"};

@@ -142,7 +142,7 @@ static int test_identify_fit_trajectories(void)
         }
         // positions only, as a tracker gives
         for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr[k].col[c]); tr[k].col[c] = NULL; }
-        tt[k] = (tb_target_traj){&tr[k], p, 0, NAN};
+        tt[k] = (tb_target_traj){&tr[k], p, 0, NAN, TB_ALIGN_PATH};
     }
     tb_fit_opts o = tb_fit_opts_default();
     CHECK_OK(tb_fit_opts_add(&o, "hydro.cd"));

@@ -93,7 +93,7 @@ static int test_slow_import_tanlab_identify(void)
     double ss0 = 0, n0 = 0;
     for (size_t i = 0; i < m.n; i++) {
         CHECK_OK(tb_traj_read(m.trials[i].source, &tr[i]));
-        tt[i] = (tb_target_traj){&tr[i], tb_pattern_deg(m.trials[i].bias_deg, m.trials[i].amp_deg, 1), m.trials[i].t_start_s, NAN};
+        tt[i] = (tb_target_traj){&tr[i], tb_pattern_deg(m.trials[i].bias_deg, m.trials[i].amp_deg, 1), m.trials[i].t_start_s, NAN, TB_ALIGN_PATH};
         double *xs = malloc(tr[i].n * sizeof *xs), *ys = malloc(tr[i].n * sizeof *ys);
         tb_model_opts mo = tb_model_opts_default();
         CHECK_OK(tb_predict_traj(&rb, &mo, &tt[i], 1e-7, xs, ys));

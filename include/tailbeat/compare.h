@@ -51,6 +51,7 @@ typedef struct tb_compare_opts {
     double adapt_bias_deg[32];
     int curve_points;            ///< model-curve points per sweep for plots (default 13; 0: none)
     double rtol;                 ///< steady-state integrator tolerance (default 1e-9)
+    tb_align align;              ///< forward trials without heading (default TB_ALIGN_PATH)
 } tb_compare_opts;
 
 tb_compare_opts tb_compare_opts_default(void);

@@ -86,11 +86,19 @@ tb_target_steady tb_target_from_summary(const tb_summary_row *row);
 /// the trajectory has psi (and u, v, r), else from rest and then placed by a
 /// rigid least-squares registration (rotation + translation) of the model
 /// path onto the measured path over the window (unknown initial pose).
+/// How a model path is placed on a measured one without a measured heading.
+typedef enum tb_align {
+    TB_ALIGN_PATH,   ///< rigid least-squares registration over the window (default)
+    TB_ALIGN_START   ///< start on the measured start (mean of the samples up to the first
+                     ///< tail beat), heading from the chord to where the path is 10 cm away
+} tb_align;
+
 typedef struct tb_target_traj {
     const tb_traj *traj;            ///< borrowed
     tb_pattern pat;
     double t_start_s;               ///< first tail beat, in the trajectory's time
     double t_end_s;                 ///< last time used; NaN: the end
+    tb_align align;                 ///< without psi (default TB_ALIGN_PATH)
 } tb_target_traj;
 
 // ---------------------------------------------------------------------------

@@ -24,12 +24,14 @@ static const char HELP[] =
     "  --adapt-biases LIST    biases (deg) used to identify adapted_bias's law (default: the whole bias sweep)\n"
     "  --no-identify          use [bias_lift] cd0..kd1 from the robot file instead of identifying them\n"
     "  --curve-points N       model-curve points per sweep in the figures (default 13, 0: none)\n"
+    "  --align path|start     forward trials without heading: rigid registration of the model path over the\n"
+    "                         trial (default), or start on the measured start, heading from the first 10 cm\n"
     "  --rtol R               steady-state tolerance (default 1e-9)\n"
     "  --robot FILE           robot and coefficients of every variant (default: the paper's)\n"
     "  --no-body-motion, --current, --servo-tau, ... model effects shared by every variant\n"
     "  --json                 the JSON result on stdout (else a text table)\n";
 
-enum { O_JSON = 1, O_HELP, O_FORWARD, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CURVE, O_RTOL };
+enum { O_JSON = 1, O_HELP, O_FORWARD, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CURVE, O_RTOL, O_ALIGN };
 
 static void print_text(FILE *f, const tb_compare *c)
 {
@@ -61,9 +63,9 @@ int tb_cmd_compare(int argc, char **argv)
         {"forward", required_argument, 0, O_FORWARD}, {"plots", required_argument, 0, O_PLOTS},
         {"no-plots", no_argument, 0, O_NOPLOTS},   {"adapt-biases", required_argument, 0, O_ABIAS},
         {"no-identify", no_argument, 0, O_NOID},   {"curve-points", required_argument, 0, O_CURVE},
-        {"rtol", required_argument, 0, O_RTOL},
+        {"rtol", required_argument, 0, O_RTOL},    {"align", required_argument, 0, O_ALIGN},
     };
-    int nlo = tb_cli_model_longopts(lo, 9);
+    int nlo = tb_cli_model_longopts(lo, 10);
     memset(&lo[nlo], 0, sizeof lo[nlo]);
     tb_cli_model cm;
     tb_cli_model_init(&cm);
@@ -83,6 +85,11 @@ int tb_cmd_compare(int argc, char **argv)
         case O_PLOTS: plots = optarg; break;
         case O_NOPLOTS: noplots = true; break;
         case O_NOID: co.identify_bias_law = false; break;
+        case O_ALIGN:
+            if (strcmp(optarg, "path") == 0) co.align = TB_ALIGN_PATH;
+            else if (strcmp(optarg, "start") == 0) co.align = TB_ALIGN_START;
+            else return tb_usage_error(cmd, "--align must be 'path' or 'start', got '%s'", optarg);
+            break;
         case O_CURVE: if (!tb_arg_int(cmd, "--curve-points", optarg, 0, 64, &l)) return TB_EXIT_USAGE; co.curve_points = (int)l; break;
         case O_RTOL: if (!tb_arg_double(cmd, "--rtol", optarg, &co.rtol) || !(co.rtol > 0)) return TB_EXIT_USAGE; break;
         case O_ABIAS: {
