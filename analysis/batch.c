@@ -312,6 +312,23 @@ static void write_crash(const tb_trial *t, const char *outdir, const char *key, 
     tb_out_commit(&of);
 }
 
+// Index of an earlier trial whose id maps to the same file name as trial i
+// (with the reason in `why`), or -1.
+static int clash_with(const tb_manifest *m, size_t i, char *why, size_t cap)
+{
+    char fi[256], fk[256];
+    tb_batch_trial_file(m->trials[i].id, fi, sizeof fi);
+    for (size_t k = 0; k < i; k++) {
+        tb_batch_trial_file(m->trials[k].id, fk, sizeof fk);
+        if (strcmp(fi, fk) == 0) {
+            snprintf(why, cap, "%.200s:%d: trial '%s' skipped: its file name '%s' is that of trial '%s' (line %d)", m->path,
+                     m->trials[i].line, m->trials[i].id, fi, m->trials[k].id, m->trials[k].line);
+            return (int)k;
+        }
+    }
+    return -1;
+}
+
 // ---------------------------------------------------------------------------
 // Aggregation
 
@@ -344,6 +361,8 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
     if (!g) { tb_out_abort(&tf); return tb_fail(TB_ERR_NOMEM, "batch: out of memory"); }
     for (size_t i = 0; i < m->n; i++) {
         const tb_trial *t = &m->trials[i];
+        char why[600];
+        if (clash_with(m, i, why, sizeof why) >= 0) continue;
         tb_batch_trial_file(t->id, fname, sizeof fname);
         snprintf(path, sizeof path, "%s/trials/%s.csv", outdir, fname);
         tb_csv c;
@@ -482,6 +501,15 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
         snprintf(sub, sizeof sub, "%s/overlay", outdir);
         if (st == TB_OK) st = mkdir_p(sub);
     }
+    // Trial ids that map to the same result file name cannot both be run.
+    bool *clash = st == TB_OK ? calloc(m.n + 1, sizeof *clash) : NULL;
+    if (st == TB_OK && !clash) st = tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    for (size_t i = 0; st == TB_OK && i < m.n; i++) {
+        char why[600];
+        if (!(clash[i] = clash_with(&m, i, why, sizeof why) >= 0)) continue;
+        stats->bad_rows++;
+        if (!o->only) fprintf(stderr, "batch: skipped: %s\n", why);
+    }
     size_t first = 0, last = m.n;
     if (st == TB_OK && o->only) {
         size_t k;
@@ -500,6 +528,7 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
         settings_key(&m.trials[i], o, keys[i], sizeof keys[i]);
         tb_batch_trial_file(m.trials[i].id, fname, sizeof fname);
         snprintf(res_path, sizeof res_path, "%s/trials/%s.csv", outdir, fname);
+        if (clash[i]) continue;
         if (!o->force && up_to_date(res_path, &m.trials[i], keys[i])) { stats->skipped++; progress(o, "%s: up to date", m.trials[i].id); }
         else todo[ntodo++] = (int)i;
     }
@@ -570,6 +599,8 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
         if ((st = tb_out_open(&ef, path)) == TB_OK) {
             for (int i = 0; i < m.nerr; i++) fprintf(ef.f, "skipped: %s\n", m.errors[i]);
             for (size_t i = 0; i < m.n; i++) {
+                char why[600];
+                if (clash_with(&m, i, why, sizeof why) >= 0) { fprintf(ef.f, "skipped: %s\n", why); continue; }
                 char fname[256], rp[4400];
                 tb_batch_trial_file(m.trials[i].id, fname, sizeof fname);
                 snprintf(rp, sizeof rp, "%s/trials/%s.csv", outdir, fname);
@@ -588,6 +619,7 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
     }
     free(keys);
     free(todo);
+    free(clash);
     tb_manifest_free(&m);
     stats->seconds = now_s() - t0;
     return st;

@@ -101,6 +101,8 @@ static tb_status exp_campaign(const char *dir, bool bad)
         fputs("b20_a15_f0.9_r1,25,15,0.9,0,forward.csv,turn\n", m); // duplicate id
         fputs("nan,abc,15,0.9,0,forward.csv,turn\n", m);
         fputs("wide,80,15,0.9,0,forward.csv,turn\n", m);           // outside the model's range
+        fputs("clash/1,0,15,0.9,0,forward.csv,forward\n", m);      // file names: clash_1 twice
+        fputs("clash_1,0,15,0.9,0,forward.csv,forward\n", m);
     }
     fclose(m);
     fclose(t);
@@ -148,7 +150,8 @@ static int test_experiments_batch(void)
     CHECK(strstr(out, "'nan' skipped") || strstr(out, "bias_deg"));
     CHECK(strstr(out, "'wide' skipped"));
     CHECK(strstr(out, "broken: FAILED"));
-    CHECK(strstr(out, "16 trial(s): 16 run, 0 up to date, 1 failed; 4 manifest row(s) skipped; 8 group(s)"));
+    CHECK(strstr(out, "'clash_1' skipped: its file name 'clash_1' is that of trial 'clash/1'"));
+    CHECK(strstr(out, "18 trial(s): 17 run, 0 up to date, 1 failed; 5 manifest row(s) skipped; 8 group(s)"));
     CHECK(tb_test_sh("grep -q 'failed: broken' %s/out/errors.txt && grep -q \"skipped: .*'wide'\" %s/out/errors.txt", d, d) == 0);
     CHECK(tb_test_sh("grep -q '^broken,.*,failed,' %s/out/trials.csv", d) == 0);
     CHECK(no_tmp_files(d));
@@ -173,11 +176,11 @@ static int test_experiments_batch(void)
     // Re-run: every good trial up to date, the failed one retried.
     CHECK(tb_test_sh("%s batch %s/manifest.csv -j 2 -o %s/out 2>%s/log2", tb_test_bin(), d, d, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/log2", d) == 0);
-    CHECK(strstr(out, "1 run, 15 up to date, 1 failed"));
+    CHECK(strstr(out, "1 run, 16 up to date, 1 failed"));
     // A changed source is re-run; so is a trial whose settings changed (--bootstrap).
     CHECK(tb_test_sh("sleep 0.02; touch %s/b30_a15_f0.9_r2.csv", d) == 0);
     CHECK(tb_test_sh("%s batch %s/manifest.csv -o %s/out 2>%s/log3", tb_test_bin(), d, d, d) == 1);
-    CHECK(tb_test_capture(out, sizeof out, "cat %s/log3", d) == 0 && strstr(out, "2 run, 14 up to date"));
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/log3", d) == 0 && strstr(out, "2 run, 15 up to date"));
     CHECK(tb_test_sh("%s batch %s/manifest.csv -o %s/out --bootstrap 50 --only b40_a15_f0.9_r1 2>/dev/null", tb_test_bin(), d, d) == 0);
     // --only on an unknown trial, and bad usage
     CHECK(tb_test_sh("%s batch %s/manifest.csv -o %s/out --only nosuch 2>/dev/null", tb_test_bin(), d, d) == 1);
