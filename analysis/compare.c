@@ -602,6 +602,24 @@ static tb_status save_sweep_plots(const tb_compare *c, const char *dir, int k)
         if (e >= 0) p.s[e].yerr = what ? mps : mrs;
         snprintf(path, sizeof path, "%s/%s_%s.svg", dir, what ? "period" : "radius", SWEEP_NAME[k]);
         st = tb_plot_save(&p, path);
+        // One variant per figure over the bias sweep, as the paper's Figs 4, 10, 12, 13.
+        static const char *const FIG[TB_NVARIANT] = {"Fig 4", "Fig 10", "Fig 12", "Fig 13"};
+        for (int v = 0; v < TB_NVARIANT && k == 0 && st == TB_OK; v++) {
+            const tb_compare_variant *cv = &c->v[v];
+            if (!cv->present || cv->curve[0].n == 0) continue;
+            tb_plot q = tb_plot_default();
+            char t2[160];
+            snprintf(t2, sizeof t2, "%s style: %s vs bias, %s", FIG[v], what ? "period" : "radius", VNAME[v]);
+            q.title = t2;
+            q.xlabel = p.xlabel;
+            q.ylabel = p.ylabel;
+            tb_plot_add(&q, TB_PLOT_LINE, cv->curve[0].x, what ? cv->curve[0].period_s : cv->curve[0].radius_m,
+                        (size_t)cv->curve[0].n, "model", VCOLOR[v]);
+            int e2 = tb_plot_add(&q, TB_PLOT_ERRBAR, mx, what ? mp : mr, m, "measured (mean, SD)", "#000000");
+            if (e2 >= 0) q.s[e2].yerr = what ? mps : mrs;
+            snprintf(path, sizeof path, "%s/%s_bias_%s.svg", dir, what ? "period" : "radius", VNAME[v]);
+            st = tb_plot_save(&q, path);
+        }
     }
     free(buf);
     return st;

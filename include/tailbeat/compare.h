@@ -143,6 +143,8 @@ void tb_compare_write_json(const tb_compare *c, FILE *f);
 /// pattern), sweeps.csv (RMS per sweep), forward.csv, and SVG figures in the
 /// style of the paper (radius_bias.svg, period_bias.svg, ..._amp, ..._freq
 /// with every variant's curve and the measured mean with SD bars;
+/// radius_bias_VARIANT.svg, period_bias_VARIANT.svg one variant each, as the
+/// paper's Figs 4, 10, 12, 13;
 /// forward_x.svg, forward_y.svg, forward_path.svg, forward_err.svg).
 tb_status tb_compare_save(const tb_compare *c, const char *dir);
 
