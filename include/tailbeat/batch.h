@@ -10,6 +10,19 @@
 ///   OUTDIR/summary.csv      one row per pattern group: mean and SD
 ///   OUTDIR/errors.txt       the manifest rows skipped and the trials that failed
 /// Every file is written to a temporary and renamed.
+///
+/// Columns of trials/ID.csv and trials.csv: trial, group, kind, bias_deg,
+/// amp_deg, freq_hz, phase_deg, t_start (s, first tail beat), source, traj
+/// (the trajectory analysed; relative to OUTDIR when inside it), overlay,
+/// status (ok, failed, missing), message, radius_m, radius_se_m, period_s,
+/// period_se_s, center_x, center_y (m), drift_vx, drift_vy (m/s),
+/// drift_significant (0/1), revolutions (turns in the analysis window),
+/// t_from, t_to (s, window), n_used, rms_residual_m, speed_mps, straight
+/// (0/1), beta0_rad (cycle mean |beta|, when the trajectory has psi),
+/// duration_s, valid_fraction, warning, method (from the orbit fit), steady
+/// (1: a turning trial whose window covers min_revolutions; only these enter
+/// the summary's radius and period). A per-trial file also has the metadata
+/// `# settings:` (fingerprint of the trial's row and the options).
 #ifndef TAILBEAT_BATCH_H
 #define TAILBEAT_BATCH_H
 
