@@ -137,7 +137,10 @@ static void json_fit(tb_json *j, const char *key, const tb_fit_opts *o, const tb
 
 static void text_fit(FILE *f, const tb_fit_opts *o, const tb_fit_result *r)
 {
-    for (int i = 0; i < r->nparam; i++) fprintf(f, "  %-20s %.6g +- %.3g\n", o->param[i], r->value[i], r->se[i]);
+    for (int i = 0; i < r->nparam; i++) {
+        if (isfinite(r->se[i])) fprintf(f, "  %-20s %.6g +- %.3g\n", o->param[i], r->value[i], r->se[i]);
+        else fprintf(f, "  %-20s %.6g (no SE: %s)\n", o->param[i], r->value[i], r->dof == 0 ? "exact fit, dof 0" : "singular");
+    }
     fprintf(f, "  rms %.4g (%d residuals, dof %d)", r->rms, r->nres, r->dof);
     if (isfinite(r->rms_radius_rel)) fprintf(f, ", radius %.2f %%", 100 * r->rms_radius_rel);
     if (isfinite(r->rms_period_rel)) fprintf(f, ", period %.2f %%", 100 * r->rms_period_rel);
@@ -377,7 +380,7 @@ static int run_fit(args *a, FILE *f)
             if (tb_traj_read(t->source, &tr[ntt])) { fprintf(stderr, "tailbeat identify: skipped: %s\n", tb_last_error()); rc = 1; continue; }
             tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
             p.phase_rad = t->phase_deg * M_PI / 180;
-            tt[ntt] = (tb_target_traj){&tr[ntt], p, t->t_start_s, NAN};
+            tt[ntt] = (tb_target_traj){&tr[ntt], p, t->t_start_s, NAN, TB_ALIGN_PATH};
             ntt++;
         }
         if (st == TB_OK && ntt == 0) st = tb_fail(TB_ERR_INPUT, "%s: no trajectory to fit", a->input);
