@@ -272,24 +272,55 @@ tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg
     const int H = samples[0].rows, W = samples[0].cols, S = (int)samples.size();
     bg->m.create(H, W, CV_8UC1);
     std::vector<unsigned char> v((size_t)S);
-    for (int y = 0; y < H; y++) {
-        unsigned char *out = bg->m.ptr<unsigned char>(y);
-        for (int x = 0; x < W; x++) {
-            for (int s = 0; s < S; s++) v[(size_t)s] = samples[(size_t)s].ptr<unsigned char>(y)[x];
-            std::nth_element(v.begin(), v.begin() + S / 2, v.end());
-            out[x] = v[(size_t)(S / 2)];
+    std::vector<cv::Mat> masks; // 255 where a sample shows the target, not the background
+    // Per-pixel median over the samples whose pixel is not masked (all of
+    // them when fewer than 3 are left).
+    auto median = [&]() {
+        for (int y = 0; y < H; y++) {
+            unsigned char *out = bg->m.ptr<unsigned char>(y);
+            for (int x = 0; x < W; x++) {
+                int m = 0;
+                for (int k = 0; k < S; k++)
+                    if (masks.empty() || !masks[(size_t)k].ptr<unsigned char>(y)[x]) v[(size_t)m++] = samples[(size_t)k].ptr<unsigned char>(y)[x];
+                if (m < 3) {
+                    m = 0;
+                    for (int k = 0; k < S; k++) v[(size_t)m++] = samples[(size_t)k].ptr<unsigned char>(y)[x];
+                }
+                std::nth_element(v.begin(), v.begin() + m / 2, v.begin() + m);
+                out[x] = v[(size_t)(m / 2)];
+            }
+        }
+    };
+    auto mad_noise = [&]() {
+        long hist[256] = {0}, total = 0;
+        for (int k = 0; k < std::min(S, 4); k++)
+            for (int y = 0; y < H; y++) {
+                const unsigned char *a = samples[(size_t)k].ptr<unsigned char>(y), *b = bg->m.ptr<unsigned char>(y);
+                for (int x = 0; x < W; x++) { hist[std::abs((int)a[x] - (int)b[x])]++; total++; }
+            }
+        long acc = 0;
+        int med = 0;
+        for (med = 0; med < 255; med++) { acc += hist[med]; if (2 * acc >= total) break; }
+        return med;
+    };
+    median();
+    // A slow target covers some pixels in half the samples or more and leaks
+    // into the median. Mask, in each sample, what differs from the median
+    // (with a margin for a halo) and take the median again, twice.
+    if (S >= 5) {
+        cv::Mat kernel = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(21, 21)), d;
+        masks.resize((size_t)S);
+        for (int pass = 0; pass < 2; pass++) {
+            double thr = std::max(8.0, 4 * 1.4826 * std::max(0.5, (double)mad_noise()));
+            for (int k = 0; k < S; k++) {
+                cv::absdiff(samples[(size_t)k], bg->m, d);
+                cv::threshold(d, masks[(size_t)k], thr, 255, cv::THRESH_BINARY);
+                cv::dilate(masks[(size_t)k], masks[(size_t)k], kernel);
+            }
+            median();
         }
     }
-    // Noise: median absolute deviation of a few samples from the median.
-    long hist[256] = {0}, total = 0;
-    for (int s = 0; s < std::min(S, 4); s++)
-        for (int y = 0; y < H; y++) {
-            const unsigned char *a = samples[(size_t)s].ptr<unsigned char>(y), *b = bg->m.ptr<unsigned char>(y);
-            for (int x = 0; x < W; x++) { hist[std::abs((int)a[x] - (int)b[x])]++; total++; }
-        }
-    long acc = 0;
-    int med = 0;
-    for (med = 0; med < 256; med++) { acc += hist[med]; if (2 * acc >= total) break; }
+    int med = mad_noise();
     // With integer levels a MAD of 0 still means about half a level of noise.
     *noise = 1.4826 * std::max(0.5, (double)med);
     return TB_OK;
@@ -359,12 +390,12 @@ tb_status tb_cv_blobs(tb_cv_blobber *b, const tb_cv_image *diff, tb_cv_rect rect
             size_t head = 0, tail = 0;
             b->queue[tail++] = y * W + x;
             b->seen[(size_t)y * W + x] = 1;
-            double sw = 0, swx = 0, swy = 0, peak = 0;
+            double sw = 0, swx = 0, swy = 0, peak = 0, mass = 0;
             int area = 0, bx0 = x, bx1 = x, by0 = y, by1 = y;
             while (head < tail) {
                 int p = b->queue[head++], py = p / W, px = p % W;
-                double v = d.ptr<unsigned char>(py)[px];
-                sw += v; swx += v * px; swy += v * py;
+                double v = d.ptr<unsigned char>(py)[px], wgt = v - threshold;
+                sw += wgt; swx += wgt * px; swy += wgt * py; mass += v;
                 if (v > peak) peak = v;
                 area++;
                 bx0 = std::min(bx0, px); bx1 = std::max(bx1, px);
@@ -389,7 +420,7 @@ tb_status tb_cv_blobs(tb_cv_blobber *b, const tb_cv_image *diff, tb_cv_rect rect
             bl.cy = swy / sw;
             bl.area_px = area;
             bl.peak = peak;
-            bl.mass = sw;
+            bl.mass = mass;
             bl.box = tb_cv_rect{bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1};
             bl.touches_edge = (bx0 == x0 && x0 > 0) || (by0 == y0 && y0 > 0) || (bx1 == x1 - 1 && x1 < d.cols) ||
                               (by1 == y1 - 1 && y1 < d.rows);

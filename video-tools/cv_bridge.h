@@ -65,7 +65,9 @@ tb_status tb_cv_reader_rewind(tb_cv_reader *r);
 
 // Per-pixel median (grey) of `nsamples` frames spread evenly over the video,
 // which is robust to a target passing through (it covers each pixel in fewer
-// than half of the samples). The samples are key frames decoded by the ffmpeg
+// than half of the samples); the median is taken again without the pixels
+// where each sample differs from it (dilated), so that a slow target that
+// lingers in half the samples does not leak into the background. The samples are key frames decoded by the ffmpeg
 // binary when the video has enough of them (fast); otherwise frames read in
 // order (short videos) or by seeking (long ones). `bg` (1 channel, 8-bit, frame size) receives the median; `noise`
 // the robust standard deviation (1.4826 MAD) of sample - median in grey
