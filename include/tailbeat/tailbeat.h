@@ -13,5 +13,11 @@
 #include "tailbeat/orbit.h"
 #include "tailbeat/campaign.h"
 #include "tailbeat/video.h"
+#include "tailbeat/identify.h"
+#include "tailbeat/compare.h"
+#include "tailbeat/import.h"
+#include "tailbeat/report.h"
+#include "tailbeat/batch.h"
+#include "tailbeat/discover.h"
 
 #endif

@@ -1,0 +1,64 @@
+/// \file batch.h
+/// Batch processing of a campaign (interface of `tailbeat batch`): every
+/// trial of a manifest is tracked (video sources) and its orbit analysed in
+/// parallel worker processes; repetitions are aggregated into the Measured
+/// summary CSV. Output directory layout:
+///   OUTDIR/trials/ID.csv    one trial's figures and flags (one row)
+///   OUTDIR/traj/ID.csv      the tracked trajectory (video sources)
+///   OUTDIR/overlay/ID.png   the tracker's overlay thumbnail (video sources)
+///   OUTDIR/trials.csv       every trial (rows of the manifest order)
+///   OUTDIR/summary.csv      one row per pattern group: mean and SD
+///   OUTDIR/errors.txt       the manifest rows skipped and the trials that failed
+/// Every file is written to a temporary and renamed.
+#ifndef TAILBEAT_BATCH_H
+#define TAILBEAT_BATCH_H
+
+#include <stdbool.h>
+
+#include "tailbeat/campaign.h"
+#include "tailbeat/orbit.h"
+#include "tailbeat/video.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/// Options; start from tb_batch_opts_default().
+typedef struct tb_batch_opts {
+    int jobs;                 ///< worker processes (default 1)
+    const char *only;         ///< run only this trial id (no aggregation); NULL: all
+    bool force;               ///< re-run trials that are up to date
+    bool aggregate;           ///< write trials.csv and summary.csv (default true)
+    bool overlay;             ///< overlay thumbnails for video trials (default true)
+    bool quiet;               ///< no per-trial progress on stderr
+    double min_revolutions;   ///< a turning trial's radius and period enter the summary only when its
+                              ///< analysis window (steady part, found by the orbit fit) covers this many
+                              ///< turns (default 0.75)
+    tb_orbit_opts orbit;      ///< orbit analysis (freq_hz is set per trial)
+    tb_track_opts track;      ///< tracking (overlay_path is set per trial)
+} tb_batch_opts;
+
+tb_batch_opts tb_batch_opts_default(void);
+
+/// What a run did.
+typedef struct tb_batch_stats {
+    int trials;               ///< usable trials in the manifest
+    int bad_rows;             ///< manifest rows skipped (named on stderr and in errors.txt)
+    int ran, skipped, failed; ///< trials run, up to date, failed
+    int groups;               ///< rows of summary.csv
+    double seconds;           ///< wall time
+} tb_batch_stats;
+
+/// Runs the batch. TB_OK when the manifest was read and the outputs written,
+/// even when rows were skipped or trials failed (see stats); a manifest that
+/// cannot be read, an unknown --only trial or an output directory that cannot
+/// be written are errors.
+tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_opts *o, tb_batch_stats *stats);
+
+/// File-name form of a trial id (characters other than [A-Za-z0-9._-] become '_').
+void tb_batch_trial_file(const char *id, char *out, size_t cap);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
