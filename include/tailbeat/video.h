@@ -18,10 +18,14 @@ typedef struct tb_calib tb_calib;
 
 /// Loads a calibration file; errors name the file and line.
 tb_status tb_calib_load(const char *path, tb_calib **out);
+/// Frees a calibration; accepts NULL.
 void tb_calib_destroy(tb_calib *c);
 /// Image size the calibration was made for (for checking against a video).
 void tb_calib_image_size(const tb_calib *c, int *width, int *height);
-/// Maps an image point (pixels) to pool metres.
+/// Maps an image point (pixels, distorted as recorded) to pool metres: lens
+/// distortion removed first when the calibration has a camera. With a rim
+/// calibration the origin is the pool centre, x to the image right, y to the
+/// image top; with surveyed points, the points' frame. NaN without a pool map.
 void tb_calib_to_pool(const tb_calib *c, double px, double py, double *x_m, double *y_m);
 
 /// Camera intrinsics with OpenCV's distortion model (radial k1, k2, k3,
