@@ -154,11 +154,10 @@ tb_status tb_traj_read(const char *path, tb_traj *out)
             st = tb_fail(TB_ERR_INPUT, "%s:%d: ok must be 0 or 1, got %g", path, c.line, row[TB_COL_OK]);
             break;
         }
-        // A missing x or y makes the sample missing (ok = 0), never guessed.
-        if (!isfinite(row[TB_COL_X]) || !isfinite(row[TB_COL_Y])) {
-            row[TB_COL_X] = row[TB_COL_Y] = NAN;
-            if (idx[TB_COL_OK] >= 0) row[TB_COL_OK] = 0;
-        }
+        // A missing x or y leaves the sample without a position (never
+        // guessed); `ok` keeps what the file says, since an uncalibrated track
+        // has detections (px, py, ok = 1) but no pool coordinates.
+        if (!isfinite(row[TB_COL_X]) || !isfinite(row[TB_COL_Y])) row[TB_COL_X] = row[TB_COL_Y] = NAN;
         if (idx[TB_COL_OK] >= 0 && isnan(row[TB_COL_OK])) row[TB_COL_OK] = isfinite(row[TB_COL_X]) ? 1 : 0;
         st = tb_traj_push(out, row);
     }

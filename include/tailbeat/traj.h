@@ -50,7 +50,8 @@ tb_status tb_traj_reserve(tb_traj *tr, size_t n);
 tb_status tb_traj_push(tb_traj *tr, const double row[TB_NCOL]);
 /// Adds a column (filled with NaN) if absent.
 tb_status tb_traj_add_col(tb_traj *tr, tb_col c);
-/// True when sample i has a position (ok != 0 and finite x, y).
+/// True when sample i has a position (ok != 0 and finite x, y). An
+/// uncalibrated track has ok = 1 with px, py but no x, y: not valid here.
 int tb_traj_valid(const tb_traj *tr, size_t i);
 
 /// Sets (or replaces) a metadata value; `val` is copied.
