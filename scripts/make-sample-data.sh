@@ -49,7 +49,8 @@ trial() { # id bias amp freq phase rep
   fi
   "$TB" sim --bias-deg "$b" --amp-deg "$a" --freq-hz "$f" --phase-deg "$ph" --t-end "$dur" --dt 0.01 \
       --from "$sx,$sy,0,0,0,0" --current "$CURRENT_VX,$CURRENT_VY" -o "$OUT/truth/$id.sim.csv"
-  "$TB" render "$OUT/truth/$id.sim.csv" -o "$OUT/$id.mp4" --truth "$OUT/truth/$id.render.csv" --seed "$seed" 2>/dev/null
+  "$TB" render "$OUT/truth/$id.sim.csv" -o "$OUT/$id.mp4" --truth "$OUT/truth/$id.render.csv" --seed "$seed" \
+      --survey "$OUT/survey.csv" 2>/dev/null
   # Keep the truth small: the true path at 10 Hz and the render parameters.
   awk -F, '/^#/ { print; next } !h { print "t,x,y,psi"; h = 1; next } (NR % 10) == 0 { print $1 "," $2 "," $3 "," $4 }' \
       "$OUT/truth/$id.sim.csv" > "$OUT/truth/$id.csv"
@@ -66,6 +67,8 @@ for a in 10 25; do trial "a${a}_r1" 20 "$a" 0.9 0; trial "a${a}_r2" 20 "$a" 0.9 
 for f in 0.7 1.2; do trial "f${f}_r1" 20 15 "$f" 0; trial "f${f}_r2" 20 15 "$f" 270; done
 trial fwd_r1 0 15 0.9 0
 
-# Calibration: camera from the checkerboard, pool from the rim in the first video.
-"$TB" calib --checkerboard "$OUT/checkerboard.mp4" --rim "$OUT/b20_r1.mp4" --ellipse -o "$OUT/calib.ini" 2>"$OUT/truth/calib-report.txt"
+# Calibration: camera from the checkerboard, pool from the eight surveyed marks
+# around the rim (the renderer's survey; the camera is tilted, so a homography).
+"$TB" calib --checkerboard "$OUT/checkerboard.mp4" --points "$OUT/survey.csv" --video "$OUT/b20_r1.mp4" \
+    -o "$OUT/calib.ini" 2>"$OUT/truth/calib-report.txt"
 echo "sample campaign written to $OUT ($(du -sh "$OUT" | cut -f1))"
