@@ -27,7 +27,7 @@ EOT
 echo "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,calib,group,kind" > "$OUT/manifest.csv"
 echo "trial,bias_deg,amp_deg,freq_hz,phase_deg,start_x_m,start_y_m,start_psi_rad,duration_s,render_seed,steady_radius_m,steady_period_s" > "$OUT/truth/trials.csv"
 
-# Render the checkerboard clip and calibrate once: intrinsics + rim.
+# Render the checkerboard clip (camera intrinsics and distortion).
 "$TB" render --checkerboard -o "$OUT/checkerboard.mp4" --frames 40 --seed 7 2>/dev/null
 
 num() { sed -n "s/.*\"$1\": \([-0-9.e+]*\).*/\1/p" | head -1; }
