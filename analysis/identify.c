@@ -19,6 +19,7 @@
 #include <string.h>
 
 #include "csv.h"
+#include "rng.h"
 #include "tailbeat/sim.h"
 
 // ---------------------------------------------------------------------------
@@ -461,15 +462,6 @@ static int residuals(const gsl_vector *z, void *data, gsl_vector *f)
     return GSL_SUCCESS;
 }
 
-static double uniform01(unsigned long long *s)
-{
-    unsigned long long zz = (*s += 0x9E3779B97F4A7C15ull);
-    zz = (zz ^ (zz >> 30)) * 0xBF58476D1CE4E5B9ull;
-    zz = (zz ^ (zz >> 27)) * 0x94D049BB133111EBull;
-    zz ^= zz >> 31;
-    return (double)(zz >> 11) * (1.0 / 9007199254740992.0);
-}
-
 // Fit quality over the recorded predictions of the final evaluation.
 static void quality(fit_ctx *c, tb_fit_result *res)
 {
@@ -590,7 +582,7 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     for (int s = 0; s < o->starts && st == TB_OK; s++) {
         double ps[TB_FIT_MAX_PARAM];
         for (int j = 0; j < np; j++) {
-            double u = 2 * uniform01(&rng) - 1;
+            double u = 2 * tb_rng_uniform(&rng) - 1;
             ps[j] = p0[j];
             if (s > 0) {
                 bool bounded_below = isfinite(o->lo[j]) || isfinite(o->hi[j]);

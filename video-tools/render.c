@@ -19,6 +19,7 @@
 
 #include "cv_bridge.h"
 #include "outfile.h"
+#include "rng.h"
 
 tb_render_opts tb_render_opts_default(void)
 {
@@ -111,15 +112,6 @@ static tb_status check_opts(const tb_render_opts *o)
 }
 
 // splitmix64, for reproducible occlusions.
-static double urand(uint64_t *s)
-{
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    z ^= z >> 31;
-    return ((double)(z >> 11) + 0.5) * (1.0 / 9007199254740992.0);
-}
-
 // Rays of every pixel (sub-pixel grid ss x ss per pixel): undistorted
 // normalised coordinates, x y pairs.
 static tb_status pixel_rays(const tb_camera *k, int w, int h, int ss, double **out)
@@ -291,12 +283,12 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
         render_scene(o, &c, rays, scene);
         scene_to_u8(scene, w, h, scene8, 3 * (size_t)w);
         // Occlusions: a Poisson process of events with uniform durations.
-        uint64_t rng = o->seed * 0x2545F4914F6CDD1Dull + 7;
+        unsigned long long rng = (unsigned long long)o->seed * 0x2545F4914F6CDD1Dull + 7;
         double t = 0, T = (double)(nframes - 1) / o->fps;
         while (o->occlusion_rate_hz > 0) {
-            t += -log(urand(&rng)) / o->occlusion_rate_hz;
+            t += -log(tb_rng_uniform(&rng)) / o->occlusion_rate_hz;
             if (t > T) break;
-            double dur = o->occlusion_min_s + (o->occlusion_max_s - o->occlusion_min_s) * urand(&rng);
+            double dur = o->occlusion_min_s + (o->occlusion_max_s - o->occlusion_min_s) * tb_rng_uniform(&rng);
             for (long i = (long)ceil(t * o->fps); i < nframes && i <= (long)floor((t + dur) * o->fps); i++) occluded[i] = 1;
             t += dur;
         }
