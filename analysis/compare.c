@@ -67,6 +67,7 @@ tb_status tb_forward_set_add(tb_forward_set *s, const char *path, const char *tr
     in->target.pat.phase_rad = ph * M_PI / 180;
     in->target.t_start_s = isfinite(t_start_s) ? t_start_s : t0;
     in->target.t_end_s = NAN;
+    in->target.align = TB_ALIGN_PATH;
     in->trial = name;
     s->n++;
     return TB_OK;
@@ -326,7 +327,9 @@ static tb_status run_forward(const tb_forward_input *in, tb_compare *c, const tb
     fw->n = m;
     for (int v = 0; v < TB_NVARIANT; v++) {
         if (!c->v[v].present) continue;
-        if (tb_predict_traj(&c->v[v].robot, &c->v[v].opts, &in->target, 1e-8, sx, sy)) continue;
+        tb_target_traj tg = in->target;
+        tg.align = o->align;
+        if (tb_predict_traj(&c->v[v].robot, &c->v[v].opts, &tg, 1e-8, sx, sy)) continue;
         fw->xm[v] = buf + (3 + 3 * v) * n;
         fw->ym[v] = fw->xm[v] + n;
         fw->err[v] = fw->ym[v] + n;
@@ -340,7 +343,6 @@ static tb_status run_forward(const tb_forward_input *in, tb_compare *c, const tb
         }
         fw->rms_m[v] = rms_of(ss, cnt);
     }
-    (void)o;
     return TB_OK;
 }
 
@@ -600,6 +602,24 @@ static tb_status save_sweep_plots(const tb_compare *c, const char *dir, int k)
         if (e >= 0) p.s[e].yerr = what ? mps : mrs;
         snprintf(path, sizeof path, "%s/%s_%s.svg", dir, what ? "period" : "radius", SWEEP_NAME[k]);
         st = tb_plot_save(&p, path);
+        // One variant per figure over the bias sweep, as the paper's Figs 4, 10, 12, 13.
+        static const char *const FIG[TB_NVARIANT] = {"Fig 4", "Fig 10", "Fig 12", "Fig 13"};
+        for (int v = 0; v < TB_NVARIANT && k == 0 && st == TB_OK; v++) {
+            const tb_compare_variant *cv = &c->v[v];
+            if (!cv->present || cv->curve[0].n == 0) continue;
+            tb_plot q = tb_plot_default();
+            char t2[160];
+            snprintf(t2, sizeof t2, "%s style: %s vs bias, %s", FIG[v], what ? "period" : "radius", VNAME[v]);
+            q.title = t2;
+            q.xlabel = p.xlabel;
+            q.ylabel = p.ylabel;
+            tb_plot_add(&q, TB_PLOT_LINE, cv->curve[0].x, what ? cv->curve[0].period_s : cv->curve[0].radius_m,
+                        (size_t)cv->curve[0].n, "model", VCOLOR[v]);
+            int e2 = tb_plot_add(&q, TB_PLOT_ERRBAR, mx, what ? mp : mr, m, "measured (mean, SD)", "#000000");
+            if (e2 >= 0) q.s[e2].yerr = what ? mps : mrs;
+            snprintf(path, sizeof path, "%s/%s_bias_%s.svg", dir, what ? "period" : "radius", VNAME[v]);
+            st = tb_plot_save(&q, path);
+        }
     }
     free(buf);
     return st;

@@ -19,6 +19,7 @@
 #include <string.h>
 
 #include "csv.h"
+#include "rng.h"
 #include "tailbeat/sim.h"
 
 // ---------------------------------------------------------------------------
@@ -260,7 +261,29 @@ tb_status tb_predict_traj(const tb_robot *robot, const tb_model_opts *mopts, con
         ys[i] = (1 - w) * sy[k] + w * sy[k + 1];
     }
     tb_traj_free(&sim);
-    if (!have_psi) {
+    if (!have_psi && t->align == TB_ALIGN_START) {
+        // The measured start: the robot at rest before its first tail beat.
+        double px0 = 0, py0 = 0, ns = 0;
+        for (size_t i = 0; i <= i0; i++)
+            if (tb_traj_valid(tr, i) && T[i] <= t->t_start_s + 1e-9) { px0 += X[i]; py0 += Y[i]; ns++; }
+        if (ns == 0) { px0 = X[i0]; py0 = Y[i0]; ns = 1; }
+        px0 /= ns;
+        py0 /= ns;
+        // Heading: the measured chord from the start to the first sample 10 cm
+        // away, against the model's chord over the same time.
+        size_t k = i1 - 1;
+        for (size_t i = i0 + 1; i < i1; i++)
+            if (tb_traj_valid(tr, i) && hypot(X[i] - px0, Y[i] - py0) >= 0.10) { k = i; break; }
+        while (k > i0 && (!tb_traj_valid(tr, k) || isnan(xs[k]))) k--;
+        double am = atan2(Y[k] - py0, X[k] - px0), as = atan2(ys[k] - ys[i0], xs[k] - xs[i0]);
+        double th = k > i0 && isfinite(as) ? am - as : 0, c = cos(th), s = sin(th), bx = xs[i0], by = ys[i0];
+        for (size_t i = i0; i < i1; i++) {
+            if (isnan(xs[i])) continue;
+            double dx = xs[i] - bx, dy = ys[i] - by;
+            xs[i] = px0 + c * dx - s * dy;
+            ys[i] = py0 + s * dx + c * dy;
+        }
+    } else if (!have_psi) {
         // Align the start: a rigid least-squares registration (rotation and
         // translation) of the model path onto the measured one over the
         // window, so that neither the noise of the first fix nor an unknown
@@ -439,15 +462,6 @@ static int residuals(const gsl_vector *z, void *data, gsl_vector *f)
     return GSL_SUCCESS;
 }
 
-static double uniform01(unsigned long long *s)
-{
-    unsigned long long zz = (*s += 0x9E3779B97F4A7C15ull);
-    zz = (zz ^ (zz >> 30)) * 0xBF58476D1CE4E5B9ull;
-    zz = (zz ^ (zz >> 27)) * 0x94D049BB133111EBull;
-    zz ^= zz >> 31;
-    return (double)(zz >> 11) * (1.0 / 9007199254740992.0);
-}
-
 // Fit quality over the recorded predictions of the final evaluation.
 static void quality(fit_ctx *c, tb_fit_result *res)
 {
@@ -568,7 +582,7 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     for (int s = 0; s < o->starts && st == TB_OK; s++) {
         double ps[TB_FIT_MAX_PARAM];
         for (int j = 0; j < np; j++) {
-            double u = 2 * uniform01(&rng) - 1;
+            double u = 2 * tb_rng_uniform(&rng) - 1;
             ps[j] = p0[j];
             if (s > 0) {
                 bool bounded_below = isfinite(o->lo[j]) || isfinite(o->hi[j]);

@@ -51,6 +51,7 @@ typedef struct tb_compare_opts {
     double adapt_bias_deg[32];
     int curve_points;            ///< model-curve points per sweep for plots (default 13; 0: none)
     double rtol;                 ///< steady-state integrator tolerance (default 1e-9)
+    tb_align align;              ///< forward trials without heading (default TB_ALIGN_PATH)
 } tb_compare_opts;
 
 tb_compare_opts tb_compare_opts_default(void);
@@ -142,6 +143,8 @@ void tb_compare_write_json(const tb_compare *c, FILE *f);
 /// pattern), sweeps.csv (RMS per sweep), forward.csv, and SVG figures in the
 /// style of the paper (radius_bias.svg, period_bias.svg, ..._amp, ..._freq
 /// with every variant's curve and the measured mean with SD bars;
+/// radius_bias_VARIANT.svg, period_bias_VARIANT.svg one variant each, as the
+/// paper's Figs 4, 10, 12, 13;
 /// forward_x.svg, forward_y.svg, forward_path.svg, forward_err.svg).
 tb_status tb_compare_save(const tb_compare *c, const char *dir);
 
