@@ -11,6 +11,7 @@
 #include <sys/stat.h>
 
 #include "outfile.h"
+#include "rng.h"
 #include "tailbeat/discover.h"
 #include "tailbeat/sim.h"
 #include "tailbeat/traj.h"
@@ -43,23 +44,9 @@ tb_synth_opts tb_synth_opts_default(void)
     return o;
 }
 
-// splitmix64
-static double urand(unsigned long long *s)
-{
-    unsigned long long z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    z ^= z >> 31;
-    return ((double)(z >> 11) + 0.5) * (1.0 / 9007199254740992.0);
-}
-
+static double urand(unsigned long long *s) { return tb_rng_uniform(s); }
 static double uni(unsigned long long *s, double a, double b) { return a + (b - a) * urand(s); }
-
-static double nrand(unsigned long long *s)
-{
-    double u1 = urand(s), u2 = urand(s);
-    return sqrt(-2 * log(u1)) * cos(2 * M_PI * u2);
-}
+static double nrand(unsigned long long *s) { return tb_rng_normal(s); }
 
 // Effect parameters within realistic ranges, large enough to matter at a few
 // millimetres of tracking noise over a campaign of short trials.
