@@ -286,7 +286,7 @@ static int test_slow_discover_timebase(void) { return dz_check_effect("timebase"
 // and printed (through the library API, on the files the generator wrote).
 static int test_slow_discover_none_false_alarm(void)
 {
-    const int nseeds = tb_test_san() ? 1 : 4;
+    const int nseeds = tb_test_san() ? 1 : 6;
     int alarms = 0, ntests = 0, n05 = 0;
     for (int s = 0; s < nseeds; s++) {
         char dir[1024], man_path[1100];
