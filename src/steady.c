@@ -180,13 +180,13 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
     if (st) return st;
 
     double z[NZ_MAX] = {0}, F[NZ_MAX], J[NZ_MAX][NZ_MAX], y[TB_NSTATE_MAX], res = INFINITY;
-    if (sh.nz == 4) z[3] = m->alpha0_eff;
+    if (sh.nz == 4) z[3] = tb_model_tail_periodic(m, 0);
     int iters = 0;
     if (o.has_guess) {
         for (int i = 0; i < sh.nz; i++)
             if (!isfinite(o.guess[i])) { st = tb_fail(TB_ERR_INPUT, "steady: initial guess is not finite"); break; }
         memcpy(z, o.guess, (size_t)sh.nz * sizeof(double));
-        if (sh.nz == 4 && o.guess[3] == 0) z[3] = m->alpha0_eff;
+        if (sh.nz == 4 && o.guess[3] == 0) z[3] = tb_model_tail_periodic(m, 0);
     }
     // Warm-up from rest: plain cycles put the shooting near the orbit.
     for (int k = 0; k < o.warmup_cycles && !o.has_guess && st == TB_OK; k++) {

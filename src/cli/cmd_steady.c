@@ -218,7 +218,7 @@ int tb_cmd_sim(int argc, char **argv)
     const char *outpath = ca.outpath;
     tb_model m;
     if ((rc = make_model(cmd, &pa, &cm, &m))) return rc;
-    if (so.has_y0 && m.nstate == 7) so.y0[6] = m.alpha0_eff;
+    if (so.has_y0 && m.nstate == 7) so.y0[6] = tb_model_tail_periodic(&m, so.t0_s);
     tb_traj tr;
     tb_status st = tb_simulate(&m, &so, &tr);
     if (st) return tb_report_error(cmd, st);
