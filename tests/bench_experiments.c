@@ -8,6 +8,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "rng.h"
 #include "tailbeat/tailbeat.h"
 
 static double bx_now(void)
@@ -15,19 +16,6 @@ static double bx_now(void)
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static double bx_normal(unsigned long long *s)
-{
-    double u[2];
-    for (int k = 0; k < 2; k++) {
-        unsigned long long z = (*s += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        z ^= z >> 31;
-        u[k] = ((double)(z >> 11) + 0.5) * (1.0 / 9007199254740992.0);
-    }
-    return sqrt(-2 * log(u[0])) * cos(2 * M_PI * u[1]);
 }
 
 // A campaign of n_pat patterns x reps trials in dir; returns the trial count.
@@ -54,8 +42,8 @@ static int bx_campaign(const char *dir, int reps)
             if (tb_model_init(&md, &rb, &p, NULL) || tb_simulate(&md, &so, &tr)) continue;
             for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr.col[c]); tr.col[c] = NULL; }
             for (size_t k = 0; k < tr.n; k++) {
-                tr.col[TB_COL_X][k] += 0.001 * bx_normal(&rng);
-                tr.col[TB_COL_Y][k] += 0.001 * bx_normal(&rng);
+                tr.col[TB_COL_X][k] += 0.001 * tb_rng_normal(&rng);
+                tr.col[TB_COL_Y][k] += 0.001 * tb_rng_normal(&rng);
             }
             tb_traj_set_meta(&tr, "synthetic", "true (bench)");
             snprintf(path, sizeof path, "%s/t%02d.csv", dir, n);

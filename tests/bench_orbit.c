@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <time.h>
 
+#include "rng.h"
 #include "tailbeat/tailbeat.h"
 
 static double bench_orbit_clock(clockid_t id)
@@ -13,19 +14,6 @@ static double bench_orbit_clock(clockid_t id)
     struct timespec t;
     clock_gettime(id, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static double bench_orbit_normal(unsigned long long *s)
-{
-    double u[2];
-    for (int k = 0; k < 2; k++) {
-        unsigned long long z = (*s += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        z ^= z >> 31;
-        u[k] = ((z >> 11) + 0.5) * (1.0 / 9007199254740992.0);
-    }
-    return sqrt(-2 * log(u[0])) * cos(2 * M_PI * u[1]);
 }
 
 void bench_orbit(void)
@@ -41,8 +29,8 @@ void bench_orbit(void)
         double r = 0.27 * (1 + relax) + 0.01 * sin(2 * M_PI * 0.9 * t);
         bool miss = (i % 50) == 7;
         row[TB_COL_T] = t;
-        row[TB_COL_X] = miss ? NAN : 0.8 + 1e-4 * t + r * cos(th) + 0.003 * bench_orbit_normal(&rng);
-        row[TB_COL_Y] = miss ? NAN : 0.7 - 5e-5 * t + r * sin(th) + 0.003 * bench_orbit_normal(&rng);
+        row[TB_COL_X] = miss ? NAN : 0.8 + 1e-4 * t + r * cos(th) + 0.003 * tb_rng_normal(&rng);
+        row[TB_COL_Y] = miss ? NAN : 0.7 - 5e-5 * t + r * sin(th) + 0.003 * tb_rng_normal(&rng);
         row[TB_COL_OK] = !miss;
         tb_traj_push(&tr, row);
     }

@@ -2,6 +2,8 @@
 // TESTS table). Usage: tailbeat-tests [--fast] [--list] [NAME-SUBSTRING...]
 // --fast skips tests whose names start with slow_ (used for the SAN=1 run).
 #include <stdarg.h>
+
+#include "rng.h"
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -77,21 +79,9 @@ const char *tb_test_shared(void)
     return stat(path, &sb) == 0 ? path : NULL;
 }
 
-double tb_test_uniform(unsigned long long *s)
-{
-    // splitmix64
-    unsigned long long z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    z ^= z >> 31;
-    return ((z >> 11) + 0.5) * (1.0 / 9007199254740992.0);
-}
+double tb_test_uniform(unsigned long long *s) { return tb_rng_uniform(s); }
 
-double tb_test_normal(unsigned long long *s)
-{
-    double u1 = tb_test_uniform(s), u2 = tb_test_uniform(s);
-    return sqrt(-2 * log(u1)) * cos(2 * M_PI * u2);
-}
+double tb_test_normal(unsigned long long *s) { return tb_rng_normal(s); }
 
 int main(int argc, char **argv)
 {
