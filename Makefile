@@ -1,6 +1,6 @@
 # tailbeat: a plain Makefile (in the spirit of Lua's).
 #   make            library build/libtailbeat.a and binary build/tailbeat
-#   make test       deps check, full test suite, then the suite again under SAN=1
+#   make test       deps check, full test suite, the suite again under SAN=1, fuzz smoke
 #   make bench      benchmark figures (see README)
 #   make demo       deps, build, whole pipeline on sample-data/, report
 #   make DEBUG=1    -O0 -g        make SAN=1   address + undefined sanitizers
@@ -63,7 +63,7 @@ BIN  = $(BUILD)/tailbeat
 TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
 
-.PHONY: all test test-fast bench demo deps install clean echo fuzz check-report
+.PHONY: all test test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
 all: $(LIB) $(BIN)
 
@@ -119,16 +119,22 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(LIB) $(BIN)
 deps:
 	@sh scripts/deps.sh
 
-# Full suite, then the fast subset again under the sanitizers.
+# Full suite, then the whole suite again under the sanitizers, then a short
+# fuzz run of every reader.
 test: deps
 	$(MAKE) --no-print-directory all $(TESTBIN)
 	TB_BIN=$(abspath $(BIN)) $(TESTBIN)
-	$(MAKE) --no-print-directory SAN=1 test-fast
+	$(MAKE) --no-print-directory SAN=1 test-san
 	$(MAKE) --no-print-directory fuzz-smoke
 
+SAN_ENV = ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 TB_SAN=1
+
+test-san: all $(TESTBIN)
+	$(SAN_ENV) TB_BIN=$(abspath $(BIN)) $(TESTBIN)
+
+# The quick subset (no slow_ tests), e.g. `make SAN=1 test-fast` while developing.
 test-fast: all $(TESTBIN)
-	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
-	  TB_BIN=$(abspath $(BIN)) TB_SAN=1 $(TESTBIN) --fast
+	$(if $(filter 1,$(SAN)),$(SAN_ENV)) TB_BIN=$(abspath $(BIN)) $(TESTBIN) --fast
 
 bench: deps all $(BENCHBIN)
 	TB_BIN=$(abspath $(BIN)) $(BENCHBIN)

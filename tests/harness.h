@@ -65,7 +65,7 @@ int tb_test_capture(char *buf, size_t cap, const char *fmt, ...) __attribute__((
 double tb_test_json_num(const char *json, const char *key);
 // Path of the shared/ folder (../shared from the repository), or NULL.
 const char *tb_test_shared(void);
-// True when running under the sanitizers (test-fast): heavy tests reduce work.
+// True when running under the sanitizers (make test-san): heavy tests may reduce work.
 int tb_test_san(void);
 
 // Deterministic random numbers for tests.

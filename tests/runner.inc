@@ -1,6 +1,6 @@
 // Test runner main (included by the generated build/tests_main.c after the
 // TESTS table). Usage: tailbeat-tests [--fast] [--list] [NAME-SUBSTRING...]
-// --fast skips tests whose names start with slow_ (used for the SAN=1 run).
+// --fast skips tests whose names start with slow_ (quick runs while developing).
 #include <stdarg.h>
 
 #include "rng.h"

@@ -117,9 +117,9 @@ static void dz_print(const char *what, const char *json)
 static int dz_check_effect(const char *effect, const char *synth_extra)
 {
     char sargs[512], *json = NULL, *truth = NULL;
-    int san = tb_test_san();
-    snprintf(sargs, sizeof sargs, "--effect %s %s %s", effect, synth_extra,
-             san ? "--patterns 4 --duration 8" : "--duration 12");
+    // The same campaign under the sanitizers: a smaller one cannot reveal
+    // every effect, and the test would then check nothing.
+    snprintf(sargs, sizeof sargs, "--effect %s %s --duration 12", effect, synth_extra);
     if (dz_run(sargs, "", &json, &truth)) { free(json); free(truth); return 1; }
     char eff[64];
     dz_json_str(json, "effect", eff, sizeof eff);
