@@ -53,10 +53,12 @@ static int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user)
     return tb_model_rhs(&it->model, t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), NULL);
 }
 
+#if SUNDIALS_VERSION_MAJOR < 7
 static void silent_handler(int code, const char *module, const char *function, char *msg, void *data)
 {
     (void)code; (void)module; (void)function; (void)msg; (void)data; // reported by return codes
 }
+#endif
 
 void tb_integrator_destroy(tb_integrator *it)
 {
@@ -89,7 +91,12 @@ tb_status tb_integrator_create(const tb_model *m, double rtol, double atol, tb_i
     if (CVodeSStolerances(it->cvode, rtol, atol) != CV_SUCCESS) goto fail;
     if (CVodeSetUserData(it->cvode, it) != CV_SUCCESS) goto fail;
     if (CVodeSetNonlinearSolver(it->cvode, it->NLS) != CV_SUCCESS) goto fail;
+    // Failures are reported through return codes and tb_fail(), not printed.
+#if SUNDIALS_VERSION_MAJOR >= 7
+    SUNContext_ClearErrHandlers(it->ctx);
+#else
     CVodeSetErrHandlerFn(it->cvode, silent_handler, NULL);
+#endif
     CVodeSetMaxNumSteps(it->cvode, 100000);
     CVodeSetMaxOrd(it->cvode, 5);
     *out = it;
