@@ -6,6 +6,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 char *tb_trim(char *s)
 {
@@ -37,6 +38,23 @@ bool tb_parse_double(const char *s, double *out)
     return true;
 }
 
+FILE *tb_text_open(const char *path, tb_status *st)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) { *st = tb_fail(TB_ERR_IO, "%s: cannot open: %s", path, strerror(errno)); return NULL; }
+    struct stat sb;
+    if (fstat(fileno(f), &sb) == 0 && S_ISDIR(sb.st_mode)) {
+        fclose(f);
+        *st = tb_fail(TB_ERR_INPUT, "%s: is a directory, not a file", path);
+        return NULL;
+    }
+    // A UTF-8 byte order mark (as spreadsheet programs write) is not content.
+    int b0 = fgetc(f), b1 = b0 == 0xEF ? fgetc(f) : EOF, b2 = b1 == 0xBB ? fgetc(f) : EOF;
+    if (!(b0 == 0xEF && b1 == 0xBB && b2 == 0xBF)) rewind(f);
+    *st = TB_OK;
+    return f;
+}
+
 // Reads one line into c->buf (without the newline). Returns false at EOF.
 static bool read_line(tb_csv *c, tb_status *st)
 {
@@ -63,6 +81,10 @@ static bool read_line(tb_csv *c, tb_status *st)
             c->bufcap = ncap;
         }
         c->buf[len++] = (char)ch;
+    }
+    if (ferror(c->f)) {
+        *st = tb_fail(TB_ERR_IO, "%s:%d: read error: %s", c->path, c->line + 1, strerror(errno));
+        return false;
     }
     if (!any) return false;
     if (!c->buf) { c->buf = malloc(1); c->bufcap = 1; if (!c->buf) { *st = TB_ERR_NOMEM; return false; } }
@@ -129,9 +151,9 @@ static tb_status open_file(tb_csv *c, const char *path)
     memset(c, 0, sizeof *c);
     c->path = path;
     c->sep = ',';
-    c->f = fopen(path, "rb");
-    if (!c->f) return tb_fail(TB_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
-    return TB_OK;
+    tb_status st;
+    c->f = tb_text_open(path, &st);
+    return st;
 }
 
 tb_status tb_csv_open(tb_csv *c, const char *path)

@@ -48,6 +48,10 @@ const char *tb_csv_str(const tb_csv *c, int col);
 // A metadata value, or NULL.
 const char *tb_csv_meta(const tb_csv *c, const char *key);
 
+// Opens a text file for reading: a directory is an error, a leading UTF-8
+// byte order mark is skipped. NULL with *st set (and the message) on failure.
+FILE *tb_text_open(const char *path, tb_status *st);
+
 // Trims leading and trailing white space in place; returns the new start.
 char *tb_trim(char *s);
 

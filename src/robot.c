@@ -90,8 +90,9 @@ tb_status tb_robot_validate(const tb_robot *r, const char *where)
 
 tb_status tb_robot_load(const char *path, tb_robot *out)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) return tb_fail(TB_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    tb_status open_st;
+    FILE *f = tb_text_open(path, &open_st);
+    if (!f) return open_st;
     tb_robot r = tb_robot_default();
     char *line = NULL, section[64] = "";
     size_t linecap = 0;
@@ -136,7 +137,13 @@ tb_status tb_robot_load(const char *path, tb_robot *out)
         if ((st = check_value(&KEYS[i], v, path, lineno))) break;
         *field(&r, &KEYS[i]) = v;
     }
-    if (st == TB_OK && ferror(f)) st = tb_fail(TB_ERR_IO, "%s: read error", path);
+    if (st == TB_OK && ferror(f)) st = tb_fail(TB_ERR_IO, "%s: read error: %s", path, strerror(errno));
+    // Keys left out keep their defaults, but a file with none at all is more
+    // likely truncated or the wrong file than a request for the defaults.
+    size_t nseen = 0;
+    for (size_t i = 0; i < NKEYS; i++) nseen += seen[i];
+    if (st == TB_OK && nseen == 0)
+        st = tb_fail(TB_ERR_INPUT, "%s:%d: no parameters (empty file?); omit --robot for the built-in robot", path, lineno);
     free(line);
     fclose(f);
     if (st == TB_OK) *out = r;

@@ -131,8 +131,9 @@ tb_status tb_traj_read(const char *path, tb_traj *out)
     }
     for (int k = TB_COL_T; k <= TB_COL_Y; k++)
         if (idx[k] < 0) {
+            int line = c.line;
             tb_csv_close(&c);
-            return tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c.line, COL_NAMES[k]);
+            return tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, line, COL_NAMES[k]);
         }
     if ((st = tb_traj_init(out, mask))) { tb_csv_close(&c); return st; }
     for (int i = 0; i < c.nmeta && st == TB_OK; i++) st = tb_traj_set_meta(out, c.meta_key[i], c.meta_val[i]);

@@ -69,3 +69,36 @@ static int test_robot_bad_input(void)
     CHECK(tb_robot_load("/nonexistent/robot.ini", &r) == TB_ERR_IO);
     return 0;
 }
+
+// A UTF-8 byte order mark (spreadsheet export) is skipped in INI and CSV files;
+// a directory or an empty robot file is named as such instead of a vague
+// "read error" or a silent fall-back to the built-in robot.
+static int test_text_files_bom_directory_empty(void)
+{
+    char path[700];
+    const char *d = tb_test_tmpdir();
+    snprintf(path, sizeof path, "%s/bom.ini", d);
+    CHECK(write_file(path, "\xEF\xBB\xBF[body]\nmass = 0.25\n") == 0);
+    tb_robot r;
+    CHECK_OK(tb_robot_load(path, &r));
+    CHECK_NEAR(r.mass_kg, 0.25, 0);
+    snprintf(path, sizeof path, "%s/bom.csv", d);
+    CHECK(write_file(path, "\xEF\xBB\xBFt,x,y\n0,0,0\n1,1,2\n") == 0);
+    tb_traj tr;
+    CHECK_OK(tb_traj_read(path, &tr));
+    CHECK(tr.n == 2);
+    CHECK_NEAR(tr.col[TB_COL_Y][1], 2, 0);
+    tb_traj_free(&tr);
+
+    CHECK(tb_robot_load(d, &r) == TB_ERR_INPUT && strstr(tb_last_error(), "is a directory"));
+    CHECK(tb_traj_read(d, &tr) == TB_ERR_INPUT && strstr(tb_last_error(), "is a directory"));
+    snprintf(path, sizeof path, "%s/empty.ini", d);
+    CHECK(write_file(path, "; nothing but a comment\n\n") == 0);
+    CHECK(tb_robot_load(path, &r) == TB_ERR_INPUT && strstr(tb_last_error(), "no parameters"));
+
+    // The line of a header without a required column survives closing the reader.
+    snprintf(path, sizeof path, "%s/nocol.csv", d);
+    CHECK(write_file(path, "# source: x\nt,x,z\n0,0,0\n") == 0);
+    CHECK(tb_traj_read(path, &tr) == TB_ERR_INPUT && strstr(tb_last_error(), "nocol.csv:2: required column 'y'"));
+    return 0;
+}

@@ -225,8 +225,9 @@ static tb_calib *calib_new(void)
 tb_status tb_calib_load(const char *path, tb_calib **out)
 {
     *out = NULL;
-    FILE *f = fopen(path, "rb");
-    if (!f) return tb_fail(TB_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    tb_status open_st;
+    FILE *f = tb_text_open(path, &open_st);
+    if (!f) return open_st;
     tb_calib *c = calib_new();
     double *roi = malloc(sizeof(double) * 2 * MAX_ROI);
     char *line = NULL, section[32] = "";
