@@ -557,3 +557,27 @@ static int test_video_calib_file_errors(void)
     CHECK(strstr(tb_last_error(), "outside") != NULL);
     return 0;
 }
+
+// A failed render leaves no video under the final name (a failing --truth used
+// to leave a 262-byte unplayable mp4 behind) and keeps an earlier video intact;
+// an output directory that does not exist is named, not blamed on the codecs.
+static int test_video_render_failure_leaves_no_partial_video(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1 --t-end 1 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/nodir/t.csv 2>%s/err.log", b, d, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/v.mp4", d);
+    CHECK(vid_file_size(path) == -1);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --size 64x64", b, d, d) == 0);
+    long size = vid_file_size(path);
+    CHECK(size > 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/nodir/t.csv 2>%s/err.log", b, d, d, d, d) == 1);
+    CHECK(vid_file_size(path) == size);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/nodir/v.mp4 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "nodir/v.mp4: cannot write: No such file or directory"));
+    CHECK(tb_test_sh("ls %s | grep -q tmp", d) != 0); // no temporaries left
+    return 0;
+}

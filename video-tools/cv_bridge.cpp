@@ -4,6 +4,8 @@
 #include "cv_bridge.h"
 
 #include <sys/stat.h>
+#include <unistd.h>
+#include <cerrno>
 
 #include <cstdio>
 #include <cstdlib>
@@ -504,11 +506,23 @@ tb_status tb_cv_fill_polygon(tb_cv_image *mask, const double *xy, int npts)
 
 // ---- video writing, drawing, calibration (renderer, calib) ----
 
+// The video is written to a temporary next to `path` (same extension, which
+// FFmpeg uses to pick the container) and renamed on close, so that a failed
+// or interrupted run never leaves a truncated video under the final name.
 struct tb_cv_writer {
     cv::VideoWriter w;
-    std::string path;
+    std::string path, tmp;
     int width = 0, height = 0;
+    bool committed = false;
 };
+
+static std::string temp_video_path(const std::string &path)
+{
+    size_t slash = path.find_last_of('/');
+    size_t dot = path.find_last_of('.');
+    if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) dot = path.size();
+    return path.substr(0, dot) + ".tmp." + std::to_string((long)getpid()) + path.substr(dot);
+}
 
 tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const char **codec, tb_cv_writer **out)
 {
@@ -516,14 +530,25 @@ tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const ch
     CV_TRY
     tb_cv_writer *wr = new tb_cv_writer;
     wr->path = path;
+    wr->tmp = temp_video_path(wr->path);
     wr->width = w;
     wr->height = h;
+    // OpenCV says only that no codec worked; ask the file system first so a
+    // missing directory or a read-only place is reported as what it is.
+    FILE *probe = std::fopen(wr->tmp.c_str(), "wb");
+    if (!probe) {
+        int e = errno;
+        delete wr;
+        return tb_fail(TB_ERR_IO, "%s: cannot write: %s", path, std::strerror(e));
+    }
+    std::fclose(probe);
     const char *used = "h264 (avc1)";
-    if (!wr->w.open(path, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('a', 'v', 'c', '1'), fps, cv::Size(w, h), true)) {
+    if (!wr->w.open(wr->tmp, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('a', 'v', 'c', '1'), fps, cv::Size(w, h), true)) {
         used = "mpeg4 (mp4v)";
-        if (!wr->w.open(path, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps, cv::Size(w, h), true)) {
+        if (!wr->w.open(wr->tmp, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps, cv::Size(w, h), true)) {
+            std::remove(wr->tmp.c_str());
             delete wr;
-            return tb_fail(TB_ERR_IO, "%s: cannot open a video writer (neither H.264 nor MPEG-4 available)", path);
+            return tb_fail(TB_ERR_IO, "%s: cannot open a video writer (neither H.264 nor MPEG-4 available for this file type)", path);
         }
     }
     if (codec) *codec = used;
@@ -553,13 +578,24 @@ tb_status tb_cv_writer_close(tb_cv_writer *wr)
     CV_TRY
     wr->w.release();
     struct stat sb;
-    if (stat(wr->path.c_str(), &sb) != 0 || sb.st_size == 0)
+    if (stat(wr->tmp.c_str(), &sb) != 0 || sb.st_size == 0)
         return tb_fail(TB_ERR_IO, "%s: the video was not written", wr->path.c_str());
+    if (std::rename(wr->tmp.c_str(), wr->path.c_str()) != 0)
+        return tb_fail(TB_ERR_IO, "%s: cannot rename into place: %s", wr->path.c_str(), std::strerror(errno));
+    wr->committed = true;
     return TB_OK;
     CV_CATCH(wr->path.c_str())
 }
 
-void tb_cv_writer_destroy(tb_cv_writer *wr) { delete wr; }
+void tb_cv_writer_destroy(tb_cv_writer *wr)
+{
+    if (!wr) return;
+    if (!wr->committed) {
+        try { wr->w.release(); } catch (...) {}
+        std::remove(wr->tmp.c_str());
+    }
+    delete wr;
+}
 
 tb_status tb_cv_imwrite(const char *path, const tb_cv_image *im)
 {

@@ -124,11 +124,15 @@ tb_status tb_cv_fill_polygon(tb_cv_image *mask, const double *xy, int npts);
 typedef struct tb_cv_writer tb_cv_writer;
 // Opens `path` for writing w x h colour frames at `fps`: H.264 ("avc1")
 // through OpenCV's FFmpeg backend, falling back to MPEG-4 part 2 ("mp4v").
-// `codec` receives the name of the codec used (may be NULL).
+// `codec` receives the name of the codec used (may be NULL). Frames go to a
+// temporary beside `path`, renamed into place by tb_cv_writer_close().
 tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const char **codec, tb_cv_writer **out);
 tb_status tb_cv_writer_write(tb_cv_writer *wr, const tb_cv_image *frame);
-// Flushes and closes; returns an error if the file could not be completed.
+// Flushes, closes and renames into place; returns an error if the file could
+// not be completed.
 tb_status tb_cv_writer_close(tb_cv_writer *wr);
+// Frees the writer (NULL is fine); a video never closed is deleted, leaving
+// whatever was at `path` before untouched.
 void tb_cv_writer_destroy(tb_cv_writer *wr);
 
 // Writes an image (PNG by the file extension).
