@@ -170,3 +170,28 @@ static int test_cli_sweep_outputs(void)
     }
     return 0;
 }
+
+// Number lists and sizes are read whole: an extra number, an empty field or
+// trailing text is an error, never dropped (--from 1,2,3,4,5,6,7 used to start
+// from the first six; --roi 1,,2 skipped the empty field; --size 640x480x3
+// rendered 640x480).
+static int test_cli_number_lists_are_read_whole(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin(), *p = "--bias-deg 10 --amp-deg 20 --freq-hz 1 --t-end 0.2";
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,2,3,4,5,6,7 2>&1", b, p) == 2);
+    CHECK(strstr(out, "--from") && strstr(out, "more than 6"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,,2,3,4,5,6 2>&1", b, p) == 2);
+    CHECK(strstr(out, "empty field 2"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,2,3,4,5,6, 2>&1", b, p) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,2 2>&1", b, p) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 0.5,0,0,0.1,0,0 2>&1", b, p) == 0);
+    CHECK(strstr(out, "\n0,0.5,0,0,0.1,0,0,"));
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 10 --amp-deg 20 --freq-hz 1 --current 0.1,0.2,0.3 2>&1", b) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s track x.mp4 --roi 1,2,,3,4,5,6 2>&1", b) == 2);
+    CHECK(strstr(out, "--roi") && strstr(out, "empty field 3"));
+    CHECK(tb_test_capture(out, sizeof out, "%s render x.csv -o x.mp4 --size 640x480x3 2>&1", b) == 2);
+    CHECK(strstr(out, "--size"));
+    CHECK(tb_test_capture(out, sizeof out, "%s calib --points x.csv --image-size 640x480px -o x.ini 2>&1", b) == 2);
+    return 0;
+}

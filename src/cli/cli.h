@@ -36,6 +36,9 @@ int tb_usage_error(const char *cmd, const char *fmt, ...)
 int tb_report_error(const char *cmd, tb_status st);
 // Parses a finite number for option `opt`; false (with a message) when invalid.
 bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out);
+// Parses a comma-separated list of at most `max` finite numbers into `out`;
+// returns how many, or -1 (with a message) on an empty or bad field or too many.
+int tb_arg_list(const char *cmd, const char *opt, const char *s, double *out, int max);
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out);
 
 // Model options shared by steady, sim, sweep: --robot, --drag, --lift,

@@ -14,12 +14,8 @@ static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
     for (const char *p = s; *p; p++) cap += *p == ',';
     double *v = malloc(sizeof(double) * cap);
     if (!v) return false;
-    char *buf = strdup(s), *save = NULL;
-    int k = 0;
-    bool ok = buf != NULL;
-    for (char *tok = buf ? strtok_r(buf, ",", &save) : NULL; ok && tok; tok = strtok_r(NULL, ",", &save))
-        ok = tb_arg_double(cmd, "--roi", tok, &v[k++]);
-    free(buf);
+    int k = tb_arg_list(cmd, "--roi", s, v, (int)cap);
+    bool ok = k >= 0;
     if (ok && (k < 6 || k % 2)) {
         fprintf(stderr, "tailbeat %s: --roi needs at least 3 x,y pairs (x0,y0,x1,y1,x2,y2,...), got %d numbers\n", cmd, k);
         ok = false;
@@ -33,7 +29,9 @@ static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
 static bool parse_size(const char *cmd, const char *opt, const char *s, int *w, int *h)
 {
     char x;
-    if (!s || sscanf(s, "%d%c%d", w, &x, h) != 3 || (x != 'x' && x != 'X') || *w < 1 || *h < 1) {
+    int end = 0;
+    // %n: "640x480x3" or "640x480px" is not a size with something ignored.
+    if (!s || sscanf(s, "%d%c%d%n", w, &x, h, &end) != 3 || s[end] != '\0' || (x != 'x' && x != 'X') || *w < 1 || *h < 1) {
         fprintf(stderr, "tailbeat %s: %s: expected WxH, got '%s'\n", cmd, opt, s ? s : "");
         return false;
     }

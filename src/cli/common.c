@@ -46,6 +46,36 @@ bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long h
     return true;
 }
 
+int tb_arg_list(const char *cmd, const char *opt, const char *s, double *out, int max)
+{
+    int n = 0;
+    const char *p = s ? s : "";
+    for (;;) {
+        const char *comma = strchr(p, ',');
+        size_t len = comma ? (size_t)(comma - p) : strlen(p);
+        char tok[64];
+        if (n == max) {
+            fprintf(stderr, "tailbeat %s: %s: more than %d numbers in '%s'\n", cmd, opt, max, s ? s : "");
+            return -1;
+        }
+        if (len >= sizeof tok) {
+            fprintf(stderr, "tailbeat %s: %s: '%.*s' is not a finite number\n", cmd, opt, (int)len, p);
+            return -1;
+        }
+        memcpy(tok, p, len);
+        tok[len] = '\0';
+        // An empty field ("1,,2") is a typo, not a separator to skip.
+        if (len == 0) {
+            fprintf(stderr, "tailbeat %s: %s: empty field %d in '%s'\n", cmd, opt, n + 1, s ? s : "");
+            return -1;
+        }
+        if (!tb_arg_double(cmd, opt, tok, &out[n])) return -1;
+        n++;
+        if (!comma) return n;
+        p = comma + 1;
+    }
+}
+
 void tb_cli_model_init(tb_cli_model *cm)
 {
     cm->robot = tb_robot_default();
@@ -92,17 +122,16 @@ int tb_cli_model_longopts(struct option *o, int n)
 
 static bool pair(const char *cmd, const char *opt, const char *arg, double *a, double *b)
 {
-    const char *comma = arg ? strchr(arg, ',') : NULL;
-    if (!comma) {
+    double v[2];
+    int n = tb_arg_list(cmd, opt, arg, v, 2);
+    if (n < 0) return false;
+    if (n != 2) {
         fprintf(stderr, "tailbeat %s: %s: expected two numbers 'A,B', got '%s'\n", cmd, opt, arg ? arg : "");
         return false;
     }
-    char first[64];
-    size_t len = (size_t)(comma - arg);
-    if (len >= sizeof first) len = sizeof first - 1;
-    memcpy(first, arg, len);
-    first[len] = '\0';
-    return tb_arg_double(cmd, opt, first, a) && tb_arg_double(cmd, opt, comma + 1, b);
+    *a = v[0];
+    *b = v[1];
+    return true;
 }
 
 int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *arg, bool *err)
