@@ -581,3 +581,45 @@ static int test_video_render_failure_leaves_no_partial_video(void)
     CHECK(tb_test_sh("ls %s | grep -q tmp", d) != 0); // no temporaries left
     return 0;
 }
+
+// A trajectory that leaves the camera's view: frames whose LED falls outside
+// the image are marked occluded in the truth (they used to say visible, with a
+// pixel position off the image) and a warning says so. A trajectory spanning
+// an absurd time is refused with its duration instead of "out of memory".
+static int test_video_render_led_outside_image_is_hidden(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    snprintf(path, sizeof path, "%s/leave.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("t,x,y\n0,0,0\n1,0.1,0\n2,3,3\n3,3,3\n", f);
+    fclose(f);
+    CHECK(VID_RUN("render %s/leave.csv -o %s/v.mp4 --size 64x64 --fps 4 --ideal --truth %s/truth.csv 2>%s/err.log", b, d, d, d, d) == 0);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "outside the image in"));
+    vid_truth tr;
+    snprintf(path, sizeof path, "%s/truth.csv", d);
+    CHECK(vid_truth_read(path, &tr) == 0);
+    CHECK(tr.n == 13);
+    int inside = 0, outside = 0;
+    for (size_t i = 0; i < tr.n; i++) {
+        bool in = tr.px[i] >= 0 && tr.px[i] <= 63 && tr.py[i] >= 0 && tr.py[i] <= 63;
+        if (in) inside += !tr.occluded[i];
+        else { outside++; if (!tr.occluded[i]) { vid_truth_free(&tr); CHECK(!"an LED outside the image is marked visible"); } }
+    }
+    vid_truth_free(&tr);
+    CHECK(inside >= 4 && outside >= 4);
+
+    snprintf(path, sizeof path, "%s/long.csv", d);
+    f = fopen(path, "w");
+    CHECK(f);
+    fputs("t,x,y\n0,0,0\n1e300,0,0\n", f);
+    fclose(f);
+    CHECK(VID_RUN("render %s/long.csv -o %s/long.mp4 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "spans 1e+300 s"));
+    return 0;
+}

@@ -261,7 +261,12 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
     if (tr->n < 2) return tb_fail(TB_ERR_INPUT, "render: the trajectory has %zu samples, at least 2 needed", tr->n);
     const int w = o->width, h = o->height;
     const double t0 = tr->col[TB_COL_T][0], t1 = tr->col[TB_COL_T][tr->n - 1];
-    const long nframes = (long)floor((t1 - t0) * o->fps + 1e-9) + 1;
+    const double nframes_d = floor((t1 - t0) * o->fps + 1e-9) + 1;
+    if (!(nframes_d <= 1e7)) // also keeps the conversion to long defined
+        return tb_fail(TB_ERR_INPUT, "render: the trajectory spans %.6g s, %.3g frames at %g fps; at most 1e7 frames", t1 - t0,
+                       nframes_d, o->fps);
+    const long nframes = (long)nframes_d;
+    long off_frame = 0;
     camera c;
     make_camera(o, &c);
     double *rays = NULL;
@@ -297,7 +302,7 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
         write_params(tf.f, o, &c);
         fprintf(tf.f, "# source: tailbeat render\n# codec: %s\n# trajectory_t0_s: %.9g\n", codec, t0);
         fprintf(tf.f, "# columns: t video time (s); x, y pool m; px, py exact LED image position (px, pixel centres at integers);"
-                      " occluded 1 when the LED is hidden; ghost_px, ghost_py the reflection\n");
+                      " occluded 1 when the LED is hidden (occlusion or outside the image); ghost_px, ghost_py the reflection\n");
         fprintf(tf.f, "t,x,y,px,py,occluded,ghost_px,ghost_py\n");
     }
     if (st == TB_OK && survey_path) {
@@ -322,6 +327,8 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
             project(&c, x, y, 0, &u, &v);
             gu = c.k.cx - o->ghost_scale * (u - c.k.cx);
             gv = c.k.cy - o->ghost_scale * (v - c.k.cy);
+            // An LED outside the image is hidden: the truth must not claim it can be seen.
+            if (!(u >= 0 && u <= w - 1 && v >= 0 && v <= h - 1)) { visible = false; off_frame++; }
         }
         if (visible) {
             if (o->ghost_gain > 0) draw_spot(o, scene, data, stride, gu, gv, o->ghost_gain, 1.5);
@@ -339,6 +346,9 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
         }
     }
     if (st == TB_OK) st = tb_cv_writer_close(wr);
+    if (st == TB_OK && off_frame)
+        fprintf(stderr, "tailbeat render: warning: the LED is outside the image in %ld of %ld frames (trajectory leaves the view; "
+                        "those frames have no LED and are marked occluded in the truth)\n", off_frame, nframes);
     if (st == TB_OK && truth_path) st = tb_out_commit(&tf);
     if (st == TB_OK && survey_path) st = tb_out_commit(&sf);
     tb_out_abort(&tf);
