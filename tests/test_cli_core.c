@@ -195,3 +195,21 @@ static int test_cli_number_lists_are_read_whole(void)
     CHECK(tb_test_capture(out, sizeof out, "%s calib --points x.csv --image-size 640x480px -o x.ini 2>&1", b) == 2);
     return 0;
 }
+
+// A missing option value or a misspelt option: the message says which, in the
+// "tailbeat CMD:" form, and not "unknown option" for a known one (it used to
+// print getopt's "steady: option '--bias-deg' requires an argument" followed by
+// "tailbeat steady: unknown option").
+static int test_cli_missing_option_value_message(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin();
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --amp-deg 20 --freq-hz 1 --bias-deg 2>&1", b) == 2);
+    CHECK(strstr(out, "tailbeat steady: option '--bias-deg' requires an argument"));
+    CHECK(!strstr(out, "unknown option") && strstr(out, "tailbeat steady --help"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --dtt 3 2>&1", b) == 2);
+    CHECK(strstr(out, "tailbeat sim: unrecognized option '--dtt'"));
+    CHECK(tb_test_capture(out, sizeof out, "%s render x.csv -o x.mp4 --fps 2>&1", b) == 2);
+    CHECK(strstr(out, "tailbeat render: option '--fps' requires an argument"));
+    return 0;
+}

@@ -32,6 +32,9 @@ int tb_usage_error(const char *cmd, const char *fmt, ...)
     __attribute__((format(printf, 2, 3)))
 #endif
     ;
+// For getopt_long's '?' (whose message getopt printed): points to --help and
+// returns TB_EXIT_USAGE.
+int tb_bad_option(const char *cmd, int c);
 // Prints "tailbeat CMD: <last error>" and returns the exit status for `st`.
 int tb_report_error(const char *cmd, tb_status st);
 // Parses a finite number for option `opt`; false (with a message) when invalid.

@@ -235,7 +235,7 @@ int tb_cmd_orbit(int argc, char **argv)
         case O_SEED: if (!tb_arg_int(cmd, "--seed", optarg, 0, 2147483647L, &v)) return TB_EXIT_USAGE; oo.seed = (unsigned long)v; break;
         case O_MINPTS: if (!tb_arg_int(cmd, "--min-points", optarg, 6, 100000000L, &v)) return TB_EXIT_USAGE; oo.min_points = (size_t)v; break;
         case O_PLOT: plotpath = optarg; break;
-        default: return tb_usage_error(cmd, "unknown option");
+        default: return tb_bad_option(cmd, c);
         }
     }
     if (optind >= argc) return tb_usage_error(cmd, "missing TRAJ.csv");

@@ -111,7 +111,7 @@ int tb_cmd_steady(int argc, char **argv)
         if (k < 0) return rc;
         if (k) continue;
         if (c == O_JSON) { json = true; continue; }
-        return tb_usage_error(cmd, "unknown option");
+        return tb_bad_option(cmd, c);
     }
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     tb_steady_opts so = tb_steady_opts_default();
@@ -205,7 +205,7 @@ int tb_cmd_sim(int argc, char **argv)
             so.has_y0 = true;
             continue;
         }
-        return tb_usage_error(cmd, "unknown option");
+        return tb_bad_option(cmd, c);
     }
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     if (!isnan(ca.rtol)) { so.rtol = ca.rtol; so.atol = ca.rtol * 1e-2; }

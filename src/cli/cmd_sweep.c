@@ -116,7 +116,7 @@ int tb_cmd_sweep(int argc, char **argv)
             if (err) return tb_cli_model_exit(&cm);
             continue;
         }
-        return tb_usage_error(cmd, "unknown option");
+        return tb_bad_option(cmd, c);
     }
     if (!dir) return tb_usage_error(cmd, "-o DIR is required");
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);

@@ -110,7 +110,7 @@ int tb_cmd_track(int argc, char **argv)
             break;
         case T_OVERLAY: o.overlay_path = optarg; break;
         case T_QUIET: o.quiet = true; break;
-        default: rc = tb_usage_error(cmd, "unknown option");
+        default: rc = tb_bad_option(cmd, c);
         }
     }
     if (rc == TB_EXIT_OK && optind != argc - 1)
@@ -216,7 +216,7 @@ int tb_cmd_calib(int argc, char **argv)
             o.roi_xy = roi;
             break;
         case C_JSON: json = true; break;
-        default: rc = tb_usage_error(cmd, "unknown option");
+        default: rc = tb_bad_option(cmd, c);
         }
     }
     o.square_m = sq_mm * 1e-3;
@@ -403,7 +403,7 @@ int tb_cmd_render(int argc, char **argv)
         case R_IDEAL:
             o.tilt_deg = o.k1 = o.k2 = o.noise_sigma = o.ghost_gain = o.occlusion_rate_hz = o.vignetting = 0;
             break;
-        default: rc = tb_usage_error(cmd, "unknown option");
+        default: rc = tb_bad_option(cmd, c);
         }
         if (d && !tb_arg_double(cmd, name, optarg, d)) rc = TB_EXIT_USAGE;
     }

@@ -19,6 +19,15 @@ int tb_usage_error(const char *cmd, const char *fmt, ...)
     return TB_EXIT_USAGE;
 }
 
+int tb_bad_option(const char *cmd, int c)
+{
+    // getopt_long has printed what is wrong ("unrecognized option '--x'",
+    // "option '--dt' requires an argument"); only point to the help.
+    if (c == '?' || c == ':') fprintf(stderr, "tailbeat %s: see tailbeat %s --help\n", cmd, cmd);
+    else fprintf(stderr, "tailbeat %s: option not handled (see tailbeat %s --help)\n", cmd, cmd);
+    return TB_EXIT_USAGE;
+}
+
 int tb_report_error(const char *cmd, tb_status st)
 {
     fprintf(stderr, "tailbeat %s: %s\n", cmd, tb_last_error()[0] ? tb_last_error() : tb_status_str(st));

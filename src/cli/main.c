@@ -49,7 +49,14 @@ int main(int argc, char **argv)
         return TB_EXIT_OK;
     }
     for (size_t i = 0; i < sizeof COMMANDS / sizeof COMMANDS[0]; i++)
-        if (strcmp(argv[1], COMMANDS[i].name) == 0) return COMMANDS[i].run(argc - 1, argv + 1);
+        if (strcmp(argv[1], COMMANDS[i].name) == 0) {
+            // getopt names argv[0] in its own messages ("option '--dt' requires
+            // an argument"): make it "tailbeat sim" like every other message.
+            static char prog[64];
+            snprintf(prog, sizeof prog, "tailbeat %s", COMMANDS[i].name);
+            argv[1] = prog;
+            return COMMANDS[i].run(argc - 1, argv + 1);
+        }
     fprintf(stderr, "tailbeat: unknown command '%s'\n", argv[1]);
     usage(stderr);
     return TB_EXIT_USAGE;
