@@ -623,3 +623,39 @@ static int test_video_render_led_outside_image_is_hidden(void)
     CHECK(strstr(log, "spans 1e+300 s"));
     return 0;
 }
+
+// Surveyed points that cannot determine a homography are refused by name: a
+// repeated mark (4 rows, 3 distinct points) used to give "RMS 0.000 px", and 4
+// points with 3 on a line a calibration with an RMS of 7e15 px, both exit 0.
+static int test_video_calib_points_degenerate(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    static const struct { const char *rows, *needle; } cases[] = {
+        {"0,0,0,0\n100,0,1,0\n0,100,0,1\n0,0,0,0\n", "point 4 repeats point 1"},
+        {"0,0,0,0\n100,0,1,0\n0,100,0,1\n300,300,0,1\n", "point 4 repeats point 3"},
+        {"0,0,0,0\n100,0,1,0\n200,0,2,0\n100,100,1,1\n", "points 1, 2, 3 lie on one line (image)"},
+    };
+    char path[1024], log[2048];
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        snprintf(path, sizeof path, "%s/pts.csv", d);
+        FILE *f = fopen(path, "w");
+        CHECK(f);
+        fprintf(f, "px,py,x,y\n%s", cases[i].rows);
+        fclose(f);
+        int rc = VID_RUN("calib --points %s/pts.csv --image-size 640x480 -o %s/c.ini 2>%s/err.log", b, d, d, d);
+        snprintf(path, sizeof path, "%s/err.log", d);
+        vid_slurp(path, log, sizeof log);
+        if (rc != 1 || !strstr(log, cases[i].needle)) {
+            fprintf(stderr, "  case %zu: exit %d, '%s', wanted '%s'\n", i, rc, log, cases[i].needle);
+            return 1;
+        }
+    }
+    // A good square still calibrates.
+    snprintf(path, sizeof path, "%s/pts.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("px,py,x,y\n100,100,0,0\n200,100,1,0\n100,200,0,1\n200,200,1,1\n", f);
+    fclose(f);
+    CHECK(VID_RUN("calib --points %s/pts.csv --image-size 640x480 -o %s/c.ini 2>/dev/null", b, d, d) == 0);
+    return 0;
+}

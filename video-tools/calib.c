@@ -609,6 +609,29 @@ static tb_status read_points(const char *path, double **img, double **pool, int 
         m++;
     }
     if (st == TB_OK && m < 4) st = tb_fail(TB_ERR_INPUT, "%s: %d points, a homography needs at least 4", path, m);
+    // A repeated mark leaves fewer distinct points than the count suggests;
+    // with 4 the homography is then underdetermined and any fit "succeeds".
+    const double *I = *img, *P = *pool;
+    for (int i = 1; st == TB_OK && i < m; i++)
+        for (int j = 0; j < i; j++)
+            if (hypot(I[2 * i] - I[2 * j], I[2 * i + 1] - I[2 * j + 1]) < 0.5 ||
+                hypot(P[2 * i] - P[2 * j], P[2 * i + 1] - P[2 * j + 1]) < 1e-6) {
+                st = tb_fail(TB_ERR_INPUT, "%s: point %d repeats point %d (same image or pool position)", path, i + 1, j + 1);
+                break;
+            }
+    // Exactly 4 points: no 3 of them on one line, in the image or in the pool.
+    for (int a = 0; st == TB_OK && m == 4 && a < 4; a++) {
+        int q[3], k = 0;
+        for (int i = 0; i < 4; i++) if (i != a) q[k++] = i;
+        for (int w = 0; w < 2 && st == TB_OK; w++) {
+            const double *X = w ? P : I;
+            double ux = X[2 * q[1]] - X[2 * q[0]], uy = X[2 * q[1] + 1] - X[2 * q[0] + 1];
+            double vx = X[2 * q[2]] - X[2 * q[0]], vy = X[2 * q[2] + 1] - X[2 * q[0] + 1];
+            if (fabs(ux * vy - uy * vx) <= 1e-6 * (ux * ux + uy * uy + vx * vx + vy * vy))
+                st = tb_fail(TB_ERR_INPUT, "%s: points %d, %d, %d lie on one line (%s); 4 points need no 3 collinear", path,
+                             q[0] + 1, q[1] + 1, q[2] + 1, w ? "pool" : "image");
+        }
+    }
     tb_csv_close(&csv);
     *n = m;
     return st;
