@@ -659,3 +659,18 @@ static int test_video_calib_points_degenerate(void)
     CHECK(VID_RUN("calib --points %s/pts.csv --image-size 640x480 -o %s/c.ini 2>/dev/null", b, d, d) == 0);
     return 0;
 }
+
+// A still image given as the video: said so, instead of "no target found in 1
+// frames ... try --threshold".
+static int test_video_track_still_image(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    CHECK(VID_RUN("render --checkerboard -o %s/board.mp4 --frames 2 --size 64x64", b, d) == 0);
+    if (tb_test_sh("ffmpeg -v error -i %s/board.mp4 -frames:v 1 -y %s/still.png", d, d) != 0) SKIP("ffmpeg cannot extract a frame");
+    CHECK(VID_RUN("track %s/still.png -o %s/t.csv 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "only 1 frame (a still image?)"));
+    return 0;
+}

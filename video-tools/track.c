@@ -457,6 +457,11 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
         if (gaps) snprintf(gapmsg, sizeof gapmsg, "; %ld gaps in the timestamps, the first after t = %.3f s", gaps, first_gap_t);
         st = tb_fail(TB_ERR_INPUT, "%s: the video ends early or is corrupt: %s; stopped after frame %ld at t = %.3f s%s",
                      video, stop, frame_no - 1, prev_t, gapmsg);
+    } else if (st == TB_OK && sum->detected == 0 && frame_no < 3) {
+        // The background is the median over the frames: with one or two
+        // (a still image opened as a video) nothing can differ from it.
+        st = tb_fail(TB_ERR_INPUT, "%s: only %ld frame%s (a still image?): tracking needs a video, its background is the "
+                     "median of many frames", video, frame_no, frame_no == 1 ? "" : "s");
     } else if (st == TB_OK && sum->detected == 0) {
         st = tb_fail(TB_ERR_INPUT,
                      "%s: no target found in %ld frames: the largest %s difference from the background was %.0f grey levels, "
