@@ -157,6 +157,10 @@ tb_status tb_simulate(const tb_model *m, const tb_sim_opts *o, tb_traj *out)
     if (!(o->dt_out_s > 0)) return tb_fail(TB_ERR_INPUT, "sim: output interval must be > 0, got %g", o->dt_out_s);
     double nout_d = floor((o->t1_s - o->t0_s) / o->dt_out_s + 1e-9) + 1;
     if (nout_d > 5e7) return tb_fail(TB_ERR_INPUT, "sim: %g output samples is too many", nout_d);
+    // One sample (the initial state) is not a trajectory any reader accepts.
+    if (nout_d < 2)
+        return tb_fail(TB_ERR_INPUT, "sim: output interval %g s is longer than the run (%g to %g s): no sample after the start",
+                       o->dt_out_s, o->t0_s, o->t1_s);
     size_t nout = (size_t)nout_d;
     const int n = m->nstate;
     double y[TB_NSTATE_MAX] = {0};

@@ -213,3 +213,15 @@ static int test_cli_missing_option_value_message(void)
     CHECK(strstr(out, "tailbeat render: option '--fps' requires an argument"));
     return 0;
 }
+
+// An output interval longer than the run used to write a one-row "trajectory"
+// (the initial state only) with exit 0, which orbit and render then refuse.
+static int test_sim_output_interval_longer_than_run(void)
+{
+    static char out[8192];
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --bias-deg 10 --amp-deg 20 --freq-hz 1 --dt 100 2>&1", tb_test_bin()) == 1);
+    CHECK(strstr(out, "output interval 100 s is longer than the run"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --bias-deg 10 --amp-deg 20 --freq-hz 1 --dt 30 2>&1", tb_test_bin()) == 0);
+    CHECK(strstr(out, "\n30,"));
+    return 0;
+}
