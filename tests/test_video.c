@@ -674,3 +674,30 @@ static int test_video_track_still_image(void)
     CHECK(strstr(log, "only 1 frame (a still image?)"));
     return 0;
 }
+
+// Calibration INI: a key given twice is refused (it silently meant the last
+// one: two [pool] sections gave the second homography); a UTF-8 BOM is skipped.
+static int test_video_calib_ini_duplicate_key_and_bom(void)
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/c.ini", vid_dir());
+    static const char good[] = "[image]\nwidth = 640\nheight = 480\n[pool]\nmethod = homography\nh = 0.01 0 0 0 0.01 0 0 0 1\n";
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fprintf(f, "%s[pool]\nh = 0.02 0 0 0 0.02 0 0 0 1\n", good);
+    fclose(f);
+    tb_calib *c = NULL;
+    CHECK(tb_calib_load(path, &c) == TB_ERR_INPUT && !c);
+    CHECK(strstr(tb_last_error(), "c.ini:8: [pool] h given twice (first on line 6)"));
+    f = fopen(path, "w");
+    CHECK(f);
+    fprintf(f, "\xEF\xBB\xBF%s", good);
+    fclose(f);
+    CHECK_OK(tb_calib_load(path, &c));
+    double x, y;
+    tb_calib_to_pool(c, 100, 50, &x, &y);
+    CHECK_NEAR(x, 1, 1e-12);
+    CHECK_NEAR(y, 0.5, 1e-12);
+    tb_calib_destroy(c);
+    return 0;
+}

@@ -233,7 +233,9 @@ tb_status tb_calib_load(const char *path, tb_calib **out)
     char *line = NULL, section[32] = "";
     size_t cap = 0;
     ssize_t len;
-    int lineno = 0, ncam = 0, have_h = 0;
+    int lineno = 0, ncam = 0, have_h = 0, nseen = 0;
+    enum { MAX_KEYS = 64 };
+    struct { char name[64]; int line; } seen[MAX_KEYS];
     tb_status st = (c && roi) ? TB_OK : tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
     while (st == TB_OK && (len = getline(&line, &cap, f)) != -1) {
         lineno++;
@@ -259,6 +261,14 @@ tb_status tb_calib_load(const char *path, tb_calib **out)
         *eq = '\0';
         char *key = trim(s), *val = trim(eq + 1);
         if (!section[0]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: key '%s' before any [section]", path, lineno, key); break; }
+        // A key given twice (two [pool] sections, an edited copy) would
+        // silently mean the last one: refuse it, as the robot INI does.
+        char full[64];
+        snprintf(full, sizeof full, "%s.%s", section, key);
+        int dup = -1;
+        for (int i = 0; i < nseen; i++) if (strcmp(seen[i].name, full) == 0) dup = seen[i].line;
+        if (dup > 0) { st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s given twice (first on line %d)", path, lineno, section, key, dup); break; }
+        if (nseen < MAX_KEYS) { snprintf(seen[nseen].name, sizeof seen[nseen].name, "%s", full); seen[nseen++].line = lineno; }
         double v[9];
         if (strcmp(section, "pool") == 0 && strcmp(key, "method") == 0) {
             if (strcmp(val, "circle") && strcmp(val, "ellipse") && strcmp(val, "homography")) {
