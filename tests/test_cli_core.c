@@ -170,3 +170,58 @@ static int test_cli_sweep_outputs(void)
     }
     return 0;
 }
+
+// Number lists and sizes are read whole: an extra number, an empty field or
+// trailing text is an error, never dropped (--from 1,2,3,4,5,6,7 used to start
+// from the first six; --roi 1,,2 skipped the empty field; --size 640x480x3
+// rendered 640x480).
+static int test_cli_number_lists_are_read_whole(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin(), *p = "--bias-deg 10 --amp-deg 20 --freq-hz 1 --t-end 0.2";
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,2,3,4,5,6,7 2>&1", b, p) == 2);
+    CHECK(strstr(out, "--from") && strstr(out, "more than 6"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,,2,3,4,5,6 2>&1", b, p) == 2);
+    CHECK(strstr(out, "empty field 2"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,2,3,4,5,6, 2>&1", b, p) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 1,2 2>&1", b, p) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s sim %s --from 0.5,0,0,0.1,0,0 2>&1", b, p) == 0);
+    CHECK(strstr(out, "\n0,0.5,0,0,0.1,0,0,"));
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 10 --amp-deg 20 --freq-hz 1 --current 0.1,0.2,0.3 2>&1", b) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "%s track x.mp4 --roi 1,2,,3,4,5,6 2>&1", b) == 2);
+    CHECK(strstr(out, "--roi") && strstr(out, "empty field 3"));
+    CHECK(tb_test_capture(out, sizeof out, "%s render x.csv -o x.mp4 --size 640x480x3 2>&1", b) == 2);
+    CHECK(strstr(out, "--size"));
+    CHECK(tb_test_capture(out, sizeof out, "%s calib --points x.csv --image-size 640x480px -o x.ini 2>&1", b) == 2);
+    return 0;
+}
+
+// A missing option value or a misspelt option: the message says which, in the
+// "tailbeat CMD:" form, and not "unknown option" for a known one (it used to
+// print getopt's "steady: option '--bias-deg' requires an argument" followed by
+// "tailbeat steady: unknown option").
+static int test_cli_missing_option_value_message(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin();
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --amp-deg 20 --freq-hz 1 --bias-deg 2>&1", b) == 2);
+    CHECK(strstr(out, "tailbeat steady: option '--bias-deg' requires an argument"));
+    CHECK(!strstr(out, "unknown option") && strstr(out, "tailbeat steady --help"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --dtt 3 2>&1", b) == 2);
+    CHECK(strstr(out, "tailbeat sim: unrecognized option '--dtt'"));
+    CHECK(tb_test_capture(out, sizeof out, "%s render x.csv -o x.mp4 --fps 2>&1", b) == 2);
+    CHECK(strstr(out, "tailbeat render: option '--fps' requires an argument"));
+    return 0;
+}
+
+// An output interval longer than the run used to write a one-row "trajectory"
+// (the initial state only) with exit 0, which orbit and render then refuse.
+static int test_sim_output_interval_longer_than_run(void)
+{
+    static char out[8192];
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --bias-deg 10 --amp-deg 20 --freq-hz 1 --dt 100 2>&1", tb_test_bin()) == 1);
+    CHECK(strstr(out, "output interval 100 s is longer than the run"));
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --bias-deg 10 --amp-deg 20 --freq-hz 1 --dt 30 2>&1", tb_test_bin()) == 0);
+    CHECK(strstr(out, "\n30,"));
+    return 0;
+}

@@ -557,3 +557,147 @@ static int test_video_calib_file_errors(void)
     CHECK(strstr(tb_last_error(), "outside") != NULL);
     return 0;
 }
+
+// A failed render leaves no video under the final name (a failing --truth used
+// to leave a 262-byte unplayable mp4 behind) and keeps an earlier video intact;
+// an output directory that does not exist is named, not blamed on the codecs.
+static int test_video_render_failure_leaves_no_partial_video(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1 --t-end 1 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/nodir/t.csv 2>%s/err.log", b, d, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/v.mp4", d);
+    CHECK(vid_file_size(path) == -1);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --size 64x64", b, d, d) == 0);
+    long size = vid_file_size(path);
+    CHECK(size > 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/nodir/t.csv 2>%s/err.log", b, d, d, d, d) == 1);
+    CHECK(vid_file_size(path) == size);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/nodir/v.mp4 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "nodir/v.mp4: cannot write: No such file or directory"));
+    CHECK(tb_test_sh("ls %s | grep -q tmp", d) != 0); // no temporaries left
+    return 0;
+}
+
+// A trajectory that leaves the camera's view: frames whose LED falls outside
+// the image are marked occluded in the truth (they used to say visible, with a
+// pixel position off the image) and a warning says so. A trajectory spanning
+// an absurd time is refused with its duration instead of "out of memory".
+static int test_video_render_led_outside_image_is_hidden(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    snprintf(path, sizeof path, "%s/leave.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("t,x,y\n0,0,0\n1,0.1,0\n2,3,3\n3,3,3\n", f);
+    fclose(f);
+    CHECK(VID_RUN("render %s/leave.csv -o %s/v.mp4 --size 64x64 --fps 4 --ideal --truth %s/truth.csv 2>%s/err.log", b, d, d, d, d) == 0);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "outside the image in"));
+    vid_truth tr;
+    snprintf(path, sizeof path, "%s/truth.csv", d);
+    CHECK(vid_truth_read(path, &tr) == 0);
+    CHECK(tr.n == 13);
+    int inside = 0, outside = 0;
+    for (size_t i = 0; i < tr.n; i++) {
+        bool in = tr.px[i] >= 0 && tr.px[i] <= 63 && tr.py[i] >= 0 && tr.py[i] <= 63;
+        if (in) inside += !tr.occluded[i];
+        else { outside++; if (!tr.occluded[i]) { vid_truth_free(&tr); CHECK(!"an LED outside the image is marked visible"); } }
+    }
+    vid_truth_free(&tr);
+    CHECK(inside >= 4 && outside >= 4);
+
+    snprintf(path, sizeof path, "%s/long.csv", d);
+    f = fopen(path, "w");
+    CHECK(f);
+    fputs("t,x,y\n0,0,0\n1e300,0,0\n", f);
+    fclose(f);
+    CHECK(VID_RUN("render %s/long.csv -o %s/long.mp4 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "spans 1e+300 s"));
+    return 0;
+}
+
+// Surveyed points that cannot determine a homography are refused by name: a
+// repeated mark (4 rows, 3 distinct points) used to give "RMS 0.000 px", and 4
+// points with 3 on a line a calibration with an RMS of 7e15 px, both exit 0.
+static int test_video_calib_points_degenerate(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    static const struct { const char *rows, *needle; } cases[] = {
+        {"0,0,0,0\n100,0,1,0\n0,100,0,1\n0,0,0,0\n", "point 4 repeats point 1"},
+        {"0,0,0,0\n100,0,1,0\n0,100,0,1\n300,300,0,1\n", "point 4 repeats point 3"},
+        {"0,0,0,0\n100,0,1,0\n200,0,2,0\n100,100,1,1\n", "points 1, 2, 3 lie on one line (image)"},
+    };
+    char path[1024], log[2048];
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        snprintf(path, sizeof path, "%s/pts.csv", d);
+        FILE *f = fopen(path, "w");
+        CHECK(f);
+        fprintf(f, "px,py,x,y\n%s", cases[i].rows);
+        fclose(f);
+        int rc = VID_RUN("calib --points %s/pts.csv --image-size 640x480 -o %s/c.ini 2>%s/err.log", b, d, d, d);
+        snprintf(path, sizeof path, "%s/err.log", d);
+        vid_slurp(path, log, sizeof log);
+        if (rc != 1 || !strstr(log, cases[i].needle)) {
+            fprintf(stderr, "  case %zu: exit %d, '%s', wanted '%s'\n", i, rc, log, cases[i].needle);
+            return 1;
+        }
+    }
+    // A good square still calibrates.
+    snprintf(path, sizeof path, "%s/pts.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("px,py,x,y\n100,100,0,0\n200,100,1,0\n100,200,0,1\n200,200,1,1\n", f);
+    fclose(f);
+    CHECK(VID_RUN("calib --points %s/pts.csv --image-size 640x480 -o %s/c.ini 2>/dev/null", b, d, d) == 0);
+    return 0;
+}
+
+// A still image given as the video: said so, instead of "no target found in 1
+// frames ... try --threshold".
+static int test_video_track_still_image(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    CHECK(VID_RUN("render --checkerboard -o %s/board.mp4 --frames 2 --size 64x64", b, d) == 0);
+    if (tb_test_sh("ffmpeg -v error -i %s/board.mp4 -frames:v 1 -y %s/still.png", d, d) != 0) SKIP("ffmpeg cannot extract a frame");
+    CHECK(VID_RUN("track %s/still.png -o %s/t.csv 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "only 1 frame (a still image?)"));
+    return 0;
+}
+
+// Calibration INI: a key given twice is refused (it silently meant the last
+// one: two [pool] sections gave the second homography); a UTF-8 BOM is skipped.
+static int test_video_calib_ini_duplicate_key_and_bom(void)
+{
+    char path[1024];
+    snprintf(path, sizeof path, "%s/c.ini", vid_dir());
+    static const char good[] = "[image]\nwidth = 640\nheight = 480\n[pool]\nmethod = homography\nh = 0.01 0 0 0 0.01 0 0 0 1\n";
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fprintf(f, "%s[pool]\nh = 0.02 0 0 0 0.02 0 0 0 1\n", good);
+    fclose(f);
+    tb_calib *c = NULL;
+    CHECK(tb_calib_load(path, &c) == TB_ERR_INPUT && !c);
+    CHECK(strstr(tb_last_error(), "c.ini:8: [pool] h given twice (first on line 6)"));
+    f = fopen(path, "w");
+    CHECK(f);
+    fprintf(f, "\xEF\xBB\xBF%s", good);
+    fclose(f);
+    CHECK_OK(tb_calib_load(path, &c));
+    double x, y;
+    tb_calib_to_pool(c, 100, 50, &x, &y);
+    CHECK_NEAR(x, 1, 1e-12);
+    CHECK_NEAR(y, 0.5, 1e-12);
+    tb_calib_destroy(c);
+    return 0;
+}

@@ -225,14 +225,17 @@ static tb_calib *calib_new(void)
 tb_status tb_calib_load(const char *path, tb_calib **out)
 {
     *out = NULL;
-    FILE *f = fopen(path, "rb");
-    if (!f) return tb_fail(TB_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    tb_status open_st;
+    FILE *f = tb_text_open(path, &open_st);
+    if (!f) return open_st;
     tb_calib *c = calib_new();
     double *roi = malloc(sizeof(double) * 2 * MAX_ROI);
     char *line = NULL, section[32] = "";
     size_t cap = 0;
     ssize_t len;
-    int lineno = 0, ncam = 0, have_h = 0;
+    int lineno = 0, ncam = 0, have_h = 0, nseen = 0;
+    enum { MAX_KEYS = 64 };
+    struct { char name[64]; int line; } seen[MAX_KEYS];
     tb_status st = (c && roi) ? TB_OK : tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
     while (st == TB_OK && (len = getline(&line, &cap, f)) != -1) {
         lineno++;
@@ -258,6 +261,14 @@ tb_status tb_calib_load(const char *path, tb_calib **out)
         *eq = '\0';
         char *key = trim(s), *val = trim(eq + 1);
         if (!section[0]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: key '%s' before any [section]", path, lineno, key); break; }
+        // A key given twice (two [pool] sections, an edited copy) would
+        // silently mean the last one: refuse it, as the robot INI does.
+        char full[64];
+        snprintf(full, sizeof full, "%s.%s", section, key);
+        int dup = -1;
+        for (int i = 0; i < nseen; i++) if (strcmp(seen[i].name, full) == 0) dup = seen[i].line;
+        if (dup > 0) { st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s given twice (first on line %d)", path, lineno, section, key, dup); break; }
+        if (nseen < MAX_KEYS) { snprintf(seen[nseen].name, sizeof seen[nseen].name, "%s", full); seen[nseen++].line = lineno; }
         double v[9];
         if (strcmp(section, "pool") == 0 && strcmp(key, "method") == 0) {
             if (strcmp(val, "circle") && strcmp(val, "ellipse") && strcmp(val, "homography")) {
@@ -608,6 +619,29 @@ static tb_status read_points(const char *path, double **img, double **pool, int 
         m++;
     }
     if (st == TB_OK && m < 4) st = tb_fail(TB_ERR_INPUT, "%s: %d points, a homography needs at least 4", path, m);
+    // A repeated mark leaves fewer distinct points than the count suggests;
+    // with 4 the homography is then underdetermined and any fit "succeeds".
+    const double *I = *img, *P = *pool;
+    for (int i = 1; st == TB_OK && i < m; i++)
+        for (int j = 0; j < i; j++)
+            if (hypot(I[2 * i] - I[2 * j], I[2 * i + 1] - I[2 * j + 1]) < 0.5 ||
+                hypot(P[2 * i] - P[2 * j], P[2 * i + 1] - P[2 * j + 1]) < 1e-6) {
+                st = tb_fail(TB_ERR_INPUT, "%s: point %d repeats point %d (same image or pool position)", path, i + 1, j + 1);
+                break;
+            }
+    // Exactly 4 points: no 3 of them on one line, in the image or in the pool.
+    for (int a = 0; st == TB_OK && m == 4 && a < 4; a++) {
+        int q[3], k = 0;
+        for (int i = 0; i < 4; i++) if (i != a) q[k++] = i;
+        for (int w = 0; w < 2 && st == TB_OK; w++) {
+            const double *X = w ? P : I;
+            double ux = X[2 * q[1]] - X[2 * q[0]], uy = X[2 * q[1] + 1] - X[2 * q[0] + 1];
+            double vx = X[2 * q[2]] - X[2 * q[0]], vy = X[2 * q[2] + 1] - X[2 * q[0] + 1];
+            if (fabs(ux * vy - uy * vx) <= 1e-6 * (ux * ux + uy * uy + vx * vx + vy * vy))
+                st = tb_fail(TB_ERR_INPUT, "%s: points %d, %d, %d lie on one line (%s); 4 points need no 3 collinear", path,
+                             q[0] + 1, q[1] + 1, q[2] + 1, w ? "pool" : "image");
+        }
+    }
     tb_csv_close(&csv);
     *n = m;
     return st;

@@ -32,10 +32,16 @@ int tb_usage_error(const char *cmd, const char *fmt, ...)
     __attribute__((format(printf, 2, 3)))
 #endif
     ;
+// For getopt_long's '?' (whose message getopt printed): points to --help and
+// returns TB_EXIT_USAGE.
+int tb_bad_option(const char *cmd, int c);
 // Prints "tailbeat CMD: <last error>" and returns the exit status for `st`.
 int tb_report_error(const char *cmd, tb_status st);
 // Parses a finite number for option `opt`; false (with a message) when invalid.
 bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out);
+// Parses a comma-separated list of at most `max` finite numbers into `out`;
+// returns how many, or -1 (with a message) on an empty or bad field or too many.
+int tb_arg_list(const char *cmd, const char *opt, const char *s, double *out, int max);
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out);
 
 // Model options shared by steady, sim, sweep: --robot, --drag, --lift,

@@ -14,12 +14,8 @@ static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
     for (const char *p = s; *p; p++) cap += *p == ',';
     double *v = malloc(sizeof(double) * cap);
     if (!v) return false;
-    char *buf = strdup(s), *save = NULL;
-    int k = 0;
-    bool ok = buf != NULL;
-    for (char *tok = buf ? strtok_r(buf, ",", &save) : NULL; ok && tok; tok = strtok_r(NULL, ",", &save))
-        ok = tb_arg_double(cmd, "--roi", tok, &v[k++]);
-    free(buf);
+    int k = tb_arg_list(cmd, "--roi", s, v, (int)cap);
+    bool ok = k >= 0;
     if (ok && (k < 6 || k % 2)) {
         fprintf(stderr, "tailbeat %s: --roi needs at least 3 x,y pairs (x0,y0,x1,y1,x2,y2,...), got %d numbers\n", cmd, k);
         ok = false;
@@ -33,7 +29,9 @@ static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
 static bool parse_size(const char *cmd, const char *opt, const char *s, int *w, int *h)
 {
     char x;
-    if (!s || sscanf(s, "%d%c%d", w, &x, h) != 3 || (x != 'x' && x != 'X') || *w < 1 || *h < 1) {
+    int end = 0;
+    // %n: "640x480x3" or "640x480px" is not a size with something ignored.
+    if (!s || sscanf(s, "%d%c%d%n", w, &x, h, &end) != 3 || s[end] != '\0' || (x != 'x' && x != 'X') || *w < 1 || *h < 1) {
         fprintf(stderr, "tailbeat %s: %s: expected WxH, got '%s'\n", cmd, opt, s ? s : "");
         return false;
     }
@@ -112,7 +110,7 @@ int tb_cmd_track(int argc, char **argv)
             break;
         case T_OVERLAY: o.overlay_path = optarg; break;
         case T_QUIET: o.quiet = true; break;
-        default: rc = tb_usage_error(cmd, "unknown option");
+        default: rc = tb_bad_option(cmd, c);
         }
     }
     if (rc == TB_EXIT_OK && optind != argc - 1)
@@ -218,7 +216,7 @@ int tb_cmd_calib(int argc, char **argv)
             o.roi_xy = roi;
             break;
         case C_JSON: json = true; break;
-        default: rc = tb_usage_error(cmd, "unknown option");
+        default: rc = tb_bad_option(cmd, c);
         }
     }
     o.square_m = sq_mm * 1e-3;
@@ -405,7 +403,7 @@ int tb_cmd_render(int argc, char **argv)
         case R_IDEAL:
             o.tilt_deg = o.k1 = o.k2 = o.noise_sigma = o.ghost_gain = o.occlusion_rate_hz = o.vignetting = 0;
             break;
-        default: rc = tb_usage_error(cmd, "unknown option");
+        default: rc = tb_bad_option(cmd, c);
         }
         if (d && !tb_arg_double(cmd, name, optarg, d)) rc = TB_EXIT_USAGE;
     }
