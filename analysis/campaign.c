@@ -30,10 +30,23 @@ static tb_status add_error(tb_manifest *m, const char *fmt, ...)
     return TB_OK;
 }
 
-static void resolve(char *dst, size_t cap, const char *dir, const char *rel)
+// False when the resolved path does not fit in dst (never silently cut).
+static bool resolve(char *dst, size_t cap, const char *dir, const char *rel)
 {
-    if (rel[0] == '/' || !dir[0]) snprintf(dst, cap, "%s", rel);
-    else snprintf(dst, cap, "%s/%s", dir, rel);
+    int n;
+    if (rel[0] == '/' || !dir[0]) n = snprintf(dst, cap, "%s", rel);
+    else n = snprintf(dst, cap, "%s/%s", dir, rel);
+    return n >= 0 && (size_t)n < cap;
+}
+
+// Why a path from the manifest cannot be used as an input file, or NULL.
+static const char *not_a_file(const char *path)
+{
+    struct stat sb;
+    if (stat(path, &sb) != 0) return "not found";
+    if (S_ISDIR(sb.st_mode)) return "is a directory, not a file";
+    if (!S_ISREG(sb.st_mode)) return "is not a regular file";
+    return NULL;
 }
 
 static bool ends_with(const char *s, const char *suffix)
@@ -94,8 +107,13 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
         tb_trial t;
         memset(&t, 0, sizeof t);
         t.line = c.line;
-        snprintf(t.id, sizeof t.id, "%s", tb_csv_str(&c, col[0]));
-        if (!t.id[0]) { st = add_error(out, "%s:%d: empty trial id", path, c.line); continue; }
+        const char *id = tb_csv_str(&c, col[0]);
+        if (!id[0]) { st = add_error(out, "%s:%d: empty trial id", path, c.line); continue; }
+        if (strlen(id) >= sizeof t.id) {
+            st = add_error(out, "%s:%d: trial '%.40s...' skipped: id longer than %zu characters", path, c.line, id, sizeof t.id - 1);
+            continue;
+        }
+        snprintf(t.id, sizeof t.id, "%s", id);
         const char *what = NULL;
         double *dst[] = {&t.bias_deg, &t.amp_deg, &t.freq_hz};
         for (int k = 1; k <= 3 && !what; k++)
@@ -114,22 +132,27 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
         }
         const char *src = tb_csv_str(&c, col[4]);
         if (!src[0]) { st = add_error(out, "%s:%d: trial '%s' skipped: empty source", path, c.line, t.id); continue; }
-        resolve(t.source, sizeof t.source, dir, src);
-        struct stat sb;
-        if (stat(t.source, &sb) != 0) {
-            st = add_error(out, "%s:%d: trial '%s' skipped: source '%s' not found", path, c.line, t.id, t.source);
+        const char *why = resolve(t.source, sizeof t.source, dir, src) ? not_a_file(t.source) : "path too long";
+        if (why) {
+            st = add_error(out, "%s:%d: trial '%s' skipped: source '%.300s' %s", path, c.line, t.id, t.source, why);
             continue;
         }
         t.is_video = !ends_with(t.source, ".csv");
         if (col[7] >= 0 && tb_csv_str(&c, col[7])[0]) {
-            resolve(t.calib, sizeof t.calib, dir, tb_csv_str(&c, col[7]));
-            if (stat(t.calib, &sb) != 0) {
-                st = add_error(out, "%s:%d: trial '%s' skipped: calib '%s' not found", path, c.line, t.id, t.calib);
+            why = resolve(t.calib, sizeof t.calib, dir, tb_csv_str(&c, col[7])) ? not_a_file(t.calib) : "path too long";
+            if (why) {
+                st = add_error(out, "%s:%d: trial '%s' skipped: calib '%.300s' %s", path, c.line, t.id, t.calib, why);
                 continue;
             }
         }
-        if (col[8] >= 0 && tb_csv_str(&c, col[8])[0]) snprintf(t.group, sizeof t.group, "%s", tb_csv_str(&c, col[8]));
-        else snprintf(t.group, sizeof t.group, "b%g_a%g_f%g", t.bias_deg, t.amp_deg, t.freq_hz);
+        if (col[8] >= 0 && tb_csv_str(&c, col[8])[0]) {
+            const char *g = tb_csv_str(&c, col[8]);
+            if (strlen(g) >= sizeof t.group) {
+                st = add_error(out, "%s:%d: trial '%s' skipped: group longer than %zu characters", path, c.line, t.id, sizeof t.group - 1);
+                continue;
+            }
+            snprintf(t.group, sizeof t.group, "%s", g);
+        } else snprintf(t.group, sizeof t.group, "b%g_a%g_f%g", t.bias_deg, t.amp_deg, t.freq_hz);
         t.kind = t.bias_deg == 0 ? TB_TRIAL_FORWARD : TB_TRIAL_TURN;
         if (col[9] >= 0 && tb_csv_str(&c, col[9])[0]) {
             const char *k = tb_csv_str(&c, col[9]);
@@ -144,6 +167,19 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
                 dup = true;
                 break;
             }
+        // A group is repetitions of one pattern: its trials must agree on it,
+        // or the summary would average different patterns under the first one's.
+        for (size_t i = 0; i < out->n && !dup; i++) {
+            const tb_trial *g = &out->trials[i];
+            if (strcmp(g->group, t.group) != 0) continue;
+            if (g->bias_deg != t.bias_deg || g->amp_deg != t.amp_deg || g->freq_hz != t.freq_hz || g->kind != t.kind) {
+                st = add_error(out, "%s:%d: trial '%s' skipped: group '%s' is bias %g, amp %g deg, %g Hz, %s (trial '%s', line %d), "
+                               "this trial is bias %g, amp %g deg, %g Hz, %s", path, c.line, t.id, t.group, g->bias_deg,
+                               g->amp_deg, g->freq_hz, g->kind == TB_TRIAL_FORWARD ? "forward" : "turn", g->id, g->line,
+                               t.bias_deg, t.amp_deg, t.freq_hz, t.kind == TB_TRIAL_FORWARD ? "forward" : "turn");
+                dup = true;
+            }
+        }
         if (dup) continue;
         if (out->n == cap) {
             size_t ncap = cap ? 2 * cap : 16;

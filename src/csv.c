@@ -68,6 +68,8 @@ static bool read_line(tb_csv *c, tb_status *st)
     if (!c->buf) { c->buf = malloc(1); c->bufcap = 1; if (!c->buf) { *st = TB_ERR_NOMEM; return false; } }
     if (len && c->buf[len - 1] == '\r') len--;
     c->buf[len] = '\0';
+    // A UTF-8 byte order mark (spreadsheet exports) is not part of the first field.
+    if (c->line == 0 && len >= 3 && memcmp(c->buf, "\xEF\xBB\xBF", 3) == 0) memmove(c->buf, c->buf + 3, len - 2);
     c->line++;
     return true;
 }

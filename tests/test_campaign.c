@@ -1,6 +1,8 @@
 // Manifest and summary readers: good rows kept, bad rows named and skipped.
 #include "harness.h"
 
+#include <sys/stat.h>
+
 static void put(const char *dir, const char *name, const char *text)
 {
     char p[800];
@@ -40,6 +42,47 @@ static int test_manifest_rows_skipped_with_reasons(void)
     snprintf(path, sizeof path, "%s/u.csv", d);
     CHECK(tb_manifest_read(path, &m) == TB_ERR_INPUT);
     CHECK(strstr(tb_last_error(), "unknown column 'colour'"));
+    return 0;
+}
+
+// A spreadsheet's byte order mark, a directory as source, an id too long for
+// a trial record and a group holding two patterns are named, never guessed.
+static int test_manifest_bom_dir_long_id_group_mismatch(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "a.csv", "t,x,y\n0,0,0\n");
+    char sub[800], path[800];
+    snprintf(sub, sizeof sub, "%s/adir", d);
+    mkdir(sub, 0777);
+    char longid[200];
+    memset(longid, 'x', 150);
+    longid[150] = '\0';
+    char text[4000];
+    snprintf(text, sizeof text,
+             "\xEF\xBB\xBFtrial,bias_deg,amp_deg,freq_hz,source,group\n"
+             "t1,20,15,0.9,a.csv,g\n"        // ok
+             "t2,20,15,0.9,adir,\n"          // a directory
+             "%s1,20,15,0.9,a.csv,\n"        // id too long (would be cut)
+             "t3,-20,15,0.9,a.csv,g\n"       // group g is another pattern
+             "t4,20,15,0.9,a.csv,g\n",       // ok
+             longid);
+    put(d, "bom.csv", text);
+    snprintf(path, sizeof path, "%s/bom.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    CHECK(m.n == 2);
+    CHECK(m.nerr == 3);
+    if (m.nerr == 3) {
+        CHECK(strstr(m.errors[0], "bom.csv:3") && strstr(m.errors[0], "directory"));
+        CHECK(strstr(m.errors[1], "bom.csv:4") && strstr(m.errors[1], "longer than"));
+        CHECK(strstr(m.errors[2], "bom.csv:5") && strstr(m.errors[2], "group 'g'"));
+    }
+    tb_manifest_free(&m);
+    put(d, "bt.csv", "\xEF\xBB\xBFt,x,y\n0,0,0\n0.1,1,1\n");
+    snprintf(path, sizeof path, "%s/bt.csv", d);
+    tb_traj tr;
+    CHECK_OK(tb_traj_read(path, &tr));
+    tb_traj_free(&tr);
     return 0;
 }
 
