@@ -386,6 +386,13 @@ static double dp_dz(double p, double lo, double hi)
     return 1;
 }
 
+// True when p sits on a bound (to within what the transform can resolve).
+static bool at_bound(double p, double lo, double hi)
+{
+    double w = isfinite(lo) && isfinite(hi) ? 1e-6 * (hi - lo) : 1e-6 * fmax(fabs(p), 1e-12);
+    return (isfinite(lo) && p - lo <= w) || (isfinite(hi) && hi - p <= w);
+}
+
 // Moves p strictly inside the bounds.
 static double inside(double p, double lo, double hi)
 {
@@ -631,9 +638,17 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
             res->value[j] = to_p(bestz[j], o->lo[j], o->hi[j]);
             d[j] = dp_dz(res->value[j], o->lo[j], o->hi[j]);
         }
+        char pinned[160] = "";
         for (int a = 0; a < np; a++) {
             double caa = gsl_matrix_get(cov, (size_t)a, (size_t)a);
             res->se[a] = cst == GSL_SUCCESS ? fabs(d[a]) * sqrt(caa * s2) : NAN;
+            // On a bound the transform's slope is ~0, so the linearised SE
+            // would read 0 (perfectly determined): it is unknown there.
+            if (at_bound(res->value[a], o->lo[a], o->hi[a])) {
+                res->se[a] = NAN;
+                size_t len = strlen(pinned);
+                snprintf(pinned + len, sizeof pinned - len, "%s%s", len ? ", " : "", o->param[a]);
+            }
             for (int b = 0; b < np; b++) {
                 double cbb = gsl_matrix_get(cov, (size_t)b, (size_t)b), cab = gsl_matrix_get(cov, (size_t)a, (size_t)b);
                 res->corr[a][b] = cst == GSL_SUCCESS && caa > 0 && cbb > 0 ? cab / sqrt(caa * cbb) : NAN;
@@ -646,6 +661,9 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
         if (f) residuals(z, &c, f);
         gsl_vector_free(f);
         quality(&c, res);
+        if (pinned[0] && strlen(res->message) < 100)
+            snprintf(res->message + strlen(res->message), sizeof res->message - strlen(res->message),
+                     "; at a bound, no standard error: %.90s", pinned);
         if (!res->converged && !o->quiet) fprintf(stderr, "fit: warning: %s\n", res->message);
         if (c.failures && strlen(res->message) < 150)
             snprintf(res->message + strlen(res->message), sizeof res->message - strlen(res->message),

@@ -209,3 +209,26 @@ static int test_slow_identify_fit_bounds_starts(void)
     CHECK(strstr(tb_last_error(), "not enough data"));
     return 0;
 }
+
+// A parameter that ends on its bound has no linearised standard error (the
+// bound transform's slope is 0 there): it is reported as null with a note,
+// never as 0. NaN bounds and empty intervals are usage errors.
+static int test_identify_fit_se_at_bound_cli(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[8192];
+    snprintf(path, sizeof path, "%s/two.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n", f);
+    fclose(f);
+    // The data want C_D near 0.2; a lower bound of 0.5 pins it there.
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s --params hydro.cd --bounds hydro.cd=0.5:1 --json", tb_test_bin(),
+                          path) == 0);
+    CHECK(strstr(out, "\"params_se\": {\n      \"hydro.cd\": null"));
+    CHECK(strstr(out, "at a bound"));
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --bounds hydro.cd=nan:1 >/dev/null 2>&1", tb_test_bin(), path) == 2);
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --bounds hydro.cd=1:0.1 >/dev/null 2>&1", tb_test_bin(), path) == 2);
+    return 0;
+}

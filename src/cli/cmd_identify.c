@@ -222,6 +222,10 @@ static tb_status apply_bounds(tb_fit_opts *o, const char *spec)
         double lo = NAN, hi = NAN;
         if (eq[1] && !tb_parse_double(eq + 1, &lo)) return tb_fail(TB_ERR_USAGE, "--bounds: bad lower bound '%s'", eq + 1);
         if (colon[1] && !tb_parse_double(colon + 1, &hi)) return tb_fail(TB_ERR_USAGE, "--bounds: bad upper bound '%s'", colon + 1);
+        // "nan" parses as a number but is no bound: say so rather than drop it.
+        if ((eq[1] && isnan(lo)) || (colon[1] && isnan(hi))) return tb_fail(TB_ERR_USAGE, "--bounds: '%s': a bound cannot be NaN", tok);
+        if (isfinite(lo) && isfinite(hi) && !(hi > lo))
+            return tb_fail(TB_ERR_USAGE, "--bounds: '%s': upper bound %g must exceed lower bound %g", tok, hi, lo);
         o->lo[k] = lo;
         o->hi[k] = hi;
     }
