@@ -249,7 +249,7 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
         // The trial's t_start: the manifest's, else the trajectory's metadata.
         double ts = NAN;
         if (st == TB_OK && t->t_start_s == 0 && tb_traj_meta_num(&tr, "t_start", NAN, &ts) == TB_OK && isfinite(ts)) r.t_start_s = ts;
-        tb_clear_error();
+        if (st == TB_OK) tb_clear_error(); // keep a read error's message for the result
     }
     if (st == TB_OK && tr.n > 0) {
         size_t nv = 0;

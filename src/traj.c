@@ -131,8 +131,9 @@ tb_status tb_traj_read(const char *path, tb_traj *out)
     }
     for (int k = TB_COL_T; k <= TB_COL_Y; k++)
         if (idx[k] < 0) {
-            tb_csv_close(&c);
-            return tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c.line, COL_NAMES[k]);
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c.line, COL_NAMES[k]);
+            tb_csv_close(&c); // (clears c.line: after the message)
+            return st;
         }
     if ((st = tb_traj_init(out, mask))) { tb_csv_close(&c); return st; }
     for (int i = 0; i < c.nmeta && st == TB_OK; i++) st = tb_traj_set_meta(out, c.meta_key[i], c.meta_val[i]);

@@ -150,3 +150,17 @@ static int test_traj_reader_errors(void)
     tb_traj_free(&tr);
     return 0;
 }
+
+// A trial whose trajectory CSV cannot be read keeps the reader's message (file,
+// line, what is wrong) in its result and errors.txt, not a bare "input error".
+static int test_batch_keeps_trajectory_read_error(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "notraj.csv", "# note: a table, not a trajectory\ntime,x,y\n0,0,0\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\nbad,20,15,0.9,notraj.csv\n");
+    char out[4096];
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --quiet 2>/dev/null", tb_test_bin(), d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/out/errors.txt", d) == 0);
+    CHECK(strstr(out, "failed: bad: ") && strstr(out, "notraj.csv:2: required column 't' missing"));
+    return 0;
+}
