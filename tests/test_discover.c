@@ -451,3 +451,18 @@ static int test_discover_cli_errors(void)
     CHECK(tb_test_sh("'%s' synth --effect none 2>/dev/null", tb_test_bin()) == 2);
     return 0;
 }
+
+// synth --params gives every parameter of the effect or is refused: a missing
+// one (current's vy) silently became 0 in the hidden truth.
+static int test_synth_params_count_cli(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect current --params 0.01 --patterns 1 -o %s/a 2>%s/err", tb_test_bin(), d, d) == 2);
+    char out[2048];
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "takes 2 value(s) (vx,vy), got 1"));
+    CHECK(tb_test_sh("%s synth --effect none --params 1,2,3 --patterns 1 -o %s/b 2>%s/err", tb_test_bin(), d, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--params: at most"));
+    CHECK(tb_test_sh("%s synth --effect current --params 0.01,-0.005 --patterns 1 -o %s/c 2>/dev/null", tb_test_bin(), d) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/c/truth.json", d) == 0 && strstr(out, "\"vy\": -0.005"));
+    return 0;
+}

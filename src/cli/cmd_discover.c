@@ -194,6 +194,7 @@ int tb_cmd_synth(int argc, char **argv)
     tb_synth_opts o = tb_synth_opts_default();
     const char *dir = NULL;
     bool have_effect = false;
+    int nparams = 0;
     long lv;
     double v;
     int c;
@@ -231,8 +232,11 @@ int tb_cmd_synth(int argc, char **argv)
             snprintf(buf, sizeof buf, "%s", optarg);
             char *save = NULL;
             int k = 0;
-            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save), k++)
-                if (k >= TB_EFFECT_MAX_PARAMS || !tb_arg_double(cmd, "--params", tok, &o.params[k])) return TB_EXIT_USAGE;
+            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save), k++) {
+                if (k >= TB_EFFECT_MAX_PARAMS) return tb_usage_error(cmd, "--params: at most %d values", TB_EFFECT_MAX_PARAMS);
+                if (!tb_arg_double(cmd, "--params", tok, &o.params[k])) return TB_EXIT_USAGE;
+            }
+            nparams = k;
             o.params_given = true;
             break;
         }
@@ -247,6 +251,14 @@ int tb_cmd_synth(int argc, char **argv)
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     if (!dir) return tb_usage_error(cmd, "-o DIR is required");
     if (!have_effect) return tb_usage_error(cmd, "--effect NAME|none is required");
+    // Every parameter of the effect, or none: a missing one must not silently become 0.
+    if (o.params_given && nparams != tb_effect_nparams(o.effect)) {
+        char names[128] = "";
+        for (int i = 0; i < tb_effect_nparams(o.effect); i++)
+            snprintf(names + strlen(names), sizeof names - strlen(names), "%s%s", i ? "," : "", tb_effect_param_name(o.effect, i));
+        return tb_usage_error(cmd, "--params: effect '%s' takes %d value(s)%s%s%s, got %d", tb_effect_name(o.effect),
+                              tb_effect_nparams(o.effect), names[0] ? " (" : "", names, names[0] ? ")" : "", nparams);
+    }
     tb_synth_truth tr;
     tb_status st = tb_synth_campaign(dir, &o, &tr);
     if (st) return tb_report_error(cmd, st);
