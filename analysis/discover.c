@@ -376,6 +376,23 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
                       "the last repetition of each of %d patterns with repetitions (%d trials held out)", held, held);
     }
     if (mode == TB_HOLDOUT_SPLIT) {
+        // Every listed name must be a trial or a group: a typo would silently
+        // move a trial meant for the test set into the training set.
+        for (const char *p = o.split; *p;) {
+            const char *e = strchr(p, ',');
+            size_t len = e ? (size_t)(e - p) : strlen(p);
+            char name[256];
+            snprintf(name, sizeof name, "%.*s", (int)(len < sizeof name ? len : sizeof name - 1), p);
+            bool known = false;
+            for (int i = 0; i < c.n && !known; i++)
+                known = strcmp(man->trials[i].id, name) == 0 || strcmp(man->trials[i].group, name) == 0;
+            if (!known) {
+                st = tb_fail(TB_ERR_INPUT, "discover: --holdout split: '%s' is no usable trial id or group of %s", name, man->path);
+                goto done;
+            }
+            if (!e) break;
+            p = e + 1;
+        }
         int held = 0;
         for (int i = 0; i < c.n; i++) {
             c.tr[i].heldout = in_list(o.split, man->trials[i].id) || in_list(o.split, man->trials[i].group);

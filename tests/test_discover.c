@@ -466,3 +466,18 @@ static int test_synth_params_count_cli(void)
     CHECK(tb_test_capture(out, sizeof out, "cat %s/c/truth.json", d) == 0 && strstr(out, "\"vy\": -0.005"));
     return 0;
 }
+
+// A --holdout split name that is no trial or group (a typo) is an error, not
+// a trial silently left in the training set; an --effects list without any
+// candidate is refused rather than answering "none" untested.
+static int test_discover_split_unknown_name_and_empty_effects(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect none --seed 2 --patterns 2 --reps 2 -o %s/c 2>/dev/null", tb_test_bin(), d) == 0);
+    char out[2048];
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --holdout split=p1_r1,p2_rl --json >/dev/null 2>%s/err", tb_test_bin(), d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "'p2_rl' is no usable trial id or group"));
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --effects , --json >/dev/null 2>&1", tb_test_bin(), d) == 2);
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --effects none --json >/dev/null 2>&1", tb_test_bin(), d) == 2);
+    return 0;
+}

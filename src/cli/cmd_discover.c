@@ -53,6 +53,11 @@ static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
         }
         *mask |= 1u << e;
     }
+    // No candidate would make "none" the answer without testing anything.
+    if ((*mask & ~1u) == 0) {
+        fprintf(stderr, "tailbeat %s: --effects: no candidate effect in '%s' (names: see --help)\n", cmd, arg);
+        return false;
+    }
     return true;
 }
 
