@@ -202,7 +202,9 @@ void tb_summary_free(tb_summary *s)
     memset(s, 0, sizeof *s);
 }
 
-tb_status tb_summary_read(const char *path, tb_summary *out)
+tb_status tb_summary_read(const char *path, tb_summary *out) { return tb_summary_read_ex(path, false, out); }
+
+tb_status tb_summary_read_ex(const char *path, bool allow_empty, tb_summary *out)
 {
     memset(out, 0, sizeof *out);
     tb_csv c;
@@ -250,7 +252,7 @@ tb_status tb_summary_read(const char *path, tb_summary *out)
         out->rows[out->n++] = r;
     }
     tb_csv_close(&c);
-    if (st == TB_OK && out->n == 0) st = tb_fail(TB_ERR_INPUT, "%s: no data rows", path);
+    if (st == TB_OK && out->n == 0 && !allow_empty) st = tb_fail(TB_ERR_INPUT, "%s: no data rows", path);
     if (st) tb_summary_free(out);
     return st;
 }

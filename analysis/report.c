@@ -457,12 +457,16 @@ tb_status tb_report_write(const char *outdir, const char *html, const tb_report_
     c.best = -1;
     char sumpath[4300];
     snprintf(sumpath, sizeof sumpath, "%s/summary.csv", outdir);
-    tb_status st = tb_summary_read(sumpath, &s);
-    if (st == TB_OK) st = tb_forward_set_add_batch(&fs, outdir, true);
+    // Every trial failed: the summary is empty, but the page still shows the
+    // trials and why they failed.
+    tb_status st = tb_summary_read_ex(sumpath, true, &s);
+    if (st == TB_OK && s.n > 0) st = tb_forward_set_add_batch(&fs, outdir, true);
     // A comparison that cannot be made is reported on the page, not fatal.
     bool have_c = false;
     char cmp_err[1024] = "";
-    if (st == TB_OK) {
+    if (st == TB_OK && s.n == 0)
+        snprintf(cmp_err, sizeof cmp_err, "the measured summary %.900s has no rows (no trial succeeded)", sumpath);
+    else if (st == TB_OK) {
         tb_status cs = tb_compare_run(&s, fs.in, fs.n, &o->compare, &c);
         have_c = cs == TB_OK;
         if (cs == TB_OK) cs = tb_compare_save(&c, cdir);

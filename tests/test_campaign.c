@@ -164,3 +164,21 @@ static int test_batch_keeps_trajectory_read_error(void)
     CHECK(strstr(out, "failed: bad: ") && strstr(out, "notraj.csv:2: required column 't' missing"));
     return 0;
 }
+
+// A batch in which every trial failed still gets a report: the trials and
+// why they failed, with the summary and the comparison marked empty. A
+// missing summary.csv stays an error.
+static int test_report_when_every_trial_failed(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "few.csv", "t,x,y\n0,0,0\n0.5,0.01,0\n1,0.02,0.001\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\n<i>f1</i>,20,15,0.9,few.csv\nf2,30,15,0.9,few.csv\n");
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --quiet 2>/dev/null", tb_test_bin(), d, d) == 1);
+    CHECK(tb_test_sh("%s report %s/out 2>%s/err", tb_test_bin(), d, d) == 0);
+    char html[65536];
+    CHECK(tb_test_capture(html, sizeof html, "cat %s/out/report.html", d) == 0);
+    CHECK(strstr(html, "has no rows (no trial succeeded)"));
+    CHECK(strstr(html, "failed: f2: ") && strstr(html, "&lt;i&gt;f1&lt;/i&gt;") && !strstr(html, "<i>f1"));
+    CHECK(tb_test_sh("mkdir -p %s/empty && %s report %s/empty 2>/dev/null", d, tb_test_bin(), d) == 1);
+    return 0;
+}

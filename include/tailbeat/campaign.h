@@ -63,6 +63,9 @@ typedef struct tb_summary {
 
 /// Reads a Measured summary CSV; errors name the file, line and column.
 tb_status tb_summary_read(const char *path, tb_summary *out);
+/// As tb_summary_read(); with allow_empty a file with a header and no rows
+/// (a batch in which every trial failed) is read as zero rows, not an error.
+tb_status tb_summary_read_ex(const char *path, bool allow_empty, tb_summary *out);
 /// Writes one (header + rows).
 void tb_summary_write(FILE *f, const tb_summary *s);
 tb_status tb_summary_save(const char *path, const tb_summary *s);
