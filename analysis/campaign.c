@@ -242,6 +242,16 @@ tb_status tb_summary_read_ex(const char *path, bool allow_empty, tb_summary *out
             break;
         }
         if (cg >= 0) snprintf(r.group, sizeof r.group, "%s", tb_csv_str(&c, cg));
+        // One row per pattern (and group): a repeated one would count twice in
+        // every comparison and fit.
+        for (size_t i = 0; i < out->n && st == TB_OK; i++) {
+            const tb_summary_row *q = &out->rows[i];
+            if (q->bias_deg == r.bias_deg && q->amp_deg == r.amp_deg && q->freq_hz == r.freq_hz && strcmp(q->group, r.group) == 0)
+                st = tb_fail(TB_ERR_INPUT, "%s:%d: pattern bias %g, amp %g deg, %g Hz%s%s%s appears twice (row %zu before): "
+                             "merge the rows or give them different groups", path, c.line, r.bias_deg, r.amp_deg, r.freq_hz,
+                             r.group[0] ? " (group '" : "", r.group, r.group[0] ? "')" : "", i + 1);
+        }
+        if (st) break;
         if (out->n == cap) {
             size_t ncap = cap ? 2 * cap : 16;
             tb_summary_row *nr = realloc(out->rows, ncap * sizeof *nr);

@@ -107,6 +107,18 @@ static int test_summary_read_write(void)
     CHECK_NEAR(s2.rows[0].period_sd_s, 2, 0);
     tb_summary_free(&s);
     tb_summary_free(&s2);
+    // The same pattern twice (no groups to tell them apart) is refused; two groups of one pattern are not.
+    put(d, "d.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+                    "20,15,0.9,6,0.27,0.01,68,2\n30,15,0.9,6,0.2,0.01,50,2\n20,15,0.9,3,0.3,0.01,70,2\n");
+    snprintf(path, sizeof path, "%s/d.csv", d);
+    CHECK(tb_summary_read(path, &s) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "d.csv:4") && strstr(tb_last_error(), "appears twice"));
+    put(d, "g.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s,group\n"
+                    "20,15,0.9,6,0.27,0.01,68,2,day1\n20,15,0.9,3,0.3,0.01,70,2,day2\n");
+    snprintf(path, sizeof path, "%s/g.csv", d);
+    CHECK_OK(tb_summary_read(path, &s));
+    CHECK(s.n == 2);
+    tb_summary_free(&s);
     put(d, "b.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n20,15,0.9,6,-1,0,60,1\n");
     snprintf(path, sizeof path, "%s/b.csv", d);
     CHECK(tb_summary_read(path, &s) == TB_ERR_INPUT);
