@@ -452,6 +452,8 @@ static tb_status mkdir_p(const char *dir)
         *s = '/';
     }
     if (mkdir(p, 0777) != 0 && errno != EEXIST) return tb_fail(TB_ERR_IO, "%s: cannot create: %s", p, strerror(errno));
+    struct stat sb;
+    if (stat(p, &sb) != 0 || !S_ISDIR(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: exists and is not a directory", p);
     return TB_OK;
 }
 
