@@ -329,6 +329,14 @@ static int clash_with(const tb_manifest *m, size_t i, char *why, size_t cap)
     return -1;
 }
 
+bool tb_batch_trial_clashes(const tb_manifest *m, size_t i, char *why, size_t cap)
+{
+    char buf[600];
+    bool c = clash_with(m, i, buf, sizeof buf) >= 0;
+    if (why && cap) snprintf(why, cap, "%s", c ? buf : "");
+    return c;
+}
+
 // ---------------------------------------------------------------------------
 // Aggregation
 
@@ -516,7 +524,9 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
     if (st == TB_OK && o->only) {
         size_t k;
         for (k = 0; k < m.n; k++) if (strcmp(m.trials[k].id, o->only) == 0) break;
+        char why[600];
         if (k == m.n) st = tb_fail(TB_ERR_INPUT, "batch: no usable trial '%s' in %s", o->only, manifest);
+        else if (clash[k] && clash_with(&m, k, why, sizeof why) >= 0) st = tb_fail(TB_ERR_INPUT, "batch: %s", why);
         first = k;
         last = k + 1;
     }

@@ -198,3 +198,19 @@ static int test_report_when_every_trial_failed(void)
     CHECK(tb_test_sh("mkdir -p %s/empty && %s report %s/empty 2>/dev/null", d, tb_test_bin(), d) == 1);
     return 0;
 }
+
+// Trials whose ids map to one result file name: the batch skips the later one,
+// so --list must not offer it and --only must refuse it (it exited 0 having
+// run nothing, and GNU parallel / Slurm runs lost the trial without a word).
+static int test_batch_only_and_list_refuse_clashing_id(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\nclash/1,20,15,0.9,a.csv\nclash_1,20,15,0.9,a.csv\n");
+    put(d, "a.csv", "t,x,y\n0,0,0\n0.1,0.001,0\n");
+    char out[4096];
+    CHECK(tb_test_capture(out, sizeof out, "%s batch %s/m.csv --list 2>/dev/null", tb_test_bin(), d) == 1);
+    CHECK(strcmp(out, "clash/1\n") == 0);
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --only clash_1 2>%s/err", tb_test_bin(), d, d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "'clash_1' skipped: its file name"));
+    return 0;
+}

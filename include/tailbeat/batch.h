@@ -71,6 +71,10 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
 /// File-name form of a trial id (characters other than [A-Za-z0-9._-] become '_').
 void tb_batch_trial_file(const char *id, char *out, size_t cap);
 
+/// True when trial i of m cannot be run because its file name is that of an
+/// earlier trial (e.g. "a/1" and "a_1"); `why` (may be NULL) gets the reason.
+bool tb_batch_trial_clashes(const tb_manifest *m, size_t i, char *why, size_t cap);
+
 #ifdef __cplusplus
 }
 #endif

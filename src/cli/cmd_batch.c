@@ -101,9 +101,18 @@ int tb_cmd_batch(int argc, char **argv)
         tb_manifest m;
         tb_status st = tb_manifest_read(manifest, &m);
         if (st) return tb_report_error(cmd, st);
-        for (size_t i = 0; i < m.n; i++) printf("%s\n", m.trials[i].id);
+        // Only what `--only ID` can run: a trial whose result file name
+        // clashes with an earlier one's is skipped, as the batch skips it.
+        int nclash = 0;
+        for (size_t i = 0; i < m.n; i++) {
+            char why[600];
+            if (tb_batch_trial_clashes(&m, i, why, sizeof why)) {
+                fprintf(stderr, "tailbeat batch: skipped: %s\n", why);
+                nclash++;
+            } else printf("%s\n", m.trials[i].id);
+        }
         for (int i = 0; i < m.nerr; i++) fprintf(stderr, "tailbeat batch: skipped: %s\n", m.errors[i]);
-        int rc = m.nerr ? TB_EXIT_INPUT : 0;
+        int rc = m.nerr || nclash ? TB_EXIT_INPUT : 0;
         tb_manifest_free(&m);
         return rc;
     }
