@@ -232,3 +232,18 @@ static int test_identify_fit_se_at_bound_cli(void)
     CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --bounds hydro.cd=1:0.1 >/dev/null 2>&1", tb_test_bin(), path) == 2);
     return 0;
 }
+
+// identify fit on a manifest: a bad row is named and skipped and the exit
+// status says so (it was 0, the fit silently made on fewer trials).
+static int test_identify_fit_manifest_bad_row_exit_status(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect none --seed 3 --patterns 2 --duration 5 -o %s/c 2>/dev/null", tb_test_bin(), d) == 0);
+    CHECK(tb_test_sh("echo 'gone,20,20,1,0,0,trials/gone.csv,p1,turn' >> %s/c/manifest.csv", d) == 0);
+    char out[16384];
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s/c/manifest.csv --params hydro.cd --json 2>%s/err", tb_test_bin(), d,
+                          d) == 1);
+    CHECK(strstr(out, "\"trajectories\": 4"));  // the full design: 2 patterns, both turn directions
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "trial 'gone' skipped"));
+    return 0;
+}

@@ -373,6 +373,7 @@ static int run_fit(args *a, FILE *f)
     } else if (looks_like_manifest(a->input)) {
         st = tb_manifest_read(a->input, &m);
         for (int i = 0; st == TB_OK && i < m.nerr; i++) fprintf(stderr, "tailbeat identify: skipped: %s\n", m.errors[i]);
+        if (st == TB_OK && m.nerr) rc = TB_EXIT_INPUT; // named and skipped: exit 1 at the end (formats.md)
         if (st == TB_OK) {
             tr = calloc(m.n + 1, sizeof *tr);
             tt = calloc(m.n + 1, sizeof *tt);
@@ -380,7 +381,11 @@ static int run_fit(args *a, FILE *f)
         }
         for (size_t i = 0; st == TB_OK && i < m.n; i++) {
             const tb_trial *t = &m.trials[i];
-            if (t->is_video) { fprintf(stderr, "tailbeat identify: %s: video source: run tailbeat batch first and fit its outputs\n", t->id); continue; }
+            if (t->is_video) {
+                fprintf(stderr, "tailbeat identify: skipped: %s: video source: run tailbeat batch first and fit its outputs\n", t->id);
+                rc = TB_EXIT_INPUT;
+                continue;
+            }
             if (tb_traj_read(t->source, &tr[ntt])) { fprintf(stderr, "tailbeat identify: skipped: %s\n", tb_last_error()); rc = 1; continue; }
             tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
             p.phase_rad = t->phase_deg * M_PI / 180;
