@@ -158,7 +158,24 @@ tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_impor
     closedir(d);
     if (st == TB_OK && nn == 0) st = tb_fail(TB_ERR_INPUT, "%s: no Amp<A>Bias<B> folders: not the tanlab-koopman trainingData", src);
     if (names) qsort(names, nn, sizeof *names, cmp_str);
+    // A requested amplitude or bias that no folder has (a typo: 51 for 15)
+    // would silently import less than asked for.
+    for (int w = 0; w < 2 && st == TB_OK; w++) {
+        const double *req = w ? o->bias_deg : o->amp_deg;
+        int nreq = w ? o->nbias : o->namp;
+        for (int i = 0; i < nreq && st == TB_OK; i++) {
+            bool found = false;
+            for (size_t k = 0; k < nn && !found; k++) {
+                double a, b;
+                if (sscanf(names[k], "Amp%lfBias%lf", &a, &b) == 2) found = fabs((w ? b : a) - req[i]) < 1e-9;
+            }
+            if (!found)
+                st = tb_fail(TB_ERR_INPUT, "import: --%s %g: no Amp<A>Bias<B> folder in %s has that %s", w ? "bias" : "amp", req[i],
+                             src, w ? "bias" : "amplitude");
+        }
+    }
     tb_outfile mf;
+    memset(&mf, 0, sizeof mf); // closed unless opened below: the cleanup tests mf.f
     if (st == TB_OK) st = tb_out_open(&mf, manifest);
     if (st == TB_OK) {
         fprintf(mf.f, "# synthetic: false\n# source: %s (Tan lab robotic fish; see its README)\n", src);

@@ -122,3 +122,22 @@ static int test_slow_import_tanlab_identify(void)
     (void)out;
     return 0;
 }
+
+// A folder without Amp<A>Bias<B> subfolders is refused with a message (it
+// crashed: the manifest's output handle was cleaned up without being opened),
+// and an --amp or --bias that no folder has is an error, not a silent gap.
+static int test_import_tanlab_bad_dir_and_filter(void)
+{
+    const char *d = tb_test_tmpdir();
+    char out[2048];
+    CHECK(tb_test_sh("mkdir -p %s/src/empty/trainingData %s/src/fake/trainingData/Amp15Bias20", d, d) == 0);
+    CHECK(tb_test_sh("%s import tanlab %s/src/empty -o %s/o1/m.csv 2>%s/err", tb_test_bin(), d, d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "no Amp<A>Bias<B> folders"));
+    CHECK(tb_test_sh("printf '0 0.1 0 0 0 0 0\\n0.1 0.1 0 0 0 0.01 0\\n0.2 0.1 0 0 0 0.02 0\\n' "
+                     "> %s/src/fake/trainingData/Amp15Bias20/STATES1.txt", d) == 0);
+    CHECK(tb_test_sh("%s import tanlab %s/src/fake -o %s/o2/m.csv >/dev/null 2>&1", tb_test_bin(), d, d) == 0);
+    CHECK(tb_test_sh("%s import tanlab %s/src/fake -o %s/o3/m.csv --amp 15,51 >/dev/null 2>%s/err", tb_test_bin(), d, d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--amp 51: no Amp<A>Bias<B> folder"));
+    CHECK(tb_test_sh("%s import tanlab %s/src/fake -o %s/o4/m.csv --bias 25 >/dev/null 2>/dev/null", tb_test_bin(), d, d) == 1);
+    return 0;
+}
