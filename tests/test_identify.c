@@ -247,3 +247,21 @@ static int test_identify_fit_manifest_bad_row_exit_status(void)
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "trial 'gone' skipped"));
     return 0;
 }
+
+// A fit that fails leaves an existing -o FILE as it was (it was replaced by
+// an empty file); a fit with skipped trials still writes its result.
+static int test_identify_fit_failure_keeps_output(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[4096];
+    snprintf(path, sizeof path, "%s/fwd.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n0,20,1,3,,,,\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("echo '{\"earlier\": 1}' > %s/res.json", d) == 0);
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --json -o %s/res.json 2>/dev/null", tb_test_bin(), path, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/res.json", d) == 0 && strstr(out, "\"earlier\": 1"));
+    CHECK(tb_test_sh("ls %s | grep -q tmp", d) != 0);
+    return 0;
+}

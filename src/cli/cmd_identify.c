@@ -346,8 +346,10 @@ static int run_table_or_paper(args *a, FILE *f, bool paper)
     return 0;
 }
 
-static int run_fit(args *a, FILE *f)
+// *wrote: the result was written to f (also when some trials were skipped).
+static int run_fit(args *a, FILE *f, bool *wrote)
 {
+    *wrote = false;
     tb_fit_opts *o = &a->fo;
     o->model = a->cm.opts;
     o->quiet = !a->verbose;
@@ -403,6 +405,7 @@ static int run_fit(args *a, FILE *f)
     if (st == TB_OK) st = tb_fit(&a->cm.robot, o, ts, s.n, tt, ntt, &r, &fitted);
     if (st == TB_OK) st = save_robot(a->robot_out, &fitted);
     if (st == TB_OK) {
+        *wrote = true;
         if (a->json) {
             tb_json j;
             tb_json_init(&j, f, true);
@@ -515,10 +518,12 @@ int tb_cmd_identify(int argc, char **argv)
     tb_status st = tb_out_open(&of, a.out);
     if (st) return tb_report_error(cmd, st);
     int rc;
+    bool wrote = false;
     if (strcmp(a.sub, "adapt") == 0) rc = run_adapt(&a, of.f);
-    else if (is_fit) rc = run_fit(&a, of.f);
+    else if (is_fit) rc = run_fit(&a, of.f, &wrote);
     else rc = run_table_or_paper(&a, of.f, strcmp(a.sub, "paper") == 0);
-    if (rc == TB_EXIT_USAGE || (rc && !is_fit)) { tb_out_abort(&of); return rc; }
+    // A fit with skipped trials keeps its result; a failed one leaves -o FILE as it was.
+    if (rc == TB_EXIT_USAGE || (rc && !wrote)) { tb_out_abort(&of); return rc; }
     if ((st = tb_out_commit(&of))) return tb_report_error(cmd, st);
     return rc;
 }
