@@ -76,8 +76,17 @@ static const char *const RESULT_COLS[] = {
 
 static void put_text(FILE *f, const char *s)
 {
-    // CSV field without commas or newlines (they become ';' and ' ').
-    for (; s && *s; s++) fputc(*s == ',' ? ';' : (*s == '\n' || *s == '\r') ? ' ' : *s, f);
+    // One CSV field: quoted (with "" for ") when it holds a comma or a quote,
+    // so a path or id with a comma reads back as it was; newlines, which the
+    // reader does not take inside a field, become spaces.
+    if (!s) return;
+    bool quote = strpbrk(s, ",\"") != NULL;
+    if (quote) fputc('"', f);
+    for (; *s; s++) {
+        if (*s == '"') fputc('"', f);
+        fputc(*s == '\n' || *s == '\r' ? ' ' : *s, f);
+    }
+    if (quote) fputc('"', f);
 }
 
 static void put_num(FILE *f, double v)
@@ -378,7 +387,7 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
         if (tb_csv_open(&c, path) == TB_OK) {
             if (tb_csv_next(&c, &eof) != TB_OK) eof = true;
             if (!eof && c.nfield == (int)NRESULT_COLS) {
-                for (int k = 0; k < c.nfield; k++) fprintf(tf.f, "%s%s", k ? "," : "", tb_csv_str(&c, k));
+                for (int k = 0; k < c.nfield; k++) { if (k) fputc(',', tf.f); put_text(tf.f, tb_csv_str(&c, k)); }
                 fputc('\n', tf.f);
                 bool ok = strcmp(tb_csv_str(&c, tb_csv_col(&c, "status")), "ok") == 0;
                 double rad = NAN, per = NAN, spd = NAN, b0 = NAN;

@@ -3,9 +3,11 @@
 
 #include <sys/stat.h>
 
+#include "csv.h"
+
 static void put(const char *dir, const char *name, const char *text)
 {
-    char p[800];
+    char p[1700];
     snprintf(p, sizeof p, "%s/%s", dir, name);
     FILE *f = fopen(p, "w");
     if (f) { fputs(text, f); fclose(f); }
@@ -212,5 +214,34 @@ static int test_batch_only_and_list_refuse_clashing_id(void)
     CHECK(strcmp(out, "clash/1\n") == 0);
     CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --only clash_1 2>%s/err", tb_test_bin(), d, d, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "'clash_1' skipped: its file name"));
+    return 0;
+}
+
+// trials.csv keeps ids and paths with commas and quotes intact (quoted
+// fields): commas became ';', so compare and report could not find the
+// trajectory of a trial stored under "c,dir/".
+static int test_batch_results_keep_commas_and_quotes(void)
+{
+    const char *d = tb_test_tmpdir();
+    char sub[800], path[900];
+    snprintf(sub, sizeof sub, "%s/c,dir", d);
+    mkdir(sub, 0777);
+    put(sub, "t.csv", "t,x,y\n0,0,0\n0.1,0.001,0\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\n\"a,\"\"b\"\"\",20,15,0.9,\"c,dir/t.csv\"\n");
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --quiet 2>/dev/null", tb_test_bin(), d, d) == 1);
+    snprintf(path, sizeof path, "%s/out/trials.csv", d);
+    tb_csv c;
+    bool eof = true;
+    CHECK_OK(tb_csv_open(&c, path));
+    tb_status st = tb_csv_next(&c, &eof);
+    CHECK(st == TB_OK && !eof);
+    if (st == TB_OK && !eof) {
+        CHECK(strcmp(tb_csv_str(&c, tb_csv_col(&c, "trial")), "a,\"b\"") == 0);
+        const char *traj = tb_csv_str(&c, tb_csv_col(&c, "traj"));
+        CHECK(strstr(traj, "/c,dir/t.csv"));
+        struct stat sb;
+        CHECK(stat(traj, &sb) == 0);
+    }
+    tb_csv_close(&c);
     return 0;
 }
