@@ -76,8 +76,17 @@ static const char *const RESULT_COLS[] = {
 
 static void put_text(FILE *f, const char *s)
 {
-    // CSV field without commas or newlines (they become ';' and ' ').
-    for (; s && *s; s++) fputc(*s == ',' ? ';' : (*s == '\n' || *s == '\r') ? ' ' : *s, f);
+    // One CSV field: quoted (with "" for ") when it holds a comma or a quote,
+    // so a path or id with a comma reads back as it was; newlines, which the
+    // reader does not take inside a field, become spaces.
+    if (!s) return;
+    bool quote = strpbrk(s, ",\"") != NULL;
+    if (quote) fputc('"', f);
+    for (; *s; s++) {
+        if (*s == '"') fputc('"', f);
+        fputc(*s == '\n' || *s == '\r' ? ' ' : *s, f);
+    }
+    if (quote) fputc('"', f);
 }
 
 static void put_num(FILE *f, double v)
@@ -249,7 +258,7 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
         // The trial's t_start: the manifest's, else the trajectory's metadata.
         double ts = NAN;
         if (st == TB_OK && t->t_start_s == 0 && tb_traj_meta_num(&tr, "t_start", NAN, &ts) == TB_OK && isfinite(ts)) r.t_start_s = ts;
-        tb_clear_error();
+        if (st == TB_OK) tb_clear_error(); // keep a read error's message for the result
     }
     if (st == TB_OK && tr.n > 0) {
         size_t nv = 0;
@@ -329,6 +338,14 @@ static int clash_with(const tb_manifest *m, size_t i, char *why, size_t cap)
     return -1;
 }
 
+bool tb_batch_trial_clashes(const tb_manifest *m, size_t i, char *why, size_t cap)
+{
+    char buf[600];
+    bool c = clash_with(m, i, buf, sizeof buf) >= 0;
+    if (why && cap) snprintf(why, cap, "%s", c ? buf : "");
+    return c;
+}
+
 // ---------------------------------------------------------------------------
 // Aggregation
 
@@ -370,7 +387,7 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
         if (tb_csv_open(&c, path) == TB_OK) {
             if (tb_csv_next(&c, &eof) != TB_OK) eof = true;
             if (!eof && c.nfield == (int)NRESULT_COLS) {
-                for (int k = 0; k < c.nfield; k++) fprintf(tf.f, "%s%s", k ? "," : "", tb_csv_str(&c, k));
+                for (int k = 0; k < c.nfield; k++) { if (k) fputc(',', tf.f); put_text(tf.f, tb_csv_str(&c, k)); }
                 fputc('\n', tf.f);
                 bool ok = strcmp(tb_csv_str(&c, tb_csv_col(&c, "status")), "ok") == 0;
                 double rad = NAN, per = NAN, spd = NAN, b0 = NAN;
@@ -452,6 +469,8 @@ static tb_status mkdir_p(const char *dir)
         *s = '/';
     }
     if (mkdir(p, 0777) != 0 && errno != EEXIST) return tb_fail(TB_ERR_IO, "%s: cannot create: %s", p, strerror(errno));
+    struct stat sb;
+    if (stat(p, &sb) != 0 || !S_ISDIR(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: exists and is not a directory", p);
     return TB_OK;
 }
 
@@ -514,7 +533,9 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
     if (st == TB_OK && o->only) {
         size_t k;
         for (k = 0; k < m.n; k++) if (strcmp(m.trials[k].id, o->only) == 0) break;
+        char why[600];
         if (k == m.n) st = tb_fail(TB_ERR_INPUT, "batch: no usable trial '%s' in %s", o->only, manifest);
+        else if (clash[k] && clash_with(&m, k, why, sizeof why) >= 0) st = tb_fail(TB_ERR_INPUT, "batch: %s", why);
         first = k;
         last = k + 1;
     }

@@ -1,9 +1,13 @@
 // Manifest and summary readers: good rows kept, bad rows named and skipped.
 #include "harness.h"
 
+#include <sys/stat.h>
+
+#include "csv.h"
+
 static void put(const char *dir, const char *name, const char *text)
 {
-    char p[800];
+    char p[1700];
     snprintf(p, sizeof p, "%s/%s", dir, name);
     FILE *f = fopen(p, "w");
     if (f) { fputs(text, f); fclose(f); }
@@ -43,6 +47,47 @@ static int test_manifest_rows_skipped_with_reasons(void)
     return 0;
 }
 
+// A spreadsheet's byte order mark, a directory as source, an id too long for
+// a trial record and a group holding two patterns are named, never guessed.
+static int test_manifest_bom_dir_long_id_group_mismatch(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "a.csv", "t,x,y\n0,0,0\n");
+    char sub[800], path[800];
+    snprintf(sub, sizeof sub, "%s/adir", d);
+    mkdir(sub, 0777);
+    char longid[200];
+    memset(longid, 'x', 150);
+    longid[150] = '\0';
+    char text[4000];
+    snprintf(text, sizeof text,
+             "\xEF\xBB\xBFtrial,bias_deg,amp_deg,freq_hz,source,group\n"
+             "t1,20,15,0.9,a.csv,g\n"        // ok
+             "t2,20,15,0.9,adir,\n"          // a directory
+             "%s1,20,15,0.9,a.csv,\n"        // id too long (would be cut)
+             "t3,-20,15,0.9,a.csv,g\n"       // group g is another pattern
+             "t4,20,15,0.9,a.csv,g\n",       // ok
+             longid);
+    put(d, "bom.csv", text);
+    snprintf(path, sizeof path, "%s/bom.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    CHECK(m.n == 2);
+    CHECK(m.nerr == 3);
+    if (m.nerr == 3) {
+        CHECK(strstr(m.errors[0], "bom.csv:3") && strstr(m.errors[0], "directory"));
+        CHECK(strstr(m.errors[1], "bom.csv:4") && strstr(m.errors[1], "longer than"));
+        CHECK(strstr(m.errors[2], "bom.csv:5") && strstr(m.errors[2], "group 'g'"));
+    }
+    tb_manifest_free(&m);
+    put(d, "bt.csv", "\xEF\xBB\xBFt,x,y\n0,0,0\n0.1,1,1\n");
+    snprintf(path, sizeof path, "%s/bt.csv", d);
+    tb_traj tr;
+    CHECK_OK(tb_traj_read(path, &tr));
+    tb_traj_free(&tr);
+    return 0;
+}
+
 static int test_summary_read_write(void)
 {
     const char *d = tb_test_tmpdir();
@@ -64,6 +109,18 @@ static int test_summary_read_write(void)
     CHECK_NEAR(s2.rows[0].period_sd_s, 2, 0);
     tb_summary_free(&s);
     tb_summary_free(&s2);
+    // The same pattern twice (no groups to tell them apart) is refused; two groups of one pattern are not.
+    put(d, "d.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+                    "20,15,0.9,6,0.27,0.01,68,2\n30,15,0.9,6,0.2,0.01,50,2\n20,15,0.9,3,0.3,0.01,70,2\n");
+    snprintf(path, sizeof path, "%s/d.csv", d);
+    CHECK(tb_summary_read(path, &s) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "d.csv:4") && strstr(tb_last_error(), "appears twice"));
+    put(d, "g.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s,group\n"
+                    "20,15,0.9,6,0.27,0.01,68,2,day1\n20,15,0.9,3,0.3,0.01,70,2,day2\n");
+    snprintf(path, sizeof path, "%s/g.csv", d);
+    CHECK_OK(tb_summary_read(path, &s));
+    CHECK(s.n == 2);
+    tb_summary_free(&s);
     put(d, "b.csv", "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n20,15,0.9,6,-1,0,60,1\n");
     snprintf(path, sizeof path, "%s/b.csv", d);
     CHECK(tb_summary_read(path, &s) == TB_ERR_INPUT);
@@ -105,5 +162,86 @@ static int test_traj_reader_errors(void)
     CHECK_OK(tb_traj_meta_num(&tr, "bias_deg", NAN, &b));
     CHECK_NEAR(b, 20, 0);
     tb_traj_free(&tr);
+    return 0;
+}
+
+// A trial whose trajectory CSV cannot be read keeps the reader's message (file,
+// line, what is wrong) in its result and errors.txt, not a bare "input error".
+static int test_batch_keeps_trajectory_read_error(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "notraj.csv", "# note: a table, not a trajectory\ntime,x,y\n0,0,0\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\nbad,20,15,0.9,notraj.csv\n");
+    char out[4096];
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --quiet 2>/dev/null", tb_test_bin(), d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/out/errors.txt", d) == 0);
+    CHECK(strstr(out, "failed: bad: ") && strstr(out, "notraj.csv:2: required column 't' missing"));
+    // An OUTDIR that is a file is named as such (not as 'OUTDIR/trials: not a directory').
+    put(d, "afile", "x\n");
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/afile --quiet 2>%s/err", tb_test_bin(), d, d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "afile: exists and is not a directory"));
+    return 0;
+}
+
+// A batch in which every trial failed still gets a report: the trials and
+// why they failed, with the summary and the comparison marked empty. A
+// missing summary.csv stays an error.
+static int test_report_when_every_trial_failed(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "few.csv", "t,x,y\n0,0,0\n0.5,0.01,0\n1,0.02,0.001\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\n<i>f1</i>,20,15,0.9,few.csv\nf2,30,15,0.9,few.csv\n");
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --quiet 2>/dev/null", tb_test_bin(), d, d) == 1);
+    CHECK(tb_test_sh("%s report %s/out 2>%s/err", tb_test_bin(), d, d) == 0);
+    char html[65536];
+    CHECK(tb_test_capture(html, sizeof html, "cat %s/out/report.html", d) == 0);
+    CHECK(strstr(html, "has no rows (no trial succeeded)"));
+    CHECK(strstr(html, "failed: f2: ") && strstr(html, "&lt;i&gt;f1&lt;/i&gt;") && !strstr(html, "<i>f1"));
+    CHECK(tb_test_sh("mkdir -p %s/empty && %s report %s/empty 2>/dev/null", d, tb_test_bin(), d) == 1);
+    return 0;
+}
+
+// Trials whose ids map to one result file name: the batch skips the later one,
+// so --list must not offer it and --only must refuse it (it exited 0 having
+// run nothing, and GNU parallel / Slurm runs lost the trial without a word).
+static int test_batch_only_and_list_refuse_clashing_id(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\nclash/1,20,15,0.9,a.csv\nclash_1,20,15,0.9,a.csv\n");
+    put(d, "a.csv", "t,x,y\n0,0,0\n0.1,0.001,0\n");
+    char out[4096];
+    CHECK(tb_test_capture(out, sizeof out, "%s batch %s/m.csv --list 2>/dev/null", tb_test_bin(), d) == 1);
+    CHECK(strcmp(out, "clash/1\n") == 0);
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --only clash_1 2>%s/err", tb_test_bin(), d, d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "'clash_1' skipped: its file name"));
+    return 0;
+}
+
+// trials.csv keeps ids and paths with commas and quotes intact (quoted
+// fields): commas became ';', so compare and report could not find the
+// trajectory of a trial stored under "c,dir/".
+static int test_batch_results_keep_commas_and_quotes(void)
+{
+    const char *d = tb_test_tmpdir();
+    char sub[800], path[900];
+    snprintf(sub, sizeof sub, "%s/c,dir", d);
+    mkdir(sub, 0777);
+    put(sub, "t.csv", "t,x,y\n0,0,0\n0.1,0.001,0\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\n\"a,\"\"b\"\"\",20,15,0.9,\"c,dir/t.csv\"\n");
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --quiet 2>/dev/null", tb_test_bin(), d, d) == 1);
+    snprintf(path, sizeof path, "%s/out/trials.csv", d);
+    tb_csv c;
+    bool eof = true;
+    CHECK_OK(tb_csv_open(&c, path));
+    tb_status st = tb_csv_next(&c, &eof);
+    CHECK(st == TB_OK && !eof);
+    if (st == TB_OK && !eof) {
+        CHECK(strcmp(tb_csv_str(&c, tb_csv_col(&c, "trial")), "a,\"b\"") == 0);
+        const char *traj = tb_csv_str(&c, tb_csv_col(&c, "traj"));
+        CHECK(strstr(traj, "/c,dir/t.csv"));
+        struct stat sb;
+        CHECK(stat(traj, &sb) == 0);
+    }
+    tb_csv_close(&c);
     return 0;
 }

@@ -209,3 +209,59 @@ static int test_slow_identify_fit_bounds_starts(void)
     CHECK(strstr(tb_last_error(), "not enough data"));
     return 0;
 }
+
+// A parameter that ends on its bound has no linearised standard error (the
+// bound transform's slope is 0 there): it is reported as null with a note,
+// never as 0. NaN bounds and empty intervals are usage errors.
+static int test_identify_fit_se_at_bound_cli(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[8192];
+    snprintf(path, sizeof path, "%s/two.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n", f);
+    fclose(f);
+    // The data want C_D near 0.2; a lower bound of 0.5 pins it there.
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s --params hydro.cd --bounds hydro.cd=0.5:1 --json", tb_test_bin(),
+                          path) == 0);
+    CHECK(strstr(out, "\"params_se\": {\n      \"hydro.cd\": null"));
+    CHECK(strstr(out, "at a bound"));
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --bounds hydro.cd=nan:1 >/dev/null 2>&1", tb_test_bin(), path) == 2);
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --bounds hydro.cd=1:0.1 >/dev/null 2>&1", tb_test_bin(), path) == 2);
+    return 0;
+}
+
+// identify fit on a manifest: a bad row is named and skipped and the exit
+// status says so (it was 0, the fit silently made on fewer trials).
+static int test_identify_fit_manifest_bad_row_exit_status(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect none --seed 3 --patterns 2 --duration 5 -o %s/c 2>/dev/null", tb_test_bin(), d) == 0);
+    CHECK(tb_test_sh("echo 'gone,20,20,1,0,0,trials/gone.csv,p1,turn' >> %s/c/manifest.csv", d) == 0);
+    char out[16384];
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s/c/manifest.csv --params hydro.cd --json 2>%s/err", tb_test_bin(), d,
+                          d) == 1);
+    CHECK(strstr(out, "\"trajectories\": 4"));  // the full design: 2 patterns, both turn directions
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "trial 'gone' skipped"));
+    return 0;
+}
+
+// A fit that fails leaves an existing -o FILE as it was (it was replaced by
+// an empty file); a fit with skipped trials still writes its result.
+static int test_identify_fit_failure_keeps_output(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[4096];
+    snprintf(path, sizeof path, "%s/fwd.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n0,20,1,3,,,,\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("echo '{\"earlier\": 1}' > %s/res.json", d) == 0);
+    CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --json -o %s/res.json 2>/dev/null", tb_test_bin(), path, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/res.json", d) == 0 && strstr(out, "\"earlier\": 1"));
+    CHECK(tb_test_sh("ls %s | grep -q tmp", d) != 0);
+    return 0;
+}

@@ -222,6 +222,10 @@ static tb_status apply_bounds(tb_fit_opts *o, const char *spec)
         double lo = NAN, hi = NAN;
         if (eq[1] && !tb_parse_double(eq + 1, &lo)) return tb_fail(TB_ERR_USAGE, "--bounds: bad lower bound '%s'", eq + 1);
         if (colon[1] && !tb_parse_double(colon + 1, &hi)) return tb_fail(TB_ERR_USAGE, "--bounds: bad upper bound '%s'", colon + 1);
+        // "nan" parses as a number but is no bound: say so rather than drop it.
+        if ((eq[1] && isnan(lo)) || (colon[1] && isnan(hi))) return tb_fail(TB_ERR_USAGE, "--bounds: '%s': a bound cannot be NaN", tok);
+        if (isfinite(lo) && isfinite(hi) && !(hi > lo))
+            return tb_fail(TB_ERR_USAGE, "--bounds: '%s': upper bound %g must exceed lower bound %g", tok, hi, lo);
         o->lo[k] = lo;
         o->hi[k] = hi;
     }
@@ -342,8 +346,10 @@ static int run_table_or_paper(args *a, FILE *f, bool paper)
     return 0;
 }
 
-static int run_fit(args *a, FILE *f)
+// *wrote: the result was written to f (also when some trials were skipped).
+static int run_fit(args *a, FILE *f, bool *wrote)
 {
+    *wrote = false;
     tb_fit_opts *o = &a->fo;
     o->model = a->cm.opts;
     o->quiet = !a->verbose;
@@ -369,6 +375,7 @@ static int run_fit(args *a, FILE *f)
     } else if (looks_like_manifest(a->input)) {
         st = tb_manifest_read(a->input, &m);
         for (int i = 0; st == TB_OK && i < m.nerr; i++) fprintf(stderr, "tailbeat identify: skipped: %s\n", m.errors[i]);
+        if (st == TB_OK && m.nerr) rc = TB_EXIT_INPUT; // named and skipped: exit 1 at the end (formats.md)
         if (st == TB_OK) {
             tr = calloc(m.n + 1, sizeof *tr);
             tt = calloc(m.n + 1, sizeof *tt);
@@ -376,7 +383,11 @@ static int run_fit(args *a, FILE *f)
         }
         for (size_t i = 0; st == TB_OK && i < m.n; i++) {
             const tb_trial *t = &m.trials[i];
-            if (t->is_video) { fprintf(stderr, "tailbeat identify: %s: video source: run tailbeat batch first and fit its outputs\n", t->id); continue; }
+            if (t->is_video) {
+                fprintf(stderr, "tailbeat identify: skipped: %s: video source: run tailbeat batch first and fit its outputs\n", t->id);
+                rc = TB_EXIT_INPUT;
+                continue;
+            }
             if (tb_traj_read(t->source, &tr[ntt])) { fprintf(stderr, "tailbeat identify: skipped: %s\n", tb_last_error()); rc = 1; continue; }
             tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
             p.phase_rad = t->phase_deg * M_PI / 180;
@@ -394,6 +405,7 @@ static int run_fit(args *a, FILE *f)
     if (st == TB_OK) st = tb_fit(&a->cm.robot, o, ts, s.n, tt, ntt, &r, &fitted);
     if (st == TB_OK) st = save_robot(a->robot_out, &fitted);
     if (st == TB_OK) {
+        *wrote = true;
         if (a->json) {
             tb_json j;
             tb_json_init(&j, f, true);
@@ -506,10 +518,12 @@ int tb_cmd_identify(int argc, char **argv)
     tb_status st = tb_out_open(&of, a.out);
     if (st) return tb_report_error(cmd, st);
     int rc;
+    bool wrote = false;
     if (strcmp(a.sub, "adapt") == 0) rc = run_adapt(&a, of.f);
-    else if (is_fit) rc = run_fit(&a, of.f);
+    else if (is_fit) rc = run_fit(&a, of.f, &wrote);
     else rc = run_table_or_paper(&a, of.f, strcmp(a.sub, "paper") == 0);
-    if (rc == TB_EXIT_USAGE || (rc && !is_fit)) { tb_out_abort(&of); return rc; }
+    // A fit with skipped trials keeps its result; a failed one leaves -o FILE as it was.
+    if (rc == TB_EXIT_USAGE || (rc && !wrote)) { tb_out_abort(&of); return rc; }
     if ((st = tb_out_commit(&of))) return tb_report_error(cmd, st);
     return rc;
 }
