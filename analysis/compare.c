@@ -216,6 +216,14 @@ static void identify_bias_law(const tb_summary *s, const tb_compare_opts *o, tb_
     v->present = true;
     snprintf(v->note, sizeof v->note, "law (29)-(30) with lift (31) identified from biases %s deg (C'_Lbeta %g fixed)",
              used, o->robot.cl_bias);
+    // Requested biases the sweep could not give are named, not dropped silently.
+    for (int k = 0; k < o->n_adapt_bias; k++) {
+        bool got = false;
+        for (int i = 0; i < n && !got; i++) got = same(o->adapt_bias_deg[k], t[i].pat.bias_rad * 180 / M_PI);
+        size_t l = strlen(v->note);
+        if (!got && l + 40 < sizeof v->note)
+            snprintf(v->note + l, sizeof v->note - l, "; requested bias %g not in the sweep", o->adapt_bias_deg[k]);
+    }
 }
 
 static double rms_of(double ss, int n) { return n > 0 ? sqrt(ss / n) : NAN; }

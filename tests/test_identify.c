@@ -265,3 +265,23 @@ static int test_identify_fit_failure_keeps_output(void)
     CHECK(tb_test_sh("ls %s | grep -q tmp", d) != 0);
     return 0;
 }
+
+// identify table --biases and compare --adapt-biases with a bias the sweep does
+// not have: an error and a named note, not a law fitted to the others silently.
+static int test_identify_biases_not_in_sweep(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[32768];
+    snprintf(path, sizeof path, "%s/three.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s identify table %s --biases 20,30,55 --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases 55: no row of the bias sweep"));
+    CHECK(tb_test_sh("%s identify table %s --biases 20,40 --json >/dev/null 2>&1", tb_test_bin(), path) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "%s compare %s --adapt-biases 20,30,55 --json", tb_test_bin(), path) == 0);
+    CHECK(strstr(out, "requested bias 55 not in the sweep"));
+    return 0;
+}

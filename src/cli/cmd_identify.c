@@ -163,14 +163,22 @@ static tb_status save_robot(const char *path, const tb_robot *rb)
 static tb_status bias_targets(const tb_summary *s, const tb_sweeps *sw, const args *a, tb_target_steady *t, int *n)
 {
     *n = 0;
+    bool found[32] = {false};
     for (size_t i = 0; i < s->n && *n < 32; i++) {
         const tb_summary_row *r = &s->rows[i];
         if (!(tb_sweeps_of(sw, r->bias_deg, r->amp_deg, r->freq_hz) & TB_IN_SWEEP_BIAS)) continue;
         if (!isfinite(r->radius_m) || !isfinite(r->period_s)) continue;
         bool want = a->nbias == 0;
-        for (int k = 0; k < a->nbias; k++) want |= fabs(a->biases[k] - r->bias_deg) < 1e-6;
+        for (int k = 0; k < a->nbias; k++)
+            if (fabs(a->biases[k] - r->bias_deg) < 1e-6) want = found[k] = true;
         if (want) t[(*n)++] = tb_target_from_summary(r);
     }
+    // A listed bias the sweep cannot give is an error: fitting the law to
+    // the others without a word is not what was asked for.
+    for (int k = 0; k < a->nbias; k++)
+        if (!found[k])
+            return tb_fail(TB_ERR_INPUT, "identify: --biases %g: no row of the bias sweep (amp %g deg, %g Hz) with that bias and "
+                           "both radius and period", a->biases[k], sw->ref_amp_deg, sw->ref_freq_hz);
     if (*n < 2) return tb_fail(TB_ERR_INPUT, "identify: %d usable biases in the bias sweep (amp %g deg, %g Hz); need 2 or more",
                                *n, sw->ref_amp_deg, sw->ref_freq_hz);
     return TB_OK;
