@@ -138,8 +138,11 @@ tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, doub
                 long ns = 0;
                 CVodeGetNumSteps(it->cvode, &ns);
                 it->steps += ns;
-                return tb_fail(TB_ERR_SOLVER, "integrator: CVODE failed at t = %.6g s (flag %d: %s)", (double)t, flag,
-                               CVodeGetReturnFlagName(flag));
+                char *name = CVodeGetReturnFlagName(flag); // malloc'd by SUNDIALS: ours to free
+                tb_status st = tb_fail(TB_ERR_SOLVER, "integrator: CVODE failed at t = %.6g s (flag %d: %s)", (double)t, flag,
+                                       name ? name : "?");
+                free(name);
+                return st;
             }
         }
         if (k < nsamp) memcpy(ys + (size_t)k * it->n, yy, (size_t)it->n * sizeof(double));

@@ -141,3 +141,18 @@ static int test_import_tanlab_bad_dir_and_filter(void)
     CHECK(tb_test_sh("%s import tanlab %s/src/fake -o %s/o4/m.csv --bias 25 >/dev/null 2>/dev/null", tb_test_bin(), d, d) == 1);
     return 0;
 }
+
+// identify fit on real trials, as a user runs it: the fit meets CVODE
+// failures on the way (penalised), and each one leaked the flag name SUNDIALS
+// allocates (seen under SAN=1 as a non-zero exit).
+static int test_import_tanlab_fit_cli(void)
+{
+    char dir[1100], out[16384];
+    if (!tanlab_dir(dir, sizeof dir)) SKIP("../shared/real/tanlab-koopman not found (set TB_SHARED)");
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s import tanlab %s -o %s/m.csv --amp 15 --bias 20 >/dev/null 2>&1", tb_test_bin(), dir, d) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s/m.csv --params hydro.cd,hydro.kd --json 2>/dev/null", tb_test_bin(),
+                          d) == 0);
+    CHECK(strstr(out, "\"trajectories\": 2"));
+    return 0;
+}
