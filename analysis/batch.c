@@ -504,6 +504,10 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
     tb_manifest m;
     tb_status st = tb_manifest_read(manifest, &m);
     if (st) return st;
+    if (m.n == 0 && m.nerr == 0) { // a header alone: nothing to run is not a success (wrong file?)
+        tb_manifest_free(&m);
+        return tb_fail(TB_ERR_INPUT, "%s: no trial rows", manifest);
+    }
     stats->trials = (int)m.n;
     stats->bad_rows = m.nerr;
     for (int i = 0; i < m.nerr && !o->only; i++) fprintf(stderr, "batch: skipped: %s\n", m.errors[i]);

@@ -176,6 +176,10 @@ static int test_batch_keeps_trajectory_read_error(void)
     CHECK(tb_test_sh("%s batch %s/m.csv -o %s/out --quiet 2>/dev/null", tb_test_bin(), d, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/out/errors.txt", d) == 0);
     CHECK(strstr(out, "failed: bad: ") && strstr(out, "notraj.csv:2: required column 't' missing"));
+    // A manifest with a header and no rows is not a successful empty batch.
+    put(d, "hdr.csv", "trial,bias_deg,amp_deg,freq_hz,source\n\n# nothing yet\n");
+    CHECK(tb_test_sh("%s batch %s/hdr.csv -o %s/out2 --quiet 2>%s/err", tb_test_bin(), d, d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "hdr.csv: no trial rows"));
     // An OUTDIR that is a file is named as such (not as 'OUTDIR/trials: not a directory').
     put(d, "afile", "x\n");
     CHECK(tb_test_sh("%s batch %s/m.csv -o %s/afile --quiet 2>%s/err", tb_test_bin(), d, d, d) == 1);
