@@ -285,3 +285,27 @@ static int test_identify_biases_not_in_sweep(void)
     CHECK(strstr(out, "requested bias 55 not in the sweep"));
     return 0;
 }
+
+// Number lists on the command line (identify --biases, compare --adapt-biases,
+// import --amp): an empty list or item is a usage error with a message (it
+// exited 2 without one, or compare silently used every bias).
+static int test_cli_number_lists(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[2048];
+    snprintf(path, sizeof path, "%s/three.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s identify table %s --biases , 2>%s/err", tb_test_bin(), path, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases: '' is not a finite number"));
+    CHECK(tb_test_sh("%s identify table %s --biases 20,30, 2>%s/err", tb_test_bin(), path, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "trailing comma"));
+    CHECK(tb_test_sh("%s compare %s --adapt-biases , >/dev/null 2>&1", tb_test_bin(), path) == 2);
+    CHECK(tb_test_sh("%s import tanlab %s --amp 15,,20 -o %s/m.csv 2>%s/err", tb_test_bin(), d, d, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--amp: ''"));
+    CHECK(tb_test_sh("%s identify reference %s --pattern 20,20,1 >/dev/null 2>&1", tb_test_bin(), path) == 0);
+    return 0;
+}

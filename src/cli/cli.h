@@ -37,6 +37,8 @@ int tb_report_error(const char *cmd, tb_status st);
 // Parses a finite number for option `opt`; false (with a message) when invalid.
 bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out);
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out);
+// Comma-separated finite numbers, 1 to max of them, into v[0..*n); a message on stderr otherwise.
+bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n);
 
 // Model options shared by steady, sim, sweep: --robot, --drag, --lift,
 // --no-body-motion and the effect switches. Returns 1 if `opt` was consumed

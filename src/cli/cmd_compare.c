@@ -92,17 +92,9 @@ int tb_cmd_compare(int argc, char **argv)
             break;
         case O_CURVE: if (!tb_arg_int(cmd, "--curve-points", optarg, 0, 64, &l)) return TB_EXIT_USAGE; co.curve_points = (int)l; break;
         case O_RTOL: if (!tb_arg_double(cmd, "--rtol", optarg, &co.rtol) || !(co.rtol > 0)) return TB_EXIT_USAGE; break;
-        case O_ABIAS: {
-            char buf[1024];
-            snprintf(buf, sizeof buf, "%s", optarg);
-            char *save = NULL;
-            co.n_adapt_bias = 0;
-            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
-                if (co.n_adapt_bias == 32) return tb_usage_error(cmd, "--adapt-biases: at most 32 values");
-                if (!tb_arg_double(cmd, "--adapt-biases", tok, &co.adapt_bias_deg[co.n_adapt_bias++])) return TB_EXIT_USAGE;
-            }
+        case O_ABIAS:
+            if (!tb_arg_list(cmd, "--adapt-biases", optarg, co.adapt_bias_deg, 32, &co.n_adapt_bias)) return TB_EXIT_USAGE;
             break;
-        }
         case O_FORWARD:
             if (st == TB_OK) st = tb_forward_set_add(&fs, optarg, optarg, NAN);
             break;

@@ -62,19 +62,6 @@ typedef struct args {
     const char *bounds;
 } args;
 
-static int parse_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n)
-{
-    char buf[1024];
-    snprintf(buf, sizeof buf, "%s", s);
-    *n = 0;
-    char *save = NULL;
-    for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
-        if (*n >= max) { fprintf(stderr, "tailbeat %s: %s: at most %d values\n", cmd, opt, max); return 0; }
-        if (!tb_arg_double(cmd, opt, tok, &v[(*n)++])) return 0;
-    }
-    return *n > 0;
-}
-
 static void json_law(tb_json *j, const tb_adapt_law *l)
 {
     tb_json_num(j, "cd0", l->cd0);
@@ -476,11 +463,11 @@ int tb_cmd_identify(int argc, char **argv)
         case O_ROBOT_OUT: a.robot_out = optarg; break;
         case O_PATTERN: {
             int n;
-            if (!parse_list(cmd, "--pattern", optarg, a.pattern, 3, &n) || n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F");
+            if (!tb_arg_list(cmd, "--pattern", optarg, a.pattern, 3, &n) || n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F");
             a.have_pattern = true;
             break;
         }
-        case O_BIASES: if (!parse_list(cmd, "--biases", optarg, a.biases, 32, &a.nbias)) return TB_EXIT_USAGE; break;
+        case O_BIASES: if (!tb_arg_list(cmd, "--biases", optarg, a.biases, 32, &a.nbias)) return TB_EXIT_USAGE; break;
         case O_PARAMS: {
             char buf[1024];
             snprintf(buf, sizeof buf, "%s", optarg);

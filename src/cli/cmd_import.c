@@ -15,18 +15,6 @@ static const char HELP[] =
     "  --bias LIST   biases to import, deg (default all)\n"
     "  --json        the import figures as JSON on stdout\n";
 
-static int parse_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n)
-{
-    char buf[512];
-    snprintf(buf, sizeof buf, "%s", s);
-    char *save = NULL;
-    *n = 0;
-    for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
-        if (*n == max || !tb_arg_double(cmd, opt, t, &v[(*n)++])) return 0;
-    }
-    return *n > 0;
-}
-
 int tb_cmd_import(int argc, char **argv)
 {
     const char *cmd = "import";
@@ -45,8 +33,8 @@ int tb_cmd_import(int argc, char **argv)
         case 'h': case O_HELP: printf("%s", HELP); return 0;
         case 'o': out = optarg; break;
         case O_JSON: json = true; break;
-        case O_AMP: if (!parse_list(cmd, "--amp", optarg, o.amp_deg, 16, &o.namp)) return TB_EXIT_USAGE; break;
-        case O_BIAS: if (!parse_list(cmd, "--bias", optarg, o.bias_deg, 32, &o.nbias)) return TB_EXIT_USAGE; break;
+        case O_AMP: if (!tb_arg_list(cmd, "--amp", optarg, o.amp_deg, 16, &o.namp)) return TB_EXIT_USAGE; break;
+        case O_BIAS: if (!tb_arg_list(cmd, "--bias", optarg, o.bias_deg, 32, &o.nbias)) return TB_EXIT_USAGE; break;
         default: return tb_usage_error(cmd, "unknown option");
         }
     }

@@ -34,6 +34,27 @@ bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out)
     return true;
 }
 
+bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n)
+{
+    *n = 0;
+    for (const char *p = s ? s : ""; *p;) {
+        const char *e = strchr(p, ',');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        char tok[128];
+        if (len >= sizeof tok) len = sizeof tok - 1;
+        memcpy(tok, p, len);
+        tok[len] = '\0';
+        // An empty item ("20,,30", a trailing comma) is a typo, not nothing.
+        if (*n == max) { fprintf(stderr, "tailbeat %s: %s: at most %d values\n", cmd, opt, max); return false; }
+        if (!tb_arg_double(cmd, opt, tok, &v[(*n)++])) return false;
+        if (!e) break;
+        p = e + 1;
+        if (!*p) { fprintf(stderr, "tailbeat %s: %s: trailing comma in '%s'\n", cmd, opt, s); return false; }
+    }
+    if (*n == 0) { fprintf(stderr, "tailbeat %s: %s: empty list\n", cmd, opt); return false; }
+    return true;
+}
+
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out)
 {
     char *end;
