@@ -162,6 +162,12 @@ tb_status tb_adapt_table_read(const char *path, tb_adapt_row **rows, size_t *n)
         if ((st = tb_csv_num(&c, cb, false, &r->bias_deg)) || (st = tb_csv_num(&c, cc, false, &r->cd)) ||
             (st = tb_csv_num(&c, ck, false, &r->kd_kgm2)))
             break;
+        // Drag coefficients are positive; a sign slip would give a law without a word.
+        if (!(r->cd > 0) || !(r->kd_kgm2 > 0) || !(fabs(r->bias_deg) < 90)) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: need cd > 0, kd > 0 and |bias_deg| < 90, got bias %g, cd %g, kd %g", path, c.line,
+                         r->bias_deg, r->cd, r->kd_kgm2);
+            break;
+        }
         (*n)++;
     }
     if (st == TB_OK && *n == 0) st = tb_fail(TB_ERR_INPUT, "%s: no data rows", path);

@@ -57,6 +57,12 @@ static int test_identify_adapt_cli(void)
     fclose(f);
     CHECK(tb_test_sh("%s identify adapt %s --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "table2.csv:2"));
+    // A negative drag coefficient (a sign slip) is named, not fitted.
+    f = fopen(path, "w");
+    fputs("bias_deg,cd,kd\n20,0.2231,1.129e-3\n30,-0.2112,1.174e-3\n40,0.2712,1.282e-3\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s identify adapt %s --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "table2.csv:3: need cd > 0"));
     return 0;
 }
 
