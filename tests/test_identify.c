@@ -57,6 +57,12 @@ static int test_identify_adapt_cli(void)
     fclose(f);
     CHECK(tb_test_sh("%s identify adapt %s --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "table2.csv:2"));
+    // A negative drag coefficient (a sign slip) is named, not fitted.
+    f = fopen(path, "w");
+    fputs("bias_deg,cd,kd\n20,0.2231,1.129e-3\n30,-0.2112,1.174e-3\n40,0.2712,1.282e-3\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s identify adapt %s --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "table2.csv:3: need cd > 0"));
     return 0;
 }
 
@@ -263,5 +269,49 @@ static int test_identify_fit_failure_keeps_output(void)
     CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --json -o %s/res.json 2>/dev/null", tb_test_bin(), path, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/res.json", d) == 0 && strstr(out, "\"earlier\": 1"));
     CHECK(tb_test_sh("ls %s | grep -q tmp", d) != 0);
+    return 0;
+}
+
+// identify table --biases and compare --adapt-biases with a bias the sweep does
+// not have: an error and a named note, not a law fitted to the others silently.
+static int test_identify_biases_not_in_sweep(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[32768];
+    snprintf(path, sizeof path, "%s/three.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s identify table %s --biases 20,30,55 --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases 55: no row of the bias sweep"));
+    CHECK(tb_test_sh("%s identify table %s --biases 20,40 --json >/dev/null 2>&1", tb_test_bin(), path) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "%s compare %s --adapt-biases 20,30,55 --json", tb_test_bin(), path) == 0);
+    CHECK(strstr(out, "requested bias 55 not in the sweep"));
+    return 0;
+}
+
+// Number lists on the command line (identify --biases, compare --adapt-biases,
+// import --amp): an empty list or item is a usage error with a message (it
+// exited 2 without one, or compare silently used every bias).
+static int test_cli_number_lists(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[700], out[2048];
+    snprintf(path, sizeof path, "%s/three.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n", f);
+    fclose(f);
+    CHECK(tb_test_sh("%s identify table %s --biases , 2>%s/err", tb_test_bin(), path, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases: '' is not a finite number"));
+    CHECK(tb_test_sh("%s identify table %s --biases 20,30, 2>%s/err", tb_test_bin(), path, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "trailing comma"));
+    CHECK(tb_test_sh("%s compare %s --adapt-biases , >/dev/null 2>&1", tb_test_bin(), path) == 2);
+    CHECK(tb_test_sh("%s import tanlab %s --amp 15,,20 -o %s/m.csv 2>%s/err", tb_test_bin(), d, d, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--amp: ''"));
+    CHECK(tb_test_sh("%s identify reference %s --pattern 20,20,1 >/dev/null 2>&1", tb_test_bin(), path) == 0);
     return 0;
 }

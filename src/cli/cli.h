@@ -43,6 +43,8 @@ bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out)
 // returns how many, or -1 (with a message) on an empty or bad field or too many.
 int tb_arg_list(const char *cmd, const char *opt, const char *s, double *out, int max);
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out);
+// Comma-separated finite numbers, 1 to max of them, into v[0..*n); a message on stderr otherwise.
+bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n);
 
 // Model options shared by steady, sim, sweep: --robot, --drag, --lift,
 // --no-body-motion and the effect switches. Returns 1 if `opt` was consumed
