@@ -306,12 +306,12 @@ static int test_cli_number_lists(void)
           "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n", f);
     fclose(f);
     CHECK(tb_test_sh("%s identify table %s --biases , 2>%s/err", tb_test_bin(), path, d) == 2);
-    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases: '' is not a finite number"));
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases: empty field 1"));
     CHECK(tb_test_sh("%s identify table %s --biases 20,30, 2>%s/err", tb_test_bin(), path, d) == 2);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "trailing comma"));
     CHECK(tb_test_sh("%s compare %s --adapt-biases , >/dev/null 2>&1", tb_test_bin(), path) == 2);
     CHECK(tb_test_sh("%s import tanlab %s --amp 15,,20 -o %s/m.csv 2>%s/err", tb_test_bin(), d, d, d) == 2);
-    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--amp: ''"));
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--amp: empty field 2"));
     CHECK(tb_test_sh("%s identify reference %s --pattern 20,20,1 >/dev/null 2>&1", tb_test_bin(), path) == 0);
     return 0;
 }

@@ -39,11 +39,9 @@ int tb_bad_option(const char *cmd, int c);
 int tb_report_error(const char *cmd, tb_status st);
 // Parses a finite number for option `opt`; false (with a message) when invalid.
 bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out);
-// Parses a comma-separated list of at most `max` finite numbers into `out`;
-// returns how many, or -1 (with a message) on an empty or bad field or too many.
-int tb_arg_list(const char *cmd, const char *opt, const char *s, double *out, int max);
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out);
-// Comma-separated finite numbers, 1 to max of them, into v[0..*n); a message on stderr otherwise.
+// Comma-separated finite numbers, 1 to max of them, into v[0..*n); false with a
+// message on stderr for an empty list or field, a bad number or too many.
 bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n);
 
 // Model options shared by steady, sim, sweep: --robot, --drag, --lift,

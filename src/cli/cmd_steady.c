@@ -199,8 +199,8 @@ int tb_cmd_sim(int argc, char **argv)
         if (c == O_TEND) { if (!tb_arg_double(cmd, "--t-end", optarg, &so.t1_s)) return TB_EXIT_USAGE; continue; }
         if (c == O_DT) { if (!tb_arg_double(cmd, "--dt", optarg, &so.dt_out_s)) return TB_EXIT_USAGE; continue; }
         if (c == O_FROM) {
-            int k6 = tb_arg_list(cmd, "--from", optarg, so.y0, 6);
-            if (k6 < 0) return TB_EXIT_USAGE;
+            int k6;
+            if (!tb_arg_list(cmd, "--from", optarg, so.y0, 6, &k6)) return TB_EXIT_USAGE;
             if (k6 != 6) return tb_usage_error(cmd, "--from needs six numbers X,Y,PSI,U,V,R, got %d", k6);
             so.has_y0 = true;
             continue;

@@ -14,8 +14,8 @@ static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
     for (const char *p = s; *p; p++) cap += *p == ',';
     double *v = malloc(sizeof(double) * cap);
     if (!v) return false;
-    int k = tb_arg_list(cmd, "--roi", s, v, (int)cap);
-    bool ok = k >= 0;
+    int k = 0;
+    bool ok = tb_arg_list(cmd, "--roi", s, v, (int)cap, &k);
     if (ok && (k < 6 || k % 2)) {
         fprintf(stderr, "tailbeat %s: --roi needs at least 3 x,y pairs (x0,y0,x1,y1,x2,y2,...), got %d numbers\n", cmd, k);
         ok = false;

@@ -46,22 +46,24 @@ bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out)
 bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n)
 {
     *n = 0;
-    for (const char *p = s ? s : ""; *p;) {
+    const char *p = s ? s : "";
+    if (!*p) { fprintf(stderr, "tailbeat %s: %s: empty list\n", cmd, opt); return false; }
+    for (;;) {
         const char *e = strchr(p, ',');
         size_t len = e ? (size_t)(e - p) : strlen(p);
         char tok[128];
-        if (len >= sizeof tok) len = sizeof tok - 1;
+        if (*n == max) { fprintf(stderr, "tailbeat %s: %s: more than %d numbers in '%s'\n", cmd, opt, max, s); return false; }
+        // An empty item ("20,,30", a trailing comma) is a typo, not nothing.
+        if (len == 0 && !e && *n > 0) { fprintf(stderr, "tailbeat %s: %s: trailing comma in '%s'\n", cmd, opt, s); return false; }
+        if (len == 0) { fprintf(stderr, "tailbeat %s: %s: empty field %d in '%s'\n", cmd, opt, *n + 1, s); return false; }
+        if (len >= sizeof tok) { fprintf(stderr, "tailbeat %s: %s: '%.*s' is not a finite number\n", cmd, opt, (int)len, p); return false; }
         memcpy(tok, p, len);
         tok[len] = '\0';
-        // An empty item ("20,,30", a trailing comma) is a typo, not nothing.
-        if (*n == max) { fprintf(stderr, "tailbeat %s: %s: at most %d values\n", cmd, opt, max); return false; }
-        if (!tb_arg_double(cmd, opt, tok, &v[(*n)++])) return false;
-        if (!e) break;
+        if (!tb_arg_double(cmd, opt, tok, &v[*n])) return false;
+        (*n)++;
+        if (!e) return true;
         p = e + 1;
-        if (!*p) { fprintf(stderr, "tailbeat %s: %s: trailing comma in '%s'\n", cmd, opt, s); return false; }
     }
-    if (*n == 0) { fprintf(stderr, "tailbeat %s: %s: empty list\n", cmd, opt); return false; }
-    return true;
 }
 
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out)
@@ -74,36 +76,6 @@ bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long h
     }
     *out = v;
     return true;
-}
-
-int tb_arg_list(const char *cmd, const char *opt, const char *s, double *out, int max)
-{
-    int n = 0;
-    const char *p = s ? s : "";
-    for (;;) {
-        const char *comma = strchr(p, ',');
-        size_t len = comma ? (size_t)(comma - p) : strlen(p);
-        char tok[64];
-        if (n == max) {
-            fprintf(stderr, "tailbeat %s: %s: more than %d numbers in '%s'\n", cmd, opt, max, s ? s : "");
-            return -1;
-        }
-        if (len >= sizeof tok) {
-            fprintf(stderr, "tailbeat %s: %s: '%.*s' is not a finite number\n", cmd, opt, (int)len, p);
-            return -1;
-        }
-        memcpy(tok, p, len);
-        tok[len] = '\0';
-        // An empty field ("1,,2") is a typo, not a separator to skip.
-        if (len == 0) {
-            fprintf(stderr, "tailbeat %s: %s: empty field %d in '%s'\n", cmd, opt, n + 1, s ? s : "");
-            return -1;
-        }
-        if (!tb_arg_double(cmd, opt, tok, &out[n])) return -1;
-        n++;
-        if (!comma) return n;
-        p = comma + 1;
-    }
 }
 
 void tb_cli_model_init(tb_cli_model *cm)
@@ -153,8 +125,8 @@ int tb_cli_model_longopts(struct option *o, int n)
 static bool pair(const char *cmd, const char *opt, const char *arg, double *a, double *b)
 {
     double v[2];
-    int n = tb_arg_list(cmd, opt, arg, v, 2);
-    if (n < 0) return false;
+    int n;
+    if (!tb_arg_list(cmd, opt, arg, v, 2, &n)) return false;
     if (n != 2) {
         fprintf(stderr, "tailbeat %s: %s: expected two numbers 'A,B', got '%s'\n", cmd, opt, arg ? arg : "");
         return false;
