@@ -701,3 +701,23 @@ static int test_video_calib_ini_duplicate_key_and_bom(void)
     tb_calib_destroy(c);
     return 0;
 }
+
+// A trajectory without a single pool position (all samples missing, or an
+// uncalibrated track: px, py only) used to render an LED-less video, exit 0.
+static int test_video_render_needs_a_position(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    snprintf(path, sizeof path, "%s/px.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("t,x,y,px,py,ok\n0,,,100,100,1\n0.5,,,101,100,1\n1,,,102,100,1\n", f);
+    fclose(f);
+    CHECK(VID_RUN("render %s/px.csv -o %s/v.mp4 --size 64x64 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "none of the 3 samples has a pool position") && strstr(log, "uncalibrated"));
+    snprintf(path, sizeof path, "%s/v.mp4", d);
+    CHECK(vid_file_size(path) == -1);
+    return 0;
+}

@@ -259,6 +259,13 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
     tb_status st = check_opts(o);
     if (st) return st;
     if (tr->n < 2) return tb_fail(TB_ERR_INPUT, "render: the trajectory has %zu samples, at least 2 needed", tr->n);
+    size_t nvalid = 0;
+    for (size_t i = 0; i < tr->n; i++) nvalid += tb_traj_valid(tr, i) != 0;
+    // A video with no LED in any frame is never what was asked for (an
+    // uncalibrated track has px, py but no pool x, y).
+    if (nvalid == 0)
+        return tb_fail(TB_ERR_INPUT, "render: none of the %zu samples has a pool position (x, y)%s", tr->n,
+                       tr->col[TB_COL_PX] ? "; an uncalibrated track? (track --calib gives x, y)" : "");
     const int w = o->width, h = o->height;
     const double t0 = tr->col[TB_COL_T][0], t1 = tr->col[TB_COL_T][tr->n - 1];
     const double nframes_d = floor((t1 - t0) * o->fps + 1e-9) + 1;
