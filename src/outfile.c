@@ -2,7 +2,9 @@
 #include "outfile.h"
 
 #include <errno.h>
+#include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 tb_status tb_out_open(tb_outfile *o, const char *path)
@@ -15,6 +17,22 @@ tb_status tb_out_open(tb_outfile *o, const char *path)
     }
     if (strlen(path) >= sizeof o->path) return tb_fail(TB_ERR_INPUT, "%s: path too long", path);
     strcpy(o->path, path);
+    struct stat sb;
+    if (stat(path, &sb) == 0 && S_ISDIR(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: is a directory", path);
+    if (stat(path, &sb) == 0 && !S_ISREG(sb.st_mode)) {
+        // /dev/null, /dev/stdout, a FIFO: written in place. Renaming a
+        // temporary over them would replace the device or pipe with a file.
+        o->f = fopen(path, "wb");
+        if (!o->f) return tb_fail(TB_ERR_IO, "%s: cannot write: %s", path, strerror(errno));
+        o->direct = 1;
+        return TB_OK;
+    }
+    // Through a symbolic link: replace the file it points to, not the link.
+    struct stat lsb;
+    char *real = lstat(path, &lsb) == 0 && S_ISLNK(lsb.st_mode) ? realpath(path, NULL) : NULL;
+    if (real && strlen(real) < sizeof o->path) strcpy(o->path, real);
+    free(real);
+    path = o->path;
     snprintf(o->tmp, sizeof o->tmp, "%s.tmp.%ld", path, (long)getpid());
     o->f = fopen(o->tmp, "wb");
     if (!o->f) return tb_fail(TB_ERR_IO, "%s: cannot write: %s", path, strerror(errno));
@@ -31,6 +49,7 @@ tb_status tb_out_commit(tb_outfile *o)
     int bad = ferror(o->f);
     if (fclose(o->f) != 0) bad = 1;
     o->f = NULL;
+    if (o->direct) return bad ? tb_fail(TB_ERR_IO, "%s: write failed", o->path) : TB_OK;
     if (bad) {
         remove(o->tmp);
         return tb_fail(TB_ERR_IO, "%s: write failed", o->path);
@@ -48,7 +67,7 @@ void tb_out_abort(tb_outfile *o)
     if (!o || !o->f) return;
     if (o->f != stdout) {
         fclose(o->f);
-        remove(o->tmp);
+        if (!o->direct) remove(o->tmp);
     }
     o->f = NULL;
 }

@@ -11,9 +11,11 @@ typedef struct tb_outfile {
     FILE *f;          // write here
     char path[4096];  // final path ("-" for stdout)
     char tmp[4120];   // temporary path
+    int direct;       // not a regular file (/dev/null, a FIFO): written in place
 } tb_outfile;
 
-// Opens `path` for writing ("-" or NULL: stdout).
+// Opens `path` for writing ("-" or NULL: stdout). An existing non-regular
+// file (a device, a FIFO) is written in place; a symbolic link is followed.
 tb_status tb_out_open(tb_outfile *o, const char *path);
 // Flushes, closes and renames into place. On failure the temporary is removed.
 tb_status tb_out_commit(tb_outfile *o);

@@ -225,3 +225,28 @@ static int test_sim_output_interval_longer_than_run(void)
     CHECK(strstr(out, "\n30,"));
     return 0;
 }
+
+// -o onto something that is not a regular file: a FIFO (or /dev/null) is
+// written in place and a symbolic link is followed. The temporary-and-rename
+// used to replace the FIFO and the link with plain files (and, as root,
+// /dev/null with a file).
+static int test_cli_output_fifo_and_symlink(void)
+{
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    const char *p = "--bias-deg 10 --amp-deg 20 --freq-hz 1 --t-end 1";
+    char fifo[700], link[700], real[700];
+    snprintf(fifo, sizeof fifo, "%s/fifo", d);
+    snprintf(link, sizeof link, "%s/link.csv", d);
+    snprintf(real, sizeof real, "%s/real.csv", d);
+    CHECK(tb_test_sh("mkfifo %s", fifo) == 0);
+    CHECK(tb_test_sh("(timeout 20 cat %s > %s/got.csv) & %s sim %s -o %s; rc=$?; wait; exit $rc", fifo, d, b, p, fifo) == 0);
+    struct stat sb;
+    CHECK(lstat(fifo, &sb) == 0 && S_ISFIFO(sb.st_mode));
+    CHECK(tb_test_sh("grep -q '^1,' %s/got.csv", d) == 0);
+    CHECK(tb_test_sh("touch %s && ln -s real.csv %s", real, link) == 0);
+    CHECK(tb_test_sh("%s sim %s -o %s", b, p, link) == 0);
+    CHECK(lstat(link, &sb) == 0 && S_ISLNK(sb.st_mode));
+    CHECK(stat(real, &sb) == 0 && sb.st_size > 100);
+    // (Not tried on /dev/null itself: a regression would replace it.)
+    return 0;
+}
