@@ -721,3 +721,24 @@ static int test_video_render_needs_a_position(void)
     CHECK(vid_file_size(path) == -1);
     return 0;
 }
+
+// track opens -o before the (possibly long) tracking: an unwritable path
+// fails at once instead of after the whole video was processed (the overlay,
+// written during tracking, showed that the work had been done and lost).
+static int test_video_track_unwritable_output_fails_first(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1 --t-end 1 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --size 64x64 --ideal", b, d, d) == 0);
+    CHECK(VID_RUN("track %s/v.mp4 --roi full --overlay %s/o.png -o %s/nodir/t.csv 2>%s/err.log", b, d, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "nodir/t.csv: cannot write"));
+    snprintf(path, sizeof path, "%s/o.png", d);
+    CHECK(vid_file_size(path) == -1);
+    CHECK(VID_RUN("track %s/v.mp4 --roi full --quiet -o %s/t.csv", b, d, d) == 0);
+    snprintf(path, sizeof path, "%s/t.csv", d);
+    CHECK(vid_file_size(path) > 100);
+    return 0;
+}

@@ -215,9 +215,12 @@ int tb_cmd_sim(int argc, char **argv)
     tb_model m;
     if ((rc = make_model(cmd, &pa, &cm, &m))) return rc;
     if (so.has_y0 && m.nstate == 7) so.y0[6] = tb_model_tail_periodic(&m, so.t0_s);
-    tb_traj tr;
-    tb_status st = tb_simulate(&m, &so, &tr);
+    // Opened first: a long run must not be lost to an unwritable -o.
+    tb_outfile of;
+    tb_status st = tb_out_open(&of, outpath);
     if (st) return tb_report_error(cmd, st);
+    tb_traj tr;
+    if ((st = tb_simulate(&m, &so, &tr))) { tb_out_abort(&of); return tb_report_error(cmd, st); }
     tb_traj_set_meta(&tr, "synthetic", "true (simulated by tailbeat sim)");
     tb_traj_set_meta_num(&tr, "bias_deg", pa.bias_deg);
     tb_traj_set_meta_num(&tr, "amp_deg", pa.amp_deg);
@@ -228,8 +231,10 @@ int tb_cmd_sim(int argc, char **argv)
     tb_traj_set_meta(&tr, "drag", cm.opts.drag == TB_DRAG_FIXED ? "fixed" : "adapted");
     tb_traj_set_meta(&tr, "lift", cm.opts.lift == TB_LIFT_BETA ? "beta" : "bias");
     tb_traj_set_meta(&tr, "body_motion", cm.opts.body_motion ? "true" : "false");
-    st = tb_traj_save(outpath, &tr);
+    st = tb_traj_write(of.f, &tr);
     tb_traj_free(&tr);
+    if (st == TB_OK) st = tb_out_commit(&of);
+    tb_out_abort(&of);
     if (st) return tb_report_error(cmd, st);
     return 0;
 }

@@ -6,6 +6,7 @@
 
 #include "cli.h"
 #include "json.h"
+#include "outfile.h"
 
 // Parses "x0,y0,x1,y1,..." (at least 3 points) into a new array.
 static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
@@ -120,6 +121,10 @@ int tb_cmd_track(int argc, char **argv)
     if (rc == TB_EXIT_OK && calib_path && (st = tb_calib_load(calib_path, &calib))) rc = tb_report_error(cmd, st);
     tb_traj tr = {0};
     tb_track_summary sum;
+    // The output is opened before tracking, which can take minutes: a path
+    // that cannot be written fails now, not after the work is done.
+    tb_outfile of = {0};
+    if (rc == TB_EXIT_OK && (st = tb_out_open(&of, outpath))) rc = tb_report_error(cmd, st);
     if (rc == TB_EXIT_OK) {
         st = tb_track_run(argv[optind], calib, &o, &tr, &sum);
         if (st && calib_path && strstr(tb_last_error(), "calibration is for")) tb_error_prefix(calib_path);
@@ -128,7 +133,8 @@ int tb_cmd_track(int argc, char **argv)
             // A video that stopped early: write what was read, then fail.
             char err[1024];
             snprintf(err, sizeof err, "%s", tb_last_error());
-            tb_status ws = tb_traj_save(outpath, &tr);
+            tb_status ws = tb_traj_write(of.f, &tr);
+            if (ws == TB_OK) ws = tb_out_commit(&of);
             if (ws) rc = tb_report_error(cmd, ws);
             else if (st) {
                 fprintf(stderr, "tailbeat %s: %s (the %ld frames read were written)\n", cmd, err, sum.frames);
@@ -140,6 +146,7 @@ int tb_cmd_track(int argc, char **argv)
             }
         }
     }
+    tb_out_abort(&of);
     tb_traj_free(&tr);
     tb_calib_destroy(calib);
     free(roi);
