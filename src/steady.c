@@ -171,10 +171,15 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
     sh.ns = o.samples < 16 ? 16 : o.samples > NSAMP_MAX ? NSAMP_MAX : o.samples;
     for (int k = 0; k < sh.ns; k++) sh.ts[k] = sh.T * k / sh.ns;
     // Residual scales: body speeds ~ tail-tip speed, yaw rate ~ tail rate.
-    const double wA = 2 * M_PI * m->pat.freq_hz * (m->pat.amp_rad + 0.05);
+    // The 0.05 rad floor keeps amplitude 0 well defined; below it the scale
+    // follows the amplitude, or a tiny pattern (speeds ~ amplitude) would
+    // pass the tolerance while still accelerating from rest (0.001 deg gave
+    // a 2.7 cm radius after one cycle instead of a near-straight path).
+    const double a = m->pat.amp_rad, a_scale = a >= 0.05 ? a + 0.05 : a > 0 ? 2 * a : 0.05;
+    const double wA = 2 * M_PI * m->pat.freq_hz * a_scale;
     sh.scale[0] = sh.scale[1] = wA * (m->L + m->c);
     sh.scale[2] = wA;
-    sh.scale[3] = m->pat.amp_rad + 0.05;
+    sh.scale[3] = a_scale;
     const double loose_rtol = fmax(o.rtol, 1e-6);
     tb_status st = tb_integrator_create(m, loose_rtol, loose_rtol * 1e-2, &sh.it);
     if (st) return st;

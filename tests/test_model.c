@@ -243,3 +243,23 @@ static int test_pattern_validation(void)
     CHECK(strstr(tb_last_error(), "mass") != NULL);
     return 0;
 }
+
+// Tiny amplitudes: speed is proportional to amplitude in the small-amplitude
+// limit (thrust ~ (A f)^2 against quadratic drag), so 0.01 deg must swim a
+// tenth as fast as 0.1 deg. The residual scale used to have a fixed floor, so
+// such patterns "converged" while still accelerating from rest (0.7 % slow at
+// 0.01 deg; at 0.001 deg a 2.7 cm radius after one iteration). A pattern the
+// solver cannot resolve must fail, never return a small radius.
+static int test_steady_tiny_amplitude(void)
+{
+    tb_model_opts o = tb_model_opts_default();
+    tb_steady a, b;
+    CHECK_OK(steady_for(0.1, 0.1, 1, &o, &a));
+    CHECK_OK(steady_for(0.01, 0.01, 1, &o, &b));
+    CHECK_NEAR(b.speed_mps / a.speed_mps, 0.1, 1e-4);
+    tb_steady c;
+    tb_status st = steady_for(0.001, 0.001, 1, &o, &c);
+    CHECK(st != TB_OK || c.straight || c.radius_m > 100);
+    if (st) CHECK(strstr(tb_last_error(), "amplitude 0.001 deg"));
+    return 0;
+}
