@@ -422,7 +422,12 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     if (n < min_points) {
         char where[96] = "in the trajectory";
         if (isfinite(lo) || isfinite(hi)) snprintf(where, sizeof where, "in the window [%g, %g] s", lo, hi);
-        st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) %s, need at least %zu", n, nmiss, where, min_points);
+        // Detections in pixels but no pool position: say what to do about it.
+        size_t npx = 0;
+        const double *ok = tr->col[TB_COL_OK], *px = tr->col[TB_COL_PX];
+        for (size_t i = 0; px && ok && i < tr->n; i++) npx += ok[i] > 0.5 && isfinite(px[i]) && !isfinite(tr->col[TB_COL_X][i]);
+        st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) %s, need at least %zu%s", n, nmiss, where, min_points,
+                     npx > n ? "; the detections have pixel positions only: an uncalibrated track (track --calib FILE gives x, y)" : "");
         goto done;
     }
     {

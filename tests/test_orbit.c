@@ -827,3 +827,25 @@ static int test_orbit_many_revolutions(void)
     CHECK_NEAR(r.radius_m, s.R, 4 * r.radius_se_m);
     return 0;
 }
+
+// An uncalibrated track (px, py, ok = 1, no x, y) given to orbit: the error
+// says why no sample is usable instead of only "0 valid samples (N missing)".
+static int test_orbit_uncalibrated_track_message(void)
+{
+    char path[700];
+    snprintf(path, sizeof path, "%s/px.csv", tb_test_tmpdir());
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("t,x,y,px,py,ok\n", f);
+    for (int i = 0; i < 40; i++) fprintf(f, "%g,,,%d,100,1\n", i / 30.0, 100 + i);
+    fclose(f);
+    tb_traj tr;
+    CHECK_OK(tb_traj_read(path, &tr));
+    tb_orbit r;
+    tb_orbit_opts o = tb_orbit_opts_default();
+    tb_status st = tb_orbit_fit(&tr, &o, &r);
+    tb_traj_free(&tr);
+    CHECK(st == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "0 valid samples (40 missing)") && strstr(tb_last_error(), "uncalibrated track"));
+    return 0;
+}
