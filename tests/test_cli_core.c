@@ -250,3 +250,16 @@ static int test_cli_output_fifo_and_symlink(void)
     // (Not tried on /dev/null itself: a regression would replace it.)
     return 0;
 }
+
+// sweep -o - (stdout everywhere else) used to create a directory named "-".
+static int test_cli_sweep_output_dash(void)
+{
+    static char out[4096];
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_capture(out, sizeof out, "cd %s && %s sweep -o - --points 2 2>&1", d, tb_test_bin()) == 2);
+    CHECK(strstr(out, "-o needs a directory"));
+    char path[700];
+    snprintf(path, sizeof path, "%s/-", d);
+    CHECK(!exists(path));
+    return 0;
+}

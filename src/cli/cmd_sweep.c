@@ -119,6 +119,8 @@ int tb_cmd_sweep(int argc, char **argv)
         return tb_bad_option(cmd, c);
     }
     if (!dir) return tb_usage_error(cmd, "-o DIR is required");
+    // Elsewhere "-o -" is stdout; here it would quietly create a directory "-".
+    if (strcmp(dir, "-") == 0) return tb_usage_error(cmd, "-o needs a directory: 18 files cannot go to stdout");
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
         tb_fail(TB_ERR_IO, "%s: cannot create directory: %s", dir, strerror(errno));
