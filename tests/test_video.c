@@ -742,3 +742,21 @@ static int test_video_track_unwritable_output_fails_first(void)
     CHECK(vid_file_size(path) > 100);
     return 0;
 }
+
+// One path for two outputs, or an overlay onto the input video, is a usage
+// error: the truth used to replace the rendered video, and --overlay on the
+// VIDEO itself overwrote the video being tracked.
+static int test_video_output_paths_must_differ(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024];
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1 --t-end 1 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/v.mp4 2>/dev/null", b, d, d, d) == 2);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/t.csv --survey %s/t.csv 2>/dev/null", b, d, d, d, d) == 2);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --size 64x64 --ideal", b, d, d) == 0);
+    snprintf(path, sizeof path, "%s/v.mp4", d);
+    long size = vid_file_size(path);
+    CHECK(VID_RUN("track %s/v.mp4 --overlay %s/v.mp4 -o %s/t.csv 2>/dev/null", b, d, d, d) == 2);
+    CHECK(vid_file_size(path) == size);
+    return 0;
+}

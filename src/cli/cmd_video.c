@@ -116,6 +116,8 @@ int tb_cmd_track(int argc, char **argv)
     }
     if (rc == TB_EXIT_OK && optind != argc - 1)
         rc = tb_usage_error(cmd, optind >= argc ? "a VIDEO is required" : "exactly one VIDEO expected");
+    if (rc == TB_EXIT_OK && o.overlay_path && ((outpath && strcmp(o.overlay_path, outpath) == 0) || strcmp(o.overlay_path, argv[optind]) == 0))
+        rc = tb_usage_error(cmd, "--overlay must differ from -o and from the VIDEO");
     tb_calib *calib = NULL;
     tb_status st = TB_OK;
     if (rc == TB_EXIT_OK && calib_path && (st = tb_calib_load(calib_path, &calib))) rc = tb_report_error(cmd, st);
@@ -416,6 +418,9 @@ int tb_cmd_render(int argc, char **argv)
     }
     if (rc) return rc;
     if (!outpath || strcmp(outpath, "-") == 0) return tb_usage_error(cmd, "-o video.mp4 is required (a video cannot go to stdout)");
+    // One file for two outputs: the later one would silently replace the other.
+    if ((truth && strcmp(truth, outpath) == 0) || (survey && strcmp(survey, outpath) == 0) || (truth && survey && strcmp(truth, survey) == 0))
+        return tb_usage_error(cmd, "-o, --truth and --survey must be different files");
     tb_status st;
     if (checker) {
         if (optind < argc) return tb_usage_error(cmd, "--checkerboard takes no trajectory");
