@@ -701,3 +701,62 @@ static int test_video_calib_ini_duplicate_key_and_bom(void)
     tb_calib_destroy(c);
     return 0;
 }
+
+// A trajectory without a single pool position (all samples missing, or an
+// uncalibrated track: px, py only) used to render an LED-less video, exit 0.
+static int test_video_render_needs_a_position(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    snprintf(path, sizeof path, "%s/px.csv", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f);
+    fputs("t,x,y,px,py,ok\n0,,,100,100,1\n0.5,,,101,100,1\n1,,,102,100,1\n", f);
+    fclose(f);
+    CHECK(VID_RUN("render %s/px.csv -o %s/v.mp4 --size 64x64 2>%s/err.log", b, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "none of the 3 samples has a pool position") && strstr(log, "uncalibrated"));
+    snprintf(path, sizeof path, "%s/v.mp4", d);
+    CHECK(vid_file_size(path) == -1);
+    return 0;
+}
+
+// track opens -o before the (possibly long) tracking: an unwritable path
+// fails at once instead of after the whole video was processed (the overlay,
+// written during tracking, showed that the work had been done and lost).
+static int test_video_track_unwritable_output_fails_first(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024], log[2048];
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1 --t-end 1 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --size 64x64 --ideal", b, d, d) == 0);
+    CHECK(VID_RUN("track %s/v.mp4 --roi full --overlay %s/o.png -o %s/nodir/t.csv 2>%s/err.log", b, d, d, d, d) == 1);
+    snprintf(path, sizeof path, "%s/err.log", d);
+    vid_slurp(path, log, sizeof log);
+    CHECK(strstr(log, "nodir/t.csv: cannot write"));
+    snprintf(path, sizeof path, "%s/o.png", d);
+    CHECK(vid_file_size(path) == -1);
+    CHECK(VID_RUN("track %s/v.mp4 --roi full --quiet -o %s/t.csv", b, d, d) == 0);
+    snprintf(path, sizeof path, "%s/t.csv", d);
+    CHECK(vid_file_size(path) > 100);
+    return 0;
+}
+
+// One path for two outputs, or an overlay onto the input video, is a usage
+// error: the truth used to replace the rendered video, and --overlay on the
+// VIDEO itself overwrote the video being tracked.
+static int test_video_output_paths_must_differ(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char path[1024];
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1 --t-end 1 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/v.mp4 2>/dev/null", b, d, d, d) == 2);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --truth %s/t.csv --survey %s/t.csv 2>/dev/null", b, d, d, d, d) == 2);
+    CHECK(VID_RUN("render %s/sim.csv -o %s/v.mp4 --size 64x64 --ideal", b, d, d) == 0);
+    snprintf(path, sizeof path, "%s/v.mp4", d);
+    long size = vid_file_size(path);
+    CHECK(VID_RUN("track %s/v.mp4 --overlay %s/v.mp4 -o %s/t.csv 2>/dev/null", b, d, d, d) == 2);
+    CHECK(vid_file_size(path) == size);
+    return 0;
+}

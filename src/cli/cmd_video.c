@@ -6,6 +6,7 @@
 
 #include "cli.h"
 #include "json.h"
+#include "outfile.h"
 
 // Parses "x0,y0,x1,y1,..." (at least 3 points) into a new array.
 static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
@@ -115,11 +116,17 @@ int tb_cmd_track(int argc, char **argv)
     }
     if (rc == TB_EXIT_OK && optind != argc - 1)
         rc = tb_usage_error(cmd, optind >= argc ? "a VIDEO is required" : "exactly one VIDEO expected");
+    if (rc == TB_EXIT_OK && o.overlay_path && ((outpath && strcmp(o.overlay_path, outpath) == 0) || strcmp(o.overlay_path, argv[optind]) == 0))
+        rc = tb_usage_error(cmd, "--overlay must differ from -o and from the VIDEO");
     tb_calib *calib = NULL;
     tb_status st = TB_OK;
     if (rc == TB_EXIT_OK && calib_path && (st = tb_calib_load(calib_path, &calib))) rc = tb_report_error(cmd, st);
     tb_traj tr = {0};
     tb_track_summary sum;
+    // The output is opened before tracking, which can take minutes: a path
+    // that cannot be written fails now, not after the work is done.
+    tb_outfile of = {0};
+    if (rc == TB_EXIT_OK && (st = tb_out_open(&of, outpath))) rc = tb_report_error(cmd, st);
     if (rc == TB_EXIT_OK) {
         st = tb_track_run(argv[optind], calib, &o, &tr, &sum);
         if (st && calib_path && strstr(tb_last_error(), "calibration is for")) tb_error_prefix(calib_path);
@@ -128,7 +135,8 @@ int tb_cmd_track(int argc, char **argv)
             // A video that stopped early: write what was read, then fail.
             char err[1024];
             snprintf(err, sizeof err, "%s", tb_last_error());
-            tb_status ws = tb_traj_save(outpath, &tr);
+            tb_status ws = tb_traj_write(of.f, &tr);
+            if (ws == TB_OK) ws = tb_out_commit(&of);
             if (ws) rc = tb_report_error(cmd, ws);
             else if (st) {
                 fprintf(stderr, "tailbeat %s: %s (the %ld frames read were written)\n", cmd, err, sum.frames);
@@ -140,6 +148,7 @@ int tb_cmd_track(int argc, char **argv)
             }
         }
     }
+    tb_out_abort(&of);
     tb_traj_free(&tr);
     tb_calib_destroy(calib);
     free(roi);
@@ -409,6 +418,9 @@ int tb_cmd_render(int argc, char **argv)
     }
     if (rc) return rc;
     if (!outpath || strcmp(outpath, "-") == 0) return tb_usage_error(cmd, "-o video.mp4 is required (a video cannot go to stdout)");
+    // One file for two outputs: the later one would silently replace the other.
+    if ((truth && strcmp(truth, outpath) == 0) || (survey && strcmp(survey, outpath) == 0) || (truth && survey && strcmp(truth, survey) == 0))
+        return tb_usage_error(cmd, "-o, --truth and --survey must be different files");
     tb_status st;
     if (checker) {
         if (optind < argc) return tb_usage_error(cmd, "--checkerboard takes no trajectory");
