@@ -263,3 +263,29 @@ static int test_cli_sweep_output_dash(void)
     CHECK(!exists(path));
     return 0;
 }
+
+// Every subcommand reports a misspelt option or a missing value once, naming
+// the option, with exit status 2. The analysis commands used to add a second
+// "unknown option" line after getopt_long's own message.
+static int test_cli_bad_option_reported_once(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin();
+    static const char *const cmds[] = {
+        "steady", "sim", "sweep", "orbit x.csv", "track x.mp4", "calib", "render x.csv", "batch m.csv",
+        "compare s.csv", "identify adapt t.csv", "report d", "import tanlab d", "discover m.csv", "synth",
+    };
+    for (size_t k = 0; k < sizeof cmds / sizeof cmds[0]; k++) {
+        int rc = tb_test_capture(out, sizeof out, "%s %s --bogus-opt 2>&1 >/dev/null", b, cmds[k]);
+        const char *first = strstr(out, "--bogus-opt");
+        bool once = first && !strstr(first + 1, "--bogus-opt") && !strstr(out, "unknown option");
+        if (rc != 2 || !once) fprintf(stderr, "  %s: rc %d: %s\n", cmds[k], rc, out);
+        CHECK(rc == 2 && once);
+        // A known option without its value: named once too.
+        rc = tb_test_capture(out, sizeof out, "%s %s -o 2>&1 >/dev/null", b, cmds[k]);
+        once = strstr(out, "'o'") && !strstr(out, "unknown option");
+        if (rc != 2 || !once) fprintf(stderr, "  %s -o: rc %d: %s\n", cmds[k], rc, out);
+        CHECK(rc == 2 && once);
+    }
+    return 0;
+}

@@ -92,7 +92,7 @@ int tb_cmd_batch(int argc, char **argv)
             if (!(o.orbit.t_to_s > o.orbit.t_from_s)) return tb_usage_error(cmd, "--window: T1 must be after T0");
             break;
         }
-        default: return tb_usage_error(cmd, "unknown option");
+        default: return tb_bad_option(cmd, c);
         }
     }
     if (optind + 1 != argc) return tb_usage_error(cmd, "expected one MANIFEST.csv");

@@ -103,7 +103,7 @@ int tb_cmd_compare(int argc, char **argv)
                 if (err) return TB_EXIT_USAGE;
                 break;
             }
-            return tb_usage_error(cmd, "unknown option");
+            return tb_bad_option(cmd, c);
         }
     }
     if (optind + 1 != argc) return tb_usage_error(cmd, "expected one SUMMARY.csv or batch output directory");

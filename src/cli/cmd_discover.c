@@ -138,7 +138,7 @@ int tb_cmd_discover(int argc, char **argv)
                 return tb_usage_error(cmd, "--max-duration must be > 0");
             break;
         case O_VERBOSE: o.verbose = true; break;
-        default: return tb_usage_error(cmd, "unknown option");
+        default: return tb_bad_option(cmd, c);
         }
     }
     if (optind + 1 != argc) return tb_usage_error(cmd, "expected one MANIFEST argument");
@@ -250,7 +250,7 @@ int tb_cmd_synth(int argc, char **argv)
             if (st) return tb_report_error(cmd, st);
             break;
         }
-        default: return tb_usage_error(cmd, "unknown option");
+        default: return tb_bad_option(cmd, c);
         }
     }
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);

@@ -498,7 +498,7 @@ int tb_cmd_identify(int argc, char **argv)
                 if (err) return TB_EXIT_USAGE;
                 break;
             }
-            return tb_usage_error(cmd, "unknown option");
+            return tb_bad_option(cmd, c);
         }
     }
     if (optind + 2 != argc) return tb_usage_error(cmd, "expected a subcommand (adapt, table, reference, paper, fit) and one input");

@@ -35,7 +35,7 @@ int tb_cmd_import(int argc, char **argv)
         case O_JSON: json = true; break;
         case O_AMP: if (!tb_arg_list(cmd, "--amp", optarg, o.amp_deg, 16, &o.namp)) return TB_EXIT_USAGE; break;
         case O_BIAS: if (!tb_arg_list(cmd, "--bias", optarg, o.bias_deg, 32, &o.nbias)) return TB_EXIT_USAGE; break;
-        default: return tb_usage_error(cmd, "unknown option");
+        default: return tb_bad_option(cmd, c);
         }
     }
     if (optind + 2 != argc) return tb_usage_error(cmd, "expected a format (tanlab) and a DIR");

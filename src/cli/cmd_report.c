@@ -39,7 +39,7 @@ int tb_cmd_report(int argc, char **argv)
             if (err) return TB_EXIT_USAGE;
             continue;
         }
-        return tb_usage_error(cmd, "unknown option");
+        return tb_bad_option(cmd, c);
     }
     if (optind + 1 != argc) return tb_usage_error(cmd, "expected one batch output directory");
     o.compare.robot = cm.robot;
