@@ -171,6 +171,97 @@ static int test_cli_sweep_outputs(void)
     return 0;
 }
 
+// A sweep point that fails does not lose the others. With --aoa-drag -1,0 the
+// drag coefficient C_D - a0^2 turns negative above a0 = sqrt(C_D) (27.1 deg),
+// so the bias sweep loses its last points and nothing else: every other point
+// must be solved, and solved as a lone steady state from rest solves it.
+static int test_sweep_keeps_points_around_a_failure(void)
+{
+    static tb_sweep sw;
+    tb_robot rb = tb_robot_default();
+    tb_model_opts mo = tb_model_opts_default();
+    mo.fx.aoa_cd1 = -1;
+    tb_sweep_opts so = tb_sweep_opts_default();
+    so.points = 5;
+    tb_status st = tb_sweep_run(&rb, &mo, &so, &sw);
+    CHECK(st == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "2 of 35") && strstr(tb_last_error(), "bias 32.5 deg"));
+    const double a_max = sqrt(rb.cd) * 180 / M_PI;
+    int nfail = 0;
+    for (int s = 0; s < TB_SWEEP_NSERIES; s++) {
+        CHECK(sw.n[s] == 5);
+        for (int k = 0; k < 5; k++) {
+            const tb_sweep_point *p = &sw.p[s][k];
+            int fail = s == TB_SWEEP_BIAS && p->bias_deg > a_max;
+            nfail += fail;
+            CHECK((p->status != TB_OK) == fail && p->status_nobody == TB_OK);
+            if (fail) {
+                CHECK(isnan(p->s.radius_m) && isnan(p->s.period_s) && strstr(p->error, "negative"));
+                continue;
+            }
+            tb_pattern pat = tb_pattern_deg(p->bias_deg, p->amp_deg, p->freq_hz);
+            tb_model m;
+            tb_steady lone;
+            CHECK_OK(tb_model_init(&m, &rb, &pat, &mo));
+            CHECK_OK(tb_steady_solve(&m, NULL, &lone));
+            CHECK_NEAR(p->s.speed_mps, lone.speed_mps, 1e-5 * lone.speed_mps);
+            if (!lone.straight) CHECK_NEAR(p->s.radius_m, lone.radius_m, 1e-5 * lone.radius_m);
+        }
+    }
+    CHECK(nfail == 2 && sw.nfailed == 2);
+    // Solver failures (too few Newton iterations): whatever fails is marked, the rest kept.
+    so.steady.max_iter = 9;
+    st = tb_sweep_run(&rb, NULL, &so, &sw);
+    CHECK((st == TB_ERR_SOLVER) == (sw.nfailed > 0) && (st == TB_OK || st == TB_ERR_SOLVER));
+    for (int s = 0; s < TB_SWEEP_NSERIES; s++)
+        for (int k = 0; k < sw.n[s]; k++) {
+            const tb_sweep_point *p = &sw.p[s][k];
+            CHECK(p->status == TB_OK ? isfinite(p->s.speed_mps) : isnan(p->s.speed_mps) && strstr(p->error, "converge"));
+        }
+    return 0;
+}
+
+// The same through the command: every file written, the failed patterns named
+// on stderr and empty in the CSV, exit status 1.
+static int test_cli_sweep_partial_failure(void)
+{
+    static char out[16384];
+    const char *d = tb_test_tmpdir();
+    int rc = tb_test_capture(out, sizeof out, "%s sweep -o %s/sw --points 5 --aoa-drag -1,0 2>&1 >/dev/null", tb_test_bin(), d);
+    CHECK(rc == 1);
+    CHECK(strstr(out, "bias 32.5 deg, amplitude 15 deg, 0.9 Hz failed") && strstr(out, "bias 40 deg, amplitude 15 deg, 0.9 Hz failed"));
+    CHECK(!strstr(out, "bias 25 deg, amplitude 15 deg, 0.9 Hz failed"));
+    char p[800], line[512];
+    static const char *const csv[] = {"fig4_bias", "fig5_amplitude", "fig6_frequency", "fig7_8_forward_amplitude",
+                                      "fig7_8_forward_frequency"};
+    for (size_t i = 0; i < sizeof csv / sizeof csv[0]; i++) {
+        snprintf(p, sizeof p, "%s/sw/%s.csv", d, csv[i]);
+        FILE *f = fopen(p, "r");
+        CHECK(f);
+        int rows = 0, full = 0, empty = 0;
+        while (fgets(line, sizeof line, f)) {
+            double v[7];
+            if (line[0] == '#' || line[0] == 'b') continue;
+            rows++;
+            int n = sscanf(line, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &v[6]);
+            if (n == 7 && isfinite(v[3]) && isfinite(v[4])) full++;
+            else if (n == 3 && strstr(line, ",,,,")) empty++;
+        }
+        fclose(f);
+        CHECK(rows == 5);
+        CHECK(i == 0 ? full == 3 && empty == 2 : full == 5);
+    }
+    static const char *const svg[] = {"fig4a", "fig4b", "fig5a", "fig6b", "fig7a", "fig8b", "fig9a", "fig9c"};
+    for (size_t i = 0; i < sizeof svg / sizeof svg[0]; i++) {
+        snprintf(p, sizeof p, "%s/sw/%s.svg", d, svg[i]);
+        CHECK(exists(p));
+    }
+    // The bias figure draws the three solved points only.
+    snprintf(p, sizeof p, "%s/sw/fig4a.svg", d);
+    CHECK(tb_test_capture(out, sizeof out, "grep -o '<circle' %s | wc -l", p) == 0 && atoi(out) == 3);
+    return 0;
+}
+
 // Number lists and sizes are read whole: an extra number, an empty field or
 // trailing text is an error, never dropped (--from 1,2,3,4,5,6,7 used to start
 // from the first six; --roi 1,,2 skipped the empty field; --size 640x480x3

@@ -25,10 +25,15 @@ typedef struct tb_sweep_point {
     double bias_deg, amp_deg, freq_hz;
     tb_steady s;          ///< the model as given (body motion per the options)
     tb_steady s_nobody;   ///< forward series only: without body motion (27)
+    tb_status status;     ///< TB_OK, or why `s` has no solution (its figures are then NaN)
+    tb_status status_nobody; ///< the same for `s_nobody` (forward series)
+    char error[256];      ///< message of the failure of `s` ("" when none)
+    char error_nobody[256]; ///< message of the failure of `s_nobody`
 } tb_sweep_point;
 
 typedef struct tb_sweep {
-    int n[TB_SWEEP_NSERIES];
+    int n[TB_SWEEP_NSERIES]; ///< points per series (every point tried, failed ones included)
+    int nfailed;             ///< steady-state solves that failed, over all series
     tb_sweep_point p[TB_SWEEP_NSERIES][TB_SWEEP_MAX_POINTS];
 } tb_sweep;
 
@@ -41,7 +46,11 @@ typedef struct tb_sweep_opts {
 
 tb_sweep_opts tb_sweep_opts_default(void);
 
-/// Runs all five series. `opts` may be NULL.
+/// Runs all five series. `opts` may be NULL. A point that fails does not stop
+/// its series (the next one continues from the last solved point): every
+/// point is kept in `out` with its status, and the call then returns the first
+/// failure's status with a message counting the failed points. Any other error
+/// (bad options) leaves `out` empty.
 tb_status tb_sweep_run(const tb_robot *robot, const tb_model_opts *mo, const tb_sweep_opts *opts, tb_sweep *out);
 
 /// Name of a series ("bias", "amplitude", ...).

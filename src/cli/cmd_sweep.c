@@ -16,6 +16,8 @@ static const char HELP[] =
     "  fig7_8_forward_amplitude.csv, fig7_8_forward_frequency.csv  thrust and speed with/without body motion\n"
     "  fig4a.svg fig4b.svg fig5a.svg fig5b.svg fig6a.svg fig6b.svg fig7a.svg fig7b.svg fig8a.svg fig8b.svg\n"
     "  fig9a.svg fig9b.svg fig9c.svg\n"
+    "A pattern whose steady state cannot be solved is named on stderr, its fields are left empty and its\n"
+    "point is not drawn; every other point is still written (exit status 1).\n"
     "  --points N   points per sweep (default 13)\n";
 
 static const char *const XLABEL[TB_SWEEP_NSERIES] = {"tail-beat bias (deg)", "tail-beat amplitude (deg)",
@@ -27,6 +29,21 @@ static double xval(const tb_sweep_point *p, int s)
     return (s == TB_SWEEP_BIAS) ? p->bias_deg : (s == TB_SWEEP_AMPLITUDE || s == TB_SWEEP_FWD_AMPLITUDE) ? p->amp_deg : p->freq_hz;
 }
 
+// A figure of a solve: empty when the solve failed (a missing value,
+// shared/formats.md), else the number (nan for a straight orbit's radius).
+static void field(FILE *f, tb_status st, double v)
+{
+    if (st == TB_OK) fprintf(f, ",%.8g", v);
+    else fputc(',', f);
+}
+
+static int series_failed(const tb_sweep *sw, int s)
+{
+    int n = 0;
+    for (int k = 0; k < sw->n[s]; k++) n += (sw->p[s][k].status != TB_OK) + (sw->p[s][k].status_nobody != TB_OK);
+    return n;
+}
+
 static tb_status write_csv(const char *dir, const char *name, const tb_sweep *sw, int s)
 {
     char path[4200];
@@ -35,19 +52,29 @@ static tb_status write_csv(const char *dir, const char *name, const tb_sweep *sw
     tb_status st = tb_out_open(&o, path);
     if (st) return st;
     fprintf(o.f, "# synthetic: true (model prediction, tailbeat sweep)\n# series: %s\n", tb_sweep_series_name(s));
+    int nf = series_failed(sw, s);
+    if (nf) fprintf(o.f, "# failed: %d steady state(s), their fields empty\n", nf);
     if (s <= TB_SWEEP_FREQUENCY) {
         fprintf(o.f, "bias_deg,amp_deg,freq_hz,radius_m,period_s,beta0_rad,speed_mps\n");
         for (int k = 0; k < sw->n[s]; k++) {
             const tb_sweep_point *p = &sw->p[s][k];
-            fprintf(o.f, "%.6g,%.6g,%.6g,%.8g,%.8g,%.8g,%.8g\n", p->bias_deg, p->amp_deg, p->freq_hz, p->s.radius_m,
-                    p->s.period_s, p->s.beta0_rad, p->s.speed_mps);
+            fprintf(o.f, "%.6g,%.6g,%.6g", p->bias_deg, p->amp_deg, p->freq_hz);
+            field(o.f, p->status, p->s.radius_m);
+            field(o.f, p->status, p->s.period_s);
+            field(o.f, p->status, p->s.beta0_rad);
+            field(o.f, p->status, p->s.speed_mps);
+            fputc('\n', o.f);
         }
     } else {
         fprintf(o.f, "bias_deg,amp_deg,freq_hz,thrust_n,thrust_nobody_n,speed_mps,speed_nobody_mps\n");
         for (int k = 0; k < sw->n[s]; k++) {
             const tb_sweep_point *p = &sw->p[s][k];
-            fprintf(o.f, "%.6g,%.6g,%.6g,%.8g,%.8g,%.8g,%.8g\n", p->bias_deg, p->amp_deg, p->freq_hz, p->s.thrust_n,
-                    p->s_nobody.thrust_n, p->s.speed_mps, p->s_nobody.speed_mps);
+            fprintf(o.f, "%.6g,%.6g,%.6g", p->bias_deg, p->amp_deg, p->freq_hz);
+            field(o.f, p->status, p->s.thrust_n);
+            field(o.f, p->status_nobody, p->s_nobody.thrust_n);
+            field(o.f, p->status, p->s.speed_mps);
+            field(o.f, p->status_nobody, p->s_nobody.speed_mps);
+            fputc('\n', o.f);
         }
     }
     return tb_out_commit(&o);
@@ -71,7 +98,10 @@ static tb_status write_svg(const char *dir, const char *name, const char *title,
         }
     }
     tb_plot pl = tb_plot_default();
-    pl.title = title;
+    char t[256];
+    int nf = series_failed(sw, s);
+    if (nf) snprintf(t, sizeof t, "%s [%d failed: not drawn]", title, nf);
+    pl.title = nf ? t : title;
     pl.xlabel = XLABEL[s];
     static const char *const YL[] = {"turning radius (cm)", "turning period (s)", "cycle-averaged |beta| (deg)",
                                      "average thrust (mN)", "average speed (cm/s)"};
@@ -128,7 +158,20 @@ int tb_cmd_sweep(int argc, char **argv)
     }
     static tb_sweep sw;
     tb_status st = tb_sweep_run(&cm.robot, &cm.opts, &so, &sw);
-    if (st) return tb_report_error(cmd, st);
+    // Failed points do not lose the others: name each, write what was solved.
+    tb_status solve_st = st;
+    if (st && !sw.nfailed) return tb_report_error(cmd, st);
+    for (int s = 0; s < TB_SWEEP_NSERIES; s++)
+        for (int k = 0; k < sw.n[s]; k++) {
+            const tb_sweep_point *p = &sw.p[s][k];
+            if (p->status)
+                fprintf(stderr, "tailbeat sweep: %s series: bias %g deg, amplitude %g deg, %g Hz failed: %s\n",
+                        tb_sweep_series_name(s), p->bias_deg, p->amp_deg, p->freq_hz, p->error);
+            if (p->status_nobody)
+                fprintf(stderr, "tailbeat sweep: %s series: bias %g deg, amplitude %g deg, %g Hz without body motion failed: %s\n",
+                        tb_sweep_series_name(s), p->bias_deg, p->amp_deg, p->freq_hz, p->error_nobody);
+        }
+    st = TB_OK;
     static const char *const CSV[] = {"fig4_bias.csv", "fig5_amplitude.csv", "fig6_frequency.csv",
                                       "fig7_8_forward_amplitude.csv", "fig7_8_forward_frequency.csv"};
     for (int s = 0; s < TB_SWEEP_NSERIES && st == TB_OK; s++) st = write_csv(dir, CSV[s], &sw, s);
@@ -151,5 +194,9 @@ int tb_cmd_sweep(int argc, char **argv)
         st = write_svg(dir, F[i].file, F[i].title, &sw, F[i].series, F[i].what);
     if (st) return tb_report_error(cmd, st);
     fprintf(stderr, "tailbeat sweep: wrote 5 CSV tables and 13 SVG plots to %s\n", dir);
+    if (solve_st) {
+        fprintf(stderr, "tailbeat sweep: %d steady state(s) failed: their fields are empty and their points not drawn\n", sw.nfailed);
+        return TB_EXIT_INPUT;
+    }
     return 0;
 }
