@@ -16,6 +16,30 @@ char *tb_trim(char *s)
     return s;
 }
 
+// Length of a decimal number at s ([+-]digits[.digits][e[+-]digits], at
+// least one mantissa digit), or 0. strtod() also takes hexadecimal ("0x10",
+// "0x1p-3"), "inf", "infinity" and "nan(...)": none of them is a measured value.
+static size_t decimal_len(const char *s)
+{
+    const char *p = s;
+    int digits = 0;
+    if (*p == '+' || *p == '-') p++;
+    while (isdigit((unsigned char)*p)) { p++; digits++; }
+    if (*p == '.') {
+        p++;
+        while (isdigit((unsigned char)*p)) { p++; digits++; }
+    }
+    if (!digits) return 0;
+    if (*p == 'e' || *p == 'E') {
+        const char *q = p + 1;
+        if (*q == '+' || *q == '-') q++;
+        if (!isdigit((unsigned char)*q)) return 0;
+        while (isdigit((unsigned char)*q)) q++;
+        p = q;
+    }
+    return (size_t)(p - s);
+}
+
 bool tb_parse_double(const char *s, double *out)
 {
     while (*s && isspace((unsigned char)*s)) s++;
@@ -27,15 +51,28 @@ bool tb_parse_double(const char *s, double *out)
         *out = NAN;
         return true;
     }
+    size_t n = decimal_len(s);
+    if (n == 0) return false;
+    const char *e = s + n;
+    while (*e && isspace((unsigned char)*e)) e++;
+    if (*e) return false;
     char *end;
     errno = 0;
     double v = strtod(s, &end);
-    if (end == s) return false;
-    while (*end && isspace((unsigned char)*end)) end++;
-    if (*end) return false;
-    if (!isfinite(v)) return false; // "inf" or overflow: never a measured value
+    if (end != s + n) return false; // (a locale with another decimal point)
+    if (!isfinite(v)) return false; // overflow: never a measured value
     *out = v;
     return true;
+}
+
+const char *tb_number_note(const char *s)
+{
+    if (!s) return "";
+    while (*s && isspace((unsigned char)*s)) s++;
+    if (*s == '+' || *s == '-') s++;
+    if (s[0] == '0' && (s[1] == 'x' || s[1] == 'X')) return " (hexadecimal is not accepted: write it in decimal)";
+    if (strncasecmp(s, "inf", 3) == 0) return " (infinity is not a value)";
+    return "";
 }
 
 FILE *tb_text_open(const char *path, tb_status *st)
@@ -263,7 +300,8 @@ tb_status tb_csv_num(const tb_csv *c, int col, bool allow_missing, double *out)
         return TB_OK;
     }
     if (!tb_parse_double(s, out))
-        return tb_fail(TB_ERR_INPUT, "%s:%d: %s is not a finite number: '%.40s'", c->path, c->line, name, s);
+        return tb_fail(TB_ERR_INPUT, "%s:%d: %s is not a finite number: '%.40s'%s", c->path, c->line, name, s,
+                       tb_number_note(s));
     if (isnan(*out) && !allow_missing)
         return tb_fail(TB_ERR_INPUT, "%s:%d: %s is NaN", c->path, c->line, name);
     return TB_OK;

@@ -55,8 +55,12 @@ FILE *tb_text_open(const char *path, tb_status *st);
 // Trims leading and trailing white space in place; returns the new start.
 char *tb_trim(char *s);
 
-// Parses a whole string as a finite or NaN double; returns false when it is not
-// a number. Leading/trailing blanks are allowed.
+// Parses a whole string as a finite decimal number or "nan" (any case);
+// returns false otherwise: hexadecimal, "inf", overflow, trailing text.
+// Leading/trailing blanks are allowed. Every reader and option uses it.
 bool tb_parse_double(const char *s, double *out);
+// Why tb_parse_double() refused `s`, as " (hexadecimal is not accepted...)" to
+// append to a message, or "" when the text is simply not a number.
+const char *tb_number_note(const char *s);
 
 #endif

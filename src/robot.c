@@ -131,7 +131,8 @@ tb_status tb_robot_load(const char *path, tb_robot *out)
         seen[i] = 1;
         double v;
         if (!tb_parse_double(val, &v) || (isnan(v) && KEYS[i].positive != 2)) {
-            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number", path, lineno, section, key, val);
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number%s", path, lineno, section, key, val,
+                         tb_number_note(val));
             break;
         }
         if ((st = check_value(&KEYS[i], v, path, lineno))) break;

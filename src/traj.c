@@ -114,7 +114,7 @@ tb_status tb_traj_meta_num(const tb_traj *tr, const char *key, double fallback, 
     const char *s = tb_traj_meta(tr, key);
     if (!s || !*s) { *out = fallback; return TB_OK; }
     if (!tb_parse_double(s, out) || isnan(*out))
-        return tb_fail(TB_ERR_INPUT, "metadata '%s' is not a number: '%.40s'", key, s);
+        return tb_fail(TB_ERR_INPUT, "metadata '%s' is not a number: '%.40s'%s", key, s, tb_number_note(s));
     return TB_OK;
 }
 

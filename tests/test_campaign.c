@@ -249,3 +249,67 @@ static int test_batch_results_keep_commas_and_quotes(void)
     tb_csv_close(&c);
     return 0;
 }
+
+// Numbers are decimal everywhere: strtod() alone also took hexadecimal
+// ("0x10" = 16, "0x1p-2" = 0.25) and the readers passed that on. Empty and
+// "nan" stay missing values in CSV files (shared/formats.md).
+static int test_numbers_are_decimal_only(void)
+{
+    static const char *const good[] = {"1", "-2.5", "+3", ".5", "5.", "1e3", "2.5E-3", " 7 ", "nan", "NaN"};
+    static const double val[] = {1, -2.5, 3, 0.5, 5, 1000, 2.5e-3, 7, NAN, NAN};
+    for (size_t i = 0; i < sizeof good / sizeof good[0]; i++) {
+        double v = 0;
+        CHECK(tb_parse_double(good[i], &v));
+        CHECK(isnan(val[i]) ? isnan(v) : v == val[i]);
+    }
+    static const char *const bad[] = {"0x10", "0X1p3", "-0x1.8p1", "0x", "inf", "-Infinity", "1e", "e5", ".",
+                                      "+", "1.2.3", "nan(1)", "-nan", "1,5", "1e999", ""};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        double v;
+        if (tb_parse_double(bad[i], &v)) fprintf(stderr, "  accepted '%s' as %g\n", bad[i], v);
+        CHECK(!tb_parse_double(bad[i], &v));
+    }
+    const char *d = tb_test_tmpdir();
+    char path[800], out[8192];
+    tb_status st;
+    // Robot INI.
+    put(d, "r.ini", "[body]\nmass = 0.3\n[tail]\nlength = 0x1p-4\n");
+    snprintf(path, sizeof path, "%s/r.ini", d);
+    tb_robot rb;
+    st = tb_robot_load(path, &rb);
+    CHECK(st == TB_ERR_INPUT && strstr(tb_last_error(), "r.ini:4") && strstr(tb_last_error(), "hexadecimal"));
+    // Trajectory CSV: a hex field is an error naming the line; empty and nan are missing.
+    put(d, "t.csv", "t,x,y\n0,0,0\n0.1,0x10,0\n");
+    snprintf(path, sizeof path, "%s/t.csv", d);
+    tb_traj tr;
+    st = tb_traj_read(path, &tr);
+    CHECK(st == TB_ERR_INPUT && strstr(tb_last_error(), "t.csv:3: x") && strstr(tb_last_error(), "hexadecimal"));
+    put(d, "t.csv", "t,x,y\n0,0,0\n0.1,,\n0.2,nan,NaN\n0.3,1,2\n");
+    CHECK_OK(tb_traj_read(path, &tr));
+    CHECK(tr.n == 4 && !tb_traj_valid(&tr, 1) && !tb_traj_valid(&tr, 2) && tb_traj_valid(&tr, 3));
+    tb_traj_free(&tr);
+    // Manifest: the row is named and skipped.
+    put(d, "a.csv", "t,x,y\n0,0,0\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\nok,20,15,0.9,a.csv\nhex,0x14,15,0.9,a.csv\n");
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    CHECK(m.n == 1 && m.nerr == 1 && strstr(m.errors[0], "m.csv:3") && strstr(m.errors[0], "bias_deg"));
+    tb_manifest_free(&m);
+    // Calibration INI.
+    put(d, "c.ini", "[image]\nwidth = 0x280\nheight = 480\n");
+    snprintf(path, sizeof path, "%s/c.ini", d);
+    tb_calib *cal = NULL;
+    st = tb_calib_load(path, &cal);
+    CHECK(st == TB_ERR_INPUT && strstr(tb_last_error(), "c.ini:2") && strstr(tb_last_error(), "hexadecimal"));
+    tb_calib_destroy(cal);
+    // Options, single numbers and lists.
+    const char *b = tb_test_bin();
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 0x14 --amp-deg 15 --freq-hz 0.9 2>&1", b) == 2);
+    CHECK(strstr(out, "--bias-deg: '0x14'") && strstr(out, "hexadecimal"));
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --current 0x0,0 2>&1", b) == 2);
+    CHECK(strstr(out, "--current") && strstr(out, "hexadecimal"));
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg inf --freq-hz 0.9 2>&1", b) == 2);
+    CHECK(strstr(out, "--amp-deg"));
+    return 0;
+}

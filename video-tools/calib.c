@@ -293,7 +293,8 @@ tb_status tb_calib_load(const char *path, tb_calib **out)
             continue;
         }
         if (parse_list(val, v, 1) != 1) {
-            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number", path, lineno, section, key, val);
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number%s", path, lineno, section, key, val,
+                         tb_number_note(val));
             break;
         }
         double x = v[0];

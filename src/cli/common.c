@@ -37,7 +37,7 @@ int tb_report_error(const char *cmd, tb_status st)
 bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out)
 {
     if (!s || !tb_parse_double(s, out) || isnan(*out)) {
-        fprintf(stderr, "tailbeat %s: %s: '%s' is not a finite number\n", cmd, opt, s ? s : "");
+        fprintf(stderr, "tailbeat %s: %s: '%s' is not a finite number%s\n", cmd, opt, s ? s : "", tb_number_note(s));
         return false;
     }
     return true;
