@@ -39,21 +39,32 @@ tb_status tb_out_open(tb_outfile *o, const char *path)
     return TB_OK;
 }
 
-tb_status tb_out_commit(tb_outfile *o)
+tb_status tb_out_finish(tb_outfile *o)
 {
+    if (o->finished) return TB_OK;
     if (!o->f) return tb_fail(TB_ERR_USAGE, "output file not open");
     if (o->f == stdout) {
         o->f = NULL;
+        o->finished = 1;
         return fflush(stdout) == 0 ? TB_OK : tb_fail(TB_ERR_IO, "stdout: write failed");
     }
     int bad = ferror(o->f);
     if (fclose(o->f) != 0) bad = 1;
     o->f = NULL;
-    if (o->direct) return bad ? tb_fail(TB_ERR_IO, "%s: write failed", o->path) : TB_OK;
     if (bad) {
-        remove(o->tmp);
+        if (!o->direct) remove(o->tmp);
         return tb_fail(TB_ERR_IO, "%s: write failed", o->path);
     }
+    o->finished = 1;
+    return TB_OK;
+}
+
+tb_status tb_out_commit(tb_outfile *o)
+{
+    tb_status st = tb_out_finish(o);
+    if (st) return st;
+    o->finished = 0;
+    if (o->direct || strcmp(o->path, "-") == 0) return TB_OK;
     if (rename(o->tmp, o->path) != 0) {
         int e = errno;
         remove(o->tmp);
@@ -64,7 +75,10 @@ tb_status tb_out_commit(tb_outfile *o)
 
 void tb_out_abort(tb_outfile *o)
 {
-    if (!o || !o->f) return;
+    if (!o) return;
+    if (o->finished && !o->direct && strcmp(o->path, "-") != 0) remove(o->tmp);
+    o->finished = 0;
+    if (!o->f) return;
     if (o->f != stdout) {
         fclose(o->f);
         if (!o->direct) remove(o->tmp);

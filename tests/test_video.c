@@ -760,3 +760,35 @@ static int test_video_output_paths_must_differ(void)
     CHECK(vid_file_size(path) == size);
     return 0;
 }
+
+// render writes the video, its truth and its survey together or not at all.
+// The video used to be renamed into place before the truth was committed, so
+// a truth that could not be written (/dev/full: the failure shows only when
+// it is flushed) left a video without its truth. A video already there stays
+// as it was, and no temporary is left behind.
+static int test_render_outputs_commit_together(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    char v[1024], out[4096];
+    snprintf(v, sizeof v, "%s/v.mp4", d);
+    CHECK(VID_RUN("sim --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --t-end 2 -o %s/sim.csv 2>/dev/null", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s --truth /dev/full 2>/dev/null", b, d, v) == 1);
+    CHECK(vid_file_size(v) < 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s --truth %s/t.csv --survey /dev/full 2>/dev/null", b, d, v, d) == 1);
+    CHECK(vid_file_size(v) < 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s --truth %s/no/such/dir/t.csv 2>/dev/null", b, d, v, d) == 1);
+    CHECK(vid_file_size(v) < 0);
+    CHECK(tb_test_capture(out, sizeof out, "ls %s", d) == 0);
+    CHECK(!strstr(out, "v.mp4") && !strstr(out, "t.csv") && !strstr(out, ".tmp."));
+    // An earlier pair is left as it was.
+    CHECK(tb_test_sh("printf old > %s && printf old > %s/t.csv", v, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv -o %s --truth /dev/full 2>/dev/null", b, d, v) == 1);
+    CHECK(vid_file_size(v) == 3);
+    // And when everything can be written, everything is there.
+    CHECK(VID_RUN("render %s/sim.csv -o %s --truth %s/t.csv --survey %s/s.csv 2>/dev/null", b, d, v, d, d) == 0);
+    char t[1024];
+    snprintf(t, sizeof t, "%s/t.csv", d);
+    CHECK(vid_file_size(v) > 1000 && vid_file_size(t) > 100);
+    CHECK(tb_test_capture(out, sizeof out, "ls %s", d) == 0 && !strstr(out, ".tmp."));
+    return 0;
+}

@@ -513,7 +513,7 @@ struct tb_cv_writer {
     cv::VideoWriter w;
     std::string path, tmp;
     int width = 0, height = 0;
-    bool committed = false;
+    bool finished = false, committed = false;
 };
 
 static std::string temp_video_path(const std::string &path)
@@ -573,18 +573,27 @@ tb_status tb_cv_writer_write(tb_cv_writer *wr, const tb_cv_image *frame)
     CV_CATCH(wr->path.c_str())
 }
 
-tb_status tb_cv_writer_close(tb_cv_writer *wr)
+tb_status tb_cv_writer_finish(tb_cv_writer *wr)
 {
     CV_TRY
+    if (wr->finished) return TB_OK;
     wr->w.release();
     struct stat sb;
     if (stat(wr->tmp.c_str(), &sb) != 0 || sb.st_size == 0)
         return tb_fail(TB_ERR_IO, "%s: the video was not written", wr->path.c_str());
+    wr->finished = true;
+    return TB_OK;
+    CV_CATCH(wr->path.c_str())
+}
+
+tb_status tb_cv_writer_close(tb_cv_writer *wr)
+{
+    tb_status st = tb_cv_writer_finish(wr);
+    if (st) return st;
     if (std::rename(wr->tmp.c_str(), wr->path.c_str()) != 0)
         return tb_fail(TB_ERR_IO, "%s: cannot rename into place: %s", wr->path.c_str(), std::strerror(errno));
     wr->committed = true;
     return TB_OK;
-    CV_CATCH(wr->path.c_str())
 }
 
 void tb_cv_writer_destroy(tb_cv_writer *wr)

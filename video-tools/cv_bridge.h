@@ -131,6 +131,10 @@ tb_status tb_cv_writer_write(tb_cv_writer *wr, const tb_cv_image *frame);
 // Flushes, closes and renames into place; returns an error if the file could
 // not be completed.
 tb_status tb_cv_writer_close(tb_cv_writer *wr);
+// Flushes and closes, checking the video was written, without renaming it:
+// for a video that must appear together with other outputs (finish all of
+// them, then tb_cv_writer_close() renames).
+tb_status tb_cv_writer_finish(tb_cv_writer *wr);
 // Frees the writer (NULL is fine); a video never closed is deleted, leaving
 // whatever was at `path` before untouched.
 void tb_cv_writer_destroy(tb_cv_writer *wr);

@@ -352,12 +352,25 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
             else fprintf(tf.f, ",\n");
         }
     }
-    if (st == TB_OK) st = tb_cv_writer_close(wr);
+    // The video, its truth and its survey appear together or not at all: each
+    // is completed as a temporary first, and only then renamed, the truth last
+    // (a video under its final name always has its truth beside it).
+    if (st == TB_OK) st = tb_cv_writer_finish(wr);
+    if (st == TB_OK && truth_path) st = tb_out_finish(&tf);
+    if (st == TB_OK && survey_path) st = tb_out_finish(&sf);
+    bool video_in = false, survey_in = false;
+    if (st == TB_OK) video_in = (st = tb_cv_writer_close(wr)) == TB_OK;
+    if (st == TB_OK && survey_path) survey_in = (st = tb_out_commit(&sf)) == TB_OK;
+    if (st == TB_OK && truth_path) st = tb_out_commit(&tf);
+    if (st != TB_OK) {
+        // A rename after the video's failed (rare: all are complete by now):
+        // take back what was already put in place.
+        if (video_in) remove(video_path);
+        if (survey_in) remove(survey_path);
+    }
     if (st == TB_OK && off_frame)
         fprintf(stderr, "tailbeat render: warning: the LED is outside the image in %ld of %ld frames (trajectory leaves the view; "
                         "those frames have no LED and are marked occluded in the truth)\n", off_frame, nframes);
-    if (st == TB_OK && truth_path) st = tb_out_commit(&tf);
-    if (st == TB_OK && survey_path) st = tb_out_commit(&sf);
     tb_out_abort(&tf);
     tb_out_abort(&sf);
     tb_cv_writer_destroy(wr);
