@@ -8,8 +8,11 @@
 // here, and an interrupted batch leaves only complete results.
 #include "tailbeat/batch.h"
 
+#include <ctype.h>
+#include <dirent.h>
 #include <errno.h>
 #include <limits.h>
+#include <signal.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -492,6 +495,51 @@ static void progress(const tb_batch_opts *o, const char *fmt, ...)
     va_end(ap);
 }
 
+// ---------------------------------------------------------------------------
+// Temporaries left by a killed run
+
+// The PID in a temporary's name, NAME.tmp.PID (tb_out_open) or
+// BASE.tmp.PID.EXT (video and image writers), with the final name in `final`;
+// 0 when `name` is not such a temporary.
+static long temp_pid(const char *name, char *final, size_t cap)
+{
+    const char *p = NULL;
+    for (const char *q = strstr(name, ".tmp."); q; q = strstr(q + 1, ".tmp.")) p = q;
+    if (!p || p == name || !isdigit((unsigned char)p[5])) return 0;
+    char *end;
+    errno = 0;
+    long pid = strtol(p + 5, &end, 10);
+    if (errno || pid <= 0 || pid > INT_MAX) return 0;
+    if (*end && (*end != '.' || strchr(end + 1, '.') || !end[1])) return 0;
+    snprintf(final, cap, "%.*s%s", (int)(p - name), name, end);
+    return pid;
+}
+
+// Removes from `dir` the temporaries whose writer is no longer a running
+// process (kill(pid, 0) fails with ESRCH) and only those; with `only_names`
+// only the temporaries of those final names (OUTDIR itself may hold files
+// that are not the batch's).
+static void remove_stale_temps(const char *dir, const char *const *only_names, const tb_batch_opts *o)
+{
+    DIR *dp = opendir(dir);
+    if (!dp) return;
+    struct dirent *e;
+    while ((e = readdir(dp))) {
+        char final[512], path[4700];
+        long pid = temp_pid(e->d_name, final, sizeof final);
+        if (pid == 0) continue;
+        bool ours = !only_names;
+        for (const char *const *n = only_names; n && *n; n++) ours |= strcmp(*n, final) == 0;
+        if (!ours) continue;
+        if (kill((pid_t)pid, 0) == 0 || errno != ESRCH) continue; // running (or not ours to signal: EPERM)
+        snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
+        struct stat sb;
+        if (lstat(path, &sb) != 0 || !S_ISREG(sb.st_mode)) continue;
+        if (unlink(path) == 0) progress(o, "removed %s: a temporary of process %ld, which is gone", path, pid);
+    }
+    closedir(dp);
+}
+
 tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_opts *opts, tb_batch_stats *stats)
 {
     tb_batch_opts def = tb_batch_opts_default();
@@ -523,6 +571,19 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
         st = mkdir_p(sub);
         snprintf(sub, sizeof sub, "%s/overlay", outdir);
         if (st == TB_OK) st = mkdir_p(sub);
+    }
+    // A killed batch leaves its temporaries: remove those whose process is
+    // gone. Not with --only: such runs share OUTDIR with runs on other hosts
+    // (GNU parallel, Slurm), whose PIDs mean nothing here; the aggregating
+    // run after them cleans up.
+    if (st == TB_OK && !o->only) {
+        static const char *const TOP[] = {"trials.csv", "summary.csv", "errors.txt", NULL};
+        remove_stale_temps(outdir, TOP, o);
+        static const char *const SUBS[] = {"trials", "traj", "overlay"};
+        for (size_t i = 0; i < sizeof SUBS / sizeof SUBS[0]; i++) {
+            snprintf(sub, sizeof sub, "%s/%s", outdir, SUBS[i]);
+            remove_stale_temps(sub, NULL, o);
+        }
     }
     // Trial ids that map to the same result file name cannot both be run.
     bool *clash = st == TB_OK ? calloc(m.n + 1, sizeof *clash) : NULL;

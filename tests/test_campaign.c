@@ -2,6 +2,8 @@
 #include "harness.h"
 
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "csv.h"
 
@@ -311,5 +313,58 @@ static int test_numbers_are_decimal_only(void)
     CHECK(strstr(out, "--current") && strstr(out, "hexadecimal"));
     CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg inf --freq-hz 0.9 2>&1", b) == 2);
     CHECK(strstr(out, "--amp-deg"));
+    return 0;
+}
+
+static int file_there(const char *dir, const char *name)
+{
+    char p[1700];
+    struct stat sb;
+    snprintf(p, sizeof p, "%s/%s", dir, name);
+    return stat(p, &sb) == 0;
+}
+
+// A killed batch leaves its NAME.tmp.PID temporaries. The next run removes
+// those whose process is gone, and nothing else: not a live process's, not a
+// file that only looks like one, not one outside the batch's own files.
+static int test_batch_removes_stale_temporaries(void)
+{
+    const char *d = tb_test_tmpdir();
+    pid_t child = fork();
+    if (child == 0) _exit(0);
+    CHECK(child > 0 && waitpid(child, NULL, 0) == child);
+    long dead = (long)child, live = (long)getpid();
+    put(d, "a.csv", "t,x,y\n0,0,0\n0.5,0.01,0\n1,0.02,0.001\n");
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source\na,20,15,0.9,a.csv\n");
+    char out[800], sub[900], name[200];
+    snprintf(out, sizeof out, "%s/out", d);
+    CHECK(tb_test_sh("mkdir -p %s/trials %s/traj %s/overlay", out, out, out) == 0);
+    snprintf(sub, sizeof sub, "%s/trials", out);
+    // Names are PREFIX PID SUFFIX.
+    static const char *const stale[][2] = {{"trials/a.csv.tmp.", ""}, {"trials/old.csv.tmp.", ""}, {"traj/b.csv.tmp.", ""},
+                                           {"overlay/b.tmp.", ".png"}, {"summary.csv.tmp.", ""}, {"errors.txt.tmp.", ""}};
+    static const char *const kept[][2] = {{"notes.txt.tmp.", ""}, {"trials/a.csv.tmp.", "x"}, {"trials/a.tmp.", ".csv.bak"}};
+    const size_t nstale = sizeof stale / sizeof stale[0], nkept = sizeof kept / sizeof kept[0];
+    for (size_t i = 0; i < nstale; i++) { snprintf(name, sizeof name, "%s%ld%s", stale[i][0], dead, stale[i][1]); put(out, name, "partial"); }
+    for (size_t i = 0; i < nkept; i++) { snprintf(name, sizeof name, "%s%ld%s", kept[i][0], dead, kept[i][1]); put(out, name, "partial"); }
+    snprintf(name, sizeof name, "trials/a.csv.tmp.%ld", live);
+    put(out, name, "being written");
+    // --only leaves them (its PIDs may be another host's).
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s --only a --quiet 2>/dev/null", tb_test_bin(), d, out) == 1);
+    snprintf(name, sizeof name, "%s%ld%s", stale[0][0], dead, stale[0][1]);
+    CHECK(file_there(out, name));
+    CHECK(tb_test_sh("%s batch %s/m.csv -o %s --quiet 2>/dev/null", tb_test_bin(), d, out) == 1);
+    for (size_t i = 0; i < nstale; i++) {
+        snprintf(name, sizeof name, "%s%ld%s", stale[i][0], dead, stale[i][1]);
+        if (file_there(out, name)) fprintf(stderr, "  not removed: %s\n", name);
+        CHECK(!file_there(out, name));
+    }
+    for (size_t i = 0; i < nkept; i++) {
+        snprintf(name, sizeof name, "%s%ld%s", kept[i][0], dead, kept[i][1]);
+        CHECK(file_there(out, name));
+    }
+    snprintf(name, sizeof name, "trials/a.csv.tmp.%ld", live);
+    CHECK(file_there(out, name));
+    CHECK(file_there(sub, "a.csv") && file_there(out, "summary.csv"));
     return 0;
 }
