@@ -54,6 +54,23 @@ void tb_batch_trial_file(const char *id, char *out, size_t cap)
     if (out[0] == '.') out[0] = '_'; // never a hidden file or ".."
 }
 
+tb_status tb_trial_read_traj(const tb_trial *t, tb_traj *out)
+{
+    memset(out, 0, sizeof *out);
+    if (t->is_video)
+        return tb_fail(TB_ERR_INPUT, "trial '%s': source '%s' is a video; track it first (tailbeat track)", t->id, t->source);
+    if (!t->calib[0]) return tb_traj_read(t->source, out);
+    tb_status st = tb_traj_read_pixels(t->source, out);
+    if (st) return st;
+    tb_calib *cal = NULL;
+    st = tb_calib_load(t->calib, &cal);
+    if (st == TB_OK) st = tb_calib_apply(cal, out, t->source);
+    if (st == TB_OK) st = tb_traj_set_meta(out, "calib", t->calib);
+    tb_calib_destroy(cal);
+    if (st) tb_traj_free(out);
+    return st;
+}
+
 // ---------------------------------------------------------------------------
 // One trial's result record
 
@@ -254,6 +271,12 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
         if (partial[0]) snprintf(r.message, sizeof r.message, "%s", partial);
         rel_to(outdir, traj_path, r.traj, sizeof r.traj);
         if (o->overlay && !isnan(mtime_of(ovl_path))) rel_to(outdir, ovl_path, r.overlay, sizeof r.overlay);
+    } else if (t->calib[0]) {
+        // A calibrated track is a new trajectory: kept under traj/ as a video's is.
+        snprintf(traj_path, sizeof traj_path, "%s/traj/%s.csv", outdir, fname);
+        st = tb_trial_read_traj(t, &tr);
+        if (st == TB_OK) st = tb_traj_save(traj_path, &tr);
+        rel_to(outdir, traj_path, r.traj, sizeof r.traj);
     } else {
         char abs_src[PATH_MAX];
         snprintf(r.traj, sizeof r.traj, "%s", realpath(t->source, abs_src) ? abs_src : t->source);
@@ -564,13 +587,18 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
         snprintf(sub, sizeof sub, "%s/trials", outdir);
         st = mkdir_p(sub);
     }
-    bool any_video = false;
-    for (size_t i = 0; i < m.n; i++) any_video |= m.trials[i].is_video;
-    if (st == TB_OK && any_video) {
+    bool any_video = false, any_traj = false;
+    for (size_t i = 0; i < m.n; i++) {
+        any_video |= m.trials[i].is_video;
+        any_traj |= m.trials[i].is_video || m.trials[i].calib[0];
+    }
+    if (st == TB_OK && any_traj) {
         snprintf(sub, sizeof sub, "%s/traj", outdir);
         st = mkdir_p(sub);
+    }
+    if (st == TB_OK && any_video) {
         snprintf(sub, sizeof sub, "%s/overlay", outdir);
-        if (st == TB_OK) st = mkdir_p(sub);
+        st = mkdir_p(sub);
     }
     // A killed batch leaves its temporaries: remove those whose process is
     // gone. Not with --only: such runs share OUTDIR with runs on other hosts

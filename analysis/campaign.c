@@ -55,6 +55,31 @@ static bool ends_with(const char *s, const char *suffix)
     return n >= k && strcasecmp(s + n - k, suffix) == 0;
 }
 
+// Why a trajectory CSV cannot take a calibration, or NULL: it must have the
+// image positions px, py and no pool x, y of its own (a calibration would
+// replace them: which one is meant?). Only the header and the x, y fields are
+// looked at; a file that cannot be read is left to the trial's own read.
+static const char *calib_conflict(const char *src, char *buf, size_t cap)
+{
+    tb_csv c;
+    if (tb_csv_open(&c, src)) { tb_clear_error(); return NULL; }
+    const char *why = NULL;
+    int cx = tb_csv_col(&c, "x"), cy = tb_csv_col(&c, "y");
+    if (tb_csv_col(&c, "px") < 0 || tb_csv_col(&c, "py") < 0) why = "has no px, py columns: nothing to calibrate";
+    bool eof = false;
+    while (!why && cx >= 0 && cy >= 0 && tb_csv_next(&c, &eof) == TB_OK && !eof) {
+        double x, y;
+        if (tb_csv_num(&c, cx, true, &x) || tb_csv_num(&c, cy, true, &y)) break;
+        if (isfinite(x) && isfinite(y)) {
+            snprintf(buf, cap, "already has pool x, y (line %d): ambiguous; give either the calibration or x, y", c.line);
+            why = buf;
+        }
+    }
+    tb_csv_close(&c);
+    tb_clear_error();
+    return why;
+}
+
 void tb_manifest_free(tb_manifest *m)
 {
     if (!m) return;
@@ -142,6 +167,12 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
             why = resolve(t.calib, sizeof t.calib, dir, tb_csv_str(&c, col[7])) ? not_a_file(t.calib) : "path too long";
             if (why) {
                 st = add_error(out, "%s:%d: trial '%s' skipped: calib '%.300s' %s", path, c.line, t.id, t.calib, why);
+                continue;
+            }
+            char buf[200];
+            if (!t.is_video && (why = calib_conflict(t.source, buf, sizeof buf))) {
+                st = add_error(out, "%s:%d: trial '%s' skipped: calib '%.300s' given for the trajectory CSV '%.300s', which %s",
+                               path, c.line, t.id, t.calib, t.source, why);
                 continue;
             }
         }

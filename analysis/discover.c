@@ -15,6 +15,7 @@
 #include "discover_int.h"
 #include "json.h"
 #include "outfile.h"
+#include "tailbeat/batch.h"
 #include "tailbeat/traj.h"
 
 // --- effect table ---------------------------------------------------------------
@@ -149,7 +150,7 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
         return tb_fail(TB_ERR_INPUT, "trial '%s': source '%s' is a video; track it first (tailbeat track) and list the "
                                      "trajectory CSV", row->id, row->source);
     tb_traj tr;
-    tb_status st = tb_traj_read(row->source, &tr);
+    tb_status st = tb_trial_read_traj(row, &tr); // with the row's calibration, if any
     if (st) {
         tb_error_prefix(row->id);
         return st;

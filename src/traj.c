@@ -118,7 +118,13 @@ tb_status tb_traj_meta_num(const tb_traj *tr, const char *key, double fallback, 
     return TB_OK;
 }
 
-tb_status tb_traj_read(const char *path, tb_traj *out)
+static tb_status read_traj(const char *path, bool pixels_ok, tb_traj *out);
+
+tb_status tb_traj_read(const char *path, tb_traj *out) { return read_traj(path, false, out); }
+
+tb_status tb_traj_read_pixels(const char *path, tb_traj *out) { return read_traj(path, true, out); }
+
+static tb_status read_traj(const char *path, bool pixels_ok, tb_traj *out)
 {
     tb_csv c;
     tb_status st = tb_csv_open(&c, path);
@@ -129,8 +135,10 @@ tb_status tb_traj_read(const char *path, tb_traj *out)
         idx[k] = tb_csv_col(&c, COL_NAMES[k]);
         if (idx[k] >= 0) mask |= 1u << k;
     }
+    // x, y may be left out by a file of image positions that is to be calibrated.
+    bool pixels = pixels_ok && idx[TB_COL_PX] >= 0 && idx[TB_COL_PY] >= 0;
     for (int k = TB_COL_T; k <= TB_COL_Y; k++)
-        if (idx[k] < 0) {
+        if (idx[k] < 0 && !(pixels && k != TB_COL_T)) {
             int line = c.line;
             tb_csv_close(&c);
             return tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, line, COL_NAMES[k]);

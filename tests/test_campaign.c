@@ -368,3 +368,94 @@ static int test_batch_removes_stale_temporaries(void)
     CHECK(file_there(sub, "a.csv") && file_there(out, "summary.csv"));
     return 0;
 }
+
+// Radius from a batch result file (NaN if absent).
+static double trial_radius(const char *outdir, const char *id)
+{
+    char p[1700];
+    snprintf(p, sizeof p, "%s/trials/%s.csv", outdir, id);
+    tb_csv c;
+    double r = NAN;
+    bool eof = true;
+    if (tb_csv_open(&c, p) != TB_OK) return NAN;
+    int k = tb_csv_col(&c, "radius_m");
+    if (k >= 0 && tb_csv_next(&c, &eof) == TB_OK && !eof && tb_csv_num(&c, k, true, &r) != TB_OK) r = NAN;
+    tb_csv_close(&c);
+    return r;
+}
+
+// A manifest row with a trajectory CSV source and a calib used to ignore the
+// calibration. Now a track of image positions (px, py; x, y empty or absent)
+// is mapped to pool metres with it, and a track that has x, y already, or no
+// px, py, is named and skipped (exit status 1 at the end).
+static int test_manifest_calib_for_trajectory_csv(void)
+{
+    const char *d = tb_test_tmpdir();
+    // Pool x = 0.005 px - 1.6, y = 1.2 - 0.005 py: the inverse gives the pixels.
+    put(d, "c.ini", "[image]\nwidth = 640\nheight = 480\n[pool]\nmethod = homography\nh = 0.005 0 -1.6 0 -0.005 1.2 0 0 1\n");
+    const double R = 0.3, T = 20;
+    FILE *f[4];
+    static const char *const names[] = {"pix.csv", "pixonly.csv", "both.csv", "metres.csv"};
+    for (int k = 0; k < 4; k++) {
+        char p[1700];
+        snprintf(p, sizeof p, "%s/%s", d, names[k]);
+        CHECK((f[k] = fopen(p, "w")) != NULL);
+    }
+    fputs("t,x,y,px,py,ok\n", f[0]);
+    fputs("t,px,py\n", f[1]);
+    fputs("t,x,y,px,py\n", f[2]);
+    fputs("t,x,y\n", f[3]);
+    for (int i = 0; i <= 600; i++) {
+        double t = 0.1 * i, x = 0.1 + R * cos(2 * M_PI * t / T), y = -0.05 + R * sin(2 * M_PI * t / T);
+        double px = (x + 1.6) / 0.005, py = (1.2 - y) / 0.005;
+        int ok = i % 50 != 7; // a few frames without a detection
+        if (ok) fprintf(f[0], "%.2f,,,%.6f,%.6f,1\n", t, px, py);
+        else fprintf(f[0], "%.2f,,,,,0\n", t);
+        fprintf(f[1], "%.2f,%.6f,%.6f\n", t, px, py);
+        fprintf(f[2], "%.2f,%.9f,%.9f,%.6f,%.6f\n", t, x, y, px, py);
+        fprintf(f[3], "%.2f,%.9f,%.9f\n", t, x, y);
+    }
+    for (int k = 0; k < 4; k++) fclose(f[k]);
+    put(d, "m.csv",
+        "trial,bias_deg,amp_deg,freq_hz,source,calib\n"
+        "pix,30,15,0.9,pix.csv,c.ini\n"
+        "pixonly,30,15,0.9,pixonly.csv,c.ini\n"
+        "both,30,15,0.9,both.csv,c.ini\n"    // x, y and a calibration: ambiguous
+        "nopx,30,15,0.9,metres.csv,c.ini\n"  // nothing to calibrate
+        "metres,30,15,0.9,metres.csv,\n");
+    char path[800], out[800], log[8192];
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    CHECK(m.n == 3 && m.nerr == 2);
+    CHECK(strstr(m.errors[0], "m.csv:4") && strstr(m.errors[0], "'both'") && strstr(m.errors[0], "ambiguous"));
+    CHECK(strstr(m.errors[1], "m.csv:5") && strstr(m.errors[1], "'nopx'") && strstr(m.errors[1], "no px, py"));
+    // The calibrated track is the circle drawn in pixels, back in metres.
+    for (size_t k = 0; k < 2; k++) {
+        tb_traj tr;
+        CHECK(strcmp(m.trials[k].id, k ? "pixonly" : "pix") == 0);
+        CHECK_OK(tb_trial_read_traj(&m.trials[k], &tr));
+        CHECK(tr.n == 601);
+        size_t nv = 0;
+        for (size_t i = 0; i < tr.n; i++) {
+            if (!tb_traj_valid(&tr, i)) continue;
+            nv++;
+            double t = tr.col[TB_COL_T][i];
+            CHECK_NEAR(tr.col[TB_COL_X][i], 0.1 + R * cos(2 * M_PI * t / T), 1e-7);
+            CHECK_NEAR(tr.col[TB_COL_Y][i], -0.05 + R * sin(2 * M_PI * t / T), 1e-7);
+        }
+        CHECK(nv == (k ? 601u : 601u - 12u));
+        tb_traj_free(&tr);
+    }
+    tb_manifest_free(&m);
+    // Through batch: the rows named on stderr, exit 1, the calibrated trials analysed.
+    snprintf(out, sizeof out, "%s/out", d);
+    CHECK(tb_test_sh("%s batch %s -o %s --quiet 2>%s/err", tb_test_bin(), path, out, d) == 1);
+    CHECK(tb_test_capture(log, sizeof log, "cat %s/err", d) == 0);
+    CHECK(strstr(log, "'both'") && strstr(log, "ambiguous") && strstr(log, "'nopx'"));
+    CHECK_NEAR(trial_radius(out, "pix"), R, 1e-3 * R);
+    CHECK_NEAR(trial_radius(out, "pixonly"), R, 1e-3 * R);
+    CHECK_NEAR(trial_radius(out, "metres"), R, 1e-3 * R);
+    CHECK(file_there(out, "traj/pix.csv") && file_there(out, "traj/pixonly.csv"));
+    return 0;
+}

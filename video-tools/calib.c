@@ -130,6 +130,25 @@ void tb_calib_to_pool(const tb_calib *c, double px, double py, double *x_m, doub
     apply_h(c->H, u, v, x_m, y_m);
 }
 
+tb_status tb_calib_apply(const tb_calib *c, tb_traj *tr, const char *what)
+{
+    if (!c->has_pool)
+        return tb_fail(TB_ERR_INPUT, "%s: the calibration holds only camera intrinsics, no pixel -> pool map", what);
+    double *px = tr->col[TB_COL_PX], *py = tr->col[TB_COL_PY], *ok = tr->col[TB_COL_OK];
+    if (!px || !py) return tb_fail(TB_ERR_INPUT, "%s: no px, py columns: nothing for the calibration to map", what);
+    tb_status st = tb_traj_add_col(tr, TB_COL_X);
+    if (st == TB_OK) st = tb_traj_add_col(tr, TB_COL_Y);
+    if (st) return st;
+    double *x = tr->col[TB_COL_X], *y = tr->col[TB_COL_Y];
+    for (size_t i = 0; i < tr->n; i++)
+        if (isfinite(x[i]) || isfinite(y[i]))
+            return tb_fail(TB_ERR_INPUT, "%s: already has pool x, y (sample %zu) and a calibration would replace them: "
+                                         "ambiguous; give either the calibration or x, y", what, i + 1);
+    for (size_t i = 0; i < tr->n; i++)
+        if (!ok || ok[i] != 0) tb_calib_to_pool(c, px[i], py[i], &x[i], &y[i]);
+    return tb_traj_set_meta(tr, "units", "x, y in pool metres (calibrated from px, py); px, py in pixels");
+}
+
 void tb_calib_to_image(const tb_calib *c, double x_m, double y_m, double *px, double *py)
 {
     if (!c->has_pool) { *px = *py = NAN; return; }

@@ -4,7 +4,7 @@
 /// parallel worker processes; repetitions are aggregated into the Measured
 /// summary CSV. Output directory layout:
 ///   OUTDIR/trials/ID.csv    one trial's figures and flags (one row)
-///   OUTDIR/traj/ID.csv      the tracked trajectory (video sources)
+///   OUTDIR/traj/ID.csv      the tracked trajectory (video sources; CSV sources calibrated by `calib`)
 ///   OUTDIR/overlay/ID.png   the tracker's overlay thumbnail (video sources)
 ///   OUTDIR/trials.csv       every trial (rows of the manifest order)
 ///   OUTDIR/summary.csv      one row per pattern group: mean and SD
@@ -74,6 +74,12 @@ void tb_batch_trial_file(const char *id, char *out, size_t cap);
 /// True when trial i of m cannot be run because its file name is that of an
 /// earlier trial (e.g. "a/1" and "a_1"); `why` (may be NULL) gets the reason.
 bool tb_batch_trial_clashes(const tb_manifest *m, size_t i, char *why, size_t cap);
+
+/// Reads the trajectory CSV of a manifest row, as batch, discover and
+/// identify fit use it: with a `calib`, the track's px, py are mapped to pool
+/// x, y (tb_calib_apply(); a track that already has x, y is refused as
+/// ambiguous). A video source is an error (track it first).
+tb_status tb_trial_read_traj(const tb_trial *t, tb_traj *out);
 
 #ifdef __cplusplus
 }

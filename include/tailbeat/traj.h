@@ -68,6 +68,10 @@ tb_status tb_traj_meta_num(const tb_traj *tr, const char *key, double fallback, 
 /// missing t, x or y, non-numeric values, and non-increasing or duplicate
 /// times are errors naming the file and line.
 tb_status tb_traj_read(const char *path, tb_traj *out);
+/// As tb_traj_read(), but a file of image positions (px, py) may leave out the
+/// x, y columns (they are then missing): for a track that is to be calibrated
+/// (tb_calib_apply()).
+tb_status tb_traj_read_pixels(const char *path, tb_traj *out);
 /// Writes metadata, header and rows to `f` (`%.9g`, empty fields for NaN).
 tb_status tb_traj_write(FILE *f, const tb_traj *tr);
 /// Writes to `path` through a temporary file that is renamed on success, so

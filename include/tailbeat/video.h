@@ -27,6 +27,12 @@ void tb_calib_image_size(const tb_calib *c, int *width, int *height);
 /// calibration the origin is the pool centre, x to the image right, y to the
 /// image top; with surveyed points, the points' frame. NaN without a pool map.
 void tb_calib_to_pool(const tb_calib *c, double px, double py, double *x_m, double *y_m);
+/// Gives an uncalibrated track its pool positions: x, y from px, py for every
+/// sample with an image position (and ok != 0 when the track has `ok`). Refuses,
+/// with a message starting with `what` (the file), a track without px, py, one
+/// that already has x, y (which would be replaced: ambiguous) and a
+/// calibration without a pixel -> pool map.
+tb_status tb_calib_apply(const tb_calib *c, tb_traj *tr, const char *what);
 
 /// Camera intrinsics with OpenCV's distortion model (radial k1, k2, k3,
 /// tangential p1, p2), for the image size it was made for.

@@ -383,7 +383,7 @@ static int run_fit(args *a, FILE *f, bool *wrote)
                 rc = TB_EXIT_INPUT;
                 continue;
             }
-            if (tb_traj_read(t->source, &tr[ntt])) { fprintf(stderr, "tailbeat identify: skipped: %s\n", tb_last_error()); rc = 1; continue; }
+            if (tb_trial_read_traj(t, &tr[ntt])) { fprintf(stderr, "tailbeat identify: skipped: %s\n", tb_last_error()); rc = 1; continue; }
             tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
             p.phase_rad = t->phase_deg * M_PI / 180;
             tt[ntt] = (tb_target_traj){&tr[ntt], p, t->t_start_s, NAN, TB_ALIGN_PATH};
