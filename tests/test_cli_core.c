@@ -380,3 +380,39 @@ static int test_cli_bad_option_reported_once(void)
     }
     return 0;
 }
+
+// A bad option value is reported once, naming the option, and a value out of
+// range always says so (--rtol 0 used to exit 2 without a word; --alpha x
+// printed "not a finite number" and then "must be in (0, 1)").
+static int test_cli_bad_option_value_reported_once(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin();
+    static const struct { const char *args, *opt; } cases[] = {
+        {"steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --rtol 0", "--rtol"},
+        {"compare s.csv --rtol -1", "--rtol"},
+        {"compare s.csv --rtol x", "--rtol"},
+        {"discover m.csv --alpha x", "--alpha"},
+        {"discover m.csv --alpha 2", "--alpha"},
+        {"discover m.csv --max-duration x", "--max-duration"},
+        {"batch m.csv -o o --min-revolutions x", "--min-revolutions"},
+        {"identify fit m.csv --pattern 1,x,3", "--pattern"},
+        {"identify fit m.csv --pattern 1,2", "--pattern"},
+        {"identify fit m.csv --pos-sd x", "--pos-sd"},
+        {"identify fit m.csv --rtol 0", "--rtol"},
+        {"track v.mp4 --threshold x", "--threshold"},
+        {"track v.mp4 --max-speed 0", "--max-speed"},
+        {"track v.mp4 --lost-after x", "--lost-after"},
+        {"calib --rim v.mp4 -o c.ini --diameter-m x", "--diameter-m"},
+        {"calib --checkerboard v.mp4 -o c.ini --square-mm x", "--square-mm"},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        int rc = tb_test_capture(out, sizeof out, "%s %s 2>&1 >/dev/null", b, cases[k].args);
+        const char *first = strstr(out, cases[k].opt);
+        const char *nl = strchr(out, '\n'); // one line
+        bool once = first && !strstr(first + 1, cases[k].opt) && nl && !nl[1];
+        if (rc != 2 || !once) fprintf(stderr, "  %s: rc %d: %s\n", cases[k].args, rc, out);
+        CHECK(rc == 2 && once);
+    }
+    return 0;
+}

@@ -79,8 +79,8 @@ int tb_cmd_batch(int argc, char **argv)
         case O_BOOT: if (!tb_arg_int(cmd, "--bootstrap", optarg, 0, 100000, &l)) return TB_EXIT_USAGE; o.orbit.bootstrap = (int)l; break;
         case O_DARK: o.track.dark_target = true; break;
         case O_MINREV:
-            if (!tb_arg_double(cmd, "--min-revolutions", optarg, &o.min_revolutions) || o.min_revolutions < 0)
-                return tb_usage_error(cmd, "--min-revolutions must be >= 0");
+            if (!tb_arg_double(cmd, "--min-revolutions", optarg, &o.min_revolutions)) return TB_EXIT_USAGE;
+            if (o.min_revolutions < 0) return tb_usage_error(cmd, "--min-revolutions must be >= 0, got %g", o.min_revolutions);
             break;
         case O_MOG2: o.track.use_mog2 = true; break;
         case O_THRESH: if (!tb_arg_double(cmd, "--threshold", optarg, &o.track.threshold)) return TB_EXIT_USAGE; break;

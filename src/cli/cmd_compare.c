@@ -91,7 +91,10 @@ int tb_cmd_compare(int argc, char **argv)
             else return tb_usage_error(cmd, "--align must be 'path' or 'start', got '%s'", optarg);
             break;
         case O_CURVE: if (!tb_arg_int(cmd, "--curve-points", optarg, 0, 64, &l)) return TB_EXIT_USAGE; co.curve_points = (int)l; break;
-        case O_RTOL: if (!tb_arg_double(cmd, "--rtol", optarg, &co.rtol) || !(co.rtol > 0)) return TB_EXIT_USAGE; break;
+        case O_RTOL:
+            if (!tb_arg_double(cmd, "--rtol", optarg, &co.rtol)) return TB_EXIT_USAGE;
+            if (!(co.rtol > 0)) return tb_usage_error(cmd, "--rtol must be > 0, got %g", co.rtol);
+            break;
         case O_ABIAS:
             if (!tb_arg_list(cmd, "--adapt-biases", optarg, co.adapt_bias_deg, 32, &co.n_adapt_bias)) return TB_EXIT_USAGE;
             break;

@@ -127,15 +127,15 @@ int tb_cmd_discover(int argc, char **argv)
         case O_NOBASE: o.fit_base = false; break;
         case O_FITTAIL: o.fit_tail_depth = true; break;
         case O_ALPHA:
-            if (!tb_arg_double(cmd, "--alpha", optarg, &o.alpha) || !(o.alpha > 0 && o.alpha < 1))
-                return tb_usage_error(cmd, "--alpha must be in (0, 1)");
+            if (!tb_arg_double(cmd, "--alpha", optarg, &o.alpha)) return TB_EXIT_USAGE;
+            if (!(o.alpha > 0 && o.alpha < 1)) return tb_usage_error(cmd, "--alpha must be in (0, 1), got %g", o.alpha);
             break;
         case O_GAIN: if (!tb_arg_double(cmd, "--min-gain", optarg, &o.min_gain_pct)) return TB_EXIT_USAGE; break;
         case O_THREADS: if (!tb_arg_int(cmd, "--threads", optarg, 1, 16, &lv)) return TB_EXIT_USAGE; o.threads = (int)lv; break;
         case O_EFFECTS: if (!parse_effects(cmd, optarg, &o.effects_mask)) return TB_EXIT_USAGE; break;
         case O_MAXDUR:
-            if (!tb_arg_double(cmd, "--max-duration", optarg, &o.max_duration_s) || !(o.max_duration_s > 0))
-                return tb_usage_error(cmd, "--max-duration must be > 0");
+            if (!tb_arg_double(cmd, "--max-duration", optarg, &o.max_duration_s)) return TB_EXIT_USAGE;
+            if (!(o.max_duration_s > 0)) return tb_usage_error(cmd, "--max-duration must be > 0, got %g", o.max_duration_s);
             break;
         case O_VERBOSE: o.verbose = true; break;
         default: return tb_bad_option(cmd, c);

@@ -463,7 +463,8 @@ int tb_cmd_identify(int argc, char **argv)
         case O_ROBOT_OUT: a.robot_out = optarg; break;
         case O_PATTERN: {
             int n;
-            if (!tb_arg_list(cmd, "--pattern", optarg, a.pattern, 3, &n) || n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F");
+            if (!tb_arg_list(cmd, "--pattern", optarg, a.pattern, 3, &n)) return TB_EXIT_USAGE;
+            if (n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F (three numbers), got '%s'", optarg);
             a.have_pattern = true;
             break;
         }
@@ -483,10 +484,12 @@ int tb_cmd_identify(int argc, char **argv)
         case O_MAXIT: if (!tb_arg_int(cmd, "--max-iter", optarg, 1, 100000, &l)) return TB_EXIT_USAGE; a.fo.max_iter = (int)l; break;
         case O_SPREAD: if (!tb_arg_double(cmd, "--spread", optarg, &a.fo.spread)) return TB_EXIT_USAGE; break;
         case O_POSSD:
-            if (!tb_arg_double(cmd, "--pos-sd", optarg, &a.fo.pos_sd_m) || !(a.fo.pos_sd_m > 0)) return tb_usage_error(cmd, "--pos-sd must be > 0");
+            if (!tb_arg_double(cmd, "--pos-sd", optarg, &a.fo.pos_sd_m)) return TB_EXIT_USAGE;
+            if (!(a.fo.pos_sd_m > 0)) return tb_usage_error(cmd, "--pos-sd must be > 0, got %g", a.fo.pos_sd_m);
             break;
         case O_RTOL:
-            if (!tb_arg_double(cmd, "--rtol", optarg, &a.fo.rtol) || !(a.fo.rtol > 0)) return tb_usage_error(cmd, "--rtol must be > 0");
+            if (!tb_arg_double(cmd, "--rtol", optarg, &a.fo.rtol)) return TB_EXIT_USAGE;
+            if (!(a.fo.rtol > 0)) return tb_usage_error(cmd, "--rtol must be > 0, got %g", a.fo.rtol);
             break;
         case O_WEIGHT:
             if (strcmp(optarg, "rel") == 0) a.fo.weight = TB_WEIGHT_RELATIVE;

@@ -65,7 +65,8 @@ static int common_option(common_args *ca, const char *cmd, const char *help, int
     }
     if (c == 'o') { ca->outpath = arg; return 1; }
     if (c == O_RTOL) {
-        if (!tb_arg_double(cmd, "--rtol", arg, &ca->rtol) || !(ca->rtol > 0)) { *exit_code = TB_EXIT_USAGE; return -1; }
+        if (!tb_arg_double(cmd, "--rtol", arg, &ca->rtol)) { *exit_code = TB_EXIT_USAGE; return -1; }
+        if (!(ca->rtol > 0)) { *exit_code = tb_usage_error(cmd, "--rtol must be > 0, got %g", ca->rtol); return -1; }
         return 1;
     }
     if (pattern_option(&ca->pa, cmd, c, arg, &err) || tb_cli_model_option(&ca->cm, cmd, c, arg, &err)) {

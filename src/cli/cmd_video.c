@@ -90,17 +90,17 @@ int tb_cmd_track(int argc, char **argv)
         case T_MOG2: o.use_mog2 = true; break;
         case T_BGS: if (!tb_arg_int(cmd, "--bg-samples", optarg, 3, 255, &v)) rc = TB_EXIT_USAGE; else o.bg_samples = (int)v; break;
         case T_THR:
-            if (!tb_arg_double(cmd, "--threshold", optarg, &o.threshold) || !(o.threshold >= 1 && o.threshold < 255))
-                rc = tb_usage_error(cmd, "--threshold must be in [1, 255) grey levels");
+            if (!tb_arg_double(cmd, "--threshold", optarg, &o.threshold)) rc = TB_EXIT_USAGE;
+            else if (!(o.threshold >= 1 && o.threshold < 255)) rc = tb_usage_error(cmd, "--threshold must be in [1, 255) grey levels, got %g", o.threshold);
             break;
         case T_SPEED:
-            if (!tb_arg_double(cmd, "--max-speed", optarg, &o.max_speed_px_s) || !(o.max_speed_px_s > 0))
-                rc = tb_usage_error(cmd, "--max-speed must be > 0 px/s");
+            if (!tb_arg_double(cmd, "--max-speed", optarg, &o.max_speed_px_s)) rc = TB_EXIT_USAGE;
+            else if (!(o.max_speed_px_s > 0)) rc = tb_usage_error(cmd, "--max-speed must be > 0 px/s, got %g", o.max_speed_px_s);
             break;
         case T_AREA: if (!tb_arg_int(cmd, "--min-area", optarg, 1, 1000000, &v)) rc = TB_EXIT_USAGE; else o.min_area_px = (int)v; break;
         case T_LOST:
-            if (!tb_arg_double(cmd, "--lost-after", optarg, &o.lost_after_s) || !(o.lost_after_s >= 0))
-                rc = tb_usage_error(cmd, "--lost-after must be >= 0 s");
+            if (!tb_arg_double(cmd, "--lost-after", optarg, &o.lost_after_s)) rc = TB_EXIT_USAGE;
+            else if (!(o.lost_after_s >= 0)) rc = tb_usage_error(cmd, "--lost-after must be >= 0 s, got %g", o.lost_after_s);
             break;
         case T_ROI:
             free(roi);
@@ -205,8 +205,8 @@ int tb_cmd_calib(int argc, char **argv)
         case C_RIM: o.rim_source = optarg; break;
         case C_ELLIPSE: o.ellipse = true; break;
         case C_DIAM:
-            if (!tb_arg_double(cmd, "--diameter-m", optarg, &o.pool_diameter_m) || !(o.pool_diameter_m > 0))
-                rc = tb_usage_error(cmd, "--diameter-m must be > 0");
+            if (!tb_arg_double(cmd, "--diameter-m", optarg, &o.pool_diameter_m)) rc = TB_EXIT_USAGE;
+            else if (!(o.pool_diameter_m > 0)) rc = tb_usage_error(cmd, "--diameter-m must be > 0, got %g", o.pool_diameter_m);
             break;
         case C_POINTS: o.points_path = optarg; break;
         case C_VIDEO: video = optarg; break;
@@ -214,7 +214,8 @@ int tb_cmd_calib(int argc, char **argv)
         case C_CHECK: o.checkerboard = optarg; break;
         case C_BOARD: if (!parse_size(cmd, "--board", optarg, &o.board_cols, &o.board_rows)) rc = TB_EXIT_USAGE; break;
         case C_SQUARE:
-            if (!tb_arg_double(cmd, "--square-mm", optarg, &sq_mm) || !(sq_mm > 0)) rc = tb_usage_error(cmd, "--square-mm must be > 0");
+            if (!tb_arg_double(cmd, "--square-mm", optarg, &sq_mm)) rc = TB_EXIT_USAGE;
+            else if (!(sq_mm > 0)) rc = tb_usage_error(cmd, "--square-mm must be > 0, got %g", sq_mm);
             break;
         case C_RADIAL: if (!tb_arg_int(cmd, "--radial", optarg, 1, 3, &v)) rc = TB_EXIT_USAGE; else o.nradial = (int)v; break;
         case C_CAMERA: o.camera_path = optarg; break;
