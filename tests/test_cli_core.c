@@ -416,3 +416,25 @@ static int test_cli_bad_option_value_reported_once(void)
     }
     return 0;
 }
+
+// A robot file that cannot be used is bad input (exit 1) in every command
+// that takes --robot, as in steady; compare, identify and report said 2.
+static int test_cli_robot_file_error_is_input(void)
+{
+    static char out[8192];
+    const char *b = tb_test_bin(), *d = tb_test_tmpdir();
+    char ini[700];
+    snprintf(ini, sizeof ini, "%s/bad.ini", d);
+    FILE *f = fopen(ini, "w");
+    CHECK(f);
+    fputs("[body]\nmass = -1\n", f);
+    fclose(f);
+    static const char *const cmds[] = {"steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9", "sweep -o x", "compare s.csv",
+                                       "identify fit m.csv", "report d", "discover m.csv"};
+    for (size_t k = 0; k < sizeof cmds / sizeof cmds[0]; k++) {
+        int rc = tb_test_capture(out, sizeof out, "cd %s && %s %s --robot %s 2>&1", d, b, cmds[k], ini);
+        if (rc != 1 || !strstr(out, "bad.ini:2")) fprintf(stderr, "  %s: rc %d: %s\n", cmds[k], rc, out);
+        CHECK(rc == 1 && strstr(out, "bad.ini:2"));
+    }
+    return 0;
+}

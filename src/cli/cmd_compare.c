@@ -103,7 +103,7 @@ int tb_cmd_compare(int argc, char **argv)
             break;
         default:
             if (tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-                if (err) return TB_EXIT_USAGE;
+                if (err) return tb_cli_model_exit(&cm);
                 break;
             }
             return tb_bad_option(cmd, c);

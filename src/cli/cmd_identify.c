@@ -498,7 +498,7 @@ int tb_cmd_identify(int argc, char **argv)
             break;
         default:
             if (tb_cli_model_option(&a.cm, cmd, c, optarg, &err)) {
-                if (err) return TB_EXIT_USAGE;
+                if (err) return tb_cli_model_exit(&a.cm);
                 break;
             }
             return tb_bad_option(cmd, c);

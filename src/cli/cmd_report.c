@@ -36,7 +36,7 @@ int tb_cmd_report(int argc, char **argv)
         if (c == O_NOID) { o.identify = false; continue; }
         if (c == O_TITLE) { o.title = optarg; continue; }
         if (tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-            if (err) return TB_EXIT_USAGE;
+            if (err) return tb_cli_model_exit(&cm);
             continue;
         }
         return tb_bad_option(cmd, c);
