@@ -12,9 +12,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
 #include <exception>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <opencv2/calib3d.hpp>
@@ -105,6 +108,17 @@ tb_status tb_cv_imread(const char *path, bool grey, tb_cv_image **out)
 
 // ---- video reading, background and detection (tracker) ----
 
+// Sequential reading decodes ahead in a thread of its own: the tracker works
+// on frame k while frame k+1 is decoded and converted to BGR (which OpenCV
+// does on the reading thread, after the decoder's own threads). Frames move
+// between the ring and the caller by swapping cv::Mat headers, never copied.
+enum { PREFETCH = 4 };
+
+struct prefetched {
+    cv::Mat img;
+    double t_s;
+};
+
 struct tb_cv_reader {
     cv::VideoCapture cap;
     std::string path;
@@ -112,10 +126,75 @@ struct tb_cv_reader {
     double fps = 0;
     long nframes = -1;
     cv::Mat bgr;   // decode buffer, reused
+
+    // Decode-ahead state; `cap` belongs to the worker while it runs.
+    std::thread worker;
+    std::mutex mu;
+    std::condition_variable changed;
+    prefetched ring[PREFETCH];
+    int head = 0, count = 0; // guarded by mu
+    bool ended = false;      // the worker read past the last frame or failed
+    bool stop = false;       // asked to stop
+    std::string error;       // what went wrong when `ended` by failure
 };
+
+// Frame time from the capture's position: OpenCV reports 0 ms for frames it
+// has no timestamp for (those drained from the decoder after the last
+// packet), NaN says so.
+static double frame_time(cv::VideoCapture &cap)
+{
+    double ms = cap.get(cv::CAP_PROP_POS_MSEC), pos = cap.get(cv::CAP_PROP_POS_FRAMES);
+    return (ms == 0 && pos > 1) ? NAN : ms * 1e-3;
+}
+
+static void prefetch_loop(tb_cv_reader *r)
+{
+    std::unique_lock<std::mutex> lk(r->mu);
+    for (;;) {
+        r->changed.wait(lk, [r] { return r->stop || r->count < PREFETCH; });
+        if (r->stop) return;
+        prefetched &slot = r->ring[(r->head + r->count) % PREFETCH];
+        lk.unlock();
+        bool ok = false;
+        std::string err;
+        try {
+            ok = r->cap.read(slot.img) && !slot.img.empty();
+            if (ok) slot.t_s = frame_time(r->cap);
+        } catch (const std::exception &e) {
+            err = e.what();
+        }
+        lk.lock();
+        if (!ok) {
+            r->ended = true;
+            r->error = err;
+            r->changed.notify_all();
+            return;
+        }
+        r->count++;
+        r->changed.notify_all();
+    }
+}
+
+// Stops the decode-ahead thread and drops what it had read; `cap` is then
+// the caller's again.
+static void prefetch_stop(tb_cv_reader *r)
+{
+    if (r->worker.joinable()) {
+        {
+            std::lock_guard<std::mutex> lk(r->mu);
+            r->stop = true;
+        }
+        r->changed.notify_all();
+        r->worker.join();
+    }
+    r->head = r->count = 0;
+    r->ended = r->stop = false;
+    r->error.clear();
+}
 
 static tb_status reader_reopen(tb_cv_reader *r)
 {
+    prefetch_stop(r);
     r->cap.release();
     if (!r->cap.open(r->path, cv::CAP_FFMPEG))
         return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (unknown format, unsupported codec or no video stream)",
@@ -155,7 +234,12 @@ tb_status tb_cv_reader_open(const char *path, tb_cv_reader **out)
     CV_CATCH(path)
 }
 
-void tb_cv_reader_destroy(tb_cv_reader *r) { delete r; }
+void tb_cv_reader_destroy(tb_cv_reader *r)
+{
+    if (!r) return;
+    prefetch_stop(r);
+    delete r;
+}
 
 void tb_cv_reader_info(const tb_cv_reader *r, int *w, int *h, double *fps, long *nframes)
 {
@@ -169,14 +253,23 @@ tb_status tb_cv_reader_read(tb_cv_reader *r, tb_cv_image *frame, double *t_s, bo
 {
     CV_TRY
     *eof = false;
-    // Colour frames are decoded straight into the caller's buffer.
-    cv::Mat &dst = frame->m.channels() == 3 ? frame->m : r->bgr;
-    if (!r->cap.read(dst) || dst.empty()) { *eof = true; return TB_OK; }
-    // OpenCV reports 0 for frames it has no timestamp for (those drained
-    // from the decoder after the last packet): NaN says so.
-    double ms = r->cap.get(cv::CAP_PROP_POS_MSEC), pos = r->cap.get(cv::CAP_PROP_POS_FRAMES);
-    *t_s = (ms == 0 && pos > 1) ? NAN : ms * 1e-3;
-    if (frame->m.channels() == 1) cv::cvtColor(r->bgr, frame->m, cv::COLOR_BGR2GRAY);
+    if (!r->worker.joinable()) r->worker = std::thread(prefetch_loop, r);
+    std::unique_lock<std::mutex> lk(r->mu);
+    r->changed.wait(lk, [r] { return r->count > 0 || r->ended; });
+    if (r->count == 0) {
+        if (!r->error.empty()) return tb_fail(TB_ERR_INPUT, "%s: OpenCV: %s", r->path.c_str(), r->error.c_str());
+        *eof = true;
+        return TB_OK;
+    }
+    prefetched &slot = r->ring[r->head];
+    *t_s = slot.t_s;
+    // Colour frames trade buffers with the ring; grey ones are converted.
+    if (frame->m.channels() == 3) cv::swap(frame->m, slot.img);
+    else cv::cvtColor(slot.img, frame->m, cv::COLOR_BGR2GRAY);
+    r->head = (r->head + 1) % PREFETCH;
+    r->count--;
+    lk.unlock();
+    r->changed.notify_all();
     return TB_OK;
     CV_CATCH(r->path.c_str())
 }
@@ -224,6 +317,7 @@ static bool key_frames(const std::string &path, int w, int h, int nsamples, std:
 tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg, double *noise)
 {
     CV_TRY
+    prefetch_stop(r); // the samples are read here, not by the worker
     if (nsamples < 3) nsamples = 3;
     if (nsamples > 255) nsamples = 255;
     long n = r->nframes;

@@ -53,8 +53,10 @@ void tb_cv_reader_destroy(tb_cv_reader *r);
 // Frame size (px), nominal frame rate (1/s) and the frame count the container
 // declares (-1 when unknown).
 void tb_cv_reader_info(const tb_cv_reader *r, int *w, int *h, double *fps, long *nframes);
-// Reads the next frame into `frame` (BGR, or grey when `frame` has one channel;
-// it is reallocated only if its size differs). `t_s` receives the frame's
+// Reads the next frame into `frame` (BGR, or grey when `frame` has one channel).
+// Frames are decoded ahead in a thread of the reader's own, and a colour
+// `frame` trades its buffer with the reader's: pointers from
+// tb_cv_image_data(frame) are valid until the next read. `t_s` receives the frame's
 // presentation time in seconds, or NaN when the decoder gives none (OpenCV
 // loses the timestamps of the last frames drained from an H.264 decoder with
 // B-frames; see track.c for how they are recovered). At the end of the stream (or where decoding
