@@ -108,6 +108,20 @@ static bool real_future(const char *path, char *out)
     }
 }
 
+// The pattern a folder is named for, "Amp<A>Bias<B>" with A and B decimal
+// numbers (degrees); false for any other name.
+static bool folder_pattern(const char *name, double *amp_deg, double *bias_deg)
+{
+    if (strncmp(name, "Amp", 3) != 0) return false;
+    const char *b = strstr(name + 3, "Bias");
+    char num[64];
+    size_t n = b ? (size_t)(b - (name + 3)) : 0;
+    if (n == 0 || n >= sizeof num) return false;
+    memcpy(num, name + 3, n);
+    num[n] = '\0';
+    return tb_parse_double(num, amp_deg) && isfinite(*amp_deg) && tb_parse_double(b + 4, bias_deg) && isfinite(*bias_deg);
+}
+
 static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
 
 tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_import_opts *opts, tb_import_stats *stats)
@@ -148,8 +162,7 @@ tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_impor
     tb_status st = TB_OK;
     while ((e = readdir(d))) {
         double a, b;
-        char tail;
-        if (sscanf(e->d_name, "Amp%lfBias%lf%c", &a, &b, &tail) != 2) continue;
+        if (!folder_pattern(e->d_name, &a, &b)) continue;
         char **nv = realloc(names, (nn + 1) * sizeof *nv);
         if (!nv || !(nv[nn] = strdup(e->d_name))) { names = nv ? nv : names; st = tb_fail(TB_ERR_NOMEM, "import: out of memory"); break; }
         names = nv;
@@ -167,7 +180,7 @@ tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_impor
             bool found = false;
             for (size_t k = 0; k < nn && !found; k++) {
                 double a, b;
-                if (sscanf(names[k], "Amp%lfBias%lf", &a, &b) == 2) found = fabs((w ? b : a) - req[i]) < 1e-9;
+                if (folder_pattern(names[k], &a, &b)) found = fabs((w ? b : a) - req[i]) < 1e-9;
             }
             if (!found)
                 st = tb_fail(TB_ERR_INPUT, "import: --%s %g: no Amp<A>Bias<B> folder in %s has that %s", w ? "bias" : "amp", req[i],
@@ -184,7 +197,7 @@ tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_impor
     double sum_dur = 0, sum_speed = 0;
     for (size_t i = 0; i < nn && st == TB_OK; i++) {
         double a, b;
-        sscanf(names[i], "Amp%lfBias%lf", &a, &b);
+        folder_pattern(names[i], &a, &b); // names holds only folders it accepted
         if (!wanted(o->amp_deg, o->namp, a) || !wanted(o->bias_deg, o->nbias, b)) continue;
         s.folders++;
         for (int k = 1; k <= 9 && st == TB_OK; k++) {

@@ -139,6 +139,15 @@ static int test_import_tanlab_bad_dir_and_filter(void)
     CHECK(tb_test_sh("%s import tanlab %s/src/fake -o %s/o3/m.csv --amp 15,51 >/dev/null 2>%s/err", tb_test_bin(), d, d, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--amp 51: no Amp<A>Bias<B> folder"));
     CHECK(tb_test_sh("%s import tanlab %s/src/fake -o %s/o4/m.csv --bias 25 >/dev/null 2>/dev/null", tb_test_bin(), d, d) == 1);
+    // Folder names are decimal: "Amp0x0fBias20" or "AmpinfBias20" is not a
+    // pattern (sscanf's %lf took both), so only the one real folder is read.
+    CHECK(tb_test_sh("mkdir -p %s/src/fake/trainingData/Amp0x0fBias20 %s/src/fake/trainingData/AmpinfBias20 && "
+                     "cp %s/src/fake/trainingData/Amp15Bias20/STATES1.txt %s/src/fake/trainingData/Amp0x0fBias20/ && "
+                     "cp %s/src/fake/trainingData/Amp15Bias20/STATES1.txt %s/src/fake/trainingData/AmpinfBias20/",
+                     d, d, d, d, d, d) == 0);
+    CHECK(tb_test_sh("%s import tanlab %s/src/fake -o %s/o5/m.csv >/dev/null 2>&1", tb_test_bin(), d, d) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "grep -vc '^#' %s/o5/m.csv", d) == 0);
+    CHECK(atoi(out) == 2); // the header and the Amp15Bias20 trial
     return 0;
 }
 
