@@ -405,6 +405,8 @@ static int test_cli_bad_option_value_reported_once(void)
         {"track v.mp4 --lost-after x", "--lost-after"},
         {"calib --rim v.mp4 -o c.ini --diameter-m x", "--diameter-m"},
         {"calib --checkerboard v.mp4 -o c.ini --square-mm x", "--square-mm"},
+        {"synth --effect none -o d --seed -1", "--seed"}, // strtoull() wraps -1
+        {"synth --effect none -o d --seed 99999999999999999999999", "--seed"},
     };
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
         int rc = tb_test_capture(out, sizeof out, "%s %s 2>&1 >/dev/null", b, cases[k].args);

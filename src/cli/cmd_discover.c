@@ -1,5 +1,8 @@
 // tailbeat discover and tailbeat synth.
+#include <ctype.h>
+#include <errno.h>
 #include <getopt.h>
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -214,9 +217,12 @@ int tb_cmd_synth(int argc, char **argv)
             have_effect = true;
             break;
         case O_SEED: {
+            // strtoull() would take "-1" (and wrap it) or an overflow (as ULLONG_MAX).
             char *end;
+            errno = 0;
             o.seed = strtoull(optarg, &end, 10);
-            if (end == optarg || *end) return tb_usage_error(cmd, "--seed must be a whole number, got '%s'", optarg);
+            if (!isdigit((unsigned char)optarg[0]) || *end || errno == ERANGE)
+                return tb_usage_error(cmd, "--seed must be a whole number from 0 to %llu, got '%s'", ULLONG_MAX, optarg);
             break;
         }
         case O_DESIGN:
