@@ -459,3 +459,36 @@ static int test_manifest_calib_for_trajectory_csv(void)
     CHECK(file_there(out, "traj/pix.csv") && file_there(out, "traj/pixonly.csv"));
     return 0;
 }
+
+// tailbeat track records the image size (# image_size_px: WxH); a calibration
+// made for another image size is refused when it is applied to such a track.
+static int test_calib_for_trajectory_checks_image_size(void)
+{
+    const char *d = tb_test_tmpdir();
+    put(d, "c.ini", "[image]\nwidth = 640\nheight = 480\n[pool]\nmethod = homography\nh = 0.005 0 -1.6 0 -0.005 1.2 0 0 1\n");
+    static const char *const size[] = {"640x480", "320x240", "640x"};
+    for (int k = 0; k < 3; k++) {
+        char name[32], row[160];
+        snprintf(name, sizeof name, "s%d.csv", k);
+        snprintf(row, sizeof row, "# image_size_px: %s\nt,px,py\n0,100,100\n0.1,101,100\n0.2,102,101\n", size[k]);
+        put(d, name, row);
+    }
+    put(d, "m.csv", "trial,bias_deg,amp_deg,freq_hz,source,calib\ns0,30,15,0.9,s0.csv,c.ini\n"
+                    "s1,30,15,0.9,s1.csv,c.ini\ns2,30,15,0.9,s2.csv,c.ini\n");
+    char path[800];
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    CHECK(m.n == 3);
+    tb_traj tr;
+    CHECK_OK(tb_trial_read_traj(&m.trials[0], &tr));
+    CHECK_NEAR(tr.col[TB_COL_X][0], 0.005 * 100 - 1.6, 1e-12);
+    tb_traj_free(&tr);
+    CHECK(tb_trial_read_traj(&m.trials[1], &tr) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "s1.csv") && strstr(tb_last_error(), "320x240") && strstr(tb_last_error(), "640x480"));
+    CHECK(tb_trial_read_traj(&m.trials[2], &tr) == TB_ERR_INPUT);
+    CHECK(strstr(tb_last_error(), "not WIDTHxHEIGHT"));
+    tb_clear_error();
+    tb_manifest_free(&m);
+    return 0;
+}

@@ -136,6 +136,16 @@ tb_status tb_calib_apply(const tb_calib *c, tb_traj *tr, const char *what)
         return tb_fail(TB_ERR_INPUT, "%s: the calibration holds only camera intrinsics, no pixel -> pool map", what);
     double *px = tr->col[TB_COL_PX], *py = tr->col[TB_COL_PY], *ok = tr->col[TB_COL_OK];
     if (!px || !py) return tb_fail(TB_ERR_INPUT, "%s: no px, py columns: nothing for the calibration to map", what);
+    // tailbeat track records the image size; other trackers' files cannot be checked.
+    const char *size = tb_traj_meta(tr, "image_size_px");
+    if (size) {
+        int w = 0, h = 0, end = 0;
+        if (sscanf(size, "%dx%d%n", &w, &h, &end) != 2 || size[end] || w < 1 || h < 1)
+            return tb_fail(TB_ERR_INPUT, "%s: image_size_px '%s' is not WIDTHxHEIGHT", what, size);
+        if (w != c->width || h != c->height)
+            return tb_fail(TB_ERR_INPUT, "%s: tracked in %dx%d images but the calibration is for %dx%d", what, w, h, c->width,
+                           c->height);
+    }
     tb_status st = tb_traj_add_col(tr, TB_COL_X);
     if (st == TB_OK) st = tb_traj_add_col(tr, TB_COL_Y);
     if (st) return st;

@@ -442,6 +442,8 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
         tb_traj_set_meta(out, "source", video);
         tb_traj_set_meta(out, "tracker", o.use_mog2 ? "tailbeat track (MOG2 background)" : "tailbeat track (median background)");
         tb_traj_set_meta(out, "threshold", buf);
+        snprintf(buf, sizeof buf, "%dx%d", w, h); // lets a calibration applied later check it is for this camera
+        tb_traj_set_meta(out, "image_size_px", buf);
         tb_traj_set_meta(out, "units", calib ? "x, y in pool metres; px, py in pixels" : "px, py in pixels (uncalibrated)");
     }
     // Where the video stopped, if it did not reach its declared end.
