@@ -35,15 +35,17 @@ ifeq ($(SAN),1)
 endif
 
 # --- dependencies (Debian packages; see scripts/deps.sh) --------------------
-PKGS      = gsl opencv4
+PKGS      = gsl opencv4 libavformat libavcodec libavutil libswscale
+AV_PKGS    = libavformat libavcodec libavutil libswscale
 PKG_CFLAGS := $(shell pkg-config --cflags gsl 2>/dev/null)
-CV_CFLAGS  := $(shell pkg-config --cflags opencv4 2>/dev/null)
+CV_CFLAGS  := $(shell pkg-config --cflags opencv4 $(AV_PKGS) 2>/dev/null)
 CV_LIBS    := $(shell pkg-config --libs opencv4 2>/dev/null | tr ' ' '\n' | \
                 grep -E 'opencv_(core|imgproc|imgcodecs|videoio|video|calib3d)$$' | tr '\n' ' ')
+AV_LIBS    := $(shell pkg-config --libs $(AV_PKGS) 2>/dev/null || echo -lavformat -lavcodec -lavutil -lswscale)
 GSL_LIBS   := $(shell pkg-config --libs gsl 2>/dev/null || echo -lgsl -lgslcblas)
 SUN_LIBS   = -lsundials_cvodes -lsundials_nvecserial \
              $(shell test -e /usr/lib/x86_64-linux-gnu/libsundials_core.so && echo -lsundials_core)
-LIBS       = $(SUN_LIBS) $(GSL_LIBS) $(CV_LIBS) -lstdc++ -lm -lpthread
+LIBS       = $(SUN_LIBS) $(GSL_LIBS) $(CV_LIBS) $(AV_LIBS) -lstdc++ -lm -lpthread
 
 CPPFLAGS = -Iinclude -Isrc -Ivideo-tools -Ianalysis -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
 CFLAGS   = -std=c11 $(WARN) $(OPT) -ffp-contract=off -MMD -MP $(PKG_CFLAGS)

@@ -3,7 +3,7 @@
 # missing (apt-get update once, then install); otherwise it prints the exact
 # apt-get command and stops with status 1.
 set -u
-PKGS="build-essential pkg-config libsundials-dev libgsl-dev libopencv-dev ffmpeg parallel clang libclang-rt-14-dev chromium"
+PKGS="build-essential pkg-config libsundials-dev libgsl-dev libopencv-dev libavformat-dev libavcodec-dev libswscale-dev ffmpeg parallel clang libclang-rt-14-dev chromium"
 [ -n "${TB_EXTRA_PKGS:-}" ] && PKGS="$PKGS $TB_EXTRA_PKGS"
 missing=""
 for p in $PKGS; do

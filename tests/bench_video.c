@@ -1,5 +1,5 @@
 // make bench, video: tracking frames/s against decoding alone in the same run
-// (an OpenCV read loop through the bridge, and the ffmpeg binary decoding to
+// (an OpenCV read loop, the bridge's own reader, and the ffmpeg binary decoding to
 // the null muxer), on the real 640x480 H.264 mouse video, or on a rendered
 // 640x480 H.264 clip when shared/ is absent. Figures are printed, never asserted.
 #include <stdio.h>
@@ -19,8 +19,16 @@ static double bv_now(void)
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-// Frames/s of an OpenCV read loop (colour frames, as the tracker reads them).
+// Frames/s of an OpenCV read loop (cv::VideoCapture, BGR frames).
 static double bv_decode_opencv(const char *video, long *frames)
+{
+    double el = 0;
+    if (tb_cv_opencv_read_loop(video, frames, &el)) return 0;
+    return el > 0 ? (double)*frames / el : 0;
+}
+
+// Frames/s of the bridge's reader alone (grey frames, as the tracker reads them).
+static double bv_decode_reader(const char *video, long *frames)
 {
     tb_cv_reader *r = NULL;
     tb_cv_image *im = NULL;
@@ -29,7 +37,7 @@ static double bv_decode_opencv(const char *video, long *frames)
     if (tb_cv_reader_open(video, &r)) return 0;
     tb_cv_reader_info(r, &w, &h, NULL, NULL);
     double t0 = bv_now();
-    if (tb_cv_image_create(w, h, 3, TB_CV_U8, &im) == TB_OK) {
+    if (tb_cv_image_create(w, h, 1, TB_CV_U8, &im) == TB_OK) {
         for (;;) {
             bool eof = false;
             double t;
@@ -91,20 +99,23 @@ void bench_video_tracking(void)
         dark = false;
     }
     // Interleaved, best of two, so that load from other processes hits both alike.
-    long nd = 0, nt = 0;
-    double dec = 0, trk = 0;
+    long nd = 0, nr = 0, nt = 0;
+    double dec = 0, rd = 0, trk = 0, ff1 = 0, ffn = 0;
     for (int rep = 0; rep < 2; rep++) {
         dec = bv_max(dec, bv_decode_opencv(video, &nd));
+        rd = bv_max(rd, bv_decode_reader(video, &nr));
+        ff1 = bv_max(ff1, bv_decode_ffmpeg(video, nd, "-threads 1"));
         trk = bv_max(trk, bv_track(video, dark, &nt));
     }
-    double ff1 = bv_decode_ffmpeg(video, nd, "-threads 1"), ffn = bv_decode_ffmpeg(video, nd, "");
+    ffn = bv_decode_ffmpeg(video, nd, "");
     printf("video tracking (%s, %ld frames, 640x480 H.264%s):\n", dir[0] ? "rendered clip" : "mouse_video.mp4", nd,
            dark ? ", --dark-target" : "");
-    printf("  decode, OpenCV read loop:      %7.0f frames/s\n", dec);
+    printf("  decode, OpenCV read loop (BGR):                      %7.0f frames/s\n", dec);
+    printf("  decode, tailbeat's reader (grey, what track reads):  %7.0f frames/s\n", rd);
     printf("  decode, ffmpeg -f null (1 thread / default threads): %7.0f / %.0f frames/s\n", ff1, ffn);
-    printf("  tailbeat track (whole run, background included): %7.0f frames/s = %.0f %% of the OpenCV read loop, "
-           "%.0f %% of ffmpeg 1 thread\n",
-           trk, dec > 0 ? 100 * trk / dec : 0, ff1 > 0 ? 100 * trk / ff1 : 0);
+    printf("  tailbeat track (whole run, background included): %7.0f frames/s = %.0f %% of ffmpeg 1 thread, "
+           "%.0f %% of the OpenCV read loop\n",
+           trk, ff1 > 0 ? 100 * trk / ff1 : 0, dec > 0 ? 100 * trk / dec : 0);
     if (dir[0]) {
         char cmd[400];
         snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);

@@ -1,4 +1,5 @@
-// OpenCV bridge: the one C++ file; exposes cv_bridge.h's C API.
+// OpenCV bridge: the one C++ file; exposes cv_bridge.h's C API. Videos are
+// read with FFmpeg's libraries (which OpenCV's reader wraps) from here too.
 // Every entry point catches cv::Exception (and std::exception) and turns it
 // into a tb_status with OpenCV's message.
 #include "cv_bridge.h"
@@ -11,21 +12,31 @@
 #include <cstdlib>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <cstring>
 #include <exception>
 #include <mutex>
+#include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
 #include <opencv2/videoio.hpp>
+
+extern "C" {
+#include <libavcodec/avcodec.h>
+#include <libavformat/avformat.h>
+#include <libavutil/pixdesc.h>
+#include <libswscale/swscale.h>
+}
 
 struct tb_cv_image {
     cv::Mat m;
@@ -108,43 +119,268 @@ tb_status tb_cv_imread(const char *path, bool grey, tb_cv_image **out)
 
 // ---- video reading, background and detection (tracker) ----
 
-// Sequential reading decodes ahead in a thread of its own: the tracker works
-// on frame k while frame k+1 is decoded and converted to BGR (which OpenCV
-// does on the reading thread, after the decoder's own threads). Frames move
-// between the ring and the caller by swapping cv::Mat headers, never copied.
+// Videos are decoded with libavformat and libavcodec (the FFmpeg that OpenCV's
+// own reader wraps) rather than through cv::VideoCapture, which converts every
+// frame to BGR and copies it, cannot be told how many decoder threads to use
+// and loses the timestamps of the frames drained from the decoder at the end.
+// A grey frame here is the luma plane, stretched from video range (16-235) to
+// 0-255 unless the stream is full range: the same grey levels as OpenCV's
+// BGR -> grey conversion of the decoded frame, at a fraction of the cost.
+
+static std::string av_error_text(int e)
+{
+    char b[AV_ERROR_MAX_STRING_SIZE] = "";
+    av_strerror(e, b, sizeof b);
+    return b;
+}
+
+// One decoding pass over the best video stream of a file: frames in
+// presentation order, with their timestamps.
+struct av_source {
+    AVFormatContext *fmt = nullptr;
+    AVCodecContext *dec = nullptr;
+    AVPacket *pkt = nullptr;
+    AVFrame *frame = nullptr;   // the last decoded frame
+    int stream = -1;
+    double tb = 0;              // the stream's time base, s
+    int64_t start = 0;          // the stream's start time, time-base units
+    bool draining = false;      // the demuxer is done; the decoder gives what it holds
+    bool ended = false;
+    std::string error;          // why decoding stopped before the end ("" otherwise)
+    long frames = 0;            // frames decoded so far
+
+    av_source() = default;
+    av_source(const av_source &) = delete;
+    av_source &operator=(const av_source &) = delete;
+    ~av_source() { close(); }
+    void close()
+    {
+        av_frame_free(&frame);
+        av_packet_free(&pkt);
+        avcodec_free_context(&dec);
+        avformat_close_input(&fmt);
+        stream = -1;
+        draining = ended = false;
+        error.clear();
+        frames = 0;
+    }
+    AVStream *st() const { return fmt->streams[stream]; }
+    // Presentation time of the last decoded frame, s from the stream's start;
+    // NaN when the stream gives none.
+    double frame_time() const
+    {
+        int64_t p = frame->best_effort_timestamp;
+        return p == AV_NOPTS_VALUE ? NAN : (double)(p - start) * tb;
+    }
+};
+
+// Opens `path`'s best video stream with `threads` decoder threads (0: one per
+// core). With `keys_only` the demuxer and the decoder skip all but key frames.
+static tb_status av_open(av_source &s, const char *path, int threads, bool keys_only)
+{
+    s.close();
+    av_log_set_level(AV_LOG_QUIET); // FFmpeg's own messages would duplicate ours
+    int e = avformat_open_input(&s.fmt, path, nullptr, nullptr);
+    if (e < 0)
+        return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (unknown format: %s)", path, av_error_text(e).c_str());
+    if ((e = avformat_find_stream_info(s.fmt, nullptr)) < 0)
+        return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (%s)", path, av_error_text(e).c_str());
+    const AVCodec *codec = nullptr;
+    s.stream = av_find_best_stream(s.fmt, AVMEDIA_TYPE_VIDEO, -1, -1, &codec, 0);
+    if (s.stream == AVERROR_DECODER_NOT_FOUND || (s.stream >= 0 && !codec)) {
+        int i = av_find_best_stream(s.fmt, AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
+        const char *name = i >= 0 ? avcodec_get_name(s.fmt->streams[i]->codecpar->codec_id) : "?";
+        s.stream = -1;
+        return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (unsupported codec %s)", path, name);
+    }
+    if (s.stream < 0) {
+        s.stream = -1;
+        return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (no video stream)", path);
+    }
+    for (unsigned i = 0; i < s.fmt->nb_streams; i++)
+        if ((int)i != s.stream) s.fmt->streams[i]->discard = AVDISCARD_ALL;
+    AVStream *st = s.st();
+    if (keys_only) st->discard = AVDISCARD_NONKEY;
+    s.dec = avcodec_alloc_context3(codec);
+    s.pkt = av_packet_alloc();
+    s.frame = av_frame_alloc();
+    if (!s.dec || !s.pkt || !s.frame) return tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
+    if ((e = avcodec_parameters_to_context(s.dec, st->codecpar)) < 0)
+        return tb_fail(TB_ERR_INPUT, "%s: %s", path, av_error_text(e).c_str());
+    s.dec->thread_count = threads;
+    s.dec->thread_type = FF_THREAD_FRAME | FF_THREAD_SLICE;
+    s.dec->pkt_timebase = st->time_base;
+    if (keys_only) s.dec->skip_frame = AVDISCARD_NONKEY;
+    if ((e = avcodec_open2(s.dec, codec, nullptr)) < 0)
+        return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (codec %s: %s)", path, codec->name,
+                       av_error_text(e).c_str());
+    s.tb = av_q2d(st->time_base);
+    s.start = st->start_time == AV_NOPTS_VALUE ? 0 : st->start_time;
+    return TB_OK;
+}
+
+// Decodes the next frame into s.frame: true with a frame; false at the end,
+// or where decoding stopped, with s.error saying why. A packet the decoder
+// rejects, or a frame it marks corrupt, stops decoding there: what follows
+// would be concealment, not the scene. The frames a read error or a rejected
+// packet leaves in the decoder are still delivered.
+static bool av_next(av_source &s)
+{
+    while (!s.ended) {
+        int e = avcodec_receive_frame(s.dec, s.frame);
+        if (e == 0) {
+            if ((s.frame->flags & AV_FRAME_FLAG_CORRUPT) || s.frame->decode_error_flags) {
+                char b[160];
+                snprintf(b, sizeof b, "corrupt data: frame %ld (t = %.3f s) did not decode cleanly", s.frames, s.frame_time());
+                s.error = b;
+                s.ended = true;
+                av_frame_unref(s.frame);
+                return false;
+            }
+            s.frames++;
+            return true;
+        }
+        if (e == AVERROR_EOF) { s.ended = true; break; }
+        if (e != AVERROR(EAGAIN)) { s.error = "decoding failed: " + av_error_text(e); s.ended = true; break; }
+        if (s.draining) { s.ended = true; break; } // cannot happen: a drained decoder ends with EOF
+        e = av_read_frame(s.fmt, s.pkt);
+        if (e < 0) {
+            // The end of the file (or a read error): drain the decoder.
+            if (e != AVERROR_EOF) s.error = "read error after frame " + std::to_string(s.frames) + ": " + av_error_text(e);
+            s.draining = true;
+            avcodec_send_packet(s.dec, nullptr);
+            continue;
+        }
+        if (s.pkt->stream_index != s.stream) { av_packet_unref(s.pkt); continue; }
+        int64_t pts = s.pkt->pts != AV_NOPTS_VALUE ? s.pkt->pts : s.pkt->dts;
+        int64_t pos = s.pkt->pos;
+        e = avcodec_send_packet(s.dec, s.pkt);
+        av_packet_unref(s.pkt);
+        if (e < 0 && e != AVERROR(EAGAIN)) {
+            char b[240];
+            snprintf(b, sizeof b, "corrupt data: the packet at t = %.3f s (byte %lld) after frame %ld: %s",
+                     pts == AV_NOPTS_VALUE ? NAN : (double)(pts - s.start) * s.tb, (long long)pos, s.frames,
+                     av_error_text(e).c_str());
+            s.error = b;
+            // What the decoder holds came before the bad packet: deliver it.
+            s.draining = true;
+            avcodec_send_packet(s.dec, nullptr);
+        }
+    }
+    return false;
+}
+
+// The luma plane of `f` when its format has one (8-bit, planar), with whether
+// it is full range.
+static bool luma_plane(const AVFrame *f, bool *full)
+{
+    const AVPixFmtDescriptor *d = av_pix_fmt_desc_get((AVPixelFormat)f->format);
+    if (!d || (d->flags & (AV_PIX_FMT_FLAG_RGB | AV_PIX_FMT_FLAG_PAL | AV_PIX_FMT_FLAG_BITSTREAM | AV_PIX_FMT_FLAG_HWACCEL)) ||
+        d->nb_components < 1 || d->comp[0].plane != 0 || d->comp[0].step != 1 || d->comp[0].offset != 0 ||
+        d->comp[0].shift != 0 || d->comp[0].depth != 8)
+        return false;
+    // Grey and the YUVJ formats are full range whatever the frame says.
+    *full = f->color_range == AVCOL_RANGE_JPEG || d->nb_components <= 2 || std::strncmp(d->name, "yuvj", 4) == 0;
+    return true;
+}
+
+// out = round((y - 16) * 255 / 219), saturated: video-range luma to 0-255, as
+// d + (42 d + 128) / 256 with d = y - 16 in 16-bit lanes (error < 0.6 level).
+static void stretch_video_range(const cv::Mat &y, cv::Mat &out)
+{
+    out.create(y.rows, y.cols, CV_8UC1);
+    for (int r = 0; r < y.rows; r++) {
+        const unsigned char *s = y.ptr<unsigned char>(r);
+        unsigned char *d = out.ptr<unsigned char>(r);
+        int x = 0;
+#if CV_SIMD128
+        const cv::v_int16x8 k16 = cv::v_setall_s16(16), k42 = cv::v_setall_s16(42), k128 = cv::v_setall_s16(128);
+        for (; x + 16 <= y.cols; x += 16) {
+            cv::v_uint16x8 lo, hi;
+            cv::v_expand(cv::v_load(s + x), lo, hi);
+            cv::v_int16x8 a = cv::v_reinterpret_as_s16(lo) - k16, b = cv::v_reinterpret_as_s16(hi) - k16;
+            a = a + (cv::v_add_wrap(cv::v_mul_wrap(a, k42), k128) >> 8);
+            b = b + (cv::v_add_wrap(cv::v_mul_wrap(b, k42), k128) >> 8);
+            cv::v_store(d + x, cv::v_pack_u(a, b));
+        }
+#endif
+        for (; x < y.cols; x++) {
+            int v = s[x] - 16;
+            v += (v * 42 + 128) >> 8;
+            d[x] = (unsigned char)(v < 0 ? 0 : v > 255 ? 255 : v);
+        }
+    }
+}
+
+// Converts the decoded frame to 8-bit BGR or grey (`channels` 3 or 1) in
+// `out`; `sws` caches the scaler for formats without a luma plane.
+static void frame_convert(const AVFrame *f, int channels, SwsContext **sws, cv::Mat &out, cv::Mat &tmp)
+{
+    const int w = f->width, h = f->height;
+    bool full = false;
+    if (channels == 1 && luma_plane(f, &full)) {
+        cv::Mat y(h, w, CV_8UC1, f->data[0], (size_t)f->linesize[0]);
+        if (full) y.copyTo(out);
+        else stretch_video_range(y, out);
+        return;
+    }
+    cv::Mat &bgr = channels == 3 ? out : tmp;
+    bgr.create(h, w, CV_8UC3);
+    *sws = sws_getCachedContext(*sws, w, h, (AVPixelFormat)f->format, w, h, AV_PIX_FMT_BGR24, SWS_BICUBIC, nullptr,
+                                nullptr, nullptr);
+    if (!*sws) throw std::runtime_error(std::string("no conversion from pixel format ") +
+                                        (av_get_pix_fmt_name((AVPixelFormat)f->format) ? av_get_pix_fmt_name((AVPixelFormat)f->format) : "?"));
+    uint8_t *dst[4] = {bgr.data, nullptr, nullptr, nullptr};
+    int dst_stride[4] = {(int)bgr.step[0], 0, 0, 0};
+    sws_scale(*sws, f->data, f->linesize, 0, h, dst, dst_stride);
+    if (channels == 1) cv::cvtColor(bgr, out, cv::COLOR_BGR2GRAY);
+}
+
+// Sequential reading decodes ahead in a thread of its own: the caller works
+// on frame k (converting it, then tracking) while frame k+1 is decoded. The
+// ring holds references to the decoder's frames, never copies.
 enum { PREFETCH = 4 };
 
 struct prefetched {
-    cv::Mat img;
-    double t_s;
+    AVFrame *frame = nullptr;
+    double t_s = NAN;
+    ~prefetched() { av_frame_free(&frame); }
 };
 
 struct tb_cv_reader {
-    cv::VideoCapture cap;
+    av_source src;
     std::string path;
     int w = 0, h = 0;
     double fps = 0;
     long nframes = -1;
-    cv::Mat bgr;   // decode buffer, reused
+    SwsContext *sws = nullptr; // conversions, on the caller's thread
+    cv::Mat tmp;
 
-    // Decode-ahead state; `cap` belongs to the worker while it runs.
+    // Decode-ahead state; `src` belongs to the worker while it runs.
     std::thread worker;
     std::mutex mu;
     std::condition_variable changed;
     prefetched ring[PREFETCH];
     int head = 0, count = 0; // guarded by mu
-    bool ended = false;      // the worker read past the last frame or failed
+    bool ended = false;      // the worker read past the last frame or stopped
     bool stop = false;       // asked to stop
-    std::string error;       // what went wrong when `ended` by failure
+    std::string error;       // why, when it stopped before the end
+
+    ~tb_cv_reader() { sws_freeContext(sws); }
 };
 
-// Frame time from the capture's position: OpenCV reports 0 ms for frames it
-// has no timestamp for (those drained from the decoder after the last
-// packet), NaN says so.
-static double frame_time(cv::VideoCapture &cap)
+// Decoder threads: one core is left to the caller (converting and tracking);
+// on two cores a single decoding thread also avoids the cost of frame
+// threading, which is a third more work in all.
+static int decoder_threads()
 {
-    double ms = cap.get(cv::CAP_PROP_POS_MSEC), pos = cap.get(cv::CAP_PROP_POS_FRAMES);
-    return (ms == 0 && pos > 1) ? NAN : ms * 1e-3;
+    static const int n = [] {
+        const char *e = getenv("TB_DECODER_THREADS"); // for measurements
+        if (e && std::atoi(e) > 0) return std::atoi(e);
+        long c = sysconf(_SC_NPROCESSORS_ONLN);
+        return (int)std::max(1L, std::min(16L, c - 1));
+    }();
+    return n;
 }
 
 static void prefetch_loop(tb_cv_reader *r)
@@ -158,9 +394,16 @@ static void prefetch_loop(tb_cv_reader *r)
         bool ok = false;
         std::string err;
         try {
-            ok = r->cap.read(slot.img) && !slot.img.empty();
-            if (ok) slot.t_s = frame_time(r->cap);
+            if (!slot.frame && !(slot.frame = av_frame_alloc())) throw std::bad_alloc();
+            ok = av_next(r->src);
+            if (ok) {
+                slot.t_s = r->src.frame_time();
+                av_frame_move_ref(slot.frame, r->src.frame);
+            } else {
+                err = r->src.error;
+            }
         } catch (const std::exception &e) {
+            ok = false;
             err = e.what();
         }
         lk.lock();
@@ -175,7 +418,7 @@ static void prefetch_loop(tb_cv_reader *r)
     }
 }
 
-// Stops the decode-ahead thread and drops what it had read; `cap` is then
+// Stops the decode-ahead thread and drops what it had read; `src` is then
 // the caller's again.
 static void prefetch_stop(tb_cv_reader *r)
 {
@@ -187,6 +430,7 @@ static void prefetch_stop(tb_cv_reader *r)
         r->changed.notify_all();
         r->worker.join();
     }
+    for (prefetched &p : r->ring) if (p.frame) av_frame_unref(p.frame);
     r->head = r->count = 0;
     r->ended = r->stop = false;
     r->error.clear();
@@ -195,19 +439,12 @@ static void prefetch_stop(tb_cv_reader *r)
 static tb_status reader_reopen(tb_cv_reader *r)
 {
     prefetch_stop(r);
-    r->cap.release();
-    if (!r->cap.open(r->path, cv::CAP_FFMPEG))
-        return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (unknown format, unsupported codec or no video stream)",
-                       r->path.c_str());
-    return TB_OK;
+    return av_open(r->src, r->path.c_str(), decoder_threads(), false);
 }
 
 tb_status tb_cv_reader_open(const char *path, tb_cv_reader **out)
 {
     *out = nullptr;
-    // FFmpeg's own messages about corrupt data would duplicate ours; the
-    // variable (read once by OpenCV) can still be set by the user.
-    setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", 0);
     struct stat sb;
     if (stat(path, &sb) != 0) return tb_fail(TB_ERR_IO, "%s: no such file", path);
     if (!S_ISREG(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: not a regular file", path);
@@ -217,15 +454,21 @@ tb_status tb_cv_reader_open(const char *path, tb_cv_reader **out)
     r->path = path;
     tb_status st = reader_reopen(r);
     if (st == TB_OK) {
-        r->w = (int)r->cap.get(cv::CAP_PROP_FRAME_WIDTH);
-        r->h = (int)r->cap.get(cv::CAP_PROP_FRAME_HEIGHT);
-        r->fps = r->cap.get(cv::CAP_PROP_FPS);
-        double n = r->cap.get(cv::CAP_PROP_FRAME_COUNT);
-        r->nframes = n > 0 ? (long)std::llround(n) : -1;
+        const AVStream *s = r->src.st();
+        r->w = s->codecpar->width;
+        r->h = s->codecpar->height;
+        AVRational fr = s->avg_frame_rate.num > 0 && s->avg_frame_rate.den > 0 ? s->avg_frame_rate : s->r_frame_rate;
+        r->fps = fr.num > 0 && fr.den > 0 ? av_q2d(fr) : 0;
+        if (s->nb_frames > 0) r->nframes = (long)s->nb_frames;
+        else if (s->duration != AV_NOPTS_VALUE && r->fps > 0)
+            r->nframes = (long)std::llround((double)s->duration * av_q2d(s->time_base) * r->fps);
+        else if (r->src.fmt->duration != AV_NOPTS_VALUE && r->fps > 0)
+            r->nframes = (long)std::llround((double)r->src.fmt->duration / AV_TIME_BASE * r->fps);
         // A first frame proves the codec works; then start again.
-        if (!r->cap.read(r->bgr) || r->bgr.empty())
-            st = tb_fail(TB_ERR_INPUT, "%s: no decodable frame (zero frames, unsupported codec or corrupt data)", path);
-        else if (r->w <= 0 || r->h <= 0) { r->w = r->bgr.cols; r->h = r->bgr.rows; }
+        if (!av_next(r->src))
+            st = tb_fail(TB_ERR_INPUT, "%s: no decodable frame (zero frames, unsupported codec or corrupt data%s%s)", path,
+                         r->src.error.empty() ? "" : ": ", r->src.error.c_str());
+        else if (r->w <= 0 || r->h <= 0) { r->w = r->src.frame->width; r->h = r->src.frame->height; }
         if (st == TB_OK) st = reader_reopen(r);
     }
     if (st) { delete r; return st; }
@@ -257,19 +500,27 @@ tb_status tb_cv_reader_read(tb_cv_reader *r, tb_cv_image *frame, double *t_s, bo
     std::unique_lock<std::mutex> lk(r->mu);
     r->changed.wait(lk, [r] { return r->count > 0 || r->ended; });
     if (r->count == 0) {
-        if (!r->error.empty()) return tb_fail(TB_ERR_INPUT, "%s: OpenCV: %s", r->path.c_str(), r->error.c_str());
+        if (!r->error.empty()) return tb_fail(TB_ERR_INPUT, "%s: %s", r->path.c_str(), r->error.c_str());
         *eof = true;
         return TB_OK;
     }
     prefetched &slot = r->ring[r->head];
+    lk.unlock();
+    // The slot is the caller's until it is handed back below.
     *t_s = slot.t_s;
-    // Colour frames trade buffers with the ring; grey ones are converted.
-    if (frame->m.channels() == 3) cv::swap(frame->m, slot.img);
-    else cv::cvtColor(slot.img, frame->m, cv::COLOR_BGR2GRAY);
+    std::string err;
+    try {
+        frame_convert(slot.frame, frame->m.channels() == 3 ? 3 : 1, &r->sws, frame->m, r->tmp);
+    } catch (const std::exception &e) {
+        err = e.what();
+    }
+    av_frame_unref(slot.frame);
+    lk.lock();
     r->head = (r->head + 1) % PREFETCH;
     r->count--;
     lk.unlock();
     r->changed.notify_all();
+    if (!err.empty()) return tb_fail(TB_ERR_INPUT, "%s: %s", r->path.c_str(), err.c_str());
     return TB_OK;
     CV_CATCH(r->path.c_str())
 }
@@ -281,25 +532,36 @@ tb_status tb_cv_reader_rewind(tb_cv_reader *r)
     CV_CATCH(r->path.c_str())
 }
 
-// Key frames of the whole video, decoded by the ffmpeg binary (which can skip
-// every other frame, unlike OpenCV: sampling a long H.264 video costs a
-// fraction of a second instead of decoding from a key frame per sample).
-// Keeps at most 2 * nsamples frames evenly spread. False if ffmpeg fails.
-static bool key_frames(const std::string &path, int w, int h, int nsamples, std::vector<cv::Mat> &out)
+tb_status tb_cv_opencv_read_loop(const char *path, long *frames, double *seconds)
 {
-    std::string q;
-    for (char ch : path) { if (ch == '\'') q += "'\\''"; else q += ch; }
-    std::string cmd = "ffmpeg -v error -nostdin -skip_frame nokey -discard nokey -i '" + q +
-                      "' -an -vsync 0 -f rawvideo -pix_fmt bgr24 - 2>/dev/null";
-    FILE *p = popen(cmd.c_str(), "r");
-    if (!p) return false;
-    cv::Mat bgr(h, w, CV_8UC3), grey;
+    *frames = 0;
+    *seconds = 0;
+    CV_TRY
+    cv::VideoCapture cap;
+    if (!cap.open(path, cv::CAP_FFMPEG)) return tb_fail(TB_ERR_INPUT, "%s: OpenCV cannot open it", path);
+    cv::Mat m;
+    auto t0 = std::chrono::steady_clock::now();
+    while (cap.read(m) && !m.empty()) (*frames)++;
+    *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return TB_OK;
+    CV_CATCH(path)
+}
+
+// Key frames of the whole video (the demuxer and decoder skip the others,
+// so sampling a long H.264 video costs a fraction of a second instead of a
+// decode from a key frame per sample), as grey. Keeps at most 2 * nsamples
+// frames evenly spread. False if the video cannot be read this way.
+static bool key_frames(const std::string &path, int nsamples, std::vector<cv::Mat> &out)
+{
+    av_source s;
+    if (av_open(s, path.c_str(), 1, true)) return false;
+    SwsContext *sws = nullptr;
+    cv::Mat grey, tmp;
     std::vector<cv::Mat> kept;
     long idx = 0, stride = 1;
-    const size_t need = (size_t)w * h * 3;
-    while (bgr.isContinuous() && fread(bgr.data, 1, need, p) == need) {
+    while (av_next(s)) {
         if (idx++ % stride) continue;
-        cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+        frame_convert(s.frame, 1, &sws, grey, tmp);
         kept.push_back(grey.clone());
         if (kept.size() == (size_t)(2 * nsamples)) { // decimate: every other one
             for (size_t i = 0; 2 * i < kept.size(); i++) kept[i] = kept[2 * i];
@@ -307,11 +569,38 @@ static bool key_frames(const std::string &path, int w, int h, int nsamples, std:
             stride *= 2;
         }
     }
-    bool ok = pclose(p) == 0;
-    if (!ok) return false;
+    sws_freeContext(sws);
+    if (!s.error.empty()) return false;
     size_t m = kept.size(), take = std::min(m, (size_t)nsamples);
     for (size_t i = 0; i < take; i++) out.push_back(kept[(size_t)((i + 0.5) * (double)m / (double)take)]);
     return true;
+}
+
+// Counts the video's frames by reading its packets (no decoding).
+static long count_packets(av_source &s)
+{
+    long n = 0;
+    while (av_read_frame(s.fmt, s.pkt) >= 0) {
+        n += s.pkt->stream_index == s.stream;
+        av_packet_unref(s.pkt);
+    }
+    return n;
+}
+
+// The frame shown at `index` (from the nominal rate): seeks to the key frame
+// before it and decodes forward. False when there is none.
+static bool seek_frame(av_source &s, long index, double fps)
+{
+    int64_t target = s.start + (int64_t)std::llround((double)index / fps / s.tb);
+    if (av_seek_frame(s.fmt, s.stream, target, AVSEEK_FLAG_BACKWARD) < 0) return false;
+    avcodec_flush_buffers(s.dec);
+    s.draining = s.ended = false;
+    const double half = 0.5 / fps / s.tb;
+    while (av_next(s)) {
+        int64_t p = s.frame->best_effort_timestamp;
+        if (p == AV_NOPTS_VALUE || (double)p >= (double)target - half) return true;
+    }
+    return false;
 }
 
 tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg, double *noise)
@@ -324,27 +613,27 @@ tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg
     tb_status st = TB_OK;
     std::vector<cv::Mat> samples;
     cv::Mat grey;
-    if (n < 0) { // unknown length: count by decoding once
-        n = 0;
-        while (r->cap.grab()) n++;
+    if ((st = reader_reopen(r))) return st;
+    av_source &s = r->src;
+    if (n < 0) { // unknown length: count the packets
+        n = count_packets(s);
         if ((st = reader_reopen(r))) return st;
     }
     if (n < nsamples) nsamples = (int)std::max(1L, n);
     std::vector<long> want((size_t)nsamples);
     for (int i = 0; i < nsamples; i++) want[(size_t)i] = (long)((i + 0.5) * (double)n / nsamples);
-    // Seeking an H.264 stream decodes from the previous key frame, so reading
-    // in order is cheaper unless the samples are far apart.
     // Key frames first (cheap); then, if there are too few of them, reading
-    // in order for short videos, seeking for long ones.
-    bool keys = n > 4L * nsamples && key_frames(r->path, r->w, r->h, nsamples, samples) &&
+    // in order for short videos (seeking an H.264 stream decodes from the
+    // previous key frame, so reading in order is cheaper unless the samples
+    // are far apart), seeking for long ones.
+    bool keys = n > 4L * nsamples && key_frames(r->path, nsamples, samples) &&
                 (int)samples.size() >= std::max(3, nsamples / 2);
     if (!keys) samples.clear();
-    bool sequential = !keys && n <= 60L * nsamples;
+    bool sequential = !keys && (n <= 60L * nsamples || !(r->fps > 0));
     if (!keys && !sequential) {
         for (int i = 0; i < nsamples; i++) {
-            r->cap.set(cv::CAP_PROP_POS_FRAMES, (double)want[(size_t)i]);
-            if (!r->cap.read(r->bgr) || r->bgr.empty()) break; // the declared length may be too long
-            cv::cvtColor(r->bgr, grey, cv::COLOR_BGR2GRAY);
+            if (!seek_frame(s, want[(size_t)i], r->fps)) break; // the declared length may be too long
+            frame_convert(s.frame, 1, &r->sws, grey, r->tmp);
             samples.push_back(grey.clone());
         }
         if ((int)samples.size() < std::min(nsamples, 3)) { samples.clear(); sequential = true; }
@@ -353,10 +642,9 @@ tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg
     if (sequential) {
         long k = 0;
         size_t next = 0;
-        while (next < want.size() && r->cap.grab()) {
+        while (next < want.size() && av_next(s)) {
             if (k == want[next]) {
-                r->cap.retrieve(r->bgr);
-                cv::cvtColor(r->bgr, grey, cv::COLOR_BGR2GRAY);
+                frame_convert(s.frame, 1, &r->sws, grey, r->tmp);
                 samples.push_back(grey.clone());
                 next++;
             }
@@ -367,25 +655,33 @@ tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg
     if (samples.empty()) return tb_fail(TB_ERR_INPUT, "%s: no frame could be read for the background", r->path.c_str());
     const int H = samples[0].rows, W = samples[0].cols, S = (int)samples.size();
     bg->m.create(H, W, CV_8UC1);
-    std::vector<unsigned char> v((size_t)S);
     std::vector<cv::Mat> masks; // 255 where a sample shows the target, not the background
     // Per-pixel median over the samples whose pixel is not masked (all of
-    // them when fewer than 3 are left).
+    // them when fewer than 3 are left); rows in parallel.
     auto median = [&]() {
-        for (int y = 0; y < H; y++) {
-            unsigned char *out = bg->m.ptr<unsigned char>(y);
-            for (int x = 0; x < W; x++) {
-                int m = 0;
-                for (int k = 0; k < S; k++)
-                    if (masks.empty() || !masks[(size_t)k].ptr<unsigned char>(y)[x]) v[(size_t)m++] = samples[(size_t)k].ptr<unsigned char>(y)[x];
-                if (m < 3) {
-                    m = 0;
-                    for (int k = 0; k < S; k++) v[(size_t)m++] = samples[(size_t)k].ptr<unsigned char>(y)[x];
+        cv::parallel_for_(cv::Range(0, H), [&](const cv::Range &rows) {
+            std::vector<const unsigned char *> sp((size_t)S), mp((size_t)S);
+            std::vector<unsigned char> v((size_t)S);
+            for (int y = rows.start; y < rows.end; y++) {
+                for (int k = 0; k < S; k++) {
+                    sp[(size_t)k] = samples[(size_t)k].ptr<unsigned char>(y);
+                    mp[(size_t)k] = masks.empty() ? nullptr : masks[(size_t)k].ptr<unsigned char>(y);
                 }
-                std::nth_element(v.begin(), v.begin() + m / 2, v.begin() + m);
-                out[x] = v[(size_t)(m / 2)];
+                unsigned char *out = bg->m.ptr<unsigned char>(y);
+                for (int x = 0; x < W; x++) {
+                    int m = 0;
+                    if (!masks.empty())
+                        for (int k = 0; k < S; k++)
+                            if (!mp[(size_t)k][x]) v[(size_t)m++] = sp[(size_t)k][x];
+                    if (m < 3) {
+                        m = 0;
+                        for (int k = 0; k < S; k++) v[(size_t)m++] = sp[(size_t)k][x];
+                    }
+                    std::nth_element(v.begin(), v.begin() + m / 2, v.begin() + m);
+                    out[x] = v[(size_t)(m / 2)];
+                }
             }
-        }
+        });
     };
     auto mad_noise = [&]() {
         long hist[256] = {0}, total = 0;
@@ -410,8 +706,15 @@ tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg
             double thr = std::max(8.0, 4 * 1.4826 * std::max(0.5, (double)mad_noise()));
             for (int k = 0; k < S; k++) {
                 cv::absdiff(samples[(size_t)k], bg->m, d);
-                cv::threshold(d, masks[(size_t)k], thr, 255, cv::THRESH_BINARY);
-                cv::dilate(masks[(size_t)k], masks[(size_t)k], kernel);
+                cv::Mat &mk = masks[(size_t)k];
+                cv::threshold(d, mk, thr, 255, cv::THRESH_BINARY);
+                // Dilating only around what was masked gives the same mask
+                // (the rest stays 0) at a fraction of the cost.
+                cv::Rect box = cv::boundingRect(mk);
+                if (box.area() == 0) continue;
+                box = cv::Rect(box.x - 10, box.y - 10, box.width + 20, box.height + 20) & cv::Rect(0, 0, W, H);
+                cv::Mat roi = mk(box);
+                cv::dilate(roi, roi, kernel);
             }
             median();
         }

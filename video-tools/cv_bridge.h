@@ -43,34 +43,43 @@ tb_status tb_cv_imread(const char *path, bool grey, tb_cv_image **out);
 
 // ---- video reading, background and detection (tracker) ----
 
-// A video being read (cv::VideoCapture with the FFmpeg backend).
+// A video being read: its best video stream, decoded by FFmpeg's libraries
+// (libavformat, libavcodec) on two decoder threads.
 typedef struct tb_cv_reader tb_cv_reader;
 
-// Opens a video. A missing file, a file FFmpeg cannot open as a video and a
-// video without a decodable first frame are TB_ERR_INPUT with the reason.
+// Opens a video. A missing file, a file FFmpeg cannot open as a video (with
+// the reason: unknown format, no video stream, unsupported codec) and a video
+// without a decodable first frame are TB_ERR_INPUT.
 tb_status tb_cv_reader_open(const char *path, tb_cv_reader **out);
 void tb_cv_reader_destroy(tb_cv_reader *r);
 // Frame size (px), nominal frame rate (1/s) and the frame count the container
-// declares (-1 when unknown).
+// declares or its duration implies (-1 when unknown).
 void tb_cv_reader_info(const tb_cv_reader *r, int *w, int *h, double *fps, long *nframes);
-// Reads the next frame into `frame` (BGR, or grey when `frame` has one channel).
-// Frames are decoded ahead in a thread of the reader's own, and a colour
+// Reads the next frame into `frame`: grey when `frame` has one channel (the
+// luma plane stretched to full range, the grey levels OpenCV's BGR -> grey
+// conversion gives), BGR when three. Frames are decoded ahead in a thread of
+// the reader's own, converted to the kind of the first read's `frame`, and
 // `frame` trades its buffer with the reader's: pointers from
-// tb_cv_image_data(frame) are valid until the next read. `t_s` receives the frame's
-// presentation time in seconds, or NaN when the decoder gives none (OpenCV
-// loses the timestamps of the last frames drained from an H.264 decoder with
-// B-frames; see track.c for how they are recovered). At the end of the stream (or where decoding
-// stops) `*eof` is set and `frame` is unchanged.
+// tb_cv_image_data(frame) are valid until the next read. `t_s` receives the
+// frame's presentation time in seconds from the stream's start, or NaN when
+// the stream gives none. At the end of the stream `*eof` is set and `frame`
+// is unchanged. Where decoding stops early (a read error, a packet the decoder
+// rejects, a frame it marks corrupt) the frames before are delivered, then
+// TB_ERR_INPUT says where and why.
 tb_status tb_cv_reader_read(tb_cv_reader *r, tb_cv_image *frame, double *t_s, bool *eof);
 // Restarts reading from the first frame.
 tb_status tb_cv_reader_rewind(tb_cv_reader *r);
+
+// For benchmarks: reads every frame of `path` with cv::VideoCapture (BGR, as
+// OpenCV's users get them), giving the count and the seconds it took.
+tb_status tb_cv_opencv_read_loop(const char *path, long *frames, double *seconds);
 
 // Per-pixel median (grey) of `nsamples` frames spread evenly over the video,
 // which is robust to a target passing through (it covers each pixel in fewer
 // than half of the samples); the median is taken again without the pixels
 // where each sample differs from it (dilated), so that a slow target that
-// lingers in half the samples does not leak into the background. The samples are key frames decoded by the ffmpeg
-// binary when the video has enough of them (fast); otherwise frames read in
+// lingers in half the samples does not leak into the background. The samples are key frames (the others are
+// skipped undecoded) when the video has enough of them (fast); otherwise frames read in
 // order (short videos) or by seeking (long ones). `bg` (1 channel, 8-bit, frame size) receives the median; `noise`
 // the robust standard deviation (1.4826 MAD) of sample - median in grey
 // levels. Leaves the reader rewound.

@@ -299,7 +299,10 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
                 st = tb_fail(TB_ERR_INPUT, "%s: the video is %dx%d but the calibration is for %dx%d images", video, w, h, cw, ch);
         }
     }
-    if (st == TB_OK) st = tb_cv_image_create(w, h, 3, TB_CV_U8, &k->frame);
+    // Grey frames (the luma plane, no colour conversion) unless colour is
+    // wanted: for MOG2, which models colour, and for an overlay video.
+    bool overlay_video = o.overlay_path && !ends_with(o.overlay_path, ".png");
+    if (st == TB_OK) st = tb_cv_image_create(w, h, o.use_mog2 || overlay_video ? 3 : 1, TB_CV_U8, &k->frame);
     if (st == TB_OK) st = tb_cv_image_create(w, h, 1, TB_CV_U8, &k->bg);
     if (st == TB_OK) st = tb_cv_image_create(w, h, 1, TB_CV_U8, &k->diff);
     if (st == TB_OK) st = tb_cv_blobber_create(&k->blobber);
@@ -309,7 +312,6 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
     // Automatic threshold: well above the noise, and never so low that
     // compression artefacts pass.
     sum->threshold = isnan(o.threshold) ? fmax(12.0, 6 * sum->noise) : o.threshold;
-    bool overlay_video = o.overlay_path && !ends_with(o.overlay_path, ".png");
     if (st == TB_OK && overlay_video) {
         st = tb_cv_image_create(w, h, 3, TB_CV_U8, &k->overlay);
         if (st == TB_OK) st = tb_cv_writer_open(o.overlay_path, w, h, fps > 0 ? fps : 30, NULL, &k->writer);
@@ -337,7 +339,16 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
         bool eof = false;
         double t = 0;
         st = tb_cv_reader_read(k->reader, k->frame, &t, &eof);
-        if (st) { snprintf(stopmsg, sizeof stopmsg, "%s", tb_last_error()); stop = stopmsg; st = TB_OK; break; }
+        if (st) {
+            // The reader's message names the video, as ours will.
+            const char *e = tb_last_error();
+            size_t nv = strlen(video);
+            if (strncmp(e, video, nv) == 0 && strncmp(e + nv, ": ", 2) == 0) e += nv + 2;
+            snprintf(stopmsg, sizeof stopmsg, "%s", e);
+            stop = stopmsg;
+            st = TB_OK;
+            break;
+        }
         if (eof) break;
         if (!isnan(t) && !(t > prev_t)) {
             snprintf(stopmsg, sizeof stopmsg, "timestamp %.6g s at frame %ld is not after the previous %.6g s", t, frame_no, prev_t);
