@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 
 #include "csv.h"
+#include "cv_bridge.h"
 
 // Runs the binary with arguments, output to a log in the test directory;
 // returns the exit status.
@@ -392,6 +393,78 @@ static int test_video_render_and_track_short_clip(void)
     CHECK(VID_RUN("track %s/pool.mp4 --mog2 -o %s/mog.csv --overlay %s/overlay.mp4 --quiet", b, d, d, d) == 0);
     snprintf(path, sizeof path, "%s/overlay.mp4", d);
     CHECK(vid_file_size(path) > 1000);
+    return 0;
+}
+
+// The reader's grey frames have the grey levels of the decoded colour frame
+// (luma stretched from video range, checked against BGR -> grey of the same
+// frames, within swscale's rounding), and its timestamps are the presentation times of a variable-rate
+// video with B-frames, to the last frame drained from the decoder.
+static int test_video_reader_grey_levels_and_times(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1.1 --t-end 2 --from 0.3,-0.2,0.5,0.12,0,0 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv --occlusion-rate-hz 0 -o %s/pool.mp4", b, d, d) == 0);
+    // Frames 20 on are shown half a second late (15 frame times at 30/s).
+    CHECK(tb_test_sh("ffmpeg -v error -i %s/pool.mp4 -vf \"setpts=(N+15*gte(N\\,20))/(30*TB)\" -fps_mode passthrough "
+                     "-c:v libx264 -bf 2 -pix_fmt yuv420p -y %s/vfr.mp4",
+                     d, d) == 0);
+    char path[1024];
+    snprintf(path, sizeof path, "%s/vfr.mp4", d);
+    tb_cv_reader *rg = NULL, *rc = NULL;
+    CHECK(tb_cv_reader_open(path, &rg) == TB_OK);
+    CHECK(tb_cv_reader_open(path, &rc) == TB_OK);
+    int w, h;
+    tb_cv_reader_info(rg, &w, &h, NULL, NULL);
+    tb_cv_image *grey = NULL, *bgr = NULL, *ref = NULL;
+    CHECK(tb_cv_image_create(w, h, 1, TB_CV_U8, &grey) == TB_OK);
+    CHECK(tb_cv_image_create(w, h, 3, TB_CV_U8, &bgr) == TB_OK);
+    CHECK(tb_cv_image_create(w, h, 1, TB_CV_U8, &ref) == TB_OK);
+    long n = 0;
+    double sum_abs = 0, sum_signed = 0, count = 0;
+    for (;;) {
+        bool eg = false, ec = false;
+        double tg = NAN, tc = NAN;
+        CHECK(tb_cv_reader_read(rg, grey, &tg, &eg) == TB_OK);
+        CHECK(tb_cv_reader_read(rc, bgr, &tc, &ec) == TB_OK);
+        CHECK(eg == ec);
+        if (eg) break;
+        double want = (double)(n + (n >= 20 ? 15 : 0)) / 30;
+        CHECK_NEAR(tg, want, 1e-3);
+        CHECK_NEAR(tc, want, 1e-3);
+        CHECK(tb_cv_image_convert(bgr, ref) == TB_OK);
+        size_t sg, sr;
+        const unsigned char *pg = tb_cv_image_cdata(grey, &sg), *pr = tb_cv_image_cdata(ref, &sr);
+        for (int y = 0; y < h; y += 3)
+            for (int x = 0; x < w; x += 3) {
+                double e = (double)pg[(size_t)y * sg + (size_t)x] - (double)pr[(size_t)y * sr + (size_t)x];
+                sum_abs += fabs(e);
+                sum_signed += e;
+                count++;
+            }
+        n++;
+    }
+    fprintf(stderr, "  %ld frames; grey - BGR->grey: mean %.3f, mean |.| %.3f levels\n", n, sum_signed / count,
+            sum_abs / count);
+    CHECK(n == 61);
+    // swscale's BGR conversion rounds down (Y = 40 gives 27, not 27.95), so
+    // the luma path reads about a level brighter; without the stretch from
+    // video range the dark pool would differ by some 15 levels.
+    CHECK(fabs(sum_signed / count) < 2.5);
+    CHECK(sum_abs / count < 2.5);
+    tb_cv_image_destroy(grey);
+    tb_cv_image_destroy(bgr);
+    tb_cv_image_destroy(ref);
+    tb_cv_reader_destroy(rg);
+    tb_cv_reader_destroy(rc);
+    // The tracker writes the same times.
+    CHECK(VID_RUN("track %s/vfr.mp4 -o %s/vfr.csv --quiet 2>/dev/null", b, d, d) == 0);
+    vid_track tr;
+    snprintf(path, sizeof path, "%s/vfr.csv", d);
+    CHECK(vid_track_read(path, &tr) == 0);
+    CHECK(tr.n == 61);
+    for (size_t i = 0; i < tr.n; i++) CHECK_NEAR(tr.t[i], (double)(i + (i >= 20 ? 15 : 0)) / 30, 1e-3);
+    vid_track_free(&tr);
     return 0;
 }
 
