@@ -70,7 +70,10 @@ static void run_series(job *j, tb_sweep_series s, int nobody)
         *(nobody ? &pt->status_nobody : &pt->status) = st;
         if (st) {
             char *err = nobody ? pt->error_nobody : pt->error;
-            snprintf(err, sizeof pt->error, "%s", tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
+            const char *e = tb_last_error()[0] ? tb_last_error() : tb_status_str(st);
+            // The sweep names the pattern itself: drop the one steady adds.
+            const char *sep = strncmp(e, "pattern bias ", 13) == 0 ? strstr(e, ": ") : NULL;
+            snprintf(err, sizeof pt->error, "%s", sep ? sep + 2 : e);
             mark_failed(res);
             continue;
         }
