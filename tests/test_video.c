@@ -576,6 +576,8 @@ static int test_video_calib_file_errors(void)
         {"[image]\nwidth = 64.5\n", ":2:"},
         {"[image]\nwidth = 640\nheight = 480\n", "not a calibration"},
         {"[image]\nwidth = 640\nheight = 480\n[pool]\nh = 0 0 0 0 0 0 0 0 0\n", "singular"},
+        {"[image]\nwidth = 640\nheight = 480\n[pool]\nh = 1 0 0 0 0x1 0 0 0 1\n", ":5: [pool] h needs 9 finite numbers (hexadecimal"},
+        {"[image]\nwidth = 640\nheight = 480\n[roi]\npolygon = 0 0, 10 0, 10 inf\n", ":5: [roi] polygon needs at least 3 x y pairs of finite numbers (infinity"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         FILE *f = fopen(path, "w");

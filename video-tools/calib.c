@@ -228,6 +228,19 @@ static int parse_list(char *s, double *out, int max)
     return n;
 }
 
+// Why a list of numbers was refused, when one of them is written in a form
+// that is never accepted (hexadecimal, infinity): tb_number_note's text.
+static const char *list_note(const char *s)
+{
+    char *copy = strdup(s), *save = NULL;
+    const char *note = "";
+    if (!copy) return note;
+    for (char *tok = strtok_r(copy, " \t,", &save); tok && !note[0]; tok = strtok_r(NULL, " \t,", &save))
+        note = tb_number_note(tok);
+    free(copy);
+    return note;
+}
+
 enum { MAX_ROI = 1024 };
 
 static tb_status set_roi(tb_calib *c, const double *xy, int n)
@@ -308,16 +321,22 @@ tb_status tb_calib_load(const char *path, tb_calib **out)
             continue;
         }
         if (strcmp(section, "roi") == 0 && strcmp(key, "polygon") == 0) {
+            const char *note = list_note(val);
             int n = parse_list(val, roi, 2 * MAX_ROI);
             if (n < 6 || n % 2) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [roi] polygon needs at least 3 x y pairs of finite numbers", path, lineno);
+                st = tb_fail(TB_ERR_INPUT, "%s:%d: [roi] polygon needs at least 3 x y pairs of finite numbers%s", path,
+                             lineno, note);
                 break;
             }
             st = set_roi(c, roi, n / 2);
             continue;
         }
         if (strcmp(section, "pool") == 0 && strcmp(key, "h") == 0) {
-            if (parse_list(val, c->H, 9) != 9) { st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] h needs 9 finite numbers", path, lineno); break; }
+            const char *note = list_note(val);
+            if (parse_list(val, c->H, 9) != 9) {
+                st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] h needs 9 finite numbers%s", path, lineno, note);
+                break;
+            }
             have_h = 1;
             continue;
         }
