@@ -17,6 +17,7 @@
 #include "outfile.h"
 #include "tailbeat/batch.h"
 #include "tailbeat/traj.h"
+#include "gsl_policy.h"
 
 // --- effect table ---------------------------------------------------------------
 
@@ -329,7 +330,7 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
     const double t0 = now_s();
     tb_discover_opts o = opts ? *opts : tb_discover_opts_default();
     memset(out, 0, sizeof *out);
-    gsl_error_handler_t *old_handler = gsl_set_error_handler_off();
+    tb_gsl_errors_as_values();
     dz_campaign c;
     memset(&c, 0, sizeof c);
     int *train = NULL, *test = NULL;
@@ -639,7 +640,6 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
     out->simulations = c.nsim;
     out->elapsed_s = now_s() - t0;
 done:
-    gsl_set_error_handler(old_handler);
     campaign_free(&c);
     free(train);
     free(test);

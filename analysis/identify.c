@@ -21,6 +21,7 @@
 #include "csv.h"
 #include "rng.h"
 #include "tailbeat/sim.h"
+#include "gsl_policy.h"
 
 // ---------------------------------------------------------------------------
 // Parameter names
@@ -588,7 +589,7 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     tb_status st = TB_OK;
     if (!c.xs || !c.pred || !z || !cov || !w) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
     c.ys = c.xs ? c.xs + maxn : NULL;
-    gsl_error_handler_t *old = gsl_set_error_handler_off();
+    tb_gsl_errors_as_values();
     gsl_multifit_nlinear_fdf fdf = {residuals, NULL, NULL, (size_t)nres, (size_t)np, &c, 0, 0, 0};
     double best = INFINITY, bestz[TB_FIT_MAX_PARAM] = {0};
     unsigned long long rng = o->seed * 0x2545F4914F6CDD1Dull + 7;
@@ -676,7 +677,6 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
                      "; %d model evaluations failed during the fit (penalised)", c.failures);
         if (fitted) *fitted = c.work;
     }
-    gsl_set_error_handler(old);
     gsl_multifit_nlinear_free(w);
     gsl_matrix_free(cov);
     gsl_vector_free(z);

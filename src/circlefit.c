@@ -21,6 +21,7 @@
 #include <gsl/gsl_multilarge_nlinear.h>
 
 #include "tailbeat/orbit.h"
+#include "gsl_policy.h"
 
 tb_status tb_circle_hyper(const double *x, const double *y, size_t n, double c[3])
 {
@@ -258,7 +259,7 @@ tb_status tb_geom_fit(const double *x, const double *y, const double *tau, size_
 {
     if (np != 3 && np != 5) return tb_fail(TB_ERR_USAGE, "geometric fit: np must be 3 or 5, got %d", np);
     if (n <= (size_t)np) return tb_fail(TB_ERR_INPUT, "geometric fit: %zu points for %d parameters", n, np);
-    gsl_set_error_handler_off(); // GSL's default handler aborts; errors here are values
+    tb_gsl_errors_as_values();
     lm_data d = {x, y, np == 5 ? tau : NULL, n, np, 0, 0, 1, 1, NULL, NULL, NULL};
     for (size_t i = 0; i < n; i++) { d.mx += x[i]; d.my += y[i]; }
     d.mx /= (double)n;

@@ -23,6 +23,7 @@
 #include <gsl/gsl_rng.h>
 
 #include "circlefit.h"
+#include "gsl_policy.h"
 
 #define TWO_PI (2 * M_PI)
 
@@ -374,7 +375,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
     if (!out) return tb_fail(TB_ERR_USAGE, "orbit: no result to fill");
     tb_orbit_opts o = opts ? *opts : tb_orbit_opts_default();
     clear_result(out);
-    gsl_set_error_handler_off(); // GSL's default handler aborts; errors here are values
+    tb_gsl_errors_as_values();
     if (!tr || !tr->col[TB_COL_T] || !tr->col[TB_COL_X] || !tr->col[TB_COL_Y])
         return tb_fail(TB_ERR_INPUT, "orbit: the trajectory needs columns t, x and y");
     if (o.bootstrap < 0 || o.bootstrap > 1000000)
