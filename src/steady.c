@@ -5,9 +5,11 @@
 // F(z) = P(z) - z = 0 by quasi-Newton shooting: a finite-difference Jacobian
 // once, then Broyden's rank-one updates (one cycle per iteration), first with
 // loose integrator tolerances to get near the orbit cheaply, then with the
-// requested tolerances to polish. The body's pose then changes by the same
-// rigid motion (rotation dpsi, displacement d) every cycle, which is a
-// rotation about a fixed centre: radius and turning period follow exactly.
+// requested tolerances to polish. The shooting starts from the orbit of the
+// cycle-averaged model, found without integrating and usually close enough
+// for the loose phase to end after the Jacobian. The body's pose then changes
+// by the same rigid motion (rotation dpsi, displacement d) every cycle, which
+// is a rotation about a fixed centre: radius and turning period follow exactly.
 #include "tailbeat/steady.h"
 
 #include <math.h>
@@ -17,7 +19,7 @@
 
 #include "tailbeat/sim.h"
 
-enum { NZ_MAX = 4, NSAMP_MAX = 4096 };
+enum { NZ_MAX = 4, NSAMP_MAX = 4096, NPH = 16 /* phases of the averaged model */ };
 
 tb_steady_opts tb_steady_opts_default(void)
 {
@@ -102,12 +104,13 @@ static tb_status jacobian(shooter *sh, const double *z, const double *F0, double
 
 // Quasi-Newton iterations until the scaled residual is below tol. On entry
 // F, res hold F(z); J a Jacobian estimate, refreshed by finite differences when
-// a step fails to reduce the residual.
+// a step fails to reduce the residual. `fresh`: J is a finite-difference
+// Jacobian at the current z (a failed step then backtracks instead of
+// recomputing the same Jacobian).
 static tb_status iterate(shooter *sh, double *z, double *F, double *res, double J[NZ_MAX][NZ_MAX], double tol,
-                         double rtol, int sample, int max_iter, int *iters, double *yend)
+                         double rtol, int sample, int max_iter, int *iters, double *yend, int fresh)
 {
     const int nz = sh->nz;
-    int fresh = 0; // J is a finite-difference Jacobian at the current z
     while (*res >= tol) {
         if (*iters >= max_iter)
             return tb_fail(TB_ERR_SOLVER, "steady: Newton shooting did not converge in %d iterations (residual %.3g)",
@@ -162,6 +165,131 @@ static tb_status iterate(shooter *sh, double *z, double *F, double *res, double 
     return TB_OK;
 }
 
+// Cycle-averaged model. Write the periodic body state as z(t) = zbar +
+// zeta(t), zeta of zero mean, at the phases t_k = k T / NPH. Its mean
+// accelerations G = mean_k f(t_k, zbar + zeta_k) vanish, and zeta is the
+// integral of the zero-mean part of f. Alternating the two (zbar by Newton on
+// G with zeta fixed, then zeta from f) converges to a spectral collocation of
+// the orbit, accurate enough to start the shooting close to it (scaled
+// residual 1e-6 to 1e-5 instead of ~3e-2 after a cycle from rest), for the
+// cost of about two cycles in right-hand side evaluations.
+
+// G for zbar, zeta (the tail on its periodic response). With znew, also the
+// oscillation these accelerations drive: their zero-mean part integrated
+// term by term in its discrete Fourier series.
+static int averaged(const shooter *sh, const double zbar[3], const double zeta[NPH][3], double G[3],
+                    double znew[NPH][3])
+{
+    const tb_model *m = sh->m;
+    double y[TB_NSTATE_MAX] = {0}, yd[TB_NSTATE_MAX], g[NPH][3];
+    G[0] = G[1] = G[2] = 0;
+    for (int k = 0; k < NPH; k++) {
+        double t = sh->T * k / NPH;
+        for (int i = 0; i < 3; i++) y[3 + i] = zbar[i] + zeta[k][i];
+        if (m->nstate == 7) y[6] = tb_model_tail_periodic(m, t);
+        if (tb_model_rhs(m, t, y, yd, NULL)) return 1;
+        for (int i = 0; i < 3; i++) {
+            g[k][i] = yd[3 + i];
+            G[i] += yd[3 + i] / NPH;
+        }
+    }
+    if (!znew) return 0;
+    double cs[NPH], sn[NPH], w = 2 * M_PI / sh->T;
+    for (int j = 0; j < NPH; j++) {
+        cs[j] = cos(2 * M_PI * j / NPH);
+        sn[j] = sin(2 * M_PI * j / NPH);
+    }
+    memset(znew, 0, sizeof(double[NPH][3]));
+    for (int n = 1; n < NPH / 2; n++) // the Nyquist term has no well-defined integral
+        for (int i = 0; i < 3; i++) {
+            // c = sum_k g_k e^(-i n 2 pi k / NPH) / NPH; zeta_k += 2 Re(c / (i n w) e^(i n 2 pi k / NPH)).
+            double re = 0, im = 0;
+            for (int k = 0; k < NPH; k++) {
+                re += g[k][i] * cs[n * k % NPH];
+                im -= g[k][i] * sn[n * k % NPH];
+            }
+            double ar = im / (NPH * n * w), ai = -re / (NPH * n * w);
+            for (int k = 0; k < NPH; k++) znew[k][i] += 2 * (ar * cs[n * k % NPH] - ai * sn[n * k % NPH]);
+        }
+    return 0;
+}
+
+// |G| in the residual's units (the velocity change over a cycle, scaled).
+static double averaged_norm(const shooter *sh, const double G[3])
+{
+    double s = 0;
+    for (int i = 0; i < 3; i++) {
+        double q = G[i] * sh->T / sh->scale[i];
+        s += q * q;
+    }
+    return sqrt(s / 3);
+}
+
+// Solves G(zbar) = 0 with zeta fixed by pseudo-transient continuation:
+// implicit Euler steps of zbar' = G(zbar) whose size dt grows as G falls, so
+// it ends as Newton's method. Plain Newton from rest fails: the drag has no
+// slope there. Returns 1 on failure.
+static int averaged_solve(const shooter *sh, double zbar[3], const double zeta[NPH][3], double dt)
+{
+    double G[3];
+    if (averaged(sh, zbar, zeta, G, NULL)) return 1;
+    double gn = averaged_norm(sh, G);
+    for (int it = 0; it < 60; it++) {
+        if (gn < 1e-8) return 0;
+        double J[NZ_MAX][NZ_MAX]; // -dG/dzbar
+        for (int j = 0; j < 3; j++) {
+            double zp[3] = {zbar[0], zbar[1], zbar[2]}, Gp[3], h = 1e-7 * sh->scale[j];
+            zp[j] += h;
+            if (averaged(sh, zp, zeta, Gp, NULL)) return 1;
+            for (int i = 0; i < 3; i++) J[i][j] = -(Gp[i] - G[i]) / h;
+        }
+        for (;;) {
+            double A[NZ_MAX][NZ_MAX], b[NZ_MAX], dz[NZ_MAX], zt[3], Gt[3];
+            memcpy(A, J, sizeof A);
+            for (int i = 0; i < 3; i++) {
+                A[i][i] += 1 / dt;
+                b[i] = G[i];
+            }
+            if (solve_dense(3, A, b, dz)) return 1;
+            for (int i = 0; i < 3; i++) zt[i] = zbar[i] + dz[i];
+            if (!averaged(sh, zt, zeta, Gt, NULL)) {
+                double gt = averaged_norm(sh, Gt);
+                if (gt < gn) {
+                    dt *= fmax(2, fmin(10, gn / gt));
+                    memcpy(zbar, zt, sizeof zt);
+                    memcpy(G, Gt, sizeof Gt);
+                    gn = gt;
+                    break;
+                }
+            }
+            if ((dt *= 0.25) < 1e-3 * sh->T) return 1;
+        }
+    }
+    return 1;
+}
+
+// The state at t = 0 on the averaged model's orbit into z[0..2], starting
+// from rest. Returns 1 when it does not converge (z is then unchanged).
+static int averaged_start(const shooter *sh, double *z)
+{
+    double zeta[NPH][3] = {{0}}, G[3], zbar[3] = {0, 0, 0}, z0[3] = {0, 0, 0};
+    for (int pass = 0; pass < 40; pass++) {
+        // From rest the first solve needs small steps; later ones start close.
+        if (averaged_solve(sh, zbar, zeta, pass ? 1e6 * sh->T : sh->T) || averaged(sh, zbar, zeta, G, zeta)) return 1;
+        double d = 0;
+        for (int i = 0; i < 3; i++) {
+            double q = (zbar[i] + zeta[0][i] - z0[i]) / sh->scale[i];
+            d += q * q;
+            z0[i] = zbar[i] + zeta[0][i];
+        }
+        if (sqrt(d / 3) < 1e-6) {
+            memcpy(z, z0, sizeof z0);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_steady *out)
 {
     static _Thread_local double ts_buf[NSAMP_MAX], ys_buf[NSAMP_MAX * TB_NSTATE_MAX];
@@ -193,8 +321,14 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
         memcpy(z, o.guess, (size_t)sh.nz * sizeof(double));
         if (sh.nz == 4 && o.guess[3] == 0) z[3] = tb_model_tail_periodic(m, 0);
     }
-    // Warm-up from rest: plain cycles put the shooting near the orbit.
-    for (int k = 0; k < o.warmup_cycles && !o.has_guess && st == TB_OK; k++) {
+    // Start on the averaged model's orbit, or else warm up from rest: plain
+    // cycles put the shooting near the orbit. Small amplitudes (below the
+    // 0.05 rad floor of the scales) keep the warm-up: there the integrator's
+    // absolute tolerance, not the Newton tolerance, limits what is resolved,
+    // and Newton started close to the orbit settles on patterns that from
+    // rest are rightly rejected (test steady_tiny_amplitude).
+    const int averaged_ok = !o.has_guess && st == TB_OK && a >= 0.05 && averaged_start(&sh, z) == 0;
+    for (int k = 0; k < o.warmup_cycles && !o.has_guess && !averaged_ok && st == TB_OK; k++) {
         st = residual(&sh, z, F, &res, y, 0);
         memcpy(z, y + 3, (size_t)sh.nz * sizeof(double));
     }
@@ -202,10 +336,10 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
     if (st == TB_OK) st = jacobian(&sh, z, F, J, loose_rtol);
     // Loose tolerances first, then the requested ones.
     if (st == TB_OK && loose_rtol > o.rtol)
-        st = iterate(&sh, z, F, &res, J, fmax(1e-5, o.newton_tol), loose_rtol, 0, o.max_iter, &iters, y);
+        st = iterate(&sh, z, F, &res, J, fmax(1e-5, o.newton_tol), loose_rtol, 0, o.max_iter, &iters, y, 1);
     if (st == TB_OK) st = tb_integrator_set_tolerances(sh.it, o.rtol, o.atol);
     if (st == TB_OK) st = residual(&sh, z, F, &res, y, 1);
-    if (st == TB_OK) st = iterate(&sh, z, F, &res, J, o.newton_tol, o.rtol, 1, o.max_iter, &iters, y);
+    if (st == TB_OK) st = iterate(&sh, z, F, &res, J, o.newton_tol, o.rtol, 1, o.max_iter, &iters, y, loose_rtol <= o.rtol);
     if (st) goto done;
 
     {

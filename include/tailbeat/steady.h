@@ -17,7 +17,7 @@ typedef struct tb_steady_opts {
     double rtol, atol;       ///< integrator tolerances (default 1e-8, 1e-10)
     double newton_tol;       ///< on the scaled periodicity residual (default 1e-9)
     int max_iter;            ///< quasi-Newton iterations (default 40)
-    int warmup_cycles;       ///< plain cycles from rest before Newton (default 1)
+    int warmup_cycles;       ///< plain cycles from rest before Newton when the averaged-model start is not used (default 1)
     int samples;             ///< samples of the final cycle for averages (default 128)
     bool has_guess;          ///< start the shooting from `guess` instead of warming up from rest
     double guess[4];         ///< body state (u, v, r[, alpha]) at t = 0, e.g. a neighbouring pattern's
