@@ -128,6 +128,13 @@ static tb_status iterate(shooter *sh, double *z, double *F, double *res, double 
             if (!fresh) break; // a Broyden Jacobian may be poor: refresh it first
         }
         if (!(rt < *res)) {
+            if (fresh && *res < 10 * tol) {
+                // Within a decade of the tolerance the integration's own
+                // error (rtol) is what is left: no step can reduce it, and
+                // the orbit is as good as the integration resolves. The
+                // trials overwrote the samples: take them again from z.
+                return residual(sh, z, F, res, yend, sample);
+            }
             if (fresh) return tb_fail(TB_ERR_SOLVER, "steady: Newton shooting stalled at residual %.3g", *res);
             tb_status st = jacobian(sh, z, F, J, rtol);
             if (st) return st;

@@ -244,6 +244,45 @@ static int test_pattern_validation(void)
     return 0;
 }
 
+// With the servo lag (a fourth periodic state) the tight integration's error
+// sets a residual floor near the Newton tolerance: the shooting used to stall
+// there and fail on about one pattern in ten. Every pattern of a grid over the
+// sweep range and servo constants must solve, and agree with a solve at 100x
+// tighter tolerances.
+static int test_steady_servo_lag_converges(void)
+{
+    tb_robot rb = tb_robot_default();
+    const double taus[] = {0.02, 0.06, 0.1}, bias[] = {10, 17.5, 25}, amp[] = {5, 10, 15}, freq[] = {0.5, 0.7, 1.1};
+    int solved = 0;
+    double worst = 0;
+    for (int it = 0; it < 3; it++)
+        for (int b = 0; b < 3; b++)
+            for (int a = 0; a < 3; a++)
+                for (int f = 0; f < 3; f++) {
+                    tb_pattern p = tb_pattern_deg(bias[b], amp[a], freq[f]);
+                    tb_model_opts mo = tb_model_opts_default();
+                    mo.fx.servo_tau_s = taus[it];
+                    tb_model m;
+                    CHECK_OK(tb_model_init(&m, &rb, &p, &mo));
+                    tb_steady s, r;
+                    tb_steady_opts tight = tb_steady_opts_default();
+                    tight.rtol = 1e-10;
+                    tight.atol = 1e-12;
+                    tight.newton_tol = 1e-10;
+                    if (tb_steady_solve(&m, NULL, &s) != TB_OK) {
+                        fprintf(stderr, "  tau %g: %s\n", taus[it], tb_last_error());
+                        continue;
+                    }
+                    CHECK_OK(tb_steady_solve(&m, &tight, &r));
+                    solved++;
+                    worst = fmax(worst, fmax(fabs(s.radius_m / r.radius_m - 1), fabs(s.period_s / r.period_s - 1)));
+                }
+    fprintf(stderr, "  %d of 81 solved; worst relative difference from the tight solve %.2g\n", solved, worst);
+    CHECK(solved == 81);
+    CHECK(worst < 1e-3);
+    return 0;
+}
+
 // Tiny amplitudes: speed is proportional to amplitude in the small-amplitude
 // limit (thrust ~ (A f)^2 against quadratic drag), so 0.01 deg must swim a
 // tenth as fast as 0.1 deg. The residual scale used to have a fixed floor, so
