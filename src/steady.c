@@ -302,6 +302,23 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
     static _Thread_local double ts_buf[NSAMP_MAX], ys_buf[NSAMP_MAX * TB_NSTATE_MAX];
     tb_steady_opts o = opts ? *opts : tb_steady_opts_default();
     memset(out, 0, sizeof *out);
+    if (m->nstate == 7) {
+        // With the servo lag, the periodic orbit is exactly that of the
+        // rigid-servo model driven by the servo's periodic response (a first-
+        // order lag on a sinusoid: gain 1/sqrt(1 + (w tau)^2), delay
+        // atan(w tau)). Solving that spares the integration the servo state,
+        // whose error the tail acceleration alpha'' = (cmd' - alpha') / tau
+        // amplifies by 1/tau^2 (at rtol 1e-8 the radius was only good to 1e-4).
+        tb_model m6 = *m;
+        const double wt = 2 * M_PI * m->pat.freq_hz * m->opts.fx.servo_tau_s;
+        m6.nstate = 6;
+        m6.opts.fx.servo_tau_s = 0;
+        m6.opts.fx.flex_gain /= sqrt(1 + wt * wt);
+        m6.opts.fx.flex_lag_rad += atan(wt);
+        tb_status st = tb_steady_solve(&m6, &o, out);
+        if (st == TB_OK) out->state[6] = tb_model_tail_periodic(m, 0);
+        return st;
+    }
     shooter sh = {.m = m, .T = 1.0 / m->pat.freq_hz, .nz = m->nstate - 3, .ts = ts_buf, .ys = ys_buf};
     sh.ns = o.samples < 16 ? 16 : o.samples > NSAMP_MAX ? NSAMP_MAX : o.samples;
     for (int k = 0; k < sh.ns; k++) sh.ts[k] = sh.T * k / sh.ns;

@@ -244,11 +244,11 @@ static int test_pattern_validation(void)
     return 0;
 }
 
-// With the servo lag (a fourth periodic state) the tight integration's error
-// sets a residual floor near the Newton tolerance: the shooting used to stall
-// there and fail on about one pattern in ten. Every pattern of a grid over the
-// sweep range and servo constants must solve, and agree with a solve at 100x
-// tighter tolerances.
+// With the servo lag (a fourth periodic state) the shooting used to stall at
+// the integration's error and fail on about one pattern in ten, and the radius
+// was only good to 1e-4. Every pattern of a grid over the sweep range and
+// servo constants must solve and agree with a solve at 100x tighter
+// tolerances; and the orbit must be periodic for the full servo model.
 static int test_steady_servo_lag_converges(void)
 {
     tb_robot rb = tb_robot_default();
@@ -279,7 +279,27 @@ static int test_steady_servo_lag_converges(void)
                 }
     fprintf(stderr, "  %d of 81 solved; worst relative difference from the tight solve %.2g\n", solved, worst);
     CHECK(solved == 81);
-    CHECK(worst < 1e-3);
+    CHECK(worst < 1e-4);
+    // Independently: the full 7-state model (servo state integrated), started
+    // on the solved orbit, returns to it after a cycle and turns by dpsi.
+    tb_pattern p = tb_pattern_deg(20, 15, 0.9);
+    tb_model_opts mo = tb_model_opts_default();
+    mo.fx.servo_tau_s = 0.05;
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &p, &mo));
+    CHECK(m.nstate == 7);
+    tb_steady s;
+    CHECK_OK(tb_steady_solve(&m, NULL, &s));
+    tb_integrator *it = NULL;
+    CHECK_OK(tb_integrator_create(&m, 1e-11, 1e-13, &it));
+    double y0[TB_NSTATE_MAX] = {0}, y1[TB_NSTATE_MAX];
+    for (int i = 3; i < 7; i++) y0[i] = s.state[i];
+    tb_status st = tb_integrator_run(it, 0, y0, 1 / p.freq_hz, y1, 0, NULL, NULL);
+    tb_integrator_destroy(it);
+    CHECK_OK(st);
+    for (int i = 3; i < 6; i++) CHECK_NEAR(y1[i], y0[i], 1e-7);
+    CHECK_NEAR(y1[6], y0[6], 1e-9);
+    CHECK_NEAR(y1[2], s.dpsi_rad, 1e-6 * fabs(s.dpsi_rad));
     return 0;
 }
 
