@@ -465,6 +465,17 @@ static int test_video_reader_grey_levels_and_times(void)
     CHECK(tr.n == 61);
     for (size_t i = 0; i < tr.n; i++) CHECK_NEAR(tr.t[i], (double)(i + (i >= 20 ? 15 : 0)) / 30, 1e-3);
     vid_track_free(&tr);
+    // A raw H.264 stream has no timestamps: the nominal rate from 0, said so.
+    CHECK(tb_test_sh("ffmpeg -v error -i %s/pool.mp4 -c copy -f h264 -y %s/raw.h264", d, d) == 0);
+    CHECK(VID_RUN("track %s/raw.h264 -o %s/raw.csv --quiet", b, d, d) == 0);
+    snprintf(path, sizeof path, "%s/raw.csv", d);
+    CHECK(vid_track_read(path, &tr) == 0);
+    CHECK(tr.n == 61);
+    for (size_t i = 0; i < tr.n; i++) CHECK_NEAR(tr.t[i], i / 30.0, 1e-6);
+    vid_track_free(&tr);
+    char txt[4096];
+    vid_slurp(path, txt, sizeof txt);
+    CHECK(strstr(txt, "# timestamps: 61 frames had no presentation time") != NULL);
     return 0;
 }
 

@@ -177,73 +177,22 @@ static tb_status write_png_overlay(tracker *k, const tb_traj *out, const char *p
     return tb_cv_imwrite(path, k->overlay);
 }
 
-static int cmp_double(const void *a, const void *b)
+// Frames the stream gives no presentation time for (rare: the reader reports
+// each frame's best-effort timestamp) get the previous time plus the nominal
+// frame duration, and the metadata says so.
+static void fill_missing_times(tb_traj *out, double dt_nom)
 {
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
-// Presentation times of every video packet of the file, sorted (ffprobe reads
-// the container without decoding). Returns the count, or -1.
-static long packet_times(const char *video, double **out)
-{
-    *out = NULL;
-    char cmd[8400], q[8192];
-    size_t k = 0;
-    for (const char *p = video; *p && k + 5 < sizeof q; p++) {
-        if (*p == '\'') { memcpy(q + k, "'\\''", 4); k += 4; }
-        else q[k++] = *p;
-    }
-    q[k] = '\0';
-    snprintf(cmd, sizeof cmd, "ffprobe -v error -select_streams v:0 -show_entries packet=pts_time -of csv=p=0 '%s' 2>/dev/null", q);
-    FILE *p = popen(cmd, "r");
-    if (!p) return -1;
-    size_t n = 0, cap = 1024;
-    double *t = malloc(sizeof(double) * cap);
-    char line[128];
-    bool ok = t != NULL;
-    while (ok && fgets(line, sizeof line, p)) {
-        double v;
-        if (sscanf(line, "%lf", &v) != 1) { ok = false; break; }
-        if (n == cap) {
-            double *g = realloc(t, sizeof(double) * (cap *= 2));
-            if (!g) { ok = false; break; }
-            t = g;
-        }
-        t[n++] = v;
-    }
-    if (pclose(p) != 0) ok = false;
-    if (!ok || n == 0) { free(t); return -1; }
-    qsort(t, n, sizeof(double), cmp_double);
-    *out = t;
-    return (long)n;
-}
-
-// OpenCV gives no timestamp for the frames drained from the decoder at the
-// end of the stream. Their presentation times are the container's last
-// packet times when every packet became a frame; otherwise, the previous
-// time plus the nominal frame duration (said so in the metadata).
-static void fill_missing_times(const char *video, tb_traj *out, double dt_nom)
-{
-    double *T = out->col[TB_COL_T], *pts = NULL;
+    double *T = out->col[TB_COL_T];
     long missing = 0, n = (long)out->n;
-    for (long i = 0; i < n; i++) missing += isnan(T[i]);
+    for (long i = 0; i < n; i++)
+        if (isnan(T[i])) {
+            T[i] = i > 0 ? T[i - 1] + dt_nom : 0;
+            missing++;
+        }
     if (!missing) return;
-    long np = packet_times(video, &pts);
-    bool from_container = np == n;
-    for (long i = 0; i < n; i++) {
-        if (!isnan(T[i])) continue;
-        if (from_container) T[i] = pts[i];
-        else T[i] = (i > 0 ? T[i - 1] : 0) + dt_nom;
-    }
-    // A container time that is not after its predecessor is not usable either.
-    for (long i = 1; i < n; i++)
-        if (!(T[i] > T[i - 1])) { from_container = false; T[i] = T[i - 1] + dt_nom; }
-    char buf[200];
-    snprintf(buf, sizeof buf, "%ld frames at the end had no decoder timestamp: %s", missing,
-             from_container ? "taken from the container's packet times" : "previous time + 1/fps");
+    char buf[160];
+    snprintf(buf, sizeof buf, "%ld frames had no presentation time: previous time + 1/fps", missing);
     tb_traj_set_meta(out, "timestamps", buf);
-    free(pts);
 }
 
 tb_status tb_video_size(const char *video, int *width, int *height)
@@ -357,7 +306,7 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
         }
         // Untimed frames are predicted from the previous one until filled in.
         bool untimed = isnan(t);
-        if (untimed) t = (frame_no > 0 ? prev_t : 0) + dt_nom;
+        if (untimed) t = frame_no > 0 ? prev_t + dt_nom : 0;
         if (frame_no > 0 && t - prev_t > 1.5 * dt_nom) {
             if (!gaps) first_gap_t = prev_t;
             gaps++;
@@ -446,7 +395,7 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
     sum->frames = frame_no;
     if (st == TB_OK && k->writer) st = tb_cv_writer_close(k->writer);
     if (st == TB_OK && o.overlay_path && !overlay_video && frame_no > 0) st = write_png_overlay(k, out, o.overlay_path, sum);
-    if (frame_no > 0) fill_missing_times(video, out, dt_nom);
+    if (frame_no > 0) fill_missing_times(out, dt_nom);
     if (st == TB_OK && frame_no > 0) {
         char buf[64];
         snprintf(buf, sizeof buf, "%.6g", thr);
