@@ -179,7 +179,10 @@ struct av_source {
 static tb_status av_open(av_source &s, const char *path, int threads, bool keys_only)
 {
     s.close();
-    av_log_set_level(AV_LOG_QUIET); // FFmpeg's own messages would duplicate ours
+    // FFmpeg's own messages would duplicate ours; TB_FFMPEG_LOG=1 shows its
+    // warnings and errors, for looking into a strange file.
+    const char *log = getenv("TB_FFMPEG_LOG");
+    av_log_set_level(log && *log && std::strcmp(log, "0") != 0 ? AV_LOG_WARNING : AV_LOG_QUIET);
     int e = avformat_open_input(&s.fmt, path, nullptr, nullptr);
     if (e < 0)
         return tb_fail(TB_ERR_INPUT, "%s: not a video FFmpeg can open (unknown format: %s)", path, av_error_text(e).c_str());
