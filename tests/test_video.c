@@ -389,6 +389,9 @@ static int test_video_render_and_track_short_clip(void)
     vid_track_free(&tr);
     vid_truth_free(&tu);
     CHECK(VID_RUN("track %s/pool.mp4 --roi 10,10,100,10,100,100 -o %s/roi.csv --quiet 2>/dev/null", b, d, d) == 1);
+    // A polygon far larger than the frame is the whole frame (its vertices
+    // once overflowed the conversion to int and left an empty region).
+    CHECK(VID_RUN("track %s/pool.mp4 --roi -1e12,-1e12,1e12,-1e12,1e12,1e12,-1e12,1e12 -o %s/big.csv --quiet", b, d, d) == 0);
     // --mog2 and an overlay video work on the same clip.
     CHECK(VID_RUN("track %s/pool.mp4 --mog2 -o %s/mog.csv --overlay %s/overlay.mp4 --quiet", b, d, d, d) == 0);
     snprintf(path, sizeof path, "%s/overlay.mp4", d);

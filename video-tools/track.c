@@ -147,6 +147,10 @@ static tb_status setup_roi(tracker *k, const tb_track_opts *o, const tb_calib *c
         x0 = fmin(x0, k->roi[2 * i]); x1 = fmax(x1, k->roi[2 * i]);
         y0 = fmin(y0, k->roi[2 * i + 1]); y1 = fmax(y1, k->roi[2 * i + 1]);
     }
+    // Clamped to just beyond the frame first: a far-off vertex (a polygon in
+    // other units, say) must not overflow the conversion to int.
+    x0 = fmin(fmax(x0, -2.0), w + 2.0); x1 = fmin(fmax(x1, -2.0), w + 2.0);
+    y0 = fmin(fmax(y0, -2.0), h + 2.0); y1 = fmin(fmax(y1, -2.0), h + 2.0);
     tb_cv_rect b = {(int)floor(x0) - 1, (int)floor(y0) - 1, (int)ceil(x1 - x0) + 3, (int)ceil(y1 - y0) + 3};
     k->roi_box = clip(b, full);
     if (k->roi_box.w < 2 || k->roi_box.h < 2)
