@@ -482,6 +482,50 @@ static int test_video_reader_grey_levels_and_times(void)
     return 0;
 }
 
+// Pixel formats and codecs other than 8-bit 4:2:0 H.264 (10-bit, full-range
+// MJPEG, raw BGR, PNG, 4:4:4, grey, MPEG-4 part 2) give the same track as the
+// original clip, with the same times.
+static int test_video_reader_pixel_formats(void)
+{
+    const char *d = vid_dir(), *b = tb_test_bin();
+    CHECK(VID_RUN("sim --bias-deg 30 --amp-deg 20 --freq-hz 1.1 --t-end 1.5 --from 0.3,-0.2,0.5,0.12,0,0 -o %s/sim.csv", b, d) == 0);
+    CHECK(VID_RUN("render %s/sim.csv --occlusion-rate-hz 0 -o %s/pool.mp4", b, d, d) == 0);
+    CHECK(VID_RUN("track %s/pool.mp4 -o %s/ref.csv --quiet", b, d, d) == 0);
+    char path[1024];
+    snprintf(path, sizeof path, "%s/ref.csv", d);
+    vid_track ref;
+    CHECK(vid_track_read(path, &ref) == 0);
+    CHECK(ref.n == 46);
+    static const char *const specs[][2] = {
+        {"-c:v libx264 -pix_fmt yuv420p10le", "x10.mp4"}, {"-c:v mjpeg -pix_fmt yuvj420p", "mj.avi"},
+        {"-c:v rawvideo -pix_fmt bgr24", "raw.avi"},       {"-c:v png", "png.mov"},
+        {"-c:v libx264 -pix_fmt yuv444p", "y444.mp4"},      {"-c:v libx264 -pix_fmt gray", "grey.mp4"},
+        {"-c:v mpeg4 -q:v 2", "m4.mp4"},
+    };
+    for (size_t k = 0; k < sizeof specs / sizeof specs[0]; k++) {
+        if (tb_test_sh("ffmpeg -v error -i %s/pool.mp4 %s -y %s/%s", d, specs[k][0], d, specs[k][1]) != 0) {
+            fprintf(stderr, "  (ffmpeg cannot write %s here: skipped)\n", specs[k][1]);
+            continue;
+        }
+        CHECK(VID_RUN("track %s/%s -o %s/f.csv --quiet", b, d, specs[k][1], d) == 0);
+        snprintf(path, sizeof path, "%s/f.csv", d);
+        vid_track tr;
+        CHECK(vid_track_read(path, &tr) == 0);
+        CHECK(tr.n == ref.n);
+        double worst = 0;
+        for (size_t i = 0; i < tr.n; i++) {
+            CHECK_NEAR(tr.t[i], ref.t[i], 1e-6);
+            CHECK(tr.ok[i] == ref.ok[i]);
+            if (tr.ok[i] > 0.5) worst = fmax(worst, hypot(tr.px[i] - ref.px[i], tr.py[i] - ref.py[i]));
+        }
+        fprintf(stderr, "  %s: %zu frames, largest deviation %.3f px\n", specs[k][1], tr.n, worst);
+        CHECK(worst < 0.5);
+        vid_track_free(&tr);
+    }
+    vid_track_free(&ref);
+    return 0;
+}
+
 // Bad input: missing file, not a video, zero frames, a truncated video (what
 // was read is written, where it stopped is said, exit 1), no target, a
 // calibration for another image size, bad usage.
