@@ -45,9 +45,12 @@ AV_LIBS    := $(shell pkg-config --libs $(AV_PKGS) 2>/dev/null || echo -lavforma
 GSL_LIBS   := $(shell pkg-config --libs gsl 2>/dev/null || echo -lgsl -lgslcblas)
 SUN_LIBS   = -lsundials_cvodes -lsundials_nvecserial \
              $(shell test -e /usr/lib/x86_64-linux-gnu/libsundials_core.so && echo -lsundials_core)
+# Another SUNDIALS: make SUN_CPPFLAGS=-I... SUN_LIBS="-L... -lsundials_cvodes
+# -lsundials_nvecserial -lsundials_core" (scripts/check-sundials7.sh does so).
+SUN_CPPFLAGS =
 LIBS       = $(SUN_LIBS) $(GSL_LIBS) $(CV_LIBS) $(AV_LIBS) -lstdc++ -lm -lpthread
 
-CPPFLAGS = -Iinclude -Isrc -Ivideo-tools -Ianalysis -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
+CPPFLAGS = -Iinclude -Isrc -Ivideo-tools -Ianalysis $(SUN_CPPFLAGS) -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
 CFLAGS   = -std=c11 $(WARN) $(OPT) -ffp-contract=off -MMD -MP $(PKG_CFLAGS)
 CXXFLAGS = -std=c++17 $(CXXWARN) $(OPT) -ffp-contract=off -MMD -MP $(CV_CFLAGS)
 LDFLAGS  = $(SANLD)
