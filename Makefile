@@ -68,7 +68,7 @@ BIN  = $(BUILD)/tailbeat
 TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
 
-.PHONY: all test test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
+.PHONY: all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
 all: $(LIB) $(BIN)
 
@@ -126,13 +126,19 @@ deps:
 
 # Full suite, then the whole suite again under the sanitizers, then a short
 # fuzz run of every reader.
+# The builds use every core (the suite itself runs one test at a time).
+NPROC := $(shell nproc 2>/dev/null || echo 2)
 test: deps
-	$(MAKE) --no-print-directory all $(TESTBIN)
+	$(MAKE) --no-print-directory -j$(NPROC) all $(TESTBIN)
 	TB_BIN=$(abspath $(BIN)) $(TESTBIN)
+	$(MAKE) --no-print-directory -j$(NPROC) SAN=1 test-build
 	$(MAKE) --no-print-directory SAN=1 test-san
+	$(MAKE) --no-print-directory -j$(NPROC) $(FUZZ_TARGETS)
 	$(MAKE) --no-print-directory fuzz-smoke
 
 SAN_ENV = ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 TB_SAN=1
+
+test-build: all $(TESTBIN)
 
 test-san: all $(TESTBIN)
 	$(SAN_ENV) TB_BIN=$(abspath $(BIN)) $(TESTBIN)

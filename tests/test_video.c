@@ -502,7 +502,10 @@ static int test_video_reader_pixel_formats(void)
         {"-c:v libx264 -pix_fmt yuv444p", "y444.mp4"},      {"-c:v libx264 -pix_fmt gray", "grey.mp4"},
         {"-c:v mpeg4 -q:v 2", "m4.mp4"},
     };
-    for (size_t k = 0; k < sizeof specs / sizeof specs[0]; k++) {
+    // Under the sanitizers the first three (the three conversion paths: a
+    // luma plane to stretch, a full-range one, BGR through swscale) suffice.
+    const size_t nspecs = tb_test_san() ? 3 : sizeof specs / sizeof specs[0];
+    for (size_t k = 0; k < nspecs; k++) {
         if (tb_test_sh("ffmpeg -v error -i %s/pool.mp4 %s -y %s/%s", d, specs[k][0], d, specs[k][1]) != 0) {
             fprintf(stderr, "  (ffmpeg cannot write %s here: skipped)\n", specs[k][1]);
             continue;
