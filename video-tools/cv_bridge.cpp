@@ -609,14 +609,17 @@ static bool seek_frame(av_source &s, long index, double fps)
 tb_status tb_cv_median_background(tb_cv_reader *r, int nsamples, tb_cv_image *bg, double *noise)
 {
     CV_TRY
-    prefetch_stop(r); // the samples are read here, not by the worker
+    // The samples are read here, not by the worker, from the first frame
+    // (a reader nothing has been read from is there already).
+    const bool at_start = !r->worker.joinable() && r->src.frames == 0 && !r->src.ended;
+    prefetch_stop(r);
     if (nsamples < 3) nsamples = 3;
     if (nsamples > 255) nsamples = 255;
     long n = r->nframes;
     tb_status st = TB_OK;
     std::vector<cv::Mat> samples;
     cv::Mat grey;
-    if ((st = reader_reopen(r))) return st;
+    if (!at_start && (st = reader_reopen(r))) return st;
     av_source &s = r->src;
     if (n < 0) { // unknown length: count the packets
         n = count_packets(s);
