@@ -181,24 +181,6 @@ static tb_status write_png_overlay(tracker *k, const tb_traj *out, const char *p
     return tb_cv_imwrite(path, k->overlay);
 }
 
-// Frames the stream gives no presentation time for (rare: the reader reports
-// each frame's best-effort timestamp) get the previous time plus the nominal
-// frame duration, and the metadata says so.
-static void fill_missing_times(tb_traj *out, double dt_nom)
-{
-    double *T = out->col[TB_COL_T];
-    long missing = 0, n = (long)out->n;
-    for (long i = 0; i < n; i++)
-        if (isnan(T[i])) {
-            T[i] = i > 0 ? T[i - 1] + dt_nom : 0;
-            missing++;
-        }
-    if (!missing) return;
-    char buf[160];
-    snprintf(buf, sizeof buf, "%ld frames had no presentation time: previous time + 1/fps", missing);
-    tb_traj_set_meta(out, "timestamps", buf);
-}
-
 tb_status tb_video_size(const char *video, int *width, int *height)
 {
     tb_cv_reader *r = NULL;
@@ -284,7 +266,7 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
     double vx = 0, vy = 0;        // smoothed velocity, px/s
     double extent = 6;            // size of the last blob, px
     double prev_t = -INFINITY, first_gap_t = NAN;
-    long frame_no = 0, gaps = 0;
+    long frame_no = 0, gaps = 0, untimed = 0;
     const char *stop = NULL;
     char stopmsg[256] = "";
     long step = nfr > 200 ? nfr / 200 : 1;
@@ -308,9 +290,12 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
             stop = stopmsg;
             break;
         }
-        // Untimed frames are predicted from the previous one until filled in.
-        bool untimed = isnan(t);
-        if (untimed) t = frame_no > 0 ? prev_t + dt_nom : 0;
+        // A frame the stream gives no presentation time for (rare: a raw
+        // H.264 stream) is timed at the nominal rate, and the metadata says so.
+        if (isnan(t)) {
+            t = frame_no > 0 ? prev_t + dt_nom : 0;
+            untimed++;
+        }
         if (frame_no > 0 && t - prev_t > 1.5 * dt_nom) {
             if (!gaps) first_gap_t = prev_t;
             gaps++;
@@ -350,7 +335,7 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
         if (st) break;
         double row[TB_NCOL];
         for (int c = 0; c < TB_NCOL; c++) row[c] = NAN;
-        row[TB_COL_T] = untimed ? NAN : t;
+        row[TB_COL_T] = t;
         row[TB_COL_OK] = 0;
         if (found >= 0) {
             const tb_cv_blob *b = &blobs[found];
@@ -399,7 +384,11 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
     sum->frames = frame_no;
     if (st == TB_OK && k->writer) st = tb_cv_writer_close(k->writer);
     if (st == TB_OK && o.overlay_path && !overlay_video && frame_no > 0) st = write_png_overlay(k, out, o.overlay_path, sum);
-    if (frame_no > 0) fill_missing_times(out, dt_nom);
+    if (untimed) {
+        char buf[160];
+        snprintf(buf, sizeof buf, "%ld frames had no presentation time: previous time + 1/fps", untimed);
+        tb_traj_set_meta(out, "timestamps", buf);
+    }
     if (st == TB_OK && frame_no > 0) {
         char buf[64];
         snprintf(buf, sizeof buf, "%.6g", thr);
