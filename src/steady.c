@@ -1,7 +1,7 @@
 // Periodic steady state by Newton shooting on the body-frame state.
 //
-// In steady turning the body-frame state z = (u, v, r[, alpha]) is periodic
-// with the tail-beat period T: z = P(z), where P integrates one cycle. We solve
+// In steady turning the body-frame state z = (u, v, r) is periodic with the
+// tail-beat period T (with the servo lag, see tb_steady_solve): z = P(z), where P integrates one cycle. We solve
 // F(z) = P(z) - z = 0 by quasi-Newton shooting: a finite-difference Jacobian
 // once, then Broyden's rank-one updates (one cycle per iteration), first with
 // loose integrator tolerances to get near the orbit cheaply, then with the
@@ -19,7 +19,7 @@
 
 #include "tailbeat/sim.h"
 
-enum { NZ_MAX = 4, NSAMP_MAX = 4096, NPH = 16 /* phases of the averaged model */ };
+enum { NZ_MAX = 3, NSAMP_MAX = 4096, NPH = 16 /* phases of the averaged model */ };
 
 tb_steady_opts tb_steady_opts_default(void)
 {
@@ -193,7 +193,6 @@ static int averaged(const shooter *sh, const double zbar[3], const double zeta[N
     for (int k = 0; k < NPH; k++) {
         double t = sh->T * k / NPH;
         for (int i = 0; i < 3; i++) y[3 + i] = zbar[i] + zeta[k][i];
-        if (m->nstate == 7) y[6] = tb_model_tail_periodic(m, t);
         if (tb_model_rhs(m, t, y, yd, NULL)) return 1;
         for (int i = 0; i < 3; i++) {
             g[k][i] = yd[3 + i];
@@ -319,7 +318,8 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
         if (st == TB_OK) out->state[6] = tb_model_tail_periodic(m, 0);
         return st;
     }
-    shooter sh = {.m = m, .T = 1.0 / m->pat.freq_hz, .nz = m->nstate - 3, .ts = ts_buf, .ys = ys_buf};
+    // The shooting state is (u, v, r): the servo case was reduced above.
+    shooter sh = {.m = m, .T = 1.0 / m->pat.freq_hz, .nz = 3, .ts = ts_buf, .ys = ys_buf};
     sh.ns = o.samples < 16 ? 16 : o.samples > NSAMP_MAX ? NSAMP_MAX : o.samples;
     for (int k = 0; k < sh.ns; k++) sh.ts[k] = sh.T * k / sh.ns;
     // Residual scales: body speeds ~ tail-tip speed, yaw rate ~ tail rate.
@@ -331,19 +331,16 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
     const double wA = 2 * M_PI * m->pat.freq_hz * a_scale;
     sh.scale[0] = sh.scale[1] = wA * (m->L + m->c);
     sh.scale[2] = wA;
-    sh.scale[3] = a_scale;
     const double loose_rtol = fmax(o.rtol, 1e-6);
     tb_status st = tb_integrator_create(m, loose_rtol, loose_rtol * 1e-2, &sh.it);
     if (st) return st;
 
     double z[NZ_MAX] = {0}, F[NZ_MAX], J[NZ_MAX][NZ_MAX], y[TB_NSTATE_MAX], res = INFINITY;
-    if (sh.nz == 4) z[3] = tb_model_tail_periodic(m, 0);
     int iters = 0;
     if (o.has_guess) {
         for (int i = 0; i < sh.nz; i++)
             if (!isfinite(o.guess[i])) { st = tb_fail(TB_ERR_INPUT, "steady: initial guess is not finite"); break; }
         memcpy(z, o.guess, (size_t)sh.nz * sizeof(double));
-        if (sh.nz == 4 && o.guess[3] == 0) z[3] = tb_model_tail_periodic(m, 0);
     }
     // Start on the averaged model's orbit, or else warm up from rest: plain
     // cycles put the shooting near the orbit. Small amplitudes (below the

@@ -20,7 +20,7 @@ typedef struct tb_steady_opts {
     int warmup_cycles;       ///< plain cycles from rest before Newton when the averaged-model start is not used (default 1)
     int samples;             ///< samples of the final cycle for averages (default 128)
     bool has_guess;          ///< start the shooting from `guess` instead of warming up from rest
-    double guess[4];         ///< body state (u, v, r[, alpha]) at t = 0, e.g. a neighbouring pattern's
+    double guess[4];         ///< body state (u, v, r[, alpha]) at t = 0, e.g. a neighbouring pattern's (alpha unused: the servo's periodic response gives it)
 } tb_steady_opts;
 
 tb_steady_opts tb_steady_opts_default(void);
