@@ -147,10 +147,16 @@ test-san: all $(TESTBIN)
 test-fast: all $(TESTBIN)
 	$(if $(filter 1,$(SAN)),$(SAN_ENV)) TB_BIN=$(abspath $(BIN)) $(TESTBIN) --fast
 
-bench: deps all $(BENCHBIN)
+# The targets that start with `deps` build through a recursive make: this
+# make computed the pkg-config flags when it read the Makefile, before `deps`
+# installed anything, so on a fresh machine they are empty; the sub-make reads
+# them again after the install.
+bench: deps
+	$(MAKE) --no-print-directory -j$(NPROC) all $(BENCHBIN)
 	TB_BIN=$(abspath $(BIN)) $(BENCHBIN)
 
-demo: deps all
+demo: deps
+	$(MAKE) --no-print-directory -j$(NPROC) all
 	sh scripts/demo.sh $(abspath $(BIN))
 
 # libFuzzer targets for the INI, CSV, manifest and summary readers. Only the
