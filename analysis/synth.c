@@ -14,6 +14,7 @@
 #include "rng.h"
 #include "tailbeat/discover.h"
 #include "tailbeat/sim.h"
+#include "tailbeat/terms.h"
 #include "tailbeat/traj.h"
 
 typedef struct pat3 { double bias_deg, amp_deg, freq_hz; } pat3;
@@ -138,6 +139,18 @@ static tb_status write_trial(const char *path, const tb_model *m, const tb_synth
     return st;
 }
 
+// "terms": [{"equation": "sway", "term": "v*abs(v)", "coef": -0.8}, ...],
+static void write_truth_terms(FILE *f, const tb_effects *fx)
+{
+    fprintf(f, "  \"terms\": [");
+    for (int k = 0; k < fx->nterms; k++) {
+        char e[TB_TERM_TEXT_MAX];
+        fprintf(f, "%s{\"equation\": \"%s\", \"term\": \"%s\", \"coef\": %.10g}", k ? ", " : "",
+                tb_equation_name(fx->term[k].eq), tb_term_format_expr(&fx->term[k], e, sizeof e), fx->term[k].coef);
+    }
+    fprintf(f, "],\n");
+}
+
 tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth_truth *truth)
 {
     tb_synth_opts o = opts ? *opts : tb_synth_opts_default();
@@ -166,6 +179,10 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     tr.cl_beta = rb.cl_beta;
     tb_model_opts mo = tb_model_opts_default();
     tb_effect_set(o.effect, tr.params, &mo.fx);
+    for (int k = 0; k < o.nterms; k++) {
+        tb_status ts = tb_effects_add_term(&mo.fx, &o.term[k]);
+        if (ts) return ts;
+    }
 
     char path[4096];
     snprintf(path, sizeof path, "%s/trials", dir);
@@ -210,7 +227,9 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     fprintf(tf.f, "{\n  \"synthetic\": true,\n  \"effect\": \"%s\",\n  \"params\": {", tb_effect_name(o.effect));
     for (int i = 0; i < tb_effect_nparams(o.effect); i++)
         fprintf(tf.f, "%s\"%s\": %.10g", i ? ", " : "", tb_effect_param_name(o.effect, i), tr.params[i]);
-    fprintf(tf.f, "},\n  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr.cd, tr.kd_kgm2, tr.cl_beta);
+    fprintf(tf.f, "},\n");
+    write_truth_terms(tf.f, &mo.fx);
+    fprintf(tf.f, "  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr.cd, tr.kd_kgm2, tr.cl_beta);
     fprintf(tf.f, "  \"seed\": %llu,\n  \"design\": \"%s\",\n  \"trials\": %d,\n  \"noise_m\": %g,\n  \"missing_frac\": %g,\n"
                   "  \"duration_s\": %g,\n  \"fps\": %g\n}\n", o.seed,
             o.design == TB_SYNTH_POSITIVE ? "positive" : o.design == TB_SYNTH_SINGLE_FREQ ? "single-freq" : "full", ntr,

@@ -7,6 +7,8 @@
 // Tail:   (8)-(18) Lighthill's large-amplitude elongated-body theory for a
 //         rigid tail of length L hinged at A, a distance c behind C.
 // Body hydrodynamics: (19)-(24); tail beat (25); variants (27), (29)-(31).
+// Open-library terms (shared/formats.md): coef * monomial in (u, v, r, alpha,
+// alphadot), added to the right-hand side of (5), (6) or (7).
 //
 // Frames: body x forward, y to the left; the tail lies along
 //   m = (-cos a, -sin a)  (from the joint to the tip, "m-hat"),
@@ -69,6 +71,36 @@ tb_model_opts tb_model_opts_default(void)
     return o;
 }
 
+double tb_term_eval(const tb_term *t, const double x[TB_TERM_NVAR])
+{
+    double p = 1;
+    for (int i = 0; i < TB_TERM_NVAR; i++) {
+        int n = t->pow[i];
+        if ((t->absmask >> i) & 1) {
+            p *= fabs(x[i]);
+            n--;
+        }
+        for (; n > 0; n--) p *= x[i];
+    }
+    return p;
+}
+
+static tb_status validate_terms(const tb_effects *e)
+{
+    if (e->nterms < 0 || e->nterms > TB_MAX_TERMS)
+        return tb_fail(TB_ERR_INPUT, "effects: %d library terms (at most %d)", e->nterms, TB_MAX_TERMS);
+    for (int k = 0; k < e->nterms; k++) {
+        const tb_term *t = &e->term[k];
+        if (t->eq < TB_EQ_SURGE || t->eq > TB_EQ_YAW) return tb_fail(TB_ERR_INPUT, "effects: term %d has no equation", k + 1);
+        if (!isfinite(t->coef)) return tb_fail(TB_ERR_INPUT, "effects: term %d has a coefficient that is not finite", k + 1);
+        for (int i = 0; i < TB_TERM_NVAR; i++)
+            if (((t->absmask >> i) & 1) && (i > 2 || t->pow[i] < 1))
+                return tb_fail(TB_ERR_INPUT, "effects: term %d has abs() of a variable it does not contain", k + 1);
+        if (t->absmask >> 3) return tb_fail(TB_ERR_INPUT, "effects: term %d: only u, v, r may appear as abs()", k + 1);
+    }
+    return TB_OK;
+}
+
 static tb_status validate_effects(const tb_effects *e)
 {
     const double v[] = {e->current_vx_mps, e->current_vy_mps, e->servo_tau_s, e->bias_offset_rad, e->aoa_cd1,
@@ -79,7 +111,7 @@ static tb_status validate_effects(const tb_effects *e)
     if (e->linear_drag_nspm < 0) return tb_fail(TB_ERR_INPUT, "effects: linear drag b must be >= 0, got %g", e->linear_drag_nspm);
     if (!(e->flex_gain > 0)) return tb_fail(TB_ERR_INPUT, "effects: tail flex gain must be > 0, got %g", e->flex_gain);
     if (!(e->timebase_scale > 0)) return tb_fail(TB_ERR_INPUT, "effects: timebase scale must be > 0, got %g", e->timebase_scale);
-    return TB_OK;
+    return validate_terms(e);
 }
 
 tb_status tb_model_init(tb_model *m, const tb_robot *rb, const tb_pattern *pat, const tb_model_opts *opts)
@@ -97,6 +129,7 @@ tb_status tb_model_init(tb_model *m, const tb_robot *rb, const tb_pattern *pat, 
     m->m2 = rb->mass_kg + rb->added_mass_y_kg;
     m->J3 = rb->inertia_kgm2 + rb->added_inertia_kgm2;
     m->mt = 0.25 * M_PI * rb->rho_kgm3 * rb->tail_depth_m * rb->tail_depth_m;
+    m->tail_d = rb->tail_depth_m;
     m->L = rb->tail_length_m;
     m->c = rb->c_m;
     m->qS = 0.5 * rb->rho_kgm3 * rb->area_m2;
@@ -189,7 +222,34 @@ static int solve3(const double K[3][3], const double b[3], double x[3])
     return 0;
 }
 
+void tb_model_term_vars(const tb_model *m, double t, const double *y, double x[TB_TERM_NVAR])
+{
+    double k[3];
+    tail_kinematics(m, t, y, k);
+    x[0] = y[3];
+    x[1] = y[4];
+    x[2] = y[5];
+    x[3] = k[0];
+    x[4] = k[1];
+}
+
+// Open-library terms and extra forces, per equation (5)-(7).
+static void term_forces(const tb_model *m, const double x[TB_TERM_NVAR], const tb_model_extra *extra, double F[3])
+{
+    F[0] = F[1] = F[2] = 0;
+    const tb_effects *e = &m->opts.fx;
+    for (int k = 0; k < e->nterms; k++) F[e->term[k].eq] += e->term[k].coef * tb_term_eval(&e->term[k], x);
+    if (extra)
+        for (int i = 0; i < 3; i++) F[i] += extra->force[i];
+}
+
 int tb_model_rhs(const tb_model *m, double t, const double *y, double *ydot, tb_forces *out)
+{
+    return tb_model_rhs_extra(m, t, y, NULL, ydot, out);
+}
+
+int tb_model_rhs_extra(const tb_model *m, double t, const double *y, const tb_model_extra *extra, double *ydot,
+                       tb_forces *out)
 {
     for (int i = 0; i < m->nstate; i++)
         if (!isfinite(y[i])) return 1;
@@ -244,10 +304,13 @@ int tb_model_rhs(const tb_model *m, double t, const double *y, double *ydot, tb_
     const double Fby = m->qS * V * (-m->cd * v - m->cl * lift_angle * u);
     const double MD = -m->kd * r * fabs(r); // (21)
 
+    const double xv[TB_TERM_NVAR] = {u, v, r, al, ad};
+    double FT[3];
+    term_forces(m, xv, extra, FT);
     const double rhs[3] = {
-        m->m2 * v * r + Fbx + Q0[0],              // (5)
-        -m->m1 * u * r + Fby + Q0[1],             // (6)
-        (m->m1 - m->m2) * u * v + MD + Q0[2],     // (7)
+        m->m2 * v * r + Fbx + Q0[0] + FT[0],          // (5)
+        -m->m1 * u * r + Fby + Q0[1] + FT[1],         // (6)
+        (m->m1 - m->m2) * u * v + MD + Q0[2] + FT[2], // (7)
     };
     double K[3][3] = {{m->m1 + A[0][0], A[0][1], A[0][2]},
                       {A[1][0], m->m2 + A[1][1], A[1][2]},
@@ -274,9 +337,9 @@ int tb_model_rhs(const tb_model *m, double t, const double *y, double *ydot, tb_
         out->fhx = Q[0];
         out->fhy = Q[1];
         out->mhz = Q[2];
-        out->fx = Q[0] + Fbx;
-        out->fy = Q[1] + Fby;
-        out->mz = Q[2] + MD;
+        out->fx = Q[0] + Fbx + FT[0];
+        out->fy = Q[1] + Fby + FT[1];
+        out->mz = Q[2] + MD + FT[2];
         for (int i = 0; i < 3; i++) out->vdot[i] = qd[i];
     }
     return 0;

@@ -181,6 +181,8 @@ typedef struct tb_synth_opts {
     double base_jitter;        ///< truth's C_D, K_D, C_Lbeta drawn within +- this fraction (default 0.1)
     int npatterns;             ///< use the first n patterns of the design (0: all)
     tb_robot robot;
+    int nterms;                ///< hidden open-library terms, with their coefficients (terms.h)
+    tb_term term[TB_MAX_TERMS];
 } tb_synth_opts;
 
 tb_synth_opts tb_synth_opts_default(void);

@@ -46,6 +46,28 @@ typedef enum tb_lift_law {
     TB_LIFT_BIAS     ///< (31): F_L = 1/2 rho |V|^2 S C'_Lb alpha0
 } tb_lift_law;
 
+#define TB_MAX_TERMS 8
+#define TB_TERM_NVAR 5  ///< u, v, r, alpha, alphadot
+
+/// The body equation a library term is added to: (5) surge, (6) sway, (7) yaw.
+typedef enum tb_equation { TB_EQ_SURGE, TB_EQ_SWAY, TB_EQ_YAW } tb_equation;
+
+/// A term of the open library (shared/formats.md "Extension of the model"):
+/// coef * prod_i x_i^(pow_i - abs_i) |x_i|^abs_i over x = (u, v, r, alpha,
+/// alphadot), added to the right-hand side of its body equation before the
+/// added-mass solve. u, v are water-relative body velocities (m/s), r the yaw
+/// rate (rad/s), alpha and alphadot the realised tail angle (rad) and rate
+/// (rad/s). Parse and format with tb_term_parse()/tb_term_format() (terms.h).
+typedef struct tb_term {
+    tb_equation eq;
+    unsigned char pow[TB_TERM_NVAR]; ///< exponent of each variable, abs() factors included (u*abs(u): pow[0] = 2)
+    unsigned char absmask;  ///< bit i: one of variable i's factors is abs() (only u, v, r: bits 0-2)
+    double coef;            ///< N (surge, sway) or N m (yaw) per unit of the term
+} tb_term;
+
+/// Value of the term's product (without coef) at x = (u, v, r, alpha, alphadot).
+double tb_term_eval(const tb_term *t, const double x[TB_TERM_NVAR]);
+
 /// Physical effects beyond the paper's model (shared/formats.md, discovery).
 /// The defaults (tb_effects_none()) switch every one off.
 typedef struct tb_effects {
@@ -58,6 +80,8 @@ typedef struct tb_effects {
     double flex_gain;        ///< tail amplitude gain (1: rigid)
     double flex_lag_rad;     ///< tail phase lag (0: rigid)
     double timebase_scale;   ///< true time / recorded time (1: exact clock)
+    int nterms;              ///< library terms in use (0..TB_MAX_TERMS)
+    tb_term term[TB_MAX_TERMS]; ///< open-library terms added to (5)-(7)
 } tb_effects;
 
 tb_effects tb_effects_none(void);
@@ -82,6 +106,7 @@ typedef struct tb_model {
     double mt;               ///< tail virtual mass per length, pi/4 rho d^2
     double L, c;             ///< tail length, joint distance
     double qS;               ///< 1/2 rho S
+    double tail_d;           ///< tail depth d (m): mt = pi/4 rho d^2
     double cd, kd, cl;       ///< drag, moment and lift coefficients in use
     double alpha0_eff;       ///< effective bias (bias + offset)
 } tb_model;
@@ -113,6 +138,21 @@ double tb_model_tail_periodic(const tb_model *m, double t);
 /// Right-hand side dy/dt = f(t, y). `out` (may be NULL) receives the forces.
 /// Returns 0, or >0 when the state is not finite (recoverable for CVODE).
 int tb_model_rhs(const tb_model *m, double t, const double *y, double *ydot, tb_forces *out);
+
+/// Extra forces and moment (N, N, N m) added to the right-hand sides of
+/// (5)-(7) before the added-mass solve, on top of the model's own terms: the
+/// sensitivity solver perturbs the model with them.
+typedef struct tb_model_extra {
+    double force[3];
+} tb_model_extra;
+
+/// tb_model_rhs with `extra` (may be NULL) added to (5)-(7).
+int tb_model_rhs_extra(const tb_model *m, double t, const double *y, const tb_model_extra *extra, double *ydot,
+                       tb_forces *out);
+
+/// The state variables a term is made of at (t, y): x = (u, v, r, alpha,
+/// alphadot) with the realised tail angle and rate.
+void tb_model_term_vars(const tb_model *m, double t, const double *y, double x[TB_TERM_NVAR]);
 
 /// Kinetic energy 1/2 (m1 u^2 + m2 v^2 + J3 r^2) of the body with added mass.
 double tb_model_energy(const tb_model *m, const double *y);

@@ -6,6 +6,7 @@
 #include "tailbeat/status.h"
 #include "tailbeat/robot.h"
 #include "tailbeat/model.h"
+#include "tailbeat/terms.h"
 #include "tailbeat/sim.h"
 #include "tailbeat/steady.h"
 #include "tailbeat/sweep.h"

@@ -44,6 +44,10 @@ bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long h
 // message on stderr for an empty list or field, a bad number or too many.
 bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n);
 
+// Parses "EQ:TERM=COEF" for option `opt` and adds the term to fx; false
+// (with a message on stderr naming the bad factor) when invalid.
+bool tb_arg_term(const char *cmd, const char *opt, const char *s, tb_effects *fx);
+
 // Model options shared by steady, sim, sweep: --robot, --drag, --lift,
 // --no-body-motion and the effect switches. Returns 1 if `opt` was consumed
 // (with *err set on bad values), 0 if it is not a model option.

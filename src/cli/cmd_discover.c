@@ -169,6 +169,8 @@ int tb_cmd_discover(int argc, char **argv)
     return nerr ? TB_EXIT_INPUT : TB_EXIT_OK;
 }
 
+enum { O_SYNTH_TERM = 200 }; // synth --term (ids above the shared enum)
+
 static const char SYNTH_HELP[] =
     "usage: tailbeat synth --effect NAME|none --seed N -o DIR [options]\n"
     "Writes a synthetic campaign made by the model with one hidden effect: DIR/manifest.csv,\n"
@@ -185,7 +187,10 @@ static const char SYNTH_HELP[] =
     "  --fps F             sampling rate (default 30)\n"
     "  --params A[,B]      effect parameters instead of random ones (formats.md units)\n"
     "  --base-jitter F     relative spread of the true C_D, K_D, C_Lbeta (default 0.1)\n"
-    "  --robot FILE        robot INI\n";
+    "  --robot FILE        robot INI\n"
+    "  --term EQ:TERM=COEF hide an open-library term: COEF * TERM added to equation EQ\n"
+    "                      (surge, sway, yaw; N or N m), e.g. sway:v*abs(v)=-0.8; repeatable;\n"
+    "                      --effect may then be left out (none)\n";
 
 int tb_cmd_synth(int argc, char **argv)
 {
@@ -197,7 +202,8 @@ int tb_cmd_synth(int argc, char **argv)
         {"patterns", required_argument, 0, O_PATTERNS}, {"noise-mm", required_argument, 0, O_NOISE},
         {"missing", required_argument, 0, O_MISSING}, {"fps", required_argument, 0, O_FPS},
         {"params", required_argument, 0, O_PARAMS}, {"base-jitter", required_argument, 0, O_JITTER},
-        {"robot", required_argument, 0, O_ROBOT},  {0, 0, 0, 0},
+        {"robot", required_argument, 0, O_ROBOT},  {"term", required_argument, 0, O_SYNTH_TERM},
+        {0, 0, 0, 0},
     };
     tb_synth_opts o = tb_synth_opts_default();
     const char *dir = NULL;
@@ -256,12 +262,21 @@ int tb_cmd_synth(int argc, char **argv)
             if (st) return tb_report_error(cmd, st);
             break;
         }
+        case O_SYNTH_TERM: {
+            tb_effects fx = tb_effects_none();
+            fx.nterms = o.nterms;
+            memcpy(fx.term, o.term, sizeof fx.term);
+            if (!tb_arg_term(cmd, "--term", optarg, &fx)) return TB_EXIT_USAGE;
+            o.nterms = fx.nterms;
+            memcpy(o.term, fx.term, sizeof o.term);
+            break;
+        }
         default: return tb_bad_option(cmd, c);
         }
     }
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     if (!dir) return tb_usage_error(cmd, "-o DIR is required");
-    if (!have_effect) return tb_usage_error(cmd, "--effect NAME|none is required");
+    if (!have_effect && o.nterms == 0) return tb_usage_error(cmd, "--effect NAME|none or --term is required");
     // Every parameter of the effect, or none: a missing one must not silently become 0.
     if (o.params_given && nparams != tb_effect_nparams(o.effect)) {
         char names[128] = "";

@@ -78,6 +78,16 @@ bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long h
     return true;
 }
 
+bool tb_arg_term(const char *cmd, const char *opt, const char *s, tb_effects *fx)
+{
+    tb_term t;
+    tb_status st = tb_term_parse(s ? s : "", &t);
+    if (st == TB_OK && !strchr(s, '=')) st = tb_fail(TB_ERR_INPUT, "term '%s': expected EQ:TERM=COEF", s);
+    if (st == TB_OK) st = tb_effects_add_term(fx, &t);
+    if (st) fprintf(stderr, "tailbeat %s: %s: %s\n", cmd, opt, tb_last_error());
+    return st == TB_OK;
+}
+
 void tb_cli_model_init(tb_cli_model *cm)
 {
     cm->robot = tb_robot_default();
@@ -90,7 +100,7 @@ int tb_cli_model_exit(const tb_cli_model *cm) { return cm->input_error ? TB_EXIT
 
 enum {
     O_ROBOT = TB_OPT_MODEL_BASE, O_DRAG, O_LIFT, O_NOBODY, O_CURRENT, O_SERVO, O_OFFSET, O_AOA, O_LINDRAG,
-    O_FLEX, O_TIMEBASE, O_END
+    O_FLEX, O_TIMEBASE, O_TERM, O_END
 };
 
 const char TB_CLI_MODEL_HELP[] =
@@ -106,7 +116,10 @@ const char TB_CLI_MODEL_HELP[] =
     "  --aoa-drag CD1,KD1    extra drag C_D += CD1 a0^2, K_D += KD1 |a0|\n"
     "  --linear-drag B       added linear surge damping, N s/m\n"
     "  --tail-flex GAIN,LAG  tail amplitude gain and phase lag (rad)\n"
-    "  --timebase S          true time / recorded time\n";
+    "  --timebase S          true time / recorded time\n"
+    "  --term EQ:TERM=COEF   add COEF * TERM to equation EQ (surge, sway, yaw), N or N m;\n"
+    "                        TERM: u, v, r, alpha, alphadot, abs(u), abs(v), abs(r) joined\n"
+    "                        by '*', or 1 (repeatable, at most 8)\n";
 
 int tb_cli_model_longopts(struct option *o, int n)
 {
@@ -116,7 +129,7 @@ int tb_cli_model_longopts(struct option *o, int n)
         {"current", required_argument, 0, O_CURRENT}, {"servo-tau", required_argument, 0, O_SERVO},
         {"bias-offset-deg", required_argument, 0, O_OFFSET}, {"aoa-drag", required_argument, 0, O_AOA},
         {"linear-drag", required_argument, 0, O_LINDRAG}, {"tail-flex", required_argument, 0, O_FLEX},
-        {"timebase", required_argument, 0, O_TIMEBASE},
+        {"timebase", required_argument, 0, O_TIMEBASE}, {"term", required_argument, 0, O_TERM},
     };
     for (size_t i = 0; i < sizeof M / sizeof M[0]; i++) o[n++] = M[i];
     return n;
@@ -168,6 +181,7 @@ int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *a
     case O_LINDRAG: *err = !tb_arg_double(cmd, "--linear-drag", arg, &e->linear_drag_nspm); return 1;
     case O_FLEX: *err = !pair(cmd, "--tail-flex", arg, &e->flex_gain, &e->flex_lag_rad); return 1;
     case O_TIMEBASE: *err = !tb_arg_double(cmd, "--timebase", arg, &e->timebase_scale); return 1;
+    case O_TERM: *err = !tb_arg_term(cmd, "--term", arg, e); return 1;
     }
     return 0;
 }

@@ -1,0 +1,230 @@
+// The open library of terms: text form, the library itself, and adding a term
+// to a model's effects. A term's value and force are in model.c, with the
+// equations they enter.
+#include "tailbeat/terms.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "csv.h"
+
+static const char *const VAR[TB_TERM_NVAR] = {"u", "v", "r", "alpha", "alphadot"};
+static const char *const EQ[3] = {"surge", "sway", "yaw"};
+
+const char *tb_equation_name(tb_equation eq) { return eq >= TB_EQ_SURGE && eq <= TB_EQ_YAW ? EQ[eq] : "?"; }
+
+tb_status tb_equation_parse(const char *s, tb_equation *out)
+{
+    for (int i = 0; i < 3; i++)
+        if (strcmp(s, EQ[i]) == 0) {
+            *out = (tb_equation)i;
+            return TB_OK;
+        }
+    return tb_fail(TB_ERR_INPUT, "unknown equation '%s' (surge, sway or yaw)", s);
+}
+
+int tb_term_degree(const tb_term *t)
+{
+    int d = 0;
+    for (int i = 0; i < TB_TERM_NVAR; i++) d += t->pow[i];
+    return d;
+}
+
+// One factor ("v", "abs(r)") into *var and *isabs; false when unknown.
+static bool factor(const char *f, size_t len, int *var, bool *isabs)
+{
+    for (int i = 0; i < TB_TERM_NVAR; i++)
+        if (strlen(VAR[i]) == len && strncmp(f, VAR[i], len) == 0) {
+            *var = i;
+            *isabs = false;
+            return true;
+        }
+    for (int i = 0; i < 3; i++) {
+        char a[16];
+        snprintf(a, sizeof a, "abs(%s)", VAR[i]);
+        if (strlen(a) == len && strncmp(f, a, len) == 0) {
+            *var = i;
+            *isabs = true;
+            return true;
+        }
+    }
+    return false;
+}
+
+static const char FACTORS[] = "u, v, r, alpha, alphadot, abs(u), abs(v), abs(r) joined by '*', or 1";
+
+tb_status tb_term_parse_expr(tb_equation eq, const char *s, tb_term *out)
+{
+    tb_term t;
+    memset(&t, 0, sizeof t);
+    t.eq = eq;
+    const char *p = s;
+    while (*p == ' ') p++;
+    size_t total = strlen(p);
+    while (total > 0 && p[total - 1] == ' ') total--;
+    if (total == 0) return tb_fail(TB_ERR_INPUT, "term '%s' is empty (%s)", s, FACTORS);
+    if (total == 1 && p[0] == '1') {
+        *out = t;
+        return TB_OK;
+    }
+    int nf = 0;
+    for (const char *q = p; q <= p + total;) {
+        const char *e = memchr(q, '*', (size_t)(p + total - q));
+        size_t len = e ? (size_t)(e - q) : (size_t)(p + total - q);
+        const char *f = q;
+        size_t flen = len;
+        while (flen > 0 && *f == ' ') { f++; flen--; }
+        while (flen > 0 && f[flen - 1] == ' ') flen--;
+        int var;
+        bool isabs;
+        if (flen == 0) return tb_fail(TB_ERR_INPUT, "term '%s': empty factor %d (%s)", s, nf + 1, FACTORS);
+        if (flen == 1 && f[0] == '1')
+            return tb_fail(TB_ERR_INPUT, "term '%s': factor '1' is only a term on its own (the constant)", s);
+        if (!factor(f, flen, &var, &isabs))
+            return tb_fail(TB_ERR_INPUT, "term '%s': unknown factor '%.*s' (%s)", s, (int)flen, f, FACTORS);
+        if (isabs && ((t.absmask >> var) & 1))
+            return tb_fail(TB_ERR_INPUT, "term '%s': factor 'abs(%s)' appears twice (write %s*%s)", s, VAR[var], VAR[var],
+                           VAR[var]);
+        if (++nf > TB_TERM_MAX_DEGREE)
+            return tb_fail(TB_ERR_INPUT, "term '%s': factor '%.*s' is one too many (at most %d factors)", s, (int)flen, f,
+                           TB_TERM_MAX_DEGREE);
+        t.pow[var]++;
+        if (isabs) t.absmask |= (unsigned char)(1u << var);
+        if (!e) break;
+        q = e + 1;
+    }
+    *out = t;
+    return TB_OK;
+}
+
+tb_status tb_term_parse(const char *s, tb_term *out)
+{
+    const char *colon = strchr(s, ':');
+    if (!colon) return tb_fail(TB_ERR_INPUT, "term '%s': expected EQ:TERM[=COEF] with EQ surge, sway or yaw", s);
+    char eqs[16];
+    size_t elen = (size_t)(colon - s);
+    if (elen >= sizeof eqs) elen = sizeof eqs - 1;
+    memcpy(eqs, s, elen);
+    eqs[elen] = '\0';
+    tb_equation eq = TB_EQ_SURGE;
+    if (tb_equation_parse(eqs, &eq)) return tb_fail(TB_ERR_INPUT, "term '%s': unknown equation '%s' (surge, sway or yaw)", s, eqs);
+    char expr[256];
+    const char *eqsign = strchr(colon + 1, '=');
+    size_t xlen = eqsign ? (size_t)(eqsign - colon - 1) : strlen(colon + 1);
+    if (xlen >= sizeof expr) return tb_fail(TB_ERR_INPUT, "term '%s' is too long", s);
+    memcpy(expr, colon + 1, xlen);
+    expr[xlen] = '\0';
+    tb_status st = tb_term_parse_expr(eq, expr, out);
+    if (st) return st;
+    if (eqsign) {
+        double c;
+        if (!tb_parse_double(eqsign + 1, &c) || !isfinite(c))
+            return tb_fail(TB_ERR_INPUT, "term '%s': coefficient '%s' is not a finite number%s", s, eqsign + 1,
+                           tb_number_note(eqsign + 1));
+        out->coef = c;
+    }
+    return TB_OK;
+}
+
+char *tb_term_format_expr(const tb_term *t, char *buf, size_t cap)
+{
+    size_t n = 0;
+    buf[0] = '\0';
+    if (tb_term_degree(t) == 0) {
+        snprintf(buf, cap, "1");
+        return buf;
+    }
+    // Plain factors in the order u, v, r, alpha, alphadot, then abs(u), abs(v), abs(r).
+    for (int i = 0; i < TB_TERM_NVAR; i++)
+        for (int k = 0; k < t->pow[i] - ((t->absmask >> i) & 1); k++)
+            n += (size_t)snprintf(buf + (n < cap ? n : cap), n < cap ? cap - n : 0, "%s%s", n ? "*" : "", VAR[i]);
+    for (int i = 0; i < 3; i++)
+        if ((t->absmask >> i) & 1)
+            n += (size_t)snprintf(buf + (n < cap ? n : cap), n < cap ? cap - n : 0, "%sabs(%s)", n ? "*" : "", VAR[i]);
+    return buf;
+}
+
+char *tb_term_format(const tb_term *t, char *buf, size_t cap)
+{
+    char e[TB_TERM_TEXT_MAX];
+    snprintf(buf, cap, "%s:%s", tb_equation_name(t->eq), tb_term_format_expr(t, e, sizeof e));
+    return buf;
+}
+
+bool tb_term_same(const tb_term *a, const tb_term *b)
+{
+    return a->eq == b->eq && a->absmask == b->absmask && memcmp(a->pow, b->pow, sizeof a->pow) == 0;
+}
+
+int tb_term_library(tb_term *lib, int cap)
+{
+    int n = 0;
+    for (int eq = 0; eq < 3; eq++) {
+        tb_term t;
+        memset(&t, 0, sizeof t);
+        t.eq = (tb_equation)eq;
+        if (n < cap) lib[n] = t;
+        n++;
+        for (int i = 0; i < TB_TERM_NVAR; i++) { // degree 1
+            tb_term a = t;
+            a.pow[i] = 1;
+            if (n < cap) lib[n] = a;
+            n++;
+        }
+        for (int i = 0; i < TB_TERM_NVAR; i++) // degree 2
+            for (int j = i; j < TB_TERM_NVAR; j++) {
+                tb_term a = t;
+                a.pow[i]++;
+                a.pow[j]++;
+                if (n < cap) lib[n] = a;
+                n++;
+            }
+        for (int i = 0; i < 3; i++) { // u|u|, v|v|, r|r|
+            tb_term a = t;
+            a.pow[i] = 2;
+            a.absmask = (unsigned char)(1u << i);
+            if (n < cap) lib[n] = a;
+            n++;
+        }
+    }
+    return n;
+}
+
+tb_status tb_term_parse_list(const char *s, tb_term *lib, int cap, int *n)
+{
+    *n = 0;
+    if (!s || !*s) return tb_fail(TB_ERR_INPUT, "empty list of terms");
+    const char *p = s;
+    for (;;) {
+        const char *e = strchr(p, ',');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        char item[256];
+        if (len == 0) return tb_fail(TB_ERR_INPUT, "list of terms '%s': empty item %d", s, *n + 1);
+        if (len >= sizeof item) return tb_fail(TB_ERR_INPUT, "list of terms '%s': item %d is too long", s, *n + 1);
+        if (*n == cap) return tb_fail(TB_ERR_INPUT, "list of terms '%s': more than %d terms", s, cap);
+        memcpy(item, p, len);
+        item[len] = '\0';
+        tb_status st = tb_term_parse(item, &lib[*n]);
+        if (st) return st;
+        (*n)++;
+        if (!e) return TB_OK;
+        p = e + 1;
+    }
+}
+
+tb_status tb_effects_add_term(tb_effects *fx, const tb_term *t)
+{
+    for (int k = 0; k < fx->nterms; k++)
+        if (tb_term_same(&fx->term[k], t)) {
+            fx->term[k].coef += t->coef;
+            return TB_OK;
+        }
+    if (fx->nterms >= TB_MAX_TERMS) {
+        char b[TB_TERM_TEXT_MAX];
+        return tb_fail(TB_ERR_INPUT, "term '%s': at most %d library terms in one model", tb_term_format(t, b, sizeof b),
+                       TB_MAX_TERMS);
+    }
+    fx->term[fx->nterms++] = *t;
+    return TB_OK;
+}

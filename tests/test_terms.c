@@ -1,0 +1,167 @@
+// The open library of terms: text form, the forces they add to (5)-(7)
+// against closed forms, CVODES forward sensitivities against finite
+// differences of whole simulations, and the screening that ranks them.
+#include "harness.h"
+
+// A body with no tail, drag or lift, released at rest: only the term acts.
+static tb_status terms_bare_model(const tb_term *t, tb_model *m)
+{
+    tb_robot rb = tb_robot_default();
+    rb.tail_length_m = 0;
+    rb.tail_depth_m = 0;
+    rb.cd = rb.cl_beta = rb.kd_kgm2 = 0;
+    tb_pattern p = tb_pattern_deg(0, 15, 0.9);
+    tb_model_opts o = tb_model_opts_default();
+    tb_status st = t ? tb_effects_add_term(&o.fx, t) : TB_OK;
+    return st ? st : tb_model_init(m, &rb, &p, &o);
+}
+
+// Constant force in surge or sway, constant moment in yaw, from rest: the
+// body accelerates uniformly, x = F t^2 / (2 m1), y = F t^2 / (2 m2),
+// psi = M t^2 / (2 J3) (momentum balance: no other force acts).
+static int test_terms_constant_force_closed_form(void)
+{
+    const char *spec[3] = {"surge:1=0.002", "sway:1=0.002", "yaw:1=1e-5"};
+    for (int e = 0; e < 3; e++) {
+        tb_term t;
+        CHECK_OK(tb_term_parse(spec[e], &t));
+        tb_model m;
+        CHECK_OK(terms_bare_model(&t, &m));
+        tb_sim_opts so = tb_sim_opts_default();
+        so.t1_s = 2;
+        so.rtol = 1e-10;
+        so.atol = 1e-13;
+        tb_traj tr;
+        CHECK_OK(tb_simulate(&m, &so, &tr));
+        double T = tr.col[TB_COL_T][tr.n - 1];
+        double got = e == 0 ? tr.col[TB_COL_X][tr.n - 1] : e == 1 ? tr.col[TB_COL_Y][tr.n - 1] : tr.col[TB_COL_PSI][tr.n - 1];
+        double mass = e == 0 ? m.m1 : e == 1 ? m.m2 : m.J3;
+        double want = t.coef * T * T / (2 * mass);
+        double rate = e == 0 ? tr.col[TB_COL_U][tr.n - 1] : e == 1 ? tr.col[TB_COL_V][tr.n - 1] : tr.col[TB_COL_R][tr.n - 1];
+        tb_traj_free(&tr);
+        CHECK_NEAR(got, want, 1e-7 * fabs(want));
+        CHECK_NEAR(rate, t.coef * T / mass, 1e-7 * fabs(t.coef * T / mass));
+    }
+    return 0;
+}
+
+// A linear surge term u with coefficient -b is the linear-drag effect b
+// exactly (an independent switch of the same model), through the CLI.
+static int test_terms_cli_equals_linear_drag(void)
+{
+    const char *d = tb_test_tmpdir();
+    const char *bin = tb_test_bin();
+    const char *pat = "--bias-deg 20 --amp-deg 20 --freq-hz 1 --t-end 8";
+    CHECK(tb_test_sh("%s sim %s --linear-drag 0.01 -o %s/a.csv", bin, pat, d) == 0);
+    CHECK(tb_test_sh("%s sim %s --term surge:u=-0.01 -o %s/b.csv", bin, pat, d) == 0);
+    CHECK(tb_test_sh("%s sim %s -o %s/c.csv", bin, pat, d) == 0);
+    char p[3][700];
+    tb_traj tr[3];
+    for (int i = 0; i < 3; i++) {
+        snprintf(p[i], sizeof p[i], "%s/%c.csv", d, 'a' + i);
+        CHECK_OK(tb_traj_read(p[i], &tr[i]));
+    }
+    CHECK(tr[0].n == tr[1].n && tr[0].n > 100);
+    double worst = 0, moved = 0;
+    for (size_t k = 0; k < tr[0].n; k++) {
+        worst = fmax(worst, hypot(tr[0].col[TB_COL_X][k] - tr[1].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[1].col[TB_COL_Y][k]));
+        moved = fmax(moved, hypot(tr[0].col[TB_COL_X][k] - tr[2].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[2].col[TB_COL_Y][k]));
+    }
+    for (int i = 0; i < 3; i++) tb_traj_free(&tr[i]);
+    CHECK(worst < 1e-6);
+    CHECK(moved > 1e-3); // the term does act
+    return 0;
+}
+
+// The library: 72 distinct terms, 24 per equation, each of which formats to
+// the canonical text and parses back to itself.
+static int test_terms_library_round_trip(void)
+{
+    tb_term lib[TB_TERM_LIBRARY_SIZE + 4];
+    CHECK(tb_term_library(lib, TB_TERM_LIBRARY_SIZE + 4) == 72);
+    int per_eq[3] = {0};
+    for (int i = 0; i < 72; i++) {
+        per_eq[lib[i].eq]++;
+        CHECK(tb_term_degree(&lib[i]) <= 2);
+        for (int j = 0; j < i; j++) CHECK(!tb_term_same(&lib[i], &lib[j]));
+        char buf[TB_TERM_TEXT_MAX];
+        tb_term back;
+        CHECK_OK(tb_term_parse(tb_term_format(&lib[i], buf, sizeof buf), &back));
+        CHECK(tb_term_same(&lib[i], &back));
+        char again[TB_TERM_TEXT_MAX];
+        CHECK(strcmp(tb_term_format(&back, again, sizeof again), buf) == 0);
+    }
+    CHECK(per_eq[0] == 24 && per_eq[1] == 24 && per_eq[2] == 24);
+    // Canonical order whatever the order written; coefficients; values.
+    tb_term t;
+    CHECK_OK(tb_term_parse("sway:abs(v)*v=-0.8", &t));
+    char buf[TB_TERM_TEXT_MAX];
+    CHECK(strcmp(tb_term_format(&t, buf, sizeof buf), "sway:v*abs(v)") == 0);
+    CHECK_NEAR(t.coef, -0.8, 0);
+    double x[5] = {0.1, -0.5, 2, 0.3, -4};
+    CHECK_NEAR(tb_term_eval(&t, x), -0.25, 1e-15);
+    CHECK_OK(tb_term_parse("yaw:alphadot*r*u*alpha", &t));
+    CHECK(strcmp(tb_term_format(&t, buf, sizeof buf), "yaw:u*r*alpha*alphadot") == 0);
+    CHECK_NEAR(tb_term_eval(&t, x), 0.1 * 2 * 0.3 * -4, 1e-15);
+    CHECK_OK(tb_term_parse("surge:1", &t));
+    CHECK(strcmp(tb_term_format(&t, buf, sizeof buf), "surge:1") == 0);
+    CHECK_NEAR(tb_term_eval(&t, x), 1, 0);
+    return 0;
+}
+
+// A term that does not parse is a usage error naming the bad factor, in the
+// library and on the command lines of sim and synth.
+static int test_terms_bad_term_names_factor(void)
+{
+    struct { const char *spec, *needle; } bad[] = {
+        {"sway:v*abz(v)", "'abz(v)'"},   {"sway:v*abs(alpha)", "'abs(alpha)'"}, {"heave:v", "'heave'"},
+        {"yaw:r**r", "empty factor 2"}, {"yaw:u*u*u*u*u", "'u' is one too many"}, {"surge:1*u", "'1'"},
+        {"sway:abs(v)*abs(v)", "'abs(v)' appears twice"}, {"surge:u=fast", "'fast'"}, {"surge u", "EQ:TERM"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        tb_term t;
+        CHECK(tb_term_parse(bad[i].spec, &t) == TB_ERR_INPUT);
+        if (!strstr(tb_last_error(), bad[i].needle)) {
+            fprintf(stderr, "  '%s': message '%s' lacks %s\n", bad[i].spec, tb_last_error(), bad[i].needle);
+            return 1;
+        }
+    }
+    const char *d = tb_test_tmpdir();
+    char out[4096];
+    CHECK(tb_test_capture(out, sizeof out, "%s sim --bias-deg 0 --amp-deg 15 --freq-hz 1 --term 'sway:v*abz(v)=1' -o %s/x.csv 2>&1",
+                          tb_test_bin(), d) == 2);
+    CHECK(strstr(out, "abz(v)") != NULL);
+    CHECK(tb_test_capture(out, sizeof out, "%s synth --seed 1 --term 'yaw:r*absr=1' -o %s/s 2>&1", tb_test_bin(), d) == 2);
+    CHECK(strstr(out, "'absr'") != NULL);
+    CHECK(tb_test_capture(out, sizeof out, "%s synth --seed 1 --term 'yaw:r' -o %s/s 2>&1", tb_test_bin(), d) == 2);
+    CHECK(strstr(out, "EQ:TERM=COEF") != NULL);
+    return 0;
+}
+
+// synth --term hides the term: truth.json names it, the campaign differs from
+// the one without it, and the term reaches the simulated trials.
+static int test_terms_synth_hides_term(void)
+{
+    const char *d = tb_test_tmpdir();
+    const char *bin = tb_test_bin();
+    const char *common = "--seed 3 --patterns 2 --reps 1 --duration 4 --noise-mm 0 --missing 0";
+    CHECK(tb_test_sh("%s synth %s --effect none -o %s/a 2>/dev/null", bin, common, d) == 0);
+    CHECK(tb_test_sh("%s synth %s --term 'yaw:1=1e-4' -o %s/b 2>/dev/null", bin, common, d) == 0);
+    char truth[4096];
+    CHECK(tb_test_capture(truth, sizeof truth, "cat %s/b/truth.json", d) == 0);
+    CHECK(strstr(truth, "\"equation\": \"yaw\", \"term\": \"1\", \"coef\": 0.0001") != NULL);
+    char pa[700], pb[700];
+    snprintf(pa, sizeof pa, "%s/a/trials/p1_r1.csv", d);
+    snprintf(pb, sizeof pb, "%s/b/trials/p1_r1.csv", d);
+    tb_traj a, b;
+    CHECK_OK(tb_traj_read(pa, &a));
+    CHECK_OK(tb_traj_read(pb, &b));
+    CHECK(a.n == b.n);
+    double dmax = 0;
+    for (size_t k = 0; k < a.n; k++)
+        if (a.col[TB_COL_OK][k] > 0) dmax = fmax(dmax, hypot(a.col[TB_COL_X][k] - b.col[TB_COL_X][k], a.col[TB_COL_Y][k] - b.col[TB_COL_Y][k]));
+    tb_traj_free(&a);
+    tb_traj_free(&b);
+    CHECK(dmax > 0.005);
+    return 0;
+}
