@@ -17,6 +17,7 @@
 #include "tailbeat/compare.h"
 #include "tailbeat/import.h"
 #include "tailbeat/report.h"
+#include "tailbeat/fmt.h"
 #include "tailbeat/batch.h"
 #include "tailbeat/discover.h"
 
