@@ -72,15 +72,84 @@ static void draw_effect(tb_effect_id e, unsigned long long *s, double *p)
 
 static int mkdir_one(const char *d) { return mkdir(d, 0777) == 0 || errno == EEXIST ? 0 : 1; }
 
+// Measurement noise of the body columns (--columns body), of the size the
+// real STATES files show: heading, body velocities over ground, yaw rate.
+#define SYNTH_PSI_SD 0.01  // rad
+#define SYNTH_UV_SD 0.003  // m/s
+#define SYNTH_R_SD 0.05    // rad/s
+
+// What one trial's file was made from, for truth.json.
+typedef struct trial_truth {
+    double t_start, phase_deg;  // phase of the command at t_start (model time since t_start)
+    double psi0, uvr0[3];       // heading (rad) and water-relative body velocities at t_start
+} trial_truth;
+
+// Tracking faults of one sample stream: missing frames in bursts, and
+// glitches (reflections, identity swaps) that displace 1-3 consecutive
+// samples by 3-10 cm.
+typedef struct faults {
+    int burst, glitch;
+    double gx, gy;
+} faults;
+
+static void draw_faults(faults *f, const tb_synth_opts *o, unsigned long long *rng, bool *missing)
+{
+    const double avg_burst = 4.5, p_start = o->missing_frac / avg_burst;
+    if (f->burst == 0 && urand(rng) < p_start) f->burst = 1 + (int)(urand(rng) * 8);
+    *missing = f->burst > 0;
+    if (f->burst > 0) f->burst--;
+    if (o->glitch_frac > 0 && !*missing) {
+        if (f->glitch == 0 && urand(rng) < o->glitch_frac / 2.0) { // bursts of 2 samples on average
+            f->glitch = 1 + (int)(urand(rng) * 3);
+            double d = uni(rng, 0.03, 0.10), a = uni(rng, 0, 2 * M_PI);
+            f->gx = d * cos(a);
+            f->gy = d * sin(a);
+        }
+        if (f->glitch > 0) f->glitch--;
+        else f->gx = f->gy = 0;
+    }
+}
+
+// One written row from simulated sample j (pool frame, ground velocities).
+static void sim_row(const tb_traj *sim, size_t j, double scale, const tb_synth_opts *o,
+                    unsigned long long *rng, double *row)
+{
+    row[TB_COL_X] = sim->col[TB_COL_X][j] + o->noise_m * nrand(rng);
+    row[TB_COL_Y] = sim->col[TB_COL_Y][j] + o->noise_m * nrand(rng);
+    if (o->columns != TB_SYNTH_BODY) return;
+    // As a tracker measures them: over ground (tb_simulate's u, v), per recorded second.
+    row[TB_COL_PSI] = sim->col[TB_COL_PSI][j] + SYNTH_PSI_SD * nrand(rng);
+    row[TB_COL_U] = scale * sim->col[TB_COL_U][j] + SYNTH_UV_SD * nrand(rng);
+    row[TB_COL_V] = scale * sim->col[TB_COL_V][j] + SYNTH_UV_SD * nrand(rng);
+    row[TB_COL_R] = scale * sim->col[TB_COL_R][j] + SYNTH_R_SD * nrand(rng);
+}
+
+static tb_status write_meta(tb_traj *out, const pat3 *pp, const tb_synth_opts *o, const trial_truth *tt)
+{
+    tb_status st = tb_traj_set_meta(out, "synthetic", "true (tailbeat synth; the truth is in truth.json)");
+    if (st == TB_OK) st = tb_traj_set_meta_num(out, "bias_deg", pp->bias_deg);
+    if (st == TB_OK) st = tb_traj_set_meta_num(out, "amp_deg", pp->amp_deg);
+    if (st == TB_OK) st = tb_traj_set_meta_num(out, "freq_hz", pp->freq_hz);
+    if (st == TB_OK && !o->no_phase) st = tb_traj_set_meta_num(out, "phase_deg", tt->phase_deg);
+    if (st == TB_OK) st = tb_traj_set_meta_num(out, "t_start", tt->t_start);
+    if (st == TB_OK) st = tb_traj_set_meta(out, "source", "tailbeat synth");
+    return st;
+}
+
+// Simulates one trial and writes its file. Without a window the robot is
+// released at t_start (before it, it drifts with the water); with one it
+// starts from rest at t = 0 and only the window after tt->t_start is kept.
 static tb_status write_trial(const char *path, const tb_model *m, const tb_synth_opts *o, unsigned long long *rng,
-                             const pat3 *pp, double phase_deg, double t_start, double pose[3])
+                             const pat3 *pp, double pose[3], trial_truth *tt)
 {
     const tb_effects *fx = &m->opts.fx;
     const double scale = fx->timebase_scale;
+    const bool window = o->window_len_s > 0;
+    const double t_sim0 = window ? 0 : tt->t_start; // recorded time of the simulation's start
     tb_sim_opts so = tb_sim_opts_default();
     so.rtol = 1e-9;
     so.atol = 1e-11;
-    so.t1_s = o->duration_s * scale;
+    so.t1_s = (window ? tt->t_start + o->window_len_s : o->duration_s) * scale;
     so.dt_out_s = scale / o->fps;
     so.has_y0 = true;
     so.y0[0] = pose[0];
@@ -94,48 +163,104 @@ static tb_status write_trial(const char *path, const tb_model *m, const tb_synth
     tb_traj sim, out;
     tb_status st = tb_simulate(m, &so, &sim);
     if (st) return st;
-    if ((st = tb_traj_init(&out, 1u << TB_COL_OK)) == TB_OK) st = tb_traj_reserve(&out, sim.n + (size_t)(t_start * o->fps) + 2);
-    int burst = 0;
-    const double avg_burst = 4.5, p_start = o->missing_frac / avg_burst;
+    unsigned mask = 1u << TB_COL_OK;
+    if (o->columns == TB_SYNTH_BODY) mask |= 1u << TB_COL_PSI | 1u << TB_COL_U | 1u << TB_COL_V | 1u << TB_COL_R;
+    if ((st = tb_traj_init(&out, mask)) == TB_OK) st = tb_traj_reserve(&out, sim.n + (size_t)(t_sim0 * o->fps) + 2);
+    faults fl = {0};
     // Before t_start the robot drifts with the water; then the simulated track.
-    size_t npre = (size_t)floor(t_start * o->fps);
+    size_t npre = window ? 0 : (size_t)floor(tt->t_start * o->fps);
+    size_t first = window ? (size_t)llround(tt->t_start * o->fps) : 0; // first simulated sample written
+    bool have_start = false;
     for (size_t k = 0; k < npre + sim.n && st == TB_OK; k++) {
+        if (k >= npre && k - npre < first) continue;
         double row[TB_NCOL];
         for (int c = 0; c < TB_NCOL; c++) row[c] = NAN;
-        double t, x, y;
-        if (k < npre) {
-            t = (double)k / o->fps;
-            x = pose[0] + fx->current_vx_mps * scale * (t - t_start);
-            y = pose[1] + fx->current_vy_mps * scale * (t - t_start);
-        } else {
-            size_t j = k - npre;
-            t = t_start + sim.col[TB_COL_T][j];
-            x = sim.col[TB_COL_X][j];
-            y = sim.col[TB_COL_Y][j];
+        size_t j = k - npre;
+        row[TB_COL_T] = k < npre ? (double)k / o->fps : t_sim0 + sim.col[TB_COL_T][j];
+        if (k >= npre && !have_start) { // the true state at t_start (water-relative, per true second)
+            double psi = sim.col[TB_COL_PSI][j], c = cos(psi), s = sin(psi);
+            tt->psi0 = psi;
+            tt->uvr0[0] = sim.col[TB_COL_U][j] - (c * fx->current_vx_mps + s * fx->current_vy_mps);
+            tt->uvr0[1] = sim.col[TB_COL_V][j] - (-s * fx->current_vx_mps + c * fx->current_vy_mps);
+            tt->uvr0[2] = sim.col[TB_COL_R][j];
+            have_start = true;
         }
-        if (burst == 0 && urand(rng) < p_start) burst = 1 + (int)(urand(rng) * 8);
-        row[TB_COL_T] = t;
-        if (burst > 0) {
-            burst--;
-            row[TB_COL_OK] = 0;
-        } else {
-            row[TB_COL_OK] = 1;
-            row[TB_COL_X] = x + o->noise_m * nrand(rng);
-            row[TB_COL_Y] = y + o->noise_m * nrand(rng);
+        bool missing;
+        draw_faults(&fl, o, rng, &missing);
+        row[TB_COL_OK] = missing ? 0 : 1;
+        if (!missing && k < npre) {
+            row[TB_COL_X] = pose[0] + fx->current_vx_mps * scale * (row[TB_COL_T] - tt->t_start) + o->noise_m * nrand(rng);
+            row[TB_COL_Y] = pose[1] + fx->current_vy_mps * scale * (row[TB_COL_T] - tt->t_start) + o->noise_m * nrand(rng);
+        } else if (!missing) {
+            sim_row(&sim, j, scale, o, rng, row);
+        }
+        if (!missing) {
+            row[TB_COL_X] += fl.gx;
+            row[TB_COL_Y] += fl.gy;
         }
         st = tb_traj_push(&out, row);
     }
-    if (st == TB_OK) st = tb_traj_set_meta(&out, "synthetic", "true (tailbeat synth; the truth is in truth.json)");
-    if (st == TB_OK) st = tb_traj_set_meta_num(&out, "bias_deg", pp->bias_deg);
-    if (st == TB_OK) st = tb_traj_set_meta_num(&out, "amp_deg", pp->amp_deg);
-    if (st == TB_OK) st = tb_traj_set_meta_num(&out, "freq_hz", pp->freq_hz);
-    if (st == TB_OK) st = tb_traj_set_meta_num(&out, "phase_deg", phase_deg);
-    if (st == TB_OK) st = tb_traj_set_meta_num(&out, "t_start", t_start);
-    if (st == TB_OK) st = tb_traj_set_meta(&out, "source", "tailbeat synth");
+    if (st == TB_OK) st = write_meta(&out, pp, o, tt);
     if (st == TB_OK) st = tb_traj_save(path, &out);
     tb_traj_free(&sim);
     tb_traj_free(&out);
     return st;
+}
+
+static tb_status validate(const tb_synth_opts *o, const pat3 *pats, int np)
+{
+    if (o->reps < 1 || o->reps > 50) return tb_fail(TB_ERR_INPUT, "synth: repetitions must be in [1, 50], got %d", o->reps);
+    if (!(o->duration_s >= 2 && o->duration_s <= 600)) return tb_fail(TB_ERR_INPUT, "synth: duration must be in [2, 600] s, got %g", o->duration_s);
+    if (!(o->fps >= 5 && o->fps <= 1000)) return tb_fail(TB_ERR_INPUT, "synth: fps must be in [5, 1000], got %g", o->fps);
+    if (!(o->noise_m >= 0 && o->noise_m < 0.1)) return tb_fail(TB_ERR_INPUT, "synth: noise must be in [0, 0.1) m, got %g", o->noise_m);
+    if (!(o->missing_frac >= 0 && o->missing_frac < 0.5)) return tb_fail(TB_ERR_INPUT, "synth: missing fraction must be in [0, 0.5), got %g", o->missing_frac);
+    if (!(o->base_jitter >= 0 && o->base_jitter < 0.5)) return tb_fail(TB_ERR_INPUT, "synth: base jitter must be in [0, 0.5), got %g", o->base_jitter);
+    if (!(o->glitch_frac >= 0 && o->glitch_frac <= 0.2)) return tb_fail(TB_ERR_INPUT, "synth: glitch fraction must be in [0, 0.2], got %g", o->glitch_frac);
+    if (!(o->window_len_s >= 0)) return tb_fail(TB_ERR_INPUT, "synth: window length must be >= 0 s, got %g", o->window_len_s);
+    if (o->window_len_s == 0) return TB_OK;
+    if (!(o->window_t0_min_s >= 0 && o->window_t0_max_s >= o->window_t0_min_s))
+        return tb_fail(TB_ERR_INPUT, "synth: window start range %g-%g s must be a range of times >= 0", o->window_t0_min_s, o->window_t0_max_s);
+    double end = o->window_t0_max_s + o->window_len_s;
+    if (end > o->duration_s + 1e-9)
+        return tb_fail(TB_ERR_INPUT, "synth: the window (start up to %g s, length %g s) ends at %g s, after the end of the "
+                       "trial at %g s (--duration)", o->window_t0_max_s, o->window_len_s, end, o->duration_s);
+    if (o->window_len_s * o->fps < 30)
+        return tb_fail(TB_ERR_INPUT, "synth: a %g s window holds fewer than 30 samples at %g fps", o->window_len_s, o->fps);
+    for (int p = 0; p < np && o->no_phase; p++)
+        if (o->window_len_s * pats[p].freq_hz < 1)
+            return tb_fail(TB_ERR_INPUT, "synth: a %g s window is shorter than one tail beat of pattern p%d (%g s at %g Hz): "
+                           "without phase_deg its phase could not be identified; use a longer window or keep the phase",
+                           o->window_len_s, p + 1, 1 / pats[p].freq_hz, pats[p].freq_hz);
+    return TB_OK;
+}
+
+static tb_status write_truth(const char *dir, const tb_synth_opts *o, const tb_synth_truth *tr, const trial_truth *tt,
+                             char (*ids)[64])
+{
+    char path[4096];
+    tb_outfile tf;
+    snprintf(path, sizeof path, "%s/truth.json", dir);
+    tb_status st = tb_out_open(&tf, path);
+    if (st) return st;
+    fprintf(tf.f, "{\n  \"synthetic\": true,\n  \"effect\": \"%s\",\n  \"params\": {", tb_effect_name(o->effect));
+    for (int i = 0; i < tb_effect_nparams(o->effect); i++)
+        fprintf(tf.f, "%s\"%s\": %.10g", i ? ", " : "", tb_effect_param_name(o->effect, i), tr->params[i]);
+    fprintf(tf.f, "},\n  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr->cd, tr->kd_kgm2, tr->cl_beta);
+    fprintf(tf.f, "  \"seed\": %llu,\n  \"design\": \"%s\",\n  \"trials\": %d,\n  \"noise_m\": %g,\n  \"missing_frac\": %g,\n"
+                  "  \"glitch_frac\": %g,\n  \"duration_s\": %g,\n  \"window_s\": %g,\n  \"phase_given\": %s,\n"
+                  "  \"columns\": \"%s\",\n  \"fps\": %g,\n", o->seed,
+            o->design == TB_SYNTH_POSITIVE ? "positive" : o->design == TB_SYNTH_SINGLE_FREQ ? "single-freq" : "full", tr->n_trials,
+            o->noise_m, o->missing_frac, o->glitch_frac, o->duration_s, o->window_len_s, o->no_phase ? "false" : "true",
+            o->columns == TB_SYNTH_BODY ? "body" : "xy", o->fps);
+    // Per trial: the nuisances discovery estimates (phase of the command and
+    // the water-relative body state at t_start).
+    fprintf(tf.f, "  \"per_trial\": [\n");
+    for (int i = 0; i < tr->n_trials; i++)
+        fprintf(tf.f, "    {\"trial\": \"%s\", \"t_start\": %.10g, \"phase_deg\": %.6g, \"psi0\": %.6g, \"u0\": %.6g, "
+                      "\"v0\": %.6g, \"r0\": %.6g}%s\n", ids[i], tt[i].t_start, tt[i].phase_deg, tt[i].psi0, tt[i].uvr0[0],
+                tt[i].uvr0[1], tt[i].uvr0[2], i + 1 < tr->n_trials ? "," : "");
+    fprintf(tf.f, "  ]\n}\n");
+    return tb_out_commit(&tf);
 }
 
 tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth_truth *truth)
@@ -145,12 +270,8 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     int nmax = o.design == TB_SYNTH_POSITIVE ? (int)(sizeof POSITIVE / sizeof POSITIVE[0])
              : o.design == TB_SYNTH_SINGLE_FREQ ? (int)(sizeof SINGLE / sizeof SINGLE[0]) : (int)(sizeof FULL / sizeof FULL[0]);
     int np = o.npatterns > 0 && o.npatterns < nmax ? o.npatterns : nmax;
-    if (o.reps < 1 || o.reps > 50) return tb_fail(TB_ERR_INPUT, "synth: repetitions must be in [1, 50], got %d", o.reps);
-    if (!(o.duration_s >= 2 && o.duration_s <= 600)) return tb_fail(TB_ERR_INPUT, "synth: duration must be in [2, 600] s, got %g", o.duration_s);
-    if (!(o.fps >= 5 && o.fps <= 1000)) return tb_fail(TB_ERR_INPUT, "synth: fps must be in [5, 1000], got %g", o.fps);
-    if (!(o.noise_m >= 0 && o.noise_m < 0.1)) return tb_fail(TB_ERR_INPUT, "synth: noise must be in [0, 0.1) m, got %g", o.noise_m);
-    if (!(o.missing_frac >= 0 && o.missing_frac < 0.5)) return tb_fail(TB_ERR_INPUT, "synth: missing fraction must be in [0, 0.5), got %g", o.missing_frac);
-    if (!(o.base_jitter >= 0 && o.base_jitter < 0.5)) return tb_fail(TB_ERR_INPUT, "synth: base jitter must be in [0, 0.5), got %g", o.base_jitter);
+    tb_status st = validate(&o, pats, np);
+    if (st) return st;
     unsigned long long rng = o.seed * 0x2545F4914F6CDD1Dull + 17;
     tb_synth_truth tr;
     memset(&tr, 0, sizeof tr);
@@ -170,12 +291,18 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     char path[4096];
     snprintf(path, sizeof path, "%s/trials", dir);
     if (mkdir_one(dir) || mkdir_one(path)) return tb_fail(TB_ERR_IO, "synth: cannot create '%s': %s", path, strerror(errno));
+    trial_truth *tt = calloc((size_t)(o.reps * np), sizeof *tt);
+    char (*ids)[64] = calloc((size_t)(o.reps * np), sizeof *ids);
+    if (!tt || !ids) {
+        free(tt);
+        free(ids);
+        return tb_fail(TB_ERR_NOMEM, "synth: out of memory");
+    }
     tb_outfile man;
     snprintf(path, sizeof path, "%s/manifest.csv", dir);
-    tb_status st = tb_out_open(&man, path);
-    if (st) return st;
+    if ((st = tb_out_open(&man, path))) goto done;
     fprintf(man.f, "# synthetic: true (tailbeat synth, seed %llu; the truth is in truth.json)\n", o.seed);
-    fprintf(man.f, "trial,bias_deg,amp_deg,freq_hz,phase_deg,t_start,source,group,kind\n");
+    fprintf(man.f, "trial,bias_deg,amp_deg,freq_hz,%st_start,source,group,kind\n", o.no_phase ? "" : "phase_deg,");
     int ntr = 0;
     for (int r = 0; r < o.reps && st == TB_OK; r++) {
         for (int p = 0; p < np && st == TB_OK; p++) {
@@ -185,37 +312,37 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
             pat.phase_rad = phase_deg * M_PI / 180;
             double t_start = round(uni(&rng, 0.3, 0.8) * o.fps) / o.fps;
             double pose[3] = {uni(&rng, 0.4, 1.3), uni(&rng, 0.4, 1.3), uni(&rng, -M_PI, M_PI)};
+            trial_truth *t = &tt[ntr];
+            t->t_start = t_start;
+            t->phase_deg = phase_deg;
+            if (o.window_len_s > 0) { // from rest at 0; the command's phase at the window's start
+                t->t_start = round(uni(&rng, o.window_t0_min_s, o.window_t0_max_s) * o.fps) / o.fps;
+                t->phase_deg = fmod(phase_deg + 360 * pp->freq_hz * mo.fx.timebase_scale * t->t_start, 360);
+            }
             tb_model m;
             if ((st = tb_model_init(&m, &rb, &pat, &mo))) break;
-            char id[64], rel[128];
-            snprintf(id, sizeof id, "p%d_r%d", p + 1, r + 1);
-            snprintf(rel, sizeof rel, "trials/%s.csv", id);
+            char rel[128];
+            snprintf(ids[ntr], sizeof ids[ntr], "p%d_r%d", p + 1, r + 1);
+            snprintf(rel, sizeof rel, "trials/%s.csv", ids[ntr]);
             snprintf(path, sizeof path, "%s/%s", dir, rel);
-            if ((st = write_trial(path, &m, &o, &rng, pp, phase_deg, t_start, pose))) break;
-            fprintf(man.f, "%s,%g,%g,%g,%g,%.10g,%s,p%d,%s\n", id, pp->bias_deg, pp->amp_deg, pp->freq_hz, phase_deg, t_start,
-                    rel, p + 1, pp->bias_deg == 0 ? "forward" : "turn");
+            if ((st = write_trial(path, &m, &o, &rng, pp, pose, t))) break;
+            fprintf(man.f, "%s,%g,%g,%g,", ids[ntr], pp->bias_deg, pp->amp_deg, pp->freq_hz);
+            if (!o.no_phase) fprintf(man.f, "%.10g,", t->phase_deg);
+            fprintf(man.f, "%.10g,%s,p%d,%s\n", t->t_start, rel, p + 1, pp->bias_deg == 0 ? "forward" : "turn");
             ntr++;
         }
     }
     if (st) {
         tb_out_abort(&man);
-        return st;
+        goto done;
     }
-    if ((st = tb_out_commit(&man))) return st;
+    if ((st = tb_out_commit(&man))) goto done;
     tr.n_trials = ntr;
     // The truth, for tests and people only.
-    tb_outfile tf;
-    snprintf(path, sizeof path, "%s/truth.json", dir);
-    if ((st = tb_out_open(&tf, path))) return st;
-    fprintf(tf.f, "{\n  \"synthetic\": true,\n  \"effect\": \"%s\",\n  \"params\": {", tb_effect_name(o.effect));
-    for (int i = 0; i < tb_effect_nparams(o.effect); i++)
-        fprintf(tf.f, "%s\"%s\": %.10g", i ? ", " : "", tb_effect_param_name(o.effect, i), tr.params[i]);
-    fprintf(tf.f, "},\n  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr.cd, tr.kd_kgm2, tr.cl_beta);
-    fprintf(tf.f, "  \"seed\": %llu,\n  \"design\": \"%s\",\n  \"trials\": %d,\n  \"noise_m\": %g,\n  \"missing_frac\": %g,\n"
-                  "  \"duration_s\": %g,\n  \"fps\": %g\n}\n", o.seed,
-            o.design == TB_SYNTH_POSITIVE ? "positive" : o.design == TB_SYNTH_SINGLE_FREQ ? "single-freq" : "full", ntr,
-            o.noise_m, o.missing_frac, o.duration_s, o.fps);
-    if ((st = tb_out_commit(&tf))) return st;
+    if ((st = write_truth(dir, &o, &tr, tt, ids))) goto done;
     if (truth) *truth = tr;
-    return TB_OK;
+done:
+    free(tt);
+    free(ids);
+    return st;
 }

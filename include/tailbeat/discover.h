@@ -166,6 +166,12 @@ typedef enum tb_synth_design {
     TB_SYNTH_SINGLE_FREQ  ///< like FULL at one frequency (1 Hz)
 } tb_synth_design;
 
+/// Columns a synthetic trajectory file holds.
+typedef enum tb_synth_columns {
+    TB_SYNTH_XY,          ///< t, x, y, ok (tracked positions only)
+    TB_SYNTH_BODY         ///< also psi, u, v, r (measured body state, with noise; u, v over ground in body axes)
+} tb_synth_columns;
+
 /// Generator options; start from tb_synth_opts_default().
 typedef struct tb_synth_opts {
     tb_effect_id effect;       ///< hidden effect (TB_EFFECT_NONE: none)
@@ -181,6 +187,14 @@ typedef struct tb_synth_opts {
     double base_jitter;        ///< truth's C_D, K_D, C_Lbeta drawn within +- this fraction (default 0.1)
     int npatterns;             ///< use the first n patterns of the design (0: all)
     tb_robot robot;
+    /// Real-shaped trials (window_len_s > 0): each trial runs from rest at
+    /// t = 0 with a random phase for `duration_s`, and only the window
+    /// [t0, t0 + window_len_s] is written, t0 drawn per trial in
+    /// [window_t0_min_s, window_t0_max_s] (on the frame grid); t_start = t0.
+    double window_t0_min_s, window_t0_max_s, window_len_s;
+    bool no_phase;             ///< the manifest and the files give no phase_deg (default false)
+    tb_synth_columns columns;  ///< written columns (default TB_SYNTH_XY)
+    double glitch_frac;        ///< fraction of samples displaced by 3-10 cm tracking glitches (default 0)
 } tb_synth_opts;
 
 tb_synth_opts tb_synth_opts_default(void);

@@ -13,7 +13,7 @@
 
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
-       O_PARAMS, O_JITTER, O_FITTAIL };
+       O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES };
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -185,7 +185,39 @@ static const char SYNTH_HELP[] =
     "  --fps F             sampling rate (default 30)\n"
     "  --params A[,B]      effect parameters instead of random ones (formats.md units)\n"
     "  --base-jitter F     relative spread of the true C_D, K_D, C_Lbeta (default 0.1)\n"
-    "  --robot FILE        robot INI\n";
+    "  --robot FILE        robot INI\n"
+    "Real-shaped campaigns (like shared/real/tanlab-koopman):\n"
+    "  --window T0:LEN     each trial runs from rest at t = 0 with a random phase for\n"
+    "                      --duration s; only LEN s from T0 on are written (t_start = T0);\n"
+    "                      T0 may be a range A-B, drawn per trial (e.g. --window 4-9:5)\n"
+    "  --no-phase          the manifest and files give no phase_deg (it is in truth.json)\n"
+    "  --columns xy|body   positions only (default), or also heading, body velocities\n"
+    "                      over ground and yaw rate, with noise, as the real files have\n"
+    "  --glitches F        fraction of samples displaced 3-10 cm (reflections, identity\n"
+    "                      swaps), in runs of 1-3 samples (default 0)\n";
+
+// --window T0:LEN or A-B:LEN (seconds).
+static bool parse_window(const char *cmd, const char *arg, tb_synth_opts *o)
+{
+    char a[64], *colon;
+    snprintf(a, sizeof a, "%s", arg);
+    if (!(colon = strchr(a, ':'))) {
+        tb_usage_error(cmd, "--window must be T0:LEN or A-B:LEN (seconds), got '%s'", arg);
+        return false;
+    }
+    *colon = '\0';
+    char *dash = strchr(a + 1, '-'); // a leading '-' is a sign (and rejected below)
+    if (dash) *dash = '\0';
+    if (!tb_arg_double(cmd, "--window", a, &o->window_t0_min_s)) return false;
+    o->window_t0_max_s = o->window_t0_min_s;
+    if (dash && !tb_arg_double(cmd, "--window", dash + 1, &o->window_t0_max_s)) return false;
+    if (!tb_arg_double(cmd, "--window", colon + 1, &o->window_len_s)) return false;
+    if (!(o->window_t0_min_s >= 0 && o->window_t0_max_s >= o->window_t0_min_s && o->window_len_s > 0)) {
+        tb_usage_error(cmd, "--window %s: the start must be >= 0 (a range A-B with A <= B) and the length > 0", arg);
+        return false;
+    }
+    return true;
+}
 
 int tb_cmd_synth(int argc, char **argv)
 {
@@ -197,7 +229,9 @@ int tb_cmd_synth(int argc, char **argv)
         {"patterns", required_argument, 0, O_PATTERNS}, {"noise-mm", required_argument, 0, O_NOISE},
         {"missing", required_argument, 0, O_MISSING}, {"fps", required_argument, 0, O_FPS},
         {"params", required_argument, 0, O_PARAMS}, {"base-jitter", required_argument, 0, O_JITTER},
-        {"robot", required_argument, 0, O_ROBOT},  {0, 0, 0, 0},
+        {"robot", required_argument, 0, O_ROBOT},  {"window", required_argument, 0, O_WINDOW},
+        {"no-phase", no_argument, 0, O_NOPHASE},   {"columns", required_argument, 0, O_COLUMNS},
+        {"glitches", required_argument, 0, O_GLITCHES}, {0, 0, 0, 0},
     };
     tb_synth_opts o = tb_synth_opts_default();
     const char *dir = NULL;
@@ -238,6 +272,14 @@ int tb_cmd_synth(int argc, char **argv)
         case O_MISSING: if (!tb_arg_double(cmd, "--missing", optarg, &o.missing_frac)) return TB_EXIT_USAGE; break;
         case O_FPS: if (!tb_arg_double(cmd, "--fps", optarg, &o.fps)) return TB_EXIT_USAGE; break;
         case O_JITTER: if (!tb_arg_double(cmd, "--base-jitter", optarg, &o.base_jitter)) return TB_EXIT_USAGE; break;
+        case O_WINDOW: if (!parse_window(cmd, optarg, &o)) return TB_EXIT_USAGE; break;
+        case O_NOPHASE: o.no_phase = true; break;
+        case O_COLUMNS:
+            if (strcmp(optarg, "xy") == 0) o.columns = TB_SYNTH_XY;
+            else if (strcmp(optarg, "body") == 0) o.columns = TB_SYNTH_BODY;
+            else return tb_usage_error(cmd, "--columns must be xy or body, got '%s'", optarg);
+            break;
+        case O_GLITCHES: if (!tb_arg_double(cmd, "--glitches", optarg, &o.glitch_frac)) return TB_EXIT_USAGE; break;
         case O_PARAMS: {
             char buf[256];
             snprintf(buf, sizeof buf, "%s", optarg);
