@@ -13,6 +13,7 @@
 #include <time.h>
 
 #include "discover_int.h"
+#include "edmd.h"
 #include "json.h"
 #include "outfile.h"
 #include "tailbeat/batch.h"
@@ -634,6 +635,9 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
             }
     }
 
+    // The data-driven yardstick on the same split (EDMD, analysis/edmd.c).
+    dz_yardstick(&c, man, mode == TB_HOLDOUT_PATTERN, &out->yardstick);
+
     // Residual analysis of every trial under the base and the chosen model.
     st = dz_residual_analysis(&c, man, &fitted[0], &fitted[out->effect], out, o.plot_dir);
     if (st) goto done;
@@ -740,6 +744,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_num(&j, "rho1", b0->rho1);
     tb_json_num(&j, "n_eff", b0->n_eff);
     tb_json_end(&j, '}');
+    dz_yardstick_json(&j, &d->yardstick);
     tb_json_obj(&j, "data");
     tb_json_int(&j, "trials", d->n_trials);
     tb_json_int(&j, "train", d->n_train);

@@ -49,6 +49,32 @@ static void penalise(dz_job *j, const dz_trial *t)
     j->ss = 2.0 * (double)t->n * DZ_PENALTY * DZ_PENALTY;
 }
 
+// Procrustes: q_k = meas_k - c tau_k against the model's w_k.
+void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, const double *X, const double *Y,
+                    size_t stride, double *th, double *px, double *py)
+{
+    double qx = 0, qy = 0, wx = 0, wy = 0;
+    const double n = (double)t->n;
+    for (size_t k = 0; k < t->n; k++) {
+        qx += t->x[k] - cx * ts[k];
+        qy += t->y[k] - cy * ts[k];
+        wx += X[k * stride];
+        wy += Y[k * stride];
+    }
+    qx /= n; qy /= n; wx /= n; wy /= n;
+    double sc = 0, ss = 0;
+    for (size_t k = 0; k < t->n; k++) {
+        double ax = X[k * stride] - wx, ay = Y[k * stride] - wy;
+        double bx = t->x[k] - cx * ts[k] - qx, by = t->y[k] - cy * ts[k] - qy;
+        sc += ax * bx + ay * by;
+        ss += ax * by - ay * bx;
+    }
+    *th = atan2(ss, sc);
+    double ct = cos(*th), sn = sin(*th);
+    *px = qx - (ct * wx - sn * wy);
+    *py = qy - (sn * wx + ct * wy);
+}
+
 static void run_one(dz_campaign *c, dz_job *j, work *w)
 {
     const dz_trial *t = &c->tr[j->trial];
@@ -73,25 +99,9 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
         penalise(j, t);
         return;
     }
-    // Procrustes: q_k = meas_k - c tau_k against w_k.
-    double qx = 0, qy = 0, wx = 0, wy = 0;
-    const double n = (double)t->n;
-    for (size_t k = 0; k < t->n; k++) {
-        qx += t->x[k] - cx * w->ts[k];
-        qy += t->y[k] - cy * w->ts[k];
-        wx += w->ys[k * ns];
-        wy += w->ys[k * ns + 1];
-    }
-    qx /= n; qy /= n; wx /= n; wy /= n;
-    double sc = 0, ss = 0;
-    for (size_t k = 0; k < t->n; k++) {
-        double ax = w->ys[k * ns] - wx, ay = w->ys[k * ns + 1] - wy;
-        double bx = t->x[k] - cx * w->ts[k] - qx, by = t->y[k] - cy * w->ts[k] - qy;
-        sc += ax * bx + ay * by;
-        ss += ax * by - ay * bx;
-    }
-    double th = atan2(ss, sc), ct = cos(th), st_ = sin(th);
-    double px = qx - (ct * wx - st_ * wy), py = qy - (st_ * wx + ct * wy);
+    double th, px, py;
+    dz_rigid_align(t, w->ts, cx, cy, w->ys, w->ys + 1, (size_t)ns, &th, &px, &py);
+    const double ct = cos(th), st_ = sin(th);
     double sum = 0;
     for (size_t k = 0; k < t->n; k++) {
         double X = w->ys[k * ns], Y = w->ys[k * ns + 1];

@@ -62,6 +62,13 @@ typedef struct dz_job {
     int st;              // tb_status
 } dz_job;
 
+// Closed-form rigid alignment (2-D Procrustes) of a model track in the
+// water's frame, X[k stride], Y[k stride] at the trial's samples, to its
+// measured positions less a current's drift (cx, cy) ts[k]: the rotation th
+// (rad) and translation (px, py) (m) that minimise the 2-D error.
+void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, const double *X, const double *Y,
+                    size_t stride, double *th, double *px, double *py);
+
 // Runs the jobs on c->threads threads. Failed jobs have st != 0 and their
 // residuals set to a large penalty (so a fit rejects the step).
 void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs);

@@ -125,6 +125,17 @@ typedef struct tb_trial_residual {
     double turn_meas_rad, turn_model_rad; ///< net heading change of the cycle-averaged track
 } tb_trial_residual;
 
+/// The data-driven yardstick beside the physics: an EDMD (Koopman with
+/// inputs) model trained on the same training trials and scored by the same
+/// held-out metric, predicting open-loop from each trial's first sample.
+typedef struct tb_yardstick {
+    bool fitted;
+    double heldout_rms_m, train_rms_m; ///< RMS 2-D error after the rigid pose alignment (m)
+    int lifted_states, ninputs;
+    int diverged;              ///< held-out predictions that diverged (held at their last sane velocity)
+    char description[600];
+} tb_yardstick;
+
 /// Result of tb_discover.
 typedef struct tb_discovery {
     tb_effect_id effect;       ///< the named effect, or TB_EFFECT_NONE
@@ -145,6 +156,7 @@ typedef struct tb_discovery {
     tb_trial_residual *trials; ///< n_trials rows
     double elapsed_s;
     long simulations;
+    tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
 } tb_discovery;
 
 /// Runs discovery on the manifest's trajectory trials (video sources are an

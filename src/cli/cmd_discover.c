@@ -84,6 +84,11 @@ static void print_text(FILE *f, const tb_discovery *d)
                 c->identifiable ? "" : "not identifiable ", d->indist[e] ? "indistinguishable " : "",
                 e && e == (int)d->effect ? "<- named" : "");
     }
+    if (d->yardstick.fitted)
+        fprintf(f, "%-12s %10.3f %10s %10.3f   (EDMD yardstick, %d lifted states, open-loop from the first sample)\n",
+                "edmd", 1e3 * d->yardstick.train_rms_m, "", 1e3 * d->yardstick.heldout_rms_m, d->yardstick.lifted_states);
+    else
+        fprintf(f, "edmd         %s\n", d->yardstick.description);
     fprintf(f, "\n%s\n", d->signature);
 }
 
