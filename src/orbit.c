@@ -9,6 +9,8 @@
 // -> period by regression of the unwrapped angle about the moving centre ->
 // moving-block bootstrap of the estimating equations -> per-revolution
 // figures -> optionally the paper's yardstick protocol (Sec 3.1).
+// tb_orbit_fit (at the end) is that outline, one stage a call; the stages
+// share `orbit_fit` (orbit_int.h), the uncertainty stages are in orbit_se.c.
 #include "tailbeat/orbit.h"
 
 #include <math.h>
@@ -18,12 +20,10 @@
 #include <string.h>
 
 #include <gsl/gsl_cdf.h>
-#include <gsl/gsl_errno.h>
-#include <gsl/gsl_linalg.h>
-#include <gsl/gsl_rng.h>
 
 #include "circlefit.h"
 #include "gsl_policy.h"
+#include "orbit_int.h"
 
 #define TWO_PI (2 * M_PI)
 
@@ -66,13 +66,7 @@ static void clear_result(tb_orbit *r)
     for (int k = 0; k < 4; k++) r->yard_line_m[k] = NAN;
 }
 
-// Appends a sentence to the result's warning.
-static void warn(tb_orbit *r, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
-static void warn(tb_orbit *r, const char *fmt, ...)
+void orbit_warn(tb_orbit *r, const char *fmt, ...)
 {
     size_t len = strlen(r->warning);
     if (len + 3 >= sizeof r->warning) return;
@@ -167,8 +161,6 @@ static size_t centroids(const double *t, const double *x, const double *y, size_
 // direction of successive centroid chords on time. The SE is inflated by the
 // AR(1) factor sqrt((1 + rho) / (1 - rho)) of the residuals. Also the mean
 // speed along the path. Returns false with fewer than 4 centroids.
-typedef struct heading_stats { double rate, rate_se, speed; } heading_stats;
-
 static bool heading_drift(const double *tc, const double *xc, const double *yc, size_t nb, double *h, double *tm,
                           heading_stats *hs)
 {
@@ -245,34 +237,6 @@ static double steady_start(const double *tc, const double *xc, const double *yc,
     // Running mean k spans chords k-2 .. k+3, i.e. centroids up to k + 4.
     size_t kb = (size_t)last + 4;
     return kb < nb ? tc[kb] : tc[nb - 1];
-}
-
-// Correlation time of r (samples): the lag at which its autocorrelation
-// falls to 1/e, interpolated in log between the lags 1, 2, 4, ... that bracket
-// it (O(n log n)). 0 for white noise.
-static double corr_time(const double *r, size_t n)
-{
-    double m = 0, v = 0;
-    for (size_t i = 0; i < n; i++) m += r[i];
-    m /= (double)n;
-    for (size_t i = 0; i < n; i++) v += (r[i] - m) * (r[i] - m);
-    if (!(v > 0)) return 0;
-    double prev_lag = 0, prev_c = 1;
-    for (size_t L = 1; L < n / 4; L *= 2) {
-        double c = 0;
-        for (size_t i = 0; i + L < n; i++) c += (r[i] - m) * (r[i + L] - m);
-        c = c / v * (double)n / (double)(n - L);
-        if (c < exp(-1)) {
-            if (L == 1 && c < 0.05) return 0;
-            if (!(c > 0)) return 0.5 * (prev_lag + (double)L);
-            // log c is linear in the lag for an exponential decay.
-            double f = (-1 - log(prev_c)) / (log(c) - log(prev_c));
-            return prev_lag + f * ((double)L - prev_lag);
-        }
-        prev_lag = (double)L;
-        prev_c = c;
-    }
-    return (double)(n / 4);
 }
 
 // Unwrapped angle of each point about the (moving) centre, unwrapping with the
@@ -353,38 +317,31 @@ static void mean_sd(const double *v, int n, double *mean, double *sd)
     *sd = n > 1 ? sqrt(s / (n - 1)) : NAN;
 }
 
-typedef struct work {
-    double *t, *x, *y;           // valid samples of the trajectory (then of the window)
-    double *ft, *fx, *fy, *ftau; // cycle-averaged points, and times - t_center of the fitted points
-    size_t *fidx;                // sample index of each fitted point
-    double *th, *eth, *rr;       // per sample: unwrapped angle, its residual, radial residual
-    double *psi, *pre;           // influence of each sample on the estimates, and block sums
-    double *scratch;             // n * 5 doubles
-    double *rep;                 // bootstrap replicates
-} work;
-
-static void work_free(work *w)
+void orbit_free(orbit_fit *s)
 {
-    double *d[] = {w->t, w->x, w->y, w->ft, w->fx, w->fy, w->ftau, w->th, w->eth, w->rr, w->psi, w->pre, w->scratch, w->rep};
+    double *d[] = {s->bt, s->bx, s->by, s->scratch, s->ftau, s->th, s->eth, s->rr, s->avt, s->avx, s->avy, s->psi};
     for (size_t i = 0; i < sizeof d / sizeof d[0]; i++) free(d[i]);
-    free(w->fidx);
+    free(s->avidx);
+    memset(s, 0, sizeof *s);
 }
 
-tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *out)
+tb_status orbit_init(orbit_fit *s, const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *out)
 {
-    if (!out) return tb_fail(TB_ERR_USAGE, "orbit: no result to fill");
-    tb_orbit_opts o = opts ? *opts : tb_orbit_opts_default();
+    memset(s, 0, sizeof *s);
+    s->out = out;
+    s->o = opts ? *opts : tb_orbit_opts_default();
+    const tb_orbit_opts *o = &s->o;
     clear_result(out);
     tb_gsl_errors_as_values();
     if (!tr || !tr->col[TB_COL_T] || !tr->col[TB_COL_X] || !tr->col[TB_COL_Y])
         return tb_fail(TB_ERR_INPUT, "orbit: the trajectory needs columns t, x and y");
-    if (o.bootstrap < 0 || o.bootstrap > 1000000)
-        return tb_fail(TB_ERR_INPUT, "orbit: bootstrap replicates must be in [0, 1000000], got %d", o.bootstrap);
-    if (!(o.straight_turn_rad >= 0) || !isfinite(o.straight_turn_rad))
-        return tb_fail(TB_ERR_INPUT, "orbit: straight_turn_rad must be finite and >= 0, got %g", o.straight_turn_rad);
-    if (!isnan(o.t_from_s) && !isnan(o.t_to_s) && !(o.t_from_s < o.t_to_s))
-        return tb_fail(TB_ERR_INPUT, "orbit: window from %g s to %g s is empty", o.t_from_s, o.t_to_s);
-    size_t min_points = o.min_points < 6 ? 6 : o.min_points;
+    if (o->bootstrap < 0 || o->bootstrap > 1000000)
+        return tb_fail(TB_ERR_INPUT, "orbit: bootstrap replicates must be in [0, 1000000], got %d", o->bootstrap);
+    if (!(o->straight_turn_rad >= 0) || !isfinite(o->straight_turn_rad))
+        return tb_fail(TB_ERR_INPUT, "orbit: straight_turn_rad must be finite and >= 0, got %g", o->straight_turn_rad);
+    if (!isnan(o->t_from_s) && !isnan(o->t_to_s) && !(o->t_from_s < o->t_to_s))
+        return tb_fail(TB_ERR_INPUT, "orbit: window from %g s to %g s is empty", o->t_from_s, o->t_to_s);
+    s->min_points = o->min_points < 6 ? 6 : o->min_points;
     const double *T = tr->col[TB_COL_T];
     for (size_t i = 0; i < tr->n; i++) {
         if (!isfinite(T[i])) return tb_fail(TB_ERR_INPUT, "orbit: sample %zu: time is not finite", i);
@@ -392,487 +349,433 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
             return tb_fail(TB_ERR_INPUT, "orbit: sample %zu: time %.9g s is not after the previous %.9g s (times must increase)",
                            i, T[i], T[i - 1]);
     }
-    double beat = o.freq_hz, t_start = -INFINITY;
+    s->beat_hz = o->freq_hz;
+    s->t_start_s = -INFINITY;
     tb_status st = TB_OK;
-    if (isnan(beat) && (st = tb_traj_meta_num(tr, "freq_hz", NAN, &beat))) return st;
-    if (!isnan(beat) && !(beat > 0 && isfinite(beat))) return tb_fail(TB_ERR_INPUT, "orbit: tail-beat frequency must be > 0 Hz, got %g", beat);
-    if ((st = tb_traj_meta_num(tr, "t_start", -INFINITY, &t_start))) return st;
-    out->beat_hz = beat;
+    if (isnan(s->beat_hz) && (st = tb_traj_meta_num(tr, "freq_hz", NAN, &s->beat_hz))) return st;
+    if (!isnan(s->beat_hz) && !(s->beat_hz > 0 && isfinite(s->beat_hz)))
+        return tb_fail(TB_ERR_INPUT, "orbit: tail-beat frequency must be > 0 Hz, got %g", s->beat_hz);
+    if ((st = tb_traj_meta_num(tr, "t_start", -INFINITY, &s->t_start_s))) return st;
+    out->beat_hz = s->beat_hz;
+    return TB_OK;
+}
 
-    work w;
-    memset(&w, 0, sizeof w);
-    gsl_rng *rng = NULL;
+// Sets the window to samples [off, n) of the valid ones.
+static void set_window(orbit_fit *s, size_t off, size_t n)
+{
+    s->t = s->bt + off;
+    s->x = s->bx + off;
+    s->y = s->by + off;
+    s->n = n;
+    s->dur = s->t[n - 1] - s->t[0];
+    s->out->t_from_s = s->t[0];
+    s->out->t_to_s = s->t[n - 1];
+    s->out->n_used = n;
+    s->tcen = 0.5 * (s->t[0] + s->t[n - 1]);
+    s->out->t_center_s = s->tcen;
+}
+
+// Fails when there are too few samples, saying what to do about it.
+static tb_status too_few_samples(const orbit_fit *s, const tb_traj *tr, size_t n, size_t nmiss, double lo, double hi)
+{
+    char where[96] = "in the trajectory";
+    if (isfinite(lo) || isfinite(hi)) snprintf(where, sizeof where, "in the window [%g, %g] s", lo, hi);
+    // Detections in pixels but no pool position: say what to do about it.
+    size_t npx = 0;
+    const double *ok = tr->col[TB_COL_OK], *px = tr->col[TB_COL_PX];
+    for (size_t i = 0; px && ok && i < tr->n; i++) npx += ok[i] > 0.5 && isfinite(px[i]) && !isfinite(tr->col[TB_COL_X][i]);
+    return tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) %s, need at least %zu%s", n, nmiss, where, s->min_points,
+                   npx > n ? "; the detections have pixel positions only: an uncalibrated track (track --calib FILE gives x, y)" : "");
+}
+
+tb_status orbit_samples(orbit_fit *s, const tb_traj *tr)
+{
     size_t nall = tr->n ? tr->n : 1;
-    w.t = malloc(nall * sizeof(double));
-    w.x = malloc(nall * sizeof(double));
-    w.y = malloc(nall * sizeof(double));
-    w.scratch = malloc(5 * (nall + 8) * sizeof(double));
-    if (!w.t || !w.x || !w.y || !w.scratch) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
+    double **buf[] = {&s->bt, &s->bx, &s->by, &s->ftau, &s->th, &s->eth, &s->rr};
+    for (size_t k = 0; k < sizeof buf / sizeof buf[0]; k++) *buf[k] = malloc(nall * sizeof(double));
+    s->scratch = malloc(5 * (nall + 8) * sizeof(double));
+    for (size_t k = 0; k < sizeof buf / sizeof buf[0]; k++)
+        if (!*buf[k]) return tb_fail(TB_ERR_NOMEM, "orbit: out of memory");
+    if (!s->scratch) return tb_fail(TB_ERR_NOMEM, "orbit: out of memory");
 
-    // --- valid samples inside the requested bounds (missing ones skipped) ---
-    double lo = isnan(o.t_from_s) ? -INFINITY : o.t_from_s, hi = isnan(o.t_to_s) ? INFINITY : o.t_to_s;
+    const double *T = tr->col[TB_COL_T];
+    double lo = isnan(s->o.t_from_s) ? -INFINITY : s->o.t_from_s, hi = isnan(s->o.t_to_s) ? INFINITY : s->o.t_to_s;
     size_t n = 0, nmiss = 0;
     for (size_t i = 0; i < tr->n; i++) {
         if (T[i] < lo || T[i] > hi) continue;
         if (!tb_traj_valid(tr, i)) { nmiss++; continue; }
-        w.t[n] = T[i];
-        w.x[n] = tr->col[TB_COL_X][i];
-        w.y[n] = tr->col[TB_COL_Y][i];
+        s->bt[n] = T[i];
+        s->bx[n] = tr->col[TB_COL_X][i];
+        s->by[n] = tr->col[TB_COL_Y][i];
         n++;
     }
-    if (n < min_points) {
-        char where[96] = "in the trajectory";
-        if (isfinite(lo) || isfinite(hi)) snprintf(where, sizeof where, "in the window [%g, %g] s", lo, hi);
-        // Detections in pixels but no pool position: say what to do about it.
-        size_t npx = 0;
-        const double *ok = tr->col[TB_COL_OK], *px = tr->col[TB_COL_PX];
-        for (size_t i = 0; px && ok && i < tr->n; i++) npx += ok[i] > 0.5 && isfinite(px[i]) && !isfinite(tr->col[TB_COL_X][i]);
-        st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples (%zu missing) %s, need at least %zu%s", n, nmiss, where, min_points,
-                     npx > n ? "; the detections have pixel positions only: an uncalibrated track (track --calib FILE gives x, y)" : "");
-        goto done;
+    if (n < s->min_points) return too_few_samples(s, tr, n, nmiss, lo, hi);
+    double x0 = s->bx[0], x1 = s->bx[0], y0 = s->by[0], y1 = s->by[0];
+    for (size_t i = 1; i < n; i++) {
+        x0 = fmin(x0, s->bx[i]); x1 = fmax(x1, s->bx[i]);
+        y0 = fmin(y0, s->by[i]); y1 = fmax(y1, s->by[i]);
     }
-    {
-        double x0 = w.x[0], x1 = w.x[0], y0 = w.y[0], y1 = w.y[0];
-        for (size_t i = 1; i < n; i++) {
-            x0 = fmin(x0, w.x[i]); x1 = fmax(x1, w.x[i]);
-            y0 = fmin(y0, w.y[i]); y1 = fmax(y1, w.y[i]);
-        }
-        if (!(fmax(x1 - x0, y1 - y0) > 1e-12 * (1 + fabs(x0) + fabs(y0)))) {
-            st = tb_fail(TB_ERR_INPUT, "orbit: all %zu valid samples are at the same position (%g, %g): no motion to analyse",
-                         n, x0, y0);
-            goto done;
-        }
-    }
-    double *sc = w.scratch;
-    for (size_t i = 0; i + 1 < n; i++) sc[i] = w.t[i + 1] - w.t[i];
-    double dt_med = select_k(sc, n - 1, (n - 1) / 2);
+    if (!(fmax(x1 - x0, y1 - y0) > 1e-12 * (1 + fabs(x0) + fabs(y0))))
+        return tb_fail(TB_ERR_INPUT, "orbit: all %zu valid samples are at the same position (%g, %g): no motion to analyse",
+                       n, x0, y0);
+    double *sc = s->scratch;
+    for (size_t i = 0; i + 1 < n; i++) sc[i] = s->bt[i + 1] - s->bt[i];
+    s->dt_med = select_k(sc, n - 1, (n - 1) / 2);
 
     // Blocks of one tail-beat cycle (or, unknown, ~1/40 of the record), at
     // least 3 samples and at least 8 blocks.
-    double dur = w.t[n - 1] - w.t[0];
-    double D = isfinite(beat) ? 1 / beat : dur / 40;
+    double dur = s->bt[n - 1] - s->bt[0];
+    double D = isfinite(s->beat_hz) ? 1 / s->beat_hz : dur / 40;
     if (dur / D < 8) D = dur / 8;
-    if (D < 3 * dt_med) D = 3 * dt_med;
-    double *tc = sc, *xc = tc + n, *yc = xc + n, *hh = yc + n, *htm = hh + n;
+    if (D < 3 * s->dt_med) D = 3 * s->dt_med;
+    s->block_s = D;
+    s->tc = sc;
+    s->xc = s->tc + n;
+    s->yc = s->xc + n;
+    s->hh = s->yc + n;
+    s->htm = s->hh + n;
+    set_window(s, 0, n);
+    return TB_OK;
+}
 
-    // --- steady-turning window ---
-    size_t off = 0;
-    if (isnan(o.t_from_s)) {
-        size_t nb = centroids(w.t, w.x, w.y, n, D, dt_med, tc, xc, yc);
-        double *det = malloc((7 * nb + 8) * sizeof(double));
-        if (!det) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
-        double ts = steady_start(tc, xc, yc, nb, det);
-        free(det);
-        if (isnan(ts)) {
-            warn(out, "too short to detect the start-up transient (%zu blocks): none dropped", nb);
-            ts = -INFINITY;
-        }
-        if (t_start > ts) ts = t_start;
-        while (off < n && w.t[off] < ts) off++;
-        if (n - off < min_points) {
-            st = tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples after the start-up transient (steady from t = %g s), "
-                         "need at least %zu (give the window with --from/--to)", n - off, ts, min_points);
-            goto done;
-        }
+tb_status orbit_window(orbit_fit *s)
+{
+    if (!isnan(s->o.t_from_s)) return TB_OK;
+    size_t n = s->n, off = 0;
+    size_t nb = centroids(s->t, s->x, s->y, n, s->block_s, s->dt_med, s->tc, s->xc, s->yc);
+    double *det = malloc((7 * nb + 8) * sizeof(double));
+    if (!det) return tb_fail(TB_ERR_NOMEM, "orbit: out of memory");
+    double ts = steady_start(s->tc, s->xc, s->yc, nb, det);
+    free(det);
+    if (isnan(ts)) {
+        orbit_warn(s->out, "too short to detect the start-up transient (%zu blocks): none dropped", nb);
+        ts = -INFINITY;
     }
-    double *t = w.t + off, *x = w.x + off, *y = w.y + off;
-    n -= off;
-    dur = w.t[off + n - 1] - t[0];
-    out->t_from_s = t[0];
-    out->t_to_s = t[n - 1];
-    out->n_used = n;
-    double tcen = 0.5 * (t[0] + t[n - 1]);
-    out->t_center_s = tcen;
+    if (s->t_start_s > ts) ts = s->t_start_s;
+    while (off < n && s->t[off] < ts) off++;
+    if (n - off < s->min_points)
+        return tb_fail(TB_ERR_INPUT, "orbit: %zu valid samples after the start-up transient (steady from t = %g s), "
+                       "need at least %zu (give the window with --from/--to)", n - off, ts, s->min_points);
+    set_window(s, off, n - off);
+    return TB_OK;
+}
 
-    // --- straight swimming? ---
-    heading_stats hs;
-    size_t nb = centroids(t, x, y, n, D, dt_med, tc, xc, yc);
-    bool have_h = heading_drift(tc, xc, yc, nb, hh, htm, &hs);
-    out->speed_mps = hs.speed;
-    out->heading_drift_radps = hs.rate;
-    out->heading_drift_se_radps = hs.rate_se;
-    double seed[3];
-    tb_status hst = tb_circle_hyper(x, y, n, seed);
-    if (hst == TB_ERR_NOMEM || hst == TB_ERR_SOLVER) { st = hst; goto done; }
+// Straight swimming? Then the result is the heading drift of the averaged path
+// and a lower bound on the radius (out->straight); else the Hyper seed.
+static tb_status test_straight(orbit_fit *s)
+{
+    tb_orbit *out = s->out;
+    heading_stats *hs = &s->hs;
+    size_t nb = centroids(s->t, s->x, s->y, s->n, s->block_s, s->dt_med, s->tc, s->xc, s->yc);
+    s->have_h = heading_drift(s->tc, s->xc, s->yc, nb, s->hh, s->htm, hs);
+    out->speed_mps = hs->speed;
+    out->heading_drift_radps = hs->rate;
+    out->heading_drift_se_radps = hs->rate_se;
+    tb_status hst = tb_circle_hyper(s->x, s->y, s->n, s->seed);
+    if (hst == TB_ERR_NOMEM || hst == TB_ERR_SOLVER) return hst;
     // Turned angle: the angle swept about the algebraic fit's centre. A noisy
     // straight path gets a huge circle of which it sweeps a sliver.
-    double turned = have_h ? fabs(hs.rate) * dur : NAN;
+    double turned = s->have_h ? fabs(hs->rate) * s->dur : NAN;
     bool straight = hst != TB_OK;
     if (!straight) {
-        double par0[TB_GP_MAX] = {seed[0], seed[1], seed[2], 0, 0};
-        unwrap_angles(t, x, y, n, par0, 3, tcen, NAN, hh);
-        turned = fabs(hh[n - 1] - hh[0]);
-        straight = turned < o.straight_turn_rad;
+        double par0[TB_GP_MAX] = {s->seed[0], s->seed[1], s->seed[2], 0, 0};
+        unwrap_angles(s->t, s->x, s->y, s->n, par0, 3, s->tcen, NAN, s->hh);
+        turned = fabs(s->hh[s->n - 1] - s->hh[0]);
+        straight = turned < s->o.straight_turn_rad;
     }
-    if (straight) {
-        out->straight = true;
-        snprintf(out->method, sizeof out->method, "straight swimming (heading drift of the averaged path)");
-        tb_clear_error();
-        if (have_h && hs.speed > 0) out->radius_lower_bound_m = hs.speed / (fabs(hs.rate) + 1.645 * hs.rate_se);
-        warn(out, "straight swimming: turned %.1f deg in %.3g s, radius > %.3g m (95 %% lower bound)",
-             turned * 180 / M_PI, dur, out->radius_lower_bound_m);
-        if (hst != TB_OK) warn(out, "points are collinear (degenerate circle)");
-        goto done;
+    if (!straight) return TB_OK;
+    out->straight = true;
+    snprintf(out->method, sizeof out->method, "straight swimming (heading drift of the averaged path)");
+    tb_clear_error();
+    if (s->have_h && hs->speed > 0) out->radius_lower_bound_m = hs->speed / (fabs(hs->rate) + 1.645 * hs->rate_se);
+    orbit_warn(out, "straight swimming: turned %.1f deg in %.3g s, radius > %.3g m (95 %% lower bound)",
+               turned * 180 / M_PI, s->dur, out->radius_lower_bound_m);
+    if (hst != TB_OK) orbit_warn(out, "points are collinear (degenerate circle)");
+    return TB_OK;
+}
+
+// The path averaged over one tail-beat cycle: a symmetric box of total
+// weight Nf samples (2 hm + 1 full weights and wend at both ends, so that it
+// spans exactly one cycle), only where the box holds every sample, evenly
+// spaced: missing samples are skipped, never filled in.
+static tb_status cycle_average(orbit_fit *s)
+{
+    if (!isfinite(s->beat_hz))
+        return tb_fail(TB_ERR_INPUT, "orbit: cycle averaging needs the tail-beat frequency: give freq_hz "
+                                     "(--freq-hz) or a '# freq_hz:' metadata line");
+    double Nf = 1 / (s->beat_hz * s->dt_med), dt_med = s->dt_med;
+    if (Nf < 3)
+        return tb_fail(TB_ERR_INPUT, "orbit: cycle averaging needs at least 3 samples per tail-beat cycle, got %.2f", Nf);
+    size_t hm = (size_t)floor((Nf - 1) / 2), n = s->n;
+    double wend = (Nf - (double)(2 * hm + 1)) / 2;
+    s->Nf = Nf;
+    s->hm = hm;
+    s->wend = wend;
+    s->noise_gain = ((double)(2 * hm + 1) + 2 * wend * wend) / (Nf * Nf);
+    s->avt = malloc(n * sizeof(double));
+    s->avx = malloc(n * sizeof(double));
+    s->avy = malloc(n * sizeof(double));
+    s->avidx = malloc(n * sizeof(size_t));
+    if (!s->avt || !s->avx || !s->avy || !s->avidx) return tb_fail(TB_ERR_NOMEM, "orbit: out of memory");
+    const double *t = s->t, *x = s->x, *y = s->y;
+    size_t e = hm + 1, nf = 0;
+    for (size_t i = e; i + e < n; i++) {
+        if (fabs(t[i + e] - t[i - e] - 2 * (double)e * dt_med) > 0.01 * dt_med * (double)e) continue;
+        double sx = 0, sy = 0;
+        for (size_t j = i - hm; j <= i + hm; j++) { sx += x[j]; sy += y[j]; }
+        sx += wend * (x[i - e] + x[i + e]);
+        sy += wend * (y[i - e] + y[i + e]);
+        s->avt[nf] = t[i];
+        s->avx[nf] = sx / Nf;
+        s->avy[nf] = sy / Nf;
+        s->avidx[nf] = i;
+        nf++;
     }
+    if (nf < s->min_points)
+        return tb_fail(TB_ERR_INPUT, "orbit: %zu cycle-averaged points (full, evenly sampled tail-beat cycles), need at least %zu",
+                       nf, s->min_points);
+    s->ft = s->avt;
+    s->fx = s->avx;
+    s->fy = s->avy;
+    s->fidx = s->avidx;
+    s->nf = nf;
+    return tb_circle_hyper(s->fx, s->fy, nf, s->seed);
+}
 
-    // --- points to fit: raw samples, or the path averaged over one tail-beat cycle ---
-    // Raw points are fitted in place (ft = t, ...); averaged ones get buffers.
-    const double *ft = t, *fx = x, *fy = y;
-    const size_t *fidx = NULL; // sample index of fitted point j (NULL: j itself)
-    w.ftau = malloc(n * sizeof(double));
-    w.th = malloc(n * sizeof(double));
-    w.eth = malloc(n * sizeof(double));
-    w.rr = malloc(n * sizeof(double));
-    if (!w.ftau || !w.th || !w.eth || !w.rr) {
-        st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory");
-        goto done;
-    }
-    size_t nf = 0;
-    double Nf = 1, wend = 0, noise_gain = 1; // averaging window in samples, end weight, noise variance factor
-    size_t hm = 0;
-    if (o.cycle_average) {
-        if (!isfinite(beat)) {
-            st = tb_fail(TB_ERR_INPUT, "orbit: cycle averaging needs the tail-beat frequency: give freq_hz "
-                                       "(--freq-hz) or a '# freq_hz:' metadata line");
-            goto done;
-        }
-        Nf = 1 / (beat * dt_med);
-        if (Nf < 3) {
-            st = tb_fail(TB_ERR_INPUT, "orbit: cycle averaging needs at least 3 samples per tail-beat cycle, got %.2f", Nf);
-            goto done;
-        }
-        // Symmetric box of total weight Nf samples: 2 hm + 1 full weights and
-        // wend at both ends, so that it spans exactly one cycle.
-        hm = (size_t)floor((Nf - 1) / 2);
-        wend = (Nf - (double)(2 * hm + 1)) / 2;
-        noise_gain = ((double)(2 * hm + 1) + 2 * wend * wend) / (Nf * Nf);
-        w.ft = malloc(n * sizeof(double));
-        w.fx = malloc(n * sizeof(double));
-        w.fy = malloc(n * sizeof(double));
-        w.fidx = malloc(n * sizeof(size_t));
-        if (!w.ft || !w.fx || !w.fy || !w.fidx) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
-        size_t e = hm + 1;
-        for (size_t i = e; i + e < n; i++) {
-            // Only where the box holds every sample, evenly spaced: missing
-            // samples are skipped, never filled in.
-            if (fabs(t[i + e] - t[i - e] - 2 * (double)e * dt_med) > 0.01 * dt_med * (double)e) continue;
-            double sx = 0, sy = 0;
-            for (size_t j = i - hm; j <= i + hm; j++) { sx += x[j]; sy += y[j]; }
-            sx += wend * (x[i - e] + x[i + e]);
-            sy += wend * (y[i - e] + y[i + e]);
-            w.ft[nf] = t[i];
-            w.fx[nf] = sx / Nf;
-            w.fy[nf] = sy / Nf;
-            w.fidx[nf] = i;
-            nf++;
-        }
-        if (nf < min_points) {
-            st = tb_fail(TB_ERR_INPUT, "orbit: %zu cycle-averaged points (full, evenly sampled tail-beat cycles), need at least %zu",
-                         nf, min_points);
-            goto done;
-        }
-        ft = w.ft;
-        fx = w.fx;
-        fy = w.fy;
-        fidx = w.fidx;
-        if ((st = tb_circle_hyper(fx, fy, nf, seed))) goto done;
-    } else {
-        nf = n;
-    }
-    for (size_t j = 0; j < nf; j++) w.ftau[j] = ft[j] - tcen;
+// Points to fit: the raw samples (fitted in place), or the path averaged
+// over one tail-beat cycle.
+static tb_status points_to_fit(orbit_fit *s)
+{
+    s->ft = s->t;
+    s->fx = s->x;
+    s->fy = s->y;
+    s->fidx = NULL;
+    s->nf = s->n;
+    s->Nf = 1;
+    s->wend = 0;
+    s->noise_gain = 1;
+    s->hm = 0;
+    tb_status st = s->o.cycle_average ? cycle_average(s) : TB_OK;
+    for (size_t j = 0; st == TB_OK && j < s->nf; j++) s->ftau[j] = s->ft[j] - s->tcen;
+    return st;
+}
 
-    // --- provisional turns about the algebraic centre: is drift identifiable? ---
-    double par[TB_GP_MAX] = {seed[0], seed[1], seed[2], 0, 0};
-    double omega_prov = have_h ? hs.rate : NAN, a0, tbar, stt;
-    unwrap_angles(t, x, y, n, par, 3, tcen, omega_prov, w.th);
-    double omega = line_fit(t, w.th, n, &a0, &tbar, &stt);
-    double revs = fabs(omega) * dur / TWO_PI;
-    if (revs < 1) warn(out, "less than one revolution (%.2f): partial orbit, wider uncertainty", revs);
-    int np = o.fit_drift && revs >= 1 ? 5 : 3;
-    if (o.fit_drift && np == 3) warn(out, "drift not fitted (needs one revolution)");
+// Provisional turns about the algebraic centre: is drift identifiable (one
+// revolution at least)? Seeds the geometric fit with no drift.
+static tb_status choose_model(orbit_fit *s)
+{
+    double par[TB_GP_MAX] = {s->seed[0], s->seed[1], s->seed[2], 0, 0};
+    memcpy(s->par, par, sizeof par);
+    double omega_prov = s->have_h ? s->hs.rate : NAN;
+    unwrap_angles(s->t, s->x, s->y, s->n, s->par, 3, s->tcen, omega_prov, s->th);
+    s->omega = line_fit(s->t, s->th, s->n, &s->a0, &s->tbar, &s->stt);
+    double revs = fabs(s->omega) * s->dur / TWO_PI;
+    if (revs < 1) orbit_warn(s->out, "less than one revolution (%.2f): partial orbit, wider uncertainty", revs);
+    s->np = s->o.fit_drift && revs >= 1 ? 5 : 3;
+    if (s->o.fit_drift && s->np == 3) orbit_warn(s->out, "drift not fitted (needs one revolution)");
+    s->q = s->np + 1; // estimates: circle parameters, then the angular rate
+    return TB_OK;
+}
 
-    // --- geometric fit: fixed centre, or one moving at constant velocity (a
-    // trochoid), seeded by the algebraic fit with no drift ---
-    if ((st = tb_geom_fit(fx, fy, w.ftau, nf, np, par, NULL))) goto done;
-    int q = np + 1; // estimates: circle parameters, then the angular rate
+tb_status orbit_period(orbit_fit *s)
+{
+    const double *t = s->t;
+    unwrap_angles(t, s->x, s->y, s->n, s->par, s->np, s->tcen, s->omega, s->th);
+    s->omega = line_fit(t, s->th, s->n, &s->a0, &s->tbar, &s->stt);
+    for (size_t i = 0; i < s->n; i++) s->eth[i] = s->th[i] - s->a0 - s->omega * (t[i] - s->tbar);
+    s->out->revolutions = fabs(s->omega) * s->dur / TWO_PI;
+    s->out->yaw_sign = s->omega >= 0 ? 1 : -1;
+    return TB_OK;
+}
 
-    // --- period: regression of the unwrapped angle about the moving centre ---
-    unwrap_angles(t, x, y, n, par, np, tcen, omega, w.th);
-    omega = line_fit(t, w.th, n, &a0, &tbar, &stt);
-    for (size_t i = 0; i < n; i++) w.eth[i] = w.th[i] - a0 - omega * (t[i] - tbar);
-    revs = fabs(omega) * dur / TWO_PI;
-    out->revolutions = revs;
-    out->yaw_sign = omega >= 0 ? 1 : -1;
-
+// Radius corrected for the averaging box and for the geometric fit's bias,
+// with the white tracking noise that the bias needs.
+static tb_status radius(orbit_fit *s)
+{
+    const double *t = s->t, *par = s->par;
+    size_t n = s->n;
     // Gain of the averaging box on the orbit itself: a circle of radius R
     // averaged over the box comes out as R G (the box's transfer function at
     // the orbit's angular frequency), so the fitted radius is divided by G.
-    double G = 1;
-    if (o.cycle_average) {
-        double ph = omega * dt_med, g = 1;
-        for (size_t k = 1; k <= hm; k++) g += 2 * cos(ph * (double)k);
-        g += 2 * wend * cos(ph * (double)(hm + 1));
-        G = g / Nf;
+    s->G = 1;
+    if (s->o.cycle_average) {
+        double ph = s->omega * s->dt_med, g = 1;
+        for (size_t k = 1; k <= s->hm; k++) g += 2 * cos(ph * (double)k);
+        g += 2 * s->wend * cos(ph * (double)(s->hm + 1));
+        s->G = g / s->Nf;
     }
-
     // White tracking noise from second differences of the radial residuals:
     // 6 sigma^2 for independent noise, nearly blind to the smooth weave.
-    for (size_t i = 0; i < n; i++) w.rr[i] = tb_geom_resid(par, np, x[i], y[i], t[i] - tcen, NULL) + par[TB_GP_R] * (1 - 1 / G);
+    for (size_t i = 0; i < n; i++)
+        s->rr[i] = tb_geom_resid(par, s->np, s->x[i], s->y[i], t[i] - s->tcen, NULL) + par[TB_GP_R] * (1 - 1 / s->G);
     double d2 = 0;
     size_t m2 = 0;
     for (size_t i = 1; i + 1 < n; i++) {
-        if (t[i + 1] - t[i] > 1.5 * dt_med || t[i] - t[i - 1] > 1.5 * dt_med) continue;
-        double d = w.rr[i + 1] - 2 * w.rr[i] + w.rr[i - 1];
+        if (t[i + 1] - t[i] > 1.5 * s->dt_med || t[i] - t[i - 1] > 1.5 * s->dt_med) continue;
+        double d = s->rr[i + 1] - 2 * s->rr[i] + s->rr[i - 1];
         d2 += d * d;
         m2++;
     }
-    double noise = m2 ? sqrt(d2 / (6.0 * (double)m2)) : NAN;
-    out->noise_m = noise;
+    s->noise = m2 ? sqrt(d2 / (6.0 * (double)m2)) : NAN;
+    s->out->noise_m = s->noise;
     // The geometric fit's essential bias: isotropic noise moves points outward
     // on average, E[distance] = R + sigma^2 / (2 R) (Al-Sharadqah & Chernov 2009).
-    double var_fit = isfinite(noise) ? noise * noise * noise_gain : 0;
+    double var_fit = isfinite(s->noise) ? s->noise * s->noise * s->noise_gain : 0;
     double R_geom = par[TB_GP_R];
-    double R = (R_geom - var_fit / (2 * R_geom)) / G;
-    out->radius_raw_m = R_geom / G;
+    s->R = (R_geom - var_fit / (2 * R_geom)) / s->G;
+    s->out->radius_raw_m = R_geom / s->G;
+    return TB_OK;
+}
 
-    // --- influence of each sample on the estimates (estimating equations) ---
-    // For least squares, theta* - theta ~ -(J'J)^-1 sum_i J_i' r_i; the angular
-    // rate adds its own regression term and the effect of the centre's error
-    // on the angles (g = d omega / d centre).
-    w.psi = calloc(n * (size_t)q, sizeof(double));
-    if (!w.psi) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
-    double JtJ[TB_GP_MAX * TB_GP_MAX] = {0}, Jr[TB_GP_MAX], rss = 0;
-    for (size_t j = 0; j < nf; j++) {
-        double r = tb_geom_resid(par, np, fx[j], fy[j], w.ftau[j], Jr);
-        rss += r * r;
-        for (int a = 0; a < np; a++)
-            for (int b = 0; b < np; b++) JtJ[a * np + b] += Jr[a] * Jr[b];
+// Wald test of zero drift with the bootstrap covariance; as that covariance
+// rests on about n / blk independent blocks, Hotelling's T^2 (F distribution)
+// rather than chi^2 keeps the test's size at 5 %.
+static void drift_test(const orbit_fit *s, tb_orbit *out)
+{
+    int q = s->q;
+    const double *cov = s->cov;
+    double vx = s->par[TB_GP_VX], vy = s->par[TB_GP_VY];
+    double cxx = cov[TB_GP_VX * q + TB_GP_VX], cyy = cov[TB_GP_VY * q + TB_GP_VY], cxy = cov[TB_GP_VX * q + TB_GP_VY];
+    out->drift_vx_mps = vx;
+    out->drift_vy_mps = vy;
+    out->drift_se_vx_mps = sqrt(cxx);
+    out->drift_se_vy_mps = sqrt(cyy);
+    double det = cxx * cyy - cxy * cxy;
+    if (det > 0) {
+        double W = (vx * vx * cyy - 2 * vx * vy * cxy + vy * vy * cxx) / det;
+        double d = s->o.bootstrap > 0 ? fmin((double)s->o.bootstrap, s->nblocks_eff) - 1 : INFINITY;
+        out->drift_p_value = isfinite(d) && d > 3 ? gsl_cdf_fdist_Q(W * (d - 1) / (2 * d), 2, d - 1) : exp(-W / 2);
+        out->drift_significant = out->drift_p_value < 0.05;
     }
-    out->rms_residual_m = sqrt(rss / (double)nf);
-    gsl_matrix_view Hv = gsl_matrix_view_array(JtJ, (size_t)np, (size_t)np);
-    if (gsl_linalg_cholesky_decomp1(&Hv.matrix) != GSL_SUCCESS || gsl_linalg_cholesky_invert(&Hv.matrix) != GSL_SUCCESS) {
-        st = tb_fail(TB_ERR_SOLVER, "orbit: the fit is degenerate (singular normal matrix); the points do not determine %s",
-                     np == 5 ? "a drifting circle" : "a circle");
-        goto done;
-    }
-    const double *Hi = JtJ; // (J'J)^-1, in place
-    double gv[TB_GP_MAX] = {0};
-    for (size_t i = 0; i < n; i++) {
-        double cx = par[TB_GP_CX], cy = par[TB_GP_CY], tau = t[i] - tcen;
-        if (np == 5) { cx += par[TB_GP_VX] * tau; cy += par[TB_GP_VY] * tau; }
-        double dx = x[i] - cx, dy = y[i] - cy, r2 = dx * dx + dy * dy;
-        if (!(r2 > 0)) continue;
-        double wgt = (t[i] - tbar) / stt;
-        gv[TB_GP_CX] += wgt * dy / r2;
-        gv[TB_GP_CY] -= wgt * dx / r2;
-        if (np == 5) { gv[TB_GP_VX] += wgt * tau * dy / r2; gv[TB_GP_VY] -= wgt * tau * dx / r2; }
-    }
-    for (size_t j = 0; j < nf; j++) {
-        double r = tb_geom_resid(par, np, fx[j], fy[j], w.ftau[j], Jr);
-        double *p = w.psi + (fidx ? fidx[j] : j) * (size_t)q;
-        for (int a = 0; a < np; a++) {
-            double s = 0;
-            for (int b = 0; b < np; b++) s -= Hi[a * np + b] * Jr[b] * r;
-            p[a] += s;
-            p[np] += gv[a] * s;
-        }
-    }
-    for (size_t i = 0; i < n; i++) w.psi[i * (size_t)q + (size_t)np] += (t[i] - tbar) * w.eth[i] / stt;
+}
 
-    // --- covariance: moving-block bootstrap of the influences ---
-    // Resampling blocks of consecutive samples keeps their autocorrelation
-    // (Kuensch 1989); resampling the estimating equations rather than refitting
-    // is the estimating-function bootstrap (Hu & Kalbfleisch 2000), cheap
-    // enough for 10^5 samples. Block length: at least n^(1/3), three
-    // correlation times of the residuals, and whole tail-beat cycles.
-    double cov[(TB_GP_MAX + 1) * (TB_GP_MAX + 1)] = {0};
-    size_t blk = (size_t)ceil(cbrt((double)n));
-    double tau_r = corr_time(w.rr, n), ctau = fmax(tau_r, corr_time(w.eth, n));
-    if (3 * ctau > (double)blk) blk = (size_t)ceil(3 * ctau);
-    if (isfinite(beat)) {
-        size_t per = (size_t)ceil(1 / (beat * dt_med));
-        blk = per * ((blk + per - 1) / per);
-    }
-    if (blk > n / (2 * (size_t)np)) blk = n / (2 * (size_t)np) ? n / (2 * (size_t)np) : 1;
-    // The fit makes residuals within a block negatively correlated (the hat
-    // matrix absorbs about np / n of every local sum), so block sums of the
-    // influences fall short by a factor 1 - np blk / n; undo it. With blk = 1
-    // this is the usual n / (n - p) degrees-of-freedom factor.
-    double dof = (double)n / (double)(n - (size_t)np * blk);
-    // A block of length l holds only the fraction 1 - (tau / l)(1 - e^(-l/tau))
-    // of the long-run variance of errors with exponential correlation time tau
-    // (the covariance reaching across block boundaries is lost). That matters
-    // for the radius, whose influence sums the radial residuals with constant
-    // weight (zero-frequency variance); the centre, drift and rate influences
-    // carry weights that rotate with the orbit and lose much less (checked by
-    // Monte Carlo with AR(1) tracking errors). Restore it for the radius.
-    double keep_r = tau_r > 0.5 ? fmax(0.5, 1 - tau_r / (double)blk * (1 - exp(-(double)blk / tau_r))) : 1;
-    double gain[TB_GP_MAX + 1];
-    for (int a = 0; a < q; a++) gain[a] = a == TB_GP_R ? 1 / sqrt(keep_r) : 1;
-    double nblocks_eff = (double)n / (double)blk;
-    if (o.bootstrap > 0) {
-        int B = o.bootstrap;
-        // Circular blocks (Politis & Romano 1992): every sample is drawn equally
-        // often, so the first and last samples, which weigh most on the drift
-        // and the period, are not under-represented as in plain moving blocks.
-        // Blocks start on a lattice of step blk/8 (a negligible restriction),
-        // so that their sums, computed in one sliding pass, stay in cache for
-        // the random draws.
-        size_t step = blk / 8 ? blk / 8 : 1, ns = (n + step - 1) / step, nbk = (n + blk - 1) / blk;
-        w.pre = malloc(ns * (size_t)q * sizeof(double));
-        w.rep = malloc((size_t)B * (size_t)q * sizeof(double));
-        rng = gsl_rng_alloc(gsl_rng_mt19937);
-        if (!w.pre || !w.rep || !rng) { st = tb_fail(TB_ERR_NOMEM, "orbit: out of memory"); goto done; }
-        gsl_rng_set(rng, o.seed);
-        double S[TB_GP_MAX + 1] = {0};
-        for (size_t i = 0; i < blk; i++)
-            for (int a = 0; a < q; a++) S[a] += w.psi[i * (size_t)q + (size_t)a];
-        for (size_t k = 0; k < ns; k++) {
-            memcpy(w.pre + k * (size_t)q, S, (size_t)q * sizeof(double));
-            size_t s0 = k * step;
-            for (size_t j = 0; j < step; j++) {
-                const double *in = w.psi + ((s0 + blk + j) % n) * (size_t)q, *outp = w.psi + ((s0 + j) % n) * (size_t)q;
-                for (int a = 0; a < q; a++) S[a] += in[a] - outp[a];
-            }
-        }
-        double mean[TB_GP_MAX + 1] = {0};
-        for (int b = 0; b < B; b++) {
-            double *rp = w.rep + (size_t)b * (size_t)q;
-            for (int a = 0; a < q; a++) rp[a] = 0;
-            for (size_t k = 0; k < nbk; k++) {
-                const double *sk = w.pre + (size_t)gsl_rng_uniform_int(rng, ns) * (size_t)q;
-                for (int a = 0; a < q; a++) rp[a] += sk[a];
-            }
-            for (int a = 0; a < q; a++) mean[a] += rp[a] / B;
-        }
-        // nbk blocks of blk samples resample nbk*blk >= n samples: rescale to n.
-        double scale = dof * (double)n / (double)(nbk * blk) / (B > 1 ? B - 1 : 1);
-        for (int b = 0; b < B; b++) {
-            const double *rp = w.rep + (size_t)b * (size_t)q;
-            for (int a = 0; a < q; a++)
-                for (int c = 0; c < q; c++) cov[a * q + c] += (rp[a] - mean[a]) * (rp[c] - mean[c]) * scale * gain[a] * gain[c];
-        }
-        out->bootstrap = B;
-        out->block_len = (int)blk;
-        if (nblocks_eff < 10)
-            warn(out, "only %.0f independent blocks of %zu samples: rough standard errors", nblocks_eff, blk);
-    } else {
-        // Naive errors for independent noise: sigma^2 (J'J)^-1 and the regression SE.
-        double s2 = rss / (double)(nf - (size_t)np), se2 = 0;
-        for (size_t i = 0; i < n; i++) se2 += w.eth[i] * w.eth[i];
-        se2 /= (double)(n - 2);
-        for (int a = 0; a < np; a++)
-            for (int c = 0; c < np; c++) cov[a * q + c] = s2 * Hi[a * np + c];
-        double gcg = 0;
-        for (int a = 0; a < np; a++)
-            for (int c = 0; c < np; c++) gcg += gv[a] * cov[a * q + c] * gv[c];
-        cov[q * q - 1] = se2 / stt + gcg;
-        warn(out, "no bootstrap: naive standard errors that assume independent noise");
-    }
-
-    // --- results ---
-    out->center_x_m = par[TB_GP_CX];
-    out->center_y_m = par[TB_GP_CY];
+static tb_status store_results(orbit_fit *s)
+{
+    tb_orbit *out = s->out;
+    int q = s->q;
+    const double *cov = s->cov;
+    out->center_x_m = s->par[TB_GP_CX];
+    out->center_y_m = s->par[TB_GP_CY];
     out->center_se_x_m = sqrt(cov[TB_GP_CX * q + TB_GP_CX]);
     out->center_se_y_m = sqrt(cov[TB_GP_CY * q + TB_GP_CY]);
     out->center_se_m = sqrt(0.5 * (cov[TB_GP_CX * q + TB_GP_CX] + cov[TB_GP_CY * q + TB_GP_CY]));
-    out->radius_fit_m = R;
-    out->radius_fit_se_m = sqrt(cov[TB_GP_R * q + TB_GP_R]) / G;
+    out->radius_fit_m = s->R;
+    out->radius_fit_se_m = sqrt(cov[TB_GP_R * q + TB_GP_R]) / s->G;
     double om_se = sqrt(cov[q * q - 1]);
-    out->period_fit_s = TWO_PI / fabs(omega);
-    out->period_fit_se_s = TWO_PI / (omega * omega) * om_se;
-    if (np == 5) {
-        double vx = par[TB_GP_VX], vy = par[TB_GP_VY];
-        double cxx = cov[TB_GP_VX * q + TB_GP_VX], cyy = cov[TB_GP_VY * q + TB_GP_VY], cxy = cov[TB_GP_VX * q + TB_GP_VY];
-        out->drift_vx_mps = vx;
-        out->drift_vy_mps = vy;
-        out->drift_se_vx_mps = sqrt(cxx);
-        out->drift_se_vy_mps = sqrt(cyy);
-        // Wald test of v = 0 with the bootstrap covariance; as that covariance
-        // rests on about n / blk independent blocks, Hotelling's T^2 (F
-        // distribution) rather than chi^2 keeps the test's size at 5 %.
-        double det = cxx * cyy - cxy * cxy;
-        if (det > 0) {
-            double W = (vx * vx * cyy - 2 * vx * vy * cxy + vy * vy * cxx) / det;
-            double d = o.bootstrap > 0 ? fmin((double)o.bootstrap, nblocks_eff) - 1 : INFINITY;
-            out->drift_p_value = isfinite(d) && d > 3 ? gsl_cdf_fdist_Q(W * (d - 1) / (2 * d), 2, d - 1) : exp(-W / 2);
-            out->drift_significant = out->drift_p_value < 0.05;
-        }
-    }
+    out->period_fit_s = TWO_PI / fabs(s->omega);
+    out->period_fit_se_s = TWO_PI / (s->omega * s->omega) * om_se;
+    if (s->np == 5) drift_test(s, out);
     snprintf(out->method, sizeof out->method, "geometric fit %s, %s centre",
-             o.cycle_average ? "to the cycle-averaged path" : "through the weave", np == 5 ? "drifting" : "fixed");
+             s->o.cycle_average ? "to the cycle-averaged path" : "through the weave", s->np == 5 ? "drifting" : "fixed");
     out->radius_m = out->radius_fit_m;
     out->radius_se_m = out->radius_fit_se_m;
     out->period_s = out->period_fit_s;
     out->period_se_s = out->period_fit_se_s;
+    return TB_OK;
+}
 
-    // --- per revolution: boundary times where the angle passes pi/4 + 2 pi k,
-    // each from a local line through the samples within pi/4 of the level ---
-    {
-        double sgn = out->yaw_sign, th0 = w.th[0];
-        size_t i0 = 0;
-        int nbnd = 0;
-        double *lt = sc, *lp = sc + n; // scratch for local fits
-        for (int k = 0; nbnd <= TB_ORBIT_MAX_REV; k++) {
-            double lev = M_PI / 4 + TWO_PI * k;
-            while (i0 < n && sgn * (w.th[i0] - th0) < lev - M_PI / 4) i0++;
-            size_t i1 = i0;
-            while (i1 < n && sgn * (w.th[i1] - th0) <= lev + M_PI / 4) i1++;
-            if (i1 >= n || i1 - i0 < 3) break;
-            for (size_t i = i0; i < i1; i++) { lt[i - i0] = t[i]; lp[i - i0] = sgn * (w.th[i] - th0); }
-            double a, xb, sxx, b = line_fit(lt, lp, i1 - i0, &a, &xb, &sxx);
-            if (!(b > 0)) break;
-            out->rev_t_s[nbnd++] = xb + (lev - a) / b;
-        }
-        out->nrev = nbnd > 1 ? nbnd - 1 : 0;
-        double *px = sc, *py = sc + n;
-        size_t j = 0;
-        for (int k = 0; k < out->nrev; k++) {
-            out->rev_period_s[k] = out->rev_t_s[k + 1] - out->rev_t_s[k];
-            while (j < nf && ft[j] < out->rev_t_s[k]) j++;
-            size_t m = 0;
-            for (size_t jj = j; jj < nf && ft[jj] < out->rev_t_s[k + 1]; jj++, m++) {
-                px[m] = fx[jj] - (np == 5 ? par[TB_GP_VX] * w.ftau[jj] : 0);
-                py[m] = fy[jj] - (np == 5 ? par[TB_GP_VY] * w.ftau[jj] : 0);
-            }
-            // The Hyper fit has no essential bias (Al-Sharadqah & Chernov 2009),
-            // so per revolution it needs no sigma^2 / (2 R) correction, and it
-            // costs one pass over the points.
-            double cf[3];
-            out->rev_radius_m[k] = m >= 6 && tb_circle_hyper(px, py, m, cf) == TB_OK ? cf[2] / G : NAN;
-        }
-        tb_clear_error();
-        if (out->nrev >= 2) {
-            double mr, mp;
-            mean_sd(out->rev_radius_m, out->nrev, &mr, &out->radius_rev_sd_m);
-            mean_sd(out->rev_period_s, out->nrev, &mp, &out->period_rev_sd_s);
-        }
+// Revolution boundaries: the times where the angle passes pi/4 + 2 pi k, each
+// from a local line through the samples within pi/4 of the level.
+static void revolution_times(orbit_fit *s)
+{
+    tb_orbit *out = s->out;
+    const double *th = s->th;
+    size_t n = s->n;
+    double sgn = out->yaw_sign, th0 = th[0];
+    size_t i0 = 0;
+    int nbnd = 0;
+    double *lt = s->scratch, *lp = s->scratch + n; // scratch for local fits
+    for (int k = 0; nbnd <= TB_ORBIT_MAX_REV; k++) {
+        double lev = M_PI / 4 + TWO_PI * k;
+        while (i0 < n && sgn * (th[i0] - th0) < lev - M_PI / 4) i0++;
+        size_t i1 = i0;
+        while (i1 < n && sgn * (th[i1] - th0) <= lev + M_PI / 4) i1++;
+        if (i1 >= n || i1 - i0 < 3) break;
+        for (size_t i = i0; i < i1; i++) { lt[i - i0] = s->t[i]; lp[i - i0] = sgn * (th[i] - th0); }
+        double a, xb, sxx, b = line_fit(lt, lp, i1 - i0, &a, &xb, &sxx);
+        if (!(b > 0)) break;
+        out->rev_t_s[nbnd++] = xb + (lev - a) / b;
     }
+    out->nrev = nbnd > 1 ? nbnd - 1 : 0;
+}
 
-    // --- the paper's protocol ---
-    if (o.protocol == TB_ORBIT_YARDSTICK) {
-        yardstick(t, x, y, n, dt_med, noise, out);
-        if (out->nchord == 0) {
-            st = tb_fail(TB_ERR_INPUT, "orbit: yardstick protocol: the robot did not cross the line through the leftmost "
-                         "and rightmost points twice in the window [%g, %g] s", out->t_from_s, out->t_to_s);
-            goto done;
+// Period and radius of each revolution, and their spread.
+static tb_status per_revolution(orbit_fit *s)
+{
+    tb_orbit *out = s->out;
+    revolution_times(s);
+    double *px = s->scratch, *py = s->scratch + s->n;
+    size_t j = 0, nf = s->nf;
+    for (int k = 0; k < out->nrev; k++) {
+        out->rev_period_s[k] = out->rev_t_s[k + 1] - out->rev_t_s[k];
+        while (j < nf && s->ft[j] < out->rev_t_s[k]) j++;
+        size_t m = 0;
+        for (size_t jj = j; jj < nf && s->ft[jj] < out->rev_t_s[k + 1]; jj++, m++) {
+            px[m] = s->fx[jj] - (s->np == 5 ? s->par[TB_GP_VX] * s->ftau[jj] : 0);
+            py[m] = s->fy[jj] - (s->np == 5 ? s->par[TB_GP_VY] * s->ftau[jj] : 0);
         }
-        double rad[TB_ORBIT_MAX_REV], per[TB_ORBIT_MAX_REV];
-        for (int k = 0; k < out->nchord; k++) {
-            rad[k] = 0.5 * hypot(out->chord_bx_m[k] - out->chord_ax_m[k], out->chord_by_m[k] - out->chord_ay_m[k]);
-            per[k] = 2 * (out->chord_tb_s[k] - out->chord_ta_s[k]);
-        }
-        double sdr, sdp;
-        mean_sd(rad, out->nchord, &out->radius_m, &sdr);
-        mean_sd(per, out->nchord, &out->period_s, &sdp);
-        out->radius_se_m = sdr / sqrt(out->nchord);
-        out->period_se_s = sdp / sqrt(out->nchord);
-        if (out->nchord < 2) warn(out, "yardstick: one chord only, no uncertainty");
-        snprintf(out->method, sizeof out->method, "yardstick protocol (Sec 3.1), %d chords", out->nchord);
+        // The Hyper fit has no essential bias (Al-Sharadqah & Chernov 2009),
+        // so per revolution it needs no sigma^2 / (2 R) correction, and it
+        // costs one pass over the points.
+        double cf[3];
+        out->rev_radius_m[k] = m >= 6 && tb_circle_hyper(px, py, m, cf) == TB_OK ? cf[2] / s->G : NAN;
     }
+    tb_clear_error();
+    if (out->nrev >= 2) {
+        double mr, mp;
+        mean_sd(out->rev_radius_m, out->nrev, &mr, &out->radius_rev_sd_m);
+        mean_sd(out->rev_period_s, out->nrev, &mp, &out->period_rev_sd_s);
+    }
+    return TB_OK;
+}
 
-done:
-    gsl_rng_free(rng);
-    work_free(&w);
-    return st;
+// The paper's protocol (Sec 3.1), when asked for, replaces the headline
+// radius and period.
+static tb_status protocol(orbit_fit *s)
+{
+    tb_orbit *out = s->out;
+    if (s->o.protocol != TB_ORBIT_YARDSTICK) return TB_OK;
+    yardstick(s->t, s->x, s->y, s->n, s->dt_med, s->noise, out);
+    if (out->nchord == 0)
+        return tb_fail(TB_ERR_INPUT, "orbit: yardstick protocol: the robot did not cross the line through the leftmost "
+                       "and rightmost points twice in the window [%g, %g] s", out->t_from_s, out->t_to_s);
+    double rad[TB_ORBIT_MAX_REV], per[TB_ORBIT_MAX_REV];
+    for (int k = 0; k < out->nchord; k++) {
+        rad[k] = 0.5 * hypot(out->chord_bx_m[k] - out->chord_ax_m[k], out->chord_by_m[k] - out->chord_ay_m[k]);
+        per[k] = 2 * (out->chord_tb_s[k] - out->chord_ta_s[k]);
+    }
+    double sdr, sdp;
+    mean_sd(rad, out->nchord, &out->radius_m, &sdr);
+    mean_sd(per, out->nchord, &out->period_s, &sdp);
+    out->radius_se_m = sdr / sqrt(out->nchord);
+    out->period_se_s = sdp / sqrt(out->nchord);
+    if (out->nchord < 2) orbit_warn(out, "yardstick: one chord only, no uncertainty");
+    snprintf(out->method, sizeof out->method, "yardstick protocol (Sec 3.1), %d chords", out->nchord);
+    return TB_OK;
+}
+
+tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *out)
+{
+    if (!out) return tb_fail(TB_ERR_USAGE, "orbit: no result to fill");
+    orbit_fit s;
+    tb_status rc = orbit_init(&s, tr, opts, out);
+    if (rc == TB_OK) rc = orbit_samples(&s, tr);
+    if (rc == TB_OK) rc = orbit_window(&s);
+    if (rc == TB_OK) rc = test_straight(&s);
+    if (rc == TB_OK && !out->straight) {
+        rc = points_to_fit(&s);
+        if (rc == TB_OK) rc = choose_model(&s);
+        // Geometric fit: fixed centre, or one moving at constant velocity (a
+        // trochoid), seeded by the algebraic fit with no drift.
+        if (rc == TB_OK) rc = tb_geom_fit(s.fx, s.fy, s.ftau, s.nf, s.np, s.par, NULL);
+        if (rc == TB_OK) rc = orbit_period(&s);
+        if (rc == TB_OK) rc = radius(&s);
+        if (rc == TB_OK) rc = orbit_influences(&s);
+        if (rc == TB_OK) rc = orbit_covariance(&s);
+        if (rc == TB_OK) rc = store_results(&s);
+        if (rc == TB_OK) rc = per_revolution(&s);
+        if (rc == TB_OK) rc = protocol(&s);
+    }
+    orbit_free(&s);
+    return rc;
 }

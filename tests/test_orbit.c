@@ -849,3 +849,136 @@ static int test_orbit_uncalibrated_track_message(void)
     CHECK(strstr(tb_last_error(), "0 valid samples (40 missing)") && strstr(tb_last_error(), "uncalibrated track"));
     return 0;
 }
+
+// --- single stages of tb_orbit_fit on hand-made inputs (src/orbit_int.h) ---
+#include "orbit_int.h"
+
+// A noiseless circle of radius R about a centre moving at (vx, vy), traversed
+// at speed v (negative: clockwise), sampled at the given times.
+static tb_status stage_circle(tb_traj *tr, const double *t, size_t n, double cx, double cy, double vx, double vy,
+                              double R, double v, double tcen)
+{
+    tb_status st = tb_traj_init(tr, 0);
+    double row[TB_NCOL];
+    for (int k = 0; k < TB_NCOL; k++) row[k] = NAN;
+    for (size_t i = 0; i < n && st == TB_OK; i++) {
+        double th = 0.3 + v / R * t[i], tau = t[i] - tcen;
+        row[TB_COL_T] = t[i];
+        row[TB_COL_X] = cx + vx * tau + R * cos(th);
+        row[TB_COL_Y] = cy + vy * tau + R * sin(th);
+        st = tb_traj_push(tr, row);
+    }
+    return st;
+}
+
+// Runs the period stage on the circle about its true centre, unwrapping with
+// the guess omega0 (NaN: none); returns the period (s) and sets *revs, *sign.
+static double stage_period(const tb_traj *tr, const double *par, int np, double omega0, double *revs, double *sign)
+{
+    static tb_orbit r;
+    orbit_fit s;
+    tb_orbit_opts o = tb_orbit_opts_default();
+    o.t_from_s = -1e9; // no start-up transient to look for
+    double T = NAN;
+    if (orbit_init(&s, tr, &o, &r) == TB_OK && orbit_samples(&s, tr) == TB_OK && orbit_window(&s) == TB_OK) {
+        memcpy(s.par, par, sizeof s.par);
+        s.np = np;
+        s.omega = omega0;
+        if (orbit_period(&s) == TB_OK) T = 2 * M_PI / fabs(s.omega);
+        *revs = r.revolutions;
+        *sign = r.yaw_sign;
+    }
+    orbit_free(&s);
+    return T;
+}
+
+// The period stage: the angle about a circle traversed at speed v grows at
+// v / R, so the period is 2 pi R / v exactly, whatever the sampling times
+// (irregular, with a gap of 0.7 turn), the sense and the centre's drift. The
+// guessed rate is what carries the turns across the gap: without it the gap
+// loses one.
+static int test_orbit_period_stage(void)
+{
+    enum { N = 1500 };
+    static double t[N];
+    size_t n = 0;
+    for (int i = 0; i < N; i++) {
+        double ti = i / 25.0 + 0.012 * sin(1.7 * i); // jittered, still increasing
+        if (ti > 20 && ti < 31) continue;            // 11 s gap: 0.7 of a 15.7 s turn
+        t[n++] = ti;
+    }
+    double R = 0.3, v = 0.12, T = 2 * M_PI * R / v, dur = t[n - 1] - t[0], tcen = 0.5 * (t[0] + t[n - 1]);
+    for (int sense = -1; sense <= 1; sense += 2) {
+        for (int np = 3; np <= 5; np += 2) {
+            double vx = np == 5 ? 0.004 : 0, vy = np == 5 ? -0.003 : 0;
+            double par[TB_GP_MAX] = {0.5, -0.2, R, vx, vy};
+            tb_traj tr;
+            CHECK_OK(stage_circle(&tr, t, n, par[0], par[1], vx, vy, R, sense * v, tcen));
+            double revs = NAN, sign = NAN;
+            double Tg = stage_period(&tr, par, np, 0.8 * sense * v / R, &revs, &sign);
+            double revs0, sign0, T0 = stage_period(&tr, par, np, NAN, &revs0, &sign0);
+            tb_traj_free(&tr);
+            CHECK_NEAR(Tg, T, 1e-9 * T);
+            CHECK_NEAR(revs, dur / T, 1e-9);
+            CHECK(sign == sense);
+            CHECK(fabs(T0 / T - 1) > 0.05);
+        }
+    }
+    return 0;
+}
+
+// Runs samples and window on a track; returns the window's first time (s).
+static double stage_window(const tb_traj *tr, char *warning, size_t cap)
+{
+    static tb_orbit r;
+    orbit_fit s;
+    double t0 = NAN;
+    if (orbit_init(&s, tr, NULL, &r) == TB_OK && orbit_samples(&s, tr) == TB_OK && orbit_window(&s) == TB_OK) t0 = s.t[0];
+    snprintf(warning, cap, "%s", r.warning);
+    orbit_free(&s);
+    return t0;
+}
+
+// The window stage on a track with a known end of the transient: straight
+// swimming until T0, then a circle joined tangentially at the same speed,
+// one tail-beat cycle a second (blocks of 1 s). The straight part is
+// dropped, and no more than the reach of the detection's five-block running
+// mean of the turn rate after it (the first block centroid clear of it is
+// T0 + 5.5 blocks). A circle from the start loses nothing; a `t_start`
+// metadata later than the detection wins; a record of fewer than 12 blocks
+// keeps everything and says so.
+static int test_orbit_window_stage(void)
+{
+    double T0 = 20, v = 0.1, R = 0.3, fs = 30, row[TB_NCOL];
+    for (int k = 0; k < TB_NCOL; k++) row[k] = NAN;
+    char warn[256];
+    for (int kind = 0; kind < 4; kind++) {
+        double t1 = kind == 3 ? 10 : 80, t_line = kind == 1 ? 0 : T0;
+        tb_traj tr;
+        CHECK_OK(tb_traj_init(&tr, 0));
+        for (int i = 0; i / fs <= t1; i++) {
+            double t = i / fs;
+            row[TB_COL_T] = t;
+            if (t < t_line) {
+                row[TB_COL_X] = v * (t - t_line);
+                row[TB_COL_Y] = 0;
+            } else {
+                double th = v * (t - t_line) / R; // circle through the origin, tangent to the line
+                row[TB_COL_X] = R * sin(th);
+                row[TB_COL_Y] = R * (1 - cos(th));
+            }
+            CHECK_OK(tb_traj_push(&tr, row));
+        }
+        CHECK_OK(tb_traj_set_meta_num(&tr, "freq_hz", 1.0));
+        if (kind == 2) CHECK_OK(tb_traj_set_meta_num(&tr, "t_start", 40.0));
+        double from = stage_window(&tr, warn, sizeof warn);
+        tb_traj_free(&tr);
+        if (getenv("TB_VERBOSE")) fprintf(stderr, "  kind %d: window from %g s (%s)\n", kind, from, warn);
+        if (kind == 0) CHECK(from >= T0 && from <= T0 + 6);
+        if (kind == 0) CHECK_NEAR(from, T0 + 5.5, 1 / fs);
+        if (kind == 1) CHECK(from == 0);
+        if (kind == 2) CHECK(from >= 40 && from < 40 + 1 / fs);
+        if (kind == 3) CHECK(from == 0 && strstr(warn, "too short to detect the start-up transient"));
+    }
+    return 0;
+}
