@@ -563,6 +563,209 @@ static void remove_stale_temps(const char *dir, const char *const *only_names, c
     closedir(dp);
 }
 
+// State of one batch run, shared by its stages.
+typedef struct batch {
+    const char *manifest, *outdir;
+    const tb_batch_opts *o;
+    tb_batch_stats *stats;
+    tb_manifest m;
+    bool *clash;          // trial i clashes with another one's result file
+    char (*keys)[32];     // settings key of each trial
+    int *todo, ntodo;     // trials to run
+    size_t first, last;   // trials considered: [first, last)
+} batch;
+
+// The output folders, and the temporaries of a killed batch removed.
+static tb_status make_dirs(batch *b)
+{
+    const tb_manifest *m = &b->m;
+    char sub[4300];
+    tb_status st = mkdir_p(b->outdir);
+    if (st == TB_OK) {
+        snprintf(sub, sizeof sub, "%s/trials", b->outdir);
+        st = mkdir_p(sub);
+    }
+    bool any_video = false, any_traj = false;
+    for (size_t i = 0; i < m->n; i++) {
+        any_video |= m->trials[i].is_video;
+        any_traj |= m->trials[i].is_video || m->trials[i].calib[0];
+    }
+    if (st == TB_OK && any_traj) {
+        snprintf(sub, sizeof sub, "%s/traj", b->outdir);
+        st = mkdir_p(sub);
+    }
+    if (st == TB_OK && any_video) {
+        snprintf(sub, sizeof sub, "%s/overlay", b->outdir);
+        st = mkdir_p(sub);
+    }
+    // A killed batch leaves its temporaries: remove those whose process is
+    // gone. Not with --only: such runs share OUTDIR with runs on other hosts
+    // (GNU parallel, Slurm), whose PIDs mean nothing here; the aggregating
+    // run after them cleans up.
+    if (st == TB_OK && !b->o->only) {
+        static const char *const TOP[] = {"trials.csv", "summary.csv", "errors.txt", NULL};
+        remove_stale_temps(b->outdir, TOP, b->o);
+        static const char *const SUBS[] = {"trials", "traj", "overlay"};
+        for (size_t i = 0; i < sizeof SUBS / sizeof SUBS[0]; i++) {
+            snprintf(sub, sizeof sub, "%s/%s", b->outdir, SUBS[i]);
+            remove_stale_temps(sub, NULL, b->o);
+        }
+    }
+    return st;
+}
+
+// Trial ids that map to the same result file name cannot both be run; with
+// --only, the one trial asked for.
+static tb_status select_trials(batch *b)
+{
+    const tb_manifest *m = &b->m;
+    b->clash = calloc(m->n + 1, sizeof *b->clash);
+    if (!b->clash) return tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    for (size_t i = 0; i < m->n; i++) {
+        char why[600];
+        if (!(b->clash[i] = clash_with(m, i, why, sizeof why) >= 0)) continue;
+        b->stats->bad_rows++;
+        if (!b->o->only) fprintf(stderr, "batch: skipped: %s\n", why);
+    }
+    b->first = 0;
+    b->last = m->n;
+    if (!b->o->only) return TB_OK;
+    size_t k;
+    for (k = 0; k < m->n; k++) if (strcmp(m->trials[k].id, b->o->only) == 0) break;
+    char why[600];
+    tb_status st = TB_OK;
+    if (k == m->n) st = tb_fail(TB_ERR_INPUT, "batch: no usable trial '%s' in %s", b->o->only, b->manifest);
+    else if (b->clash[k] && clash_with(m, k, why, sizeof why) >= 0) st = tb_fail(TB_ERR_INPUT, "batch: %s", why);
+    b->first = k;
+    b->last = k + 1;
+    return st;
+}
+
+// Which trials need running: those whose result is missing or out of date.
+static tb_status plan(batch *b)
+{
+    const tb_manifest *m = &b->m;
+    b->keys = calloc(m->n + 1, sizeof *b->keys);
+    b->todo = calloc(m->n + 1, sizeof *b->todo);
+    b->ntodo = 0;
+    if (!b->keys || !b->todo) return tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    for (size_t i = b->first; i < b->last; i++) {
+        char fname[256], res_path[4400];
+        settings_key(&m->trials[i], b->o, b->keys[i], sizeof b->keys[i]);
+        tb_batch_trial_file(m->trials[i].id, fname, sizeof fname);
+        snprintf(res_path, sizeof res_path, "%s/trials/%s.csv", b->outdir, fname);
+        if (b->clash[i]) continue;
+        if (!b->o->force && up_to_date(res_path, &m->trials[i], b->keys[i])) {
+            b->stats->skipped++;
+            progress(b->o, "%s: up to date", m->trials[i].id);
+        } else b->todo[b->ntodo++] = (int)i;
+    }
+    return TB_OK;
+}
+
+// Counts a finished worker: a crash (killed by a signal) gets its result row.
+static void reap(batch *b, int ti, int wst, int done)
+{
+    const tb_trial *t = &b->m.trials[ti];
+    b->stats->ran++;
+    if (WIFSIGNALED(wst)) {
+        char why[128];
+        snprintf(why, sizeof why, "worker killed by signal %d", WTERMSIG(wst));
+        write_crash(t, b->outdir, b->keys[ti], why);
+        fprintf(stderr, "batch: %s: FAILED: %s\n", t->id, why);
+        b->stats->failed++;
+    } else if (WEXITSTATUS(wst) != 0) b->stats->failed++;
+    else progress(b->o, "[%d/%d] %s: ok", done, b->ntodo, t->id);
+}
+
+// Workers: one forked process per trial, at most `jobs` at a time; --only
+// runs in this process (one independent command).
+static tb_status run_trials(batch *b)
+{
+    const tb_batch_opts *o = b->o;
+    const tb_manifest *m = &b->m;
+    int ntodo = b->ntodo;
+    if (o->jobs == 1 && ntodo == 1 && o->only) {
+        const tb_trial *t = &m->trials[b->todo[0]];
+        tb_status rs = run_trial(t, b->outdir, o, b->keys[b->todo[0]]);
+        b->stats->ran++;
+        if (rs) { b->stats->failed++; fprintf(stderr, "batch: %s: FAILED: %s\n", t->id, tb_last_error()); }
+        else progress(o, "%s: ok", t->id);
+        return TB_OK;
+    }
+    if (!ntodo) return TB_OK;
+    tb_status st = TB_OK;
+    pid_t *pids = calloc((size_t)o->jobs, sizeof *pids);
+    int *slot_trial = calloc((size_t)o->jobs, sizeof *slot_trial);
+    if (!pids || !slot_trial) st = tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    int next = 0, running = 0, done = 0;
+    while (st == TB_OK && (next < ntodo || running > 0)) {
+        while (next < ntodo && running < o->jobs) {
+            int slot = 0;
+            while (pids[slot]) slot++;
+            const int ti = b->todo[next++];
+            fflush(stdout);
+            fflush(stderr);
+            pid_t pid = fork();
+            if (pid < 0) { st = tb_fail(TB_ERR_IO, "batch: fork failed: %s", strerror(errno)); break; }
+            if (pid == 0) {
+                tb_status rs = run_trial(&m->trials[ti], b->outdir, o, b->keys[ti]);
+                if (rs) fprintf(stderr, "batch: %s: FAILED: %s\n", m->trials[ti].id, tb_last_error());
+                fflush(stderr);
+                _exit(rs ? 1 : 0);
+            }
+            pids[slot] = pid;
+            slot_trial[slot] = ti;
+            running++;
+        }
+        if (running == 0) break;
+        int wst;
+        pid_t pid = waitpid(-1, &wst, 0);
+        if (pid < 0) { if (errno == EINTR) continue; st = tb_fail(TB_ERR_IO, "batch: wait failed: %s", strerror(errno)); break; }
+        int slot = 0;
+        while (slot < o->jobs && pids[slot] != pid) slot++;
+        if (slot == o->jobs) continue;
+        pids[slot] = 0;
+        running--;
+        done++;
+        reap(b, slot_trial[slot], wst, done);
+    }
+    // On an error above, wait for the workers still running.
+    for (int k = 0; pids && k < o->jobs; k++) if (pids[k]) waitpid(pids[k], NULL, 0);
+    free(pids);
+    free(slot_trial);
+    return st;
+}
+
+// errors.txt: the bad manifest rows and the failed trials (or empty).
+static tb_status write_errors(batch *b)
+{
+    const tb_manifest *m = &b->m;
+    char path[4400];
+    snprintf(path, sizeof path, "%s/errors.txt", b->outdir);
+    tb_outfile ef;
+    tb_status st = tb_out_open(&ef, path);
+    if (st) return st;
+    for (int i = 0; i < m->nerr; i++) fprintf(ef.f, "skipped: %s\n", m->errors[i]);
+    for (size_t i = 0; i < m->n; i++) {
+        char why[600];
+        if (clash_with(m, i, why, sizeof why) >= 0) { fprintf(ef.f, "skipped: %s\n", why); continue; }
+        char fname[256], rp[4400];
+        tb_batch_trial_file(m->trials[i].id, fname, sizeof fname);
+        snprintf(rp, sizeof rp, "%s/trials/%s.csv", b->outdir, fname);
+        tb_csv c;
+        bool eof = true;
+        if (tb_csv_open(&c, rp) == TB_OK) {
+            int cs = tb_csv_col(&c, "status"), cm = tb_csv_col(&c, "message");
+            if (cs >= 0 && cm >= 0 && tb_csv_next(&c, &eof) == TB_OK && !eof && strcmp(tb_csv_str(&c, cs), "ok"))
+                fprintf(ef.f, "failed: %s: %s\n", m->trials[i].id, tb_csv_str(&c, cm));
+            tb_csv_close(&c);
+        }
+        tb_clear_error();
+    }
+    return tb_out_commit(&ef);
+}
+
 tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_opts *opts, tb_batch_stats *stats)
 {
     tb_batch_opts def = tb_batch_opts_default();
@@ -572,169 +775,26 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
     memset(stats, 0, sizeof *stats);
     double t0 = now_s();
     if (o->jobs < 1 || o->jobs > 256) return tb_fail(TB_ERR_INPUT, "batch: jobs must be in [1, 256], got %d", o->jobs);
-    tb_manifest m;
-    tb_status st = tb_manifest_read(manifest, &m);
+    batch b = {.manifest = manifest, .outdir = outdir, .o = o, .stats = stats};
+    tb_status st = tb_manifest_read(manifest, &b.m);
     if (st) return st;
-    if (m.n == 0 && m.nerr == 0) { // a header alone: nothing to run is not a success (wrong file?)
-        tb_manifest_free(&m);
+    if (b.m.n == 0 && b.m.nerr == 0) { // a header alone: nothing to run is not a success (wrong file?)
+        tb_manifest_free(&b.m);
         return tb_fail(TB_ERR_INPUT, "%s: no trial rows", manifest);
     }
-    stats->trials = (int)m.n;
-    stats->bad_rows = m.nerr;
-    for (int i = 0; i < m.nerr && !o->only; i++) fprintf(stderr, "batch: skipped: %s\n", m.errors[i]);
-    char sub[4300];
-    if ((st = mkdir_p(outdir)) == TB_OK) {
-        snprintf(sub, sizeof sub, "%s/trials", outdir);
-        st = mkdir_p(sub);
-    }
-    bool any_video = false, any_traj = false;
-    for (size_t i = 0; i < m.n; i++) {
-        any_video |= m.trials[i].is_video;
-        any_traj |= m.trials[i].is_video || m.trials[i].calib[0];
-    }
-    if (st == TB_OK && any_traj) {
-        snprintf(sub, sizeof sub, "%s/traj", outdir);
-        st = mkdir_p(sub);
-    }
-    if (st == TB_OK && any_video) {
-        snprintf(sub, sizeof sub, "%s/overlay", outdir);
-        st = mkdir_p(sub);
-    }
-    // A killed batch leaves its temporaries: remove those whose process is
-    // gone. Not with --only: such runs share OUTDIR with runs on other hosts
-    // (GNU parallel, Slurm), whose PIDs mean nothing here; the aggregating
-    // run after them cleans up.
-    if (st == TB_OK && !o->only) {
-        static const char *const TOP[] = {"trials.csv", "summary.csv", "errors.txt", NULL};
-        remove_stale_temps(outdir, TOP, o);
-        static const char *const SUBS[] = {"trials", "traj", "overlay"};
-        for (size_t i = 0; i < sizeof SUBS / sizeof SUBS[0]; i++) {
-            snprintf(sub, sizeof sub, "%s/%s", outdir, SUBS[i]);
-            remove_stale_temps(sub, NULL, o);
-        }
-    }
-    // Trial ids that map to the same result file name cannot both be run.
-    bool *clash = st == TB_OK ? calloc(m.n + 1, sizeof *clash) : NULL;
-    if (st == TB_OK && !clash) st = tb_fail(TB_ERR_NOMEM, "batch: out of memory");
-    for (size_t i = 0; st == TB_OK && i < m.n; i++) {
-        char why[600];
-        if (!(clash[i] = clash_with(&m, i, why, sizeof why) >= 0)) continue;
-        stats->bad_rows++;
-        if (!o->only) fprintf(stderr, "batch: skipped: %s\n", why);
-    }
-    size_t first = 0, last = m.n;
-    if (st == TB_OK && o->only) {
-        size_t k;
-        for (k = 0; k < m.n; k++) if (strcmp(m.trials[k].id, o->only) == 0) break;
-        char why[600];
-        if (k == m.n) st = tb_fail(TB_ERR_INPUT, "batch: no usable trial '%s' in %s", o->only, manifest);
-        else if (clash[k] && clash_with(&m, k, why, sizeof why) >= 0) st = tb_fail(TB_ERR_INPUT, "batch: %s", why);
-        first = k;
-        last = k + 1;
-    }
-    // Which trials need running.
-    char (*keys)[32] = st == TB_OK ? calloc(m.n + 1, sizeof *keys) : NULL;
-    int *todo = st == TB_OK ? calloc(m.n + 1, sizeof *todo) : NULL;
-    int ntodo = 0;
-    if (st == TB_OK && (!keys || !todo)) st = tb_fail(TB_ERR_NOMEM, "batch: out of memory");
-    for (size_t i = first; i < last && st == TB_OK; i++) {
-        char fname[256], res_path[4400];
-        settings_key(&m.trials[i], o, keys[i], sizeof keys[i]);
-        tb_batch_trial_file(m.trials[i].id, fname, sizeof fname);
-        snprintf(res_path, sizeof res_path, "%s/trials/%s.csv", outdir, fname);
-        if (clash[i]) continue;
-        if (!o->force && up_to_date(res_path, &m.trials[i], keys[i])) { stats->skipped++; progress(o, "%s: up to date", m.trials[i].id); }
-        else todo[ntodo++] = (int)i;
-    }
-    // Workers: one forked process per trial, at most `jobs` at a time.
-    if (st == TB_OK && o->jobs == 1 && ntodo == 1 && o->only) {
-        // --only runs in this process (one independent command).
-        const tb_trial *t = &m.trials[todo[0]];
-        tb_status rs = run_trial(t, outdir, o, keys[todo[0]]);
-        stats->ran++;
-        if (rs) { stats->failed++; fprintf(stderr, "batch: %s: FAILED: %s\n", t->id, tb_last_error()); }
-        else progress(o, "%s: ok", t->id);
-    } else if (st == TB_OK && ntodo) {
-        pid_t *pids = calloc((size_t)o->jobs, sizeof *pids);
-        int *slot_trial = calloc((size_t)o->jobs, sizeof *slot_trial);
-        if (!pids || !slot_trial) st = tb_fail(TB_ERR_NOMEM, "batch: out of memory");
-        int next = 0, running = 0, done = 0;
-        while (st == TB_OK && (next < ntodo || running > 0)) {
-            while (next < ntodo && running < o->jobs) {
-                int slot = 0;
-                while (pids[slot]) slot++;
-                const int ti = todo[next++];
-                fflush(stdout);
-                fflush(stderr);
-                pid_t pid = fork();
-                if (pid < 0) { st = tb_fail(TB_ERR_IO, "batch: fork failed: %s", strerror(errno)); break; }
-                if (pid == 0) {
-                    tb_status rs = run_trial(&m.trials[ti], outdir, o, keys[ti]);
-                    if (rs) fprintf(stderr, "batch: %s: FAILED: %s\n", m.trials[ti].id, tb_last_error());
-                    fflush(stderr);
-                    _exit(rs ? 1 : 0);
-                }
-                pids[slot] = pid;
-                slot_trial[slot] = ti;
-                running++;
-            }
-            if (running == 0) break;
-            int wst;
-            pid_t pid = waitpid(-1, &wst, 0);
-            if (pid < 0) { if (errno == EINTR) continue; st = tb_fail(TB_ERR_IO, "batch: wait failed: %s", strerror(errno)); break; }
-            int slot = 0;
-            while (slot < o->jobs && pids[slot] != pid) slot++;
-            if (slot == o->jobs) continue;
-            const tb_trial *t = &m.trials[slot_trial[slot]];
-            pids[slot] = 0;
-            running--;
-            done++;
-            stats->ran++;
-            if (WIFSIGNALED(wst)) {
-                char why[128];
-                snprintf(why, sizeof why, "worker killed by signal %d", WTERMSIG(wst));
-                write_crash(t, outdir, keys[slot_trial[slot]], why);
-                fprintf(stderr, "batch: %s: FAILED: %s\n", t->id, why);
-                stats->failed++;
-            } else if (WEXITSTATUS(wst) != 0) stats->failed++;
-            else progress(o, "[%d/%d] %s: ok", done, ntodo, t->id);
-        }
-        // On an error above, wait for the workers still running.
-        for (int k = 0; pids && k < o->jobs; k++) if (pids[k]) waitpid(pids[k], NULL, 0);
-        free(pids);
-        free(slot_trial);
-    }
-    if (st == TB_OK && o->aggregate && !o->only) st = aggregate(&m, outdir, stats);
-    if (st == TB_OK && !o->only) {
-        // errors.txt: the bad manifest rows and the failed trials (or empty).
-        char path[4400];
-        snprintf(path, sizeof path, "%s/errors.txt", outdir);
-        tb_outfile ef;
-        if ((st = tb_out_open(&ef, path)) == TB_OK) {
-            for (int i = 0; i < m.nerr; i++) fprintf(ef.f, "skipped: %s\n", m.errors[i]);
-            for (size_t i = 0; i < m.n; i++) {
-                char why[600];
-                if (clash_with(&m, i, why, sizeof why) >= 0) { fprintf(ef.f, "skipped: %s\n", why); continue; }
-                char fname[256], rp[4400];
-                tb_batch_trial_file(m.trials[i].id, fname, sizeof fname);
-                snprintf(rp, sizeof rp, "%s/trials/%s.csv", outdir, fname);
-                tb_csv c;
-                bool eof = true;
-                if (tb_csv_open(&c, rp) == TB_OK) {
-                    int cs = tb_csv_col(&c, "status"), cm = tb_csv_col(&c, "message");
-                    if (cs >= 0 && cm >= 0 && tb_csv_next(&c, &eof) == TB_OK && !eof && strcmp(tb_csv_str(&c, cs), "ok"))
-                        fprintf(ef.f, "failed: %s: %s\n", m.trials[i].id, tb_csv_str(&c, cm));
-                    tb_csv_close(&c);
-                }
-                tb_clear_error();
-            }
-            st = tb_out_commit(&ef);
-        }
-    }
-    free(keys);
-    free(todo);
-    free(clash);
-    tb_manifest_free(&m);
+    stats->trials = (int)b.m.n;
+    stats->bad_rows = b.m.nerr;
+    for (int i = 0; i < b.m.nerr && !o->only; i++) fprintf(stderr, "batch: skipped: %s\n", b.m.errors[i]);
+    st = make_dirs(&b);
+    if (st == TB_OK) st = select_trials(&b);
+    if (st == TB_OK) st = plan(&b);
+    if (st == TB_OK) st = run_trials(&b);
+    if (st == TB_OK && o->aggregate && !o->only) st = aggregate(&b.m, outdir, stats);
+    if (st == TB_OK && !o->only) st = write_errors(&b);
+    free(b.keys);
+    free(b.todo);
+    free(b.clash);
+    tb_manifest_free(&b.m);
     stats->seconds = now_s() - t0;
     return st;
 }
