@@ -42,8 +42,38 @@ static double now_s(void)
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-// Everything one run owns; released in one place.
+// Where to search in the frame at time t and what was found there.
+typedef struct search {
+    bool tracking;     // searching a window around the prediction (else the whole ROI)
+    double pxp, pyp;   // predicted position (px)
+    double gate;       // distance the target can have travelled (px)
+    int found;         // index of the accepted blob, -1: none
+    tb_cv_blob blobs[MAX_BLOBS];
+} search;
+
+// Everything one run owns (released in one place) and the run's state,
+// shared by its stages.
 typedef struct tracker {
+    tb_track_opts o;
+    const char *video;
+    const tb_calib *calib;
+    tb_traj *out;
+    tb_track_summary *sum;
+    double t_start;               // wall clock at the start (s)
+    int w, h;                     // frame size (px)
+    double fps, dt_nom;           // declared frame rate and its interval (s)
+    long nfr;                     // frames the file declares (-1: unknown)
+    bool overlay_video;           // an overlay video (not a .png summary)
+    int polarity;                 // +1 bright target, -1 dark
+    bool have;                    // a fix to predict from
+    double lx, ly, lt;            // last fix, px and s
+    double vx, vy;                // smoothed velocity, px/s
+    double extent;                // size of the last blob, px
+    double prev_t, first_gap_t;   // time of the previous frame, before the first gap (s)
+    long frame_no, gaps, untimed; // frames read, gaps in their times, frames without a time
+    const char *stop;             // why the video stopped being readable (NULL: it did not)
+    char stopmsg[256];
+    search search;
     tb_cv_reader *reader;
     tb_cv_image *frame, *bg, *diff, *mask, *overlay;
     tb_cv_blobber *blobber;
@@ -195,6 +225,299 @@ tb_status tb_track_video(const char *video, const tb_calib *calib, const tb_trac
     return tb_track_run(video, calib, o, out, NULL);
 }
 
+static tb_status check_opts(tb_track_opts *o, const tb_calib *calib)
+{
+    if (o->bg_samples < 3 || o->bg_samples > 255)
+        return tb_fail(TB_ERR_INPUT, "track: background samples must be 3-255, got %d", o->bg_samples);
+    if (!(o->max_speed_px_s > 0)) return tb_fail(TB_ERR_INPUT, "track: maximum speed must be > 0 px/s, got %g", o->max_speed_px_s);
+    if (!isnan(o->threshold) && !(o->threshold >= 1 && o->threshold < 255))
+        return tb_fail(TB_ERR_INPUT, "track: threshold must be in [1, 255) grey levels, got %g", o->threshold);
+    if (!(o->lost_after_s >= 0)) return tb_fail(TB_ERR_INPUT, "track: lost-after time must be >= 0 s");
+    if (o->min_area_px < 1) o->min_area_px = 1;
+    if (o->overlay_path && !ends_with(o->overlay_path, ".png") && !ends_with(o->overlay_path, ".mp4") &&
+        !ends_with(o->overlay_path, ".avi") && !ends_with(o->overlay_path, ".mkv"))
+        return tb_fail(TB_ERR_INPUT, "track: overlay '%s' must end in .png or .mp4", o->overlay_path);
+    if (calib && !tb_calib_has_pool(calib))
+        return tb_fail(TB_ERR_INPUT, "track: the calibration holds only camera intrinsics, no pixel -> pool map");
+    return TB_OK;
+}
+
+// The video, its images, the background, the ROI, the threshold, the overlay
+// writer and the trajectory to fill.
+static tb_status open_video(tracker *k)
+{
+    const tb_track_opts *o = &k->o;
+    tb_track_summary *sum = k->sum;
+    int w = 0, h = 0;
+    tb_status st = tb_cv_reader_open(k->video, &k->reader);
+    if (st == TB_OK) {
+        tb_cv_reader_info(k->reader, &w, &h, &k->fps, &k->nfr);
+        sum->fps = k->fps;
+        sum->frames_declared = k->nfr;
+        if (k->calib) {
+            int cw, ch;
+            tb_calib_image_size(k->calib, &cw, &ch);
+            if (cw != w || ch != h)
+                st = tb_fail(TB_ERR_INPUT, "%s: the video is %dx%d but the calibration is for %dx%d images", k->video, w, h, cw, ch);
+        }
+    }
+    k->w = w;
+    k->h = h;
+    // Grey frames (the luma plane, no colour conversion) unless colour is
+    // wanted: for MOG2, which models colour, and for an overlay video.
+    k->overlay_video = o->overlay_path && !ends_with(o->overlay_path, ".png");
+    if (st == TB_OK) st = tb_cv_image_create(w, h, o->use_mog2 || k->overlay_video ? 3 : 1, TB_CV_U8, &k->frame);
+    if (st == TB_OK) st = tb_cv_image_create(w, h, 1, TB_CV_U8, &k->bg);
+    if (st == TB_OK) st = tb_cv_image_create(w, h, 1, TB_CV_U8, &k->diff);
+    if (st == TB_OK) st = tb_cv_blobber_create(&k->blobber);
+    if (st == TB_OK) st = tb_cv_median_background(k->reader, o->bg_samples, k->bg, &sum->noise);
+    if (st == TB_OK && o->use_mog2) st = tb_cv_mog2_create(500, 16, &k->mog2);
+    if (st == TB_OK) st = setup_roi(k, o, k->calib, w, h, sum, k->video);
+    // Automatic threshold: well above the noise, and never so low that
+    // compression artefacts pass.
+    sum->threshold = isnan(o->threshold) ? fmax(12.0, 6 * sum->noise) : o->threshold;
+    if (st == TB_OK && k->overlay_video) {
+        st = tb_cv_image_create(w, h, 3, TB_CV_U8, &k->overlay);
+        if (st == TB_OK) st = tb_cv_writer_open(o->overlay_path, w, h, k->fps > 0 ? k->fps : 30, NULL, &k->writer);
+    }
+    unsigned mask = 1u << TB_COL_PX | 1u << TB_COL_PY | 1u << TB_COL_OK | 1u << TB_COL_AREA_PX | 1u << TB_COL_PEAK;
+    if (st == TB_OK) st = tb_traj_init(k->out, mask);
+    if (st == TB_OK && k->nfr > 0) st = tb_traj_reserve(k->out, (size_t)k->nfr + 16);
+    k->dt_nom = k->fps > 0 ? 1 / k->fps : 1.0 / 30;
+    k->extent = 6;
+    k->prev_t = -INFINITY;
+    k->first_gap_t = NAN;
+    return st;
+}
+
+// Reads the next frame and its time. *more is false at the end of the video,
+// or where it stops being readable (k->stop says why).
+static tb_status read_frame(tracker *k, double *t, bool *more)
+{
+    bool eof = false;
+    *more = false;
+    *t = 0;
+    if (tb_cv_reader_read(k->reader, k->frame, t, &eof)) {
+        // The reader's message names the video, as ours will.
+        const char *e = tb_last_error();
+        size_t nv = strlen(k->video);
+        if (strncmp(e, k->video, nv) == 0 && strncmp(e + nv, ": ", 2) == 0) e += nv + 2;
+        snprintf(k->stopmsg, sizeof k->stopmsg, "%s", e);
+        k->stop = k->stopmsg;
+        return TB_OK;
+    }
+    if (eof) return TB_OK;
+    if (!isnan(*t) && !(*t > k->prev_t)) {
+        snprintf(k->stopmsg, sizeof k->stopmsg, "timestamp %.6g s at frame %ld is not after the previous %.6g s", *t,
+                 k->frame_no, k->prev_t);
+        k->stop = k->stopmsg;
+        return TB_OK;
+    }
+    // A frame the stream gives no presentation time for (rare: a raw
+    // H.264 stream) is timed at the nominal rate, and the metadata says so.
+    if (isnan(*t)) {
+        *t = k->frame_no > 0 ? k->prev_t + k->dt_nom : 0;
+        k->untimed++;
+    }
+    if (k->frame_no > 0 && *t - k->prev_t > 1.5 * k->dt_nom) {
+        if (!k->gaps) k->first_gap_t = k->prev_t;
+        k->gaps++;
+    }
+    *more = true;
+    return TB_OK;
+}
+
+// MOG2 learns from every frame; its background replaces the median once it
+// has seen enough frames to be meaningful.
+static tb_status update_background(tracker *k)
+{
+    tb_status st = TB_OK;
+    if (!k->mog2) return TB_OK;
+    if ((st = tb_cv_mog2_apply(k->mog2, k->frame, -1))) return st;
+    if (k->frame_no >= 50 && k->frame_no % 15 == 0) st = tb_cv_mog2_background(k->mog2, k->bg);
+    return st;
+}
+
+// Search region: a window around the prediction, or the whole ROI. Blobs come
+// largest mass first: the strongest within the gate; a blob cut by the
+// window border has a biased centroid, so the window widens.
+static tb_status detect(tracker *k, double t, search *s)
+{
+    const tb_track_opts *o = &k->o;
+    s->tracking = k->have && (t - k->lt) <= o->lost_after_s;
+    s->pxp = k->lx + k->vx * (t - k->lt);
+    s->pyp = k->ly + k->vy * (t - k->lt);
+    s->gate = o->max_speed_px_s * (t - k->lt) + 3;
+    s->found = -1;
+    tb_cv_rect rect = k->roi_box;
+    int nb = 0;
+    double maxd = 0;
+    for (int attempt = 0; attempt < 3; attempt++) {
+        if (s->tracking) {
+            double half = s->gate + k->extent + 4 + attempt * (k->extent + 8);
+            tb_cv_rect r = {(int)floor(s->pxp - half), (int)floor(s->pyp - half), (int)ceil(2 * half) + 1, (int)ceil(2 * half) + 1};
+            rect = clip(r, k->roi_box);
+        }
+        tb_status st = tb_cv_background_diff(k->frame, k->bg, k->mask, rect, k->polarity, k->diff, &maxd);
+        if (st) return st;
+        if (maxd > k->sum->brightest_diff) k->sum->brightest_diff = maxd;
+        if ((st = tb_cv_blobs(k->blobber, k->diff, rect, k->sum->threshold, o->min_area_px, s->blobs, MAX_BLOBS, &nb))) return st;
+        s->found = -1;
+        for (int i = 0; i < nb; i++) {
+            if (s->tracking && hypot(s->blobs[i].cx - s->pxp, s->blobs[i].cy - s->pyp) > s->gate) continue;
+            s->found = i;
+            break;
+        }
+        if (s->found < 0 || !s->tracking || !s->blobs[s->found].touches_edge) break;
+    }
+    return TB_OK;
+}
+
+// The frame's row (ok = 0 and no position without a fix), and the motion
+// model updated from the fix.
+static tb_status record(tracker *k, double t, const search *s)
+{
+    double row[TB_NCOL];
+    for (int c = 0; c < TB_NCOL; c++) row[c] = NAN;
+    row[TB_COL_T] = t;
+    row[TB_COL_OK] = 0;
+    if (s->found >= 0) {
+        const tb_cv_blob *b = &s->blobs[s->found];
+        row[TB_COL_PX] = b->cx;
+        row[TB_COL_PY] = b->cy;
+        row[TB_COL_OK] = 1;
+        row[TB_COL_AREA_PX] = b->area_px;
+        row[TB_COL_PEAK] = b->peak;
+        if (k->calib) tb_calib_to_pool(k->calib, b->cx, b->cy, &row[TB_COL_X], &row[TB_COL_Y]);
+        double dt = t - k->lt;
+        if (k->have && dt > 0 && dt <= 4 * k->dt_nom) {
+            k->vx = 0.5 * k->vx + 0.5 * (b->cx - k->lx) / dt;
+            k->vy = 0.5 * k->vy + 0.5 * (b->cy - k->ly) / dt;
+        } else {
+            k->vx = k->vy = 0;
+        }
+        k->lx = b->cx;
+        k->ly = b->cy;
+        k->lt = t;
+        k->have = true;
+        k->extent = fmax(4, fmax(b->box.w, b->box.h));
+        k->sum->detected++;
+    }
+    return tb_traj_push(k->out, row);
+}
+
+// One frame of the overlay video: the ROI, the trail, the fix (green) or the
+// gate searched in vain (red).
+static tb_status draw_frame(tracker *k, const search *s)
+{
+    tb_status st = tb_cv_image_convert(k->frame, k->overlay);
+    if (st) return st;
+    draw_roi(k, k->overlay);
+    if (s->found >= 0) {
+        if (k->trail_n == TRAIL) { memmove(k->trail, k->trail + 2, sizeof(double) * 2 * (TRAIL - 1)); k->trail_n--; }
+        k->trail[2 * k->trail_n] = k->lx;
+        k->trail[2 * k->trail_n + 1] = k->ly;
+        k->trail_n++;
+    }
+    for (int i = 1; i < k->trail_n; i++)
+        tb_cv_draw_line(k->overlay, k->trail[2 * i - 2], k->trail[2 * i - 1], k->trail[2 * i], k->trail[2 * i + 1], GREEN, 1);
+    if (s->found >= 0) tb_cv_draw_circle(k->overlay, k->lx, k->ly, k->extent / 2 + 4, GREEN, 1);
+    else if (s->tracking) tb_cv_draw_circle(k->overlay, s->pxp, s->pyp, s->gate, RED, 1);
+    return tb_cv_writer_write(k->writer, k->overlay);
+}
+
+// Every frame: read, background, detect, record, draw.
+static tb_status track_frames(tracker *k)
+{
+    const bool show = !k->o.quiet && isatty(STDERR_FILENO);
+    long step = k->nfr > 200 ? k->nfr / 200 : 1;
+    search *s = &k->search;
+    tb_status st = TB_OK;
+    for (;;) {
+        double t;
+        bool more;
+        if ((st = read_frame(k, &t, &more)) || !more) break;
+        if ((st = update_background(k))) break;
+        if ((st = detect(k, t, s))) break;
+        if ((st = record(k, t, s))) break;
+        if (k->writer && (st = draw_frame(k, s))) break;
+        k->prev_t = t;
+        k->sum->t_last_s = t;
+        k->frame_no++;
+        if (show && k->frame_no % step == 0) progress(k->frame_no, k->nfr, k->t_start);
+    }
+    if (show) { progress(k->frame_no, k->nfr, k->t_start); fputc('\n', stderr); }
+    k->sum->frames = k->frame_no;
+    return st;
+}
+
+// Closes the overlay (or writes the summary image) and labels the trajectory.
+static tb_status finish_output(tracker *k)
+{
+    const tb_track_opts *o = &k->o;
+    tb_traj *out = k->out;
+    tb_status st = TB_OK;
+    if (k->writer) st = tb_cv_writer_close(k->writer);
+    if (st == TB_OK && o->overlay_path && !k->overlay_video && k->frame_no > 0)
+        st = write_png_overlay(k, out, o->overlay_path, k->sum);
+    if (k->untimed) {
+        char buf[160];
+        snprintf(buf, sizeof buf, "%ld frames had no presentation time: previous time + 1/fps", k->untimed);
+        tb_traj_set_meta(out, "timestamps", buf);
+    }
+    if (st == TB_OK && k->frame_no > 0) {
+        char buf[64];
+        snprintf(buf, sizeof buf, "%.6g", k->sum->threshold);
+        tb_traj_set_meta(out, "source", k->video);
+        tb_traj_set_meta(out, "tracker", o->use_mog2 ? "tailbeat track (MOG2 background)" : "tailbeat track (median background)");
+        tb_traj_set_meta(out, "threshold", buf);
+        snprintf(buf, sizeof buf, "%dx%d", k->w, k->h); // lets a calibration applied later check it is for this camera
+        tb_traj_set_meta(out, "image_size_px", buf);
+        tb_traj_set_meta(out, "units", k->calib ? "x, y in pool metres; px, py in pixels" : "px, py in pixels (uncalibrated)");
+    }
+    return st;
+}
+
+// The run's verdict: a video that stopped early (what was read is kept), no
+// frame, a still image, no target; or a note about dropped frames.
+static tb_status verdict(tracker *k)
+{
+    const tb_track_opts *o = &k->o;
+    tb_track_summary *sum = k->sum;
+    const char *video = k->video;
+    long frame_no = k->frame_no;
+    // Where the video stopped, if it did not reach its declared end.
+    if (!k->stop && k->nfr > 0 && frame_no < k->nfr - 1) {
+        snprintf(k->stopmsg, sizeof k->stopmsg, "read %ld of the %ld frames the file declares", frame_no, k->nfr);
+        k->stop = k->stopmsg;
+    }
+    if (k->stop && frame_no == 0) return tb_fail(TB_ERR_INPUT, "%s: no frame could be decoded (%s)", video, k->stop);
+    if (k->stop) {
+        sum->partial = true;
+        char gapmsg[128] = "";
+        if (k->gaps)
+            snprintf(gapmsg, sizeof gapmsg, "; %ld gaps in the timestamps, the first after t = %.3f s", k->gaps, k->first_gap_t);
+        return tb_fail(TB_ERR_INPUT, "%s: the video ends early or is corrupt: %s; stopped after frame %ld at t = %.3f s%s",
+                       video, k->stop, frame_no - 1, k->prev_t, gapmsg);
+    }
+    if (sum->detected == 0 && frame_no < 3) {
+        // The background is the median over the frames: with one or two
+        // (a still image opened as a video) nothing can differ from it.
+        return tb_fail(TB_ERR_INPUT, "%s: only %ld frame%s (a still image?): tracking needs a video, its background is the "
+                       "median of many frames", video, frame_no, frame_no == 1 ? "" : "s");
+    }
+    if (sum->detected == 0)
+        return tb_fail(TB_ERR_INPUT,
+                       "%s: no target found in %ld frames: the largest %s difference from the background was %.0f grey levels, "
+                       "the threshold %.0f (try --threshold%s)",
+                       video, frame_no, o->dark_target ? "dark" : "bright", sum->brightest_diff, sum->threshold,
+                       o->dark_target ? " or drop --dark-target" : " or --dark-target");
+    if (k->gaps && !o->quiet)
+        fprintf(stderr, "tailbeat track: %s: %ld gaps in the timestamps (the first after t = %.3f s): frames were dropped\n",
+                video, k->gaps, k->first_gap_t);
+    return TB_OK;
+}
+
 tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_opts *opts, tb_traj *out,
                        tb_track_summary *sum_out)
 {
@@ -204,229 +527,22 @@ tb_status tb_track_run(const char *video, const tb_calib *calib, const tb_track_
     sum->roi_cx = sum->roi_cy = sum->roi_r = sum->threshold = sum->noise = sum->t_last_s = NAN;
     memset(out, 0, sizeof *out);
     const double t_start = now_s();
-    if (o.bg_samples < 3 || o.bg_samples > 255)
-        return tb_fail(TB_ERR_INPUT, "track: background samples must be 3-255, got %d", o.bg_samples);
-    if (!(o.max_speed_px_s > 0)) return tb_fail(TB_ERR_INPUT, "track: maximum speed must be > 0 px/s, got %g", o.max_speed_px_s);
-    if (!isnan(o.threshold) && !(o.threshold >= 1 && o.threshold < 255))
-        return tb_fail(TB_ERR_INPUT, "track: threshold must be in [1, 255) grey levels, got %g", o.threshold);
-    if (!(o.lost_after_s >= 0)) return tb_fail(TB_ERR_INPUT, "track: lost-after time must be >= 0 s");
-    if (o.min_area_px < 1) o.min_area_px = 1;
-    if (o.overlay_path && !ends_with(o.overlay_path, ".png") && !ends_with(o.overlay_path, ".mp4") &&
-        !ends_with(o.overlay_path, ".avi") && !ends_with(o.overlay_path, ".mkv"))
-        return tb_fail(TB_ERR_INPUT, "track: overlay '%s' must end in .png or .mp4", o.overlay_path);
-    if (calib && !tb_calib_has_pool(calib))
-        return tb_fail(TB_ERR_INPUT, "track: the calibration holds only camera intrinsics, no pixel -> pool map");
-
+    tb_status st = check_opts(&o, calib);
+    if (st) return st;
     tracker *k = calloc(1, sizeof *k);
     if (!k) return tb_fail(TB_ERR_NOMEM, "track: out of memory");
-    int w = 0, h = 0;
-    double fps = 0;
-    long nfr = -1;
-    tb_status st = tb_cv_reader_open(video, &k->reader);
-    if (st == TB_OK) {
-        tb_cv_reader_info(k->reader, &w, &h, &fps, &nfr);
-        sum->fps = fps;
-        sum->frames_declared = nfr;
-        if (calib) {
-            int cw, ch;
-            tb_calib_image_size(calib, &cw, &ch);
-            if (cw != w || ch != h)
-                st = tb_fail(TB_ERR_INPUT, "%s: the video is %dx%d but the calibration is for %dx%d images", video, w, h, cw, ch);
-        }
-    }
-    // Grey frames (the luma plane, no colour conversion) unless colour is
-    // wanted: for MOG2, which models colour, and for an overlay video.
-    bool overlay_video = o.overlay_path && !ends_with(o.overlay_path, ".png");
-    if (st == TB_OK) st = tb_cv_image_create(w, h, o.use_mog2 || overlay_video ? 3 : 1, TB_CV_U8, &k->frame);
-    if (st == TB_OK) st = tb_cv_image_create(w, h, 1, TB_CV_U8, &k->bg);
-    if (st == TB_OK) st = tb_cv_image_create(w, h, 1, TB_CV_U8, &k->diff);
-    if (st == TB_OK) st = tb_cv_blobber_create(&k->blobber);
-    if (st == TB_OK) st = tb_cv_median_background(k->reader, o.bg_samples, k->bg, &sum->noise);
-    if (st == TB_OK && o.use_mog2) st = tb_cv_mog2_create(500, 16, &k->mog2);
-    if (st == TB_OK) st = setup_roi(k, &o, calib, w, h, sum, video);
-    // Automatic threshold: well above the noise, and never so low that
-    // compression artefacts pass.
-    sum->threshold = isnan(o.threshold) ? fmax(12.0, 6 * sum->noise) : o.threshold;
-    if (st == TB_OK && overlay_video) {
-        st = tb_cv_image_create(w, h, 3, TB_CV_U8, &k->overlay);
-        if (st == TB_OK) st = tb_cv_writer_open(o.overlay_path, w, h, fps > 0 ? fps : 30, NULL, &k->writer);
-    }
-    unsigned mask = 1u << TB_COL_PX | 1u << TB_COL_PY | 1u << TB_COL_OK | 1u << TB_COL_AREA_PX | 1u << TB_COL_PEAK;
-    if (st == TB_OK) st = tb_traj_init(out, mask);
-    if (st == TB_OK && nfr > 0) st = tb_traj_reserve(out, (size_t)nfr + 16);
+    k->o = o;
+    k->video = video;
+    k->calib = calib;
+    k->out = out;
+    k->sum = sum;
+    k->t_start = t_start;
+    k->polarity = o.dark_target ? -1 : +1;
+    st = open_video(k);
     if (st) { tracker_free(k); free(k); tb_traj_free(out); return st; }
-
-    const bool show = !o.quiet && isatty(STDERR_FILENO);
-    const int polarity = o.dark_target ? -1 : +1;
-    const double thr = sum->threshold;
-    const double dt_nom = fps > 0 ? 1 / fps : 1.0 / 30;
-    tb_cv_blob blobs[MAX_BLOBS];
-    bool have = false;            // a fix to predict from
-    double lx = 0, ly = 0, lt = 0; // last fix, px and s
-    double vx = 0, vy = 0;        // smoothed velocity, px/s
-    double extent = 6;            // size of the last blob, px
-    double prev_t = -INFINITY, first_gap_t = NAN;
-    long frame_no = 0, gaps = 0, untimed = 0;
-    const char *stop = NULL;
-    char stopmsg[256] = "";
-    long step = nfr > 200 ? nfr / 200 : 1;
-    for (;;) {
-        bool eof = false;
-        double t = 0;
-        st = tb_cv_reader_read(k->reader, k->frame, &t, &eof);
-        if (st) {
-            // The reader's message names the video, as ours will.
-            const char *e = tb_last_error();
-            size_t nv = strlen(video);
-            if (strncmp(e, video, nv) == 0 && strncmp(e + nv, ": ", 2) == 0) e += nv + 2;
-            snprintf(stopmsg, sizeof stopmsg, "%s", e);
-            stop = stopmsg;
-            st = TB_OK;
-            break;
-        }
-        if (eof) break;
-        if (!isnan(t) && !(t > prev_t)) {
-            snprintf(stopmsg, sizeof stopmsg, "timestamp %.6g s at frame %ld is not after the previous %.6g s", t, frame_no, prev_t);
-            stop = stopmsg;
-            break;
-        }
-        // A frame the stream gives no presentation time for (rare: a raw
-        // H.264 stream) is timed at the nominal rate, and the metadata says so.
-        if (isnan(t)) {
-            t = frame_no > 0 ? prev_t + dt_nom : 0;
-            untimed++;
-        }
-        if (frame_no > 0 && t - prev_t > 1.5 * dt_nom) {
-            if (!gaps) first_gap_t = prev_t;
-            gaps++;
-        }
-        if (k->mog2) {
-            // MOG2 learns from every frame; its background replaces the median
-            // once it has seen enough frames to be meaningful.
-            if ((st = tb_cv_mog2_apply(k->mog2, k->frame, -1))) break;
-            if (frame_no >= 50 && frame_no % 15 == 0 && (st = tb_cv_mog2_background(k->mog2, k->bg))) break;
-        }
-        // Search region: a window around the prediction, or the whole ROI.
-        bool tracking = have && (t - lt) <= o.lost_after_s;
-        double pxp = lx + vx * (t - lt), pyp = ly + vy * (t - lt);
-        double gate = o.max_speed_px_s * (t - lt) + 3;
-        tb_cv_rect rect = k->roi_box;
-        int found = -1, nb = 0;
-        double maxd = 0;
-        for (int attempt = 0; attempt < 3; attempt++) {
-            if (tracking) {
-                double half = gate + extent + 4 + attempt * (extent + 8);
-                tb_cv_rect r = {(int)floor(pxp - half), (int)floor(pyp - half), (int)ceil(2 * half) + 1, (int)ceil(2 * half) + 1};
-                rect = clip(r, k->roi_box);
-            }
-            if ((st = tb_cv_background_diff(k->frame, k->bg, k->mask, rect, polarity, k->diff, &maxd))) break;
-            if (maxd > sum->brightest_diff) sum->brightest_diff = maxd;
-            if ((st = tb_cv_blobs(k->blobber, k->diff, rect, thr, o.min_area_px, blobs, MAX_BLOBS, &nb))) break;
-            found = -1;
-            // Blobs come largest mass first: the strongest within the gate.
-            for (int i = 0; i < nb; i++) {
-                if (tracking && hypot(blobs[i].cx - pxp, blobs[i].cy - pyp) > gate) continue;
-                found = i;
-                break;
-            }
-            // A blob cut by the window border has a biased centroid: widen.
-            if (found < 0 || !tracking || !blobs[found].touches_edge) break;
-        }
-        if (st) break;
-        double row[TB_NCOL];
-        for (int c = 0; c < TB_NCOL; c++) row[c] = NAN;
-        row[TB_COL_T] = t;
-        row[TB_COL_OK] = 0;
-        if (found >= 0) {
-            const tb_cv_blob *b = &blobs[found];
-            row[TB_COL_PX] = b->cx;
-            row[TB_COL_PY] = b->cy;
-            row[TB_COL_OK] = 1;
-            row[TB_COL_AREA_PX] = b->area_px;
-            row[TB_COL_PEAK] = b->peak;
-            if (calib) tb_calib_to_pool(calib, b->cx, b->cy, &row[TB_COL_X], &row[TB_COL_Y]);
-            double dt = t - lt;
-            if (have && dt > 0 && dt <= 4 * dt_nom) {
-                vx = 0.5 * vx + 0.5 * (b->cx - lx) / dt;
-                vy = 0.5 * vy + 0.5 * (b->cy - ly) / dt;
-            } else {
-                vx = vy = 0;
-            }
-            lx = b->cx;
-            ly = b->cy;
-            lt = t;
-            have = true;
-            extent = fmax(4, fmax(b->box.w, b->box.h));
-            sum->detected++;
-        }
-        if ((st = tb_traj_push(out, row))) break;
-        if (k->writer) {
-            if ((st = tb_cv_image_convert(k->frame, k->overlay))) break;
-            draw_roi(k, k->overlay);
-            if (found >= 0) {
-                if (k->trail_n == TRAIL) { memmove(k->trail, k->trail + 2, sizeof(double) * 2 * (TRAIL - 1)); k->trail_n--; }
-                k->trail[2 * k->trail_n] = lx;
-                k->trail[2 * k->trail_n + 1] = ly;
-                k->trail_n++;
-            }
-            for (int i = 1; i < k->trail_n; i++)
-                tb_cv_draw_line(k->overlay, k->trail[2 * i - 2], k->trail[2 * i - 1], k->trail[2 * i], k->trail[2 * i + 1], GREEN, 1);
-            if (found >= 0) tb_cv_draw_circle(k->overlay, lx, ly, extent / 2 + 4, GREEN, 1);
-            else if (tracking) tb_cv_draw_circle(k->overlay, pxp, pyp, gate, RED, 1);
-            if ((st = tb_cv_writer_write(k->writer, k->overlay))) break;
-        }
-        prev_t = t;
-        sum->t_last_s = t;
-        frame_no++;
-        if (show && frame_no % step == 0) progress(frame_no, nfr, t_start);
-    }
-    if (show) { progress(frame_no, nfr, t_start); fputc('\n', stderr); }
-    sum->frames = frame_no;
-    if (st == TB_OK && k->writer) st = tb_cv_writer_close(k->writer);
-    if (st == TB_OK && o.overlay_path && !overlay_video && frame_no > 0) st = write_png_overlay(k, out, o.overlay_path, sum);
-    if (untimed) {
-        char buf[160];
-        snprintf(buf, sizeof buf, "%ld frames had no presentation time: previous time + 1/fps", untimed);
-        tb_traj_set_meta(out, "timestamps", buf);
-    }
-    if (st == TB_OK && frame_no > 0) {
-        char buf[64];
-        snprintf(buf, sizeof buf, "%.6g", thr);
-        tb_traj_set_meta(out, "source", video);
-        tb_traj_set_meta(out, "tracker", o.use_mog2 ? "tailbeat track (MOG2 background)" : "tailbeat track (median background)");
-        tb_traj_set_meta(out, "threshold", buf);
-        snprintf(buf, sizeof buf, "%dx%d", w, h); // lets a calibration applied later check it is for this camera
-        tb_traj_set_meta(out, "image_size_px", buf);
-        tb_traj_set_meta(out, "units", calib ? "x, y in pool metres; px, py in pixels" : "px, py in pixels (uncalibrated)");
-    }
-    // Where the video stopped, if it did not reach its declared end.
-    if (st == TB_OK && !stop && nfr > 0 && frame_no < nfr - 1) {
-        snprintf(stopmsg, sizeof stopmsg, "read %ld of the %ld frames the file declares", frame_no, nfr);
-        stop = stopmsg;
-    }
-    if (st == TB_OK && stop && frame_no == 0) {
-        st = tb_fail(TB_ERR_INPUT, "%s: no frame could be decoded (%s)", video, stop);
-    } else if (st == TB_OK && stop) {
-        sum->partial = true;
-        char gapmsg[128] = "";
-        if (gaps) snprintf(gapmsg, sizeof gapmsg, "; %ld gaps in the timestamps, the first after t = %.3f s", gaps, first_gap_t);
-        st = tb_fail(TB_ERR_INPUT, "%s: the video ends early or is corrupt: %s; stopped after frame %ld at t = %.3f s%s",
-                     video, stop, frame_no - 1, prev_t, gapmsg);
-    } else if (st == TB_OK && sum->detected == 0 && frame_no < 3) {
-        // The background is the median over the frames: with one or two
-        // (a still image opened as a video) nothing can differ from it.
-        st = tb_fail(TB_ERR_INPUT, "%s: only %ld frame%s (a still image?): tracking needs a video, its background is the "
-                     "median of many frames", video, frame_no, frame_no == 1 ? "" : "s");
-    } else if (st == TB_OK && sum->detected == 0) {
-        st = tb_fail(TB_ERR_INPUT,
-                     "%s: no target found in %ld frames: the largest %s difference from the background was %.0f grey levels, "
-                     "the threshold %.0f (try --threshold%s)",
-                     video, frame_no, o.dark_target ? "dark" : "bright", sum->brightest_diff, thr,
-                     o.dark_target ? " or drop --dark-target" : " or --dark-target");
-    } else if (st == TB_OK && gaps && !o.quiet) {
-        fprintf(stderr, "tailbeat track: %s: %ld gaps in the timestamps (the first after t = %.3f s): frames were dropped\n",
-                video, gaps, first_gap_t);
-    }
+    st = track_frames(k);
+    if (st == TB_OK) st = finish_output(k);
+    if (st == TB_OK) st = verdict(k);
     sum->elapsed_s = now_s() - t_start;
     tracker_free(k);
     free(k);
