@@ -13,82 +13,12 @@
 #include <time.h>
 
 #include "discover_int.h"
+#include "effects.h"
 #include "json.h"
 #include "outfile.h"
 #include "tailbeat/batch.h"
 #include "tailbeat/traj.h"
 #include "gsl_policy.h"
-
-// --- effect table ---------------------------------------------------------------
-
-typedef struct effect_def {
-    const char *name;
-    int np;
-    dz_pdesc pd[TB_EFFECT_MAX_PARAMS]; // names as in formats.md; scale: a typical size
-    double start[TB_EFFECT_MAX_PARAMS];
-    const char *units[TB_EFFECT_MAX_PARAMS];
-} effect_def;
-
-#define OFF(field) offsetof(dz_params, field)
-
-static const effect_def EFFECTS[TB_EFFECT_COUNT] = {
-    [TB_EFFECT_NONE] = {"none", 0, {{0}}, {0}, {0}},
-    [TB_EFFECT_CURRENT] = {"current", 2,
-                           {{"vx", OFF(fx.current_vx_mps), 0.005, -INFINITY}, {"vy", OFF(fx.current_vy_mps), 0.005, -INFINITY}},
-                           {0, 0}, {"m/s", "m/s"}},
-    [TB_EFFECT_SERVO_LAG] = {"servo_lag", 1, {{"tau", OFF(fx.servo_tau_s), 0.05, 0.005}}, {0.05}, {"s"}},
-    [TB_EFFECT_BIAS_OFFSET] = {"bias_offset", 1, {{"delta", OFF(fx.bias_offset_rad), 0.05, -INFINITY}}, {0}, {"rad"}},
-    [TB_EFFECT_AOA_DRAG] = {"aoa_drag", 2,
-                            {{"cd1", OFF(fx.aoa_cd1), 0.2, -INFINITY}, {"kd1", OFF(fx.aoa_kd1_kgm2), 2e-4, -INFINITY}},
-                            {0, 0}, {"1/rad^2", "kg m^2/rad"}},
-    [TB_EFFECT_LINEAR_DRAG] = {"linear_drag", 1, {{"b", OFF(fx.linear_drag_nspm), 0.01, 0}}, {0.002}, {"N s/m"}},
-    [TB_EFFECT_TAIL_FLEX] = {"tail_flex", 2,
-                             {{"gain", OFF(fx.flex_gain), 0.1, 0.2}, {"lag", OFF(fx.flex_lag_rad), 0.3, -INFINITY}},
-                             {1, 0}, {"", "rad"}},
-    [TB_EFFECT_TIMEBASE] = {"timebase", 1, {{"scale", OFF(fx.timebase_scale), 0.01, 0.5}}, {1}, {""}},
-};
-
-static const dz_pdesc BASE_PD[TB_BASE_NPARAMS] = {
-    {"cd", OFF(cd), 0.05, 1e-3},
-    {"kd", OFF(kd), 3e-4, 1e-6},
-    {"cl_beta", OFF(cl), 1.0, 0},
-    {"tail_depth", OFF(tail_d), 0.005, 1e-3},
-};
-
-const char *tb_effect_name(tb_effect_id e) { return e >= 0 && e < TB_EFFECT_COUNT ? EFFECTS[e].name : "?"; }
-
-tb_status tb_effect_parse(const char *name, tb_effect_id *out)
-{
-    for (int e = 0; e < TB_EFFECT_COUNT; e++)
-        if (name && strcmp(name, EFFECTS[e].name) == 0) {
-            *out = (tb_effect_id)e;
-            return TB_OK;
-        }
-    return tb_fail(TB_ERR_INPUT, "unknown effect '%s' (none, current, servo_lag, bias_offset, aoa_drag, linear_drag, "
-                                 "tail_flex, timebase)", name ? name : "");
-}
-
-int tb_effect_nparams(tb_effect_id e) { return e >= 0 && e < TB_EFFECT_COUNT ? EFFECTS[e].np : 0; }
-
-const char *tb_effect_param_name(tb_effect_id e, int i)
-{
-    return e >= 0 && e < TB_EFFECT_COUNT && i >= 0 && i < EFFECTS[e].np ? EFFECTS[e].pd[i].name : "?";
-}
-
-void tb_effect_set(tb_effect_id e, const double *params, tb_effects *fx)
-{
-    dz_params p = {0};
-    p.fx = *fx;
-    for (int i = 0; i < tb_effect_nparams(e); i++) *(double *)((char *)&p + EFFECTS[e].pd[i].off) = params[i];
-    *fx = p.fx;
-}
-
-void tb_effect_get(tb_effect_id e, const tb_effects *fx, double *params)
-{
-    dz_params p = {0};
-    p.fx = *fx;
-    for (int i = 0; i < tb_effect_nparams(e); i++) params[i] = *(const double *)((const char *)&p + EFFECTS[e].pd[i].off);
-}
 
 tb_discover_opts tb_discover_opts_default(void)
 {
@@ -246,68 +176,6 @@ static double noise_floor(const dz_campaign *c)
 }
 
 // Design-level identifiability: what the campaign's training trials cannot
-// reveal whatever the data quality.
-static bool structurally_identifiable(const dz_campaign *c, const int *idx, int nidx, tb_effect_id e, char *why, size_t cap)
-{
-    int pos = 0, neg = 0, zero = 0;
-    double absb[512];
-    int nab = 0;
-    double amp_max = 0;
-    for (int i = 0; i < nidx; i++) {
-        const tb_pattern *p = &c->tr[idx[i]].pat;
-        double b = p->bias_rad * 180 / M_PI;
-        if (fabs(b) < 1e-9) zero++;
-        else if (b > 0) pos++;
-        else neg++;
-        double ab = round(fabs(b) * 10) / 10;
-        bool seen = false;
-        for (int k = 0; k < nab; k++) seen |= absb[k] == ab;
-        if (!seen && nab < 512) absb[nab++] = ab;
-        if (p->amp_rad > amp_max) amp_max = p->amp_rad;
-    }
-    switch (e) {
-    case TB_EFFECT_BIAS_OFFSET:
-        if (zero == 0 && (pos == 0 || neg == 0)) {
-            snprintf(why, cap, "every training trial turns the same way (all biases %s) and none swims forward: a servo "
-                     "zero offset then only shifts every bias, which the fitted drag and lift coefficients absorb; "
-                     "add turns the other way or forward swimming", pos ? "positive" : "negative");
-            return false;
-        }
-        break;
-    case TB_EFFECT_AOA_DRAG:
-        if (nab < 2) {
-            snprintf(why, cap, "all training trials have the same |bias|: bias-dependent drag is then a constant change of "
-                     "C_D and K_D; add other biases");
-            return false;
-        }
-        break;
-    case TB_EFFECT_SERVO_LAG:
-    case TB_EFFECT_TAIL_FLEX:
-        if (!(amp_max > 0)) {
-            snprintf(why, cap, "no training trial beats its tail (all amplitudes 0)");
-            return false;
-        }
-        break;
-    default: break;
-    }
-    why[0] = '\0';
-    return true;
-}
-
-static void desc_for(tb_effect_id e, int nbase, dz_pdesc *d, int *np)
-{
-    int n = 0;
-    for (int i = 0; i < nbase; i++) d[n++] = BASE_PD[i];
-    for (int i = 0; i < EFFECTS[e].np; i++) d[n++] = EFFECTS[e].pd[i];
-    *np = n;
-}
-
-static void start_params(const dz_params *base, tb_effect_id e, dz_params *p)
-{
-    *p = *base;
-    for (int i = 0; i < EFFECTS[e].np; i++) *(double *)((char *)p + EFFECTS[e].pd[i].off) = EFFECTS[e].start[i];
-}
-
 static bool near_nominal(const dz_params *a, const dz_params *b)
 {
     return fabs(a->cd / b->cd - 1) < 0.05 && fabs(a->kd / b->kd - 1) < 0.05 && fabs(a->cl / b->cl - 1) < 0.05 &&
@@ -325,127 +193,179 @@ static int heldout_ss(dz_campaign *c, const int *idx, int nidx, const dz_params 
 
 // --- discovery ----------------------------------------------------------------------
 
-tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_discovery *out)
+// State shared by the stages of one discovery.
+typedef struct discovery_run {
+    const tb_manifest *man;
+    tb_discover_opts o;
+    tb_discovery *out;
+    dz_campaign c;
+    tb_holdout_mode mode;
+    int *train, *test;                 // trial indices (c.tr)
+    int ntrain, ntest;
+    int nb;                            // fitted base parameters (0, 3 or 4)
+    int nfit;                          // candidates fitted (the Bonferroni count)
+    dz_params nominal;                 // the robot's own coefficients, no effect
+    dz_params fitted[TB_EFFECT_COUNT]; // fitted[0]: the base model
+    double t0;
+} discovery_run;
+
+static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_discover_opts *opts, tb_discovery *out)
 {
-    const double t0 = now_s();
-    tb_discover_opts o = opts ? *opts : tb_discover_opts_default();
+    memset(r, 0, sizeof *r);
+    r->t0 = now_s();
+    r->man = man;
+    r->o = opts ? *opts : tb_discover_opts_default();
+    r->out = out;
     memset(out, 0, sizeof *out);
     tb_gsl_errors_as_values();
-    dz_campaign c;
-    memset(&c, 0, sizeof c);
-    int *train = NULL, *test = NULL;
-    dz_params fitted[TB_EFFECT_COUNT];
+    if (!man || man->n == 0) return tb_fail(TB_ERR_INPUT, "discover: the manifest has no usable trials");
+    return tb_robot_validate(&r->o.robot, "discover: robot");
+}
+
+// Reads every trial and numbers the groups (patterns) in order of appearance.
+static tb_status load_campaign(discovery_run *r)
+{
+    const tb_manifest *man = r->man;
+    dz_campaign *c = &r->c;
+    c->robot = r->o.robot;
+    c->rtol = r->o.rtol > 0 ? r->o.rtol : 1e-7;
+    c->threads = r->o.threads;
+    c->n = (int)man->n;
+    c->tr = calloc(man->n, sizeof *c->tr);
+    r->train = malloc(man->n * sizeof *r->train);
+    r->test = malloc(man->n * sizeof *r->test);
+    r->out->trials = calloc(man->n, sizeof *r->out->trials);
+    if (!c->tr || !r->train || !r->test || !r->out->trials) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     tb_status st = TB_OK;
-    if (!man || man->n == 0) {
-        st = tb_fail(TB_ERR_INPUT, "discover: the manifest has no usable trials");
-        goto done;
-    }
-    if ((st = tb_robot_validate(&o.robot, "discover: robot"))) goto done;
-    c.robot = o.robot;
-    c.rtol = o.rtol > 0 ? o.rtol : 1e-7;
-    c.threads = o.threads;
-    c.n = (int)man->n;
-    c.tr = calloc(man->n, sizeof *c.tr);
-    train = malloc(man->n * sizeof *train);
-    test = malloc(man->n * sizeof *test);
-    out->trials = calloc(man->n, sizeof *out->trials);
-    if (!c.tr || !train || !test || !out->trials) {
-        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
-        goto done;
-    }
     for (size_t i = 0; i < man->n && st == TB_OK; i++) {
-        st = load_trial(&man->trials[i], (int)i, o.max_duration_s, &c.tr[i]);
-        if (st == TB_OK && c.tr[i].n > c.nmax) c.nmax = c.tr[i].n;
+        st = load_trial(&man->trials[i], (int)i, r->o.max_duration_s, &c->tr[i]);
+        if (st == TB_OK && c->tr[i].n > c->nmax) c->nmax = c->tr[i].n;
     }
-    if (st) goto done;
-    // Groups (patterns) and the held-out trials.
-    for (int i = 0; i < c.n; i++) {
-        c.tr[i].group = -1;
+    if (st) return st;
+    for (int i = 0; i < c->n; i++) {
+        c->tr[i].group = -1;
         for (int k = 0; k < i; k++)
-            if (strcmp(man->trials[k].group, man->trials[i].group) == 0) { c.tr[i].group = c.tr[k].group; break; }
-        if (c.tr[i].group < 0) c.tr[i].group = c.ngroups++;
+            if (strcmp(man->trials[k].group, man->trials[i].group) == 0) { c->tr[i].group = c->tr[k].group; break; }
+        if (c->tr[i].group < 0) c->tr[i].group = c->ngroups++;
     }
-    tb_holdout_mode mode = o.holdout;
-    if (mode == TB_HOLDOUT_REP) {
-        int held = 0;
-        for (int g = 0; g < c.ngroups; g++) {
-            int cnt = 0, last = -1;
-            for (int i = 0; i < c.n; i++) if (c.tr[i].group == g) { cnt++; last = i; }
-            if (cnt >= 2) { c.tr[last].heldout = true; held++; }
-        }
-        if (held == 0) mode = TB_HOLDOUT_PATTERN; // no repetitions: leave one pattern out instead
-        else snprintf(out->holdout_desc, sizeof out->holdout_desc,
-                      "the last repetition of each of %d patterns with repetitions (%d trials held out)", held, held);
+    return TB_OK;
+}
+
+// Holds out the last repetition of every pattern with two or more; without
+// repetitions, falls back to leaving one pattern out.
+static void hold_out_repetitions(discovery_run *r)
+{
+    dz_campaign *c = &r->c;
+    int held = 0;
+    for (int g = 0; g < c->ngroups; g++) {
+        int cnt = 0, last = -1;
+        for (int i = 0; i < c->n; i++) if (c->tr[i].group == g) { cnt++; last = i; }
+        if (cnt >= 2) { c->tr[last].heldout = true; held++; }
     }
-    if (mode == TB_HOLDOUT_SPLIT) {
-        // Every listed name must be a trial or a group: a typo would silently
-        // move a trial meant for the test set into the training set.
-        for (const char *p = o.split; *p;) {
-            const char *e = strchr(p, ',');
-            size_t len = e ? (size_t)(e - p) : strlen(p);
-            char name[256];
-            snprintf(name, sizeof name, "%.*s", (int)(len < sizeof name ? len : sizeof name - 1), p);
-            bool known = false;
-            for (int i = 0; i < c.n && !known; i++)
-                known = strcmp(man->trials[i].id, name) == 0 || strcmp(man->trials[i].group, name) == 0;
-            if (!known) {
-                st = tb_fail(TB_ERR_INPUT, "discover: --holdout split: '%s' is no usable trial id or group of %s", name, man->path);
-                goto done;
-            }
-            if (!e) break;
-            p = e + 1;
-        }
-        int held = 0;
-        for (int i = 0; i < c.n; i++) {
-            c.tr[i].heldout = in_list(o.split, man->trials[i].id) || in_list(o.split, man->trials[i].group);
-            held += c.tr[i].heldout;
-        }
-        if (held == 0 || held == c.n) {
-            st = tb_fail(TB_ERR_INPUT, "discover: --holdout split=%s selects %s of the %d trials (names are trial ids or "
-                         "groups)", o.split, held ? "all" : "none", c.n);
-            goto done;
-        }
-        snprintf(out->holdout_desc, sizeof out->holdout_desc, "declared split: %d trials held out (%.120s)", held, o.split);
+    if (held == 0) r->mode = TB_HOLDOUT_PATTERN;
+    else snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc,
+                  "the last repetition of each of %d patterns with repetitions (%d trials held out)", held, held);
+}
+
+// Holds out the trials and groups listed in o.split.
+static tb_status hold_out_split(discovery_run *r)
+{
+    const tb_manifest *man = r->man;
+    dz_campaign *c = &r->c;
+    const char *split = r->o.split;
+    // Every listed name must be a trial or a group: a typo would silently
+    // move a trial meant for the test set into the training set.
+    for (const char *p = split; *p;) {
+        const char *e = strchr(p, ',');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        char name[256];
+        snprintf(name, sizeof name, "%.*s", (int)(len < sizeof name ? len : sizeof name - 1), p);
+        bool known = false;
+        for (int i = 0; i < c->n && !known; i++)
+            known = strcmp(man->trials[i].id, name) == 0 || strcmp(man->trials[i].group, name) == 0;
+        if (!known)
+            return tb_fail(TB_ERR_INPUT, "discover: --holdout split: '%s' is no usable trial id or group of %s", name, man->path);
+        if (!e) break;
+        p = e + 1;
     }
-    if (mode == TB_HOLDOUT_PATTERN) {
-        if (c.ngroups < 2) {
-            st = tb_fail(TB_ERR_INPUT, "discover: one pattern without repetitions leaves nothing to hold out");
-            goto done;
-        }
-        for (int i = 0; i < c.n; i++) c.tr[i].heldout = false;
-        snprintf(out->holdout_desc, sizeof out->holdout_desc, "leave one pattern out (%d refits per candidate)", c.ngroups);
+    int held = 0;
+    for (int i = 0; i < c->n; i++) {
+        c->tr[i].heldout = in_list(split, man->trials[i].id) || in_list(split, man->trials[i].group);
+        held += c->tr[i].heldout;
     }
-    int ntrain = 0, ntest = 0;
-    for (int i = 0; i < c.n; i++) {
-        if (c.tr[i].heldout) test[ntest++] = i;
-        else train[ntrain++] = i;
+    if (held == 0 || held == c->n)
+        return tb_fail(TB_ERR_INPUT, "discover: --holdout split=%s selects %s of the %d trials (names are trial ids or "
+                       "groups)", split, held ? "all" : "none", c->n);
+    snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc, "declared split: %d trials held out (%.120s)", held, split);
+    return TB_OK;
+}
+
+static tb_status hold_out_patterns(discovery_run *r)
+{
+    dz_campaign *c = &r->c;
+    if (c->ngroups < 2) return tb_fail(TB_ERR_INPUT, "discover: one pattern without repetitions leaves nothing to hold out");
+    for (int i = 0; i < c->n; i++) c->tr[i].heldout = false;
+    snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc, "leave one pattern out (%d refits per candidate)",
+             c->ngroups);
+    return TB_OK;
+}
+
+// Marks the held-out trials, fills the index lists and the data summary.
+static tb_status choose_heldout(discovery_run *r)
+{
+    tb_status st = TB_OK;
+    r->mode = r->o.holdout;
+    if (r->mode == TB_HOLDOUT_REP) hold_out_repetitions(r);
+    if (r->mode == TB_HOLDOUT_SPLIT) st = hold_out_split(r);
+    if (st == TB_OK && r->mode == TB_HOLDOUT_PATTERN) st = hold_out_patterns(r);
+    if (st) return st;
+    dz_campaign *c = &r->c;
+    r->ntrain = r->ntest = 0;
+    for (int i = 0; i < c->n; i++) {
+        if (c->tr[i].heldout) r->test[r->ntest++] = i;
+        else r->train[r->ntrain++] = i;
     }
-    out->n_trials = c.n;
-    out->n_train = ntrain;
-    out->n_heldout = mode == TB_HOLDOUT_PATTERN ? c.n : ntest;
-    out->noise_m = noise_floor(&c);
+    tb_discovery *out = r->out;
+    out->n_trials = c->n;
+    out->n_train = r->ntrain;
+    out->n_heldout = r->mode == TB_HOLDOUT_PATTERN ? c->n : r->ntest;
+    out->noise_m = noise_floor(c);
     snprintf(out->metric, sizeof out->metric,
              "RMS 2-D position error (m) over every sample of the held-out trials, after aligning each trial's start "
              "position and heading (rigid fit); models fitted on the training trials only");
+    return TB_OK;
+}
 
-    // Base model.
-    dz_params base = {.cd = o.robot.cd, .kd = o.robot.kd_kgm2, .cl = o.robot.cl_beta, .tail_d = o.robot.tail_depth_m,
+// The free parameters of candidate e: the fitted base coefficients, then e's.
+static void candidate_desc(const discovery_run *r, tb_effect_id e, dz_pdesc *d, int *np)
+{
+    *np = 0;
+    dz_desc_add_base(r->nb, d, np);
+    dz_desc_add_effect(e, d, np);
+}
+
+// The base model: the paper's model with C_D, K_D, C_Lbeta (and the tail
+// depth) fitted to the training trials, or the robot's coefficients as given.
+static tb_status fit_base_model(discovery_run *r)
+{
+    const tb_discover_opts *o = &r->o;
+    tb_discovery *out = r->out;
+    dz_params base = {.cd = o->robot.cd, .kd = o->robot.kd_kgm2, .cl = o->robot.cl_beta, .tail_d = o->robot.tail_depth_m,
                       .fx = tb_effects_none()};
-    const dz_params nominal = base;
-    const int nb = o.fit_base ? (o.fit_tail_depth ? 4 : 3) : 0; // fitted base parameters
-    dz_pdesc d[DZ_MAXP];
-    int np;
+    r->nominal = base;
+    r->nb = o->fit_base ? (o->fit_tail_depth ? 4 : 3) : 0;
     tb_candidate *cb = &out->cand[TB_EFFECT_NONE];
     cb->effect = TB_EFFECT_NONE;
     cb->identifiable = true;
-    if (o.fit_base) {
-        desc_for(TB_EFFECT_NONE, nb, d, &np);
+    tb_status st;
+    if (o->fit_base) {
+        dz_pdesc d[DZ_MAXP];
+        int np;
+        candidate_desc(r, TB_EFFECT_NONE, d, &np);
         dz_fit_result fr;
-        if ((st = dz_fit(&c, train, ntrain, &base, np, d, o.max_iter, &fr))) goto done;
-        for (int i = 0; i < TB_BASE_NPARAMS; i++) {
-            cb->base[i] = i == 0 ? base.cd : i == 1 ? base.kd : i == 2 ? base.cl : base.tail_d;
-            cb->base_se[i] = i < nb ? fr.se[i] : 0;
-        }
+        if ((st = dz_fit(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr))) return st;
+        dz_base_values(&base, cb->base);
+        for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = i < r->nb ? fr.se[i] : 0;
         cb->rss_m2 = fr.rss;
         cb->rho1 = fr.rho1;
         cb->n_eff = fr.n_eff;
@@ -453,197 +373,262 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
         out->n_obs = fr.nobs;
         snprintf(out->base_desc, sizeof out->base_desc,
                  "paper model (13)-(24), constant drag, lift (20); C_D, K_D, C_Lbeta%s fitted to the training trials",
-                 nb == 4 ? " and the tail depth (the robot's masses are unknown)" : "");
+                 r->nb == 4 ? " and the tail depth (the robot's masses are unknown)" : "");
     } else {
         size_t ns;
-        if ((st = dz_score(&c, train, ntrain, &base, &cb->rss_m2, &ns, &cb->rho1))) goto done;
+        if ((st = dz_score(&r->c, r->train, r->ntrain, &base, &cb->rss_m2, &ns, &cb->rho1))) return st;
         out->n_obs = 2 * ns;
-        cb->n_eff = dz_n_eff(out->n_obs, cb->rho1, 3 * ntrain);
-        cb->base[0] = base.cd; cb->base[1] = base.kd; cb->base[2] = base.cl; cb->base[3] = base.tail_d;
+        cb->n_eff = dz_n_eff(out->n_obs, cb->rho1, 3 * r->ntrain);
+        dz_base_values(&base, cb->base);
         for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = 0;
         snprintf(out->base_desc, sizeof out->base_desc, "paper model (13)-(24) with the robot's coefficients (not refitted)");
     }
     cb->fitted = true;
-    cb->k = nb + 1;
-    fitted[TB_EFFECT_NONE] = base;
-    if (o.verbose)
+    cb->k = r->nb + 1;
+    r->fitted[TB_EFFECT_NONE] = base;
+    if (o->verbose)
         fprintf(stderr, "discover: base model: RMS %.2f mm (noise %.2f mm), C_D %.4g K_D %.4g C_Lb %.4g (%.1f s)\n",
-                1e3 * sqrt(cb->rss_m2 / (double)out->n_obs), 1e3 * out->noise_m, base.cd, base.kd, base.cl, now_s() - t0);
+                1e3 * sqrt(cb->rss_m2 / (double)out->n_obs), 1e3 * out->noise_m, base.cd, base.kd, base.cl,
+                now_s() - r->t0);
+    return TB_OK;
+}
 
-    // Candidates.
-    int nfit = 0;
+// Fits base + effect e on the training trials from two starts: the fitted
+// base model, and the robot's own coefficients (the base fit may have bent
+// its coefficients to mimic the effect, a poor start for the extended model).
+static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, dz_params *p, dz_fit_result *fr)
+{
+    const dz_params *base = &r->fitted[TB_EFFECT_NONE];
+    dz_pdesc d[DZ_MAXP];
+    int np;
+    candidate_desc(r, e, d, &np);
+    *p = *base;
+    dz_effect_start(e, p);
+    tb_status st = dz_fit(&r->c, r->train, r->ntrain, p, np, d, r->o.max_iter, fr);
+    if (st) return st;
+    // A fit already at the measurement noise needs no second start.
+    bool at_noise = fr->rss / (double)fr->nobs < pow(1.05 * r->out->noise_m, 2);
+    if (!r->o.fit_base || near_nominal(base, &r->nominal) || at_noise) return TB_OK;
+    // A few iterations show whether this start leads anywhere better; only
+    // then is it carried to convergence.
+    dz_params p2 = r->nominal;
+    dz_effect_start(e, &p2);
+    dz_fit_result fr2;
+    if ((st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, 5, &fr2))) return st;
+    if (fr2.rss < 0.97 * fr->rss && (st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, r->o.max_iter, &fr2))) return st;
+    if (fr2.rss < fr->rss) {
+        *p = p2;
+        *fr = fr2;
+    }
+    return TB_OK;
+}
+
+// Copies a fit into candidate e and judges whether every parameter is
+// determined (variance inflation below o.vif_max).
+static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p, const dz_fit_result *fr)
+{
+    tb_candidate *ca = &r->out->cand[e];
+    const int nb = r->nb;
+    dz_base_values(p, ca->base);
+    for (int i = 0; i < TB_BASE_NPARAMS; i++) ca->base_se[i] = i < nb ? fr->se[i] : 0;
+    for (int i = 0; i < ca->np; i++) {
+        ca->params[i] = fr->value[nb + i];
+        ca->params_se[i] = fr->se[nb + i];
+        ca->vif[i] = fr->vif[nb + i];
+    }
+    ca->rss_m2 = fr->rss;
+    ca->rho1 = fr->rho1;
+    ca->n_eff = fr->n_eff;
+    ca->iterations = fr->iterations;
+    ca->k = nb + ca->np + 1;
+    ca->fitted = true;
+    r->fitted[e] = *p;
+    r->nfit++;
+    for (int i = 0; i < ca->np; i++)
+        if (!(ca->vif[i] < r->o.vif_max)) {
+            ca->identifiable = false;
+            snprintf(ca->reason, sizeof ca->reason,
+                     "parameter %s is confounded with the other fitted parameters (variance inflation %.3g): the "
+                     "campaign cannot separate it", dz_effect_pdesc(e, i)->name, ca->vif[i]);
+        }
+}
+
+// Every candidate the options allow and the design can reveal, fitted with
+// the base coefficients on the training trials.
+static tb_status fit_candidates(discovery_run *r)
+{
+    const tb_discover_opts *o = &r->o;
     for (int e = 1; e < TB_EFFECT_COUNT; e++) {
-        tb_candidate *ca = &out->cand[e];
+        tb_candidate *ca = &r->out->cand[e];
         ca->effect = (tb_effect_id)e;
-        ca->np = EFFECTS[e].np;
+        ca->np = tb_effect_nparams((tb_effect_id)e);
         ca->f_stat = ca->p_value = ca->lr_p_value = NAN;
         ca->aicc = ca->bic = ca->heldout_rms_m = ca->reduction_pct = NAN;
-        if (!(o.effects_mask & (1u << e))) {
+        if (!(o->effects_mask & (1u << e))) {
             snprintf(ca->reason, sizeof ca->reason, "not tried (excluded by the options)");
             ca->identifiable = true;
             continue;
         }
-        ca->identifiable = structurally_identifiable(&c, train, ntrain, (tb_effect_id)e, ca->reason, sizeof ca->reason);
+        ca->identifiable = dz_effect_identifiable(&r->c, r->train, r->ntrain, (tb_effect_id)e, ca->reason, sizeof ca->reason);
         if (!ca->identifiable) continue;
-        // Two starts: from the fitted base model, and from the robot's own
-        // coefficients (the base fit may have bent its coefficients to mimic
-        // the effect, a poor start for the extended model).
         dz_params p;
-        start_params(&base, (tb_effect_id)e, &p);
-        desc_for((tb_effect_id)e, nb, d, &np);
         dz_fit_result fr;
-        if ((st = dz_fit(&c, train, ntrain, &p, np, d, o.max_iter, &fr))) goto done;
-        // A fit already at the measurement noise needs no second start.
-        bool at_noise = fr.rss / (double)fr.nobs < pow(1.05 * out->noise_m, 2);
-        if (o.fit_base && !near_nominal(&base, &nominal) && !at_noise) {
-            // A few iterations show whether this start leads anywhere better;
-            // only then is it carried to convergence.
-            dz_params p2;
-            dz_fit_result fr2;
-            start_params(&nominal, (tb_effect_id)e, &p2);
-            if ((st = dz_fit(&c, train, ntrain, &p2, np, d, 5, &fr2))) goto done;
-            if (fr2.rss < 0.97 * fr.rss && (st = dz_fit(&c, train, ntrain, &p2, np, d, o.max_iter, &fr2))) goto done;
-            if (fr2.rss < fr.rss) {
-                p = p2;
-                fr = fr2;
-            }
-        }
-        for (int i = 0; i < TB_BASE_NPARAMS; i++) {
-            ca->base[i] = i == 0 ? p.cd : i == 1 ? p.kd : i == 2 ? p.cl : p.tail_d;
-            ca->base_se[i] = i < nb ? fr.se[i] : 0;
-        }
-        for (int i = 0; i < ca->np; i++) {
-            ca->params[i] = fr.value[nb + i];
-            ca->params_se[i] = fr.se[nb + i];
-            ca->vif[i] = fr.vif[nb + i];
-        }
-        ca->rss_m2 = fr.rss;
-        ca->rho1 = fr.rho1;
-        ca->n_eff = fr.n_eff;
-        ca->iterations = fr.iterations;
-        ca->k = np + 1;
-        ca->fitted = true;
-        fitted[e] = p;
-        nfit++;
-        for (int i = 0; i < ca->np; i++)
-            if (!(ca->vif[i] < o.vif_max)) {
-                ca->identifiable = false;
-                snprintf(ca->reason, sizeof ca->reason,
-                         "parameter %s is confounded with the other fitted parameters (variance inflation %.3g): the "
-                         "campaign cannot separate it", EFFECTS[e].pd[i].name, ca->vif[i]);
-            }
-        if (o.verbose)
+        tb_status st = fit_two_starts(r, (tb_effect_id)e, &p, &fr);
+        if (st) return st;
+        store_candidate(r, (tb_effect_id)e, &p, &fr);
+        if (o->verbose)
             fprintf(stderr, "discover: %-12s RMS %.3f mm, %s = %.4g (%d iterations, %ld simulations, %.1f s)\n",
-                    EFFECTS[e].name, 1e3 * sqrt(fr.rss / (double)fr.nobs), EFFECTS[e].pd[0].name, ca->params[0],
-                    fr.iterations, c.nsim, now_s() - t0);
+                    tb_effect_name((tb_effect_id)e), 1e3 * sqrt(fr.rss / (double)fr.nobs),
+                    tb_effect_param_name((tb_effect_id)e, 0), ca->params[0], fr.iterations, r->c.nsim, now_s() - r->t0);
     }
+    return TB_OK;
+}
 
-    // Held-out errors.
-    if (mode == TB_HOLDOUT_PATTERN) {
-        double ss[TB_EFFECT_COUNT] = {0};
-        size_t nn[TB_EFFECT_COUNT] = {0};
-        for (int g = 0; g < c.ngroups && st == TB_OK; g++) {
-            int ntr = 0, nte = 0;
-            for (int i = 0; i < c.n; i++) {
-                if (c.tr[i].group == g) test[nte++] = i;
-                else train[ntr++] = i;
-            }
-            for (int e = 0; e < TB_EFFECT_COUNT && st == TB_OK; e++) {
-                if (!out->cand[e].fitted) continue;
-                dz_params p = fitted[e];
-                desc_for((tb_effect_id)e, nb, d, &np);
-                if (np > 0) {
-                    dz_fit_result fr;
-                    if ((st = dz_fit(&c, train, ntr, &p, np, d, o.max_iter / 3 + 3, &fr))) break;
-                }
-                double s;
-                size_t n;
-                st = heldout_ss(&c, test, nte, &p, &s, &n);
-                ss[e] += s;
-                nn[e] += n;
-            }
+// Leave one pattern out: every fitted candidate refitted (warm, from its
+// full-data fit, fewer iterations) without each pattern in turn and scored on
+// it; the errors are pooled. Afterwards every trial counts as training.
+static tb_status heldout_by_pattern(discovery_run *r)
+{
+    dz_campaign *c = &r->c;
+    double ss[TB_EFFECT_COUNT] = {0};
+    size_t nn[TB_EFFECT_COUNT] = {0};
+    tb_status st = TB_OK;
+    for (int g = 0; g < c->ngroups && st == TB_OK; g++) {
+        int ntr = 0, nte = 0;
+        for (int i = 0; i < c->n; i++) {
+            if (c->tr[i].group == g) r->test[nte++] = i;
+            else r->train[ntr++] = i;
         }
-        if (st) goto done;
-        for (int e = 0; e < TB_EFFECT_COUNT; e++)
-            if (out->cand[e].fitted) out->cand[e].heldout_rms_m = sqrt(ss[e] / (double)nn[e]);
-        // Restore the index lists (all trials train).
-        ntrain = c.n;
-        for (int i = 0; i < c.n; i++) train[i] = i;
-        ntest = 0;
-    } else {
-        for (int e = 0; e < TB_EFFECT_COUNT; e++) {
-            if (!out->cand[e].fitted) continue;
+        for (int e = 0; e < TB_EFFECT_COUNT && st == TB_OK; e++) {
+            if (!r->out->cand[e].fitted) continue;
+            dz_params p = r->fitted[e];
+            dz_pdesc d[DZ_MAXP];
+            int np;
+            candidate_desc(r, (tb_effect_id)e, d, &np);
+            if (np > 0) {
+                dz_fit_result fr;
+                if ((st = dz_fit(c, r->train, ntr, &p, np, d, r->o.max_iter / 3 + 3, &fr))) break;
+            }
             double s;
             size_t n;
-            if ((st = heldout_ss(&c, test, ntest, &fitted[e], &s, &n))) goto done;
-            out->cand[e].heldout_rms_m = sqrt(s / (double)n);
+            st = heldout_ss(c, r->test, nte, &p, &s, &n);
+            ss[e] += s;
+            nn[e] += n;
         }
     }
+    if (st) return st;
+    for (int e = 0; e < TB_EFFECT_COUNT; e++)
+        if (r->out->cand[e].fitted) r->out->cand[e].heldout_rms_m = sqrt(ss[e] / (double)nn[e]);
+    r->ntrain = c->n;
+    for (int i = 0; i < c->n; i++) r->train[i] = i;
+    r->ntest = 0;
+    return TB_OK;
+}
 
-    // Scores: common effective sample size from the whitest (lowest-RSS) fit.
-    {
-        int best_rss = 0;
-        for (int e = 1; e < TB_EFFECT_COUNT; e++)
-            if (out->cand[e].fitted && out->cand[e].rss_m2 < out->cand[best_rss].rss_m2) best_rss = e;
-        double ne = out->cand[best_rss].n_eff;
-        out->n_eff_common = ne;
-        double nobs = (double)out->n_obs;
-        const tb_candidate *b0 = &out->cand[0];
-        for (int e = 0; e < TB_EFFECT_COUNT; e++) {
-            tb_candidate *ca = &out->cand[e];
-            if (!ca->fitted) continue;
-            double k = ca->k;
-            ca->rms_m = sqrt(ca->rss_m2 / nobs);
-            ca->aicc = ne * log(ca->rss_m2 / nobs) + 2 * k + (ne - k - 1 > 0 ? 2 * k * (k + 1) / (ne - k - 1) : INFINITY);
-            ca->bic = ne * log(ca->rss_m2 / nobs) + k * log(ne);
-            if (e == 0) continue;
-            // Nested F test with the candidate's own effective sample size;
-            // numerator and denominator both count n_eff independent residuals.
-            // F = (dRSS/q) / (RSS1/dof) counts N residuals; correlated residuals
-            // inflate the numerator by about N/n_eff, so both the statistic and
-            // its denominator degrees of freedom are scaled by n_eff/N.
-            double q = ca->np, ne1 = ca->n_eff, dof = nobs - (k - 1) - 3.0 * ntrain;
-            double dof2 = dof * ne1 / nobs;
-            if (dof2 < 1) dof2 = 1;
-            double drss = b0->rss_m2 - ca->rss_m2;
-            ca->f_stat = drss > 0 ? (drss / q) / (ca->rss_m2 / dof) * (ne1 / nobs) : 0;
-            ca->p_value = gsl_cdf_fdist_Q(ca->f_stat, q, dof2);
-            double lr = drss > 0 ? ne1 * log(b0->rss_m2 / ca->rss_m2) : 0;
-            ca->lr_p_value = gsl_cdf_chisq_Q(lr, q);
-            ca->reduction_pct = 100 * (1 - ca->heldout_rms_m / b0->heldout_rms_m);
-            ca->significant = ca->p_value < o.alpha / (nfit > 0 ? nfit : 1);
-            ca->improves = ca->reduction_pct >= o.min_gain_pct;
-        }
-        out->cand[0].reduction_pct = 0;
+// Held-out RMS error of every fitted candidate.
+static tb_status heldout_errors(discovery_run *r)
+{
+    if (r->mode == TB_HOLDOUT_PATTERN) return heldout_by_pattern(r);
+    for (int e = 0; e < TB_EFFECT_COUNT; e++) {
+        tb_candidate *ca = &r->out->cand[e];
+        if (!ca->fitted) continue;
+        double s;
+        size_t n;
+        tb_status st = heldout_ss(&r->c, r->test, r->ntest, &r->fitted[e], &s, &n);
+        if (st) return st;
+        ca->heldout_rms_m = sqrt(s / (double)n);
     }
+    return TB_OK;
+}
 
-    // Selection: significant, held-out improvement, identifiable; best AICc.
-    {
-        int best = 0;
-        for (int e = 1; e < TB_EFFECT_COUNT; e++) {
-            const tb_candidate *ca = &out->cand[e];
-            if (!ca->fitted || !ca->identifiable || !ca->significant || !ca->improves) continue;
-            if (best == 0 || ca->aicc < out->cand[best].aicc) best = e;
-        }
-        out->effect = (tb_effect_id)best;
-        if (best)
-            for (int e = 1; e < TB_EFFECT_COUNT; e++) {
-                const tb_candidate *ca = &out->cand[e];
-                if (e == best || !ca->fitted || !ca->identifiable || !ca->significant || !ca->improves) continue;
-                if (ca->aicc - out->cand[best].aicc < o.daicc_indist) out->indist[e] = out->indist[best] = true;
-            }
+// AICc and BIC with a common effective sample size (from the whitest,
+// lowest-RSS fit), the nested F and likelihood-ratio tests against the base
+// model with each candidate's own effective sample size, and the held-out
+// reduction.
+static void score_candidates(discovery_run *r)
+{
+    tb_discovery *out = r->out;
+    int best_rss = 0;
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (out->cand[e].fitted && out->cand[e].rss_m2 < out->cand[best_rss].rss_m2) best_rss = e;
+    double ne = out->cand[best_rss].n_eff;
+    out->n_eff_common = ne;
+    double nobs = (double)out->n_obs;
+    const tb_candidate *b0 = &out->cand[0];
+    for (int e = 0; e < TB_EFFECT_COUNT; e++) {
+        tb_candidate *ca = &out->cand[e];
+        if (!ca->fitted) continue;
+        double k = ca->k;
+        ca->rms_m = sqrt(ca->rss_m2 / nobs);
+        ca->aicc = ne * log(ca->rss_m2 / nobs) + 2 * k + (ne - k - 1 > 0 ? 2 * k * (k + 1) / (ne - k - 1) : INFINITY);
+        ca->bic = ne * log(ca->rss_m2 / nobs) + k * log(ne);
+        if (e == 0) continue;
+        // Nested F test with the candidate's own effective sample size;
+        // numerator and denominator both count n_eff independent residuals.
+        // F = (dRSS/q) / (RSS1/dof) counts N residuals; correlated residuals
+        // inflate the numerator by about N/n_eff, so both the statistic and
+        // its denominator degrees of freedom are scaled by n_eff/N.
+        double q = ca->np, ne1 = ca->n_eff, dof = nobs - (k - 1) - 3.0 * r->ntrain;
+        double dof2 = dof * ne1 / nobs;
+        if (dof2 < 1) dof2 = 1;
+        double drss = b0->rss_m2 - ca->rss_m2;
+        ca->f_stat = drss > 0 ? (drss / q) / (ca->rss_m2 / dof) * (ne1 / nobs) : 0;
+        ca->p_value = gsl_cdf_fdist_Q(ca->f_stat, q, dof2);
+        double lr = drss > 0 ? ne1 * log(b0->rss_m2 / ca->rss_m2) : 0;
+        ca->lr_p_value = gsl_cdf_chisq_Q(lr, q);
+        ca->reduction_pct = 100 * (1 - ca->heldout_rms_m / b0->heldout_rms_m);
+        ca->significant = ca->p_value < r->o.alpha / (r->nfit > 0 ? r->nfit : 1);
+        ca->improves = ca->reduction_pct >= r->o.min_gain_pct;
     }
+    out->cand[0].reduction_pct = 0;
+}
 
-    // Residual analysis of every trial under the base and the chosen model.
-    st = dz_residual_analysis(&c, man, &fitted[0], &fitted[out->effect], out, o.plot_dir);
-    if (st) goto done;
-    out->simulations = c.nsim;
-    out->elapsed_s = now_s() - t0;
-done:
-    campaign_free(&c);
-    free(train);
-    free(test);
-    if (st) tb_discovery_free(out);
+static bool supported(const tb_candidate *ca)
+{
+    return ca->fitted && ca->identifiable && ca->significant && ca->improves;
+}
+
+// Names the supported candidate (significant, held-out improvement,
+// identifiable) with the best AICc, and the ones within daicc_indist of it.
+static void select_effect(discovery_run *r)
+{
+    tb_discovery *out = r->out;
+    int best = 0;
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (supported(&out->cand[e]) && (best == 0 || out->cand[e].aicc < out->cand[best].aicc)) best = e;
+    out->effect = (tb_effect_id)best;
+    if (!best) return;
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (e != best && supported(&out->cand[e]) && out->cand[e].aicc - out->cand[best].aicc < r->o.daicc_indist)
+            out->indist[e] = out->indist[best] = true;
+}
+
+static void end_run(discovery_run *r, tb_status st)
+{
+    campaign_free(&r->c);
+    free(r->train);
+    free(r->test);
+    if (st) tb_discovery_free(r->out);
+}
+
+tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_discovery *out)
+{
+    discovery_run r;
+    tb_status st = start_run(&r, man, opts, out);
+    if (st == TB_OK) st = load_campaign(&r);
+    if (st == TB_OK) st = choose_heldout(&r);
+    if (st == TB_OK) st = fit_base_model(&r);
+    if (st == TB_OK) st = fit_candidates(&r);
+    if (st == TB_OK) st = heldout_errors(&r);
+    if (st == TB_OK) score_candidates(&r);
+    if (st == TB_OK) select_effect(&r);
+    if (st == TB_OK)
+        st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.fitted[out->effect], out, r.o.plot_dir);
+    if (st == TB_OK) {
+        out->simulations = r.c.nsim;
+        out->elapsed_s = now_s() - r.t0;
+    }
+    end_run(&r, st);
     return st;
 }
 
@@ -652,18 +637,129 @@ done:
 static void json_params(tb_json *j, const char *key, const tb_candidate *ca, bool se)
 {
     tb_json_obj(j, key);
-    for (int i = 0; i < ca->np; i++) tb_json_num(j, EFFECTS[ca->effect].pd[i].name, se ? ca->params_se[i] : ca->params[i]);
+    for (int i = 0; i < ca->np; i++) tb_json_num(j, tb_effect_param_name(ca->effect, i), se ? ca->params_se[i] : ca->params[i]);
     tb_json_end(j, '}');
 }
 
 static void json_base(tb_json *j, const char *key, const tb_candidate *ca)
 {
     tb_json_obj(j, key);
-    for (int i = 0; i < TB_BASE_NPARAMS; i++) tb_json_num(j, BASE_PD[i].name, ca->base[i]);
+    for (int i = 0; i < TB_BASE_NPARAMS; i++) tb_json_num(j, dz_base_pdesc(i)->name, ca->base[i]);
     tb_json_obj(j, "se");
-    for (int i = 0; i < TB_BASE_NPARAMS; i++) tb_json_num(j, BASE_PD[i].name, ca->base_se[i]);
+    for (int i = 0; i < TB_BASE_NPARAMS; i++) tb_json_num(j, dz_base_pdesc(i)->name, ca->base_se[i]);
     tb_json_end(j, '}');
     tb_json_end(j, '}');
+}
+
+static void json_candidate(tb_json *j, const tb_candidate *ca, const tb_candidate *b0)
+{
+    tb_json_obj(j, NULL);
+    tb_json_str(j, "effect", tb_effect_name(ca->effect));
+    tb_json_bool(j, "fitted", ca->fitted);
+    tb_json_bool(j, "identifiable", ca->identifiable);
+    if (ca->reason[0]) tb_json_str(j, "reason", ca->reason);
+    if (ca->fitted) {
+        json_params(j, "params", ca, false);
+        json_params(j, "params_se", ca, true);
+        tb_json_obj(j, "vif");
+        for (int i = 0; i < ca->np; i++) tb_json_num(j, tb_effect_param_name(ca->effect, i), ca->vif[i]);
+        tb_json_end(j, '}');
+        json_base(j, "base", ca);
+        tb_json_num(j, "rss", ca->rss_m2);
+        tb_json_num(j, "rms_m", ca->rms_m);
+        tb_json_num(j, "aicc", ca->aicc);
+        tb_json_num(j, "bic", ca->bic);
+        tb_json_num(j, "daicc", ca->aicc - b0->aicc);
+        tb_json_num(j, "heldout_rms", ca->heldout_rms_m);
+        tb_json_num(j, "reduction_pct", ca->reduction_pct);
+        tb_json_num(j, "f_stat", ca->f_stat);
+        tb_json_num(j, "p_value", ca->p_value);
+        tb_json_num(j, "lr_p_value", ca->lr_p_value);
+        tb_json_num(j, "rho1", ca->rho1);
+        tb_json_num(j, "n_eff", ca->n_eff);
+        tb_json_bool(j, "significant", ca->significant);
+        tb_json_bool(j, "improves_heldout", ca->improves);
+        tb_json_int(j, "iterations", ca->iterations);
+    }
+    tb_json_end(j, '}');
+}
+
+static void json_verdicts(tb_json *j, const tb_discovery *d)
+{
+    tb_json_arr(j, "indistinguishable");
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (d->indist[e]) tb_json_str(j, NULL, tb_effect_name((tb_effect_id)e));
+    tb_json_end(j, ']');
+    tb_json_arr(j, "not_identifiable");
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (!d->cand[e].identifiable) {
+            tb_json_obj(j, NULL);
+            tb_json_str(j, "effect", tb_effect_name((tb_effect_id)e));
+            tb_json_str(j, "reason", d->cand[e].reason);
+            tb_json_end(j, '}');
+        }
+    tb_json_end(j, ']');
+}
+
+static void json_base_model(tb_json *j, const tb_discovery *d)
+{
+    const tb_candidate *b0 = &d->cand[0];
+    tb_json_obj(j, "base_model");
+    tb_json_str(j, "description", d->base_desc);
+    json_base(j, "coefficients", b0);
+    tb_json_num(j, "rss", b0->rss_m2);
+    tb_json_num(j, "rms_m", b0->rms_m);
+    tb_json_num(j, "aicc", b0->aicc);
+    tb_json_num(j, "bic", b0->bic);
+    tb_json_num(j, "heldout_rms", b0->heldout_rms_m);
+    tb_json_num(j, "rho1", b0->rho1);
+    tb_json_num(j, "n_eff", b0->n_eff);
+    tb_json_end(j, '}');
+}
+
+static void json_data(tb_json *j, const tb_discovery *d)
+{
+    tb_json_obj(j, "data");
+    tb_json_int(j, "trials", d->n_trials);
+    tb_json_int(j, "train", d->n_train);
+    tb_json_int(j, "heldout", d->n_heldout);
+    tb_json_str(j, "holdout", d->holdout_desc);
+    tb_json_int(j, "residuals", (long)d->n_obs);
+    tb_json_num(j, "n_eff_common", d->n_eff_common);
+    tb_json_num(j, "noise_m", d->noise_m);
+    tb_json_int(j, "simulations", d->simulations);
+    tb_json_obj(j, "residual_correlation");
+    tb_json_num(j, "along_track_vs_surge", d->corr_along_u);
+    tb_json_num(j, "cross_track_vs_yaw_rate", d->corr_cross_r);
+    tb_json_end(j, '}');
+    tb_json_num(j, "elapsed_s", d->elapsed_s);
+    tb_json_end(j, '}');
+}
+
+static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *d)
+{
+    tb_json_arr(j, "trials");
+    for (int i = 0; i < d->n_trials; i++) {
+        const tb_trial_residual *r = &d->trials[i];
+        tb_json_obj(j, NULL);
+        tb_json_str(j, "trial", man->trials[r->trial].id);
+        tb_json_bool(j, "heldout", r->heldout);
+        tb_json_num(j, "rms_base_m", r->rms_base_m);
+        tb_json_num(j, "rms_best_m", r->rms_best_m);
+        tb_json_num(j, "radius_meas_m", r->radius_meas_m);
+        tb_json_num(j, "radius_model_m", r->radius_model_m);
+        tb_json_num(j, "period_meas_s", r->period_meas_s);
+        tb_json_num(j, "period_model_s", r->period_model_s);
+        tb_json_num(j, "resid_drift_x_mps", r->resid_drift_x_mps);
+        tb_json_num(j, "resid_drift_y_mps", r->resid_drift_y_mps);
+        tb_json_num(j, "heading_rms_base_rad", r->heading_rms_base_rad);
+        tb_json_num(j, "dist_meas_m", r->dist_meas_m);
+        tb_json_num(j, "dist_model_m", r->dist_model_m);
+        tb_json_num(j, "turn_meas_rad", r->turn_meas_rad);
+        tb_json_num(j, "turn_model_rad", r->turn_model_rad);
+        tb_json_end(j, '}');
+    }
+    tb_json_end(j, ']');
 }
 
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d)
@@ -682,101 +778,13 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_str(&j, "metric", d->metric);
     tb_json_end(&j, '}');
     tb_json_arr(&j, "candidates");
-    for (int e = 1; e < TB_EFFECT_COUNT; e++) {
-        const tb_candidate *ca = &d->cand[e];
-        tb_json_obj(&j, NULL);
-        tb_json_str(&j, "effect", tb_effect_name(ca->effect));
-        tb_json_bool(&j, "fitted", ca->fitted);
-        tb_json_bool(&j, "identifiable", ca->identifiable);
-        if (ca->reason[0]) tb_json_str(&j, "reason", ca->reason);
-        if (ca->fitted) {
-            json_params(&j, "params", ca, false);
-            json_params(&j, "params_se", ca, true);
-            tb_json_obj(&j, "vif");
-            for (int i = 0; i < ca->np; i++) tb_json_num(&j, EFFECTS[e].pd[i].name, ca->vif[i]);
-            tb_json_end(&j, '}');
-            json_base(&j, "base", ca);
-            tb_json_num(&j, "rss", ca->rss_m2);
-            tb_json_num(&j, "rms_m", ca->rms_m);
-            tb_json_num(&j, "aicc", ca->aicc);
-            tb_json_num(&j, "bic", ca->bic);
-            tb_json_num(&j, "daicc", ca->aicc - b0->aicc);
-            tb_json_num(&j, "heldout_rms", ca->heldout_rms_m);
-            tb_json_num(&j, "reduction_pct", ca->reduction_pct);
-            tb_json_num(&j, "f_stat", ca->f_stat);
-            tb_json_num(&j, "p_value", ca->p_value);
-            tb_json_num(&j, "lr_p_value", ca->lr_p_value);
-            tb_json_num(&j, "rho1", ca->rho1);
-            tb_json_num(&j, "n_eff", ca->n_eff);
-            tb_json_bool(&j, "significant", ca->significant);
-            tb_json_bool(&j, "improves_heldout", ca->improves);
-            tb_json_int(&j, "iterations", ca->iterations);
-        }
-        tb_json_end(&j, '}');
-    }
+    for (int e = 1; e < TB_EFFECT_COUNT; e++) json_candidate(&j, &d->cand[e], b0);
     tb_json_end(&j, ']');
     tb_json_str(&j, "residual_signature", d->signature);
-    tb_json_arr(&j, "indistinguishable");
-    for (int e = 1; e < TB_EFFECT_COUNT; e++)
-        if (d->indist[e]) tb_json_str(&j, NULL, tb_effect_name((tb_effect_id)e));
-    tb_json_end(&j, ']');
-    tb_json_arr(&j, "not_identifiable");
-    for (int e = 1; e < TB_EFFECT_COUNT; e++)
-        if (!d->cand[e].identifiable) {
-            tb_json_obj(&j, NULL);
-            tb_json_str(&j, "effect", tb_effect_name((tb_effect_id)e));
-            tb_json_str(&j, "reason", d->cand[e].reason);
-            tb_json_end(&j, '}');
-        }
-    tb_json_end(&j, ']');
-    tb_json_obj(&j, "base_model");
-    tb_json_str(&j, "description", d->base_desc);
-    json_base(&j, "coefficients", b0);
-    tb_json_num(&j, "rss", b0->rss_m2);
-    tb_json_num(&j, "rms_m", b0->rms_m);
-    tb_json_num(&j, "aicc", b0->aicc);
-    tb_json_num(&j, "bic", b0->bic);
-    tb_json_num(&j, "heldout_rms", b0->heldout_rms_m);
-    tb_json_num(&j, "rho1", b0->rho1);
-    tb_json_num(&j, "n_eff", b0->n_eff);
-    tb_json_end(&j, '}');
-    tb_json_obj(&j, "data");
-    tb_json_int(&j, "trials", d->n_trials);
-    tb_json_int(&j, "train", d->n_train);
-    tb_json_int(&j, "heldout", d->n_heldout);
-    tb_json_str(&j, "holdout", d->holdout_desc);
-    tb_json_int(&j, "residuals", (long)d->n_obs);
-    tb_json_num(&j, "n_eff_common", d->n_eff_common);
-    tb_json_num(&j, "noise_m", d->noise_m);
-    tb_json_int(&j, "simulations", d->simulations);
-    tb_json_obj(&j, "residual_correlation");
-    tb_json_num(&j, "along_track_vs_surge", d->corr_along_u);
-    tb_json_num(&j, "cross_track_vs_yaw_rate", d->corr_cross_r);
-    tb_json_end(&j, '}');
-    tb_json_num(&j, "elapsed_s", d->elapsed_s);
-    tb_json_end(&j, '}');
-    tb_json_arr(&j, "trials");
-    for (int i = 0; i < d->n_trials; i++) {
-        const tb_trial_residual *r = &d->trials[i];
-        tb_json_obj(&j, NULL);
-        tb_json_str(&j, "trial", man->trials[r->trial].id);
-        tb_json_bool(&j, "heldout", r->heldout);
-        tb_json_num(&j, "rms_base_m", r->rms_base_m);
-        tb_json_num(&j, "rms_best_m", r->rms_best_m);
-        tb_json_num(&j, "radius_meas_m", r->radius_meas_m);
-        tb_json_num(&j, "radius_model_m", r->radius_model_m);
-        tb_json_num(&j, "period_meas_s", r->period_meas_s);
-        tb_json_num(&j, "period_model_s", r->period_model_s);
-        tb_json_num(&j, "resid_drift_x_mps", r->resid_drift_x_mps);
-        tb_json_num(&j, "resid_drift_y_mps", r->resid_drift_y_mps);
-        tb_json_num(&j, "heading_rms_base_rad", r->heading_rms_base_rad);
-        tb_json_num(&j, "dist_meas_m", r->dist_meas_m);
-        tb_json_num(&j, "dist_model_m", r->dist_model_m);
-        tb_json_num(&j, "turn_meas_rad", r->turn_meas_rad);
-        tb_json_num(&j, "turn_model_rad", r->turn_model_rad);
-        tb_json_end(&j, '}');
-    }
-    tb_json_end(&j, ']');
+    json_verdicts(&j, d);
+    json_base_model(&j, d);
+    json_data(&j, d);
+    json_trials(&j, man, d);
     tb_json_end(&j, '}');
     tb_json_finish(&j);
 }

@@ -14,6 +14,7 @@
 #include <sys/stat.h>
 
 #include "discover_int.h"
+#include "effects.h"
 #include "plot.h"
 
 // Running mean over one tail-beat period (|t_j - t_k| <= T/2).
@@ -184,20 +185,6 @@ static void append(char *s, size_t cap, const char *fmt, ...)
     va_end(ap);
 }
 
-static const char *effect_phrase(tb_effect_id e)
-{
-    switch (e) {
-    case TB_EFFECT_CURRENT: return "a uniform water current";
-    case TB_EFFECT_SERVO_LAG: return "a first-order servo lag";
-    case TB_EFFECT_BIAS_OFFSET: return "a servo zero offset";
-    case TB_EFFECT_AOA_DRAG: return "drag growing with the bias";
-    case TB_EFFECT_LINEAR_DRAG: return "added linear surge damping";
-    case TB_EFFECT_TAIL_FLEX: return "a flexible tail (amplitude gain and phase lag)";
-    case TB_EFFECT_TIMEBASE: return "a clock running at the wrong rate";
-    default: return "nothing";
-    }
-}
-
 static int mkdir_p(const char *dir)
 {
     char buf[1024];
@@ -284,199 +271,306 @@ static int write_plots(const char *dir, dz_campaign *c, const tb_manifest *man, 
     return st;
 }
 
-int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params *base, const dz_params *best,
-                         tb_discovery *d, const char *plot_dir)
+// --- the analysis ---------------------------------------------------------------------
+
+// State shared by the stages of one residual analysis.
+typedef struct resid_run {
+    dz_campaign *c;
+    tb_discovery *d;
+    trk *kb, *ke;              // aligned tracks of the base and the best model, per trial
+    dz_job *jobs;              // 2 per trial: base, best
+    double *work, *X, *Y;      // scratch of the largest trial
+    // Per trial: distance and turn errors (measured / model - 1) and the inputs.
+    double *es, *et, *freq, *amp, *absb, *sgn, *bias, *fwd;
+    double ss_all;             // base model's squared error over every sample
+    size_t n_all;
+    double sc[2][5];           // pooled sums for (along, u) and (cross, r): a, b, aa, bb, ab
+    size_t nsc;
+    double rms_m;              // base model's RMS error per coordinate
+    int findings;              // sentences of the paragraph that found something
+} resid_run;
+
+static tb_status alloc_run(resid_run *r, dz_campaign *c, tb_discovery *d)
 {
-    const int n = c->n;
-    tb_status st = TB_OK;
-    trk *kb = calloc((size_t)n, sizeof *kb), *ke = calloc((size_t)n, sizeof *ke);
-    dz_job *jobs = calloc(2 * (size_t)n, sizeof *jobs);
-    double *res = NULL, *work = NULL, *X = NULL, *Y = NULL;
-    double *es = calloc(8 * (size_t)n, sizeof(double));
-    if (!kb || !ke || !jobs || !es) { st = tb_fail(TB_ERR_NOMEM, "discover: out of memory"); goto done; }
-    double *et = es + n, *freq = es + 2 * n, *amp = es + 3 * n, *absb = es + 4 * n, *sgn = es + 5 * n, *bias = es + 6 * n,
-           *fwd = es + 7 * n;
-    res = malloc(2 * c->nmax * sizeof *res);
-    work = malloc(6 * c->nmax * sizeof *work);
-    X = malloc(7 * c->nmax * sizeof *X);
-    Y = malloc(c->nmax * sizeof *Y);
-    if (!res || !work || !X || !Y) { st = tb_fail(TB_ERR_NOMEM, "discover: out of memory"); goto done; }
-    for (int i = 0; i < n; i++) {
-        if (trk_alloc(&kb[i], c->tr[i].n) || trk_alloc(&ke[i], c->tr[i].n)) { st = tb_fail(TB_ERR_NOMEM, "discover: out of memory"); goto done; }
-        jobs[2 * i] = (dz_job){.p = base, .trial = i, .track = &kb[i].t};
-        jobs[2 * i + 1] = (dz_job){.p = best, .trial = i, .track = &ke[i].t};
-    }
-    dz_run_jobs(c, jobs, 2 * n);
-    double ss_all = 0;
-    size_t n_all = 0;
-    double sc[2][5] = {{0}}; // pooled sums for (along, u) and (cross, r): a, b, aa, bb, ab
-    size_t nsc = 0;
-    for (int i = 0; i < n; i++) {
-        const dz_trial *t = &c->tr[i];
-        tb_trial_residual *r = &d->trials[i];
-        memset(r, 0, sizeof *r);
-        r->trial = t->index;
-        r->heldout = t->heldout;
-        r->n = t->n;
-        r->duration_s = t->t[t->n - 1];
-        r->rms_base_m = sqrt(jobs[2 * i].ss / (double)t->n);
-        r->rms_best_m = sqrt(jobs[2 * i + 1].ss / (double)t->n);
-        ss_all += jobs[2 * i].ss;
-        n_all += t->n;
-        r->heading_rms_base_rad = NAN;
-        if (t->psi) {
-            // Heading error up to the constant removed by the alignment.
-            double s = 0;
-            for (size_t k = 0; k < t->n; k++) { double e = t->psi[k] - kb[i].t.psi[k]; e -= 2 * M_PI * round(e / (2 * M_PI)); s += e * e; }
-            r->heading_rms_base_rad = sqrt(s / (double)t->n);
-        }
-        double *rx = work, *ry = work + c->nmax, *mxa = work + 2 * c->nmax, *mya = work + 3 * c->nmax,
-               *xa = work + 4 * c->nmax, *ya = work + 5 * c->nmax;
-        for (size_t k = 0; k < t->n; k++) {
-            rx[k] = t->x[k] - kb[i].t.x[k];
-            ry[k] = t->y[k] - kb[i].t.y[k];
-            double ch = cos(kb[i].t.psi[k]), sh = sin(kb[i].t.psi[k]);
-            double pr[2][2] = {{rx[k] * ch + ry[k] * sh, kb[i].t.u[k]}, {-rx[k] * sh + ry[k] * ch, kb[i].t.r[k]}};
-            for (int q = 0; q < 2; q++) {
-                sc[q][0] += pr[q][0]; sc[q][1] += pr[q][1];
-                sc[q][2] += pr[q][0] * pr[q][0]; sc[q][3] += pr[q][1] * pr[q][1]; sc[q][4] += pr[q][0] * pr[q][1];
-            }
-            nsc++;
-        }
-        r->resid_drift_x_mps = slope(t->t, rx, t->n);
-        r->resid_drift_y_mps = slope(t->t, ry, t->n);
-        double T = 1.0 / t->pat.freq_hz;
-        cycle_average(t->t, t->x, t->n, T, xa);
-        cycle_average(t->t, t->y, t->n, T, ya);
-        cycle_average(t->t, kb[i].t.x, t->n, T, mxa);
-        cycle_average(t->t, kb[i].t.y, t->n, T, mya);
-        size_t lagk = (size_t)(t->fs_hz * T + 0.5);
-        path_turn(xa, ya, t->n, lagk, &r->dist_meas_m, &r->turn_meas_rad);
-        path_turn(mxa, mya, t->n, lagk, &r->dist_model_m, &r->turn_model_rad);
-        r->radius_meas_m = r->radius_model_m = r->period_meas_s = r->period_model_s = NAN;
-        r->drift_meas_x_mps = r->drift_meas_y_mps = r->drift_model_x_mps = r->drift_model_y_mps = NAN;
-        size_t k0 = t->n / 2;
-        double cx, cy, R, rate;
-        if (t->n - k0 > 20 && !circle_fit(xa, ya, k0, t->n, &cx, &cy, &R, X, Y) &&
-            fabs(swept(t->t, xa, ya, k0, t->n, cx, cy, &rate)) > M_PI / 2) {
-            r->radius_meas_m = R;
-            r->period_meas_s = 2 * M_PI / fabs(rate);
-            if (!circle_fit(mxa, mya, k0, t->n, &cx, &cy, &R, X, Y) && fabs(swept(t->t, mxa, mya, k0, t->n, cx, cy, &rate)) > M_PI / 2) {
-                r->radius_model_m = R;
-                r->period_model_s = 2 * M_PI / fabs(rate);
-            }
-        }
-        if (!circle_fit(xa, ya, 0, t->n, &cx, &cy, &R, X, Y) && fabs(swept(t->t, xa, ya, 0, t->n, cx, cy, &rate)) > 2.5 * M_PI) {
-            moving_circle(t->t, xa, ya, t->n, &r->drift_meas_x_mps, &r->drift_meas_y_mps, X, Y);
-            moving_circle(t->t, mxa, mya, t->n, &r->drift_model_x_mps, &r->drift_model_y_mps, X, Y);
-        }
-        es[i] = r->dist_model_m > 0 ? r->dist_meas_m / r->dist_model_m - 1 : NAN;
-        et[i] = fabs(r->turn_model_rad) > 0.3 ? r->turn_meas_rad / r->turn_model_rad - 1 : NAN;
-        freq[i] = t->pat.freq_hz;
-        amp[i] = t->pat.amp_rad * 180 / M_PI;
-        bias[i] = t->pat.bias_rad * 180 / M_PI;
-        absb[i] = fabs(bias[i]);
-        sgn[i] = bias[i] > 0 ? 1 : bias[i] < 0 ? -1 : NAN;
-        fwd[i] = bias[i] == 0 ? r->turn_meas_rad : NAN;
-    }
+    memset(r, 0, sizeof *r);
+    r->c = c;
+    r->d = d;
+    const size_t n = (size_t)c->n;
+    r->kb = calloc(n, sizeof *r->kb);
+    r->ke = calloc(n, sizeof *r->ke);
+    r->jobs = calloc(2 * n, sizeof *r->jobs);
+    r->es = calloc(8 * n, sizeof(double));
+    r->work = malloc(6 * c->nmax * sizeof *r->work);
+    r->X = malloc(7 * c->nmax * sizeof *r->X);
+    r->Y = malloc(c->nmax * sizeof *r->Y);
+    if (!r->kb || !r->ke || !r->jobs || !r->es || !r->work || !r->X || !r->Y)
+        return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    r->et = r->es + n; r->freq = r->es + 2 * n; r->amp = r->es + 3 * n; r->absb = r->es + 4 * n;
+    r->sgn = r->es + 5 * n; r->bias = r->es + 6 * n; r->fwd = r->es + 7 * n;
+    for (size_t i = 0; i < n; i++)
+        if (trk_alloc(&r->kb[i], c->tr[i].n) || trk_alloc(&r->ke[i], c->tr[i].n))
+            return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    return TB_OK;
+}
 
+static void free_run(resid_run *r)
+{
+    if (r->kb) for (int i = 0; i < r->c->n; i++) free(r->kb[i].buf);
+    if (r->ke) for (int i = 0; i < r->c->n; i++) free(r->ke[i].buf);
+    free(r->kb);
+    free(r->ke);
+    free(r->jobs);
+    free(r->es);
+    free(r->work);
+    free(r->X);
+    free(r->Y);
+}
+
+// Every trial under the base and the best model, aligned.
+static void simulate_tracks(resid_run *r, const dz_params *base, const dz_params *best)
+{
+    for (int i = 0; i < r->c->n; i++) {
+        r->jobs[2 * i] = (dz_job){.p = base, .trial = i, .track = &r->kb[i].t};
+        r->jobs[2 * i + 1] = (dz_job){.p = best, .trial = i, .track = &r->ke[i].t};
+    }
+    dz_run_jobs(r->c, r->jobs, 2 * r->c->n);
+}
+
+// Position and heading errors of trial i, the residual's drift, and its
+// along- and cross-track parts against the model's surge speed and yaw rate.
+static void trial_errors(resid_run *r, int i, double *rx, double *ry)
+{
+    const dz_trial *t = &r->c->tr[i];
+    const dz_track *kb = &r->kb[i].t;
+    tb_trial_residual *res = &r->d->trials[i];
+    res->rms_base_m = sqrt(r->jobs[2 * i].ss / (double)t->n);
+    res->rms_best_m = sqrt(r->jobs[2 * i + 1].ss / (double)t->n);
+    r->ss_all += r->jobs[2 * i].ss;
+    r->n_all += t->n;
+    res->heading_rms_base_rad = NAN;
+    if (t->psi) {
+        // Heading error up to the constant removed by the alignment.
+        double s = 0;
+        for (size_t k = 0; k < t->n; k++) { double e = t->psi[k] - kb->psi[k]; e -= 2 * M_PI * round(e / (2 * M_PI)); s += e * e; }
+        res->heading_rms_base_rad = sqrt(s / (double)t->n);
+    }
+    for (size_t k = 0; k < t->n; k++) {
+        rx[k] = t->x[k] - kb->x[k];
+        ry[k] = t->y[k] - kb->y[k];
+        double ch = cos(kb->psi[k]), sh = sin(kb->psi[k]);
+        double pr[2][2] = {{rx[k] * ch + ry[k] * sh, kb->u[k]}, {-rx[k] * sh + ry[k] * ch, kb->r[k]}};
+        for (int q = 0; q < 2; q++) {
+            r->sc[q][0] += pr[q][0]; r->sc[q][1] += pr[q][1];
+            r->sc[q][2] += pr[q][0] * pr[q][0]; r->sc[q][3] += pr[q][1] * pr[q][1]; r->sc[q][4] += pr[q][0] * pr[q][1];
+        }
+        r->nsc++;
+    }
+    res->resid_drift_x_mps = slope(t->t, rx, t->n);
+    res->resid_drift_y_mps = slope(t->t, ry, t->n);
+}
+
+// Late-orbit radius and period, orbit-centre drift, distance and net turn of
+// the cycle-averaged measured and base-model tracks of trial i.
+static void trial_orbits(resid_run *r, int i)
+{
+    const dz_trial *t = &r->c->tr[i];
+    const dz_track *kb = &r->kb[i].t;
+    tb_trial_residual *res = &r->d->trials[i];
+    const size_t nmax = r->c->nmax;
+    double *mxa = r->work + 2 * nmax, *mya = r->work + 3 * nmax, *xa = r->work + 4 * nmax, *ya = r->work + 5 * nmax;
+    double *X = r->X, *Y = r->Y;
+    double T = 1.0 / t->pat.freq_hz;
+    cycle_average(t->t, t->x, t->n, T, xa);
+    cycle_average(t->t, t->y, t->n, T, ya);
+    cycle_average(t->t, kb->x, t->n, T, mxa);
+    cycle_average(t->t, kb->y, t->n, T, mya);
+    size_t lagk = (size_t)(t->fs_hz * T + 0.5);
+    path_turn(xa, ya, t->n, lagk, &res->dist_meas_m, &res->turn_meas_rad);
+    path_turn(mxa, mya, t->n, lagk, &res->dist_model_m, &res->turn_model_rad);
+    res->radius_meas_m = res->radius_model_m = res->period_meas_s = res->period_model_s = NAN;
+    res->drift_meas_x_mps = res->drift_meas_y_mps = res->drift_model_x_mps = res->drift_model_y_mps = NAN;
+    size_t k0 = t->n / 2;
+    double cx, cy, R, rate;
+    if (t->n - k0 > 20 && !circle_fit(xa, ya, k0, t->n, &cx, &cy, &R, X, Y) &&
+        fabs(swept(t->t, xa, ya, k0, t->n, cx, cy, &rate)) > M_PI / 2) {
+        res->radius_meas_m = R;
+        res->period_meas_s = 2 * M_PI / fabs(rate);
+        if (!circle_fit(mxa, mya, k0, t->n, &cx, &cy, &R, X, Y) && fabs(swept(t->t, mxa, mya, k0, t->n, cx, cy, &rate)) > M_PI / 2) {
+            res->radius_model_m = R;
+            res->period_model_s = 2 * M_PI / fabs(rate);
+        }
+    }
+    if (!circle_fit(xa, ya, 0, t->n, &cx, &cy, &R, X, Y) && fabs(swept(t->t, xa, ya, 0, t->n, cx, cy, &rate)) > 2.5 * M_PI) {
+        moving_circle(t->t, xa, ya, t->n, &res->drift_meas_x_mps, &res->drift_meas_y_mps, X, Y);
+        moving_circle(t->t, mxa, mya, t->n, &res->drift_model_x_mps, &res->drift_model_y_mps, X, Y);
+    }
+}
+
+// The figures of trial i, and its inputs and relative errors for the
+// campaign-wide dependence.
+static void trial_figures(resid_run *r, int i)
+{
+    const dz_trial *t = &r->c->tr[i];
+    tb_trial_residual *res = &r->d->trials[i];
+    memset(res, 0, sizeof *res);
+    res->trial = t->index;
+    res->heldout = t->heldout;
+    res->n = t->n;
+    res->duration_s = t->t[t->n - 1];
+    trial_errors(r, i, r->work, r->work + r->c->nmax);
+    trial_orbits(r, i);
+    r->es[i] = res->dist_model_m > 0 ? res->dist_meas_m / res->dist_model_m - 1 : NAN;
+    r->et[i] = fabs(res->turn_model_rad) > 0.3 ? res->turn_meas_rad / res->turn_model_rad - 1 : NAN;
+    r->freq[i] = t->pat.freq_hz;
+    r->amp[i] = t->pat.amp_rad * 180 / M_PI;
+    r->bias[i] = t->pat.bias_rad * 180 / M_PI;
+    r->absb[i] = fabs(r->bias[i]);
+    r->sgn[i] = r->bias[i] > 0 ? 1 : r->bias[i] < 0 ? -1 : NAN;
+    r->fwd[i] = r->bias[i] == 0 ? res->turn_meas_rad : NAN;
+}
+
+// Correlation of the along-track error with the surge speed and of the
+// cross-track error with the yaw rate, pooled over every sample.
+static void pooled_correlations(resid_run *r)
+{
     for (int q = 0; q < 2; q++) {
-        double m = (double)nsc, va = sc[q][2] - sc[q][0] * sc[q][0] / m, vb = sc[q][3] - sc[q][1] * sc[q][1] / m;
-        double cab = sc[q][4] - sc[q][0] * sc[q][1] / m;
-        double r = va > 0 && vb > 0 ? cab / sqrt(va * vb) : NAN;
-        if (q == 0) d->corr_along_u = r;
-        else d->corr_cross_r = r;
+        double m = (double)r->nsc, va = r->sc[q][2] - r->sc[q][0] * r->sc[q][0] / m;
+        double vb = r->sc[q][3] - r->sc[q][1] * r->sc[q][1] / m, cab = r->sc[q][4] - r->sc[q][0] * r->sc[q][1] / m;
+        double c = va > 0 && vb > 0 ? cab / sqrt(va * vb) : NAN;
+        if (q == 0) r->d->corr_along_u = c;
+        else r->d->corr_cross_r = c;
     }
+    r->rms_m = sqrt(r->ss_all / (double)r->n_all) / sqrt(2.0); // per coordinate, as the noise
+}
 
-    // The paragraph.
-    char *s = d->signature;
-    size_t cap = sizeof d->signature;
-    s[0] = '\0';
-    double rms = sqrt(ss_all / (double)n_all) / sqrt(2.0); // per coordinate, as the noise
+// --- the paragraph ----------------------------------------------------------------------
+
+static void say_base_fit(resid_run *r, char *s, size_t cap)
+{
+    const tb_discovery *d = r->d;
     append(s, cap, "The base model (%s) leaves %.1f mm RMS position error per coordinate over %d trials against a "
-           "measurement noise of %.1f mm", d->base_desc, 1e3 * rms, n, 1e3 * d->noise_m);
-    if (rms < 1.3 * d->noise_m) append(s, cap, ", i.e. it explains the tracks to within the noise.");
+           "measurement noise of %.1f mm", d->base_desc, 1e3 * r->rms_m, r->c->n, 1e3 * d->noise_m);
+    if (r->rms_m < 1.3 * d->noise_m) append(s, cap, ", i.e. it explains the tracks to within the noise.");
     else append(s, cap, ", so it misses systematic motion.");
-    int findings = 0;
-    // Consistent drift of the residuals in the pool frame.
-    {
-        double mx = 0, my = 0, vx = 0, vy = 0;
-        for (int i = 0; i < n; i++) { mx += d->trials[i].resid_drift_x_mps; my += d->trials[i].resid_drift_y_mps; }
-        mx /= n; my /= n;
-        for (int i = 0; i < n; i++) {
-            vx += pow(d->trials[i].resid_drift_x_mps - mx, 2);
-            vy += pow(d->trials[i].resid_drift_y_mps - my, 2);
-        }
-        double se = sqrt((vx + vy) / 2 / (n > 1 ? n - 1 : 1) / n);
-        if (n >= 3 && hypot(mx, my) > 4 * se && hypot(mx, my) > 5e-4) {
-            append(s, cap, " The residuals drift the same way in every trial, (%.1f, %.1f) mm/s in the pool frame, as "
-                   "the orbits would under a water current.", 1e3 * mx, 1e3 * my);
-            findings++;
-        }
+}
+
+// Consistent drift of the residuals in the pool frame.
+static void say_drift(resid_run *r, char *s, size_t cap)
+{
+    const tb_trial_residual *tr = r->d->trials;
+    const int n = r->c->n;
+    double mx = 0, my = 0, vx = 0, vy = 0;
+    for (int i = 0; i < n; i++) { mx += tr[i].resid_drift_x_mps; my += tr[i].resid_drift_y_mps; }
+    mx /= n; my /= n;
+    for (int i = 0; i < n; i++) {
+        vx += pow(tr[i].resid_drift_x_mps - mx, 2);
+        vy += pow(tr[i].resid_drift_y_mps - my, 2);
     }
-    // Speed and turn errors against the inputs.
-    {
-        double mean_es = 0;
-        int m = 0;
-        for (int i = 0; i < n; i++) if (isfinite(es[i])) { mean_es += es[i]; m++; }
-        mean_es = m ? mean_es / m : NAN;
-        const char *names[4] = {"tail-beat frequency", "amplitude", "|bias|", "turn direction"};
-        const double *inputs[4] = {freq, amp, absb, sgn};
-        double best_p = 1, best_r = 0;
-        int best_k = -1;
-        for (int k = 0; k < 3; k++) {
-            double p, r = corr(es, inputs[k], n, &p);
-            if (isfinite(r) && p < best_p) { best_p = p; best_r = r; best_k = k; }
-        }
-        if (isfinite(mean_es) && fabs(mean_es) > 0.01) {
-            append(s, cap, " The robot travels %.1f %% %s than the model", 100 * fabs(mean_es), mean_es < 0 ? "less far" : "farther");
-            if (best_k >= 0 && best_p < 0.01)
-                append(s, cap, ", and the shortfall %s with %s (r = %.2f)", best_r * (mean_es < 0 ? -1 : 1) > 0 ? "grows" : "shrinks",
-                       names[best_k], best_r);
-            append(s, cap, ".");
-            findings++;
-        } else if (best_k >= 0 && best_p < 0.01) {
-            append(s, cap, " The distance travelled deviates from the model in step with %s (r = %.2f).", names[best_k], best_r);
-            findings++;
-        }
-        best_p = 1; best_k = -1;
-        for (int k = 0; k < 4; k++) {
-            double p, r = corr(et, inputs[k], n, &p);
-            if (isfinite(r) && p < best_p) { best_p = p; best_r = r; best_k = k; }
-        }
-        if (best_k == 3 && best_p < 0.01) {
-            double sp = 0, sn = 0; int np_ = 0, nn = 0;
-            for (int i = 0; i < n; i++) if (isfinite(et[i])) { if (sgn[i] > 0) { sp += et[i]; np_++; } else if (sgn[i] < 0) { sn += et[i]; nn++; } }
-            append(s, cap, " Left and right turns differ: the net turn is %+.1f %% off for positive and %+.1f %% for "
-                   "negative biases.", np_ ? 100 * sp / np_ : NAN, nn ? 100 * sn / nn : NAN);
-            findings++;
-        } else if (best_k >= 0 && best_p < 0.01) {
-            append(s, cap, " The net turn's error changes with %s (r = %.2f).", names[best_k], best_r);
-            findings++;
-        }
-        double sf = 0, sff = 0; int nf = 0;
-        for (int i = 0; i < n; i++) if (isfinite(fwd[i])) { sf += fwd[i]; sff += fwd[i] * fwd[i]; nf++; }
-        if (nf >= 2) {
-            double mf = sf / nf, sd = sqrt(fmax(0, (sff - nf * mf * mf) / (nf - 1)));
-            if (fabs(mf) > 3 * sd / sqrt(nf) && fabs(mf) > 0.05) {
-                append(s, cap, " Forward (zero-bias) trials curve by %+.1f deg on average where the model goes straight.", mf * 180 / M_PI);
-                findings++;
+    double se = sqrt((vx + vy) / 2 / (n > 1 ? n - 1 : 1) / n);
+    if (n >= 3 && hypot(mx, my) > 4 * se && hypot(mx, my) > 5e-4) {
+        append(s, cap, " The residuals drift the same way in every trial, (%.1f, %.1f) mm/s in the pool frame, as "
+               "the orbits would under a water current.", 1e3 * mx, 1e3 * my);
+        r->findings++;
+    }
+}
+
+static const char *INPUT_NAMES[4] = {"tail-beat frequency", "amplitude", "|bias|", "turn direction"};
+
+// The input (of the first ninputs: frequency, amplitude, |bias|, turn
+// direction) most correlated with the per-trial error e; -1 when none.
+static int strongest_input(const resid_run *r, const double *e, int ninputs, double *best_r, double *best_p)
+{
+    const double *inputs[4] = {r->freq, r->amp, r->absb, r->sgn};
+    int best_k = -1;
+    *best_p = 1;
+    *best_r = 0;
+    for (int k = 0; k < ninputs; k++) {
+        double p, c = corr(e, inputs[k], r->c->n, &p);
+        if (isfinite(c) && p < *best_p) { *best_p = p; *best_r = c; best_k = k; }
+    }
+    return best_k;
+}
+
+// Distance travelled against the model, and what it depends on.
+static void say_speed(resid_run *r, char *s, size_t cap)
+{
+    double mean_es = 0;
+    int m = 0;
+    for (int i = 0; i < r->c->n; i++) if (isfinite(r->es[i])) { mean_es += r->es[i]; m++; }
+    mean_es = m ? mean_es / m : NAN;
+    double best_r, best_p;
+    int best_k = strongest_input(r, r->es, 3, &best_r, &best_p);
+    if (isfinite(mean_es) && fabs(mean_es) > 0.01) {
+        append(s, cap, " The robot travels %.1f %% %s than the model", 100 * fabs(mean_es), mean_es < 0 ? "less far" : "farther");
+        if (best_k >= 0 && best_p < 0.01)
+            append(s, cap, ", and the shortfall %s with %s (r = %.2f)", best_r * (mean_es < 0 ? -1 : 1) > 0 ? "grows" : "shrinks",
+                   INPUT_NAMES[best_k], best_r);
+        append(s, cap, ".");
+        r->findings++;
+    } else if (best_k >= 0 && best_p < 0.01) {
+        append(s, cap, " The distance travelled deviates from the model in step with %s (r = %.2f).", INPUT_NAMES[best_k], best_r);
+        r->findings++;
+    }
+}
+
+// Net turn against the model: left-right asymmetry or a dependence on an input.
+static void say_turn(resid_run *r, char *s, size_t cap)
+{
+    double best_r, best_p;
+    int best_k = strongest_input(r, r->et, 4, &best_r, &best_p);
+    if (best_k == 3 && best_p < 0.01) {
+        double sp = 0, sn = 0;
+        int np_ = 0, nn = 0;
+        for (int i = 0; i < r->c->n; i++)
+            if (isfinite(r->et[i])) {
+                if (r->sgn[i] > 0) { sp += r->et[i]; np_++; }
+                else if (r->sgn[i] < 0) { sn += r->et[i]; nn++; }
             }
-        }
+        append(s, cap, " Left and right turns differ: the net turn is %+.1f %% off for positive and %+.1f %% for "
+               "negative biases.", np_ ? 100 * sp / np_ : NAN, nn ? 100 * sn / nn : NAN);
+        r->findings++;
+    } else if (best_k >= 0 && best_p < 0.01) {
+        append(s, cap, " The net turn's error changes with %s (r = %.2f).", INPUT_NAMES[best_k], best_r);
+        r->findings++;
     }
-    if (rms >= 1.3 * d->noise_m && fabs(d->corr_along_u) > 0.3) {
+}
+
+// Forward (zero-bias) trials that curve where the model goes straight.
+static void say_forward(resid_run *r, char *s, size_t cap)
+{
+    double sf = 0, sff = 0;
+    int nf = 0;
+    for (int i = 0; i < r->c->n; i++) if (isfinite(r->fwd[i])) { sf += r->fwd[i]; sff += r->fwd[i] * r->fwd[i]; nf++; }
+    if (nf < 2) return;
+    double mf = sf / nf, sd = sqrt(fmax(0, (sff - nf * mf * mf) / (nf - 1)));
+    if (fabs(mf) > 3 * sd / sqrt(nf) && fabs(mf) > 0.05) {
+        append(s, cap, " Forward (zero-bias) trials curve by %+.1f deg on average where the model goes straight.", mf * 180 / M_PI);
+        r->findings++;
+    }
+}
+
+static void say_state_correlations(resid_run *r, char *s, size_t cap)
+{
+    const tb_discovery *d = r->d;
+    if (r->rms_m >= 1.3 * d->noise_m && fabs(d->corr_along_u) > 0.3) {
         append(s, cap, " The along-track error is correlated with the model's surge speed (r = %.2f)%s.", d->corr_along_u,
                d->corr_along_u > 0 ? ": the robot gets ahead where the model swims fast" : ": the robot falls behind where the model swims fast");
-        findings++;
+        r->findings++;
     }
-    if (rms >= 1.3 * d->noise_m && fabs(d->corr_cross_r) > 0.3) {
+    if (r->rms_m >= 1.3 * d->noise_m && fabs(d->corr_cross_r) > 0.3) {
         append(s, cap, " The cross-track error is correlated with the model's yaw rate (r = %.2f).", d->corr_cross_r);
-        findings++;
+        r->findings++;
     }
-    if (!findings && rms >= 1.3 * d->noise_m)
+    if (!r->findings && r->rms_m >= 1.3 * d->noise_m)
         append(s, cap, " The error shows no simple dependence on bias, amplitude, frequency or turn direction.");
+}
+
+// What explains the disagreement, and what it leaves.
+static void say_answer(const resid_run *r, char *s, size_t cap)
+{
+    const tb_discovery *d = r->d;
     if (d->effect)
-        append(s, cap, " It is best explained by %s (%s), which cuts the held-out error by %.0f %%.", effect_phrase(d->effect),
+        append(s, cap, " It is best explained by %s (%s), which cuts the held-out error by %.0f %%.", dz_effect_phrase(d->effect),
                tb_effect_name(d->effect), d->cand[d->effect].reduction_pct);
     else
         append(s, cap, " No candidate effect gives a significant and held-out improvement.");
@@ -484,17 +578,35 @@ int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params
     if (d->effect && best_rms > 2 * d->noise_m)
         append(s, cap, " Even so it leaves %.1f mm RMS on the training trials against %.1f mm of noise: part of the "
                "disagreement is not explained by any single candidate.", 1e3 * best_rms, 1e3 * d->noise_m);
-    if (plot_dir && plot_dir[0]) st = write_plots(plot_dir, c, man, d, kb, ke, es, et, freq, bias);
-done:
-    if (kb) for (int i = 0; i < n; i++) free(kb[i].buf);
-    if (ke) for (int i = 0; i < n; i++) free(ke[i].buf);
-    free(kb);
-    free(ke);
-    free(jobs);
-    free(es);
-    free(res);
-    free(work);
-    free(X);
-    free(Y);
+}
+
+static void write_signature(resid_run *r)
+{
+    char *s = r->d->signature;
+    size_t cap = sizeof r->d->signature;
+    s[0] = '\0';
+    say_base_fit(r, s, cap);
+    say_drift(r, s, cap);
+    say_speed(r, s, cap);
+    say_turn(r, s, cap);
+    say_forward(r, s, cap);
+    say_state_correlations(r, s, cap);
+    say_answer(r, s, cap);
+}
+
+int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params *base, const dz_params *best,
+                         tb_discovery *d, const char *plot_dir)
+{
+    resid_run r;
+    tb_status st = alloc_run(&r, c, d);
+    if (st == TB_OK) {
+        simulate_tracks(&r, base, best);
+        for (int i = 0; i < c->n; i++) trial_figures(&r, i);
+        pooled_correlations(&r);
+        write_signature(&r);
+    }
+    if (st == TB_OK && plot_dir && plot_dir[0])
+        st = write_plots(plot_dir, c, man, d, r.kb, r.ke, r.es, r.et, r.freq, r.bias);
+    free_run(&r);
     return st;
 }

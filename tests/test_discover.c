@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 
 #include "harness.h"
+#include "effects.h"
 #include "trajfit.h"
 
 // --- small JSON helpers (the result is read as text, as a user's script would) ---
@@ -168,6 +169,37 @@ static int test_discover_effect_table(void)
     CHECK(fx.flex_gain == 0.8 && fx.flex_lag_rad == 0.3 && fx.current_vx_mps == 0.004);
     CHECK(strcmp(tb_effect_param_name(TB_EFFECT_AOA_DRAG, 1), "kd1") == 0);
     CHECK(strcmp(tb_effect_param_name(TB_EFFECT_TIMEBASE, 0), "scale") == 0);
+    return 0;
+}
+
+// What a design can reveal, on hand-made patterns (no data needed): turns one
+// way only hide a servo zero offset, one |bias| hides bias-dependent drag, no
+// tail beat hides a servo lag; a forward trial, a second |bias| or a tail beat
+// restore them. Each case is argued in the effect's reason.
+static int test_discover_design_identifiability(void)
+{
+    dz_trial tr[3];
+    memset(tr, 0, sizeof tr);
+    dz_campaign c = {.n = 3, .tr = tr};
+    const int idx[3] = {0, 1, 2};
+    char why[320];
+    const double pos[3] = {20, 20, 20};
+    for (int i = 0; i < 3; i++) tr[i].pat = tb_pattern_deg(pos[i], 20, 1.0);
+    CHECK(!dz_effect_identifiable(&c, idx, 3, TB_EFFECT_BIAS_OFFSET, why, sizeof why) && strstr(why, "positive"));
+    CHECK(!dz_effect_identifiable(&c, idx, 3, TB_EFFECT_AOA_DRAG, why, sizeof why) && strstr(why, "same |bias|"));
+    CHECK(dz_effect_identifiable(&c, idx, 3, TB_EFFECT_SERVO_LAG, why, sizeof why) && why[0] == '\0');
+    CHECK(dz_effect_identifiable(&c, idx, 3, TB_EFFECT_CURRENT, why, sizeof why));
+    // Mirror turns (-20, 20) still have one |bias| but reveal the offset.
+    tr[1].pat = tb_pattern_deg(-20, 20, 1.0);
+    CHECK(dz_effect_identifiable(&c, idx, 3, TB_EFFECT_BIAS_OFFSET, why, sizeof why));
+    CHECK(!dz_effect_identifiable(&c, idx, 3, TB_EFFECT_AOA_DRAG, why, sizeof why));
+    // Only the first trial counts when the index list says so.
+    CHECK(!dz_effect_identifiable(&c, idx, 1, TB_EFFECT_BIAS_OFFSET, why, sizeof why));
+    tr[2].pat = tb_pattern_deg(35, 20, 1.0);
+    CHECK(dz_effect_identifiable(&c, idx, 3, TB_EFFECT_AOA_DRAG, why, sizeof why));
+    for (int i = 0; i < 3; i++) tr[i].pat = tb_pattern_deg(pos[i], 0, 1.0);
+    CHECK(!dz_effect_identifiable(&c, idx, 3, TB_EFFECT_SERVO_LAG, why, sizeof why) && strstr(why, "amplitudes 0"));
+    CHECK(!dz_effect_identifiable(&c, idx, 3, TB_EFFECT_TAIL_FLEX, why, sizeof why));
     return 0;
 }
 

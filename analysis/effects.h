@@ -1,0 +1,39 @@
+// The listed candidate effects of discovery (private to analysis/): each
+// effect's parameters as free parameters of the trajectory fit (name as in
+// shared/formats.md, place inside dz_params, typical size, lower bound), their
+// start values, a phrase for the summary in words, and what a campaign's
+// design must contain to reveal the effect. The public names and the
+// parameter mapping (tb_effect_name, tb_effect_set, ...) are defined here too.
+#ifndef TB_EFFECTS_H
+#define TB_EFFECTS_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "tailbeat/discover.h"
+#include "trajfit.h"
+
+// Free parameter i (0..TB_BASE_NPARAMS-1) of the base model: cd, kd, cl_beta,
+// tail_depth.
+const dz_pdesc *dz_base_pdesc(int i);
+// Free parameter i of effect e (0 <= i < tb_effect_nparams(e)).
+const dz_pdesc *dz_effect_pdesc(tb_effect_id e, int i);
+
+// Appends the first `nbase` base parameters to d[*np...] (DZ_MAXP entries).
+void dz_desc_add_base(int nbase, dz_pdesc *d, int *np);
+// Appends effect e's parameters to d[*np...].
+void dz_desc_add_effect(tb_effect_id e, dz_pdesc *d, int *np);
+// Sets effect e's parameters in *p to their start values (the effect off, or
+// a typical size where "off" is a boundary).
+void dz_effect_start(tb_effect_id e, dz_params *p);
+// Reads the base coefficients of p in the order of dz_base_pdesc.
+void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS]);
+
+// "a uniform water current", ... (for the summary paragraph).
+const char *dz_effect_phrase(tb_effect_id e);
+
+// Design-level identifiability: false (with the reason in why) when the
+// trials idx cannot reveal effect e whatever the data quality.
+bool dz_effect_identifiable(const dz_campaign *c, const int *idx, int nidx, tb_effect_id e, char *why, size_t cap);
+
+#endif
