@@ -14,6 +14,8 @@
 
 #include "discover_int.h"
 #include "effects.h"
+#include "extend.h"
+#include "progress.h"
 #include "json.h"
 #include "outfile.h"
 #include "tailbeat/batch.h"
@@ -36,6 +38,8 @@ tb_discover_opts tb_discover_opts_default(void)
     o.rtol = 1e-6;
     o.max_duration_s = 60;
     o.effects_mask = ~0u;
+    o.max_steps = TB_MAX_STEPS;
+    o.stability = true;
     return o;
 }
 
@@ -46,12 +50,7 @@ void tb_discovery_free(tb_discovery *d)
     d->trials = NULL;
 }
 
-static double now_s(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
+static double now_s(void) { return dz_now_s(); }
 
 // --- loading ----------------------------------------------------------------------
 
@@ -153,6 +152,60 @@ static bool in_list(const char *list, const char *name)
     return false;
 }
 
+// --- subsets ------------------------------------------------------------------------
+
+typedef enum subset_key { SK_AMP, SK_BIAS, SK_FREQ, SK_GROUP, SK_TRIAL, SK_COUNT } subset_key;
+static const char *SUBSET_KEYS[SK_COUNT] = {"amp_deg", "bias_deg", "freq_hz", "group", "trial"};
+
+// The key of "KEY=V1,V2" and where its values start; SK_COUNT when malformed.
+static subset_key subset_split(const char *spec, const char **values)
+{
+    const char *eq = spec ? strchr(spec, '=') : NULL;
+    if (!eq || !eq[1]) return SK_COUNT;
+    for (int k = 0; k < SK_COUNT; k++)
+        if (strlen(SUBSET_KEYS[k]) == (size_t)(eq - spec) && strncmp(spec, SUBSET_KEYS[k], (size_t)(eq - spec)) == 0) {
+            *values = eq + 1;
+            return (subset_key)k;
+        }
+    return SK_COUNT;
+}
+
+tb_status tb_subset_parse(const char *spec)
+{
+    const char *v;
+    subset_key k = subset_split(spec, &v);
+    if (k == SK_COUNT)
+        return tb_fail(TB_ERR_INPUT, "subset '%s': expected KEY=V1,V2,... with KEY amp_deg, bias_deg, freq_hz, group or "
+                       "trial", spec ? spec : "");
+    if (k >= SK_GROUP) return TB_OK;
+    for (const char *p = v; *p;) {
+        char *end;
+        double x = strtod(p, &end);
+        if (end == p || !isfinite(x) || (*end && *end != ','))
+            return tb_fail(TB_ERR_INPUT, "subset '%s': '%s' values must be numbers separated by commas", spec, SUBSET_KEYS[k]);
+        p = *end ? end + 1 : end;
+    }
+    return TB_OK;
+}
+
+bool tb_subset_match(const char *spec, const tb_trial *row)
+{
+    const char *v;
+    subset_key k = subset_split(spec, &v);
+    if (k == SK_GROUP) return in_list(v, row->group);
+    if (k == SK_TRIAL) return in_list(v, row->id);
+    if (k == SK_COUNT) return false;
+    double x = k == SK_AMP ? row->amp_deg : k == SK_BIAS ? row->bias_deg : row->freq_hz;
+    for (const char *p = v; *p;) {
+        char *end;
+        double y = strtod(p, &end);
+        if (end == p) return false;
+        if (fabs(x - y) <= 1e-6 * fmax(1, fabs(y))) return true;
+        p = *end ? end + 1 : end;
+    }
+    return false;
+}
+
 // --- helpers ------------------------------------------------------------------------
 
 // Measurement noise per coordinate from second differences of consecutive
@@ -206,6 +259,8 @@ typedef struct discovery_run {
     int nfit;                          // candidates fitted (the Bonferroni count)
     dz_params nominal;                 // the robot's own coefficients, no effect
     dz_params fitted[TB_EFFECT_COUNT]; // fitted[0]: the base model
+    dz_params extended;                // the extended model (every step)
+    dz_progress pg;
     double t0;
 } discovery_run;
 
@@ -217,12 +272,17 @@ static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_di
     r->o = opts ? *opts : tb_discover_opts_default();
     r->out = out;
     memset(out, 0, sizeof *out);
+    dz_progress_start(&r->pg, r->o.progress);
     tb_gsl_errors_as_values();
     if (!man || man->n == 0) return tb_fail(TB_ERR_INPUT, "discover: the manifest has no usable trials");
+    if (r->o.subset[0] && tb_subset_parse(r->o.subset)) return TB_ERR_INPUT;
+    for (int k = 0; k < r->o.n_check_subsets; k++)
+        if (tb_subset_parse(r->o.check_subset[k])) return TB_ERR_INPUT;
     return tb_robot_validate(&r->o.robot, "discover: robot");
 }
 
-// Reads every trial and numbers the groups (patterns) in order of appearance.
+// Reads every trial (of the subset, if one is set) and numbers the groups
+// (patterns) in order of appearance.
 static tb_status load_campaign(discovery_run *r)
 {
     const tb_manifest *man = r->man;
@@ -230,7 +290,6 @@ static tb_status load_campaign(discovery_run *r)
     c->robot = r->o.robot;
     c->rtol = r->o.rtol > 0 ? r->o.rtol : 1e-7;
     c->threads = r->o.threads;
-    c->n = (int)man->n;
     c->tr = calloc(man->n, sizeof *c->tr);
     r->train = malloc(man->n * sizeof *r->train);
     r->test = malloc(man->n * sizeof *r->test);
@@ -238,14 +297,18 @@ static tb_status load_campaign(discovery_run *r)
     if (!c->tr || !r->train || !r->test || !r->out->trials) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     tb_status st = TB_OK;
     for (size_t i = 0; i < man->n && st == TB_OK; i++) {
-        st = load_trial(&man->trials[i], (int)i, r->o.max_duration_s, &c->tr[i]);
-        if (st == TB_OK && c->tr[i].n > c->nmax) c->nmax = c->tr[i].n;
+        if (r->o.subset[0] && !tb_subset_match(r->o.subset, &man->trials[i])) continue;
+        st = load_trial(&man->trials[i], (int)i, r->o.max_duration_s, &c->tr[c->n]);
+        if (st == TB_OK && c->tr[c->n].n > c->nmax) c->nmax = c->tr[c->n].n;
+        c->n++;
     }
     if (st) return st;
+    if (c->n == 0) return tb_fail(TB_ERR_INPUT, "discover: --subset %s matches no trial of %s", r->o.subset, man->path);
     for (int i = 0; i < c->n; i++) {
+        const char *gi = man->trials[c->tr[i].index].group;
         c->tr[i].group = -1;
         for (int k = 0; k < i; k++)
-            if (strcmp(man->trials[k].group, man->trials[i].group) == 0) { c->tr[i].group = c->tr[k].group; break; }
+            if (strcmp(man->trials[c->tr[k].index].group, gi) == 0) { c->tr[i].group = c->tr[k].group; break; }
         if (c->tr[i].group < 0) c->tr[i].group = c->ngroups++;
     }
     return TB_OK;
@@ -281,8 +344,10 @@ static tb_status hold_out_split(discovery_run *r)
         char name[256];
         snprintf(name, sizeof name, "%.*s", (int)(len < sizeof name ? len : sizeof name - 1), p);
         bool known = false;
-        for (int i = 0; i < c->n && !known; i++)
-            known = strcmp(man->trials[i].id, name) == 0 || strcmp(man->trials[i].group, name) == 0;
+        for (int i = 0; i < c->n && !known; i++) {
+            const tb_trial *row = &man->trials[c->tr[i].index];
+            known = strcmp(row->id, name) == 0 || strcmp(row->group, name) == 0;
+        }
         if (!known)
             return tb_fail(TB_ERR_INPUT, "discover: --holdout split: '%s' is no usable trial id or group of %s", name, man->path);
         if (!e) break;
@@ -290,7 +355,8 @@ static tb_status hold_out_split(discovery_run *r)
     }
     int held = 0;
     for (int i = 0; i < c->n; i++) {
-        c->tr[i].heldout = in_list(split, man->trials[i].id) || in_list(split, man->trials[i].group);
+        const tb_trial *row = &man->trials[c->tr[i].index];
+        c->tr[i].heldout = in_list(split, row->id) || in_list(split, row->group);
         held += c->tr[i].heldout;
     }
     if (held == 0 || held == c->n)
@@ -363,6 +429,7 @@ static tb_status fit_base_model(discovery_run *r)
         int np;
         candidate_desc(r, TB_EFFECT_NONE, d, &np);
         dz_fit_result fr;
+        dz_progress_fit(&r->pg, "step 1", "base model");
         if ((st = dz_fit(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr))) return st;
         dz_base_values(&base, cb->base);
         for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = i < r->nb ? fr.se[i] : 0;
@@ -473,6 +540,8 @@ static tb_status fit_candidates(discovery_run *r)
         if (!ca->identifiable) continue;
         dz_params p;
         dz_fit_result fr;
+        dz_progress_expect(&r->pg, 2 * (TB_EFFECT_COUNT - e) + 2 * r->c.ngroups);
+        dz_progress_fit(&r->pg, "step 1", tb_effect_name((tb_effect_id)e));
         tb_status st = fit_two_starts(r, (tb_effect_id)e, &p, &fr);
         if (st) return st;
         store_candidate(r, (tb_effect_id)e, &p, &fr);
@@ -563,19 +632,11 @@ static void score_candidates(discovery_run *r)
         ca->aicc = ne * log(ca->rss_m2 / nobs) + 2 * k + (ne - k - 1 > 0 ? 2 * k * (k + 1) / (ne - k - 1) : INFINITY);
         ca->bic = ne * log(ca->rss_m2 / nobs) + k * log(ne);
         if (e == 0) continue;
-        // Nested F test with the candidate's own effective sample size;
-        // numerator and denominator both count n_eff independent residuals.
-        // F = (dRSS/q) / (RSS1/dof) counts N residuals; correlated residuals
-        // inflate the numerator by about N/n_eff, so both the statistic and
-        // its denominator degrees of freedom are scaled by n_eff/N.
-        double q = ca->np, ne1 = ca->n_eff, dof = nobs - (k - 1) - 3.0 * r->ntrain;
-        double dof2 = dof * ne1 / nobs;
-        if (dof2 < 1) dof2 = 1;
+        // Nested F test with the candidate's own effective sample size.
+        ca->p_value = dz_nested_p(b0->rss_m2, ca->rss_m2, nobs, ca->n_eff, ca->np, ca->k - 1, r->ntrain, &ca->f_stat);
         double drss = b0->rss_m2 - ca->rss_m2;
-        ca->f_stat = drss > 0 ? (drss / q) / (ca->rss_m2 / dof) * (ne1 / nobs) : 0;
-        ca->p_value = gsl_cdf_fdist_Q(ca->f_stat, q, dof2);
-        double lr = drss > 0 ? ne1 * log(b0->rss_m2 / ca->rss_m2) : 0;
-        ca->lr_p_value = gsl_cdf_chisq_Q(lr, q);
+        double lr = drss > 0 ? ca->n_eff * log(b0->rss_m2 / ca->rss_m2) : 0;
+        ca->lr_p_value = gsl_cdf_chisq_Q(lr, ca->np);
         ca->reduction_pct = 100 * (1 - ca->heldout_rms_m / b0->heldout_rms_m);
         ca->significant = ca->p_value < r->o.alpha / (r->nfit > 0 ? r->nfit : 1);
         ca->improves = ca->reduction_pct >= r->o.min_gain_pct;
@@ -603,8 +664,88 @@ static void select_effect(discovery_run *r)
             out->indist[e] = out->indist[best] = true;
 }
 
+// At least this many training residuals per fitted parameter (model and
+// pose): fewer cannot determine the parameters, let alone test them.
+#define MIN_RESIDUALS_PER_PARAM 20
+
+// Refuses a campaign too small for the parameters of the largest model of
+// the leading step.
+static tb_status check_campaign_size(discovery_run *r)
+{
+    size_t nres = 0;
+    for (int i = 0; i < r->ntrain; i++) nres += 2 * r->c.tr[r->train[i]].n;
+    int npmax = 0;
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if ((r->o.effects_mask & (1u << e)) && tb_effect_nparams((tb_effect_id)e) > npmax) npmax = tb_effect_nparams((tb_effect_id)e);
+    const int nb = r->o.fit_base ? (r->o.fit_tail_depth ? 4 : 3) : 0;
+    const int k = nb + npmax + 3 * r->ntrain;
+    if (r->ntrain > 0 && nres >= (size_t)MIN_RESIDUALS_PER_PARAM * (size_t)k) return TB_OK;
+    return tb_fail(TB_ERR_INPUT, "discover: the campaign is too small: %d training trials give %zu residuals (2 per "
+                   "sample) for %d parameters (%d model + 3 pose per trial); at least %d residuals per parameter (%d) are "
+                   "needed: add or lengthen trials", r->ntrain, nres, k, nb + npmax, MIN_RESIDUALS_PER_PARAM,
+                   MIN_RESIDUALS_PER_PARAM * k);
+}
+
+// Further steps after the leading effect, the backward check and the
+// resampled stability (analysis/extend.c).
+static tb_status extend_model(discovery_run *r)
+{
+    dz_ext_ctx x = {.c = &r->c, .man = r->man, .o = &r->o, .train = r->train, .test = r->test, .ntrain = r->ntrain,
+                    .ntest = r->ntest, .by_pattern = r->mode == TB_HOLDOUT_PATTERN, .nb = r->nb, .nfit = r->nfit,
+                    .fitted = r->fitted, .pg = &r->pg};
+    tb_subset_answer *all = &r->out->leading_by_subset[r->out->n_subsets++];
+    memset(all, 0, sizeof *all);
+    snprintf(all->subset, sizeof all->subset, "all");
+    // The folds answer for the leading cause unless subsets are declared.
+    tb_status st = dz_extend(&x, r->out, r->o.n_check_subsets == 0, &r->extended);
+    snprintf(all->effect, sizeof all->effect, "%s", tb_effect_name(r->out->effect));
+    return st;
+}
+
+// The leading cause on each declared subset: the leading step alone, warm
+// from the full set's base coefficients.
+static void check_subsets(discovery_run *r)
+{
+    tb_discovery *out = r->out;
+    for (int k = 0; k < r->o.n_check_subsets; k++) {
+        tb_discover_opts so = r->o;
+        snprintf(so.subset, sizeof so.subset, "%s", r->o.check_subset[k]);
+        so.n_check_subsets = 0;
+        so.max_steps = 1;
+        so.stability = so.progress = so.verbose = false;
+        so.plot_dir[0] = '\0';
+        so.robot.cd = r->fitted[0].cd;
+        so.robot.kd_kgm2 = r->fitted[0].kd;
+        so.robot.cl_beta = r->fitted[0].cl;
+        so.robot.tail_depth_m = r->fitted[0].tail_d;
+        dz_progress_fit(&r->pg, "subsets", so.subset);
+        tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];
+        memset(a, 0, sizeof *a);
+        snprintf(a->subset, sizeof a->subset, "%s", so.subset);
+        tb_discovery d;
+        if (tb_discover(r->man, &so, &d) == TB_OK) {
+            snprintf(a->effect, sizeof a->effect, "%s", tb_effect_name(d.effect));
+            tb_discovery_free(&d);
+        } else {
+            snprintf(a->effect, sizeof a->effect, "?");
+            snprintf(a->skipped, sizeof a->skipped, "%s", tb_last_error());
+        }
+    }
+}
+
+// The leading cause is stable when every subset that ran names the whole set's.
+static void judge_leading(discovery_run *r)
+{
+    tb_discovery *out = r->out;
+    out->leading_stable = true;
+    for (int k = 1; k < out->n_subsets; k++)
+        if (!out->leading_by_subset[k].skipped[0] && strcmp(out->leading_by_subset[k].effect, out->leading_by_subset[0].effect))
+            out->leading_stable = false;
+}
+
 static void end_run(discovery_run *r, tb_status st)
 {
+    dz_progress_end(&r->pg);
     campaign_free(&r->c);
     free(r->train);
     free(r->test);
@@ -617,13 +758,16 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
     tb_status st = start_run(&r, man, opts, out);
     if (st == TB_OK) st = load_campaign(&r);
     if (st == TB_OK) st = choose_heldout(&r);
+    if (st == TB_OK) st = check_campaign_size(&r);
     if (st == TB_OK) st = fit_base_model(&r);
     if (st == TB_OK) st = fit_candidates(&r);
     if (st == TB_OK) st = heldout_errors(&r);
     if (st == TB_OK) score_candidates(&r);
     if (st == TB_OK) select_effect(&r);
-    if (st == TB_OK)
-        st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.fitted[out->effect], out, r.o.plot_dir);
+    if (st == TB_OK) st = extend_model(&r);
+    if (st == TB_OK) check_subsets(&r);
+    if (st == TB_OK) judge_leading(&r);
+    if (st == TB_OK) st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o.plot_dir);
     if (st == TB_OK) {
         out->simulations = r.c.nsim;
         out->elapsed_s = now_s() - r.t0;
@@ -736,6 +880,56 @@ static void json_data(tb_json *j, const tb_discovery *d)
     tb_json_end(j, '}');
 }
 
+static void json_step(tb_json *j, const tb_ext_step *s)
+{
+    tb_json_obj(j, NULL);
+    bool term = s->kind == TB_STEP_TERM;
+    tb_json_str(j, "kind", term ? "term" : "effect");
+    if (term) {
+        tb_json_str(j, "equation", s->equation);
+        tb_json_str(j, "term", s->term);
+    } else {
+        tb_json_str(j, "effect", tb_effect_name(s->effect));
+    }
+    for (int se = 0; se < 2; se++) {
+        tb_json_obj(j, se ? "params_se" : "params");
+        for (int i = 0; i < s->np; i++)
+            tb_json_num(j, term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
+        tb_json_end(j, '}');
+    }
+    tb_json_num(j, "p_value", s->p_value);
+    tb_json_num(j, "heldout_rms_m", s->heldout_rms_m);
+    tb_json_num(j, "reduction_pct", s->reduction_pct);
+    tb_json_num(j, "stability", s->stability);
+    if (term) tb_json_str(j, "meaning", s->meaning);
+    tb_json_end(j, '}');
+}
+
+// The extended model, the stability of its steps and of the leading cause.
+static void json_extension(tb_json *j, const tb_discovery *d)
+{
+    tb_json_arr(j, "extension");
+    for (int k = 0; k < d->n_steps; k++) json_step(j, &d->steps[k]);
+    tb_json_end(j, ']');
+    tb_json_str(j, "extension_note", d->extension_note);
+    tb_json_obj(j, "resampling");
+    tb_json_str(j, "method", d->resampling);
+    tb_json_int(j, "resamples", d->n_resamples);
+    tb_json_str(j, "skipped", d->resamples_skipped);
+    tb_json_end(j, '}');
+    tb_json_bool(j, "leading_stable", d->leading_stable);
+    tb_json_arr(j, "leading_by_subset");
+    for (int k = 0; k < d->n_subsets; k++) {
+        const tb_subset_answer *a = &d->leading_by_subset[k];
+        tb_json_obj(j, NULL);
+        tb_json_str(j, "subset", a->subset);
+        tb_json_str(j, "effect", a->effect);
+        if (a->skipped[0]) tb_json_str(j, "skipped", a->skipped);
+        tb_json_end(j, '}');
+    }
+    tb_json_end(j, ']');
+}
+
 static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *d)
 {
     tb_json_arr(j, "trials");
@@ -780,6 +974,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_arr(&j, "candidates");
     for (int e = 1; e < TB_EFFECT_COUNT; e++) json_candidate(&j, &d->cand[e], b0);
     tb_json_end(&j, ']');
+    json_extension(&j, d);
     tb_json_str(&j, "residual_signature", d->signature);
     json_verdicts(&j, d);
     json_base_model(&j, d);

@@ -108,6 +108,12 @@ void dz_effect_start(tb_effect_id e, dz_params *p)
     for (int i = 0; i < tb_effect_nparams(e); i++) *field(p, &EFFECTS[e].pd[i]) = EFFECTS[e].start[i];
 }
 
+void dz_effect_off(tb_effect_id e, dz_params *p)
+{
+    dz_params none = {.fx = tb_effects_none()};
+    for (int i = 0; i < tb_effect_nparams(e); i++) *field(p, &EFFECTS[e].pd[i]) = *field(&none, &EFFECTS[e].pd[i]);
+}
+
 void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS])
 {
     v[0] = p->cd;

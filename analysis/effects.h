@@ -26,6 +26,8 @@ void dz_desc_add_effect(tb_effect_id e, dz_pdesc *d, int *np);
 // Sets effect e's parameters in *p to their start values (the effect off, or
 // a typical size where "off" is a boundary).
 void dz_effect_start(tb_effect_id e, dz_params *p);
+// Switches effect e off in *p (its parameters as in tb_effects_none()).
+void dz_effect_off(tb_effect_id e, dz_params *p);
 // Reads the base coefficients of p in the order of dz_base_pdesc.
 void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS]);
 

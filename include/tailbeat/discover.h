@@ -38,6 +38,8 @@ typedef enum tb_effect_id {
 } tb_effect_id;
 
 #define TB_EFFECT_MAX_PARAMS 2
+#define TB_MAX_STEPS 4       ///< steps of the extended model at most
+#define TB_MAX_SUBSETS 8     ///< declared subsets checked for the leading cause at most
 #define TB_BASE_NPARAMS 4  ///< C_D, K_D (kg m^2), C_Lbeta (1/rad), tail depth d (m)
 
 /// "none", "current", "servo_lag", ... (never NULL).
@@ -53,6 +55,13 @@ const char *tb_effect_param_name(tb_effect_id e, int i);
 void tb_effect_set(tb_effect_id e, const double *params, tb_effects *fx);
 /// Reads the effect's parameters back from `fx`.
 void tb_effect_get(tb_effect_id e, const tb_effects *fx, double *params);
+
+/// Checks a subset specification KEY=V1,V2,... where KEY is amp_deg, bias_deg,
+/// freq_hz (numbers, matched to 1e-6), group or trial (names). TB_ERR_INPUT
+/// with the reason when it is malformed.
+tb_status tb_subset_parse(const char *spec);
+/// True when the manifest row matches a specification tb_subset_parse accepts.
+bool tb_subset_match(const char *spec, const tb_trial *row);
 
 /// How the held-out trials are chosen.
 typedef enum tb_holdout_mode {
@@ -80,6 +89,13 @@ typedef struct tb_discover_opts {
     unsigned effects_mask;     ///< candidates to try (bit 1<<id; default all)
     bool verbose;              ///< progress on stderr
     char plot_dir[1024];       ///< when set, SVG plots of the residual analysis go here (created)
+    int max_steps;             ///< extension steps at most (default TB_MAX_STEPS; 1: the leading effect only)
+    bool stability;            ///< repeat the selection on resamples for each step's stability (default true)
+    bool progress;             ///< a progress line on stderr (step, candidate, time elapsed and left; default false,
+                               ///< the CLI sets it on a terminal)
+    char subset[256];          ///< only the trials matching KEY=V1,V2,... (see tb_subset_parse; "" = all)
+    int n_check_subsets;       ///< name the leading cause on each of these subsets too (leading_by_subset)
+    char check_subset[TB_MAX_SUBSETS][256];
 } tb_discover_opts;
 
 tb_discover_opts tb_discover_opts_default(void);
@@ -125,6 +141,34 @@ typedef struct tb_trial_residual {
     double turn_meas_rad, turn_model_rad; ///< net heading change of the cycle-averaged track
 } tb_trial_residual;
 
+/// Kind of an extension step.
+typedef enum tb_step_kind {
+    TB_STEP_EFFECT,            ///< a listed effect
+    TB_STEP_TERM               ///< a term of the open library
+} tb_step_kind;
+
+/// One step of the extended model (shared/formats.md "Extension of the model").
+typedef struct tb_ext_step {
+    tb_step_kind kind;
+    tb_effect_id effect;       ///< TB_STEP_EFFECT: the effect
+    char equation[8];          ///< TB_STEP_TERM: "surge", "sway" or "yaw"
+    char term[64];             ///< TB_STEP_TERM: the term as formats.md writes it ("v*abs(v)")
+    char meaning[256];         ///< TB_STEP_TERM: what the term is physically
+    int np;
+    double params[TB_EFFECT_MAX_PARAMS], params_se[TB_EFFECT_MAX_PARAMS]; ///< in the final extended model
+    double p_value;            ///< nested F test when the step was added, against the model before it
+    double heldout_rms_m;      ///< held-out RMS error of the model up to this step
+    double reduction_pct;      ///< cumulative held-out reduction against the base model
+    double stability;          ///< fraction of resamples that select this step (NaN: none could be made)
+} tb_ext_step;
+
+/// The leading cause named on one subset of the trials.
+typedef struct tb_subset_answer {
+    char subset[256];          ///< "all", a declared subset, or a resample ("without pattern p3")
+    char effect[64];           ///< the leading step's name ("none" when nothing is supported)
+    char skipped[256];         ///< why the subset could not be run ("" when it was)
+} tb_subset_answer;
+
 /// Result of tb_discover.
 typedef struct tb_discovery {
     tb_effect_id effect;       ///< the named effect, or TB_EFFECT_NONE
@@ -143,6 +187,15 @@ typedef struct tb_discovery {
     char signature[2048];
     char base_desc[256];
     tb_trial_residual *trials; ///< n_trials rows
+    int n_steps;               ///< the extended model: n_steps steps in the order added (0: none supported)
+    tb_ext_step steps[TB_MAX_STEPS];
+    char extension_note[512];  ///< steps dropped by the backward check, why the extension stopped
+    int n_resamples;           ///< resamples the stability was measured on
+    char resampling[256];      ///< how they were made
+    char resamples_skipped[512]; ///< folds skipped (named, with the reason)
+    bool leading_stable;       ///< every entry of leading_by_subset names the same leading cause
+    int n_subsets;
+    tb_subset_answer leading_by_subset[TB_MAX_SUBSETS + 16];
     double elapsed_s;
     long simulations;
 } tb_discovery;
@@ -169,6 +222,8 @@ typedef enum tb_synth_design {
 /// Generator options; start from tb_synth_opts_default().
 typedef struct tb_synth_opts {
     tb_effect_id effect;       ///< hidden effect (TB_EFFECT_NONE: none)
+    int nmore;                 ///< further hidden effects, on top of `effect` (default 0)
+    tb_effect_id more[TB_EFFECT_COUNT - 2]; ///< their parameters are drawn from the seed after the first's
     bool params_given;         ///< use `params` instead of drawing them from the seed
     double params[TB_EFFECT_MAX_PARAMS];
     unsigned long long seed;

@@ -6,6 +6,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "cli.h"
 #include "outfile.h"
@@ -13,7 +14,7 @@
 
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
-       O_PARAMS, O_JITTER, O_FITTAIL };
+       O_PARAMS, O_JITTER, O_FITTAIL, O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB };
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -40,7 +41,18 @@ static const char DISCOVER_HELP[] =
     "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
     "  --max-duration S    use at most S seconds of each trial (default 60)\n"
     "  --threads N         worker threads (default 1)\n"
-    "  --verbose           progress on stderr\n";
+    "  --max-steps N       extend the model by at most N steps (default 4; 1: the leading\n"
+    "                      effect only). Each further step is fitted together with the\n"
+    "                      earlier ones and must pass the same tests; a backward check then\n"
+    "                      drops steps the later ones made redundant\n"
+    "  --no-stability      skip the resampled selection (each step's stability)\n"
+    "  --subset KEY=V,...  only the trials with KEY (amp_deg, bias_deg, freq_hz, group,\n"
+    "                      trial) among the values\n"
+    "  --check-subset KEY=V,...  also name the leading cause on this subset (repeatable,\n"
+    "                      e.g. the two halves amp_deg=15,25 and amp_deg=20,30):\n"
+    "                      leading_stable says whether every subset agrees\n"
+    "  --quiet             no progress line (it is shown only when stderr is a terminal)\n"
+    "  --verbose           a line per fit on stderr\n";
 
 static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
 {
@@ -64,6 +76,26 @@ static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
     return true;
 }
 
+static void print_extension(FILE *f, const tb_discovery *d)
+{
+    fprintf(f, "extension: %s\n", d->n_steps ? "" : "none");
+    for (int k = 0; k < d->n_steps; k++) {
+        const tb_ext_step *s = &d->steps[k];
+        bool term = s->kind == TB_STEP_TERM;
+        fprintf(f, "  %d. %s%s%s:", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ": " : "", term ? s->term : "");
+        for (int i = 0; i < s->np; i++)
+            fprintf(f, " %s = %.6g +- %.2g", term ? "coef" : tb_effect_param_name(s->effect, i), s->params[i], s->params_se[i]);
+        fprintf(f, "; held-out %.2f mm (%.1f %%), stability %.2f\n", 1e3 * s->heldout_rms_m, s->reduction_pct, s->stability);
+        if (term && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
+    }
+    if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
+    fprintf(f, "leading cause %s:", d->leading_stable ? "stable" : "UNSTABLE");
+    for (int k = 0; k < d->n_subsets; k++)
+        fprintf(f, "%s %s -> %s", k ? ";" : "", d->leading_by_subset[k].subset,
+                d->leading_by_subset[k].skipped[0] ? "skipped" : d->leading_by_subset[k].effect);
+    fprintf(f, "\n");
+}
+
 static void print_text(FILE *f, const tb_discovery *d)
 {
     const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
@@ -84,6 +116,7 @@ static void print_text(FILE *f, const tb_discovery *d)
                 c->identifiable ? "" : "not identifiable ", d->indist[e] ? "indistinguishable " : "",
                 e && e == (int)d->effect ? "<- named" : "");
     }
+    print_extension(f, d);
     fprintf(f, "\n%s\n", d->signature);
 }
 
@@ -98,10 +131,13 @@ int tb_cmd_discover(int argc, char **argv)
         {"min-gain", required_argument, 0, O_GAIN}, {"threads", required_argument, 0, O_THREADS},
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
+        {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
+        {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
+        {"check-subset", required_argument, 0, O_CHECKSUB},
         {0, 0, 0, 0},
     };
     tb_discover_opts o = tb_discover_opts_default();
-    bool json = false;
+    bool json = false, quiet = false;
     const char *outpath = NULL, *table = NULL;
     long lv;
     int c;
@@ -141,10 +177,27 @@ int tb_cmd_discover(int argc, char **argv)
             if (!(o.max_duration_s > 0)) return tb_usage_error(cmd, "--max-duration must be > 0, got %g", o.max_duration_s);
             break;
         case O_VERBOSE: o.verbose = true; break;
+        case O_MAXSTEPS:
+            if (!tb_arg_int(cmd, "--max-steps", optarg, 1, TB_MAX_STEPS, &lv)) return TB_EXIT_USAGE;
+            o.max_steps = (int)lv;
+            break;
+        case O_NOSTAB: o.stability = false; break;
+        case O_QUIET: quiet = true; break;
+        case O_SUBSET:
+            if (tb_subset_parse(optarg)) return tb_usage_error(cmd, "--subset: %s", tb_last_error());
+            snprintf(o.subset, sizeof o.subset, "%s", optarg);
+            break;
+        case O_CHECKSUB:
+            if (tb_subset_parse(optarg)) return tb_usage_error(cmd, "--check-subset: %s", tb_last_error());
+            if (o.n_check_subsets >= TB_MAX_SUBSETS) return tb_usage_error(cmd, "--check-subset: at most %d", TB_MAX_SUBSETS);
+            snprintf(o.check_subset[o.n_check_subsets++], sizeof o.check_subset[0], "%s", optarg);
+            break;
         default: return tb_bad_option(cmd, c);
         }
     }
     if (optind + 1 != argc) return tb_usage_error(cmd, "expected one MANIFEST argument");
+    // The progress line is for a person watching a terminal, never for a log.
+    o.progress = !quiet && !o.verbose && isatty(STDERR_FILENO);
     tb_manifest man;
     tb_status st = tb_manifest_read(argv[optind], &man);
     if (st) return tb_report_error(cmd, st);
@@ -170,7 +223,7 @@ int tb_cmd_discover(int argc, char **argv)
 }
 
 static const char SYNTH_HELP[] =
-    "usage: tailbeat synth --effect NAME|none --seed N -o DIR [options]\n"
+    "usage: tailbeat synth --effect NAME[,NAME...]|none --seed N -o DIR [options]\n"
     "Writes a synthetic campaign made by the model with one hidden effect: DIR/manifest.csv,\n"
     "DIR/trials/*.csv (t,x,y,ok at ~30 Hz, labelled '# synthetic: true') and the truth in\n"
     "DIR/truth.json. The robot starts at rest in the water at a random pose and phase; the\n"
@@ -212,10 +265,27 @@ int tb_cmd_synth(int argc, char **argv)
         case 'h':
         case O_HELP: printf("%s", SYNTH_HELP); return TB_EXIT_OK;
         case 'o': dir = optarg; break;
-        case O_EFFECT:
-            if (tb_effect_parse(optarg, &o.effect)) return tb_usage_error(cmd, "%s", tb_last_error());
+        case O_EFFECT: {
+            // One effect, or several hidden together: --effect current,servo_lag.
+            char buf[256];
+            snprintf(buf, sizeof buf, "%s", optarg);
+            char *save = NULL;
+            o.nmore = 0;
+            int k = 0;
+            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save), k++) {
+                tb_effect_id e;
+                if (tb_effect_parse(tok, &e)) return tb_usage_error(cmd, "%s", tb_last_error());
+                if (k > 0 && (e == TB_EFFECT_NONE || o.effect == TB_EFFECT_NONE))
+                    return tb_usage_error(cmd, "--effect: 'none' cannot be combined with other effects");
+                for (int j = -1; j < o.nmore && k > 0; j++)
+                    if ((j < 0 ? o.effect : o.more[j]) == e) return tb_usage_error(cmd, "--effect: '%s' is listed twice", tok);
+                if (k == 0) o.effect = e;
+                else o.more[o.nmore++] = e;
+            }
+            if (k == 0) return tb_usage_error(cmd, "--effect: no effect in '%s'", optarg);
             have_effect = true;
             break;
+        }
         case O_SEED: {
             // strtoull() would take "-1" (and wrap it) or an overflow (as ULLONG_MAX).
             char *end;
@@ -262,6 +332,7 @@ int tb_cmd_synth(int argc, char **argv)
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     if (!dir) return tb_usage_error(cmd, "-o DIR is required");
     if (!have_effect) return tb_usage_error(cmd, "--effect NAME|none is required");
+    if (o.params_given && o.nmore > 0) return tb_usage_error(cmd, "--params takes the parameters of one effect only");
     // Every parameter of the effect, or none: a missing one must not silently become 0.
     if (o.params_given && nparams != tb_effect_nparams(o.effect)) {
         char names[128] = "";

@@ -1,0 +1,596 @@
+// Compositional extension of the model: the step loop, the backward check
+// and the resampled stability of every step (see extend.h).
+#include "extend.h"
+
+#include <gsl/gsl_cdf.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "effects.h"
+
+#define EXT_TOP 2          // screened candidates refitted jointly at each step
+#define EXT_SCREEN_ITER 6  // iterations of a screening fit (the candidate's own parameters only)
+#define EXT_NEAR_MISS 10   // contenders in the resamples: p below this many thresholds and at least
+                           // half the held-out gain required (others cannot win on less data)
+#define EXT_MAX_CONT 4     // contenders per step kept for the resamples
+#define EXT_MAX_FOLDS 8    // resamples at most (patterns are pooled into this many folds)
+#define EXT_FOLD_ITER 3    // iterations of a warm refit in a resample (from the optimum on all the data)
+
+// A candidate step: a listed effect (a library term is one more kind).
+typedef struct ext_cand {
+    tb_step_kind kind;
+    tb_effect_id effect;
+} ext_cand;
+
+// A model of the extension: the base model plus steps, as fitted.
+typedef struct ext_model {
+    int nsteps;
+    ext_cand step[TB_MAX_STEPS];
+    dz_params p;
+    dz_fit_result fr;       // value/se/vif over the base coefficients then each step's parameters
+    double heldout_rms_m;
+    double p_value;         // nested test of its last step against the model before it
+} ext_model;
+
+// State of one extension.
+typedef struct ext_run {
+    const dz_ext_ctx *x;
+    tb_discovery *out;
+    ext_model m[TB_MAX_STEPS + 1];   // m[k]: the model after k steps
+    int nsteps;
+    ext_model cont[TB_MAX_STEPS][EXT_MAX_CONT]; // contenders at each step (cont[k][0] the winner)
+    int ncont[TB_MAX_STEPS];
+    double alpha_step[TB_MAX_STEPS]; // Bonferroni threshold of each step
+    int *idx_a, *idx_b;              // scratch index lists (c->n)
+    char why_stop[256];
+} ext_run;
+
+double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat)
+{
+    double dof = nobs - np1 - 3.0 * ntrain;
+    double dof2 = dof * n_eff1 / nobs;
+    if (dof2 < 1) dof2 = 1;
+    double drss = rss0 - rss1;
+    double f = drss > 0 ? (drss / q) / (rss1 / dof) * (n_eff1 / nobs) : 0;
+    if (f_stat) *f_stat = f;
+    return gsl_cdf_fdist_Q(f, q, dof2);
+}
+
+// --- candidates ----------------------------------------------------------------------
+
+static int cand_np(const ext_cand *k) { return tb_effect_nparams(k->effect); }
+
+static const char *cand_name(const ext_cand *k) { return tb_effect_name(k->effect); }
+
+static bool same_cand(const ext_cand *a, const ext_cand *b) { return a->kind == b->kind && a->effect == b->effect; }
+
+static void cand_desc(const ext_cand *k, dz_pdesc *d, int *np) { dz_desc_add_effect(k->effect, d, np); }
+
+static void cand_start(const ext_cand *k, dz_params *p) { dz_effect_start(k->effect, p); }
+
+static void cand_off(const ext_cand *k, dz_params *p) { dz_effect_off(k->effect, p); }
+
+static bool in_model(const ext_model *m, const ext_cand *k)
+{
+    for (int i = 0; i < m->nsteps; i++)
+        if (same_cand(&m->step[i], k)) return true;
+    return false;
+}
+
+// Free parameters of a model: the fitted base coefficients, then each step's.
+static int model_desc(const ext_run *r, const ext_model *m, dz_pdesc *d)
+{
+    int np = 0;
+    dz_desc_add_base(r->x->nb, d, &np);
+    for (int i = 0; i < m->nsteps; i++) cand_desc(&m->step[i], d, &np);
+    return np;
+}
+
+static int model_np(const ext_run *r, const ext_model *m)
+{
+    int np = r->x->nb;
+    for (int i = 0; i < m->nsteps; i++) np += cand_np(&m->step[i]);
+    return np;
+}
+
+static double aicc(const dz_fit_result *fr, double n_eff, int np)
+{
+    double k = np + 1, nobs = (double)fr->nobs;
+    return n_eff * log(fr->rss / nobs) + 2 * k + (n_eff - k - 1 > 0 ? 2 * k * (k + 1) / (n_eff - k - 1) : INFINITY);
+}
+
+// --- fits and held-out errors ------------------------------------------------------------
+
+// Fits every free parameter of m on the trials idx, from m->p.
+static tb_status fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, int max_iter)
+{
+    dz_pdesc d[DZ_MAXP];
+    int np = model_desc(r, m, d);
+    if (np == 0) {
+        memset(&m->fr, 0, sizeof m->fr);
+        size_t ns;
+        tb_status st = dz_score(r->x->c, idx, nidx, &m->p, &m->fr.rss, &ns, &m->fr.rho1);
+        m->fr.nobs = 2 * ns;
+        m->fr.n_eff = dz_n_eff(m->fr.nobs, m->fr.rho1, 3 * nidx);
+        return st;
+    }
+    return dz_fit(r->x->c, idx, nidx, &m->p, np, d, max_iter, &m->fr);
+}
+
+// Squared 2-D error of p on the trials idx.
+static tb_status score_on(ext_run *r, const dz_params *p, const int *idx, int nidx, double *ss, size_t *n)
+{
+    *ss = 0;
+    *n = 0;
+    return nidx ? dz_score(r->x->c, idx, nidx, p, ss, n, NULL) : TB_OK;
+}
+
+// Held-out RMS error of a model fitted on the full training set: on the
+// test trials, or by leave-one-pattern-out refits (warm, fewer iterations).
+static tb_status heldout_error(ext_run *r, ext_model *m)
+{
+    const dz_ext_ctx *x = r->x;
+    double ss = 0, s;
+    size_t nn = 0, n;
+    tb_status st = TB_OK;
+    if (!x->by_pattern) {
+        st = score_on(r, &m->p, x->test, x->ntest, &ss, &nn);
+    } else {
+        for (int g = 0; g < x->c->ngroups && st == TB_OK; g++) {
+            int ntr = 0, nte = 0;
+            for (int i = 0; i < x->c->n; i++) {
+                if (x->c->tr[i].group == g) r->idx_b[nte++] = i;
+                else r->idx_a[ntr++] = i;
+            }
+            ext_model mg = *m;
+            if (ntr > 0 && (st = fit_model(r, &mg, r->idx_a, ntr, x->o->max_iter / 3 + 3))) break;
+            st = score_on(r, &mg.p, r->idx_b, nte, &s, &n);
+            ss += s;
+            nn += n;
+        }
+    }
+    m->heldout_rms_m = nn ? sqrt(ss / (double)nn) : NAN;
+    return st;
+}
+
+// The model m plus candidate k, its parameters at their start values.
+static ext_model with_step(const ext_model *m, const ext_cand *k)
+{
+    ext_model e = *m;
+    e.step[e.nsteps++] = *k;
+    cand_start(k, &e.p);
+    return e;
+}
+
+// --- the step loop -------------------------------------------------------------------------
+
+// The leading step and the base model, as the leading-step discovery fitted them.
+static void seed_models(ext_run *r)
+{
+    const tb_discovery *out = r->out;
+    const int nb = r->x->nb;
+    for (int k = 0; k <= (out->effect ? 1 : 0); k++) {
+        tb_effect_id e = k ? out->effect : TB_EFFECT_NONE;
+        const tb_candidate *ca = &out->cand[e];
+        ext_model *m = &r->m[k];
+        memset(m, 0, sizeof *m);
+        m->p = r->x->fitted[e];
+        if (k) m->step[m->nsteps++] = (ext_cand){TB_STEP_EFFECT, e};
+        m->fr.np = nb + ca->np;
+        for (int i = 0; i < nb; i++) { m->fr.value[i] = ca->base[i]; m->fr.se[i] = ca->base_se[i]; }
+        for (int i = 0; i < ca->np; i++) {
+            m->fr.value[nb + i] = ca->params[i];
+            m->fr.se[nb + i] = ca->params_se[i];
+            m->fr.vif[nb + i] = ca->vif[i];
+        }
+        m->fr.rss = ca->rss_m2;
+        m->fr.nobs = out->n_obs;
+        m->fr.rho1 = ca->rho1;
+        m->fr.n_eff = ca->n_eff;
+        m->heldout_rms_m = ca->heldout_rms_m;
+        m->p_value = k ? ca->p_value : NAN;
+    }
+    r->nsteps = out->effect ? 1 : 0;
+    // Contenders of the leading step, for the resamples: the winner and the
+    // near misses.
+    double thr = r->x->o->alpha / (r->x->nfit > 0 ? r->x->nfit : 1);
+    r->alpha_step[0] = thr;
+    if (out->effect) r->cont[0][r->ncont[0]++] = r->m[1];
+    for (int e = 1; e < TB_EFFECT_COUNT && r->ncont[0] < EXT_MAX_CONT; e++) {
+        const tb_candidate *ca = &out->cand[e];
+        if (e == (int)out->effect || !ca->fitted || !ca->identifiable || !(ca->p_value < EXT_NEAR_MISS * thr) ||
+            !(ca->reduction_pct >= 0.5 * r->x->o->min_gain_pct))
+            continue;
+        ext_model *m = &r->cont[0][r->ncont[0]++];
+        *m = r->m[0];
+        m->step[m->nsteps++] = (ext_cand){TB_STEP_EFFECT, (tb_effect_id)e};
+        m->p = r->x->fitted[e];
+    }
+}
+
+// Listed effects that can still join the model: fitted at the leading step
+// (allowed and identifiable), not yet in it, and within the fit's size.
+static int list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
+{
+    int n = 0;
+    for (int e = 1; e < TB_EFFECT_COUNT; e++) {
+        ext_cand k = {TB_STEP_EFFECT, (tb_effect_id)e};
+        const tb_candidate *ca = &r->out->cand[e];
+        if (!ca->fitted || !ca->identifiable || in_model(m, &k)) continue;
+        if (model_np(r, m) + cand_np(&k) > DZ_MAXP) continue;
+        out[n++] = k;
+    }
+    return n;
+}
+
+typedef struct screened {
+    ext_cand k;
+    double rss;
+    dz_params p;             // the screening fit (a warm start for the joint one)
+} screened;
+
+static int cmp_screened(const void *a, const void *b)
+{
+    double x = ((const screened *)a)->rss, y = ((const screened *)b)->rss;
+    return x < y ? -1 : x > y;
+}
+
+// A cheap ranking: each candidate's own parameters fitted with everything
+// else held at the current model's values (a few iterations).
+static tb_status screen(ext_run *r, const ext_model *m, screened *s, int n, const char *stage)
+{
+    const dz_ext_ctx *x = r->x;
+    for (int i = 0; i < n; i++) {
+        dz_pdesc d[DZ_MAXP];
+        int np = 0;
+        cand_desc(&s[i].k, d, &np);
+        ext_model e = with_step(m, &s[i].k);
+        dz_fit_result fr;
+        dz_progress_fit(x->pg, stage, cand_name(&s[i].k));
+        tb_status st = dz_fit(x->c, x->train, x->ntrain, &e.p, np, d, EXT_SCREEN_ITER, &fr);
+        if (st) return st;
+        s[i].rss = fr.rss;
+        s[i].p = e.p;
+    }
+    qsort(s, (size_t)n, sizeof *s, cmp_screened);
+    return TB_OK;
+}
+
+// Joint fit of the current model plus a screened candidate (from its
+// screening fit), its tests against the current model and its held-out
+// error. *pass: significant at thr, held-out gain, every new parameter determined.
+static tb_status try_candidate(ext_run *r, const ext_model *m, const screened *sc, double thr, const char *stage,
+                               ext_model *e, bool *pass)
+{
+    const dz_ext_ctx *x = r->x;
+    const ext_cand *k = &sc->k;
+    *e = with_step(m, k);
+    e->p = sc->p;
+    dz_progress_fit(x->pg, stage, cand_name(k));
+    // Every parameter but the new ones starts at its optimum: fewer iterations.
+    tb_status st = fit_model(r, e, x->train, x->ntrain, x->o->max_iter / 2 + 2);
+    if (st == TB_OK) st = heldout_error(r, e);
+    if (st) return st;
+    int np1 = model_np(r, e), q = cand_np(k);
+    e->p_value = dz_nested_p(m->fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, x->ntrain, NULL);
+    bool determined = true;
+    for (int i = np1 - q; i < np1; i++) determined &= e->fr.vif[i] < x->o->vif_max;
+    double gain = 100 * (1 - e->heldout_rms_m / m->heldout_rms_m);
+    *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined;
+    if (x->o->verbose)
+        fprintf(stderr, "discover: %s + %-12s RMS %.3f mm, p %.3g, held-out gain %.1f %%%s (%d iterations, %ld simulations)\n",
+                stage, cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), e->p_value, gain,
+                *pass ? " (passes)" : "", e->fr.iterations, x->c->nsim);
+    return TB_OK;
+}
+
+// One more step after r->nsteps: screen, refit the best few jointly, test;
+// the passing one with the best AICc is added (*added).
+static tb_status extend_once(ext_run *r, bool *added)
+{
+    const int k = r->nsteps;
+    const ext_model *m = &r->m[k];
+    *added = false;
+    screened s[TB_EFFECT_COUNT];
+    ext_cand ks[TB_EFFECT_COUNT];
+    int n = list_candidates(r, m, ks);
+    if (n == 0) {
+        snprintf(r->why_stop, sizeof r->why_stop, "no candidate left to add after step %d", k);
+        return TB_OK;
+    }
+    for (int i = 0; i < n; i++) s[i].k = ks[i];
+    char stage[32];
+    snprintf(stage, sizeof stage, "step %d", k + 1);
+    int top = n < EXT_TOP ? n : EXT_TOP;
+    dz_progress_expect(r->x->pg, n + top + 2 * r->x->c->ngroups);
+    tb_status st = screen(r, m, s, n, stage);
+    if (st) return st;
+    double thr = r->x->o->alpha / n; // Bonferroni over every candidate screened at this step
+    r->alpha_step[k] = thr;
+    ext_model fit[EXT_TOP];
+    bool pass[EXT_TOP];
+    double ne = INFINITY, best_rss = INFINITY;
+    for (int i = 0; i < top; i++) {
+        if ((st = try_candidate(r, m, &s[i], thr, stage, &fit[i], &pass[i]))) return st;
+        if (fit[i].fr.rss < best_rss) { best_rss = fit[i].fr.rss; ne = fit[i].fr.n_eff; }
+    }
+    int win = -1;
+    for (int i = 0; i < top; i++)
+        if (pass[i] && (win < 0 || aicc(&fit[i].fr, ne, model_np(r, &fit[i])) < aicc(&fit[win].fr, ne, model_np(r, &fit[win]))))
+            win = i;
+    if (win < 0) {
+        snprintf(r->why_stop, sizeof r->why_stop, "no further candidate passes the tests after step %d (best: %s, p %.2g)",
+                 k, cand_name(&s[0].k), fit[0].p_value);
+        return TB_OK;
+    }
+    r->m[k + 1] = fit[win];
+    r->nsteps++;
+    *added = true;
+    r->cont[k][r->ncont[k]++] = fit[win];
+    for (int i = 0; i < top && r->ncont[k] < EXT_MAX_CONT; i++)
+        if (i != win && fit[i].p_value < EXT_NEAR_MISS * thr &&
+            100 * (1 - fit[i].heldout_rms_m / m->heldout_rms_m) >= 0.5 * r->x->o->min_gain_pct)
+            r->cont[k][r->ncont[k]++] = fit[i];
+    return TB_OK;
+}
+
+static tb_status forward_steps(ext_run *r)
+{
+    int max_steps = r->x->o->max_steps > 0 ? r->x->o->max_steps : TB_MAX_STEPS;
+    if (max_steps > TB_MAX_STEPS) max_steps = TB_MAX_STEPS;
+    bool added = r->nsteps > 0;
+    while (added && r->nsteps < max_steps) {
+        tb_status st = extend_once(r, &added);
+        if (st) return st;
+    }
+    if (added && r->nsteps >= max_steps)
+        snprintf(r->why_stop, sizeof r->why_stop, "stopped at the limit of %d steps", max_steps);
+    return TB_OK;
+}
+
+// --- the backward check ------------------------------------------------------------------
+
+// The final model without step j, refitted (warm).
+static tb_status without_step(ext_run *r, const ext_model *m, int j, ext_model *red)
+{
+    *red = *m;
+    cand_off(&m->step[j], &red->p);
+    for (int i = j; i + 1 < m->nsteps; i++) red->step[i] = m->step[i + 1];
+    red->nsteps--;
+    dz_progress_fit(r->x->pg, "backward check", cand_name(&m->step[j]));
+    tb_status st = fit_model(r, red, r->x->train, r->x->ntrain, r->x->o->max_iter / 2 + 2);
+    return st ? st : heldout_error(r, red);
+}
+
+// Refits the models of the first k steps of the final one (after a drop the
+// forward pass's intermediate models are no longer nested in it).
+static tb_status refit_prefixes(ext_run *r)
+{
+    const ext_model *fin = &r->m[r->nsteps];
+    for (int k = r->nsteps - 1; k >= 1; k--) {
+        ext_model *m = &r->m[k];
+        *m = *fin;
+        for (int j = k; j < fin->nsteps; j++) cand_off(&fin->step[j], &m->p);
+        m->nsteps = k;
+        dz_progress_fit(r->x->pg, "refit", cand_name(&fin->step[k - 1]));
+        tb_status st = fit_model(r, m, r->x->train, r->x->ntrain, r->x->o->max_iter / 2 + 2);
+        if (st == TB_OK) st = heldout_error(r, m);
+        if (st) return st;
+        int q = cand_np(&m->step[k - 1]);
+        m->p_value = dz_nested_p(r->m[k - 1].fr.rss, m->fr.rss, (double)m->fr.nobs, m->fr.n_eff, q, model_np(r, m),
+                                 r->x->ntrain, NULL);
+    }
+    fin = &r->m[r->nsteps];
+    r->m[r->nsteps].p_value = dz_nested_p(r->m[r->nsteps - 1].fr.rss, fin->fr.rss, (double)fin->fr.nobs, fin->fr.n_eff,
+                                          cand_np(&fin->step[fin->nsteps - 1]), model_np(r, fin), r->x->ntrain, NULL);
+    return TB_OK;
+}
+
+// Every step but the last (which was tested with all others in) must still
+// pass the nested test (Bonferroni over the steps) and improve the held-out
+// error once the later steps are in; the weakest failing one is dropped and
+// the check repeated.
+static tb_status backward_check(ext_run *r)
+{
+    const dz_ext_ctx *x = r->x;
+    bool dropped = false;
+    while (r->nsteps >= 2) {
+        ext_model *fin = &r->m[r->nsteps];
+        dz_progress_expect(x->pg, r->nsteps - 1 + 2 * x->c->ngroups);
+        int worst = -1;
+        double worst_p = -1;
+        ext_model red, worst_red;
+        for (int j = 0; j + 1 < fin->nsteps; j++) {
+            tb_status st = without_step(r, fin, j, &red);
+            if (st) return st;
+            int q = cand_np(&fin->step[j]);
+            double p = dz_nested_p(red.fr.rss, fin->fr.rss, (double)fin->fr.nobs, fin->fr.n_eff, q, model_np(r, fin),
+                                   x->ntrain, NULL);
+            double gain = 100 * (1 - fin->heldout_rms_m / red.heldout_rms_m);
+            bool keep = p < x->o->alpha / fin->nsteps && gain >= x->o->min_gain_pct;
+            if (!keep && p > worst_p) { worst = j; worst_p = p; worst_red = red; }
+        }
+        if (worst < 0) break;
+        size_t len = strlen(r->out->extension_note);
+        snprintf(r->out->extension_note + len, sizeof r->out->extension_note - len,
+                 "%s%s dropped by the backward check (p %.2g once the later steps are in). ", len ? "" : "",
+                 cand_name(&fin->step[worst]), worst_p);
+        r->nsteps--;
+        r->m[r->nsteps] = worst_red;
+        dropped = true;
+    }
+    if (!dropped) return TB_OK;
+    // The resamples then test each remaining step on its own path.
+    for (int k = 0; k < r->nsteps; k++) r->ncont[k] = 0;
+    tb_status st = refit_prefixes(r);
+    for (int k = 0; k < r->nsteps; k++) r->cont[k][r->ncont[k]++] = r->m[k + 1];
+    return st;
+}
+
+// --- stability under resampling -----------------------------------------------------------
+
+// Fold f of nf: training trials without the patterns g % nf == f; held out:
+// the test trials and those patterns' trials. Names the fold in `name`.
+static void make_fold(ext_run *r, int f, int nf, int *ntr, int *nte, char *name, size_t cap)
+{
+    const dz_ext_ctx *x = r->x;
+    *ntr = *nte = 0;
+    for (int i = 0; i < x->ntrain; i++) {
+        int t = x->train[i];
+        if (x->c->tr[t].group % nf == f) r->idx_b[(*nte)++] = t;
+        else r->idx_a[(*ntr)++] = t;
+    }
+    for (int i = 0; i < x->ntest; i++) r->idx_b[(*nte)++] = x->test[i];
+    int len = snprintf(name, cap, "without pattern");
+    int ng = 0;
+    for (int g = f; g < x->c->ngroups; g += nf) {
+        for (int i = 0; i < x->c->n; i++)
+            if (x->c->tr[i].group == g) {
+                if (len < (int)cap) len += snprintf(name + len, cap - (size_t)len, "%s %s", ng ? "," : (nf < x->c->ngroups ? "s" : ""),
+                                                    x->man->trials[x->c->tr[i].index].group);
+                ng++;
+                break;
+            }
+    }
+}
+
+// Warm refit of `start` on the fold's training trials, and its error on the
+// fold's held-out trials.
+static tb_status fold_fit(ext_run *r, const ext_model *start, int ntr, int nte, ext_model *m)
+{
+    *m = *start;
+    dz_progress_fit(r->x->pg, "stability", m->nsteps ? cand_name(&m->step[m->nsteps - 1]) : "base model");
+    tb_status st = fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
+    double ss;
+    size_t n;
+    if (st == TB_OK) st = score_on(r, &m->p, r->idx_b, nte, &ss, &n);
+    if (st == TB_OK) m->heldout_rms_m = n ? sqrt(ss / (double)n) : NAN;
+    return st;
+}
+
+// Repeats the selection on one fold along the full-data path: at each step
+// the contenders are refitted and tested against the fold's model before it;
+// selected[k]: the fold picks step k's winner. `leading`: the fold's leading cause.
+static tb_status run_fold(ext_run *r, int ntr, int nte, bool *selected, char *leading, size_t cap)
+{
+    const dz_ext_ctx *x = r->x;
+    ext_model prev, fit[EXT_MAX_CONT];
+    tb_status st = fold_fit(r, &r->m[0], ntr, nte, &prev);
+    snprintf(leading, cap, "none");
+    int nk = r->nsteps > 0 ? r->nsteps : (r->ncont[0] > 0 ? 1 : 0);
+    for (int k = 0; k < nk && st == TB_OK; k++) {
+        int best = -1;
+        double ne = INFINITY, best_rss = INFINITY;
+        for (int j = 0; j < r->ncont[k] && st == TB_OK; j++) {
+            st = fold_fit(r, &r->cont[k][j], ntr, nte, &fit[j]);
+            if (fit[j].fr.rss < best_rss) { best_rss = fit[j].fr.rss; ne = fit[j].fr.n_eff; }
+        }
+        if (st) break;
+        for (int j = 0; j < r->ncont[k]; j++) {
+            const ext_model *e = &fit[j];
+            int np1 = model_np(r, e), q = cand_np(&e->step[e->nsteps - 1]);
+            double p = dz_nested_p(prev.fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, ntr, NULL);
+            bool pass = p < r->alpha_step[k] && 100 * (1 - e->heldout_rms_m / prev.heldout_rms_m) >= x->o->min_gain_pct;
+            if (pass && (best < 0 || aicc(&e->fr, ne, np1) < aicc(&fit[best].fr, ne, model_np(r, &fit[best])))) best = j;
+        }
+        if (k < r->nsteps) selected[k] = best == 0;
+        if (k == 0 && best >= 0) snprintf(leading, cap, "%s", cand_name(&fit[best].step[fit[best].nsteps - 1]));
+        if (k < r->nsteps) prev = fit[0];
+    }
+    return st;
+}
+
+// Each step's stability over the folds; the folds' leading causes.
+static tb_status resample_stability(ext_run *r, bool fold_answers)
+{
+    const dz_ext_ctx *x = r->x;
+    tb_discovery *out = r->out;
+    int nf = x->c->ngroups < EXT_MAX_FOLDS ? x->c->ngroups : EXT_MAX_FOLDS;
+    int nsel[TB_MAX_STEPS] = {0}, done = 0;
+    int per_fold = 1;
+    for (int k = 0; k < TB_MAX_STEPS; k++) per_fold += r->ncont[k];
+    tb_status st = TB_OK;
+    for (int f = 0; f < nf && st == TB_OK; f++) {
+        int ntr, nte;
+        char name[200], leading[64];
+        make_fold(r, f, nf, &ntr, &nte, name, sizeof name);
+        dz_progress_expect(x->pg, (nf - f) * per_fold);
+        if (ntr == 0) {
+            size_t len = strlen(out->resamples_skipped);
+            snprintf(out->resamples_skipped + len, sizeof out->resamples_skipped - len, "%s%s: no training trials left",
+                     len ? "; " : "", name);
+            continue;
+        }
+        bool sel[TB_MAX_STEPS] = {false};
+        if ((st = run_fold(r, ntr, nte, sel, leading, sizeof leading))) break;
+        done++;
+        for (int k = 0; k < r->nsteps; k++) nsel[k] += sel[k];
+        if (fold_answers && out->n_subsets < (int)(sizeof out->leading_by_subset / sizeof out->leading_by_subset[0])) {
+            tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];
+            memset(a, 0, sizeof *a);
+            snprintf(a->subset, sizeof a->subset, "%s", name);
+            snprintf(a->effect, sizeof a->effect, "%s", leading);
+        }
+    }
+    out->n_resamples = done;
+    snprintf(out->resampling, sizeof out->resampling, "%s: %d of %d folds run; each refitted warm from the full-data fit "
+             "(%d iterations), along the full-data path", nf == x->c->ngroups ? "leave one pattern out" :
+             "leave a group of patterns out", done, nf, EXT_FOLD_ITER);
+    for (int k = 0; k < r->nsteps; k++) out->steps[k].stability = done ? (double)nsel[k] / done : NAN;
+    return st;
+}
+
+// --- the result ----------------------------------------------------------------------------
+
+static void write_steps(ext_run *r)
+{
+    tb_discovery *out = r->out;
+    const ext_model *fin = &r->m[r->nsteps];
+    int off = r->x->nb;
+    out->n_steps = r->nsteps;
+    for (int k = 0; k < r->nsteps; k++) {
+        tb_ext_step *s = &out->steps[k];
+        memset(s, 0, sizeof *s);
+        s->kind = fin->step[k].kind;
+        s->effect = fin->step[k].effect;
+        s->np = cand_np(&fin->step[k]);
+        for (int i = 0; i < s->np; i++) {
+            s->params[i] = fin->fr.value[off + i];
+            s->params_se[i] = fin->fr.se[off + i];
+        }
+        off += s->np;
+        s->p_value = r->m[k + 1].p_value;
+        s->heldout_rms_m = r->m[k + 1].heldout_rms_m;
+        s->reduction_pct = 100 * (1 - s->heldout_rms_m / r->m[0].heldout_rms_m);
+        s->stability = NAN;
+    }
+    // A leading step dropped by the backward check leaves the next one leading.
+    if (r->nsteps > 0 && out->steps[0].kind == TB_STEP_EFFECT) out->effect = out->steps[0].effect;
+    size_t len = strlen(out->extension_note);
+    if (r->why_stop[0]) snprintf(out->extension_note + len, sizeof out->extension_note - len, "%s.", r->why_stop);
+}
+
+int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final)
+{
+    ext_run *r = calloc(1, sizeof *r);
+    if (!r) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    r->x = x;
+    r->out = out;
+    r->idx_a = malloc((size_t)x->c->n * sizeof *r->idx_a);
+    r->idx_b = malloc((size_t)x->c->n * sizeof *r->idx_b);
+    tb_status st = r->idx_a && r->idx_b ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    if (st == TB_OK) seed_models(r);
+    if (st == TB_OK) st = forward_steps(r);
+    if (st == TB_OK) st = backward_check(r);
+    if (st == TB_OK) write_steps(r);
+    if (x->o->verbose) fprintf(stderr, "discover: %d steps (%ld simulations)\n", r->nsteps, x->c->nsim);
+    if (st == TB_OK && x->o->stability) st = resample_stability(r, fold_answers);
+    if (x->o->verbose) fprintf(stderr, "discover: stability over %d folds (%ld simulations)\n", out->n_resamples, x->c->nsim);
+    if (st == TB_OK) *final = r->m[r->nsteps].p;
+    free(r->idx_a);
+    free(r->idx_b);
+    free(r);
+    return st;
+}

@@ -1,0 +1,45 @@
+// Compositional extension of the model (private to analysis/): after the
+// leading effect, further steps fitted together with the steps already taken
+// and the base coefficients, each added only when it passes the same tests as
+// the leading one (nested F test with the effective sample size, Bonferroni
+// over the step's candidates, held-out gain); then a backward check drops any
+// step that no longer helps once the later ones are in; then the selection is
+// repeated on leave-one-pattern-out resamples (warm starts, few iterations)
+// for each step's stability.
+#ifndef TB_EXTEND_H
+#define TB_EXTEND_H
+
+#include <stdbool.h>
+
+#include "progress.h"
+#include "tailbeat/discover.h"
+#include "trajfit.h"
+
+// What the extension needs from the leading-step discovery.
+typedef struct dz_ext_ctx {
+    dz_campaign *c;
+    const tb_manifest *man;
+    const tb_discover_opts *o;
+    const int *train, *test;   // trial indices into c->tr
+    int ntrain, ntest;
+    bool by_pattern;           // no test trials: held-out errors by leave-one-pattern-out refits
+    int nb;                    // fitted base coefficients
+    int nfit;                  // candidates fitted at the leading step (its Bonferroni count)
+    const dz_params *fitted;   // [TB_EFFECT_COUNT]: fitted[0] the base model, fitted[e] base + e
+    dz_progress *pg;
+} dz_ext_ctx;
+
+// Builds out->steps (from out->effect and out->cand[], which tb_discover has
+// scored), their stability, and the leave-one-pattern-out answers for the
+// leading cause (appended to out->leading_by_subset when `fold_answers`).
+// *final receives the extended model's parameters.
+int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final);
+
+// p-value of the nested F test of a model with rss1 (np1 free model
+// parameters, effective sample size n_eff1) against the model it extends by
+// q parameters (rss0), on nobs residuals of ntrain trials (3 pose parameters
+// each). Correlated residuals inflate the numerator by about nobs/n_eff, so
+// the statistic and its denominator degrees of freedom are scaled by n_eff/nobs.
+double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat);
+
+#endif
