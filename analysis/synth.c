@@ -166,6 +166,11 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     tr.cl_beta = rb.cl_beta;
     tb_model_opts mo = tb_model_opts_default();
     tb_effect_set(o.effect, tr.params, &mo.fx);
+    double more[TB_EFFECT_COUNT][TB_EFFECT_MAX_PARAMS] = {{0}};
+    for (int k = 0; k < o.nmore && k < TB_EFFECT_COUNT - 2; k++) { // drawn after the first: one effect alone is unchanged
+        draw_effect(o.more[k], &rng, more[k]);
+        tb_effect_set(o.more[k], more[k], &mo.fx);
+    }
 
     char path[4096];
     snprintf(path, sizeof path, "%s/trials", dir);
@@ -210,6 +215,15 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     fprintf(tf.f, "{\n  \"synthetic\": true,\n  \"effect\": \"%s\",\n  \"params\": {", tb_effect_name(o.effect));
     for (int i = 0; i < tb_effect_nparams(o.effect); i++)
         fprintf(tf.f, "%s\"%s\": %.10g", i ? ", " : "", tb_effect_param_name(o.effect, i), tr.params[i]);
+    fprintf(tf.f, "},\n  \"hidden\": {");
+    for (int k = -1; k < o.nmore; k++) { // every hidden effect with its parameters
+        tb_effect_id e = k < 0 ? o.effect : o.more[k];
+        if (e == TB_EFFECT_NONE) continue;
+        fprintf(tf.f, "%s\"%s\": {", k < 0 ? "" : ", ", tb_effect_name(e));
+        for (int i = 0; i < tb_effect_nparams(e); i++)
+            fprintf(tf.f, "%s\"%s\": %.10g", i ? ", " : "", tb_effect_param_name(e, i), k < 0 ? tr.params[i] : more[k][i]);
+        fprintf(tf.f, "}");
+    }
     fprintf(tf.f, "},\n  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr.cd, tr.kd_kgm2, tr.cl_beta);
     fprintf(tf.f, "  \"seed\": %llu,\n  \"design\": \"%s\",\n  \"trials\": %d,\n  \"noise_m\": %g,\n  \"missing_frac\": %g,\n"
                   "  \"duration_s\": %g,\n  \"fps\": %g\n}\n", o.seed,
