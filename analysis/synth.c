@@ -247,7 +247,8 @@ static tb_status validate(const tb_synth_opts *o, const pat3 *pats, int np)
     return TB_OK;
 }
 
-static tb_status write_truth(const char *dir, const tb_synth_opts *o, const tb_synth_truth *tr, const tb_effects *fx,
+static tb_status write_truth(const char *dir, const tb_synth_opts *o, const tb_synth_truth *tr,
+                             const double (*more)[TB_EFFECT_MAX_PARAMS], const tb_effects *fx,
                              const trial_truth *tt, char (*ids)[64])
 {
     char path[4096];
@@ -258,6 +259,15 @@ static tb_status write_truth(const char *dir, const tb_synth_opts *o, const tb_s
     fprintf(tf.f, "{\n  \"synthetic\": true,\n  \"effect\": \"%s\",\n  \"params\": {", tb_effect_name(o->effect));
     for (int i = 0; i < tb_effect_nparams(o->effect); i++)
         fprintf(tf.f, "%s\"%s\": %.10g", i ? ", " : "", tb_effect_param_name(o->effect, i), tr->params[i]);
+    fprintf(tf.f, "},\n  \"hidden\": {");
+    for (int k = -1; k < o->nmore; k++) { // every hidden effect with its parameters
+        tb_effect_id e = k < 0 ? o->effect : o->more[k];
+        if (e == TB_EFFECT_NONE) continue;
+        fprintf(tf.f, "%s\"%s\": {", k < 0 ? "" : ", ", tb_effect_name(e));
+        for (int i = 0; i < tb_effect_nparams(e); i++)
+            fprintf(tf.f, "%s\"%s\": %.10g", i ? ", " : "", tb_effect_param_name(e, i), k < 0 ? tr->params[i] : more[k][i]);
+        fprintf(tf.f, "}");
+    }
     fprintf(tf.f, "},\n");
     write_truth_terms(tf.f, fx);
     fprintf(tf.f, "  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr->cd, tr->kd_kgm2, tr->cl_beta);
@@ -305,6 +315,11 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     for (int k = 0; k < o.nterms; k++) {
         tb_status ts = tb_effects_add_term(&mo.fx, &o.term[k]);
         if (ts) return ts;
+    }
+    double more[TB_EFFECT_COUNT][TB_EFFECT_MAX_PARAMS] = {{0}};
+    for (int k = 0; k < o.nmore && k < TB_EFFECT_COUNT - 2; k++) { // drawn after the first: one effect alone is unchanged
+        draw_effect(o.more[k], &rng, more[k]);
+        tb_effect_set(o.more[k], more[k], &mo.fx);
     }
 
     char path[4096];
@@ -358,7 +373,7 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     if ((st = tb_out_commit(&man))) goto done;
     tr.n_trials = ntr;
     // The truth, for tests and people only.
-    if ((st = write_truth(dir, &o, &tr, &mo.fx, tt, ids))) goto done;
+    if ((st = write_truth(dir, &o, &tr, (const double (*)[TB_EFFECT_MAX_PARAMS])more, &mo.fx, tt, ids))) goto done;
     if (truth) *truth = tr;
 done:
     free(tt);
