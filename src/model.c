@@ -130,6 +130,7 @@ tb_status tb_model_init(tb_model *m, const tb_robot *rb, const tb_pattern *pat, 
     m->J3 = rb->inertia_kgm2 + rb->added_inertia_kgm2;
     m->mt = 0.25 * M_PI * rb->rho_kgm3 * rb->tail_depth_m * rb->tail_depth_m;
     m->tail_d = rb->tail_depth_m;
+    m->rho = rb->rho_kgm3;
     m->L = rb->tail_length_m;
     m->c = rb->c_m;
     m->qS = 0.5 * rb->rho_kgm3 * rb->area_m2;

@@ -32,6 +32,13 @@ struct tb_integrator {
     int initialised;
     long steps;
     int n;
+    // Forward sensitivities (tb_integrator_run_sens): allocated for ns_alloc
+    // parameters, switched off for plain runs.
+    int ns_alloc;
+    N_Vector *yS;
+    SUNNonlinearSolver NLSsens;
+    const tb_sens_param *par;
+    double *atolS;
 };
 
 tb_sim_opts tb_sim_opts_default(void)
@@ -53,6 +60,8 @@ static int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user)
     return tb_model_rhs(&it->model, t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), NULL);
 }
 
+static void sens_free(tb_integrator *it);
+
 #if SUNDIALS_VERSION_MAJOR < 7
 static void silent_handler(int code, const char *module, const char *function, char *msg, void *data)
 {
@@ -63,6 +72,7 @@ static void silent_handler(int code, const char *module, const char *function, c
 void tb_integrator_destroy(tb_integrator *it)
 {
     if (!it) return;
+    if (it->cvode) sens_free(it);
     if (it->cvode) CVodeFree(&it->cvode);
     if (it->NLS) SUNNonlinSolFree(it->NLS);
     if (it->y) N_VDestroy(it->y);
@@ -131,6 +141,7 @@ tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, doub
     memcpy(yy, y0, (size_t)it->n * sizeof(double));
     if (CVodeReInit(it->cvode, t0, it->y) != CV_SUCCESS)
         return tb_fail(TB_ERR_SOLVER, "integrator: CVodeReInit failed");
+    if (it->ns_alloc > 0) CVodeSensToggleOff(it->cvode);
     CVodeSetStopTime(it->cvode, t1);
     CVodeSetInitStep(it->cvode, (t1 - t0) * 1e-3); // skips most of the start-up ramp
     sunrealtype t = t0;
@@ -159,6 +170,206 @@ tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, doub
     it->steps += ns;
     memcpy(y1, yy, (size_t)it->n * sizeof(double));
     return TB_OK;
+}
+
+// --- forward sensitivities ---------------------------------------------------
+
+#define DQ_REL 6e-6 // ~ cube root of the rounding unit: central differences good to ~1e-10
+
+// Typical size of each state component (m, m, rad, m/s, m/s, rad/s, rad), so
+// that a difference step never shrinks to nothing at a zero.
+static const double YTYP[TB_NSTATE_MAX] = {1, 1, 1, 0.1, 0.1, 1, 0.3};
+
+// df/dp of a base coefficient, by central differences on a copy of the model.
+static int dfdp_base(const tb_integrator *it, const tb_sens_param *p, double t, const double *y, double *out)
+{
+    tb_model m = it->model;
+    double *slot = p->kind == TB_SENS_CD ? &m.cd : p->kind == TB_SENS_KD ? &m.kd : p->kind == TB_SENS_CL ? &m.cl : &m.tail_d;
+    const double v0 = *slot;
+    const double h = DQ_REL * fmax(fabs(v0), p->scale > 0 ? p->scale : 1e-3);
+    double fp[TB_NSTATE_MAX], fm[TB_NSTATE_MAX];
+    *slot = v0 + h;
+    if (p->kind == TB_SENS_TAIL_DEPTH) m.mt = 0.25 * M_PI * m.rho * m.tail_d * m.tail_d;
+    if (tb_model_rhs(&m, t, y, fp, NULL)) return 1;
+    *slot = v0 - h;
+    if (p->kind == TB_SENS_TAIL_DEPTH) m.mt = 0.25 * M_PI * m.rho * m.tail_d * m.tail_d;
+    if (tb_model_rhs(&m, t, y, fm, NULL)) return 1;
+    for (int i = 0; i < it->n; i++) out[i] = (fp[i] - fm[i]) / (2 * h);
+    return 0;
+}
+
+// The state Jacobian J = df/dy by central differences. The model does not
+// depend on the position (X, Y): those two columns are zero.
+static int jacobian(const tb_integrator *it, double t, const double *y, double J[TB_NSTATE_MAX][TB_NSTATE_MAX])
+{
+    const int n = it->n;
+    double yp[TB_NSTATE_MAX], fp[TB_NSTATE_MAX], fm[TB_NSTATE_MAX];
+    memcpy(yp, y, (size_t)n * sizeof(double));
+    for (int i = 0; i < n; i++) J[i][0] = J[i][1] = 0;
+    for (int j = 2; j < n; j++) {
+        const double h = DQ_REL * fmax(fabs(y[j]), YTYP[j]);
+        yp[j] = y[j] + h;
+        if (tb_model_rhs(&it->model, t, yp, fp, NULL)) return 1;
+        yp[j] = y[j] - h;
+        if (tb_model_rhs(&it->model, t, yp, fm, NULL)) return 1;
+        yp[j] = y[j];
+        for (int i = 0; i < n; i++) J[i][j] = (fp[i] - fm[i]) / (2 * h);
+    }
+    return 0;
+}
+
+// CVODES's sensitivity right-hand side for all parameters at once:
+// ds_k/dt = J s_k + df/dp_k. A term's df/dc is phi(x) times the response g_e
+// to a unit force in its equation e, exact because forces enter (5)-(7)
+// linearly ahead of the added-mass solve.
+static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *yS, N_Vector *ySdot, void *user,
+                    N_Vector tmp1, N_Vector tmp2)
+{
+    (void)tmp1; (void)tmp2;
+    const tb_integrator *it = user;
+    const int n = it->n;
+    const double *yy = N_VGetArrayPointer(y), *f0 = N_VGetArrayPointer(ydot);
+    double J[TB_NSTATE_MAX][TB_NSTATE_MAX];
+    if (jacobian(it, t, yy, J)) return 1;
+    double g[3][TB_NSTATE_MAX];
+    bool have_g[3] = {false, false, false};
+    double x[TB_TERM_NVAR];
+    tb_model_term_vars(&it->model, t, yy, x);
+    for (int k = 0; k < Ns; k++) {
+        const tb_sens_param *p = &it->par[k];
+        double dfdp[TB_NSTATE_MAX] = {0};
+        if (p->kind == TB_SENS_TERM) {
+            const int e = p->term.eq;
+            if (!have_g[e]) {
+                tb_model_extra ex = {{0, 0, 0}};
+                ex.force[e] = 1;
+                double f1[TB_NSTATE_MAX];
+                if (tb_model_rhs_extra(&it->model, t, yy, &ex, f1, NULL)) return 1;
+                for (int i = 0; i < n; i++) g[e][i] = f1[i] - f0[i];
+                have_g[e] = true;
+            }
+            const double phi = tb_term_eval(&p->term, x);
+            for (int i = 0; i < n; i++) dfdp[i] = phi * g[e][i];
+        } else if (dfdp_base(it, p, t, yy, dfdp)) {
+            return 1;
+        }
+        const double *sk = N_VGetArrayPointer(yS[k]);
+        double *sd = N_VGetArrayPointer(ySdot[k]);
+        for (int i = 0; i < n; i++) {
+            double a = dfdp[i];
+            for (int j = 2; j < n; j++) a += J[i][j] * sk[j];
+            sd[i] = a;
+        }
+    }
+    return 0;
+}
+
+static void sens_free(tb_integrator *it)
+{
+    if (it->ns_alloc > 0) CVodeSensFree(it->cvode);
+    if (it->yS) N_VDestroyVectorArray(it->yS, it->ns_alloc);
+    if (it->NLSsens) SUNNonlinSolFree(it->NLSsens);
+    free(it->atolS);
+    it->yS = NULL;
+    it->NLSsens = NULL;
+    it->atolS = NULL;
+    it->ns_alloc = 0;
+}
+
+// Sensitivities on for npar parameters, from zero (after CVodeReInit).
+static tb_status sens_setup(tb_integrator *it, int npar, const tb_sens_param *par)
+{
+    if (npar != it->ns_alloc) {
+        sens_free(it);
+        it->yS = N_VCloneVectorArray(npar, it->y);
+        it->atolS = malloc((size_t)npar * sizeof *it->atolS);
+        if (!it->yS || !it->atolS) {
+            if (it->yS) N_VDestroyVectorArray(it->yS, npar);
+            free(it->atolS);
+            it->yS = NULL;
+            it->atolS = NULL;
+            return tb_fail(TB_ERR_NOMEM, "integrator: out of memory for %d sensitivities", npar);
+        }
+        for (int j = 0; j < npar; j++) N_VConst(0, it->yS[j]);
+        if (CVodeSensInit(it->cvode, npar, CV_STAGGERED, sens_rhs, it->yS) != CV_SUCCESS) {
+            N_VDestroyVectorArray(it->yS, npar);
+            free(it->atolS);
+            it->yS = NULL;
+            it->atolS = NULL;
+            return tb_fail(TB_ERR_SOLVER, "integrator: CVodeSensInit failed for %d parameters", npar);
+        }
+        it->ns_alloc = npar;
+        it->NLSsens = SUNNonlinSol_FixedPointSens(npar, it->y, 0, it->ctx);
+        if (!it->NLSsens || CVodeSetNonlinearSolverSensStg(it->cvode, it->NLSsens) != CV_SUCCESS)
+            return tb_fail(TB_ERR_SOLVER, "integrator: no fixed-point solver for the sensitivities");
+    } else {
+        for (int j = 0; j < npar; j++) N_VConst(0, it->yS[j]);
+        if (CVodeSensReInit(it->cvode, CV_STAGGERED, it->yS) != CV_SUCCESS)
+            return tb_fail(TB_ERR_SOLVER, "integrator: CVodeSensReInit failed");
+    }
+    it->par = par;
+    for (int j = 0; j < npar; j++) it->atolS[j] = it->atol / (par[j].scale > 0 ? par[j].scale : 1);
+    if (CVodeSensSStolerances(it->cvode, it->rtol, it->atolS) != CV_SUCCESS || CVodeSetSensErrCon(it->cvode, SUNTRUE) != CV_SUCCESS)
+        return tb_fail(TB_ERR_SOLVER, "integrator: sensitivity tolerances refused");
+    return TB_OK;
+}
+
+static tb_status check_sens_params(const tb_integrator *it, int npar, const tb_sens_param *par)
+{
+    if (npar < 1 || npar > 10000) return tb_fail(TB_ERR_USAGE, "integrator: %d sensitivity parameters", npar);
+    for (int j = 0; j < npar; j++) {
+        if (par[j].kind < TB_SENS_CD || par[j].kind > TB_SENS_TERM)
+            return tb_fail(TB_ERR_USAGE, "integrator: sensitivity parameter %d has no kind", j);
+        if (par[j].kind == TB_SENS_TERM && (par[j].term.eq < TB_EQ_SURGE || par[j].term.eq > TB_EQ_YAW))
+            return tb_fail(TB_ERR_USAGE, "integrator: sensitivity parameter %d: term without an equation", j);
+        if (!(par[j].scale >= 0) || !isfinite(par[j].scale))
+            return tb_fail(TB_ERR_USAGE, "integrator: sensitivity parameter %d: scale must be finite and >= 0", j);
+    }
+    if (it->model.tail_d <= 0)
+        for (int j = 0; j < npar; j++)
+            if (par[j].kind == TB_SENS_TAIL_DEPTH) return tb_fail(TB_ERR_USAGE, "integrator: tail depth sensitivity of a model without a tail");
+    return TB_OK;
+}
+
+tb_status tb_integrator_run_sens(tb_integrator *it, double t0, const double *y0, int nsamp, const double *ts,
+                                 double *ys, int npar, const tb_sens_param *par, double *dys)
+{
+    tb_status st = check_sens_params(it, npar, par);
+    if (st) return st;
+    if (nsamp < 1) return tb_fail(TB_ERR_USAGE, "integrator: no output times");
+    const int n = it->n;
+    const double t1 = ts[nsamp - 1];
+    double *yy = N_VGetArrayPointer(it->y);
+    memcpy(yy, y0, (size_t)n * sizeof(double));
+    if (CVodeReInit(it->cvode, t0, it->y) != CV_SUCCESS) return tb_fail(TB_ERR_SOLVER, "integrator: CVodeReInit failed");
+    if ((st = sens_setup(it, npar, par))) return st;
+    CVodeSetStopTime(it->cvode, t1);
+    CVodeSetInitStep(it->cvode, (t1 - t0) * 1e-3);
+    sunrealtype t = t0;
+    const size_t blk = (size_t)npar * (size_t)n;
+    for (int k = 0; k < nsamp && st == TB_OK; k++) {
+        if (ts[k] > t) {
+            int flag = CVode(it->cvode, ts[k], it->y, &t, CV_NORMAL);
+            if (flag >= 0) flag = CVodeGetSens(it->cvode, &t, it->yS);
+            if (flag < 0) {
+                char *name = CVodeGetReturnFlagName(flag); // malloc'd by SUNDIALS: ours to free
+                st = tb_fail(TB_ERR_SOLVER, "integrator: CVODES sensitivities failed at t = %.6g s (flag %d: %s)", (double)t,
+                             flag, name ? name : "?");
+                free(name);
+                break;
+            }
+        }
+        memcpy(ys + (size_t)k * n, yy, (size_t)n * sizeof(double));
+        for (int j = 0; j < npar; j++) {
+            double *d = dys + (size_t)k * blk + (size_t)j * n;
+            if (ts[k] > t0) memcpy(d, N_VGetArrayPointer(it->yS[j]), (size_t)n * sizeof(double));
+            else memset(d, 0, (size_t)n * sizeof(double));
+        }
+    }
+    long ns = 0;
+    CVodeGetNumSteps(it->cvode, &ns);
+    it->steps += ns;
+    return st;
 }
 
 tb_status tb_simulate(const tb_model *m, const tb_sim_opts *o, tb_traj *out)

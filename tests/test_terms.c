@@ -165,3 +165,109 @@ static int test_terms_synth_hides_term(void)
     CHECK(dmax > 0.005);
     return 0;
 }
+
+// Finite-difference derivative of a whole simulation's states at ts with
+// respect to parameter `p` (step h), as an independent check of CVODES.
+static tb_status terms_fd_sens(const tb_robot *rb, const tb_pattern *pat, const tb_model_opts *mo, const tb_sens_param *p,
+                               double h, int nsamp, const double *ts, double *out)
+{
+    double *ys[2];
+    tb_status st = TB_OK;
+    int n = mo->fx.servo_tau_s > 0 ? 7 : 6;
+    ys[0] = malloc((size_t)nsamp * n * sizeof(double));
+    ys[1] = malloc((size_t)nsamp * n * sizeof(double));
+    for (int s = 0; s < 2 && st == TB_OK; s++) {
+        double d = s ? -h : h;
+        tb_robot r = *rb;
+        tb_model_opts o = *mo;
+        if (p->kind == TB_SENS_CD) r.cd += d;
+        else if (p->kind == TB_SENS_KD) r.kd_kgm2 += d;
+        else if (p->kind == TB_SENS_CL) r.cl_beta += d;
+        else if (p->kind == TB_SENS_TAIL_DEPTH) r.tail_depth_m += d;
+        else {
+            tb_term t = p->term;
+            t.coef = d;
+            st = tb_effects_add_term(&o.fx, &t);
+        }
+        tb_model m;
+        tb_integrator *it = NULL;
+        double y0[7] = {0}, y1[7];
+        if (st == TB_OK) st = tb_model_init(&m, &r, pat, &o);
+        if (st == TB_OK) st = tb_integrator_create(&m, 1e-11, 1e-14, &it);
+        if (n == 7) y0[6] = tb_model_tail_periodic(&m, 0);
+        if (st == TB_OK) st = tb_integrator_run(it, 0, y0, ts[nsamp - 1], y1, nsamp, ts, ys[s]);
+        tb_integrator_destroy(it);
+    }
+    for (int k = 0; st == TB_OK && k < nsamp * n; k++) out[k] = (ys[0][k] - ys[1][k]) / (2 * h);
+    free(ys[0]);
+    free(ys[1]);
+    return st;
+}
+
+// CVODES forward sensitivities (base coefficients, tail depth and library
+// terms, one of them already in the model) agree with central differences of
+// two full simulations to 1e-4 relative, with and without the servo lag.
+static int test_terms_sensitivities_vs_finite_differences(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern pat = tb_pattern_deg(20, 20, 1.0);
+    pat.phase_rad = 0.7;
+    const char *terms[] = {"surge:u*abs(u)", "sway:v", "yaw:r", "sway:u*alpha", "yaw:1", "surge:alphadot*alphadot"};
+    enum { NT = 6, NP = 4 + NT, NS = 40 };
+    tb_sens_param par[NP];
+    memset(par, 0, sizeof par);
+    par[0].kind = TB_SENS_CD; par[0].scale = 0.2;
+    par[1].kind = TB_SENS_KD; par[1].scale = 1e-3;
+    par[2].kind = TB_SENS_CL; par[2].scale = 4;
+    par[3].kind = TB_SENS_TAIL_DEPTH; par[3].scale = 0.02;
+    const double h[NP] = {2e-4, 2e-6, 4e-3, 2e-5, 2e-4, 2e-4, 2e-6, 2e-4, 2e-6, 2e-6};
+    for (int i = 0; i < NT; i++) {
+        par[4 + i].kind = TB_SENS_TERM;
+        CHECK_OK(tb_term_parse(terms[i], &par[4 + i].term));
+        par[4 + i].scale = 1e-3;
+    }
+    double ts[NS];
+    for (int k = 0; k < NS; k++) ts[k] = 0.2 * (k + 1);
+    for (int servo = 0; servo < 2; servo++) {
+        tb_model_opts mo = tb_model_opts_default();
+        tb_term own;
+        CHECK_OK(tb_term_parse("sway:v=-0.02", &own));
+        CHECK_OK(tb_effects_add_term(&mo.fx, &own));
+        if (servo) mo.fx.servo_tau_s = 0.08;
+        tb_model m;
+        CHECK_OK(tb_model_init(&m, &rb, &pat, &mo));
+        const int n = m.nstate;
+        tb_integrator *it = NULL;
+        CHECK_OK(tb_integrator_create(&m, 1e-9, 1e-12, &it));
+        double y0[7] = {0}, *ys = malloc(sizeof(double) * NS * n), *dys = malloc(sizeof(double) * NS * n * NP);
+        double *fd = malloc(sizeof(double) * NS * n);
+        if (n == 7) y0[6] = tb_model_tail_periodic(&m, 0);
+        tb_status st = tb_integrator_run_sens(it, 0, y0, NS, ts, ys, NP, par, dys);
+        // A plain run after a sensitivity run gives the same states.
+        double *ys2 = malloc(sizeof(double) * NS * n), y1[7];
+        if (st == TB_OK) st = tb_integrator_run(it, 0, y0, ts[NS - 1], y1, NS, ts, ys2);
+        double dstate = 0;
+        for (int k = 0; st == TB_OK && k < NS * n; k++) dstate = fmax(dstate, fabs(ys[k] - ys2[k]));
+        for (int j = 0; j < NP && st == TB_OK; j++) {
+            st = terms_fd_sens(&rb, &pat, &mo, &par[j], h[j], NS, ts, fd);
+            double num = 0, den = 0;
+            for (int k = 0; k < NS; k++)
+                for (int i = 0; i < n; i++) {
+                    double a = dys[((size_t)k * NP + j) * n + i], b = fd[k * n + i];
+                    num += (a - b) * (a - b);
+                    den += b * b;
+                }
+            double rel = sqrt(num / den);
+            if (getenv("TB_TERMS_DEBUG")) fprintf(stderr, "  servo %d p%d rel %.2g |fd| %.3g\n", servo, j, rel, sqrt(den));
+            if (!(rel < 1e-4)) {
+                fprintf(stderr, "  servo %d parameter %d: relative difference %.3g (|fd| %.3g)\n", servo, j, rel, sqrt(den));
+                st = TB_ERR_SOLVER;
+            }
+        }
+        free(ys); free(ys2); free(dys); free(fd);
+        tb_integrator_destroy(it);
+        CHECK_OK(st);
+        CHECK(dstate < 1e-6);
+    }
+    return 0;
+}

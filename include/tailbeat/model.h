@@ -107,6 +107,7 @@ typedef struct tb_model {
     double L, c;             ///< tail length, joint distance
     double qS;               ///< 1/2 rho S
     double tail_d;           ///< tail depth d (m): mt = pi/4 rho d^2
+    double rho;              ///< water density (kg/m^3)
     double cd, kd, cl;       ///< drag, moment and lift coefficients in use
     double alpha0_eff;       ///< effective bias (bias + offset)
 } tb_model;

@@ -44,6 +44,32 @@ tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m);
 tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, double t1, double *y1,
                             int nsamp, const double *ts, double *ys);
 
+/// A model parameter whose forward sensitivity dy/dp tb_integrator_run_sens computes.
+typedef enum tb_sens_kind {
+    TB_SENS_CD,         ///< drag coefficient C_D in use (tb_model.cd)
+    TB_SENS_KD,         ///< drag-moment coefficient K_D in use (kg m^2)
+    TB_SENS_CL,         ///< lift coefficient in use (1/rad)
+    TB_SENS_TAIL_DEPTH, ///< tail depth d (m), through the virtual mass pi/4 rho d^2
+    TB_SENS_TERM        ///< coefficient of a library term (N or N m per unit; the model need not contain it)
+} tb_sens_kind;
+
+typedef struct tb_sens_param {
+    tb_sens_kind kind;
+    tb_term term;       ///< TB_SENS_TERM: equation and product (its coef is not used)
+    double scale;       ///< typical size of the parameter, weighting the sensitivity's error test (0: 1)
+} tb_sens_param;
+
+/// Integrates like tb_integrator_run from (t0, y0) to ts[nsamp-1] and, with
+/// CVODES forward sensitivities (staggered corrector, sensitivities in the
+/// error test), the derivatives of the state with respect to the npar
+/// parameters: dys[(k * npar + j) * nstate + i] = d y_i(ts[k]) / d p_j, with
+/// y0 independent of them; ys (nsamp * nstate) receives the states. The
+/// sensitivity right-hand side is J(t, y) s + df/dp with the Jacobian J by
+/// central differences (once per call for all parameters) and df/dp of a
+/// term's coefficient exact (the term enters (5)-(7) linearly).
+tb_status tb_integrator_run_sens(tb_integrator *it, double t0, const double *y0, int nsamp, const double *ts,
+                                 double *ys, int npar, const tb_sens_param *par, double *dys);
+
 /// Number of internal steps taken since creation (for benchmarks).
 long tb_integrator_steps(const tb_integrator *it);
 
