@@ -228,3 +228,103 @@ tb_status tb_effects_add_term(tb_effects *fx, const tb_term *t)
     fx->term[fx->nterms++] = *t;
     return TB_OK;
 }
+
+char *tb_term_words(const tb_term *t, char *buf, size_t cap)
+{
+    if (tb_term_degree(t) == 0) {
+        snprintf(buf, cap, "a constant");
+        return buf;
+    }
+    size_t n = 0;
+    for (int i = 0; i < TB_TERM_NVAR; i++) {
+        int plain = t->pow[i] - ((t->absmask >> i) & 1);
+        if (plain == 0 && !((t->absmask >> i) & 1)) continue;
+        const char *sep = n ? " " : "";
+        if (plain == 1 && ((t->absmask >> i) & 1)) n += (size_t)snprintf(buf + n, cap > n ? cap - n : 0, "%s%s|%s|", sep, VAR[i], VAR[i]);
+        else if ((t->absmask >> i) & 1) n += (size_t)snprintf(buf + n, cap > n ? cap - n : 0, "%s|%s|", sep, VAR[i]);
+        else if (plain == 1) n += (size_t)snprintf(buf + n, cap > n ? cap - n : 0, "%s%s", sep, VAR[i]);
+        else n += (size_t)snprintf(buf + n, cap > n ? cap - n : 0, "%s%s^%d", sep, VAR[i], plain);
+        if (n >= cap) break;
+    }
+    return buf;
+}
+
+// The physical reading of a term's form in its equation.
+static const char *reading(const tb_term *t, double coef)
+{
+    char e[TB_TERM_TEXT_MAX];
+    tb_term_format_expr(t, e, sizeof e);
+    const bool tail = t->pow[3] || t->pow[4];
+    const bool neg = coef < 0;
+    switch (t->eq) {
+    case TB_EQ_SURGE:
+        if (!strcmp(e, "1")) return neg ? "a steady brake that does not depend on speed (a tether, a cable, the floor)"
+                                        : "a steady forward push: thrust the tail model leaves out, or a slope";
+        if (!strcmp(e, "u")) return neg ? "linear surge damping, skin friction at low Reynolds number that the quadratic drag (19) misses"
+                                        : "a thrust that grows in proportion to the speed";
+        if (!strcmp(e, "u*abs(u)") || !strcmp(e, "u*u"))
+            return "the drag grows with speed differently forward than sideways: one C_D does not fit both";
+        if (!strcmp(e, "v*r")) return "the sway-yaw coupling m2 v r of (5) is off: the sway added mass differs from the robot's";
+        if (!strcmp(e, "v*v") || !strcmp(e, "v*abs(v)")) return "sideways motion costs speed (cross-flow drag)";
+        if (!strcmp(e, "r*r") || !strcmp(e, "r*abs(r)")) return "turning costs speed (drag from the yaw rate)";
+        if (tail) return "a thrust tied to the tail's motion: the tail's force (16) is off";
+        break;
+    case TB_EQ_SWAY:
+        if (!strcmp(e, "1")) return "a steady sideways force: a cross current or an asymmetric hull";
+        if (!strcmp(e, "v")) return neg ? "linear sway damping that the quadratic drag (19) misses" : "a sideways force that feeds the sideslip";
+        if (!strcmp(e, "v*abs(v)") || !strcmp(e, "v*v")) return "quadratic cross-flow drag that (19)-(20) miss";
+        if (!strcmp(e, "u*v")) return "a lift-like force from speed and sideslip: lift (20) is not linear in the angle of attack as fitted";
+        if (!strcmp(e, "u*r")) return "the surge-yaw coupling -m1 u r of (6) is off: the surge added mass differs from the robot's";
+        if (!strcmp(e, "u") || !strcmp(e, "u*u") || !strcmp(e, "u*abs(u)"))
+            return "a side force that grows with speed: an asymmetric hull or a bent tail";
+        if (t->pow[3]) return "a lift-like side force from the tail angle, which the elongated-body theory leaves out";
+        if (t->pow[4]) return "a side force from the tail's rate: the tail's reactive force (17) is off";
+        break;
+    case TB_EQ_YAW:
+        if (!strcmp(e, "1")) return "a constant moment: a bias or an asymmetry (servo zero offset, bent body or tail)";
+        if (!strcmp(e, "r")) return neg ? "linear yaw damping that the quadratic drag moment (21) misses" : "a moment that feeds the turn";
+        if (!strcmp(e, "r*abs(r)") || !strcmp(e, "r*r")) return "the drag moment (21) does not grow with the yaw rate as fitted";
+        if (!strcmp(e, "u*v")) return "the Munk moment (m1 - m2) u v of (7) is off: the added masses differ from the robot's";
+        if (!strcmp(e, "u") || !strcmp(e, "u*u") || !strcmp(e, "u*abs(u)"))
+            return "a moment that grows with speed: a hull asymmetry that turns the robot as it swims";
+        if (t->pow[3]) return "a steering moment from the tail angle beyond the tail's moment (18): a tail or servo asymmetry";
+        if (t->pow[4]) return "a moment from the tail's rate: the tail's reactive moment (18) is off";
+        break;
+    }
+    return "a cause that none of the listed effects describes";
+}
+
+// The base model's force in the term's equation at x (signed): body drag
+// (19) for surge, lift and sway drag (19)-(20) for sway, drag moment (21).
+static double base_force(const tb_model *m, tb_equation eq, const double *x)
+{
+    const double u = x[0], v = x[1], r = x[2], V = sqrt(u * u + v * v);
+    const double beta = V > 0 ? atan2(v, u) : 0;
+    const double la = m->opts.lift == TB_LIFT_BETA ? beta : m->alpha0_eff;
+    if (eq == TB_EQ_SURGE) return -m->qS * V * m->cd * u;
+    if (eq == TB_EQ_SWAY) return m->qS * V * (-m->cd * v - m->cl * la * u);
+    return -m->kd * r * fabs(r);
+}
+
+char *tb_term_meaning(const tb_term *t, double coef, const tb_model *m, int nstates, const double *x, char *buf,
+                      size_t cap)
+{
+    static const char *const WHAT[3] = {"surge force", "sway force", "yaw moment"};
+    static const char *const REF[3] = {"the body drag", "the lift and sway drag", "the drag moment"};
+    double ft2 = 0, fb2 = 0, dot = 0;
+    for (int k = 0; k < nstates; k++) {
+        double ft = coef * tb_term_eval(t, x + 5 * k), fb = base_force(m, t->eq, x + 5 * k);
+        ft2 += ft * ft;
+        fb2 += fb * fb;
+        dot += ft * fb;
+    }
+    char w[TB_TERM_TEXT_MAX], size[160];
+    tb_term_words(t, w, sizeof w);
+    if (nstates > 0 && fb2 > 0)
+        snprintf(size, sizeof size, ", %.0f %% of %s and %s it", 100 * sqrt(ft2 / fb2), REF[t->eq], dot >= 0 ? "adding to" : "opposing");
+    else
+        size[0] = '\0';
+    snprintf(buf, cap, "a %s %s %s%s: %s", WHAT[t->eq], tb_term_degree(t) ? "proportional to" : "that is", w, size,
+             reading(t, coef));
+    return buf;
+}

@@ -3,6 +3,10 @@
 // differences of whole simulations, and the screening that ranks them.
 #include "harness.h"
 
+#include <stddef.h>
+
+#include "screen.h"
+
 // A body with no tail, drag or lift, released at rest: only the term acts.
 static tb_status terms_bare_model(const tb_term *t, tb_model *m)
 {
@@ -269,5 +273,281 @@ static int test_terms_sensitivities_vs_finite_differences(void)
         CHECK_OK(st);
         CHECK(dstate < 1e-6);
     }
+    return 0;
+}
+
+// --- screening --------------------------------------------------------------
+
+static void terms_campaign_free(dz_campaign *c)
+{
+    for (int i = 0; i < c->n; i++) {
+        free(c->tr[i].t);
+        free(c->tr[i].x);
+        free(c->tr[i].y);
+    }
+    free(c->tr);
+    memset(c, 0, sizeof *c);
+}
+
+static tb_status terms_campaign_new(dz_campaign *c, int n)
+{
+    memset(c, 0, sizeof *c);
+    c->robot = tb_robot_default();
+    c->rtol = 1e-7;
+    c->threads = 2;
+    c->tr = calloc((size_t)n, sizeof *c->tr);
+    return c->tr ? TB_OK : TB_ERR_NOMEM;
+}
+
+static tb_status terms_trial_alloc(dz_trial *t, size_t n)
+{
+    t->t = malloc(n * sizeof(double));
+    t->x = malloc(n * sizeof(double));
+    t->y = malloc(n * sizeof(double));
+    return t->t && t->x && t->y ? TB_OK : TB_ERR_NOMEM;
+}
+
+// The campaign a synth folder holds, read as discovery reads it (positions
+// after t_start; the truth file is not read).
+static tb_status terms_campaign_load(const char *dir, dz_campaign *c)
+{
+    char path[1200];
+    snprintf(path, sizeof path, "%s/manifest.csv", dir);
+    tb_manifest man;
+    tb_status st = tb_manifest_read(path, &man);
+    if (st) return st;
+    if ((st = terms_campaign_new(c, (int)man.n))) {
+        tb_manifest_free(&man);
+        return st;
+    }
+    for (size_t i = 0; i < man.n && st == TB_OK; i++) {
+        const tb_trial *row = &man.trials[i];
+        tb_traj tr;
+        if ((st = tb_trial_read_traj(row, &tr))) break;
+        dz_trial *t = &c->tr[c->n++];
+        t->index = (int)i;
+        t->pat = tb_pattern_deg(row->bias_deg, row->amp_deg, row->freq_hz);
+        t->pat.phase_rad = row->phase_deg * M_PI / 180;
+        st = terms_trial_alloc(t, tr.n);
+        for (size_t k = 0; k < tr.n && st == TB_OK; k++) {
+            double tt = tr.col[TB_COL_T][k] - row->t_start_s;
+            if (tt < -1e-6 || !tb_traj_valid(&tr, k)) continue;
+            t->t[t->n] = tt < 0 ? 0 : tt;
+            t->x[t->n] = tr.col[TB_COL_X][k];
+            t->y[t->n] = tr.col[TB_COL_Y][k];
+            t->n++;
+        }
+        if (t->n > c->nmax) c->nmax = t->n;
+        tb_traj_free(&tr);
+    }
+    tb_manifest_free(&man);
+    return st;
+}
+
+// The base coefficients fitted to the campaign, as discovery's first step.
+static tb_status terms_fit_base(dz_campaign *c, dz_params *p)
+{
+    const dz_pdesc d[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3},
+                           {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
+                           {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
+    tb_robot rb = tb_robot_default();
+    p->cd = rb.cd;
+    p->kd = rb.kd_kgm2;
+    p->cl = rb.cl_beta;
+    p->tail_d = rb.tail_depth_m;
+    p->fx = tb_effects_none();
+    int idx[64];
+    for (int i = 0; i < c->n; i++) idx[i] = i;
+    dz_fit_result r;
+    return dz_fit(c, idx, c->n, p, 3, d, 30, &r);
+}
+
+static int terms_screen_finds(const char *hidden, double tol_rel)
+{
+    tb_term truth;
+    CHECK_OK(tb_term_parse(hidden, &truth));
+    char dir[1024];
+    snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), hidden);
+    for (char *q = dir + strlen(tb_test_tmpdir()) + 1; *q; q++)
+        if (*q == ':' || *q == '*' || *q == '=' || *q == '(' || *q == ')') *q = '_';
+    tb_synth_opts so = tb_synth_opts_default();
+    so.seed = 11;
+    so.npatterns = tb_test_san() ? 6 : 12;
+    so.reps = 1;
+    so.duration_s = tb_test_san() ? 6 : 10;
+    so.nterms = 1;
+    so.term[0] = truth;
+    CHECK_OK(tb_synth_campaign(dir, &so, NULL));
+    dz_campaign c;
+    CHECK_OK(terms_campaign_load(dir, &c));
+    dz_params p;
+    tb_status st = terms_fit_base(&c, &p);
+    tb_term lib[TB_TERM_LIBRARY_SIZE];
+    dz_term_rank rk[TB_TERM_LIBRARY_SIZE];
+    dz_screen_info info;
+    int idx[64];
+    for (int i = 0; i < c.n; i++) idx[i] = i;
+    tb_term_library(lib, TB_TERM_LIBRARY_SIZE);
+    if (st == TB_OK) st = dz_screen_terms_ex(&c, idx, c.n, &p, lib, TB_TERM_LIBRARY_SIZE, NULL, rk, &info);
+    // The best few refitted nonlinearly (with the base), as discovery does.
+    const dz_pdesc bd[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3},
+                            {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
+                            {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
+    dz_fit_result fr[3];
+    dz_params fp[3];
+    int best = st == TB_OK ? dz_refit_terms(&c, idx, c.n, &p, 3, bd, rk, 3, 30, fr, fp) : st;
+    if (best < 0) st = best;
+    char meaning[512] = "";
+    if (st == TB_OK) st = dz_term_meaning(&c, idx, c.n, &fp[best], &rk[best].term, fr[best].value[3], meaning, sizeof meaning);
+    terms_campaign_free(&c);
+    CHECK_OK(st);
+    for (int i = 0; i < 3; i++)
+        fprintf(stderr, "    refit %s: coef %.4g +- %.2g, rss %.5g\n", tb_term_format(&rk[i].term, meaning + 400, 100),
+                fr[i].value[3], fr[i].se[3], fr[i].rss);
+    char b0[TB_TERM_TEXT_MAX], b1[TB_TERM_TEXT_MAX];
+    fprintf(stderr, "  hidden %s: first %s = %.4g +- %.2g (rss %.3g -> %.3g m^2), second %s; %d solves, %ld steps\n  meaning: %s\n",
+            hidden, tb_term_format(&rk[0].term, b0, sizeof b0), rk[0].coef_lin, rk[0].se_lin, info.rss_base_lin,
+            rk[0].rss_lin, tb_term_format(&rk[1].term, b1, sizeof b1), info.nsolves, info.steps, meaning);
+    if (getenv("TB_TERMS_DEBUG"))
+        for (int i = 0; i < 8; i++)
+            fprintf(stderr, "    %d %s coef %.4g se %.2g gain %.3g corr %.3f\n", i, tb_term_format(&rk[i].term, b0, sizeof b0),
+                    rk[i].coef_lin, rk[i].se_lin, rk[i].gain_lin, rk[i].corr_best);
+    // The screening puts the hidden term among the best three, significant
+    // (F above 25 against the noise left); its nonlinear refit wins, with the
+    // coefficient within 3 SE (and tol_rel) of the truth.
+    bool top3 = false;
+    for (int i = 0; i < 3; i++) top3 = top3 || tb_term_same(&rk[i].term, &truth);
+    CHECK(top3);
+    CHECK(rk[0].gain_lin > 25 * rk[0].rss_lin / (double)info.nobs);
+    CHECK(tb_term_same(&rk[best].term, &truth));
+    CHECK_NEAR(fr[best].value[3], truth.coef, fmax(3 * fr[best].se[3], 0.0));
+    CHECK_NEAR(fr[best].value[3], truth.coef, tol_rel * fabs(truth.coef));
+    CHECK(strstr(meaning, truth.eq == TB_EQ_YAW ? "yaw moment" : truth.eq == TB_EQ_SWAY ? "sway force" : "surge force"));
+    return 0;
+}
+
+// A hidden library term of each equation, made by synth, is found by the
+// screening about the fitted base model and the nonlinear refit of its best
+// three, with its coefficient.
+static int test_slow_terms_screen_ranks_hidden_term(void)
+{
+    if (terms_screen_finds("surge:u=-0.012", 0.3)) return 1;
+    if (terms_screen_finds("sway:v*abs(v)=-10", 0.3)) return 1;
+    if (terms_screen_finds("yaw:r=-2e-4", 0.3)) return 1;
+    return 0;
+}
+
+// The test's own force, outside the library: a surge drag with exponent 1.5,
+// -k u |u|^0.5, on top of the model (integrated here by classical RK4).
+static void terms_rhs15(const tb_model *m, double k, double t, const double *y, double *dy)
+{
+    tb_model_extra ex = {{-k * y[3] * sqrt(fabs(y[3])), 0, 0}};
+    tb_model_rhs_extra(m, t, y, &ex, dy, NULL);
+}
+
+static tb_status terms_rk4_trial(const tb_pattern *pat, double k, double dur, unsigned long long *rng, dz_trial *t)
+{
+    tb_robot rb = tb_robot_default();
+    tb_model m;
+    tb_status st = tb_model_init(&m, &rb, pat, NULL);
+    const double fs = 30, h = 1 / (fs * 20);
+    const size_t n = (size_t)(dur * fs) + 1;
+    if (st == TB_OK) st = terms_trial_alloc(t, n);
+    if (st) return st;
+    t->pat = *pat;
+    double y[6] = {0}, k1[6], k2[6], k3[6], k4[6], yt[6];
+    const double th = 2 * M_PI * tb_test_uniform(rng), ox = tb_test_uniform(rng), oy = tb_test_uniform(rng);
+    for (size_t s = 0; s < n; s++) {
+        t->t[s] = (double)s / fs;
+        t->x[s] = ox + cos(th) * y[0] - sin(th) * y[1] + 2.5e-3 * tb_test_normal(rng);
+        t->y[s] = oy + sin(th) * y[0] + cos(th) * y[1] + 2.5e-3 * tb_test_normal(rng);
+        for (int sub = 0; sub < 20; sub++) {
+            double tt = t->t[s] + sub * h;
+            terms_rhs15(&m, k, tt, y, k1);
+            for (int i = 0; i < 6; i++) yt[i] = y[i] + 0.5 * h * k1[i];
+            terms_rhs15(&m, k, tt + 0.5 * h, yt, k2);
+            for (int i = 0; i < 6; i++) yt[i] = y[i] + 0.5 * h * k2[i];
+            terms_rhs15(&m, k, tt + 0.5 * h, yt, k3);
+            for (int i = 0; i < 6; i++) yt[i] = y[i] + h * k3[i];
+            terms_rhs15(&m, k, tt + h, yt, k4);
+            for (int i = 0; i < 6; i++) y[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+        }
+    }
+    t->n = n;
+    return TB_OK;
+}
+
+// A hidden force the library only approximates (surge drag ~ u |u|^0.5) is
+// found as its nearest terms: the screening's best is a surge term, and the
+// refit winner is u or u|u| (u^2 alike) in surge, opposing the motion.
+static int test_slow_terms_screen_nearest_to_outside_force(void)
+{
+    const double pats[][3] = {{20, 20, 1.0}, {-20, 20, 1.0}, {0, 20, 1.0}, {35, 15, 0.7}, {-35, 25, 1.4}, {10, 25, 0.7},
+                              {-45, 20, 1.0}, {30, 25, 1.4}};
+    const int np = tb_test_san() ? 4 : 8;
+    dz_campaign c;
+    CHECK_OK(terms_campaign_new(&c, np));
+    unsigned long long rng = 99;
+    tb_status st = TB_OK;
+    for (int i = 0; i < np && st == TB_OK; i++) {
+        tb_pattern pat = tb_pattern_deg(pats[i][0], pats[i][1], pats[i][2]);
+        pat.phase_rad = 2 * M_PI * tb_test_uniform(&rng);
+        st = terms_rk4_trial(&pat, 0.06, tb_test_san() ? 6 : 10, &rng, &c.tr[c.n]);
+        c.tr[c.n].index = i;
+        if (c.tr[c.n].n > c.nmax) c.nmax = c.tr[c.n].n;
+        c.n++;
+    }
+    dz_params p;
+    if (st == TB_OK) st = terms_fit_base(&c, &p);
+    tb_term lib[TB_TERM_LIBRARY_SIZE];
+    dz_term_rank rk[TB_TERM_LIBRARY_SIZE];
+    int idx[64];
+    for (int i = 0; i < c.n; i++) idx[i] = i;
+    tb_term_library(lib, TB_TERM_LIBRARY_SIZE);
+    if (st == TB_OK) st = dz_screen_terms(&c, idx, c.n, &p, lib, TB_TERM_LIBRARY_SIZE, rk);
+    const dz_pdesc bd[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3},
+                            {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
+                            {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
+    dz_fit_result fr[3];
+    dz_params fp[3];
+    int best = st == TB_OK ? dz_refit_terms(&c, idx, c.n, &p, 3, bd, rk, 3, 30, fr, fp) : st;
+    if (best < 0) st = best;
+    terms_campaign_free(&c);
+    CHECK_OK(st);
+    char b[TB_TERM_TEXT_MAX], e[TB_TERM_TEXT_MAX];
+    for (int i = 0; i < 3; i++)
+        fprintf(stderr, "  screen %d: %s (linearised %.4g), refit %.4g +- %.2g, rss %.5g\n", i, tb_term_format(&rk[i].term, b, sizeof b),
+                rk[i].coef_lin, fr[i].value[3], fr[i].se[3], fr[i].rss);
+    CHECK(rk[0].term.eq == TB_EQ_SURGE);
+    const tb_term *w = &rk[best].term;
+    tb_term_format_expr(w, e, sizeof e);
+    CHECK(w->eq == TB_EQ_SURGE);
+    CHECK(!strcmp(e, "u") || !strcmp(e, "u*abs(u)") || !strcmp(e, "u*u"));
+    CHECK(fr[best].value[3] < 0);
+    return 0;
+}
+
+// meaning: a surge u|u| term of -0.3 qS C_D at straight-swimming states is
+// 30 % of the body drag, adding to it; a constant yaw moment reads as a bias.
+static int test_terms_meaning_sentence(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern pat = tb_pattern_deg(0, 15, 1);
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &pat, NULL));
+    double x[3 * 5] = {0.05, 0, 0, 0.1, 1, 0.08, 0, 0, -0.2, 0.5, 0.02, 0, 0, 0, -1};
+    tb_term t;
+    CHECK_OK(tb_term_parse("surge:u*abs(u)", &t));
+    char buf[512];
+    tb_term_meaning(&t, -0.3 * m.qS * m.cd, &m, 3, x, buf, sizeof buf);
+    fprintf(stderr, "  %s\n", buf);
+    CHECK(strstr(buf, "a surge force proportional to u|u|, 30 % of the body drag and adding to it: ") == buf);
+    tb_term_meaning(&t, 0.5 * m.qS * m.cd, &m, 3, x, buf, sizeof buf);
+    CHECK(strstr(buf, "50 % of the body drag and opposing it"));
+    CHECK_OK(tb_term_parse("yaw:1", &t));
+    double xr[5] = {0.05, 0.01, 0.4, 0.3, 1};
+    tb_term_meaning(&t, 1e-5, &m, 1, xr, buf, sizeof buf);
+    fprintf(stderr, "  %s\n", buf);
+    CHECK(strstr(buf, "a yaw moment that is a constant") && strstr(buf, "bias"));
     return 0;
 }

@@ -57,6 +57,19 @@ tb_status tb_term_parse_list(const char *s, tb_term *lib, int cap, int *n);
 /// TB_ERR_INPUT when TB_MAX_TERMS are in use already.
 tb_status tb_effects_add_term(tb_effects *fx, const tb_term *t);
 
+/// The term in words, e.g. "u|u|", "u alpha", "a constant" (into buf).
+char *tb_term_words(const tb_term *t, char *buf, size_t cap);
+
+/// One sentence saying what a term of coefficient `coef` in model `m` is
+/// physically, judged at the states x[5 k .. 5 k + 4] = (u, v, r, alpha,
+/// alphadot), k < nstates, of a campaign: its RMS force there against the base
+/// model's corresponding force (body drag for surge, lift and sway drag for
+/// sway, drag moment for yaw), whether it adds to that force or opposes it,
+/// and the physical reading of its form. For example "a surge force
+/// proportional to u|u|, 30 % of the body drag and adding to it: ...".
+char *tb_term_meaning(const tb_term *t, double coef, const tb_model *m, int nstates, const double *x, char *buf,
+                      size_t cap);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1,0 +1,486 @@
+// Screening of the open library of terms (analysis/screen.h).
+//
+// Each trial's model track under p is w_k(p) (water frame) and, aligned as
+// the evaluator does (trajfit.c), m_k = P + R(theta) w_k + c tau_k. About p,
+// with one forward-sensitivity solve per trial,
+//   meas_k - m_k(p + dp, P + dP, theta + dth)
+//     ~ r_k - R(theta) dw_k/dp dp - R'(theta) w_k dth - dP,
+// a linear least-squares problem in the base coefficients, the model's own
+// terms, one library coefficient and the pose. The pose is eliminated trial
+// by trial (projection on its three columns), the shared coefficients over
+// the campaign; a library term's RSS then follows from the Gram products
+// alone: rss_j = rss_B - (z_j'r)^2 / z_j'z_j with z_j the term's column net
+// of base and pose (one step of forward selection).
+#include "screen.h"
+
+#include <math.h>
+#include <stddef.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "tailbeat/sim.h"
+
+dz_screen_opts dz_screen_opts_default(void)
+{
+    dz_screen_opts o = {.fit_cd = true, .fit_kd = true, .fit_cl = true, .fit_tail_depth = false};
+    return o;
+}
+
+// The model of trial t under p and its initial state, as the evaluator
+// simulates it (trajfit.c: water frame, current added after the alignment).
+static tb_status trial_model(const dz_campaign *c, const dz_params *p, const dz_trial *t, tb_model *m, double *y0)
+{
+    tb_robot rb = c->robot;
+    rb.cd = p->cd;
+    rb.kd_kgm2 = p->kd;
+    rb.cl_beta = p->cl;
+    rb.tail_depth_m = p->tail_d;
+    tb_model_opts o = tb_model_opts_default();
+    o.fx = p->fx;
+    o.fx.current_vx_mps = o.fx.current_vy_mps = 0;
+    tb_status st = tb_model_init(m, &rb, &t->pat, &o);
+    if (st) return st;
+    memset(y0, 0, TB_NSTATE_MAX * sizeof *y0);
+    memcpy(y0 + 3, t->uvr0, sizeof t->uvr0);
+    if (m->nstate == 7) y0[6] = tb_model_tail_periodic(m, 0);
+    return TB_OK;
+}
+
+// --- one trial: sensitivity solve and Gram products net of the pose -----------
+
+typedef struct screen_job {
+    int trial;
+    int st;
+    double *G;     // ncol x ncol
+    double *b;     // ncol
+    double rr, rss0;
+    long steps;
+} screen_job;
+
+typedef struct screen_ctx {
+    dz_campaign *c;
+    const dz_params *p;
+    const tb_sens_param *par;
+    int ncol;
+    screen_job *jobs;
+    int njobs, next;
+    pthread_mutex_t lock;
+} screen_ctx;
+
+// 3x3 inverse of a symmetric positive definite matrix (the pose's Gram).
+static int inv3(const double A[3][3], double X[3][3])
+{
+    double c00 = A[1][1] * A[2][2] - A[1][2] * A[2][1], c01 = A[1][2] * A[2][0] - A[1][0] * A[2][2];
+    double c02 = A[1][0] * A[2][1] - A[1][1] * A[2][0];
+    double det = A[0][0] * c00 + A[0][1] * c01 + A[0][2] * c02;
+    if (!(fabs(det) > 0) || !isfinite(det)) return 1;
+    X[0][0] = c00 / det;
+    X[0][1] = (A[0][2] * A[2][1] - A[0][1] * A[2][2]) / det;
+    X[0][2] = (A[0][1] * A[1][2] - A[0][2] * A[1][1]) / det;
+    X[1][0] = c01 / det;
+    X[1][1] = (A[0][0] * A[2][2] - A[0][2] * A[2][0]) / det;
+    X[1][2] = (A[0][2] * A[1][0] - A[0][0] * A[1][2]) / det;
+    X[2][0] = c02 / det;
+    X[2][1] = (A[0][1] * A[2][0] - A[0][0] * A[2][1]) / det;
+    X[2][2] = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) / det;
+    return 0;
+}
+
+// Aligns the water-frame track w (stride ns) to the measurements as the
+// evaluator does (2-D Procrustes with the current's drift c tau removed).
+static void align(const dz_trial *t, const double *ts, const double *ys, int ns, double cx, double cy, double *th,
+                  double *px, double *py)
+{
+    double qx = 0, qy = 0, wx = 0, wy = 0, sc = 0, ss = 0;
+    const double n = (double)t->n;
+    for (size_t k = 0; k < t->n; k++) {
+        qx += t->x[k] - cx * ts[k];
+        qy += t->y[k] - cy * ts[k];
+        wx += ys[k * ns];
+        wy += ys[k * ns + 1];
+    }
+    qx /= n; qy /= n; wx /= n; wy /= n;
+    for (size_t k = 0; k < t->n; k++) {
+        double ax = ys[k * ns] - wx, ay = ys[k * ns + 1] - wy;
+        double bx = t->x[k] - cx * ts[k] - qx, by = t->y[k] - cy * ts[k] - qy;
+        sc += ax * bx + ay * by;
+        ss += ax * by - ay * bx;
+    }
+    *th = atan2(ss, sc);
+    *px = qx - (cos(*th) * wx - sin(*th) * wy);
+    *py = qy - (sin(*th) * wx + cos(*th) * wy);
+}
+
+// Columns A (2n x ncol, the model position's derivatives in the pool frame),
+// the pose's T (2n x 3) and the residual r; then the Gram products net of T.
+static void gram(const dz_trial *t, const double *ts, const double *ys, const double *dys, int ns, int ncol, double th,
+                 double px, double py, double cx, double cy, double *A, screen_job *j)
+{
+    const double ct = cos(th), st = sin(th);
+    const size_t n2 = 2 * t->n;
+    double *r = A + n2 * (size_t)ncol, (*T)[3] = (double (*)[3])(r + n2);
+    double rss = 0;
+    for (size_t k = 0; k < t->n; k++) {
+        const double X = ys[k * ns], Y = ys[k * ns + 1];
+        r[2 * k] = t->x[k] - (px + ct * X - st * Y + cx * ts[k]);
+        r[2 * k + 1] = t->y[k] - (py + st * X + ct * Y + cy * ts[k]);
+        rss += r[2 * k] * r[2 * k] + r[2 * k + 1] * r[2 * k + 1];
+        const double *d = dys + k * (size_t)ncol * ns;
+        for (int c = 0; c < ncol; c++) {
+            const double dX = d[c * ns], dY = d[c * ns + 1];
+            A[(2 * k) * ncol + c] = ct * dX - st * dY;
+            A[(2 * k + 1) * ncol + c] = st * dX + ct * dY;
+        }
+        T[2 * k][0] = -st * X - ct * Y; T[2 * k][1] = 1; T[2 * k][2] = 0;
+        T[2 * k + 1][0] = ct * X - st * Y; T[2 * k + 1][1] = 0; T[2 * k + 1][2] = 1;
+    }
+    double TT[3][3] = {{0}}, Ti[3][3], *Ta = calloc((size_t)ncol * 3, sizeof *Ta), Tr[3] = {0};
+    if (!Ta) { j->st = tb_fail(TB_ERR_NOMEM, "screen: out of memory"); return; }
+    memset(j->G, 0, (size_t)ncol * ncol * sizeof *j->G);
+    memset(j->b, 0, (size_t)ncol * sizeof *j->b);
+    double rr = 0;
+    for (size_t i = 0; i < n2; i++) {
+        const double *a = A + i * ncol;
+        for (int p = 0; p < 3; p++) {
+            for (int q = 0; q < 3; q++) TT[p][q] += T[i][p] * T[i][q];
+            Tr[p] += T[i][p] * r[i];
+            for (int c = 0; c < ncol; c++) Ta[c * 3 + p] += T[i][p] * a[c];
+        }
+        for (int c = 0; c < ncol; c++) {
+            j->b[c] += a[c] * r[i];
+            double *g = j->G + (size_t)c * ncol;
+            for (int e = 0; e <= c; e++) g[e] += a[c] * a[e];
+        }
+        rr += r[i] * r[i];
+    }
+    if (inv3(TT, Ti)) {
+        free(Ta);
+        j->st = tb_fail(TB_ERR_INPUT, "screen: trial %d: the track does not fix the pose", t->index + 1);
+        return;
+    }
+    // x'y - (T'x)' (T'T)^-1 (T'y) for every pair.
+    double *W = malloc((size_t)ncol * 3 * sizeof *W), Wr[3];
+    if (!W) { free(Ta); j->st = tb_fail(TB_ERR_NOMEM, "screen: out of memory"); return; }
+    for (int c = 0; c < ncol; c++)
+        for (int p = 0; p < 3; p++) W[c * 3 + p] = Ti[p][0] * Ta[c * 3] + Ti[p][1] * Ta[c * 3 + 1] + Ti[p][2] * Ta[c * 3 + 2];
+    for (int p = 0; p < 3; p++) Wr[p] = Ti[p][0] * Tr[0] + Ti[p][1] * Tr[1] + Ti[p][2] * Tr[2];
+    for (int c = 0; c < ncol; c++) {
+        const double *wc = W + c * 3;
+        j->b[c] -= wc[0] * Tr[0] + wc[1] * Tr[1] + wc[2] * Tr[2];
+        for (int e = 0; e <= c; e++) {
+            double v = j->G[(size_t)c * ncol + e] - (wc[0] * Ta[e * 3] + wc[1] * Ta[e * 3 + 1] + wc[2] * Ta[e * 3 + 2]);
+            j->G[(size_t)c * ncol + e] = j->G[(size_t)e * ncol + c] = v;
+        }
+    }
+    j->rr = rr - (Wr[0] * Tr[0] + Wr[1] * Tr[1] + Wr[2] * Tr[2]);
+    j->rss0 = rss;
+    free(W);
+    free(Ta);
+}
+
+static void screen_one(screen_ctx *x, screen_job *j)
+{
+    const dz_campaign *c = x->c;
+    const dz_trial *t = &c->tr[j->trial];
+    tb_model m;
+    double y0[TB_NSTATE_MAX];
+    tb_status st = trial_model(c, x->p, t, &m, y0);
+    const int ns = m.nstate, ncol = x->ncol;
+    const size_t n2 = 2 * t->n;
+    double *ts = malloc(t->n * sizeof *ts), *ys = malloc(t->n * (size_t)ns * sizeof *ys);
+    double *dys = malloc(t->n * (size_t)ns * (size_t)ncol * sizeof *dys);
+    double *A = malloc((n2 * (size_t)ncol + n2 + 3 * n2) * sizeof *A);
+    tb_integrator *it = NULL;
+    if (st == TB_OK && (!ts || !ys || !dys || !A)) st = tb_fail(TB_ERR_NOMEM, "screen: out of memory for trial %d", t->index + 1);
+    const double scale = x->p->fx.timebase_scale;
+    if (st == TB_OK) {
+        for (size_t k = 0; k < t->n; k++) ts[k] = scale * t->t[k];
+        st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+    }
+    if (st == TB_OK) st = tb_integrator_run_sens(it, 0, y0, (int)t->n, ts, ys, ncol, x->par, dys);
+    if (st == TB_OK) {
+        double th, px, py;
+        const double cx = x->p->fx.current_vx_mps, cy = x->p->fx.current_vy_mps;
+        align(t, ts, ys, ns, cx, cy, &th, &px, &py);
+        j->st = TB_OK;
+        gram(t, ts, ys, dys, ns, ncol, th, px, py, cx, cy, A, j);
+        st = j->st;
+    }
+    if (it) j->steps = tb_integrator_steps(it);
+    tb_integrator_destroy(it);
+    free(ts);
+    free(ys);
+    free(dys);
+    free(A);
+    j->st = st;
+}
+
+static void *screen_worker(void *arg)
+{
+    screen_ctx *x = arg;
+    for (;;) {
+        pthread_mutex_lock(&x->lock);
+        int k = x->next < x->njobs ? x->next++ : -1;
+        pthread_mutex_unlock(&x->lock);
+        if (k < 0) break;
+        screen_one(x, &x->jobs[k]);
+    }
+    return NULL;
+}
+
+static void run_screen_jobs(screen_ctx *x, int threads)
+{
+    pthread_mutex_init(&x->lock, NULL);
+    int nt = threads < 1 ? 1 : threads > 16 ? 16 : threads;
+    if (nt > x->njobs) nt = x->njobs;
+    pthread_t th[16];
+    int started = 0;
+    for (int i = 1; i < nt; i++)
+        if (pthread_create(&th[started], NULL, screen_worker, x) == 0) started++;
+    screen_worker(x);
+    for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
+    pthread_mutex_destroy(&x->lock);
+}
+
+// --- the linear fits ------------------------------------------------------------
+
+// Cholesky factor of the nb x nb block B of G (scaled to a unit diagonal, with
+// a tiny ridge so that a column the data do not see is held, not singular).
+typedef struct base_fit {
+    int nb;
+    double *L, *s; // nb x nb factor, column scales
+} base_fit;
+
+static int base_factor(const double *G, int ncol, int nb, base_fit *f)
+{
+    f->nb = nb;
+    f->L = calloc((size_t)(nb ? nb * nb : 1), sizeof *f->L);
+    f->s = calloc((size_t)(nb ? nb : 1), sizeof *f->s);
+    if (!f->L || !f->s) return 1;
+    for (int i = 0; i < nb; i++) f->s[i] = G[(size_t)i * ncol + i] > 0 ? 1 / sqrt(G[(size_t)i * ncol + i]) : 0;
+    for (int i = 0; i < nb; i++)
+        for (int k = 0; k <= i; k++) {
+            double v = G[(size_t)i * ncol + k] * f->s[i] * f->s[k] + (i == k ? 1e-10 : 0);
+            for (int q = 0; q < k; q++) v -= f->L[i * nb + q] * f->L[k * nb + q];
+            if (i == k) f->L[i * nb + i] = v > 0 ? sqrt(v) : 1e-5;
+            else f->L[i * nb + k] = v / f->L[k * nb + k];
+        }
+    return 0;
+}
+
+// u' B^-1 v for vectors u, v over the base columns (u, v in G's units).
+static double base_quad(const base_fit *f, const double *u, const double *v)
+{
+    double yu[64], yv[64], s = 0;
+    for (int i = 0; i < f->nb; i++) {
+        double a = u[i] * f->s[i], b = v[i] * f->s[i];
+        for (int q = 0; q < i; q++) {
+            a -= f->L[i * f->nb + q] * yu[q];
+            b -= f->L[i * f->nb + q] * yv[q];
+        }
+        yu[i] = a / f->L[i * f->nb + i];
+        yv[i] = b / f->L[i * f->nb + i];
+        s += yu[i] * yv[i];
+    }
+    return s;
+}
+
+static int cmp_rank(const void *a, const void *b)
+{
+    const dz_term_rank *x = a, *y = b;
+    if (x->in_model != y->in_model) return x->in_model ? 1 : -1;
+    return x->rss_lin < y->rss_lin ? -1 : x->rss_lin > y->rss_lin ? 1 : 0;
+}
+
+// Ranks the library from the summed Gram products; columns: base [0, nb), library [nb, nb + nlib).
+static int rank_terms(const double *G, const double *b, double rr, int ncol, int nb, const tb_term *lib, int nlib,
+                      const bool *in_model, size_t nobs, int npose, dz_term_rank *out, double *rss_base)
+{
+    base_fit f = {0};
+    double *gB = malloc((size_t)(nb ? nb : 1) * sizeof *gB), *gC = malloc((size_t)(nb ? nb : 1) * sizeof *gC);
+    double *zz = malloc((size_t)nlib * sizeof *zz);
+    int st = TB_OK;
+    if (!gB || !gC || !zz || base_factor(G, ncol, nb, &f)) st = tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+    const double rssB = st ? 0 : rr - base_quad(&f, b, b);
+    const double dof = (double)nobs - nb - npose - 1;
+    int best = -1;
+    for (int j = 0; j < nlib && st == TB_OK; j++) {
+        const int cj = nb + j;
+        for (int i = 0; i < nb; i++) gB[i] = G[(size_t)cj * ncol + i];
+        zz[j] = G[(size_t)cj * ncol + cj] - base_quad(&f, gB, gB);
+        const double zr = b[cj] - base_quad(&f, gB, b);
+        dz_term_rank *o = &out[j];
+        o->term = lib[j];
+        o->in_model = in_model[j];
+        o->corr_best = 0;
+        if (in_model[j] || !(zz[j] > 1e-12 * G[(size_t)cj * ncol + cj]) || !(zz[j] > 0)) {
+            o->coef_lin = 0;
+            o->se_lin = INFINITY;
+            o->rss_lin = rssB;
+            o->gain_lin = 0;
+        } else {
+            o->coef_lin = zr / zz[j];
+            o->gain_lin = zr * zr / zz[j];
+            o->rss_lin = rssB - o->gain_lin;
+            o->se_lin = sqrt(fmax(o->rss_lin, 0) / (dof > 1 ? dof : 1) / zz[j]);
+            if (best < 0 || o->rss_lin < out[best].rss_lin) best = j;
+        }
+        o->term.coef = o->coef_lin;
+    }
+    for (int j = 0; j < nlib && st == TB_OK && best >= 0; j++) {
+        const int cj = nb + j, cb = nb + best;
+        for (int i = 0; i < nb; i++) {
+            gB[i] = G[(size_t)cj * ncol + i];
+            gC[i] = G[(size_t)cb * ncol + i];
+        }
+        double zb = G[(size_t)cj * ncol + cb] - base_quad(&f, gB, gC);
+        out[j].corr_best = zz[j] > 0 && zz[best] > 0 ? fabs(zb) / sqrt(zz[j] * zz[best]) : 0;
+    }
+    if (st == TB_OK) qsort(out, (size_t)nlib, sizeof *out, cmp_rank);
+    *rss_base = rssB;
+    free(f.L);
+    free(f.s);
+    free(gB);
+    free(gC);
+    free(zz);
+    return st;
+}
+
+// --- entry points ----------------------------------------------------------------
+
+// Sensitivity parameters: base coefficients, the model's own terms, the library.
+static int sens_params(const dz_params *p, const dz_screen_opts *o, const tb_term *lib, int nlib, tb_sens_param *par,
+                       bool *in_model)
+{
+    int n = 0;
+    const struct { bool on; tb_sens_kind k; double v; } base[] = {
+        {o->fit_cd, TB_SENS_CD, p->cd}, {o->fit_kd, TB_SENS_KD, p->kd},
+        {o->fit_cl, TB_SENS_CL, p->cl}, {o->fit_tail_depth, TB_SENS_TAIL_DEPTH, p->tail_d},
+    };
+    for (int i = 0; i < 4; i++)
+        if (base[i].on) par[n++] = (tb_sens_param){.kind = base[i].k, .scale = fabs(base[i].v) > 0 ? fabs(base[i].v) : 1};
+    for (int k = 0; k < p->fx.nterms; k++) par[n++] = (tb_sens_param){.kind = TB_SENS_TERM, .term = p->fx.term[k], .scale = 1};
+    for (int j = 0; j < nlib; j++) {
+        in_model[j] = false;
+        for (int k = 0; k < p->fx.nterms; k++) in_model[j] = in_model[j] || tb_term_same(&lib[j], &p->fx.term[k]);
+        par[n + j] = (tb_sens_param){.kind = TB_SENS_TERM, .term = lib[j], .scale = 1};
+    }
+    return n;
+}
+
+int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const tb_term *lib, int nlib,
+                       const dz_screen_opts *opts, dz_term_rank *out, dz_screen_info *info)
+{
+    dz_screen_opts o = opts ? *opts : dz_screen_opts_default();
+    if (nidx < 1 || nlib < 1) return tb_fail(TB_ERR_USAGE, "screen: %d trials and %d terms", nidx, nlib);
+    const int nmax = 4 + TB_MAX_TERMS + nlib;
+    tb_sens_param *par = malloc((size_t)nmax * sizeof *par);
+    bool *in_model = malloc((size_t)nlib * sizeof *in_model);
+    screen_job *jobs = calloc((size_t)nidx, sizeof *jobs);
+    double *G = NULL, *b = NULL;
+    int st = par && in_model && jobs ? TB_OK : tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+    int nb = st ? 0 : sens_params(p, &o, lib, nlib, par, in_model);
+    const int ncol = nb + nlib;
+    if (st == TB_OK) {
+        G = calloc((size_t)ncol * ncol, sizeof *G);
+        b = calloc((size_t)ncol, sizeof *b);
+        for (int i = 0; i < nidx && G && b; i++) {
+            jobs[i].trial = idx[i];
+            jobs[i].G = malloc((size_t)ncol * ncol * sizeof *jobs[i].G);
+            jobs[i].b = malloc((size_t)ncol * sizeof *jobs[i].b);
+            if (!jobs[i].G || !jobs[i].b) st = tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+        }
+        if (!G || !b) st = tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+    }
+    dz_screen_info inf = {.nsens = ncol, .nsolves = nidx};
+    if (st == TB_OK) {
+        screen_ctx x = {.c = c, .p = p, .par = par, .ncol = ncol, .jobs = jobs, .njobs = nidx};
+        run_screen_jobs(&x, c->threads);
+        double rr = 0;
+        for (int i = 0; i < nidx && st == TB_OK; i++) {
+            if (jobs[i].st) { st = jobs[i].st; break; }
+            for (size_t k = 0; k < (size_t)ncol * ncol; k++) G[k] += jobs[i].G[k];
+            for (int k = 0; k < ncol; k++) b[k] += jobs[i].b[k];
+            rr += jobs[i].rr;
+            inf.rss0 += jobs[i].rss0;
+            inf.steps += jobs[i].steps;
+            inf.nobs += 2 * c->tr[idx[i]].n;
+        }
+        if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, 3 * nidx, out, &inf.rss_base_lin);
+    }
+    if (info) *info = inf;
+    for (int i = 0; i < nidx && jobs; i++) {
+        free(jobs[i].G);
+        free(jobs[i].b);
+    }
+    free(jobs);
+    free(par);
+    free(in_model);
+    free(G);
+    free(b);
+    return st;
+}
+
+int dz_screen_terms(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const tb_term *lib, int nlib,
+                    dz_term_rank *out)
+{
+    return dz_screen_terms_ex(c, idx, nidx, p, lib, nlib, NULL, out, NULL);
+}
+
+int dz_refit_terms(dz_campaign *c, const int *idx, int nidx, const dz_params *p, int nbase, const dz_pdesc *base,
+                   const dz_term_rank *rank, int nbest, int max_iter, dz_fit_result *res, dz_params *fitted)
+{
+    if (nbase < 0 || nbase + 1 > DZ_MAXP) return tb_fail(TB_ERR_USAGE, "screen: refit of %d base parameters", nbase);
+    int best = -1;
+    for (int i = 0; i < nbest; i++) {
+        dz_params q = *p;
+        tb_term t = rank[i].term;
+        t.coef = rank[i].coef_lin;
+        int st = tb_effects_add_term(&q.fx, &t);
+        if (st) return st;
+        int k = -1;
+        for (int j = 0; j < q.fx.nterms; j++)
+            if (tb_term_same(&q.fx.term[j], &t)) k = j;
+        dz_pdesc d[DZ_MAXP];
+        memcpy(d, base, (size_t)nbase * sizeof *d);
+        // The coefficient in units of its linearised size; no bound (either sign is physical).
+        double sc = fmax(fabs(rank[i].coef_lin), isfinite(rank[i].se_lin) ? 3 * rank[i].se_lin : 0);
+        d[nbase] = (dz_pdesc){"coef", offsetof(dz_params, fx.term) + (size_t)k * sizeof(tb_term) + offsetof(tb_term, coef),
+                              sc > 0 ? sc : 1e-3, -INFINITY};
+        if ((st = dz_fit(c, idx, nidx, &q, nbase + 1, d, max_iter, &res[i]))) return st;
+        fitted[i] = q;
+        if (best < 0 || res[i].rss < res[best].rss) best = i;
+    }
+    return best < 0 ? tb_fail(TB_ERR_USAGE, "screen: nothing to refit") : best;
+}
+
+int dz_term_meaning(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const tb_term *t, double coef, char *buf,
+                    size_t cap)
+{
+    size_t tot = 0;
+    for (int i = 0; i < nidx; i++) tot += c->tr[idx[i]].n;
+    double *x = malloc((tot ? tot : 1) * 5 * sizeof *x), *ts = malloc(c->nmax * sizeof *ts);
+    double *ys = malloc(c->nmax * TB_NSTATE_MAX * sizeof *ys);
+    int st = x && ts && ys ? TB_OK : tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+    size_t nx = 0;
+    tb_model m0;
+    for (int i = 0; i < nidx && st == TB_OK; i++) {
+        const dz_trial *tr = &c->tr[idx[i]];
+        tb_model m;
+        double y0[TB_NSTATE_MAX], y1[TB_NSTATE_MAX];
+        tb_integrator *it = NULL;
+        st = trial_model(c, p, tr, &m, y0);
+        if (i == 0) m0 = m;
+        for (size_t k = 0; k < tr->n; k++) ts[k] = p->fx.timebase_scale * tr->t[k];
+        if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+        if (st == TB_OK) st = tb_integrator_run(it, 0, y0, ts[tr->n - 1], y1, (int)tr->n, ts, ys);
+        for (size_t k = 0; k < tr->n && st == TB_OK; k++, nx++) tb_model_term_vars(&m, ts[k], ys + k * m.nstate, x + 5 * nx);
+        tb_integrator_destroy(it);
+    }
+    if (st == TB_OK) tb_term_meaning(t, coef, &m0, (int)nx, x, buf, cap);
+    free(x);
+    free(ts);
+    free(ys);
+    return st;
+}
