@@ -87,31 +87,6 @@ static int inv3(const double A[3][3], double X[3][3])
     return 0;
 }
 
-// Aligns the water-frame track w (stride ns) to the measurements as the
-// evaluator does (2-D Procrustes with the current's drift c tau removed).
-static void align(const dz_trial *t, const double *ts, const double *ys, int ns, double cx, double cy, double *th,
-                  double *px, double *py)
-{
-    double qx = 0, qy = 0, wx = 0, wy = 0, sc = 0, ss = 0;
-    const double n = (double)t->n;
-    for (size_t k = 0; k < t->n; k++) {
-        qx += t->x[k] - cx * ts[k];
-        qy += t->y[k] - cy * ts[k];
-        wx += ys[k * ns];
-        wy += ys[k * ns + 1];
-    }
-    qx /= n; qy /= n; wx /= n; wy /= n;
-    for (size_t k = 0; k < t->n; k++) {
-        double ax = ys[k * ns] - wx, ay = ys[k * ns + 1] - wy;
-        double bx = t->x[k] - cx * ts[k] - qx, by = t->y[k] - cy * ts[k] - qy;
-        sc += ax * bx + ay * by;
-        ss += ax * by - ay * bx;
-    }
-    *th = atan2(ss, sc);
-    *px = qx - (cos(*th) * wx - sin(*th) * wy);
-    *py = qy - (sin(*th) * wx + cos(*th) * wy);
-}
-
 // Columns A (2n x ncol, the model position's derivatives in the pool frame),
 // the pose's T (2n x 3) and the residual r; then the Gram products net of T.
 static void gram(const dz_trial *t, const double *ts, const double *ys, const double *dys, int ns, int ncol, double th,
@@ -202,7 +177,7 @@ static void screen_one(screen_ctx *x, screen_job *j)
     if (st == TB_OK) {
         double th, px, py;
         const double cx = x->p->fx.current_vx_mps, cy = x->p->fx.current_vy_mps;
-        align(t, ts, ys, ns, cx, cy, &th, &px, &py);
+        dz_rigid_align(t, ts, cx, cy, ys, ys + 1, (size_t)ns, &th, &px, &py);
         j->st = TB_OK;
         gram(t, ts, ys, dys, ns, ncol, th, px, py, cx, cy, A, j);
         st = j->st;
