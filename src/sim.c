@@ -39,6 +39,7 @@ struct tb_integrator {
     SUNNonlinearSolver NLSsens;
     const tb_sens_param *par;
     double *atolS;
+    bool sens_errcon;   // sensitivities in the error test (default true)
 };
 
 tb_sim_opts tb_sim_opts_default(void)
@@ -90,6 +91,7 @@ tb_status tb_integrator_create(const tb_model *m, double rtol, double atol, tb_i
     it->n = m->nstate;
     it->rtol = rtol;
     it->atol = atol;
+    it->sens_errcon = true;
     if (SUNContext_Create(TB_SUN_COMM, &it->ctx) != 0) goto fail;
     it->y = N_VNew_Serial(it->n, it->ctx);
     it->NLS = it->y ? SUNNonlinSol_FixedPoint(it->y, 0, it->ctx) : NULL;
@@ -133,6 +135,8 @@ tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m)
 }
 
 long tb_integrator_steps(const tb_integrator *it) { return it->steps; }
+
+void tb_integrator_set_sens_errcon(tb_integrator *it, bool on) { it->sens_errcon = on; }
 
 tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, double t1, double *y1,
                             int nsamp, const double *ts, double *ys)
@@ -309,7 +313,7 @@ static tb_status sens_setup(tb_integrator *it, int npar, const tb_sens_param *pa
     }
     it->par = par;
     for (int j = 0; j < npar; j++) it->atolS[j] = it->atol / (par[j].scale > 0 ? par[j].scale : 1);
-    if (CVodeSensSStolerances(it->cvode, it->rtol, it->atolS) != CV_SUCCESS || CVodeSetSensErrCon(it->cvode, SUNTRUE) != CV_SUCCESS)
+    if (CVodeSensSStolerances(it->cvode, it->rtol, it->atolS) != CV_SUCCESS || CVodeSetSensErrCon(it->cvode, it->sens_errcon ? SUNTRUE : SUNFALSE) != CV_SUCCESS)
         return tb_fail(TB_ERR_SOLVER, "integrator: sensitivity tolerances refused");
     return TB_OK;
 }

@@ -60,8 +60,7 @@ typedef struct tb_sens_param {
 } tb_sens_param;
 
 /// Integrates like tb_integrator_run from (t0, y0) to ts[nsamp-1] and, with
-/// CVODES forward sensitivities (staggered corrector, sensitivities in the
-/// error test), the derivatives of the state with respect to the npar
+/// CVODES forward sensitivities (staggered fixed-point corrector), the derivatives of the state with respect to the npar
 /// parameters: dys[(k * npar + j) * nstate + i] = d y_i(ts[k]) / d p_j, with
 /// y0 independent of them; ys (nsamp * nstate) receives the states. The
 /// sensitivity right-hand side is J(t, y) s + df/dp with the Jacobian J by
@@ -69,6 +68,11 @@ typedef struct tb_sens_param {
 /// term's coefficient exact (the term enters (5)-(7) linearly).
 tb_status tb_integrator_run_sens(tb_integrator *it, double t0, const double *y0, int nsamp, const double *ts,
                                  double *ys, int npar, const tb_sens_param *par, double *dys);
+
+/// Whether the sensitivities take part in the error test (default true). Off,
+/// the steps are the state's alone (about half as many here): cheaper, with
+/// the sensitivities' accuracy no longer controlled.
+void tb_integrator_set_sens_errcon(tb_integrator *it, bool on);
 
 /// Number of internal steps taken since creation (for benchmarks).
 long tb_integrator_steps(const tb_integrator *it);
