@@ -31,14 +31,6 @@ int tb_plot_add(tb_plot *p, tb_plot_kind kind, const double *x, const double *y,
     return p->nseries++;
 }
 
-static double nice_step(double span, int target)
-{
-    if (!(span > 0)) return 1;
-    double raw = span / target, mag = pow(10, floor(log10(raw))), f = raw / mag;
-    double nf = f < 1.5 ? 1 : f < 3 ? 2 : f < 7 ? 5 : 10;
-    return nf * mag;
-}
-
 static void esc(FILE *f, const char *s)
 {
     for (; s && *s; s++) {
@@ -49,7 +41,68 @@ static void esc(FILE *f, const char *s)
     }
 }
 
-void tb_plot_write(const tb_plot *p, FILE *f)
+// One axis: data range, tick step and the decimals its labels need.
+typedef struct axis {
+    double lo, hi, step;
+    int decimals;
+    double label_px; // widest tick label (estimated)
+} axis;
+
+// Everything tb_plot_write lays out: margins, plot area, axes.
+typedef struct layout {
+    double L, R, T, B, W, H, font;
+    axis x, y;
+} layout;
+
+// Width of a text in pixels at font size `font` (sans-serif digits and
+// letters are at most ~0.62 em wide on average; 0.65 keeps a margin).
+static double text_px(const char *s, double font)
+{
+    size_t n = 0;
+    for (; *s; s++) n += ((unsigned char)*s & 0xC0) != 0x80; // UTF-8 characters
+    return 0.65 * font * (double)n;
+}
+
+static void tick_label(char *buf, size_t cap, double v, int decimals)
+{
+    snprintf(buf, cap, "%.*f", decimals, fabs(v) < 1e-12 ? 0.0 : v);
+}
+
+// Next "nice" step after st: 1, 2, 5, 10, 20, ...
+static double next_step(double st)
+{
+    double mag = pow(10, floor(log10(st) + 1e-9)), f = st / mag;
+    return (f < 1.5 ? 2 : f < 3.5 ? 5 : 10) * mag;
+}
+
+static int tick_count(const axis *a, double st)
+{
+    return (int)(floor(a->hi / st + 1e-9) - ceil(a->lo / st - 1e-9)) + 1;
+}
+
+// Chooses the step: at most `maxt` ticks, labels `gap` pixels apart at least
+// (horizontal axis: their widths; vertical: the font height).
+static void choose_ticks(axis *a, double len_px, int maxt, int horizontal, double font)
+{
+    double span = a->hi - a->lo, st = pow(10, floor(log10(span / maxt)));
+    for (int guard = 0; guard < 60; guard++, st = next_step(st)) {
+        a->decimals = st >= 1 ? 0 : (int)ceil(-log10(st) - 1e-9);
+        double wmax = 0;
+        for (double v = ceil(a->lo / st - 1e-9) * st; v <= a->hi + 1e-9 * st; v += st) {
+            char b[64];
+            tick_label(b, sizeof b, v, a->decimals);
+            wmax = fmax(wmax, text_px(b, font));
+        }
+        a->label_px = wmax;
+        int n = tick_count(a, st);
+        double spacing = n > 1 ? len_px * st / span : len_px;
+        double need = horizontal ? wmax + 0.8 * font : 1.6 * font;
+        if (n <= maxt && spacing >= need) break;
+    }
+    a->step = st;
+}
+
+static void data_range(const tb_plot *p, axis *x, axis *y)
 {
     double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
     for (int k = 0; k < p->nseries; k++) {
@@ -57,92 +110,180 @@ void tb_plot_write(const tb_plot *p, FILE *f)
         for (size_t i = 0; i < s->n; i++) {
             double e = (s->kind == TB_PLOT_ERRBAR && s->yerr && isfinite(s->yerr[i])) ? s->yerr[i] : 0;
             if (!isfinite(s->x[i]) || !isfinite(s->y[i])) continue;
-            if (s->x[i] < x0) x0 = s->x[i];
-            if (s->x[i] > x1) x1 = s->x[i];
-            if (s->y[i] - e < y0) y0 = s->y[i] - e;
-            if (s->y[i] + e > y1) y1 = s->y[i] + e;
+            x0 = fmin(x0, s->x[i]);
+            x1 = fmax(x1, s->x[i]);
+            y0 = fmin(y0, s->y[i] - e);
+            y1 = fmax(y1, s->y[i] + e);
         }
     }
     if (!isfinite(x0)) { x0 = 0; x1 = 1; y0 = 0; y1 = 1; }
-    if (x1 - x0 < 1e-12) { x0 -= 0.5; x1 += 0.5; }
+    if (x1 - x0 < 1e-12) { double m = fabs(x0) > 0 ? fabs(x0) * 0.1 : 0.5; x0 -= m; x1 += m; }
     if (y1 - y0 < 1e-12) { double m = fabs(y0) > 0 ? fabs(y0) * 0.1 : 0.5; y0 -= m; y1 += m; }
     double padx = 0.04 * (x1 - x0), pady = 0.06 * (y1 - y0);
-    x0 -= padx; x1 += padx; y0 -= pady; y1 += pady;
-    const double L = 70, R = 20, T = p->title ? 34 : 14, B = 50;
-    double W = p->width - L - R, H = p->height - T - B;
-    if (p->equal_aspect) {
-        double sx = W / (x1 - x0), sy = H / (y1 - y0), sc = sx < sy ? sx : sy;
-        double cx = 0.5 * (x0 + x1), cy = 0.5 * (y0 + y1);
-        x0 = cx - 0.5 * W / sc; x1 = cx + 0.5 * W / sc;
-        y0 = cy - 0.5 * H / sc; y1 = cy + 0.5 * H / sc;
+    x->lo = x0 - padx; x->hi = x1 + padx;
+    y->lo = y0 - pady; y->hi = y1 + pady;
+}
+
+// Margins from the labels, the equal-aspect range, then the ticks; twice,
+// since the y labels' width sets the left margin and that the scale.
+static layout plot_layout(const tb_plot *p)
+{
+    layout g;
+    memset(&g, 0, sizeof g);
+    g.font = p->font_px > 0 ? p->font_px : 12;
+    int maxt = p->max_ticks > 0 ? p->max_ticks : 6;
+    axis x0, y0;
+    data_range(p, &x0, &y0);
+    double ylab = 4 * g.font, xlab = 4 * g.font; // first guess of the tick labels' widths
+    for (int pass = 0; pass < 2; pass++) {
+        g.x = x0;
+        g.y = y0;
+        g.L = ylab + 0.6 * g.font + (p->ylabel ? 1.6 * g.font : 0) + 2;
+        g.R = 0.5 * xlab + 0.5 * g.font; // the last x label is centred on the right edge
+        g.T = p->title ? 2.2 * g.font + 6 : g.font;
+        g.B = 1.6 * g.font + (p->xlabel ? 1.5 * g.font : 0) + 2;
+        g.W = p->width - g.L - g.R;
+        g.H = p->height - g.T - g.B;
+        if (p->equal_aspect) {
+            double sx = g.W / (g.x.hi - g.x.lo), sy = g.H / (g.y.hi - g.y.lo), sc = sx < sy ? sx : sy;
+            double cx = 0.5 * (g.x.lo + g.x.hi), cy = 0.5 * (g.y.lo + g.y.hi);
+            g.x.lo = cx - 0.5 * g.W / sc; g.x.hi = cx + 0.5 * g.W / sc;
+            g.y.lo = cy - 0.5 * g.H / sc; g.y.hi = cy + 0.5 * g.H / sc;
+        }
+        choose_ticks(&g.x, g.W, maxt, 1, g.font);
+        choose_ticks(&g.y, g.H, maxt, 0, g.font);
+        ylab = g.y.label_px;
+        xlab = g.x.label_px;
     }
-#define PX(v) (L + ((v) - x0) / (x1 - x0) * W)
-#define PY(v) (T + H - ((v) - y0) / (y1 - y0) * H)
-    fprintf(f, "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%d\" height=\"%d\" viewBox=\"0 0 %d %d\" "
-               "font-family=\"sans-serif\" font-size=\"12\">\n", p->width, p->height, p->width, p->height);
-    fprintf(f, "<rect width=\"100%%\" height=\"100%%\" fill=\"white\"/>\n");
-    if (p->title) { fprintf(f, "<text x=\"%g\" y=\"20\" text-anchor=\"middle\" font-size=\"14\">", L + W / 2); esc(f, p->title); fputs("</text>\n", f); }
-    fprintf(f, "<rect x=\"%g\" y=\"%g\" width=\"%g\" height=\"%g\" fill=\"none\" stroke=\"#444\"/>\n", L, T, W, H);
-    double st = nice_step(x1 - x0, 6);
-    for (double v = ceil(x0 / st) * st; v <= x1 + 1e-9 * st; v += st) {
-        double vv = fabs(v) < 1e-12 * st ? 0 : v;
-        fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>", PX(vv), T, PX(vv), T + H);
-        fprintf(f, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">%g</text>\n", PX(vv), T + H + 16, vv);
-    }
-    st = nice_step(y1 - y0, 6);
-    for (double v = ceil(y0 / st) * st; v <= y1 + 1e-9 * st; v += st) {
-        double vv = fabs(v) < 1e-12 * st ? 0 : v;
-        fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>", L, PY(vv), L + W, PY(vv));
-        fprintf(f, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"end\">%g</text>\n", L - 6, PY(vv) + 4, vv);
-    }
-    if (p->xlabel) { fprintf(f, "<text x=\"%g\" y=\"%d\" text-anchor=\"middle\">", L + W / 2, p->height - 12); esc(f, p->xlabel); fputs("</text>\n", f); }
-    if (p->ylabel) { fprintf(f, "<text transform=\"translate(16,%g) rotate(-90)\" text-anchor=\"middle\">", T + H / 2); esc(f, p->ylabel); fputs("</text>\n", f); }
-    fprintf(f, "<clipPath id=\"c%p\"><rect x=\"%g\" y=\"%g\" width=\"%g\" height=\"%g\"/></clipPath>\n", (const void *)p, L, T, W, H);
+    return g;
+}
+
+// FNV-1a over the plot's content: an id that is the same for the same plot.
+static unsigned long long content_hash(const tb_plot *p)
+{
+    unsigned long long h = 1469598103934665603ULL;
+#define MIX(ptr, len) for (size_t i_ = 0; i_ < (len); i_++) { h ^= ((const unsigned char *)(ptr))[i_]; h *= 1099511628211ULL; }
+    int dims[4] = {p->width, p->height, p->nseries, p->equal_aspect};
+    MIX(dims, sizeof dims);
     for (int k = 0; k < p->nseries; k++) {
         const tb_plot_series *s = &p->s[k];
-        fprintf(f, "<g clip-path=\"url(#c%p)\">", (const void *)p);
-        if (s->kind == TB_PLOT_LINE) {
-            int open = 0;
-            for (size_t i = 0; i < s->n; i++) {
-                if (!isfinite(s->x[i]) || !isfinite(s->y[i])) {
-                    if (open) fprintf(f, "\" fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\"%s/>", s->color, s->dashed ? " stroke-dasharray=\"6,4\"" : "");
-                    open = 0;
-                    continue;
-                }
-                if (!open) { fputs("<polyline points=\"", f); open = 1; }
-                fprintf(f, "%.1f,%.1f ", PX(s->x[i]), PY(s->y[i]));
-            }
-            if (open) fprintf(f, "\" fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\"%s/>", s->color, s->dashed ? " stroke-dasharray=\"6,4\"" : "");
-        } else {
-            for (size_t i = 0; i < s->n; i++) {
-                if (!isfinite(s->x[i]) || !isfinite(s->y[i])) continue;
-                if (s->kind == TB_PLOT_ERRBAR && s->yerr && isfinite(s->yerr[i]))
-                    fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"%s\"/>",
-                            PX(s->x[i]), PY(s->y[i] - s->yerr[i]), PX(s->x[i]), PY(s->y[i] + s->yerr[i]), s->color);
-                fprintf(f, "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"%s\" fill=\"%s\"/>", PX(s->x[i]), PY(s->y[i]),
-                        s->n > 500 ? "1" : "3", s->color);
-            }
-        }
-        fputs("</g>\n", f);
+        MIX(&s->kind, sizeof s->kind);
+        MIX(s->x, s->n * sizeof *s->x);
+        MIX(s->y, s->n * sizeof *s->y);
+        if (s->label) MIX(s->label, strlen(s->label));
     }
-    int ly = (int)T + 14, nlab = 0;
-    for (int k = 0; k < p->nseries; k++) nlab += p->s[k].label != NULL;
-    if (nlab)
-        fprintf(f, "<rect x=\"%g\" y=\"%g\" width=\"148\" height=\"%d\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#ccc\"/>\n",
-                L + W - 154, T + 2, 16 * nlab + 4);
+#undef MIX
+    return h;
+}
+
+#define PX(v) (g->L + ((v) - g->x.lo) / (g->x.hi - g->x.lo) * g->W)
+#define PY(v) (g->T + g->H - ((v) - g->y.lo) / (g->y.hi - g->y.lo) * g->H)
+
+static void write_axes(const tb_plot *p, const layout *g, FILE *f)
+{
+    char b[64];
+    fprintf(f, "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" fill=\"none\" stroke=\"#444\"/>\n", g->L, g->T, g->W, g->H);
+    double st = g->x.step;
+    for (double v = ceil(g->x.lo / st - 1e-9) * st; v <= g->x.hi + 1e-9 * st; v += st) {
+        tick_label(b, sizeof b, v, g->x.decimals);
+        fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>", PX(v), g->T, PX(v), g->T + g->H);
+        fprintf(f, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">%s</text>\n", PX(v), g->T + g->H + 1.1 * g->font, b);
+    }
+    st = g->y.step;
+    for (double v = ceil(g->y.lo / st - 1e-9) * st; v <= g->y.hi + 1e-9 * st; v += st) {
+        tick_label(b, sizeof b, v, g->y.decimals);
+        fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>", g->L, PY(v), g->L + g->W, PY(v));
+        fprintf(f, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"end\">%s</text>\n", g->L - 0.4 * g->font, PY(v) + 0.35 * g->font, b);
+    }
+    if (p->xlabel) {
+        fprintf(f, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">", g->L + g->W / 2, p->height - 0.4 * g->font);
+        esc(f, p->xlabel);
+        fputs("</text>\n", f);
+    }
+    if (p->ylabel) {
+        fprintf(f, "<text transform=\"translate(%.1f,%.1f) rotate(-90)\" text-anchor=\"middle\">", 1.1 * g->font, g->T + g->H / 2);
+        esc(f, p->ylabel);
+        fputs("</text>\n", f);
+    }
+}
+
+static void write_series(const tb_plot_series *s, const layout *g, const char *clip, FILE *f)
+{
+    fprintf(f, "<g clip-path=\"url(#%s)\">", clip);
+    const char *dash = s->dashed ? " stroke-dasharray=\"6,4\"" : "";
+    if (s->kind == TB_PLOT_LINE) {
+        int open = 0;
+        for (size_t i = 0; i < s->n; i++) {
+            if (!isfinite(s->x[i]) || !isfinite(s->y[i])) {
+                if (open) fprintf(f, "\" fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\"%s/>", s->color, dash);
+                open = 0;
+                continue;
+            }
+            if (!open) { fputs("<polyline points=\"", f); open = 1; }
+            fprintf(f, "%.1f,%.1f ", PX(s->x[i]), PY(s->y[i]));
+        }
+        if (open) fprintf(f, "\" fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\"%s/>", s->color, dash);
+    } else {
+        for (size_t i = 0; i < s->n; i++) {
+            if (!isfinite(s->x[i]) || !isfinite(s->y[i])) continue;
+            if (s->kind == TB_PLOT_ERRBAR && s->yerr && isfinite(s->yerr[i]))
+                fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"%s\"/>", PX(s->x[i]),
+                        PY(s->y[i] - s->yerr[i]), PX(s->x[i]), PY(s->y[i] + s->yerr[i]), s->color);
+            fprintf(f, "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"%s\" fill=\"%s\"/>", PX(s->x[i]), PY(s->y[i]), s->n > 500 ? "1" : "3",
+                    s->color);
+        }
+    }
+    fputs("</g>\n", f);
+}
+
+// The legend in the plot's top right corner, as wide as its longest label.
+static void write_legend(const tb_plot *p, const layout *g, FILE *f)
+{
+    int nlab = 0;
+    double wmax = 0;
+    for (int k = 0; k < p->nseries; k++) {
+        if (!p->s[k].label) continue;
+        nlab++;
+        wmax = fmax(wmax, text_px(p->s[k].label, g->font));
+    }
+    if (!nlab) return;
+    double line = 1.35 * g->font, w = wmax + 2.6 * g->font, x = g->L + g->W - w - 4, y = g->T + 4;
+    fprintf(f, "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#ccc\"/>\n",
+            x, y, w, line * nlab + 0.4 * g->font);
+    double ly = y + line;
     for (int k = 0; k < p->nseries; k++) {
         const tb_plot_series *s = &p->s[k];
         if (!s->label) continue;
-        fprintf(f, "<line x1=\"%g\" y1=\"%d\" x2=\"%g\" y2=\"%d\" stroke=\"%s\" stroke-width=\"3\"/>", L + W - 150, ly - 4, L + W - 130, ly - 4, s->color);
-        fprintf(f, "<text x=\"%g\" y=\"%d\">", L + W - 125, ly);
+        fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"%s\" stroke-width=\"3\"/>", x + 0.3 * g->font,
+                ly - 0.35 * g->font, x + 1.9 * g->font, ly - 0.35 * g->font, s->color);
+        fprintf(f, "<text x=\"%.1f\" y=\"%.1f\">", x + 2.2 * g->font, ly);
         esc(f, s->label);
         fputs("</text>\n", f);
-        ly += 16;
+        ly += line;
     }
+}
+
+void tb_plot_write(const tb_plot *p, FILE *f)
+{
+    layout g = plot_layout(p);
+    char clip[40];
+    snprintf(clip, sizeof clip, "c%016llx", content_hash(p));
+    fprintf(f, "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%d\" height=\"%d\" viewBox=\"0 0 %d %d\" "
+               "font-family=\"sans-serif\" font-size=\"%g\">\n", p->width, p->height, p->width, p->height, g.font);
+    fprintf(f, "<rect width=\"100%%\" height=\"100%%\" fill=\"white\"/>\n");
+    if (p->title) {
+        fprintf(f, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\" font-size=\"%g\">", g.L + g.W / 2, 1.6 * g.font, g.font + 2);
+        esc(f, p->title);
+        fputs("</text>\n", f);
+    }
+    write_axes(p, &g, f);
+    fprintf(f, "<clipPath id=\"%s\"><rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\"/></clipPath>\n", clip, g.L, g.T, g.W, g.H);
+    for (int k = 0; k < p->nseries; k++) write_series(&p->s[k], &g, clip, f);
+    write_legend(p, &g, f);
     fputs("</svg>\n", f);
+}
 #undef PX
 #undef PY
-}
 
 tb_status tb_plot_save(const tb_plot *p, const char *path)
 {

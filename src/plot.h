@@ -25,6 +25,8 @@ typedef struct tb_plot {
     const char *title, *xlabel, *ylabel;
     int width, height;          // pixels
     int equal_aspect;           // same scale on both axes (trajectories)
+    int max_ticks;              // most ticks per axis (0: 6); thumbnails use 3
+    int font_px;                // tick and label font size (0: 12)
     int nseries;
     tb_plot_series s[TB_PLOT_MAX_SERIES];
 } tb_plot;
@@ -33,6 +35,10 @@ tb_plot tb_plot_default(void);
 // Adds a series; returns its index or -1 when full.
 int tb_plot_add(tb_plot *p, tb_plot_kind kind, const double *x, const double *y, size_t n,
                 const char *label, const char *color);
+// Ticks are "nice" (1, 2 or 5 times a power of ten), at most max_ticks per
+// axis, and spaced so that their labels never overlap; the margins follow
+// the labels' widths. The output depends only on the plot's content (the clip
+// path's id is a hash of it), so the same plot gives the same bytes.
 // Writes a stand-alone SVG document to `path` (atomically).
 tb_status tb_plot_save(const tb_plot *p, const char *path);
 // Writes the SVG element to an open stream (for embedding in HTML).

@@ -5,23 +5,25 @@
 #include "cli.h"
 
 static const char HELP[] =
-    "usage: tailbeat report OUTDIR [-o report.html] [--robot FILE] [--no-identify] [--title TEXT]\n"
+    "usage: tailbeat report OUTDIR [-o report.html] [--robot FILE] [--no-identify] [--title TEXT] [--timestamp]\n"
     "Writes one self-contained HTML page (inline SVG, no external resources) for a tailbeat batch output\n"
     "directory: the trials with a thumbnail of each track (the tracker's overlay image, else the path), the\n"
     "measured summary, the comparator's figures and error tables (files also in OUTDIR/compare/) and the\n"
     "coefficients identified as in Secs 3.2, 4.1 and 4.2. Default output: OUTDIR/report.html.\n"
     "  --robot FILE     robot and coefficients of the model variants (default: the paper's)\n"
     "  --no-identify    skip the Sec 3.2 / 4.1 identification table\n"
-    "  --title TEXT     page title\n";
+    "  --title TEXT     page title\n"
+    "  --timestamp      say when the page was made (by default the same inputs give the same bytes)\n";
 
 int tb_cmd_report(int argc, char **argv)
 {
     const char *cmd = "report";
-    enum { O_HELP = 1, O_NOID, O_TITLE };
+    enum { O_HELP = 1, O_NOID, O_TITLE, O_TIME };
     struct option lo[40] = {
         {"help", no_argument, 0, O_HELP}, {"no-identify", no_argument, 0, O_NOID}, {"title", required_argument, 0, O_TITLE},
+        {"timestamp", no_argument, 0, O_TIME},
     };
-    int n = tb_cli_model_longopts(lo, 3);
+    int n = tb_cli_model_longopts(lo, 4);
     memset(&lo[n], 0, sizeof lo[n]);
     tb_cli_model cm;
     tb_cli_model_init(&cm);
@@ -35,6 +37,7 @@ int tb_cmd_report(int argc, char **argv)
         if (c == 'o') { out = optarg; continue; }
         if (c == O_NOID) { o.identify = false; continue; }
         if (c == O_TITLE) { o.title = optarg; continue; }
+        if (c == O_TIME) { o.timestamp = true; continue; }
         if (tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
             if (err) return tb_cli_model_exit(&cm);
             continue;

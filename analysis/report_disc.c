@@ -1,0 +1,403 @@
+// The report's discovery parts: the finding on the first screen (effect and
+// held-out gain, extension steps, fitted base model, identifiability,
+// yardstick), the per-trial track fits and the details (candidates, plots).
+// Every field beyond formats.md's core is optional: shown when present.
+#include <dirent.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "plot.h"
+#include "report_int.h"
+#include "tailbeat/fmt.h"
+
+#define J(v, k) tb_jv_get((v), (k))
+
+// Unit of an effect or term parameter (formats.md, "Effect parameters").
+static const char *param_unit(const char *name, const char *equation)
+{
+    static const char *const U[][2] = {{"vx", "m/s"}, {"vy", "m/s"}, {"tau", "s"}, {"delta", "rad"}, {"cd1", "1/rad\xc2\xb2"},
+                                       {"kd1", "kg m\xc2\xb2/rad"}, {"b", "N s/m"}, {"lag", "rad"}, {"gain", ""},
+                                       {"scale", ""}};
+    if (strcmp(name, "coef") == 0) return equation && strcmp(equation, "yaw") == 0 ? "N m" : "N";
+    for (size_t k = 0; k < sizeof U / sizeof U[0]; k++)
+        if (strcmp(name, U[k][0]) == 0) return U[k][1];
+    return "";
+}
+
+// "gain 1.87 ± 0.19, lag 1.09 ± 0.17 rad" from a params object and its SEs.
+static void params_text(char *buf, size_t cap, const tb_jv *params, const tb_jv *se, const char *equation)
+{
+    buf[0] = '\0';
+    for (int i = 0; params && params->type == TB_JV_OBJ && i < params->n; i++) {
+        char v[96];
+        const char *name = params->keys[i];
+        tb_fmt_value_se(v, sizeof v, tb_jv_num(&params->items[i]), tb_jv_num(J(se, name)), param_unit(name, equation));
+        size_t n = strlen(buf);
+        snprintf(buf + n, cap - n, "%s%s %s", i ? ", " : "", strcmp(name, "coef") == 0 ? "coefficient" : name, v);
+    }
+}
+
+static const char *effect_meaning(const char *e)
+{
+    static const char *const M[][2] = {
+        {"current", "a uniform water current"}, {"servo_lag", "a lag of the tail servo"},
+        {"bias_offset", "an offset of the servo's zero"}, {"aoa_drag", "drag that grows with the bias (29)-(30)"},
+        {"linear_drag", "extra linear surge damping"},
+        {"tail_flex", "tail strokes stronger or later than a rigid servo-driven plate"},
+        {"timebase", "a clock-rate error of the recording"}};
+    for (size_t k = 0; k < sizeof M / sizeof M[0]; k++)
+        if (strcmp(e, M[k][0]) == 0) return M[k][1];
+    return "";
+}
+
+// The discovery's headline: the named effect, its parameters, the gain.
+static void headline(rp_page *pg)
+{
+    FILE *f = pg->f;
+    const tb_jv *d = &pg->disc, *gain = J(d, "gain");
+    const char *effect = tb_jv_str(J(d, "effect"));
+    char before[64], after[64], pct[32], pars[512];
+    tb_fmt_length(before, sizeof before, tb_jv_num(J(gain, "heldout_rms_before")), NAN);
+    tb_fmt_length(after, sizeof after, tb_jv_num(J(gain, "heldout_rms_after")), NAN);
+    tb_fmt_pct(pct, sizeof pct, -tb_jv_num(J(gain, "reduction_pct")));
+    params_text(pars, sizeof pars, J(d, "params"), J(d, "params_se"), NULL);
+    if (effect && strcmp(effect, "none") != 0) {
+        fputs("<p><b>Discovery: ", f);
+        rp_esc(f, effect);
+        fputs("</b> (", f);
+        rp_esc(f, effect_meaning(effect));
+        fputs(pars[0] ? "; " : "", f);
+        rp_esc(f, pars);
+        fprintf(f, ") lowers the held-out error from <b>%s</b> to <b>%s</b> (%s).</p>\n", before, after, pct);
+    } else {
+        fprintf(f, "<p><b>Discovery: no effect named.</b> No candidate both passes the significance test and lowers the "
+                   "held-out error; the fitted base model stands, with %s held-out error.</p>\n", before);
+    }
+    const char *metric = tb_jv_str(J(gain, "metric"));
+    if (metric) { fputs("<p class=\"note\">Held-out error: ", f); rp_esc(f, metric); fputs(".</p>\n", f); }
+}
+
+// The extended model step by step (formats.md "Extension of the model").
+static void extension_table(rp_page *pg)
+{
+    FILE *f = pg->f;
+    const tb_jv *ext = J(&pg->disc, "extension");
+    if (!ext || ext->type != TB_JV_ARR) return;
+    if (ext->n == 0) { fputs("<p>No extension step is supported by the data: the model is not extended.</p>\n", f); return; }
+    fputs("<table><thead><tr><th>step</th><th class=\"t\">added</th><th class=\"t\">parameters</th><th>held-out error</th>"
+          "<th>change vs base</th><th>stability</th><th class=\"t\">meaning</th></tr></thead><tbody>\n", f);
+    for (int k = 0; k < ext->n; k++) {
+        const tb_jv *s = &ext->items[k];
+        const char *kind = tb_jv_str(J(s, "kind")), *eq = tb_jv_str(J(s, "equation"));
+        char what[256], pars[512], v[64];
+        if (kind && strcmp(kind, "term") == 0)
+            snprintf(what, sizeof what, "term %s in the %s equation", tb_jv_str(J(s, "term")) ? tb_jv_str(J(s, "term")) : "?",
+                     eq ? eq : "?");
+        else snprintf(what, sizeof what, "effect %s", tb_jv_str(J(s, "effect")) ? tb_jv_str(J(s, "effect")) : "?");
+        params_text(pars, sizeof pars, J(s, "params"), J(s, "params_se"), eq);
+        fprintf(f, "<tr><td>%d</td><td class=\"t\">", k + 1);
+        rp_esc(f, what);
+        fputs("</td><td class=\"t\">", f);
+        rp_esc(f, pars);
+        fputs("</td>", f);
+        double h = tb_jv_num(J(s, "heldout_rms_m")), r = tb_jv_num(J(s, "reduction_pct")), st = tb_jv_num(J(s, "stability"));
+        rp_td_num(f, h, tb_fmt_length(v, sizeof v, h, NAN));
+        rp_td_num(f, -r, tb_fmt_pct(v, sizeof v, -r));
+        rp_td_num(f, st, tb_fmt_value(v, sizeof v, 100 * st, 2, "%"));
+        fputs("<td class=\"t\">", f);
+        rp_esc(f, tb_jv_str(J(s, "meaning")));
+        fputs("</td></tr>\n", f);
+    }
+    fputs("</tbody></table>\n<p class=\"note\">Stability: the share of resampled fits (for example leaving one pattern "
+          "out) that select the step.</p>\n", f);
+    const tb_jv *ls = J(&pg->disc, "leading_stable");
+    if (ls && ls->type == TB_JV_BOOL) {
+        fprintf(f, "<p>The leading step is %s across subsets of the trials.", ls->b ? "the same" : "<b>not</b> the same");
+        const tb_jv *by = J(&pg->disc, "leading_by_subset");
+        for (int k = 0; by && by->type == TB_JV_ARR && k < by->n; k++) {
+            fputs(k ? "; " : " By subset: ", f);
+            rp_esc(f, tb_jv_str(J(&by->items[k], "subset")));
+            fputs(": ", f);
+            rp_esc(f, tb_jv_str(J(&by->items[k], "effect")));
+        }
+        fputs("</p>\n", f);
+    }
+}
+
+static const char *const BASE_NAMES[][3] = {{"cd", "C<sub>D</sub>", ""},
+                                            {"kd", "K<sub>D</sub>", "kg m\xc2\xb2"},
+                                            {"cl_beta", "C<sub>L&beta;</sub>", "1/rad"},
+                                            {"tail_depth", "tail depth d", "m"}};
+
+// Identifiability of one parameter (dreal's block), or NULL.
+static const tb_jv *ident_param(const rp_page *pg, const char *name)
+{
+    const tb_jv *ps = J(J(&pg->disc, "identifiability"), "parameters");
+    for (int k = 0; ps && ps->type == TB_JV_ARR && k < ps->n; k++) {
+        const char *n = tb_jv_str(J(&ps->items[k], "name"));
+        if (n && strcmp(n, name) == 0) return &ps->items[k];
+    }
+    return NULL;
+}
+
+// The fitted base model: coefficients with SEs, and how well each is determined.
+static void base_model_table(rp_page *pg)
+{
+    FILE *f = pg->f;
+    const tb_jv *bm = J(&pg->disc, "base_model"), *co = J(bm, "coefficients"), *se = J(co, "se");
+    if (!co || co->type != TB_JV_OBJ) return;
+    fputs("<p><b>Fitted base model</b>", f);
+    const char *desc = tb_jv_str(J(bm, "description"));
+    if (desc) { fputs(" (", f); rp_esc(f, desc); fputs(")", f); }
+    fputs(":</p>\n<table><thead><tr><th class=\"t\">coefficient</th><th>estimate &plusmn; SE</th><th>relative SE</th>"
+          "<th class=\"t\">determined</th></tr></thead><tbody>\n", f);
+    for (int i = 0; i < co->n; i++) {
+        const char *key = co->keys[i], *label = key, *unit = "";
+        if (strcmp(key, "se") == 0) continue;
+        for (size_t k = 0; k < sizeof BASE_NAMES / sizeof BASE_NAMES[0]; k++)
+            if (strcmp(key, BASE_NAMES[k][0]) == 0) { label = BASE_NAMES[k][1]; unit = BASE_NAMES[k][2]; }
+        double v = tb_jv_num(&co->items[i]), s = tb_jv_num(J(se, key)), rel = fabs(s / v);
+        char a[96], b[32];
+        fprintf(f, "<tr><td class=\"t\">%s</td>", label); // label is markup from the table above
+        rp_td_num(f, v, tb_fmt_value_se(a, sizeof a, v, s, unit));
+        rp_td_num(f, rel, isfinite(rel) ? tb_fmt_value(b, sizeof b, 100 * rel, 2, "%") : "\xe2\x80\x93");
+        const tb_jv *id = ident_param(pg, key);
+        fputs("<td class=\"t\">", f);
+        if (id) {
+            fputs(tb_jv_true(J(id, "determined")) ? "yes" : "<span class=\"warn\">no</span>", f);
+            const char *tr = tb_jv_str(J(id, "treatment"));
+            if (tr) { fputs(" (", f); rp_esc(f, tr); fputs(")", f); }
+        } else {
+            fputs(!isfinite(rel) ? "\xe2\x80\x93" : rel < 0.5 ? "yes" : "<span class=\"warn\">poorly (SE &gt; 50 %)</span>", f);
+        }
+        fputs("</td></tr>\n", f);
+    }
+    fputs("</tbody></table>\n", f);
+    const char *sum = tb_jv_str(J(J(&pg->disc, "identifiability"), "summary"));
+    if (sum) { fputs("<p>Identifiability: ", f); rp_esc(f, sum); fputs("</p>\n", f); }
+}
+
+// The data-driven yardstick (EDMD), the nuisances and the robust loss.
+static void yardstick_etc(rp_page *pg)
+{
+    FILE *f = pg->f;
+    const tb_jv *y = J(&pg->disc, "yardstick"), *nu = J(&pg->disc, "nuisances"), *rb = J(&pg->disc, "robust");
+    if (y && y->type == TB_JV_OBJ) {
+        char h[64], t[64];
+        tb_fmt_length(h, sizeof h, tb_jv_num(J(y, "heldout_rms_m")), NAN);
+        tb_fmt_length(t, sizeof t, tb_jv_num(J(y, "train_rms_m")), NAN);
+        fputs("<p><b>Data-driven yardstick</b> (", f);
+        rp_esc(f, tb_jv_str(J(y, "method")) ? tb_jv_str(J(y, "method")) : "model-free fit");
+        double ls = tb_jv_num(J(y, "lifted_states"));
+        if (isfinite(ls)) fprintf(f, ", %.0f lifted states", ls);
+        fprintf(f, "): held-out error %s (training %s). ", h, t);
+        rp_esc(f, tb_jv_str(J(y, "description")));
+        fputs("</p>\n", f);
+    }
+    if (nu && nu->type == TB_JV_OBJ) {
+        fputs("<p>Nuisances per trial: tail-beat phase ", f);
+        rp_esc(f, tb_jv_str(J(nu, "phase")) ? tb_jv_str(J(nu, "phase")) : "?");
+        fputs(", initial state ", f);
+        rp_esc(f, tb_jv_str(J(nu, "initial_state")) ? tb_jv_str(J(nu, "initial_state")) : "?");
+        fputs(".</p>\n", f);
+    }
+    if (rb && rb->type == TB_JV_OBJ) {
+        double n = tb_jv_num(J(rb, "discounted_samples")), N = tb_jv_num(J(rb, "samples"));
+        fputs("<p>Loss: ", f);
+        rp_esc(f, tb_jv_str(J(rb, "loss")) ? tb_jv_str(J(rb, "loss")) : "?");
+        if (isfinite(n) && N > 0) fprintf(f, " (%.0f of %.0f samples discounted as glitches)", n, N);
+        fputs(".</p>\n", f);
+    }
+}
+
+void rp_findings_discovery(rp_page *pg)
+{
+    if (!pg->have_disc) {
+        fputs("<p>Discovery: not shown (", pg->f);
+        rp_esc(pg->f, pg->disc_err);
+        fputs(").</p>\n", pg->f);
+        return;
+    }
+    headline(pg);
+    extension_table(pg);
+    base_model_table(pg);
+    yardstick_etc(pg);
+}
+
+double rp_disc_trial_num(const rp_page *pg, const char *trial, const char *key)
+{
+    const tb_jv *t = J(&pg->disc, "trials");
+    for (int k = 0; t && t->type == TB_JV_ARR && k < t->n; k++) {
+        const char *id = tb_jv_str(J(&t->items[k], "trial"));
+        if (id && strcmp(id, trial) == 0) return tb_jv_num(J(&t->items[k], key));
+    }
+    return NAN;
+}
+
+static int cmp_name(const void *a, const void *b)
+{
+    const char *x = *(char *const *)a, *y = *(char *const *)b;
+    size_t lx = strlen(x), ly = strlen(y); // track_2 before track_10
+    return lx != ly ? (lx < ly ? -1 : 1) : strcmp(x, y);
+}
+
+// The SVG files of the discovery's plot folder, sorted (caller frees).
+static int plot_files(const rp_page *pg, char **names, int cap)
+{
+    char dir[4400];
+    snprintf(dir, sizeof dir, "%s/discover", pg->outdir);
+    DIR *d = opendir(dir);
+    if (!d) return 0;
+    int n = 0;
+    struct dirent *e;
+    while ((e = readdir(d)) && n < cap) {
+        size_t len = strlen(e->d_name);
+        if (len > 4 && strcmp(e->d_name + len - 4, ".svg") == 0) names[n++] = strdup(e->d_name);
+    }
+    closedir(d);
+    qsort(names, (size_t)n, sizeof names[0], cmp_name);
+    return n;
+}
+
+// Held-out and fitted error of each trial against one factor of the design.
+static void error_vs_factor(rp_page *pg, int col, const char *xlabel)
+{
+    int n = pg->tr.n;
+    double *x = calloc((size_t)(3 * n + 1), sizeof *x), *yb = x + n, *ye = yb + n;
+    if (!x) return;
+    int m = 0;
+    for (int i = 0; i < n; i++) {
+        double b = rp_disc_trial_num(pg, rp_cell(pg, i, RT_TRIAL), "rms_base_m");
+        if (!isfinite(b)) continue;
+        x[m] = rp_cell_num(pg, i, col);
+        yb[m] = 1000 * b;
+        ye[m++] = 1000 * rp_disc_trial_num(pg, rp_cell(pg, i, RT_TRIAL), "rms_best_m");
+    }
+    const char *effect = tb_jv_str(J(&pg->disc, "effect"));
+    tb_plot p = tb_plot_default();
+    p.width = 380;
+    p.height = 260;
+    p.xlabel = xlabel;
+    p.ylabel = "RMS position error (mm)";
+    tb_plot_add(&p, TB_PLOT_POINTS, x, yb, (size_t)m, "base model", "#d62728");
+    if (effect && strcmp(effect, "none") != 0) tb_plot_add(&p, TB_PLOT_POINTS, x, ye, (size_t)m, effect, "#2ca02c");
+    char *buf = NULL;
+    size_t len = 0;
+    FILE *ms = open_memstream(&buf, &len);
+    if (ms) {
+        tb_plot_write(&p, ms);
+        fclose(ms);
+        fputs("<figure>", pg->f);
+        rp_inline_svg(pg, buf);
+        fputs("</figure>\n", pg->f);
+        free(buf);
+    }
+    free(x);
+}
+
+void rp_section_tracks(rp_page *pg)
+{
+    FILE *f = pg->f;
+    fputs("<h2>Per-trial track fits</h2>\n", f);
+    if (!pg->have_disc) { fputs("<p>No track fits: discovery was not run on this batch.</p>\n", f); return; }
+    char *names[128];
+    int n = plot_files(pg, names, 128), shown = 0;
+    fputs("<div class=\"grid\">", f);
+    for (int i = 0; i < n; i++) {
+        if (strncmp(names[i], "track_", 6) == 0) {
+            char path[4700];
+            snprintf(path, sizeof path, "%s/discover/%s", pg->outdir, names[i]);
+            shown += rp_inline_svg_file(pg, path, "fig");
+        }
+        free(names[i]);
+    }
+    fputs("</div>\n", f);
+    if (shown) fputs("<p class=\"note\">Measured track (grey), fitted base model (red) and the extended model (green) for "
+                     "a representative set of trials, each aligned by the best rigid motion.</p>\n", f);
+    else fputs("<p>Discovery wrote no track plots (run it with <code>--plot OUTDIR/discover</code>).</p>\n", f);
+    // errors against each factor that varies (a factor with one value says nothing)
+    if (pg->have_trials) {
+        if (pg->d.nbias > 1) error_vs_factor(pg, RT_BIAS, "bias (deg)");
+        if (pg->d.namp > 1) error_vs_factor(pg, RT_AMP, "amplitude (deg)");
+        if (pg->d.nfreq > 1) error_vs_factor(pg, RT_FREQ, "frequency (Hz)");
+    }
+}
+
+static void candidate_row(rp_page *pg, const tb_jv *c)
+{
+    FILE *f = pg->f;
+    char pars[512], v[64];
+    fputs("<tr><td class=\"t\">", f);
+    rp_esc(f, tb_jv_str(J(c, "effect")));
+    fputs("</td>", f);
+    const tb_jv *fitted = J(c, "fitted");
+    if (fitted && fitted->type == TB_JV_BOOL && !fitted->b) {
+        fputs("<td class=\"t\" colspan=\"6\">not fitted: ", f);
+        rp_esc(f, tb_jv_str(J(c, "reason")));
+        fputs("</td></tr>\n", f);
+        return;
+    }
+    params_text(pars, sizeof pars, J(c, "params"), J(c, "params_se"), NULL);
+    fputs("<td class=\"t\">", f);
+    rp_esc(f, pars);
+    fputs("</td>", f);
+    double h = tb_jv_num(J(c, "heldout_rms")), r = tb_jv_num(J(c, "reduction_pct")), p = tb_jv_num(J(c, "p_value"));
+    rp_td_num(f, h, tb_fmt_length(v, sizeof v, h, NAN));
+    rp_td_num(f, -r, tb_fmt_pct(v, sizeof v, -r));
+    rp_td_num(f, p, tb_fmt_value(v, sizeof v, p, 2, NULL));
+    fprintf(f, "<td class=\"t\">%s%s</td>", tb_jv_true(J(c, "significant")) ? "significant" : "not significant",
+            tb_jv_true(J(c, "improves_heldout")) ? ", improves held-out" : "");
+    fputs("<td class=\"t msg\">", f);
+    rp_esc(f, tb_jv_str(J(c, "reason")));
+    fputs("</td></tr>\n", f);
+}
+
+// A plot against a factor with one value in the campaign says nothing.
+static bool degenerate_plot(const rp_page *pg, const char *name)
+{
+    if (!pg->have_trials) return false;
+    return (strstr(name, "freq") && pg->d.nfreq < 2) || (strstr(name, "bias") && pg->d.nbias < 2) ||
+           (strstr(name, "amp") && pg->d.namp < 2);
+}
+
+void rp_section_discovery(rp_page *pg)
+{
+    FILE *f = pg->f;
+    if (!pg->have_disc) {
+        fputs("<p>Not shown: ", f);
+        rp_esc(f, pg->disc_err);
+        fputs(" (<code>tailbeat discover MANIFEST --json --plot OUTDIR/discover -o OUTDIR/discover/discover.json</code> "
+              "adds it).</p>\n", f);
+        return;
+    }
+    const char *sig = tb_jv_str(J(&pg->disc, "residual_signature"));
+    if (sig) { fputs("<p>", f); rp_esc(f, sig); fputs("</p>\n", f); }
+    const tb_jv *cands = J(&pg->disc, "candidates");
+    if (cands && cands->type == TB_JV_ARR && cands->n) {
+        fputs("<table class=\"sortable\"><thead><tr><th class=\"t\">candidate</th><th class=\"t\">parameters</th>"
+              "<th>held-out error</th><th>change</th><th>p (F test)</th><th class=\"t\">verdict</th><th class=\"t\">note</th>"
+              "</tr></thead><tbody>\n", f);
+        for (int k = 0; k < cands->n; k++) candidate_row(pg, &cands->items[k]);
+        fputs("</tbody></table>\n", f);
+    }
+    char *names[128];
+    int n = plot_files(pg, names, 128);
+    for (int i = 0; i < n; i++) {
+        if (strncmp(names[i], "track_", 6) != 0 && !degenerate_plot(pg, names[i])) {
+            char path[4700];
+            snprintf(path, sizeof path, "%s/discover/%s", pg->outdir, names[i]);
+            rp_inline_svg_file(pg, path, "fig");
+        }
+        free(names[i]);
+    }
+    char path[4400];
+    snprintf(path, sizeof path, "%s/discover/discover.json", pg->outdir);
+    char *js = rp_slurp(path, NULL);
+    if (js) {
+        fputs("<details><summary>the whole discovery result (JSON, full precision)</summary><pre>", f);
+        rp_esc(f, js);
+        fputs("</pre></details>\n", f);
+        free(js);
+    }
+}
