@@ -31,8 +31,10 @@ static void params_text(char *buf, size_t cap, const tb_jv *params, const tb_jv 
     buf[0] = '\0';
     for (int i = 0; params && params->type == TB_JV_OBJ && i < params->n; i++) {
         char v[96];
-        const char *name = params->keys[i];
-        tb_fmt_value_se(v, sizeof v, tb_jv_num(&params->items[i]), tb_jv_num(J(se, name)), param_unit(name, equation));
+        const char *name = params->keys[i], *unit = param_unit(name, equation);
+        double x = tb_jv_num(&params->items[i]), s = tb_jv_num(J(se, name));
+        if (strcmp(unit, "m/s") == 0) { tb_fmt_length(v, sizeof v, x, s); strncat(v, "/s", sizeof v - strlen(v) - 1); }
+        else tb_fmt_value_se(v, sizeof v, x, s, unit);
         size_t n = strlen(buf);
         snprintf(buf + n, cap - n, "%s%s %s", i ? ", " : "", strcmp(name, "coef") == 0 ? "coefficient" : name, v);
     }
@@ -160,11 +162,14 @@ static void base_model_table(rp_page *pg)
         double v = tb_jv_num(&co->items[i]), s = tb_jv_num(J(se, key)), rel = fabs(s / v);
         char a[96], b[32];
         fprintf(f, "<tr><td class=\"t\">%s</td>", label); // label is markup from the table above
-        rp_td_num(f, v, tb_fmt_value_se(a, sizeof a, v, s, unit));
-        rp_td_num(f, rel, isfinite(rel) ? tb_fmt_value(b, sizeof b, 100 * rel, 2, "%") : "\xe2\x80\x93");
+        if (strcmp(unit, "m") == 0) tb_fmt_length(a, sizeof a, v, s);
+        else tb_fmt_value_se(a, sizeof a, v, s, unit);
+        rp_td_num(f, v, a);
+        rp_td_num(f, rel, isfinite(rel) && s > 0 ? tb_fmt_value(b, sizeof b, 100 * rel, 2, "%") : "\xe2\x80\x93");
         const tb_jv *id = ident_param(pg, key);
         fputs("<td class=\"t\">", f);
-        if (id) {
+        if (s == 0 && !id) fputs("fixed (not fitted)", f);
+        else if (id) {
             fputs(tb_jv_true(J(id, "determined")) ? "yes" : "<span class=\"warn\">no</span>", f);
             const char *tr = tb_jv_str(J(id, "treatment"));
             if (tr) { fputs(" (", f); rp_esc(f, tr); fputs(")", f); }
@@ -308,7 +313,7 @@ void rp_section_tracks(rp_page *pg)
         if (strncmp(names[i], "track_", 6) == 0) {
             char path[4700];
             snprintf(path, sizeof path, "%s/discover/%s", pg->outdir, names[i]);
-            shown += rp_inline_svg_file(pg, path, "fig");
+            shown += rp_inline_svg_file(pg, path, "track");
         }
         free(names[i]);
     }

@@ -224,6 +224,15 @@ static bool steady(const rp_page *pg)
 
 static const char NO_STEADY[] = "No trial completes a turn, so no steady radius or period (Sec 3.2) can be measured";
 
+// The summary has rows but none with a radius: nothing to compare a steady turn with.
+static bool no_steady_turn(const rp_page *pg)
+{
+    if (!pg->have_summary || pg->s.n == 0) return false;
+    for (size_t i = 0; i < pg->s.n; i++)
+        if (isfinite(pg->s.rows[i].radius_m)) return false;
+    return true;
+}
+
 void rp_findings_steady(rp_page *pg)
 {
     if (!steady(pg)) return;
@@ -338,13 +347,13 @@ static void pattern_errors(FILE *f, const tb_compare *c)
 void rp_section_compare(rp_page *pg)
 {
     FILE *f = pg->f;
-    if (!pg->have_c) { fputs("<p>No comparison: ", f); rp_esc(f, pg->cmp_err); fputs(".</p>\n", f); return; }
     const tb_compare *c = &pg->c;
-    if (c->sw.ref_row < 0) {
+    if (no_steady_turn(pg) || (pg->have_c && c->sw.ref_row < 0)) {
         fprintf(f, "<p>%s, so the paper's variants (with the paper's robot and coefficients) are not compared with "
                    "them; the fitted base model above is compared with whole tracks instead.</p>\n", NO_STEADY);
         return;
     }
+    if (!pg->have_c) { fputs("<p>No comparison: ", f); rp_esc(f, pg->cmp_err); fputs(".</p>\n", f); return; }
     fprintf(f, "<p>Reference pattern: bias %g&deg;, amplitude %g&deg;, %g Hz. Errors are RMS relative errors of the "
                "model against the measured radius and period.</p>\n", c->sw.ref_bias_deg, c->sw.ref_amp_deg, c->sw.ref_freq_hz);
     if (c->best_forward >= 0)
@@ -408,7 +417,7 @@ void rp_section_identify(rp_page *pg)
     FILE *f = pg->f;
     if (!steady(pg)) {
         fprintf(f, "<p>%s, so the paper's identification (Secs 3.2, 4.1, 4.2) cannot be made%s.</p>\n",
-                pg->have_c ? NO_STEADY : "There is no comparison",
+                no_steady_turn(pg) || pg->have_c ? NO_STEADY : "There is no comparison",
                 pg->have_disc ? "; the coefficients fitted to whole tracks are under Findings" : "");
         return;
     }
