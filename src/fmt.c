@@ -46,7 +46,7 @@ static void with_unit(char *buf, size_t cap, const char *num, const char *unit)
 
 static int needs_power(double a)
 {
-    return a != 0 && (a < 1e-3 || a >= 1e5);
+    return a != 0 && (a < 1e-2 || a >= 1e5);
 }
 
 const char *tb_fmt_value(char *buf, size_t cap, double value, int sig, const char *unit)

@@ -17,7 +17,7 @@ extern "C" {
 /// "value ± se unit" with the standard error rounded to 2 significant digits
 /// and the value to the same decimal place, but never more than 4
 /// significant digits in the value (the SE is then rounded to the value's
-/// last digit). Powers of ten (|value| < 1e-3 or >= 1e5) are written as
+/// last digit). Powers of ten (|value| < 0.01 or >= 1e5) are written as
 /// "(9.66 ± 0.12) × 10⁻⁴ unit". Without a usable SE (NaN, <= 0) the value alone
 /// with 3 significant digits. unit may be NULL or "" (no unit).
 const char *tb_fmt_value_se(char *buf, size_t cap, double value, double se, const char *unit);

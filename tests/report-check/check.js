@@ -1,6 +1,6 @@
 // Injected into a copy of a tailbeat report by tests/report-check/run.sh; runs
 // in headless Chromium and writes its verdict into the page as plain lines
-// ("key value") inside <pre id="tb-verdict">, read back with --dump-dom.
+// ("key value") in a pre element with id tb-verdict, read back with --dump-dom.
 (function () {
   var out = [], details = [];
   function put(k, v) { out.push(k + ' ' + v); }

@@ -29,6 +29,6 @@ timeout 120 chromium $flags --user-data-dir="$work/chr2" --window-size="$w,$h" -
 shot=$!
 wait $dom || { echo "chromium --dump-dom failed (log: $work/$base.chr1.log)" >&2; exit 1; }
 wait $shot || { echo "chromium --screenshot failed (log: $work/$base.chr2.log)" >&2; exit 1; }
-grep -q '^end</pre>' "$work/$base.dom.html" || { echo "no verdict in the DOM (script error? $work/$base.chr1.log)" >&2; exit 1; }
-sed -n '/<pre id="tb-verdict">/,/^end<\/pre>/p' "$work/$base.dom.html" | sed '1d;$d'
+grep -q '<pre id="tb-verdict">$' "$work/$base.dom.html" || { echo "no verdict in the DOM (script error? $work/$base.chr1.log)" >&2; exit 1; }
+sed -n '/<pre id="tb-verdict">$/,/^end$/p' "$work/$base.dom.html" | sed '1d;$d'
 
