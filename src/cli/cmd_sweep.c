@@ -2,6 +2,7 @@
 #include <errno.h>
 #include <getopt.h>
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 #include <sys/stat.h>
 
@@ -44,6 +45,22 @@ static int series_failed(const tb_sweep *sw, int s)
     return n;
 }
 
+// A column of a series' table: a figure of the steady state with body motion
+// (p->s) or without it (p->s_nobody).
+typedef struct column { const char *name; size_t offset; bool nobody; } column;
+
+enum { NCOL = 4 };
+static const column TURN_COLS[NCOL] = {{"radius_m", offsetof(tb_steady, radius_m), false},
+                                   {"period_s", offsetof(tb_steady, period_s), false},
+                                   {"beta0_rad", offsetof(tb_steady, beta0_rad), false},
+                                   {"speed_mps", offsetof(tb_steady, speed_mps), false}};
+static const column FWD_COLS[NCOL] = {{"thrust_n", offsetof(tb_steady, thrust_n), false},
+                                  {"thrust_nobody_n", offsetof(tb_steady, thrust_n), true},
+                                  {"speed_mps", offsetof(tb_steady, speed_mps), false},
+                                  {"speed_nobody_mps", offsetof(tb_steady, speed_mps), true}};
+
+// One series' table: the pattern, then the turning figures (Figs 4-6) or the
+// forward ones with and without body motion (Figs 7-8).
 static tb_status write_csv(const char *dir, const char *name, const tb_sweep *sw, int s)
 {
     char path[4200];
@@ -54,28 +71,19 @@ static tb_status write_csv(const char *dir, const char *name, const tb_sweep *sw
     fprintf(o.f, "# synthetic: true (model prediction, tailbeat sweep)\n# series: %s\n", tb_sweep_series_name(s));
     int nf = series_failed(sw, s);
     if (nf) fprintf(o.f, "# failed: %d steady state(s), their fields empty\n", nf);
-    if (s <= TB_SWEEP_FREQUENCY) {
-        fprintf(o.f, "bias_deg,amp_deg,freq_hz,radius_m,period_s,beta0_rad,speed_mps\n");
-        for (int k = 0; k < sw->n[s]; k++) {
-            const tb_sweep_point *p = &sw->p[s][k];
-            fprintf(o.f, "%.6g,%.6g,%.6g", p->bias_deg, p->amp_deg, p->freq_hz);
-            field(o.f, p->status, p->s.radius_m);
-            field(o.f, p->status, p->s.period_s);
-            field(o.f, p->status, p->s.beta0_rad);
-            field(o.f, p->status, p->s.speed_mps);
-            fputc('\n', o.f);
+    const column *cols = s <= TB_SWEEP_FREQUENCY ? TURN_COLS : FWD_COLS;
+    fprintf(o.f, "bias_deg,amp_deg,freq_hz");
+    for (int c = 0; c < NCOL; c++) fprintf(o.f, ",%s", cols[c].name);
+    fputc('\n', o.f);
+    for (int k = 0; k < sw->n[s]; k++) {
+        const tb_sweep_point *p = &sw->p[s][k];
+        fprintf(o.f, "%.6g,%.6g,%.6g", p->bias_deg, p->amp_deg, p->freq_hz);
+        for (int c = 0; c < NCOL; c++) {
+            const tb_steady *ss = cols[c].nobody ? &p->s_nobody : &p->s;
+            double v = *(const double *)((const char *)ss + cols[c].offset);
+            field(o.f, cols[c].nobody ? p->status_nobody : p->status, v);
         }
-    } else {
-        fprintf(o.f, "bias_deg,amp_deg,freq_hz,thrust_n,thrust_nobody_n,speed_mps,speed_nobody_mps\n");
-        for (int k = 0; k < sw->n[s]; k++) {
-            const tb_sweep_point *p = &sw->p[s][k];
-            fprintf(o.f, "%.6g,%.6g,%.6g", p->bias_deg, p->amp_deg, p->freq_hz);
-            field(o.f, p->status, p->s.thrust_n);
-            field(o.f, p->status_nobody, p->s_nobody.thrust_n);
-            field(o.f, p->status, p->s.speed_mps);
-            field(o.f, p->status_nobody, p->s_nobody.speed_mps);
-            fputc('\n', o.f);
-        }
+        fputc('\n', o.f);
     }
     return tb_out_commit(&o);
 }
