@@ -44,6 +44,12 @@ bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long h
 // message on stderr for an empty list or field, a bad number or too many.
 bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int max, int *n);
 
+// A finite number > 0 for option `opt`; false (with a message) otherwise.
+bool tb_arg_positive(const char *cmd, const char *opt, const char *s, double *out);
+// One of two words for option `opt`: *which = 0 for `a`, 1 for `b`; false
+// (with a message) for anything else.
+bool tb_arg_choice(const char *cmd, const char *opt, const char *s, const char *a, const char *b, int *which);
+
 // Model options shared by steady, sim, sweep: --robot, --drag, --lift,
 // --no-body-motion and the effect switches. Returns 1 if `opt` was consumed
 // (with *err set on bad values), 0 if it is not a model option.
@@ -63,5 +69,26 @@ int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *a
 // Appends the model options to a getopt_long table; returns the new count.
 struct option;
 int tb_cli_model_longopts(struct option *opts, int n);
+
+// Options shared by the analysis commands (compare, identify): -h/--help,
+// -o FILE, --json, --rtol R and the model options.
+enum { TB_OPT_JSON = 900, TB_OPT_HELP, TB_OPT_RTOL };
+typedef struct tb_cli_shared {
+    const char *help;   // printed by --help
+    const char *out;    // -o FILE (NULL: stdout)
+    bool json;          // --json
+    double *rtol;       // where --rtol R goes (> 0)
+    tb_cli_model *cm;   // where the model options go
+} tb_cli_shared;
+// Fills lo with the shared options, the command's own[0..nown), the model
+// options and the terminator; lo must hold nown + 16 entries.
+void tb_cli_shared_longopts(struct option *lo, const struct option *own, int nown);
+// getopt's short options of these commands.
+#define TB_CLI_SHARED_SHORTOPTS "o:h"
+// Handles option `c` when it is a shared one (else reports it unknown).
+// Returns TB_CLI_NEXT when parsing goes on, else the exit status: 0 after
+// --help, 1 or 2 for a bad value or an unknown option.
+enum { TB_CLI_NEXT = -1 };
+int tb_cli_shared_option(tb_cli_shared *sh, const char *cmd, int c, const char *arg);
 
 #endif

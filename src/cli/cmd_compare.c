@@ -31,7 +31,7 @@ static const char HELP[] =
     "  --no-body-motion, --current, --servo-tau, ... model effects shared by every variant\n"
     "  --json                 the JSON result on stdout (else a text table)\n";
 
-enum { O_JSON = 1, O_HELP, O_FORWARD, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CURVE, O_RTOL, O_ALIGN };
+enum { O_FORWARD = 1, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CURVE, O_ALIGN };
 
 static void print_text(FILE *f, const tb_compare *c)
 {
@@ -58,43 +58,35 @@ static void print_text(FILE *f, const tb_compare *c)
 int tb_cmd_compare(int argc, char **argv)
 {
     const char *cmd = "compare";
-    struct option lo[40] = {
-        {"json", no_argument, 0, O_JSON},          {"help", no_argument, 0, O_HELP},
+    static const struct option OWN[] = {
         {"forward", required_argument, 0, O_FORWARD}, {"plots", required_argument, 0, O_PLOTS},
         {"no-plots", no_argument, 0, O_NOPLOTS},   {"adapt-biases", required_argument, 0, O_ABIAS},
         {"no-identify", no_argument, 0, O_NOID},   {"curve-points", required_argument, 0, O_CURVE},
-        {"rtol", required_argument, 0, O_RTOL},    {"align", required_argument, 0, O_ALIGN},
+        {"align", required_argument, 0, O_ALIGN},
     };
-    int nlo = tb_cli_model_longopts(lo, 10);
-    memset(&lo[nlo], 0, sizeof lo[nlo]);
+    struct option lo[sizeof OWN / sizeof OWN[0] + 16];
+    tb_cli_shared_longopts(lo, OWN, (int)(sizeof OWN / sizeof OWN[0]));
     tb_cli_model cm;
     tb_cli_model_init(&cm);
     tb_compare_opts co = tb_compare_opts_default();
-    bool json = false, noplots = false, err = false;
-    const char *out = NULL, *plots = NULL;
+    tb_cli_shared sh = {.help = HELP, .rtol = &co.rtol, .cm = &cm};
+    bool noplots = false;
+    const char *plots = NULL;
     tb_forward_set fs = {0, NULL, NULL};
     tb_status st = TB_OK;
-    int c, rc = 0;
+    int c, rc = 0, which;
     long l;
     optind = 1;
-    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, TB_CLI_SHARED_SHORTOPTS, lo, NULL)) != -1) {
         switch (c) {
-        case 'h': case O_HELP: printf("%s", HELP); return 0;
-        case 'o': out = optarg; break;
-        case O_JSON: json = true; break;
         case O_PLOTS: plots = optarg; break;
         case O_NOPLOTS: noplots = true; break;
         case O_NOID: co.identify_bias_law = false; break;
         case O_ALIGN:
-            if (strcmp(optarg, "path") == 0) co.align = TB_ALIGN_PATH;
-            else if (strcmp(optarg, "start") == 0) co.align = TB_ALIGN_START;
-            else return tb_usage_error(cmd, "--align must be 'path' or 'start', got '%s'", optarg);
+            if (!tb_arg_choice(cmd, "--align", optarg, "path", "start", &which)) return TB_EXIT_USAGE;
+            co.align = which ? TB_ALIGN_START : TB_ALIGN_PATH;
             break;
         case O_CURVE: if (!tb_arg_int(cmd, "--curve-points", optarg, 0, 64, &l)) return TB_EXIT_USAGE; co.curve_points = (int)l; break;
-        case O_RTOL:
-            if (!tb_arg_double(cmd, "--rtol", optarg, &co.rtol)) return TB_EXIT_USAGE;
-            if (!(co.rtol > 0)) return tb_usage_error(cmd, "--rtol must be > 0, got %g", co.rtol);
-            break;
         case O_ABIAS:
             if (!tb_arg_list(cmd, "--adapt-biases", optarg, co.adapt_bias_deg, 32, &co.n_adapt_bias)) return TB_EXIT_USAGE;
             break;
@@ -102,13 +94,12 @@ int tb_cmd_compare(int argc, char **argv)
             if (st == TB_OK) st = tb_forward_set_add(&fs, optarg, optarg, NAN);
             break;
         default:
-            if (tb_cli_model_option(&cm, cmd, c, optarg, &err)) {
-                if (err) return tb_cli_model_exit(&cm);
-                break;
-            }
-            return tb_bad_option(cmd, c);
+            if ((rc = tb_cli_shared_option(&sh, cmd, c, optarg)) != TB_CLI_NEXT) return rc;
+            rc = 0;
         }
     }
+    const char *out = sh.out;
+    bool json = sh.json;
     if (optind + 1 != argc) return tb_usage_error(cmd, "expected one SUMMARY.csv or batch output directory");
     const char *input = argv[optind];
     co.robot = cm.robot;

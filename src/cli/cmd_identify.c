@@ -48,8 +48,8 @@ static const char HELP[] =
     "  --json               one JSON object on stdout\n"
     "  -o FILE              output (TABLE for 'table', else the result)\n";
 
-enum { O_JSON = 1, O_HELP, O_PATTERN, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPREAD, O_WEIGHT, O_POSSD,
-       O_MAXIT, O_RTOL, O_VERBOSE, O_LIST, O_TRAJ };
+enum { O_PATTERN = 1, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPREAD, O_WEIGHT, O_POSSD, O_MAXIT,
+       O_VERBOSE, O_LIST, O_TRAJ };
 
 typedef struct args {
     const char *sub, *input, *out, *robot_out;
@@ -430,34 +430,30 @@ static int run_fit(args *a, FILE *f, bool *wrote)
 int tb_cmd_identify(int argc, char **argv)
 {
     const char *cmd = "identify";
-    struct option lo[48] = {
-        {"json", no_argument, 0, O_JSON},          {"help", no_argument, 0, O_HELP},
+    static const struct option OWN[] = {
         {"pattern", required_argument, 0, O_PATTERN}, {"biases", required_argument, 0, O_BIASES},
         {"robot-out", required_argument, 0, O_ROBOT_OUT}, {"params", required_argument, 0, O_PARAMS},
         {"bounds", required_argument, 0, O_BOUNDS}, {"starts", required_argument, 0, O_STARTS},
         {"spread", required_argument, 0, O_SPREAD}, {"weight", required_argument, 0, O_WEIGHT},
         {"pos-sd", required_argument, 0, O_POSSD}, {"max-iter", required_argument, 0, O_MAXIT},
-        {"rtol", required_argument, 0, O_RTOL},    {"verbose", no_argument, 0, O_VERBOSE},
-        {"list-params", no_argument, 0, O_LIST},   {"trajectories", no_argument, 0, O_TRAJ},
+        {"verbose", no_argument, 0, O_VERBOSE},    {"list-params", no_argument, 0, O_LIST},
+        {"trajectories", no_argument, 0, O_TRAJ},
     };
-    int nlo = tb_cli_model_longopts(lo, 16);
-    memset(&lo[nlo], 0, sizeof lo[nlo]);
+    struct option lo[sizeof OWN / sizeof OWN[0] + 16];
+    tb_cli_shared_longopts(lo, OWN, (int)(sizeof OWN / sizeof OWN[0]));
     args a;
     memset(&a, 0, sizeof a);
     tb_cli_model_init(&a.cm);
     a.fo = tb_fit_opts_default();
-    bool err = false;
-    int c;
+    tb_cli_shared sh = {.help = HELP, .rtol = &a.fo.rtol, .cm = &a.cm};
+    int c, rc, which;
     long l;
     optind = 1;
-    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, TB_CLI_SHARED_SHORTOPTS, lo, NULL)) != -1) {
         switch (c) {
-        case 'h': case O_HELP: printf("%s", HELP); return 0;
         case O_LIST:
             for (const char *const *p = tb_param_names(); *p; p++) printf("%s\n", *p);
             return 0;
-        case 'o': a.out = optarg; break;
-        case O_JSON: a.json = true; break;
         case O_VERBOSE: a.verbose = true; break;
         case O_TRAJ: a.trajectories = true; break;
         case O_ROBOT_OUT: a.robot_out = optarg; break;
@@ -483,27 +479,17 @@ int tb_cmd_identify(int argc, char **argv)
         case O_STARTS: if (!tb_arg_int(cmd, "--starts", optarg, 1, 1000, &l)) return TB_EXIT_USAGE; a.fo.starts = (int)l; break;
         case O_MAXIT: if (!tb_arg_int(cmd, "--max-iter", optarg, 1, 100000, &l)) return TB_EXIT_USAGE; a.fo.max_iter = (int)l; break;
         case O_SPREAD: if (!tb_arg_double(cmd, "--spread", optarg, &a.fo.spread)) return TB_EXIT_USAGE; break;
-        case O_POSSD:
-            if (!tb_arg_double(cmd, "--pos-sd", optarg, &a.fo.pos_sd_m)) return TB_EXIT_USAGE;
-            if (!(a.fo.pos_sd_m > 0)) return tb_usage_error(cmd, "--pos-sd must be > 0, got %g", a.fo.pos_sd_m);
-            break;
-        case O_RTOL:
-            if (!tb_arg_double(cmd, "--rtol", optarg, &a.fo.rtol)) return TB_EXIT_USAGE;
-            if (!(a.fo.rtol > 0)) return tb_usage_error(cmd, "--rtol must be > 0, got %g", a.fo.rtol);
-            break;
+        case O_POSSD: if (!tb_arg_positive(cmd, "--pos-sd", optarg, &a.fo.pos_sd_m)) return TB_EXIT_USAGE; break;
         case O_WEIGHT:
-            if (strcmp(optarg, "rel") == 0) a.fo.weight = TB_WEIGHT_RELATIVE;
-            else if (strcmp(optarg, "sd") == 0) a.fo.weight = TB_WEIGHT_SD;
-            else return tb_usage_error(cmd, "--weight must be 'rel' or 'sd', got '%s'", optarg);
+            if (!tb_arg_choice(cmd, "--weight", optarg, "rel", "sd", &which)) return TB_EXIT_USAGE;
+            a.fo.weight = which ? TB_WEIGHT_SD : TB_WEIGHT_RELATIVE;
             break;
         default:
-            if (tb_cli_model_option(&a.cm, cmd, c, optarg, &err)) {
-                if (err) return tb_cli_model_exit(&a.cm);
-                break;
-            }
-            return tb_bad_option(cmd, c);
+            if ((rc = tb_cli_shared_option(&sh, cmd, c, optarg)) != TB_CLI_NEXT) return rc;
         }
     }
+    a.out = sh.out;
+    a.json = sh.json;
     if (optind + 2 != argc) return tb_usage_error(cmd, "expected a subcommand (adapt, table, reference, paper, fit) and one input");
     a.sub = argv[optind];
     a.input = argv[optind + 1];
@@ -515,7 +501,6 @@ int tb_cmd_identify(int argc, char **argv)
     tb_outfile of;
     tb_status st = tb_out_open(&of, a.out);
     if (st) return tb_report_error(cmd, st);
-    int rc;
     bool wrote = false;
     if (strcmp(a.sub, "adapt") == 0) rc = run_adapt(&a, of.f);
     else if (is_fit) rc = run_fit(&a, of.f, &wrote);

@@ -66,6 +66,22 @@ bool tb_arg_list(const char *cmd, const char *opt, const char *s, double *v, int
     }
 }
 
+bool tb_arg_positive(const char *cmd, const char *opt, const char *s, double *out)
+{
+    if (!tb_arg_double(cmd, opt, s, out)) return false;
+    if (*out > 0) return true;
+    tb_usage_error(cmd, "%s must be > 0, got %g", opt, *out);
+    return false;
+}
+
+bool tb_arg_choice(const char *cmd, const char *opt, const char *s, const char *a, const char *b, int *which)
+{
+    if (strcmp(s, a) == 0) { *which = 0; return true; }
+    if (strcmp(s, b) == 0) { *which = 1; return true; }
+    tb_usage_error(cmd, "%s must be '%s' or '%s', got '%s'", opt, a, b, s);
+    return false;
+}
+
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out)
 {
     char *end;
@@ -170,4 +186,32 @@ int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *a
     case O_TIMEBASE: *err = !tb_arg_double(cmd, "--timebase", arg, &e->timebase_scale); return 1;
     }
     return 0;
+}
+
+void tb_cli_shared_longopts(struct option *lo, const struct option *own, int nown)
+{
+    static const struct option S[] = {
+        {"json", no_argument, 0, TB_OPT_JSON},
+        {"help", no_argument, 0, TB_OPT_HELP},
+        {"rtol", required_argument, 0, TB_OPT_RTOL},
+    };
+    int n = 0;
+    for (size_t i = 0; i < sizeof S / sizeof S[0]; i++) lo[n++] = S[i];
+    for (int i = 0; i < nown; i++) lo[n++] = own[i];
+    n = tb_cli_model_longopts(lo, n);
+    memset(&lo[n], 0, sizeof lo[n]);
+}
+
+int tb_cli_shared_option(tb_cli_shared *sh, const char *cmd, int c, const char *arg)
+{
+    bool err = false;
+    switch (c) {
+    case 'h': case TB_OPT_HELP: printf("%s", sh->help); return TB_EXIT_OK;
+    case 'o': sh->out = arg; return TB_CLI_NEXT;
+    case TB_OPT_JSON: sh->json = true; return TB_CLI_NEXT;
+    case TB_OPT_RTOL: return tb_arg_positive(cmd, "--rtol", arg, sh->rtol) ? TB_CLI_NEXT : TB_EXIT_USAGE;
+    default:
+        if (tb_cli_model_option(sh->cm, cmd, c, arg, &err)) return err ? tb_cli_model_exit(sh->cm) : TB_CLI_NEXT;
+        return tb_bad_option(cmd, c);
+    }
 }
