@@ -156,7 +156,7 @@ demo: deps all
 # libFuzzer targets for the INI, CSV, manifest and summary readers. Only the
 # reader sources are instrumented; each target has its own seed corpus.
 FUZZ_DIR = build/fuzz
-FUZZ_SRC = src/csv.c src/traj.c src/robot.c src/status.c src/outfile.c src/model.c analysis/campaign.c
+FUZZ_SRC = src/csv.c src/traj.c src/robot.c src/ini.c src/status.c src/outfile.c src/model.c analysis/campaign.c
 FUZZ_TARGETS = $(patsubst tests/fuzz/fuzz_%.c,$(FUZZ_DIR)/fuzz_%,$(wildcard tests/fuzz/fuzz_*.c))
 $(FUZZ_DIR)/fuzz_%: tests/fuzz/fuzz_%.c $(FUZZ_SRC) $(wildcard src/*.h include/tailbeat/*.h)
 	@mkdir -p $(dir $@)

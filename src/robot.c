@@ -1,14 +1,13 @@
 // Robot parameters: defaults (Table 1, Secs 3.2, 4.1, 4.2) and the INI format.
 #include "tailbeat/robot.h"
 
-#include <ctype.h>
-#include <errno.h>
 #include <math.h>
 #include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "csv.h"
+#include "ini.h"
 
 tb_robot tb_robot_default(void)
 {
@@ -88,65 +87,39 @@ tb_status tb_robot_validate(const tb_robot *r, const char *where)
 }
 
 
+static const char *const SECTIONS[] = {"body", "tail", "water", "hydro", "adapt", "bias_lift", NULL};
+
+// The value of one key of the robot file into r.
+static tb_status read_key(tb_robot *r, const tb_ini *ini, const char *key, const char *val)
+{
+    const char *path = ini->path, *section = ini->section;
+    size_t i;
+    for (i = 0; i < NKEYS; i++)
+        if (strcmp(KEYS[i].section, section) == 0 && strcmp(KEYS[i].key, key) == 0) break;
+    if (i == NKEYS) return tb_fail(TB_ERR_INPUT, "%s:%d: unknown key '%s' in [%s]", path, ini->lineno, key, section);
+    double v;
+    if (!tb_parse_double(val, &v) || (isnan(v) && KEYS[i].positive != 2))
+        return tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number%s", path, ini->lineno, section, key, val,
+                       tb_number_note(val));
+    tb_status st = check_value(&KEYS[i], v, path, ini->lineno);
+    if (st == TB_OK) *field(r, &KEYS[i]) = v;
+    return st;
+}
+
 tb_status tb_robot_load(const char *path, tb_robot *out)
 {
-    tb_status open_st;
-    FILE *f = tb_text_open(path, &open_st);
-    if (!f) return open_st;
+    tb_ini ini;
+    tb_status st = tb_ini_open(&ini, path, SECTIONS);
+    if (st) return st;
     tb_robot r = tb_robot_default();
-    char *line = NULL, section[64] = "";
-    size_t linecap = 0;
-    ssize_t len;
-    int lineno = 0;
-    tb_status st = TB_OK;
-    unsigned char seen[NKEYS] = {0};
-    while (st == TB_OK && (len = getline(&line, &linecap, f)) != -1) {
-        lineno++;
-        if ((size_t)len != strlen(line)) { st = tb_fail(TB_ERR_INPUT, "%s:%d: NUL byte: not a text file", path, lineno); break; }
-        char *c = strpbrk(line, ";#");
-        if (c) *c = '\0';
-        char *s = tb_trim(line);
-        if (*s == '\0') continue;
-        if (*s == '[') {
-            char *e = strchr(s, ']');
-            if (!e || tb_trim(e + 1)[0] != '\0') { st = tb_fail(TB_ERR_INPUT, "%s:%d: malformed section header '%s'", path, lineno, s); break; }
-            *e = '\0';
-            char *name = tb_trim(s + 1);
-            int known = 0;
-            for (size_t i = 0; i < NKEYS; i++) if (strcmp(KEYS[i].section, name) == 0) known = 1;
-            if (!known) { st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown section [%s] (known: body, tail, water, hydro, adapt, bias_lift)", path, lineno, name); break; }
-            snprintf(section, sizeof section, "%s", name);
-            continue;
-        }
-        char *eq = strchr(s, '=');
-        if (!eq) { st = tb_fail(TB_ERR_INPUT, "%s:%d: expected 'key = value', got '%s'", path, lineno, s); break; }
-        *eq = '\0';
-        char *key = tb_trim(s), *val = tb_trim(eq + 1);
-        if (!section[0]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: key '%s' before any [section]", path, lineno, key); break; }
-        size_t i;
-        for (i = 0; i < NKEYS; i++)
-            if (strcmp(KEYS[i].section, section) == 0 && strcmp(KEYS[i].key, key) == 0) break;
-        if (i == NKEYS) { st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown key '%s' in [%s]", path, lineno, key, section); break; }
-        if (seen[i]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s given twice", path, lineno, section, key); break; }
-        seen[i] = 1;
-        double v;
-        if (!tb_parse_double(val, &v) || (isnan(v) && KEYS[i].positive != 2)) {
-            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number%s", path, lineno, section, key, val,
-                         tb_number_note(val));
-            break;
-        }
-        if ((st = check_value(&KEYS[i], v, path, lineno))) break;
-        *field(&r, &KEYS[i]) = v;
-    }
-    if (st == TB_OK && ferror(f)) st = tb_fail(TB_ERR_IO, "%s: read error: %s", path, strerror(errno));
+    char *key, *val;
+    bool more = true;
+    while (st == TB_OK && (st = tb_ini_next(&ini, &key, &val, &more)) == TB_OK && more) st = read_key(&r, &ini, key, val);
     // Keys left out keep their defaults, but a file with none at all is more
     // likely truncated or the wrong file than a request for the defaults.
-    size_t nseen = 0;
-    for (size_t i = 0; i < NKEYS; i++) nseen += seen[i];
-    if (st == TB_OK && nseen == 0)
-        st = tb_fail(TB_ERR_INPUT, "%s:%d: no parameters (empty file?); omit --robot for the built-in robot", path, lineno);
-    free(line);
-    fclose(f);
+    if (st == TB_OK && ini.nkeys == 0)
+        st = tb_fail(TB_ERR_INPUT, "%s:%d: no parameters (empty file?); omit --robot for the built-in robot", path, ini.lineno);
+    tb_ini_close(&ini);
     if (st == TB_OK) *out = r;
     return st;
 }

@@ -6,7 +6,6 @@
 // the pool centre for (a), x to the image right, y to the image top.
 #include "tailbeat/video.h"
 
-#include <ctype.h>
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
@@ -14,6 +13,7 @@
 
 #include "csv.h"
 #include "cv_bridge.h"
+#include "ini.h"
 #include "outfile.h"
 
 struct tb_calib {
@@ -207,14 +207,6 @@ tb_status tb_calib_save(const tb_calib *c, const char *path)
     return tb_out_commit(&of);
 }
 
-static char *trim(char *s)
-{
-    while (*s && isspace((unsigned char)*s)) s++;
-    char *e = s + strlen(s);
-    while (e > s && isspace((unsigned char)e[-1])) *--e = '\0';
-    return s;
-}
-
 // Parses up to `max` numbers separated by blanks; returns how many, or -1.
 static int parse_list(char *s, double *out, int max)
 {
@@ -264,140 +256,121 @@ static tb_calib *calib_new(void)
     return c;
 }
 
+// What tb_calib_load has read so far.
+typedef struct calib_reader {
+    tb_calib *c;
+    double *roi;   // 2 MAX_ROI doubles
+    int ncam;      // bits: fx, fy, cx, cy given
+    bool have_h;
+} calib_reader;
+
+// [image] width / height: whole numbers of pixels. *ok false: no such key.
+static tb_status image_key(tb_calib *c, const tb_ini *ini, const char *key, double x, bool *ok)
+{
+    if (strcmp(key, "width") == 0) c->width = (int)x;
+    else if (strcmp(key, "height") == 0) c->height = (int)x;
+    else { *ok = false; return TB_OK; }
+    if (x < 1 || x > 100000 || x != floor(x))
+        return tb_fail(TB_ERR_INPUT, "%s:%d: [image] %s must be a whole number of pixels, got %g", ini->path, ini->lineno, key, x);
+    return TB_OK;
+}
+
+// [camera] intrinsics: fx and fy > 0. *ok false: no such key.
+static tb_status camera_key(calib_reader *cr, const tb_ini *ini, const char *key, double x, bool *ok)
+{
+    tb_camera *cam = &cr->c->cam;
+    double *dst = strcmp(key, "fx") == 0 ? &cam->fx : strcmp(key, "fy") == 0 ? &cam->fy
+                : strcmp(key, "cx") == 0 ? &cam->cx : strcmp(key, "cy") == 0 ? &cam->cy
+                : strcmp(key, "k1") == 0 ? &cam->k1 : strcmp(key, "k2") == 0 ? &cam->k2
+                : strcmp(key, "k3") == 0 ? &cam->k3 : strcmp(key, "p1") == 0 ? &cam->p1
+                : strcmp(key, "p2") == 0 ? &cam->p2 : NULL;
+    if (!dst) { *ok = false; return TB_OK; }
+    *dst = x;
+    cr->ncam |= (dst == &cam->fx) | (dst == &cam->fy) << 1 | (dst == &cam->cx) << 2 | (dst == &cam->cy) << 3;
+    if ((dst == &cam->fx || dst == &cam->fy) && !(x > 0))
+        return tb_fail(TB_ERR_INPUT, "%s:%d: [camera] %s must be > 0, got %g", ini->path, ini->lineno, key, x);
+    return TB_OK;
+}
+
+// The value of one key of a calibration file.
+static tb_status calib_key(calib_reader *cr, const tb_ini *ini, const char *key, char *val)
+{
+    tb_calib *c = cr->c;
+    const char *path = ini->path, *section = ini->section;
+    int lineno = ini->lineno;
+    bool pool = strcmp(section, "pool") == 0;
+    if (pool && strcmp(key, "method") == 0) {
+        if (strcmp(val, "circle") && strcmp(val, "ellipse") && strcmp(val, "homography"))
+            return tb_fail(TB_ERR_INPUT, "%s:%d: [pool] method must be circle, ellipse or homography, got '%s'", path, lineno, val);
+        snprintf(c->method, sizeof c->method, "%s", val);
+        return TB_OK;
+    }
+    if (strcmp(section, "roi") == 0 && strcmp(key, "polygon") == 0) {
+        const char *note = list_note(val);
+        int n = parse_list(val, cr->roi, 2 * MAX_ROI);
+        if (n < 6 || n % 2)
+            return tb_fail(TB_ERR_INPUT, "%s:%d: [roi] polygon needs at least 3 x y pairs of finite numbers%s", path, lineno, note);
+        return set_roi(c, cr->roi, n / 2);
+    }
+    if (pool && strcmp(key, "h") == 0) {
+        const char *note = list_note(val);
+        if (parse_list(val, c->H, 9) != 9) return tb_fail(TB_ERR_INPUT, "%s:%d: [pool] h needs 9 finite numbers%s", path, lineno, note);
+        cr->have_h = true;
+        return TB_OK;
+    }
+    double v[1];
+    if (parse_list(val, v, 1) != 1)
+        return tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number%s", path, lineno, section, key, val,
+                       tb_number_note(val));
+    double x = v[0];
+    bool ok = true;
+    tb_status st = TB_OK;
+    if (strcmp(section, "image") == 0) st = image_key(c, ini, key, x, &ok);
+    else if (strcmp(section, "camera") == 0) st = camera_key(cr, ini, key, x, &ok);
+    else if (pool) {
+        if (strcmp(key, "diameter_m") == 0) c->diameter_m = x;
+        else if (strcmp(key, "rms_px") == 0) c->rms_px = x;
+        else if (strcmp(key, "rms_mm") == 0) c->rms_mm = x;
+        else ok = false;
+    } else ok = false;
+    if (st == TB_OK && !ok) st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown key '%s' in [%s]", path, lineno, key, section);
+    return st;
+}
+
+// What the whole file must hold: the image size, a complete camera or none,
+// and a pixel -> pool map or a camera.
+static tb_status calib_complete(calib_reader *cr, const char *path)
+{
+    tb_calib *c = cr->c;
+    if (c->width <= 0 || c->height <= 0) return tb_fail(TB_ERR_INPUT, "%s: [image] width and height are required", path);
+    if (cr->ncam && cr->ncam != 15) return tb_fail(TB_ERR_INPUT, "%s: [camera] needs fx, fy, cx and cy", path);
+    if (!cr->ncam && !cr->have_h) return tb_fail(TB_ERR_INPUT, "%s: neither [camera] nor [pool] h: not a calibration", path);
+    if (cr->have_h && !c->method[0]) snprintf(c->method, sizeof c->method, "homography");
+    if (cr->have_h && !invert3(c->H, c->Hinv)) return tb_fail(TB_ERR_INPUT, "%s: [pool] h is singular", path);
+    c->has_camera = cr->ncam == 15;
+    c->cam.width = c->width;
+    c->cam.height = c->height;
+    c->has_pool = cr->have_h;
+    return TB_OK;
+}
+
 tb_status tb_calib_load(const char *path, tb_calib **out)
 {
+    static const char *const SECTIONS[] = {"image", "camera", "pool", "roi", NULL};
     *out = NULL;
-    tb_status open_st;
-    FILE *f = tb_text_open(path, &open_st);
-    if (!f) return open_st;
-    tb_calib *c = calib_new();
-    double *roi = malloc(sizeof(double) * 2 * MAX_ROI);
-    char *line = NULL, section[32] = "";
-    size_t cap = 0;
-    ssize_t len;
-    int lineno = 0, ncam = 0, have_h = 0, nseen = 0;
-    enum { MAX_KEYS = 64 };
-    struct { char name[64]; int line; } seen[MAX_KEYS];
-    tb_status st = (c && roi) ? TB_OK : tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
-    while (st == TB_OK && (len = getline(&line, &cap, f)) != -1) {
-        lineno++;
-        if ((size_t)len != strlen(line)) { st = tb_fail(TB_ERR_INPUT, "%s:%d: NUL byte: not a text file", path, lineno); break; }
-        char *semi = strpbrk(line, ";#");
-        if (semi) *semi = '\0';
-        char *s = trim(line);
-        if (!*s) continue;
-        if (*s == '[') {
-            char *e = strchr(s, ']');
-            if (!e) { st = tb_fail(TB_ERR_INPUT, "%s:%d: malformed section header '%s'", path, lineno, s); break; }
-            *e = '\0';
-            char *name = trim(s + 1);
-            if (strcmp(name, "image") && strcmp(name, "camera") && strcmp(name, "pool") && strcmp(name, "roi")) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown section [%s] (known: image, camera, pool, roi)", path, lineno, name);
-                break;
-            }
-            snprintf(section, sizeof section, "%s", name);
-            continue;
-        }
-        char *eq = strchr(s, '=');
-        if (!eq) { st = tb_fail(TB_ERR_INPUT, "%s:%d: expected 'key = value', got '%s'", path, lineno, s); break; }
-        *eq = '\0';
-        char *key = trim(s), *val = trim(eq + 1);
-        if (!section[0]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: key '%s' before any [section]", path, lineno, key); break; }
-        // A key given twice (two [pool] sections, an edited copy) would
-        // silently mean the last one: refuse it, as the robot INI does.
-        char full[64];
-        snprintf(full, sizeof full, "%s.%s", section, key);
-        int dup = -1;
-        for (int i = 0; i < nseen; i++) if (strcmp(seen[i].name, full) == 0) dup = seen[i].line;
-        if (dup > 0) { st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s given twice (first on line %d)", path, lineno, section, key, dup); break; }
-        if (nseen < MAX_KEYS) { snprintf(seen[nseen].name, sizeof seen[nseen].name, "%s", full); seen[nseen++].line = lineno; }
-        double v[9];
-        if (strcmp(section, "pool") == 0 && strcmp(key, "method") == 0) {
-            if (strcmp(val, "circle") && strcmp(val, "ellipse") && strcmp(val, "homography")) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] method must be circle, ellipse or homography, got '%s'", path, lineno, val);
-                break;
-            }
-            snprintf(c->method, sizeof c->method, "%s", val);
-            continue;
-        }
-        if (strcmp(section, "roi") == 0 && strcmp(key, "polygon") == 0) {
-            const char *note = list_note(val);
-            int n = parse_list(val, roi, 2 * MAX_ROI);
-            if (n < 6 || n % 2) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [roi] polygon needs at least 3 x y pairs of finite numbers%s", path,
-                             lineno, note);
-                break;
-            }
-            st = set_roi(c, roi, n / 2);
-            continue;
-        }
-        if (strcmp(section, "pool") == 0 && strcmp(key, "h") == 0) {
-            const char *note = list_note(val);
-            if (parse_list(val, c->H, 9) != 9) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] h needs 9 finite numbers%s", path, lineno, note);
-                break;
-            }
-            have_h = 1;
-            continue;
-        }
-        if (parse_list(val, v, 1) != 1) {
-            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number%s", path, lineno, section, key, val,
-                         tb_number_note(val));
-            break;
-        }
-        double x = v[0];
-        bool ok = true;
-        if (strcmp(section, "image") == 0) {
-            if (strcmp(key, "width") == 0) c->width = (int)x;
-            else if (strcmp(key, "height") == 0) c->height = (int)x;
-            else ok = false;
-            if (ok && (x < 1 || x > 100000 || x != floor(x))) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [image] %s must be a whole number of pixels, got %g", path, lineno, key, x);
-                break;
-            }
-        } else if (strcmp(section, "camera") == 0) {
-            double *dst = strcmp(key, "fx") == 0 ? &c->cam.fx : strcmp(key, "fy") == 0 ? &c->cam.fy
-                        : strcmp(key, "cx") == 0 ? &c->cam.cx : strcmp(key, "cy") == 0 ? &c->cam.cy
-                        : strcmp(key, "k1") == 0 ? &c->cam.k1 : strcmp(key, "k2") == 0 ? &c->cam.k2
-                        : strcmp(key, "k3") == 0 ? &c->cam.k3 : strcmp(key, "p1") == 0 ? &c->cam.p1
-                        : strcmp(key, "p2") == 0 ? &c->cam.p2 : NULL;
-            if (!dst) ok = false;
-            else {
-                *dst = x;
-                ncam |= (dst == &c->cam.fx) | (dst == &c->cam.fy) << 1 | (dst == &c->cam.cx) << 2 | (dst == &c->cam.cy) << 3;
-                if ((dst == &c->cam.fx || dst == &c->cam.fy) && !(x > 0)) {
-                    st = tb_fail(TB_ERR_INPUT, "%s:%d: [camera] %s must be > 0, got %g", path, lineno, key, x);
-                    break;
-                }
-            }
-        } else if (strcmp(section, "pool") == 0) {
-            if (strcmp(key, "diameter_m") == 0) c->diameter_m = x;
-            else if (strcmp(key, "rms_px") == 0) c->rms_px = x;
-            else if (strcmp(key, "rms_mm") == 0) c->rms_mm = x;
-            else ok = false;
-        } else ok = false;
-        if (!ok) { st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown key '%s' in [%s]", path, lineno, key, section); break; }
-    }
-    if (st == TB_OK && ferror(f)) st = tb_fail(TB_ERR_IO, "%s: read error", path);
-    if (st == TB_OK && (c->width <= 0 || c->height <= 0))
-        st = tb_fail(TB_ERR_INPUT, "%s: [image] width and height are required", path);
-    if (st == TB_OK && ncam && ncam != 15)
-        st = tb_fail(TB_ERR_INPUT, "%s: [camera] needs fx, fy, cx and cy", path);
-    if (st == TB_OK && !ncam && !have_h)
-        st = tb_fail(TB_ERR_INPUT, "%s: neither [camera] nor [pool] h: not a calibration", path);
-    if (st == TB_OK && have_h && !c->method[0]) snprintf(c->method, sizeof c->method, "homography");
-    if (st == TB_OK && have_h && !invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "%s: [pool] h is singular", path);
-    if (st == TB_OK) {
-        c->has_camera = ncam == 15;
-        c->cam.width = c->width;
-        c->cam.height = c->height;
-        c->has_pool = have_h;
-    }
-    free(line);
-    free(roi);
-    fclose(f);
-    if (st) { tb_calib_destroy(c); return st; }
-    *out = c;
+    tb_ini ini;
+    tb_status st = tb_ini_open(&ini, path, SECTIONS);
+    if (st) return st;
+    calib_reader cr = {.c = calib_new(), .roi = malloc(sizeof(double) * 2 * MAX_ROI)};
+    if (!cr.c || !cr.roi) st = tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
+    char *key, *val;
+    bool more = true;
+    while (st == TB_OK && (st = tb_ini_next(&ini, &key, &val, &more)) == TB_OK && more) st = calib_key(&cr, &ini, key, val);
+    if (st == TB_OK) st = calib_complete(&cr, path);
+    tb_ini_close(&ini);
+    free(cr.roi);
+    if (st) { tb_calib_destroy(cr.c); return st; }
+    *out = cr.c;
     return TB_OK;
 }
 
