@@ -296,32 +296,32 @@ static int averaged_start(const shooter *sh, double *z)
     return 1;
 }
 
-tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_steady *out)
+// With the servo lag, the periodic orbit is exactly that of the rigid-servo
+// model driven by the servo's periodic response (a first-order lag on a
+// sinusoid: gain 1/sqrt(1 + (w tau)^2), delay atan(w tau)). Solving that
+// spares the integration the servo state, whose error the tail acceleration
+// alpha'' = (cmd' - alpha') / tau amplifies by 1/tau^2 (at rtol 1e-8 the
+// radius was only good to 1e-4).
+static tb_status solve_servo(const tb_model *m, const tb_steady_opts *o, tb_steady *out)
 {
-    static _Thread_local double ts_buf[NSAMP_MAX], ys_buf[NSAMP_MAX * TB_NSTATE_MAX];
-    tb_steady_opts o = opts ? *opts : tb_steady_opts_default();
-    memset(out, 0, sizeof *out);
-    if (m->nstate == 7) {
-        // With the servo lag, the periodic orbit is exactly that of the
-        // rigid-servo model driven by the servo's periodic response (a first-
-        // order lag on a sinusoid: gain 1/sqrt(1 + (w tau)^2), delay
-        // atan(w tau)). Solving that spares the integration the servo state,
-        // whose error the tail acceleration alpha'' = (cmd' - alpha') / tau
-        // amplifies by 1/tau^2 (at rtol 1e-8 the radius was only good to 1e-4).
-        tb_model m6 = *m;
-        const double wt = 2 * M_PI * m->pat.freq_hz * m->opts.fx.servo_tau_s;
-        m6.nstate = 6;
-        m6.opts.fx.servo_tau_s = 0;
-        m6.opts.fx.flex_gain /= sqrt(1 + wt * wt);
-        m6.opts.fx.flex_lag_rad += atan(wt);
-        tb_status st = tb_steady_solve(&m6, &o, out);
-        if (st == TB_OK) out->state[6] = tb_model_tail_periodic(m, 0);
-        return st;
-    }
-    // The shooting state is (u, v, r): the servo case was reduced above.
-    shooter sh = {.m = m, .T = 1.0 / m->pat.freq_hz, .nz = 3, .ts = ts_buf, .ys = ys_buf};
-    sh.ns = o.samples < 16 ? 16 : o.samples > NSAMP_MAX ? NSAMP_MAX : o.samples;
-    for (int k = 0; k < sh.ns; k++) sh.ts[k] = sh.T * k / sh.ns;
+    tb_model m6 = *m;
+    const double wt = 2 * M_PI * m->pat.freq_hz * m->opts.fx.servo_tau_s;
+    m6.nstate = 6;
+    m6.opts.fx.servo_tau_s = 0;
+    m6.opts.fx.flex_gain /= sqrt(1 + wt * wt);
+    m6.opts.fx.flex_lag_rad += atan(wt);
+    tb_status st = tb_steady_solve(&m6, o, out);
+    if (st == TB_OK) out->state[6] = tb_model_tail_periodic(m, 0);
+    return st;
+}
+
+// The shooter of the rigid-servo model: the shooting state is (u, v, r),
+// sampled ns times a cycle, with its residual scales and integrator.
+static tb_status shooter_init(shooter *sh, const tb_model *m, const tb_steady_opts *o, double *ts, double *ys, double *loose_rtol)
+{
+    *sh = (shooter){.m = m, .T = 1.0 / m->pat.freq_hz, .nz = 3, .ts = ts, .ys = ys};
+    sh->ns = o->samples < 16 ? 16 : o->samples > NSAMP_MAX ? NSAMP_MAX : o->samples;
+    for (int k = 0; k < sh->ns; k++) sh->ts[k] = sh->T * k / sh->ns;
     // Residual scales: body speeds ~ tail-tip speed, yaw rate ~ tail rate.
     // The 0.05 rad floor keeps amplitude 0 well defined; below it the scale
     // follows the amplitude, or a tiny pattern (speeds ~ amplitude) would
@@ -329,18 +329,26 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
     // a 2.7 cm radius after one cycle instead of a near-straight path).
     const double a = m->pat.amp_rad, a_scale = a >= 0.05 ? a + 0.05 : a > 0 ? 2 * a : 0.05;
     const double wA = 2 * M_PI * m->pat.freq_hz * a_scale;
-    sh.scale[0] = sh.scale[1] = wA * (m->L + m->c);
-    sh.scale[2] = wA;
-    const double loose_rtol = fmax(o.rtol, 1e-6);
-    tb_status st = tb_integrator_create(m, loose_rtol, loose_rtol * 1e-2, &sh.it);
-    if (st) return st;
+    sh->scale[0] = sh->scale[1] = wA * (m->L + m->c);
+    sh->scale[2] = wA;
+    *loose_rtol = fmax(o->rtol, 1e-6);
+    return tb_integrator_create(m, *loose_rtol, *loose_rtol * 1e-2, &sh->it);
+}
 
-    double z[NZ_MAX] = {0}, F[NZ_MAX], J[NZ_MAX][NZ_MAX], y[TB_NSTATE_MAX], res = INFINITY;
-    int iters = 0;
-    if (o.has_guess) {
-        for (int i = 0; i < sh.nz; i++)
-            if (!isfinite(o.guess[i])) { st = tb_fail(TB_ERR_INPUT, "steady: initial guess is not finite"); break; }
-        memcpy(z, o.guess, (size_t)sh.nz * sizeof(double));
+// Shooting to the periodic orbit: a start (the guess, the averaged model's
+// orbit, or warm-up cycles from rest), Newton at loose tolerances, then at
+// the requested ones. On return z is on the orbit and y its state after one
+// cycle.
+static tb_status converge(shooter *sh, const tb_steady_opts *o, double loose_rtol, double *z, double *y, double *res, int *iters)
+{
+    double F[NZ_MAX], J[NZ_MAX][NZ_MAX];
+    tb_status st = TB_OK;
+    *res = INFINITY;
+    *iters = 0;
+    if (o->has_guess) {
+        for (int i = 0; i < sh->nz; i++)
+            if (!isfinite(o->guess[i])) { st = tb_fail(TB_ERR_INPUT, "steady: initial guess is not finite"); break; }
+        memcpy(z, o->guess, (size_t)sh->nz * sizeof(double));
     }
     // Start on the averaged model's orbit, or else warm up from rest: plain
     // cycles put the shooting near the orbit. Small amplitudes (below the
@@ -348,90 +356,109 @@ tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_stea
     // absolute tolerance, not the Newton tolerance, limits what is resolved,
     // and Newton started close to the orbit settles on patterns that from
     // rest are rightly rejected (test steady_tiny_amplitude).
-    const int averaged_ok = !o.has_guess && st == TB_OK && a >= 0.05 && averaged_start(&sh, z) == 0;
-    for (int k = 0; k < o.warmup_cycles && !o.has_guess && !averaged_ok && st == TB_OK; k++) {
-        st = residual(&sh, z, F, &res, y, 0);
-        memcpy(z, y + 3, (size_t)sh.nz * sizeof(double));
+    const double a = sh->m->pat.amp_rad;
+    const int averaged_ok = !o->has_guess && st == TB_OK && a >= 0.05 && averaged_start(sh, z) == 0;
+    for (int k = 0; k < o->warmup_cycles && !o->has_guess && !averaged_ok && st == TB_OK; k++) {
+        st = residual(sh, z, F, res, y, 0);
+        memcpy(z, y + 3, (size_t)sh->nz * sizeof(double));
     }
-    if (st == TB_OK) st = residual(&sh, z, F, &res, y, 0);
-    if (st == TB_OK) st = jacobian(&sh, z, F, J, loose_rtol);
+    if (st == TB_OK) st = residual(sh, z, F, res, y, 0);
+    if (st == TB_OK) st = jacobian(sh, z, F, J, loose_rtol);
     // Loose tolerances first, then the requested ones.
-    if (st == TB_OK && loose_rtol > o.rtol)
-        st = iterate(&sh, z, F, &res, J, fmax(1e-5, o.newton_tol), loose_rtol, 0, o.max_iter, &iters, y, 1);
-    if (st == TB_OK) st = tb_integrator_set_tolerances(sh.it, o.rtol, o.atol);
-    if (st == TB_OK) st = residual(&sh, z, F, &res, y, 1);
-    if (st == TB_OK) st = iterate(&sh, z, F, &res, J, o.newton_tol, o.rtol, 1, o.max_iter, &iters, y, loose_rtol <= o.rtol);
-    if (st) goto done;
+    if (st == TB_OK && loose_rtol > o->rtol)
+        st = iterate(sh, z, F, res, J, fmax(1e-5, o->newton_tol), loose_rtol, 0, o->max_iter, iters, y, 1);
+    if (st == TB_OK) st = tb_integrator_set_tolerances(sh->it, o->rtol, o->atol);
+    if (st == TB_OK) st = residual(sh, z, F, res, y, 1);
+    if (st == TB_OK) st = iterate(sh, z, F, res, J, o->newton_tol, o->rtol, 1, o->max_iter, iters, y, loose_rtol <= o->rtol);
+    return st;
+}
 
-    {
-        // The last accepted evaluation sampled the periodic cycle from z.
-        const int n = m->nstate, ns = sh.ns;
-        const double *ys = sh.ys, T = sh.T;
-        // The orbit is closed in the water's frame: take the current out of
-        // the positions (a uniform current only carries the orbit along).
-        const double cvx = m->opts.fx.current_vx_mps, cvy = m->opts.fx.current_vy_mps;
-        double dpsi = y[2], dX = y[0] - cvx * T, dY = y[1] - cvy * T;
-        out->dpsi_rad = dpsi;
-        out->dx_m = dX;
-        out->dy_m = dY;
-        out->yaw_rate_radps = dpsi / T;
-        out->straight = fabs(dpsi) < 1e-7;
-        double sum_absb = 0, sum_b = 0, sum_V = 0, sum_psi = 0, sum_FX = 0, sum_FY = 0, sum_rad = 0;
-        double cx = NAN, cy = NAN;
-        if (!out->straight) {
-            // Fixed point of p -> R(dpsi) p + d: c = (I - R)^-1 d.
-            double c = cos(dpsi), s = sin(dpsi);
-            double a11 = 1 - c, a12 = s, a21 = -s, a22 = 1 - c, det = a11 * a22 - a12 * a21;
-            cx = (a22 * dX - a12 * dY) / det;
-            cy = (-a21 * dX + a11 * dY) / det;
-        }
-        for (int k = 0; k < ns; k++) {
-            const double *yk = ys + (size_t)k * n;
-            double yd[TB_NSTATE_MAX];
-            tb_forces f;
-            tb_model_rhs(m, sh.ts[k], yk, yd, &f);
-            sum_absb += fabs(f.beta);
-            sum_b += f.beta;
-            sum_V += sqrt(yk[3] * yk[3] + yk[4] * yk[4]);
-            sum_psi += yk[2];
-            double cp = cos(yk[2]), sp = sin(yk[2]);
-            sum_FX += f.fhx * cp - f.fhy * sp;
-            sum_FY += f.fhx * sp + f.fhy * cp;
-            if (!out->straight) sum_rad += hypot(yk[0] - cvx * sh.ts[k] - cx, yk[1] - cvy * sh.ts[k] - cy);
-        }
-        // Periodic trapezoid rule over one cycle: plain means of the samples.
-        out->beta0_rad = sum_absb / ns;            // (28)
-        out->beta_mean_rad = sum_b / ns;
-        out->speed_abs_mps = sum_V / ns;
-        double psi0 = sum_psi / ns;
-        out->thrust_n = (cos(psi0) * sum_FX + sin(psi0) * sum_FY) / ns; // (26)
-        memcpy(out->state + 3, z, (size_t)sh.nz * sizeof(double));
+// The orbit's figures from the last accepted evaluation, which sampled the
+// periodic cycle from z; y is the state after one cycle.
+static void orbit_figures(const shooter *sh, const double *z, const double *y, tb_steady *out)
+{
+    const tb_model *m = sh->m;
+    const int n = m->nstate, ns = sh->ns;
+    const double *ys = sh->ys, T = sh->T;
+    // The orbit is closed in the water's frame: take the current out of
+    // the positions (a uniform current only carries the orbit along).
+    const double cvx = m->opts.fx.current_vx_mps, cvy = m->opts.fx.current_vy_mps;
+    double dpsi = y[2], dX = y[0] - cvx * T, dY = y[1] - cvy * T;
+    out->dpsi_rad = dpsi;
+    out->dx_m = dX;
+    out->dy_m = dY;
+    out->yaw_rate_radps = dpsi / T;
+    out->straight = fabs(dpsi) < 1e-7;
+    double sum_absb = 0, sum_b = 0, sum_V = 0, sum_psi = 0, sum_FX = 0, sum_FY = 0, sum_rad = 0;
+    double cx = NAN, cy = NAN;
+    if (!out->straight) {
+        // Fixed point of p -> R(dpsi) p + d: c = (I - R)^-1 d.
+        double c = cos(dpsi), s = sin(dpsi);
+        double a11 = 1 - c, a12 = s, a21 = -s, a22 = 1 - c, det = a11 * a22 - a12 * a21;
+        cx = (a22 * dX - a12 * dY) / det;
+        cy = (-a21 * dX + a11 * dY) / det;
+    }
+    for (int k = 0; k < ns; k++) {
+        const double *yk = ys + (size_t)k * n;
+        double yd[TB_NSTATE_MAX];
+        tb_forces f;
+        tb_model_rhs(m, sh->ts[k], yk, yd, &f);
+        sum_absb += fabs(f.beta);
+        sum_b += f.beta;
+        sum_V += sqrt(yk[3] * yk[3] + yk[4] * yk[4]);
+        sum_psi += yk[2];
+        double cp = cos(yk[2]), sp = sin(yk[2]);
+        sum_FX += f.fhx * cp - f.fhy * sp;
+        sum_FY += f.fhx * sp + f.fhy * cp;
+        if (!out->straight) sum_rad += hypot(yk[0] - cvx * sh->ts[k] - cx, yk[1] - cvy * sh->ts[k] - cy);
+    }
+    // Periodic trapezoid rule over one cycle: plain means of the samples.
+    out->beta0_rad = sum_absb / ns;            // (28)
+    out->beta_mean_rad = sum_b / ns;
+    out->speed_abs_mps = sum_V / ns;
+    double psi0 = sum_psi / ns;
+    out->thrust_n = (cos(psi0) * sum_FX + sin(psi0) * sum_FY) / ns; // (26)
+    memcpy(out->state + 3, z, (size_t)sh->nz * sizeof(double));
+    if (out->straight) {
+        out->radius_m = out->radius_strobe_m = out->period_s = NAN;
+        out->center_x_m = out->center_y_m = NAN;
+        out->speed_mps = hypot(dX, dY) / T;
+    } else {
+        out->center_x_m = cx;
+        out->center_y_m = cy;
+        out->radius_strobe_m = hypot(cx, cy);
+        out->radius_m = sum_rad / ns;
+        out->period_s = 2 * M_PI * T / fabs(dpsi);
+        out->speed_mps = out->radius_m * fabs(dpsi) / T;
+    }
+    out->cycles = sh->cycles;
+    out->drift_vx_mps = cvx;
+    out->drift_vy_mps = cvy;
+    // Report in recorded time, as tb_simulate does (timebase effect).
+    const double k = m->opts.fx.timebase_scale;
+    out->period_s /= k;
+    out->speed_mps *= k;
+    out->speed_abs_mps *= k;
+    out->yaw_rate_radps *= k;
+}
+
+tb_status tb_steady_solve(const tb_model *m, const tb_steady_opts *opts, tb_steady *out)
+{
+    static _Thread_local double ts_buf[NSAMP_MAX], ys_buf[NSAMP_MAX * TB_NSTATE_MAX];
+    tb_steady_opts o = opts ? *opts : tb_steady_opts_default();
+    memset(out, 0, sizeof *out);
+    if (m->nstate == 7) return solve_servo(m, &o, out);
+    shooter sh;
+    double loose_rtol, z[NZ_MAX] = {0}, y[TB_NSTATE_MAX], res;
+    int iters;
+    tb_status st = shooter_init(&sh, m, &o, ts_buf, ys_buf, &loose_rtol);
+    if (st) return st;
+    st = converge(&sh, &o, loose_rtol, z, y, &res, &iters);
+    if (st == TB_OK) {
+        orbit_figures(&sh, z, y, out);
         out->iterations = iters;
         out->residual = res;
-        if (out->straight) {
-            out->radius_m = out->radius_strobe_m = out->period_s = NAN;
-            out->center_x_m = out->center_y_m = NAN;
-            out->speed_mps = hypot(dX, dY) / T;
-        } else {
-            out->center_x_m = cx;
-            out->center_y_m = cy;
-            out->radius_strobe_m = hypot(cx, cy);
-            out->radius_m = sum_rad / ns;
-            out->period_s = 2 * M_PI * T / fabs(dpsi);
-            out->speed_mps = out->radius_m * fabs(dpsi) / T;
-        }
-        out->cycles = sh.cycles;
-        out->drift_vx_mps = cvx;
-        out->drift_vy_mps = cvy;
-        // Report in recorded time, as tb_simulate does (timebase effect).
-        const double k = m->opts.fx.timebase_scale;
-        out->period_s /= k;
-        out->speed_mps *= k;
-        out->speed_abs_mps *= k;
-        out->yaw_rate_radps *= k;
-    }
-done:
-    if (st) {
+    } else {
         char pat[160];
         snprintf(pat, sizeof pat, "pattern bias %g deg, amplitude %g deg, %g Hz", m->pat.bias_rad * 180 / M_PI,
                  m->pat.amp_rad * 180 / M_PI, m->pat.freq_hz);
