@@ -538,15 +538,150 @@ static void quality(fit_ctx *c, tb_fit_result *res)
     }
 }
 
+// Checks the request and points c at the parameters to fit; p0 their
+// starting values (inside the bounds), *nres the number of residuals.
+static tb_status fit_setup(fit_ctx *c, double *p0, int *nres)
+{
+    const tb_fit_opts *o = c->o;
+    const int np = o->nparam;
+    if (np < 1 || np > TB_FIT_MAX_PARAM) return tb_fail(TB_ERR_INPUT, "fit: 1 to %d parameters, got %d", TB_FIT_MAX_PARAM, np);
+    if (o->starts < 1 || o->max_iter < 1 || !(o->rtol > 0) || !(o->pos_sd_m > 0))
+        return tb_fail(TB_ERR_INPUT, "fit: starts, max_iter, rtol and pos_sd_m must be positive");
+    for (int j = 0; j < np; j++) {
+        if (!(c->ref[j] = tb_param_ref(o->param[j], &c->work, &c->mo.fx)))
+            return tb_fail(TB_ERR_INPUT, "fit: unknown parameter '%s'", o->param[j]);
+        for (int k = 0; k < j; k++)
+            if (c->ref[k] == c->ref[j]) return tb_fail(TB_ERR_INPUT, "fit: parameter '%s' given twice", o->param[j]);
+        if (!isfinite(*c->ref[j]))
+            return tb_fail(TB_ERR_INPUT, "fit: parameter '%s' has no starting value (NaN): set it in the robot file", o->param[j]);
+        if (isfinite(o->lo[j]) && isfinite(o->hi[j]) && !(o->hi[j] > o->lo[j]))
+            return tb_fail(TB_ERR_INPUT, "fit: parameter '%s': upper bound %g must exceed lower bound %g", o->param[j], o->hi[j], o->lo[j]);
+        p0[j] = inside(*c->ref[j], o->lo[j], o->hi[j]);
+    }
+    const tb_target_steady *steady = c->st;
+    for (size_t i = 0; i < c->nst; i++)
+        if (o->weight == TB_WEIGHT_SD && ((isfinite(steady[i].radius_m) && !(steady[i].radius_sd_m > 0)) ||
+                                          (isfinite(steady[i].period_s) && !(steady[i].period_sd_s > 0))))
+            return tb_fail(TB_ERR_INPUT, "fit: SD weighting needs SD > 0 for every pattern (pattern %zu has none)", i + 1);
+    *nres = count_residuals(c);
+    if (*nres < np) return tb_fail(TB_ERR_INPUT, "fit: %d residuals for %d parameters: not enough data", *nres, np);
+    return TB_OK;
+}
+
+// The GSL trust-region solver of a fit and its best point so far.
+typedef struct fit_solver {
+    gsl_vector *z;                      // position (transformed parameters)
+    gsl_matrix *cov;                    // np x np
+    gsl_multifit_nlinear_workspace *w;
+    gsl_multifit_nlinear_fdf fdf;
+    double best, bestz[TB_FIT_MAX_PARAM]; // lowest cost and where
+} fit_solver;
+
+// Levenberg-Marquardt from each start: the robot's values, then random
+// factors (log-spread within bounds) around them; keeps the cheapest.
+static void fit_starts(fit_ctx *c, fit_solver *fs, const double *p0, tb_fit_result *res)
+{
+    const tb_fit_opts *o = c->o;
+    const int np = o->nparam;
+    gsl_multifit_nlinear_workspace *w = fs->w;
+    fs->best = INFINITY;
+    unsigned long long rng = o->seed * 0x2545F4914F6CDD1Dull + 7;
+    for (int s = 0; s < o->starts; s++) {
+        double ps[TB_FIT_MAX_PARAM];
+        for (int j = 0; j < np; j++) {
+            double u = 2 * tb_rng_uniform(&rng) - 1;
+            ps[j] = p0[j];
+            if (s > 0) {
+                bool bounded_below = isfinite(o->lo[j]) || isfinite(o->hi[j]);
+                ps[j] = bounded_below && p0[j] != 0 ? p0[j] * exp(o->spread * u) : p0[j] + o->spread * u * fmax(fabs(p0[j]), 1e-3);
+                ps[j] = inside(ps[j], o->lo[j], o->hi[j]);
+            }
+            gsl_vector_set(fs->z, (size_t)j, to_z(ps[j], o->lo[j], o->hi[j]));
+        }
+        int info = 0;
+        if (gsl_multifit_nlinear_init(fs->z, &fs->fdf, w) != GSL_SUCCESS) continue;
+        int gst = gsl_multifit_nlinear_driver((size_t)o->max_iter, 1e-10, 1e-10, 1e-12, NULL, NULL, &info, w);
+        gsl_vector *f = gsl_multifit_nlinear_residual(w);
+        double chi2;
+        gsl_blas_ddot(f, f, &chi2);
+        bool conv = gst == GSL_SUCCESS;
+        if (conv) res->starts_ok++;
+        if (!o->quiet)
+            fprintf(stderr, "fit: start %d: cost %.6g after %zu iterations (%s)\n", s + 1, 0.5 * chi2,
+                    gsl_multifit_nlinear_niter(w), gsl_strerror(gst));
+        if (0.5 * chi2 < fs->best) {
+            fs->best = 0.5 * chi2;
+            gsl_vector *x = gsl_multifit_nlinear_position(w);
+            for (int j = 0; j < np; j++) fs->bestz[j] = gsl_vector_get(x, (size_t)j);
+            for (int j = 0; j < np; j++) res->start_value[j] = ps[j];
+            res->start = s;
+            res->iterations = (int)gsl_multifit_nlinear_niter(w);
+            res->converged = conv;
+            snprintf(res->message, sizeof res->message, "%s", conv ? (info == 1 ? "converged (small step)" : info == 2 ? "converged (small gradient)" : "converged") : gsl_strerror(gst));
+        }
+    }
+}
+
+// Estimates, standard errors and correlations at the best point (the
+// Jacobian re-initialised there), then a final evaluation that records the
+// predictions and the fit's quality.
+static void fit_estimates(fit_ctx *c, fit_solver *fs, int nres, tb_fit_result *res)
+{
+    const tb_fit_opts *o = c->o;
+    const int np = o->nparam;
+    const double best = fs->best;
+    for (int j = 0; j < np; j++) gsl_vector_set(fs->z, (size_t)j, fs->bestz[j]);
+    gsl_multifit_nlinear_init(fs->z, &fs->fdf, fs->w);
+    gsl_matrix *J = gsl_multifit_nlinear_jac(fs->w), *cov = fs->cov;
+    int cst = gsl_multifit_nlinear_covar(J, 1e-12, cov);
+    res->nparam = np;
+    res->nres = nres;
+    res->dof = nres - np;
+    res->cost = best;
+    res->rms = sqrt(2 * best / nres);
+    double s2 = res->dof > 0 ? 2 * best / res->dof : NAN;
+    double d[TB_FIT_MAX_PARAM];
+    for (int j = 0; j < np; j++) {
+        res->value[j] = to_p(fs->bestz[j], o->lo[j], o->hi[j]);
+        d[j] = dp_dz(res->value[j], o->lo[j], o->hi[j]);
+    }
+    char pinned[160] = "";
+    for (int a = 0; a < np; a++) {
+        double caa = gsl_matrix_get(cov, (size_t)a, (size_t)a);
+        res->se[a] = cst == GSL_SUCCESS ? fabs(d[a]) * sqrt(caa * s2) : NAN;
+        // On a bound the transform's slope is ~0, so the linearised SE
+        // would read 0 (perfectly determined): it is unknown there.
+        if (at_bound(res->value[a], o->lo[a], o->hi[a])) {
+            res->se[a] = NAN;
+            size_t len = strlen(pinned);
+            snprintf(pinned + len, sizeof pinned - len, "%s%s", len ? ", " : "", o->param[a]);
+        }
+        for (int b = 0; b < np; b++) {
+            double cbb = gsl_matrix_get(cov, (size_t)b, (size_t)b), cab = gsl_matrix_get(cov, (size_t)a, (size_t)b);
+            res->corr[a][b] = cst == GSL_SUCCESS && caa > 0 && cbb > 0 ? cab / sqrt(caa * cbb) : NAN;
+        }
+    }
+    // Final evaluation at the estimates, recording predictions.
+    for (int j = 0; j < np; j++) *c->ref[j] = res->value[j];
+    gsl_vector *f = gsl_vector_alloc((size_t)nres);
+    c->record = 1;
+    if (f) residuals(fs->z, c, f);
+    gsl_vector_free(f);
+    quality(c, res);
+    if (pinned[0] && strlen(res->message) < 100)
+        snprintf(res->message + strlen(res->message), sizeof res->message - strlen(res->message),
+                 "; at a bound, no standard error: %.90s", pinned);
+    if (!res->converged && !o->quiet) fprintf(stderr, "fit: warning: %s\n", res->message);
+    if (c->failures && strlen(res->message) < 150)
+        snprintf(res->message + strlen(res->message), sizeof res->message - strlen(res->message),
+                 "; %d model evaluations failed during the fit (penalised)", c->failures);
+}
+
 tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target_steady *steady, size_t nsteady,
                  const tb_target_traj *traj, size_t ntraj, tb_fit_result *res, tb_robot *fitted)
 {
     memset(res, 0, sizeof *res);
     const tb_fit_opts *o = opts;
-    const int np = o->nparam;
-    if (np < 1 || np > TB_FIT_MAX_PARAM) return tb_fail(TB_ERR_INPUT, "fit: 1 to %d parameters, got %d", TB_FIT_MAX_PARAM, np);
-    if (o->starts < 1 || o->max_iter < 1 || !(o->rtol > 0) || !(o->pos_sd_m > 0))
-        return tb_fail(TB_ERR_INPUT, "fit: starts, max_iter, rtol and pos_sd_m must be positive");
     fit_ctx c;
     memset(&c, 0, sizeof c);
     c.o = o;
@@ -557,129 +692,31 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     c.tt = traj;
     c.ntt = ntraj;
     double p0[TB_FIT_MAX_PARAM];
-    for (int j = 0; j < np; j++) {
-        if (!(c.ref[j] = tb_param_ref(o->param[j], &c.work, &c.mo.fx)))
-            return tb_fail(TB_ERR_INPUT, "fit: unknown parameter '%s'", o->param[j]);
-        for (int k = 0; k < j; k++)
-            if (c.ref[k] == c.ref[j]) return tb_fail(TB_ERR_INPUT, "fit: parameter '%s' given twice", o->param[j]);
-        if (!isfinite(*c.ref[j]))
-            return tb_fail(TB_ERR_INPUT, "fit: parameter '%s' has no starting value (NaN): set it in the robot file", o->param[j]);
-        if (isfinite(o->lo[j]) && isfinite(o->hi[j]) && !(o->hi[j] > o->lo[j]))
-            return tb_fail(TB_ERR_INPUT, "fit: parameter '%s': upper bound %g must exceed lower bound %g", o->param[j], o->hi[j], o->lo[j]);
-        p0[j] = inside(*c.ref[j], o->lo[j], o->hi[j]);
-    }
-    for (size_t i = 0; i < nsteady; i++)
-        if (o->weight == TB_WEIGHT_SD && ((isfinite(steady[i].radius_m) && !(steady[i].radius_sd_m > 0)) ||
-                                          (isfinite(steady[i].period_s) && !(steady[i].period_sd_s > 0))))
-            return tb_fail(TB_ERR_INPUT, "fit: SD weighting needs SD > 0 for every pattern (pattern %zu has none)", i + 1);
-    const int nres = count_residuals(&c);
-    if (nres < np) return tb_fail(TB_ERR_INPUT, "fit: %d residuals for %d parameters: not enough data", nres, np);
+    int nres = 0;
+    tb_status st = fit_setup(&c, p0, &nres);
+    if (st) return st;
+    const size_t np = (size_t)o->nparam;
     size_t maxn = 1;
     for (size_t k = 0; k < ntraj; k++) if (traj[k].traj->n > maxn) maxn = traj[k].traj->n;
     c.xs = malloc(2 * maxn * sizeof *c.xs);
     c.pred = malloc((4 * nsteady + 1) * sizeof *c.pred);
-    gsl_vector *z = gsl_vector_alloc((size_t)np);
-    gsl_matrix *cov = gsl_matrix_alloc((size_t)np, (size_t)np);
+    fit_solver fs = {.z = gsl_vector_alloc(np), .cov = gsl_matrix_alloc(np, np)};
     gsl_multifit_nlinear_parameters fp = gsl_multifit_nlinear_default_parameters();
     fp.trs = gsl_multifit_nlinear_trs_lm;
     // Residuals carry integrator noise ~rtol: a difference step far above it.
     fp.h_df = fmax(1e-6, sqrt(o->rtol));
-    gsl_multifit_nlinear_workspace *w =
-        gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &fp, (size_t)nres, (size_t)np);
-    tb_status st = TB_OK;
-    if (!c.xs || !c.pred || !z || !cov || !w) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
+    fs.w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &fp, (size_t)nres, np);
+    if (!c.xs || !c.pred || !fs.z || !fs.cov || !fs.w) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
     c.ys = c.xs ? c.xs + maxn : NULL;
     tb_gsl_errors_as_values();
-    gsl_multifit_nlinear_fdf fdf = {residuals, NULL, NULL, (size_t)nres, (size_t)np, &c, 0, 0, 0};
-    double best = INFINITY, bestz[TB_FIT_MAX_PARAM] = {0};
-    unsigned long long rng = o->seed * 0x2545F4914F6CDD1Dull + 7;
-    for (int s = 0; s < o->starts && st == TB_OK; s++) {
-        double ps[TB_FIT_MAX_PARAM];
-        for (int j = 0; j < np; j++) {
-            double u = 2 * tb_rng_uniform(&rng) - 1;
-            ps[j] = p0[j];
-            if (s > 0) {
-                bool bounded_below = isfinite(o->lo[j]) || isfinite(o->hi[j]);
-                ps[j] = bounded_below && p0[j] != 0 ? p0[j] * exp(o->spread * u) : p0[j] + o->spread * u * fmax(fabs(p0[j]), 1e-3);
-                ps[j] = inside(ps[j], o->lo[j], o->hi[j]);
-            }
-            gsl_vector_set(z, (size_t)j, to_z(ps[j], o->lo[j], o->hi[j]));
-        }
-        int info = 0;
-        if (gsl_multifit_nlinear_init(z, &fdf, w) != GSL_SUCCESS) continue;
-        int gst = gsl_multifit_nlinear_driver((size_t)o->max_iter, 1e-10, 1e-10, 1e-12, NULL, NULL, &info, w);
-        gsl_vector *f = gsl_multifit_nlinear_residual(w);
-        double chi2;
-        gsl_blas_ddot(f, f, &chi2);
-        bool conv = gst == GSL_SUCCESS;
-        if (conv) res->starts_ok++;
-        if (!o->quiet)
-            fprintf(stderr, "fit: start %d: cost %.6g after %zu iterations (%s)\n", s + 1, 0.5 * chi2,
-                    gsl_multifit_nlinear_niter(w), gsl_strerror(gst));
-        if (0.5 * chi2 < best) {
-            best = 0.5 * chi2;
-            gsl_vector *x = gsl_multifit_nlinear_position(w);
-            for (int j = 0; j < np; j++) bestz[j] = gsl_vector_get(x, (size_t)j);
-            for (int j = 0; j < np; j++) res->start_value[j] = ps[j];
-            res->start = s;
-            res->iterations = (int)gsl_multifit_nlinear_niter(w);
-            res->converged = conv;
-            snprintf(res->message, sizeof res->message, "%s", conv ? (info == 1 ? "converged (small step)" : info == 2 ? "converged (small gradient)" : "converged") : gsl_strerror(gst));
-        }
-    }
-    if (st == TB_OK && !isfinite(best)) st = tb_fail(TB_ERR_SOLVER, "fit: no starting point could be evaluated");
-    if (st == TB_OK) {
-        // Jacobian and covariance at the best point (re-initialised there).
-        for (int j = 0; j < np; j++) gsl_vector_set(z, (size_t)j, bestz[j]);
-        gsl_multifit_nlinear_init(z, &fdf, w);
-        gsl_matrix *J = gsl_multifit_nlinear_jac(w);
-        int cst = gsl_multifit_nlinear_covar(J, 1e-12, cov);
-        res->nparam = np;
-        res->nres = nres;
-        res->dof = nres - np;
-        res->cost = best;
-        res->rms = sqrt(2 * best / nres);
-        double s2 = res->dof > 0 ? 2 * best / res->dof : NAN;
-        double d[TB_FIT_MAX_PARAM];
-        for (int j = 0; j < np; j++) {
-            res->value[j] = to_p(bestz[j], o->lo[j], o->hi[j]);
-            d[j] = dp_dz(res->value[j], o->lo[j], o->hi[j]);
-        }
-        char pinned[160] = "";
-        for (int a = 0; a < np; a++) {
-            double caa = gsl_matrix_get(cov, (size_t)a, (size_t)a);
-            res->se[a] = cst == GSL_SUCCESS ? fabs(d[a]) * sqrt(caa * s2) : NAN;
-            // On a bound the transform's slope is ~0, so the linearised SE
-            // would read 0 (perfectly determined): it is unknown there.
-            if (at_bound(res->value[a], o->lo[a], o->hi[a])) {
-                res->se[a] = NAN;
-                size_t len = strlen(pinned);
-                snprintf(pinned + len, sizeof pinned - len, "%s%s", len ? ", " : "", o->param[a]);
-            }
-            for (int b = 0; b < np; b++) {
-                double cbb = gsl_matrix_get(cov, (size_t)b, (size_t)b), cab = gsl_matrix_get(cov, (size_t)a, (size_t)b);
-                res->corr[a][b] = cst == GSL_SUCCESS && caa > 0 && cbb > 0 ? cab / sqrt(caa * cbb) : NAN;
-            }
-        }
-        // Final evaluation at the estimates, recording predictions.
-        for (int j = 0; j < np; j++) *c.ref[j] = res->value[j];
-        gsl_vector *f = gsl_vector_alloc((size_t)nres);
-        c.record = 1;
-        if (f) residuals(z, &c, f);
-        gsl_vector_free(f);
-        quality(&c, res);
-        if (pinned[0] && strlen(res->message) < 100)
-            snprintf(res->message + strlen(res->message), sizeof res->message - strlen(res->message),
-                     "; at a bound, no standard error: %.90s", pinned);
-        if (!res->converged && !o->quiet) fprintf(stderr, "fit: warning: %s\n", res->message);
-        if (c.failures && strlen(res->message) < 150)
-            snprintf(res->message + strlen(res->message), sizeof res->message - strlen(res->message),
-                     "; %d model evaluations failed during the fit (penalised)", c.failures);
-        if (fitted) *fitted = c.work;
-    }
-    gsl_multifit_nlinear_free(w);
-    gsl_matrix_free(cov);
-    gsl_vector_free(z);
+    fs.fdf = (gsl_multifit_nlinear_fdf){residuals, NULL, NULL, (size_t)nres, np, &c, 0, 0, 0};
+    if (st == TB_OK) fit_starts(&c, &fs, p0, res);
+    if (st == TB_OK && !isfinite(fs.best)) st = tb_fail(TB_ERR_SOLVER, "fit: no starting point could be evaluated");
+    if (st == TB_OK) fit_estimates(&c, &fs, nres, res);
+    if (st == TB_OK && fitted) *fitted = c.work;
+    gsl_multifit_nlinear_free(fs.w);
+    gsl_matrix_free(fs.cov);
+    gsl_vector_free(fs.z);
     free(c.xs);
     free(c.pred);
     return st;
