@@ -89,6 +89,124 @@ void tb_manifest_free(tb_manifest *m)
     memset(m, 0, sizeof *m);
 }
 
+// Formats why a row is skipped into buf; returns buf.
+static const char *skipped(char *buf, size_t cap, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+static const char *skipped(char *buf, size_t cap, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, cap, fmt, ap);
+    va_end(ap);
+    return buf;
+}
+
+// The manifest's columns: every one known, the first five present; col[k]
+// the index of MANIFEST_COLS[k] (-1: absent).
+static tb_status manifest_columns(const tb_csv *c, const char *path, int *col)
+{
+    for (int i = 0; i < c->ncol; i++) {
+        bool known = false;
+        for (size_t k = 0; k < sizeof MANIFEST_COLS / sizeof MANIFEST_COLS[0]; k++)
+            if (strcmp(c->names[i], MANIFEST_COLS[k]) == 0) known = true;
+        if (!known)
+            return tb_fail(TB_ERR_INPUT, "%s:%d: unknown column '%s' (known: trial, bias_deg, amp_deg, freq_hz, source, "
+                                         "phase_deg, t_start, calib, group, kind)", path, c->line, c->names[i]);
+    }
+    for (int k = 0; k < 10; k++) col[k] = tb_csv_col(c, MANIFEST_COLS[k]);
+    for (int k = 0; k < 5; k++)
+        if (col[k] < 0) return tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c->line, MANIFEST_COLS[k]);
+    return TB_OK;
+}
+
+// The row's optional calibration (resolved against dir, and only for a
+// video or a trajectory without pool positions). Returns why the row is
+// skipped (in buf), or NULL.
+static const char *row_calib(const tb_csv *c, const int *col, const char *dir, const char *path, tb_trial *t, char *buf, size_t cap)
+{
+    if (col[7] < 0 || !tb_csv_str(c, col[7])[0]) return NULL;
+    const char *why = resolve(t->calib, sizeof t->calib, dir, tb_csv_str(c, col[7])) ? not_a_file(t->calib) : "path too long";
+    if (why) return skipped(buf, cap, "%s:%d: trial '%s' skipped: calib '%.300s' %s", path, c->line, t->id, t->calib, why);
+    char conflict[200];
+    if (!t->is_video && (why = calib_conflict(t->source, conflict, sizeof conflict)))
+        return skipped(buf, cap, "%s:%d: trial '%s' skipped: calib '%.300s' given for the trajectory CSV '%.300s', which %s",
+                       path, c->line, t->id, t->calib, t->source, why);
+    return NULL;
+}
+
+// One row as a trial. Returns why the row is skipped (in buf), or NULL.
+static const char *row_trial(const tb_csv *c, const int *col, const char *dir, const char *path, tb_trial *t, char *buf, size_t cap)
+{
+    memset(t, 0, sizeof *t);
+    t->line = c->line;
+    const char *id = tb_csv_str(c, col[0]);
+    if (!id[0]) return skipped(buf, cap, "%s:%d: empty trial id", path, c->line);
+    if (strlen(id) >= sizeof t->id)
+        return skipped(buf, cap, "%s:%d: trial '%.40s...' skipped: id longer than %zu characters", path, c->line, id,
+                        sizeof t->id - 1);
+    snprintf(t->id, sizeof t->id, "%s", id);
+    const char *what = NULL;
+    double *dst[] = {&t->bias_deg, &t->amp_deg, &t->freq_hz};
+    for (int k = 1; k <= 3 && !what; k++)
+        if (tb_csv_num(c, col[k], false, dst[k - 1])) what = tb_last_error();
+    t->phase_deg = 0;
+    t->t_start_s = 0;
+    if (!what && col[5] >= 0 && tb_csv_num(c, col[5], true, &t->phase_deg)) what = tb_last_error();
+    if (!what && col[6] >= 0 && tb_csv_num(c, col[6], true, &t->t_start_s)) what = tb_last_error();
+    if (isnan(t->phase_deg)) t->phase_deg = 0;
+    if (isnan(t->t_start_s)) t->t_start_s = 0;
+    if (what) return skipped(buf, cap, "%s (trial '%s' skipped)", what, t->id);
+    tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
+    if (tb_pattern_validate(&p)) return skipped(buf, cap, "%s:%d: trial '%s' skipped: %s", path, c->line, t->id, tb_last_error());
+    const char *src = tb_csv_str(c, col[4]);
+    if (!src[0]) return skipped(buf, cap, "%s:%d: trial '%s' skipped: empty source", path, c->line, t->id);
+    const char *why = resolve(t->source, sizeof t->source, dir, src) ? not_a_file(t->source) : "path too long";
+    if (why)
+        return skipped(buf, cap, "%s:%d: trial '%s' skipped: source '%.300s' %s", path, c->line, t->id, t->source, why);
+    t->is_video = !ends_with(t->source, ".csv");
+    if ((why = row_calib(c, col, dir, path, t, buf, cap))) return why;
+    if (col[8] >= 0 && tb_csv_str(c, col[8])[0]) {
+        const char *g = tb_csv_str(c, col[8]);
+        if (strlen(g) >= sizeof t->group)
+            return skipped(buf, cap, "%s:%d: trial '%s' skipped: group longer than %zu characters", path, c->line, t->id,
+                            sizeof t->group - 1);
+        snprintf(t->group, sizeof t->group, "%s", g);
+    } else snprintf(t->group, sizeof t->group, "b%g_a%g_f%g", t->bias_deg, t->amp_deg, t->freq_hz);
+    t->kind = t->bias_deg == 0 ? TB_TRIAL_FORWARD : TB_TRIAL_TURN;
+    if (col[9] >= 0 && tb_csv_str(c, col[9])[0]) {
+        const char *k = tb_csv_str(c, col[9]);
+        if (strcmp(k, "turn") == 0) t->kind = TB_TRIAL_TURN;
+        else if (strcmp(k, "forward") == 0) t->kind = TB_TRIAL_FORWARD;
+        else return skipped(buf, cap, "%s:%d: trial '%s' skipped: kind must be 'turn' or 'forward', got '%s'", path, c->line, t->id, k);
+    }
+    return NULL;
+}
+
+// A trial clashing with one already read: the same id, or the same group
+// with another pattern. Returns why the row is skipped (in buf), or NULL.
+static const char *row_clash(const tb_manifest *out, const tb_trial *t, const char *path, char *buf, size_t cap)
+{
+    for (size_t i = 0; i < out->n; i++)
+        if (strcmp(out->trials[i].id, t->id) == 0)
+            return skipped(buf, cap, "%s:%d: trial '%s' skipped: duplicate id (first on line %d)", path, t->line, t->id,
+                            out->trials[i].line);
+    // A group is repetitions of one pattern: its trials must agree on it,
+    // or the summary would average different patterns under the first one's.
+    for (size_t i = 0; i < out->n; i++) {
+        const tb_trial *g = &out->trials[i];
+        if (strcmp(g->group, t->group) != 0) continue;
+        if (g->bias_deg != t->bias_deg || g->amp_deg != t->amp_deg || g->freq_hz != t->freq_hz || g->kind != t->kind)
+            return skipped(buf, cap, "%s:%d: trial '%s' skipped: group '%s' is bias %g, amp %g deg, %g Hz, %s (trial '%s', line %d), "
+                            "this trial is bias %g, amp %g deg, %g Hz, %s", path, t->line, t->id, t->group, g->bias_deg,
+                            g->amp_deg, g->freq_hz, g->kind == TB_TRIAL_FORWARD ? "forward" : "turn", g->id, g->line,
+                            t->bias_deg, t->amp_deg, t->freq_hz, t->kind == TB_TRIAL_FORWARD ? "forward" : "turn");
+    }
+    return NULL;
+}
+
 tb_status tb_manifest_read(const char *path, tb_manifest *out)
 {
     memset(out, 0, sizeof *out);
@@ -96,25 +214,8 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
     tb_csv c;
     tb_status st = tb_csv_open(&c, path);
     if (st) return st;
-    for (int i = 0; i < c.ncol; i++) {
-        bool known = false;
-        for (size_t k = 0; k < sizeof MANIFEST_COLS / sizeof MANIFEST_COLS[0]; k++)
-            if (strcmp(c.names[i], MANIFEST_COLS[k]) == 0) known = true;
-        if (!known) {
-            st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown column '%s' (known: trial, bias_deg, amp_deg, freq_hz, source, "
-                                       "phase_deg, t_start, calib, group, kind)", path, c.line, c.names[i]);
-            tb_csv_close(&c);
-            return st;
-        }
-    }
     int col[10];
-    for (int k = 0; k < 10; k++) col[k] = tb_csv_col(&c, MANIFEST_COLS[k]);
-    for (int k = 0; k < 5; k++)
-        if (col[k] < 0) {
-            st = tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c.line, MANIFEST_COLS[k]);
-            tb_csv_close(&c);
-            return st;
-        }
+    if ((st = manifest_columns(&c, path, col))) { tb_csv_close(&c); return st; }
     char dir[4096];
     snprintf(dir, sizeof dir, "%s", path);
     char *slash = strrchr(dir, '/');
@@ -130,88 +231,10 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
         }
         if (st || eof) break;
         tb_trial t;
-        memset(&t, 0, sizeof t);
-        t.line = c.line;
-        const char *id = tb_csv_str(&c, col[0]);
-        if (!id[0]) { st = add_error(out, "%s:%d: empty trial id", path, c.line); continue; }
-        if (strlen(id) >= sizeof t.id) {
-            st = add_error(out, "%s:%d: trial '%.40s...' skipped: id longer than %zu characters", path, c.line, id, sizeof t.id - 1);
-            continue;
-        }
-        snprintf(t.id, sizeof t.id, "%s", id);
-        const char *what = NULL;
-        double *dst[] = {&t.bias_deg, &t.amp_deg, &t.freq_hz};
-        for (int k = 1; k <= 3 && !what; k++)
-            if (tb_csv_num(&c, col[k], false, dst[k - 1])) what = tb_last_error();
-        t.phase_deg = 0;
-        t.t_start_s = 0;
-        if (!what && col[5] >= 0 && tb_csv_num(&c, col[5], true, &t.phase_deg)) what = tb_last_error();
-        if (!what && col[6] >= 0 && tb_csv_num(&c, col[6], true, &t.t_start_s)) what = tb_last_error();
-        if (isnan(t.phase_deg)) t.phase_deg = 0;
-        if (isnan(t.t_start_s)) t.t_start_s = 0;
-        if (what) { st = add_error(out, "%s (trial '%s' skipped)", what, t.id); continue; }
-        tb_pattern p = tb_pattern_deg(t.bias_deg, t.amp_deg, t.freq_hz);
-        if (tb_pattern_validate(&p)) {
-            st = add_error(out, "%s:%d: trial '%s' skipped: %s", path, c.line, t.id, tb_last_error());
-            continue;
-        }
-        const char *src = tb_csv_str(&c, col[4]);
-        if (!src[0]) { st = add_error(out, "%s:%d: trial '%s' skipped: empty source", path, c.line, t.id); continue; }
-        const char *why = resolve(t.source, sizeof t.source, dir, src) ? not_a_file(t.source) : "path too long";
-        if (why) {
-            st = add_error(out, "%s:%d: trial '%s' skipped: source '%.300s' %s", path, c.line, t.id, t.source, why);
-            continue;
-        }
-        t.is_video = !ends_with(t.source, ".csv");
-        if (col[7] >= 0 && tb_csv_str(&c, col[7])[0]) {
-            why = resolve(t.calib, sizeof t.calib, dir, tb_csv_str(&c, col[7])) ? not_a_file(t.calib) : "path too long";
-            if (why) {
-                st = add_error(out, "%s:%d: trial '%s' skipped: calib '%.300s' %s", path, c.line, t.id, t.calib, why);
-                continue;
-            }
-            char buf[200];
-            if (!t.is_video && (why = calib_conflict(t.source, buf, sizeof buf))) {
-                st = add_error(out, "%s:%d: trial '%s' skipped: calib '%.300s' given for the trajectory CSV '%.300s', which %s",
-                               path, c.line, t.id, t.calib, t.source, why);
-                continue;
-            }
-        }
-        if (col[8] >= 0 && tb_csv_str(&c, col[8])[0]) {
-            const char *g = tb_csv_str(&c, col[8]);
-            if (strlen(g) >= sizeof t.group) {
-                st = add_error(out, "%s:%d: trial '%s' skipped: group longer than %zu characters", path, c.line, t.id, sizeof t.group - 1);
-                continue;
-            }
-            snprintf(t.group, sizeof t.group, "%s", g);
-        } else snprintf(t.group, sizeof t.group, "b%g_a%g_f%g", t.bias_deg, t.amp_deg, t.freq_hz);
-        t.kind = t.bias_deg == 0 ? TB_TRIAL_FORWARD : TB_TRIAL_TURN;
-        if (col[9] >= 0 && tb_csv_str(&c, col[9])[0]) {
-            const char *k = tb_csv_str(&c, col[9]);
-            if (strcmp(k, "turn") == 0) t.kind = TB_TRIAL_TURN;
-            else if (strcmp(k, "forward") == 0) t.kind = TB_TRIAL_FORWARD;
-            else { st = add_error(out, "%s:%d: trial '%s' skipped: kind must be 'turn' or 'forward', got '%s'", path, c.line, t.id, k); continue; }
-        }
-        bool dup = false;
-        for (size_t i = 0; i < out->n; i++)
-            if (strcmp(out->trials[i].id, t.id) == 0) {
-                st = add_error(out, "%s:%d: trial '%s' skipped: duplicate id (first on line %d)", path, c.line, t.id, out->trials[i].line);
-                dup = true;
-                break;
-            }
-        // A group is repetitions of one pattern: its trials must agree on it,
-        // or the summary would average different patterns under the first one's.
-        for (size_t i = 0; i < out->n && !dup; i++) {
-            const tb_trial *g = &out->trials[i];
-            if (strcmp(g->group, t.group) != 0) continue;
-            if (g->bias_deg != t.bias_deg || g->amp_deg != t.amp_deg || g->freq_hz != t.freq_hz || g->kind != t.kind) {
-                st = add_error(out, "%s:%d: trial '%s' skipped: group '%s' is bias %g, amp %g deg, %g Hz, %s (trial '%s', line %d), "
-                               "this trial is bias %g, amp %g deg, %g Hz, %s", path, c.line, t.id, t.group, g->bias_deg,
-                               g->amp_deg, g->freq_hz, g->kind == TB_TRIAL_FORWARD ? "forward" : "turn", g->id, g->line,
-                               t.bias_deg, t.amp_deg, t.freq_hz, t.kind == TB_TRIAL_FORWARD ? "forward" : "turn");
-                dup = true;
-            }
-        }
-        if (dup) continue;
+        char buf[2400];
+        const char *skip = row_trial(&c, col, dir, path, &t, buf, sizeof buf);
+        if (!skip) skip = row_clash(out, &t, path, buf, sizeof buf);
+        if (skip) { st = add_error(out, "%s", skip); continue; }
         if (out->n == cap) {
             size_t ncap = cap ? 2 * cap : 16;
             tb_trial *nt = realloc(out->trials, ncap * sizeof *nt);
