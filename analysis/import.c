@@ -124,6 +124,47 @@ static bool folder_pattern(const char *name, double *amp_deg, double *bias_deg)
 
 static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
 
+// The Amp<A>Bias<B> folders of src (open as d, closed here), sorted by
+// name, into *names (the caller frees them); fails when a requested
+// amplitude or bias has none.
+static tb_status list_folders(DIR *d, const char *src, const tb_import_opts *o, char ***names_out, size_t *nn_out)
+{
+    char **names = NULL;
+    size_t nn = 0;
+    struct dirent *e;
+    tb_status st = TB_OK;
+    while ((e = readdir(d))) {
+        double a, b;
+        if (!folder_pattern(e->d_name, &a, &b)) continue;
+        char **nv = realloc(names, (nn + 1) * sizeof *nv);
+        if (!nv || !(nv[nn] = strdup(e->d_name))) { names = nv ? nv : names; st = tb_fail(TB_ERR_NOMEM, "import: out of memory"); break; }
+        names = nv;
+        nn++;
+    }
+    closedir(d);
+    *names_out = names;
+    *nn_out = nn;
+    if (st == TB_OK && nn == 0) st = tb_fail(TB_ERR_INPUT, "%s: no Amp<A>Bias<B> folders: not the tanlab-koopman trainingData", src);
+    if (names) qsort(names, nn, sizeof *names, cmp_str);
+    // A requested amplitude or bias that no folder has (a typo: 51 for 15)
+    // would silently import less than asked for.
+    for (int w = 0; w < 2 && st == TB_OK; w++) {
+        const double *req = w ? o->bias_deg : o->amp_deg;
+        int nreq = w ? o->nbias : o->namp;
+        for (int i = 0; i < nreq && st == TB_OK; i++) {
+            bool found = false;
+            for (size_t k = 0; k < nn && !found; k++) {
+                double a, b;
+                if (folder_pattern(names[k], &a, &b)) found = fabs((w ? b : a) - req[i]) < 1e-9;
+            }
+            if (!found)
+                st = tb_fail(TB_ERR_INPUT, "import: --%s %g: no Amp<A>Bias<B> folder in %s has that %s", w ? "bias" : "amp", req[i],
+                             src, w ? "bias" : "amplitude");
+        }
+    }
+    return st;
+}
+
 tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_import_opts *opts, tb_import_stats *stats)
 {
     tb_import_opts def = tb_import_opts_default();
@@ -158,35 +199,7 @@ tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_impor
     if (!d) return tb_fail(TB_ERR_IO, "%s: %s", src, strerror(errno));
     char **names = NULL;
     size_t nn = 0;
-    struct dirent *e;
-    tb_status st = TB_OK;
-    while ((e = readdir(d))) {
-        double a, b;
-        if (!folder_pattern(e->d_name, &a, &b)) continue;
-        char **nv = realloc(names, (nn + 1) * sizeof *nv);
-        if (!nv || !(nv[nn] = strdup(e->d_name))) { names = nv ? nv : names; st = tb_fail(TB_ERR_NOMEM, "import: out of memory"); break; }
-        names = nv;
-        nn++;
-    }
-    closedir(d);
-    if (st == TB_OK && nn == 0) st = tb_fail(TB_ERR_INPUT, "%s: no Amp<A>Bias<B> folders: not the tanlab-koopman trainingData", src);
-    if (names) qsort(names, nn, sizeof *names, cmp_str);
-    // A requested amplitude or bias that no folder has (a typo: 51 for 15)
-    // would silently import less than asked for.
-    for (int w = 0; w < 2 && st == TB_OK; w++) {
-        const double *req = w ? o->bias_deg : o->amp_deg;
-        int nreq = w ? o->nbias : o->namp;
-        for (int i = 0; i < nreq && st == TB_OK; i++) {
-            bool found = false;
-            for (size_t k = 0; k < nn && !found; k++) {
-                double a, b;
-                if (folder_pattern(names[k], &a, &b)) found = fabs((w ? b : a) - req[i]) < 1e-9;
-            }
-            if (!found)
-                st = tb_fail(TB_ERR_INPUT, "import: --%s %g: no Amp<A>Bias<B> folder in %s has that %s", w ? "bias" : "amp", req[i],
-                             src, w ? "bias" : "amplitude");
-        }
-    }
+    tb_status st = list_folders(d, src, o, &names, &nn);
     tb_outfile mf;
     memset(&mf, 0, sizeof mf); // closed unless opened below: the cleanup tests mf.f
     if (st == TB_OK) st = tb_out_open(&mf, manifest);
