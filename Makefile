@@ -1,5 +1,9 @@
 # tailbeat: a plain Makefile (in the spirit of Lua's).
-#   make            library build/libtailbeat.a and binary build/tailbeat
+#   make            core library build/libtailbeat.a (model, orbits, analysis,
+#                   I/O: SUNDIALS, GSL, libm), video library build/libtailbeat-video.a
+#                   and its loadable form build/lib/tailbeat/libtailbeat-video.so
+#                   (OpenCV, FFmpeg), binary build/tailbeat (the core; the video
+#                   library is loaded on demand), build/tailbeat.pc, tailbeat-video.pc
 #   make test       deps check, full test suite, the suite again under SAN=1, fuzz smoke
 #   make bench      benchmark figures (see README)
 #   make demo       deps, build, whole pipeline on sample-data/, report
@@ -35,12 +39,15 @@ ifeq ($(SAN),1)
 endif
 
 # --- dependencies (Debian packages; see scripts/deps.sh) --------------------
-PKGS      = gsl opencv4 libavformat libavcodec libavutil libswscale
+# The core (libtailbeat) needs SUNDIALS, GSL and libm only; the video library
+# OpenCV's core, imgproc, video and calib3d and FFmpeg's libraries (which also
+# write the H.264 videos and PNG images, so OpenCV's heavy videoio and
+# imgcodecs modules are not linked).
 AV_PKGS    = libavformat libavcodec libavutil libswscale
 PKG_CFLAGS := $(shell pkg-config --cflags gsl 2>/dev/null)
 CV_CFLAGS  := $(shell pkg-config --cflags opencv4 $(AV_PKGS) 2>/dev/null)
 CV_LIBS    := $(shell pkg-config --libs opencv4 2>/dev/null | tr ' ' '\n' | \
-                grep -E 'opencv_(core|imgproc|imgcodecs|videoio|video|calib3d)$$' | tr '\n' ' ')
+                grep -E 'opencv_(core|imgproc|video|calib3d)$$' | tr '\n' ' ')
 AV_LIBS    := $(shell pkg-config --libs $(AV_PKGS) 2>/dev/null || echo -lavformat -lavcodec -lavutil -lswscale)
 GSL_LIBS   := $(shell pkg-config --libs gsl 2>/dev/null || echo -lgsl -lgslcblas)
 SUN_LIBS   = -lsundials_cvodes -lsundials_nvecserial \
@@ -48,29 +55,37 @@ SUN_LIBS   = -lsundials_cvodes -lsundials_nvecserial \
 # Another SUNDIALS: make SUN_CPPFLAGS=-I... SUN_LIBS="-L... -lsundials_cvodes
 # -lsundials_nvecserial -lsundials_core" (scripts/check-sundials7.sh does so).
 SUN_CPPFLAGS =
-LIBS       = $(SUN_LIBS) $(GSL_LIBS) $(CV_LIBS) $(AV_LIBS) -lstdc++ -lm -lpthread
+CORE_LIBS  = $(SUN_LIBS) $(GSL_LIBS) -lm
+VIDEO_LIBS = $(CV_LIBS) $(AV_LIBS) -lstdc++ -lpthread
+LIBS       = $(CORE_LIBS) -lpthread
 
+# -fPIC: the loadable video library holds a copy of the core objects it uses.
 CPPFLAGS = -Iinclude -Isrc -Ivideo-tools -Ianalysis $(SUN_CPPFLAGS) -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
-CFLAGS   = -std=c11 $(WARN) $(OPT) -ffp-contract=off -MMD -MP $(PKG_CFLAGS)
-CXXFLAGS = -std=c++17 $(CXXWARN) $(OPT) -ffp-contract=off -MMD -MP $(CV_CFLAGS)
+CFLAGS   = -std=c11 $(WARN) $(OPT) -ffp-contract=off -fPIC -fno-semantic-interposition -MMD -MP $(PKG_CFLAGS)
+CXXFLAGS = -std=c++17 $(CXXWARN) $(OPT) -ffp-contract=off -fPIC -fno-semantic-interposition -MMD -MP $(CV_CFLAGS)
 LDFLAGS  = $(SANLD)
 
-LIB_C   = $(wildcard src/*.c video-tools/*.c analysis/*.c)
-LIB_CXX = $(wildcard video-tools/*.cpp)
-CLI_C   = $(wildcard src/cli/*.c)
-TEST_C  = $(wildcard tests/test_*.c)
+CORE_C   = $(wildcard src/*.c analysis/*.c)
+VIDEO_C  = $(wildcard video-tools/*.c)
+VIDEO_CXX = $(wildcard video-tools/*.cpp)
+CLI_C    = $(wildcard src/cli/*.c)
+TEST_C   = $(wildcard tests/test_*.c)
 
-LIB_OBJ = $(LIB_C:%.c=$(BUILD)/obj/%.o) $(LIB_CXX:%.cpp=$(BUILD)/obj/%.o)
-CLI_OBJ = $(CLI_C:%.c=$(BUILD)/obj/%.o)
+CORE_OBJ  = $(CORE_C:%.c=$(BUILD)/obj/%.o)
+VIDEO_OBJ = $(VIDEO_C:%.c=$(BUILD)/obj/%.o) $(VIDEO_CXX:%.cpp=$(BUILD)/obj/%.o)
+CLI_OBJ   = $(CLI_C:%.c=$(BUILD)/obj/%.o)
 
-LIB  = $(BUILD)/libtailbeat.a
+LIB     = $(BUILD)/libtailbeat.a
+VLIB    = $(BUILD)/libtailbeat-video.a
+VPLUGIN = $(BUILD)/lib/tailbeat/libtailbeat-video.so
+PCS     = $(BUILD)/tailbeat.pc $(BUILD)/tailbeat-video.pc
 BIN  = $(BUILD)/tailbeat
 TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
 
 .PHONY: all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
-all: $(LIB) $(BIN)
+all: $(LIB) $(VLIB) $(VPLUGIN) $(BIN) $(PCS)
 
 $(BUILD)/obj/%.o: %.c
 	@mkdir -p $(dir $@)
@@ -80,12 +95,33 @@ $(BUILD)/obj/%.o: %.cpp
 	@mkdir -p $(dir $@)
 	$(CXX) $(CPPFLAGS) $(CXXFLAGS) -c $< -o $@
 
-$(LIB): $(LIB_OBJ)
+# Where the loader looks last (src/video_lib.h): the installed plugin.
+$(BUILD)/obj/src/video_lib.o: CPPFLAGS += -DTB_VIDEO_LIBDIR='"$(PREFIX)/lib/tailbeat"'
+
+$(LIB): $(CORE_OBJ)
 	@mkdir -p $(dir $@)
 	rm -f $@ && ar rcs $@ $^
 
+$(VLIB): $(VIDEO_OBJ)
+	@mkdir -p $(dir $@)
+	rm -f $@ && ar rcs $@ $^
+
+# The loadable video library: every video object, the core objects they use
+# (a private copy: only tb_video_lib_entry is exported) and their libraries.
+$(VPLUGIN): $(VIDEO_OBJ) $(LIB) scripts/tailbeat-video.map
+	@mkdir -p $(dir $@)
+	$(CXX) -shared $(LDFLAGS) -Wl,--no-undefined -Wl,--version-script=scripts/tailbeat-video.map \
+	  -o $@ $(VIDEO_OBJ) $(LIB) $(VIDEO_LIBS) $(CORE_LIBS)
+
 $(BIN): $(CLI_OBJ) $(LIB)
 	$(CC) $(LDFLAGS) -o $@ $(CLI_OBJ) $(LIB) $(LIBS)
+
+# pkg-config files; these two describe the build tree, `make install` writes
+# the installed ones.
+$(BUILD)/%.pc: scripts/%.pc.in Makefile
+	@mkdir -p $(dir $@)
+	sed -e 's|@LIBDIR@|$(abspath $(BUILD))|' -e 's|@INCLUDEDIR@|$(abspath include)|' \
+	  -e 's|@CORE_LIBS@|$(CORE_LIBS) -lpthread|' -e 's|@VIDEO_LIBS@|$(VIDEO_LIBS)|' $< > $@
 
 # The test runner is one translation unit that includes every tests/test_*.c,
 # with a table of their `static int test_xxx(void)` functions generated here.
@@ -103,8 +139,9 @@ $(BUILD)/tests_main.c: $(TEST_C) tests/harness.h tests/runner.inc Makefile
 $(BUILD)/tests_main.o: $(BUILD)/tests_main.c
 	$(CC) $(CPPFLAGS) -Itests -I$(BUILD)/.. $(CFLAGS) -Wno-missing-prototypes -c $< -o $@
 
-$(TESTBIN): $(BUILD)/tests_main.o $(LIB) $(BIN)
-	$(CC) $(LDFLAGS) -o $@ $(BUILD)/tests_main.o $(LIB) $(LIBS)
+# The runner links both libraries; batch in it loads the video library as the binary does.
+$(TESTBIN): $(BUILD)/tests_main.o $(VLIB) $(LIB) $(BIN) $(VPLUGIN) $(PCS)
+	$(CC) $(LDFLAGS) -o $@ $(BUILD)/tests_main.o $(VLIB) $(LIB) $(VIDEO_LIBS) $(LIBS)
 
 # The benchmark is one translation unit too: every tests/bench_*.c defines
 # `void bench_xxx(void)` functions, run in file order.
@@ -118,8 +155,15 @@ $(BUILD)/bench_main.c: $(BENCH_C) Makefile
 	     sed 's/^void \(bench_[A-Za-z0-9_]*\)(void)/  \1();/'; \
 	   echo '  return 0;'; echo '}'; } > $@
 
-$(BENCHBIN): $(BUILD)/bench_main.c $(LIB) $(BIN)
-	$(CC) $(CPPFLAGS) -Itests $(CFLAGS) -Wno-missing-prototypes $(LDFLAGS) -o $@ $(BUILD)/bench_main.c $(LIB) $(LIBS)
+# The benchmark links both libraries, with the bridge built once more with
+# OpenCV's own video reader (TB_CV_VIDEOIO) for the decoding comparison.
+BENCH_VIDEO_OBJ = $(filter-out %/cv_bridge.o,$(VIDEO_OBJ)) $(BUILD)/obj/video-tools/cv_bridge_videoio.o
+$(BUILD)/obj/video-tools/cv_bridge_videoio.o: video-tools/cv_bridge.cpp
+	@mkdir -p $(dir $@)
+	$(CXX) $(CPPFLAGS) -DTB_CV_VIDEOIO $(CXXFLAGS) -c $< -o $@
+$(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
+	$(CC) $(CPPFLAGS) -Itests $(CFLAGS) -Wno-missing-prototypes $(LDFLAGS) -o $@ $(BUILD)/bench_main.c \
+	  $(BENCH_VIDEO_OBJ) $(LIB) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
 
 deps:
 	@sh scripts/deps.sh
@@ -176,13 +220,16 @@ fuzz-smoke: $(FUZZ_TARGETS)
 	  || { tail -40 $$f.log; exit 1; }; done
 
 install: all
-	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/lib $(DESTDIR)$(PREFIX)/include/tailbeat \
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/lib/tailbeat $(DESTDIR)$(PREFIX)/include/tailbeat \
 	  $(DESTDIR)$(PREFIX)/lib/pkgconfig
 	install -m 755 $(BIN) $(DESTDIR)$(PREFIX)/bin/tailbeat
-	install -m 644 $(LIB) $(DESTDIR)$(PREFIX)/lib/libtailbeat.a
+	install -m 644 $(LIB) $(VLIB) $(DESTDIR)$(PREFIX)/lib/
+	install -m 755 $(VPLUGIN) $(DESTDIR)$(PREFIX)/lib/tailbeat/
 	install -m 644 include/tailbeat/*.h $(DESTDIR)$(PREFIX)/include/tailbeat/
-	sed -e 's|@PREFIX@|$(PREFIX)|' -e 's|@LIBS@|$(LIBS)|' scripts/tailbeat.pc.in \
-	  > $(DESTDIR)$(PREFIX)/lib/pkgconfig/tailbeat.pc
+	for p in tailbeat tailbeat-video; do \
+	  sed -e 's|@LIBDIR@|$(PREFIX)/lib|' -e 's|@INCLUDEDIR@|$(PREFIX)/include|' \
+	    -e 's|@CORE_LIBS@|$(CORE_LIBS) -lpthread|' -e 's|@VIDEO_LIBS@|$(VIDEO_LIBS)|' scripts/$$p.pc.in \
+	    > $(DESTDIR)$(PREFIX)/lib/pkgconfig/$$p.pc || exit 1; done
 
 clean:
 	rm -rf build
@@ -195,6 +242,7 @@ echo:
 	@echo "CXXFLAGS = $(CXXFLAGS)"
 	@echo "LDFLAGS  = $(LDFLAGS)"
 	@echo "LIBS     = $(LIBS)"
+	@echo "VIDEO_LIBS = $(VIDEO_LIBS)"
 	@echo "BUILD    = $(BUILD)"
 
--include $(LIB_OBJ:.o=.d) $(CLI_OBJ:.o=.d) $(BUILD)/tests_main.d $(BUILD)/bench_main.d
+-include $(CORE_OBJ:.o=.d) $(VIDEO_OBJ:.o=.d) $(CLI_OBJ:.o=.d) $(BUILD)/obj/video-tools/cv_bridge_videoio.d $(BUILD)/tests_main.d $(BUILD)/bench_main.d

@@ -25,6 +25,7 @@
 
 #include "csv.h"
 #include "outfile.h"
+#include "video_lib.h"
 
 #define BATCH_VERSION "tailbeat-batch-2"
 
@@ -250,7 +251,7 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
         to.overlay_path = o->overlay ? ovl_path : NULL;
         char partial[600] = "";
         if (st == TB_OK) {
-            st = tb_track_video(t->source, cal, &to, &tr);
+            st = tb_vl_track_run(t->source, cal, &to, &tr, NULL);
             // A video that ends early keeps what was read: analyse that, say so.
             if (st == TB_ERR_INPUT && tr.n > 0) {
                 snprintf(partial, sizeof partial, "tracking stopped early (%.500s)", tb_last_error());
@@ -646,6 +647,15 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
         if (!o->force && up_to_date(res_path, &m.trials[i], keys[i])) { stats->skipped++; progress(o, "%s: up to date", m.trials[i].id); }
         else todo[ntodo++] = (int)i;
     }
+    // The video library is loaded here, once, when a trial to run is a video:
+    // the workers inherit it (when it cannot be loaded, each video trial fails
+    // with the reason and the others run).
+    for (int k = 0; st == TB_OK && k < ntodo; k++)
+        if (m.trials[todo[k]].is_video) {
+            const tb_video_lib *v;
+            if (tb_video_lib_load(&v)) tb_clear_error();
+            break;
+        }
     // Workers: one forked process per trial, at most `jobs` at a time.
     if (st == TB_OK && o->jobs == 1 && ntodo == 1 && o->only) {
         // --only runs in this process (one independent command).

@@ -1,9 +1,11 @@
 // make bench, physics core: steady-state solves, against brute-force
-// simulation to steady state in the same run. Figures are printed, never asserted.
+// simulation to steady state in the same run; start-up of the binary. Figures are printed, never asserted.
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <sys/wait.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "tailbeat/tailbeat.h"
 
@@ -90,4 +92,48 @@ void bench_core_bruteforce(void)
     }
     printf("bias 20 deg, 15 deg, 0.9 Hz: shooting %.2f ms (strobe radius %.6f m); brute force 600 s simulation "
            "%.1f ms (strobe radius %.6f m): %.0fx\n", t_shoot * 1e3, s.radius_strobe_m, t_sim * 1e3, r_end, t_sim / t_shoot);
+}
+
+// Start-up: process wall time (spawn to exit, output to /dev/null), median
+// of 20 runs, of commands that do almost nothing, so that the time is what
+// the dynamic loader and the libraries' initialisers cost. TB_BENCH_BEFORE
+// names another binary (the one built from an older tree) measured alike.
+static double bench_spawn_median(const char *bin, const char *args)
+{
+    enum { R = 20 };
+    double t[R];
+    char cmd[8192];
+    snprintf(cmd, sizeof cmd, "exec '%s' %s >/dev/null 2>&1", bin, args);
+    for (int i = 0; i < R; i++) {
+        double t0 = bench_now();
+        pid_t pid = fork();
+        if (pid == 0) {
+            execl("/bin/sh", "sh", "-c", cmd, (char *)NULL);
+            _exit(127);
+        }
+        int status;
+        waitpid(pid, &status, 0);
+        t[i] = bench_now() - t0;
+    }
+    qsort(t, R, sizeof t[0], bench_cmp);
+    return t[R / 2];
+}
+
+void bench_core_startup(void)
+{
+    const char *bin = getenv("TB_BIN"), *before = getenv("TB_BENCH_BEFORE");
+    if (!bin) return;
+    static const struct { const char *what, *args; } CMDS[] = {
+        {"tailbeat --help", "--help"},
+        {"tailbeat steady (one pattern)", "steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9"},
+        {"tailbeat track --help", "track --help"},
+        {"tailbeat track of a missing file (loads the video library)", "track /nonexistent/none.mp4 -o /dev/null"},
+    };
+    // The shell's own start, to subtract by eye.
+    printf("start-up, median of 20 (sh -c exec: %.1f ms):\n", bench_spawn_median("/bin/true", "") * 1e3);
+    for (size_t i = 0; i < sizeof CMDS / sizeof CMDS[0]; i++) {
+        printf("  %-58s %6.1f ms", CMDS[i].what, bench_spawn_median(bin, CMDS[i].args) * 1e3);
+        if (before) printf("   (before: %.1f ms)", bench_spawn_median(before, CMDS[i].args) * 1e3);
+        printf("\n");
+    }
 }

@@ -1,405 +1,21 @@
-// Pixel -> pool calibration: (a) the pool rim as a circle or an ellipse of a
-// known diameter, (b) a homography from surveyed points, (c) camera
-// intrinsics and lens distortion from a checkerboard clip, applied first.
-// Every method ends as one map: undistort (camera, when present), then a
-// homography H from undistorted pixels to pool metres. Pool frame: origin at
-// the pool centre for (a), x to the image right, y to the image top.
-#include "tailbeat/video.h"
+// Building a pixel -> pool calibration from images: (a) the pool rim as a
+// circle or an ellipse of a known diameter, (b) a homography from surveyed
+// points, (c) camera intrinsics and lens distortion from a checkerboard clip,
+// applied first. Every method ends as one map: undistort (camera, when
+// present), then a homography H from undistorted pixels to pool metres. Pool
+// frame: origin at the pool centre for (a), x to the image right, y to the
+// image top. The map itself and its file are src/calib_file.c (core).
+#include "calib_int.h"
 
 #include <ctype.h>
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 #include "csv.h"
 #include "cv_bridge.h"
-#include "outfile.h"
-
-struct tb_calib {
-    int width, height;        // image size, px
-    bool has_camera;
-    tb_camera cam;
-    bool has_pool;
-    char method[32];
-    double diameter_m;        // (a) only; NaN otherwise
-    double H[9], Hinv[9];     // undistorted px -> pool m, and back
-    double rms_px, rms_mm;    // reprojection errors of the fit
-    int roi_n;
-    double *roi_xy;
-};
-
-tb_calib_opts tb_calib_opts_default(void)
-{
-    tb_calib_opts o = {0};
-    o.pool_diameter_m = 1.75;
-    o.board_cols = 9;
-    o.board_rows = 6;
-    o.square_m = 0.05;
-    o.nradial = 2;
-    return o;
-}
-
-void tb_calib_destroy(tb_calib *c)
-{
-    if (!c) return;
-    free(c->roi_xy);
-    free(c);
-}
-
-void tb_calib_image_size(const tb_calib *c, int *width, int *height)
-{
-    *width = c->width;
-    *height = c->height;
-}
-
-bool tb_calib_camera(const tb_calib *c, tb_camera *out)
-{
-    if (c->has_camera && out) *out = c->cam;
-    return c->has_camera;
-}
-
-bool tb_calib_has_pool(const tb_calib *c) { return c->has_pool; }
-
-int tb_calib_roi(const tb_calib *c, const double **xy)
-{
-    *xy = c->roi_xy;
-    return c->roi_n;
-}
-
-// ---- camera model (OpenCV's): normalised coordinates <-> pixels ----
-
-static void distort_norm(const tb_camera *k, double x, double y, double *u, double *v)
-{
-    double r2 = x * x + y * y;
-    double rad = 1 + r2 * (k->k1 + r2 * (k->k2 + r2 * k->k3));
-    double xd = x * rad + 2 * k->p1 * x * y + k->p2 * (r2 + 2 * x * x);
-    double yd = y * rad + k->p1 * (r2 + 2 * y * y) + 2 * k->p2 * x * y;
-    *u = k->fx * xd + k->cx;
-    *v = k->fy * yd + k->cy;
-}
-
-// Inverse of distort_norm by fixed-point iteration (as cv::undistortPoints),
-// result in undistorted pixels of the same camera matrix.
-static void undistort_px(const tb_camera *k, double u, double v, double *uu, double *vv)
-{
-    double x0 = (u - k->cx) / k->fx, y0 = (v - k->cy) / k->fy, x = x0, y = y0;
-    for (int it = 0; it < 50; it++) {
-        double r2 = x * x + y * y;
-        double icd = 1 / (1 + r2 * (k->k1 + r2 * (k->k2 + r2 * k->k3)));
-        double dx = 2 * k->p1 * x * y + k->p2 * (r2 + 2 * x * x);
-        double dy = k->p1 * (r2 + 2 * y * y) + 2 * k->p2 * x * y;
-        double nx = (x0 - dx) * icd, ny = (y0 - dy) * icd;
-        double step = fabs(nx - x) + fabs(ny - y);
-        x = nx;
-        y = ny;
-        if (step < 1e-14) break;
-    }
-    *uu = x * k->fx + k->cx;
-    *vv = y * k->fy + k->cy;
-}
-
-static void apply_h(const double H[9], double x, double y, double *X, double *Y)
-{
-    double w = H[6] * x + H[7] * y + H[8];
-    *X = (H[0] * x + H[1] * y + H[2]) / w;
-    *Y = (H[3] * x + H[4] * y + H[5]) / w;
-}
-
-static bool invert3(const double a[9], double inv[9])
-{
-    double det = a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6]) + a[2] * (a[3] * a[7] - a[4] * a[6]);
-    if (!isfinite(det) || fabs(det) < 1e-300) return false;
-    inv[0] = (a[4] * a[8] - a[5] * a[7]) / det;
-    inv[1] = (a[2] * a[7] - a[1] * a[8]) / det;
-    inv[2] = (a[1] * a[5] - a[2] * a[4]) / det;
-    inv[3] = (a[5] * a[6] - a[3] * a[8]) / det;
-    inv[4] = (a[0] * a[8] - a[2] * a[6]) / det;
-    inv[5] = (a[2] * a[3] - a[0] * a[5]) / det;
-    inv[6] = (a[3] * a[7] - a[4] * a[6]) / det;
-    inv[7] = (a[1] * a[6] - a[0] * a[7]) / det;
-    inv[8] = (a[0] * a[4] - a[1] * a[3]) / det;
-    return true;
-}
-
-void tb_calib_to_pool(const tb_calib *c, double px, double py, double *x_m, double *y_m)
-{
-    if (!c->has_pool || !isfinite(px) || !isfinite(py)) { *x_m = *y_m = NAN; return; }
-    double u = px, v = py;
-    if (c->has_camera) undistort_px(&c->cam, px, py, &u, &v);
-    apply_h(c->H, u, v, x_m, y_m);
-}
-
-tb_status tb_calib_apply(const tb_calib *c, tb_traj *tr, const char *what)
-{
-    if (!c->has_pool)
-        return tb_fail(TB_ERR_INPUT, "%s: the calibration holds only camera intrinsics, no pixel -> pool map", what);
-    double *px = tr->col[TB_COL_PX], *py = tr->col[TB_COL_PY], *ok = tr->col[TB_COL_OK];
-    if (!px || !py) return tb_fail(TB_ERR_INPUT, "%s: no px, py columns: nothing for the calibration to map", what);
-    // tailbeat track records the image size; other trackers' files cannot be checked.
-    const char *size = tb_traj_meta(tr, "image_size_px");
-    if (size) {
-        int w = 0, h = 0, end = 0;
-        if (sscanf(size, "%dx%d%n", &w, &h, &end) != 2 || size[end] || w < 1 || h < 1)
-            return tb_fail(TB_ERR_INPUT, "%s: image_size_px '%s' is not WIDTHxHEIGHT", what, size);
-        if (w != c->width || h != c->height)
-            return tb_fail(TB_ERR_INPUT, "%s: tracked in %dx%d images but the calibration is for %dx%d", what, w, h, c->width,
-                           c->height);
-    }
-    tb_status st = tb_traj_add_col(tr, TB_COL_X);
-    if (st == TB_OK) st = tb_traj_add_col(tr, TB_COL_Y);
-    if (st) return st;
-    double *x = tr->col[TB_COL_X], *y = tr->col[TB_COL_Y];
-    for (size_t i = 0; i < tr->n; i++)
-        if (isfinite(x[i]) || isfinite(y[i]))
-            return tb_fail(TB_ERR_INPUT, "%s: already has pool x, y (sample %zu) and a calibration would replace them: "
-                                         "ambiguous; give either the calibration or x, y", what, i + 1);
-    for (size_t i = 0; i < tr->n; i++)
-        if (!ok || ok[i] != 0) tb_calib_to_pool(c, px[i], py[i], &x[i], &y[i]);
-    return tb_traj_set_meta(tr, "units", "x, y in pool metres (calibrated from px, py); px, py in pixels");
-}
-
-void tb_calib_to_image(const tb_calib *c, double x_m, double y_m, double *px, double *py)
-{
-    if (!c->has_pool) { *px = *py = NAN; return; }
-    double u, v;
-    apply_h(c->Hinv, x_m, y_m, &u, &v);
-    if (c->has_camera) {
-        const tb_camera *k = &c->cam;
-        distort_norm(k, (u - k->cx) / k->fx, (v - k->cy) / k->fy, px, py);
-    } else {
-        *px = u;
-        *py = v;
-    }
-}
-
-// ---- the INI file ----
-
-tb_status tb_calib_save(const tb_calib *c, const char *path)
-{
-    tb_outfile of;
-    tb_status st = tb_out_open(&of, path);
-    if (st) return st;
-    FILE *f = of.f;
-    fprintf(f, "; tailbeat calibration (tailbeat calib): pixel -> pool metres\n");
-    fprintf(f, "[image]\nwidth = %d\nheight = %d\n", c->width, c->height);
-    if (c->has_camera) {
-        const tb_camera *k = &c->cam;
-        fprintf(f, "\n[camera]          ; pinhole + OpenCV distortion, px\n");
-        fprintf(f, "fx = %.12g\nfy = %.12g\ncx = %.12g\ncy = %.12g\n", k->fx, k->fy, k->cx, k->cy);
-        fprintf(f, "k1 = %.12g\nk2 = %.12g\np1 = %.12g\np2 = %.12g\nk3 = %.12g\n", k->k1, k->k2, k->p1, k->p2, k->k3);
-    }
-    if (c->has_pool) {
-        fprintf(f, "\n[pool]            ; homography from undistorted px to pool m (row major)\n");
-        fprintf(f, "method = %s\n", c->method);
-        if (isfinite(c->diameter_m)) fprintf(f, "diameter_m = %.12g\n", c->diameter_m);
-        fprintf(f, "h =");
-        for (int i = 0; i < 9; i++) fprintf(f, " %.17g", c->H[i]);
-        fprintf(f, "\n");
-        if (isfinite(c->rms_px)) fprintf(f, "rms_px = %.6g\n", c->rms_px);
-        if (isfinite(c->rms_mm)) fprintf(f, "rms_mm = %.6g\n", c->rms_mm);
-    }
-    if (c->roi_n > 0) {
-        fprintf(f, "\n[roi]             ; polygon, x y pairs in px\npolygon =");
-        for (int i = 0; i < c->roi_n; i++) fprintf(f, " %.2f %.2f", c->roi_xy[2 * i], c->roi_xy[2 * i + 1]);
-        fprintf(f, "\n");
-    }
-    return tb_out_commit(&of);
-}
-
-static char *trim(char *s)
-{
-    while (*s && isspace((unsigned char)*s)) s++;
-    char *e = s + strlen(s);
-    while (e > s && isspace((unsigned char)e[-1])) *--e = '\0';
-    return s;
-}
-
-// Parses up to `max` numbers separated by blanks; returns how many, or -1.
-static int parse_list(char *s, double *out, int max)
-{
-    int n = 0;
-    char *save = NULL;
-    for (char *tok = strtok_r(s, " \t,", &save); tok; tok = strtok_r(NULL, " \t,", &save)) {
-        if (n == max) return -1;
-        if (!tb_parse_double(tok, &out[n]) || !isfinite(out[n])) return -1;
-        n++;
-    }
-    return n;
-}
-
-// Why a list of numbers was refused, when one of them is written in a form
-// that is never accepted (hexadecimal, infinity): tb_number_note's text.
-static const char *list_note(const char *s)
-{
-    char *copy = strdup(s), *save = NULL;
-    const char *note = "";
-    if (!copy) return note;
-    for (char *tok = strtok_r(copy, " \t,", &save); tok && !note[0]; tok = strtok_r(NULL, " \t,", &save))
-        note = tb_number_note(tok);
-    free(copy);
-    return note;
-}
-
-enum { MAX_ROI = 1024 };
-
-static tb_status set_roi(tb_calib *c, const double *xy, int n)
-{
-    free(c->roi_xy);
-    c->roi_xy = NULL;
-    c->roi_n = 0;
-    if (n <= 0) return TB_OK;
-    c->roi_xy = malloc(sizeof(double) * 2 * (size_t)n);
-    if (!c->roi_xy) return tb_fail(TB_ERR_NOMEM, "calibration: out of memory");
-    memcpy(c->roi_xy, xy, sizeof(double) * 2 * (size_t)n);
-    c->roi_n = n;
-    return TB_OK;
-}
-
-static tb_calib *calib_new(void)
-{
-    tb_calib *c = calloc(1, sizeof *c);
-    if (!c) return NULL;
-    c->diameter_m = c->rms_px = c->rms_mm = NAN;
-    return c;
-}
-
-tb_status tb_calib_load(const char *path, tb_calib **out)
-{
-    *out = NULL;
-    tb_status open_st;
-    FILE *f = tb_text_open(path, &open_st);
-    if (!f) return open_st;
-    tb_calib *c = calib_new();
-    double *roi = malloc(sizeof(double) * 2 * MAX_ROI);
-    char *line = NULL, section[32] = "";
-    size_t cap = 0;
-    ssize_t len;
-    int lineno = 0, ncam = 0, have_h = 0, nseen = 0;
-    enum { MAX_KEYS = 64 };
-    struct { char name[64]; int line; } seen[MAX_KEYS];
-    tb_status st = (c && roi) ? TB_OK : tb_fail(TB_ERR_NOMEM, "%s: out of memory", path);
-    while (st == TB_OK && (len = getline(&line, &cap, f)) != -1) {
-        lineno++;
-        if ((size_t)len != strlen(line)) { st = tb_fail(TB_ERR_INPUT, "%s:%d: NUL byte: not a text file", path, lineno); break; }
-        char *semi = strpbrk(line, ";#");
-        if (semi) *semi = '\0';
-        char *s = trim(line);
-        if (!*s) continue;
-        if (*s == '[') {
-            char *e = strchr(s, ']');
-            if (!e) { st = tb_fail(TB_ERR_INPUT, "%s:%d: malformed section header '%s'", path, lineno, s); break; }
-            *e = '\0';
-            char *name = trim(s + 1);
-            if (strcmp(name, "image") && strcmp(name, "camera") && strcmp(name, "pool") && strcmp(name, "roi")) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown section [%s] (known: image, camera, pool, roi)", path, lineno, name);
-                break;
-            }
-            snprintf(section, sizeof section, "%s", name);
-            continue;
-        }
-        char *eq = strchr(s, '=');
-        if (!eq) { st = tb_fail(TB_ERR_INPUT, "%s:%d: expected 'key = value', got '%s'", path, lineno, s); break; }
-        *eq = '\0';
-        char *key = trim(s), *val = trim(eq + 1);
-        if (!section[0]) { st = tb_fail(TB_ERR_INPUT, "%s:%d: key '%s' before any [section]", path, lineno, key); break; }
-        // A key given twice (two [pool] sections, an edited copy) would
-        // silently mean the last one: refuse it, as the robot INI does.
-        char full[64];
-        snprintf(full, sizeof full, "%s.%s", section, key);
-        int dup = -1;
-        for (int i = 0; i < nseen; i++) if (strcmp(seen[i].name, full) == 0) dup = seen[i].line;
-        if (dup > 0) { st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s given twice (first on line %d)", path, lineno, section, key, dup); break; }
-        if (nseen < MAX_KEYS) { snprintf(seen[nseen].name, sizeof seen[nseen].name, "%s", full); seen[nseen++].line = lineno; }
-        double v[9];
-        if (strcmp(section, "pool") == 0 && strcmp(key, "method") == 0) {
-            if (strcmp(val, "circle") && strcmp(val, "ellipse") && strcmp(val, "homography")) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] method must be circle, ellipse or homography, got '%s'", path, lineno, val);
-                break;
-            }
-            snprintf(c->method, sizeof c->method, "%s", val);
-            continue;
-        }
-        if (strcmp(section, "roi") == 0 && strcmp(key, "polygon") == 0) {
-            const char *note = list_note(val);
-            int n = parse_list(val, roi, 2 * MAX_ROI);
-            if (n < 6 || n % 2) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [roi] polygon needs at least 3 x y pairs of finite numbers%s", path,
-                             lineno, note);
-                break;
-            }
-            st = set_roi(c, roi, n / 2);
-            continue;
-        }
-        if (strcmp(section, "pool") == 0 && strcmp(key, "h") == 0) {
-            const char *note = list_note(val);
-            if (parse_list(val, c->H, 9) != 9) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [pool] h needs 9 finite numbers%s", path, lineno, note);
-                break;
-            }
-            have_h = 1;
-            continue;
-        }
-        if (parse_list(val, v, 1) != 1) {
-            st = tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s: '%s' is not a finite number%s", path, lineno, section, key, val,
-                         tb_number_note(val));
-            break;
-        }
-        double x = v[0];
-        bool ok = true;
-        if (strcmp(section, "image") == 0) {
-            if (strcmp(key, "width") == 0) c->width = (int)x;
-            else if (strcmp(key, "height") == 0) c->height = (int)x;
-            else ok = false;
-            if (ok && (x < 1 || x > 100000 || x != floor(x))) {
-                st = tb_fail(TB_ERR_INPUT, "%s:%d: [image] %s must be a whole number of pixels, got %g", path, lineno, key, x);
-                break;
-            }
-        } else if (strcmp(section, "camera") == 0) {
-            double *dst = strcmp(key, "fx") == 0 ? &c->cam.fx : strcmp(key, "fy") == 0 ? &c->cam.fy
-                        : strcmp(key, "cx") == 0 ? &c->cam.cx : strcmp(key, "cy") == 0 ? &c->cam.cy
-                        : strcmp(key, "k1") == 0 ? &c->cam.k1 : strcmp(key, "k2") == 0 ? &c->cam.k2
-                        : strcmp(key, "k3") == 0 ? &c->cam.k3 : strcmp(key, "p1") == 0 ? &c->cam.p1
-                        : strcmp(key, "p2") == 0 ? &c->cam.p2 : NULL;
-            if (!dst) ok = false;
-            else {
-                *dst = x;
-                ncam |= (dst == &c->cam.fx) | (dst == &c->cam.fy) << 1 | (dst == &c->cam.cx) << 2 | (dst == &c->cam.cy) << 3;
-                if ((dst == &c->cam.fx || dst == &c->cam.fy) && !(x > 0)) {
-                    st = tb_fail(TB_ERR_INPUT, "%s:%d: [camera] %s must be > 0, got %g", path, lineno, key, x);
-                    break;
-                }
-            }
-        } else if (strcmp(section, "pool") == 0) {
-            if (strcmp(key, "diameter_m") == 0) c->diameter_m = x;
-            else if (strcmp(key, "rms_px") == 0) c->rms_px = x;
-            else if (strcmp(key, "rms_mm") == 0) c->rms_mm = x;
-            else ok = false;
-        } else ok = false;
-        if (!ok) { st = tb_fail(TB_ERR_INPUT, "%s:%d: unknown key '%s' in [%s]", path, lineno, key, section); break; }
-    }
-    if (st == TB_OK && ferror(f)) st = tb_fail(TB_ERR_IO, "%s: read error", path);
-    if (st == TB_OK && (c->width <= 0 || c->height <= 0))
-        st = tb_fail(TB_ERR_INPUT, "%s: [image] width and height are required", path);
-    if (st == TB_OK && ncam && ncam != 15)
-        st = tb_fail(TB_ERR_INPUT, "%s: [camera] needs fx, fy, cx and cy", path);
-    if (st == TB_OK && !ncam && !have_h)
-        st = tb_fail(TB_ERR_INPUT, "%s: neither [camera] nor [pool] h: not a calibration", path);
-    if (st == TB_OK && have_h && !c->method[0]) snprintf(c->method, sizeof c->method, "homography");
-    if (st == TB_OK && have_h && !invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "%s: [pool] h is singular", path);
-    if (st == TB_OK) {
-        c->has_camera = ncam == 15;
-        c->cam.width = c->width;
-        c->cam.height = c->height;
-        c->has_pool = have_h;
-    }
-    free(line);
-    free(roi);
-    fclose(f);
-    if (st) { tb_calib_destroy(c); return st; }
-    *out = c;
-    return TB_OK;
-}
 
 // ---- building a calibration ----
 
@@ -530,7 +146,7 @@ static bool fit_circle(const double *x, const double *y, const unsigned char *us
             }
         }
         double Ai[9], Af[9] = {A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]};
-        if (!invert3(Af, Ai)) break;
+        if (!tb_calib_invert3(Af, Ai)) break;
         double step = 0;
         for (int a = 0; a < 3; a++) {
             double da = -(Ai[3 * a] * g[0] + Ai[3 * a + 1] * g[1] + Ai[3 * a + 2] * g[2]);
@@ -600,7 +216,7 @@ static tb_status calib_from_rim(tb_calib *c, const tb_calib_opts *o, const doubl
     }
     if (st == TB_OK) {
         memcpy(c->H, H, sizeof H);
-        if (!invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "calib: degenerate rim fit");
+        if (!tb_calib_invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "calib: degenerate rim fit");
     }
     if (st == TB_OK) {
         // Reprojection: each rim point against the rim in pool metres, and
@@ -611,7 +227,7 @@ static tb_status calib_from_rim(tb_calib *c, const tb_calib_opts *o, const doubl
         for (int i = 0; i < n; i++) {
             if (!use[i]) continue;
             double X, Y;
-            apply_h(c->H, x[i], y[i], &X, &Y);
+            tb_calib_apply_h(c->H, x[i], y[i], &X, &Y);
             double e = fabs(hypot(X, Y) - R);
             ss += e * e;
             if (e * scale > smax) smax = e * scale;
@@ -710,10 +326,10 @@ static tb_status calib_from_points(tb_calib *c, const tb_calib_opts *o, tb_calib
         }
         und[2 * i] = img[2 * i];
         und[2 * i + 1] = img[2 * i + 1];
-        if (c->has_camera) undistort_px(&c->cam, img[2 * i], img[2 * i + 1], &und[2 * i], &und[2 * i + 1]);
+        if (c->has_camera) tb_calib_undistort_px(&c->cam, img[2 * i], img[2 * i + 1], &und[2 * i], &und[2 * i + 1]);
     }
     if (st == TB_OK) st = tb_cv_find_homography(und, pool, n, c->H);
-    if (st == TB_OK && !invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "%s: degenerate homography", o->points_path);
+    if (st == TB_OK && !tb_calib_invert3(c->H, c->Hinv)) st = tb_fail(TB_ERR_INPUT, "%s: degenerate homography", o->points_path);
     if (st == TB_OK) {
         c->has_pool = true;
         snprintf(c->method, sizeof c->method, "homography");
@@ -796,7 +412,7 @@ tb_status tb_calib_create(const tb_calib_opts *o, tb_calib **out, tb_calib_repor
     if (!(o->pool_diameter_m > 0) || !isfinite(o->pool_diameter_m))
         return tb_fail(TB_ERR_INPUT, "calib: pool diameter must be a positive number of metres, got %g", o->pool_diameter_m);
     if (o->nradial < 1 || o->nradial > 3) return tb_fail(TB_ERR_INPUT, "calib: radial terms must be 1-3, got %d", o->nradial);
-    tb_calib *c = calib_new();
+    tb_calib *c = tb_calib_new();
     tb_calib *cam_file = NULL;
     tb_cv_image *still = NULL;
     double *xs = NULL, *ys = NULL;
@@ -836,8 +452,8 @@ tb_status tb_calib_create(const tb_calib_opts *o, tb_calib **out, tb_calib_repor
                 roi[2 * k] = cx + 1.03 * (xs[i] - cx);
                 roi[2 * k + 1] = cy + 1.03 * (ys[i] - cy);
             }
-            st = set_roi(c, roi, k);
-            for (int i = 0; st == TB_OK && c->has_camera && i < n; i++) undistort_px(&c->cam, xs[i], ys[i], &xs[i], &ys[i]);
+            st = tb_calib_set_roi(c, roi, k);
+            for (int i = 0; st == TB_OK && c->has_camera && i < n; i++) tb_calib_undistort_px(&c->cam, xs[i], ys[i], &xs[i], &ys[i]);
         }
         if (st == TB_OK) st = calib_from_rim(c, o, xs, ys, n, rep);
     }
@@ -850,7 +466,7 @@ tb_status tb_calib_create(const tb_calib_opts *o, tb_calib **out, tb_calib_repor
                          c->width, c->height);
         if (st == TB_OK) st = calib_from_points(c, o, rep);
     }
-    if (st == TB_OK && o->roi_xy && o->roi_npts >= 3) st = set_roi(c, o->roi_xy, o->roi_npts);
+    if (st == TB_OK && o->roi_xy && o->roi_npts >= 3) st = tb_calib_set_roi(c, o->roi_xy, o->roi_npts);
     if (st == TB_OK) {
         c->cam.width = c->width;
         c->cam.height = c->height;

@@ -1,5 +1,7 @@
-// OpenCV bridge: the one C++ file; exposes cv_bridge.h's C API. Videos are
-// read with FFmpeg's libraries (which OpenCV's reader wraps) from here too.
+// OpenCV bridge: the one C++ file; exposes cv_bridge.h's C API. Videos and
+// images are read and written with FFmpeg's libraries (which OpenCV's videoio
+// and imgcodecs wrap or duplicate) from here too, so that the video library
+// links only OpenCV's core, imgproc, video and calib3d.
 // Every entry point catches cv::Exception (and std::exception) and turns it
 // into a tb_status with OpenCV's message.
 #include "cv_bridge.h"
@@ -26,14 +28,17 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/hal/intrin.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
+#ifdef TB_CV_VIDEOIO
 #include <opencv2/videoio.hpp>
+#endif
 
 extern "C" {
+#include "outfile.h"
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
+#include <libavutil/opt.h>
 #include <libavutil/pixdesc.h>
 #include <libswscale/swscale.h>
 }
@@ -104,17 +109,6 @@ tb_status tb_cv_image_convert(const tb_cv_image *src, tb_cv_image *dst)
     else cv::cvtColor(src->m, dst->m, cv::COLOR_GRAY2BGR);
     return TB_OK;
     CV_CATCH("image convert")
-}
-
-tb_status tb_cv_imread(const char *path, bool grey, tb_cv_image **out)
-{
-    *out = nullptr;
-    CV_TRY
-    cv::Mat m = cv::imread(path, grey ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR);
-    if (m.empty()) return tb_fail(TB_ERR_INPUT, "%s: cannot read as an image", path);
-    *out = new tb_cv_image{m};
-    return TB_OK;
-    CV_CATCH(path)
 }
 
 // ---- video reading, background and detection (tracker) ----
@@ -339,6 +333,49 @@ static void frame_convert(const AVFrame *f, int channels, SwsContext **sws, cv::
     if (channels == 1) cv::cvtColor(bgr, out, cv::COLOR_BGR2GRAY);
 }
 
+// The grey levels cv::imread(IMREAD_GRAYSCALE) gives for a colour image: for
+// PNG libpng's conversion (weights 0.299, 0.587 in 1/32768, truncated), for
+// the other formats OpenCV's own (weights in 1/16384, rounded).
+static void imread_grey(const cv::Mat &bgr, bool png, cv::Mat &out)
+{
+    out.create(bgr.rows, bgr.cols, CV_8UC1);
+    const int wb = png ? 3735 : 1868, wg = png ? 19235 : 9617, wr = png ? 9798 : 4899;
+    const int shift = png ? 15 : 14, round = png ? 0 : 1 << 13;
+    for (int r = 0; r < bgr.rows; r++) {
+        const unsigned char *p = bgr.ptr<unsigned char>(r);
+        unsigned char *d = out.ptr<unsigned char>(r);
+        for (int x = 0; x < bgr.cols; x++, p += 3) d[x] = (unsigned char)((wb * p[0] + wg * p[1] + wr * p[2] + round) >> shift);
+    }
+}
+
+// Images are decoded by FFmpeg too (its PNG, JPEG, BMP, TIFF decoders): BGR
+// as OpenCV's imread gives it; grey the luma plane (JPEG, grey PNG), which is
+// libjpeg's grey output, else imread's conversion of the colours.
+tb_status tb_cv_imread(const char *path, bool grey, tb_cv_image **out)
+{
+    *out = nullptr;
+    CV_TRY
+    av_source s;
+    if (av_open(s, path, 1, false) != TB_OK || !av_next(s)) return tb_fail(TB_ERR_INPUT, "%s: cannot read as an image", path);
+    cv::Mat m, bgr;
+    SwsContext *sws = nullptr;
+    bool full = false;
+    const bool luma = luma_plane(s.frame, &full);
+    try {
+        frame_convert(s.frame, grey && luma ? 1 : 3, &sws, grey && luma ? m : bgr, bgr);
+    } catch (...) {
+        sws_freeContext(sws);
+        throw;
+    }
+    sws_freeContext(sws);
+    if (grey && !luma) imread_grey(bgr, s.dec->codec_id == AV_CODEC_ID_PNG, m);
+    else if (!grey) m = bgr;
+    tb_clear_error();
+    *out = new tb_cv_image{m};
+    return TB_OK;
+    CV_CATCH(path)
+}
+
 // Sequential reading decodes ahead in a thread of its own: the caller works
 // on frame k (converting it, then tracking) while frame k+1 is decoded. The
 // ring holds references to the decoder's frames, never copies.
@@ -535,6 +572,7 @@ tb_status tb_cv_reader_rewind(tb_cv_reader *r)
     CV_CATCH(r->path.c_str())
 }
 
+#ifdef TB_CV_VIDEOIO
 tb_status tb_cv_opencv_read_loop(const char *path, long *frames, double *seconds)
 {
     *frames = 0;
@@ -549,6 +587,7 @@ tb_status tb_cv_opencv_read_loop(const char *path, long *frames, double *seconds
     return TB_OK;
     CV_CATCH(path)
 }
+#endif
 
 // Key frames of the whole video (the demuxer and decoder skip the others,
 // so sampling a long H.264 video costs a fraction of a second instead of a
@@ -912,11 +951,34 @@ tb_status tb_cv_fill_polygon(tb_cv_image *mask, const double *xy, int npts)
 // The video is written to a temporary next to `path` (same extension, which
 // FFmpeg uses to pick the container) and renamed on close, so that a failed
 // or interrupted run never leaves a truncated video under the final name.
+// Encoding is FFmpeg's (libavformat, libavcodec, libswscale), with the
+// settings OpenCV's FFmpeg writer (cv::VideoWriter, OpenCV 4.6) used, so that
+// the videos are what they were when they were written through it.
 struct tb_cv_writer {
-    cv::VideoWriter w;
     std::string path, tmp;
-    int width = 0, height = 0;
+    int width = 0, height = 0;          // the frames given (the video: even sizes, as OpenCV)
+    AVFormatContext *oc = nullptr;
+    AVCodecContext *enc = nullptr;
+    AVStream *st = nullptr;
+    AVFrame *yuv = nullptr;
+    AVPacket *pkt = nullptr;
+    SwsContext *sws = nullptr;
+    std::vector<unsigned char> rows;    // the BGR frame with rows padded for swscale's SIMD reads
+    int64_t next_pts = 0;
     bool finished = false, committed = false;
+
+    ~tb_cv_writer() { release(); }
+    void release()
+    {
+        if (oc && oc->pb) avio_closep(&oc->pb);
+        avformat_free_context(oc);
+        oc = nullptr;
+        avcodec_free_context(&enc);
+        av_frame_free(&yuv);
+        av_packet_free(&pkt);
+        sws_freeContext(sws);
+        sws = nullptr;
+    }
 };
 
 static std::string temp_video_path(const std::string &path)
@@ -925,6 +987,67 @@ static std::string temp_video_path(const std::string &path)
     size_t dot = path.find_last_of('.');
     if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) dot = path.size();
     return path.substr(0, dot) + ".tmp." + std::to_string((long)getpid()) + path.substr(dot);
+}
+
+// The encoder, as OpenCV configures it: time base 1/fps (a decimal fraction
+// within 0.001), YUV 4:2:0; H.264 with x264's own defaults at crf 23; other
+// codecs (MPEG-4) at 2 fps w h bits/s, qmin 3, a key frame every 12 frames.
+static int writer_encoder(tb_cv_writer *wr, AVCodecID id, unsigned tag, double fps)
+{
+    const AVCodec *codec = avcodec_find_encoder(id);
+    if (!codec || !(wr->enc = avcodec_alloc_context3(codec))) return AVERROR_ENCODER_NOT_FOUND;
+    AVCodecContext *c = wr->enc;
+    int rate = (int)(fps + 0.5), base = 1;
+    while (std::fabs((double)rate / base - fps) > 0.001) {
+        base *= 10;
+        rate = (int)(fps * base + 0.5);
+    }
+    const double bitrate = std::min(fps * (wr->width & -2) * (wr->height & -2), (double)INT_MAX / 2);
+    c->codec_tag = tag;
+    c->width = wr->width & -2;
+    c->height = wr->height & -2;
+    c->time_base = AVRational{base, rate};
+    c->pix_fmt = AV_PIX_FMT_YUV420P;
+    c->bit_rate = (int64_t)(bitrate + 0.5) + (int64_t)(bitrate + 0.5) / 2;
+    c->qmin = 3;
+    c->gop_size = 12;
+    if (id == AV_CODEC_ID_H264) {
+        c->gop_size = -1;
+        c->qmin = -1;
+        c->bit_rate = 0;
+        av_opt_set(c->priv_data, "crf", "23", 0);
+    }
+    c->bit_rate = c->bit_rate_tolerance = (int)std::min((int64_t)c->bit_rate + (int64_t)(bitrate / 2), (int64_t)INT_MAX);
+    if (wr->oc->oformat->flags & AVFMT_GLOBALHEADER) c->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
+    wr->st->avg_frame_rate = AVRational{rate, base};
+    wr->st->time_base = c->time_base;
+    int e = avcodec_open2(c, codec, nullptr);
+    if (e >= 0) e = avcodec_parameters_from_context(wr->st->codecpar, c);
+    return e;
+}
+
+// Opens the container and one codec; false (everything freed) when it fails.
+static bool writer_try(tb_cv_writer *wr, AVCodecID id, unsigned tag, double fps)
+{
+    wr->release();
+    int e = avformat_alloc_output_context2(&wr->oc, nullptr, nullptr, wr->tmp.c_str());
+    if (e >= 0 && !(wr->st = avformat_new_stream(wr->oc, nullptr))) e = AVERROR(ENOMEM);
+    if (e >= 0) {
+        wr->oc->max_delay = (int)(0.7 * AV_TIME_BASE);
+        e = writer_encoder(wr, id, tag, fps);
+    }
+    if (e >= 0 && !(wr->yuv = av_frame_alloc())) e = AVERROR(ENOMEM);
+    if (e >= 0 && !(wr->pkt = av_packet_alloc())) e = AVERROR(ENOMEM);
+    if (e >= 0) {
+        wr->yuv->format = AV_PIX_FMT_YUV420P;
+        wr->yuv->width = wr->enc->width;
+        wr->yuv->height = wr->enc->height;
+        e = av_frame_get_buffer(wr->yuv, 0);
+    }
+    if (e >= 0) e = avio_open(&wr->oc->pb, wr->tmp.c_str(), AVIO_FLAG_WRITE);
+    if (e >= 0) e = avformat_write_header(wr->oc, nullptr);
+    if (e < 0) wr->release();
+    return e >= 0;
 }
 
 tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const char **codec, tb_cv_writer **out)
@@ -936,8 +1059,8 @@ tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const ch
     wr->tmp = temp_video_path(wr->path);
     wr->width = w;
     wr->height = h;
-    // OpenCV says only that no codec worked; ask the file system first so a
-    // missing directory or a read-only place is reported as what it is.
+    // Ask the file system first so a missing directory or a read-only place
+    // is reported as what it is, not as "no codec".
     FILE *probe = std::fopen(wr->tmp.c_str(), "wb");
     if (!probe) {
         int e = errno;
@@ -945,10 +1068,11 @@ tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const ch
         return tb_fail(TB_ERR_IO, "%s: cannot write: %s", path, std::strerror(e));
     }
     std::fclose(probe);
+    av_log_set_level(AV_LOG_QUIET);
     const char *used = "h264 (avc1)";
-    if (!wr->w.open(wr->tmp, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('a', 'v', 'c', '1'), fps, cv::Size(w, h), true)) {
+    if (!(w >= 2 && h >= 2 && fps > 0) || !writer_try(wr, AV_CODEC_ID_H264, MKTAG('a', 'v', 'c', '1'), fps)) {
         used = "mpeg4 (mp4v)";
-        if (!wr->w.open(wr->tmp, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps, cv::Size(w, h), true)) {
+        if (!(w >= 2 && h >= 2 && fps > 0) || !writer_try(wr, AV_CODEC_ID_MPEG4, MKTAG('m', 'p', '4', 'v'), fps)) {
             std::remove(wr->tmp.c_str());
             delete wr;
             return tb_fail(TB_ERR_IO, "%s: cannot open a video writer (neither H.264 nor MPEG-4 available for this file type)", path);
@@ -960,33 +1084,63 @@ tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const ch
     CV_CATCH(path)
 }
 
+// Sends a frame (NULL: the end) and writes the packets the encoder gives.
+static tb_status writer_encode(tb_cv_writer *wr, const AVFrame *f)
+{
+    int e = avcodec_send_frame(wr->enc, f);
+    while (e >= 0) {
+        e = avcodec_receive_packet(wr->enc, wr->pkt);
+        if (e == AVERROR(EAGAIN) || e == AVERROR_EOF) return TB_OK;
+        if (e < 0) break;
+        av_packet_rescale_ts(wr->pkt, wr->enc->time_base, wr->st->time_base);
+        wr->pkt->stream_index = wr->st->index;
+        e = av_interleaved_write_frame(wr->oc, wr->pkt);
+    }
+    return tb_fail(TB_ERR_IO, "%s: cannot encode the video: %s", wr->path.c_str(), av_error_text(e).c_str());
+}
+
 tb_status tb_cv_writer_write(tb_cv_writer *wr, const tb_cv_image *frame)
 {
     CV_TRY
     if (frame->m.cols != wr->width || frame->m.rows != wr->height)
         return tb_fail(TB_ERR_USAGE, "%s: frame %dx%d does not match the video %dx%d", wr->path.c_str(), frame->m.cols,
                        frame->m.rows, wr->width, wr->height);
-    if (frame->m.type() == CV_8UC3) wr->w.write(frame->m);
-    else {
-        cv::Mat c;
-        cv::cvtColor(frame->m, c, cv::COLOR_GRAY2BGR);
-        wr->w.write(c);
-    }
-    return TB_OK;
+    if (wr->finished || !wr->enc) return tb_fail(TB_ERR_USAGE, "%s: the video is already finished", wr->path.c_str());
+    // Rows 32-byte aligned with 32 bytes to spare: swscale's SIMD reads past
+    // the end of a row (as OpenCV's writer pads them).
+    const int step = (wr->width * 3 + 31) & ~31;
+    wr->rows.resize((size_t)step * wr->height + 32);
+    cv::Mat bgr(wr->height, wr->width, CV_8UC3, wr->rows.data(), (size_t)step);
+    if (frame->m.type() == CV_8UC3) frame->m.copyTo(bgr);
+    else cv::cvtColor(frame->m, bgr, cv::COLOR_GRAY2BGR);
+    const int w = wr->enc->width, h = wr->enc->height;
+    wr->sws = sws_getCachedContext(wr->sws, w, h, AV_PIX_FMT_BGR24, w, h, AV_PIX_FMT_YUV420P, SWS_BICUBIC, nullptr, nullptr,
+                                   nullptr);
+    int e = wr->sws ? av_frame_make_writable(wr->yuv) : AVERROR(EINVAL);
+    if (e < 0) return tb_fail(TB_ERR_IO, "%s: cannot convert the frame: %s", wr->path.c_str(), av_error_text(e).c_str());
+    const uint8_t *src[4] = {wr->rows.data(), nullptr, nullptr, nullptr};
+    const int src_stride[4] = {step, 0, 0, 0};
+    sws_scale(wr->sws, src, src_stride, 0, h, wr->yuv->data, wr->yuv->linesize);
+    wr->yuv->pts = wr->next_pts++;
+    return writer_encode(wr, wr->yuv);
     CV_CATCH(wr->path.c_str())
 }
 
 tb_status tb_cv_writer_finish(tb_cv_writer *wr)
 {
-    CV_TRY
     if (wr->finished) return TB_OK;
-    wr->w.release();
+    if (!wr->enc) return tb_fail(TB_ERR_IO, "%s: the video was not written", wr->path.c_str());
+    tb_status st = writer_encode(wr, nullptr);
+    int e = st == TB_OK ? av_write_trailer(wr->oc) : 0;
+    if (st == TB_OK && e >= 0) e = avio_closep(&wr->oc->pb);
+    wr->release();
+    if (st) return st;
+    if (e < 0) return tb_fail(TB_ERR_IO, "%s: cannot finish the video: %s", wr->path.c_str(), av_error_text(e).c_str());
     struct stat sb;
-    if (stat(wr->tmp.c_str(), &sb) != 0 || sb.st_size == 0)
+    if (stat(wr->tmp.c_str(), &sb) != 0 || sb.st_size == 0 || wr->next_pts == 0)
         return tb_fail(TB_ERR_IO, "%s: the video was not written", wr->path.c_str());
     wr->finished = true;
     return TB_OK;
-    CV_CATCH(wr->path.c_str())
 }
 
 tb_status tb_cv_writer_close(tb_cv_writer *wr)
@@ -1002,18 +1156,54 @@ tb_status tb_cv_writer_close(tb_cv_writer *wr)
 void tb_cv_writer_destroy(tb_cv_writer *wr)
 {
     if (!wr) return;
-    if (!wr->committed) {
-        try { wr->w.release(); } catch (...) {}
-        std::remove(wr->tmp.c_str());
-    }
+    wr->release();
+    if (!wr->committed) std::remove(wr->tmp.c_str());
     delete wr;
 }
 
+// PNG by FFmpeg's encoder (8-bit grey or RGB, lossless, as cv::imwrite wrote
+// it), written to a temporary and renamed into place.
 tb_status tb_cv_imwrite(const char *path, const tb_cv_image *im)
 {
+    const char *dot = std::strrchr(path, '.');
+    if (!dot || strcasecmp(dot, ".png") != 0) return tb_fail(TB_ERR_USAGE, "%s: images are written as .png only", path);
     CV_TRY
-    if (!cv::imwrite(path, im->m)) return tb_fail(TB_ERR_IO, "%s: cannot write the image", path);
-    return TB_OK;
+    const int w = im->m.cols, h = im->m.rows, grey = im->m.channels() == 1;
+    const AVCodec *codec = avcodec_find_encoder(AV_CODEC_ID_PNG);
+    AVCodecContext *c = codec ? avcodec_alloc_context3(codec) : nullptr;
+    AVFrame *f = av_frame_alloc();
+    AVPacket *pkt = av_packet_alloc();
+    int e = c && f && pkt ? 0 : AVERROR(ENOMEM);
+    if (e >= 0) {
+        c->width = f->width = w;
+        c->height = f->height = h;
+        c->pix_fmt = (AVPixelFormat)(f->format = grey ? AV_PIX_FMT_GRAY8 : AV_PIX_FMT_RGB24);
+        c->time_base = AVRational{1, 1};
+        c->compression_level = 1; // cv::imwrite's default: fast
+        e = avcodec_open2(c, codec, nullptr);
+    }
+    if (e >= 0) e = av_frame_get_buffer(f, 0);
+    if (e >= 0) {
+        cv::Mat dst(h, w, grey ? CV_8UC1 : CV_8UC3, f->data[0], (size_t)f->linesize[0]);
+        if (grey) im->m.copyTo(dst);
+        else cv::cvtColor(im->m, dst, cv::COLOR_BGR2RGB);
+        e = avcodec_send_frame(c, f);
+    }
+    if (e >= 0) e = avcodec_send_frame(c, nullptr);
+    if (e >= 0) e = avcodec_receive_packet(c, pkt);
+    tb_status st = TB_OK;
+    if (e < 0) st = tb_fail(TB_ERR_IO, "%s: cannot encode the image: %s", path, av_error_text(e).c_str());
+    tb_outfile of;
+    if (st == TB_OK && (st = tb_out_open(&of, path)) == TB_OK) {
+        if (std::fwrite(pkt->data, 1, (size_t)pkt->size, of.f) != (size_t)pkt->size) {
+            tb_out_abort(&of);
+            st = tb_fail(TB_ERR_IO, "%s: cannot write the image", path);
+        } else st = tb_out_commit(&of);
+    }
+    av_packet_free(&pkt);
+    av_frame_free(&f);
+    avcodec_free_context(&c);
+    return st;
     CV_CATCH(path)
 }
 

@@ -38,7 +38,7 @@ const unsigned char *tb_cv_image_cdata(const tb_cv_image *im, size_t *stride_byt
 // Copies src into dst (converting BGR to grey when dst has one channel and
 // src three, or grey to BGR in the other direction; 8-bit only).
 tb_status tb_cv_image_convert(const tb_cv_image *src, tb_cv_image *dst);
-// Reads a PNG/JPEG image (grey when `grey`).
+// Reads a PNG/JPEG image (grey when `grey`), decoded by FFmpeg.
 tb_status tb_cv_imread(const char *path, bool grey, tb_cv_image **out);
 
 // ---- video reading, background and detection (tracker) ----
@@ -71,7 +71,8 @@ tb_status tb_cv_reader_read(tb_cv_reader *r, tb_cv_image *frame, double *t_s, bo
 tb_status tb_cv_reader_rewind(tb_cv_reader *r);
 
 // For benchmarks: reads every frame of `path` with cv::VideoCapture (BGR, as
-// OpenCV's users get them), giving the count and the seconds it took.
+// OpenCV's users get them), giving the count and the seconds it took. Only in
+// the benchmark's build of the bridge (-DTB_CV_VIDEOIO, linking OpenCV's videoio).
 tb_status tb_cv_opencv_read_loop(const char *path, long *frames, double *seconds);
 
 // Per-pixel median (grey) of `nsamples` frames spread evenly over the video,
@@ -133,8 +134,10 @@ tb_status tb_cv_fill_polygon(tb_cv_image *mask, const double *xy, int npts);
 
 // A video being written.
 typedef struct tb_cv_writer tb_cv_writer;
-// Opens `path` for writing w x h colour frames at `fps`: H.264 ("avc1")
-// through OpenCV's FFmpeg backend, falling back to MPEG-4 part 2 ("mp4v").
+// Opens `path` for writing w x h colour frames at `fps`: H.264 ("avc1") with
+// FFmpeg's libraries and the settings of OpenCV's FFmpeg writer, falling back
+// to MPEG-4 part 2 ("mp4v"); an odd width or height loses its last column or
+// row, as there.
 // `codec` receives the name of the codec used (may be NULL). Frames go to a
 // temporary beside `path`, renamed into place by tb_cv_writer_close().
 tb_status tb_cv_writer_open(const char *path, int w, int h, double fps, const char **codec, tb_cv_writer **out);
@@ -150,7 +153,7 @@ tb_status tb_cv_writer_finish(tb_cv_writer *wr);
 // whatever was at `path` before untouched.
 void tb_cv_writer_destroy(tb_cv_writer *wr);
 
-// Writes an image (PNG by the file extension).
+// Writes an image as PNG (the path must end in .png), with FFmpeg's encoder.
 tb_status tb_cv_imwrite(const char *path, const tb_cv_image *im);
 
 // Drawing on 8-bit images; colours are B, G, R (0-255). Sub-pixel positions.

@@ -24,17 +24,6 @@
 
 enum { MAX_BLOBS = 32, ROI_VERTICES = 72, TRAIL = 90 };
 
-tb_track_opts tb_track_opts_default(void)
-{
-    tb_track_opts o = {0};
-    o.bg_samples = 25;
-    o.threshold = NAN;
-    o.max_speed_px_s = 600;
-    o.min_area_px = 2;
-    o.lost_after_s = 0.5;
-    return o;
-}
-
 static double now_s(void)
 {
     struct timespec t;

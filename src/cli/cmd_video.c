@@ -7,6 +7,7 @@
 #include "cli.h"
 #include "json.h"
 #include "outfile.h"
+#include "video_lib.h"
 
 // Parses "x0,y0,x1,y1,..." (at least 3 points) into a new array.
 static bool parse_polygon(const char *cmd, const char *s, double **xy, int *n)
@@ -128,7 +129,7 @@ int tb_cmd_track(int argc, char **argv)
     tb_outfile of = {0};
     if (rc == TB_EXIT_OK && (st = tb_out_open(&of, outpath))) rc = tb_report_error(cmd, st);
     if (rc == TB_EXIT_OK) {
-        st = tb_track_run(argv[optind], calib, &o, &tr, &sum);
+        st = tb_vl_track_run(argv[optind], calib, &o, &tr, &sum);
         if (st && calib_path && strstr(tb_last_error(), "calibration is for")) tb_error_prefix(calib_path);
         if (st && !sum.partial) rc = tb_report_error(cmd, st);
         else {
@@ -240,7 +241,7 @@ int tb_cmd_calib(int argc, char **argv)
     if (rc == TB_EXIT_OK && video) {
         // Only the image size is taken from the video.
         int w = 0, h = 0;
-        st = tb_video_size(video, &w, &h);
+        st = tb_vl_video_size(video, &w, &h);
         if (st) rc = tb_report_error(cmd, st);
         else if (o.width && (o.width != w || o.height != h))
             rc = tb_report_error(cmd, tb_fail(TB_ERR_INPUT, "--image-size %dx%d does not match %s (%dx%d)", o.width, o.height, video, w, h));
@@ -248,7 +249,7 @@ int tb_cmd_calib(int argc, char **argv)
     }
     tb_calib *cal = NULL;
     tb_calib_report rep;
-    if (rc == TB_EXIT_OK && (st = tb_calib_create(&o, &cal, &rep))) rc = tb_report_error(cmd, st);
+    if (rc == TB_EXIT_OK && (st = tb_vl_calib_create(&o, &cal, &rep))) rc = tb_report_error(cmd, st);
     if (rc == TB_EXIT_OK && (st = tb_calib_save(cal, outpath))) rc = tb_report_error(cmd, st);
     if (rc == TB_EXIT_OK) {
         if (rep.has_camera && o.checkerboard)
@@ -426,13 +427,13 @@ int tb_cmd_render(int argc, char **argv)
     if (checker) {
         if (optind < argc) return tb_usage_error(cmd, "--checkerboard takes no trajectory");
         if (truth || survey) return tb_usage_error(cmd, "--truth and --survey go with a trajectory, not --checkerboard");
-        st = tb_render_checkerboard(&o, bc, br, sq_mm * 1e-3, (int)frames, outpath);
+        st = tb_vl_render_checkerboard(&o, bc, br, sq_mm * 1e-3, (int)frames, outpath);
         return st ? tb_report_error(cmd, st) : TB_EXIT_OK;
     }
     if (optind != argc - 1) return tb_usage_error(cmd, optind >= argc ? "a trajectory CSV is required" : "exactly one trajectory expected");
     tb_traj tr;
     if ((st = tb_traj_read(argv[optind], &tr))) return tb_report_error(cmd, st);
-    st = tb_render_video(&tr, &o, outpath, truth, survey);
+    st = tb_vl_render_video(&tr, &o, outpath, truth, survey);
     tb_traj_free(&tr);
     return st ? tb_report_error(cmd, st) : TB_EXIT_OK;
 }
