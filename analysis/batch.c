@@ -25,6 +25,7 @@
 
 #include "csv.h"
 #include "outfile.h"
+#include "video_lib.h"
 
 #define BATCH_VERSION "tailbeat-batch-2"
 
@@ -250,7 +251,7 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
         to.overlay_path = o->overlay ? ovl_path : NULL;
         char partial[600] = "";
         if (st == TB_OK) {
-            st = tb_track_video(t->source, cal, &to, &tr);
+            st = tb_vl_track_run(t->source, cal, &to, &tr, NULL);
             // A video that ends early keeps what was read: analyse that, say so.
             if (st == TB_ERR_INPUT && tr.n > 0) {
                 snprintf(partial, sizeof partial, "tracking stopped early (%.500s)", tb_last_error());
@@ -685,6 +686,15 @@ static tb_status run_trials(batch *b)
     const tb_batch_opts *o = b->o;
     const tb_manifest *m = &b->m;
     int ntodo = b->ntodo;
+    // The video library is loaded here, once, when a trial to run is a video:
+    // the workers inherit it (when it cannot be loaded, each video trial fails
+    // with the reason and the others run).
+    for (int k = 0; k < ntodo; k++)
+        if (m->trials[b->todo[k]].is_video) {
+            const tb_video_lib *v;
+            if (tb_video_lib_load(&v)) tb_clear_error();
+            break;
+        }
     if (o->jobs == 1 && ntodo == 1 && o->only) {
         const tb_trial *t = &m->trials[b->todo[0]];
         tb_status rs = run_trial(t, b->outdir, o, b->keys[b->todo[0]]);
