@@ -184,6 +184,12 @@ install: all
 	sed -e 's|@PREFIX@|$(PREFIX)|' -e 's|@LIBS@|$(LIBS)|' scripts/tailbeat.pc.in \
 	  > $(DESTDIR)$(PREFIX)/lib/pkgconfig/tailbeat.pc
 
+# The set-up proof: make demo, then make test, in a fresh minimal Debian root
+# (as root; ~25 min; not part of make test). See scripts/fresh-check.sh.
+.PHONY: fresh-check
+fresh-check:
+	bash scripts/fresh-check.sh
+
 clean:
 	rm -rf build
 
