@@ -14,7 +14,8 @@
 # Every daemon is stopped at the end, whatever happens, and the test checks
 # that nothing it started is left running.
 #
-# usage: scripts/test-slurm.sh     (as root; `make` first: it uses build/tailbeat)
+# usage: scripts/test-slurm.sh [--install]   (as root; `make` first: it uses build/tailbeat)
+#   --install   only install slurm-wlm and munge when missing (root), then exit
 # Not root, Slurm missing: says so and skips (exit 0). Root, Slurm missing:
 # installs slurm-wlm and munge. Exit status 0 pass or skip, 1 fail.
 # environment: TB_BIN  the tailbeat binary (default build/tailbeat)
@@ -34,24 +35,27 @@ have_slurm() {
     command -v "$c" >/dev/null 2>&1 || return 1
   done
 }
+install_slurm() {
+  say "installing slurm-wlm and munge"
+  # No package script may start the system's own daemons meanwhile.
+  local policy=/usr/sbin/policy-rc.d added=0 rc=0
+  if [ ! -e "$policy" ]; then printf '#!/bin/sh\nexit 101\n' >"$policy" && chmod 755 "$policy" && added=1; fi
+  export DEBIAN_FRONTEND=noninteractive
+  { apt-get install -y -qq --no-install-recommends slurm-wlm munge </dev/null ||
+    { apt-get update -qq </dev/null && apt-get install -y -qq --no-install-recommends slurm-wlm munge </dev/null; }; } >&2 || rc=1
+  [ "$added" = 0 ] || rm -f "$policy"
+  [ "$rc" = 0 ] || fail "apt-get install slurm-wlm munge failed"
+  have_slurm || fail "slurm-wlm and munge are installed, but a Slurm command is still missing"
+}
 if ! have_slurm; then
   if [ "$(id -u)" != 0 ]; then
     say "SKIP: Slurm is not installed (Debian packages slurm-wlm, munge) and this is not root"
     say "to run it: sudo apt-get install slurm-wlm munge && sudo scripts/test-slurm.sh"
     exit 0
   fi
-  say "installing slurm-wlm and munge"
-  # No package script may start the system's own daemons meanwhile.
-  policy=/usr/sbin/policy-rc.d
-  added_policy=0
-  if [ ! -e "$policy" ]; then printf '#!/bin/sh\nexit 101\n' >"$policy" && chmod 755 "$policy" && added_policy=1; fi
-  export DEBIAN_FRONTEND=noninteractive
-  { apt-get install -y -qq --no-install-recommends slurm-wlm munge </dev/null ||
-    { apt-get update -qq </dev/null && apt-get install -y -qq --no-install-recommends slurm-wlm munge </dev/null; }; } >&2 ||
-    { [ "$added_policy" = 0 ] || rm -f "$policy"; fail "apt-get install slurm-wlm munge failed"; }
-  [ "$added_policy" = 0 ] || rm -f "$policy"
-  have_slurm || fail "slurm-wlm and munge are installed, but a Slurm command is still missing"
+  install_slurm
 fi
+[ "${1:-}" != --install ] || exit 0
 if [ "$(id -u)" != 0 ]; then
   say "SKIP: starting slurmd needs root (Slurm is installed; run: sudo scripts/test-slurm.sh)"
   exit 0
