@@ -231,6 +231,12 @@ install: all
 	    -e 's|@CORE_LIBS@|$(CORE_LIBS) -lpthread|' -e 's|@VIDEO_LIBS@|$(VIDEO_LIBS)|' scripts/$$p.pc.in \
 	    > $(DESTDIR)$(PREFIX)/lib/pkgconfig/$$p.pc || exit 1; done
 
+# The set-up proof: make demo, then make test, in a fresh minimal Debian root
+# (as root; ~25 min; not part of make test). See scripts/fresh-check.sh.
+.PHONY: fresh-check
+fresh-check:
+	bash scripts/fresh-check.sh
+
 clean:
 	rm -rf build
 
