@@ -3,6 +3,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -94,21 +95,27 @@ void bench_core_bruteforce(void)
            "%.1f ms (strobe radius %.6f m): %.0fx\n", t_shoot * 1e3, s.radius_strobe_m, t_sim * 1e3, r_end, t_sim / t_shoot);
 }
 
-// Start-up: process wall time (spawn to exit, output to /dev/null), median
+// Start-up: process wall time (fork, exec, exit; output to /dev/null), median
 // of 20 runs, of commands that do almost nothing, so that the time is what
 // the dynamic loader and the libraries' initialisers cost. TB_BENCH_BEFORE
 // names another binary (the one built from an older tree) measured alike.
 static double bench_spawn_median(const char *bin, const char *args)
 {
-    enum { R = 20 };
+    enum { R = 20, MAXARG = 16 };
+    char buf[1024], *argv[MAXARG + 2];
+    snprintf(buf, sizeof buf, "%s", args);
+    int n = 0;
+    argv[n++] = (char *)bin;
+    for (char *save = NULL, *a = strtok_r(buf, " ", &save); a && n <= MAXARG; a = strtok_r(NULL, " ", &save)) argv[n++] = a;
+    argv[n] = NULL;
     double t[R];
-    char cmd[8192];
-    snprintf(cmd, sizeof cmd, "exec '%s' %s >/dev/null 2>&1", bin, args);
     for (int i = 0; i < R; i++) {
+        fflush(stdout);
         double t0 = bench_now();
         pid_t pid = fork();
         if (pid == 0) {
-            execl("/bin/sh", "sh", "-c", cmd, (char *)NULL);
+            if (!freopen("/dev/null", "w", stdout) || !freopen("/dev/null", "w", stderr)) _exit(126);
+            execv(bin, argv);
             _exit(127);
         }
         int status;
@@ -129,8 +136,8 @@ void bench_core_startup(void)
         {"tailbeat track --help", "track --help"},
         {"tailbeat track of a missing file (loads the video library)", "track /nonexistent/none.mp4 -o /dev/null"},
     };
-    // The shell's own start, to subtract by eye.
-    printf("start-up, median of 20 (sh -c exec: %.1f ms):\n", bench_spawn_median("/bin/true", "") * 1e3);
+    // The least a process costs here, to read the others against.
+    printf("start-up, process wall time, median of 20 (/bin/true: %.1f ms):\n", bench_spawn_median("/bin/true", "") * 1e3);
     for (size_t i = 0; i < sizeof CMDS / sizeof CMDS[0]; i++) {
         printf("  %-58s %6.1f ms", CMDS[i].what, bench_spawn_median(bin, CMDS[i].args) * 1e3);
         if (before) printf("   (before: %.1f ms)", bench_spawn_median(before, CMDS[i].args) * 1e3);

@@ -1,7 +1,12 @@
 /// \file video.h
 /// LED tracking in overhead video, calibration to pool coordinates, and the
 /// synthetic pool-video renderer (issue: video). Everything that touches pixels
-/// lives in video-tools/; OpenCV enters only through video-tools/cv_bridge.cpp.
+/// lives in video-tools/ (libtailbeat-video, pkg-config tailbeat-video); OpenCV
+/// and FFmpeg enter only through video-tools/cv_bridge.cpp. The calibration
+/// file and its map (tb_calib_load, _save, _apply, _to_pool, _to_image, the
+/// accessors) and the options' defaults need no pixels and are in the core
+/// (libtailbeat); tracking, tb_calib_create, tb_video_size and rendering are
+/// in libtailbeat-video.
 #ifndef TAILBEAT_VIDEO_H
 #define TAILBEAT_VIDEO_H
 
