@@ -100,12 +100,11 @@ remove_root() {
   unmount_all || die "refusing to remove $root while something is mounted under it"
   rm -rf --one-file-system "$root"
 }
-status=2
 cleanup() {
   local rc=$?
   trap - EXIT INT TERM
   unmount_all || rc=2
-  if [ "$status" = 0 ] && [ "${TB_FRESH_KEEP:-0}" != 1 ]; then remove_root
+  if [ "$rc" = 0 ] && [ "${TB_FRESH_KEEP:-0}" != 1 ]; then remove_root
   elif [ -e "$root" ]; then say "the root is kept for inspection: $root (removed by the next run)"; fi
   exit "$rc"
 }
