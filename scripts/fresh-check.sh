@@ -80,6 +80,8 @@ arch=$(dpkg --print-architecture)
 dir=${TB_FRESH_DIR:-/var/tmp/tailbeat-fresh}
 mkdir -p "$dir"
 dir=$(cd "$dir" && pwd)
+exec 9>"$dir/lock"
+flock -n 9 || die "another fresh-check is running in $dir"
 key=$(printf '%s %s %s %s\n' "$suite" "$arch" "$mirror" "$INCLUDE" | sha1sum | cut -c1-10)
 base=$dir/base-$suite-$arch-$key.tar
 root=$dir/root
