@@ -80,6 +80,8 @@ arch=$(dpkg --print-architecture)
 dir=${TB_FRESH_DIR:-/var/tmp/tailbeat-fresh}
 mkdir -p "$dir"
 dir=$(cd "$dir" && pwd)
+exec 9>"$dir/lock"
+flock -n 9 || die "another fresh-check is running in $dir"
 key=$(printf '%s %s %s %s\n' "$suite" "$arch" "$mirror" "$INCLUDE" | sha1sum | cut -c1-10)
 base=$dir/base-$suite-$arch-$key.tar
 root=$dir/root
@@ -100,12 +102,11 @@ remove_root() {
   unmount_all || die "refusing to remove $root while something is mounted under it"
   rm -rf --one-file-system "$root"
 }
-status=2
 cleanup() {
   local rc=$?
   trap - EXIT INT TERM
   unmount_all || rc=2
-  if [ "$status" = 0 ] && [ "${TB_FRESH_KEEP:-0}" != 1 ]; then remove_root
+  if [ "$rc" = 0 ] && [ "${TB_FRESH_KEEP:-0}" != 1 ]; then remove_root
   elif [ -e "$root" ]; then say "the root is kept for inspection: $root (removed by the next run)"; fi
   exit "$rc"
 }
