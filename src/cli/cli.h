@@ -83,15 +83,14 @@ typedef struct tb_cli_shared {
     double *rtol;       // where --rtol R goes (> 0)
     tb_cli_model *cm;   // where the model options go
 } tb_cli_shared;
-// Fills lo with the shared options, the command's own[0..nown), the model
-// options and the terminator; lo must hold nown + 16 entries.
-void tb_cli_shared_longopts(struct option *lo, const struct option *own, int nown);
-// getopt's short options of these commands.
-#define TB_CLI_SHARED_SHORTOPTS "o:h"
-// Handles option `c` when it is a shared one (else reports it unknown).
-// Returns TB_CLI_NEXT when parsing goes on, else the exit status: 0 after
-// --help, 1 or 2 for a bad value or an unknown option.
-enum { TB_CLI_NEXT = -1 };
-int tb_cli_shared_option(tb_cli_shared *sh, const char *cmd, int c, const char *arg);
+// getopt_long over argv: the command's own options go to own(ctx, cmd, c,
+// arg), which returns TB_CLI_NEXT, an exit status, or TB_CLI_NOT_MINE for
+// the shared ones. Returns TB_CLI_NEXT when every option was taken (optind
+// is then the first operand), else the exit status: 0 after --help, 1 or 2
+// for a bad value or an unknown option.
+enum { TB_CLI_NEXT = -1, TB_CLI_NOT_MINE = -2 };
+typedef int (*tb_cli_own_fn)(void *ctx, const char *cmd, int c, const char *arg);
+int tb_cli_shared_parse(tb_cli_shared *sh, const char *cmd, int argc, char **argv, const struct option *own, int nown,
+                        tb_cli_own_fn own_option, void *ctx);
 
 #endif

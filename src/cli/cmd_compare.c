@@ -55,6 +55,41 @@ static void print_text(FILE *f, const tb_compare *c)
     }
 }
 
+// What compare's own options set.
+typedef struct compare_args {
+    tb_compare_opts co;
+    const char *plots;
+    bool noplots;
+    tb_forward_set fs;
+    tb_status st;     // of reading the --forward trajectories
+} compare_args;
+
+static int compare_option(void *ctx, const char *cmd, int c, const char *arg)
+{
+    compare_args *ca = ctx;
+    tb_compare_opts *co = &ca->co;
+    long l;
+    int which;
+    switch (c) {
+    case O_PLOTS: ca->plots = arg; break;
+    case O_NOPLOTS: ca->noplots = true; break;
+    case O_NOID: co->identify_bias_law = false; break;
+    case O_ALIGN:
+        if (!tb_arg_choice(cmd, "--align", arg, "path", "start", &which)) return TB_EXIT_USAGE;
+        co->align = which ? TB_ALIGN_START : TB_ALIGN_PATH;
+        break;
+    case O_CURVE: if (!tb_arg_int(cmd, "--curve-points", arg, 0, 64, &l)) return TB_EXIT_USAGE; co->curve_points = (int)l; break;
+    case O_ABIAS:
+        if (!tb_arg_list(cmd, "--adapt-biases", arg, co->adapt_bias_deg, 32, &co->n_adapt_bias)) return TB_EXIT_USAGE;
+        break;
+    case O_FORWARD:
+        if (ca->st == TB_OK) ca->st = tb_forward_set_add(&ca->fs, arg, arg, NAN);
+        break;
+    default: return TB_CLI_NOT_MINE;
+    }
+    return TB_CLI_NEXT;
+}
+
 int tb_cmd_compare(int argc, char **argv)
 {
     const char *cmd = "compare";
@@ -64,42 +99,18 @@ int tb_cmd_compare(int argc, char **argv)
         {"no-identify", no_argument, 0, O_NOID},   {"curve-points", required_argument, 0, O_CURVE},
         {"align", required_argument, 0, O_ALIGN},
     };
-    struct option lo[sizeof OWN / sizeof OWN[0] + 16];
-    tb_cli_shared_longopts(lo, OWN, (int)(sizeof OWN / sizeof OWN[0]));
     tb_cli_model cm;
     tb_cli_model_init(&cm);
-    tb_compare_opts co = tb_compare_opts_default();
-    tb_cli_shared sh = {.help = HELP, .rtol = &co.rtol, .cm = &cm};
-    bool noplots = false;
-    const char *plots = NULL;
-    tb_forward_set fs = {0, NULL, NULL};
-    tb_status st = TB_OK;
-    int c, rc = 0, which;
-    long l;
-    optind = 1;
-    while ((c = getopt_long(argc, argv, TB_CLI_SHARED_SHORTOPTS, lo, NULL)) != -1) {
-        switch (c) {
-        case O_PLOTS: plots = optarg; break;
-        case O_NOPLOTS: noplots = true; break;
-        case O_NOID: co.identify_bias_law = false; break;
-        case O_ALIGN:
-            if (!tb_arg_choice(cmd, "--align", optarg, "path", "start", &which)) return TB_EXIT_USAGE;
-            co.align = which ? TB_ALIGN_START : TB_ALIGN_PATH;
-            break;
-        case O_CURVE: if (!tb_arg_int(cmd, "--curve-points", optarg, 0, 64, &l)) return TB_EXIT_USAGE; co.curve_points = (int)l; break;
-        case O_ABIAS:
-            if (!tb_arg_list(cmd, "--adapt-biases", optarg, co.adapt_bias_deg, 32, &co.n_adapt_bias)) return TB_EXIT_USAGE;
-            break;
-        case O_FORWARD:
-            if (st == TB_OK) st = tb_forward_set_add(&fs, optarg, optarg, NAN);
-            break;
-        default:
-            if ((rc = tb_cli_shared_option(&sh, cmd, c, optarg)) != TB_CLI_NEXT) return rc;
-            rc = 0;
-        }
-    }
-    const char *out = sh.out;
-    bool json = sh.json;
+    compare_args ca = {.co = tb_compare_opts_default(), .fs = {0, NULL, NULL}};
+    tb_cli_shared sh = {.help = HELP, .rtol = &ca.co.rtol, .cm = &cm};
+    int rc = tb_cli_shared_parse(&sh, cmd, argc, argv, OWN, (int)(sizeof OWN / sizeof OWN[0]), compare_option, &ca);
+    if (rc != TB_CLI_NEXT) return rc;
+    rc = 0;
+    tb_compare_opts co = ca.co;
+    const char *out = sh.out, *plots = ca.plots;
+    bool json = sh.json, noplots = ca.noplots;
+    tb_forward_set fs = ca.fs;
+    tb_status st = ca.st;
     if (optind + 1 != argc) return tb_usage_error(cmd, "expected one SUMMARY.csv or batch output directory");
     const char *input = argv[optind];
     co.robot = cm.robot;

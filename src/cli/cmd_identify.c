@@ -427,6 +427,50 @@ static int run_fit(args *a, FILE *f, bool *wrote)
     return rc;
 }
 
+static int identify_option(void *ctx, const char *cmd, int c, const char *arg)
+{
+    args *a = ctx;
+    long l;
+    int which;
+    switch (c) {
+    case O_LIST:
+        for (const char *const *p = tb_param_names(); *p; p++) printf("%s\n", *p);
+        return 0;
+    case O_VERBOSE: a->verbose = true; break;
+    case O_TRAJ: a->trajectories = true; break;
+    case O_ROBOT_OUT: a->robot_out = arg; break;
+    case O_PATTERN: {
+        int n;
+        if (!tb_arg_list(cmd, "--pattern", arg, a->pattern, 3, &n)) return TB_EXIT_USAGE;
+        if (n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F (three numbers), got '%s'", arg);
+        a->have_pattern = true;
+        break;
+    }
+    case O_BIASES: if (!tb_arg_list(cmd, "--biases", arg, a->biases, 32, &a->nbias)) return TB_EXIT_USAGE; break;
+    case O_PARAMS: {
+        char buf[1024];
+        snprintf(buf, sizeof buf, "%s", arg);
+        char *save = NULL;
+        for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+            tb_status st = tb_fit_opts_add(&a->fo, tok);
+            if (st) return tb_usage_error(cmd, "%s", tb_last_error());
+        }
+        break;
+    }
+    case O_BOUNDS: a->bounds = arg; break;
+    case O_STARTS: if (!tb_arg_int(cmd, "--starts", arg, 1, 1000, &l)) return TB_EXIT_USAGE; a->fo.starts = (int)l; break;
+    case O_MAXIT: if (!tb_arg_int(cmd, "--max-iter", arg, 1, 100000, &l)) return TB_EXIT_USAGE; a->fo.max_iter = (int)l; break;
+    case O_SPREAD: if (!tb_arg_double(cmd, "--spread", arg, &a->fo.spread)) return TB_EXIT_USAGE; break;
+    case O_POSSD: if (!tb_arg_positive(cmd, "--pos-sd", arg, &a->fo.pos_sd_m)) return TB_EXIT_USAGE; break;
+    case O_WEIGHT:
+        if (!tb_arg_choice(cmd, "--weight", arg, "rel", "sd", &which)) return TB_EXIT_USAGE;
+        a->fo.weight = which ? TB_WEIGHT_SD : TB_WEIGHT_RELATIVE;
+        break;
+    default: return TB_CLI_NOT_MINE;
+    }
+    return TB_CLI_NEXT;
+}
+
 int tb_cmd_identify(int argc, char **argv)
 {
     const char *cmd = "identify";
@@ -439,55 +483,13 @@ int tb_cmd_identify(int argc, char **argv)
         {"verbose", no_argument, 0, O_VERBOSE},    {"list-params", no_argument, 0, O_LIST},
         {"trajectories", no_argument, 0, O_TRAJ},
     };
-    struct option lo[sizeof OWN / sizeof OWN[0] + 16];
-    tb_cli_shared_longopts(lo, OWN, (int)(sizeof OWN / sizeof OWN[0]));
     args a;
     memset(&a, 0, sizeof a);
     tb_cli_model_init(&a.cm);
     a.fo = tb_fit_opts_default();
     tb_cli_shared sh = {.help = HELP, .rtol = &a.fo.rtol, .cm = &a.cm};
-    int c, rc, which;
-    long l;
-    optind = 1;
-    while ((c = getopt_long(argc, argv, TB_CLI_SHARED_SHORTOPTS, lo, NULL)) != -1) {
-        switch (c) {
-        case O_LIST:
-            for (const char *const *p = tb_param_names(); *p; p++) printf("%s\n", *p);
-            return 0;
-        case O_VERBOSE: a.verbose = true; break;
-        case O_TRAJ: a.trajectories = true; break;
-        case O_ROBOT_OUT: a.robot_out = optarg; break;
-        case O_PATTERN: {
-            int n;
-            if (!tb_arg_list(cmd, "--pattern", optarg, a.pattern, 3, &n)) return TB_EXIT_USAGE;
-            if (n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F (three numbers), got '%s'", optarg);
-            a.have_pattern = true;
-            break;
-        }
-        case O_BIASES: if (!tb_arg_list(cmd, "--biases", optarg, a.biases, 32, &a.nbias)) return TB_EXIT_USAGE; break;
-        case O_PARAMS: {
-            char buf[1024];
-            snprintf(buf, sizeof buf, "%s", optarg);
-            char *save = NULL;
-            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
-                tb_status st = tb_fit_opts_add(&a.fo, tok);
-                if (st) return tb_usage_error(cmd, "%s", tb_last_error());
-            }
-            break;
-        }
-        case O_BOUNDS: a.bounds = optarg; break;
-        case O_STARTS: if (!tb_arg_int(cmd, "--starts", optarg, 1, 1000, &l)) return TB_EXIT_USAGE; a.fo.starts = (int)l; break;
-        case O_MAXIT: if (!tb_arg_int(cmd, "--max-iter", optarg, 1, 100000, &l)) return TB_EXIT_USAGE; a.fo.max_iter = (int)l; break;
-        case O_SPREAD: if (!tb_arg_double(cmd, "--spread", optarg, &a.fo.spread)) return TB_EXIT_USAGE; break;
-        case O_POSSD: if (!tb_arg_positive(cmd, "--pos-sd", optarg, &a.fo.pos_sd_m)) return TB_EXIT_USAGE; break;
-        case O_WEIGHT:
-            if (!tb_arg_choice(cmd, "--weight", optarg, "rel", "sd", &which)) return TB_EXIT_USAGE;
-            a.fo.weight = which ? TB_WEIGHT_SD : TB_WEIGHT_RELATIVE;
-            break;
-        default:
-            if ((rc = tb_cli_shared_option(&sh, cmd, c, optarg)) != TB_CLI_NEXT) return rc;
-        }
-    }
+    int rc = tb_cli_shared_parse(&sh, cmd, argc, argv, OWN, (int)(sizeof OWN / sizeof OWN[0]), identify_option, &a);
+    if (rc != TB_CLI_NEXT) return rc;
     a.out = sh.out;
     a.json = sh.json;
     if (optind + 2 != argc) return tb_usage_error(cmd, "expected a subcommand (adapt, table, reference, paper, fit) and one input");

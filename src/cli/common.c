@@ -202,7 +202,9 @@ int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *a
     return 0;
 }
 
-void tb_cli_shared_longopts(struct option *lo, const struct option *own, int nown)
+// The shared options, the command's own[0..nown), the model options and the
+// terminator: lo must hold nown + 16 entries.
+static void shared_longopts(struct option *lo, const struct option *own, int nown)
 {
     static const struct option S[] = {
         {"json", no_argument, 0, TB_OPT_JSON},
@@ -216,7 +218,8 @@ void tb_cli_shared_longopts(struct option *lo, const struct option *own, int now
     memset(&lo[n], 0, sizeof lo[n]);
 }
 
-int tb_cli_shared_option(tb_cli_shared *sh, const char *cmd, int c, const char *arg)
+// Handles option `c` when it is a shared one, else reports it unknown.
+static int shared_option(tb_cli_shared *sh, const char *cmd, int c, const char *arg)
 {
     bool err = false;
     switch (c) {
@@ -228,4 +231,21 @@ int tb_cli_shared_option(tb_cli_shared *sh, const char *cmd, int c, const char *
         if (tb_cli_model_option(sh->cm, cmd, c, arg, &err)) return err ? tb_cli_model_exit(sh->cm) : TB_CLI_NEXT;
         return tb_bad_option(cmd, c);
     }
+}
+
+int tb_cli_shared_parse(tb_cli_shared *sh, const char *cmd, int argc, char **argv, const struct option *own, int nown,
+                        tb_cli_own_fn own_option, void *ctx)
+{
+    enum { CAP = 64 };
+    struct option lo[CAP];
+    if (nown < 0 || nown + 16 > CAP) return tb_usage_error(cmd, "internal: %d options are too many", nown);
+    shared_longopts(lo, own, nown);
+    int c;
+    optind = 1;
+    while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
+        int rc = own_option(ctx, cmd, c, optarg);
+        if (rc == TB_CLI_NOT_MINE) rc = shared_option(sh, cmd, c, optarg);
+        if (rc != TB_CLI_NEXT) return rc;
+    }
+    return TB_CLI_NEXT;
 }
