@@ -53,18 +53,49 @@ static const char *effect_meaning(const char *e)
     return "";
 }
 
-// The discovery's headline: the named effect, its parameters, the gain.
+static void step_name(char *buf, size_t cap, const tb_jv *s)
+{
+    const char *kind = tb_jv_str(J(s, "kind")), *eq = tb_jv_str(J(s, "equation")), *term = tb_jv_str(J(s, "term"));
+    const char *effect = tb_jv_str(J(s, "effect"));
+    if (kind && strcmp(kind, "term") == 0) snprintf(buf, cap, "the %s term %s", eq ? eq : "?", term ? term : "?");
+    else snprintf(buf, cap, "%s", effect ? effect : "?");
+}
+
+// The discovery's headline: the named effect (or the steps of the extended
+// model), its parameters, the held-out gain.
 static void headline(rp_page *pg)
 {
     FILE *f = pg->f;
-    const tb_jv *d = &pg->disc, *gain = J(d, "gain");
+    const tb_jv *d = &pg->disc, *gain = J(d, "gain"), *ext = J(d, "extension");
     const char *effect = tb_jv_str(J(d, "effect"));
     char before[64], after[64], pct[32], pars[512];
     tb_fmt_length(before, sizeof before, tb_jv_num(J(gain, "heldout_rms_before")), NAN);
     tb_fmt_length(after, sizeof after, tb_jv_num(J(gain, "heldout_rms_after")), NAN);
     tb_fmt_pct(pct, sizeof pct, -tb_jv_num(J(gain, "reduction_pct")));
     params_text(pars, sizeof pars, J(d, "params"), J(d, "params_se"), NULL);
-    if (effect && strcmp(effect, "none") != 0) {
+    bool named = effect && strcmp(effect, "none") != 0;
+    if (ext && ext->type == TB_JV_ARR && (ext->n > 1 || (ext->n == 1 && !named))) {
+        const tb_jv *last = &ext->items[ext->n - 1];
+        char a2[64], p2[32], nm[256];
+        fputs("<p><b>Discovery: ", f);
+        for (int k = 0; k < ext->n; k++) {
+            step_name(nm, sizeof nm, &ext->items[k]);
+            fputs(k == 0 ? "" : k == ext->n - 1 ? ", then " : ", ", f);
+            rp_esc(f, nm);
+        }
+        fprintf(f, "</b>: the extended model's held-out error goes from <b>%s</b> to <b>%s</b> (%s).", before,
+                tb_fmt_length(a2, sizeof a2, tb_jv_num(J(last, "heldout_rms_m")), NAN),
+                tb_fmt_pct(p2, sizeof p2, -tb_jv_num(J(last, "reduction_pct"))));
+        if (named && ext->n > 1) {
+            step_name(nm, sizeof nm, &ext->items[0]);
+            fputs(" The leading step alone (", f);
+            rp_esc(f, nm);
+            fprintf(f, "%s", pars[0] ? "; " : "");
+            rp_esc(f, pars);
+            fprintf(f, ") takes it to %s (%s).", after, pct);
+        }
+        fputs("</p>\n", f);
+    } else if (named) {
         fputs("<p><b>Discovery: ", f);
         rp_esc(f, effect);
         fputs("</b> (", f);
@@ -74,7 +105,7 @@ static void headline(rp_page *pg)
         fprintf(f, ") lowers the held-out error from <b>%s</b> to <b>%s</b> (%s).</p>\n", before, after, pct);
     } else {
         fprintf(f, "<p><b>Discovery: no effect named.</b> No candidate both passes the significance test and lowers the "
-                   "held-out error; the fitted base model stands, with %s held-out error.</p>\n", before);
+                   "held-out error from %s; the fitted base model stands.</p>\n", before);
     }
     const char *metric = tb_jv_str(J(gain, "metric"));
     if (metric) { fputs("<p class=\"note\">Held-out error: ", f); rp_esc(f, metric); fputs(".</p>\n", f); }

@@ -250,12 +250,14 @@ static int test_report_fixture_campaign(void)
     CHECK(h);
     int rc = 1;
     char *cmp = NULL, *idf = NULL;
-    const char *disc = strstr(h, "<b>Discovery: current</b>"), *tracks = strstr(h, ">Per-trial track fits</h2>"),
+    const char *disc = strstr(h, "<b>Discovery: current, then the sway term v*abs(v)</b>"), *tracks = strstr(h, ">Per-trial track fits</h2>"),
                *trials = strstr(h, ">Trials</h2>");
     if (!(disc && tracks && trials && disc < tracks && tracks < trials)) { fprintf(stderr, "  order of the sections\n"); goto done; }
 #define EXPECT(s) do { if (!strstr(h, (s))) { fprintf(stderr, "  missing: %s\n", (s)); goto done; } } while (0)
-    EXPECT("from <b>61.3 mm</b> to <b>23.8 mm</b> (-61 %)");
-    EXPECT("vx 4.20 \xc2\xb1 0.31 mm/s, vy -1.90 \xc2\xb1 0.29 mm/s");
+    EXPECT("held-out error goes from <b>61.3 mm</b> to <b>9.40 mm</b> (-85 %)");
+    EXPECT("The leading step alone (current; vx 4.20");
+    EXPECT("takes it to 23.8 mm (-61 %)");
+    EXPECT("vx 4.20 \xc2\xb1 0.31 mm/s, vy -1.90 \xc2\xb1 0.29 mm/s)");
     EXPECT("term v*abs(v) in the sway equation");
     EXPECT("coefficient -0.812 \xc2\xb1 0.054 N");
     EXPECT(">9.40 mm</td>");
@@ -324,7 +326,7 @@ static int test_report_bad_input(void)
     // only a discovery result: still a page
     snprintf(sub, sizeof sub, "%s/disc", d);
     rpt_fixture(sub);
-    CHECK(tb_test_sh("rm %s/summary.csv %s/trials.csv && %s report %s 2>/dev/null && grep -q 'Discovery: current' %s/report.html",
+    CHECK(tb_test_sh("rm %s/summary.csv %s/trials.csv && %s report %s 2>/dev/null && grep -q 'Discovery: current, then' %s/report.html",
                      sub, sub, tb_test_bin(), sub, sub) == 0);
     CHECK(tb_test_sh("mkdir -p %s/empty && %s report %s/empty 2>%s/err; test $? -eq 1", d, tb_test_bin(), d, d) == 0);
     CHECK(tb_test_sh("grep -q 'nothing to report' %s/err && test ! -e %s/empty/report.html", d, d) == 0);

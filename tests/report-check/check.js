@@ -70,7 +70,7 @@
     return -1;
   }
   put('top_discovery', top('Discovery:'));
-  put('top_heldout', top('lowers the held-out error'));
+  put('top_heldout', top('held-out error'));
   put('top_coefficients', top('Fitted base model'));
   put('window_height', window.innerHeight);
   // 6. sections: how many blocks each holds
