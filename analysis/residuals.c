@@ -284,6 +284,8 @@ typedef struct resid_run {
     double *es, *et, *freq, *amp, *absb, *sgn, *bias, *fwd;
     double ss_all;             // base model's squared error over every sample
     size_t n_all;
+    double ss_best_train;      // best model's squared error over the training samples
+    size_t n_best_train;
     double sc[2][5];           // pooled sums for (along, u) and (cross, r): a, b, aa, bb, ab
     size_t nsc;
     double rms_m;              // base model's RMS error per coordinate
@@ -347,6 +349,10 @@ static void trial_errors(resid_run *r, int i, double *rx, double *ry)
     res->rms_best_m = sqrt(r->jobs[2 * i + 1].ss / (double)t->n);
     r->ss_all += r->jobs[2 * i].ss;
     r->n_all += t->n;
+    if (!t->heldout) {
+        r->ss_best_train += r->jobs[2 * i + 1].ss;
+        r->n_best_train += t->n;
+    }
     res->heading_rms_base_rad = NAN;
     if (t->psi) {
         // Heading error up to the constant removed by the alignment.
@@ -574,10 +580,20 @@ static void say_answer(const resid_run *r, char *s, size_t cap)
                tb_effect_name(d->effect), d->cand[d->effect].reduction_pct);
     else
         append(s, cap, " No candidate effect gives a significant and held-out improvement.");
-    double best_rms = d->cand[d->effect].rms_m;
+    for (int k = 1; k < d->n_steps; k++) {
+        const tb_ext_step *st = &d->steps[k];
+        bool term = st->kind == TB_STEP_TERM;
+        append(s, cap, " Adding %s (%s%s%s) takes the cut to %.0f %%.", term ? "a library term" : dz_effect_phrase(st->effect),
+               term ? st->equation : tb_effect_name(st->effect), term ? ": " : "", term ? st->term : "", st->reduction_pct);
+    }
+    if (d->n_steps > 0 && !d->leading_stable)
+        append(s, cap, " Which cause leads is not stable: subsets of the trials name different ones (leading_by_subset).");
+    // The best model's training error, per coordinate as the noise.
+    double best_rms = r->n_best_train ? sqrt(r->ss_best_train / (2.0 * (double)r->n_best_train)) : NAN;
     if (d->effect && best_rms > 2 * d->noise_m)
         append(s, cap, " Even so it leaves %.1f mm RMS on the training trials against %.1f mm of noise: part of the "
-               "disagreement is not explained by any single candidate.", 1e3 * best_rms, 1e3 * d->noise_m);
+               "disagreement is not explained by %s.", 1e3 * best_rms, 1e3 * d->noise_m,
+               d->n_steps > 1 ? "the extended model" : "any single candidate");
 }
 
 static void write_signature(resid_run *r)

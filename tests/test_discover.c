@@ -319,7 +319,7 @@ static int test_slow_discover_timebase(void) { return dz_check_effect("timebase"
 static int test_slow_discover_none_false_alarm(void)
 {
     const int nseeds = tb_test_san() ? 1 : 6;
-    int alarms = 0, ntests = 0, n05 = 0;
+    int alarms = 0, ntests = 0, n05 = 0, empty = 0;
     for (int s = 0; s < nseeds; s++) {
         char dir[1024], man_path[1100];
         snprintf(dir, sizeof dir, "%s/none%d", tb_test_tmpdir(), s);
@@ -348,6 +348,8 @@ static int test_slow_discover_none_false_alarm(void)
         fprintf(stderr, "  seed %d: effect %s (smallest p %.3g for %s, base RMS %.2f mm, noise %.2f mm)\n", 100 + s,
                 tb_effect_name(d.effect), pmin, tb_effect_name((tb_effect_id)arg), 1e3 * d.cand[0].rms_m, 1e3 * d.noise_m);
         alarms += d.effect != TB_EFFECT_NONE;
+        // Nothing named, nothing in the extended model either.
+        if (d.effect == TB_EFFECT_NONE) empty += d.n_steps == 0;
         tb_discovery_free(&d);
         tb_manifest_free(&man);
     }
@@ -356,6 +358,124 @@ static int test_slow_discover_none_false_alarm(void)
     fprintf(stderr, "  calibration: %d of %d candidate F tests have p < 0.05 (%.0f %%, nominal 5 %%)\n", n05, ntests,
             ntests ? 100.0 * n05 / ntests : 0.0);
     CHECK(alarms == 0);
+    CHECK(empty == nseeds);
+    return 0;
+}
+
+// The object of the `extension` array whose "effect" is `name` (NULL: not there).
+static const char *dz_extension_step(const char *json, const char *name)
+{
+    const char *p = dz_after(json, "extension"), *end = p ? dz_after(p, "extension_note") : NULL;
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"effect\": \"%s\"", name);
+    const char *hit = p ? strstr(p, pat) : NULL;
+    return hit && end && hit < end ? hit : NULL;
+}
+
+// Two effects hidden together: both must be in `extension`, each parameter
+// within 3 standard errors of the truth (truth.json's "hidden"), the
+// cumulative held-out reduction growing with the second step.
+static int dz_check_two(const char *a, const char *b, const char *seed)
+{
+    char sargs[256], *json = NULL, *truth = NULL;
+    snprintf(sargs, sizeof sargs, "--effect %s,%s --seed %s --duration 12", a, b, seed);
+    if (dz_run(sargs, "", &json, &truth)) { free(json); free(truth); return 1; }
+    dz_print(sargs, json);
+    int ok = 1;
+    const char *names[2] = {a, b};
+    for (int k = 0; k < 2; k++) {
+        const char *st = dz_extension_step(json, names[k]);
+        const char *tp = dz_after(truth, "hidden");
+        if (!st || !tp) { fprintf(stderr, "  %s is not in the extension\n", names[k]); ok = 0; continue; }
+        tb_effect_id id;
+        tb_effect_parse(names[k], &id);
+        for (int i = 0; i < tb_effect_nparams(id); i++) {
+            const char *pn = tb_effect_param_name(id, i);
+            double v = dz_json_in(st, "params", pn), se = dz_json_in(st, "params_se", pn), t = dz_json_in(tp, names[k], pn);
+            fprintf(stderr, "  %s.%s: fitted %.6g +- %.2g, truth %.6g (%.2f SE), stability %.2f\n", names[k], pn, v, se, t,
+                    (v - t) / se, tb_test_json_num(st, "stability"));
+            if (!(fabs(v - t) <= 3 * se)) ok = 0;
+        }
+    }
+    const char *s1 = dz_after(json, "extension");
+    double r1 = s1 ? tb_test_json_num(s1, "reduction_pct") : NAN;
+    const char *s2 = s1 ? dz_after(s1 + 1, "reduction_pct") : NULL;
+    double r2 = s2 ? tb_test_json_num(s2, "reduction_pct") : NAN;
+    fprintf(stderr, "  held-out reduction after step 1 %.1f %%, after step 2 %.1f %%\n", r1, r2);
+    if (!(r2 > r1)) ok = 0;
+    free(json);
+    free(truth);
+    CHECK(ok);
+    return 0;
+}
+
+static int test_slow_discover_two_effects(void)
+{
+    if (tb_test_san()) SKIP("two-effect campaigns take minutes under the sanitizers; the normal build runs them");
+    CHECK(dz_check_two("current", "servo_lag", "51") == 0);
+    CHECK(dz_check_two("bias_offset", "aoa_drag", "52") == 0);
+    return 0;
+}
+
+// A campaign too small for its parameters is refused with the counts; a bad
+// or empty --subset is named.
+static int test_discover_small_campaign_refused(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect none --patterns 1 --reps 2 --duration 2 --fps 20 --missing 0 -o %s/tiny 2>/dev/null",
+                     tb_test_bin(), d) == 0);
+    char out[4096];
+    CHECK(tb_test_sh("%s discover %s/tiny/manifest.csv --json >/dev/null 2>%s/err", tb_test_bin(), d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0);
+    fprintf(stderr, "  %s", out);
+    CHECK(strstr(out, "too small") && strstr(out, "1 training trials give 82 residuals") && strstr(out, "8 parameters") && strstr(out, "(160)"));
+    CHECK(tb_test_sh("%s discover %s/tiny/manifest.csv --subset amp=20 2>/dev/null", tb_test_bin(), d) == 2);
+    CHECK(tb_test_sh("%s discover %s/tiny/manifest.csv --check-subset amp_deg=x 2>/dev/null", tb_test_bin(), d) == 2);
+    CHECK(tb_test_sh("%s discover %s/tiny/manifest.csv --subset amp_deg=35 2>%s/err", tb_test_bin(), d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "matches no trial"));
+    CHECK(tb_test_sh("%s synth --effect current,current -o %s/x 2>/dev/null", tb_test_bin(), d) == 2);
+    CHECK(tb_test_sh("%s synth --effect none,current -o %s/x 2>/dev/null", tb_test_bin(), d) == 2);
+    return 0;
+}
+
+// Subsets: one pattern alone leaves its resampling fold without training
+// trials (skipped and named); declared subsets each name a leading cause;
+// the progress line appears on a terminal only, never with --quiet or when
+// stderr is a file.
+static int test_slow_discover_subsets_and_progress(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect current --seed 61 --patterns 3 --duration 8 -o %s/c 2>/dev/null", tb_test_bin(), d) == 0);
+    char out[8192];
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --subset group=p1 --effects current,servo_lag --json -o %s/one.json 2>%s/err", tb_test_bin(), d, d, d) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && out[0] == '\0'); // stderr not a terminal: silent
+    char *json = NULL;
+    snprintf(out, sizeof out, "%s/one.json", d);
+    CHECK((json = dz_slurp(out)) != NULL);
+    char skipped[512];
+    dz_json_str(dz_after(json, "resampling"), "skipped", skipped, sizeof skipped);
+    fprintf(stderr, "  one pattern: resampling skipped '%s'\n", skipped);
+    int ok = strstr(skipped, "without pattern p1: no training trials left") != NULL &&
+             tb_test_json_num(dz_after(json, "resampling"), "resamples") == 0;
+    free(json);
+    CHECK(ok);
+    snprintf(out, sizeof out, "%s/c.json", d);
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --max-steps 1 --effects current,servo_lag,timebase --check-subset group=p1,p2 --check-subset trial=p2_r1,p2_r2,p3_r1,p3_r2 "
+                     "--json -o %s", tb_test_bin(), d, out) == 0);
+    CHECK((json = dz_slurp(out)) != NULL);
+    const char *lb = dz_after(json, "leading_by_subset");
+    ok = lb && strstr(lb, "\"subset\": \"all\"") && strstr(lb, "\"subset\": \"group=p1,p2\"") &&
+         strstr(lb, "\"subset\": \"trial=p2_r1,p2_r2,p3_r1,p3_r2\"") && dz_after(json, "leading_stable");
+    fprintf(stderr, "  %.300s\n", lb ? lb : "(no leading_by_subset)");
+    free(json);
+    CHECK(ok);
+    if (tb_test_sh("script -qec true /dev/null >/dev/null 2>&1") != 0) SKIP("no script(1) to give discovery a terminal");
+    CHECK(tb_test_capture(out, sizeof out, "script -qec \"%s discover %s/c/manifest.csv --subset group=p1 --effects current --no-stability --json -o %s/t.json\" /dev/null",
+                          tb_test_bin(), d, d) == 0);
+    CHECK(strstr(out, "discover: step 1, fitting") && strstr(out, "elapsed, about"));
+    CHECK(tb_test_capture(out, sizeof out, "script -qec \"%s discover %s/c/manifest.csv --subset group=p1 --effects current --no-stability --quiet --json -o %s/t.json\" /dev/null",
+                          tb_test_bin(), d, d) == 0);
+    CHECK(strstr(out, "fitting") == NULL);
     return 0;
 }
 
