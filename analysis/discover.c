@@ -699,7 +699,7 @@ static tb_status extend_model(discovery_run *r)
     snprintf(all->subset, sizeof all->subset, "all");
     // The folds answer for the leading cause unless subsets are declared.
     tb_status st = dz_extend(&x, r->out, r->o.n_check_subsets == 0, &r->extended);
-    snprintf(all->effect, sizeof all->effect, "%s", tb_effect_name(r->out->effect));
+    snprintf(all->effect, sizeof all->effect, "%s", dz_step_name(r->out, 0));
     return st;
 }
 
@@ -725,7 +725,7 @@ static void check_subsets(discovery_run *r)
         snprintf(a->subset, sizeof a->subset, "%s", so.subset);
         tb_discovery d;
         if (tb_discover(r->man, &so, &d) == TB_OK) {
-            snprintf(a->effect, sizeof a->effect, "%s", tb_effect_name(d.effect));
+            snprintf(a->effect, sizeof a->effect, "%s", dz_step_name(&d, 0));
             tb_discovery_free(&d);
         } else {
             snprintf(a->effect, sizeof a->effect, "?");

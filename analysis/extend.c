@@ -9,8 +9,12 @@
 #include <string.h>
 
 #include "effects.h"
+#include "screen.h"
+#include "tailbeat/terms.h"
 
-#define EXT_TOP 2          // screened candidates refitted jointly at each step
+#define EXT_TOP 2          // screened listed effects refitted jointly at each step
+#define EXT_TOP_TERMS 3    // screened library terms refitted jointly at each step
+#define EXT_NEAR_TIE 2.0   // AICc within which a listed effect beats a library term (it has a physical name)
 #define EXT_SCREEN_ITER 6  // iterations of a screening fit (the candidate's own parameters only)
 #define EXT_NEAR_MISS 10   // contenders in the resamples: p below this many thresholds and at least
                            // half the held-out gain required (others cannot win on less data)
@@ -18,10 +22,14 @@
 #define EXT_MAX_FOLDS 8    // resamples at most (patterns are pooled into this many folds)
 #define EXT_FOLD_ITER 3    // iterations of a warm refit in a resample (from the optimum on all the data)
 
-// A candidate step: a listed effect (a library term is one more kind).
+// A candidate step: a listed effect, or a library term (one more entry of
+// p->fx.term[] whose coefficient is the free parameter).
 typedef struct ext_cand {
     tb_step_kind kind;
-    tb_effect_id effect;
+    tb_effect_id effect;    // TB_STEP_EFFECT
+    tb_term term;           // TB_STEP_TERM; term.coef: the start value
+    double scale;           // TB_STEP_TERM: typical size of the coefficient
+    char name[48];          // "current", "sway:v*abs(v)"
 } ext_cand;
 
 // A model of the extension: the base model plus steps, as fitted.
@@ -60,17 +68,72 @@ double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, 
 
 // --- candidates ----------------------------------------------------------------------
 
-static int cand_np(const ext_cand *k) { return tb_effect_nparams(k->effect); }
+static ext_cand effect_cand(tb_effect_id e)
+{
+    ext_cand k = {.kind = TB_STEP_EFFECT, .effect = e};
+    snprintf(k.name, sizeof k.name, "%s", tb_effect_name(e));
+    return k;
+}
 
-static const char *cand_name(const ext_cand *k) { return tb_effect_name(k->effect); }
+static ext_cand term_cand(const dz_term_rank *rk)
+{
+    ext_cand k = {.kind = TB_STEP_TERM, .term = rk->term};
+    k.term.coef = rk->coef_lin;
+    // The coefficient in units of its linearised size (as dz_refit_terms).
+    double sc = fmax(fabs(rk->coef_lin), isfinite(rk->se_lin) ? 3 * rk->se_lin : 0);
+    k.scale = sc > 0 ? sc : 1e-3;
+    tb_term_format(&k.term, k.name, sizeof k.name);
+    return k;
+}
 
-static bool same_cand(const ext_cand *a, const ext_cand *b) { return a->kind == b->kind && a->effect == b->effect; }
+static int cand_np(const ext_cand *k) { return k->kind == TB_STEP_TERM ? 1 : tb_effect_nparams(k->effect); }
 
-static void cand_desc(const ext_cand *k, dz_pdesc *d, int *np) { dz_desc_add_effect(k->effect, d, np); }
+static const char *cand_name(const ext_cand *k) { return k->name; }
 
-static void cand_start(const ext_cand *k, dz_params *p) { dz_effect_start(k->effect, p); }
+static bool same_cand(const ext_cand *a, const ext_cand *b)
+{
+    if (a->kind != b->kind) return false;
+    return a->kind == TB_STEP_TERM ? tb_term_same(&a->term, &b->term) : a->effect == b->effect;
+}
 
-static void cand_off(const ext_cand *k, dz_params *p) { dz_effect_off(k->effect, p); }
+// The slot of a term step among p's terms (-1: not there).
+static int term_slot(const ext_cand *k, const dz_params *p)
+{
+    for (int j = 0; j < p->fx.nterms; j++)
+        if (tb_term_same(&p->fx.term[j], &k->term)) return j;
+    return -1;
+}
+
+static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *np)
+{
+    if (k->kind == TB_STEP_EFFECT) {
+        dz_desc_add_effect(k->effect, d, np);
+        return;
+    }
+    int j = term_slot(k, p);
+    if (j < 0 || *np >= DZ_MAXP) return;
+    d[(*np)++] = (dz_pdesc){"coef", offsetof(dz_params, fx.term) + (size_t)j * sizeof(tb_term) + offsetof(tb_term, coef),
+                            k->scale, -INFINITY};
+}
+
+static void cand_start(const ext_cand *k, dz_params *p)
+{
+    if (k->kind == TB_STEP_EFFECT) dz_effect_start(k->effect, p);
+    else tb_effects_add_term(&p->fx, &k->term); // room checked by the caller
+}
+
+static void cand_off(const ext_cand *k, dz_params *p)
+{
+    if (k->kind == TB_STEP_EFFECT) {
+        dz_effect_off(k->effect, p);
+        return;
+    }
+    int j = term_slot(k, p);
+    if (j < 0) return;
+    for (; j + 1 < p->fx.nterms; j++) p->fx.term[j] = p->fx.term[j + 1];
+    p->fx.nterms--;
+}
+
 
 static bool in_model(const ext_model *m, const ext_cand *k)
 {
@@ -84,7 +147,7 @@ static int model_desc(const ext_run *r, const ext_model *m, dz_pdesc *d)
 {
     int np = 0;
     dz_desc_add_base(r->x->nb, d, &np);
-    for (int i = 0; i < m->nsteps; i++) cand_desc(&m->step[i], d, &np);
+    for (int i = 0; i < m->nsteps; i++) cand_desc(&m->step[i], &m->p, d, &np);
     return np;
 }
 
@@ -177,7 +240,7 @@ static void seed_models(ext_run *r)
         ext_model *m = &r->m[k];
         memset(m, 0, sizeof *m);
         m->p = r->x->fitted[e];
-        if (k) m->step[m->nsteps++] = (ext_cand){TB_STEP_EFFECT, e};
+        if (k) m->step[m->nsteps++] = effect_cand(e);
         m->fr.np = nb + ca->np;
         for (int i = 0; i < nb; i++) { m->fr.value[i] = ca->base[i]; m->fr.se[i] = ca->base_se[i]; }
         for (int i = 0; i < ca->np; i++) {
@@ -205,7 +268,7 @@ static void seed_models(ext_run *r)
             continue;
         ext_model *m = &r->cont[0][r->ncont[0]++];
         *m = r->m[0];
-        m->step[m->nsteps++] = (ext_cand){TB_STEP_EFFECT, (tb_effect_id)e};
+        m->step[m->nsteps++] = effect_cand((tb_effect_id)e);
         m->p = r->x->fitted[e];
     }
 }
@@ -215,8 +278,8 @@ static void seed_models(ext_run *r)
 static int list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
 {
     int n = 0;
-    for (int e = 1; e < TB_EFFECT_COUNT; e++) {
-        ext_cand k = {TB_STEP_EFFECT, (tb_effect_id)e};
+    for (int e = 1; e < TB_EFFECT_COUNT && m->nsteps > 0; e++) { // without a leading step they failed already
+        ext_cand k = effect_cand((tb_effect_id)e);
         const tb_candidate *ca = &r->out->cand[e];
         if (!ca->fitted || !ca->identifiable || in_model(m, &k)) continue;
         if (model_np(r, m) + cand_np(&k) > DZ_MAXP) continue;
@@ -245,8 +308,8 @@ static tb_status screen(ext_run *r, const ext_model *m, screened *s, int n, cons
     for (int i = 0; i < n; i++) {
         dz_pdesc d[DZ_MAXP];
         int np = 0;
-        cand_desc(&s[i].k, d, &np);
         ext_model e = with_step(m, &s[i].k);
+        cand_desc(&s[i].k, &e.p, d, &np);
         dz_fit_result fr;
         dz_progress_fit(x->pg, stage, cand_name(&s[i].k));
         tb_status st = dz_fit(x->c, x->train, x->ntrain, &e.p, np, d, EXT_SCREEN_ITER, &fr);
@@ -286,40 +349,82 @@ static tb_status try_candidate(ext_run *r, const ext_model *m, const screened *s
     return TB_OK;
 }
 
-// One more step after r->nsteps: screen, refit the best few jointly, test;
-// the passing one with the best AICc is added (*added).
+// Library terms screened by the linearised fit about the current model
+// (analysis/screen.c): the best EXT_TOP_TERMS not yet in it, with room for them.
+static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *n, int *nlib_out, const char *stage)
+{
+    const dz_ext_ctx *x = r->x;
+    *nlib_out = 0;
+    if (m->p.fx.nterms >= TB_MAX_TERMS || model_np(r, m) + 1 > DZ_MAXP) return TB_OK;
+    tb_term lib[TB_TERM_LIBRARY_SIZE];
+    dz_term_rank rank[TB_TERM_LIBRARY_SIZE];
+    int nlib = tb_term_library(lib, TB_TERM_LIBRARY_SIZE);
+    dz_progress_fit(x->pg, stage, "the term library (screening)");
+    int st = dz_screen_terms(x->c, x->train, x->ntrain, &m->p, lib, nlib, rank);
+    if (st) return st;
+    *nlib_out = nlib;
+    for (int i = 0, got = 0; i < nlib && got < EXT_TOP_TERMS; i++) {
+        if (rank[i].in_model || !isfinite(rank[i].coef_lin)) continue;
+        s[*n].k = term_cand(&rank[i]);
+        s[*n].rss = rank[i].rss_lin;
+        s[*n].p = m->p;
+        cand_start(&s[*n].k, &s[*n].p);
+        (*n)++;
+        got++;
+    }
+    return TB_OK;
+}
+
+// The passing fit with the best AICc (common effective sample size of the
+// lowest-RSS fit); a listed effect wins a near tie with a term. -1: none passes.
+static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass, int n)
+{
+    double ne = INFINITY, best_rss = INFINITY, a[EXT_TOP + EXT_TOP_TERMS];
+    for (int i = 0; i < n; i++)
+        if (fit[i].fr.rss < best_rss) { best_rss = fit[i].fr.rss; ne = fit[i].fr.n_eff; }
+    int win = -1, win_effect = -1;
+    for (int i = 0; i < n; i++) {
+        if (!pass[i]) continue;
+        a[i] = aicc(&fit[i].fr, ne, model_np(r, &fit[i]));
+        if (win < 0 || a[i] < a[win]) win = i;
+        if (fit[i].step[fit[i].nsteps - 1].kind == TB_STEP_EFFECT && (win_effect < 0 || a[i] < a[win_effect])) win_effect = i;
+    }
+    if (win >= 0 && win_effect >= 0 && a[win_effect] - a[win] < EXT_NEAR_TIE) win = win_effect;
+    return win;
+}
+
+// One more step after r->nsteps: screen the listed effects (their own
+// parameters fitted alone) and the term library (linearised), refit the best
+// few of each jointly with everything before, test; the winner is added (*added).
 static tb_status extend_once(ext_run *r, bool *added)
 {
     const int k = r->nsteps;
     const ext_model *m = &r->m[k];
     *added = false;
-    screened s[TB_EFFECT_COUNT];
+    screened s[TB_EFFECT_COUNT + EXT_TOP_TERMS];
     ext_cand ks[TB_EFFECT_COUNT];
-    int n = list_candidates(r, m, ks);
-    if (n == 0) {
-        snprintf(r->why_stop, sizeof r->why_stop, "no candidate left to add after step %d", k);
-        return TB_OK;
-    }
+    int n = list_candidates(r, m, ks), nlib = 0;
     for (int i = 0; i < n; i++) s[i].k = ks[i];
     char stage[32];
     snprintf(stage, sizeof stage, "step %d", k + 1);
     int top = n < EXT_TOP ? n : EXT_TOP;
-    dz_progress_expect(r->x->pg, n + top + 2 * r->x->c->ngroups);
+    dz_progress_expect(r->x->pg, n + top + EXT_TOP_TERMS + 2 + 2 * r->x->c->ngroups);
     tb_status st = screen(r, m, s, n, stage);
+    // The effects' best few, then the terms' best few.
+    int ntry = top;
+    if (st == TB_OK) st = screen_terms(r, m, s, &ntry, &nlib, stage);
     if (st) return st;
-    double thr = r->x->o->alpha / n; // Bonferroni over every candidate screened at this step
-    r->alpha_step[k] = thr;
-    ext_model fit[EXT_TOP];
-    bool pass[EXT_TOP];
-    double ne = INFINITY, best_rss = INFINITY;
-    for (int i = 0; i < top; i++) {
-        if ((st = try_candidate(r, m, &s[i], thr, stage, &fit[i], &pass[i]))) return st;
-        if (fit[i].fr.rss < best_rss) { best_rss = fit[i].fr.rss; ne = fit[i].fr.n_eff; }
+    if (ntry == 0) {
+        snprintf(r->why_stop, sizeof r->why_stop, "no candidate left to add after step %d", k);
+        return TB_OK;
     }
-    int win = -1;
-    for (int i = 0; i < top; i++)
-        if (pass[i] && (win < 0 || aicc(&fit[i].fr, ne, model_np(r, &fit[i])) < aicc(&fit[win].fr, ne, model_np(r, &fit[win]))))
-            win = i;
+    double thr = r->x->o->alpha / (n + nlib); // Bonferroni over every candidate screened at this step
+    r->alpha_step[k] = thr;
+    ext_model fit[EXT_TOP + EXT_TOP_TERMS];
+    bool pass[EXT_TOP + EXT_TOP_TERMS];
+    for (int i = 0; i < ntry; i++)
+        if ((st = try_candidate(r, m, &s[i], thr, stage, &fit[i], &pass[i]))) return st;
+    int win = pick_winner(r, fit, pass, ntry);
     if (win < 0) {
         snprintf(r->why_stop, sizeof r->why_stop, "no further candidate passes the tests after step %d (best: %s, p %.2g)",
                  k, cand_name(&s[0].k), fit[0].p_value);
@@ -329,7 +434,7 @@ static tb_status extend_once(ext_run *r, bool *added)
     r->nsteps++;
     *added = true;
     r->cont[k][r->ncont[k]++] = fit[win];
-    for (int i = 0; i < top && r->ncont[k] < EXT_MAX_CONT; i++)
+    for (int i = 0; i < ntry && r->ncont[k] < EXT_MAX_CONT; i++)
         if (i != win && fit[i].p_value < EXT_NEAR_MISS * thr &&
             100 * (1 - fit[i].heldout_rms_m / m->heldout_rms_m) >= 0.5 * r->x->o->min_gain_pct)
             r->cont[k][r->ncont[k]++] = fit[i];
@@ -340,7 +445,8 @@ static tb_status forward_steps(ext_run *r)
 {
     int max_steps = r->x->o->max_steps > 0 ? r->x->o->max_steps : TB_MAX_STEPS;
     if (max_steps > TB_MAX_STEPS) max_steps = TB_MAX_STEPS;
-    bool added = r->nsteps > 0;
+    // Without a leading effect the term library still gets its turn.
+    bool added = true;
     while (added && r->nsteps < max_steps) {
         tb_status st = extend_once(r, &added);
         if (st) return st;
@@ -544,7 +650,17 @@ static tb_status resample_stability(ext_run *r, bool fold_answers)
 
 // --- the result ----------------------------------------------------------------------------
 
-static void write_steps(ext_run *r)
+const char *dz_step_name(const tb_discovery *out, int k)
+{
+    static _Thread_local char buf[80];
+    if (k < 0 || k >= out->n_steps) return "none";
+    const tb_ext_step *s = &out->steps[k];
+    if (s->kind == TB_STEP_EFFECT) return tb_effect_name(s->effect);
+    snprintf(buf, sizeof buf, "%s:%s", s->equation, s->term);
+    return buf;
+}
+
+static tb_status write_steps(ext_run *r)
 {
     tb_discovery *out = r->out;
     const ext_model *fin = &r->m[r->nsteps];
@@ -553,9 +669,10 @@ static void write_steps(ext_run *r)
     for (int k = 0; k < r->nsteps; k++) {
         tb_ext_step *s = &out->steps[k];
         memset(s, 0, sizeof *s);
-        s->kind = fin->step[k].kind;
-        s->effect = fin->step[k].effect;
-        s->np = cand_np(&fin->step[k]);
+        const ext_cand *kc = &fin->step[k];
+        s->kind = kc->kind;
+        s->effect = kc->kind == TB_STEP_EFFECT ? kc->effect : TB_EFFECT_NONE;
+        s->np = cand_np(kc);
         for (int i = 0; i < s->np; i++) {
             s->params[i] = fin->fr.value[off + i];
             s->params_se[i] = fin->fr.se[off + i];
@@ -565,11 +682,19 @@ static void write_steps(ext_run *r)
         s->heldout_rms_m = r->m[k + 1].heldout_rms_m;
         s->reduction_pct = 100 * (1 - s->heldout_rms_m / r->m[0].heldout_rms_m);
         s->stability = NAN;
+        if (kc->kind == TB_STEP_TERM) {
+            snprintf(s->equation, sizeof s->equation, "%s", tb_equation_name(kc->term.eq));
+            tb_term_format_expr(&kc->term, s->term, sizeof s->term);
+            tb_status st = dz_term_meaning(r->x->c, r->x->train, r->x->ntrain, &fin->p, &kc->term, s->params[0], s->meaning,
+                                           sizeof s->meaning);
+            if (st) return st;
+        }
     }
     // A leading step dropped by the backward check leaves the next one leading.
     if (r->nsteps > 0 && out->steps[0].kind == TB_STEP_EFFECT) out->effect = out->steps[0].effect;
     size_t len = strlen(out->extension_note);
     if (r->why_stop[0]) snprintf(out->extension_note + len, sizeof out->extension_note - len, "%s.", r->why_stop);
+    return TB_OK;
 }
 
 int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final)
@@ -584,7 +709,7 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     if (st == TB_OK) seed_models(r);
     if (st == TB_OK) st = forward_steps(r);
     if (st == TB_OK) st = backward_check(r);
-    if (st == TB_OK) write_steps(r);
+    if (st == TB_OK) st = write_steps(r);
     if (x->o->verbose) fprintf(stderr, "discover: %d steps (%ld simulations)\n", r->nsteps, x->c->nsim);
     if (st == TB_OK && x->o->stability) st = resample_stability(r, fold_answers);
     if (x->o->verbose) fprintf(stderr, "discover: stability over %d folds (%ld simulations)\n", out->n_resamples, x->c->nsim);

@@ -35,6 +35,10 @@ typedef struct dz_ext_ctx {
 // *final receives the extended model's parameters.
 int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final);
 
+// Name of step k of out's extension ("current", "sway:v*abs(v)"; "none"
+// when there is no such step).
+const char *dz_step_name(const tb_discovery *out, int k);
+
 // p-value of the nested F test of a model with rss1 (np1 free model
 // parameters, effective sample size n_eff1) against the model it extends by
 // q parameters (rss0), on nobs residuals of ntrain trials (3 pose parameters
