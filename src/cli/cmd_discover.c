@@ -283,6 +283,40 @@ static bool parse_window(const char *cmd, const char *arg, tb_synth_opts *o)
     return true;
 }
 
+// One hidden effect, or several together: --effect current,servo_lag.
+static bool parse_hidden_effects(const char *cmd, const char *arg, tb_synth_opts *o)
+{
+    char buf[256];
+    snprintf(buf, sizeof buf, "%s", arg);
+    char *save = NULL;
+    o->nmore = 0;
+    int k = 0;
+    for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save), k++) {
+        tb_effect_id e;
+        if (tb_effect_parse(tok, &e)) {
+            tb_usage_error(cmd, "%s", tb_last_error());
+            return false;
+        }
+        if (k > 0 && (e == TB_EFFECT_NONE || o->effect == TB_EFFECT_NONE)) {
+            tb_usage_error(cmd, "--effect: 'none' cannot be combined with other effects");
+            return false;
+        }
+        bool twice = false;
+        for (int j = -1; j < o->nmore && k > 0; j++) twice |= (j < 0 ? o->effect : o->more[j]) == e;
+        if (twice) {
+            tb_usage_error(cmd, "--effect: '%s' is listed twice", tok);
+            return false;
+        }
+        if (k == 0) o->effect = e;
+        else o->more[o->nmore++] = e;
+    }
+    if (k == 0) {
+        tb_usage_error(cmd, "--effect: no effect in '%s'", arg);
+        return false;
+    }
+    return true;
+}
+
 int tb_cmd_synth(int argc, char **argv)
 {
     const char *cmd = "synth";
@@ -311,27 +345,10 @@ int tb_cmd_synth(int argc, char **argv)
         case 'h':
         case O_HELP: printf("%s", SYNTH_HELP); return TB_EXIT_OK;
         case 'o': dir = optarg; break;
-        case O_EFFECT: {
-            // One effect, or several hidden together: --effect current,servo_lag.
-            char buf[256];
-            snprintf(buf, sizeof buf, "%s", optarg);
-            char *save = NULL;
-            o.nmore = 0;
-            int k = 0;
-            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save), k++) {
-                tb_effect_id e;
-                if (tb_effect_parse(tok, &e)) return tb_usage_error(cmd, "%s", tb_last_error());
-                if (k > 0 && (e == TB_EFFECT_NONE || o.effect == TB_EFFECT_NONE))
-                    return tb_usage_error(cmd, "--effect: 'none' cannot be combined with other effects");
-                for (int j = -1; j < o.nmore && k > 0; j++)
-                    if ((j < 0 ? o.effect : o.more[j]) == e) return tb_usage_error(cmd, "--effect: '%s' is listed twice", tok);
-                if (k == 0) o.effect = e;
-                else o.more[o.nmore++] = e;
-            }
-            if (k == 0) return tb_usage_error(cmd, "--effect: no effect in '%s'", optarg);
+        case O_EFFECT:
+            if (!parse_hidden_effects(cmd, optarg, &o)) return TB_EXIT_USAGE;
             have_effect = true;
             break;
-        }
         case O_SEED: {
             // strtoull() would take "-1" (and wrap it) or an overflow (as ULLONG_MAX).
             char *end;
