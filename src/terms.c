@@ -213,6 +213,29 @@ tb_status tb_term_parse_list(const char *s, tb_term *lib, int cap, int *n)
     }
 }
 
+tb_status tb_term_library_spec(const char *spec, tb_term *lib, int cap, int *n)
+{
+    *n = 0;
+    const bool extend = spec && spec[0] == '+';
+    if (extend) {
+        if (cap < TB_TERM_LIBRARY_SIZE) return tb_fail(TB_ERR_INPUT, "library of terms: room for %d terms only", cap);
+        *n = tb_term_library(lib, cap);
+        spec++;
+    }
+    int m = 0;
+    tb_status st = tb_term_parse_list(spec, lib + *n, cap - *n, &m);
+    if (st) return st;
+    int out = *n; // duplicates dropped, the first kept
+    for (int i = *n; i < *n + m; i++) {
+        bool dup = false;
+        for (int j = 0; j < out && !dup; j++) dup = tb_term_same(&lib[j], &lib[i]);
+        if (!dup) lib[out++] = lib[i];
+    }
+    for (int i = 0; i < out; i++) lib[i].coef = 0;
+    *n = out;
+    return TB_OK;
+}
+
 tb_status tb_effects_add_term(tb_effects *fx, const tb_term *t)
 {
     for (int k = 0; k < fx->nterms; k++)

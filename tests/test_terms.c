@@ -96,6 +96,13 @@ static int test_terms_library_round_trip(void)
         CHECK(strcmp(tb_term_format(&back, again, sizeof again), buf) == 0);
     }
     CHECK(per_eq[0] == 24 && per_eq[1] == 24 && per_eq[2] == 24);
+    // A library from a specification: exactly the listed terms, or the full one and more.
+    tb_term spec[TB_TERM_LIBRARY_SIZE + 8];
+    int ns;
+    CHECK_OK(tb_term_library_spec("yaw:r,sway:v*abs(v),yaw:r", spec, TB_TERM_LIBRARY_SIZE + 8, &ns));
+    CHECK(ns == 2 && spec[0].eq == TB_EQ_YAW && spec[1].eq == TB_EQ_SWAY);
+    CHECK_OK(tb_term_library_spec("+yaw:u*u*u,yaw:r", spec, TB_TERM_LIBRARY_SIZE + 8, &ns));
+    CHECK(ns == 73 && tb_term_degree(&spec[72]) == 3);
     // Canonical order whatever the order written; coefficients; values.
     tb_term t;
     CHECK_OK(tb_term_parse("sway:abs(v)*v=-0.8", &t));
@@ -137,6 +144,9 @@ static int test_terms_bad_term_names_factor(void)
     CHECK(strstr(out, "abz(v)") != NULL);
     CHECK(tb_test_capture(out, sizeof out, "%s synth --seed 1 --term 'yaw:r*absr=1' -o %s/s 2>&1", tb_test_bin(), d) == 2);
     CHECK(strstr(out, "'absr'") != NULL);
+    CHECK(tb_test_capture(out, sizeof out, "%s discover %s/none.csv --terms 'yaw:r,sway:alpha*abs(alphadot)' 2>&1",
+                          tb_test_bin(), d) == 2);
+    CHECK(strstr(out, "'abs(alphadot)'") != NULL);
     CHECK(tb_test_capture(out, sizeof out, "%s synth --seed 1 --term 'yaw:r' -o %s/s 2>&1", tb_test_bin(), d) == 2);
     CHECK(strstr(out, "EQ:TERM=COEF") != NULL);
     return 0;

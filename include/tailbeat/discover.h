@@ -40,6 +40,7 @@ typedef enum tb_effect_id {
 #define TB_EFFECT_MAX_PARAMS 2
 #define TB_MAX_STEPS 4       ///< steps of the extended model at most
 #define TB_MAX_SUBSETS 8     ///< declared subsets checked for the leading cause at most
+#define TB_DISCOVER_MAX_TERMS 128  ///< open-library terms a discovery screens at most
 #define TB_BASE_NPARAMS 4  ///< C_D, K_D (kg m^2), C_Lbeta (1/rad), tail depth d (m)
 
 /// "none", "current", "servo_lag", ... (never NULL).
@@ -96,6 +97,8 @@ typedef struct tb_discover_opts {
     char subset[256];          ///< only the trials matching KEY=V1,V2,... (see tb_subset_parse; "" = all)
     int n_check_subsets;       ///< name the leading cause on each of these subsets too (leading_by_subset)
     char check_subset[TB_MAX_SUBSETS][256];
+    int nterms;                ///< open-library terms to screen (0: the full library, tb_term_library)
+    tb_term terms[TB_DISCOVER_MAX_TERMS]; ///< them (tb_term_library_spec; coefficients unused)
 } tb_discover_opts;
 
 tb_discover_opts tb_discover_opts_default(void);

@@ -52,6 +52,10 @@ int tb_term_library(tb_term *lib, int cap);
 /// cap). A bad item is a TB_ERR_INPUT naming the item and the bad factor.
 tb_status tb_term_parse_list(const char *s, tb_term *lib, int cap, int *n);
 
+/// A library from a specification: "EQ:TERM,EQ:TERM,..." (exactly those) or
+/// "+EQ:TERM,..." (the full library and those, duplicates once). At most cap.
+tb_status tb_term_library_spec(const char *spec, tb_term *lib, int cap, int *n);
+
 /// Adds the term (with its coefficient) to the model's effects; an existing
 /// term of the same equation and product has the coefficient added instead.
 /// TB_ERR_INPUT when TB_MAX_TERMS are in use already.

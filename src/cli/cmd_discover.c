@@ -17,6 +17,8 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB };
 
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS }; // synth --term, discover --terms: ids above the shared enum
+
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
     "Finds what the paper's model gets wrong on a campaign of trajectory trials, which\n"
@@ -38,6 +40,8 @@ static const char DISCOVER_HELP[] =
     "  --fit-tail-depth    also fit the tail depth (the tail's virtual mass, hence the\n"
     "                      thrust per unit body mass) for a robot whose masses are unknown\n"
     "  --effects LIST      candidates to try (comma-separated; default all)\n"
+    "  --terms LIST        open-library terms to screen: EQ:TERM,... exactly those, or\n"
+    "                      +EQ:TERM,... the 72-term library and those (default the library)\n"
     "  --alpha A           family-wise significance level (default 0.01)\n"
     "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
     "  --max-duration S    use at most S seconds of each trial (default 60)\n"
@@ -140,7 +144,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
         {"check-subset", required_argument, 0, O_CHECKSUB},
-        {0, 0, 0, 0},
+        {"terms", required_argument, 0, O_DISCOVER_TERMS}, {0, 0, 0, 0},
     };
     tb_discover_opts o = tb_discover_opts_default();
     bool json = false, quiet = false;
@@ -198,6 +202,10 @@ int tb_cmd_discover(int argc, char **argv)
             if (o.n_check_subsets >= TB_MAX_SUBSETS) return tb_usage_error(cmd, "--check-subset: at most %d", TB_MAX_SUBSETS);
             snprintf(o.check_subset[o.n_check_subsets++], sizeof o.check_subset[0], "%s", optarg);
             break;
+        case O_DISCOVER_TERMS:
+            if (tb_term_library_spec(optarg, o.terms, TB_DISCOVER_MAX_TERMS, &o.nterms))
+                return tb_usage_error(cmd, "--terms: %s", tb_last_error());
+            break;
         default: return tb_bad_option(cmd, c);
         }
     }
@@ -227,8 +235,6 @@ int tb_cmd_discover(int argc, char **argv)
     if (st) return tb_report_error(cmd, st);
     return nerr ? TB_EXIT_INPUT : TB_EXIT_OK;
 }
-
-enum { O_SYNTH_TERM = 200 }; // synth --term (ids above the shared enum)
 
 static const char SYNTH_HELP[] =
     "usage: tailbeat synth --effect NAME[,NAME...]|none --seed N -o DIR [options]\n"
