@@ -15,6 +15,7 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <stdio.h>
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
@@ -56,6 +57,7 @@ typedef struct screen_job {
     double *b;     // ncol
     double rr, rss0;
     long steps;
+    char msg[320];  // the worker thread's error message (messages are per thread)
 } screen_job;
 
 typedef struct screen_ctx {
@@ -192,6 +194,7 @@ static void screen_one(screen_ctx *x, screen_job *j)
     free(dys);
     free(A);
     j->st = st;
+    if (st) snprintf(j->msg, sizeof j->msg, "%s", tb_last_error());
 }
 
 static void *screen_worker(void *arg)
@@ -377,7 +380,10 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
         run_screen_jobs(&x, c->threads);
         double rr = 0;
         for (int i = 0; i < nidx && st == TB_OK; i++) {
-            if (jobs[i].st) { st = jobs[i].st; break; }
+            if (jobs[i].st) {
+                st = tb_fail(jobs[i].st, "%s", jobs[i].msg);
+                break;
+            }
             for (size_t k = 0; k < (size_t)ncol * ncol; k++) G[k] += jobs[i].G[k];
             for (int k = 0; k < ncol; k++) b[k] += jobs[i].b[k];
             rr += jobs[i].rr;
