@@ -382,9 +382,9 @@ static int terms_screen_finds(const char *hidden, double tol_rel)
         if (*q == ':' || *q == '*' || *q == '=' || *q == '(' || *q == ')') *q = '_';
     tb_synth_opts so = tb_synth_opts_default();
     so.seed = 11;
-    so.npatterns = tb_test_san() ? 6 : 12;
+    so.npatterns = 12; // smaller campaigns do not separate the terms (the sanitizers run fewer cases instead)
     so.reps = 1;
-    so.duration_s = tb_test_san() ? 6 : 10;
+    so.duration_s = 10;
     so.nterms = 1;
     so.term[0] = truth;
     CHECK_OK(tb_synth_campaign(dir, &so, NULL));
@@ -442,7 +442,7 @@ static int terms_screen_finds(const char *hidden, double tol_rel)
 static int test_slow_terms_screen_ranks_hidden_term(void)
 {
     if (terms_screen_finds("surge:u=-0.012", 0.3)) return 1;
-    if (terms_screen_finds("sway:v*abs(v)=-10", 0.3)) return 1;
+    if (!tb_test_san() && terms_screen_finds("sway:v*abs(v)=-10", 0.3)) return 1;
     if (terms_screen_finds("yaw:r=-2e-4", 0.3)) return 1;
     return 0;
 }
@@ -494,7 +494,7 @@ static int test_slow_terms_screen_nearest_to_outside_force(void)
 {
     const double pats[][3] = {{20, 20, 1.0}, {-20, 20, 1.0}, {0, 20, 1.0}, {35, 15, 0.7}, {-35, 25, 1.4}, {10, 25, 0.7},
                               {-45, 20, 1.0}, {30, 25, 1.4}};
-    const int np = tb_test_san() ? 4 : 8;
+    const int np = 8;
     dz_campaign c;
     CHECK_OK(terms_campaign_new(&c, np));
     unsigned long long rng = 99;
@@ -502,7 +502,7 @@ static int test_slow_terms_screen_nearest_to_outside_force(void)
     for (int i = 0; i < np && st == TB_OK; i++) {
         tb_pattern pat = tb_pattern_deg(pats[i][0], pats[i][1], pats[i][2]);
         pat.phase_rad = 2 * M_PI * tb_test_uniform(&rng);
-        st = terms_rk4_trial(&pat, 0.06, tb_test_san() ? 6 : 10, &rng, &c.tr[c.n]);
+        st = terms_rk4_trial(&pat, 0.06, 10, &rng, &c.tr[c.n]);
         c.tr[c.n].index = i;
         if (c.tr[c.n].n > c.nmax) c.nmax = c.tr[c.n].n;
         c.n++;
