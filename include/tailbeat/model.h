@@ -144,7 +144,7 @@ int tb_model_rhs(const tb_model *m, double t, const double *y, double *ydot, tb_
 /// (5)-(7) before the added-mass solve, on top of the model's own terms: the
 /// sensitivity solver perturbs the model with them.
 typedef struct tb_model_extra {
-    double force[3];
+    double force[3];  ///< added to the right-hand sides of (5), (6) (N) and (7) (N m)
 } tb_model_extra;
 
 /// tb_model_rhs with `extra` (may be NULL) added to (5)-(7).
