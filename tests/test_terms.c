@@ -96,6 +96,13 @@ static int test_terms_library_round_trip(void)
         CHECK(strcmp(tb_term_format(&back, again, sizeof again), buf) == 0);
     }
     CHECK(per_eq[0] == 24 && per_eq[1] == 24 && per_eq[2] == 24);
+    // A library from a specification: exactly the listed terms, or the full one and more.
+    tb_term spec[TB_TERM_LIBRARY_SIZE + 8];
+    int ns;
+    CHECK_OK(tb_term_library_spec("yaw:r,sway:v*abs(v),yaw:r", spec, TB_TERM_LIBRARY_SIZE + 8, &ns));
+    CHECK(ns == 2 && spec[0].eq == TB_EQ_YAW && spec[1].eq == TB_EQ_SWAY);
+    CHECK_OK(tb_term_library_spec("+yaw:u*u*u,yaw:r", spec, TB_TERM_LIBRARY_SIZE + 8, &ns));
+    CHECK(ns == 73 && tb_term_degree(&spec[72]) == 3);
     // Canonical order whatever the order written; coefficients; values.
     tb_term t;
     CHECK_OK(tb_term_parse("sway:abs(v)*v=-0.8", &t));
@@ -137,6 +144,9 @@ static int test_terms_bad_term_names_factor(void)
     CHECK(strstr(out, "abz(v)") != NULL);
     CHECK(tb_test_capture(out, sizeof out, "%s synth --seed 1 --term 'yaw:r*absr=1' -o %s/s 2>&1", tb_test_bin(), d) == 2);
     CHECK(strstr(out, "'absr'") != NULL);
+    CHECK(tb_test_capture(out, sizeof out, "%s discover %s/none.csv --terms 'yaw:r,sway:alpha*abs(alphadot)' 2>&1",
+                          tb_test_bin(), d) == 2);
+    CHECK(strstr(out, "'abs(alphadot)'") != NULL);
     CHECK(tb_test_capture(out, sizeof out, "%s synth --seed 1 --term 'yaw:r' -o %s/s 2>&1", tb_test_bin(), d) == 2);
     CHECK(strstr(out, "EQ:TERM=COEF") != NULL);
     return 0;
@@ -372,9 +382,9 @@ static int terms_screen_finds(const char *hidden, double tol_rel)
         if (*q == ':' || *q == '*' || *q == '=' || *q == '(' || *q == ')') *q = '_';
     tb_synth_opts so = tb_synth_opts_default();
     so.seed = 11;
-    so.npatterns = tb_test_san() ? 6 : 12;
+    so.npatterns = 12; // smaller campaigns do not separate the terms (the sanitizers run fewer cases instead)
     so.reps = 1;
-    so.duration_s = tb_test_san() ? 6 : 10;
+    so.duration_s = 10;
     so.nterms = 1;
     so.term[0] = truth;
     CHECK_OK(tb_synth_campaign(dir, &so, NULL));
@@ -432,7 +442,7 @@ static int terms_screen_finds(const char *hidden, double tol_rel)
 static int test_slow_terms_screen_ranks_hidden_term(void)
 {
     if (terms_screen_finds("surge:u=-0.012", 0.3)) return 1;
-    if (terms_screen_finds("sway:v*abs(v)=-10", 0.3)) return 1;
+    if (!tb_test_san() && terms_screen_finds("sway:v*abs(v)=-10", 0.3)) return 1;
     if (terms_screen_finds("yaw:r=-2e-4", 0.3)) return 1;
     return 0;
 }
@@ -484,7 +494,7 @@ static int test_slow_terms_screen_nearest_to_outside_force(void)
 {
     const double pats[][3] = {{20, 20, 1.0}, {-20, 20, 1.0}, {0, 20, 1.0}, {35, 15, 0.7}, {-35, 25, 1.4}, {10, 25, 0.7},
                               {-45, 20, 1.0}, {30, 25, 1.4}};
-    const int np = tb_test_san() ? 4 : 8;
+    const int np = 8;
     dz_campaign c;
     CHECK_OK(terms_campaign_new(&c, np));
     unsigned long long rng = 99;
@@ -492,7 +502,7 @@ static int test_slow_terms_screen_nearest_to_outside_force(void)
     for (int i = 0; i < np && st == TB_OK; i++) {
         tb_pattern pat = tb_pattern_deg(pats[i][0], pats[i][1], pats[i][2]);
         pat.phase_rad = 2 * M_PI * tb_test_uniform(&rng);
-        st = terms_rk4_trial(&pat, 0.06, tb_test_san() ? 6 : 10, &rng, &c.tr[c.n]);
+        st = terms_rk4_trial(&pat, 0.06, 10, &rng, &c.tr[c.n]);
         c.tr[c.n].index = i;
         if (c.tr[c.n].n > c.nmax) c.nmax = c.tr[c.n].n;
         c.n++;
