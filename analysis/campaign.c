@@ -156,6 +156,7 @@ static const char *row_trial(const tb_csv *c, const int *col, const char *dir, c
     t->t_start_s = 0;
     if (!what && col[5] >= 0 && tb_csv_num(c, col[5], true, &t->phase_deg)) what = tb_last_error();
     if (!what && col[6] >= 0 && tb_csv_num(c, col[6], true, &t->t_start_s)) what = tb_last_error();
+    t->phase_given = !isnan(t->phase_deg) && col[5] >= 0;
     if (isnan(t->phase_deg)) t->phase_deg = 0;
     if (isnan(t->t_start_s)) t->t_start_s = 0;
     if (what) return skipped(buf, cap, "%s (trial '%s' skipped)", what, t->id);

@@ -73,21 +73,111 @@ static int cmp_double(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
-static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_trial *t)
+// --- robust loading ------------------------------------------------------------
+//
+// Tracking glitches (reflections, identity swaps: jumps of centimetres on a
+// few samples) are rejected before any fit, from the data alone, so that
+// every candidate model and the held-out scores see the same samples.
+
+#define GLITCH_HALF 5       // running median over 2 * 5 + 1 samples: glitches of up to 5 in a row
+#define GLITCH_K 8.0        // robust SDs
+#define GLITCH_FLOOR_M 0.015 // never below 15 mm (the motion's own curvature, smooth tracks)
+
+static double median_of(double *v, int n)
 {
-    memset(t, 0, sizeof *t);
-    t->index = index;
-    if (row->is_video)
-        return tb_fail(TB_ERR_INPUT, "trial '%s': source '%s' is a video; track it first (tailbeat track) and list the "
-                                     "trajectory CSV", row->id, row->source);
+    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Distance of every sample from the running median of its neighbourhood.
+static void median_distance(const dz_trial *t, double *dist)
+{
+    double bx[2 * GLITCH_HALF + 1], by[2 * GLITCH_HALF + 1];
+    for (size_t k = 0; k < t->n; k++) {
+        size_t a = k >= GLITCH_HALF ? k - GLITCH_HALF : 0, b = k + GLITCH_HALF < t->n ? k + GLITCH_HALF : t->n - 1;
+        int m = 0;
+        for (size_t i = a; i <= b; i++, m++) {
+            bx[m] = t->x[i];
+            by[m] = t->y[i];
+        }
+        double mx = median_of(bx, m), my = median_of(by, m);
+        dist[k] = hypot(t->x[k] - mx, t->y[k] - my);
+    }
+}
+
+// Drops samples farther than max(GLITCH_K robust SDs, GLITCH_FLOOR_M) from
+// the running median; the count goes to t->discounted.
+static tb_status reject_glitches(dz_trial *t, const char *id)
+{
+    double *dist = malloc(2 * t->n * sizeof *dist);
+    if (!dist) return tb_fail(TB_ERR_NOMEM, "trial '%s': out of memory", id);
+    median_distance(t, dist);
+    memcpy(dist + t->n, dist, t->n * sizeof *dist);
+    // The distance of a 2-D Gaussian error is Rayleigh: median 1.1774 sigma.
+    double sigma = median_of(dist + t->n, (int)t->n) / 1.1774;
+    double lim = GLITCH_K * sigma > GLITCH_FLOOR_M ? GLITCH_K * sigma : GLITCH_FLOOR_M;
+    size_t m = 0;
+    for (size_t k = 0; k < t->n; k++) {
+        if (dist[k] > lim) continue;
+        t->t[m] = t->t[k];
+        t->x[m] = t->x[k];
+        t->y[m] = t->y[k];
+        if (t->psi) t->psi[m] = t->psi[k];
+        m++;
+    }
+    t->discounted = (int)(t->n - m);
+    t->n = m;
+    free(dist);
+    return TB_OK;
+}
+
+// Initial body velocities of a track that starts in motion, from the
+// positions of its first tail beat: a quadratic over one whole beat averages
+// the weave out; its slope and curvature at t = 0 give the speed and the turn
+// rate (no sideslip assumed: the per-trial fit then refines u0, v0, r0).
+static void estimate_start(dz_trial *t)
+{
+    double T = t->pat.freq_hz > 0 ? 1 / t->pat.freq_hz : 1;
+    double A[3][3] = {{0}}, bx[3] = {0}, by[3] = {0};
+    for (size_t k = 0; k < t->n && t->t[k] <= T; k++) {
+        double tk = t->t[k], f[3] = {1, tk, tk * tk};
+        for (int i = 0; i < 3; i++) {
+            for (int j = 0; j < 3; j++) A[i][j] += f[i] * f[j];
+            bx[i] += f[i] * t->x[k];
+            by[i] += f[i] * t->y[k];
+        }
+    }
+    // 3x3 solve by Cramer's rule (well conditioned over one beat of samples).
+    double det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+                 A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
+    if (!(fabs(det) > 0)) return;
+    double cx[3], cy[3];
+    for (int c = 0; c < 3; c++) {
+        double M[3][3];
+        memcpy(M, A, sizeof M);
+        for (int i = 0; i < 3; i++) M[i][c] = bx[i];
+        cx[c] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+                 M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / det;
+        for (int i = 0; i < 3; i++) M[i][c] = by[i];
+        cy[c] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+                 M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / det;
+    }
+    double vx = cx[1], vy = cy[1], ax = 2 * cx[2], ay = 2 * cy[2], v2 = vx * vx + vy * vy;
+    t->uvr0[0] = sqrt(v2);
+    t->uvr0[1] = 0;
+    t->uvr0[2] = v2 > 1e-8 ? (vx * ay - vy * ax) / v2 : 0;
+}
+
+// Reads the samples after t_start; *pre tells whether the file holds valid
+// samples before it (the robot seen before its tail starts).
+static tb_status read_samples(const tb_trial *row, double max_dur, dz_trial *t, bool *pre)
+{
     tb_traj tr;
     tb_status st = tb_trial_read_traj(row, &tr); // with the row's calibration, if any
     if (st) {
         tb_error_prefix(row->id);
         return st;
     }
-    t->pat = tb_pattern_deg(row->bias_deg, row->amp_deg, row->freq_hz);
-    t->pat.phase_rad = row->phase_deg * M_PI / 180;
     const double *T = tr.col[TB_COL_T], *psi = tr.col[TB_COL_PSI];
     t->t = malloc(tr.n * sizeof(double));
     t->x = malloc(tr.n * sizeof(double));
@@ -98,8 +188,10 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
         return tb_fail(TB_ERR_NOMEM, "trial '%s': out of memory", row->id);
     }
     bool first = true;
+    *pre = false;
     for (size_t k = 0; k < tr.n; k++) {
         double tt = T[k] - row->t_start_s;
+        if (tt < -1e-6 && tb_traj_valid(&tr, k)) *pre = true;
         if (tt < -1e-6 || tt > max_dur || !tb_traj_valid(&tr, k)) continue;
         if (tt < 0) tt = 0; // t_start printed with fewer digits than the samples
         if (psi && !isfinite(psi[k])) continue;
@@ -110,6 +202,7 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
                 t->uvr0[0] = u[k];
                 t->uvr0[1] = v[k];
                 t->uvr0[2] = r[k];
+                t->start = 'm';
             }
             first = false;
         }
@@ -120,10 +213,47 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
         t->n++;
     }
     tb_traj_free(&tr);
+    return TB_OK;
+}
+
+static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_trial *t)
+{
+    memset(t, 0, sizeof *t);
+    t->index = index;
+    t->start = 'r';
+    if (row->is_video)
+        return tb_fail(TB_ERR_INPUT, "trial '%s': source '%s' is a video; track it first (tailbeat track) and list the "
+                                     "trajectory CSV", row->id, row->source);
+    t->pat = tb_pattern_deg(row->bias_deg, row->amp_deg, row->freq_hz);
+    t->pat.phase_rad = row->phase_deg * M_PI / 180;
+    bool pre = false;
+    tb_status st = read_samples(row, max_dur, t, &pre);
+    if (st == TB_OK && t->n >= 30) st = reject_glitches(t, row->id);
+    if (st) return st;
     if (t->n < 30)
         return tb_fail(TB_ERR_INPUT, "trial '%s' (%s): only %zu valid samples after t_start = %g s (need 30)", row->id,
                        row->source, t->n, row->t_start_s);
-    if (psi) { // unwrap the measured heading
+    double dur = t->t[t->n - 1] - t->t[0];
+    if (!row->phase_given) {
+        // The phase is periodic over one beat: a shorter track cannot fix it.
+        if (dur * row->freq_hz < 1)
+            return tb_fail(TB_ERR_INPUT, "trial '%s' (%s): %.3g s of track after t_start is shorter than one tail beat "
+                           "(%.3g s at %g Hz), so its tail-beat phase cannot be identified; give phase_deg in the "
+                           "manifest or a longer track", row->id, row->source, dur, 1 / row->freq_hz, row->freq_hz);
+        t->fit_nu |= 1u << DZ_NU_PHASE;
+    }
+    // A track that begins at t_start shows a robot already swimming: its
+    // initial body velocities are measured or estimated, then fitted.
+    if (!pre) {
+        if (t->start != 'm') {
+            estimate_start(t);
+            t->start = 'e';
+        }
+        t->fit_nu |= 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
+    } else if (t->start != 'm') {
+        t->start = 'r';
+    }
+    if (t->psi) { // unwrap the measured heading
         for (size_t k = 1; k < t->n; k++) {
             double d = t->psi[k] - t->psi[k - 1];
             t->psi[k] -= 2 * M_PI * round(d / (2 * M_PI));
@@ -236,13 +366,150 @@ static bool near_nominal(const dz_params *a, const dz_params *b)
            fabs(a->tail_d / b->tail_d - 1) < 0.05;
 }
 
-// Sum of squared 2-D errors of p on the held-out trials `idx`.
-static int heldout_ss(dz_campaign *c, const int *idx, int nidx, const dz_params *p, double *ss, size_t *n)
+#define NU_PHASE_STARTS 8   // multi-start of the periodic phase nuisance
+
+// Sum of squared 2-D errors of p on the held-out trials `idx`. Their
+// nuisances (phase, initial velocities) are fitted first with the model held
+// fixed, as their pose is: they are properties of the trial, not the model
+// (started from the base fit's multi-start, which covered every trial). A
+// model that cannot simulate a held-out trial scores the failed simulation's
+// penalty there: it predicts that trial badly, it does not stop discovery.
+static int heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double *ss, size_t *n)
 {
     *ss = 0;
     *n = 0;
     if (nidx == 0) return TB_OK;
-    return dz_score(c, idx, nidx, p, ss, n, NULL);
+    int st0 = dz_score(c, idx, nidx, p, ss, n, NULL);
+    if (st0 == TB_ERR_NOMEM) return st0;
+    if (st0 || dz_count_nuis(c, idx, nidx, p) == 0) return TB_OK;
+    // Kept only when they fit better than the starting ones and simulate.
+    dz_nuis *keep = malloc((size_t)c->n * sizeof *keep);
+    if (!keep) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    memcpy(keep, p->nu, (size_t)c->n * sizeof *keep);
+    double ss0 = *ss, ss1;
+    size_t n1;
+    dz_fit_result fr;
+    int st = dz_fit(c, idx, nidx, p, 0, NULL, 15, &fr);
+    if (st == TB_OK && dz_score(c, idx, nidx, p, &ss1, &n1, NULL) == TB_OK && ss1 <= ss0) *ss = ss1;
+    else memcpy(p->nu, keep, (size_t)c->n * sizeof *keep);
+    free(keep);
+    return st == TB_ERR_NOMEM ? st : TB_OK;
+}
+
+// --- nuisances --------------------------------------------------------------------
+//
+// Each candidate keeps its own per-trial nuisances (values and SEs), since
+// the phase and initial velocities that fit best depend on the model.
+
+typedef struct nuis_store {
+    int n;                  // trials
+    dz_nuis *nu, *se;       // TB_EFFECT_COUNT + 1 blocks of n (the last one is scratch)
+} nuis_store;
+
+static dz_nuis *nu_block(const nuis_store *s, int e) { return s->nu ? s->nu + (size_t)e * (size_t)s->n : NULL; }
+static dz_nuis *se_block(const nuis_store *s, int e) { return s->se ? s->se + (size_t)e * (size_t)s->n : NULL; }
+
+// Points p at block e, filled with a copy of `from`'s values.
+static void nu_attach(const nuis_store *s, int e, const dz_params *from, dz_params *p)
+{
+    p->nu = nu_block(s, e);
+    p->nu_se = se_block(s, e);
+    if (p->nu && from->nu && from->nu != p->nu) {
+        memcpy(p->nu, from->nu, (size_t)s->n * sizeof *p->nu);
+        memcpy(p->nu_se, from->nu_se, (size_t)s->n * sizeof *p->nu_se);
+    }
+}
+
+// Allocated only when some trial fits a nuisance; the starting values are the
+// manifest's phase and the measured, estimated or rest initial velocities.
+static tb_status nu_init(nuis_store *s, const dz_campaign *c)
+{
+    memset(s, 0, sizeof *s);
+    s->n = c->n;
+    unsigned any = 0;
+    for (int i = 0; i < c->n; i++) any |= c->tr[i].fit_nu;
+    if (!any) return TB_OK;
+    size_t nb = (size_t)(TB_EFFECT_COUNT + 1) * (size_t)c->n;
+    s->nu = calloc(nb, sizeof *s->nu);
+    s->se = calloc(nb, sizeof *s->se);
+    if (!s->nu || !s->se) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    for (int i = 0; i < c->n; i++) {
+        s->nu[i].v[DZ_NU_PHASE] = c->tr[i].pat.phase_rad;
+        for (int d = 0; d < 3; d++) s->nu[i].v[DZ_NU_U + d] = c->tr[i].uvr0[d];
+    }
+    return TB_OK;
+}
+
+static void nu_free(nuis_store *s)
+{
+    free(s->nu);
+    free(s->se);
+    memset(s, 0, sizeof *s);
+}
+
+// Whether every trial of idx fits its phase (then a constant phase lag of
+// the tail is the same as a shift of every phase, and cannot be fitted).
+static bool phases_all_free(const dz_campaign *c, const int *idx, int nidx)
+{
+    for (int i = 0; i < nidx; i++)
+        if (!(c->tr[idx[i]].fit_nu & 1u << DZ_NU_PHASE)) return false;
+    return nidx > 0;
+}
+
+// The base fit. With nuisances: the phase multi-start on every trial (the
+// held-out ones too, for their scores), the fit, then the multi-start again
+// under the fitted coefficients (a poor start can pick the wrong phase of a
+// weak weave) and a refit.
+static int fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *base, int np, const dz_pdesc *d, int max_iter,
+                    dz_fit_result *fr)
+{
+    if (!base->nu) return dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
+    int *all = malloc((size_t)c->n * sizeof *all);
+    if (!all) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    for (int i = 0; i < c->n; i++) all[i] = i;
+    int st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS);
+    if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
+    if (st == TB_OK) st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS);
+    if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
+    free(all);
+    return st;
+}
+
+// Where the nuisances come from, for the report.
+static void describe_nuisances(const dz_campaign *c, tb_discovery *out)
+{
+    int nph = 0, ns[3] = {0};
+    for (int i = 0; i < c->n; i++) {
+        nph += (c->tr[i].fit_nu >> DZ_NU_PHASE) & 1u;
+        ns[c->tr[i].start == 'm' ? 1 : c->tr[i].start == 'e' ? 2 : 0]++;
+        out->robust_discounted += c->tr[i].discounted;
+        out->robust_samples += (long)c->tr[i].n + c->tr[i].discounted;
+    }
+    snprintf(out->nu_phase, sizeof out->nu_phase, "%s", nph == 0 ? "manifest" : nph == c->n ? "fitted" : "mixed");
+    const char *names[3] = {"rest", "measured", "estimated"};
+    int which = -1, kinds = 0;
+    for (int k = 0; k < 3; k++)
+        if (ns[k]) { which = k; kinds++; }
+    snprintf(out->nu_start, sizeof out->nu_start, "%s", kinds == 1 ? names[which] : "mixed");
+}
+
+// Per-trial nuisances under the chosen model p, into the residual rows.
+static void report_nuisances(const dz_campaign *c, const dz_params *p, tb_discovery *out)
+{
+    for (int k = 0; k < out->n_trials; k++) {
+        tb_trial_residual *r = &out->trials[k];
+        const dz_trial *t = &c->tr[r->trial];
+        const dz_nuis *nu = p->nu ? &p->nu[r->trial] : NULL, *se = p->nu_se ? &p->nu_se[r->trial] : NULL;
+        r->phase_fitted = (t->fit_nu >> DZ_NU_PHASE) & 1u;
+        r->phase_deg = (nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad) * 180 / M_PI;
+        r->phase_se_deg = r->phase_fitted && se ? se->v[DZ_NU_PHASE] * 180 / M_PI : 0;
+        r->phase_identifiable = !r->phase_fitted || r->phase_se_deg < 30;
+        snprintf(r->start, sizeof r->start, "%s", t->start == 'm' ? "measured" : t->start == 'e' ? "estimated" : "rest");
+        r->u0_mps = nu ? nu->v[DZ_NU_U] : t->uvr0[0];
+        r->v0_mps = nu ? nu->v[DZ_NU_V] : t->uvr0[1];
+        r->r0_radps = nu ? nu->v[DZ_NU_R] : t->uvr0[2];
+        r->discounted = t->discounted;
+    }
 }
 
 // --- discovery ----------------------------------------------------------------------
@@ -261,6 +528,8 @@ typedef struct discovery_run {
     dz_params nominal;                 // the robot's own coefficients, no effect
     dz_params fitted[TB_EFFECT_COUNT]; // fitted[0]: the base model
     dz_params extended;                // the extended model (every step)
+    nuis_store nus;                    // per-candidate per-trial nuisances (empty when none is fitted)
+    int nfixed[TB_EFFECT_COUNT];       // effect parameters held fixed (tail_flex's lag with every phase fitted)
     dz_progress pg;
     double t0;
 } discovery_run;
@@ -425,13 +694,18 @@ static tb_status fit_base_model(discovery_run *r)
     cb->effect = TB_EFFECT_NONE;
     cb->identifiable = true;
     tb_status st;
-    if (o->fit_base) {
+    if ((st = nu_init(&r->nus, &r->c))) return st;
+    nu_attach(&r->nus, TB_EFFECT_NONE, &base, &base);
+    describe_nuisances(&r->c, out);
+    int n_nuis = dz_count_nuis(&r->c, r->train, r->ntrain, &base);
+    out->n_nuisances = n_nuis;
+    if (o->fit_base || n_nuis > 0) {
         dz_pdesc d[DZ_MAXP];
         int np;
         candidate_desc(r, TB_EFFECT_NONE, d, &np);
         dz_fit_result fr;
         dz_progress_fit(&r->pg, "step 1", "base model");
-        if ((st = dz_fit(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr))) return st;
+        if ((st = fit_base(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr))) return st;
         dz_base_values(&base, cb->base);
         for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = i < r->nb ? fr.se[i] : 0;
         cb->rss_m2 = fr.rss;
@@ -442,6 +716,8 @@ static tb_status fit_base_model(discovery_run *r)
         snprintf(out->base_desc, sizeof out->base_desc,
                  "paper model (13)-(24), constant drag, lift (20); C_D, K_D, C_Lbeta%s fitted to the training trials",
                  r->nb == 4 ? " and the tail depth (the robot's masses are unknown)" : "");
+        if (!o->fit_base) // the trials' nuisances only
+            snprintf(out->base_desc, sizeof out->base_desc, "paper model (13)-(24) with the robot's coefficients (not refitted)");
     } else {
         size_t ns;
         if ((st = dz_score(&r->c, r->train, r->ntrain, &base, &cb->rss_m2, &ns, &cb->rho1))) return st;
@@ -452,7 +728,7 @@ static tb_status fit_base_model(discovery_run *r)
         snprintf(out->base_desc, sizeof out->base_desc, "paper model (13)-(24) with the robot's coefficients (not refitted)");
     }
     cb->fitted = true;
-    cb->k = r->nb + 1;
+    cb->k = r->nb + 1 + n_nuis;
     r->fitted[TB_EFFECT_NONE] = base;
     if (o->verbose)
         fprintf(stderr, "discover: base model: RMS %.2f mm (noise %.2f mm), C_D %.4g K_D %.4g C_Lb %.4g (%.1f s)\n",
@@ -472,6 +748,14 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, dz_params *p, 
     candidate_desc(r, e, d, &np);
     *p = *base;
     dz_effect_start(e, p);
+    nu_attach(&r->nus, e, base, p);
+    // With every training trial's phase fitted, the tail's phase lag is a
+    // shift of every phase: held at 0, only the gain is fitted.
+    r->nfixed[e] = e == TB_EFFECT_TAIL_FLEX && base->nu && phases_all_free(&r->c, r->train, r->ntrain) ? 1 : 0;
+    np -= r->nfixed[e];
+    if (r->nfixed[e])
+        snprintf(r->out->cand[e].reason, sizeof r->out->cand[e].reason, "lag held at 0: with the tail-beat phase of "
+                 "every trial fitted, a phase lag of the tail is the same as a shift of every phase; only the gain is fitted");
     tb_status st = dz_fit(&r->c, r->train, r->ntrain, p, np, d, r->o.max_iter, fr);
     if (st) return st;
     // A fit already at the measurement noise needs no second start.
@@ -481,11 +765,13 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, dz_params *p, 
     // then is it carried to convergence.
     dz_params p2 = r->nominal;
     dz_effect_start(e, &p2);
+    nu_attach(&r->nus, TB_EFFECT_COUNT, base, &p2); // scratch nuisances
     dz_fit_result fr2;
     if ((st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, 5, &fr2))) return st;
     if (fr2.rss < 0.97 * fr->rss && (st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, r->o.max_iter, &fr2))) return st;
     if (fr2.rss < fr->rss) {
         *p = p2;
+        nu_attach(&r->nus, e, &p2, p);
         *fr = fr2;
     }
     return TB_OK;
@@ -499,16 +785,20 @@ static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p
     const int nb = r->nb;
     dz_base_values(p, ca->base);
     for (int i = 0; i < TB_BASE_NPARAMS; i++) ca->base_se[i] = i < nb ? fr->se[i] : 0;
+    const int nfixed = r->nfixed[e];
+    double held[TB_EFFECT_MAX_PARAMS];
+    tb_effect_get(e, &p->fx, held);
     for (int i = 0; i < ca->np; i++) {
-        ca->params[i] = fr->value[nb + i];
-        ca->params_se[i] = fr->se[nb + i];
-        ca->vif[i] = fr->vif[nb + i];
+        bool fixed = i >= ca->np - nfixed;
+        ca->params[i] = fixed ? held[i] : fr->value[nb + i];
+        ca->params_se[i] = fixed ? NAN : fr->se[nb + i];
+        ca->vif[i] = fixed ? 1 : fr->vif[nb + i];
     }
     ca->rss_m2 = fr->rss;
     ca->rho1 = fr->rho1;
     ca->n_eff = fr->n_eff;
     ca->iterations = fr->iterations;
-    ca->k = nb + ca->np + 1;
+    ca->k = nb + ca->np - nfixed + 1 + fr->n_nuis;
     ca->fitted = true;
     r->fitted[e] = *p;
     r->nfit++;
@@ -572,10 +862,12 @@ static tb_status heldout_by_pattern(discovery_run *r)
         for (int e = 0; e < TB_EFFECT_COUNT && st == TB_OK; e++) {
             if (!r->out->cand[e].fitted) continue;
             dz_params p = r->fitted[e];
+            nu_attach(&r->nus, TB_EFFECT_COUNT, &r->fitted[e], &p); // this fold's nuisances: scratch
             dz_pdesc d[DZ_MAXP];
             int np;
             candidate_desc(r, (tb_effect_id)e, d, &np);
-            if (np > 0) {
+            np -= r->nfixed[e];
+            if (np > 0 || dz_count_nuis(c, r->train, ntr, &p) > 0) {
                 dz_fit_result fr;
                 if ((st = dz_fit(c, r->train, ntr, &p, np, d, r->o.max_iter / 3 + 3, &fr))) break;
             }
@@ -679,12 +971,15 @@ static tb_status check_campaign_size(discovery_run *r)
     for (int e = 1; e < TB_EFFECT_COUNT; e++)
         if ((r->o.effects_mask & (1u << e)) && tb_effect_nparams((tb_effect_id)e) > npmax) npmax = tb_effect_nparams((tb_effect_id)e);
     const int nb = r->o.fit_base ? (r->o.fit_tail_depth ? 4 : 3) : 0;
-    const int k = nb + npmax + 3 * r->ntrain;
+    int nnu = 0; // per-trial nuisances (phase, initial velocities)
+    for (int i = 0; i < r->ntrain; i++)
+        for (int q = 0; q < DZ_NNU; q++) nnu += (r->c.tr[r->train[i]].fit_nu >> q) & 1u;
+    const int k = nb + npmax + 3 * r->ntrain + nnu;
     if (r->ntrain > 0 && nres >= (size_t)MIN_RESIDUALS_PER_PARAM * (size_t)k) return TB_OK;
     return tb_fail(TB_ERR_INPUT, "discover: the campaign is too small: %d training trials give %zu residuals (2 per "
-                   "sample) for %d parameters (%d model + 3 pose per trial); at least %d residuals per parameter (%d) are "
-                   "needed: add or lengthen trials", r->ntrain, nres, k, nb + npmax, MIN_RESIDUALS_PER_PARAM,
-                   MIN_RESIDUALS_PER_PARAM * k);
+                   "sample) for %d parameters (%d model + 3 pose per trial + %d nuisances); at least %d residuals per "
+                   "parameter (%d) are needed: add or lengthen trials", r->ntrain, nres, k, nb + npmax, nnu,
+                   MIN_RESIDUALS_PER_PARAM, MIN_RESIDUALS_PER_PARAM * k);
 }
 
 // Further steps after the leading effect, the backward check and the
@@ -748,6 +1043,7 @@ static void end_run(discovery_run *r, tb_status st)
 {
     dz_progress_end(&r->pg);
     campaign_free(&r->c);
+    nu_free(&r->nus);
     free(r->train);
     free(r->test);
     if (st) tb_discovery_free(r->out);
@@ -771,6 +1067,7 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
     // The data-driven yardstick on the same split (EDMD, analysis/edmd.c).
     if (st == TB_OK) dz_yardstick(&r.c, man, r.mode == TB_HOLDOUT_PATTERN, &out->yardstick);
     if (st == TB_OK) st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o.plot_dir);
+    if (st == TB_OK) report_nuisances(&r.c, &r.extended, out);
     if (st == TB_OK) {
         out->simulations = r.c.nsim;
         out->elapsed_s = now_s() - r.t0;
@@ -954,9 +1251,39 @@ static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *
         tb_json_num(j, "dist_model_m", r->dist_model_m);
         tb_json_num(j, "turn_meas_rad", r->turn_meas_rad);
         tb_json_num(j, "turn_model_rad", r->turn_model_rad);
+        tb_json_num(j, "phase_deg", r->phase_deg);
+        tb_json_num(j, "phase_se_deg", r->phase_se_deg);
+        tb_json_bool(j, "phase_identifiable", r->phase_identifiable);
+        tb_json_str(j, "initial_state", r->start);
+        tb_json_num(j, "u0", r->u0_mps);
+        tb_json_num(j, "v0", r->v0_mps);
+        tb_json_num(j, "r0", r->r0_radps);
+        tb_json_int(j, "discounted_samples", r->discounted);
         tb_json_end(j, '}');
     }
     tb_json_end(j, ']');
+}
+
+// Per-trial nuisances and the robust loss (what the fits discounted).
+static void json_nuisances(tb_json *j, const tb_discovery *d)
+{
+    tb_json_obj(j, "nuisances");
+    tb_json_str(j, "phase", d->nu_phase);
+    tb_json_str(j, "initial_state", d->nu_start);
+    tb_json_int(j, "fitted_per_trial_total", d->n_nuisances);
+    tb_json_str(j, "description",
+                "per trial, never counted as effects: the tail-beat phase at t_start when the manifest gives none "
+                "(multi-start over 8 phases, then fitted with the model); the initial body velocities u0, v0, r0 of a "
+                "track that begins at t_start (measured, else estimated from its first tail beat, then fitted); "
+                "counted in k for AICc, BIC and the F test");
+    tb_json_end(j, '}');
+    tb_json_obj(j, "robust");
+    tb_json_str(j, "loss", "least squares after outlier rejection: samples farther than max(8 robust SD, 15 mm) from the "
+                           "running median of their 11 neighbours are discounted, before any fit (the same for every "
+                           "candidate and the held-out scores)");
+    tb_json_int(j, "discounted_samples", d->robust_discounted);
+    tb_json_int(j, "samples", d->robust_samples);
+    tb_json_end(j, '}');
 }
 
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d)
@@ -983,6 +1310,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     json_base_model(&j, d);
     dz_yardstick_json(&j, &d->yardstick);
     json_data(&j, d);
+    json_nuisances(&j, d);
     json_trials(&j, man, d);
     tb_json_end(&j, '}');
     tb_json_finish(&j);
@@ -998,16 +1326,19 @@ tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, con
     fprintf(f, "trial,group,bias_deg,amp_deg,freq_hz,heldout,n,duration_s,rms_base_mm,rms_best_mm,heading_rms_base_deg,"
                "radius_meas_m,radius_model_m,period_meas_s,period_model_s,drift_meas_x_mps,drift_meas_y_mps,"
                "drift_model_x_mps,drift_model_y_mps,resid_drift_x_mps,resid_drift_y_mps,dist_meas_m,dist_model_m,"
-               "turn_meas_deg,turn_model_deg\n");
+               "turn_meas_deg,turn_model_deg,phase_deg,phase_se_deg,phase_identifiable,initial_state,u0_mps,v0_mps,r0_radps,"
+               "discounted\n");
     for (int i = 0; i < d->n_trials; i++) {
         const tb_trial_residual *r = &d->trials[i];
         const tb_trial *t = &man->trials[r->trial];
-        fprintf(f, "%s,%s,%g,%g,%g,%d,%zu,%.4g,%.4g,%.4g,%.4g,%.5g,%.5g,%.5g,%.5g,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%.5g,%.5g,%.5g,%.5g\n",
+        fprintf(f, "%s,%s,%g,%g,%g,%d,%zu,%.4g,%.4g,%.4g,%.4g,%.5g,%.5g,%.5g,%.5g,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%.5g,%.5g,%.5g,%.5g,",
                 t->id, t->group, t->bias_deg, t->amp_deg, t->freq_hz, r->heldout, r->n, r->duration_s, 1e3 * r->rms_base_m,
                 1e3 * r->rms_best_m, r->heading_rms_base_rad * 180 / M_PI, r->radius_meas_m, r->radius_model_m,
                 r->period_meas_s, r->period_model_s, r->drift_meas_x_mps, r->drift_meas_y_mps, r->drift_model_x_mps,
                 r->drift_model_y_mps, r->resid_drift_x_mps, r->resid_drift_y_mps, r->dist_meas_m, r->dist_model_m,
                 r->turn_meas_rad * 180 / M_PI, r->turn_model_rad * 180 / M_PI);
+        fprintf(f, "%.5g,%.3g,%d,%s,%.5g,%.5g,%.5g,%d\n", r->phase_deg, r->phase_se_deg, r->phase_identifiable, r->start,
+                r->u0_mps, r->v0_mps, r->r0_radps, r->discounted);
     }
     return tb_out_commit(&of);
 }

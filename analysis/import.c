@@ -247,7 +247,7 @@ tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_impor
             }
             s.trials++;
             if (st == TB_OK)
-                fprintf(mf.f, "%s,%g,%g,1,0,%.9g,traj/%s.csv,a%g_b%g,%s\n", id, b, a, T[0], id, a, b, b == 0 ? "forward" : "turn");
+                fprintf(mf.f, "%s,%g,%g,1,,%.9g,traj/%s.csv,a%g_b%g,%s\n", id, b, a, T[0], id, a, b, b == 0 ? "forward" : "turn");
             tb_traj_free(&tr);
         }
     }

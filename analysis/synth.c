@@ -237,13 +237,13 @@ static tb_status validate(const tb_synth_opts *o, const pat3 *pats, int np)
     if (end > o->duration_s + 1e-9)
         return tb_fail(TB_ERR_INPUT, "synth: the window (start up to %g s, length %g s) ends at %g s, after the end of the "
                        "trial at %g s (--duration)", o->window_t0_max_s, o->window_len_s, end, o->duration_s);
-    if (o->window_len_s * o->fps < 30)
-        return tb_fail(TB_ERR_INPUT, "synth: a %g s window holds fewer than 30 samples at %g fps", o->window_len_s, o->fps);
     for (int p = 0; p < np && o->no_phase; p++)
         if (o->window_len_s * pats[p].freq_hz < 1)
             return tb_fail(TB_ERR_INPUT, "synth: a %g s window is shorter than one tail beat of pattern p%d (%g s at %g Hz): "
                            "without phase_deg its phase could not be identified; use a longer window or keep the phase",
                            o->window_len_s, p + 1, 1 / pats[p].freq_hz, pats[p].freq_hz);
+    if (o->window_len_s * o->fps < 30)
+        return tb_fail(TB_ERR_INPUT, "synth: a %g s window holds fewer than 30 samples at %g fps", o->window_len_s, o->fps);
     return TB_OK;
 }
 

@@ -27,7 +27,8 @@ typedef struct work {
     double *ts, *ys;
 } work;
 
-static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *t, tb_model *m, tb_status *st)
+static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *t, double phase_rad, tb_model *m,
+                      tb_status *st)
 {
     tb_robot rb = c->robot;
     rb.cd = p->cd;
@@ -39,7 +40,24 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
     // The track is simulated in the water's frame; the current's drift is
     // added in the pool frame after the alignment (see run_one).
     o.fx.current_vx_mps = o.fx.current_vy_mps = 0;
-    *st = tb_model_init(m, &rb, &t->pat, &o);
+    tb_pattern pat = t->pat;
+    pat.phase_rad = phase_rad;
+    *st = tb_model_init(m, &rb, &pat, &o);
+}
+
+// The model's initial body velocities (water-relative, per true second).
+// Measured ones (with a measured heading) are over ground per recorded
+// second: the current, in body axes at the measured heading, is taken off.
+static void initial_state(const dz_trial *t, const double *uvr, double scale, double cx, double cy, double *y0)
+{
+    if (t->start != 'm' || !t->psi) {
+        memcpy(y0 + 3, uvr, 3 * sizeof(double));
+        return;
+    }
+    double c0 = cos(t->psi[0]), s0 = sin(t->psi[0]);
+    y0[3] = uvr[0] / scale - (c0 * cx + s0 * cy);
+    y0[4] = uvr[1] / scale - (-s0 * cx + c0 * cy);
+    y0[5] = uvr[2] / scale;
 }
 
 static void penalise(dz_job *j, const dz_trial *t)
@@ -78,9 +96,10 @@ void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, c
 static void run_one(dz_campaign *c, dz_job *j, work *w)
 {
     const dz_trial *t = &c->tr[j->trial];
+    const dz_nuis *nu = j->p->nu ? &j->p->nu[j->trial] : NULL;
     tb_model m;
     tb_status st;
-    model_for(c, j->p, t, &m, &st);
+    model_for(c, j->p, t, nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad, &m, &st);
     tb_integrator *it = NULL;
     if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
     const double scale = j->p->fx.timebase_scale;
@@ -89,7 +108,7 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
     if (st == TB_OK) {
         for (size_t k = 0; k < t->n; k++) w->ts[k] = scale * t->t[k];
         double y0[TB_NSTATE_MAX] = {0}, y1[TB_NSTATE_MAX];
-        memcpy(y0 + 3, t->uvr0, sizeof t->uvr0);
+        initial_state(t, nu ? nu->v + DZ_NU_U : t->uvr0, scale, cx, cy, y0);
         if (ns == 7) y0[6] = tb_model_tail_periodic(&m, 0); // tail already beating, as without servo lag
         st = tb_integrator_run(it, 0, y0, w->ts[t->n - 1], y1, (int)t->n, w->ts, w->ys);
     }
@@ -235,18 +254,36 @@ int dz_score(dz_campaign *c, const int *idx, int nidx, const dz_params *p, doubl
 
 // --- GSL fit -----------------------------------------------------------------
 
+// Scale of a nuisance in the fit (x = value / scale), so that the
+// forward-difference step (0.01 in x) is 0.6 deg, 0.1 mm/s or 0.06 deg/s.
+static const double NU_SCALE[DZ_NNU] = {1.0, 0.01, 0.01, 0.1};
+// Initial velocities are held within ten times anything the robot does
+// (m/s, m/s, rad/s): a step far outside makes the integrator stall.
+static const double NU_MAX[DZ_NNU] = {INFINITY, 0.3, 0.3, 5.0};
+
+static double nu_value(int kind, double x)
+{
+    double v = x * NU_SCALE[kind];
+    return v > NU_MAX[kind] ? NU_MAX[kind] : v < -NU_MAX[kind] ? -NU_MAX[kind] : v;
+}
+
 typedef struct fitctx {
     dz_campaign *c;
     const int *idx;
     int nidx;
     dz_params base;       // values of the parameters that are not free
-    int np;
+    int np;               // global parameters (x[0..np))
     const dz_pdesc *d;
+    int nnu;              // nuisances (x[np..np+nnu)): trial nu_trial[i], kind nu_kind[i]
+    int *nu_trial, *nu_kind;
+    unsigned kinds;       // nuisance kinds present (bits)
+    dz_nuis *nu;          // nsets * c->n nuisance arrays, one per parameter set
     size_t ntot;          // residuals
-    dz_params *sets;      // np + 1 parameter sets for the Jacobian
-    dz_job *jobs;         // (np + 1) * nidx
-    double *fd;           // (np + 1) * ntot residuals
-    double xlast[DZ_MAXP];
+    int nsets;            // 1 + np + DZ_NNU
+    dz_params *sets;      // parameter sets for the point and the Jacobian
+    dz_job *jobs;         // nsets * nidx
+    double *fd;           // nsets * ntot residuals
+    double *xx, *xp, *xlast;
     bool have_last;
     double step;
 } fitctx;
@@ -259,69 +296,207 @@ static double natural(const dz_pdesc *d, double x)
     return v < d->lo ? 2 * d->lo - v : v;
 }
 
-static void set_params(const fitctx *f, const double *x, dz_params *p)
+// Parameter set s at x: globals into sets[s], nuisances into its own array.
+static void set_params(fitctx *f, const double *x, int s)
 {
+    dz_params *p = &f->sets[s];
     *p = f->base;
     for (int i = 0; i < f->np; i++) *slot(p, &f->d[i]) = natural(&f->d[i], x[i]);
+    if (!f->base.nu) return;
+    p->nu = f->nu + (size_t)s * (size_t)f->c->n;
+    memcpy(p->nu, f->base.nu, (size_t)f->c->n * sizeof *p->nu);
+    for (int i = 0; i < f->nnu; i++) p->nu[f->nu_trial[i]].v[f->nu_kind[i]] = nu_value(f->nu_kind[i], x[f->np + i]);
 }
 
-// Evaluates the residuals of `nsets` parameter sets into f->fd.
-static void eval_sets(fitctx *f, int nsets)
+// Runs the parameter sets [s0, s1) on every trial of the fit.
+static void eval_range(fitctx *f, int s0, int s1)
 {
-    size_t off = 0;
-    for (int s = 0; s < nsets; s++) {
-        off = (size_t)s * f->ntot;
+    int nj = 0;
+    for (int s = s0; s < s1; s++) {
+        size_t off = (size_t)s * f->ntot;
         for (int i = 0; i < f->nidx; i++) {
-            f->jobs[s * f->nidx + i] = (dz_job){.p = &f->sets[s], .trial = f->idx[i], .res = f->fd + off};
+            f->jobs[nj++] = (dz_job){.p = &f->sets[s], .trial = f->idx[i], .res = f->fd + off};
             off += 2 * f->c->tr[f->idx[i]].n;
         }
     }
-    dz_run_jobs(f->c, f->jobs, nsets * f->nidx);
+    dz_run_jobs(f->c, f->jobs, nj);
+}
+
+static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
+{
+    for (int i = 0; i < f->np + f->nnu; i++) xx[i] = gsl_vector_get(x, (size_t)i);
 }
 
 static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
 {
     fitctx *f = arg;
-    double xx[DZ_MAXP] = {0};
-    for (int i = 0; i < f->np; i++) xx[i] = gsl_vector_get(x, (size_t)i);
-    set_params(f, xx, &f->sets[0]);
-    eval_sets(f, 1);
+    get_x(f, x, f->xx);
+    set_params(f, f->xx, 0);
+    eval_range(f, 0, 1);
     for (size_t k = 0; k < f->ntot; k++) gsl_vector_set(fv, k, f->fd[k]);
-    memcpy(f->xlast, xx, (size_t)f->np * sizeof(double));
+    memcpy(f->xlast, f->xx, (size_t)(f->np + f->nnu) * sizeof(double));
     f->have_last = true;
     return GSL_SUCCESS;
 }
 
+// Forward differences. A global parameter moves every trial: one set each.
+// A nuisance moves its own trial only: every trial's nuisance of one kind
+// is stepped at once in set 1 + np + kind, and each trial's residuals there
+// give its own column.
 static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
 {
     fitctx *f = arg;
-    double xx[DZ_MAXP] = {0};
-    for (int i = 0; i < f->np; i++) xx[i] = gsl_vector_get(x, (size_t)i);
-    bool same = f->have_last && memcmp(xx, f->xlast, (size_t)f->np * sizeof(double)) == 0;
-    // Set 0 is the point itself (re-evaluated unless it is the last f call).
-    int first = same ? 1 : 0;
-    set_params(f, xx, &f->sets[0]);
+    const int nx = f->np + f->nnu;
+    get_x(f, x, f->xx);
+    bool same = f->have_last && memcmp(f->xx, f->xlast, (size_t)nx * sizeof(double)) == 0;
+    set_params(f, f->xx, 0);
     for (int j = 0; j < f->np; j++) {
-        double xp[DZ_MAXP];
-        memcpy(xp, xx, sizeof xp);
-        xp[j] += f->step;
-        set_params(f, xp, &f->sets[1 + j]);
+        memcpy(f->xp, f->xx, (size_t)nx * sizeof(double));
+        f->xp[j] += f->step;
+        set_params(f, f->xp, 1 + j);
     }
-    // Evaluate sets first..np (set 0 kept when it is current).
-    size_t off;
-    for (int s = first; s <= f->np; s++) {
-        off = (size_t)s * f->ntot;
-        for (int i = 0; i < f->nidx; i++) {
-            f->jobs[(s - first) * f->nidx + i] = (dz_job){.p = &f->sets[s], .trial = f->idx[i], .res = f->fd + off};
-            off += 2 * f->c->tr[f->idx[i]].n;
-        }
+    for (int q = 0; q < DZ_NNU; q++) {
+        if (!(f->kinds & 1u << q)) continue;
+        memcpy(f->xp, f->xx, (size_t)nx * sizeof(double));
+        for (int i = 0; i < f->nnu; i++)
+            if (f->nu_kind[i] == q) f->xp[f->np + i] += f->step;
+        set_params(f, f->xp, 1 + f->np + q);
     }
-    dz_run_jobs(f->c, f->jobs, (f->np + 1 - first) * f->nidx);
+    // Set 0 (the point) is kept when it is the last f call. Unused nuisance
+    // sets run nothing new (their copies equal set 0 and are skipped below).
+    eval_range(f, same ? 1 : 0, 1 + f->np);
+    for (int q = 0; q < DZ_NNU; q++)
+        if (f->kinds & 1u << q) eval_range(f, 1 + f->np + q, 2 + f->np + q);
+    gsl_matrix_set_zero(J);
     for (int j = 0; j < f->np; j++) {
         const double *r1 = f->fd + (size_t)(1 + j) * f->ntot;
         for (size_t k = 0; k < f->ntot; k++) gsl_matrix_set(J, k, (size_t)j, (r1[k] - f->fd[k]) / f->step);
     }
+    // Residual offset of each fitted trial.
+    size_t off = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        int tr = f->idx[i];
+        size_t n2 = 2 * f->c->tr[tr].n;
+        for (int m = 0; m < f->nnu; m++) {
+            if (f->nu_trial[m] != tr) continue;
+            const double *r1 = f->fd + (size_t)(1 + f->np + f->nu_kind[m]) * f->ntot;
+            for (size_t k = off; k < off + n2; k++) gsl_matrix_set(J, k, (size_t)(f->np + m), (r1[k] - f->fd[k]) / f->step);
+        }
+        off += n2;
+    }
     return GSL_SUCCESS;
+}
+
+int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_params *p)
+{
+    if (!p->nu) return 0;
+    int n = 0;
+    for (int i = 0; i < nidx; i++)
+        for (int q = 0; q < DZ_NNU; q++) n += (c->tr[idx[i]].fit_nu >> q) & 1u;
+    return n;
+}
+
+// Lists the fitted nuisances of the trials idx.
+static int list_nuis(fitctx *f)
+{
+    f->nnu = dz_count_nuis(f->c, f->idx, f->nidx, &f->base);
+    if (f->nnu == 0) return TB_OK;
+    f->nu_trial = malloc((size_t)f->nnu * sizeof *f->nu_trial);
+    f->nu_kind = malloc((size_t)f->nnu * sizeof *f->nu_kind);
+    f->nu = malloc((size_t)f->nsets * (size_t)f->c->n * sizeof *f->nu);
+    if (!f->nu_trial || !f->nu_kind || !f->nu) return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the nuisances");
+    int m = 0;
+    for (int i = 0; i < f->nidx; i++)
+        for (int q = 0; q < DZ_NNU; q++)
+            if (f->c->tr[f->idx[i]].fit_nu & 1u << q) {
+                f->nu_trial[m] = f->idx[i];
+                f->nu_kind[m++] = q;
+                f->kinds |= 1u << q;
+            }
+    return TB_OK;
+}
+
+static void fitctx_free(fitctx *f)
+{
+    free(f->sets);
+    free(f->jobs);
+    free(f->fd);
+    free(f->xx);
+    free(f->xp);
+    free(f->xlast);
+    free(f->nu_trial);
+    free(f->nu_kind);
+    free(f->nu);
+}
+
+static int fitctx_init(fitctx *f)
+{
+    int st = list_nuis(f);
+    if (st) return st;
+    const size_t nx = (size_t)(f->np + f->nnu) + 1;
+    f->sets = calloc((size_t)f->nsets, sizeof *f->sets);
+    f->jobs = calloc((size_t)f->nsets * (size_t)f->nidx, sizeof *f->jobs);
+    f->fd = malloc((size_t)f->nsets * f->ntot * sizeof *f->fd);
+    f->xx = calloc(nx, sizeof(double));
+    f->xp = calloc(nx, sizeof(double));
+    f->xlast = calloc(nx, sizeof(double));
+    if (!f->sets || !f->jobs || !f->fd || !f->xx || !f->xp || !f->xlast)
+        return tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f->ntot);
+    return TB_OK;
+}
+
+// Residual statistics and SEs at the solution.
+static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, dz_params *p,
+                      dz_fit_result *r)
+{
+    const int nx = f->np + f->nnu;
+    const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
+    double s0 = 0, s1 = 0, rss = 0;
+    size_t off = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        size_t n = f->c->tr[f->idx[i]].n;
+        acf_accumulate(fv->data + off, n, &s0, &s1);
+        off += 2 * n;
+    }
+    for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
+    r->rss = rss;
+    r->nobs = f->ntot;
+    r->rho1 = s0 > 0 ? s1 / s0 : 0;
+    r->n_eff = dz_n_eff(f->ntot, r->rho1, nx + 3 * f->nidx);
+    const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
+    gsl_blas_dgemm(CblasTrans, CblasNoTrans, 1.0, J, J, 0.0, JtJ);
+    gsl_multifit_nlinear_covar(J, 1e-12, cov);
+    double dof = (double)f->ntot - nx - 3.0 * f->nidx;
+    double s2 = rss / dof * ((double)f->ntot / r->n_eff);
+    for (int i = 0; i < nx; i++) {
+        double ci = gsl_matrix_get(cov, (size_t)i, (size_t)i);
+        double se = ci > 0 && isfinite(ci) ? sqrt(s2 * ci) : INFINITY;
+        if (i < f->np) {
+            r->value[i] = natural(&f->d[i], f->xx[i]);
+            r->se[i] = se * f->d[i].scale;
+            r->vif[i] = ci * gsl_matrix_get(JtJ, (size_t)i, (size_t)i);
+            if (!(ci > 0) || !isfinite(ci)) r->vif[i] = INFINITY;
+        } else if (p->nu_se) {
+            int m = i - f->np;
+            p->nu_se[f->nu_trial[m]].v[f->nu_kind[m]] = se * NU_SCALE[f->nu_kind[m]];
+        }
+    }
+}
+
+// Writes the solution x into *p (globals and the fitted nuisances, phases
+// wrapped to [0, 2 pi)).
+static void store_solution(fitctx *f, dz_params *p)
+{
+    dz_nuis *nu = p->nu, *nu_se = p->nu_se;
+    set_params(f, f->xx, 0);
+    *p = f->sets[0];
+    p->nu = nu;
+    p->nu_se = nu_se;
+    for (int m = 0; m < f->nnu; m++) {
+        double v = nu_value(f->nu_kind[m], f->xx[f->np + m]);
+        if (f->nu_kind[m] == DZ_NU_PHASE) v -= 2 * M_PI * floor(v / (2 * M_PI));
+        nu[f->nu_trial[m]].v[f->nu_kind[m]] = v;
+    }
 }
 
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
@@ -329,29 +504,31 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
 {
     memset(r, 0, sizeof *r);
     r->np = np;
-    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = 1e-2};
+    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = 1e-2, .nsets = 1 + np + DZ_NNU};
     for (int i = 0; i < nidx; i++) f.ntot += 2 * c->tr[idx[i]].n;
-    if (np < 1 || np > DZ_MAXP || nidx < 1) return tb_fail(TB_ERR_USAGE, "discover: fit of %d parameters on %d trials", np, nidx);
-    if (f.ntot <= (size_t)(np + 3 * nidx)) return tb_fail(TB_ERR_INPUT, "discover: too few samples (%zu) for %d parameters", f.ntot, np);
-    int st = TB_OK;
-    f.sets = calloc((size_t)np + 1, sizeof *f.sets);
-    f.jobs = calloc(((size_t)np + 1) * (size_t)nidx, sizeof *f.jobs);
-    f.fd = malloc(((size_t)np + 1) * f.ntot * sizeof *f.fd);
+    int nnu = dz_count_nuis(c, idx, nidx, p);
+    if (np < 0 || np > DZ_MAXP || nidx < 1 || np + nnu < 1)
+        return tb_fail(TB_ERR_USAGE, "discover: fit of %d parameters and %d nuisances on %d trials", np, nnu, nidx);
+    if (f.ntot <= (size_t)(np + nnu + 3 * nidx))
+        return tb_fail(TB_ERR_INPUT, "discover: too few samples (%zu) for %d parameters and %d nuisances", f.ntot, np, nnu);
+    const size_t nx = (size_t)(np + nnu);
     gsl_multifit_nlinear_workspace *w = NULL;
-    gsl_matrix *cov = gsl_matrix_alloc((size_t)np, (size_t)np);
-    gsl_matrix *JtJ = gsl_matrix_alloc((size_t)np, (size_t)np);
-    gsl_vector *x0 = gsl_vector_alloc((size_t)np);
-    if (!f.sets || !f.jobs || !f.fd || !cov || !JtJ || !x0) {
-        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
-        goto done;
-    }
+    gsl_matrix *cov = gsl_matrix_alloc(nx, nx);
+    gsl_matrix *JtJ = gsl_matrix_alloc(nx, nx);
+    gsl_vector *x0 = gsl_vector_alloc(nx);
+    int st = fitctx_init(&f);
+    if (st == TB_OK && (!cov || !JtJ || !x0)) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
+    if (st) goto done;
+    r->n_nuis = f.nnu;
     for (int i = 0; i < np; i++) gsl_vector_set(x0, (size_t)i, *slot(p, &d[i]) / d[i].scale);
-    gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot, .p = (size_t)np, .params = &f};
+    for (int m = 0; m < f.nnu; m++)
+        gsl_vector_set(x0, (size_t)(np + m), p->nu[f.nu_trial[m]].v[f.nu_kind[m]] / NU_SCALE[f.nu_kind[m]]);
+    gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot, .p = nx, .params = &f};
     gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
     prm.trs = gsl_multifit_nlinear_trs_lm;
     prm.scale = gsl_multifit_nlinear_scale_more;
     prm.solver = gsl_multifit_nlinear_solver_qr;
-    w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot, (size_t)np);
+    w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot, nx);
     if (!w) {
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the least-squares workspace");
         goto done;
@@ -361,46 +538,56 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     int gs = gsl_multifit_nlinear_driver((size_t)(max_iter > 0 ? max_iter : 1), 1e-4, 1e-6, 1e-7, NULL, NULL, &info, w);
     r->converged = gs == GSL_SUCCESS;
     r->iterations = (int)gsl_multifit_nlinear_niter(w);
-    const gsl_vector *xs = gsl_multifit_nlinear_position(w);
-    double xx[DZ_MAXP] = {0};
-    for (int i = 0; i < np; i++) xx[i] = gsl_vector_get(xs, (size_t)i);
-    set_params(&f, xx, p);
-    // Residuals at the solution, their autocorrelation and the covariance.
-    const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
-    double s0 = 0, s1 = 0, rss = 0;
-    {
-        size_t off = 0;
-        for (int i = 0; i < nidx; i++) {
-            size_t n = c->tr[idx[i]].n;
-            acf_accumulate(fv->data + off, n, &s0, &s1);
-            off += 2 * n;
-        }
-        for (size_t k = 0; k < f.ntot; k++) rss += fv->data[k] * fv->data[k];
-    }
-    r->rss = rss;
-    r->nobs = f.ntot;
-    r->rho1 = s0 > 0 ? s1 / s0 : 0;
-    r->n_eff = dz_n_eff(f.ntot, r->rho1, np + 3 * nidx);
-    const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
-    gsl_blas_dgemm(CblasTrans, CblasNoTrans, 1.0, J, J, 0.0, JtJ);
-    gsl_multifit_nlinear_covar(J, 1e-12, cov);
-    double dof = (double)f.ntot - np - 3.0 * nidx;
-    double s2 = rss / dof * ((double)f.ntot / r->n_eff);
-    for (int i = 0; i < np; i++) {
-        r->value[i] = natural(&d[i], xx[i]);
-        double ci = gsl_matrix_get(cov, (size_t)i, (size_t)i);
-        r->se[i] = sqrt(s2 * ci) * d[i].scale;
-        r->vif[i] = ci * gsl_matrix_get(JtJ, (size_t)i, (size_t)i);
-        if (!(ci > 0) || !isfinite(ci)) r->se[i] = r->vif[i] = INFINITY;
-    }
+    get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
+    fit_stats(&f, w, cov, JtJ, p, r);
+    store_solution(&f, p);
     r->status = gs;
 done:
     if (w) gsl_multifit_nlinear_free(w);
     if (cov) gsl_matrix_free(cov);
     if (JtJ) gsl_matrix_free(JtJ);
     if (x0) gsl_vector_free(x0);
-    free(f.sets);
-    free(f.jobs);
-    free(f.fd);
+    fitctx_free(&f);
     return st;
+}
+
+int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart)
+{
+    if (!p->nu || nstart < 1) return TB_OK;
+    dz_nuis *nu = malloc((size_t)nstart * (size_t)c->n * sizeof *nu);
+    dz_params *ps = malloc((size_t)nstart * sizeof *ps);
+    dz_job *jobs = malloc((size_t)nstart * (size_t)nidx * sizeof *jobs);
+    if (!nu || !ps || !jobs) {
+        free(nu);
+        free(ps);
+        free(jobs);
+        return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the phase scan");
+    }
+    int nj = 0;
+    for (int s = 0; s < nstart; s++) {
+        ps[s] = *p;
+        ps[s].nu = nu + (size_t)s * (size_t)c->n;
+        memcpy(ps[s].nu, p->nu, (size_t)c->n * sizeof *nu);
+        for (int i = 0; i < nidx; i++) {
+            const int tr = idx[i];
+            if (!(c->tr[tr].fit_nu & 1u << DZ_NU_PHASE)) continue;
+            // Offsets from the current phase, so that the current one is among the starts.
+            ps[s].nu[tr].v[DZ_NU_PHASE] = fmod(p->nu[tr].v[DZ_NU_PHASE] + 2 * M_PI * s / nstart, 2 * M_PI);
+            jobs[nj++] = (dz_job){.p = &ps[s], .trial = tr};
+        }
+    }
+    dz_run_jobs(c, jobs, nj);
+    // Best start of each trial (jobs are laid out start by start).
+    int per = nj / nstart;
+    for (int i = 0; i < per; i++) {
+        int best = 0;
+        for (int s = 1; s < nstart; s++)
+            if (jobs[s * per + i].ss < jobs[best * per + i].ss) best = s;
+        int tr = jobs[i].trial;
+        p->nu[tr].v[DZ_NU_PHASE] = ps[best].nu[tr].v[DZ_NU_PHASE];
+    }
+    free(nu);
+    free(ps);
+    free(jobs);
+    return TB_OK;
 }

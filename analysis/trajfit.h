@@ -12,11 +12,23 @@
 #include "tailbeat/model.h"
 #include "tailbeat/robot.h"
 
+// Per-trial nuisance parameters: the command's tail-beat phase at t_start
+// and the water-relative body velocities there. Fitted per trial, never
+// counted as effects.
+enum { DZ_NU_PHASE, DZ_NU_U, DZ_NU_V, DZ_NU_R, DZ_NNU };
+typedef struct dz_nuis {
+    double v[DZ_NNU];    // phase (rad), u0, v0 (m/s), r0 (rad/s)
+} dz_nuis;
+
 // Everything the evaluator varies: the base coefficients and the effects.
 typedef struct dz_params {
     double cd, kd, cl;   // C_D, K_D (kg m^2), C_Lbeta (1/rad)
     double tail_d;       // tail depth (m): sets the tail's virtual mass
     tb_effects fx;
+    // Per-trial nuisances, indexed by trial (borrowed; NULL: each trial's
+    // loaded phase and initial velocities, nothing fitted). dz_fit updates
+    // the fitted entries of nu and, when not NULL, their SEs in nu_se.
+    dz_nuis *nu, *nu_se;
 } dz_params;
 
 // One trial's samples after t_start (valid positions only).
@@ -27,7 +39,11 @@ typedef struct dz_trial {
     double *t;           // recorded time since t_start (s)
     double *x, *y;       // measured position (m)
     double *psi;         // measured heading (rad) or NULL
-    double uvr0[3];      // initial body velocities (measured, else rest)
+    double uvr0[3];      // initial body velocities: measured (over ground, per recorded second, with a measured
+                         // heading), else water-relative (estimated from the track, or rest)
+    unsigned fit_nu;     // nuisances fitted for this trial (bits 1 << DZ_NU_x) when dz_params.nu is set
+    char start;          // initial state: 'r' at rest, 'm' measured, 'e' estimated from the track
+    int discounted;      // samples rejected as tracking glitches
     bool heldout;
     int group;
     double fs_hz;        // median sampling rate
@@ -85,6 +101,7 @@ typedef struct dz_pdesc {
 
 typedef struct dz_fit_result {
     int np;
+    int n_nuis;          // per-trial nuisance parameters fitted alongside
     double value[DZ_MAXP], se[DZ_MAXP], vif[DZ_MAXP];
     double rss;          // m^2
     size_t nobs;         // residuals
@@ -94,11 +111,21 @@ typedef struct dz_fit_result {
     int status;
 } dz_fit_result;
 
-// Fits the parameters `d` (np of them) on the trials `idx` (nidx), starting
-// from and updating *p. SEs use s^2 = RSS/(nobs - np - 3 nidx) inflated by
-// nobs / n_eff.
+// Fits the parameters `d` (np of them, may be 0 when nuisances are fitted)
+// on the trials `idx` (nidx), starting from and updating *p; with p->nu set,
+// also each trial's nuisances in fit_nu (block-sparse Jacobian: one extra
+// simulation per trial and nuisance kind). SEs use
+// s^2 = RSS/(nobs - np - n_nuis - 3 nidx) inflated by nobs / n_eff.
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
            dz_fit_result *r);
+
+// Multi-start of the periodic phase nuisance: for every trial of idx that
+// fits its phase, evaluates nstart phases spread over the circle under p
+// (other nuisances as they are) and keeps the best in p->nu.
+int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart);
+
+// Number of nuisances fitted on the trials idx under p (0 when p->nu is NULL).
+int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_params *p);
 
 // Evaluates p on the trials idx: total squared 2-D error, sample count, and
 // lag-1 autocorrelation of the residuals. Returns a tb_status.

@@ -56,3 +56,49 @@ void bench_discover(void)
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     if (system(cmd) != 0) printf("discovery bench: could not remove %s\n", dir);
 }
+
+// make bench, discovery in the real-data regime (issue 13): 20 real-shaped
+// trials (5 s windows starting 4-9 s into each pattern, positions only, no
+// phase), so every trial's phase and initial velocities are fitted too.
+void bench_discover_regime(void)
+{
+    char dir[] = "/tmp/tailbeat-bench-regime.XXXXXX";
+    if (!mkdtemp(dir)) {
+        printf("real-shaped discovery bench: cannot create a temporary folder\n");
+        return;
+    }
+    tb_synth_opts so = tb_synth_opts_default();
+    so.effect = TB_EFFECT_CURRENT;
+    so.seed = 8;
+    so.npatterns = 10;
+    so.reps = 2;
+    so.window_t0_min_s = 4;
+    so.window_t0_max_s = 9;
+    so.window_len_s = 5;
+    so.no_phase = true;
+    char path[256];
+    tb_manifest man;
+    tb_discovery d;
+    tb_status st = tb_synth_campaign(dir, &so, NULL);
+    snprintf(path, sizeof path, "%s/manifest.csv", dir);
+    if (st == TB_OK) st = tb_manifest_read(path, &man);
+    if (st) {
+        printf("real-shaped discovery bench: %s\n", tb_last_error());
+        return;
+    }
+    tb_discover_opts o = tb_discover_opts_default();
+    o.threads = 2;
+    double t0 = bench_discover_now();
+    st = tb_discover(&man, &o, &d);
+    double t1 = bench_discover_now();
+    if (st) printf("real-shaped discovery bench: %s\n", tb_last_error());
+    else
+        printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted (%d nuisances, %ld "
+               "simulations, 2 threads): %.1f s (target < 60 s); named %s\n",
+               d.n_nuisances, d.simulations, t1 - t0, tb_effect_name(d.effect));
+    if (st == TB_OK) tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    if (system(cmd) != 0) printf("real-shaped discovery bench: could not remove %s\n", dir);
+}

@@ -20,6 +20,7 @@ typedef enum tb_trial_kind { TB_TRIAL_TURN, TB_TRIAL_FORWARD } tb_trial_kind;
 typedef struct tb_trial {
     char id[128];          ///< unique trial id
     double bias_deg, amp_deg, freq_hz, phase_deg;
+    bool phase_given;      ///< the row gives phase_deg (else 0, and discovery fits it per trial)
     double t_start_s;      ///< when the tail starts beating (default 0)
     char source[4096];     ///< video or trajectory CSV, resolved against the manifest's folder
     char calib[4096];      ///< calibration file, resolved; "" when none

@@ -139,6 +139,13 @@ typedef struct tb_trial_residual {
     double resid_drift_x_mps, resid_drift_y_mps; ///< slope of the base model's position residual (pool frame)
     double dist_meas_m, dist_model_m;   ///< path length of the cycle-averaged track
     double turn_meas_rad, turn_model_rad; ///< net heading change of the cycle-averaged track
+    /// Per-trial nuisances under the chosen model (never counted as effects).
+    bool phase_fitted;                  ///< the manifest gave no phase: fitted (else the manifest's)
+    double phase_deg, phase_se_deg;     ///< command phase at t_start and its SE (0 when given)
+    bool phase_identifiable;            ///< given, or fitted with an SE below 30 deg
+    char start[12];                     ///< initial state: "rest", "measured" or "estimated" (then fitted)
+    double u0_mps, v0_mps, r0_radps;    ///< water-relative body velocities at t_start used by the model
+    int discounted;                     ///< samples rejected as tracking glitches
 } tb_trial_residual;
 
 /// The data-driven yardstick beside the physics: an EDMD (Koopman with
@@ -207,6 +214,10 @@ typedef struct tb_discovery {
     bool leading_stable;       ///< every entry of leading_by_subset names the same leading cause
     int n_subsets;
     tb_subset_answer leading_by_subset[TB_MAX_SUBSETS + 16];
+    char nu_phase[16];         ///< "manifest", "fitted" or "mixed": where the trials' tail-beat phases come from
+    char nu_start[32];         ///< "rest", "measured", "estimated" or "mixed": the trials' initial body state
+    int n_nuisances;           ///< per-trial nuisance parameters fitted on the training trials (counted in k)
+    long robust_discounted, robust_samples; ///< samples rejected as tracking glitches, of all samples read
     double elapsed_s;
     long simulations;
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)

@@ -1,0 +1,227 @@
+// Discovery on real-shaped campaigns (issue 13, issue 12 section 3): short
+// windows of a robot already swimming, tail-beat phase not recorded,
+// positions only (or with measured body columns), tracking glitches. The
+// truth is read here from what tb_synth_campaign returns and from truth.json,
+// which is moved away before discovery runs.
+#include <sys/stat.h>
+
+#include "harness.h"
+
+// A real-shaped campaign: 5 s windows starting 4-9 s into each pattern, no
+// phase_deg, 4 patterns x 2 repetitions (small, so that each run is short).
+static tb_synth_opts rg_opts(tb_effect_id e, unsigned long long seed)
+{
+    tb_synth_opts so = tb_synth_opts_default();
+    so.effect = e;
+    so.seed = seed;
+    so.window_t0_min_s = 4;
+    so.window_t0_max_s = 9;
+    so.window_len_s = 5;
+    so.no_phase = true;
+    return so;
+}
+
+static char *rg_slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *buf = malloc((size_t)n + 1);
+    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
+    if (buf) buf[n] = '\0';
+    fclose(f);
+    return buf;
+}
+
+// Writes the campaign, keeps its truth.json text in *truth (malloc'd) and
+// removes the file, then runs discovery through the library.
+static int rg_discover(const char *name, const tb_synth_opts *so, const tb_discover_opts *o, tb_synth_truth *tr,
+                       char **truth, tb_manifest *man, tb_discovery *d)
+{
+    char dir[1024], path[1100];
+    snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), name);
+    CHECK_OK(tb_synth_campaign(dir, so, tr));
+    snprintf(path, sizeof path, "%s/truth.json", dir);
+    *truth = rg_slurp(path);
+    CHECK(*truth);
+    CHECK(remove(path) == 0); // nothing for discovery to peek at
+    snprintf(path, sizeof path, "%s/manifest.csv", dir);
+    CHECK_OK(tb_manifest_read(path, man));
+    CHECK(man->nerr == 0);
+    tb_status st = tb_discover(man, o, d);
+    if (st) tb_manifest_free(man);
+    CHECK_OK(st);
+    return 0;
+}
+
+// The true phase of a trial (truth.json "per_trial").
+static double rg_true_phase(const char *truth, const char *id)
+{
+    char pat[200];
+    snprintf(pat, sizeof pat, "\"trial\": \"%s\"", id);
+    const char *p = strstr(truth, pat);
+    return p ? tb_test_json_num(p, "phase_deg") : NAN;
+}
+
+// The hidden effect named, each fitted parameter within 3 SE of the truth
+// (a parameter the regime cannot fit, reported with SE NaN, is skipped).
+static int rg_check_effect(tb_effect_id e, const double *params, tb_synth_columns cols, unsigned long long seed)
+{
+    tb_synth_opts so = rg_opts(e, seed);
+    so.params_given = true;
+    memcpy(so.params, params, sizeof so.params);
+    so.columns = cols;
+    tb_discover_opts o = tb_discover_opts_default();
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL, name[64];
+    snprintf(name, sizeof name, "eff_%s_%d", tb_effect_name(e), (int)cols);
+    if (rg_discover(name, &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    free(truth);
+    const tb_candidate *ca = &d.cand[e];
+    fprintf(stderr, "  %s (%s columns): named %s, held-out %.2f -> %.2f mm, nuisances %d (phase %s, start %s)\n",
+            tb_effect_name(e), cols == TB_SYNTH_BODY ? "body" : "xy", tb_effect_name(d.effect),
+            1e3 * d.cand[0].heldout_rms_m, 1e3 * ca->heldout_rms_m, d.n_nuisances, d.nu_phase, d.nu_start);
+    int ok = d.effect == e && strcmp(d.nu_phase, "fitted") == 0 && d.n_nuisances == 4 * d.n_train;
+    for (int i = 0; i < ca->np; i++) {
+        if (isnan(ca->params_se[i])) continue;
+        fprintf(stderr, "  %s: fitted %.5g +- %.2g, truth %.5g (%.2f SE)\n", tb_effect_param_name(e, i), ca->params[i],
+                ca->params_se[i], tr.params[i], (ca->params[i] - tr.params[i]) / ca->params_se[i]);
+        if (!(fabs(ca->params[i] - tr.params[i]) <= 3 * ca->params_se[i])) ok = 0;
+    }
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(ok);
+    return 0;
+}
+
+// The discovery JSON names no extension: "extension" absent (before the
+// extension loop exists) or an empty array.
+static int rg_extension_empty(const tb_manifest *man, const tb_discovery *d)
+{
+    char *buf = NULL;
+    size_t len = 0;
+    FILE *f = open_memstream(&buf, &len);
+    if (!f) return 0;
+    tb_discovery_write_json(f, man, d);
+    fclose(f);
+    const char *p = strstr(buf, "\"extension\"");
+    int ok = 1;
+    if (p) {
+        p = strchr(p, ':');
+        while (p && (*++p == ' ' || *p == '\n')) {}
+        ok = p && p[0] == '[';
+        while (ok && (*++p == ' ' || *p == '\n')) {}
+        ok = ok && *p == ']';
+    }
+    free(buf);
+    return ok;
+}
+
+// --- tests ----------------------------------------------------------------------
+
+// A water current in real-shaped trials: named, with its velocity, from
+// positions only; the phase of every trial and the initial velocities are
+// nuisances fitted per trial.
+static int test_slow_regime_current_xy(void)
+{
+    const double p[2] = {0.012, -0.008};
+    return rg_check_effect(TB_EFFECT_CURRENT, p, TB_SYNTH_XY, 42);
+}
+
+// Nothing hidden, 2 % tracking glitches: `none` in at least 5 of 6 seeds,
+// and the glitches are discounted (issue 12 section 3, issue 13).
+static int test_slow_regime_none_glitches(void)
+{
+    const int nseeds = tb_test_san() ? 1 : 6;
+    int none = 0;
+    for (int s = 0; s < nseeds; s++) {
+        tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 300 + (unsigned long long)s);
+        so.npatterns = 4;
+        so.glitch_frac = 0.02;
+        tb_discover_opts o = tb_discover_opts_default();
+        tb_synth_truth tr;
+        tb_manifest man;
+        tb_discovery d;
+        char *truth = NULL, name[64];
+        snprintf(name, sizeof name, "none%d", s);
+        if (rg_discover(name, &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+        free(truth);
+        fprintf(stderr, "  seed %d: effect %s, %ld of %ld samples discounted, base RMS %.2f mm (noise %.2f mm)\n", 300 + s,
+                tb_effect_name(d.effect), d.robust_discounted, d.robust_samples, 1e3 * d.cand[0].rms_m, 1e3 * d.noise_m);
+        // 2 % glitches in runs of 1-3: about 1.5 % of the samples are displaced.
+        int ok = d.robust_discounted > 0.005 * d.robust_samples && d.robust_discounted < 0.04 * d.robust_samples;
+        none += d.effect == TB_EFFECT_NONE && rg_extension_empty(&man, &d);
+        tb_discovery_free(&d);
+        tb_manifest_free(&man);
+        CHECK(ok);
+    }
+    fprintf(stderr, "  none in %d of %d seeds\n", none, nseeds);
+    CHECK(none >= (nseeds == 6 ? 5 : nseeds));
+    return 0;
+}
+
+// The phase is recovered within 20 deg (and within 3 SE) on every trial of
+// at least 3 tail beats, at a tracking noise that determines it (0.5 mm);
+// its SE is reported per trial.
+static int test_slow_regime_phase_recovery(void)
+{
+    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 51);
+    so.npatterns = tb_test_san() ? 2 : 4;
+    so.noise_m = 0.5e-3;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.effects_mask = 1u << TB_EFFECT_CURRENT; // the base fit and its nuisances are what is tested
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL;
+    if (rg_discover("phase", &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    int ok = 1, nchecked = 0;
+    for (int i = 0; i < d.n_trials; i++) {
+        const tb_trial_residual *r = &d.trials[i];
+        const tb_trial *t = &man.trials[r->trial];
+        double beats = r->duration_s * t->freq_hz;
+        double truth_deg = rg_true_phase(truth, t->id);
+        double err = fmod(r->phase_deg - truth_deg + 540, 360) - 180;
+        fprintf(stderr, "  %s: phase %.1f +- %.1f deg, truth %.1f (error %.1f), %.1f beats\n", t->id, r->phase_deg,
+                r->phase_se_deg, truth_deg, err, beats);
+        if (!r->phase_fitted) ok = 0;
+        if (beats < 3) continue;
+        nchecked++;
+        if (!(fabs(err) < 20 && fabs(err) < 3 * r->phase_se_deg + 1e-9 && r->phase_identifiable)) ok = 0;
+    }
+    free(truth);
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(nchecked >= 4);
+    CHECK(ok);
+    return 0;
+}
+
+// Bad input: a window that ends after the trial names both times; a window
+// shorter than one beat without the phase is refused by synth; a track
+// shorter than one beat whose phase would have to be fitted is refused by
+// discovery.
+static int test_regime_bad_windows(void)
+{
+    char out[4096], dir[1100];
+    snprintf(dir, sizeof dir, "%s/bad", tb_test_tmpdir());
+    int rc = tb_test_capture(out, sizeof out, "'%s' synth --effect none --seed 1 --window 4-12:5 -o '%s' 2>&1", tb_test_bin(), dir);
+    fprintf(stderr, "  %s", out);
+    CHECK(rc == 1 && strstr(out, "17 s") && strstr(out, "15 s"));
+    rc = tb_test_capture(out, sizeof out, "'%s' synth --effect none --seed 1 --window 4:0.8 --no-phase -o '%s' 2>&1",
+                         tb_test_bin(), dir);
+    fprintf(stderr, "  %s", out);
+    CHECK(rc == 1 && strstr(out, "shorter than one tail beat"));
+    rc = tb_test_capture(out, sizeof out, "'%s' synth --effect none --seed 1 --window 4:5 --no-phase --patterns 2 --reps 1 --fps 60 "
+                         "-o '%s' 2>&1 && '%s' discover '%s/manifest.csv' --max-duration 0.9 2>&1", tb_test_bin(), dir,
+                         tb_test_bin(), dir);
+    fprintf(stderr, "  %s", out);
+    CHECK(rc == 1 && strstr(out, "shorter than one tail beat") && strstr(out, "phase"));
+    rc = tb_test_capture(out, sizeof out, "'%s' synth --effect none --seed 1 --columns vel -o '%s' 2>&1", tb_test_bin(), dir);
+    CHECK(rc == 2 && strstr(out, "--columns"));
+    return 0;
+}
