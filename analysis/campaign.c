@@ -214,6 +214,8 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
     tb_csv c;
     tb_status st = tb_csv_open(&c, path);
     if (st) return st;
+    const char *robot = tb_csv_meta(&c, "robot");
+    out->robot_unknown = robot && strncmp(robot, "unknown", 7) == 0;
     int col[10];
     if ((st = manifest_columns(&c, path, col))) { tb_csv_close(&c); return st; }
     char dir[4096];

@@ -14,6 +14,7 @@
 
 #include "discover_int.h"
 #include "edmd.h"
+#include "identifiability.h"
 #include "effects.h"
 #include "extend.h"
 #include "progress.h"
@@ -411,6 +412,46 @@ static void candidate_desc(const discovery_run *r, tb_effect_id e, dz_pdesc *d, 
     dz_desc_add_effect(e, d, np);
 }
 
+// A robot of unknown mass (identifiability.c): C_D, K_D, C_Lbeta, the tail's
+// depth and length, m2/m1 and J3/m1 fitted, the undetermined fixed at the
+// paper's values. The candidates and the extension then refit C_D, K_D,
+// C_Lbeta and d when all four are determined (else none), from the
+// identified robot: its mass ratios and tail length stay as identified.
+static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
+{
+    tb_discovery *out = r->out;
+    tb_candidate *cb = &out->cand[TB_EFFECT_NONE];
+    dz_pdesc dfree[DZ_MAXP];
+    int nfree;
+    dz_fit_result fr;
+    dz_progress_fit(&r->pg, "step 1", "base model (unknown robot)");
+    tb_status st = dz_fit_unknown_robot(&r->c, r->train, r->ntrain, base, r->o.max_iter, dfree, &nfree, &out->ident, &fr);
+    if (st) return st;
+    if (r->o.verbose) fprintf(stderr, "discover: unknown robot: %s\n", out->ident.summary);
+    r->nb = 4;
+    for (int i = 0; i < 4; i++) r->nb = out->ident.p[i].determined ? r->nb : 0;
+    if (nfree == 0) { // nothing determined: the paper's robot, scored
+        size_t ns;
+        if ((st = dz_score(&r->c, r->train, r->ntrain, base, &fr.rss, &ns, &fr.rho1))) return st;
+        fr.nobs = 2 * ns;
+        fr.n_eff = dz_n_eff(fr.nobs, fr.rho1, 3 * r->ntrain);
+        fr.iterations = 0;
+    }
+    dz_base_values(base, cb->base);
+    for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = out->ident.p[i].se;
+    cb->rss_m2 = fr.rss;
+    cb->rho1 = fr.rho1;
+    cb->n_eff = fr.n_eff;
+    cb->iterations = fr.iterations;
+    out->n_obs = fr.nobs;
+    snprintf(out->base_desc, sizeof out->base_desc,
+             "paper model (13)-(24), constant drag, lift (20); a robot of unknown mass: of C_D, K_D, C_Lbeta, the "
+             "tail's depth and length, m2/m1 and J3/m1, the %d the data determine fitted to the training trials, the "
+             "others at the paper's values (see identifiability)", nfree);
+    r->nominal = *base; // no second start from the paper's robot, which this one is not
+    return TB_OK;
+}
+
 // The base model: the paper's model with C_D, K_D, C_Lbeta (and the tail
 // depth) fitted to the training trials, or the robot's coefficients as given.
 static tb_status fit_base_model(discovery_run *r)
@@ -425,7 +466,9 @@ static tb_status fit_base_model(discovery_run *r)
     cb->effect = TB_EFFECT_NONE;
     cb->identifiable = true;
     tb_status st;
-    if (o->fit_base) {
+    if (o->fit_base && o->unknown_robot) {
+        if ((st = fit_unknown_robot(r, &base))) return st;
+    } else if (o->fit_base) {
         dz_pdesc d[DZ_MAXP];
         int np;
         candidate_desc(r, TB_EFFECT_NONE, d, &np);
@@ -452,7 +495,7 @@ static tb_status fit_base_model(discovery_run *r)
         snprintf(out->base_desc, sizeof out->base_desc, "paper model (13)-(24) with the robot's coefficients (not refitted)");
     }
     cb->fitted = true;
-    cb->k = r->nb + 1;
+    cb->k = (o->unknown_robot && o->fit_base ? dz_ident_nfitted(&out->ident) : r->nb) + 1;
     r->fitted[TB_EFFECT_NONE] = base;
     if (o->verbose)
         fprintf(stderr, "discover: base model: RMS %.2f mm (noise %.2f mm), C_D %.4g K_D %.4g C_Lb %.4g (%.1f s)\n",
@@ -982,6 +1025,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     json_verdicts(&j, d);
     json_base_model(&j, d);
     dz_yardstick_json(&j, &d->yardstick);
+    dz_identifiability_json(&j, &d->ident);
     json_data(&j, d);
     json_trials(&j, man, d);
     tb_json_end(&j, '}');

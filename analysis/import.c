@@ -205,6 +205,8 @@ tb_status tb_import_tanlab(const char *dir, const char *manifest, const tb_impor
     if (st == TB_OK) st = tb_out_open(&mf, manifest);
     if (st == TB_OK) {
         fprintf(mf.f, "# synthetic: false\n# source: %s (Tan lab robotic fish; see its README)\n", src);
+        // Not the paper's robot (it swims about 4 times faster): discover identifies its mass ratios.
+        fprintf(mf.f, "# robot: unknown (masses, added masses and inertia not given by the source)\n");
         fprintf(mf.f, "trial,bias_deg,amp_deg,freq_hz,phase_deg,t_start,source,group,kind\n");
     }
     double sum_dur = 0, sum_speed = 0;

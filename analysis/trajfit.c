@@ -34,6 +34,15 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
     rb.kd_kgm2 = p->kd;
     rb.cl_beta = p->cl;
     rb.tail_depth_m = p->tail_d;
+    // Unknown mass: the surge mass stays, the others follow the fitted ratios.
+    const double m1 = rb.mass_kg + rb.added_mass_x_kg;
+    if (p->m2_m1 > 0) rb.added_mass_y_kg = p->m2_m1 * m1 - rb.mass_kg;
+    if (p->j3_m1 > 0) { // body and added inertia keep the robot's proportion
+        double f = p->j3_m1 * m1 / (rb.inertia_kgm2 + rb.added_inertia_kgm2);
+        rb.inertia_kgm2 *= f;
+        rb.added_inertia_kgm2 *= f;
+    }
+    if (p->tail_l > 0) rb.tail_length_m = p->tail_l;
     tb_model_opts o = tb_model_opts_default();
     o.fx = p->fx;
     // The track is simulated in the water's frame; the current's drift is
@@ -251,12 +260,24 @@ typedef struct fitctx {
     double step;
 } fitctx;
 
+double dz_param_upper(size_t off)
+{
+    if (off == offsetof(dz_params, tail_d) || off == offsetof(dz_params, tail_l)) return 0.2;
+    if (off == offsetof(dz_params, m2_m1)) return 2.5;
+    if (off == offsetof(dz_params, j3_m1)) return 1e-2;
+    return INFINITY;
+}
+
 static double *slot(dz_params *p, const dz_pdesc *d) { return (double *)((char *)p + d->off); }
 
 static double natural(const dz_pdesc *d, double x)
 {
     double v = x * d->scale;
-    return v < d->lo ? 2 * d->lo - v : v;
+    const double hi = dz_param_upper(d->off);
+    if (!(isfinite(hi) && hi > d->lo)) return v < d->lo ? 2 * d->lo - v : v;
+    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w); // reflections at both bounds: a triangle wave
+    if (q < 0) q += w;
+    return d->lo + (q <= w / 2 ? q : w - q);
 }
 
 static void set_params(const fitctx *f, const double *x, dz_params *p)
@@ -386,6 +407,9 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     gsl_multifit_nlinear_covar(J, 1e-12, cov);
     double dof = (double)f.ntot - np - 3.0 * nidx;
     double s2 = rss / dof * ((double)f.ntot / r->n_eff);
+    r->s2 = s2;
+    for (int i = 0; i < np; i++)
+        for (int k = 0; k < np; k++) r->jtj[i * np + k] = gsl_matrix_get(JtJ, (size_t)i, (size_t)k);
     for (int i = 0; i < np; i++) {
         r->value[i] = natural(&d[i], xx[i]);
         double ci = gsl_matrix_get(cov, (size_t)i, (size_t)i);

@@ -16,6 +16,12 @@
 typedef struct dz_params {
     double cd, kd, cl;   // C_D, K_D (kg m^2), C_Lbeta (1/rad)
     double tail_d;       // tail depth (m): sets the tail's virtual mass
+    // A robot of unknown mass (0: the robot's own values). The surge mass
+    // m1 = m_b + m_ax stays the robot's (the overall mass scale is not
+    // identifiable with free force coefficients); these set the others.
+    double m2_m1;        // sway/surge added-mass ratio (m_b + m_ay)/(m_b + m_ax)
+    double j3_m1;        // yaw inertia relative to the surge mass (J_bz + J_az)/(m_b + m_ax) (m^2)
+    double tail_l;       // tail length L (m)
     tb_effects fx;
 } dz_params;
 
@@ -74,14 +80,21 @@ void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, c
 void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs);
 
 // A free parameter: a double inside dz_params, fitted as x = value / scale,
-// reflected at `lo` (value = 2 lo - v below it) to keep it physical.
+// reflected at `lo` (value = 2 lo - v below it) and at the field's physical
+// upper bound, if it has one (dz_param_upper), to keep it physical.
 typedef struct dz_pdesc {
     const char *name;
     size_t off;
     double scale, lo;
 } dz_pdesc;
 
-#define DZ_MAXP 8
+// Physical upper bound of the dz_params field at offset `off`, +inf when it
+// has none: tail depth 0.2 m, m2/m1 2.5 (a slender body's sway added mass is
+// at most its displaced mass again), J3/m1 0.01 m^2 (a body up to about 30 cm),
+// tail length 0.2 m.
+double dz_param_upper(size_t off);
+
+#define DZ_MAXP 10
 
 typedef struct dz_fit_result {
     int np;
@@ -92,6 +105,8 @@ typedef struct dz_fit_result {
     int iterations;
     bool converged;
     int status;
+    double jtj[DZ_MAXP * DZ_MAXP]; // J^T J at the solution, in the scaled coordinates x (np x np)
+    double s2;           // residual variance behind the SEs (m^2, inflated by nobs / n_eff)
 } dz_fit_result;
 
 // Fits the parameters `d` (np of them) on the trials `idx` (nidx), starting

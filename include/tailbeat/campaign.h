@@ -34,6 +34,7 @@ typedef struct tb_manifest {
     char path[4096];
     size_t n;
     tb_trial *trials;
+    bool robot_unknown;    ///< metadata line `# robot: unknown`: the robot's masses are not known
     int nerr;              ///< rows skipped (each with its reason in errors)
     char **errors;         ///< "manifest.csv:7: trial 'b20r3': source 'x.mp4' not found"
 } tb_manifest;

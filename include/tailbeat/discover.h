@@ -76,6 +76,10 @@ typedef struct tb_discover_opts {
     bool fit_base;             ///< fit C_D, K_D, C_Lbeta (default true)
     bool fit_tail_depth;       ///< also fit the tail depth d, i.e. the tail's virtual mass pi/4 rho d^2, for a robot
                                ///< whose masses are not known (default false)
+    bool unknown_robot;        ///< a robot of unknown mass: fit C_D, K_D, C_Lbeta, the tail's depth and length, the
+                               ///< sway/surge mass ratio and yaw inertia per mass within physical bounds, analyse
+                               ///< their identifiability and fix the undetermined at the paper's values (default
+                               ///< false; set by a manifest marked `# robot: unknown`)
     tb_holdout_mode holdout;
     char split[2048];          ///< TB_HOLDOUT_SPLIT: comma-separated trial ids or group names
     double alpha;              ///< family-wise significance level over the candidates (default 0.01)
@@ -152,6 +156,29 @@ typedef struct tb_yardstick {
     char description[600];
 } tb_yardstick;
 
+#define TB_IDENT_MAXP 10
+
+/// One base parameter of a robot of unknown mass, and what the data say of it.
+typedef struct tb_ident_param {
+    char name[24];             ///< cd, kd, cl_beta, tail_depth, m2_m1, j3_m1, tail_length
+    double value, se;          ///< fitted value (or the paper's, when fixed) and its SE (0: fixed)
+    double paper;              ///< the paper's robot (Table 1)
+    double rel_se;             ///< relative SE from the Fisher information of the full fit
+    bool determined;           ///< rel_se < 50 % once the undetermined ones are fixed
+    bool at_bound;             ///< the fit ended on a physical bound (its SE then understates the doubt)
+    char treatment[16];        ///< "fitted" or "fixed" (at the paper's value)
+} tb_ident_param;
+
+/// Identifiability of the base model's physical parameters (unknown robot).
+typedef struct tb_identifiability {
+    bool done;                 ///< the unknown-robot identification ran
+    int np;
+    tb_ident_param p[TB_IDENT_MAXP];
+    double sv[TB_IDENT_MAXP];  ///< singular values of the Fisher information in relative units, largest first
+    double weakest[TB_IDENT_MAXP]; ///< singular vector of the smallest singular value (relative units)
+    char summary[1024];
+} tb_identifiability;
+
 /// Kind of an extension step.
 typedef enum tb_step_kind {
     TB_STEP_EFFECT,            ///< a listed effect
@@ -210,6 +237,7 @@ typedef struct tb_discovery {
     double elapsed_s;
     long simulations;
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
+    tb_identifiability ident;  ///< unknown-robot identification (done false otherwise)
 } tb_discovery;
 
 /// Runs discovery on the manifest's trajectory trials (video sources are an

@@ -15,7 +15,7 @@
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
-       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB };
+       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN };
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -37,6 +37,10 @@ static const char DISCOVER_HELP[] =
     "  --no-fit-base       keep C_D, K_D, C_Lbeta at the robot's values\n"
     "  --fit-tail-depth    also fit the tail depth (the tail's virtual mass, hence the\n"
     "                      thrust per unit body mass) for a robot whose masses are unknown\n"
+    "  --unknown-robot     a robot of unknown mass: also fit the tail length, sway/surge mass\n"
+    "                      ratio and yaw inertia per mass, analyse which parameters the data\n"
+    "                      determine and fix the others at the paper's values (the default\n"
+    "                      for a manifest marked '# robot: unknown', as tailbeat import writes)\n"
     "  --effects LIST      candidates to try (comma-separated; default all)\n"
     "  --alpha A           family-wise significance level (default 0.01)\n"
     "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
@@ -123,6 +127,7 @@ static void print_text(FILE *f, const tb_discovery *d)
     else
         fprintf(f, "edmd         %s\n", d->yardstick.description);
     print_extension(f, d);
+    if (d->ident.done) fprintf(f, "\nunknown robot: %s\n", d->ident.summary);
     fprintf(f, "\n%s\n", d->signature);
 }
 
@@ -140,10 +145,12 @@ int tb_cmd_discover(int argc, char **argv)
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
         {"check-subset", required_argument, 0, O_CHECKSUB},
+        {"unknown-robot", no_argument, 0, O_UNKNOWN},
         {0, 0, 0, 0},
     };
     tb_discover_opts o = tb_discover_opts_default();
     bool json = false, quiet = false;
+    bool base_flag = false; // the user said how to treat the robot's coefficients
     const char *outpath = NULL, *table = NULL;
     long lv;
     int c;
@@ -167,10 +174,12 @@ int tb_cmd_discover(int argc, char **argv)
         case O_ROBOT: {
             tb_status st = tb_robot_load(optarg, &o.robot);
             if (st) return tb_report_error(cmd, st);
+            base_flag = true;
             break;
         }
-        case O_NOBASE: o.fit_base = false; break;
-        case O_FITTAIL: o.fit_tail_depth = true; break;
+        case O_NOBASE: o.fit_base = false; base_flag = true; break;
+        case O_FITTAIL: o.fit_tail_depth = true; base_flag = true; break;
+        case O_UNKNOWN: o.unknown_robot = true; break;
         case O_ALPHA:
             if (!tb_arg_double(cmd, "--alpha", optarg, &o.alpha)) return TB_EXIT_USAGE;
             if (!(o.alpha > 0 && o.alpha < 1)) return tb_usage_error(cmd, "--alpha must be in (0, 1), got %g", o.alpha);
@@ -208,6 +217,9 @@ int tb_cmd_discover(int argc, char **argv)
     tb_status st = tb_manifest_read(argv[optind], &man);
     if (st) return tb_report_error(cmd, st);
     for (int i = 0; i < man.nerr; i++) fprintf(stderr, "tailbeat %s: %s\n", cmd, man.errors[i]);
+    // A manifest marked `# robot: unknown` switches the unknown-robot fit on,
+    // unless the user said how to treat the robot (--robot, --no-fit-base, --fit-tail-depth).
+    if (man.robot_unknown && !base_flag) o.unknown_robot = true;
     tb_discovery d;
     st = tb_discover(&man, &o, &d);
     if (st) {

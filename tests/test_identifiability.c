@@ -1,0 +1,126 @@
+// Identification of a robot of unknown mass: a SYNTHETIC campaign made by a
+// robot whose mass ratios, inertia and tail differ from the paper's (its INI
+// is written here and never given to discover, which starts from the paper's
+// robot) must give the determined parameters within 3 SE of the truth, and a
+// campaign of one pattern (one frequency, one amplitude, one bias) must leave
+// a combination undetermined and say so.
+#include "harness.h"
+
+// The robot that made the campaign: the paper's with other added masses and tail.
+static const char ID_ROBOT_INI[] = "[body]\nadded_mass_y = 0.40\nadded_inertia = 3.0e-4\n[tail]\nlength = 0.06\ndepth = 0.03\n";
+
+static char *id_slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *buf = malloc((size_t)n + 1);
+    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
+    if (buf) buf[n] = '\0';
+    fclose(f);
+    return buf;
+}
+
+// The identifiability entry of parameter `name`: value, se, determined.
+static int id_param(const char *json, const char *name, double *v, double *se, int *determined)
+{
+    char pat[64];
+    snprintf(pat, sizeof pat, "\"name\": \"%s\"", name);
+    const char *p = strstr(json, pat);
+    if (!p) return 1;
+    *v = tb_test_json_num(p, "value");
+    *se = tb_test_json_num(p, "se");
+    const char *d = strstr(p, "\"determined\":");
+    if (!d) return 1;
+    *determined = strncmp(d + 13, " true", 5) == 0 || strncmp(d + 13, "true", 4) == 0;
+    return 0;
+}
+
+// synth with the other robot, then discover --unknown-robot (one cheap candidate).
+static char *id_run(const char *name, const char *synth_args, char *truth, size_t cap)
+{
+    const char *dir = tb_test_tmpdir();
+    char camp[1024], ini[1100], res[1100];
+    snprintf(camp, sizeof camp, "%s/ident_%s", dir, name);
+    snprintf(ini, sizeof ini, "%s/ident_%s_robot.ini", dir, name);
+    snprintf(res, sizeof res, "%s/result.json", camp);
+    FILE *f = fopen(ini, "w");
+    if (!f) return NULL;
+    fputs(ID_ROBOT_INI, f);
+    fclose(f);
+    if (tb_test_sh("'%s' synth --effect none %s --robot '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), synth_args, ini,
+                   camp) != 0)
+        return NULL;
+    char tp[1100], hidden[1200];
+    snprintf(tp, sizeof tp, "%s/truth.json", camp);
+    snprintf(hidden, sizeof hidden, "%s/ident_%s_truth.json", dir, name);
+    if (rename(tp, hidden) != 0) return NULL; // discover never sees the truth
+    char *t = id_slurp(hidden);
+    snprintf(truth, cap, "%s", t ? t : "");
+    free(t);
+    if (tb_test_sh("'%s' discover '%s/manifest.csv' --unknown-robot --effects current --json -o '%s'", tb_test_bin(), camp,
+                   res) != 0)
+        return NULL;
+    return id_slurp(res);
+}
+
+static int test_slow_identify_unknown_robot_mass_ratios(void)
+{
+    char truth[4096];
+    char *json = id_run("rich", "--seed 7 --patterns 6 --reps 2 --duration 10", truth, sizeof truth);
+    CHECK(json);
+    tb_robot paper = tb_robot_default(); // the INI changes added_mass_y, added_inertia, tail length and depth
+    double m1 = paper.mass_kg + paper.added_mass_x_kg;
+    const char *base = strstr(truth, "\"base\"");
+    CHECK(base);
+    struct { const char *name; double truth; } want[] = {
+        {"cd", tb_test_json_num(base, "cd")},
+        {"kd", tb_test_json_num(base, "kd")},
+        {"cl_beta", tb_test_json_num(base, "cl_beta")},
+        {"tail_depth", 0.03},
+        {"m2_m1", (paper.mass_kg + 0.40) / m1},
+        {"j3_m1", (paper.inertia_kgm2 + 3.0e-4) / m1},
+        {"tail_length", 0.06},
+    };
+    int ndet = 0, ok = 1;
+    for (size_t i = 0; i < sizeof want / sizeof want[0]; i++) {
+        double v, se;
+        int det;
+        if (id_param(json, want[i].name, &v, &se, &det)) { ok = 0; break; }
+        fprintf(stderr, "  %-11s fitted %.5g +- %.2g, truth %.5g (%.2f SE)%s\n", want[i].name, v, se, want[i].truth,
+                (v - want[i].truth) / se, det ? "" : ", not determined");
+        if (det) {
+            ndet++;
+            if (!(fabs(v - want[i].truth) <= 3 * se)) ok = 0;
+        }
+    }
+    free(json);
+    CHECK(ok);
+    CHECK(ndet >= 5); // a rich campaign (both turns, three frequencies) determines most of them
+    return 0;
+}
+
+static int test_slow_identify_single_pattern_undetermined(void)
+{
+    char truth[4096];
+    char *json = id_run("single", "--seed 8 --patterns 1 --reps 3 --duration 10", truth, sizeof truth);
+    CHECK(json);
+    const char *names[] = {"cd", "kd", "cl_beta", "tail_depth", "m2_m1", "j3_m1", "tail_length"};
+    int nfixed = 0;
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
+        double v, se;
+        int det;
+        CHECK(id_param(json, names[i], &v, &se, &det) == 0);
+        nfixed += !det;
+        if (!det) CHECK(se == 0); // fixed, at the paper's value
+    }
+    const char *s = strstr(json, "\"summary\"");
+    fprintf(stderr, "  one pattern: %d of 7 not determined\n", nfixed);
+    int says = s && strstr(s, "not determined") != NULL;
+    free(json);
+    CHECK(nfixed >= 1);
+    CHECK(says);
+    return 0;
+}
