@@ -56,3 +56,47 @@ void bench_discover(void)
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     if (system(cmd) != 0) printf("discovery bench: could not remove %s\n", dir);
 }
+
+// The 72 real Tan-lab trials as a user runs them (`tailbeat import tanlab`,
+// then `tailbeat discover MANIFEST` with no flags: the manifest's unknown-robot
+// mark switches the identification on), 2 threads. Target: 120 s.
+void bench_discover_real_tanlab(void)
+{
+    const char *env = getenv("TB_SHARED");
+    char src[1024], dir[] = "/tmp/tailbeat-bench-real.XXXXXX", path[300];
+    snprintf(src, sizeof src, "%s/real/tanlab-koopman/trainingData", env ? env : "../shared");
+    if (access(src, R_OK) != 0) {
+        printf("discovery, real Tan-lab trials: skipped (%s not found)\n", src);
+        return;
+    }
+    if (!mkdtemp(dir)) {
+        printf("discovery bench (real): cannot create a temporary folder\n");
+        return;
+    }
+    snprintf(path, sizeof path, "%s/manifest.csv", dir);
+    tb_manifest man;
+    tb_discovery d;
+    tb_status st = tb_import_tanlab(src, path, NULL, NULL);
+    if (st == TB_OK) st = tb_manifest_read(path, &man);
+    if (st) {
+        printf("discovery bench (real): %s\n", tb_last_error());
+        return;
+    }
+    tb_discover_opts o = tb_discover_opts_default();
+    o.threads = 2;
+    o.unknown_robot = man.robot_unknown;
+    double t0 = bench_discover_now();
+    st = tb_discover(&man, &o, &d);
+    double t1 = bench_discover_now();
+    if (st) printf("discovery bench (real): %s\n", tb_last_error());
+    else
+        printf("discovery, %d real Tan-lab trials (unknown robot, %ld simulations, 2 threads): %.1f s (target < 120 s); "
+               "named %s, held-out %.2f -> %.2f mm, EDMD yardstick %.2f mm\n",
+               d.n_trials, d.simulations, t1 - t0, tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m,
+               1e3 * d.cand[d.effect].heldout_rms_m, 1e3 * d.yardstick.heldout_rms_m);
+    if (st == TB_OK) tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    if (system(cmd) != 0) printf("discovery bench (real): could not remove %s\n", dir);
+}

@@ -1,0 +1,71 @@
+// The real robot end to end, as a user runs it: `tailbeat import tanlab` on
+// ../shared/real/tanlab-koopman (all 72 trials), then `tailbeat discover
+// MANIFEST --json` with no flags. The manifest's `# robot: unknown` mark must
+// switch the unknown-robot identification on, and the physics must beat the
+// data-driven EDMD yardstick on the held-out trials.
+//
+// What is asserted is what is achieved, not the issue's goal: the goal of
+// issue 12 is a held-out error of at most 12 mm for the extended model; today
+// (unknown-robot base fit, no per-trial phase) the extended model reaches
+// about 22.6 mm against the yardstick's 29.9 mm and the former 23.8 mm, so the
+// test requires below the yardstick and below the former 23.8 mm, and prints
+// the distance to 12 mm.
+#include <sys/stat.h>
+
+#include "harness.h"
+
+static char *rr_slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *buf = malloc((size_t)n + 1);
+    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
+    if (buf) buf[n] = '\0';
+    fclose(f);
+    return buf;
+}
+
+static double rr_in(const char *json, const char *obj, const char *key)
+{
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\"", obj);
+    const char *p = strstr(json, pat);
+    return p ? tb_test_json_num(p + strlen(pat), key) : NAN;
+}
+
+static int test_slow_realrobot_tanlab_no_flags(void)
+{
+    if (tb_test_san()) SKIP("the 72 real trials take minutes under the sanitizers");
+    const char *sh = tb_test_shared();
+    char root[1200];
+    snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
+    struct stat sb;
+    if (!sh || stat(root, &sb) != 0) SKIP("../shared/real/tanlab-koopman/trainingData not found");
+    const char *dir = tb_test_tmpdir();
+    char man[1300], res[1300];
+    snprintf(man, sizeof man, "%s/realrobot/manifest.csv", dir);
+    snprintf(res, sizeof res, "%s/realrobot/result.json", dir);
+    CHECK(tb_test_sh("'%s' import tanlab '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), root, man) == 0);
+    char *text = rr_slurp(man);
+    CHECK(text);
+    int marked = strstr(text, "# robot: unknown") != NULL;
+    free(text);
+    CHECK(marked);
+    CHECK(tb_test_sh("'%s' discover '%s' --json -o '%s'", tb_test_bin(), man, res) == 0);
+    char *json = rr_slurp(res);
+    CHECK(json);
+    double before = rr_in(json, "gain", "heldout_rms_before"), after = rr_in(json, "gain", "heldout_rms_after");
+    double edmd = rr_in(json, "yardstick", "heldout_rms_m");
+    const char *id = strstr(json, "\"identifiability\"");
+    const char *fitted = id ? strstr(id, "\"treatment\": \"fitted\"") : NULL;
+    fprintf(stderr, "  72 real trials: held-out base %.1f mm, extended %.1f mm, EDMD yardstick %.1f mm; "
+                    "issue target 12 mm (%s by %.1f mm)\n", 1e3 * before, 1e3 * after, 1e3 * edmd,
+            after <= 0.012 ? "met" : "missed", 1e3 * fabs(after - 0.012));
+    int ok = id && fitted && isfinite(edmd) && after < edmd && after < 0.0238 && after <= before + 1e-12;
+    free(json);
+    CHECK(ok);
+    return 0;
+}
