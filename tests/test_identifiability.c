@@ -69,7 +69,9 @@ static char *id_run(const char *name, const char *synth_args, char *truth, size_
 static int test_slow_identify_unknown_robot_mass_ratios(void)
 {
     char truth[4096];
-    char *json = id_run("rich", "--seed 7 --patterns 6 --reps 2 --duration 10", truth, sizeof truth);
+    // Shorter trials under the sanitizers (the design still determines them).
+    char *json = id_run("rich", tb_test_san() ? "--seed 7 --patterns 6 --reps 2 --duration 6"
+                                              : "--seed 7 --patterns 6 --reps 2 --duration 10", truth, sizeof truth);
     CHECK(json);
     tb_robot paper = tb_robot_default(); // the INI changes added_mass_y, added_inertia, tail length and depth
     double m1 = paper.mass_kg + paper.added_mass_x_kg;
@@ -105,7 +107,8 @@ static int test_slow_identify_unknown_robot_mass_ratios(void)
 static int test_slow_identify_single_pattern_undetermined(void)
 {
     char truth[4096];
-    char *json = id_run("single", "--seed 8 --patterns 1 --reps 3 --duration 10", truth, sizeof truth);
+    char *json = id_run("single", tb_test_san() ? "--seed 8 --patterns 1 --reps 3 --duration 6"
+                                                : "--seed 8 --patterns 1 --reps 3 --duration 10", truth, sizeof truth);
     CHECK(json);
     const char *names[] = {"cd", "kd", "cl_beta", "tail_depth", "m2_m1", "j3_m1", "tail_length"};
     int nfixed = 0;
