@@ -10,7 +10,9 @@
 #include "trajfit.h"
 
 #include <gsl/gsl_blas.h>
+#include <gsl/gsl_linalg.h>
 #include <gsl/gsl_matrix.h>
+#include <gsl/gsl_permutation.h>
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 #include <math.h>
@@ -35,6 +37,15 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
     rb.kd_kgm2 = p->kd;
     rb.cl_beta = p->cl;
     rb.tail_depth_m = p->tail_d;
+    // Unknown mass: the surge mass stays, the others follow the fitted ratios.
+    const double m1 = rb.mass_kg + rb.added_mass_x_kg;
+    if (p->m2_m1 > 0) rb.added_mass_y_kg = p->m2_m1 * m1 - rb.mass_kg;
+    if (p->j3_m1 > 0) { // body and added inertia keep the robot's proportion
+        double f = p->j3_m1 * m1 / (rb.inertia_kgm2 + rb.added_inertia_kgm2);
+        rb.inertia_kgm2 *= f;
+        rb.added_inertia_kgm2 *= f;
+    }
+    if (p->tail_l > 0) rb.tail_length_m = p->tail_l;
     tb_model_opts o = tb_model_opts_default();
     o.fx = p->fx;
     // The track is simulated in the water's frame; the current's drift is
@@ -288,12 +299,24 @@ typedef struct fitctx {
     double step;
 } fitctx;
 
+double dz_param_upper(size_t off)
+{
+    if (off == offsetof(dz_params, tail_d) || off == offsetof(dz_params, tail_l)) return 0.2;
+    if (off == offsetof(dz_params, m2_m1)) return 2.5;
+    if (off == offsetof(dz_params, j3_m1)) return 1e-2;
+    return INFINITY;
+}
+
 static double *slot(dz_params *p, const dz_pdesc *d) { return (double *)((char *)p + d->off); }
 
 static double natural(const dz_pdesc *d, double x)
 {
     double v = x * d->scale;
-    return v < d->lo ? 2 * d->lo - v : v;
+    const double hi = dz_param_upper(d->off);
+    if (!(isfinite(hi) && hi > d->lo)) return v < d->lo ? 2 * d->lo - v : v;
+    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w); // reflections at both bounds: a triangle wave
+    if (q < 0) q += w;
+    return d->lo + (q <= w / 2 ? q : w - q);
 }
 
 // Parameter set s at x: globals into sets[s], nuisances into its own array.
@@ -446,6 +469,35 @@ static int fitctx_init(fitctx *f)
 }
 
 // Residual statistics and SEs at the solution.
+// Fisher information (J^T J, scaled coordinates) of the np global
+// parameters with the nuisances profiled out: the inverse of the globals'
+// block of the covariance (the Schur complement of the nuisance block). With
+// no nuisances, or a singular block, the globals' block of J^T J.
+static void global_fisher(const gsl_matrix *cov, const gsl_matrix *JtJ, int np, double *out)
+{
+    for (int i = 0; i < np; i++)
+        for (int k = 0; k < np; k++) out[i * np + k] = gsl_matrix_get(JtJ, (size_t)i, (size_t)k);
+    if (np == 0 || cov->size1 == (size_t)np) return;
+    gsl_matrix *b = gsl_matrix_alloc((size_t)np, (size_t)np), *inv = gsl_matrix_alloc((size_t)np, (size_t)np);
+    gsl_permutation *perm = gsl_permutation_alloc((size_t)np);
+    int sign = 0;
+    if (b && inv && perm) {
+        gsl_matrix_const_view g = gsl_matrix_const_submatrix(cov, 0, 0, (size_t)np, (size_t)np);
+        gsl_matrix_memcpy(b, &g.matrix);
+        if (gsl_linalg_LU_decomp(b, perm, &sign) == GSL_SUCCESS && fabs(gsl_linalg_LU_det(b, sign)) > 0 &&
+            gsl_linalg_LU_invert(b, perm, inv) == GSL_SUCCESS) {
+            bool finite = true;
+            for (size_t k = 0; k < inv->size1 * inv->size2 && finite; k++) finite = isfinite(inv->data[k]);
+            if (finite)
+                for (int i = 0; i < np; i++)
+                    for (int k = 0; k < np; k++) out[i * np + k] = gsl_matrix_get(inv, (size_t)i, (size_t)k);
+        }
+    }
+    gsl_permutation_free(perm);
+    gsl_matrix_free(inv);
+    gsl_matrix_free(b);
+}
+
 static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, dz_params *p,
                       dz_fit_result *r)
 {
@@ -468,6 +520,8 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
     gsl_multifit_nlinear_covar(J, 1e-12, cov);
     double dof = (double)f->ntot - nx - 3.0 * f->nidx;
     double s2 = rss / dof * ((double)f->ntot / r->n_eff);
+    r->s2 = s2;
+    global_fisher(cov, JtJ, f->np, r->jtj);
     for (int i = 0; i < nx; i++) {
         double ci = gsl_matrix_get(cov, (size_t)i, (size_t)i);
         double se = ci > 0 && isfinite(ci) ? sqrt(s2 * ci) : INFINITY;
