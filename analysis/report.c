@@ -134,6 +134,19 @@ __attribute__((format(printf, 2, 3))) static void note_missing(rp_page *pg, cons
     va_end(ap);
 }
 
+// The output directory escaped for the missing-file notes (they hold markup).
+static const char *outdir_html(const rp_page *pg, char *buf, size_t cap)
+{
+    size_t n = 0;
+    for (const char *p = pg->outdir; *p && n + 7 < cap; p++) {
+        const char *e = *p == '<' ? "&lt;" : *p == '>' ? "&gt;" : *p == '&' ? "&amp;" : *p == '"' ? "&quot;" : NULL;
+        if (e) { memcpy(buf + n, e, strlen(e)); n += strlen(e); }
+        else buf[n++] = *p;
+    }
+    buf[n] = '\0';
+    return buf;
+}
+
 static const char *const TRIAL_COLS[RT_NCOL] = {
     "trial", "group", "kind", "bias_deg", "amp_deg", "freq_hz", "status", "message", "radius_m", "radius_se_m", "period_s",
     "period_se_s", "revolutions", "speed_mps", "warning", "steady", "straight", "traj", "overlay", "duration_s"};
@@ -145,8 +158,9 @@ static tb_status load_trials(rp_page *pg)
     tb_csv c;
     if (tb_csv_open(&c, path)) {
         tb_clear_error();
-        note_missing(pg, "%s/trials.csv (the per-trial table, written by <code>tailbeat batch MANIFEST -o %s</code>)",
-                     pg->outdir, pg->outdir);
+        char od[700];
+        outdir_html(pg, od, sizeof od);
+        note_missing(pg, "%s/trials.csv (the per-trial table, written by <code>tailbeat batch MANIFEST -o %s</code>)", od, od);
         return TB_OK;
     }
     int col[RT_NCOL], cap = 0;
@@ -183,8 +197,9 @@ static tb_status load_summary_compare(rp_page *pg)
     snprintf(path, sizeof path, "%s/summary.csv", pg->outdir);
     struct stat sb;
     if (stat(path, &sb) != 0) {
-        note_missing(pg, "%s/summary.csv (the per-pattern summary, written by <code>tailbeat batch MANIFEST -o %s</code>)",
-                     pg->outdir, pg->outdir);
+        char od[700];
+        outdir_html(pg, od, sizeof od);
+        note_missing(pg, "%s/summary.csv (the per-pattern summary, written by <code>tailbeat batch MANIFEST -o %s</code>)", od, od);
         snprintf(pg->cmp_err, sizeof pg->cmp_err, "there is no measured summary (summary.csv)");
         return TB_OK;
     }
@@ -213,8 +228,10 @@ static void load_discovery(rp_page *pg)
     snprintf(path, sizeof path, "%s/discover/discover.json", pg->outdir);
     char *js = rp_slurp(path, NULL);
     if (!js) {
+        char od[700];
+        outdir_html(pg, od, sizeof od);
         note_missing(pg, "%s/discover/discover.json (what the model gets wrong, written by <code>tailbeat discover "
-                         "MANIFEST --json --plot %s/discover -o OUTDIR/discover/discover.json</code>)", pg->outdir, pg->outdir);
+                         "MANIFEST --json --plot %s/discover -o %s/discover/discover.json</code>)", od, od, od);
         snprintf(pg->disc_err, sizeof pg->disc_err, "discovery was not run on this batch");
         return;
     }
@@ -298,7 +315,7 @@ static void missing_box(rp_page *pg)
 {
     if (!pg->nmissing) return;
     fputs("<div class=\"missing\"><p>This directory lacks:</p><ul>", pg->f);
-    // the texts hold markup (<code>) and escaped paths, written by note_missing
+    // the texts hold markup (<code>) and escaped paths (outdir_html)
     for (int k = 0; k < pg->nmissing; k++) fprintf(pg->f, "<li>%s</li>", pg->missing[k]);
     fputs("</ul><p>The sections that need them say so; the rest is shown.</p></div>\n", pg->f);
 }

@@ -49,7 +49,7 @@ typedef struct rp_page {
     tb_jv disc;                  // discover.json
     char disc_err[600];          // why discovery is not shown ("" when it is)
     int nmissing;
-    char missing[RP_MAX_MISSING][700]; // "file: what makes it"
+    char missing[RP_MAX_MISSING][2400]; // "file: what makes it"
 } rp_page;
 
 // report.c: HTML pieces

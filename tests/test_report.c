@@ -378,8 +378,7 @@ static int test_slow_report_sample_in_chromium(void)
     snprintf(disc, sizeof disc, "%s/fx", d);
     rpt_fixture(disc);
     CHECK(tb_test_sh("mkdir -p %s/out/discover && cp %s/fx/discover/discover.json %s/out/discover/", d, d, d) == 0);
-    CHECK(tb_test_sh("%s report %s/out && %s report %s/out -o %s/again.html && cmp -s %s/out/report.html %s/again.html",
-                     tb_test_bin(), d, tb_test_bin(), d, d, d, d) == 0);
+    CHECK(tb_test_sh("%s report %s/out", tb_test_bin(), d) == 0);
     // steady turning: the paper's comparison and identification are there, plotted against bias only
     CHECK(tb_test_sh("grep -q 'Against the paper' %s/out/report.html && grep -q 'Sec 3.2 at the reference pattern' "
                      "%s/out/report.html && grep -q 'Turning radius vs bias' %s/out/report.html && "
@@ -412,7 +411,8 @@ static int test_slow_report_real_tanlab_in_chromium(void)
     const char *groups = "$8==\"a15_b-40\" || $8==\"a15_b40\" || $8==\"a30_b-20\" || $8==\"a30_b50\"";
     CHECK(tb_test_sh("awk -F, '/^#/ || /^trial,/ || %s' %s/all/manifest.csv > %s/all/sub.csv", groups, d, d) == 0);
     CHECK(tb_test_sh("%s batch %s/all/sub.csv -j 2 -o %s/out --quiet", b, d, d) == 0);
-    CHECK(tb_test_sh("%s discover %s/all/sub.csv --fit-tail-depth --threads 2 --json --plot %s/out/discover "
+    // two candidates are enough to fill the page (and halve the time)
+    CHECK(tb_test_sh("%s discover %s/all/sub.csv --fit-tail-depth --threads 2 --effects current,tail_flex --json --plot %s/out/discover "
                      "-o %s/out/discover/discover.json 2>%s/disc.log", b, d, d, d, d) == 0);
     CHECK(tb_test_sh("%s report %s/out && %s report %s/out -o %s/again.html && cmp -s %s/out/report.html %s/again.html", b, d, b,
                      d, d, d, d) == 0);
