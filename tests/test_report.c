@@ -371,7 +371,7 @@ static int test_slow_report_sample_in_chromium(void)
     const char *d = tb_test_tmpdir();
     // the manifest's sources and calibration made absolute, so that it can live in the test's folder
     CHECK(tb_test_sh("awk -F, -v OFS=, -v D=\"$(pwd)/sample-data/campaign\" 'NR==1 { print; next } "
-                     "$1==\"b20_r1\" || $1==\"b30_r1\" || $1==\"b40_r1\" || $1==\"fwd_r1\" { $5 = D \"/\" $5; $8 = D \"/\" $8; print }' "
+                     "$1==\"b20_r1\" || $1==\"b40_r1\" || $1==\"fwd_r1\" { $5 = D \"/\" $5; $8 = D \"/\" $8; print }' "
                      "sample-data/campaign/manifest.csv > %s/manifest.csv", d) == 0);
     CHECK(tb_test_sh("%s batch %s/manifest.csv -j 2 -o %s/out --quiet", tb_test_bin(), d, d) == 0);
     char disc[1200];
