@@ -138,8 +138,9 @@ static void extension_table(rp_page *pg)
         rp_td_num(f, h, tb_fmt_length(v, sizeof v, h, NAN));
         rp_td_num(f, -r, tb_fmt_pct(v, sizeof v, -r));
         rp_td_num(f, st, tb_fmt_value(v, sizeof v, 100 * st, 2, "%"));
+        const char *meaning = tb_jv_str(J(s, "meaning")), *eff = tb_jv_str(J(s, "effect"));
         fputs("<td class=\"t\">", f);
-        rp_esc(f, tb_jv_str(J(s, "meaning")));
+        rp_esc(f, meaning ? meaning : eff ? effect_meaning(eff) : "");
         fputs("</td></tr>\n", f);
     }
     fputs("</tbody></table>\n<p class=\"note\">Stability: the share of resampled fits (for example leaving one pattern "
