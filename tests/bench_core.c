@@ -1,9 +1,11 @@
 // make bench, physics core: steady-state solves, against brute-force
-// simulation to steady state in the same run; start-up of the binary. Figures are printed, never asserted.
+// simulation to steady state in the same run; start-up of the binary.
+// Figures are printed, never asserted.
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -97,9 +99,10 @@ void bench_core_bruteforce(void)
 
 // Start-up: process wall time (fork, exec, exit; output to /dev/null), median
 // of 20 runs, of commands that do almost nothing, so that the time is what
-// the dynamic loader and the libraries' initialisers cost. TB_BENCH_BEFORE
-// names another binary (the one built from an older tree) measured alike.
-static double bench_spawn_median(const char *bin, const char *args)
+// the dynamic loader and the libraries' initialisers cost; with the CPU time
+// (user + system) of the same runs, which a loaded machine disturbs less.
+// TB_BENCH_BEFORE names another binary (built from an older tree) measured alike.
+static void bench_spawn_median(const char *bin, const char *args, double *wall, double *cpu)
 {
     enum { R = 20, MAXARG = 16 };
     char buf[1024], *argv[MAXARG + 2];
@@ -108,7 +111,7 @@ static double bench_spawn_median(const char *bin, const char *args)
     argv[n++] = (char *)bin;
     for (char *save = NULL, *a = strtok_r(buf, " ", &save); a && n <= MAXARG; a = strtok_r(NULL, " ", &save)) argv[n++] = a;
     argv[n] = NULL;
-    double t[R];
+    double t[R], c[R];
     for (int i = 0; i < R; i++) {
         fflush(stdout);
         double t0 = bench_now();
@@ -119,11 +122,15 @@ static double bench_spawn_median(const char *bin, const char *args)
             _exit(127);
         }
         int status;
-        waitpid(pid, &status, 0);
+        struct rusage ru;
+        wait4(pid, &status, 0, &ru);
         t[i] = bench_now() - t0;
+        c[i] = (double)ru.ru_utime.tv_sec + (double)ru.ru_stime.tv_sec + 1e-6 * (double)(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
     }
     qsort(t, R, sizeof t[0], bench_cmp);
-    return t[R / 2];
+    qsort(c, R, sizeof c[0], bench_cmp);
+    *wall = t[R / 2];
+    *cpu = c[R / 2];
 }
 
 void bench_core_startup(void)
@@ -136,11 +143,17 @@ void bench_core_startup(void)
         {"tailbeat track --help", "track --help"},
         {"tailbeat track of a missing file (loads the video library)", "track /nonexistent/none.mp4 -o /dev/null"},
     };
+    double w, c;
     // The least a process costs here, to read the others against.
-    printf("start-up, process wall time, median of 20 (/bin/true: %.1f ms):\n", bench_spawn_median("/bin/true", "") * 1e3);
+    bench_spawn_median("/bin/true", "", &w, &c);
+    printf("start-up, median of 20, wall (CPU) time (/bin/true: %.1f (%.1f) ms):\n", w * 1e3, c * 1e3);
     for (size_t i = 0; i < sizeof CMDS / sizeof CMDS[0]; i++) {
-        printf("  %-58s %6.1f ms", CMDS[i].what, bench_spawn_median(bin, CMDS[i].args) * 1e3);
-        if (before) printf("   (before: %.1f ms)", bench_spawn_median(before, CMDS[i].args) * 1e3);
+        bench_spawn_median(bin, CMDS[i].args, &w, &c);
+        printf("  %-58s %6.1f (%5.1f) ms", CMDS[i].what, w * 1e3, c * 1e3);
+        if (before) {
+            bench_spawn_median(before, CMDS[i].args, &w, &c);
+            printf("   before: %6.1f (%5.1f) ms", w * 1e3, c * 1e3);
+        }
         printf("\n");
     }
 }
