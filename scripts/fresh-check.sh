@@ -176,6 +176,7 @@ for cmd in "make demo" "make test"; do
   t0=$(now)
   if run_in_root "$cmd"; then r=ok; else r=FAILED; status=1; fi
   t=$(secs "$t0" "$(now)")
+  say "$cmd: $r in $t s"
   results="$results$(printf '  %-10s %-7s %5d s (%d min %02d s)' "$cmd" "$r" "$t" $((t / 60)) $((t % 60)))"$'\n'
   [ "$r" = ok ] || break
 done
