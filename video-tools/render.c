@@ -240,6 +240,65 @@ static void write_params(FILE *f, const tb_render_opts *o, const camera *c)
             o->pool_level, o->deck_level, o->rim_level, o->vignetting, o->seed);
 }
 
+// Occlusions: a Poisson process of events with uniform durations; marks
+// the frames they hide.
+static void occlusions(const tb_render_opts *o, long nframes, unsigned char *occluded)
+{
+    unsigned long long rng = (unsigned long long)o->seed * 0x2545F4914F6CDD1Dull + 7;
+    double t = 0, T = (double)(nframes - 1) / o->fps;
+    while (o->occlusion_rate_hz > 0) {
+        t += -log(tb_rng_uniform(&rng)) / o->occlusion_rate_hz;
+        if (t > T) break;
+        double dur = o->occlusion_min_s + (o->occlusion_max_s - o->occlusion_min_s) * tb_rng_uniform(&rng);
+        for (long i = (long)ceil(t * o->fps); i < nframes && i <= (long)floor((t + dur) * o->fps); i++) occluded[i] = 1;
+        t += dur;
+    }
+}
+
+static void write_truth_header(FILE *f, const tb_render_opts *o, const camera *c, const char *codec, double t0)
+{
+    write_params(f, o, c);
+    fprintf(f, "# source: tailbeat render\n# codec: %s\n# trajectory_t0_s: %.9g\n", codec, t0);
+    fprintf(f, "# columns: t video time (s); x, y pool m; px, py exact LED image position (px, pixel centres at integers);"
+               " occluded 1 when the LED is hidden (occlusion or outside the image); ghost_px, ghost_py the reflection\n");
+    fprintf(f, "t,x,y,px,py,occluded,ghost_px,ghost_py\n");
+}
+
+// The survey: marks just outside the rim and their exact image positions.
+static void write_survey(FILE *f, const tb_render_opts *o, const camera *c)
+{
+    write_params(f, o, c);
+    fprintf(f, "# survey: marks 4 cm outside the rim; px, py their exact image positions\npx,py,x,y\n");
+    for (int i = 0; i < NSURVEY; i++) {
+        double x, y, u, v;
+        survey_point(o, i, &x, &y);
+        project(c, x, y, 0, &u, &v);
+        fprintf(f, "%.6f,%.6f,%.9g,%.9g\n", u, v, x, y);
+    }
+}
+
+// The video, its truth and its survey (tf, sf: NULL when not written) appear
+// together or not at all: each is completed as a temporary first, and only
+// then renamed, the truth last (a video under its final name always has its
+// truth beside it).
+static tb_status commit_outputs(tb_cv_writer *wr, const char *video_path, tb_outfile *tf, const char *survey_path, tb_outfile *sf)
+{
+    tb_status st = tb_cv_writer_finish(wr);
+    if (st == TB_OK && tf) st = tb_out_finish(tf);
+    if (st == TB_OK && sf) st = tb_out_finish(sf);
+    bool video_in = false, survey_in = false;
+    if (st == TB_OK) video_in = (st = tb_cv_writer_close(wr)) == TB_OK;
+    if (st == TB_OK && sf) survey_in = (st = tb_out_commit(sf)) == TB_OK;
+    if (st == TB_OK && tf) st = tb_out_commit(tf);
+    if (st != TB_OK) {
+        // A rename after the video's failed (rare: all are complete by now):
+        // take back what was already put in place.
+        if (video_in) remove(video_path);
+        if (survey_in) remove(survey_path);
+    }
+    return st;
+}
+
 tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char *video_path, const char *truth_path,
                           const char *survey_path)
 {
@@ -281,34 +340,10 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
     if (st == TB_OK) {
         render_scene(o, &c, rays, scene);
         scene_to_u8(scene, w, h, scene8, 3 * (size_t)w);
-        // Occlusions: a Poisson process of events with uniform durations.
-        unsigned long long rng = (unsigned long long)o->seed * 0x2545F4914F6CDD1Dull + 7;
-        double t = 0, T = (double)(nframes - 1) / o->fps;
-        while (o->occlusion_rate_hz > 0) {
-            t += -log(tb_rng_uniform(&rng)) / o->occlusion_rate_hz;
-            if (t > T) break;
-            double dur = o->occlusion_min_s + (o->occlusion_max_s - o->occlusion_min_s) * tb_rng_uniform(&rng);
-            for (long i = (long)ceil(t * o->fps); i < nframes && i <= (long)floor((t + dur) * o->fps); i++) occluded[i] = 1;
-            t += dur;
-        }
+        occlusions(o, nframes, occluded);
     }
-    if (st == TB_OK && truth_path) {
-        write_params(tf.f, o, &c);
-        fprintf(tf.f, "# source: tailbeat render\n# codec: %s\n# trajectory_t0_s: %.9g\n", codec, t0);
-        fprintf(tf.f, "# columns: t video time (s); x, y pool m; px, py exact LED image position (px, pixel centres at integers);"
-                      " occluded 1 when the LED is hidden (occlusion or outside the image); ghost_px, ghost_py the reflection\n");
-        fprintf(tf.f, "t,x,y,px,py,occluded,ghost_px,ghost_py\n");
-    }
-    if (st == TB_OK && survey_path) {
-        write_params(sf.f, o, &c);
-        fprintf(sf.f, "# survey: marks 4 cm outside the rim; px, py their exact image positions\npx,py,x,y\n");
-        for (int i = 0; i < NSURVEY; i++) {
-            double x, y, u, v;
-            survey_point(o, i, &x, &y);
-            project(&c, x, y, 0, &u, &v);
-            fprintf(sf.f, "%.6f,%.6f,%.9g,%.9g\n", u, v, x, y);
-        }
-    }
+    if (st == TB_OK && truth_path) write_truth_header(tf.f, o, &c, codec, t0);
+    if (st == TB_OK && survey_path) write_survey(sf.f, o, &c);
     size_t stride = 0;
     unsigned char *data = frame ? tb_cv_image_data(frame, &stride) : NULL;
     size_t hint = 0;
@@ -339,22 +374,7 @@ tb_status tb_render_video(const tb_traj *tr, const tb_render_opts *o, const char
             else fprintf(tf.f, ",\n");
         }
     }
-    // The video, its truth and its survey appear together or not at all: each
-    // is completed as a temporary first, and only then renamed, the truth last
-    // (a video under its final name always has its truth beside it).
-    if (st == TB_OK) st = tb_cv_writer_finish(wr);
-    if (st == TB_OK && truth_path) st = tb_out_finish(&tf);
-    if (st == TB_OK && survey_path) st = tb_out_finish(&sf);
-    bool video_in = false, survey_in = false;
-    if (st == TB_OK) video_in = (st = tb_cv_writer_close(wr)) == TB_OK;
-    if (st == TB_OK && survey_path) survey_in = (st = tb_out_commit(&sf)) == TB_OK;
-    if (st == TB_OK && truth_path) st = tb_out_commit(&tf);
-    if (st != TB_OK) {
-        // A rename after the video's failed (rare: all are complete by now):
-        // take back what was already put in place.
-        if (video_in) remove(video_path);
-        if (survey_in) remove(survey_path);
-    }
+    if (st == TB_OK) st = commit_outputs(wr, video_path, truth_path ? &tf : NULL, survey_path, survey_path ? &sf : NULL);
     if (st == TB_OK && off_frame)
         fprintf(stderr, "tailbeat render: warning: the LED is outside the image in %ld of %ld frames (trajectory leaves the view; "
                         "those frames have no LED and are marked occluded in the truth)\n", off_frame, nframes);
