@@ -228,16 +228,31 @@ static void rel_to(const char *outdir, const char *path, char *out, size_t cap)
     else snprintf(out, cap, "%s", path);
 }
 
+// OUTDIR/trials/FILE.csv: the result file of trial `id`.
+static void result_path(const char *outdir, const char *id, char *out, size_t cap)
+{
+    char fname[256];
+    tb_batch_trial_file(id, fname, sizeof fname);
+    snprintf(out, cap, "%s/trials/%s.csv", outdir, fname);
+}
+
+// A trial's result before anything is measured.
+static result result_blank(const tb_trial *t)
+{
+    result r;
+    memset(&r, 0, sizeof r);
+    r.beta0_rad = r.duration_s = r.valid_fraction = NAN;
+    r.t_start_s = t->t_start_s;
+    return r;
+}
+
 // Runs one trial (in a worker process) and writes its result file.
 static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch_opts *o, const char *key)
 {
     char fname[256], res_path[4400], traj_path[4400], ovl_path[4400];
     tb_batch_trial_file(t->id, fname, sizeof fname);
-    snprintf(res_path, sizeof res_path, "%s/trials/%s.csv", outdir, fname);
-    result r;
-    memset(&r, 0, sizeof r);
-    r.beta0_rad = r.duration_s = r.valid_fraction = NAN;
-    r.t_start_s = t->t_start_s;
+    result_path(outdir, t->id, res_path, sizeof res_path);
+    result r = result_blank(t);
     tb_traj tr;
     memset(&tr, 0, sizeof tr);
     tb_status st = TB_OK;
@@ -331,13 +346,9 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
 // Records a failure that happened outside run_trial (a crashed worker).
 static void write_crash(const tb_trial *t, const char *outdir, const char *key, const char *why)
 {
-    char fname[256], res_path[4400];
-    tb_batch_trial_file(t->id, fname, sizeof fname);
-    snprintf(res_path, sizeof res_path, "%s/trials/%s.csv", outdir, fname);
-    result r;
-    memset(&r, 0, sizeof r);
-    r.beta0_rad = r.duration_s = r.valid_fraction = NAN;
-    r.t_start_s = t->t_start_s;
+    char res_path[4400];
+    result_path(outdir, t->id, res_path, sizeof res_path);
+    result r = result_blank(t);
     snprintf(r.status, sizeof r.status, "failed");
     snprintf(r.message, sizeof r.message, "%s", why);
     tb_outfile of;
@@ -393,7 +404,7 @@ static double sd_of(double s, double ss, int n)
 
 static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_stats *stats)
 {
-    char path[4400], fname[256];
+    char path[4400];
     tb_outfile tf;
     snprintf(path, sizeof path, "%s/trials.csv", outdir);
     tb_status st = tb_out_open(&tf, path);
@@ -407,8 +418,7 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
         const tb_trial *t = &m->trials[i];
         char why[600];
         if (clash_with(m, i, why, sizeof why) >= 0) continue;
-        tb_batch_trial_file(t->id, fname, sizeof fname);
-        snprintf(path, sizeof path, "%s/trials/%s.csv", outdir, fname);
+        result_path(outdir, t->id, path, sizeof path);
         tb_csv c;
         bool eof = true;
         if (tb_csv_open(&c, path) == TB_OK) {
@@ -651,10 +661,9 @@ static tb_status plan(batch *b)
     b->ntodo = 0;
     if (!b->keys || !b->todo) return tb_fail(TB_ERR_NOMEM, "batch: out of memory");
     for (size_t i = b->first; i < b->last; i++) {
-        char fname[256], res_path[4400];
+        char res_path[4400];
         settings_key(&m->trials[i], b->o, b->keys[i], sizeof b->keys[i]);
-        tb_batch_trial_file(m->trials[i].id, fname, sizeof fname);
-        snprintf(res_path, sizeof res_path, "%s/trials/%s.csv", b->outdir, fname);
+        result_path(b->outdir, m->trials[i].id, res_path, sizeof res_path);
         if (b->clash[i]) continue;
         if (!b->o->force && up_to_date(res_path, &m->trials[i], b->keys[i])) {
             b->stats->skipped++;
@@ -760,9 +769,8 @@ static tb_status write_errors(batch *b)
     for (size_t i = 0; i < m->n; i++) {
         char why[600];
         if (clash_with(m, i, why, sizeof why) >= 0) { fprintf(ef.f, "skipped: %s\n", why); continue; }
-        char fname[256], rp[4400];
-        tb_batch_trial_file(m->trials[i].id, fname, sizeof fname);
-        snprintf(rp, sizeof rp, "%s/trials/%s.csv", b->outdir, fname);
+        char rp[4400];
+        result_path(b->outdir, m->trials[i].id, rp, sizeof rp);
         tb_csv c;
         bool eof = true;
         if (tb_csv_open(&c, rp) == TB_OK) {
