@@ -433,7 +433,11 @@ static tb_status extend_once(ext_run *r, bool *added)
     r->m[k + 1] = fit[win];
     r->nsteps++;
     *added = true;
-    r->cont[k][r->ncont[k]++] = fit[win];
+    // The winner is contender 0 (before any near misses of the leading step's table).
+    int nc = r->ncont[k] < EXT_MAX_CONT ? r->ncont[k] : EXT_MAX_CONT - 1;
+    for (int i = nc; i > 0; i--) r->cont[k][i] = r->cont[k][i - 1];
+    r->cont[k][0] = fit[win];
+    r->ncont[k] = nc + 1;
     for (int i = 0; i < ntry && r->ncont[k] < EXT_MAX_CONT; i++)
         if (i != win && fit[i].p_value < EXT_NEAR_MISS * thr &&
             100 * (1 - fit[i].heldout_rms_m / m->heldout_rms_m) >= 0.5 * r->x->o->min_gain_pct)
@@ -583,9 +587,10 @@ static tb_status run_fold(ext_run *r, int ntr, int nte, bool *selected, char *le
 {
     const dz_ext_ctx *x = r->x;
     ext_model prev, fit[EXT_MAX_CONT];
-    tb_status st = fold_fit(r, &r->m[0], ntr, nte, &prev);
     snprintf(leading, cap, "none");
     int nk = r->nsteps > 0 ? r->nsteps : (r->ncont[0] > 0 ? 1 : 0);
+    if (nk == 0) return TB_OK; // no contender at all: the fold cannot name anything
+    tb_status st = fold_fit(r, &r->m[0], ntr, nte, &prev);
     for (int k = 0; k < nk && st == TB_OK; k++) {
         int best = -1;
         double ne = INFINITY, best_rss = INFINITY;
@@ -690,8 +695,9 @@ static tb_status write_steps(ext_run *r)
             if (st) return st;
         }
     }
-    // A leading step dropped by the backward check leaves the next one leading.
-    if (r->nsteps > 0 && out->steps[0].kind == TB_STEP_EFFECT) out->effect = out->steps[0].effect;
+    // A leading step dropped by the backward check leaves the next one
+    // leading; `effect` names listed effects only (none when a term leads).
+    if (r->nsteps > 0) out->effect = out->steps[0].kind == TB_STEP_EFFECT ? out->steps[0].effect : TB_EFFECT_NONE;
     size_t len = strlen(out->extension_note);
     if (r->why_stop[0]) snprintf(out->extension_note + len, sizeof out->extension_note - len, "%s.", r->why_stop);
     return TB_OK;

@@ -459,6 +459,7 @@ static int test_slow_discover_subsets_and_progress(void)
              tb_test_json_num(dz_after(json, "resampling"), "resamples") == 0;
     free(json);
     CHECK(ok);
+    if (tb_test_san()) SKIP("declared subsets and the terminal: three more discoveries, left to the normal build");
     snprintf(out, sizeof out, "%s/c.json", d);
     CHECK(tb_test_sh("%s discover %s/c/manifest.csv --max-steps 1 --effects current,servo_lag,timebase --check-subset group=p1,p2 --check-subset trial=p2_r1,p2_r2,p3_r1,p3_r2 "
                      "--json -o %s", tb_test_bin(), d, out) == 0);
@@ -544,7 +545,8 @@ static int test_slow_discover_real_tanlab(void)
     snprintf(plots, sizeof plots, "%s/plots", dir);
     snprintf(table, sizeof table, "%s/table.csv", dir);
     // The robot's masses are unknown: the tail depth (its thrust per unit mass) is fitted too.
-    CHECK(tb_test_sh("'%s' discover '%s' --fit-tail-depth --json -o '%s' --plot '%s' --table '%s'", tb_test_bin(), path, res,
+    // The leading step only: the extension on 36 real trials costs minutes of CPU (README).
+    CHECK(tb_test_sh("'%s' discover '%s' --fit-tail-depth --max-steps 1 --no-stability --json -o '%s' --plot '%s' --table '%s'", tb_test_bin(), path, res,
                      plots, table) == 0);
     char *json = dz_slurp(res);
     CHECK(json);
