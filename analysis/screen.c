@@ -28,26 +28,6 @@ dz_screen_opts dz_screen_opts_default(void)
     return o;
 }
 
-// The model of trial t under p and its initial state, as the evaluator
-// simulates it (trajfit.c: water frame, current added after the alignment).
-static tb_status trial_model(const dz_campaign *c, const dz_params *p, const dz_trial *t, tb_model *m, double *y0)
-{
-    tb_robot rb = c->robot;
-    rb.cd = p->cd;
-    rb.kd_kgm2 = p->kd;
-    rb.cl_beta = p->cl;
-    rb.tail_depth_m = p->tail_d;
-    tb_model_opts o = tb_model_opts_default();
-    o.fx = p->fx;
-    o.fx.current_vx_mps = o.fx.current_vy_mps = 0;
-    tb_status st = tb_model_init(m, &rb, &t->pat, &o);
-    if (st) return st;
-    memset(y0, 0, TB_NSTATE_MAX * sizeof *y0);
-    memcpy(y0 + 3, t->uvr0, sizeof t->uvr0);
-    if (m->nstate == 7) y0[6] = tb_model_tail_periodic(m, 0);
-    return TB_OK;
-}
-
 // --- one trial: sensitivity solve and Gram products net of the pose -----------
 
 typedef struct screen_job {
@@ -162,7 +142,7 @@ static void screen_one(screen_ctx *x, screen_job *j)
     const dz_trial *t = &c->tr[j->trial];
     tb_model m;
     double y0[TB_NSTATE_MAX];
-    tb_status st = trial_model(c, x->p, t, &m, y0);
+    tb_status st = dz_trial_model(c, x->p, j->trial, &m, y0);
     const int ns = m.nstate, ncol = x->ncol;
     const size_t n2 = 2 * t->n;
     double *ts = malloc(t->n * sizeof *ts), *ys = malloc(t->n * (size_t)ns * sizeof *ys);
@@ -454,7 +434,7 @@ int dz_term_meaning(dz_campaign *c, const int *idx, int nidx, const dz_params *p
         tb_model m;
         double y0[TB_NSTATE_MAX], y1[TB_NSTATE_MAX];
         tb_integrator *it = NULL;
-        st = trial_model(c, p, tr, &m, y0);
+        st = dz_trial_model(c, p, idx[i], &m, y0);
         if (i == 0) m0 = m;
         for (size_t k = 0; k < tr->n; k++) ts[k] = p->fx.timebase_scale * tr->t[k];
         if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);

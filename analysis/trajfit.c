@@ -71,6 +71,19 @@ static void initial_state(const dz_trial *t, const double *uvr, double scale, do
     y0[5] = uvr[2] / scale;
 }
 
+tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb_model *m, double *y0)
+{
+    const dz_trial *t = &c->tr[trial];
+    const dz_nuis *nu = p->nu ? &p->nu[trial] : NULL;
+    tb_status st;
+    model_for(c, p, t, nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad, m, &st);
+    if (st) return st;
+    memset(y0, 0, TB_NSTATE_MAX * sizeof *y0);
+    initial_state(t, nu ? nu->v + DZ_NU_U : t->uvr0, p->fx.timebase_scale, p->fx.current_vx_mps, p->fx.current_vy_mps, y0);
+    if (m->nstate == 7) y0[6] = tb_model_tail_periodic(m, 0); // tail already beating, as without servo lag
+    return TB_OK;
+}
+
 static void penalise(dz_job *j, const dz_trial *t)
 {
     if (j->res)
@@ -107,10 +120,9 @@ void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, c
 static void run_one(dz_campaign *c, dz_job *j, work *w)
 {
     const dz_trial *t = &c->tr[j->trial];
-    const dz_nuis *nu = j->p->nu ? &j->p->nu[j->trial] : NULL;
     tb_model m;
-    tb_status st;
-    model_for(c, j->p, t, nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad, &m, &st);
+    double y0[TB_NSTATE_MAX];
+    tb_status st = dz_trial_model(c, j->p, j->trial, &m, y0);
     tb_integrator *it = NULL;
     if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
     const double scale = j->p->fx.timebase_scale;
@@ -118,9 +130,7 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
     const int ns = m.nstate;
     if (st == TB_OK) {
         for (size_t k = 0; k < t->n; k++) w->ts[k] = scale * t->t[k];
-        double y0[TB_NSTATE_MAX] = {0}, y1[TB_NSTATE_MAX];
-        initial_state(t, nu ? nu->v + DZ_NU_U : t->uvr0, scale, cx, cy, y0);
-        if (ns == 7) y0[6] = tb_model_tail_periodic(&m, 0); // tail already beating, as without servo lag
+        double y1[TB_NSTATE_MAX];
         st = tb_integrator_run(it, 0, y0, w->ts[t->n - 1], y1, (int)t->n, w->ts, w->ys);
     }
     tb_integrator_destroy(it);

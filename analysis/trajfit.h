@@ -84,6 +84,11 @@ typedef struct dz_job {
     int st;              // tb_status
 } dz_job;
 
+// The model of trial `trial` under p and its initial state y0
+// (TB_NSTATE_MAX; water frame, with p->nu's phase and initial velocities
+// when set), exactly as the evaluator simulates it.
+tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb_model *m, double *y0);
+
 // Closed-form rigid alignment (2-D Procrustes) of a model track in the
 // water's frame, X[k stride], Y[k stride] at the trial's samples, to its
 // measured positions less a current's drift (cx, cy) ts[k]: the rotation th

@@ -361,6 +361,7 @@ static tb_status terms_fit_base(dz_campaign *c, dz_params *p)
                            {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
                            {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
     tb_robot rb = tb_robot_default();
+    memset(p, 0, sizeof *p); // no nuisances: each trial's loaded phase and initial state
     p->cd = rb.cd;
     p->kd = rb.kd_kgm2;
     p->cl = rb.cl_beta;
