@@ -356,9 +356,11 @@ static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *
     const dz_ext_ctx *x = r->x;
     *nlib_out = 0;
     if (m->p.fx.nterms >= TB_MAX_TERMS || model_np(r, m) + 1 > DZ_MAXP) return TB_OK;
-    tb_term lib[TB_TERM_LIBRARY_SIZE];
-    dz_term_rank rank[TB_TERM_LIBRARY_SIZE];
-    int nlib = tb_term_library(lib, TB_TERM_LIBRARY_SIZE);
+    tb_term lib[TB_DISCOVER_MAX_TERMS];
+    dz_term_rank rank[TB_DISCOVER_MAX_TERMS];
+    // The library of --terms (tb_discover_opts.terms), else the full one.
+    int nlib = x->o->nterms > 0 ? x->o->nterms : tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
+    if (x->o->nterms > 0) memcpy(lib, x->o->terms, (size_t)nlib * sizeof *lib);
     dz_progress_fit(x->pg, stage, "the term library (screening)");
     int st = dz_screen_terms(x->c, x->train, x->ntrain, &m->p, lib, nlib, rank);
     if (st) return st;

@@ -562,3 +562,28 @@ static int test_terms_meaning_sentence(void)
     CHECK(strstr(buf, "a yaw moment that is a constant") && strstr(buf, "bias"));
     return 0;
 }
+
+// End to end: tailbeat discover names a term hidden by synth (the truth file
+// unread) with its equation, form and coefficient within 3 SE, the library
+// given by --terms (the 72 and one more).
+static int test_slow_terms_discover_names_hidden_term(void)
+{
+    if (tb_test_san()) SKIP("a whole discovery under the sanitizers is too slow (the screening tests run there)");
+    const char *d = tb_test_tmpdir();
+    const char *bin = tb_test_bin();
+    CHECK(tb_test_sh("%s synth --term 'yaw:r=-2e-4' --seed 11 --patterns 12 --reps 2 --duration 10 -o %s/c 2>/dev/null", bin, d) == 0);
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --json --threads 2 --no-stability --max-steps 2 --quiet "
+                     "--terms '+yaw:r*r*r' -o %s/out.json", bin, d, d) == 0);
+    static char out[1 << 16];
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/out.json", d) == 0);
+    const char *t = strstr(out, "\"kind\": \"term\"");
+    CHECK(t != NULL);
+    CHECK(strstr(t, "\"equation\": \"yaw\"") && strstr(t, "\"term\": \"r\""));
+    const char *eq = strstr(t, "\"equation\": \"yaw\""), *next = strstr(t + 1, "\"kind\"");
+    CHECK(!next || eq < next);
+    double coef = tb_test_json_num(t, "coef"), se = tb_test_json_num(strstr(t, "params_se"), "coef");
+    fprintf(stderr, "  yaw:r coef %.4g +- %.2g (truth -2e-4)\n", coef, se);
+    CHECK(se > 0 && fabs(coef - -2e-4) < 3 * se);
+    CHECK(strstr(t, "\"meaning\": \"a yaw moment proportional to r"));
+    return 0;
+}
