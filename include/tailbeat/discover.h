@@ -4,8 +4,13 @@
 /// fitted parameters, and the gain on trials the fit never saw. Also the
 /// generator of synthetic campaigns with one hidden effect that tests it.
 ///
-/// Procedure (tb_discover): every trial is simulated from rest at its t_start
-/// with its commanded pattern; each simulated track is aligned to the measured
+/// Procedure (tb_discover): every trial is simulated from its t_start with its
+/// commanded pattern, from rest, or (a track that begins at t_start: the robot
+/// already swimming) from its measured or estimated body velocities, which are
+/// then fitted per trial, as is the tail-beat phase when the manifest gives
+/// none (per-trial nuisances, counted in k, never effects); samples that jump
+/// away from their neighbours (tracking glitches) are discounted first; each
+/// simulated track is aligned to the measured
 /// one by the rigid motion (start position and heading) that fits it best, in
 /// closed form; the base model's coefficients C_D, K_D, C_Lbeta and then, in
 /// turn, each effect's parameters together with them are fitted to the
