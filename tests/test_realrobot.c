@@ -6,10 +6,10 @@
 //
 // What is asserted is what is achieved, not the issue's goal: the goal of
 // issue 12 is a held-out error of at most 12 mm for the extended model; today
-// (unknown-robot base fit, no per-trial phase) the extended model reaches
-// about 22.6 mm against the yardstick's 29.9 mm and the former 23.8 mm, so the
-// test requires below the yardstick and below the former 23.8 mm, and prints
-// the distance to 12 mm.
+// (unknown-robot base fit, extension tail_flex + current + aoa_drag, no
+// per-trial phase) the extended model reaches about 19.4 mm against the
+// yardstick's 29.9 mm and the former 23.8 mm, so the test requires below the
+// yardstick and below the former 23.8 mm, and prints the distance to 12 mm.
 #include <sys/stat.h>
 
 #include "harness.h"
@@ -36,6 +36,22 @@ static double rr_in(const char *json, const char *obj, const char *key)
     return p ? tb_test_json_num(p + strlen(pat), key) : NAN;
 }
 
+// Held-out error of the extended model: the last step of `extension` (the
+// named effect's when there is no extension).
+static double rr_extended(const char *json)
+{
+    const char *p = strstr(json, "\"extension\"");
+    if (!p || !(p = strchr(p, '['))) return rr_in(json, "gain", "heldout_rms_after");
+    int depth = 0;
+    const char *e = p, *last = NULL;
+    for (; *e; e++) {
+        if (*e == '[') depth++;
+        else if (*e == ']' && --depth == 0) break;
+        else if (strncmp(e, "\"heldout_rms_m\"", 15) == 0) last = e;
+    }
+    return last ? tb_test_json_num(last - 1, "heldout_rms_m") : rr_in(json, "gain", "heldout_rms_after");
+}
+
 static int test_slow_realrobot_tanlab_no_flags(void)
 {
     if (tb_test_san()) SKIP("the 72 real trials take minutes under the sanitizers");
@@ -57,7 +73,7 @@ static int test_slow_realrobot_tanlab_no_flags(void)
     CHECK(tb_test_sh("'%s' discover '%s' --json -o '%s'", tb_test_bin(), man, res) == 0);
     char *json = rr_slurp(res);
     CHECK(json);
-    double before = rr_in(json, "gain", "heldout_rms_before"), after = rr_in(json, "gain", "heldout_rms_after");
+    double before = rr_in(json, "gain", "heldout_rms_before"), after = rr_extended(json);
     double edmd = rr_in(json, "yardstick", "heldout_rms_m");
     const char *id = strstr(json, "\"identifiability\"");
     const char *fitted = id ? strstr(id, "\"treatment\": \"fitted\"") : NULL;
