@@ -127,3 +127,25 @@ static int test_slow_identify_single_pattern_undetermined(void)
     CHECK(says);
     return 0;
 }
+
+// The manifest's metadata line `# robot: unknown` is read; without it, or with
+// another value, the robot counts as known.
+static int test_manifest_robot_unknown_mark(void)
+{
+    const char *dir = tb_test_tmpdir();
+    const char *heads[3] = {"# robot: unknown (not the paper's)\n", "# robot: paper\n", ""};
+    for (int k = 0; k < 3; k++) {
+        char path[1100];
+        snprintf(path, sizeof path, "%s/mark%d.csv", dir, k);
+        FILE *f = fopen(path, "w");
+        CHECK(f);
+        fprintf(f, "# synthetic: false\n%strial,bias_deg,amp_deg,freq_hz,source\nt1,20,20,1,missing.csv\n", heads[k]);
+        fclose(f);
+        tb_manifest man;
+        CHECK_OK(tb_manifest_read(path, &man));
+        int unknown = man.robot_unknown;
+        tb_manifest_free(&man);
+        CHECK(unknown == (k == 0));
+    }
+    return 0;
+}
