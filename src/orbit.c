@@ -488,8 +488,12 @@ static tb_status test_straight(orbit_fit *s)
     snprintf(out->method, sizeof out->method, "straight swimming (heading drift of the averaged path)");
     tb_clear_error();
     if (s->have_h && hs->speed > 0) out->radius_lower_bound_m = hs->speed / (fabs(hs->rate) + 1.645 * hs->rate_se);
-    orbit_warn(out, "straight swimming: turned %.1f deg in %.3g s, radius > %.3g m (95 %% lower bound)",
-               turned * 180 / M_PI, s->dur, out->radius_lower_bound_m);
+    char turn[96] = "";
+    if (isfinite(turned)) snprintf(turn, sizeof turn, ": turned %.1f deg in %.3g s", turned * 180 / M_PI, s->dur);
+    if (isfinite(out->radius_lower_bound_m))
+        orbit_warn(out, "straight swimming%s, radius > %.3g m (95 %% lower bound)", turn, out->radius_lower_bound_m);
+    else // nothing to bound the radius with: say so rather than "radius > nan"
+        orbit_warn(out, "straight swimming%s (heading drift unknown: no lower bound on the radius)", turn);
     if (hst != TB_OK) orbit_warn(out, "points are collinear (degenerate circle)");
     return TB_OK;
 }
