@@ -6,10 +6,11 @@
 //
 // What is asserted is what is achieved, not the issue's goal: the goal of
 // issue 12 is a held-out error of at most 12 mm for the extended model; today
-// (unknown-robot base fit, extension tail_flex + current + aoa_drag, no
-// per-trial phase) the extended model reaches about 19.4 mm against the
-// yardstick's 29.9 mm and the former 23.8 mm, so the test requires below the
-// yardstick and below the former 23.8 mm, and prints the distance to 12 mm.
+// (unknown-robot base fit, extension tail_flex + current + aoa_drag, measured
+// before the per-trial phase nuisance was merged) the extended model reached
+// 19.4 mm against the yardstick's 29.9 mm and the issue's former 23.8 mm, so
+// the test requires below the yardstick and below 23.8 mm, and prints the
+// distance to 12 mm.
 #include <sys/stat.h>
 
 #include "harness.h"
