@@ -4,13 +4,10 @@
 // switch the unknown-robot identification on, and the physics must beat the
 // data-driven EDMD yardstick on the held-out trials.
 //
-// What is asserted is what is achieved, not the issue's goal: the goal of
-// issue 12 is a held-out error of at most 12 mm for the extended model; today
-// (unknown-robot base fit, extension tail_flex + current + aoa_drag, measured
-// before the per-trial phase nuisance was merged) the extended model reached
-// 19.4 mm against the yardstick's 29.9 mm and the issue's former 23.8 mm, so
-// the test requires below the yardstick and below 23.8 mm, and prints the
-// distance to 12 mm.
+// Issue 12's goal: a held-out error of at most 12 mm for the extended model,
+// below the yardstick's. With the unknown-robot fit, the per-trial phase and
+// initial-state nuisances and the extension, the run gave 11.5 mm (base
+// 11.7 mm) against the yardstick's 30.0 mm (before the nuisances: 19.4 mm).
 #include <sys/stat.h>
 
 #include "harness.h"
@@ -81,7 +78,7 @@ static int test_slow_realrobot_tanlab_no_flags(void)
     fprintf(stderr, "  72 real trials: held-out base %.1f mm, extended %.1f mm, EDMD yardstick %.1f mm; "
                     "issue target 12 mm (%s by %.1f mm)\n", 1e3 * before, 1e3 * after, 1e3 * edmd,
             after <= 0.012 ? "met" : "missed", 1e3 * fabs(after - 0.012));
-    int ok = id && fitted && isfinite(edmd) && after < edmd && after < 0.0238 && after <= before + 1e-12;
+    int ok = id && fitted && isfinite(edmd) && after < edmd && after <= 0.012 && after <= before + 1e-12;
     free(json);
     CHECK(ok);
     return 0;
