@@ -83,7 +83,7 @@ BIN  = $(BUILD)/tailbeat
 TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
 
-.PHONY: all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
+.PHONY: check-real all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
 all: $(LIB) $(VLIB) $(VPLUGIN) $(BIN) $(PCS)
 
@@ -164,6 +164,11 @@ $(BUILD)/obj/video-tools/cv_bridge_videoio.o: video-tools/cv_bridge.cpp
 $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 	$(CC) $(CPPFLAGS) -Itests $(CFLAGS) -Wno-missing-prototypes $(LDFLAGS) -o $@ $(BUILD)/bench_main.c \
 	  $(BENCH_VIDEO_OBJ) $(LIB) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
+
+# The full real-robot discovery (72 Tan-lab trials, no flags; about 9 min of
+# CPU): issue 12's real-data targets, too long for `make test`.
+check-real: all $(TESTBIN)
+	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) realrobot_tanlab
 
 deps:
 	@sh scripts/deps.sh

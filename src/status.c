@@ -33,8 +33,15 @@ const char *tb_last_error(void) { return g_msg; }
 
 void tb_error_prefix(const char *prefix)
 {
+    // The message is cut to what fits after the prefix (g_msg's size).
     char tmp[sizeof g_msg];
-    snprintf(tmp, sizeof tmp, "%s: %s", prefix, g_msg);
+    size_t n = strlen(prefix);
+    if (n > sizeof tmp - 3) n = sizeof tmp - 3;
+    memcpy(tmp, prefix, n);
+    memcpy(tmp + n, ": ", 2);
+    size_t rest = sizeof tmp - n - 3, m = strnlen(g_msg, rest);
+    memcpy(tmp + n + 2, g_msg, m);
+    tmp[n + 2 + m] = '\0';
     memcpy(g_msg, tmp, sizeof g_msg);
 }
 

@@ -53,6 +53,10 @@ static double rr_extended(const char *json)
 static int test_slow_realrobot_tanlab_no_flags(void)
 {
     if (tb_test_san()) SKIP("the 72 real trials take minutes under the sanitizers");
+    // The whole default discovery on 72 trials (phases, initial velocities,
+    // extension, stability) costs about 9 min of CPU: too long for `make
+    // test`; `make check-real` runs it.
+    if (!getenv("TB_REAL_FULL")) SKIP("the full real-robot discovery runs with `make check-real` (TB_REAL_FULL=1)");
     const char *sh = tb_test_shared();
     char root[1200];
     snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
