@@ -165,8 +165,8 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 	$(CC) $(CPPFLAGS) -Itests $(CFLAGS) -Wno-missing-prototypes $(LDFLAGS) -o $@ $(BUILD)/bench_main.c \
 	  $(BENCH_VIDEO_OBJ) $(LIB) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
 
-# The full real-robot discovery (72 Tan-lab trials, no flags; about 9 min of
-# CPU): issue 12's real-data targets, too long for `make test`.
+# The real-robot discoveries (36 trials with the tail depth fitted, about 6 min;
+# 72 trials with no flags, about 9 min of CPU): too long for `make test`.
 check-real: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) realrobot_tanlab
 

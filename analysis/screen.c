@@ -360,6 +360,12 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
         run_screen_jobs(&x, c->threads);
         double rr = 0;
         for (int i = 0; i < nidx && st == TB_OK; i++) {
+            // A trial the model cannot simulate about this point (CVODE
+            // gives up) is left out of the linearisation; anything else stops it.
+            if (jobs[i].st == TB_ERR_SOLVER) {
+                inf.nsolves--;
+                continue;
+            }
             if (jobs[i].st) {
                 st = tb_fail(jobs[i].st, "%s", jobs[i].msg);
                 break;
@@ -371,6 +377,8 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
             inf.steps += jobs[i].steps;
             inf.nobs += 2 * c->tr[idx[i]].n;
         }
+        if (st == TB_OK && inf.nobs == 0)
+            st = tb_fail(TB_ERR_SOLVER, "screen: the model could not be simulated on any of the %d trials", nidx);
         if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, 3 * nidx, out, &inf.rss_base_lin);
     }
     if (info) *info = inf;

@@ -261,7 +261,9 @@ int dz_score(dz_campaign *c, const int *idx, int nidx, const dz_params *p, doubl
     off = 0;
     for (int i = 0; i < nidx; i++) {
         s += jobs[i].ss;
-        if (jobs[i].st && !st) st = jobs[i].st;
+        // A simulation the integrator gave up on has scored the penalty: the
+        // parameters predict that trial badly, which is a score, not an error.
+        if (jobs[i].st && jobs[i].st != TB_ERR_SOLVER && !st) st = jobs[i].st;
         acf_accumulate(res + 2 * off, c->tr[idx[i]].n, &s0, &s1);
         off += c->tr[idx[i]].n;
     }

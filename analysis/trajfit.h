@@ -148,7 +148,9 @@ int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int n
 int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_params *p);
 
 // Evaluates p on the trials idx: total squared 2-D error, sample count, and
-// lag-1 autocorrelation of the residuals. Returns a tb_status.
+// lag-1 autocorrelation of the residuals. Returns a tb_status; a trial the
+// integrator gives up on scores the failed simulation's penalty and is not an
+// error (TB_ERR_SOLVER is not returned).
 int dz_score(dz_campaign *c, const int *idx, int nidx, const dz_params *p, double *ss, size_t *nsamp, double *rho1);
 
 // Effective sample size from lag-1 autocorrelation (AR(1)): n (1 - rho)/(1 + rho).

@@ -529,6 +529,9 @@ static int test_slow_discover_real_tanlab(void)
     snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
     struct stat sb;
     if (!sh || stat(root, &sb) != 0) SKIP("shared/real/tanlab-koopman/trainingData not found");
+    // With every trial's phase and initial velocities fitted this costs about
+    // 6 min on 2 cores: `make check-real` runs it (TB_REAL_FULL=1).
+    if (!getenv("TB_REAL_FULL")) SKIP("the 36-trial real discovery runs with `make check-real` (TB_REAL_FULL=1)");
     const char *dir = tb_test_tmpdir();
     char path[2000];
     snprintf(path, sizeof path, "%s/real/manifest.csv", dir);
