@@ -168,7 +168,7 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 # The real-robot discoveries (36 trials with the tail depth fitted, about 6 min;
 # 72 trials with no flags, about 9 min of CPU): too long for `make test`.
 check-real: all $(TESTBIN)
-	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) realrobot_tanlab
+	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab
 
 deps:
 	@sh scripts/deps.sh
