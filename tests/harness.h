@@ -63,6 +63,9 @@ int tb_test_sh(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 int tb_test_capture(char *buf, size_t cap, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 // Extracts a number for "key": from a JSON text (first occurrence); NaN if absent or null.
 double tb_test_json_num(const char *json, const char *key);
+// The whole file as a NUL-terminated string (malloc'd), or NULL when it
+// cannot be read.
+char *tb_test_slurp(const char *path);
 // Path of the shared/ folder (../shared from the repository), or NULL.
 const char *tb_test_shared(void);
 // True when running under the sanitizers (make test-san): heavy tests may reduce work.

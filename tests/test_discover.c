@@ -62,20 +62,6 @@ static int dz_json_array_has(const char *json, const char *arr, const char *name
     return hit && hit < e;
 }
 
-static char *dz_slurp(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *buf = malloc((size_t)n + 1);
-    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
-    if (buf) buf[n] = '\0';
-    fclose(f);
-    return buf;
-}
-
 // Generates a campaign with the real binary and runs discovery on its files;
 // result JSON in *json (malloc'd), truth JSON in *truth.
 static int dz_run(const char *synth_args, const char *disc_args, char **json, char **truth)
@@ -99,8 +85,8 @@ static int dz_run(const char *synth_args, const char *disc_args, char **json, ch
         fprintf(stderr, "  discover exited with %d\n", rc);
         return 1;
     }
-    *json = dz_slurp(res);
-    *truth = dz_slurp(hidden);
+    *json = tb_test_slurp(res);
+    *truth = tb_test_slurp(hidden);
     return !*json || !*truth;
 }
 
@@ -451,7 +437,7 @@ static int test_slow_discover_subsets_and_progress(void)
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && out[0] == '\0'); // stderr not a terminal: silent
     char *json = NULL;
     snprintf(out, sizeof out, "%s/one.json", d);
-    CHECK((json = dz_slurp(out)) != NULL);
+    CHECK((json = tb_test_slurp(out)) != NULL);
     char skipped[512];
     dz_json_str(dz_after(json, "resampling"), "skipped", skipped, sizeof skipped);
     fprintf(stderr, "  one pattern: resampling skipped '%s'\n", skipped);
@@ -463,7 +449,7 @@ static int test_slow_discover_subsets_and_progress(void)
     snprintf(out, sizeof out, "%s/c.json", d);
     CHECK(tb_test_sh("%s discover %s/c/manifest.csv --max-steps 1 --effects current,servo_lag,timebase --check-subset group=p1,p2 --check-subset trial=p2_r1,p2_r2,p3_r1,p3_r2 "
                      "--json -o %s", tb_test_bin(), d, out) == 0);
-    CHECK((json = dz_slurp(out)) != NULL);
+    CHECK((json = tb_test_slurp(out)) != NULL);
     const char *lb = dz_after(json, "leading_by_subset");
     ok = lb && strstr(lb, "\"subset\": \"all\"") && strstr(lb, "\"subset\": \"group=p1,p2\"") &&
          strstr(lb, "\"subset\": \"trial=p2_r1,p2_r2,p3_r1,p3_r2\"") && dz_after(json, "leading_stable");
@@ -551,7 +537,7 @@ static int test_slow_discover_real_tanlab(void)
     // The leading step only: the extension on 36 real trials costs minutes of CPU (README).
     CHECK(tb_test_sh("'%s' discover '%s' --fit-tail-depth --max-steps 1 --no-stability --json -o '%s' --plot '%s' --table '%s'", tb_test_bin(), path, res,
                      plots, table) == 0);
-    char *json = dz_slurp(res);
+    char *json = tb_test_slurp(res);
     CHECK(json);
     char eff[64], sig[2048];
     dz_json_str(json, "effect", eff, sizeof eff);

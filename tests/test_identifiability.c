@@ -9,20 +9,6 @@
 // The robot that made the campaign: the paper's with other added masses and tail.
 static const char ID_ROBOT_INI[] = "[body]\nadded_mass_y = 0.40\nadded_inertia = 3.0e-4\n[tail]\nlength = 0.06\ndepth = 0.03\n";
 
-static char *id_slurp(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *buf = malloc((size_t)n + 1);
-    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
-    if (buf) buf[n] = '\0';
-    fclose(f);
-    return buf;
-}
-
 // The identifiability entry of parameter `name`: value, se, determined.
 static int id_param(const char *json, const char *name, double *v, double *se, int *determined)
 {
@@ -57,13 +43,13 @@ static char *id_run(const char *name, const char *synth_args, char *truth, size_
     snprintf(tp, sizeof tp, "%s/truth.json", camp);
     snprintf(hidden, sizeof hidden, "%s/ident_%s_truth.json", dir, name);
     if (rename(tp, hidden) != 0) return NULL; // discover never sees the truth
-    char *t = id_slurp(hidden);
+    char *t = tb_test_slurp(hidden);
     snprintf(truth, cap, "%s", t ? t : "");
     free(t);
     if (tb_test_sh("'%s' discover '%s/manifest.csv' --unknown-robot --effects current --json -o '%s'", tb_test_bin(), camp,
                    res) != 0)
         return NULL;
-    return id_slurp(res);
+    return tb_test_slurp(res);
 }
 
 static int test_slow_identify_unknown_robot_mass_ratios(void)

@@ -12,20 +12,6 @@
 
 #include "harness.h"
 
-static char *rr_slurp(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *buf = malloc((size_t)n + 1);
-    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
-    if (buf) buf[n] = '\0';
-    fclose(f);
-    return buf;
-}
-
 static double rr_in(const char *json, const char *obj, const char *key)
 {
     char pat[128];
@@ -67,13 +53,13 @@ static int test_slow_realrobot_tanlab_no_flags(void)
     snprintf(man, sizeof man, "%s/realrobot/manifest.csv", dir);
     snprintf(res, sizeof res, "%s/realrobot/result.json", dir);
     CHECK(tb_test_sh("'%s' import tanlab '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), root, man) == 0);
-    char *text = rr_slurp(man);
+    char *text = tb_test_slurp(man);
     CHECK(text);
     int marked = strstr(text, "# robot: unknown") != NULL;
     free(text);
     CHECK(marked);
     CHECK(tb_test_sh("'%s' discover '%s' --json -o '%s'", tb_test_bin(), man, res) == 0);
-    char *json = rr_slurp(res);
+    char *json = tb_test_slurp(res);
     CHECK(json);
     double before = rr_in(json, "gain", "heldout_rms_before"), after = rr_extended(json);
     double edmd = rr_in(json, "yardstick", "heldout_rms_m");

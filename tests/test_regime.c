@@ -21,20 +21,6 @@ static tb_synth_opts rg_opts(tb_effect_id e, unsigned long long seed)
     return so;
 }
 
-static char *rg_slurp(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *buf = malloc((size_t)n + 1);
-    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) { free(buf); buf = NULL; }
-    if (buf) buf[n] = '\0';
-    fclose(f);
-    return buf;
-}
-
 // Writes the campaign, keeps its truth.json text in *truth (malloc'd) and
 // removes the file, then runs discovery through the library.
 static int rg_discover(const char *name, const tb_synth_opts *so, const tb_discover_opts *o, tb_synth_truth *tr,
@@ -44,7 +30,7 @@ static int rg_discover(const char *name, const tb_synth_opts *so, const tb_disco
     snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), name);
     CHECK_OK(tb_synth_campaign(dir, so, tr));
     snprintf(path, sizeof path, "%s/truth.json", dir);
-    *truth = rg_slurp(path);
+    *truth = tb_test_slurp(path);
     CHECK(*truth);
     CHECK(remove(path) == 0); // nothing for discovery to peek at
     snprintf(path, sizeof path, "%s/manifest.csv", dir);

@@ -14,20 +14,6 @@ static void rpt_put(const char *dir, const char *name, const char *text)
     if (f) { fputs(text, f); fclose(f); }
 }
 
-static char *rpt_slurp(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *b = malloc((size_t)n + 1);
-    if (b && fread(b, 1, (size_t)n, f) != (size_t)n) { free(b); b = NULL; }
-    if (b) b[n] = '\0';
-    fclose(f);
-    return b;
-}
-
 // The precision follows the standard error: the examples of issue 14 and the
 // rules of fmt.h, worked out by hand.
 static int test_report_fmt_precision_from_se(void)
@@ -246,7 +232,7 @@ static int test_report_fixture_campaign(void)
     CHECK(tb_test_sh("cmp -s %s/a.html %s/b.html", d, d) == 0);
     char path[1200];
     snprintf(path, sizeof path, "%s/a.html", d);
-    char *h = rpt_slurp(path);
+    char *h = tb_test_slurp(path);
     CHECK(h);
     int rc = 1;
     char *cmp = NULL, *idf = NULL;
@@ -418,7 +404,7 @@ static int test_slow_report_real_tanlab_in_chromium(void)
                      d, d, d, d) == 0);
     char path[1200];
     snprintf(path, sizeof path, "%s/out/report.html", d);
-    char *h = rpt_slurp(path);
+    char *h = tb_test_slurp(path);
     CHECK(h);
     int ok = strstr(h, "<small>less than one revolution (") && strstr(h, "No trial completes a turn") &&
              strstr(h, "Fitted base model") && strstr(h, "<b>Discovery: ");
