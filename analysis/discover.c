@@ -783,7 +783,9 @@ static tb_status fit_base_model(discovery_run *r)
 // Fits base + effect e on the training trials from two starts: the fitted
 // base model, and the robot's own coefficients (the base fit may have bent
 // its coefficients to mimic the effect, a poor start for the extended model).
-static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, dz_params *p, dz_fit_result *fr)
+// (With `hold`, the effect's last parameter is held at its "off" value and
+// only the others are fitted.)
+static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_params *p, dz_fit_result *fr)
 {
     const dz_params *base = &r->fitted[TB_EFFECT_NONE];
     dz_pdesc d[DZ_MAXP];
@@ -791,23 +793,22 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, dz_params *p, 
     candidate_desc(r, e, d, &np);
     *p = *base;
     dz_effect_start(e, p);
+    if (hold) dz_effect_hold_last(e, p);
     nu_attach(&r->nus, e, base, p);
-    // With every training trial's phase fitted, the tail's phase lag is a
-    // shift of every phase: held at 0, only the gain is fitted.
-    r->nfixed[e] = e == TB_EFFECT_TAIL_FLEX && base->nu && phases_all_free(&r->c, r->train, r->ntrain) ? 1 : 0;
+    r->nfixed[e] = hold ? 1 : 0;
     np -= r->nfixed[e];
-    if (r->nfixed[e])
-        snprintf(r->out->cand[e].reason, sizeof r->out->cand[e].reason, "lag held at 0: with the tail-beat phase of "
-                 "every trial fitted, a phase lag of the tail is the same as a shift of every phase; only the gain is fitted");
     tb_status st = dz_fit(&r->c, r->train, r->ntrain, p, np, d, r->o.max_iter, fr);
     if (st) return st;
-    // A fit already at the measurement noise needs no second start.
-    bool at_noise = fr->rss / (double)fr->nobs < pow(1.05 * r->out->noise_m, 2);
+    // A fit already at the measurement noise needs no second start. The
+    // margin is tight: in short windows at real-track noise (about 1 mm) a
+    // fit in the wrong basin of C_Lbeta sits only 3 % above the noise.
+    bool at_noise = fr->rss / (double)fr->nobs < pow(1.01 * r->out->noise_m, 2);
     if (!r->o.fit_base || near_nominal(base, &r->nominal) || at_noise) return TB_OK;
     // A few iterations show whether this start leads anywhere better; only
     // then is it carried to convergence.
     dz_params p2 = r->nominal;
     dz_effect_start(e, &p2);
+    if (hold) dz_effect_hold_last(e, &p2);
     nu_attach(&r->nus, TB_EFFECT_COUNT, base, &p2); // scratch nuisances
     dz_fit_result fr2;
     if ((st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, 5, &fr2))) return st;
@@ -854,6 +855,39 @@ static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p
         }
 }
 
+// Fits and stores candidate e. With the tail-beat phase of every training
+// trial fitted, the tail's phase lag is a shift of every phase: it is held at
+// 0 and only the gain is fitted. A correction parameter that the campaign
+// cannot separate from the others (aoa_drag's kd1) is held at 0 in a refit,
+// so that the effect is judged on what the data determine, not dropped: a
+// rival would otherwise take the credit for it.
+static tb_status fit_effect(discovery_run *r, tb_effect_id e, dz_params *p, dz_fit_result *fr)
+{
+    tb_candidate *ca = &r->out->cand[e];
+    bool hold = e == TB_EFFECT_TAIL_FLEX && r->fitted[0].nu && phases_all_free(&r->c, r->train, r->ntrain);
+    tb_status st = fit_two_starts(r, e, hold, p, fr);
+    if (st) return st;
+    store_candidate(r, e, p, fr);
+    if (hold) {
+        if (ca->identifiable)
+            snprintf(ca->reason, sizeof ca->reason, "lag held at 0: with the tail-beat phase of every trial fitted, a "
+                     "phase lag of the tail is the same as a shift of every phase; only the gain is fitted");
+        return TB_OK;
+    }
+    const int last = ca->np - 1;
+    if (ca->identifiable || !dz_effect_can_hold_last(e) || !(ca->vif[last] >= r->o.vif_max)) return TB_OK;
+    double vif = ca->vif[last];
+    if ((st = fit_two_starts(r, e, true, p, fr))) return st;
+    r->nfit--; // the same candidate, fitted again
+    ca->identifiable = true;
+    store_candidate(r, e, p, fr);
+    if (ca->identifiable)
+        snprintf(ca->reason, sizeof ca->reason, "%s held at 0: the campaign cannot separate it from the other fitted "
+                 "parameters (variance inflation %.3g); only %s is fitted", dz_effect_pdesc(e, last)->name, vif,
+                 dz_effect_pdesc(e, 0)->name);
+    return TB_OK;
+}
+
 // Every candidate the options allow and the design can reveal, fitted with
 // the base coefficients on the training trials.
 static tb_status fit_candidates(discovery_run *r)
@@ -876,9 +910,8 @@ static tb_status fit_candidates(discovery_run *r)
         dz_fit_result fr;
         dz_progress_expect(&r->pg, 2 * (TB_EFFECT_COUNT - e) + 2 * r->c.ngroups);
         dz_progress_fit(&r->pg, "step 1", tb_effect_name((tb_effect_id)e));
-        tb_status st = fit_two_starts(r, (tb_effect_id)e, &p, &fr);
+        tb_status st = fit_effect(r, (tb_effect_id)e, &p, &fr);
         if (st) return st;
-        store_candidate(r, (tb_effect_id)e, &p, &fr);
         if (o->verbose)
             fprintf(stderr, "discover: %-12s RMS %.3f mm, %s = %.4g (%d iterations, %ld simulations, %.1f s)\n",
                     tb_effect_name((tb_effect_id)e), 1e3 * sqrt(fr.rss / (double)fr.nobs),

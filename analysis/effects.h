@@ -28,6 +28,13 @@ void dz_desc_add_effect(tb_effect_id e, dz_pdesc *d, int *np);
 void dz_effect_start(tb_effect_id e, dz_params *p);
 // Switches effect e off in *p (its parameters as in tb_effects_none()).
 void dz_effect_off(tb_effect_id e, dz_params *p);
+// Whether effect e's last parameter may be held at its "off" value while the
+// others are fitted, when the campaign cannot determine it: it is a
+// correction of the first (aoa_drag's kd1, tail_flex's lag), so the effect
+// keeps its meaning without it. A current needs both of its components.
+bool dz_effect_can_hold_last(tb_effect_id e);
+// Sets effect e's last parameter in *p to its "off" value.
+void dz_effect_hold_last(tb_effect_id e, dz_params *p);
 // Reads the base coefficients of p in the order of dz_base_pdesc.
 void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS]);
 

@@ -571,6 +571,26 @@ static void say_state_correlations(resid_run *r, char *s, size_t cap)
         append(s, cap, " The error shows no simple dependence on bias, amplitude, frequency or turn direction.");
 }
 
+// Nothing named: said so, with the significant candidate (the best by
+// AICc) that the held-out trials do not confirm, if there is one, so that a
+// user sees where the evidence points and why it is not enough.
+static void say_unconfirmed(const tb_discovery *d, char *s, size_t cap)
+{
+    int best = 0;
+    for (int e = 1; e < TB_EFFECT_COUNT; e++) {
+        const tb_candidate *ca = &d->cand[e];
+        if (ca->fitted && ca->identifiable && ca->significant && !ca->improves &&
+            (best == 0 || ca->aicc < d->cand[best].aicc))
+            best = e;
+    }
+    append(s, cap, " No candidate effect gives a significant and held-out improvement.");
+    if (best)
+        append(s, cap, " The best candidate, %s (%s), is significant on the training trials (p %.2g) but cuts the held-out error by only "
+               "%.1f %%: the held-out trials do not confirm it, and a campaign that reveals it needs longer trials or "
+               "more of them.", dz_effect_phrase((tb_effect_id)best), tb_effect_name((tb_effect_id)best),
+               d->cand[best].p_value, d->cand[best].reduction_pct);
+}
+
 // What explains the disagreement, and what it leaves.
 static void say_answer(const resid_run *r, char *s, size_t cap)
 {
@@ -579,7 +599,7 @@ static void say_answer(const resid_run *r, char *s, size_t cap)
         append(s, cap, " It is best explained by %s (%s), which cuts the held-out error by %.0f %%.", dz_effect_phrase(d->effect),
                tb_effect_name(d->effect), d->cand[d->effect].reduction_pct);
     else
-        append(s, cap, " No candidate effect gives a significant and held-out improvement.");
+        say_unconfirmed(d, s, cap);
     for (int k = 1; k < d->n_steps; k++) {
         const tb_ext_step *st = &d->steps[k];
         bool term = st->kind == TB_STEP_TERM;

@@ -53,9 +53,11 @@ static double rg_true_phase(const char *truth, const char *id)
 
 // The hidden effect named, each fitted parameter within 3 SE of the truth
 // (a parameter the regime cannot fit, reported with SE NaN, is skipped).
-static int rg_check_effect(tb_effect_id e, const double *params, tb_synth_columns cols, unsigned long long seed)
+static int rg_check_effect_at(tb_effect_id e, const double *params, tb_synth_columns cols, unsigned long long seed,
+                              double noise_m)
 {
     tb_synth_opts so = rg_opts(e, seed);
+    if (noise_m > 0) so.noise_m = noise_m;
     so.params_given = true;
     memcpy(so.params, params, sizeof so.params);
     so.columns = cols;
@@ -82,6 +84,11 @@ static int rg_check_effect(tb_effect_id e, const double *params, tb_synth_column
     tb_manifest_free(&man);
     CHECK(ok);
     return 0;
+}
+
+static int rg_check_effect(tb_effect_id e, const double *params, tb_synth_columns cols, unsigned long long seed)
+{
+    return rg_check_effect_at(e, params, cols, seed, 0);
 }
 
 // The discovery JSON names no extension: "extension" absent (before the
@@ -116,6 +123,97 @@ static int test_slow_regime_current_xy(void)
 {
     const double p[2] = {0.012, -0.008};
     return rg_check_effect(TB_EFFECT_CURRENT, p, TB_SYNTH_XY, 42);
+}
+
+// Each listed effect hidden in turn in a real-shaped campaign at the noise of
+// the real Tan-lab tracks (0.9 mm), positions only: named, with its
+// parameters within 3 SE. The sizes are physical ones that the 12 windows of
+// 5 s can reveal: a servo lag of 0.1 s (a hobby servo), drag growing by half
+// the square of the bias, a linear surge damping comparable with the
+// quadratic drag at these speeds (1.5 cm/s to 4 cm/s), a tail that delivers
+// 75 % of its commanded amplitude, a clock 7 % slow. (The water current is
+// tested at 2.5 mm above, the servo zero offset below.)
+#define RG_REAL_NOISE_M 0.9e-3
+// Under the sanitizers (about 5x slower) the servo lag alone stands for the set.
+#define RG_SAN_SKIP() do { if (tb_test_san()) SKIP("the effect set runs in the normal build (servo_lag stands for it here)"); } while (0)
+
+static int test_slow_regime_servo_lag_xy(void)
+{
+    const double p[1] = {0.1};
+    return rg_check_effect_at(TB_EFFECT_SERVO_LAG, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
+}
+
+// kd1 (drag moment growing with |bias|) cannot be separated from K_D and
+// C_Lbeta in 5 s windows: it is held at 0 and only cd1 is fitted (its SE is
+// NaN, so rg_check_effect skips it), instead of the effect being dropped and a
+// rival taking its credit.
+static int test_slow_regime_aoa_drag_xy(void)
+{
+    RG_SAN_SKIP();
+    const double p[2] = {0.5, 0};
+    return rg_check_effect_at(TB_EFFECT_AOA_DRAG, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
+}
+
+static int test_slow_regime_linear_drag_xy(void)
+{
+    RG_SAN_SKIP();
+    const double p[1] = {0.015};
+    return rg_check_effect_at(TB_EFFECT_LINEAR_DRAG, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
+}
+
+// With every phase fitted the tail's phase lag is a shift of every phase:
+// only the gain is fitted (the lag is reported held, SE NaN).
+static int test_slow_regime_tail_flex_xy(void)
+{
+    RG_SAN_SKIP();
+    const double p[2] = {0.75, 0.3};
+    return rg_check_effect_at(TB_EFFECT_TAIL_FLEX, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
+}
+
+static int test_slow_regime_timebase_xy(void)
+{
+    RG_SAN_SKIP();
+    const double p[1] = {0.93};
+    return rg_check_effect_at(TB_EFFECT_TIMEBASE, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
+}
+
+// A servo zero offset of 0.1 rad (5.7 deg) in the same campaign: the per-trial
+// initial yaw rate, and a lift coefficient that the short windows hardly
+// determine, let the base model mimic the steady extra turn over 5 s, so the
+// held-out trials cannot confirm it (about 0.4 % against the 1 % needed).
+// What must hold: no other cause is named; the offset is the only
+// significant candidate, fitted within 3 SE; and the summary says it is
+// significant but unconfirmed, rather than that nothing is.
+static int test_slow_regime_bias_offset_unconfirmed(void)
+{
+    RG_SAN_SKIP();
+    tb_synth_opts so = rg_opts(TB_EFFECT_BIAS_OFFSET, 43);
+    so.noise_m = RG_REAL_NOISE_M;
+    so.params_given = true;
+    so.params[0] = 0.1;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.stability = false;
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL;
+    if (rg_discover("bias_offset_unconfirmed", &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    free(truth);
+    const tb_candidate *ca = &d.cand[TB_EFFECT_BIAS_OFFSET];
+    fprintf(stderr, "  bias_offset: named %s, delta %.4g +- %.2g (truth %.4g), p %.2g, held-out gain %.2f %%\n",
+            tb_effect_name(d.effect), ca->params[0], ca->params_se[0], tr.params[0], ca->p_value, ca->reduction_pct);
+    int ok = d.effect == TB_EFFECT_NONE || d.effect == TB_EFFECT_BIAS_OFFSET;
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (e != TB_EFFECT_BIAS_OFFSET && d.cand[e].significant) {
+            fprintf(stderr, "  %s is significant too (p %.2g)\n", tb_effect_name((tb_effect_id)e), d.cand[e].p_value);
+            ok = 0;
+        }
+    ok = ok && ca->significant && fabs(ca->params[0] - tr.params[0]) <= 3 * ca->params_se[0];
+    if (d.effect == TB_EFFECT_NONE) ok = ok && strstr(d.signature, "bias_offset") && strstr(d.signature, "do not confirm");
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(ok);
+    return 0;
 }
 
 // Nothing hidden, 2 % tracking glitches: `none` in at least 5 of 6 seeds,
