@@ -821,8 +821,24 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
     return TB_OK;
 }
 
+// Whether parameter i of candidate e is confounded with the other fitted
+// parameters: variance inflation above vif_max, unless the fit still puts it
+// more than 5 SE from "off" (the data then determine it, in combination with
+// the others, and its SE says how well: a servo lag of 0.09 +- 0.012 s with a
+// variance inflation of 1100 is determined); always above 100 vif_max,
+// where the linearised SE itself is not to be trusted.
+static bool confounded(const tb_candidate *ca, tb_effect_id e, int i, double vif_max)
+{
+    if (ca->vif[i] < vif_max) return false;
+    if (!(ca->vif[i] < 100 * vif_max) || !(ca->params_se[i] > 0)) return true;
+    tb_effects none = tb_effects_none();
+    double off[TB_EFFECT_MAX_PARAMS];
+    tb_effect_get(e, &none, off);
+    return !(fabs(ca->params[i] - off[i]) > 5 * ca->params_se[i]);
+}
+
 // Copies a fit into candidate e and judges whether every parameter is
-// determined (variance inflation below o.vif_max).
+// determined (see confounded).
 static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p, const dz_fit_result *fr)
 {
     tb_candidate *ca = &r->out->cand[e];
@@ -847,7 +863,7 @@ static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p
     r->fitted[e] = *p;
     r->nfit++;
     for (int i = 0; i < ca->np; i++)
-        if (!(ca->vif[i] < r->o.vif_max)) {
+        if (confounded(ca, e, i, r->o.vif_max)) {
             ca->identifiable = false;
             snprintf(ca->reason, sizeof ca->reason,
                      "parameter %s is confounded with the other fitted parameters (variance inflation %.3g): the "
@@ -875,7 +891,7 @@ static tb_status fit_effect(discovery_run *r, tb_effect_id e, dz_params *p, dz_f
         return TB_OK;
     }
     const int last = ca->np - 1;
-    if (ca->identifiable || !dz_effect_can_hold_last(e) || !(ca->vif[last] >= r->o.vif_max)) return TB_OK;
+    if (ca->identifiable || !dz_effect_can_hold_last(e) || !confounded(ca, e, last, r->o.vif_max)) return TB_OK;
     double vif = ca->vif[last];
     if ((st = fit_two_starts(r, e, true, p, fr))) return st;
     r->nfit--; // the same candidate, fitted again

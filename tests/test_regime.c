@@ -61,7 +61,12 @@ static int rg_check_effect_at(tb_effect_id e, const double *params, tb_synth_col
     so.params_given = true;
     memcpy(so.params, params, sizeof so.params);
     so.columns = cols;
+    // The leading step is what is checked: the extension beyond it and the
+    // resampled stability are tested elsewhere (test_discover.c), and leaving
+    // them out here keeps the set of twelve campaigns affordable.
     tb_discover_opts o = tb_discover_opts_default();
+    o.max_steps = 1;
+    o.stability = false;
     tb_synth_truth tr;
     tb_manifest man;
     tb_discovery d;
@@ -134,11 +139,12 @@ static int test_slow_regime_current_xy(void)
 // 75 % of its commanded amplitude, a clock 7 % slow. (The water current is
 // tested at 2.5 mm above, the servo zero offset below.)
 #define RG_REAL_NOISE_M 0.9e-3
-// Under the sanitizers (about 5x slower) the servo lag alone stands for the set.
-#define RG_SAN_SKIP() do { if (tb_test_san()) SKIP("the effect set runs in the normal build (servo_lag stands for it here)"); } while (0)
+// Under the sanitizers (about 5x slower) the current above stands for the set.
+#define RG_SAN_SKIP() do { if (tb_test_san()) SKIP("the effect set runs in the normal build (the current stands for it here)"); } while (0)
 
 static int test_slow_regime_servo_lag_xy(void)
 {
+    RG_SAN_SKIP();
     const double p[1] = {0.1};
     return rg_check_effect_at(TB_EFFECT_SERVO_LAG, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
 }
@@ -175,6 +181,43 @@ static int test_slow_regime_timebase_xy(void)
     RG_SAN_SKIP();
     const double p[1] = {0.93};
     return rg_check_effect_at(TB_EFFECT_TIMEBASE, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
+}
+
+// The same effects with the measured heading and body velocities of the
+// real files (`--columns body`).
+static int test_slow_regime_servo_lag_body(void)
+{
+    RG_SAN_SKIP();
+    const double p[1] = {0.1};
+    return rg_check_effect_at(TB_EFFECT_SERVO_LAG, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
+}
+
+static int test_slow_regime_aoa_drag_body(void)
+{
+    RG_SAN_SKIP();
+    const double p[2] = {0.5, 0};
+    return rg_check_effect_at(TB_EFFECT_AOA_DRAG, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
+}
+
+static int test_slow_regime_linear_drag_body(void)
+{
+    RG_SAN_SKIP();
+    const double p[1] = {0.015};
+    return rg_check_effect_at(TB_EFFECT_LINEAR_DRAG, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
+}
+
+static int test_slow_regime_tail_flex_body(void)
+{
+    RG_SAN_SKIP();
+    const double p[2] = {0.75, 0.3};
+    return rg_check_effect_at(TB_EFFECT_TAIL_FLEX, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
+}
+
+static int test_slow_regime_timebase_body(void)
+{
+    RG_SAN_SKIP();
+    const double p[1] = {0.93};
+    return rg_check_effect_at(TB_EFFECT_TIMEBASE, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
 }
 
 // A servo zero offset of 0.1 rad (5.7 deg) in the same campaign: the per-trial
@@ -216,8 +259,9 @@ static int test_slow_regime_bias_offset_unconfirmed(void)
     return 0;
 }
 
-// Nothing hidden, 2 % tracking glitches: `none` in at least 5 of 6 seeds,
-// and the glitches are discounted (issue 12 section 3, issue 13).
+// Nothing hidden, 2 % tracking glitches, at the real tracks' noise: `none`
+// in at least 5 of 6 seeds, and the glitches are discounted (issue 12
+// section 3, issue 13).
 static int test_slow_regime_none_glitches(void)
 {
     const int nseeds = tb_test_san() ? 1 : 6;
@@ -225,6 +269,7 @@ static int test_slow_regime_none_glitches(void)
     for (int s = 0; s < nseeds; s++) {
         tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 300 + (unsigned long long)s);
         so.npatterns = 4;
+        so.noise_m = RG_REAL_NOISE_M;
         so.glitch_frac = 0.02;
         tb_discover_opts o = tb_discover_opts_default();
         tb_synth_truth tr;
