@@ -27,7 +27,9 @@ static int test_startup_core_links_without_pixels(void)
     char dir[4096];
     build_dir(dir, sizeof dir);
     CHECK(tb_test_capture(out, sizeof out, "ldd '%s'", tb_test_bin()) == 0);
-    CHECK(strstr(out, "libc.so") && strstr(out, "libsundials_cvodes"));
+    // SUNDIALS is linked, shared (Debian's) or static (scripts/check-sundials7.sh).
+    CHECK(strstr(out, "libc.so"));
+    CHECK(strstr(out, "libsundials_cvodes") || tb_test_sh("nm '%s' | grep -q ' T CVodeCreate$'", tb_test_bin()) == 0);
     CHECK(tb_test_sh("ldd '%s' | grep -Ei '%s'", tb_test_bin(), PIXEL_LIBS) == 1);
     // The video library itself: no OpenCV videoio or imgcodecs (nor what they pull in).
     CHECK(tb_test_sh("ldd '%s/lib/tailbeat/libtailbeat-video.so' | grep -q libavcodec", dir) == 0);
