@@ -375,7 +375,7 @@ static bool near_nominal(const dz_params *a, const dz_params *b)
 // (started from the base fit's multi-start, which covered every trial). A
 // model that cannot simulate a held-out trial scores the failed simulation's
 // penalty there: it predicts that trial badly, it does not stop discovery.
-static int heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double *ss, size_t *n)
+int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double *ss, size_t *n)
 {
     *ss = 0;
     *n = 0;
@@ -965,7 +965,7 @@ static tb_status heldout_by_pattern(discovery_run *r)
             }
             double s;
             size_t n;
-            st = heldout_ss(c, r->test, nte, &p, &s, &n);
+            st = dz_heldout_ss(c, r->test, nte, &p, &s, &n);
             ss[e] += s;
             nn[e] += n;
         }
@@ -988,7 +988,7 @@ static tb_status heldout_errors(discovery_run *r)
         if (!ca->fitted) continue;
         double s;
         size_t n;
-        tb_status st = heldout_ss(&r->c, r->test, r->ntest, &r->fitted[e], &s, &n);
+        tb_status st = dz_heldout_ss(&r->c, r->test, r->ntest, &r->fitted[e], &s, &n);
         if (st) return st;
         ca->heldout_rms_m = sqrt(s / (double)n);
     }

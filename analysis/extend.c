@@ -182,12 +182,26 @@ static tb_status fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, i
     return dz_fit(r->x->c, idx, nidx, &m->p, np, d, max_iter, &m->fr);
 }
 
-// Squared 2-D error of p on the trials idx.
-static tb_status score_on(ext_run *r, const dz_params *p, const int *idx, int nidx, double *ss, size_t *n)
+// Squared 2-D error of p on held-out trials, their nuisances refitted under
+// p first, as discover scores its candidates: a current, say, changes what
+// the water-relative initial velocities mean, and scored with the old ones a
+// current lost 260 % on held-out trials. The models of the extension share
+// one set of nuisances, so every model starts from the same ones: they are
+// put back afterwards.
+static tb_status heldout_on(ext_run *r, const dz_params *p, const int *idx, int nidx, double *ss, size_t *n)
 {
     *ss = 0;
     *n = 0;
-    return nidx ? dz_score(r->x->c, idx, nidx, p, ss, n, NULL) : TB_OK;
+    if (nidx == 0) return TB_OK;
+    dz_campaign *c = r->x->c;
+    dz_params q = *p;
+    dz_nuis *keep = q.nu ? malloc((size_t)c->n * sizeof *keep) : NULL;
+    if (q.nu && !keep) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    if (keep) memcpy(keep, q.nu, (size_t)c->n * sizeof *keep);
+    tb_status st = dz_heldout_ss(c, idx, nidx, &q, ss, n);
+    if (keep) memcpy(q.nu, keep, (size_t)c->n * sizeof *keep);
+    free(keep);
+    return st;
 }
 
 // Held-out RMS error of a model fitted on the full training set: on the
@@ -199,7 +213,7 @@ static tb_status heldout_error(ext_run *r, ext_model *m)
     size_t nn = 0, n;
     tb_status st = TB_OK;
     if (!x->by_pattern) {
-        st = score_on(r, &m->p, x->test, x->ntest, &ss, &nn);
+        st = heldout_on(r, &m->p, x->test, x->ntest, &ss, &nn);
     } else {
         for (int g = 0; g < x->c->ngroups && st == TB_OK; g++) {
             int ntr = 0, nte = 0;
@@ -209,7 +223,7 @@ static tb_status heldout_error(ext_run *r, ext_model *m)
             }
             ext_model mg = *m;
             if (ntr > 0 && (st = fit_model(r, &mg, r->idx_a, ntr, x->o->max_iter / 3 + 3))) break;
-            st = score_on(r, &mg.p, r->idx_b, nte, &s, &n);
+            st = heldout_on(r, &mg.p, r->idx_b, nte, &s, &n);
             ss += s;
             nn += n;
         }
@@ -577,7 +591,7 @@ static tb_status fold_fit(ext_run *r, const ext_model *start, int ntr, int nte, 
     tb_status st = fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
     double ss;
     size_t n;
-    if (st == TB_OK) st = score_on(r, &m->p, r->idx_b, nte, &ss, &n);
+    if (st == TB_OK) st = heldout_on(r, &m->p, r->idx_b, nte, &ss, &n);
     if (st == TB_OK) m->heldout_rms_m = n ? sqrt(ss / (double)n) : NAN;
     return st;
 }

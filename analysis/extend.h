@@ -35,6 +35,11 @@ typedef struct dz_ext_ctx {
 // *final receives the extended model's parameters.
 int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final);
 
+// Sum of squared 2-D errors of p on the held-out trials idx, their nuisances
+// (phase, initial velocities) fitted first with the model held fixed and
+// kept in p->nu when they fit better (discover.c).
+int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double *ss, size_t *n);
+
 // Name of step k of out's extension ("current", "sway:v*abs(v)"; "none"
 // when there is no such step).
 const char *dz_step_name(const tb_discovery *out, int k);

@@ -220,6 +220,50 @@ static int test_slow_regime_timebase_body(void)
     return rg_check_effect_at(TB_EFFECT_TIMEBASE, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
 }
 
+// Two effects hidden together in the same real-shaped campaign (a water
+// current and a servo lag, drawn from the seed): both are in the extension,
+// each parameter within 3 SE. The held-out trials' nuisances are refitted
+// under each extended model, as for the candidates of the first step.
+static int test_slow_regime_two_effects_xy(void)
+{
+    RG_SAN_SKIP();
+    tb_synth_opts so = rg_opts(TB_EFFECT_CURRENT, 43);
+    so.noise_m = RG_REAL_NOISE_M;
+    so.more[0] = TB_EFFECT_SERVO_LAG;
+    so.nmore = 1;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.stability = false;
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL;
+    if (rg_discover("two_effects", &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    const char *hidden = strstr(truth, "\"hidden\"");
+    const char *lag = hidden ? strstr(hidden, "\"servo_lag\"") : NULL;
+    double tau = lag ? tb_test_json_num(lag, "tau") : NAN;
+    int found = 0, ok = 1;
+    for (int k = 0; k < d.n_steps; k++) {
+        const tb_ext_step *st = &d.steps[k];
+        if (st->kind != TB_STEP_EFFECT) continue;
+        const double *truth_p = st->effect == TB_EFFECT_CURRENT ? tr.params : st->effect == TB_EFFECT_SERVO_LAG ? &tau : NULL;
+        if (!truth_p) continue;
+        found++;
+        for (int i = 0; i < st->np; i++) {
+            fprintf(stderr, "  step %d %s: %s %.5g +- %.2g, truth %.5g (%.2f SE)\n", k + 1, tb_effect_name(st->effect),
+                    tb_effect_param_name(st->effect, i), st->params[i], st->params_se[i], truth_p[i],
+                    (st->params[i] - truth_p[i]) / st->params_se[i]);
+            if (!(fabs(st->params[i] - truth_p[i]) <= 3 * st->params_se[i])) ok = 0;
+        }
+    }
+    free(truth);
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(isfinite(tau));
+    CHECK(found == 2);
+    CHECK(ok);
+    return 0;
+}
+
 // A servo zero offset of 0.1 rad (5.7 deg) in the same campaign: the per-trial
 // initial yaw rate, and a lift coefficient that the short windows hardly
 // determine, let the base model mimic the steady extra turn over 5 s, so the
