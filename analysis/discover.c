@@ -63,6 +63,9 @@ static void campaign_free(dz_campaign *c)
         free(c->tr[i].x);
         free(c->tr[i].y);
         free(c->tr[i].psi);
+        free(c->tr[i].u);
+        free(c->tr[i].v);
+        free(c->tr[i].r);
     }
     free(c->tr);
     memset(c, 0, sizeof *c);
@@ -124,6 +127,11 @@ static tb_status reject_glitches(dz_trial *t, const char *id)
         t->x[m] = t->x[k];
         t->y[m] = t->y[k];
         if (t->psi) t->psi[m] = t->psi[k];
+        if (t->u) {
+            t->u[m] = t->u[k];
+            t->v[m] = t->v[k];
+            t->r[m] = t->r[k];
+        }
         m++;
     }
     t->discounted = (int)(t->n - m);
@@ -169,6 +177,129 @@ static void estimate_start(dz_trial *t)
     t->uvr0[2] = v2 > 1e-8 ? (vx * ay - vy * ax) / v2 : 0;
 }
 
+// --- measured start ------------------------------------------------------------
+//
+// A file with body-velocity columns (the real STATES files, synth --columns
+// body) measures the initial state. Its value at t_start is a local fit,
+// with an SE from the column's own scatter, never a single sample: the
+// columns are as noisy as a tracker's derivatives (a few mm/s, 0.05 rad/s).
+
+#define MEAS_MIN 7          // samples of the local fit at least
+#define MEAS_MAX 64         // and at most (a shorter span at high frame rates)
+#define MEAS_K 3.0          // SDs: a sample farther from the first local fit is dropped
+
+// Robust per-sample scatter of a column about its smooth course: second
+// differences of evenly spaced samples, var = 6 sd^2 for white noise
+// (1.4826 MAD about their median; a beat's own curvature over 2/30 s is far
+// below the noise). NaN when fewer than 10 differences.
+static double column_sd(const dz_trial *t, const double *y)
+{
+    if (t->n < 3) return NAN;
+    double *d2 = malloc(t->n * sizeof *d2);
+    if (!d2) return NAN;
+    const double dt = 1.0 / t->fs_hz;
+    int m = 0;
+    for (size_t k = 1; k + 1 < t->n; k++) {
+        if (fabs(t->t[k] - t->t[k - 1] - dt) > 0.25 * dt || fabs(t->t[k + 1] - t->t[k] - dt) > 0.25 * dt) continue;
+        double a = y[k + 1] - 2 * y[k] + y[k - 1];
+        if (isfinite(a)) d2[m++] = a;
+    }
+    double sd = NAN;
+    if (m >= 10) {
+        double med = median_of(d2, m);
+        for (int k = 0; k < m; k++) d2[k] = fabs(d2[k] - med);
+        sd = 1.4826 * median_of(d2, m) / sqrt(6.0);
+    }
+    free(d2);
+    return sd;
+}
+
+static double det3(double M[3][3])
+{
+    return M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+           M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0]);
+}
+
+// Least-squares quadratic c0 + c1 t + c2 t^2 through (t[k], y[k]) for the k
+// with use[k] (Cramer's rule), and (A^-1)_00: the variance of c0 per unit
+// sample variance. False when singular.
+static bool quad_fit(const double *t, const double *y, const bool *use, size_t n, double c[3], double *inv00)
+{
+    double A[3][3] = {{0}}, b[3] = {0};
+    for (size_t k = 0; k < n; k++) {
+        if (!use[k]) continue;
+        double f[3] = {1, t[k], t[k] * t[k]};
+        for (int i = 0; i < 3; i++) {
+            for (int j = 0; j < 3; j++) A[i][j] += f[i] * f[j];
+            b[i] += f[i] * y[k];
+        }
+    }
+    double det = det3(A);
+    if (!(fabs(det) > 0)) return false;
+    for (int j = 0; j < 3; j++) {
+        double M[3][3];
+        memcpy(M, A, sizeof M);
+        for (int i = 0; i < 3; i++) M[i][j] = b[i];
+        c[j] = det3(M) / det;
+    }
+    *inv00 = (A[1][1] * A[2][2] - A[1][2] * A[2][1]) / det;
+    return isfinite(c[0]) && *inv00 > 0;
+}
+
+// Robust value at t_start of a measured column: a quadratic over the first
+// quarter tail beat (at least MEAS_MIN finite samples; over a quarter beat
+// the weave's curvature stays within a quadratic), refitted without the
+// samples farther than MEAS_K sd from the first fit. SE = sd sqrt((A^-1)_00).
+static bool column_start(const dz_trial *t, const double *y, double sd, double *v0, double *se)
+{
+    const double span = t->pat.freq_hz > 0 ? 0.25 / t->pat.freq_hz : 0.25;
+    size_t n = 0;
+    int good = 0;
+    while (n < t->n && n < MEAS_MAX && (t->t[n] - t->t[0] <= span || good < MEAS_MIN)) good += isfinite(y[n++]);
+    if (good < MEAS_MIN || !(sd > 0)) return false;
+    bool use[MEAS_MAX];
+    double ts[MEAS_MAX], c[3], inv00;
+    for (size_t k = 0; k < n; k++) {
+        use[k] = isfinite(y[k]);
+        ts[k] = t->t[k] - t->t[0];
+    }
+    if (!quad_fit(ts, y, use, n, c, &inv00)) return false;
+    int kept = 0;
+    for (size_t k = 0; k < n; k++) {
+        if (use[k] && fabs(y[k] - (c[0] + c[1] * ts[k] + c[2] * ts[k] * ts[k])) > MEAS_K * sd) use[k] = false;
+        kept += use[k];
+    }
+    if (kept < good && (kept < MEAS_MIN || !quad_fit(ts, y, use, n, c, &inv00))) return false;
+    *v0 = c[0];
+    *se = sd * sqrt(inv00);
+    return true;
+}
+
+// The measured start of a file with u, v, r columns (and the heading, when
+// it has one): values, SEs and column scatters into t->meas*, the values as
+// the starting u0, v0, r0, and start 'm'; nothing when a column has too few
+// samples at the start. Also the trial's position noise, the unit of the
+// prior rows.
+static void measured_start(dz_trial *t)
+{
+    if (!t->u) return;
+    double *col[4] = {t->u, t->v, t->r, t->psi};
+    double val[4] = {0}, se[4] = {0}, sd[4] = {0};
+    for (int q = 0; q < 4; q++) {
+        if (!col[q]) continue;
+        sd[q] = column_sd(t, col[q]);
+        if (!column_start(t, col[q], sd[q], &val[q], &se[q])) return; // too few samples: estimated instead
+    }
+    double sx = column_sd(t, t->x), sy = column_sd(t, t->y);
+    t->noise_m = sqrt(0.5 * (sx * sx + sy * sy));
+    if (!(t->noise_m > 0)) return;
+    memcpy(t->meas0, val, sizeof val);
+    memcpy(t->meas0_se, se, sizeof se);
+    memcpy(t->meas_sd, sd, sizeof sd);
+    memcpy(t->uvr0, val, 3 * sizeof *val);
+    t->start = 'm';
+}
+
 // Reads the samples after t_start; *pre tells whether the file holds valid
 // samples before it (the robot seen before its tail starts).
 static tb_status read_samples(const tb_trial *row, double max_dur, dz_trial *t, bool *pre)
@@ -180,15 +311,21 @@ static tb_status read_samples(const tb_trial *row, double max_dur, dz_trial *t, 
         return st;
     }
     const double *T = tr.col[TB_COL_T], *psi = tr.col[TB_COL_PSI];
+    const double *u = tr.col[TB_COL_U], *v = tr.col[TB_COL_V], *r = tr.col[TB_COL_R];
+    const bool uvr = u && v && r;
     t->t = malloc(tr.n * sizeof(double));
     t->x = malloc(tr.n * sizeof(double));
     t->y = malloc(tr.n * sizeof(double));
     if (psi) t->psi = malloc(tr.n * sizeof(double));
-    if (!t->t || !t->x || !t->y || (psi && !t->psi)) {
+    if (uvr) {
+        t->u = malloc(tr.n * sizeof(double));
+        t->v = malloc(tr.n * sizeof(double));
+        t->r = malloc(tr.n * sizeof(double));
+    }
+    if (!t->t || !t->x || !t->y || (psi && !t->psi) || (uvr && (!t->u || !t->v || !t->r))) {
         tb_traj_free(&tr);
         return tb_fail(TB_ERR_NOMEM, "trial '%s': out of memory", row->id);
     }
-    bool first = true;
     *pre = false;
     for (size_t k = 0; k < tr.n; k++) {
         double tt = T[k] - row->t_start_s;
@@ -196,21 +333,15 @@ static tb_status read_samples(const tb_trial *row, double max_dur, dz_trial *t, 
         if (tt < -1e-6 || tt > max_dur || !tb_traj_valid(&tr, k)) continue;
         if (tt < 0) tt = 0; // t_start printed with fewer digits than the samples
         if (psi && !isfinite(psi[k])) continue;
-        if (first) {
-            // Measured body velocities at the start, when the file has them.
-            const double *u = tr.col[TB_COL_U], *v = tr.col[TB_COL_V], *r = tr.col[TB_COL_R];
-            if (u && v && r && isfinite(u[k]) && isfinite(v[k]) && isfinite(r[k])) {
-                t->uvr0[0] = u[k];
-                t->uvr0[1] = v[k];
-                t->uvr0[2] = r[k];
-                t->start = 'm';
-            }
-            first = false;
-        }
         t->t[t->n] = tt;
         t->x[t->n] = tr.col[TB_COL_X][k];
         t->y[t->n] = tr.col[TB_COL_Y][k];
         if (psi) t->psi[t->n] = psi[k];
+        if (uvr) { // measured body velocities (NaN where the file has none)
+            t->u[t->n] = u[k];
+            t->v[t->n] = v[k];
+            t->r[t->n] = r[k];
+        }
         t->n++;
     }
     tb_traj_free(&tr);
@@ -243,17 +374,6 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
                            "manifest or a longer track", row->id, row->source, dur, 1 / row->freq_hz, row->freq_hz);
         t->fit_nu |= 1u << DZ_NU_PHASE;
     }
-    // A track that begins at t_start shows a robot already swimming: its
-    // initial body velocities are measured or estimated, then fitted.
-    if (!pre) {
-        if (t->start != 'm') {
-            estimate_start(t);
-            t->start = 'e';
-        }
-        t->fit_nu |= 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
-    } else if (t->start != 'm') {
-        t->start = 'r';
-    }
     if (t->psi) { // unwrap the measured heading
         for (size_t k = 1; k < t->n; k++) {
             double d = t->psi[k] - t->psi[k - 1];
@@ -268,6 +388,19 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     qsort(dt, m, sizeof *dt, cmp_double);
     t->fs_hz = 1.0 / dt[m / 2];
     free(dt);
+    // A track that begins at t_start shows a robot already swimming: its
+    // initial body velocities are measured (then fitted with the measurement
+    // as a prior) or estimated from the track (then fitted freely).
+    measured_start(t);
+    if (!pre) {
+        if (t->start != 'm') {
+            estimate_start(t);
+            t->start = 'e';
+        }
+        t->fit_nu |= 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
+    } else if (t->start != 'm') {
+        t->start = 'r';
+    }
     return TB_OK;
 }
 
@@ -476,6 +609,18 @@ static int fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *bas
     return st;
 }
 
+// Median over the trials with a measured start of one of their figures.
+static double median_measured(const dz_campaign *c, size_t off, int q)
+{
+    double *v = malloc((size_t)(c->n > 0 ? c->n : 1) * sizeof *v);
+    int m = 0;
+    for (int i = 0; v && i < c->n; i++)
+        if (c->tr[i].start == 'm') v[m++] = ((const double *)((const char *)&c->tr[i] + off))[q];
+    double med = m ? median_of(v, m) : 0;
+    free(v);
+    return med;
+}
+
 // Where the nuisances come from, for the report.
 static void describe_nuisances(const dz_campaign *c, tb_discovery *out)
 {
@@ -492,6 +637,11 @@ static void describe_nuisances(const dz_campaign *c, tb_discovery *out)
     for (int k = 0; k < 3; k++)
         if (ns[k]) { which = k; kinds++; }
     snprintf(out->nu_start, sizeof out->nu_start, "%s", kinds == 1 ? names[which] : "mixed");
+    for (int i = 0; i < c->n; i++) out->n_start_priors += c->tr[i].start == 'm' && (c->tr[i].fit_nu & 1u << DZ_NU_U);
+    for (int q = 0; q < 3 && out->n_start_priors; q++) {
+        out->prior_sigma_uvr[q] = median_measured(c, offsetof(dz_trial, meas0_se), q);
+        out->meas_sd_uvr[q] = median_measured(c, offsetof(dz_trial, meas_sd), q);
+    }
 }
 
 // Per-trial nuisances under the chosen model p, into the residual rows.
@@ -506,9 +656,25 @@ static void report_nuisances(const dz_campaign *c, const dz_params *p, tb_discov
         r->phase_se_deg = r->phase_fitted && se ? se->v[DZ_NU_PHASE] * 180 / M_PI : 0;
         r->phase_identifiable = !r->phase_fitted || r->phase_se_deg < 30;
         snprintf(r->start, sizeof r->start, "%s", t->start == 'm' ? "measured" : t->start == 'e' ? "estimated" : "rest");
-        r->u0_mps = nu ? nu->v[DZ_NU_U] : t->uvr0[0];
-        r->v0_mps = nu ? nu->v[DZ_NU_V] : t->uvr0[1];
-        r->r0_radps = nu ? nu->v[DZ_NU_R] : t->uvr0[2];
+        // The model's own initial state (a measured start's nuisances are over ground).
+        tb_model m;
+        double y0[TB_NSTATE_MAX];
+        if (dz_trial_model(c, p, r->trial, &m, y0) == TB_OK) {
+            r->u0_mps = y0[3];
+            r->v0_mps = y0[4];
+            r->r0_radps = y0[5];
+        } else {
+            r->u0_mps = r->v0_mps = r->r0_radps = NAN;
+        }
+        r->start_prior = t->start == 'm' && (t->fit_nu & 1u << DZ_NU_U);
+        if (t->start == 'm') {
+            memcpy(r->meas_uvr0, t->meas0, sizeof r->meas_uvr0);
+            memcpy(r->meas_uvr0_se, t->meas0_se, sizeof r->meas_uvr0_se);
+            memcpy(r->meas_sd_uvr, t->meas_sd, sizeof r->meas_sd_uvr);
+            r->meas_psi0_rad = t->meas0[3];
+            r->meas_psi0_se_rad = t->meas0_se[3];
+            r->meas_sd_psi_rad = t->meas_sd[3];
+        }
         r->discounted = t->discounted;
     }
 }
@@ -801,8 +967,12 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
     if (st) return st;
     // A fit already at the measurement noise needs no second start. The
     // margin is tight: in short windows at real-track noise (about 1 mm) a
-    // fit in the wrong basin of C_Lbeta sits only 3 % above the noise.
-    bool at_noise = fr->rss / (double)fr->nobs < pow(1.01 * r->out->noise_m, 2);
+    // fit in the wrong basin of C_Lbeta sits only 3 % above the noise. Nor
+    // is a fit that disagrees with the trials' measured starts: in a
+    // real-shaped campaign with measured columns, a base model bent to mimic
+    // a current pulls the initial velocities 4 SD from their measurements,
+    // and the current from this start stays there.
+    bool at_noise = fr->rss / (double)fr->nobs < pow(1.01 * r->out->noise_m, 2) && dz_priors_agree(fr);
     if (!r->o.fit_base || near_nominal(base, &r->nominal) || at_noise) return TB_OK;
     // A few iterations show whether this start leads anywhere better; only
     // then is it carried to convergence.
@@ -1322,6 +1492,29 @@ static void json_extension(tb_json *j, const tb_discovery *d)
     tb_json_end(j, ']');
 }
 
+// A trial's measured start: the measurements at t_start, their SEs (the
+// priors' sigmas) and the columns' per-sample scatter.
+static void json_measured_start(tb_json *j, const tb_trial_residual *r)
+{
+    tb_json_obj(j, "measured_start");
+    tb_json_bool(j, "prior", r->start_prior);
+    const char *names[3] = {"u0", "v0", "r0"};
+    for (int q = 0; q < 3; q++) {
+        char key[32];
+        tb_json_num(j, names[q], r->meas_uvr0[q]);
+        snprintf(key, sizeof key, "%s_se", names[q]);
+        tb_json_num(j, key, r->meas_uvr0_se[q]);
+        snprintf(key, sizeof key, "%s_column_sd", names[q]);
+        tb_json_num(j, key, r->meas_sd_uvr[q]);
+    }
+    if (r->meas_psi0_se_rad > 0) {
+        tb_json_num(j, "psi0", r->meas_psi0_rad);
+        tb_json_num(j, "psi0_se", r->meas_psi0_se_rad);
+        tb_json_num(j, "psi_column_sd", r->meas_sd_psi_rad);
+    }
+    tb_json_end(j, '}');
+}
+
 static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *d)
 {
     tb_json_arr(j, "trials");
@@ -1350,6 +1543,7 @@ static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *
         tb_json_num(j, "u0", r->u0_mps);
         tb_json_num(j, "v0", r->v0_mps);
         tb_json_num(j, "r0", r->r0_radps);
+        if (r->start[0] == 'm') json_measured_start(j, r);
         tb_json_int(j, "discounted_samples", r->discounted);
         tb_json_end(j, '}');
     }
@@ -1363,11 +1557,32 @@ static void json_nuisances(tb_json *j, const tb_discovery *d)
     tb_json_str(j, "phase", d->nu_phase);
     tb_json_str(j, "initial_state", d->nu_start);
     tb_json_int(j, "fitted_per_trial_total", d->n_nuisances);
+    if (d->n_start_priors > 0) {
+        tb_json_str(j, "initial_state_prior", "measured (prior)");
+        tb_json_int(j, "trials_with_prior", d->n_start_priors);
+        tb_json_obj(j, "prior_sigma");
+        tb_json_num(j, "u0", d->prior_sigma_uvr[0]);
+        tb_json_num(j, "v0", d->prior_sigma_uvr[1]);
+        tb_json_num(j, "r0", d->prior_sigma_uvr[2]);
+        tb_json_end(j, '}');
+        tb_json_obj(j, "column_sd");
+        tb_json_num(j, "u", d->meas_sd_uvr[0]);
+        tb_json_num(j, "v", d->meas_sd_uvr[1]);
+        tb_json_num(j, "r", d->meas_sd_uvr[2]);
+        tb_json_end(j, '}');
+        tb_json_str(j, "prior_description",
+                    "a file's measured u, v, r at t_start (over ground, per recorded second; a quadratic over the first "
+                    "quarter tail beat, refitted without samples beyond 3 SD) are Gaussian priors on the fitted u0, v0, "
+                    "r0 with the fit's SE as sigma (median over trials in prior_sigma); the columns' per-sample SD "
+                    "comes from their own second differences (column_sd), never from a truth; one residual row "
+                    "(value - measured) sigma_pos / sigma per nuisance, beside the positions but not in rss, n_obs or "
+                    "the tests' RSS");
+    }
     tb_json_str(j, "description",
                 "per trial, never counted as effects: the tail-beat phase at t_start when the manifest gives none "
                 "(multi-start over 8 phases, then fitted with the model); the initial body velocities u0, v0, r0 of a "
-                "track that begins at t_start (measured, else estimated from its first tail beat, then fitted); "
-                "counted in k for AICc, BIC and the F test");
+                "track that begins at t_start (measured, then fitted with the measurement as a prior; else estimated "
+                "from its first tail beat, then fitted); counted in k for AICc, BIC and the F test");
     tb_json_end(j, '}');
     tb_json_obj(j, "robust");
     tb_json_str(j, "loss", "least squares after outlier rejection: samples farther than max(8 robust SD, 15 mm) from the "
@@ -1420,7 +1635,7 @@ tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, con
                "radius_meas_m,radius_model_m,period_meas_s,period_model_s,drift_meas_x_mps,drift_meas_y_mps,"
                "drift_model_x_mps,drift_model_y_mps,resid_drift_x_mps,resid_drift_y_mps,dist_meas_m,dist_model_m,"
                "turn_meas_deg,turn_model_deg,phase_deg,phase_se_deg,phase_identifiable,initial_state,u0_mps,v0_mps,r0_radps,"
-               "discounted\n");
+               "discounted,u0_meas_mps,u0_meas_se_mps,v0_meas_mps,v0_meas_se_mps,r0_meas_radps,r0_meas_se_radps\n");
     for (int i = 0; i < d->n_trials; i++) {
         const tb_trial_residual *r = &d->trials[i];
         const tb_trial *t = &man->trials[r->trial];
@@ -1430,8 +1645,12 @@ tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, con
                 r->period_meas_s, r->period_model_s, r->drift_meas_x_mps, r->drift_meas_y_mps, r->drift_model_x_mps,
                 r->drift_model_y_mps, r->resid_drift_x_mps, r->resid_drift_y_mps, r->dist_meas_m, r->dist_model_m,
                 r->turn_meas_rad * 180 / M_PI, r->turn_model_rad * 180 / M_PI);
-        fprintf(f, "%.5g,%.3g,%d,%s,%.5g,%.5g,%.5g,%d\n", r->phase_deg, r->phase_se_deg, r->phase_identifiable, r->start,
+        fprintf(f, "%.5g,%.3g,%d,%s,%.5g,%.5g,%.5g,%d", r->phase_deg, r->phase_se_deg, r->phase_identifiable, r->start,
                 r->u0_mps, r->v0_mps, r->r0_radps, r->discounted);
+        for (int q = 0; q < 3; q++) // the measured start (priors' centres and sigmas), empty for other starts
+            if (r->start[0] == 'm') fprintf(f, ",%.5g,%.3g", r->meas_uvr0[q], r->meas_uvr0_se[q]);
+            else fprintf(f, ",,");
+        fprintf(f, "\n");
     }
     return tb_out_commit(&of);
 }

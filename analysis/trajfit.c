@@ -58,14 +58,17 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
 
 // The model's initial body velocities (water-relative, per true second).
 // Measured ones (with a measured heading) are over ground per recorded
-// second: the current, in body axes at the measured heading, is taken off.
+// second, as the file's columns: the model's state is water-relative, so the
+// current, in body axes at the measured heading at t_start (its local fit,
+// not one noisy sample), is taken off, and the timebase divided out.
 static void initial_state(const dz_trial *t, const double *uvr, double scale, double cx, double cy, double *y0)
 {
     if (t->start != 'm' || !t->psi) {
         memcpy(y0 + 3, uvr, 3 * sizeof(double));
         return;
     }
-    double c0 = cos(t->psi[0]), s0 = sin(t->psi[0]);
+    const double psi0 = t->meas0_se[3] > 0 ? t->meas0[3] : t->psi[0];
+    double c0 = cos(psi0), s0 = sin(psi0);
     y0[3] = uvr[0] / scale - (c0 * cx + s0 * cy);
     y0[4] = uvr[1] / scale - (-s0 * cx + c0 * cy);
     y0[5] = uvr[2] / scale;
@@ -301,7 +304,9 @@ typedef struct fitctx {
     int *nu_trial, *nu_kind;
     unsigned kinds;       // nuisance kinds present (bits)
     dz_nuis *nu;          // nsets * c->n nuisance arrays, one per parameter set
-    size_t ntot;          // residuals
+    size_t ntot;          // position residuals (the prior rows follow them)
+    int nprior;           // prior rows: nuisance pr_nu[i] (index into nu_trial) against its measurement
+    int *pr_nu;
     int nsets;            // 1 + np + DZ_NNU
     dz_params *sets;      // parameter sets for the point and the Jacobian
     dz_job *jobs;         // nsets * nidx
@@ -362,6 +367,66 @@ static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
     for (int i = 0; i < f->np + f->nnu; i++) xx[i] = gsl_vector_get(x, (size_t)i);
 }
 
+// --- priors from measured columns ---------------------------------------------------
+//
+// A trial with a measured start (dz_trial.meas0) has, for each of its fitted
+// u0, v0, r0, one residual row (value - measurement) sigma_pos / se_meas
+// after the position residuals: a Gaussian prior of SD se_meas, weighted
+// against positions of noise sigma_pos (the trial's noise_m), so that LM
+// minimises the negative log posterior. The nuisance is then over ground
+// per recorded second, the measurement's own frame (initial_state converts).
+
+static int nu_prior_slot(const fitctx *f, int m)
+{
+    int q = f->nu_kind[m];
+    if (q < DZ_NU_U || q > DZ_NU_R) return -1;
+    const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+    return t->start == 'm' && t->meas0_se[q - DZ_NU_U] > 0 && t->noise_m > 0 ? q - DZ_NU_U : -1;
+}
+
+static double prior_weight(const fitctx *f, int m)
+{
+    const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+    return t->noise_m / t->meas0_se[nu_prior_slot(f, m)];
+}
+
+// Lists the prior rows of the fitted nuisances.
+static int list_priors(fitctx *f)
+{
+    f->nprior = 0;
+    for (int m = 0; m < f->nnu; m++) f->nprior += nu_prior_slot(f, m) >= 0;
+    if (f->nprior == 0) return TB_OK;
+    f->pr_nu = malloc((size_t)f->nprior * sizeof *f->pr_nu);
+    if (!f->pr_nu) return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the priors");
+    int i = 0;
+    for (int m = 0; m < f->nnu; m++)
+        if (nu_prior_slot(f, m) >= 0) f->pr_nu[i++] = m;
+    return TB_OK;
+}
+
+// The prior rows at x, into fv[ntot ...].
+static void prior_residuals(const fitctx *f, const double *x, gsl_vector *fv)
+{
+    for (int i = 0; i < f->nprior; i++) {
+        int m = f->pr_nu[i];
+        const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+        double v = nu_value(f->nu_kind[m], x[f->np + m]);
+        gsl_vector_set(fv, f->ntot + (size_t)i, (v - t->meas0[nu_prior_slot(f, m)]) * prior_weight(f, m));
+    }
+}
+
+// Their Jacobian: each row moves with its own nuisance only (linear, except
+// where nu_value clamps).
+static void prior_jacobian(const fitctx *f, const double *x, gsl_matrix *J)
+{
+    for (int i = 0; i < f->nprior; i++) {
+        int m = f->pr_nu[i], q = f->nu_kind[m];
+        double v = x[f->np + m] * NU_SCALE[q];
+        double d = fabs(v) < NU_MAX[q] ? NU_SCALE[q] * prior_weight(f, m) : 0;
+        gsl_matrix_set(J, f->ntot + (size_t)i, (size_t)(f->np + m), d);
+    }
+}
+
 static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
 {
     fitctx *f = arg;
@@ -369,6 +434,7 @@ static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
     set_params(f, f->xx, 0);
     eval_range(f, 0, 1);
     for (size_t k = 0; k < f->ntot; k++) gsl_vector_set(fv, k, f->fd[k]);
+    prior_residuals(f, f->xx, fv);
     memcpy(f->xlast, f->xx, (size_t)(f->np + f->nnu) * sizeof(double));
     f->have_last = true;
     return GSL_SUCCESS;
@@ -419,6 +485,7 @@ static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
         }
         off += n2;
     }
+    prior_jacobian(f, f->xx, J);
     return GSL_SUCCESS;
 }
 
@@ -462,11 +529,13 @@ static void fitctx_free(fitctx *f)
     free(f->nu_trial);
     free(f->nu_kind);
     free(f->nu);
+    free(f->pr_nu);
 }
 
 static int fitctx_init(fitctx *f)
 {
     int st = list_nuis(f);
+    if (st == TB_OK) st = list_priors(f);
     if (st) return st;
     const size_t nx = (size_t)(f->np + f->nnu) + 1;
     f->sets = calloc((size_t)f->nsets, sizeof *f->sets);
@@ -522,7 +591,18 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
         acf_accumulate(fv->data + off, n, &s0, &s1);
         off += 2 * n;
     }
+    // The RSS, nobs and the variance behind the SEs are the positions' alone:
+    // the prior rows shape J (their information enters the covariance) but
+    // are not observations of the model. So the RSS stays comparable with
+    // dz_score's (held-out errors, the unknown-robot start), and the nested
+    // tests, which still count every nuisance in k, stay valid: a prior only
+    // shrinks its nuisance, which uses less than the one degree of freedom
+    // charged for it (conservative).
     for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
+    for (int i = 0; i < f->nprior; i++) { // a prior row over its trial's noise: (value - measured) / sigma
+        double z = fv->data[f->ntot + (size_t)i] / f->c->tr[f->nu_trial[f->pr_nu[i]]].noise_m;
+        r->prior_chi2 += z * z;
+    }
     r->rss = rss;
     r->nobs = f->ntot;
     r->rho1 = s0 > 0 ? s1 / s0 : 0;
@@ -586,15 +666,16 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     if (st == TB_OK && (!cov || !JtJ || !x0)) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
     if (st) goto done;
     r->n_nuis = f.nnu;
+    r->n_prior = f.nprior;
     for (int i = 0; i < np; i++) gsl_vector_set(x0, (size_t)i, *slot(p, &d[i]) / d[i].scale);
     for (int m = 0; m < f.nnu; m++)
         gsl_vector_set(x0, (size_t)(np + m), p->nu[f.nu_trial[m]].v[f.nu_kind[m]] / NU_SCALE[f.nu_kind[m]]);
-    gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot, .p = nx, .params = &f};
+    gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot + (size_t)f.nprior, .p = nx, .params = &f};
     gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
     prm.trs = gsl_multifit_nlinear_trs_lm;
     prm.scale = gsl_multifit_nlinear_scale_more;
     prm.solver = gsl_multifit_nlinear_solver_qr;
-    w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot, nx);
+    w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot + (size_t)f.nprior, nx);
     if (!w) {
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the least-squares workspace");
         goto done;
@@ -615,6 +696,12 @@ done:
     if (x0) gsl_vector_free(x0);
     fitctx_free(&f);
     return st;
+}
+
+bool dz_priors_agree(const dz_fit_result *r)
+{
+    const double n = r->n_prior;
+    return n == 0 || r->prior_chi2 <= n + 3 * sqrt(2 * n);
 }
 
 int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart)

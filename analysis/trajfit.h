@@ -45,8 +45,16 @@ typedef struct dz_trial {
     double *t;           // recorded time since t_start (s)
     double *x, *y;       // measured position (m)
     double *psi;         // measured heading (rad) or NULL
+    double *u, *v, *r;   // measured body velocities (over ground, m/s and rad/s per recorded second; NaN where
+                         // missing) or NULL
     double uvr0[3];      // initial body velocities: measured (over ground, per recorded second, with a measured
                          // heading), else water-relative (estimated from the track, or rest)
+    // Measured start (start 'm'): robust estimates at t_start from the file's own columns (a local quadratic
+    // over the first quarter beat) of u, v, r and the heading psi, their standard errors and the per-sample
+    // scatter of each column about its smooth course. A fitted u0, v0, r0 has a prior row
+    // (value - meas0) noise_m / meas0_se beside the position residuals.
+    double meas0[4], meas0_se[4], meas_sd[4]; // u, v (m/s), r (rad/s), psi (rad); se 0: no prior
+    double noise_m;      // this trial's position noise (m per coordinate, robust second differences)
     unsigned fit_nu;     // nuisances fitted for this trial (bits 1 << DZ_NU_x) when dz_params.nu is set
     char start;          // initial state: 'r' at rest, 'm' measured, 'e' estimated from the track
     int discounted;      // samples rejected as tracking glitches
@@ -120,6 +128,8 @@ double dz_param_upper(size_t off);
 typedef struct dz_fit_result {
     int np;
     int n_nuis;          // per-trial nuisance parameters fitted alongside
+    int n_prior;         // of them, with a measured prior (a row each beside the positions; not in rss, nobs)
+    double prior_chi2;   // sum over the prior rows of ((value - measured) / sigma)^2 at the solution
     double value[DZ_MAXP], se[DZ_MAXP], vif[DZ_MAXP];
     double rss;          // m^2
     size_t nobs;         // residuals
@@ -138,6 +148,11 @@ typedef struct dz_fit_result {
 // s^2 = RSS/(nobs - np - n_nuis - 3 nidx) inflated by nobs / n_eff.
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
            dz_fit_result *r);
+
+// Whether a fit agrees with the measured starts it had as priors: their
+// chi^2 within 3 SD of its expectation (n_prior + 3 sqrt(2 n_prior)); true
+// without priors.
+bool dz_priors_agree(const dz_fit_result *r);
 
 // Multi-start of the periodic phase nuisance: for every trial of idx that
 // fits its phase, evaluates nstart phases spread over the circle under p

@@ -354,3 +354,15 @@ static int test_regime_bad_windows(void)
     CHECK(rc == 2 && strstr(out, "--columns"));
     return 0;
 }
+
+// A water current in real-shaped trials with the measured body columns
+// (--columns body: heading, body velocities over ground and yaw rate, with
+// noise): the measured u, v, r at t_start are priors on each trial's
+// initial velocities, over ground as measured, and the model's
+// water-relative start is the measurement less the current. Named, with
+// both components within 3 SE.
+static int test_slow_regime_current_body(void)
+{
+    const double p[2] = {0.012, -0.008};
+    return rg_check_effect(TB_EFFECT_CURRENT, p, TB_SYNTH_BODY, 42);
+}

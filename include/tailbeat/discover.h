@@ -157,6 +157,15 @@ typedef struct tb_trial_residual {
     bool phase_identifiable;            ///< given, or fitted with an SE below 30 deg
     char start[12];                     ///< initial state: "rest", "measured" or "estimated" (then fitted)
     double u0_mps, v0_mps, r0_radps;    ///< water-relative body velocities at t_start used by the model
+                                        ///< (m/s, m/s, rad/s per true second)
+    /// A measured start (start "measured"): the file's u, v, r and heading at t_start, each a local
+    /// quadratic over the first quarter beat with its SE, which is the prior's sigma on the fitted u0,
+    /// v0, r0 (over ground, per recorded second, as the columns); and the per-sample scatter of each
+    /// column about its smooth course, from which the SEs follow. All 0 for other starts.
+    bool start_prior;                   ///< u0, v0, r0 fitted with the measurement as a prior
+    double meas_uvr0[3], meas_uvr0_se[3]; ///< m/s, m/s, rad/s
+    double meas_psi0_rad, meas_psi0_se_rad;
+    double meas_sd_uvr[3], meas_sd_psi_rad; ///< per-sample scatter of the columns u, v (m/s), r (rad/s), psi
     int discounted;                     ///< samples rejected as tracking glitches
 } tb_trial_residual;
 
@@ -252,6 +261,9 @@ typedef struct tb_discovery {
     char nu_phase[16];         ///< "manifest", "fitted" or "mixed": where the trials' tail-beat phases come from
     char nu_start[32];         ///< "rest", "measured", "estimated" or "mixed": the trials' initial body state
     int n_nuisances;           ///< per-trial nuisance parameters fitted on the training trials (counted in k)
+    int n_start_priors;        ///< trials whose fitted u0, v0, r0 have the measured values as priors
+    double prior_sigma_uvr[3]; ///< median over those trials of the priors' sigmas (m/s, m/s, rad/s)
+    double meas_sd_uvr[3];     ///< median per-sample scatter of their measured u, v, r columns
     long robust_discounted, robust_samples; ///< samples rejected as tracking glitches, of all samples read
     double elapsed_s;
     long simulations;

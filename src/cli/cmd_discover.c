@@ -107,6 +107,19 @@ static void print_extension(FILE *f, const tb_discovery *d)
     fprintf(f, "\n");
 }
 
+// The per-trial nuisances and, for a measured start, the priors' sigmas.
+static void print_nuisances(FILE *f, const tb_discovery *d)
+{
+    if (d->n_nuisances == 0) return;
+    fprintf(f, "nuisances: phase %s, initial state %s", d->nu_phase,
+            d->n_start_priors ? "measured (prior)" : d->nu_start);
+    if (d->n_start_priors)
+        fprintf(f, " on %d trials: sigma u0 %.2g m/s, v0 %.2g m/s, r0 %.2g rad/s (median; column scatter %.2g m/s, "
+                   "%.2g m/s, %.2g rad/s)", d->n_start_priors, d->prior_sigma_uvr[0], d->prior_sigma_uvr[1],
+                d->prior_sigma_uvr[2], d->meas_sd_uvr[0], d->meas_sd_uvr[1], d->meas_sd_uvr[2]);
+    fprintf(f, "; %d fitted on the training trials\n", d->n_nuisances);
+}
+
 static void print_text(FILE *f, const tb_discovery *d)
 {
     const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
@@ -133,6 +146,7 @@ static void print_text(FILE *f, const tb_discovery *d)
     else
         fprintf(f, "edmd         %s\n", d->yardstick.description);
     print_extension(f, d);
+    print_nuisances(f, d);
     if (d->ident.done) fprintf(f, "\nunknown robot: %s\n", d->ident.summary);
     fprintf(f, "\n%s\n", d->signature);
 }
