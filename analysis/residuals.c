@@ -14,6 +14,7 @@
 #include <sys/stat.h>
 
 #include "discover_int.h"
+#include "tailbeat/fmt.h"
 #include "effects.h"
 #include "plot.h"
 
@@ -450,12 +451,38 @@ static void pooled_correlations(resid_run *r)
 }
 
 // --- the paragraph ----------------------------------------------------------------------
+//
+// Every number goes through tb_fmt (fmt.h): its precision follows from its
+// standard error, which is worked out here for each figure.
+
+// SE of an RMS over n independent values: RMS / sqrt(2 n) (chi-square).
+static double rms_se(double rms, double n) { return n > 0 ? rms / sqrt(2 * n) : NAN; }
+
+// SE of a correlation coefficient r of n pairs: (1 - r^2) / sqrt(n - 1).
+static double corr_se(double r, double n) { return n > 1 ? (1 - r * r) / sqrt(n - 1) : NAN; }
+
+// Mean and its SE of the finite entries of v[0..n), scaled by k.
+static int mean_se(const double *v, int n, double k, double *mean, double *se)
+{
+    double s1 = 0, s2 = 0;
+    int m = 0;
+    for (int i = 0; i < n; i++)
+        if (isfinite(v[i])) { s1 += k * v[i]; s2 += k * v[i] * k * v[i]; m++; }
+    *mean = m ? s1 / m : NAN;
+    *se = m > 1 ? sqrt(fmax(0, (s2 - m * *mean * *mean) / (m - 1)) / m) : NAN;
+    return m;
+}
 
 static void say_base_fit(resid_run *r, char *s, size_t cap)
 {
     const tb_discovery *d = r->d;
-    append(s, cap, "The base model (%s) leaves %.1f mm RMS position error per coordinate over %d trials against a "
-           "measurement noise of %.1f mm", d->base_desc, 1e3 * r->rms_m, r->c->n, 1e3 * d->noise_m);
+    // Coordinates: two per sample; the noise floor comes from about as many second differences.
+    const double ncoord = 2.0 * (double)r->n_all;
+    char rms[64], noise[64];
+    tb_fmt_length(rms, sizeof rms, r->rms_m, rms_se(r->rms_m, ncoord));
+    tb_fmt_length(noise, sizeof noise, d->noise_m, rms_se(d->noise_m, ncoord));
+    append(s, cap, "The base model (%s) leaves %s RMS position error per coordinate over %d trials against a "
+           "measurement noise of %s", d->base_desc, rms, r->c->n, noise);
     if (r->rms_m < 1.3 * d->noise_m) append(s, cap, ", i.e. it explains the tracks to within the noise.");
     else append(s, cap, ", so it misses systematic motion.");
 }
@@ -474,8 +501,11 @@ static void say_drift(resid_run *r, char *s, size_t cap)
     }
     double se = sqrt((vx + vy) / 2 / (n > 1 ? n - 1 : 1) / n);
     if (n >= 3 && hypot(mx, my) > 4 * se && hypot(mx, my) > 5e-4) {
-        append(s, cap, " The residuals drift the same way in every trial, (%.1f, %.1f) mm/s in the pool frame, as "
-               "the orbits would under a water current.", 1e3 * mx, 1e3 * my);
+        char ax[64], ay[64];
+        tb_fmt_value_se(ax, sizeof ax, 1e3 * mx, 1e3 * se, NULL);
+        tb_fmt_value_se(ay, sizeof ay, 1e3 * my, 1e3 * se, NULL);
+        append(s, cap, " The residuals drift the same way in every trial, (%s, %s) mm/s in the pool frame, as "
+               "the orbits would under a water current.", ax, ay);
         r->findings++;
     }
 }
@@ -500,21 +530,22 @@ static int strongest_input(const resid_run *r, const double *e, int ninputs, dou
 // Distance travelled against the model, and what it depends on.
 static void say_speed(resid_run *r, char *s, size_t cap)
 {
-    double mean_es = 0;
-    int m = 0;
-    for (int i = 0; i < r->c->n; i++) if (isfinite(r->es[i])) { mean_es += r->es[i]; m++; }
-    mean_es = m ? mean_es / m : NAN;
+    double mean_es, se_es;
+    int m = mean_se(r->es, r->c->n, 100, &mean_es, &se_es); // per cent
     double best_r, best_p;
     int best_k = strongest_input(r, r->es, 3, &best_r, &best_p);
-    if (isfinite(mean_es) && fabs(mean_es) > 0.01) {
-        append(s, cap, " The robot travels %.1f %% %s than the model", 100 * fabs(mean_es), mean_es < 0 ? "less far" : "farther");
+    char pct[64], rr[64];
+    tb_fmt_value_se(rr, sizeof rr, best_r, corr_se(best_r, m), NULL);
+    if (isfinite(mean_es) && fabs(mean_es) > 1) {
+        tb_fmt_value_se(pct, sizeof pct, fabs(mean_es), se_es, "%");
+        append(s, cap, " The robot travels %s %s than the model", pct, mean_es < 0 ? "less far" : "farther");
         if (best_k >= 0 && best_p < 0.01)
-            append(s, cap, ", and the shortfall %s with %s (r = %.2f)", best_r * (mean_es < 0 ? -1 : 1) > 0 ? "grows" : "shrinks",
-                   INPUT_NAMES[best_k], best_r);
+            append(s, cap, ", and the shortfall %s with %s (r = %s)", best_r * (mean_es < 0 ? -1 : 1) > 0 ? "grows" : "shrinks",
+                   INPUT_NAMES[best_k], rr);
         append(s, cap, ".");
         r->findings++;
     } else if (best_k >= 0 && best_p < 0.01) {
-        append(s, cap, " The distance travelled deviates from the model in step with %s (r = %.2f).", INPUT_NAMES[best_k], best_r);
+        append(s, cap, " The distance travelled deviates from the model in step with %s (r = %s).", INPUT_NAMES[best_k], rr);
         r->findings++;
     }
 }
@@ -524,19 +555,31 @@ static void say_turn(resid_run *r, char *s, size_t cap)
 {
     double best_r, best_p;
     int best_k = strongest_input(r, r->et, 4, &best_r, &best_p);
+    int m = 0;
+    for (int i = 0; i < r->c->n; i++) m += isfinite(r->et[i]);
     if (best_k == 3 && best_p < 0.01) {
-        double sp = 0, sn = 0;
-        int np_ = 0, nn = 0;
-        for (int i = 0; i < r->c->n; i++)
-            if (isfinite(r->et[i])) {
-                if (r->sgn[i] > 0) { sp += r->et[i]; np_++; }
-                else if (r->sgn[i] < 0) { sn += r->et[i]; nn++; }
-            }
-        append(s, cap, " Left and right turns differ: the net turn is %+.1f %% off for positive and %+.1f %% for "
-               "negative biases.", np_ ? 100 * sp / np_ : NAN, nn ? 100 * sn / nn : NAN);
+        // The turn errors of the positive and of the negative biases apart.
+        double *pos = malloc(2 * (size_t)r->c->n * sizeof *pos);
+        if (!pos) return;
+        double *neg = pos + r->c->n;
+        for (int i = 0; i < r->c->n; i++) {
+            pos[i] = r->sgn[i] > 0 ? r->et[i] : NAN;
+            neg[i] = r->sgn[i] < 0 ? r->et[i] : NAN;
+        }
+        double mp, sp, mn, sn;
+        mean_se(pos, r->c->n, 100, &mp, &sp);
+        mean_se(neg, r->c->n, 100, &mn, &sn);
+        free(pos);
+        char a[64], b[64];
+        tb_fmt_value_se(a, sizeof a, mp, sp, "%");
+        tb_fmt_value_se(b, sizeof b, mn, sn, "%");
+        append(s, cap, " Left and right turns differ: the net turn is %s%s off for positive and %s%s for negative "
+               "biases.", mp > 0 ? "+" : "", a, mn > 0 ? "+" : "", b);
         r->findings++;
     } else if (best_k >= 0 && best_p < 0.01) {
-        append(s, cap, " The net turn's error changes with %s (r = %.2f).", INPUT_NAMES[best_k], best_r);
+        char rr[64];
+        append(s, cap, " The net turn's error changes with %s (r = %s).", INPUT_NAMES[best_k],
+               tb_fmt_value_se(rr, sizeof rr, best_r, corr_se(best_r, m), NULL));
         r->findings++;
     }
 }
@@ -550,7 +593,9 @@ static void say_forward(resid_run *r, char *s, size_t cap)
     if (nf < 2) return;
     double mf = sf / nf, sd = sqrt(fmax(0, (sff - nf * mf * mf) / (nf - 1)));
     if (fabs(mf) > 3 * sd / sqrt(nf) && fabs(mf) > 0.05) {
-        append(s, cap, " Forward (zero-bias) trials curve by %+.1f deg on average where the model goes straight.", mf * 180 / M_PI);
+        char a[64];
+        tb_fmt_value_se(a, sizeof a, mf * 180 / M_PI, sd / sqrt(nf) * 180 / M_PI, "deg");
+        append(s, cap, " Forward (zero-bias) trials curve by %s%s on average where the model goes straight.", mf > 0 ? "+" : "", a);
         r->findings++;
     }
 }
@@ -558,13 +603,18 @@ static void say_forward(resid_run *r, char *s, size_t cap)
 static void say_state_correlations(resid_run *r, char *s, size_t cap)
 {
     const tb_discovery *d = r->d;
+    // Pooled over samples whose residuals are autocorrelated: the effective sample size, where known.
+    const double n = d->n_eff_common > 0 ? d->n_eff_common : (double)r->nsc;
+    char rr[64];
     if (r->rms_m >= 1.3 * d->noise_m && fabs(d->corr_along_u) > 0.3) {
-        append(s, cap, " The along-track error is correlated with the model's surge speed (r = %.2f)%s.", d->corr_along_u,
+        append(s, cap, " The along-track error is correlated with the model's surge speed (r = %s)%s.",
+               tb_fmt_value_se(rr, sizeof rr, d->corr_along_u, corr_se(d->corr_along_u, n), NULL),
                d->corr_along_u > 0 ? ": the robot gets ahead where the model swims fast" : ": the robot falls behind where the model swims fast");
         r->findings++;
     }
     if (r->rms_m >= 1.3 * d->noise_m && fabs(d->corr_cross_r) > 0.3) {
-        append(s, cap, " The cross-track error is correlated with the model's yaw rate (r = %.2f).", d->corr_cross_r);
+        append(s, cap, " The cross-track error is correlated with the model's yaw rate (r = %s).",
+               tb_fmt_value_se(rr, sizeof rr, d->corr_cross_r, corr_se(d->corr_cross_r, n), NULL));
         r->findings++;
     }
     if (!r->findings && r->rms_m >= 1.3 * d->noise_m)
@@ -595,25 +645,31 @@ static void say_unconfirmed(const tb_discovery *d, char *s, size_t cap)
 static void say_answer(const resid_run *r, char *s, size_t cap)
 {
     const tb_discovery *d = r->d;
+    char pct[64];
+    // Held-out reductions have no SE of their own: two significant digits.
     if (d->effect)
-        append(s, cap, " It is best explained by %s (%s), which cuts the held-out error by %.0f %%.", dz_effect_phrase(d->effect),
-               tb_effect_name(d->effect), d->cand[d->effect].reduction_pct);
+        append(s, cap, " It is best explained by %s (%s), which cuts the held-out error by %s.", dz_effect_phrase(d->effect),
+               tb_effect_name(d->effect), tb_fmt_value(pct, sizeof pct, d->cand[d->effect].reduction_pct, 2, "%"));
     else
         say_unconfirmed(d, s, cap);
     for (int k = 1; k < d->n_steps; k++) {
         const tb_ext_step *st = &d->steps[k];
         bool term = st->kind == TB_STEP_TERM;
-        append(s, cap, " Adding %s (%s%s%s) takes the cut to %.0f %%.", term ? "a library term" : dz_effect_phrase(st->effect),
-               term ? st->equation : tb_effect_name(st->effect), term ? ": " : "", term ? st->term : "", st->reduction_pct);
+        append(s, cap, " Adding %s (%s%s%s) takes the cut to %s.", term ? "a library term" : dz_effect_phrase(st->effect),
+               term ? st->equation : tb_effect_name(st->effect), term ? ": " : "", term ? st->term : "",
+               tb_fmt_value(pct, sizeof pct, st->reduction_pct, 2, "%"));
     }
     if (d->n_steps > 0 && !d->leading_stable)
         append(s, cap, " Which cause leads is not stable: subsets of the trials name different ones (leading_by_subset).");
     // The best model's training error, per coordinate as the noise.
     double best_rms = r->n_best_train ? sqrt(r->ss_best_train / (2.0 * (double)r->n_best_train)) : NAN;
-    if (d->effect && best_rms > 2 * d->noise_m)
-        append(s, cap, " Even so it leaves %.1f mm RMS on the training trials against %.1f mm of noise: part of the "
-               "disagreement is not explained by %s.", 1e3 * best_rms, 1e3 * d->noise_m,
-               d->n_steps > 1 ? "the extended model" : "any single candidate");
+    if (d->effect && best_rms > 2 * d->noise_m) {
+        char a[64], b[64];
+        tb_fmt_length(a, sizeof a, best_rms, rms_se(best_rms, 2.0 * (double)r->n_best_train));
+        tb_fmt_length(b, sizeof b, d->noise_m, rms_se(d->noise_m, 2.0 * (double)r->n_all));
+        append(s, cap, " Even so it leaves %s RMS on the training trials against %s of noise: part of the "
+               "disagreement is not explained by %s.", a, b, d->n_steps > 1 ? "the extended model" : "any single candidate");
+    }
 }
 
 static void write_signature(resid_run *r)
