@@ -353,6 +353,7 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     memset(t, 0, sizeof *t);
     t->index = index;
     t->start = 'r';
+    t->phase_alt_dchi2 = INFINITY; // until a phase scan finds another mode
     if (row->is_video)
         return tb_fail(TB_ERR_INPUT, "trial '%s': source '%s' is a video; track it first (tailbeat track) and list the "
                                      "trajectory CSV", row->id, row->source);
@@ -501,6 +502,7 @@ static bool near_nominal(const dz_params *a, const dz_params *b)
 }
 
 #define NU_PHASE_STARTS 8   // multi-start of the periodic phase nuisance
+#define NU_PHASE_REFINE 3   // of them, refined per trial under the fitted base model
 
 // Sum of squared 2-D errors of p on the held-out trials `idx`. Their
 // nuisances (phase, initial velocities) are fitted first with the model held
@@ -592,8 +594,10 @@ static bool phases_all_free(const dz_campaign *c, const int *idx, int nidx)
 
 // The base fit. With nuisances: the phase multi-start on every trial (the
 // held-out ones too, for their scores), the fit, then the multi-start again
-// under the fitted coefficients (a poor start can pick the wrong phase of a
-// weak weave) and a refit.
+// under the fitted coefficients, with each trial's best three starts refined
+// (a poor start can pick the wrong phase of a weak weave), and a refit.
+// Under the robot's own coefficients the first scan is not refined: nuisances
+// fitted to a model that far off lead the base fit astray.
 static int fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *base, int np, const dz_pdesc *d, int max_iter,
                     dz_fit_result *fr)
 {
@@ -601,9 +605,9 @@ static int fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *bas
     int *all = malloc((size_t)c->n * sizeof *all);
     if (!all) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     for (int i = 0; i < c->n; i++) all[i] = i;
-    int st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS);
+    int st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS, 0);
     if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
-    if (st == TB_OK) st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS);
+    if (st == TB_OK) st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS, NU_PHASE_REFINE);
     if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
     free(all);
     return st;
@@ -654,7 +658,8 @@ static void report_nuisances(const dz_campaign *c, const dz_params *p, tb_discov
         r->phase_fitted = (t->fit_nu >> DZ_NU_PHASE) & 1u;
         r->phase_deg = (nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad) * 180 / M_PI;
         r->phase_se_deg = r->phase_fitted && se ? se->v[DZ_NU_PHASE] * 180 / M_PI : 0;
-        r->phase_identifiable = !r->phase_fitted || r->phase_se_deg < 30;
+        r->phase_alt_dchi2 = r->phase_fitted ? t->phase_alt_dchi2 : INFINITY;
+        r->phase_identifiable = !r->phase_fitted || (r->phase_se_deg < 30 && !(r->phase_alt_dchi2 < 4));
         snprintf(r->start, sizeof r->start, "%s", t->start == 'm' ? "measured" : t->start == 'e' ? "estimated" : "rest");
         // The model's own initial state (a measured start's nuisances are over ground).
         tb_model m;
@@ -982,7 +987,9 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
     nu_attach(&r->nus, TB_EFFECT_COUNT, base, &p2); // scratch nuisances
     dz_fit_result fr2;
     if ((st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, 5, &fr2))) return st;
-    if (fr2.rss < 0.97 * fr->rss && (st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, r->o.max_iter, &fr2))) return st;
+    // A first start that disagrees with the measured starts is suspect
+    // enough for the second to be carried to convergence anyway.
+    if ((fr2.rss < 0.97 * fr->rss || !dz_priors_agree(fr)) && (st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, r->o.max_iter, &fr2))) return st;
     if (fr2.rss < fr->rss) {
         *p = p2;
         nu_attach(&r->nus, e, &p2, p);
@@ -1539,6 +1546,7 @@ static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *
         tb_json_num(j, "phase_deg", r->phase_deg);
         tb_json_num(j, "phase_se_deg", r->phase_se_deg);
         tb_json_bool(j, "phase_identifiable", r->phase_identifiable);
+        if (r->phase_fitted) tb_json_num(j, "phase_alt_dchi2", r->phase_alt_dchi2);
         tb_json_str(j, "initial_state", r->start);
         tb_json_num(j, "u0", r->u0_mps);
         tb_json_num(j, "v0", r->v0_mps);

@@ -579,6 +579,35 @@ static void global_fisher(const gsl_matrix *cov, const gsl_matrix *JtJ, int np, 
     gsl_matrix_free(b);
 }
 
+// Offset of trial tr's residuals in the fit's residual vector.
+static size_t trial_offset(const fitctx *f, int tr)
+{
+    size_t off = 0;
+    for (int i = 0; i < f->nidx && f->idx[i] != tr; i++) off += 2 * f->c->tr[f->idx[i]].n;
+    return off;
+}
+
+// Residual variance behind trial tr's nuisance SEs: the larger of the
+// campaign's (s2) and the trial's own, each inflated by its residuals'
+// autocorrelation (n / n_eff). A trial the model misfits has correlated
+// residuals, and its nuisances (the phase above all) are then less well
+// determined than the campaign's noise suggests: with s2 alone a held-out
+// trial's phase came out 40 deg off with an SE of 4.5 deg.
+static double nuisance_s2(const fitctx *f, const double *res, int tr, double s2)
+{
+    const size_t n = f->c->tr[tr].n;
+    int k = 0;
+    for (int m = 0; m < f->nnu; m++) k += f->nu_trial[m] == tr;
+    double s0 = 0, s1 = 0, ss = 0;
+    acf_accumulate(res, n, &s0, &s1);
+    for (size_t i = 0; i < 2 * n; i++) ss += res[i] * res[i];
+    const double n2 = (double)(2 * n), dof = n2 - k - 3;
+    if (!(dof > 0) || !(ss > 0)) return s2;
+    const double ne = dz_n_eff(2 * n, s0 > 0 ? s1 / s0 : 0, k + 3);
+    const double own = ss / dof * (ne > 0 ? n2 / ne : 1);
+    return own > s2 ? own : s2;
+}
+
 static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, dz_params *p,
                       dz_fit_result *r)
 {
@@ -624,7 +653,8 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
             if (!(ci > 0) || !isfinite(ci)) r->vif[i] = INFINITY;
         } else if (p->nu_se) {
             int m = i - f->np;
-            p->nu_se[f->nu_trial[m]].v[f->nu_kind[m]] = se * NU_SCALE[f->nu_kind[m]];
+            double s2t = nuisance_s2(f, fv->data + trial_offset(f, f->nu_trial[m]), f->nu_trial[m], s2);
+            p->nu_se[f->nu_trial[m]].v[f->nu_kind[m]] = (ci > 0 && isfinite(ci) ? sqrt(s2t * ci) : INFINITY) * NU_SCALE[f->nu_kind[m]];
         }
     }
 }
@@ -704,43 +734,178 @@ bool dz_priors_agree(const dz_fit_result *r)
     return n == 0 || r->prior_chi2 <= n + 3 * sqrt(2 * n);
 }
 
-int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart)
+// Squared prior rows of trial t's nuisances nu (the fit's objective beside
+// the positions; 0 without a measured start).
+static double prior_ss(const dz_trial *t, const dz_nuis *nu)
 {
-    if (!p->nu || nstart < 1) return TB_OK;
-    dz_nuis *nu = malloc((size_t)nstart * (size_t)c->n * sizeof *nu);
-    dz_params *ps = malloc((size_t)nstart * sizeof *ps);
-    dz_job *jobs = malloc((size_t)nstart * (size_t)nidx * sizeof *jobs);
-    if (!nu || !ps || !jobs) {
-        free(nu);
-        free(ps);
-        free(jobs);
-        return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the phase scan");
+    double ss = 0;
+    for (int q = DZ_NU_U; q <= DZ_NU_R; q++) {
+        const int k = q - DZ_NU_U;
+        if (t->start != 'm' || !(t->fit_nu & 1u << q) || !(t->meas0_se[k] > 0) || !(t->noise_m > 0)) continue;
+        ss += pow((nu->v[q] - t->meas0[k]) * t->noise_m / t->meas0_se[k], 2);
     }
+    return ss;
+}
+
+// Circular distance of two phases (rad).
+static double phase_dist(double a, double b)
+{
+    double d = fmod(fabs(a - b), 2 * M_PI);
+    return d > M_PI ? 2 * M_PI - d : d;
+}
+
+#define SCAN_REFINE_ITER 4     // LM iterations of the nuisances from each of them
+#define SCAN_MODE_RAD (M_PI / 4) // refined phases farther apart than this are distinct modes
+
+// Scratch of one phase scan.
+typedef struct scan {
+    int *ph;                   // trials of idx that fit their phase
+    int nph, nstart, nrefine;
+    double *raw;               // nstart x nph: misfit of each start with the other nuisances as they are
+    int *rank;                 // nrefine x nph: the best raw starts of each trial
+    dz_nuis *best;             // per trial (indexed by trial): the best refined nuisances
+    double *ss1, *ss2;         // per ph entry: objective of the best, and of the best distinct mode
+    dz_nuis *nu;               // nstart x c->n nuisances, one set per start
+    dz_params *ps;             // nstart parameter sets
+    dz_job *jobs;              // nstart x nph
+} scan;
+
+static void scan_free(scan *sc)
+{
+    free(sc->ph);
+    free(sc->raw);
+    free(sc->rank);
+    free(sc->best);
+    free(sc->ss1);
+    free(sc->ss2);
+    free(sc->nu);
+    free(sc->ps);
+    free(sc->jobs);
+}
+
+// The phase of start s for trial tr: offsets from p's, so that p's own is among them.
+static double start_phase(const dz_params *p, int tr, int s, int nstart)
+{
+    return fmod(p->nu[tr].v[DZ_NU_PHASE] + 2 * M_PI * s / nstart, 2 * M_PI);
+}
+
+// Every start on every scanned trial, the other nuisances as they are; the
+// nrefine best starts of each trial into sc->rank.
+static void scan_raw(dz_campaign *c, const dz_params *p, scan *sc)
+{
     int nj = 0;
-    for (int s = 0; s < nstart; s++) {
-        ps[s] = *p;
-        ps[s].nu = nu + (size_t)s * (size_t)c->n;
-        memcpy(ps[s].nu, p->nu, (size_t)c->n * sizeof *nu);
-        for (int i = 0; i < nidx; i++) {
-            const int tr = idx[i];
-            if (!(c->tr[tr].fit_nu & 1u << DZ_NU_PHASE)) continue;
-            // Offsets from the current phase, so that the current one is among the starts.
-            ps[s].nu[tr].v[DZ_NU_PHASE] = fmod(p->nu[tr].v[DZ_NU_PHASE] + 2 * M_PI * s / nstart, 2 * M_PI);
-            jobs[nj++] = (dz_job){.p = &ps[s], .trial = tr};
+    for (int s = 0; s < sc->nstart; s++) {
+        sc->ps[s] = *p;
+        sc->ps[s].nu = sc->nu + (size_t)s * (size_t)c->n;
+        sc->ps[s].nu_se = NULL;
+        memcpy(sc->ps[s].nu, p->nu, (size_t)c->n * sizeof *p->nu);
+        for (int i = 0; i < sc->nph; i++) {
+            const int tr = sc->ph[i];
+            sc->ps[s].nu[tr].v[DZ_NU_PHASE] = start_phase(p, tr, s, sc->nstart);
+            sc->jobs[nj++] = (dz_job){.p = &sc->ps[s], .trial = tr};
         }
     }
-    dz_run_jobs(c, jobs, nj);
-    // Best start of each trial (jobs are laid out start by start).
-    int per = nj / nstart;
-    for (int i = 0; i < per; i++) {
-        int best = 0;
-        for (int s = 1; s < nstart; s++)
-            if (jobs[s * per + i].ss < jobs[best * per + i].ss) best = s;
-        int tr = jobs[i].trial;
-        p->nu[tr].v[DZ_NU_PHASE] = ps[best].nu[tr].v[DZ_NU_PHASE];
+    dz_run_jobs(c, sc->jobs, nj);
+    for (int s = 0; s < sc->nstart; s++)
+        for (int i = 0; i < sc->nph; i++) sc->raw[s * sc->nph + i] = sc->jobs[s * sc->nph + i].ss;
+    for (int i = 0; i < sc->nph; i++)
+        for (int k = 0; k < sc->nrefine; k++) { // selection: the k-th smallest
+            int b = -1;
+            for (int s = 0; s < sc->nstart; s++) {
+                bool used = false;
+                for (int q = 0; q < k; q++) used |= sc->rank[q * sc->nph + i] == s;
+                if (!used && (b < 0 || sc->raw[s * sc->nph + i] < sc->raw[b * sc->nph + i])) b = s;
+            }
+            sc->rank[k * sc->nph + i] = b;
+        }
+}
+
+// Refinement k: each trial from its k-th best raw start, its nuisances
+// fitted with the model held fixed; the objective of each trial, and the
+// bookkeeping of its best and best distinct mode.
+static int scan_refine(dz_campaign *c, const dz_params *p, scan *sc, int k)
+{
+    dz_params q = *p;
+    q.nu = sc->nu; // start 0's block is free again after the raw scan
+    q.nu_se = NULL;
+    memcpy(q.nu, p->nu, (size_t)c->n * sizeof *q.nu);
+    for (int i = 0; i < sc->nph; i++)
+        q.nu[sc->ph[i]].v[DZ_NU_PHASE] = start_phase(p, sc->ph[i], sc->rank[k * sc->nph + i], sc->nstart);
+    dz_fit_result fr;
+    int st = dz_fit(c, sc->ph, sc->nph, &q, 0, NULL, SCAN_REFINE_ITER, &fr);
+    if (st) return st;
+    for (int i = 0; i < sc->nph; i++) sc->jobs[i] = (dz_job){.p = &q, .trial = sc->ph[i]};
+    dz_run_jobs(c, sc->jobs, sc->nph);
+    for (int i = 0; i < sc->nph; i++) {
+        const int tr = sc->ph[i];
+        const double ss = sc->jobs[i].ss + prior_ss(&c->tr[tr], &q.nu[tr]);
+        const double far = k == 0 ? 0 : phase_dist(q.nu[tr].v[DZ_NU_PHASE], sc->best[tr].v[DZ_NU_PHASE]);
+        if (k == 0 || ss < sc->ss1[i]) {
+            if (k > 0 && far > SCAN_MODE_RAD) sc->ss2[i] = sc->ss1[i]; // the old best is another mode
+            sc->ss1[i] = ss;
+            sc->best[tr] = q.nu[tr];
+        } else if (far > SCAN_MODE_RAD && ss < sc->ss2[i]) {
+            sc->ss2[i] = ss;
+        }
     }
-    free(nu);
-    free(ps);
-    free(jobs);
     return TB_OK;
+}
+
+// Without refinement: each trial's best raw start, and the best raw start
+// of another mode.
+static void scan_keep_raw(dz_campaign *c, const dz_params *p, scan *sc)
+{
+    for (int i = 0; i < sc->nph; i++) {
+        const int tr = sc->ph[i];
+        int b = 0;
+        for (int s = 1; s < sc->nstart; s++)
+            if (sc->raw[s * sc->nph + i] < sc->raw[b * sc->nph + i]) b = s;
+        sc->best[tr] = p->nu[tr];
+        sc->best[tr].v[DZ_NU_PHASE] = start_phase(p, tr, b, sc->nstart);
+        sc->ss1[i] = sc->raw[b * sc->nph + i];
+        for (int s = 0; s < sc->nstart; s++)
+            if (phase_dist(start_phase(p, tr, s, sc->nstart), sc->best[tr].v[DZ_NU_PHASE]) > SCAN_MODE_RAD &&
+                sc->raw[s * sc->nph + i] < sc->ss2[i])
+                sc->ss2[i] = sc->raw[s * sc->nph + i];
+    }
+}
+
+int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart, int nrefine)
+{
+    if (!p->nu || nstart < 1) return TB_OK;
+    scan sc = {.nstart = nstart, .nrefine = nrefine < 0 ? 0 : nrefine > nstart ? nstart : nrefine};
+    sc.ph = malloc((size_t)nidx * sizeof *sc.ph);
+    for (int i = 0; sc.ph && i < nidx; i++)
+        if (c->tr[idx[i]].fit_nu & 1u << DZ_NU_PHASE) sc.ph[sc.nph++] = idx[i];
+    if (sc.ph && sc.nph == 0) {
+        scan_free(&sc);
+        return TB_OK;
+    }
+    const size_t nph = (size_t)sc.nph, ns = (size_t)nstart;
+    sc.raw = malloc(ns * nph * sizeof *sc.raw);
+    sc.rank = malloc((size_t)(sc.nrefine > 0 ? sc.nrefine : 1) * nph * sizeof *sc.rank);
+    sc.best = malloc((size_t)c->n * sizeof *sc.best);
+    sc.ss1 = malloc(nph * sizeof *sc.ss1);
+    sc.ss2 = malloc(nph * sizeof *sc.ss2);
+    sc.nu = malloc(ns * (size_t)c->n * sizeof *sc.nu);
+    sc.ps = malloc(ns * sizeof *sc.ps);
+    sc.jobs = malloc(ns * nph * sizeof *sc.jobs);
+    int st = sc.ph && sc.raw && sc.rank && sc.best && sc.ss1 && sc.ss2 && sc.nu && sc.ps && sc.jobs
+                 ? TB_OK
+                 : tb_fail(TB_ERR_NOMEM, "discover: out of memory for the phase scan");
+    if (st == TB_OK) scan_raw(c, p, &sc);
+    for (int i = 0; st == TB_OK && i < sc.nph; i++) sc.ss2[i] = INFINITY;
+    for (int k = 0; st == TB_OK && k < sc.nrefine; k++) st = scan_refine(c, p, &sc, k);
+    if (st == TB_OK && sc.nrefine == 0) scan_keep_raw(c, p, &sc);
+    // Each trial keeps its best refined nuisances, and how well the best
+    // other mode fits, as a chi^2 difference against the trial's own
+    // residual variance.
+    for (int i = 0; st == TB_OK && i < sc.nph; i++) {
+        dz_trial *t = &c->tr[sc.ph[i]];
+        p->nu[sc.ph[i]] = sc.best[sc.ph[i]];
+        const double s2 = sc.ss1[i] / (double)(2 * t->n);
+        t->phase_alt_dchi2 = s2 > 0 ? (sc.ss2[i] - sc.ss1[i]) / s2 : INFINITY;
+    }
+    scan_free(&sc);
+    return st;
 }

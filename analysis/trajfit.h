@@ -55,6 +55,8 @@ typedef struct dz_trial {
     // (value - meas0) noise_m / meas0_se beside the position residuals.
     double meas0[4], meas0_se[4], meas_sd[4]; // u, v (m/s), r (rad/s), psi (rad); se 0: no prior
     double noise_m;      // this trial's position noise (m per coordinate, robust second differences)
+    double phase_alt_dchi2; // the last phase scan: chi^2 of the best other mode (phase > 45 deg away) less the
+                            // best's (inf: every start led to one mode)
     unsigned fit_nu;     // nuisances fitted for this trial (bits 1 << DZ_NU_x) when dz_params.nu is set
     char start;          // initial state: 'r' at rest, 'm' measured, 'e' estimated from the track
     int discounted;      // samples rejected as tracking glitches
@@ -155,9 +157,14 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
 bool dz_priors_agree(const dz_fit_result *r);
 
 // Multi-start of the periodic phase nuisance: for every trial of idx that
-// fits its phase, evaluates nstart phases spread over the circle under p
-// (other nuisances as they are) and keeps the best in p->nu.
-int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart);
+// fits its phase, nstart phases spread over the circle are evaluated under
+// p (other nuisances as they are); from the nrefine best of each trial, its
+// nuisances are refined with the model held fixed (a few LM iterations:
+// a start near the right phase is not judged by its misfit with initial
+// velocities that suited another), and the best are kept in p->nu (with
+// nrefine 0, the best raw phase). c->tr[].phase_alt_dchi2 says how close
+// the best other mode (a phase more than 45 deg away) came.
+int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart, int nrefine);
 
 // Number of nuisances fitted on the trials idx under p (0 when p->nu is NULL).
 int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_params *p);

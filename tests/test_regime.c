@@ -294,13 +294,17 @@ static int test_slow_regime_none_glitches(void)
 }
 
 // The phase is recovered within 20 deg (and within 3 SE) on every trial of
-// at least 3 tail beats, at a tracking noise that determines it (0.5 mm);
-// its SE is reported per trial.
+// at least 3 tail beats that it reports identifiable, at the real data's
+// tracking noise (0.9 mm), from positions only; its SE is reported per
+// trial. At this noise the SE is 7-13 deg (it is the initial velocities,
+// fitted beside it, that limit it: with them fixed it is 2-5 deg), so 20 deg
+// is about 2 SE: over 8 seeds x 12 trials, 8 of 96 trials are 20-43 deg off,
+// all within 3.3 of their SEs (README).
 static int test_slow_regime_phase_recovery(void)
 {
     tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 51);
     so.npatterns = tb_test_san() ? 2 : 4;
-    so.noise_m = 0.5e-3;
+    so.noise_m = 0.9e-3;
     tb_discover_opts o = tb_discover_opts_default();
     o.effects_mask = 1u << TB_EFFECT_CURRENT; // the base fit and its nuisances are what is tested
     tb_synth_truth tr;
@@ -315,17 +319,17 @@ static int test_slow_regime_phase_recovery(void)
         double beats = r->duration_s * t->freq_hz;
         double truth_deg = rg_true_phase(truth, t->id);
         double err = fmod(r->phase_deg - truth_deg + 540, 360) - 180;
-        fprintf(stderr, "  %s: phase %.1f +- %.1f deg, truth %.1f (error %.1f), %.1f beats\n", t->id, r->phase_deg,
-                r->phase_se_deg, truth_deg, err, beats);
+        fprintf(stderr, "  %s: phase %.1f +- %.1f deg, truth %.1f (error %.1f), %.1f beats, other mode dchi2 %.1f%s\n", t->id,
+                r->phase_deg, r->phase_se_deg, truth_deg, err, beats, r->phase_alt_dchi2, r->phase_identifiable ? "" : " (not identifiable)");
         if (!r->phase_fitted) ok = 0;
-        if (beats < 3) continue;
+        if (beats < 3 || !r->phase_identifiable) continue;
         nchecked++;
-        if (!(fabs(err) < 20 && fabs(err) < 3 * r->phase_se_deg + 1e-9 && r->phase_identifiable)) ok = 0;
+        if (!(fabs(err) < 20 && fabs(err) < 3 * r->phase_se_deg + 1e-9)) ok = 0;
     }
     free(truth);
     tb_discovery_free(&d);
     tb_manifest_free(&man);
-    CHECK(nchecked >= 4);
+    CHECK(nchecked >= (tb_test_san() ? 3 : 6));
     CHECK(ok);
     return 0;
 }
@@ -365,4 +369,37 @@ static int test_slow_regime_current_body(void)
 {
     const double p[2] = {0.012, -0.008};
     return rg_check_effect(TB_EFFECT_CURRENT, p, TB_SYNTH_BODY, 42);
+}
+
+// A phase the track cannot determine is reported as not identifiable, not
+// given as a number: at 8 mm of tracking noise (far above the tail-beat
+// weave) every trial whose phase SE reaches 30 deg says so, and some do.
+static int test_slow_regime_phase_not_identifiable(void)
+{
+    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 61);
+    so.npatterns = 2;
+    so.noise_m = 8e-3;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.effects_mask = 1u << TB_EFFECT_CURRENT;
+    o.max_steps = 1;
+    o.stability = false;
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL;
+    if (rg_discover("phase_noisy", &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    int ok = 1, flagged = 0;
+    for (int i = 0; i < d.n_trials; i++) {
+        const tb_trial_residual *r = &d.trials[i];
+        fprintf(stderr, "  %s: phase %.1f +- %.1f deg, other mode dchi2 %.1f, %s\n", man.trials[r->trial].id, r->phase_deg,
+                r->phase_se_deg, r->phase_alt_dchi2, r->phase_identifiable ? "identifiable" : "not identifiable");
+        if (r->phase_se_deg >= 30 && r->phase_identifiable) ok = 0;
+        flagged += !r->phase_identifiable;
+    }
+    free(truth);
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(ok);
+    CHECK(flagged >= 1);
+    return 0;
 }

@@ -154,7 +154,10 @@ typedef struct tb_trial_residual {
     /// Per-trial nuisances under the chosen model (never counted as effects).
     bool phase_fitted;                  ///< the manifest gave no phase: fitted (else the manifest's)
     double phase_deg, phase_se_deg;     ///< command phase at t_start and its SE (0 when given)
-    bool phase_identifiable;            ///< given, or fitted with an SE below 30 deg
+    bool phase_identifiable;            ///< given, or fitted with an SE below 30 deg and no other phase fitting
+                                        ///< nearly as well (phase_alt_dchi2 above 4)
+    double phase_alt_dchi2;             ///< the phase multi-start: chi^2 of the best other mode (more than 45 deg
+                                        ///< away) less the best's; inf when every start led to one mode
     char start[12];                     ///< initial state: "rest", "measured" or "estimated" (then fitted)
     double u0_mps, v0_mps, r0_radps;    ///< water-relative body velocities at t_start used by the model
                                         ///< (m/s, m/s, rad/s per true second)
