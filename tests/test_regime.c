@@ -364,11 +364,13 @@ static int test_regime_bad_windows(void)
 // noise): the measured u, v, r at t_start are priors on each trial's
 // initial velocities, over ground as measured, and the model's
 // water-relative start is the measurement less the current. Named, with
-// both components within 3 SE.
+// both components within 3 SE, at the real data's tracking noise (0.9 mm;
+// at synth's default 2.5 mm, where it came out 4 SE off before the priors,
+// it is now within 1.7 SE too: README).
 static int test_slow_regime_current_body(void)
 {
     const double p[2] = {0.012, -0.008};
-    return rg_check_effect(TB_EFFECT_CURRENT, p, TB_SYNTH_BODY, 42);
+    return rg_check_effect_at(TB_EFFECT_CURRENT, p, TB_SYNTH_BODY, 42, 0.9e-3);
 }
 
 // A phase the track cannot determine is reported as not identifiable, not
