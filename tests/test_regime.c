@@ -405,3 +405,60 @@ static int test_slow_regime_phase_not_identifiable(void)
     CHECK(flagged >= 1);
     return 0;
 }
+
+// A number of trial id's entry in truth.json "per_trial".
+static double ms_true(const char *truth, const char *id, const char *key)
+{
+    char pat[200];
+    snprintf(pat, sizeof pat, "\"trial\": \"%s\"", id);
+    const char *p = strstr(truth, pat);
+    return p ? tb_test_json_num(p, key) : NAN;
+}
+
+// The measured start of --columns body files: with no current and no
+// timebase the ground velocity is the water-relative one, so each trial's
+// measured u, v, r at t_start (a local fit of the noisy columns) must lie
+// within 3.5 of its own SE of the truth, and the columns' scatter, estimated
+// from the data, must match the noise synth added (3 mm/s, 0.05 rad/s:
+// README's synth section). Small enough for the sanitizers: the
+// prior rows and their bookkeeping run there too.
+static int test_slow_regime_measured_start_priors(void)
+{
+    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 71);
+    so.npatterns = 2;
+    so.noise_m = 0.9e-3;
+    so.columns = TB_SYNTH_BODY;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.effects_mask = 1u << TB_EFFECT_CURRENT;
+    o.max_steps = 1;
+    o.stability = false;
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL;
+    if (rg_discover("measured_start", &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    int ok = d.n_start_priors == d.n_trials && strcmp(d.nu_start, "measured") == 0;
+    const char *keys[3] = {"u0", "v0", "r0"};
+    for (int i = 0; i < d.n_trials; i++) {
+        const tb_trial_residual *r = &d.trials[i];
+        const char *id = man.trials[r->trial].id;
+        ok = ok && r->start_prior;
+        for (int q = 0; q < 3; q++) {
+            double t = ms_true(truth, id, keys[q]), z = (r->meas_uvr0[q] - t) / r->meas_uvr0_se[q];
+            fprintf(stderr, "  %s %s: measured %.4g +- %.2g, truth %.4g (%.2f SE); model start %.4g\n", id, keys[q],
+                    r->meas_uvr0[q], r->meas_uvr0_se[q], t, z, q == 0 ? r->u0_mps : q == 1 ? r->v0_mps : r->r0_radps);
+            if (!(fabs(z) < 3.5)) ok = 0;
+        }
+    }
+    fprintf(stderr, "  column scatter u %.4g, v %.4g m/s, r %.4g rad/s; prior sigmas %.3g, %.3g m/s, %.3g rad/s\n",
+            d.meas_sd_uvr[0], d.meas_sd_uvr[1], d.meas_sd_uvr[2], d.prior_sigma_uvr[0], d.prior_sigma_uvr[1],
+            d.prior_sigma_uvr[2]);
+    free(truth);
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(ok);
+    CHECK_NEAR(d.meas_sd_uvr[0], 0.003, 0.0006);
+    CHECK_NEAR(d.meas_sd_uvr[1], 0.003, 0.0006);
+    CHECK_NEAR(d.meas_sd_uvr[2], 0.05, 0.01);
+    return 0;
+}
