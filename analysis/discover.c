@@ -246,10 +246,28 @@ static bool quad_fit(const double *t, const double *y, const bool *use, size_t n
     return isfinite(c[0]) && *inv00 > 0;
 }
 
+// RMS scatter of the used samples about the quadratic c (n - 3 degrees of
+// freedom); NaN with fewer than 4.
+static double quad_scatter(const double *t, const double *y, const bool *use, size_t n, const double c[3])
+{
+    double ss = 0;
+    int m = 0;
+    for (size_t k = 0; k < n; k++)
+        if (use[k]) {
+            ss += pow(y[k] - (c[0] + c[1] * t[k] + c[2] * t[k] * t[k]), 2);
+            m++;
+        }
+    return m > 3 ? sqrt(ss / (m - 3)) : NAN;
+}
+
 // Robust value at t_start of a measured column: a quadratic over the first
 // quarter tail beat (at least MEAS_MIN finite samples; over a quarter beat
 // the weave's curvature stays within a quadratic), refitted without the
-// samples farther than MEAS_K sd from the first fit. SE = sd sqrt((A^-1)_00).
+// samples farther than MEAS_K SD from the first fit when enough remain.
+// The SD is the larger of the column's per-sample scatter sd and the local
+// fit's own: a column that moves faster than a quadratic follows (the real
+// files' yaw rate does) gets a wider prior, not a confident wrong one.
+// SE = SD sqrt((A^-1)_00).
 static bool column_start(const dz_trial *t, const double *y, double sd, double *v0, double *se)
 {
     const double span = t->pat.freq_hz > 0 ? 0.25 / t->pat.freq_hz : 0.25;
@@ -257,21 +275,28 @@ static bool column_start(const dz_trial *t, const double *y, double sd, double *
     int good = 0;
     while (n < t->n && n < MEAS_MAX && (t->t[n] - t->t[0] <= span || good < MEAS_MIN)) good += isfinite(y[n++]);
     if (good < MEAS_MIN || !(sd > 0)) return false;
-    bool use[MEAS_MAX];
+    bool use[MEAS_MAX], keep[MEAS_MAX];
     double ts[MEAS_MAX], c[3], inv00;
     for (size_t k = 0; k < n; k++) {
         use[k] = isfinite(y[k]);
         ts[k] = t->t[k] - t->t[0];
     }
     if (!quad_fit(ts, y, use, n, c, &inv00)) return false;
+    double s = fmax(sd, quad_scatter(ts, y, use, n, c));
     int kept = 0;
     for (size_t k = 0; k < n; k++) {
-        if (use[k] && fabs(y[k] - (c[0] + c[1] * ts[k] + c[2] * ts[k] * ts[k])) > MEAS_K * sd) use[k] = false;
-        kept += use[k];
+        keep[k] = use[k] && fabs(y[k] - (c[0] + c[1] * ts[k] + c[2] * ts[k] * ts[k])) <= MEAS_K * s;
+        kept += keep[k];
     }
-    if (kept < good && (kept < MEAS_MIN || !quad_fit(ts, y, use, n, c, &inv00))) return false;
+    double c2[3], inv2;
+    if (kept < good && kept >= MEAS_MIN && quad_fit(ts, y, keep, n, c2, &inv2)) {
+        memcpy(c, c2, sizeof c2);
+        inv00 = inv2;
+        s = fmax(sd, quad_scatter(ts, y, keep, n, c));
+    }
+    if (!isfinite(s)) return false;
     *v0 = c[0];
-    *se = sd * sqrt(inv00);
+    *se = s * sqrt(inv00);
     return true;
 }
 
@@ -651,6 +676,7 @@ static void describe_nuisances(const dz_campaign *c, tb_discovery *out)
 // Per-trial nuisances under the chosen model p, into the residual rows.
 static void report_nuisances(const dz_campaign *c, const dz_params *p, tb_discovery *out)
 {
+    out->prior_widening = c->prior_scale > 1 ? c->prior_scale : 1;
     for (int k = 0; k < out->n_trials; k++) {
         tb_trial_residual *r = &out->trials[k];
         const dz_trial *t = &c->tr[r->trial];
@@ -977,7 +1003,7 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
     // real-shaped campaign with measured columns, a base model bent to mimic
     // a current pulls the initial velocities 4 SD from their measurements,
     // and the current from this start stays there.
-    bool at_noise = fr->rss / (double)fr->nobs < pow(1.01 * r->out->noise_m, 2) && dz_priors_agree(fr);
+    bool at_noise = fr->rss / (double)fr->nobs < pow(1.01 * r->out->noise_m, 2) && dz_priors_agree(&r->c, fr);
     if (!r->o.fit_base || near_nominal(base, &r->nominal) || at_noise) return TB_OK;
     // A few iterations show whether this start leads anywhere better; only
     // then is it carried to convergence.
@@ -989,7 +1015,7 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
     if ((st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, 5, &fr2))) return st;
     // A first start that disagrees with the measured starts is suspect
     // enough for the second to be carried to convergence anyway.
-    if ((fr2.rss < 0.97 * fr->rss || !dz_priors_agree(fr)) && (st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, r->o.max_iter, &fr2))) return st;
+    if ((fr2.rss < 0.97 * fr->rss || !dz_priors_agree(&r->c, fr)) && (st = dz_fit(&r->c, r->train, r->ntrain, &p2, np, d, r->o.max_iter, &fr2))) return st;
     if (fr2.rss < fr->rss) {
         *p = p2;
         nu_attach(&r->nus, e, &p2, p);
@@ -1568,6 +1594,7 @@ static void json_nuisances(tb_json *j, const tb_discovery *d)
     if (d->n_start_priors > 0) {
         tb_json_str(j, "initial_state_prior", "measured (prior)");
         tb_json_int(j, "trials_with_prior", d->n_start_priors);
+        tb_json_num(j, "prior_widening", d->prior_widening);
         tb_json_obj(j, "prior_sigma");
         tb_json_num(j, "u0", d->prior_sigma_uvr[0]);
         tb_json_num(j, "v0", d->prior_sigma_uvr[1]);
@@ -1581,7 +1608,8 @@ static void json_nuisances(tb_json *j, const tb_discovery *d)
         tb_json_str(j, "prior_description",
                     "a file's measured u, v, r at t_start (over ground, per recorded second; a quadratic over the first "
                     "quarter tail beat, refitted without samples beyond 3 SD) are Gaussian priors on the fitted u0, v0, "
-                    "r0 with the fit's SE as sigma (median over trials in prior_sigma); the columns' per-sample SD "
+                    "r0 with the fit's SE as sigma (median over trials in prior_sigma), times prior_widening (the Birge "
+                    "ratio, when the model missed them by more than 6 SEs on average); the columns' per-sample SD "
                     "comes from their own second differences (column_sd), never from a truth; one residual row "
                     "(value - measured) sigma_pos / sigma per nuisance, beside the positions but not in rss, n_obs or "
                     "the tests' RSS");

@@ -384,10 +384,14 @@ static int nu_prior_slot(const fitctx *f, int m)
     return t->start == 'm' && t->meas0_se[q - DZ_NU_U] > 0 && t->noise_m > 0 ? q - DZ_NU_U : -1;
 }
 
+// The campaign's widening of every prior (1 until a fit finds the model
+// cannot honour the measured starts; see widen_priors).
+static double prior_scale(const dz_campaign *c) { return c->prior_scale > 1 ? c->prior_scale : 1; }
+
 static double prior_weight(const fitctx *f, int m)
 {
     const dz_trial *t = &f->c->tr[f->nu_trial[m]];
-    return t->noise_m / t->meas0_se[nu_prior_slot(f, m)];
+    return t->noise_m / (t->meas0_se[nu_prior_slot(f, m)] * prior_scale(f->c));
 }
 
 // Lists the prior rows of the fitted nuisances.
@@ -628,8 +632,8 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
     // shrinks its nuisance, which uses less than the one degree of freedom
     // charged for it (conservative).
     for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
-    for (int i = 0; i < f->nprior; i++) { // a prior row over its trial's noise: (value - measured) / sigma
-        double z = fv->data[f->ntot + (size_t)i] / f->c->tr[f->nu_trial[f->pr_nu[i]]].noise_m;
+    for (int i = 0; i < f->nprior; i++) { // (value - measured) / sigma, sigma the measurement's own SE
+        double z = fv->data[f->ntot + (size_t)i] / f->c->tr[f->nu_trial[f->pr_nu[i]]].noise_m * prior_scale(f->c);
         r->prior_chi2 += z * z;
     }
     r->rss = rss;
@@ -675,8 +679,8 @@ static void store_solution(fitctx *f, dz_params *p)
     }
 }
 
-int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
-           dz_fit_result *r)
+static int fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
+                    dz_fit_result *r)
 {
     memset(r, 0, sizeof *r);
     r->np = np;
@@ -728,21 +732,58 @@ done:
     return st;
 }
 
-bool dz_priors_agree(const dz_fit_result *r)
+#define PRIOR_GROSS 36.0 // mean squared prior z beyond which the model cannot honour the measured starts
+
+// After a fit: priors that the model misses by more than 6 of their SEs on
+// average (chi^2 / n above 36) say that the model cannot follow the measured
+// instantaneous state at all (the real robot's surge and yaw oscillate within
+// a beat more than the model's: on 18 Tan-lab trials chi^2 / n is 190, and
+// held to their SEs the fits went to a worse optimum, 4.4 -> 8.6 mm
+// held-out). Every prior of the campaign is then widened by the Birge ratio
+// sqrt(chi^2 / n), once (there: 4.4 mm again). A model that only lacks an
+// effect misses them by less (a base model bent to mimic a current: chi^2 / n
+// 2-13), and keeps them at their SEs: they are what reveals the current.
+static bool widen_priors(dz_campaign *c, const dz_fit_result *r)
 {
-    const double n = r->n_prior;
-    return n == 0 || r->prior_chi2 <= n + 3 * sqrt(2 * n);
+    if (r->n_prior == 0 || c->prior_scale > 1) return false;
+    const double b = r->prior_chi2 / r->n_prior;
+    if (!(b > PRIOR_GROSS)) return false;
+    c->prior_scale = sqrt(b);
+    return true;
+}
+
+int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
+           dz_fit_result *r)
+{
+    // The starting point, to redo the fit from it if the priors are widened.
+    const dz_params p0 = *p;
+    dz_nuis *nu0 = p->nu && !(c->prior_scale > 1) ? malloc((size_t)c->n * sizeof *nu0) : NULL;
+    if (nu0) memcpy(nu0, p->nu, (size_t)c->n * sizeof *nu0);
+    int st = fit_once(c, idx, nidx, p, np, d, max_iter, r);
+    if (st == TB_OK && nu0 && widen_priors(c, r)) {
+        *p = p0;
+        memcpy(p->nu, nu0, (size_t)c->n * sizeof *nu0);
+        st = fit_once(c, idx, nidx, p, np, d, max_iter, r);
+    }
+    free(nu0);
+    return st;
+}
+
+bool dz_priors_agree(const dz_campaign *c, const dz_fit_result *r)
+{
+    const double n = r->n_prior, w = prior_scale(c);
+    return n == 0 || r->prior_chi2 / (w * w) <= n + 3 * sqrt(2 * n);
 }
 
 // Squared prior rows of trial t's nuisances nu (the fit's objective beside
 // the positions; 0 without a measured start).
-static double prior_ss(const dz_trial *t, const dz_nuis *nu)
+static double prior_ss(const dz_campaign *c, const dz_trial *t, const dz_nuis *nu)
 {
     double ss = 0;
     for (int q = DZ_NU_U; q <= DZ_NU_R; q++) {
         const int k = q - DZ_NU_U;
         if (t->start != 'm' || !(t->fit_nu & 1u << q) || !(t->meas0_se[k] > 0) || !(t->noise_m > 0)) continue;
-        ss += pow((nu->v[q] - t->meas0[k]) * t->noise_m / t->meas0_se[k], 2);
+        ss += pow((nu->v[q] - t->meas0[k]) * t->noise_m / (t->meas0_se[k] * prior_scale(c)), 2);
     }
     return ss;
 }
@@ -838,7 +879,7 @@ static int scan_refine(dz_campaign *c, const dz_params *p, scan *sc, int k)
     dz_run_jobs(c, sc->jobs, sc->nph);
     for (int i = 0; i < sc->nph; i++) {
         const int tr = sc->ph[i];
-        const double ss = sc->jobs[i].ss + prior_ss(&c->tr[tr], &q.nu[tr]);
+        const double ss = sc->jobs[i].ss + prior_ss(c, &c->tr[tr], &q.nu[tr]);
         const double far = k == 0 ? 0 : phase_dist(q.nu[tr].v[DZ_NU_PHASE], sc->best[tr].v[DZ_NU_PHASE]);
         if (k == 0 || ss < sc->ss1[i]) {
             if (k > 0 && far > SCAN_MODE_RAD) sc->ss2[i] = sc->ss1[i]; // the old best is another mode

@@ -74,6 +74,7 @@ typedef struct dz_campaign {
     int threads;
     long nsim;           // simulations run (updated under the job lock)
     size_t nmax;         // largest trial
+    double prior_scale;  // widening of every measured-start prior (<= 1: none; set once by dz_fit, see trajfit.c)
 } dz_campaign;
 
 // Aligned model track of one trial (arrays of tr->n, caller-owned).
@@ -131,7 +132,7 @@ typedef struct dz_fit_result {
     int np;
     int n_nuis;          // per-trial nuisance parameters fitted alongside
     int n_prior;         // of them, with a measured prior (a row each beside the positions; not in rss, nobs)
-    double prior_chi2;   // sum over the prior rows of ((value - measured) / sigma)^2 at the solution
+    double prior_chi2;   // sum over the prior rows of ((value - measured) / SE of the measurement)^2 at the solution
     double value[DZ_MAXP], se[DZ_MAXP], vif[DZ_MAXP];
     double rss;          // m^2
     size_t nobs;         // residuals
@@ -152,9 +153,9 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
            dz_fit_result *r);
 
 // Whether a fit agrees with the measured starts it had as priors: their
-// chi^2 within 3 SD of its expectation (n_prior + 3 sqrt(2 n_prior)); true
-// without priors.
-bool dz_priors_agree(const dz_fit_result *r);
+// chi^2 (at the priors' widened sigmas, if c widened them) within 3 SD of
+// its expectation (n_prior + 3 sqrt(2 n_prior)); true without priors.
+bool dz_priors_agree(const dz_campaign *c, const dz_fit_result *r);
 
 // Multi-start of the periodic phase nuisance: for every trial of idx that
 // fits its phase, nstart phases spread over the circle are evaluated under

@@ -267,6 +267,8 @@ typedef struct tb_discovery {
     int n_start_priors;        ///< trials whose fitted u0, v0, r0 have the measured values as priors
     double prior_sigma_uvr[3]; ///< median over those trials of the priors' sigmas (m/s, m/s, rad/s)
     double meas_sd_uvr[3];     ///< median per-sample scatter of their measured u, v, r columns
+    double prior_widening;     ///< factor on every prior's sigma (1: at their SEs; above 1 when the model missed
+                               ///< the measured starts by more than 6 SEs on average: the Birge ratio)
     long robust_discounted, robust_samples; ///< samples rejected as tracking glitches, of all samples read
     double elapsed_s;
     long simulations;

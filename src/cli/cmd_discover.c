@@ -117,6 +117,8 @@ static void print_nuisances(FILE *f, const tb_discovery *d)
         fprintf(f, " on %d trials: sigma u0 %.2g m/s, v0 %.2g m/s, r0 %.2g rad/s (median; column scatter %.2g m/s, "
                    "%.2g m/s, %.2g rad/s)", d->n_start_priors, d->prior_sigma_uvr[0], d->prior_sigma_uvr[1],
                 d->prior_sigma_uvr[2], d->meas_sd_uvr[0], d->meas_sd_uvr[1], d->meas_sd_uvr[2]);
+    if (d->n_start_priors && d->prior_widening > 1)
+        fprintf(f, ", widened %.3g times: the model misses the measured starts by more than 6 SEs", d->prior_widening);
     fprintf(f, "; %d fitted on the training trials\n", d->n_nuisances);
 }
 
