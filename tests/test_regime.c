@@ -369,6 +369,7 @@ static int test_regime_bad_windows(void)
 // it is now within 1.7 SE too: README).
 static int test_slow_regime_current_body(void)
 {
+    if (tb_test_san()) SKIP("a 12-trial discovery: the normal build runs it (slow_regime_measured_start_priors covers the priors here)");
     const double p[2] = {0.012, -0.008};
     return rg_check_effect_at(TB_EFFECT_CURRENT, p, TB_SYNTH_BODY, 42, 0.9e-3);
 }
