@@ -58,14 +58,17 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
 
 // The model's initial body velocities (water-relative, per true second).
 // Measured ones (with a measured heading) are over ground per recorded
-// second: the current, in body axes at the measured heading, is taken off.
+// second, as the file's columns: the model's state is water-relative, so the
+// current, in body axes at the measured heading at t_start (its local fit,
+// not one noisy sample), is taken off, and the timebase divided out.
 static void initial_state(const dz_trial *t, const double *uvr, double scale, double cx, double cy, double *y0)
 {
     if (t->start != 'm' || !t->psi) {
         memcpy(y0 + 3, uvr, 3 * sizeof(double));
         return;
     }
-    double c0 = cos(t->psi[0]), s0 = sin(t->psi[0]);
+    const double psi0 = t->meas0_se[3] > 0 ? t->meas0[3] : t->psi[0];
+    double c0 = cos(psi0), s0 = sin(psi0);
     y0[3] = uvr[0] / scale - (c0 * cx + s0 * cy);
     y0[4] = uvr[1] / scale - (-s0 * cx + c0 * cy);
     y0[5] = uvr[2] / scale;
@@ -301,7 +304,9 @@ typedef struct fitctx {
     int *nu_trial, *nu_kind;
     unsigned kinds;       // nuisance kinds present (bits)
     dz_nuis *nu;          // nsets * c->n nuisance arrays, one per parameter set
-    size_t ntot;          // residuals
+    size_t ntot;          // position residuals (the prior rows follow them)
+    int nprior;           // prior rows: nuisance pr_nu[i] (index into nu_trial) against its measurement
+    int *pr_nu;
     int nsets;            // 1 + np + DZ_NNU
     dz_params *sets;      // parameter sets for the point and the Jacobian
     dz_job *jobs;         // nsets * nidx
@@ -362,6 +367,70 @@ static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
     for (int i = 0; i < f->np + f->nnu; i++) xx[i] = gsl_vector_get(x, (size_t)i);
 }
 
+// --- priors from measured columns ---------------------------------------------------
+//
+// A trial with a measured start (dz_trial.meas0) has, for each of its fitted
+// u0, v0, r0, one residual row (value - measurement) sigma_pos / se_meas
+// after the position residuals: a Gaussian prior of SD se_meas, weighted
+// against positions of noise sigma_pos (the trial's noise_m), so that LM
+// minimises the negative log posterior. The nuisance is then over ground
+// per recorded second, the measurement's own frame (initial_state converts).
+
+static int nu_prior_slot(const fitctx *f, int m)
+{
+    int q = f->nu_kind[m];
+    if (q < DZ_NU_U || q > DZ_NU_R) return -1;
+    const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+    return t->start == 'm' && t->meas0_se[q - DZ_NU_U] > 0 && t->noise_m > 0 ? q - DZ_NU_U : -1;
+}
+
+// The campaign's widening of every prior (1 until a fit finds the model
+// cannot honour the measured starts; see widen_priors).
+static double prior_scale(const dz_campaign *c) { return c->prior_scale > 1 ? c->prior_scale : 1; }
+
+static double prior_weight(const fitctx *f, int m)
+{
+    const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+    return t->noise_m / (t->meas0_se[nu_prior_slot(f, m)] * prior_scale(f->c));
+}
+
+// Lists the prior rows of the fitted nuisances.
+static int list_priors(fitctx *f)
+{
+    f->nprior = 0;
+    for (int m = 0; m < f->nnu; m++) f->nprior += nu_prior_slot(f, m) >= 0;
+    if (f->nprior == 0) return TB_OK;
+    f->pr_nu = malloc((size_t)f->nprior * sizeof *f->pr_nu);
+    if (!f->pr_nu) return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the priors");
+    int i = 0;
+    for (int m = 0; m < f->nnu; m++)
+        if (nu_prior_slot(f, m) >= 0) f->pr_nu[i++] = m;
+    return TB_OK;
+}
+
+// The prior rows at x, into fv[ntot ...].
+static void prior_residuals(const fitctx *f, const double *x, gsl_vector *fv)
+{
+    for (int i = 0; i < f->nprior; i++) {
+        int m = f->pr_nu[i];
+        const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+        double v = nu_value(f->nu_kind[m], x[f->np + m]);
+        gsl_vector_set(fv, f->ntot + (size_t)i, (v - t->meas0[nu_prior_slot(f, m)]) * prior_weight(f, m));
+    }
+}
+
+// Their Jacobian: each row moves with its own nuisance only (linear, except
+// where nu_value clamps).
+static void prior_jacobian(const fitctx *f, const double *x, gsl_matrix *J)
+{
+    for (int i = 0; i < f->nprior; i++) {
+        int m = f->pr_nu[i], q = f->nu_kind[m];
+        double v = x[f->np + m] * NU_SCALE[q];
+        double d = fabs(v) < NU_MAX[q] ? NU_SCALE[q] * prior_weight(f, m) : 0;
+        gsl_matrix_set(J, f->ntot + (size_t)i, (size_t)(f->np + m), d);
+    }
+}
+
 static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
 {
     fitctx *f = arg;
@@ -369,6 +438,7 @@ static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
     set_params(f, f->xx, 0);
     eval_range(f, 0, 1);
     for (size_t k = 0; k < f->ntot; k++) gsl_vector_set(fv, k, f->fd[k]);
+    prior_residuals(f, f->xx, fv);
     memcpy(f->xlast, f->xx, (size_t)(f->np + f->nnu) * sizeof(double));
     f->have_last = true;
     return GSL_SUCCESS;
@@ -419,6 +489,7 @@ static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
         }
         off += n2;
     }
+    prior_jacobian(f, f->xx, J);
     return GSL_SUCCESS;
 }
 
@@ -462,11 +533,13 @@ static void fitctx_free(fitctx *f)
     free(f->nu_trial);
     free(f->nu_kind);
     free(f->nu);
+    free(f->pr_nu);
 }
 
 static int fitctx_init(fitctx *f)
 {
     int st = list_nuis(f);
+    if (st == TB_OK) st = list_priors(f);
     if (st) return st;
     const size_t nx = (size_t)(f->np + f->nnu) + 1;
     f->sets = calloc((size_t)f->nsets, sizeof *f->sets);
@@ -510,6 +583,35 @@ static void global_fisher(const gsl_matrix *cov, const gsl_matrix *JtJ, int np, 
     gsl_matrix_free(b);
 }
 
+// Offset of trial tr's residuals in the fit's residual vector.
+static size_t trial_offset(const fitctx *f, int tr)
+{
+    size_t off = 0;
+    for (int i = 0; i < f->nidx && f->idx[i] != tr; i++) off += 2 * f->c->tr[f->idx[i]].n;
+    return off;
+}
+
+// Residual variance behind trial tr's nuisance SEs: the larger of the
+// campaign's (s2) and the trial's own, each inflated by its residuals'
+// autocorrelation (n / n_eff). A trial the model misfits has correlated
+// residuals, and its nuisances (the phase above all) are then less well
+// determined than the campaign's noise suggests: with s2 alone a held-out
+// trial's phase came out 40 deg off with an SE of 4.5 deg.
+static double nuisance_s2(const fitctx *f, const double *res, int tr, double s2)
+{
+    const size_t n = f->c->tr[tr].n;
+    int k = 0;
+    for (int m = 0; m < f->nnu; m++) k += f->nu_trial[m] == tr;
+    double s0 = 0, s1 = 0, ss = 0;
+    acf_accumulate(res, n, &s0, &s1);
+    for (size_t i = 0; i < 2 * n; i++) ss += res[i] * res[i];
+    const double n2 = (double)(2 * n), dof = n2 - k - 3;
+    if (!(dof > 0) || !(ss > 0)) return s2;
+    const double ne = dz_n_eff(2 * n, s0 > 0 ? s1 / s0 : 0, k + 3);
+    const double own = ss / dof * (ne > 0 ? n2 / ne : 1);
+    return own > s2 ? own : s2;
+}
+
 static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, dz_params *p,
                       dz_fit_result *r)
 {
@@ -522,7 +624,18 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
         acf_accumulate(fv->data + off, n, &s0, &s1);
         off += 2 * n;
     }
+    // The RSS, nobs and the variance behind the SEs are the positions' alone:
+    // the prior rows shape J (their information enters the covariance) but
+    // are not observations of the model. So the RSS stays comparable with
+    // dz_score's (held-out errors, the unknown-robot start), and the nested
+    // tests, which still count every nuisance in k, stay valid: a prior only
+    // shrinks its nuisance, which uses less than the one degree of freedom
+    // charged for it (conservative).
     for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
+    for (int i = 0; i < f->nprior; i++) { // (value - measured) / sigma, sigma the measurement's own SE
+        double z = fv->data[f->ntot + (size_t)i] / f->c->tr[f->nu_trial[f->pr_nu[i]]].noise_m * prior_scale(f->c);
+        r->prior_chi2 += z * z;
+    }
     r->rss = rss;
     r->nobs = f->ntot;
     r->rho1 = s0 > 0 ? s1 / s0 : 0;
@@ -544,7 +657,8 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
             if (!(ci > 0) || !isfinite(ci)) r->vif[i] = INFINITY;
         } else if (p->nu_se) {
             int m = i - f->np;
-            p->nu_se[f->nu_trial[m]].v[f->nu_kind[m]] = se * NU_SCALE[f->nu_kind[m]];
+            double s2t = nuisance_s2(f, fv->data + trial_offset(f, f->nu_trial[m]), f->nu_trial[m], s2);
+            p->nu_se[f->nu_trial[m]].v[f->nu_kind[m]] = (ci > 0 && isfinite(ci) ? sqrt(s2t * ci) : INFINITY) * NU_SCALE[f->nu_kind[m]];
         }
     }
 }
@@ -565,8 +679,8 @@ static void store_solution(fitctx *f, dz_params *p)
     }
 }
 
-int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
-           dz_fit_result *r)
+static int fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
+                    dz_fit_result *r)
 {
     memset(r, 0, sizeof *r);
     r->np = np;
@@ -586,15 +700,16 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     if (st == TB_OK && (!cov || !JtJ || !x0)) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
     if (st) goto done;
     r->n_nuis = f.nnu;
+    r->n_prior = f.nprior;
     for (int i = 0; i < np; i++) gsl_vector_set(x0, (size_t)i, *slot(p, &d[i]) / d[i].scale);
     for (int m = 0; m < f.nnu; m++)
         gsl_vector_set(x0, (size_t)(np + m), p->nu[f.nu_trial[m]].v[f.nu_kind[m]] / NU_SCALE[f.nu_kind[m]]);
-    gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot, .p = nx, .params = &f};
+    gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot + (size_t)f.nprior, .p = nx, .params = &f};
     gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
     prm.trs = gsl_multifit_nlinear_trs_lm;
     prm.scale = gsl_multifit_nlinear_scale_more;
     prm.solver = gsl_multifit_nlinear_solver_qr;
-    w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot, nx);
+    w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot + (size_t)f.nprior, nx);
     if (!w) {
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the least-squares workspace");
         goto done;
@@ -617,43 +732,221 @@ done:
     return st;
 }
 
-int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart)
+#define PRIOR_GROSS 36.0 // mean squared prior z beyond which the model cannot honour the measured starts
+
+// After a fit: priors that the model misses by more than 6 of their SEs on
+// average (chi^2 / n above 36) say that the model cannot follow the measured
+// instantaneous state at all (the real robot's surge and yaw oscillate within
+// a beat more than the model's: on 18 Tan-lab trials chi^2 / n is 190, and
+// held to their SEs the fits went to a worse optimum, 4.4 -> 8.6 mm
+// held-out). Every prior of the campaign is then widened by the Birge ratio
+// sqrt(chi^2 / n), once (there: 4.4 mm again). A model that only lacks an
+// effect misses them by less (a base model bent to mimic a current: chi^2 / n
+// 2-13), and keeps them at their SEs: they are what reveals the current.
+static bool widen_priors(dz_campaign *c, const dz_fit_result *r)
 {
-    if (!p->nu || nstart < 1) return TB_OK;
-    dz_nuis *nu = malloc((size_t)nstart * (size_t)c->n * sizeof *nu);
-    dz_params *ps = malloc((size_t)nstart * sizeof *ps);
-    dz_job *jobs = malloc((size_t)nstart * (size_t)nidx * sizeof *jobs);
-    if (!nu || !ps || !jobs) {
-        free(nu);
-        free(ps);
-        free(jobs);
-        return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the phase scan");
+    if (r->n_prior == 0 || c->prior_scale > 1) return false;
+    const double b = r->prior_chi2 / r->n_prior;
+    if (!(b > PRIOR_GROSS)) return false;
+    c->prior_scale = sqrt(b);
+    return true;
+}
+
+int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
+           dz_fit_result *r)
+{
+    // The starting point, to redo the fit from it if the priors are widened.
+    const dz_params p0 = *p;
+    dz_nuis *nu0 = p->nu && !(c->prior_scale > 1) ? malloc((size_t)c->n * sizeof *nu0) : NULL;
+    if (nu0) memcpy(nu0, p->nu, (size_t)c->n * sizeof *nu0);
+    int st = fit_once(c, idx, nidx, p, np, d, max_iter, r);
+    if (st == TB_OK && nu0 && widen_priors(c, r)) {
+        *p = p0;
+        memcpy(p->nu, nu0, (size_t)c->n * sizeof *nu0);
+        st = fit_once(c, idx, nidx, p, np, d, max_iter, r);
     }
+    free(nu0);
+    return st;
+}
+
+bool dz_priors_agree(const dz_campaign *c, const dz_fit_result *r)
+{
+    const double n = r->n_prior, w = prior_scale(c);
+    return n == 0 || r->prior_chi2 / (w * w) <= n + 3 * sqrt(2 * n);
+}
+
+// Squared prior rows of trial t's nuisances nu (the fit's objective beside
+// the positions; 0 without a measured start).
+static double prior_ss(const dz_campaign *c, const dz_trial *t, const dz_nuis *nu)
+{
+    double ss = 0;
+    for (int q = DZ_NU_U; q <= DZ_NU_R; q++) {
+        const int k = q - DZ_NU_U;
+        if (t->start != 'm' || !(t->fit_nu & 1u << q) || !(t->meas0_se[k] > 0) || !(t->noise_m > 0)) continue;
+        ss += pow((nu->v[q] - t->meas0[k]) * t->noise_m / (t->meas0_se[k] * prior_scale(c)), 2);
+    }
+    return ss;
+}
+
+// Circular distance of two phases (rad).
+static double phase_dist(double a, double b)
+{
+    double d = fmod(fabs(a - b), 2 * M_PI);
+    return d > M_PI ? 2 * M_PI - d : d;
+}
+
+#define SCAN_REFINE_ITER 4     // LM iterations of the nuisances from each of them
+#define SCAN_MODE_RAD (M_PI / 4) // refined phases farther apart than this are distinct modes
+
+// Scratch of one phase scan.
+typedef struct scan {
+    int *ph;                   // trials of idx that fit their phase
+    int nph, nstart, nrefine;
+    double *raw;               // nstart x nph: misfit of each start with the other nuisances as they are
+    int *rank;                 // nrefine x nph: the best raw starts of each trial
+    dz_nuis *best;             // per trial (indexed by trial): the best refined nuisances
+    double *ss1, *ss2;         // per ph entry: objective of the best, and of the best distinct mode
+    dz_nuis *nu;               // nstart x c->n nuisances, one set per start
+    dz_params *ps;             // nstart parameter sets
+    dz_job *jobs;              // nstart x nph
+} scan;
+
+static void scan_free(scan *sc)
+{
+    free(sc->ph);
+    free(sc->raw);
+    free(sc->rank);
+    free(sc->best);
+    free(sc->ss1);
+    free(sc->ss2);
+    free(sc->nu);
+    free(sc->ps);
+    free(sc->jobs);
+}
+
+// The phase of start s for trial tr: offsets from p's, so that p's own is among them.
+static double start_phase(const dz_params *p, int tr, int s, int nstart)
+{
+    return fmod(p->nu[tr].v[DZ_NU_PHASE] + 2 * M_PI * s / nstart, 2 * M_PI);
+}
+
+// Every start on every scanned trial, the other nuisances as they are; the
+// nrefine best starts of each trial into sc->rank.
+static void scan_raw(dz_campaign *c, const dz_params *p, scan *sc)
+{
     int nj = 0;
-    for (int s = 0; s < nstart; s++) {
-        ps[s] = *p;
-        ps[s].nu = nu + (size_t)s * (size_t)c->n;
-        memcpy(ps[s].nu, p->nu, (size_t)c->n * sizeof *nu);
-        for (int i = 0; i < nidx; i++) {
-            const int tr = idx[i];
-            if (!(c->tr[tr].fit_nu & 1u << DZ_NU_PHASE)) continue;
-            // Offsets from the current phase, so that the current one is among the starts.
-            ps[s].nu[tr].v[DZ_NU_PHASE] = fmod(p->nu[tr].v[DZ_NU_PHASE] + 2 * M_PI * s / nstart, 2 * M_PI);
-            jobs[nj++] = (dz_job){.p = &ps[s], .trial = tr};
+    for (int s = 0; s < sc->nstart; s++) {
+        sc->ps[s] = *p;
+        sc->ps[s].nu = sc->nu + (size_t)s * (size_t)c->n;
+        sc->ps[s].nu_se = NULL;
+        memcpy(sc->ps[s].nu, p->nu, (size_t)c->n * sizeof *p->nu);
+        for (int i = 0; i < sc->nph; i++) {
+            const int tr = sc->ph[i];
+            sc->ps[s].nu[tr].v[DZ_NU_PHASE] = start_phase(p, tr, s, sc->nstart);
+            sc->jobs[nj++] = (dz_job){.p = &sc->ps[s], .trial = tr};
         }
     }
-    dz_run_jobs(c, jobs, nj);
-    // Best start of each trial (jobs are laid out start by start).
-    int per = nj / nstart;
-    for (int i = 0; i < per; i++) {
-        int best = 0;
-        for (int s = 1; s < nstart; s++)
-            if (jobs[s * per + i].ss < jobs[best * per + i].ss) best = s;
-        int tr = jobs[i].trial;
-        p->nu[tr].v[DZ_NU_PHASE] = ps[best].nu[tr].v[DZ_NU_PHASE];
+    dz_run_jobs(c, sc->jobs, nj);
+    for (int s = 0; s < sc->nstart; s++)
+        for (int i = 0; i < sc->nph; i++) sc->raw[s * sc->nph + i] = sc->jobs[s * sc->nph + i].ss;
+    for (int i = 0; i < sc->nph; i++)
+        for (int k = 0; k < sc->nrefine; k++) { // selection: the k-th smallest
+            int b = -1;
+            for (int s = 0; s < sc->nstart; s++) {
+                bool used = false;
+                for (int q = 0; q < k; q++) used |= sc->rank[q * sc->nph + i] == s;
+                if (!used && (b < 0 || sc->raw[s * sc->nph + i] < sc->raw[b * sc->nph + i])) b = s;
+            }
+            sc->rank[k * sc->nph + i] = b;
+        }
+}
+
+// Refinement k: each trial from its k-th best raw start, its nuisances
+// fitted with the model held fixed; the objective of each trial, and the
+// bookkeeping of its best and best distinct mode.
+static int scan_refine(dz_campaign *c, const dz_params *p, scan *sc, int k)
+{
+    dz_params q = *p;
+    q.nu = sc->nu; // start 0's block is free again after the raw scan
+    q.nu_se = NULL;
+    memcpy(q.nu, p->nu, (size_t)c->n * sizeof *q.nu);
+    for (int i = 0; i < sc->nph; i++)
+        q.nu[sc->ph[i]].v[DZ_NU_PHASE] = start_phase(p, sc->ph[i], sc->rank[k * sc->nph + i], sc->nstart);
+    dz_fit_result fr;
+    int st = dz_fit(c, sc->ph, sc->nph, &q, 0, NULL, SCAN_REFINE_ITER, &fr);
+    if (st) return st;
+    for (int i = 0; i < sc->nph; i++) sc->jobs[i] = (dz_job){.p = &q, .trial = sc->ph[i]};
+    dz_run_jobs(c, sc->jobs, sc->nph);
+    for (int i = 0; i < sc->nph; i++) {
+        const int tr = sc->ph[i];
+        const double ss = sc->jobs[i].ss + prior_ss(c, &c->tr[tr], &q.nu[tr]);
+        const double far = k == 0 ? 0 : phase_dist(q.nu[tr].v[DZ_NU_PHASE], sc->best[tr].v[DZ_NU_PHASE]);
+        if (k == 0 || ss < sc->ss1[i]) {
+            if (k > 0 && far > SCAN_MODE_RAD) sc->ss2[i] = sc->ss1[i]; // the old best is another mode
+            sc->ss1[i] = ss;
+            sc->best[tr] = q.nu[tr];
+        } else if (far > SCAN_MODE_RAD && ss < sc->ss2[i]) {
+            sc->ss2[i] = ss;
+        }
     }
-    free(nu);
-    free(ps);
-    free(jobs);
     return TB_OK;
+}
+
+// Without refinement: each trial's best raw start, and the best raw start
+// of another mode.
+static void scan_keep_raw(dz_campaign *c, const dz_params *p, scan *sc)
+{
+    for (int i = 0; i < sc->nph; i++) {
+        const int tr = sc->ph[i];
+        int b = 0;
+        for (int s = 1; s < sc->nstart; s++)
+            if (sc->raw[s * sc->nph + i] < sc->raw[b * sc->nph + i]) b = s;
+        sc->best[tr] = p->nu[tr];
+        sc->best[tr].v[DZ_NU_PHASE] = start_phase(p, tr, b, sc->nstart);
+        sc->ss1[i] = sc->raw[b * sc->nph + i];
+        for (int s = 0; s < sc->nstart; s++)
+            if (phase_dist(start_phase(p, tr, s, sc->nstart), sc->best[tr].v[DZ_NU_PHASE]) > SCAN_MODE_RAD &&
+                sc->raw[s * sc->nph + i] < sc->ss2[i])
+                sc->ss2[i] = sc->raw[s * sc->nph + i];
+    }
+}
+
+int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart, int nrefine)
+{
+    if (!p->nu || nstart < 1) return TB_OK;
+    scan sc = {.nstart = nstart, .nrefine = nrefine < 0 ? 0 : nrefine > nstart ? nstart : nrefine};
+    sc.ph = malloc((size_t)nidx * sizeof *sc.ph);
+    for (int i = 0; sc.ph && i < nidx; i++)
+        if (c->tr[idx[i]].fit_nu & 1u << DZ_NU_PHASE) sc.ph[sc.nph++] = idx[i];
+    if (sc.ph && sc.nph == 0) {
+        scan_free(&sc);
+        return TB_OK;
+    }
+    const size_t nph = (size_t)sc.nph, ns = (size_t)nstart;
+    sc.raw = malloc(ns * nph * sizeof *sc.raw);
+    sc.rank = malloc((size_t)(sc.nrefine > 0 ? sc.nrefine : 1) * nph * sizeof *sc.rank);
+    sc.best = malloc((size_t)c->n * sizeof *sc.best);
+    sc.ss1 = malloc(nph * sizeof *sc.ss1);
+    sc.ss2 = malloc(nph * sizeof *sc.ss2);
+    sc.nu = malloc(ns * (size_t)c->n * sizeof *sc.nu);
+    sc.ps = malloc(ns * sizeof *sc.ps);
+    sc.jobs = malloc(ns * nph * sizeof *sc.jobs);
+    int st = sc.ph && sc.raw && sc.rank && sc.best && sc.ss1 && sc.ss2 && sc.nu && sc.ps && sc.jobs
+                 ? TB_OK
+                 : tb_fail(TB_ERR_NOMEM, "discover: out of memory for the phase scan");
+    if (st == TB_OK) scan_raw(c, p, &sc);
+    for (int i = 0; st == TB_OK && i < sc.nph; i++) sc.ss2[i] = INFINITY;
+    for (int k = 0; st == TB_OK && k < sc.nrefine; k++) st = scan_refine(c, p, &sc, k);
+    if (st == TB_OK && sc.nrefine == 0) scan_keep_raw(c, p, &sc);
+    // Each trial keeps its best refined nuisances, and how well the best
+    // other mode fits, as a chi^2 difference against the trial's own
+    // residual variance.
+    for (int i = 0; st == TB_OK && i < sc.nph; i++) {
+        dz_trial *t = &c->tr[sc.ph[i]];
+        p->nu[sc.ph[i]] = sc.best[sc.ph[i]];
+        const double s2 = sc.ss1[i] / (double)(2 * t->n);
+        t->phase_alt_dchi2 = s2 > 0 ? (sc.ss2[i] - sc.ss1[i]) / s2 : INFINITY;
+    }
+    scan_free(&sc);
+    return st;
 }

@@ -338,13 +338,17 @@ static int test_slow_regime_none_glitches(void)
 }
 
 // The phase is recovered within 20 deg (and within 3 SE) on every trial of
-// at least 3 tail beats, at a tracking noise that determines it (0.5 mm);
-// its SE is reported per trial.
+// at least 3 tail beats that it reports identifiable, at the real data's
+// tracking noise (0.9 mm), from positions only; its SE is reported per
+// trial. At this noise the SE is 7-13 deg (it is the initial velocities,
+// fitted beside it, that limit it: with them fixed it is 2-5 deg), so 20 deg
+// is about 2 SE: over 8 seeds x 12 trials, 8 of 96 trials are 20-43 deg off,
+// all within 3.3 of their SEs (README).
 static int test_slow_regime_phase_recovery(void)
 {
     tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 51);
     so.npatterns = tb_test_san() ? 2 : 4;
-    so.noise_m = 0.5e-3;
+    so.noise_m = 0.9e-3;
     tb_discover_opts o = tb_discover_opts_default();
     o.effects_mask = 1u << TB_EFFECT_CURRENT; // the base fit and its nuisances are what is tested
     tb_synth_truth tr;
@@ -359,17 +363,17 @@ static int test_slow_regime_phase_recovery(void)
         double beats = r->duration_s * t->freq_hz;
         double truth_deg = rg_true_phase(truth, t->id);
         double err = fmod(r->phase_deg - truth_deg + 540, 360) - 180;
-        fprintf(stderr, "  %s: phase %.1f +- %.1f deg, truth %.1f (error %.1f), %.1f beats\n", t->id, r->phase_deg,
-                r->phase_se_deg, truth_deg, err, beats);
+        fprintf(stderr, "  %s: phase %.1f +- %.1f deg, truth %.1f (error %.1f), %.1f beats, other mode dchi2 %.1f%s\n", t->id,
+                r->phase_deg, r->phase_se_deg, truth_deg, err, beats, r->phase_alt_dchi2, r->phase_identifiable ? "" : " (not identifiable)");
         if (!r->phase_fitted) ok = 0;
-        if (beats < 3) continue;
+        if (beats < 3 || !r->phase_identifiable) continue;
         nchecked++;
-        if (!(fabs(err) < 20 && fabs(err) < 3 * r->phase_se_deg + 1e-9 && r->phase_identifiable)) ok = 0;
+        if (!(fabs(err) < 20 && fabs(err) < 3 * r->phase_se_deg + 1e-9)) ok = 0;
     }
     free(truth);
     tb_discovery_free(&d);
     tb_manifest_free(&man);
-    CHECK(nchecked >= 4);
+    CHECK(nchecked >= (tb_test_san() ? 3 : 6));
     CHECK(ok);
     return 0;
 }
@@ -396,5 +400,110 @@ static int test_regime_bad_windows(void)
     CHECK(rc == 1 && strstr(out, "shorter than one tail beat") && strstr(out, "phase"));
     rc = tb_test_capture(out, sizeof out, "'%s' synth --effect none --seed 1 --columns vel -o '%s' 2>&1", tb_test_bin(), dir);
     CHECK(rc == 2 && strstr(out, "--columns"));
+    return 0;
+}
+
+// A water current in real-shaped trials with the measured body columns
+// (--columns body: heading, body velocities over ground and yaw rate, with
+// noise): the measured u, v, r at t_start are priors on each trial's
+// initial velocities, over ground as measured, and the model's
+// water-relative start is the measurement less the current. Named, with
+// both components within 3 SE, at the real data's tracking noise (0.9 mm;
+// at synth's default 2.5 mm, where it came out 4 SE off before the priors,
+// it is now within 1.7 SE too: README).
+static int test_slow_regime_current_body(void)
+{
+    if (tb_test_san()) SKIP("a 12-trial discovery: the normal build runs it (slow_regime_measured_start_priors covers the priors here)");
+    const double p[2] = {0.012, -0.008};
+    return rg_check_effect_at(TB_EFFECT_CURRENT, p, TB_SYNTH_BODY, 42, 0.9e-3);
+}
+
+// A phase the track cannot determine is reported as not identifiable, not
+// given as a number: at 8 mm of tracking noise (far above the tail-beat
+// weave) every trial whose phase SE reaches 30 deg says so, and some do.
+static int test_slow_regime_phase_not_identifiable(void)
+{
+    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 61);
+    so.npatterns = 2;
+    so.noise_m = 8e-3;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.effects_mask = 1u << TB_EFFECT_CURRENT;
+    o.max_steps = 1;
+    o.stability = false;
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL;
+    if (rg_discover("phase_noisy", &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    int ok = 1, flagged = 0;
+    for (int i = 0; i < d.n_trials; i++) {
+        const tb_trial_residual *r = &d.trials[i];
+        fprintf(stderr, "  %s: phase %.1f +- %.1f deg, other mode dchi2 %.1f, %s\n", man.trials[r->trial].id, r->phase_deg,
+                r->phase_se_deg, r->phase_alt_dchi2, r->phase_identifiable ? "identifiable" : "not identifiable");
+        if (r->phase_se_deg >= 30 && r->phase_identifiable) ok = 0;
+        flagged += !r->phase_identifiable;
+    }
+    free(truth);
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(ok);
+    CHECK(flagged >= 1);
+    return 0;
+}
+
+// A number of trial id's entry in truth.json "per_trial".
+static double ms_true(const char *truth, const char *id, const char *key)
+{
+    char pat[200];
+    snprintf(pat, sizeof pat, "\"trial\": \"%s\"", id);
+    const char *p = strstr(truth, pat);
+    return p ? tb_test_json_num(p, key) : NAN;
+}
+
+// The measured start of --columns body files: with no current and no
+// timebase the ground velocity is the water-relative one, so each trial's
+// measured u, v, r at t_start (a local fit of the noisy columns) must lie
+// within 3.5 of its own SE of the truth, and the columns' scatter, estimated
+// from the data, must match the noise synth added (3 mm/s, 0.05 rad/s:
+// README's synth section). Small enough for the sanitizers: the
+// prior rows and their bookkeeping run there too.
+static int test_slow_regime_measured_start_priors(void)
+{
+    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 71);
+    so.npatterns = 2;
+    so.noise_m = 0.9e-3;
+    so.columns = TB_SYNTH_BODY;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.effects_mask = 1u << TB_EFFECT_CURRENT;
+    o.max_steps = 1;
+    o.stability = false;
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *truth = NULL;
+    if (rg_discover("measured_start", &so, &o, &tr, &truth, &man, &d)) { free(truth); return 1; }
+    int ok = d.n_start_priors == d.n_trials && strcmp(d.nu_start, "measured") == 0;
+    const char *keys[3] = {"u0", "v0", "r0"};
+    for (int i = 0; i < d.n_trials; i++) {
+        const tb_trial_residual *r = &d.trials[i];
+        const char *id = man.trials[r->trial].id;
+        ok = ok && r->start_prior;
+        for (int q = 0; q < 3; q++) {
+            double t = ms_true(truth, id, keys[q]), z = (r->meas_uvr0[q] - t) / r->meas_uvr0_se[q];
+            fprintf(stderr, "  %s %s: measured %.4g +- %.2g, truth %.4g (%.2f SE); model start %.4g\n", id, keys[q],
+                    r->meas_uvr0[q], r->meas_uvr0_se[q], t, z, q == 0 ? r->u0_mps : q == 1 ? r->v0_mps : r->r0_radps);
+            if (!(fabs(z) < 3.5)) ok = 0;
+        }
+    }
+    fprintf(stderr, "  column scatter u %.4g, v %.4g m/s, r %.4g rad/s; prior sigmas %.3g, %.3g m/s, %.3g rad/s\n",
+            d.meas_sd_uvr[0], d.meas_sd_uvr[1], d.meas_sd_uvr[2], d.prior_sigma_uvr[0], d.prior_sigma_uvr[1],
+            d.prior_sigma_uvr[2]);
+    free(truth);
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(ok);
+    CHECK_NEAR(d.meas_sd_uvr[0], 0.003, 0.0006);
+    CHECK_NEAR(d.meas_sd_uvr[1], 0.003, 0.0006);
+    CHECK_NEAR(d.meas_sd_uvr[2], 0.05, 0.01);
     return 0;
 }
