@@ -220,6 +220,16 @@ static int test_slow_regime_timebase_body(void)
     return rg_check_effect_at(TB_EFFECT_TIMEBASE, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
 }
 
+// The same servo zero offset with the measured body columns: the measured
+// yaw rate at t_start, a prior on each trial's r0, no longer lets the
+// initial turn mimic the offset, and it is named.
+static int test_slow_regime_bias_offset_body(void)
+{
+    RG_SAN_SKIP();
+    const double p[1] = {0.1};
+    return rg_check_effect_at(TB_EFFECT_BIAS_OFFSET, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
+}
+
 // Two effects hidden together in the same real-shaped campaign (a water
 // current and a servo lag, drawn from the seed): both are in the extension,
 // each parameter within 3 SE. The held-out trials' nuisances are refitted
@@ -303,8 +313,9 @@ static int test_slow_regime_bias_offset_unconfirmed(void)
     return 0;
 }
 
-// Nothing hidden, 2 % tracking glitches, at the real tracks' noise: `none`
-// in at least 5 of 6 seeds, and the glitches are discounted (issue 12
+// Nothing hidden, 2 % tracking glitches, at the real tracks' noise, three
+// seeds with positions only and three with the body columns: `none` in at
+// least 5 of 6 seeds, and the glitches are discounted (issue 12
 // section 3, issue 13).
 static int test_slow_regime_none_glitches(void)
 {
@@ -315,6 +326,7 @@ static int test_slow_regime_none_glitches(void)
         so.npatterns = 4;
         so.noise_m = RG_REAL_NOISE_M;
         so.glitch_frac = 0.02;
+        so.columns = s % 2 ? TB_SYNTH_BODY : TB_SYNTH_XY; // half of the seeds with the measured body columns
         tb_discover_opts o = tb_discover_opts_default();
         tb_synth_truth tr;
         tb_manifest man;
