@@ -9,6 +9,8 @@
 // simulations, with steps far above the integrator's error.
 #include "trajfit.h"
 
+#include "lsq_block.h"
+
 #include <gsl/gsl_blas.h>
 #include <gsl/gsl_linalg.h>
 #include <gsl/gsl_matrix.h>
@@ -294,6 +296,8 @@ static double nu_value(int kind, double x)
 }
 
 typedef struct fitctx {
+    dz_lsq_layout lay;    // first: the block solver reads it through the fdf's params (lsq_block.h)
+    int *blk_start;       // its blocks: each fitted trial's nuisances
     dz_campaign *c;
     const int *idx;
     int nidx;
@@ -534,12 +538,28 @@ static void fitctx_free(fitctx *f)
     free(f->nu_kind);
     free(f->nu);
     free(f->pr_nu);
+    free(f->blk_start);
+}
+
+// The Jacobian's column layout for the block solver: the globals, then one
+// block per trial of its nuisances (list_nuis lists them trial by trial).
+static int layout_blocks(fitctx *f)
+{
+    f->blk_start = malloc((size_t)(f->nnu + 1) * sizeof *f->blk_start);
+    if (!f->blk_start) return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the nuisances");
+    int nb = 0;
+    f->blk_start[0] = f->np;
+    for (int m = 0; m < f->nnu; m++)
+        if (m + 1 == f->nnu || f->nu_trial[m + 1] != f->nu_trial[m]) f->blk_start[++nb] = f->np + m + 1;
+    f->lay = (dz_lsq_layout){.np = f->np, .nblocks = nb, .start = f->blk_start};
+    return TB_OK;
 }
 
 static int fitctx_init(fitctx *f)
 {
     int st = list_nuis(f);
     if (st == TB_OK) st = list_priors(f);
+    if (st == TB_OK) st = layout_blocks(f);
     if (st) return st;
     const size_t nx = (size_t)(f->np + f->nnu) + 1;
     f->sets = calloc((size_t)f->nsets, sizeof *f->sets);
@@ -640,9 +660,12 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
     r->nobs = f->ntot;
     r->rho1 = s0 > 0 ? s1 / s0 : 0;
     r->n_eff = dz_n_eff(f->ntot, r->rho1, nx + 3 * f->nidx);
-    const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
-    gsl_blas_dgemm(CblasTrans, CblasNoTrans, 1.0, J, J, 0.0, JtJ);
-    gsl_multifit_nlinear_covar(J, 1e-12, cov);
+    // J^T J and the covariance from J's non-zeros (the nuisance columns are
+    // block-sparse): as gsl_multifit_nlinear_covar, without a QR of all of J.
+    if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) {
+        gsl_matrix_set_all(cov, NAN);
+        gsl_matrix_set_zero(JtJ);
+    }
     double dof = (double)f->ntot - nx - 3.0 * f->nidx;
     double s2 = rss / dof * ((double)f->ntot / r->n_eff);
     r->s2 = s2;
@@ -708,7 +731,7 @@ static int fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int 
     gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
     prm.trs = gsl_multifit_nlinear_trs_lm;
     prm.scale = gsl_multifit_nlinear_scale_more;
-    prm.solver = gsl_multifit_nlinear_solver_qr;
+    prm.solver = dz_lsq_block_solver; // the QR solver's steps, using the block-sparse nuisances
     w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot + (size_t)f.nprior, nx);
     if (!w) {
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the least-squares workspace");
