@@ -177,6 +177,7 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
 typedef struct pool {
     dz_campaign *c;
     dz_job *jobs;
+    const int *order;  // dispatch order (longest trials first), NULL: as listed
     int njobs, next;
     long nsim;
     pthread_mutex_t lock;
@@ -191,6 +192,7 @@ static void *worker(void *arg)
     for (;;) {
         pthread_mutex_lock(&pl->lock);
         int k = pl->next < pl->njobs ? pl->next++ : -1;
+        if (k >= 0 && pl->order) k = pl->order[k];
         if (k >= 0) pl->nsim++;
         pthread_mutex_unlock(&pl->lock);
         if (k < 0) break;
@@ -206,12 +208,33 @@ static void *worker(void *arg)
     return NULL;
 }
 
+// Longest trial first (then as listed): the last jobs to start are short,
+// so that no thread is left running a long trial while the others wait.
+typedef struct job_len {
+    size_t n;
+    int job;
+} job_len;
+
+static int cmp_longest(const void *a, const void *b)
+{
+    const job_len *x = a, *y = b;
+    return x->n != y->n ? (x->n < y->n ? 1 : -1) : (x->job > y->job) - (x->job < y->job);
+}
+
 void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs)
 {
     pool pl = {.c = c, .jobs = jobs, .njobs = njobs, .next = 0, .nsim = 0};
-    pthread_mutex_init(&pl.lock, NULL);
     int nt = c->threads < 1 ? 1 : c->threads > 16 ? 16 : c->threads;
     if (nt > njobs) nt = njobs;
+    job_len *jl = nt > 1 ? malloc((size_t)njobs * sizeof *jl) : NULL;
+    int *order = jl ? malloc((size_t)njobs * sizeof *order) : NULL;
+    if (order) { // each job's result is its own: the order changes no number
+        for (int k = 0; k < njobs; k++) jl[k] = (job_len){c->tr[jobs[k].trial].n, k};
+        qsort(jl, (size_t)njobs, sizeof *jl, cmp_longest);
+        for (int k = 0; k < njobs; k++) order[k] = jl[k].job;
+        pl.order = order;
+    }
+    pthread_mutex_init(&pl.lock, NULL);
     pthread_t th[16];
     int started = 0;
     for (int i = 1; i < nt; i++)
@@ -219,6 +242,8 @@ void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs)
     worker(&pl);
     for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
     pthread_mutex_destroy(&pl.lock);
+    free(order);
+    free(jl);
     c->nsim += pl.nsim;
 }
 
@@ -352,17 +377,21 @@ static void set_params(fitctx *f, const double *x, int s)
     for (int i = 0; i < f->nnu; i++) p->nu[f->nu_trial[i]].v[f->nu_kind[i]] = nu_value(f->nu_kind[i], x[f->np + i]);
 }
 
+// Queues parameter set s on every trial of the fit (jobs from *nj on).
+static void queue_set(fitctx *f, int s, int *nj)
+{
+    size_t off = (size_t)s * f->ntot;
+    for (int i = 0; i < f->nidx; i++) {
+        f->jobs[(*nj)++] = (dz_job){.p = &f->sets[s], .trial = f->idx[i], .res = f->fd + off};
+        off += 2 * f->c->tr[f->idx[i]].n;
+    }
+}
+
 // Runs the parameter sets [s0, s1) on every trial of the fit.
 static void eval_range(fitctx *f, int s0, int s1)
 {
     int nj = 0;
-    for (int s = s0; s < s1; s++) {
-        size_t off = (size_t)s * f->ntot;
-        for (int i = 0; i < f->nidx; i++) {
-            f->jobs[nj++] = (dz_job){.p = &f->sets[s], .trial = f->idx[i], .res = f->fd + off};
-            off += 2 * f->c->tr[f->idx[i]].n;
-        }
-    }
+    for (int s = s0; s < s1; s++) queue_set(f, s, &nj);
     dz_run_jobs(f->c, f->jobs, nj);
 }
 
@@ -473,9 +502,12 @@ static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
     }
     // Set 0 (the point) is kept when it is the last f call. Unused nuisance
     // sets run nothing new (their copies equal set 0 and are skipped below).
-    eval_range(f, same ? 1 : 0, 1 + f->np);
+    // One batch for every column, so that the threads wait once per Jacobian.
+    int nj = 0;
+    for (int s = same ? 1 : 0; s < 1 + f->np; s++) queue_set(f, s, &nj);
     for (int q = 0; q < DZ_NNU; q++)
-        if (f->kinds & 1u << q) eval_range(f, 1 + f->np + q, 2 + f->np + q);
+        if (f->kinds & 1u << q) queue_set(f, 1 + f->np + q, &nj);
+    dz_run_jobs(f->c, f->jobs, nj);
     gsl_matrix_set_zero(J);
     for (int j = 0; j < f->np; j++) {
         const double *r1 = f->fd + (size_t)(1 + j) * f->ntot;

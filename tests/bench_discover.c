@@ -2,8 +2,10 @@
 // patterns x 3 repetitions, 20 s each at 30 Hz) with a hidden water current,
 // full discovery (base fit, seven candidates, held-out scoring, residual
 // analysis) on 2 threads. Printed, never asserted.
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <sys/resource.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -14,6 +16,23 @@ static double bench_discover_now(void)
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+// CPU time of the process so far (user + system, every thread), s.
+static double bench_discover_cpu(void)
+{
+    struct rusage u;
+    if (getrusage(RUSAGE_SELF, &u) != 0) return NAN;
+    return (double)u.ru_utime.tv_sec + 1e-6 * (double)u.ru_utime.tv_usec + (double)u.ru_stime.tv_sec +
+           1e-6 * (double)u.ru_stime.tv_usec;
+}
+
+// The machine's 1-minute load average (the cores are shared: read the CPU
+// time beside the wall time when it is above 2).
+static double bench_discover_load(void)
+{
+    double l[1];
+    return getloadavg(l, 1) == 1 ? l[0] : NAN;
 }
 
 void bench_discover(void)
@@ -41,14 +60,14 @@ void bench_discover(void)
     }
     tb_discover_opts o = tb_discover_opts_default();
     o.threads = 2;
-    double t0 = bench_discover_now();
+    double t0 = bench_discover_now(), c0 = bench_discover_cpu();
     st = tb_discover(&man, &o, &d);
-    double t1 = bench_discover_now();
+    double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
     if (st) printf("discovery bench: %s\n", tb_last_error());
     else
-        printf("discovery, 30 trials x 20 s (%zu residuals, %ld simulations, 2 threads): %.1f s (target < 60 s); "
-               "named %s, held-out %.2f -> %.2f mm\n",
-               d.n_obs, d.simulations, t1 - t0, tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m,
+        printf("discovery, 30 trials x 20 s (%zu residuals, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
+               "load %.1f (target < 60 s); named %s, held-out %.2f -> %.2f mm\n",
+               d.n_obs, d.simulations, t1 - t0, c1 - c0, load, tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m,
                1e3 * d.cand[d.effect].heldout_rms_m);
     if (st == TB_OK) tb_discovery_free(&d);
     tb_manifest_free(&man);
@@ -88,14 +107,16 @@ void bench_discover_regime(void)
     }
     tb_discover_opts o = tb_discover_opts_default();
     o.threads = 2;
-    double t0 = bench_discover_now();
+    double t0 = bench_discover_now(), c0 = bench_discover_cpu();
     st = tb_discover(&man, &o, &d);
-    double t1 = bench_discover_now();
+    double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
     if (st) printf("real-shaped discovery bench: %s\n", tb_last_error());
     else
-        printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted (%d nuisances, %ld "
-               "simulations, 2 threads): %.1f s (target < 60 s); named %s\n",
-               d.n_nuisances, d.simulations, t1 - t0, tb_effect_name(d.effect));
+        printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted, whole extension with "
+               "the open library (%d nuisances, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, load %.1f "
+               "(target < 60 s); named %s, %d steps, held-out %.2f -> %.2f mm\n",
+               d.n_nuisances, d.simulations, t1 - t0, c1 - c0, load, tb_effect_name(d.effect), d.n_steps,
+               1e3 * d.cand[0].heldout_rms_m, 1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m));
     if (st == TB_OK) tb_discovery_free(&d);
     tb_manifest_free(&man);
     char cmd[300];
@@ -131,15 +152,17 @@ void bench_discover_real_tanlab(void)
     tb_discover_opts o = tb_discover_opts_default();
     o.threads = 2;
     o.unknown_robot = man.robot_unknown;
-    double t0 = bench_discover_now();
+    double t0 = bench_discover_now(), c0 = bench_discover_cpu();
     st = tb_discover(&man, &o, &d);
-    double t1 = bench_discover_now();
+    double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
     if (st) printf("discovery bench (real): %s\n", tb_last_error());
     else
-        printf("discovery, %d real Tan-lab trials (unknown robot, %ld simulations, 2 threads): %.1f s (target < 120 s); "
-               "named %s, held-out %.2f -> %.2f mm, EDMD yardstick %.2f mm\n",
-               d.n_trials, d.simulations, t1 - t0, tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m,
-               1e3 * d.cand[d.effect].heldout_rms_m, 1e3 * d.yardstick.heldout_rms_m);
+        printf("discovery, %d real Tan-lab trials (unknown robot, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
+               "load %.1f (target < 120 s); named %s, %d steps, held-out %.2f -> %.2f mm, EDMD yardstick %.2f mm\n",
+               d.n_trials, d.simulations, t1 - t0, c1 - c0, load, tb_effect_name(d.effect), d.n_steps,
+               1e3 * d.cand[0].heldout_rms_m,
+               1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m),
+               1e3 * d.yardstick.heldout_rms_m);
     if (st == TB_OK) tb_discovery_free(&d);
     tb_manifest_free(&man);
     char cmd[300];
