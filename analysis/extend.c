@@ -195,11 +195,15 @@ static tb_status heldout_on(ext_run *r, const dz_params *p, const int *idx, int 
     if (nidx == 0) return TB_OK;
     dz_campaign *c = r->x->c;
     dz_params q = *p;
-    dz_nuis *keep = q.nu ? malloc((size_t)c->n * sizeof *keep) : NULL;
+    // Their SEs too, so that which models were scored changes nothing after.
+    const size_t nn = (size_t)c->n;
+    dz_nuis *keep = q.nu ? malloc(2 * nn * sizeof *keep) : NULL;
     if (q.nu && !keep) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
-    if (keep) memcpy(keep, q.nu, (size_t)c->n * sizeof *keep);
+    if (keep) memcpy(keep, q.nu, nn * sizeof *keep);
+    if (keep && q.nu_se) memcpy(keep + nn, q.nu_se, nn * sizeof *keep);
     tb_status st = dz_heldout_ss(c, idx, nidx, &q, ss, n);
-    if (keep) memcpy(q.nu, keep, (size_t)c->n * sizeof *keep);
+    if (keep) memcpy(q.nu, keep, nn * sizeof *keep);
+    if (keep && q.nu_se) memcpy(q.nu_se, keep + nn, nn * sizeof *keep);
     free(keep);
     return st;
 }
@@ -348,10 +352,14 @@ static tb_status try_candidate(ext_run *r, const ext_model *m, const screened *s
     dz_progress_fit(x->pg, stage, cand_name(k));
     // Every parameter but the new ones starts at its optimum: fewer iterations.
     tb_status st = fit_model(r, e, x->train, x->ntrain, x->o->max_iter / 2 + 2);
-    if (st == TB_OK) st = heldout_error(r, e);
     if (st) return st;
     int np1 = model_np(r, e), q = cand_np(k);
     e->p_value = dz_nested_p(m->fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, x->ntrain, NULL);
+    // The held-out error matters only to a candidate that can pass or be a
+    // near miss. (Scoring on the test trials leaves the nuisances as they
+    // were; the leave-one-pattern-out refits do not, so they always run.)
+    e->heldout_rms_m = NAN;
+    if ((x->by_pattern || e->p_value < EXT_NEAR_MISS * thr) && (st = heldout_error(r, e))) return st;
     bool determined = true;
     for (int i = np1 - q; i < np1; i++) determined &= e->fr.vif[i] < x->o->vif_max;
     double gain = 100 * (1 - e->heldout_rms_m / m->heldout_rms_m);
@@ -582,16 +590,23 @@ static void make_fold(ext_run *r, int f, int nf, int *ntr, int *nte, char *name,
     }
 }
 
-// Warm refit of `start` on the fold's training trials, and its error on the
-// fold's held-out trials.
-static tb_status fold_fit(ext_run *r, const ext_model *start, int ntr, int nte, ext_model *m)
+// Warm refit of `start` on the fold's training trials.
+static tb_status fold_fit(ext_run *r, const ext_model *start, int ntr, ext_model *m)
 {
     *m = *start;
     dz_progress_fit(r->x->pg, "stability", m->nsteps ? cand_name(&m->step[m->nsteps - 1]) : "base model");
-    tb_status st = fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
+    m->heldout_rms_m = NAN;
+    return fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
+}
+
+// A fold model's error on the fold's held-out trials (their nuisances
+// refitted under it; the training fits never touch those trials' nuisances,
+// so it does not matter when it is scored).
+static tb_status fold_score(ext_run *r, int nte, ext_model *m)
+{
     double ss;
     size_t n;
-    if (st == TB_OK) st = heldout_on(r, &m->p, r->idx_b, nte, &ss, &n);
+    tb_status st = heldout_on(r, &m->p, r->idx_b, nte, &ss, &n);
     if (st == TB_OK) m->heldout_rms_m = n ? sqrt(ss / (double)n) : NAN;
     return st;
 }
@@ -606,22 +621,27 @@ static tb_status run_fold(ext_run *r, int ntr, int nte, bool *selected, char *le
     snprintf(leading, cap, "none");
     int nk = r->nsteps > 0 ? r->nsteps : (r->ncont[0] > 0 ? 1 : 0);
     if (nk == 0) return TB_OK; // no contender at all: the fold cannot name anything
-    tb_status st = fold_fit(r, &r->m[0], ntr, nte, &prev);
+    tb_status st = fold_fit(r, &r->m[0], ntr, &prev);
+    if (st == TB_OK) st = fold_score(r, nte, &prev);
     for (int k = 0; k < nk && st == TB_OK; k++) {
         int best = -1;
         double ne = INFINITY, best_rss = INFINITY;
         for (int j = 0; j < r->ncont[k] && st == TB_OK; j++) {
-            st = fold_fit(r, &r->cont[k][j], ntr, nte, &fit[j]);
+            st = fold_fit(r, &r->cont[k][j], ntr, &fit[j]);
             if (fit[j].fr.rss < best_rss) { best_rss = fit[j].fr.rss; ne = fit[j].fr.n_eff; }
         }
-        if (st) break;
-        for (int j = 0; j < r->ncont[k]; j++) {
-            const ext_model *e = &fit[j];
+        for (int j = 0; j < r->ncont[k] && st == TB_OK; j++) {
+            ext_model *e = &fit[j];
             int np1 = model_np(r, e), q = cand_np(&e->step[e->nsteps - 1]);
             double p = dz_nested_p(prev.fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, ntr, NULL);
-            bool pass = p < r->alpha_step[k] && 100 * (1 - e->heldout_rms_m / prev.heldout_rms_m) >= x->o->min_gain_pct;
+            // The held-out refit only for a contender that can still pass, and
+            // for the winner's path (the next step is tested against it).
+            bool can_pass = p < r->alpha_step[k];
+            if ((can_pass || (j == 0 && k + 1 < nk)) && (st = fold_score(r, nte, e))) break;
+            bool pass = can_pass && 100 * (1 - e->heldout_rms_m / prev.heldout_rms_m) >= x->o->min_gain_pct;
             if (pass && (best < 0 || aicc(&e->fr, ne, np1) < aicc(&fit[best].fr, ne, model_np(r, &fit[best])))) best = j;
         }
+        if (st) break;
         if (k < r->nsteps) selected[k] = best == 0;
         if (k == 0 && best >= 0) snprintf(leading, cap, "%s", cand_name(&fit[best].step[fit[best].nsteps - 1]));
         if (k < r->nsteps) prev = fit[0];
