@@ -51,7 +51,7 @@ static const char DISCOVER_HELP[] =
     "  --alpha A           family-wise significance level (default 0.01)\n"
     "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
     "  --max-duration S    use at most S seconds of each trial (default 60)\n"
-    "  --threads N         worker threads (default 1)\n"
+    "  --threads N         worker threads (default 2)\n"
     "  --max-steps N       extend the model by at most N steps (default 4; 1: the leading\n"
     "                      effect only). Each further step is fitted together with the\n"
     "                      earlier ones and must pass the same tests; a backward check then\n"
