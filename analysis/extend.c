@@ -739,10 +739,38 @@ static tb_status write_steps(ext_run *r)
     return TB_OK;
 }
 
+// The models of the extension share the leading candidate's nuisances (and,
+// before a leading step, the base model's), which every later candidate fit
+// and every stability fold moves. The base model's are put back as they were
+// (`keep`), and the final model's are refitted with the model held fixed, on
+// the training trials and then the held-out ones, so that the residuals and
+// nuisances reported for both are their own.
+static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, dz_params *final)
+{
+    const dz_ext_ctx *x = r->x;
+    if (!keep) return TB_OK;
+    memcpy(x->fitted[0].nu, keep, (size_t)x->c->n * sizeof *keep);
+    if (r->nsteps == 0 || !final->nu || dz_count_nuis(x->c, x->train, x->ntrain, final) == 0) return TB_OK;
+    dz_fit_result fr;
+    tb_status st = dz_fit(x->c, x->train, x->ntrain, final, 0, NULL, x->o->max_iter, &fr);
+    double ss;
+    size_t n;
+    if (st == TB_OK && x->ntest) st = dz_heldout_ss(x->c, x->test, x->ntest, final, &ss, &n);
+    return st;
+}
+
 int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final)
 {
+    dz_nuis *keep = NULL;
+    if (x->fitted[0].nu) {
+        if (!(keep = malloc((size_t)x->c->n * sizeof *keep))) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+        memcpy(keep, x->fitted[0].nu, (size_t)x->c->n * sizeof *keep);
+    }
     ext_run *r = calloc(1, sizeof *r);
-    if (!r) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    if (!r) {
+        free(keep);
+        return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    }
     r->x = x;
     r->out = out;
     r->idx_a = malloc((size_t)x->c->n * sizeof *r->idx_a);
@@ -756,6 +784,8 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     if (st == TB_OK && x->o->stability) st = resample_stability(r, fold_answers);
     if (x->o->verbose) fprintf(stderr, "discover: stability over %d folds (%ld simulations)\n", out->n_resamples, x->c->nsim);
     if (st == TB_OK) *final = r->m[r->nsteps].p;
+    if (st == TB_OK) st = settle_nuisances(r, keep, final);
+    free(keep);
     free(r->idx_a);
     free(r->idx_b);
     free(r);
