@@ -742,15 +742,18 @@ static tb_status write_steps(ext_run *r)
 // The models of the extension share the leading candidate's nuisances (and,
 // before a leading step, the base model's), which every later candidate fit
 // and every stability fold moves. The base model's are put back as they were
-// (`keep`), and the final model's are refitted with the model held fixed, on
-// the training trials and then the held-out ones, so that the residuals and
-// nuisances reported for both are their own.
+// (`keep`), and the final model's are refitted from them with the model held
+// fixed, on the training trials and then the held-out ones, so that the
+// residuals and nuisances reported for both are their own.
 static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, dz_params *final)
 {
     const dz_ext_ctx *x = r->x;
     if (!keep) return TB_OK;
     memcpy(x->fitted[0].nu, keep, (size_t)x->c->n * sizeof *keep);
     if (r->nsteps == 0 || !final->nu || dz_count_nuis(x->c, x->train, x->ntrain, final) == 0) return TB_OK;
+    // From the base model's nuisances: a close start, where the moved ones
+    // can sit in another valley of a periodic phase.
+    if (final->nu != x->fitted[0].nu) memcpy(final->nu, keep, (size_t)x->c->n * sizeof *keep);
     dz_fit_result fr;
     tb_status st = dz_fit(x->c, x->train, x->ntrain, final, 0, NULL, x->o->max_iter, &fr);
     double ss;
