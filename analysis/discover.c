@@ -140,6 +140,38 @@ static tb_status reject_glitches(dz_trial *t, const char *id)
     return TB_OK;
 }
 
+static double det3(double M[3][3])
+{
+    return M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+           M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0]);
+}
+
+// Least-squares quadratic c0 + c1 t + c2 t^2 through (t[k], y[k]) for the k
+// with use[k] (every k when use is NULL; Cramer's rule), and (A^-1)_00: the
+// variance of c0 per unit sample variance. False when singular.
+static bool quad_fit(const double *t, const double *y, const bool *use, size_t n, double c[3], double *inv00)
+{
+    double A[3][3] = {{0}}, b[3] = {0};
+    for (size_t k = 0; k < n; k++) {
+        if (use && !use[k]) continue;
+        double f[3] = {1, t[k], t[k] * t[k]};
+        for (int i = 0; i < 3; i++) {
+            for (int j = 0; j < 3; j++) A[i][j] += f[i] * f[j];
+            b[i] += f[i] * y[k];
+        }
+    }
+    double det = det3(A);
+    if (!(fabs(det) > 0)) return false;
+    for (int j = 0; j < 3; j++) {
+        double M[3][3];
+        memcpy(M, A, sizeof M);
+        for (int i = 0; i < 3; i++) M[i][j] = b[i];
+        c[j] = det3(M) / det;
+    }
+    *inv00 = (A[1][1] * A[2][2] - A[1][2] * A[2][1]) / det;
+    return isfinite(c[0]) && *inv00 > 0;
+}
+
 // Initial body velocities of a track that starts in motion, from the
 // positions of its first tail beat: a quadratic over one whole beat averages
 // the weave out; its slope and curvature at t = 0 give the speed and the turn
@@ -147,30 +179,11 @@ static tb_status reject_glitches(dz_trial *t, const char *id)
 static void estimate_start(dz_trial *t)
 {
     double T = t->pat.freq_hz > 0 ? 1 / t->pat.freq_hz : 1;
-    double A[3][3] = {{0}}, bx[3] = {0}, by[3] = {0};
-    for (size_t k = 0; k < t->n && t->t[k] <= T; k++) {
-        double tk = t->t[k], f[3] = {1, tk, tk * tk};
-        for (int i = 0; i < 3; i++) {
-            for (int j = 0; j < 3; j++) A[i][j] += f[i] * f[j];
-            bx[i] += f[i] * t->x[k];
-            by[i] += f[i] * t->y[k];
-        }
-    }
-    // 3x3 solve by Cramer's rule (well conditioned over one beat of samples).
-    double det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
-                 A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
-    if (!(fabs(det) > 0)) return;
-    double cx[3], cy[3];
-    for (int c = 0; c < 3; c++) {
-        double M[3][3];
-        memcpy(M, A, sizeof M);
-        for (int i = 0; i < 3; i++) M[i][c] = bx[i];
-        cx[c] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
-                 M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / det;
-        for (int i = 0; i < 3; i++) M[i][c] = by[i];
-        cy[c] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
-                 M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) / det;
-    }
+    size_t n = 0;
+    while (n < t->n && t->t[n] <= T) n++;
+    double cx[3], cy[3], inv00;
+    // (Cramer's rule is well conditioned over one beat of samples.)
+    if (!quad_fit(t->t, t->x, NULL, n, cx, &inv00) || !quad_fit(t->t, t->y, NULL, n, cy, &inv00)) return;
     double vx = cx[1], vy = cy[1], ax = 2 * cx[2], ay = 2 * cy[2], v2 = vx * vx + vy * vy;
     t->uvr0[0] = sqrt(v2);
     t->uvr0[1] = 0;
@@ -212,38 +225,6 @@ static double column_sd(const dz_trial *t, const double *y)
     }
     free(d2);
     return sd;
-}
-
-static double det3(double M[3][3])
-{
-    return M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) - M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
-           M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0]);
-}
-
-// Least-squares quadratic c0 + c1 t + c2 t^2 through (t[k], y[k]) for the k
-// with use[k] (Cramer's rule), and (A^-1)_00: the variance of c0 per unit
-// sample variance. False when singular.
-static bool quad_fit(const double *t, const double *y, const bool *use, size_t n, double c[3], double *inv00)
-{
-    double A[3][3] = {{0}}, b[3] = {0};
-    for (size_t k = 0; k < n; k++) {
-        if (!use[k]) continue;
-        double f[3] = {1, t[k], t[k] * t[k]};
-        for (int i = 0; i < 3; i++) {
-            for (int j = 0; j < 3; j++) A[i][j] += f[i] * f[j];
-            b[i] += f[i] * y[k];
-        }
-    }
-    double det = det3(A);
-    if (!(fabs(det) > 0)) return false;
-    for (int j = 0; j < 3; j++) {
-        double M[3][3];
-        memcpy(M, A, sizeof M);
-        for (int i = 0; i < 3; i++) M[i][j] = b[i];
-        c[j] = det3(M) / det;
-    }
-    *inv00 = (A[1][1] * A[2][2] - A[1][2] * A[2][1]) / det;
-    return isfinite(c[0]) && *inv00 > 0;
 }
 
 // RMS scatter of the used samples about the quadratic c (n - 3 degrees of
@@ -1034,10 +1015,7 @@ static bool confounded(const tb_candidate *ca, tb_effect_id e, int i, double vif
 {
     if (ca->vif[i] < vif_max) return false;
     if (!(ca->vif[i] < 100 * vif_max) || !(ca->params_se[i] > 0)) return true;
-    tb_effects none = tb_effects_none();
-    double off[TB_EFFECT_MAX_PARAMS];
-    tb_effect_get(e, &none, off);
-    return !(fabs(ca->params[i] - off[i]) > 5 * ca->params_se[i]);
+    return !(fabs(ca->params[i] - dz_effect_off_value(e, i)) > 5 * ca->params_se[i]);
 }
 
 // Copies a fit into candidate e and judges whether every parameter is

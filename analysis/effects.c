@@ -108,10 +108,15 @@ void dz_effect_start(tb_effect_id e, dz_params *p)
     for (int i = 0; i < tb_effect_nparams(e); i++) *field(p, &EFFECTS[e].pd[i]) = EFFECTS[e].start[i];
 }
 
-void dz_effect_off(tb_effect_id e, dz_params *p)
+double dz_effect_off_value(tb_effect_id e, int i)
 {
     dz_params none = {.fx = tb_effects_none()};
-    for (int i = 0; i < tb_effect_nparams(e); i++) *field(p, &EFFECTS[e].pd[i]) = *field(&none, &EFFECTS[e].pd[i]);
+    return *field(&none, &EFFECTS[e].pd[i]);
+}
+
+void dz_effect_off(tb_effect_id e, dz_params *p)
+{
+    for (int i = 0; i < tb_effect_nparams(e); i++) *field(p, &EFFECTS[e].pd[i]) = dz_effect_off_value(e, i);
 }
 
 bool dz_effect_can_hold_last(tb_effect_id e) { return e == TB_EFFECT_AOA_DRAG || e == TB_EFFECT_TAIL_FLEX; }
@@ -119,9 +124,7 @@ bool dz_effect_can_hold_last(tb_effect_id e) { return e == TB_EFFECT_AOA_DRAG ||
 void dz_effect_hold_last(tb_effect_id e, dz_params *p)
 {
     int last = tb_effect_nparams(e) - 1;
-    if (last < 0) return;
-    dz_params none = {.fx = tb_effects_none()};
-    *field(p, &EFFECTS[e].pd[last]) = *field(&none, &EFFECTS[e].pd[last]);
+    if (last >= 0) *field(p, &EFFECTS[e].pd[last]) = dz_effect_off_value(e, last);
 }
 
 void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS])

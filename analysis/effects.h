@@ -26,6 +26,8 @@ void dz_desc_add_effect(tb_effect_id e, dz_pdesc *d, int *np);
 // Sets effect e's parameters in *p to their start values (the effect off, or
 // a typical size where "off" is a boundary).
 void dz_effect_start(tb_effect_id e, dz_params *p);
+// Parameter i of effect e switched off (as in tb_effects_none()).
+double dz_effect_off_value(tb_effect_id e, int i);
 // Switches effect e off in *p (its parameters as in tb_effects_none()).
 void dz_effect_off(tb_effect_id e, dz_params *p);
 // Whether effect e's last parameter may be held at its "off" value while the
