@@ -182,12 +182,36 @@ static tb_status fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, i
     return dz_fit(r->x->c, idx, nidx, &m->p, np, d, max_iter, &m->fr);
 }
 
+// The models of the extension share one set of nuisances: a copy of p's
+// (values, then SEs), to be put back with nu_restore. NULL when p has none,
+// or when memory runs out (*st says which).
+static dz_nuis *nu_save(const dz_params *p, size_t n, tb_status *st)
+{
+    *st = TB_OK;
+    if (!p->nu) return NULL;
+    dz_nuis *keep = malloc(2 * n * sizeof *keep);
+    if (!keep) {
+        *st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+        return NULL;
+    }
+    memcpy(keep, p->nu, n * sizeof *keep);
+    if (p->nu_se) memcpy(keep + n, p->nu_se, n * sizeof *keep);
+    return keep;
+}
+
+static void nu_restore(const dz_params *p, const dz_nuis *keep, size_t n)
+{
+    if (!keep) return;
+    memcpy(p->nu, keep, n * sizeof *keep);
+    if (p->nu_se) memcpy(p->nu_se, keep + n, n * sizeof *keep);
+}
+
 // Squared 2-D error of p on held-out trials, their nuisances refitted under
 // p first, as discover scores its candidates: a current, say, changes what
 // the water-relative initial velocities mean, and scored with the old ones a
-// current lost 260 % on held-out trials. The models of the extension share
-// one set of nuisances, so every model starts from the same ones: they are
-// put back afterwards.
+// current lost 260 % on held-out trials. Every model starts from the same
+// shared nuisances: they (and their SEs, so that which models were scored
+// changes nothing after) are put back afterwards.
 static tb_status heldout_on(ext_run *r, const dz_params *p, const int *idx, int nidx, double *ss, size_t *n)
 {
     *ss = 0;
@@ -195,15 +219,11 @@ static tb_status heldout_on(ext_run *r, const dz_params *p, const int *idx, int 
     if (nidx == 0) return TB_OK;
     dz_campaign *c = r->x->c;
     dz_params q = *p;
-    // Their SEs too, so that which models were scored changes nothing after.
-    const size_t nn = (size_t)c->n;
-    dz_nuis *keep = q.nu ? malloc(2 * nn * sizeof *keep) : NULL;
-    if (q.nu && !keep) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
-    if (keep) memcpy(keep, q.nu, nn * sizeof *keep);
-    if (keep && q.nu_se) memcpy(keep + nn, q.nu_se, nn * sizeof *keep);
-    tb_status st = dz_heldout_ss(c, idx, nidx, &q, ss, n);
-    if (keep) memcpy(q.nu, keep, nn * sizeof *keep);
-    if (keep && q.nu_se) memcpy(q.nu_se, keep + nn, nn * sizeof *keep);
+    tb_status st;
+    dz_nuis *keep = nu_save(&q, (size_t)c->n, &st);
+    if (st) return st;
+    st = dz_heldout_ss(c, idx, nidx, &q, ss, n);
+    nu_restore(&q, keep, (size_t)c->n);
     free(keep);
     return st;
 }
@@ -741,34 +761,33 @@ static tb_status write_steps(ext_run *r)
 
 // The models of the extension share the leading candidate's nuisances (and,
 // before a leading step, the base model's), which every later candidate fit
-// and every stability fold moves. The base model's are put back as they were
-// (`keep`), and the final model's are refitted from them with the model held
-// fixed, on the training trials and then the held-out ones, so that the
-// residuals and nuisances reported for both are their own.
+// and every stability fold moves. The base model's (with their SEs) are put
+// back as they were (`keep`), and the final model's are refitted from them
+// with the model held fixed, on the training trials and then the held-out
+// ones, so that the residuals and nuisances reported for both are their own.
 static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, dz_params *final)
 {
     const dz_ext_ctx *x = r->x;
     if (!keep) return TB_OK;
-    memcpy(x->fitted[0].nu, keep, (size_t)x->c->n * sizeof *keep);
+    const size_t n = (size_t)x->c->n;
+    nu_restore(&x->fitted[0], keep, n);
     if (r->nsteps == 0 || !final->nu || dz_count_nuis(x->c, x->train, x->ntrain, final) == 0) return TB_OK;
     // From the base model's nuisances: a close start, where the moved ones
     // can sit in another valley of a periodic phase.
-    if (final->nu != x->fitted[0].nu) memcpy(final->nu, keep, (size_t)x->c->n * sizeof *keep);
+    if (final->nu != x->fitted[0].nu) memcpy(final->nu, keep, n * sizeof *keep);
     dz_fit_result fr;
     tb_status st = dz_fit(x->c, x->train, x->ntrain, final, 0, NULL, x->o->max_iter, &fr);
     double ss;
-    size_t n;
-    if (st == TB_OK && x->ntest) st = dz_heldout_ss(x->c, x->test, x->ntest, final, &ss, &n);
+    size_t ns;
+    if (st == TB_OK && x->ntest) st = dz_heldout_ss(x->c, x->test, x->ntest, final, &ss, &ns);
     return st;
 }
 
 int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final)
 {
-    dz_nuis *keep = NULL;
-    if (x->fitted[0].nu) {
-        if (!(keep = malloc((size_t)x->c->n * sizeof *keep))) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
-        memcpy(keep, x->fitted[0].nu, (size_t)x->c->n * sizeof *keep);
-    }
+    tb_status st;
+    dz_nuis *keep = nu_save(&x->fitted[0], (size_t)x->c->n, &st);
+    if (st) return st;
     ext_run *r = calloc(1, sizeof *r);
     if (!r) {
         free(keep);
@@ -778,7 +797,7 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     r->out = out;
     r->idx_a = malloc((size_t)x->c->n * sizeof *r->idx_a);
     r->idx_b = malloc((size_t)x->c->n * sizeof *r->idx_b);
-    tb_status st = r->idx_a && r->idx_b ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    st = r->idx_a && r->idx_b ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     if (st == TB_OK) seed_models(r);
     if (st == TB_OK) st = forward_steps(r);
     if (st == TB_OK) st = backward_check(r);
