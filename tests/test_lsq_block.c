@@ -122,8 +122,12 @@ static int test_lsq_block_covariance_matches_gsl(void)
         gsl_matrix *c1 = gsl_matrix_alloc(p, p), *c2 = gsl_matrix_alloc(p, p), *jtj = gsl_matrix_alloc(p, p);
         int st = dz_lsq_covar(pr.J, &pr.lay, 1e-12, jtj, c1);
         gsl_multifit_nlinear_covar(pr.J, 1e-12, c2);
-        // Two equal columns tie: either may be the one zeroed.
-        const bool swap = dup && gsl_matrix_get(c1, p - 2, p - 2) == 0 && gsl_matrix_get(c2, p - 1, p - 1) == 0;
+        // Two equal columns tie: either may be the one zeroed, by either
+        // solver (rounding decides), so compare with the pair swapped where
+        // the two zeroed different ones.
+        const bool zero1a = gsl_matrix_get(c1, p - 2, p - 2) == 0, zero1b = gsl_matrix_get(c1, p - 1, p - 1) == 0;
+        const bool zero2a = gsl_matrix_get(c2, p - 2, p - 2) == 0, zero2b = gsl_matrix_get(c2, p - 1, p - 1) == 0;
+        const bool swap = dup && ((zero1a && zero2b && !zero2a) || (zero1b && zero2a && !zero2b));
         double worst = 0, scale = 0, worst_jtj = 0;
         for (size_t i = 0; i < p; i++)
             for (size_t j = 0; j < p; j++) {
@@ -139,8 +143,9 @@ static int test_lsq_block_covariance_matches_gsl(void)
         gsl_matrix_free(jtj);
         lb_free(&pr);
         CHECK(st == GSL_SUCCESS);
+        if (worst > 1e-9 * scale) fprintf(stderr, "  dup %d: covariance differs by %.3g (scale %.3g), swap %d\n", dup, worst, scale, swap);
         CHECK(worst <= 1e-9 * scale);
-        if (dup) CHECK(gsl_matrix_get(c2, p - 2, p - 2) == 0 || gsl_matrix_get(c2, p - 1, p - 1) == 0);
+        if (dup) CHECK((zero1a || zero1b) && (zero2a || zero2b));
         CHECK(worst_jtj <= 1e-9);
     }
     return 0;
