@@ -738,6 +738,7 @@ static tb_status load_campaign(discovery_run *r)
     dz_campaign *c = &r->c;
     c->robot = r->o.robot;
     c->rtol = r->o.rtol > 0 ? r->o.rtol : 1e-7;
+    c->jac_fd = r->o.jacobian_fd;
     c->threads = r->o.threads;
     c->tr = calloc(man->n, sizeof *c->tr);
     r->train = malloc(man->n * sizeof *r->train);

@@ -122,8 +122,116 @@ void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, c
     *py = qy - (sn * wx + ct * wy);
 }
 
+// The residuals meas - model (x, y interleaved) of a water-frame track X, Y
+// (stride apart) at the times ts, aligned with a current (cx, cy).
+static void aligned_residuals(const dz_trial *t, const double *ts, double cx, double cy, const double *X, const double *Y,
+                              size_t stride, double *res)
+{
+    double th, px, py;
+    dz_rigid_align(t, ts, cx, cy, X, Y, stride, &th, &px, &py);
+    const double ct = cos(th), sn = sin(th);
+    for (size_t k = 0; k < t->n; k++) {
+        double Xk = X[k * stride], Yk = Y[k * stride];
+        res[2 * k] = t->x[k] - (px + ct * Xk - sn * Yk + cx * ts[k]);
+        res[2 * k + 1] = t->y[k] - (py + sn * Xk + ct * Yk + cy * ts[k]);
+    }
+}
+
+// A Jacobian job: the trial's model at x and at x +- h for each column,
+// their initial states, times and currents; one sensitivity solve gives
+// d(X, Y)/dx at the samples, and each column of the residuals' Jacobian is
+// a central difference of the (algebraic) alignment along it. A column
+// that moves the timebase moves the sample times too: dX/dx + Xdot dts/dx.
+static void run_one_sens(dz_campaign *c, dz_job *j, work *w)
+{
+    const dz_trial *t = &c->tr[j->trial];
+    const int nc = j->ncol;
+    const size_t n = t->n;
+    const double h = j->h;
+    tb_model m, *mp = malloc(2 * (size_t)nc * sizeof *mp), *mm = mp ? mp + nc : NULL;
+    tb_sens_param *par = calloc((size_t)nc, sizeof *par);
+    double y0[TB_NSTATE_MAX], *yS0 = calloc((size_t)nc * TB_NSTATE_MAX, sizeof *yS0);
+    double *dts = calloc((size_t)nc * 3, sizeof *dts), *dcx = dts ? dts + nc : NULL, *dcy = dts ? dts + 2 * nc : NULL;
+    double *dys = malloc(n * (size_t)nc * TB_NSTATE_MAX * sizeof *dys);
+    double *buf = malloc(n * 8 * sizeof *buf); // X+, Y+, X-, Y-, ts+, ts-, res+ (2n)... reused per column
+    double *rp = malloc(4 * n * sizeof *rp), *rm = rp ? rp + 2 * n : NULL;
+    tb_integrator *it = NULL;
+    tb_status st = mp && par && yS0 && dts && dys && buf && rp ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory for a Jacobian");
+    if (st == TB_OK) st = dz_trial_model(c, j->p, j->trial, &m, y0);
+    const int ns = m.nstate;
+    const double scale = j->p->fx.timebase_scale, cx = j->p->fx.current_vx_mps, cy = j->p->fx.current_vy_mps;
+    for (int k = 0; k < nc && st == TB_OK; k++) {
+        double yp[TB_NSTATE_MAX], ym[TB_NSTATE_MAX];
+        if ((st = dz_trial_model(c, j->colp[k], j->trial, &mp[k], yp)) || (st = dz_trial_model(c, j->colm[k], j->trial, &mm[k], ym)))
+            break;
+        if (mp[k].nstate != ns || mm[k].nstate != ns) {
+            st = tb_fail(TB_ERR_SOLVER, "discover: a Jacobian column changes the model's states");
+            break;
+        }
+        for (int i = 0; i < ns; i++) yS0[(size_t)k * ns + i] = (yp[i] - ym[i]) / (2 * h);
+        dts[k] = (j->colp[k]->fx.timebase_scale - j->colm[k]->fx.timebase_scale) / (2 * h);
+        dcx[k] = (j->colp[k]->fx.current_vx_mps - j->colm[k]->fx.current_vx_mps) / (2 * h);
+        dcy[k] = (j->colp[k]->fx.current_vy_mps - j->colm[k]->fx.current_vy_mps) / (2 * h);
+        par[k] = (tb_sens_param){.kind = TB_SENS_MODEL, .scale = 1, .model_plus = &mp[k], .model_minus = &mm[k], .h = h};
+    }
+    if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+    if (st == TB_OK) {
+        tb_integrator_set_sens_errcon(it, false);
+        for (size_t k = 0; k < n; k++) w->ts[k] = scale * t->t[k];
+        st = tb_integrator_run_sens0(it, 0, y0, yS0, (int)n, w->ts, w->ys, nc, par, dys);
+    }
+    tb_integrator_destroy(it);
+    j->st = st;
+    if (st == TB_OK) {
+        aligned_residuals(t, w->ts, cx, cy, w->ys, w->ys + 1, (size_t)ns, j->res);
+        double ss = 0;
+        for (size_t k = 0; k < 2 * n; k++) ss += j->res[k] * j->res[k];
+        j->ss = ss;
+        double *Xp = buf, *Yp = buf + n, *Xm = buf + 2 * n, *Ym = buf + 3 * n, *tp = buf + 4 * n, *tm = buf + 5 * n;
+        double *vx = buf + 6 * n, *vy = buf + 7 * n; // model velocity dX/dt, dY/dt at the samples (timebase columns)
+        bool have_v = false;
+        for (int cI = 0; cI < nc && st == TB_OK; cI++) {
+            if (dts[cI] != 0 && !have_v) {
+                for (size_t k = 0; k < n && st == TB_OK; k++) {
+                    double f[TB_NSTATE_MAX];
+                    if (tb_model_rhs(&m, w->ts[k], w->ys + k * ns, f, NULL)) st = tb_fail(TB_ERR_SOLVER, "discover: model failed");
+                    vx[k] = f[0];
+                    vy[k] = f[1];
+                }
+                have_v = true;
+            }
+            for (size_t k = 0; k < n; k++) {
+                const double *d = dys + (k * (size_t)nc + (size_t)cI) * ns;
+                double dX = d[0] + (dts[cI] != 0 ? vx[k] * dts[cI] * t->t[k] : 0);
+                double dY = d[1] + (dts[cI] != 0 ? vy[k] * dts[cI] * t->t[k] : 0);
+                Xp[k] = w->ys[k * ns] + h * dX;
+                Yp[k] = w->ys[k * ns + 1] + h * dY;
+                Xm[k] = w->ys[k * ns] - h * dX;
+                Ym[k] = w->ys[k * ns + 1] - h * dY;
+                tp[k] = w->ts[k] + h * dts[cI] * t->t[k];
+                tm[k] = w->ts[k] - h * dts[cI] * t->t[k];
+            }
+            aligned_residuals(t, tp, cx + h * dcx[cI], cy + h * dcy[cI], Xp, Yp, 1, rp);
+            aligned_residuals(t, tm, cx - h * dcx[cI], cy - h * dcy[cI], Xm, Ym, 1, rm);
+            for (size_t k = 0; k < 2 * n; k++) j->jac[k * (size_t)nc + (size_t)cI] = (rp[k] - rm[k]) / (2 * h);
+        }
+        j->st = st;
+    }
+    free(mp);
+    free(par);
+    free(yS0);
+    free(dts);
+    free(dys);
+    free(buf);
+    free(rp);
+}
+
 static void run_one(dz_campaign *c, dz_job *j, work *w)
 {
+    if (j->jac) {
+        run_one_sens(c, j, w);
+        return;
+    }
     const dz_trial *t = &c->tr[j->trial];
     tb_model m;
     double y0[TB_NSTATE_MAX];
@@ -336,13 +444,17 @@ typedef struct fitctx {
     size_t ntot;          // position residuals (the prior rows follow them)
     int nprior;           // prior rows: nuisance pr_nu[i] (index into nu_trial) against its measurement
     int *pr_nu;
-    int nsets;            // 1 + np + DZ_NNU
+    int nsets;            // 1 + 2 (np + DZ_NNU): the point and both sides of each column group
     dz_params *sets;      // parameter sets for the point and the Jacobian
     dz_job *jobs;         // nsets * nidx
     double *fd;           // nsets * ntot residuals
     double *xx, *xp, *xlast;
     bool have_last;
     double step;
+    // Jacobians by sensitivities: per trial, its columns' parameter sets at
+    // x + h (colp) and x - h (colm), and its rows of the Jacobian.
+    const dz_params **colp, **colm;
+    double *sjac;
 } fitctx;
 
 double dz_param_upper(size_t off)
@@ -477,6 +589,79 @@ static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
     return GSL_SUCCESS;
 }
 
+#define SENS_H 1e-6 // the step, in the fit's scaled coordinates, of the models' central differences
+
+// Parameter sets of the sensitivity Jacobian: 0 the point; 1 + i the plus
+// side of column group i (the globals, then one per nuisance kind: every
+// trial's nuisance of that kind moves at once, and each trial's own column
+// reads its own), 1 + ngroups + i its minus side.
+static int sens_set(const fitctx *f, int group, int minus) { return 1 + group + (minus ? f->np + DZ_NNU : 0); }
+
+// The Jacobian by CVODES forward sensitivities, one solve per trial (no
+// whole simulation per column). Non-zero when a trial's sensitivities
+// cannot be had: the caller then takes forward differences.
+static int jacobian_sens(fitctx *f, gsl_matrix *J)
+{
+    const int nx = f->np + f->nnu, ng = f->np + DZ_NNU;
+    if (!f->sjac) {
+        f->sjac = malloc(f->ntot * (size_t)ng * sizeof *f->sjac);
+        f->colp = malloc(2 * (size_t)f->nidx * (size_t)ng * sizeof *f->colp);
+        if (!f->sjac || !f->colp) return 1;
+        f->colm = f->colp + (size_t)f->nidx * (size_t)ng;
+    }
+    set_params(f, f->xx, 0);
+    for (int g = 0; g < ng; g++) {
+        if (g >= f->np && !(f->kinds & 1u << (g - f->np))) continue;
+        for (int side = 0; side < 2; side++) {
+            memcpy(f->xp, f->xx, (size_t)nx * sizeof(double));
+            const double dx = side ? -SENS_H : SENS_H;
+            if (g < f->np) f->xp[g] += dx;
+            else
+                for (int i = 0; i < f->nnu; i++)
+                    if (f->nu_kind[i] == g - f->np) f->xp[f->np + i] += dx;
+            set_params(f, f->xp, sens_set(f, g, side));
+        }
+    }
+    size_t off = 0, joff = 0;
+    int m = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        const int tr = f->idx[i];
+        const dz_params **cp = f->colp + (size_t)i * (size_t)ng, **cm = f->colm + (size_t)i * (size_t)ng;
+        int nc = 0;
+        for (int g = 0; g < f->np; g++, nc++) {
+            cp[nc] = &f->sets[sens_set(f, g, 0)];
+            cm[nc] = &f->sets[sens_set(f, g, 1)];
+        }
+        for (; m < f->nnu && f->nu_trial[m] == tr; m++, nc++) {
+            cp[nc] = &f->sets[sens_set(f, f->np + f->nu_kind[m], 0)];
+            cm[nc] = &f->sets[sens_set(f, f->np + f->nu_kind[m], 1)];
+        }
+        f->jobs[i] = (dz_job){.p = &f->sets[0], .trial = tr, .res = f->fd + off, .ncol = nc, .colp = cp, .colm = cm,
+                              .h = SENS_H, .jac = f->sjac + joff};
+        off += 2 * f->c->tr[tr].n;
+        joff += 2 * f->c->tr[tr].n * (size_t)nc;
+    }
+    dz_run_jobs(f->c, f->jobs, f->nidx);
+    for (int i = 0; i < f->nidx; i++)
+        if (f->jobs[i].st) return 1;
+    gsl_matrix_set_zero(J);
+    off = 0;
+    m = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        const dz_job *jb = &f->jobs[i];
+        const size_t n2 = 2 * f->c->tr[jb->trial].n;
+        const int m0 = m;
+        while (m < f->nnu && f->nu_trial[m] == jb->trial) m++;
+        for (size_t k = 0; k < n2; k++) {
+            const double *row = jb->jac + k * (size_t)jb->ncol;
+            for (int g = 0; g < f->np; g++) gsl_matrix_set(J, off + k, (size_t)g, row[g]);
+            for (int q = m0; q < m; q++) gsl_matrix_set(J, off + k, (size_t)(f->np + q), row[f->np + q - m0]);
+        }
+        off += n2;
+    }
+    return 0;
+}
+
 // Forward differences. A global parameter moves every trial: one set each.
 // A nuisance moves its own trial only: every trial's nuisance of one kind
 // is stepped at once in set 1 + np + kind, and each trial's residuals there
@@ -486,6 +671,12 @@ static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
     fitctx *f = arg;
     const int nx = f->np + f->nnu;
     get_x(f, x, f->xx);
+    if (!f->c->jac_fd && jacobian_sens(f, J) == 0) {
+        prior_jacobian(f, f->xx, J);
+        memcpy(f->xlast, f->xx, (size_t)nx * sizeof(double)); // set 0 now holds this point's residuals
+        f->have_last = true;
+        return GSL_SUCCESS;
+    }
     bool same = f->have_last && memcmp(f->xx, f->xlast, (size_t)nx * sizeof(double)) == 0;
     set_params(f, f->xx, 0);
     for (int j = 0; j < f->np; j++) {
@@ -571,6 +762,8 @@ static void fitctx_free(fitctx *f)
     free(f->nu);
     free(f->pr_nu);
     free(f->blk_start);
+    free(f->sjac);
+    free(f->colp);
 }
 
 // The Jacobian's column layout for the block solver: the globals, then one
@@ -739,7 +932,7 @@ static int fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int 
 {
     memset(r, 0, sizeof *r);
     r->np = np;
-    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = 1e-2, .nsets = 1 + np + DZ_NNU};
+    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = 1e-2, .nsets = 1 + 2 * (np + DZ_NNU)};
     for (int i = 0; i < nidx; i++) f.ntot += 2 * c->tr[idx[i]].n;
     int nnu = dz_count_nuis(c, idx, nidx, p);
     if (np < 0 || np > DZ_MAXP || nidx < 1 || np + nnu < 1)
@@ -783,6 +976,47 @@ done:
     if (cov) gsl_matrix_free(cov);
     if (JtJ) gsl_matrix_free(JtJ);
     if (x0) gsl_vector_free(x0);
+    fitctx_free(&f);
+    return st;
+}
+
+tb_status dz_fit_jacobian(dz_campaign *c, const int *idx, int nidx, const dz_params *p, int np, const dz_pdesc *d,
+                          double fd_step, gsl_matrix **J)
+{
+    *J = NULL;
+    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = fd_step, .nsets = 1 + 2 * (np + DZ_NNU)};
+    for (int i = 0; i < nidx; i++) f.ntot += 2 * c->tr[idx[i]].n;
+    if (np < 0 || np > DZ_MAXP || nidx < 1) return tb_fail(TB_ERR_USAGE, "discover: Jacobian of %d parameters on %d trials", np, nidx);
+    int st = fitctx_init(&f);
+    const size_t nx = (size_t)(np + f.nnu);
+    gsl_vector *x = st == TB_OK && nx > 0 ? gsl_vector_alloc(nx) : NULL;
+    if (st == TB_OK && x) *J = gsl_matrix_alloc(f.ntot + (size_t)f.nprior, nx);
+    if (st == TB_OK && (!x || !*J)) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a Jacobian");
+    if (st == TB_OK) {
+        for (int i = 0; i < np; i++) gsl_vector_set(x, (size_t)i, *slot(&f.base, &d[i]) / d[i].scale);
+        for (int m = 0; m < f.nnu; m++)
+            gsl_vector_set(x, (size_t)(np + m), p->nu[f.nu_trial[m]].v[f.nu_kind[m]] / NU_SCALE[f.nu_kind[m]]);
+        const bool fd0 = c->jac_fd;
+        c->jac_fd = fd_step != 0;
+        get_x(&f, x, f.xx);
+        if (fd_step != 0) {
+            set_params(&f, f.xx, 0);
+            eval_range(&f, 0, 1); // the point, which the forward differences take from the last f call
+            memcpy(f.xlast, f.xx, nx * sizeof(double));
+            f.have_last = true;
+            gsl_df(x, &f, *J);
+        } else if (jacobian_sens(&f, *J)) {
+            st = tb_fail(TB_ERR_SOLVER, "discover: the sensitivities of a trial failed");
+        } else {
+            prior_jacobian(&f, f.xx, *J);
+        }
+        c->jac_fd = fd0;
+    }
+    if (x) gsl_vector_free(x);
+    if (st && *J) {
+        gsl_matrix_free(*J);
+        *J = NULL;
+    }
     fitctx_free(&f);
     return st;
 }

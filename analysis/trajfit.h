@@ -8,6 +8,8 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include <gsl/gsl_matrix.h>
+
 #include "tailbeat/campaign.h"
 #include "tailbeat/model.h"
 #include "tailbeat/robot.h"
@@ -74,6 +76,7 @@ typedef struct dz_campaign {
     int threads;
     long nsim;           // simulations run (updated under the job lock)
     size_t nmax;         // largest trial
+    bool jac_fd;         // fit Jacobians by forward differences of whole simulations instead of sensitivities
     double prior_scale;  // widening of every measured-start prior (<= 1: none; set once by dz_fit, see trajfit.c)
 } dz_campaign;
 
@@ -93,6 +96,15 @@ typedef struct dz_job {
     dz_track *track;
     double ss;           // sum of squared residuals
     int st;              // tb_status
+    // A Jacobian job (jac != NULL): one CVODES forward-sensitivity solve
+    // gives jac[k * ncol + c] = d res_k / d x_c for ncol columns, whose
+    // parameters at x + h and x - h (the fit's scaled coordinates) are
+    // colp[c] and colm[c]; res is needed too. Fails (st != 0, nothing
+    // penalised) where the sensitivities cannot be had.
+    int ncol;
+    const dz_params *const *colp, *const *colm;
+    double h;
+    double *jac;
 } dz_job;
 
 // The model of trial `trial` under p and its initial state y0
@@ -151,6 +163,13 @@ typedef struct dz_fit_result {
 // s^2 = RSS/(nobs - np - n_nuis - 3 nidx) inflated by nobs / n_eff.
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
            dz_fit_result *r);
+
+// The fit's Jacobian at p (rows: the position residuals, then the prior
+// rows; columns: the np parameters d, then the fitted nuisances, in dz_fit's
+// scaled coordinates) by sensitivities (fd_step 0) or by forward
+// differences of step fd_step; *J is allocated (the caller frees it).
+tb_status dz_fit_jacobian(dz_campaign *c, const int *idx, int nidx, const dz_params *p, int np, const dz_pdesc *d,
+                          double fd_step, gsl_matrix **J);
 
 // Whether a fit agrees with the measured starts it had as priors: their
 // chi^2 (at the priors' widened sigmas, if c widened them) within 3 SD of

@@ -234,7 +234,9 @@ static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *
     const int n = it->n;
     const double *yy = N_VGetArrayPointer(y), *f0 = N_VGetArrayPointer(ydot);
     double J[TB_NSTATE_MAX][TB_NSTATE_MAX];
-    if (jacobian(it, t, yy, J)) return 1;
+    bool need_j = false;
+    for (int k = 0; k < Ns; k++) need_j |= it->par[k].kind != TB_SENS_MODEL;
+    if (need_j && jacobian(it, t, yy, J)) return 1;
     double g[3][TB_NSTATE_MAX];
     bool have_g[3] = {false, false, false};
     double x[TB_TERM_NVAR];
@@ -242,6 +244,18 @@ static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *
     for (int k = 0; k < Ns; k++) {
         const tb_sens_param *p = &it->par[k];
         double dfdp[TB_NSTATE_MAX] = {0};
+        if (p->kind == TB_SENS_MODEL) {
+            const double *sk = N_VGetArrayPointer(yS[k]);
+            double yp[TB_NSTATE_MAX], ym[TB_NSTATE_MAX], fp[TB_NSTATE_MAX], fm[TB_NSTATE_MAX];
+            for (int i = 0; i < n; i++) {
+                yp[i] = yy[i] + p->h * sk[i];
+                ym[i] = yy[i] - p->h * sk[i];
+            }
+            if (tb_model_rhs(p->model_plus, t, yp, fp, NULL) || tb_model_rhs(p->model_minus, t, ym, fm, NULL)) return 1;
+            double *sd = N_VGetArrayPointer(ySdot[k]);
+            for (int i = 0; i < n; i++) sd[i] = (fp[i] - fm[i]) / (2 * p->h);
+            continue;
+        }
         if (p->kind == TB_SENS_TERM) {
             const int e = p->term.eq;
             if (!have_g[e]) {
@@ -280,8 +294,15 @@ static void sens_free(tb_integrator *it)
     it->ns_alloc = 0;
 }
 
-// Sensitivities on for npar parameters, from zero (after CVodeReInit).
-static tb_status sens_setup(tb_integrator *it, int npar, const tb_sens_param *par)
+// Sensitivities on for npar parameters, from yS0 (NULL: zero; after CVodeReInit).
+static void sens_start(tb_integrator *it, int npar, const double *yS0)
+{
+    for (int j = 0; j < npar; j++)
+        if (yS0) memcpy(N_VGetArrayPointer(it->yS[j]), yS0 + (size_t)j * (size_t)it->n, (size_t)it->n * sizeof(double));
+        else N_VConst(0, it->yS[j]);
+}
+
+static tb_status sens_setup(tb_integrator *it, int npar, const tb_sens_param *par, const double *yS0)
 {
     if (npar != it->ns_alloc) {
         sens_free(it);
@@ -294,7 +315,7 @@ static tb_status sens_setup(tb_integrator *it, int npar, const tb_sens_param *pa
             it->atolS = NULL;
             return tb_fail(TB_ERR_NOMEM, "integrator: out of memory for %d sensitivities", npar);
         }
-        for (int j = 0; j < npar; j++) N_VConst(0, it->yS[j]);
+        sens_start(it, npar, yS0);
         if (CVodeSensInit(it->cvode, npar, CV_STAGGERED, sens_rhs, it->yS) != CV_SUCCESS) {
             N_VDestroyVectorArray(it->yS, npar);
             free(it->atolS);
@@ -307,7 +328,7 @@ static tb_status sens_setup(tb_integrator *it, int npar, const tb_sens_param *pa
         if (!it->NLSsens || CVodeSetNonlinearSolverSensStg(it->cvode, it->NLSsens) != CV_SUCCESS)
             return tb_fail(TB_ERR_SOLVER, "integrator: no fixed-point solver for the sensitivities");
     } else {
-        for (int j = 0; j < npar; j++) N_VConst(0, it->yS[j]);
+        sens_start(it, npar, yS0);
         if (CVodeSensReInit(it->cvode, CV_STAGGERED, it->yS) != CV_SUCCESS)
             return tb_fail(TB_ERR_SOLVER, "integrator: CVodeSensReInit failed");
     }
@@ -322,10 +343,14 @@ static tb_status check_sens_params(const tb_integrator *it, int npar, const tb_s
 {
     if (npar < 1 || npar > 10000) return tb_fail(TB_ERR_USAGE, "integrator: %d sensitivity parameters", npar);
     for (int j = 0; j < npar; j++) {
-        if (par[j].kind < TB_SENS_CD || par[j].kind > TB_SENS_TERM)
+        if (par[j].kind < TB_SENS_CD || par[j].kind > TB_SENS_MODEL)
             return tb_fail(TB_ERR_USAGE, "integrator: sensitivity parameter %d has no kind", j);
         if (par[j].kind == TB_SENS_TERM && (par[j].term.eq < TB_EQ_SURGE || par[j].term.eq > TB_EQ_YAW))
             return tb_fail(TB_ERR_USAGE, "integrator: sensitivity parameter %d: term without an equation", j);
+        if (par[j].kind == TB_SENS_MODEL &&
+            (!par[j].model_plus || !par[j].model_minus || !(par[j].h > 0) || !isfinite(par[j].h) ||
+             par[j].model_plus->nstate != it->n || par[j].model_minus->nstate != it->n))
+            return tb_fail(TB_ERR_USAGE, "integrator: sensitivity parameter %d: needs two models of %d states and a step > 0", j, it->n);
         if (!(par[j].scale >= 0) || !isfinite(par[j].scale))
             return tb_fail(TB_ERR_USAGE, "integrator: sensitivity parameter %d: scale must be finite and >= 0", j);
     }
@@ -338,6 +363,12 @@ static tb_status check_sens_params(const tb_integrator *it, int npar, const tb_s
 tb_status tb_integrator_run_sens(tb_integrator *it, double t0, const double *y0, int nsamp, const double *ts,
                                  double *ys, int npar, const tb_sens_param *par, double *dys)
 {
+    return tb_integrator_run_sens0(it, t0, y0, NULL, nsamp, ts, ys, npar, par, dys);
+}
+
+tb_status tb_integrator_run_sens0(tb_integrator *it, double t0, const double *y0, const double *yS0, int nsamp,
+                                  const double *ts, double *ys, int npar, const tb_sens_param *par, double *dys)
+{
     tb_status st = check_sens_params(it, npar, par);
     if (st) return st;
     if (nsamp < 1) return tb_fail(TB_ERR_USAGE, "integrator: no output times");
@@ -346,7 +377,7 @@ tb_status tb_integrator_run_sens(tb_integrator *it, double t0, const double *y0,
     double *yy = N_VGetArrayPointer(it->y);
     memcpy(yy, y0, (size_t)n * sizeof(double));
     if (CVodeReInit(it->cvode, t0, it->y) != CV_SUCCESS) return tb_fail(TB_ERR_SOLVER, "integrator: CVodeReInit failed");
-    if ((st = sens_setup(it, npar, par))) return st;
+    if ((st = sens_setup(it, npar, par, yS0))) return st;
     CVodeSetStopTime(it->cvode, t1);
     CVodeSetInitStep(it->cvode, (t1 - t0) * 1e-3);
     sunrealtype t = t0;
@@ -367,6 +398,7 @@ tb_status tb_integrator_run_sens(tb_integrator *it, double t0, const double *y0,
         for (int j = 0; j < npar; j++) {
             double *d = dys + (size_t)k * blk + (size_t)j * n;
             if (ts[k] > t0) memcpy(d, N_VGetArrayPointer(it->yS[j]), (size_t)n * sizeof(double));
+            else if (yS0) memcpy(d, yS0 + (size_t)j * n, (size_t)n * sizeof(double));
             else memset(d, 0, (size_t)n * sizeof(double));
         }
     }

@@ -5,6 +5,7 @@
 
 #include <stddef.h>
 
+#include "effects.h"
 #include "screen.h"
 
 // A body with no tail, drag or lift, released at rest: only the term acts.
@@ -486,6 +487,89 @@ static tb_status terms_rk4_trial(const tb_pattern *pat, double k, double dur, un
     }
     t->n = n;
     return TB_OK;
+}
+
+// The fit's Jacobian by sensitivities (one CVODES solve per trial, the
+// default) against central differences of whole simulations at a tight
+// tolerance, on trials that fit every nuisance (phase, u0, v0, r0) with the
+// base coefficients and effects that reach the track in each of the ways
+// the evaluator has: through the model (C_D, K_D, C_Lbeta, the servo lag's
+// extra state, the tail's flexibility), the initial state, the sample
+// times (timebase) and the alignment (current). Every column within 1e-4 of
+// its norm; the old forward differences (step 0.01) are shown beside.
+static int test_terms_fit_jacobian_sensitivities(void)
+{
+    dz_campaign c;
+    CHECK_OK(terms_campaign_new(&c, 3));
+    unsigned long long rng = 7;
+    const double pats[3][3] = {{20, 20, 1.0}, {-30, 25, 1.4}, {5, 15, 0.7}};
+    tb_status st = TB_OK;
+    dz_nuis nu[3], nu_se[3];
+    for (int i = 0; i < 3 && st == TB_OK; i++) {
+        tb_pattern pat = tb_pattern_deg(pats[i][0], pats[i][1], pats[i][2]);
+        st = terms_rk4_trial(&pat, 0, 4, &rng, &c.tr[i]);
+        c.tr[i].index = i;
+        c.tr[i].fit_nu = 1u << DZ_NU_PHASE | 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
+        c.tr[i].start = 'e';
+        if (c.tr[i].n > c.nmax) c.nmax = c.tr[i].n;
+        c.n++;
+        nu[i] = (dz_nuis){{0.4 + 2 * i, 0.05, -0.01, 0.1 * (i - 1)}};
+    }
+    CHECK_OK(st);
+    tb_robot rb = tb_robot_default();
+    dz_params p = {.cd = rb.cd, .kd = rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m, .fx = tb_effects_none(),
+                   .nu = nu, .nu_se = nu_se};
+    p.fx.servo_tau_s = 0.06;
+    p.fx.flex_gain = 0.9;
+    p.fx.flex_lag_rad = 0.2;
+    p.fx.timebase_scale = 1.02;
+    p.fx.current_vx_mps = 0.01;
+    p.fx.current_vy_mps = -0.005;
+    dz_pdesc d[DZ_MAXP];
+    int np = 0;
+    dz_desc_add_base(3, d, &np);
+    dz_desc_add_effect(TB_EFFECT_SERVO_LAG, d, &np);
+    dz_desc_add_effect(TB_EFFECT_TAIL_FLEX, d, &np);
+    dz_desc_add_effect(TB_EFFECT_TIMEBASE, d, &np);
+    dz_desc_add_effect(TB_EFFECT_CURRENT, d, &np);
+    const int idx[3] = {0, 1, 2};
+    gsl_matrix *Js = NULL, *Jp = NULL, *Jm = NULL, *Jf = NULL;
+    c.rtol = 1e-7;
+    st = dz_fit_jacobian(&c, idx, 3, &p, np, d, 0, &Js);
+    if (st == TB_OK) st = dz_fit_jacobian(&c, idx, 3, &p, np, d, 1e-2, &Jf);
+    c.rtol = 1e-11; // the reference: whole simulations, tight, central
+    if (st == TB_OK) st = dz_fit_jacobian(&c, idx, 3, &p, np, d, 1e-4, &Jp);
+    if (st == TB_OK) st = dz_fit_jacobian(&c, idx, 3, &p, np, d, -1e-4, &Jm);
+    double worst = 0, worst_fd = 0;
+    int bad = 0;
+    for (size_t j = 0; st == TB_OK && j < Js->size2; j++) {
+        double num = 0, num_fd = 0, den = 0;
+        for (size_t k = 0; k < Js->size1; k++) {
+            double ref = 0.5 * (gsl_matrix_get(Jp, k, j) + gsl_matrix_get(Jm, k, j));
+            num += pow(gsl_matrix_get(Js, k, j) - ref, 2);
+            num_fd += pow(gsl_matrix_get(Jf, k, j) - ref, 2);
+            den += ref * ref;
+        }
+        double rel = sqrt(num / den), rel_fd = sqrt(num_fd / den);
+        const char *name = (int)j < np ? d[j].name : "nuisance";
+        if (getenv("TB_TERMS_DEBUG")) fprintf(stderr, "  column %zu (%s): %.2g, fd %.2g\n", j, name, rel, rel_fd);
+        if (!(rel < 1e-4)) {
+            fprintf(stderr, "  column %zu (%s): sensitivities %.2g from the reference (|col| %.3g)\n", j, name, rel, sqrt(den));
+            bad = 1;
+        }
+        worst = fmax(worst, rel);
+        worst_fd = fmax(worst_fd, rel_fd);
+    }
+    fprintf(stderr, "    worst column: sensitivities %.2g, forward differences (0.01) %.2g, relative to the reference\n", worst,
+            worst_fd);
+    gsl_matrix_free(Js);
+    gsl_matrix_free(Jp);
+    gsl_matrix_free(Jm);
+    gsl_matrix_free(Jf);
+    terms_campaign_free(&c);
+    CHECK_OK(st);
+    CHECK(!bad);
+    return 0;
 }
 
 // A hidden force the library only approximates (surge drag ~ u |u|^0.5) is

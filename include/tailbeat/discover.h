@@ -95,6 +95,8 @@ typedef struct tb_discover_opts {
     int threads;               ///< worker threads for simulations (default 2)
     int max_iter;              ///< Levenberg-Marquardt iterations per fit (default 40)
     double rtol;               ///< integrator relative tolerance (default 1e-6: micrometres over a trial)
+    bool jacobian_fd;          ///< fit Jacobians by forward differences of whole simulations (default false: CVODES
+                               ///< forward sensitivities, one solve per trial)
     double max_duration_s;     ///< use at most this much of each trial after t_start (default 60 s)
     unsigned effects_mask;     ///< candidates to try (bit 1<<id; default all)
     bool verbose;              ///< progress on stderr

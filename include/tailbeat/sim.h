@@ -50,13 +50,16 @@ typedef enum tb_sens_kind {
     TB_SENS_KD,         ///< drag-moment coefficient K_D in use (kg m^2)
     TB_SENS_CL,         ///< lift coefficient in use (1/rad)
     TB_SENS_TAIL_DEPTH, ///< tail depth d (m), through the virtual mass pi/4 rho d^2
-    TB_SENS_TERM        ///< coefficient of a library term (N or N m per unit; the model need not contain it)
+    TB_SENS_TERM,       ///< coefficient of a library term (N or N m per unit; the model need not contain it)
+    TB_SENS_MODEL       ///< any parameter: the models built at p + h and p - h (same states as the integrator's)
 } tb_sens_kind;
 
 typedef struct tb_sens_param {
     tb_sens_kind kind;
     tb_term term;       ///< TB_SENS_TERM: equation and product (its coef is not used)
     double scale;       ///< typical size of the parameter, weighting the sensitivity's error test (0: 1)
+    const tb_model *model_plus, *model_minus; ///< TB_SENS_MODEL: the model at p + h and at p - h
+    double h;           ///< TB_SENS_MODEL: that step (> 0)
 } tb_sens_param;
 
 /// Integrates like tb_integrator_run from (t0, y0) to ts[nsamp-1] and, with
@@ -68,6 +71,13 @@ typedef struct tb_sens_param {
 /// term's coefficient exact (the term enters (5)-(7) linearly).
 tb_status tb_integrator_run_sens(tb_integrator *it, double t0, const double *y0, int nsamp, const double *ts,
                                  double *ys, int npar, const tb_sens_param *par, double *dys);
+
+/// tb_integrator_run_sens from initial sensitivities yS0[j * nstate + i] =
+/// d y0_i / d p_j (NULL: zero). A TB_SENS_MODEL parameter's right-hand side
+/// J s + df/dp is one central difference along (s, 1):
+/// (f(model_plus, y + h s) - f(model_minus, y - h s)) / 2 h.
+tb_status tb_integrator_run_sens0(tb_integrator *it, double t0, const double *y0, const double *yS0, int nsamp,
+                                  const double *ts, double *ys, int npar, const tb_sens_param *par, double *dys);
 
 /// Whether the sensitivities take part in the error test (default true). Off,
 /// the steps are the state's alone (about half as many here): cheaper, with

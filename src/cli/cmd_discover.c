@@ -15,7 +15,7 @@
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
-       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN };
+       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
 enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS }; // synth --term, discover --terms: ids above the shared enum
 
@@ -57,6 +57,9 @@ static const char DISCOVER_HELP[] =
     "                      earlier ones and must pass the same tests; a backward check then\n"
     "                      drops steps the later ones made redundant\n"
     "  --no-stability      skip the resampled selection (each step's stability)\n"
+    "  --jacobian fd|sens  the fits' Jacobians: CVODES forward sensitivities, one solve per\n"
+    "                      trial (sens, the default), or forward differences of whole\n"
+    "                      simulations (fd, as before 2026-12-17)\n"
     "  --subset KEY=V,...  only the trials with KEY (amp_deg, bias_deg, freq_hz, group,\n"
     "                      trial) among the values\n"
     "  --check-subset KEY=V,...  also name the leading cause on this subset (repeatable,\n"
@@ -165,6 +168,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
+        {"jacobian", required_argument, 0, O_JACOBIAN},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
         {"check-subset", required_argument, 0, O_CHECKSUB},
         {"terms", required_argument, 0, O_DISCOVER_TERMS}, {"unknown-robot", no_argument, 0, O_UNKNOWN},
@@ -219,6 +223,13 @@ int tb_cmd_discover(int argc, char **argv)
             o.max_steps = (int)lv;
             break;
         case O_NOSTAB: o.stability = false; break;
+        case O_JACOBIAN:
+            if (strcmp(optarg, "fd") && strcmp(optarg, "sens")) {
+                fprintf(stderr, "%s: --jacobian: '%s' is neither fd nor sens\n", cmd, optarg);
+                return TB_EXIT_USAGE;
+            }
+            o.jacobian_fd = strcmp(optarg, "fd") == 0;
+            break;
         case O_QUIET: quiet = true; break;
         case O_SUBSET:
             if (tb_subset_parse(optarg)) return tb_usage_error(cmd, "--subset: %s", tb_last_error());
