@@ -902,7 +902,7 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
 
 // The base model: the paper's model with C_D, K_D, C_Lbeta (and the tail
 // depth) fitted to the training trials, or the robot's coefficients as given.
-static tb_status fit_base_model(discovery_run *r)
+static tb_status base_model_fits(discovery_run *r)
 {
     const tb_discover_opts *o = &r->o;
     tb_discovery *out = r->out;
@@ -957,6 +957,23 @@ static tb_status fit_base_model(discovery_run *r)
                 1e3 * sqrt(cb->rss_m2 / (double)out->n_obs), 1e3 * out->noise_m, base.cd, base.kd, base.cl,
                 now_s() - r->t0);
     return TB_OK;
+}
+
+// The base model's fits start far from their optimum (the paper's robot,
+// scanned phases) and take forward differences, whatever the Jacobian of the
+// later fits: on the 72 real Tan-lab trials the exact derivatives of the
+// sensitivities took the first fit to another valley (9.1 mm RMS against
+// 3.4 mm; the difference step of 0.01 does not follow the small ripples of
+// the objective). The candidates and the extension start from the fitted
+// base model, where exact derivatives converge (in about 2/3 of the
+// iterations there).
+static tb_status fit_base_model(discovery_run *r)
+{
+    const bool jac_fd = r->c.jac_fd;
+    r->c.jac_fd = true;
+    tb_status st = base_model_fits(r);
+    r->c.jac_fd = jac_fd;
+    return st;
 }
 
 // Fits base + effect e on the training trials from two starts: the fitted

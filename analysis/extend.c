@@ -519,22 +519,44 @@ static tb_status without_step(ext_run *r, const ext_model *m, int j, ext_model *
 }
 
 // Refits the models of the first k steps of the final one (after a drop the
-// forward pass's intermediate models are no longer nested in it).
+// forward pass's intermediate models are no longer nested in it), from two
+// starts: the final model with the later steps off, and the model of the
+// first k - 1 steps (refitted just before) with step k at its start. The
+// better fit is kept: from the first start alone, 22 iterations can end
+// above the smaller model (on the real Tan-lab trials a kept step reported
+// p = 1 against the base model).
 static tb_status refit_prefixes(ext_run *r)
 {
     const ext_model *fin = &r->m[r->nsteps];
-    for (int k = r->nsteps - 1; k >= 1; k--) {
-        ext_model *m = &r->m[k];
-        *m = *fin;
-        for (int j = k; j < fin->nsteps; j++) cand_off(&fin->step[j], &m->p);
-        m->nsteps = k;
+    const size_t n = (size_t)r->x->c->n;
+    const int iters = r->x->o->max_iter / 2 + 2;
+    for (int k = 1; k < r->nsteps; k++) {
+        ext_model a = *fin, b = r->m[k - 1];
+        for (int j = k; j < fin->nsteps; j++) cand_off(&fin->step[j], &a.p);
+        a.nsteps = k;
+        b.step[k - 1] = fin->step[k - 1];
+        b.nsteps = k;
+        cand_start(&b.step[k - 1], &b.p);
         dz_progress_fit(r->x->pg, "refit", cand_name(&fin->step[k - 1]));
-        tb_status st = fit_model(r, m, r->x->train, r->x->ntrain, r->x->o->max_iter / 2 + 2);
-        if (st == TB_OK) st = heldout_error(r, m);
+        tb_status st;
+        dz_nuis *start = nu_save(&a.p, n, &st), *fit_a = NULL;
+        if (st == TB_OK) st = fit_model(r, &a, r->x->train, r->x->ntrain, iters);
+        if (st == TB_OK) fit_a = nu_save(&a.p, n, &st);
+        nu_restore(&b.p, start, n);
+        if (st == TB_OK) st = fit_model(r, &b, r->x->train, r->x->ntrain, iters);
+        if (st == TB_OK && a.fr.rss < b.fr.rss) {
+            nu_restore(&a.p, fit_a, n);
+            r->m[k] = a;
+        } else if (st == TB_OK) {
+            r->m[k] = b;
+        }
+        free(start);
+        free(fit_a);
+        if (st == TB_OK) st = heldout_error(r, &r->m[k]);
         if (st) return st;
-        int q = cand_np(&m->step[k - 1]);
-        m->p_value = dz_nested_p(r->m[k - 1].fr.rss, m->fr.rss, (double)m->fr.nobs, m->fr.n_eff, q, model_np(r, m),
-                                 r->x->ntrain, NULL);
+        ext_model *m = &r->m[k];
+        m->p_value = dz_nested_p(r->m[k - 1].fr.rss, m->fr.rss, (double)m->fr.nobs, m->fr.n_eff, cand_np(&m->step[k - 1]),
+                                 model_np(r, m), r->x->ntrain, NULL);
     }
     fin = &r->m[r->nsteps];
     r->m[r->nsteps].p_value = dz_nested_p(r->m[r->nsteps - 1].fr.rss, fin->fr.rss, (double)fin->fr.nobs, fin->fr.n_eff,

@@ -50,6 +50,7 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
     if (p->tail_l > 0) rb.tail_length_m = p->tail_l;
     tb_model_opts o = tb_model_opts_default();
     o.fx = p->fx;
+    o.servo_periodic = true; // the tail already beating (as the synthetic campaigns start it): no lag state
     // The track is simulated in the water's frame; the current's drift is
     // added in the pool frame after the alignment (see run_one).
     o.fx.current_vx_mps = o.fx.current_vy_mps = 0;
@@ -85,7 +86,6 @@ tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb
     if (st) return st;
     memset(y0, 0, TB_NSTATE_MAX * sizeof *y0);
     initial_state(t, nu ? nu->v + DZ_NU_U : t->uvr0, p->fx.timebase_scale, p->fx.current_vx_mps, p->fx.current_vy_mps, y0);
-    if (m->nstate == 7) y0[6] = tb_model_tail_periodic(m, 0); // tail already beating, as without servo lag
     return TB_OK;
 }
 
@@ -176,7 +176,7 @@ static void run_one_sens(dz_campaign *c, dz_job *j, work *w)
     }
     if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
     if (st == TB_OK) {
-        tb_integrator_set_sens_errcon(it, false);
+        tb_integrator_set_sens_errcon(it, false); // the Jacobian needs no error control of its own (1e-5 off: the test)
         for (size_t k = 0; k < n; k++) w->ts[k] = scale * t->t[k];
         st = tb_integrator_run_sens0(it, 0, y0, yS0, (int)n, w->ts, w->ys, nc, par, dys);
     }

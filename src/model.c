@@ -63,10 +63,7 @@ tb_effects tb_effects_none(void)
 
 tb_model_opts tb_model_opts_default(void)
 {
-    tb_model_opts o;
-    o.drag = TB_DRAG_FIXED;
-    o.lift = TB_LIFT_BETA;
-    o.body_motion = true;
+    tb_model_opts o = {.drag = TB_DRAG_FIXED, .lift = TB_LIFT_BETA, .body_motion = true, .servo_periodic = false};
     o.fx = tb_effects_none();
     return o;
 }
@@ -124,7 +121,7 @@ tb_status tb_model_init(tb_model *m, const tb_robot *rb, const tb_pattern *pat, 
     memset(m, 0, sizeof *m);
     m->pat = *pat;
     m->opts = o;
-    m->nstate = o.fx.servo_tau_s > 0 ? 7 : 6;
+    m->nstate = o.fx.servo_tau_s > 0 && !o.servo_periodic ? 7 : 6;
     m->m1 = rb->mass_kg + rb->added_mass_x_kg;
     m->m2 = rb->mass_kg + rb->added_mass_y_kg;
     m->J3 = rb->inertia_kgm2 + rb->added_inertia_kgm2;
@@ -182,15 +179,31 @@ double tb_model_tail_periodic(const tb_model *m, double t)
 {
     const tb_effects *e = &m->opts.fx;
     double w = 2 * M_PI * m->pat.freq_hz, A = m->pat.amp_rad * e->flex_gain;
-    double wt = m->nstate == 7 ? w * e->servo_tau_s : 0;
+    double wt = w * e->servo_tau_s;
     // First-order lag tau adot = cmd - alpha on a sinusoid: gain 1/sqrt(1+(w tau)^2), delay atan(w tau).
     return m->alpha0_eff + A / sqrt(1 + wt * wt) * sin(w * t + m->pat.phase_rad - e->flex_lag_rad - atan(wt));
+}
+
+// The servo's periodic response in closed form: angle, rate, acceleration.
+static void tail_periodic3(const tb_model *m, double t, double k[3])
+{
+    const tb_effects *e = &m->opts.fx;
+    double w = 2 * M_PI * m->pat.freq_hz, wt = w * e->servo_tau_s;
+    double G = m->pat.amp_rad * e->flex_gain / sqrt(1 + wt * wt);
+    double ph = w * t + m->pat.phase_rad - e->flex_lag_rad - atan(wt), s = sin(ph), c = cos(ph);
+    k[0] = m->alpha0_eff + G * s;
+    k[1] = G * w * c;
+    k[2] = -G * w * w * s;
 }
 
 // Tail angle, rate and acceleration actually realised: the command, or the
 // first-order servo response tau adot = cmd - alpha.
 static void tail_kinematics(const tb_model *m, double t, const double *y, double k[3])
 {
+    if (m->opts.servo_periodic && m->opts.fx.servo_tau_s > 0) {
+        tail_periodic3(m, t, k);
+        return;
+    }
     double cmd[3];
     tb_model_tail_cmd(m, t, cmd);
     if (m->nstate == 7) {

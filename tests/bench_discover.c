@@ -58,18 +58,21 @@ void bench_discover(void)
         printf("discovery bench: %s\n", tb_last_error());
         return;
     }
-    tb_discover_opts o = tb_discover_opts_default();
-    o.threads = 2;
-    double t0 = bench_discover_now(), c0 = bench_discover_cpu();
-    st = tb_discover(&man, &o, &d);
-    double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
-    if (st) printf("discovery bench: %s\n", tb_last_error());
-    else
-        printf("discovery, 30 trials x 20 s (%zu residuals, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
-               "load %.1f (target < 60 s); named %s, held-out %.2f -> %.2f mm\n",
-               d.n_obs, d.simulations, t1 - t0, c1 - c0, load, tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m,
-               1e3 * d.cand[d.effect].heldout_rms_m);
-    if (st == TB_OK) tb_discovery_free(&d);
+    for (int fd = 0; fd < 2; fd++) { // the Jacobians by sensitivities (the default), then forward differences
+        tb_discover_opts o = tb_discover_opts_default();
+        o.threads = 2;
+        o.jacobian_fd = fd;
+        double t0 = bench_discover_now(), c0 = bench_discover_cpu();
+        st = tb_discover(&man, &o, &d);
+        double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
+        if (st) printf("discovery bench: %s\n", tb_last_error());
+        else
+            printf("discovery, 30 trials x 20 s, Jacobians by %s (%zu residuals, %ld simulations, 2 threads): %.1f s wall, "
+                   "%.1f s CPU, load %.1f (target < 60 s); named %s, held-out %.2f -> %.2f mm\n",
+                   fd ? "forward differences" : "sensitivities", d.n_obs, d.simulations, t1 - t0, c1 - c0, load,
+                   tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m, 1e3 * d.cand[d.effect].heldout_rms_m);
+        if (st == TB_OK) tb_discovery_free(&d);
+    }
     tb_manifest_free(&man);
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
@@ -105,19 +108,23 @@ void bench_discover_regime(void)
         printf("real-shaped discovery bench: %s\n", tb_last_error());
         return;
     }
-    tb_discover_opts o = tb_discover_opts_default();
-    o.threads = 2;
-    double t0 = bench_discover_now(), c0 = bench_discover_cpu();
-    st = tb_discover(&man, &o, &d);
-    double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
-    if (st) printf("real-shaped discovery bench: %s\n", tb_last_error());
-    else
-        printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted, whole extension with "
-               "the open library (%d nuisances, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, load %.1f "
-               "(target < 60 s); named %s, %d steps, held-out %.2f -> %.2f mm\n",
-               d.n_nuisances, d.simulations, t1 - t0, c1 - c0, load, tb_effect_name(d.effect), d.n_steps,
-               1e3 * d.cand[0].heldout_rms_m, 1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m));
-    if (st == TB_OK) tb_discovery_free(&d);
+    for (int fd = 0; fd < 2; fd++) { // the Jacobians by sensitivities (the default), then forward differences
+        tb_discover_opts o = tb_discover_opts_default();
+        o.threads = 2;
+        o.jacobian_fd = fd;
+        double t0 = bench_discover_now(), c0 = bench_discover_cpu();
+        st = tb_discover(&man, &o, &d);
+        double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
+        if (st) printf("real-shaped discovery bench: %s\n", tb_last_error());
+        else
+            printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted, whole extension with "
+                   "the open library, Jacobians by %s (%d nuisances, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
+                   "load %.1f (target < 60 s); named %s, %d steps, held-out %.2f -> %.2f mm\n",
+                   fd ? "forward differences" : "sensitivities", d.n_nuisances, d.simulations, t1 - t0, c1 - c0, load,
+                   tb_effect_name(d.effect), d.n_steps, 1e3 * d.cand[0].heldout_rms_m,
+                   1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m));
+        if (st == TB_OK) tb_discovery_free(&d);
+    }
     tb_manifest_free(&man);
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);

@@ -495,8 +495,10 @@ static tb_status terms_rk4_trial(const tb_pattern *pat, double k, double dur, un
 // base coefficients and effects that reach the track in each of the ways
 // the evaluator has: through the model (C_D, K_D, C_Lbeta, the servo lag's
 // extra state, the tail's flexibility), the initial state, the sample
-// times (timebase) and the alignment (current). Every column within 1e-4 of
-// its norm; the old forward differences (step 0.01) are shown beside.
+// times (timebase) and the alignment (current). At discovery's tolerance
+// (rtol 1e-6) every column within 1e-3 of its norm, and the worst ten times
+// closer than the worst of the forward differences (step 0.01) that the fits
+// took before (there 3.5e-4 against 1.2e-2).
 static int test_terms_fit_jacobian_sensitivities(void)
 {
     dz_campaign c;
@@ -534,7 +536,7 @@ static int test_terms_fit_jacobian_sensitivities(void)
     dz_desc_add_effect(TB_EFFECT_CURRENT, d, &np);
     const int idx[3] = {0, 1, 2};
     gsl_matrix *Js = NULL, *Jp = NULL, *Jm = NULL, *Jf = NULL;
-    c.rtol = 1e-7;
+    c.rtol = 1e-6; // discovery's default
     st = dz_fit_jacobian(&c, idx, 3, &p, np, d, 0, &Js);
     if (st == TB_OK) st = dz_fit_jacobian(&c, idx, 3, &p, np, d, 1e-2, &Jf);
     c.rtol = 1e-11; // the reference: whole simulations, tight, central
@@ -553,7 +555,7 @@ static int test_terms_fit_jacobian_sensitivities(void)
         double rel = sqrt(num / den), rel_fd = sqrt(num_fd / den);
         const char *name = (int)j < np ? d[j].name : "nuisance";
         if (getenv("TB_TERMS_DEBUG")) fprintf(stderr, "  column %zu (%s): %.2g, fd %.2g\n", j, name, rel, rel_fd);
-        if (!(rel < 1e-4)) {
+        if (!(rel < 1e-3)) {
             fprintf(stderr, "  column %zu (%s): sensitivities %.2g from the reference (|col| %.3g)\n", j, name, rel, sqrt(den));
             bad = 1;
         }
@@ -569,6 +571,7 @@ static int test_terms_fit_jacobian_sensitivities(void)
     terms_campaign_free(&c);
     CHECK_OK(st);
     CHECK(!bad);
+    CHECK(worst < worst_fd / 10);
     return 0;
 }
 

@@ -92,6 +92,8 @@ typedef struct tb_model_opts {
     tb_lift_law lift;        ///< default TB_LIFT_BETA
     bool body_motion;        ///< tail force with body motion (13) or without (27); default true
     tb_effects fx;           ///< default none
+    bool servo_periodic;     ///< with a servo lag: the tail on its periodic response from the start, in closed
+                             ///< form (6 states: no lag state, no start transient; default false)
 } tb_model_opts;
 
 tb_model_opts tb_model_opts_default(void);
@@ -100,7 +102,7 @@ tb_model_opts tb_model_opts_default(void);
 typedef struct tb_model {
     tb_pattern pat;          ///< commanded pattern
     tb_model_opts opts;
-    int nstate;              ///< 6, or 7 with the servo lag
+    int nstate;              ///< 6, or 7 with the servo lag (6 when it is periodic in closed form)
     // resolved constants
     double m1, m2, J3;       ///< m_b - X_dVx, m_b - Y_dVy, J_bz - N_dw
     double mt;               ///< tail virtual mass per length, pi/4 rho d^2
