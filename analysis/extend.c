@@ -518,49 +518,93 @@ static tb_status without_step(ext_run *r, const ext_model *m, int j, ext_model *
     return st ? st : heldout_error(r, red);
 }
 
-// Refits the models of the first k steps of the final one (after a drop the
-// forward pass's intermediate models are no longer nested in it), from two
-// starts: the final model with the later steps off, and the model of the
-// first k - 1 steps (refitted just before) with step k at its start. The
-// better fit is kept: from the first start alone, 22 iterations can end
-// above the smaller model (on the real Tan-lab trials a kept step reported
-// p = 1 against the base model).
+// After a drop, the kept steps are put in order again and the models of the
+// first k steps refitted (the forward pass's intermediate models are no
+// longer nested in the final one). Step k is the kept step that, added alone
+// to the model of the steps before it (from its start values), passes the
+// forward pass's tests there (the nested test at that step's level and the
+// held-out gain) with the best AICc; the best AICc when none passes. The
+// forward order had named a step that helped only beside a later one (on the
+// real Tan-lab trials surge v^2 led, worsening the held-out error by 7 %
+// alone, with surge alphadot^2, worth 31 %, second). The chosen
+// step's model is also refitted from the final model's values (the later
+// steps off), and the better of the two fits kept: from that start alone,
+// 22 iterations could end above the smaller model (p = 1). The final model
+// is refitted in the new order.
 static tb_status refit_prefixes(ext_run *r)
 {
-    const ext_model *fin = &r->m[r->nsteps];
+    ext_model *fin = &r->m[r->nsteps];
     const size_t n = (size_t)r->x->c->n;
     const int iters = r->x->o->max_iter / 2 + 2;
-    for (int k = 1; k < r->nsteps; k++) {
-        ext_model a = *fin, b = r->m[k - 1];
+    bool moved = false;
+    tb_status st = TB_OK;
+    for (int k = 1; k < r->nsteps && st == TB_OK; k++) {
+        dz_nuis *start = nu_save(&fin->p, n, &st), *fit_nu[TB_MAX_STEPS] = {NULL};
+        ext_model fit[TB_MAX_STEPS], best;
+        bool pass[TB_MAX_STEPS] = {false};
+        int nf = 0, bj = -1, npass = 0;
+        double ne = INFINITY, low = INFINITY;
+        for (int j = k - 1; j < fin->nsteps && st == TB_OK; j++, nf++) {
+            ext_model *b = &fit[nf];
+            *b = r->m[k - 1];
+            b->step[k - 1] = fin->step[j];
+            b->nsteps = k;
+            cand_start(&b->step[k - 1], &b->p);
+            nu_restore(&b->p, start, n);
+            dz_progress_fit(r->x->pg, "refit", cand_name(&fin->step[j]));
+            st = fit_model(r, b, r->x->train, r->x->ntrain, iters);
+            if (st == TB_OK) fit_nu[nf] = nu_save(&b->p, n, &st);
+            if (st == TB_OK) st = heldout_error(r, b);
+            if (st == TB_OK) {
+                double p = dz_nested_p(r->m[k - 1].fr.rss, b->fr.rss, (double)b->fr.nobs, b->fr.n_eff, cand_np(&b->step[k - 1]),
+                                       model_np(r, b), r->x->ntrain, NULL);
+                pass[nf] = p < r->alpha_step[k - 1] &&
+                           100 * (1 - b->heldout_rms_m / r->m[k - 1].heldout_rms_m) >= r->x->o->min_gain_pct;
+                npass += pass[nf];
+            }
+            if (st == TB_OK && b->fr.rss < low) { low = b->fr.rss; ne = b->fr.n_eff; }
+        }
+        // The best AICc among the steps that pass the forward pass's tests
+        // here (all of them when none does).
+        for (int i = 0; i < nf && st == TB_OK; i++) {
+            if (npass && !pass[i]) continue;
+            if (bj < 0 || aicc(&fit[i].fr, ne, model_np(r, &fit[i])) < aicc(&fit[bj - (k - 1)].fr, ne, model_np(r, &fit[bj - (k - 1)])))
+                bj = k - 1 + i;
+        }
+        const dz_nuis *best_nu = bj >= 0 ? fit_nu[bj - (k - 1)] : NULL;
+        if (st == TB_OK) best = fit[bj - (k - 1)];
+        if (st == TB_OK && bj != k - 1) { // the chosen step moves to position k - 1
+            ext_cand t = fin->step[k - 1];
+            fin->step[k - 1] = fin->step[bj];
+            fin->step[bj] = t;
+            moved = true;
+        }
+        ext_model a = *fin;
         for (int j = k; j < fin->nsteps; j++) cand_off(&fin->step[j], &a.p);
         a.nsteps = k;
-        b.step[k - 1] = fin->step[k - 1];
-        b.nsteps = k;
-        cand_start(&b.step[k - 1], &b.p);
-        dz_progress_fit(r->x->pg, "refit", cand_name(&fin->step[k - 1]));
-        tb_status st;
-        dz_nuis *start = nu_save(&a.p, n, &st), *fit_a = NULL;
+        nu_restore(&a.p, start, n);
         if (st == TB_OK) st = fit_model(r, &a, r->x->train, r->x->ntrain, iters);
-        if (st == TB_OK) fit_a = nu_save(&a.p, n, &st);
-        nu_restore(&b.p, start, n);
-        if (st == TB_OK) st = fit_model(r, &b, r->x->train, r->x->ntrain, iters);
-        if (st == TB_OK && a.fr.rss < b.fr.rss) {
-            nu_restore(&a.p, fit_a, n);
-            r->m[k] = a;
-        } else if (st == TB_OK) {
-            r->m[k] = b;
+        if (st == TB_OK && a.fr.rss < best.fr.rss) r->m[k] = a;
+        else if (st == TB_OK) {
+            nu_restore(&best.p, best_nu, n);
+            r->m[k] = best;
         }
         free(start);
-        free(fit_a);
+        for (int i = 0; i < nf; i++) free(fit_nu[i]);
         if (st == TB_OK) st = heldout_error(r, &r->m[k]);
-        if (st) return st;
+        if (st) break;
         ext_model *m = &r->m[k];
         m->p_value = dz_nested_p(r->m[k - 1].fr.rss, m->fr.rss, (double)m->fr.nobs, m->fr.n_eff, cand_np(&m->step[k - 1]),
                                  model_np(r, m), r->x->ntrain, NULL);
     }
-    fin = &r->m[r->nsteps];
-    r->m[r->nsteps].p_value = dz_nested_p(r->m[r->nsteps - 1].fr.rss, fin->fr.rss, (double)fin->fr.nobs, fin->fr.n_eff,
-                                          cand_np(&fin->step[fin->nsteps - 1]), model_np(r, fin), r->x->ntrain, NULL);
+    if (st == TB_OK && moved) { // its parameters in the new order
+        dz_progress_fit(r->x->pg, "refit", "the final model");
+        st = fit_model(r, fin, r->x->train, r->x->ntrain, iters);
+        if (st == TB_OK) st = heldout_error(r, fin);
+    }
+    if (st) return st;
+    fin->p_value = dz_nested_p(r->m[r->nsteps - 1].fr.rss, fin->fr.rss, (double)fin->fr.nobs, fin->fr.n_eff,
+                               cand_np(&fin->step[fin->nsteps - 1]), model_np(r, fin), r->x->ntrain, NULL);
     return TB_OK;
 }
 

@@ -633,7 +633,7 @@ static void say_unconfirmed(const tb_discovery *d, char *s, size_t cap)
             (best == 0 || ca->aicc < d->cand[best].aicc))
             best = e;
     }
-    append(s, cap, " No candidate effect gives a significant and held-out improvement.");
+    append(s, cap, " No listed effect gives a significant and held-out improvement.");
     if (best)
         append(s, cap, " The best candidate, %s (%s), is significant on the training trials (p %.2g) but cuts the held-out error by only "
                "%.1f %%: the held-out trials do not confirm it, and a campaign that reveals it needs longer trials or "
@@ -652,6 +652,10 @@ static void say_answer(const resid_run *r, char *s, size_t cap)
                tb_effect_name(d->effect), tb_fmt_value(pct, sizeof pct, d->cand[d->effect].reduction_pct, 2, "%"));
     else
         say_unconfirmed(d, s, cap);
+    // A library term leads (`effect` names listed effects only): say it.
+    if (!d->effect && d->n_steps > 0 && d->steps[0].kind == TB_STEP_TERM)
+        append(s, cap, " It is best explained by a library term (%s: %s), which cuts the held-out error by %s.",
+               d->steps[0].equation, d->steps[0].term, tb_fmt_value(pct, sizeof pct, d->steps[0].reduction_pct, 2, "%"));
     for (int k = 1; k < d->n_steps; k++) {
         const tb_ext_step *st = &d->steps[k];
         bool term = st->kind == TB_STEP_TERM;
