@@ -545,8 +545,13 @@ int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double
 
 typedef struct nuis_store {
     int n;                  // trials
-    dz_nuis *nu, *se;       // TB_EFFECT_COUNT + 1 blocks of n (the last one is scratch)
+    dz_nuis *nu, *se;       // NU_BLOCKS blocks of n (see nu_block)
 } nuis_store;
+
+// Blocks of the store: one per candidate (0 the base model), a scratch one
+// (TB_EFFECT_COUNT), and the extended model's (NU_EXTENDED), which must not
+// share the base model's when no listed effect leads the extension.
+enum { NU_EXTENDED = TB_EFFECT_COUNT + 1, NU_BLOCKS };
 
 static dz_nuis *nu_block(const nuis_store *s, int e) { return s->nu ? s->nu + (size_t)e * (size_t)s->n : NULL; }
 static dz_nuis *se_block(const nuis_store *s, int e) { return s->se ? s->se + (size_t)e * (size_t)s->n : NULL; }
@@ -571,7 +576,7 @@ static tb_status nu_init(nuis_store *s, const dz_campaign *c)
     unsigned any = 0;
     for (int i = 0; i < c->n; i++) any |= c->tr[i].fit_nu;
     if (!any) return TB_OK;
-    size_t nb = (size_t)(TB_EFFECT_COUNT + 1) * (size_t)c->n;
+    size_t nb = (size_t)(NU_BLOCKS) * (size_t)c->n;
     s->nu = calloc(nb, sizeof *s->nu);
     s->se = calloc(nb, sizeof *s->se);
     if (!s->nu || !s->se) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
@@ -1279,7 +1284,8 @@ static tb_status extend_model(discovery_run *r)
 {
     dz_ext_ctx x = {.c = &r->c, .man = r->man, .o = &r->o, .train = r->train, .test = r->test, .ntrain = r->ntrain,
                     .ntest = r->ntest, .by_pattern = r->mode == TB_HOLDOUT_PATTERN, .nb = r->nb, .nfit = r->nfit,
-                    .fitted = r->fitted, .pg = &r->pg};
+                    .fitted = r->fitted, .pg = &r->pg, .final_nu = nu_block(&r->nus, NU_EXTENDED),
+                    .final_nu_se = se_block(&r->nus, NU_EXTENDED)};
     tb_subset_answer *all = &r->out->leading_by_subset[r->out->n_subsets++];
     memset(all, 0, sizeof *all);
     snprintf(all->subset, sizeof all->subset, "all");

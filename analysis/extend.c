@@ -838,8 +838,16 @@ static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, dz_params *fi
     const size_t n = (size_t)x->c->n;
     nu_restore(&x->fitted[0], keep, n);
     if (r->nsteps == 0 || !final->nu || dz_count_nuis(x->c, x->train, x->ntrain, final) == 0) return TB_OK;
-    // From the base model's nuisances: a close start, where the moved ones
-    // can sit in another valley of a periodic phase.
+    // Its own nuisances (without a leading listed effect the extension shared
+    // the base model's, and refitting them in place overwrote the base
+    // model's: on the real trials its residual over every trial read 32.5 mm
+    // instead of 3.4), from the base model's: a close start, where the moved
+    // ones can sit in another valley of a periodic phase.
+    if (x->final_nu && x->final_nu_se) {
+        final->nu = x->final_nu;
+        final->nu_se = x->final_nu_se;
+        if (x->fitted[0].nu_se) memcpy(final->nu_se, x->fitted[0].nu_se, n * sizeof *keep);
+    }
     if (final->nu != x->fitted[0].nu) memcpy(final->nu, keep, n * sizeof *keep);
     dz_fit_result fr;
     tb_status st = dz_fit(x->c, x->train, x->ntrain, final, 0, NULL, x->o->max_iter, &fr);

@@ -27,6 +27,7 @@ typedef struct dz_ext_ctx {
     int nfit;                  // candidates fitted at the leading step (its Bonferroni count)
     const dz_params *fitted;   // [TB_EFFECT_COUNT]: fitted[0] the base model, fitted[e] base + e
     dz_progress *pg;
+    dz_nuis *final_nu, *final_nu_se; // c->n each: the extended model's own nuisances (NULL: none fitted)
 } dz_ext_ctx;
 
 // Builds out->steps (from out->effect and out->cand[], which tb_discover has

@@ -69,6 +69,18 @@ static int test_slow_realrobot_tanlab_no_flags(void)
                     "issue target 12 mm (%s by %.1f mm)\n", 1e3 * before, 1e3 * after, 1e3 * edmd,
             after <= 0.012 ? "met" : "missed", 1e3 * fabs(after - 0.012));
     int ok = id && fitted && isfinite(edmd) && after < edmd && after <= 0.012 && after <= before + 1e-12;
+    // The base model's error over every trial, in the summary, is its own:
+    // between its training fit's and about its held-out error (it read
+    // 32.5 mm when the extension, led by a library term, had refitted the
+    // base model's nuisances in place for the extended model).
+    const char *lv = strstr(json, " leaves ");
+    double all_mm = NAN;
+    char unit[8] = "";
+    if (lv && sscanf(lv + 8, "%lf %*s %*f %7s", &all_mm, unit) == 2 && strcmp(unit, "mm") != 0) all_mm = NAN;
+    double train_mm = 1e3 * rr_in(json, "base_model", "rms_m");
+    fprintf(stderr, "  base model over every trial %.2f mm (training fit %.2f mm, held-out %.2f mm)\n", all_mm, train_mm,
+            1e3 * before);
+    ok = ok && all_mm >= 0.9 * train_mm && all_mm <= 1.5 * fmax(train_mm, 1e3 * before);
     free(json);
     CHECK(ok);
     return 0;
