@@ -831,7 +831,7 @@ static tb_status write_steps(ext_run *r)
 // back as they were (`keep`), and the final model's are refitted from them
 // with the model held fixed, on the training trials and then the held-out
 // ones, so that the residuals and nuisances reported for both are their own.
-static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, dz_params *final)
+static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, const dz_nuis *pre, dz_params *final)
 {
     const dz_ext_ctx *x = r->x;
     if (!keep) return TB_OK;
@@ -841,16 +841,28 @@ static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, dz_params *fi
     // Its own nuisances (without a leading listed effect the extension shared
     // the base model's, and refitting them in place overwrote the base
     // model's: on the real trials its residual over every trial read 32.5 mm
-    // instead of 3.4), from the base model's: a close start, where the moved
-    // ones can sit in another valley of a periodic phase.
+    // instead of 3.4), refitted from two starts, the better kept: the base
+    // model's (a close start, where the ones the folds moved can sit in
+    // another valley of a periodic phase: 18.8 mm where the base had 6.0 on
+    // one real trial), and those of the extension before the folds (from the
+    // base model's alone, the extended model left 4.5 mm per coordinate on
+    // the real training trials where the base model leaves 3.4).
     if (x->final_nu && x->final_nu_se) {
         final->nu = x->final_nu;
         final->nu_se = x->final_nu_se;
         if (x->fitted[0].nu_se) memcpy(final->nu_se, x->fitted[0].nu_se, n * sizeof *keep);
     }
-    if (final->nu != x->fitted[0].nu) memcpy(final->nu, keep, n * sizeof *keep);
-    dz_fit_result fr;
-    tb_status st = dz_fit(x->c, x->train, x->ntrain, final, 0, NULL, x->o->max_iter, &fr);
+    if (final->nu == x->fitted[0].nu) pre = NULL; // (no array of its own: the base model's start only)
+    dz_fit_result fa, fb;
+    memcpy(final->nu, keep, n * sizeof *keep);
+    tb_status st = dz_fit(x->c, x->train, x->ntrain, final, 0, NULL, x->o->max_iter, &fa);
+    dz_nuis *a = st == TB_OK && pre ? nu_save(final, n, &st) : NULL;
+    if (st == TB_OK && pre) {
+        memcpy(final->nu, pre, n * sizeof *pre);
+        st = dz_fit(x->c, x->train, x->ntrain, final, 0, NULL, x->o->max_iter, &fb);
+        if (st == TB_OK && fa.rss < fb.rss) nu_restore(final, a, n);
+    }
+    free(a);
     double ss;
     size_t ns;
     if (st == TB_OK && x->ntest) st = dz_heldout_ss(x->c, x->test, x->ntest, final, &ss, &ns);
@@ -876,12 +888,14 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     if (st == TB_OK) st = forward_steps(r);
     if (st == TB_OK) st = backward_check(r);
     if (st == TB_OK) st = write_steps(r);
+    dz_nuis *pre = st == TB_OK ? nu_save(&r->m[r->nsteps].p, (size_t)x->c->n, &st) : NULL; // before the folds move them
     if (x->o->verbose) fprintf(stderr, "discover: %d steps (%ld simulations)\n", r->nsteps, x->c->nsim);
     if (st == TB_OK && x->o->stability) st = resample_stability(r, fold_answers);
     if (x->o->verbose) fprintf(stderr, "discover: stability over %d folds (%ld simulations)\n", out->n_resamples, x->c->nsim);
     if (st == TB_OK) *final = r->m[r->nsteps].p;
-    if (st == TB_OK) st = settle_nuisances(r, keep, final);
+    if (st == TB_OK) st = settle_nuisances(r, keep, pre, final);
     free(keep);
+    free(pre);
     free(r->idx_a);
     free(r->idx_b);
     free(r);

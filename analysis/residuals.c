@@ -667,12 +667,12 @@ static void say_answer(const resid_run *r, char *s, size_t cap)
         append(s, cap, " Which cause leads is not stable: subsets of the trials name different ones (leading_by_subset).");
     // The best model's training error, per coordinate as the noise.
     double best_rms = r->n_best_train ? sqrt(r->ss_best_train / (2.0 * (double)r->n_best_train)) : NAN;
-    if (d->effect && best_rms > 2 * d->noise_m) {
+    if ((d->effect || d->n_steps > 0) && best_rms > 2 * d->noise_m) {
         char a[64], b[64];
         tb_fmt_length(a, sizeof a, best_rms, rms_se(best_rms, 2.0 * (double)r->n_best_train));
         tb_fmt_length(b, sizeof b, d->noise_m, rms_se(d->noise_m, 2.0 * (double)r->n_all));
         append(s, cap, " Even so it leaves %s RMS on the training trials against %s of noise: part of the "
-               "disagreement is not explained by %s.", a, b, d->n_steps > 1 ? "the extended model" : "any single candidate");
+               "disagreement is not explained by %s.", a, b, d->n_steps > 1 ? "the extended model" : d->effect ? "any single candidate" : "the library term");
     }
 }
 
