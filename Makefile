@@ -58,6 +58,13 @@ SUN_CPPFLAGS =
 CORE_LIBS  = $(SUN_LIBS) $(GSL_LIBS) -lm
 VIDEO_LIBS = $(CV_LIBS) $(AV_LIBS) -lstdc++ -lpthread
 LIBS       = $(CORE_LIBS) -lpthread
+# The tests and the bench link OpenCV too, whose LAPACK brings the system's
+# libblas, which exports CBLAS: loaded first, it took GSL's BLAS calls (the
+# binding follows the load order), so the discovery fits in those programs
+# rounded differently from the CLI's, which uses libgslcblas; on the real
+# Tan-lab trials the bench's answer moved (held-out 9.1 mm where the CLI
+# gives 4.6). GSL's own CBLAS ahead of the video libraries keeps them alike.
+GSL_FIRST  = -Wl,--push-state,--no-as-needed $(GSL_LIBS) -Wl,--pop-state
 
 # -fPIC: the loadable video library holds a copy of the core objects it uses.
 CPPFLAGS = -Iinclude -Isrc -Ivideo-tools -Ianalysis $(SUN_CPPFLAGS) -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
@@ -141,7 +148,7 @@ $(BUILD)/tests_main.o: $(BUILD)/tests_main.c
 
 # The runner links both libraries; batch in it loads the video library as the binary does.
 $(TESTBIN): $(BUILD)/tests_main.o $(VLIB) $(LIB) $(BIN) $(VPLUGIN) $(PCS)
-	$(CC) $(LDFLAGS) -o $@ $(BUILD)/tests_main.o $(VLIB) $(LIB) $(VIDEO_LIBS) $(LIBS)
+	$(CC) $(LDFLAGS) -o $@ $(BUILD)/tests_main.o $(VLIB) $(LIB) $(GSL_FIRST) $(VIDEO_LIBS) $(LIBS)
 
 # The benchmark is one translation unit too: every tests/bench_*.c defines
 # `void bench_xxx(void)` functions, run in file order.
@@ -163,7 +170,7 @@ $(BUILD)/obj/video-tools/cv_bridge_videoio.o: video-tools/cv_bridge.cpp
 	$(CXX) $(CPPFLAGS) -DTB_CV_VIDEOIO $(CXXFLAGS) -c $< -o $@
 $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 	$(CC) $(CPPFLAGS) -Itests $(CFLAGS) -Wno-missing-prototypes $(LDFLAGS) -o $@ $(BUILD)/bench_main.c \
-	  $(BENCH_VIDEO_OBJ) $(LIB) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
+	  $(BENCH_VIDEO_OBJ) $(LIB) $(GSL_FIRST) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
 
 # The real-robot discoveries (36 trials with the tail depth fitted, about 6 min;
 # 72 trials with no flags, about 9 min of CPU): too long for `make test`.
