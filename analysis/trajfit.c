@@ -5,7 +5,9 @@
 // c the pool-frame track is P0 + R(theta) w(tau) + c tau, where tau = scale t
 // is true time since t_start. The pose (P0, theta) is eliminated in closed
 // form (2-D Procrustes), so the fit is over the model parameters only
-// (variable projection); the Jacobian is by forward differences over whole
+// (variable projection). The Jacobian comes from CVODES forward
+// sensitivities, one solve per trial (jacobian_sens), or, for the base
+// model's fits and with --jacobian fd, from forward differences over whole
 // simulations, with steps far above the integrator's error.
 #include "trajfit.h"
 
@@ -153,7 +155,7 @@ static void run_one_sens(dz_campaign *c, dz_job *j, work *w)
     double y0[TB_NSTATE_MAX], *yS0 = calloc((size_t)nc * TB_NSTATE_MAX, sizeof *yS0);
     double *dts = calloc((size_t)nc * 3, sizeof *dts), *dcx = dts ? dts + nc : NULL, *dcy = dts ? dts + 2 * nc : NULL;
     double *dys = malloc(n * (size_t)nc * TB_NSTATE_MAX * sizeof *dys);
-    double *buf = malloc(n * 8 * sizeof *buf); // X+, Y+, X-, Y-, ts+, ts-, res+ (2n)... reused per column
+    double *buf = malloc(n * 8 * sizeof *buf); // X+, Y+, X-, Y-, ts+, ts-, dX/dt, dY/dt (n each), reused per column
     double *rp = malloc(4 * n * sizeof *rp), *rm = rp ? rp + 2 * n : NULL;
     tb_integrator *it = NULL;
     tb_status st = mp && par && yS0 && dts && dys && buf && rp ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory for a Jacobian");

@@ -158,8 +158,9 @@ typedef struct dz_fit_result {
 
 // Fits the parameters `d` (np of them, may be 0 when nuisances are fitted)
 // on the trials `idx` (nidx), starting from and updating *p; with p->nu set,
-// also each trial's nuisances in fit_nu (block-sparse Jacobian: one extra
-// simulation per trial and nuisance kind). SEs use
+// also each trial's nuisances in fit_nu (block-sparse Jacobian: by
+// sensitivities one solve per trial, by forward differences one extra
+// simulation per trial and nuisance kind; c->jac_fd chooses). SEs use
 // s^2 = RSS/(nobs - np - n_nuis - 3 nidx) inflated by nobs / n_eff.
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
            dz_fit_result *r);
