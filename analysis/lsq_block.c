@@ -233,37 +233,36 @@ static int factor_arrow(block_state *s)
     return np > 0 ? chol(s->S, np, np) : 0;
 }
 
-static int block_presolve(const double mu, const void *vtrust_state, void *vstate)
+// M = J^T J + mu D^T D (each factorisation overwrites M in place).
+static void damped(block_state *s, const gsl_multifit_nlinear_trust_state *ts, double mu)
 {
-    const gsl_multifit_nlinear_trust_state *ts = vtrust_state;
-    block_state *s = vstate;
     const size_t p = s->p;
     memcpy(s->M, s->jtj, p * p * sizeof *s->M);
     for (size_t i = 0; i < p; i++) {
         double d = gsl_vector_get(ts->diag, i);
         s->M[i * p + i] += mu * d * d;
     }
+}
+
+static int block_presolve(const double mu, const void *vtrust_state, void *vstate)
+{
+    const gsl_multifit_nlinear_trust_state *ts = vtrust_state;
+    block_state *s = vstate;
+    const size_t p = s->p;
+    damped(s, ts, mu);
     if (s->arrow && factor_arrow(s) == 0) {
         s->path = PATH_ARROW;
         return GSL_SUCCESS;
     }
     // Densely: the arrow did not hold, or a block is numerically singular.
-    memcpy(s->M, s->jtj, p * p * sizeof *s->M);
-    for (size_t i = 0; i < p; i++) {
-        double d = gsl_vector_get(ts->diag, i);
-        s->M[i * p + i] += mu * d * d;
-    }
+    damped(s, ts, mu);
     if (chol(s->M, (int)p, (int)p) == 0) {
         s->path = PATH_DENSE;
         return GSL_SUCCESS;
     }
     // Not positive definite in floating point (mu = 0 on a rank-deficient
     // Jacobian): the modified Cholesky factorisation, as GSL's mcholesky solver.
-    memcpy(s->M, s->jtj, p * p * sizeof *s->M);
-    for (size_t i = 0; i < p; i++) {
-        double d = gsl_vector_get(ts->diag, i);
-        s->M[i * p + i] += mu * d * d;
-    }
+    damped(s, ts, mu);
     s->path = PATH_MODIFIED;
     return gsl_linalg_mcholesky_decomp(&s->Mv.matrix, s->perm, s->Ediag);
 }
