@@ -509,6 +509,14 @@ static void eval_range(fitctx *f, int s0, int s1)
     dz_run_jobs(f->c, f->jobs, nj);
 }
 
+// The fit's coordinates x of p: its free parameters and fitted nuisances, scaled.
+static void start_x(const fitctx *f, const dz_params *p, gsl_vector *x)
+{
+    for (int i = 0; i < f->np; i++) gsl_vector_set(x, (size_t)i, *(const double *)((const char *)p + f->d[i].off) / f->d[i].scale);
+    for (int m = 0; m < f->nnu; m++)
+        gsl_vector_set(x, (size_t)(f->np + m), p->nu[f->nu_trial[m]].v[f->nu_kind[m]] / NU_SCALE[f->nu_kind[m]]);
+}
+
 static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
 {
     for (int i = 0; i < f->np + f->nnu; i++) xx[i] = gsl_vector_get(x, (size_t)i);
@@ -591,6 +599,19 @@ static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
     return GSL_SUCCESS;
 }
 
+// Parameter set s at the point with column group g stepped by dx: global
+// parameter g (g < np), else every trial's nuisance of kind g - np at once
+// (each trial's residuals give its own column).
+static void step_group(fitctx *f, int g, double dx, int s)
+{
+    memcpy(f->xp, f->xx, (size_t)(f->np + f->nnu) * sizeof(double));
+    if (g < f->np) f->xp[g] += dx;
+    else
+        for (int i = 0; i < f->nnu; i++)
+            if (f->nu_kind[i] == g - f->np) f->xp[f->np + i] += dx;
+    set_params(f, f->xp, s);
+}
+
 #define SENS_H 1e-6 // the step, in the fit's scaled coordinates, of the models' central differences
 
 // Parameter sets of the sensitivity Jacobian: 0 the point; 1 + i the plus
@@ -604,7 +625,7 @@ static int sens_set(const fitctx *f, int group, int minus) { return 1 + group + 
 // cannot be had: the caller then takes forward differences.
 static int jacobian_sens(fitctx *f, gsl_matrix *J)
 {
-    const int nx = f->np + f->nnu, ng = f->np + DZ_NNU;
+    const int ng = f->np + DZ_NNU;
     if (!f->sjac) {
         f->sjac = malloc(f->ntot * (size_t)ng * sizeof *f->sjac);
         f->colp = malloc(2 * (size_t)f->nidx * (size_t)ng * sizeof *f->colp);
@@ -614,15 +635,8 @@ static int jacobian_sens(fitctx *f, gsl_matrix *J)
     set_params(f, f->xx, 0);
     for (int g = 0; g < ng; g++) {
         if (g >= f->np && !(f->kinds & 1u << (g - f->np))) continue;
-        for (int side = 0; side < 2; side++) {
-            memcpy(f->xp, f->xx, (size_t)nx * sizeof(double));
-            const double dx = side ? -SENS_H : SENS_H;
-            if (g < f->np) f->xp[g] += dx;
-            else
-                for (int i = 0; i < f->nnu; i++)
-                    if (f->nu_kind[i] == g - f->np) f->xp[f->np + i] += dx;
-            set_params(f, f->xp, sens_set(f, g, side));
-        }
+        step_group(f, g, SENS_H, sens_set(f, g, 0));
+        step_group(f, g, -SENS_H, sens_set(f, g, 1));
     }
     size_t off = 0, joff = 0;
     int m = 0;
@@ -681,18 +695,8 @@ static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
     }
     bool same = f->have_last && memcmp(f->xx, f->xlast, (size_t)nx * sizeof(double)) == 0;
     set_params(f, f->xx, 0);
-    for (int j = 0; j < f->np; j++) {
-        memcpy(f->xp, f->xx, (size_t)nx * sizeof(double));
-        f->xp[j] += f->step;
-        set_params(f, f->xp, 1 + j);
-    }
-    for (int q = 0; q < DZ_NNU; q++) {
-        if (!(f->kinds & 1u << q)) continue;
-        memcpy(f->xp, f->xx, (size_t)nx * sizeof(double));
-        for (int i = 0; i < f->nnu; i++)
-            if (f->nu_kind[i] == q) f->xp[f->np + i] += f->step;
-        set_params(f, f->xp, 1 + f->np + q);
-    }
+    for (int g = 0; g < f->np + DZ_NNU; g++)
+        if (g < f->np || f->kinds & 1u << (g - f->np)) step_group(f, g, f->step, 1 + g);
     // Set 0 (the point) is kept when it is the last f call. Unused nuisance
     // sets run nothing new (their copies equal set 0 and are skipped below).
     // One batch for every column, so that the threads wait once per Jacobian.
@@ -951,9 +955,7 @@ static int fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int 
     if (st) goto done;
     r->n_nuis = f.nnu;
     r->n_prior = f.nprior;
-    for (int i = 0; i < np; i++) gsl_vector_set(x0, (size_t)i, *slot(p, &d[i]) / d[i].scale);
-    for (int m = 0; m < f.nnu; m++)
-        gsl_vector_set(x0, (size_t)(np + m), p->nu[f.nu_trial[m]].v[f.nu_kind[m]] / NU_SCALE[f.nu_kind[m]]);
+    start_x(&f, p, x0);
     gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot + (size_t)f.nprior, .p = nx, .params = &f};
     gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
     prm.trs = gsl_multifit_nlinear_trs_lm;
@@ -995,9 +997,7 @@ tb_status dz_fit_jacobian(dz_campaign *c, const int *idx, int nidx, const dz_par
     if (st == TB_OK && x) *J = gsl_matrix_alloc(f.ntot + (size_t)f.nprior, nx);
     if (st == TB_OK && (!x || !*J)) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a Jacobian");
     if (st == TB_OK) {
-        for (int i = 0; i < np; i++) gsl_vector_set(x, (size_t)i, *slot(&f.base, &d[i]) / d[i].scale);
-        for (int m = 0; m < f.nnu; m++)
-            gsl_vector_set(x, (size_t)(np + m), p->nu[f.nu_trial[m]].v[f.nu_kind[m]] / NU_SCALE[f.nu_kind[m]]);
+        start_x(&f, p, x);
         const bool fd0 = c->jac_fd;
         c->jac_fd = fd_step != 0;
         get_x(&f, x, f.xx);
