@@ -3,6 +3,7 @@
 // full discovery (base fit, seven candidates, held-out scoring, residual
 // analysis) on 2 threads. Printed, never asserted.
 #include <math.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <sys/resource.h>
@@ -35,48 +36,73 @@ static double bench_discover_load(void)
     return getloadavg(l, 1) == 1 ? l[0] : NAN;
 }
 
+// One discovery, timed: wall and CPU seconds and the load after it.
+static tb_status bench_discover_timed(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *d, double *wall,
+                                      double *cpu, double *load)
+{
+    double t0 = bench_discover_now(), c0 = bench_discover_cpu();
+    tb_status st = tb_discover(man, o, d);
+    *wall = bench_discover_now() - t0;
+    *cpu = bench_discover_cpu() - c0;
+    *load = bench_discover_load();
+    return st;
+}
+
+static void bench_discover_rmdir(const char *what, const char *dir)
+{
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    if (system(cmd) != 0) printf("%s: could not remove %s\n", what, dir);
+}
+
+// A synthetic campaign written into a new temporary folder `dir` (a
+// mkdtemp template) and read back; false (said, folder removed) on failure.
+static bool bench_discover_campaign(const char *what, char *dir, const tb_synth_opts *so, tb_manifest *man)
+{
+    if (!mkdtemp(dir)) {
+        printf("%s: cannot create a temporary folder\n", what);
+        return false;
+    }
+    char path[256];
+    tb_status st = tb_synth_campaign(dir, so, NULL);
+    snprintf(path, sizeof path, "%s/manifest.csv", dir);
+    if (st == TB_OK) st = tb_manifest_read(path, man);
+    if (st) {
+        printf("%s: %s\n", what, tb_last_error());
+        bench_discover_rmdir(what, dir);
+        return false;
+    }
+    return true;
+}
+
 void bench_discover(void)
 {
     char dir[] = "/tmp/tailbeat-bench-discover.XXXXXX";
-    if (!mkdtemp(dir)) {
-        printf("discovery bench: cannot create a temporary folder\n");
-        return;
-    }
     tb_synth_opts so = tb_synth_opts_default();
     so.effect = TB_EFFECT_CURRENT;
     so.seed = 7;
     so.npatterns = 10;
     so.reps = 3;
     so.duration_s = 20;
-    char path[256];
     tb_manifest man;
-    tb_discovery d;
-    tb_status st = tb_synth_campaign(dir, &so, NULL);
-    snprintf(path, sizeof path, "%s/manifest.csv", dir);
-    if (st == TB_OK) st = tb_manifest_read(path, &man);
-    if (st) {
-        printf("discovery bench: %s\n", tb_last_error());
-        return;
-    }
+    if (!bench_discover_campaign("discovery bench", dir, &so, &man)) return;
     for (int fd = 0; fd < 2; fd++) { // the Jacobians by sensitivities (the default), then forward differences
         tb_discover_opts o = tb_discover_opts_default();
         o.threads = 2;
         o.jacobian_fd = fd;
-        double t0 = bench_discover_now(), c0 = bench_discover_cpu();
-        st = tb_discover(&man, &o, &d);
-        double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
+        tb_discovery d;
+        double wall, cpu, load;
+        tb_status st = bench_discover_timed(&man, &o, &d, &wall, &cpu, &load);
         if (st) printf("discovery bench: %s\n", tb_last_error());
         else
             printf("discovery, 30 trials x 20 s, Jacobians by %s (%zu residuals, %ld simulations, 2 threads): %.1f s wall, "
                    "%.1f s CPU, load %.1f (target < 60 s); named %s, held-out %.2f -> %.2f mm\n",
-                   fd ? "forward differences" : "sensitivities", d.n_obs, d.simulations, t1 - t0, c1 - c0, load,
+                   fd ? "forward differences" : "sensitivities", d.n_obs, d.simulations, wall, cpu, load,
                    tb_effect_name(d.effect), 1e3 * d.cand[0].heldout_rms_m, 1e3 * d.cand[d.effect].heldout_rms_m);
         if (st == TB_OK) tb_discovery_free(&d);
     }
     tb_manifest_free(&man);
-    char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-    if (system(cmd) != 0) printf("discovery bench: could not remove %s\n", dir);
+    bench_discover_rmdir("discovery bench", dir);
 }
 
 // make bench, discovery in the real-data regime (issue 13): 20 real-shaped
@@ -85,10 +111,6 @@ void bench_discover(void)
 void bench_discover_regime(void)
 {
     char dir[] = "/tmp/tailbeat-bench-regime.XXXXXX";
-    if (!mkdtemp(dir)) {
-        printf("real-shaped discovery bench: cannot create a temporary folder\n");
-        return;
-    }
     tb_synth_opts so = tb_synth_opts_default();
     so.effect = TB_EFFECT_CURRENT;
     so.seed = 8;
@@ -98,37 +120,27 @@ void bench_discover_regime(void)
     so.window_t0_max_s = 9;
     so.window_len_s = 5;
     so.no_phase = true;
-    char path[256];
     tb_manifest man;
-    tb_discovery d;
-    tb_status st = tb_synth_campaign(dir, &so, NULL);
-    snprintf(path, sizeof path, "%s/manifest.csv", dir);
-    if (st == TB_OK) st = tb_manifest_read(path, &man);
-    if (st) {
-        printf("real-shaped discovery bench: %s\n", tb_last_error());
-        return;
-    }
+    if (!bench_discover_campaign("real-shaped discovery bench", dir, &so, &man)) return;
     for (int fd = 0; fd < 2; fd++) { // the Jacobians by sensitivities (the default), then forward differences
         tb_discover_opts o = tb_discover_opts_default();
         o.threads = 2;
         o.jacobian_fd = fd;
-        double t0 = bench_discover_now(), c0 = bench_discover_cpu();
-        st = tb_discover(&man, &o, &d);
-        double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
+        tb_discovery d;
+        double wall, cpu, load;
+        tb_status st = bench_discover_timed(&man, &o, &d, &wall, &cpu, &load);
         if (st) printf("real-shaped discovery bench: %s\n", tb_last_error());
         else
             printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted, whole extension with "
                    "the open library, Jacobians by %s (%d nuisances, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
                    "load %.1f (target < 60 s); named %s, %d steps, held-out %.2f -> %.2f mm\n",
-                   fd ? "forward differences" : "sensitivities", d.n_nuisances, d.simulations, t1 - t0, c1 - c0, load,
+                   fd ? "forward differences" : "sensitivities", d.n_nuisances, d.simulations, wall, cpu, load,
                    tb_effect_name(d.effect), d.n_steps, 1e3 * d.cand[0].heldout_rms_m,
                    1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m));
         if (st == TB_OK) tb_discovery_free(&d);
     }
     tb_manifest_free(&man);
-    char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-    if (system(cmd) != 0) printf("real-shaped discovery bench: could not remove %s\n", dir);
+    bench_discover_rmdir("real-shaped discovery bench", dir);
 }
 
 // The 72 real Tan-lab trials as a user runs them (`tailbeat import tanlab`,
@@ -154,25 +166,23 @@ void bench_discover_real_tanlab(void)
     if (st == TB_OK) st = tb_manifest_read(path, &man);
     if (st) {
         printf("discovery bench (real): %s\n", tb_last_error());
+        bench_discover_rmdir("discovery bench (real)", dir);
         return;
     }
     tb_discover_opts o = tb_discover_opts_default();
     o.threads = 2;
     o.unknown_robot = man.robot_unknown;
-    double t0 = bench_discover_now(), c0 = bench_discover_cpu();
-    st = tb_discover(&man, &o, &d);
-    double t1 = bench_discover_now(), c1 = bench_discover_cpu(), load = bench_discover_load();
+    double wall, cpu, load;
+    st = bench_discover_timed(&man, &o, &d, &wall, &cpu, &load);
     if (st) printf("discovery bench (real): %s\n", tb_last_error());
     else
         printf("discovery, %d real Tan-lab trials (unknown robot, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
                "load %.1f (target < 120 s); named %s, %d steps, held-out %.2f -> %.2f mm, EDMD yardstick %.2f mm\n",
-               d.n_trials, d.simulations, t1 - t0, c1 - c0, load, tb_effect_name(d.effect), d.n_steps,
+               d.n_trials, d.simulations, wall, cpu, load, tb_effect_name(d.effect), d.n_steps,
                1e3 * d.cand[0].heldout_rms_m,
                1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m),
                1e3 * d.yardstick.heldout_rms_m);
     if (st == TB_OK) tb_discovery_free(&d);
     tb_manifest_free(&man);
-    char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-    if (system(cmd) != 0) printf("discovery bench (real): could not remove %s\n", dir);
+    bench_discover_rmdir("discovery bench (real)", dir);
 }
