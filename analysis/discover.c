@@ -1029,16 +1029,10 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
 }
 
 // Whether parameter i of candidate e is confounded with the other fitted
-// parameters: variance inflation above vif_max, unless the fit still puts it
-// more than 5 SE from "off" (the data then determine it, in combination with
-// the others, and its SE says how well: a servo lag of 0.09 +- 0.012 s with a
-// variance inflation of 1100 is determined); always above 100 vif_max,
-// where the linearised SE itself is not to be trusted.
+// parameters (dz_param_confounded).
 static bool confounded(const tb_candidate *ca, tb_effect_id e, int i, double vif_max)
 {
-    if (ca->vif[i] < vif_max) return false;
-    if (!(ca->vif[i] < 100 * vif_max) || !(ca->params_se[i] > 0)) return true;
-    return !(fabs(ca->params[i] - dz_effect_off_value(e, i)) > 5 * ca->params_se[i]);
+    return dz_param_confounded(ca->params[i], ca->params_se[i], ca->vif[i], dz_effect_off_value(e, i), vif_max);
 }
 
 // Copies a fit into candidate e and judges whether every parameter is
@@ -1295,8 +1289,14 @@ static tb_status extend_model(discovery_run *r)
     return st;
 }
 
-// The leading cause on each declared subset: the leading step alone, warm
-// from the full set's base coefficients.
+// The leading cause on each declared subset: the subset's own extension
+// (listed effects and library terms competing, the backward check; no
+// resampling), from the whole set's base model: its coefficients and, for a
+// robot of unknown mass, its identified mass ratios and tail length, where
+// the subset's own identification starts (and where it fixes what the
+// subset does not determine). From the paper's ratios instead (J3/m1 3.5
+// times smaller than the whole Tan-lab set's) each half started from another
+// robot.
 static void check_subsets(discovery_run *r)
 {
     tb_discovery *out = r->out;
@@ -1304,14 +1304,15 @@ static void check_subsets(discovery_run *r)
         tb_discover_opts so = r->o;
         snprintf(so.subset, sizeof so.subset, "%s", r->o.check_subset[k]);
         so.n_check_subsets = 0;
-        so.max_steps = 1;
-        so.stability = so.progress = so.verbose = false;
+        // The same extension and backward check as the whole set's: its
+        // leading cause is the first step kept (on the real Tan-lab trials
+        // the forward pass's first step was dropped later), so the first
+        // step alone would answer another question.
+        so.stability = so.progress = false; // (--verbose shows the subset's fits too)
         so.plot_dir[0] = '\0';
-        so.robot.cd = r->fitted[0].cd;
-        so.robot.kd_kgm2 = r->fitted[0].kd;
-        so.robot.cl_beta = r->fitted[0].cl;
-        so.robot.tail_depth_m = r->fitted[0].tail_d;
+        so.robot = dz_robot_with(&r->c.robot, &r->fitted[0]);
         dz_progress_fit(&r->pg, "subsets", so.subset);
+        if (so.verbose) fprintf(stderr, "discover: subset %s, from the whole set's base model:\n", so.subset);
         tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];
         memset(a, 0, sizeof *a);
         snprintf(a->subset, sizeof a->subset, "%s", so.subset);
@@ -1430,6 +1431,7 @@ static void json_verdicts(tb_json *j, const tb_discovery *d)
     tb_json_arr(j, "indistinguishable");
     for (int e = 1; e < TB_EFFECT_COUNT; e++)
         if (d->indist[e]) tb_json_str(j, NULL, tb_effect_name((tb_effect_id)e));
+    for (int k = 0; k < d->n_indist_terms; k++) tb_json_str(j, NULL, d->indist_terms[k]);
     tb_json_end(j, ']');
     tb_json_arr(j, "not_identifiable");
     for (int e = 1; e < TB_EFFECT_COUNT; e++)

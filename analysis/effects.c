@@ -3,6 +3,8 @@
 // values, a phrase for the summary, and the design each needs to be revealed.
 #include "effects.h"
 
+#include "tailbeat/terms.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -117,6 +119,19 @@ double dz_effect_off_value(tb_effect_id e, int i)
 void dz_effect_off(tb_effect_id e, dz_params *p)
 {
     for (int i = 0; i < tb_effect_nparams(e); i++) *field(p, &EFFECTS[e].pd[i]) = dz_effect_off_value(e, i);
+}
+
+bool dz_param_confounded(double value, double se, double vif, double off_value, double vif_max)
+{
+    if (vif < vif_max) return false;
+    if (!(vif < 100 * vif_max) || !(se > 0)) return true;
+    return !(fabs(value - off_value) > 5 * se);
+}
+
+bool dz_effect_is_term(tb_effect_id e, const tb_term *t)
+{
+    tb_term u;
+    return e == TB_EFFECT_LINEAR_DRAG && tb_term_parse("surge:u", &u) == TB_OK && tb_term_same(t, &u);
 }
 
 bool dz_effect_can_hold_last(tb_effect_id e) { return e == TB_EFFECT_AOA_DRAG || e == TB_EFFECT_TAIL_FLEX; }

@@ -37,6 +37,19 @@ void dz_effect_off(tb_effect_id e, dz_params *p);
 bool dz_effect_can_hold_last(tb_effect_id e);
 // Sets effect e's last parameter in *p to its "off" value.
 void dz_effect_hold_last(tb_effect_id e, dz_params *p);
+// Whether a fitted parameter (value +- se, variance inflation vif, "off" at
+// off_value) is confounded with the other fitted parameters: variance
+// inflation above vif_max, unless the fit still puts it more than 5 SE from
+// "off" (the data then determine it, in combination with the others, and
+// its SE says how well: a servo lag of 0.09 +- 0.012 s with a variance
+// inflation of 1100 is determined); always above 100 vif_max, where the
+// linearised SE itself is not to be trusted. The leading step's candidates
+// and every later step are judged by this one rule.
+bool dz_param_confounded(double value, double se, double vif, double off_value, double vif_max);
+// Whether library term t is the same force as listed effect e (linear_drag:
+// surge:u, the coefficient -b). Such a term is left out of the screening
+// while e is a candidate: the listed effect stands for it, with its name.
+bool dz_effect_is_term(tb_effect_id e, const tb_term *t);
 // Reads the base coefficients of p in the order of dz_base_pdesc.
 void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS]);
 

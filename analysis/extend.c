@@ -14,7 +14,6 @@
 
 #define EXT_TOP 2          // screened listed effects refitted jointly at each step
 #define EXT_TOP_TERMS 3    // screened library terms refitted jointly at each step
-#define EXT_NEAR_TIE 2.0   // AICc within which a listed effect beats a library term (it has a physical name)
 #define EXT_SCREEN_ITER 6  // iterations of a screening fit (the candidate's own parameters only)
 #define EXT_NEAR_MISS 10   // contenders in the resamples: p below this many thresholds and at least
                            // half the held-out gain required (others cannot win on less data)
@@ -51,6 +50,7 @@ typedef struct ext_run {
     ext_model cont[TB_MAX_STEPS][EXT_MAX_CONT]; // contenders at each step (cont[k][0] the winner)
     int ncont[TB_MAX_STEPS];
     double alpha_step[TB_MAX_STEPS]; // Bonferroni threshold of each step
+    ext_cand first;                  // the forward pass's first step (first.name "" when none)
     int *idx_a, *idx_b;              // scratch index lists (c->n)
     char why_stop[256];
 } ext_run;
@@ -380,15 +380,29 @@ static tb_status try_candidate(ext_run *r, const ext_model *m, const screened *s
     // were; the leave-one-pattern-out refits do not, so they always run.)
     e->heldout_rms_m = NAN;
     if ((x->by_pattern || e->p_value < EXT_NEAR_MISS * thr) && (st = heldout_error(r, e))) return st;
+    // Every new parameter determined, by the leading step's rule.
     bool determined = true;
-    for (int i = np1 - q; i < np1; i++) determined &= e->fr.vif[i] < x->o->vif_max;
+    for (int i = np1 - q; i < np1; i++) {
+        double off = k->kind == TB_STEP_EFFECT ? dz_effect_off_value(k->effect, i - (np1 - q)) : 0;
+        determined &= !dz_param_confounded(e->fr.value[i], e->fr.se[i], e->fr.vif[i], off, x->o->vif_max);
+    }
     double gain = 100 * (1 - e->heldout_rms_m / m->heldout_rms_m);
     *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined;
     if (x->o->verbose)
-        fprintf(stderr, "discover: %s + %-12s RMS %.3f mm, p %.3g, held-out gain %.1f %%%s (%d iterations, %ld simulations)\n",
-                stage, cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), e->p_value, gain,
+        fprintf(stderr, "discover: %s + %-12s RMS %.3f mm, p %.3g, held-out gain %.1f %%, VIF %.3g%s (%d iterations, %ld simulations)\n",
+                stage, cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), e->p_value, gain, e->fr.vif[np1 - 1],
                 *pass ? " (passes)" : "", e->fr.iterations, x->c->nsim);
     return TB_OK;
+}
+
+// Whether a library term is a listed effect that discovery fits (the
+// effect stands for it: from the term's fit, a hidden linear drag in
+// real-shaped trials was named surge:u, a term, instead of linear_drag).
+static bool listed_alias(const ext_run *r, const tb_term *t)
+{
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (r->out->cand[e].fitted && dz_effect_is_term((tb_effect_id)e, t)) return true;
+    return false;
 }
 
 // Library terms screened by the linearised fit about the current model
@@ -408,7 +422,7 @@ static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *
     if (st) return st;
     *nlib_out = nlib;
     for (int i = 0, got = 0; i < nlib && got < EXT_TOP_TERMS; i++) {
-        if (rank[i].in_model || !isfinite(rank[i].coef_lin)) continue;
+        if (rank[i].in_model || !isfinite(rank[i].coef_lin) || listed_alias(r, &rank[i].term)) continue;
         s[*n].k = term_cand(&rank[i]);
         s[*n].rss = rank[i].rss_lin;
         s[*n].p = m->p;
@@ -421,7 +435,7 @@ static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *
 
 // The passing fit with the best AICc (common effective sample size of the
 // lowest-RSS fit); a listed effect wins a near tie with a term. -1: none passes.
-static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass, int n)
+static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass, int n, bool *near)
 {
     double ne = INFINITY, best_rss = INFINITY, a[EXT_TOP + EXT_TOP_TERMS];
     for (int i = 0; i < n; i++)
@@ -433,8 +447,35 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
         if (win < 0 || a[i] < a[win]) win = i;
         if (fit[i].step[fit[i].nsteps - 1].kind == TB_STEP_EFFECT && (win_effect < 0 || a[i] < a[win_effect])) win_effect = i;
     }
-    if (win >= 0 && win_effect >= 0 && a[win_effect] - a[win] < EXT_NEAR_TIE) win = win_effect;
+    // A listed effect wins when the data cannot tell it from the term (AICc
+    // within daicc_indist, the band `indistinguishable` reports): it has a
+    // physical name. (With a margin of 2, a hidden linear drag in real-shaped
+    // trials lost to sway:v*alpha, 4.5 below it, a force in another equation
+    // that the short windows cannot tell from it.)
+    if (win >= 0 && win_effect >= 0 && a[win_effect] - a[win] < r->x->o->daicc_indist) win = win_effect;
+    // The passing fits the data cannot tell from the winner.
+    for (int i = 0; i < n && near; i++) near[i] = win >= 0 && i != win && pass[i] && fabs(a[i] - a[win]) < r->x->o->daicc_indist;
     return win;
+}
+
+// The leading step's indistinguishable terms (out->indist_terms): the
+// passing fits near the winner, with the winner when it is a term; a term
+// near a listed winner marks the winner too (as select_effect marks effects).
+static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool *near, int n, int win)
+{
+    tb_discovery *out = r->out;
+    const int cap = (int)(sizeof out->indist_terms / sizeof out->indist_terms[0]);
+    out->n_indist_terms = 0;
+    bool any = false;
+    for (int i = 0; i < n; i++) any |= near[i];
+    if (!any) return;
+    for (int i = 0; i < n; i++) {
+        if (!near[i] && i != win) continue;
+        const ext_cand *k = &fit[i].step[fit[i].nsteps - 1];
+        if (k->kind == TB_STEP_EFFECT) out->indist[k->effect] = true;
+        else if (out->n_indist_terms < cap)
+            snprintf(out->indist_terms[out->n_indist_terms++], sizeof out->indist_terms[0], "%s", cand_name(k));
+    }
 }
 
 // One more step after r->nsteps: screen the listed effects (their own
@@ -462,13 +503,17 @@ static tb_status extend_once(ext_run *r, bool *added)
         snprintf(r->why_stop, sizeof r->why_stop, "no candidate left to add after step %d", k);
         return TB_OK;
     }
-    double thr = r->x->o->alpha / (n + nlib); // Bonferroni over every candidate screened at this step
+    // Bonferroni over every candidate screened at this step (at the first,
+    // the listed effects fitted by the leading-step discovery).
+    double thr = r->x->o->alpha / ((k == 0 ? r->x->nfit : n) + nlib);
     r->alpha_step[k] = thr;
     ext_model fit[EXT_TOP + EXT_TOP_TERMS];
-    bool pass[EXT_TOP + EXT_TOP_TERMS];
+    bool pass[EXT_TOP + EXT_TOP_TERMS] = {false};
     for (int i = 0; i < ntry; i++)
         if ((st = try_candidate(r, m, &s[i], thr, stage, &fit[i], &pass[i]))) return st;
-    int win = pick_winner(r, fit, pass, ntry);
+    bool near[EXT_TOP + EXT_TOP_TERMS];
+    int win = pick_winner(r, fit, pass, ntry, near);
+    if (win >= 0 && k == 0) note_indistinguishable(r, fit, near, ntry, win);
     if (win < 0) {
         snprintf(r->why_stop, sizeof r->why_stop, "no further candidate passes the tests after step %d (best: %s, p %.2g)",
                  k, cand_name(&s[0].k), fit[0].p_value);
@@ -486,6 +531,54 @@ static tb_status extend_once(ext_run *r, bool *added)
         if (i != win && fit[i].p_value < EXT_NEAR_MISS * thr &&
             100 * (1 - fit[i].heldout_rms_m / m->heldout_rms_m) >= 0.5 * r->x->o->min_gain_pct)
             r->cont[k][r->ncont[k]++] = fit[i];
+    return TB_OK;
+}
+
+// The leading listed effect against the term library: at every step the
+// terms compete with the listed effects, the first included. The terms are
+// screened about the base model and the best few refitted with it; one leads
+// only when its AICc beats the effect's by more than the near tie (the
+// effect has a physical name). Before, a listed effect that passed its own
+// tests led unopposed: in a real-shaped synthetic campaign with a hidden
+// surge force in alphadot^2, aoa_drag (3 % held-out gain) led where the
+// term itself gains 12 %.
+static tb_status contest_leading(ext_run *r)
+{
+    if (r->nsteps == 0) return TB_OK; // (no effect leads: the forward pass screens the terms)
+    const size_t n = (size_t)r->x->c->n;
+    const ext_model *m0 = &r->m[0];
+    screened s[EXT_TOP_TERMS];
+    int ntry = 0, nlib = 0;
+    tb_status st;
+    dz_nuis *keep = nu_save(&m0->p, n, &st); // the terms' fits share the base model's nuisances
+    dz_progress_expect(r->x->pg, 1 + EXT_TOP_TERMS + 2 * r->x->c->ngroups);
+    if (st == TB_OK) st = screen_terms(r, m0, s, &ntry, &nlib, "step 1");
+    ext_model fit[1 + EXT_TOP_TERMS];
+    bool pass[1 + EXT_TOP_TERMS] = {false};
+    fit[0] = r->m[1];
+    pass[0] = true;
+    // Bonferroni over the listed effects fitted and the terms screened.
+    double thr = r->x->o->alpha / (r->x->nfit + nlib);
+    for (int i = 0; i < ntry && st == TB_OK; i++) st = try_candidate(r, m0, &s[i], thr, "step 1", &fit[1 + i], &pass[1 + i]);
+    bool near[1 + EXT_TOP_TERMS];
+    int win = st == TB_OK ? pick_winner(r, fit, pass, 1 + ntry, near) : 0;
+    if (st == TB_OK && win > 0) memset(r->out->indist, 0, sizeof r->out->indist); // the listed ones were near the effect
+    if (st == TB_OK) note_indistinguishable(r, fit, near, 1 + ntry, win);
+    if (win <= 0) {
+        nu_restore(&m0->p, keep, n);
+        free(keep);
+        return st;
+    }
+    free(keep);
+    if (r->x->o->verbose)
+        fprintf(stderr, "discover: step 1: %s leads before the listed %s\n", cand_name(&s[win - 1].k), cand_name(&r->m[1].step[0]));
+    r->m[1] = fit[win];
+    r->alpha_step[0] = thr;
+    // Contenders: the term, then the listed effect and its near misses.
+    int nc = r->ncont[0] < EXT_MAX_CONT ? r->ncont[0] : EXT_MAX_CONT - 1;
+    for (int i = nc; i > 0; i--) r->cont[0][i] = r->cont[0][i - 1];
+    r->cont[0][0] = fit[win];
+    r->ncont[0] = nc + 1;
     return TB_OK;
 }
 
@@ -817,6 +910,13 @@ static tb_status write_steps(ext_run *r)
             if (st) return st;
         }
     }
+    // What the data cannot tell from the leading step was found against the
+    // forward pass's first step: it no longer applies when the backward
+    // check dropped or moved that step.
+    if (r->nsteps == 0 || !same_cand(&fin->step[0], &r->first)) {
+        memset(out->indist, 0, sizeof out->indist);
+        out->n_indist_terms = 0;
+    }
     // A leading step dropped by the backward check leaves the next one
     // leading; `effect` names listed effects only (none when a term leads).
     if (r->nsteps > 0) out->effect = out->steps[0].kind == TB_STEP_EFFECT ? out->steps[0].effect : TB_EFFECT_NONE;
@@ -885,7 +985,9 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     r->idx_b = malloc((size_t)x->c->n * sizeof *r->idx_b);
     st = r->idx_a && r->idx_b ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     if (st == TB_OK) seed_models(r);
+    if (st == TB_OK) st = contest_leading(r);
     if (st == TB_OK) st = forward_steps(r);
+    if (st == TB_OK && r->nsteps > 0) r->first = r->m[1].step[0];
     if (st == TB_OK) st = backward_check(r);
     if (st == TB_OK) st = write_steps(r);
     dz_nuis *pre = st == TB_OK ? nu_save(&r->m[r->nsteps].p, (size_t)x->c->n, &st) : NULL; // before the folds move them

@@ -6,8 +6,13 @@
 //   meas_k - m_k(p + dp, P + dP, theta + dth)
 //     ~ r_k - R(theta) dw_k/dp dp - R'(theta) w_k dth - dP,
 // a linear least-squares problem in the base coefficients, the model's own
-// terms, one library coefficient and the pose. The pose is eliminated trial
-// by trial (projection on its three columns), the shared coefficients over
+// terms, one library coefficient, the pose and the trial's fitted nuisances
+// (phase, initial velocities; their columns are sensitivities of the same
+// solve, from initial sensitivities and the models at nu +- h). The pose and
+// the nuisances are eliminated trial by trial (projection on their columns:
+// the nonlinear fits refit them, and without them a term that a phase or an
+// initial velocity mimics ranked above the hidden one in short real-shaped
+// trials), the shared coefficients over
 // the campaign; a library term's RSS then follows from the Gram products
 // alone: rss_j = rss_B - (z_j'r)^2 / z_j'z_j with z_j the term's column net
 // of base and pose (one step of forward selection).
@@ -36,6 +41,7 @@ typedef struct screen_job {
     double *G;     // ncol x ncol
     double *b;     // ncol
     double rr, rss0;
+    int nloc;      // trial-local columns eliminated: the pose (3) and the fitted nuisances
     long steps;
     char msg[320];  // the worker thread's error message (messages are per thread)
 } screen_job;
@@ -50,59 +56,78 @@ typedef struct screen_ctx {
     pthread_mutex_t lock;
 } screen_ctx;
 
-// 3x3 inverse of a symmetric positive definite matrix (the pose's Gram).
-static int inv3(const double A[3][3], double X[3][3])
+// Inverse of the symmetric positive definite n x n matrix A (n <= NLOC_MAX)
+// by Gauss-Jordan elimination with partial pivoting; non-zero when singular.
+#define NLOC_MAX (3 + DZ_NNU)
+static int inv_small(const double *A, int n, double *X)
 {
-    double c00 = A[1][1] * A[2][2] - A[1][2] * A[2][1], c01 = A[1][2] * A[2][0] - A[1][0] * A[2][2];
-    double c02 = A[1][0] * A[2][1] - A[1][1] * A[2][0];
-    double det = A[0][0] * c00 + A[0][1] * c01 + A[0][2] * c02;
-    if (!(fabs(det) > 0) || !isfinite(det)) return 1;
-    X[0][0] = c00 / det;
-    X[0][1] = (A[0][2] * A[2][1] - A[0][1] * A[2][2]) / det;
-    X[0][2] = (A[0][1] * A[1][2] - A[0][2] * A[1][1]) / det;
-    X[1][0] = c01 / det;
-    X[1][1] = (A[0][0] * A[2][2] - A[0][2] * A[2][0]) / det;
-    X[1][2] = (A[0][2] * A[1][0] - A[0][0] * A[1][2]) / det;
-    X[2][0] = c02 / det;
-    X[2][1] = (A[0][1] * A[2][0] - A[0][0] * A[2][1]) / det;
-    X[2][2] = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) / det;
+    double a[NLOC_MAX][2 * NLOC_MAX];
+    for (int i = 0; i < n; i++)
+        for (int k = 0; k < 2 * n; k++) a[i][k] = k < n ? A[i * n + k] : (k - n == i);
+    for (int c = 0; c < n; c++) {
+        int piv = c;
+        for (int i = c + 1; i < n; i++)
+            if (fabs(a[i][c]) > fabs(a[piv][c])) piv = i;
+        if (!(fabs(a[piv][c]) > 0) || !isfinite(a[piv][c])) return 1;
+        if (piv != c)
+            for (int k = 0; k < 2 * n; k++) { double t = a[c][k]; a[c][k] = a[piv][k]; a[piv][k] = t; }
+        const double d = a[c][c];
+        for (int k = 0; k < 2 * n; k++) a[c][k] /= d;
+        for (int i = 0; i < n; i++) {
+            if (i == c || a[i][c] == 0) continue;
+            const double f = a[i][c];
+            for (int k = 0; k < 2 * n; k++) a[i][k] -= f * a[c][k];
+        }
+    }
+    for (int i = 0; i < n; i++)
+        for (int k = 0; k < n; k++) X[i * n + k] = a[i][n + k];
     return 0;
 }
 
 // Columns A (2n x ncol, the model position's derivatives in the pool frame),
-// the pose's T (2n x 3) and the residual r; then the Gram products net of T.
-static void gram(const dz_trial *t, const double *ts, const double *ys, const double *dys, int ns, int ncol, double th,
-                 double px, double py, double cx, double cy, double *A, screen_job *j)
+// the trial-local T (2n x nloc: the pose, then the nuisances' columns, which
+// follow the ncol shared ones in dys) and the residual r; then the Gram
+// products net of T.
+static void gram(const dz_trial *t, const double *ts, const double *ys, const double *dys, int ns, int ncol, int nloc,
+                 double th, double px, double py, double cx, double cy, double *A, screen_job *j)
 {
     const double ct = cos(th), st = sin(th);
     const size_t n2 = 2 * t->n;
-    double *r = A + n2 * (size_t)ncol, (*T)[3] = (double (*)[3])(r + n2);
+    const int nall = ncol + nloc - 3; // sensitivity columns per sample
+    double *r = A + n2 * (size_t)ncol, *T = r + n2;
     double rss = 0;
     for (size_t k = 0; k < t->n; k++) {
         const double X = ys[k * ns], Y = ys[k * ns + 1];
         r[2 * k] = t->x[k] - (px + ct * X - st * Y + cx * ts[k]);
         r[2 * k + 1] = t->y[k] - (py + st * X + ct * Y + cy * ts[k]);
         rss += r[2 * k] * r[2 * k] + r[2 * k + 1] * r[2 * k + 1];
-        const double *d = dys + k * (size_t)ncol * ns;
+        const double *d = dys + k * (size_t)nall * ns;
         for (int c = 0; c < ncol; c++) {
             const double dX = d[c * ns], dY = d[c * ns + 1];
             A[(2 * k) * ncol + c] = ct * dX - st * dY;
             A[(2 * k + 1) * ncol + c] = st * dX + ct * dY;
         }
-        T[2 * k][0] = -st * X - ct * Y; T[2 * k][1] = 1; T[2 * k][2] = 0;
-        T[2 * k + 1][0] = ct * X - st * Y; T[2 * k + 1][1] = 0; T[2 * k + 1][2] = 1;
+        double *tx = T + (2 * k) * (size_t)nloc, *ty = tx + nloc;
+        tx[0] = -st * X - ct * Y; tx[1] = 1; tx[2] = 0;
+        ty[0] = ct * X - st * Y;  ty[1] = 0; ty[2] = 1;
+        for (int q = 3; q < nloc; q++) {
+            const double dX = d[(ncol + q - 3) * ns], dY = d[(ncol + q - 3) * ns + 1];
+            tx[q] = ct * dX - st * dY;
+            ty[q] = st * dX + ct * dY;
+        }
     }
-    double TT[3][3] = {{0}}, Ti[3][3], *Ta = calloc((size_t)ncol * 3, sizeof *Ta), Tr[3] = {0};
+    double TT[NLOC_MAX * NLOC_MAX] = {0}, Ti[NLOC_MAX * NLOC_MAX], Tr[NLOC_MAX] = {0};
+    double *Ta = calloc((size_t)ncol * nloc, sizeof *Ta);
     if (!Ta) { j->st = tb_fail(TB_ERR_NOMEM, "screen: out of memory"); return; }
     memset(j->G, 0, (size_t)ncol * ncol * sizeof *j->G);
     memset(j->b, 0, (size_t)ncol * sizeof *j->b);
     double rr = 0;
     for (size_t i = 0; i < n2; i++) {
-        const double *a = A + i * ncol;
-        for (int p = 0; p < 3; p++) {
-            for (int q = 0; q < 3; q++) TT[p][q] += T[i][p] * T[i][q];
-            Tr[p] += T[i][p] * r[i];
-            for (int c = 0; c < ncol; c++) Ta[c * 3 + p] += T[i][p] * a[c];
+        const double *a = A + i * ncol, *ti = T + i * (size_t)nloc;
+        for (int p = 0; p < nloc; p++) {
+            for (int q = 0; q < nloc; q++) TT[p * nloc + q] += ti[p] * ti[q];
+            Tr[p] += ti[p] * r[i];
+            for (int c = 0; c < ncol; c++) Ta[c * nloc + p] += ti[p] * a[c];
         }
         for (int c = 0; c < ncol; c++) {
             j->b[c] += a[c] * r[i];
@@ -111,45 +136,91 @@ static void gram(const dz_trial *t, const double *ts, const double *ys, const do
         }
         rr += r[i] * r[i];
     }
-    if (inv3(TT, Ti)) {
+    if (inv_small(TT, nloc, Ti)) {
         free(Ta);
-        j->st = tb_fail(TB_ERR_INPUT, "screen: trial %d: the track does not fix the pose", t->index + 1);
+        j->st = tb_fail(TB_ERR_INPUT, "screen: trial %d: the track does not fix the pose and the nuisances", t->index + 1);
         return;
     }
     // x'y - (T'x)' (T'T)^-1 (T'y) for every pair.
-    double *W = malloc((size_t)ncol * 3 * sizeof *W), Wr[3];
+    double *W = malloc((size_t)ncol * nloc * sizeof *W), Wr[NLOC_MAX];
     if (!W) { free(Ta); j->st = tb_fail(TB_ERR_NOMEM, "screen: out of memory"); return; }
     for (int c = 0; c < ncol; c++)
-        for (int p = 0; p < 3; p++) W[c * 3 + p] = Ti[p][0] * Ta[c * 3] + Ti[p][1] * Ta[c * 3 + 1] + Ti[p][2] * Ta[c * 3 + 2];
-    for (int p = 0; p < 3; p++) Wr[p] = Ti[p][0] * Tr[0] + Ti[p][1] * Tr[1] + Ti[p][2] * Tr[2];
+        for (int p = 0; p < nloc; p++) {
+            double v = 0;
+            for (int q = 0; q < nloc; q++) v += Ti[p * nloc + q] * Ta[c * nloc + q];
+            W[c * nloc + p] = v;
+        }
+    double rt = 0;
+    for (int p = 0; p < nloc; p++) {
+        Wr[p] = 0;
+        for (int q = 0; q < nloc; q++) Wr[p] += Ti[p * nloc + q] * Tr[q];
+        rt += Wr[p] * Tr[p];
+    }
     for (int c = 0; c < ncol; c++) {
-        const double *wc = W + c * 3;
-        j->b[c] -= wc[0] * Tr[0] + wc[1] * Tr[1] + wc[2] * Tr[2];
+        const double *wc = W + c * nloc;
+        double v = 0;
+        for (int p = 0; p < nloc; p++) v += wc[p] * Tr[p];
+        j->b[c] -= v;
         for (int e = 0; e <= c; e++) {
-            double v = j->G[(size_t)c * ncol + e] - (wc[0] * Ta[e * 3] + wc[1] * Ta[e * 3 + 1] + wc[2] * Ta[e * 3 + 2]);
-            j->G[(size_t)c * ncol + e] = j->G[(size_t)e * ncol + c] = v;
+            double g = j->G[(size_t)c * ncol + e];
+            for (int p = 0; p < nloc; p++) g -= wc[p] * Ta[e * nloc + p];
+            j->G[(size_t)c * ncol + e] = j->G[(size_t)e * ncol + c] = g;
         }
     }
-    j->rr = rr - (Wr[0] * Tr[0] + Wr[1] * Tr[1] + Wr[2] * Tr[2]);
+    j->rr = rr - rt;
     j->rss0 = rss;
     free(W);
     free(Ta);
 }
 
+// Step of the nuisances' central differences (phase rad, u0 and v0 m/s, r0 rad/s).
+static const double NU_H[DZ_NNU] = {1e-6, 1e-7, 1e-8, 1e-7};
+
 static void screen_one(screen_ctx *x, screen_job *j)
 {
     const dz_campaign *c = x->c;
     const dz_trial *t = &c->tr[j->trial];
-    tb_model m;
+    tb_model m, mq[2 * DZ_NNU];
     double y0[TB_NSTATE_MAX];
     tb_status st = dz_trial_model(c, x->p, j->trial, &m, y0);
     const int ns = m.nstate, ncol = x->ncol;
+    // The trial's fitted nuisances: each a TB_SENS_MODEL column after the
+    // shared ones, from the models (and initial states) at nu +- h.
+    int kinds[DZ_NNU], nq = 0;
+    for (int q = 0; q < DZ_NNU && x->p->nu; q++)
+        if ((t->fit_nu >> q) & 1u) kinds[nq++] = q;
+    const int nall = ncol + nq;
     const size_t n2 = 2 * t->n;
+    tb_sens_param *par = malloc((size_t)nall * sizeof *par);
+    double *yS0 = calloc((size_t)nall * ns, sizeof *yS0);
+    dz_nuis *nub = nq ? malloc(2 * (size_t)c->n * sizeof *nub) : NULL;
     double *ts = malloc(t->n * sizeof *ts), *ys = malloc(t->n * (size_t)ns * sizeof *ys);
-    double *dys = malloc(t->n * (size_t)ns * (size_t)ncol * sizeof *dys);
-    double *A = malloc((n2 * (size_t)ncol + n2 + 3 * n2) * sizeof *A);
+    double *dys = malloc(t->n * (size_t)ns * (size_t)nall * sizeof *dys);
+    double *A = malloc((n2 * (size_t)ncol + n2 + (3 + DZ_NNU) * n2) * sizeof *A);
     tb_integrator *it = NULL;
-    if (st == TB_OK && (!ts || !ys || !dys || !A)) st = tb_fail(TB_ERR_NOMEM, "screen: out of memory for trial %d", t->index + 1);
+    if (st == TB_OK && (!par || !yS0 || (nq && !nub) || !ts || !ys || !dys || !A))
+        st = tb_fail(TB_ERR_NOMEM, "screen: out of memory for trial %d", t->index + 1);
+    if (st == TB_OK) memcpy(par, x->par, (size_t)ncol * sizeof *par);
+    for (int i = 0; i < nq && st == TB_OK; i++) {
+        const int q = kinds[i];
+        dz_params pp = *x->p, pm = *x->p;
+        pp.nu = nub;
+        pm.nu = nub + c->n;
+        memcpy(pp.nu, x->p->nu, (size_t)c->n * sizeof *nub);
+        memcpy(pm.nu, x->p->nu, (size_t)c->n * sizeof *nub);
+        pp.nu[j->trial].v[q] += NU_H[q];
+        pm.nu[j->trial].v[q] -= NU_H[q];
+        double yp[TB_NSTATE_MAX], ym[TB_NSTATE_MAX];
+        if ((st = dz_trial_model(c, &pp, j->trial, &mq[2 * i], yp)) || (st = dz_trial_model(c, &pm, j->trial, &mq[2 * i + 1], ym)))
+            break;
+        if (mq[2 * i].nstate != ns || mq[2 * i + 1].nstate != ns) {
+            st = tb_fail(TB_ERR_SOLVER, "screen: a nuisance changes the model's states");
+            break;
+        }
+        for (int k = 0; k < ns; k++) yS0[(size_t)(ncol + i) * ns + k] = (yp[k] - ym[k]) / (2 * NU_H[q]);
+        par[ncol + i] = (tb_sens_param){.kind = TB_SENS_MODEL, .scale = 1, .model_plus = &mq[2 * i],
+                                        .model_minus = &mq[2 * i + 1], .h = NU_H[q]};
+    }
     const double scale = x->p->fx.timebase_scale;
     if (st == TB_OK) {
         for (size_t k = 0; k < t->n; k++) ts[k] = scale * t->t[k];
@@ -158,17 +229,21 @@ static void screen_one(screen_ctx *x, screen_job *j)
     // The steps the state needs are enough for a ranking (half the cost of
     // controlling the sensitivities' error too; the tests check the ranking).
     if (st == TB_OK) tb_integrator_set_sens_errcon(it, false);
-    if (st == TB_OK) st = tb_integrator_run_sens(it, 0, y0, (int)t->n, ts, ys, ncol, x->par, dys);
+    if (st == TB_OK) st = tb_integrator_run_sens0(it, 0, y0, yS0, (int)t->n, ts, ys, nall, par, dys);
     if (st == TB_OK) {
         double th, px, py;
         const double cx = x->p->fx.current_vx_mps, cy = x->p->fx.current_vy_mps;
         dz_rigid_align(t, ts, cx, cy, ys, ys + 1, (size_t)ns, &th, &px, &py);
         j->st = TB_OK;
-        gram(t, ts, ys, dys, ns, ncol, th, px, py, cx, cy, A, j);
+        j->nloc = 3 + nq;
+        gram(t, ts, ys, dys, ns, ncol, 3 + nq, th, px, py, cx, cy, A, j);
         st = j->st;
     }
     if (it) j->steps = tb_integrator_steps(it);
     tb_integrator_destroy(it);
+    free(par);
+    free(yS0);
+    free(nub);
     free(ts);
     free(ys);
     free(dys);
@@ -359,6 +434,7 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
         screen_ctx x = {.c = c, .p = p, .par = par, .ncol = ncol, .jobs = jobs, .njobs = nidx};
         run_screen_jobs(&x, c->threads);
         double rr = 0;
+        int nloc = 0; // trial-local parameters eliminated (pose and nuisances)
         for (int i = 0; i < nidx && st == TB_OK; i++) {
             // A trial the model cannot simulate about this point (CVODE
             // gives up) is left out of the linearisation; anything else stops it.
@@ -376,10 +452,11 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
             inf.rss0 += jobs[i].rss0;
             inf.steps += jobs[i].steps;
             inf.nobs += 2 * c->tr[idx[i]].n;
+            nloc += jobs[i].nloc;
         }
         if (st == TB_OK && inf.nobs == 0)
             st = tb_fail(TB_ERR_SOLVER, "screen: the model could not be simulated on any of the %d trials", nidx);
-        if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, 3 * nidx, out, &inf.rss_base_lin);
+        if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, nloc, out, &inf.rss_base_lin);
     }
     if (info) *info = inf;
     for (int i = 0; i < nidx && jobs; i++) {

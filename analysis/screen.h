@@ -1,10 +1,11 @@
 // Screening of the open library of terms (private to analysis/): each
 // trial's aligned track is linearised about the current fitted model with one
 // CVODES forward-sensitivity solve (with respect to every library coefficient,
-// the base coefficients and the model's own terms), and every library term is
-// scored by the residual sum of squares of the linearised fit that adds it to
-// the base coefficients and the trials' poses, all refitted linearly. A term
-// is credited only for what they cannot absorb.
+// the base coefficients, the model's own terms and each trial's fitted
+// nuisances), and every library term is scored by the residual sum of
+// squares of the linearised fit that adds it to the base coefficients, the
+// trials' poses and their nuisances (phase, initial velocities), all refitted
+// linearly. A term is credited only for what they cannot absorb.
 #ifndef TB_SCREEN_H
 #define TB_SCREEN_H
 

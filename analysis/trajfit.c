@@ -33,10 +33,9 @@ typedef struct work {
     double *ts, *ys;
 } work;
 
-static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *t, double phase_rad, tb_model *m,
-                      tb_status *st)
+tb_robot dz_robot_with(const tb_robot *robot, const dz_params *p)
 {
-    tb_robot rb = c->robot;
+    tb_robot rb = *robot;
     rb.cd = p->cd;
     rb.kd_kgm2 = p->kd;
     rb.cl_beta = p->cl;
@@ -50,6 +49,13 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
         rb.added_inertia_kgm2 *= f;
     }
     if (p->tail_l > 0) rb.tail_length_m = p->tail_l;
+    return rb;
+}
+
+static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *t, double phase_rad, tb_model *m,
+                      tb_status *st)
+{
+    tb_robot rb = dz_robot_with(&c->robot, p);
     tb_model_opts o = tb_model_opts_default();
     o.fx = p->fx;
     o.servo_periodic = true; // the tail already beating (as the synthetic campaigns start it): no lag state

@@ -156,6 +156,12 @@ typedef struct dz_fit_result {
     double s2;           // residual variance behind the SEs (m^2, inflated by nobs / n_eff)
 } dz_fit_result;
 
+// The robot that p describes: robot with p's coefficients, and for a robot
+// of unknown mass its fitted mass ratios and tail length (the surge mass m1
+// kept; body and added inertia in the robot's proportion). dz_paper_params
+// of the result gives p's values back.
+tb_robot dz_robot_with(const tb_robot *robot, const dz_params *p);
+
 // Fits the parameters `d` (np of them, may be 0 when nuisances are fitted)
 // on the trials `idx` (nidx), starting from and updating *p; with p->nu set,
 // also each trial's nuisances in fit_nu (block-sparse Jacobian: by

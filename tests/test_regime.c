@@ -313,6 +313,60 @@ static int test_slow_regime_bias_offset_unconfirmed(void)
     return 0;
 }
 
+// A hidden library term in real-shaped campaigns (6 patterns x 2 repetitions
+// of 5 s windows of a robot already swimming, phase not recorded, positions
+// only, the real tracks' noise): a surge force 0.002 N s^2 * alphadot^2, the
+// form of the extra thrust that discovery names first on the real Tan-lab
+// robot. In at least 2 of 3 seeds it is found with its equation, form and
+// coefficient (within 3 SE); in none is a listed effect, which it is not,
+// in the extension. (Before the screening eliminated the trials' phases and
+// initial velocities, and before terms competed with a leading listed
+// effect, one seed named tail_flex and another aoa_drag.)
+static int test_slow_regime_hidden_term(void)
+{
+    RG_SAN_SKIP();
+    tb_term truth;
+    CHECK_OK(tb_term_parse("surge:alphadot*alphadot=0.002", &truth));
+    int found = 0;
+    for (int s = 0; s < 3; s++) {
+        tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 5 + (unsigned long long)s);
+        so.npatterns = 6;
+        so.noise_m = RG_REAL_NOISE_M;
+        so.nterms = 1;
+        so.term[0] = truth;
+        tb_discover_opts o = tb_discover_opts_default();
+        o.stability = false;
+        tb_synth_truth tr;
+        tb_manifest man;
+        tb_discovery d;
+        char *text = NULL, name[64];
+        snprintf(name, sizeof name, "term%d", s);
+        if (rg_discover(name, &so, &o, &tr, &text, &man, &d)) { free(text); return 1; }
+        free(text);
+        int listed = 0, hit = 0;
+        for (int k = 0; k < d.n_steps; k++) {
+            const tb_ext_step *st = &d.steps[k];
+            if (st->kind == TB_STEP_EFFECT) {
+                fprintf(stderr, "  seed %d: step %d is the listed %s\n", 5 + s, k + 1, tb_effect_name(st->effect));
+                listed++;
+                continue;
+            }
+            fprintf(stderr, "  seed %d: step %d %s:%s coef %.4g +- %.2g (truth %.4g)\n", 5 + s, k + 1, st->equation, st->term,
+                    st->params[0], st->params_se[0], truth.coef);
+            if (strcmp(st->equation, "surge") == 0 && strcmp(st->term, "alphadot*alphadot") == 0 &&
+                fabs(st->params[0] - truth.coef) <= 3 * st->params_se[0])
+                hit = 1;
+        }
+        found += hit;
+        tb_discovery_free(&d);
+        tb_manifest_free(&man);
+        CHECK(listed == 0);
+    }
+    fprintf(stderr, "  found in %d of 3 seeds\n", found);
+    CHECK(found >= 2);
+    return 0;
+}
+
 // Nothing hidden, 2 % tracking glitches, at the real tracks' noise, three
 // seeds with positions only and three with the body columns: `none` in at
 // least 5 of 6 seeds, and the glitches are discounted (issue 12

@@ -241,6 +241,11 @@ typedef struct tb_discovery {
     tb_effect_id effect;       ///< the named effect, or TB_EFFECT_NONE
     tb_candidate cand[TB_EFFECT_COUNT]; ///< cand[0] is the base model
     bool indist[TB_EFFECT_COUNT];       ///< candidates the data cannot tell apart from the named one
+    /// Library terms the data cannot tell apart from the leading step (they
+    /// pass its tests with an AICc within daicc_indist of it), the leading
+    /// step itself included when it is a term; listed in `indistinguishable`.
+    char indist_terms[4][48];
+    int n_indist_terms;
     int n_trials, n_train, n_heldout;
     size_t n_obs;              ///< training residuals (2 per sample)
     double noise_m;            ///< measurement noise per coordinate from second differences
