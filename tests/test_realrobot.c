@@ -7,7 +7,7 @@
 // Issue 12's goal: a held-out error of at most 12 mm for the extended model,
 // below the yardstick's. With the unknown-robot fit, the per-trial phase and
 // initial-state nuisances (the measured u, v, r as priors) and the
-// extension, the run gives 3.17 mm (base 4.58 mm) against the yardstick's
+// extension, the run gives 3.51 mm (base 4.58 mm) against the yardstick's
 // 30.0 mm (before the nuisances: 19.4 mm).
 #include <sys/stat.h>
 
