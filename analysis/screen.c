@@ -185,7 +185,9 @@ static void screen_one(screen_ctx *x, screen_job *j)
     tb_status st = dz_trial_model(c, x->p, j->trial, &m, y0);
     const int ns = m.nstate, ncol = x->ncol;
     // The trial's fitted nuisances: each a TB_SENS_MODEL column after the
-    // shared ones, from the models (and initial states) at nu +- h.
+    // shared ones, from the models (and initial states) at nu +- h. They are
+    // eliminated as free parameters: a measured start's prior row is left
+    // out of the ranking (it would only shrink their columns' freedom).
     int kinds[DZ_NNU], nq = 0;
     for (int q = 0; q < DZ_NNU && x->p->nu; q++)
         if ((t->fit_nu >> q) & 1u) kinds[nq++] = q;
