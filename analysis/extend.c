@@ -478,6 +478,16 @@ static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool 
     }
 }
 
+// Puts step k's winner first among its contenders for the resamples (the
+// others move down; the last falls off when the table is full).
+static void lead_contenders(ext_run *r, int k, const ext_model *win)
+{
+    int nc = r->ncont[k] < EXT_MAX_CONT ? r->ncont[k] : EXT_MAX_CONT - 1;
+    for (int i = nc; i > 0; i--) r->cont[k][i] = r->cont[k][i - 1];
+    r->cont[k][0] = *win;
+    r->ncont[k] = nc + 1;
+}
+
 // One more step after r->nsteps: screen the listed effects (their own
 // parameters fitted alone) and the term library (linearised), refit the best
 // few of each jointly with everything before, test; the winner is added (*added).
@@ -523,10 +533,7 @@ static tb_status extend_once(ext_run *r, bool *added)
     r->nsteps++;
     *added = true;
     // The winner is contender 0 (before any near misses of the leading step's table).
-    int nc = r->ncont[k] < EXT_MAX_CONT ? r->ncont[k] : EXT_MAX_CONT - 1;
-    for (int i = nc; i > 0; i--) r->cont[k][i] = r->cont[k][i - 1];
-    r->cont[k][0] = fit[win];
-    r->ncont[k] = nc + 1;
+    lead_contenders(r, k, &fit[win]);
     for (int i = 0; i < ntry && r->ncont[k] < EXT_MAX_CONT; i++)
         if (i != win && fit[i].p_value < EXT_NEAR_MISS * thr &&
             100 * (1 - fit[i].heldout_rms_m / m->heldout_rms_m) >= 0.5 * r->x->o->min_gain_pct)
@@ -575,10 +582,7 @@ static tb_status contest_leading(ext_run *r)
     r->m[1] = fit[win];
     r->alpha_step[0] = thr;
     // Contenders: the term, then the listed effect and its near misses.
-    int nc = r->ncont[0] < EXT_MAX_CONT ? r->ncont[0] : EXT_MAX_CONT - 1;
-    for (int i = nc; i > 0; i--) r->cont[0][i] = r->cont[0][i - 1];
-    r->cont[0][0] = fit[win];
-    r->ncont[0] = nc + 1;
+    lead_contenders(r, 0, &fit[win]);
     return TB_OK;
 }
 
