@@ -181,12 +181,14 @@ deps:
 	@sh scripts/deps.sh
 
 # Full suite, then the whole suite again under the sanitizers, then a short
-# fuzz run of every reader.
-# The builds use every core (the suite itself runs one test at a time).
+# fuzz run of every reader. The builds use every core, and so do the suites:
+# a test per core, each in its own process (TEST_JOBS=1 runs them one by one,
+# in this process).
 NPROC := $(shell nproc 2>/dev/null || echo 2)
+TEST_JOBS ?= $(NPROC)
 test: deps
 	$(MAKE) --no-print-directory -j$(NPROC) all $(TESTBIN)
-	TB_BIN=$(abspath $(BIN)) $(TESTBIN)
+	TB_BIN=$(abspath $(BIN)) $(TESTBIN) -j$(TEST_JOBS)
 	$(MAKE) --no-print-directory -j$(NPROC) SAN=1 test-build
 	$(MAKE) --no-print-directory SAN=1 test-san
 	$(MAKE) --no-print-directory -j$(NPROC) $(FUZZ_TARGETS)
@@ -197,11 +199,11 @@ SAN_ENV = ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 TB_SAN=1
 test-build: all $(TESTBIN)
 
 test-san: all $(TESTBIN)
-	$(SAN_ENV) TB_BIN=$(abspath $(BIN)) $(TESTBIN)
+	$(SAN_ENV) TB_BIN=$(abspath $(BIN)) $(TESTBIN) -j$(TEST_JOBS)
 
 # The quick subset (no slow_ tests), e.g. `make SAN=1 test-fast` while developing.
 test-fast: all $(TESTBIN)
-	$(if $(filter 1,$(SAN)),$(SAN_ENV)) TB_BIN=$(abspath $(BIN)) $(TESTBIN) --fast
+	$(if $(filter 1,$(SAN)),$(SAN_ENV)) TB_BIN=$(abspath $(BIN)) $(TESTBIN) -j$(TEST_JOBS) --fast
 
 # The targets that start with `deps` build through a recursive make: this
 # make computed the pkg-config flags when it read the Makefile, before `deps`

@@ -1,6 +1,8 @@
 // Test runner main (included by the generated build/tests_main.c after the
-// TESTS table). Usage: tailbeat-tests [--fast] [--list] [NAME-SUBSTRING...]
+// TESTS table). Usage: tailbeat-tests [--fast] [--list] [-j N] [NAME-SUBSTRING...]
 // --fast skips tests whose names start with slow_ (quick runs while developing).
+// -j N runs N tests at once, each in its own process (make test uses a test per core).
+#include <errno.h>
 #include <stdarg.h>
 
 #include "rng.h"
@@ -97,42 +99,139 @@ double tb_test_uniform(unsigned long long *s) { return tb_rng_uniform(s); }
 
 double tb_test_normal(unsigned long long *s) { return tb_rng_normal(s); }
 
+// One test in this process: its status line on stderr; returns its result.
+static int run_here(const tb_test *t)
+{
+    g_tmp[0] = '\0';
+    tb_clear_error();
+    struct timespec a, b;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    fprintf(stderr, "[ RUN  ] %s\n", t->name);
+    int rc = t->fn();
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    double sec = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+    if (rc == 0) fprintf(stderr, "[  OK  ] %s (%.2f s)\n", t->name, sec);
+    else if (rc == TB_SKIP) fprintf(stderr, "[ SKIP ] %s\n", t->name);
+    else fprintf(stderr, "[ FAIL ] %s (%.2f s)\n", t->name, sec);
+    return rc;
+}
+
+// A test running in a child process (-j N): its output goes to a log that
+// the runner prints whole when the test ends, so that tests never interleave.
+typedef struct child {
+    pid_t pid;
+    size_t test;
+    char log[640];
+} child;
+
+static void start_child(child *c, size_t test, const tb_test *t)
+{
+    c->test = test;
+    snprintf(c->log, sizeof c->log, "%s/log%03zu", g_tmp_root, test);
+    fflush(NULL); // nothing buffered is written twice
+    c->pid = fork();
+    if (c->pid == 0) {
+        FILE *f = freopen(c->log, "w", stderr);
+        if (!f || dup2(fileno(stderr), STDOUT_FILENO) < 0) _exit(1);
+        setvbuf(stderr, NULL, _IOLBF, 0);
+        g_tmp_count = (int)test; // temporary directories stay distinct across children
+        fflush(NULL);
+        _exit(run_here(t) & 0xff);
+    }
+}
+
+// Prints a finished child's log and returns its result (a test that dies
+// of a signal fails, with the signal named).
+static int finish_child(const child *c, const tb_test *t, int status)
+{
+    FILE *f = fopen(c->log, "r");
+    char buf[4096];
+    size_t n;
+    if (f) {
+        while ((n = fread(buf, 1, sizeof buf, f)) > 0) fwrite(buf, 1, n, stderr);
+        fclose(f);
+    }
+    if (WIFEXITED(status)) return WEXITSTATUS(status); // the log ends with its status line
+    fprintf(stderr, "[ FAIL ] %s (%s)\n", t->name, WIFSIGNALED(status) ? strsignal(WTERMSIG(status)) : "stopped");
+    return 1;
+}
+
 int main(int argc, char **argv)
 {
-    int fast = 0, list = 0, nfilt = 0;
+    int fast = 0, list = 0, nfilt = 0, jobs = 1;
     const char *filt[64];
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--fast") == 0) fast = 1;
         else if (strcmp(argv[i], "--list") == 0) list = 1;
-        else if (nfilt < 64) filt[nfilt++] = argv[i];
+        else if (strncmp(argv[i], "-j", 2) == 0) {
+            const char *v = argv[i][2] ? argv[i] + 2 : i + 1 < argc ? argv[++i] : "";
+            char *end;
+            long j = strtol(v, &end, 10);
+            if (end == v || *end || j < 1 || j > 64) {
+                fprintf(stderr, "tailbeat-tests: -j wants a number of parallel tests from 1 to 64, not '%s'\n", v);
+                return 2;
+            }
+            jobs = (int)j;
+        } else if (nfilt < 64) filt[nfilt++] = argv[i];
     }
     snprintf(g_tmp_root, sizeof g_tmp_root, "/tmp/tailbeat-tests.%ld", (long)getpid());
     mkdir(g_tmp_root, 0700);
     int passed = 0, failed = 0, skipped = 0;
     const size_t ntests = sizeof TESTS / sizeof TESTS[0];
     const char *failures[512];
-    for (size_t i = 0; i < ntests; i++) {
-        const tb_test *t = &TESTS[i];
-        if (fast && strncmp(t->name, "slow_", 5) == 0) continue;
-        if (nfilt) {
-            int hit = 0;
-            for (int k = 0; k < nfilt; k++) if (strstr(t->name, filt[k])) hit = 1;
-            if (!hit) continue;
+    // The tests to run, slow_ ones first when in parallel: the last to start
+    // are then short, and no core idles while one long test finishes.
+    size_t order[sizeof TESTS / sizeof TESTS[0]], nrun = 0;
+    for (int pass = 0; pass < 2; pass++)
+        for (size_t i = 0; i < ntests; i++) {
+            const tb_test *t = &TESTS[i];
+            int slow = strncmp(t->name, "slow_", 5) == 0;
+            if (fast && slow) continue;
+            if (jobs > 1 ? slow != (pass == 0) : pass == 1) continue;
+            if (nfilt) {
+                int hit = 0;
+                for (int k = 0; k < nfilt; k++) if (strstr(t->name, filt[k])) hit = 1;
+                if (!hit) continue;
+            }
+            order[nrun++] = i;
         }
-        if (list) { printf("%s\n", t->name); continue; }
-        g_tmp[0] = '\0';
-        tb_clear_error();
-        struct timespec a, b;
-        clock_gettime(CLOCK_MONOTONIC, &a);
-        fprintf(stderr, "[ RUN  ] %s\n", t->name);
-        int rc = t->fn();
-        clock_gettime(CLOCK_MONOTONIC, &b);
-        double sec = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
-        if (rc == 0) { passed++; fprintf(stderr, "[  OK  ] %s (%.2f s)\n", t->name, sec); }
-        else if (rc == TB_SKIP) { skipped++; fprintf(stderr, "[ SKIP ] %s\n", t->name); }
-        else { if (failed < 512) failures[failed] = t->name; failed++; fprintf(stderr, "[ FAIL ] %s (%.2f s)\n", t->name, sec); }
+    if (list) {
+        for (size_t k = 0; k < nrun; k++) printf("%s\n", TESTS[order[k]].name);
+        return 0;
     }
-    if (list) return 0;
+    child kids[64];
+    int nkids = 0;
+    size_t next = 0;
+    while (next < nrun || nkids > 0) {
+        int rc;
+        const tb_test *t;
+        if (jobs == 1) {
+            t = &TESTS[order[next++]];
+            rc = run_here(t);
+        } else if (next < nrun && nkids < jobs) {
+            start_child(&kids[nkids], order[next], &TESTS[order[next]]);
+            if (kids[nkids].pid < 0) {
+                fprintf(stderr, "tailbeat-tests: fork: %s\n", strerror(errno));
+                return 2;
+            }
+            nkids++;
+            next++;
+            continue;
+        } else {
+            int status;
+            pid_t pid = wait(&status);
+            if (pid < 0) { fprintf(stderr, "tailbeat-tests: wait: %s\n", strerror(errno)); return 2; }
+            int k = 0;
+            while (k < nkids && kids[k].pid != pid) k++;
+            if (k == nkids) continue; // a grandchild that a test left behind
+            t = &TESTS[kids[k].test];
+            rc = finish_child(&kids[k], t, status);
+            kids[k] = kids[--nkids];
+        }
+        if (rc == 0) passed++;
+        else if (rc == TB_SKIP) skipped++;
+        else { if (failed < 512) failures[failed] = t->name; failed++; }
+    }
     char rm[600];
     snprintf(rm, sizeof rm, "rm -rf '%s'", g_tmp_root);
     if (!getenv("TB_KEEP_TMP") && system(rm) != 0) fprintf(stderr, "could not remove %s\n", g_tmp_root);

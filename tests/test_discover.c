@@ -101,13 +101,13 @@ static void dz_print(const char *what, const char *json)
 
 // Requires the named effect, every parameter within 3 SE of the truth, and
 // a held-out error reduction.
-static int dz_check_effect(const char *effect, const char *synth_extra)
+static int dz_check_effect(const char *effect, const char *synth_extra, const char *disc_args)
 {
     char sargs[512], *json = NULL, *truth = NULL;
     // The same campaign under the sanitizers: a smaller one cannot reveal
     // every effect, and the test would then check nothing.
     snprintf(sargs, sizeof sargs, "--effect %s %s --duration 12", effect, synth_extra);
-    if (dz_run(sargs, "", &json, &truth)) { free(json); free(truth); return 1; }
+    if (dz_run(sargs, disc_args, &json, &truth)) { free(json); free(truth); return 1; }
     char eff[64];
     dz_json_str(json, "effect", eff, sizeof eff);
     dz_print(effect, json);
@@ -291,14 +291,39 @@ static int test_discover_effective_sample_size(void)
 
 // End to end with the real binary: a hidden water current (small campaign,
 // also run under the sanitizers).
-static int test_discover_current_e2e(void) { return dz_check_effect("current", "--seed 21"); }
+// The whole discovery, resampled stability included (under the sanitizers
+// too).
+static int test_discover_current_e2e(void) { return dz_check_effect("current", "--seed 21", ""); }
 
-static int test_slow_discover_servo_lag(void) { return dz_check_effect("servo_lag", "--seed 22"); }
-static int test_slow_discover_bias_offset(void) { return dz_check_effect("bias_offset", "--seed 23"); }
-static int test_slow_discover_aoa_drag(void) { return dz_check_effect("aoa_drag", "--seed 24"); }
-static int test_slow_discover_linear_drag(void) { return dz_check_effect("linear_drag", "--seed 25"); }
-static int test_slow_discover_tail_flex(void) { return dz_check_effect("tail_flex", "--seed 26"); }
-static int test_slow_discover_timebase(void) { return dz_check_effect("timebase", "--seed 27"); }
+// The other effects without the resampled stability: 40 % of the run, and it
+// changes no name or parameter (dz_check_two checks it). Under the
+// sanitizers, only those that add code of their own (a state, the time
+// base's Jacobian columns) run again.
+#define DZ_SAME_CODE_UNDER_SAN \
+    if (tb_test_san()) SKIP("under the sanitizers, discover_current_e2e runs the same code; the normal build runs this one")
+static const char *const DZ_NOSTAB = "--no-stability";
+static int test_slow_discover_servo_lag(void) { return dz_check_effect("servo_lag", "--seed 22", DZ_NOSTAB); }
+static int test_slow_discover_bias_offset(void)
+{
+    DZ_SAME_CODE_UNDER_SAN;
+    return dz_check_effect("bias_offset", "--seed 23", DZ_NOSTAB);
+}
+static int test_slow_discover_aoa_drag(void)
+{
+    DZ_SAME_CODE_UNDER_SAN;
+    return dz_check_effect("aoa_drag", "--seed 24", DZ_NOSTAB);
+}
+static int test_slow_discover_linear_drag(void)
+{
+    DZ_SAME_CODE_UNDER_SAN;
+    return dz_check_effect("linear_drag", "--seed 25", DZ_NOSTAB);
+}
+static int test_slow_discover_tail_flex(void)
+{
+    DZ_SAME_CODE_UNDER_SAN;
+    return dz_check_effect("tail_flex", "--seed 26", DZ_NOSTAB);
+}
+static int test_slow_discover_timebase(void) { return dz_check_effect("timebase", "--seed 27", DZ_NOSTAB); }
 
 // No hidden effect: `none` on every seed; the false-alarm rate is measured
 // and printed (through the library API, on the files the generator wrote).
@@ -381,6 +406,11 @@ static int dz_check_two(const char *a, const char *b, const char *seed)
             fprintf(stderr, "  %s.%s: fitted %.6g +- %.2g, truth %.6g (%.2f SE), stability %.2f\n", names[k], pn, v, se, t,
                     (v - t) / se, tb_test_json_num(st, "stability"));
             if (!(fabs(v - t) <= 3 * se)) ok = 0;
+        }
+        // A hidden effect this clear is selected by most resamples.
+        if (!(tb_test_json_num(st, "stability") >= 0.5)) {
+            fprintf(stderr, "  %s: stability %.2f, below 0.5\n", names[k], tb_test_json_num(st, "stability"));
+            ok = 0;
         }
     }
     const char *s1 = dz_after(json, "extension");
@@ -471,8 +501,9 @@ static int test_slow_discover_subsets_and_progress(void)
 // identifiable, not guessed.
 static int test_slow_discover_bias_offset_not_identifiable(void)
 {
+    DZ_SAME_CODE_UNDER_SAN;
     char *json = NULL, *truth = NULL;
-    if (dz_run("--effect bias_offset --seed 31 --design positive --duration 12", "", &json, &truth)) {
+    if (dz_run("--effect bias_offset --seed 31 --design positive --duration 12", DZ_NOSTAB, &json, &truth)) {
         free(json); free(truth); return 1;
     }
     char eff[64];
@@ -489,8 +520,9 @@ static int test_slow_discover_bias_offset_not_identifiable(void)
 // amplitude gain and phase lag: both must be reported as indistinguishable.
 static int test_slow_discover_single_freq_confounded(void)
 {
+    DZ_SAME_CODE_UNDER_SAN;
     char *json = NULL, *truth = NULL;
-    if (dz_run("--effect servo_lag --seed 32 --design single-freq --duration 12", "", &json, &truth)) {
+    if (dz_run("--effect servo_lag --seed 32 --design single-freq --duration 12", DZ_NOSTAB, &json, &truth)) {
         free(json); free(truth); return 1;
     }
     char eff[64];
