@@ -192,7 +192,7 @@ test: deps
 	$(MAKE) --no-print-directory -j$(NPROC) SAN=1 test-build
 	$(MAKE) --no-print-directory SAN=1 test-san
 	$(MAKE) --no-print-directory -j$(NPROC) $(FUZZ_TARGETS)
-	$(MAKE) --no-print-directory fuzz-smoke
+	$(MAKE) --no-print-directory -j$(NPROC) fuzz-smoke
 
 SAN_ENV = ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 TB_SAN=1
 
@@ -228,10 +228,13 @@ $(FUZZ_DIR)/fuzz_%: tests/fuzz/fuzz_%.c $(FUZZ_SRC) $(wildcard src/*.h include/t
 fuzz: $(FUZZ_TARGETS)
 	@for f in $(FUZZ_TARGETS); do n=$$(basename $$f | sed 's/^fuzz_//'); echo "fuzz: $$f (60 s)"; \
 	  mkdir -p $$f.corpus; $$f -max_total_time=60 $$f.corpus tests/fuzz/corpus/$$n || exit 1; done
-fuzz-smoke: $(FUZZ_TARGETS)
-	@for f in $(FUZZ_TARGETS); do n=$$(basename $$f | sed 's/^fuzz_//'); echo "fuzz smoke: $$f (5 s)"; \
-	  mkdir -p $$f.corpus; $$f -max_total_time=5 $$f.corpus tests/fuzz/corpus/$$n >$$f.log 2>&1 \
-	  || { tail -40 $$f.log; exit 1; }; done
+# 5 s of each reader, as many at once as make's -j allows (make test: one per core).
+FUZZ_SMOKE = $(FUZZ_TARGETS:%=%.smoke)
+fuzz-smoke: $(FUZZ_SMOKE)
+$(FUZZ_SMOKE): $(FUZZ_DIR)/%.smoke: $(FUZZ_DIR)/%
+	@n=$$(echo $* | sed 's/^fuzz_//'); echo "fuzz smoke: $< (5 s)"; mkdir -p $<.corpus; \
+	  $< -max_total_time=5 $<.corpus tests/fuzz/corpus/$$n >$<.log 2>&1 || { tail -40 $<.log; exit 1; }
+.PHONY: $(FUZZ_SMOKE)
 
 install: all
 	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/lib/tailbeat $(DESTDIR)$(PREFIX)/include/tailbeat \

@@ -345,6 +345,7 @@ static int test_slow_discover_none_false_alarm(void)
         CHECK_OK(tb_manifest_read(man_path, &man));
         CHECK(man.nerr == 0);
         tb_discover_opts o = tb_discover_opts_default();
+        o.stability = false; // what is named and extended does not depend on it
         tb_discovery d;
         tb_status st = tb_discover(&man, &o, &d);
         if (st) { tb_manifest_free(&man); CHECK_OK(st); }
@@ -597,7 +598,7 @@ static int test_slow_discover_holdout_modes(void)
     const char *modes[] = {"--holdout pattern", "--holdout split=p2"};
     for (int k = 0; k < 2; k++) {
         char *json = NULL, *truth = NULL, dargs[128];
-        snprintf(dargs, sizeof dargs, "%s --effects current,timebase", modes[k]);
+        snprintf(dargs, sizeof dargs, "%s --effects current,timebase --no-stability", modes[k]);
         if (dz_run("--effect current --seed 41 --patterns 3 --duration 8", dargs, &json, &truth)) {
             free(json); free(truth); return 1;
         }

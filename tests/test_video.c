@@ -187,6 +187,7 @@ static int test_slow_video_synthetic_accuracy(void)
 // rendered steady turn, within 1 % of the pattern's steady state.
 static int test_slow_video_orbit_of_rendered_turn(void)
 {
+    if (tb_test_san()) SKIP("a 50 s video: under the sanitizers the short clip renders and tracks, and the orbit tests fit; the normal build runs this one");
     const char *d = vid_dir(), *b = tb_test_bin();
     if (tb_test_sh("%s orbit --help >/dev/null 2>&1", b) != 0) SKIP("tailbeat orbit is not in this build (orbit branch not merged)");
     char js[4096];
