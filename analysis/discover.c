@@ -40,7 +40,7 @@ tb_discover_opts tb_discover_opts_default(void)
     o.rtol = 1e-6;
     o.max_duration_s = 60;
     o.effects_mask = ~0u;
-    o.max_steps = TB_MAX_STEPS;
+    o.max_steps = TB_DEFAULT_STEPS;
     o.stability = true;
     return o;
 }

@@ -588,7 +588,7 @@ static tb_status contest_leading(ext_run *r)
 
 static tb_status forward_steps(ext_run *r)
 {
-    int max_steps = r->x->o->max_steps > 0 ? r->x->o->max_steps : TB_MAX_STEPS;
+    int max_steps = r->x->o->max_steps > 0 ? r->x->o->max_steps : TB_DEFAULT_STEPS;
     if (max_steps > TB_MAX_STEPS) max_steps = TB_MAX_STEPS;
     // Without a leading effect the term library still gets its turn.
     bool added = true;

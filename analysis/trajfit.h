@@ -138,7 +138,7 @@ typedef struct dz_pdesc {
 // tail length 0.2 m.
 double dz_param_upper(size_t off);
 
-#define DZ_MAXP 10
+#define DZ_MAXP 12
 
 typedef struct dz_fit_result {
     int np;

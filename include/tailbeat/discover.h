@@ -43,7 +43,8 @@ typedef enum tb_effect_id {
 } tb_effect_id;
 
 #define TB_EFFECT_MAX_PARAMS 2
-#define TB_MAX_STEPS 4       ///< steps of the extended model at most
+#define TB_MAX_STEPS 6       ///< steps of the extended model at most (--max-steps up to this)
+#define TB_DEFAULT_STEPS 4   ///< steps by default: on the 72 real Tan-lab trials 6 steps cost twice the time of 4
 #define TB_MAX_SUBSETS 8     ///< declared subsets checked for the leading cause at most
 #define TB_DISCOVER_MAX_TERMS 128  ///< open-library terms a discovery screens at most
 #define TB_BASE_NPARAMS 4  ///< C_D, K_D (kg m^2), C_Lbeta (1/rad), tail depth d (m)
@@ -101,7 +102,7 @@ typedef struct tb_discover_opts {
     unsigned effects_mask;     ///< candidates to try (bit 1<<id; default all)
     bool verbose;              ///< progress on stderr
     char plot_dir[1024];       ///< when set, SVG plots of the residual analysis go here (created)
-    int max_steps;             ///< extension steps at most (default TB_MAX_STEPS; 1: the leading effect only)
+    int max_steps;             ///< extension steps at most (default TB_DEFAULT_STEPS, up to TB_MAX_STEPS; 1: the leading effect only)
     bool stability;            ///< repeat the selection on resamples for each step's stability (default true)
     bool progress;             ///< a progress line on stderr (step, candidate, time elapsed and left; default false,
                                ///< the CLI sets it on a terminal)
