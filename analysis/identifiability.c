@@ -82,7 +82,7 @@ static void rel_ses(const double *F, int np, const bool *active, double *rse)
         if (active[i]) idx[n++] = i;
     }
     if (n == 0) return;
-    double S[DZ_MAXP * DZ_MAXP], lam[DZ_MAXP], V[DZ_MAXP * DZ_MAXP];
+    double S[DZ_MAXP * DZ_MAXP] = {0}, lam[DZ_MAXP], V[DZ_MAXP * DZ_MAXP]; // (zeroed: GCC cannot see that n > 0 fills it)
     for (int a = 0; a < n; a++)
         for (int b = 0; b < n; b++) S[a * n + b] = F[idx[a] * np + idx[b]];
     eigen(S, n, lam, V);

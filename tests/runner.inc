@@ -118,6 +118,8 @@ static int run_here(const tb_test *t)
 
 // A test running in a child process (-j N): its output goes to a log that
 // the runner prints whole when the test ends, so that tests never interleave.
+#define CHILD_FAILED 3 // a child's exit status when its test failed (a sanitizer's exit is 1)
+
 typedef struct child {
     pid_t pid;
     size_t test;
@@ -135,8 +137,10 @@ static void start_child(child *c, size_t test, const tb_test *t)
         if (!f || dup2(fileno(stderr), STDOUT_FILENO) < 0) _exit(1);
         setvbuf(stderr, NULL, _IOLBF, 0);
         g_tmp_count = (int)test; // temporary directories stay distinct across children
-        fflush(NULL);
-        _exit(run_here(t) & 0xff);
+        // exit, not _exit: under the sanitizers the leak check runs at exit,
+        // and a leak then fails this test, with the report in its log.
+        int rc = run_here(t);
+        exit(rc == 0 || rc == TB_SKIP ? rc : CHILD_FAILED);
     }
 }
 
@@ -151,7 +155,13 @@ static int finish_child(const child *c, const tb_test *t, int status)
         while ((n = fread(buf, 1, sizeof buf, f)) > 0) fwrite(buf, 1, n, stderr);
         fclose(f);
     }
-    if (WIFEXITED(status)) return WEXITSTATUS(status); // the log ends with its status line
+    if (WIFEXITED(status)) {
+        int rc = WEXITSTATUS(status);
+        if (rc == 0 || rc == TB_SKIP) return rc;
+        if (rc != CHILD_FAILED) // after the test's own status line
+            fprintf(stderr, "[ FAIL ] %s (exit status %d at its end: a leak or another sanitizer report above)\n", t->name, rc);
+        return 1;
+    }
     fprintf(stderr, "[ FAIL ] %s (%s)\n", t->name, WIFSIGNALED(status) ? strsignal(WTERMSIG(status)) : "stopped");
     return 1;
 }
@@ -197,6 +207,7 @@ int main(int argc, char **argv)
         }
     if (list) {
         for (size_t k = 0; k < nrun; k++) printf("%s\n", TESTS[order[k]].name);
+        rmdir(g_tmp_root);
         return 0;
     }
     child kids[64];
