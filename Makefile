@@ -232,8 +232,8 @@ fuzz: $(FUZZ_TARGETS)
 FUZZ_SMOKE = $(FUZZ_TARGETS:%=%.smoke)
 fuzz-smoke: $(FUZZ_SMOKE)
 $(FUZZ_SMOKE): $(FUZZ_DIR)/%.smoke: $(FUZZ_DIR)/%
-	@n=$$(echo $* | sed 's/^fuzz_//'); echo "fuzz smoke: $< (5 s)"; mkdir -p $<.corpus; \
-	  $< -max_total_time=5 $<.corpus tests/fuzz/corpus/$$n >$<.log 2>&1 || { tail -40 $<.log; exit 1; }
+	@echo "fuzz smoke: $< (5 s)"; mkdir -p $<.corpus; \
+	  $< -max_total_time=5 $<.corpus tests/fuzz/corpus/$(*:fuzz_%=%) >$<.log 2>&1 || { tail -40 $<.log; exit 1; }
 .PHONY: $(FUZZ_SMOKE)
 
 install: all

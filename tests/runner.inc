@@ -195,9 +195,9 @@ int main(int argc, char **argv)
     for (int pass = 0; pass < 2; pass++)
         for (size_t i = 0; i < ntests; i++) {
             const tb_test *t = &TESTS[i];
-            int slow = strncmp(t->name, "slow_", 5) == 0;
+            const bool slow = strncmp(t->name, "slow_", 5) == 0;
             if (fast && slow) continue;
-            if (jobs > 1 ? slow != (pass == 0) : pass == 1) continue;
+            if ((jobs > 1 && !slow) != (pass == 1)) continue; // pass 1: the others, in parallel only
             if (nfilt) {
                 int hit = 0;
                 for (int k = 0; k < nfilt; k++) if (strstr(t->name, filt[k])) hit = 1;
@@ -234,7 +234,7 @@ int main(int argc, char **argv)
             if (pid < 0) { fprintf(stderr, "tailbeat-tests: wait: %s\n", strerror(errno)); return 2; }
             int k = 0;
             while (k < nkids && kids[k].pid != pid) k++;
-            if (k == nkids) continue; // a grandchild that a test left behind
+            if (k == nkids) continue; // not a test's (the runner itself starts no other process)
             t = &TESTS[kids[k].test];
             rc = finish_child(&kids[k], t, status);
             kids[k] = kids[--nkids];

@@ -301,29 +301,17 @@ static int test_discover_current_e2e(void) { return dz_check_effect("current", "
 // base's Jacobian columns) run again.
 #define DZ_SAME_CODE_UNDER_SAN \
     if (tb_test_san()) SKIP("under the sanitizers, discover_current_e2e runs the same code; the normal build runs this one")
-static const char *const DZ_NOSTAB = "--no-stability";
-static int test_slow_discover_servo_lag(void) { return dz_check_effect("servo_lag", "--seed 22", DZ_NOSTAB); }
-static int test_slow_discover_bias_offset(void)
+static int dz_check_other(const char *effect, const char *seed, bool code_of_its_own)
 {
-    DZ_SAME_CODE_UNDER_SAN;
-    return dz_check_effect("bias_offset", "--seed 23", DZ_NOSTAB);
+    if (!code_of_its_own) DZ_SAME_CODE_UNDER_SAN;
+    return dz_check_effect(effect, seed, "--no-stability");
 }
-static int test_slow_discover_aoa_drag(void)
-{
-    DZ_SAME_CODE_UNDER_SAN;
-    return dz_check_effect("aoa_drag", "--seed 24", DZ_NOSTAB);
-}
-static int test_slow_discover_linear_drag(void)
-{
-    DZ_SAME_CODE_UNDER_SAN;
-    return dz_check_effect("linear_drag", "--seed 25", DZ_NOSTAB);
-}
-static int test_slow_discover_tail_flex(void)
-{
-    DZ_SAME_CODE_UNDER_SAN;
-    return dz_check_effect("tail_flex", "--seed 26", DZ_NOSTAB);
-}
-static int test_slow_discover_timebase(void) { return dz_check_effect("timebase", "--seed 27", DZ_NOSTAB); }
+static int test_slow_discover_servo_lag(void) { return dz_check_other("servo_lag", "--seed 22", true); }
+static int test_slow_discover_bias_offset(void) { return dz_check_other("bias_offset", "--seed 23", false); }
+static int test_slow_discover_aoa_drag(void) { return dz_check_other("aoa_drag", "--seed 24", false); }
+static int test_slow_discover_linear_drag(void) { return dz_check_other("linear_drag", "--seed 25", false); }
+static int test_slow_discover_tail_flex(void) { return dz_check_other("tail_flex", "--seed 26", false); }
+static int test_slow_discover_timebase(void) { return dz_check_other("timebase", "--seed 27", true); }
 
 // No hidden effect: `none` on every seed; the false-alarm rate is measured
 // and printed (through the library API, on the files the generator wrote).
@@ -504,7 +492,7 @@ static int test_slow_discover_bias_offset_not_identifiable(void)
 {
     DZ_SAME_CODE_UNDER_SAN;
     char *json = NULL, *truth = NULL;
-    if (dz_run("--effect bias_offset --seed 31 --design positive --duration 12", DZ_NOSTAB, &json, &truth)) {
+    if (dz_run("--effect bias_offset --seed 31 --design positive --duration 12", "--no-stability", &json, &truth)) {
         free(json); free(truth); return 1;
     }
     char eff[64];
@@ -523,7 +511,7 @@ static int test_slow_discover_single_freq_confounded(void)
 {
     DZ_SAME_CODE_UNDER_SAN;
     char *json = NULL, *truth = NULL;
-    if (dz_run("--effect servo_lag --seed 32 --design single-freq --duration 12", DZ_NOSTAB, &json, &truth)) {
+    if (dz_run("--effect servo_lag --seed 32 --design single-freq --duration 12", "--no-stability", &json, &truth)) {
         free(json); free(truth); return 1;
     }
     char eff[64];
