@@ -1,8 +1,10 @@
 // Parameter identification: the linear fit of the adaptation law (29)-(30)
 // (Sec 4.1), and nonlinear least squares with GSL's gsl_multifit_nlinear
-// (trust region, Levenberg-Marquardt steps, finite-difference Jacobian) of any
-// subset of parameters to steady turning (radius, period, beta0 (28), speed)
-// and to whole trajectories (positions at the measured times). Bounds enter
+// (trust region, Levenberg-Marquardt steps) of any subset of parameters to
+// steady turning (radius, period, beta0 (28), speed) and to whole
+// trajectories (positions at the measured times). The Jacobian's trajectory
+// rows come from CVODES forward sensitivities (one solve per trajectory for
+// all parameters), its steady rows from forward differences. Bounds enter
 // through a change of variables: p = lo + exp(z), p = hi - exp(z), or a
 // logistic between both, so GSL works on an unconstrained z.
 #include "tailbeat/identify.h"
@@ -212,63 +214,127 @@ static double col_at(const tb_traj *tr, tb_col c, size_t i)
     return tr->col[c] ? tr->col[c][i] : NAN;
 }
 
-tb_status tb_predict_traj(const tb_robot *robot, const tb_model_opts *mopts, const tb_target_traj *t, double rtol,
-                          double *xs, double *ys)
+// A trajectory prediction made ready: the model, its output grid (simulation
+// time, twice as fine as the samples, at most 1/60 s) and initial state,
+// and the samples' window. tb_predict_traj integrates it and places the
+// model's path on the samples; the sensitivity Jacobian integrates it with
+// forward sensitivities and places the path moved along each of them.
+typedef struct traj_setup {
+    tb_model m;
+    size_t i0, i1;            // samples in the window
+    size_t nout;              // output grid t0 + k dt, k < nout (simulation time)
+    double t0, dt;
+    double y0[TB_NSTATE_MAX]; // initial state, body velocities relative to the water
+    double rtol;
+    bool have_psi;            // the file has headings: the model starts at the measured pose, no alignment
+} traj_setup;
+
+static tb_status traj_prepare(const tb_robot *robot, const tb_model_opts *mopts, const tb_target_traj *t, double rtol,
+                              traj_setup *q)
 {
     const tb_traj *tr = t->traj;
-    for (size_t i = 0; i < tr->n; i++) xs[i] = ys[i] = NAN;
-    size_t i0, i1;
-    traj_window(t, &i0, &i1);
+    traj_window(t, &q->i0, &q->i1);
+    const size_t i0 = q->i0, i1 = q->i1;
     if (i1 < i0 + 2) return tb_fail(TB_ERR_INPUT, "trajectory: fewer than 2 valid samples after t_start = %g s", t->t_start_s);
     const double *T = tr->col[TB_COL_T], *X = tr->col[TB_COL_X], *Y = tr->col[TB_COL_Y];
-    tb_model m;
-    tb_status st = tb_model_init(&m, robot, &t->pat, mopts);
+    tb_status st = tb_model_init(&q->m, robot, &t->pat, mopts);
     if (st) return st;
+    const tb_model *m = &q->m;
     double psi0 = col_at(tr, TB_COL_PSI, i0);
-    bool have_psi = isfinite(psi0);
-    tb_sim_opts so = tb_sim_opts_default();
-    so.rtol = rtol > 0 ? rtol : 1e-8;
-    so.atol = so.rtol * 1e-2;
-    double scale = m.opts.fx.timebase_scale;
+    q->have_psi = isfinite(psi0);
+    q->rtol = rtol > 0 ? rtol : 1e-8;
+    double scale = m->opts.fx.timebase_scale;
     // Simulation time is measured from the first tail beat (25).
-    so.t0_s = (T[i0] - t->t_start_s) * scale;
-    so.t1_s = (T[i1 - 1] - t->t_start_s) * scale;
+    double t0 = (T[i0] - t->t_start_s) * scale, t1 = (T[i1 - 1] - t->t_start_s) * scale;
     double dt_meas = (T[i1 - 1] - T[i0]) / (double)(i1 - i0 - 1);
-    so.dt_out_s = fmin(dt_meas, 1.0 / 30) * 0.5 * scale;
-    if (so.t1_s <= so.t0_s) return tb_fail(TB_ERR_INPUT, "trajectory: empty time window");
-    so.t1_s += so.dt_out_s; // the last sample inside the output
+    double dt = fmin(dt_meas, 1.0 / 30) * 0.5 * scale;
+    if (!(t1 > t0) || !(dt > 0)) return tb_fail(TB_ERR_INPUT, "trajectory: empty time window");
+    t1 += dt; // the last sample inside the output
+    double nout = floor((t1 - t0) / dt + 1e-9) + 1;
+    if (nout > 5e7) return tb_fail(TB_ERR_INPUT, "trajectory: %g output samples is too many", nout);
+    q->t0 = t0;
+    q->dt = dt;
+    q->nout = (size_t)nout;
     // Without a measured state the robot starts at rest in the water (moving
     // with the current) at the origin, and is aligned below.
-    so.has_y0 = true;
-    memset(so.y0, 0, sizeof so.y0);
-    so.y0[2] = have_psi ? psi0 : 0;
-    const double cx = m.opts.fx.current_vx_mps, cy = m.opts.fx.current_vy_mps;
-    so.y0[3] = cos(so.y0[2]) * cx + sin(so.y0[2]) * cy; // ground velocity of water at rest
-    so.y0[4] = -sin(so.y0[2]) * cx + cos(so.y0[2]) * cy;
-    if (have_psi) {
-        so.y0[0] = X[i0];
-        so.y0[1] = Y[i0];
+    double *y = q->y0;
+    memset(q->y0, 0, sizeof q->y0);
+    y[2] = q->have_psi ? psi0 : 0;
+    const double cx = m->opts.fx.current_vx_mps, cy = m->opts.fx.current_vy_mps;
+    double cp = cos(y[2]), sp = sin(y[2]);
+    if (q->have_psi) {
+        y[0] = X[i0];
+        y[1] = Y[i0];
         double u = col_at(tr, TB_COL_U, i0), v = col_at(tr, TB_COL_V, i0), r = col_at(tr, TB_COL_R, i0);
-        if (isfinite(u) && isfinite(v) && isfinite(r)) { so.y0[3] = u; so.y0[4] = v; so.y0[5] = r; }
+        if (isfinite(u) && isfinite(v) && isfinite(r)) { // over the ground: relative to the water
+            y[3] = u - (cp * cx + sp * cy);
+            y[4] = v - (-sp * cx + cp * cy);
+            y[5] = r;
+        }
     }
-    if (m.nstate == 7) so.y0[6] = m.alpha0_eff;
-    tb_traj sim;
-    if ((st = tb_simulate(&m, &so, &sim))) return st;
-    const double *sx = sim.col[TB_COL_X], *sy = sim.col[TB_COL_Y], *stt = sim.col[TB_COL_T];
-    double t_rec0 = stt[0], dts = sim.n > 1 ? stt[1] - stt[0] : 1;
-    // Model positions at the measured times (linear interpolation of a finer grid).
+    if (m->nstate == 7) y[6] = m->alpha0_eff;
+    for (int i = 0; i < m->nstate; i++)
+        if (!isfinite(y[i])) return tb_fail(TB_ERR_INPUT, "trajectory: initial state component %d is not finite", i);
+    return TB_OK;
+}
+
+static void traj_grid(const traj_setup *q, double *ts)
+{
+    for (size_t k = 0; k < q->nout; k++) ts[k] = q->t0 + (double)k * q->dt;
+}
+
+// The states ys (nout x nstate) on the output grid ts.
+static tb_status traj_integrate(const traj_setup *q, const double *ts, double *ys)
+{
+    const tb_model *m = &q->m;
+    tb_integrator *it = NULL;
+    tb_status st = tb_integrator_create(m, q->rtol, q->rtol * 1e-2, &it);
+    double y1[TB_NSTATE_MAX];
+    if (st == TB_OK) st = tb_integrator_run(it, q->t0, q->y0, ts[q->nout - 1], y1, (int)q->nout, ts, ys);
+    tb_integrator_destroy(it);
+    for (size_t k = 0; k < q->nout * (size_t)m->nstate && st == TB_OK; k++)
+        if (!isfinite(ys[k])) st = tb_fail(TB_ERR_SOLVER, "sim: state not finite at t = %g s", ts[k / (size_t)m->nstate]);
+    if (st) {
+        char where[160];
+        snprintf(where, sizeof where, "sim (pattern bias %g deg, amplitude %g deg, %g Hz)", m->pat.bias_rad * 180 / M_PI,
+                 m->pat.amp_rad * 180 / M_PI, m->pat.freq_hz);
+        tb_error_prefix(where);
+    }
+    return st;
+}
+
+// Places the model's path sx, sy (stride apart on the output grid ts) on
+// the measured samples: linear interpolation at the measured times, then,
+// without measured headings, the alignment of t->align, for a current
+// (cx, cy) (m/s; the model's, or moved with a Jacobian column's). xs, ys (traj->n)
+// are NaN outside the window and where a sample is missing.
+static void traj_place(const tb_target_traj *t, const traj_setup *q, const double *ts, const double *sx, const double *sy,
+                       size_t stride, double cx, double cy, double *xs, double *ys)
+{
+    const tb_traj *tr = t->traj;
+    const size_t i0 = q->i0, i1 = q->i1, n = q->nout;
+    const double *T = tr->col[TB_COL_T], *X = tr->col[TB_COL_X], *Y = tr->col[TB_COL_Y];
+    const double scale = q->m.opts.fx.timebase_scale;
+    for (size_t i = 0; i < tr->n; i++) xs[i] = ys[i] = NAN;
+    double t_rec0 = ts[0] / scale, dts = ts[1] / scale - ts[0] / scale; // recorded time
     for (size_t i = i0; i < i1; i++) {
         if (!tb_traj_valid(tr, i)) continue;
         double s = (T[i] - t->t_start_s - t_rec0) / dts;
         if (s < 0) s = 0;
         size_t k = (size_t)s;
-        if (k >= sim.n - 1) { k = sim.n - 2; s = (double)k + 1; }
+        if (k >= n - 1) { k = n - 2; s = (double)k + 1; }
         double w = s - (double)k;
-        xs[i] = (1 - w) * sx[k] + w * sx[k + 1];
-        ys[i] = (1 - w) * sy[k] + w * sy[k + 1];
+        xs[i] = (1 - w) * sx[k * stride] + w * sx[(k + 1) * stride];
+        ys[i] = (1 - w) * sy[k * stride] + w * sy[(k + 1) * stride];
     }
-    tb_traj_free(&sim);
-    if (!have_psi && t->align == TB_ALIGN_START) {
+    if (q->have_psi) return;
+    // The alignment turns the path through the water, not the current's
+    // drift (cx, cy) tau (tau: simulation time since t_start), which has its
+    // own direction over the ground: each position is split into the two,
+    // the water path turned and the drift added back.
+#define DRIFT_X(i) (cx * (T[i] - t->t_start_s) * scale)
+#define DRIFT_Y(i) (cy * (T[i] - t->t_start_s) * scale)
+    if (t->align == TB_ALIGN_START) {
         // The measured start: the robot at rest before its first tail beat.
         double px0 = 0, py0 = 0, ns = 0;
         for (size_t i = 0; i <= i0; i++)
@@ -276,47 +342,69 @@ tb_status tb_predict_traj(const tb_robot *robot, const tb_model_opts *mopts, con
         if (ns == 0) { px0 = X[i0]; py0 = Y[i0]; ns = 1; }
         px0 /= ns;
         py0 /= ns;
-        // Heading: the measured chord from the start to the first sample 10 cm
-        // away, against the model's chord over the same time.
+        // Heading: the measured chord (less the drift) from the start to the
+        // first sample 10 cm away, against the model's chord through the
+        // water over the same time.
         size_t k = i1 - 1;
         for (size_t i = i0 + 1; i < i1; i++)
             if (tb_traj_valid(tr, i) && hypot(X[i] - px0, Y[i] - py0) >= 0.10) { k = i; break; }
         while (k > i0 && (!tb_traj_valid(tr, k) || isnan(xs[k]))) k--;
-        double am = atan2(Y[k] - py0, X[k] - px0), as = atan2(ys[k] - ys[i0], xs[k] - xs[i0]);
-        double th = k > i0 && isfinite(as) ? am - as : 0, c = cos(th), s = sin(th), bx = xs[i0], by = ys[i0];
+        double am = atan2(Y[k] - DRIFT_Y(k) - py0 + DRIFT_Y(i0), X[k] - DRIFT_X(k) - px0 + DRIFT_X(i0));
+        double as = atan2(ys[k] - DRIFT_Y(k) - ys[i0] + DRIFT_Y(i0), xs[k] - DRIFT_X(k) - xs[i0] + DRIFT_X(i0));
+        double th = k > i0 && isfinite(as) ? am - as : 0, c = cos(th), s = sin(th);
+        double bx = xs[i0] - DRIFT_X(i0), by = ys[i0] - DRIFT_Y(i0);
         for (size_t i = i0; i < i1; i++) {
             if (isnan(xs[i])) continue;
-            double dx = xs[i] - bx, dy = ys[i] - by;
-            xs[i] = px0 + c * dx - s * dy;
-            ys[i] = py0 + s * dx + c * dy;
+            double dx = xs[i] - DRIFT_X(i) - bx, dy = ys[i] - DRIFT_Y(i) - by;
+            xs[i] = px0 + c * dx - s * dy + DRIFT_X(i) - DRIFT_X(i0);
+            ys[i] = py0 + s * dx + c * dy + DRIFT_Y(i) - DRIFT_Y(i0);
         }
-    } else if (!have_psi) {
-        // Align the start: a rigid least-squares registration (rotation and
-        // translation) of the model path onto the measured one over the
-        // window, so that neither the noise of the first fix nor an unknown
-        // initial heading biases the comparison.
-        double ax = 0, ay = 0, mx = 0, my = 0, cnt = 0;
-        for (size_t i = i0; i < i1; i++) {
-            if (isnan(xs[i])) continue;
-            ax += xs[i]; ay += ys[i]; mx += X[i]; my += Y[i]; cnt++;
-        }
-        ax /= cnt; ay /= cnt; mx /= cnt; my /= cnt;
-        double sxy = 0, sdot = 0;
-        for (size_t i = i0; i < i1; i++) {
-            if (isnan(xs[i])) continue;
-            double dx = xs[i] - ax, dy = ys[i] - ay, ex = X[i] - mx, ey = Y[i] - my;
-            sdot += dx * ex + dy * ey;
-            sxy += dx * ey - dy * ex;
-        }
-        double th = sxy == 0 && sdot == 0 ? 0 : atan2(sxy, sdot), c = cos(th), s = sin(th);
-        for (size_t i = i0; i < i1; i++) {
-            if (isnan(xs[i])) continue;
-            double dx = xs[i] - ax, dy = ys[i] - ay;
-            xs[i] = mx + c * dx - s * dy;
-            ys[i] = my + s * dx + c * dy;
-        }
+        return;
     }
-    return TB_OK;
+    // Align the start: a rigid least-squares registration (rotation and
+    // translation) of the model's path through the water onto the measured
+    // one less the drift, over the window, so that neither the noise of the
+    // first fix nor an unknown initial heading biases the comparison.
+    double ax = 0, ay = 0, mx = 0, my = 0, cnt = 0;
+    for (size_t i = i0; i < i1; i++) {
+        if (isnan(xs[i])) continue;
+        ax += xs[i] - DRIFT_X(i); ay += ys[i] - DRIFT_Y(i); mx += X[i] - DRIFT_X(i); my += Y[i] - DRIFT_Y(i); cnt++;
+    }
+    ax /= cnt; ay /= cnt; mx /= cnt; my /= cnt;
+    double sxy = 0, sdot = 0;
+    for (size_t i = i0; i < i1; i++) {
+        if (isnan(xs[i])) continue;
+        double dx = xs[i] - DRIFT_X(i) - ax, dy = ys[i] - DRIFT_Y(i) - ay;
+        double ex = X[i] - DRIFT_X(i) - mx, ey = Y[i] - DRIFT_Y(i) - my;
+        sdot += dx * ex + dy * ey;
+        sxy += dx * ey - dy * ex;
+    }
+    double th = sxy == 0 && sdot == 0 ? 0 : atan2(sxy, sdot), c = cos(th), s = sin(th);
+    for (size_t i = i0; i < i1; i++) {
+        if (isnan(xs[i])) continue;
+        double dx = xs[i] - DRIFT_X(i) - ax, dy = ys[i] - DRIFT_Y(i) - ay;
+        xs[i] = mx + c * dx - s * dy + DRIFT_X(i);
+        ys[i] = my + s * dx + c * dy + DRIFT_Y(i);
+    }
+#undef DRIFT_X
+#undef DRIFT_Y
+}
+
+tb_status tb_predict_traj(const tb_robot *robot, const tb_model_opts *mopts, const tb_target_traj *t, double rtol,
+                          double *xs, double *ys)
+{
+    for (size_t i = 0; i < t->traj->n; i++) xs[i] = ys[i] = NAN;
+    traj_setup q;
+    tb_status st = traj_prepare(robot, mopts, t, rtol, &q);
+    if (st) return st;
+    const size_t ns = (size_t)q.m.nstate;
+    double *ts = malloc(q.nout * (ns + 1) * sizeof *ts), *yy = ts ? ts + q.nout : NULL;
+    if (!ts) return tb_fail(TB_ERR_NOMEM, "trajectory: out of memory for %zu samples", q.nout);
+    traj_grid(&q, ts);
+    st = traj_integrate(&q, ts, yy);
+    if (st == TB_OK) traj_place(t, &q, ts, yy, yy + 1, ns, q.m.opts.fx.current_vx_mps, q.m.opts.fx.current_vy_mps, xs, ys);
+    free(ts);
+    return st;
 }
 
 // ---------------------------------------------------------------------------
@@ -367,6 +455,11 @@ typedef struct fit_ctx {
     double *pred;         // nst * 4: radius, period, beta0, speed
     int record;
     int failures;
+    size_t nst_rows;      // steady rows, then traj_nrows[k] rows of each trajectory target
+    size_t *traj_nrows;
+    double h_df;          // forward-difference step (relative, in z)
+    long nsim_jac;        // trajectory simulations for Jacobians (a sensitivity solve counts as one)
+    int jac_fallbacks;    // sensitivity solves that failed (forward differences instead)
 } fit_ctx;
 
 static double to_p(double z, double lo, double hi)
@@ -409,19 +502,24 @@ static double inside(double p, double lo, double hi)
     return p;
 }
 
-static int count_residuals(const fit_ctx *c)
+// Counts the rows: c->nst_rows steady ones, then c->traj_nrows[k] of each
+// trajectory target; returns the total.
+static int count_residuals(fit_ctx *c)
 {
-    int n = 0;
+    size_t n = 0;
     for (size_t i = 0; i < c->nst; i++) {
         const tb_target_steady *t = &c->st[i];
-        n += isfinite(t->radius_m) + isfinite(t->period_s) + isfinite(t->beta0_rad) + isfinite(t->speed_mps);
+        n += (size_t)(isfinite(t->radius_m) + isfinite(t->period_s) + isfinite(t->beta0_rad) + isfinite(t->speed_mps));
     }
+    c->nst_rows = n;
     for (size_t k = 0; k < c->ntt; k++) {
-        size_t i0, i1;
+        size_t i0, i1, m = 0;
         traj_window(&c->tt[k], &i0, &i1);
-        for (size_t i = i0; i < i1; i++) n += 2 * tb_traj_valid(c->tt[k].traj, i);
+        for (size_t i = i0; i < i1; i++) m += 2 * tb_traj_valid(c->tt[k].traj, i);
+        c->traj_nrows[k] = m;
+        n += m;
     }
-    return n;
+    return (int)n;
 }
 
 static double wres(const fit_ctx *c, double model, double meas, double sd)
@@ -431,12 +529,17 @@ static double wres(const fit_ctx *c, double model, double meas, double sd)
     return (model - meas) / s;
 }
 
-static int residuals(const gsl_vector *z, void *data, gsl_vector *f)
+static void set_params(fit_ctx *c, const gsl_vector *z)
 {
-    fit_ctx *c = data;
     const tb_fit_opts *o = c->o;
     for (int j = 0; j < o->nparam; j++) *c->ref[j] = to_p(gsl_vector_get(z, (size_t)j), o->lo[j], o->hi[j]);
-    size_t r = 0;
+}
+
+// The steady rows (radius, period, beta0, speed of each steady target) at
+// the parameters in c->work and c->mo, from f[r]; returns the next row.
+static size_t steady_rows(fit_ctx *c, gsl_vector *f, size_t r)
+{
+    const tb_fit_opts *o = c->o;
     tb_steady_opts so = tb_steady_opts_default();
     so.rtol = o->rtol;
     so.atol = o->rtol * 1e-2;
@@ -459,19 +562,194 @@ static int residuals(const gsl_vector *z, void *data, gsl_vector *f)
         if (isfinite(t->beta0_rad)) gsl_vector_set(f, r++, wres(c, ok ? s.beta0_rad : NAN, t->beta0_rad, NAN));
         if (isfinite(t->speed_mps)) gsl_vector_set(f, r++, wres(c, ok ? s.speed_mps : NAN, t->speed_mps, NAN));
     }
+    return r;
+}
+
+// The rows of trajectory target k (x, y of each valid sample in its window,
+// in units of pos_sd_m) of a placed prediction xs, ys (NaN: the failed or
+// missing prediction's penalty), from f[r]; returns the next row.
+static size_t traj_rows(const fit_ctx *c, size_t k, const double *xs, const double *ys, gsl_vector *f, size_t r)
+{
+    const tb_target_traj *t = &c->tt[k];
+    size_t i0, i1;
+    traj_window(t, &i0, &i1);
+    const double *X = t->traj->col[TB_COL_X], *Y = t->traj->col[TB_COL_Y], sd = c->o->pos_sd_m;
+    for (size_t i = i0; i < i1; i++) {
+        if (!tb_traj_valid(t->traj, i)) continue;
+        double ex = xs ? (xs[i] - X[i]) / sd : NAN, ey = ys ? (ys[i] - Y[i]) / sd : NAN;
+        gsl_vector_set(f, r++, isfinite(ex) ? ex : 100);
+        gsl_vector_set(f, r++, isfinite(ey) ? ey : 100);
+    }
+    return r;
+}
+
+static int residuals(const gsl_vector *z, void *data, gsl_vector *f)
+{
+    fit_ctx *c = data;
+    set_params(c, z);
+    size_t r = steady_rows(c, f, 0);
     for (size_t k = 0; k < c->ntt; k++) {
-        const tb_target_traj *t = &c->tt[k];
-        size_t i0, i1;
-        traj_window(t, &i0, &i1);
-        bool ok = tb_predict_traj(&c->work, &c->mo, t, o->rtol, c->xs, c->ys) == TB_OK;
+        bool ok = tb_predict_traj(&c->work, &c->mo, &c->tt[k], c->o->rtol, c->xs, c->ys) == TB_OK;
         if (!ok) c->failures++;
-        const double *X = t->traj->col[TB_COL_X], *Y = t->traj->col[TB_COL_Y];
-        for (size_t i = i0; i < i1; i++) {
-            if (!tb_traj_valid(t->traj, i)) continue;
-            double ex = ok ? (c->xs[i] - X[i]) / o->pos_sd_m : NAN, ey = ok ? (c->ys[i] - Y[i]) / o->pos_sd_m : NAN;
-            gsl_vector_set(f, r++, isfinite(ex) ? ex : 100);
-            gsl_vector_set(f, r++, isfinite(ey) ? ey : 100);
+        r = traj_rows(c, k, ok ? c->xs : NULL, ok ? c->ys : NULL, f, r);
+    }
+    return GSL_SUCCESS;
+}
+
+// The forward-difference step of parameter j at z, as GSL's own Jacobian
+// takes it.
+static double fd_step(const fit_ctx *c, double zj)
+{
+    double h = c->h_df * fabs(zj);
+    return h > 0 ? h : c->h_df;
+}
+
+// Columns of trajectory target k's rows (from row r0, nr of them) by
+// forward differences of whole simulations, for the parameters marked in
+// fd[] (all when fd is NULL); the base prediction is simulated again.
+static void traj_jac_fd(fit_ctx *c, const gsl_vector *z, size_t k, const bool *fd, size_t r0, size_t nr, gsl_matrix *J)
+{
+    const tb_fit_opts *o = c->o;
+    gsl_vector *f0 = gsl_vector_alloc(nr), *f1 = gsl_vector_alloc(nr);
+    gsl_vector_view col;
+    if (!f0 || !f1) goto done;
+    bool ok = tb_predict_traj(&c->work, &c->mo, &c->tt[k], o->rtol, c->xs, c->ys) == TB_OK;
+    traj_rows(c, k, ok ? c->xs : NULL, ok ? c->ys : NULL, f0, 0);
+    for (int j = 0; j < o->nparam; j++) {
+        if (fd && !fd[j]) continue;
+        double zj = gsl_vector_get(z, (size_t)j), h = fd_step(c, zj);
+        *c->ref[j] = to_p(zj + h, o->lo[j], o->hi[j]);
+        ok = tb_predict_traj(&c->work, &c->mo, &c->tt[k], o->rtol, c->xs, c->ys) == TB_OK;
+        traj_rows(c, k, ok ? c->xs : NULL, ok ? c->ys : NULL, f1, 0);
+        *c->ref[j] = to_p(zj, o->lo[j], o->hi[j]);
+        c->nsim_jac++;
+        col = gsl_matrix_subcolumn(J, (size_t)j, r0, nr);
+        for (size_t i = 0; i < nr; i++) gsl_vector_set(&col.vector, i, (gsl_vector_get(f1, i) - gsl_vector_get(f0, i)) / h);
+    }
+    c->nsim_jac++;
+done:
+    gsl_vector_free(f0);
+    gsl_vector_free(f1);
+}
+
+// Columns of trajectory target k's rows by one CVODES forward-sensitivity
+// solve for every parameter j (kind TB_SENS_MODEL: the models at z_j +- h_j,
+// and the initial sensitivities of the initial state), then for each column
+// a central difference of the (algebraic) interpolation and alignment along
+// its sensitivity: the path moved by +- h_j dX/dz_j. A parameter that moves
+// the output grid (the timebase) or the model's states has its column by
+// forward differences; a failed solve, all of them.
+static void traj_jac_sens(fit_ctx *c, const gsl_vector *z, size_t k, size_t r0, size_t nr, gsl_matrix *J)
+{
+    const tb_fit_opts *o = c->o;
+    const int np = o->nparam;
+    const tb_target_traj *t = &c->tt[k];
+    traj_setup q, qp[TB_FIT_MAX_PARAM], qm;
+    tb_sens_param par[TB_FIT_MAX_PARAM];
+    bool fd[TB_FIT_MAX_PARAM] = {false};
+    int col[TB_FIT_MAX_PARAM], nsens = 0, nfd = 0;
+    double h[TB_FIT_MAX_PARAM], yS0[TB_FIT_MAX_PARAM * TB_NSTATE_MAX], dcx[TB_FIT_MAX_PARAM], dcy[TB_FIT_MAX_PARAM];
+    tb_model mm[TB_FIT_MAX_PARAM];
+    if (traj_prepare(&c->work, &c->mo, t, o->rtol, &q)) { traj_jac_fd(c, z, k, NULL, r0, nr, J); return; }
+    const int ns = q.m.nstate;
+    for (int j = 0; j < np; j++) {
+        double zj = gsl_vector_get(z, (size_t)j);
+        h[j] = 1e-5 * fmax(1, fabs(zj));
+        *c->ref[j] = to_p(zj + h[j], o->lo[j], o->hi[j]);
+        bool okp = traj_prepare(&c->work, &c->mo, t, o->rtol, &qp[nsens]) == TB_OK;
+        *c->ref[j] = to_p(zj - h[j], o->lo[j], o->hi[j]);
+        bool okm = traj_prepare(&c->work, &c->mo, t, o->rtol, &qm) == TB_OK;
+        *c->ref[j] = to_p(zj, o->lo[j], o->hi[j]);
+        bool same = okp && okm && qp[nsens].m.nstate == ns && qm.m.nstate == ns && qp[nsens].nout == q.nout &&
+                    qm.nout == q.nout && qp[nsens].t0 == q.t0 && qm.t0 == q.t0 && qp[nsens].dt == q.dt && qm.dt == q.dt;
+        if (!same) { fd[j] = true; nfd++; continue; }
+        mm[nsens] = qm.m;
+        dcx[nsens] = (qp[nsens].m.opts.fx.current_vx_mps - qm.m.opts.fx.current_vx_mps) / (2 * h[j]);
+        dcy[nsens] = (qp[nsens].m.opts.fx.current_vy_mps - qm.m.opts.fx.current_vy_mps) / (2 * h[j]);
+        for (int i = 0; i < ns; i++) yS0[nsens * ns + i] = (qp[nsens].y0[i] - qm.y0[i]) / (2 * h[j]);
+        col[nsens++] = j;
+    }
+    for (int s = 0; s < nsens; s++)
+        par[s] = (tb_sens_param){.kind = TB_SENS_MODEL, .scale = 1, .model_plus = &qp[s].m, .model_minus = &mm[s], .h = h[col[s]]};
+    const size_t n = q.nout, nt = t->traj->n;
+    double *ts = malloc(n * (1 + 2 * (size_t)ns + (size_t)nsens * (size_t)ns) * sizeof *ts);
+    double *ys = ts ? ts + n : NULL, *path = ys ? ys + n * (size_t)ns : NULL, *dys = path ? path + n * (size_t)ns : NULL;
+    double *pl = malloc(4 * nt * sizeof *pl);
+    gsl_vector *fp = gsl_vector_alloc(nr), *fm = gsl_vector_alloc(nr);
+    tb_integrator *it = NULL;
+    tb_status st = ts && pl && fp && fm ? TB_OK : tb_fail(TB_ERR_NOMEM, "fit: out of memory for a Jacobian");
+    if (st == TB_OK && nsens) {
+        traj_grid(&q, ts);
+        st = tb_integrator_create(&q.m, q.rtol, q.rtol * 1e-2, &it);
+        if (st == TB_OK) {
+            tb_integrator_set_sens_errcon(it, false); // a Jacobian needs no error control of its own
+            st = tb_integrator_run_sens0(it, q.t0, q.y0, yS0, (int)n, ts, ys, nsens, par, dys);
         }
+        tb_integrator_destroy(it);
+        c->nsim_jac++;
+    }
+    for (int s = 0; s < nsens && st == TB_OK; s++) {
+        const int j = col[s];
+        for (int sign = 0; sign < 2; sign++) {
+            double step = sign ? -h[j] : h[j];
+            for (size_t i = 0; i < n; i++) { // the path (x, y) moved along the sensitivity
+                const double *d = dys + (i * (size_t)nsens + (size_t)s) * ns;
+                path[2 * i] = ys[i * ns] + step * d[0];
+                path[2 * i + 1] = ys[i * ns + 1] + step * d[1];
+            }
+            traj_place(t, &q, ts, path, path + 1, 2, q.m.opts.fx.current_vx_mps + step * dcx[s],
+                       q.m.opts.fx.current_vy_mps + step * dcy[s], pl, pl + nt);
+            traj_rows(c, k, pl, pl + nt, sign ? fm : fp, 0);
+        }
+        gsl_vector_view cv = gsl_matrix_subcolumn(J, (size_t)j, r0, nr);
+        for (size_t i = 0; i < nr; i++) {
+            double a = gsl_vector_get(fp, i), b = gsl_vector_get(fm, i);
+            // A penalised row (no prediction there) has no slope.
+            gsl_vector_set(&cv.vector, i, a == 100 || b == 100 ? 0 : (a - b) / (2 * h[j]));
+        }
+    }
+    free(ts);
+    free(pl);
+    gsl_vector_free(fp);
+    gsl_vector_free(fm);
+    if (st) {
+        c->jac_fallbacks++;
+        traj_jac_fd(c, z, k, NULL, r0, nr, J);
+    } else if (nfd) {
+        traj_jac_fd(c, z, k, fd, r0, nr, J);
+    }
+}
+
+// The Jacobian (GSL's df): the steady rows by forward differences (a
+// periodic orbit's Newton solve has no sensitivities here), the trajectory
+// rows by CVODES forward sensitivities, or by forward differences with
+// jacobian_fd.
+static int jacobian(const gsl_vector *z, void *data, gsl_matrix *J)
+{
+    fit_ctx *c = data;
+    const tb_fit_opts *o = c->o;
+    set_params(c, z);
+    size_t nst = 0;
+    if (c->nst) {
+        gsl_vector *f0 = gsl_vector_alloc(c->nst_rows), *f1 = gsl_vector_alloc(c->nst_rows);
+        if (!f0 || !f1) { gsl_vector_free(f0); gsl_vector_free(f1); return GSL_ENOMEM; }
+        nst = steady_rows(c, f0, 0);
+        for (int j = 0; j < o->nparam; j++) {
+            double zj = gsl_vector_get(z, (size_t)j), h = fd_step(c, zj);
+            *c->ref[j] = to_p(zj + h, o->lo[j], o->hi[j]);
+            steady_rows(c, f1, 0);
+            *c->ref[j] = to_p(zj, o->lo[j], o->hi[j]);
+            for (size_t i = 0; i < nst; i++) gsl_matrix_set(J, i, (size_t)j, (gsl_vector_get(f1, i) - gsl_vector_get(f0, i)) / h);
+        }
+        gsl_vector_free(f0);
+        gsl_vector_free(f1);
+    }
+    size_t r = nst;
+    for (size_t k = 0; k < c->ntt; k++) {
+        size_t nr = c->traj_nrows[k];
+        if (o->jacobian_fd) traj_jac_fd(c, z, k, NULL, r, nr, J);
+        else traj_jac_sens(c, z, k, r, nr, J);
+        r += nr;
     }
     return GSL_SUCCESS;
 }
@@ -693,8 +971,10 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     c.ntt = ntraj;
     double p0[TB_FIT_MAX_PARAM];
     int nres = 0;
+    c.traj_nrows = malloc((ntraj + 1) * sizeof *c.traj_nrows);
+    if (!c.traj_nrows) return tb_fail(TB_ERR_NOMEM, "fit: out of memory");
     tb_status st = fit_setup(&c, p0, &nres);
-    if (st) return st;
+    if (st) { free(c.traj_nrows); return st; }
     const size_t np = (size_t)o->nparam;
     size_t maxn = 1;
     for (size_t k = 0; k < ntraj; k++) if (traj[k].traj->n > maxn) maxn = traj[k].traj->n;
@@ -704,16 +984,22 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     gsl_multifit_nlinear_parameters fp = gsl_multifit_nlinear_default_parameters();
     fp.trs = gsl_multifit_nlinear_trs_lm;
     // Residuals carry integrator noise ~rtol: a difference step far above it.
-    fp.h_df = fmax(1e-6, sqrt(o->rtol));
+    fp.h_df = c.h_df = fmax(1e-6, sqrt(o->rtol));
     fs.w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &fp, (size_t)nres, np);
     if (!c.xs || !c.pred || !fs.z || !fs.cov || !fs.w) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
     c.ys = c.xs ? c.xs + maxn : NULL;
     tb_gsl_errors_as_values();
-    fs.fdf = (gsl_multifit_nlinear_fdf){residuals, NULL, NULL, (size_t)nres, np, &c, 0, 0, 0};
+    // With trajectory targets the Jacobian is ours (sensitivities, or forward
+    // differences counted); with steady targets alone, GSL's forward differences.
+    fs.fdf = (gsl_multifit_nlinear_fdf){residuals, ntraj ? jacobian : NULL, NULL, (size_t)nres, np, &c, 0, 0, 0};
     if (st == TB_OK) fit_starts(&c, &fs, p0, res);
     if (st == TB_OK && !isfinite(fs.best)) st = tb_fail(TB_ERR_SOLVER, "fit: no starting point could be evaluated");
     if (st == TB_OK) fit_estimates(&c, &fs, nres, res);
     if (st == TB_OK && fitted) *fitted = c.work;
+    res->jacobian = !ntraj ? "finite differences (steady targets)" : o->jacobian_fd ? "finite differences" : "sensitivities";
+    res->jacobian_sims = c.nsim_jac;
+    res->jacobian_fallbacks = c.jac_fallbacks;
+    free(c.traj_nrows);
     gsl_multifit_nlinear_free(fs.w);
     gsl_matrix_free(fs.cov);
     gsl_vector_free(fs.z);

@@ -1,5 +1,7 @@
 // make bench, physics core: steady-state solves, against brute-force
-// simulation to steady state in the same run; start-up of the binary.
+// simulation to steady state in the same run; identify fit on trajectories
+// with the Jacobian by sensitivities and by forward differences; start-up of
+// the binary.
 // Figures are printed, never asserted.
 #include <math.h>
 #include <stdio.h>
@@ -10,6 +12,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "rng.h"
 #include "tailbeat/tailbeat.h"
 
 static double bench_now(void)
@@ -95,6 +98,67 @@ void bench_core_bruteforce(void)
     }
     printf("bias 20 deg, 15 deg, 0.9 Hz: shooting %.2f ms (strobe radius %.6f m); brute force 600 s simulation "
            "%.1f ms (strobe radius %.6f m): %.0fx\n", t_shoot * 1e3, s.radius_strobe_m, t_sim * 1e3, r_end, t_sim / t_shoot);
+}
+
+// identify fit on whole trajectories (synthetic: 4 trials of 20 s at 30 Hz,
+// 2.5 mm noise, unknown start headings, a current of (3, -4) mm/s, C_D
+// 0.26 against the paper's robot as the start) of six parameters, with the
+// trajectory rows' Jacobian by CVODES sensitivities and by forward
+// differences, median of 3 runs each, in this process.
+void bench_core_identify_fit(void)
+{
+    tb_robot truth = tb_robot_default();
+    truth.cd = 0.26;
+    tb_model_opts mo = tb_model_opts_default();
+    mo.fx.current_vx_mps = 0.003;
+    mo.fx.current_vy_mps = -0.004;
+    const double biases[4] = {25, -30, 40, -15}, psi0[4] = {1.2, -2.4, 0.4, 2.9};
+    tb_traj tr[4];
+    tb_target_traj tt[4];
+    unsigned long long rng = 11;
+    int nt = 0;
+    for (int k = 0; k < 4; k++) {
+        tb_pattern p = tb_pattern_deg(biases[k], 20, 0.9);
+        tb_model m;
+        tb_sim_opts so = tb_sim_opts_default();
+        so.t1_s = 20;
+        so.dt_out_s = 1.0 / 30;
+        so.has_y0 = true;
+        memset(so.y0, 0, sizeof so.y0);
+        so.y0[2] = psi0[k];
+        so.y0[3] = cos(psi0[k]) * 0.003 + sin(psi0[k]) * -0.004;
+        so.y0[4] = -sin(psi0[k]) * 0.003 + cos(psi0[k]) * -0.004;
+        if (tb_model_init(&m, &truth, &p, &mo) || tb_simulate(&m, &so, &tr[k])) break;
+        for (size_t i = 0; i < tr[k].n; i++) {
+            tr[k].col[TB_COL_X][i] += 2.5e-3 * tb_rng_normal(&rng);
+            tr[k].col[TB_COL_Y][i] += 2.5e-3 * tb_rng_normal(&rng);
+        }
+        for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr[k].col[c]); tr[k].col[c] = NULL; }
+        tt[k] = (tb_target_traj){&tr[k], p, 0, NAN, TB_ALIGN_PATH};
+        nt++;
+    }
+    tb_fit_opts o = tb_fit_opts_default();
+    const char *names[] = {"hydro.cd", "hydro.kd", "hydro.cl_beta", "tail.depth", "effect.current_vx", "effect.current_vy"};
+    for (int j = 0; j < 6; j++) tb_fit_opts_add(&o, names[j]);
+    o.pos_sd_m = 2.5e-3;
+    tb_robot start = tb_robot_default();
+    printf("identify fit, 4 synthetic trajectories x 20 s at 30 Hz, 6 parameters (C_D, K_D, C_L, d, current), median of 3:\n");
+    for (int fd = 0; nt == 4 && fd < 2; fd++) {
+        o.jacobian_fd = fd;
+        double t[3];
+        tb_fit_result r;
+        memset(&r, 0, sizeof r);
+        for (int k = 0; k < 3; k++) {
+            double t0 = bench_now();
+            tb_status st = tb_fit(&start, &o, NULL, 0, tt, 4, &r, NULL);
+            t[k] = st ? NAN : bench_now() - t0;
+        }
+        qsort(t, 3, sizeof t[0], bench_cmp);
+        printf("  Jacobian by %-19s %7.0f ms, %2d iterations, %4ld simulations for Jacobians, cost %.2f, C_D %.4f +- %.4f\n",
+               fd ? "forward differences" : "sensitivities", t[1] * 1e3, r.iterations, r.jacobian_sims, r.cost, r.value[0],
+               r.se[0]);
+    }
+    for (int k = 0; k < nt; k++) tb_traj_free(&tr[k]);
 }
 
 // Start-up: process wall time (fork, exec, exit; output to /dev/null), median

@@ -173,6 +173,81 @@ static int test_identify_fit_trajectories(void)
     return 0;
 }
 
+// Trajectories that start at unknown headings, in a current, on a clock
+// that runs slow: the rigid alignment turns the path through the water and
+// not the current's drift (it turned both, and the fitted current came out
+// in the model's frame: 0.003 m/s instead of 0.005 here). The truth is
+// recovered within 4 SE, and the Jacobian by sensitivities (the timebase's
+// column by forward differences, as it moves the output grid) gives the
+// same estimates and SEs (within 2 %) as forward differences of whole
+// simulations.
+static int test_identify_fit_trajectories_current_heading_jacobians(void)
+{
+    tb_robot truth = tb_robot_default();
+    truth.cd = 0.26;
+    tb_model_opts mo = tb_model_opts_default();
+    mo.fx.current_vx_mps = 0.003;
+    mo.fx.current_vy_mps = -0.004;
+    mo.fx.timebase_scale = 1.03;
+    const double biases[3] = {25, -30, 40}, psi0[3] = {1.2, -2.4, 0.4};
+    tb_traj tr[3];
+    tb_target_traj tt[3];
+    unsigned long long rng = 7;
+    const double sd = 0.002;
+    for (int k = 0; k < 3; k++) {
+        tb_pattern p = tb_pattern_deg(biases[k], 15, 0.9);
+        tb_model m;
+        CHECK_OK(tb_model_init(&m, &truth, &p, &mo));
+        tb_sim_opts so = tb_sim_opts_default();
+        so.t1_s = 15;
+        so.dt_out_s = 0.1;
+        so.has_y0 = true;
+        memset(so.y0, 0, sizeof so.y0);
+        so.y0[0] = 0.3 * k;
+        so.y0[2] = psi0[k];
+        so.y0[3] = cos(psi0[k]) * 0.003 + sin(psi0[k]) * -0.004; // at rest in the water
+        so.y0[4] = -sin(psi0[k]) * 0.003 + cos(psi0[k]) * -0.004;
+        CHECK_OK(tb_simulate(&m, &so, &tr[k]));
+        for (size_t i = 0; i < tr[k].n; i++) {
+            tr[k].col[TB_COL_X][i] += sd * tb_test_normal(&rng);
+            tr[k].col[TB_COL_Y][i] += sd * tb_test_normal(&rng);
+        }
+        for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr[k].col[c]); tr[k].col[c] = NULL; }
+        tt[k] = (tb_target_traj){&tr[k], p, 0, NAN, TB_ALIGN_PATH};
+    }
+    tb_fit_opts o = tb_fit_opts_default();
+    CHECK_OK(tb_fit_opts_add(&o, "hydro.cd"));
+    CHECK_OK(tb_fit_opts_add(&o, "effect.current_vx"));
+    CHECK_OK(tb_fit_opts_add(&o, "effect.current_vy"));
+    CHECK_OK(tb_fit_opts_add(&o, "effect.timebase"));
+    o.pos_sd_m = sd;
+    tb_robot start = tb_robot_default();
+    tb_fit_result r[2];
+    const double want[4] = {0.26, 0.003, -0.004, 1.03};
+    for (int fd = 0; fd < 2; fd++) {
+        // The reference: forward differences on a tighter integration (at
+        // 1e-8 their SEs are 2 % off the converged values, the sensitivities' 1 %).
+        o.jacobian_fd = fd;
+        o.rtol = fd ? 1e-10 : 1e-8;
+        CHECK_OK(tb_fit(&start, &o, NULL, 0, tt, 3, &r[fd], NULL));
+        fprintf(stderr, "  %s: cd %.5f +- %.5f, current (%.5f, %.5f) +- (%.5f, %.5f), timebase %.5f +- %.5f, %d iterations, "
+                        "%ld simulations for Jacobians\n",
+                r[fd].jacobian, r[fd].value[0], r[fd].se[0], r[fd].value[1], r[fd].value[2], r[fd].se[1], r[fd].se[2],
+                r[fd].value[3], r[fd].se[3], r[fd].iterations, r[fd].jacobian_sims);
+        CHECK(r[fd].converged);
+        CHECK(r[fd].jacobian_fallbacks == 0);
+        for (int j = 0; j < 4; j++) CHECK(r[fd].se[j] > 0 && fabs(r[fd].value[j] - want[j]) < 4 * r[fd].se[j]);
+        CHECK(r[fd].rms_pos_m < 1.5 * sd && r[fd].rms_pos_m > 0.5 * sd); // down to the noise
+    }
+    CHECK(strcmp(r[0].jacobian, "sensitivities") == 0 && strcmp(r[1].jacobian, "finite differences") == 0);
+    for (int j = 0; j < 4; j++) {
+        CHECK(fabs(r[0].value[j] - r[1].value[j]) < 0.1 * r[1].se[j]);
+        CHECK(fabs(r[0].se[j] / r[1].se[j] - 1) < 0.02);
+    }
+    for (int k = 0; k < 3; k++) tb_traj_free(&tr[k]);
+    return 0;
+}
+
 // Bounds hold, several starts, and SD weighting on a summary over a sweep.
 static int test_slow_identify_fit_bounds_starts(void)
 {

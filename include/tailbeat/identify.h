@@ -124,6 +124,8 @@ typedef struct tb_fit_opts {
     int max_iter;                        ///< per start (default 60)
     double rtol;                         ///< steady/trajectory integrator tolerance (default 1e-9)
     bool quiet;                          ///< no progress on stderr (default true)
+    bool jacobian_fd;                    ///< trajectory rows' Jacobian by forward differences of whole
+                                         ///< simulations (default false: CVODES forward sensitivities)
 } tb_fit_opts;
 
 tb_fit_opts tb_fit_opts_default(void);
@@ -154,6 +156,9 @@ typedef struct tb_fit_result {
     int starts_ok;                       ///< starts that converged
     bool converged;
     char message[256];                   ///< GSL's stopping reason / warnings
+    const char *jacobian;                ///< how the Jacobian was had (static text)
+    long jacobian_sims;                  ///< trajectory simulations for Jacobians (a sensitivity solve counts as one)
+    int jacobian_fallbacks;              ///< sensitivity solves that failed (forward differences instead)
 } tb_fit_result;
 
 /// Fits opts->param to the targets starting from `robot` (and opts->model.fx).

@@ -43,17 +43,20 @@ static const char HELP[] =
     "  --trajectories       fit: with a batch directory, fit its trials' trajectories instead of summary.csv\n"
     "  --drag, --lift, --no-body-motion, effect options: the model variant for fit (see tailbeat steady --help)\n"
     "  --max-iter N         fit: iterations per start (default 60)\n"
+    "  --jacobian fd|sens   fit: the trajectory rows' Jacobian by CVODES forward sensitivities (default sens:\n"
+    "                       one solve per trajectory for all parameters) or by forward differences of whole\n"
+    "                       simulations; the steady rows' always by forward differences\n"
     "  --rtol R             integrator tolerance (default 1e-9)\n"
     "  --verbose            progress of each start on stderr\n"
     "  --json               one JSON object on stdout\n"
     "  -o FILE              output (TABLE for 'table', else the result)\n";
 
 enum { O_PATTERN = 1, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPREAD, O_WEIGHT, O_POSSD, O_MAXIT,
-       O_VERBOSE, O_LIST, O_TRAJ };
+       O_VERBOSE, O_LIST, O_TRAJ, O_JACOBIAN };
 
 typedef struct args {
     const char *sub, *input, *out, *robot_out;
-    bool json, verbose, have_pattern, lift_set, trajectories;
+    bool json, verbose, have_pattern, lift_set, trajectories, jacobian_given;
     double pattern[3];
     int nbias;
     double biases[32];
@@ -119,6 +122,9 @@ static void json_fit(tb_json *j, const char *key, const tb_fit_opts *o, const tb
     tb_json_int(j, "best_start", r->start + 1);
     tb_json_bool(j, "converged", r->converged);
     tb_json_str(j, "message", r->message);
+    tb_json_str(j, "jacobian", r->jacobian ? r->jacobian : "finite differences");
+    tb_json_int(j, "jacobian_simulations", r->jacobian_sims);
+    tb_json_int(j, "jacobian_fallbacks", r->jacobian_fallbacks);
     tb_json_end(j, '}');
 }
 
@@ -438,6 +444,11 @@ static int identify_option(void *ctx, const char *cmd, int c, const char *arg)
         return 0;
     case O_VERBOSE: a->verbose = true; break;
     case O_TRAJ: a->trajectories = true; break;
+    case O_JACOBIAN:
+        if (!tb_arg_choice(cmd, "--jacobian", arg, "sens", "fd", &which)) return TB_EXIT_USAGE;
+        a->fo.jacobian_fd = which == 1;
+        a->jacobian_given = true;
+        break;
     case O_ROBOT_OUT: a->robot_out = arg; break;
     case O_PATTERN: {
         int n;
@@ -481,7 +492,7 @@ int tb_cmd_identify(int argc, char **argv)
         {"spread", required_argument, 0, O_SPREAD}, {"weight", required_argument, 0, O_WEIGHT},
         {"pos-sd", required_argument, 0, O_POSSD}, {"max-iter", required_argument, 0, O_MAXIT},
         {"verbose", no_argument, 0, O_VERBOSE},    {"list-params", no_argument, 0, O_LIST},
-        {"trajectories", no_argument, 0, O_TRAJ},
+        {"trajectories", no_argument, 0, O_TRAJ},  {"jacobian", required_argument, 0, O_JACOBIAN},
     };
     args a;
     memset(&a, 0, sizeof a);
@@ -497,6 +508,7 @@ int tb_cmd_identify(int argc, char **argv)
     a.input = argv[optind + 1];
     bool is_fit = strcmp(a.sub, "fit") == 0;
     if (!is_fit && a.fo.nparam) return tb_usage_error(cmd, "--params is for 'identify fit'");
+    if (!is_fit && a.jacobian_given) return tb_usage_error(cmd, "--jacobian is for 'identify fit'");
     if (is_fit && a.fo.nparam == 0) return tb_usage_error(cmd, "identify fit needs --params");
     if (strcmp(a.sub, "adapt") && strcmp(a.sub, "table") && strcmp(a.sub, "reference") && strcmp(a.sub, "paper") && !is_fit)
         return tb_usage_error(cmd, "unknown subcommand '%s'", a.sub);
