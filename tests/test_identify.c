@@ -329,6 +329,26 @@ static int test_identify_fit_manifest_bad_row_exit_status(void)
     return 0;
 }
 
+// identify fit --jacobian: the JSON says how the Jacobian was had; a bad
+// choice, or the option on another subcommand, is a usage error.
+static int test_identify_fit_jacobian_option(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect none --seed 4 --patterns 1 --duration 4 -o %s/c 2>/dev/null", tb_test_bin(), d) == 0);
+    char out[16384];
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s/c/manifest.csv --params hydro.cd --json 2>/dev/null", tb_test_bin(), d) == 0);
+    CHECK(strstr(out, "\"jacobian\": \"sensitivities\""));
+    CHECK(strstr(out, "\"jacobian_fallbacks\": 0"));
+    CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s/c/manifest.csv --params hydro.cd --jacobian fd --json 2>/dev/null",
+                          tb_test_bin(), d) == 0);
+    CHECK(strstr(out, "\"jacobian\": \"finite differences\""));
+    CHECK(tb_test_sh("%s identify fit %s/c/manifest.csv --params hydro.cd --jacobian exact 2>%s/err", tb_test_bin(), d, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--jacobian must be 'sens' or 'fd', got 'exact'"));
+    CHECK(tb_test_sh("%s identify table %s/c/manifest.csv --jacobian fd 2>%s/err", tb_test_bin(), d, d) == 2);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--jacobian is for 'identify fit'"));
+    return 0;
+}
+
 // A fit that fails leaves an existing -o FILE as it was (it was replaced by
 // an empty file); a fit with skipped trials still writes its result.
 static int test_identify_fit_failure_keeps_output(void)
