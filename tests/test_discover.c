@@ -7,6 +7,7 @@
 
 #include "harness.h"
 #include "effects.h"
+#include "jsonv.h"
 #include "trajfit.h"
 
 // --- small JSON helpers (the result is read as text, as a user's script would) ---
@@ -419,6 +420,85 @@ static int test_slow_discover_two_effects(void)
     if (tb_test_san()) SKIP("two-effect campaigns take minutes under the sanitizers; the normal build runs them");
     CHECK(dz_check_two("current", "servo_lag", "51") == 0);
     CHECK(dz_check_two("bias_offset", "aoa_drag", "52") == 0);
+    return 0;
+}
+
+// The term EQ:TERM among the steps of a parsed `extension` (NULL: not there).
+static const tb_jv *dz_ext_term(const tb_jv *ext, const char *eq, const char *term)
+{
+    for (int i = 0; ext && ext->type == TB_JV_ARR && i < ext->n; i++) {
+        const tb_jv *s = &ext->items[i];
+        const char *k = tb_jv_str(tb_jv_get(s, "kind")), *e = tb_jv_str(tb_jv_get(s, "equation"));
+        const char *t = tb_jv_str(tb_jv_get(s, "term"));
+        if (k && e && t && strcmp(k, "term") == 0 && strcmp(e, eq) == 0 && strcmp(t, term) == 0) return s;
+    }
+    return NULL;
+}
+
+// The backward check drops a step that the later ones made redundant. Two
+// constants are hidden, a sway force and a yaw moment; the library is those
+// two and surge:alpha*alpha, exactly (which of them are real, and their
+// coefficients, are discovery's to find: the truth is not passed). With
+// the base coefficients refitted alongside, surge:alpha*alpha alone
+// explains more of the constants' signature than either of them (seed 5:
+// RMS 2.62 mm, against 3.37 for sway:1 and 4.64 for yaw:1 alone) and leads;
+// yaw:1 (step 2) and sway:1 (step 3) join; with both in, surge:alpha*alpha
+// no longer passes (p 0.76) and is dropped. What is left must be the two
+// hidden constants, each coefficient within 3 SE of the truth. (The lead
+// depends on how far the base coefficients drift: of seeds 1-10, 3, 4 and 5
+// lead with the proxy and drop it; on the others sway:1 leads and nothing
+// is dropped. Seed 5 has the widest margins.)
+static int test_discover_backward_check_drops_proxy(void)
+{
+    char *json = NULL, *truth = NULL;
+    if (dz_run("--effect none --term yaw:1=3e-5 --term sway:1=5e-4 --seed 5 --patterns 4 --duration 12",
+               "--effects current --terms 'sway:1,yaw:1,surge:alpha*alpha' --max-steps 4", &json, &truth)) {
+        free(json);
+        free(truth);
+        return 1;
+    }
+    tb_jv d, t;
+    char err[160];
+    int okd = tb_jv_parse(json, &d, err, sizeof err) == 0;
+    if (!okd) fprintf(stderr, "  result JSON: %s\n", err);
+    int okt = tb_jv_parse(truth, &t, err, sizeof err) == 0;
+    if (!okt) fprintf(stderr, "  truth JSON: %s\n", err);
+    free(json);
+    free(truth);
+    if (!okd || !okt) {
+        if (okd) tb_jv_free(&d);
+        if (okt) tb_jv_free(&t);
+        CHECK(okd && okt);
+    }
+    const char *note = tb_jv_str(tb_jv_get(&d, "extension_note"));
+    const tb_jv *ext = tb_jv_get(&d, "extension"), *terms = tb_jv_get(&t, "terms");
+    fprintf(stderr, "  extension_note: %s\n", note ? note : "(none)");
+    int ok = note && strstr(note, "surge:alpha*alpha dropped by the backward check") != NULL;
+    // The proxy is gone; the hidden terms, and only they, are the model.
+    ok &= ext && ext->type == TB_JV_ARR && dz_ext_term(ext, "surge", "alpha*alpha") == NULL;
+    ok &= ext && ext->n == 2 && terms && terms->type == TB_JV_ARR && terms->n == 2;
+    for (int i = 0; ok && i < terms->n; i++) {
+        const char *eq = tb_jv_str(tb_jv_get(&terms->items[i], "equation"));
+        const char *tm = tb_jv_str(tb_jv_get(&terms->items[i], "term"));
+        double c = tb_jv_num(tb_jv_get(&terms->items[i], "coef"));
+        const tb_jv *s = eq && tm ? dz_ext_term(ext, eq, tm) : NULL;
+        if (!s) {
+            fprintf(stderr, "  hidden %s:%s is not in the extension\n", eq ? eq : "?", tm ? tm : "?");
+            ok = 0;
+            break;
+        }
+        double v = tb_jv_num(tb_jv_get(tb_jv_get(s, "params"), "coef"));
+        double se = tb_jv_num(tb_jv_get(tb_jv_get(s, "params_se"), "coef"));
+        double stab = tb_jv_num(tb_jv_get(s, "stability"));
+        fprintf(stderr, "  %s:%s: fitted %.6g +- %.2g, truth %.6g (%.2f SE), stability %.2f\n", eq, tm, v, se, c,
+                (v - c) / se, stab);
+        ok &= se > 0 && fabs(v - c) <= 3 * se;
+        ok &= stab >= 0.5; // the resamples after the drop, along the new path, select it
+    }
+    if (ext && ext->type == TB_JV_ARR && ext->n != 2) fprintf(stderr, "  %d steps in the extension, not 2\n", ext->n);
+    tb_jv_free(&d);
+    tb_jv_free(&t);
+    CHECK(ok);
     return 0;
 }
 
