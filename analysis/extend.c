@@ -732,8 +732,8 @@ static tb_status backward_check(ext_run *r)
         if (worst < 0) break;
         size_t len = strlen(r->out->extension_note);
         snprintf(r->out->extension_note + len, sizeof r->out->extension_note - len,
-                 "%s%s dropped by the backward check (p %.2g once the later steps are in). ", len ? "" : "",
-                 cand_name(&fin->step[worst]), worst_p);
+                 "%s dropped by the backward check (p %.2g once the later steps are in). ", cand_name(&fin->step[worst]),
+                 worst_p);
         r->nsteps--;
         r->m[r->nsteps] = worst_red;
         dropped = true;
