@@ -981,6 +981,39 @@ static tb_status fit_base_model(discovery_run *r)
     return st;
 }
 
+// A fit of base + e that ends above the base model it extends lost its way
+// from the effect's start (on the real Tan-lab trials servo_lag, from 50 ms,
+// ended at 5.38 mm against the base model's 4.59): it is refitted from the
+// base model itself, e at its "off" value (inside its bound), from where it
+// can only go down, and the better kept.
+static tb_status refit_from_base(discovery_run *r, tb_effect_id e, bool hold, int np, const dz_pdesc *d, dz_params *p,
+                                 dz_fit_result *fr)
+{
+    const dz_params *base = &r->fitted[TB_EFFECT_NONE];
+    if (!(fr->rss > r->out->cand[TB_EFFECT_NONE].rss_m2)) return TB_OK;
+    dz_params p0 = *base;
+    dz_effect_off(e, &p0);
+    for (int i = 0; i < tb_effect_nparams(e); i++) {
+        const dz_pdesc *pd = dz_effect_pdesc(e, i);
+        double *v = (double *)((char *)&p0 + pd->off);
+        if (isfinite(pd->lo) && *v <= pd->lo) *v = pd->lo + 0.01 * pd->scale;
+    }
+    if (hold) dz_effect_hold_last(e, &p0);
+    nu_attach(&r->nus, TB_EFFECT_COUNT, base, &p0); // scratch nuisances, from the base model's
+    dz_fit_result fr0;
+    tb_status st = dz_fit(&r->c, r->train, r->ntrain, &p0, np, d, r->o.max_iter, &fr0);
+    if (st) return st;
+    if (r->o.verbose)
+        fprintf(stderr, "discover: %-12s ended above the base model (RMS %.3f mm); refitted from it: %.3f mm\n",
+                tb_effect_name(e), 1e3 * sqrt(fr->rss / (double)fr->nobs), 1e3 * sqrt(fr0.rss / (double)fr0.nobs));
+    if (fr0.rss < fr->rss) {
+        *p = p0;
+        nu_attach(&r->nus, e, &p0, p);
+        *fr = fr0;
+    }
+    return TB_OK;
+}
+
 // Fits base + effect e on the training trials from two starts: the fitted
 // base model, and the robot's own coefficients (the base fit may have bent
 // its coefficients to mimic the effect, a poor start for the extended model).
@@ -1008,6 +1041,7 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
     // a current pulls the initial velocities 4 SD from their measurements,
     // and the current from this start stays there.
     bool at_noise = fr->rss / (double)fr->nobs < pow(1.01 * r->out->noise_m, 2) && dz_priors_agree(&r->c, fr);
+    if ((st = refit_from_base(r, e, hold, np, d, p, fr))) return st;
     if (!r->o.fit_base || near_nominal(base, &r->nominal) || at_noise) return TB_OK;
     // A few iterations show whether this start leads anywhere better; only
     // then is it carried to convergence.

@@ -39,6 +39,11 @@ typedef struct ext_model {
     dz_fit_result fr;       // value/se/vif over the base coefficients then each step's parameters
     double heldout_rms_m;
     double p_value;         // nested test of its last step against the model before it
+    // Its own nuisances (values, then SEs; owned by the ext_run), as its fit
+    // left them. The models share the nuisance arrays that p.nu points to:
+    // a fit starts from its start model's snapshot, put back into them.
+    // NULL: whatever the arrays hold.
+    const dz_nuis *nu_snap;
 } ext_model;
 
 // State of one extension.
@@ -53,6 +58,9 @@ typedef struct ext_run {
     ext_cand first;                  // the forward pass's first step (first.name "" when none)
     int *idx_a, *idx_b;              // scratch index lists (c->n)
     char why_stop[256];
+    dz_nuis **snap;                  // the models' nuisance snapshots (ext_model.nu_snap)
+    int nsnap, capsnap;
+    bool snap_nomem;                 // a snapshot could not be taken
 } ext_run;
 
 double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat)
@@ -166,20 +174,28 @@ static double aicc(const dz_fit_result *fr, double n_eff, int np)
 
 // --- fits and held-out errors ------------------------------------------------------------
 
-// Fits every free parameter of m on the trials idx, from m->p.
+static const dz_nuis *snap_take(ext_run *r, const dz_params *p);
+static void snap_use(const ext_run *r, const ext_model *m);
+
+// Fits every free parameter of m on the trials idx, from m->p and m's own
+// nuisances; m keeps a snapshot of the nuisances it ends with.
 static tb_status fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, int max_iter)
 {
     dz_pdesc d[DZ_MAXP];
     int np = model_desc(r, m, d);
+    snap_use(r, m);
+    tb_status st;
     if (np == 0) {
         memset(&m->fr, 0, sizeof m->fr);
         size_t ns;
-        tb_status st = dz_score(r->x->c, idx, nidx, &m->p, &m->fr.rss, &ns, &m->fr.rho1);
+        st = dz_score(r->x->c, idx, nidx, &m->p, &m->fr.rss, &ns, &m->fr.rho1);
         m->fr.nobs = 2 * ns;
         m->fr.n_eff = dz_n_eff(m->fr.nobs, m->fr.rho1, 3 * nidx);
-        return st;
+    } else {
+        st = dz_fit(r->x->c, idx, nidx, &m->p, np, d, max_iter, &m->fr);
     }
-    return dz_fit(r->x->c, idx, nidx, &m->p, np, d, max_iter, &m->fr);
+    m->nu_snap = snap_take(r, &m->p);
+    return st;
 }
 
 // The models of the extension share one set of nuisances: a copy of p's
@@ -204,6 +220,41 @@ static void nu_restore(const dz_params *p, const dz_nuis *keep, size_t n)
     if (!keep) return;
     memcpy(p->nu, keep, n * sizeof *keep);
     if (p->nu_se) memcpy(p->nu_se, keep + n, n * sizeof *keep);
+}
+
+// A snapshot of p's nuisances, kept until the run ends (NULL without any).
+static const dz_nuis *snap_take(ext_run *r, const dz_params *p)
+{
+    if (!p->nu) return NULL;
+    tb_status st;
+    if (r->nsnap == r->capsnap) {
+        int cap = r->capsnap ? 2 * r->capsnap : 64;
+        dz_nuis **g = realloc(r->snap, (size_t)cap * sizeof *g);
+        if (!g) { r->snap_nomem = true; return NULL; }
+        r->snap = g;
+        r->capsnap = cap;
+    }
+    dz_nuis *keep = nu_save(p, (size_t)r->x->c->n, &st);
+    if (!keep) { r->snap_nomem = true; return NULL; }
+    if (!p->nu_se) memset(keep + r->x->c->n, 0, (size_t)r->x->c->n * sizeof *keep);
+    r->snap[r->nsnap++] = keep;
+    return keep;
+}
+
+// Puts m's own nuisances back into the shared arrays before a fit from m.
+// Before, each fit started from where the one before it, of another
+// candidate, had left them: on the real Tan-lab trials two of the three
+// library terms of the first step ended above the base model they extend
+// (4.83 and 4.68 mm against 4.59), with phases moved to another valley.
+static void snap_use(const ext_run *r, const ext_model *m)
+{
+    if (m->nu_snap && m->p.nu) nu_restore(&m->p, m->nu_snap, (size_t)r->x->c->n);
+}
+
+static void snap_free(ext_run *r)
+{
+    for (int i = 0; i < r->nsnap; i++) free(r->snap[i]);
+    free(r->snap);
 }
 
 // Squared 2-D error of p on held-out trials, their nuisances refitted under
@@ -251,6 +302,7 @@ static tb_status heldout_error(ext_run *r, ext_model *m)
             ss += s;
             nn += n;
         }
+        snap_use(r, m); // the refits without a pattern moved the others' nuisances
     }
     m->heldout_rms_m = nn ? sqrt(ss / (double)nn) : NAN;
     return st;
@@ -292,6 +344,7 @@ static void seed_models(ext_run *r)
         m->fr.n_eff = ca->n_eff;
         m->heldout_rms_m = ca->heldout_rms_m;
         m->p_value = k ? ca->p_value : NAN;
+        m->nu_snap = snap_take(r, &m->p);
     }
     r->nsteps = out->effect ? 1 : 0;
     // Contenders of the leading step, for the resamples: the winner and the
@@ -308,6 +361,7 @@ static void seed_models(ext_run *r)
         *m = r->m[0];
         m->step[m->nsteps++] = effect_cand((tb_effect_id)e);
         m->p = r->x->fitted[e];
+        m->nu_snap = snap_take(r, &m->p);
     }
 }
 
@@ -330,6 +384,7 @@ typedef struct screened {
     ext_cand k;
     double rss;
     dz_params p;             // the screening fit (a warm start for the joint one)
+    const dz_nuis *nu_snap;  // and its nuisances
 } screened;
 
 static int cmp_screened(const void *a, const void *b)
@@ -350,10 +405,12 @@ static tb_status screen(ext_run *r, const ext_model *m, screened *s, int n, cons
         cand_desc(&s[i].k, &e.p, d, &np);
         dz_fit_result fr;
         dz_progress_fit(x->pg, stage, cand_name(&s[i].k));
+        snap_use(r, &e); // from the current model's nuisances, as every candidate
         tb_status st = dz_fit(x->c, x->train, x->ntrain, &e.p, np, d, EXT_SCREEN_ITER, &fr);
         if (st) return st;
         s[i].rss = fr.rss;
         s[i].p = e.p;
+        s[i].nu_snap = snap_take(r, &e.p);
     }
     qsort(s, (size_t)n, sizeof *s, cmp_screened);
     return TB_OK;
@@ -369,10 +426,29 @@ static tb_status try_candidate(ext_run *r, const ext_model *m, const screened *s
     const ext_cand *k = &sc->k;
     *e = with_step(m, k);
     e->p = sc->p;
+    e->nu_snap = sc->nu_snap;
     dz_progress_fit(x->pg, stage, cand_name(k));
     // Every parameter but the new ones starts at its optimum: fewer iterations.
     tb_status st = fit_model(r, e, x->train, x->ntrain, x->o->max_iter / 2 + 2);
     if (st) return st;
+    // A nested fit that ends above the model it extends lost its way from
+    // the warm start (a term's linearised coefficient, or the screening's
+    // values: on the real Tan-lab trials surge:r*r ended at 4.83 mm against
+    // the base model's 4.59). It is refitted from the model itself, the new
+    // step at its start value (a term at 0), from where it can only go down.
+    if (e->fr.rss > m->fr.rss) {
+        ext_model e0 = with_step(m, k);
+        if (k->kind == TB_STEP_TERM) {
+            int j = term_slot(k, &e0.p);
+            if (j >= 0) e0.p.fx.term[j].coef = 0;
+        }
+        dz_progress_fit(x->pg, stage, cand_name(k));
+        if ((st = fit_model(r, &e0, x->train, x->ntrain, x->o->max_iter / 2 + 2))) return st;
+        if (x->o->verbose)
+            fprintf(stderr, "discover: %s + %-12s ended above the model it extends (RMS %.3f mm); refitted from it: %.3f mm\n",
+                    stage, cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), 1e3 * sqrt(e0.fr.rss / (double)e0.fr.nobs));
+        if (e0.fr.rss < e->fr.rss) *e = e0;
+    }
     int np1 = model_np(r, e), q = cand_np(k);
     e->p_value = dz_nested_p(m->fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, x->ntrain, NULL);
     // The held-out error matters only to a candidate that can pass or be a
@@ -426,6 +502,7 @@ static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *
         s[*n].k = term_cand(&rank[i]);
         s[*n].rss = rank[i].rss_lin;
         s[*n].p = m->p;
+        s[*n].nu_snap = m->nu_snap;
         cand_start(&s[*n].k, &s[*n].p);
         (*n)++;
         got++;
@@ -636,6 +713,7 @@ static tb_status refit_prefixes(ext_run *r)
     bool moved = false;
     tb_status st = TB_OK;
     for (int k = 1; k < r->nsteps && st == TB_OK; k++) {
+        snap_use(r, fin);
         dz_nuis *start = nu_save(&fin->p, n, &st), *fit_nu[TB_MAX_STEPS] = {NULL};
         ext_model fit[TB_MAX_STEPS], best;
         bool pass[TB_MAX_STEPS] = {false};
@@ -648,6 +726,7 @@ static tb_status refit_prefixes(ext_run *r)
             b->nsteps = k;
             cand_start(&b->step[k - 1], &b->p);
             nu_restore(&b->p, start, n);
+            b->nu_snap = NULL; // from the final model's nuisances
             dz_progress_fit(r->x->pg, "refit", cand_name(&fin->step[j]));
             st = fit_model(r, b, r->x->train, r->x->ntrain, iters);
             if (st == TB_OK) fit_nu[nf] = nu_save(&b->p, n, &st);
@@ -680,11 +759,13 @@ static tb_status refit_prefixes(ext_run *r)
         for (int j = k; j < fin->nsteps; j++) cand_off(&fin->step[j], &a.p);
         a.nsteps = k;
         nu_restore(&a.p, start, n);
+        a.nu_snap = NULL;
         if (st == TB_OK) st = fit_model(r, &a, r->x->train, r->x->ntrain, iters);
         if (st == TB_OK && a.fr.rss < best.fr.rss) r->m[k] = a;
         else if (st == TB_OK) {
             nu_restore(&best.p, best_nu, n);
             r->m[k] = best;
+            r->m[k].nu_snap = snap_take(r, &best.p);
         }
         free(start);
         for (int i = 0; i < nf; i++) free(fit_nu[i]);
@@ -994,16 +1075,19 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     if (st == TB_OK && r->nsteps > 0) r->first = r->m[1].step[0];
     if (st == TB_OK) st = backward_check(r);
     if (st == TB_OK) st = write_steps(r);
+    if (st == TB_OK) snap_use(r, &r->m[r->nsteps]); // the final model's own
     dz_nuis *pre = st == TB_OK ? nu_save(&r->m[r->nsteps].p, (size_t)x->c->n, &st) : NULL; // before the folds move them
     if (x->o->verbose) fprintf(stderr, "discover: %d steps (%ld simulations)\n", r->nsteps, x->c->nsim);
     if (st == TB_OK && x->o->stability) st = resample_stability(r, fold_answers);
     if (x->o->verbose) fprintf(stderr, "discover: stability over %d folds (%ld simulations)\n", out->n_resamples, x->c->nsim);
     if (st == TB_OK) *final = r->m[r->nsteps].p;
     if (st == TB_OK) st = settle_nuisances(r, keep, pre, final);
+    if (st == TB_OK && r->snap_nomem) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the nuisances' snapshots");
     free(keep);
     free(pre);
     free(r->idx_a);
     free(r->idx_b);
+    snap_free(r);
     free(r);
     return st;
 }
