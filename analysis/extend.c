@@ -20,6 +20,8 @@
 #define EXT_MAX_CONT 4     // contenders per step kept for the resamples
 #define EXT_MAX_FOLDS 8    // resamples at most (patterns are pooled into this many folds)
 #define EXT_FOLD_ITER 3    // iterations of a warm refit in a resample (from the optimum on all the data)
+#define EXT_PHASE_STARTS 8 // multi-start of the trials' phases after each step (as for the base model)
+#define EXT_PHASE_REFINE 3 // of them, refined per trial under the step's model
 
 // A candidate step: a listed effect, or a library term (one more entry of
 // p->fx.term[] whose coefficient is the free parameter).
@@ -565,6 +567,43 @@ static void lead_contenders(ext_run *r, int k, const ext_model *win)
     r->ncont[k] = nc + 1;
 }
 
+// After a step is taken, every trial's phase is scanned again under the new
+// model (the base model's multi-start): a periodic nuisance has a valley per
+// beat, and the one the model before the step chose need not be this one's.
+// The step's model is refitted warm from the scanned phases and kept when
+// that lowers its residual; its p value against the model before it and its
+// held-out error are then its own again.
+static tb_status rescan_phases(ext_run *r, int k)
+{
+    const dz_ext_ctx *x = r->x;
+    ext_model *w = &r->m[k + 1];
+    if (!w->p.nu || dz_count_nuis(x->c, x->train, x->ntrain, &w->p) == 0) return TB_OK;
+    int *all = malloc((size_t)x->c->n * sizeof *all);
+    if (!all) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    for (int i = 0; i < x->c->n; i++) all[i] = i;
+    snap_use(r, w);
+    ext_model e = *w;
+    dz_progress_fit(x->pg, "phases", cand_name(&w->step[k]));
+    tb_status st = dz_scan_phases(x->c, all, x->c->n, &e.p, EXT_PHASE_STARTS, EXT_PHASE_REFINE);
+    free(all);
+    e.nu_snap = NULL; // from the scanned phases
+    if (st == TB_OK) st = fit_model(r, &e, x->train, x->ntrain, x->o->max_iter / 2 + 2);
+    if (st) return st;
+    if (x->o->verbose)
+        fprintf(stderr, "discover: step %d: phases scanned again under %s: RMS %.3f -> %.3f mm\n", k + 1, cand_name(&w->step[k]),
+                1e3 * sqrt(w->fr.rss / (double)w->fr.nobs), 1e3 * sqrt(e.fr.rss / (double)e.fr.nobs));
+    if (!(e.fr.rss < w->fr.rss)) {
+        snap_use(r, w);
+        return TB_OK;
+    }
+    if ((st = heldout_error(r, &e))) return st;
+    e.p_value = dz_nested_p(r->m[k].fr.rss, e.fr.rss, (double)e.fr.nobs, e.fr.n_eff, cand_np(&e.step[k]), model_np(r, &e),
+                            x->ntrain, NULL);
+    *w = e;
+    r->cont[k][0] = e;
+    return TB_OK;
+}
+
 // One more step after r->nsteps: screen the listed effects (their own
 // parameters fitted alone) and the term library (linearised), refit the best
 // few of each jointly with everything before, test; the winner is added (*added).
@@ -615,7 +654,7 @@ static tb_status extend_once(ext_run *r, bool *added)
         if (i != win && fit[i].p_value < EXT_NEAR_MISS * thr &&
             100 * (1 - fit[i].heldout_rms_m / m->heldout_rms_m) >= 0.5 * r->x->o->min_gain_pct)
             r->cont[k][r->ncont[k]++] = fit[i];
-    return TB_OK;
+    return rescan_phases(r, k);
 }
 
 // The leading listed effect against the term library: at every step the
@@ -1071,6 +1110,7 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     st = r->idx_a && r->idx_b ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     if (st == TB_OK) seed_models(r);
     if (st == TB_OK) st = contest_leading(r);
+    if (st == TB_OK && r->nsteps > 0) st = rescan_phases(r, 0);
     if (st == TB_OK) st = forward_steps(r);
     if (st == TB_OK && r->nsteps > 0) r->first = r->m[1].step[0];
     if (st == TB_OK) st = backward_check(r);

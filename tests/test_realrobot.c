@@ -7,7 +7,7 @@
 // Issue 12's goal: a held-out error of at most 12 mm for the extended model,
 // below the yardstick's. With the unknown-robot fit, the per-trial phase and
 // initial-state nuisances (the measured u, v, r as priors) and the
-// extension, the run gives 3.51 mm (base 4.58 mm) against the yardstick's
+// extension, the run gives 3.57 mm (base 4.58 mm) against the yardstick's
 // 30.0 mm (before the nuisances: 19.4 mm).
 #include <sys/stat.h>
 
@@ -82,6 +82,17 @@ static int test_slow_realrobot_tanlab_no_flags(void)
     fprintf(stderr, "  base model over every trial %.2f mm (training fit %.2f mm, held-out %.2f mm)\n", all_mm, train_mm,
             1e3 * before);
     ok = ok && all_mm >= 0.9 * train_mm && all_mm <= 1.5 * fmax(train_mm, 1e3 * before);
+    // No listed effect's fit ends above the base model it extends (the base
+    // model is each one's nested parent; servo_lag ended at 5.38 mm against
+    // 4.59 on half of these trials, lost from its 50 ms start).
+    const char *cands = strstr(json, "\"candidates\""), *ext = strstr(json, "\"extension\"");
+    for (const char *q = cands; q && ext && (q = strstr(q + 1, "\"rms_m\": ")) && q < ext;) {
+        double rms = strtod(q + 9, NULL);
+        if (rms > train_mm * 1e-3 * (1 + 1e-9)) {
+            fprintf(stderr, "  a candidate's training RMS %.4f mm is above the base model's %.4f mm\n", 1e3 * rms, train_mm);
+            ok = 0;
+        }
+    }
     free(json);
     CHECK(ok);
     return 0;
