@@ -245,9 +245,10 @@ static const dz_nuis *snap_take(ext_run *r, const dz_params *p)
 
 // Puts m's own nuisances back into the shared arrays before a fit from m.
 // Before, each fit started from where the one before it, of another
-// candidate, had left them: on the real Tan-lab trials two of the three
-// library terms of the first step ended above the base model they extend
-// (4.83 and 4.68 mm against 4.59), with phases moved to another valley.
+// candidate, had left them, so a candidate's fit depended on the order of
+// the candidates: on half of the real Tan-lab trials (amplitudes 15, 25)
+// surge:v*r ended at 4.68 mm after two others, and at 4.55 mm from the base
+// model's own nuisances.
 static void snap_use(const ext_run *r, const ext_model *m)
 {
     if (m->nu_snap && m->p.nu) nu_restore(&m->p, m->nu_snap, (size_t)r->x->c->n);
