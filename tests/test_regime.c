@@ -367,6 +367,48 @@ static int test_slow_regime_hidden_term(void)
     return 0;
 }
 
+// A constant side force hidden in the real-shaped regime (seed 5, 6
+// patterns): found as itself, sway:1 within 3 SE, and nothing else kept.
+// With the design's fixed biases alpha^2 is nearly constant, and before each
+// fit started from its own start model's nuisances the extension named
+// sway:alpha*alpha, its backward check dropping sway:1, which had come first.
+static int test_slow_regime_hidden_side_force(void)
+{
+    RG_SAN_SKIP();
+    tb_term truth;
+    CHECK_OK(tb_term_parse("sway:1=0.008", &truth));
+    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 5);
+    so.npatterns = 6;
+    so.noise_m = RG_REAL_NOISE_M;
+    so.nterms = 1;
+    so.term[0] = truth;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.stability = false;
+    tb_synth_truth tr;
+    tb_manifest man;
+    tb_discovery d;
+    char *text = NULL;
+    if (rg_discover("side", &so, &o, &tr, &text, &man, &d)) { free(text); return 1; }
+    free(text);
+    int ok = d.n_steps == 1;
+    for (int k = 0; k < d.n_steps; k++) {
+        const tb_ext_step *st = &d.steps[k];
+        fprintf(stderr, "  step %d: %s%s%s, first parameter %.4g +- %.2g (truth sway:1 %.4g)\n", k + 1,
+                st->kind == TB_STEP_TERM ? st->equation : tb_effect_name(st->effect), st->kind == TB_STEP_TERM ? ":" : "",
+                st->kind == TB_STEP_TERM ? st->term : "", st->params[0], st->params_se[0], truth.coef);
+    }
+    if (d.n_steps >= 1) {
+        const tb_ext_step *st = &d.steps[0];
+        ok &= st->kind == TB_STEP_TERM && strcmp(st->equation, "sway") == 0 && strcmp(st->term, "1") == 0 &&
+              fabs(st->params[0] - truth.coef) <= 3 * st->params_se[0];
+    }
+    fprintf(stderr, "  %s\n", d.extension_note);
+    tb_discovery_free(&d);
+    tb_manifest_free(&man);
+    CHECK(ok);
+    return 0;
+}
+
 // Nothing hidden, 2 % tracking glitches, at the real tracks' noise, three
 // seeds with positions only and three with the body columns: `none` in at
 // least 5 of 6 seeds, and the glitches are discounted (issue 12
