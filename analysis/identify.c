@@ -15,6 +15,7 @@
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 #include <math.h>
+#include <pthread.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -424,6 +425,7 @@ tb_fit_opts tb_fit_opts_default(void)
     o.max_iter = 60;
     o.rtol = 1e-9;
     o.quiet = true;
+    o.threads = 2;
     return o;
 }
 
@@ -455,12 +457,26 @@ typedef struct fit_ctx {
     double *pred;         // nst * 4: radius, period, beta0, speed
     int record;
     int failures;
-    size_t nst_rows;      // steady rows, then traj_nrows[k] rows of each trajectory target
-    size_t *traj_nrows;
+    size_t nst_rows;      // steady rows, then traj_nrows[k] rows of each trajectory target, from row traj_row0[k]
+    size_t *traj_nrows, *traj_row0;
     double h_df;          // forward-difference step (relative, in z)
     long nsim_jac;        // trajectory simulations for Jacobians (a sensitivity solve counts as one)
     int jac_fallbacks;    // sensitivity solves that failed (forward differences instead)
+    struct fit_ws *ws;    // one per thread for the trajectory targets
+    int nws;
 } fit_ctx;
+
+// A thread's own copy of the parameters (set from c->work and c->mo before
+// each parallel pass), its references into them, scratch and counters.
+typedef struct fit_ws {
+    tb_robot work;
+    tb_model_opts mo;
+    double *ref[TB_FIT_MAX_PARAM];
+    double *xs, *ys;      // max trajectory length each
+    int failures;
+    long nsim_jac;
+    int jac_fallbacks;
+} fit_ws;
 
 static double to_p(double z, double lo, double hi)
 {
@@ -517,6 +533,7 @@ static int count_residuals(fit_ctx *c)
         traj_window(&c->tt[k], &i0, &i1);
         for (size_t i = i0; i < i1; i++) m += 2 * tb_traj_valid(c->tt[k].traj, i);
         c->traj_nrows[k] = m;
+        c->traj_row0[k] = n;
         n += m;
     }
     return (int)n;
@@ -583,16 +600,14 @@ static size_t traj_rows(const fit_ctx *c, size_t k, const double *xs, const doub
     return r;
 }
 
+static void traj_pass_run(fit_ctx *c, const gsl_vector *z, gsl_vector *f, gsl_matrix *J);
+
 static int residuals(const gsl_vector *z, void *data, gsl_vector *f)
 {
     fit_ctx *c = data;
     set_params(c, z);
-    size_t r = steady_rows(c, f, 0);
-    for (size_t k = 0; k < c->ntt; k++) {
-        bool ok = tb_predict_traj(&c->work, &c->mo, &c->tt[k], c->o->rtol, c->xs, c->ys) == TB_OK;
-        if (!ok) c->failures++;
-        r = traj_rows(c, k, ok ? c->xs : NULL, ok ? c->ys : NULL, f, r);
-    }
+    steady_rows(c, f, 0);
+    if (c->ntt) traj_pass_run(c, z, f, NULL);
     return GSL_SUCCESS;
 }
 
@@ -607,26 +622,27 @@ static double fd_step(const fit_ctx *c, double zj)
 // Columns of trajectory target k's rows (from row r0, nr of them) by
 // forward differences of whole simulations, for the parameters marked in
 // fd[] (all when fd is NULL); the base prediction is simulated again.
-static void traj_jac_fd(fit_ctx *c, const gsl_vector *z, size_t k, const bool *fd, size_t r0, size_t nr, gsl_matrix *J)
+static void traj_jac_fd(const fit_ctx *c, fit_ws *w, const gsl_vector *z, size_t k, const bool *fd, size_t r0, size_t nr,
+                        gsl_matrix *J)
 {
     const tb_fit_opts *o = c->o;
     gsl_vector *f0 = gsl_vector_alloc(nr), *f1 = gsl_vector_alloc(nr);
     gsl_vector_view col;
     if (!f0 || !f1) goto done;
-    bool ok = tb_predict_traj(&c->work, &c->mo, &c->tt[k], o->rtol, c->xs, c->ys) == TB_OK;
-    traj_rows(c, k, ok ? c->xs : NULL, ok ? c->ys : NULL, f0, 0);
+    bool ok = tb_predict_traj(&w->work, &w->mo, &c->tt[k], o->rtol, w->xs, w->ys) == TB_OK;
+    traj_rows(c, k, ok ? w->xs : NULL, ok ? w->ys : NULL, f0, 0);
     for (int j = 0; j < o->nparam; j++) {
         if (fd && !fd[j]) continue;
         double zj = gsl_vector_get(z, (size_t)j), h = fd_step(c, zj);
-        *c->ref[j] = to_p(zj + h, o->lo[j], o->hi[j]);
-        ok = tb_predict_traj(&c->work, &c->mo, &c->tt[k], o->rtol, c->xs, c->ys) == TB_OK;
-        traj_rows(c, k, ok ? c->xs : NULL, ok ? c->ys : NULL, f1, 0);
-        *c->ref[j] = to_p(zj, o->lo[j], o->hi[j]);
-        c->nsim_jac++;
+        *w->ref[j] = to_p(zj + h, o->lo[j], o->hi[j]);
+        ok = tb_predict_traj(&w->work, &w->mo, &c->tt[k], o->rtol, w->xs, w->ys) == TB_OK;
+        traj_rows(c, k, ok ? w->xs : NULL, ok ? w->ys : NULL, f1, 0);
+        *w->ref[j] = to_p(zj, o->lo[j], o->hi[j]);
+        w->nsim_jac++;
         col = gsl_matrix_subcolumn(J, (size_t)j, r0, nr);
         for (size_t i = 0; i < nr; i++) gsl_vector_set(&col.vector, i, (gsl_vector_get(f1, i) - gsl_vector_get(f0, i)) / h);
     }
-    c->nsim_jac++;
+    w->nsim_jac++;
 done:
     gsl_vector_free(f0);
     gsl_vector_free(f1);
@@ -639,7 +655,7 @@ done:
 // its sensitivity: the path moved by +- h_j dX/dz_j. A parameter that moves
 // the output grid (the timebase) or the model's states has its column by
 // forward differences; a failed solve, all of them.
-static void traj_jac_sens(fit_ctx *c, const gsl_vector *z, size_t k, size_t r0, size_t nr, gsl_matrix *J)
+static void traj_jac_sens(const fit_ctx *c, fit_ws *w, const gsl_vector *z, size_t k, size_t r0, size_t nr, gsl_matrix *J)
 {
     const tb_fit_opts *o = c->o;
     const int np = o->nparam;
@@ -650,16 +666,16 @@ static void traj_jac_sens(fit_ctx *c, const gsl_vector *z, size_t k, size_t r0, 
     int col[TB_FIT_MAX_PARAM], nsens = 0, nfd = 0;
     double h[TB_FIT_MAX_PARAM], yS0[TB_FIT_MAX_PARAM * TB_NSTATE_MAX], dcx[TB_FIT_MAX_PARAM], dcy[TB_FIT_MAX_PARAM];
     tb_model mm[TB_FIT_MAX_PARAM];
-    if (traj_prepare(&c->work, &c->mo, t, o->rtol, &q)) { traj_jac_fd(c, z, k, NULL, r0, nr, J); return; }
+    if (traj_prepare(&w->work, &w->mo, t, o->rtol, &q)) { traj_jac_fd(c, w, z, k, NULL, r0, nr, J); return; }
     const int ns = q.m.nstate;
     for (int j = 0; j < np; j++) {
         double zj = gsl_vector_get(z, (size_t)j);
         h[j] = 1e-5 * fmax(1, fabs(zj));
-        *c->ref[j] = to_p(zj + h[j], o->lo[j], o->hi[j]);
-        bool okp = traj_prepare(&c->work, &c->mo, t, o->rtol, &qp[nsens]) == TB_OK;
-        *c->ref[j] = to_p(zj - h[j], o->lo[j], o->hi[j]);
-        bool okm = traj_prepare(&c->work, &c->mo, t, o->rtol, &qm) == TB_OK;
-        *c->ref[j] = to_p(zj, o->lo[j], o->hi[j]);
+        *w->ref[j] = to_p(zj + h[j], o->lo[j], o->hi[j]);
+        bool okp = traj_prepare(&w->work, &w->mo, t, o->rtol, &qp[nsens]) == TB_OK;
+        *w->ref[j] = to_p(zj - h[j], o->lo[j], o->hi[j]);
+        bool okm = traj_prepare(&w->work, &w->mo, t, o->rtol, &qm) == TB_OK;
+        *w->ref[j] = to_p(zj, o->lo[j], o->hi[j]);
         bool same = okp && okm && qp[nsens].m.nstate == ns && qm.m.nstate == ns && qp[nsens].nout == q.nout &&
                     qm.nout == q.nout && qp[nsens].t0 == q.t0 && qm.t0 == q.t0 && qp[nsens].dt == q.dt && qm.dt == q.dt;
         if (!same) { fd[j] = true; nfd++; continue; }
@@ -686,7 +702,7 @@ static void traj_jac_sens(fit_ctx *c, const gsl_vector *z, size_t k, size_t r0, 
             st = tb_integrator_run_sens0(it, q.t0, q.y0, yS0, (int)n, ts, ys, nsens, par, dys);
         }
         tb_integrator_destroy(it);
-        c->nsim_jac++;
+        w->nsim_jac++;
     }
     for (int s = 0; s < nsens && st == TB_OK; s++) {
         const int j = col[s];
@@ -713,10 +729,10 @@ static void traj_jac_sens(fit_ctx *c, const gsl_vector *z, size_t k, size_t r0, 
     gsl_vector_free(fp);
     gsl_vector_free(fm);
     if (st) {
-        c->jac_fallbacks++;
-        traj_jac_fd(c, z, k, NULL, r0, nr, J);
+        w->jac_fallbacks++;
+        traj_jac_fd(c, w, z, k, NULL, r0, nr, J);
     } else if (nfd) {
-        traj_jac_fd(c, z, k, fd, r0, nr, J);
+        traj_jac_fd(c, w, z, k, fd, r0, nr, J);
     }
 }
 
@@ -744,14 +760,79 @@ static int jacobian(const gsl_vector *z, void *data, gsl_matrix *J)
         gsl_vector_free(f0);
         gsl_vector_free(f1);
     }
-    size_t r = nst;
-    for (size_t k = 0; k < c->ntt; k++) {
-        size_t nr = c->traj_nrows[k];
-        if (o->jacobian_fd) traj_jac_fd(c, z, k, NULL, r, nr, J);
-        else traj_jac_sens(c, z, k, r, nr, J);
-        r += nr;
-    }
+    if (c->ntt) traj_pass_run(c, z, NULL, J);
     return GSL_SUCCESS;
+}
+
+// A pass over the trajectory targets on c->nws threads, each with its own
+// workspace: their residual rows into f (J NULL) or their Jacobian rows
+// into J. Every target writes its own rows, so the result does not depend
+// on the threads.
+typedef struct traj_pass {
+    fit_ctx *c;
+    const gsl_vector *z;
+    gsl_vector *f;
+    gsl_matrix *J;
+    size_t next;
+    pthread_mutex_t lock;
+} traj_pass;
+
+typedef struct traj_arg {
+    traj_pass *p;
+    fit_ws *w;
+} traj_arg;
+
+static void traj_one(traj_pass *p, fit_ws *w, size_t k)
+{
+    const fit_ctx *c = p->c;
+    if (!p->J) {
+        bool ok = tb_predict_traj(&w->work, &w->mo, &c->tt[k], c->o->rtol, w->xs, w->ys) == TB_OK;
+        if (!ok) w->failures++;
+        traj_rows(c, k, ok ? w->xs : NULL, ok ? w->ys : NULL, p->f, c->traj_row0[k]);
+    } else if (c->o->jacobian_fd) {
+        traj_jac_fd(c, w, p->z, k, NULL, c->traj_row0[k], c->traj_nrows[k], p->J);
+    } else {
+        traj_jac_sens(c, w, p->z, k, c->traj_row0[k], c->traj_nrows[k], p->J);
+    }
+}
+
+static void *traj_worker(void *arg)
+{
+    traj_arg *a = arg;
+    for (;;) {
+        pthread_mutex_lock(&a->p->lock);
+        size_t k = a->p->next++;
+        pthread_mutex_unlock(&a->p->lock);
+        if (k >= a->p->c->ntt) return NULL;
+        traj_one(a->p, a->w, k);
+    }
+}
+
+static void traj_pass_run(fit_ctx *c, const gsl_vector *z, gsl_vector *f, gsl_matrix *J)
+{
+    traj_pass p = {.c = c, .z = z, .f = f, .J = J};
+    pthread_mutex_init(&p.lock, NULL);
+    pthread_t th[TB_FIT_MAX_THREADS];
+    traj_arg a[TB_FIT_MAX_THREADS];
+    bool started[TB_FIT_MAX_THREADS] = {false};
+    for (int t = 0; t < c->nws; t++) {
+        c->ws[t].work = c->work; // the parameters at z (the references stay valid)
+        c->ws[t].mo = c->mo;
+        a[t] = (traj_arg){&p, &c->ws[t]};
+    }
+    for (int t = 1; t < c->nws; t++) started[t] = pthread_create(&th[t], NULL, traj_worker, &a[t]) == 0;
+    traj_worker(&a[0]); // a thread that could not start leaves its share to this one
+    for (int t = 1; t < c->nws; t++)
+        if (started[t]) pthread_join(th[t], NULL);
+    pthread_mutex_destroy(&p.lock);
+    for (int t = 0; t < c->nws; t++) {
+        fit_ws *w = &c->ws[t];
+        c->failures += w->failures;
+        c->nsim_jac += w->nsim_jac;
+        c->jac_fallbacks += w->jac_fallbacks;
+        w->failures = w->jac_fallbacks = 0;
+        w->nsim_jac = 0;
+    }
 }
 
 // Fit quality over the recorded predictions of the final evaluation.
@@ -971,14 +1052,29 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     c.ntt = ntraj;
     double p0[TB_FIT_MAX_PARAM];
     int nres = 0;
-    c.traj_nrows = malloc((ntraj + 1) * sizeof *c.traj_nrows);
+    c.traj_nrows = malloc(2 * (ntraj + 1) * sizeof *c.traj_nrows);
     if (!c.traj_nrows) return tb_fail(TB_ERR_NOMEM, "fit: out of memory");
+    c.traj_row0 = c.traj_nrows + ntraj + 1;
     tb_status st = fit_setup(&c, p0, &nres);
     if (st) { free(c.traj_nrows); return st; }
     const size_t np = (size_t)o->nparam;
     size_t maxn = 1;
     for (size_t k = 0; k < ntraj; k++) if (traj[k].traj->n > maxn) maxn = traj[k].traj->n;
     c.xs = malloc(2 * maxn * sizeof *c.xs);
+    int nws = o->threads < 1 ? 1 : o->threads > TB_FIT_MAX_THREADS ? TB_FIT_MAX_THREADS : o->threads;
+    if ((size_t)nws > ntraj) nws = ntraj > 0 ? (int)ntraj : 1;
+    fit_ws ws[TB_FIT_MAX_THREADS];
+    memset(ws, 0, sizeof ws);
+    c.ws = ws;
+    c.nws = nws;
+    for (int t = 0; t < nws && st == TB_OK; t++) {
+        ws[t].work = c.work;
+        ws[t].mo = c.mo;
+        for (int j = 0; j < o->nparam; j++) ws[t].ref[j] = tb_param_ref(o->param[j], &ws[t].work, &ws[t].mo.fx);
+        ws[t].xs = malloc(2 * maxn * sizeof *ws[t].xs);
+        ws[t].ys = ws[t].xs ? ws[t].xs + maxn : NULL;
+        if (!ws[t].xs) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
+    }
     c.pred = malloc((4 * nsteady + 1) * sizeof *c.pred);
     fit_solver fs = {.z = gsl_vector_alloc(np), .cov = gsl_matrix_alloc(np, np)};
     gsl_multifit_nlinear_parameters fp = gsl_multifit_nlinear_default_parameters();
@@ -1000,6 +1096,7 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     res->jacobian_sims = c.nsim_jac;
     res->jacobian_fallbacks = c.jac_fallbacks;
     free(c.traj_nrows);
+    for (int t = 0; t < nws; t++) free(ws[t].xs);
     gsl_multifit_nlinear_free(fs.w);
     gsl_matrix_free(fs.cov);
     gsl_vector_free(fs.z);

@@ -104,7 +104,8 @@ void bench_core_bruteforce(void)
 // 2.5 mm noise, unknown start headings, a current of (3, -4) mm/s, C_D
 // 0.26 against the paper's robot as the start) of six parameters, with the
 // trajectory rows' Jacobian by CVODES sensitivities and by forward
-// differences, median of 3 runs each, in this process.
+// differences on 2 threads, and by sensitivities on 1, median of 3 runs
+// each, in this process.
 void bench_core_identify_fit(void)
 {
     tb_robot truth = tb_robot_default();
@@ -143,8 +144,10 @@ void bench_core_identify_fit(void)
     o.pos_sd_m = 2.5e-3;
     tb_robot start = tb_robot_default();
     printf("identify fit, 4 synthetic trajectories x 20 s at 30 Hz, 6 parameters (C_D, K_D, C_L, d, current), median of 3:\n");
-    for (int fd = 0; nt == 4 && fd < 2; fd++) {
+    for (int run = 0; nt == 4 && run < 3; run++) {
+        const int fd = run == 1;
         o.jacobian_fd = fd;
+        o.threads = run == 2 ? 1 : 2;
         double t[3];
         tb_fit_result r;
         memset(&r, 0, sizeof r);
@@ -154,9 +157,9 @@ void bench_core_identify_fit(void)
             t[k] = st ? NAN : bench_now() - t0;
         }
         qsort(t, 3, sizeof t[0], bench_cmp);
-        printf("  Jacobian by %-19s %7.0f ms, %2d iterations, %4ld simulations for Jacobians, cost %.2f, C_D %.4f +- %.4f\n",
-               fd ? "forward differences" : "sensitivities", t[1] * 1e3, r.iterations, r.jacobian_sims, r.cost, r.value[0],
-               r.se[0]);
+        printf("  Jacobian by %-19s %d thread%s %7.0f ms, %2d iterations, %4ld simulations for Jacobians, cost %.2f, "
+               "C_D %.4f +- %.4f\n", fd ? "forward differences" : "sensitivities", o.threads, o.threads > 1 ? "s" : ", ",
+               t[1] * 1e3, r.iterations, r.jacobian_sims, r.cost, r.value[0], r.se[0]);
     }
     for (int k = 0; k < nt; k++) tb_traj_free(&tr[k]);
 }

@@ -240,6 +240,15 @@ static int test_identify_fit_trajectories_current_heading_jacobians(void)
         CHECK(r[fd].rms_pos_m < 1.5 * sd && r[fd].rms_pos_m > 0.5 * sd); // down to the noise
     }
     CHECK(strcmp(r[0].jacobian, "sensitivities") == 0 && strcmp(r[1].jacobian, "finite differences") == 0);
+    // One thread gives the same fit to the last bit (each trajectory writes
+    // its own rows).
+    tb_fit_result r1;
+    o.jacobian_fd = false;
+    o.rtol = 1e-8;
+    o.threads = 1;
+    CHECK_OK(tb_fit(&start, &o, NULL, 0, tt, 3, &r1, NULL));
+    for (int j = 0; j < 4; j++) CHECK(r1.value[j] == r[0].value[j] && r1.se[j] == r[0].se[j]);
+    CHECK(r1.iterations == r[0].iterations && r1.cost == r[0].cost);
     for (int j = 0; j < 4; j++) {
         CHECK(fabs(r[0].value[j] - r[1].value[j]) < 0.1 * r[1].se[j]);
         CHECK(fabs(r[0].se[j] / r[1].se[j] - 1) < 0.02);

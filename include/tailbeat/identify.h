@@ -21,6 +21,7 @@ extern "C" {
 #endif
 
 #define TB_FIT_MAX_PARAM 12
+#define TB_FIT_MAX_THREADS 16
 
 // ---------------------------------------------------------------------------
 // Parameters by name
@@ -126,6 +127,8 @@ typedef struct tb_fit_opts {
     bool quiet;                          ///< no progress on stderr (default true)
     bool jacobian_fd;                    ///< trajectory rows' Jacobian by forward differences of whole
                                          ///< simulations (default false: CVODES forward sensitivities)
+    int threads;                         ///< threads for the trajectory targets (default 2, at most
+                                         ///< TB_FIT_MAX_THREADS; the result does not depend on them)
 } tb_fit_opts;
 
 tb_fit_opts tb_fit_opts_default(void);

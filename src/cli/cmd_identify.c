@@ -46,13 +46,14 @@ static const char HELP[] =
     "  --jacobian fd|sens   fit: the trajectory rows' Jacobian by CVODES forward sensitivities (default sens:\n"
     "                       one solve per trajectory for all parameters) or by forward differences of whole\n"
     "                       simulations; the steady rows' always by forward differences\n"
+    "  --threads N          fit: threads for the trajectory targets (default 2; the result is the same)\n"
     "  --rtol R             integrator tolerance (default 1e-9)\n"
     "  --verbose            progress of each start on stderr\n"
     "  --json               one JSON object on stdout\n"
     "  -o FILE              output (TABLE for 'table', else the result)\n";
 
 enum { O_PATTERN = 1, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPREAD, O_WEIGHT, O_POSSD, O_MAXIT,
-       O_VERBOSE, O_LIST, O_TRAJ, O_JACOBIAN };
+       O_VERBOSE, O_LIST, O_TRAJ, O_JACOBIAN, O_THREADS };
 
 typedef struct args {
     const char *sub, *input, *out, *robot_out;
@@ -444,6 +445,10 @@ static int identify_option(void *ctx, const char *cmd, int c, const char *arg)
         return 0;
     case O_VERBOSE: a->verbose = true; break;
     case O_TRAJ: a->trajectories = true; break;
+    case O_THREADS:
+        if (!tb_arg_int(cmd, "--threads", arg, 1, TB_FIT_MAX_THREADS, &l)) return TB_EXIT_USAGE;
+        a->fo.threads = (int)l;
+        break;
     case O_JACOBIAN:
         if (!tb_arg_choice(cmd, "--jacobian", arg, "sens", "fd", &which)) return TB_EXIT_USAGE;
         a->fo.jacobian_fd = which == 1;
@@ -493,6 +498,7 @@ int tb_cmd_identify(int argc, char **argv)
         {"pos-sd", required_argument, 0, O_POSSD}, {"max-iter", required_argument, 0, O_MAXIT},
         {"verbose", no_argument, 0, O_VERBOSE},    {"list-params", no_argument, 0, O_LIST},
         {"trajectories", no_argument, 0, O_TRAJ},  {"jacobian", required_argument, 0, O_JACOBIAN},
+        {"threads", required_argument, 0, O_THREADS},
     };
     args a;
     memset(&a, 0, sizeof a);
