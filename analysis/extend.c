@@ -620,7 +620,7 @@ static tb_status extend_once(ext_run *r, bool *added)
     char stage[32];
     snprintf(stage, sizeof stage, "step %d", k + 1);
     int top = n < EXT_TOP ? n : EXT_TOP;
-    dz_progress_expect(r->x->pg, n + top + EXT_TOP_TERMS + 2 + 2 * r->x->c->ngroups);
+    dz_progress_expect(r->x->pg, n + top + EXT_TOP_TERMS + 4 + 2 * r->x->c->ngroups); // (4: the phase scan and refit too)
     tb_status st = screen(r, m, s, n, stage);
     // The effects' best few, then the terms' best few.
     int ntry = top;
@@ -675,7 +675,7 @@ static tb_status contest_leading(ext_run *r)
     int ntry = 0, nlib = 0;
     tb_status st;
     dz_nuis *keep = nu_save(&m0->p, n, &st); // the terms' fits share the base model's nuisances
-    dz_progress_expect(r->x->pg, 1 + EXT_TOP_TERMS + 2 * r->x->c->ngroups);
+    dz_progress_expect(r->x->pg, 3 + EXT_TOP_TERMS + 2 * r->x->c->ngroups); // (with the phase scan and refit after it)
     if (st == TB_OK) st = screen_terms(r, m0, s, &ntry, &nlib, "step 1");
     ext_model fit[1 + EXT_TOP_TERMS];
     bool pass[1 + EXT_TOP_TERMS] = {false};
