@@ -213,17 +213,20 @@ int main(int argc, char **argv)
     child kids[64];
     int nkids = 0;
     size_t next = 0;
-    while (next < nrun || nkids > 0) {
+    bool fork_failed = false; // then no more are started, and those running are waited for
+    while ((next < nrun && !fork_failed) || nkids > 0) {
         int rc;
         const tb_test *t;
         if (jobs == 1) {
             t = &TESTS[order[next++]];
             rc = run_here(t);
-        } else if (next < nrun && nkids < jobs) {
+        } else if (next < nrun && nkids < jobs && !fork_failed) {
             start_child(&kids[nkids], order[next], &TESTS[order[next]]);
             if (kids[nkids].pid < 0) {
-                fprintf(stderr, "tailbeat-tests: fork: %s\n", strerror(errno));
-                return 2;
+                fprintf(stderr, "tailbeat-tests: fork: %s; %zu tests not run, waiting for the %d running\n", strerror(errno),
+                        nrun - next, nkids);
+                fork_failed = true;
+                continue;
             }
             nkids++;
             next++;
@@ -248,5 +251,6 @@ int main(int argc, char **argv)
     if (!getenv("TB_KEEP_TMP") && system(rm) != 0) fprintf(stderr, "could not remove %s\n", g_tmp_root);
     for (int i = 0; i < failed && i < 512; i++) fprintf(stderr, "failed: %s\n", failures[i]);
     printf("%d passed, %d failed, %d skipped\n", passed, failed, skipped);
-    return failed ? 1 : 0;
+    if (fork_failed) fprintf(stderr, "tailbeat-tests: %zu tests not run (fork failed)\n", nrun - next);
+    return fork_failed ? 2 : failed ? 1 : 0;
 }
