@@ -130,18 +130,28 @@ void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, c
     *py = qy - (sn * wx + ct * wy);
 }
 
+// The model's position over the ground of a water-frame point (X, Y) at
+// time tk under the alignment (cos and sin of its rotation, translation
+// (px, py)) and a current (cx, cy).
+static void aligned_at(double ct, double sn, double px, double py, double cx, double cy, double X, double Y, double tk,
+                       double *mx, double *my)
+{
+    *mx = px + ct * X - sn * Y + cx * tk;
+    *my = py + sn * X + ct * Y + cy * tk;
+}
+
 // The residuals meas - model (x, y interleaved) of a water-frame track X, Y
 // (stride apart) at the times ts, aligned with a current (cx, cy).
 static void aligned_residuals(const dz_trial *t, const double *ts, double cx, double cy, const double *X, const double *Y,
                               size_t stride, double *res)
 {
-    double th, px, py;
+    double th, px, py, mx, my;
     dz_rigid_align(t, ts, cx, cy, X, Y, stride, &th, &px, &py);
     const double ct = cos(th), sn = sin(th);
     for (size_t k = 0; k < t->n; k++) {
-        double Xk = X[k * stride], Yk = Y[k * stride];
-        res[2 * k] = t->x[k] - (px + ct * Xk - sn * Yk + cx * ts[k]);
-        res[2 * k + 1] = t->y[k] - (py + sn * Xk + ct * Yk + cy * ts[k]);
+        aligned_at(ct, sn, px, py, cx, cy, X[k * stride], Y[k * stride], ts[k], &mx, &my);
+        res[2 * k] = t->x[k] - mx;
+        res[2 * k + 1] = t->y[k] - my;
     }
 }
 
@@ -265,9 +275,8 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
     const double ct = cos(th), st_ = sin(th);
     double sum = 0;
     for (size_t k = 0; k < t->n; k++) {
-        double X = w->ys[k * ns], Y = w->ys[k * ns + 1];
-        double mx = px + ct * X - st_ * Y + cx * w->ts[k];
-        double my = py + st_ * X + ct * Y + cy * w->ts[k];
+        double mx, my;
+        aligned_at(ct, st_, px, py, cx, cy, w->ys[k * ns], w->ys[k * ns + 1], w->ts[k], &mx, &my);
         double rx = t->x[k] - mx, ry = t->y[k] - my;
         sum += rx * rx + ry * ry;
         if (j->res) {
