@@ -15,7 +15,6 @@
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 #include <math.h>
-#include <pthread.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,6 +24,9 @@
 #include "rng.h"
 #include "tailbeat/sim.h"
 #include "gsl_policy.h"
+#include "parallel.h"
+
+_Static_assert(TB_FIT_MAX_THREADS == TB_PARALLEL_MAX, "identify fit's thread bound is the parallel loop's");
 
 // ---------------------------------------------------------------------------
 // Parameter names
@@ -452,7 +454,6 @@ typedef struct fit_ctx {
     size_t nst;
     const tb_target_traj *tt;
     size_t ntt;
-    double *xs, *ys;      // scratch, max trajectory length
     // predictions of the last evaluation (when record)
     double *pred;         // nst * 4: radius, period, beta0, speed
     int record;
@@ -773,58 +774,33 @@ typedef struct traj_pass {
     const gsl_vector *z;
     gsl_vector *f;
     gsl_matrix *J;
-    size_t next;
-    pthread_mutex_t lock;
 } traj_pass;
 
-typedef struct traj_arg {
-    traj_pass *p;
-    fit_ws *w;
-} traj_arg;
-
-static void traj_one(traj_pass *p, fit_ws *w, size_t k)
+static void traj_one(void *ctx, int wi, int k)
 {
+    const traj_pass *p = ctx;
     const fit_ctx *c = p->c;
+    fit_ws *w = &c->ws[wi];
+    const size_t kk = (size_t)k;
     if (!p->J) {
-        bool ok = tb_predict_traj(&w->work, &w->mo, &c->tt[k], c->o->rtol, w->xs, w->ys) == TB_OK;
+        bool ok = tb_predict_traj(&w->work, &w->mo, &c->tt[kk], c->o->rtol, w->xs, w->ys) == TB_OK;
         if (!ok) w->failures++;
-        traj_rows(c, k, ok ? w->xs : NULL, ok ? w->ys : NULL, p->f, c->traj_row0[k]);
+        traj_rows(c, kk, ok ? w->xs : NULL, ok ? w->ys : NULL, p->f, c->traj_row0[kk]);
     } else if (c->o->jacobian_fd) {
-        traj_jac_fd(c, w, p->z, k, NULL, c->traj_row0[k], c->traj_nrows[k], p->J);
+        traj_jac_fd(c, w, p->z, kk, NULL, c->traj_row0[kk], c->traj_nrows[kk], p->J);
     } else {
-        traj_jac_sens(c, w, p->z, k, c->traj_row0[k], c->traj_nrows[k], p->J);
-    }
-}
-
-static void *traj_worker(void *arg)
-{
-    traj_arg *a = arg;
-    for (;;) {
-        pthread_mutex_lock(&a->p->lock);
-        size_t k = a->p->next++;
-        pthread_mutex_unlock(&a->p->lock);
-        if (k >= a->p->c->ntt) return NULL;
-        traj_one(a->p, a->w, k);
+        traj_jac_sens(c, w, p->z, kk, c->traj_row0[kk], c->traj_nrows[kk], p->J);
     }
 }
 
 static void traj_pass_run(fit_ctx *c, const gsl_vector *z, gsl_vector *f, gsl_matrix *J)
 {
     traj_pass p = {.c = c, .z = z, .f = f, .J = J};
-    pthread_mutex_init(&p.lock, NULL);
-    pthread_t th[TB_FIT_MAX_THREADS];
-    traj_arg a[TB_FIT_MAX_THREADS];
-    bool started[TB_FIT_MAX_THREADS] = {false};
     for (int t = 0; t < c->nws; t++) {
         c->ws[t].work = c->work; // the parameters at z (the references stay valid)
         c->ws[t].mo = c->mo;
-        a[t] = (traj_arg){&p, &c->ws[t]};
     }
-    for (int t = 1; t < c->nws; t++) started[t] = pthread_create(&th[t], NULL, traj_worker, &a[t]) == 0;
-    traj_worker(&a[0]); // a thread that could not start leaves its share to this one
-    for (int t = 1; t < c->nws; t++)
-        if (started[t]) pthread_join(th[t], NULL);
-    pthread_mutex_destroy(&p.lock);
+    tb_parallel_for((int)c->ntt, c->nws, traj_one, &p);
     for (int t = 0; t < c->nws; t++) {
         fit_ws *w = &c->ws[t];
         c->failures += w->failures;
@@ -870,12 +846,12 @@ static void quality(fit_ctx *c, tb_fit_result *res)
     res->fit_pct = isfinite(fr) && isfinite(fp) ? 0.5 * (fr + fp) : isfinite(fr) ? fr : fp;
     res->rms_pos_m = NAN;
     if (c->ntt) {
-        double se = 0, sd = 0, n = 0;
+        double se = 0, sd = 0, n = 0, *xs = c->ws[0].xs, *ys = c->ws[0].ys; // (serial: the first thread's scratch)
         for (size_t k = 0; k < c->ntt; k++) {
             const tb_target_traj *t = &c->tt[k];
             size_t i0, i1;
             traj_window(t, &i0, &i1);
-            if (tb_predict_traj(&c->work, &c->mo, t, c->o->rtol, c->xs, c->ys)) continue;
+            if (tb_predict_traj(&c->work, &c->mo, t, c->o->rtol, xs, ys)) continue;
             const double *X = t->traj->col[TB_COL_X], *Y = t->traj->col[TB_COL_Y];
             double mx = 0, my = 0, m = 0;
             for (size_t i = i0; i < i1; i++)
@@ -884,8 +860,8 @@ static void quality(fit_ctx *c, tb_fit_result *res)
             mx /= m;
             my /= m;
             for (size_t i = i0; i < i1; i++) {
-                if (!tb_traj_valid(t->traj, i) || isnan(c->xs[i])) continue;
-                se += (c->xs[i] - X[i]) * (c->xs[i] - X[i]) + (c->ys[i] - Y[i]) * (c->ys[i] - Y[i]);
+                if (!tb_traj_valid(t->traj, i) || isnan(xs[i])) continue;
+                se += (xs[i] - X[i]) * (xs[i] - X[i]) + (ys[i] - Y[i]) * (ys[i] - Y[i]);
                 sd += (X[i] - mx) * (X[i] - mx) + (Y[i] - my) * (Y[i] - my);
                 n++;
             }
@@ -1060,10 +1036,8 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     const size_t np = (size_t)o->nparam;
     size_t maxn = 1;
     for (size_t k = 0; k < ntraj; k++) if (traj[k].traj->n > maxn) maxn = traj[k].traj->n;
-    c.xs = malloc(2 * maxn * sizeof *c.xs);
-    int nws = o->threads < 1 ? 1 : o->threads > TB_FIT_MAX_THREADS ? TB_FIT_MAX_THREADS : o->threads;
-    if ((size_t)nws > ntraj) nws = ntraj > 0 ? (int)ntraj : 1;
-    fit_ws ws[TB_FIT_MAX_THREADS];
+    const int nws = tb_parallel_threads(o->threads, (int)ntraj);
+    fit_ws ws[TB_PARALLEL_MAX];
     memset(ws, 0, sizeof ws);
     c.ws = ws;
     c.nws = nws;
@@ -1082,8 +1056,7 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     // Residuals carry integrator noise ~rtol: a difference step far above it.
     fp.h_df = c.h_df = fmax(1e-6, sqrt(o->rtol));
     fs.w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &fp, (size_t)nres, np);
-    if (!c.xs || !c.pred || !fs.z || !fs.cov || !fs.w) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
-    c.ys = c.xs ? c.xs + maxn : NULL;
+    if (!c.pred || !fs.z || !fs.cov || !fs.w) st = tb_fail(TB_ERR_NOMEM, "fit: out of memory");
     tb_gsl_errors_as_values();
     // With trajectory targets the Jacobian is ours (sensitivities, or forward
     // differences counted); with steady targets alone, GSL's forward differences.
@@ -1100,7 +1073,6 @@ tb_status tb_fit(const tb_robot *robot, const tb_fit_opts *opts, const tb_target
     gsl_multifit_nlinear_free(fs.w);
     gsl_matrix_free(fs.cov);
     gsl_vector_free(fs.z);
-    free(c.xs);
     free(c.pred);
     return st;
 }

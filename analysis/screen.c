@@ -21,10 +21,10 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdio.h>
-#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "parallel.h"
 #include "tailbeat/sim.h"
 
 dz_screen_opts dz_screen_opts_default(void)
@@ -52,8 +52,7 @@ typedef struct screen_ctx {
     const tb_sens_param *par;
     int ncol;
     screen_job *jobs;
-    int njobs, next;
-    pthread_mutex_t lock;
+    int njobs;
 } screen_ctx;
 
 // Inverse of the symmetric positive definite n x n matrix A (n <= NLOC_MAX)
@@ -254,31 +253,10 @@ static void screen_one(screen_ctx *x, screen_job *j)
     if (st) snprintf(j->msg, sizeof j->msg, "%s", tb_last_error());
 }
 
-static void *screen_worker(void *arg)
+static void screen_job_run(void *ctx, int w, int k)
 {
-    screen_ctx *x = arg;
-    for (;;) {
-        pthread_mutex_lock(&x->lock);
-        int k = x->next < x->njobs ? x->next++ : -1;
-        pthread_mutex_unlock(&x->lock);
-        if (k < 0) break;
-        screen_one(x, &x->jobs[k]);
-    }
-    return NULL;
-}
-
-static void run_screen_jobs(screen_ctx *x, int threads)
-{
-    pthread_mutex_init(&x->lock, NULL);
-    int nt = threads < 1 ? 1 : threads > 16 ? 16 : threads;
-    if (nt > x->njobs) nt = x->njobs;
-    pthread_t th[16];
-    int started = 0;
-    for (int i = 1; i < nt; i++)
-        if (pthread_create(&th[started], NULL, screen_worker, x) == 0) started++;
-    screen_worker(x);
-    for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
-    pthread_mutex_destroy(&x->lock);
+    screen_ctx *x = ctx;
+    screen_one(x, &x->jobs[k]);
 }
 
 // --- the linear fits ------------------------------------------------------------
@@ -434,7 +412,7 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
     dz_screen_info inf = {.nsens = ncol, .nsolves = nidx};
     if (st == TB_OK) {
         screen_ctx x = {.c = c, .p = p, .par = par, .ncol = ncol, .jobs = jobs, .njobs = nidx};
-        run_screen_jobs(&x, c->threads);
+        tb_parallel_for(x.njobs, c->threads, screen_job_run, &x);
         double rr = 0;
         int nloc = 0; // trial-local parameters eliminated (pose and nuisances)
         for (int i = 0; i < nidx && st == TB_OK; i++) {

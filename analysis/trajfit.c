@@ -20,10 +20,10 @@
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 #include <math.h>
-#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "parallel.h"
 #include "tailbeat/sim.h"
 
 #define DZ_PENALTY 1.0 // m, residual of a failed simulation
@@ -299,38 +299,25 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
     j->ss = sum;
 }
 
+// The jobs of one dz_run_jobs, in dispatch order, and each thread's buffers.
 typedef struct pool {
     dz_campaign *c;
     dz_job *jobs;
     const int *order;  // dispatch order (longest trials first), NULL: as listed
-    int njobs, next;
-    long nsim;
-    pthread_mutex_t lock;
+    work w[TB_PARALLEL_MAX];
 } pool;
 
-static void *worker(void *arg)
+static void pool_job(void *ctx, int wi, int k)
 {
-    pool *pl = arg;
-    work w = {0};
-    w.ts = malloc(pl->c->nmax * sizeof *w.ts);
-    w.ys = malloc(pl->c->nmax * TB_NSTATE_MAX * sizeof *w.ys);
-    for (;;) {
-        pthread_mutex_lock(&pl->lock);
-        int k = pl->next < pl->njobs ? pl->next++ : -1;
-        if (k >= 0 && pl->order) k = pl->order[k];
-        if (k >= 0) pl->nsim++;
-        pthread_mutex_unlock(&pl->lock);
-        if (k < 0) break;
-        if (!w.ts || !w.ys) {
-            pl->jobs[k].st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
-            penalise(&pl->jobs[k], &pl->c->tr[pl->jobs[k].trial]);
-            continue;
-        }
-        run_one(pl->c, &pl->jobs[k], &w);
+    pool *pl = ctx;
+    if (pl->order) k = pl->order[k];
+    work *w = &pl->w[wi];
+    if (!w->ts || !w->ys) {
+        pl->jobs[k].st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+        penalise(&pl->jobs[k], &pl->c->tr[pl->jobs[k].trial]);
+        return;
     }
-    free(w.ts);
-    free(w.ys);
-    return NULL;
+    run_one(pl->c, &pl->jobs[k], w);
 }
 
 // Longest trial first (then as listed): the last jobs to start are short,
@@ -348,9 +335,8 @@ static int cmp_longest(const void *a, const void *b)
 
 void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs)
 {
-    pool pl = {.c = c, .jobs = jobs, .njobs = njobs, .next = 0, .nsim = 0};
-    int nt = c->threads < 1 ? 1 : c->threads > 16 ? 16 : c->threads;
-    if (nt > njobs) nt = njobs;
+    pool pl = {.c = c, .jobs = jobs};
+    const int nt = tb_parallel_threads(c->threads, njobs);
     job_len *jl = nt > 1 ? malloc((size_t)njobs * sizeof *jl) : NULL;
     int *order = jl ? malloc((size_t)njobs * sizeof *order) : NULL;
     if (order) { // each job's result is its own: the order changes no number
@@ -359,17 +345,18 @@ void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs)
         for (int k = 0; k < njobs; k++) order[k] = jl[k].job;
         pl.order = order;
     }
-    pthread_mutex_init(&pl.lock, NULL);
-    pthread_t th[16];
-    int started = 0;
-    for (int i = 1; i < nt; i++)
-        if (pthread_create(&th[started], NULL, worker, &pl) == 0) started++;
-    worker(&pl);
-    for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
-    pthread_mutex_destroy(&pl.lock);
+    for (int i = 0; i < nt; i++) {
+        pl.w[i].ts = malloc(c->nmax * sizeof *pl.w[i].ts);
+        pl.w[i].ys = malloc(c->nmax * TB_NSTATE_MAX * sizeof *pl.w[i].ys);
+    }
+    tb_parallel_for(njobs, nt, pool_job, &pl);
+    for (int i = 0; i < nt; i++) {
+        free(pl.w[i].ts);
+        free(pl.w[i].ys);
+    }
     free(order);
     free(jl);
-    c->nsim += pl.nsim;
+    c->nsim += njobs;
 }
 
 double dz_n_eff(size_t n, double rho1, int k)

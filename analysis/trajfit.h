@@ -74,7 +74,7 @@ typedef struct dz_campaign {
     tb_robot robot;      // masses and geometry; cd, kd, cl_beta come from dz_params
     double rtol;
     int threads;
-    long nsim;           // simulations run (updated under the job lock)
+    long nsim;           // simulations run (counted by dz_run_jobs)
     size_t nmax;         // largest trial
     bool jac_fd;         // fit Jacobians by forward differences of whole simulations instead of sensitivities
     double prior_scale;  // widening of every measured-start prior (<= 1: none; set once by dz_fit, see trajfit.c)
