@@ -120,6 +120,33 @@ static int test_identify_adapt_closed_loop(void)
     return 0;
 }
 
+// A simulated trial as a tracker gives it: `truth` under mo swimming pattern
+// p for t1 s from rest in the water at (x0, 0) with heading psi0, sampled
+// at 10 Hz, positions only, with noise of sd per coordinate.
+static int id_tracked_traj(const tb_robot *truth, const tb_model_opts *mo, tb_pattern p, double t1, double x0, double psi0,
+                           double sd, unsigned long long *rng, tb_traj *tr)
+{
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, truth, &p, mo));
+    tb_sim_opts so = tb_sim_opts_default();
+    so.t1_s = t1;
+    so.dt_out_s = 0.1;
+    so.has_y0 = true;
+    memset(so.y0, 0, sizeof so.y0);
+    so.y0[0] = x0;
+    so.y0[2] = psi0;
+    const double cx = mo->fx.current_vx_mps, cy = mo->fx.current_vy_mps;
+    so.y0[3] = cos(psi0) * cx + sin(psi0) * cy; // at rest in the water
+    so.y0[4] = -sin(psi0) * cx + cos(psi0) * cy;
+    CHECK_OK(tb_simulate(&m, &so, tr));
+    for (size_t i = 0; i < tr->n; i++) {
+        tr->col[TB_COL_X][i] += sd * tb_test_normal(rng);
+        tr->col[TB_COL_Y][i] += sd * tb_test_normal(rng);
+    }
+    for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr->col[c]); tr->col[c] = NULL; }
+    return 0;
+}
+
 // General fit on whole trajectories: a drag coefficient and a water current
 // recovered from noisy simulated trajectories (positions only, no heading),
 // with standard errors consistent with the noise.
@@ -136,18 +163,7 @@ static int test_identify_fit_trajectories(void)
     const double sd = 0.002;
     for (int k = 0; k < 2; k++) {
         tb_pattern p = tb_pattern_deg(biases[k], 15, 0.9);
-        tb_model m;
-        CHECK_OK(tb_model_init(&m, &truth, &p, &mo));
-        tb_sim_opts so = tb_sim_opts_default();
-        so.t1_s = 20;
-        so.dt_out_s = 0.1;
-        CHECK_OK(tb_simulate(&m, &so, &tr[k]));
-        for (size_t i = 0; i < tr[k].n; i++) {
-            tr[k].col[TB_COL_X][i] += sd * tb_test_normal(&rng);
-            tr[k].col[TB_COL_Y][i] += sd * tb_test_normal(&rng);
-        }
-        // positions only, as a tracker gives
-        for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr[k].col[c]); tr[k].col[c] = NULL; }
+        if (id_tracked_traj(&truth, &mo, p, 20, 0, 0, sd, &rng, &tr[k])) return 1;
         tt[k] = (tb_target_traj){&tr[k], p, 0, NAN, TB_ALIGN_PATH};
     }
     tb_fit_opts o = tb_fit_opts_default();
@@ -196,23 +212,7 @@ static int test_identify_fit_trajectories_current_heading_jacobians(void)
     const double sd = 0.002;
     for (int k = 0; k < 3; k++) {
         tb_pattern p = tb_pattern_deg(biases[k], 15, 0.9);
-        tb_model m;
-        CHECK_OK(tb_model_init(&m, &truth, &p, &mo));
-        tb_sim_opts so = tb_sim_opts_default();
-        so.t1_s = 15;
-        so.dt_out_s = 0.1;
-        so.has_y0 = true;
-        memset(so.y0, 0, sizeof so.y0);
-        so.y0[0] = 0.3 * k;
-        so.y0[2] = psi0[k];
-        so.y0[3] = cos(psi0[k]) * 0.003 + sin(psi0[k]) * -0.004; // at rest in the water
-        so.y0[4] = -sin(psi0[k]) * 0.003 + cos(psi0[k]) * -0.004;
-        CHECK_OK(tb_simulate(&m, &so, &tr[k]));
-        for (size_t i = 0; i < tr[k].n; i++) {
-            tr[k].col[TB_COL_X][i] += sd * tb_test_normal(&rng);
-            tr[k].col[TB_COL_Y][i] += sd * tb_test_normal(&rng);
-        }
-        for (int c = TB_COL_PSI; c < TB_NCOL; c++) { free(tr[k].col[c]); tr[k].col[c] = NULL; }
+        if (id_tracked_traj(&truth, &mo, p, 15, 0.3 * k, psi0[k], sd, &rng, &tr[k])) return 1;
         tt[k] = (tb_target_traj){&tr[k], p, 0, NAN, TB_ALIGN_PATH};
     }
     tb_fit_opts o = tb_fit_opts_default();

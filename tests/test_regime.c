@@ -322,6 +322,26 @@ static int test_slow_regime_bias_offset_unconfirmed(void)
 // in the extension. (Before the screening eliminated the trials' phases and
 // initial velocities, and before terms competed with a leading listed
 // effect, one seed named tail_flex and another aoa_drag.)
+// A real-shaped campaign of 6 patterns at the real tracks' noise with the
+// library term `term` hidden (its truth kept from discover), discovered
+// without the resampling.
+static int rg_discover_term(const char *name, const tb_term *term, unsigned long long seed, tb_manifest *man,
+                            tb_discovery *d)
+{
+    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, seed);
+    so.npatterns = 6;
+    so.noise_m = RG_REAL_NOISE_M;
+    so.nterms = 1;
+    so.term[0] = *term;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.stability = false;
+    tb_synth_truth tr;
+    char *text = NULL;
+    int rc = rg_discover(name, &so, &o, &tr, &text, man, d);
+    free(text);
+    return rc;
+}
+
 static int test_slow_regime_hidden_term(void)
 {
     RG_SAN_SKIP();
@@ -329,20 +349,11 @@ static int test_slow_regime_hidden_term(void)
     CHECK_OK(tb_term_parse("surge:alphadot*alphadot=0.002", &truth));
     int found = 0;
     for (int s = 0; s < 3; s++) {
-        tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 5 + (unsigned long long)s);
-        so.npatterns = 6;
-        so.noise_m = RG_REAL_NOISE_M;
-        so.nterms = 1;
-        so.term[0] = truth;
-        tb_discover_opts o = tb_discover_opts_default();
-        o.stability = false;
-        tb_synth_truth tr;
         tb_manifest man;
         tb_discovery d;
-        char *text = NULL, name[64];
+        char name[64];
         snprintf(name, sizeof name, "term%d", s);
-        if (rg_discover(name, &so, &o, &tr, &text, &man, &d)) { free(text); return 1; }
-        free(text);
+        if (rg_discover_term(name, &truth, 5 + (unsigned long long)s, &man, &d)) return 1;
         int listed = 0, hit = 0;
         for (int k = 0; k < d.n_steps; k++) {
             const tb_ext_step *st = &d.steps[k];
@@ -377,19 +388,9 @@ static int test_slow_regime_hidden_side_force(void)
     RG_SAN_SKIP();
     tb_term truth;
     CHECK_OK(tb_term_parse("sway:1=0.008", &truth));
-    tb_synth_opts so = rg_opts(TB_EFFECT_NONE, 5);
-    so.npatterns = 6;
-    so.noise_m = RG_REAL_NOISE_M;
-    so.nterms = 1;
-    so.term[0] = truth;
-    tb_discover_opts o = tb_discover_opts_default();
-    o.stability = false;
-    tb_synth_truth tr;
     tb_manifest man;
     tb_discovery d;
-    char *text = NULL;
-    if (rg_discover("side", &so, &o, &tr, &text, &man, &d)) { free(text); return 1; }
-    free(text);
+    if (rg_discover_term("side", &truth, 5, &man, &d)) return 1;
     int ok = d.n_steps == 1;
     for (int k = 0; k < d.n_steps; k++) {
         const tb_ext_step *st = &d.steps[k];
