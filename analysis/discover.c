@@ -507,9 +507,6 @@ static bool near_nominal(const dz_params *a, const dz_params *b)
            fabs(a->tail_d / b->tail_d - 1) < 0.05;
 }
 
-#define NU_PHASE_STARTS 8   // multi-start of the periodic phase nuisance
-#define NU_PHASE_REFINE 3   // of them, refined per trial under the fitted base model
-
 // Sum of squared 2-D errors of p on the held-out trials `idx`. Their
 // nuisances (phase, initial velocities) are fitted first with the model held
 // fixed, as their pose is: they are properties of the trial, not the model
@@ -616,9 +613,9 @@ static int fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *bas
     int *all = malloc((size_t)c->n * sizeof *all);
     if (!all) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     for (int i = 0; i < c->n; i++) all[i] = i;
-    int st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS, 0);
+    int st = dz_scan_phases(c, all, c->n, base, DZ_PHASE_STARTS, 0);
     if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
-    if (st == TB_OK) st = dz_scan_phases(c, all, c->n, base, NU_PHASE_STARTS, NU_PHASE_REFINE);
+    if (st == TB_OK) st = dz_scan_phases(c, all, c->n, base, DZ_PHASE_STARTS, DZ_PHASE_REFINE);
     if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
     free(all);
     return st;

@@ -20,8 +20,6 @@
 #define EXT_MAX_CONT 4     // contenders per step kept for the resamples
 #define EXT_MAX_FOLDS 8    // resamples at most (patterns are pooled into this many folds)
 #define EXT_FOLD_ITER 3    // iterations of a warm refit in a resample (from the optimum on all the data)
-#define EXT_PHASE_STARTS 8 // multi-start of the trials' phases after each step (as for the base model)
-#define EXT_PHASE_REFINE 3 // of them, refined per trial under the step's model
 
 // A candidate step: a listed effect, or a library term (one more entry of
 // p->fx.term[] whose coefficient is the free parameter).
@@ -585,7 +583,7 @@ static tb_status rescan_phases(ext_run *r, int k)
     snap_use(r, w);
     ext_model e = *w;
     dz_progress_fit(x->pg, "phases", cand_name(&w->step[k]));
-    tb_status st = dz_scan_phases(x->c, all, x->c->n, &e.p, EXT_PHASE_STARTS, EXT_PHASE_REFINE);
+    tb_status st = dz_scan_phases(x->c, all, x->c->n, &e.p, DZ_PHASE_STARTS, DZ_PHASE_REFINE);
     free(all);
     e.nu_snap = NULL; // from the scanned phases
     if (st == TB_OK) st = fit_model(r, &e, x->train, x->ntrain, x->o->max_iter / 2 + 2);

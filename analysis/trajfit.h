@@ -193,6 +193,12 @@ bool dz_priors_agree(const dz_campaign *c, const dz_fit_result *r);
 // the best other mode (a phase more than 45 deg away) came.
 int dz_scan_phases(dz_campaign *c, const int *idx, int nidx, dz_params *p, int nstart, int nrefine);
 
+// The multi-start discovery uses, for the base model and again after each
+// step of the extension: phases spread over the circle, and the best few of
+// each trial refined.
+#define DZ_PHASE_STARTS 8
+#define DZ_PHASE_REFINE 3
+
 // Number of nuisances fitted on the trials idx under p (0 when p->nu is NULL).
 int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_params *p);
 
