@@ -513,7 +513,7 @@ static bool near_nominal(const dz_params *a, const dz_params *b)
 // (started from the base fit's multi-start, which covered every trial). A
 // model that cannot simulate a held-out trial scores the failed simulation's
 // penalty there: it predicts that trial badly, it does not stop discovery.
-int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double *ss, size_t *n)
+int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n)
 {
     *ss = 0;
     *n = 0;
@@ -528,7 +528,7 @@ int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double
     double ss0 = *ss, ss1;
     size_t n1;
     dz_fit_result fr;
-    int st = dz_fit(c, idx, nidx, p, 0, NULL, 15, &fr);
+    int st = dz_fit(c, idx, nidx, p, 0, NULL, max_iter, &fr);
     if (st == TB_OK && dz_score(c, idx, nidx, p, &ss1, &n1, NULL) == TB_OK && ss1 <= ss0) *ss = ss1;
     else memcpy(p->nu, keep, (size_t)c->n * sizeof *keep);
     free(keep);
@@ -1194,7 +1194,7 @@ static tb_status heldout_by_pattern(discovery_run *r)
             }
             double s;
             size_t n;
-            st = dz_heldout_ss(c, r->test, nte, &p, &s, &n);
+            st = dz_heldout_ss(c, r->test, nte, &p, DZ_HELDOUT_ITER, &s, &n);
             ss[e] += s;
             nn[e] += n;
         }
@@ -1217,7 +1217,7 @@ static tb_status heldout_errors(discovery_run *r)
         if (!ca->fitted) continue;
         double s;
         size_t n;
-        tb_status st = dz_heldout_ss(&r->c, r->test, r->ntest, &r->fitted[e], &s, &n);
+        tb_status st = dz_heldout_ss(&r->c, r->test, r->ntest, &r->fitted[e], DZ_HELDOUT_ITER, &s, &n);
         if (st) return st;
         ca->heldout_rms_m = sqrt(s / (double)n);
     }
@@ -1322,12 +1322,16 @@ static tb_status extend_model(discovery_run *r)
 
 // The leading cause on each declared subset: the subset's own extension
 // (listed effects and library terms competing, the backward check; no
-// resampling), from the whole set's base model: its coefficients and, for a
-// robot of unknown mass, its identified mass ratios and tail length, where
-// the subset's own identification starts (and where it fixes what the
-// subset does not determine). From the paper's ratios instead (J3/m1 3.5
-// times smaller than the whole Tan-lab set's) each half started from another
-// robot.
+// resampling), from the whole set's base model. The subset asks which cause
+// its trials name, not which robot they show: for a robot of unknown mass
+// the body the whole set identified (mass ratios and tail length, fitted on
+// every training trial) is kept, and the subset refits what each of the
+// whole set's candidates refits (C_D, K_D, C_Lbeta and the tail depth, when
+// the whole set determined all four). Each half of the real Tan-lab trials,
+// identifying the body again on its own, fixed other parameters than the
+// whole set (K_D on one half; C_D and J3/m1 on the other) and put J3/m1 on
+// its bound, C_D 8 times the whole set's: each half then started from
+// another robot, and named another cause (linear_drag and surge: v|v|).
 static void check_subsets(discovery_run *r)
 {
     tb_discovery *out = r->out;
@@ -1342,6 +1346,11 @@ static void check_subsets(discovery_run *r)
         so.stability = so.progress = false; // (--verbose shows the subset's fits too)
         so.plot_dir[0] = '\0';
         so.robot = dz_robot_with(&r->c.robot, &r->fitted[0]);
+        if (so.unknown_robot) {
+            so.unknown_robot = false;
+            so.fit_base = r->nb > 0;
+            so.fit_tail_depth = r->nb == 4;
+        }
         dz_progress_fit(&r->pg, "subsets", so.subset);
         if (so.verbose) fprintf(stderr, "discover: subset %s, from the whole set's base model:\n", so.subset);
         tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];

@@ -20,6 +20,7 @@
 #define EXT_MAX_CONT 4     // contenders per step kept for the resamples
 #define EXT_MAX_FOLDS 8    // resamples at most (patterns are pooled into this many folds)
 #define EXT_FOLD_ITER 3    // iterations of a warm refit in a resample (from the optimum on all the data)
+#define EXT_FOLD_SCORE_ITER 6 // iterations of a resample's held-out nuisances (from the full-data model's)
 
 // A candidate step: a listed effect, or a library term (one more entry of
 // p->fx.term[] whose coefficient is the free parameter).
@@ -261,10 +262,15 @@ static void snap_free(ext_run *r)
 // Squared 2-D error of p on held-out trials, their nuisances refitted under
 // p first, as discover scores its candidates: a current, say, changes what
 // the water-relative initial velocities mean, and scored with the old ones a
-// current lost 260 % on held-out trials. Every model starts from the same
-// shared nuisances: they (and their SEs, so that which models were scored
-// changes nothing after) are put back afterwards.
-static tb_status heldout_on(ext_run *r, const dz_params *p, const int *idx, int nidx, double *ss, size_t *n)
+// current lost 260 % on held-out trials. The shared nuisances (and their
+// SEs, so that which models were scored changes nothing after) are put back
+// afterwards. With `own` (the model p belongs to), its snapshot takes the
+// held-out trials' refitted nuisances, where the models that extend it start
+// theirs: from the base model's, each candidate's held-out fit had started
+// at 3-80 times the cost it ended with on the real Tan-lab trials, and 15
+// iterations did not reach the optimum.
+static tb_status heldout_on(ext_run *r, const dz_params *p, const int *idx, int nidx, int max_iter, double *ss, size_t *n,
+                            ext_model *own)
 {
     *ss = 0;
     *n = 0;
@@ -274,7 +280,9 @@ static tb_status heldout_on(ext_run *r, const dz_params *p, const int *idx, int 
     tb_status st;
     dz_nuis *keep = nu_save(&q, (size_t)c->n, &st);
     if (st) return st;
-    st = dz_heldout_ss(c, idx, nidx, &q, ss, n);
+    if (own) snap_use(r, own);
+    st = dz_heldout_ss(c, idx, nidx, &q, max_iter, ss, n);
+    if (st == TB_OK && own && own->nu_snap) own->nu_snap = snap_take(r, &q);
     nu_restore(&q, keep, (size_t)c->n);
     free(keep);
     return st;
@@ -289,7 +297,7 @@ static tb_status heldout_error(ext_run *r, ext_model *m)
     size_t nn = 0, n;
     tb_status st = TB_OK;
     if (!x->by_pattern) {
-        st = heldout_on(r, &m->p, x->test, x->ntest, &ss, &nn);
+        st = heldout_on(r, &m->p, x->test, x->ntest, DZ_HELDOUT_ITER, &ss, &nn, m);
     } else {
         for (int g = 0; g < x->c->ngroups && st == TB_OK; g++) {
             int ntr = 0, nte = 0;
@@ -299,7 +307,7 @@ static tb_status heldout_error(ext_run *r, ext_model *m)
             }
             ext_model mg = *m;
             if (ntr > 0 && (st = fit_model(r, &mg, r->idx_a, ntr, x->o->max_iter / 3 + 3))) break;
-            st = heldout_on(r, &mg.p, r->idx_b, nte, &s, &n);
+            st = heldout_on(r, &mg.p, r->idx_b, nte, DZ_HELDOUT_ITER, &s, &n, NULL);
             ss += s;
             nn += n;
         }
@@ -512,7 +520,8 @@ static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *
 }
 
 // The passing fit with the best AICc (common effective sample size of the
-// lowest-RSS fit); a listed effect wins a near tie with a term. -1: none passes.
+// lowest-RSS fit); of near ties among terms the simplest, and a listed
+// effect wins a near tie with a term. -1: none passes.
 static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass, int n, bool *near)
 {
     double ne = INFINITY, best_rss = INFINITY, a[EXT_TOP + EXT_TOP_TERMS];
@@ -524,6 +533,22 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
         a[i] = aicc(&fit[i].fr, ne, model_np(r, &fit[i]));
         if (win < 0 || a[i] < a[win]) win = i;
         if (fit[i].step[fit[i].nsteps - 1].kind == TB_STEP_EFFECT && (win_effect < 0 || a[i] < a[win_effect])) win_effect = i;
+    }
+    // Among the terms the data cannot tell from the best one (AICc within
+    // daicc_indist), the simplest: the lowest degree, then the best AICc. A
+    // constant side force hidden in real-shaped trials came out as sway:1
+    // or sway:alpha*alpha (alpha^2 is a constant plus a ripple at twice the
+    // beat), 0.001 mm of training RMS apart, by how far each fit had got in
+    // its 22 iterations.
+    if (win >= 0 && fit[win].step[fit[win].nsteps - 1].kind == TB_STEP_TERM) {
+        int simple = win;
+        for (int i = 0; i < n; i++) {
+            const ext_cand *k = &fit[i].step[fit[i].nsteps - 1], *ks = &fit[simple].step[fit[simple].nsteps - 1];
+            if (!pass[i] || k->kind != TB_STEP_TERM || !(a[i] - a[win] < r->x->o->daicc_indist)) continue;
+            int d = tb_term_degree(&k->term), ds = tb_term_degree(&ks->term);
+            if (d < ds || (d == ds && a[i] < a[simple])) simple = i;
+        }
+        win = simple;
     }
     // A listed effect wins when the data cannot tell it from the term (AICc
     // within daicc_indist, the band `indistinguishable` reports): it has a
@@ -908,7 +933,7 @@ static tb_status fold_score(ext_run *r, int nte, ext_model *m)
 {
     double ss;
     size_t n;
-    tb_status st = heldout_on(r, &m->p, r->idx_b, nte, &ss, &n);
+    tb_status st = heldout_on(r, &m->p, r->idx_b, nte, EXT_FOLD_SCORE_ITER, &ss, &n, NULL);
     if (st == TB_OK) m->heldout_rms_m = n ? sqrt(ss / (double)n) : NAN;
     return st;
 }
@@ -1088,7 +1113,7 @@ static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, const dz_nuis
     free(a);
     double ss;
     size_t ns;
-    if (st == TB_OK && x->ntest) st = dz_heldout_ss(x->c, x->test, x->ntest, final, &ss, &ns);
+    if (st == TB_OK && x->ntest) st = dz_heldout_ss(x->c, x->test, x->ntest, final, DZ_HELDOUT_ITER, &ss, &ns);
     return st;
 }
 

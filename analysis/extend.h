@@ -38,8 +38,10 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
 
 // Sum of squared 2-D errors of p on the held-out trials idx, their nuisances
 // (phase, initial velocities) fitted first with the model held fixed and
-// kept in p->nu when they fit better (discover.c).
-int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, double *ss, size_t *n);
+// kept in p->nu when they fit better (discover.c), in at most max_iter
+// iterations (DZ_HELDOUT_ITER: discovery's own scores).
+#define DZ_HELDOUT_ITER 15
+int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n);
 
 // Name of step k of out's extension ("current", "sway:v*abs(v)"; "none"
 // when there is no such step).

@@ -139,7 +139,7 @@ static void extension_table(rp_page *pg)
         rp_td_num(f, -r, tb_fmt_pct(v, sizeof v, -r));
         rp_td_num(f, st, tb_fmt_value(v, sizeof v, 100 * st, 2, "%"));
         const char *meaning = tb_jv_str(J(s, "meaning")), *eff = tb_jv_str(J(s, "effect"));
-        fputs("<td class=\"t\">", f);
+        fputs("<td class=\"msg\">", f); // a term's meaning is a sentence: it wraps
         rp_esc(f, meaning ? meaning : eff ? effect_meaning(eff) : "");
         fputs("</td></tr>\n", f);
     }

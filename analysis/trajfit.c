@@ -1045,6 +1045,124 @@ static bool widen_priors(dz_campaign *c, const dz_fit_result *r)
     return true;
 }
 
+// --- the nuisances alone: one fit per trial ------------------------------------------
+//
+// With the model held fixed (np 0) the fit is separable: a trial's
+// nuisances move only its own residuals. So each trial is fitted on its own,
+// the trials spread over the campaign's threads (each fit then runs its
+// simulations on its worker's thread). The optimum is the joint fit's, but
+// each trial has its own trust region: jointly, one damping parameter served
+// every trial, and on the real Tan-lab trials 15 iterations left the
+// held-out trials' nuisances short of their optimum, the cost still falling
+// by up to 1 % per iteration, so that a held-out error carried an error of
+// its own near the 1 % gain that names an effect.
+
+typedef struct sep_fit {
+    dz_campaign *c;
+    const int *idx, *order;
+    const dz_params *p;
+    int max_iter;
+    dz_campaign cw[TB_PARALLEL_MAX]; // each worker's view of the campaign (one thread, its own count)
+    dz_fit_result *fr;
+    int *st, *fitted;
+    char err[TB_PARALLEL_MAX][256];
+} sep_fit;
+
+static void sep_job(void *arg, int w, int k)
+{
+    sep_fit *s = arg;
+    const int i = s->order[k], tr = s->idx[i];
+    dz_params q = *s->p; // its nu and nu_se are the caller's: each trial writes its own entries
+    const int nnu = dz_count_nuis(s->c, &tr, 1, &q);
+    s->fitted[i] = nnu > 0 && 2 * s->c->tr[tr].n > (size_t)(nnu + 3);
+    if (s->fitted[i]) {
+        s->st[i] = fit_once(&s->cw[w], &tr, 1, &q, 0, NULL, s->max_iter, &s->fr[i]);
+    } else { // nothing to fit (or too few samples for its nuisances): scored as it is
+        memset(&s->fr[i], 0, sizeof s->fr[i]);
+        s->fr[i].nobs = 2 * s->c->tr[tr].n;
+        s->fr[i].converged = true;
+        size_t ns;
+        s->st[i] = dz_score(&s->cw[w], &tr, 1, &q, &s->fr[i].rss, &ns, &s->fr[i].rho1);
+    }
+    if (s->st[i]) snprintf(s->err[w], sizeof s->err[w], "%s", tb_last_error());
+}
+
+static int fit_separate(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, dz_fit_result *r)
+{
+    memset(r, 0, sizeof *r);
+    sep_fit s = {.c = c, .idx = idx, .p = p, .max_iter = max_iter};
+    const int nt = tb_parallel_threads(c->threads, nidx);
+    job_len *jl = malloc((size_t)nidx * sizeof *jl);
+    int *order = malloc((size_t)nidx * sizeof *order);
+    s.fr = malloc((size_t)nidx * sizeof *s.fr);
+    s.st = calloc((size_t)nidx, sizeof *s.st);
+    s.fitted = calloc((size_t)nidx, sizeof *s.fitted);
+    int st = TB_OK;
+    if (!jl || !order || !s.fr || !s.st || !s.fitted) {
+        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %d trials' nuisances", nidx);
+        goto done;
+    }
+    for (int i = 0; i < nidx; i++) jl[i] = (job_len){c->tr[idx[i]].n, i};
+    qsort(jl, (size_t)nidx, sizeof *jl, cmp_longest);
+    for (int i = 0; i < nidx; i++) order[i] = jl[i].job;
+    s.order = order;
+    for (int w = 0; w < nt; w++) {
+        s.cw[w] = *c;
+        s.cw[w].threads = 1;
+        s.cw[w].nsim = 0;
+    }
+    tb_parallel_for(nidx, nt, sep_job, &s);
+    for (int w = 0; w < nt; w++) c->nsim += s.cw[w].nsim;
+    // The joint fit's statistics from the trials'. A trial's residuals are
+    // its own, so the pooled lag-1 sum is each trial's rho1 times its RSS.
+    double s1 = 0;
+    r->converged = true;
+    r->status = GSL_SUCCESS;
+    for (int i = 0; i < nidx && st == TB_OK; i++) {
+        if (s.st[i]) {
+            for (int w = 0; w < nt; w++)
+                if (s.err[w][0]) st = tb_fail(s.st[i], "%s", s.err[w]);
+            if (st == TB_OK) st = tb_fail(s.st[i], "discover: the nuisances of a trial could not be fitted");
+            break;
+        }
+        const dz_fit_result *f = &s.fr[i];
+        r->n_nuis += f->n_nuis;
+        r->n_prior += f->n_prior;
+        r->prior_chi2 += f->prior_chi2;
+        r->rss += f->rss;
+        r->nobs += f->nobs;
+        s1 += f->rho1 * f->rss;
+        if (f->iterations > r->iterations) r->iterations = f->iterations;
+        if (s.fitted[i] && !f->converged) {
+            r->converged = false;
+            r->status = f->status;
+        }
+    }
+    if (st) goto done;
+    r->rho1 = r->rss > 0 ? s1 / r->rss : 0;
+    r->n_eff = dz_n_eff(r->nobs, r->rho1, r->n_nuis + 3 * nidx);
+    const double dof = (double)r->nobs - r->n_nuis - 3.0 * nidx;
+    r->s2 = dof > 0 ? r->rss / dof * ((double)r->nobs / r->n_eff) : NAN;
+    // The joint fit's SEs of a trial's nuisances use the larger of the
+    // trial's residual variance and the campaign's (nuisance_s2): the
+    // campaign's is the floor here too.
+    if (p->nu_se && r->s2 > 0)
+        for (int i = 0; i < nidx; i++) {
+            const dz_fit_result *f = &s.fr[i];
+            if (!s.fitted[i] || !(f->s2 > 0) || f->s2 >= r->s2) continue;
+            const double k = sqrt(r->s2 / f->s2);
+            for (int q = 0; q < DZ_NNU; q++)
+                if (c->tr[idx[i]].fit_nu & 1u << q) p->nu_se[idx[i]].v[q] *= k;
+        }
+done:
+    free(jl);
+    free(order);
+    free(s.fr);
+    free(s.st);
+    free(s.fitted);
+    return st;
+}
+
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
            dz_fit_result *r)
 {
@@ -1052,11 +1170,12 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     const dz_params p0 = *p;
     dz_nuis *nu0 = p->nu && !(c->prior_scale > 1) ? malloc((size_t)c->n * sizeof *nu0) : NULL;
     if (nu0) memcpy(nu0, p->nu, (size_t)c->n * sizeof *nu0);
-    int st = fit_once(c, idx, nidx, p, np, d, max_iter, r);
+    const bool separate = np == 0 && nidx > 1 && p->nu;
+    int st = separate ? fit_separate(c, idx, nidx, p, max_iter, r) : fit_once(c, idx, nidx, p, np, d, max_iter, r);
     if (st == TB_OK && nu0 && widen_priors(c, r)) {
         *p = p0;
         memcpy(p->nu, nu0, (size_t)c->n * sizeof *nu0);
-        st = fit_once(c, idx, nidx, p, np, d, max_iter, r);
+        st = separate ? fit_separate(c, idx, nidx, p, max_iter, r) : fit_once(c, idx, nidx, p, np, d, max_iter, r);
     }
     free(nu0);
     return st;
