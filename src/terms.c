@@ -343,8 +343,13 @@ char *tb_term_meaning(const tb_term *t, double coef, const tb_model *m, int nsta
     }
     char w[TB_TERM_TEXT_MAX], size[160];
     tb_term_words(t, w, sizeof w);
-    if (nstates > 0 && fb2 > 0)
-        snprintf(size, sizeof size, ", %.0f %% of %s and %s it", 100 * sqrt(ft2 / fb2), REF[t->eq], dot >= 0 ? "adding to" : "opposing");
+    // Beside a base force that is nearly nil (a fitted C_D near 0) a
+    // percentage says nothing: ten times and more read as a multiple.
+    const double ratio = fb2 > 0 ? sqrt(ft2 / fb2) : 0;
+    if (nstates > 0 && fb2 > 0 && ratio < 10)
+        snprintf(size, sizeof size, ", %.0f %% of %s and %s it", 100 * ratio, REF[t->eq], dot >= 0 ? "adding to" : "opposing");
+    else if (nstates > 0 && fb2 > 0)
+        snprintf(size, sizeof size, ", %.0f times %s and %s it", ratio, REF[t->eq], dot >= 0 ? "adding to" : "opposing");
     else
         size[0] = '\0';
     snprintf(buf, cap, "a %s %s %s%s: %s", WHAT[t->eq], tb_term_degree(t) ? "proportional to" : "that is", w, size,
