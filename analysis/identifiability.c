@@ -112,6 +112,15 @@ static void summarise(tb_identifiability *id)
             k += (size_t)snprintf(out + k, cap - k, "%s %s (relative SE %.2g %%)", nd++ ? "," : "", id->p[i].name,
                                   100 * id->p[i].rel_se);
     if (!nd && k < cap) k += (size_t)snprintf(out + k, cap - k, " none of the base parameters");
+    // The analysis is of the fit with every parameter free; with the
+    // undetermined ones fixed a determined one can move far, to where its
+    // SE is no longer small (on the real Tan-lab trials C_D went to a tenth
+    // of its value there, with an SE of 118 %).
+    int nw = 0;
+    for (int i = 0; i < np && k < cap; i++)
+        if (id->p[i].determined && id->p[i].rel_se_refit >= 0.5)
+            k += (size_t)snprintf(out + k, cap - k, "%s %s %.2g %%", nw++ ? "," : "; refitted with those fixed, poorly "
+                                  "determined after all (relative SE):", id->p[i].name, 100 * id->p[i].rel_se_refit);
     int nf = 0;
     for (int i = 0; i < np && k < cap; i++)
         if (!id->p[i].determined)
@@ -164,6 +173,7 @@ void dz_identify(const dz_fit_result *fr, const dz_pdesc *d, int np, const dz_pa
         snprintf(q->name, sizeof q->name, "%s", d[i].name);
         q->determined = active[i];
         q->rel_se = active[i] ? rse[i] : rse_full[i];
+        q->rel_se_refit = NAN;
         q->paper = get(paper, &d[i]);
         q->value = active[i] ? fr->value[i] : q->paper;
         q->se = active[i] ? fr->se[i] : 0;
@@ -202,6 +212,8 @@ int dz_fit_unknown_robot(dz_campaign *c, const int *idx, int nidx, dz_params *p,
                 keep.p[i].value = fr->value[k];
                 keep.p[i].se = fr->se[k];
                 keep.p[i].at_bound = on_bound(&DZ_UNKNOWN_PD[i], fr->value[k]);
+                const double v = fabs(fr->value[k]), sc = DZ_UNKNOWN_PD[i].scale;
+                keep.p[i].rel_se_refit = fr->se[k] / (v > 1e-3 * sc ? v : sc); // (dz_identify's relative units)
                 k++;
             }
         *id = keep;
@@ -237,6 +249,7 @@ void dz_identifiability_json(tb_json *j, const tb_identifiability *id)
         tb_json_num(j, "se", q->se);
         tb_json_num(j, "paper", q->paper);
         tb_json_num(j, "rel_se", q->rel_se);
+        if (isfinite(q->rel_se_refit)) tb_json_num(j, "rel_se_refit", q->rel_se_refit);
         tb_json_bool(j, "determined", q->determined);
         tb_json_bool(j, "at_bound", q->at_bound);
         tb_json_str(j, "treatment", q->treatment);

@@ -97,17 +97,33 @@ static int test_slow_identify_single_pattern_undetermined(void)
                                                 : "--seed 8 --patterns 1 --reps 3 --duration 10", truth, sizeof truth);
     CHECK(json);
     const char *names[] = {"cd", "kd", "cl_beta", "tail_depth", "m2_m1", "j3_m1", "tail_length"};
-    int nfixed = 0;
+    int nfixed = 0, npoor = 0, consistent = 1, nrefit = 0, ndet = 0;
     for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
         double v, se;
         int det;
         CHECK(id_param(json, names[i], &v, &se, &det) == 0);
         nfixed += !det;
         if (!det) CHECK(se == 0); // fixed, at the paper's value
+        // With some fixed, the determined ones are refitted: the refit's own
+        // relative SE is its SE over its value, and the summary names those
+        // it leaves above 50 %.
+        char pat[64];
+        snprintf(pat, sizeof pat, "\"name\": \"%s\"", names[i]);
+        const char *q = strstr(json, pat), *end = q ? strchr(q, '}') : NULL, *r = q ? strstr(q, "\"rel_se_refit\"") : NULL;
+        ndet += det;
+        if (det && r && r < end) {
+            double rr = tb_test_json_num(q, "rel_se_refit");
+            if (fabs(v) > 0 && !(fabs(rr - se / fabs(v)) <= 1e-6 * rr + 1e-12)) consistent = 0;
+            npoor += rr >= 0.5;
+            nrefit++;
+        }
     }
+    if (nfixed > 0 && nrefit != ndet) consistent = 0; // every determined one was refitted
     const char *s = strstr(json, "\"summary\"");
-    fprintf(stderr, "  one pattern: %d of 7 not determined\n", nfixed);
+    fprintf(stderr, "  one pattern: %d of 7 not determined, %d poorly determined after the refit\n", nfixed, npoor);
     int says = s && strstr(s, "not determined") != NULL;
+    CHECK(consistent);
+    CHECK((npoor > 0) == (s && strstr(s, "poorly determined after all") != NULL));
     free(json);
     CHECK(nfixed >= 1);
     CHECK(says);

@@ -194,6 +194,7 @@ typedef struct tb_ident_param {
     double value, se;          ///< fitted value (or the paper's, when fixed) and its SE (0: fixed)
     double paper;              ///< the paper's robot (Table 1)
     double rel_se;             ///< relative SE from the Fisher information of the full fit
+    double rel_se_refit;       ///< relative SE after the refit with the undetermined fixed (se / value; NaN: no refit)
     bool determined;           ///< rel_se < 50 % once the undetermined ones are fixed
     bool at_bound;             ///< the fit ended on a physical bound (its SE then understates the doubt)
     char treatment[16];        ///< "fitted" or "fixed" (at the paper's value)
