@@ -64,7 +64,8 @@ static const char DISCOVER_HELP[] =
     "  --subset KEY=V,...  only the trials with KEY (amp_deg, bias_deg, freq_hz, group,\n"
     "                      trial) among the values\n"
     "  --check-subset KEY=V,...  also name the leading cause on this subset (repeatable,\n"
-    "                      e.g. the two halves amp_deg=15,25 and amp_deg=20,30):\n"
+    "                      e.g. the two halves amp_deg=15,25 and amp_deg=20,30), from the\n"
+    "                      whole set's base model (an unknown robot's identified body kept):\n"
     "                      leading_stable says whether every subset agrees\n"
     "  --quiet             no progress line (it is shown only when stderr is a terminal)\n"
     "  --verbose           a line per fit on stderr\n";
