@@ -167,7 +167,10 @@ tb_robot dz_robot_with(const tb_robot *robot, const dz_params *p);
 // also each trial's nuisances in fit_nu (block-sparse Jacobian: by
 // sensitivities one solve per trial, by forward differences one extra
 // simulation per trial and nuisance kind; c->jac_fd chooses). SEs use
-// s^2 = RSS/(nobs - np - n_nuis - 3 nidx) inflated by nobs / n_eff.
+// s^2 = RSS/(nobs - np - n_nuis - 3 nidx) inflated by nobs / n_eff. With
+// np 0 (the nuisances alone, the model fixed) the problem is separable and
+// each trial is fitted on its own, the trials on the campaign's threads;
+// max_iter then bounds each trial's fit, and r pools the trials'.
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
            dz_fit_result *r);
 
