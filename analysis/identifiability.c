@@ -114,8 +114,8 @@ static void summarise(tb_identifiability *id)
     if (!nd && k < cap) k += (size_t)snprintf(out + k, cap - k, " none of the base parameters");
     // The analysis is of the fit with every parameter free; with the
     // undetermined ones fixed a determined one can move far, to where its
-    // SE is no longer small (on the real Tan-lab trials C_D went to a tenth
-    // of its value there, with an SE of 118 %).
+    // SE is no longer small (on the real Tan-lab trials C_D, "determined"
+    // at 16 %, came out of the refit as 0.0023 +- 0.0027: 118 %).
     int nw = 0;
     for (int i = 0; i < np && k < cap; i++)
         if (id->p[i].determined && id->p[i].rel_se_refit >= 0.5)
