@@ -313,15 +313,6 @@ static int test_slow_regime_bias_offset_unconfirmed(void)
     return 0;
 }
 
-// A hidden library term in real-shaped campaigns (6 patterns x 2 repetitions
-// of 5 s windows of a robot already swimming, phase not recorded, positions
-// only, the real tracks' noise): a surge force 0.002 N s^2 * alphadot^2, the
-// form of the extra thrust that discovery names first on the real Tan-lab
-// robot. In at least 2 of 3 seeds it is found with its equation, form and
-// coefficient (within 3 SE); in none is a listed effect, which it is not,
-// in the extension. (Before the screening eliminated the trials' phases and
-// initial velocities, and before terms competed with a leading listed
-// effect, one seed named tail_flex and another aoa_drag.)
 // A real-shaped campaign of 6 patterns at the real tracks' noise with the
 // library term `term` hidden (its truth kept from discover), discovered
 // without the resampling.
@@ -342,6 +333,15 @@ static int rg_discover_term(const char *name, const tb_term *term, unsigned long
     return rc;
 }
 
+// A hidden library term in real-shaped campaigns (6 patterns x 2 repetitions
+// of 5 s windows of a robot already swimming, phase not recorded, positions
+// only, the real tracks' noise): a surge force 0.002 N s^2 * alphadot^2, the
+// form of the extra thrust that discovery names first on the real Tan-lab
+// robot. In at least 2 of 3 seeds it is found with its equation, form and
+// coefficient (within 3 SE); in none is a listed effect, which it is not,
+// in the extension. (Before the screening eliminated the trials' phases and
+// initial velocities, and before terms competed with a leading listed
+// effect, one seed named tail_flex and another aoa_drag.)
 static int test_slow_regime_hidden_term(void)
 {
     RG_SAN_SKIP();
