@@ -345,13 +345,14 @@ char *tb_term_meaning(const tb_term *t, double coef, const tb_model *m, int nsta
     tb_term_words(t, w, sizeof w);
     // Beside a base force that is nearly nil (a fitted C_D near 0) a
     // percentage says nothing: ten times and more read as a multiple.
-    const double ratio = fb2 > 0 ? sqrt(ft2 / fb2) : 0;
-    if (nstates > 0 && fb2 > 0 && ratio < 10)
-        snprintf(size, sizeof size, ", %.0f %% of %s and %s it", 100 * ratio, REF[t->eq], dot >= 0 ? "adding to" : "opposing");
-    else if (nstates > 0 && fb2 > 0)
-        snprintf(size, sizeof size, ", %.0f times %s and %s it", ratio, REF[t->eq], dot >= 0 ? "adding to" : "opposing");
-    else
-        size[0] = '\0';
+    size[0] = '\0';
+    if (nstates > 0 && fb2 > 0) {
+        const double ratio = sqrt(ft2 / fb2);
+        char amount[32];
+        if (ratio < 10) snprintf(amount, sizeof amount, "%.0f %% of", 100 * ratio);
+        else snprintf(amount, sizeof amount, "%.0f times", ratio);
+        snprintf(size, sizeof size, ", %s %s and %s it", amount, REF[t->eq], dot >= 0 ? "adding to" : "opposing");
+    }
     snprintf(buf, cap, "a %s %s %s%s: %s", WHAT[t->eq], tb_term_degree(t) ? "proportional to" : "that is", w, size,
              reading(t, coef));
     return buf;
