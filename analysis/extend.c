@@ -540,6 +540,7 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
     // or sway:alpha*alpha (alpha^2 is a constant plus a ripple at twice the
     // beat), 0.001 mm of training RMS apart, by how far each fit had got in
     // its 22 iterations.
+    const int best = win;
     if (win >= 0 && fit[win].step[fit[win].nsteps - 1].kind == TB_STEP_TERM) {
         int simple = win;
         for (int i = 0; i < n; i++) {
@@ -555,7 +556,7 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
     // physical name. (With a margin of 2, a hidden linear drag in real-shaped
     // trials lost to sway:v*alpha, 4.5 below it, a force in another equation
     // that the short windows cannot tell from it.)
-    if (win >= 0 && win_effect >= 0 && a[win_effect] - a[win] < r->x->o->daicc_indist) win = win_effect;
+    if (win >= 0 && win_effect >= 0 && a[win_effect] - a[best] < r->x->o->daicc_indist) win = win_effect;
     // The passing fits the data cannot tell from the winner.
     for (int i = 0; i < n && near; i++) near[i] = win >= 0 && i != win && pass[i] && fabs(a[i] - a[win]) < r->x->o->daicc_indist;
     return win;
