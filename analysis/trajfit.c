@@ -1119,10 +1119,11 @@ static int fit_separate(dz_campaign *c, const int *idx, int nidx, dz_params *p, 
     r->converged = true;
     r->status = GSL_SUCCESS;
     for (int i = 0; i < nidx && st == TB_OK; i++) {
-        if (s.st[i]) {
+        if (s.st[i]) { // (the message was the worker's own)
+            const char *why = "discover: the nuisances of a trial could not be fitted";
             for (int w = 0; w < nt; w++)
-                if (s.err[w][0]) st = tb_fail(s.st[i], "%s", s.err[w]);
-            if (st == TB_OK) st = tb_fail(s.st[i], "discover: the nuisances of a trial could not be fitted");
+                if (s.err[w][0]) { why = s.err[w]; break; }
+            st = tb_fail(s.st[i], "%s", why);
             break;
         }
         const dz_fit_result *f = &s.fr[i];
