@@ -112,6 +112,11 @@ static void summarise(tb_identifiability *id)
             k += (size_t)snprintf(out + k, cap - k, "%s %s (relative SE %.2g %%)", nd++ ? "," : "", id->p[i].name,
                                   100 * id->p[i].rel_se);
     if (!nd && k < cap) k += (size_t)snprintf(out + k, cap - k, " none of the base parameters");
+    int nf = 0;
+    for (int i = 0; i < np && k < cap; i++)
+        if (!id->p[i].determined)
+            k += (size_t)snprintf(out + k, cap - k, "%s %s", nf++ ? "," : "; not determined, so fixed at the paper's "
+                                  "robot (Table 1):", id->p[i].name);
     // The analysis is of the fit with every parameter free; with the
     // undetermined ones fixed a determined one can move far, to where its
     // SE is no longer small (on the real Tan-lab trials C_D, "determined"
@@ -119,13 +124,8 @@ static void summarise(tb_identifiability *id)
     int nw = 0;
     for (int i = 0; i < np && k < cap; i++)
         if (id->p[i].determined && id->p[i].rel_se_refit >= 0.5)
-            k += (size_t)snprintf(out + k, cap - k, "%s %s %.2g %%", nw++ ? "," : "; refitted with those fixed, poorly "
+            k += (size_t)snprintf(out + k, cap - k, "%s %s %.0f %%", nw++ ? "," : "; refitted with those fixed, poorly "
                                   "determined after all (relative SE):", id->p[i].name, 100 * id->p[i].rel_se_refit);
-    int nf = 0;
-    for (int i = 0; i < np && k < cap; i++)
-        if (!id->p[i].determined)
-            k += (size_t)snprintf(out + k, cap - k, "%s %s", nf++ ? "," : "; not determined, so fixed at the paper's "
-                                  "robot (Table 1):", id->p[i].name);
     int nb = 0;
     for (int i = 0; i < np && k < cap; i++)
         if (id->p[i].at_bound)
