@@ -18,8 +18,10 @@
 #define EXT_NEAR_MISS 10   // contenders in the resamples: p below this many thresholds and at least
                            // half the held-out gain required (others cannot win on less data)
 #define EXT_MAX_CONT 4     // contenders per step kept for the resamples
-#define EXT_MAX_FOLDS 8    // resamples at most (patterns are pooled into this many folds)
-#define EXT_FOLD_ITER 3    // iterations of a warm refit in a resample (from the optimum on all the data)
+#define EXT_MAX_FOLDS 6    // resamples at most (patterns are pooled into this many folds; with 8, the
+                           // 72 real Tan-lab trials took 133 s, with 6 127 s, for the 120 s target)
+#define EXT_FOLD_ITER 2    // iterations of a warm refit in a resample (from the optimum on all the data;
+                           // 3 before: the real trials' stabilities were the same, the folds 6 s slower)
 #define EXT_FOLD_SCORE_ITER 6 // iterations of a resample's held-out nuisances (from the full-data model's)
 
 // A candidate step: a listed effect, or a library term (one more entry of
@@ -894,7 +896,10 @@ static tb_status backward_check(ext_run *r)
 // --- stability under resampling -----------------------------------------------------------
 
 // Fold f of nf: training trials without the patterns g % nf == f; held out:
-// the test trials and those patterns' trials. Names the fold in `name`.
+// those patterns' trials, training and test. Names the fold in `name`.
+// (Before, every test trial was held out too: on the 72 real Tan-lab
+// trials a fold scored 41 trials, 31 of them repetitions of the patterns it
+// trained on, and the scores took half of the resampling's 65 s.)
 static void make_fold(ext_run *r, int f, int nf, int *ntr, int *nte, char *name, size_t cap)
 {
     const dz_ext_ctx *x = r->x;
@@ -904,7 +909,8 @@ static void make_fold(ext_run *r, int f, int nf, int *ntr, int *nte, char *name,
         if (x->c->tr[t].group % nf == f) r->idx_b[(*nte)++] = t;
         else r->idx_a[(*ntr)++] = t;
     }
-    for (int i = 0; i < x->ntest; i++) r->idx_b[(*nte)++] = x->test[i];
+    for (int i = 0; i < x->ntest; i++)
+        if (x->c->tr[x->test[i]].group % nf == f) r->idx_b[(*nte)++] = x->test[i];
     int len = snprintf(name, cap, "without pattern");
     int ng = 0;
     for (int g = f; g < x->c->ngroups; g += nf) {
@@ -1011,7 +1017,7 @@ static tb_status resample_stability(ext_run *r, bool fold_answers)
     }
     out->n_resamples = done;
     snprintf(out->resampling, sizeof out->resampling, "%s: %d of %d folds run; each refitted warm from the full-data fit "
-             "(%d iterations), along the full-data path", nf == x->c->ngroups ? "leave one pattern out" :
+             "(%d iterations), along the full-data path, and scored on the left-out patterns' trials", nf == x->c->ngroups ? "leave one pattern out" :
              "leave a group of patterns out", done, nf, EXT_FOLD_ITER);
     for (int k = 0; k < r->nsteps; k++) out->steps[k].stability = done ? (double)nsel[k] / done : NAN;
     return st;
