@@ -21,8 +21,9 @@
 #define EXT_MAX_FOLDS 6    // resamples at most (patterns are pooled into this many folds; with 8, the
                            // 72 real Tan-lab trials took 133 s, with 6 127 s, for the 120 s target)
 #define EXT_FOLD_ITER 2    // iterations of a warm refit in a resample (from the optimum on all the data;
-                           // 3 before: the real trials' stabilities were the same, the folds 6 s slower)
-#define EXT_FOLD_SCORE_ITER 6 // iterations of a resample's held-out nuisances (from the full-data model's)
+                           // 3 before: on the real trials the same stabilities, 6 s more. With 1, a
+                           // hidden sway:1 in discover_backward_check_drops_proxy fell to 0.25)
+#define EXT_FOLD_SCORE_ITER 4 // iterations of a resample's held-out nuisances (from the full-data model's)
 
 // A candidate step: a listed effect, or a library term (one more entry of
 // p->fx.term[] whose coefficient is the free parameter).
@@ -930,7 +931,10 @@ static tb_status fold_fit(ext_run *r, const ext_model *start, int ntr, ext_model
     *m = *start;
     dz_progress_fit(r->x->pg, "stability", m->nsteps ? cand_name(&m->step[m->nsteps - 1]) : "base model");
     m->heldout_rms_m = NAN;
-    return fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
+    r->x->c->rss_only = true; // a fold reads its fits' RSS alone
+    tb_status st = fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
+    r->x->c->rss_only = false;
+    return st;
 }
 
 // A fold model's error on the fold's held-out trials (their nuisances
@@ -1016,9 +1020,11 @@ static tb_status resample_stability(ext_run *r, bool fold_answers)
         }
     }
     out->n_resamples = done;
-    snprintf(out->resampling, sizeof out->resampling, "%s: %d of %d folds run; each refitted warm from the full-data fit "
-             "(%d iterations), along the full-data path, and scored on the left-out patterns' trials", nf == x->c->ngroups ? "leave one pattern out" :
-             "leave a group of patterns out", done, nf, EXT_FOLD_ITER);
+    snprintf(out->resampling, sizeof out->resampling,
+             "%s: %d of %d folds run; each refitted warm from the full-data fit (%d Levenberg-Marquardt iteration%s), along "
+             "the full-data path, and scored on the left-out patterns' trials",
+             nf == x->c->ngroups ? "leave one pattern out" : "leave a group of patterns out", done, nf, EXT_FOLD_ITER,
+             EXT_FOLD_ITER == 1 ? "" : "s");
     for (int k = 0; k < r->nsteps; k++) out->steps[k].stability = done ? (double)nsel[k] / done : NAN;
     return st;
 }

@@ -459,6 +459,8 @@ typedef struct fitctx {
     // x + h (colp) and x - h (colm), and its rows of the Jacobian.
     const dz_params **colp, **colm;
     double *sjac;
+    int max_iter;
+    bool skip_jac;        // rss_only: the last iteration's Jacobian is not computed (J stays the one before)
 } fitctx;
 
 double dz_param_upper(size_t off)
@@ -687,6 +689,7 @@ static int jacobian_sens(fitctx *f, gsl_matrix *J)
 static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
 {
     fitctx *f = arg;
+    if (f->skip_jac) return GSL_SUCCESS; // (nothing iterates from it)
     const int nx = f->np + f->nnu;
     get_x(f, x, f->xx);
     if (!f->c->jac_fd && jacobian_sens(f, J) == 0) {
@@ -935,6 +938,17 @@ static void store_solution(fitctx *f, dz_params *p)
     }
 }
 
+// The driver's callback after each iteration: with rss_only, the next is
+// the last, whose Jacobian would serve only the SEs. (In the stability
+// folds of the 72 real Tan-lab trials, 2-iteration refits, that Jacobian
+// was a third of the sensitivity solves.)
+static void before_last(const size_t iter, void *params, const gsl_multifit_nlinear_workspace *w)
+{
+    (void)w;
+    fitctx *f = params;
+    if ((int)iter + 1 >= f->max_iter) f->skip_jac = true;
+}
+
 static int fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
                     dz_fit_result *r)
 {
@@ -970,7 +984,9 @@ static int fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int 
     }
     gsl_multifit_nlinear_init(x0, &fdf, w);
     int info = 0;
-    int gs = gsl_multifit_nlinear_driver((size_t)(max_iter > 0 ? max_iter : 1), 1e-4, 1e-6, 1e-7, NULL, NULL, &info, w);
+    f.max_iter = max_iter > 0 ? max_iter : 1;
+    f.skip_jac = c->rss_only && f.max_iter == 1;
+    int gs = gsl_multifit_nlinear_driver((size_t)f.max_iter, 1e-4, 1e-6, 1e-7, c->rss_only ? before_last : NULL, &f, &info, w);
     r->converged = gs == GSL_SUCCESS;
     r->iterations = (int)gsl_multifit_nlinear_niter(w);
     get_x(&f, gsl_multifit_nlinear_position(w), f.xx);

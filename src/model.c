@@ -30,6 +30,8 @@
 #include "tailbeat/model.h"
 
 #include <math.h>
+#include <stdbool.h>
+#include <stdint.h>
 #include <string.h>
 
 tb_pattern tb_pattern_deg(double bias_deg, double amp_deg, double freq_hz)
@@ -164,12 +166,33 @@ tb_status tb_model_init(tb_model *m, const tb_robot *rb, const tb_pattern *pat, 
     return TB_OK;
 }
 
+// sin and cos of x, remembered per thread for the last x of each slot
+// (compared bit for bit, so the values are exactly sin's and cos's). In a
+// sensitivity right-hand side the models at p + h of every column but the
+// phase's share the tail's phase and angle, and sincos took a tenth of
+// discover's time.
+enum { SC_PHASE, SC_ANGLE, SC_SLOTS };
+static void sincos_last(int slot, double x, double *s, double *c)
+{
+    static _Thread_local struct { uint64_t bits; double s, c; bool set; } last[SC_SLOTS];
+    uint64_t b;
+    memcpy(&b, &x, sizeof b);
+    if (!last[slot].set || last[slot].bits != b) {
+        last[slot].bits = b;
+        last[slot].s = sin(x);
+        last[slot].c = cos(x);
+        last[slot].set = true;
+    }
+    *s = last[slot].s;
+    *c = last[slot].c;
+}
+
 void tb_model_tail_cmd(const tb_model *m, double t, double a[3])
 {
     const tb_effects *e = &m->opts.fx;
     double w = 2 * M_PI * m->pat.freq_hz, A = m->pat.amp_rad * e->flex_gain;
-    double ph = w * t + m->pat.phase_rad - e->flex_lag_rad;
-    double s = sin(ph), c = cos(ph);
+    double ph = w * t + m->pat.phase_rad - e->flex_lag_rad, s, c;
+    sincos_last(SC_PHASE, ph, &s, &c);
     a[0] = m->alpha0_eff + A * s;  // (25)
     a[1] = A * w * c;
     a[2] = -A * w * w * s;
@@ -272,7 +295,8 @@ int tb_model_rhs_extra(const tb_model *m, double t, const double *y, const tb_mo
     double k[3];
     tail_kinematics(m, t, y, k);
     const double al = k[0], ad = k[1], add = k[2];
-    const double s = sin(al), co = cos(al);
+    double s, co;
+    sincos_last(SC_ANGLE, al, &s, &co);
 
     // Tail-point velocity components (13), or (27) without body motion.
     double a, b, w, g[3];

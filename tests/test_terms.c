@@ -499,24 +499,69 @@ static tb_status terms_rk4_trial(const tb_pattern *pat, double k, double dur, un
 // (rtol 1e-6) every column within 1e-3 of its norm, and the worst ten times
 // closer than the worst of the forward differences (step 0.01) that the fits
 // took before (there 3.5e-4 against 1.2e-2).
+// Three 4 s trials (RK4 truth) whose phase and initial velocities are
+// fitted, with those nuisances' start values in nu.
+static tb_status terms_nuisance_campaign(dz_campaign *c, dz_nuis nu[3])
+{
+    tb_status st = terms_campaign_new(c, 3);
+    unsigned long long rng = 7;
+    const double pats[3][3] = {{20, 20, 1.0}, {-30, 25, 1.4}, {5, 15, 0.7}};
+    for (int i = 0; i < 3 && st == TB_OK; i++) {
+        tb_pattern pat = tb_pattern_deg(pats[i][0], pats[i][1], pats[i][2]);
+        st = terms_rk4_trial(&pat, 0, 4, &rng, &c->tr[i]);
+        c->tr[i].index = i;
+        c->tr[i].fit_nu = 1u << DZ_NU_PHASE | 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
+        c->tr[i].start = 'e';
+        if (c->tr[i].n > c->nmax) c->nmax = c->tr[i].n;
+        c->n++;
+        nu[i] = (dz_nuis){{0.4 + 2 * i, 0.05, -0.01, 0.1 * (i - 1)}};
+    }
+    return st;
+}
+
+// rss_only (the stability folds' refits) skips the Jacobian after the last
+// step and nothing else: the same parameters, nuisances and RSS to the bit,
+// one sensitivity solve per trial fewer.
+static int test_terms_fit_rss_only_same_fit(void)
+{
+    dz_campaign c;
+    dz_nuis nu0[3], nu[2][3], nu_se[3];
+    tb_status st = terms_nuisance_campaign(&c, nu0);
+    tb_robot rb = tb_robot_default();
+    dz_pdesc d[DZ_MAXP];
+    int np = 0;
+    dz_desc_add_base(3, d, &np);
+    const int idx[3] = {0, 1, 2};
+    dz_params p[2];
+    dz_fit_result fr[2];
+    long nsim[2] = {0, 0};
+    c.rtol = 1e-6;
+    for (int k = 0; k < 2 && st == TB_OK; k++) {
+        memcpy(nu[k], nu0, sizeof nu0);
+        p[k] = (dz_params){.cd = 1.3 * rb.cd, .kd = 0.8 * rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m,
+                           .fx = tb_effects_none(), .nu = nu[k], .nu_se = nu_se};
+        c.rss_only = k == 1;
+        const long n0 = c.nsim;
+        st = dz_fit(&c, idx, 3, &p[k], np, d, 2, &fr[k]);
+        nsim[k] = c.nsim - n0;
+    }
+    c.rss_only = false;
+    terms_campaign_free(&c);
+    CHECK_OK(st);
+    fprintf(stderr, "  RSS %.9g and %.9g; %ld and %ld simulations; %d and %d iterations\n", fr[0].rss, fr[1].rss, nsim[0],
+            nsim[1], fr[0].iterations, fr[1].iterations);
+    CHECK(fr[0].iterations == 2 && fr[1].iterations == 2);
+    CHECK(fr[0].rss == fr[1].rss && p[0].cd == p[1].cd && p[0].kd == p[1].kd && p[0].cl == p[1].cl);
+    CHECK(memcmp(nu[0], nu[1], sizeof nu[0]) == 0);
+    CHECK(nsim[1] == nsim[0] - 3);
+    return 0;
+}
+
 static int test_terms_fit_jacobian_sensitivities(void)
 {
     dz_campaign c;
-    CHECK_OK(terms_campaign_new(&c, 3));
-    unsigned long long rng = 7;
-    const double pats[3][3] = {{20, 20, 1.0}, {-30, 25, 1.4}, {5, 15, 0.7}};
-    tb_status st = TB_OK;
     dz_nuis nu[3], nu_se[3];
-    for (int i = 0; i < 3 && st == TB_OK; i++) {
-        tb_pattern pat = tb_pattern_deg(pats[i][0], pats[i][1], pats[i][2]);
-        st = terms_rk4_trial(&pat, 0, 4, &rng, &c.tr[i]);
-        c.tr[i].index = i;
-        c.tr[i].fit_nu = 1u << DZ_NU_PHASE | 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
-        c.tr[i].start = 'e';
-        if (c.tr[i].n > c.nmax) c.nmax = c.tr[i].n;
-        c.n++;
-        nu[i] = (dz_nuis){{0.4 + 2 * i, 0.05, -0.01, 0.1 * (i - 1)}};
-    }
+    tb_status st = terms_nuisance_campaign(&c, nu);
     CHECK_OK(st);
     tb_robot rb = tb_robot_default();
     dz_params p = {.cd = rb.cd, .kd = rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m, .fx = tb_effects_none(),
