@@ -10,6 +10,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "extend.h" // dz_step_name: the leading step, a listed effect or a term (`effect` is set only for the first)
 #include "tailbeat/tailbeat.h"
 
 static double bench_discover_now(void)
@@ -143,17 +144,6 @@ void bench_discover_regime(void)
     bench_discover_rmdir("real-shaped discovery bench", dir);
 }
 
-// The extension's leading step: a listed effect or equation:term ("none"
-// without a step). `effect` names a listed effect only.
-static const char *bench_discover_leading(const tb_discovery *d, char *buf, size_t cap)
-{
-    if (d->n_steps == 0) return "none";
-    const tb_ext_step *s = &d->steps[0];
-    if (s->kind == TB_STEP_EFFECT) return tb_effect_name(s->effect);
-    snprintf(buf, cap, "%s:%s", s->equation, s->term);
-    return buf;
-}
-
 // The 72 real Tan-lab trials as a user runs them (`tailbeat import tanlab`,
 // then `tailbeat discover MANIFEST` with no flags: the manifest's unknown-robot
 // mark switches the identification on), 2 threads. Target: 120 s.
@@ -183,14 +173,13 @@ void bench_discover_real_tanlab(void)
     tb_discover_opts o = tb_discover_opts_default();
     o.threads = 2;
     o.unknown_robot = man.robot_unknown;
-    char lead[80];
     double wall, cpu, load;
     st = bench_discover_timed(&man, &o, &d, &wall, &cpu, &load);
     if (st) printf("discovery bench (real): %s\n", tb_last_error());
     else
         printf("discovery, %d real Tan-lab trials (unknown robot, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
                "load %.1f (target < 120 s); leading step %s, %d steps, held-out %.2f -> %.2f mm, EDMD yardstick %.2f mm\n",
-               d.n_trials, d.simulations, wall, cpu, load, bench_discover_leading(&d, lead, sizeof lead), d.n_steps,
+               d.n_trials, d.simulations, wall, cpu, load, dz_step_name(&d, 0), d.n_steps,
                1e3 * d.cand[0].heldout_rms_m,
                1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m),
                1e3 * d.yardstick.heldout_rms_m);

@@ -169,7 +169,9 @@ static int finish_child(const child *c, const tb_test *t, int status)
 int main(int argc, char **argv)
 {
     int fast = 0, list = 0, nfilt = 0, jobs = 1;
-    const char *filt[sizeof TESTS / sizeof TESTS[0] + 1]; // (a name twice counts twice)
+    // The names to run, gathered in place at the front of argv: no limit
+    // (a fixed 64 had dropped the names past the 64th without a word).
+    char **filt = argv + 1;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--fast") == 0) fast = 1;
         else if (strcmp(argv[i], "--list") == 0) list = 1;
@@ -182,12 +184,7 @@ int main(int argc, char **argv)
                 return 2;
             }
             jobs = (int)j;
-        } else if (nfilt < (int)(sizeof filt / sizeof filt[0])) {
-            filt[nfilt++] = argv[i];
-        } else { // (before, the names past the 64th were dropped without a word)
-            fprintf(stderr, "tailbeat-tests: more test names than the %zu tests\n", sizeof TESTS / sizeof TESTS[0]);
-            return 2;
-        }
+        } else filt[nfilt++] = argv[i]; // (nfilt < i: only names already read are overwritten)
     }
     snprintf(g_tmp_root, sizeof g_tmp_root, "/tmp/tailbeat-tests.%ld", (long)getpid());
     mkdir(g_tmp_root, 0700);
