@@ -47,6 +47,14 @@ dz_ident_opts dz_ident_opts_default(void)
 
 static double get(const dz_params *p, const dz_pdesc *d) { return *(const double *)((const char *)p + d->off); }
 
+// The unit of a parameter's relative SE: its value, or its typical size when
+// the value is below a thousandth of that.
+static double rel_unit(const dz_pdesc *d, double value)
+{
+    const double v = fabs(value);
+    return v > 1e-3 * d->scale ? v : d->scale;
+}
+
 // Eigenvalues (descending) and vectors (columns) of the symmetric n x n F.
 static void eigen(const double *F, int n, double *lam, double *V)
 {
@@ -149,10 +157,7 @@ void dz_identify(const dz_fit_result *fr, const dz_pdesc *d, int np, const dz_pa
     id->done = true;
     id->np = np;
     double F[DZ_MAXP * DZ_MAXP] = {0}, Dg[DZ_MAXP] = {0};
-    for (int i = 0; i < np; i++) {
-        double v = fabs(fr->value[i]);
-        Dg[i] = (v > 1e-3 * d[i].scale ? v : d[i].scale) / d[i].scale;
-    }
+    for (int i = 0; i < np; i++) Dg[i] = rel_unit(&d[i], fr->value[i]) / d[i].scale;
     for (int i = 0; i < np; i++)
         for (int k = 0; k < np; k++) F[i * np + k] = Dg[i] * fr->jtj[i * np + k] * Dg[k] / fr->s2;
     double V[DZ_MAXP * DZ_MAXP], rse_full[DZ_MAXP], rse[DZ_MAXP];
@@ -212,8 +217,7 @@ int dz_fit_unknown_robot(dz_campaign *c, const int *idx, int nidx, dz_params *p,
                 keep.p[i].value = fr->value[k];
                 keep.p[i].se = fr->se[k];
                 keep.p[i].at_bound = on_bound(&DZ_UNKNOWN_PD[i], fr->value[k]);
-                const double v = fabs(fr->value[k]), sc = DZ_UNKNOWN_PD[i].scale;
-                keep.p[i].rel_se_refit = fr->se[k] / (v > 1e-3 * sc ? v : sc); // (dz_identify's relative units)
+                keep.p[i].rel_se_refit = fr->se[k] / rel_unit(&DZ_UNKNOWN_PD[i], fr->value[k]);
                 k++;
             }
         *id = keep;
