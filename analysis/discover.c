@@ -21,6 +21,7 @@
 #include "json.h"
 #include "outfile.h"
 #include "tailbeat/batch.h"
+#include "tailbeat/terms.h"
 #include "tailbeat/traj.h"
 #include "gsl_policy.h"
 
@@ -729,6 +730,11 @@ static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_di
     if (r->o.subset[0] && tb_subset_parse(r->o.subset)) return TB_ERR_INPUT;
     for (int k = 0; k < r->o.n_check_subsets; k++)
         if (tb_subset_parse(r->o.check_subset[k])) return TB_ERR_INPUT;
+    tb_effect_id pe;
+    tb_term pt;
+    if (r->o.probe[0] && tb_effect_parse(r->o.probe, &pe) && tb_term_parse(r->o.probe, &pt))
+        return tb_fail(TB_ERR_INPUT, "discover: the probe '%s' is neither a listed effect nor a library term (EQ:TERM): %s",
+                       r->o.probe, tb_last_error());
     return tb_robot_validate(&r->o.robot, "discover: robot");
 }
 
@@ -1311,12 +1317,11 @@ static tb_status extend_model(discovery_run *r)
                     .ntest = r->ntest, .by_pattern = r->mode == TB_HOLDOUT_PATTERN, .nb = r->nb, .nfit = r->nfit,
                     .fitted = r->fitted, .pg = &r->pg, .final_nu = nu_block(&r->nus, NU_EXTENDED),
                     .final_nu_se = se_block(&r->nus, NU_EXTENDED)};
-    tb_subset_answer *all = &r->out->leading_by_subset[r->out->n_subsets++];
-    memset(all, 0, sizeof *all);
-    snprintf(all->subset, sizeof all->subset, "all");
+    tb_subset_answer *all = dz_subset_answer_add(r->out, "all");
     // The folds answer for the leading cause unless subsets are declared.
     tb_status st = dz_extend(&x, r->out, r->o.n_check_subsets == 0, &r->extended);
     snprintf(all->effect, sizeof all->effect, "%s", dz_step_name(r->out, 0));
+    if (r->out->n_steps > 0) all->reduction_pct = r->out->steps[0].reduction_pct;
     return st;
 }
 
@@ -1345,6 +1350,9 @@ static void check_subsets(discovery_run *r)
         // step alone would answer another question.
         so.stability = so.progress = false; // (--verbose shows the subset's fits too)
         so.plot_dir[0] = '\0';
+        // The whole set's leading step is fitted on the subset too (on the
+        // side): by how much the subset would name it.
+        snprintf(so.probe, sizeof so.probe, "%s", out->n_steps > 0 ? dz_step_name(out, 0) : "");
         so.robot = dz_robot_with(&r->c.robot, &r->fitted[0]);
         if (so.unknown_robot) {
             so.unknown_robot = false;
@@ -1353,12 +1361,12 @@ static void check_subsets(discovery_run *r)
         }
         dz_progress_fit(&r->pg, "subsets", so.subset);
         if (so.verbose) fprintf(stderr, "discover: subset %s, from the whole set's base model:\n", so.subset);
-        tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];
-        memset(a, 0, sizeof *a);
-        snprintf(a->subset, sizeof a->subset, "%s", so.subset);
+        tb_subset_answer *a = dz_subset_answer_add(out, so.subset);
         tb_discovery d;
         if (tb_discover(r->man, &so, &d) == TB_OK) {
             snprintf(a->effect, sizeof a->effect, "%s", dz_step_name(&d, 0));
+            if (d.n_steps > 0) a->reduction_pct = d.steps[0].reduction_pct;
+            if (strcmp(a->effect, so.probe)) a->whole = d.probe;
             tb_discovery_free(&d);
         } else {
             snprintf(a->effect, sizeof a->effect, "?");
@@ -1415,6 +1423,19 @@ tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *opts, tb_d
 }
 
 // --- output -------------------------------------------------------------------------
+
+// A step fitted on the side (tb_probe): its tests against the base model.
+static void json_probe(tb_json *j, const char *key, const tb_probe *pr)
+{
+    tb_json_obj(j, key);
+    tb_json_str(j, "step", pr->name);
+    tb_json_bool(j, "fitted", pr->fitted);
+    if (pr->reason[0]) tb_json_str(j, "reason", pr->reason);
+    tb_json_num(j, "p_value", pr->p_value);
+    tb_json_num(j, "reduction_pct", pr->reduction_pct);
+    tb_json_bool(j, "passes", pr->passes);
+    tb_json_end(j, '}');
+}
 
 static void json_params(tb_json *j, const char *key, const tb_candidate *ca, bool se)
 {
@@ -1564,9 +1585,12 @@ static void json_extension(tb_json *j, const tb_discovery *d)
         tb_json_str(j, "subset", a->subset);
         tb_json_str(j, "effect", a->effect);
         if (a->skipped[0]) tb_json_str(j, "skipped", a->skipped);
+        if (isfinite(a->reduction_pct)) tb_json_num(j, "reduction_pct", a->reduction_pct);
+        if (a->whole.name[0]) json_probe(j, "whole_leader", &a->whole);
         tb_json_end(j, '}');
     }
     tb_json_end(j, ']');
+    if (d->probe.name[0]) json_probe(j, "probe", &d->probe);
 }
 
 // A trial's measured start: the measurements at t_start, their SEs (the

@@ -1012,12 +1012,8 @@ static tb_status resample_stability(ext_run *r, bool fold_answers)
         if ((st = run_fold(r, ntr, nte, sel, leading, sizeof leading))) break;
         done++;
         for (int k = 0; k < r->nsteps; k++) nsel[k] += sel[k];
-        if (fold_answers && out->n_subsets < (int)(sizeof out->leading_by_subset / sizeof out->leading_by_subset[0])) {
-            tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];
-            memset(a, 0, sizeof *a);
-            snprintf(a->subset, sizeof a->subset, "%s", name);
-            snprintf(a->effect, sizeof a->effect, "%s", leading);
-        }
+        tb_subset_answer *a = fold_answers ? dz_subset_answer_add(out, name) : NULL;
+        if (a) snprintf(a->effect, sizeof a->effect, "%s", leading);
     }
     out->n_resamples = done;
     snprintf(out->resampling, sizeof out->resampling,
@@ -1130,6 +1126,79 @@ static tb_status settle_nuisances(ext_run *r, const dz_nuis *keep, const dz_nuis
     return st;
 }
 
+// --- a step on the side -----------------------------------------------------------------
+
+// The step tb_discover_opts.probe names, fitted alone on the base model as a
+// candidate of the leading step would be (a listed effect: as the
+// leading-step discovery fitted it), at the leading step's threshold. It
+// competes with nothing: the nuisances its fit moves are put back. A declared
+// subset probes the whole set's leading step, to say by how much the subset
+// would name it: on the real Tan-lab half amp_deg=15,25, the whole set's
+// yaw: v*alphadot passes there too, with a held-out gain of 3 % against the
+// 16 % of the half's own sway: u*v.
+static tb_status fit_probe(ext_run *r)
+{
+    const dz_ext_ctx *x = r->x;
+    tb_probe *pr = &r->out->probe;
+    memset(pr, 0, sizeof *pr);
+    pr->p_value = pr->reduction_pct = NAN;
+    if (!x->o->probe[0]) return TB_OK;
+    snprintf(pr->name, sizeof pr->name, "%s", x->o->probe);
+    tb_effect_id e;
+    if (tb_effect_parse(x->o->probe, &e) == TB_OK) {
+        const tb_candidate *ca = &r->out->cand[e];
+        pr->fitted = ca->fitted;
+        snprintf(pr->reason, sizeof pr->reason, "%s", ca->fitted ? "" : ca->reason[0] ? ca->reason : "not among the effects tried");
+        pr->p_value = ca->p_value;
+        pr->reduction_pct = ca->reduction_pct;
+        pr->passes = ca->fitted && ca->identifiable && ca->significant && ca->improves;
+        return TB_OK;
+    }
+    tb_term t;
+    if (tb_term_parse(x->o->probe, &t)) return TB_ERR_INPUT;
+    const ext_model *m0 = &r->m[0];
+    if (model_np(r, m0) + 1 > DZ_MAXP) {
+        snprintf(pr->reason, sizeof pr->reason, "no room for another parameter in the fit");
+        return TB_OK;
+    }
+    tb_status st;
+    dz_nuis *keep = nu_save(&m0->p, (size_t)x->c->n, &st);
+    if (st) return st;
+    snap_use(r, m0);
+    dz_progress_fit(x->pg, "probe", x->o->probe);
+    dz_term_rank rk;
+    st = dz_screen_terms(x->c, x->train, x->ntrain, &m0->p, &t, 1, &rk);
+    if (st == TB_OK && !isfinite(rk.coef_lin)) snprintf(pr->reason, sizeof pr->reason, "its linearised fit failed");
+    if (st == TB_OK && isfinite(rk.coef_lin)) {
+        screened sc = {.k = term_cand(&rk), .p = m0->p, .nu_snap = m0->nu_snap};
+        cand_start(&sc.k, &sc.p);
+        tb_term lib[TB_DISCOVER_MAX_TERMS];
+        int nlib = x->o->nterms > 0 ? x->o->nterms : tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
+        ext_model fit;
+        bool pass = false;
+        st = try_candidate(r, m0, &sc, x->o->alpha / (x->nfit + nlib), "probe", &fit, &pass);
+        if (st == TB_OK) {
+            pr->fitted = true;
+            pr->p_value = fit.p_value;
+            pr->reduction_pct = 100 * (1 - fit.heldout_rms_m / m0->heldout_rms_m);
+            pr->passes = pass;
+        }
+    }
+    nu_restore(&m0->p, keep, (size_t)x->c->n);
+    free(keep);
+    return st;
+}
+
+tb_subset_answer *dz_subset_answer_add(tb_discovery *out, const char *subset)
+{
+    if (out->n_subsets >= (int)(sizeof out->leading_by_subset / sizeof out->leading_by_subset[0])) return NULL;
+    tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];
+    memset(a, 0, sizeof *a);
+    snprintf(a->subset, sizeof a->subset, "%s", subset);
+    a->reduction_pct = NAN;
+    return a;
+}
+
 int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final)
 {
     tb_status st;
@@ -1146,6 +1215,7 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     r->idx_b = malloc((size_t)x->c->n * sizeof *r->idx_b);
     st = r->idx_a && r->idx_b ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     if (st == TB_OK) seed_models(r);
+    if (st == TB_OK) st = fit_probe(r);
     if (st == TB_OK) st = contest_leading(r);
     if (st == TB_OK && r->nsteps > 0) st = rescan_phases(r, 0);
     if (st == TB_OK) st = forward_steps(r);

@@ -43,6 +43,10 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
 #define DZ_HELDOUT_ITER 15
 int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n);
 
+// A new entry of out->leading_by_subset for `subset` (no cause named yet,
+// no reduction, no probe of the whole set's step), or NULL when it is full.
+tb_subset_answer *dz_subset_answer_add(tb_discovery *out, const char *subset);
+
 // Name of step k of out's extension ("current", "sway:v*abs(v)"; "none"
 // when there is no such step).
 const char *dz_step_name(const tb_discovery *out, int k);

@@ -151,9 +151,20 @@ static void extension_table(rp_page *pg)
         const tb_jv *by = J(&pg->disc, "leading_by_subset");
         for (int k = 0; by && by->type == TB_JV_ARR && k < by->n; k++) {
             fputs(k ? "; " : " By subset: ", f);
-            rp_esc(f, tb_jv_str(J(&by->items[k], "subset")));
+            const tb_jv *a = &by->items[k], *w = J(a, "whole_leader");
+            char v[64];
+            rp_esc(f, tb_jv_str(J(a, "subset")));
             fputs(": ", f);
-            rp_esc(f, tb_jv_str(J(&by->items[k], "effect")));
+            rp_esc(f, tb_jv_str(J(a, "effect")));
+            const tb_jv *g = J(a, "reduction_pct");
+            if (g && g->type == TB_JV_NUM) fprintf(f, " (%s)", tb_fmt_value(v, sizeof v, g->num, 2, "%"));
+            if (!w || !tb_jv_str(J(w, "step"))) continue;
+            // By how much the subset would name the whole set's leading step.
+            const tb_jv *wg = J(w, "reduction_pct"), *wp = J(w, "passes");
+            fputs(", where ", f);
+            rp_esc(f, tb_jv_str(J(w, "step")));
+            fputs(wp && wp->type == TB_JV_BOOL && wp->b ? " passes too" : " does not pass", f);
+            if (wg && wg->type == TB_JV_NUM) fprintf(f, " with %s", tb_fmt_value(v, sizeof v, wg->num, 2, "%"));
         }
         fputs("</p>\n", f);
     }

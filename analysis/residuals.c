@@ -641,6 +641,29 @@ static void say_unconfirmed(const tb_discovery *d, char *s, size_t cap)
                d->cand[best].p_value, d->cand[best].reduction_pct);
 }
 
+// Which subsets name another leading cause, and by how much: the gain of
+// their own leading step against that of the whole set's, fitted there too.
+static void say_unstable(const tb_discovery *d, char *s, size_t cap)
+{
+    append(s, cap, " Which cause leads is not stable: subsets of the trials name different ones (leading_by_subset)");
+    const char *sep = ":";
+    for (int k = 1; k < d->n_subsets; k++) {
+        const tb_subset_answer *a = &d->leading_by_subset[k];
+        if (a->skipped[0] || strcmp(a->effect, d->leading_by_subset[0].effect) == 0) continue;
+        char g[64], w[64];
+        append(s, cap, "%s %s names %s", sep, a->subset, a->effect);
+        if (isfinite(a->reduction_pct)) append(s, cap, " (%s)", tb_fmt_value(g, sizeof g, a->reduction_pct, 2, "%"));
+        const tb_probe *pr = &a->whole;
+        if (pr->name[0] && pr->fitted && isfinite(pr->reduction_pct))
+            append(s, cap, ", where %s %s with %s", pr->name, pr->passes ? "passes too" : "does not pass",
+                   tb_fmt_value(w, sizeof w, pr->reduction_pct, 2, "%"));
+        else if (pr->name[0] && pr->fitted)
+            append(s, cap, ", where %s does not pass (p %.2g)", pr->name, pr->p_value);
+        sep = ";";
+    }
+    append(s, cap, ".");
+}
+
 // What explains the disagreement, and what it leaves.
 static void say_answer(const resid_run *r, char *s, size_t cap)
 {
@@ -663,8 +686,7 @@ static void say_answer(const resid_run *r, char *s, size_t cap)
                term ? st->equation : tb_effect_name(st->effect), term ? ": " : "", term ? st->term : "",
                tb_fmt_value(pct, sizeof pct, st->reduction_pct, 2, "%"));
     }
-    if (d->n_steps > 0 && !d->leading_stable)
-        append(s, cap, " Which cause leads is not stable: subsets of the trials name different ones (leading_by_subset).");
+    if (d->n_steps > 0 && !d->leading_stable) say_unstable(d, s, cap);
     // The best model's training error, per coordinate as the noise.
     double best_rms = r->n_best_train ? sqrt(r->ss_best_train / (2.0 * (double)r->n_best_train)) : NAN;
     if ((d->effect || d->n_steps > 0) && best_rms > 2 * d->noise_m) {

@@ -97,3 +97,80 @@ static int test_slow_realrobot_tanlab_no_flags(void)
     CHECK(ok);
     return 0;
 }
+
+// The text of `key`'s string value in the JSON object or array entry that
+// starts at obj (bounded by the entry's closing brace; "" when absent).
+static void rr_str(const char *obj, const char *end, const char *key, char *buf, size_t cap)
+{
+    char pat[96];
+    snprintf(pat, sizeof pat, "\"%s\": \"", key);
+    const char *p = obj ? strstr(obj, pat) : NULL;
+    buf[0] = '\0';
+    if (!p || (end && p > end)) return;
+    p += strlen(pat);
+    size_t n = 0;
+    while (p[n] && p[n] != '"' && n + 1 < cap) n++;
+    memcpy(buf, p, n);
+    buf[n] = '\0';
+}
+
+// Issue 12: the two amplitude halves of the real trials and the whole set
+// must name the same leading cause; where they do not, the output says that
+// the answer is unstable and by how much: each half's own leading step with
+// its held-out gain there, and the whole set's leading step fitted on the
+// half too (whole_leader), both in the JSON and in the summary sentence.
+static int test_slow_realrobot_tanlab_halves(void)
+{
+    if (tb_test_san()) SKIP("the 72 real trials take minutes under the sanitizers");
+    if (!getenv("TB_REAL_FULL")) SKIP("the real-robot halves run with `make check-real` (TB_REAL_FULL=1)");
+    const char *sh = tb_test_shared();
+    char root[1200];
+    snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
+    struct stat sb;
+    if (!sh || stat(root, &sb) != 0) SKIP("../shared/real/tanlab-koopman/trainingData not found");
+    const char *dir = tb_test_tmpdir();
+    char man[1300], res[1300];
+    snprintf(man, sizeof man, "%s/halves/manifest.csv", dir);
+    snprintf(res, sizeof res, "%s/halves/result.json", dir);
+    CHECK(tb_test_sh("'%s' import tanlab '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), root, man) == 0);
+    CHECK(tb_test_sh("'%s' discover '%s' --no-stability --check-subset amp_deg=15,25 --check-subset amp_deg=20,30 --json -o '%s'",
+                     tb_test_bin(), man, res) == 0);
+    char *json = tb_test_slurp(res);
+    CHECK(json);
+    const char *by = strstr(json, "\"leading_by_subset\"");
+    const char *sig = strstr(json, "\"residual_signature\"");
+    const char *stable = strstr(json, "\"leading_stable\": true");
+    char names[3][64] = {"", "", ""}, subsets[3][64] = {"", "", ""};
+    int ok = by && sig, n = 0;
+    const char *arr_end = by ? strchr(by, ']') : NULL; // (the entries hold no arrays)
+    for (const char *e = by ? strstr(by, "\"subset\"") : NULL; ok && e && e < arr_end && n < 3;) {
+        const char *next = strstr(e + 1, "\"subset\""), *end = next && next < arr_end ? next : arr_end;
+        rr_str(e, end, "subset", subsets[n], sizeof subsets[n]);
+        rr_str(e, end, "effect", names[n], sizeof names[n]);
+        const char *w = strstr(e, "\"whole_leader\""), *gp = strstr(e, "\"reduction_pct\"");
+        bool differs = n > 0 && strcmp(names[n], names[0]) != 0;
+        bool has_whole = w && w < end;
+        double g = gp && gp < (has_whole ? w : end) ? tb_test_json_num(gp - 1, "reduction_pct") : NAN;
+        fprintf(stderr, "  %s: %s (held-out gain %.1f %%)%s\n", subsets[n], names[n], g, has_whole ? ", whole set's step fitted there" : "");
+        // A half naming another cause carries the whole set's step fitted on it.
+        if (differs) {
+            char step[64];
+            rr_str(w, NULL, "step", step, sizeof step);
+            ok = ok && has_whole && strcmp(step, names[0]) == 0 && isfinite(g);
+            // The summary names the half, its cause and the whole set's step there.
+            char say[512];
+            snprintf(say, sizeof say, "%s names %s", subsets[n], names[n]);
+            const char *at = strstr(sig, say);
+            ok = ok && at && strstr(at, names[0]);
+        }
+        n++;
+        e = next;
+    }
+    bool same = n == 3 && strcmp(names[1], names[0]) == 0 && strcmp(names[2], names[0]) == 0;
+    fprintf(stderr, "  issue target: the same leading cause from both halves and the whole set: %s\n", same ? "met" : "MISSED");
+    ok = ok && n == 3 && strcmp(subsets[0], "all") == 0 && (stable != NULL) == same &&
+         (same || strstr(sig, "Which cause leads is not stable"));
+    free(json);
+    CHECK(ok);
+    return 0;
+}

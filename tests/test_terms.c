@@ -719,3 +719,66 @@ static int test_slow_terms_discover_names_hidden_term(void)
     CHECK(strstr(t, "\"meaning\": \"a yaw moment proportional to r"));
     return 0;
 }
+
+// The text of a discovery JSON's "extension" array (malloc'd), or NULL.
+static char *extension_text(const char *json)
+{
+    const char *a = json ? strstr(json, "\"extension\": [") : NULL, *b = a ? strstr(a, "\"extension_note\"") : NULL;
+    if (!b) return NULL;
+    char *t = malloc((size_t)(b - a) + 1);
+    if (t) {
+        memcpy(t, a, (size_t)(b - a));
+        t[b - a] = '\0';
+    }
+    return t;
+}
+
+// Whether `needle` is in the flat JSON object that starts at obj.
+static bool in_object(const char *obj, const char *needle)
+{
+    const char *end = obj ? strchr(obj, '}') : NULL, *at = obj ? strstr(obj, needle) : NULL;
+    return at && end && at < end;
+}
+
+// discover --probe fits a step on the side. Probing the hidden term itself
+// (a yaw moment in r, the truth file unread) passes with about the held-out
+// gain of the leading step, which is that term, fitted by the leading step's
+// own path; probing a term in another equation gains less than half of it.
+// The probe competes with nothing: both runs' extensions are the same to the
+// last digit. A probe that names no step is a usage error.
+static int test_slow_terms_discover_probe(void)
+{
+    if (tb_test_san()) SKIP("two discoveries under the sanitizers are too slow (the probe's parse error runs there)");
+    const char *d = tb_test_tmpdir();
+    const char *bin = tb_test_bin();
+    char err[4096];
+    CHECK(tb_test_capture(err, sizeof err, "%s discover %s/none.csv --probe 'yaw:r*absr' 2>&1", bin, d) == 2);
+    CHECK(strstr(err, "--probe") && strstr(err, "absr"));
+    CHECK(tb_test_sh("%s synth --term 'yaw:r=-6e-4' --seed 12 --patterns 8 --reps 2 --duration 10 -o %s/c 2>/dev/null", bin, d) == 0);
+    const char *common = "--json --threads 2 --no-stability --max-steps 1 --quiet --effects current,servo_lag "
+                         "--terms 'yaw:r,yaw:u*alpha,sway:v*v,surge:u*abs(u)'";
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv %s --probe yaw:r -o %s/a.json", bin, d, common, d) == 0);
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv %s --probe sway:v*v -o %s/b.json", bin, d, common, d) == 0);
+    char path[1100];
+    snprintf(path, sizeof path, "%s/a.json", d);
+    char *ja = tb_test_slurp(path);
+    snprintf(path, sizeof path, "%s/b.json", d);
+    char *jb = tb_test_slurp(path);
+    char *ea = extension_text(ja), *eb = extension_text(jb);
+    const char *pa = ja ? strstr(ja, "\"probe\": {") : NULL, *pb = jb ? strstr(jb, "\"probe\": {") : NULL;
+    const char *lead = ea ? strstr(ea, "\"kind\": \"term\"") : NULL;
+    int ok = ea && eb && pa && pb && lead;
+    double g_lead = ok ? tb_test_json_num(ea, "reduction_pct") : NAN;
+    double g_a = ok ? tb_test_json_num(pa, "reduction_pct") : NAN, g_b = ok ? tb_test_json_num(pb, "reduction_pct") : NAN;
+    fprintf(stderr, "  leading step's gain %.3g %%; probe yaw:r %.3g %% (%s), sway:v*v %.3g %% (p %.2g)\n", g_lead, g_a,
+            in_object(pa, "\"passes\": true") ? "passes" : "does not pass", g_b, pb ? tb_test_json_num(pb, "p_value") : NAN);
+    ok = ok && strstr(lead, "\"equation\": \"yaw\"") && strstr(lead, "\"term\": \"r\"") &&
+         in_object(pa, "\"step\": \"yaw:r\"") && in_object(pa, "\"fitted\": true") && in_object(pa, "\"passes\": true") &&
+         g_lead > 2 && fabs(g_a - g_lead) < 0.25 * g_lead && !(g_b > 0.5 * g_lead) && strcmp(ea, eb) == 0;
+    free(ea);
+    free(eb);
+    free(ja);
+    free(jb);
+    CHECK(ok);
+    return 0;
+}

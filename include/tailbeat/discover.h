@@ -111,6 +111,10 @@ typedef struct tb_discover_opts {
     char check_subset[TB_MAX_SUBSETS][256];
     int nterms;                ///< open-library terms to screen (0: the full library, tb_term_library)
     tb_term terms[TB_DISCOVER_MAX_TERMS]; ///< them (tb_term_library_spec; coefficients unused)
+    /// A step to fit on the side ("" = none): a listed effect or EQ:TERM, fitted alone on the base model as a
+    /// candidate of the leading step, competing with nothing (tb_discovery.probe). A declared subset gets the
+    /// whole set's leading step here: how far the subset is from naming it.
+    char probe[64];
 } tb_discover_opts;
 
 tb_discover_opts tb_discover_opts_default(void);
@@ -231,11 +235,25 @@ typedef struct tb_ext_step {
     double stability;          ///< fraction of resamples that select this step (NaN: none could be made)
 } tb_ext_step;
 
+/// A step fitted on the side (tb_discover_opts.probe), alone on the base model.
+typedef struct tb_probe {
+    char name[64];             ///< the step ("" when none was asked, or when it is the leading step itself)
+    bool fitted;               ///< false: see reason
+    char reason[160];
+    double p_value;            ///< nested F test against the base model
+    double reduction_pct;      ///< held-out reduction against the base model (NaN: not scored, its p value
+                               ///< being far above the threshold)
+    bool passes;               ///< it passes the leading step's tests (significance, held-out gain, determined)
+} tb_probe;
+
 /// The leading cause named on one subset of the trials.
 typedef struct tb_subset_answer {
     char subset[256];          ///< "all", a declared subset, or a resample ("without pattern p3")
     char effect[64];           ///< the leading step's name ("none" when nothing is supported)
     char skipped[256];         ///< why the subset could not be run ("" when it was)
+    double reduction_pct;      ///< a declared subset's leading step: its held-out reduction there (NaN otherwise)
+    tb_probe whole;            ///< a declared subset naming another cause: the whole set's leading step fitted
+                               ///< on it (whole.name "" otherwise)
 } tb_subset_answer;
 
 /// Result of tb_discover.
@@ -270,6 +288,7 @@ typedef struct tb_discovery {
     bool leading_stable;       ///< every entry of leading_by_subset names the same leading cause
     int n_subsets;
     tb_subset_answer leading_by_subset[TB_MAX_SUBSETS + 16];
+    tb_probe probe;            ///< tb_discover_opts.probe, fitted (probe.name "" without one)
     char nu_phase[16];         ///< "manifest", "fitted" or "mixed": where the trials' tail-beat phases come from
     char nu_start[32];         ///< "rest", "measured", "estimated" or "mixed": the trials' initial body state
     int n_nuisances;           ///< per-trial nuisance parameters fitted on the training trials (counted in k)

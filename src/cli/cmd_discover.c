@@ -11,13 +11,14 @@
 #include "cli.h"
 #include "outfile.h"
 #include "tailbeat/discover.h"
+#include "tailbeat/terms.h"
 
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -66,7 +67,10 @@ static const char DISCOVER_HELP[] =
     "  --check-subset KEY=V,...  also name the leading cause on this subset (repeatable,\n"
     "                      e.g. the two halves amp_deg=15,25 and amp_deg=20,30), from the\n"
     "                      whole set's base model (an unknown robot's identified body kept):\n"
-    "                      leading_stable says whether every subset agrees\n"
+    "                      leading_stable says whether every subset agrees; a subset that\n"
+    "                      names another cause also fits the whole set's (whole_leader)\n"
+    "  --probe STEP        also fit STEP (a listed effect or EQ:TERM) alone on the base model,\n"
+    "                      on the side: its p value and held-out gain, competing with nothing\n"
     "  --quiet             no progress line (it is shown only when stderr is a terminal)\n"
     "  --verbose           a line per fit on stderr\n";
 
@@ -92,6 +96,18 @@ static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
     return true;
 }
 
+// A step fitted on the side: whether it passes, its p value and held-out gain.
+static void print_probe(FILE *f, const tb_probe *pr)
+{
+    if (!pr->fitted) {
+        fprintf(f, "could not be fitted (%s)", pr->reason);
+        return;
+    }
+    fprintf(f, "%s (p %.2g", pr->passes ? "passes" : "does not pass", pr->p_value);
+    if (isfinite(pr->reduction_pct)) fprintf(f, ", %.1f %%", pr->reduction_pct);
+    fprintf(f, ")");
+}
+
 static void print_extension(FILE *f, const tb_discovery *d)
 {
     fprintf(f, "extension: %s\n", d->n_steps ? "" : "none");
@@ -106,10 +122,21 @@ static void print_extension(FILE *f, const tb_discovery *d)
     }
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
     fprintf(f, "leading cause %s:", d->leading_stable ? "stable" : "UNSTABLE");
-    for (int k = 0; k < d->n_subsets; k++)
-        fprintf(f, "%s %s -> %s", k ? ";" : "", d->leading_by_subset[k].subset,
-                d->leading_by_subset[k].skipped[0] ? "skipped" : d->leading_by_subset[k].effect);
+    for (int k = 0; k < d->n_subsets; k++) {
+        const tb_subset_answer *a = &d->leading_by_subset[k];
+        fprintf(f, "%s %s -> %s", k ? ";" : "", a->subset, a->skipped[0] ? "skipped" : a->effect);
+        if (isfinite(a->reduction_pct)) fprintf(f, " (%.1f %%)", a->reduction_pct);
+        if (a->whole.name[0]) {
+            fprintf(f, ", where %s ", a->whole.name);
+            print_probe(f, &a->whole);
+        }
+    }
     fprintf(f, "\n");
+    if (d->probe.name[0]) {
+        fprintf(f, "probe %s: ", d->probe.name);
+        print_probe(f, &d->probe);
+        fprintf(f, "\n");
+    }
 }
 
 // The per-trial nuisances and, for a measured start, the priors' sigmas.
@@ -172,6 +199,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
         {"jacobian", required_argument, 0, O_JACOBIAN},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
+        {"probe", required_argument, 0, O_PROBE},
         {"check-subset", required_argument, 0, O_CHECKSUB},
         {"terms", required_argument, 0, O_DISCOVER_TERMS}, {"unknown-robot", no_argument, 0, O_UNKNOWN},
         {0, 0, 0, 0},
@@ -246,6 +274,15 @@ int tb_cmd_discover(int argc, char **argv)
             if (tb_term_library_spec(optarg, o.terms, TB_DISCOVER_MAX_TERMS, &o.nterms))
                 return tb_usage_error(cmd, "--terms: %s", tb_last_error());
             break;
+        case O_PROBE: {
+            tb_effect_id e;
+            tb_term t;
+            if (tb_effect_parse(optarg, &e) && tb_term_parse(optarg, &t))
+                return tb_usage_error(cmd, "--probe: '%s' is neither a listed effect nor a library term: %s", optarg, tb_last_error());
+            if (strlen(optarg) >= sizeof o.probe) return tb_usage_error(cmd, "--probe: '%s' is too long", optarg);
+            snprintf(o.probe, sizeof o.probe, "%s", optarg);
+            break;
+        }
         default: return tb_bad_option(cmd, c);
         }
     }
