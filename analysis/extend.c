@@ -506,6 +506,10 @@ static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *
     int nlib = x->o->nterms > 0 ? x->o->nterms : tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
     if (x->o->nterms > 0) memcpy(lib, x->o->terms, (size_t)nlib * sizeof *lib);
     dz_progress_fit(x->pg, stage, "the term library (screening)");
+    // About the current model's own nuisances: the listed effects' screening
+    // fits before this one moved the shared arrays (at a later step the terms
+    // were linearised about the last listed effect's nuisances).
+    snap_use(r, m);
     int st = dz_screen_terms(x->c, x->train, x->ntrain, &m->p, lib, nlib, rank);
     if (st) return st;
     *nlib_out = nlib;
