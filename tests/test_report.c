@@ -185,7 +185,8 @@ static void rpt_fixture(const char *d)
             " \"params_se\": {\"coef\": 0.0543}, \"heldout_rms_m\": 0.0094, \"reduction_pct\": 84.67, \"stability\": 1.0,"
             " \"meaning\": \"quadratic sway drag\"}],\n"
             " \"leading_stable\": false, \"leading_by_subset\": [{\"subset\": \"positive bias\", \"effect\": \"current\"},"
-            " {\"subset\": \"negative bias\", \"effect\": \"servo_lag\"}],\n"
+            " {\"subset\": \"negative bias\", \"effect\": \"servo_lag\", \"reduction_pct\": 12.34, \"whole_leader\": {\"step\": \"current\","
+            " \"fitted\": true, \"p_value\": 0.02, \"reduction_pct\": 3.456, \"passes\": false}}],\n"
             " \"yardstick\": {\"method\": \"edmd\", \"heldout_rms_m\": 0.0123456, \"train_rms_m\": 0.00812345, \"lifted_states\": 24,"
             " \"inputs\": [\"bias\", \"amp\"], \"description\": \"EDMD with the tail inputs.\"},\n"
             " \"identifiability\": {\"singular_values\": [3.1, 0.2], \"parameters\": [{\"name\": \"cd\", \"value\": 0.2, \"se\": 0.01,"
@@ -251,7 +252,7 @@ static int test_report_fixture_campaign(void)
     EXPECT(">90 %</td>");
     EXPECT(">100 %</td>");
     EXPECT("<b>not</b> the same");
-    EXPECT("negative bias: servo_lag");
+    EXPECT("negative bias: servo_lag (12 %), where current does not pass with 3.5 %");
     EXPECT("held-out error 12.3 mm (training 8.12 mm)");
     EXPECT("0.201 \xc2\xb1 0.010<");
     EXPECT("(1.1 \xc2\xb1 2.1) \xc3\x97 10\xe2\x81\xbb\xc2\xb3 kg m\xc2\xb2");
