@@ -37,23 +37,31 @@ static double rr_extended(const char *json)
     return last ? tb_test_json_num(last - 1, "heldout_rms_m") : rr_in(json, "gain", "heldout_rms_after");
 }
 
-static int test_slow_realrobot_tanlab_no_flags(void)
+// The 72 real trials imported as a user does, into the test's folder `sub`:
+// man and res (cap each) receive the manifest's and the result's paths.
+// 0, TB_SKIP (under the sanitizers, without TB_REAL_FULL, without the data;
+// the whole default discovery on 72 trials costs minutes of CPU: too long
+// for `make test`, `make check-real` runs it), or 1 when the import fails.
+static int rr_import(const char *sub, char *man, char *res, size_t cap)
 {
     if (tb_test_san()) SKIP("the 72 real trials take minutes under the sanitizers");
-    // The whole default discovery on 72 trials (phases, initial velocities,
-    // extension, stability) costs about 9 min of CPU: too long for `make
-    // test`; `make check-real` runs it.
-    if (!getenv("TB_REAL_FULL")) SKIP("the full real-robot discovery runs with `make check-real` (TB_REAL_FULL=1)");
+    if (!getenv("TB_REAL_FULL")) SKIP("the real-robot discoveries run with `make check-real` (TB_REAL_FULL=1)");
     const char *sh = tb_test_shared();
     char root[1200];
     snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
     struct stat sb;
     if (!sh || stat(root, &sb) != 0) SKIP("../shared/real/tanlab-koopman/trainingData not found");
-    const char *dir = tb_test_tmpdir();
-    char man[1300], res[1300];
-    snprintf(man, sizeof man, "%s/realrobot/manifest.csv", dir);
-    snprintf(res, sizeof res, "%s/realrobot/result.json", dir);
+    snprintf(man, cap, "%s/%s/manifest.csv", tb_test_tmpdir(), sub);
+    snprintf(res, cap, "%s/%s/result.json", tb_test_tmpdir(), sub);
     CHECK(tb_test_sh("'%s' import tanlab '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), root, man) == 0);
+    return 0;
+}
+
+static int test_slow_realrobot_tanlab_no_flags(void)
+{
+    char man[1300], res[1300];
+    int st = rr_import("realrobot", man, res, sizeof man);
+    if (st) return st;
     char *text = tb_test_slurp(man);
     CHECK(text);
     int marked = strstr(text, "# robot: unknown") != NULL;
@@ -121,18 +129,9 @@ static void rr_str(const char *obj, const char *end, const char *key, char *buf,
 // half too (whole_leader), both in the JSON and in the summary sentence.
 static int test_slow_realrobot_tanlab_halves(void)
 {
-    if (tb_test_san()) SKIP("the 72 real trials take minutes under the sanitizers");
-    if (!getenv("TB_REAL_FULL")) SKIP("the real-robot halves run with `make check-real` (TB_REAL_FULL=1)");
-    const char *sh = tb_test_shared();
-    char root[1200];
-    snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
-    struct stat sb;
-    if (!sh || stat(root, &sb) != 0) SKIP("../shared/real/tanlab-koopman/trainingData not found");
-    const char *dir = tb_test_tmpdir();
     char man[1300], res[1300];
-    snprintf(man, sizeof man, "%s/halves/manifest.csv", dir);
-    snprintf(res, sizeof res, "%s/halves/result.json", dir);
-    CHECK(tb_test_sh("'%s' import tanlab '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), root, man) == 0);
+    int st = rr_import("halves", man, res, sizeof man);
+    if (st) return st;
     CHECK(tb_test_sh("'%s' discover '%s' --no-stability --check-subset amp_deg=15,25 --check-subset amp_deg=20,30 --json -o '%s'",
                      tb_test_bin(), man, res) == 0);
     char *json = tb_test_slurp(res);
