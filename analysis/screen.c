@@ -489,7 +489,7 @@ int dz_term_meaning(dz_campaign *c, const int *idx, int nidx, const dz_params *p
 {
     size_t tot = 0;
     for (int i = 0; i < nidx; i++) tot += c->tr[idx[i]].n;
-    double *x = malloc((tot ? tot : 1) * 5 * sizeof *x), *ts = malloc(c->nmax * sizeof *ts);
+    double *x = malloc((tot ? tot : 1) * TB_TERM_NVAR * sizeof *x), *ts = malloc(c->nmax * sizeof *ts);
     double *ys = malloc(c->nmax * TB_NSTATE_MAX * sizeof *ys);
     int st = x && ts && ys ? TB_OK : tb_fail(TB_ERR_NOMEM, "screen: out of memory");
     size_t nx = 0;
@@ -504,7 +504,7 @@ int dz_term_meaning(dz_campaign *c, const int *idx, int nidx, const dz_params *p
         for (size_t k = 0; k < tr->n; k++) ts[k] = p->fx.timebase_scale * tr->t[k];
         if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
         if (st == TB_OK) st = tb_integrator_run(it, 0, y0, ts[tr->n - 1], y1, (int)tr->n, ts, ys);
-        for (size_t k = 0; k < tr->n && st == TB_OK; k++, nx++) tb_model_term_vars(&m, ts[k], ys + k * m.nstate, x + 5 * nx);
+        for (size_t k = 0; k < tr->n && st == TB_OK; k++, nx++) tb_model_term_vars(&m, ts[k], ys + k * m.nstate, x + TB_TERM_NVAR * nx);
         tb_integrator_destroy(it);
     }
     if (st == TB_OK) tb_term_meaning(t, coef, &m0, (int)nx, x, buf, cap);

@@ -268,6 +268,7 @@ void tb_model_term_vars(const tb_model *m, double t, const double *y, double x[T
     x[2] = y[5];
     x[3] = k[0];
     x[4] = k[1];
+    x[5] = m->pat.amp_rad;
 }
 
 // Open-library terms and extra forces, per equation (5)-(7).
@@ -342,7 +343,7 @@ int tb_model_rhs_extra(const tb_model *m, double t, const double *y, const tb_mo
     const double Fby = m->qS * V * (-m->cd * v - m->cl * lift_angle * u);
     const double MD = -m->kd * r * fabs(r); // (21)
 
-    const double xv[TB_TERM_NVAR] = {u, v, r, al, ad};
+    const double xv[TB_TERM_NVAR] = {u, v, r, al, ad, m->pat.amp_rad};
     double FT[3];
     term_forces(m, xv, extra, FT);
     const double rhs[3] = {

@@ -9,7 +9,7 @@
 
 #include "csv.h"
 
-static const char *const VAR[TB_TERM_NVAR] = {"u", "v", "r", "alpha", "alphadot"};
+static const char *const VAR[TB_TERM_NVAR] = {"u", "v", "r", "alpha", "alphadot", "amp"};
 static const char *const EQ[3] = {"surge", "sway", "yaw"};
 
 const char *tb_equation_name(tb_equation eq) { return eq >= TB_EQ_SURGE && eq <= TB_EQ_YAW ? EQ[eq] : "?"; }
@@ -52,7 +52,7 @@ static bool factor(const char *f, size_t len, int *var, bool *isabs)
     return false;
 }
 
-static const char FACTORS[] = "u, v, r, alpha, alphadot, abs(u), abs(v), abs(r) joined by '*', or 1";
+static const char FACTORS[] = "u, v, r, alpha, alphadot, amp, abs(u), abs(v), abs(r) joined by '*', or 1";
 
 tb_status tb_term_parse_expr(tb_equation eq, const char *s, tb_term *out)
 {
@@ -135,7 +135,7 @@ char *tb_term_format_expr(const tb_term *t, char *buf, size_t cap)
         snprintf(buf, cap, "1");
         return buf;
     }
-    // Plain factors in the order u, v, r, alpha, alphadot, then abs(u), abs(v), abs(r).
+    // Plain factors in the order u, v, r, alpha, alphadot, amp, then abs(u), abs(v), abs(r).
     for (int i = 0; i < TB_TERM_NVAR; i++)
         for (int k = 0; k < t->pow[i] - ((t->absmask >> i) & 1); k++)
             n += (size_t)snprintf(buf + (n < cap ? n : cap), n < cap ? cap - n : 0, "%s%s", n ? "*" : "", VAR[i]);
@@ -166,14 +166,14 @@ int tb_term_library(tb_term *lib, int cap)
         t.eq = (tb_equation)eq;
         if (n < cap) lib[n] = t;
         n++;
-        for (int i = 0; i < TB_TERM_NVAR; i++) { // degree 1
+        for (int i = 0; i < TB_TERM_NSTATEVAR; i++) { // degree 1
             tb_term a = t;
             a.pow[i] = 1;
             if (n < cap) lib[n] = a;
             n++;
         }
-        for (int i = 0; i < TB_TERM_NVAR; i++) // degree 2
-            for (int j = i; j < TB_TERM_NVAR; j++) {
+        for (int i = 0; i < TB_TERM_NSTATEVAR; i++) // degree 2
+            for (int j = i; j < TB_TERM_NSTATEVAR; j++) {
                 tb_term a = t;
                 a.pow[i]++;
                 a.pow[j]++;
@@ -279,6 +279,10 @@ static const char *reading(const tb_term *t, double coef)
     tb_term_format_expr(t, e, sizeof e);
     const bool tail = t->pow[3] || t->pow[4];
     const bool neg = coef < 0;
+    if (t->pow[5]) // (a constant of each trial)
+        return t->eq == TB_EQ_SURGE ? "a surge force that changes with the commanded tail-beat amplitude: a drag or thrust coefficient depends on it"
+               : t->eq == TB_EQ_SWAY ? "a side force that changes with the commanded tail-beat amplitude: a lift or sway drag coefficient depends on it"
+                                     : "a moment that changes with the commanded tail-beat amplitude: the drag moment or the tail's moment depends on it";
     switch (t->eq) {
     case TB_EQ_SURGE:
         if (!strcmp(e, "1")) return neg ? "a steady brake that does not depend on speed (a tether, a cable, the floor)"
@@ -336,7 +340,7 @@ char *tb_term_meaning(const tb_term *t, double coef, const tb_model *m, int nsta
     static const char *const REF[3] = {"the body drag", "the lift and sway drag", "the drag moment"};
     double ft2 = 0, fb2 = 0, dot = 0;
     for (int k = 0; k < nstates; k++) {
-        double ft = coef * tb_term_eval(t, x + 5 * k), fb = base_force(m, t->eq, x + 5 * k);
+        double ft = coef * tb_term_eval(t, x + TB_TERM_NVAR * k), fb = base_force(m, t->eq, x + TB_TERM_NVAR * k);
         ft2 += ft * ft;
         fb2 += fb * fb;
         dot += ft * fb;

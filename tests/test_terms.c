@@ -97,6 +97,7 @@ static int test_terms_library_round_trip(void)
         CHECK(strcmp(tb_term_format(&back, again, sizeof again), buf) == 0);
     }
     CHECK(per_eq[0] == 24 && per_eq[1] == 24 && per_eq[2] == 24);
+    for (int i = 0; i < 72; i++) CHECK(lib[i].pow[5] == 0); // amp is not among the default library's factors
     // A library from a specification: exactly the listed terms, or the full one and more.
     tb_term spec[TB_TERM_LIBRARY_SIZE + 8];
     int ns;
@@ -110,7 +111,7 @@ static int test_terms_library_round_trip(void)
     char buf[TB_TERM_TEXT_MAX];
     CHECK(strcmp(tb_term_format(&t, buf, sizeof buf), "sway:v*abs(v)") == 0);
     CHECK_NEAR(t.coef, -0.8, 0);
-    double x[5] = {0.1, -0.5, 2, 0.3, -4};
+    double x[TB_TERM_NVAR] = {0.1, -0.5, 2, 0.3, -4, 0.35};
     CHECK_NEAR(tb_term_eval(&t, x), -0.25, 1e-15);
     CHECK_OK(tb_term_parse("yaw:alphadot*r*u*alpha", &t));
     CHECK(strcmp(tb_term_format(&t, buf, sizeof buf), "yaw:u*r*alpha*alphadot") == 0);
@@ -118,6 +119,47 @@ static int test_terms_library_round_trip(void)
     CHECK_OK(tb_term_parse("surge:1", &t));
     CHECK(strcmp(tb_term_format(&t, buf, sizeof buf), "surge:1") == 0);
     CHECK_NEAR(tb_term_eval(&t, x), 1, 0);
+    return 0;
+}
+
+// The factor amp, the trial's commanded tail-beat amplitude (a constant of
+// the trial): it formats in its place, abs(amp) is refused, and a term in it
+// is exactly a term in 1 with amp folded into the coefficient (20 deg:
+// surge:amp=0.01 is surge:1=0.01*0.3490658504), through sim.
+static int test_terms_amp_factor(void)
+{
+    tb_term t;
+    CHECK_OK(tb_term_parse("surge:amp*abs(u)*u", &t));
+    char buf[TB_TERM_TEXT_MAX];
+    CHECK(strcmp(tb_term_format(&t, buf, sizeof buf), "surge:u*amp*abs(u)") == 0);
+    CHECK(tb_term_degree(&t) == 3);
+    double x[TB_TERM_NVAR] = {-0.1, 0.2, 0.3, 0.4, 0.5, 0.35};
+    CHECK_NEAR(tb_term_eval(&t, x), -0.1 * 0.1 * 0.35, 1e-15);
+    CHECK(tb_term_parse("sway:abs(amp)", &t) != TB_OK);
+    CHECK(strstr(tb_last_error(), "abs(amp)"));
+    const char *d = tb_test_tmpdir();
+    const char *bin = tb_test_bin();
+    const char *pat = "--bias-deg 20 --amp-deg 20 --freq-hz 1 --t-end 8";
+    CHECK(tb_test_sh("%s sim %s --term surge:amp=0.01 -o %s/a.csv", bin, pat, d) == 0);
+    CHECK(tb_test_sh("%s sim %s --term surge:1=%.17g -o %s/b.csv", bin, pat, 0.01 * 20 * M_PI / 180, d) == 0);
+    CHECK(tb_test_sh("%s sim %s -o %s/c.csv", bin, pat, d) == 0);
+    char p[3][700];
+    tb_traj tr[3];
+    for (int i = 0; i < 3; i++) {
+        snprintf(p[i], sizeof p[i], "%s/%c.csv", d, 'a' + i);
+        CHECK_OK(tb_traj_read(p[i], &tr[i]));
+    }
+    int same_n = tr[0].n == tr[1].n && tr[0].n == tr[2].n && tr[0].n > 100;
+    double worst = 0, moved = 0;
+    for (size_t k = 0; same_n && k < tr[0].n; k++) {
+        worst = fmax(worst, hypot(tr[0].col[TB_COL_X][k] - tr[1].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[1].col[TB_COL_Y][k]));
+        moved = fmax(moved, hypot(tr[0].col[TB_COL_X][k] - tr[2].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[2].col[TB_COL_Y][k]));
+    }
+    for (int i = 0; i < 3; i++) tb_traj_free(&tr[i]);
+    fprintf(stderr, "  surge:amp against surge:1 with amp folded in: %.3g m apart; the term moves the track %.3g m\n", worst, moved);
+    CHECK(same_n);
+    CHECK(worst < 1e-9);
+    CHECK(moved > 1e-3);
     return 0;
 }
 

@@ -47,17 +47,19 @@ typedef enum tb_lift_law {
 } tb_lift_law;
 
 #define TB_MAX_TERMS 8
-#define TB_TERM_NVAR 5  ///< u, v, r, alpha, alphadot
+#define TB_TERM_NVAR 6  ///< u, v, r, alpha, alphadot, amp
+#define TB_TERM_NSTATEVAR 5 ///< the first five: the body's and the tail's state (the default library's factors)
 
 /// The body equation a library term is added to: (5) surge, (6) sway, (7) yaw.
 typedef enum tb_equation { TB_EQ_SURGE, TB_EQ_SWAY, TB_EQ_YAW } tb_equation;
 
 /// A term of the open library (shared/formats.md "Extension of the model"):
 /// coef * prod_i x_i^(pow_i - abs_i) |x_i|^abs_i over x = (u, v, r, alpha,
-/// alphadot), added to the right-hand side of its body equation before the
+/// alphadot, amp), added to the right-hand side of its body equation before the
 /// added-mass solve. u, v are water-relative body velocities (m/s), r the yaw
 /// rate (rad/s), alpha and alphadot the realised tail angle (rad) and rate
-/// (rad/s). Parse and format with tb_term_parse()/tb_term_format() (terms.h).
+/// (rad/s), amp the trial's commanded tail-beat amplitude (rad, a constant of
+/// the trial: a term in it is a coefficient that depends on the amplitude). Parse and format with tb_term_parse()/tb_term_format() (terms.h).
 typedef struct tb_term {
     tb_equation eq;
     unsigned char pow[TB_TERM_NVAR]; ///< exponent of each variable, abs() factors included (u*abs(u): pow[0] = 2)
@@ -65,7 +67,7 @@ typedef struct tb_term {
     double coef;            ///< N (surge, sway) or N m (yaw) per unit of the term
 } tb_term;
 
-/// Value of the term's product (without coef) at x = (u, v, r, alpha, alphadot).
+/// Value of the term's product (without coef) at x = (u, v, r, alpha, alphadot, amp).
 double tb_term_eval(const tb_term *t, const double x[TB_TERM_NVAR]);
 
 /// Physical effects beyond the paper's model (shared/formats.md, discovery).

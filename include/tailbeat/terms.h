@@ -1,10 +1,12 @@
 /// \file terms.h
 /// The open library of terms (shared/formats.md "Extension of the model"):
-/// products of u, v, r, alpha, alphadot, abs(u), abs(v), abs(r) added, with a
-/// coefficient, to the right-hand side of a body equation (5)-(7). The text
-/// form is `EQ:TERM[=COEF]`, e.g. `sway:v*abs(v)=-0.8`, with the factors in
-/// the order u, v, r, alpha, alphadot, abs(u), abs(v), abs(r) joined by `*`,
-/// and `1` for a constant.
+/// products of u, v, r, alpha, alphadot, amp, abs(u), abs(v), abs(r) added,
+/// with a coefficient, to the right-hand side of a body equation (5)-(7). The
+/// text form is `EQ:TERM[=COEF]`, e.g. `sway:v*abs(v)=-0.8`, with the factors
+/// in the order u, v, r, alpha, alphadot, amp, abs(u), abs(v), abs(r) joined
+/// by `*`, and `1` for a constant. amp (the trial's commanded tail-beat
+/// amplitude, rad) is an extension of formats.md's grammar: the default
+/// library does not use it, a `--terms` list may.
 #ifndef TAILBEAT_TERMS_H
 #define TAILBEAT_TERMS_H
 
@@ -65,8 +67,8 @@ tb_status tb_effects_add_term(tb_effects *fx, const tb_term *t);
 char *tb_term_words(const tb_term *t, char *buf, size_t cap);
 
 /// One sentence saying what a term of coefficient `coef` in model `m` is
-/// physically, judged at the states x[5 k .. 5 k + 4] = (u, v, r, alpha,
-/// alphadot), k < nstates, of a campaign: its RMS force there against the base
+/// physically, judged at the states x[6 k .. 6 k + 5] = (u, v, r, alpha,
+/// alphadot, amp) (TB_TERM_NVAR per state), k < nstates, of a campaign: its RMS force there against the base
 /// model's corresponding force (body drag for surge, lift and sway drag for
 /// sway, drag moment for yaw), whether it adds to that force or opposes it,
 /// and the physical reading of its form. For example "a surge force
