@@ -735,6 +735,8 @@ static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_di
     if (r->o.probe[0] && tb_effect_parse(r->o.probe, &pe) && tb_term_parse(r->o.probe, &pt))
         return tb_fail(TB_ERR_INPUT, "discover: the probe '%s' is neither a listed effect nor a library term (EQ:TERM): %s",
                        r->o.probe, tb_last_error());
+    if (r->o.probe[0] && tb_effect_parse(r->o.probe, &pe) == TB_OK && pe == TB_EFFECT_NONE)
+        return tb_fail(TB_ERR_INPUT, "discover: the probe 'none' is no step (a listed effect or a library term)");
     return tb_robot_validate(&r->o.robot, "discover: robot");
 }
 

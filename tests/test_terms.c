@@ -787,15 +787,18 @@ static bool in_object(const char *obj, const char *needle)
 // gain of the leading step, which is that term, fitted by the leading step's
 // own path; probing a term in another equation gains less than half of it.
 // The probe competes with nothing: both runs' extensions are the same to the
-// last digit. A probe that names no step is a usage error.
+// last digit. A probe that names no step ('none', a bad factor) is a usage
+// error.
 static int test_slow_terms_discover_probe(void)
 {
-    if (tb_test_san()) SKIP("two discoveries under the sanitizers are too slow (the probe's parse error runs there)");
     const char *d = tb_test_tmpdir();
     const char *bin = tb_test_bin();
     char err[4096];
     CHECK(tb_test_capture(err, sizeof err, "%s discover %s/none.csv --probe 'yaw:r*absr' 2>&1", bin, d) == 2);
     CHECK(strstr(err, "--probe") && strstr(err, "absr"));
+    CHECK(tb_test_capture(err, sizeof err, "%s discover %s/none.csv --probe none 2>&1", bin, d) == 2);
+    CHECK(strstr(err, "--probe") && strstr(err, "no step"));
+    if (tb_test_san()) SKIP("two discoveries under the sanitizers are too slow (the probe's usage errors ran)");
     CHECK(tb_test_sh("%s synth --term 'yaw:r=-6e-4' --seed 12 --patterns 8 --reps 2 --duration 10 -o %s/c 2>/dev/null", bin, d) == 0);
     const char *common = "--json --threads 2 --no-stability --max-steps 1 --quiet --effects current,servo_lag "
                          "--terms 'yaw:r,yaw:u*alpha,sway:v*v,surge:u*abs(u)'";

@@ -279,6 +279,8 @@ int tb_cmd_discover(int argc, char **argv)
             tb_term t;
             if (tb_effect_parse(optarg, &e) && tb_term_parse(optarg, &t))
                 return tb_usage_error(cmd, "--probe: '%s' is neither a listed effect nor a library term: %s", optarg, tb_last_error());
+            if (tb_effect_parse(optarg, &e) == TB_OK && e == TB_EFFECT_NONE)
+                return tb_usage_error(cmd, "--probe: 'none' is no step (a listed effect or EQ:TERM)");
             if (strlen(optarg) >= sizeof o.probe) return tb_usage_error(cmd, "--probe: '%s' is too long", optarg);
             snprintf(o.probe, sizeof o.probe, "%s", optarg);
             break;
