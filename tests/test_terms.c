@@ -50,29 +50,41 @@ static int test_terms_constant_force_closed_form(void)
     return 0;
 }
 
-// A linear surge term u with coefficient -b is the linear-drag effect b
-// exactly (an independent switch of the same model), through the CLI.
-static int test_terms_cli_equals_linear_drag(void)
+// Two ways of writing one model, simulated with `sim` on one pattern: the
+// first (a.csv) against the second (b.csv) and against no term at all
+// (c.csv). *worst: their largest distance (m); *moved: the largest distance
+// of the first from the model without it. Non-zero when a run or a read fails
+// or the tracks differ in length.
+static int terms_sim_three(const char *first, const char *second, double *worst, double *moved)
 {
     const char *d = tb_test_tmpdir();
     const char *bin = tb_test_bin();
     const char *pat = "--bias-deg 20 --amp-deg 20 --freq-hz 1 --t-end 8";
-    CHECK(tb_test_sh("%s sim %s --linear-drag 0.01 -o %s/a.csv", bin, pat, d) == 0);
-    CHECK(tb_test_sh("%s sim %s --term surge:u=-0.01 -o %s/b.csv", bin, pat, d) == 0);
-    CHECK(tb_test_sh("%s sim %s -o %s/c.csv", bin, pat, d) == 0);
-    char p[3][700];
-    tb_traj tr[3];
-    for (int i = 0; i < 3; i++) {
-        snprintf(p[i], sizeof p[i], "%s/%c.csv", d, 'a' + i);
-        CHECK_OK(tb_traj_read(p[i], &tr[i]));
+    const char *opt[3] = {first, second, ""};
+    tb_traj tr[3] = {{0}};
+    int bad = 0, nread = 0;
+    for (int i = 0; i < 3 && !bad; i++) {
+        char p[700];
+        snprintf(p, sizeof p, "%s/%c.csv", d, 'a' + i);
+        bad = tb_test_sh("%s sim %s %s -o %s", bin, pat, opt[i], p) != 0 || tb_traj_read(p, &tr[i]) != TB_OK;
+        nread += !bad;
     }
-    CHECK(tr[0].n == tr[1].n && tr[0].n > 100);
-    double worst = 0, moved = 0;
-    for (size_t k = 0; k < tr[0].n; k++) {
-        worst = fmax(worst, hypot(tr[0].col[TB_COL_X][k] - tr[1].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[1].col[TB_COL_Y][k]));
-        moved = fmax(moved, hypot(tr[0].col[TB_COL_X][k] - tr[2].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[2].col[TB_COL_Y][k]));
+    bad = bad || tr[0].n != tr[1].n || tr[0].n != tr[2].n || tr[0].n <= 100;
+    *worst = *moved = 0;
+    for (size_t k = 0; !bad && k < tr[0].n; k++) {
+        *worst = fmax(*worst, hypot(tr[0].col[TB_COL_X][k] - tr[1].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[1].col[TB_COL_Y][k]));
+        *moved = fmax(*moved, hypot(tr[0].col[TB_COL_X][k] - tr[2].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[2].col[TB_COL_Y][k]));
     }
-    for (int i = 0; i < 3; i++) tb_traj_free(&tr[i]);
+    for (int i = 0; i < nread; i++) tb_traj_free(&tr[i]);
+    return bad;
+}
+
+// A linear surge term u with coefficient -b is the linear-drag effect b
+// exactly (an independent switch of the same model), through the CLI.
+static int test_terms_cli_equals_linear_drag(void)
+{
+    double worst, moved;
+    CHECK(terms_sim_three("--linear-drag 0.01", "--term surge:u=-0.01", &worst, &moved) == 0);
     CHECK(worst < 1e-6);
     CHECK(moved > 1e-3); // the term does act
     return 0;
@@ -137,27 +149,11 @@ static int test_terms_amp_factor(void)
     CHECK_NEAR(tb_term_eval(&t, x), -0.1 * 0.1 * 0.35, 1e-15);
     CHECK(tb_term_parse("sway:abs(amp)", &t) != TB_OK);
     CHECK(strstr(tb_last_error(), "abs(amp)"));
-    const char *d = tb_test_tmpdir();
-    const char *bin = tb_test_bin();
-    const char *pat = "--bias-deg 20 --amp-deg 20 --freq-hz 1 --t-end 8";
-    CHECK(tb_test_sh("%s sim %s --term surge:amp=0.01 -o %s/a.csv", bin, pat, d) == 0);
-    CHECK(tb_test_sh("%s sim %s --term surge:1=%.17g -o %s/b.csv", bin, pat, 0.01 * 20 * M_PI / 180, d) == 0);
-    CHECK(tb_test_sh("%s sim %s -o %s/c.csv", bin, pat, d) == 0);
-    char p[3][700];
-    tb_traj tr[3];
-    for (int i = 0; i < 3; i++) {
-        snprintf(p[i], sizeof p[i], "%s/%c.csv", d, 'a' + i);
-        CHECK_OK(tb_traj_read(p[i], &tr[i]));
-    }
-    int same_n = tr[0].n == tr[1].n && tr[0].n == tr[2].n && tr[0].n > 100;
-    double worst = 0, moved = 0;
-    for (size_t k = 0; same_n && k < tr[0].n; k++) {
-        worst = fmax(worst, hypot(tr[0].col[TB_COL_X][k] - tr[1].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[1].col[TB_COL_Y][k]));
-        moved = fmax(moved, hypot(tr[0].col[TB_COL_X][k] - tr[2].col[TB_COL_X][k], tr[0].col[TB_COL_Y][k] - tr[2].col[TB_COL_Y][k]));
-    }
-    for (int i = 0; i < 3; i++) tb_traj_free(&tr[i]);
+    char folded[64];
+    snprintf(folded, sizeof folded, "--term surge:1=%.17g", 0.01 * 20 * M_PI / 180);
+    double worst, moved;
+    CHECK(terms_sim_three("--term surge:amp=0.01", folded, &worst, &moved) == 0);
     fprintf(stderr, "  surge:amp against surge:1 with amp folded in: %.3g m apart; the term moves the track %.3g m\n", worst, moved);
-    CHECK(same_n);
     CHECK(worst < 1e-9);
     CHECK(moved > 1e-3);
     return 0;
