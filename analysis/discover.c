@@ -461,6 +461,19 @@ tb_status tb_subset_parse(const char *spec)
     return TB_OK;
 }
 
+tb_status tb_step_parse(const char *step)
+{
+    tb_effect_id e;
+    if (tb_effect_parse(step, &e) == TB_OK)
+        return e == TB_EFFECT_NONE ? tb_fail(TB_ERR_INPUT, "step 'none' is no step (a listed effect or a library term EQ:TERM)")
+                                   : TB_OK;
+    tb_term t;
+    if (tb_term_parse(step, &t) == TB_OK) return TB_OK;
+    char why[256];
+    snprintf(why, sizeof why, "%s", tb_last_error());
+    return tb_fail(TB_ERR_INPUT, "step '%s' is neither a listed effect nor a library term: %s", step ? step : "", why);
+}
+
 bool tb_subset_match(const char *spec, const tb_trial *row)
 {
     const char *v;
@@ -730,13 +743,7 @@ static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_di
     if (r->o.subset[0] && tb_subset_parse(r->o.subset)) return TB_ERR_INPUT;
     for (int k = 0; k < r->o.n_check_subsets; k++)
         if (tb_subset_parse(r->o.check_subset[k])) return TB_ERR_INPUT;
-    tb_effect_id pe;
-    tb_term pt;
-    if (r->o.probe[0] && tb_effect_parse(r->o.probe, &pe) && tb_term_parse(r->o.probe, &pt))
-        return tb_fail(TB_ERR_INPUT, "discover: the probe '%s' is neither a listed effect nor a library term (EQ:TERM): %s",
-                       r->o.probe, tb_last_error());
-    if (r->o.probe[0] && tb_effect_parse(r->o.probe, &pe) == TB_OK && pe == TB_EFFECT_NONE)
-        return tb_fail(TB_ERR_INPUT, "discover: the probe 'none' is no step (a listed effect or a library term)");
+    if (r->o.probe[0] && tb_step_parse(r->o.probe)) return TB_ERR_INPUT;
     return tb_robot_validate(&r->o.robot, "discover: robot");
 }
 

@@ -493,6 +493,15 @@ static bool listed_alias(const ext_run *r, const tb_term *t)
     return false;
 }
 
+// The library of --terms (tb_discover_opts.terms), else the full one, into
+// lib (TB_DISCOVER_MAX_TERMS); returns its size.
+static int term_library(const dz_ext_ctx *x, tb_term *lib)
+{
+    if (x->o->nterms <= 0) return tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
+    memcpy(lib, x->o->terms, (size_t)x->o->nterms * sizeof *lib);
+    return x->o->nterms;
+}
+
 // Library terms screened by the linearised fit about the current model
 // (analysis/screen.c): the best EXT_TOP_TERMS not yet in it, with room for them.
 static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *n, int *nlib_out, const char *stage)
@@ -502,9 +511,7 @@ static tb_status screen_terms(ext_run *r, const ext_model *m, screened *s, int *
     if (m->p.fx.nterms >= TB_MAX_TERMS || model_np(r, m) + 1 > DZ_MAXP) return TB_OK;
     tb_term lib[TB_DISCOVER_MAX_TERMS];
     dz_term_rank rank[TB_DISCOVER_MAX_TERMS];
-    // The library of --terms (tb_discover_opts.terms), else the full one.
-    int nlib = x->o->nterms > 0 ? x->o->nterms : tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
-    if (x->o->nterms > 0) memcpy(lib, x->o->terms, (size_t)nlib * sizeof *lib);
+    const int nlib = term_library(x, lib);
     dz_progress_fit(x->pg, stage, "the term library (screening)");
     // About the current model's own nuisances: the listed effects' screening
     // fits before this one moved the shared arrays (at a later step the terms
@@ -1177,7 +1184,7 @@ static tb_status fit_probe(ext_run *r)
         screened sc = {.k = term_cand(&rk), .p = m0->p, .nu_snap = m0->nu_snap};
         cand_start(&sc.k, &sc.p);
         tb_term lib[TB_DISCOVER_MAX_TERMS];
-        int nlib = x->o->nterms > 0 ? x->o->nterms : tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
+        const int nlib = term_library(x, lib); // (its size: the leading step's Bonferroni count)
         ext_model fit;
         bool pass = false;
         st = try_candidate(r, m0, &sc, x->o->alpha / (x->nfit + nlib), "probe", &fit, &pass);

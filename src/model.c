@@ -259,16 +259,22 @@ static int solve3(const double K[3][3], const double b[3], double x[3])
     return 0;
 }
 
-void tb_model_term_vars(const tb_model *m, double t, const double *y, double x[TB_TERM_NVAR])
+// The library terms' variables at state y with tail kinematics k (tb_term).
+static void term_vars(const tb_model *m, const double *y, const double k[3], double x[TB_TERM_NVAR])
 {
-    double k[3];
-    tail_kinematics(m, t, y, k);
     x[0] = y[3];
     x[1] = y[4];
     x[2] = y[5];
     x[3] = k[0];
     x[4] = k[1];
     x[5] = m->pat.amp_rad;
+}
+
+void tb_model_term_vars(const tb_model *m, double t, const double *y, double x[TB_TERM_NVAR])
+{
+    double k[3];
+    tail_kinematics(m, t, y, k);
+    term_vars(m, y, k, x);
 }
 
 // Open-library terms and extra forces, per equation (5)-(7).
@@ -343,8 +349,8 @@ int tb_model_rhs_extra(const tb_model *m, double t, const double *y, const tb_mo
     const double Fby = m->qS * V * (-m->cd * v - m->cl * lift_angle * u);
     const double MD = -m->kd * r * fabs(r); // (21)
 
-    const double xv[TB_TERM_NVAR] = {u, v, r, al, ad, m->pat.amp_rad};
-    double FT[3];
+    double xv[TB_TERM_NVAR], FT[3];
+    term_vars(m, y, k, xv);
     term_forces(m, xv, extra, FT);
     const double rhs[3] = {
         m->m2 * v * r + Fbx + Q0[0] + FT[0],          // (5)

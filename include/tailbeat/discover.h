@@ -67,6 +67,9 @@ void tb_effect_get(tb_effect_id e, const tb_effects *fx, double *params);
 /// freq_hz (numbers, matched to 1e-6), group or trial (names). TB_ERR_INPUT
 /// with the reason when it is malformed.
 tb_status tb_subset_parse(const char *spec);
+/// Checks a step name (tb_discover_opts.probe): a listed effect other than
+/// none, or a library term EQ:TERM. TB_ERR_INPUT with the reason otherwise.
+tb_status tb_step_parse(const char *step);
 /// True when the manifest row matches a specification tb_subset_parse accepts.
 bool tb_subset_match(const char *spec, const tb_trial *row);
 

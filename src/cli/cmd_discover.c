@@ -11,7 +11,6 @@
 #include "cli.h"
 #include "outfile.h"
 #include "tailbeat/discover.h"
-#include "tailbeat/terms.h"
 
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
@@ -274,17 +273,11 @@ int tb_cmd_discover(int argc, char **argv)
             if (tb_term_library_spec(optarg, o.terms, TB_DISCOVER_MAX_TERMS, &o.nterms))
                 return tb_usage_error(cmd, "--terms: %s", tb_last_error());
             break;
-        case O_PROBE: {
-            tb_effect_id e;
-            tb_term t;
-            if (tb_effect_parse(optarg, &e) && tb_term_parse(optarg, &t))
-                return tb_usage_error(cmd, "--probe: '%s' is neither a listed effect nor a library term: %s", optarg, tb_last_error());
-            if (tb_effect_parse(optarg, &e) == TB_OK && e == TB_EFFECT_NONE)
-                return tb_usage_error(cmd, "--probe: 'none' is no step (a listed effect or EQ:TERM)");
+        case O_PROBE:
+            if (tb_step_parse(optarg)) return tb_usage_error(cmd, "--probe: %s", tb_last_error());
             if (strlen(optarg) >= sizeof o.probe) return tb_usage_error(cmd, "--probe: '%s' is too long", optarg);
             snprintf(o.probe, sizeof o.probe, "%s", optarg);
             break;
-        }
         default: return tb_bad_option(cmd, c);
         }
     }
