@@ -377,8 +377,8 @@ static int test_slow_experiments_video_batch(void)
     const char *d = tb_test_tmpdir();
     const char *b = tb_test_bin();
     CHECK(tb_test_sh("%s sim --bias-deg 40 --amp-deg 15 --freq-hz 0.9 --t-end 60 --dt 0.01 -o %s/s40.csv", b, d) == 0);
-    // (stderr kept: render and calib print nothing when they succeed, and
-    // the sanitizer pass once saw render fail here, under load, unexplained)
+    // (stderr kept: render prints nothing when it succeeds, calib one line,
+    // and the sanitizer pass once saw render fail here, under load, unexplained)
     CHECK(tb_test_sh("%s render %s/s40.csv -o %s/b40.mp4 --ideal", b, d, d) == 0);
     CHECK(tb_test_sh("%s calib --rim %s/b40.mp4 -o %s/calib.ini", b, d, d) == 0);
     char path[900];
