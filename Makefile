@@ -67,15 +67,15 @@ LIBS       = $(CORE_LIBS) -lpthread
 GSL_FIRST  = -Wl,--push-state,--no-as-needed $(GSL_LIBS) -Wl,--pop-state
 
 # -fPIC: the loadable video library holds a copy of the core objects it uses.
-CPPFLAGS = -Iinclude -Isrc -Ivideo-tools -Ianalysis $(SUN_CPPFLAGS) -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
+CPPFLAGS = -Iinclude -Isrc -Ivideo-tools -Ianalysis -Ianalysis/discovery $(SUN_CPPFLAGS) -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
 CFLAGS   = -std=c11 $(WARN) $(OPT) -ffp-contract=off -fPIC -fno-semantic-interposition -MMD -MP $(PKG_CFLAGS)
 CXXFLAGS = -std=c++17 $(CXXWARN) $(OPT) -ffp-contract=off -fPIC -fno-semantic-interposition -MMD -MP $(CV_CFLAGS)
 LDFLAGS  = $(SANLD)
 
-CORE_C   = $(wildcard src/*.c analysis/*.c)
+CORE_C   = $(wildcard src/*.c analysis/*.c analysis/discovery/*.c)
 VIDEO_C  = $(wildcard video-tools/*.c)
 VIDEO_CXX = $(wildcard video-tools/*.cpp)
-CLI_C    = $(wildcard src/cli/*.c)
+CLI_C    = $(wildcard cli/*.c)
 TEST_C   = $(wildcard tests/test_*.c)
 
 CORE_OBJ  = $(CORE_C:%.c=$(BUILD)/obj/%.o)

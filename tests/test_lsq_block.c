@@ -1,4 +1,4 @@
-// The block-arrow solver of the discovery fits (analysis/lsq_block.c): on
+// The block-arrow solver of the discovery fits (analysis/discovery/lsq_block.c): on
 // linear least-squares problems shaped like the fits' Jacobian (global
 // columns, then per-trial blocks), GSL's trust-region driver with it reaches
 // the solution that QR (gsl_multifit_linear) gives independently, and its
