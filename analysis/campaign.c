@@ -13,7 +13,8 @@
 #include "tailbeat/model.h"
 
 static const char *const MANIFEST_COLS[] = {"trial", "bias_deg", "amp_deg", "freq_hz", "source",
-                                            "phase_deg", "t_start", "calib", "group", "kind"};
+                                            "phase_deg", "t_start", "calib", "group", "kind", "start"};
+#define NCOLS ((int)(sizeof MANIFEST_COLS / sizeof MANIFEST_COLS[0]))
 
 static tb_status add_error(tb_manifest *m, const char *fmt, ...)
 {
@@ -114,9 +115,9 @@ static tb_status manifest_columns(const tb_csv *c, const char *path, int *col)
             if (strcmp(c->names[i], MANIFEST_COLS[k]) == 0) known = true;
         if (!known)
             return tb_fail(TB_ERR_INPUT, "%s:%d: unknown column '%s' (known: trial, bias_deg, amp_deg, freq_hz, source, "
-                                         "phase_deg, t_start, calib, group, kind)", path, c->line, c->names[i]);
+                                         "phase_deg, t_start, calib, group, kind, start)", path, c->line, c->names[i]);
     }
-    for (int k = 0; k < 10; k++) col[k] = tb_csv_col(c, MANIFEST_COLS[k]);
+    for (int k = 0; k < NCOLS; k++) col[k] = tb_csv_col(c, MANIFEST_COLS[k]);
     for (int k = 0; k < 5; k++)
         if (col[k] < 0) return tb_fail(TB_ERR_INPUT, "%s:%d: required column '%s' missing", path, c->line, MANIFEST_COLS[k]);
     return TB_OK;
@@ -183,6 +184,14 @@ static const char *row_trial(const tb_csv *c, const int *col, const char *dir, c
         else if (strcmp(k, "forward") == 0) t->kind = TB_TRIAL_FORWARD;
         else return skipped(buf, cap, "%s:%d: trial '%s' skipped: kind must be 'turn' or 'forward', got '%s'", path, c->line, t->id, k);
     }
+    t->start = TB_START_UNKNOWN;
+    if (col[10] >= 0 && tb_csv_str(c, col[10])[0]) {
+        const char *k = tb_csv_str(c, col[10]);
+        if (strcmp(k, "rest") == 0) t->start = TB_START_REST;
+        else if (strcmp(k, "moving") == 0) t->start = TB_START_MOVING;
+        else return skipped(buf, cap, "%s:%d: trial '%s' skipped: start must be 'rest' or 'moving' (or empty: decided from "
+                            "the data), got '%s'", path, c->line, t->id, k);
+    }
     return NULL;
 }
 
@@ -217,7 +226,7 @@ tb_status tb_manifest_read(const char *path, tb_manifest *out)
     if (st) return st;
     const char *robot = tb_csv_meta(&c, "robot");
     out->robot_unknown = robot && strncmp(robot, "unknown", 7) == 0;
-    int col[10];
+    int col[NCOLS];
     if ((st = manifest_columns(&c, path, col))) { tb_csv_close(&c); return st; }
     char dir[4096];
     snprintf(dir, sizeof dir, "%s", path);

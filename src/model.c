@@ -217,6 +217,17 @@ static void tail_periodic3(const tb_model *m, double t, double k[3])
     k[0] = m->alpha0_eff + G * s;
     k[1] = G * w * c;
     k[2] = -G * w * w * s;
+    if (m->opts.servo_from_rest && t >= 0) {
+        // The homogeneous part of tau adot = cmd - alpha from alpha(0) =
+        // cmd(0): the periodic response plus (cmd(0) - P(0)) exp(-t/tau).
+        double tau = e->servo_tau_s, A = m->pat.amp_rad * e->flex_gain;
+        double p0 = G * sin(m->pat.phase_rad - e->flex_lag_rad - atan(wt));
+        double c0 = A * sin(m->pat.phase_rad - e->flex_lag_rad);
+        double d = (c0 - p0) * exp(-t / tau);
+        k[0] += d;
+        k[1] -= d / tau;
+        k[2] += d / (tau * tau);
+    }
 }
 
 // Tail angle, rate and acceleration actually realised: the command, or the

@@ -422,7 +422,11 @@ tb_status tb_simulate(const tb_model *m, const tb_sim_opts *o, tb_traj *out)
     const int n = m->nstate;
     double y[TB_NSTATE_MAX] = {0};
     if (o->has_y0) memcpy(y, o->y0, sizeof y);
-    else if (n == 7) y[6] = tb_model_tail_periodic(m, o->t0_s); // servo on its periodic response
+    else if (n == 7) { // the servo at rest where the command starts
+        double cmd[3];
+        tb_model_tail_cmd(m, o->t0_s, cmd);
+        y[6] = cmd[0];
+    }
     for (int i = 0; i < n; i++)
         if (!isfinite(y[i])) return tb_fail(TB_ERR_INPUT, "sim: initial state component %d is not finite", i);
     const double cx = m->opts.fx.current_vx_mps, cy = m->opts.fx.current_vy_mps;

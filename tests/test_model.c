@@ -303,11 +303,10 @@ static int test_steady_servo_lag_converges(void)
     return 0;
 }
 
-// The servo lag in closed form (servo_periodic: 6 states, the tail on its
-// periodic response from t = 0) against the 7-state model that integrates
-// the lag, started on that response, from rest in the body: the same track
-// over 10 s, with a short (5 ms) and a long (0.15 s) lag, and a tail flex
-// and bias offset on top.
+// The servo lag in closed form against its lag state: on the periodic
+// response from the start (a window of a swimming robot) and from rest, the
+// servo standing at the command's start angle (a trial from rest), where the
+// closed form adds the transient exp(-t/tau). Both integrate the same tracks.
 static int test_model_servo_closed_form(void)
 {
     tb_robot rb = tb_robot_default();
@@ -316,38 +315,48 @@ static int test_model_servo_closed_form(void)
     const double taus[2] = {0.005, 0.15};
     enum { NS = 50 };
     double ts[NS];
-    for (int k = 0; k < NS; k++) ts[k] = 0.2 * (k + 1);
-    for (int i = 0; i < 2; i++) {
-        tb_model_opts mo = tb_model_opts_default();
-        mo.fx.servo_tau_s = taus[i];
-        mo.fx.flex_gain = 0.8;
-        mo.fx.flex_lag_rad = 0.3;
-        mo.fx.bias_offset_rad = 0.05;
-        tb_model m7, m6;
-        CHECK_OK(tb_model_init(&m7, &rb, &p, &mo));
-        mo.servo_periodic = true;
-        CHECK_OK(tb_model_init(&m6, &rb, &p, &mo));
-        CHECK(m7.nstate == 7 && m6.nstate == 6);
-        double y0[TB_NSTATE_MAX] = {0}, y1[TB_NSTATE_MAX], ys7[NS * 7], ys6[NS * 6];
-        y0[6] = tb_model_tail_periodic(&m7, 0);
-        tb_integrator *a = NULL, *b = NULL;
-        CHECK_OK(tb_integrator_create(&m7, 1e-10, 1e-13, &a));
-        CHECK_OK(tb_integrator_create(&m6, 1e-10, 1e-13, &b));
-        tb_status st = tb_integrator_run(a, 0, y0, ts[NS - 1], y1, NS, ts, ys7);
-        if (st == TB_OK) st = tb_integrator_run(b, 0, y0, ts[NS - 1], y1, NS, ts, ys6);
-        tb_integrator_destroy(a);
-        tb_integrator_destroy(b);
-        CHECK_OK(st);
-        double worst = 0, travel = 0;
-        for (int k = 0; k < NS; k++) {
-            worst = fmax(worst, hypot(ys7[k * 7] - ys6[k * 6], ys7[k * 7 + 1] - ys6[k * 6 + 1]));
-            travel = fmax(travel, hypot(ys6[k * 6], ys6[k * 6 + 1]));
-            CHECK_NEAR(ys7[k * 7 + 2], ys6[k * 6 + 2], 1e-6);
+    for (int k = 0; k < NS; k++) ts[k] = 0.02 + 0.2 * k; // the first sample inside the transient
+    for (int rest = 0; rest < 2; rest++)
+        for (int i = 0; i < 2; i++) {
+            tb_model_opts mo = tb_model_opts_default();
+            mo.fx.servo_tau_s = taus[i];
+            mo.fx.flex_gain = 0.8;
+            mo.fx.flex_lag_rad = 0.3;
+            mo.fx.bias_offset_rad = 0.05;
+            tb_model m7, m6;
+            CHECK_OK(tb_model_init(&m7, &rb, &p, &mo));
+            mo.servo_periodic = true;
+            mo.servo_from_rest = rest;
+            CHECK_OK(tb_model_init(&m6, &rb, &p, &mo));
+            CHECK(m7.nstate == 7 && m6.nstate == 6);
+            double y0[TB_NSTATE_MAX] = {0}, y1[TB_NSTATE_MAX], ys7[NS * 7], ys6[NS * 6], cmd[3];
+            tb_model_tail_cmd(&m7, 0, cmd);
+            y0[6] = rest ? cmd[0] : tb_model_tail_periodic(&m7, 0);
+            tb_integrator *a = NULL, *b = NULL;
+            CHECK_OK(tb_integrator_create(&m7, 1e-10, 1e-13, &a));
+            CHECK_OK(tb_integrator_create(&m6, 1e-10, 1e-13, &b));
+            tb_status st = tb_integrator_run(a, 0, y0, ts[NS - 1], y1, NS, ts, ys7);
+            if (st == TB_OK) st = tb_integrator_run(b, 0, y0, ts[NS - 1], y1, NS, ts, ys6);
+            tb_integrator_destroy(a);
+            tb_integrator_destroy(b);
+            CHECK_OK(st);
+            double worst = 0, travel = 0;
+            for (int k = 0; k < NS; k++) {
+                worst = fmax(worst, hypot(ys7[k * 7] - ys6[k * 6], ys7[k * 7 + 1] - ys6[k * 6 + 1]));
+                travel = fmax(travel, hypot(ys6[k * 6], ys6[k * 6 + 1]));
+                CHECK_NEAR(ys7[k * 7 + 2], ys6[k * 6 + 2], 1e-6);
+            }
+            fprintf(stderr, "    %s, tau %.3g s: tracks %.2g m apart over %.2f m\n", rest ? "from rest" : "periodic",
+                    taus[i], worst, travel);
+            CHECK(travel > 0.05); // the farthest point of the track (it circles)
+            CHECK(worst < 1e-6);
+            if (rest && i == 1) { // the transient is there: the periodic form is off from rest
+                mo.servo_from_rest = false;
+                tb_model mp;
+                CHECK_OK(tb_model_init(&mp, &rb, &p, &mo));
+                CHECK(fabs(tb_model_tail_periodic(&mp, 0) - cmd[0]) > 0.01);
+            }
         }
-        fprintf(stderr, "    tau %.3g s: tracks %.2g m apart over %.2f m\n", taus[i], worst, travel);
-        CHECK(travel > 0.05); // the farthest point of the track (it circles)
-        CHECK(worst < 1e-6);
-    }
     return 0;
 }
 

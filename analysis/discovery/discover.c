@@ -191,6 +191,58 @@ static void estimate_start(dz_trial *t)
     t->uvr0[2] = v2 > 1e-8 ? (vx * ay - vy * ax) / v2 : 0;
 }
 
+// Whether a track that the manifest does not mark begins at rest: the speed
+// at t_start of a quadratic over its first tail beat (the weave averages out
+// over a whole beat) against the track's typical speed (the median of its
+// displacements over one beat). From rest the robot is still accelerating
+// through the first beat, so its starting speed is a small fraction of the
+// typical one; a window of a robot already swimming starts near it. The
+// threshold sits between the two, and above the starting speed's own noise.
+static bool starts_at_rest(const dz_trial *t)
+{
+    double T = t->pat.freq_hz > 0 ? 1 / t->pat.freq_hz : 1;
+    size_t n = 0;
+    while (n < t->n && t->t[n] - t->t[0] <= T) n++;
+    if (n < 6 || t->t[t->n - 1] - t->t[0] < 2 * T) return false; // too short to tell: fitted as moving
+    double *ts = malloc(n * sizeof *ts);
+    if (!ts) return false;
+    for (size_t k = 0; k < n; k++) ts[k] = t->t[k] - t->t[0];
+    // The slope at 0 of the quadratic is c1: fit with the time axis reversed
+    // about T/2 would do the same; here the normal equations give c1 directly.
+    double A[3][3] = {{0}}, bx[3] = {0}, by[3] = {0};
+    for (size_t k = 0; k < n; k++) {
+        double f[3] = {1, ts[k], ts[k] * ts[k]};
+        for (int i = 0; i < 3; i++) {
+            for (int j = 0; j < 3; j++) A[i][j] += f[i] * f[j];
+            bx[i] += f[i] * t->x[k];
+            by[i] += f[i] * t->y[k];
+        }
+    }
+    free(ts);
+    double det = det3(A);
+    if (!(fabs(det) > 0)) return false;
+    double M[3][3];
+    memcpy(M, A, sizeof M);
+    for (int i = 0; i < 3; i++) M[i][1] = bx[i];
+    double vx = det3(M) / det;
+    memcpy(M, A, sizeof M);
+    for (int i = 0; i < 3; i++) M[i][1] = by[i];
+    double vy = det3(M) / det;
+    double v0 = hypot(vx, vy);
+    // Typical speed: median displacement over one beat, per second.
+    size_t nb = 0;
+    double *d = malloc(t->n * sizeof *d);
+    if (!d) return false;
+    for (size_t k = 0, j = 0; k < t->n; k++) {
+        while (j < t->n && t->t[j] - t->t[k] < T) j++;
+        if (j >= t->n) break;
+        d[nb++] = hypot(t->x[j] - t->x[k], t->y[j] - t->y[k]) / (t->t[j] - t->t[k]);
+    }
+    double vtyp = nb ? median_of(d, (int)nb) : 0;
+    free(d);
+    return isfinite(v0) && vtyp > 0 && v0 < 0.5 * vtyp;
+}
+
 // --- measured start ------------------------------------------------------------
 //
 // A file with body-velocity columns (the real STATES files, synth --columns
@@ -400,7 +452,15 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     // initial body velocities are measured (then fitted with the measurement
     // as a prior) or estimated from the track (then fitted freely).
     measured_start(t);
-    if (!pre) {
+    // A manifest's `start` decides; else samples before t_start show the
+    // robot standing before its tail starts; else the track's first beat.
+    bool rest = row->start == TB_START_REST ||
+                (row->start == TB_START_UNKNOWN && (pre || (t->start != 'm' && starts_at_rest(t))));
+    if (row->start == TB_START_REST && t->start == 'm') {
+        t->start = 'r';
+        memset(t->uvr0, 0, sizeof t->uvr0);
+    }
+    if (!rest) {
         if (t->start != 'm') {
             estimate_start(t);
             t->start = 'e';

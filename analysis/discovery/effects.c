@@ -152,6 +152,62 @@ void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS])
 
 const char *dz_effect_phrase(tb_effect_id e) { return valid(e) ? EFFECTS[e].phrase : "nothing"; }
 
+// --- physical ranges ---------------------------------------------------------------
+
+// The range each listed effect's parameters can have on a real robot (as in
+// docs/formats.md). An effect fitted outside it, or onto its edge, is some
+// other force that the effect's shape happens to mimic: it is not named.
+typedef struct phys_range {
+    double lo, hi;
+    const char *what;
+} phys_range;
+
+static const phys_range RANGES[TB_EFFECT_COUNT][TB_EFFECT_MAX_PARAMS] = {
+    [TB_EFFECT_SERVO_LAG] = {{0.005, 0.5, "a servo's lag of 5 ms to 0.5 s"}},
+    [TB_EFFECT_BIAS_OFFSET] = {{-0.35, 0.35, "a servo zero offset within +-20 deg"}},
+    [TB_EFFECT_LINEAR_DRAG] = {{0, 1, "a damping (positive)"}},
+    [TB_EFFECT_TAIL_FLEX] = {{0.3, 1.3, "a flexible tail's amplitude gain of 0.3 to 1.3"},
+                             {-0.3, M_PI / 2, "a flexible tail's phase lag of at most 90 deg"}},
+    [TB_EFFECT_TIMEBASE] = {{0.9, 1.1, "a clock within 10 %"}},
+};
+
+bool dz_effect_physical(tb_effect_id e, const dz_params *p, const dz_phys_context *ctx, char *why, size_t cap)
+{
+    why[0] = '\0';
+    if (!valid(e)) return true;
+    if (e == TB_EFFECT_CURRENT) {
+        double c = hypot(p->fx.current_vx_mps, p->fx.current_vy_mps);
+        if (ctx && ctx->speed_mps > 0 && !(c < 0.5 * ctx->speed_mps)) {
+            snprintf(why, cap, "a current of %.3g mm/s is not slower than half the robot's typical speed (%.3g mm/s)",
+                     c * 1e3, ctx->speed_mps * 1e3);
+            return false;
+        }
+        return true;
+    }
+    if (e == TB_EFFECT_AOA_DRAG) { // the adapted coefficients (29)-(30) stay positive over the campaign's biases
+        double a = ctx ? ctx->bias_max_rad : 0;
+        double cd = p->cd + p->fx.aoa_cd1 * a * a, kd = p->kd + p->fx.aoa_kd1_kgm2 * a;
+        if (!(cd > 0) || !(kd > 0)) {
+            snprintf(why, cap, "the drag it adapts turns negative at a bias of %.0f deg (C_D %.3g, K_D %.3g)",
+                     a * 180 / M_PI, cd, kd);
+            return false;
+        }
+        return true;
+    }
+    for (int i = 0; i < tb_effect_nparams(e); i++) {
+        const phys_range *r = &RANGES[e][i];
+        if (!r->what) continue;
+        double v = *field((dz_params *)p, &EFFECTS[e].pd[i]);
+        double edge = 1e-6 * fmax(1, fabs(v));
+        if (!(v > r->lo + edge && v < r->hi - edge)) {
+            snprintf(why, cap, "%s = %.4g %s is %s %s", EFFECTS[e].pd[i].name, v, EFFECTS[e].units[i],
+                     v >= r->lo - edge && v <= r->hi + edge ? "on the edge of" : "outside", r->what);
+            return false;
+        }
+    }
+    return true;
+}
+
 // --- what a design can reveal ----------------------------------------------------
 
 // Counts of turning directions and distinct |bias| values, and the largest amplitude.

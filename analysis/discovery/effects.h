@@ -53,6 +53,16 @@ bool dz_effect_is_term(tb_effect_id e, const tb_term *t);
 // Reads the base coefficients of p in the order of dz_base_pdesc.
 void dz_base_values(const dz_params *p, double v[TB_BASE_NPARAMS]);
 
+// What an effect's physical range depends on in a campaign: the robot's
+// typical speed over ground and the largest |bias| of the trials.
+typedef struct dz_phys_context {
+    double speed_mps, bias_max_rad;
+} dz_phys_context;
+// Whether effect e's parameters in *p lie inside the range a real robot's
+// effect can have (docs/formats.md), not on its edge; else false, with the
+// reason in why. An effect outside it is not named.
+bool dz_effect_physical(tb_effect_id e, const dz_params *p, const dz_phys_context *ctx, char *why, size_t cap);
+
 // "a uniform water current", ... (for the summary paragraph).
 const char *dz_effect_phrase(tb_effect_id e);
 

@@ -160,7 +160,9 @@ static tb_status write_trial(const char *path, const tb_model *m, const tb_synth
     double cp = cos(pose[2]), sp = sin(pose[2]);
     so.y0[3] = cp * fx->current_vx_mps + sp * fx->current_vy_mps;
     so.y0[4] = -sp * fx->current_vx_mps + cp * fx->current_vy_mps;
-    so.y0[6] = tb_model_tail_periodic(m, 0); // the tail starts beating on its periodic response
+    double cmd[3]; // the servo at rest where the command starts, as a real servo stands
+    tb_model_tail_cmd(m, 0, cmd);
+    so.y0[6] = cmd[0];
     tb_traj sim, out;
     tb_status st = tb_simulate(m, &so, &sim);
     if (st) return st;

@@ -58,7 +58,11 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
     tb_robot rb = dz_robot_with(&c->robot, p);
     tb_model_opts o = tb_model_opts_default();
     o.fx = p->fx;
-    o.servo_periodic = true; // the tail already beating (as the synthetic campaigns start it): no lag state
+    // The servo lag in closed form: a window of a robot already swimming
+    // shows the tail on its periodic response; from rest the servo starts
+    // where it stands, at the command's start, and its transient is exact too.
+    o.servo_periodic = true;
+    o.servo_from_rest = t->start == 'r';
     // The track is simulated in the water's frame; the current's drift is
     // added in the pool frame after the alignment (see run_one).
     o.fx.current_vx_mps = o.fx.current_vy_mps = 0;

@@ -16,6 +16,13 @@ extern "C" {
 
 typedef enum tb_trial_kind { TB_TRIAL_TURN, TB_TRIAL_FORWARD } tb_trial_kind;
 
+/// How a trial's recording begins (manifest column `start`).
+typedef enum tb_trial_start {
+    TB_START_UNKNOWN,      ///< not given: decided from the track (the speed over its first tail beat)
+    TB_START_REST,         ///< the robot and its servo at rest when the command begins at t_start
+    TB_START_MOVING        ///< the recording begins while the robot already swims
+} tb_trial_start;
+
 /// One manifest row.
 typedef struct tb_trial {
     char id[128];          ///< unique trial id
@@ -26,6 +33,7 @@ typedef struct tb_trial {
     char calib[4096];      ///< calibration file, resolved; "" when none
     char group[128];       ///< repetition group (default "b<bias>_a<amp>_f<freq>")
     tb_trial_kind kind;    ///< turn or forward (default: forward when bias is 0)
+    tb_trial_start start;  ///< rest, moving, or unknown (column absent or empty)
     bool is_video;         ///< source is a video (not a .csv)
     int line;              ///< line in the manifest
 } tb_trial;

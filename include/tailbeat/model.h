@@ -94,8 +94,11 @@ typedef struct tb_model_opts {
     tb_lift_law lift;        ///< default TB_LIFT_BETA
     bool body_motion;        ///< tail force with body motion (13) or without (27); default true
     tb_effects fx;           ///< default none
-    bool servo_periodic;     ///< with a servo lag: the tail on its periodic response from the start, in closed
-                             ///< form (6 states: no lag state, no start transient; default false)
+    bool servo_periodic;     ///< with a servo lag: the tail in closed form (6 states, no lag state): on its
+                             ///< periodic response from t = 0, or with servo_from_rest its exact response from
+                             ///< rest (default false: the lag state y[6])
+    bool servo_from_rest;    ///< with servo_periodic: the servo stands at the command's start angle at t = 0
+                             ///< and its transient decays as exp(-t/tau) (exact for a first-order lag)
 } tb_model_opts;
 
 tb_model_opts tb_model_opts_default(void);
