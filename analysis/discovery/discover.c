@@ -6,6 +6,7 @@
 
 #include <gsl/gsl_cdf.h>
 #include <gsl/gsl_errno.h>
+#include <gsl/gsl_multifit.h>
 #include <math.h>
 #include <stddef.h>
 #include <stdlib.h>
@@ -192,44 +193,45 @@ static void estimate_start(dz_trial *t)
 }
 
 // Whether a track that the manifest does not mark begins at rest: the speed
-// at t_start of a quadratic over its first tail beat (the weave averages out
-// over a whole beat) against the track's typical speed (the median of its
-// displacements over one beat). From rest the robot is still accelerating
-// through the first beat, so its starting speed is a small fraction of the
-// typical one; a window of a robot already swimming starts near it. The
-// threshold sits between the two, and above the starting speed's own noise.
+// at t_start of its smooth course over the first two tail beats (a
+// quadratic, with the weave of the beat as a sinusoid beside it) against the
+// track's typical speed (the median of its displacements over one beat,
+// over which the weave cancels). From rest the robot is still accelerating
+// through the first beats, so its starting speed is a small fraction of the
+// typical one; a window of a robot already swimming starts near it. A track
+// too short to tell is taken as moving: its start velocities are then fitted.
 static bool starts_at_rest(const dz_trial *t)
 {
-    double T = t->pat.freq_hz > 0 ? 1 / t->pat.freq_hz : 1;
+    const double T = t->pat.freq_hz > 0 ? 1 / t->pat.freq_hz : 1, w = 2 * M_PI / T;
+    if (t->n < 12 || t->t[t->n - 1] - t->t[0] < 3 * T) return false;
     size_t n = 0;
-    while (n < t->n && t->t[n] - t->t[0] <= T) n++;
-    if (n < 6 || t->t[t->n - 1] - t->t[0] < 2 * T) return false; // too short to tell: fitted as moving
-    double *ts = malloc(n * sizeof *ts);
-    if (!ts) return false;
-    for (size_t k = 0; k < n; k++) ts[k] = t->t[k] - t->t[0];
-    // The slope at 0 of the quadratic is c1: fit with the time axis reversed
-    // about T/2 would do the same; here the normal equations give c1 directly.
-    double A[3][3] = {{0}}, bx[3] = {0}, by[3] = {0};
-    for (size_t k = 0; k < n; k++) {
-        double f[3] = {1, ts[k], ts[k] * ts[k]};
-        for (int i = 0; i < 3; i++) {
-            for (int j = 0; j < 3; j++) A[i][j] += f[i] * f[j];
-            bx[i] += f[i] * t->x[k];
-            by[i] += f[i] * t->y[k];
+    while (n < t->n && t->t[n] - t->t[0] <= 2 * T) n++;
+    if (n < 10) return false;
+    gsl_matrix *X = gsl_matrix_alloc(n, 5), *cov = gsl_matrix_alloc(5, 5);
+    gsl_vector *yx = gsl_vector_alloc(n), *yy = gsl_vector_alloc(n), *cx = gsl_vector_alloc(5), *cy = gsl_vector_alloc(5);
+    gsl_multifit_linear_workspace *ws = gsl_multifit_linear_alloc(n, 5);
+    bool ok = X && cov && yx && yy && cx && cy && ws;
+    double v0 = NAN, chi2;
+    if (ok) {
+        for (size_t k = 0; k < n; k++) {
+            double tk = t->t[k] - t->t[0];
+            double f[5] = {1, tk, tk * tk, sin(w * tk), cos(w * tk)};
+            for (int j = 0; j < 5; j++) gsl_matrix_set(X, k, (size_t)j, f[j]);
+            gsl_vector_set(yx, k, t->x[k]);
+            gsl_vector_set(yy, k, t->y[k]);
         }
+        ok = gsl_multifit_linear(X, yx, cx, cov, &chi2, ws) == GSL_SUCCESS &&
+             gsl_multifit_linear(X, yy, cy, cov, &chi2, ws) == GSL_SUCCESS;
+        if (ok) v0 = hypot(gsl_vector_get(cx, 1), gsl_vector_get(cy, 1)); // the smooth course's slope at t_start
     }
-    free(ts);
-    double det = det3(A);
-    if (!(fabs(det) > 0)) return false;
-    double M[3][3];
-    memcpy(M, A, sizeof M);
-    for (int i = 0; i < 3; i++) M[i][1] = bx[i];
-    double vx = det3(M) / det;
-    memcpy(M, A, sizeof M);
-    for (int i = 0; i < 3; i++) M[i][1] = by[i];
-    double vy = det3(M) / det;
-    double v0 = hypot(vx, vy);
-    // Typical speed: median displacement over one beat, per second.
+    gsl_multifit_linear_free(ws);
+    gsl_matrix_free(X);
+    gsl_matrix_free(cov);
+    gsl_vector_free(yx);
+    gsl_vector_free(yy);
+    gsl_vector_free(cx);
+    gsl_vector_free(cy);
+    if (!ok) return false;
     size_t nb = 0;
     double *d = malloc(t->n * sizeof *d);
     if (!d) return false;

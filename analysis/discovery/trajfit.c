@@ -493,7 +493,7 @@ static void set_params(fitctx *f, const double *x, int s)
     dz_params *p = &f->sets[s];
     *p = f->base;
     for (int i = 0; i < f->np; i++) *slot(p, &f->d[i]) = natural(&f->d[i], x[i]);
-    if (!f->base.nu) return;
+    if (!f->base.nu || !f->nu) return; // no nuisance fitted on these trials: the base's stand
     p->nu = f->nu + (size_t)s * (size_t)f->c->n;
     memcpy(p->nu, f->base.nu, (size_t)f->c->n * sizeof *p->nu);
     for (int i = 0; i < f->nnu; i++) p->nu[f->nu_trial[i]].v[f->nu_kind[i]] = nu_value(f->nu_kind[i], x[f->np + i]);
