@@ -290,7 +290,7 @@ static int test_slow_docs_commands(void)
         }
         docs_page_free(&p);
     }
-    fprintf(stderr, "  %d pages, %d commands run, %d blocks marked notest\n", npages, ncmds, nskipped);
+    fprintf(stderr, "  %d pages, %d commands, %d blocks marked notest\n", npages, ncmds, nskipped);
     if (failed) fprintf(stderr, "%s", msg);
     CHECK(failed == 0);
     CHECK(ncmds >= 10);  // the README's tour alone has more: an empty count means the convention broke
@@ -346,5 +346,19 @@ static int test_docs_no_history(void)
         free(text);
     }
     CHECK(bad == 0);
+    return 0;
+}
+
+// The README is the manual's opening: what the tool does, how to start, a
+// tour, the commands; reference belongs in docs/. 350 lines at most.
+static int test_docs_readme_short(void)
+{
+    char *text = tb_test_slurp("README.md");
+    if (!text) SKIP("not run from the repository root");
+    int lines = 0;
+    for (const char *s = text; *s; s++) lines += *s == '\n';
+    free(text);
+    if (lines > 350) fprintf(stderr, "  README.md: %d lines, more than 350\n", lines);
+    CHECK(lines <= 350);
     return 0;
 }
