@@ -5,7 +5,7 @@
 # usage: scripts/bench-doc.sh BENCH.txt OUT.md
 #
 # A line `what: figures` is a row; a line ending in `:` heads the indented
-# lines after it, each a row of its own.
+# lines after it, each a row of its own (`label  figures`, or `label: figures`).
 set -eu
 IN=$1
 OUT=$2
@@ -32,11 +32,14 @@ trap 'rm -f "$TMP"' EXIT
     echo '| what | figures |'
     echo '| --- | --- |'
     awk '
-        function cell(s) { gsub(/\|/, "\\|", s); sub(/^[ \t]+/, "", s); sub(/[ \t]+$/, "", s); return s }
+        function cell(s) { gsub(/\|/, "\\|", s); gsub(/[ \t]+/, " ", s); sub(/^ /, "", s); sub(/ $/, "", s); return s }
         /^[ \t]*$/ { next }
-        /^[ \t]/ {                              # an indented line under a heading
-            line = $0; sub(/^[ \t]+/, "", line)
-            print "| " cell(head) " | " cell(line) " |"; next }
+        /^[ \t]/ {                              # an indented line under a heading:
+            line = $0; sub(/^[ \t]+/, "", line) # its label ends at a colon or a gap
+            if (match(line, /:?[ \t][ \t]+/) || match(line, /: /))
+                print "| " cell(head ": " substr(line, 1, RSTART - 1)) " | " cell(substr(line, RSTART + RLENGTH)) " |"
+            else print "| " cell(head) " | " cell(line) " |"
+            next }
         /:[ \t]*$/ { head = $0; sub(/:[ \t]*$/, "", head); next }
         {   i = index($0, ": ")
             if (i) print "| " cell(substr($0, 1, i - 1)) " | " cell(substr($0, i + 2)) " |"

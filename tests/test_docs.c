@@ -362,3 +362,30 @@ static int test_docs_readme_short(void)
     CHECK(lines <= 350);
     return 0;
 }
+
+// make bench's page writer: every printed figure becomes a row, under the
+// machine, the date and (in a git tree) the commit measured.
+static int test_docs_bench_writer(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("printf 'steady-state solve (bias 10-40 deg): median 1.01 ms, max 1.61 ms\\n"
+                     "start-up, wall (CPU) time:\\n  tailbeat --help      7.5 (6.0) ms\\n"
+                     "  decode, a | b:   3122 frames/s\\n' > '%s/bench.txt'", d) == 0);
+    CHECK(tb_test_sh("sh scripts/bench-doc.sh '%s/bench.txt' '%s/bench.md'", d, d) == 0);
+    char *md = NULL;
+    char path[PATH_MAX];
+    snprintf(path, sizeof path, "%s/bench.md", d);
+    md = tb_test_slurp(path);
+    CHECK(md != NULL);
+    int ok = strstr(md, "| steady-state solve (bias 10-40 deg) | median 1.01 ms, max 1.61 ms |") &&
+             strstr(md, "| start-up, wall (CPU) time: tailbeat --help | 7.5 (6.0) ms |") &&
+             strstr(md, "| start-up, wall (CPU) time: decode, a \\| b | 3122 frames/s |") &&
+             strstr(md, "- Machine: ") && strstr(md, " cores (nproc)") && strstr(md, "- Date: 20");
+    if (!ok) fprintf(stderr, "%s", md);
+    free(md);
+    CHECK(ok);
+    // A failed write leaves the old page: the page is written to a temporary first.
+    CHECK(tb_test_sh("sh scripts/bench-doc.sh '%s/missing.txt' '%s/bench.md' 2>/dev/null", d, d) != 0);
+    CHECK(tb_test_sh("grep -q 'steady-state solve' '%s/bench.md'", d) == 0);
+    return 0;
+}
