@@ -15,7 +15,7 @@
 
 #include "csv.h"
 #include "outfile.h"
-#include "report_int.h"
+#include "report_sections.h"
 #include "tailbeat/fmt.h"
 
 tb_report_opts tb_report_opts_default(void)
@@ -25,102 +25,6 @@ tb_report_opts tb_report_opts_default(void)
     o.compare = tb_compare_opts_default();
     o.identify = true;
     return o;
-}
-
-// --- HTML pieces ----------------------------------------------------------------
-
-void rp_esc(FILE *f, const char *s)
-{
-    for (; s && *s; s++) {
-        switch (*s) {
-        case '<': fputs("&lt;", f); break;
-        case '>': fputs("&gt;", f); break;
-        case '&': fputs("&amp;", f); break;
-        case '"': fputs("&quot;", f); break;
-        default: fputc(*s, f);
-        }
-    }
-}
-
-char *rp_slurp(const char *path, size_t *len)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    size_t cap = 1 << 16, n = 0;
-    char *buf = malloc(cap + 1);
-    while (buf) {
-        size_t k = fread(buf + n, 1, cap - n, f);
-        n += k;
-        if (n < cap) break;
-        char *nb = realloc(buf, 2 * cap + 1);
-        if (!nb) { free(buf); buf = NULL; break; }
-        buf = nb;
-        cap *= 2;
-    }
-    fclose(f);
-    if (buf) buf[n] = '\0';
-    if (len) *len = n;
-    return buf;
-}
-
-// Every plot names its clip path from its content; two equal plots in one
-// page would share it, so each inlined SVG gets a counter prefix.
-void rp_inline_svg(rp_page *pg, const char *text)
-{
-    char pre[32];
-    snprintf(pre, sizeof pre, "s%d_", ++pg->svg_count);
-    for (const char *p = text; *p;) {
-        if (strncmp(p, "id=\"", 4) == 0) { fputs("id=\"", pg->f); fputs(pre, pg->f); p += 4; continue; }
-        if (strncmp(p, "url(#", 5) == 0) { fputs("url(#", pg->f); fputs(pre, pg->f); p += 5; continue; }
-        if (strncmp(p, "<?xml", 5) == 0) { const char *e = strstr(p, "?>"); p = e ? e + 2 : p + 5; continue; }
-        fputc(*p++, pg->f);
-    }
-}
-
-bool rp_inline_svg_file(rp_page *pg, const char *path, const char *cls)
-{
-    char *t = rp_slurp(path, NULL);
-    if (!t) return false;
-    fprintf(pg->f, "<figure class=\"%s\">", cls ? cls : "fig");
-    rp_inline_svg(pg, t);
-    fputs("</figure>\n", pg->f);
-    free(t);
-    return true;
-}
-
-const char *rp_cell(const rp_page *pg, int i, int col)
-{
-    const char *s = pg->tr.cell[(size_t)i * RT_NCOL + col];
-    return s ? s : "";
-}
-
-double rp_cell_num(const rp_page *pg, int i, int col)
-{
-    double v;
-    const char *s = rp_cell(pg, i, col);
-    return s[0] && tb_parse_double(s, &v) ? v : NAN;
-}
-
-const char *rp_setting(char *buf, size_t cap, double v)
-{
-    if (!isfinite(v)) return tb_fmt_value(buf, cap, v, 3, NULL);
-    snprintf(buf, cap, "%.4g", v); // settings are exact inputs, not measurements
-    return buf;
-}
-
-const char *rp_speed(char *buf, size_t cap, double v_mps)
-{
-    tb_fmt_length(buf, cap, v_mps, NAN);
-    if (isfinite(v_mps)) strncat(buf, "/s", cap - strlen(buf) - 1);
-    return buf;
-}
-
-void rp_td_num(FILE *f, double sortkey, const char *text)
-{
-    if (isfinite(sortkey)) fprintf(f, "<td data-v=\"%.9g\">", sortkey);
-    else fputs("<td data-v=\"\">", f);
-    rp_esc(f, text);
-    fputs("</td>", f);
 }
 
 // --- loading ---------------------------------------------------------------------

@@ -8,7 +8,7 @@
 #include <string.h>
 
 #include "plot.h"
-#include "report_int.h"
+#include "report_sections.h"
 #include "tailbeat/fmt.h"
 
 #define J(v, k) tb_jv_get((v), (k))
@@ -273,16 +273,6 @@ void rp_findings_discovery(rp_page *pg)
     yardstick_etc(pg);
 }
 
-double rp_disc_trial_num(const rp_page *pg, const char *trial, const char *key)
-{
-    const tb_jv *t = J(&pg->disc, "trials");
-    for (int k = 0; t && t->type == TB_JV_ARR && k < t->n; k++) {
-        const char *id = tb_jv_str(J(&t->items[k], "trial"));
-        if (id && strcmp(id, trial) == 0) return tb_jv_num(J(&t->items[k], key));
-    }
-    return NAN;
-}
-
 static int cmp_name(const void *a, const void *b)
 {
     const char *x = *(char *const *)a, *y = *(char *const *)b;
@@ -330,17 +320,7 @@ static void error_vs_factor(rp_page *pg, int col, const char *xlabel)
     p.ylabel = "RMS position error (mm)";
     tb_plot_add(&p, TB_PLOT_POINTS, x, yb, (size_t)m, "base model", "#d62728");
     if (effect && strcmp(effect, "none") != 0) tb_plot_add(&p, TB_PLOT_POINTS, x, ye, (size_t)m, effect, "#2ca02c");
-    char *buf = NULL;
-    size_t len = 0;
-    FILE *ms = open_memstream(&buf, &len);
-    if (ms) {
-        tb_plot_write(&p, ms);
-        fclose(ms);
-        fputs("<figure>", pg->f);
-        rp_inline_svg(pg, buf);
-        fputs("</figure>\n", pg->f);
-        free(buf);
-    }
+    rp_inline_plot(pg, &p, NULL);
     free(x);
 }
 

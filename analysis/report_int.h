@@ -1,5 +1,6 @@
-// Internals of the HTML report (analysis/report*.c): the page being written
-// and the inputs read for it, shared by the section writers.
+// Internals of the HTML report (analysis/report*.c): the page being written,
+// the inputs read for it and the pieces every section uses (report_page.c).
+// The sections are in report_sections.h; this header knows nothing of them.
 #ifndef TB_REPORT_INT_H
 #define TB_REPORT_INT_H
 
@@ -52,12 +53,15 @@ typedef struct rp_page {
     char missing[RP_MAX_MISSING][2400]; // "file: what makes it"
 } rp_page;
 
-// report.c: HTML pieces
+// report_page.c: the pieces every section uses
+struct tb_plot;
 void rp_esc(FILE *f, const char *s);
 char *rp_slurp(const char *path, size_t *len);
 // Copies an SVG document into the page with ids made unique.
 void rp_inline_svg(rp_page *pg, const char *text);
 bool rp_inline_svg_file(rp_page *pg, const char *path, const char *cls);
+// A plot drawn into the page as <figure class="cls"> (NULL: no class, its own size).
+void rp_inline_plot(rp_page *pg, const struct tb_plot *p, const char *cls);
 // A trials.csv cell of row i ("" when absent).
 const char *rp_cell(const rp_page *pg, int i, int col);
 double rp_cell_num(const rp_page *pg, int i, int col);
@@ -67,19 +71,7 @@ const char *rp_setting(char *buf, size_t cap, double v);
 const char *rp_speed(char *buf, size_t cap, double v_mps);
 // <td> with a sort key and formatted text.
 void rp_td_num(FILE *f, double sortkey, const char *text);
-
-// report_disc.c: what discovery found
-void rp_findings_discovery(rp_page *pg);
-void rp_section_tracks(rp_page *pg);
-void rp_section_discovery(rp_page *pg);
-// The fitted rms of a trial by id from discover.json (NaN when absent).
+// A number of a trial by id from discover.json's trials (NaN when absent).
 double rp_disc_trial_num(const rp_page *pg, const char *trial, const char *key);
-
-// report_tables.c: trials, summary, comparison, identification
-void rp_section_trials(rp_page *pg);
-void rp_section_summary(rp_page *pg);
-void rp_section_compare(rp_page *pg);
-void rp_section_identify(rp_page *pg);
-void rp_findings_steady(rp_page *pg);
 
 #endif

@@ -8,7 +8,7 @@
 #include <string.h>
 
 #include "plot.h"
-#include "report_int.h"
+#include "report_sections.h"
 #include "tailbeat/fmt.h"
 
 static const char DASH[] = "\xe2\x80\x93";
@@ -61,17 +61,7 @@ static void thumbnail(rp_page *pg, const char *overlay, const char *traj)
     p.max_ticks = 3;
     p.font_px = 9;
     tb_plot_add(&p, TB_PLOT_LINE, tr.col[TB_COL_X], tr.col[TB_COL_Y], tr.n, NULL, "#1f77b4");
-    char *buf = NULL;
-    size_t len = 0;
-    FILE *m = open_memstream(&buf, &len);
-    if (m) {
-        tb_plot_write(&p, m);
-        fclose(m);
-        fputs("<div class=\"th\">", f);
-        rp_inline_svg(pg, buf);
-        fputs("</div>", f);
-        free(buf);
-    }
+    rp_inline_plot(pg, &p, "th");
     tb_traj_free(&tr);
 }
 
