@@ -234,8 +234,8 @@ static const char CSS[] =
     ".warn{color:#a05a00}.muted{color:#888}td.msg{text-align:left;white-space:normal;max-width:360px;font-size:12px}"
     "figure{display:inline-block;margin:4px;vertical-align:top}figure svg{max-width:100%;height:auto}"
     "figure.fig{width:560px}figure.fig svg{width:100%;height:auto}"
-    "figure.track{width:380px}figure.track svg{width:100%;height:auto}"
-    "img.thumb{width:120px;height:96px;object-fit:contain;display:block}.th svg{display:block}"
+    "figure.track{width:560px}figure.track svg{width:100%;height:auto}"
+    "figure.th{margin:0;display:block;width:120px}.th svg{display:block}"
     ".missing{border:1px solid #e0b0b0;background:#fff6f6;padding:0 1em}"
     ".lead{font-size:15px}.note{color:#555;font-size:13px}"
     "pre{background:#f6f6f6;padding:8px;white-space:pre-wrap;word-break:break-word}"
@@ -327,11 +327,18 @@ tb_status tb_report_write(const char *outdir, const char *html, const tb_report_
     memset(&pg, 0, sizeof pg);
     pg.o = opts ? opts : &def;
     pg.outdir = outdir;
+    char hdir[4300];
     pg.c.best = -1;
     char path[4300];
     struct stat sb;
     if (stat(outdir, &sb) != 0 || !S_ISDIR(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: not a directory", outdir);
     if (!html) { snprintf(path, sizeof path, "%s/report.html", outdir); html = path; }
+    snprintf(hdir, sizeof hdir, "%s", html);
+    char *slash = strrchr(hdir, '/');
+    if (slash) *slash = '\0';
+    else snprintf(hdir, sizeof hdir, ".");
+    if (!hdir[0]) snprintf(hdir, sizeof hdir, "/");
+    pg.html_dir = hdir;
     tb_status st = load_trials(&pg);
     if (st == TB_OK) st = load_summary_compare(&pg);
     if (st == TB_OK) load_discovery(&pg);

@@ -324,26 +324,51 @@ static void error_vs_factor(rp_page *pg, int col, const char *xlabel)
     free(x);
 }
 
+// Appends the trial a track plot is of (its title "Trial ID: ...") to ids.
+static void track_trial(const char *svg, char *ids, size_t cap, int k)
+{
+    const char *s = strstr(svg, ">Trial "), *e = s ? strchr(s, ':') : NULL;
+    if (!s || !e || e - s > 200) return;
+    size_t n = strlen(ids);
+    snprintf(ids + n, cap - n, "%s%.*s", k ? ", " : "", (int)(e - s - 7), s + 7);
+}
+
 void rp_section_tracks(rp_page *pg)
 {
     FILE *f = pg->f;
     fputs("<h2>Per-trial track fits</h2>\n", f);
     if (!pg->have_disc) { fputs("<p>No track fits: discovery was not run on this batch.</p>\n", f); return; }
-    char *names[128];
+    char *names[128], ids[1024] = "";
     int n = plot_files(pg, names, 128), shown = 0;
     fputs("<div class=\"grid\">", f);
     for (int i = 0; i < n; i++) {
         if (strncmp(names[i], "track_", 6) == 0) {
             char path[4700];
             snprintf(path, sizeof path, "%s/discover/%s", pg->outdir, names[i]);
-            shown += rp_inline_svg_file(pg, path, "track");
+            char *svg = rp_slurp(path, NULL);
+            if (svg) {
+                track_trial(svg, ids, sizeof ids, shown);
+                fputs("<figure class=\"track\">", f);
+                rp_inline_svg(pg, svg);
+                fputs("</figure>\n", f);
+                shown++;
+                free(svg);
+            }
         }
         free(names[i]);
     }
     fputs("</div>\n", f);
-    if (shown) fputs("<p class=\"note\">Measured track (grey), fitted base model (red) and the extended model (green) for "
-                     "a representative set of trials, each aligned by the best rigid motion.</p>\n", f);
-    else fputs("<p>Discovery wrote no track plots (run it with <code>--plot OUTDIR/discover</code>).</p>\n", f);
+    const tb_jv *tr = J(&pg->disc, "trials");
+    int nfit = tr && tr->type == TB_JV_ARR ? tr->n : 0;
+    if (shown) {
+        fputs("<p class=\"note\">Measured track (grey), fitted base model (red) and the extended model (green), each aligned "
+              "by the best rigid motion, ", f);
+        if (ids[0]) { fputs("of ", f); rp_esc(f, ids); fputs(": ", f); }
+        if (nfit > shown)
+            fprintf(f, "discovery draws the first %d of the %d fitted trials in the manifest's order, not a selection by "
+                       "fit; every trial's error is in the plots below and in the Trials table.</p>\n", shown, nfit);
+        else fputs("every fitted trial.</p>\n", f);
+    } else fputs("<p>Discovery wrote no track plots (run it with <code>--plot OUTDIR/discover</code>).</p>\n", f);
     // errors against each factor that varies (a factor with one value says nothing)
     if (pg->have_trials) {
         if (pg->d.nbias > 1) error_vs_factor(pg, RT_BIAS, "bias (deg)");

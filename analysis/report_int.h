@@ -36,6 +36,7 @@ typedef struct rp_design {
 typedef struct rp_page {
     FILE *f;
     const char *outdir;
+    const char *html_dir;        // the folder the page is written to (links are relative to it)
     const tb_report_opts *o;
     int svg_count;               // prefix of inlined SVG ids (unique in the page)
     bool have_trials;

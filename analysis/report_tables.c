@@ -2,6 +2,7 @@
 // measured summary, comparison with the paper's variants and the paper's
 // identification (Secs 3.2, 4.1, 4.2) when the campaign turns steadily.
 #include <ctype.h>
+#include <limits.h>
 #include <math.h>
 #include <strings.h>
 #include <stdlib.h>
@@ -13,43 +14,36 @@
 
 static const char DASH[] = "\xe2\x80\x93";
 
-static void base64(FILE *f, const unsigned char *b, size_t n)
-{
-    static const char A[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    for (size_t i = 0; i < n; i += 3) {
-        unsigned v = (unsigned)b[i] << 16 | (i + 1 < n ? (unsigned)b[i + 1] << 8 : 0) | (i + 2 < n ? b[i + 2] : 0);
-        fputc(A[v >> 18 & 63], f);
-        fputc(A[v >> 12 & 63], f);
-        fputc(i + 1 < n ? A[v >> 6 & 63] : '=', f);
-        fputc(i + 2 < n ? A[v & 63] : '=', f);
-    }
-}
-
 static void resolve(char *buf, size_t cap, const char *outdir, const char *p)
 {
     if (p[0] == '/') snprintf(buf, cap, "%s", p);
     else snprintf(buf, cap, "%s/%s", outdir, p);
 }
 
-// Thumbnail of one trial, 120 x 96 px: the overlay PNG (data: URI), else the
-// track drawn at equal aspect with at most 3 ticks per axis.
+// The path of `target` as seen from the page's folder (relative when both
+// resolve, else absolute), for a link that survives moving both together.
+static void link_path(char *buf, size_t cap, const rp_page *pg, const char *target)
+{
+    char t[PATH_MAX], h[PATH_MAX + 1];
+    if (!realpath(target, t) || !pg->html_dir || !realpath(pg->html_dir, h)) { snprintf(buf, cap, "%s", target); return; }
+    strcat(h, "/");
+    // the folders both paths start with ("/a/b/" of /a/b/c.png and /a/b/d/)
+    size_t common = 0;
+    for (size_t k = 0; t[k] && t[k] == h[k]; k++) if (t[k] == '/') common = k + 1;
+    buf[0] = '\0';
+    for (const char *p = h + common; *p; p++) if (*p == '/') strncat(buf, "../", cap - strlen(buf) - 1);
+    strncat(buf, t + common, cap - strlen(buf) - 1);
+}
+
+// Thumbnail of one trial, 120 x 96 px: the track drawn at equal aspect with
+// at most 3 ticks per axis, linked to the video frame with the track over it
+// (the overlay PNG, when there is one). The overlays are not embedded: a
+// dark pool frame at thumbnail size shows nothing, and 15 of them make the
+// page over 1 MB.
 static void thumbnail(rp_page *pg, const char *overlay, const char *traj)
 {
     FILE *f = pg->f;
-    char path[8400];
-    if (overlay[0]) {
-        resolve(path, sizeof path, pg->outdir, overlay);
-        size_t n;
-        char *png = rp_slurp(path, &n);
-        if (png && n > 8 && memcmp(png, "\x89PNG", 4) == 0) {
-            fputs("<img class=\"thumb\" alt=\"track overlay\" src=\"data:image/png;base64,", f);
-            base64(f, (const unsigned char *)png, n);
-            fputs("\">", f);
-            free(png);
-            return;
-        }
-        free(png);
-    }
+    char path[8400], href[8400];
     if (!traj[0]) { fputs(DASH, f); return; }
     resolve(path, sizeof path, pg->outdir, traj);
     tb_traj tr;
@@ -59,9 +53,23 @@ static void thumbnail(rp_page *pg, const char *overlay, const char *traj)
     p.height = 96;
     p.equal_aspect = 1;
     p.max_ticks = 3;
-    p.font_px = 9;
+    p.font_px = 10;
     tb_plot_add(&p, TB_PLOT_LINE, tr.col[TB_COL_X], tr.col[TB_COL_Y], tr.n, NULL, "#1f77b4");
+    bool link = false;
+    if (overlay[0]) {
+        resolve(path, sizeof path, pg->outdir, overlay);
+        FILE *o = fopen(path, "rb");
+        if (o) {
+            fclose(o);
+            link_path(href, sizeof href, pg, path);
+            fputs("<a href=\"", f);
+            rp_esc(f, href);
+            fputs("\" title=\"the video frame with the track drawn over it\">", f);
+            link = true;
+        }
+    }
     rp_inline_plot(pg, &p, "th");
+    if (link) fputs("<small>frame</small></a>", f);
     tb_traj_free(&tr);
 }
 
@@ -160,6 +168,8 @@ void rp_section_trials(rp_page *pg)
     fprintf(f, "<p>%d trial%s. Radius and period of an orbit with a caveat (less than one revolution, not stationary, "
                "straight) are marked &#9888; and are not results to quote; trials.csv keeps every digit.</p>\n",
             pg->tr.n, pg->tr.n == 1 ? "" : "s");
+    fputs("<p class=\"note\">Track: the trial's tracked path (x, y in metres); <i>frame</i> links to the video frame "
+          "with the track drawn over it.</p>\n", f);
     fputs("<div class=\"wide\"><table class=\"sortable\"><thead><tr><th>track</th><th class=\"t\">trial</th>"
           "<th class=\"t\">kind</th><th>bias (&deg;)</th><th>amp. (&deg;)</th><th>freq. (Hz)</th>"
           "<th class=\"t\">status</th><th>revolutions</th><th>radius</th><th>period</th><th>speed</th>", f);

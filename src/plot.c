@@ -3,6 +3,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "outfile.h"
@@ -52,6 +53,7 @@ typedef struct axis {
 typedef struct layout {
     double L, R, T, B, W, H, font;
     axis x, y;
+    double lx, ly, lw, lh; // the legend's box (lw 0: no legend)
 } layout;
 
 // Width of a text in pixels at font size `font` (sans-serif digits and
@@ -102,7 +104,9 @@ static void choose_ticks(axis *a, double len_px, int maxt, int horizontal, doubl
     a->step = st;
 }
 
-static void data_range(const tb_plot *p, axis *x, axis *y)
+// The data's range with a margin; `headroom` (a fraction of the y span) is
+// added on top, where a legend that fits nowhere else then goes.
+static void data_range(const tb_plot *p, double headroom, axis *x, axis *y)
 {
     double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
     for (int k = 0; k < p->nseries; k++) {
@@ -121,19 +125,19 @@ static void data_range(const tb_plot *p, axis *x, axis *y)
     if (y1 - y0 < 1e-12) { double m = fabs(y0) > 0 ? fabs(y0) * 0.1 : 0.5; y0 -= m; y1 += m; }
     double padx = 0.04 * (x1 - x0), pady = 0.06 * (y1 - y0);
     x->lo = x0 - padx; x->hi = x1 + padx;
-    y->lo = y0 - pady; y->hi = y1 + pady;
+    y->lo = y0 - pady; y->hi = y1 + pady + headroom * (y1 - y0);
 }
 
 // Margins from the labels, the equal-aspect range, then the ticks; twice,
 // since the y labels' width sets the left margin and that the scale.
-static layout plot_layout(const tb_plot *p)
+static layout plot_layout(const tb_plot *p, double headroom)
 {
     layout g;
     memset(&g, 0, sizeof g);
     g.font = p->font_px > 0 ? p->font_px : 12;
     int maxt = p->max_ticks > 0 ? p->max_ticks : 6;
     axis x0, y0;
-    data_range(p, &x0, &y0);
+    data_range(p, headroom, &x0, &y0);
     double ylab = 4 * g.font, xlab = 4 * g.font; // first guess of the tick labels' widths
     for (int pass = 0; pass < 2; pass++) {
         g.x = x0;
@@ -207,25 +211,137 @@ static void write_axes(const tb_plot *p, const layout *g, FILE *f)
     }
 }
 
-static void write_series(const tb_plot_series *s, const layout *g, const char *clip, FILE *f)
+// Douglas-Peucker on the run a..b of a line in pixels: the vertices that
+// stay more than a tenth of a pixel off the simplified line (a dense track
+// of thousands of samples draws the same with a few hundred). Fills keep
+// (ascending) and returns their count; stack holds 2 (b - a + 1) indices.
+static size_t simplify(const tb_plot_series *s, const layout *g, size_t a, size_t b, size_t *keep, size_t *stack)
 {
-    fprintf(f, "<g clip-path=\"url(#%s)\">", clip);
-    const char *dash = s->dashed ? " stroke-dasharray=\"6,4\"" : "";
-    if (s->kind == TB_PLOT_LINE) {
-        int open = 0;
-        for (size_t i = 0; i < s->n; i++) {
-            if (!isfinite(s->x[i]) || !isfinite(s->y[i])) {
-                if (open) fprintf(f, "\" fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\"%s/>", s->color, dash);
-                open = 0;
-                continue;
-            }
-            if (!open) { fputs("<polyline points=\"", f); open = 1; }
-            fprintf(f, "%.1f,%.1f ", PX(s->x[i]), PY(s->y[i]));
+    const double tol = 0.1;
+    size_t nk = 0, top = 0;
+    unsigned char *mark = calloc(b - a + 1, 1);
+    if (!mark) return 0;
+    mark[0] = mark[b - a] = 1;
+    stack[top++] = a;
+    stack[top++] = b;
+    while (top) {
+        size_t j = stack[--top], i = stack[--top];
+        double x0 = PX(s->x[i]), y0 = PY(s->y[i]), dx = PX(s->x[j]) - x0, dy = PY(s->y[j]) - y0, len = hypot(dx, dy);
+        double worst = -1;
+        size_t at = i;
+        for (size_t k = i + 1; k < j; k++) {
+            double ex = PX(s->x[k]) - x0, ey = PY(s->y[k]) - y0;
+            double d = len > 0 ? fabs(ex * dy - ey * dx) / len : hypot(ex, ey);
+            if (d > worst) { worst = d; at = k; }
         }
-        if (open) fprintf(f, "\" fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\"%s/>", s->color, dash);
-    } else {
+        if (worst > tol) {
+            mark[at - a] = 1;
+            stack[top++] = i; stack[top++] = at;
+            stack[top++] = at; stack[top++] = j;
+        }
+    }
+    for (size_t k = a; k <= b; k++) if (mark[k - a]) keep[nk++] = k;
+    free(mark);
+    return nk;
+}
+
+// Whether the segment p..q (pixels) meets the box (Liang-Barsky clipping).
+static int segment_hits(double px, double py, double qx, double qy, double x0, double y0, double x1, double y1)
+{
+    double t0 = 0, t1 = 1, d[2] = {qx - px, qy - py};
+    double pp[4] = {-d[0], d[0], -d[1], d[1]}, qq[4] = {px - x0, x1 - px, py - y0, y1 - py};
+    for (int k = 0; k < 4; k++) {
+        if (pp[k] == 0) { if (qq[k] < 0) return 0; continue; }
+        double t = qq[k] / pp[k];
+        if (pp[k] < 0) { if (t > t1) return 0; if (t > t0) t0 = t; }
+        else { if (t < t0) return 0; if (t < t1) t1 = t; }
+    }
+    return 1;
+}
+
+// How many marks and line segments of the data a box (pixels) would cover,
+// with the markers' radius and a little air around it.
+static int box_hits(const tb_plot *p, const layout *g, double x0, double y0, double x1, double y1)
+{
+    int hits = 0;
+    for (int k = 0; k < p->nseries; k++) {
+        const tb_plot_series *s = &p->s[k];
+        double r = s->kind == TB_PLOT_LINE ? 2 : 4;
+        double a0 = x0 - r, b0 = y0 - r, a1 = x1 + r, b1 = y1 + r;
         for (size_t i = 0; i < s->n; i++) {
             if (!isfinite(s->x[i]) || !isfinite(s->y[i])) continue;
+            double px = PX(s->x[i]), py = PY(s->y[i]);
+            if (s->kind == TB_PLOT_LINE) {
+                if (i + 1 < s->n && isfinite(s->x[i + 1]) && isfinite(s->y[i + 1]))
+                    hits += segment_hits(px, py, PX(s->x[i + 1]), PY(s->y[i + 1]), a0, b0, a1, b1);
+                else hits += px >= a0 && px <= a1 && py >= b0 && py <= b1;
+                continue;
+            }
+            hits += px >= a0 && px <= a1 && py >= b0 && py <= b1;
+            if (s->kind == TB_PLOT_ERRBAR && s->yerr && isfinite(s->yerr[i]))
+                hits += segment_hits(px, PY(s->y[i] - s->yerr[i]), px, PY(s->y[i] + s->yerr[i]), a0, b0, a1, b1);
+        }
+    }
+    return hits;
+}
+
+// The legend's size, and a place for it in a corner of the plot area that
+// covers no data: the first free one of top right, top left, bottom right,
+// bottom left. Returns the data it covers at the best place (0: free).
+static int place_legend(const tb_plot *p, layout *g)
+{
+    int nlab = 0;
+    double wmax = 0;
+    for (int k = 0; k < p->nseries; k++) {
+        if (!p->s[k].label) continue;
+        nlab++;
+        wmax = fmax(wmax, text_px(p->s[k].label, g->font));
+    }
+    g->lw = 0;
+    if (!nlab) return 0;
+    g->lw = wmax + 2.6 * g->font;
+    g->lh = 1.35 * g->font * nlab + 0.4 * g->font;
+    double xs[2] = {g->L + g->W - g->lw - 4, g->L + 4}, ys[2] = {g->T + 4, g->T + g->H - g->lh - 4};
+    int best = -1, bh = 0;
+    for (int c = 0; c < 4; c++) {
+        double x = xs[c & 1], y = ys[c >> 1];
+        int h = box_hits(p, g, x, y, x + g->lw, y + g->lh);
+        if (best < 0 || h < bh) { best = c; bh = h; }
+        if (!h) break;
+    }
+    g->lx = xs[best & 1];
+    g->ly = ys[best >> 1];
+    return bh;
+}
+
+static void write_series(const tb_plot_series *s, const layout *g, const char *clip, FILE *f)
+{
+    fprintf(f, "<g class=\"series\" clip-path=\"url(#%s)\">", clip);
+    const char *dash = s->dashed ? " stroke-dasharray=\"6,4\"" : "";
+    if (s->kind == TB_PLOT_LINE) {
+        // each finite run of the line, its vertices thinned to what shows
+        size_t *keep = malloc((s->n + 1) * sizeof *keep), *stack = malloc(2 * (s->n + 1) * sizeof *stack);
+        for (size_t a = 0; a < s->n;) {
+            if (!isfinite(s->x[a]) || !isfinite(s->y[a])) { a++; continue; }
+            size_t b = a;
+            while (b + 1 < s->n && isfinite(s->x[b + 1]) && isfinite(s->y[b + 1])) b++;
+            size_t nk = keep && stack ? simplify(s, g, a, b, keep, stack) : 0;
+            fputs("<polyline points=\"", f);
+            if (nk) for (size_t k = 0; k < nk; k++) fprintf(f, "%.1f,%.1f ", PX(s->x[keep[k]]), PY(s->y[keep[k]]));
+            else for (size_t i = a; i <= b; i++) fprintf(f, "%.1f,%.1f ", PX(s->x[i]), PY(s->y[i]));
+            fprintf(f, "\" fill=\"none\" stroke=\"%s\" stroke-width=\"1.5\"%s/>", s->color, dash);
+            a = b + 1;
+        }
+        free(keep);
+        free(stack);
+    } else {
+        // dense markers (r 1 px) closer than half a pixel to the last one drawn add nothing
+        double lx = NAN, ly = NAN;
+        for (size_t i = 0; i < s->n; i++) {
+            if (!isfinite(s->x[i]) || !isfinite(s->y[i])) continue;
+            if (s->n > 500 && s->kind == TB_PLOT_POINTS && hypot(PX(s->x[i]) - lx, PY(s->y[i]) - ly) < 0.5) continue;
+            lx = PX(s->x[i]);
+            ly = PY(s->y[i]);
             if (s->kind == TB_PLOT_ERRBAR && s->yerr && isfinite(s->yerr[i]))
                 fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"%s\"/>", PX(s->x[i]),
                         PY(s->y[i] - s->yerr[i]), PX(s->x[i]), PY(s->y[i] + s->yerr[i]), s->color);
@@ -236,20 +352,13 @@ static void write_series(const tb_plot_series *s, const layout *g, const char *c
     fputs("</g>\n", f);
 }
 
-// The legend in the plot's top right corner, as wide as its longest label.
+// The legend at the place place_legend() found, as wide as its longest label.
 static void write_legend(const tb_plot *p, const layout *g, FILE *f)
 {
-    int nlab = 0;
-    double wmax = 0;
-    for (int k = 0; k < p->nseries; k++) {
-        if (!p->s[k].label) continue;
-        nlab++;
-        wmax = fmax(wmax, text_px(p->s[k].label, g->font));
-    }
-    if (!nlab) return;
-    double line = 1.35 * g->font, w = wmax + 2.6 * g->font, x = g->L + g->W - w - 4, y = g->T + 4;
-    fprintf(f, "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#ccc\"/>\n",
-            x, y, w, line * nlab + 0.4 * g->font);
+    if (!(g->lw > 0)) return;
+    double line = 1.35 * g->font, x = g->lx, y = g->ly;
+    fprintf(f, "<g class=\"legend\"><rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" fill=\"white\" "
+               "fill-opacity=\"0.85\" stroke=\"#ccc\"/>\n", x, y, g->lw, g->lh);
     double ly = y + line;
     for (int k = 0; k < p->nseries; k++) {
         const tb_plot_series *s = &p->s[k];
@@ -261,11 +370,18 @@ static void write_legend(const tb_plot *p, const layout *g, FILE *f)
         fputs("</text>\n", f);
         ly += line;
     }
+    fputs("</g>\n", f);
 }
 
 void tb_plot_write(const tb_plot *p, FILE *f)
 {
-    layout g = plot_layout(p);
+    // no corner free: room made above the data, as much as the legend needs
+    static const double HEADROOM[] = {0, 0.15, 0.3, 0.5, 0.8, 1.2};
+    layout g;
+    for (size_t k = 0; k < sizeof HEADROOM / sizeof HEADROOM[0]; k++) {
+        g = plot_layout(p, HEADROOM[k]);
+        if (place_legend(p, &g) == 0) break;
+    }
     char clip[40];
     snprintf(clip, sizeof clip, "c%016llx", content_hash(p));
     fprintf(f, "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%d\" height=\"%d\" viewBox=\"0 0 %d %d\" "
