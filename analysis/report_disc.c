@@ -398,7 +398,8 @@ static void candidate_row(rp_page *pg, const tb_jv *c)
     double h = tb_jv_num(J(c, "heldout_rms")), r = tb_jv_num(J(c, "reduction_pct")), p = tb_jv_num(J(c, "p_value"));
     rp_td_num(f, h, tb_fmt_length(v, sizeof v, h, NAN));
     rp_td_num(f, -r, tb_fmt_pct(v, sizeof v, -r));
-    rp_td_num(f, p, tb_fmt_value(v, sizeof v, p, 2, NULL));
+    // a p value below the smallest double comes out as 0: say it is tiny, not nil
+    rp_td_num(f, p, p == 0 ? "< 10\xe2\x81\xbb\xc2\xb3\xe2\x81\xb0\xe2\x81\xb0" : tb_fmt_value(v, sizeof v, p, 2, NULL));
     fprintf(f, "<td class=\"t\">%s%s</td>", tb_jv_true(J(c, "significant")) ? "significant" : "not significant",
             tb_jv_true(J(c, "improves_heldout")) ? ", improves held-out" : "");
     fputs("<td class=\"t msg\">", f);

@@ -75,10 +75,11 @@ const char *tb_fmt_value_se(char *buf, size_t cap, double value, double se, cons
     if (!cap) return buf;
     if (!isfinite(value)) { with_unit(buf, cap, DASH, NULL); return buf; }
     if (!isfinite(se) || !(se > 0)) return tb_fmt_value(buf, cap, value, 3, unit);
-    int place = exponent10(se) - 1; // two significant digits of the SE
-    if (value != 0 && exponent10(value) - place + 1 > 4) place = exponent10(value) - 3; // at most 4 in the value
-    // an SE below half the value's last digit keeps one significant digit of its own
-    int splace = fabs(se) < 0.5 * pow(10, place) ? exponent10(se) : place;
+    // two significant digits of the SE, one when two would give the value more than 4; the value to the same place
+    int place = exponent10(se) - 1;
+    if (round(se / pow(10, place) * (1 + 1e-12)) >= 100) place++; // 0.00999 is 0.010, not 0.0100
+    if (value != 0 && exponent10(value) - place + 1 > 4) place++;
+    int splace = place;
     double a = fmax(fabs(value), se);
     char v[64], s[64], num[256];
     if (needs_power(a)) {

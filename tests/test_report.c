@@ -1,4 +1,4 @@
-// The HTML report (issue 14): numbers formatted for a reader (fmt.h), plots
+// The HTML report: numbers formatted for a reader (fmt.h), plots
 // with few, nice, non-overlapping ticks and content-derived ids, a page that
 // adapts to the campaign (hand-written discovery fixtures with every optional
 // block), bad input, and both the sample campaign's and the real Tan-lab
@@ -14,8 +14,8 @@ static void rpt_put(const char *dir, const char *name, const char *text)
     if (f) { fputs(text, f); fclose(f); }
 }
 
-// The precision follows the standard error: the examples of issue 14 and the
-// rules of fmt.h, worked out by hand.
+// The precision follows the standard error: the rules of fmt.h on examples
+// worked out by hand.
 static int test_report_fmt_precision_from_se(void)
 {
     char b[128];
@@ -25,8 +25,13 @@ static int test_report_fmt_precision_from_se(void)
     CHECK(strcmp(tb_fmt_pct(b, sizeof b, 4.2), "+4.2 %") == 0);
     CHECK(strcmp(tb_fmt_length(b, sizeof b, 0.6574, 0.013), "657 \xc2\xb1 13 mm") == 0);
     CHECK(strcmp(tb_fmt_value_se(b, sizeof b, 68.606809, 0.10684775, "s"), "68.61 \xc2\xb1 0.11 s") == 0);
-    // 5 digits would follow from the SE: capped at 4, the SE rounded to the value's last digit
+    // 5 digits would follow from 2 of the SE: one digit of the SE, the value to the same place
     CHECK(strcmp(tb_fmt_length(b, sizeof b, 0.273786518, 0.000358803982), "273.8 \xc2\xb1 0.4 mm") == 0);
+    // an SE far below the value's 4th digit: the value follows it (never "273.8 +- 0.004")
+    CHECK(strcmp(tb_fmt_length(b, sizeof b, 0.27378255, 0.0000039690), "273.783 \xc2\xb1 0.004 mm") == 0);
+    CHECK(strcmp(tb_fmt_length(b, sizeof b, 0.27402528, 5.0118e-8), "274.02528 \xc2\xb1 0.00005 mm") == 0);
+    CHECK(strcmp(tb_fmt_value_se(b, sizeof b, 1.131e-3, 3.1e-7, "kg m\xc2\xb2"),
+                 "(1.1310 \xc2\xb1 0.0003) \xc3\x97 10\xe2\x81\xbb\xc2\xb3 kg m\xc2\xb2") == 0);
     // the paper's K'_D0 with a power of ten
     CHECK(strcmp(tb_fmt_value_se(b, sizeof b, 9.655e-4, 1.2e-5, "kg m\xc2\xb2"),
                  "(9.66 \xc2\xb1 0.12) \xc3\x97 10\xe2\x81\xbb\xe2\x81\xb4 kg m\xc2\xb2") == 0);
@@ -56,8 +61,19 @@ static int test_report_fmt_precision_from_se(void)
             if (*p != '0') lead = 0;
             if (!lead) digits++;
         }
+        // the SE: 1 or 2 significant digits, ending at the value's decimal place
+        const char *sp = pm + 4, *sdot = strchr(sp, '.');
+        int sdec = sdot ? (int)strspn(sdot + 1, "0123456789") : 0, sdig = 0;
+        lead = 1;
+        for (const char *p = sp; *p && *p != ' '; p++) {
+            if (*p < '0' || *p > '9') continue;
+            if (*p != '0') lead = 0;
+            if (!lead) sdig++;
+        }
         double half = 0.5 * pow(10, -dec) * (1 + 1e-9);
-        if (!(fabs(pv - v) <= half && digits <= 4 && pow(10, -dec) <= se * 1.0001 + half * 2)) {
+        int need = (int)floor(log10(fabs(v))) - (int)floor(log10(se)) + 1; // digits down to the SE's first
+        if (!(fabs(pv - v) <= half && (digits <= 4 || digits <= need) && sdec == dec && sdig >= 1 && sdig <= 2 &&
+              fabs(atof(sp) - se) <= half)) {
             fprintf(stderr, "  %.10g +- %.3g printed as '%s'\n", v, se, b);
             return 1;
         }

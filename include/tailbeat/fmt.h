@@ -15,9 +15,10 @@ extern "C" {
 #endif
 
 /// "value ± se unit" with the standard error rounded to 2 significant digits
-/// and the value to the same decimal place, but never more than 4
-/// significant digits in the value (the SE is then rounded to the value's
-/// last digit). Powers of ten (|value| < 0.01 or >= 1e5) are written as
+/// and the value to the same decimal place; to 1 significant digit when 2
+/// would give the value more than 4. The SE and the value always end at the
+/// same decimal place, so a value known to better than 1 part in 10^4 has
+/// more than 4 digits ("273.783 ± 0.004 mm"). Powers of ten (|value| < 0.01 or >= 1e5) are written as
 /// "(9.66 ± 0.12) × 10⁻⁴ unit". Without a usable SE (NaN, <= 0) the value alone
 /// with 3 significant digits. unit may be NULL or "" (no unit).
 const char *tb_fmt_value_se(char *buf, size_t cap, double value, double se, const char *unit);
