@@ -391,8 +391,9 @@ typedef struct agg {
     char group[128];
     double bias, amp, freq;
     int kind;
-    int n, nr, np, ns, nb;
+    int n, nr, np, ns, nb, nre, npe;
     double sr, srr, sp, spp, ss, sb;
+    double sre2, spe2; // sums of the trials' own squared SEs (nre, npe of them)
 } agg;
 
 static double sd_of(double s, double ss, int n)
@@ -400,6 +401,21 @@ static double sd_of(double s, double ss, int n)
     if (n < 2) return NAN;
     double m = s / n, v = (ss - n * m * m) / (n - 1);
     return v > 0 ? sqrt(v) : 0;
+}
+
+// The SE of a pattern's mean of n repetitions. From 4 on, their spread
+// (SD / sqrt n). With 2 or 3 the spread is itself known only to a factor of
+// about 2 and can come out far below what each trial is measured to (two
+// orbits fitted to the same noise-free model agree to microns): the SD is then
+// never taken below the trials' own orbit-fit SEs (root mean square), and the
+// larger of the two, over sqrt n, is the SE. With 1, the trial's own SE.
+static double mean_se(double s, double ss, int n, double own2, int nown)
+{
+    double sd = sd_of(s, ss, n), own = nown > 0 ? sqrt(own2 / nown) : NAN;
+    if (n >= 4) return sd / sqrt(n);
+    if (n == 1) return own;
+    if (isfinite(own) && !(sd >= own)) sd = own;
+    return sd / sqrt(n);
 }
 
 static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_stats *stats)
@@ -430,6 +446,9 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
                 double rad = NAN, per = NAN, spd = NAN, b0 = NAN;
                 tb_csv_num(&c, tb_csv_col(&c, "radius_m"), true, &rad);
                 tb_csv_num(&c, tb_csv_col(&c, "period_s"), true, &per);
+                double rse = NAN, pse = NAN;
+                tb_csv_num(&c, tb_csv_col(&c, "radius_se_m"), true, &rse);
+                tb_csv_num(&c, tb_csv_col(&c, "period_se_s"), true, &pse);
                 tb_csv_num(&c, tb_csv_col(&c, "speed_mps"), true, &spd);
                 tb_csv_num(&c, tb_csv_col(&c, "beta0_rad"), true, &b0);
                 bool steady = strcmp(tb_csv_str(&c, tb_csv_col(&c, "steady")), "1") == 0;
@@ -446,6 +465,8 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
                     if (t->kind == TB_TRIAL_TURN && steady && isfinite(rad) && isfinite(per)) {
                         a->nr++; a->sr += rad; a->srr += rad * rad;
                         a->np++; a->sp += per; a->spp += per * per;
+                        if (isfinite(rse) && rse > 0) { a->nre++; a->sre2 += rse * rse; }
+                        if (isfinite(pse) && pse > 0) { a->npe++; a->spe2 += pse * pse; }
                     }
                     if (isfinite(spd)) { a->ns++; a->ss += spd; }
                     if (isfinite(b0)) { a->nb++; a->sb += b0; }
@@ -479,6 +500,8 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
         r->radius_sd_m = sd_of(a->sr, a->srr, a->nr);
         r->period_s = a->np ? a->sp / a->np : NAN;
         r->period_sd_s = sd_of(a->sp, a->spp, a->np);
+        r->radius_se_m = a->nr ? mean_se(a->sr, a->srr, a->nr, a->sre2, a->nre) : NAN;
+        r->period_se_s = a->np ? mean_se(a->sp, a->spp, a->np, a->spe2, a->npe) : NAN;
         r->speed_mps = a->ns ? a->ss / a->ns : NAN;
         r->beta0_rad = a->nb ? a->sb / a->nb : NAN;
         snprintf(r->group, sizeof r->group, "%s", a->group);

@@ -276,6 +276,7 @@ tb_status tb_summary_read_ex(const char *path, bool allow_empty, tb_summary *out
             return st;
         }
     int cs = tb_csv_col(&c, "speed_mps"), cb = tb_csv_col(&c, "beta0_rad"), cg = tb_csv_col(&c, "group");
+    int cre = tb_csv_col(&c, "radius_se_m"), cpe = tb_csv_col(&c, "period_se_s");
     size_t cap = 0;
     bool eof = false;
     while (st == TB_OK) {
@@ -288,6 +289,13 @@ tb_status tb_summary_read_ex(const char *path, bool allow_empty, tb_summary *out
         r.speed_mps = r.beta0_rad = NAN;
         if (st == TB_OK && cs >= 0) st = tb_csv_num(&c, cs, true, &r.speed_mps);
         if (st == TB_OK && cb >= 0) st = tb_csv_num(&c, cb, true, &r.beta0_rad);
+        r.radius_se_m = r.period_se_s = NAN;
+        if (st == TB_OK && cre >= 0) st = tb_csv_num(&c, cre, true, &r.radius_se_m);
+        if (st == TB_OK && cpe >= 0) st = tb_csv_num(&c, cpe, true, &r.period_se_s);
+        if (st == TB_OK && ((isfinite(r.radius_se_m) && r.radius_se_m < 0) || (isfinite(r.period_se_s) && r.period_se_s < 0))) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: radius_se_m and period_se_s must be >= 0", path, c.line);
+            break;
+        }
         if (st) break;
         if (n < 1 || n != floor(n) || n > 1e6) { st = tb_fail(TB_ERR_INPUT, "%s:%d: n must be a whole number >= 1, got %g", path, c.line, n); break; }
         r.n = (int)n;
@@ -332,7 +340,11 @@ static void num(FILE *f, double v, const char *sep)
 
 void tb_summary_write(FILE *f, const tb_summary *s)
 {
-    fprintf(f, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s,speed_mps,beta0_rad,group\n");
+    // the SE columns only when some row has one (summaries built by hand stay as they were)
+    bool se = false;
+    for (size_t i = 0; i < s->n; i++) se |= s->rows[i].radius_se_m > 0 || s->rows[i].period_se_s > 0;
+    fprintf(f, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s,speed_mps,beta0_rad,group%s\n",
+            se ? ",radius_se_m,period_se_s" : "");
     for (size_t i = 0; i < s->n; i++) {
         const tb_summary_row *r = &s->rows[i];
         num(f, r->bias_deg, ",");
@@ -345,7 +357,13 @@ void tb_summary_write(FILE *f, const tb_summary *s)
         num(f, r->period_sd_s, ",");
         num(f, r->speed_mps, ",");
         num(f, r->beta0_rad, ",");
-        fprintf(f, "%s\n", r->group);
+        fprintf(f, "%s", r->group);
+        if (se) {
+            fputc(',', f);
+            num(f, r->radius_se_m > 0 ? r->radius_se_m : NAN, ",");
+            num(f, r->period_se_s > 0 ? r->period_se_s : NAN, "");
+        }
+        fputc('\n', f);
     }
 }
 

@@ -14,6 +14,27 @@
 
 static const char DASH[] = "\xe2\x80\x93";
 
+// How a pattern's SE is made (batch.c, mean_se), said under every table of means.
+static const char SE_NOTE[] =
+    "<p class=\"note\">SE of a pattern's mean over its n repetitions: from 4 repetitions on, their standard deviation "
+    "/ &radic;n; with 2 or 3, whose spread is itself poorly known, that standard deviation is never taken below the "
+    "trials' own orbit-fit SEs (their root mean square) before dividing by &radic;n; with 1, the trial's own SE.</p>\n";
+
+// The SE of a pattern's mean radius and period from the summary (its SD / sqrt n without one).
+static void pattern_se(const rp_page *pg, const tb_compare_row *q, double *rse, double *pse)
+{
+    double sq = sqrt(q->n > 0 ? q->n : 1);
+    *rse = q->radius_sd_m / sq;
+    *pse = q->period_sd_s / sq;
+    for (size_t i = 0; i < pg->s.n; i++) {
+        const tb_summary_row *r = &pg->s.rows[i];
+        if (r->bias_deg != q->bias_deg || r->amp_deg != q->amp_deg || r->freq_hz != q->freq_hz) continue;
+        if (r->radius_se_m > 0) *rse = r->radius_se_m;
+        if (r->period_se_s > 0) *pse = r->period_se_s;
+        break;
+    }
+}
+
 static void resolve(char *buf, size_t cap, const char *outdir, const char *p)
 {
     if (p[0] == '/') snprintf(buf, cap, "%s", p);
@@ -207,14 +228,15 @@ void rp_section_summary(rp_page *pg)
         rp_td_num(f, r->freq_hz, rp_setting(v, sizeof v, r->freq_hz));
         fprintf(f, "<td>%d</td>", r->n);
         if (radius) {
-            rp_td_num(f, r->radius_m, tb_fmt_length(v, sizeof v, r->radius_m, r->radius_sd_m / sq));
-            rp_td_num(f, r->period_s, tb_fmt_value_se(v, sizeof v, r->period_s, r->period_sd_s / sq, "s"));
+            rp_td_num(f, r->radius_m, tb_fmt_length(v, sizeof v, r->radius_m, r->radius_se_m > 0 ? r->radius_se_m : r->radius_sd_m / sq));
+            rp_td_num(f, r->period_s, tb_fmt_value_se(v, sizeof v, r->period_s, r->period_se_s > 0 ? r->period_se_s : r->period_sd_s / sq, "s"));
         }
         rp_td_num(f, r->speed_mps, rp_speed(v, sizeof v, r->speed_mps));
         rp_td_num(f, r->beta0_rad, tb_fmt_value(v, sizeof v, r->beta0_rad, 3, "rad"));
         fputs("</tr>\n", f);
     }
     fputs(radius ? "</tbody></table>\n" : "</tbody></table></details>\n", f);
+    if (radius) fputs(SE_NOTE, f);
 }
 
 static bool steady(const rp_page *pg)
@@ -313,7 +335,7 @@ static void forward_table(FILE *f, const tb_compare *c)
 }
 
 // One row per pattern with a measured radius: measured values and each variant's relative error.
-static void pattern_errors(FILE *f, const tb_compare *c)
+static void pattern_errors(const rp_page *pg, FILE *f, const tb_compare *c)
 {
     int first = -1;
     for (int v = 0; v < TB_NVARIANT && first < 0; v++) if (c->v[v].present) first = v;
@@ -330,8 +352,10 @@ static void pattern_errors(FILE *f, const tb_compare *c)
         rp_td_num(f, q->bias_deg, rp_setting(t, sizeof t, q->bias_deg));
         rp_td_num(f, q->amp_deg, rp_setting(t, sizeof t, q->amp_deg));
         rp_td_num(f, q->freq_hz, rp_setting(t, sizeof t, q->freq_hz));
-        rp_td_num(f, q->radius_m, tb_fmt_length(t, sizeof t, q->radius_m, q->radius_sd_m / sqrt(q->n > 0 ? q->n : 1)));
-        rp_td_num(f, q->period_s, tb_fmt_value_se(t, sizeof t, q->period_s, q->period_sd_s / sqrt(q->n > 0 ? q->n : 1), "s"));
+        double rse, pse;
+        pattern_se(pg, q, &rse, &pse);
+        rp_td_num(f, q->radius_m, tb_fmt_length(t, sizeof t, q->radius_m, rse));
+        rp_td_num(f, q->period_s, tb_fmt_value_se(t, sizeof t, q->period_s, pse, "s"));
         for (int v = 0; v < TB_NVARIANT; v++) {
             if (!c->v[v].present || i >= c->v[v].n) continue;
             const tb_compare_row *m = &c->v[v].rows[i];
@@ -363,7 +387,8 @@ void rp_section_compare(rp_page *pg)
     snprintf(cdir, sizeof cdir, "%s/compare", pg->outdir);
     compare_figures(pg, cdir);
     forward_table(f, c);
-    pattern_errors(f, c);
+    pattern_errors(pg, f, c);
+    fputs(SE_NOTE, f);
 }
 
 static void fit_rows(FILE *f, const char *what, const char *const *names, const char *const *units, const tb_fit_result *r)

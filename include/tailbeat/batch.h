@@ -7,7 +7,12 @@
 ///   OUTDIR/traj/ID.csv      the tracked trajectory (video sources; CSV sources calibrated by `calib`)
 ///   OUTDIR/overlay/ID.png   the tracker's overlay thumbnail (video sources)
 ///   OUTDIR/trials.csv       every trial (rows of the manifest order)
-///   OUTDIR/summary.csv      one row per pattern group: mean and SD
+///   OUTDIR/summary.csv      one row per pattern group: mean and SD, and the
+///                           SE of the mean (radius_se_m, period_se_s): the
+///                           repetitions' SD / sqrt n from 4 repetitions on;
+///                           with 2 or 3 that SD never below the trials' own
+///                           orbit-fit SEs (root mean square); with 1 the
+///                           trial's own SE
 ///   OUTDIR/errors.txt       the manifest rows skipped and the trials that failed
 /// Every file is written to a temporary and renamed.
 ///

@@ -55,6 +55,10 @@ typedef struct tb_summary_row {
     double radius_m, radius_sd_m;  ///< NaN radius for straight swimming
     double period_s, period_sd_s;
     double speed_mps, beta0_rad;   ///< optional (NaN when absent)
+    /// Optional standard errors of the mean radius and period (NaN or 0 when
+    /// absent): tailbeat batch combines the repetitions' spread with each
+    /// trial's own orbit-fit SE (batch.h).
+    double radius_se_m, period_se_s;
     char group[128];               ///< optional `group` column
 } tb_summary_row;
 
