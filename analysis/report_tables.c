@@ -437,6 +437,35 @@ static void identify_law(FILE *f, const rp_page *pg, const tb_robot *rb)
     tb_clear_error();
 }
 
+// Sec 3.2 fits as many coefficients as there are measurements: no residual
+// is left to give an SE. It comes instead from the measurements' own SEs:
+// each coefficient refitted with the radius, then the period, one SE higher;
+// the two shifts (independent errors) added in quadrature. Returns whether
+// the SEs were made so.
+static bool reference_se(const rp_page *pg, const tb_target_steady *ref, tb_fit_result *r)
+{
+    if (r->dof > 0) return false;
+    const tb_summary_row *q = &pg->s.rows[pg->c.sw.ref_row];
+    double sq = sqrt(q->n > 0 ? q->n : 1);
+    double rse = q->radius_se_m > 0 ? q->radius_se_m : q->radius_sd_m / sq, pse = q->period_se_s > 0 ? q->period_se_s : q->period_sd_s / sq;
+    if (!(rse > 0) || !(pse > 0)) return false;
+    double var[TB_FIT_MAX_PARAM] = {0};
+    for (int m = 0; m < 2; m++) {
+        tb_target_steady t = *ref;
+        if (m == 0) t.radius_m += rse;
+        else t.period_s += pse;
+        tb_fit_result r2;
+        tb_robot rb;
+        if (tb_identify_reference(&pg->o->compare.robot, TB_LIFT_BETA, &t, &r2, &rb) != TB_OK || r2.nparam != r->nparam) {
+            tb_clear_error();
+            return false;
+        }
+        for (int k = 0; k < r->nparam; k++) var[k] += (r2.value[k] - r->value[k]) * (r2.value[k] - r->value[k]);
+    }
+    for (int k = 0; k < r->nparam; k++) r->se[k] = sqrt(var[k]);
+    return true;
+}
+
 void rp_section_identify(rp_page *pg)
 {
     FILE *f = pg->f;
@@ -456,7 +485,9 @@ void rp_section_identify(rp_page *pg)
     if (tb_identify_reference(&pg->o->compare.robot, TB_LIFT_BETA, &ref, &r, &rb) == TB_OK) {
         static const char *const N[3] = {"C<sub>D</sub>", "K<sub>D</sub>", "C<sub>L&beta;</sub>"};
         static const char *const U[3] = {"", "kg m\xc2\xb2", "1/rad"};
-        fit_rows(f, "Sec 3.2 at the reference pattern (lift 20)", N, U, &r);
+        bool exact = reference_se(pg, &ref, &r);
+        fit_rows(f, exact ? "Sec 3.2 at the reference pattern (lift 20), SE from the measured radius and period"
+                          : "Sec 3.2 at the reference pattern (lift 20)", N, U, &r);
         identify_law(f, pg, &rb);
     } else {
         fputs("<tr><td class=\"t\" colspan=\"3\">Sec 3.2 identification failed: ", f);
