@@ -235,7 +235,7 @@ static const char CSS[] =
     "figure{display:inline-block;margin:4px;vertical-align:top}figure svg{max-width:100%;height:auto}"
     "figure.fig{width:560px}figure.fig svg{width:100%;height:auto}"
     "figure.track{width:560px}figure.track svg{width:100%;height:auto}"
-    "figure.th{margin:0;display:block;width:120px}.th svg{display:block}"
+    "figure.th{margin:0;display:block;width:150px}.th svg{display:block}"
     ".missing{border:1px solid #e0b0b0;background:#fff6f6;padding:0 1em}"
     ".lead{font-size:15px}.note{color:#555;font-size:13px}"
     "pre{background:#f6f6f6;padding:8px;white-space:pre-wrap;word-break:break-word}"

@@ -56,7 +56,7 @@ static void link_path(char *buf, size_t cap, const rp_page *pg, const char *targ
     strncat(buf, t + common, cap - strlen(buf) - 1);
 }
 
-// Thumbnail of one trial, 120 x 96 px: the track drawn at equal aspect with
+// Thumbnail of one trial, 150 x 110 px: the track drawn at equal aspect with
 // at most 3 ticks per axis, linked to the video frame with the track over it
 // (the overlay PNG, when there is one). The overlays are not embedded: a
 // dark pool frame at thumbnail size shows nothing, and 15 of them make the
@@ -70,8 +70,8 @@ static void thumbnail(rp_page *pg, const char *overlay, const char *traj)
     tb_traj tr;
     if (tb_traj_read(path, &tr)) { tb_clear_error(); fputs("(no trajectory)", f); return; }
     tb_plot p = tb_plot_default();
-    p.width = 120;
-    p.height = 96;
+    p.width = 150;
+    p.height = 110;
     p.equal_aspect = 1;
     p.max_ticks = 3;
     p.font_px = 10;

@@ -361,8 +361,40 @@ static int rpt_browser_checks(const char *v)
 {
     int bad = rpt_verdict(v, "nan") != 0 || rpt_verdict(v, "sig_violations") != 0 || rpt_verdict(v, "overflow") != 0 ||
               rpt_verdict(v, "overlaps") != 0 || rpt_verdict(v, "svg_without_text") != 0 || !(rpt_verdict(v, "svgs") > 0);
+    // legends beside the data, figure text at 10 px or more, "value ± SE" to the SE's precision
+    bad = bad || rpt_verdict(v, "legend_over_data") != 0 || !(rpt_verdict(v, "legends") > 0) ||
+          !(rpt_verdict(v, "min_svg_font_px") >= 10) || rpt_verdict(v, "svg_text_under_10px") != 0 ||
+          rpt_verdict(v, "precision_violations") != 0 || !(rpt_verdict(v, "value_se") > 0);
     if (bad) fprintf(stderr, "  browser verdict:\n%s\n", v);
     return bad;
+}
+
+// The browser check can fail: a legend over a marker and a line, 8 px text
+// and "1.23 \xc2\xb1 0.004" are each found.
+static int test_slow_report_check_finds_faults(void)
+{
+    const char *d = tb_test_tmpdir();
+    rpt_put(d, "bad.html",
+            "<!DOCTYPE html><html><body><svg width=\"200\" height=\"100\" viewBox=\"0 0 200 100\" font-size=\"8\">"
+            "<g class=\"series\"><circle cx=\"50\" cy=\"50\" r=\"3\"/></g>"
+            "<g class=\"series\"><polyline points=\"0,90 200,20\" fill=\"none\" stroke=\"red\"/></g>"
+            "<g class=\"legend\"><rect x=\"40\" y=\"40\" width=\"30\" height=\"20\"/></g>"
+            "<g class=\"legend\"><rect x=\"120\" y=\"35\" width=\"30\" height=\"20\"/></g>"
+            "<text x=\"5\" y=\"10\">tiny</text></svg>"
+            "<p>radius 1.23 \xc2\xb1 0.004 mm, period 4.5 \xc2\xb1 0.12 s, fine 2.50 \xc2\xb1 0.13</p></body></html>");
+    static char v[1 << 14];
+    char html[1200], work[1200];
+    snprintf(html, sizeof html, "%s/bad.html", d);
+    snprintf(work, sizeof work, "%s/chromium", d);
+    int rc = rpt_chromium(html, work, v, sizeof v);
+    if (rc == TB_SKIP) SKIP("chromium not installed (Debian package 'chromium'): browser check skipped");
+    CHECK(rc == 0);
+    int ok = rpt_verdict(v, "legends") == 2 && rpt_verdict(v, "legend_over_data") == 2 &&
+             fabs(rpt_verdict(v, "min_svg_font_px") - 8) < 0.01 && rpt_verdict(v, "svg_text_under_10px") == 1 &&
+             rpt_verdict(v, "value_se") == 3 && rpt_verdict(v, "precision_violations") == 2;
+    if (!ok) fprintf(stderr, "  verdict:\n%s\n", v);
+    CHECK(ok);
+    return 0;
 }
 
 // The sample campaign (sample-data/, SYNTHETIC videos) in a reduced form: a

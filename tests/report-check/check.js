@@ -23,10 +23,12 @@
   var bad = all.match(/\b(NaN|nan|-?inf|Infinity)\b/g) || [];
   put('nan', bad.length);
   if (bad.length) details.push('nan: ' + bad.slice(0, 5).join(', '));
-  // 2. no number in prose with more than 4 significant digits
-  var sig = 0, re = /(^|[^\w.\-])(-?\d+(\.\d+)?)(?![\w.])/g;
+  // 2. no number in prose with more than 4 significant digits ("value ± SE"
+  // is exempt: its digits follow the SE, checked in 9)
+  var sig = 0, re = /(^|[^\w.\-])(-?\d+(\.\d+)?)(?![\w.])/g, PM = /(-?\d+(?:\.\d+)?) \u00b1 (\d+(?:\.\d+)?)/g;
   prose.forEach(function (t) {
     var m;
+    t = t.replace(PM, ' ');
     while ((m = re.exec(t))) {
       var s = m[2].replace('-', ''), d = s.indexOf('.') >= 0 ? s.replace('.', '').replace(/^0+/, '') : s.replace(/^0+/, '').replace(/0+$/, '');
       if (d.length > 4) { sig++; if (details.length < 20) details.push('digits: ' + m[2] + ' in "' + t.slice(0, 80) + '"'); }
@@ -62,6 +64,73 @@
   put('svgs', svgs.length);
   put('svg_without_text', notext);
   put('overlaps', overlaps);
+  // 7. no legend over the data: each legend's box against the plot's markers
+  // and the segments of its lines, as rendered
+  function segHits(x0, y0, x1, y1, r) {
+    var t0 = 0, t1 = 1, dx = x1 - x0, dy = y1 - y0, p = [-dx, dx, -dy, dy], q = [x0 - r.left, r.right - x0, y0 - r.top, r.bottom - y0];
+    for (var k = 0; k < 4; k++) {
+      if (p[k] === 0) { if (q[k] < 0) return false; continue; }
+      var t = q[k] / p[k];
+      if (p[k] < 0) { if (t > t1) return false; if (t > t0) t0 = t; } else { if (t < t0) return false; if (t < t1) t1 = t; }
+    }
+    return true;
+  }
+  var legends = 0, covered = 0;
+  svgs.forEach(function (s, si) {
+    s.querySelectorAll('g.legend > rect').forEach(function (lr) {
+      var b = lr.getBoundingClientRect();
+      if (!(b.width > 0)) return;
+      legends++;
+      var r = {left: b.left + 0.5, right: b.right - 0.5, top: b.top + 0.5, bottom: b.bottom - 0.5}, n = 0;
+      s.querySelectorAll('g.series circle, g.series line').forEach(function (c) {
+        var cb = c.getBoundingClientRect();
+        if (cb.right > r.left && cb.left < r.right && cb.bottom > r.top && cb.top < r.bottom) n++;
+      });
+      s.querySelectorAll('g.series polyline').forEach(function (pl) {
+        var m = pl.getScreenCTM(), pts = pl.points, prev = null;
+        for (var i = 0; i < pts.length; i++) {
+          var x = m.a * pts[i].x + m.c * pts[i].y + m.e, y = m.b * pts[i].x + m.d * pts[i].y + m.f;
+          if (prev ? segHits(prev[0], prev[1], x, y, r) : (x > r.left && x < r.right && y > r.top && y < r.bottom)) n++;
+          prev = [x, y];
+        }
+      });
+      covered += n;
+      if (n && details.length < 20) details.push('legend over ' + n + ' data marks in svg ' + si + ' (' + (s.querySelector('text') || {}).textContent + ')');
+    });
+  });
+  put('legends', legends);
+  put('legend_over_data', covered);
+  // 8. the smallest text in the figures, in px as rendered (font size times the SVG's scale)
+  var minpx = Infinity, small = 0;
+  svgs.forEach(function (s, si) {
+    s.querySelectorAll('text').forEach(function (t) {
+      var b = t.getBoundingClientRect(), m = t.getScreenCTM();
+      if (!(b.width > 0) || !m) return;
+      var px = parseFloat(getComputedStyle(t).fontSize) * Math.sqrt(Math.abs(m.a * m.d - m.b * m.c));
+      if (px < minpx) minpx = px;
+      if (px < 10 - 1e-6) { small++; if (details.length < 20) details.push('text ' + px.toFixed(1) + ' px in svg ' + si + ': "' + t.textContent + '"'); }
+    });
+  });
+  put('min_svg_font_px', isFinite(minpx) ? minpx.toFixed(2) : -1);
+  put('svg_text_under_10px', small);
+  // 9. precision: in every "value ± SE" the SE has 1 or 2 significant digits
+  // and the value ends at the same decimal place
+  var pm = 0, pmbad = 0;
+  function decimals(s) { var d = s.indexOf('.'); return d < 0 ? 0 : s.length - d - 1; }
+  all.split('\n').forEach(function (t) {
+    var m;
+    PM.lastIndex = 0;
+    while ((m = PM.exec(t))) {
+      pm++;
+      var sd = m[2].replace('.', '').replace(/^0+/, '').length;
+      if (decimals(m[1]) !== decimals(m[2]) || sd < 1 || sd > 2) {
+        pmbad++;
+        if (details.length < 20) details.push('precision: "' + m[0] + '" in "' + t.slice(0, 80) + '"');
+      }
+    }
+  });
+  put('value_se', pm);
+  put('precision_violations', pmbad);
   // 5. where the findings are (page coordinates of the first matching element)
   function top(text) {
     var es = document.querySelectorAll('p, td, th, h2');
