@@ -170,6 +170,31 @@ static int test_experiments_batch(void)
         CHECK_NEAR(m->radius_m, tr->radius_m, 0.01 * tr->radius_m);
         CHECK_NEAR(m->period_s, tr->period_s, 0.01 * tr->period_s);
         CHECK(m->radius_sd_m >= 0 && m->radius_sd_m < 0.01 * tr->radius_m);
+        // the SE of the mean of 2: their SD, never below the trials' own SEs (root mean square), over sqrt 2
+        snprintf(path, sizeof path, "%s/out/trials.csv", d);
+        tb_csv c;
+        CHECK_OK(tb_csv_open(&c, path));
+        double r[2], rse[2], p[2], pse[2];
+        int k = 0;
+        bool eof = false;
+        while (tb_csv_next(&c, &eof) == TB_OK && !eof) {
+            double b, a, f;
+            tb_csv_num(&c, tb_csv_col(&c, "bias_deg"), true, &b);
+            tb_csv_num(&c, tb_csv_col(&c, "amp_deg"), true, &a);
+            tb_csv_num(&c, tb_csv_col(&c, "freq_hz"), true, &f);
+            if (b != tr->bias_deg || a != tr->amp_deg || f != tr->freq_hz || k == 2) continue;
+            tb_csv_num(&c, tb_csv_col(&c, "radius_m"), true, &r[k]);
+            tb_csv_num(&c, tb_csv_col(&c, "radius_se_m"), true, &rse[k]);
+            tb_csv_num(&c, tb_csv_col(&c, "period_s"), true, &p[k]);
+            tb_csv_num(&c, tb_csv_col(&c, "period_se_s"), true, &pse[k]);
+            k++;
+        }
+        tb_csv_close(&c);
+        CHECK(k == 2);
+        double rsd = fabs(r[0] - r[1]) / sqrt(2), psd = fabs(p[0] - p[1]) / sqrt(2); // SD of two values
+        double rown = sqrt(0.5 * (rse[0] * rse[0] + rse[1] * rse[1])), pown = sqrt(0.5 * (pse[0] * pse[0] + pse[1] * pse[1]));
+        CHECK_NEAR(m->radius_se_m, fmax(rsd, rown) / sqrt(2), 1e-6 * m->radius_se_m);
+        CHECK_NEAR(m->period_se_s, fmax(psd, pown) / sqrt(2), 1e-6 * m->period_se_s);
     }
     tb_summary_free(&s);
     tb_summary_free(&truth);
