@@ -430,7 +430,10 @@ static int test_slow_experiments_video_batch(void)
     CHECK(tb_test_sh("test -s %s/out/overlay/v40.png && head -c 4 %s/out/overlay/v40.png | grep -q PNG", d, d) == 0);
     CHECK(tb_test_sh("grep -q '^t,x,y' %s/out/traj/v40.csv", d) == 0);
     CHECK(tb_test_sh("grep -q ',traj/v40.csv,overlay/v40.png,ok,' %s/out/trials.csv", d) == 0);
-    CHECK(tb_test_sh("%s report %s/out --no-identify && grep -q 'src=\"data:image/png;base64,iVBOR' %s/out/report.html", b, d, d) == 0);
+    // the report links the overlay frame from the page's folder (not embedded: it keeps the page small)
+    CHECK(tb_test_sh("%s report %s/out --no-identify && grep -q 'href=\"overlay/v40.png\"' %s/out/report.html", b, d, d) == 0);
+    CHECK(tb_test_sh("%s report %s/out --no-identify -o %s/elsewhere.html && grep -q 'href=\"out/overlay/v40.png\"' %s/elsewhere.html",
+                     b, d, d, d) == 0);
     return 0;
 }
 
