@@ -7,10 +7,11 @@
 /// discovery details, the comparison, the summary and the trials (thumbnail
 /// of each track, orbit warnings beside the radius). A section with nothing
 /// to show is one sentence that says why. Numbers are formatted for a reader
-/// (fmt.h); JSON and CSV files keep full precision. Inline SVG, data: URIs
-/// and a few lines of inline script (sorting and filtering; the page reads in
-/// full without it); no external resources. The same inputs give the same
-/// bytes (no timestamp unless asked for).
+/// (fmt.h); JSON and CSV files keep full precision. Inline SVG and a few
+/// lines of inline script (sorting and filtering; the page reads in full
+/// without it); the one thing not inside the page is the tracker's overlay
+/// frame of each trial, linked from its thumbnail (relative to the page).
+/// The same inputs give the same bytes (no timestamp unless asked for).
 #ifndef TAILBEAT_REPORT_H
 #define TAILBEAT_REPORT_H
 
