@@ -15,7 +15,7 @@
 
 #include "csv.h"
 #include "outfile.h"
-#include "report_int.h"
+#include "report_sections.h"
 #include "tailbeat/fmt.h"
 
 tb_report_opts tb_report_opts_default(void)
@@ -25,102 +25,6 @@ tb_report_opts tb_report_opts_default(void)
     o.compare = tb_compare_opts_default();
     o.identify = true;
     return o;
-}
-
-// --- HTML pieces ----------------------------------------------------------------
-
-void rp_esc(FILE *f, const char *s)
-{
-    for (; s && *s; s++) {
-        switch (*s) {
-        case '<': fputs("&lt;", f); break;
-        case '>': fputs("&gt;", f); break;
-        case '&': fputs("&amp;", f); break;
-        case '"': fputs("&quot;", f); break;
-        default: fputc(*s, f);
-        }
-    }
-}
-
-char *rp_slurp(const char *path, size_t *len)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    size_t cap = 1 << 16, n = 0;
-    char *buf = malloc(cap + 1);
-    while (buf) {
-        size_t k = fread(buf + n, 1, cap - n, f);
-        n += k;
-        if (n < cap) break;
-        char *nb = realloc(buf, 2 * cap + 1);
-        if (!nb) { free(buf); buf = NULL; break; }
-        buf = nb;
-        cap *= 2;
-    }
-    fclose(f);
-    if (buf) buf[n] = '\0';
-    if (len) *len = n;
-    return buf;
-}
-
-// Every plot names its clip path from its content; two equal plots in one
-// page would share it, so each inlined SVG gets a counter prefix.
-void rp_inline_svg(rp_page *pg, const char *text)
-{
-    char pre[32];
-    snprintf(pre, sizeof pre, "s%d_", ++pg->svg_count);
-    for (const char *p = text; *p;) {
-        if (strncmp(p, "id=\"", 4) == 0) { fputs("id=\"", pg->f); fputs(pre, pg->f); p += 4; continue; }
-        if (strncmp(p, "url(#", 5) == 0) { fputs("url(#", pg->f); fputs(pre, pg->f); p += 5; continue; }
-        if (strncmp(p, "<?xml", 5) == 0) { const char *e = strstr(p, "?>"); p = e ? e + 2 : p + 5; continue; }
-        fputc(*p++, pg->f);
-    }
-}
-
-bool rp_inline_svg_file(rp_page *pg, const char *path, const char *cls)
-{
-    char *t = rp_slurp(path, NULL);
-    if (!t) return false;
-    fprintf(pg->f, "<figure class=\"%s\">", cls ? cls : "fig");
-    rp_inline_svg(pg, t);
-    fputs("</figure>\n", pg->f);
-    free(t);
-    return true;
-}
-
-const char *rp_cell(const rp_page *pg, int i, int col)
-{
-    const char *s = pg->tr.cell[(size_t)i * RT_NCOL + col];
-    return s ? s : "";
-}
-
-double rp_cell_num(const rp_page *pg, int i, int col)
-{
-    double v;
-    const char *s = rp_cell(pg, i, col);
-    return s[0] && tb_parse_double(s, &v) ? v : NAN;
-}
-
-const char *rp_setting(char *buf, size_t cap, double v)
-{
-    if (!isfinite(v)) return tb_fmt_value(buf, cap, v, 3, NULL);
-    snprintf(buf, cap, "%.4g", v); // settings are exact inputs, not measurements
-    return buf;
-}
-
-const char *rp_speed(char *buf, size_t cap, double v_mps)
-{
-    tb_fmt_length(buf, cap, v_mps, NAN);
-    if (isfinite(v_mps)) strncat(buf, "/s", cap - strlen(buf) - 1);
-    return buf;
-}
-
-void rp_td_num(FILE *f, double sortkey, const char *text)
-{
-    if (isfinite(sortkey)) fprintf(f, "<td data-v=\"%.9g\">", sortkey);
-    else fputs("<td data-v=\"\">", f);
-    rp_esc(f, text);
-    fputs("</td>", f);
 }
 
 // --- loading ---------------------------------------------------------------------
@@ -330,8 +234,8 @@ static const char CSS[] =
     ".warn{color:#a05a00}.muted{color:#888}td.msg{text-align:left;white-space:normal;max-width:360px;font-size:12px}"
     "figure{display:inline-block;margin:4px;vertical-align:top}figure svg{max-width:100%;height:auto}"
     "figure.fig{width:560px}figure.fig svg{width:100%;height:auto}"
-    "figure.track{width:380px}figure.track svg{width:100%;height:auto}"
-    "img.thumb{width:120px;height:96px;object-fit:contain;display:block}.th svg{display:block}"
+    "figure.track{width:560px}figure.track svg{width:100%;height:auto}"
+    "figure.th{margin:0;display:block;width:150px}.th svg{display:block}"
     ".missing{border:1px solid #e0b0b0;background:#fff6f6;padding:0 1em}"
     ".lead{font-size:15px}.note{color:#555;font-size:13px}"
     "pre{background:#f6f6f6;padding:8px;white-space:pre-wrap;word-break:break-word}"
@@ -423,11 +327,18 @@ tb_status tb_report_write(const char *outdir, const char *html, const tb_report_
     memset(&pg, 0, sizeof pg);
     pg.o = opts ? opts : &def;
     pg.outdir = outdir;
+    char hdir[4300];
     pg.c.best = -1;
     char path[4300];
     struct stat sb;
     if (stat(outdir, &sb) != 0 || !S_ISDIR(sb.st_mode)) return tb_fail(TB_ERR_INPUT, "%s: not a directory", outdir);
     if (!html) { snprintf(path, sizeof path, "%s/report.html", outdir); html = path; }
+    snprintf(hdir, sizeof hdir, "%s", html);
+    char *slash = strrchr(hdir, '/');
+    if (slash) *slash = '\0';
+    else snprintf(hdir, sizeof hdir, ".");
+    if (!hdir[0]) snprintf(hdir, sizeof hdir, "/");
+    pg.html_dir = hdir;
     tb_status st = load_trials(&pg);
     if (st == TB_OK) st = load_summary_compare(&pg);
     if (st == TB_OK) load_discovery(&pg);

@@ -8,7 +8,7 @@
 #include <string.h>
 
 #include "plot.h"
-#include "report_int.h"
+#include "report_sections.h"
 #include "tailbeat/fmt.h"
 
 #define J(v, k) tb_jv_get((v), (k))
@@ -273,16 +273,6 @@ void rp_findings_discovery(rp_page *pg)
     yardstick_etc(pg);
 }
 
-double rp_disc_trial_num(const rp_page *pg, const char *trial, const char *key)
-{
-    const tb_jv *t = J(&pg->disc, "trials");
-    for (int k = 0; t && t->type == TB_JV_ARR && k < t->n; k++) {
-        const char *id = tb_jv_str(J(&t->items[k], "trial"));
-        if (id && strcmp(id, trial) == 0) return tb_jv_num(J(&t->items[k], key));
-    }
-    return NAN;
-}
-
 static int cmp_name(const void *a, const void *b)
 {
     const char *x = *(char *const *)a, *y = *(char *const *)b;
@@ -330,18 +320,17 @@ static void error_vs_factor(rp_page *pg, int col, const char *xlabel)
     p.ylabel = "RMS position error (mm)";
     tb_plot_add(&p, TB_PLOT_POINTS, x, yb, (size_t)m, "base model", "#d62728");
     if (effect && strcmp(effect, "none") != 0) tb_plot_add(&p, TB_PLOT_POINTS, x, ye, (size_t)m, effect, "#2ca02c");
-    char *buf = NULL;
-    size_t len = 0;
-    FILE *ms = open_memstream(&buf, &len);
-    if (ms) {
-        tb_plot_write(&p, ms);
-        fclose(ms);
-        fputs("<figure>", pg->f);
-        rp_inline_svg(pg, buf);
-        fputs("</figure>\n", pg->f);
-        free(buf);
-    }
+    rp_inline_plot(pg, &p, NULL);
     free(x);
+}
+
+// Appends the trial a track plot is of (its title "Trial ID: ...") to ids.
+static void track_trial(const char *svg, char *ids, size_t cap, int k)
+{
+    const char *s = strstr(svg, ">Trial "), *e = s ? strchr(s, ':') : NULL;
+    if (!s || !e || e - s > 200) return;
+    size_t n = strlen(ids);
+    snprintf(ids + n, cap - n, "%s%.*s", k ? ", " : "", (int)(e - s - 7), s + 7);
 }
 
 void rp_section_tracks(rp_page *pg)
@@ -349,21 +338,37 @@ void rp_section_tracks(rp_page *pg)
     FILE *f = pg->f;
     fputs("<h2>Per-trial track fits</h2>\n", f);
     if (!pg->have_disc) { fputs("<p>No track fits: discovery was not run on this batch.</p>\n", f); return; }
-    char *names[128];
+    char *names[128], ids[1024] = "";
     int n = plot_files(pg, names, 128), shown = 0;
     fputs("<div class=\"grid\">", f);
     for (int i = 0; i < n; i++) {
         if (strncmp(names[i], "track_", 6) == 0) {
             char path[4700];
             snprintf(path, sizeof path, "%s/discover/%s", pg->outdir, names[i]);
-            shown += rp_inline_svg_file(pg, path, "track");
+            char *svg = rp_slurp(path, NULL);
+            if (svg) {
+                track_trial(svg, ids, sizeof ids, shown);
+                fputs("<figure class=\"track\">", f);
+                rp_inline_svg(pg, svg);
+                fputs("</figure>\n", f);
+                shown++;
+                free(svg);
+            }
         }
         free(names[i]);
     }
     fputs("</div>\n", f);
-    if (shown) fputs("<p class=\"note\">Measured track (grey), fitted base model (red) and the extended model (green) for "
-                     "a representative set of trials, each aligned by the best rigid motion.</p>\n", f);
-    else fputs("<p>Discovery wrote no track plots (run it with <code>--plot OUTDIR/discover</code>).</p>\n", f);
+    const tb_jv *tr = J(&pg->disc, "trials");
+    int nfit = tr && tr->type == TB_JV_ARR ? tr->n : 0;
+    if (shown) {
+        fputs("<p class=\"note\">Measured track (grey), fitted base model (red) and the extended model (green), each aligned "
+              "by the best rigid motion, ", f);
+        if (ids[0]) { fputs("of ", f); rp_esc(f, ids); fputs(": ", f); }
+        if (nfit > shown)
+            fprintf(f, "discovery draws the first %d of the %d fitted trials in the manifest's order, not a selection by "
+                       "fit; every trial's error is in the plots below and in the Trials table.</p>\n", shown, nfit);
+        else fputs("every fitted trial.</p>\n", f);
+    } else fputs("<p>Discovery wrote no track plots (run it with <code>--plot OUTDIR/discover</code>).</p>\n", f);
     // errors against each factor that varies (a factor with one value says nothing)
     if (pg->have_trials) {
         if (pg->d.nbias > 1) error_vs_factor(pg, RT_BIAS, "bias (deg)");
@@ -393,7 +398,8 @@ static void candidate_row(rp_page *pg, const tb_jv *c)
     double h = tb_jv_num(J(c, "heldout_rms")), r = tb_jv_num(J(c, "reduction_pct")), p = tb_jv_num(J(c, "p_value"));
     rp_td_num(f, h, tb_fmt_length(v, sizeof v, h, NAN));
     rp_td_num(f, -r, tb_fmt_pct(v, sizeof v, -r));
-    rp_td_num(f, p, tb_fmt_value(v, sizeof v, p, 2, NULL));
+    // a p value below the smallest double comes out as 0: say it is tiny, not nil
+    rp_td_num(f, p, p == 0 ? "< 10\xe2\x81\xbb\xc2\xb3\xe2\x81\xb0\xe2\x81\xb0" : tb_fmt_value(v, sizeof v, p, 2, NULL));
     fprintf(f, "<td class=\"t\">%s%s</td>", tb_jv_true(J(c, "significant")) ? "significant" : "not significant",
             tb_jv_true(J(c, "improves_heldout")) ? ", improves held-out" : "");
     fputs("<td class=\"t msg\">", f);

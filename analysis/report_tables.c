@@ -2,26 +2,36 @@
 // measured summary, comparison with the paper's variants and the paper's
 // identification (Secs 3.2, 4.1, 4.2) when the campaign turns steadily.
 #include <ctype.h>
+#include <limits.h>
 #include <math.h>
 #include <strings.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "plot.h"
-#include "report_int.h"
+#include "report_sections.h"
 #include "tailbeat/fmt.h"
 
 static const char DASH[] = "\xe2\x80\x93";
 
-static void base64(FILE *f, const unsigned char *b, size_t n)
+// How a pattern's SE is made (batch.c, mean_se), said under every table of means.
+static const char SE_NOTE[] =
+    "<p class=\"note\">SE of a pattern's mean over its n repetitions: from 4 repetitions on, their standard deviation "
+    "/ &radic;n; with 2 or 3, whose spread is itself poorly known, that standard deviation is never taken below the "
+    "trials' own orbit-fit SEs (their root mean square) before dividing by &radic;n; with 1, the trial's own SE.</p>\n";
+
+// The SE of a pattern's mean radius and period from the summary (its SD / sqrt n without one).
+static void pattern_se(const rp_page *pg, const tb_compare_row *q, double *rse, double *pse)
 {
-    static const char A[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    for (size_t i = 0; i < n; i += 3) {
-        unsigned v = (unsigned)b[i] << 16 | (i + 1 < n ? (unsigned)b[i + 1] << 8 : 0) | (i + 2 < n ? b[i + 2] : 0);
-        fputc(A[v >> 18 & 63], f);
-        fputc(A[v >> 12 & 63], f);
-        fputc(i + 1 < n ? A[v >> 6 & 63] : '=', f);
-        fputc(i + 2 < n ? A[v & 63] : '=', f);
+    double sq = sqrt(q->n > 0 ? q->n : 1);
+    *rse = q->radius_sd_m / sq;
+    *pse = q->period_sd_s / sq;
+    for (size_t i = 0; i < pg->s.n; i++) {
+        const tb_summary_row *r = &pg->s.rows[i];
+        if (r->bias_deg != q->bias_deg || r->amp_deg != q->amp_deg || r->freq_hz != q->freq_hz) continue;
+        if (r->radius_se_m > 0) *rse = r->radius_se_m;
+        if (r->period_se_s > 0) *pse = r->period_se_s;
+        break;
     }
 }
 
@@ -31,47 +41,56 @@ static void resolve(char *buf, size_t cap, const char *outdir, const char *p)
     else snprintf(buf, cap, "%s/%s", outdir, p);
 }
 
-// Thumbnail of one trial, 120 x 96 px: the overlay PNG (data: URI), else the
-// track drawn at equal aspect with at most 3 ticks per axis.
+// The path of `target` as seen from the page's folder (relative when both
+// resolve, else absolute), for a link that survives moving both together.
+static void link_path(char *buf, size_t cap, const rp_page *pg, const char *target)
+{
+    char t[PATH_MAX], h[PATH_MAX + 1];
+    if (!realpath(target, t) || !pg->html_dir || !realpath(pg->html_dir, h)) { snprintf(buf, cap, "%s", target); return; }
+    strcat(h, "/");
+    // the folders both paths start with ("/a/b/" of /a/b/c.png and /a/b/d/)
+    size_t common = 0;
+    for (size_t k = 0; t[k] && t[k] == h[k]; k++) if (t[k] == '/') common = k + 1;
+    buf[0] = '\0';
+    for (const char *p = h + common; *p; p++) if (*p == '/') strncat(buf, "../", cap - strlen(buf) - 1);
+    strncat(buf, t + common, cap - strlen(buf) - 1);
+}
+
+// Thumbnail of one trial, 150 x 110 px: the track drawn at equal aspect with
+// at most 3 ticks per axis, linked to the video frame with the track over it
+// (the overlay PNG, when there is one). The overlays are not embedded: a
+// dark pool frame at thumbnail size shows nothing, and 15 of them make the
+// page over 1 MB.
 static void thumbnail(rp_page *pg, const char *overlay, const char *traj)
 {
     FILE *f = pg->f;
-    char path[8400];
-    if (overlay[0]) {
-        resolve(path, sizeof path, pg->outdir, overlay);
-        size_t n;
-        char *png = rp_slurp(path, &n);
-        if (png && n > 8 && memcmp(png, "\x89PNG", 4) == 0) {
-            fputs("<img class=\"thumb\" alt=\"track overlay\" src=\"data:image/png;base64,", f);
-            base64(f, (const unsigned char *)png, n);
-            fputs("\">", f);
-            free(png);
-            return;
-        }
-        free(png);
-    }
+    char path[8400], href[8400];
     if (!traj[0]) { fputs(DASH, f); return; }
     resolve(path, sizeof path, pg->outdir, traj);
     tb_traj tr;
     if (tb_traj_read(path, &tr)) { tb_clear_error(); fputs("(no trajectory)", f); return; }
     tb_plot p = tb_plot_default();
-    p.width = 120;
-    p.height = 96;
+    p.width = 150;
+    p.height = 110;
     p.equal_aspect = 1;
     p.max_ticks = 3;
-    p.font_px = 9;
+    p.font_px = 10;
     tb_plot_add(&p, TB_PLOT_LINE, tr.col[TB_COL_X], tr.col[TB_COL_Y], tr.n, NULL, "#1f77b4");
-    char *buf = NULL;
-    size_t len = 0;
-    FILE *m = open_memstream(&buf, &len);
-    if (m) {
-        tb_plot_write(&p, m);
-        fclose(m);
-        fputs("<div class=\"th\">", f);
-        rp_inline_svg(pg, buf);
-        fputs("</div>", f);
-        free(buf);
+    bool link = false;
+    if (overlay[0]) {
+        resolve(path, sizeof path, pg->outdir, overlay);
+        FILE *o = fopen(path, "rb");
+        if (o) {
+            fclose(o);
+            link_path(href, sizeof href, pg, path);
+            fputs("<a href=\"", f);
+            rp_esc(f, href);
+            fputs("\" title=\"the video frame with the track drawn over it\">", f);
+            link = true;
+        }
     }
+    rp_inline_plot(pg, &p, "th");
+    if (link) fputs("<small>frame</small></a>", f);
     tb_traj_free(&tr);
 }
 
@@ -170,6 +189,8 @@ void rp_section_trials(rp_page *pg)
     fprintf(f, "<p>%d trial%s. Radius and period of an orbit with a caveat (less than one revolution, not stationary, "
                "straight) are marked &#9888; and are not results to quote; trials.csv keeps every digit.</p>\n",
             pg->tr.n, pg->tr.n == 1 ? "" : "s");
+    fputs("<p class=\"note\">Track: the trial's tracked path (x, y in metres); <i>frame</i> links to the video frame "
+          "with the track drawn over it.</p>\n", f);
     fputs("<div class=\"wide\"><table class=\"sortable\"><thead><tr><th>track</th><th class=\"t\">trial</th>"
           "<th class=\"t\">kind</th><th>bias (&deg;)</th><th>amp. (&deg;)</th><th>freq. (Hz)</th>"
           "<th class=\"t\">status</th><th>revolutions</th><th>radius</th><th>period</th><th>speed</th>", f);
@@ -207,14 +228,15 @@ void rp_section_summary(rp_page *pg)
         rp_td_num(f, r->freq_hz, rp_setting(v, sizeof v, r->freq_hz));
         fprintf(f, "<td>%d</td>", r->n);
         if (radius) {
-            rp_td_num(f, r->radius_m, tb_fmt_length(v, sizeof v, r->radius_m, r->radius_sd_m / sq));
-            rp_td_num(f, r->period_s, tb_fmt_value_se(v, sizeof v, r->period_s, r->period_sd_s / sq, "s"));
+            rp_td_num(f, r->radius_m, tb_fmt_length(v, sizeof v, r->radius_m, r->radius_se_m > 0 ? r->radius_se_m : r->radius_sd_m / sq));
+            rp_td_num(f, r->period_s, tb_fmt_value_se(v, sizeof v, r->period_s, r->period_se_s > 0 ? r->period_se_s : r->period_sd_s / sq, "s"));
         }
         rp_td_num(f, r->speed_mps, rp_speed(v, sizeof v, r->speed_mps));
         rp_td_num(f, r->beta0_rad, tb_fmt_value(v, sizeof v, r->beta0_rad, 3, "rad"));
         fputs("</tr>\n", f);
     }
     fputs(radius ? "</tbody></table>\n" : "</tbody></table></details>\n", f);
+    if (radius) fputs(SE_NOTE, f);
 }
 
 static bool steady(const rp_page *pg)
@@ -313,7 +335,7 @@ static void forward_table(FILE *f, const tb_compare *c)
 }
 
 // One row per pattern with a measured radius: measured values and each variant's relative error.
-static void pattern_errors(FILE *f, const tb_compare *c)
+static void pattern_errors(const rp_page *pg, FILE *f, const tb_compare *c)
 {
     int first = -1;
     for (int v = 0; v < TB_NVARIANT && first < 0; v++) if (c->v[v].present) first = v;
@@ -330,8 +352,10 @@ static void pattern_errors(FILE *f, const tb_compare *c)
         rp_td_num(f, q->bias_deg, rp_setting(t, sizeof t, q->bias_deg));
         rp_td_num(f, q->amp_deg, rp_setting(t, sizeof t, q->amp_deg));
         rp_td_num(f, q->freq_hz, rp_setting(t, sizeof t, q->freq_hz));
-        rp_td_num(f, q->radius_m, tb_fmt_length(t, sizeof t, q->radius_m, q->radius_sd_m / sqrt(q->n > 0 ? q->n : 1)));
-        rp_td_num(f, q->period_s, tb_fmt_value_se(t, sizeof t, q->period_s, q->period_sd_s / sqrt(q->n > 0 ? q->n : 1), "s"));
+        double rse, pse;
+        pattern_se(pg, q, &rse, &pse);
+        rp_td_num(f, q->radius_m, tb_fmt_length(t, sizeof t, q->radius_m, rse));
+        rp_td_num(f, q->period_s, tb_fmt_value_se(t, sizeof t, q->period_s, pse, "s"));
         for (int v = 0; v < TB_NVARIANT; v++) {
             if (!c->v[v].present || i >= c->v[v].n) continue;
             const tb_compare_row *m = &c->v[v].rows[i];
@@ -363,7 +387,8 @@ void rp_section_compare(rp_page *pg)
     snprintf(cdir, sizeof cdir, "%s/compare", pg->outdir);
     compare_figures(pg, cdir);
     forward_table(f, c);
-    pattern_errors(f, c);
+    pattern_errors(pg, f, c);
+    fputs(SE_NOTE, f);
 }
 
 static void fit_rows(FILE *f, const char *what, const char *const *names, const char *const *units, const tb_fit_result *r)
@@ -412,6 +437,35 @@ static void identify_law(FILE *f, const rp_page *pg, const tb_robot *rb)
     tb_clear_error();
 }
 
+// Sec 3.2 fits as many coefficients as there are measurements: no residual
+// is left to give an SE. It comes instead from the measurements' own SEs:
+// each coefficient refitted with the radius, then the period, one SE higher;
+// the two shifts (independent errors) added in quadrature. Returns whether
+// the SEs were made so.
+static bool reference_se(const rp_page *pg, const tb_target_steady *ref, tb_fit_result *r)
+{
+    if (r->dof > 0) return false;
+    const tb_summary_row *q = &pg->s.rows[pg->c.sw.ref_row];
+    double sq = sqrt(q->n > 0 ? q->n : 1);
+    double rse = q->radius_se_m > 0 ? q->radius_se_m : q->radius_sd_m / sq, pse = q->period_se_s > 0 ? q->period_se_s : q->period_sd_s / sq;
+    if (!(rse > 0) || !(pse > 0)) return false;
+    double var[TB_FIT_MAX_PARAM] = {0};
+    for (int m = 0; m < 2; m++) {
+        tb_target_steady t = *ref;
+        if (m == 0) t.radius_m += rse;
+        else t.period_s += pse;
+        tb_fit_result r2;
+        tb_robot rb;
+        if (tb_identify_reference(&pg->o->compare.robot, TB_LIFT_BETA, &t, &r2, &rb) != TB_OK || r2.nparam != r->nparam) {
+            tb_clear_error();
+            return false;
+        }
+        for (int k = 0; k < r->nparam; k++) var[k] += (r2.value[k] - r->value[k]) * (r2.value[k] - r->value[k]);
+    }
+    for (int k = 0; k < r->nparam; k++) r->se[k] = sqrt(var[k]);
+    return true;
+}
+
 void rp_section_identify(rp_page *pg)
 {
     FILE *f = pg->f;
@@ -431,7 +485,9 @@ void rp_section_identify(rp_page *pg)
     if (tb_identify_reference(&pg->o->compare.robot, TB_LIFT_BETA, &ref, &r, &rb) == TB_OK) {
         static const char *const N[3] = {"C<sub>D</sub>", "K<sub>D</sub>", "C<sub>L&beta;</sub>"};
         static const char *const U[3] = {"", "kg m\xc2\xb2", "1/rad"};
-        fit_rows(f, "Sec 3.2 at the reference pattern (lift 20)", N, U, &r);
+        bool exact = reference_se(pg, &ref, &r);
+        fit_rows(f, exact ? "Sec 3.2 at the reference pattern (lift 20), SE from the measured radius and period"
+                          : "Sec 3.2 at the reference pattern (lift 20)", N, U, &r);
         identify_law(f, pg, &rb);
     } else {
         fputs("<tr><td class=\"t\" colspan=\"3\">Sec 3.2 identification failed: ", f);
