@@ -402,18 +402,41 @@ static double sd_of(double s, double ss, int n)
     return v > 0 ? sqrt(v) : 0;
 }
 
+// One row of OUTDIR/traj-manifest.csv: the trial with its analysed
+// trajectory as the source (a Trial manifest CSV, paths relative to OUTDIR
+// as the traj column is). A phase the manifest did not give stays empty:
+// unknown, so that discovery fits it.
+static void write_traj_row(FILE *f, const tb_trial *t, const char *traj, double t_start_s)
+{
+    put_text(f, t->id); fputc(',', f);
+    fprintf(f, "%.9g,%.9g,%.9g,", t->bias_deg, t->amp_deg, t->freq_hz);
+    put_text(f, traj); fputc(',', f);
+    if (t->phase_given) fprintf(f, "%.9g", t->phase_deg);
+    fputc(',', f);
+    put_num(f, t_start_s); fputc(',', f);
+    put_text(f, t->group); fputc(',', f);
+    fputs(t->kind == TB_TRIAL_FORWARD ? "forward\n" : "turn\n", f);
+}
+
 static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_stats *stats)
 {
     char path[4400];
-    tb_outfile tf;
+    tb_outfile tf, mf;
     snprintf(path, sizeof path, "%s/trials.csv", outdir);
     tb_status st = tb_out_open(&tf, path);
     if (st) return st;
+    snprintf(path, sizeof path, "%s/" TB_BATCH_TRAJ_MANIFEST, outdir);
+    if ((st = tb_out_open(&mf, path))) { tb_out_abort(&tf); return st; }
     fprintf(tf.f, "# manifest: %s\n", m->path);
     write_header(tf.f);
+    // The trajectories that tracking and calibration gave, as a manifest
+    // that discover (and anything else reading a Trial manifest) takes.
+    fprintf(mf.f, "# manifest: %s\n", m->path);
+    if (m->robot_unknown) fprintf(mf.f, "# robot: unknown\n");
+    fprintf(mf.f, "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,group,kind\n");
     agg *g = calloc(m->n + 1, sizeof *g);
     size_t ng = 0;
-    if (!g) { tb_out_abort(&tf); return tb_fail(TB_ERR_NOMEM, "batch: out of memory"); }
+    if (!g) { tb_out_abort(&tf); tb_out_abort(&mf); return tb_fail(TB_ERR_NOMEM, "out of memory"); }
     for (size_t i = 0; i < m->n; i++) {
         const tb_trial *t = &m->trials[i];
         char why[600];
@@ -440,6 +463,12 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
                     g[k].bias = t->bias_deg; g[k].amp = t->amp_deg; g[k].freq = t->freq_hz; g[k].kind = (int)t->kind;
                     ng++;
                 }
+                const char *traj = tb_csv_str(&c, tb_csv_col(&c, "traj"));
+                if (ok && traj[0]) {
+                    double ts = t->t_start_s;
+                    tb_csv_num(&c, tb_csv_col(&c, "t_start"), true, &ts);
+                    write_traj_row(mf.f, t, traj, isfinite(ts) ? ts : t->t_start_s);
+                }
                 if (ok) {
                     agg *a = &g[k];
                     a->n++;
@@ -465,8 +494,10 @@ static tb_status aggregate(const tb_manifest *m, const char *outdir, tb_batch_st
         }
     }
     st = tb_out_commit(&tf);
+    if (st == TB_OK) st = tb_out_commit(&mf);
+    else tb_out_abort(&mf);
     tb_summary s = {0, NULL};
-    if (st == TB_OK && !(s.rows = calloc(ng + 1, sizeof *s.rows))) st = tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    if (st == TB_OK && !(s.rows = calloc(ng + 1, sizeof *s.rows))) st = tb_fail(TB_ERR_NOMEM, "out of memory");
     for (size_t k = 0; k < ng && st == TB_OK; k++) {
         const agg *a = &g[k];
         if (a->n == 0) continue; // no successful trial
@@ -614,7 +645,7 @@ static tb_status make_dirs(batch *b)
     // (GNU parallel, Slurm), whose PIDs mean nothing here; the aggregating
     // run after them cleans up.
     if (st == TB_OK && !b->o->only) {
-        static const char *const TOP[] = {"trials.csv", "summary.csv", "errors.txt", NULL};
+        static const char *const TOP[] = {"trials.csv", "summary.csv", "errors.txt", TB_BATCH_TRAJ_MANIFEST, NULL};
         remove_stale_temps(b->outdir, TOP, b->o);
         static const char *const SUBS[] = {"trials", "traj", "overlay"};
         for (size_t i = 0; i < sizeof SUBS / sizeof SUBS[0]; i++) {
@@ -625,13 +656,24 @@ static tb_status make_dirs(batch *b)
     return st;
 }
 
+// The reason a manifest row with trial id `id` was skipped, or NULL when no
+// skipped row names it (the reasons read "...: trial 'ID' skipped: why").
+static const char *skipped_row(const tb_manifest *m, const char *id)
+{
+    char key[160];
+    snprintf(key, sizeof key, "trial '%s' skipped", id);
+    for (int i = 0; i < m->nerr; i++)
+        if (strstr(m->errors[i], key)) return m->errors[i];
+    return NULL;
+}
+
 // Trial ids that map to the same result file name cannot both be run; with
 // --only, the one trial asked for.
 static tb_status select_trials(batch *b)
 {
     const tb_manifest *m = &b->m;
     b->clash = calloc(m->n + 1, sizeof *b->clash);
-    if (!b->clash) return tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    if (!b->clash) return tb_fail(TB_ERR_NOMEM, "out of memory");
     for (size_t i = 0; i < m->n; i++) {
         char why[600];
         if (!(b->clash[i] = clash_with(m, i, why, sizeof why) >= 0)) continue;
@@ -645,8 +687,14 @@ static tb_status select_trials(batch *b)
     for (k = 0; k < m->n; k++) if (strcmp(m->trials[k].id, b->o->only) == 0) break;
     char why[600];
     tb_status st = TB_OK;
-    if (k == m->n) st = tb_fail(TB_ERR_INPUT, "batch: no usable trial '%s' in %s", b->o->only, b->manifest);
-    else if (b->clash[k] && clash_with(m, k, why, sizeof why) >= 0) st = tb_fail(TB_ERR_INPUT, "batch: %s", why);
+    if (k == m->n) {
+        // A row that names the trial but was skipped (its source missing, a
+        // bad value) is another problem than an id the manifest lacks.
+        const char *row = skipped_row(m, b->o->only);
+        if (row) st = tb_fail(TB_ERR_INPUT, "trial '%s' is in %s but cannot be run: %s", b->o->only, b->manifest, row);
+        else st = tb_fail(TB_ERR_INPUT, "no trial '%s' in %s (tailbeat batch %s --list lists them)", b->o->only,
+                          b->manifest, b->manifest);
+    } else if (b->clash[k] && clash_with(m, k, why, sizeof why) >= 0) st = tb_fail(TB_ERR_INPUT, "%s", why);
     b->first = k;
     b->last = k + 1;
     return st;
@@ -659,7 +707,7 @@ static tb_status plan(batch *b)
     b->keys = calloc(m->n + 1, sizeof *b->keys);
     b->todo = calloc(m->n + 1, sizeof *b->todo);
     b->ntodo = 0;
-    if (!b->keys || !b->todo) return tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    if (!b->keys || !b->todo) return tb_fail(TB_ERR_NOMEM, "out of memory");
     for (size_t i = b->first; i < b->last; i++) {
         char res_path[4400];
         settings_key(&m->trials[i], b->o, b->keys[i], sizeof b->keys[i]);
@@ -716,7 +764,7 @@ static tb_status run_trials(batch *b)
     tb_status st = TB_OK;
     pid_t *pids = calloc((size_t)o->jobs, sizeof *pids);
     int *slot_trial = calloc((size_t)o->jobs, sizeof *slot_trial);
-    if (!pids || !slot_trial) st = tb_fail(TB_ERR_NOMEM, "batch: out of memory");
+    if (!pids || !slot_trial) st = tb_fail(TB_ERR_NOMEM, "out of memory");
     int next = 0, running = 0, done = 0;
     while (st == TB_OK && (next < ntodo || running > 0)) {
         while (next < ntodo && running < o->jobs) {
@@ -726,7 +774,7 @@ static tb_status run_trials(batch *b)
             fflush(stdout);
             fflush(stderr);
             pid_t pid = fork();
-            if (pid < 0) { st = tb_fail(TB_ERR_IO, "batch: fork failed: %s", strerror(errno)); break; }
+            if (pid < 0) { st = tb_fail(TB_ERR_IO, "fork failed: %s", strerror(errno)); break; }
             if (pid == 0) {
                 tb_status rs = run_trial(&m->trials[ti], b->outdir, o, b->keys[ti]);
                 if (rs) fprintf(stderr, "batch: %s: FAILED: %s\n", m->trials[ti].id, tb_last_error());
@@ -740,7 +788,7 @@ static tb_status run_trials(batch *b)
         if (running == 0) break;
         int wst;
         pid_t pid = waitpid(-1, &wst, 0);
-        if (pid < 0) { if (errno == EINTR) continue; st = tb_fail(TB_ERR_IO, "batch: wait failed: %s", strerror(errno)); break; }
+        if (pid < 0) { if (errno == EINTR) continue; st = tb_fail(TB_ERR_IO, "wait failed: %s", strerror(errno)); break; }
         int slot = 0;
         while (slot < o->jobs && pids[slot] != pid) slot++;
         if (slot == o->jobs) continue;
@@ -792,7 +840,7 @@ tb_status tb_batch_run(const char *manifest, const char *outdir, const tb_batch_
     if (!stats) stats = &dummy;
     memset(stats, 0, sizeof *stats);
     double t0 = now_s();
-    if (o->jobs < 1 || o->jobs > 256) return tb_fail(TB_ERR_INPUT, "batch: jobs must be in [1, 256], got %d", o->jobs);
+    if (o->jobs < 1 || o->jobs > 256) return tb_fail(TB_ERR_INPUT, "jobs must be in [1, 256], got %d", o->jobs);
     batch b = {.manifest = manifest, .outdir = outdir, .o = o, .stats = stats};
     tb_status st = tb_manifest_read(manifest, &b.m);
     if (st) return st;

@@ -7,7 +7,7 @@
 
 #include "tailbeat/tailbeat.h"
 
-// Exit statuses of every subcommand (shared/formats.md).
+// Exit statuses of every subcommand (docs/formats.md).
 enum { TB_EXIT_OK = 0, TB_EXIT_INPUT = 1, TB_EXIT_USAGE = 2 };
 
 // Subcommands: argv[0] is the subcommand name.
@@ -37,6 +37,10 @@ int tb_usage_error(const char *cmd, const char *fmt, ...)
 int tb_bad_option(const char *cmd, int c);
 // Prints "tailbeat CMD: <last error>" and returns the exit status for `st`.
 int tb_report_error(const char *cmd, tb_status st);
+// The Trial manifest that operand `arg` names: arg itself, or for a batch
+// output directory DIR/traj-manifest.csv (written into buf). NULL (with the
+// error set) for a directory without one.
+const char *tb_cli_manifest_path(const char *arg, char *buf, size_t cap);
 // Parses a finite number for option `opt`; false (with a message) when invalid.
 bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out);
 bool tb_arg_int(const char *cmd, const char *opt, const char *s, long lo, long hi, long *out);

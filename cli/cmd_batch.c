@@ -11,7 +11,9 @@ static const char HELP[] =
     "       tailbeat batch MANIFEST.csv --list\n"
     "For every trial: track the video (when the source is one) and analyse the orbit; then aggregate the\n"
     "repetitions of each pattern group into OUTDIR/summary.csv (mean and SD, Measured summary CSV) and list\n"
-    "every trial with its figures and flags in OUTDIR/trials.csv. Per-trial results are OUTDIR/trials/ID.csv,\n"
+    "every trial with its figures and flags in OUTDIR/trials.csv, and the trials analysed successfully, with\n"
+    "their trajectories as sources, in the Trial manifest OUTDIR/traj-manifest.csv (what tailbeat discover\n"
+    "OUTDIR reads; compare and report take OUTDIR too). Per-trial results are OUTDIR/trials/ID.csv,\n"
     "tracked trajectories OUTDIR/traj/ID.csv, overlay thumbnails OUTDIR/overlay/ID.png. A trajectory CSV with a\n"
     "calib has its px, py mapped to pool metres (into OUTDIR/traj/ID.csv); one that already has x, y is refused as\n"
     "ambiguous. Bad manifest rows are named and skipped, a failing trial is reported and the rest carry on (both:\n"
@@ -123,9 +125,14 @@ int tb_cmd_batch(int argc, char **argv)
     tb_batch_stats s;
     tb_status st = tb_batch_run(manifest, outdir, &o, &s);
     if (st) return tb_report_error(cmd, st);
-    if (!o.quiet && !o.only)
+    if (!o.quiet && !o.only) {
         fprintf(stderr, "batch: %d trial(s): %d run, %d up to date, %d failed; %d manifest row(s) skipped; %d group(s); %.2f s\n",
                 s.trials, s.ran, s.skipped, s.failed, s.bad_rows, s.groups, s.seconds);
+        // The last line names what the next commands take.
+        if (o.aggregate)
+            fprintf(stderr, "batch: wrote %s/summary.csv, %s/trials.csv and the trajectory manifest %s/" TB_BATCH_TRAJ_MANIFEST
+                            " (tailbeat compare|report|discover %s)\n", outdir, outdir, outdir, outdir);
+    }
     // With --only the status is that trial's alone (the other rows are another command's business).
     return s.failed || (s.bad_rows && !o.only) ? TB_EXIT_INPUT : 0;
 }

@@ -20,7 +20,9 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
 enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
-    "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
+    "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
+    "MANIFEST is a Trial manifest CSV of trajectory sources; BATCH_OUTDIR the output directory\n"
+    "of tailbeat batch, whose traj-manifest.csv lists the trajectories it tracked.\n"
     "Finds what the paper's model gets wrong on a campaign of trajectory trials, which\n"
     "candidate effect explains it (current, servo_lag, bias_offset, aoa_drag,\n"
     "linear_drag, tail_flex, timebase) and the gain on held-out trials.\n"
@@ -281,11 +283,14 @@ int tb_cmd_discover(int argc, char **argv)
         default: return tb_bad_option(cmd, c);
         }
     }
-    if (optind + 1 != argc) return tb_usage_error(cmd, "expected one MANIFEST argument");
+    if (optind + 1 != argc) return tb_usage_error(cmd, "expected one MANIFEST or BATCH_OUTDIR argument");
     // The progress line is for a person watching a terminal, never for a log.
     o.progress = !quiet && !o.verbose && isatty(STDERR_FILENO);
     tb_manifest man;
-    tb_status st = tb_manifest_read(argv[optind], &man);
+    char mpath[4200];
+    const char *manifest = tb_cli_manifest_path(argv[optind], mpath, sizeof mpath);
+    if (!manifest) return tb_report_error(cmd, TB_ERR_INPUT);
+    tb_status st = tb_manifest_read(manifest, &man);
     if (st) return tb_report_error(cmd, st);
     for (int i = 0; i < man.nerr; i++) fprintf(stderr, "tailbeat %s: %s\n", cmd, man.errors[i]);
     // A manifest marked `# robot: unknown` switches the unknown-robot fit on,

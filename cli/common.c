@@ -4,6 +4,7 @@
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "cli.h"
 #include "csv.h"
@@ -248,4 +249,20 @@ int tb_cli_shared_parse(tb_cli_shared *sh, const char *cmd, int argc, char **arg
         if (rc != TB_CLI_NEXT) return rc;
     }
     return TB_CLI_NEXT;
+}
+
+const char *tb_cli_manifest_path(const char *arg, char *buf, size_t cap)
+{
+    struct stat sb;
+    if (stat(arg, &sb) != 0 || !S_ISDIR(sb.st_mode)) return arg;
+    // A batch output directory: its manifest of the tracked trajectories.
+    size_t n = strlen(arg);
+    while (n > 1 && arg[n - 1] == '/') n--;
+    if (snprintf(buf, cap, "%.*s/%s", (int)n, arg, TB_BATCH_TRAJ_MANIFEST) >= (int)cap) return arg;
+    if (stat(buf, &sb) != 0) {
+        tb_fail(TB_ERR_INPUT, "%s is a directory without %s: give a Trial manifest CSV, or the output directory of "
+                "tailbeat batch (which writes %s)", arg, TB_BATCH_TRAJ_MANIFEST, TB_BATCH_TRAJ_MANIFEST);
+        return NULL;
+    }
+    return buf;
 }

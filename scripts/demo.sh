@@ -27,13 +27,8 @@ step "4/7 identify the coefficients as in Secs 3.2, 4.1 and 4.2"
 grep -E '"(cd|kd|cl_beta|cd0|cd1|kd0|kd1)"' "$OUT/identify.json" | head -12 || true
 
 step "5/7 discover what the model gets wrong (held-out check)"
-# A manifest of the tracked trajectories, from the batch's per-trial table.
-awk -F, '/^#/ { next }
-  !h { for (i = 1; i <= NF; i++) c[$i] = i; h = 1; print "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,group,kind"; next }
-  $c["status"] == "ok" { print $c["trial"] "," $c["bias_deg"] "," $c["amp_deg"] "," $c["freq_hz"] "," $c["traj"] "," \
-                         $c["phase_deg"] "," $c["t_start"] "," $c["group"] "," $c["kind"] }' \
-  "$OUT/batch/trials.csv" > "$OUT/batch/traj-manifest.csv"
-"$TB" discover "$OUT/batch/traj-manifest.csv" --json --threads 2 --max-duration 45 \
+# The batch directory: discover reads its manifest of the tracked trajectories.
+"$TB" discover "$OUT/batch" --json --threads 2 --max-duration 45 \
   --plot "$OUT/batch/discover" --table "$OUT/batch/discover/residuals.csv" -o "$OUT/batch/discover/discover.json"
 grep -E '"effect"|"reduction_pct"|"residual_signature"' "$OUT/batch/discover/discover.json" | head -4
 echo "(truth: $(grep -E '^(name|vx|vy)' "$CAMPAIGN/truth/truth.ini" | tr '\n' ' '))"

@@ -9,6 +9,11 @@
 ///   OUTDIR/trials.csv       every trial (rows of the manifest order)
 ///   OUTDIR/summary.csv      one row per pattern group: mean and SD
 ///   OUTDIR/errors.txt       the manifest rows skipped and the trials that failed
+///   OUTDIR/traj-manifest.csv  a Trial manifest CSV of the trials analysed successfully,
+///                           their analysed trajectories as sources (the input of
+///                           `tailbeat discover OUTDIR`); columns trial, bias_deg, amp_deg,
+///                           freq_hz, source, phase_deg (empty when the manifest gave none),
+///                           t_start, group, kind
 /// Every file is written to a temporary and renamed.
 ///
 /// Columns of trials/ID.csv and trials.csv: trial, group, kind, bias_deg,
@@ -36,12 +41,15 @@
 extern "C" {
 #endif
 
+/// Name of the trajectory manifest inside OUTDIR.
+#define TB_BATCH_TRAJ_MANIFEST "traj-manifest.csv"
+
 /// Options; start from tb_batch_opts_default().
 typedef struct tb_batch_opts {
     int jobs;                 ///< worker processes (default 1)
     const char *only;         ///< run only this trial id (no aggregation); NULL: all
     bool force;               ///< re-run trials that are up to date
-    bool aggregate;           ///< write trials.csv and summary.csv (default true)
+    bool aggregate;           ///< write trials.csv, summary.csv and traj-manifest.csv (default true)
     bool overlay;             ///< overlay thumbnails for video trials (default true)
     bool quiet;               ///< no per-trial progress on stderr
     double min_revolutions;   ///< a turning trial's radius and period enter the summary only when its

@@ -1,0 +1,95 @@
+// The tool in a user's hands: what one command writes, the next one takes;
+// messages say what the tools do; help texts end with examples that run.
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "harness.h"
+
+static int u_write(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    if (!f) return 0;
+    fputs(text, f);
+    return fclose(f) == 0;
+}
+
+// Number of non-overlapping occurrences of `needle` in `s`.
+static int u_count(const char *s, const char *needle)
+{
+    int n = 0;
+    for (const char *p = s; (p = strstr(p, needle)); p += strlen(needle)) n++;
+    return n;
+}
+
+// batch writes the manifest of the trajectories it analysed and names it in
+// its last line; discover takes the batch directory.
+static int test_user_batch_traj_manifest(void)
+{
+    static char out[16384];
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    char path[800];
+    char cwd[600];
+    CHECK(getcwd(cwd, sizeof cwd));
+    // Two trajectory trials, one without a phase (unknown), and one whose source is missing.
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    char text[3000];
+    snprintf(text, sizeof text,
+             "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,group,kind\n"
+             "p,30,15,0.9,%s/sample-data/campaign/truth/b30_r1.csv,45,0,g30,turn\n"
+             "q,30,15,0.9,%s/sample-data/campaign/truth/b30_r2.csv,,0,g30,turn\n"
+             "gone,20,15,0.9,nowhere.csv,0,0,,turn\n", cwd, cwd);
+    CHECK(u_write(path, text));
+    int rc = tb_test_capture(out, sizeof out, "%s batch %s -o %s/out --bootstrap 20 2>&1", b, path, d);
+    CHECK(rc == 1); // the skipped row
+    // The last line names the trajectory manifest.
+    size_t n = strlen(out);
+    while (n && out[n - 1] == '\n') out[--n] = '\0';
+    const char *last = strrchr(out, '\n');
+    last = last ? last + 1 : out;
+    CHECK(strstr(last, "traj-manifest.csv"));
+    snprintf(path, sizeof path, "%s/out/traj-manifest.csv", d);
+    char *m = tb_test_slurp(path);
+    CHECK(m);
+    int ok = strstr(m, "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,group,kind\n") &&
+             strstr(m, "\np,30,15,0.9,") && strstr(m, "b30_r1.csv,45,0,g30,turn\n") &&
+             strstr(m, "b30_r2.csv,,0,g30,turn\n") && !strstr(m, "gone");
+    free(m);
+    CHECK(ok);
+    // It is a Trial manifest whose every row can be used.
+    CHECK(tb_test_capture(out, sizeof out, "%s batch %s --list 2>&1", b, path) == 0);
+    CHECK(strcmp(out, "p\nq\n") == 0);
+    // discover takes the directory (its manifest's rows are named as that file's).
+    snprintf(path, sizeof path, "%s/bad", d);
+    CHECK(mkdir(path, 0700) == 0);
+    rc = tb_test_capture(out, sizeof out, "%s discover %s 2>&1", b, path);
+    CHECK(rc == 1 && strstr(out, "is a directory without traj-manifest.csv") && u_count(out, "tailbeat discover:") == 1);
+    snprintf(path, sizeof path, "%s/bad/traj-manifest.csv", d);
+    CHECK(u_write(path, "trial,bias_deg,amp_deg,freq_hz,source\nx,20,15,0.9,missing.csv\n"));
+    rc = tb_test_capture(out, sizeof out, "%s discover %s/bad/ 2>&1", b, d);
+    CHECK(rc == 1 && strstr(out, "bad/traj-manifest.csv:2") && strstr(out, "missing.csv"));
+    // The demo uses the directory, as a user would, and no script of its own.
+    char *demo = tb_test_slurp("scripts/demo.sh");
+    if (!demo) SKIP("scripts/demo.sh not found (run from the repository root)");
+    ok = strstr(demo, "discover \"$OUT/batch\"") && !strstr(demo, "awk");
+    free(demo);
+    CHECK(ok);
+    return 0;
+}
+
+// batch --only: a trial the manifest lacks and a trial whose row was
+// skipped (its source missing) are told apart; no doubled prefix.
+static int test_user_batch_only_messages(void)
+{
+    static char unknown[4096], skipped[4096];
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    char path[800];
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    CHECK(u_write(path, "trial,bias_deg,amp_deg,freq_hz,source\nb30_r1,30,15,0.9,absent.mp4\n"));
+    CHECK(tb_test_capture(unknown, sizeof unknown, "%s batch %s -o %s/o --only nosuch 2>&1", b, path, d) == 1);
+    CHECK(tb_test_capture(skipped, sizeof skipped, "%s batch %s -o %s/o --only b30_r1 2>&1", b, path, d) == 1);
+    CHECK(strstr(unknown, "no trial 'nosuch'") && !strstr(unknown, "absent.mp4"));
+    CHECK(strstr(skipped, "'b30_r1'") && strstr(skipped, "absent.mp4") && strstr(skipped, "not found"));
+    CHECK(!strstr(unknown, "batch: batch:") && !strstr(skipped, "batch: batch:"));
+    CHECK(u_count(skipped, "tailbeat batch:") == 1);
+    return 0;
+}
