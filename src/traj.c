@@ -1,9 +1,11 @@
 // Trajectory container and its CSV reader/writer (formats.md, "Trajectory CSV").
 #include "tailbeat/traj.h"
 
+#include <ctype.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 #include "csv.h"
 #include "outfile.h"
@@ -120,6 +122,35 @@ tb_status tb_traj_meta_num(const tb_traj *tr, const char *key, double fallback, 
 
 static tb_status read_traj(const char *path, bool pixels_ok, tb_traj *out);
 
+static bool is_coord(int k) { return k == TB_COL_X || k == TB_COL_Y || k == TB_COL_PX || k == TB_COL_PY; }
+
+// A coordinate field: empty is a missing value (NaN, *odd false); "nan",
+// "inf" or a number beyond double range (1e999) is no value either but
+// stands for one only where `ok` says the sample is missing (*odd true, the
+// caller decides); anything else not a decimal number is an error.
+static tb_status coord_field(const tb_csv *c, int col, double *out, bool *odd)
+{
+    const char *s = tb_csv_str(c, col);
+    *odd = false;
+    *out = NAN;
+    if (!s[0]) return TB_OK;
+    if (tb_parse_double(s, out)) {
+        *odd = isnan(*out);
+        return TB_OK;
+    }
+    const char *p = s + (*s == '+' || *s == '-');
+    char *end;
+    double v = strtod(s, &end);
+    while (*end && isspace((unsigned char)*end)) end++;
+    bool hex = p[0] == '0' && (p[1] == 'x' || p[1] == 'X');
+    if (!*end && isinf(v) && !hex) {
+        *odd = true;
+        *out = NAN;
+        return TB_OK;
+    }
+    return tb_csv_num(c, col, true, out);
+}
+
 tb_status tb_traj_read(const char *path, tb_traj *out) { return read_traj(path, false, out); }
 
 tb_status tb_traj_read_pixels(const char *path, tb_traj *out) { return read_traj(path, true, out); }
@@ -149,11 +180,24 @@ static tb_status read_traj(const char *path, bool pixels_ok, tb_traj *out)
     bool eof = false;
     while (st == TB_OK) {
         if ((st = tb_csv_next(&c, &eof)) || eof) break;
+        int odd_col = -1; // a coordinate given as nan, inf or out of range
         for (int k = 0; k < TB_NCOL && st == TB_OK; k++) {
             row[k] = NAN;
-            if (idx[k] >= 0) st = tb_csv_num(&c, idx[k], k != TB_COL_T, &row[k]);
+            if (idx[k] < 0) continue;
+            bool odd = false;
+            if (is_coord(k)) st = coord_field(&c, idx[k], &row[k], &odd);
+            else st = tb_csv_num(&c, idx[k], k != TB_COL_T, &row[k]);
+            if (odd && odd_col < 0) odd_col = k;
         }
         if (st) break;
+        // Such a coordinate is a missing sample where the file says so
+        // (ok = 0); elsewhere it would be a guess, so it is an error.
+        if (odd_col >= 0 && !(idx[TB_COL_OK] >= 0 && row[TB_COL_OK] == 0)) {
+            st = tb_fail(TB_ERR_INPUT, "%s:%d: %s is '%.40s', not a finite number; a missing sample has %s",
+                         path, c.line, COL_NAMES[odd_col], tb_csv_str(&c, idx[odd_col]),
+                         idx[TB_COL_OK] >= 0 ? "ok = 0" : "empty fields (or an ok column with 0)");
+            break;
+        }
         if (out->n > 0 && !(row[TB_COL_T] > out->col[TB_COL_T][out->n - 1])) {
             st = tb_fail(TB_ERR_INPUT, "%s:%d: time %.9g is not after the previous %.9g (times must increase)",
                          path, c.line, row[TB_COL_T], out->col[TB_COL_T][out->n - 1]);

@@ -155,7 +155,7 @@ static int test_traj_reader_errors(void)
         }
     }
     // Missing samples are kept as missing, never guessed.
-    put(d, "f.csv", "# bias_deg: 20\nt,x,y,ok\n0,1,2,1\n0.1,,,0\n0.2,nan,3,\n0.3,1,2,\n");
+    put(d, "f.csv", "# bias_deg: 20\nt,x,y,ok\n0,1,2,1\n0.1,,,0\n0.2,,3,\n0.3,1,2,\n");
     tb_traj tr;
     CHECK_OK(tb_traj_read(path, &tr));
     CHECK(tr.n == 4);
@@ -254,7 +254,7 @@ static int test_batch_results_keep_commas_and_quotes(void)
 
 // Numbers are decimal everywhere: strtod() alone also took hexadecimal
 // ("0x10" = 16, "0x1p-2" = 0.25) and the readers passed that on. Empty and
-// "nan" stay missing values in CSV files (shared/formats.md).
+// "nan" stay missing values in CSV files (docs/formats.md).
 static int test_numbers_are_decimal_only(void)
 {
     static const char *const good[] = {"1", "-2.5", "+3", ".5", "5.", "1e3", "2.5E-3", " 7 ", "nan", "NaN"};
@@ -286,7 +286,11 @@ static int test_numbers_are_decimal_only(void)
     tb_traj tr;
     st = tb_traj_read(path, &tr);
     CHECK(st == TB_ERR_INPUT && strstr(tb_last_error(), "t.csv:3: x") && strstr(tb_last_error(), "hexadecimal"));
+    // A nan coordinate is a missing sample only where ok says so, else an error naming the line.
     put(d, "t.csv", "t,x,y\n0,0,0\n0.1,,\n0.2,nan,NaN\n0.3,1,2\n");
+    st = tb_traj_read(path, &tr);
+    CHECK(st == TB_ERR_INPUT && strstr(tb_last_error(), "t.csv:4: x is 'nan'"));
+    put(d, "t.csv", "t,x,y,ok\n0,0,0,1\n0.1,,,0\n0.2,nan,NaN,0\n0.3,1,2,1\n");
     CHECK_OK(tb_traj_read(path, &tr));
     CHECK(tr.n == 4 && !tb_traj_valid(&tr, 1) && !tb_traj_valid(&tr, 2) && tb_traj_valid(&tr, 3));
     tb_traj_free(&tr);

@@ -93,3 +93,35 @@ static int test_user_batch_only_messages(void)
     CHECK(u_count(skipped, "tailbeat batch:") == 1);
     return 0;
 }
+
+// nan and a number beyond range (1e999) in a coordinate are treated alike:
+// a missing sample where ok says 0, else an error naming the line.
+static int test_user_traj_nonfinite_coordinates(void)
+{
+    const char *d = tb_test_tmpdir();
+    char path[800];
+    snprintf(path, sizeof path, "%s/t.csv", d);
+    static const char *const tok[] = {"nan", "NaN", "1e999", "-1e999", "inf"};
+    for (size_t i = 0; i < sizeof tok / sizeof tok[0]; i++) {
+        char text[400];
+        tb_traj tr;
+        // ok = 0: missing.
+        snprintf(text, sizeof text, "t,x,y,ok\n0,1,2,1\n0.1,%s,2,0\n0.2,1,%s,0\n0.3,1,2,1\n", tok[i], tok[i]);
+        CHECK(u_write(path, text));
+        CHECK_OK(tb_traj_read(path, &tr));
+        int ok = tr.n == 4 && tb_traj_valid(&tr, 0) && !tb_traj_valid(&tr, 1) && !tb_traj_valid(&tr, 2) && tb_traj_valid(&tr, 3);
+        tb_traj_free(&tr);
+        CHECK(ok);
+        // ok = 1, ok empty, or no ok column: an error naming the line.
+        for (int v = 0; v < 3; v++) {
+            if (v == 0) snprintf(text, sizeof text, "t,x,y,ok\n0,1,2,1\n0.1,%s,2,1\n", tok[i]);
+            else if (v == 1) snprintf(text, sizeof text, "t,x,y,ok\n0,1,2,1\n0.1,%s,2,\n", tok[i]);
+            else snprintf(text, sizeof text, "t,x,y\n0,1,2\n0.1,2,%s\n", tok[i]);
+            CHECK(u_write(path, text));
+            tb_status st = tb_traj_read(path, &tr);
+            if (st == TB_OK) { tb_traj_free(&tr); fprintf(stderr, "  '%s' (variant %d) accepted\n", tok[i], v); }
+            CHECK(st == TB_ERR_INPUT && strstr(tb_last_error(), "t.csv:3") && strstr(tb_last_error(), tok[i]));
+        }
+    }
+    return 0;
+}

@@ -651,7 +651,8 @@ static int test_orbit_bad_input_cli(void)
         {"nocol.csv", "t,x\n0,1\n1,2\n", "'y' missing"},
         {"back.csv", "t,x,y\n0,1,1\n2,1,2\n1,2,2\n", "back.csv:4"},
         {"dup.csv", "t,x,y\n0,1,1\n1,1,2\n1,2,2\n", "not after"},
-        {"nanrows.csv", "t,x,y\n0,nan,nan\n1,,\n2,nan,nan\n", "0 valid samples (3 missing)"},
+        {"nanrows.csv", "t,x,y,ok\n0,nan,nan,0\n1,,,0\n2,nan,nan,0\n", "0 valid samples (3 missing)"},
+        {"nanok.csv", "t,x,y,ok\n0,1,1,1\n1,nan,1,1\n", "nanok.csv:3: x is 'nan'"},
         {"nant.csv", "t,x,y\n0,1,1\nnan,nan,nan\n", "nant.csv:3"},
         {"same.csv", "t,x,y\n0,1,1\n1,1,1\n2,1,1\n3,1,1\n4,1,1\n5,1,1\n6,1,1\n7,1,1\n8,1,1\n9,1,1\n10,1,1\n"
                      "11,1,1\n12,1,1\n13,1,1\n14,1,1\n15,1,1\n16,1,1\n17,1,1\n18,1,1\n19,1,1\n20,1,1\n", "same position"},
