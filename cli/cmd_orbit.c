@@ -56,6 +56,7 @@ static void write_json(FILE *f, const char *path, const tb_orbit *r)
     tb_json_num(&j, "drift_se_vx", r->drift_se_vx_mps);
     tb_json_num(&j, "drift_se_vy", r->drift_se_vy_mps);
     tb_json_num(&j, "drift_p_value", r->drift_p_value);
+    tb_json_num(&j, "drift_floor", r->drift_floor_mps);
     tb_json_bool(&j, "drift_significant", r->drift_significant);
     tb_json_num(&j, "revolutions", r->revolutions);
     tb_json_num(&j, "t_from", r->t_from_s);

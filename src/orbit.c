@@ -60,7 +60,7 @@ static void clear_result(tb_orbit *r)
         &r->radius_lower_bound_m, &r->heading_drift_radps, &r->yaw_sign, &r->radius_rev_sd_m, &r->period_rev_sd_s,
         &r->t_center_s, &r->center_se_x_m, &r->center_se_y_m, &r->radius_fit_m, &r->radius_fit_se_m,
         &r->period_fit_s, &r->period_fit_se_s, &r->radius_raw_m, &r->noise_m, &r->beat_hz,
-        &r->heading_drift_se_radps,
+        &r->heading_drift_se_radps, &r->drift_floor_mps,
     };
     for (size_t i = 0; i < sizeof nanfields / sizeof nanfields[0]; i++) *nanfields[i] = NAN;
     for (int k = 0; k < 4; k++) r->yard_line_m[k] = NAN;
@@ -631,15 +631,56 @@ static tb_status radius(orbit_fit *s)
     return TB_OK;
 }
 
-// Wald test of zero drift with the bootstrap covariance; as that covariance
-// rests on about n / blk independent blocks, Hotelling's T^2 (F distribution)
-// rather than chi^2 keeps the test's size at 5 %.
+// Spacing of the written coordinates: 10^-k for the fewest decimals k (at
+// most 9) that every x, y of the window has; 0 when they are finer (as a
+// file written with 10 significant digits is).
+static double coord_quantum(const double *x, const double *y, size_t n)
+{
+    for (int k = 0; k <= 9; k++) {
+        double sc = pow(10, k);
+        bool all = true;
+        for (size_t i = 0; i < n && all; i++)
+            all = fabs(x[i] * sc - nearbyint(x[i] * sc)) < 1e-3 && fabs(y[i] * sc - nearbyint(y[i] * sc)) < 1e-3;
+        if (all) return 1 / sc;
+    }
+    return 0;
+}
+
+// Noise floor of the drift (m/s per component). The bootstrap sees the
+// scatter that varies from block to block; two things it cannot see set a
+// floor under any drift: the file's resolution (a centre moving less than
+// one quantum over the window is not recorded), and the smooth part of the
+// residual (the weave, a path not quite circular), which repeats in every
+// block and leaks into the fitted drift by about its own size over the
+// window. That smooth part is the residual variance beyond the white
+// noise (second differences), counted only where it exceeds 3 times the
+// white variance so that white noise alone, which the bootstrap covers,
+// adds nothing. Either acts as scatter s that one piece spanning the window
+// T carries: a slope SE of s sqrt(12) / T.
+static double drift_floor(const orbit_fit *s)
+{
+    double q = coord_quantum(s->x, s->y, s->n);
+    double rms = s->out->rms_residual_m;
+    double white = isfinite(s->noise) ? s->noise * s->noise * s->noise_gain : 0;
+    double smooth = isfinite(rms) ? rms * rms - 4 * white : 0;
+    double var = q * q / 12 + (smooth > 0 ? smooth : 0);
+    return s->dur > 0 ? sqrt(12 * var) / s->dur : 0;
+}
+
+// Wald test of zero drift with the bootstrap covariance and the noise floor
+// (drift_floor); as that covariance rests on about n / blk independent
+// blocks, Hotelling's T^2 (F distribution) rather than chi^2 keeps the
+// test's size at 5 %.
 static void drift_test(const orbit_fit *s, tb_orbit *out)
 {
     int q = s->q;
     const double *cov = s->cov;
     double vx = s->par[TB_GP_VX], vy = s->par[TB_GP_VY];
-    double cxx = cov[TB_GP_VX * q + TB_GP_VX], cyy = cov[TB_GP_VY * q + TB_GP_VY], cxy = cov[TB_GP_VX * q + TB_GP_VY];
+    double floor2 = drift_floor(s);
+    out->drift_floor_mps = floor2;
+    floor2 *= floor2;
+    double cxx = cov[TB_GP_VX * q + TB_GP_VX] + floor2, cyy = cov[TB_GP_VY * q + TB_GP_VY] + floor2;
+    double cxy = cov[TB_GP_VX * q + TB_GP_VY];
     out->drift_vx_mps = vx;
     out->drift_vy_mps = vy;
     out->drift_se_vx_mps = sqrt(cxx);

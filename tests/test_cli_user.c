@@ -125,3 +125,35 @@ static int test_user_traj_nonfinite_coordinates(void)
     }
     return 0;
 }
+
+// A noise-free simulated track has no significant drift: the smooth weave
+// left in the residual, and the file's resolution, set a floor under the
+// drift's SE. A real current in the same noise-free model stays significant.
+static int test_user_orbit_drift_noise_floor(void)
+{
+    static char out[16384];
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    CHECK(tb_test_sh("%s sim --bias-deg 30 --amp-deg 15 --freq-hz 0.9 --t-end 200 -o %s/still.csv 2>/dev/null", b, d) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "%s orbit %s/still.csv --json 2>/dev/null", b, d) == 0);
+    CHECK(strstr(out, "\"drift_significant\": false"));
+    double floor_v = tb_test_json_num(out, "drift_floor"), rms = tb_test_json_num(out, "rms_residual_m");
+    double T = tb_test_json_num(out, "t_to") - tb_test_json_num(out, "t_from");
+    // The floor is the residual scatter (the weave: no tracking noise here) over the window.
+    CHECK(floor_v >= rms / T && floor_v <= 4 * rms / T);
+    CHECK(tb_test_json_num(out, "drift_se_vx") >= floor_v);
+    // A current of 1 mm/s over the same window is far above that floor.
+    CHECK(tb_test_sh("%s sim --bias-deg 30 --amp-deg 15 --freq-hz 0.9 --t-end 200 --current 0.001,0 -o %s/cur.csv 2>/dev/null",
+                     b, d) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "%s orbit %s/cur.csv --json 2>/dev/null", b, d) == 0);
+    CHECK(strstr(out, "\"drift_significant\": true"));
+    CHECK_NEAR(tb_test_json_num(out, "drift_vx"), 0.001, 3 * tb_test_json_num(out, "drift_se_vx"));
+    // Coordinates written to the millimetre: the floor is at least the
+    // quantum's, 1 mm over the window (as sqrt(12) * (1 mm / sqrt(12)) / T).
+    CHECK(tb_test_sh("awk -F, '/^#/ || /^t/ { print; next } { printf \"%%s,%%.3f,%%.3f\\n\", $1, $2, $3 }' %s/still.csv"
+                     " | cut -d, -f1-3 > %s/mm.csv", d, d) == 0);
+    CHECK(tb_test_capture(out, sizeof out, "%s orbit %s/mm.csv --json 2>/dev/null", b, d) == 0);
+    T = tb_test_json_num(out, "t_to") - tb_test_json_num(out, "t_from");
+    CHECK(tb_test_json_num(out, "drift_floor") >= 0.999e-3 / T);
+    CHECK(strstr(out, "\"drift_significant\": false"));
+    return 0;
+}

@@ -47,8 +47,10 @@ typedef struct tb_orbit {
     double radius_m, radius_se_m; ///< geometric fit with its sigma^2/(2R) bias removed (or yardstick)
     double period_s, period_se_s; ///< 2 pi / |rate| of the angle about the moving centre (or yardstick)
     double center_x_m, center_y_m, center_se_m; ///< centre at t_center_s; center_se_m: RMS of the two SEs
-    double drift_vx_mps, drift_vy_mps, drift_se_vx_mps, drift_se_vy_mps; ///< centre velocity (NaN: not fitted)
-    double drift_p_value;     ///< Wald/Hotelling test of zero drift
+    double drift_vx_mps, drift_vy_mps, drift_se_vx_mps, drift_se_vy_mps; ///< centre velocity (NaN: not fitted); SEs include drift_floor_mps
+    double drift_p_value;     ///< Wald/Hotelling test of zero drift (with drift_floor_mps in the SEs)
+    double drift_floor_mps;   ///< noise floor in each drift SE: the coordinates' resolution and the smooth
+                              ///< residual (weave) over the window, m/s (NaN: drift not fitted)
     double revolutions;       ///< turns covered by the window
     double t_from_s, t_to_s;  ///< window used
     size_t n_used;            ///< valid samples used
@@ -60,7 +62,7 @@ typedef struct tb_orbit {
     int nrev;                 ///< complete revolutions with per-revolution figures
     double rev_radius_m[TB_ORBIT_MAX_REV], rev_period_s[TB_ORBIT_MAX_REV];
     double radius_rev_sd_m, period_rev_sd_s;
-    // Added by the orbit analysis (issue 3).
+    // Further figures of the orbit analysis.
     double t_center_s;        ///< time at which center_x/y_m hold: centre(t) = centre + drift (t - t_center)
     double center_se_x_m, center_se_y_m; ///< standard errors of the centre components
     double radius_fit_m, radius_fit_se_m; ///< circle/trochoid fit radius (= radius_m unless yardstick)
