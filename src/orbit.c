@@ -719,6 +719,55 @@ static tb_status store_results(orbit_fit *s)
     return TB_OK;
 }
 
+// A partial orbit cannot tell a fixed centre from a drifting one (a water
+// current, a slow transient): over less than a turn, a centre moving at v
+// bends the path's curvature by about 2 v / speed, and the fixed-centre
+// radius follows, however small its own SE. So the arc is fitted again with
+// a drifting centre and the radius SE becomes that fit's SE, with the
+// distance between the two radii added where the data show a drift: a
+// drift that the arc cannot exclude is then inside the SE, not a hidden bias. When the drifting fit does not
+// converge (a flat valley along the drift), its SE is taken at the fixed
+// centre with zero drift; when even that is degenerate, the arc gives no
+// radius.
+static tb_status partial_arc(orbit_fit *s)
+{
+    tb_orbit *out = s->out;
+    if (s->np != 3 || !s->o.fit_drift) return TB_OK;
+    orbit_fit save = *s;
+    tb_orbit out_save = *out;
+    double par[TB_GP_MAX] = {s->par[0], s->par[1], s->par[2], 0, 0};
+    memcpy(s->par, par, sizeof par);
+    s->np = 5;
+    s->q = 6;
+    bool moved = tb_geom_fit(s->fx, s->fy, s->ftau, s->nf, s->np, s->par, NULL) == TB_OK;
+    if (!moved) memcpy(s->par, par, sizeof par);
+    tb_status st = orbit_period(s);
+    if (st == TB_OK) st = radius(s);
+    if (st == TB_OK) st = orbit_influences(s);
+    if (st == TB_OK) st = orbit_covariance(s);
+    double R5 = s->R, se5 = st == TB_OK ? sqrt(s->cov[TB_GP_R * s->q + TB_GP_R]) / s->G : NAN;
+    // Back to the fixed-centre fit (its buffers too) for the stages after this one.
+    *s = save;
+    *out = out_save;
+    tb_clear_error();
+    st = orbit_period(s);
+    if (st == TB_OK) st = radius(s);
+    if (st) return st;
+    if (!(isfinite(se5) && se5 > 0))
+        return tb_fail(TB_ERR_INPUT, "orbit: %.2f revolutions: too short an arc for a radius (a drifting centre cannot be "
+                       "told from a fixed one; give a window with more of the orbit)", out->revolutions);
+    // The distance between the radii counts where it exceeds what noise
+    // alone gives the nested fits (Hausman: var(R5 - R3) = se5^2 - se3^2),
+    // i.e. where the data show a drift.
+    double se3 = out->radius_fit_se_m, d = moved && isfinite(R5) ? R5 - s->R : 0;
+    double dvar = se5 * se5 - se3 * se3;
+    if (!(d * d > 4 * (dvar > 0 ? dvar : 0))) d = 0;
+    out->radius_fit_se_m = sqrt(se5 * se5 + d * d);
+    out->radius_se_m = out->radius_fit_se_m;
+    orbit_warn(out, "radius SE allows for a drifting centre");
+    return TB_OK;
+}
+
 // Revolution boundaries: the times where the angle passes pi/4 + 2 pi k, each
 // from a local line through the samples within pi/4 of the level.
 static void revolution_times(orbit_fit *s)
@@ -818,6 +867,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         if (rc == TB_OK) rc = orbit_influences(&s);
         if (rc == TB_OK) rc = orbit_covariance(&s);
         if (rc == TB_OK) rc = store_results(&s);
+        if (rc == TB_OK) rc = partial_arc(&s);
         if (rc == TB_OK) rc = per_revolution(&s);
         if (rc == TB_OK) rc = protocol(&s);
     }

@@ -157,3 +157,43 @@ static int test_user_orbit_drift_noise_floor(void)
     CHECK(strstr(out, "\"drift_significant\": false"));
     return 0;
 }
+
+// A partial orbit's radius SE is honest: a simulated track with a water
+// current (which a partial arc cannot tell from a fixed centre), truncated
+// to 0.3-0.9 revolutions, with tracking noise: the model's steady radius
+// (the current only carries the circle along) lies within 3 SE of each
+// answer.
+static int test_user_orbit_partial_arc_se(void)
+{
+    static char out[16384];
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --json", b) == 0);
+    double R = tb_test_json_num(out, "radius_m");
+    CHECK(R > 0.2 && R < 0.4);
+    CHECK(tb_test_sh("%s sim --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --t-end 90 --dt 0.1 --current 0.0015,-0.001 "
+                     "-o %s/full.csv 2>/dev/null", b, d) == 0);
+    const double t_end[] = {45, 55, 65, 75};
+    int n = 0, within = 0;
+    for (int seed = 1; seed <= 3; seed++)
+        for (int k = 0; k < 4; k++) {
+            // Gaussian noise of 2 mm per coordinate (Box-Muller, awk's seeded generator).
+            CHECK(tb_test_sh("awk -F, -v te=%g -v seed=%d 'BEGIN { srand(seed) } /^#/ || /^t/ { print; next } "
+                             "$1 <= te { u = rand(); v = rand(); w = sqrt(-2 * log(1 - u)); "
+                             "printf \"%%s,%%.6f,%%.6f\\n\", $1, $2 + 0.002 * w * cos(6.283185307 * v), "
+                             "$3 + 0.002 * w * sin(6.283185307 * v) }' %s/full.csv | cut -d, -f1-3 > %s/part.csv",
+                             t_end[k], seed, d, d) == 0);
+            int rc = tb_test_capture(out, sizeof out, "%s orbit %s/part.csv --json 2>/dev/null", b, d);
+            CHECK(rc == 0);
+            double r = tb_test_json_num(out, "radius_m"), se = tb_test_json_num(out, "radius_se_m");
+            double rev = tb_test_json_num(out, "revolutions");
+            CHECK(rev > 0.2 && rev < 1);
+            CHECK(strstr(out, "partial orbit"));
+            n++;
+            within += fabs(r - R) <= 3 * se;
+            if (getenv("TB_VERBOSE") || !(fabs(r - R) <= 3 * se))
+                fprintf(stderr, "  to %g s, seed %d: %.2f rev, radius %.1f +- %.1f mm (truth %.1f)\n", t_end[k], seed, rev,
+                        1e3 * r, 1e3 * se, 1e3 * R);
+        }
+    CHECK(within >= n - 1);
+    return 0;
+}

@@ -163,7 +163,8 @@ static int test_orbit_mc_circle_fit(void)
 
 // The same calibration for the whole analysis on time series (bootstrap SEs
 // of radius and period), from 2 revolutions with drift fitted down to a
-// quarter turn: bias below 0.1 SE (plus Monte Carlo error), SE within 20 %.
+// quarter turn: bias below 0.1 SE (plus Monte Carlo error), SE within 20 %
+// (for a partial orbit the radius SE at least the scatter).
 static int test_orbit_mc_orbit_se(void)
 {
     const int M = tb_test_san() ? 40 : 400;
@@ -197,8 +198,12 @@ static int test_orbit_mc_orbit_se(void)
                 fprintf(stderr, "  %g turns, noise %g R: radius bias %.3g (SE %.3g) SE/scatter %.3f; "
                         "period bias %.3g (SE %.3g) SE/scatter %.3f\n", turns[a], noise_rel[k], mr - s.R, se_r,
                         se_r / sdr, mp - s.period, se_p, se_p / sdp);
-            CHECK(fabs(mr - s.R) < 0.1 * se_r + 2.5 * sdr / sqrt(M));
-            CHECK(fabs(se_r / sdr - 1) < tol);
+            // Under a turn the radius SE also holds the drift that the arc
+            // cannot exclude (none here): at least the scatter, not equal to it.
+            bool partial = turns[a] < 1;
+            CHECK(fabs(mr - s.R) < 0.1 * (partial ? sdr : se_r) + 2.5 * sdr / sqrt(M));
+            if (partial) CHECK(se_r / sdr > 1 - tol);
+            else CHECK(fabs(se_r / sdr - 1) < tol);
             CHECK(fabs(se_p / sdp - 1) < tol);
         }
     return 0;
