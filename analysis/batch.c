@@ -279,7 +279,9 @@ static tb_status run_trial(const tb_trial *t, const char *outdir, const tb_batch
             tb_traj_set_meta_num(&tr, "bias_deg", t->bias_deg);
             tb_traj_set_meta_num(&tr, "amp_deg", t->amp_deg);
             tb_traj_set_meta_num(&tr, "freq_hz", t->freq_hz);
-            tb_traj_set_meta_num(&tr, "phase_deg", t->phase_deg);
+            // An unknown phase stays empty (discover then fits it), never 0.
+            if (t->phase_given) tb_traj_set_meta_num(&tr, "phase_deg", t->phase_deg);
+            else tb_traj_set_meta(&tr, "phase_deg", "");
             tb_traj_set_meta_num(&tr, "t_start", t->t_start_s);
             tb_traj_set_meta(&tr, "source", t->source);
             st = tb_traj_save(traj_path, &tr);

@@ -72,11 +72,12 @@ static tb_status read_states(const char *path, double bias, double amp, const ch
         tb_traj_set_meta_num(tr, "bias_deg", bias);
         tb_traj_set_meta_num(tr, "amp_deg", amp);
         tb_traj_set_meta_num(tr, "freq_hz", 1.0);
-        tb_traj_set_meta_num(tr, "phase_deg", 0);
+        tb_traj_set_meta(tr, "phase_deg", ""); // not recorded: unknown, so discover fits it
         // The tail was already beating at the first sample (the robot moves):
         // the model starts there from the measured state.
         tb_traj_set_meta_num(tr, "t_start", tr->col[TB_COL_T][0]);
-        tb_traj_set_meta(tr, "note", "tail-beat phase unknown (0 assumed); robot body parameters not given by the source");
+        tb_traj_set_meta(tr, "note", "tail-beat phase not recorded (left empty: discover fits it per trial, identify fit takes 0); "
+                                       "robot body parameters not given by the source");
     }
     if (st) tb_traj_free(tr);
     return st;
@@ -275,7 +276,8 @@ void tb_import_explain(const tb_import_stats *s, char *out, size_t cap)
              "paper's per-bias table or the adaptation law (29)-(30) from steady turning; the robot's mass, added\n"
              "masses and inertia (not given by the source: coefficients are identified relative to the assumed\n"
              "Table 1 body, since scaling every mass and every coefficient together leaves the motion unchanged);\n"
-             "the tail-beat phase (not recorded; 0 assumed).\n"
+             "the tail-beat phase (not recorded: left empty in the files; discover fits it per trial, identify\n"
+             "fit takes 0).\n"
              "Can be identified: drag, lift and moment coefficients (C_D, C_Lbeta, K_D, or a bias-dependent law)\n"
              "from whole-trajectory fits of the transient from the measured initial state (tailbeat identify fit\n"
              "MANIFEST --params ...), with standard errors that show how well each is determined.\n",

@@ -197,3 +197,41 @@ static int test_user_orbit_partial_arc_se(void)
     CHECK(within >= n - 1);
     return 0;
 }
+
+// import tanlab: an unrecorded tail-beat phase is left empty (in the
+// manifest and in every trajectory file), and the messages say what the
+// tools then do (discover fits it), not that 0 is assumed.
+static int test_user_import_phase_unknown(void)
+{
+    static char out[16384];
+    const char *sh = tb_test_shared();
+    if (!sh) SKIP("../shared (the Tan lab trajectories) not found");
+    char src[1100];
+    snprintf(src, sizeof src, "%s/real/tanlab-koopman", sh);
+    struct stat sb;
+    if (stat(src, &sb) != 0) SKIP("../shared/real/tanlab-koopman not found");
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_capture(out, sizeof out, "%s import tanlab %s -o %s/m.csv --amp 15 --bias 0 2>&1", tb_test_bin(), src, d) == 0);
+    CHECK(!strstr(out, "0 assumed") && strstr(out, "discover fits it"));
+    char path[1200];
+    snprintf(path, sizeof path, "%s/m.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    int ok = m.n > 0 && m.nerr == 0;
+    for (size_t i = 0; i < m.n && ok; i++) {
+        ok = !m.trials[i].phase_given;
+        tb_traj tr;
+        if (ok && tb_traj_read(m.trials[i].source, &tr) == TB_OK) {
+            const char *ph = tb_traj_meta(&tr, "phase_deg"), *note = tb_traj_meta(&tr, "note");
+            double v = 0;
+            ok = ph && ph[0] == '\0' && tb_traj_meta_num(&tr, "phase_deg", NAN, &v) == TB_OK && isnan(v) && note &&
+                 !strstr(note, "0 assumed");
+            tb_traj_free(&tr);
+        } else ok = 0;
+    }
+    tb_manifest_free(&m);
+    CHECK(ok);
+    // The written files say so too: no "phase_deg: 0" anywhere.
+    CHECK(tb_test_sh("! grep -l 'phase_deg: *0' %s/traj/*.csv", d) == 0);
+    return 0;
+}
