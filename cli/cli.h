@@ -35,6 +35,10 @@ int tb_usage_error(const char *cmd, const char *fmt, ...)
 // For getopt_long's '?' (whose message getopt printed): points to --help and
 // returns TB_EXIT_USAGE.
 int tb_bad_option(const char *cmd, int c);
+// `msg` without a "CMD: " that would repeat the command's name after the
+// "tailbeat CMD: " prefix (at its start or after a "FILE: "); may return a
+// static buffer.
+const char *tb_cli_message(const char *cmd, const char *msg);
 // Prints "tailbeat CMD: <last error>" and returns the exit status for `st`.
 int tb_report_error(const char *cmd, tb_status st);
 // The Trial manifest that operand `arg` names: arg itself, or for a batch

@@ -515,7 +515,7 @@ int tb_cmd_identify(int argc, char **argv)
     bool is_fit = strcmp(a.sub, "fit") == 0;
     if (!is_fit && a.fo.nparam) return tb_usage_error(cmd, "--params is for 'identify fit'");
     if (!is_fit && a.jacobian_given) return tb_usage_error(cmd, "--jacobian is for 'identify fit'");
-    if (is_fit && a.fo.nparam == 0) return tb_usage_error(cmd, "identify fit needs --params");
+    if (is_fit && a.fo.nparam == 0) return tb_usage_error(cmd, "fit needs --params");
     if (strcmp(a.sub, "adapt") && strcmp(a.sub, "table") && strcmp(a.sub, "reference") && strcmp(a.sub, "paper") && !is_fit)
         return tb_usage_error(cmd, "unknown subcommand '%s'", a.sub);
     tb_outfile of;

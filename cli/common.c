@@ -29,9 +29,28 @@ int tb_bad_option(const char *cmd, int c)
     return TB_EXIT_USAGE;
 }
 
+const char *tb_cli_message(const char *cmd, const char *msg)
+{
+    // The library names its module ("orbit: 2 valid samples"), which is the
+    // command's own name when the command prints it after "tailbeat orbit: ".
+    static char buf[2048];
+    char word[64];
+    snprintf(word, sizeof word, "%s: ", cmd);
+    size_t n = strlen(word);
+    if (strncmp(msg, word, n) == 0) return msg + n;
+    char inner[72];
+    snprintf(inner, sizeof inner, ": %s", word);
+    const char *p = strstr(msg, inner);
+    if (!p || strlen(msg) >= sizeof buf) return msg;
+    size_t head = (size_t)(p - msg) + 2;
+    memcpy(buf, msg, head);
+    snprintf(buf + head, sizeof buf - head, "%s", p + 2 + n);
+    return buf;
+}
+
 int tb_report_error(const char *cmd, tb_status st)
 {
-    fprintf(stderr, "tailbeat %s: %s\n", cmd, tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
+    fprintf(stderr, "tailbeat %s: %s\n", cmd, tb_last_error()[0] ? tb_cli_message(cmd, tb_last_error()) : tb_status_str(st));
     return st == TB_ERR_USAGE ? TB_EXIT_USAGE : TB_EXIT_INPUT;
 }
 
@@ -101,7 +120,7 @@ bool tb_arg_term(const char *cmd, const char *opt, const char *s, tb_effects *fx
     tb_status st = tb_term_parse(s ? s : "", &t);
     if (st == TB_OK && !strchr(s, '=')) st = tb_fail(TB_ERR_INPUT, "term '%s': expected EQ:TERM=COEF", s);
     if (st == TB_OK) st = tb_effects_add_term(fx, &t);
-    if (st) fprintf(stderr, "tailbeat %s: %s: %s\n", cmd, opt, tb_last_error());
+    if (st) fprintf(stderr, "tailbeat %s: %s: %s\n", cmd, opt, tb_cli_message(cmd, tb_last_error()));
     return st == TB_OK;
 }
 

@@ -235,3 +235,57 @@ static int test_user_import_phase_unknown(void)
     CHECK(tb_test_sh("! grep -l 'phase_deg: *0' %s/traj/*.csv", d) == 0);
     return 0;
 }
+
+// True when a line "tailbeat CMD: ..." repeats "CMD: " after its prefix.
+static int u_doubled(const char *text)
+{
+    for (const char *l = text; l && *l; l = strchr(l, '\n') ? strchr(l, '\n') + 1 : NULL) {
+        char cmd[40];
+        if (sscanf(l, "tailbeat %39[a-z]:", cmd) != 1) continue;
+        char word[48];
+        snprintf(word, sizeof word, "%s:", cmd);
+        const char *rest = l + strlen("tailbeat ") + strlen(word), *end = strchr(rest, '\n');
+        const char *p = strstr(rest, word);
+        if (p && (!end || p < end) && (p == rest || p[-1] == ' ')) return 1;
+    }
+    return 0;
+}
+
+// Messages carry their command's name once: "tailbeat orbit: FILE: ...",
+// never "tailbeat orbit: FILE: orbit: ..." or "tailbeat batch: batch: ...".
+static int test_user_messages_not_doubled(void)
+{
+    static char out[16384];
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    char p[800];
+    snprintf(p, sizeof p, "%s/short.csv", d);
+    CHECK(u_write(p, "t,x,y\n0,1,2\n0.1,1,2\n"));
+    snprintf(p, sizeof p, "%s/empty.csv", d);
+    CHECK(u_write(p, "trial,bias_deg,amp_deg,freq_hz,source\n"));
+    snprintf(p, sizeof p, "%s/m.csv", d);
+    CHECK(u_write(p, "trial,bias_deg,amp_deg,freq_hz,source\nx,20,15,0.9,absent.mp4\n"));
+    // @ stands for the test's folder.
+    const char *cmds[] = {
+        "orbit @/short.csv", "orbit @/short.csv --json", "batch @/m.csv -o @/o --only x", "batch @/m.csv -o @/o --only y",
+        "batch @/empty.csv -o @/o", "batch @/m.csv --list", "discover @/empty.csv", "discover @",
+        "compare @/short.csv", "identify paper @/short.csv", "identify fit @/empty.csv --params cd",
+        "synth --effect current --seed 1 -o @/s --duration -1", "synth --effect current --seed 1 -o @/s --fps 0",
+        "sim --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --t-end 0 -o @/x.csv", "report @/nonexist -o @/r.html",
+        "track @/none.mp4 -o @/t.csv", "import tanlab @/nonexist -o @/i/m.csv",
+    };
+    for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++) {
+        char args[1600];
+        size_t n = 0;
+        for (const char *c = cmds[i]; *c && n + 700 < sizeof args; c++) {
+            if (*c == '@') n += (size_t)snprintf(args + n, sizeof args - n, "%s", d);
+            else args[n++] = *c;
+        }
+        args[n] = '\0';
+        int rc = tb_test_capture(out, sizeof out, "%s %s 2>&1", b, args);
+        if (rc == 0 || u_doubled(out)) fprintf(stderr, "  tailbeat %s: rc %d: %s\n", args, rc, out);
+        CHECK(rc != 0);
+        CHECK(!u_doubled(out));
+    }
+    CHECK(u_doubled("tailbeat orbit: f.csv: orbit: 2 valid samples\n") && u_doubled("tailbeat batch: batch: x\n"));
+    return 0;
+}
