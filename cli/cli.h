@@ -10,6 +10,9 @@
 // Exit statuses of every subcommand (docs/formats.md).
 enum { TB_EXIT_OK = 0, TB_EXIT_INPUT = 1, TB_EXIT_USAGE = 2 };
 
+// The last line of every --help (docs/formats.md, "Commands").
+#define TB_CLI_EXIT_HELP "exit status: 0 ok, 1 bad input (a file or value that cannot be used), 2 bad usage\n"
+
 // Subcommands: argv[0] is the subcommand name.
 int tb_cmd_steady(int argc, char **argv);
 int tb_cmd_sim(int argc, char **argv);
@@ -42,8 +45,9 @@ const char *tb_cli_message(const char *cmd, const char *msg);
 // Prints "tailbeat CMD: <last error>" and returns the exit status for `st`.
 int tb_report_error(const char *cmd, tb_status st);
 // The Trial manifest that operand `arg` names: arg itself, or for a batch
-// output directory DIR/traj-manifest.csv (written into buf). NULL (with the
-// error set) for a directory without one.
+// output directory DIR/traj-manifest.csv, for a campaign directory
+// DIR/manifest.csv (written into buf). NULL (with the error set) for a
+// directory with neither.
 const char *tb_cli_manifest_path(const char *arg, char *buf, size_t cap);
 // Parses a finite number for option `opt`; false (with a message) when invalid.
 bool tb_arg_double(const char *cmd, const char *opt, const char *s, double *out);

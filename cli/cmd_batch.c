@@ -38,7 +38,12 @@ static const char HELP[] =
     "tracking (video sources):\n"
     "  --dark-target       dark object on a light background\n"
     "  --mog2              OpenCV MOG2 background\n"
-    "  --threshold T       difference threshold (default automatic)\n";
+    "  --threshold T       difference threshold (default automatic)\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat batch sample-data/campaign/manifest.csv --list\n"
+    "  tailbeat batch sample-data/campaign/manifest.csv -j 2 -o /tmp/batch   (about 30 s)\n"
+    TB_CLI_EXIT_HELP;
+
 
 enum { O_HELP = 1, O_ONLY, O_LIST, O_FORCE, O_NOAGG, O_NOOVL, O_QUIET, O_WINDOW, O_NODRIFT, O_CYCLE, O_BOOT, O_YARD,
        O_DARK, O_MOG2, O_THRESH, O_MINREV };

@@ -29,7 +29,12 @@ static const char HELP[] =
     "  --rtol R               steady-state tolerance (default 1e-9)\n"
     "  --robot FILE           robot and coefficients of every variant (default: the paper's)\n"
     "  --no-body-motion, --current, --servo-tau, ... model effects shared by every variant\n"
-    "  --json                 the JSON result on stdout (else a text table)\n";
+    "  --json                 the JSON result on stdout (else a text table)\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat compare /tmp/batch   (after the batch example: tailbeat batch --help)\n"
+    "  tailbeat compare /tmp/batch --json -o /tmp/compare.json   (after the batch example: tailbeat batch --help)\n"
+    TB_CLI_EXIT_HELP;
+
 
 enum { O_FORWARD = 1, O_PLOTS, O_NOPLOTS, O_ABIAS, O_NOID, O_CURVE, O_ALIGN };
 

@@ -22,7 +22,8 @@ enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE }; // synth --term, discove
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
     "MANIFEST is a Trial manifest CSV of trajectory sources; BATCH_OUTDIR the output directory\n"
-    "of tailbeat batch, whose traj-manifest.csv lists the trajectories it tracked.\n"
+    "of tailbeat batch, whose traj-manifest.csv lists the trajectories it tracked (a directory\n"
+    "with a manifest.csv, as tailbeat synth writes, is read as that manifest).\n"
     "Finds what the paper's model gets wrong on a campaign of trajectory trials, which\n"
     "candidate effect explains it (current, servo_lag, bias_offset, aoa_drag,\n"
     "linear_drag, tail_flex, timebase) and the gain on held-out trials.\n"
@@ -32,7 +33,7 @@ static const char DISCOVER_HELP[] =
     "track by a rigid motion; C_D, K_D, C_Lbeta and each effect are fitted by GSL\n"
     "nonlinear least squares; candidates are scored by AICc, BIC, an F test with the\n"
     "effective (autocorrelation-corrected) sample size, and held-out RMS error.\n"
-    "  --json              the Discovery result JSON (shared/formats.md)\n"
+    "  --json              the Discovery result JSON (docs/formats.md)\n"
     "  -o FILE             write the result to FILE (default stdout)\n"
     "  --plot DIR          SVG plots of the residual analysis\n"
     "  --table FILE        per-trial residual table (CSV)\n"
@@ -73,7 +74,13 @@ static const char DISCOVER_HELP[] =
     "  --probe STEP        also fit STEP (a listed effect or EQ:TERM) alone on the base model,\n"
     "                      on the side: its p value and held-out gain, competing with nothing\n"
     "  --quiet             no progress line (it is shown only when stderr is a terminal)\n"
-    "  --verbose           a line per fit on stderr\n";
+    "  --verbose           a line per fit on stderr\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat synth --effect current --seed 1 --patterns 3 --duration 8 -o /tmp/synth3\n"
+    "  tailbeat discover /tmp/synth3 --max-steps 1 --no-stability --json   (after the synth line; about 10 s)\n"
+    "  tailbeat discover /tmp/batch --json -o /tmp/discover.json   (after the batch example; several minutes)\n"
+    TB_CLI_EXIT_HELP;
+
 
 static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
 {
@@ -325,18 +332,18 @@ static const char SYNTH_HELP[] =
     "  --design full|positive|single-freq  patterns (default full: both turn directions,\n"
     "                      forward swimming, 0.7-1.4 Hz, 15-25 deg)\n"
     "  --patterns N        first N patterns of the design (default 6)\n"
-    "  --reps N            repetitions of each pattern (default 1)\n"
+    "  --reps N            repetitions of each pattern (default 2: one of them is held out)\n"
     "  --duration S        seconds after t_start (default 15)\n"
     "  --noise-mm X        tracking noise SD per coordinate (default 2.5)\n"
     "  --missing F         fraction of missing frames, in bursts (default 0.03)\n"
     "  --fps F             sampling rate (default 30)\n"
-    "  --params A[,B]      effect parameters instead of random ones (formats.md units)\n"
+    "  --params A[,B]      effect parameters instead of random ones (docs/formats.md units)\n"
     "  --base-jitter F     relative spread of the true C_D, K_D, C_Lbeta (default 0.1)\n"
     "  --robot FILE        robot INI\n"
     "  --term EQ:TERM=COEF hide an open-library term: COEF * TERM added to equation EQ\n"
     "                      (surge, sway, yaw; N or N m), e.g. sway:v*abs(v)=-0.8; repeatable;\n"
     "                      --effect may then be left out (none)\n"
-    "Real-shaped campaigns (like shared/real/tanlab-koopman):\n"
+    "Real-shaped campaigns (like the Tan lab trials of tailbeat import):\n"
     "  --window T0:LEN     each trial runs from rest at t = 0 with a random phase for\n"
     "                      --duration s; only LEN s from T0 on are written (t_start = T0);\n"
     "                      T0 may be a range A-B, drawn per trial (e.g. --window 4-9:5)\n"
@@ -344,7 +351,12 @@ static const char SYNTH_HELP[] =
     "  --columns xy|body   positions only (default), or also heading, body velocities\n"
     "                      over ground and yaw rate, with noise, as the real files have\n"
     "  --glitches F        fraction of samples displaced 3-10 cm (reflections, identity\n"
-    "                      swaps), in runs of 1-3 samples (default 0)\n";
+    "                      swaps), in runs of 1-3 samples (default 0)\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat synth --effect current --seed 1 -o /tmp/synth\n"
+    "  tailbeat synth --effect servo_lag --params 0.3 --seed 2 --reps 3 -o /tmp/synth-lag\n"
+    TB_CLI_EXIT_HELP;
+
 
 // --window T0:LEN or A-B:LEN (seconds).
 static bool parse_window(const char *cmd, const char *arg, tb_synth_opts *o)

@@ -50,7 +50,13 @@ static const char HELP[] =
     "  --rtol R             integrator tolerance (default 1e-9)\n"
     "  --verbose            progress of each start on stderr\n"
     "  --json               one JSON object on stdout\n"
-    "  -o FILE              output (TABLE for 'table', else the result)\n";
+    "  -o FILE              output (TABLE for 'table', else the result)\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat identify paper /tmp/batch --json   (after the batch example: tailbeat batch --help)\n"
+    "  tailbeat identify table /tmp/batch -o /tmp/table.csv   (after the batch example: tailbeat batch --help)\n"
+    "  tailbeat identify adapt /tmp/table.csv --json   (after the table line)\n"
+    TB_CLI_EXIT_HELP;
+
 
 enum { O_PATTERN = 1, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPREAD, O_WEIGHT, O_POSSD, O_MAXIT,
        O_VERBOSE, O_LIST, O_TRAJ, O_JACOBIAN, O_THREADS };

@@ -13,7 +13,12 @@ static const char HELP[] =
     "identify (they are short: steady turning is not reached).\n"
     "  --amp LIST    amplitudes to import, deg (e.g. 15,20; default all)\n"
     "  --bias LIST   biases to import, deg (default all)\n"
-    "  --json        the import figures as JSON on stdout\n";
+    "  --json        the import figures as JSON on stdout\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat import tanlab ../shared/real/tanlab-koopman -o /tmp/real/manifest.csv   (with the Tan lab data in ../shared)\n"
+    "  tailbeat import tanlab ../shared/real/tanlab-koopman --amp 15 --bias 0,20 -o /tmp/real15/manifest.csv --json   (with the Tan lab data in ../shared)\n"
+    TB_CLI_EXIT_HELP;
+
 
 int tb_cmd_import(int argc, char **argv)
 {

@@ -31,7 +31,11 @@ static const char ORBIT_HELP[] =
     "  --plot FILE.svg      trajectory with the fitted orbit, and residuals against time\n"
     "  --json               one JSON object (radius_m, radius_se_m, period_s, period_se_s, center_x,\n"
     "                       center_y, drift_vx, drift_vy, revolutions, t_from, t_to, ...)\n"
-    "Exit status: 0 ok, 1 bad input, 2 bad usage.\n";
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat orbit sample-data/campaign/truth/b30_r1.csv --json\n"
+    "  tailbeat orbit sample-data/campaign/truth/b30_r1.csv --cycle-average\n"
+    TB_CLI_EXIT_HELP;
+
 
 static void write_json(FILE *f, const char *path, const tb_orbit *r)
 {

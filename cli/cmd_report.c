@@ -13,7 +13,11 @@ static const char HELP[] =
     "  --robot FILE     robot and coefficients of the model variants (default: the paper's)\n"
     "  --no-identify    skip the Sec 3.2 / 4.1 identification table\n"
     "  --title TEXT     page title\n"
-    "  --timestamp      say when the page was made (by default the same inputs give the same bytes)\n";
+    "  --timestamp      say when the page was made (by default the same inputs give the same bytes)\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat report /tmp/batch -o /tmp/report.html   (after the batch example: tailbeat batch --help)\n"
+    TB_CLI_EXIT_HELP;
+
 
 int tb_cmd_report(int argc, char **argv)
 {

@@ -53,13 +53,25 @@ static void common_init(common_args *ca)
     ca->rtol = NAN;
 }
 
+// The examples that end each --help (after the model options).
+static const char STEADY_EXAMPLES[] =
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9 --json\n"
+    "  tailbeat steady --bias-deg 0 --amp-deg 15 --freq-hz 0.9 --no-body-motion\n"
+    TB_CLI_EXIT_HELP;
+static const char SIM_EXAMPLES[] =
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat sim --bias-deg 30 --amp-deg 15 --freq-hz 0.9 --t-end 60 -o /tmp/b30.csv\n"
+    "  tailbeat orbit /tmp/b30.csv --json\n"
+    TB_CLI_EXIT_HELP;
+
 // Handles option `c`: returns 1 when consumed, 0 when not the common kind,
 // and -1 with *exit_code set when the command must stop.
 static int common_option(common_args *ca, const char *cmd, const char *help, int c, const char *arg, int *exit_code)
 {
     bool err = false;
     if (c == O_HELP || c == 'h') {
-        printf("%s\n%s", help, TB_CLI_MODEL_HELP);
+        printf("%s\n%s%s", help, TB_CLI_MODEL_HELP, strcmp(cmd, "sim") == 0 ? SIM_EXAMPLES : STEADY_EXAMPLES);
         *exit_code = 0;
         return -1;
     }
@@ -94,6 +106,7 @@ static const char STEADY_HELP[] =
     "pattern gives radius_m null and straight true.\n"
     "  --phase-deg P   tail-beat phase (25)\n"
     "  --rtol R        integrator relative tolerance (default 1e-8)\n";
+
 
 int tb_cmd_steady(int argc, char **argv)
 {
@@ -178,6 +191,7 @@ static const char SIM_HELP[] =
     "  --phase-deg P    tail-beat phase\n"
     "  --from X,Y,PSI,U,V,R   initial state (pool m, rad, body-frame m/s, rad/s)\n"
     "  --rtol R         relative tolerance (default 1e-8)\n";
+
 
 int tb_cmd_sim(int argc, char **argv)
 {

@@ -20,6 +20,12 @@ static const char HELP[] =
     "A pattern whose steady state cannot be solved is named on stderr, its fields are left empty and its\n"
     "point is not drawn; every other point is still written (exit status 1).\n"
     "  --points N   points per sweep (default 13)\n";
+static const char EXAMPLES[] =
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat sweep -o /tmp/figs\n"
+    "  tailbeat sweep -o /tmp/figs-adapted --drag adapted --points 7\n"
+    TB_CLI_EXIT_HELP;
+
 
 static const char *const XLABEL[TB_SWEEP_NSERIES] = {"tail-beat bias (deg)", "tail-beat amplitude (deg)",
                                                      "tail-beat frequency (Hz)", "tail-beat amplitude (deg)",
@@ -142,7 +148,7 @@ int tb_cmd_sweep(int argc, char **argv)
     int c;
     optind = 1;
     while ((c = getopt_long(argc, argv, "o:h", lo, NULL)) != -1) {
-        if (c == O_HELP || c == 'h') { printf("%s\n%s", HELP, TB_CLI_MODEL_HELP); return 0; }
+        if (c == O_HELP || c == 'h') { printf("%s\n%s%s", HELP, TB_CLI_MODEL_HELP, EXAMPLES); return 0; }
         if (c == 'o') { dir = optarg; continue; }
         if (c == O_POINTS) {
             long v;

@@ -60,7 +60,12 @@ static const char TRACK_HELP[] =
     "                      (default: from the calibration, else the pool found as the dominant circle)\n"
     "  --overlay FILE      .mp4: the video with detections drawn; .png: one summary image\n"
     "  --quiet             no progress bar or summary on stderr\n"
-    "Exit status: 0 ok, 1 bad input (a video that ends early keeps and writes what was read), 2 bad usage.\n";
+    "A video that ends early keeps and writes what was read (exit status 1).\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat track sample-data/campaign/b30_r1.mp4 --calib sample-data/campaign/calib.ini -o /tmp/b30_r1.csv\n"
+    "  tailbeat orbit /tmp/b30_r1.csv --json\n"
+    TB_CLI_EXIT_HELP;
+
 
 enum { T_CALIB = 1, T_DARK, T_MOG2, T_BGS, T_THR, T_SPEED, T_AREA, T_LOST, T_ROI, T_OVERLAY, T_QUIET, T_HELP };
 
@@ -175,7 +180,12 @@ static const char CALIB_HELP[] =
     "      --camera FILE     intrinsics from an earlier calib file instead of a checkerboard\n"
     "  --roi x0,y0,x1,y1,... ROI polygon (px) stored in the file for track\n"
     "  --json                print the report as JSON on stdout (-o required)\n"
-    "Reports the reprojection error in pixels and millimetres on stderr.\n";
+    "Reports the reprojection error in pixels and millimetres on stderr.\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat calib --checkerboard sample-data/campaign/checkerboard.mp4 -o /tmp/camera.ini\n"
+    "  tailbeat calib --points sample-data/campaign/survey.csv --camera /tmp/camera.ini --video sample-data/campaign/b30_r1.mp4 -o /tmp/calib.ini\n"
+    TB_CLI_EXIT_HELP;
+
 
 enum { C_RIM = 1, C_ELLIPSE, C_DIAM, C_POINTS, C_VIDEO, C_SIZE, C_CHECK, C_BOARD, C_SQUARE, C_RADIAL, C_CAMERA, C_ROI, C_JSON, C_HELP };
 
@@ -309,7 +319,12 @@ static const char RENDER_HELP[] =
     "  --halo-sigma-px S (5)  --halo-gain G (0.18)\n"
     "  --noise SD (2 grey levels)  --ghost-gain G (0.35)  --ghost-scale S (0.8: mirrored through the centre)\n"
     "  --occlusion-rate-hz R (0.15)  --occlusion-s MIN,MAX (0.1,0.3)  --seed N (1)\n"
-    "  --ideal               no tilt, distortion, noise, ghost, occlusion or vignetting\n";
+    "  --ideal               no tilt, distortion, noise, ghost, occlusion or vignetting\n"
+    "examples (from the repository root; a trailing note says what an example needs):\n"
+    "  tailbeat sim --bias-deg 30 --amp-deg 15 --freq-hz 0.9 --t-end 5 -o /tmp/b30-5s.csv\n"
+    "  tailbeat render /tmp/b30-5s.csv -o /tmp/b30-5s.mp4 --truth /tmp/b30-5s-truth.csv\n"
+    TB_CLI_EXIT_HELP;
+
 
 enum {
     R_TRUTH = 1, R_SURVEY, R_CHECK, R_BOARD, R_SQUARE, R_FRAMES, R_SIZE, R_FPS, R_POOL, R_HEIGHT, R_FOCAL, R_TILT, R_AXIS,

@@ -278,10 +278,11 @@ const char *tb_cli_manifest_path(const char *arg, char *buf, size_t cap)
     size_t n = strlen(arg);
     while (n > 1 && arg[n - 1] == '/') n--;
     if (snprintf(buf, cap, "%.*s/%s", (int)n, arg, TB_BATCH_TRAJ_MANIFEST) >= (int)cap) return arg;
-    if (stat(buf, &sb) != 0) {
-        tb_fail(TB_ERR_INPUT, "%s is a directory without %s: give a Trial manifest CSV, or the output directory of "
-                "tailbeat batch (which writes %s)", arg, TB_BATCH_TRAJ_MANIFEST, TB_BATCH_TRAJ_MANIFEST);
-        return NULL;
-    }
-    return buf;
+    if (stat(buf, &sb) == 0) return buf;
+    // A campaign directory (tailbeat synth -o DIR): its manifest.csv.
+    if (snprintf(buf, cap, "%.*s/manifest.csv", (int)n, arg) < (int)cap && stat(buf, &sb) == 0) return buf;
+    tb_fail(TB_ERR_INPUT, "%s is a directory without %s or manifest.csv: give a Trial manifest CSV, the output "
+            "directory of tailbeat batch (which writes %s) or of tailbeat synth", arg, TB_BATCH_TRAJ_MANIFEST,
+            TB_BATCH_TRAJ_MANIFEST);
+    return NULL;
 }

@@ -62,7 +62,7 @@ static int test_user_batch_traj_manifest(void)
     snprintf(path, sizeof path, "%s/bad", d);
     CHECK(mkdir(path, 0700) == 0);
     rc = tb_test_capture(out, sizeof out, "%s discover %s 2>&1", b, path);
-    CHECK(rc == 1 && strstr(out, "is a directory without traj-manifest.csv") && u_count(out, "tailbeat discover:") == 1);
+    CHECK(rc == 1 && strstr(out, "is a directory without traj-manifest.csv or manifest.csv") && u_count(out, "tailbeat discover:") == 1);
     snprintf(path, sizeof path, "%s/bad/traj-manifest.csv", d);
     CHECK(u_write(path, "trial,bias_deg,amp_deg,freq_hz,source\nx,20,15,0.9,missing.csv\n"));
     rc = tb_test_capture(out, sizeof out, "%s discover %s/bad/ 2>&1", b, d);
@@ -287,5 +287,104 @@ static int test_user_messages_not_doubled(void)
         CHECK(!u_doubled(out));
     }
     CHECK(u_doubled("tailbeat orbit: f.csv: orbit: 2 valid samples\n") && u_doubled("tailbeat batch: batch: x\n"));
+    return 0;
+}
+
+static const char *const U_COMMANDS[] = {"steady", "sim", "sweep", "orbit", "batch", "compare", "identify", "report",
+                                         "import", "track", "calib", "render", "discover", "synth"};
+
+// Runs the example lines of `cmd`'s --help ("  tailbeat ARGS[   (note)]"):
+// with notes == 0 those without a note, else those with one (except
+// several-minute ones). /tmp/ becomes the test's folder and ../shared the
+// shared folder. Returns the number of failures, -1 when the help has no
+// examples or no exit-status line.
+static int u_run_examples(const char *cmd, int notes, int *nrun)
+{
+    static char help[65536], out[65536];
+    if (tb_test_capture(help, sizeof help, "%s %s --help", tb_test_bin(), cmd) != 0) return -1;
+    const char *ex = strstr(help, "\nexamples");
+    if (!ex || !strstr(ex, "\nexit status: 0 ok, 1 bad input") || !strstr(ex, "2 bad usage")) return -1;
+    int fails = 0, lines = 0;
+    const char *tmp = tb_test_tmpdir(), *sh = tb_test_shared();
+    for (const char *l = strchr(ex + 1, '\n'); l && strncmp(l + 1, "  tailbeat ", 11) == 0; l = strchr(l + 1, '\n')) {
+        lines++;
+        const char *s = l + 1 + 11, *e = strchr(s, '\n');
+        size_t len = e ? (size_t)(e - s) : strlen(s);
+        char line[1200], args[4000];
+        snprintf(line, sizeof line, "%.*s", (int)len, s);
+        char *note = strstr(line, "   (");
+        if ((note != NULL) != (notes != 0)) continue;
+        if (note && strstr(note, "minutes")) continue;
+        if (strstr(line, "../shared") && !sh) continue;
+        if (note) *note = '\0';
+        size_t n = 0;
+        for (const char *c = line; *c && n + 1100 < sizeof args; c++) {
+            if (strncmp(c, "/tmp/", 5) == 0) { n += (size_t)snprintf(args + n, sizeof args - n, "%s/", tmp); c += 4; }
+            else if (strncmp(c, "../shared", 9) == 0) { n += (size_t)snprintf(args + n, sizeof args - n, "%s", sh); c += 8; }
+            else args[n++] = *c;
+        }
+        args[n] = '\0';
+        int rc = tb_test_capture(out, sizeof out, "%s %s 2>&1", tb_test_bin(), args);
+        (*nrun)++;
+        if (rc != 0) { fprintf(stderr, "  tailbeat %s: exit %d\n%.2000s\n", args, rc, out); fails++; }
+    }
+    return lines ? fails : -1;
+}
+
+// Every subcommand's --help ends with runnable examples and its exit
+// codes; the examples that need nothing else run (from the repository root).
+static int test_user_help_examples(void)
+{
+    struct stat sb;
+    if (stat("sample-data/campaign/manifest.csv", &sb) != 0) SKIP("not run from the repository root");
+    int nrun = 0;
+    for (size_t i = 0; i < sizeof U_COMMANDS / sizeof U_COMMANDS[0]; i++) {
+        int f = u_run_examples(U_COMMANDS[i], 0, &nrun);
+        if (f) fprintf(stderr, "  %s --help: %s\n", U_COMMANDS[i], f < 0 ? "no examples or exit-status line" : "an example failed");
+        CHECK(f == 0);
+    }
+    CHECK(nrun >= 14);
+    return 0;
+}
+
+// The examples with a note (what they need: the batch example first), in
+// that order: batch, then every other command's.
+static int test_slow_user_help_examples_chained(void)
+{
+    struct stat sb;
+    if (stat("sample-data/campaign/manifest.csv", &sb) != 0) SKIP("not run from the repository root");
+    int nrun = 0;
+    CHECK(u_run_examples("batch", 1, &nrun) == 0);
+    CHECK(nrun == 1);
+    for (size_t i = 0; i < sizeof U_COMMANDS / sizeof U_COMMANDS[0]; i++)
+        if (strcmp(U_COMMANDS[i], "batch")) {
+            int fast = 0; // a noted line may need the plain lines before it (discover's synth)
+            if (strcmp(U_COMMANDS[i], "discover") == 0) CHECK(u_run_examples(U_COMMANDS[i], 0, &fast) == 0);
+            CHECK(u_run_examples(U_COMMANDS[i], 1, &nrun) == 0);
+        }
+    CHECK(nrun >= 8);
+    return 0;
+}
+
+// synth --help's default number of repetitions is what a default run writes.
+static int test_user_synth_reps_default(void)
+{
+    static char help[16384];
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    CHECK(tb_test_capture(help, sizeof help, "%s synth --help", b) == 0);
+    const char *p = strstr(help, "--reps N");
+    CHECK(p);
+    p = strstr(p, "(default ");
+    CHECK(p);
+    int k = atoi(p + 9);
+    CHECK(k >= 1);
+    CHECK(tb_test_sh("%s synth --effect none --seed 1 --patterns 1 --duration 2 -o %s/s 2>/dev/null", b, d) == 0);
+    char path[800];
+    snprintf(path, sizeof path, "%s/s/manifest.csv", d);
+    tb_manifest m;
+    CHECK_OK(tb_manifest_read(path, &m));
+    int n = (int)m.n;
+    tb_manifest_free(&m);
+    CHECK(n == k);
     return 0;
 }
