@@ -1,4 +1,4 @@
-// Trial manifest and measured summary readers (formats.md).
+// Trial manifest and measured summary readers (docs/formats.md).
 #include "tailbeat/campaign.h"
 
 #include <errno.h>

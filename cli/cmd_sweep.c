@@ -37,7 +37,7 @@ static double xval(const tb_sweep_point *p, int s)
 }
 
 // A figure of a solve: empty when the solve failed (a missing value,
-// shared/formats.md), else the number (nan for a straight orbit's radius).
+// docs/formats.md), else the number (nan for a straight orbit's radius).
 static void field(FILE *f, tb_status st, double v)
 {
     if (st == TB_OK) fprintf(f, ",%.8g", v);

@@ -7,7 +7,7 @@
 // Tail:   (8)-(18) Lighthill's large-amplitude elongated-body theory for a
 //         rigid tail of length L hinged at A, a distance c behind C.
 // Body hydrodynamics: (19)-(24); tail beat (25); variants (27), (29)-(31).
-// Open-library terms (shared/formats.md): coef * monomial in (u, v, r, alpha,
+// Open-library terms (docs/formats.md): coef * monomial in (u, v, r, alpha,
 // alphadot), added to the right-hand side of (5), (6) or (7).
 //
 // Frames: body x forward, y to the left; the tail lies along

@@ -1,4 +1,4 @@
-// Trajectory container and its CSV reader/writer (formats.md, "Trajectory CSV").
+// Trajectory container and its CSV reader/writer (docs/formats.md, "Trajectory CSV").
 #include "tailbeat/traj.h"
 
 #include <ctype.h>

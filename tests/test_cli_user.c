@@ -388,3 +388,60 @@ static int test_user_synth_reps_default(void)
     CHECK(n == k);
     return 0;
 }
+
+// docs/formats.md (the formats as the repository gives them) keeps every
+// section heading and every field name of ../shared/formats.md; no help
+// text points to a shared/formats.md, which a user of the repository does
+// not have.
+static int test_user_docs_formats_in_step(void)
+{
+    static char help[65536];
+    for (size_t i = 0; i < sizeof U_COMMANDS / sizeof U_COMMANDS[0]; i++) {
+        CHECK(tb_test_capture(help, sizeof help, "%s %s --help", tb_test_bin(), U_COMMANDS[i]) == 0);
+        if (strstr(help, "shared/formats")) fprintf(stderr, "  tailbeat %s --help names shared/formats.md\n", U_COMMANDS[i]);
+        CHECK(!strstr(help, "shared/formats"));
+    }
+    char *docs = tb_test_slurp("docs/formats.md");
+    if (!docs) SKIP("docs/formats.md not found (run from the repository root)");
+    const char *sh = tb_test_shared();
+    if (!sh) { free(docs); SKIP("../shared is absent: nothing to keep docs/formats.md in step with"); }
+    char path[1100];
+    snprintf(path, sizeof path, "%s/formats.md", sh);
+    char *ref = tb_test_slurp(path);
+    if (!ref) { free(docs); SKIP("../shared/formats.md is absent: nothing to keep docs/formats.md in step with"); }
+    int missing = 0, headings = 0, fields = 0;
+    for (char *l = ref; l && *l;) {
+        char *e = strchr(l, '\n');
+        size_t len = e ? (size_t)(e - l) : strlen(l);
+        char line[2000];
+        snprintf(line, sizeof line, "%.*s", (int)(len < sizeof line ? len : sizeof line - 1), l);
+        if (line[0] == '#' && (line[1] == '#' || line[1] == ' ')) {
+            // A heading: the same line in docs/formats.md.
+            char want[2100];
+            snprintf(want, sizeof want, "\n%s\n", line);
+            headings++;
+            if (!strstr(docs, want) && strncmp(docs, want + 1, strlen(want + 1)) != 0) {
+                fprintf(stderr, "  heading missing from docs/formats.md: %s\n", line);
+                missing++;
+            }
+        }
+        l = e ? e + 1 : NULL;
+    }
+    // Field names: every `backticked` name.
+    for (const char *p = strchr(ref, '`'); p; p = strchr(p, '`')) {
+        const char *q = strchr(p + 1, '`');
+        if (!q) break;
+        char name[300];
+        snprintf(name, sizeof name, "`%.*s`", (int)((size_t)(q - p - 1) < sizeof name - 3 ? (size_t)(q - p - 1) : sizeof name - 3), p + 1);
+        if (q - p > 1 && !strchr(name, '\n')) {
+            fields++;
+            if (!strstr(docs, name)) { fprintf(stderr, "  field missing from docs/formats.md: %s\n", name); missing++; }
+        }
+        p = q + 1;
+    }
+    free(ref);
+    free(docs);
+    CHECK(headings >= 5 && fields >= 50);
+    CHECK(missing == 0);
+    return 0;
+}

@@ -133,7 +133,7 @@ static int dz_check_effect(const char *effect, const char *synth_extra, const ch
 
 // --- tests ----------------------------------------------------------------------
 
-// Effect names and parameter mapping follow shared/formats.md.
+// Effect names and parameter mapping follow docs/formats.md.
 static int test_discover_effect_table(void)
 {
     const char *names[] = {"none", "current", "servo_lag", "bias_offset", "aoa_drag", "linear_drag", "tail_flex", "timebase"};

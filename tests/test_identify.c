@@ -36,7 +36,7 @@ static int test_identify_adapt_table2(void)
     return 0;
 }
 
-// The CLI on a TABLE file, as formats.md specifies.
+// The CLI on a TABLE file, as docs/formats.md specifies.
 static int test_identify_adapt_cli(void)
 {
     const char *d = tb_test_tmpdir();

@@ -1,6 +1,6 @@
 /// \file campaign.h
 /// A campaign of trials: the Trial manifest CSV and the Measured summary CSV
-/// of shared/formats.md.
+/// of docs/formats.md.
 #ifndef TAILBEAT_CAMPAIGN_H
 #define TAILBEAT_CAMPAIGN_H
 

@@ -136,7 +136,7 @@ tb_status tb_compare_run(const tb_summary *s, const tb_forward_input *fw, size_t
                          tb_compare *out);
 void tb_compare_free(tb_compare *c);
 
-/// Writes the comparison as JSON (formats.md `tailbeat compare` contract, extended).
+/// Writes the comparison as JSON (docs/formats.md `tailbeat compare` contract, extended).
 void tb_compare_write_json(const tb_compare *c, FILE *f);
 
 /// Writes into `dir`: compare.json, compare.csv (one row per variant and

@@ -35,7 +35,7 @@
 extern "C" {
 #endif
 
-/// Candidate effects, named as in shared/formats.md.
+/// Candidate effects, named as in docs/formats.md.
 typedef enum tb_effect_id {
     TB_EFFECT_NONE, TB_EFFECT_CURRENT, TB_EFFECT_SERVO_LAG, TB_EFFECT_BIAS_OFFSET, TB_EFFECT_AOA_DRAG,
     TB_EFFECT_LINEAR_DRAG, TB_EFFECT_TAIL_FLEX, TB_EFFECT_TIMEBASE,
@@ -55,9 +55,9 @@ const char *tb_effect_name(tb_effect_id e);
 tb_status tb_effect_parse(const char *name, tb_effect_id *out);
 /// Number of parameters (0 for none).
 int tb_effect_nparams(tb_effect_id e);
-/// Parameter name as in formats.md ("vx", "tau", "delta", "cd1", ...).
+/// Parameter name as in docs/formats.md ("vx", "tau", "delta", "cd1", ...).
 const char *tb_effect_param_name(tb_effect_id e, int i);
-/// Sets the effect's fields of `fx` from its parameters in formats.md units
+/// Sets the effect's fields of `fx` from its parameters in docs/formats.md units
 /// (delta and lag in rad, scale true/recorded time).
 void tb_effect_set(tb_effect_id e, const double *params, tb_effects *fx);
 /// Reads the effect's parameters back from `fx`.
@@ -223,12 +223,12 @@ typedef enum tb_step_kind {
     TB_STEP_TERM               ///< a term of the open library
 } tb_step_kind;
 
-/// One step of the extended model (shared/formats.md "Extension of the model").
+/// One step of the extended model (docs/formats.md "Extension of the model").
 typedef struct tb_ext_step {
     tb_step_kind kind;
     tb_effect_id effect;       ///< TB_STEP_EFFECT: the effect
     char equation[8];          ///< TB_STEP_TERM: "surge", "sway" or "yaw"
-    char term[64];             ///< TB_STEP_TERM: the term as formats.md writes it ("v*abs(v)")
+    char term[64];             ///< TB_STEP_TERM: the term as docs/formats.md writes it ("v*abs(v)")
     char meaning[256];         ///< TB_STEP_TERM: what the term is physically
     int np;
     double params[TB_EFFECT_MAX_PARAMS], params_se[TB_EFFECT_MAX_PARAMS]; ///< in the final extended model
@@ -314,7 +314,7 @@ typedef struct tb_discovery {
 tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out);
 void tb_discovery_free(tb_discovery *d);
 
-/// Writes the Discovery result JSON of shared/formats.md (and more fields).
+/// Writes the Discovery result JSON of docs/formats.md (and more fields).
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d);
 /// Writes the per-trial residual table (CSV) to `path` (atomically).
 tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, const tb_discovery *d);

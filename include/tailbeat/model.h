@@ -53,7 +53,7 @@ typedef enum tb_lift_law {
 /// The body equation a library term is added to: (5) surge, (6) sway, (7) yaw.
 typedef enum tb_equation { TB_EQ_SURGE, TB_EQ_SWAY, TB_EQ_YAW } tb_equation;
 
-/// A term of the open library (shared/formats.md "Extension of the model"):
+/// A term of the open library (docs/formats.md "Extension of the model"):
 /// coef * prod_i x_i^(pow_i - abs_i) |x_i|^abs_i over x = (u, v, r, alpha,
 /// alphadot, amp), added to the right-hand side of its body equation before the
 /// added-mass solve. u, v are water-relative body velocities (m/s), r the yaw
@@ -70,7 +70,7 @@ typedef struct tb_term {
 /// Value of the term's product (without coef) at x = (u, v, r, alpha, alphadot, amp).
 double tb_term_eval(const tb_term *t, const double x[TB_TERM_NVAR]);
 
-/// Physical effects beyond the paper's model (shared/formats.md, discovery).
+/// Physical effects beyond the paper's model (docs/formats.md, discovery).
 /// The defaults (tb_effects_none()) switch every one off.
 typedef struct tb_effects {
     double current_vx_mps, current_vy_mps; ///< uniform water current, pool frame

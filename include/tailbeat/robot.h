@@ -1,7 +1,7 @@
 /// \file robot.h
 /// Robot and hydrodynamic parameters: the paper's Table 1 robot with the
 /// coefficients of Sections 3.2, 4.1 and 4.2, and their INI file format
-/// (shared/formats.md, "Robot parameters").
+/// (docs/formats.md, "Robot parameters").
 #ifndef TAILBEAT_ROBOT_H
 #define TAILBEAT_ROBOT_H
 

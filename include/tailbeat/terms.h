@@ -1,11 +1,11 @@
 /// \file terms.h
-/// The open library of terms (shared/formats.md "Extension of the model"):
+/// The open library of terms (docs/formats.md "Extension of the model"):
 /// products of u, v, r, alpha, alphadot, amp, abs(u), abs(v), abs(r) added,
 /// with a coefficient, to the right-hand side of a body equation (5)-(7). The
 /// text form is `EQ:TERM[=COEF]`, e.g. `sway:v*abs(v)=-0.8`, with the factors
 /// in the order u, v, r, alpha, alphadot, amp, abs(u), abs(v), abs(r) joined
 /// by `*`, and `1` for a constant. amp (the trial's commanded tail-beat
-/// amplitude, rad) is an extension of formats.md's grammar: the default
+/// amplitude, rad) is an extension of docs/formats.md's grammar: the default
 /// library does not use it, a `--terms` list may.
 #ifndef TAILBEAT_TERMS_H
 #define TAILBEAT_TERMS_H

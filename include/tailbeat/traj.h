@@ -1,6 +1,6 @@
 /// \file traj.h
 /// A trajectory: one trial's samples in the Trajectory CSV format of
-/// shared/formats.md (t, x, y required; the other columns optional).
+/// docs/formats.md (t, x, y required; the other columns optional).
 #ifndef TAILBEAT_TRAJ_H
 #define TAILBEAT_TRAJ_H
 
