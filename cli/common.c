@@ -4,6 +4,7 @@
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "cli.h"
 #include "csv.h"
@@ -28,9 +29,28 @@ int tb_bad_option(const char *cmd, int c)
     return TB_EXIT_USAGE;
 }
 
+const char *tb_cli_message(const char *cmd, const char *msg)
+{
+    // The library names its module ("orbit: 2 valid samples"), which is the
+    // command's own name when the command prints it after "tailbeat orbit: ".
+    static char buf[2048];
+    char word[64];
+    snprintf(word, sizeof word, "%s: ", cmd);
+    size_t n = strlen(word);
+    if (strncmp(msg, word, n) == 0) return msg + n;
+    char inner[72];
+    snprintf(inner, sizeof inner, ": %s", word);
+    const char *p = strstr(msg, inner);
+    if (!p || strlen(msg) >= sizeof buf) return msg;
+    size_t head = (size_t)(p - msg) + 2;
+    memcpy(buf, msg, head);
+    snprintf(buf + head, sizeof buf - head, "%s", p + 2 + n);
+    return buf;
+}
+
 int tb_report_error(const char *cmd, tb_status st)
 {
-    fprintf(stderr, "tailbeat %s: %s\n", cmd, tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
+    fprintf(stderr, "tailbeat %s: %s\n", cmd, tb_last_error()[0] ? tb_cli_message(cmd, tb_last_error()) : tb_status_str(st));
     return st == TB_ERR_USAGE ? TB_EXIT_USAGE : TB_EXIT_INPUT;
 }
 
@@ -100,7 +120,7 @@ bool tb_arg_term(const char *cmd, const char *opt, const char *s, tb_effects *fx
     tb_status st = tb_term_parse(s ? s : "", &t);
     if (st == TB_OK && !strchr(s, '=')) st = tb_fail(TB_ERR_INPUT, "term '%s': expected EQ:TERM=COEF", s);
     if (st == TB_OK) st = tb_effects_add_term(fx, &t);
-    if (st) fprintf(stderr, "tailbeat %s: %s: %s\n", cmd, opt, tb_last_error());
+    if (st) fprintf(stderr, "tailbeat %s: %s: %s\n", cmd, opt, tb_cli_message(cmd, tb_last_error()));
     return st == TB_OK;
 }
 
@@ -248,4 +268,21 @@ int tb_cli_shared_parse(tb_cli_shared *sh, const char *cmd, int argc, char **arg
         if (rc != TB_CLI_NEXT) return rc;
     }
     return TB_CLI_NEXT;
+}
+
+const char *tb_cli_manifest_path(const char *arg, char *buf, size_t cap)
+{
+    struct stat sb;
+    if (stat(arg, &sb) != 0 || !S_ISDIR(sb.st_mode)) return arg;
+    // A batch output directory: its manifest of the tracked trajectories.
+    size_t n = strlen(arg);
+    while (n > 1 && arg[n - 1] == '/') n--;
+    if (snprintf(buf, cap, "%.*s/%s", (int)n, arg, TB_BATCH_TRAJ_MANIFEST) >= (int)cap) return arg;
+    if (stat(buf, &sb) == 0) return buf;
+    // A campaign directory (tailbeat synth -o DIR): its manifest.csv.
+    if (snprintf(buf, cap, "%.*s/manifest.csv", (int)n, arg) < (int)cap && stat(buf, &sb) == 0) return buf;
+    tb_fail(TB_ERR_INPUT, "%s is a directory without %s or manifest.csv: give a Trial manifest CSV, the output "
+            "directory of tailbeat batch (which writes %s) or of tailbeat synth", arg, TB_BATCH_TRAJ_MANIFEST,
+            TB_BATCH_TRAJ_MANIFEST);
+    return NULL;
 }

@@ -60,7 +60,7 @@ static void clear_result(tb_orbit *r)
         &r->radius_lower_bound_m, &r->heading_drift_radps, &r->yaw_sign, &r->radius_rev_sd_m, &r->period_rev_sd_s,
         &r->t_center_s, &r->center_se_x_m, &r->center_se_y_m, &r->radius_fit_m, &r->radius_fit_se_m,
         &r->period_fit_s, &r->period_fit_se_s, &r->radius_raw_m, &r->noise_m, &r->beat_hz,
-        &r->heading_drift_se_radps,
+        &r->heading_drift_se_radps, &r->drift_floor_mps,
     };
     for (size_t i = 0; i < sizeof nanfields / sizeof nanfields[0]; i++) *nanfields[i] = NAN;
     for (int k = 0; k < 4; k++) r->yard_line_m[k] = NAN;
@@ -631,15 +631,56 @@ static tb_status radius(orbit_fit *s)
     return TB_OK;
 }
 
-// Wald test of zero drift with the bootstrap covariance; as that covariance
-// rests on about n / blk independent blocks, Hotelling's T^2 (F distribution)
-// rather than chi^2 keeps the test's size at 5 %.
+// Spacing of the written coordinates: 10^-k for the fewest decimals k (at
+// most 9) that every x, y of the window has; 0 when they are finer (as a
+// file written with 10 significant digits is).
+static double coord_quantum(const double *x, const double *y, size_t n)
+{
+    for (int k = 0; k <= 9; k++) {
+        double sc = pow(10, k);
+        bool all = true;
+        for (size_t i = 0; i < n && all; i++)
+            all = fabs(x[i] * sc - nearbyint(x[i] * sc)) < 1e-3 && fabs(y[i] * sc - nearbyint(y[i] * sc)) < 1e-3;
+        if (all) return 1 / sc;
+    }
+    return 0;
+}
+
+// Noise floor of the drift (m/s per component). The bootstrap sees the
+// scatter that varies from block to block; two things it cannot see set a
+// floor under any drift: the file's resolution (a centre moving less than
+// one quantum over the window is not recorded), and the smooth part of the
+// residual (the weave, a path not quite circular), which repeats in every
+// block and leaks into the fitted drift by about its own size over the
+// window. That smooth part is the residual variance beyond the white
+// noise (second differences), counted only where it exceeds 3 times the
+// white variance so that white noise alone, which the bootstrap covers,
+// adds nothing. Either acts as scatter s that one piece spanning the window
+// T carries: a slope SE of s sqrt(12) / T.
+static double drift_floor(const orbit_fit *s)
+{
+    double q = coord_quantum(s->x, s->y, s->n);
+    double rms = s->out->rms_residual_m;
+    double white = isfinite(s->noise) ? s->noise * s->noise * s->noise_gain : 0;
+    double smooth = isfinite(rms) ? rms * rms - 4 * white : 0;
+    double var = q * q / 12 + (smooth > 0 ? smooth : 0);
+    return s->dur > 0 ? sqrt(12 * var) / s->dur : 0;
+}
+
+// Wald test of zero drift with the bootstrap covariance and the noise floor
+// (drift_floor); as that covariance rests on about n / blk independent
+// blocks, Hotelling's T^2 (F distribution) rather than chi^2 keeps the
+// test's size at 5 %.
 static void drift_test(const orbit_fit *s, tb_orbit *out)
 {
     int q = s->q;
     const double *cov = s->cov;
     double vx = s->par[TB_GP_VX], vy = s->par[TB_GP_VY];
-    double cxx = cov[TB_GP_VX * q + TB_GP_VX], cyy = cov[TB_GP_VY * q + TB_GP_VY], cxy = cov[TB_GP_VX * q + TB_GP_VY];
+    double floor2 = drift_floor(s);
+    out->drift_floor_mps = floor2;
+    floor2 *= floor2;
+    double cxx = cov[TB_GP_VX * q + TB_GP_VX] + floor2, cyy = cov[TB_GP_VY * q + TB_GP_VY] + floor2;
+    double cxy = cov[TB_GP_VX * q + TB_GP_VY];
     out->drift_vx_mps = vx;
     out->drift_vy_mps = vy;
     out->drift_se_vx_mps = sqrt(cxx);
@@ -675,6 +716,55 @@ static tb_status store_results(orbit_fit *s)
     out->radius_se_m = out->radius_fit_se_m;
     out->period_s = out->period_fit_s;
     out->period_se_s = out->period_fit_se_s;
+    return TB_OK;
+}
+
+// A partial orbit cannot tell a fixed centre from a drifting one (a water
+// current, a slow transient): over less than a turn, a centre moving at v
+// bends the path's curvature by about 2 v / speed, and the fixed-centre
+// radius follows, however small its own SE. So the arc is fitted again with
+// a drifting centre and the radius SE becomes that fit's SE, with the
+// distance between the two radii added where the data show a drift: a
+// drift that the arc cannot exclude is then inside the SE, not a hidden bias. When the drifting fit does not
+// converge (a flat valley along the drift), its SE is taken at the fixed
+// centre with zero drift; when even that is degenerate, the arc gives no
+// radius.
+static tb_status partial_arc(orbit_fit *s)
+{
+    tb_orbit *out = s->out;
+    if (s->np != 3 || !s->o.fit_drift) return TB_OK;
+    orbit_fit save = *s;
+    tb_orbit out_save = *out;
+    double par[TB_GP_MAX] = {s->par[0], s->par[1], s->par[2], 0, 0};
+    memcpy(s->par, par, sizeof par);
+    s->np = 5;
+    s->q = 6;
+    bool moved = tb_geom_fit(s->fx, s->fy, s->ftau, s->nf, s->np, s->par, NULL) == TB_OK;
+    if (!moved) memcpy(s->par, par, sizeof par);
+    tb_status st = orbit_period(s);
+    if (st == TB_OK) st = radius(s);
+    if (st == TB_OK) st = orbit_influences(s);
+    if (st == TB_OK) st = orbit_covariance(s);
+    double R5 = s->R, se5 = st == TB_OK ? sqrt(s->cov[TB_GP_R * s->q + TB_GP_R]) / s->G : NAN;
+    // Back to the fixed-centre fit (its buffers too) for the stages after this one.
+    *s = save;
+    *out = out_save;
+    tb_clear_error();
+    st = orbit_period(s);
+    if (st == TB_OK) st = radius(s);
+    if (st) return st;
+    if (!(isfinite(se5) && se5 > 0))
+        return tb_fail(TB_ERR_INPUT, "orbit: %.2f revolutions: too short an arc for a radius (a drifting centre cannot be "
+                       "told from a fixed one; give a window with more of the orbit)", out->revolutions);
+    // The distance between the radii counts where it exceeds what noise
+    // alone gives the nested fits (Hausman: var(R5 - R3) = se5^2 - se3^2),
+    // i.e. where the data show a drift.
+    double se3 = out->radius_fit_se_m, d = moved && isfinite(R5) ? R5 - s->R : 0;
+    double dvar = se5 * se5 - se3 * se3;
+    if (!(d * d > 4 * (dvar > 0 ? dvar : 0))) d = 0;
+    out->radius_fit_se_m = sqrt(se5 * se5 + d * d);
+    out->radius_se_m = out->radius_fit_se_m;
+    orbit_warn(out, "radius SE allows for a drifting centre");
     return TB_OK;
 }
 
@@ -777,6 +867,7 @@ tb_status tb_orbit_fit(const tb_traj *tr, const tb_orbit_opts *opts, tb_orbit *o
         if (rc == TB_OK) rc = orbit_influences(&s);
         if (rc == TB_OK) rc = orbit_covariance(&s);
         if (rc == TB_OK) rc = store_results(&s);
+        if (rc == TB_OK) rc = partial_arc(&s);
         if (rc == TB_OK) rc = per_revolution(&s);
         if (rc == TB_OK) rc = protocol(&s);
     }
