@@ -12,6 +12,7 @@
 #include <stdbool.h>
 
 #include "progress.h"
+#include "scores.h"
 #include "tailbeat/discover.h"
 #include "trajfit.h"
 
@@ -35,27 +36,5 @@ typedef struct dz_ext_ctx {
 // leading cause (appended to out->leading_by_subset when `fold_answers`).
 // *final receives the extended model's parameters.
 int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_params *final);
-
-// Sum of squared 2-D errors of p on the held-out trials idx, their nuisances
-// (phase, initial velocities) fitted first with the model held fixed and
-// kept in p->nu when they fit better (discover.c), in at most max_iter
-// iterations (DZ_HELDOUT_ITER: discovery's own scores).
-#define DZ_HELDOUT_ITER 15
-int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n);
-
-// A new entry of out->leading_by_subset for `subset` (no cause named yet,
-// no reduction, no probe of the whole set's step), or NULL when it is full.
-tb_subset_answer *dz_subset_answer_add(tb_discovery *out, const char *subset);
-
-// Name of step k of out's extension ("current", "sway:v*abs(v)"; "none"
-// when there is no such step).
-const char *dz_step_name(const tb_discovery *out, int k);
-
-// p-value of the nested F test of a model with rss1 (np1 free model
-// parameters, effective sample size n_eff1) against the model it extends by
-// q parameters (rss0), on nobs residuals of ntrain trials (3 pose parameters
-// each). Correlated residuals inflate the numerator by about nobs/n_eff, so
-// the statistic and its denominator degrees of freedom are scaled by n_eff/nobs.
-double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat);
 
 #endif

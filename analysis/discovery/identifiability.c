@@ -127,8 +127,7 @@ static void summarise(tb_identifiability *id)
                                   "robot (Table 1):", id->p[i].name);
     // The analysis is of the fit with every parameter free; with the
     // undetermined ones fixed a determined one can move far, to where its
-    // SE is no longer small (on the real Tan-lab trials C_D, "determined"
-    // at 16 %, came out of the refit as 0.0023 +- 0.0027: 118 %).
+    // SE is no longer small: the refit's relative SE is reported beside it.
     int nw = 0;
     for (int i = 0; i < np && k < cap; i++)
         if (id->p[i].determined && id->p[i].rel_se_refit >= 0.5)

@@ -12,7 +12,7 @@
 
 #include "outfile.h"
 #include "rng.h"
-#include "tailbeat/discover.h"
+#include "tailbeat/synth.h"
 #include "tailbeat/sim.h"
 #include "tailbeat/terms.h"
 #include "tailbeat/traj.h"

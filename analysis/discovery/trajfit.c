@@ -939,9 +939,8 @@ static void store_solution(fitctx *f, dz_params *p)
 }
 
 // The driver's callback after each iteration: with rss_only, the next is
-// the last, whose Jacobian would serve only the SEs. (In the stability
-// folds of the 72 real Tan-lab trials, 2-iteration refits, that Jacobian
-// was a third of the sensitivity solves.)
+// the last, whose Jacobian would serve only the SEs (in the few-iteration
+// refits of the stability folds, a large share of the sensitivity solves).
 static void before_last(const size_t iter, void *params, const gsl_multifit_nlinear_workspace *w)
 {
     (void)w;
@@ -1045,11 +1044,10 @@ tb_status dz_fit_jacobian(dz_campaign *c, const int *idx, int nidx, const dz_par
 
 // After a fit: priors that the model misses by more than 6 of their SEs on
 // average (chi^2 / n above 36) say that the model cannot follow the measured
-// instantaneous state at all (the real robot's surge and yaw oscillate within
-// a beat more than the model's: on 18 Tan-lab trials chi^2 / n is 190, and
-// held to their SEs the fits went to a worse optimum, 4.4 -> 8.6 mm
-// held-out). Every prior of the campaign is then widened by the Birge ratio
-// sqrt(chi^2 / n), once (there: 4.4 mm again). A model that only lacks an
+// instantaneous state at all (a robot whose surge and yaw oscillate within a
+// beat more than the model's), and held to their SEs the fits go to a worse
+// optimum. Every prior of the campaign is then widened by the Birge ratio
+// sqrt(chi^2 / n), once. A model that only lacks an
 // effect misses them by less (a base model bent to mimic a current: chi^2 / n
 // 2-13), and keeps them at their SEs: they are what reveals the current.
 static bool widen_priors(dz_campaign *c, const dz_fit_result *r)
@@ -1067,11 +1065,11 @@ static bool widen_priors(dz_campaign *c, const dz_fit_result *r)
 // nuisances move only its own residuals. So each trial is fitted on its own,
 // the trials spread over the campaign's threads (each fit then runs its
 // simulations on its worker's thread). The optimum is the joint fit's, but
-// each trial has its own trust region: jointly, one damping parameter served
-// every trial, and on the real Tan-lab trials 15 iterations left the
-// held-out trials' nuisances short of their optimum, the cost still falling
-// by up to 1 % per iteration, so that a held-out error carried an error of
-// its own near the 1 % gain that names an effect.
+// each trial has its own trust region: jointly, one damping parameter would
+// serve every trial, and a few iterations could leave the held-out trials'
+// nuisances short of their optimum, the cost still falling, so that a
+// held-out error would carry an error of its own near the 1 % gain that
+// names an effect.
 
 typedef struct sep_fit {
     dz_campaign *c;

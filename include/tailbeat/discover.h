@@ -1,8 +1,9 @@
 /// \file discover.h
-/// Model discovery (issue 6): where and how the paper's model disagrees with a
+/// Model discovery: where and how the paper's model disagrees with a
 /// campaign of measured trajectories, which physical effect explains it, its
-/// fitted parameters, and the gain on trials the fit never saw. Also the
-/// generator of synthetic campaigns with one hidden effect that tests it.
+/// fitted parameters, and the gain on trials the fit never saw. The listed
+/// effects are in effect.h, subsets and step names in subset.h, the
+/// synthetic campaigns that test discovery in synth.h.
 ///
 /// Procedure (tb_discover): every trial is simulated from its t_start with its
 /// commanded pattern, from rest, or (a track that begins at t_start: the robot
@@ -27,51 +28,21 @@
 #include <stdio.h>
 
 #include "tailbeat/campaign.h"
+#include "tailbeat/effect.h"
 #include "tailbeat/model.h"
 #include "tailbeat/robot.h"
 #include "tailbeat/status.h"
+#include "tailbeat/subset.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/// Candidate effects, named as in shared/formats.md.
-typedef enum tb_effect_id {
-    TB_EFFECT_NONE, TB_EFFECT_CURRENT, TB_EFFECT_SERVO_LAG, TB_EFFECT_BIAS_OFFSET, TB_EFFECT_AOA_DRAG,
-    TB_EFFECT_LINEAR_DRAG, TB_EFFECT_TAIL_FLEX, TB_EFFECT_TIMEBASE,
-    TB_EFFECT_COUNT
-} tb_effect_id;
-
-#define TB_EFFECT_MAX_PARAMS 2
 #define TB_MAX_STEPS 6       ///< steps of the extended model at most (--max-steps up to this)
-#define TB_DEFAULT_STEPS 4   ///< steps by default: on the 72 real Tan-lab trials 6 steps cost twice the time of 4
+#define TB_DEFAULT_STEPS 4   ///< steps by default: 6 steps cost about twice the time of 4
 #define TB_MAX_SUBSETS 8     ///< declared subsets checked for the leading cause at most
 #define TB_DISCOVER_MAX_TERMS 128  ///< open-library terms a discovery screens at most
 #define TB_BASE_NPARAMS 4  ///< C_D, K_D (kg m^2), C_Lbeta (1/rad), tail depth d (m)
-
-/// "none", "current", "servo_lag", ... (never NULL).
-const char *tb_effect_name(tb_effect_id e);
-/// Parses a name; TB_ERR_INPUT (message lists the names) when unknown.
-tb_status tb_effect_parse(const char *name, tb_effect_id *out);
-/// Number of parameters (0 for none).
-int tb_effect_nparams(tb_effect_id e);
-/// Parameter name as in formats.md ("vx", "tau", "delta", "cd1", ...).
-const char *tb_effect_param_name(tb_effect_id e, int i);
-/// Sets the effect's fields of `fx` from its parameters in formats.md units
-/// (delta and lag in rad, scale true/recorded time).
-void tb_effect_set(tb_effect_id e, const double *params, tb_effects *fx);
-/// Reads the effect's parameters back from `fx`.
-void tb_effect_get(tb_effect_id e, const tb_effects *fx, double *params);
-
-/// Checks a subset specification KEY=V1,V2,... where KEY is amp_deg, bias_deg,
-/// freq_hz (numbers, matched to 1e-6), group or trial (names). TB_ERR_INPUT
-/// with the reason when it is malformed.
-tb_status tb_subset_parse(const char *spec);
-/// Checks a step name (tb_discover_opts.probe): a listed effect other than
-/// none, or a library term EQ:TERM. TB_ERR_INPUT with the reason otherwise.
-tb_status tb_step_parse(const char *step);
-/// True when the manifest row matches a specification tb_subset_parse accepts.
-bool tb_subset_match(const char *spec, const tb_trial *row);
 
 /// How the held-out trials are chosen.
 typedef enum tb_holdout_mode {
@@ -318,62 +289,6 @@ void tb_discovery_free(tb_discovery *d);
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d);
 /// Writes the per-trial residual table (CSV) to `path` (atomically).
 tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, const tb_discovery *d);
-
-/// Synthetic campaign designs.
-typedef enum tb_synth_design {
-    TB_SYNTH_FULL,        ///< both turn directions, forward swimming, 3 frequencies, 3 amplitudes
-    TB_SYNTH_POSITIVE,    ///< positive biases only, no forward swimming
-    TB_SYNTH_SINGLE_FREQ  ///< like FULL at one frequency (1 Hz)
-} tb_synth_design;
-
-/// Columns a synthetic trajectory file holds.
-typedef enum tb_synth_columns {
-    TB_SYNTH_XY,          ///< t, x, y, ok (tracked positions only)
-    TB_SYNTH_BODY         ///< also psi, u, v, r (measured body state, with noise; u, v over ground in body axes)
-} tb_synth_columns;
-
-/// Generator options; start from tb_synth_opts_default().
-typedef struct tb_synth_opts {
-    tb_effect_id effect;       ///< hidden effect (TB_EFFECT_NONE: none)
-    int nmore;                 ///< further hidden effects, on top of `effect` (default 0)
-    tb_effect_id more[TB_EFFECT_COUNT - 2]; ///< their parameters are drawn from the seed after the first's
-    bool params_given;         ///< use `params` instead of drawing them from the seed
-    double params[TB_EFFECT_MAX_PARAMS];
-    unsigned long long seed;
-    tb_synth_design design;
-    int reps;                  ///< repetitions per pattern (default 2)
-    double duration_s;         ///< recorded seconds after t_start (default 15)
-    double fps;                ///< samples per recorded second (default 30)
-    double noise_m;            ///< tracking noise per coordinate, SD (default 2.5 mm)
-    double missing_frac;       ///< fraction of missing frames, in bursts (default 0.03)
-    double base_jitter;        ///< truth's C_D, K_D, C_Lbeta drawn within +- this fraction (default 0.1)
-    int npatterns;             ///< use the first n patterns of the design (0: all)
-    tb_robot robot;
-    int nterms;                ///< hidden open-library terms, with their coefficients (terms.h)
-    tb_term term[TB_MAX_TERMS];
-    /// Real-shaped trials (window_len_s > 0): each trial runs from rest at
-    /// t = 0 with a random phase for `duration_s`, and only the window
-    /// [t0, t0 + window_len_s] is written, t0 drawn per trial in
-    /// [window_t0_min_s, window_t0_max_s] (on the frame grid); t_start = t0.
-    double window_t0_min_s, window_t0_max_s, window_len_s;
-    bool no_phase;             ///< the manifest and the files give no phase_deg (default false)
-    tb_synth_columns columns;  ///< written columns (default TB_SYNTH_XY)
-    double glitch_frac;        ///< fraction of samples displaced by 3-10 cm tracking glitches (default 0)
-} tb_synth_opts;
-
-tb_synth_opts tb_synth_opts_default(void);
-
-/// The hidden truth of a synthetic campaign (written to truth.json).
-typedef struct tb_synth_truth {
-    tb_effect_id effect;
-    double params[TB_EFFECT_MAX_PARAMS];
-    double cd, kd_kgm2, cl_beta;
-    int n_trials;
-} tb_synth_truth;
-
-/// Writes DIR/manifest.csv, DIR/trials/<id>.csv (labelled `# synthetic: true`)
-/// and the truth in DIR/truth.json, which discovery never reads.
-tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *o, tb_synth_truth *truth);
 
 #ifdef __cplusplus
 }

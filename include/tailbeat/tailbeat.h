@@ -21,5 +21,8 @@
 #include "tailbeat/fmt.h"
 #include "tailbeat/batch.h"
 #include "tailbeat/discover.h"
+#include "tailbeat/effect.h"
+#include "tailbeat/subset.h"
+#include "tailbeat/synth.h"
 
 #endif

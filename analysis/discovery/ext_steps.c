@@ -1,0 +1,408 @@
+// The extension's candidate steps: their parameters, fits from their own
+// nuisances, held-out errors, and the screening of listed effects and
+// library terms at each step.
+#include "extend_int.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "effects.h"
+#include "scores.h"
+#include "tailbeat/terms.h"
+
+// --- candidates ----------------------------------------------------------------------
+
+ext_cand ext_effect_cand(tb_effect_id e)
+{
+    ext_cand k = {.kind = TB_STEP_EFFECT, .effect = e};
+    snprintf(k.name, sizeof k.name, "%s", tb_effect_name(e));
+    return k;
+}
+
+ext_cand ext_term_cand(const dz_term_rank *rk)
+{
+    ext_cand k = {.kind = TB_STEP_TERM, .term = rk->term};
+    k.term.coef = rk->coef_lin;
+    // The coefficient in units of its linearised size (as dz_refit_terms).
+    double sc = fmax(fabs(rk->coef_lin), isfinite(rk->se_lin) ? 3 * rk->se_lin : 0);
+    k.scale = sc > 0 ? sc : 1e-3;
+    tb_term_format(&k.term, k.name, sizeof k.name);
+    return k;
+}
+
+int ext_cand_np(const ext_cand *k) { return k->kind == TB_STEP_TERM ? 1 : tb_effect_nparams(k->effect); }
+
+const char *ext_cand_name(const ext_cand *k) { return k->name; }
+
+bool ext_same_cand(const ext_cand *a, const ext_cand *b)
+{
+    if (a->kind != b->kind) return false;
+    return a->kind == TB_STEP_TERM ? tb_term_same(&a->term, &b->term) : a->effect == b->effect;
+}
+
+// The slot of a term step among p's terms (-1: not there).
+static int term_slot(const ext_cand *k, const dz_params *p)
+{
+    for (int j = 0; j < p->fx.nterms; j++)
+        if (tb_term_same(&p->fx.term[j], &k->term)) return j;
+    return -1;
+}
+
+static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *np)
+{
+    if (k->kind == TB_STEP_EFFECT) {
+        dz_desc_add_effect(k->effect, d, np);
+        return;
+    }
+    int j = term_slot(k, p);
+    if (j < 0 || *np >= DZ_MAXP) return;
+    d[(*np)++] = (dz_pdesc){"coef", offsetof(dz_params, fx.term) + (size_t)j * sizeof(tb_term) + offsetof(tb_term, coef),
+                            k->scale, -INFINITY};
+}
+
+void ext_cand_start(const ext_cand *k, dz_params *p)
+{
+    if (k->kind == TB_STEP_EFFECT) dz_effect_start(k->effect, p);
+    else tb_effects_add_term(&p->fx, &k->term); // room checked by the caller
+}
+
+void ext_cand_off(const ext_cand *k, dz_params *p)
+{
+    if (k->kind == TB_STEP_EFFECT) {
+        dz_effect_off(k->effect, p);
+        return;
+    }
+    int j = term_slot(k, p);
+    if (j < 0) return;
+    for (; j + 1 < p->fx.nterms; j++) p->fx.term[j] = p->fx.term[j + 1];
+    p->fx.nterms--;
+}
+
+
+static bool in_model(const ext_model *m, const ext_cand *k)
+{
+    for (int i = 0; i < m->nsteps; i++)
+        if (ext_same_cand(&m->step[i], k)) return true;
+    return false;
+}
+
+// Free parameters of a model: the fitted base coefficients, then each step's.
+static int model_desc(const ext_run *r, const ext_model *m, dz_pdesc *d)
+{
+    int np = 0;
+    dz_desc_add_base(r->x->nb, d, &np);
+    for (int i = 0; i < m->nsteps; i++) cand_desc(&m->step[i], &m->p, d, &np);
+    return np;
+}
+
+int ext_model_np(const ext_run *r, const ext_model *m)
+{
+    int np = r->x->nb;
+    for (int i = 0; i < m->nsteps; i++) np += ext_cand_np(&m->step[i]);
+    return np;
+}
+
+
+// AICc of a model of the extension (scores.c), with its np model parameters
+// and the noise variance counted.
+double ext_aicc(const dz_fit_result *fr, double n_eff, int np)
+{
+    return dz_aicc(fr->rss, (double)fr->nobs, n_eff, np + 1);
+}
+
+// --- fits and held-out errors ------------------------------------------------------------
+
+// Fits every free parameter of m on the trials idx, from m->p and m's own
+// nuisances; m keeps a snapshot of the nuisances it ends with.
+tb_status ext_fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, int max_iter)
+{
+    dz_pdesc d[DZ_MAXP];
+    int np = model_desc(r, m, d);
+    ext_snap_use(r, m);
+    tb_status st;
+    if (np == 0) {
+        memset(&m->fr, 0, sizeof m->fr);
+        size_t ns;
+        st = dz_score(r->x->c, idx, nidx, &m->p, &m->fr.rss, &ns, &m->fr.rho1);
+        m->fr.nobs = 2 * ns;
+        m->fr.n_eff = dz_n_eff(m->fr.nobs, m->fr.rho1, 3 * nidx);
+    } else {
+        st = dz_fit(r->x->c, idx, nidx, &m->p, np, d, max_iter, &m->fr);
+    }
+    m->nu_snap = ext_snap_take(r, &m->p);
+    return st;
+}
+
+// The models of the extension share one set of nuisances: a copy of p's
+// (values, then SEs), to be put back with nu_restore. NULL when p has none,
+// or when memory runs out (*st says which).
+dz_nuis *ext_nu_save(const dz_params *p, size_t n, tb_status *st)
+{
+    *st = TB_OK;
+    if (!p->nu) return NULL;
+    dz_nuis *keep = malloc(2 * n * sizeof *keep);
+    if (!keep) {
+        *st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+        return NULL;
+    }
+    memcpy(keep, p->nu, n * sizeof *keep);
+    if (p->nu_se) memcpy(keep + n, p->nu_se, n * sizeof *keep);
+    return keep;
+}
+
+void ext_nu_restore(const dz_params *p, const dz_nuis *keep, size_t n)
+{
+    if (!keep) return;
+    memcpy(p->nu, keep, n * sizeof *keep);
+    if (p->nu_se) memcpy(p->nu_se, keep + n, n * sizeof *keep);
+}
+
+// A snapshot of p's nuisances, kept until the run ends (NULL without any).
+const dz_nuis *ext_snap_take(ext_run *r, const dz_params *p)
+{
+    if (!p->nu) return NULL;
+    tb_status st;
+    if (r->nsnap == r->capsnap) {
+        int cap = r->capsnap ? 2 * r->capsnap : 64;
+        dz_nuis **g = realloc(r->snap, (size_t)cap * sizeof *g);
+        if (!g) { r->snap_nomem = true; return NULL; }
+        r->snap = g;
+        r->capsnap = cap;
+    }
+    dz_nuis *keep = ext_nu_save(p, (size_t)r->x->c->n, &st);
+    if (!keep) { r->snap_nomem = true; return NULL; }
+    if (!p->nu_se) memset(keep + r->x->c->n, 0, (size_t)r->x->c->n * sizeof *keep);
+    r->snap[r->nsnap++] = keep;
+    return keep;
+}
+
+// Puts m's own nuisances back into the shared arrays before a fit from m, so
+// that a candidate's fit does not depend on where the fit of another
+// candidate before it left them (nor on the order of the candidates).
+void ext_snap_use(const ext_run *r, const ext_model *m)
+{
+    if (m->nu_snap && m->p.nu) ext_nu_restore(&m->p, m->nu_snap, (size_t)r->x->c->n);
+}
+
+void ext_snap_free(ext_run *r)
+{
+    for (int i = 0; i < r->nsnap; i++) free(r->snap[i]);
+    free(r->snap);
+}
+
+// Squared 2-D error of p on held-out trials, their nuisances refitted under
+// p first, as discover scores its candidates: a current, say, changes what
+// the water-relative initial velocities mean, and scored with the old ones
+// it would lose on held-out trials what it gains. The shared nuisances (and their
+// SEs, so that which models were scored changes nothing after) are put back
+// afterwards. With `own` (the model p belongs to), its snapshot takes the
+// held-out trials' refitted nuisances, where the models that extend it start
+// theirs: from the base model's, a candidate's held-out fit can start at
+// many times the cost it ends with, farther than 15 iterations reach.
+tb_status ext_heldout_on(ext_run *r, const dz_params *p, const int *idx, int nidx, int max_iter, double *ss, size_t *n,
+                            ext_model *own)
+{
+    *ss = 0;
+    *n = 0;
+    if (nidx == 0) return TB_OK;
+    dz_campaign *c = r->x->c;
+    dz_params q = *p;
+    tb_status st;
+    dz_nuis *keep = ext_nu_save(&q, (size_t)c->n, &st);
+    if (st) return st;
+    if (own) ext_snap_use(r, own);
+    st = dz_heldout_ss(c, idx, nidx, &q, max_iter, ss, n);
+    if (st == TB_OK && own && own->nu_snap) own->nu_snap = ext_snap_take(r, &q);
+    ext_nu_restore(&q, keep, (size_t)c->n);
+    free(keep);
+    return st;
+}
+
+// Held-out RMS error of a model fitted on the full training set: on the
+// test trials, or by leave-one-pattern-out refits (warm, fewer iterations).
+tb_status ext_heldout_error(ext_run *r, ext_model *m)
+{
+    const dz_ext_ctx *x = r->x;
+    double ss = 0, s;
+    size_t nn = 0, n;
+    tb_status st = TB_OK;
+    if (!x->by_pattern) {
+        st = ext_heldout_on(r, &m->p, x->test, x->ntest, DZ_HELDOUT_ITER, &ss, &nn, m);
+    } else {
+        for (int g = 0; g < x->c->ngroups && st == TB_OK; g++) {
+            int ntr = 0, nte = 0;
+            for (int i = 0; i < x->c->n; i++) {
+                if (x->c->tr[i].group == g) r->idx_b[nte++] = i;
+                else r->idx_a[ntr++] = i;
+            }
+            ext_model mg = *m;
+            if (ntr > 0 && (st = ext_fit_model(r, &mg, r->idx_a, ntr, x->o->max_iter / 3 + 3))) break;
+            st = ext_heldout_on(r, &mg.p, r->idx_b, nte, DZ_HELDOUT_ITER, &s, &n, NULL);
+            ss += s;
+            nn += n;
+        }
+        ext_snap_use(r, m); // the refits without a pattern moved the others' nuisances
+    }
+    m->heldout_rms_m = nn ? sqrt(ss / (double)nn) : NAN;
+    return st;
+}
+
+// The model m plus candidate k, its parameters at their start values.
+ext_model ext_with_step(const ext_model *m, const ext_cand *k)
+{
+    ext_model e = *m;
+    e.step[e.nsteps++] = *k;
+    ext_cand_start(k, &e.p);
+    return e;
+}
+
+int ext_list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
+{
+    int n = 0;
+    for (int e = 1; e < TB_EFFECT_COUNT && m->nsteps > 0; e++) { // without a leading step they failed already
+        ext_cand k = ext_effect_cand((tb_effect_id)e);
+        const tb_candidate *ca = &r->out->cand[e];
+        if (!ca->fitted || !ca->identifiable || in_model(m, &k)) continue;
+        if (ext_model_np(r, m) + ext_cand_np(&k) > DZ_MAXP) continue;
+        out[n++] = k;
+    }
+    return n;
+}
+
+static int cmp_screened(const void *a, const void *b)
+{
+    double x = ((const screened *)a)->rss, y = ((const screened *)b)->rss;
+    return x < y ? -1 : x > y;
+}
+
+// A cheap ranking: each candidate's own parameters fitted with everything
+// else held at the current model's values (a few iterations).
+tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const char *stage)
+{
+    const dz_ext_ctx *x = r->x;
+    for (int i = 0; i < n; i++) {
+        dz_pdesc d[DZ_MAXP];
+        int np = 0;
+        ext_model e = ext_with_step(m, &s[i].k);
+        cand_desc(&s[i].k, &e.p, d, &np);
+        dz_fit_result fr;
+        dz_progress_fit(x->pg, stage, ext_cand_name(&s[i].k));
+        ext_snap_use(r, &e); // from the current model's nuisances, as every candidate
+        tb_status st = dz_fit(x->c, x->train, x->ntrain, &e.p, np, d, EXT_SCREEN_ITER, &fr);
+        if (st) return st;
+        s[i].rss = fr.rss;
+        s[i].p = e.p;
+        s[i].nu_snap = ext_snap_take(r, &e.p);
+    }
+    qsort(s, (size_t)n, sizeof *s, cmp_screened);
+    return TB_OK;
+}
+
+// Joint fit of the current model plus a screened candidate (from its
+// screening fit), its tests against the current model and its held-out
+// error. *pass: significant at thr, held-out gain, every new parameter determined.
+tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, double thr, const char *stage,
+                               ext_model *e, bool *pass)
+{
+    const dz_ext_ctx *x = r->x;
+    const ext_cand *k = &sc->k;
+    *e = ext_with_step(m, k);
+    e->p = sc->p;
+    e->nu_snap = sc->nu_snap;
+    dz_progress_fit(x->pg, stage, ext_cand_name(k));
+    // Every parameter but the new ones starts at its optimum: fewer iterations.
+    tb_status st = ext_fit_model(r, e, x->train, x->ntrain, x->o->max_iter / 2 + 2);
+    if (st) return st;
+    // A nested fit that ends above the model it extends lost its way from
+    // the warm start (a term's linearised coefficient, or the screening's
+    // values). It is refitted from the model itself, the new
+    // step at its start value (a term at 0), from where it can only go down.
+    if (e->fr.rss > m->fr.rss) {
+        ext_model e0 = ext_with_step(m, k);
+        if (k->kind == TB_STEP_TERM) {
+            int j = term_slot(k, &e0.p);
+            if (j >= 0) e0.p.fx.term[j].coef = 0;
+        }
+        dz_progress_fit(x->pg, stage, ext_cand_name(k));
+        if ((st = ext_fit_model(r, &e0, x->train, x->ntrain, x->o->max_iter / 2 + 2))) return st;
+        if (x->o->verbose)
+            fprintf(stderr, "discover: %s + %-12s ended above the model it extends (RMS %.3f mm); refitted from it: %.3f mm\n",
+                    stage, ext_cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), 1e3 * sqrt(e0.fr.rss / (double)e0.fr.nobs));
+        if (e0.fr.rss < e->fr.rss) *e = e0;
+    }
+    int np1 = ext_model_np(r, e), q = ext_cand_np(k);
+    e->p_value = dz_nested_p(m->fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, x->ntrain, NULL);
+    // The held-out error matters only to a candidate that can pass or be a
+    // near miss. (Scoring on the test trials leaves the nuisances as they
+    // were; the leave-one-pattern-out refits do not, so they always run.)
+    e->heldout_rms_m = NAN;
+    if ((x->by_pattern || e->p_value < EXT_NEAR_MISS * thr) && (st = ext_heldout_error(r, e))) return st;
+    // Every new parameter determined, by the leading step's rule.
+    bool determined = true;
+    for (int i = np1 - q; i < np1; i++) {
+        double off = k->kind == TB_STEP_EFFECT ? dz_effect_off_value(k->effect, i - (np1 - q)) : 0;
+        determined &= !dz_param_confounded(e->fr.value[i], e->fr.se[i], e->fr.vif[i], off, x->o->vif_max);
+    }
+    double gain = 100 * (1 - e->heldout_rms_m / m->heldout_rms_m);
+    *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined;
+    if (x->o->verbose)
+        fprintf(stderr, "discover: %s + %-12s RMS %.3f mm, p %.3g, held-out gain %.1f %%, VIF %.3g%s (%d iterations, %ld simulations)\n",
+                stage, ext_cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), e->p_value, gain, e->fr.vif[np1 - 1],
+                *pass ? " (passes)" : "", e->fr.iterations, x->c->nsim);
+    return TB_OK;
+}
+
+// Whether a library term is a listed effect that discovery fits (the
+// effect stands for it: from the term's fit, a hidden linear drag in
+// real-shaped trials was named surge:u, a term, instead of linear_drag).
+static bool listed_alias(const ext_run *r, const tb_term *t)
+{
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (r->out->cand[e].fitted && dz_effect_is_term((tb_effect_id)e, t)) return true;
+    return false;
+}
+
+// The library of --terms (tb_discover_opts.terms), else the full one, into
+// lib (TB_DISCOVER_MAX_TERMS); returns its size.
+int ext_term_library(const dz_ext_ctx *x, tb_term *lib)
+{
+    if (x->o->nterms <= 0) return tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
+    memcpy(lib, x->o->terms, (size_t)x->o->nterms * sizeof *lib);
+    return x->o->nterms;
+}
+
+// Library terms screened by the linearised fit about the current model
+// (analysis/screen.c): the best EXT_TOP_TERMS not yet in it, with room for them.
+tb_status ext_screen_terms(ext_run *r, const ext_model *m, screened *s, int *n, int *nlib_out, const char *stage)
+{
+    const dz_ext_ctx *x = r->x;
+    *nlib_out = 0;
+    if (m->p.fx.nterms >= TB_MAX_TERMS || ext_model_np(r, m) + 1 > DZ_MAXP) return TB_OK;
+    tb_term lib[TB_DISCOVER_MAX_TERMS];
+    dz_term_rank rank[TB_DISCOVER_MAX_TERMS];
+    const int nlib = ext_term_library(x, lib);
+    dz_progress_fit(x->pg, stage, "the term library (screening)");
+    // About the current model's own nuisances: the listed effects' screening
+    // fits before this one moved the shared arrays (at a later step the terms
+    // were linearised about the last listed effect's nuisances).
+    ext_snap_use(r, m);
+    int st = dz_screen_terms(x->c, x->train, x->ntrain, &m->p, lib, nlib, rank);
+    if (st) return st;
+    *nlib_out = nlib;
+    for (int i = 0, got = 0; i < nlib && got < EXT_TOP_TERMS; i++) {
+        if (rank[i].in_model || !isfinite(rank[i].coef_lin) || listed_alias(r, &rank[i].term)) continue;
+        s[*n].k = ext_term_cand(&rank[i]);
+        s[*n].rss = rank[i].rss_lin;
+        s[*n].p = m->p;
+        s[*n].nu_snap = m->nu_snap;
+        ext_cand_start(&s[*n].k, &s[*n].p);
+        (*n)++;
+        got++;
+    }
+    return TB_OK;
+}
+
+// The passing fit with the best AICc (common effective sample size of the
+// lowest-RSS fit); of near ties among terms the simplest, and a listed

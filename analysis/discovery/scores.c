@@ -1,0 +1,77 @@
+// Scores shared by the leading step and the extension: held-out errors with
+// the trials' nuisances refitted, the nested F test, AICc, and the entries of
+// the leading cause by subset.
+#include "scores.h"
+
+#include <gsl/gsl_cdf.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "tailbeat/effect.h"
+
+// Sum of squared 2-D errors of p on the held-out trials `idx`. Their
+// nuisances (phase, initial velocities) are fitted first with the model held
+// fixed, as their pose is: they are properties of the trial, not the model
+// (started from the base fit's multi-start, which covered every trial). A
+// model that cannot simulate a held-out trial scores the failed simulation's
+// penalty there: it predicts that trial badly, it does not stop discovery.
+int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n)
+{
+    *ss = 0;
+    *n = 0;
+    if (nidx == 0) return TB_OK;
+    int st0 = dz_score(c, idx, nidx, p, ss, n, NULL);
+    if (st0 == TB_ERR_NOMEM) return st0;
+    if (st0 || dz_count_nuis(c, idx, nidx, p) == 0) return TB_OK;
+    // Kept only when they fit better than the starting ones and simulate.
+    dz_nuis *keep = malloc((size_t)c->n * sizeof *keep);
+    if (!keep) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    memcpy(keep, p->nu, (size_t)c->n * sizeof *keep);
+    double ss0 = *ss, ss1;
+    size_t n1;
+    dz_fit_result fr;
+    int st = dz_fit(c, idx, nidx, p, 0, NULL, max_iter, &fr);
+    if (st == TB_OK && dz_score(c, idx, nidx, p, &ss1, &n1, NULL) == TB_OK && ss1 <= ss0) *ss = ss1;
+    else memcpy(p->nu, keep, (size_t)c->n * sizeof *keep);
+    free(keep);
+    return st == TB_ERR_NOMEM ? st : TB_OK;
+}
+
+
+double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat)
+{
+    double dof = nobs - np1 - 3.0 * ntrain;
+    double dof2 = dof * n_eff1 / nobs;
+    if (dof2 < 1) dof2 = 1;
+    double drss = rss0 - rss1;
+    double f = drss > 0 ? (drss / q) / (rss1 / dof) * (n_eff1 / nobs) : 0;
+    if (f_stat) *f_stat = f;
+    return gsl_cdf_fdist_Q(f, q, dof2);
+}
+
+double dz_aicc(double rss, double nobs, double n_eff, double k)
+{
+    return n_eff * log(rss / nobs) + 2 * k + (n_eff - k - 1 > 0 ? 2 * k * (k + 1) / (n_eff - k - 1) : INFINITY);
+}
+
+tb_subset_answer *dz_subset_answer_add(tb_discovery *out, const char *subset)
+{
+    if (out->n_subsets >= (int)(sizeof out->leading_by_subset / sizeof out->leading_by_subset[0])) return NULL;
+    tb_subset_answer *a = &out->leading_by_subset[out->n_subsets++];
+    memset(a, 0, sizeof *a);
+    snprintf(a->subset, sizeof a->subset, "%s", subset);
+    a->reduction_pct = NAN;
+    return a;
+}
+
+const char *dz_step_name(const tb_discovery *out, int k)
+{
+    static _Thread_local char buf[80];
+    if (k < 0 || k >= out->n_steps) return "none";
+    const tb_ext_step *s = &out->steps[k];
+    if (s->kind == TB_STEP_EFFECT) return tb_effect_name(s->effect);
+    snprintf(buf, sizeof buf, "%s:%s", s->equation, s->term);
+    return buf;
+}

@@ -1,0 +1,38 @@
+// Scores shared by the leading step (candidates.c) and the extension
+// (extend.c, resample.c), below both (private to analysis/).
+#ifndef TB_SCORES_H
+#define TB_SCORES_H
+
+#include <stddef.h>
+
+#include "tailbeat/discover.h"
+#include "trajfit.h"
+
+// Sum of squared 2-D errors of p on the held-out trials idx, their nuisances
+// (phase, initial velocities) fitted first with the model held fixed and
+// kept in p->nu when they fit better, in at most max_iter iterations
+// (DZ_HELDOUT_ITER: discovery's own scores).
+#define DZ_HELDOUT_ITER 15
+int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n);
+
+// p-value of the nested F test of a model with rss1 (np1 free model
+// parameters, effective sample size n_eff1) against the model it extends by
+// q parameters (rss0), on nobs residuals of ntrain trials (3 pose parameters
+// each). Correlated residuals inflate the numerator by about nobs/n_eff, so
+// the statistic and its denominator degrees of freedom are scaled by n_eff/nobs.
+double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat);
+
+// AICc of a fit with residual sum of squares rss over nobs residuals, k
+// counted parameters and the effective sample size n_eff (inf when n_eff
+// leaves no degrees of freedom).
+double dz_aicc(double rss, double nobs, double n_eff, double k);
+
+// A new entry of out->leading_by_subset for `subset` (no cause named yet,
+// no reduction, no probe of the whole set's step), or NULL when it is full.
+tb_subset_answer *dz_subset_answer_add(tb_discovery *out, const char *subset);
+
+// Name of step k of out's extension ("current", "sway:v*abs(v)"; "none"
+// when there is no such step).
+const char *dz_step_name(const tb_discovery *out, int k);
+
+#endif

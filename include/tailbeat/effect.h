@@ -1,0 +1,39 @@
+/// \file effect.h
+/// The listed candidate effects of model discovery (shared/formats.md): their
+/// names, parameters, and how they set a model's tb_effects.
+#ifndef TAILBEAT_EFFECT_H
+#define TAILBEAT_EFFECT_H
+
+#include "tailbeat/model.h"
+#include "tailbeat/status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/// Candidate effects, named as in shared/formats.md.
+typedef enum tb_effect_id {
+    TB_EFFECT_NONE, TB_EFFECT_CURRENT, TB_EFFECT_SERVO_LAG, TB_EFFECT_BIAS_OFFSET, TB_EFFECT_AOA_DRAG,
+    TB_EFFECT_LINEAR_DRAG, TB_EFFECT_TAIL_FLEX, TB_EFFECT_TIMEBASE,
+    TB_EFFECT_COUNT
+} tb_effect_id;
+
+#define TB_EFFECT_MAX_PARAMS 2
+/// "none", "current", "servo_lag", ... (never NULL).
+const char *tb_effect_name(tb_effect_id e);
+/// Parses a name; TB_ERR_INPUT (message lists the names) when unknown.
+tb_status tb_effect_parse(const char *name, tb_effect_id *out);
+/// Number of parameters (0 for none).
+int tb_effect_nparams(tb_effect_id e);
+/// Parameter name as in formats.md ("vx", "tau", "delta", "cd1", ...).
+const char *tb_effect_param_name(tb_effect_id e, int i);
+/// Sets the effect's fields of `fx` from its parameters in formats.md units
+/// (delta and lag in rad, scale true/recorded time).
+void tb_effect_set(tb_effect_id e, const double *params, tb_effects *fx);
+/// Reads the effect's parameters back from `fx`.
+void tb_effect_get(tb_effect_id e, const tb_effects *fx, double *params);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
