@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -38,6 +38,10 @@ static const char DISCOVER_HELP[] =
     "  --holdout pattern   leave one pattern out (one refit per pattern; slower)\n"
     "  --holdout split=A,B hold out the listed trial ids or groups\n"
     "  --robot FILE        robot INI (masses, geometry, starting coefficients)\n"
+    "  --drag fixed|adapted  the model's drag: constant (default) or bias-adapted (29)-(30),\n"
+    "                      whose C'_D0, K'_D0 are then fitted as C_D, K_D (slopes the robot's)\n"
+    "  --lift beta|bias    lift from the angle of attack (20, default) or from the bias (31)\n"
+    "  --no-body-motion    tail force without the body motion (27) instead of (13)\n"
     "  --no-fit-base       keep C_D, K_D, C_Lbeta at the robot's values\n"
     "  --fit-tail-depth    also fit the tail depth (the tail's virtual mass, hence the\n"
     "                      thrust per unit body mass) for a robot whose masses are unknown\n"
@@ -184,6 +188,27 @@ static void print_text(FILE *f, const tb_discovery *d)
     fprintf(f, "\n%s\n", d->signature);
 }
 
+// The model variant options of discover and synth (--drag, --lift,
+// --no-body-motion) into mo; false after a usage message.
+static bool parse_variant(const char *cmd, int id, const char *arg, tb_model_opts *mo)
+{
+    if (id == O_NO_BODY) mo->body_motion = false;
+    else if (id == O_DRAG_LAW && strcmp(arg, "fixed") == 0) mo->drag = TB_DRAG_FIXED;
+    else if (id == O_DRAG_LAW && strcmp(arg, "adapted") == 0) mo->drag = TB_DRAG_ADAPTED;
+    else if (id == O_LIFT_LAW && strcmp(arg, "beta") == 0) mo->lift = TB_LIFT_BETA;
+    else if (id == O_LIFT_LAW && strcmp(arg, "bias") == 0) mo->lift = TB_LIFT_BIAS;
+    else {
+        tb_usage_error(cmd, "%s must be %s, got '%s'", id == O_DRAG_LAW ? "--drag" : "--lift",
+                       id == O_DRAG_LAW ? "'fixed' or 'adapted'" : "'beta' or 'bias'", arg);
+        return false;
+    }
+    return true;
+}
+
+#define VARIANT_LONGOPTS                                                                                            \
+    {"drag", required_argument, 0, O_DRAG_LAW}, {"lift", required_argument, 0, O_LIFT_LAW},                         \
+        {"no-body-motion", no_argument, 0, O_NO_BODY}
+
 int tb_cmd_discover(int argc, char **argv)
 {
     const char *cmd = "discover";
@@ -201,7 +226,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"probe", required_argument, 0, O_PROBE},
         {"check-subset", required_argument, 0, O_CHECKSUB},
         {"terms", required_argument, 0, O_DISCOVER_TERMS}, {"unknown-robot", no_argument, 0, O_UNKNOWN},
-        {0, 0, 0, 0},
+        VARIANT_LONGOPTS,                          {0, 0, 0, 0},
     };
     tb_discover_opts o = tb_discover_opts_default();
     bool json = false, quiet = false;
@@ -235,6 +260,9 @@ int tb_cmd_discover(int argc, char **argv)
         case O_NOBASE: o.fit_base = false; base_flag = true; break;
         case O_FITTAIL: o.fit_tail_depth = true; base_flag = true; break;
         case O_UNKNOWN: o.unknown_robot = true; break;
+        case O_DRAG_LAW:
+        case O_LIFT_LAW:
+        case O_NO_BODY: if (!parse_variant(cmd, c, optarg, &o.model)) return TB_EXIT_USAGE; break;
         case O_ALPHA:
             if (!tb_arg_double(cmd, "--alpha", optarg, &o.alpha)) return TB_EXIT_USAGE;
             if (!(o.alpha > 0 && o.alpha < 1)) return tb_usage_error(cmd, "--alpha must be in (0, 1), got %g", o.alpha);
@@ -328,6 +356,8 @@ static const char SYNTH_HELP[] =
     "  --params A[,B]      effect parameters instead of random ones (formats.md units)\n"
     "  --base-jitter F     relative spread of the true C_D, K_D, C_Lbeta (default 0.1)\n"
     "  --robot FILE        robot INI\n"
+    "  --drag fixed|adapted, --lift beta|bias, --no-body-motion  the model variant that makes\n"
+    "                      the trials (default: constant drag, lift (20), body motion (13))\n"
     "  --term EQ:TERM=COEF hide an open-library term: COEF * TERM added to equation EQ\n"
     "                      (surge, sway, yaw; N or N m), e.g. sway:v*abs(v)=-0.8; repeatable;\n"
     "                      --effect may then be left out (none)\n"
@@ -411,7 +441,8 @@ int tb_cmd_synth(int argc, char **argv)
         {"robot", required_argument, 0, O_ROBOT},  {"term", required_argument, 0, O_SYNTH_TERM},
         {"window", required_argument, 0, O_WINDOW},
         {"no-phase", no_argument, 0, O_NOPHASE},   {"columns", required_argument, 0, O_COLUMNS},
-        {"glitches", required_argument, 0, O_GLITCHES}, {0, 0, 0, 0},
+        {"glitches", required_argument, 0, O_GLITCHES}, VARIANT_LONGOPTS,
+        {0, 0, 0, 0},
     };
     tb_synth_opts o = tb_synth_opts_default();
     const char *dir = NULL;
@@ -487,6 +518,9 @@ int tb_cmd_synth(int argc, char **argv)
             memcpy(o.term, fx.term, sizeof o.term);
             break;
         }
+        case O_DRAG_LAW:
+        case O_LIFT_LAW:
+        case O_NO_BODY: if (!parse_variant(cmd, c, optarg, &o.model)) return TB_EXIT_USAGE; break;
         default: return tb_bad_option(cmd, c);
         }
     }

@@ -725,3 +725,59 @@ static int test_discover_split_unknown_name_and_empty_effects(void)
     CHECK(tb_test_sh("%s discover %s/c/manifest.csv --effects none --json >/dev/null 2>&1", tb_test_bin(), d) == 2);
     return 0;
 }
+
+// The model variant reaches every simulation of discovery. A campaign made
+// with bias-adapted drag (29)-(30), C_D = C'_D0 + C'_D1 a0^2 and K_D = K'_D0
+// + K'_D1 |a0|, is exactly the constant-drag model with an aoa_drag effect
+// of cd1 = C'_D1 and kd1 = K'_D1 (the robot's, Table 1 of the paper's
+// Sec 4.1): discovery under constant drag must name aoa_drag with those
+// parameters, and under --drag adapted name nothing and fit C'_D0, K'_D0.
+static int test_discover_adapted_drag_variant(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("'%s' synth --effect none --seed 31 --drag adapted --duration 12 -o '%s/ad' >/dev/null 2>&1",
+                     tb_test_bin(), d) == 0);
+    const char *args = "--json --no-stability --max-steps 1";
+    CHECK(tb_test_sh("'%s' discover '%s/ad/manifest.csv' %s -o '%s/fixed.json'", tb_test_bin(), d, args, d) == 0);
+    CHECK(tb_test_sh("'%s' discover '%s/ad/manifest.csv' %s --drag adapted -o '%s/adapted.json'", tb_test_bin(), d,
+                     args, d) == 0);
+    char path[1100];
+    snprintf(path, sizeof path, "%s/fixed.json", d);
+    char *fixed = tb_test_slurp(path);
+    snprintf(path, sizeof path, "%s/adapted.json", d);
+    char *adapted = tb_test_slurp(path);
+    snprintf(path, sizeof path, "%s/ad/truth.json", d);
+    char *truth = tb_test_slurp(path);
+    CHECK(fixed && adapted && truth);
+    const tb_robot rb = tb_robot_default();
+    char eff[64];
+    dz_json_str(fixed, "effect", eff, sizeof eff);
+    dz_print("constant drag", fixed);
+    CHECK(strcmp(eff, "aoa_drag") == 0);
+    double cd1 = dz_json_in(fixed, "params", "cd1"), cd1_se = dz_json_in(fixed, "params_se", "cd1");
+    double kd1 = dz_json_in(fixed, "params", "kd1"), kd1_se = dz_json_in(fixed, "params_se", "kd1");
+    fprintf(stderr, "  cd1 %.4g +- %.2g (C'_D1 %.4g), kd1 %.4g +- %.2g (K'_D1 %.4g)\n", cd1, cd1_se, rb.cd1, kd1, kd1_se,
+            rb.kd1_kgm2);
+    CHECK(fabs(cd1 - rb.cd1) <= 3 * cd1_se);
+    CHECK(fabs(kd1 - rb.kd1_kgm2) <= 3 * kd1_se);
+    dz_json_str(adapted, "effect", eff, sizeof eff);
+    dz_print("adapted drag", adapted);
+    CHECK(strcmp(eff, "none") == 0);
+    const char *desc = strstr(adapted, "bias-adapted drag (29)-(30)");
+    CHECK(desc != NULL);
+    const char *bm = dz_after(adapted, "base_model");
+    CHECK(bm != NULL);
+    const char *co = dz_after(bm, "coefficients");
+    const char *se = co ? dz_after(co, "se") : NULL;
+    CHECK(co && se);
+    double cd0 = tb_test_json_num(co, "cd"), kd0 = tb_test_json_num(co, "kd");
+    double t_cd0 = dz_json_in(truth, "base", "cd"), t_kd0 = dz_json_in(truth, "base", "kd");
+    fprintf(stderr, "  C'_D0 %.5g +- %.2g (truth %.5g), K'_D0 %.5g +- %.2g (truth %.5g)\n", cd0, tb_test_json_num(se, "cd"),
+            t_cd0, kd0, tb_test_json_num(se, "kd"), t_kd0);
+    CHECK(fabs(cd0 - t_cd0) <= 3 * tb_test_json_num(se, "cd"));
+    CHECK(fabs(kd0 - t_kd0) <= 3 * tb_test_json_num(se, "kd"));
+    free(fixed);
+    free(adapted);
+    free(truth);
+    return 0;
+}

@@ -30,6 +30,28 @@ static void candidate_desc(const discovery_run *r, tb_effect_id e, dz_pdesc *d, 
     dz_desc_add_effect(e, d, np);
 }
 
+// The paper's model in the variant mo, for the base model's description.
+static const char *variant_desc(const tb_model_opts *mo, char *buf, size_t cap)
+{
+    snprintf(buf, cap, "paper model (13)-(24)%s, %s, %s", mo->body_motion ? "" : " with the tail force (27)",
+             mo->drag == TB_DRAG_ADAPTED ? "bias-adapted drag (29)-(30)" : "constant drag",
+             mo->lift == TB_LIFT_BIAS ? "lift (31)" : "lift (20)");
+    return buf;
+}
+
+static bool default_variant(const tb_model_opts *mo)
+{
+    return mo->drag == TB_DRAG_FIXED && mo->lift == TB_LIFT_BETA && mo->body_motion;
+}
+
+// The base model with the robot's coefficients as given.
+static void not_refitted(const tb_model_opts *mo, char *buf, size_t cap)
+{
+    char vd[128];
+    if (default_variant(mo)) snprintf(buf, cap, "paper model (13)-(24) with the robot's coefficients (not refitted)");
+    else snprintf(buf, cap, "%s, with the robot's coefficients (not refitted)", variant_desc(mo, vd, sizeof vd));
+}
+
 // A robot of unknown mass (identifiability.c): C_D, K_D, C_Lbeta, the tail's
 // depth and length, m2/m1 and J3/m1 fitted, the undetermined fixed at the
 // paper's values. The candidates and the extension then refit C_D, K_D,
@@ -42,6 +64,7 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
     dz_pdesc dfree[DZ_MAXP];
     int nfree;
     dz_fit_result fr;
+    char vd[128];
     dz_progress_fit(&r->pg, "step 1", "base model (unknown robot)");
     tb_status st = dz_fit_unknown_robot(&r->c, r->train, r->ntrain, base, r->o->max_iter, dfree, &nfree, &out->ident, &fr);
     if (st) return st;
@@ -63,9 +86,9 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
     cb->iterations = fr.iterations;
     out->n_obs = fr.nobs;
     snprintf(out->base_desc, sizeof out->base_desc,
-             "paper model (13)-(24), constant drag, lift (20); a robot of unknown mass: of C_D, K_D, C_Lbeta, the "
+             "%s; a robot of unknown mass: of C_D, K_D, C_Lbeta, the "
              "tail's depth and length, m2/m1 and J3/m1, the %d the data determine fitted to the training trials, the "
-             "others at the paper's values (see identifiability)", nfree);
+             "others at the paper's values (see identifiability)", variant_desc(&r->c.model, vd, sizeof vd), nfree);
     r->nominal = *base; // no second start from the paper's robot, which this one is not
     return TB_OK;
 }
@@ -76,8 +99,8 @@ static tb_status base_model_fits(discovery_run *r)
 {
     const tb_discover_opts *o = r->o;
     tb_discovery *out = r->out;
-    dz_params base = {.cd = o->robot.cd, .kd = o->robot.kd_kgm2, .cl = o->robot.cl_beta, .tail_d = o->robot.tail_depth_m,
-                      .fx = tb_effects_none()};
+    dz_params base = {.tail_d = o->robot.tail_depth_m, .fx = tb_effects_none()};
+    dz_robot_coefs(&o->robot, &o->model, &base.cd, &base.kd, &base.cl);
     r->nominal = base;
     r->nb = o->fit_base ? (o->fit_tail_depth ? 4 : 3) : 0;
     tb_candidate *cb = &out->cand[TB_EFFECT_NONE];
@@ -96,6 +119,7 @@ static tb_status base_model_fits(discovery_run *r)
         int np;
         candidate_desc(r, TB_EFFECT_NONE, d, &np);
         dz_fit_result fr;
+        char vd[128];
         dz_progress_fit(&r->pg, "step 1", "base model");
         if ((st = dz_fit_base(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr))) return st;
         dz_base_values(&base, cb->base);
@@ -106,10 +130,10 @@ static tb_status base_model_fits(discovery_run *r)
         cb->iterations = fr.iterations;
         out->n_obs = fr.nobs;
         snprintf(out->base_desc, sizeof out->base_desc,
-                 "paper model (13)-(24), constant drag, lift (20); C_D, K_D, C_Lbeta%s fitted to the training trials",
+                 "%s; C_D, K_D, C_Lbeta%s fitted to the training trials", variant_desc(&r->c.model, vd, sizeof vd),
                  r->nb == 4 ? " and the tail depth (the robot's masses are unknown)" : "");
         if (!o->fit_base) // the trials' nuisances only
-            snprintf(out->base_desc, sizeof out->base_desc, "paper model (13)-(24) with the robot's coefficients (not refitted)");
+            not_refitted(&r->c.model, out->base_desc, sizeof out->base_desc);
     } else {
         size_t ns;
         if ((st = dz_score(&r->c, r->train, r->ntrain, &base, &cb->rss_m2, &ns, &cb->rho1))) return st;
@@ -117,7 +141,7 @@ static tb_status base_model_fits(discovery_run *r)
         cb->n_eff = dz_n_eff(out->n_obs, cb->rho1, 3 * r->ntrain);
         dz_base_values(&base, cb->base);
         for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = 0;
-        snprintf(out->base_desc, sizeof out->base_desc, "paper model (13)-(24) with the robot's coefficients (not refitted)");
+        not_refitted(&r->c.model, out->base_desc, sizeof out->base_desc);
     }
     cb->fitted = true;
     cb->k = (o->unknown_robot && o->fit_base ? dz_ident_nfitted(&out->ident) : r->nb) + 1 + n_nuis;

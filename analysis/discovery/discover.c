@@ -29,6 +29,7 @@ tb_discover_opts tb_discover_opts_default(void)
     tb_discover_opts o;
     memset(&o, 0, sizeof o);
     o.robot = tb_robot_default();
+    o.model = tb_model_opts_default();
     o.fit_base = true;
     o.holdout = TB_HOLDOUT_REP;
     o.alpha = 0.01;
@@ -94,7 +95,7 @@ static void check_subsets(discovery_run *r)
 {
     tb_discovery *out = r->out;
     for (int k = 0; k < r->o->n_check_subsets; k++) {
-        tb_discover_opts so = dz_subset_opts(r->o, k, out, dz_robot_with(&r->c.robot, &r->fitted[0]), r->nb);
+        tb_discover_opts so = dz_subset_opts(r->o, k, out, dz_robot_with(&r->c.robot, &r->c.model, &r->fitted[0]), r->nb);
         dz_progress_fit(&r->pg, "subsets", so.subset);
         if (so.verbose) fprintf(stderr, "discover: subset %s, from the whole set's base model:\n", so.subset);
         tb_subset_answer *a = dz_subset_answer_add(out, so.subset);

@@ -193,6 +193,7 @@ int dz_fit_unknown_robot(dz_campaign *c, const int *idx, int nidx, dz_params *p,
 {
     dz_params paper = *p;
     dz_paper_params(&c->robot, &paper);
+    dz_robot_coefs(&c->robot, &c->model, &paper.cd, &paper.kd, &paper.cl);
     dz_params q = paper;
     q.fx = p->fx;
     int st = dz_fit(c, idx, nidx, &q, DZ_UNKNOWN_NP, DZ_UNKNOWN_PD, max_iter, fr);

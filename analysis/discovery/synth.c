@@ -16,6 +16,7 @@
 #include "tailbeat/sim.h"
 #include "tailbeat/terms.h"
 #include "tailbeat/traj.h"
+#include "trajfit.h"
 
 typedef struct pat3 { double bias_deg, amp_deg, freq_hz; } pat3;
 
@@ -42,6 +43,7 @@ tb_synth_opts tb_synth_opts_default(void)
     o.base_jitter = 0.1;
     o.npatterns = 6;
     o.robot = tb_robot_default();
+    o.model = tb_model_opts_default();
     return o;
 }
 
@@ -304,13 +306,17 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     draw_effect(o.effect, &rng, tr.params);
     if (o.params_given) memcpy(tr.params, o.params, sizeof tr.params);
     tb_robot rb = o.robot;
-    rb.cd *= 1 + uni(&rng, -o.base_jitter, o.base_jitter);
-    rb.kd_kgm2 *= 1 + uni(&rng, -o.base_jitter, o.base_jitter);
-    rb.cl_beta *= 1 + uni(&rng, -o.base_jitter, o.base_jitter);
-    tr.cd = rb.cd;
-    tr.kd_kgm2 = rb.kd_kgm2;
-    tr.cl_beta = rb.cl_beta;
-    tb_model_opts mo = tb_model_opts_default();
+    // The coefficients the model variant reads (dz_robot_coefs: C'_D0, K'_D0 under adapted drag).
+    double cd, kd, cl;
+    dz_robot_coefs(&rb, &o.model, &cd, &kd, &cl);
+    cd *= 1 + uni(&rng, -o.base_jitter, o.base_jitter);
+    kd *= 1 + uni(&rng, -o.base_jitter, o.base_jitter);
+    cl *= 1 + uni(&rng, -o.base_jitter, o.base_jitter);
+    dz_robot_set_coefs(&rb, &o.model, cd, kd, cl);
+    tr.cd = cd;
+    tr.kd_kgm2 = kd;
+    tr.cl_beta = cl;
+    tb_model_opts mo = o.model;
     tb_effect_set(o.effect, tr.params, &mo.fx);
     for (int k = 0; k < o.nterms; k++) {
         tb_status ts = tb_effects_add_term(&mo.fx, &o.term[k]);

@@ -33,12 +33,48 @@ typedef struct work {
     double *ts, *ys;
 } work;
 
-tb_robot dz_robot_with(const tb_robot *robot, const dz_params *p)
+// Where the variant's drag and lift laws read C_D, K_D and C_Lbeta in rb.
+static void coef_slots(tb_robot *rb, const tb_model_opts *mo, double **cd, double **kd, double **cl)
+{
+    const bool adapted = mo->drag == TB_DRAG_ADAPTED;
+    if (mo->lift == TB_LIFT_BIAS) {
+        *cd = adapted ? &rb->cd0_bias : &rb->cd_bias;
+        *kd = adapted ? &rb->kd0_bias_kgm2 : &rb->kd_bias_kgm2;
+        *cl = &rb->cl_bias;
+    } else {
+        *cd = adapted ? &rb->cd0 : &rb->cd;
+        *kd = adapted ? &rb->kd0_kgm2 : &rb->kd_kgm2;
+        *cl = &rb->cl_beta;
+    }
+}
+
+void dz_robot_coefs(const tb_robot *rb, const tb_model_opts *mo, double *cd, double *kd, double *cl)
+{
+    tb_robot r = *rb;
+    double *pcd, *pkd, *pcl;
+    coef_slots(&r, mo, &pcd, &pkd, &pcl);
+    *cd = *pcd;
+    *kd = *pkd;
+    *cl = *pcl;
+}
+
+void dz_robot_set_coefs(tb_robot *rb, const tb_model_opts *mo, double cd, double kd, double cl)
+{
+    double *pcd, *pkd, *pcl;
+    coef_slots(rb, mo, &pcd, &pkd, &pcl);
+    *pcd = cd;
+    *pkd = kd;
+    *pcl = cl;
+}
+
+tb_robot dz_robot_with(const tb_robot *robot, const tb_model_opts *mo, const dz_params *p)
 {
     tb_robot rb = *robot;
-    rb.cd = p->cd;
-    rb.kd_kgm2 = p->kd;
-    rb.cl_beta = p->cl;
+    double *cd, *kd, *cl;
+    coef_slots(&rb, mo, &cd, &kd, &cl);
+    *cd = p->cd;
+    *kd = p->kd;
+    *cl = p->cl;
     rb.tail_depth_m = p->tail_d;
     // Unknown mass: the surge mass stays, the others follow the fitted ratios.
     const double m1 = rb.mass_kg + rb.added_mass_x_kg;
@@ -55,8 +91,8 @@ tb_robot dz_robot_with(const tb_robot *robot, const dz_params *p)
 static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *t, double phase_rad, tb_model *m,
                       tb_status *st)
 {
-    tb_robot rb = dz_robot_with(&c->robot, p);
-    tb_model_opts o = tb_model_opts_default();
+    tb_robot rb = dz_robot_with(&c->robot, &c->model, p);
+    tb_model_opts o = c->model;
     o.fx = p->fx;
     o.servo_periodic = true; // the tail already beating (as the synthetic campaigns start it): no lag state
     // The track is simulated in the water's frame; the current's drift is

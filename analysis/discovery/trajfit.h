@@ -72,6 +72,7 @@ typedef struct dz_campaign {
     dz_trial *tr;
     int ngroups;
     tb_robot robot;      // masses and geometry; cd, kd, cl_beta come from dz_params
+    tb_model_opts model; // the model variant of every simulation (drag law, lift law, body motion)
     double rtol;
     int threads;
     long nsim;           // simulations run (counted by dz_run_jobs)
@@ -158,11 +159,19 @@ typedef struct dz_fit_result {
     double s2;           // residual variance behind the SEs (m^2, inflated by nobs / n_eff)
 } dz_fit_result;
 
-// The robot that p describes: robot with p's coefficients, and for a robot
-// of unknown mass its fitted mass ratios and tail length (the surge mass m1
-// kept; body and added inertia in the robot's proportion). dz_paper_params
-// of the result gives p's values back.
-tb_robot dz_robot_with(const tb_robot *robot, const dz_params *p);
+// The robot that p describes under the model variant mo: robot with p's
+// coefficients where mo's drag and lift laws read them (dz_robot_coefs), and
+// for a robot of unknown mass its fitted mass ratios and tail length (the
+// surge mass m1 kept; body and added inertia in the robot's proportion).
+tb_robot dz_robot_with(const tb_robot *robot, const tb_model_opts *mo, const dz_params *p);
+
+// The robot's coefficients that discovery fits as C_D, K_D, C_Lbeta under
+// the variant mo: cd, kd, cl_beta (constant drag, lift (20)); under adapted
+// drag (29)-(30) C'_D0 and K'_D0 (the slopes stay the robot's), under lift
+// (31) C'_Lb and the drag identified with it.
+void dz_robot_coefs(const tb_robot *rb, const tb_model_opts *mo, double *cd, double *kd, double *cl);
+// Sets them.
+void dz_robot_set_coefs(tb_robot *rb, const tb_model_opts *mo, double cd, double kd, double cl);
 
 // Fits the parameters `d` (np of them, may be 0 when nuisances are fitted)
 // on the trials `idx` (nidx), starting from and updating *p; with p->nu set,

@@ -409,6 +409,7 @@ tb_status dz_load_campaign(discovery_run *r)
     const tb_manifest *man = r->man;
     dz_campaign *c = &r->c;
     c->robot = r->o->robot;
+    c->model = r->o->model;
     c->rtol = r->o->rtol > 0 ? r->o->rtol : 1e-7;
     c->jac_fd = r->o->jacobian_fd;
     c->threads = r->o->threads;

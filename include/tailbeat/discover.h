@@ -53,7 +53,13 @@ typedef enum tb_holdout_mode {
 
 /// Options; start from tb_discover_opts_default().
 typedef struct tb_discover_opts {
-    tb_robot robot;            ///< robot; its cd, kd, cl_beta are the starting base coefficients
+    tb_robot robot;            ///< robot; the coefficients its model variant reads (cd, kd, cl_beta by default) are
+                               ///< the starting base coefficients
+    /// The model variant of every simulation: drag law, lift law, body motion (default
+    /// tb_model_opts_default(); its fx and servo_periodic are discovery's own). With adapted drag (29)-(30) the
+    /// fitted C_D and K_D are the law's C'_D0 and K'_D0 (its slopes the robot's); with lift (31), C_Lbeta is C'_Lb
+    /// and C_D, K_D the robot's [bias_lift] ones.
+    tb_model_opts model;
     bool fit_base;             ///< fit C_D, K_D, C_Lbeta (default true)
     bool fit_tail_depth;       ///< also fit the tail depth d, i.e. the tail's virtual mass pi/4 rho d^2, for a robot
                                ///< whose masses are not known (default false)
@@ -251,7 +257,7 @@ typedef struct tb_discovery {
     char holdout_desc[256];
     char metric[256];
     char signature[2048];
-    char base_desc[256];
+    char base_desc[384];
     tb_trial_residual *trials; ///< n_trials rows
     int n_steps;               ///< the extended model: n_steps steps in the order added (0: none supported)
     tb_ext_step steps[TB_MAX_STEPS];

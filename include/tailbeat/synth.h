@@ -45,6 +45,8 @@ typedef struct tb_synth_opts {
     double base_jitter;        ///< truth's C_D, K_D, C_Lbeta drawn within +- this fraction (default 0.1)
     int npatterns;             ///< use the first n patterns of the design (0: all)
     tb_robot robot;
+    tb_model_opts model;       ///< the model variant that makes the trials (drag, lift, body motion; default
+                               ///< tb_model_opts_default(); the hidden effects go into its fx)
     int nterms;                ///< hidden open-library terms, with their coefficients (terms.h)
     tb_term term[TB_MAX_TERMS];
     /// Real-shaped trials (window_len_s > 0): each trial runs from rest at
@@ -63,7 +65,7 @@ tb_synth_opts tb_synth_opts_default(void);
 typedef struct tb_synth_truth {
     tb_effect_id effect;
     double params[TB_EFFECT_MAX_PARAMS];
-    double cd, kd_kgm2, cl_beta;
+    double cd, kd_kgm2, cl_beta; ///< the base coefficients the model variant reads (C'_D0, K'_D0 under adapted drag)
     int n_trials;
 } tb_synth_truth;
 
