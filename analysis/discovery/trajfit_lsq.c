@@ -1,0 +1,664 @@
+// The GSL nonlinear least-squares fit of discovery's trajectories: the
+// problem's layout (global parameters, per-trial nuisances, prior rows of
+// measured starts), its residuals and Jacobians (by CVODES sensitivities or
+// forward differences), the solution's statistics, and the widening of
+// priors the model cannot honour.
+#include "trajfit_int.h"
+
+#include "lsq_block.h"
+
+#include <gsl/gsl_blas.h>
+#include <gsl/gsl_linalg.h>
+#include <gsl/gsl_matrix.h>
+#include <gsl/gsl_permutation.h>
+#include <gsl/gsl_multifit_nlinear.h>
+#include <gsl/gsl_vector.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "parallel.h"
+#include "tailbeat/sim.h"
+
+// --- GSL fit -----------------------------------------------------------------
+
+// Scale of a nuisance in the fit (x = value / scale), so that the
+// forward-difference step (0.01 in x) is 0.6 deg, 0.1 mm/s or 0.06 deg/s.
+static const double NU_SCALE[DZ_NNU] = {1.0, 0.01, 0.01, 0.1};
+// Initial velocities are held within ten times anything the robot does
+// (m/s, m/s, rad/s): a step far outside makes the integrator stall.
+static const double NU_MAX[DZ_NNU] = {INFINITY, 0.3, 0.3, 5.0};
+
+static double nu_value(int kind, double x)
+{
+    double v = x * NU_SCALE[kind];
+    return v > NU_MAX[kind] ? NU_MAX[kind] : v < -NU_MAX[kind] ? -NU_MAX[kind] : v;
+}
+
+typedef struct fitctx {
+    dz_lsq_layout lay;    // first: the block solver reads it through the fdf's params (lsq_block.h)
+    int *blk_start;       // its blocks: each fitted trial's nuisances
+    dz_campaign *c;
+    const int *idx;
+    int nidx;
+    dz_params base;       // values of the parameters that are not free
+    int np;               // global parameters (x[0..np))
+    const dz_pdesc *d;
+    int nnu;              // nuisances (x[np..np+nnu)): trial nu_trial[i], kind nu_kind[i]
+    int *nu_trial, *nu_kind;
+    unsigned kinds;       // nuisance kinds present (bits)
+    dz_nuis *nu;          // nsets * c->n nuisance arrays, one per parameter set
+    size_t ntot;          // position residuals (the prior rows follow them)
+    int nprior;           // prior rows: nuisance pr_nu[i] (index into nu_trial) against its measurement
+    int *pr_nu;
+    int nsets;            // 1 + 2 (np + DZ_NNU): the point and both sides of each column group
+    dz_params *sets;      // parameter sets for the point and the Jacobian
+    dz_job *jobs;         // nsets * nidx
+    double *fd;           // nsets * ntot residuals
+    double *xx, *xp, *xlast;
+    bool have_last;
+    double step;
+    // Jacobians by sensitivities: per trial, its columns' parameter sets at
+    // x + h (colp) and x - h (colm), and its rows of the Jacobian.
+    const dz_params **colp, **colm;
+    double *sjac;
+    int max_iter;
+    bool skip_jac;        // rss_only: the last iteration's Jacobian is not computed (J stays the one before)
+} fitctx;
+
+double dz_param_upper(size_t off)
+{
+    if (off == offsetof(dz_params, tail_d) || off == offsetof(dz_params, tail_l)) return 0.2;
+    if (off == offsetof(dz_params, m2_m1)) return 2.5;
+    if (off == offsetof(dz_params, j3_m1)) return 1e-2;
+    return INFINITY;
+}
+
+static double *slot(dz_params *p, const dz_pdesc *d) { return (double *)((char *)p + d->off); }
+
+static double natural(const dz_pdesc *d, double x)
+{
+    double v = x * d->scale;
+    const double hi = dz_param_upper(d->off);
+    if (!(isfinite(hi) && hi > d->lo)) return v < d->lo ? 2 * d->lo - v : v;
+    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w); // reflections at both bounds: a triangle wave
+    if (q < 0) q += w;
+    return d->lo + (q <= w / 2 ? q : w - q);
+}
+
+// Parameter set s at x: globals into sets[s], nuisances into its own array.
+static void set_params(fitctx *f, const double *x, int s)
+{
+    dz_params *p = &f->sets[s];
+    *p = f->base;
+    for (int i = 0; i < f->np; i++) *slot(p, &f->d[i]) = natural(&f->d[i], x[i]);
+    if (!f->base.nu) return;
+    p->nu = f->nu + (size_t)s * (size_t)f->c->n;
+    memcpy(p->nu, f->base.nu, (size_t)f->c->n * sizeof *p->nu);
+    for (int i = 0; i < f->nnu; i++) p->nu[f->nu_trial[i]].v[f->nu_kind[i]] = nu_value(f->nu_kind[i], x[f->np + i]);
+}
+
+// Queues parameter set s on every trial of the fit (jobs from *nj on).
+static void queue_set(fitctx *f, int s, int *nj)
+{
+    size_t off = (size_t)s * f->ntot;
+    for (int i = 0; i < f->nidx; i++) {
+        f->jobs[(*nj)++] = (dz_job){.p = &f->sets[s], .trial = f->idx[i], .res = f->fd + off};
+        off += 2 * f->c->tr[f->idx[i]].n;
+    }
+}
+
+// Runs the parameter sets [s0, s1) on every trial of the fit.
+static void eval_range(fitctx *f, int s0, int s1)
+{
+    int nj = 0;
+    for (int s = s0; s < s1; s++) queue_set(f, s, &nj);
+    dz_run_jobs(f->c, f->jobs, nj);
+}
+
+// The fit's coordinates x of p: its free parameters and fitted nuisances, scaled.
+static void start_x(const fitctx *f, const dz_params *p, gsl_vector *x)
+{
+    for (int i = 0; i < f->np; i++) gsl_vector_set(x, (size_t)i, *(const double *)((const char *)p + f->d[i].off) / f->d[i].scale);
+    for (int m = 0; m < f->nnu; m++)
+        gsl_vector_set(x, (size_t)(f->np + m), p->nu[f->nu_trial[m]].v[f->nu_kind[m]] / NU_SCALE[f->nu_kind[m]]);
+}
+
+static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
+{
+    for (int i = 0; i < f->np + f->nnu; i++) xx[i] = gsl_vector_get(x, (size_t)i);
+}
+
+// --- priors from measured columns ---------------------------------------------------
+//
+// A trial with a measured start (dz_trial.meas0) has, for each of its fitted
+// u0, v0, r0, one residual row (value - measurement) sigma_pos / se_meas
+// after the position residuals: a Gaussian prior of SD se_meas, weighted
+// against positions of noise sigma_pos (the trial's noise_m), so that LM
+// minimises the negative log posterior. The nuisance is then over ground
+// per recorded second, the measurement's own frame (initial_state converts).
+
+static int nu_prior_slot(const fitctx *f, int m)
+{
+    int q = f->nu_kind[m];
+    if (q < DZ_NU_U || q > DZ_NU_R) return -1;
+    const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+    return t->start == 'm' && t->meas0_se[q - DZ_NU_U] > 0 && t->noise_m > 0 ? q - DZ_NU_U : -1;
+}
+
+// The campaign's widening of every prior (1 until a fit finds the model
+// cannot honour the measured starts; see widen_priors).
+double dz_prior_scale(const dz_campaign *c) { return c->prior_scale > 1 ? c->prior_scale : 1; }
+
+static double prior_weight(const fitctx *f, int m)
+{
+    const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+    return t->noise_m / (t->meas0_se[nu_prior_slot(f, m)] * dz_prior_scale(f->c));
+}
+
+// Lists the prior rows of the fitted nuisances.
+static int list_priors(fitctx *f)
+{
+    f->nprior = 0;
+    for (int m = 0; m < f->nnu; m++) f->nprior += nu_prior_slot(f, m) >= 0;
+    if (f->nprior == 0) return TB_OK;
+    f->pr_nu = malloc((size_t)f->nprior * sizeof *f->pr_nu);
+    if (!f->pr_nu) return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the priors");
+    int i = 0;
+    for (int m = 0; m < f->nnu; m++)
+        if (nu_prior_slot(f, m) >= 0) f->pr_nu[i++] = m;
+    return TB_OK;
+}
+
+// The prior rows at x, into fv[ntot ...].
+static void prior_residuals(const fitctx *f, const double *x, gsl_vector *fv)
+{
+    for (int i = 0; i < f->nprior; i++) {
+        int m = f->pr_nu[i];
+        const dz_trial *t = &f->c->tr[f->nu_trial[m]];
+        double v = nu_value(f->nu_kind[m], x[f->np + m]);
+        gsl_vector_set(fv, f->ntot + (size_t)i, (v - t->meas0[nu_prior_slot(f, m)]) * prior_weight(f, m));
+    }
+}
+
+// Their Jacobian: each row moves with its own nuisance only (linear, except
+// where nu_value clamps).
+static void prior_jacobian(const fitctx *f, const double *x, gsl_matrix *J)
+{
+    for (int i = 0; i < f->nprior; i++) {
+        int m = f->pr_nu[i], q = f->nu_kind[m];
+        double v = x[f->np + m] * NU_SCALE[q];
+        double d = fabs(v) < NU_MAX[q] ? NU_SCALE[q] * prior_weight(f, m) : 0;
+        gsl_matrix_set(J, f->ntot + (size_t)i, (size_t)(f->np + m), d);
+    }
+}
+
+static int gsl_f(const gsl_vector *x, void *arg, gsl_vector *fv)
+{
+    fitctx *f = arg;
+    get_x(f, x, f->xx);
+    set_params(f, f->xx, 0);
+    eval_range(f, 0, 1);
+    for (size_t k = 0; k < f->ntot; k++) gsl_vector_set(fv, k, f->fd[k]);
+    prior_residuals(f, f->xx, fv);
+    memcpy(f->xlast, f->xx, (size_t)(f->np + f->nnu) * sizeof(double));
+    f->have_last = true;
+    return GSL_SUCCESS;
+}
+
+// Parameter set s at the point with column group g stepped by dx: global
+// parameter g (g < np), else every trial's nuisance of kind g - np at once
+// (each trial's residuals give its own column).
+static void step_group(fitctx *f, int g, double dx, int s)
+{
+    memcpy(f->xp, f->xx, (size_t)(f->np + f->nnu) * sizeof(double));
+    if (g < f->np) f->xp[g] += dx;
+    else
+        for (int i = 0; i < f->nnu; i++)
+            if (f->nu_kind[i] == g - f->np) f->xp[f->np + i] += dx;
+    set_params(f, f->xp, s);
+}
+
+#define SENS_H 1e-6 // the step, in the fit's scaled coordinates, of the models' central differences
+
+// Parameter sets of the sensitivity Jacobian: 0 the point; 1 + i the plus
+// side of column group i (the globals, then one per nuisance kind: every
+// trial's nuisance of that kind moves at once, and each trial's own column
+// reads its own), 1 + ngroups + i its minus side.
+static int sens_set(const fitctx *f, int group, int minus) { return 1 + group + (minus ? f->np + DZ_NNU : 0); }
+
+// The Jacobian by CVODES forward sensitivities, one solve per trial (no
+// whole simulation per column). Non-zero when a trial's sensitivities
+// cannot be had: the caller then takes forward differences.
+static int jacobian_sens(fitctx *f, gsl_matrix *J)
+{
+    const int ng = f->np + DZ_NNU;
+    if (!f->sjac) {
+        f->sjac = malloc(f->ntot * (size_t)ng * sizeof *f->sjac);
+        f->colp = malloc(2 * (size_t)f->nidx * (size_t)ng * sizeof *f->colp);
+        if (!f->sjac || !f->colp) return 1;
+        f->colm = f->colp + (size_t)f->nidx * (size_t)ng;
+    }
+    set_params(f, f->xx, 0);
+    for (int g = 0; g < ng; g++) {
+        if (g >= f->np && !(f->kinds & 1u << (g - f->np))) continue;
+        step_group(f, g, SENS_H, sens_set(f, g, 0));
+        step_group(f, g, -SENS_H, sens_set(f, g, 1));
+    }
+    size_t off = 0, joff = 0;
+    int m = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        const int tr = f->idx[i];
+        const dz_params **cp = f->colp + (size_t)i * (size_t)ng, **cm = f->colm + (size_t)i * (size_t)ng;
+        int nc = 0;
+        for (int g = 0; g < f->np; g++, nc++) {
+            cp[nc] = &f->sets[sens_set(f, g, 0)];
+            cm[nc] = &f->sets[sens_set(f, g, 1)];
+        }
+        for (; m < f->nnu && f->nu_trial[m] == tr; m++, nc++) {
+            cp[nc] = &f->sets[sens_set(f, f->np + f->nu_kind[m], 0)];
+            cm[nc] = &f->sets[sens_set(f, f->np + f->nu_kind[m], 1)];
+        }
+        f->jobs[i] = (dz_job){.p = &f->sets[0], .trial = tr, .res = f->fd + off, .ncol = nc, .colp = cp, .colm = cm,
+                              .h = SENS_H, .jac = f->sjac + joff};
+        off += 2 * f->c->tr[tr].n;
+        joff += 2 * f->c->tr[tr].n * (size_t)nc;
+    }
+    dz_run_jobs(f->c, f->jobs, f->nidx);
+    for (int i = 0; i < f->nidx; i++)
+        if (f->jobs[i].st) return 1;
+    gsl_matrix_set_zero(J);
+    off = 0;
+    m = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        const dz_job *jb = &f->jobs[i];
+        const size_t n2 = 2 * f->c->tr[jb->trial].n;
+        const int m0 = m;
+        while (m < f->nnu && f->nu_trial[m] == jb->trial) m++;
+        for (size_t k = 0; k < n2; k++) {
+            const double *row = jb->jac + k * (size_t)jb->ncol;
+            for (int g = 0; g < f->np; g++) gsl_matrix_set(J, off + k, (size_t)g, row[g]);
+            for (int q = m0; q < m; q++) gsl_matrix_set(J, off + k, (size_t)(f->np + q), row[f->np + q - m0]);
+        }
+        off += n2;
+    }
+    return 0;
+}
+
+// Forward differences. A global parameter moves every trial: one set each.
+// A nuisance moves its own trial only: every trial's nuisance of one kind
+// is stepped at once in set 1 + np + kind, and each trial's residuals there
+// give its own column.
+static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
+{
+    fitctx *f = arg;
+    if (f->skip_jac) return GSL_SUCCESS; // (nothing iterates from it)
+    const int nx = f->np + f->nnu;
+    get_x(f, x, f->xx);
+    if (!f->c->jac_fd && jacobian_sens(f, J) == 0) {
+        prior_jacobian(f, f->xx, J);
+        memcpy(f->xlast, f->xx, (size_t)nx * sizeof(double)); // set 0 now holds this point's residuals
+        f->have_last = true;
+        return GSL_SUCCESS;
+    }
+    bool same = f->have_last && memcmp(f->xx, f->xlast, (size_t)nx * sizeof(double)) == 0;
+    set_params(f, f->xx, 0);
+    for (int g = 0; g < f->np + DZ_NNU; g++)
+        if (g < f->np || f->kinds & 1u << (g - f->np)) step_group(f, g, f->step, 1 + g);
+    // Set 0 (the point) is kept when it is the last f call. Unused nuisance
+    // sets run nothing new (their copies equal set 0 and are skipped below).
+    // One batch for every column, so that the threads wait once per Jacobian.
+    int nj = 0;
+    for (int s = same ? 1 : 0; s < 1 + f->np; s++) queue_set(f, s, &nj);
+    for (int q = 0; q < DZ_NNU; q++)
+        if (f->kinds & 1u << q) queue_set(f, 1 + f->np + q, &nj);
+    dz_run_jobs(f->c, f->jobs, nj);
+    gsl_matrix_set_zero(J);
+    for (int j = 0; j < f->np; j++) {
+        const double *r1 = f->fd + (size_t)(1 + j) * f->ntot;
+        for (size_t k = 0; k < f->ntot; k++) gsl_matrix_set(J, k, (size_t)j, (r1[k] - f->fd[k]) / f->step);
+    }
+    // Residual offset of each fitted trial.
+    size_t off = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        int tr = f->idx[i];
+        size_t n2 = 2 * f->c->tr[tr].n;
+        for (int m = 0; m < f->nnu; m++) {
+            if (f->nu_trial[m] != tr) continue;
+            const double *r1 = f->fd + (size_t)(1 + f->np + f->nu_kind[m]) * f->ntot;
+            for (size_t k = off; k < off + n2; k++) gsl_matrix_set(J, k, (size_t)(f->np + m), (r1[k] - f->fd[k]) / f->step);
+        }
+        off += n2;
+    }
+    prior_jacobian(f, f->xx, J);
+    return GSL_SUCCESS;
+}
+
+int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_params *p)
+{
+    if (!p->nu) return 0;
+    int n = 0;
+    for (int i = 0; i < nidx; i++)
+        for (int q = 0; q < DZ_NNU; q++) n += (c->tr[idx[i]].fit_nu >> q) & 1u;
+    return n;
+}
+
+// Lists the fitted nuisances of the trials idx.
+static int list_nuis(fitctx *f)
+{
+    f->nnu = dz_count_nuis(f->c, f->idx, f->nidx, &f->base);
+    if (f->nnu == 0) return TB_OK;
+    f->nu_trial = malloc((size_t)f->nnu * sizeof *f->nu_trial);
+    f->nu_kind = malloc((size_t)f->nnu * sizeof *f->nu_kind);
+    f->nu = malloc((size_t)f->nsets * (size_t)f->c->n * sizeof *f->nu);
+    if (!f->nu_trial || !f->nu_kind || !f->nu) return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the nuisances");
+    int m = 0;
+    for (int i = 0; i < f->nidx; i++)
+        for (int q = 0; q < DZ_NNU; q++)
+            if (f->c->tr[f->idx[i]].fit_nu & 1u << q) {
+                f->nu_trial[m] = f->idx[i];
+                f->nu_kind[m++] = q;
+                f->kinds |= 1u << q;
+            }
+    return TB_OK;
+}
+
+static void fitctx_free(fitctx *f)
+{
+    free(f->sets);
+    free(f->jobs);
+    free(f->fd);
+    free(f->xx);
+    free(f->xp);
+    free(f->xlast);
+    free(f->nu_trial);
+    free(f->nu_kind);
+    free(f->nu);
+    free(f->pr_nu);
+    free(f->blk_start);
+    free(f->sjac);
+    free(f->colp);
+}
+
+// The Jacobian's column layout for the block solver: the globals, then one
+// block per trial of its nuisances (list_nuis lists them trial by trial).
+static int layout_blocks(fitctx *f)
+{
+    f->blk_start = malloc((size_t)(f->nnu + 1) * sizeof *f->blk_start);
+    if (!f->blk_start) return tb_fail(TB_ERR_NOMEM, "discover: out of memory for the nuisances");
+    int nb = 0;
+    f->blk_start[0] = f->np;
+    for (int m = 0; m < f->nnu; m++)
+        if (m + 1 == f->nnu || f->nu_trial[m + 1] != f->nu_trial[m]) f->blk_start[++nb] = f->np + m + 1;
+    f->lay = (dz_lsq_layout){.np = f->np, .nblocks = nb, .start = f->blk_start};
+    return TB_OK;
+}
+
+static int fitctx_init(fitctx *f)
+{
+    int st = list_nuis(f);
+    if (st == TB_OK) st = list_priors(f);
+    if (st == TB_OK) st = layout_blocks(f);
+    if (st) return st;
+    const size_t nx = (size_t)(f->np + f->nnu) + 1;
+    f->sets = calloc((size_t)f->nsets, sizeof *f->sets);
+    f->jobs = calloc((size_t)f->nsets * (size_t)f->nidx, sizeof *f->jobs);
+    f->fd = malloc((size_t)f->nsets * f->ntot * sizeof *f->fd);
+    f->xx = calloc(nx, sizeof(double));
+    f->xp = calloc(nx, sizeof(double));
+    f->xlast = calloc(nx, sizeof(double));
+    if (!f->sets || !f->jobs || !f->fd || !f->xx || !f->xp || !f->xlast)
+        return tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f->ntot);
+    return TB_OK;
+}
+
+// Residual statistics and SEs at the solution.
+// Fisher information (J^T J, scaled coordinates) of the np global
+// parameters with the nuisances profiled out: the inverse of the globals'
+// block of the covariance (the Schur complement of the nuisance block). With
+// no nuisances, or a singular block, the globals' block of J^T J.
+static void global_fisher(const gsl_matrix *cov, const gsl_matrix *JtJ, int np, double *out)
+{
+    for (int i = 0; i < np; i++)
+        for (int k = 0; k < np; k++) out[i * np + k] = gsl_matrix_get(JtJ, (size_t)i, (size_t)k);
+    if (np == 0 || cov->size1 == (size_t)np) return;
+    gsl_matrix *b = gsl_matrix_alloc((size_t)np, (size_t)np), *inv = gsl_matrix_alloc((size_t)np, (size_t)np);
+    gsl_permutation *perm = gsl_permutation_alloc((size_t)np);
+    int sign = 0;
+    if (b && inv && perm) {
+        gsl_matrix_const_view g = gsl_matrix_const_submatrix(cov, 0, 0, (size_t)np, (size_t)np);
+        gsl_matrix_memcpy(b, &g.matrix);
+        if (gsl_linalg_LU_decomp(b, perm, &sign) == GSL_SUCCESS && fabs(gsl_linalg_LU_det(b, sign)) > 0 &&
+            gsl_linalg_LU_invert(b, perm, inv) == GSL_SUCCESS) {
+            bool finite = true;
+            for (size_t k = 0; k < inv->size1 * inv->size2 && finite; k++) finite = isfinite(inv->data[k]);
+            if (finite)
+                for (int i = 0; i < np; i++)
+                    for (int k = 0; k < np; k++) out[i * np + k] = gsl_matrix_get(inv, (size_t)i, (size_t)k);
+        }
+    }
+    gsl_permutation_free(perm);
+    gsl_matrix_free(inv);
+    gsl_matrix_free(b);
+}
+
+// Offset of trial tr's residuals in the fit's residual vector.
+static size_t trial_offset(const fitctx *f, int tr)
+{
+    size_t off = 0;
+    for (int i = 0; i < f->nidx && f->idx[i] != tr; i++) off += 2 * f->c->tr[f->idx[i]].n;
+    return off;
+}
+
+// Residual variance behind trial tr's nuisance SEs: the larger of the
+// campaign's (s2) and the trial's own, each inflated by its residuals'
+// autocorrelation (n / n_eff). A trial the model misfits has correlated
+// residuals, and its nuisances (the phase above all) are then less well
+// determined than the campaign's noise suggests: with s2 alone a held-out
+// trial's phase came out 40 deg off with an SE of 4.5 deg.
+static double nuisance_s2(const fitctx *f, const double *res, int tr, double s2)
+{
+    const size_t n = f->c->tr[tr].n;
+    int k = 0;
+    for (int m = 0; m < f->nnu; m++) k += f->nu_trial[m] == tr;
+    double s0 = 0, s1 = 0, ss = 0;
+    dz_acf_accumulate(res, n, &s0, &s1);
+    for (size_t i = 0; i < 2 * n; i++) ss += res[i] * res[i];
+    const double n2 = (double)(2 * n), dof = n2 - k - 3;
+    if (!(dof > 0) || !(ss > 0)) return s2;
+    const double ne = dz_n_eff(2 * n, s0 > 0 ? s1 / s0 : 0, k + 3);
+    const double own = ss / dof * (ne > 0 ? n2 / ne : 1);
+    return own > s2 ? own : s2;
+}
+
+static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, dz_params *p,
+                      dz_fit_result *r)
+{
+    const int nx = f->np + f->nnu;
+    const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
+    double s0 = 0, s1 = 0, rss = 0;
+    size_t off = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        size_t n = f->c->tr[f->idx[i]].n;
+        dz_acf_accumulate(fv->data + off, n, &s0, &s1);
+        off += 2 * n;
+    }
+    // The RSS, nobs and the variance behind the SEs are the positions' alone:
+    // the prior rows shape J (their information enters the covariance) but
+    // are not observations of the model. So the RSS stays comparable with
+    // dz_score's (held-out errors, the unknown-robot start), and the nested
+    // tests, which still count every nuisance in k, stay valid: a prior only
+    // shrinks its nuisance, which uses less than the one degree of freedom
+    // charged for it (conservative).
+    for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
+    for (int i = 0; i < f->nprior; i++) { // (value - measured) / sigma, sigma the measurement's own SE
+        double z = fv->data[f->ntot + (size_t)i] / f->c->tr[f->nu_trial[f->pr_nu[i]]].noise_m * dz_prior_scale(f->c);
+        r->prior_chi2 += z * z;
+    }
+    r->rss = rss;
+    r->nobs = f->ntot;
+    r->rho1 = s0 > 0 ? s1 / s0 : 0;
+    r->n_eff = dz_n_eff(f->ntot, r->rho1, nx + 3 * f->nidx);
+    // J^T J and the covariance from J's non-zeros (the nuisance columns are
+    // block-sparse): as gsl_multifit_nlinear_covar, without a QR of all of J.
+    if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) {
+        gsl_matrix_set_all(cov, NAN);
+        gsl_matrix_set_zero(JtJ);
+    }
+    double dof = (double)f->ntot - nx - 3.0 * f->nidx;
+    double s2 = rss / dof * ((double)f->ntot / r->n_eff);
+    r->s2 = s2;
+    global_fisher(cov, JtJ, f->np, r->jtj);
+    for (int i = 0; i < nx; i++) {
+        double ci = gsl_matrix_get(cov, (size_t)i, (size_t)i);
+        double se = ci > 0 && isfinite(ci) ? sqrt(s2 * ci) : INFINITY;
+        if (i < f->np) {
+            r->value[i] = natural(&f->d[i], f->xx[i]);
+            r->se[i] = se * f->d[i].scale;
+            r->vif[i] = ci * gsl_matrix_get(JtJ, (size_t)i, (size_t)i);
+            if (!(ci > 0) || !isfinite(ci)) r->vif[i] = INFINITY;
+        } else if (p->nu_se) {
+            int m = i - f->np;
+            double s2t = nuisance_s2(f, fv->data + trial_offset(f, f->nu_trial[m]), f->nu_trial[m], s2);
+            p->nu_se[f->nu_trial[m]].v[f->nu_kind[m]] = (ci > 0 && isfinite(ci) ? sqrt(s2t * ci) : INFINITY) * NU_SCALE[f->nu_kind[m]];
+        }
+    }
+}
+
+// Writes the solution x into *p (globals and the fitted nuisances, phases
+// wrapped to [0, 2 pi)).
+static void store_solution(fitctx *f, dz_params *p)
+{
+    dz_nuis *nu = p->nu, *nu_se = p->nu_se;
+    set_params(f, f->xx, 0);
+    *p = f->sets[0];
+    p->nu = nu;
+    p->nu_se = nu_se;
+    for (int m = 0; m < f->nnu; m++) {
+        double v = nu_value(f->nu_kind[m], f->xx[f->np + m]);
+        if (f->nu_kind[m] == DZ_NU_PHASE) v -= 2 * M_PI * floor(v / (2 * M_PI));
+        nu[f->nu_trial[m]].v[f->nu_kind[m]] = v;
+    }
+}
+
+// The driver's callback after each iteration: with rss_only, the next is
+// the last, whose Jacobian would serve only the SEs (in the few-iteration
+// refits of the stability folds, a large share of the sensitivity solves).
+static void before_last(const size_t iter, void *params, const gsl_multifit_nlinear_workspace *w)
+{
+    (void)w;
+    fitctx *f = params;
+    if ((int)iter + 1 >= f->max_iter) f->skip_jac = true;
+}
+
+int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
+                    dz_fit_result *r)
+{
+    memset(r, 0, sizeof *r);
+    r->np = np;
+    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = 1e-2, .nsets = 1 + 2 * (np + DZ_NNU)};
+    for (int i = 0; i < nidx; i++) f.ntot += 2 * c->tr[idx[i]].n;
+    int nnu = dz_count_nuis(c, idx, nidx, p);
+    if (np < 0 || np > DZ_MAXP || nidx < 1 || np + nnu < 1)
+        return tb_fail(TB_ERR_USAGE, "discover: fit of %d parameters and %d nuisances on %d trials", np, nnu, nidx);
+    if (f.ntot <= (size_t)(np + nnu + 3 * nidx))
+        return tb_fail(TB_ERR_INPUT, "discover: too few samples (%zu) for %d parameters and %d nuisances", f.ntot, np, nnu);
+    const size_t nx = (size_t)(np + nnu);
+    gsl_multifit_nlinear_workspace *w = NULL;
+    gsl_matrix *cov = gsl_matrix_alloc(nx, nx);
+    gsl_matrix *JtJ = gsl_matrix_alloc(nx, nx);
+    gsl_vector *x0 = gsl_vector_alloc(nx);
+    int st = fitctx_init(&f);
+    if (st == TB_OK && (!cov || !JtJ || !x0)) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
+    if (st) goto done;
+    r->n_nuis = f.nnu;
+    r->n_prior = f.nprior;
+    start_x(&f, p, x0);
+    gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot + (size_t)f.nprior, .p = nx, .params = &f};
+    gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
+    prm.trs = gsl_multifit_nlinear_trs_lm;
+    prm.scale = gsl_multifit_nlinear_scale_more;
+    prm.solver = dz_lsq_block_solver; // the QR solver's steps, using the block-sparse nuisances
+    w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot + (size_t)f.nprior, nx);
+    if (!w) {
+        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the least-squares workspace");
+        goto done;
+    }
+    gsl_multifit_nlinear_init(x0, &fdf, w);
+    int info = 0;
+    f.max_iter = max_iter > 0 ? max_iter : 1;
+    f.skip_jac = c->rss_only && f.max_iter == 1;
+    int gs = gsl_multifit_nlinear_driver((size_t)f.max_iter, 1e-4, 1e-6, 1e-7, c->rss_only ? before_last : NULL, &f, &info, w);
+    r->converged = gs == GSL_SUCCESS;
+    r->iterations = (int)gsl_multifit_nlinear_niter(w);
+    get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
+    fit_stats(&f, w, cov, JtJ, p, r);
+    store_solution(&f, p);
+    r->status = gs;
+done:
+    if (w) gsl_multifit_nlinear_free(w);
+    if (cov) gsl_matrix_free(cov);
+    if (JtJ) gsl_matrix_free(JtJ);
+    if (x0) gsl_vector_free(x0);
+    fitctx_free(&f);
+    return st;
+}
+
+tb_status dz_fit_jacobian(dz_campaign *c, const int *idx, int nidx, const dz_params *p, int np, const dz_pdesc *d,
+                          double fd_step, gsl_matrix **J)
+{
+    *J = NULL;
+    fitctx f = {.c = c, .idx = idx, .nidx = nidx, .base = *p, .np = np, .d = d, .step = fd_step, .nsets = 1 + 2 * (np + DZ_NNU)};
+    for (int i = 0; i < nidx; i++) f.ntot += 2 * c->tr[idx[i]].n;
+    if (np < 0 || np > DZ_MAXP || nidx < 1) return tb_fail(TB_ERR_USAGE, "discover: Jacobian of %d parameters on %d trials", np, nidx);
+    int st = fitctx_init(&f);
+    const size_t nx = (size_t)(np + f.nnu);
+    gsl_vector *x = st == TB_OK && nx > 0 ? gsl_vector_alloc(nx) : NULL;
+    if (st == TB_OK && x) *J = gsl_matrix_alloc(f.ntot + (size_t)f.nprior, nx);
+    if (st == TB_OK && (!x || !*J)) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a Jacobian");
+    if (st == TB_OK) {
+        start_x(&f, p, x);
+        const bool fd0 = c->jac_fd;
+        c->jac_fd = fd_step != 0;
+        get_x(&f, x, f.xx);
+        if (fd_step != 0) {
+            set_params(&f, f.xx, 0);
+            eval_range(&f, 0, 1); // the point, which the forward differences take from the last f call
+            memcpy(f.xlast, f.xx, nx * sizeof(double));
+            f.have_last = true;
+            gsl_df(x, &f, *J);
+        } else if (jacobian_sens(&f, *J)) {
+            st = tb_fail(TB_ERR_SOLVER, "discover: the sensitivities of a trial failed");
+        } else {
+            prior_jacobian(&f, f.xx, *J);
+        }
+        c->jac_fd = fd0;
+    }
+    if (x) gsl_vector_free(x);
+    if (st && *J) {
+        gsl_matrix_free(*J);
+        *J = NULL;
+    }
+    fitctx_free(&f);
+    return st;
+}
+
+#define PRIOR_GROSS 36.0 // mean squared prior z beyond which the model cannot honour the measured starts
+
+// After a fit: priors that the model misses by more than 6 of their SEs on
+// average (chi^2 / n above 36) say that the model cannot follow the measured
+// instantaneous state at all (a robot whose surge and yaw oscillate within a
+// beat more than the model's), and held to their SEs the fits go to a worse
+// optimum. Every prior of the campaign is then widened by the Birge ratio
+// sqrt(chi^2 / n), once. A model that only lacks an
+// effect misses them by less (a base model bent to mimic a current: chi^2 / n
+// 2-13), and keeps them at their SEs: they are what reveals the current.
+bool dz_widen_priors(dz_campaign *c, const dz_fit_result *r)
+{
+    if (r->n_prior == 0 || c->prior_scale > 1) return false;
+    const double b = r->prior_chi2 / r->n_prior;
+    if (!(b > PRIOR_GROSS)) return false;
+    c->prior_scale = sqrt(b);
+    return true;
+}
+
