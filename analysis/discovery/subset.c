@@ -9,7 +9,7 @@
 
 #include "tailbeat/effect.h"
 #include "tailbeat/terms.h"
-#include "trials.h"
+#include "names.h"
 
 typedef enum subset_key { SK_AMP, SK_BIAS, SK_FREQ, SK_GROUP, SK_TRIAL, SK_COUNT } subset_key;
 static const char *SUBSET_KEYS[SK_COUNT] = {"amp_deg", "bias_deg", "freq_hz", "group", "trial"};
@@ -76,3 +76,15 @@ bool tb_subset_match(const char *spec, const tb_trial *row)
     return false;
 }
 
+bool dz_in_list(const char *list, const char *name)
+{
+    size_t n = strlen(name);
+    for (const char *p = list; *p;) {
+        const char *e = strchr(p, ',');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        if (len == n && strncmp(p, name, n) == 0) return true;
+        if (!e) break;
+        p = e + 1;
+    }
+    return false;
+}

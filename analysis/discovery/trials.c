@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "names.h"
 #include "run.h"
 #include "tailbeat/subset.h"
 #include "tailbeat/batch.h"
@@ -369,18 +370,6 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     return TB_OK;
 }
 
-bool dz_in_list(const char *list, const char *name)
-{
-    size_t n = strlen(name);
-    for (const char *p = list; *p;) {
-        const char *e = strchr(p, ',');
-        size_t len = e ? (size_t)(e - p) : strlen(p);
-        if (len == n && strncmp(p, name, n) == 0) return true;
-        if (!e) break;
-        p = e + 1;
-    }
-    return false;
-}
 
 // Measurement noise per coordinate from second differences of consecutive
 // samples: var(x[k+1] - 2 x[k] + x[k-1]) = 6 sigma^2 for white noise (the

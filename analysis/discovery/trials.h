@@ -1,5 +1,5 @@
 // The campaign as discovery loads it (private to analysis/): the trials'
-// samples, glitch rejection, measured starts, and small helpers on lists.
+// samples, glitch rejection, measured starts.
 #ifndef TB_TRIALS_H
 #define TB_TRIALS_H
 
@@ -11,7 +11,5 @@
 void dz_campaign_free(dz_campaign *c);
 // Median of v[0..n) (sorts v).
 double dz_median(double *v, int n);
-// Whether `name` is one of the comma-separated entries of `list`.
-bool dz_in_list(const char *list, const char *name);
 
 #endif
