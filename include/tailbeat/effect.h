@@ -18,7 +18,8 @@ typedef enum tb_effect_id {
     TB_EFFECT_COUNT
 } tb_effect_id;
 
-#define TB_EFFECT_MAX_PARAMS 2
+#define TB_EFFECT_MAX_PARAMS 2 ///< parameters of an effect at most
+
 /// "none", "current", "servo_lag", ... (never NULL).
 const char *tb_effect_name(tb_effect_id e);
 /// Parses a name; TB_ERR_INPUT (message lists the names) when unknown.
