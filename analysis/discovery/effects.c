@@ -1,5 +1,5 @@
 // The listed candidate effects of discovery: names and parameters as in
-// shared/formats.md, their place among the fit's free parameters, start
+// docs/formats.md, their place among the fit's free parameters, start
 // values, a phrase for the summary, and the design each needs to be revealed.
 #include "effects.h"
 

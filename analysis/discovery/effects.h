@@ -1,6 +1,6 @@
 // The listed candidate effects of discovery (private to analysis/): each
 // effect's parameters as free parameters of the trajectory fit (name as in
-// shared/formats.md, place inside dz_params, typical size, lower bound), their
+// docs/formats.md, place inside dz_params, typical size, lower bound), their
 // start values, a phrase for the summary in words, and what a campaign's
 // design must contain to reveal the effect. The public names and the
 // parameter mapping (tb_effect_name, tb_effect_set, ...) are defined here too.
