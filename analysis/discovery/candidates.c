@@ -287,6 +287,12 @@ static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p
                      "parameter %s is confounded with the other fitted parameters (variance inflation %.3g): the "
                      "campaign cannot separate it", dz_effect_pdesc(e, i)->name, ca->vif[i]);
         }
+    const dz_phys_context ctx = {.speed_mps = r->c.speed_mps, .bias_max_rad = r->c.bias_max_rad};
+    char why[200];
+    ca->physical = dz_effect_physical(e, p, &ctx, why, sizeof why);
+    if (!ca->physical && ca->identifiable)
+        snprintf(ca->reason, sizeof ca->reason, "not this effect: %s (another force with its shape; the term library "
+                 "is screened instead)", why);
 }
 
 // Fits and stores candidate e. With the tail-beat phase of every training
@@ -449,7 +455,7 @@ void dz_score_candidates(discovery_run *r)
 
 static bool supported(const tb_candidate *ca)
 {
-    return ca->fitted && ca->identifiable && ca->significant && ca->improves;
+    return ca->fitted && ca->identifiable && ca->physical && ca->significant && ca->improves;
 }
 
 // Names the supported candidate (significant, held-out improvement,

@@ -345,8 +345,13 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
         double off = k->kind == TB_STEP_EFFECT ? dz_effect_off_value(k->effect, i - (np1 - q)) : 0;
         determined &= !dz_param_confounded(e->fr.value[i], e->fr.se[i], e->fr.vif[i], off, x->o->vif_max);
     }
+    // A listed effect only inside its physical range (dz_effect_physical).
+    char why[200] = "";
+    const dz_phys_context ctx = {.speed_mps = x->c->speed_mps, .bias_max_rad = x->c->bias_max_rad};
+    bool physical = k->kind != TB_STEP_EFFECT || dz_effect_physical(k->effect, &e->p, &ctx, why, sizeof why);
     double gain = 100 * (1 - e->heldout_rms_m / m->heldout_rms_m);
-    *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined;
+    *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined && physical;
+    if (!physical && x->o->verbose) fprintf(stderr, "discover: %s + %-12s is not that effect: %s\n", stage, ext_cand_name(k), why);
     if (x->o->verbose)
         fprintf(stderr, "discover: %s + %-12s RMS %.3f mm, p %.3g, held-out gain %.1f %%, VIF %.3g%s (%d iterations, %ld simulations)\n",
                 stage, ext_cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), e->p_value, gain, e->fr.vif[np1 - 1],

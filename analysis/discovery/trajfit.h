@@ -79,6 +79,8 @@ typedef struct dz_campaign {
     size_t nmax;         // largest trial
     bool jac_fd;         // fit Jacobians by forward differences of whole simulations instead of sensitivities
     double prior_scale;  // widening of every measured-start prior (<= 1: none; set once by dz_fit, see trajfit.c)
+    double speed_mps;    // typical speed over ground (median of the trials'), and the largest |bias| (rad):
+    double bias_max_rad; // what the listed effects' physical ranges are judged against
     bool rss_only;       // dz_fit skips the Jacobian after its last step: the fit's values, RSS and n_eff are
                          // its own, its SEs and VIFs the point's before (for fits read for their RSS alone)
 } dz_campaign;

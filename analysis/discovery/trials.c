@@ -150,6 +150,25 @@ static void estimate_start(dz_trial *t)
     t->uvr0[2] = v2 > 1e-8 ? (vx * ay - vy * ax) / v2 : 0;
 }
 
+// A track's typical speed over ground: the median of its displacements over
+// one tail beat, per second (the weave cancels over a whole beat). 0 when
+// the track is shorter than a beat.
+static double beat_speed(const dz_trial *t)
+{
+    const double T = t->pat.freq_hz > 0 ? 1 / t->pat.freq_hz : 1;
+    size_t nb = 0;
+    double *d = malloc(t->n * sizeof *d);
+    if (!d) return 0;
+    for (size_t k = 0, j = 0; k < t->n; k++) {
+        while (j < t->n && t->t[j] - t->t[k] < T) j++;
+        if (j >= t->n) break;
+        d[nb++] = hypot(t->x[j] - t->x[k], t->y[j] - t->y[k]) / (t->t[j] - t->t[k]);
+    }
+    double v = nb ? dz_median(d, (int)nb) : 0;
+    free(d);
+    return v;
+}
+
 // Whether a track that the manifest does not mark begins at rest: the speed
 // at t_start of its smooth course over the first two tail beats (a
 // quadratic, with the weave of the beat as a sinusoid beside it) against the
@@ -190,16 +209,7 @@ static bool starts_at_rest(const dz_trial *t)
     gsl_vector_free(cx);
     gsl_vector_free(cy);
     if (!ok) return false;
-    size_t nb = 0;
-    double *d = malloc(t->n * sizeof *d);
-    if (!d) return false;
-    for (size_t k = 0, j = 0; k < t->n; k++) {
-        while (j < t->n && t->t[j] - t->t[k] < T) j++;
-        if (j >= t->n) break;
-        d[nb++] = hypot(t->x[j] - t->x[k], t->y[j] - t->y[k]) / (t->t[j] - t->t[k]);
-    }
-    double vtyp = nb ? dz_median(d, (int)nb) : 0;
-    free(d);
+    double vtyp = beat_speed(t);
     return isfinite(v0) && vtyp > 0 && v0 < 0.5 * vtyp;
 }
 
@@ -485,6 +495,15 @@ tb_status dz_load_campaign(discovery_run *r)
             if (strcmp(man->trials[c->tr[k].index].group, gi) == 0) { c->tr[i].group = c->tr[k].group; break; }
         if (c->tr[i].group < 0) c->tr[i].group = c->ngroups++;
     }
+    // What the listed effects' physical ranges are judged against.
+    double *v = malloc((size_t)c->n * sizeof *v);
+    if (!v) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    for (int i = 0; i < c->n; i++) {
+        v[i] = beat_speed(&c->tr[i]);
+        c->bias_max_rad = fmax(c->bias_max_rad, fabs(c->tr[i].pat.bias_rad));
+    }
+    c->speed_mps = dz_median(v, c->n);
+    free(v);
     return TB_OK;
 }
 

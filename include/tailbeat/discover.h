@@ -104,6 +104,8 @@ typedef struct tb_candidate {
     tb_effect_id effect;
     bool fitted;               ///< false when skipped (see reason)
     bool identifiable;         ///< the campaign can reveal this effect
+    bool physical;             ///< its fitted parameters lie inside the effect's physical range (docs/formats.md),
+                               ///< not on its edge; an effect outside it is not named (reason says why)
     char reason[320];          ///< why not identifiable / why not fitted ("" otherwise)
     int np;                    ///< effect parameters
     double params[TB_EFFECT_MAX_PARAMS], params_se[TB_EFFECT_MAX_PARAMS];
