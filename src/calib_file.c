@@ -15,17 +15,6 @@
 #include "ini.h"
 #include "outfile.h"
 
-tb_calib_opts tb_calib_opts_default(void)
-{
-    tb_calib_opts o = {0};
-    o.pool_diameter_m = 1.75;
-    o.board_cols = 9;
-    o.board_rows = 6;
-    o.square_m = 0.05;
-    o.nradial = 2;
-    return o;
-}
-
 void tb_calib_destroy(tb_calib *c)
 {
     if (!c) return;

@@ -6,7 +6,7 @@
 
 #include <stdbool.h>
 
-#include "tailbeat/video.h"
+#include "tailbeat/calib_file.h"
 
 enum { MAX_ROI = 1024 };
 

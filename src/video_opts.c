@@ -1,10 +1,20 @@
-// The defaults of the video options (tracking, rendering): data, no pixels.
-// They are in the core so that batch and the command line fill the options
-// without loading the video library (src/video_lib.c); the calibration
-// options' defaults are with the calibration file (src/calib_file.c).
+// The defaults of the video options (calibration, tracking, rendering): data,
+// no pixels. They are in the core so that batch and the command line fill the
+// options without loading the video library (src/video_lib.c).
 #include <math.h>
 
 #include "tailbeat/video.h"
+
+tb_calib_opts tb_calib_opts_default(void)
+{
+    tb_calib_opts o = {0};
+    o.pool_diameter_m = 1.75;
+    o.board_cols = 9;
+    o.board_rows = 6;
+    o.square_m = 0.05;
+    o.nradial = 2;
+    return o;
+}
 
 tb_track_opts tb_track_opts_default(void)
 {

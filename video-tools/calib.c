@@ -6,6 +6,7 @@
 // frame: origin at the pool centre for (a), x to the image right, y to the
 // image top. The map itself and its file are src/calib_file.c (core).
 #include "calib_int.h"
+#include "tailbeat/video.h"
 
 #include <ctype.h>
 #include <errno.h>

@@ -13,6 +13,7 @@
 #include "tailbeat/traj.h"
 #include "tailbeat/orbit.h"
 #include "tailbeat/campaign.h"
+#include "tailbeat/calib_file.h"
 #include "tailbeat/video.h"
 #include "tailbeat/identify.h"
 #include "tailbeat/compare.h"
