@@ -15,6 +15,7 @@
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -22,6 +23,7 @@
 
 #include "csv.h"
 #include "rng.h"
+#include "tailbeat/batch.h"
 #include "tailbeat/sim.h"
 #include "gsl_policy.h"
 #include "parallel.h"
@@ -196,6 +198,54 @@ tb_target_steady tb_target_from_summary(const tb_summary_row *r)
     t.beta0_rad = r->beta0_rad;
     t.speed_mps = isnan(r->radius_m) ? r->speed_mps : NAN;
     return t;
+}
+
+// A skipped trial's reason, kept in t->skipped.
+static tb_status skip(tb_traj_targets *t, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static tb_status skip(tb_traj_targets *t, const char *fmt, ...)
+{
+    char buf[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    if (!(t->skipped[t->nskip] = strdup(buf))) return tb_fail(TB_ERR_NOMEM, "identify: out of memory");
+    t->nskip++;
+    return TB_OK;
+}
+
+tb_status tb_traj_targets_read(const tb_manifest *m, tb_traj_targets *out)
+{
+    memset(out, 0, sizeof *out);
+    out->traj = calloc(m->n + 1, sizeof *out->traj);
+    out->target = calloc(m->n + 1, sizeof *out->target);
+    out->skipped = calloc(m->n + 1, sizeof *out->skipped);
+    if (!out->traj || !out->target || !out->skipped) return tb_fail(TB_ERR_NOMEM, "identify: out of memory");
+    tb_status st = TB_OK;
+    for (size_t i = 0; st == TB_OK && i < m->n; i++) {
+        const tb_trial *t = &m->trials[i];
+        if (t->is_video) {
+            st = skip(out, "%s: video source: run tailbeat batch first and fit its outputs", t->id);
+            continue;
+        }
+        tb_traj *tr = &out->traj[out->n];
+        if (tb_trial_read_traj(t, tr)) { st = skip(out, "%s", tb_last_error()); continue; }
+        tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
+        p.phase_rad = t->phase_deg * M_PI / 180;
+        out->target[out->n] = (tb_target_traj){tr, p, t->t_start_s, NAN, TB_ALIGN_PATH};
+        out->n++;
+    }
+    return st;
+}
+
+void tb_traj_targets_free(tb_traj_targets *t)
+{
+    for (size_t i = 0; t->traj && i < t->n; i++) tb_traj_free(&t->traj[i]);
+    for (int i = 0; t->skipped && i < t->nskip; i++) free(t->skipped[i]);
+    free(t->traj);
+    free(t->target);
+    free(t->skipped);
+    memset(t, 0, sizeof *t);
 }
 
 // Index of the first valid sample at or after t_start, and one past the last

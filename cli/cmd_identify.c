@@ -57,10 +57,8 @@ enum { O_PATTERN = 1, O_BIASES, O_ROBOT_OUT, O_PARAMS, O_BOUNDS, O_STARTS, O_SPR
 
 typedef struct args {
     const char *sub, *input, *out, *robot_out;
-    bool json, verbose, have_pattern, lift_set, trajectories, jacobian_given;
-    double pattern[3];
-    int nbias;
-    double biases[32];
+    bool json, verbose, lift_set, trajectories, jacobian_given;
+    tb_paper_opts po;
     tb_cli_model cm;
     tb_fit_opts fo;
     const char *bounds;
@@ -90,14 +88,14 @@ static void text_law(FILE *f, const tb_adapt_law *l, const char *what)
             l->kd0_se_kgm2, l->kd1_kgm2, l->kd1_se_kgm2);
 }
 
-static void json_fit(tb_json *j, const char *key, const tb_fit_opts *o, const tb_fit_result *r)
+static void json_fit(tb_json *j, const char *key, const char *const *param, const tb_fit_result *r)
 {
     tb_json_obj(j, key);
     tb_json_obj(j, "params");
-    for (int i = 0; i < r->nparam; i++) tb_json_num(j, o->param[i], r->value[i]);
+    for (int i = 0; i < r->nparam; i++) tb_json_num(j, param[i], r->value[i]);
     tb_json_end(j, '}');
     tb_json_obj(j, "params_se");
-    for (int i = 0; i < r->nparam; i++) tb_json_num(j, o->param[i], r->se[i]);
+    for (int i = 0; i < r->nparam; i++) tb_json_num(j, param[i], r->se[i]);
     tb_json_end(j, '}');
     tb_json_arr(j, "correlation");
     for (int a = 0; a < r->nparam; a++) {
@@ -107,7 +105,7 @@ static void json_fit(tb_json *j, const char *key, const tb_fit_opts *o, const tb
     }
     tb_json_end(j, ']');
     tb_json_obj(j, "start");
-    for (int i = 0; i < r->nparam; i++) tb_json_num(j, o->param[i], r->start_value[i]);
+    for (int i = 0; i < r->nparam; i++) tb_json_num(j, param[i], r->start_value[i]);
     tb_json_end(j, '}');
     tb_json_int(j, "residuals", r->nres);
     tb_json_int(j, "dof", r->dof);
@@ -129,11 +127,11 @@ static void json_fit(tb_json *j, const char *key, const tb_fit_opts *o, const tb
     tb_json_end(j, '}');
 }
 
-static void text_fit(FILE *f, const tb_fit_opts *o, const tb_fit_result *r)
+static void text_fit(FILE *f, const char *const *param, const tb_fit_result *r)
 {
     for (int i = 0; i < r->nparam; i++) {
-        if (isfinite(r->se[i])) fprintf(f, "  %-20s %.6g +- %.3g\n", o->param[i], r->value[i], r->se[i]);
-        else fprintf(f, "  %-20s %.6g (no SE: %s)\n", o->param[i], r->value[i], r->dof == 0 ? "exact fit, dof 0" : "singular");
+        if (isfinite(r->se[i])) fprintf(f, "  %-20s %.6g +- %.3g\n", param[i], r->value[i], r->se[i]);
+        else fprintf(f, "  %-20s %.6g (no SE: %s)\n", param[i], r->value[i], r->dof == 0 ? "exact fit, dof 0" : "singular");
     }
     fprintf(f, "  rms %.4g (%d residuals, dof %d)", r->rms, r->nres, r->dof);
     if (isfinite(r->rms_radius_rel)) fprintf(f, ", radius %.2f %%", 100 * r->rms_radius_rel);
@@ -151,52 +149,6 @@ static tb_status save_robot(const char *path, const tb_robot *rb)
     if (st) return st;
     tb_robot_write(o.f, rb);
     return tb_out_commit(&o);
-}
-
-// Targets of the bias sweep (at the reference amplitude and frequency).
-static tb_status bias_targets(const tb_summary *s, const tb_sweeps *sw, const args *a, tb_target_steady *t, int *n)
-{
-    *n = 0;
-    bool found[32] = {false};
-    for (size_t i = 0; i < s->n && *n < 32; i++) {
-        const tb_summary_row *r = &s->rows[i];
-        if (!(tb_sweeps_of(sw, r->bias_deg, r->amp_deg, r->freq_hz) & TB_IN_SWEEP_BIAS)) continue;
-        if (!isfinite(r->radius_m) || !isfinite(r->period_s)) continue;
-        bool want = a->nbias == 0;
-        for (int k = 0; k < a->nbias; k++)
-            if (fabs(a->biases[k] - r->bias_deg) < 1e-6) want = found[k] = true;
-        if (want) t[(*n)++] = tb_target_from_summary(r);
-    }
-    // A listed bias the sweep cannot give is an error: fitting the law to
-    // the others without a word is not what was asked for.
-    for (int k = 0; k < a->nbias; k++)
-        if (!found[k])
-            return tb_fail(TB_ERR_INPUT, "identify: --biases %g: no row of the bias sweep (amp %g deg, %g Hz) with that bias and "
-                           "both radius and period", a->biases[k], sw->ref_amp_deg, sw->ref_freq_hz);
-    if (*n < 2) return tb_fail(TB_ERR_INPUT, "identify: %d usable biases in the bias sweep (amp %g deg, %g Hz); need 2 or more",
-                               *n, sw->ref_amp_deg, sw->ref_freq_hz);
-    return TB_OK;
-}
-
-static tb_status reference_target(const tb_summary *s, args *a, tb_sweeps *sw, tb_target_steady *t)
-{
-    tb_status st = tb_sweeps_find(s, sw);
-    if (st) return st;
-    if (a->have_pattern) {
-        sw->ref_bias_deg = a->pattern[0];
-        sw->ref_amp_deg = a->pattern[1];
-        sw->ref_freq_hz = a->pattern[2];
-    }
-    for (size_t i = 0; i < s->n; i++) {
-        const tb_summary_row *r = &s->rows[i];
-        if (fabs(r->bias_deg - sw->ref_bias_deg) < 1e-6 && fabs(r->amp_deg - sw->ref_amp_deg) < 1e-6 &&
-            fabs(r->freq_hz - sw->ref_freq_hz) < 1e-6) {
-            *t = tb_target_from_summary(r);
-            return TB_OK;
-        }
-    }
-    return tb_fail(TB_ERR_INPUT, "identify: no summary row for the pattern bias %g deg, amp %g deg, %g Hz", sw->ref_bias_deg,
-                   sw->ref_amp_deg, sw->ref_freq_hz);
 }
 
 static bool looks_like_manifest(const char *path)
@@ -259,66 +211,40 @@ static int run_table_or_paper(args *a, FILE *f, bool paper)
     tb_summary s;
     tb_status st = tb_summary_load(a->input, &s);
     if (st) return tb_report_error("identify", st);
-    tb_sweeps sw;
-    tb_target_steady ref, t[32];
-    int n = 0;
-    tb_robot rb = a->cm.robot, r_beta = rb, r_bias = rb;
-    tb_fit_result fr_beta, fr_bias;
-    tb_adapt_row tab_beta[32], tab_bias[32];
-    tb_adapt_law law_beta, law_bias;
     bool ref_only = !paper && strcmp(a->sub, "reference") == 0;
     tb_lift_law lift = a->cm.opts.lift;
-    st = reference_target(&s, a, &sw, &ref);
-    if (st == TB_OK && !ref_only) st = bias_targets(&s, &sw, a, t, &n);
-    if (st == TB_OK && (paper || ref_only)) {
-        // Sec 3.2 and the first step of Sec 4.2.
-        if (paper || lift == TB_LIFT_BETA) st = tb_identify_reference(&rb, TB_LIFT_BETA, &ref, &fr_beta, &r_beta);
-        if (st == TB_OK && (paper || lift == TB_LIFT_BIAS)) st = tb_identify_reference(&r_beta, TB_LIFT_BIAS, &ref, &fr_bias, &r_bias);
-        r_bias.cd = r_beta.cd; r_bias.kd_kgm2 = r_beta.kd_kgm2; r_bias.cl_beta = r_beta.cl_beta;
-    }
-    if (st == TB_OK && paper) {
-        st = tb_identify_adapt(&r_bias, TB_LIFT_BETA, t, (size_t)n, tab_beta, &law_beta, &r_bias);
-        if (st == TB_OK) st = tb_identify_adapt(&r_bias, TB_LIFT_BIAS, t, (size_t)n, tab_bias, &law_bias, &r_bias);
-    } else if (st == TB_OK && !ref_only) {
-        st = tb_identify_adapt(&rb, lift, t, (size_t)n, lift == TB_LIFT_BETA ? tab_beta : tab_bias,
-                               lift == TB_LIFT_BETA ? &law_beta : &law_bias, &r_bias);
-    }
+    a->po.step = paper ? TB_PAPER_ALL : ref_only ? TB_PAPER_REFERENCE : TB_PAPER_TABLE;
+    a->po.lift = lift;
+    tb_paper_result r;
+    st = tb_identify_paper(&a->cm.robot, &s, &a->po, &r);
     tb_summary_free(&s);
     if (st) return tb_report_error("identify", st);
-    const tb_robot *final = ref_only ? (lift == TB_LIFT_BETA ? &r_beta : &r_bias) : &r_bias;
-    if ((st = save_robot(a->robot_out, final))) return tb_report_error("identify", st);
-    bool wrote_table = false;
+    if ((st = save_robot(a->robot_out, &r.robot))) return tb_report_error("identify", st);
+    int n = r.n;
     if (!paper && !ref_only && a->out && !a->json) {
         // `table -o FILE` writes the TABLE CSV itself (for identify adapt).
-        tb_adapt_row *tab = lift == TB_LIFT_BETA ? tab_beta : tab_bias;
+        const tb_adapt_row *tab = lift == TB_LIFT_BETA ? r.table_beta : r.table_bias;
         fprintf(f, "bias_deg,cd,kd\n");
         for (int i = 0; i < n; i++) fprintf(f, "%.9g,%.9g,%.9g\n", tab[i].bias_deg, tab[i].cd, tab[i].kd_kgm2);
-        wrote_table = true;
+        return 0;
     }
-    if (wrote_table) return 0;
-    static const char *const REF_BETA[3] = {"hydro.cd", "hydro.kd", "hydro.cl_beta"};
-    static const char *const REF_BIAS[3] = {"bias_lift.cd", "bias_lift.kd", "bias_lift.cl_bias"};
-    tb_fit_opts ob = tb_fit_opts_default(), oc = tb_fit_opts_default();
-    for (int i = 0; i < 3; i++) { ob.param[i] = REF_BETA[i]; oc.param[i] = REF_BIAS[i]; }
-    bool do_beta = paper || (ref_only && lift == TB_LIFT_BETA), do_bias = paper || (ref_only && lift == TB_LIFT_BIAS);
-    bool tab_b = paper || (!ref_only && lift == TB_LIFT_BETA), tab_l = paper || (!ref_only && lift == TB_LIFT_BIAS);
     if (a->json) {
         tb_json j;
         tb_json_init(&j, f, true);
         tb_json_obj(&j, NULL);
         tb_json_obj(&j, "reference_pattern");
-        tb_json_num(&j, "bias_deg", sw.ref_bias_deg);
-        tb_json_num(&j, "amp_deg", sw.ref_amp_deg);
-        tb_json_num(&j, "freq_hz", sw.ref_freq_hz);
-        tb_json_bool(&j, "beta0_measured", isfinite(ref.beta0_rad));
+        tb_json_num(&j, "bias_deg", r.ref_bias_deg);
+        tb_json_num(&j, "amp_deg", r.ref_amp_deg);
+        tb_json_num(&j, "freq_hz", r.ref_freq_hz);
+        tb_json_bool(&j, "beta0_measured", r.beta0_measured);
         tb_json_end(&j, '}');
-        if (do_beta) json_fit(&j, "sec32_lift_beta", &ob, &fr_beta);
-        if (do_bias) json_fit(&j, "sec42_lift_bias", &oc, &fr_bias);
+        if (r.has_fit_beta) json_fit(&j, "sec32_lift_beta", r.param_beta, &r.fit_beta);
+        if (r.has_fit_bias) json_fit(&j, "sec42_lift_bias", r.param_bias, &r.fit_bias);
         for (int w = 0; w < 2; w++) {
-            if (!(w ? tab_l : tab_b)) continue;
+            if (!(w ? r.has_law_bias : r.has_law_beta)) continue;
             tb_json_obj(&j, w ? "adapt_lift_bias" : "adapt_lift_beta");
             tb_json_arr(&j, "table");
-            const tb_adapt_row *tab = w ? tab_bias : tab_beta;
+            const tb_adapt_row *tab = w ? r.table_bias : r.table_beta;
             for (int i = 0; i < n; i++) {
                 tb_json_obj(&j, NULL);
                 tb_json_num(&j, "bias_deg", tab[i].bias_deg);
@@ -327,22 +253,22 @@ static int run_table_or_paper(args *a, FILE *f, bool paper)
                 tb_json_end(&j, '}');
             }
             tb_json_end(&j, ']');
-            json_law(&j, w ? &law_bias : &law_beta);
+            json_law(&j, w ? &r.law_bias : &r.law_beta);
             tb_json_end(&j, '}');
         }
         tb_json_end(&j, '}');
         tb_json_finish(&j);
     } else {
-        fprintf(f, "reference pattern: bias %g deg, amplitude %g deg, %g Hz%s\n", sw.ref_bias_deg, sw.ref_amp_deg,
-                sw.ref_freq_hz, isfinite(ref.beta0_rad) ? "" : " (no beta0 measured: lift coefficient kept)");
-        if (do_beta) { fprintf(f, "Sec 3.2 (lift 20):\n"); text_fit(f, &ob, &fr_beta); }
-        if (do_bias) { fprintf(f, "Sec 4.2 (lift 31):\n"); text_fit(f, &oc, &fr_bias); }
+        fprintf(f, "reference pattern: bias %g deg, amplitude %g deg, %g Hz%s\n", r.ref_bias_deg, r.ref_amp_deg,
+                r.ref_freq_hz, r.beta0_measured ? "" : " (no beta0 measured: lift coefficient kept)");
+        if (r.has_fit_beta) { fprintf(f, "Sec 3.2 (lift 20):\n"); text_fit(f, r.param_beta, &r.fit_beta); }
+        if (r.has_fit_bias) { fprintf(f, "Sec 4.2 (lift 31):\n"); text_fit(f, r.param_bias, &r.fit_bias); }
         for (int w = 0; w < 2; w++) {
-            if (!(w ? tab_l : tab_b)) continue;
-            const tb_adapt_row *tab = w ? tab_bias : tab_beta;
+            if (!(w ? r.has_law_bias : r.has_law_beta)) continue;
+            const tb_adapt_row *tab = w ? r.table_bias : r.table_beta;
             fprintf(f, "per-bias C_D, K_D with lift (%s):\n", w ? "31" : "20");
             for (int i = 0; i < n; i++) fprintf(f, "  %6g deg  C_D %.4f  K_D %.4e\n", tab[i].bias_deg, tab[i].cd, tab[i].kd_kgm2);
-            text_law(f, w ? &law_bias : &law_beta, w ? "law with lift (31)" : "law (29)-(30) with lift (20)");
+            text_law(f, w ? &r.law_bias : &r.law_beta, w ? "law with lift (31)" : "law (29)-(30) with lift (20)");
         }
     }
     return 0;
@@ -359,8 +285,9 @@ static int run_fit(args *a, FILE *f, bool *wrote)
     if (st) return tb_report_error("identify", st);
     tb_summary s = {0};
     tb_manifest m = {0};
-    tb_traj *tr = NULL;
+    tb_traj_targets tg = {0};
     tb_target_traj *tt = NULL;
+    const tb_target_traj *targets = NULL;
     tb_target_steady *ts = NULL;
     size_t ntt = 0;
     int rc = 0;
@@ -373,29 +300,17 @@ static int run_fit(args *a, FILE *f, bool *wrote)
         if (st == TB_OK && fs.n == 0) st = tb_fail(TB_ERR_INPUT, "%s: no successful trial in trials.csv", a->input);
         if (st == TB_OK && !(tt = calloc(fs.n, sizeof *tt))) st = tb_fail(TB_ERR_NOMEM, "identify: out of memory");
         for (size_t i = 0; st == TB_OK && i < fs.n; i++) tt[i] = fs.in[i].target;
+        targets = tt;
         ntt = fs.n;
     } else if (looks_like_manifest(a->input)) {
         st = tb_manifest_read(a->input, &m);
         for (int i = 0; st == TB_OK && i < m.nerr; i++) fprintf(stderr, "tailbeat identify: skipped: %s\n", m.errors[i]);
         if (st == TB_OK && m.nerr) rc = TB_EXIT_INPUT; // named and skipped: exit 1 at the end (formats.md)
-        if (st == TB_OK) {
-            tr = calloc(m.n + 1, sizeof *tr);
-            tt = calloc(m.n + 1, sizeof *tt);
-            if (!tr || !tt) st = tb_fail(TB_ERR_NOMEM, "identify: out of memory");
-        }
-        for (size_t i = 0; st == TB_OK && i < m.n; i++) {
-            const tb_trial *t = &m.trials[i];
-            if (t->is_video) {
-                fprintf(stderr, "tailbeat identify: skipped: %s: video source: run tailbeat batch first and fit its outputs\n", t->id);
-                rc = TB_EXIT_INPUT;
-                continue;
-            }
-            if (tb_trial_read_traj(t, &tr[ntt])) { fprintf(stderr, "tailbeat identify: skipped: %s\n", tb_last_error()); rc = 1; continue; }
-            tb_pattern p = tb_pattern_deg(t->bias_deg, t->amp_deg, t->freq_hz);
-            p.phase_rad = t->phase_deg * M_PI / 180;
-            tt[ntt] = (tb_target_traj){&tr[ntt], p, t->t_start_s, NAN, TB_ALIGN_PATH};
-            ntt++;
-        }
+        if (st == TB_OK) st = tb_traj_targets_read(&m, &tg);
+        for (int i = 0; i < tg.nskip; i++) fprintf(stderr, "tailbeat identify: skipped: %s\n", tg.skipped[i]);
+        if (tg.nskip) rc = TB_EXIT_INPUT;
+        targets = tg.target;
+        ntt = tg.n;
         if (st == TB_OK && ntt == 0) st = tb_fail(TB_ERR_INPUT, "%s: no trajectory to fit", a->input);
     } else {
         st = tb_summary_load(a->input, &s);
@@ -404,7 +319,7 @@ static int run_fit(args *a, FILE *f, bool *wrote)
     }
     tb_fit_result r;
     tb_robot fitted;
-    if (st == TB_OK) st = tb_fit(&a->cm.robot, o, ts, s.n, tt, ntt, &r, &fitted);
+    if (st == TB_OK) st = tb_fit(&a->cm.robot, o, ts, s.n, targets, ntt, &r, &fitted);
     if (st == TB_OK) st = save_robot(a->robot_out, &fitted);
     if (st == TB_OK) {
         *wrote = true;
@@ -415,17 +330,16 @@ static int run_fit(args *a, FILE *f, bool *wrote)
             tb_json_str(&j, "input", a->input);
             tb_json_int(&j, "patterns", (long)s.n);
             tb_json_int(&j, "trajectories", (long)ntt);
-            json_fit(&j, "fit", o, &r);
+            json_fit(&j, "fit", o->param, &r);
             tb_json_end(&j, '}');
             tb_json_finish(&j);
         } else {
             fprintf(f, "fit of %d parameter(s) to %zu pattern(s), %zu trajector%s:\n", o->nparam, s.n, ntt, ntt == 1 ? "y" : "ies");
-            text_fit(f, o, &r);
+            text_fit(f, o->param, &r);
         }
     }
-    for (size_t i = 0; tr && i < ntt; i++) tb_traj_free(&tr[i]);
+    tb_traj_targets_free(&tg);
     tb_forward_set_free(&fs);
-    free(tr);
     free(tt);
     free(ts);
     tb_summary_free(&s);
@@ -457,12 +371,12 @@ static int identify_option(void *ctx, const char *cmd, int c, const char *arg)
     case O_ROBOT_OUT: a->robot_out = arg; break;
     case O_PATTERN: {
         int n;
-        if (!tb_arg_list(cmd, "--pattern", arg, a->pattern, 3, &n)) return TB_EXIT_USAGE;
+        if (!tb_arg_list(cmd, "--pattern", arg, a->po.pattern, 3, &n)) return TB_EXIT_USAGE;
         if (n != 3) return tb_usage_error(cmd, "--pattern needs B,A,F (three numbers), got '%s'", arg);
-        a->have_pattern = true;
+        a->po.have_pattern = true;
         break;
     }
-    case O_BIASES: if (!tb_arg_list(cmd, "--biases", arg, a->biases, 32, &a->nbias)) return TB_EXIT_USAGE; break;
+    case O_BIASES: if (!tb_arg_list(cmd, "--biases", arg, a->po.biases_deg, TB_PAPER_MAX_BIAS, &a->po.nbias)) return TB_EXIT_USAGE; break;
     case O_PARAMS: {
         char buf[1024];
         snprintf(buf, sizeof buf, "%s", arg);
@@ -504,6 +418,7 @@ int tb_cmd_identify(int argc, char **argv)
     memset(&a, 0, sizeof a);
     tb_cli_model_init(&a.cm);
     a.fo = tb_fit_opts_default();
+    a.po = tb_paper_opts_default();
     tb_cli_shared sh = {.help = HELP, .rtol = &a.fo.rtol, .cm = &a.cm};
     int rc = tb_cli_shared_parse(&sh, cmd, argc, argv, OWN, (int)(sizeof OWN / sizeof OWN[0]), identify_option, &a);
     if (rc != TB_CLI_NEXT) return rc;

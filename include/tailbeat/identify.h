@@ -102,6 +102,23 @@ typedef struct tb_target_traj {
     tb_align align;                 ///< without psi (default TB_ALIGN_PATH)
 } tb_target_traj;
 
+/// Trajectory targets read from a manifest's trials.
+typedef struct tb_traj_targets {
+    size_t n;                  ///< targets
+    tb_traj *traj;             ///< the trajectories read (owned)
+    tb_target_traj *target;    ///< one per trajectory (borrowing traj[i]): the trial's pattern and
+                               ///< phase, from its t_start, TB_ALIGN_PATH
+    int nskip;                 ///< trials that could not be used
+    char **skipped;            ///< why, one per skipped trial ("ID: video source: ..." or the read error)
+} tb_traj_targets;
+
+/// Reads the trajectory of every trial of `m` as a target. A trial with a
+/// video source or a trajectory that cannot be read is skipped and listed in
+/// out->skipped (never dropped silently); only running out of memory is an
+/// error. out needs tb_traj_targets_free() afterwards, whatever the result.
+tb_status tb_traj_targets_read(const tb_manifest *m, tb_traj_targets *out);
+void tb_traj_targets_free(tb_traj_targets *t);
+
 // ---------------------------------------------------------------------------
 // General nonlinear least squares
 
@@ -196,6 +213,50 @@ tb_status tb_identify_reference(const tb_robot *robot, tb_lift_law lift, const t
 /// the bias.
 tb_status tb_identify_adapt(const tb_robot *robot, tb_lift_law lift, const tb_target_steady *t, size_t n,
                             tb_adapt_row *table, tb_adapt_law *law, tb_robot *out);
+
+#define TB_PAPER_MAX_BIAS 32
+
+/// Which part of the paper's procedure tb_identify_paper() runs.
+typedef enum tb_paper_step {
+    TB_PAPER_ALL,       ///< the reference fit with both lifts, then both per-bias tables and laws (default)
+    TB_PAPER_REFERENCE, ///< the reference fit only, with opts->lift (Sec 3.2, or the first step of Sec 4.2)
+    TB_PAPER_TABLE      ///< the per-bias table and its law only, with opts->lift (Sec 4.1 or 4.2)
+} tb_paper_step;
+
+/// Options of tb_identify_paper(); start from tb_paper_opts_default().
+typedef struct tb_paper_opts {
+    tb_paper_step step;
+    tb_lift_law lift;                       ///< for TB_PAPER_REFERENCE and TB_PAPER_TABLE (default lift beta)
+    bool have_pattern;                      ///< pattern[] gives the reference pattern
+    double pattern[3];                      ///< bias (deg), amplitude (deg), frequency (Hz); default: the
+                                            ///< pattern shared by the sweeps
+    int nbias;                              ///< biases for the tables (0: every bias of the bias sweep)
+    double biases_deg[TB_PAPER_MAX_BIAS];
+} tb_paper_opts;
+
+tb_paper_opts tb_paper_opts_default(void);
+
+/// What tb_identify_paper() fitted. A has_ flag says whether its part ran.
+typedef struct tb_paper_result {
+    double ref_bias_deg, ref_amp_deg, ref_freq_hz; ///< the reference pattern
+    bool beta0_measured;                    ///< its summary row has beta0 (else the lift coefficient is kept)
+    bool has_fit_beta, has_fit_bias;        ///< reference fits with lift (20) and lift (31)
+    tb_fit_result fit_beta, fit_bias;
+    const char *param_beta[3], *param_bias[3]; ///< names of their parameters, in order (static text)
+    bool has_law_beta, has_law_bias;        ///< per-bias tables and laws with lift (20) and (31)
+    int n;                                  ///< rows in each table
+    tb_adapt_row table_beta[TB_PAPER_MAX_BIAS], table_bias[TB_PAPER_MAX_BIAS];
+    tb_adapt_law law_beta, law_bias;
+    tb_robot robot;                         ///< the identified robot
+} tb_paper_result;
+
+/// The paper's procedure on a measured summary: the reference pattern's fit
+/// (tb_identify_reference), with lift (20) (Sec 3.2) and then lift (31) (the
+/// first step of Sec 4.2), and the per-bias fits and laws on the bias sweep
+/// (tb_identify_adapt) with each lift in turn, starting from `robot`; or one
+/// part of it (opts->step). Errors name the pattern or bias that is missing.
+tb_status tb_identify_paper(const tb_robot *robot, const tb_summary *s, const tb_paper_opts *opts,
+                            tb_paper_result *res);
 
 #ifdef __cplusplus
 }
