@@ -10,11 +10,10 @@
 // moving-block bootstrap of the estimating equations -> per-revolution
 // figures -> optionally the paper's yardstick protocol (Sec 3.1).
 // tb_orbit_fit (at the end) is that outline, one stage a call; the stages
-// share `orbit_fit` (orbit_int.h), the uncertainty stages are in orbit_se.c.
+// share `orbit_fit` (orbit_state.h), the uncertainty stages are in orbit_se.c.
 #include "tailbeat/orbit.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -64,17 +63,6 @@ static void clear_result(tb_orbit *r)
     };
     for (size_t i = 0; i < sizeof nanfields / sizeof nanfields[0]; i++) *nanfields[i] = NAN;
     for (int k = 0; k < 4; k++) r->yard_line_m[k] = NAN;
-}
-
-void orbit_warn(tb_orbit *r, const char *fmt, ...)
-{
-    size_t len = strlen(r->warning);
-    if (len + 3 >= sizeof r->warning) return;
-    if (len) { strcpy(r->warning + len, "; "); len += 2; }
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(r->warning + len, sizeof r->warning - len, fmt, ap);
-    va_end(ap);
 }
 
 static double wrap_pi(double a) { return a - TWO_PI * floor((a + M_PI) / TWO_PI); }

@@ -11,7 +11,7 @@
 #include <gsl/gsl_linalg.h>
 #include <gsl/gsl_rng.h>
 
-#include "orbit_int.h"
+#include "orbit_se.h"
 
 // Correlation time of r (samples): the lag at which its autocorrelation
 // falls to 1/e, interpolated in log between the lags 1, 2, 4, ... that bracket
