@@ -63,7 +63,7 @@ static int rg_check_effect_at(tb_effect_id e, const double *params, tb_synth_col
     so.columns = cols;
     // The leading step is what is checked: the extension beyond it and the
     // resampled stability are tested elsewhere (test_discover.c), and leaving
-    // them out here keeps the set of twelve campaigns affordable.
+    // them out here keeps the campaigns of test_slow_regime_effects affordable.
     tb_discover_opts o = tb_discover_opts_default();
     o.max_steps = 1;
     o.stability = false;
@@ -91,11 +91,6 @@ static int rg_check_effect_at(tb_effect_id e, const double *params, tb_synth_col
     return 0;
 }
 
-static int rg_check_effect(tb_effect_id e, const double *params, tb_synth_columns cols, unsigned long long seed)
-{
-    return rg_check_effect_at(e, params, cols, seed, 0);
-}
-
 // The discovery JSON names no extension: "extension" absent (before the
 // extension loop exists) or an empty array.
 static int rg_extension_empty(const tb_manifest *man, const tb_discovery *d)
@@ -121,113 +116,80 @@ static int rg_extension_empty(const tb_manifest *man, const tb_discovery *d)
 
 // --- tests ----------------------------------------------------------------------
 
-// A water current in real-shaped trials: named, with its velocity, from
-// positions only; the phase of every trial and the initial velocities are
-// nuisances fitted per trial.
-static int test_slow_regime_current_xy(void)
-{
-    const double p[2] = {0.012, -0.008};
-    return rg_check_effect(TB_EFFECT_CURRENT, p, TB_SYNTH_XY, 42);
-}
-
-// Each listed effect hidden in turn in a real-shaped campaign at the noise of
-// the real Tan-lab tracks (0.9 mm), positions only: named, with its
-// parameters within 3 SE. The sizes are physical ones that the 12 windows of
-// 5 s can reveal: a servo lag of 0.1 s (a hobby servo), drag growing by half
-// the square of the bias, a linear surge damping comparable with the
+// Each listed effect hidden in turn in a real-shaped campaign, positions
+// only (xy) or with the measured heading and body velocities of the real
+// files (body, `--columns body`): named, with its parameters within 3 SE.
+// The noise is that of the real Tan-lab tracks (0.9 mm) unless a row says 0
+// (synth's default, 2.5 mm). The sizes are physical ones that the 12 windows
+// of 5 s can reveal: a servo lag of 0.1 s (a hobby servo), drag growing by
+// half the square of the bias, a linear surge damping comparable with the
 // quadratic drag at these speeds (1.5 cm/s to 4 cm/s), a tail that delivers
-// 75 % of its commanded amplitude, a clock 7 % slow. (The water current is
-// tested at 2.5 mm above, the servo zero offset below.)
+// 75 % of its commanded amplitude, a clock 7 % slow.
 #define RG_REAL_NOISE_M 0.9e-3
-// Under the sanitizers (about 5x slower) the current above stands for the set.
+
+typedef struct rg_effect_case {
+    const char *name;
+    tb_effect_id effect;
+    double params[2];
+    tb_synth_columns cols;
+    unsigned long long seed;
+    double noise_m;        // 0: synth's default
+    bool san;              // also under the sanitizers (about 5x slower), where it stands for the set
+} rg_effect_case;
+
+static const rg_effect_case RG_EFFECT_CASES[] = {
+    // A water current, named with its velocity from positions only; the phase
+    // of every trial and the initial velocities are nuisances fitted per trial.
+    {"current_xy", TB_EFFECT_CURRENT, {0.012, -0.008}, TB_SYNTH_XY, 42, 0, true},
+    {"servo_lag_xy", TB_EFFECT_SERVO_LAG, {0.1}, TB_SYNTH_XY, 43, RG_REAL_NOISE_M, false},
+    // kd1 (drag moment growing with |bias|) cannot be separated from K_D and
+    // C_Lbeta in 5 s windows: it is held at 0 and only cd1 is fitted (its SE
+    // is NaN, so rg_check_effect_at skips it), instead of the effect being
+    // dropped and a rival taking its credit.
+    {"aoa_drag_xy", TB_EFFECT_AOA_DRAG, {0.5, 0}, TB_SYNTH_XY, 43, RG_REAL_NOISE_M, false},
+    {"linear_drag_xy", TB_EFFECT_LINEAR_DRAG, {0.015}, TB_SYNTH_XY, 43, RG_REAL_NOISE_M, false},
+    // With every phase fitted the tail's phase lag is a shift of every phase:
+    // only the gain is fitted (the lag is reported held, SE NaN).
+    {"tail_flex_xy", TB_EFFECT_TAIL_FLEX, {0.75, 0.3}, TB_SYNTH_XY, 43, RG_REAL_NOISE_M, false},
+    {"timebase_xy", TB_EFFECT_TIMEBASE, {0.93}, TB_SYNTH_XY, 43, RG_REAL_NOISE_M, false},
+    {"servo_lag_body", TB_EFFECT_SERVO_LAG, {0.1}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
+    {"aoa_drag_body", TB_EFFECT_AOA_DRAG, {0.5, 0}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
+    {"linear_drag_body", TB_EFFECT_LINEAR_DRAG, {0.015}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
+    {"tail_flex_body", TB_EFFECT_TAIL_FLEX, {0.75, 0.3}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
+    {"timebase_body", TB_EFFECT_TIMEBASE, {0.93}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
+    // The servo zero offset with the measured body columns: the measured yaw
+    // rate at t_start, a prior on each trial's r0, no longer lets the initial
+    // turn mimic the offset, and it is named.
+    {"bias_offset_body", TB_EFFECT_BIAS_OFFSET, {0.1}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
+    // A water current with the measured body columns (heading, body
+    // velocities over ground and yaw rate, with noise): the measured u, v, r
+    // at t_start are priors on each trial's initial velocities, over ground
+    // as measured, and the model's water-relative start is the measurement
+    // less the current. Both components within 3 SE. (Under the sanitizers
+    // slow_regime_measured_start_priors covers the priors.)
+    {"current_body", TB_EFFECT_CURRENT, {0.012, -0.008}, TB_SYNTH_BODY, 42, RG_REAL_NOISE_M, false},
+};
+
+// Under the sanitizers (about 5x slower) the current stands for the set, here
+// and in the heavier campaigns below.
 #define RG_SAN_SKIP() do { if (tb_test_san()) SKIP("the effect set runs in the normal build (the current stands for it here)"); } while (0)
 
-static int test_slow_regime_servo_lag_xy(void)
+static int test_slow_regime_effects(void)
 {
-    RG_SAN_SKIP();
-    const double p[1] = {0.1};
-    return rg_check_effect_at(TB_EFFECT_SERVO_LAG, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
-}
-
-// kd1 (drag moment growing with |bias|) cannot be separated from K_D and
-// C_Lbeta in 5 s windows: it is held at 0 and only cd1 is fitted (its SE is
-// NaN, so rg_check_effect skips it), instead of the effect being dropped and a
-// rival taking its credit.
-static int test_slow_regime_aoa_drag_xy(void)
-{
-    RG_SAN_SKIP();
-    const double p[2] = {0.5, 0};
-    return rg_check_effect_at(TB_EFFECT_AOA_DRAG, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
-}
-
-static int test_slow_regime_linear_drag_xy(void)
-{
-    RG_SAN_SKIP();
-    const double p[1] = {0.015};
-    return rg_check_effect_at(TB_EFFECT_LINEAR_DRAG, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
-}
-
-// With every phase fitted the tail's phase lag is a shift of every phase:
-// only the gain is fitted (the lag is reported held, SE NaN).
-static int test_slow_regime_tail_flex_xy(void)
-{
-    RG_SAN_SKIP();
-    const double p[2] = {0.75, 0.3};
-    return rg_check_effect_at(TB_EFFECT_TAIL_FLEX, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
-}
-
-static int test_slow_regime_timebase_xy(void)
-{
-    RG_SAN_SKIP();
-    const double p[1] = {0.93};
-    return rg_check_effect_at(TB_EFFECT_TIMEBASE, p, TB_SYNTH_XY, 43, RG_REAL_NOISE_M);
-}
-
-// The same effects with the measured heading and body velocities of the
-// real files (`--columns body`).
-static int test_slow_regime_servo_lag_body(void)
-{
-    RG_SAN_SKIP();
-    const double p[1] = {0.1};
-    return rg_check_effect_at(TB_EFFECT_SERVO_LAG, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
-}
-
-static int test_slow_regime_aoa_drag_body(void)
-{
-    RG_SAN_SKIP();
-    const double p[2] = {0.5, 0};
-    return rg_check_effect_at(TB_EFFECT_AOA_DRAG, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
-}
-
-static int test_slow_regime_linear_drag_body(void)
-{
-    RG_SAN_SKIP();
-    const double p[1] = {0.015};
-    return rg_check_effect_at(TB_EFFECT_LINEAR_DRAG, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
-}
-
-static int test_slow_regime_tail_flex_body(void)
-{
-    RG_SAN_SKIP();
-    const double p[2] = {0.75, 0.3};
-    return rg_check_effect_at(TB_EFFECT_TAIL_FLEX, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
-}
-
-static int test_slow_regime_timebase_body(void)
-{
-    RG_SAN_SKIP();
-    const double p[1] = {0.93};
-    return rg_check_effect_at(TB_EFFECT_TIMEBASE, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
-}
-
-// The same servo zero offset with the measured body columns: the measured
-// yaw rate at t_start, a prior on each trial's r0, no longer lets the
-// initial turn mimic the offset, and it is named.
-static int test_slow_regime_bias_offset_body(void)
-{
-    RG_SAN_SKIP();
-    const double p[1] = {0.1};
-    return rg_check_effect_at(TB_EFFECT_BIAS_OFFSET, p, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M);
+    int failed = 0, run = 0;
+    for (size_t i = 0; i < sizeof RG_EFFECT_CASES / sizeof RG_EFFECT_CASES[0]; i++) {
+        const rg_effect_case *c = &RG_EFFECT_CASES[i];
+        if (tb_test_san() && !c->san) continue; // the normal build runs the whole set
+        run++;
+        if (rg_check_effect_at(c->effect, c->params, c->cols, c->seed, c->noise_m)) {
+            fprintf(stderr, "  row %s failed\n", c->name);
+            failed++;
+        }
+    }
+    if (tb_test_san()) fprintf(stderr, "  %d of %zu rows under the sanitizers (the others in the normal build)\n", run,
+                               sizeof RG_EFFECT_CASES / sizeof RG_EFFECT_CASES[0]);
+    CHECK(failed == 0);
+    return 0;
 }
 
 // Two effects hidden together in the same real-shaped campaign (a water
@@ -510,21 +472,6 @@ static int test_regime_bad_windows(void)
     rc = tb_test_capture(out, sizeof out, "'%s' synth --effect none --seed 1 --columns vel -o '%s' 2>&1", tb_test_bin(), dir);
     CHECK(rc == 2 && strstr(out, "--columns"));
     return 0;
-}
-
-// A water current in real-shaped trials with the measured body columns
-// (--columns body: heading, body velocities over ground and yaw rate, with
-// noise): the measured u, v, r at t_start are priors on each trial's
-// initial velocities, over ground as measured, and the model's
-// water-relative start is the measurement less the current. Named, with
-// both components within 3 SE, at the real data's tracking noise (0.9 mm;
-// at synth's default 2.5 mm, where it came out 4 SE off before the priors,
-// it is now within 1.7 SE too: README).
-static int test_slow_regime_current_body(void)
-{
-    if (tb_test_san()) SKIP("a 12-trial discovery: the normal build runs it (slow_regime_measured_start_priors covers the priors here)");
-    const double p[2] = {0.012, -0.008};
-    return rg_check_effect_at(TB_EFFECT_CURRENT, p, TB_SYNTH_BODY, 42, 0.9e-3);
 }
 
 // A phase the track cannot determine is reported as not identifiable, not
