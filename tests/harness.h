@@ -63,6 +63,11 @@ int tb_test_sh(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 int tb_test_capture(char *buf, size_t cap, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 // Extracts a number for "key": from a JSON text (first occurrence); NaN if absent or null.
 double tb_test_json_num(const char *json, const char *key);
+// Writes `text` to `path`, replacing the file: 0, or 1 with a message on
+// stderr naming the file when it cannot be written.
+int tb_test_write(const char *path, const char *text);
+// The same with printf-style text.
+int tb_test_writef(const char *path, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 // The whole file as a NUL-terminated string (malloc'd), or NULL when it
 // cannot be read.
 char *tb_test_slurp(const char *path);

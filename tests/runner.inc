@@ -72,6 +72,38 @@ double tb_test_json_num(const char *json, const char *key)
     return end == p ? NAN : v;
 }
 
+int tb_test_write(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    if (!f) {
+        fprintf(stderr, "  cannot write %s: %s\n", path, strerror(errno));
+        return 1;
+    }
+    int bad = fputs(text, f) < 0;
+    bad |= fclose(f) != 0;
+    if (bad) fprintf(stderr, "  cannot write %s\n", path);
+    return bad;
+}
+
+int tb_test_writef(const char *path, const char *fmt, ...)
+{
+    va_list ap, ap2;
+    va_start(ap, fmt);
+    va_copy(ap2, ap);
+    int n = vsnprintf(NULL, 0, fmt, ap);
+    va_end(ap);
+    char *text = n >= 0 ? malloc((size_t)n + 1) : NULL;
+    if (text) vsnprintf(text, (size_t)n + 1, fmt, ap2);
+    va_end(ap2);
+    if (!text) {
+        fprintf(stderr, "  cannot write %s: out of memory\n", path);
+        return 1;
+    }
+    int rc = tb_test_write(path, text);
+    free(text);
+    return rc;
+}
+
 char *tb_test_slurp(const char *path)
 {
     FILE *f = fopen(path, "rb");

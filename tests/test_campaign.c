@@ -11,8 +11,7 @@ static void put(const char *dir, const char *name, const char *text)
 {
     char p[1700];
     snprintf(p, sizeof p, "%s/%s", dir, name);
-    FILE *f = fopen(p, "w");
-    if (f) { fputs(text, f); fclose(f); }
+    tb_test_write(p, text);
 }
 
 static int test_manifest_rows_skipped_with_reasons(void)

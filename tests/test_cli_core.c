@@ -54,17 +54,11 @@ static int test_cli_bad_usage_and_input(void)
     char ini[700], traj[700];
     snprintf(ini, sizeof ini, "%s/r.ini", tb_test_tmpdir());
     snprintf(traj, sizeof traj, "%s/t.csv", tb_test_tmpdir());
-    FILE *f = fopen(ini, "w");
-    CHECK(f);
-    fputs("[body]\nmass = 0.3\n[tail]\nlenght = 0.08\n", f);
-    fclose(f);
+    CHECK(tb_test_write(ini, "[body]\nmass = 0.3\n[tail]\nlenght = 0.08\n") == 0);
     CHECK(tb_test_capture(out, sizeof out, "%s sim --bias-deg 20 --amp-deg 15 --freq-hz 1 --robot %s -o %s 2>&1", b, ini, traj) == 1);
     CHECK(strstr(out, "r.ini:4") && strstr(out, "lenght"));
     CHECK(!exists(traj)); // nothing half-written
-    f = fopen(ini, "w");
-    CHECK(f);
-    fputs("[body]\nmass = -1\n", f);
-    fclose(f);
+    CHECK(tb_test_write(ini, "[body]\nmass = -1\n") == 0);
     CHECK(tb_test_capture(out, sizeof out, "%s steady --bias-deg 20 --amp-deg 15 --freq-hz 1 --robot %s 2>&1", b, ini) == 1);
     CHECK(strstr(out, "r.ini:2") && strstr(out, "mass must be > 0"));
     return 0;
@@ -427,10 +421,7 @@ static int test_cli_robot_file_error_is_input(void)
     const char *b = tb_test_bin(), *d = tb_test_tmpdir();
     char ini[700];
     snprintf(ini, sizeof ini, "%s/bad.ini", d);
-    FILE *f = fopen(ini, "w");
-    CHECK(f);
-    fputs("[body]\nmass = -1\n", f);
-    fclose(f);
+    CHECK(tb_test_write(ini, "[body]\nmass = -1\n") == 0);
     static const char *const cmds[] = {"steady --bias-deg 20 --amp-deg 15 --freq-hz 0.9", "sweep -o x", "compare s.csv",
                                        "identify fit m.csv", "report d", "discover m.csv"};
     for (size_t k = 0; k < sizeof cmds / sizeof cmds[0]; k++) {

@@ -197,9 +197,7 @@ static int test_compare_forward_cli(void)
     }
     CHECK(tb_test_sh("grep -q '<svg' %s/cmp/radius_bias.svg && grep -q 'measured (mean, SD)' %s/cmp/radius_bias.svg", d, d) == 0);
     // Bad input: a summary with a broken row is an error naming the line.
-    FILE *bf = fopen(sum, "w");
-    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n20,15,0.9,6,abc,0,60,1\n", bf);
-    fclose(bf);
+    CHECK(tb_test_write(sum, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n20,15,0.9,6,abc,0,60,1\n") == 0);
     CHECK(tb_test_sh("%s compare %s --json >/dev/null 2>%s/err", tb_test_bin(), sum, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "summary.csv:2"));
     return 0;

@@ -94,8 +94,7 @@ static tb_status exp_campaign(const char *dir, bool bad)
     fputs("fwd,0,15,0.9,0,forward.csv,forward\n", m);
     if (bad) {
         snprintf(path, sizeof path, "%s/corrupt.csv", dir);
-        FILE *c = fopen(path, "w");
-        if (c) { fputs("t,x,y\n0,0,0\n0.1,0.01,0\n", c); fclose(c); } // too short for an orbit
+        tb_test_write(path, "t,x,y\n0,0,0\n0.1,0.01,0\n"); // too short for an orbit
         fputs("broken,25,15,0.9,0,corrupt.csv,turn\n", m);
         fputs("nofile,25,15,0.9,0,missing.csv,turn\n", m);
         fputs("b20_a15_f0.9_r1,25,15,0.9,0,forward.csv,turn\n", m); // duplicate id
@@ -383,11 +382,8 @@ static int test_slow_experiments_video_batch(void)
     CHECK(tb_test_sh("%s calib --rim %s/b40.mp4 -o %s/calib.ini", b, d, d) == 0);
     char path[900];
     snprintf(path, sizeof path, "%s/m.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("# synthetic: true (rendered from a model trajectory)\ntrial,bias_deg,amp_deg,freq_hz,source,calib\n"
-          "v40,40,15,0.9,b40.mp4,calib.ini\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "# synthetic: true (rendered from a model trajectory)\ntrial,bias_deg,amp_deg,freq_hz,source,calib\n"
+                              "v40,40,15,0.9,b40.mp4,calib.ini\n") == 0);
     CHECK(tb_test_sh("%s batch %s -o %s/out --quiet", b, path, d) == 0);
     tb_robot rb = tb_robot_default();
     tb_pattern p = tb_pattern_deg(40, 15, 0.9);

@@ -32,10 +32,7 @@ static char *id_run(const char *name, const char *synth_args, char *truth, size_
     snprintf(camp, sizeof camp, "%s/ident_%s", dir, name);
     snprintf(ini, sizeof ini, "%s/ident_%s_robot.ini", dir, name);
     snprintf(res, sizeof res, "%s/result.json", camp);
-    FILE *f = fopen(ini, "w");
-    if (!f) return NULL;
-    fputs(ID_ROBOT_INI, f);
-    fclose(f);
+    if (tb_test_write(ini, ID_ROBOT_INI)) return NULL;
     if (tb_test_sh("'%s' synth --effect none %s --robot '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), synth_args, ini,
                    camp) != 0)
         return NULL;
@@ -139,10 +136,8 @@ static int test_manifest_robot_unknown_mark(void)
     for (int k = 0; k < 3; k++) {
         char path[1100];
         snprintf(path, sizeof path, "%s/mark%d.csv", dir, k);
-        FILE *f = fopen(path, "w");
-        CHECK(f);
-        fprintf(f, "# synthetic: false\n%strial,bias_deg,amp_deg,freq_hz,source\nt1,20,20,1,missing.csv\n", heads[k]);
-        fclose(f);
+        CHECK(tb_test_writef(path, "# synthetic: false\n%strial,bias_deg,amp_deg,freq_hz,source\nt1,20,20,1,missing.csv\n",
+                             heads[k]) == 0);
         tb_manifest man;
         CHECK_OK(tb_manifest_read(path, &man));
         int unknown = man.robot_unknown;

@@ -42,25 +42,18 @@ static int test_identify_adapt_cli(void)
     const char *d = tb_test_tmpdir();
     char path[700], out[4096];
     snprintf(path, sizeof path, "%s/table2.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("bias_deg,cd,kd\n20,0.2231,1.129e-3\n30,0.2112,1.174e-3\n40,0.2712,1.282e-3\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "bias_deg,cd,kd\n20,0.2231,1.129e-3\n30,0.2112,1.174e-3\n40,0.2712,1.282e-3\n") == 0);
     CHECK(tb_test_capture(out, sizeof out, "%s identify adapt %s --json", tb_test_bin(), path) == 0);
     CHECK_NEAR(tb_test_json_num(out, "cd0"), 0.1936, 0.00005);
     CHECK_NEAR(tb_test_json_num(out, "cd1"), 0.1412, 0.00005);
     CHECK_NEAR(tb_test_json_num(out, "kd0"), 9.655e-4, 0.0005e-4);
     CHECK_NEAR(tb_test_json_num(out, "kd1"), 4.383e-4, 0.0005e-4);
     CHECK(tb_test_json_num(out, "cd1_se") > 0);
-    f = fopen(path, "w");
-    fputs("bias_deg,cd,kd\n20,0.2231,x\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "bias_deg,cd,kd\n20,0.2231,x\n") == 0);
     CHECK(tb_test_sh("%s identify adapt %s --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "table2.csv:2"));
     // A negative drag coefficient (a sign slip) is named, not fitted.
-    f = fopen(path, "w");
-    fputs("bias_deg,cd,kd\n20,0.2231,1.129e-3\n30,-0.2112,1.174e-3\n40,0.2712,1.282e-3\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "bias_deg,cd,kd\n20,0.2231,1.129e-3\n30,-0.2112,1.174e-3\n40,0.2712,1.282e-3\n") == 0);
     CHECK(tb_test_sh("%s identify adapt %s --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "table2.csv:3: need cd > 0"));
     return 0;
@@ -308,11 +301,8 @@ static int test_identify_fit_se_at_bound_cli(void)
     const char *d = tb_test_tmpdir();
     char path[700], out[8192];
     snprintf(path, sizeof path, "%s/two.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
-          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+                              "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n") == 0);
     // The data want C_D near 0.2; a lower bound of 0.5 pins it there.
     CHECK(tb_test_capture(out, sizeof out, "%s identify fit %s --params hydro.cd --bounds hydro.cd=0.5:1 --json", tb_test_bin(),
                           path) == 0);
@@ -365,10 +355,7 @@ static int test_identify_fit_failure_keeps_output(void)
     const char *d = tb_test_tmpdir();
     char path[700], out[4096];
     snprintf(path, sizeof path, "%s/fwd.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n0,20,1,3,,,,\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n0,20,1,3,,,,\n") == 0);
     CHECK(tb_test_sh("echo '{\"earlier\": 1}' > %s/res.json", d) == 0);
     CHECK(tb_test_sh("%s identify fit %s --params hydro.cd --json -o %s/res.json 2>/dev/null", tb_test_bin(), path, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/res.json", d) == 0 && strstr(out, "\"earlier\": 1"));
@@ -383,11 +370,8 @@ static int test_identify_biases_not_in_sweep(void)
     const char *d = tb_test_tmpdir();
     char path[700], out[32768];
     snprintf(path, sizeof path, "%s/three.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
-          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+                              "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n") == 0);
     CHECK(tb_test_sh("%s identify table %s --biases 20,30,55 --json >/dev/null 2>%s/err", tb_test_bin(), path, d) == 1);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases 55: no row of the bias sweep"));
     CHECK(tb_test_sh("%s identify table %s --biases 20,40 --json >/dev/null 2>&1", tb_test_bin(), path) == 0);
@@ -404,11 +388,8 @@ static int test_cli_number_lists(void)
     const char *d = tb_test_tmpdir();
     char path[700], out[2048];
     snprintf(path, sizeof path, "%s/three.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
-          "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "bias_deg,amp_deg,freq_hz,n,radius_m,radius_sd_m,period_s,period_sd_s\n"
+                              "20,20,1,3,0.3,0.01,50,1\n30,20,1,3,0.25,0.01,45,1\n40,20,1,3,0.2,0.01,40,1\n") == 0);
     CHECK(tb_test_sh("%s identify table %s --biases , 2>%s/err", tb_test_bin(), path, d) == 2);
     CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && strstr(out, "--biases: empty field 1"));
     CHECK(tb_test_sh("%s identify table %s --biases 20,30, 2>%s/err", tb_test_bin(), path, d) == 2);

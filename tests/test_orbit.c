@@ -633,11 +633,7 @@ static const char *orbit_write_file(const char *name, const char *text)
 {
     static char path[1024];
     snprintf(path, sizeof path, "%s/%s", tb_test_tmpdir(), name);
-    FILE *f = fopen(path, "w");
-    if (!f) return NULL;
-    fputs(text, f);
-    fclose(f);
-    return path;
+    return tb_test_write(path, text) == 0 ? path : NULL;
 }
 
 // Bad files through the real binary: exit 1 with a message naming the file

@@ -10,8 +10,7 @@ static void rpt_put(const char *dir, const char *name, const char *text)
 {
     char path[2400];
     snprintf(path, sizeof path, "%s/%s", dir, name);
-    FILE *f = fopen(path, "w");
-    if (f) { fputs(text, f); fclose(f); }
+    tb_test_write(path, text);
 }
 
 // The precision follows the standard error: the examples of issue 14 and the

@@ -1,15 +1,6 @@
 // Robot INI reader: defaults, round trip, and every kind of bad input.
 #include "harness.h"
 
-static int write_file(const char *path, const char *text)
-{
-    FILE *f = fopen(path, "w");
-    if (!f) return 1;
-    fputs(text, f);
-    fclose(f);
-    return 0;
-}
-
 static int test_robot_sample_ini_matches_default(void)
 {
     tb_robot a = tb_robot_default(), b;
@@ -57,7 +48,7 @@ static int test_robot_bad_input(void)
         {"[body\n", "malformed section"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
-        CHECK(write_file(path, cases[i].text) == 0);
+        CHECK(tb_test_write(path, cases[i].text) == 0);
         tb_robot r;
         tb_status st = tb_robot_load(path, &r);
         if (st != TB_ERR_INPUT || !strstr(tb_last_error(), cases[i].needle)) {
@@ -78,12 +69,12 @@ static int test_text_files_bom_directory_empty(void)
     char path[700];
     const char *d = tb_test_tmpdir();
     snprintf(path, sizeof path, "%s/bom.ini", d);
-    CHECK(write_file(path, "\xEF\xBB\xBF[body]\nmass = 0.25\n") == 0);
+    CHECK(tb_test_write(path, "\xEF\xBB\xBF[body]\nmass = 0.25\n") == 0);
     tb_robot r;
     CHECK_OK(tb_robot_load(path, &r));
     CHECK_NEAR(r.mass_kg, 0.25, 0);
     snprintf(path, sizeof path, "%s/bom.csv", d);
-    CHECK(write_file(path, "\xEF\xBB\xBFt,x,y\n0,0,0\n1,1,2\n") == 0);
+    CHECK(tb_test_write(path, "\xEF\xBB\xBFt,x,y\n0,0,0\n1,1,2\n") == 0);
     tb_traj tr;
     CHECK_OK(tb_traj_read(path, &tr));
     CHECK(tr.n == 2);
@@ -93,12 +84,12 @@ static int test_text_files_bom_directory_empty(void)
     CHECK(tb_robot_load(d, &r) == TB_ERR_INPUT && strstr(tb_last_error(), "is a directory"));
     CHECK(tb_traj_read(d, &tr) == TB_ERR_INPUT && strstr(tb_last_error(), "is a directory"));
     snprintf(path, sizeof path, "%s/empty.ini", d);
-    CHECK(write_file(path, "; nothing but a comment\n\n") == 0);
+    CHECK(tb_test_write(path, "; nothing but a comment\n\n") == 0);
     CHECK(tb_robot_load(path, &r) == TB_ERR_INPUT && strstr(tb_last_error(), "no parameters"));
 
     // The line of a header without a required column survives closing the reader.
     snprintf(path, sizeof path, "%s/nocol.csv", d);
-    CHECK(write_file(path, "# source: x\nt,x,z\n0,0,0\n") == 0);
+    CHECK(tb_test_write(path, "# source: x\nt,x,z\n0,0,0\n") == 0);
     CHECK(tb_traj_read(path, &tr) == TB_ERR_INPUT && strstr(tb_last_error(), "nocol.csv:2: required column 'y'"));
     return 0;
 }

@@ -39,21 +39,18 @@ static int test_startup_core_links_without_pixels(void)
     const char *tmp = tb_test_tmpdir();
     char path[4200];
     snprintf(path, sizeof path, "%s/core_user.c", tmp);
-    FILE *f = fopen(path, "w");
-    CHECK(f != NULL);
-    fprintf(f, "#include <math.h>\n#include <stdio.h>\n#include \"tailbeat/tailbeat.h\"\n"
-               "int main(void)\n{\n"
-               "    tb_robot rb = tb_robot_default();\n"
-               "    tb_pattern p = tb_pattern_deg(20, 15, 0.9);\n"
-               "    tb_model m;\n    tb_steady s;\n"
-               "    if (tb_model_init(&m, &rb, &p, NULL) || tb_steady_solve(&m, NULL, &s)) return 1;\n"
-               "    double x[90], y[90], c[3], se[3];\n"
-               "    for (int i = 0; i < 90; i++) {\n"
-               "        double a = 0.07 * i;\n        x[i] = 1 + 2 * cos(a);\n        y[i] = -3 + 2 * sin(a);\n    }\n"
-               "    if (tb_circle_fit(x, y, 90, c, se)) return 1;\n"
-               "    printf(\"radius_m %%.6f centre %%.9f %%.9f r %%.9f\\n\", s.radius_m, c[0], c[1], c[2]);\n"
-               "    return 0;\n}\n");
-    fclose(f);
+    CHECK(tb_test_writef(path, "#include <math.h>\n#include <stdio.h>\n#include \"tailbeat/tailbeat.h\"\n"
+                               "int main(void)\n{\n"
+                               "    tb_robot rb = tb_robot_default();\n"
+                               "    tb_pattern p = tb_pattern_deg(20, 15, 0.9);\n"
+                               "    tb_model m;\n    tb_steady s;\n"
+                               "    if (tb_model_init(&m, &rb, &p, NULL) || tb_steady_solve(&m, NULL, &s)) return 1;\n"
+                               "    double x[90], y[90], c[3], se[3];\n"
+                               "    for (int i = 0; i < 90; i++) {\n"
+                               "        double a = 0.07 * i;\n        x[i] = 1 + 2 * cos(a);\n        y[i] = -3 + 2 * sin(a);\n    }\n"
+                               "    if (tb_circle_fit(x, y, 90, c, se)) return 1;\n"
+                               "    printf(\"radius_m %%.6f centre %%.9f %%.9f r %%.9f\\n\", s.radius_m, c[0], c[1], c[2]);\n"
+                               "    return 0;\n}\n") == 0);
     const char *san = tb_test_san() ? "-fsanitize=address,undefined" : "";
     CHECK(tb_test_capture(out, sizeof out, "PKG_CONFIG_PATH='%s' pkg-config --static --libs tailbeat", dir) == 0);
     CHECK(strstr(out, "-ltailbeat") && strstr(out, "-lsundials_cvodes") && strstr(out, "-lgsl") && strstr(out, "-lm"));

@@ -642,10 +642,7 @@ static int test_video_calib_file_errors(void)
         {"[image]\nwidth = 640\nheight = 480\n[roi]\npolygon = 0 0, 10 0, 10 inf\n", ":5: [roi] polygon needs at least 3 x y pairs of finite numbers (infinity"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
-        FILE *f = fopen(path, "w");
-        CHECK(f != NULL);
-        fputs(cases[i][0], f);
-        fclose(f);
+        CHECK(tb_test_write(path, cases[i][0]) == 0);
         tb_calib *c = NULL;
         tb_status st = tb_calib_load(path, &c);
         if (st == TB_OK || !strstr(tb_last_error(), cases[i][1]) || !strstr(tb_last_error(), "bad.ini"))
@@ -659,10 +656,7 @@ static int test_video_calib_file_errors(void)
     // Surveyed points, saved and loaded back.
     char pts[1024], out[1024];
     snprintf(pts, sizeof pts, "%s/points.csv", d);
-    FILE *f = fopen(pts, "w");
-    CHECK(f != NULL);
-    fputs("px,py,x,y\n100,100,-0.5,0.5\n540,100,0.5,0.5\n540,380,0.5,-0.5\n100,380,-0.5,-0.5\n320,240,0,0\n", f);
-    fclose(f);
+    CHECK(tb_test_write(pts, "px,py,x,y\n100,100,-0.5,0.5\n540,100,0.5,0.5\n540,380,0.5,-0.5\n100,380,-0.5,-0.5\n320,240,0,0\n") == 0);
     tb_calib_opts o = tb_calib_opts_default();
     o.points_path = pts;
     o.width = 640;
@@ -686,10 +680,7 @@ static int test_video_calib_file_errors(void)
     tb_calib_destroy(c);
     tb_calib_destroy(c2);
     // Too few points, and a point outside the image.
-    f = fopen(pts, "w");
-    CHECK(f != NULL);
-    fputs("px,py,x,y\n100,100,-0.5,0.5\n540,100,0.5,0.5\n700,380,0.5,-0.5\n100,380,-0.5,-0.5\n", f);
-    fclose(f);
+    CHECK(tb_test_write(pts, "px,py,x,y\n100,100,-0.5,0.5\n540,100,0.5,0.5\n700,380,0.5,-0.5\n100,380,-0.5,-0.5\n") == 0);
     CHECK(tb_calib_create(&o, &c, &rep) == TB_ERR_INPUT);
     CHECK(strstr(tb_last_error(), "outside") != NULL);
     return 0;
@@ -728,10 +719,7 @@ static int test_video_render_led_outside_image_is_hidden(void)
     const char *d = vid_dir(), *b = tb_test_bin();
     char path[1024], log[2048];
     snprintf(path, sizeof path, "%s/leave.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("t,x,y\n0,0,0\n1,0.1,0\n2,3,3\n3,3,3\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "t,x,y\n0,0,0\n1,0.1,0\n2,3,3\n3,3,3\n") == 0);
     CHECK(VID_RUN("render %s/leave.csv -o %s/v.mp4 --size 64x64 --fps 4 --ideal --truth %s/truth.csv 2>%s/err.log", b, d, d, d, d) == 0);
     snprintf(path, sizeof path, "%s/err.log", d);
     vid_slurp(path, log, sizeof log);
@@ -750,10 +738,7 @@ static int test_video_render_led_outside_image_is_hidden(void)
     CHECK(inside >= 4 && outside >= 4);
 
     snprintf(path, sizeof path, "%s/long.csv", d);
-    f = fopen(path, "w");
-    CHECK(f);
-    fputs("t,x,y\n0,0,0\n1e300,0,0\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "t,x,y\n0,0,0\n1e300,0,0\n") == 0);
     CHECK(VID_RUN("render %s/long.csv -o %s/long.mp4 2>%s/err.log", b, d, d, d) == 1);
     snprintf(path, sizeof path, "%s/err.log", d);
     vid_slurp(path, log, sizeof log);
@@ -775,10 +760,7 @@ static int test_video_calib_points_degenerate(void)
     char path[1024], log[2048];
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         snprintf(path, sizeof path, "%s/pts.csv", d);
-        FILE *f = fopen(path, "w");
-        CHECK(f);
-        fprintf(f, "px,py,x,y\n%s", cases[i].rows);
-        fclose(f);
+        CHECK(tb_test_writef(path, "px,py,x,y\n%s", cases[i].rows) == 0);
         int rc = VID_RUN("calib --points %s/pts.csv --image-size 640x480 -o %s/c.ini 2>%s/err.log", b, d, d, d);
         snprintf(path, sizeof path, "%s/err.log", d);
         vid_slurp(path, log, sizeof log);
@@ -789,10 +771,7 @@ static int test_video_calib_points_degenerate(void)
     }
     // A good square still calibrates.
     snprintf(path, sizeof path, "%s/pts.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("px,py,x,y\n100,100,0,0\n200,100,1,0\n100,200,0,1\n200,200,1,1\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "px,py,x,y\n100,100,0,0\n200,100,1,0\n100,200,0,1\n200,200,1,1\n") == 0);
     CHECK(VID_RUN("calib --points %s/pts.csv --image-size 640x480 -o %s/c.ini 2>/dev/null", b, d, d) == 0);
     return 0;
 }
@@ -819,17 +798,11 @@ static int test_video_calib_ini_duplicate_key_and_bom(void)
     char path[1024];
     snprintf(path, sizeof path, "%s/c.ini", vid_dir());
     static const char good[] = "[image]\nwidth = 640\nheight = 480\n[pool]\nmethod = homography\nh = 0.01 0 0 0 0.01 0 0 0 1\n";
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fprintf(f, "%s[pool]\nh = 0.02 0 0 0 0.02 0 0 0 1\n", good);
-    fclose(f);
+    CHECK(tb_test_writef(path, "%s[pool]\nh = 0.02 0 0 0 0.02 0 0 0 1\n", good) == 0);
     tb_calib *c = NULL;
     CHECK(tb_calib_load(path, &c) == TB_ERR_INPUT && !c);
     CHECK(strstr(tb_last_error(), "c.ini:8: [pool] h given twice (first on line 6)"));
-    f = fopen(path, "w");
-    CHECK(f);
-    fprintf(f, "\xEF\xBB\xBF%s", good);
-    fclose(f);
+    CHECK(tb_test_writef(path, "\xEF\xBB\xBF%s", good) == 0);
     CHECK_OK(tb_calib_load(path, &c));
     double x, y;
     tb_calib_to_pool(c, 100, 50, &x, &y);
@@ -846,10 +819,7 @@ static int test_video_render_needs_a_position(void)
     const char *d = vid_dir(), *b = tb_test_bin();
     char path[1024], log[2048];
     snprintf(path, sizeof path, "%s/px.csv", d);
-    FILE *f = fopen(path, "w");
-    CHECK(f);
-    fputs("t,x,y,px,py,ok\n0,,,100,100,1\n0.5,,,101,100,1\n1,,,102,100,1\n", f);
-    fclose(f);
+    CHECK(tb_test_write(path, "t,x,y,px,py,ok\n0,,,100,100,1\n0.5,,,101,100,1\n1,,,102,100,1\n") == 0);
     CHECK(VID_RUN("render %s/px.csv -o %s/v.mp4 --size 64x64 2>%s/err.log", b, d, d, d) == 1);
     snprintf(path, sizeof path, "%s/err.log", d);
     vid_slurp(path, log, sizeof log);
