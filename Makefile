@@ -59,11 +59,11 @@ CORE_LIBS  = $(SUN_LIBS) $(GSL_LIBS) -lm
 VIDEO_LIBS = $(CV_LIBS) $(AV_LIBS) -lstdc++ -lpthread
 LIBS       = $(CORE_LIBS) -lpthread
 # The tests and the bench link OpenCV too, whose LAPACK brings the system's
-# libblas, which exports CBLAS: loaded first, it took GSL's BLAS calls (the
+# libblas, which exports CBLAS: loaded first, it takes GSL's BLAS calls (the
 # binding follows the load order), so the discovery fits in those programs
-# rounded differently from the CLI's, which uses libgslcblas; on the real
-# Tan-lab trials the bench's answer moved (held-out 9.1 mm where the CLI
-# gives 4.6). GSL's own CBLAS ahead of the video libraries keeps them alike.
+# round differently from the CLI's, which uses libgslcblas (on the real
+# Tan-lab trials, a held-out 9.1 mm where the CLI gives 4.6). GSL's own CBLAS
+# ahead of the video libraries keeps them alike.
 GSL_FIRST  = -Wl,--push-state,--no-as-needed $(GSL_LIBS) -Wl,--pop-state
 
 # -fPIC: the loadable video library holds a copy of the core objects it uses.

@@ -1,4 +1,4 @@
-// Orbit analysis (issue 3): turning radius, period and orbit drift of a
+// Orbit analysis: turning radius, period and orbit drift of a
 // steadily turning robot from its trajectory, with standard errors that hold
 // for autocorrelated tracking data.
 //

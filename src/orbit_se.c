@@ -1,4 +1,4 @@
-// Uncertainty of the orbit fit (issue 3), the last stages of tb_orbit_fit():
+// Uncertainty of the orbit fit, the last stages of tb_orbit_fit():
 // the influence of each sample on the estimates (the estimating equations of
 // the circle fit and of the angle regression), then their covariance by a
 // circular moving-block bootstrap of those influences, which holds for

@@ -106,7 +106,7 @@ void bench_discover(void)
     bench_discover_rmdir("discovery bench", dir);
 }
 
-// make bench, discovery in the real-data regime (issue 13): 20 real-shaped
+// make bench, discovery in the real-data regime: 20 real-shaped
 // trials (5 s windows starting 4-9 s into each pattern, positions only, no
 // phase), so every trial's phase and initial velocities are fitted too.
 void bench_discover_regime(void)

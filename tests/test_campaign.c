@@ -383,9 +383,9 @@ static double trial_radius(const char *outdir, const char *id)
     return r;
 }
 
-// A manifest row with a trajectory CSV source and a calib used to ignore the
-// calibration. Now a track of image positions (px, py; x, y empty or absent)
-// is mapped to pool metres with it, and a track that has x, y already, or no
+// A manifest row with a trajectory CSV source and a calib: the calibration is
+// not ignored. A track of image positions (px, py; x, y empty or absent) is
+// mapped to pool metres with it, and a track that has x, y already, or no
 // px, py, is named and skipped (exit status 1 at the end).
 static int test_manifest_calib_for_trajectory_csv(void)
 {

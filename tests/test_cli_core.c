@@ -257,9 +257,9 @@ static int test_cli_sweep_partial_failure(void)
 }
 
 // Number lists and sizes are read whole: an extra number, an empty field or
-// trailing text is an error, never dropped (--from 1,2,3,4,5,6,7 used to start
-// from the first six; --roi 1,,2 skipped the empty field; --size 640x480x3
-// rendered 640x480).
+// trailing text is an error, never dropped (--from 1,2,3,4,5,6,7 must not
+// start from the first six, --roi 1,,2 not skip the empty field, --size
+// 640x480x3 not render 640x480).
 static int test_cli_number_lists_are_read_whole(void)
 {
     static char out[8192];
@@ -282,8 +282,8 @@ static int test_cli_number_lists_are_read_whole(void)
 }
 
 // A missing option value or a misspelt option: the message says which, in the
-// "tailbeat CMD:" form, and not "unknown option" for a known one (it used to
-// print getopt's "steady: option '--bias-deg' requires an argument" followed by
+// "tailbeat CMD:" form, and not "unknown option" for a known one (not getopt's
+// "steady: option '--bias-deg' requires an argument" followed by
 // "tailbeat steady: unknown option").
 static int test_cli_missing_option_value_message(void)
 {
@@ -299,8 +299,8 @@ static int test_cli_missing_option_value_message(void)
     return 0;
 }
 
-// An output interval longer than the run used to write a one-row "trajectory"
-// (the initial state only) with exit 0, which orbit and render then refuse.
+// An output interval longer than the run is refused: it would write a one-row
+// "trajectory" (the initial state only), which orbit and render then refuse.
 static int test_sim_output_interval_longer_than_run(void)
 {
     static char out[8192];
@@ -312,8 +312,8 @@ static int test_sim_output_interval_longer_than_run(void)
 }
 
 // -o onto something that is not a regular file: a FIFO (or /dev/null) is
-// written in place and a symbolic link is followed. The temporary-and-rename
-// used to replace the FIFO and the link with plain files (and, as root,
+// written in place and a symbolic link is followed: a temporary-and-rename
+// would replace the FIFO and the link with plain files (and, as root,
 // /dev/null with a file).
 static int test_cli_output_fifo_and_symlink(void)
 {
@@ -336,7 +336,7 @@ static int test_cli_output_fifo_and_symlink(void)
     return 0;
 }
 
-// sweep -o - (stdout everywhere else) used to create a directory named "-".
+// sweep -o - (stdout everywhere else) must not create a directory named "-".
 static int test_cli_sweep_output_dash(void)
 {
     static char out[4096];
@@ -350,8 +350,8 @@ static int test_cli_sweep_output_dash(void)
 }
 
 // Every subcommand reports a misspelt option or a missing value once, naming
-// the option, with exit status 2. The analysis commands used to add a second
-// "unknown option" line after getopt_long's own message.
+// the option, with exit status 2: no second "unknown option" line after
+// getopt_long's own message.
 static int test_cli_bad_option_reported_once(void)
 {
     static char out[8192];
@@ -376,8 +376,8 @@ static int test_cli_bad_option_reported_once(void)
 }
 
 // A bad option value is reported once, naming the option, and a value out of
-// range always says so (--rtol 0 used to exit 2 without a word; --alpha x
-// printed "not a finite number" and then "must be in (0, 1)").
+// range always says so (--rtol 0 says why it exits 2; --alpha x says "not a
+// finite number", not also "must be in (0, 1)").
 static int test_cli_bad_option_value_reported_once(void)
 {
     static char out[8192];

@@ -184,8 +184,8 @@ static int test_identify_fit_trajectories(void)
 
 // Trajectories that start at unknown headings, in a current, on a clock
 // that runs slow: the rigid alignment turns the path through the water and
-// not the current's drift (it turned both, and the fitted current came out
-// in the model's frame: 0.003 m/s instead of 0.005 here). The truth is
+// not the current's drift (turning both would give the fitted current in
+// the model's frame: 0.003 m/s instead of 0.005 here). The truth is
 // recovered within 4 SE, and the Jacobian by sensitivities (the timebase's
 // column by forward differences, as it moves the output grid) gives the
 // same estimates and SEs (within 2 %) as forward differences of whole

@@ -244,9 +244,9 @@ static int test_pattern_validation(void)
     return 0;
 }
 
-// With the servo lag (a fourth periodic state) the shooting used to stall at
-// the integration's error and fail on about one pattern in ten, and the radius
-// was only good to 1e-4. Every pattern of a grid over the sweep range and
+// With the servo lag (a fourth periodic state) the shooting can stall at the
+// integration's error (failing on about one pattern in ten, with a radius
+// good only to 1e-4) unless its tolerances allow for it. Every pattern of a grid over the sweep range and
 // servo constants must solve and agree with a solve at 100x tighter
 // tolerances; and the orbit must be periodic for the full servo model.
 static int test_steady_servo_lag_converges(void)
@@ -353,8 +353,8 @@ static int test_model_servo_closed_form(void)
 
 // Tiny amplitudes: speed is proportional to amplitude in the small-amplitude
 // limit (thrust ~ (A f)^2 against quadratic drag), so 0.01 deg must swim a
-// tenth as fast as 0.1 deg. The residual scale used to have a fixed floor, so
-// such patterns "converged" while still accelerating from rest (0.7 % slow at
+// tenth as fast as 0.1 deg. A fixed floor on the residual scale would let
+// such patterns "converge" while still accelerating from rest (0.7 % slow at
 // 0.01 deg; at 0.001 deg a 2.7 cm radius after one iteration). A pattern the
 // solver cannot resolve must fail, never return a small radius.
 static int test_steady_tiny_amplitude(void)

@@ -1,4 +1,4 @@
-// Orbit analysis (issue 3): circle fits against published and closed-form
+// Orbit analysis: circle fits against published and closed-form
 // values, Monte Carlo calibration of the standard errors, drift detection,
 // the model's own trajectories against its shooting solution, bad input, and
 // the binary end to end.

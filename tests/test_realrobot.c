@@ -4,11 +4,11 @@
 // switch the unknown-robot identification on, and the physics must beat the
 // data-driven EDMD yardstick on the held-out trials.
 //
-// Issue 12's goal: a held-out error of at most 12 mm for the extended model,
+// The goal: a held-out error of at most 12 mm for the extended model,
 // below the yardstick's. With the unknown-robot fit, the per-trial phase and
 // initial-state nuisances (the measured u, v, r as priors) and the
 // extension, the run gives 3.57 mm (base 4.58 mm) against the yardstick's
-// 30.0 mm (before the nuisances: 19.4 mm).
+// 30.0 mm.
 #include <sys/stat.h>
 
 #include "harness.h"
@@ -75,7 +75,7 @@ static int test_slow_realrobot_tanlab_no_flags(void)
     const char *id = strstr(json, "\"identifiability\"");
     const char *fitted = id ? strstr(id, "\"treatment\": \"fitted\"") : NULL;
     fprintf(stderr, "  72 real trials: held-out base %.1f mm, extended %.1f mm, EDMD yardstick %.1f mm; "
-                    "issue target 12 mm (%s by %.1f mm)\n", 1e3 * before, 1e3 * after, 1e3 * edmd,
+                    "target 12 mm (%s by %.1f mm)\n", 1e3 * before, 1e3 * after, 1e3 * edmd,
             after <= 0.012 ? "met" : "missed", 1e3 * fabs(after - 0.012));
     int ok = id && fitted && isfinite(edmd) && after < edmd && after <= 0.012 && after <= before + 1e-12;
     // The base model's error over every trial, in the summary, is its own:
@@ -122,7 +122,7 @@ static void rr_str(const char *obj, const char *end, const char *key, char *buf,
     buf[n] = '\0';
 }
 
-// Issue 12: the two amplitude halves of the real trials and the whole set
+// The two amplitude halves of the real trials and the whole set
 // must name the same leading cause; where they do not, the output says that
 // the answer is unstable and by how much: each half's own leading step with
 // its held-out gain there, and the whole set's leading step fitted on the
@@ -166,7 +166,7 @@ static int test_slow_realrobot_tanlab_halves(void)
         e = next;
     }
     bool same = n == 3 && strcmp(names[1], names[0]) == 0 && strcmp(names[2], names[0]) == 0;
-    fprintf(stderr, "  issue target: the same leading cause from both halves and the whole set: %s\n", same ? "met" : "MISSED");
+    fprintf(stderr, "  target: the same leading cause from both halves and the whole set: %s\n", same ? "met" : "MISSED");
     ok = ok && n == 3 && strcmp(subsets[0], "all") == 0 && (stable != NULL) == same &&
          (same || strstr(sig, "Which cause leads is not stable"));
     free(json);

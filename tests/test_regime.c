@@ -1,4 +1,4 @@
-// Discovery on real-shaped campaigns (issue 13, issue 12 section 3): short
+// Discovery on real-shaped campaigns: short
 // windows of a robot already swimming, tail-beat phase not recorded,
 // positions only (or with measured body columns), tracking glitches. The
 // truth is read here from what tb_synth_campaign returns and from truth.json,
@@ -158,8 +158,8 @@ static const rg_effect_case RG_EFFECT_CASES[] = {
     {"tail_flex_body", TB_EFFECT_TAIL_FLEX, {0.75, 0.3}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
     {"timebase_body", TB_EFFECT_TIMEBASE, {0.93}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
     // The servo zero offset with the measured body columns: the measured yaw
-    // rate at t_start, a prior on each trial's r0, no longer lets the initial
-    // turn mimic the offset, and it is named.
+    // rate at t_start, a prior on each trial's r0, keeps the initial turn
+    // from mimicking the offset, and it is named.
     {"bias_offset_body", TB_EFFECT_BIAS_OFFSET, {0.1}, TB_SYNTH_BODY, 43, RG_REAL_NOISE_M, false},
     // A water current with the measured body columns (heading, body
     // velocities over ground and yaw rate, with noise): the measured u, v, r
@@ -374,8 +374,7 @@ static int test_slow_regime_hidden_side_force(void)
 
 // Nothing hidden, 2 % tracking glitches, at the real tracks' noise, three
 // seeds with positions only and three with the body columns: `none` in at
-// least 5 of 6 seeds, and the glitches are discounted (issue 12
-// section 3, issue 13).
+// least 5 of 6 seeds, and the glitches are discounted.
 static int test_slow_regime_none_glitches(void)
 {
     const int nseeds = tb_test_san() ? 1 : 6;

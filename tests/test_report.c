@@ -1,4 +1,4 @@
-// The HTML report (issue 14): numbers formatted for a reader (fmt.h), plots
+// The HTML report: numbers formatted for a reader (fmt.h), plots
 // with few, nice, non-overlapping ticks and content-derived ids, a page that
 // adapts to the campaign (hand-written discovery fixtures with every optional
 // block), bad input, and both the sample campaign's and the real Tan-lab
@@ -13,8 +13,8 @@ static void rpt_put(const char *dir, const char *name, const char *text)
     tb_test_write(path, text);
 }
 
-// The precision follows the standard error: the examples of issue 14 and the
-// rules of fmt.h, worked out by hand.
+// The precision follows the standard error: worked examples and the rules
+// of fmt.h, by hand.
 static int test_report_fmt_precision_from_se(void)
 {
     char b[128];

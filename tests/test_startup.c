@@ -1,4 +1,4 @@
-// Issue 10: the core links no pixels, and the video library is reached on
+// The core links no pixels, and the video library is reached on
 // demand. The tailbeat binary must not load OpenCV or FFmpeg; a program that
 // calls the model and the circle fit links against libtailbeat.a with
 // SUNDIALS, GSL and libm only (through the tailbeat.pc the build writes); a

@@ -711,8 +711,8 @@ static int test_video_render_failure_leaves_no_partial_video(void)
 }
 
 // A trajectory that leaves the camera's view: frames whose LED falls outside
-// the image are marked occluded in the truth (they used to say visible, with a
-// pixel position off the image) and a warning says so. A trajectory spanning
+// the image are marked occluded in the truth (not visible at a pixel
+// position off the image) and a warning says so. A trajectory spanning
 // an absurd time is refused with its duration instead of "out of memory".
 static int test_video_render_led_outside_image_is_hidden(void)
 {
@@ -746,9 +746,9 @@ static int test_video_render_led_outside_image_is_hidden(void)
     return 0;
 }
 
-// Surveyed points that cannot determine a homography are refused by name: a
-// repeated mark (4 rows, 3 distinct points) used to give "RMS 0.000 px", and 4
-// points with 3 on a line a calibration with an RMS of 7e15 px, both exit 0.
+// Surveyed points that cannot determine a homography are refused by name,
+// not fitted: a repeated mark (4 rows, 3 distinct points) would give
+// "RMS 0.000 px", and 4 points with 3 on a line an RMS of 7e15 px.
 static int test_video_calib_points_degenerate(void)
 {
     const char *d = vid_dir(), *b = tb_test_bin();
@@ -813,7 +813,7 @@ static int test_video_calib_ini_duplicate_key_and_bom(void)
 }
 
 // A trajectory without a single pool position (all samples missing, or an
-// uncalibrated track: px, py only) used to render an LED-less video, exit 0.
+// uncalibrated track: px, py only) is refused, not rendered as an LED-less video.
 static int test_video_render_needs_a_position(void)
 {
     const char *d = vid_dir(), *b = tb_test_bin();
@@ -831,7 +831,7 @@ static int test_video_render_needs_a_position(void)
 
 // track opens -o before the (possibly long) tracking: an unwritable path
 // fails at once instead of after the whole video was processed (the overlay,
-// written during tracking, showed that the work had been done and lost).
+// written during tracking, would show the work done and lost).
 static int test_video_track_unwritable_output_fails_first(void)
 {
     const char *d = vid_dir(), *b = tb_test_bin();
@@ -851,8 +851,8 @@ static int test_video_track_unwritable_output_fails_first(void)
 }
 
 // One path for two outputs, or an overlay onto the input video, is a usage
-// error: the truth used to replace the rendered video, and --overlay on the
-// VIDEO itself overwrote the video being tracked.
+// error: the truth would replace the rendered video, and --overlay on the
+// VIDEO itself would overwrite the video being tracked.
 static int test_video_output_paths_must_differ(void)
 {
     const char *d = vid_dir(), *b = tb_test_bin();
@@ -869,9 +869,9 @@ static int test_video_output_paths_must_differ(void)
 }
 
 // render writes the video, its truth and its survey together or not at all.
-// The video used to be renamed into place before the truth was committed, so
-// a truth that could not be written (/dev/full: the failure shows only when
-// it is flushed) left a video without its truth. A video already there stays
+// Were the video renamed into place before the truth is committed, a truth
+// that cannot be written (/dev/full: the failure shows only when it is
+// flushed) would leave a video without its truth. A video already there stays
 // as it was, and no temporary is left behind.
 static int test_render_outputs_commit_together(void)
 {

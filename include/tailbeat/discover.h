@@ -1,5 +1,5 @@
 /// \file discover.h
-/// Model discovery (issue 6): where and how the paper's model disagrees with a
+/// Model discovery: where and how the paper's model disagrees with a
 /// campaign of measured trajectories, which physical effect explains it, its
 /// fitted parameters, and the gain on trials the fit never saw. Also the
 /// generator of synthetic campaigns with one hidden effect that tests it.

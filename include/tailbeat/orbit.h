@@ -1,6 +1,6 @@
 /// \file orbit.h
 /// Turning radius, period and orbit drift from a trajectory, with honest
-/// uncertainties (issue: orbit analysis). Interface of `tailbeat orbit`.
+/// uncertainties. Interface of `tailbeat orbit`.
 #ifndef TAILBEAT_ORBIT_H
 #define TAILBEAT_ORBIT_H
 
@@ -60,7 +60,7 @@ typedef struct tb_orbit {
     int nrev;                 ///< complete revolutions with per-revolution figures
     double rev_radius_m[TB_ORBIT_MAX_REV], rev_period_s[TB_ORBIT_MAX_REV];
     double radius_rev_sd_m, period_rev_sd_s;
-    // Added by the orbit analysis (issue 3).
+    // The fit behind the figures above: centre, raw estimates, noise.
     double t_center_s;        ///< time at which center_x/y_m hold: centre(t) = centre + drift (t - t_center)
     double center_se_x_m, center_se_y_m; ///< standard errors of the centre components
     double radius_fit_m, radius_fit_se_m; ///< circle/trochoid fit radius (= radius_m unless yardstick)
