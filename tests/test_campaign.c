@@ -11,8 +11,7 @@ static void put(const char *dir, const char *name, const char *text)
 {
     char p[1700];
     snprintf(p, sizeof p, "%s/%s", dir, name);
-    FILE *f = fopen(p, "w");
-    if (f) { fputs(text, f); fclose(f); }
+    tb_test_write(p, text);
 }
 
 static int test_manifest_rows_skipped_with_reasons(void)
@@ -388,9 +387,9 @@ static double trial_radius(const char *outdir, const char *id)
     return r;
 }
 
-// A manifest row with a trajectory CSV source and a calib used to ignore the
-// calibration. Now a track of image positions (px, py; x, y empty or absent)
-// is mapped to pool metres with it, and a track that has x, y already, or no
+// A manifest row with a trajectory CSV source and a calib: the calibration is
+// not ignored. A track of image positions (px, py; x, y empty or absent) is
+// mapped to pool metres with it, and a track that has x, y already, or no
 // px, py, is named and skipped (exit status 1 at the end).
 static int test_manifest_calib_for_trajectory_csv(void)
 {

@@ -10,12 +10,11 @@ static void rpt_put(const char *dir, const char *name, const char *text)
 {
     char path[2400];
     snprintf(path, sizeof path, "%s/%s", dir, name);
-    FILE *f = fopen(path, "w");
-    if (f) { fputs(text, f); fclose(f); }
+    tb_test_write(path, text);
 }
 
-// The precision follows the standard error: the rules of fmt.h on examples
-// worked out by hand.
+// The precision follows the standard error: worked examples and the rules
+// of fmt.h, by hand.
 static int test_report_fmt_precision_from_se(void)
 {
     char b[128];
