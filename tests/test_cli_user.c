@@ -50,9 +50,9 @@ static int test_user_batch_traj_manifest(void)
     snprintf(path, sizeof path, "%s/out/traj-manifest.csv", d);
     char *m = tb_test_slurp(path);
     CHECK(m);
-    int ok = strstr(m, "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,group,kind\n") &&
-             strstr(m, "\np,30,15,0.9,") && strstr(m, "b30_r1.csv,45,0,g30,turn\n") &&
-             strstr(m, "b30_r2.csv,,0,g30,turn\n") && !strstr(m, "gone");
+    int ok = strstr(m, "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,group,kind,start\n") &&
+             strstr(m, "\np,30,15,0.9,") && strstr(m, "b30_r1.csv,45,0,g30,turn,\n") &&
+             strstr(m, "b30_r2.csv,,0,g30,turn,\n") && !strstr(m, "gone");
     free(m);
     CHECK(ok);
     // It is a Trial manifest whose every row can be used.
