@@ -183,7 +183,7 @@ static void print_text(FILE *f, const tb_discovery *d)
         }
         fprintf(f, "%-12s %10.3f %10.1f %10.3f %10.2g %9.1f %s%s%s\n", e ? tb_effect_name((tb_effect_id)e) : "base",
                 1e3 * c->rms_m, c->aicc - b->aicc, 1e3 * c->heldout_rms_m, c->p_value, c->reduction_pct,
-                c->identifiable ? "" : "not identifiable ", d->indist[e] ? "indistinguishable " : "",
+                !c->identifiable ? "not identifiable " : !c->physical ? "not physical " : "", d->indist[e] ? "indistinguishable " : "",
                 e && e == (int)d->effect ? "<- named" : "");
     }
     if (d->yardstick.fitted)
@@ -194,6 +194,9 @@ static void print_text(FILE *f, const tb_discovery *d)
     print_extension(f, d);
     print_nuisances(f, d);
     if (d->ident.done) fprintf(f, "\nunknown robot: %s\n", d->ident.summary);
+    fprintf(f, "fits: %d of %d converged", d->fits_converged, d->fits);
+    if (d->fits_at_cap) fprintf(f, "; %d stopped at their iteration caps, not by their convergence tests", d->fits_at_cap);
+    fprintf(f, "\n");
     fprintf(f, "\n%s\n", d->signature);
 }
 

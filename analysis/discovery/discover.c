@@ -61,6 +61,7 @@ static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_di
     r->o = opts;
     r->out = out;
     memset(out, 0, sizeof *out);
+    for (int e = 0; e < TB_EFFECT_COUNT; e++) out->cand[e].physical = true; // until a fit says otherwise
     dz_progress_start(&r->pg, r->o->progress);
     tb_gsl_errors_as_values();
     if (!man || man->n == 0) return tb_fail(TB_ERR_INPUT, "discover: the manifest has no usable trials");
@@ -121,7 +122,9 @@ static void end_run(discovery_run *r, tb_status st)
 static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out)
 {
     discovery_run r;
+    dz_convergence conv = {0};
     tb_status st = start_run(&r, man, o, out);
+    r.c.conv = &conv;
     if (st == TB_OK) st = dz_load_campaign(&r);
     if (st == TB_OK) st = dz_choose_heldout(&r);
     if (st == TB_OK) st = dz_check_campaign_size(&r);
@@ -139,6 +142,9 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     if (st == TB_OK) dz_report_nuisances(&r.c, &r.extended, out);
     if (st == TB_OK) {
         out->simulations = r.c.nsim;
+        out->fits = conv.fits;
+        out->fits_converged = conv.converged;
+        out->fits_at_cap = conv.at_cap;
         out->elapsed_s = dz_now_s() - r.t0;
     }
     end_run(&r, st);

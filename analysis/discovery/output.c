@@ -47,6 +47,7 @@ static void json_candidate(tb_json *j, const tb_candidate *ca, const tb_candidat
     tb_json_str(j, "effect", tb_effect_name(ca->effect));
     tb_json_bool(j, "fitted", ca->fitted);
     tb_json_bool(j, "identifiable", ca->identifiable);
+    tb_json_bool(j, "physical", ca->physical);
     if (ca->reason[0]) tb_json_str(j, "reason", ca->reason);
     if (ca->fitted) {
         json_params(j, "params", ca, false);
@@ -304,6 +305,12 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_end(&j, ']');
     json_extension(&j, d);
     tb_json_str(&j, "residual_signature", d->signature);
+    tb_json_obj(&j, "convergence");
+    tb_json_int(&j, "fits", d->fits);
+    tb_json_int(&j, "converged", d->fits_converged);
+    tb_json_int(&j, "at_cap", d->fits_at_cap);
+    tb_json_num(&j, "fraction", d->fits > 0 ? (double)d->fits_converged / d->fits : 1.0);
+    tb_json_end(&j, '}');
     json_verdicts(&j, d);
     json_base_model(&j, d);
     dz_yardstick_json(&j, &d->yardstick);

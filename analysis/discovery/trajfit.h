@@ -67,6 +67,13 @@ typedef struct dz_trial {
     double fs_hz;        // median sampling rate
 } dz_trial;
 
+// How the fits of a discovery ended (dz_fit counts each call): by their
+// convergence test, or at the iteration cap. Shared by the copies of a
+// campaign that threads fit on.
+typedef struct dz_convergence {
+    _Atomic int fits, converged, at_cap;
+} dz_convergence;
+
 typedef struct dz_campaign {
     int n;
     dz_trial *tr;
@@ -81,6 +88,7 @@ typedef struct dz_campaign {
     double prior_scale;  // widening of every measured-start prior (<= 1: none; set once by dz_fit, see trajfit.c)
     double speed_mps;    // typical speed over ground (median of the trials'), and the largest |bias| (rad):
     double bias_max_rad; // what the listed effects' physical ranges are judged against
+    dz_convergence *conv; // where dz_fit counts its fits (NULL: not counted)
     bool rss_only;       // dz_fit skips the Jacobian after its last step: the fit's values, RSS and n_eff are
                          // its own, its SEs and VIFs the point's before (for fits read for their RSS alone)
 } dz_campaign;

@@ -4,6 +4,7 @@
 #include "trajfit_int.h"
 
 #include <math.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -143,6 +144,11 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
         st = separate ? fit_separate(c, idx, nidx, p, max_iter, r) : dz_fit_once(c, idx, nidx, p, np, d, max_iter, r);
     }
     free(nu0);
+    if (st == TB_OK && c->conv) {
+        atomic_fetch_add(&c->conv->fits, 1);
+        if (r->converged) atomic_fetch_add(&c->conv->converged, 1);
+        else if (r->iterations >= max_iter || r->status == GSL_EMAXITER) atomic_fetch_add(&c->conv->at_cap, 1);
+    }
     return st;
 }
 

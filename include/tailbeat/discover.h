@@ -282,6 +282,9 @@ typedef struct tb_discovery {
     long robust_discounted, robust_samples; ///< samples rejected as tracking glitches, of all samples read
     double elapsed_s;
     long simulations;
+    /// The nonlinear fits the answer rests on (base model, candidates, steps, held-out nuisances, folds):
+    /// how many ended by their convergence test, how many at an iteration cap (docs/formats.md "Convergence").
+    int fits, fits_converged, fits_at_cap;
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
     tb_identifiability ident;  ///< unknown-robot identification (done false otherwise)
 } tb_discovery;
