@@ -174,10 +174,13 @@ static const rg_effect_case RG_EFFECT_CASES[] = {
 // and in the heavier campaigns below.
 #define RG_SAN_SKIP() do { if (tb_test_san()) SKIP("the effect set runs in the normal build (the current stands for it here)"); } while (0)
 
-static int test_slow_regime_effects(void)
+// The table's rows `half` (0: even, 1: odd): two tests, so that the runner
+// runs the halves side by side.
+static int rg_effect_rows(int half)
 {
     int failed = 0, run = 0;
-    for (size_t i = 0; i < sizeof RG_EFFECT_CASES / sizeof RG_EFFECT_CASES[0]; i++) {
+    const size_t n = sizeof RG_EFFECT_CASES / sizeof RG_EFFECT_CASES[0];
+    for (size_t i = (size_t)half; i < n; i += 2) {
         const rg_effect_case *c = &RG_EFFECT_CASES[i];
         if (tb_test_san() && !c->san) continue; // the normal build runs the whole set
         run++;
@@ -186,11 +189,13 @@ static int test_slow_regime_effects(void)
             failed++;
         }
     }
-    if (tb_test_san()) fprintf(stderr, "  %d of %zu rows under the sanitizers (the others in the normal build)\n", run,
-                               sizeof RG_EFFECT_CASES / sizeof RG_EFFECT_CASES[0]);
+    if (tb_test_san()) fprintf(stderr, "  %d rows under the sanitizers (the others in the normal build)\n", run);
     CHECK(failed == 0);
     return 0;
 }
+
+static int test_slow_regime_effects_even_rows(void) { return rg_effect_rows(0); }
+static int test_slow_regime_effects_odd_rows(void) { return rg_effect_rows(1); }
 
 // Two effects hidden together in the same real-shaped campaign (a water
 // current and a servo lag, drawn from the seed): both are in the extension,
