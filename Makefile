@@ -90,7 +90,7 @@ BIN  = $(BUILD)/tailbeat
 TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
 
-.PHONY: check-real all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
+.PHONY: scorecard check-real all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
 all: $(LIB) $(VLIB) $(VPLUGIN) $(BIN) $(PCS)
 
@@ -176,6 +176,16 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 # 72 trials with no flags, about 9 min of CPU): too long for `make test`.
 check-real: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab
+
+# Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
+# independent generator (libm only, nothing of tailbeat), about 30 min on 2
+# cores; the table goes to stdout and docs/discovery.md.
+SCORECARD_GEN = $(BUILD)/scorecard/scorecard_gen
+$(SCORECARD_GEN): tests/scorecard/scorecard_gen.c
+	@mkdir -p $(dir $@)
+	$(CC) -std=c11 $(WARN) -O2 -ffp-contract=off -D_POSIX_C_SOURCE=200809L $(SANLD) -o $@ $< -lm
+scorecard: all $(SCORECARD_GEN)
+	TB_BIN=$(abspath $(BIN)) SCORECARD_GEN=$(abspath $(SCORECARD_GEN)) sh tests/scorecard/run.sh
 
 deps:
 	@sh scripts/deps.sh
