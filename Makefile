@@ -89,6 +89,7 @@ PCS     = $(BUILD)/tailbeat.pc $(BUILD)/tailbeat-video.pc
 BIN  = $(BUILD)/tailbeat
 TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
+SCORECARD_GEN = $(BUILD)/scorecard/scorecard_gen
 
 .PHONY: scorecard check-real all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
@@ -147,7 +148,7 @@ $(BUILD)/tests_main.o: $(BUILD)/tests_main.c
 	$(CC) $(CPPFLAGS) -Itests -I$(BUILD)/.. $(CFLAGS) -Wno-missing-prototypes -c $< -o $@
 
 # The runner links both libraries; batch in it loads the video library as the binary does.
-$(TESTBIN): $(BUILD)/tests_main.o $(VLIB) $(LIB) $(BIN) $(VPLUGIN) $(PCS)
+$(TESTBIN): $(BUILD)/tests_main.o $(VLIB) $(LIB) $(BIN) $(VPLUGIN) $(PCS) $(SCORECARD_GEN)
 	$(CC) $(LDFLAGS) -o $@ $(BUILD)/tests_main.o $(VLIB) $(LIB) $(GSL_FIRST) $(VIDEO_LIBS) $(LIBS)
 
 # The benchmark is one translation unit too: every tests/bench_*.c defines
@@ -180,7 +181,6 @@ check-real: all $(TESTBIN)
 # Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
 # independent generator (libm only, nothing of tailbeat), about 30 min on 2
 # cores; the table goes to stdout and docs/discovery.md.
-SCORECARD_GEN = $(BUILD)/scorecard/scorecard_gen
 $(SCORECARD_GEN): tests/scorecard/scorecard_gen.c
 	@mkdir -p $(dir $@)
 	$(CC) -std=c11 $(WARN) -O2 -ffp-contract=off -D_POSIX_C_SOURCE=200809L $(SANLD) -o $@ $< -lm

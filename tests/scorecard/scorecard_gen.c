@@ -1027,7 +1027,12 @@ static score_t score_dir(const char *dir)
     const jval *ext = jget(root, "extension");
     if (!root || !ext || ext->t != J_ARR) {
         snprintf(r.got, sizeof r.got, "no result");
-        snprintf(r.truth, sizeof r.truth, "%s", ks);
+        const char *e1 = ini_get(ti, "effect1", b1, sizeof b1);
+        snprintf(r.truth, sizeof r.truth, "%.150s", e1 ? e1 : ini_get(ti, "term", b2, sizeof b2) ? b2 : ks);
+        if (e1 && ini_get(ti, "effect2", b2, sizeof b2)) {
+            strncat(r.truth, "+", sizeof r.truth - strlen(r.truth) - 1);
+            strncat(r.truth, b2, sizeof r.truth - strlen(r.truth) - 1);
+        }
         free(ti);
         free(js);
         return r;
