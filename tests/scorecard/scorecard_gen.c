@@ -14,6 +14,9 @@
 //       one campaign: DIR/manifest.csv, DIR/traj/*.csv, DIR/truth.ini
 //   scorecard_gen steady --bias-deg B --amp-deg A --freq-hz F
 //       steady radius and period of one pattern (the check against `tailbeat sim`)
+//   scorecard_gen traj --bias-deg B ... [--current VX,VY ...]
+//       positions every second from rest at the origin (the check of the
+//       effects' conventions against `tailbeat sim`)
 //   scorecard_gen score DIR...      one line per campaign (DIR/truth.ini, DIR/result.json)
 //   scorecard_gen table DIR...      the summary table over campaigns
 //
@@ -275,10 +278,17 @@ static double sample_t(const trial_t *tr, int k) { return (tr->moving ? tr->rec_
 // The robot at rest when the command begins (true time 0): pose, u = v = r =
 // 0, and the servo standing at its zero. dvel perturbs u, v, r at the
 // recording's start (the sizing's nuisances); xy[2k], xy[2k+1] the positions.
+static bool servo_from_command; // the check against tailbeat sim, which starts the servo there
+
 static void simulate(const model_t *m, const double dvel[3], double h, double *xy)
 {
     const trial_t *tr = m->tr;
     double y[NS] = {tr->x0, tr->y0, tr->psi0, 0, 0, 0, 0};
+    if (servo_from_command) {
+        double c[3];
+        command(m, 0, c);
+        y[6] = c[0];
+    }
     const double sc = m->f.scale;
     double t = 0;
     int n = nsamples(tr);
@@ -818,6 +828,55 @@ static int cmd_steady(int argc, char **argv)
     return 0;
 }
 
+// --- a trajectory (the check of the effects' conventions against tailbeat sim) ---------
+
+static int cmd_traj(int argc, char **argv)
+{
+    trial_t tr = {20 * M_PI / 180, 15 * M_PI / 180, 0.9, 0, false, 0, 30, 1, 0, 0, 0, 0};
+    fx_t f = fx_none();
+    for (int i = 0; i + 1 < argc; i += 2) {
+        const char *a = argv[i], *v = argv[i + 1];
+        if (strcmp(a, "--bias-deg") == 0) tr.bias = atof(v) * M_PI / 180;
+        else if (strcmp(a, "--amp-deg") == 0) tr.amp = atof(v) * M_PI / 180;
+        else if (strcmp(a, "--freq-hz") == 0) tr.freq = atof(v);
+        else if (strcmp(a, "--phase-deg") == 0) tr.phase = atof(v) * M_PI / 180;
+        else if (strcmp(a, "--t-end") == 0) tr.dur = atof(v);
+        else if (strcmp(a, "--current") == 0) sscanf(v, "%lf,%lf", &f.cur[0], &f.cur[1]);
+        else if (strcmp(a, "--servo-tau") == 0) f.tau = atof(v);
+        else if (strcmp(a, "--bias-offset-deg") == 0) f.delta = atof(v) * M_PI / 180;
+        else if (strcmp(a, "--aoa-drag") == 0) sscanf(v, "%lf,%lf", &f.cd1, &f.kd1);
+        else if (strcmp(a, "--linear-drag") == 0) f.blin = atof(v);
+        else if (strcmp(a, "--tail-flex") == 0) sscanf(v, "%lf,%lf", &f.gain, &f.lag);
+        else if (strcmp(a, "--timebase") == 0) f.scale = atof(v);
+        else if (strcmp(a, "--servo-from-command") == 0) servo_from_command = atoi(v) != 0;
+        else if (strcmp(a, "--term") == 0) {
+            char nm[64];
+            double c;
+            const char *eq = strchr(v, '=');
+            if (!eq || (size_t)(eq - v) >= sizeof nm) die("traj: --term EQ:TERM=COEF");
+            memcpy(nm, v, (size_t)(eq - v));
+            nm[eq - v] = 0;
+            c = atof(eq + 1);
+            f.term = -1;
+            for (int k = 0; k < (int)(sizeof TERMS / sizeof TERMS[0]); k++) {
+                char full[64];
+                snprintf(full, sizeof full, "%s:%s", EQNAME[TERMS[k].eq], TERMS[k].name);
+                if (strcmp(full, nm) == 0) f.term = k;
+            }
+            if (f.term < 0) die("traj: term %s is not one the scorecard plants", nm);
+            f.term_coef = c;
+        } else die("traj: unknown option %s", a);
+    }
+    model_t m = base_model(&tr, f);
+    int n = nsamples(&tr);
+    double *xy = xcalloc((size_t)(2 * n), sizeof(double));
+    simulate(&m, NULL, 1e-3, xy);
+    printf("t,x,y\n");
+    for (int k = 0; k < n; k++) printf("%.4f,%.6f,%.6f\n", sample_t(&tr, k), xy[2 * k], xy[2 * k + 1]);
+    free(xy);
+    return 0;
+}
+
 // --- a small JSON reader (for discover's result) -------------------------------------------
 
 typedef enum { J_NULL, J_BOOL, J_NUM, J_STR, J_ARR, J_OBJ } jtype;
@@ -966,7 +1025,7 @@ typedef struct {
     const char *kind;
     bool is_none, found, false_alarm, spurious;
     int npar, npar_ok;
-    double elapsed;
+    double elapsed, cpu;
     char truth[160], got[320], pars[320];
 } score_t;
 
@@ -1013,6 +1072,10 @@ static score_t score_dir(const char *dir)
     snprintf(path, sizeof path, "%s/elapsed_s", dir);
     char *el = slurp(path);
     r.elapsed = el ? atof(el) : NAN;
+    free(el);
+    snprintf(path, sizeof path, "%s/cpu_s", dir);
+    el = slurp(path);
+    r.cpu = el ? atof(el) : NAN;
     free(el);
     if (!ti) { snprintf(r.truth, sizeof r.truth, "no truth.ini"); return r; }
     const char *kind = ini_get(ti, "kind", b1, sizeof b1);
@@ -1121,9 +1184,9 @@ static score_t score_dir(const char *dir)
 static int cmd_score(int argc, char **argv, bool table)
 {
     int n = 0, nok = 0, causes = 0, causes_found = 0, nones = 0, fa = 0, spur = 0, np = 0, npok = 0;
-    double tsum = 0, tmax = 0;
-    int nt = 0;
-    if (!table) printf("%-28s %-7s %-26s %-34s %-5s %-5s %s\n", "campaign", "kind", "truth", "found", "ok", "secs", "params (fit/true, z)");
+    double tsum = 0, tmax = 0, csum = 0, cmax = 0;
+    int nt = 0, nc = 0;
+    if (!table) printf("%-8s %-7s %-24s %-34s %-5s %6s %6s  %s\n", "campaign", "kind", "truth", "found", "ok", "wall_s", "cpu_s", "params (fit/true, z)");
     for (int i = 0; i < argc; i++) {
         score_t r = score_dir(argv[i]);
         n++;
@@ -1134,11 +1197,12 @@ static int cmd_score(int argc, char **argv, bool table)
         np += r.npar;
         npok += r.npar_ok;
         if (isfinite(r.elapsed)) { tsum += r.elapsed; nt++; if (r.elapsed > tmax) tmax = r.elapsed; }
+        if (isfinite(r.cpu)) { csum += r.cpu; nc++; if (r.cpu > cmax) cmax = r.cpu; }
         if (!table) {
             const char *nm = strrchr(argv[i], '/');
-            printf("%-28s %-7s %-26s %-34s %-5s %-5.0f%s\n", nm ? nm + 1 : argv[i], r.kind ? r.kind : "?", r.truth, r.got,
+            printf("%-8s %-7s %-24s %-34s %-5s %6.0f %6.0f %s\n", nm ? nm + 1 : argv[i], r.kind ? r.kind : "?", r.truth, r.got,
                    !r.ok ? "ERR" : r.is_none ? (r.false_alarm ? "FA" : "yes") : r.found ? (r.spurious ? "yes+" : "yes") : "NO",
-                   r.elapsed, r.pars);
+                   r.elapsed, r.cpu, r.pars);
         }
     }
     if (table) {
@@ -1148,7 +1212,9 @@ static int cmd_score(int argc, char **argv, bool table)
         printf("| false alarms on `none` | %d / %d | 0 |\n", fa, nones);
         printf("| campaigns with a spurious extra step | %d / %d (%.0f %%) | <= 5 %% |\n", spur, n, n ? 100.0 * spur / n : 0);
         printf("| parameters within 3 SE | %d / %d (%.0f %%) | >= 90 %% |\n", npok, np, np ? 100.0 * npok / np : 0);
-        printf("| time per campaign (mean, max) | %.0f s, %.0f s | total <= 30 min |\n", nt ? tsum / nt : 0, tmax);
+        printf("| CPU time per campaign (mean, max) | %.0f s, %.0f s | 40 campaigns <= 30 min on 2 cores (<= 90 s) |\n",
+               nc ? csum / nc : NAN, cmax);
+        printf("| wall time per campaign (mean, max; machine shared) | %.0f s, %.0f s | |\n", nt ? tsum / nt : NAN, tmax);
     }
     return 0;
 }
@@ -1160,6 +1226,7 @@ int main(int argc, char **argv)
         return 2;
     }
     if (strcmp(argv[1], "gen") == 0) return cmd_gen(argc - 2, argv + 2);
+    if (strcmp(argv[1], "traj") == 0) return cmd_traj(argc - 2, argv + 2);
     if (strcmp(argv[1], "steady") == 0) return cmd_steady(argc - 2, argv + 2);
     if (strcmp(argv[1], "score") == 0) return cmd_score(argc - 2, argv + 2, false);
     if (strcmp(argv[1], "table") == 0) return cmd_score(argc - 2, argv + 2, true);
