@@ -1168,8 +1168,8 @@ static score_t score_dir(const char *dir)
             const char *k = jstr(s, "kind");
             bool fits = (strcmp(k, "term") == 0 && strcmp(jstr(s, "equation"), "surge") == 0) ||
                         (strcmp(k, "law") == 0 && strcmp(jstr(s, "coefficient"), "cd") == 0);
-            if (strcmp(k, "effect") == 0 && !step_is(s, "linear_drag", NULL)) named = true;
-            if (fits || step_is(s, "linear_drag", NULL)) { used[i] = true; fitting++; }
+            if (strcmp(k, "effect") == 0) named = true; // even linear_drag: the truth is not on the list
+            if (fits) { used[i] = true; fitting++; }
         }
         r.found = fitting > 0 && !named;
     }
