@@ -254,6 +254,7 @@ static void rhs(const model_t *m, double t, const double *y, double *dy)
 static void rk4(const model_t *m, double t0, double t1, double *y, double h)
 {
     if (!(t1 > t0)) return;
+    if (m->f.tau > 0 && h > m->f.tau / 4) h = m->f.tau / 4; // the servo's equation is stiff for a short lag
     int n = (int)ceil((t1 - t0) / h - 1e-9);
     if (n < 1) n = 1;
     double dt = (t1 - t0) / n, k1[NS], k2[NS], k3[NS], k4[NS], w[NS];
@@ -507,6 +508,12 @@ static double *effect_change(const design_t *d, const fx_t *f)
 }
 
 #define CHI2_DETECT 30.0 // chi-square increase that defines the detection limit
+// The probe's size, in units of the effect's typical scale: small, so that
+// the change is linear in the size (a time base of 1.005 already moves the
+// tail's phase in a window 20 s into a trial by 0.7 rad, beyond the reach of
+// the phase's linear column).
+#define S_PROBE 0.05
+#define SERVO_TAU_MIN 0.01 // s
 
 // Detection limit along a unit direction (probe at size s0): the size whose
 // projected chi-square increase is CHI2_DETECT, assuming it grows as size^2.
@@ -743,12 +750,15 @@ static int cmd_gen(int argc, char **argv)
             // A direction the design can reveal within the plausible size.
             for (int tries = 0; tries < 6; tries++) {
                 draw_dir(ed.e, ed.dir);
-                lim = detect_limit(&d, apply_effect, &ed, 0.5);
+                lim = detect_limit(&d, apply_effect, &ed, S_PROBE);
                 if (lim * 3 <= EMAXNORM[ed.e]) break;
             }
             double k = size > 0 ? size : uni(3, 10);
             double s = k * lim;
             if (s > EMAXNORM[ed.e]) s = EMAXNORM[ed.e];
+            // A lag shorter than a real servo's is no servo: from its zero the
+            // tail would reach the command with a kick that grows as 1/tau.
+            if (ed.e == E_SERVO && s * ESCALE[E_SERVO][0] < SERVO_TAU_MIN) s = SERVO_TAU_MIN / ESCALE[E_SERVO][0];
             d.size_k[j] = s / lim;
             d.det_norm[j] = lim;
             apply_effect(&f, &ed, s);
@@ -764,14 +774,14 @@ static int cmd_gen(int argc, char **argv)
         int kt[2] = {forced_term >= 0 ? forced_term : irand(0, (int)(sizeof TERMS / sizeof TERMS[0]) - 1),
                      urand() < 0.5};
         if (strcmp(TERMS[kt[0]].name, "r") == 0) kt[1] = 0; // damping
-        double lim = detect_limit(&d, apply_term, kt, 1.0);
+        double lim = detect_limit(&d, apply_term, kt, S_PROBE);
         double k = size > 0 ? size : uni(3, 10);
         apply_term(&f, kt, k * lim);
         d.size_k[0] = k;
         add_line(lines, sizeof lines, "term = %s:%s\nterm.coef = %.9g\nterm.times_limit = %.3f\n", EQNAME[TERMS[kt[0]].eq],
                  TERMS[kt[0]].name, f.term_coef, k);
     } else if (kind == T_UNLISTED) {
-        double lim = detect_limit(&d, apply_k15, NULL, 0.5);
+        double lim = detect_limit(&d, apply_k15, NULL, S_PROBE);
         double k = size > 0 ? size : uni(3, 10);
         apply_k15(&f, NULL, k * lim);
         add_line(lines, sizeof lines, "law = surge force -k u |u|^1.5\nk15 = %.9g\nk15.times_limit = %.3f\n", f.k15, k);
