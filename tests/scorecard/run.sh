@@ -42,12 +42,13 @@ if "$BIN" discover "$OUT/probe/manifest.csv" --subset trial=none --quiet 2>&1 | 
 fi
 rm -rf "$OUT/probe"
 
-run_slot() { # campaigns slot, slot + JOBS, ...
-    i=$1
+rm -rf "$OUT"/*.claim
+run_slot() { # the next campaign no worker has claimed (mkdir is atomic), until none is left
+    i=0
     while [ "$i" -lt "$N" ]; do
         d=$(printf '%s/c%02d' "$OUT" "$i")
-        if [ -n "$RESUME" ] && [ -s "$d/result.json" ] && [ -s "$d/elapsed_s" ]; then
-            i=$((i + JOBS))
+        if { [ -n "$RESUME" ] && [ -s "$d/result.json" ] && [ -s "$d/elapsed_s" ]; } || ! mkdir "$d.claim" 2>/dev/null; then
+            i=$((i + 1))
             continue
         fi
         rm -rf "$d"
@@ -66,7 +67,7 @@ run_slot() { # campaigns slot, slot + JOBS, ...
         t2=$(date +%s)
         echo $((t2 - t1)) > "$d/elapsed_s"
         echo "scorecard: campaign $i: $(sed -n 's/^kind = //p;s/^effect[12] = //p;s/^term = //p' "$d/truth.ini" | tr '\n' ' ')($((t2 - t1)) s, $(cat "$d/cpu_s" 2>/dev/null || echo '?') s CPU)" >&2
-        i=$((i + JOBS))
+        i=$((i + 1))
     done
 }
 j=0
@@ -76,6 +77,7 @@ while [ "$j" -lt "$JOBS" ]; do
     j=$((j + 1))
 done
 wait
+rm -rf "$OUT"/*.claim
 
 
 DIRS=
