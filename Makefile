@@ -89,8 +89,9 @@ PCS     = $(BUILD)/tailbeat.pc $(BUILD)/tailbeat-video.pc
 BIN  = $(BUILD)/tailbeat
 TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
+SCORECARD_GEN = $(BUILD)/scorecard/scorecard_gen
 
-.PHONY: check-real all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
+.PHONY: scorecard check-real all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
 all: $(LIB) $(VLIB) $(VPLUGIN) $(BIN) $(PCS)
 
@@ -147,7 +148,7 @@ $(BUILD)/tests_main.o: $(BUILD)/tests_main.c
 	$(CC) $(CPPFLAGS) -Itests -I$(BUILD)/.. $(CFLAGS) -Wno-missing-prototypes -c $< -o $@
 
 # The runner links both libraries; batch in it loads the video library as the binary does.
-$(TESTBIN): $(BUILD)/tests_main.o $(VLIB) $(LIB) $(BIN) $(VPLUGIN) $(PCS)
+$(TESTBIN): $(BUILD)/tests_main.o $(VLIB) $(LIB) $(BIN) $(VPLUGIN) $(PCS) $(SCORECARD_GEN)
 	$(CC) $(LDFLAGS) -o $@ $(BUILD)/tests_main.o $(VLIB) $(LIB) $(GSL_FIRST) $(VIDEO_LIBS) $(LIBS)
 
 # The benchmark is one translation unit too: every tests/bench_*.c defines
@@ -185,6 +186,15 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 # 72 trials with no flags, about 9 min of CPU): too long for `make test`.
 check-real: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab
+
+# Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
+# independent generator (libm only, nothing of tailbeat), about 30 min on 2
+# cores; the table goes to stdout and docs/discovery.md.
+$(SCORECARD_GEN): tests/scorecard/scorecard_gen.c
+	@mkdir -p $(dir $@)
+	$(CC) -std=c11 $(WARN) -O2 -ffp-contract=off -D_POSIX_C_SOURCE=200809L $(SANLD) -o $@ $< -lm
+scorecard: all $(SCORECARD_GEN)
+	TB_BIN=$(abspath $(BIN)) SCORECARD_GEN=$(abspath $(SCORECARD_GEN)) sh tests/scorecard/run.sh
 
 deps:
 	@sh scripts/deps.sh
