@@ -277,9 +277,11 @@ static int nsamples(const trial_t *tr) { return (int)floor(tr->dur / tr->dt + 1e
 static double sample_t(const trial_t *tr, int k) { return (tr->moving ? tr->rec_from : 0) + k * tr->dt; }
 
 // The robot at rest when the command begins (true time 0): pose, u = v = r =
-// 0, and the servo standing at its zero. dvel perturbs u, v, r at the
-// recording's start (the sizing's nuisances); xy[2k], xy[2k+1] the positions.
-static bool servo_from_command; // the check against tailbeat sim, which starts the servo there
+// 0, and the servo standing where the command starts (a servo at rest holds
+// the angle it is commanded to before the beat begins; --servo-from-command 0
+// stands it at its zero instead). dvel perturbs u, v, r at the recording's
+// start (the sizing's nuisances); xy[2k], xy[2k+1] the positions.
+static bool servo_from_command = true;
 
 static void simulate(const model_t *m, const double dvel[3], double h, double *xy)
 {
@@ -756,8 +758,8 @@ static int cmd_gen(int argc, char **argv)
             double k = size > 0 ? size : uni(3, 10);
             double s = k * lim;
             if (s > EMAXNORM[ed.e]) s = EMAXNORM[ed.e];
-            // A lag shorter than a real servo's is no servo: from its zero the
-            // tail would reach the command with a kick that grows as 1/tau.
+            // A lag shorter than a real servo's is no servo: its start would
+            // reach the command with a kick that grows as 1/tau.
             if (ed.e == E_SERVO && s * ESCALE[E_SERVO][0] < SERVO_TAU_MIN) s = SERVO_TAU_MIN / ESCALE[E_SERVO][0];
             d.size_k[j] = s / lim;
             d.det_norm[j] = lim;
