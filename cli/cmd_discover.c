@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -41,6 +41,12 @@ static const char DISCOVER_HELP[] =
     "  --holdout pattern   leave one pattern out (one refit per pattern; slower)\n"
     "  --holdout split=A,B hold out the listed trial ids or groups\n"
     "  --robot FILE        robot INI (masses, geometry, starting coefficients)\n"
+    "  --model FILE        a model file (--model-out): its robot and coefficients are the\n"
+    "                      starting base model and its variant the model's; its effects and\n"
+    "                      terms are not kept, the extension is discovered anew\n"
+    "  --model-out FILE    write the extended model as a model file (docs/formats.md): the\n"
+    "                      robot with the fitted coefficients, the variant and the extension,\n"
+    "                      which sim, steady, sweep, compare and discover read with --model\n"
     "  --drag fixed|adapted  the model's drag: constant (default) or bias-adapted (29)-(30),\n"
     "                      whose C'_D0, K'_D0 are then fitted as C_D, K_D (slopes the robot's)\n"
     "  --lift beta|bias    lift from the angle of attack (20, default) or from the bias (31)\n"
@@ -235,12 +241,13 @@ int tb_cmd_discover(int argc, char **argv)
         {"probe", required_argument, 0, O_PROBE},
         {"check-subset", required_argument, 0, O_CHECKSUB},
         {"terms", required_argument, 0, O_DISCOVER_TERMS}, {"unknown-robot", no_argument, 0, O_UNKNOWN},
+        {"model", required_argument, 0, O_MODEL_IN}, {"model-out", required_argument, 0, O_MODEL_OUT},
         VARIANT_LONGOPTS,                          {0, 0, 0, 0},
     };
     tb_discover_opts o = tb_discover_opts_default();
     bool json = false, quiet = false;
     bool base_flag = false; // the user said how to treat the robot's coefficients
-    const char *outpath = NULL, *table = NULL;
+    const char *outpath = NULL, *table = NULL, *model_out = NULL;
     long lv;
     int c;
     optind = 1;
@@ -266,6 +273,17 @@ int tb_cmd_discover(int argc, char **argv)
             base_flag = true;
             break;
         }
+        case O_MODEL_IN: {
+            tb_model_opts mo;
+            tb_status st = tb_model_file_load(optarg, &o.robot, &mo);
+            if (st) return tb_report_error(cmd, st);
+            o.model.drag = mo.drag;
+            o.model.lift = mo.lift;
+            o.model.body_motion = mo.body_motion;
+            base_flag = true;
+            break;
+        }
+        case O_MODEL_OUT: model_out = optarg; break;
         case O_NOBASE: o.fit_base = false; base_flag = true; break;
         case O_FITTAIL: o.fit_tail_depth = true; base_flag = true; break;
         case O_UNKNOWN: o.unknown_robot = true; break;
@@ -344,6 +362,7 @@ int tb_cmd_discover(int argc, char **argv)
         st = tb_out_commit(&of);
     }
     if (st == TB_OK && table) st = tb_discovery_write_table(table, &man, &d);
+    if (st == TB_OK && model_out) st = tb_discovery_write_model(model_out, &d);
     int nerr = man.nerr;
     tb_discovery_free(&d);
     tb_manifest_free(&man);

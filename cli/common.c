@@ -136,11 +136,14 @@ int tb_cli_model_exit(const tb_cli_model *cm) { return cm->input_error ? TB_EXIT
 
 enum {
     O_ROBOT = TB_OPT_MODEL_BASE, O_DRAG, O_LIFT, O_NOBODY, O_CURRENT, O_SERVO, O_OFFSET, O_AOA, O_LINDRAG,
-    O_FLEX, O_TIMEBASE, O_TERM, O_END
+    O_FLEX, O_TIMEBASE, O_TERM, O_MODEL, O_END
 };
 
 const char TB_CLI_MODEL_HELP[] =
     "model options:\n"
+    "  --model FILE          a model file (discover --model-out; docs/formats.md): its robot,\n"
+    "                        variant, effects and terms, as if given by the options below\n"
+    "                        (options after it change or add to them)\n"
     "  --robot FILE          robot parameters (INI; default: the paper's Table 1 robot)\n"
     "  --drag fixed|adapted  constant drag (Sec 3.2) or bias-adapted drag (29)-(30)\n"
     "  --lift beta|bias      lift from the angle of attack (20) or from the bias (31)\n"
@@ -166,6 +169,7 @@ int tb_cli_model_longopts(struct option *o, int n)
         {"bias-offset-deg", required_argument, 0, O_OFFSET}, {"aoa-drag", required_argument, 0, O_AOA},
         {"linear-drag", required_argument, 0, O_LINDRAG}, {"tail-flex", required_argument, 0, O_FLEX},
         {"timebase", required_argument, 0, O_TIMEBASE}, {"term", required_argument, 0, O_TERM},
+        {"model", required_argument, 0, O_MODEL},
     };
     for (size_t i = 0; i < sizeof M / sizeof M[0]; i++) o[n++] = M[i];
     return n;
@@ -196,6 +200,12 @@ int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *a
         if (st) { tb_report_error(cmd, st); *err = true; cm->input_error = true; }
         return 1;
     }
+    case O_MODEL: {
+        cm->robot_path = arg;
+        tb_status st = tb_model_file_load(arg, &cm->robot, &cm->opts);
+        if (st) { tb_report_error(cmd, st); *err = true; cm->input_error = true; }
+        return 1;
+    }
     case O_DRAG:
         if (strcmp(arg, "fixed") == 0) cm->opts.drag = TB_DRAG_FIXED;
         else if (strcmp(arg, "adapted") == 0) cm->opts.drag = TB_DRAG_ADAPTED;
@@ -223,7 +233,7 @@ int tb_cli_model_option(tb_cli_model *cm, const char *cmd, int id, const char *a
 }
 
 // The shared options, the command's own[0..nown), the model options and the
-// terminator: lo must hold nown + 16 entries.
+// terminator: lo must hold nown + 17 entries.
 static void shared_longopts(struct option *lo, const struct option *own, int nown)
 {
     static const struct option S[] = {
@@ -258,7 +268,7 @@ int tb_cli_shared_parse(tb_cli_shared *sh, const char *cmd, int argc, char **arg
 {
     enum { CAP = 64 };
     struct option lo[CAP];
-    if (nown < 0 || nown + 16 > CAP) return tb_usage_error(cmd, "internal: %d options are too many", nown);
+    if (nown < 0 || nown + 17 > CAP) return tb_usage_error(cmd, "internal: %d options are too many", nown);
     shared_longopts(lo, own, nown);
     int c;
     optind = 1;

@@ -52,6 +52,11 @@ static tb_status once(tb_ini *ini, const char *key)
 {
     char full[sizeof ini->seen[0].name];
     snprintf(full, sizeof full, "%s.%s", ini->section, key);
+    // A list of items (a model file's terms), one per line.
+    if (ini->repeatable && strcmp(full, ini->repeatable) == 0) {
+        ini->nkeys++;
+        return TB_OK;
+    }
     for (int i = 0; i < ini->nkeys && i < TB_INI_MAX_SEEN; i++)
         if (strcmp(ini->seen[i].name, full) == 0)
             return tb_fail(TB_ERR_INPUT, "%s:%d: [%s] %s given twice (first on line %d)", ini->path, ini->lineno, ini->section,

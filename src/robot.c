@@ -8,6 +8,7 @@
 
 #include "csv.h"
 #include "ini.h"
+#include "robot_int.h"
 
 tb_robot tb_robot_default(void)
 {
@@ -87,10 +88,9 @@ tb_status tb_robot_validate(const tb_robot *r, const char *where)
 }
 
 
-static const char *const SECTIONS[] = {"body", "tail", "water", "hydro", "adapt", "bias_lift", NULL};
+const char *const TB_ROBOT_SECTIONS[] = {"body", "tail", "water", "hydro", "adapt", "bias_lift", NULL};
 
-// The value of one key of the robot file into r.
-static tb_status read_key(tb_robot *r, const tb_ini *ini, const char *key, const char *val)
+tb_status tb_robot_read_key(tb_robot *r, const tb_ini *ini, const char *key, const char *val)
 {
     const char *path = ini->path, *section = ini->section;
     size_t i;
@@ -109,12 +109,12 @@ static tb_status read_key(tb_robot *r, const tb_ini *ini, const char *key, const
 tb_status tb_robot_load(const char *path, tb_robot *out)
 {
     tb_ini ini;
-    tb_status st = tb_ini_open(&ini, path, SECTIONS);
+    tb_status st = tb_ini_open(&ini, path, TB_ROBOT_SECTIONS);
     if (st) return st;
     tb_robot r = tb_robot_default();
     char *key, *val;
     bool more = true;
-    while (st == TB_OK && (st = tb_ini_next(&ini, &key, &val, &more)) == TB_OK && more) st = read_key(&r, &ini, key, val);
+    while (st == TB_OK && (st = tb_ini_next(&ini, &key, &val, &more)) == TB_OK && more) st = tb_robot_read_key(&r, &ini, key, val);
     // Keys left out keep their defaults, but a file with none at all is more
     // likely truncated or the wrong file than a request for the defaults.
     if (st == TB_OK && ini.nkeys == 0)

@@ -131,6 +131,12 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     if (st == TB_OK) dz_score_candidates(&r);
     if (st == TB_OK) dz_select_effect(&r);
     if (st == TB_OK) st = extend_model(&r);
+    if (st == TB_OK) {
+        out->model_robot = dz_robot_with(&r.c.robot, &r.c.model, &r.extended);
+        out->model = r.c.model;
+        out->model.fx = r.extended.fx;
+        out->model.servo_periodic = out->model.servo_from_rest = false;
+    }
     if (st == TB_OK) check_subsets(&r);
     if (st == TB_OK) dz_judge_leading(out);
     // The data-driven yardstick on the same split (EDMD, edmd.c).

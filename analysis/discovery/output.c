@@ -234,6 +234,9 @@ static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *
         tb_json_num(j, "r0", r->r0_radps);
         if (r->start[0] == 'm') json_measured_start(j, r);
         tb_json_int(j, "discounted_samples", r->discounted);
+        tb_json_arr(j, "sim_from");
+        for (int q = 0; q < 6; q++) tb_json_num(j, NULL, r->sim_from[q]);
+        tb_json_end(j, ']');
         tb_json_end(j, '}');
     }
     tb_json_end(j, ']');
@@ -326,7 +329,7 @@ tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, con
                "radius_meas_m,radius_model_m,period_meas_s,period_model_s,drift_meas_x_mps,drift_meas_y_mps,"
                "drift_model_x_mps,drift_model_y_mps,resid_drift_x_mps,resid_drift_y_mps,dist_meas_m,dist_model_m,"
                "turn_meas_deg,turn_model_deg,phase_deg,phase_se_deg,phase_identifiable,initial_state,u0_mps,v0_mps,r0_radps,"
-               "discounted,u0_meas_mps,u0_meas_se_mps,v0_meas_mps,v0_meas_se_mps,r0_meas_radps,r0_meas_se_radps\n");
+               "discounted,u0_meas_mps,u0_meas_se_mps,v0_meas_mps,v0_meas_se_mps,r0_meas_radps,r0_meas_se_radps,from_x_m,from_y_m,from_psi_rad,from_u_mps,from_v_mps,from_r_radps\n");
     for (int i = 0; i < d->n_trials; i++) {
         const tb_trial_residual *r = &d->trials[i];
         const tb_trial *t = &man->trials[r->trial];
@@ -341,6 +344,7 @@ tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, con
         for (int q = 0; q < 3; q++) // the measured start (priors' centres and sigmas), empty for other starts
             if (r->start[0] == 'm') fprintf(f, ",%.5g,%.3g", r->meas_uvr0[q], r->meas_uvr0_se[q]);
             else fprintf(f, ",,");
+        for (int q = 0; q < 6; q++) fprintf(f, ",%.10g", r->sim_from[q]);
         fprintf(f, "\n");
     }
     return tb_out_commit(&of);

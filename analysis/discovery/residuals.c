@@ -290,6 +290,7 @@ typedef struct resid_run {
     double sc[2][5];           // pooled sums for (along, u) and (cross, r): a, b, aa, bb, ab
     size_t nsc;
     double rms_m;              // base model's RMS error per coordinate
+    const dz_params *best;     // the best (extended) model
     int findings;              // sentences of the paragraph that found something
 } resid_run;
 
@@ -413,6 +414,27 @@ static void trial_orbits(resid_run *r, int i)
     }
 }
 
+// The best model's initial state of trial i as tailbeat sim --from takes it:
+// its track starts at the origin of the water frame with heading 0, which the
+// alignment puts at (px, py) with heading theta; sim's velocities are over
+// the ground, the model's relative to the water.
+static void start_state(resid_run *r, int i)
+{
+    tb_trial_residual *res = &r->d->trials[i];
+    const dz_track *k = &r->ke[i].t;
+    tb_model m;
+    double y0[TB_NSTATE_MAX];
+    for (int q = 0; q < 6; q++) res->sim_from[q] = NAN;
+    if (dz_trial_model(r->c, r->best, i, &m, y0) != TB_OK) return;
+    const double cx = r->best->fx.current_vx_mps, cy = r->best->fx.current_vy_mps, c = cos(k->theta), s = sin(k->theta);
+    res->sim_from[0] = k->px;
+    res->sim_from[1] = k->py;
+    res->sim_from[2] = k->theta;
+    res->sim_from[3] = y0[3] + c * cx + s * cy;
+    res->sim_from[4] = y0[4] - s * cx + c * cy;
+    res->sim_from[5] = y0[5];
+}
+
 // The figures of trial i, and its inputs and relative errors for the
 // campaign-wide dependence.
 static void trial_figures(resid_run *r, int i)
@@ -425,6 +447,7 @@ static void trial_figures(resid_run *r, int i)
     res->n = t->n;
     res->duration_s = t->t[t->n - 1];
     trial_errors(r, i, r->work, r->work + r->c->nmax);
+    start_state(r, i);
     trial_orbits(r, i);
     r->es[i] = res->dist_model_m > 0 ? res->dist_meas_m / res->dist_model_m - 1 : NAN;
     r->et[i] = fabs(res->turn_model_rad) > 0.3 ? res->turn_meas_rad / res->turn_model_rad - 1 : NAN;
@@ -718,6 +741,7 @@ int dz_residual_analysis(dz_campaign *c, const tb_manifest *man, const dz_params
     resid_run r;
     tb_status st = alloc_run(&r, c, d);
     if (st == TB_OK) {
+        r.best = best;
         simulate_tracks(&r, base, best);
         for (int i = 0; i < c->n; i++) trial_figures(&r, i);
         pooled_correlations(&r);

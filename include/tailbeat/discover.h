@@ -157,6 +157,11 @@ typedef struct tb_trial_residual {
     double meas_psi0_rad, meas_psi0_se_rad;
     double meas_sd_uvr[3], meas_sd_psi_rad; ///< per-sample scatter of the columns u, v (m/s), r (rad/s), psi
     int discounted;                     ///< samples rejected as tracking glitches
+    /// The extended model's initial state of this trial, as tailbeat sim --from takes it: pool position (m)
+    /// and heading (rad) at t_start from the rigid alignment that fits the track best, and body velocities
+    /// over the ground (m/s, m/s, rad/s). tailbeat sim --model FILE --from these --phase-deg phase_deg
+    /// reproduces the fitted track (in true time: recorded time times a timebase's scale). NaN: unknown.
+    double sim_from[6];
 } tb_trial_residual;
 
 /// The data-driven yardstick beside the physics: an EDMD (Koopman with
@@ -282,6 +287,11 @@ typedef struct tb_discovery {
     long simulations;
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
     tb_identifiability ident;  ///< unknown-robot identification (done false otherwise)
+    /// The extended model as a model (tb_model_file_write): the robot with the fitted base coefficients
+    /// (and an unknown robot's identified body), the variant, and in model.fx the extension's effects and
+    /// terms at their fitted values.
+    tb_robot model_robot;
+    tb_model_opts model;
 } tb_discovery;
 
 /// Runs discovery on the manifest's trajectory trials (video sources are an
@@ -293,6 +303,9 @@ void tb_discovery_free(tb_discovery *d);
 
 /// Writes the Discovery result JSON of docs/formats.md (and more fields).
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d);
+/// Writes the extended model (model_robot, model) as a model file
+/// (docs/formats.md, "Model file") to `path` (atomically).
+tb_status tb_discovery_write_model(const char *path, const tb_discovery *d);
 /// Writes the per-trial residual table (CSV) to `path` (atomically).
 tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, const tb_discovery *d);
 

@@ -5,6 +5,7 @@
 
 #include "tailbeat/status.h"
 #include "tailbeat/robot.h"
+#include "tailbeat/model_file.h"
 #include "tailbeat/model.h"
 #include "tailbeat/terms.h"
 #include "tailbeat/sim.h"

@@ -1,0 +1,28 @@
+// The extended model as a model file (tailbeat discover --model-out;
+// docs/formats.md, "Model file"): the format itself is src/model_file.c's.
+#include "tailbeat/discover.h"
+
+#include "outfile.h"
+#include "tailbeat/model_file.h"
+
+tb_status tb_discovery_write_model(const char *path, const tb_discovery *d)
+{
+    tb_outfile of;
+    tb_status st = tb_out_open(&of, path);
+    if (st) return st;
+    fprintf(of.f, "; tailbeat model file (docs/formats.md): the extended model of tailbeat discover\n");
+    fprintf(of.f, "; base model: %s\n", d->base_desc);
+    for (int k = 0; k < d->n_steps; k++) {
+        const tb_ext_step *s = &d->steps[k];
+        bool term = s->kind == TB_STEP_TERM;
+        fprintf(of.f, "; step %d: %s%s%s", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ":" : "",
+                term ? s->term : "");
+        for (int i = 0; i < s->np; i++)
+            fprintf(of.f, " %s = %.6g +- %.2g", term ? "coef" : tb_effect_param_name(s->effect, i), s->params[i],
+                    s->params_se[i]);
+        fprintf(of.f, " (SI units)\n");
+    }
+    if (d->n_steps == 0) fprintf(of.f, "; no step of the extension is supported: the base model alone\n");
+    tb_model_file_write(of.f, &d->model_robot, &d->model);
+    return tb_out_commit(&of);
+}

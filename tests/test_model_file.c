@@ -1,0 +1,192 @@
+// The model file (docs/formats.md, "Model file"): discover --model-out,
+// --model FILE in sim and discover, and the reader's errors.
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "harness.h"
+#include "jsonv.h"
+#include "tailbeat/tailbeat.h"
+
+// The 2-D RMS distance between a measured track (its samples after t_start)
+// and a simulated one (sampled every dt from 0), linearly interpolated.
+static double mf_rms(const tb_traj *meas, double t_start, const tb_traj *sim, double dt, size_t *n)
+{
+    const double *T = meas->col[TB_COL_T], *X = meas->col[TB_COL_X], *Y = meas->col[TB_COL_Y];
+    const double *sx = sim->col[TB_COL_X], *sy = sim->col[TB_COL_Y];
+    double ss = 0;
+    *n = 0;
+    for (size_t k = 0; k < meas->n; k++) {
+        double t = T[k] - t_start;
+        if (t < -1e-6 || !tb_traj_valid(meas, k)) continue;
+        if (t < 0) t = 0;
+        size_t j = (size_t)(t / dt);
+        if (j + 1 >= sim->n) return NAN;
+        double a = t / dt - (double)j;
+        double mx = sx[j] + a * (sx[j + 1] - sx[j]), my = sy[j] + a * (sy[j + 1] - sy[j]);
+        ss += (X[k] - mx) * (X[k] - mx) + (Y[k] - my) * (Y[k] - my);
+        (*n)++;
+    }
+    return *n ? sqrt(ss / (double)*n) : NAN;
+}
+
+// One trial simulated by `sim --model` (or with `extra` options instead)
+// from discovery's fitted start: its RMS error against the measured track.
+static double mf_sim_rms(const char *dir, const char *model_opt, const tb_trial *row, const tb_jv *tr)
+{
+    const tb_jv *from = tb_jv_get(tr, "sim_from");
+    if (!from || from->type != TB_JV_ARR || from->n != 6) return NAN;
+    char f[512] = "";
+    for (int q = 0; q < 6; q++)
+        snprintf(f + strlen(f), sizeof f - strlen(f), "%s%.12g", q ? "," : "", tb_jv_num(&from->items[q]));
+    const double dt = 0.002;
+    tb_traj meas, sim;
+    if (tb_traj_read(row->source, &meas) || meas.n < 2) return NAN;
+    const double t_end = meas.col[TB_COL_T][meas.n - 1] - row->t_start_s + 0.1;
+    if (tb_test_sh("'%s' sim %s --bias-deg %.12g --amp-deg %.12g --freq-hz %.12g --phase-deg %.12g --from %s "
+                   "--t-end %.12g --dt %g -o '%s/sim.csv'", tb_test_bin(), model_opt, row->bias_deg, row->amp_deg,
+                   row->freq_hz, tb_jv_num(tb_jv_get(tr, "phase_deg")), f, t_end, dt, dir) != 0) {
+        tb_traj_free(&meas);
+        return NAN;
+    }
+    char sp[1100];
+    snprintf(sp, sizeof sp, "%s/sim.csv", dir);
+    if (tb_traj_read(sp, &sim)) {
+        tb_traj_free(&meas);
+        return NAN;
+    }
+    size_t n;
+    double rms = mf_rms(&meas, row->t_start_s, &sim, dt, &n);
+    tb_traj_free(&meas);
+    tb_traj_free(&sim);
+    return rms;
+}
+
+// discover --model-out writes the extended model (here the base model and a
+// hidden current); sim --model FILE from a trial's fitted start
+// (sim_from, phase_deg) reproduces discovery's own fitted track: its RMS
+// error to the data is discovery's rms_best_m for that trial, to well under
+// a micrometre, on a training and on a held-out trial. The same simulation
+// with the file's current overridden by --current 0,0 misses by more (by
+// millimetres on the training trial), and discover
+// --model FILE takes the file as its starting model.
+static int test_discover_model_file_reproduces_fit(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("'%s' synth --effect current --seed 3 --patterns 2 --reps 2 --duration 6 -o '%s/c' 2>/dev/null",
+                     tb_test_bin(), d) == 0);
+    CHECK(tb_test_sh("'%s' discover '%s/c' --max-steps 1 --no-stability --quiet --model-out '%s/m.ini' --json -o '%s/d.json'",
+                     tb_test_bin(), d, d, d) == 0);
+    char path[1100];
+    snprintf(path, sizeof path, "%s/d.json", d);
+    char *json = tb_test_slurp(path);
+    CHECK(json != NULL);
+    tb_jv j;
+    char err[160];
+    int ok = tb_jv_parse(json, &j, err, sizeof err) == 0;
+    free(json);
+    if (!ok) fprintf(stderr, "  %s\n", err);
+    CHECK(ok);
+    snprintf(path, sizeof path, "%s/c/manifest.csv", d);
+    tb_manifest man;
+    if (tb_manifest_read(path, &man)) {
+        tb_jv_free(&j);
+        CHECK(0);
+    }
+    const tb_jv *trials = tb_jv_get(&j, "trials");
+    ok = trials && trials->type == TB_JV_ARR && trials->n == 4;
+    char model_opt[1200], no_current[1300];
+    snprintf(model_opt, sizeof model_opt, "--model '%s/m.ini'", d);
+    snprintf(no_current, sizeof no_current, "%s --current 0,0", model_opt);
+    int checked[2] = {0, 0};
+    for (int i = 0; ok && i < trials->n; i++) {
+        const tb_jv *tr = &trials->items[i];
+        const char *id = tb_jv_str(tb_jv_get(tr, "trial"));
+        int held = tb_jv_true(tb_jv_get(tr, "heldout"));
+        if (!id || checked[held]) continue;
+        const tb_trial *row = NULL;
+        for (size_t k = 0; k < (size_t)man.n; k++)
+            if (strcmp(man.trials[k].id, id) == 0) row = &man.trials[k];
+        if (!row) { ok = 0; break; }
+        double want = tb_jv_num(tb_jv_get(tr, "rms_best_m"));
+        double got = mf_sim_rms(d, model_opt, row, tr), bare = mf_sim_rms(d, no_current, row, tr);
+        fprintf(stderr, "  %s (%s): sim --model %.4f mm, discovery %.4f mm, without its current %.4f mm\n", id,
+                held ? "held out" : "training", 1e3 * got, 1e3 * want, 1e3 * bare);
+        ok &= fabs(got - want) < 2e-6 && bare > want && (held || bare - want > 1e-3);
+        checked[held] = 1;
+    }
+    ok &= checked[0] && checked[1];
+    tb_manifest_free(&man);
+    tb_jv_free(&j);
+    CHECK(ok);
+    // The file is a starting model for discover too.
+    CHECK(tb_test_sh("'%s' discover '%s/c' --model '%s/m.ini' --max-steps 1 --no-stability --quiet -o '%s/again.txt'",
+                     tb_test_bin(), d, d, d) == 0);
+    return 0;
+}
+
+// The reader: the robot, the variant and every effect read back as written;
+// a repeated term is a list; bad lines are named with file and line.
+static int test_model_file_roundtrip_and_errors(void)
+{
+    const char *d = tb_test_tmpdir();
+    tb_robot r = tb_robot_default();
+    r.cd = 0.31;
+    r.tail_depth_m = 0.027;
+    tb_model_opts o = tb_model_opts_default();
+    o.drag = TB_DRAG_ADAPTED;
+    o.body_motion = false;
+    o.fx.current_vx_mps = 0.0031;
+    o.fx.current_vy_mps = -0.002;
+    o.fx.servo_tau_s = 0.08;
+    o.fx.bias_offset_rad = 2 * M_PI / 180;
+    o.fx.timebase_scale = 1.01;
+    tb_term t1, t2;
+    CHECK_OK(tb_term_parse("sway:v*abs(v)=-0.8", &t1));
+    CHECK_OK(tb_term_parse("yaw:1=3e-5", &t2));
+    CHECK_OK(tb_effects_add_term(&o.fx, &t1));
+    CHECK_OK(tb_effects_add_term(&o.fx, &t2));
+    char path[1100];
+    snprintf(path, sizeof path, "%s/m.ini", d);
+    FILE *f = fopen(path, "w");
+    CHECK(f != NULL);
+    tb_model_file_write(f, &r, &o);
+    fclose(f);
+    tb_robot r2;
+    tb_model_opts o2;
+    CHECK_OK(tb_model_file_load(path, &r2, &o2));
+    CHECK_NEAR(r2.cd, 0.31, 1e-12);
+    CHECK_NEAR(r2.tail_depth_m, 0.027, 1e-12);
+    CHECK(o2.drag == TB_DRAG_ADAPTED && o2.lift == TB_LIFT_BETA && !o2.body_motion);
+    CHECK_NEAR(o2.fx.current_vx_mps, 0.0031, 1e-12);
+    CHECK_NEAR(o2.fx.current_vy_mps, -0.002, 1e-12);
+    CHECK_NEAR(o2.fx.servo_tau_s, 0.08, 1e-12);
+    CHECK_NEAR(o2.fx.bias_offset_rad, 2 * M_PI / 180, 1e-12);
+    CHECK_NEAR(o2.fx.timebase_scale, 1.01, 1e-12);
+    CHECK(o2.fx.nterms == 2 && tb_term_same(&o2.fx.term[0], &t1) && tb_term_same(&o2.fx.term[1], &t2));
+    CHECK_NEAR(o2.fx.term[0].coef, -0.8, 1e-12);
+    // Errors name the file and the line; the CLI exits 1.
+    static const struct { const char *text, *msg; } BAD[] = {
+        {"[extension]\ncurrent = 0.01\n", ":2: [extension] current: expected 2 numbers"},
+        {"[extension]\nterm = sway:v*abz(v)=1\n", ":2: [extension] term 'v*abz(v)'"},
+        {"[extension]\nterm = sway:v\n", "expected EQ:TERM=COEF"},
+        {"[model]\ndrag = constant\n", ":2: [model] drag must be fixed or adapted"},
+        {"[extension]\nservo_tau = -1\n", "servo tau must be >= 0"},
+        {"[extension]\nwind = 1\n", ":2: unknown key 'wind' in [extension]"},
+        {"[hydro]\ncd = 0.2\ncd = 0.3\n", ":3: [hydro] cd given twice"},
+    };
+    for (size_t k = 0; k < sizeof BAD / sizeof BAD[0]; k++) {
+        f = fopen(path, "w");
+        CHECK(f != NULL);
+        fputs(BAD[k].text, f);
+        fclose(f);
+        tb_status st = tb_model_file_load(path, &r2, &o2);
+        const char *e = tb_last_error();
+        if (st == TB_OK || !strstr(e, BAD[k].msg) || !strstr(e, "m.ini"))
+            fprintf(stderr, "  case %zu: status %d, message '%s' (want '%s')\n", k, st, e, BAD[k].msg);
+        CHECK(st == TB_ERR_INPUT && strstr(e, BAD[k].msg) && strstr(e, "m.ini"));
+    }
+    CHECK(tb_test_sh("'%s' sim --model '%s' --bias-deg 20 --amp-deg 20 --freq-hz 1 -o /dev/null 2>/dev/null",
+                     tb_test_bin(), path) == 1);
+    return 0;
+}
