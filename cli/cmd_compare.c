@@ -28,6 +28,8 @@ static const char HELP[] =
     "                         trial (default), or start on the measured start, heading from the first 10 cm\n"
     "  --rtol R               steady-state tolerance (default 1e-9)\n"
     "  --robot FILE           robot and coefficients of every variant (default: the paper's)\n"
+    "  --model FILE           a model file (discover --model-out): its robot, coefficients and\n"
+    "                         effects for every variant (each keeps its own drag and lift law)\n"
     "  --no-body-motion, --current, --servo-tau, ... model effects shared by every variant\n"
     "  --json                 the JSON result on stdout (else a text table)\n"
     "examples (from the repository root; a trailing note says what an example needs):\n"
