@@ -126,6 +126,51 @@ static void print_probe(FILE *f, const tb_probe *pr)
     fprintf(f, ")");
 }
 
+// Parameter i of a step for a reader: an effect's in its unit, a term's
+// coefficient in SI (its unit from the term).
+static const char *step_param(const tb_ext_step *s, int i, char *buf, size_t cap)
+{
+    if (s->kind != TB_STEP_TERM) return tb_effect_param_text(s->effect, i, s->params[i], s->params_se[i], buf, cap);
+    tb_equation eq;
+    tb_term t;
+    char unit[64] = "";
+    if (tb_equation_parse(s->equation, &eq) == TB_OK && tb_term_parse_expr(eq, s->term, &t) == TB_OK)
+        tb_term_coef_unit(&t, unit, sizeof unit);
+    return tb_fmt_value_se(buf, cap, s->params[i], s->params_se[i], unit);
+}
+
+// The extended model: the body equations (5)-(7) with the fitted terms, and
+// the listed effects in words.
+static void print_equations(FILE *f, const tb_discovery *d)
+{
+    tb_term terms[TB_MAX_STEPS];
+    double se[TB_MAX_STEPS];
+    int n = 0;
+    bool eqs[3] = {false, false, false};
+    for (int k = 0; k < d->n_steps; k++) {
+        const tb_ext_step *s = &d->steps[k];
+        tb_equation eq;
+        if (s->kind != TB_STEP_TERM || tb_equation_parse(s->equation, &eq) || tb_term_parse_expr(eq, s->term, &terms[n]))
+            continue;
+        terms[n].coef = s->params[0];
+        se[n++] = s->params_se[0];
+        eqs[eq] = true;
+    }
+    if (d->n_steps == 0) return;
+    fprintf(f, "extended model:\n");
+    for (int q = 0; q < 3; q++) {
+        if (!eqs[q]) continue;
+        char line[1024];
+        fprintf(f, "  %s\n", tb_term_equation((tb_equation)q, terms, se, n, line, sizeof line));
+    }
+    for (int k = 0; k < d->n_steps; k++) {
+        const tb_ext_step *s = &d->steps[k];
+        if (s->kind == TB_STEP_TERM) continue;
+        char words[512];
+        fprintf(f, "  with %s\n", tb_effect_words(s->effect, s->params, s->params_se, words, sizeof words));
+    }
+}
+
 static void print_extension(FILE *f, const tb_discovery *d)
 {
     fprintf(f, "extension: %s\n", d->n_steps ? "" : "none");
@@ -133,12 +178,17 @@ static void print_extension(FILE *f, const tb_discovery *d)
         const tb_ext_step *s = &d->steps[k];
         bool term = s->kind == TB_STEP_TERM;
         fprintf(f, "  %d. %s%s%s:", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ": " : "", term ? s->term : "");
-        for (int i = 0; i < s->np; i++)
-            fprintf(f, " %s = %.6g +- %.2g", term ? "coef" : tb_effect_param_name(s->effect, i), s->params[i], s->params_se[i]);
-        fprintf(f, "; held-out %.2f mm (%.1f %%), stability %.2f\n", 1e3 * s->heldout_rms_m, s->reduction_pct, s->stability);
+        for (int i = 0; i < s->np; i++) {
+            char v[128];
+            fprintf(f, "%s %s = %s", i ? "," : "", term ? "coef" : tb_effect_param_name(s->effect, i), step_param(s, i, v, sizeof v));
+        }
+        fprintf(f, "; held-out %.2f mm (%.1f %%), stability ", 1e3 * s->heldout_rms_m, s->reduction_pct);
+        if (isfinite(s->stability)) fprintf(f, "%.2f\n", s->stability);
+        else fprintf(f, "not computed\n");
         if (term && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
     }
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
+    print_equations(f, d);
     fprintf(f, "leading cause %s:", d->leading_stable ? "stable" : "UNSTABLE");
     for (int k = 0; k < d->n_subsets; k++) {
         const tb_subset_answer *a = &d->leading_by_subset[k];
@@ -176,8 +226,11 @@ static void print_text(FILE *f, const tb_discovery *d)
 {
     const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
     fprintf(f, "effect: %s\n", tb_effect_name(d->effect));
-    for (int i = 0; i < n->np; i++)
-        fprintf(f, "  %s = %.6g +- %.2g\n", tb_effect_param_name(d->effect, i), n->params[i], n->params_se[i]);
+    for (int i = 0; i < n->np; i++) {
+        char v[128];
+        fprintf(f, "  %s = %s\n", tb_effect_param_name(d->effect, i),
+                tb_effect_param_text(d->effect, i, n->params[i], n->params_se[i], v, sizeof v));
+    }
     fprintf(f, "held-out RMS: %.2f mm -> %.2f mm (%.1f %%)\n", 1e3 * b->heldout_rms_m, 1e3 * n->heldout_rms_m,
             d->effect ? n->reduction_pct : 0.0);
     fprintf(f, "%-12s %10s %10s %10s %10s %9s %s\n", "candidate", "rms_mm", "dAICc", "heldout_mm", "p_value", "gain_%", "");

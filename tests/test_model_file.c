@@ -122,6 +122,15 @@ static int test_discover_model_file_reproduces_fit(void)
     // The file is a starting model for discover too.
     CHECK(tb_test_sh("'%s' discover '%s/c' --model '%s/m.ini' --max-steps 1 --no-stability --quiet -o '%s/again.txt'",
                      tb_test_bin(), d, d, d) == 0);
+    // Its text gives the current in mm/s, the extended model in words, and never "nan".
+    snprintf(path, sizeof path, "%s/again.txt", d);
+    char *text = tb_test_slurp(path);
+    CHECK(text != NULL);
+    ok = strstr(text, "vx = ") && strstr(text, " mm/s") && strstr(text, "extended model:") &&
+         strstr(text, "with a uniform water current") && !strstr(text, "nan") && strstr(text, "stability not computed");
+    if (!ok) fprintf(stderr, "%s", text);
+    free(text);
+    CHECK(ok);
     return 0;
 }
 
@@ -188,5 +197,41 @@ static int test_model_file_roundtrip_and_errors(void)
     }
     CHECK(tb_test_sh("'%s' sim --model '%s' --bias-deg 20 --amp-deg 20 --freq-hz 1 -o /dev/null 2>/dev/null",
                      tb_test_bin(), path) == 1);
+    return 0;
+}
+
+// Discovery's numbers for a reader: effect parameters in their units with
+// the SE's precision, a term's coefficient unit from its factors (N per
+// unit of the product; N m in yaw), and the equations with the terms.
+static int test_discover_units_and_equations(void)
+{
+    char b[256];
+    CHECK(strcmp(tb_effect_param_text(TB_EFFECT_CURRENT, 0, 0.00265802, 2.3e-5, b, sizeof b), "2.658 \xc2\xb1 0.023 mm/s") == 0);
+    CHECK(strcmp(tb_effect_param_text(TB_EFFECT_SERVO_LAG, 0, 0.0812, 0.004, b, sizeof b), "81.2 \xc2\xb1 4.0 ms") == 0);
+    CHECK(strcmp(tb_effect_param_text(TB_EFFECT_BIAS_OFFSET, 0, 2 * M_PI / 180, 0.1 * M_PI / 180, b, sizeof b),
+                 "2.00 \xc2\xb1 0.10 deg") == 0);
+    CHECK(strcmp(tb_effect_param_text(TB_EFFECT_TIMEBASE, 0, 1.0123, NAN, b, sizeof b), "1.01") == 0);
+    static const struct { const char *term, *unit; } U[] = {
+        {"sway:v*abs(v)", "N s\xc2\xb2/m\xc2\xb2"}, {"yaw:r", "N m s/rad"}, {"surge:u*alphadot", "N s\xc2\xb2/(m rad)"},
+        {"yaw:1", "N m"}, {"sway:alpha", "N/rad"}, {"yaw:u*v", "N s\xc2\xb2/m"},
+    };
+    for (size_t k = 0; k < sizeof U / sizeof U[0]; k++) {
+        tb_term t;
+        CHECK_OK(tb_term_parse(U[k].term, &t));
+        tb_term_coef_unit(&t, b, sizeof b);
+        if (strcmp(b, U[k].unit) != 0) fprintf(stderr, "  %s: '%s', want '%s'\n", U[k].term, b, U[k].unit);
+        CHECK(strcmp(b, U[k].unit) == 0);
+    }
+    tb_term t[3];
+    CHECK_OK(tb_term_parse("surge:u*alphadot=-0.0042", &t[0]));
+    CHECK_OK(tb_term_parse("sway:1=5e-4", &t[1]));
+    CHECK_OK(tb_term_parse("surge:abs(u)*u=0.5", &t[2]));
+    const double se[3] = {0.0003, 1e-5, 0.02};
+    tb_term_equation(TB_EQ_SURGE, t, se, 3, b, sizeof b);
+    fprintf(stderr, "  %s\n", b);
+    CHECK(strcmp(b, "m1 du/dt = (5) - (4.20 \xc2\xb1 0.30) \xc3\x97 10\xe2\x81\xbb\xc2\xb3 N s\xc2\xb2/(m rad) \xc2\xb7 u*alphadot"
+                    " + 0.500 \xc2\xb1 0.020 N s\xc2\xb2/m\xc2\xb2 \xc2\xb7 u*abs(u)") == 0);
+    tb_term_equation(TB_EQ_YAW, t, se, 3, b, sizeof b);
+    CHECK(strcmp(b, "J3 dr/dt = (7)") == 0);
     return 0;
 }

@@ -31,6 +31,13 @@ const char *tb_effect_param_name(tb_effect_id e, int i);
 /// Sets the effect's fields of `fx` from its parameters in formats.md units
 /// (delta and lag in rad, scale true/recorded time).
 void tb_effect_set(tb_effect_id e, const double *params, tb_effects *fx);
+/// Parameter i of effect e (value and SE in formats.md units) for a reader,
+/// in a convenient unit with the SE's precision (fmt.h): "2.66 ± 0.02 mm/s"
+/// (currents in mm/s, the servo lag in ms, angles in deg). se may be NaN.
+const char *tb_effect_param_text(tb_effect_id e, int i, double value, double se, char *buf, size_t cap);
+/// The effect in words with its parameters (se may be NULL): "a uniform
+/// water current, vx = 2.66 ± 0.02 mm/s, vy = ... (pool frame)".
+const char *tb_effect_words(tb_effect_id e, const double *params, const double *se, char *buf, size_t cap);
 /// Reads the effect's parameters back from `fx`.
 void tb_effect_get(tb_effect_id e, const tb_effects *fx, double *params);
 

@@ -63,6 +63,15 @@ tb_status tb_term_library_spec(const char *spec, tb_term *lib, int cap, int *n);
 /// TB_ERR_INPUT when TB_MAX_TERMS are in use already.
 tb_status tb_effects_add_term(tb_effects *fx, const tb_term *t);
 
+/// The SI unit of a term's coefficient: N (N m for yaw) per unit of the
+/// product, u and v in m/s, r and alphadot in rad/s, alpha and amp in rad;
+/// e.g. "N s²/m²" for sway:v*abs(v). Into buf; returns buf.
+char *tb_term_coef_unit(const tb_term *t, char *buf, size_t cap);
+/// Body equation eq with the terms of terms[0..n) that belong to it added
+/// to the paper's right-hand side, with their SEs (se may be NULL):
+/// "m1 du/dt = (5) - (4.2 ± 0.3) × 10⁻³ N s/rad · v*alphadot". Into buf.
+char *tb_term_equation(tb_equation eq, const tb_term *terms, const double *se, int n, char *buf, size_t cap);
+
 /// The term in words, e.g. "u|u|", "u alpha", "a constant" (into buf).
 char *tb_term_words(const tb_term *t, char *buf, size_t cap);
 
