@@ -9,7 +9,9 @@
 
 #include "plot.h"
 #include "report_sections.h"
+#include "tailbeat/effect.h"
 #include "tailbeat/fmt.h"
+#include "tailbeat/terms.h"
 
 #define J(v, k) tb_jv_get((v), (k))
 
@@ -112,6 +114,51 @@ static void headline(rp_page *pg)
 }
 
 // The extended model step by step (formats.md "Extension of the model").
+// The extended model: the body equations (5)-(7) with the fitted terms, and
+// the listed effects in words with their parameters.
+static void extended_equations(FILE *f, const tb_jv *ext)
+{
+    tb_term terms[TB_MAX_TERMS];
+    double se[TB_MAX_TERMS];
+    int n = 0;
+    bool eqs[3] = {false, false, false};
+    fputs("<p>The extended model:</p>\n<ul class=\"eqs\">\n", f);
+    for (int k = 0; k < ext->n && n < TB_MAX_TERMS; k++) {
+        const tb_jv *s = &ext->items[k];
+        const char *kind = tb_jv_str(J(s, "kind")), *eq = tb_jv_str(J(s, "equation")), *term = tb_jv_str(J(s, "term"));
+        tb_equation e;
+        if (!kind || strcmp(kind, "term") != 0 || !eq || !term || tb_equation_parse(eq, &e) ||
+            tb_term_parse_expr(e, term, &terms[n]))
+            continue;
+        terms[n].coef = tb_jv_num(J(J(s, "params"), "coef"));
+        se[n++] = tb_jv_num(J(J(s, "params_se"), "coef"));
+        eqs[e] = true;
+    }
+    for (int q = 0; q < 3; q++) {
+        if (!eqs[q]) continue;
+        char line[1024];
+        fputs("<li><code>", f);
+        rp_esc(f, tb_term_equation((tb_equation)q, terms, se, n, line, sizeof line));
+        fputs("</code></li>\n", f);
+    }
+    for (int k = 0; k < ext->n; k++) {
+        const tb_jv *s = &ext->items[k];
+        const char *kind = tb_jv_str(J(s, "kind")), *name = tb_jv_str(J(s, "effect"));
+        tb_effect_id e;
+        if (!kind || strcmp(kind, "effect") != 0 || !name || tb_effect_parse(name, &e)) continue;
+        double v[TB_EFFECT_MAX_PARAMS], sv[TB_EFFECT_MAX_PARAMS];
+        for (int i = 0; i < tb_effect_nparams(e); i++) {
+            v[i] = tb_jv_num(J(J(s, "params"), tb_effect_param_name(e, i)));
+            sv[i] = tb_jv_num(J(J(s, "params_se"), tb_effect_param_name(e, i)));
+        }
+        char words[512];
+        fputs("<li>with ", f);
+        rp_esc(f, tb_effect_words(e, v, sv, words, sizeof words));
+        fputs("</li>\n", f);
+    }
+    fputs("</ul>\n", f);
+}
+
 static void extension_table(rp_page *pg)
 {
     FILE *f = pg->f;
@@ -144,7 +191,8 @@ static void extension_table(rp_page *pg)
         fputs("</td></tr>\n", f);
     }
     fputs("</tbody></table>\n<p class=\"note\">Stability: the share of resampled fits (for example leaving one pattern "
-          "out) that select the step.</p>\n", f);
+          "out) that select the step (a dash: not computed).</p>\n", f);
+    extended_equations(f, ext);
     const tb_jv *ls = J(&pg->disc, "leading_stable");
     if (ls && ls->type == TB_JV_BOOL) {
         fprintf(f, "<p>The leading step is %s across subsets of the trials.", ls->b ? "the same" : "<b>not</b> the same");

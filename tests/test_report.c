@@ -263,6 +263,9 @@ static int test_report_fixture_campaign(void)
     EXPECT("vx 4.20 \xc2\xb1 0.31 mm/s, vy -1.90 \xc2\xb1 0.29 mm/s)");
     EXPECT("term v*abs(v) in the sway equation");
     EXPECT("coefficient -0.812 \xc2\xb1 0.054 N");
+    // the extended equations with the fitted term and its unit, the effect in words
+    EXPECT("<code>m2 dv/dt = (6) - 0.812 \xc2\xb1 0.054 N s\xc2\xb2/m\xc2\xb2 \xc2\xb7 v*abs(v)</code>");
+    EXPECT("with a uniform water current, vx = 4.20 \xc2\xb1 0.31 mm/s, vy = -1.90 \xc2\xb1 0.29 mm/s (pool frame)");
     EXPECT(">9.40 mm</td>");
     EXPECT(">-85 %</td>");
     EXPECT(">90 %</td>");
