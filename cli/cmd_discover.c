@@ -114,6 +114,17 @@ static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
     return true;
 }
 
+// k v as fmt ("%.Nf" or "%.Ng", N one digit) says, or "-" when it is not a
+// number: the text never prints "nan".
+static const char *num(char *buf, size_t cap, const char *fmt, double v, double k)
+{
+    int prec = fmt[2] - '0';
+    if (!isfinite(v)) snprintf(buf, cap, "-");
+    else if (fmt[3] == 'g') snprintf(buf, cap, "%.*g", prec, k * v);
+    else snprintf(buf, cap, "%.*f", prec, k * v);
+    return buf;
+}
+
 // A step fitted on the side: whether it passes, its p value and held-out gain.
 static void print_probe(FILE *f, const tb_probe *pr)
 {
@@ -121,7 +132,8 @@ static void print_probe(FILE *f, const tb_probe *pr)
         fprintf(f, "could not be fitted (%s)", pr->reason);
         return;
     }
-    fprintf(f, "%s (p %.2g", pr->passes ? "passes" : "does not pass", pr->p_value);
+    char p[96];
+    fprintf(f, "%s (p %s", pr->passes ? "passes" : "does not pass", num(p, sizeof p, "%.2g", pr->p_value, 1));
     if (isfinite(pr->reduction_pct)) fprintf(f, ", %.1f %%", pr->reduction_pct);
     fprintf(f, ")");
 }
@@ -182,7 +194,9 @@ static void print_extension(FILE *f, const tb_discovery *d)
             char v[128];
             fprintf(f, "%s %s = %s", i ? "," : "", term ? "coef" : tb_effect_param_name(s->effect, i), step_param(s, i, v, sizeof v));
         }
-        fprintf(f, "; held-out %.2f mm (%.1f %%), stability ", 1e3 * s->heldout_rms_m, s->reduction_pct);
+        char h[96], g[96];
+        fprintf(f, "; held-out %s mm (%s %%), stability ", num(h, sizeof h, "%.2f", s->heldout_rms_m, 1e3),
+                num(g, sizeof g, "%.1f", s->reduction_pct, 1));
         if (isfinite(s->stability)) fprintf(f, "%.2f\n", s->stability);
         else fprintf(f, "not computed\n");
         if (term && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
@@ -225,14 +239,16 @@ static void print_nuisances(FILE *f, const tb_discovery *d)
 static void print_text(FILE *f, const tb_discovery *d)
 {
     const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
+    fprintf(f, "split: %d trials, %s\n", d->n_trials, d->holdout_desc);
     fprintf(f, "effect: %s\n", tb_effect_name(d->effect));
     for (int i = 0; i < n->np; i++) {
         char v[128];
         fprintf(f, "  %s = %s\n", tb_effect_param_name(d->effect, i),
                 tb_effect_param_text(d->effect, i, n->params[i], n->params_se[i], v, sizeof v));
     }
-    fprintf(f, "held-out RMS: %.2f mm -> %.2f mm (%.1f %%)\n", 1e3 * b->heldout_rms_m, 1e3 * n->heldout_rms_m,
-            d->effect ? n->reduction_pct : 0.0);
+    char x[5][96];
+    fprintf(f, "held-out RMS: %s mm -> %s mm (%s %%)\n", num(x[0], sizeof x[0], "%.2f", b->heldout_rms_m, 1e3),
+            num(x[1], sizeof x[1], "%.2f", n->heldout_rms_m, 1e3), num(x[2], sizeof x[2], "%.1f", d->effect ? n->reduction_pct : 0.0, 1));
     fprintf(f, "%-12s %10s %10s %10s %10s %9s %s\n", "candidate", "rms_mm", "dAICc", "heldout_mm", "p_value", "gain_%", "");
     for (int e = 0; e < TB_EFFECT_COUNT; e++) {
         const tb_candidate *c = &d->cand[e];
@@ -240,14 +256,17 @@ static void print_text(FILE *f, const tb_discovery *d)
             fprintf(f, "%-12s %s\n", tb_effect_name((tb_effect_id)e), c->reason);
             continue;
         }
-        fprintf(f, "%-12s %10.3f %10.1f %10.3f %10.2g %9.1f %s%s%s\n", e ? tb_effect_name((tb_effect_id)e) : "base",
-                1e3 * c->rms_m, c->aicc - b->aicc, 1e3 * c->heldout_rms_m, c->p_value, c->reduction_pct,
+        fprintf(f, "%-12s %10s %10s %10s %10s %9s %s%s%s\n", e ? tb_effect_name((tb_effect_id)e) : "base",
+                num(x[0], sizeof x[0], "%.3f", c->rms_m, 1e3), num(x[1], sizeof x[1], "%.1f", c->aicc - b->aicc, 1),
+                num(x[2], sizeof x[2], "%.3f", c->heldout_rms_m, 1e3), num(x[3], sizeof x[3], "%.2g", c->p_value, 1),
+                num(x[4], sizeof x[4], "%.1f", c->reduction_pct, 1),
                 c->identifiable ? "" : "not identifiable ", d->indist[e] ? "indistinguishable " : "",
                 e && e == (int)d->effect ? "<- named" : "");
     }
     if (d->yardstick.fitted)
-        fprintf(f, "%-12s %10.3f %10s %10.3f   (EDMD yardstick, %d lifted states, open-loop from the first sample)\n",
-                "edmd", 1e3 * d->yardstick.train_rms_m, "", 1e3 * d->yardstick.heldout_rms_m, d->yardstick.lifted_states);
+        fprintf(f, "%-12s %10s %10s %10s   (EDMD yardstick, %d lifted states, open-loop from the first sample)\n",
+                "edmd", num(x[0], sizeof x[0], "%.3f", d->yardstick.train_rms_m, 1e3), "",
+                num(x[1], sizeof x[1], "%.3f", d->yardstick.heldout_rms_m, 1e3), d->yardstick.lifted_states);
     else
         fprintf(f, "edmd         %s\n", d->yardstick.description);
     print_extension(f, d);
@@ -408,6 +427,11 @@ int tb_cmd_discover(int argc, char **argv)
         tb_manifest_free(&man);
         return tb_report_error(cmd, st);
     }
+    // A step's stability needs resamples with training trials left.
+    if (o.stability && d.n_steps > 0 && d.n_resamples == 0)
+        fprintf(stderr, "tailbeat %s: warning: stability not computed: no resample could be made%s%s%s; it needs 2 or "
+                "more patterns\n", cmd, d.resamples_skipped[0] ? " (" : "", d.resamples_skipped,
+                d.resamples_skipped[0] ? ")" : "");
     tb_outfile of;
     if ((st = tb_out_open(&of, outpath)) == TB_OK) {
         if (json) tb_discovery_write_json(of.f, &man, &d);

@@ -235,3 +235,39 @@ static int test_discover_units_and_equations(void)
     CHECK(strcmp(b, "J3 dr/dt = (7)") == 0);
     return 0;
 }
+
+// Campaigns too small for their held-out test are refused with what is
+// needed; one whose resampling cannot run is discovered with a warning
+// (stability "not computed"); the text always says how the campaign was
+// split, and never prints "nan".
+static int test_discover_small_campaign_split(void)
+{
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    static const struct { int patterns, reps, rc; const char *say, *err; } C[] = {
+        {1, 2, 1, NULL, "leave 1 training trial: at least 2 are needed"},
+        {2, 1, 1, NULL, "leaving one pattern out leaves 1 training trial, and at least 2 are needed"},
+        {1, 3, 0, "split: 3 trials, by repetition: 2 training, 1 held out", "warning: stability not computed"},
+        {3, 1, 0, "split: 3 trials, by pattern: leave one pattern out, each of the 3 patterns held out in turn", NULL},
+    };
+    for (size_t k = 0; k < sizeof C / sizeof C[0]; k++) {
+        CHECK(tb_test_sh("'%s' synth --effect current --seed 7 --patterns %d --reps %d --duration 6 -o '%s/s%zu' 2>/dev/null",
+                         b, C[k].patterns, C[k].reps, d, k) == 0);
+        // The resampling is asked for only where it is the point (1 x 3).
+        int rc = tb_test_sh("'%s' discover '%s/s%zu' --max-steps 1 --quiet --effects current,servo_lag %s > '%s/o%zu.txt' "
+                            "2> '%s/e%zu.txt'", b, d, k, C[k].patterns == 1 && C[k].reps == 3 ? "" : "--no-stability", d, k,
+                            d, k);
+        char p[1100];
+        snprintf(p, sizeof p, "%s/o%zu.txt", d, k);
+        char *out = tb_test_slurp(p);
+        snprintf(p, sizeof p, "%s/e%zu.txt", d, k);
+        char *err = tb_test_slurp(p);
+        int ok = out && err && rc == C[k].rc && (!C[k].say || strstr(out, C[k].say)) && (!C[k].err || strstr(err, C[k].err)) &&
+                 !strstr(out, "nan") && (C[k].rc != 0 || !C[k].err || strstr(out, "stability not computed"));
+        if (!ok) fprintf(stderr, "  %d x %d: exit %d (want %d)\n  stderr: %s  stdout: %.400s\n", C[k].patterns, C[k].reps, rc,
+                         C[k].rc, err ? err : "?", out ? out : "?");
+        free(out);
+        free(err);
+        CHECK(ok);
+    }
+    return 0;
+}

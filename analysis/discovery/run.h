@@ -15,6 +15,7 @@ typedef struct discovery_run {
     tb_discovery *out;
     dz_campaign c;
     tb_holdout_mode mode;
+    bool rep_fallback;                 // hold-out by repetition asked, but no pattern is repeated
     int *train, *test;                 // trial indices (c.tr)
     int ntrain, ntest;
     int nb;                            // fitted base parameters (0, 3 or 4)

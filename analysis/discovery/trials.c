@@ -499,9 +499,11 @@ static void hold_out_repetitions(discovery_run *r)
         for (int i = 0; i < c->n; i++) if (c->tr[i].group == g) { cnt++; last = i; }
         if (cnt >= 2) { c->tr[last].heldout = true; held++; }
     }
+    r->rep_fallback = held == 0;
     if (held == 0) r->mode = TB_HOLDOUT_PATTERN;
     else snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc,
-                  "the last repetition of each of %d patterns with repetitions (%d trials held out)", held, held);
+                  "by repetition: %d training, %d held out (the last repetition of each of %d pattern%s with "
+                  "repetitions)", c->n - held, held, held, held == 1 ? "" : "s");
 }
 
 // Holds out the trials and groups listed in o.split.
@@ -536,7 +538,11 @@ static tb_status hold_out_split(discovery_run *r)
     if (held == 0 || held == c->n)
         return tb_fail(TB_ERR_INPUT, "discover: --holdout split=%s selects %s of the %d trials (names are trial ids or "
                        "groups)", split, held ? "all" : "none", c->n);
-    snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc, "declared split: %d trials held out (%.120s)", held, split);
+    if (c->n - held < 2)
+        return tb_fail(TB_ERR_INPUT, "discover: --holdout split=%s leaves %d training trial%s of %d: at least 2 are "
+                       "needed to fit the model and test it", split, c->n - held, c->n - held == 1 ? "" : "s", c->n);
+    snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc, "declared split: %d training, %d held out (%.120s)",
+             c->n - held, held, split);
     return TB_OK;
 }
 
@@ -544,9 +550,23 @@ static tb_status hold_out_patterns(discovery_run *r)
 {
     dz_campaign *c = &r->c;
     if (c->ngroups < 2) return tb_fail(TB_ERR_INPUT, "discover: one pattern without repetitions leaves nothing to hold out");
+    // Each refit is trained on the trials of the other patterns.
+    int fewest = c->n;
+    for (int g = 0; g < c->ngroups; g++) {
+        int in = 0;
+        for (int i = 0; i < c->n; i++) in += c->tr[i].group == g;
+        if (c->n - in < fewest) fewest = c->n - in;
+    }
+    if (fewest < 2)
+        return tb_fail(TB_ERR_INPUT, "discover: %d trials in %d patterns%s: leaving one pattern out leaves %d training "
+                       "trial%s, and at least 2 are needed to fit the model and test it: add patterns (3 or more) or "
+                       "repetitions of them", c->n, c->ngroups, r->rep_fallback ? " without repetitions" : "", fewest,
+                       fewest == 1 ? "" : "s");
     for (int i = 0; i < c->n; i++) c->tr[i].heldout = false;
-    snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc, "leave one pattern out (%d refits per candidate)",
-             c->ngroups);
+    snprintf(r->out->holdout_desc, sizeof r->out->holdout_desc,
+             "by pattern: leave one pattern out, each of the %d patterns held out in turn and the model refitted on "
+             "the others (%d refits per candidate)%s", c->ngroups, c->ngroups,
+             r->rep_fallback ? "; no pattern is repeated, so none can be held out by repetition" : "");
     return TB_OK;
 }
 
@@ -594,7 +614,14 @@ tb_status dz_check_campaign_size(discovery_run *r)
     for (int i = 0; i < r->ntrain; i++)
         for (int q = 0; q < DZ_NNU; q++) nnu += (r->c.tr[r->train[i]].fit_nu >> q) & 1u;
     const int k = nb + npmax + 3 * r->ntrain + nnu;
-    if (r->ntrain > 0 && nres >= (size_t)MIN_RESIDUALS_PER_PARAM * (size_t)k) return TB_OK;
+    if (r->ntrain > 0 && nres >= (size_t)MIN_RESIDUALS_PER_PARAM * (size_t)k) {
+        // One training trial would name an effect from a single track, and
+        // its held-out test would say little: refuse.
+        if (r->ntrain >= 2) return TB_OK;
+        return tb_fail(TB_ERR_INPUT, "discover: %d trials split %s leave %d training trial: at least 2 are needed to fit "
+                       "the model and test it on the held-out ones: add patterns or repetitions", r->c.n,
+                       r->mode == TB_HOLDOUT_SPLIT ? "as declared" : "by repetition", r->ntrain);
+    }
     return tb_fail(TB_ERR_INPUT, "discover: the campaign is too small: %d training trials give %zu residuals (2 per "
                    "sample) for %d parameters (%d model + 3 pose per trial + %d nuisances); at least %d residuals per "
                    "parameter (%d) are needed: add or lengthen trials", r->ntrain, nres, k, nb + npmax, nnu,
