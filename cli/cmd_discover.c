@@ -88,6 +88,7 @@ static const char DISCOVER_HELP[] =
     "examples (from the repository root; a trailing note says what an example needs):\n"
     "  tailbeat synth --effect current --seed 1 --patterns 3 --duration 8 -o /tmp/synth3\n"
     "  tailbeat discover /tmp/synth3 --max-steps 1 --no-stability --json   (after the synth line; about 10 s)\n"
+    "  tailbeat discover /tmp/synth3 --max-steps 1 --no-stability --model-out /tmp/synth3.model   (after the synth line; about 10 s)\n"
     "  tailbeat discover /tmp/batch --json -o /tmp/discover.json   (after the batch example; several minutes)\n"
     TB_CLI_EXIT_HELP;
 
