@@ -271,3 +271,58 @@ static int test_discover_small_campaign_split(void)
     }
     return 0;
 }
+
+// A model with a term: a hidden current and a constant sway force are found
+// (current, then sway:1); the model file holds both, and sim --model
+// reproduces discovery's fitted track of every trial from its sim_from.
+static int test_discover_model_file_with_term(void)
+{
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    CHECK(tb_test_sh("'%s' synth --effect current --term sway:1=5e-4 --seed 5 --patterns 3 --reps 2 --duration 8 -o '%s/c' "
+                     "2>/dev/null", b, d) == 0);
+    CHECK(tb_test_sh("'%s' discover '%s/c' --max-steps 2 --no-stability --quiet --effects current,servo_lag --terms "
+                     "'sway:1,yaw:1,surge:u*alphadot' --model-out '%s/m.ini' --json -o '%s/d.json'", b, d, d, d) == 0);
+    char path[1100];
+    snprintf(path, sizeof path, "%s/m.ini", d);
+    char *ini = tb_test_slurp(path);
+    CHECK(ini != NULL);
+    int ok = strstr(ini, "\ncurrent = ") && strstr(ini, "\nterm = sway:1=");
+    if (!ok) fprintf(stderr, "%s", ini);
+    free(ini);
+    CHECK(ok);
+    snprintf(path, sizeof path, "%s/d.json", d);
+    char *json = tb_test_slurp(path);
+    CHECK(json != NULL);
+    tb_jv j;
+    char err[160];
+    ok = tb_jv_parse(json, &j, err, sizeof err) == 0;
+    free(json);
+    CHECK(ok);
+    snprintf(path, sizeof path, "%s/c/manifest.csv", d);
+    tb_manifest man;
+    if (tb_manifest_read(path, &man)) {
+        tb_jv_free(&j);
+        CHECK(0);
+    }
+    const tb_jv *trials = tb_jv_get(&j, "trials");
+    ok = trials && trials->type == TB_JV_ARR && trials->n == 6;
+    char model_opt[1200];
+    snprintf(model_opt, sizeof model_opt, "--model '%s/m.ini'", d);
+    for (int i = 0; ok && i < trials->n; i++) {
+        const tb_jv *tr = &trials->items[i];
+        const char *id = tb_jv_str(tb_jv_get(tr, "trial"));
+        const tb_trial *row = NULL;
+        for (size_t k = 0; id && k < (size_t)man.n; k++)
+            if (strcmp(man.trials[k].id, id) == 0) row = &man.trials[k];
+        if (!row) { ok = 0; break; }
+        double want = tb_jv_num(tb_jv_get(tr, "rms_best_m")), got = mf_sim_rms(d, model_opt, row, tr);
+        if (!(fabs(got - want) < 2e-6)) {
+            fprintf(stderr, "  %s: sim --model %.4f mm, discovery %.4f mm\n", id, 1e3 * got, 1e3 * want);
+            ok = 0;
+        }
+    }
+    tb_manifest_free(&man);
+    tb_jv_free(&j);
+    CHECK(ok);
+    return 0;
+}
