@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -41,6 +41,12 @@ static const char DISCOVER_HELP[] =
     "  --holdout pattern   leave one pattern out (one refit per pattern; slower)\n"
     "  --holdout split=A,B hold out the listed trial ids or groups\n"
     "  --robot FILE        robot INI (masses, geometry, starting coefficients)\n"
+    "  --model FILE        a model file (--model-out): its robot and coefficients are the\n"
+    "                      starting base model and its variant the model's; its effects and\n"
+    "                      terms are not kept, the extension is discovered anew\n"
+    "  --model-out FILE    write the extended model as a model file (docs/formats.md): the\n"
+    "                      robot with the fitted coefficients, the variant and the extension,\n"
+    "                      which sim, steady, sweep, compare and discover read with --model\n"
     "  --drag fixed|adapted  the model's drag: constant (default) or bias-adapted (29)-(30),\n"
     "                      whose C'_D0, K'_D0 are then fitted as C_D, K_D (slopes the robot's)\n"
     "  --lift beta|bias    lift from the angle of attack (20, default) or from the bias (31)\n"
@@ -82,6 +88,7 @@ static const char DISCOVER_HELP[] =
     "examples (from the repository root; a trailing note says what an example needs):\n"
     "  tailbeat synth --effect current --seed 1 --patterns 3 --duration 8 -o /tmp/synth3\n"
     "  tailbeat discover /tmp/synth3 --max-steps 1 --no-stability --json   (after the synth line; about 10 s)\n"
+    "  tailbeat discover /tmp/synth3 --max-steps 1 --no-stability --model-out /tmp/synth3.model   (after the synth line; about 10 s)\n"
     "  tailbeat discover /tmp/batch --json -o /tmp/discover.json   (after the batch example; several minutes)\n"
     TB_CLI_EXIT_HELP;
 
@@ -108,6 +115,17 @@ static bool parse_effects(const char *cmd, const char *arg, unsigned *mask)
     return true;
 }
 
+// k v as fmt ("%.Nf" or "%.Ng", N one digit) says, or "-" when it is not a
+// number: the text never prints "nan".
+static const char *num(char *buf, size_t cap, const char *fmt, double v, double k)
+{
+    int prec = fmt[2] - '0';
+    if (!isfinite(v)) snprintf(buf, cap, "-");
+    else if (fmt[3] == 'g') snprintf(buf, cap, "%.*g", prec, k * v);
+    else snprintf(buf, cap, "%.*f", prec, k * v);
+    return buf;
+}
+
 // A step fitted on the side: whether it passes, its p value and held-out gain.
 static void print_probe(FILE *f, const tb_probe *pr)
 {
@@ -115,9 +133,55 @@ static void print_probe(FILE *f, const tb_probe *pr)
         fprintf(f, "could not be fitted (%s)", pr->reason);
         return;
     }
-    fprintf(f, "%s (p %.2g", pr->passes ? "passes" : "does not pass", pr->p_value);
+    char p[96];
+    fprintf(f, "%s (p %s", pr->passes ? "passes" : "does not pass", num(p, sizeof p, "%.2g", pr->p_value, 1));
     if (isfinite(pr->reduction_pct)) fprintf(f, ", %.1f %%", pr->reduction_pct);
     fprintf(f, ")");
+}
+
+// Parameter i of a step for a reader: an effect's in its unit, a term's
+// coefficient in SI (its unit from the term).
+static const char *step_param(const tb_ext_step *s, int i, char *buf, size_t cap)
+{
+    if (s->kind != TB_STEP_TERM) return tb_effect_param_text(s->effect, i, s->params[i], s->params_se[i], buf, cap);
+    tb_equation eq;
+    tb_term t;
+    char unit[64] = "";
+    if (tb_equation_parse(s->equation, &eq) == TB_OK && tb_term_parse_expr(eq, s->term, &t) == TB_OK)
+        tb_term_coef_unit(&t, unit, sizeof unit);
+    return tb_fmt_value_se(buf, cap, s->params[i], s->params_se[i], unit);
+}
+
+// The extended model: the body equations (5)-(7) with the fitted terms, and
+// the listed effects in words.
+static void print_equations(FILE *f, const tb_discovery *d)
+{
+    tb_term terms[TB_MAX_STEPS];
+    double se[TB_MAX_STEPS];
+    int n = 0;
+    bool eqs[3] = {false, false, false};
+    for (int k = 0; k < d->n_steps; k++) {
+        const tb_ext_step *s = &d->steps[k];
+        tb_equation eq;
+        if (s->kind != TB_STEP_TERM || tb_equation_parse(s->equation, &eq) || tb_term_parse_expr(eq, s->term, &terms[n]))
+            continue;
+        terms[n].coef = s->params[0];
+        se[n++] = s->params_se[0];
+        eqs[eq] = true;
+    }
+    if (d->n_steps == 0) return;
+    fprintf(f, "extended model:\n");
+    for (int q = 0; q < 3; q++) {
+        if (!eqs[q]) continue;
+        char line[1024];
+        fprintf(f, "  %s\n", tb_term_equation((tb_equation)q, terms, se, n, line, sizeof line));
+    }
+    for (int k = 0; k < d->n_steps; k++) {
+        const tb_ext_step *s = &d->steps[k];
+        if (s->kind == TB_STEP_TERM) continue;
+        char words[512];
+        fprintf(f, "  with %s\n", tb_effect_words(s->effect, s->params, s->params_se, words, sizeof words));
+    }
 }
 
 static void print_extension(FILE *f, const tb_discovery *d)
@@ -127,12 +191,19 @@ static void print_extension(FILE *f, const tb_discovery *d)
         const tb_ext_step *s = &d->steps[k];
         bool term = s->kind == TB_STEP_TERM;
         fprintf(f, "  %d. %s%s%s:", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ": " : "", term ? s->term : "");
-        for (int i = 0; i < s->np; i++)
-            fprintf(f, " %s = %.6g +- %.2g", term ? "coef" : tb_effect_param_name(s->effect, i), s->params[i], s->params_se[i]);
-        fprintf(f, "; held-out %.2f mm (%.1f %%), stability %.2f\n", 1e3 * s->heldout_rms_m, s->reduction_pct, s->stability);
+        for (int i = 0; i < s->np; i++) {
+            char v[128];
+            fprintf(f, "%s %s = %s", i ? "," : "", term ? "coef" : tb_effect_param_name(s->effect, i), step_param(s, i, v, sizeof v));
+        }
+        char h[96], g[96];
+        fprintf(f, "; held-out %s mm (%s %%), stability ", num(h, sizeof h, "%.2f", s->heldout_rms_m, 1e3),
+                num(g, sizeof g, "%.1f", s->reduction_pct, 1));
+        if (isfinite(s->stability)) fprintf(f, "%.2f\n", s->stability);
+        else fprintf(f, "not computed\n");
         if (term && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
     }
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
+    print_equations(f, d);
     fprintf(f, "leading cause %s:", d->leading_stable ? "stable" : "UNSTABLE");
     for (int k = 0; k < d->n_subsets; k++) {
         const tb_subset_answer *a = &d->leading_by_subset[k];
@@ -169,11 +240,16 @@ static void print_nuisances(FILE *f, const tb_discovery *d)
 static void print_text(FILE *f, const tb_discovery *d)
 {
     const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
+    fprintf(f, "split: %d trials, %s\n", d->n_trials, d->holdout_desc);
     fprintf(f, "effect: %s\n", tb_effect_name(d->effect));
-    for (int i = 0; i < n->np; i++)
-        fprintf(f, "  %s = %.6g +- %.2g\n", tb_effect_param_name(d->effect, i), n->params[i], n->params_se[i]);
-    fprintf(f, "held-out RMS: %.2f mm -> %.2f mm (%.1f %%)\n", 1e3 * b->heldout_rms_m, 1e3 * n->heldout_rms_m,
-            d->effect ? n->reduction_pct : 0.0);
+    for (int i = 0; i < n->np; i++) {
+        char v[128];
+        fprintf(f, "  %s = %s\n", tb_effect_param_name(d->effect, i),
+                tb_effect_param_text(d->effect, i, n->params[i], n->params_se[i], v, sizeof v));
+    }
+    char x[5][96];
+    fprintf(f, "held-out RMS: %s mm -> %s mm (%s %%)\n", num(x[0], sizeof x[0], "%.2f", b->heldout_rms_m, 1e3),
+            num(x[1], sizeof x[1], "%.2f", n->heldout_rms_m, 1e3), num(x[2], sizeof x[2], "%.1f", d->effect ? n->reduction_pct : 0.0, 1));
     fprintf(f, "%-12s %10s %10s %10s %10s %9s %s\n", "candidate", "rms_mm", "dAICc", "heldout_mm", "p_value", "gain_%", "");
     for (int e = 0; e < TB_EFFECT_COUNT; e++) {
         const tb_candidate *c = &d->cand[e];
@@ -181,14 +257,17 @@ static void print_text(FILE *f, const tb_discovery *d)
             fprintf(f, "%-12s %s\n", tb_effect_name((tb_effect_id)e), c->reason);
             continue;
         }
-        fprintf(f, "%-12s %10.3f %10.1f %10.3f %10.2g %9.1f %s%s%s\n", e ? tb_effect_name((tb_effect_id)e) : "base",
-                1e3 * c->rms_m, c->aicc - b->aicc, 1e3 * c->heldout_rms_m, c->p_value, c->reduction_pct,
+        fprintf(f, "%-12s %10s %10s %10s %10s %9s %s%s%s\n", e ? tb_effect_name((tb_effect_id)e) : "base",
+                num(x[0], sizeof x[0], "%.3f", c->rms_m, 1e3), num(x[1], sizeof x[1], "%.1f", c->aicc - b->aicc, 1),
+                num(x[2], sizeof x[2], "%.3f", c->heldout_rms_m, 1e3), num(x[3], sizeof x[3], "%.2g", c->p_value, 1),
+                num(x[4], sizeof x[4], "%.1f", c->reduction_pct, 1),
                 !c->identifiable ? "not identifiable " : !c->physical ? "not physical " : "", d->indist[e] ? "indistinguishable " : "",
                 e && e == (int)d->effect ? "<- named" : "");
     }
     if (d->yardstick.fitted)
-        fprintf(f, "%-12s %10.3f %10s %10.3f   (EDMD yardstick, %d lifted states, open-loop from the first sample)\n",
-                "edmd", 1e3 * d->yardstick.train_rms_m, "", 1e3 * d->yardstick.heldout_rms_m, d->yardstick.lifted_states);
+        fprintf(f, "%-12s %10s %10s %10s   (EDMD yardstick, %d lifted states, open-loop from the first sample)\n",
+                "edmd", num(x[0], sizeof x[0], "%.3f", d->yardstick.train_rms_m, 1e3), "",
+                num(x[1], sizeof x[1], "%.3f", d->yardstick.heldout_rms_m, 1e3), d->yardstick.lifted_states);
     else
         fprintf(f, "edmd         %s\n", d->yardstick.description);
     print_extension(f, d);
@@ -238,12 +317,13 @@ int tb_cmd_discover(int argc, char **argv)
         {"probe", required_argument, 0, O_PROBE},
         {"check-subset", required_argument, 0, O_CHECKSUB},
         {"terms", required_argument, 0, O_DISCOVER_TERMS}, {"unknown-robot", no_argument, 0, O_UNKNOWN},
+        {"model", required_argument, 0, O_MODEL_IN}, {"model-out", required_argument, 0, O_MODEL_OUT},
         VARIANT_LONGOPTS,                          {0, 0, 0, 0},
     };
     tb_discover_opts o = tb_discover_opts_default();
     bool json = false, quiet = false;
     bool base_flag = false; // the user said how to treat the robot's coefficients
-    const char *outpath = NULL, *table = NULL;
+    const char *outpath = NULL, *table = NULL, *model_out = NULL;
     long lv;
     int c;
     optind = 1;
@@ -269,6 +349,17 @@ int tb_cmd_discover(int argc, char **argv)
             base_flag = true;
             break;
         }
+        case O_MODEL_IN: {
+            tb_model_opts mo;
+            tb_status st = tb_model_file_load(optarg, &o.robot, &mo);
+            if (st) return tb_report_error(cmd, st);
+            o.model.drag = mo.drag;
+            o.model.lift = mo.lift;
+            o.model.body_motion = mo.body_motion;
+            base_flag = true;
+            break;
+        }
+        case O_MODEL_OUT: model_out = optarg; break;
         case O_NOBASE: o.fit_base = false; base_flag = true; break;
         case O_FITTAIL: o.fit_tail_depth = true; base_flag = true; break;
         case O_UNKNOWN: o.unknown_robot = true; break;
@@ -340,6 +431,11 @@ int tb_cmd_discover(int argc, char **argv)
         tb_manifest_free(&man);
         return tb_report_error(cmd, st);
     }
+    // A step's stability needs resamples with training trials left.
+    if (o.stability && d.n_steps > 0 && d.n_resamples == 0)
+        fprintf(stderr, "tailbeat %s: warning: stability not computed: no resample could be made%s%s%s; it needs 2 or "
+                "more patterns\n", cmd, d.resamples_skipped[0] ? " (" : "", d.resamples_skipped,
+                d.resamples_skipped[0] ? ")" : "");
     tb_outfile of;
     if ((st = tb_out_open(&of, outpath)) == TB_OK) {
         if (json) tb_discovery_write_json(of.f, &man, &d);
@@ -347,6 +443,7 @@ int tb_cmd_discover(int argc, char **argv)
         st = tb_out_commit(&of);
     }
     if (st == TB_OK && table) st = tb_discovery_write_table(table, &man, &d);
+    if (st == TB_OK && model_out) st = tb_discovery_write_model(model_out, &d);
     int nerr = man.nerr;
     tb_discovery_free(&d);
     tb_manifest_free(&man);
