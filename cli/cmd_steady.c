@@ -189,7 +189,9 @@ static const char SIM_HELP[] =
     "  --t-end S        end time (default 30 s)\n"
     "  --dt S           output interval (default 1/30 s)\n"
     "  --phase-deg P    tail-beat phase\n"
-    "  --from X,Y,PSI,U,V,R   initial state (pool m, rad, body-frame m/s, rad/s)\n"
+    "  --from X,Y,PSI,U,V,R   initial state (pool m, rad, body-frame m/s, rad/s); with a servo\n"
+    "                   lag the servo starts at the command's start angle when U, V, R are 0\n"
+    "                   (from rest), else on its periodic response (already swimming)\n"
     "  --rtol R         relative tolerance (default 1e-8)\n";
 
 
@@ -229,7 +231,12 @@ int tb_cmd_sim(int argc, char **argv)
     const char *outpath = ca.outpath;
     tb_model m;
     if ((rc = make_model(cmd, &pa, &cm, &m))) return rc;
-    if (so.has_y0 && m.nstate == 7) so.y0[6] = tb_model_tail_periodic(&m, so.t0_s);
+    if (so.has_y0 && m.nstate == 7) { // a servo at rest stands at the command's start; a swimming one is periodic
+        double cmd3[3];
+        tb_model_tail_cmd(&m, so.t0_s, cmd3);
+        bool rest = so.y0[3] == 0 && so.y0[4] == 0 && so.y0[5] == 0;
+        so.y0[6] = rest ? cmd3[0] : tb_model_tail_periodic(&m, so.t0_s);
+    }
     // Opened first: a long run must not be lost to an unwritable -o.
     tb_outfile of;
     tb_status st = tb_out_open(&of, outpath);
