@@ -90,9 +90,8 @@ NDONE=$(echo $DIRS | wc -w)
 "$GEN" score $DIRS > "$OUT/campaigns.txt"
 # shellcheck disable=SC2086
 "$GEN" table $DIRS > "$OUT/table.md"
-COMMIT=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
 {
-    echo "Scorecard of $(date -u +%Y-%m-%d), commit $COMMIT, $(nproc) cores, seed $SEED, $NDONE of $N campaigns" \
+    echo "Scorecard of $(date -u +%Y-%m-%d), $(nproc) cores, seed $SEED, $NDONE of $N campaigns" \
          "answered ($JOBS at once, \`discover --json --threads 1 $DISCOPTS\`; load average $(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null))."
     echo
     cat "$OUT/table.md"
