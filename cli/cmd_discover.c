@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_FORECAST_FROM }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -57,6 +57,9 @@ static const char DISCOVER_HELP[] =
     "                      +EQ:TERM,... the 72-term library and those (default the library)\n"
     "  --alpha A           family-wise significance level (default 0.01)\n"
     "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
+    "  --forecast-from S   the forecast score's first part: nuisances and pose fitted on each\n"
+    "                      held-out trial's first S seconds, the rest predicted (default one\n"
+    "                      tail beat; it decides for trials that start in motion)\n"
     "  --max-duration S    use at most S seconds of each trial (default 60)\n"
     "  --threads N         worker threads (default 2)\n"
     "  --max-steps N       extend the model by at most N steps (default 4, at most 6; 1: the\n"
@@ -166,6 +169,17 @@ static void print_nuisances(FILE *f, const tb_discovery *d)
     fprintf(f, "; %d fitted on the training trials\n", d->n_nuisances);
 }
 
+// The forecast score beside the held-out one (docs/formats.md "Forecast score").
+static void print_forecast(FILE *f, const tb_discovery *d)
+{
+    const tb_forecast *fc = &d->forecast;
+    if (!(fc->from_s > 0)) return;
+    fprintf(f, "forecast after the first %.3g s (%d trials; the held-out test uses the %s score): base %.2f mm -> %.2f mm; "
+               "edmd %.2f mm, kinematic %.2f mm\n",
+            fc->from_s, fc->trials, strcmp(fc->decides, "heldout") == 0 ? "whole-trial" : fc->decides, 1e3 * fc->rms_before,
+            1e3 * fc->rms_after, 1e3 * fc->edmd, 1e3 * fc->kinematic);
+}
+
 static void print_text(FILE *f, const tb_discovery *d)
 {
     const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
@@ -191,6 +205,7 @@ static void print_text(FILE *f, const tb_discovery *d)
                 "edmd", 1e3 * d->yardstick.train_rms_m, "", 1e3 * d->yardstick.heldout_rms_m, d->yardstick.lifted_states);
     else
         fprintf(f, "edmd         %s\n", d->yardstick.description);
+    print_forecast(f, d);
     print_extension(f, d);
     print_nuisances(f, d);
     if (d->ident.done) fprintf(f, "\nunknown robot: %s\n", d->ident.summary);
@@ -227,6 +242,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"holdout", required_argument, 0, O_HOLDOUT}, {"robot", required_argument, 0, O_ROBOT},
         {"no-fit-base", no_argument, 0, O_NOBASE}, {"alpha", required_argument, 0, O_ALPHA},
         {"min-gain", required_argument, 0, O_GAIN}, {"threads", required_argument, 0, O_THREADS},
+        {"forecast-from", required_argument, 0, O_FORECAST_FROM},
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
@@ -277,6 +293,13 @@ int tb_cmd_discover(int argc, char **argv)
             if (!(o.alpha > 0 && o.alpha < 1)) return tb_usage_error(cmd, "--alpha must be in (0, 1), got %g", o.alpha);
             break;
         case O_GAIN: if (!tb_arg_double(cmd, "--min-gain", optarg, &o.min_gain_pct)) return TB_EXIT_USAGE; break;
+        case O_FORECAST_FROM:
+            if (!tb_arg_double(cmd, "--forecast-from", optarg, &o.forecast_from_s)) return TB_EXIT_USAGE;
+            if (!(o.forecast_from_s > 0)) {
+                fprintf(stderr, "%s: --forecast-from must be > 0 s, got %s\n", cmd, optarg);
+                return TB_EXIT_USAGE;
+            }
+            break;
         case O_THREADS: if (!tb_arg_int(cmd, "--threads", optarg, 1, 16, &lv)) return TB_EXIT_USAGE; o.threads = (int)lv; break;
         case O_EFFECTS: if (!parse_effects(cmd, optarg, &o.effects_mask)) return TB_EXIT_USAGE; break;
         case O_MAXDUR:

@@ -333,6 +333,7 @@ tb_status dz_fit_candidates(discovery_run *r)
         ca->np = tb_effect_nparams((tb_effect_id)e);
         ca->f_stat = ca->p_value = ca->lr_p_value = NAN;
         ca->aicc = ca->bic = ca->heldout_rms_m = ca->reduction_pct = NAN;
+        ca->refit_rms_m = ca->forecast_rms_m = NAN;
         if (!(o->effects_mask & (1u << e))) {
             snprintf(ca->reason, sizeof ca->reason, "not tried (excluded by the options)");
             ca->identifiable = true;
@@ -362,6 +363,7 @@ static tb_status heldout_by_pattern(discovery_run *r)
     dz_campaign *c = &r->c;
     double ss[TB_EFFECT_COUNT] = {0};
     size_t nn[TB_EFFECT_COUNT] = {0};
+    dz_fc_acc acc[TB_EFFECT_COUNT] = {{0}};
     tb_status st = TB_OK;
     for (int g = 0; g < c->ngroups && st == TB_OK; g++) {
         int ntr = 0, nte = 0;
@@ -383,14 +385,18 @@ static tb_status heldout_by_pattern(discovery_run *r)
             }
             double s;
             size_t n;
-            st = dz_heldout_ss(c, r->test, nte, &p, DZ_HELDOUT_ITER, &s, &n);
+            st = dz_heldout_score(c, r->test, nte, &p, DZ_HELDOUT_ITER, &s, &n, &acc[e]);
             ss[e] += s;
             nn[e] += n;
         }
     }
     if (st) return st;
     for (int e = 0; e < TB_EFFECT_COUNT; e++)
-        if (r->out->cand[e].fitted) r->out->cand[e].heldout_rms_m = sqrt(ss[e] / (double)nn[e]);
+        if (r->out->cand[e].fitted) {
+            r->out->cand[e].heldout_rms_m = sqrt(ss[e] / (double)nn[e]);
+            r->out->cand[e].refit_rms_m = dz_fc_rms(acc[e].ss_refit, acc[e].n_refit);
+            r->out->cand[e].forecast_rms_m = dz_fc_rms(acc[e].ss_fc, acc[e].n_fc);
+        }
     r->ntrain = c->n;
     for (int i = 0; i < c->n; i++) r->train[i] = i;
     r->ntest = 0;
@@ -406,9 +412,12 @@ tb_status dz_heldout_errors(discovery_run *r)
         if (!ca->fitted) continue;
         double s;
         size_t n;
-        tb_status st = dz_heldout_ss(&r->c, r->test, r->ntest, &r->fitted[e], DZ_HELDOUT_ITER, &s, &n);
+        dz_fc_acc acc = {0};
+        tb_status st = dz_heldout_score(&r->c, r->test, r->ntest, &r->fitted[e], DZ_HELDOUT_ITER, &s, &n, &acc);
         if (st) return st;
         ca->heldout_rms_m = sqrt(s / (double)n);
+        ca->refit_rms_m = dz_fc_rms(acc.ss_refit, acc.n_refit);
+        ca->forecast_rms_m = dz_fc_rms(acc.ss_fc, acc.n_fc);
     }
     return TB_OK;
 }

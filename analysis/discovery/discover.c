@@ -15,6 +15,7 @@
 #include "discover_int.h"
 #include "edmd.h"
 #include "extend.h"
+#include "forecast.h"
 #include "gsl_policy.h"
 #include "nuisance.h"
 #include "progress.h"
@@ -123,6 +124,7 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     discovery_run r;
     tb_status st = start_run(&r, man, o, out);
     if (st == TB_OK) st = dz_load_campaign(&r);
+    if (st == TB_OK) dz_fc_setup(&r.c, o->forecast_from_s);
     if (st == TB_OK) st = dz_choose_heldout(&r);
     if (st == TB_OK) st = dz_check_campaign_size(&r);
     if (st == TB_OK) st = dz_fit_base_model(&r);
@@ -135,6 +137,8 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     if (st == TB_OK) dz_judge_leading(out);
     // The data-driven yardstick on the same split (EDMD, edmd.c).
     if (st == TB_OK) dz_yardstick(&r.c, man, r.mode == TB_HOLDOUT_PATTERN, &out->yardstick);
+    // The forecast beside the held-out score (forecast.c), with its yardsticks.
+    if (st == TB_OK) dz_fc_summary(&r.c, r.test, r.ntest, r.mode == TB_HOLDOUT_PATTERN, &r.extended, out);
     if (st == TB_OK) st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o->plot_dir);
     if (st == TB_OK) dz_report_nuisances(&r.c, &r.extended, out);
     if (st == TB_OK) {

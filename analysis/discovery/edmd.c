@@ -16,6 +16,7 @@
 
 #include "tailbeat/batch.h"
 #include "tailbeat/status.h"
+#include "forecast.h"
 #include "tailbeat/traj.h"
 
 #define NZ_MAX 19 // degree 3 in 3 variables
@@ -234,7 +235,10 @@ typedef struct edmd_model {
 // Open-loop prediction of trial t from its first sample; squared error after
 // the rigid alignment, over its samples. *diverged when the prediction left
 // ten times the training speed (it is then held at its last sane value).
-static int predict_ss(const edmd_model *md, const dz_trial *t, const series *s, double *ss, bool *diverged)
+// With k0 > 0, *fss receives the forecast's: the pose aligned on the first
+// k0 samples alone, the error over the rest.
+static int predict_ss(const edmd_model *md, const dz_trial *t, const series *s, size_t k0, double *ss, double *fss,
+                      bool *diverged)
 {
     const int nz = md->nz, p = nz + DZ_EDMD_NW;
     double *X = malloc(s->ng * sizeof *X), *Y = malloc(s->ng * sizeof *Y);
@@ -289,6 +293,17 @@ static int predict_ss(const edmd_model *md, const dz_trial *t, const series *s, 
         sum += ex * ex + ey * ey;
     }
     *ss = sum;
+    *fss = 0;
+    if (k0 > 0) {
+        dz_trial head = *t;
+        head.n = k0;
+        dz_rigid_align(&head, t->t, 0, 0, mx, my, 1, &th, &px, &py);
+        ct = cos(th), sn = sin(th);
+        for (size_t k = k0; k < t->n; k++) {
+            double ex = t->x[k] - (px + ct * mx[k] - sn * my[k]), ey = t->y[k] - (py + sn * mx[k] + ct * my[k]);
+            *fss += ex * ex + ey * ey;
+        }
+    }
     free(X); free(Y); free(mx); free(my);
     return TB_OK;
 }
@@ -384,6 +399,8 @@ int dz_edmd_campaign(const dz_campaign *c, const tb_manifest *man, const dz_edmd
     dz_edmd_opts o = opts ? *opts : dz_edmd_opts_default();
     memset(r, 0, sizeof *r);
     r->heldout_rms_m = r->train_rms_m = NAN;
+    r->forecast_ss = 0;
+    r->forecast_n = 0;
     if (o.degree < 1 || o.degree > 3) return tb_fail(TB_ERR_INPUT, "edmd: degree %d (1..3)", o.degree);
     if (!(o.ridge >= 0)) return tb_fail(TB_ERR_INPUT, "edmd: ridge %g (>= 0)", o.ridge);
     edmd_model md;
@@ -400,12 +417,17 @@ int dz_edmd_campaign(const dz_campaign *c, const tb_manifest *man, const dz_edmd
     double ss[2] = {0, 0};
     size_t nn[2] = {0, 0};
     for (int i = 0; i < c->n && st == TB_OK; i++) {
-        double e = 0;
+        double e = 0, fe = 0;
         bool div = false;
-        st = predict_ss(&md, &c->tr[i], &s[i], &e, &div);
-        int h = c->tr[i].heldout;
+        const int h = c->tr[i].heldout;
+        const size_t k0 = h && c->forecast_from_s > 0 ? dz_fc_first(&c->tr[i], c->forecast_from_s) : 0;
+        st = predict_ss(&md, &c->tr[i], &s[i], k0, &e, &fe, &div);
         ss[h] += e;
         nn[h] += c->tr[i].n;
+        if (k0) {
+            r->forecast_ss += fe;
+            r->forecast_n += c->tr[i].n - k0;
+        }
         if (h && div) r->diverged++;
         if (c->tr[i].pat.phase_rad != 0) r->phase_from_manifest = true;
     }
@@ -443,7 +465,7 @@ static void yardstick_from(const dz_edmd_result *r, tb_yardstick *y)
 void dz_yardstick(dz_campaign *c, const tb_manifest *man, bool leave_pattern_out, tb_yardstick *y)
 {
     memset(y, 0, sizeof *y);
-    y->heldout_rms_m = y->train_rms_m = NAN;
+    y->heldout_rms_m = y->train_rms_m = y->forecast_rms_m = NAN;
     dz_edmd_result r;
     int st = TB_OK;
     if (!leave_pattern_out) {
@@ -451,10 +473,11 @@ void dz_yardstick(dz_campaign *c, const tb_manifest *man, bool leave_pattern_out
         if (st == TB_OK) {
             yardstick_from(&r, y);
             y->heldout_rms_m = r.heldout_rms_m;
+            y->forecast_rms_m = r.forecast_n ? sqrt(r.forecast_ss / (double)r.forecast_n) : NAN;
         }
     } else {
-        double ss = 0, tr = 0;
-        size_t nn = 0;
+        double ss = 0, tr = 0, fss = 0;
+        size_t nn = 0, fn = 0;
         int ng = 0;
         for (int i = 0; i < c->n; i++) ng = c->tr[i].group + 1 > ng ? c->tr[i].group + 1 : ng;
         for (int g = 0; g < ng && st == TB_OK; g++) {
@@ -468,6 +491,8 @@ void dz_yardstick(dz_campaign *c, const tb_manifest *man, bool leave_pattern_out
                 ss += r.heldout_rms_m * r.heldout_rms_m * (double)n;
                 tr += r.train_rms_m / ng;
                 nn += n;
+                fss += r.forecast_ss;
+                fn += r.forecast_n;
                 yardstick_from(&r, y);
             }
         }
@@ -475,6 +500,7 @@ void dz_yardstick(dz_campaign *c, const tb_manifest *man, bool leave_pattern_out
         if (st == TB_OK) {
             y->heldout_rms_m = sqrt(ss / (double)nn);
             y->train_rms_m = tr;
+            y->forecast_rms_m = fn ? sqrt(fss / (double)fn) : NAN;
         }
     }
     if (st != TB_OK) {
@@ -489,6 +515,7 @@ void dz_yardstick_json(tb_json *j, const tb_yardstick *y)
     tb_json_str(j, "method", "edmd");
     tb_json_bool(j, "fitted", y->fitted);
     tb_json_num(j, "heldout_rms_m", y->heldout_rms_m);
+    tb_json_num(j, "forecast_rms_m", y->forecast_rms_m);
     tb_json_num(j, "train_rms_m", y->train_rms_m);
     tb_json_int(j, "lifted_states", y->lifted_states);
     tb_json_arr(j, "inputs");

@@ -39,6 +39,8 @@ typedef struct dz_edmd_result {
     bool velocities_measured; // u, v, r from the files' columns (else differentiated from the track)
     bool phase_from_manifest; // some trial's phase_deg is not 0
     int diverged;            // held-out predictions that left every physical range (scored as they are)
+    double forecast_ss;      // held-out squared 2-D error after the campaign's forecast_from_s, the pose
+    size_t forecast_n;       // aligned on the first part alone (forecast.h), and its samples
     char description[600];
 } dz_edmd_result;
 

@@ -213,7 +213,7 @@ tb_status ext_heldout_on(ext_run *r, const dz_params *p, const int *idx, int nid
     dz_nuis *keep = ext_nu_save(&q, (size_t)c->n, &st);
     if (st) return st;
     if (own) ext_snap_use(r, own);
-    st = dz_heldout_ss(c, idx, nidx, &q, max_iter, ss, n);
+    st = dz_heldout_score(c, idx, nidx, &q, max_iter, ss, n, r->fc_acc);
     if (st == TB_OK && own && own->nu_snap) own->nu_snap = ext_snap_take(r, &q);
     ext_nu_restore(&q, keep, (size_t)c->n);
     free(keep);
@@ -228,6 +228,8 @@ tb_status ext_heldout_error(ext_run *r, ext_model *m)
     double ss = 0, s;
     size_t nn = 0, n;
     tb_status st = TB_OK;
+    dz_fc_acc acc = {0};
+    r->fc_acc = &acc;
     if (!x->by_pattern) {
         st = ext_heldout_on(r, &m->p, x->test, x->ntest, DZ_HELDOUT_ITER, &ss, &nn, m);
     } else {
@@ -245,7 +247,10 @@ tb_status ext_heldout_error(ext_run *r, ext_model *m)
         }
         ext_snap_use(r, m); // the refits without a pattern moved the others' nuisances
     }
+    r->fc_acc = NULL;
     m->heldout_rms_m = nn ? sqrt(ss / (double)nn) : NAN;
+    m->refit_rms_m = dz_fc_rms(acc.ss_refit, acc.n_refit);
+    m->forecast_rms_m = dz_fc_rms(acc.ss_fc, acc.n_fc);
     return st;
 }
 

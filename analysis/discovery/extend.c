@@ -39,6 +39,8 @@ static void seed_models(ext_run *r)
         m->fr.rho1 = ca->rho1;
         m->fr.n_eff = ca->n_eff;
         m->heldout_rms_m = ca->heldout_rms_m;
+        m->refit_rms_m = ca->refit_rms_m;
+        m->forecast_rms_m = ca->forecast_rms_m;
         m->p_value = k ? ca->p_value : NAN;
         m->nu_snap = ext_snap_take(r, &m->p);
     }
@@ -453,6 +455,8 @@ static tb_status write_steps(ext_run *r)
         off += s->np;
         s->p_value = r->m[k + 1].p_value;
         s->heldout_rms_m = r->m[k + 1].heldout_rms_m;
+        s->refit_rms_m = r->m[k + 1].refit_rms_m;
+        s->forecast_rms_m = r->m[k + 1].forecast_rms_m;
         s->reduction_pct = 100 * (1 - s->heldout_rms_m / r->m[0].heldout_rms_m);
         s->stability = NAN;
         if (kc->kind == TB_STEP_TERM) {

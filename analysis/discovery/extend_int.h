@@ -9,6 +9,7 @@
 #include <stddef.h>
 
 #include "extend.h"
+#include "scores.h"
 #include "screen.h"
 
 #define EXT_TOP 2          // screened listed effects refitted jointly at each step
@@ -41,6 +42,7 @@ typedef struct ext_model {
     dz_params p;
     dz_fit_result fr;       // value/se/vif over the base coefficients then each step's parameters
     double heldout_rms_m;
+    double refit_rms_m, forecast_rms_m; // the held-out score's parts (scores.h dz_fc_acc)
     double p_value;         // nested test of its last step against the model before it
     // Its own nuisances (values, then SEs; owned by the ext_run), as its fit
     // left them. The models share the nuisance arrays that p.nu points to:
@@ -64,6 +66,7 @@ typedef struct ext_run {
     dz_nuis **snap;                  // the models' nuisance snapshots (ext_model.nu_snap)
     int nsnap, capsnap;
     bool snap_nomem;                 // a snapshot could not be taken
+    dz_fc_acc *fc_acc;               // while ext_heldout_error runs: the held-out scores' parts (scores.h)
 } ext_run;
 
 

@@ -61,6 +61,8 @@ static void json_candidate(tb_json *j, const tb_candidate *ca, const tb_candidat
         tb_json_num(j, "bic", ca->bic);
         tb_json_num(j, "daicc", ca->aicc - b0->aicc);
         tb_json_num(j, "heldout_rms", ca->heldout_rms_m);
+        tb_json_num(j, "refit_rms_m", ca->refit_rms_m);
+        tb_json_num(j, "forecast_rms_m", ca->forecast_rms_m);
         tb_json_num(j, "reduction_pct", ca->reduction_pct);
         tb_json_num(j, "f_stat", ca->f_stat);
         tb_json_num(j, "p_value", ca->p_value);
@@ -146,6 +148,8 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     }
     tb_json_num(j, "p_value", s->p_value);
     tb_json_num(j, "heldout_rms_m", s->heldout_rms_m);
+    tb_json_num(j, "refit_rms_m", s->refit_rms_m);
+    tb_json_num(j, "forecast_rms_m", s->forecast_rms_m);
     tb_json_num(j, "reduction_pct", s->reduction_pct);
     tb_json_num(j, "stability", s->stability);
     if (term) tb_json_str(j, "meaning", s->meaning);
@@ -284,6 +288,23 @@ static void json_nuisances(tb_json *j, const tb_discovery *d)
     tb_json_end(j, '}');
 }
 
+// gain.forecast (docs/formats.md "Forecast score"), and which score decided.
+static void json_forecast(tb_json *j, const tb_discovery *d)
+{
+    const tb_forecast *f = &d->forecast;
+    tb_json_obj(j, "forecast");
+    tb_json_num(j, "from_s", f->from_s);
+    tb_json_num(j, "rms_before", f->rms_before);
+    tb_json_num(j, "rms_after", f->rms_after);
+    tb_json_num(j, "edmd", f->edmd);
+    tb_json_num(j, "kinematic", f->kinematic);
+    tb_json_int(j, "trials", f->trials);
+    tb_json_int(j, "simulations", f->simulations);
+    tb_json_str(j, "decides", f->decides);
+    tb_json_str(j, "metric", f->metric);
+    tb_json_end(j, '}');
+}
+
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d)
 {
     tb_json j;
@@ -298,6 +319,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_num(&j, "heldout_rms_after", named->heldout_rms_m);
     tb_json_num(&j, "reduction_pct", d->effect ? named->reduction_pct : 0.0);
     tb_json_str(&j, "metric", d->metric);
+    json_forecast(&j, d);
     tb_json_end(&j, '}');
     tb_json_arr(&j, "candidates");
     for (int e = 1; e < TB_EFFECT_COUNT; e++) json_candidate(&j, &d->cand[e], b0);

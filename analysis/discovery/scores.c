@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "forecast.h"
 #include "tailbeat/effect.h"
 
 // Sum of squared 2-D errors of p on the held-out trials `idx`. Their
@@ -17,7 +18,7 @@
 // (started from the base fit's multi-start, which covered every trial). A
 // model that cannot simulate a held-out trial scores the failed simulation's
 // penalty there: it predicts that trial badly, it does not stop discovery.
-int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n)
+static int heldout_refit_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n)
 {
     *ss = 0;
     *n = 0;
@@ -39,6 +40,74 @@ int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int ma
     return st == TB_ERR_NOMEM ? st : TB_OK;
 }
 
+int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n)
+{
+    return dz_heldout_score(c, idx, nidx, p, max_iter, ss, n, NULL);
+}
+
+double dz_fc_rms(double ss, size_t n)
+{
+    return n ? sqrt(ss / (double)n) : NAN;
+}
+
+// The whole-trial score first (it keeps the refitted nuisances in p->nu, as
+// before), then, where it decides or is asked for, the forecast; trials in
+// motion that it scored take their forecast in place of their whole-trial
+// sum, the others are rescored under the refitted nuisances.
+int dz_heldout_score(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n,
+                     dz_fc_acc *acc)
+{
+    int st = heldout_refit_ss(c, idx, nidx, p, max_iter, ss, n);
+    if (st || nidx == 0) return st;
+    int moving = 0;
+    for (int k = 0; k < nidx; k++) moving += c->tr[idx[k]].start != 'r';
+    if (acc) {
+        acc->ss_refit += *ss;
+        acc->n_refit += *n;
+    }
+    if (!(c->forecast_from_s > 0) || (moving == 0 && !acc)) return TB_OK;
+    double *sk = malloc((size_t)nidx * sizeof *sk);
+    size_t *nk = malloc((size_t)nidx * sizeof *nk);
+    int *rest = malloc((size_t)nidx * sizeof *rest);
+    if (!sk || !nk || !rest) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    double fss = 0;
+    size_t fn = 0;
+    if (st == TB_OK) st = dz_forecast_ss(c, idx, nidx, p, max_iter, &fss, &fn, sk, nk);
+    if (st == TB_OK && acc) {
+        acc->ss_fc += fss;
+        acc->n_fc += fn;
+    }
+    if (st == TB_OK && moving > 0) {
+        double dss = 0, rss = 0;
+        size_t dn = 0, rn = 0;
+        int nrest = 0;
+        for (int k = 0; k < nidx; k++) {
+            if (c->tr[idx[k]].start != 'r' && nk[k] > 0) {
+                dss += sk[k];
+                dn += nk[k];
+            } else {
+                rest[nrest++] = idx[k];
+            }
+        }
+        if (nrest == nidx) { // nothing in motion could be forecast: the whole-trial score
+            dss = *ss;
+            dn = *n;
+        } else if (nrest > 0) {
+            st = dz_score(c, rest, nrest, p, &rss, &rn, NULL);
+            if (st == TB_ERR_SOLVER) st = TB_OK;
+            dss += rss;
+            dn += rn;
+        }
+        if (st == TB_OK) {
+            *ss = dss;
+            *n = dn;
+        }
+    }
+    free(sk);
+    free(nk);
+    free(rest);
+    return st;
+}
 
 double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat)
 {

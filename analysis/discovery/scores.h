@@ -13,7 +13,26 @@
 // kept in p->nu when they fit better, in at most max_iter iterations
 // (DZ_HELDOUT_ITER: discovery's own scores).
 #define DZ_HELDOUT_ITER 15
+// Where trials start in motion (start 'm' or 'e') and c->forecast_from_s is
+// set, the sum is the one that decides: on those trials the forecast score
+// (forecast.h) over their samples after the first part, on trials from rest
+// and trials too short to forecast the whole-trial score above; n counts
+// the samples scored. From rest alone it is the whole-trial score.
 int dz_heldout_ss(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n);
+
+// The parts of held-out scores, summed over calls: the whole-trial score
+// (nuisances refitted on the whole trial) and the forecast score, each on
+// every trial it could score.
+typedef struct dz_fc_acc {
+    double ss_refit, ss_fc;
+    size_t n_refit, n_fc;
+} dz_fc_acc;
+// dz_heldout_ss adding its parts to *acc (NULL: dz_heldout_ss itself, which
+// runs the forecast only where it decides).
+int dz_heldout_score(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, double *ss, size_t *n,
+                     dz_fc_acc *acc);
+// RMS (m) of a part (NaN without samples).
+double dz_fc_rms(double ss, size_t n);
 
 // p-value of the nested F test of a model with rss1 (np1 free model
 // parameters, effective sample size n_eff1) against the model it extends by

@@ -81,6 +81,8 @@ typedef struct dz_campaign {
     double prior_scale;  // widening of every measured-start prior (<= 1: none; set once by dz_fit, see trajfit.c)
     bool rss_only;       // dz_fit skips the Jacobian after its last step: the fit's values, RSS and n_eff are
                          // its own, its SEs and VIFs the point's before (for fits read for their RSS alone)
+    double forecast_from_s; // the forecast score's first part (s since t_start; 0: no forecast, forecast.h)
+    long nsim_forecast;  // simulations the forecasts ran (not in nsim: scoring them changes no fit)
 } dz_campaign;
 
 // Aligned model track of one trial (arrays of tr->n, caller-owned).

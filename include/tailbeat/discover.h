@@ -71,6 +71,7 @@ typedef struct tb_discover_opts {
     char split[2048];          ///< TB_HOLDOUT_SPLIT: comma-separated trial ids or group names
     double alpha;              ///< family-wise significance level over the candidates (default 0.01)
     double min_gain_pct;       ///< held-out RMS reduction needed to name an effect (default 1 %)
+    double forecast_from_s;    ///< the forecast score's first part (s; 0, the default: one tail beat)
     double daicc_indist;       ///< candidates within this AICc of the best are indistinguishable (default 6)
     double vif_max;            ///< variance inflation above which a parameter is not identifiable (default 1e3)
     int threads;               ///< worker threads for simulations (default 2)
@@ -117,8 +118,11 @@ typedef struct tb_candidate {
     double aicc, bic;          ///< with the common effective sample size
     double f_stat, p_value;    ///< nested F test against the base model (NaN for the base)
     double lr_p_value;         ///< likelihood-ratio (chi-square) p-value, same n_eff
-    double heldout_rms_m;      ///< RMS position error (2-D distance) on held-out trials
+    double heldout_rms_m;      ///< RMS position error (2-D distance) on held-out trials: the score that decides
+                               ///< (docs/discovery.md "Which score decides")
     double reduction_pct;      ///< held-out reduction against the base model
+    double refit_rms_m;        ///< held-out RMS with each trial's nuisances and pose fitted on the whole trial
+    double forecast_rms_m;     ///< held-out RMS after the first part, nuisances and pose fitted on it alone
     bool significant, improves;
     int iterations;
 } tb_candidate;
@@ -165,6 +169,7 @@ typedef struct tb_trial_residual {
 typedef struct tb_yardstick {
     bool fitted;
     double heldout_rms_m, train_rms_m; ///< RMS 2-D error after the rigid pose alignment (m)
+    double forecast_rms_m;     ///< held-out RMS after the forecast's first part, the pose aligned on it (m)
     int lifted_states, ninputs;
     int diverged;              ///< held-out predictions that diverged (held at their last sane velocity)
     char description[600];
@@ -212,6 +217,8 @@ typedef struct tb_ext_step {
     double p_value;            ///< nested F test when the step was added, against the model before it
     double heldout_rms_m;      ///< held-out RMS error of the model up to this step
     double reduction_pct;      ///< cumulative held-out reduction against the base model
+    double refit_rms_m;        ///< held-out RMS, each trial's nuisances and pose fitted on the whole trial
+    double forecast_rms_m;     ///< held-out RMS after the forecast's first part (docs/formats.md "Forecast score")
     double stability;          ///< fraction of resamples that select this step (NaN: none could be made)
 } tb_ext_step;
 
@@ -235,6 +242,21 @@ typedef struct tb_subset_answer {
     tb_probe whole;            ///< a declared subset naming another cause: the whole set's leading step fitted
                                ///< on it (whole.name "" otherwise)
 } tb_subset_answer;
+
+/// The forecast score (docs/formats.md "Forecast score"): RMS 2-D position
+/// error (m) of the held-out trials after from_s seconds, each trial's
+/// nuisances and pose fitted on its first from_s seconds only.
+typedef struct tb_forecast {
+    double from_s;             ///< the first part (s)
+    double rms_before, rms_after; ///< base model, the named (extended) model
+    double edmd;               ///< the EDMD yardstick, its pose aligned on the same first part
+    double kinematic;          ///< a per-trial kinematic curve with the physics' free numbers per trial
+    int trials;                ///< held-out trials forecast
+    long simulations;          ///< simulations the forecasts ran
+    char decides[16];          ///< the score behind the held-out test: "heldout" (every held-out trial from
+                               ///< rest), "forecast" (every one in motion) or "mixed" (each trial by its start)
+    char metric[320];
+} tb_forecast;
 
 /// Result of tb_discover.
 typedef struct tb_discovery {
@@ -281,6 +303,7 @@ typedef struct tb_discovery {
     double elapsed_s;
     long simulations;
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
+    tb_forecast forecast;      ///< the forecast score beside the held-out one
     tb_identifiability ident;  ///< unknown-robot identification (done false otherwise)
 } tb_discovery;
 
