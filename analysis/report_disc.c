@@ -226,6 +226,28 @@ static void base_model_table(rp_page *pg)
     if (sum) { fputs("<p>Identifiability: ", f); rp_esc(f, sum); fputs("</p>\n", f); }
 }
 
+// The forecast score beside the held-out one (docs/formats.md "Forecast score").
+static void forecast_para(rp_page *pg)
+{
+    FILE *f = pg->f;
+    const tb_jv *fc = J(J(&pg->disc, "gain"), "forecast");
+    double from = tb_jv_num(J(fc, "from_s"));
+    if (!fc || fc->type != TB_JV_OBJ || !(from > 0)) return;
+    char b[64], a[64], e[64], k[64];
+    tb_fmt_length(b, sizeof b, tb_jv_num(J(fc, "rms_before")), NAN);
+    tb_fmt_length(a, sizeof a, tb_jv_num(J(fc, "rms_after")), NAN);
+    tb_fmt_length(e, sizeof e, tb_jv_num(J(fc, "edmd")), NAN);
+    tb_fmt_length(k, sizeof k, tb_jv_num(J(fc, "kinematic")), NAN);
+    const char *dec = tb_jv_str(J(fc, "decides"));
+    fprintf(f, "<p><b>Forecast</b> (each held-out trial's nuisances and pose fitted on its first %.3g s only, the rest "
+               "predicted): base model %s, extended model %s; EDMD yardstick %s, kinematic curve %s. ",
+            from, b, a, e, k);
+    if (dec && strcmp(dec, "forecast") == 0) fputs("The held-out test uses this score: the trials start in motion.", f);
+    else if (dec && strcmp(dec, "mixed") == 0) fputs("The held-out test uses it for the trials that start in motion.", f);
+    else fputs("The held-out test uses the whole-trial score: the trials start from rest.", f);
+    fputs("</p>\n", f);
+}
+
 // The data-driven yardstick (EDMD), the nuisances and the robust loss.
 static void yardstick_etc(rp_page *pg)
 {
@@ -243,6 +265,7 @@ static void yardstick_etc(rp_page *pg)
         rp_esc(f, tb_jv_str(J(y, "description")));
         fputs("</p>\n", f);
     }
+    forecast_para(pg);
     if (nu && nu->type == TB_JV_OBJ) {
         fputs("<p>Nuisances per trial: tail-beat phase ", f);
         rp_esc(f, tb_jv_str(J(nu, "phase")) ? tb_jv_str(J(nu, "phase")) : "?");
