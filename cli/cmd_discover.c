@@ -295,10 +295,7 @@ int tb_cmd_discover(int argc, char **argv)
         case O_GAIN: if (!tb_arg_double(cmd, "--min-gain", optarg, &o.min_gain_pct)) return TB_EXIT_USAGE; break;
         case O_FORECAST_FROM:
             if (!tb_arg_double(cmd, "--forecast-from", optarg, &o.forecast_from_s)) return TB_EXIT_USAGE;
-            if (!(o.forecast_from_s > 0)) {
-                fprintf(stderr, "%s: --forecast-from must be > 0 s, got %s\n", cmd, optarg);
-                return TB_EXIT_USAGE;
-            }
+            if (!(o.forecast_from_s > 0)) return tb_usage_error(cmd, "--forecast-from must be > 0 s, got %g", o.forecast_from_s);
             break;
         case O_THREADS: if (!tb_arg_int(cmd, "--threads", optarg, 1, 16, &lv)) return TB_EXIT_USAGE; o.threads = (int)lv; break;
         case O_EFFECTS: if (!parse_effects(cmd, optarg, &o.effects_mask)) return TB_EXIT_USAGE; break;

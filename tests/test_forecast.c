@@ -125,3 +125,15 @@ static int test_slow_forecast_hidden_current(void)
     CHECK(f->from_s > 0.5 && f->from_s < 2); // one beat at 0.7-1.4 Hz
     return 0;
 }
+
+// Bad usage: a first part that is not a positive time is refused, naming it.
+static int test_forecast_from_bad_usage(void)
+{
+    char out[2048];
+    int rc = tb_test_capture(out, sizeof out, "'%s' discover nowhere.csv --forecast-from -1 2>&1", tb_test_bin());
+    fprintf(stderr, "  %s", out);
+    CHECK(rc == 2 && strstr(out, "--forecast-from") && strstr(out, "> 0"));
+    rc = tb_test_capture(out, sizeof out, "'%s' discover nowhere.csv --forecast-from 1s 2>&1", tb_test_bin());
+    CHECK(rc == 2 && strstr(out, "--forecast-from"));
+    return 0;
+}
