@@ -122,7 +122,7 @@ int dz_forecast_ss(dz_campaign *c, const int *idx, int nidx, const dz_params *p,
             use[m++] = idx[k];
         }
     }
-    dz_params q = p ? *p : (dz_params){0};
+    dz_params q = *p;
     if (st == TB_OK && m > 0 && nu) {
         // From the trials' loaded starts, not from nuisances fitted on the whole trial.
         memcpy(nu, p->nu, (size_t)c->n * sizeof *nu);
