@@ -303,13 +303,21 @@ void dz_fc_setup(dz_campaign *c, double from_s)
         c->forecast_from_s = from_s;
         return;
     }
-    double *f = malloc((size_t)c->n * sizeof *f);
+    // Two tail beats of the campaign's median frequency: from positions
+    // alone one beat sets a trial's starting velocities and phase so loosely
+    // that the forecast is mostly that start carried forward, which favours
+    // terms that damp the motion over the true one (slow_regime_hidden_term).
+    // At most half of the median trial, so that half is forecast.
+    double *f = malloc(2 * (size_t)c->n * sizeof *f), *dur = f ? f + c->n : NULL;
     int m = 0;
-    for (int i = 0; f && i < c->n; i++)
+    for (int i = 0; f && i < c->n; i++) {
+        dur[i] = c->tr[i].n > 1 ? c->tr[i].t[c->tr[i].n - 1] - c->tr[i].t[0] : 0;
         if (c->tr[i].pat.freq_hz > 0) f[m++] = c->tr[i].pat.freq_hz;
+    }
     if (m > 0) {
         qsort(f, (size_t)m, sizeof *f, cmp_dbl);
-        c->forecast_from_s = 1 / f[m / 2];
+        qsort(dur, (size_t)c->n, sizeof *dur, cmp_dbl);
+        c->forecast_from_s = fmin(2 / f[m / 2], 0.5 * dur[c->n / 2]);
     }
     free(f);
 }

@@ -71,7 +71,8 @@ typedef struct tb_discover_opts {
     char split[2048];          ///< TB_HOLDOUT_SPLIT: comma-separated trial ids or group names
     double alpha;              ///< family-wise significance level over the candidates (default 0.01)
     double min_gain_pct;       ///< held-out RMS reduction needed to name an effect (default 1 %)
-    double forecast_from_s;    ///< the forecast score's first part (s; 0, the default: one tail beat)
+    double forecast_from_s;    ///< the forecast score's first part (s; 0, the default: two tail beats
+                               ///< of the median frequency, at most half the median trial)
     double daicc_indist;       ///< candidates within this AICc of the best are indistinguishable (default 6)
     double vif_max;            ///< variance inflation above which a parameter is not identifiable (default 1e3)
     int threads;               ///< worker threads for simulations (default 2)
