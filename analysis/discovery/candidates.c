@@ -57,10 +57,23 @@ static void not_refitted(const tb_model_opts *mo, char *buf, size_t cap)
 // paper's values. The candidates and the extension then refit C_D, K_D,
 // C_Lbeta and d when all four are determined (else none), from the
 // identified robot: its mass ratios and tail length stay as identified.
+// The base model's fit into the base candidate: coefficients with their SEs
+// (se), its residual figures and the observations they were taken over.
+static void store_base(tb_discovery *out, const dz_params *base, const double *se, const dz_fit_result *fr)
+{
+    tb_candidate *cb = &out->cand[TB_EFFECT_NONE];
+    dz_base_values(base, cb->base);
+    memcpy(cb->base_se, se, TB_BASE_NPARAMS * sizeof *se);
+    cb->rss_m2 = fr->rss;
+    cb->rho1 = fr->rho1;
+    cb->n_eff = fr->n_eff;
+    cb->iterations = fr->iterations;
+    out->n_obs = fr->nobs;
+}
+
 static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
 {
     tb_discovery *out = r->out;
-    tb_candidate *cb = &out->cand[TB_EFFECT_NONE];
     dz_pdesc dfree[DZ_MAXP];
     int nfree;
     dz_fit_result fr;
@@ -78,13 +91,9 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
         fr.n_eff = dz_n_eff(fr.nobs, fr.rho1, 3 * r->ntrain);
         fr.iterations = 0;
     }
-    dz_base_values(base, cb->base);
-    for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = out->ident.p[i].se;
-    cb->rss_m2 = fr.rss;
-    cb->rho1 = fr.rho1;
-    cb->n_eff = fr.n_eff;
-    cb->iterations = fr.iterations;
-    out->n_obs = fr.nobs;
+    double se[TB_BASE_NPARAMS];
+    for (int i = 0; i < TB_BASE_NPARAMS; i++) se[i] = out->ident.p[i].se;
+    store_base(out, base, se, &fr);
     snprintf(out->base_desc, sizeof out->base_desc,
              "%s; a robot of unknown mass: of C_D, K_D, C_Lbeta, the "
              "tail's depth and length, m2/m1 and J3/m1, the %d the data determine fitted to the training trials, the "
@@ -122,13 +131,9 @@ static tb_status base_model_fits(discovery_run *r)
         char vd[128];
         dz_progress_fit(&r->pg, "step 1", "base model");
         if ((st = dz_fit_base(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr))) return st;
-        dz_base_values(&base, cb->base);
-        for (int i = 0; i < TB_BASE_NPARAMS; i++) cb->base_se[i] = i < r->nb ? fr.se[i] : 0;
-        cb->rss_m2 = fr.rss;
-        cb->rho1 = fr.rho1;
-        cb->n_eff = fr.n_eff;
-        cb->iterations = fr.iterations;
-        out->n_obs = fr.nobs;
+        double se[TB_BASE_NPARAMS];
+        for (int i = 0; i < TB_BASE_NPARAMS; i++) se[i] = i < r->nb ? fr.se[i] : 0;
+        store_base(out, &base, se, &fr);
         snprintf(out->base_desc, sizeof out->base_desc,
                  "%s; C_D, K_D, C_Lbeta%s fitted to the training trials", variant_desc(&r->c.model, vd, sizeof vd),
                  r->nb == 4 ? " and the tail depth (the robot's masses are unknown)" : "");
