@@ -122,7 +122,7 @@ static int test_slow_forecast_hidden_current(void)
     tb_discovery_free(&d);
     tb_manifest_free(&man);
     CHECK(ok);
-    CHECK(f->from_s > 0.5 && f->from_s < 2); // one beat at 0.7-1.4 Hz
+    CHECK(f->from_s > 1 && f->from_s <= 3); // two beats at 0.7-1.4 Hz, at most half of a 6 s window
     return 0;
 }
 
