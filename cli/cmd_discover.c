@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -65,8 +65,10 @@ static const char DISCOVER_HELP[] =
     "  --min-gain PCT      held-out reduction needed to name an effect (default 1)\n"
     "  --forecast-from S   the forecast score's first part: nuisances and pose fitted on each\n"
     "                      held-out trial's first S seconds, the rest predicted (default two\n"
-    "                      tail beats, at most half the median trial; it decides for trials\n"
-    "                      that start in motion)\n"
+    "                      tail beats and at least 2 s, at most half the median trial)\n"
+    "  --decide refit|forecast  the held-out test of trials that start in motion: each\n"
+    "                      held-out trial refitted whole (refit, the default) or its forecast\n"
+    "                      (forecast); trials from rest always take the refit; both are reported\n"
     "  --max-duration S    use at most S seconds of each trial (default 60)\n"
     "  --threads N         worker threads (default 2)\n"
     "  --max-steps N       extend the model by at most N steps (default 4, at most 6; 1: the\n"
@@ -326,6 +328,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"no-fit-base", no_argument, 0, O_NOBASE}, {"alpha", required_argument, 0, O_ALPHA},
         {"min-gain", required_argument, 0, O_GAIN}, {"threads", required_argument, 0, O_THREADS},
         {"forecast-from", required_argument, 0, O_FORECAST_FROM},
+        {"decide", required_argument, 0, O_DECIDE},
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
@@ -388,6 +391,11 @@ int tb_cmd_discover(int argc, char **argv)
             if (!(o.alpha > 0 && o.alpha < 1)) return tb_usage_error(cmd, "--alpha must be in (0, 1), got %g", o.alpha);
             break;
         case O_GAIN: if (!tb_arg_double(cmd, "--min-gain", optarg, &o.min_gain_pct)) return TB_EXIT_USAGE; break;
+        case O_DECIDE:
+            if (strcmp(optarg, "refit") == 0) o.forecast_decides = false;
+            else if (strcmp(optarg, "forecast") == 0) o.forecast_decides = true;
+            else return tb_usage_error(cmd, "--decide must be 'refit' or 'forecast', got '%s'", optarg);
+            break;
         case O_FORECAST_FROM:
             if (!tb_arg_double(cmd, "--forecast-from", optarg, &o.forecast_from_s)) return TB_EXIT_USAGE;
             if (!(o.forecast_from_s > 0)) return tb_usage_error(cmd, "--forecast-from must be > 0 s, got %g", o.forecast_from_s);

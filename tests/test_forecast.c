@@ -84,10 +84,10 @@ static int test_forecast_kinematic_closed_form(void)
 // A real-shaped campaign (6 s windows of a robot swimming 10-20 s after it
 // started, no phase recorded, positions only at 0.9 mm noise) with a hidden
 // water current. Fitted on a whole held-out trial, the starting velocities
-// stand in for the current over 6 s; fitted on the first beat, they cannot.
-// The forecast after the first beat of the extended model beats the base
-// model's and the kinematic yardstick's, and the held-out test, which it
-// decides for trials in motion, names the current.
+// stand in for the current over 6 s; fitted on the first beats, they cannot.
+// The forecast of the extended model beats the base model's and the
+// kinematic yardstick's, and the held-out test, which it decides for trials
+// in motion with --decide forecast, names the current.
 static int test_slow_forecast_hidden_current(void)
 {
     char dir[1024], out[4096], path[1200];
@@ -105,6 +105,7 @@ static int test_slow_forecast_hidden_current(void)
     tb_discover_opts o = tb_discover_opts_default();
     o.max_steps = 1;
     o.stability = false;
+    o.forecast_decides = true; // --decide forecast
     tb_discovery d;
     tb_status st = tb_discover(&man, &o, &d);
     if (st) tb_manifest_free(&man);

@@ -128,6 +128,7 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     r.c.conv = &conv;
     if (st == TB_OK) st = dz_load_campaign(&r);
     if (st == TB_OK) dz_fc_setup(&r.c, o->forecast_from_s);
+    r.c.forecast_decides = o->forecast_decides;
     if (st == TB_OK) st = dz_choose_heldout(&r);
     if (st == TB_OK) st = dz_check_campaign_size(&r);
     if (st == TB_OK) st = dz_fit_base_model(&r);

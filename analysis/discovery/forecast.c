@@ -303,7 +303,7 @@ void dz_fc_setup(dz_campaign *c, double from_s)
         c->forecast_from_s = from_s;
         return;
     }
-    // Two tail beats of the campaign's median frequency: from positions
+    // Two tail beats of the campaign's median frequency and at least 2 s: from positions
     // alone one beat sets a trial's starting velocities and phase so loosely
     // that the forecast is mostly that start carried forward, which favours
     // terms that damp the motion over the true one (slow_regime_hidden_term).
@@ -317,7 +317,7 @@ void dz_fc_setup(dz_campaign *c, double from_s)
     if (m > 0) {
         qsort(f, (size_t)m, sizeof *f, cmp_dbl);
         qsort(dur, (size_t)c->n, sizeof *dur, cmp_dbl);
-        c->forecast_from_s = fmin(2 / f[m / 2], 0.5 * dur[c->n / 2]);
+        c->forecast_from_s = fmin(fmax(2 / f[m / 2], 2.0), 0.5 * dur[c->n / 2]);
     }
     free(f);
 }
@@ -335,7 +335,7 @@ void dz_fc_summary(dz_campaign *c, const int *test, int ntest, bool all, const d
     f->trials = 0;
     const int nt = all ? c->n : ntest;
     int moving = 0;
-    for (int k = 0; k < nt; k++) moving += c->tr[all ? k : test[k]].start != 'r';
+    for (int k = 0; k < nt && c->forecast_decides; k++) moving += c->tr[all ? k : test[k]].start != 'r';
     snprintf(f->decides, sizeof f->decides, "%s", !(f->from_s > 0) || moving == 0 ? "heldout" : moving == nt ? "forecast" : "mixed");
     for (int k = 0; k < nt && f->from_s > 0; k++) {
         const dz_trial *t = &c->tr[all ? k : test[k]];

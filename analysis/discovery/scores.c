@@ -60,7 +60,7 @@ int dz_heldout_score(dz_campaign *c, const int *idx, int nidx, dz_params *p, int
     int st = heldout_refit_ss(c, idx, nidx, p, max_iter, ss, n);
     if (st || nidx == 0) return st;
     int moving = 0;
-    for (int k = 0; k < nidx; k++) moving += c->tr[idx[k]].start != 'r';
+    for (int k = 0; k < nidx && c->forecast_decides; k++) moving += c->tr[idx[k]].start != 'r';
     if (acc) {
         acc->ss_refit += *ss;
         acc->n_refit += *n;

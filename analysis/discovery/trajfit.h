@@ -91,6 +91,7 @@ typedef struct dz_campaign {
     dz_convergence *conv; // where dz_fit counts its fits (NULL: not counted)
     bool rss_only;       // dz_fit skips the Jacobian after its last step: the fit's values, RSS and n_eff are
                          // its own, its SEs and VIFs the point's before (for fits read for their RSS alone)
+    bool forecast_decides; // trials in motion are held-out scored by their forecast (else it is only reported)
     double forecast_from_s; // the forecast score's first part (s since t_start; 0: no forecast, forecast.h)
     long nsim_forecast;  // simulations the forecasts ran (not in nsim: scoring them changes no fit)
 } dz_campaign;

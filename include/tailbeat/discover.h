@@ -71,6 +71,8 @@ typedef struct tb_discover_opts {
     char split[2048];          ///< TB_HOLDOUT_SPLIT: comma-separated trial ids or group names
     double alpha;              ///< family-wise significance level over the candidates (default 0.01)
     double min_gain_pct;       ///< held-out RMS reduction needed to name an effect (default 1 %)
+    bool forecast_decides;     ///< the held-out test of trials that start in motion reads their forecast (default
+                               ///< false: the whole-trial refit, the forecast reported beside it; --decide)
     double forecast_from_s;    ///< the forecast score's first part (s; 0, the default: two tail beats
                                ///< of the median frequency, at most half the median trial)
     double daicc_indist;       ///< candidates within this AICc of the best are indistinguishable (default 6)
