@@ -58,6 +58,7 @@ void bench_terms_screening(void)
     dz_campaign c;
     memset(&c, 0, sizeof c);
     c.robot = tb_robot_default();
+    c.model = tb_model_opts_default();
     c.rtol = 1e-7;
     c.threads = 2;
     c.tr = calloc(8, sizeof *c.tr);

@@ -523,27 +523,21 @@ static int test_discover_small_campaign_refused(void)
     return 0;
 }
 
-// Subsets: one pattern alone leaves its resampling fold without training
-// trials (skipped and named); declared subsets each name a leading cause;
-// the progress line appears on a terminal only, never with --quiet or when
-// stderr is a file.
+// Subsets: one pattern alone (two repetitions) is too small to fit on one
+// trial and test on the other: refused, saying what is needed; declared
+// subsets each name a leading cause; the progress line appears on a
+// terminal only, never with --quiet or when stderr is a file.
 static int test_slow_discover_subsets_and_progress(void)
 {
     const char *d = tb_test_tmpdir();
     CHECK(tb_test_sh("%s synth --effect current --seed 61 --patterns 3 --duration 8 -o %s/c 2>/dev/null", tb_test_bin(), d) == 0);
     char out[8192];
-    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --subset group=p1 --effects current,servo_lag --json -o %s/one.json 2>%s/err", tb_test_bin(), d, d, d) == 0);
-    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0 && out[0] == '\0'); // stderr not a terminal: silent
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv --subset group=p1 --effects current,servo_lag --json -o %s/one.json 2>%s/err", tb_test_bin(), d, d, d) == 1);
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0);
+    fprintf(stderr, "  one pattern: %s", out);
+    CHECK(strstr(out, "1 training trial") && strstr(out, "at least 2 are needed"));
     char *json = NULL;
-    snprintf(out, sizeof out, "%s/one.json", d);
-    CHECK((json = tb_test_slurp(out)) != NULL);
-    char skipped[512];
-    dz_json_str(dz_after(json, "resampling"), "skipped", skipped, sizeof skipped);
-    fprintf(stderr, "  one pattern: resampling skipped '%s'\n", skipped);
-    int ok = strstr(skipped, "without pattern p1: no training trials left") != NULL &&
-             tb_test_json_num(dz_after(json, "resampling"), "resamples") == 0;
-    free(json);
-    CHECK(ok);
+    int ok;
     if (tb_test_san()) SKIP("declared subsets and the terminal: three more discoveries, left to the normal build");
     snprintf(out, sizeof out, "%s/c.json", d);
     CHECK(tb_test_sh("%s discover %s/c/manifest.csv --max-steps 1 --effects current,servo_lag,timebase --check-subset group=p1,p2 --check-subset trial=p2_r1,p2_r2,p3_r1,p3_r2 "
@@ -556,10 +550,10 @@ static int test_slow_discover_subsets_and_progress(void)
     free(json);
     CHECK(ok);
     if (tb_test_sh("script -qec true /dev/null >/dev/null 2>&1") != 0) SKIP("no script(1) to give discovery a terminal");
-    CHECK(tb_test_capture(out, sizeof out, "script -qec \"%s discover %s/c/manifest.csv --subset group=p1 --effects current --no-stability --json -o %s/t.json\" /dev/null",
+    CHECK(tb_test_capture(out, sizeof out, "script -qec \"%s discover %s/c/manifest.csv --subset group=p1,p2 --effects current --no-stability --json -o %s/t.json\" /dev/null",
                           tb_test_bin(), d, d) == 0);
     CHECK(strstr(out, "discover: step 1, fitting") && strstr(out, "elapsed, about"));
-    CHECK(tb_test_capture(out, sizeof out, "script -qec \"%s discover %s/c/manifest.csv --subset group=p1 --effects current --no-stability --quiet --json -o %s/t.json\" /dev/null",
+    CHECK(tb_test_capture(out, sizeof out, "script -qec \"%s discover %s/c/manifest.csv --subset group=p1,p2 --effects current --no-stability --quiet --json -o %s/t.json\" /dev/null",
                           tb_test_bin(), d, d) == 0);
     CHECK(strstr(out, "fitting") == NULL);
     return 0;
@@ -585,8 +579,10 @@ static int test_slow_discover_bias_offset_not_identifiable(void)
     return 0;
 }
 
-// At a single tail-beat frequency a first-order servo lag is exactly a tail
-// amplitude gain and phase lag: both must be reported as indistinguishable.
+// At a single tail-beat frequency a first-order servo lag's periodic
+// response is exactly a tail amplitude gain and phase lag. From rest the
+// servo's start transient tells them apart: the servo lag is named, or, where
+// the transient is too short to tell, both are reported as indistinguishable.
 static int test_slow_discover_single_freq_confounded(void)
 {
     DZ_SAME_CODE_UNDER_SAN;
@@ -597,9 +593,9 @@ static int test_slow_discover_single_freq_confounded(void)
     char eff[64];
     dz_json_str(json, "effect", eff, sizeof eff);
     dz_print("servo_lag at one frequency", json);
-    int ok = (strcmp(eff, "servo_lag") == 0 || strcmp(eff, "tail_flex") == 0) &&
-             dz_json_array_has(json, "indistinguishable", "servo_lag") &&
-             dz_json_array_has(json, "indistinguishable", "tail_flex");
+    bool both = dz_json_array_has(json, "indistinguishable", "servo_lag") &&
+                dz_json_array_has(json, "indistinguishable", "tail_flex");
+    int ok = strcmp(eff, "servo_lag") == 0 || (strcmp(eff, "tail_flex") == 0 && both);
     free(json);
     free(truth);
     CHECK(ok);

@@ -342,6 +342,7 @@ static tb_status terms_campaign_new(dz_campaign *c, int n)
 {
     memset(c, 0, sizeof *c);
     c->robot = tb_robot_default();
+    c->model = tb_model_opts_default(); // the paper's model (13): a zeroed one leaves out the body motion
     c->rtol = 1e-7;
     c->threads = 2;
     c->tr = calloc((size_t)n, sizeof *c->tr);

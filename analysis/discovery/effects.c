@@ -177,8 +177,8 @@ bool dz_effect_physical(tb_effect_id e, const dz_params *p, const dz_phys_contex
     if (!valid(e)) return true;
     if (e == TB_EFFECT_CURRENT) {
         double c = hypot(p->fx.current_vx_mps, p->fx.current_vy_mps);
-        if (ctx && ctx->speed_mps > 0 && !(c < 0.5 * ctx->speed_mps)) {
-            snprintf(why, cap, "a current of %.3g mm/s is not slower than half the robot's typical speed (%.3g mm/s)",
+        if (ctx && ctx->speed_mps > 0 && !(c < ctx->speed_mps)) {
+            snprintf(why, cap, "a current of %.3g mm/s is not slower than the robot's typical speed (%.3g mm/s)",
                      c * 1e3, ctx->speed_mps * 1e3);
             return false;
         }

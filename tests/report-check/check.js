@@ -122,7 +122,9 @@
     PM.lastIndex = 0;
     while ((m = PM.exec(t))) {
       pm++;
-      var sd = m[2].replace('.', '').replace(/^0+/, '').length;
+      // (an integer's trailing zeros hold the place: "1300" is 1.3e3, two digits)
+      var se = m[2].indexOf('.') < 0 ? m[2].replace(/0+$/, '') : m[2];
+      var sd = se.replace('.', '').replace(/^0+/, '').length;
       if (decimals(m[1]) !== decimals(m[2]) || sd < 1 || sd > 2) {
         pmbad++;
         if (details.length < 20) details.push('precision: "' + m[0] + '" in "' + t.slice(0, 80) + '"');
