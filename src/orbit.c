@@ -735,6 +735,7 @@ static tb_status partial_arc(orbit_fit *s)
     if (st == TB_OK) st = orbit_covariance(s);
     double R5 = s->R, se5 = st == TB_OK ? sqrt(s->cov[TB_GP_R * s->q + TB_GP_R]) / s->G : NAN;
     // Back to the fixed-centre fit (its buffers too) for the stages after this one.
+    if (s->psi != save.psi) free(s->psi);
     *s = save;
     *out = out_save;
     tb_clear_error();

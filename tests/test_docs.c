@@ -65,6 +65,7 @@ static int docs_extract(const char *text, docs_page *p, char *err, size_t errcap
                 snprintf(err, errcap, "line %d: the command of line %d ends in '\\' at the end of its block", lineno,
                          p->cmd[p->n].line);
                 free(cont);
+                docs_page_free(p);
                 return -1;
             }
             if (!in_block) {
@@ -91,6 +92,7 @@ static int docs_extract(const char *text, docs_page *p, char *err, size_t errcap
         if (!cont) {
             if (p->n == DOCS_MAX_CMDS) {
                 snprintf(err, errcap, "line %d: more than %d commands in one page", lineno, DOCS_MAX_CMDS);
+                docs_page_free(p);
                 return -1;
             }
             p->cmd[p->n].line = lineno;
@@ -99,6 +101,7 @@ static int docs_extract(const char *text, docs_page *p, char *err, size_t errcap
         char *grown = realloc(cont, cont_len + bl + 2);
         if (!grown) {
             free(cont);
+            docs_page_free(p);
             snprintf(err, errcap, "out of memory");
             return -1;
         }
@@ -115,6 +118,7 @@ static int docs_extract(const char *text, docs_page *p, char *err, size_t errcap
     if (in_block) {
         snprintf(err, errcap, "line %d: the block opened here is never closed", block_line);
         free(cont);
+        docs_page_free(p); // not half-read
         return -1;
     }
     return 0;
