@@ -55,7 +55,9 @@ static int test_slow_start_decided_from_data_and_manifest(void)
                          runs[k][1], json[k], json[k]) == 0);
     }
     // (Each trial has one; the nuisances' summary one more.)
-    CHECK(start_count(json[0], "rest") >= 4 && start_count(json[0], "estimated") == 0); // from the data: at rest
+    // From the data: at rest (the servo starts from rest), its starting
+    // velocities fitted from 0, since a track cannot tell rest over ground from rest in the water.
+    CHECK(start_count(json[0], "rest (velocities fitted)") >= 4 && start_count(json[0], "estimated") == 0);
     CHECK(start_count(json[1], "estimated") >= 4 && start_count(json[1], "rest") == 0); // from the data: moving
     CHECK(start_count(json[2], "estimated") >= 4 && start_count(json[2], "rest") == 0); // the manifest: moving
     CHECK(start_count(json[3], "rest") >= 4 && start_count(json[3], "estimated") == 0); // the manifest: rest

@@ -134,7 +134,8 @@ void dz_report_nuisances(const dz_campaign *c, const dz_params *p, tb_discovery 
         r->phase_se_deg = r->phase_fitted && se ? se->v[DZ_NU_PHASE] * 180 / M_PI : 0;
         r->phase_alt_dchi2 = r->phase_fitted ? t->phase_alt_dchi2 : INFINITY;
         r->phase_identifiable = !r->phase_fitted || (r->phase_se_deg < 30 && !(r->phase_alt_dchi2 < 4));
-        snprintf(r->start, sizeof r->start, "%s", t->start == 'm' ? "measured" : t->start == 'e' ? "estimated" : "rest");
+        snprintf(r->start, sizeof r->start, "%s", t->start == 'm' ? "measured" : t->start == 'e' ? "estimated" :
+                 t->rest_fitted ? "rest (velocities fitted)" : "rest");
         // The model's own initial state (a measured start's nuisances are over ground).
         tb_model m;
         double y0[TB_NSTATE_MAX];

@@ -61,6 +61,8 @@ typedef struct dz_trial {
                             // best's (inf: every start led to one mode)
     unsigned fit_nu;     // nuisances fitted for this trial (bits 1 << DZ_NU_x) when dz_params.nu is set
     char start;          // initial state: 'r' at rest, 'm' measured, 'e' estimated from the track
+    bool rest_fitted;    // 'r' judged from the track alone: the servo starts from rest, the starting velocities
+                         // are fitted from 0 (at rest over ground or in the water: the track cannot tell)
     int discounted;      // samples rejected as tracking glitches
     bool heldout;
     int group;

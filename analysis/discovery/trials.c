@@ -424,8 +424,8 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     measured_start(t);
     // A manifest's `start` decides; else samples before t_start show the
     // robot standing before its tail starts; else the track's first beats.
-    bool rest = row->start == TB_START_REST ||
-                (row->start == TB_START_UNKNOWN && (pre || (t->start != 'm' && starts_at_rest(t))));
+    bool from_track = row->start == TB_START_UNKNOWN && !pre && t->start != 'm' && starts_at_rest(t);
+    bool rest = row->start == TB_START_REST || (row->start == TB_START_UNKNOWN && pre) || from_track;
     if (row->start == TB_START_REST && t->start == 'm') {
         t->start = 'r';
         memset(t->uvr0, 0, sizeof t->uvr0);
@@ -438,6 +438,10 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
         t->fit_nu |= 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
     } else if (t->start != 'm') {
         t->start = 'r';
+    }
+    if (from_track) { // at rest over ground or in the water (a current): the track cannot tell
+        t->rest_fitted = true;
+        t->fit_nu |= 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R;
     }
     return TB_OK;
 }

@@ -154,7 +154,7 @@ typedef struct tb_trial_residual {
                                         ///< nearly as well (phase_alt_dchi2 above 4)
     double phase_alt_dchi2;             ///< the phase multi-start: chi^2 of the best other mode (more than 45 deg
                                         ///< away) less the best's; inf when every start led to one mode
-    char start[12];                     ///< initial state: "rest", "measured" or "estimated" (then fitted)
+    char start[32];                     ///< initial state: "rest", "rest (velocities fitted)", "measured" or "estimated" (then fitted)
     double u0_mps, v0_mps, r0_radps;    ///< water-relative body velocities at t_start used by the model
                                         ///< (m/s, m/s, rad/s per true second)
     /// A measured start (start "measured"): the file's u, v, r and heading at t_start, each a local
