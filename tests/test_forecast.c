@@ -102,6 +102,10 @@ static int test_slow_forecast_hidden_current(void)
     snprintf(path, sizeof path, "%s/manifest.csv", dir);
     tb_manifest man;
     CHECK_OK(tb_manifest_read(path, &man));
+    // Windows of a swimming robot, as the lab that recorded them knows (the
+    // manifest's start column): the forecast is tested here, not the rule
+    // that judges a start from a track.
+    for (size_t i = 0; i < man.n; i++) man.trials[i].start = TB_START_MOVING;
     tb_discover_opts o = tb_discover_opts_default();
     o.max_steps = 1;
     o.stability = false;
