@@ -87,14 +87,17 @@ static int test_forecast_kinematic_closed_form(void)
 // stand in for the current over 6 s; fitted on the first beats, they cannot.
 // The forecast of the extended model beats the base model's and the
 // kinematic yardstick's, and the held-out test, which it decides for trials
-// in motion with --decide forecast, names the current.
+// in motion with --decide forecast, names the current. Six patterns: with
+// four (four training windows) the current's vy is confounded with the
+// windows' fitted starts (variance inflation 6e3), and whether it was named
+// followed the model's rounding.
 static int test_slow_forecast_hidden_current(void)
 {
     char dir[1024], out[4096], path[1200];
     snprintf(dir, sizeof dir, "%s/fc_current", tb_test_tmpdir());
     int rc = tb_test_capture(out, sizeof out,
                              "'%s' synth --effect current --params 0.012,-0.008 --seed 42 --window 10-20:6 --no-phase "
-                             "--patterns 4 --noise-mm 0.9 --duration 30 -o '%s' 2>&1",
+                             "--patterns 6 --noise-mm 0.9 --duration 30 -o '%s' 2>&1",
                              tb_test_bin(), dir);
     CHECK(rc == 0);
     snprintf(path, sizeof path, "%s/truth.json", dir);

@@ -168,7 +168,8 @@ typedef struct dz_fit_result {
     size_t nobs;         // residuals
     double rho1, n_eff;
     int iterations;
-    bool converged;
+    bool converged;      // ended by the decrement test (trajfit_lsq.c), not at a cap or stalled
+    double decrement;    // the Gauss-Newton decrement at the solution (RSS decrease in residual variances)
     int status;
     double jtj[DZ_MAXP * DZ_MAXP]; // J^T J at the solution, in the scaled coordinates x (np x np)
     double s2;           // residual variance behind the SEs (m^2, inflated by nobs / n_eff)

@@ -14,6 +14,7 @@
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -541,6 +542,56 @@ static void store_solution(fitctx *f, dz_params *p)
     }
 }
 
+// --- the convergence test ------------------------------------------------------
+//
+// GSL's driver stops on a relative step (xtol) or a scaled gradient (gtol)
+// whose scales are the coordinates' own (its ftol test is not implemented):
+// a step made tiny by a large damping passes xtol far from the minimum, and
+// a fit that stops there is not converged in any sense its SEs could use.
+// Whether a fit has converged is judged here by the Gauss-Newton decrement
+// in the data's own units,
+//
+//     delta = g^T (J^T J)^-1 g / s^2,   g = J^T f,   s^2 = RSS / (n - p),
+//
+// the RSS decrease (in residual variances) that the full Gauss-Newton step
+// predicts, which is also that step's length in standard errors (its
+// Mahalanobis norm under the covariance s^2 (J^T J)^-1): converged when
+// delta <= DZ_FIT_DECREMENT, no parameter then being further than
+// sqrt(delta) of its SE from where the step would take it.
+
+#define DZ_FIT_DECREMENT 1e-2 // (0.1 SE)
+
+// The decrement at the workspace's point (its J and f). Uses cov and JtJ
+// as scratch. INFINITY when it cannot be had.
+static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ,
+                           double *g)
+{
+    const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
+    const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
+    const size_t nx = J->size2;
+    double rss = 0;
+    for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
+    const double dof = (double)f->ntot - (double)nx;
+    if (!(dof > 0) || !(rss > 0) || !isfinite(rss)) return INFINITY;
+    memset(g, 0, nx * sizeof *g);
+    for (size_t r = 0; r < J->size1; r++) { // J^T f over J's non-zeros
+        const double *row = J->data + r * J->tda, fr = fv->data[r];
+        if (fr != 0)
+            for (size_t c = 0; c < nx; c++)
+                if (row[c] != 0) g[c] += row[c] * fr;
+    }
+    if (dz_lsq_covar(J, &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) return INFINITY;
+    double dec = 0;
+    for (size_t i = 0; i < nx; i++) {
+        const double *ci = cov->data + i * cov->tda;
+        double s = 0;
+        for (size_t k = 0; k < nx; k++) s += ci[k] * g[k];
+        dec += g[i] * s;
+    }
+    dec /= rss / dof;
+    return isfinite(dec) && dec >= 0 ? dec : INFINITY;
+}
+
 // The driver's callback after each iteration: with rss_only, the next is
 // the last, whose Jacobian would serve only the SEs (in the few-iteration
 // refits of the stability folds, a large share of the sensitivity solves).
@@ -585,16 +636,26 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
         goto done;
     }
     gsl_multifit_nlinear_init(x0, &fdf, w);
-    int info = 0;
     f.max_iter = max_iter > 0 ? max_iter : 1;
     f.skip_jac = c->rss_only && f.max_iter == 1;
+    int info = 0;
     int gs = gsl_multifit_nlinear_driver((size_t)f.max_iter, 1e-4, 1e-6, 1e-7, c->rss_only ? before_last : NULL, &f, &info, w);
-    r->converged = gs == GSL_SUCCESS;
     r->iterations = (int)gsl_multifit_nlinear_niter(w);
+    // Converged by the decrement, whatever stopped GSL; with the last
+    // Jacobian skipped (rss_only) there is none to test.
+    double *g = malloc(nx * sizeof *g);
+    if (!g) {
+        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
+        goto done;
+    }
+    const double dec = f.skip_jac ? INFINITY : gn_decrement(&f, w, cov, JtJ, g);
+    free(g);
+    r->decrement = dec;
+    r->converged = dec <= DZ_FIT_DECREMENT;
+    r->status = r->converged ? GSL_SUCCESS : gs == GSL_SUCCESS ? GSL_CONTINUE : gs;
     get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
     fit_stats(&f, w, cov, JtJ, p, r);
     store_solution(&f, p);
-    r->status = gs;
 done:
     if (w) gsl_multifit_nlinear_free(w);
     if (cov) gsl_matrix_free(cov);
