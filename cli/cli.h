@@ -28,6 +28,7 @@ int tb_cmd_report(int argc, char **argv);
 int tb_cmd_import(int argc, char **argv);
 int tb_cmd_discover(int argc, char **argv);
 int tb_cmd_synth(int argc, char **argv);
+int tb_cmd_design(int argc, char **argv);
 
 // Prints "tailbeat CMD: message" to stderr and returns TB_EXIT_USAGE.
 int tb_usage_error(const char *cmd, const char *fmt, ...)

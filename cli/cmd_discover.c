@@ -488,6 +488,11 @@ static const char SYNTH_HELP[] =
     "effect's parameters and the base coefficients (+-10 %) are drawn from the seed.\n"
     "  --design full|positive|single-freq  patterns (default full: both turn directions,\n"
     "                      forward swimming, 0.7-1.4 Hz, 15-25 deg)\n"
+    "  --design FILE       exactly the trials of a Planned trials CSV (tailbeat design), with\n"
+    "                      the truth of the same --seed and --effect (--params and --base-jitter\n"
+    "                      as for that campaign); from rest when record_from_s is 0, else\n"
+    "                      recorded from then on after a run-up from rest; the manifest says\n"
+    "                      which (start); --patterns, --reps, --duration, --window do not apply\n"
     "  --patterns N        first N patterns of the design (default 6)\n"
     "  --reps N            repetitions of each pattern (default 2: one of them is held out)\n"
     "  --duration S        seconds after t_start (default 15)\n"
@@ -591,7 +596,7 @@ int tb_cmd_synth(int argc, char **argv)
         {0, 0, 0, 0},
     };
     tb_synth_opts o = tb_synth_opts_default();
-    const char *dir = NULL;
+    const char *dir = NULL, *plan_path = NULL;
     bool have_effect = false;
     int nparams = 0;
     long lv;
@@ -620,7 +625,7 @@ int tb_cmd_synth(int argc, char **argv)
             if (strcmp(optarg, "full") == 0) o.design = TB_SYNTH_FULL;
             else if (strcmp(optarg, "positive") == 0) o.design = TB_SYNTH_POSITIVE;
             else if (strcmp(optarg, "single-freq") == 0) o.design = TB_SYNTH_SINGLE_FREQ;
-            else return tb_usage_error(cmd, "--design must be full, positive or single-freq, got '%s'", optarg);
+            else plan_path = optarg; // a Planned trials CSV (tailbeat design)
             break;
         case O_REPS: if (!tb_arg_int(cmd, "--reps", optarg, 1, 50, &lv)) return TB_EXIT_USAGE; o.reps = (int)lv; break;
         case O_PATTERNS: if (!tb_arg_int(cmd, "--patterns", optarg, 1, 100, &lv)) return TB_EXIT_USAGE; o.npatterns = (int)lv; break;
@@ -682,8 +687,16 @@ int tb_cmd_synth(int argc, char **argv)
         return tb_usage_error(cmd, "--params: effect '%s' takes %d value(s)%s%s%s, got %d", tb_effect_name(o.effect),
                               tb_effect_nparams(o.effect), names[0] ? " (" : "", names, names[0] ? ")" : "", nparams);
     }
+    tb_planned_trial *plan = NULL;
+    if (plan_path) {
+        tb_status pst = tb_plan_read(plan_path, &plan, &o.nplan);
+        if (pst) return tb_report_error(cmd, pst);
+        o.plan = plan;
+        snprintf(o.plan_name, sizeof o.plan_name, "%s", plan_path);
+    }
     tb_synth_truth tr;
     tb_status st = tb_synth_campaign(dir, &o, &tr);
+    free(plan);
     if (st) return tb_report_error(cmd, st);
     fprintf(stderr, "tailbeat synth: wrote %d trials to %s/manifest.csv (hidden effect: see %s/truth.json)\n", tr.n_trials,
             dir, dir);

@@ -24,6 +24,7 @@ static const command COMMANDS[] = {
     {"calib", tb_cmd_calib, "pixel -> pool calibration from the rim, surveyed points or a checkerboard"},
     {"render", tb_cmd_render, "render a synthetic pool video (and its truth) from a trajectory"},
     {"discover", tb_cmd_discover, "what the model gets wrong on a campaign, which effect explains it, the gain"},
+    {"design", tb_cmd_design, "the trials to run next: what a campaign leaves open, and their predicted power"},
     {"synth", tb_cmd_synth, "synthetic campaign from the model with one hidden effect (truth beside it)"},
 };
 

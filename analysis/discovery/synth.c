@@ -13,6 +13,7 @@
 #include "outfile.h"
 #include "rng.h"
 #include "tailbeat/synth.h"
+#include "tailbeat/design.h"
 #include "tailbeat/sim.h"
 #include "tailbeat/terms.h"
 #include "tailbeat/traj.h"
@@ -275,11 +276,17 @@ static tb_status write_truth(const char *dir, const tb_synth_opts *o, const tb_s
     fprintf(tf.f, "},\n");
     write_truth_terms(tf.f, fx);
     fprintf(tf.f, "  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr->cd, tr->kd_kgm2, tr->cl_beta);
+    if (o->nplan) { // durations per trial: the plan's
+        fprintf(tf.f, "  \"plan\": \"");
+        for (const char *ch = o->plan_name; *ch; ch++) fprintf(tf.f, *ch == '"' || *ch == '\\' ? "\\%c" : "%c", *ch);
+        fprintf(tf.f, "\",\n");
+    }
     fprintf(tf.f, "  \"seed\": %llu,\n  \"design\": \"%s\",\n  \"trials\": %d,\n  \"noise_m\": %g,\n  \"missing_frac\": %g,\n"
                   "  \"glitch_frac\": %g,\n  \"duration_s\": %g,\n  \"window_s\": %g,\n  \"phase_given\": %s,\n"
                   "  \"columns\": \"%s\",\n  \"fps\": %g,\n", o->seed,
-            o->design == TB_SYNTH_POSITIVE ? "positive" : o->design == TB_SYNTH_SINGLE_FREQ ? "single-freq" : "full", tr->n_trials,
-            o->noise_m, o->missing_frac, o->glitch_frac, o->duration_s, o->window_len_s, o->no_phase ? "false" : "true",
+            o->nplan ? "planned" : o->design == TB_SYNTH_POSITIVE ? "positive" : o->design == TB_SYNTH_SINGLE_FREQ ? "single-freq" : "full", tr->n_trials,
+            o->noise_m, o->missing_frac, o->glitch_frac, o->nplan ? 0 : o->duration_s, o->nplan ? 0 : o->window_len_s,
+            o->no_phase ? "false" : "true",
             o->columns == TB_SYNTH_BODY ? "body" : "xy", o->fps);
     // Per trial: the nuisances discovery estimates (phase of the command and
     // the water-relative body state at t_start).
@@ -292,6 +299,49 @@ static tb_status write_truth(const char *dir, const tb_synth_opts *o, const tb_s
     return tb_out_commit(&tf);
 }
 
+static tb_status validate_plan(const tb_synth_opts *o)
+{
+    if (!(o->fps >= 5 && o->fps <= 1000)) return tb_fail(TB_ERR_INPUT, "synth: fps must be in [5, 1000], got %g", o->fps);
+    if (!(o->noise_m >= 0 && o->noise_m < 0.1)) return tb_fail(TB_ERR_INPUT, "synth: noise must be in [0, 0.1) m, got %g", o->noise_m);
+    if (!(o->missing_frac >= 0 && o->missing_frac < 0.5)) return tb_fail(TB_ERR_INPUT, "synth: missing fraction must be in [0, 0.5), got %g", o->missing_frac);
+    if (!(o->base_jitter >= 0 && o->base_jitter < 0.5)) return tb_fail(TB_ERR_INPUT, "synth: base jitter must be in [0, 0.5), got %g", o->base_jitter);
+    if (!(o->glitch_frac >= 0 && o->glitch_frac <= 0.2)) return tb_fail(TB_ERR_INPUT, "synth: glitch fraction must be in [0, 0.2], got %g", o->glitch_frac);
+    if (o->window_len_s > 0) return tb_fail(TB_ERR_INPUT, "synth: a plan gives each trial's start and length: --window does not apply");
+    for (int i = 0; i < o->nplan; i++) {
+        const tb_planned_trial *t = &o->plan[i];
+        const char *at = o->plan_name[0] ? o->plan_name : "plan";
+        if (!(t->duration_s * o->fps >= 30))
+            return tb_fail(TB_ERR_INPUT, "%s:%d: trial '%s': %g s holds fewer than 30 samples at %g fps", at, t->line, t->id,
+                           t->duration_s, o->fps);
+        if (o->no_phase && t->duration_s * t->freq_hz < 1)
+            return tb_fail(TB_ERR_INPUT, "%s:%d: trial '%s' is shorter than one tail beat: without phase_deg its phase could "
+                           "not be identified", at, t->line, t->id);
+    }
+    return TB_OK;
+}
+
+// The trial's own options and start: from rest at a random t_start, or
+// (record_from_s > 0) a window of a trial from rest at 0.
+static void plan_trial(const tb_synth_opts *o, const tb_planned_trial *pl, tb_synth_opts *ot,
+                       pat3 *pp, double *t_start)
+{
+    *ot = *o;
+    pp->bias_deg = pl->bias_deg;
+    pp->amp_deg = pl->amp_deg;
+    pp->freq_hz = pl->freq_hz;
+    double ts = *t_start;
+    if (pl->record_from_s > 0) {
+        ts = round(pl->record_from_s * o->fps) / o->fps;
+        ot->window_t0_min_s = ot->window_t0_max_s = ts;
+        ot->window_len_s = pl->duration_s;
+        ot->duration_s = ts + pl->duration_s;
+    } else {
+        ot->window_len_s = 0;
+        ot->duration_s = pl->duration_s;
+    }
+    *t_start = ts;
+}
+
 tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth_truth *truth)
 {
     tb_synth_opts o = opts ? *opts : tb_synth_opts_default();
@@ -299,7 +349,7 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     int nmax = o.design == TB_SYNTH_POSITIVE ? (int)(sizeof POSITIVE / sizeof POSITIVE[0])
              : o.design == TB_SYNTH_SINGLE_FREQ ? (int)(sizeof SINGLE / sizeof SINGLE[0]) : (int)(sizeof FULL / sizeof FULL[0]);
     int np = o.npatterns > 0 && o.npatterns < nmax ? o.npatterns : nmax;
-    tb_status st = validate(&o, pats, np);
+    tb_status st = o.nplan > 0 ? validate_plan(&o) : validate(&o, pats, np);
     if (st) return st;
     unsigned long long rng = o.seed * 0x2545F4914F6CDD1Dull + 17;
     tb_synth_truth tr;
@@ -333,8 +383,9 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     char path[4096];
     snprintf(path, sizeof path, "%s/trials", dir);
     if (mkdir_one(dir) || mkdir_one(path)) return tb_fail(TB_ERR_IO, "synth: cannot create '%s': %s", path, strerror(errno));
-    trial_truth *tt = calloc((size_t)(o.reps * np), sizeof *tt);
-    char (*ids)[64] = calloc((size_t)(o.reps * np), sizeof *ids);
+    size_t ntrials = o.nplan ? (size_t)o.nplan : (size_t)(o.reps * np);
+    trial_truth *tt = calloc(ntrials, sizeof *tt);
+    char (*ids)[64] = calloc(ntrials, sizeof *ids);
     if (!tt || !ids) {
         free(tt);
         free(ids);
@@ -344,33 +395,48 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     snprintf(path, sizeof path, "%s/manifest.csv", dir);
     if ((st = tb_out_open(&man, path))) goto done;
     fprintf(man.f, "# synthetic: true (tailbeat synth, seed %llu; the truth is in truth.json)\n", o.seed);
-    fprintf(man.f, "trial,bias_deg,amp_deg,freq_hz,%st_start,source,group,kind\n", o.no_phase ? "" : "phase_deg,");
+    fprintf(man.f, "trial,bias_deg,amp_deg,freq_hz,%st_start,source,group,kind%s\n", o.no_phase ? "" : "phase_deg,",
+            o.nplan ? ",start" : "");
     int ntr = 0;
-    for (int r = 0; r < o.reps && st == TB_OK; r++) {
-        for (int p = 0; p < np && st == TB_OK; p++) {
-            const pat3 *pp = &pats[p];
-            tb_pattern pat = tb_pattern_deg(pp->bias_deg, pp->amp_deg, pp->freq_hz);
+    // A plan's trials draw their poses, phases and noise from a stream of
+    // their own: the truth above is the seed's campaign's, the trials are new.
+    if (o.nplan) rng ^= 0x9E3779B97F4A7C15ull;
+    int nrep = o.nplan ? 1 : o.reps, npat = o.nplan ? o.nplan : np;
+    for (int r = 0; r < nrep && st == TB_OK; r++) {
+        for (int p = 0; p < npat && st == TB_OK; p++) {
+            tb_synth_opts ot = o;
+            pat3 planned;
+            const pat3 *pp = &pats[o.nplan ? 0 : p];
             double phase_deg = floor(uni(&rng, 0, 360));
-            pat.phase_rad = phase_deg * M_PI / 180;
             double t_start = round(uni(&rng, 0.3, 0.8) * o.fps) / o.fps;
+            if (o.nplan) {
+                plan_trial(&o, &o.plan[p], &ot, &planned, &t_start);
+                pp = &planned;
+            }
+            tb_pattern pat = tb_pattern_deg(pp->bias_deg, pp->amp_deg, pp->freq_hz);
+            pat.phase_rad = phase_deg * M_PI / 180;
             double pose[3] = {uni(&rng, 0.4, 1.3), uni(&rng, 0.4, 1.3), uni(&rng, -M_PI, M_PI)};
             trial_truth *t = &tt[ntr];
             t->t_start = t_start;
             t->phase_deg = phase_deg;
-            if (o.window_len_s > 0) { // from rest at 0; the command's phase at the window's start
-                t->t_start = round(uni(&rng, o.window_t0_min_s, o.window_t0_max_s) * o.fps) / o.fps;
+            if (ot.window_len_s > 0) { // from rest at 0; the command's phase at the window's start
+                if (!o.nplan) t->t_start = round(uni(&rng, o.window_t0_min_s, o.window_t0_max_s) * o.fps) / o.fps;
                 t->phase_deg = fmod(phase_deg + 360 * pp->freq_hz * mo.fx.timebase_scale * t->t_start, 360);
             }
             tb_model m;
             if ((st = tb_model_init(&m, &rb, &pat, &mo))) break;
             char rel[128];
-            snprintf(ids[ntr], sizeof ids[ntr], "p%d_r%d", p + 1, r + 1);
-            snprintf(rel, sizeof rel, "trials/%s.csv", ids[ntr]);
+            if (o.nplan) snprintf(ids[ntr], sizeof ids[ntr], "%s", o.plan[p].id);
+            else snprintf(ids[ntr], sizeof ids[ntr], "p%d_r%d", p + 1, r + 1);
+            snprintf(rel, sizeof rel, "trials/%.100s.csv", ids[ntr]);
             snprintf(path, sizeof path, "%s/%s", dir, rel);
-            if ((st = write_trial(path, &m, &o, &rng, pp, pose, t))) break;
+            if ((st = write_trial(path, &m, &ot, &rng, pp, pose, t))) break;
             fprintf(man.f, "%s,%g,%g,%g,", ids[ntr], pp->bias_deg, pp->amp_deg, pp->freq_hz);
             if (!o.no_phase) fprintf(man.f, "%.10g,", t->phase_deg);
-            fprintf(man.f, "%.10g,%s,p%d,%s\n", t->t_start, rel, p + 1, pp->bias_deg == 0 ? "forward" : "turn");
+            if (o.nplan)
+                fprintf(man.f, "%.10g,%s,%s,%s,%s\n", t->t_start, rel, o.plan[p].group, pp->bias_deg == 0 ? "forward" : "turn",
+                        o.plan[p].record_from_s > 0 ? "moving" : "rest");
+            else fprintf(man.f, "%.10g,%s,p%d,%s\n", t->t_start, rel, p + 1, pp->bias_deg == 0 ? "forward" : "turn");
             ntr++;
         }
     }

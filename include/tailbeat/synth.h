@@ -57,6 +57,13 @@ typedef struct tb_synth_opts {
     bool no_phase;             ///< the manifest and the files give no phase_deg (default false)
     tb_synth_columns columns;  ///< written columns (default TB_SYNTH_XY)
     double glitch_frac;        ///< fraction of samples displaced by 3-10 cm tracking glitches (default 0)
+    /// Planned trials (tailbeat synth --design FILE, design.h): exactly these trials instead of the design's
+    /// patterns and repetitions, with the same truth as the seed's campaign (the effect's parameters and the base
+    /// coefficients are drawn first, alike); a trial with record_from_s 0 starts from rest, one with
+    /// record_from_s > 0 is recorded from then on after a run-up from rest. nplan 0: none (borrowed).
+    int nplan;
+    const struct tb_planned_trial *plan;
+    char plan_name[256];       ///< the plan's file, for truth.json
 } tb_synth_opts;
 
 tb_synth_opts tb_synth_opts_default(void);

@@ -26,5 +26,6 @@
 #include "tailbeat/effect.h"
 #include "tailbeat/subset.h"
 #include "tailbeat/synth.h"
+#include "tailbeat/design.h"
 
 #endif
