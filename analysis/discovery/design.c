@@ -181,11 +181,13 @@ typedef struct design_ctx {
     double ho_n, ho_ss0[TB_DESIGN_MAXQ], ho_ssa[TB_DESIGN_MAXQ]; // the campaign's held-out samples and sums of squares
     int ncand;
     cand_trial cand[MAXCAND];
-    // per candidate and question: lambda (separate) or the information M (confirm, npar x npar), and the
-    // confirmed effect's signal against the base model (m^2, nuisances projected out)
-    double lam[MAXCAND][TB_DESIGN_MAXQ];
+    // per candidate and question: the information M of a confirmation (npar x npar)
+    // separations, each side s (the model that refits: a, b): D^T D, S^T D and S^T S, D the difference of the
+    // tracks and S the refitting model's base sensitivities, both with the nuisances projected out (per s^2)
+    double dd[MAXCAND][TB_DESIGN_MAXQ][2];
+    double sd[MAXCAND][TB_DESIGN_MAXQ][2][TB_BASE_NPARAMS];
+    double ss[MAXCAND][TB_DESIGN_MAXQ][2][TB_BASE_NPARAMS * TB_BASE_NPARAMS];
     double info[MAXCAND][TB_DESIGN_MAXQ][NPAR_MAX * NPAR_MAX];
-    double sig[MAXCAND][TB_DESIGN_MAXQ];
     int nsamp[MAXCAND];
     bool ok[MAXCAND];
     long nsim[TB_PARALLEL_MAX];
@@ -307,11 +309,11 @@ static double project(const double *q, int nq, int len, double *v)
 // The parameter sensitivities of model m on x (central differences, each
 // projected on the complement of the nuisances): npar columns of len.
 static tb_status param_sens(const design_ctx *c, const dmodel *m, const cand_trial *x, int n, const double *q, int nq,
-                            double *sens, double *tmp, long *nsim)
+                            int from, double *sens, double *tmp, long *nsim)
 {
     int len = 2 * n;
     tb_status st = TB_OK;
-    for (int j = 0; j < m->npar && st == TB_OK; j++) {
+    for (int j = from; j < m->npar && st == TB_OK; j++) {
         double *s = sens + (size_t)len * (size_t)j;
         for (int sgn = 0; sgn < 2 && st == TB_OK; sgn++) {
             tb_robot rb;
@@ -344,19 +346,32 @@ static void score_candidate(void *vctx, int w, int k)
         double *e = eta + per * (size_t)mi, *q = basis + per * NNU_MAX * (size_t)mi;
         st = track(&m->rb, &m->mo, x, c->fps, 0, NULL, n, e, &c->nsim[w]);
         if (st == TB_OK) st = nuisance_basis(c, m, x, n, e, q, &nb[mi], tmp, &c->nsim[w]);
-        if (st == TB_OK && c->confirm[mi])
-            st = param_sens(c, m, x, n, q, nb[mi], sens + per * NPAR_MAX * (size_t)mi, tmp, &c->nsim[w]);
+        if (st == TB_OK)
+            st = param_sens(c, m, x, n, q, nb[mi], c->confirm[mi] ? 0 : m->np, sens + per * NPAR_MAX * (size_t)mi, tmp,
+                            &c->nsim[w]);
     }
     for (int qi = 0; qi < c->nq && st == TB_OK; qi++) {
         int a = c->qa[qi], b = c->qb[qi];
-        double best = INFINITY;
-        for (int side = 0; side < 2; side++) { // the smaller: either model may refit its nuisances
+        for (int side = 0; side < 2; side++) { // either model may refit its nuisances and base coefficients
             int mi = side ? b : a;
+            const dmodel *m = &c->model[mi];
+            const double *S = sens + per * NPAR_MAX * (size_t)mi;
             for (int l = 0; l < len; l++) tmp[l] = eta[per * (size_t)a + (size_t)l] - eta[per * (size_t)b + (size_t)l];
-            best = fmin(best, project(basis + per * NNU_MAX * (size_t)mi, nb[mi], len, tmp));
+            c->dd[k][qi][side] = project(basis + per * NNU_MAX * (size_t)mi, nb[mi], len, tmp) / s2;
+            int nbase = m->npar - m->np;
+            for (int i = 0; i < nbase; i++) {
+                const double *si = S + per * (size_t)(m->np + i);
+                double dot = 0;
+                for (int l = 0; l < len; l++) dot += si[l] * tmp[l];
+                c->sd[k][qi][side][i] = dot / s2;
+                for (int j = 0; j < nbase; j++) {
+                    const double *sj = S + per * (size_t)(m->np + j);
+                    double d2 = 0;
+                    for (int l = 0; l < len; l++) d2 += si[l] * sj[l];
+                    c->ss[k][qi][side][i * nbase + j] = d2 / s2;
+                }
+            }
         }
-        c->lam[k][qi] = best / s2;
-        c->sig[k][qi] = best;
         if (c->q[qi].kind == TB_DESIGN_CONFIRM) {
             const dmodel *m = &c->model[a];
             double *M = c->info[k][qi];
@@ -379,9 +394,12 @@ static void score_candidate(void *vctx, int w, int k)
 
 // --- the open questions ------------------------------------------------------
 
+// A candidate the plan can serve: fitted, inside its physical range. One the
+// campaign cannot identify (confounded with the nuisances or the base
+// coefficients) is open too: the next trials may separate it.
 static bool usable(const tb_candidate *ca)
 {
-    return ca->fitted && ca->identifiable && ca->physical && ca->np > 0;
+    return ca->fitted && ca->physical && ca->np > 0;
 }
 
 static int model_index(design_ctx *c, const tb_discovery *d, tb_effect_id e)
@@ -453,7 +471,8 @@ static void open_questions(design_ctx *c, const tb_discovery *d, tb_plan *p)
         if (best) {
             const tb_candidate *cb = &d->cand[best];
             snprintf(why, sizeof why, "%s is significant on the training trials (p %.2g) but not confirmed held out "
-                     "(%.2f %% reduction)", tb_effect_name((tb_effect_id)best), cb->p_value, cb->reduction_pct);
+                     "(%.2f %% reduction)%s", tb_effect_name((tb_effect_id)best), cb->p_value, cb->reduction_pct,
+                     cb->identifiable ? "" : " and confounded with the other fitted parameters");
             add_question(c, p, d, TB_DESIGN_CONFIRM, (tb_effect_id)best, TB_EFFECT_NONE, why);
             for (int e = 1; e < TB_EFFECT_COUNT; e++)
                 if (e != best && significant_usable(&d->cand[e]) && d->cand[e].aicc - cb->aicc < c->o->daicc_indist) {
@@ -579,10 +598,38 @@ static bool effect_cov(const double *M, int npar, int np, double *cov)
 }
 
 typedef struct qstate {
-    double lam;                         // separate: accumulated noncentrality
+    double lam0;                        // separate: the campaign's noncentrality
+    double dd[2], sd[2][TB_BASE_NPARAMS], ss[2][TB_BASE_NPARAMS * TB_BASE_NPARAMS]; // separate: sums over trials
     double M[NPAR_MAX * NPAR_MAX];      // confirm: accumulated information
     double ho_ss0, ho_ssa;              // confirm: held-out sums of squares, base and the effect
 } qstate;
+
+// What a refit leaves of a difference: D^T D - (S^T D)^T (P + S^T S)^-1 S^T D
+// with the prior information P of the nb base coefficients.
+static double base_absorbed(double dd, const double *sd, const double *ss, const dmodel *m)
+{
+    int nb = m->npar - m->np;
+    if (nb == 0) return dd;
+    double A[TB_BASE_NPARAMS * TB_BASE_NPARAMS], x[TB_BASE_NPARAMS];
+    memcpy(A, ss, sizeof(double) * (size_t)(nb * nb));
+    for (int i = 0; i < nb; i++) A[i * nb + i] += m->prior[m->np + i];
+    if (!cholesky(A, nb)) return dd;
+    for (int i = 0; i < nb; i++) {
+        x[i] = sd[i];
+        for (int k = 0; k < i; k++) x[i] -= A[i * nb + k] * x[k];
+        x[i] /= A[i * nb + i];
+    }
+    double q = 0;
+    for (int i = 0; i < nb; i++) q += x[i] * x[i];
+    return fmax(0, dd - q);
+}
+
+static double separation(const design_ctx *c, int qi, const qstate *s)
+{
+    double a = base_absorbed(s->dd[0], s->sd[0], s->ss[0], &c->model[c->qa[qi]]);
+    double b = base_absorbed(s->dd[1], s->sd[1], s->ss[1], &c->model[c->qb[qi]]);
+    return s->lam0 + fmin(a, b);
+}
 
 // The Wald noncentrality theta^T cov^-1 theta of the effect's parameters and
 // the Ds criterion -log det cov.
@@ -606,7 +653,7 @@ static void confirm_stats(const dmodel *m, const qstate *s, double *lambda, doub
 
 static double q_value(const design_ctx *c, int qi, const qstate *s)
 {
-    if (c->q[qi].kind == TB_DESIGN_SEPARATE) return log1p(s->lam);
+    if (c->q[qi].kind == TB_DESIGN_SEPARATE) return log1p(separation(c, qi, s));
     double l, ds;
     confirm_stats(&c->model[c->qa[qi]], s, &l, &ds);
     return ds;
@@ -614,7 +661,7 @@ static double q_value(const design_ctx *c, int qi, const qstate *s)
 
 static double q_lambda(const design_ctx *c, int qi, const qstate *s)
 {
-    if (c->q[qi].kind == TB_DESIGN_SEPARATE) return s->lam;
+    if (c->q[qi].kind == TB_DESIGN_SEPARATE) return separation(c, qi, s);
     double l, ds;
     confirm_stats(&c->model[c->qa[qi]], s, &l, &ds);
     return l;
@@ -623,16 +670,22 @@ static double q_lambda(const design_ctx *c, int qi, const qstate *s)
 // Adds `times` copies of candidate k, of which `heldout` are held out.
 static void q_add(const design_ctx *c, int qi, int k, double times, double heldout, qstate *s)
 {
-    if (c->q[qi].kind == TB_DESIGN_SEPARATE) {
-        s->lam += times * c->lam[k][qi];
-        return;
+    int nb2 = TB_BASE_NPARAMS * TB_BASE_NPARAMS;
+    for (int side = 0; side < 2; side++) {
+        s->dd[side] += times * c->dd[k][qi][side];
+        for (int i = 0; i < TB_BASE_NPARAMS; i++) s->sd[side][i] += times * c->sd[k][qi][side][i];
+        for (int i = 0; i < nb2; i++) s->ss[side][i] += times * c->ss[k][qi][side][i];
     }
+    if (c->q[qi].kind == TB_DESIGN_SEPARATE) return;
     int np2 = c->model[c->qa[qi]].npar * c->model[c->qa[qi]].npar;
     for (int i = 0; i < np2; i++) s->M[i] += (times - heldout) * c->info[k][qi][i];
-    // A held-out trial: 2-D noise 2 s^2 per sample under the right model, plus the effect's signal under the base.
+    // A held-out trial: 2-D noise 2 s^2 per sample under the right model, plus under the base model the
+    // effect's signal that the base's coefficients (held at their campaign's values, within their SEs) leave.
+    const double s2 = c->sigma * c->sigma / c->ratio;
+    double sig = s2 * base_absorbed(c->dd[k][qi][1], c->sd[k][qi][1], c->ss[k][qi][1], &c->model[c->qb[qi]]);
     double noise = heldout * 2 * c->sigma * c->sigma * c->nsamp[k];
     s->ho_ssa += noise;
-    s->ho_ss0 += noise + heldout * c->sig[k][qi];
+    s->ho_ss0 += noise + heldout * sig;
 }
 
 static double heldout_pct(const qstate *s)
@@ -661,7 +714,7 @@ static void plan_greedy(design_ctx *c, tb_plan *p)
     qstate st[TB_DESIGN_MAXQ];
     memset(st, 0, sizeof st);
     for (int qi = 0; qi < c->nq; qi++) {
-        if (c->q[qi].kind == TB_DESIGN_SEPARATE) st[qi].lam = c->q[qi].lambda0;
+        if (c->q[qi].kind == TB_DESIGN_SEPARATE) st[qi].lam0 = c->q[qi].lambda0;
         else {
             const dmodel *m = &c->model[c->qa[qi]];
             for (int j = 0; j < m->npar; j++) st[qi].M[j * m->npar + j] = m->prior[j];

@@ -395,7 +395,9 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
     snprintf(path, sizeof path, "%s/manifest.csv", dir);
     if ((st = tb_out_open(&man, path))) goto done;
     fprintf(man.f, "# synthetic: true (tailbeat synth, seed %llu; the truth is in truth.json)\n", o.seed);
-    fprintf(man.f, "trial,bias_deg,amp_deg,freq_hz,%st_start,source,group,kind%s\n", o.no_phase ? "" : "phase_deg,",
+    // A planned trial from rest records its command's phase (the lab starts the command); --no-phase leaves it
+    // out of the trials recorded in motion only.
+    fprintf(man.f, "trial,bias_deg,amp_deg,freq_hz,%st_start,source,group,kind%s\n", o.no_phase && !o.nplan ? "" : "phase_deg,",
             o.nplan ? ",start" : "");
     int ntr = 0;
     // A plan's trials draw their poses, phases and noise from a stream of
@@ -411,6 +413,7 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
             double t_start = round(uni(&rng, 0.3, 0.8) * o.fps) / o.fps;
             if (o.nplan) {
                 plan_trial(&o, &o.plan[p], &ot, &planned, &t_start);
+                ot.no_phase = o.no_phase && o.plan[p].record_from_s > 0;
                 pp = &planned;
             }
             tb_pattern pat = tb_pattern_deg(pp->bias_deg, pp->amp_deg, pp->freq_hz);
@@ -432,7 +435,8 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
             snprintf(path, sizeof path, "%s/%s", dir, rel);
             if ((st = write_trial(path, &m, &ot, &rng, pp, pose, t))) break;
             fprintf(man.f, "%s,%g,%g,%g,", ids[ntr], pp->bias_deg, pp->amp_deg, pp->freq_hz);
-            if (!o.no_phase) fprintf(man.f, "%.10g,", t->phase_deg);
+            if (o.nplan && ot.no_phase) fprintf(man.f, ",");
+            else if (!o.no_phase || o.nplan) fprintf(man.f, "%.10g,", t->phase_deg);
             if (o.nplan)
                 fprintf(man.f, "%.10g,%s,%s,%s,%s\n", t->t_start, rel, o.plan[p].group, pp->bias_deg == 0 ? "forward" : "turn",
                         o.plan[p].record_from_s > 0 ? "moving" : "rest");
