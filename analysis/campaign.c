@@ -12,8 +12,11 @@
 #include "outfile.h"
 #include "tailbeat/model.h"
 
+// The last four are a Planned trials CSV's (tailbeat design), informative
+// here: a plan with `source` added is the manifest of its recorded trials.
 static const char *const MANIFEST_COLS[] = {"trial", "bias_deg", "amp_deg", "freq_hz", "source",
-                                            "phase_deg", "t_start", "calib", "group", "kind", "start"};
+                                            "phase_deg", "t_start", "calib", "group", "kind", "start",
+                                            "record_from_s", "duration_s", "reason", "power"};
 #define NCOLS ((int)(sizeof MANIFEST_COLS / sizeof MANIFEST_COLS[0]))
 
 static tb_status add_error(tb_manifest *m, const char *fmt, ...)
@@ -115,7 +118,8 @@ static tb_status manifest_columns(const tb_csv *c, const char *path, int *col)
             if (strcmp(c->names[i], MANIFEST_COLS[k]) == 0) known = true;
         if (!known)
             return tb_fail(TB_ERR_INPUT, "%s:%d: unknown column '%s' (known: trial, bias_deg, amp_deg, freq_hz, source, "
-                                         "phase_deg, t_start, calib, group, kind, start)", path, c->line, c->names[i]);
+                                         "phase_deg, t_start, calib, group, kind, start, and a plan's record_from_s, duration_s, reason, "
+                                         "power)", path, c->line, c->names[i]);
     }
     for (int k = 0; k < NCOLS; k++) col[k] = tb_csv_col(c, MANIFEST_COLS[k]);
     for (int k = 0; k < 5; k++)

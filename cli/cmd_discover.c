@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE, O_PLAN }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -70,6 +70,9 @@ static const char DISCOVER_HELP[] =
     "                      held-out trial refitted whole (refit, the default) or its forecast\n"
     "                      (forecast); trials from rest always take the refit; both are reported\n"
     "  --max-duration S    use at most S seconds of each trial (default 60)\n"
+    "  --design N          also plan N trials to run next (tailbeat design): the JSON's\n"
+    "                      `design` section, a block of text; off by default, as it adds\n"
+    "                      about 1000 simulations (seconds to a minute)\n"
     "  --threads N         worker threads (default 2)\n"
     "  --max-steps N       extend the model by at most N steps (default 4, at most 6; 1: the\n"
     "                      leading effect only). Each further step is fitted together with the\n"
@@ -329,6 +332,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"min-gain", required_argument, 0, O_GAIN}, {"threads", required_argument, 0, O_THREADS},
         {"forecast-from", required_argument, 0, O_FORECAST_FROM},
         {"decide", required_argument, 0, O_DECIDE},
+        {"design", required_argument, 0, O_PLAN},
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
@@ -344,6 +348,7 @@ int tb_cmd_discover(int argc, char **argv)
     bool json = false, quiet = false;
     bool base_flag = false; // the user said how to treat the robot's coefficients
     const char *outpath = NULL, *table = NULL, *model_out = NULL;
+    int plan_n = 0;
     long lv;
     int c;
     optind = 1;
@@ -401,6 +406,7 @@ int tb_cmd_discover(int argc, char **argv)
             if (!(o.forecast_from_s > 0)) return tb_usage_error(cmd, "--forecast-from must be > 0 s, got %g", o.forecast_from_s);
             break;
         case O_THREADS: if (!tb_arg_int(cmd, "--threads", optarg, 1, 16, &lv)) return TB_EXIT_USAGE; o.threads = (int)lv; break;
+        case O_PLAN: if (!tb_arg_int(cmd, "--design", optarg, 1, TB_DESIGN_MAXN, &lv)) return TB_EXIT_USAGE; plan_n = (int)lv; break;
         case O_EFFECTS: if (!parse_effects(cmd, optarg, &o.effects_mask)) return TB_EXIT_USAGE; break;
         case O_MAXDUR:
             if (!tb_arg_double(cmd, "--max-duration", optarg, &o.max_duration_s)) return TB_EXIT_USAGE;
@@ -465,10 +471,26 @@ int tb_cmd_discover(int argc, char **argv)
         fprintf(stderr, "tailbeat %s: warning: stability not computed: no resample could be made%s%s%s; it needs 2 or "
                 "more patterns\n", cmd, d.resamples_skipped[0] ? " (" : "", d.resamples_skipped,
                 d.resamples_skipped[0] ? ")" : "");
+    if (plan_n > 0) { // the trials to run next (design.h), as tailbeat design plans them
+        tb_design_opts dopt = tb_design_opts_default();
+        dopt.n = plan_n;
+        dopt.alpha = o.alpha;
+        dopt.daicc_indist = o.daicc_indist;
+        dopt.min_gain_pct = o.min_gain_pct;
+        dopt.threads = o.threads;
+        if (!(d.design = malloc(sizeof *d.design))) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+        if (st == TB_OK) st = tb_design_plan(&man, &d, &dopt, d.design);
+        if (st) {
+            tb_discovery_free(&d);
+            tb_manifest_free(&man);
+            return tb_report_error(cmd, st);
+        }
+    }
     tb_outfile of;
     if ((st = tb_out_open(&of, outpath)) == TB_OK) {
         if (json) tb_discovery_write_json(of.f, &man, &d);
         else print_text(of.f, &d);
+        if (!json && d.design) tb_plan_write_text(of.f, d.design);
         st = tb_out_commit(&of);
     }
     if (st == TB_OK && table) st = tb_discovery_write_table(table, &man, &d);

@@ -894,8 +894,12 @@ tb_status tb_plan_write_csv(const char *path, const tb_plan *p)
     fprintf(f.f, "trial,bias_deg,amp_deg,freq_hz,record_from_s,duration_s,group,reason,power\n");
     for (int i = 0; i < p->n; i++) {
         const tb_planned_trial *t = &p->trial[i];
+        char reason[sizeof t->reason];
+        snprintf(reason, sizeof reason, "%s", t->reason);
+        for (char *ch = reason; *ch; ch++)
+            if (*ch == ',' || *ch == '\n') *ch = ';'; // one CSV field
         fprintf(f.f, "%s,%g,%g,%g,%g,%g,%s,%s,%.4f\n", t->id, t->bias_deg, t->amp_deg, t->freq_hz, t->record_from_s,
-                t->duration_s, t->group, t->reason, t->power);
+                t->duration_s, t->group, reason, t->power);
     }
     return tb_out_commit(&f);
 }

@@ -52,6 +52,8 @@ void tb_discovery_free(tb_discovery *d)
     if (!d) return;
     free(d->trials);
     d->trials = NULL;
+    free(d->design);
+    d->design = NULL;
 }
 
 static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_discover_opts *opts, tb_discovery *out)

@@ -5,6 +5,7 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "design_int.h"
 #include "edmd.h"
 #include "effects.h"
 #include "identifiability.h"
@@ -343,6 +344,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     json_data(&j, d);
     json_nuisances(&j, d);
     json_trials(&j, man, d);
+    if (d->design) dz_design_json(&j, "design", d->design); // discover --design N
     tb_json_end(&j, '}');
     tb_json_finish(&j);
 }

@@ -323,6 +323,9 @@ typedef struct tb_discovery {
     /// terms at their fitted values.
     tb_robot model_robot;
     tb_model_opts model;
+    /// The trials to run next (design.h), when the caller planned them (discover --design N; NULL: not
+    /// planned); written as the JSON's `design` section, freed by tb_discovery_free().
+    struct tb_plan *design;
 } tb_discovery;
 
 /// Runs discovery on the manifest's trajectory trials (video sources are an
