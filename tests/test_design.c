@@ -217,19 +217,20 @@ static int design_union(const char *a, const char *b, const char *path)
     return fclose(f) || rc;
 }
 
-// The loop: campaign (synth ARGS), its truth removed; design on the manifest
-// alone; the planned trials made with the same truth (the same seed, effect
-// and parameters: the effect's parameters and the base coefficients are drawn
-// first from the seed, alike); discovery on the union. *plan_json receives
-// the design's JSON (free()).
-static int design_loop(const char *name, const char *synth_args, tb_discovery *d, tb_manifest *man, char **plan_json,
+// The loop: the campaign (synth TRUTH SHAPE), its truth removed; design on
+// the manifest alone; the planned trials made with the same truth (synth
+// TRUTH --design: the same seed, effect and parameters, so the same base
+// coefficients, which are drawn from the seed first); discovery on the union.
+// *plan_json receives the design's JSON (free()).
+#define DESIGN_SHAPE "--window 10-20:6 --patterns 4 --duration 30"
+static int design_loop(const char *name, const char *truth, tb_discovery *d, tb_manifest *man, char **plan_json,
                        int *nplanned)
 {
     char dir[1024], out[8192], path[1300], upath[1300];
     snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), name);
-    int rc = tb_test_capture(out, sizeof out, "mkdir -p '%s' && '%s' synth %s -o '%s/c' 2>&1 && rm '%s/c/truth.json' && "
-                             "'%s' design '%s/c' -n 8 -o '%s/plan.csv' --json '%s/plan.json' 2>&1",
-                             dir, tb_test_bin(), synth_args, dir, dir, tb_test_bin(), dir, dir, dir);
+    int rc = tb_test_capture(out, sizeof out, "mkdir -p '%s' && '%s' synth %s " DESIGN_SHAPE " -o '%s/c' 2>&1 && "
+                             "rm '%s/c/truth.json' && '%s' design '%s/c' -n 8 -o '%s/plan.csv' --json '%s/plan.json' 2>&1",
+                             dir, tb_test_bin(), truth, dir, dir, tb_test_bin(), dir, dir, dir);
     fprintf(stderr, "%s", out);
     CHECK(rc == 0);
     snprintf(path, sizeof path, "%s/plan.json", dir);
@@ -238,8 +239,9 @@ static int design_loop(const char *name, const char *synth_args, tb_discovery *d
     tb_planned_trial *rows = NULL;
     CHECK_OK(tb_plan_read(path, &rows, nplanned));
     free(rows);
-    rc = tb_test_capture(out, sizeof out, "'%s' synth %s --design '%s/plan.csv' -o '%s/n' 2>&1", tb_test_bin(), synth_args,
+    rc = tb_test_capture(out, sizeof out, "'%s' synth %s --design '%s/plan.csv' -o '%s/n' 2>&1", tb_test_bin(), truth,
                          dir, dir);
+    fprintf(stderr, "%s", out);
     CHECK(rc == 0);
     char ma[1200], mb[1200];
     snprintf(ma, sizeof ma, "%s/c/manifest.csv", dir);
@@ -279,8 +281,7 @@ static int test_slow_design_loop_hidden_effect(void)
 {
     const double truth[2] = {0.43, 4.7e-4};
     char args[512];
-    snprintf(args, sizeof args, "--effect aoa_drag --params %g,%g --seed 42 --window 10-20:6 --no-phase --patterns 4 "
-                                "--noise-mm 0.9 --duration 30", truth[0], truth[1]);
+    snprintf(args, sizeof args, "--effect aoa_drag --params %g,%g --seed 42 --no-phase --noise-mm 0.9", truth[0], truth[1]);
     tb_discovery d;
     tb_manifest man;
     char *plan = NULL;
@@ -311,8 +312,7 @@ static int test_slow_design_loop_separates(void)
 {
     const double truth[2] = {0.7, 0.5};
     char args[512];
-    snprintf(args, sizeof args, "--effect tail_flex --params %g,%g --seed 42 --window 10-20:6 --no-phase --patterns 4 "
-                                "--noise-mm 0.9 --duration 30", truth[0], truth[1]);
+    snprintf(args, sizeof args, "--effect tail_flex --params %g,%g --seed 42 --no-phase --noise-mm 0.9", truth[0], truth[1]);
     tb_discovery d;
     tb_manifest man;
     char *plan = NULL;
