@@ -486,6 +486,42 @@ static bool degenerate_plot(const rp_page *pg, const char *name)
            (strstr(name, "amp") && pg->d.namp < 2);
 }
 
+// The trials to run next (discover --design N): the open questions with
+// their power now and with the plan, and the planned trials.
+static void design_plan(rp_page *pg)
+{
+    FILE *f = pg->f;
+    const tb_jv *pl = J(&pg->disc, "design"), *qs = J(pl, "questions"), *ts = J(pl, "trials");
+    if (!pl || pl->type != TB_JV_OBJ) return;
+    fputs("<p><b>The trials to run next</b>: ", f);
+    rp_esc(f, tb_jv_str(J(pl, "message")) ? tb_jv_str(J(pl, "message")) : "");
+    fputs("</p>\n", f);
+    if (!qs || qs->type != TB_JV_ARR || qs->n == 0 || !ts || ts->type != TB_JV_ARR) return;
+    fputs("<table><thead><tr><th class=\"t\">question</th><th>power now</th><th>with the plan</th></tr></thead><tbody>\n", f);
+    for (int k = 0; k < qs->n; k++) {
+        const tb_jv *q = &qs->items[k];
+        fputs("<tr><td class=\"t\">", f);
+        rp_esc(f, tb_jv_str(J(q, "kind")) ? tb_jv_str(J(q, "kind")) : "");
+        fputs(" ", f);
+        rp_esc(f, tb_jv_str(J(q, "name")) ? tb_jv_str(J(q, "name")) : "");
+        fprintf(f, "</td><td>%.2f</td><td>%.2f</td></tr>\n", tb_jv_num(J(q, "power_now")), tb_jv_num(J(q, "power_planned")));
+    }
+    fputs("</tbody></table>\n<table class=\"sortable\"><thead><tr><th class=\"t\">trial</th><th>bias (deg)</th>"
+          "<th>amplitude (deg)</th><th>frequency (Hz)</th><th>recorded from (s)</th><th>duration (s)</th>"
+          "<th class=\"t\">reason</th><th>power</th></tr></thead><tbody>\n", f);
+    for (int k = 0; k < ts->n; k++) {
+        const tb_jv *t = &ts->items[k];
+        fputs("<tr><td class=\"t\">", f);
+        rp_esc(f, tb_jv_str(J(t, "trial")) ? tb_jv_str(J(t, "trial")) : "");
+        fprintf(f, "</td><td>%.3g</td><td>%.3g</td><td>%.3g</td><td>%.3g</td><td>%.3g</td><td class=\"t\">",
+                tb_jv_num(J(t, "bias_deg")), tb_jv_num(J(t, "amp_deg")), tb_jv_num(J(t, "freq_hz")),
+                tb_jv_num(J(t, "record_from_s")), tb_jv_num(J(t, "duration_s")));
+        rp_esc(f, tb_jv_str(J(t, "reason")) ? tb_jv_str(J(t, "reason")) : "");
+        fprintf(f, "</td><td>%.2f</td></tr>\n", tb_jv_num(J(t, "power")));
+    }
+    fputs("</tbody></table>\n", f);
+}
+
 void rp_section_discovery(rp_page *pg)
 {
     FILE *f = pg->f;
@@ -506,6 +542,7 @@ void rp_section_discovery(rp_page *pg)
         for (int k = 0; k < cands->n; k++) candidate_row(pg, &cands->items[k]);
         fputs("</tbody></table>\n", f);
     }
+    design_plan(pg);
     char *names[128];
     int n = plot_files(pg, names, 128);
     for (int i = 0; i < n; i++) {

@@ -34,7 +34,10 @@ static const char DESIGN_HELP[] =
     "  --record-from S     a trial recorded in motion starts S s after the command (default 10)\n"
     "  -o FILE             the Planned trials CSV (default stdout)\n"
     "  --json FILE         the plan as JSON too\n"
-    "  --robot FILE        robot INI for the discovery\n"
+    "  --from FILE         plan from a discovery already made (tailbeat discover --json;\n"
+    "                      seconds instead of the discovery's minutes on a large campaign)\n"
+    "  --robot FILE        robot INI for the discovery (with --from: the robot the result's\n"
+    "                      fits start from, as given to discover)\n"
     "  --check-subset KEY=V,...  also name the leading cause on this subset; a subset naming\n"
     "                      another cause than the whole set is an open question (repeatable)\n"
     "  --threads N         worker threads (default 2)\n"
@@ -44,7 +47,7 @@ static const char DESIGN_HELP[] =
     "  tailbeat design /tmp/synth3 -n 4 -o /tmp/design.csv   (after the synth line; about 15 s)\n"
     TB_CLI_EXIT_HELP;
 
-enum { O_HELP = 300, O_REPS, O_RANGE, O_GRID, O_MAXDUR, O_RECFROM, O_JSONF, O_ROBOT, O_CHECKSUB, O_THREADS };
+enum { O_HELP = 300, O_REPS, O_RANGE, O_GRID, O_MAXDUR, O_RECFROM, O_JSONF, O_ROBOT, O_CHECKSUB, O_THREADS, O_FROM };
 
 // --range bias=A:B,amp=A:B,freq=A:B (any subset of the three).
 static bool parse_range(const char *cmd, const char *arg, tb_design_opts *o)
@@ -74,6 +77,19 @@ static bool parse_range(const char *cmd, const char *arg, tb_design_opts *o)
     return true;
 }
 
+// Samples per recorded second of the manifest's first trajectory (0: unknown).
+static double sampling_rate(const tb_manifest *man)
+{
+    tb_traj tr;
+    if (man->n == 0 || man->trials[0].is_video || tb_traj_read(man->trials[0].source, &tr)) {
+        tb_clear_error();
+        return 0;
+    }
+    double fps = tr.n > 1 ? (double)(tr.n - 1) / (tr.col[TB_COL_T][tr.n - 1] - tr.col[TB_COL_T][0]) : 0;
+    tb_traj_free(&tr);
+    return isfinite(fps) && fps > 0 ? fps : 0;
+}
+
 int tb_cmd_design(int argc, char **argv)
 {
     const char *cmd = "design";
@@ -83,6 +99,7 @@ int tb_cmd_design(int argc, char **argv)
         {"max-duration", required_argument, 0, O_MAXDUR}, {"record-from", required_argument, 0, O_RECFROM},
         {"json", required_argument, 0, O_JSONF},    {"robot", required_argument, 0, O_ROBOT},
         {"check-subset", required_argument, 0, O_CHECKSUB}, {"threads", required_argument, 0, O_THREADS},
+        {"from", required_argument, 0, O_FROM},
         {0, 0, 0, 0},
     };
     tb_design_opts dopt = tb_design_opts_default();
@@ -90,7 +107,7 @@ int tb_cmd_design(int argc, char **argv)
     o.max_steps = 1;
     o.stability = false;
     bool robot_given = false;
-    const char *outpath = NULL, *jsonpath = NULL;
+    const char *outpath = NULL, *jsonpath = NULL, *from = NULL;
     long lv;
     int c;
     optind = 1;
@@ -124,6 +141,7 @@ int tb_cmd_design(int argc, char **argv)
                 return tb_usage_error(cmd, "--record-from must be in (0, 600] s, got %g", dopt.record_from_s);
             break;
         case O_JSONF: jsonpath = optarg; break;
+        case O_FROM: from = optarg; break;
         case O_ROBOT: {
             tb_status st = tb_robot_load(optarg, &o.robot);
             if (st) return tb_report_error(cmd, st);
@@ -152,7 +170,8 @@ int tb_cmd_design(int argc, char **argv)
     for (int i = 0; i < man.nerr; i++) fprintf(stderr, "tailbeat %s: %s\n", cmd, man.errors[i]);
     if (man.robot_unknown && !robot_given) o.unknown_robot = true;
     tb_discovery d;
-    st = tb_discover(&man, &o, &d);
+    if (from) st = tb_design_read_discovery(from, &o.robot, sampling_rate(&man), &d);
+    else st = tb_discover(&man, &o, &d);
     if (st) {
         tb_manifest_free(&man);
         return tb_report_error(cmd, st);
@@ -161,7 +180,8 @@ int tb_cmd_design(int argc, char **argv)
     if (!plan) st = tb_fail(TB_ERR_NOMEM, "design: out of memory");
     if (st == TB_OK) st = tb_design_plan(&man, &d, &dopt, plan);
     if (st == TB_OK) {
-        fprintf(stderr, "discovery: %s (%.1f s)\n", tb_effect_name(d.effect), d.elapsed_s);
+        if (from) fprintf(stderr, "discovery: %s (read from %s)\n", tb_effect_name(d.effect), from);
+        else fprintf(stderr, "discovery: %s (%.1f s)\n", tb_effect_name(d.effect), d.elapsed_s);
         tb_plan_write_text(stderr, plan);
         st = tb_plan_write_csv(outpath, plan);
     }

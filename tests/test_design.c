@@ -6,6 +6,7 @@
 #include "harness.h"
 
 #include "design_int.h"
+#include "jsonv.h"
 
 // P(X > c) for X noncentral chi-square with 1 degree of freedom is the
 // square of a normal variable of mean sqrt(lambda): closed form by Phi.
@@ -330,6 +331,54 @@ static int test_slow_design_loop_separates(void)
     ok = ok && design_params_within(&d, TB_EFFECT_TAIL_FLEX, truth) == 0;
     tb_discovery_free(&d);
     tb_manifest_free(&man);
+    CHECK(ok);
+    return 0;
+}
+
+// discover --design N puts the plan in its JSON (and the report shows it);
+// design --from that JSON plans the same trials without a discovery of its own.
+static int test_slow_design_from_json(void)
+{
+    const char *dir = tb_test_tmpdir();
+    char out[8192], path[1200];
+    int rc = tb_test_capture(out, sizeof out, "'%s' synth --effect aoa_drag --params 0.43,4.7e-4 --seed 42 " DESIGN_SHAPE
+                             " --no-phase --noise-mm 0.9 -o '%s/c' 2>&1 && mkdir -p '%s/out/discover' && '%s' discover '%s/c' "
+                             "--max-steps 1 --no-stability --design 4 --json -o '%s/out/discover/discover.json' --quiet 2>&1 && "
+                             "'%s' design '%s/c' --from '%s/out/discover/discover.json' -n 4 -o '%s/plan.csv' 2>&1 && "
+                             "'%s' report '%s/out' -o '%s/report.html' 2>&1",
+                             tb_test_bin(), dir, dir, tb_test_bin(), dir, dir, tb_test_bin(), dir, dir, dir, tb_test_bin(), dir,
+                             dir);
+    fprintf(stderr, "%s", out);
+    CHECK(rc == 0);
+    snprintf(path, sizeof path, "%s/out/discover/discover.json", dir);
+    char *js = tb_test_slurp(path), err[200];
+    CHECK(js != NULL);
+    tb_jv root;
+    int prc = tb_jv_parse(js, &root, err, sizeof err);
+    free(js);
+    CHECK(prc == 0);
+    const tb_jv *ts = tb_jv_get(tb_jv_get(&root, "design"), "trials");
+    tb_planned_trial *rows = NULL;
+    int n = 0;
+    snprintf(path, sizeof path, "%s/plan.csv", dir);
+    tb_status st = tb_plan_read(path, &rows, &n);
+    int ok = st == TB_OK && ts && ts->type == TB_JV_ARR && ts->n == n && n == 4;
+    for (int i = 0; ok && i < n; i++) {
+        const tb_jv *t = &ts->items[i];
+        ok = rows[i].bias_deg == tb_jv_num(tb_jv_get(t, "bias_deg")) && rows[i].amp_deg == tb_jv_num(tb_jv_get(t, "amp_deg")) &&
+             rows[i].freq_hz == tb_jv_num(tb_jv_get(t, "freq_hz")) &&
+             rows[i].record_from_s == tb_jv_num(tb_jv_get(t, "record_from_s"));
+        if (!ok) fprintf(stderr, "  trial %d differs: %g %g %g %g\n", i, rows[i].bias_deg, rows[i].amp_deg, rows[i].freq_hz,
+                         rows[i].record_from_s);
+    }
+    free(rows);
+    tb_jv_free(&root);
+    CHECK(ok);
+    snprintf(path, sizeof path, "%s/report.html", dir);
+    char *html = tb_test_slurp(path);
+    CHECK(html != NULL);
+    ok = strstr(html, "The trials to run next") && strstr(html, "confirms aoa_drag");
+    free(html);
     CHECK(ok);
     return 0;
 }

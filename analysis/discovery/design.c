@@ -470,9 +470,16 @@ static void open_questions(design_ctx *c, const tb_discovery *d, tb_plan *p)
             if (significant_usable(&d->cand[e]) && (best == 0 || d->cand[e].aicc < d->cand[best].aicc)) best = e;
         if (best) {
             const tb_candidate *cb = &d->cand[best];
-            snprintf(why, sizeof why, "%s is significant on the training trials (p %.2g) but not confirmed held out "
-                     "(%.2f %% reduction)%s", tb_effect_name((tb_effect_id)best), cb->p_value, cb->reduction_pct,
-                     cb->identifiable ? "" : " and confounded with the other fitted parameters");
+            const char *lead = d->n_subsets > 0 ? d->leading_by_subset[0].effect : "";
+            if (cb->improves && cb->identifiable)
+                snprintf(why, sizeof why, "%s is significant on the training trials (p %.2g) and cuts the held-out error by "
+                         "%.2f %%, but discovery does not name it%s%s%s", tb_effect_name((tb_effect_id)best), cb->p_value,
+                         cb->reduction_pct, lead[0] && strcmp(lead, "none") ? " (the leading step is " : "",
+                         lead[0] && strcmp(lead, "none") ? lead : "", lead[0] && strcmp(lead, "none") ? ")" : "");
+            else
+                snprintf(why, sizeof why, "%s is significant on the training trials (p %.2g) but not confirmed held out "
+                         "(%.2f %% reduction)%s", tb_effect_name((tb_effect_id)best), cb->p_value, cb->reduction_pct,
+                         cb->identifiable ? "" : " and confounded with the other fitted parameters");
             add_question(c, p, d, TB_DESIGN_CONFIRM, (tb_effect_id)best, TB_EFFECT_NONE, why);
             for (int e = 1; e < TB_EFFECT_COUNT; e++)
                 if (e != best && significant_usable(&d->cand[e]) && d->cand[e].aicc - cb->aicc < c->o->daicc_indist) {
@@ -487,7 +494,7 @@ static void open_questions(design_ctx *c, const tb_discovery *d, tb_plan *p)
     const char *whole = d->n_subsets > 0 ? d->leading_by_subset[0].effect : "";
     for (int s = 1; s < d->n_subsets; s++) {
         const tb_subset_answer *a = &d->leading_by_subset[s];
-        if (a->skipped[0] || strcmp(a->effect, whole) == 0) continue;
+        if (a->skipped[0] || !a->effect[0] || strcmp(a->effect, whole) == 0 || strcmp(a->effect, "none") == 0) continue;
         tb_effect_id ew, es;
         bool ok = tb_effect_parse(whole, &ew) == TB_OK && tb_effect_parse(a->effect, &es) == TB_OK;
         tb_clear_error();

@@ -106,6 +106,14 @@ typedef struct tb_plan {
 /// empty plan (n 0) with the message saying so when nothing is open.
 tb_status tb_design_plan(const tb_manifest *man, const tb_discovery *d, const tb_design_opts *o, tb_plan *out);
 
+/// Reads back from a discover JSON (tailbeat discover --json) what
+/// tb_design_plan needs: the candidates, indistinguishable, the subsets'
+/// answers, the data summary, the trials' hold-out and phases, and the robot
+/// the fits describe (an unknown robot's identified body over `robot`, the
+/// variant from the base model's description); the trials' samples at `fps`
+/// (0: 30). Free with tb_discovery_free(). Errors name the file.
+tb_status tb_design_read_discovery(const char *path, const tb_robot *robot, double fps, tb_discovery *d);
+
 /// Writes the plan as a Planned trials CSV (atomically).
 tb_status tb_plan_write_csv(const char *path, const tb_plan *p);
 /// The plan in words: the open questions, then each trial with its reason
