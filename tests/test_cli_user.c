@@ -291,7 +291,7 @@ static int test_user_messages_not_doubled(void)
 }
 
 static const char *const U_COMMANDS[] = {"steady", "sim", "sweep", "orbit", "batch", "compare", "identify", "report",
-                                         "import", "track", "calib", "render", "discover", "synth"};
+                                         "import", "track", "calib", "render", "discover", "synth", "design"};
 
 // Runs the example lines of `cmd`'s --help ("  tailbeat ARGS[   (note)]"):
 // with notes == 0 those without a note, else those with one (except
