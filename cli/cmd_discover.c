@@ -621,6 +621,7 @@ int tb_cmd_synth(int argc, char **argv)
     };
     tb_synth_opts o = tb_synth_opts_default();
     const char *dir = NULL, *plan_path = NULL;
+    bool campaign_shape = false; // --patterns, --reps, --duration or --window given
     bool have_effect = false;
     int nparams = 0;
     long lv;
@@ -651,14 +652,14 @@ int tb_cmd_synth(int argc, char **argv)
             else if (strcmp(optarg, "single-freq") == 0) o.design = TB_SYNTH_SINGLE_FREQ;
             else plan_path = optarg; // a Planned trials CSV (tailbeat design)
             break;
-        case O_REPS: if (!tb_arg_int(cmd, "--reps", optarg, 1, 50, &lv)) return TB_EXIT_USAGE; o.reps = (int)lv; break;
-        case O_PATTERNS: if (!tb_arg_int(cmd, "--patterns", optarg, 1, 100, &lv)) return TB_EXIT_USAGE; o.npatterns = (int)lv; break;
-        case O_DURATION: if (!tb_arg_double(cmd, "--duration", optarg, &o.duration_s)) return TB_EXIT_USAGE; break;
+        case O_REPS: campaign_shape = true; if (!tb_arg_int(cmd, "--reps", optarg, 1, 50, &lv)) return TB_EXIT_USAGE; o.reps = (int)lv; break;
+        case O_PATTERNS: campaign_shape = true; if (!tb_arg_int(cmd, "--patterns", optarg, 1, 100, &lv)) return TB_EXIT_USAGE; o.npatterns = (int)lv; break;
+        case O_DURATION: campaign_shape = true; if (!tb_arg_double(cmd, "--duration", optarg, &o.duration_s)) return TB_EXIT_USAGE; break;
         case O_NOISE: if (!tb_arg_double(cmd, "--noise-mm", optarg, &v)) return TB_EXIT_USAGE; o.noise_m = v * 1e-3; break;
         case O_MISSING: if (!tb_arg_double(cmd, "--missing", optarg, &o.missing_frac)) return TB_EXIT_USAGE; break;
         case O_FPS: if (!tb_arg_double(cmd, "--fps", optarg, &o.fps)) return TB_EXIT_USAGE; break;
         case O_JITTER: if (!tb_arg_double(cmd, "--base-jitter", optarg, &o.base_jitter)) return TB_EXIT_USAGE; break;
-        case O_WINDOW: if (!parse_window(cmd, optarg, &o)) return TB_EXIT_USAGE; break;
+        case O_WINDOW: campaign_shape = true; if (!parse_window(cmd, optarg, &o)) return TB_EXIT_USAGE; break;
         case O_NOPHASE: o.no_phase = true; break;
         case O_COLUMNS:
             if (strcmp(optarg, "xy") == 0) o.columns = TB_SYNTH_XY;
@@ -702,6 +703,8 @@ int tb_cmd_synth(int argc, char **argv)
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     if (!dir) return tb_usage_error(cmd, "-o DIR is required");
     if (!have_effect && o.nterms == 0) return tb_usage_error(cmd, "--effect NAME|none or --term is required");
+    if (plan_path && campaign_shape)
+        return tb_usage_error(cmd, "--design FILE gives every trial: --patterns, --reps, --duration and --window do not apply");
     if (o.params_given && o.nmore > 0) return tb_usage_error(cmd, "--params takes the parameters of one effect only");
     // Every parameter of the effect, or none: a missing one must not silently become 0.
     if (o.params_given && nparams != tb_effect_nparams(o.effect)) {

@@ -103,7 +103,12 @@ static int test_design_bad_input(void)
         if (f) fclose(f);
         CHECK(f == NULL);
     }
-    int rc = tb_test_capture(out, sizeof out, "'%s' design nowhere.csv -o '%s/p.csv' 2>&1", tb_test_bin(), dir);
+    snprintf(path, sizeof path, "%s/good.csv", dir);
+    CHECK(tb_test_write(path, "trial,bias_deg,amp_deg,freq_hz,record_from_s,duration_s\nn1,20,20,1,0,30\n") == 0);
+    int rc = tb_test_capture(out, sizeof out, "'%s' synth --effect current --seed 1 --design '%s' --reps 3 -o '%s/r' 2>&1",
+                             tb_test_bin(), path, dir);
+    CHECK(rc == 2 && strstr(out, "do not apply"));
+    rc = tb_test_capture(out, sizeof out, "'%s' design nowhere.csv -o '%s/p.csv' 2>&1", tb_test_bin(), dir);
     CHECK(rc == 1 && strstr(out, "nowhere.csv"));
     rc = tb_test_capture(out, sizeof out, "'%s' design x.csv -n 0 2>&1", tb_test_bin());
     CHECK(rc == 2 && strstr(out, "-n"));

@@ -537,12 +537,15 @@ static tb_status make_grid(design_ctx *c, const tb_manifest *man)
     double g[3][16];
     int ng[3];
     for (int k = 0; k < 3; k++) grid_values(lo[k], hi[k], o->grid[k] > 16 ? 16 : o->grid[k], g[k], &ng[k]);
+    int total = 2 * ng[0] * ng[1] * ng[2];
+    if (total > MAXCAND)
+        return tb_fail(TB_ERR_INPUT, "design: the grid holds %d candidate trials (%d x %d x %d patterns, from rest and "
+                       "in motion), at most %d: use fewer grid points", total, ng[0], ng[1], ng[2], MAXCAND);
     c->ncand = 0;
     for (int s = 0; s < 2; s++)
         for (int ib = 0; ib < ng[0]; ib++)
             for (int ia = 0; ia < ng[1]; ia++)
                 for (int jf = 0; jf < ng[2]; jf++) {
-                    if (c->ncand >= MAXCAND) break;
                     tb_pattern pat = tb_pattern_deg(g[0][ib], g[1][ia], g[2][jf]);
                     if (tb_pattern_validate(&pat)) {
                         tb_clear_error();
