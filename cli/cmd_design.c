@@ -36,6 +36,10 @@ static const char DESIGN_HELP[] =
     "  --json FILE         the plan as JSON too\n"
     "  --from FILE         plan from a discovery already made (tailbeat discover --json;\n"
     "                      seconds instead of the discovery's minutes on a large campaign)\n"
+    "  --compete A,B,...   plan to tell step A from each of the others instead (listed effects,\n"
+    "                      or EQ:TERM terms, each then fitted alone on the whole set: a\n"
+    "                      discovery of its own), e.g. the whole set's leading step and each\n"
+    "                      half's (discover --check-subset)\n"
     "  --robot FILE        robot INI for the discovery (with --from: the robot the result's\n"
     "                      fits start from, as given to discover)\n"
     "  --check-subset KEY=V,...  also name the leading cause on this subset; a subset naming\n"
@@ -47,7 +51,7 @@ static const char DESIGN_HELP[] =
     "  tailbeat design /tmp/synth3 -n 4 -o /tmp/design.csv   (after the synth line; about 15 s)\n"
     TB_CLI_EXIT_HELP;
 
-enum { O_HELP = 300, O_REPS, O_RANGE, O_GRID, O_MAXDUR, O_RECFROM, O_JSONF, O_ROBOT, O_CHECKSUB, O_THREADS, O_FROM };
+enum { O_HELP = 300, O_REPS, O_RANGE, O_GRID, O_MAXDUR, O_RECFROM, O_JSONF, O_ROBOT, O_CHECKSUB, O_THREADS, O_FROM, O_COMPETE };
 
 // --range bias=A:B,amp=A:B,freq=A:B (any subset of the three).
 static bool parse_range(const char *cmd, const char *arg, tb_design_opts *o)
@@ -99,7 +103,7 @@ int tb_cmd_design(int argc, char **argv)
         {"max-duration", required_argument, 0, O_MAXDUR}, {"record-from", required_argument, 0, O_RECFROM},
         {"json", required_argument, 0, O_JSONF},    {"robot", required_argument, 0, O_ROBOT},
         {"check-subset", required_argument, 0, O_CHECKSUB}, {"threads", required_argument, 0, O_THREADS},
-        {"from", required_argument, 0, O_FROM},
+        {"from", required_argument, 0, O_FROM},    {"compete", required_argument, 0, O_COMPETE},
         {0, 0, 0, 0},
     };
     tb_design_opts dopt = tb_design_opts_default();
@@ -142,6 +146,19 @@ int tb_cmd_design(int argc, char **argv)
             break;
         case O_JSONF: jsonpath = optarg; break;
         case O_FROM: from = optarg; break;
+        case O_COMPETE: {
+            char buf[512];
+            snprintf(buf, sizeof buf, "%s", optarg);
+            char *save = NULL;
+            dopt.ncompete = 0;
+            for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+                if (dopt.ncompete >= TB_DESIGN_MAXQ) return tb_usage_error(cmd, "--compete: at most %d", TB_DESIGN_MAXQ);
+                if (tb_step_parse(tok)) return tb_usage_error(cmd, "--compete: %s", tb_last_error());
+                snprintf(dopt.compete[dopt.ncompete++], sizeof dopt.compete[0], "%s", tok);
+            }
+            if (dopt.ncompete < 2) return tb_usage_error(cmd, "--compete needs two or more steps, got '%s'", optarg);
+            break;
+        }
         case O_ROBOT: {
             tb_status st = tb_robot_load(optarg, &o.robot);
             if (st) return tb_report_error(cmd, st);
@@ -178,6 +195,7 @@ int tb_cmd_design(int argc, char **argv)
     }
     tb_plan *plan = malloc(sizeof *plan);
     if (!plan) st = tb_fail(TB_ERR_NOMEM, "design: out of memory");
+    dopt.fit = &o;
     if (st == TB_OK) st = tb_design_plan(&man, &d, &dopt, plan);
     if (st == TB_OK) {
         if (from) fprintf(stderr, "discovery: %s (read from %s)\n", tb_effect_name(d.effect), from);

@@ -37,6 +37,7 @@
 #include "outfile.h"
 #include "parallel.h"
 #include "tailbeat/sim.h"
+#include "tailbeat/terms.h"
 #include "trajfit.h"
 
 #define MAXCAND 400
@@ -96,6 +97,7 @@ double dz_ncchisq_Q(double c, int k, double lambda)
 #define NPAR_MAX (TB_EFFECT_MAX_PARAMS + TB_BASE_NPARAMS)
 typedef struct dmodel {
     tb_effect_id e;
+    bool is_step;                     // a term fitted on the side: its coefficient is fx.term[0].coef, theta[0]
     tb_robot rb;
     tb_model_opts mo;
     double theta[TB_EFFECT_MAX_PARAMS];
@@ -143,6 +145,10 @@ static void model_moved(const dmodel *m, int k, double dv, tb_robot *rb, tb_mode
 {
     *rb = m->rb;
     *mo = m->mo;
+    if (m->base_idx[k] < 0 && m->is_step) {
+        mo->fx.term[0].coef += dv;
+        return;
+    }
     if (m->base_idx[k] < 0) {
         double th[TB_EFFECT_MAX_PARAMS];
         memcpy(th, m->theta, sizeof th);
@@ -509,6 +515,96 @@ static void open_questions(design_ctx *c, const tb_discovery *d, tb_plan *p)
     }
 }
 
+// A competitor given by name: a listed effect as the discovery fitted it,
+// or a term fitted alone on the base model by a side discovery of the
+// whole set (that term the only candidate, every test passed).
+static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const tb_design_opts *o, const char *step,
+                            dmodel *m)
+{
+    tb_effect_id e;
+    if (tb_effect_parse(step, &e) == TB_OK) {
+        if (!d->cand[e].fitted || d->cand[e].np == 0)
+            return tb_fail(TB_ERR_INPUT, "design: %s was not fitted by the discovery", step);
+        model_of(d, e, m);
+        return TB_OK;
+    }
+    tb_clear_error();
+    tb_discover_opts so = o->fit ? *o->fit : tb_discover_opts_default();
+    so.effects_mask = 1u; // the base model only: the term alone
+    if (tb_term_library_spec(step, so.terms, TB_DISCOVER_MAX_TERMS, &so.nterms) || so.nterms != 1)
+        return tb_fail(TB_ERR_INPUT, "design: competitor '%s' is neither a listed effect nor one EQ:TERM", step);
+    so.alpha = 0.999999;
+    so.min_gain_pct = -1e300;
+    so.max_steps = 1;
+    so.stability = false;
+    so.n_check_subsets = 0;
+    so.probe[0] = so.plot_dir[0] = '\0';
+    so.progress = so.verbose = false;
+    tb_discovery sd;
+    tb_status st = tb_discover(man, &so, &sd);
+    if (st) return st;
+    if (sd.n_steps < 1 || sd.steps[0].kind != TB_STEP_TERM || sd.model.fx.nterms != 1) {
+        st = tb_fail(TB_ERR_SOLVER, "design: %s could not be fitted on the whole set (%s)", step, sd.extension_note);
+        tb_discovery_free(&sd);
+        return st;
+    }
+    memset(m, 0, sizeof *m);
+    m->e = TB_EFFECT_NONE;
+    m->is_step = true;
+    m->rb = sd.model_robot;
+    m->mo = sd.model;
+    m->np = 1;
+    m->theta[0] = m->val[0] = sd.steps[0].params[0];
+    double se = sd.steps[0].params_se[0];
+    m->h[0] = isfinite(se) && se > 0 ? se : 0.01 * fabs(m->theta[0]) + 1e-12;
+    m->prior[0] = isfinite(se) && se > 0 ? 1 / (se * se) : 0;
+    m->base_idx[0] = -1;
+    m->npar = 1;
+    double v[TB_BASE_NPARAMS];
+    dz_robot_coefs(&m->rb, &m->mo, &v[0], &v[1], &v[2]);
+    v[3] = m->rb.tail_depth_m;
+    for (int b = 0; b < TB_BASE_NPARAMS; b++) { // the base model's SEs stand for the step's (not reported)
+        double bse = sd.cand[0].base_se[b];
+        if (!(isfinite(bse) && bse > 0)) continue;
+        int k = m->npar++;
+        m->val[k] = v[b];
+        m->h[k] = fmin(bse, 0.05 * fabs(v[b]));
+        m->prior[k] = 1 / (bse * bse);
+        m->base_idx[k] = b;
+    }
+    tb_discovery_free(&sd);
+    return TB_OK;
+}
+
+// The competitors o->compete: the first against each of the others.
+static tb_status compete_questions(design_ctx *c, const tb_manifest *man, const tb_discovery *d, tb_plan *p)
+{
+    const tb_design_opts *o = c->o;
+    if (o->ncompete < 2 || o->ncompete > TB_DESIGN_MAXQ)
+        return tb_fail(TB_ERR_INPUT, "design: 2 to %d competitors, got %d", TB_DESIGN_MAXQ, o->ncompete);
+    for (int i = 0; i < o->ncompete; i++) {
+        tb_status st = competitor(man, d, o, o->compete[i], &c->model[c->nmodel]);
+        if (st) return st;
+        c->nmodel++;
+    }
+    for (int i = 1; i < o->ncompete && p->nq < TB_DESIGN_MAXQ; i++) {
+        tb_design_question *q = &p->q[p->nq];
+        memset(q, 0, sizeof *q);
+        q->kind = TB_DESIGN_SEPARATE;
+        q->a = c->model[0].e;
+        q->b = c->model[i].e;
+        snprintf(q->name, sizeof q->name, "%.28s vs %.28s", o->compete[0], o->compete[i]);
+        snprintf(q->why, sizeof q->why, "asked: tell %s from %s", o->compete[0], o->compete[i]);
+        q->df = 1;
+        q->threshold = o->daicc_indist;
+        q->heldout_pct0 = q->heldout_pct = NAN;
+        c->qa[p->nq] = 0;
+        c->qb[p->nq] = i;
+        p->nq++;
+    }
+    return TB_OK;
+}
+
 // --- the candidate grid ------------------------------------------------------
 
 static void grid_values(double lo, double hi, int n, double *v, int *nv)
@@ -856,7 +952,12 @@ tb_status tb_design_plan(const tb_manifest *man, const tb_discovery *d, const tb
              "margin), confirmation P(chi2_df(lambda) > the Bonferroni quantile at alpha %.3g) times the chance of a "
              "held-out reduction of %.3g %% (normal approximation)",
              c->fit_phase ? " and phase" : "", 1e3 * c->sigma, c->ratio, o->daicc_indist, o->alpha, o->min_gain_pct);
-    open_questions(c, d, out);
+    if (o->ncompete > 0) st = compete_questions(c, man, d, out);
+    else open_questions(c, d, out);
+    if (st) {
+        free(c);
+        return st;
+    }
     c->nq = out->nq;
     if (out->nq == 0) {
         if (d->effect)

@@ -45,6 +45,12 @@ typedef struct tb_design_opts {
     double daicc_indist;       ///< AICc margin within which candidates are indistinguishable (default 6)
     double min_gain_pct;       ///< held-out reduction that confirms an effect (default 1 %, as discover's)
     int threads;               ///< worker threads (default 2)
+    /// Competitors to tell apart instead of what the discovery leaves open (0: none): the first against each of
+    /// the others, each a listed effect (as the discovery fitted it) or a term EQ:TERM, fitted alone on the base
+    /// model of the whole set by a side discovery with the options `fit` (borrowed; NULL: the defaults).
+    int ncompete;
+    char compete[TB_DESIGN_MAXQ][64];
+    const tb_discover_opts *fit;
 } tb_design_opts;
 
 tb_design_opts tb_design_opts_default(void);
