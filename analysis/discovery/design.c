@@ -535,6 +535,7 @@ static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const
         return tb_fail(TB_ERR_INPUT, "design: competitor '%s' is neither a listed effect nor one EQ:TERM", step);
     so.alpha = 0.999999;
     so.min_gain_pct = -1e300;
+    so.vif_max = 1e300; // fitted whatever the campaign says of it: the plan is to tell it apart
     so.max_steps = 1;
     so.stability = false;
     so.n_check_subsets = 0;
