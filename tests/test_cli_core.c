@@ -358,7 +358,7 @@ static int test_cli_bad_option_reported_once(void)
     const char *b = tb_test_bin();
     static const char *const cmds[] = {
         "steady", "sim", "sweep", "orbit x.csv", "track x.mp4", "calib", "render x.csv", "batch m.csv",
-        "compare s.csv", "identify adapt t.csv", "report d", "import tanlab d", "discover m.csv", "synth",
+        "compare s.csv", "identify adapt t.csv", "report d", "import tanlab d", "discover m.csv", "synth", "design m.csv",
     };
     for (size_t k = 0; k < sizeof cmds / sizeof cmds[0]; k++) {
         int rc = tb_test_capture(out, sizeof out, "%s %s --bogus-opt 2>&1 >/dev/null", b, cmds[k]);
