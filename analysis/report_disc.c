@@ -488,10 +488,32 @@ static bool degenerate_plot(const rp_page *pg, const char *name)
 
 // The trials to run next (discover --design N): the open questions with
 // their power now and with the plan, and the planned trials.
+static void plan_table(rp_page *pg, const tb_jv *pl);
+
+// The plan of discover --design, else OUTDIR/discover/design.json (tailbeat
+// design --json).
 static void design_plan(rp_page *pg)
 {
+    const tb_jv *pl = J(&pg->disc, "design");
+    if (pl && pl->type == TB_JV_OBJ) {
+        plan_table(pg, pl);
+        return;
+    }
+    char path[4400], err[200];
+    snprintf(path, sizeof path, "%s/discover/design.json", pg->outdir);
+    char *js = rp_slurp(path, NULL);
+    tb_jv v;
+    if (js && tb_jv_parse(js, &v, err, sizeof err) == 0) {
+        plan_table(pg, &v);
+        tb_jv_free(&v);
+    }
+    free(js);
+}
+
+static void plan_table(rp_page *pg, const tb_jv *pl)
+{
     FILE *f = pg->f;
-    const tb_jv *pl = J(&pg->disc, "design"), *qs = J(pl, "questions"), *ts = J(pl, "trials");
+    const tb_jv *qs = J(pl, "questions"), *ts = J(pl, "trials");
     if (!pl || pl->type != TB_JV_OBJ) return;
     fputs("<p><b>The trials to run next</b>: ", f);
     rp_esc(f, tb_jv_str(J(pl, "message")) ? tb_jv_str(J(pl, "message")) : "");

@@ -416,5 +416,18 @@ static int test_slow_design_compete(void)
     ok = n == 2 && strstr(rows[0].reason, "separates current vs yaw:r") != NULL;
     free(rows);
     CHECK(ok);
+    // The report shows a plan written beside the discovery (OUTDIR/discover/design.json).
+    rc = tb_test_capture(out, sizeof out, "mkdir -p '%s/out/discover' && cp '%s/plan.json' '%s/out/discover/design.json' && "
+                         "'%s' discover '%s/c' --max-steps 1 --no-stability --json -o '%s/out/discover/discover.json' --quiet && "
+                         "'%s' report '%s/out' -o '%s/report.html' 2>&1",
+                         dir, dir, dir, tb_test_bin(), dir, dir, tb_test_bin(), dir, dir);
+    if (rc) fprintf(stderr, "%s", out);
+    CHECK(rc == 0);
+    snprintf(path, sizeof path, "%s/report.html", dir);
+    char *html = tb_test_slurp(path);
+    CHECK(html != NULL);
+    ok = strstr(html, "The trials to run next") && strstr(html, "separates current vs yaw:r");
+    free(html);
+    CHECK(ok);
     return 0;
 }
