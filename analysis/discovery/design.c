@@ -5,21 +5,27 @@
 // A candidate trial x under a fitted model m gives a track eta_m(x) (2n
 // positions at the campaign's sampling rate) and the sensitivities of that
 // track to the nuisances a refit of the trial would fit: the rigid pose
-// (closed form), the tail-beat phase when the campaign records none, and
-// the starting velocities of a trial recorded in motion (forward
-// differences). P_m projects on their orthogonal complement.
-//   Separating a from b (T-optimal, Atkinson and Fedorov 1975):
-//     lambda(x) = min(|P_a D|^2, |P_b D|^2) / s^2 * r,  D = eta_a - eta_b,
-//   s the residual SD per coordinate and r = n_eff / n the autocorrelation's
-//   discount. The statistic is the AICc difference, taken as a noncentral
-//   chi-square with 1 degree of freedom; power = P(chi2_1(lambda) > 6).
-//   Confirming a (D-optimal): M(x) = (P_a S)^T (P_a S) / s^2 * r, S the
-//   track's derivatives in a's free parameters (central differences over one
-//   SE), M0 = diag(1 / SE^2) the campaign's information; the Wald statistic
-//   theta^T (M0 + sum M) theta is noncentral chi-square with df = the free
-//   parameters; power against the Bonferroni level alpha / candidates.
+// (closed form) and, for a trial recorded in motion, its starting
+// velocities and (when the campaign's phases were fitted) its phase, by
+// forward differences. P_m projects on their orthogonal complement. The base
+// coefficients, refitted on the union, are linear nuisances with the
+// campaign's SEs as prior information P: of a projected difference D with
+// projected base sensitivities S a refit leaves D'D - (S'D)'(P + S'S)^-1 S'D.
+//   Separating a from b (T-optimal, Atkinson and Fedorov 1975): lambda = the
+//   smaller of what a refit of a or of b leaves, over s^2 / r, summed over
+//   the planned trials, plus the campaign's |dAICc|; s the residual SD per
+//   coordinate and r = n_eff / n the autocorrelation's discount. The
+//   statistic is the AICc difference, taken as a noncentral chi-square with
+//   1 degree of freedom: power = P(chi2_1(lambda) > 6).
+//   Confirming a (Ds-optimal): the information of a's parameters and the
+//   base coefficients, (P S)'(P S) r / s^2 per training trial (central
+//   differences over one SE) plus the campaign's diag(1 / SE^2); the Wald
+//   noncentrality theta' Cov^-1 theta of a's parameters against the
+//   Bonferroni quantile at alpha / candidates, times the chance that the
+//   held-out trials (the last repetition of each planned setting) reach the
+//   held-out gain (normal approximation).
 // The plan: settings picked one at a time (each `reps` times), maximising
-// sum over questions of log(1 + lambda) (separations) and log det(M0 + M)
+// the sum over questions of log(1 + lambda) (separations) and -log det Cov
 // (confirmations).
 #include "tailbeat/design.h"
 
