@@ -289,27 +289,6 @@ void tb_model_term_vars(const tb_model *m, double t, const double *y, double x[T
 }
 
 // Open-library terms and extra forces, per equation (5)-(7).
-
-// The angle of attack that the lift (20) reads: the paper's beta up to
-// 120 deg, then tapered to zero at 180 deg. The geometric angle atan2(v, u)
-// jumps from pi to -pi when a body moving backwards (u < 0) crosses v = 0,
-// and the lift linear in it flips sign there: a fitted start with u < 0 and
-// v near 0 split the trajectories by the sign of v (a track's RSS jumped
-// 150-fold for a change of 1e-8 m/s in its v0), and no fit through it could
-// converge. Flow from straight behind has no lift on a symmetric body; the
-// cubic Hermite taper on 120-180 deg meets it with the slope that
-// continues through -180 deg.
-static double lift_beta(double beta)
-{
-    const double b1 = 2 * M_PI / 3, h = M_PI - b1;
-    const double a = fabs(beta), sg = beta < 0 ? -1.0 : 1.0;
-    if (a <= b1) return beta;
-    const double t = (a - b1) / h, t2 = t * t, t3 = t2 * t;
-    // p(0) = b1, p'(0) = 1, p(1) = 0, p'(1) = -b1 / h (in beta); odd about pi
-    const double p = b1 * (2 * t3 - 3 * t2 + 1) + h * (t3 - 2 * t2 + t) - b1 * (t3 - t2);
-    return sg * p;
-}
-
 static void term_forces(const tb_model *m, const double x[TB_TERM_NVAR], const tb_model_extra *extra, double F[3])
 {
     F[0] = F[1] = F[2] = 0;
@@ -376,7 +355,7 @@ int tb_model_rhs_extra(const tb_model *m, double t, const double *y, const tb_mo
     // cos(beta) = u/|V|, sin(beta) = v/|V|.
     const double V = sqrt(u * u + v * v);
     const double beta = V > 0 ? atan2(v, u) : 0.0;
-    const double lift_angle = m->opts.lift == TB_LIFT_BETA ? lift_beta(beta) : m->alpha0_eff;
+    const double lift_angle = m->opts.lift == TB_LIFT_BETA ? beta : m->alpha0_eff;
     const double Fbx = m->qS * V * (-m->cd * u + m->cl * lift_angle * v) - m->opts.fx.linear_drag_nspm * u;
     const double Fby = m->qS * V * (-m->cd * v - m->cl * lift_angle * u);
     const double MD = -m->kd * r * fabs(r); // (21)

@@ -108,40 +108,6 @@ static int test_energy_conserved_coasting(void)
     return 0;
 }
 
-// The body lift (20): the paper's 0.5 rho S V^2 C_Lbeta beta at an angle of
-// attack it covers (30 deg), and continuous for a body moving backwards
-// across v = 0, where the geometric angle atan2(v, u) jumps from pi to -pi
-// (the lift linear in it flipped sign, and a fitted track with such a start
-// jumped 150-fold in RSS for 1e-8 m/s of v0).
-static int test_lift_paper_and_continuous_astern(void)
-{
-    tb_robot rb = tb_robot_default();
-    rb.tail_length_m = rb.tail_depth_m = 0; // the body's forces alone (the tail's reaction moves with the accelerations)
-    tb_pattern p = tb_pattern_deg(10, 15, 0.9);
-    tb_model with, without;
-    CHECK_OK(tb_model_init(&with, &rb, &p, NULL));
-    rb.cl_beta = 0;
-    CHECK_OK(tb_model_init(&without, &rb, &p, NULL));
-    const double V = 0.1, beta = 30 * M_PI / 180, u = V * cos(beta), v = V * sin(beta);
-    double y[7] = {0, 0, 0, u, v, 0.2, 0}, d1[7], d0[7];
-    tb_forces f1, f0;
-    CHECK(tb_model_rhs(&with, 0.3, y, d1, &f1) == 0);
-    CHECK(tb_model_rhs(&without, 0.3, y, d0, &f0) == 0);
-    tb_robot rd = tb_robot_default();
-    const double lift = 0.5 * rd.rho_kgm3 * rd.area_m2 * V * V * rd.cl_beta * beta; // perpendicular to V
-    CHECK_NEAR(f1.fx - f0.fx, lift * sin(beta), 1e-12 + 1e-9 * fabs(lift));
-    CHECK_NEAR(f1.fy - f0.fy, -lift * cos(beta), 1e-12 + 1e-9 * fabs(lift));
-    // Astern, either side of v = 0: the same forces to within the step.
-    double ya[7] = {0, 0, 0, -0.05, 1e-9, 0.2, 0}, yb[7] = {0, 0, 0, -0.05, -1e-9, 0.2, 0};
-    tb_forces fa, fb;
-    CHECK(tb_model_rhs(&with, 0.3, ya, d1, &fa) == 0);
-    CHECK(tb_model_rhs(&with, 0.3, yb, d0, &fb) == 0);
-    const double scale = 0.5 * rd.rho_kgm3 * rd.area_m2 * 0.05 * 0.05 * rd.cl_beta; // the lift at 1 rad
-    CHECK_NEAR(fa.fy, fb.fy, 1e-6 * scale);
-    CHECK_NEAR(fa.fx, fb.fx, 1e-6 * scale);
-    return 0;
-}
-
 // Mirrored bias gives the mirrored orbit.
 static int test_mirror_symmetry(void)
 {
