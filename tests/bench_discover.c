@@ -134,7 +134,7 @@ void bench_discover_regime(void)
         else
             printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted, whole extension with "
                    "the open library, Jacobians by %s (%d nuisances, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
-                   "load %.1f (target < 60 s); named %s, %d steps, held-out %.2f -> %.2f mm\n",
+                   "load %.1f (target < 10 s); named %s, %d steps, held-out %.2f -> %.2f mm\n",
                    fd ? "forward differences" : "sensitivities", d.n_nuisances, d.simulations, wall, cpu, load,
                    tb_effect_name(d.effect), d.n_steps, 1e3 * d.cand[0].heldout_rms_m,
                    1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m));
@@ -144,9 +144,46 @@ void bench_discover_regime(void)
     bench_discover_rmdir("real-shaped discovery bench", dir);
 }
 
+// make bench, a campaign of the kind users record: 20 trials of 150 s
+// from rest at 10 Hz, phase recorded, 3 mm of noise, a servo lag of 0.1 s
+// hidden; the whole default discovery (extension with the open library,
+// stability). Target: 30 s wall.
+void bench_discover_from_rest(void)
+{
+    char dir[] = "/tmp/tailbeat-bench-rest.XXXXXX";
+    tb_synth_opts so = tb_synth_opts_default();
+    so.effect = TB_EFFECT_SERVO_LAG;
+    so.params_given = true;
+    so.params[0] = 0.1;
+    so.seed = 11;
+    so.npatterns = 10;
+    so.reps = 2;
+    so.duration_s = 150;
+    so.fps = 10;
+    so.noise_m = 0.003;
+    tb_manifest man;
+    if (!bench_discover_campaign("from-rest discovery bench", dir, &so, &man)) return;
+    tb_discover_opts o = tb_discover_opts_default();
+    o.threads = 2;
+    tb_discovery d;
+    double wall, cpu, load;
+    tb_status st = bench_discover_timed(&man, &o, &d, &wall, &cpu, &load);
+    if (st) printf("from-rest discovery bench: %s\n", tb_last_error());
+    else {
+        printf("discovery, 20 trials x 150 s from rest at 10 Hz, phase recorded, 3 mm noise, servo lag 0.1 s hidden, "
+               "whole extension with the open library and stability (%ld simulations, 2 threads): %.1f s wall, "
+               "%.1f s CPU, load %.1f (target < 30 s); named %s (servo_lag candidate tau %.4f +- %.4f s), %d steps, fits converged %d of %d\n",
+               d.simulations, wall, cpu, load, dz_step_name(&d, 0), d.cand[TB_EFFECT_SERVO_LAG].params[0], d.cand[TB_EFFECT_SERVO_LAG].params_se[0], d.n_steps,
+               d.fits_converged, d.fits);
+        tb_discovery_free(&d);
+    }
+    tb_manifest_free(&man);
+    bench_discover_rmdir("from-rest discovery bench", dir);
+}
+
 // The 72 real Tan-lab trials as a user runs them (`tailbeat import tanlab`,
 // then `tailbeat discover MANIFEST` with no flags: the manifest's unknown-robot
-// mark switches the identification on), 2 threads. Target: 120 s.
+// mark switches the identification on), 2 threads. Target: 60 s.
 void bench_discover_real_tanlab(void)
 {
     const char *env = getenv("TB_SHARED");
@@ -178,7 +215,7 @@ void bench_discover_real_tanlab(void)
     if (st) printf("discovery bench (real): %s\n", tb_last_error());
     else
         printf("discovery, %d real Tan-lab trials (unknown robot, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
-               "load %.1f (target < 120 s); leading step %s, %d steps, held-out %.2f -> %.2f mm, EDMD yardstick %.2f mm\n",
+               "load %.1f (target < 60 s); leading step %s, %d steps, held-out %.2f -> %.2f mm, EDMD yardstick %.2f mm\n",
                d.n_trials, d.simulations, wall, cpu, load, dz_step_name(&d, 0), d.n_steps,
                1e3 * d.cand[0].heldout_rms_m,
                1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m),
