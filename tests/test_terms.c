@@ -596,6 +596,60 @@ static int test_terms_fit_rss_only_same_fit(void)
     return 0;
 }
 
+// A fit counts as converged when its Gauss-Newton decrement is at most
+// 0.01 (the remaining step at most 0.1 SE), whatever stopped GSL. Two
+// iterations from 30 % off are not converged. Where GSL stops by its own
+// tests, the decrement's verdict is read against a refit run on from there:
+// a converged fit gains less than 0.1 residual variances and moves no base
+// coefficient by more than 0.1 of its SE; one
+// judged not converged goes on to lower the RSS by more than 0.01 residual
+// variances (on this campaign it does: GSL stops with the decrement above
+// 100, and the refit lowers the RSS by about 17 residual variances).
+static int test_terms_fit_converged_by_decrement(void)
+{
+    dz_campaign c;
+    dz_nuis nu0[3], nu[3][3], nu_se[3];
+    tb_status st = terms_nuisance_campaign(&c, nu0);
+    tb_robot rb = tb_robot_default();
+    dz_pdesc d[DZ_MAXP];
+    int np = 0;
+    dz_desc_add_base(3, d, &np);
+    const int idx[3] = {0, 1, 2}, caps[3] = {2, 60, 60};
+    dz_params p[3];
+    dz_fit_result fr[3];
+    c.rtol = 1e-9;
+    for (int k = 0; k < 3 && st == TB_OK; k++) {
+        if (k < 2) {
+            memcpy(nu[k], nu0, sizeof nu0);
+            p[k] = (dz_params){.cd = 1.3 * rb.cd, .kd = 0.8 * rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m,
+                               .fx = tb_effects_none(), .nu = nu[k], .nu_se = nu_se};
+        } else { // on from where GSL stopped
+            memcpy(nu[2], nu[1], sizeof nu[1]);
+            p[2] = p[1];
+            p[2].nu = nu[2];
+        }
+        st = dz_fit(&c, idx, 3, &p[k], np, d, caps[k], &fr[k]);
+    }
+    terms_campaign_free(&c);
+    CHECK_OK(st);
+    const double s2 = fr[1].rss / ((double)fr[1].nobs - 3 - fr[1].n_nuis);
+    fprintf(stderr, "  2 iterations: decrement %.3g; GSL stopped after %d: decrement %.3g (converged %d); on: RSS %.6g -> "
+                    "%.6g (%.3g residual variances), C_D %.6g -> %.6g (SE %.3g)\n",
+            fr[0].decrement, fr[1].iterations, fr[1].decrement, fr[1].converged, fr[1].rss, fr[2].rss,
+            (fr[1].rss - fr[2].rss) / s2, p[1].cd, p[2].cd, fr[1].se[0]);
+    CHECK(!fr[0].converged && fr[0].decrement > 0.01);
+    CHECK(fr[1].iterations < caps[1]); // stopped by GSL's tests, not the cap
+    if (fr[1].converged) { // nothing left to gain, nothing left to move
+        CHECK(fr[1].rss - fr[2].rss <= 0.1 * s2);
+        CHECK(fabs(p[2].cd - p[1].cd) <= 0.1 * fr[1].se[0]);
+        CHECK(fabs(p[2].kd - p[1].kd) <= 0.1 * fr[1].se[1]);
+        CHECK(fabs(p[2].cl - p[1].cl) <= 0.1 * fr[1].se[2]);
+    } else {
+        CHECK(fr[1].rss - fr[2].rss > 0.01 * s2);
+    }
+    return 0;
+}
+
 static int test_terms_fit_jacobian_sensitivities(void)
 {
     dz_campaign c;
