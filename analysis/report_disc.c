@@ -59,7 +59,10 @@ static void step_name(char *buf, size_t cap, const tb_jv *s)
 {
     const char *kind = tb_jv_str(J(s, "kind")), *eq = tb_jv_str(J(s, "equation")), *term = tb_jv_str(J(s, "term"));
     const char *effect = tb_jv_str(J(s, "effect"));
+    const char *coef = tb_jv_str(J(s, "coefficient")), *factor = tb_jv_str(J(s, "factor"));
     if (kind && strcmp(kind, "term") == 0) snprintf(buf, cap, "the %s term %s", eq ? eq : "?", term ? term : "?");
+    else if (kind && strcmp(kind, "law") == 0)
+        snprintf(buf, cap, "the law %s = c0 + c1 %s", coef ? coef : "?", factor ? factor : "?");
     else snprintf(buf, cap, "%s", effect ? effect : "?");
 }
 
@@ -174,6 +177,10 @@ static void extension_table(rp_page *pg)
         if (kind && strcmp(kind, "term") == 0)
             snprintf(what, sizeof what, "term %s in the %s equation", tb_jv_str(J(s, "term")) ? tb_jv_str(J(s, "term")) : "?",
                      eq ? eq : "?");
+        else if (kind && strcmp(kind, "law") == 0)
+            snprintf(what, sizeof what, "law %s = c0 + c1 %s",
+                     tb_jv_str(J(s, "coefficient")) ? tb_jv_str(J(s, "coefficient")) : "?",
+                     tb_jv_str(J(s, "factor")) ? tb_jv_str(J(s, "factor")) : "?");
         else snprintf(what, sizeof what, "effect %s", tb_jv_str(J(s, "effect")) ? tb_jv_str(J(s, "effect")) : "?");
         params_text(pars, sizeof pars, J(s, "params"), J(s, "params_se"), eq);
         fprintf(f, "<tr><td>%d</td><td class=\"t\">", k + 1);

@@ -149,6 +149,7 @@ static void print_probe(FILE *f, const tb_probe *pr)
 // coefficient in SI (its unit from the term).
 static const char *step_param(const tb_ext_step *s, int i, char *buf, size_t cap)
 {
+    if (s->kind == TB_STEP_LAW) return tb_fmt_value_se(buf, cap, s->params[i], s->params_se[i], NULL);
     if (s->kind != TB_STEP_TERM) return tb_effect_param_text(s->effect, i, s->params[i], s->params_se[i], buf, cap);
     tb_equation eq;
     tb_term t;
@@ -185,6 +186,10 @@ static void print_equations(FILE *f, const tb_discovery *d)
     for (int k = 0; k < d->n_steps; k++) {
         const tb_ext_step *s = &d->steps[k];
         if (s->kind == TB_STEP_TERM) continue;
+        if (s->kind == TB_STEP_LAW) {
+            fprintf(f, "  with %s = c0 + c1 %s: %s\n", s->coefficient, s->factor, s->meaning);
+            continue;
+        }
         char words[512];
         fprintf(f, "  with %s\n", tb_effect_words(s->effect, s->params, s->params_se, words, sizeof words));
     }
@@ -195,18 +200,19 @@ static void print_extension(FILE *f, const tb_discovery *d)
     fprintf(f, "extension: %s\n", d->n_steps ? "" : "none");
     for (int k = 0; k < d->n_steps; k++) {
         const tb_ext_step *s = &d->steps[k];
-        bool term = s->kind == TB_STEP_TERM;
-        fprintf(f, "  %d. %s%s%s:", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ": " : "", term ? s->term : "");
+        bool term = s->kind == TB_STEP_TERM, law = s->kind == TB_STEP_LAW;
+        if (law) fprintf(f, "  %d. law %s~%s:", k + 1, s->coefficient, s->factor);
+        else fprintf(f, "  %d. %s%s%s:", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ": " : "", term ? s->term : "");
         for (int i = 0; i < s->np; i++) {
             char v[128];
-            fprintf(f, "%s %s = %s", i ? "," : "", term ? "coef" : tb_effect_param_name(s->effect, i), step_param(s, i, v, sizeof v));
+            fprintf(f, "%s %s = %s", i ? "," : "", law ? "c1" : term ? "coef" : tb_effect_param_name(s->effect, i), step_param(s, i, v, sizeof v));
         }
         char h[96], g[96];
         fprintf(f, "; held-out %s mm (%s %%), stability ", num(h, sizeof h, "%.2f", s->heldout_rms_m, 1e3),
                 num(g, sizeof g, "%.1f", s->reduction_pct, 1));
         if (isfinite(s->stability)) fprintf(f, "%.2f\n", s->stability);
         else fprintf(f, "not computed\n");
-        if (term && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
+        if ((term || law) && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
     }
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
     print_equations(f, d);

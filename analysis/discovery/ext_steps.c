@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "effects.h"
+#include "laws.h"
 #include "scores.h"
 #include "tailbeat/terms.h"
 
@@ -32,13 +33,23 @@ ext_cand ext_term_cand(const dz_term_rank *rk)
     return k;
 }
 
-int ext_cand_np(const ext_cand *k) { return k->kind == TB_STEP_TERM ? 1 : tb_effect_nparams(k->effect); }
+ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk)
+{
+    ext_cand k = {.kind = TB_STEP_LAW, .law_coef = coef, .law_factor = factor, .law_c1 = rk->coef_lin};
+    double sc = fmax(fabs(rk->coef_lin), isfinite(rk->se_lin) ? 3 * rk->se_lin : 0);
+    k.scale = sc > 0 ? sc : 1e-3;
+    dz_law_name(coef, factor, k.name, sizeof k.name);
+    return k;
+}
+
+int ext_cand_np(const ext_cand *k) { return k->kind == TB_STEP_EFFECT ? tb_effect_nparams(k->effect) : 1; }
 
 const char *ext_cand_name(const ext_cand *k) { return k->name; }
 
 bool ext_same_cand(const ext_cand *a, const ext_cand *b)
 {
     if (a->kind != b->kind) return false;
+    if (a->kind == TB_STEP_LAW) return a->law_coef == b->law_coef && a->law_factor == b->law_factor;
     return a->kind == TB_STEP_TERM ? tb_term_same(&a->term, &b->term) : a->effect == b->effect;
 }
 
@@ -56,6 +67,12 @@ static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *n
         dz_desc_add_effect(k->effect, d, np);
         return;
     }
+    if (k->kind == TB_STEP_LAW) {
+        if (*np < DZ_MAXP)
+            d[(*np)++] = (dz_pdesc){"c1", offsetof(dz_params, law) + ((size_t)k->law_coef * DZ_LAW_FACTORS + (size_t)k->law_factor) * sizeof(double),
+                                    k->scale, -INFINITY};
+        return;
+    }
     int j = term_slot(k, p);
     if (j < 0 || *np >= DZ_MAXP) return;
     d[(*np)++] = (dz_pdesc){"coef", offsetof(dz_params, fx.term) + (size_t)j * sizeof(tb_term) + offsetof(tb_term, coef),
@@ -65,6 +82,7 @@ static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *n
 void ext_cand_start(const ext_cand *k, dz_params *p)
 {
     if (k->kind == TB_STEP_EFFECT) dz_effect_start(k->effect, p);
+    else if (k->kind == TB_STEP_LAW) p->law[k->law_coef][k->law_factor] = k->law_c1;
     else tb_effects_add_term(&p->fx, &k->term); // room checked by the caller
 }
 
@@ -72,6 +90,10 @@ void ext_cand_off(const ext_cand *k, dz_params *p)
 {
     if (k->kind == TB_STEP_EFFECT) {
         dz_effect_off(k->effect, p);
+        return;
+    }
+    if (k->kind == TB_STEP_LAW) {
+        p->law[k->law_coef][k->law_factor] = 0;
         return;
     }
     int j = term_slot(k, p);
@@ -330,6 +352,8 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
             int j = term_slot(k, &e0.p);
             if (j >= 0) e0.p.fx.term[j].coef = 0;
         }
+        // A law from a slope near 0 (at exactly 0 its column would vanish from the fit's scale).
+        if (k->kind == TB_STEP_LAW) e0.p.law[k->law_coef][k->law_factor] = 1e-3 * k->scale;
         dz_progress_fit(x->pg, stage, ext_cand_name(k));
         if ((st = ext_fit_model(r, &e0, x->train, x->ntrain, x->o->max_iter / 2 + 2))) return st;
         if (x->o->verbose)
@@ -353,7 +377,9 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
     // A listed effect only inside its physical range (dz_effect_physical).
     char why[200] = "";
     const dz_phys_context ctx = {.speed_mps = x->c->speed_mps, .bias_max_rad = x->c->bias_max_rad};
-    bool physical = k->kind != TB_STEP_EFFECT || dz_effect_physical(k->effect, &e->p, &ctx, why, sizeof why);
+    bool physical = k->kind == TB_STEP_EFFECT   ? dz_effect_physical(k->effect, &e->p, &ctx, why, sizeof why)
+                    : k->kind == TB_STEP_LAW ? ext_law_physical(r, k, &e->p, why, sizeof why)
+                                             : true;
     double gain = 100 * (1 - e->heldout_rms_m / m->heldout_rms_m);
     *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined && physical;
     if (!physical && x->o->verbose) fprintf(stderr, "discover: %s + %-12s is not that effect: %s\n", stage, ext_cand_name(k), why);
@@ -416,3 +442,99 @@ tb_status ext_screen_terms(ext_run *r, const ext_model *m, screened *s, int *n, 
 
 // The passing fit with the best AICc (common effective sample size of the
 // lowest-RSS fit); of near ties among terms the simplest, and a listed
+
+// --- coefficient laws ---------------------------------------------------------------------
+
+// The range of factor f over the trials idx.
+static void factor_range(const dz_campaign *c, const int *idx, int nidx, int f, double *lo, double *hi)
+{
+    *lo = INFINITY;
+    *hi = -INFINITY;
+    for (int i = 0; i < nidx; i++) {
+        double g = dz_law_g(f, &c->tr[idx[i]].pat);
+        *lo = fmin(*lo, g);
+        *hi = fmax(*hi, g);
+    }
+}
+
+bool ext_law_physical(const ext_run *r, const ext_cand *k, const dz_params *p, char *why, size_t cap)
+{
+    const dz_campaign *c = r->x->c;
+    why[0] = '\0';
+    for (int i = 0; i < c->n; i++) {
+        double v[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+        dz_law_apply(p, &c->tr[i].pat, &v[0], &v[1], &v[2], &v[3]);
+        if (!(v[k->law_coef] > 0)) {
+            const char *unit;
+            double g = dz_law_reader_value(k->law_factor, dz_law_g(k->law_factor, &c->tr[i].pat), &unit);
+            snprintf(why, cap, "%s turns %.3g at %s = %.3g %s (trial %d)", dz_law_coef_name(k->law_coef), v[k->law_coef],
+                     dz_law_factor_name(k->law_factor), g, unit, c->tr[i].index + 1);
+            return false;
+        }
+    }
+    return true;
+}
+
+// The laws a step can add: on a fitted base coefficient, in a factor that
+// varies over the training trials, not half of aoa_drag (the listed form of
+// the paper's law, (29)-(30)) and not in the model yet.
+static int law_list(const ext_run *r, const ext_model *m, int (*laws)[2])
+{
+    const dz_ext_ctx *x = r->x;
+    int n = 0;
+    for (int i = 0; i < x->nb && i < DZ_LAW_COEFS; i++)
+        for (int f = 0; f < DZ_LAW_FACTORS; f++) {
+            double lo, hi;
+            factor_range(x->c, x->train, x->ntrain, f, &lo, &hi);
+            if (dz_law_is_aoa(i, f) || !(hi - lo > 1e-9 * fmax(1, fabs(hi))) || m->p.law[i][f] != 0) continue;
+            laws[n][0] = i;
+            laws[n][1] = f;
+            n++;
+        }
+    return n;
+}
+
+tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, int *nlaw_out, double thr_wo_laws,
+                          const char *stage)
+{
+    const dz_ext_ctx *x = r->x;
+    *nlaw_out = 0;
+    if (ext_model_np(r, m) + 1 > DZ_MAXP || x->nb == 0) return TB_OK;
+    int laws[DZ_LAW_COEFS * DZ_LAW_FACTORS][2];
+    const int nl = law_list(r, m, laws);
+    if (nl == 0) return TB_OK;
+    dz_term_rank rank[DZ_LAW_COEFS * DZ_LAW_FACTORS];
+    dz_screen_opts so = dz_screen_opts_default();
+    so.fit_tail_depth = x->nb > 3;
+    dz_screen_info info;
+    dz_progress_fit(x->pg, stage, "the coefficient laws (screening)");
+    ext_snap_use(r, m); // about the current model's own nuisances (as the terms)
+    tb_status st = dz_screen_laws(x->c, x->train, x->ntrain, &m->p, (const int (*)[2])laws, nl, &so, rank, &info);
+    if (st) return st;
+    *nlaw_out = nl;
+    // Bonferroni with the laws counted too; a near miss of that threshold in
+    // the linearised nested test is worth the nonlinear fit.
+    const double thr = 1 / (1 / thr_wo_laws + nl);
+    const int np1 = ext_model_np(r, m) + 1;
+    for (int got = 0; got < EXT_TOP_LAWS; got++) {
+        int best = -1;
+        for (int j = 0; j < nl; j++)
+            if (!rank[j].in_model && isfinite(rank[j].coef_lin) && rank[j].gain_lin > 0 && (best < 0 || rank[j].rss_lin < rank[best].rss_lin))
+                best = j;
+        if (best < 0) break;
+        dz_term_rank rk = rank[best];
+        rank[best].in_model = true; // (taken)
+        double p = dz_nested_p(info.rss_base_lin, rk.rss_lin, (double)info.nobs, m->fr.n_eff, 1, np1, x->ntrain, NULL);
+        if (x->o->verbose)
+            fprintf(stderr, "discover: %s: law %s~%s linearised: c1 %.4g +- %.2g, p %.3g\n", stage, dz_law_coef_name(laws[best][0]),
+                    dz_law_factor_name(laws[best][1]), rk.coef_lin, rk.se_lin, p);
+        if (!(p < EXT_NEAR_MISS * thr)) break;
+        s[*n].k = ext_law_cand(laws[best][0], laws[best][1], &rk);
+        s[*n].rss = rk.rss_lin;
+        s[*n].p = m->p;
+        s[*n].nu_snap = m->nu_snap;
+        ext_cand_start(&s[*n].k, &s[*n].p);
+        (*n)++;
+    }
+    return TB_OK;
+}

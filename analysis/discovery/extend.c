@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "effects.h"
+#include "laws.h"
 #include "scores.h"
 #include "screen.h"
 #include "tailbeat/terms.h"
@@ -67,7 +68,7 @@ static void seed_models(ext_run *r)
 // (allowed and identifiable), not yet in it, and within the fit's size.
 static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass, int n, bool *near)
 {
-    double ne = INFINITY, best_rss = INFINITY, a[EXT_TOP + EXT_TOP_TERMS];
+    double ne = INFINITY, best_rss = INFINITY, a[1 + EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
     for (int i = 0; i < n; i++)
         if (fit[i].fr.rss < best_rss) { best_rss = fit[i].fr.rss; ne = fit[i].fr.n_eff; }
     int win = -1, win_effect = -1;
@@ -180,18 +181,20 @@ static tb_status extend_once(ext_run *r, bool *added)
     const int k = r->nsteps;
     const ext_model *m = &r->m[k];
     *added = false;
-    screened s[TB_EFFECT_COUNT + EXT_TOP_TERMS];
+    screened s[TB_EFFECT_COUNT + EXT_TOP_TERMS + EXT_TOP_LAWS];
     ext_cand ks[TB_EFFECT_COUNT];
-    int n = ext_list_candidates(r, m, ks), nlib = 0;
+    int n = ext_list_candidates(r, m, ks), nlib = 0, nlaw = 0;
     for (int i = 0; i < n; i++) s[i].k = ks[i];
     char stage[32];
     snprintf(stage, sizeof stage, "step %d", k + 1);
     int top = n < EXT_TOP ? n : EXT_TOP;
-    dz_progress_expect(r->x->pg, n + top + EXT_TOP_TERMS + 4 + 2 * r->x->c->ngroups); // (4: the phase scan and refit too)
+    dz_progress_expect(r->x->pg, n + top + EXT_TOP_TERMS + 5 + 2 * r->x->c->ngroups); // (5: the laws, the phase scan and refit too)
     tb_status st = ext_screen(r, m, s, n, stage);
-    // The effects' best few, then the terms' best few.
+    // The effects' best few, then the terms' best few, then the laws' that
+    // may pass.
     int ntry = top;
     if (st == TB_OK) st = ext_screen_terms(r, m, s, &ntry, &nlib, stage);
+    if (st == TB_OK) st = ext_screen_laws(r, m, s, &ntry, &nlaw, r->x->o->alpha / ((k == 0 ? r->x->nfit : n) + nlib), stage);
     if (st) return st;
     if (ntry == 0) {
         snprintf(r->why_stop, sizeof r->why_stop, "no candidate left to add after step %d", k);
@@ -199,13 +202,13 @@ static tb_status extend_once(ext_run *r, bool *added)
     }
     // Bonferroni over every candidate screened at this step (at the first,
     // the listed effects fitted by the leading-step discovery).
-    double thr = r->x->o->alpha / ((k == 0 ? r->x->nfit : n) + nlib);
+    double thr = r->x->o->alpha / ((k == 0 ? r->x->nfit : n) + nlib + nlaw);
     r->alpha_step[k] = thr;
-    ext_model fit[EXT_TOP + EXT_TOP_TERMS];
-    bool pass[EXT_TOP + EXT_TOP_TERMS] = {false};
+    ext_model fit[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
+    bool pass[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS] = {false};
     for (int i = 0; i < ntry; i++)
         if ((st = ext_try_candidate(r, m, &s[i], thr, stage, &fit[i], &pass[i]))) return st;
-    bool near[EXT_TOP + EXT_TOP_TERMS];
+    bool near[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
     int win = pick_winner(r, fit, pass, ntry, near);
     if (win >= 0 && k == 0) note_indistinguishable(r, fit, near, ntry, win);
     if (win < 0) {
@@ -237,20 +240,21 @@ static tb_status contest_leading(ext_run *r)
     if (r->nsteps == 0) return TB_OK; // (no effect leads: the forward pass screens the terms)
     const size_t n = (size_t)r->x->c->n;
     const ext_model *m0 = &r->m[0];
-    screened s[EXT_TOP_TERMS];
-    int ntry = 0, nlib = 0;
+    screened s[EXT_TOP_TERMS + EXT_TOP_LAWS];
+    int ntry = 0, nlib = 0, nlaw = 0;
     tb_status st;
     dz_nuis *keep = ext_nu_save(&m0->p, n, &st); // the terms' fits share the base model's nuisances
-    dz_progress_expect(r->x->pg, 3 + EXT_TOP_TERMS + 2 * r->x->c->ngroups); // (with the phase scan and refit after it)
+    dz_progress_expect(r->x->pg, 4 + EXT_TOP_TERMS + 2 * r->x->c->ngroups); // (with the phase scan and refit after it)
     if (st == TB_OK) st = ext_screen_terms(r, m0, s, &ntry, &nlib, "step 1");
-    ext_model fit[1 + EXT_TOP_TERMS];
-    bool pass[1 + EXT_TOP_TERMS] = {false};
+    if (st == TB_OK) st = ext_screen_laws(r, m0, s, &ntry, &nlaw, r->x->o->alpha / (r->x->nfit + nlib), "step 1");
+    ext_model fit[1 + EXT_TOP_TERMS + EXT_TOP_LAWS];
+    bool pass[1 + EXT_TOP_TERMS + EXT_TOP_LAWS] = {false};
     fit[0] = r->m[1];
     pass[0] = true;
-    // Bonferroni over the listed effects fitted and the terms screened.
-    double thr = r->x->o->alpha / (r->x->nfit + nlib);
+    // Bonferroni over the listed effects fitted, the terms and the laws screened.
+    double thr = r->x->o->alpha / (r->x->nfit + nlib + nlaw);
     for (int i = 0; i < ntry && st == TB_OK; i++) st = ext_try_candidate(r, m0, &s[i], thr, "step 1", &fit[1 + i], &pass[1 + i]);
-    bool near[1 + EXT_TOP_TERMS];
+    bool near[1 + EXT_TOP_TERMS + EXT_TOP_LAWS];
     int win = st == TB_OK ? pick_winner(r, fit, pass, 1 + ntry, near) : 0;
     if (st == TB_OK && win > 0) memset(r->out->indist, 0, sizeof r->out->indist); // the listed ones were near the effect
     if (st == TB_OK) note_indistinguishable(r, fit, near, 1 + ntry, win);
@@ -435,6 +439,23 @@ static tb_status backward_check(ext_run *r)
 // --- the result ----------------------------------------------------------------------------
 
 
+// A law step's names and its sentence, over the range its factor spans in the trials.
+static void write_law(const ext_run *r, const ext_cand *kc, const dz_params *p, tb_ext_step *s)
+{
+    const dz_campaign *c = r->x->c;
+    snprintf(s->coefficient, sizeof s->coefficient, "%s", dz_law_coef_name(kc->law_coef));
+    snprintf(s->factor, sizeof s->factor, "%s", dz_law_factor_name(kc->law_factor));
+    double lo = INFINITY, hi = -INFINITY;
+    for (int i = 0; i < c->n; i++) {
+        double g = dz_law_g(kc->law_factor, &c->tr[i].pat);
+        lo = fmin(lo, g);
+        hi = fmax(hi, g);
+    }
+    const double c0[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+    dz_law_meaning(kc->law_coef, kc->law_factor, c0[kc->law_coef], p->law[kc->law_coef][kc->law_factor], lo, hi, s->meaning,
+                   sizeof s->meaning);
+}
+
 static tb_status write_steps(ext_run *r)
 {
     tb_discovery *out = r->out;
@@ -466,6 +487,7 @@ static tb_status write_steps(ext_run *r)
                                            sizeof s->meaning);
             if (st) return st;
         }
+        if (kc->kind == TB_STEP_LAW) write_law(r, kc, &fin->p, s);
     }
     // What the data cannot tell from the leading step was found against the
     // forward pass's first step: it no longer applies when the backward

@@ -14,6 +14,7 @@
 
 #define EXT_TOP 2          // screened listed effects refitted jointly at each step
 #define EXT_TOP_TERMS 3    // screened library terms refitted jointly at each step
+#define EXT_TOP_LAWS 2     // screened coefficient laws refitted jointly at each step (those a near miss at least)
 #define EXT_SCREEN_ITER 6  // iterations of a screening fit (the candidate's own parameters only)
 #define EXT_NEAR_MISS 10   // contenders in the resamples: p below this many thresholds and at least
                            // half the held-out gain required (others cannot win on less data)
@@ -25,14 +26,17 @@
                            // stability fall)
 #define EXT_FOLD_SCORE_ITER 4 // iterations of a resample's held-out nuisances (from the full-data model's)
 
-// A candidate step: a listed effect, or a library term (one more entry of
-// p->fx.term[] whose coefficient is the free parameter).
+// A candidate step: a listed effect, a library term (one more entry of
+// p->fx.term[] whose coefficient is the free parameter), or a coefficient
+// law (its slope p->law[coef][factor] the free parameter; laws.h).
 typedef struct ext_cand {
     tb_step_kind kind;
     tb_effect_id effect;    // TB_STEP_EFFECT
     tb_term term;           // TB_STEP_TERM; term.coef: the start value
-    double scale;           // TB_STEP_TERM: typical size of the coefficient
-    char name[48];          // "current", "sway:v*abs(v)"
+    int law_coef, law_factor; // TB_STEP_LAW
+    double law_c1;          // TB_STEP_LAW: the slope's start value
+    double scale;           // TB_STEP_TERM, TB_STEP_LAW: typical size of the coefficient
+    char name[48];          // "current", "sway:v*abs(v)", "cd~amp"
 } ext_cand;
 
 // A model of the extension: the base model plus steps, as fitted.
@@ -80,6 +84,8 @@ typedef struct screened {
 // --- ext_steps.c: candidate steps ---
 ext_cand ext_effect_cand(tb_effect_id e);
 ext_cand ext_term_cand(const dz_term_rank *rk);
+// A law from its linearised screening (rk: its slope and SE in coef_lin, se_lin).
+ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk);
 int ext_cand_np(const ext_cand *k);
 const char *ext_cand_name(const ext_cand *k);
 bool ext_same_cand(const ext_cand *a, const ext_cand *b);
@@ -122,6 +128,14 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
 int ext_term_library(const dz_ext_ctx *x, tb_term *lib);
 // The library's best terms about m, screened (*nlib_out: terms tried).
 tb_status ext_screen_terms(ext_run *r, const ext_model *m, screened *s, int *n, int *nlib_out, const char *stage);
+
+// The coefficient laws screened by the linearised fit about m (screen.h
+// dz_screen_laws): the best EXT_TOP_LAWS not yet in it whose linearised test
+// is a near miss at thr or better (*nlaw_out: laws tried, for the Bonferroni count).
+tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, int *nlaw_out, double thr_wo_laws,
+                          const char *stage);
+// Whether the law's coefficient stays positive over the trials (why: the reason when not).
+bool ext_law_physical(const ext_run *r, const ext_cand *k, const dz_params *p, char *why, size_t cap);
 
 // --- resample.c ---
 // Each step's stability over leave-patterns-out resamples (and, with

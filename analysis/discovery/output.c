@@ -133,9 +133,12 @@ static void json_data(tb_json *j, const tb_discovery *d)
 static void json_step(tb_json *j, const tb_ext_step *s)
 {
     tb_json_obj(j, NULL);
-    bool term = s->kind == TB_STEP_TERM;
-    tb_json_str(j, "kind", term ? "term" : "effect");
-    if (term) {
+    bool term = s->kind == TB_STEP_TERM, law = s->kind == TB_STEP_LAW;
+    tb_json_str(j, "kind", law ? "law" : term ? "term" : "effect");
+    if (law) {
+        tb_json_str(j, "coefficient", s->coefficient);
+        tb_json_str(j, "factor", s->factor);
+    } else if (term) {
         tb_json_str(j, "equation", s->equation);
         tb_json_str(j, "term", s->term);
     } else {
@@ -144,7 +147,7 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     for (int se = 0; se < 2; se++) {
         tb_json_obj(j, se ? "params_se" : "params");
         for (int i = 0; i < s->np; i++)
-            tb_json_num(j, term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
+            tb_json_num(j, law ? "c1" : term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
         tb_json_end(j, '}');
     }
     tb_json_num(j, "p_value", s->p_value);
@@ -153,7 +156,7 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     tb_json_num(j, "forecast_rms_m", s->forecast_rms_m);
     tb_json_num(j, "reduction_pct", s->reduction_pct);
     tb_json_num(j, "stability", s->stability);
-    if (term) tb_json_str(j, "meaning", s->meaning);
+    if (term || law) tb_json_str(j, "meaning", s->meaning);
     tb_json_end(j, '}');
 }
 

@@ -17,6 +17,7 @@
 #include "tailbeat/fmt.h"
 #include "effects.h"
 #include "plot.h"
+#include "scores.h"
 
 // Running mean over one tail-beat period (|t_j - t_k| <= T/2).
 static void cycle_average(const double *t, const double *v, size_t n, double T, double *out)
@@ -702,9 +703,17 @@ static void say_answer(const resid_run *r, char *s, size_t cap)
     if (!d->effect && d->n_steps > 0 && d->steps[0].kind == TB_STEP_TERM)
         append(s, cap, " It is best explained by a library term (%s: %s), which cuts the held-out error by %s.",
                d->steps[0].equation, d->steps[0].term, tb_fmt_value(pct, sizeof pct, d->steps[0].reduction_pct, 2, "%"));
+    if (!d->effect && d->n_steps > 0 && d->steps[0].kind == TB_STEP_LAW)
+        append(s, cap, " It is best explained by a coefficient law (%s: %s), which cuts the held-out error by %s.",
+               dz_step_name(d, 0), d->steps[0].meaning, tb_fmt_value(pct, sizeof pct, d->steps[0].reduction_pct, 2, "%"));
     for (int k = 1; k < d->n_steps; k++) {
         const tb_ext_step *st = &d->steps[k];
-        bool term = st->kind == TB_STEP_TERM;
+        bool term = st->kind == TB_STEP_TERM, law = st->kind == TB_STEP_LAW;
+        if (law) {
+            append(s, cap, " Adding a coefficient law (%s: %s) takes the cut to %s.", dz_step_name(d, k), st->meaning,
+                   tb_fmt_value(pct, sizeof pct, st->reduction_pct, 2, "%"));
+            continue;
+        }
         append(s, cap, " Adding %s (%s%s%s) takes the cut to %s.", term ? "a library term" : dz_effect_phrase(st->effect),
                term ? st->equation : tb_effect_name(st->effect), term ? ": " : "", term ? st->term : "",
                tb_fmt_value(pct, sizeof pct, st->reduction_pct, 2, "%"));

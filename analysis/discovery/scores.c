@@ -141,6 +141,7 @@ const char *dz_step_name(const tb_discovery *out, int k)
     if (k < 0 || k >= out->n_steps) return "none";
     const tb_ext_step *s = &out->steps[k];
     if (s->kind == TB_STEP_EFFECT) return tb_effect_name(s->effect);
-    snprintf(buf, sizeof buf, "%s:%s", s->equation, s->term);
+    if (s->kind == TB_STEP_LAW) snprintf(buf, sizeof buf, "%s~%s", s->coefficient, s->factor);
+    else snprintf(buf, sizeof buf, "%s:%s", s->equation, s->term);
     return buf;
 }

@@ -24,6 +24,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "laws.h"
 #include "parallel.h"
 #include "tailbeat/sim.h"
 
@@ -311,7 +312,7 @@ static int cmp_rank(const void *a, const void *b)
 
 // Ranks the library from the summed Gram products; columns: base [0, nb), library [nb, nb + nlib).
 static int rank_terms(const double *G, const double *b, double rr, int ncol, int nb, const tb_term *lib, int nlib,
-                      const bool *in_model, size_t nobs, int npose, dz_term_rank *out, double *rss_base)
+                      const bool *in_model, size_t nobs, int npose, bool sort, dz_term_rank *out, double *rss_base)
 {
     base_fit f = {0};
     double *gB = malloc((size_t)(nb ? nb : 1) * sizeof *gB), *gC = malloc((size_t)(nb ? nb : 1) * sizeof *gC);
@@ -353,7 +354,7 @@ static int rank_terms(const double *G, const double *b, double rr, int ncol, int
         double zb = G[(size_t)cj * ncol + cb] - base_quad(&f, gB, gC);
         out[j].corr_best = zz[j] > 0 && zz[best] > 0 ? fabs(zb) / sqrt(zz[j] * zz[best]) : 0;
     }
-    if (st == TB_OK) qsort(out, (size_t)nlib, sizeof *out, cmp_rank);
+    if (st == TB_OK && sort) qsort(out, (size_t)nlib, sizeof *out, cmp_rank);
     *rss_base = rssB;
     free(f.L);
     free(f.s);
@@ -436,7 +437,7 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
         }
         if (st == TB_OK && inf.nobs == 0)
             st = tb_fail(TB_ERR_SOLVER, "screen: the model could not be simulated on any of the %d trials", nidx);
-        if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, nloc, out, &inf.rss_base_lin);
+        if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, nloc, true, out, &inf.rss_base_lin);
     }
     if (info) *info = inf;
     for (int i = 0; i < nidx && jobs; i++) {
@@ -455,6 +456,98 @@ int dz_screen_terms(dz_campaign *c, const int *idx, int nidx, const dz_params *p
                     dz_term_rank *out)
 {
     return dz_screen_terms_ex(c, idx, nidx, p, lib, nlib, NULL, out, NULL);
+}
+
+// --- coefficient laws -------------------------------------------------------------
+
+// A column of the laws' linear fit: sensitivity column src of every trial,
+// times the trial's factor g (factor < 0: times 1).
+typedef struct law_col {
+    int src, factor;
+} law_col;
+
+static double col_weight(const law_col *k, const dz_trial *t) { return k->factor < 0 ? 1 : dz_law_g(k->factor, &t->pat); }
+
+int dz_screen_laws(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const int (*laws)[2], int nlaws,
+                   const dz_screen_opts *opts, dz_term_rank *out, dz_screen_info *info)
+{
+    dz_screen_opts o = opts ? *opts : dz_screen_opts_default();
+    if (nidx < 1 || nlaws < 1) return tb_fail(TB_ERR_USAGE, "screen: %d trials and %d laws", nidx, nlaws);
+    // Sensitivities: the four coefficients, then the model's own terms.
+    const int ns = DZ_LAW_COEFS + p->fx.nterms;
+    tb_sens_param par[DZ_LAW_COEFS + TB_MAX_TERMS];
+    const tb_sens_kind kinds[DZ_LAW_COEFS] = {TB_SENS_CD, TB_SENS_KD, TB_SENS_CL, TB_SENS_TAIL_DEPTH};
+    const double vals[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+    for (int i = 0; i < DZ_LAW_COEFS; i++) par[i] = (tb_sens_param){.kind = kinds[i], .scale = fabs(vals[i]) > 0 ? fabs(vals[i]) : 1};
+    for (int k = 0; k < p->fx.nterms; k++) par[DZ_LAW_COEFS + k] = (tb_sens_param){.kind = TB_SENS_TERM, .term = p->fx.term[k], .scale = 1};
+    // The columns refitted: the fitted coefficients, the own terms and laws; then the candidates.
+    law_col cols[DZ_LAW_COEFS + TB_MAX_TERMS + DZ_LAW_COEFS * DZ_LAW_FACTORS + 64];
+    const bool on[DZ_LAW_COEFS] = {o.fit_cd, o.fit_kd, o.fit_cl, o.fit_tail_depth};
+    int nb = 0;
+    for (int i = 0; i < DZ_LAW_COEFS; i++)
+        if (on[i]) cols[nb++] = (law_col){i, -1};
+    for (int k = 0; k < p->fx.nterms; k++) cols[nb++] = (law_col){DZ_LAW_COEFS + k, -1};
+    for (int i = 0; i < DZ_LAW_COEFS; i++)
+        for (int f = 0; f < DZ_LAW_FACTORS; f++)
+            if (p->law[i][f] != 0) cols[nb++] = (law_col){i, f};
+    if (nb + nlaws > (int)(sizeof cols / sizeof cols[0])) return tb_fail(TB_ERR_USAGE, "screen: %d laws", nlaws);
+    for (int j = 0; j < nlaws; j++) cols[nb + j] = (law_col){laws[j][0], laws[j][1]};
+    const int nc = nb + nlaws;
+    screen_job *jobs = calloc((size_t)nidx, sizeof *jobs);
+    double *G = calloc((size_t)nc * nc, sizeof *G), *b = calloc((size_t)nc, sizeof *b);
+    tb_term *lib = calloc((size_t)nlaws, sizeof *lib);
+    bool *in_model = calloc((size_t)nlaws, sizeof *in_model);
+    int st = jobs && G && b && lib && in_model ? TB_OK : tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+    for (int i = 0; i < nidx && st == TB_OK; i++) {
+        jobs[i].trial = idx[i];
+        jobs[i].G = malloc((size_t)ns * ns * sizeof *jobs[i].G);
+        jobs[i].b = malloc((size_t)ns * sizeof *jobs[i].b);
+        if (!jobs[i].G || !jobs[i].b) st = tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+    }
+    dz_screen_info inf = {.nsens = ns, .nsolves = nidx};
+    if (st == TB_OK) {
+        screen_ctx x = {.c = c, .p = p, .par = par, .ncol = ns, .jobs = jobs, .njobs = nidx};
+        tb_parallel_for(x.njobs, c->threads, screen_job_run, &x);
+        double rr = 0;
+        int nloc = 0;
+        for (int i = 0; i < nidx && st == TB_OK; i++) {
+            if (jobs[i].st == TB_ERR_SOLVER) { // (as dz_screen_terms_ex)
+                inf.nsolves--;
+                continue;
+            }
+            if (jobs[i].st) {
+                st = tb_fail(jobs[i].st, "%s", jobs[i].msg);
+                break;
+            }
+            const dz_trial *t = &c->tr[idx[i]];
+            for (int a = 0; a < nc; a++) {
+                const double wa = col_weight(&cols[a], t);
+                b[a] += wa * jobs[i].b[cols[a].src];
+                for (int e = 0; e < nc; e++)
+                    G[(size_t)a * nc + e] += wa * col_weight(&cols[e], t) * jobs[i].G[(size_t)cols[a].src * ns + cols[e].src];
+            }
+            rr += jobs[i].rr;
+            inf.rss0 += jobs[i].rss0;
+            inf.steps += jobs[i].steps;
+            inf.nobs += 2 * t->n;
+            nloc += jobs[i].nloc;
+        }
+        if (st == TB_OK && inf.nobs == 0)
+            st = tb_fail(TB_ERR_SOLVER, "screen: the model could not be simulated on any of the %d trials", nidx);
+        for (int j = 0; j < nlaws && st == TB_OK; j++) in_model[j] = p->law[laws[j][0]][laws[j][1]] != 0;
+        if (st == TB_OK) st = rank_terms(G, b, rr, nc, nb, lib, nlaws, in_model, inf.nobs, nloc, false, out, &inf.rss_base_lin);
+    }
+    if (info) *info = inf;
+    for (int i = 0; i < nidx && jobs; i++) {
+        free(jobs[i].G);
+        free(jobs[i].b);
+    }
+    free(jobs);
+    free(G);
+    free(b);
+    free(lib);
+    free(in_model);
+    return st;
 }
 
 int dz_refit_terms(dz_campaign *c, const int *idx, int nidx, const dz_params *p, int nbase, const dz_pdesc *base,

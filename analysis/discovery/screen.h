@@ -52,6 +52,15 @@ int dz_screen_terms(dz_campaign *c, const int *idx, int nidx, const dz_params *p
 int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const tb_term *lib, int nlib,
                        const dz_screen_opts *o, dz_term_rank *out, dz_screen_info *info);
 
+// Linearised screening of coefficient laws about p (laws.h), as
+// dz_screen_terms: law j, (coefficient laws[j][0], factor laws[j][1]), has
+// for its column each trial's sensitivity to the coefficient times the
+// trial's factor g, and is scored net of the base coefficients of o, p's own
+// terms and laws, the poses and the nuisances. out[j] (nlaws, in the order
+// of laws; term unused): its slope c1 (coef_lin), SE, RSS and gain.
+int dz_screen_laws(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const int (*laws)[2], int nlaws,
+                   const dz_screen_opts *o, dz_term_rank *out, dz_screen_info *info);
+
 // Refits the nbest first terms of rank[] nonlinearly, each on its own: the
 // base parameters base[0..nbase) and the term's coefficient (started at its
 // linearised value) on top of p. res[i] and fitted[i] (nbest each) receive

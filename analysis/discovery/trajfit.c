@@ -11,6 +11,7 @@
 // simulations, with steps far above the integrator's error.
 #include "trajfit_int.h"
 
+#include "laws.h"
 #include "lsq_block.h"
 
 #include <gsl/gsl_blas.h>
@@ -91,6 +92,13 @@ tb_robot dz_robot_with(const tb_robot *robot, const tb_model_opts *mo, const dz_
 static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *t, double phase_rad, tb_model *m,
                       tb_status *st)
 {
+    // A coefficient law makes this trial's coefficients its own (laws.h).
+    dz_params q;
+    if (dz_law_any(p)) {
+        q = *p;
+        dz_law_apply(p, &t->pat, &q.cd, &q.kd, &q.cl, &q.tail_d);
+        p = &q;
+    }
     tb_robot rb = dz_robot_with(&c->robot, &c->model, p);
     tb_model_opts o = c->model;
     o.fx = p->fx;

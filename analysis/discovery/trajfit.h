@@ -22,6 +22,11 @@ typedef struct dz_nuis {
     double v[DZ_NNU];    // phase (rad), u0, v0 (m/s), r0 (rad/s)
 } dz_nuis;
 
+// Coefficient laws (laws.h): base coefficient i (C_D, K_D, C_Lbeta, tail
+// depth) plus law[i][f] times pattern factor f of each trial.
+#define DZ_LAW_COEFS 4
+#define DZ_LAW_FACTORS 5
+
 // Everything the evaluator varies: the base coefficients and the effects.
 typedef struct dz_params {
     double cd, kd, cl;   // C_D, K_D (kg m^2), C_Lbeta (1/rad)
@@ -33,6 +38,7 @@ typedef struct dz_params {
     double j3_m1;        // yaw inertia relative to the surge mass (J_bz + J_az)/(m_b + m_ax) (m^2)
     double tail_l;       // tail length L (m)
     tb_effects fx;
+    double law[DZ_LAW_COEFS][DZ_LAW_FACTORS]; // slopes c1 of the coefficient laws (0: none; laws.h)
     // Per-trial nuisances, indexed by trial (borrowed; NULL: each trial's
     // loaded phase and initial velocities, nothing fitted). dz_fit updates
     // the fitted entries of nu and, when not NULL, their SEs in nu_se.

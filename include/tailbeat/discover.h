@@ -212,7 +212,8 @@ typedef struct tb_identifiability {
 /// Kind of an extension step.
 typedef enum tb_step_kind {
     TB_STEP_EFFECT,            ///< a listed effect
-    TB_STEP_TERM               ///< a term of the open library
+    TB_STEP_TERM,              ///< a term of the open library
+    TB_STEP_LAW                ///< a base coefficient made a law in a pattern factor (coefficient = c0 + c1 g)
 } tb_step_kind;
 
 /// One step of the extended model (docs/formats.md "Extension of the model").
@@ -221,7 +222,9 @@ typedef struct tb_ext_step {
     tb_effect_id effect;       ///< TB_STEP_EFFECT: the effect
     char equation[8];          ///< TB_STEP_TERM: "surge", "sway" or "yaw"
     char term[64];             ///< TB_STEP_TERM: the term as formats.md writes it ("v*abs(v)")
-    char meaning[256];         ///< TB_STEP_TERM: what the term is physically
+    char meaning[256];         ///< TB_STEP_TERM: what the term is physically; TB_STEP_LAW: what the law says
+    char coefficient[16];      ///< TB_STEP_LAW: "cd", "kd", "cl_beta" or "tail_depth"
+    char factor[16];           ///< TB_STEP_LAW: "abs(bias)", "bias^2", "amp", "amp^2" or "freq" (rad or Hz)
     int np;
     double params[TB_EFFECT_MAX_PARAMS], params_se[TB_EFFECT_MAX_PARAMS]; ///< in the final extended model
     double p_value;            ///< nested F test when the step was added, against the model before it
