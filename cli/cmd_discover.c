@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE, O_SYNTH_LAW, O_NO_PER_PATTERN }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -76,6 +76,7 @@ static const char DISCOVER_HELP[] =
     "                      earlier ones and must pass the same tests; a backward check then\n"
     "                      drops steps the later ones made redundant\n"
     "  --no-stability      skip the resampled selection (each step's stability)\n"
+    "  --no-per-pattern    skip the base coefficients fitted pattern by pattern (per_pattern)\n"
     "  --jacobian fd|sens  the Jacobians of the fits after the base model's: CVODES forward\n"
     "                      sensitivities, one solve per trial (sens, the default), or forward\n"
     "                      differences of whole simulations (fd; the base model's fits,\n"
@@ -338,6 +339,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
+        {"no-per-pattern", no_argument, 0, O_NO_PER_PATTERN},
         {"jacobian", required_argument, 0, O_JACOBIAN},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
         {"probe", required_argument, 0, O_PROBE},
@@ -418,6 +420,7 @@ int tb_cmd_discover(int argc, char **argv)
             o.max_steps = (int)lv;
             break;
         case O_NOSTAB: o.stability = false; break;
+        case O_NO_PER_PATTERN: o.per_pattern = false; break;
         case O_JACOBIAN:
             if (strcmp(optarg, "fd") && strcmp(optarg, "sens")) {
                 fprintf(stderr, "%s: --jacobian: '%s' is neither fd nor sens\n", cmd, optarg);
@@ -508,6 +511,10 @@ static const char SYNTH_HELP[] =
     "  --term EQ:TERM=COEF hide an open-library term: COEF * TERM added to equation EQ\n"
     "                      (surge, sway, yaw; N or N m), e.g. sway:v*abs(v)=-0.8; repeatable;\n"
     "                      --effect may then be left out (none)\n"
+    "  --law COEF:FACTOR=C1  hide a coefficient law: base coefficient COEF (cd, kd, cl_beta,\n"
+    "                      tail_depth) plus C1 times the trial's FACTOR (abs(bias), bias^2,\n"
+    "                      amp, amp^2 in rad; freq in Hz), e.g. cd:amp=0.3; repeatable (up\n"
+    "                      to 4); --effect may then be left out; the laws are in truth.json\n"
     "Real-shaped campaigns (like the Tan lab trials of tailbeat import):\n"
     "  --window T0:LEN     each trial runs from rest at t = 0 with a random phase for\n"
     "                      --duration s; only LEN s from T0 on are written (t_start = T0);\n"
@@ -593,7 +600,7 @@ int tb_cmd_synth(int argc, char **argv)
         {"robot", required_argument, 0, O_ROBOT},  {"term", required_argument, 0, O_SYNTH_TERM},
         {"window", required_argument, 0, O_WINDOW},
         {"no-phase", no_argument, 0, O_NOPHASE},   {"columns", required_argument, 0, O_COLUMNS},
-        {"glitches", required_argument, 0, O_GLITCHES}, VARIANT_LONGOPTS,
+        {"glitches", required_argument, 0, O_GLITCHES}, {"law", required_argument, 0, O_SYNTH_LAW}, VARIANT_LONGOPTS,
         {0, 0, 0, 0},
     };
     tb_synth_opts o = tb_synth_opts_default();
@@ -661,6 +668,11 @@ int tb_cmd_synth(int argc, char **argv)
             if (st) return tb_report_error(cmd, st);
             break;
         }
+        case O_SYNTH_LAW:
+            if (o.nlaws >= TB_SYNTH_MAX_LAWS) return tb_usage_error(cmd, "--law: at most %d laws", TB_SYNTH_MAX_LAWS);
+            if (tb_synth_law_parse(optarg, &o.law[o.nlaws])) return tb_usage_error(cmd, "--law: %s", tb_last_error());
+            o.nlaws++;
+            break;
         case O_SYNTH_TERM: {
             tb_effects fx = tb_effects_none();
             fx.nterms = o.nterms;
@@ -678,7 +690,7 @@ int tb_cmd_synth(int argc, char **argv)
     }
     if (optind < argc) return tb_usage_error(cmd, "unexpected argument '%s'", argv[optind]);
     if (!dir) return tb_usage_error(cmd, "-o DIR is required");
-    if (!have_effect && o.nterms == 0) return tb_usage_error(cmd, "--effect NAME|none or --term is required");
+    if (!have_effect && o.nterms == 0 && o.nlaws == 0) return tb_usage_error(cmd, "--effect NAME|none, --term or --law is required");
     if (o.params_given && o.nmore > 0) return tb_usage_error(cmd, "--params takes the parameters of one effect only");
     // Every parameter of the effect, or none: a missing one must not silently become 0.
     if (o.params_given && nparams != tb_effect_nparams(o.effect)) {

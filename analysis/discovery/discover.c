@@ -18,6 +18,7 @@
 #include "forecast.h"
 #include "gsl_policy.h"
 #include "nuisance.h"
+#include "per_pattern.h"
 #include "progress.h"
 #include "resample.h"
 #include "run.h"
@@ -44,6 +45,7 @@ tb_discover_opts tb_discover_opts_default(void)
     o.effects_mask = ~0u;
     o.max_steps = TB_DEFAULT_STEPS;
     o.stability = true;
+    o.per_pattern = true;
     return o;
 }
 
@@ -52,6 +54,9 @@ void tb_discovery_free(tb_discovery *d)
     if (!d) return;
     free(d->trials);
     d->trials = NULL;
+    free(d->per_pattern.p);
+    d->per_pattern.p = NULL;
+    d->per_pattern.n = 0;
 }
 
 static tb_status start_run(discovery_run *r, const tb_manifest *man, const tb_discover_opts *opts, tb_discovery *out)
@@ -151,6 +156,8 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     if (st == TB_OK) dz_fc_summary(&r.c, r.test, r.ntest, r.mode == TB_HOLDOUT_PATTERN, &r.extended, out);
     if (st == TB_OK) st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o->plot_dir);
     if (st == TB_OK) dz_report_nuisances(&r.c, &r.extended, out);
+    // The coefficients pattern by pattern, a diagnostic beside the answer (per_pattern.c).
+    if (st == TB_OK && o->per_pattern) st = dz_per_pattern(&r.c, r.nb, &r.extended, o, &r.pg, &out->per_pattern);
     if (st == TB_OK) {
         out->simulations = r.c.nsim;
         out->fits = conv.fits;

@@ -312,6 +312,49 @@ static void json_forecast(tb_json *j, const tb_discovery *d)
     tb_json_end(j, '}');
 }
 
+// The base coefficients pattern by pattern (docs/formats.md "Coefficients per pattern").
+static void json_per_pattern(tb_json *j, const tb_per_pattern *pp)
+{
+    static const char *const NAMES[TB_BASE_NPARAMS] = {"cd", "kd", "cl_beta", "tail_depth"};
+    tb_json_obj(j, "per_pattern");
+    tb_json_bool(j, "done", pp->done);
+    tb_json_str(j, "note", pp->note);
+    tb_json_arr(j, "coefficients");
+    for (int i = 0; i < pp->nb; i++) tb_json_str(j, NULL, NAMES[i]);
+    tb_json_end(j, ']');
+    tb_json_obj(j, "campaign");
+    for (int i = 0; i < pp->nb; i++) tb_json_num(j, NAMES[i], pp->campaign[i]);
+    tb_json_end(j, '}');
+    tb_json_obj(j, "varies");
+    tb_json_bool(j, "bias", pp->varies[0]);
+    tb_json_bool(j, "amp", pp->varies[1]);
+    tb_json_bool(j, "freq", pp->varies[2]);
+    tb_json_end(j, '}');
+    tb_json_int(j, "simulations", pp->simulations);
+    tb_json_arr(j, "patterns");
+    for (int k = 0; k < pp->n; k++) {
+        const tb_pattern_coefs *r = &pp->p[k];
+        tb_json_obj(j, NULL);
+        tb_json_num(j, "bias_deg", r->bias_deg);
+        tb_json_num(j, "amp_deg", r->amp_deg);
+        tb_json_num(j, "freq_hz", r->freq_hz);
+        tb_json_int(j, "trials", r->trials);
+        tb_json_num(j, "rms_m", r->rms_m);
+        tb_json_bool(j, "converged", r->converged);
+        for (int i = 0; i < pp->nb; i++) {
+            tb_json_obj(j, NAMES[i]);
+            tb_json_num(j, "value", r->value[i]);
+            if (r->held[i]) tb_json_null(j, "se");
+            else tb_json_num(j, "se", r->se[i]);
+            tb_json_bool(j, "held", r->held[i]);
+            tb_json_end(j, '}');
+        }
+        tb_json_end(j, '}');
+    }
+    tb_json_end(j, ']');
+    tb_json_end(j, '}');
+}
+
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d)
 {
     tb_json j;
@@ -343,6 +386,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     json_base_model(&j, d);
     dz_yardstick_json(&j, &d->yardstick);
     dz_identifiability_json(&j, &d->ident);
+    if (d->per_pattern.n > 0 || d->per_pattern.note[0]) json_per_pattern(&j, &d->per_pattern);
     json_data(&j, d);
     json_nuisances(&j, d);
     json_trials(&j, man, d);

@@ -31,7 +31,9 @@ tb_discover_opts dz_subset_opts(const tb_discover_opts *o, int k, const tb_disco
     so.plot_dir[0] = '\0';
     // The whole set's leading step is fitted on the subset too (on the
     // side): by how much the subset would name it.
-    snprintf(so.probe, sizeof so.probe, "%s", whole->n_steps > 0 ? dz_step_name(whole, 0) : "");
+    // (A coefficient law is not a step a probe fits: a subset then only names its own.)
+    snprintf(so.probe, sizeof so.probe, "%s", whole->n_steps > 0 && whole->steps[0].kind != TB_STEP_LAW ? dz_step_name(whole, 0) : "");
+    so.per_pattern = false;
     so.robot = base_robot;
     if (so.unknown_robot) {
         so.unknown_robot = false;

@@ -16,6 +16,7 @@
 #include "tailbeat/sim.h"
 #include "tailbeat/terms.h"
 #include "tailbeat/traj.h"
+#include "laws.h"
 #include "trajfit.h"
 
 typedef struct pat3 { double bias_deg, amp_deg, freq_hz; } pat3;
@@ -224,8 +225,45 @@ static void write_truth_terms(FILE *f, const tb_effects *fx)
     fprintf(f, "],\n");
 }
 
+tb_status tb_synth_law_parse(const char *spec, tb_synth_law *out)
+{
+    char buf[96], *eq;
+    snprintf(buf, sizeof buf, "%s", spec);
+    if (!(eq = strchr(buf, '=')))
+        return tb_fail(TB_ERR_INPUT, "law '%s': must be COEF:FACTOR=C1 (for example cd:amp=0.3)", spec);
+    *eq = '\0';
+    char *end;
+    double c1 = strtod(eq + 1, &end);
+    if (end == eq + 1 || *end || !isfinite(c1))
+        return tb_fail(TB_ERR_INPUT, "law '%s': the slope C1 after '=' must be a finite number", spec);
+    tb_status st = dz_law_parse(buf, &out->coef, &out->factor);
+    if (st) return st;
+    out->c1 = c1;
+    return TB_OK;
+}
+
+// The robot of one trial under the hidden laws: its coefficients at the trial's pattern.
+static tb_robot robot_at(const tb_robot *rb, const tb_model_opts *mo, const tb_synth_opts *o, const tb_pattern *pat)
+{
+    tb_robot r = *rb;
+    if (o->nlaws == 0) return r;
+    dz_params q = {.tail_d = rb->tail_depth_m};
+    dz_robot_coefs(rb, mo, &q.cd, &q.kd, &q.cl);
+    for (int k = 0; k < o->nlaws; k++) q.law[o->law[k].coef][o->law[k].factor] += o->law[k].c1;
+    dz_law_apply(&q, pat, &q.cd, &q.kd, &q.cl, &q.tail_d);
+    dz_robot_set_coefs(&r, mo, q.cd, q.kd, q.cl);
+    r.tail_depth_m = q.tail_d;
+    return r;
+}
+
 static tb_status validate(const tb_synth_opts *o, const pat3 *pats, int np)
 {
+    if (o->nlaws < 0 || o->nlaws > TB_SYNTH_MAX_LAWS) return tb_fail(TB_ERR_INPUT, "synth: at most %d laws, got %d", TB_SYNTH_MAX_LAWS, o->nlaws);
+    for (int k = 0; k < o->nlaws; k++)
+        if (o->law[k].coef < 0 || o->law[k].coef >= DZ_LAW_COEFS || o->law[k].factor < 0 || o->law[k].factor >= DZ_LAW_FACTORS ||
+            !isfinite(o->law[k].c1))
+            return tb_fail(TB_ERR_INPUT, "synth: law %d: coefficient %d, factor %d, slope %g out of range", k + 1, o->law[k].coef,
+                           o->law[k].factor, o->law[k].c1);
     if (o->reps < 1 || o->reps > 50) return tb_fail(TB_ERR_INPUT, "synth: repetitions must be in [1, 50], got %d", o->reps);
     if (!(o->duration_s >= 2 && o->duration_s <= 600)) return tb_fail(TB_ERR_INPUT, "synth: duration must be in [2, 600] s, got %g", o->duration_s);
     if (!(o->fps >= 5 && o->fps <= 1000)) return tb_fail(TB_ERR_INPUT, "synth: fps must be in [5, 1000], got %g", o->fps);
@@ -275,6 +313,12 @@ static tb_status write_truth(const char *dir, const tb_synth_opts *o, const tb_s
     fprintf(tf.f, "},\n");
     write_truth_terms(tf.f, fx);
     fprintf(tf.f, "  \"base\": {\"cd\": %.10g, \"kd\": %.10g, \"cl_beta\": %.10g},\n", tr->cd, tr->kd_kgm2, tr->cl_beta);
+    // The hidden coefficient laws: coefficient = base + c1 * factor of each trial.
+    fprintf(tf.f, "  \"laws\": [");
+    for (int k = 0; k < o->nlaws; k++)
+        fprintf(tf.f, "%s{\"coefficient\": \"%s\", \"factor\": \"%s\", \"c1\": %.10g}", k ? ", " : "",
+                dz_law_coef_name(o->law[k].coef), dz_law_factor_name(o->law[k].factor), o->law[k].c1);
+    fprintf(tf.f, "],\n");
     fprintf(tf.f, "  \"seed\": %llu,\n  \"design\": \"%s\",\n  \"trials\": %d,\n  \"noise_m\": %g,\n  \"missing_frac\": %g,\n"
                   "  \"glitch_frac\": %g,\n  \"duration_s\": %g,\n  \"window_s\": %g,\n  \"phase_given\": %s,\n"
                   "  \"columns\": \"%s\",\n  \"fps\": %g,\n", o->seed,
@@ -362,7 +406,9 @@ tb_status tb_synth_campaign(const char *dir, const tb_synth_opts *opts, tb_synth
                 t->phase_deg = fmod(phase_deg + 360 * pp->freq_hz * mo.fx.timebase_scale * t->t_start, 360);
             }
             tb_model m;
-            if ((st = tb_model_init(&m, &rb, &pat, &mo))) break;
+            const tb_robot rt = robot_at(&rb, &mo, &o, &pat);
+            if ((st = tb_robot_validate(&rt, "synth: the robot under its hidden laws"))) break;
+            if ((st = tb_model_init(&m, &rt, &pat, &mo))) break;
             char rel[128];
             snprintf(ids[ntr], sizeof ids[ntr], "p%d_r%d", p + 1, r + 1);
             snprintf(rel, sizeof rel, "trials/%s.csv", ids[ntr]);

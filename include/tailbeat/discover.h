@@ -99,6 +99,8 @@ typedef struct tb_discover_opts {
     /// candidate of the leading step, competing with nothing (tb_discovery.probe). A declared subset gets the
     /// whole set's leading step here: how far the subset is from naming it.
     char probe[64];
+    bool per_pattern;          ///< fit the base coefficients pattern by pattern too (tb_discovery.per_pattern; default
+                               ///< true; a declared subset's own discovery does not)
 } tb_discover_opts;
 
 tb_discover_opts tb_discover_opts_default(void);
@@ -271,6 +273,32 @@ typedef struct tb_forecast {
     char metric[320];
 } tb_forecast;
 
+/// One pattern's base coefficients (docs/formats.md "Coefficients per pattern").
+typedef struct tb_pattern_coefs {
+    double bias_deg, amp_deg, freq_hz;
+    int trials;                ///< trials of this pattern (training and held-out)
+    double value[TB_BASE_NPARAMS], se[TB_BASE_NPARAMS]; ///< C_D, K_D, C_Lbeta, d on its trials alone (SE NaN: held)
+    bool held[TB_BASE_NPARAMS];///< not identifiable on these trials (relative SE above 50 %, or confounded): held at
+                               ///< the campaign's value, which `value` then is
+    double rms_m;              ///< RMS position error per coordinate of the pattern's fit (m)
+    bool converged;            ///< its fit ended by its convergence test
+} tb_pattern_coefs;
+
+/// The base coefficients fitted pattern by pattern (the paper's Table 2 for
+/// any campaign): the extended model's effects and terms held, its
+/// coefficient laws folded into the coefficients, each pattern's trials
+/// fitted alone, with their own nuisances.
+typedef struct tb_per_pattern {
+    bool done;                 ///< false: see note
+    int nb;                    ///< coefficients fitted per pattern (3: C_D, K_D, C_Lbeta; 4: also d)
+    double campaign[TB_BASE_NPARAMS]; ///< the campaign's values (the extended model's c0)
+    int n;
+    tb_pattern_coefs *p;       ///< n rows (owned; freed by tb_discovery_free)
+    bool varies[3];            ///< bias, amplitude, frequency: takes two or more values over the patterns
+    long simulations;          ///< simulations these fits ran (not in tb_discovery.simulations)
+    char note[256];
+} tb_per_pattern;
+
 /// Result of tb_discover.
 typedef struct tb_discovery {
     tb_effect_id effect;       ///< the named effect, or TB_EFFECT_NONE
@@ -321,6 +349,7 @@ typedef struct tb_discovery {
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
     tb_forecast forecast;      ///< the forecast score beside the held-out one
     tb_identifiability ident;  ///< unknown-robot identification (done false otherwise)
+    tb_per_pattern per_pattern; ///< the base coefficients pattern by pattern (tb_discover_opts.per_pattern)
     /// The extended model as a model (tb_model_file_write): the robot with the fitted base coefficients
     /// (and an unknown robot's identified body), the variant, and in model.fx the extension's effects and
     /// terms at their fitted values.

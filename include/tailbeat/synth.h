@@ -28,6 +28,21 @@ typedef enum tb_synth_columns {
     TB_SYNTH_BODY         ///< also psi, u, v, r (measured body state, with noise; u, v over ground in body axes)
 } tb_synth_columns;
 
+/// A hidden coefficient law (docs/formats.md, steps of kind law): base
+/// coefficient `coef` (0 C_D, 1 K_D, 2 C_Lbeta, 3 the tail's depth; the
+/// ones the model variant reads) plus c1 times the trial's factor `factor`
+/// (0 |bias|, 1 bias^2, 2 amp, 3 amp^2, in rad; 4 freq, in Hz).
+typedef struct tb_synth_law {
+    int coef, factor;
+    double c1;
+} tb_synth_law;
+
+#define TB_SYNTH_MAX_LAWS 4
+
+/// Parses COEF:FACTOR=C1 (cd:amp=0.3, kd:freq=-1e-4; COEF cd, kd, cl_beta, tail_depth; FACTOR abs(bias), bias^2,
+/// amp, amp^2, freq); TB_ERR_INPUT with the reason when it is not one.
+tb_status tb_synth_law_parse(const char *spec, tb_synth_law *out);
+
 /// Generator options; start from tb_synth_opts_default().
 typedef struct tb_synth_opts {
     tb_effect_id effect;       ///< hidden effect (TB_EFFECT_NONE: none)
@@ -57,6 +72,8 @@ typedef struct tb_synth_opts {
     bool no_phase;             ///< the manifest and the files give no phase_deg (default false)
     tb_synth_columns columns;  ///< written columns (default TB_SYNTH_XY)
     double glitch_frac;        ///< fraction of samples displaced by 3-10 cm tracking glitches (default 0)
+    int nlaws;                 ///< hidden coefficient laws (default 0), on top of the effects and terms
+    tb_synth_law law[TB_SYNTH_MAX_LAWS];
 } tb_synth_opts;
 
 tb_synth_opts tb_synth_opts_default(void);
