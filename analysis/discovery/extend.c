@@ -95,6 +95,19 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
         }
         win = simple;
     }
+    // Likewise among the laws, the factor of lowest degree: over the three
+    // amplitudes of a campaign, a drag law in amp and one in amp^2 fitted a
+    // hidden linear law 0.001 mm of training RMS apart.
+    if (win >= 0 && fit[win].step[fit[win].nsteps - 1].kind == TB_STEP_LAW) {
+        int simple = win;
+        for (int i = 0; i < n; i++) {
+            const ext_cand *k = &fit[i].step[fit[i].nsteps - 1], *ks = &fit[simple].step[fit[simple].nsteps - 1];
+            if (!pass[i] || k->kind != TB_STEP_LAW || !(a[i] - a[win] < r->x->o->daicc_indist)) continue;
+            int d = dz_law_degree(k->law_factor), ds = dz_law_degree(ks->law_factor);
+            if (d < ds || (d == ds && a[i] < a[simple])) simple = i;
+        }
+        win = simple;
+    }
     // A listed effect wins when the data cannot tell it from the term (AICc
     // within daicc_indist, the band `indistinguishable` reports): it has a
     // physical name. (With a margin of 2, a hidden linear drag in real-shaped

@@ -51,6 +51,8 @@ bool dz_law_is_aoa(int coef, int factor)
     return (coef == 0 && factor == DZ_LAW_BIAS2) || (coef == 1 && factor == DZ_LAW_ABS_BIAS);
 }
 
+int dz_law_degree(int factor) { return factor == DZ_LAW_BIAS2 || factor == DZ_LAW_AMP2 ? 2 : 1; }
+
 bool dz_law_any(const dz_params *p)
 {
     for (int i = 0; i < DZ_LAW_COEFS; i++)

@@ -25,6 +25,8 @@ double dz_law_g(int factor, const tb_pattern *pat);
 tb_status dz_law_parse(const char *s, int *coef, int *factor);
 // Whether the law is half of aoa_drag (C_D in bias^2, K_D in |bias|: (29)-(30)), which is not offered again.
 bool dz_law_is_aoa(int coef, int factor);
+// The factor's degree in the pattern quantity: 2 for bias^2 and amp^2, else 1.
+int dz_law_degree(int factor);
 // Whether p holds any law.
 bool dz_law_any(const dz_params *p);
 // Adds p's laws at pattern pat to the coefficients (cd, kd, cl, tail_d).
