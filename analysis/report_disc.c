@@ -493,6 +493,136 @@ static bool degenerate_plot(const rp_page *pg, const char *name)
            (strstr(name, "amp") && pg->d.namp < 2);
 }
 
+// --- the coefficients pattern by pattern ------------------------------------------------
+
+// The value of a law's factor (formats.md: rad or Hz) at a plot's x (deg or Hz) of pattern quantity q
+// (0 bias, 1 amplitude, 2 frequency); NaN when the law is not in that quantity.
+static double law_g(const char *factor, int q, double x)
+{
+    const double rad = x * M_PI / 180;
+    if (q == 0 && strcmp(factor, "abs(bias)") == 0) return fabs(rad);
+    if (q == 0 && strcmp(factor, "bias^2") == 0) return rad * rad;
+    if (q == 1 && strcmp(factor, "amp") == 0) return rad;
+    if (q == 1 && strcmp(factor, "amp^2") == 0) return rad * rad;
+    if (q == 2 && strcmp(factor, "freq") == 0) return x;
+    return NAN;
+}
+
+// The extension's law on coefficient `coef` in pattern quantity q: its slope (NaN: none) and factor.
+static double law_slope(const rp_page *pg, const char *coef, int q, const char **factor)
+{
+    const tb_jv *ext = J(&pg->disc, "extension");
+    for (int k = 0; ext && ext->type == TB_JV_ARR && k < ext->n; k++) {
+        const tb_jv *s = &ext->items[k];
+        const char *kind = tb_jv_str(J(s, "kind")), *c = tb_jv_str(J(s, "coefficient")), *f = tb_jv_str(J(s, "factor"));
+        if (!kind || strcmp(kind, "law") != 0 || !c || !f || strcmp(c, coef) != 0 || !isfinite(law_g(f, q, 1))) continue;
+        *factor = f;
+        return tb_jv_num(J(J(s, "params"), "c1"));
+    }
+    return NAN;
+}
+
+// One coefficient against one pattern quantity: the patterns' fits with their
+// SEs, the held ones apart, the campaign's value, and the extension's law in
+// that quantity when it has one.
+static void coef_vs_factor(rp_page *pg, const tb_jv *pats, const char *coef, const char *label, int q, double c0)
+{
+    static const char *const QKEY[3] = {"bias_deg", "amp_deg", "freq_hz"};
+    static const char *const QLABEL[3] = {"bias (deg)", "amplitude (deg)", "frequency (Hz)"};
+    const int n = pats->n;
+    double *buf = calloc((size_t)(7 * n + 2 * 41 + 2), sizeof *buf);
+    if (!buf) return;
+    double *x = buf, *y = x + n, *e = y + n, *hx = e + n, *hy = hx + n, *lx = hy + n, *ly = lx + 41, *cx = ly + 41, *cy = cx + 2;
+    int m = 0, h = 0;
+    double lo = INFINITY, hi = -INFINITY;
+    for (int k = 0; k < n; k++) {
+        const tb_jv *pt = &pats->items[k], *cv = J(pt, coef);
+        double xv = tb_jv_num(J(pt, QKEY[q])), v = tb_jv_num(J(cv, "value"));
+        if (!isfinite(xv) || !isfinite(v)) continue;
+        lo = fmin(lo, xv);
+        hi = fmax(hi, xv);
+        if (tb_jv_true(J(cv, "held"))) { hx[h] = xv; hy[h++] = v; }
+        else { x[m] = xv; y[m] = v; e[m++] = tb_jv_num(J(cv, "se")); }
+    }
+    tb_plot p = tb_plot_default();
+    p.width = 380;
+    p.height = 260;
+    p.xlabel = QLABEL[q];
+    p.ylabel = label;
+    int i = tb_plot_add(&p, TB_PLOT_ERRBAR, x, y, (size_t)m, "pattern fit \xc2\xb1 SE", "#1f77b4");
+    if (i >= 0) p.s[i].yerr = e;
+    if (h) tb_plot_add(&p, TB_PLOT_POINTS, hx, hy, (size_t)h, "held (not identifiable there)", "#7f7f7f");
+    cx[0] = lo; cx[1] = hi; cy[0] = cy[1] = c0;
+    const char *factor = NULL;
+    double c1 = law_slope(pg, coef, q, &factor);
+    if (isfinite(c0) && !isfinite(c1)) {
+        i = tb_plot_add(&p, TB_PLOT_LINE, cx, cy, 2, "campaign", "#2ca02c");
+        if (i >= 0) p.s[i].dashed = 1;
+    }
+    if (isfinite(c0) && isfinite(c1) && hi > lo) { // the law c0 + c1 g across the range
+        for (int k = 0; k < 41; k++) {
+            lx[k] = lo + (hi - lo) * k / 40.0;
+            ly[k] = c0 + c1 * law_g(factor, q, lx[k]);
+        }
+        tb_plot_add(&p, TB_PLOT_LINE, lx, ly, 41, "the law c0 + c1 g", "#d62728");
+    }
+    rp_inline_plot(pg, &p, NULL);
+    free(buf);
+}
+
+// The paper's Table 2 for this campaign: every fitted base coefficient of
+// every pattern, and the plots against each quantity that varies.
+static void per_pattern_section(rp_page *pg)
+{
+    FILE *f = pg->f;
+    const tb_jv *pp = J(&pg->disc, "per_pattern"), *pats = J(pp, "patterns"), *coefs = J(pp, "coefficients");
+    if (!pp || !pats || pats->type != TB_JV_ARR || pats->n == 0 || !coefs || coefs->type != TB_JV_ARR) return;
+    fputs("<p><b>Coefficients pattern by pattern</b> (each pattern's trials fitted alone, the model's effects held; "
+          "a grey value is held at the campaign's: that pattern's trials do not determine it):</p>\n", f);
+    fputs("<table class=\"sortable\"><thead><tr><th>bias (&deg;)</th><th>amp. (&deg;)</th><th>freq. (Hz)</th><th>trials</th>", f);
+    for (int c = 0; c < coefs->n; c++) {
+        const char *key = tb_jv_str(&coefs->items[c]), *label = key;
+        for (size_t k = 0; key && k < sizeof BASE_NAMES / sizeof BASE_NAMES[0]; k++)
+            if (strcmp(key, BASE_NAMES[k][0]) == 0) label = BASE_NAMES[k][1];
+        fprintf(f, "<th>%s</th>", label ? label : "?"); // label is markup from the table
+    }
+    fputs("<th>RMS</th></tr></thead><tbody>\n", f);
+    for (int k = 0; k < pats->n; k++) {
+        const tb_jv *pt = &pats->items[k];
+        char v[96];
+        fputs("<tr>", f);
+        rp_td_num(f, tb_jv_num(J(pt, "bias_deg")), rp_setting(v, sizeof v, tb_jv_num(J(pt, "bias_deg"))));
+        rp_td_num(f, tb_jv_num(J(pt, "amp_deg")), rp_setting(v, sizeof v, tb_jv_num(J(pt, "amp_deg"))));
+        rp_td_num(f, tb_jv_num(J(pt, "freq_hz")), rp_setting(v, sizeof v, tb_jv_num(J(pt, "freq_hz"))));
+        snprintf(v, sizeof v, "%.0f", tb_jv_num(J(pt, "trials")));
+        rp_td_num(f, tb_jv_num(J(pt, "trials")), v);
+        for (int c = 0; c < coefs->n; c++) {
+            const char *key = tb_jv_str(&coefs->items[c]);
+            const tb_jv *cv = J(pt, key ? key : "");
+            double x = tb_jv_num(J(cv, "value")), se = tb_jv_num(J(cv, "se"));
+            bool held = tb_jv_true(J(cv, "held"));
+            if (held) {
+                tb_fmt_value(v, sizeof v, x, 3, NULL);
+                fprintf(f, "<td data-v=\"%.10g\"><span class=\"note\">%s (held)</span></td>", x, v);
+            } else {
+                rp_td_num(f, x, tb_fmt_value_se(v, sizeof v, x, se, NULL));
+            }
+        }
+        double rms = tb_jv_num(J(pt, "rms_m"));
+        rp_td_num(f, rms, tb_fmt_length(v, sizeof v, rms, NAN));
+        fputs("</tr>\n", f);
+    }
+    fputs("</tbody></table>\n", f);
+    static const char *const QVARY[3] = {"bias", "amp", "freq"};
+    const tb_jv *vary = J(pp, "varies"), *camp = J(pp, "campaign");
+    for (int c = 0; c < coefs->n; c++) {
+        const char *key = tb_jv_str(&coefs->items[c]);
+        if (!key) continue;
+        for (int q = 0; q < 3; q++)
+            if (tb_jv_true(J(vary, QVARY[q]))) coef_vs_factor(pg, pats, key, key, q, tb_jv_num(J(camp, key)));
+    }
+}
+
 void rp_section_discovery(rp_page *pg)
 {
     FILE *f = pg->f;
@@ -513,6 +643,7 @@ void rp_section_discovery(rp_page *pg)
         for (int k = 0; k < cands->n; k++) candidate_row(pg, &cands->items[k]);
         fputs("</tbody></table>\n", f);
     }
+    per_pattern_section(pg);
     char *names[128];
     int n = plot_files(pg, names, 128);
     for (int i = 0; i < n; i++) {
