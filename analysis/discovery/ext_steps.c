@@ -494,6 +494,28 @@ static int law_list(const ext_run *r, const ext_model *m, int (*laws)[2])
     return n;
 }
 
+// A linearised slope can overshoot: from it, a coefficient could start
+// negative on some trial (a drag of the wrong sign, whose simulation fails).
+// The start keeps it at half its c0 or more over the trials.
+static void clip_law_start(const dz_campaign *c, const dz_params *p, ext_cand *k)
+{
+    int all[1] = {0};
+    double lo = INFINITY, hi = -INFINITY;
+    for (int i = 0; i < c->n; i++) {
+        all[0] = i;
+        double a, b;
+        factor_range(c, all, 1, k->law_factor, &a, &b);
+        lo = fmin(lo, a);
+        hi = fmax(hi, b);
+    }
+    const double c0[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+    const double v = c0[k->law_coef];
+    if (!(v > 0) || !(hi > 0)) return;
+    // The coefficient at the factor's ends with the slope: at least v / 2 at both.
+    if (k->law_c1 < 0 && v + k->law_c1 * hi < 0.5 * v) k->law_c1 = -0.5 * v / hi;
+    if (k->law_c1 > 0 && lo < 0 && v + k->law_c1 * lo < 0.5 * v) k->law_c1 = -0.5 * v / lo;
+}
+
 tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, int *nlaw_out, double thr_wo_laws,
                           const char *stage)
 {
@@ -530,6 +552,7 @@ tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, i
                     dz_law_factor_name(laws[best][1]), rk.coef_lin, rk.se_lin, p);
         if (!(p < EXT_NEAR_MISS * thr)) break;
         s[*n].k = ext_law_cand(laws[best][0], laws[best][1], &rk);
+        clip_law_start(x->c, &m->p, &s[*n].k);
         s[*n].rss = rk.rss_lin;
         s[*n].p = m->p;
         s[*n].nu_snap = m->nu_snap;
