@@ -147,6 +147,20 @@ static void extended_equations(FILE *f, const tb_jv *ext)
     for (int k = 0; k < ext->n; k++) {
         const tb_jv *s = &ext->items[k];
         const char *kind = tb_jv_str(J(s, "kind")), *name = tb_jv_str(J(s, "effect"));
+        if (kind && strcmp(kind, "law") == 0) {
+            const char *co = tb_jv_str(J(s, "coefficient")), *fa = tb_jv_str(J(s, "factor")), *me = tb_jv_str(J(s, "meaning"));
+            char v[96];
+            tb_fmt_value_se(v, sizeof v, tb_jv_num(J(J(s, "params"), "c1")), tb_jv_num(J(J(s, "params_se"), "c1")), NULL);
+            fputs("<li>with <code>", f);
+            rp_esc(f, co ? co : "?");
+            fputs(" = c0 + c1 ", f);
+            rp_esc(f, fa ? fa : "?");
+            fputs("</code>, c1 = ", f);
+            rp_esc(f, v);
+            if (me) { fputs(": ", f); rp_esc(f, me); }
+            fputs("</li>\n", f);
+            continue;
+        }
         tb_effect_id e;
         if (!kind || strcmp(kind, "effect") != 0 || !name || tb_effect_parse(name, &e)) continue;
         double v[TB_EFFECT_MAX_PARAMS], sv[TB_EFFECT_MAX_PARAMS];
