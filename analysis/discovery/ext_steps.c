@@ -496,7 +496,9 @@ static int law_list(const ext_run *r, const ext_model *m, int (*laws)[2])
 
 // A linearised slope can overshoot: from it, a coefficient could start
 // negative on some trial (a drag of the wrong sign, whose simulation fails).
-// The start keeps it at half its c0 or more over the trials.
+// The start keeps it at a tenth of its c0 or more over the trials (a start
+// that kept half lost, on the real trials, a law that the fit from the
+// slope itself, which kept 11 %, found: the fit then starts too far inside).
 static void clip_law_start(const dz_campaign *c, const dz_params *p, ext_cand *k)
 {
     int all[1] = {0};
@@ -511,9 +513,9 @@ static void clip_law_start(const dz_campaign *c, const dz_params *p, ext_cand *k
     const double c0[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
     const double v = c0[k->law_coef];
     if (!(v > 0) || !(hi > 0)) return;
-    // The coefficient at the factor's ends with the slope: at least v / 2 at both.
-    if (k->law_c1 < 0 && v + k->law_c1 * hi < 0.5 * v) k->law_c1 = -0.5 * v / hi;
-    if (k->law_c1 > 0 && lo < 0 && v + k->law_c1 * lo < 0.5 * v) k->law_c1 = -0.5 * v / lo;
+    // (Every factor is >= 0: only a falling law can turn the coefficient negative, at the largest g.)
+    (void)lo;
+    if (k->law_c1 < 0 && v + k->law_c1 * hi < 0.1 * v) k->law_c1 = -0.9 * v / hi;
 }
 
 tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, int *nlaw_out, double thr_wo_laws,
