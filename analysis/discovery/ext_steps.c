@@ -495,10 +495,8 @@ static int law_list(const ext_run *r, const ext_model *m, int (*laws)[2])
 }
 
 // A linearised slope can overshoot: from it, a coefficient could start
-// negative on some trial (a drag of the wrong sign, whose simulation fails).
-// The start keeps it at a tenth of its c0 or more over the trials (a start
-// that kept half lost, on the real trials, a law that the fit from the
-// slope itself, which kept 11 %, found: the fit then starts too far inside).
+// negative on some trial (a drag of the wrong sign). The start keeps it at
+// a tenth of its c0 or more over the trials.
 static void clip_law_start(const dz_campaign *c, const dz_params *p, ext_cand *k)
 {
     int all[1] = {0};
@@ -554,9 +552,15 @@ tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, i
                     dz_law_factor_name(laws[best][1]), rk.coef_lin, rk.se_lin, p);
         if (!(p < EXT_NEAR_MISS * thr)) break;
         s[*n].k = ext_law_cand(laws[best][0], laws[best][1], &rk);
-        clip_law_start(x->c, &m->p, &s[*n].k);
         s[*n].rss = rk.rss_lin;
         s[*n].p = m->p;
+        // The fit starts where the linearised one ended: the law's slope and the
+        // coefficients' shifts with it (a falling law raises its c0), each
+        // coefficient kept positive.
+        double *cv[DZ_LAW_COEFS] = {&s[*n].p.cd, &s[*n].p.kd, &s[*n].p.cl, &s[*n].p.tail_d};
+        for (int i = 0; i < DZ_LAW_COEFS; i++)
+            if (*cv[i] + rk.dbase[i] > 0.1 * *cv[i]) *cv[i] += rk.dbase[i];
+        clip_law_start(x->c, &s[*n].p, &s[*n].k);
         s[*n].nu_snap = m->nu_snap;
         ext_cand_start(&s[*n].k, &s[*n].p);
         (*n)++;

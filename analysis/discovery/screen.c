@@ -303,6 +303,23 @@ static double base_quad(const base_fit *f, const double *u, const double *v)
     return s;
 }
 
+// B^-1 v over the base columns (v in G's units) into x: B = S^-1 L L' S^-1 in the factor's scaling.
+static void base_solve(const base_fit *f, const double *v, double *x)
+{
+    double y[64];
+    for (int i = 0; i < f->nb; i++) {
+        double a = v[i] * f->s[i];
+        for (int q = 0; q < i; q++) a -= f->L[i * f->nb + q] * y[q];
+        y[i] = a / f->L[i * f->nb + i];
+    }
+    for (int i = f->nb - 1; i >= 0; i--) {
+        double a = y[i];
+        for (int q = i + 1; q < f->nb; q++) a -= f->L[q * f->nb + i] * x[q];
+        x[i] = a / f->L[i * f->nb + i];
+    }
+    for (int i = 0; i < f->nb; i++) x[i] *= f->s[i];
+}
+
 static int cmp_rank(const void *a, const void *b)
 {
     const dz_term_rank *x = a, *y = b;
@@ -312,7 +329,8 @@ static int cmp_rank(const void *a, const void *b)
 
 // Ranks the library from the summed Gram products; columns: base [0, nb), library [nb, nb + nlib).
 static int rank_terms(const double *G, const double *b, double rr, int ncol, int nb, const tb_term *lib, int nlib,
-                      const bool *in_model, size_t nobs, int npose, bool sort, dz_term_rank *out, double *rss_base)
+                      const bool *in_model, size_t nobs, int npose, bool sort, dz_term_rank *out, double *rss_base,
+                      double *dbase)
 {
     base_fit f = {0};
     double *gB = malloc((size_t)(nb ? nb : 1) * sizeof *gB), *gC = malloc((size_t)(nb ? nb : 1) * sizeof *gC);
@@ -344,6 +362,12 @@ static int rank_terms(const double *G, const double *b, double rr, int ncol, int
             if (best < 0 || o->rss_lin < out[best].rss_lin) best = j;
         }
         o->term.coef = o->coef_lin;
+        // The base columns' shift in the same fit, B^-1 (b_B - g_Bj coef) (dbase: nb per term).
+        if (dbase && nb <= 64) {
+            double v[64];
+            for (int i = 0; i < nb; i++) v[i] = b[i] - gB[i] * o->coef_lin;
+            base_solve(&f, v, dbase + (size_t)j * nb);
+        }
     }
     for (int j = 0; j < nlib && st == TB_OK && best >= 0; j++) {
         const int cj = nb + j, cb = nb + best;
@@ -437,7 +461,7 @@ int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params
         }
         if (st == TB_OK && inf.nobs == 0)
             st = tb_fail(TB_ERR_SOLVER, "screen: the model could not be simulated on any of the %d trials", nidx);
-        if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, nloc, true, out, &inf.rss_base_lin);
+        if (st == TB_OK) st = rank_terms(G, b, rr, ncol, nb, lib, nlib, in_model, inf.nobs, nloc, true, out, &inf.rss_base_lin, NULL);
     }
     if (info) *info = inf;
     for (int i = 0; i < nidx && jobs; i++) {
@@ -535,7 +559,15 @@ int dz_screen_laws(dz_campaign *c, const int *idx, int nidx, const dz_params *p,
         if (st == TB_OK && inf.nobs == 0)
             st = tb_fail(TB_ERR_SOLVER, "screen: the model could not be simulated on any of the %d trials", nidx);
         for (int j = 0; j < nlaws && st == TB_OK; j++) in_model[j] = p->law[laws[j][0]][laws[j][1]] != 0;
-        if (st == TB_OK) st = rank_terms(G, b, rr, nc, nb, lib, nlaws, in_model, inf.nobs, nloc, false, out, &inf.rss_base_lin);
+        double *db = st == TB_OK ? calloc((size_t)nlaws * (nb ? nb : 1), sizeof *db) : NULL;
+        if (st == TB_OK && !db) st = tb_fail(TB_ERR_NOMEM, "screen: out of memory");
+        if (st == TB_OK) st = rank_terms(G, b, rr, nc, nb, lib, nlaws, in_model, inf.nobs, nloc, false, out, &inf.rss_base_lin, db);
+        for (int j = 0; j < nlaws && st == TB_OK; j++) { // the coefficients' shifts (the base columns of factor -1)
+            memset(out[j].dbase, 0, sizeof out[j].dbase);
+            for (int i = 0; i < nb; i++)
+                if (cols[i].factor < 0 && cols[i].src < DZ_LAW_COEFS) out[j].dbase[cols[i].src] = db[(size_t)j * nb + i];
+        }
+        free(db);
     }
     if (info) *info = inf;
     for (int i = 0; i < nidx && jobs; i++) {

@@ -23,6 +23,7 @@ typedef struct dz_term_rank {
     double gain_lin;   // m^2, rss without the term minus rss_lin (>= 0)
     double corr_best;  // |correlation| of its column with the best term's, both net of base and pose (1 for the best)
     bool in_model;     // already one of p->fx's terms: not a candidate, ranked last
+    double dbase[4];   // dz_screen_laws: the shift of C_D, K_D, C_Lbeta, d in the same linearised fit (0: not refitted)
 } dz_term_rank;
 
 typedef struct dz_screen_opts {
