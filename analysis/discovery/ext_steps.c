@@ -457,17 +457,29 @@ static void factor_range(const dz_campaign *c, const int *idx, int nidx, int f, 
     }
 }
 
+// Whether the law keeps its coefficient positive over the trials, and off
+// the edge of that range: a coefficient that falls below a thousandth of its
+// largest value somewhere sits where a negative one would fail to simulate
+// (a drag law on the real trials stopped there, C_D 2e-7 at 30 deg against
+// 0.03 at 15 deg: a bound, not a measurement), as a listed effect on the
+// edge of its range.
 bool ext_law_physical(const ext_run *r, const ext_cand *k, const dz_params *p, char *why, size_t cap)
 {
     const dz_campaign *c = r->x->c;
     why[0] = '\0';
+    double top = 0;
     for (int i = 0; i < c->n; i++) {
         double v[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
         dz_law_apply(p, &c->tr[i].pat, &v[0], &v[1], &v[2], &v[3]);
-        if (!(v[k->law_coef] > 0)) {
+        top = fmax(top, v[k->law_coef]);
+    }
+    for (int i = 0; i < c->n; i++) {
+        double v[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+        dz_law_apply(p, &c->tr[i].pat, &v[0], &v[1], &v[2], &v[3]);
+        if (!(v[k->law_coef] > 1e-3 * top)) {
             const char *unit;
             double g = dz_law_reader_value(k->law_factor, dz_law_g(k->law_factor, &c->tr[i].pat), &unit);
-            snprintf(why, cap, "%s turns %.3g at %s = %.3g %s (trial %d)", dz_law_coef_name(k->law_coef), v[k->law_coef],
+            snprintf(why, cap, "%s falls to %.3g (of %.3g at most) at %s = %.3g %s (trial %d)", dz_law_coef_name(k->law_coef), v[k->law_coef], top,
                      dz_law_factor_name(k->law_factor), g, unit, c->tr[i].index + 1);
             return false;
         }
