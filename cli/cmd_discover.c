@@ -17,7 +17,7 @@ enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPH
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
        O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
 
-enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE, O_SYNTH_LAW, O_NO_PER_PATTERN }; // synth --term, discover --terms: ids above the shared enum
+enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE, O_SYNTH_LAW, O_NO_PER_PATTERN, O_NO_LAWS }; // synth --term, discover --terms: ids above the shared enum
 
 static const char DISCOVER_HELP[] =
     "usage: tailbeat discover MANIFEST|BATCH_OUTDIR [--json] [-o FILE] [--plot DIR] [--table FILE] [--holdout MODE]\n"
@@ -77,6 +77,7 @@ static const char DISCOVER_HELP[] =
     "                      drops steps the later ones made redundant\n"
     "  --no-stability      skip the resampled selection (each step's stability)\n"
     "  --no-per-pattern    skip the base coefficients fitted pattern by pattern (per_pattern)\n"
+    "  --no-laws           offer no coefficient laws (a base coefficient c0 + c1 g) as steps\n"
     "  --jacobian fd|sens  the Jacobians of the fits after the base model's: CVODES forward\n"
     "                      sensitivities, one solve per trial (sens, the default), or forward\n"
     "                      differences of whole simulations (fd; the base model's fits,\n"
@@ -339,7 +340,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"effects", required_argument, 0, O_EFFECTS}, {"max-duration", required_argument, 0, O_MAXDUR},
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
-        {"no-per-pattern", no_argument, 0, O_NO_PER_PATTERN},
+        {"no-per-pattern", no_argument, 0, O_NO_PER_PATTERN}, {"no-laws", no_argument, 0, O_NO_LAWS},
         {"jacobian", required_argument, 0, O_JACOBIAN},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
         {"probe", required_argument, 0, O_PROBE},
@@ -421,6 +422,7 @@ int tb_cmd_discover(int argc, char **argv)
             break;
         case O_NOSTAB: o.stability = false; break;
         case O_NO_PER_PATTERN: o.per_pattern = false; break;
+        case O_NO_LAWS: o.laws = false; break;
         case O_JACOBIAN:
             if (strcmp(optarg, "fd") && strcmp(optarg, "sens")) {
                 fprintf(stderr, "%s: --jacobian: '%s' is neither fd nor sens\n", cmd, optarg);

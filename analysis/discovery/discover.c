@@ -46,6 +46,7 @@ tb_discover_opts tb_discover_opts_default(void)
     o.max_steps = TB_DEFAULT_STEPS;
     o.stability = true;
     o.per_pattern = true;
+    o.laws = true;
     return o;
 }
 

@@ -533,7 +533,7 @@ tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, i
 {
     const dz_ext_ctx *x = r->x;
     *nlaw_out = 0;
-    if (ext_model_np(r, m) + 1 > DZ_MAXP || x->nb == 0) return TB_OK;
+    if (!x->o->laws || ext_model_np(r, m) + 1 > DZ_MAXP || x->nb == 0) return TB_OK;
     int laws[DZ_LAW_COEFS * DZ_LAW_FACTORS][2];
     const int nl = law_list(r, m, laws);
     if (nl == 0) return TB_OK;

@@ -99,6 +99,7 @@ typedef struct tb_discover_opts {
     /// candidate of the leading step, competing with nothing (tb_discovery.probe). A declared subset gets the
     /// whole set's leading step here: how far the subset is from naming it.
     char probe[64];
+    bool laws;                 ///< offer coefficient laws as candidate steps (default true; --no-laws)
     bool per_pattern;          ///< fit the base coefficients pattern by pattern too (tb_discovery.per_pattern; default
                                ///< true; a declared subset's own discovery does not)
 } tb_discover_opts;
