@@ -134,9 +134,12 @@ static void json_data(tb_json *j, const tb_discovery *d)
 static void json_step(tb_json *j, const tb_ext_step *s)
 {
     tb_json_obj(j, NULL);
-    bool term = s->kind == TB_STEP_TERM;
-    tb_json_str(j, "kind", term ? "term" : "effect");
-    if (term) {
+    bool term = s->kind == TB_STEP_TERM, law = s->kind == TB_STEP_LAW;
+    tb_json_str(j, "kind", law ? "law" : term ? "term" : "effect");
+    if (law) {
+        tb_json_str(j, "coefficient", s->coefficient);
+        tb_json_str(j, "factor", s->factor);
+    } else if (term) {
         tb_json_str(j, "equation", s->equation);
         tb_json_str(j, "term", s->term);
     } else {
@@ -145,7 +148,7 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     for (int se = 0; se < 2; se++) {
         tb_json_obj(j, se ? "params_se" : "params");
         for (int i = 0; i < s->np; i++)
-            tb_json_num(j, term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
+            tb_json_num(j, law ? "c1" : term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
         tb_json_end(j, '}');
     }
     tb_json_num(j, "p_value", s->p_value);
@@ -154,7 +157,7 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     tb_json_num(j, "forecast_rms_m", s->forecast_rms_m);
     tb_json_num(j, "reduction_pct", s->reduction_pct);
     tb_json_num(j, "stability", s->stability);
-    if (term) tb_json_str(j, "meaning", s->meaning);
+    if (term || law) tb_json_str(j, "meaning", s->meaning);
     tb_json_end(j, '}');
 }
 
@@ -310,6 +313,49 @@ static void json_forecast(tb_json *j, const tb_discovery *d)
     tb_json_end(j, '}');
 }
 
+// The base coefficients pattern by pattern (docs/formats.md "Coefficients per pattern").
+static void json_per_pattern(tb_json *j, const tb_per_pattern *pp)
+{
+    static const char *const NAMES[TB_BASE_NPARAMS] = {"cd", "kd", "cl_beta", "tail_depth"};
+    tb_json_obj(j, "per_pattern");
+    tb_json_bool(j, "done", pp->done);
+    tb_json_str(j, "note", pp->note);
+    tb_json_arr(j, "coefficients");
+    for (int i = 0; i < pp->nb; i++) tb_json_str(j, NULL, NAMES[i]);
+    tb_json_end(j, ']');
+    tb_json_obj(j, "campaign");
+    for (int i = 0; i < pp->nb; i++) tb_json_num(j, NAMES[i], pp->campaign[i]);
+    tb_json_end(j, '}');
+    tb_json_obj(j, "varies");
+    tb_json_bool(j, "bias", pp->varies[0]);
+    tb_json_bool(j, "amp", pp->varies[1]);
+    tb_json_bool(j, "freq", pp->varies[2]);
+    tb_json_end(j, '}');
+    tb_json_int(j, "simulations", pp->simulations);
+    tb_json_arr(j, "patterns");
+    for (int k = 0; k < pp->n; k++) {
+        const tb_pattern_coefs *r = &pp->p[k];
+        tb_json_obj(j, NULL);
+        tb_json_num(j, "bias_deg", r->bias_deg);
+        tb_json_num(j, "amp_deg", r->amp_deg);
+        tb_json_num(j, "freq_hz", r->freq_hz);
+        tb_json_int(j, "trials", r->trials);
+        tb_json_num(j, "rms_m", r->rms_m);
+        tb_json_bool(j, "converged", r->converged);
+        for (int i = 0; i < pp->nb; i++) {
+            tb_json_obj(j, NAMES[i]);
+            tb_json_num(j, "value", r->value[i]);
+            if (r->held[i]) tb_json_null(j, "se");
+            else tb_json_num(j, "se", r->se[i]);
+            tb_json_bool(j, "held", r->held[i]);
+            tb_json_end(j, '}');
+        }
+        tb_json_end(j, '}');
+    }
+    tb_json_end(j, ']');
+    tb_json_end(j, '}');
+}
+
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d)
 {
     tb_json j;
@@ -341,6 +387,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     json_base_model(&j, d);
     dz_yardstick_json(&j, &d->yardstick);
     dz_identifiability_json(&j, &d->ident);
+    if (d->per_pattern.n > 0 || d->per_pattern.note[0]) json_per_pattern(&j, &d->per_pattern);
     json_data(&j, d);
     json_nuisances(&j, d);
     json_trials(&j, man, d);

@@ -23,6 +23,7 @@ typedef struct dz_term_rank {
     double gain_lin;   // m^2, rss without the term minus rss_lin (>= 0)
     double corr_best;  // |correlation| of its column with the best term's, both net of base and pose (1 for the best)
     bool in_model;     // already one of p->fx's terms: not a candidate, ranked last
+    double dbase[4];   // dz_screen_laws: the shift of C_D, K_D, C_Lbeta, d in the same linearised fit (0: not refitted)
 } dz_term_rank;
 
 typedef struct dz_screen_opts {
@@ -51,6 +52,15 @@ int dz_screen_terms(dz_campaign *c, const int *idx, int nidx, const dz_params *p
 // The same with options; info (may be NULL) receives the figures of the run.
 int dz_screen_terms_ex(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const tb_term *lib, int nlib,
                        const dz_screen_opts *o, dz_term_rank *out, dz_screen_info *info);
+
+// Linearised screening of coefficient laws about p (laws.h), as
+// dz_screen_terms: law j, (coefficient laws[j][0], factor laws[j][1]), has
+// for its column each trial's sensitivity to the coefficient times the
+// trial's factor g, and is scored net of the base coefficients of o, p's own
+// terms and laws, the poses and the nuisances. out[j] (nlaws, in the order
+// of laws; term unused): its slope c1 (coef_lin), SE, RSS and gain.
+int dz_screen_laws(dz_campaign *c, const int *idx, int nidx, const dz_params *p, const int (*laws)[2], int nlaws,
+                   const dz_screen_opts *o, dz_term_rank *out, dz_screen_info *info);
 
 // Refits the nbest first terms of rank[] nonlinearly, each on its own: the
 // base parameters base[0..nbase) and the term's coefficient (started at its
