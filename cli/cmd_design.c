@@ -110,6 +110,7 @@ int tb_cmd_design(int argc, char **argv)
     tb_discover_opts o = tb_discover_opts_default();
     o.max_steps = 1;
     o.stability = false;
+    o.per_pattern = false; // not what a plan reads
     bool robot_given = false;
     const char *outpath = NULL, *jsonpath = NULL, *from = NULL;
     long lv;

@@ -543,6 +543,8 @@ static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const
     so.min_gain_pct = -1e300;
     so.vif_max = 1e300; // fitted whatever the campaign says of it: the plan is to tell it apart
     so.max_steps = 1;
+    so.laws = false; // the term alone: no law may take its step
+    so.per_pattern = false;
     so.stability = false;
     so.n_check_subsets = 0;
     so.probe[0] = so.plot_dir[0] = '\0';
