@@ -285,6 +285,7 @@ static int design_params_within(const tb_discovery *d, tb_effect_id e, const dou
 // parameters within 3 SE of the truth.
 static int test_slow_design_loop_hidden_effect(void)
 {
+    if (tb_test_san()) SKIP("the design loops run in the normal build (the quick design tests run under the sanitizers)");
     const double truth[2] = {0.43, 4.7e-4};
     char args[512];
     snprintf(args, sizeof args, "--effect aoa_drag --params %g,%g --seed 42 --no-phase --noise-mm 0.9", truth[0], truth[1]);
@@ -316,6 +317,7 @@ static int test_slow_design_loop_hidden_effect(void)
 // truth, and the servo lag is no longer indistinguishable from it.
 static int test_slow_design_loop_separates(void)
 {
+    if (tb_test_san()) SKIP("the design loops run in the normal build (the quick design tests run under the sanitizers)");
     const double truth[2] = {0.7, 0.5};
     char args[512];
     snprintf(args, sizeof args, "--effect tail_flex --params %g,%g --seed 42 --no-phase --noise-mm 0.9", truth[0], truth[1]);
