@@ -14,7 +14,6 @@
 #include <gsl/gsl_multifit_nlinear.h>
 #include <gsl/gsl_vector.h>
 #include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -561,16 +560,15 @@ static void store_solution(fitctx *f, dz_params *p)
 
 #define DZ_FIT_DECREMENT 1e-2 // (0.1 SE)
 
-// The decrement at the workspace's point (its J and f). Uses cov and JtJ
-// as scratch. INFINITY when it cannot be had.
-static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ,
+// The decrement at the workspace's point, from its J and f and the
+// covariance (J^T J)^-1 and position RSS that fit_stats computed there; g is
+// scratch for J^T f. INFINITY when it cannot be had.
+static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, const gsl_matrix *cov, double rss,
                            double *g)
 {
     const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
     const size_t nx = J->size2;
-    double rss = 0;
-    for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
     const double dof = (double)f->ntot - (double)nx;
     if (!(dof > 0) || !(rss > 0) || !isfinite(rss)) return INFINITY;
     memset(g, 0, nx * sizeof *g);
@@ -580,7 +578,6 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, g
             for (size_t c = 0; c < nx; c++)
                 if (row[c] != 0) g[c] += row[c] * fr;
     }
-    if (dz_lsq_covar(J, &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) return INFINITY;
     double dec = 0;
     for (size_t i = 0; i < nx; i++) {
         const double *ci = cov->data + i * cov->tda;
@@ -641,21 +638,20 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     int info = 0;
     int gs = gsl_multifit_nlinear_driver((size_t)f.max_iter, 1e-4, 1e-6, 1e-7, c->rss_only ? before_last : NULL, &f, &info, w);
     r->iterations = (int)gsl_multifit_nlinear_niter(w);
-    // Converged by the decrement, whatever stopped GSL; with the last
-    // Jacobian skipped (rss_only) there is none to test.
-    double *g = malloc(nx * sizeof *g);
-    if (!g) {
-        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
-        goto done;
-    }
-    const double dec = f.skip_jac ? INFINITY : gn_decrement(&f, w, cov, JtJ, g);
-    free(g);
-    r->decrement = dec;
-    r->converged = dec <= DZ_FIT_DECREMENT;
-    r->status = r->converged ? GSL_SUCCESS : gs == GSL_SUCCESS ? GSL_CONTINUE : gs;
     get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
     fit_stats(&f, w, cov, JtJ, p, r);
     store_solution(&f, p);
+    // Converged by the decrement, whatever stopped GSL; with the last
+    // Jacobian skipped (rss_only) there is none to test.
+    double *g = f.skip_jac ? NULL : malloc(nx * sizeof *g);
+    if (!f.skip_jac && !g) {
+        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
+        goto done;
+    }
+    r->decrement = g ? gn_decrement(&f, w, cov, r->rss, g) : INFINITY;
+    free(g);
+    r->converged = r->decrement <= DZ_FIT_DECREMENT;
+    r->status = r->converged ? GSL_SUCCESS : gs == GSL_SUCCESS ? GSL_CONTINUE : gs;
 done:
     if (w) gsl_multifit_nlinear_free(w);
     if (cov) gsl_matrix_free(cov);
