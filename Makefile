@@ -50,7 +50,7 @@ CV_LIBS    := $(shell pkg-config --libs opencv4 2>/dev/null | tr ' ' '\n' | \
                 grep -E 'opencv_(core|imgproc|video|calib3d)$$' | tr '\n' ' ')
 AV_LIBS    := $(shell pkg-config --libs $(AV_PKGS) 2>/dev/null || echo -lavformat -lavcodec -lavutil -lswscale)
 GSL_LIBS   := $(shell pkg-config --libs gsl 2>/dev/null || echo -lgsl -lgslcblas)
-SUN_LIBS   = -lsundials_cvodes -lsundials_nvecserial \
+SUN_LIBS   = -lsundials_cvodes -lsundials_arkode -lsundials_nvecserial \
              $(shell test -e /usr/lib/x86_64-linux-gnu/libsundials_core.so && echo -lsundials_core)
 # Another SUNDIALS: make SUN_CPPFLAGS=-I... SUN_LIBS="-L... -lsundials_cvodes
 # -lsundials_nvecserial -lsundials_core" (scripts/check-sundials7.sh does so).

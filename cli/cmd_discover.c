@@ -15,7 +15,7 @@
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
-       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN };
+       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN, O_STEP };
 
 enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE, O_PLAN, O_SYNTH_LAW, O_NO_PER_PATTERN, O_NO_LAWS }; // synth --term, discover --terms: ids above the shared enum
 
@@ -85,6 +85,9 @@ static const char DISCOVER_HELP[] =
     "                      sensitivities, one solve per trial (sens, the default), or forward\n"
     "                      differences of whole simulations (fd; the base model's fits,\n"
     "                      which start far from their optimum, always take these)\n"
+    "  --step S            every simulation in fixed steps of at most S seconds (e.g. 0.035:\n"
+    "                      a smooth objective, about 2.7x the CPU); 0, the default: CVODE's\n"
+    "                      adaptive steps at rtol 1e-6\n"
     "  --subset KEY=V,...  only the trials with KEY (amp_deg, bias_deg, freq_hz, group,\n"
     "                      trial) among the values\n"
     "  --check-subset KEY=V,...  also name the leading cause on this subset (repeatable,\n"
@@ -345,7 +348,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"verbose", no_argument, 0, O_VERBOSE},    {"fit-tail-depth", no_argument, 0, O_FITTAIL},
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
         {"no-per-pattern", no_argument, 0, O_NO_PER_PATTERN}, {"no-laws", no_argument, 0, O_NO_LAWS},
-        {"jacobian", required_argument, 0, O_JACOBIAN},
+        {"jacobian", required_argument, 0, O_JACOBIAN}, {"step", required_argument, 0, O_STEP},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
         {"probe", required_argument, 0, O_PROBE},
         {"check-subset", required_argument, 0, O_CHECKSUB},
@@ -435,6 +438,11 @@ int tb_cmd_discover(int argc, char **argv)
                 return TB_EXIT_USAGE;
             }
             o.jacobian_fd = strcmp(optarg, "fd") == 0;
+            break;
+        case O_STEP:
+            if (!tb_arg_double(cmd, "--step", optarg, &o.fixed_step_s)) return TB_EXIT_USAGE;
+            if (!(o.fixed_step_s >= 0 && o.fixed_step_s <= 1))
+                return tb_usage_error(cmd, "--step must be between 0 and 1 s, got %g", o.fixed_step_s);
             break;
         case O_QUIET: quiet = true; break;
         case O_SUBSET:

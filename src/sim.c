@@ -1,10 +1,15 @@
-// Time integration with SUNDIALS CVODES: the only file that includes SUNDIALS.
+// Time integration with SUNDIALS: the only file that includes SUNDIALS.
 // The model is not stiff (its fastest time scale is the tail beat), so the
-// integrator is Adams-Moulton with fixed-point iteration: no Jacobian needed.
+// integrator is Adams-Moulton with fixed-point iteration (CVODES): no
+// Jacobian needed. On request (tb_integrator_set_fixed_step) it is instead an
+// explicit Runge-Kutta method of order 6 (ARKODE's ERKStep, Verner 8-5-6) at
+// equal steps between the output times: its result is then a smooth function
+// of the model's parameters, which an adaptive step choice is not.
 // Builds on SUNDIALS 6 and 7 (SUNContext_Create's first argument changed type;
 // realtype became sunrealtype).
 #include "tailbeat/sim.h"
 
+#include <arkode/arkode_erkstep.h>
 #include <cvodes/cvodes.h>
 #include <math.h>
 #include <nvector/nvector_serial.h>
@@ -40,6 +45,18 @@ struct tb_integrator {
     const tb_sens_param *par;
     double *atolS;
     bool sens_errcon;   // sensitivities in the error test (default true)
+    // Fixed steps (hmax > 0): ERKStep on the state and its npar_fixed
+    // sensitivities stacked in one vector Y of length erk_len.
+    double hmax;
+    void *erk;
+    N_Vector Y;
+    size_t erk_len;
+    int npar_fixed;
+    long erk_steps;
+    // The sensitivity right-hand side's view of each column (sens_core).
+    const double **skp;
+    double **sdp;
+    int np_view;
 };
 
 tb_sim_opts tb_sim_opts_default(void)
@@ -62,6 +79,8 @@ static int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user)
 }
 
 static void sens_free(tb_integrator *it);
+static tb_status erk_run(tb_integrator *it, double t0, const double *y0, const double *yS0, int npar, double t1,
+                         int nsamp, const double *ts, double *ys, double *dys, double *y1);
 
 #if SUNDIALS_VERSION_MAJOR < 7
 static void silent_handler(int code, const char *module, const char *function, char *msg, void *data)
@@ -75,6 +94,9 @@ void tb_integrator_destroy(tb_integrator *it)
     if (!it) return;
     if (it->cvode) sens_free(it);
     if (it->cvode) CVodeFree(&it->cvode);
+    if (it->erk) ERKStepFree(&it->erk);
+    if (it->Y) N_VDestroy(it->Y);
+    free(it->skp);
     if (it->NLS) SUNNonlinSolFree(it->NLS);
     if (it->y) N_VDestroy(it->y);
     if (it->ctx) SUNContext_Free(&it->ctx);
@@ -136,11 +158,19 @@ tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m)
 
 long tb_integrator_steps(const tb_integrator *it) { return it->steps; }
 
+tb_status tb_integrator_set_fixed_step(tb_integrator *it, double hmax)
+{
+    if (!(hmax >= 0) || !isfinite(hmax)) return tb_fail(TB_ERR_INPUT, "integrator: fixed step bound must be finite and >= 0, got %g", hmax);
+    it->hmax = hmax;
+    return TB_OK;
+}
+
 void tb_integrator_set_sens_errcon(tb_integrator *it, bool on) { it->sens_errcon = on; }
 
 tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, double t1, double *y1,
                             int nsamp, const double *ts, double *ys)
 {
+    if (it->hmax > 0) return erk_run(it, t0, y0, NULL, 0, t1, nsamp, ts, ys, NULL, y1);
     double *yy = N_VGetArrayPointer(it->y);
     memcpy(yy, y0, (size_t)it->n * sizeof(double));
     if (CVodeReInit(it->cvode, t0, it->y) != CV_SUCCESS)
@@ -226,13 +256,10 @@ static int jacobian(const tb_integrator *it, double t, const double *y, double J
 // ds_k/dt = J s_k + df/dp_k. A term's df/dc is phi(x) times the response g_e
 // to a unit force in its equation e, exact because forces enter (5)-(7)
 // linearly ahead of the added-mass solve.
-static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *yS, N_Vector *ySdot, void *user,
-                    N_Vector tmp1, N_Vector tmp2)
+static int sens_core(const tb_integrator *it, int Ns, double t, const double *yy, const double *f0,
+                     const double *const *skp, double *const *sdp)
 {
-    (void)tmp1; (void)tmp2;
-    const tb_integrator *it = user;
     const int n = it->n;
-    const double *yy = N_VGetArrayPointer(y), *f0 = N_VGetArrayPointer(ydot);
     double J[TB_NSTATE_MAX][TB_NSTATE_MAX];
     bool need_j = false;
     for (int k = 0; k < Ns; k++) need_j |= it->par[k].kind != TB_SENS_MODEL;
@@ -245,14 +272,14 @@ static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *
         const tb_sens_param *p = &it->par[k];
         double dfdp[TB_NSTATE_MAX] = {0};
         if (p->kind == TB_SENS_MODEL) {
-            const double *sk = N_VGetArrayPointer(yS[k]);
+            const double *sk = skp[k];
             double yp[TB_NSTATE_MAX], ym[TB_NSTATE_MAX], fp[TB_NSTATE_MAX], fm[TB_NSTATE_MAX];
             for (int i = 0; i < n; i++) {
                 yp[i] = yy[i] + p->h * sk[i];
                 ym[i] = yy[i] - p->h * sk[i];
             }
             if (tb_model_rhs(p->model_plus, t, yp, fp, NULL) || tb_model_rhs(p->model_minus, t, ym, fm, NULL)) return 1;
-            double *sd = N_VGetArrayPointer(ySdot[k]);
+            double *sd = sdp[k];
             for (int i = 0; i < n; i++) sd[i] = (fp[i] - fm[i]) / (2 * p->h);
             continue;
         }
@@ -271,8 +298,8 @@ static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *
         } else if (dfdp_base(it, p, t, yy, dfdp)) {
             return 1;
         }
-        const double *sk = N_VGetArrayPointer(yS[k]);
-        double *sd = N_VGetArrayPointer(ySdot[k]);
+        const double *sk = skp[k];
+        double *sd = sdp[k];
         for (int i = 0; i < n; i++) {
             double a = dfdp[i];
             for (int j = 2; j < n; j++) a += J[i][j] * sk[j];
@@ -280,6 +307,115 @@ static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *
         }
     }
     return 0;
+}
+
+// Room for the column views of npar sensitivities.
+static int sens_views(tb_integrator *it, int npar)
+{
+    if (npar <= it->np_view) return 0;
+    void *v = realloc(it->skp, 2 * (size_t)npar * sizeof(double *));
+    if (!v) return 1;
+    it->skp = v;
+    it->sdp = (double **)(it->skp + npar);
+    it->np_view = npar;
+    return 0;
+}
+
+// CVODES's sensitivity right-hand side: sens_core on its vectors.
+static int sens_rhs(int Ns, sunrealtype t, N_Vector y, N_Vector ydot, N_Vector *yS, N_Vector *ySdot, void *user,
+                    N_Vector tmp1, N_Vector tmp2)
+{
+    (void)tmp1; (void)tmp2;
+    tb_integrator *it = user;
+    for (int k = 0; k < Ns; k++) {
+        it->skp[k] = N_VGetArrayPointer(yS[k]);
+        it->sdp[k] = N_VGetArrayPointer(ySdot[k]);
+    }
+    return sens_core(it, Ns, t, N_VGetArrayPointer(y), N_VGetArrayPointer(ydot), it->skp, it->sdp);
+}
+
+// --- fixed steps -------------------------------------------------------------
+
+// ERKStep's right-hand side: the state's, then each stacked sensitivity's.
+static int erk_rhs(sunrealtype t, N_Vector Y, N_Vector Ydot, void *user)
+{
+    tb_integrator *it = user;
+    const int n = it->n;
+    double *y = N_VGetArrayPointer(Y), *f = N_VGetArrayPointer(Ydot);
+    if (tb_model_rhs(&it->model, t, y, f, NULL)) return 1;
+    for (int k = 0; k < it->npar_fixed; k++) {
+        it->skp[k] = y + (size_t)(k + 1) * (size_t)n;
+        it->sdp[k] = f + (size_t)(k + 1) * (size_t)n;
+    }
+    return it->npar_fixed > 0 ? sens_core(it, it->npar_fixed, t, y, f, it->skp, it->sdp) : 0;
+}
+
+// ERKStep for a stacked vector of len values (made anew when len changes).
+static tb_status erk_setup(tb_integrator *it, size_t len)
+{
+    if (it->erk && it->erk_len == len) return TB_OK;
+    if (it->erk) ERKStepFree(&it->erk);
+    if (it->Y) N_VDestroy(it->Y);
+    it->erk_len = 0;
+    it->Y = N_VNew_Serial((sunindextype)len, it->ctx);
+    if (!it->Y) return tb_fail(TB_ERR_NOMEM, "integrator: out of memory for %zu stacked states", len);
+    N_VConst(0, it->Y);
+    it->erk = ERKStepCreate(erk_rhs, 0, it->Y, it->ctx);
+    if (!it->erk || ERKStepSetUserData(it->erk, it) != ARK_SUCCESS || ERKStepSetTableNum(it->erk, ARKODE_VERNER_8_5_6) != ARK_SUCCESS)
+        return tb_fail(TB_ERR_SOLVER, "integrator: ARKODE's ERKStep could not be set up");
+#if SUNDIALS_VERSION_MAJOR < 7
+    ERKStepSetErrHandlerFn(it->erk, silent_handler, NULL);
+#endif
+    ERKStepSetMaxNumSteps(it->erk, 1000000);
+    it->erk_len = len;
+    return TB_OK;
+}
+
+// tb_integrator_run / run_sens0 at fixed steps: each output interval in
+// equal steps of at most hmax, each interval's first at its start (the
+// method is one-step: a reset loses nothing). npar = 0: the state alone.
+static tb_status erk_run(tb_integrator *it, double t0, const double *y0, const double *yS0, int npar, double t1,
+                         int nsamp, const double *ts, double *ys, double *dys, double *y1)
+{
+    const int n = it->n;
+    tb_status st = erk_setup(it, (size_t)n * (size_t)(1 + npar));
+    if (st == TB_OK && sens_views(it, npar)) st = tb_fail(TB_ERR_NOMEM, "integrator: out of memory for %d sensitivities", npar);
+    if (st) return st;
+    it->npar_fixed = npar;
+    double *Y = N_VGetArrayPointer(it->Y);
+    memcpy(Y, y0, (size_t)n * sizeof(double));
+    for (int j = 0; j < npar; j++)
+        if (yS0) memcpy(Y + (size_t)(j + 1) * n, yS0 + (size_t)j * n, (size_t)n * sizeof(double));
+        else memset(Y + (size_t)(j + 1) * n, 0, (size_t)n * sizeof(double));
+    const size_t blk = (size_t)npar * (size_t)n;
+    double t = t0;
+    for (int k = 0; k <= nsamp; k++) {
+        double target = k < nsamp ? ts[k] : t1;
+        if (target > t1) target = t1;
+        if (target > t) {
+            const double m = fmax(1, ceil((target - t) / it->hmax - 1e-9));
+            sunrealtype tr = t;
+            int flag = ERKStepReset(it->erk, t, it->Y);
+            if (flag >= 0) flag = ERKStepSetFixedStep(it->erk, (target - t) / m);
+            if (flag >= 0) flag = ERKStepSetStopTime(it->erk, target);
+            if (flag >= 0) flag = ERKStepEvolve(it->erk, target, it->Y, &tr, ARK_NORMAL);
+            long ns = 0;
+            ERKStepGetNumSteps(it->erk, &ns);
+            it->steps += ns;
+            if (flag < 0) {
+                char *name = ERKStepGetReturnFlagName(flag); // malloc'd by SUNDIALS: ours to free
+                st = tb_fail(TB_ERR_SOLVER, "integrator: ERKStep failed at t = %.6g s (flag %d: %s)", (double)tr, flag, name ? name : "?");
+                free(name);
+                return st;
+            }
+            t = target;
+        }
+        if (k == nsamp) break;
+        memcpy(ys + (size_t)k * n, Y, (size_t)n * sizeof(double));
+        if (dys) memcpy(dys + (size_t)k * blk, Y + n, blk * sizeof(double));
+    }
+    if (y1) memcpy(y1, Y, (size_t)n * sizeof(double));
+    return TB_OK;
 }
 
 static void sens_free(tb_integrator *it)
@@ -304,6 +440,7 @@ static void sens_start(tb_integrator *it, int npar, const double *yS0)
 
 static tb_status sens_setup(tb_integrator *it, int npar, const tb_sens_param *par, const double *yS0)
 {
+    if (sens_views(it, npar)) return tb_fail(TB_ERR_NOMEM, "integrator: out of memory for %d sensitivities", npar);
     if (npar != it->ns_alloc) {
         sens_free(it);
         it->yS = N_VCloneVectorArray(npar, it->y);
@@ -374,6 +511,10 @@ tb_status tb_integrator_run_sens0(tb_integrator *it, double t0, const double *y0
     if (nsamp < 1) return tb_fail(TB_ERR_USAGE, "integrator: no output times");
     const int n = it->n;
     const double t1 = ts[nsamp - 1];
+    if (it->hmax > 0) {
+        it->par = par;
+        return erk_run(it, t0, y0, yS0, npar, t1, nsamp, ts, ys, dys, NULL);
+    }
     double *yy = N_VGetArrayPointer(it->y);
     memcpy(yy, y0, (size_t)n * sizeof(double));
     if (CVodeReInit(it->cvode, t0, it->y) != CV_SUCCESS) return tb_fail(TB_ERR_SOLVER, "integrator: CVodeReInit failed");

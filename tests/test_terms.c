@@ -222,7 +222,7 @@ static int test_terms_synth_hides_term(void)
 // Finite-difference derivative of a whole simulation's states at ts with
 // respect to parameter `p` (step h), as an independent check of CVODES.
 static tb_status terms_fd_sens(const tb_robot *rb, const tb_pattern *pat, const tb_model_opts *mo, const tb_sens_param *p,
-                               double h, int nsamp, const double *ts, double *out)
+                               double h, double hmax, int nsamp, const double *ts, double *out)
 {
     double *ys[2];
     tb_status st = TB_OK;
@@ -247,6 +247,7 @@ static tb_status terms_fd_sens(const tb_robot *rb, const tb_pattern *pat, const 
         double y0[7] = {0}, y1[7];
         if (st == TB_OK) st = tb_model_init(&m, &r, pat, &o);
         if (st == TB_OK) st = tb_integrator_create(&m, 1e-11, 1e-14, &it);
+        if (st == TB_OK) st = tb_integrator_set_fixed_step(it, hmax);
         if (n == 7) y0[6] = tb_model_tail_periodic(&m, 0);
         if (st == TB_OK) st = tb_integrator_run(it, 0, y0, ts[nsamp - 1], y1, nsamp, ts, ys[s]);
         tb_integrator_destroy(it);
@@ -302,7 +303,7 @@ static int test_terms_sensitivities_vs_finite_differences(void)
         double dstate = 0;
         for (int k = 0; st == TB_OK && k < NS * n; k++) dstate = fmax(dstate, fabs(ys[k] - ys2[k]));
         for (int j = 0; j < NP && st == TB_OK; j++) {
-            st = terms_fd_sens(&rb, &pat, &mo, &par[j], h[j], NS, ts, fd);
+            st = terms_fd_sens(&rb, &pat, &mo, &par[j], h[j], 0, NS, ts, fd);
             double num = 0, den = 0;
             for (int k = 0; k < NS; k++)
                 for (int i = 0; i < n; i++) {
@@ -321,6 +322,73 @@ static int test_terms_sensitivities_vs_finite_differences(void)
         tb_integrator_destroy(it);
         CHECK_OK(st);
         CHECK(dstate < 1e-6);
+    }
+    return 0;
+}
+
+// Fixed steps: the states agree with a tight adaptive solve to 1e-5 m (a
+// trial of 20 s at 30 Hz from rest, with and without the servo lag), and the
+// stacked sensitivities are the derivative of the fixed-step solution itself:
+// they agree with its central differences at a step of 1e-7 relative to
+// 1e-6, where an adaptive solve's own differences at that step are noise.
+static int test_terms_fixed_step_smooth(void)
+{
+    const double HFIX = 0.035; // discovery's default (one step per sample at 30 Hz)
+    tb_robot rb = tb_robot_default();
+    tb_pattern pat = tb_pattern_deg(30, 25, 1.5);
+    pat.phase_rad = 0.3;
+    enum { NP = 3, NS = 600 };
+    tb_sens_param par[NP];
+    memset(par, 0, sizeof par);
+    par[0].kind = TB_SENS_CD; par[0].scale = 0.2;
+    par[1].kind = TB_SENS_TERM; par[1].scale = 1e-3;
+    CHECK_OK(tb_term_parse("yaw:r", &par[1].term));
+    par[2].kind = TB_SENS_CL; par[2].scale = 4;
+    const double h[NP] = {1e-7 * 0.2, 1e-7 * 1e-3, 1e-7 * 4};
+    double ts[NS];
+    for (int k = 0; k < NS; k++) ts[k] = (k + 1) / 30.0;
+    for (int servo = 0; servo < 2; servo++) {
+        tb_model_opts mo = tb_model_opts_default();
+        if (servo) mo.fx.servo_tau_s = 0.1;
+        tb_model m;
+        CHECK_OK(tb_model_init(&m, &rb, &pat, &mo));
+        const int n = m.nstate;
+        double y0[7] = {0}, y1[7];
+        if (n == 7) y0[6] = tb_model_tail_periodic(&m, 0);
+        double *ya = malloc(sizeof(double) * NS * n), *yf = malloc(sizeof(double) * NS * n);
+        double *dys = malloc(sizeof(double) * NS * n * NP), *fd = malloc(sizeof(double) * NS * n);
+        tb_integrator *it = NULL;
+        CHECK_OK(tb_integrator_create(&m, 1e-12, 1e-14, &it));
+        tb_status st = tb_integrator_run(it, 0, y0, ts[NS - 1], y1, NS, ts, ya);
+        if (st == TB_OK) st = tb_integrator_set_fixed_step(it, HFIX);
+        if (st == TB_OK) st = tb_integrator_run(it, 0, y0, ts[NS - 1], y1, NS, ts, yf);
+        double dpos = 0;
+        for (int k = 0; st == TB_OK && k < NS; k++) dpos = fmax(dpos, hypot(ya[k * n] - yf[k * n], ya[k * n + 1] - yf[k * n + 1]));
+        if (st == TB_OK) st = tb_integrator_run_sens(it, 0, y0, NS, ts, ya, NP, par, dys);
+        double dstate = 0;
+        for (int k = 0; st == TB_OK && k < NS * n; k++) dstate = fmax(dstate, fabs(ya[k] - yf[k]));
+        tb_integrator_destroy(it);
+        double worst[2] = {0, 0};
+        for (int a = 0; a < 2; a++)
+            for (int j = 0; j < NP && st == TB_OK; j++) {
+                st = terms_fd_sens(&rb, &pat, &mo, &par[j], h[j], a ? 0 : HFIX, NS, ts, fd);
+                double num = 0, den = 0;
+                for (int k = 0; k < NS; k++)
+                    for (int i = 0; i < 2; i++) {
+                        double x = dys[((size_t)k * NP + j) * n + i], b = fd[k * n + i];
+                        num += (x - b) * (x - b);
+                        den += b * b;
+                    }
+                worst[a] = fmax(worst[a], sqrt(num / den));
+                if (getenv("TB_TERMS_DEBUG")) fprintf(stderr, "  servo %d %s p%d rel %.2g\n", servo, a ? "adaptive" : "fixed", j, sqrt(num / den));
+            }
+        fprintf(stderr, "  servo %d: fixed vs adaptive %.2g m; sensitivities vs differences: fixed %.2g, adaptive %.2g\n",
+                servo, dpos, worst[0], worst[1]);
+        free(ya); free(yf); free(dys); free(fd);
+        CHECK_OK(st);
+        CHECK(dpos < 1e-5);
+        CHECK(dstate == 0);
+        CHECK(worst[0] < 1e-6);
     }
     return 0;
 }

@@ -159,16 +159,16 @@ static tb_status base_model_fits(discovery_run *r)
 }
 
 // The base model's fits start far from their optimum (the paper's robot,
-// scanned phases) and take forward differences, whatever the Jacobian of the
-// later fits: from that far, the exact derivatives of the sensitivities
-// follow the small ripples of the objective into another valley, where the
-// difference step of 0.01 steps over them. The candidates and the extension
-// start from the fitted base model, where exact derivatives converge, and
-// in fewer iterations.
+// scanned phases). With adaptive steps they take forward differences,
+// whatever the Jacobian of the later fits: the objective then has ripples
+// of the integrator's tolerance that exact derivatives follow into another
+// valley, and the difference step of 0.01 steps over them. At fixed steps
+// (the default) the objective is smooth, the exact derivatives are its own,
+// and the fits take them from the start.
 tb_status dz_fit_base_model(discovery_run *r)
 {
     const bool jac_fd = r->c.jac_fd;
-    r->c.jac_fd = true;
+    r->c.jac_fd = r->c.hmax > 0 ? jac_fd : true;
     tb_status st = base_model_fits(r);
     r->c.jac_fd = jac_fd;
     return st;

@@ -41,6 +41,7 @@ tb_discover_opts tb_discover_opts_default(void)
     o.threads = 2;
     o.max_iter = 40;
     o.rtol = 1e-6;
+    o.fixed_step_s = 0;
     o.max_duration_s = 60;
     o.effects_mask = ~0u;
     o.max_steps = TB_DEFAULT_STEPS;

@@ -64,7 +64,7 @@ static void fc_one(void *ctx, int w, int k)
     tb_integrator *it = NULL;
     if (!ts || !ys) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a forecast");
     const double scale = pl->p->fx.timebase_scale, cx = pl->p->fx.current_vx_mps, cy = pl->p->fx.current_vy_mps;
-    if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+    if (st == TB_OK) st = dz_integrator(c, &m, &it);
     if (st == TB_OK) {
         for (size_t j = 0; j < n; j++) ts[j] = scale * t->t[j];
         st = tb_integrator_run(it, 0, y0, ts[n - 1], y1, (int)n, ts, ys);

@@ -226,7 +226,7 @@ static void screen_one(screen_ctx *x, screen_job *j)
     const double scale = x->p->fx.timebase_scale;
     if (st == TB_OK) {
         for (size_t k = 0; k < t->n; k++) ts[k] = scale * t->t[k];
-        st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+        st = dz_integrator(c, &m, &it);
     }
     // The steps the state needs are enough for a ranking (half the cost of
     // controlling the sensitivities' error too; the tests check the ranking).
@@ -627,7 +627,7 @@ int dz_term_meaning(dz_campaign *c, const int *idx, int nidx, const dz_params *p
         st = dz_trial_model(c, p, idx[i], &m, y0);
         if (i == 0) m0 = m;
         for (size_t k = 0; k < tr->n; k++) ts[k] = p->fx.timebase_scale * tr->t[k];
-        if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+        if (st == TB_OK) st = dz_integrator(c, &m, &it);
         if (st == TB_OK) st = tb_integrator_run(it, 0, y0, ts[tr->n - 1], y1, (int)tr->n, ts, ys);
         for (size_t k = 0; k < tr->n && st == TB_OK; k++, nx++) tb_model_term_vars(&m, ts[k], ys + k * m.nstate, x + TB_TERM_NVAR * nx);
         tb_integrator_destroy(it);

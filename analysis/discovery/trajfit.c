@@ -145,6 +145,16 @@ tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb
     return TB_OK;
 }
 
+tb_status dz_integrator(const dz_campaign *c, const tb_model *m, tb_integrator **out)
+{
+    tb_status st = tb_integrator_create(m, c->rtol, c->rtol * 1e-3, out);
+    if (st == TB_OK && (st = tb_integrator_set_fixed_step(*out, c->hmax))) {
+        tb_integrator_destroy(*out);
+        *out = NULL;
+    }
+    return st;
+}
+
 static void penalise(dz_job *j, const dz_trial *t)
 {
     if (j->res)
@@ -240,7 +250,7 @@ static void run_one_sens(dz_campaign *c, dz_job *j, work *w)
         dcy[k] = (j->colp[k]->fx.current_vy_mps - j->colm[k]->fx.current_vy_mps) / (2 * h);
         par[k] = (tb_sens_param){.kind = TB_SENS_MODEL, .scale = 1, .model_plus = &mp[k], .model_minus = &mm[k], .h = h};
     }
-    if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+    if (st == TB_OK) st = dz_integrator(c, &m, &it);
     if (st == TB_OK) {
         tb_integrator_set_sens_errcon(it, false); // the Jacobian needs no error control of its own (1e-5 off: the test)
         for (size_t k = 0; k < n; k++) w->ts[k] = scale * t->t[k];
@@ -303,7 +313,7 @@ static void run_one(dz_campaign *c, dz_job *j, work *w)
     double y0[TB_NSTATE_MAX];
     tb_status st = dz_trial_model(c, j->p, j->trial, &m, y0);
     tb_integrator *it = NULL;
-    if (st == TB_OK) st = tb_integrator_create(&m, c->rtol, c->rtol * 1e-3, &it);
+    if (st == TB_OK) st = dz_integrator(c, &m, &it);
     const double scale = j->p->fx.timebase_scale;
     const double cx = j->p->fx.current_vx_mps, cy = j->p->fx.current_vy_mps;
     const int ns = m.nstate;

@@ -13,6 +13,7 @@
 #include "tailbeat/campaign.h"
 #include "tailbeat/model.h"
 #include "tailbeat/robot.h"
+#include "tailbeat/sim.h"
 
 // Per-trial nuisance parameters: the command's tail-beat phase at t_start
 // and the water-relative body velocities there. Fitted per trial, never
@@ -89,6 +90,7 @@ typedef struct dz_campaign {
     tb_robot robot;      // masses and geometry; cd, kd, cl_beta come from dz_params
     tb_model_opts model; // the model variant of every simulation (drag law, lift law, body motion)
     double rtol;
+    double hmax;         // every simulation in fixed steps of at most this (s); 0: adaptive at rtol
     int threads;
     long nsim;           // simulations run (counted by dz_run_jobs)
     size_t nmax;         // largest trial
@@ -103,6 +105,10 @@ typedef struct dz_campaign {
     double forecast_from_s; // the forecast score's first part (s since t_start; 0: no forecast, forecast.h)
     long nsim_forecast;  // simulations the forecasts ran (not in nsim: scoring them changes no fit)
 } dz_campaign;
+
+// An integrator for one of the campaign's simulations (its tolerances or
+// fixed steps).
+tb_status dz_integrator(const dz_campaign *c, const tb_model *m, tb_integrator **out);
 
 // Aligned model track of one trial (arrays of tr->n, caller-owned).
 typedef struct dz_track {

@@ -476,6 +476,7 @@ tb_status dz_load_campaign(discovery_run *r)
     c->robot = r->o->robot;
     c->model = r->o->model;
     c->rtol = r->o->rtol > 0 ? r->o->rtol : 1e-7;
+    c->hmax = r->o->fixed_step_s > 0 ? r->o->fixed_step_s : 0;
     c->jac_fd = r->o->jacobian_fd;
     c->threads = r->o->threads;
     c->tr = calloc(man->n, sizeof *c->tr);

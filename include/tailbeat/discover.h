@@ -80,6 +80,8 @@ typedef struct tb_discover_opts {
     int threads;               ///< worker threads for simulations (default 2)
     int max_iter;              ///< Levenberg-Marquardt iterations per fit (default 40)
     double rtol;               ///< integrator relative tolerance (default 1e-6: micrometres over a trial)
+    double fixed_step_s;       ///< every simulation in fixed steps of at most this (s; 0.035 is within about
+                               ///< 10 um over a 20 s trial; 0, the default: adaptive at rtol), tb_integrator_set_fixed_step
     bool jacobian_fd;          ///< fit Jacobians by forward differences of whole simulations (default false: CVODES
                                ///< forward sensitivities, one solve per trial)
     double max_duration_s;     ///< use at most this much of each trial after t_start (default 60 s)

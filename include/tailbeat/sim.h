@@ -84,6 +84,15 @@ tb_status tb_integrator_run_sens0(tb_integrator *it, double t0, const double *y0
 /// the sensitivities' accuracy no longer controlled.
 void tb_integrator_set_sens_errcon(tb_integrator *it, bool on);
 
+/// Fixed steps of at most `hmax` seconds (0: adaptive, the default): each
+/// interval between output times in equal steps of an explicit Runge-Kutta
+/// method of order 6 (ARKODE's Verner 8-5-6), the sensitivities stacked with
+/// the state. The outputs are then a smooth function of the model's
+/// parameters and of the output times, as a least-squares fit needs; an
+/// adaptive step choice moves them by about its tolerance, discontinuously.
+/// The tolerances are not used.
+tb_status tb_integrator_set_fixed_step(tb_integrator *it, double hmax);
+
 /// Number of internal steps taken since creation (for benchmarks).
 long tb_integrator_steps(const tb_integrator *it);
 
