@@ -52,7 +52,7 @@ AV_LIBS    := $(shell pkg-config --libs $(AV_PKGS) 2>/dev/null || echo -lavforma
 GSL_LIBS   := $(shell pkg-config --libs gsl 2>/dev/null || echo -lgsl -lgslcblas)
 SUN_LIBS   = -lsundials_cvodes -lsundials_arkode -lsundials_nvecserial \
              $(shell test -e /usr/lib/x86_64-linux-gnu/libsundials_core.so && echo -lsundials_core)
-# Another SUNDIALS: make SUN_CPPFLAGS=-I... SUN_LIBS="-L... -lsundials_cvodes
+# Another SUNDIALS: make SUN_CPPFLAGS=-I... SUN_LIBS="-L... -lsundials_cvodes -lsundials_arkode
 # -lsundials_nvecserial -lsundials_core" (scripts/check-sundials7.sh does so).
 SUN_CPPFLAGS =
 CORE_LIBS  = $(SUN_LIBS) $(GSL_LIBS) -lm

@@ -223,6 +223,14 @@ static void print_extension(FILE *f, const tb_discovery *d)
         if ((term || law) && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
     }
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
+    if (d->n_conf > 1) { // the data cannot rank the leading step's set: the answer is the set
+        fprintf(f, "  step 1 is one of a set the data cannot rank (AICc within the margin):");
+        for (int k = 0; k < d->n_conf; k++) {
+            const tb_conf_member *c = &d->conf[k];
+            fprintf(f, "%s %s (dAICc %.1f, weight %.2f)%s", k ? "," : "", c->name, c->daicc, c->weight, c->taken ? " taken" : "");
+        }
+        fprintf(f, "\n");
+    }
     print_equations(f, d);
     fprintf(f, "leading cause %s:", d->leading_stable ? "stable" : "UNSTABLE");
     for (int k = 0; k < d->n_subsets; k++) {

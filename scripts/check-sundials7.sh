@@ -26,7 +26,7 @@ if [ ! -e "$W/prefix/lib/libmpistub.a" ]; then # (made last)
     { echo "sundials7: could not download libopenmpi-dev (for <mpi.h>)" >&2; exit 1; }
   for d in "$W"/debs/*.deb; do dpkg-deb -x "$d" "$W/root"; done
   ln -sfn "$W/root/usr/include" "$W/prefix/include"
-  for l in cvodes nvecserial core; do
+  for l in cvodes arkode nvecserial core; do
     ln -sf "$W/root/usr/lib/x86_64-linux-gnu/libsundials_$l.a" "$W/prefix/lib/"
   done
   # Stubs for the MPI symbols of libsundials_core.a.
@@ -49,6 +49,6 @@ MPIINC=$(dirname "$(find "$W/root" -path '*openmpi/include/mpi.h' | head -1)")
 grep -h '#define SUNDIALS_VERSION ' "$W/prefix/include/sundials/sundials_config.h" >&2
 make -j2 BUILD=build/sundials7 \
   SUN_CPPFLAGS="-I$W/prefix/include -I$MPIINC" \
-  SUN_LIBS="-L$W/prefix/lib -lsundials_cvodes -lsundials_nvecserial -lsundials_core -lmpistub" \
+  SUN_LIBS="-L$W/prefix/lib -lsundials_cvodes -lsundials_arkode -lsundials_nvecserial -lsundials_core -lmpistub" \
   all build/sundials7/tailbeat-tests
 TB_BIN="$(pwd)/build/sundials7/tailbeat" build/sundials7/tailbeat-tests "$@"

@@ -100,6 +100,56 @@ static void dz_print(const char *what, const char *json)
             dz_json_in(json, "gain", "reduction_pct"));
 }
 
+// The leading step's model confidence set (`confidence_set`) is what it
+// says: best AICc first from 0, every member within the margin of 6, Akaike
+// weights summing to 1, exactly one member taken and it the extension's
+// first step, and a set of more than one member listed as
+// `indistinguishable`. An empty set only without an extension step that
+// the forward pass took (0, or 1 with what is wrong).
+static int dz_conf_set_ok(const char *json)
+{
+    char err[200];
+    tb_jv root;
+    if (tb_jv_parse(json, &root, err, sizeof err)) {
+        fprintf(stderr, "  discover's JSON: %s\n", err);
+        return 1;
+    }
+    const tb_jv *cs = tb_jv_get(&root, "confidence_set"), *ext = tb_jv_get(&root, "extension");
+    const tb_jv *ind = tb_jv_get(&root, "indistinguishable");
+    int bad = !cs || cs->type != TB_JV_ARR || !ext || ext->type != TB_JV_ARR || !ind || ind->type != TB_JV_ARR;
+    double wsum = 0, prev = -1;
+    int taken = -1;
+    for (int i = 0; !bad && i < cs->n; i++) {
+        const tb_jv *m = &cs->items[i];
+        double da = tb_jv_num(tb_jv_get(m, "daicc")), w = tb_jv_num(tb_jv_get(m, "weight"));
+        bad = !(da >= prev) || !(da < 6) || (i == 0 && da != 0) || !(w > 0 && w <= 1) || !tb_jv_str(tb_jv_get(m, "step"));
+        prev = da;
+        wsum += w;
+        if (tb_jv_true(tb_jv_get(m, "taken"))) taken = taken < 0 ? i : -2;
+        bool listed = cs->n < 2;
+        for (int k = 0; !bad && !listed && k < ind->n; k++)
+            listed = tb_jv_str(&ind->items[k]) && strcmp(tb_jv_str(&ind->items[k]), tb_jv_str(tb_jv_get(m, "step"))) == 0;
+        bad = bad || !listed;
+    }
+    if (!bad && cs->n > 0) {
+        bad = !(fabs(wsum - 1) < 1e-9) || taken < 0 || ext->n < 1;
+        if (!bad) { // the taken member is the extension's first step, by the name the step's fields make
+            const tb_jv *s0 = &ext->items[0];
+            const char *kind = tb_jv_str(tb_jv_get(s0, "kind")), *tk = tb_jv_str(tb_jv_get(&cs->items[taken], "step"));
+            char name[128] = "";
+            if (kind && strcmp(kind, "effect") == 0) snprintf(name, sizeof name, "%s", tb_jv_str(tb_jv_get(s0, "effect")));
+            else if (kind && strcmp(kind, "term") == 0)
+                snprintf(name, sizeof name, "%s:%s", tb_jv_str(tb_jv_get(s0, "equation")), tb_jv_str(tb_jv_get(s0, "term")));
+            bad = kind && strcmp(kind, "law") != 0 && strcmp(name, tk) != 0;
+            if (bad) fprintf(stderr, "  confidence set takes %s, the extension's first step is %s\n", tk, name);
+        }
+    }
+    fprintf(stderr, "  confidence set of the leading step: %d member%s%s\n", cs ? cs->n : 0, cs && cs->n == 1 ? "" : "s",
+            bad ? " (INCONSISTENT)" : "");
+    tb_jv_free(&root);
+    return bad;
+}
+
 // Requires the named effect, every parameter within 3 SE of the truth, and
 // a held-out error reduction.
 static int dz_check_effect(const char *effect, const char *synth_extra, const char *disc_args)
@@ -125,6 +175,7 @@ static int dz_check_effect(const char *effect, const char *synth_extra, const ch
     }
     double red = dz_json_in(json, "gain", "reduction_pct");
     if (!(red > 0)) ok = 0;
+    if (dz_conf_set_ok(json)) ok = 0;
     free(json);
     free(truth);
     CHECK(ok);
@@ -433,6 +484,47 @@ static const tb_jv *dz_ext_term(const tb_jv *ext, const char *eq, const char *te
         if (k && e && t && strcmp(k, "term") == 0 && strcmp(e, eq) == 0 && strcmp(t, term) == 0) return s;
     }
     return NULL;
+}
+
+// Twins: a sway force in u|u| hidden in trials that swim forwards, where
+// u|u| and u^2 are the same function. The data cannot rank them, so the
+// leading step's confidence set holds both, their AICc within 1 and their
+// Akaike weights near a half each, both listed as indistinguishable; the
+// one taken is the extension's step, with the hidden coefficient.
+static int test_slow_discover_confidence_set_twins(void)
+{
+    DZ_SAME_CODE_UNDER_SAN;
+    char *json = NULL, *truth = NULL;
+    if (dz_run("--term 'sway:u*abs(u)=2' --seed 3 --patterns 4 --duration 12", "--max-steps 1 --no-stability", &json, &truth)) {
+        free(json);
+        free(truth);
+        return 1;
+    }
+    int ok = dz_conf_set_ok(json) == 0;
+    char err[200];
+    tb_jv d;
+    if (tb_jv_parse(json, &d, err, sizeof err)) ok = 0;
+    else {
+        const tb_jv *cs = tb_jv_get(&d, "confidence_set");
+        bool uu = false, uabsu = false;
+        for (int i = 0; ok && i < cs->n; i++) {
+            const char *st = tb_jv_str(tb_jv_get(&cs->items[i], "step"));
+            double da = tb_jv_num(tb_jv_get(&cs->items[i], "daicc")), w = tb_jv_num(tb_jv_get(&cs->items[i], "weight"));
+            fprintf(stderr, "  %s: dAICc %.3g, weight %.3f\n", st, da, w);
+            uu |= strcmp(st, "sway:u*u") == 0 && da < 1 && fabs(w - 0.5) < 0.15;
+            uabsu |= strcmp(st, "sway:u*abs(u)") == 0 && da < 1 && fabs(w - 0.5) < 0.15;
+        }
+        const tb_jv *s0 = tb_jv_get(&d, "extension");
+        double c = s0 && s0->n > 0 ? tb_jv_num(tb_jv_get(tb_jv_get(&s0->items[0], "params"), "coef")) : NAN;
+        double se = s0 && s0->n > 0 ? tb_jv_num(tb_jv_get(tb_jv_get(&s0->items[0], "params_se"), "coef")) : NAN;
+        fprintf(stderr, "  step 1 coef %.4g +- %.2g (truth 2)\n", c, se);
+        ok = ok && cs->n == 2 && uu && uabsu && fabs(c - 2) <= 3 * se;
+        tb_jv_free(&d);
+    }
+    free(json);
+    free(truth);
+    CHECK(ok);
+    return 0;
 }
 
 // The backward check drops a step that the later ones made redundant. Two

@@ -66,9 +66,9 @@ static void seed_models(ext_run *r)
 
 // Listed effects that can still join the model: fitted at the leading step
 // (allowed and identifiable), not yet in it, and within the fit's size.
-static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass, int n, bool *near)
+static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass, int n, bool *near, double *a)
 {
-    double ne = INFINITY, best_rss = INFINITY, a[1 + EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
+    double ne = INFINITY, best_rss = INFINITY;
     for (int i = 0; i < n; i++)
         if (fit[i].fr.rss < best_rss) { best_rss = fit[i].fr.rss; ne = fit[i].fr.n_eff; }
     int win = -1, win_effect = -1;
@@ -119,17 +119,45 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
     return win;
 }
 
-// The leading step's indistinguishable terms (out->indist_terms): the
-// passing fits near the winner, with the winner when it is a term; a term
-// near a listed winner marks the winner too (as select_effect marks effects).
-static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool *near, int n, int win)
+// The leading step's model confidence set (out->conf: the winner and the
+// passing fits near it, best AICc first, with their evidence) and its
+// indistinguishable terms (out->indist_terms): the passing fits near the
+// winner, with the winner when it is a term; a term near a listed winner
+// marks the winner too (as select_effect marks effects).
+static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool *near, const double *a, int n, int win)
 {
     tb_discovery *out = r->out;
     const int cap = (int)(sizeof out->indist_terms / sizeof out->indist_terms[0]);
+    const int ccap = (int)(sizeof out->conf / sizeof out->conf[0]);
     out->n_indist_terms = 0;
-    bool any = false;
-    for (int i = 0; i < n; i++) any |= near[i];
-    if (!any) return;
+    out->n_conf = 0;
+    if (win < 0) return;
+    int mem[sizeof out->conf / sizeof out->conf[0]], nm = 0;
+    for (int i = 0; i < n && nm < ccap; i++)
+        if (i == win || near[i]) mem[nm++] = i;
+    for (int i = 1; i < nm; i++) // by AICc, then name: the order does not follow the candidates'
+        for (int j = i; j > 0; j--) {
+            const int x = mem[j - 1], y = mem[j];
+            const int c = strcmp(ext_cand_name(&fit[x].step[fit[x].nsteps - 1]), ext_cand_name(&fit[y].step[fit[y].nsteps - 1]));
+            if (!(a[y] < a[x] || (a[y] == a[x] && c > 0))) break;
+            mem[j - 1] = y;
+            mem[j] = x;
+        }
+    double wsum = 0;
+    for (int q = 0; q < nm; q++) wsum += exp(-0.5 * (a[mem[q]] - a[mem[0]]));
+    for (int q = 0; q < nm; q++) {
+        const int i = mem[q];
+        const ext_cand *k = &fit[i].step[fit[i].nsteps - 1];
+        tb_conf_member *c = &out->conf[out->n_conf++];
+        snprintf(c->name, sizeof c->name, "%s", ext_cand_name(k));
+        snprintf(c->kind, sizeof c->kind, "%s", k->kind == TB_STEP_EFFECT ? "effect" : k->kind == TB_STEP_TERM ? "term" : "law");
+        c->daicc = a[i] - a[mem[0]];
+        c->weight = exp(-0.5 * c->daicc) / wsum;
+        c->heldout_rms_m = fit[i].heldout_rms_m;
+        c->p_value = fit[i].p_value;
+        c->taken = i == win;
+    }
+    if (nm < 2) return;
     for (int i = 0; i < n; i++) {
         if (!near[i] && i != win) continue;
         const ext_cand *k = &fit[i].step[fit[i].nsteps - 1];
@@ -222,8 +250,9 @@ static tb_status extend_once(ext_run *r, bool *added)
     for (int i = 0; i < ntry; i++)
         if ((st = ext_try_candidate(r, m, &s[i], thr, stage, &fit[i], &pass[i]))) return st;
     bool near[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
-    int win = pick_winner(r, fit, pass, ntry, near);
-    if (win >= 0 && k == 0) note_indistinguishable(r, fit, near, ntry, win);
+    double aicc[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
+    int win = pick_winner(r, fit, pass, ntry, near, aicc);
+    if (win >= 0 && k == 0) note_indistinguishable(r, fit, near, aicc, ntry, win);
     if (win < 0) {
         snprintf(r->why_stop, sizeof r->why_stop, "no further candidate passes the tests after step %d (best: %s, p %.2g)",
                  k, ext_cand_name(&s[0].k), fit[0].p_value);
@@ -268,9 +297,10 @@ static tb_status contest_leading(ext_run *r)
     double thr = r->x->o->alpha / (r->x->nfit + nlib + nlaw);
     for (int i = 0; i < ntry && st == TB_OK; i++) st = ext_try_candidate(r, m0, &s[i], thr, "step 1", &fit[1 + i], &pass[1 + i]);
     bool near[1 + EXT_TOP_TERMS + EXT_TOP_LAWS];
-    int win = st == TB_OK ? pick_winner(r, fit, pass, 1 + ntry, near) : 0;
+    double aicc[1 + EXT_TOP_TERMS + EXT_TOP_LAWS];
+    int win = st == TB_OK ? pick_winner(r, fit, pass, 1 + ntry, near, aicc) : 0;
     if (st == TB_OK && win > 0) memset(r->out->indist, 0, sizeof r->out->indist); // the listed ones were near the effect
-    if (st == TB_OK) note_indistinguishable(r, fit, near, 1 + ntry, win);
+    if (st == TB_OK) note_indistinguishable(r, fit, near, aicc, 1 + ntry, win);
     if (win <= 0) {
         ext_nu_restore(&m0->p, keep, n);
         free(keep);
@@ -508,6 +538,7 @@ static tb_status write_steps(ext_run *r)
     if (r->nsteps == 0 || !ext_same_cand(&fin->step[0], &r->first)) {
         memset(out->indist, 0, sizeof out->indist);
         out->n_indist_terms = 0;
+        out->n_conf = 0;
     }
     // A leading step dropped by the backward check leaves the next one
     // leading; `effect` names listed effects only (none when a term leads).

@@ -85,6 +85,20 @@ static void json_verdicts(tb_json *j, const tb_discovery *d)
         if (d->indist[e]) tb_json_str(j, NULL, tb_effect_name((tb_effect_id)e));
     for (int k = 0; k < d->n_indist_terms; k++) tb_json_str(j, NULL, d->indist_terms[k]);
     tb_json_end(j, ']');
+    tb_json_arr(j, "confidence_set");
+    for (int k = 0; k < d->n_conf; k++) {
+        const tb_conf_member *c = &d->conf[k];
+        tb_json_obj(j, NULL);
+        tb_json_str(j, "step", c->name);
+        tb_json_str(j, "kind", c->kind);
+        tb_json_num(j, "daicc", c->daicc);
+        tb_json_num(j, "weight", c->weight);
+        tb_json_num(j, "heldout_rms_m", c->heldout_rms_m);
+        tb_json_num(j, "p_value", c->p_value);
+        tb_json_bool(j, "taken", c->taken);
+        tb_json_end(j, '}');
+    }
+    tb_json_end(j, ']');
     tb_json_arr(j, "not_identifiable");
     for (int e = 1; e < TB_EFFECT_COUNT; e++)
         if (!d->cand[e].identifiable) {

@@ -302,6 +302,17 @@ typedef struct tb_per_pattern {
     char note[256];
 } tb_per_pattern;
 
+/// A member of the leading step's model confidence set (tb_discovery.conf).
+typedef struct tb_conf_member {
+    char name[48];         ///< "current", "sway:v*abs(v)", "cd~amp"
+    char kind[8];          ///< "effect", "term" or "law"
+    double daicc;          ///< AICc above the set's best
+    double weight;         ///< Akaike weight within the set, exp(-daicc/2) normalised
+    double heldout_rms_m;  ///< held-out RMS with the step
+    double p_value;        ///< its nested test against the model before the step
+    bool taken;            ///< the step discovery took
+} tb_conf_member;
+
 /// Result of tb_discover.
 typedef struct tb_discovery {
     tb_effect_id effect;       ///< the named effect, or TB_EFFECT_NONE
@@ -312,6 +323,13 @@ typedef struct tb_discovery {
     /// step itself included when it is a term; listed in `indistinguishable`.
     char indist_terms[4][48];
     int n_indist_terms;
+    /// The leading step's model confidence set: the step discovery took and
+    /// every candidate that passes the same tests with an AICc within
+    /// daicc_indist of the best of them, best AICc first (`confidence_set`).
+    /// One member: the data choose; more: the answer is the set, and the
+    /// member taken is named by the rule in docs/discovery.md, not by the data.
+    tb_conf_member conf[8];
+    int n_conf;
     int n_trials, n_train, n_heldout;
     size_t n_obs;              ///< training residuals (2 per sample)
     double noise_m;            ///< measurement noise per coordinate from second differences
