@@ -374,12 +374,8 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
         double off = k->kind == TB_STEP_EFFECT ? dz_effect_off_value(k->effect, i - (np1 - q)) : 0;
         determined &= !dz_param_confounded(e->fr.value[i], e->fr.se[i], e->fr.vif[i], off, x->o->vif_max);
     }
-    // A listed effect only inside its physical range (dz_effect_physical).
     char why[200] = "";
-    const dz_phys_context ctx = {.speed_mps = x->c->speed_mps, .bias_max_rad = x->c->bias_max_rad};
-    bool physical = k->kind == TB_STEP_EFFECT   ? dz_effect_physical(k->effect, &e->p, &ctx, why, sizeof why)
-                    : k->kind == TB_STEP_LAW ? ext_law_physical(r, k, &e->p, why, sizeof why)
-                                             : true;
+    bool physical = ext_step_physical(r, k, &e->p, why, sizeof why);
     double gain = 100 * (1 - e->heldout_rms_m / m->heldout_rms_m);
     *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined && physical;
     if (!physical && x->o->verbose) fprintf(stderr, "discover: %s + %-12s is not that effect: %s\n", stage, ext_cand_name(k), why);
@@ -485,6 +481,15 @@ bool ext_law_physical(const ext_run *r, const ext_cand *k, const dz_params *p, c
         }
     }
     return true;
+}
+
+bool ext_step_physical(const ext_run *r, const ext_cand *k, const dz_params *p, char *why, size_t cap)
+{
+    const dz_phys_context ctx = {.speed_mps = r->x->c->speed_mps, .bias_max_rad = r->x->c->bias_max_rad};
+    why[0] = '\0';
+    return k->kind == TB_STEP_EFFECT ? dz_effect_physical(k->effect, p, &ctx, why, cap)
+           : k->kind == TB_STEP_LAW  ? ext_law_physical(r, k, p, why, cap)
+                                     : true;
 }
 
 // The laws a step can add: on a fitted base coefficient, in a factor that

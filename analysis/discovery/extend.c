@@ -446,8 +446,30 @@ static tb_status backward_check(ext_run *r)
 {
     const dz_ext_ctx *x = r->x;
     bool dropped = false;
-    while (r->nsteps >= 2) {
+    while (r->nsteps >= 1) {
         ext_model *fin = &r->m[r->nsteps];
+        // A step whose parameters the later steps moved out of their
+        // physical range (a drag law falling to zero at one amplitude) is
+        // not that effect any more: dropped first.
+        char why[200];
+        int bad = -1;
+        for (int j = 0; j < fin->nsteps && bad < 0; j++)
+            if (!ext_step_physical(r, &fin->step[j], &fin->p, why, sizeof why)) bad = j;
+        if (bad >= 0) {
+            size_t len = strlen(r->out->extension_note);
+            snprintf(r->out->extension_note + len, sizeof r->out->extension_note - len,
+                     "%s dropped: in the final model %s. ", ext_cand_name(&fin->step[bad]), why);
+            ext_model red;
+            if (r->nsteps >= 2) {
+                tb_status st = without_step(r, fin, bad, &red);
+                if (st) return st;
+            }
+            r->nsteps--;
+            if (r->nsteps >= 1) r->m[r->nsteps] = red; // (none left: the base model m[0] stands)
+            dropped = true;
+            continue;
+        }
+        if (r->nsteps < 2) break;
         dz_progress_expect(x->pg, r->nsteps - 1 + 2 * x->c->ngroups);
         int worst = -1;
         double worst_p = -1;

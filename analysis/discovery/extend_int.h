@@ -136,6 +136,9 @@ tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, i
                           const char *stage);
 // Whether the law's coefficient stays positive over the trials (why: the reason when not).
 bool ext_law_physical(const ext_run *r, const ext_cand *k, const dz_params *p, char *why, size_t cap);
+// Whether step k's parameters in p are inside their physical range: a listed
+// effect's (dz_effect_physical), a law's (ext_law_physical); a term has none.
+bool ext_step_physical(const ext_run *r, const ext_cand *k, const dz_params *p, char *why, size_t cap);
 
 // --- resample.c ---
 // Each step's stability over leave-patterns-out resamples (and, with
