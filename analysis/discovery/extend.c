@@ -472,7 +472,7 @@ static tb_status backward_check(ext_run *r)
         if (r->nsteps < 2) break;
         dz_progress_expect(x->pg, r->nsteps - 1 + 2 * x->c->ngroups);
         int worst = -1;
-        double worst_p = -1;
+        double worst_p = -1, worst_gain = NAN;
         ext_model red, worst_red;
         for (int j = 0; j + 1 < fin->nsteps; j++) {
             tb_status st = without_step(r, fin, j, &red);
@@ -482,13 +482,13 @@ static tb_status backward_check(ext_run *r)
                                    x->ntrain, NULL);
             double gain = 100 * (1 - fin->heldout_rms_m / red.heldout_rms_m);
             bool keep = p < x->o->alpha / fin->nsteps && gain >= x->o->min_gain_pct;
-            if (!keep && p > worst_p) { worst = j; worst_p = p; worst_red = red; }
+            if (!keep && p > worst_p) { worst = j; worst_p = p; worst_gain = gain; worst_red = red; }
         }
         if (worst < 0) break;
         size_t len = strlen(r->out->extension_note);
         snprintf(r->out->extension_note + len, sizeof r->out->extension_note - len,
-                 "%s dropped by the backward check (p %.2g once the later steps are in). ", ext_cand_name(&fin->step[worst]),
-                 worst_p);
+                 "%s dropped by the backward check (p %.2g, held-out gain %.2g %% once the later steps are in). ",
+                 ext_cand_name(&fin->step[worst]), worst_p, worst_gain);
         r->nsteps--;
         r->m[r->nsteps] = worst_red;
         dropped = true;
