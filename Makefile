@@ -91,7 +91,7 @@ TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
 SCORECARD_GEN = $(BUILD)/scorecard/scorecard_gen
 
-.PHONY: scorecard check-real all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
+.PHONY: scorecard check-real check-invariance all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
 all: $(LIB) $(VLIB) $(VPLUGIN) $(BIN) $(PCS)
 
@@ -186,6 +186,11 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 # 72 trials with no flags, about 9 min of CPU): too long for `make test`.
 check-real: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab
+
+# Whether the real answer moves with threads and with a 1e-9 change of the
+# data (about 6 minutes; fails today, docs/real-robot.md).
+check-invariance: all $(TESTBIN)
+	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab
 
 # Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
 # independent generator (libm only, nothing of tailbeat), about 30 min on 2

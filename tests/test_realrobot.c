@@ -12,6 +12,7 @@
 #include <sys/stat.h>
 
 #include "harness.h"
+#include "jsonv.h"
 
 static double rr_in(const char *json, const char *obj, const char *key)
 {
@@ -170,6 +171,122 @@ static int test_slow_realrobot_tanlab_halves(void)
     ok = ok && n == 3 && strcmp(subsets[0], "all") == 0 && (stable != NULL) == same &&
          (same || strstr(sig, "Which cause leads is not stable"));
     free(json);
+    CHECK(ok);
+    return 0;
+}
+
+// A discovery's answer as the invariance test compares it: the named
+// effect, then each extension step's kind and name with its parameters and
+// their SEs, in order (n steps, at most 8 with 4 parameters each).
+typedef struct rr_answer {
+    char effect[64];
+    int n;
+    char step[8][96];
+    int np[8];
+    double val[8][4], se[8][4];
+} rr_answer;
+
+static int rr_answer_read(const char *path, rr_answer *a)
+{
+    memset(a, 0, sizeof *a);
+    char *text = tb_test_slurp(path), err[256];
+    tb_jv root;
+    if (!text || tb_jv_parse(text, &root, err, sizeof err)) {
+        fprintf(stderr, "  %s: %s\n", path, text ? err : "not readable");
+        free(text);
+        return 1;
+    }
+    free(text);
+    snprintf(a->effect, sizeof a->effect, "%s", tb_jv_str(tb_jv_get(&root, "effect")) ? tb_jv_str(tb_jv_get(&root, "effect")) : "?");
+    const tb_jv *ext = tb_jv_get(&root, "extension"), *cs = tb_jv_get(&root, "confidence_set");
+    for (int i = 0; ext && ext->type == TB_JV_ARR && i < ext->n && a->n < 8; i++) {
+        const tb_jv *s = &ext->items[i];
+        const char *kind = tb_jv_str(tb_jv_get(s, "kind")), *name = NULL;
+        static const char *const keys[] = {"effect", "term", "law", "name"};
+        for (int k = 0; k < 4 && !name; k++) name = tb_jv_str(tb_jv_get(s, keys[k]));
+        const char *eq = tb_jv_str(tb_jv_get(s, "equation"));
+        snprintf(a->step[a->n], sizeof a->step[a->n], "%s %s%s%s", kind ? kind : "?", eq ? eq : "", eq ? ":" : "", name ? name : "?");
+        if (i == 0 && cs && cs->type == TB_JV_ARR && cs->n > 1) { // the data cannot rank them: the step is the set
+            char set[96] = "one of";
+            for (int k = 0; k < cs->n; k++) {
+                const char *m = tb_jv_str(tb_jv_get(&cs->items[k], "step"));
+                size_t len = strlen(set);
+                snprintf(set + len, sizeof set - len, " %s", m ? m : "?");
+            }
+            snprintf(a->step[0], sizeof a->step[0], "%s", set);
+            a->n++;
+            continue; // (its members' parameters differ: not compared)
+        }
+        const tb_jv *pv = tb_jv_get(s, "params"), *ps = tb_jv_get(s, "params_se");
+        for (int k = 0; pv && pv->type == TB_JV_OBJ && k < pv->n && k < 4; k++) {
+            a->val[a->n][k] = tb_jv_num(&pv->items[k]);
+            a->se[a->n][k] = tb_jv_num(tb_jv_get(ps, pv->keys[k]));
+            a->np[a->n]++;
+        }
+        a->n++;
+    }
+    tb_jv_free(&root);
+    return 0;
+}
+
+// Whether two answers are the same: the same effect and steps in the same
+// order, each parameter within 0.1 of its SE (the larger of the two); a
+// leading step the data cannot rank is its confidence set (members by AICc;
+// the same set in another order would count as different).
+static int rr_answer_same(const rr_answer *a, const rr_answer *b, const char *what)
+{
+    int same = strcmp(a->effect, b->effect) == 0 && a->n == b->n;
+    for (int i = 0; same && i < a->n; i++) {
+        same = strcmp(a->step[i], b->step[i]) == 0 && a->np[i] == b->np[i];
+        for (int k = 0; same && k < a->np[i]; k++) {
+            double se = fmax(a->se[i][k], b->se[i][k]), d = fabs(a->val[i][k] - b->val[i][k]);
+            if (!(d <= 0.1 * se)) {
+                fprintf(stderr, "  %s: step %d parameter %d moved %.3g SE (%.6g against %.6g)\n", what, i + 1, k + 1, d / se,
+                        b->val[i][k], a->val[i][k]);
+                same = 0;
+            }
+        }
+    }
+    fprintf(stderr, "  %s: %s, %d step%s", what, b->effect, b->n, b->n == 1 ? "" : "s");
+    for (int i = 0; i < b->n; i++) fprintf(stderr, "%s%s", i ? ", " : " (", b->step[i]);
+    fprintf(stderr, "%s: %s\n", b->n ? ")" : "", same ? "the same" : "DIFFERENT");
+    return same;
+}
+
+// The answer is the data's, not the arithmetic's: the amplitude half 15, 25
+// deg of the real trials, discovered with 2 threads, with 1, and with every
+// x and y multiplied by 1 +- 1e-9 (0.4 nm, against 0.85 mm of tracking
+// noise), names the same effect and steps, parameters within 0.1 SE. Not
+// yet true (docs/real-robot.md, "How firm the answer is"): `make
+// check-invariance` runs it, `make check-real` does not.
+static int test_slow_invariance_tanlab_half(void)
+{
+    if (tb_test_san()) SKIP("three discoveries of 36 real trials take minutes under the sanitizers");
+    if (!getenv("TB_REAL_FULL")) SKIP("the real-robot discoveries run with `make check-real` (TB_REAL_FULL=1)");
+    const char *sh = tb_test_shared(), *d = tb_test_tmpdir(), *bin = tb_test_bin();
+    char root[1200];
+    snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
+    struct stat sb;
+    if (!sh || stat(root, &sb) != 0) SKIP("../shared/real/tanlab-koopman/trainingData not found");
+    CHECK(tb_test_sh("mkdir -p '%s/inv/a' && '%s' import tanlab '%s' --amp 15,25 -o '%s/inv/a/manifest.csv' >/dev/null 2>&1", d, bin,
+                     root, d) == 0);
+    // The perturbed copy: x and y times 1 + 1e-9 on even rows, 1 - 1e-9 on odd ones.
+    CHECK(tb_test_sh("cp -r '%s/inv/a' '%s/inv/p' && cd '%s/inv/p' && for f in $(grep -rl '^t,x,y' .); do "
+                     "awk -F, -v OFS=, '/^#/ || /^t,/ {print; next} {s = (NR %% 2) ? 1e-9 : -1e-9; "
+                     "$2 = sprintf(\"%%.17g\", $2 * (1 + s)); $3 = sprintf(\"%%.17g\", $3 * (1 + s)); print}' \"$f\" > \"$f.tmp\" "
+                     "&& mv \"$f.tmp\" \"$f\"; done", d, d, d) == 0);
+    const char *runs[3][2] = {{"a", "2"}, {"a", "1"}, {"p", "2"}};
+    rr_answer ans[3];
+    for (int i = 0; i < 3; i++) {
+        CHECK(tb_test_sh("'%s' discover '%s/inv/%s/manifest.csv' --threads %s --json -o '%s/inv/r%d.json' 2>/dev/null", bin, d,
+                         runs[i][0], runs[i][1], d, i) == 0);
+        char path[1300];
+        snprintf(path, sizeof path, "%s/inv/r%d.json", d, i);
+        CHECK(rr_answer_read(path, &ans[i]) == 0);
+    }
+    int ok = rr_answer_same(&ans[0], &ans[0], "2 threads");
+    ok &= rr_answer_same(&ans[0], &ans[1], "1 thread");
+    ok &= rr_answer_same(&ans[0], &ans[2], "data x (1 +- 1e-9)");
     CHECK(ok);
     return 0;
 }
