@@ -52,10 +52,16 @@ static tb_status once(tb_ini *ini, const char *key)
 {
     char full[sizeof ini->seen[0].name];
     snprintf(full, sizeof full, "%s.%s", ini->section, key);
-    // A list of items (a model file's terms), one per line.
-    if (ini->repeatable && strcmp(full, ini->repeatable) == 0) {
-        ini->nkeys++;
-        return TB_OK;
+    // A list of items (a model file's terms and laws), one per line.
+    const size_t len = strlen(full);
+    for (const char *r = ini->repeatable; r && *r;) {
+        const char *e = strchr(r, ' ');
+        const size_t n = e ? (size_t)(e - r) : strlen(r);
+        if (n == len && strncmp(r, full, n) == 0) {
+            ini->nkeys++;
+            return TB_OK;
+        }
+        r = e ? e + 1 : r + n;
     }
     for (int i = 0; i < ini->nkeys && i < TB_INI_MAX_SEEN; i++)
         if (strcmp(ini->seen[i].name, full) == 0)

@@ -23,7 +23,7 @@ typedef struct tb_ini {
     int lineno;                  // lines read so far: the line of the last key (for messages)
     char section[64];            // the current section
     int nkeys;                   // keys read so far
-    const char *repeatable;      // "section.key" that may be given more than once (NULL: none), set after open
+    const char *repeatable;      // "section.key ..." (space-separated) that may be given more than once (NULL: none), set after open
     struct { char name[160]; int line; } seen[TB_INI_MAX_SEEN]; // "section.key" and its line
 } tb_ini;
 

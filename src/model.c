@@ -63,6 +63,25 @@ tb_effects tb_effects_none(void)
     return e;
 }
 
+static const char *const LAW_COEF[TB_LAW_NCOEF] = {"cd", "kd", "cl_beta", "tail_depth"};
+static const char *const LAW_FACTOR[TB_LAW_NFACTOR] = {"abs(bias)", "bias^2", "amp", "amp^2", "freq"};
+
+const char *tb_law_coef_name(int coef) { return coef >= 0 && coef < TB_LAW_NCOEF ? LAW_COEF[coef] : "?"; }
+
+const char *tb_law_factor_name(int factor) { return factor >= 0 && factor < TB_LAW_NFACTOR ? LAW_FACTOR[factor] : "?"; }
+
+double tb_law_g(tb_law_factor factor, const tb_pattern *pat)
+{
+    switch (factor) {
+    case TB_LAW_ABS_BIAS: return fabs(pat->bias_rad);
+    case TB_LAW_BIAS2: return pat->bias_rad * pat->bias_rad;
+    case TB_LAW_AMP: return pat->amp_rad;
+    case TB_LAW_AMP2: return pat->amp_rad * pat->amp_rad;
+    case TB_LAW_FREQ: return pat->freq_hz;
+    default: return 0;
+    }
+}
+
 tb_model_opts tb_model_opts_default(void)
 {
     tb_model_opts o = {.drag = TB_DRAG_FIXED, .lift = TB_LIFT_BETA, .body_motion = true, .servo_periodic = false};
@@ -110,6 +129,12 @@ static tb_status validate_effects(const tb_effects *e)
     if (e->linear_drag_nspm < 0) return tb_fail(TB_ERR_INPUT, "effects: linear drag b must be >= 0, got %g", e->linear_drag_nspm);
     if (!(e->flex_gain > 0)) return tb_fail(TB_ERR_INPUT, "effects: tail flex gain must be > 0, got %g", e->flex_gain);
     if (!(e->timebase_scale > 0)) return tb_fail(TB_ERR_INPUT, "effects: timebase scale must be > 0, got %g", e->timebase_scale);
+    if (e->nlaws < 0 || e->nlaws > TB_MAX_LAWS) return tb_fail(TB_ERR_INPUT, "effects: %d coefficient laws (at most %d)", e->nlaws, TB_MAX_LAWS);
+    for (int k = 0; k < e->nlaws; k++) {
+        const tb_law *l = &e->law[k];
+        if ((int)l->coef < 0 || l->coef >= TB_LAW_NCOEF || (int)l->factor < 0 || l->factor >= TB_LAW_NFACTOR || !isfinite(l->c1))
+            return tb_fail(TB_ERR_INPUT, "effects: coefficient law %d has no coefficient, factor or finite slope", k + 1);
+    }
     return validate_terms(e);
 }
 
@@ -161,6 +186,20 @@ tb_status tb_model_init(tb_model *m, const tb_robot *rb, const tb_pattern *pat, 
     // aoa_drag effect: drag that grows with |bias| on top of the model's law.
     m->cd += o.fx.aoa_cd1 * a0 * a0;
     m->kd += o.fx.aoa_kd1_kgm2 * a0;
+    // Coefficient laws in the commanded pattern.
+    for (int k = 0; k < o.fx.nlaws; k++) {
+        const tb_law *l = &o.fx.law[k];
+        const double d = l->c1 * tb_law_g(l->factor, pat);
+        if (l->coef == TB_LAW_CD) m->cd += d;
+        else if (l->coef == TB_LAW_KD) m->kd += d;
+        else if (l->coef == TB_LAW_CL) m->cl += d;
+        else {
+            m->tail_d += d;
+            m->mt = 0.25 * M_PI * m->rho * m->tail_d * m->tail_d;
+        }
+    }
+    if (!(m->tail_d > 0) && o.fx.nlaws > 0)
+        return tb_fail(TB_ERR_INPUT, "model: a coefficient law makes the tail depth %g m at this pattern", m->tail_d);
     if (m->cd < 0 || m->kd < 0)
         return tb_fail(TB_ERR_INPUT, "model: drag coefficients became negative (C_D %g, K_D %g)", m->cd, m->kd);
     return TB_OK;

@@ -4,6 +4,7 @@
 
 #include <math.h>
 #include <stdbool.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "csv.h"
@@ -59,6 +60,33 @@ static tb_status model_key(const tb_ini *ini, const char *key, const char *val, 
     return TB_OK;
 }
 
+// "law = COEF~FACTOR=C1" (cd~amp=0.3): a coefficient law, repeatable.
+static tb_status law_key(const tb_ini *ini, const char *val, tb_effects *fx)
+{
+    const char *tilde = strchr(val, '~'), *eq = strchr(val, '=');
+    int coef = -1, factor = -1;
+    for (int i = 0; tilde && i < TB_LAW_NCOEF; i++)
+        if (strlen(tb_law_coef_name(i)) == (size_t)(tilde - val) && strncmp(val, tb_law_coef_name(i), (size_t)(tilde - val)) == 0)
+            coef = i;
+    for (int f = 0; tilde && eq && eq > tilde && f < TB_LAW_NFACTOR; f++)
+        if (strlen(tb_law_factor_name(f)) == (size_t)(eq - tilde - 1) &&
+            strncmp(tilde + 1, tb_law_factor_name(f), (size_t)(eq - tilde - 1)) == 0)
+            factor = f;
+    char *end = NULL;
+    double c1 = eq ? strtod(eq + 1, &end) : NAN;
+    if (coef < 0 || factor < 0 || !end || end == eq + 1 || *end || !isfinite(c1))
+        return tb_fail(TB_ERR_INPUT, "%s:%d: [extension] law '%s': expected COEF~FACTOR=C1, COEF one of cd, kd, cl_beta, "
+                       "tail_depth and FACTOR one of abs(bias), bias^2, amp, amp^2, freq", ini->path, ini->lineno, val);
+    for (int k = 0; k < fx->nlaws; k++)
+        if ((int)fx->law[k].coef == coef && (int)fx->law[k].factor == factor)
+            return tb_fail(TB_ERR_INPUT, "%s:%d: [extension] law %s~%s given twice", ini->path, ini->lineno,
+                           tb_law_coef_name(coef), tb_law_factor_name(factor));
+    if (fx->nlaws >= TB_MAX_LAWS)
+        return tb_fail(TB_ERR_INPUT, "%s:%d: [extension] more than %d laws", ini->path, ini->lineno, TB_MAX_LAWS);
+    fx->law[fx->nlaws++] = (tb_law){.coef = (tb_law_coef)coef, .factor = (tb_law_factor)factor, .c1 = c1};
+    return TB_OK;
+}
+
 static tb_status extension_key(const tb_ini *ini, const char *key, const char *val, tb_effects *fx)
 {
     double v[2];
@@ -75,6 +103,7 @@ static tb_status extension_key(const tb_ini *ini, const char *key, const char *v
         }
         return TB_OK;
     }
+    if (strcmp(key, "law") == 0) return law_key(ini, val, fx);
     static const struct { const char *key; int n; } K[] = {
         {"current", 2}, {"servo_tau", 1}, {"bias_offset_deg", 1}, {"aoa_drag", 2},
         {"linear_drag", 1}, {"tail_flex", 2}, {"timebase", 1},
@@ -84,7 +113,7 @@ static tb_status extension_key(const tb_ini *ini, const char *key, const char *v
         if (strcmp(K[i].key, key) == 0) break;
     if (i == sizeof K / sizeof K[0])
         return tb_fail(TB_ERR_INPUT, "%s:%d: unknown key '%s' in [extension] (known: current, servo_tau, bias_offset_deg, "
-                       "aoa_drag, linear_drag, tail_flex, timebase, term)", ini->path, ini->lineno, key);
+                       "aoa_drag, linear_drag, tail_flex, timebase, term, law)", ini->path, ini->lineno, key);
     if ((st = numbers(ini, key, val, K[i].n, v))) return st;
     switch (i) {
     case 0: fx->current_vx_mps = v[0]; fx->current_vy_mps = v[1]; break;
@@ -103,7 +132,7 @@ tb_status tb_model_file_load(const char *path, tb_robot *robot, tb_model_opts *o
     tb_ini ini;
     tb_status st = tb_ini_open(&ini, path, SECTIONS);
     if (st) return st;
-    ini.repeatable = "extension.term";
+    ini.repeatable = "extension.term extension.law";
     tb_robot r = tb_robot_default();
     tb_model_opts o = tb_model_opts_default();
     char *key, *val;
@@ -159,4 +188,8 @@ void tb_model_file_write(FILE *f, const tb_robot *robot, const tb_model_opts *op
         fprintf(f, "term = %s=%.10g ; N or N m per unit of the term\n", tb_term_format(&e->term[k], t, sizeof t),
                 e->term[k].coef);
     }
+    for (int k = 0; k < e->nlaws; k++)
+        fprintf(f, "law = %s~%s=%.10g ; the coefficient above plus C1 times the pattern's %s (rad, or Hz)\n",
+                tb_law_coef_name(e->law[k].coef), tb_law_factor_name(e->law[k].factor), e->law[k].c1,
+                tb_law_factor_name(e->law[k].factor));
 }

@@ -155,6 +155,7 @@ static int test_model_file_roundtrip_and_errors(void)
     CHECK_OK(tb_term_parse("yaw:1=3e-5", &t2));
     CHECK_OK(tb_effects_add_term(&o.fx, &t1));
     CHECK_OK(tb_effects_add_term(&o.fx, &t2));
+    o.fx.law[o.fx.nlaws++] = (tb_law){.coef = TB_LAW_KD, .factor = TB_LAW_AMP2, .c1 = 2.5e-3};
     char path[1100];
     snprintf(path, sizeof path, "%s/m.ini", d);
     FILE *f = fopen(path, "w");
@@ -174,6 +175,8 @@ static int test_model_file_roundtrip_and_errors(void)
     CHECK_NEAR(o2.fx.timebase_scale, 1.01, 1e-12);
     CHECK(o2.fx.nterms == 2 && tb_term_same(&o2.fx.term[0], &t1) && tb_term_same(&o2.fx.term[1], &t2));
     CHECK_NEAR(o2.fx.term[0].coef, -0.8, 1e-12);
+    CHECK(o2.fx.nlaws == 1 && o2.fx.law[0].coef == TB_LAW_KD && o2.fx.law[0].factor == TB_LAW_AMP2);
+    CHECK_NEAR(o2.fx.law[0].c1, 2.5e-3, 1e-15);
     // Errors name the file and the line; the CLI exits 1.
     static const struct { const char *text, *msg; } BAD[] = {
         {"[extension]\ncurrent = 0.01\n", ":2: [extension] current: expected 2 numbers"},
@@ -183,6 +186,9 @@ static int test_model_file_roundtrip_and_errors(void)
         {"[extension]\nservo_tau = -1\n", "servo tau must be >= 0"},
         {"[extension]\nwind = 1\n", ":2: unknown key 'wind' in [extension]"},
         {"[hydro]\ncd = 0.2\ncd = 0.3\n", ":3: [hydro] cd given twice"},
+        {"[extension]\nlaw = cd~speed=0.1\n", ":2: [extension] law 'cd~speed=0.1': expected COEF~FACTOR=C1"},
+        {"[extension]\nlaw = cd~amp=0.1\nlaw = cd~amp=0.2\n", ":3: [extension] law cd~amp given twice"},
+        {"[extension]\nlaw = tail_depth~amp=-1\n", "makes the tail depth"},
     };
     for (size_t k = 0; k < sizeof BAD / sizeof BAD[0]; k++) {
         f = fopen(path, "w");
@@ -272,25 +278,22 @@ static int test_discover_small_campaign_split(void)
     return 0;
 }
 
-// A model with a term: a hidden current and a constant sway force are found
-// (current, then sway:1); the model file holds both, and sim --model
-// reproduces discovery's fitted track of every trial from its sim_from.
-static int test_discover_model_file_with_term(void)
+// The model file D/MODEL.ini that discover wrote with its D/RESULT.json for
+// the campaign D/CAMP holds each of `keys`, and `sim --model` with each
+// trial's sim_from reproduces discovery's fitted track (rms_best_m) to 2 um.
+static int mf_model_reproduces(const char *d, const char *camp, const char *model, const char *result, int ntrials,
+                               const char *const *keys)
 {
-    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
-    CHECK(tb_test_sh("'%s' synth --effect current --term sway:1=5e-4 --seed 5 --patterns 3 --reps 2 --duration 8 -o '%s/c' "
-                     "2>/dev/null", b, d) == 0);
-    CHECK(tb_test_sh("'%s' discover '%s/c' --max-steps 2 --no-stability --quiet --effects current,servo_lag --terms "
-                     "'sway:1,yaw:1,surge:u*alphadot' --model-out '%s/m.ini' --json -o '%s/d.json'", b, d, d, d) == 0);
     char path[1100];
-    snprintf(path, sizeof path, "%s/m.ini", d);
+    snprintf(path, sizeof path, "%s/%s.ini", d, model);
     char *ini = tb_test_slurp(path);
     CHECK(ini != NULL);
-    int ok = strstr(ini, "\ncurrent = ") && strstr(ini, "\nterm = sway:1=");
+    int ok = 1;
+    for (int k = 0; keys[k]; k++) ok = ok && strstr(ini, keys[k]) != NULL;
     if (!ok) fprintf(stderr, "%s", ini);
     free(ini);
     CHECK(ok);
-    snprintf(path, sizeof path, "%s/d.json", d);
+    snprintf(path, sizeof path, "%s/%s.json", d, result);
     char *json = tb_test_slurp(path);
     CHECK(json != NULL);
     tb_jv j;
@@ -298,16 +301,16 @@ static int test_discover_model_file_with_term(void)
     ok = tb_jv_parse(json, &j, err, sizeof err) == 0;
     free(json);
     CHECK(ok);
-    snprintf(path, sizeof path, "%s/c/manifest.csv", d);
+    snprintf(path, sizeof path, "%s/%s/manifest.csv", d, camp);
     tb_manifest man;
     if (tb_manifest_read(path, &man)) {
         tb_jv_free(&j);
         CHECK(0);
     }
     const tb_jv *trials = tb_jv_get(&j, "trials");
-    ok = trials && trials->type == TB_JV_ARR && trials->n == 6;
+    ok = trials && trials->type == TB_JV_ARR && trials->n == ntrials;
     char model_opt[1200];
-    snprintf(model_opt, sizeof model_opt, "--model '%s/m.ini'", d);
+    snprintf(model_opt, sizeof model_opt, "--model '%s/%s.ini'", d, model);
     for (int i = 0; ok && i < trials->n; i++) {
         const tb_jv *tr = &trials->items[i];
         const char *id = tb_jv_str(tb_jv_get(tr, "trial"));
@@ -325,4 +328,38 @@ static int test_discover_model_file_with_term(void)
     tb_jv_free(&j);
     CHECK(ok);
     return 0;
+}
+
+// A model with a term: a hidden current and a constant sway force are found
+// (current, then sway:1); the model file holds both, and sim --model
+// reproduces discovery's fitted track of every trial from its sim_from.
+static int test_discover_model_file_with_term(void)
+{
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    CHECK(tb_test_sh("'%s' synth --effect current --term sway:1=5e-4 --seed 5 --patterns 3 --reps 2 --duration 8 -o '%s/c' "
+                     "2>/dev/null", b, d) == 0);
+    CHECK(tb_test_sh("'%s' discover '%s/c' --max-steps 2 --no-stability --quiet --effects current,servo_lag --terms "
+                     "'sway:1,yaw:1,surge:u*alphadot' --model-out '%s/m.ini' --json -o '%s/d.json'", b, d, d, d) == 0);
+    return mf_model_reproduces(d, "c", "m", "d", 6, (const char *[]){"\ncurrent = ", "\nterm = sway:1=", NULL});
+}
+
+// A coefficient law in the model file: a drag law in the amplitude hidden,
+// named (step kind law), written as `law = cd~amp=C1` beside the robot's
+// c0, and `sim --model` reproduces discovery's fitted tracks with it.
+static int test_discover_model_file_with_law(void)
+{
+    const char *d = tb_test_tmpdir(), *b = tb_test_bin();
+    CHECK(tb_test_sh("'%s' synth --law cd:amp=0.3 --seed 3 --patterns 6 --duration 10 --noise-mm 0.5 -o '%s/l' 2>/dev/null", b,
+                     d) == 0);
+    CHECK(tb_test_sh("'%s' discover '%s/l' --max-steps 1 --no-stability --no-per-pattern --quiet --model-out '%s/ml.ini' "
+                     "--json -o '%s/dl.json'", b, d, d, d) == 0);
+    char path[1100];
+    snprintf(path, sizeof path, "%s/dl.json", d);
+    char *json = tb_test_slurp(path);
+    CHECK(json != NULL);
+    int law = strstr(json, "\"kind\": \"law\"") != NULL;
+    free(json);
+    if (!law) fprintf(stderr, "  discovery named no law\n");
+    CHECK(law);
+    return mf_model_reproduces(d, "l", "ml", "dl", 12, (const char *[]){"\nlaw = cd~amp=", NULL});
 }

@@ -150,6 +150,11 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
         out->model_robot = dz_robot_with(&r.c.robot, &r.c.model, &r.extended);
         out->model = r.c.model;
         out->model.fx = r.extended.fx;
+        for (int i = 0; i < DZ_LAW_COEFS; i++) // the laws, which discovery applies to its coefficients itself
+            for (int f = 0; f < DZ_LAW_FACTORS; f++)
+                if (r.extended.law[i][f] != 0 && out->model.fx.nlaws < TB_MAX_LAWS)
+                    out->model.fx.law[out->model.fx.nlaws++] =
+                        (tb_law){.coef = (tb_law_coef)i, .factor = (tb_law_factor)f, .c1 = r.extended.law[i][f]};
         out->model.servo_periodic = out->model.servo_from_rest = false;
     }
     if (st == TB_OK) check_subsets(&r);

@@ -5,38 +5,30 @@
 #include <stdio.h>
 #include <string.h>
 
-static const char *const COEF[DZ_LAW_COEFS] = {"cd", "kd", "cl_beta", "tail_depth"};
-static const char *const FACTOR[DZ_LAW_FACTORS] = {"abs(bias)", "bias^2", "amp", "amp^2", "freq"};
 static const char *const COEF_WORDS[DZ_LAW_COEFS] = {"the drag coefficient C_D", "the yaw drag coefficient K_D",
                                                      "the lift slope C_Lbeta", "the tail's depth"};
 static const char *const FACTOR_WORDS[DZ_LAW_FACTORS] = {"the bias (in |bias|)", "the bias (in bias\xc2\xb2)",
                                                          "the tail-beat amplitude", "the tail-beat amplitude (in amp\xc2\xb2)",
                                                          "the tail-beat frequency"};
 
-const char *dz_law_coef_name(int coef) { return coef >= 0 && coef < DZ_LAW_COEFS ? COEF[coef] : "?"; }
+_Static_assert(DZ_LAW_COEFS == (int)TB_LAW_NCOEF && DZ_LAW_FACTORS == (int)TB_LAW_NFACTOR && (int)DZ_LAW_AMP == (int)TB_LAW_AMP &&
+                   (int)DZ_LAW_FREQ == (int)TB_LAW_FREQ,
+               "discovery's laws are the model's (tailbeat/model.h)");
 
-const char *dz_law_factor_name(int factor) { return factor >= 0 && factor < DZ_LAW_FACTORS ? FACTOR[factor] : "?"; }
+const char *dz_law_coef_name(int coef) { return tb_law_coef_name(coef); }
 
-double dz_law_g(int factor, const tb_pattern *pat)
-{
-    switch (factor) {
-    case DZ_LAW_ABS_BIAS: return fabs(pat->bias_rad);
-    case DZ_LAW_BIAS2: return pat->bias_rad * pat->bias_rad;
-    case DZ_LAW_AMP: return pat->amp_rad;
-    case DZ_LAW_AMP2: return pat->amp_rad * pat->amp_rad;
-    case DZ_LAW_FREQ: return pat->freq_hz;
-    default: return 0;
-    }
-}
+const char *dz_law_factor_name(int factor) { return tb_law_factor_name(factor); }
+
+double dz_law_g(int factor, const tb_pattern *pat) { return tb_law_g((tb_law_factor)factor, pat); }
 
 tb_status dz_law_parse(const char *s, int *coef, int *factor)
 {
     const char *colon = strchr(s, ':');
     size_t n = colon ? (size_t)(colon - s) : 0;
     for (int i = 0; i < DZ_LAW_COEFS && colon; i++) {
-        if (strlen(COEF[i]) != n || strncmp(s, COEF[i], n) != 0) continue;
+        if (strlen(tb_law_coef_name(i)) != n || strncmp(s, tb_law_coef_name(i), n) != 0) continue;
         for (int f = 0; f < DZ_LAW_FACTORS; f++)
-            if (strcmp(colon + 1, FACTOR[f]) == 0) {
+            if (strcmp(colon + 1, tb_law_factor_name(f)) == 0) {
                 *coef = i;
                 *factor = f;
                 return TB_OK;

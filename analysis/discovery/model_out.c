@@ -15,9 +15,9 @@ tb_status tb_discovery_write_model(const char *path, const tb_discovery *d)
     for (int k = 0; k < d->n_steps; k++) {
         const tb_ext_step *s = &d->steps[k];
         bool term = s->kind == TB_STEP_TERM, law = s->kind == TB_STEP_LAW;
-        if (law) { // a law is not a field of the model file: the robot below holds its c0
-            fprintf(of.f, "; step %d: %s~%s c1 = %.6g +- %.2g (a coefficient law: %s = c0 + c1 %s; the file holds c0 only)\n",
-                    k + 1, s->coefficient, s->factor, s->params[0], s->params_se[0], s->coefficient, s->factor);
+        if (law) { // the robot below holds c0, the [extension] key law its c1
+            fprintf(of.f, "; step %d: %s~%s c1 = %.6g +- %.2g (a coefficient law: %s = c0 + c1 %s)\n", k + 1, s->coefficient,
+                    s->factor, s->params[0], s->params_se[0], s->coefficient, s->factor);
             continue;
         }
         fprintf(of.f, "; step %d: %s%s%s", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ":" : "",

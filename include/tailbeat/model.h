@@ -72,6 +72,24 @@ double tb_term_eval(const tb_term *t, const double x[TB_TERM_NVAR]);
 
 /// Physical effects beyond the paper's model (docs/formats.md, discovery).
 /// The defaults (tb_effects_none()) switch every one off.
+/// A coefficient law (discover's steps of kind `law`): the coefficient in
+/// use becomes c0 + c1 g for each pattern, g a factor of the commanded
+/// pattern (tb_law_g).
+typedef enum { TB_LAW_CD, TB_LAW_KD, TB_LAW_CL, TB_LAW_TAIL_DEPTH, TB_LAW_NCOEF } tb_law_coef;
+typedef enum { TB_LAW_ABS_BIAS, TB_LAW_BIAS2, TB_LAW_AMP, TB_LAW_AMP2, TB_LAW_FREQ, TB_LAW_NFACTOR } tb_law_factor;
+#define TB_MAX_LAWS 4
+typedef struct tb_law {
+    tb_law_coef coef;        ///< C_D, K_D (kg m^2), C_Lbeta (or the lift (31)'s coefficient) or the tail depth (m)
+    tb_law_factor factor;    ///< |bias|, bias^2, amp, amp^2 (rad, rad^2) or freq (Hz)
+    double c1;               ///< the coefficient's change per unit of the factor
+} tb_law;
+
+/// The factor's value for a commanded pattern: |bias|, bias^2, amp, amp^2 (rad) or freq (Hz).
+double tb_law_g(tb_law_factor factor, const tb_pattern *pat);
+/// "cd", "kd", "cl_beta", "tail_depth"; "abs(bias)", "bias^2", "amp", "amp^2", "freq" ("?" out of range).
+const char *tb_law_coef_name(int coef);
+const char *tb_law_factor_name(int factor);
+
 typedef struct tb_effects {
     double current_vx_mps, current_vy_mps; ///< uniform water current, pool frame
     double servo_tau_s;      ///< first-order servo lag; 0: the tail follows exactly
@@ -84,6 +102,8 @@ typedef struct tb_effects {
     double timebase_scale;   ///< true time / recorded time (1: exact clock)
     int nterms;              ///< library terms in use (0..TB_MAX_TERMS)
     tb_term term[TB_MAX_TERMS]; ///< open-library terms added to (5)-(7)
+    int nlaws;               ///< coefficient laws in use (0..TB_MAX_LAWS)
+    tb_law law[TB_MAX_LAWS]; ///< applied by tb_model_init to the coefficients in use
 } tb_effects;
 
 tb_effects tb_effects_none(void);
