@@ -188,7 +188,7 @@ check-real: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab
 
 # Whether the real answer moves with threads and with a 1e-9 change of the
-# data (about 6 minutes; fails today, docs/real-robot.md).
+# data (about 4 minutes; fails today, docs/real-robot.md).
 check-invariance: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab
 
