@@ -52,7 +52,6 @@ struct tb_integrator {
     N_Vector Y;
     size_t erk_len;
     int npar_fixed;
-    long erk_steps;
     // The sensitivity right-hand side's view of each column (sens_core).
     const double **skp;
     double **sdp;
@@ -398,10 +397,11 @@ static tb_status erk_run(tb_integrator *it, double t0, const double *y0, const d
             int flag = ERKStepReset(it->erk, t, it->Y);
             if (flag >= 0) flag = ERKStepSetFixedStep(it->erk, (target - t) / m);
             if (flag >= 0) flag = ERKStepSetStopTime(it->erk, target);
+            long n0 = 0, n1 = 0; // (whether ERKStepReset clears the count or not)
+            ERKStepGetNumSteps(it->erk, &n0);
             if (flag >= 0) flag = ERKStepEvolve(it->erk, target, it->Y, &tr, ARK_NORMAL);
-            long ns = 0;
-            ERKStepGetNumSteps(it->erk, &ns);
-            it->steps += ns;
+            ERKStepGetNumSteps(it->erk, &n1);
+            it->steps += n1 - n0;
             if (flag < 0) {
                 char *name = ERKStepGetReturnFlagName(flag); // malloc'd by SUNDIALS: ours to free
                 st = tb_fail(TB_ERR_SOLVER, "integrator: ERKStep failed at t = %.6g s (flag %d: %s)", (double)tr, flag, name ? name : "?");
