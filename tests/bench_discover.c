@@ -123,10 +123,14 @@ void bench_discover_regime(void)
     so.no_phase = true;
     tb_manifest man;
     if (!bench_discover_campaign("real-shaped discovery bench", dir, &so, &man)) return;
-    for (int fd = 0; fd < 2; fd++) { // the Jacobians by sensitivities (the default), then forward differences
+    // The Jacobians by sensitivities (the default), by forward differences,
+    // and by sensitivities at fixed steps (--step 0.035).
+    static const char *const how[3] = {"sensitivities", "forward differences", "sensitivities at fixed steps (--step 0.035)"};
+    for (int v = 0; v < 3; v++) {
         tb_discover_opts o = tb_discover_opts_default();
         o.threads = 2;
-        o.jacobian_fd = fd;
+        o.jacobian_fd = v == 1;
+        o.fixed_step_s = v == 2 ? 0.035 : 0;
         tb_discovery d;
         double wall, cpu, load;
         tb_status st = bench_discover_timed(&man, &o, &d, &wall, &cpu, &load);
@@ -134,10 +138,10 @@ void bench_discover_regime(void)
         else
             printf("discovery, 20 real-shaped trials x 5 s, phases and initial velocities fitted, whole extension with "
                    "the open library, Jacobians by %s (%d nuisances, %ld simulations, 2 threads): %.1f s wall, %.1f s CPU, "
-                   "load %.1f (target < 10 s); named %s, %d steps, held-out %.2f -> %.2f mm\n",
-                   fd ? "forward differences" : "sensitivities", d.n_nuisances, d.simulations, wall, cpu, load,
-                   tb_effect_name(d.effect), d.n_steps, 1e3 * d.cand[0].heldout_rms_m,
-                   1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m));
+                   "load %.1f (target < 10 s); named %s, %d steps, held-out %.2f -> %.2f mm, fits converged %d of %d\n",
+                   how[v], d.n_nuisances, d.simulations, wall, cpu, load, tb_effect_name(d.effect), d.n_steps,
+                   1e3 * d.cand[0].heldout_rms_m, 1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m),
+                   d.fits_converged, d.fits);
         if (st == TB_OK) tb_discovery_free(&d);
     }
     tb_manifest_free(&man);
