@@ -20,6 +20,14 @@
 #include <sundials/sundials_version.h>
 #include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 
+// ARKODE's functions shared by its steppers took ARKode names in 7.1, and
+// the ERKStep ones are deprecated there.
+#if SUNDIALS_VERSION_MAJOR > 7 || (SUNDIALS_VERSION_MAJOR == 7 && SUNDIALS_VERSION_MINOR >= 1)
+#define TB_ARK(fn) ARKode##fn
+#else
+#define TB_ARK(fn) ERKStep##fn
+#endif
+
 #if SUNDIALS_VERSION_MAJOR >= 7
 #define TB_SUN_COMM SUN_COMM_NULL
 #else
@@ -93,7 +101,7 @@ void tb_integrator_destroy(tb_integrator *it)
     if (!it) return;
     if (it->cvode) sens_free(it);
     if (it->cvode) CVodeFree(&it->cvode);
-    if (it->erk) ERKStepFree(&it->erk);
+    if (it->erk) TB_ARK(Free)(&it->erk);
     if (it->Y) N_VDestroy(it->Y);
     free(it->skp);
     if (it->NLS) SUNNonlinSolFree(it->NLS);
@@ -353,19 +361,19 @@ static int erk_rhs(sunrealtype t, N_Vector Y, N_Vector Ydot, void *user)
 static tb_status erk_setup(tb_integrator *it, size_t len)
 {
     if (it->erk && it->erk_len == len) return TB_OK;
-    if (it->erk) ERKStepFree(&it->erk);
+    if (it->erk) TB_ARK(Free)(&it->erk);
     if (it->Y) N_VDestroy(it->Y);
     it->erk_len = 0;
     it->Y = N_VNew_Serial((sunindextype)len, it->ctx);
     if (!it->Y) return tb_fail(TB_ERR_NOMEM, "integrator: out of memory for %zu stacked states", len);
     N_VConst(0, it->Y);
     it->erk = ERKStepCreate(erk_rhs, 0, it->Y, it->ctx);
-    if (!it->erk || ERKStepSetUserData(it->erk, it) != ARK_SUCCESS || ERKStepSetTableNum(it->erk, ARKODE_VERNER_8_5_6) != ARK_SUCCESS)
+    if (!it->erk || TB_ARK(SetUserData)(it->erk, it) != ARK_SUCCESS || ERKStepSetTableNum(it->erk, ARKODE_VERNER_8_5_6) != ARK_SUCCESS)
         return tb_fail(TB_ERR_SOLVER, "integrator: ARKODE's ERKStep could not be set up");
 #if SUNDIALS_VERSION_MAJOR < 7
     ERKStepSetErrHandlerFn(it->erk, silent_handler, NULL);
 #endif
-    ERKStepSetMaxNumSteps(it->erk, 1000000);
+    TB_ARK(SetMaxNumSteps)(it->erk, 1000000);
     it->erk_len = len;
     return TB_OK;
 }
@@ -394,16 +402,16 @@ static tb_status erk_run(tb_integrator *it, double t0, const double *y0, const d
         if (target > t) {
             const double m = fmax(1, ceil((target - t) / it->hmax - 1e-9));
             sunrealtype tr = t;
-            int flag = ERKStepReset(it->erk, t, it->Y);
-            if (flag >= 0) flag = ERKStepSetFixedStep(it->erk, (target - t) / m);
-            if (flag >= 0) flag = ERKStepSetStopTime(it->erk, target);
+            int flag = TB_ARK(Reset)(it->erk, t, it->Y);
+            if (flag >= 0) flag = TB_ARK(SetFixedStep)(it->erk, (target - t) / m);
+            if (flag >= 0) flag = TB_ARK(SetStopTime)(it->erk, target);
             long n0 = 0, n1 = 0; // (whether ERKStepReset clears the count or not)
-            ERKStepGetNumSteps(it->erk, &n0);
-            if (flag >= 0) flag = ERKStepEvolve(it->erk, target, it->Y, &tr, ARK_NORMAL);
-            ERKStepGetNumSteps(it->erk, &n1);
+            TB_ARK(GetNumSteps)(it->erk, &n0);
+            if (flag >= 0) flag = TB_ARK(Evolve)(it->erk, target, it->Y, &tr, ARK_NORMAL);
+            TB_ARK(GetNumSteps)(it->erk, &n1);
             it->steps += n1 - n0;
             if (flag < 0) {
-                char *name = ERKStepGetReturnFlagName(flag); // malloc'd by SUNDIALS: ours to free
+                char *name = TB_ARK(GetReturnFlagName)(flag); // malloc'd by SUNDIALS: ours to free
                 st = tb_fail(TB_ERR_SOLVER, "integrator: ERKStep failed at t = %.6g s (flag %d: %s)", (double)tr, flag, name ? name : "?");
                 free(name);
                 return st;
