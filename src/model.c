@@ -70,6 +70,16 @@ const char *tb_law_coef_name(int coef) { return coef >= 0 && coef < TB_LAW_NCOEF
 
 const char *tb_law_factor_name(int factor) { return factor >= 0 && factor < TB_LAW_NFACTOR ? LAW_FACTOR[factor] : "?"; }
 
+bool tb_law_lookup(const char *coef, size_t ncoef, const char *factor, size_t nfactor, int *c, int *f)
+{
+    *c = *f = -1;
+    for (int i = 0; i < TB_LAW_NCOEF; i++)
+        if (strlen(LAW_COEF[i]) == ncoef && strncmp(coef, LAW_COEF[i], ncoef) == 0) *c = i;
+    for (int i = 0; i < TB_LAW_NFACTOR; i++)
+        if (strlen(LAW_FACTOR[i]) == nfactor && strncmp(factor, LAW_FACTOR[i], nfactor) == 0) *f = i;
+    return *c >= 0 && *f >= 0;
+}
+
 double tb_law_g(tb_law_factor factor, const tb_pattern *pat)
 {
     switch (factor) {

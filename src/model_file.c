@@ -64,17 +64,12 @@ static tb_status model_key(const tb_ini *ini, const char *key, const char *val, 
 static tb_status law_key(const tb_ini *ini, const char *val, tb_effects *fx)
 {
     const char *tilde = strchr(val, '~'), *eq = strchr(val, '=');
-    int coef = -1, factor = -1;
-    for (int i = 0; tilde && i < TB_LAW_NCOEF; i++)
-        if (strlen(tb_law_coef_name(i)) == (size_t)(tilde - val) && strncmp(val, tb_law_coef_name(i), (size_t)(tilde - val)) == 0)
-            coef = i;
-    for (int f = 0; tilde && eq && eq > tilde && f < TB_LAW_NFACTOR; f++)
-        if (strlen(tb_law_factor_name(f)) == (size_t)(eq - tilde - 1) &&
-            strncmp(tilde + 1, tb_law_factor_name(f), (size_t)(eq - tilde - 1)) == 0)
-            factor = f;
+    int coef, factor;
+    bool named = tilde && eq && eq > tilde &&
+                 tb_law_lookup(val, (size_t)(tilde - val), tilde + 1, (size_t)(eq - tilde - 1), &coef, &factor);
     char *end = NULL;
     double c1 = eq ? strtod(eq + 1, &end) : NAN;
-    if (coef < 0 || factor < 0 || !end || end == eq + 1 || *end || !isfinite(c1))
+    if (!named || !end || end == eq + 1 || *end || !isfinite(c1))
         return tb_fail(TB_ERR_INPUT, "%s:%d: [extension] law '%s': expected COEF~FACTOR=C1, COEF one of cd, kd, cl_beta, "
                        "tail_depth and FACTOR one of abs(bias), bias^2, amp, amp^2, freq", ini->path, ini->lineno, val);
     for (int k = 0; k < fx->nlaws; k++)

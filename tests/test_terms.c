@@ -333,7 +333,7 @@ static int test_terms_sensitivities_vs_finite_differences(void)
 // 1e-6, where an adaptive solve's own differences at that step are noise.
 static int test_terms_fixed_step_smooth(void)
 {
-    const double HFIX = 0.035; // discovery's default (one step per sample at 30 Hz)
+    const double HFIX = 0.035; // the step docs/design.md measures (one step per sample at 30 Hz)
     tb_robot rb = tb_robot_default();
     tb_pattern pat = tb_pattern_deg(30, 25, 1.5);
     pat.phase_rad = 0.3;

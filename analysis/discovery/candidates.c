@@ -163,8 +163,8 @@ static tb_status base_model_fits(discovery_run *r)
 // whatever the Jacobian of the later fits: the objective then has ripples
 // of the integrator's tolerance that exact derivatives follow into another
 // valley, and the difference step of 0.01 steps over them. At fixed steps
-// (the default) the objective is smooth, the exact derivatives are its own,
-// and the fits take them from the start.
+// (--step) the objective is smooth, the exact derivatives are its own, and
+// the fits take them from the start.
 tb_status dz_fit_base_model(discovery_run *r)
 {
     const bool jac_fd = r->c.jac_fd;

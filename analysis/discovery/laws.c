@@ -11,10 +11,6 @@ static const char *const FACTOR_WORDS[DZ_LAW_FACTORS] = {"the bias (in |bias|)",
                                                          "the tail-beat amplitude", "the tail-beat amplitude (in amp\xc2\xb2)",
                                                          "the tail-beat frequency"};
 
-_Static_assert(DZ_LAW_COEFS == (int)TB_LAW_NCOEF && DZ_LAW_FACTORS == (int)TB_LAW_NFACTOR && (int)DZ_LAW_AMP == (int)TB_LAW_AMP &&
-                   (int)DZ_LAW_FREQ == (int)TB_LAW_FREQ,
-               "discovery's laws are the model's (tailbeat/model.h)");
-
 const char *dz_law_coef_name(int coef) { return tb_law_coef_name(coef); }
 
 const char *dz_law_factor_name(int factor) { return tb_law_factor_name(factor); }
@@ -24,16 +20,7 @@ double dz_law_g(int factor, const tb_pattern *pat) { return tb_law_g((tb_law_fac
 tb_status dz_law_parse(const char *s, int *coef, int *factor)
 {
     const char *colon = strchr(s, ':');
-    size_t n = colon ? (size_t)(colon - s) : 0;
-    for (int i = 0; i < DZ_LAW_COEFS && colon; i++) {
-        if (strlen(tb_law_coef_name(i)) != n || strncmp(s, tb_law_coef_name(i), n) != 0) continue;
-        for (int f = 0; f < DZ_LAW_FACTORS; f++)
-            if (strcmp(colon + 1, tb_law_factor_name(f)) == 0) {
-                *coef = i;
-                *factor = f;
-                return TB_OK;
-            }
-    }
+    if (colon && tb_law_lookup(s, (size_t)(colon - s), colon + 1, strlen(colon + 1), coef, factor)) return TB_OK;
     return tb_fail(TB_ERR_INPUT, "law '%s': must be COEF:FACTOR with COEF one of cd, kd, cl_beta, tail_depth and FACTOR "
                                  "one of abs(bias), bias^2, amp, amp^2, freq", s);
 }

@@ -13,7 +13,8 @@
 #include "tailbeat/model.h"
 #include "trajfit.h"
 
-enum { DZ_LAW_ABS_BIAS, DZ_LAW_BIAS2, DZ_LAW_AMP, DZ_LAW_AMP2, DZ_LAW_FREQ };
+enum { DZ_LAW_ABS_BIAS = TB_LAW_ABS_BIAS, DZ_LAW_BIAS2 = TB_LAW_BIAS2, DZ_LAW_AMP = TB_LAW_AMP, DZ_LAW_AMP2 = TB_LAW_AMP2,
+       DZ_LAW_FREQ = TB_LAW_FREQ };
 
 // "cd", "kd", "cl_beta", "tail_depth" (coef 0..3, the order of dz_base_pdesc).
 const char *dz_law_coef_name(int coef);

@@ -25,8 +25,8 @@ typedef struct dz_nuis {
 
 // Coefficient laws (laws.h): base coefficient i (C_D, K_D, C_Lbeta, tail
 // depth) plus law[i][f] times pattern factor f of each trial.
-#define DZ_LAW_COEFS 4
-#define DZ_LAW_FACTORS 5
+#define DZ_LAW_COEFS TB_LAW_NCOEF     // (the model's laws, tailbeat/model.h)
+#define DZ_LAW_FACTORS TB_LAW_NFACTOR
 
 // Everything the evaluator varies: the base coefficients and the effects.
 typedef struct dz_params {

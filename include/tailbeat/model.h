@@ -89,6 +89,9 @@ double tb_law_g(tb_law_factor factor, const tb_pattern *pat);
 /// "cd", "kd", "cl_beta", "tail_depth"; "abs(bias)", "bias^2", "amp", "amp^2", "freq" ("?" out of range).
 const char *tb_law_coef_name(int coef);
 const char *tb_law_factor_name(int factor);
+/// The law named by the ncoef characters at coef and the nfactor at factor
+/// ("cd", "amp"); false when either is not a name above.
+bool tb_law_lookup(const char *coef, size_t ncoef, const char *factor, size_t nfactor, int *c, int *f);
 
 typedef struct tb_effects {
     double current_vx_mps, current_vy_mps; ///< uniform water current, pool frame
