@@ -15,7 +15,7 @@
 enum { O_JSON = 1, O_HELP, O_PLOT, O_TABLE, O_HOLDOUT, O_ROBOT, O_NOBASE, O_ALPHA, O_GAIN, O_THREADS, O_EFFECTS,
        O_MAXDUR, O_VERBOSE, O_EFFECT, O_SEED, O_DESIGN, O_REPS, O_DURATION, O_PATTERNS, O_NOISE, O_MISSING, O_FPS,
        O_PARAMS, O_JITTER, O_FITTAIL, O_WINDOW, O_NOPHASE, O_COLUMNS, O_GLITCHES,
-       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN, O_STEP };
+       O_MAXSTEPS, O_NOSTAB, O_QUIET, O_SUBSET, O_CHECKSUB, O_UNKNOWN, O_JACOBIAN, O_STEP, O_REVERSE };
 
 enum { O_SYNTH_TERM = 200, O_DISCOVER_TERMS, O_PROBE, O_DRAG_LAW, O_LIFT_LAW, O_NO_BODY, O_MODEL_IN, O_MODEL_OUT, O_FORECAST_FROM, O_DECIDE, O_PLAN, O_SYNTH_LAW, O_NO_PER_PATTERN, O_NO_LAWS }; // synth --term, discover --terms: ids above the shared enum
 
@@ -56,7 +56,7 @@ static const char DISCOVER_HELP[] =
     "                      thrust per unit body mass) for a robot whose masses are unknown\n"
     "  --unknown-robot     a robot of unknown mass: also fit the tail length, sway/surge mass\n"
     "                      ratio and yaw inertia per mass, analyse which parameters the data\n"
-    "                      determine and fix the others at the paper's values (the default\n"
+    "                      determine and hold the others at the full fit's values (the default\n"
     "                      for a manifest marked '# robot: unknown', as tailbeat import writes)\n"
     "  --effects LIST      candidates to try (comma-separated; default all)\n"
     "  --terms LIST        open-library terms to screen: EQ:TERM,... exactly those, or\n"
@@ -88,6 +88,8 @@ static const char DISCOVER_HELP[] =
     "  --step S            every simulation in fixed steps of at most S seconds (e.g. 0.035:\n"
     "                      a smooth objective, about 2.7x the CPU); 0, the default: CVODE's\n"
     "                      adaptive steps at rtol 1e-6\n"
+    "  --reverse-order     try the listed effects, the library's terms and the laws in\n"
+    "                      reverse order (a check: the answer must not change)\n"
     "  --subset KEY=V,...  only the trials with KEY (amp_deg, bias_deg, freq_hz, group,\n"
     "                      trial) among the values\n"
     "  --check-subset KEY=V,...  also name the leading cause on this subset (repeatable,\n"
@@ -357,6 +359,7 @@ int tb_cmd_discover(int argc, char **argv)
         {"max-steps", required_argument, 0, O_MAXSTEPS}, {"no-stability", no_argument, 0, O_NOSTAB},
         {"no-per-pattern", no_argument, 0, O_NO_PER_PATTERN}, {"no-laws", no_argument, 0, O_NO_LAWS},
         {"jacobian", required_argument, 0, O_JACOBIAN}, {"step", required_argument, 0, O_STEP},
+        {"reverse-order", no_argument, 0, O_REVERSE},
         {"quiet", no_argument, 0, O_QUIET},        {"subset", required_argument, 0, O_SUBSET},
         {"probe", required_argument, 0, O_PROBE},
         {"check-subset", required_argument, 0, O_CHECKSUB},
@@ -452,6 +455,7 @@ int tb_cmd_discover(int argc, char **argv)
             if (!(o.fixed_step_s >= 0 && o.fixed_step_s <= 1))
                 return tb_usage_error(cmd, "--step must be between 0 and 1 s, got %g", o.fixed_step_s);
             break;
+        case O_REVERSE: o.reverse_order = true; break;
         case O_QUIET: quiet = true; break;
         case O_SUBSET:
             if (tb_subset_parse(optarg)) return tb_usage_error(cmd, "--subset: %s", tb_last_error());

@@ -210,6 +210,10 @@ tb_status tb_model_init(tb_model *m, const tb_robot *rb, const tb_pattern *pat, 
     }
     if (!(m->tail_d > 0) && o.fx.nlaws > 0)
         return tb_fail(TB_ERR_INPUT, "model: a coefficient law makes the tail depth %g m at this pattern", m->tail_d);
+    if (o.drag_floor) {
+        m->cd = fmax(m->cd, 0.0);
+        m->kd = fmax(m->kd, 0.0);
+    }
     if (m->cd < 0 || m->kd < 0)
         return tb_fail(TB_ERR_INPUT, "model: drag coefficients became negative (C_D %g, K_D %g)", m->cd, m->kd);
     return TB_OK;

@@ -665,14 +665,14 @@ static int test_terms_fit_rss_only_same_fit(void)
 }
 
 // A fit counts as converged when its Gauss-Newton decrement is at most
-// 0.01 (the remaining step at most 0.1 SE), whatever stopped GSL. Two
-// iterations from 30 % off are not converged. Where GSL stops by its own
-// tests, the decrement's verdict is read against a refit run on from there:
-// a converged fit gains less than 0.1 residual variances and moves no base
-// coefficient by more than 0.1 of its SE; one
+// 0.01 (the remaining step at most 0.1 SE), and it iterates until then
+// (or its cap, or a stall). Two iterations from 30 % off are not
+// converged. Where a fit ends before its cap, the verdict is read against
+// a refit run on from there: a converged fit gains less than 0.1 residual
+// variances and moves no base coefficient by more than 0.1 of its SE; one
 // judged not converged goes on to lower the RSS by more than 0.01 residual
-// variances (on this campaign it does: GSL stops with the decrement above
-// 100, and the refit lowers the RSS by about 17 residual variances).
+// variances. (With Levenberg-Marquardt's steps this campaign still stood
+// at 1.5 times the minimum's RSS after 300 iterations, decrement 168.)
 static int test_terms_fit_converged_by_decrement(void)
 {
     dz_campaign c;
@@ -706,7 +706,7 @@ static int test_terms_fit_converged_by_decrement(void)
             fr[0].decrement, fr[1].iterations, fr[1].decrement, fr[1].converged, fr[1].rss, fr[2].rss,
             (fr[1].rss - fr[2].rss) / s2, p[1].cd, p[2].cd, fr[1].se[0]);
     CHECK(!fr[0].converged && fr[0].decrement > 0.01);
-    CHECK(fr[1].iterations < caps[1]); // stopped by GSL's tests, not the cap
+    CHECK(fr[1].iterations < caps[1]); // ended before the cap: by the decrement test, or stalled
     if (fr[1].converged) { // nothing left to gain, nothing left to move
         CHECK(fr[1].rss - fr[2].rss <= 0.1 * s2);
         CHECK(fabs(p[2].cd - p[1].cd) <= 0.1 * fr[1].se[0]);

@@ -53,8 +53,8 @@ static void not_refitted(const tb_model_opts *mo, char *buf, size_t cap)
 }
 
 // A robot of unknown mass (identifiability.c): C_D, K_D, C_Lbeta, the tail's
-// depth and length, m2/m1 and J3/m1 fitted, the undetermined fixed at the
-// paper's values. The candidates and the extension then refit C_D, K_D,
+// depth and length, m2/m1 and J3/m1 fitted, the undetermined held at the
+// full fit's values. The candidates and the extension then refit C_D, K_D,
 // C_Lbeta and d when all four are determined (else none), from the
 // identified robot: its mass ratios and tail length stay as identified.
 // The base model's fit into the base candidate: coefficients with their SEs
@@ -97,7 +97,7 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
     snprintf(out->base_desc, sizeof out->base_desc,
              "%s; a robot of unknown mass: of C_D, K_D, C_Lbeta, the "
              "tail's depth and length, m2/m1 and J3/m1, the %d the data determine fitted to the training trials, the "
-             "others at the paper's values (see identifiability)", variant_desc(&r->c.model, vd, sizeof vd), nfree);
+             "others held at the full fit's values (see identifiability)", variant_desc(&r->c.model, vd, sizeof vd), nfree);
     r->nominal = *base; // no second start from the paper's robot, which this one is not
     return TB_OK;
 }
@@ -338,7 +338,8 @@ static tb_status fit_effect(discovery_run *r, tb_effect_id e, dz_params *p, dz_f
 tb_status dz_fit_candidates(discovery_run *r)
 {
     const tb_discover_opts *o = r->o;
-    for (int e = 1; e < TB_EFFECT_COUNT; e++) {
+    for (int k = 1; k < TB_EFFECT_COUNT; k++) {
+        const int e = o->reverse_order ? TB_EFFECT_COUNT - k : k;
         tb_candidate *ca = &r->out->cand[e];
         ca->effect = (tb_effect_id)e;
         ca->np = tb_effect_nparams((tb_effect_id)e);
@@ -354,7 +355,7 @@ tb_status dz_fit_candidates(discovery_run *r)
         if (!ca->identifiable) continue;
         dz_params p;
         dz_fit_result fr;
-        dz_progress_expect(&r->pg, 2 * (TB_EFFECT_COUNT - e) + 2 * r->c.ngroups);
+        dz_progress_expect(&r->pg, 2 * (TB_EFFECT_COUNT - k) + 2 * r->c.ngroups);
         dz_progress_fit(&r->pg, "step 1", tb_effect_name((tb_effect_id)e));
         tb_status st = fit_effect(r, (tb_effect_id)e, &p, &fr);
         if (st) return st;

@@ -295,13 +295,31 @@ int ext_list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
         if (ext_model_np(r, m) + ext_cand_np(&k) > DZ_MAXP) continue;
         out[n++] = k;
     }
+    if (r->x->o->reverse_order)
+        for (int i = 0; i < n / 2; i++) {
+            ext_cand t = out[i];
+            out[i] = out[n - 1 - i];
+            out[n - 1 - i] = t;
+        }
     return n;
+}
+
+// Reverses n items of size sz in place (the candidates' order check).
+static void reverse_items(void *a, int n, size_t sz)
+{
+    char *p = a, tmp[sizeof(tb_term) > 2 * sizeof(int) ? sizeof(tb_term) : 2 * sizeof(int)];
+    for (int i = 0; i < n / 2; i++) {
+        memcpy(tmp, p + (size_t)i * sz, sz);
+        memcpy(p + (size_t)i * sz, p + (size_t)(n - 1 - i) * sz, sz);
+        memcpy(p + (size_t)(n - 1 - i) * sz, tmp, sz);
+    }
 }
 
 static int cmp_screened(const void *a, const void *b)
 {
     double x = ((const screened *)a)->rss, y = ((const screened *)b)->rss;
-    return x < y ? -1 : x > y;
+    if (x != y) return x < y ? -1 : 1;
+    return strcmp(ext_cand_name(&((const screened *)a)->k), ext_cand_name(&((const screened *)b)->k)); // ties by name, not list order
 }
 
 // A cheap ranking: each candidate's own parameters fitted with everything
@@ -400,9 +418,11 @@ static bool listed_alias(const ext_run *r, const tb_term *t)
 // lib (TB_DISCOVER_MAX_TERMS); returns its size.
 int ext_term_library(const dz_ext_ctx *x, tb_term *lib)
 {
-    if (x->o->nterms <= 0) return tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
-    memcpy(lib, x->o->terms, (size_t)x->o->nterms * sizeof *lib);
-    return x->o->nterms;
+    int n = x->o->nterms;
+    if (n <= 0) n = tb_term_library(lib, TB_DISCOVER_MAX_TERMS);
+    else memcpy(lib, x->o->terms, (size_t)n * sizeof *lib);
+    if (x->o->reverse_order) reverse_items(lib, n, sizeof *lib);
+    return n;
 }
 
 // Library terms screened by the linearised fit about the current model
@@ -508,6 +528,7 @@ static int law_list(const ext_run *r, const ext_model *m, int (*laws)[2])
             laws[n][1] = f;
             n++;
         }
+    if (r->x->o->reverse_order) reverse_items(laws, n, sizeof laws[0]);
     return n;
 }
 

@@ -75,7 +75,9 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
     for (int i = 0; i < n; i++) {
         if (!pass[i]) continue;
         a[i] = ext_aicc(&fit[i].fr, ne, ext_model_np(r, &fit[i]));
-        if (win < 0 || a[i] < a[win]) win = i;
+        if (win < 0 || a[i] < a[win] || (a[i] == a[win] && strcmp(ext_cand_name(&fit[i].step[fit[i].nsteps - 1]),
+                                                                  ext_cand_name(&fit[win].step[fit[win].nsteps - 1])) < 0))
+            win = i;
         if (fit[i].step[fit[i].nsteps - 1].kind == TB_STEP_EFFECT && (win_effect < 0 || a[i] < a[win_effect])) win_effect = i;
     }
     // Among the terms the data cannot tell from the best one (AICc within

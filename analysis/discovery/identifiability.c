@@ -6,10 +6,13 @@
 // K_D, C_Lbeta, the tail's depth and length and the ratios m2/m1 and J3/m1.
 #include "identifiability.h"
 
+#include "nuisance.h"
+
 #include <gsl/gsl_eigen.h>
 #include <gsl/gsl_matrix.h>
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define OFF(field) offsetof(dz_params, field)
@@ -123,8 +126,8 @@ static void summarise(tb_identifiability *id)
     int nf = 0;
     for (int i = 0; i < np && k < cap; i++)
         if (!id->p[i].determined)
-            k += (size_t)snprintf(out + k, cap - k, "%s %s", nf++ ? "," : "; not determined, so fixed at the paper's "
-                                  "robot (Table 1):", id->p[i].name);
+            k += (size_t)snprintf(out + k, cap - k, "%s %s", nf++ ? "," : "; not determined, so held at the full fit's "
+                                  "values:", id->p[i].name);
     // The analysis is of the fit with every parameter free; with the
     // undetermined ones fixed a determined one can move far, to where its
     // SE is no longer small: the refit's relative SE is reported beside it.
@@ -179,7 +182,7 @@ void dz_identify(const dz_fit_result *fr, const dz_pdesc *d, int np, const dz_pa
         q->rel_se = active[i] ? rse[i] : rse_full[i];
         q->rel_se_refit = NAN;
         q->paper = get(paper, &d[i]);
-        q->value = active[i] ? fr->value[i] : q->paper;
+        q->value = fr->value[i]; // the undetermined too: they are held there (dz_fit_unknown_robot)
         q->se = active[i] ? fr->se[i] : 0;
         snprintf(q->treatment, sizeof q->treatment, "%s", active[i] ? "fitted" : "fixed");
         q->at_bound = active[i] && on_bound(&d[i], q->value);
@@ -196,20 +199,35 @@ int dz_fit_unknown_robot(dz_campaign *c, const int *idx, int nidx, dz_params *p,
     dz_robot_coefs(&c->robot, &c->model, &paper.cd, &paper.kd, &paper.cl);
     dz_params q = paper;
     q.fx = p->fx;
-    int st = dz_fit(c, idx, nidx, &q, DZ_UNKNOWN_NP, DZ_UNKNOWN_PD, max_iter, fr);
+    // In stages. The trials' phases scanned under the paper's robot; the
+    // drag coefficients alone (C_D and K_D, DZ_UNKNOWN_PD's first two),
+    // which set the speed and the turn rate; then all seven as a base fit
+    // (phases scanned, fit, phases refined under the fit, fit). From the
+    // paper's robot with every trial's phase at 0, the seven moved at once
+    // and a 1e-9 change of the data sent the fit to another basin, 6 times
+    // higher in RSS; in stages both land in the same one, 6 times lower.
+    int *every = malloc((size_t)c->n * sizeof *every);
+    if (!every) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    for (int i = 0; i < c->n; i++) every[i] = i;
+    int st = q.nu ? dz_scan_phases(c, every, c->n, &q, DZ_PHASE_STARTS, 0) : TB_OK;
+    free(every);
+    if (st == TB_OK) st = dz_fit(c, idx, nidx, &q, 2, DZ_UNKNOWN_PD, max_iter, fr);
+    if (st == TB_OK) st = dz_fit_base(c, idx, nidx, &q, DZ_UNKNOWN_NP, DZ_UNKNOWN_PD, max_iter, fr);
     if (st) return st;
     dz_identify(fr, DZ_UNKNOWN_PD, DZ_UNKNOWN_NP, &paper, NULL, id);
     int n = 0;
     bool all = true;
     for (int i = 0; i < DZ_UNKNOWN_NP; i++) {
         if (id->p[i].determined) dfree[n++] = DZ_UNKNOWN_PD[i];
-        else {
-            *(double *)((char *)&q + DZ_UNKNOWN_PD[i].off) = id->p[i].paper;
-            all = false;
-        }
+        else all = false;
     }
     *nfree = n;
-    if (!all && n > 0) { // refit the determined ones with the others at the paper's values
+    // The undetermined are held where the full fit left them, and the rest
+    // refitted. Along a combination the data cannot resolve any point of the
+    // valley's floor fits alike; the paper's values are off it: on the real
+    // trials, held there, the refit ended 5 to 9 times higher in RSS, in a
+    // basin that a 1e-9 change of the data chose.
+    if (!all && n > 0) {
         tb_identifiability keep = *id;
         if ((st = dz_fit(c, idx, nidx, &q, n, dfree, max_iter, fr))) return st;
         for (int i = 0, k = 0; i < DZ_UNKNOWN_NP; i++)

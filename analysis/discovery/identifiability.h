@@ -1,7 +1,7 @@
 // Identification of a robot of unknown mass (private to analysis/): the base
 // model's physically meaningful parameters within physical bounds, an
 // identifiability analysis from the Fisher information of the fit, and the
-// undetermined parameters fixed at the paper's values (Table 1), said so.
+// undetermined parameters held at the full fit's values, said so.
 #ifndef TB_IDENTIFIABILITY_H
 #define TB_IDENTIFIABILITY_H
 
@@ -33,8 +33,8 @@ void dz_identify(const dz_fit_result *fr, const dz_pdesc *d, int np, const dz_pa
                  tb_identifiability *id);
 
 // The whole unknown-robot identification on the trials idx: fits every
-// DZ_UNKNOWN_PD parameter from the paper's values, analyses it, fixes the
-// undetermined ones at the paper's values and refits the rest. On return *p
+// DZ_UNKNOWN_PD parameter from the paper's values (in stages), analyses it,
+// holds the undetermined ones at the full fit's values and refits the rest. On return *p
 // holds the result, dfree[0..*nfree-1] the fitted parameters' descriptors
 // (for the candidate fits) and *fr the final fit.
 int dz_fit_unknown_robot(dz_campaign *c, const int *idx, int nidx, dz_params *p, int max_iter, dz_pdesc *dfree,

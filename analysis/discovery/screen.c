@@ -324,7 +324,11 @@ static int cmp_rank(const void *a, const void *b)
 {
     const dz_term_rank *x = a, *y = b;
     if (x->in_model != y->in_model) return x->in_model ? 1 : -1;
-    return x->rss_lin < y->rss_lin ? -1 : x->rss_lin > y->rss_lin ? 1 : 0;
+    if (x->rss_lin != y->rss_lin) return x->rss_lin < y->rss_lin ? -1 : 1;
+    // Ties in an order of the terms themselves, not of the library's list.
+    if (x->term.eq != y->term.eq) return x->term.eq < y->term.eq ? -1 : 1;
+    int d = memcmp(x->term.pow, y->term.pow, sizeof x->term.pow);
+    return d ? d : (int)x->term.absmask - (int)y->term.absmask;
 }
 
 // Ranks the library from the summed Gram products; columns: base [0, nb), library [nb, nb + nlib).

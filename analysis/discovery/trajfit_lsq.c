@@ -589,14 +589,15 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
     return isfinite(dec) && dec >= 0 ? dec : INFINITY;
 }
 
-// The driver's callback after each iteration: with rss_only, the next is
-// the last, whose Jacobian would serve only the SEs (in the few-iteration
-// refits of the stability folds, a large share of the sensitivity solves).
-static void before_last(const size_t iter, void *params, const gsl_multifit_nlinear_workspace *w)
+// The decrement at the workspace's current point (its covariance into cov
+// and J^T J into JtJ, scratch here).
+static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g)
 {
-    (void)w;
-    fitctx *f = params;
-    if ((int)iter + 1 >= f->max_iter) f->skip_jac = true;
+    const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
+    double rss = 0;
+    for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
+    if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) return INFINITY;
+    return gn_decrement(f, w, cov, rss, g);
 }
 
 int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
@@ -624,31 +625,48 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     start_x(&f, p, x0);
     gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot + (size_t)f.nprior, .p = nx, .params = &f};
     gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
-    prm.trs = gsl_multifit_nlinear_trs_lm;
+    // Powell's double dogleg in Moré's scaled trust region: the Gauss-Newton
+    // step where it is trusted, else the scaled gradient's Cauchy point, or
+    // between. Levenberg-Marquardt with the same scaling crawled down the
+    // valleys: on three synthetic trials it stood at 1.5 times the minimum's
+    // RSS after 300 iterations, where the double dogleg converged in 16, and
+    // on the real half 15, 25 deg the base fit ended at half LM's RSS
+    // (docs/design.md, "Trust regions").
+    prm.trs = gsl_multifit_nlinear_trs_ddogleg;
     prm.scale = gsl_multifit_nlinear_scale_more;
-    prm.solver = dz_lsq_block_solver; // the QR solver's steps, using the block-sparse nuisances
+    prm.solver = dz_lsq_block_solver; // the Gauss-Newton steps, using the block-sparse nuisances
     w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot + (size_t)f.nprior, nx);
     if (!w) {
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the least-squares workspace");
         goto done;
     }
-    gsl_multifit_nlinear_init(x0, &fdf, w);
-    f.max_iter = max_iter > 0 ? max_iter : 1;
-    f.skip_jac = c->rss_only && f.max_iter == 1;
-    int info = 0;
-    int gs = gsl_multifit_nlinear_driver((size_t)f.max_iter, 1e-4, 1e-6, 1e-7, c->rss_only ? before_last : NULL, &f, &info, w);
-    r->iterations = (int)gsl_multifit_nlinear_niter(w);
-    get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
-    fit_stats(&f, w, cov, JtJ, p, r);
-    store_solution(&f, p);
-    // Converged by the decrement, whatever stopped GSL; with the last
-    // Jacobian skipped (rss_only) there is none to test.
-    double *g = f.skip_jac ? NULL : malloc(nx * sizeof *g);
-    if (!f.skip_jac && !g) {
+    double *g = malloc(nx * sizeof *g);
+    if (!g) {
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
         goto done;
     }
-    r->decrement = g ? gn_decrement(&f, w, cov, r->rss, g) : INFINITY;
+    gsl_multifit_nlinear_init(x0, &fdf, w);
+    f.max_iter = max_iter > 0 ? max_iter : 1;
+    const double tol = DZ_FIT_DECREMENT;
+    // Iterations until the decrement test passes, the cap, or no step that
+    // lowers the cost can be found. GSL's own step test (a relative step
+    // below xtol) passed after one damped step, far from the minimum: a fit
+    // stopped there at a decrement of 5000, and its refit from the same
+    // point went 6 times lower in RSS.
+    int gs = decrement_now(&f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE, iter = 0;
+    while (gs == GSL_CONTINUE && iter < f.max_iter) {
+        f.skip_jac = c->rss_only && iter + 1 >= f.max_iter; // the last Jacobian would serve only the SEs
+        gs = gsl_multifit_nlinear_iterate(w);
+        if (gs != GSL_SUCCESS) break; // GSL_ENOPROG: no step lowers the cost
+        iter++;
+        gs = !f.skip_jac && decrement_now(&f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+    }
+    r->iterations = iter;
+    get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
+    fit_stats(&f, w, cov, JtJ, p, r);
+    store_solution(&f, p);
+    // With the last Jacobian skipped (rss_only) there is no decrement to test.
+    r->decrement = f.skip_jac ? INFINITY : gn_decrement(&f, w, cov, r->rss, g);
     free(g);
     r->converged = r->decrement <= DZ_FIT_DECREMENT;
     r->status = r->converged ? GSL_SUCCESS : gs == GSL_SUCCESS ? GSL_CONTINUE : gs;

@@ -99,6 +99,7 @@ static int fit_separate(dz_campaign *c, const int *idx, int nidx, dz_params *p, 
         r->nobs += f->nobs;
         s1 += f->rho1 * f->rss;
         if (f->iterations > r->iterations) r->iterations = f->iterations;
+        if (s.fitted[i] && !(f->decrement <= r->decrement)) r->decrement = f->decrement; // the worst trial's
         if (s.fitted[i] && !f->converged) {
             r->converged = false;
             r->status = f->status;

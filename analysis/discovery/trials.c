@@ -475,6 +475,11 @@ tb_status dz_load_campaign(discovery_run *r)
     dz_campaign *c = &r->c;
     c->robot = r->o->robot;
     c->model = r->o->model;
+    // Discovery's fits cross the edge where an effect or law takes a drag
+    // coefficient below 0 at some pattern: a failed simulation there is a
+    // cliff of 1 m per residual beside the optimum, and the search stalls at
+    // it. The physical check on the final model rejects what ends there.
+    c->model.drag_floor = true;
     c->rtol = r->o->rtol > 0 ? r->o->rtol : 1e-7;
     c->hmax = r->o->fixed_step_s > 0 ? r->o->fixed_step_s : 0;
     c->jac_fd = r->o->jacobian_fd;

@@ -86,6 +86,8 @@ typedef struct tb_discover_opts {
                                ///< forward sensitivities, one solve per trial)
     double max_duration_s;     ///< use at most this much of each trial after t_start (default 60 s)
     unsigned effects_mask;     ///< candidates to try (bit 1<<id; default all)
+    bool reverse_order;        ///< try the listed effects, the library's terms and the laws in reverse order
+                               ///< (a check that the answer does not depend on the order; default false)
     bool verbose;              ///< progress on stderr
     char plot_dir[1024];       ///< when set, SVG plots of the residual analysis go here (created)
     int max_steps;             ///< extension steps at most (default TB_DEFAULT_STEPS, up to TB_MAX_STEPS; 1: the leading effect only)

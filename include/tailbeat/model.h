@@ -122,6 +122,9 @@ typedef struct tb_model_opts {
                              ///< rest (default false: the lag state y[6])
     bool servo_from_rest;    ///< with servo_periodic: the servo stands at the command's start angle at t = 0
                              ///< and its transient decays as exp(-t/tau) (exact for a first-order lag)
+    bool drag_floor;         ///< an effect or law that takes C_D or K_D below 0 at a pattern leaves it at 0
+                             ///< there (default false: an error). A fit's objective is then continuous where
+                             ///< its search crosses that edge, instead of a failed simulation's penalty.
 } tb_model_opts;
 
 tb_model_opts tb_model_opts_default(void);
