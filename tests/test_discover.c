@@ -152,6 +152,37 @@ static int dz_conf_set_ok(const char *json)
 
 // Requires the named effect, every parameter within 3 SE of the truth, and
 // a held-out error reduction.
+// The convergence counts add up: the totals are the kinds' sums, no kind
+// has more converged or capped fits than fits, the base model was fitted,
+// and with no resamples no fold was (docs/formats.md "Convergence").
+static int dz_convergence_ok(const char *json, bool stability)
+{
+    char err[200];
+    tb_jv root;
+    if (tb_jv_parse(json, &root, err, sizeof err)) {
+        fprintf(stderr, "  discover's JSON: %s\n", err);
+        return 1;
+    }
+    const tb_jv *cv = tb_jv_get(&root, "convergence"), *bk = cv ? tb_jv_get(cv, "by_kind") : NULL;
+    static const char *const KINDS[] = {"base", "candidates", "steps", "screening", "heldout", "folds", "other"};
+    const char *const FIELDS[3] = {"fits", "converged", "at_cap"};
+    double sum[3] = {0}, tot[3];
+    int bad = !bk || bk->type != TB_JV_OBJ || bk->n != 7;
+    for (int q = 0; q < 3 && !bad; q++) tot[q] = tb_jv_num(tb_jv_get(cv, FIELDS[q]));
+    for (int k = 0; k < 7 && !bad; k++) {
+        const tb_jv *e = tb_jv_get(bk, KINDS[k]);
+        double v[3];
+        for (int q = 0; q < 3; q++) sum[q] += v[q] = e ? tb_jv_num(tb_jv_get(e, FIELDS[q])) : NAN;
+        bad = !e || !(v[1] + v[2] <= v[0]) || (k == 0 && !(v[0] >= 1)) || (k == 5 && !stability && v[0] != 0);
+        if (!bad && v[0] > 0) fprintf(stderr, "  %s: %g fits, %g converged, %g at the cap\n", KINDS[k], v[0], v[1], v[2]);
+    }
+    for (int q = 0; q < 3 && !bad; q++) bad = sum[q] != tot[q];
+    if (!bad) bad = !(fabs(tb_jv_num(tb_jv_get(cv, "fraction")) - tot[1] / tot[0]) < 1e-9);
+    if (bad) fprintf(stderr, "  the convergence counts do not add up\n");
+    tb_jv_free(&root);
+    return bad;
+}
+
 static int dz_check_effect(const char *effect, const char *synth_extra, const char *disc_args)
 {
     char sargs[512], *json = NULL, *truth = NULL;
@@ -176,6 +207,7 @@ static int dz_check_effect(const char *effect, const char *synth_extra, const ch
     double red = dz_json_in(json, "gain", "reduction_pct");
     if (!(red > 0)) ok = 0;
     if (dz_conf_set_ok(json)) ok = 0;
+    if (dz_convergence_ok(json, strstr(disc_args, "--no-stability") == NULL)) ok = 0;
     free(json);
     free(truth);
     CHECK(ok);

@@ -275,11 +275,11 @@ static int test_slow_invariance_tanlab_half(void)
                      "awk -F, -v OFS=, '/^#/ || /^t,/ {print; next} {s = (NR %% 2) ? 1e-9 : -1e-9; "
                      "$2 = sprintf(\"%%.17g\", $2 * (1 + s)); $3 = sprintf(\"%%.17g\", $3 * (1 + s)); print}' \"$f\" > \"$f.tmp\" "
                      "&& mv \"$f.tmp\" \"$f\"; done", d, d, d) == 0);
-    const char *runs[3][2] = {{"a", "2"}, {"a", "1"}, {"p", "2"}};
-    rr_answer ans[3];
-    for (int i = 0; i < 3; i++) {
-        CHECK(tb_test_sh("'%s' discover '%s/inv/%s/manifest.csv' --threads %s --json -o '%s/inv/r%d.json' 2>/dev/null", bin, d,
-                         runs[i][0], runs[i][1], d, i) == 0);
+    const char *runs[4][3] = {{"a", "2", ""}, {"a", "1", ""}, {"p", "2", ""}, {"a", "2", "--reverse-order"}};
+    rr_answer ans[4];
+    for (int i = 0; i < 4; i++) {
+        CHECK(tb_test_sh("'%s' discover '%s/inv/%s/manifest.csv' --threads %s %s --json -o '%s/inv/r%d.json' 2>/dev/null", bin, d,
+                         runs[i][0], runs[i][1], runs[i][2], d, i) == 0);
         char path[1300];
         snprintf(path, sizeof path, "%s/inv/r%d.json", d, i);
         CHECK(rr_answer_read(path, &ans[i]) == 0);
@@ -287,6 +287,7 @@ static int test_slow_invariance_tanlab_half(void)
     int ok = rr_answer_same(&ans[0], &ans[0], "2 threads");
     ok &= rr_answer_same(&ans[0], &ans[1], "1 thread");
     ok &= rr_answer_same(&ans[0], &ans[2], "data x (1 +- 1e-9)");
+    ok &= rr_answer_same(&ans[0], &ans[3], "candidates in reverse order");
     CHECK(ok);
     return 0;
 }

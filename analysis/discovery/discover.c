@@ -140,12 +140,16 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     r.c.forecast_decides = o->forecast_decides;
     if (st == TB_OK) st = dz_choose_heldout(&r);
     if (st == TB_OK) st = dz_check_campaign_size(&r);
+    r.c.fit_kind = TB_FIT_KIND_BASE;
     if (st == TB_OK) st = dz_fit_base_model(&r);
+    r.c.fit_kind = TB_FIT_KIND_CANDIDATE;
     if (st == TB_OK) st = dz_fit_candidates(&r);
     if (st == TB_OK) st = dz_heldout_errors(&r);
     if (st == TB_OK) dz_score_candidates(&r);
     if (st == TB_OK) dz_select_effect(&r);
+    r.c.fit_kind = TB_FIT_KIND_STEP;
     if (st == TB_OK) st = extend_model(&r);
+    r.c.fit_kind = TB_FIT_KIND_OTHER;
     if (st == TB_OK) {
         out->model_robot = dz_robot_with(&r.c.robot, &r.c.model, &r.extended);
         out->model = r.c.model;
@@ -172,6 +176,8 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
         out->fits = conv.fits;
         out->fits_converged = conv.converged;
         out->fits_at_cap = conv.at_cap;
+        for (int k = 0; k < TB_FIT_KINDS; k++)
+            for (int q = 0; q < 3; q++) out->fits_by_kind[k][q] = conv.by_kind[k][q];
         out->elapsed_s = dz_now_s() - r.t0;
     }
     end_run(&r, st);

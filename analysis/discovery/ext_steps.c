@@ -335,7 +335,10 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
         dz_fit_result fr;
         dz_progress_fit(x->pg, stage, ext_cand_name(&s[i].k));
         ext_snap_use(r, &e); // from the current model's nuisances, as every candidate
+        const int kind = x->c->fit_kind;
+        x->c->fit_kind = TB_FIT_KIND_SCREEN;
         tb_status st = dz_fit(x->c, x->train, x->ntrain, &e.p, np, d, EXT_SCREEN_ITER, &fr);
+        x->c->fit_kind = kind;
         if (st) return st;
         s[i].rss = fr.rss;
         s[i].p = e.p;

@@ -327,6 +327,12 @@ static void json_forecast(tb_json *j, const tb_discovery *d)
     tb_json_end(j, '}');
 }
 
+const char *tb_fit_kind_name(tb_fit_kind k)
+{
+    static const char *const NAMES[TB_FIT_KINDS] = {"base", "candidates", "steps", "screening", "heldout", "folds", "other"};
+    return k >= 0 && k < TB_FIT_KINDS ? NAMES[k] : "other";
+}
+
 // The base coefficients pattern by pattern (docs/formats.md "Coefficients per pattern").
 static void json_per_pattern(tb_json *j, const tb_per_pattern *pp)
 {
@@ -396,6 +402,15 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_int(&j, "converged", d->fits_converged);
     tb_json_int(&j, "at_cap", d->fits_at_cap);
     tb_json_num(&j, "fraction", d->fits > 0 ? (double)d->fits_converged / d->fits : 1.0);
+    tb_json_obj(&j, "by_kind");
+    for (int k = 0; k < TB_FIT_KINDS; k++) {
+        tb_json_obj(&j, tb_fit_kind_name((tb_fit_kind)k));
+        tb_json_int(&j, "fits", d->fits_by_kind[k][0]);
+        tb_json_int(&j, "converged", d->fits_by_kind[k][1]);
+        tb_json_int(&j, "at_cap", d->fits_by_kind[k][2]);
+        tb_json_end(&j, '}');
+    }
+    tb_json_end(&j, '}');
     tb_json_end(&j, '}');
     json_verdicts(&j, d);
     json_base_model(&j, d);

@@ -100,7 +100,10 @@ static tb_status fold_fit(ext_run *r, const ext_model *start, int ntr, ext_model
     dz_progress_fit(r->x->pg, "stability", m->nsteps ? ext_cand_name(&m->step[m->nsteps - 1]) : "base model");
     m->heldout_rms_m = NAN;
     r->x->c->rss_only = true; // a fold reads its fits' RSS alone
+    const int kind = r->x->c->fit_kind;
+    r->x->c->fit_kind = TB_FIT_KIND_FOLD;
     tb_status st = ext_fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
+    r->x->c->fit_kind = kind;
     r->x->c->rss_only = false;
     return st;
 }
@@ -112,7 +115,10 @@ static tb_status fold_score(ext_run *r, int nte, ext_model *m)
 {
     double ss;
     size_t n;
+    const int kind = r->x->c->fit_kind;
+    r->x->c->fit_kind = TB_FIT_KIND_FOLD;
     tb_status st = ext_heldout_on(r, &m->p, r->idx_b, nte, EXT_FOLD_SCORE_ITER, &ss, &n, NULL);
+    r->x->c->fit_kind = kind;
     if (st == TB_OK) m->heldout_rms_m = n ? sqrt(ss / (double)n) : NAN;
     return st;
 }

@@ -33,7 +33,10 @@ static int heldout_refit_ss(dz_campaign *c, const int *idx, int nidx, dz_params 
     double ss0 = *ss, ss1;
     size_t n1;
     dz_fit_result fr;
+    const int kind = c->fit_kind;
+    if (kind != TB_FIT_KIND_FOLD) c->fit_kind = TB_FIT_KIND_HELDOUT; // (a resample's are its fold's)
     int st = dz_fit(c, idx, nidx, p, 0, NULL, max_iter, &fr);
+    c->fit_kind = kind;
     if (st == TB_OK && dz_score(c, idx, nidx, p, &ss1, &n1, NULL) == TB_OK && ss1 <= ss0) *ss = ss1;
     else memcpy(p->nu, keep, (size_t)c->n * sizeof *keep);
     free(keep);

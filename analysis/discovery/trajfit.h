@@ -11,6 +11,7 @@
 #include <gsl/gsl_matrix.h>
 
 #include "tailbeat/campaign.h"
+#include "tailbeat/discover.h"
 #include "tailbeat/model.h"
 #include "tailbeat/robot.h"
 #include "tailbeat/sim.h"
@@ -81,6 +82,7 @@ typedef struct dz_trial {
 // campaign that threads fit on.
 typedef struct dz_convergence {
     _Atomic int fits, converged, at_cap;
+    _Atomic int by_kind[TB_FIT_KINDS][3]; // fits, converged, at cap of each tb_fit_kind
 } dz_convergence;
 
 typedef struct dz_campaign {
@@ -99,6 +101,7 @@ typedef struct dz_campaign {
     double speed_mps;    // typical speed over ground (median of the trials'), and the largest |bias| (rad):
     double bias_max_rad; // what the listed effects' physical ranges are judged against
     dz_convergence *conv; // where dz_fit counts its fits (NULL: not counted)
+    int fit_kind;        // the tb_fit_kind they count as (set by the stage that fits)
     bool rss_only;       // dz_fit skips the Jacobian after its last step: the fit's values, RSS and n_eff are
                          // its own, its SEs and VIFs the point's before (for fits read for their RSS alone)
     bool forecast_decides; // trials in motion are held-out scored by their forecast (else it is only reported)

@@ -146,9 +146,17 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     }
     free(nu0);
     if (st == TB_OK && c->conv) {
+        const bool cap = !r->converged && (r->iterations >= max_iter || r->status == GSL_EMAXITER);
+        _Atomic int *k = c->conv->by_kind[c->fit_kind >= 0 && c->fit_kind < TB_FIT_KINDS ? c->fit_kind : TB_FIT_KIND_OTHER];
         atomic_fetch_add(&c->conv->fits, 1);
-        if (r->converged) atomic_fetch_add(&c->conv->converged, 1);
-        else if (r->iterations >= max_iter || r->status == GSL_EMAXITER) atomic_fetch_add(&c->conv->at_cap, 1);
+        atomic_fetch_add(&k[0], 1);
+        if (r->converged) {
+            atomic_fetch_add(&c->conv->converged, 1);
+            atomic_fetch_add(&k[1], 1);
+        } else if (cap) {
+            atomic_fetch_add(&c->conv->at_cap, 1);
+            atomic_fetch_add(&k[2], 1);
+        }
     }
     return st;
 }

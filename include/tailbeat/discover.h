@@ -316,6 +316,20 @@ typedef struct tb_conf_member {
 } tb_conf_member;
 
 /// Result of tb_discover.
+/// Kinds of discovery's fits, for the convergence counts (docs/formats.md
+/// "Convergence"): the identification and base model, the listed effects'
+/// fits, the extension's steps, the extension's screening fits (the
+/// candidate's own parameters, a few iterations), the held-out trials'
+/// nuisances, the resamples' warm refits and their held-out nuisances, and
+/// the rest (coefficients per pattern, subsets' probes).
+typedef enum tb_fit_kind {
+    TB_FIT_KIND_BASE, TB_FIT_KIND_CANDIDATE, TB_FIT_KIND_STEP, TB_FIT_KIND_SCREEN, TB_FIT_KIND_HELDOUT,
+    TB_FIT_KIND_FOLD, TB_FIT_KIND_OTHER, TB_FIT_KINDS
+} tb_fit_kind;
+
+/// Its name in the JSON.
+const char *tb_fit_kind_name(tb_fit_kind k);
+
 typedef struct tb_discovery {
     tb_effect_id effect;       ///< the named effect, or TB_EFFECT_NONE
     tb_candidate cand[TB_EFFECT_COUNT]; ///< cand[0] is the base model
@@ -369,6 +383,8 @@ typedef struct tb_discovery {
     /// The nonlinear fits the answer rests on (base model, candidates, steps, held-out nuisances, folds):
     /// how many ended by their convergence test, how many at an iteration cap (docs/formats.md "Convergence").
     int fits, fits_converged, fits_at_cap;
+    /// The same by kind of fit (TB_FIT_KIND_*): fits, converged, at_cap.
+    int fits_by_kind[TB_FIT_KINDS][3];
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
     tb_forecast forecast;      ///< the forecast score beside the held-out one
     tb_identifiability ident;  ///< unknown-robot identification (done false otherwise)
