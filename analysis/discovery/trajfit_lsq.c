@@ -591,6 +591,28 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
 
 // The decrement at the workspace's current point (its covariance into cov
 // and J^T J into JtJ, scratch here).
+static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g);
+
+// Iterations from the workspace's point until the decrement test passes
+// (GSL_SUCCESS), the cap (GSL_CONTINUE), or no step that lowers the cost
+// can be found (GSL_ENOPROG). GSL's own step test (a relative step below
+// xtol) passed after one damped step, far from the minimum: a fit stopped
+// there at a decrement of 5000, and its refit from the same point went 6
+// times lower in RSS. *iter counts the iterations.
+static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g, double tol,
+                   int cap, int *iter)
+{
+    int gs = decrement_now(f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+    while (gs == GSL_CONTINUE && *iter < cap) {
+        f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
+        gs = gsl_multifit_nlinear_iterate(w);
+        if (gs != GSL_SUCCESS) break;
+        ++*iter;
+        gs = !f->skip_jac && decrement_now(f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+    }
+    return gs;
+}
+
 static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g)
 {
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
@@ -648,18 +670,18 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     gsl_multifit_nlinear_init(x0, &fdf, w);
     f.max_iter = max_iter > 0 ? max_iter : 1;
     const double tol = DZ_FIT_DECREMENT;
-    // Iterations until the decrement test passes, the cap, or no step that
-    // lowers the cost can be found. GSL's own step test (a relative step
-    // below xtol) passed after one damped step, far from the minimum: a fit
-    // stopped there at a decrement of 5000, and its refit from the same
-    // point went 6 times lower in RSS.
-    int gs = decrement_now(&f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE, iter = 0;
-    while (gs == GSL_CONTINUE && iter < f.max_iter) {
-        f.skip_jac = c->rss_only && iter + 1 >= f.max_iter; // the last Jacobian would serve only the SEs
-        gs = gsl_multifit_nlinear_iterate(w);
-        if (gs != GSL_SUCCESS) break; // GSL_ENOPROG: no step lowers the cost
-        iter++;
-        gs = !f.skip_jac && decrement_now(&f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+    int iter = 0, gs = iterate(&f, w, cov, JtJ, g, tol, f.max_iter, &iter);
+    // Forward differences (step 0.01) stall where the decrement they can
+    // resolve ends, short of the test (a decrement of 4 on a synthetic
+    // campaign): from there, sensitivities, which only polish.
+    if (gs != GSL_SUCCESS && c->jac_fd && c->fd_polish && !c->rss_only && np > 0) {
+        c->jac_fd = false;
+        gsl_vector_memcpy(x0, gsl_multifit_nlinear_position(w));
+        gsl_multifit_nlinear_init(x0, &fdf, w);
+        int more = 0;
+        gs = iterate(&f, w, cov, JtJ, g, tol, f.max_iter, &more);
+        iter += more;
+        c->jac_fd = true;
     }
     r->iterations = iter;
     get_x(&f, gsl_multifit_nlinear_position(w), f.xx);

@@ -214,6 +214,9 @@ typedef struct tb_identifiability {
     double sv[TB_IDENT_MAXP];  ///< singular values of the Fisher information in relative units, largest first
     double weakest[TB_IDENT_MAXP]; ///< singular vector of the smallest singular value (relative units)
     char summary[1024];
+    int nstarts;               ///< starts of the identification (the paper's robot, then variations)
+    int start_taken;           ///< the one taken (lowest RSS)
+    double start_rss[4];       ///< each start's RSS at the end of its fits (m^2)
 } tb_identifiability;
 
 /// Kind of an extension step.
