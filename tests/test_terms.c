@@ -671,8 +671,8 @@ static int test_terms_fit_rss_only_same_fit(void)
 // a refit run on from there: a converged fit gains less than 0.1 residual
 // variances and moves no base coefficient by more than 0.1 of its SE; one
 // judged not converged goes on to lower the RSS by more than 0.01 residual
-// variances. (With Levenberg-Marquardt's steps this campaign still stood
-// at 1.5 times the minimum's RSS after 300 iterations, decrement 168.)
+// variances (on this campaign Levenberg-Marquardt still stands at 1.5
+// times the minimum's RSS after 300 iterations, decrement 168).
 static int test_terms_fit_converged_by_decrement(void)
 {
     dz_campaign c;
@@ -706,7 +706,9 @@ static int test_terms_fit_converged_by_decrement(void)
             fr[0].decrement, fr[1].iterations, fr[1].decrement, fr[1].converged, fr[1].rss, fr[2].rss,
             (fr[1].rss - fr[2].rss) / s2, p[1].cd, p[2].cd, fr[1].se[0]);
     CHECK(!fr[0].converged && fr[0].decrement > 0.01);
-    CHECK(fr[1].iterations < caps[1]); // ended before the cap: by the decrement test, or stalled
+    // It ends by its test, at its cap, or stalled, never earlier (GSL's own
+    // step test once ended it at a decrement above 100).
+    CHECK(fr[1].converged || fr[1].iterations == caps[1] || fr[1].status == GSL_ENOPROG);
     if (fr[1].converged) { // nothing left to gain, nothing left to move
         CHECK(fr[1].rss - fr[2].rss <= 0.1 * s2);
         CHECK(fabs(p[2].cd - p[1].cd) <= 0.1 * fr[1].se[0]);

@@ -164,16 +164,16 @@ static tb_status base_model_fits(discovery_run *r)
 // of the integrator's tolerance that exact derivatives follow into another
 // valley, and the difference step of 0.01 steps over them. At fixed steps
 // (--step) the objective is smooth, the exact derivatives are its own, and
-// the fits take them from the start. Where forward differences stall short
-// of the decrement test, sensitivities take the fit on from there.
+// the fits take them from the start. (Sensitivities taking over where
+// forward differences stall, a decrement of 4 on a synthetic campaign, made
+// the base converge, and a hidden term in a real-shaped campaign was then
+// named in 1 seed of 3 instead of 2.)
 tb_status dz_fit_base_model(discovery_run *r)
 {
     const bool jac_fd = r->c.jac_fd;
     r->c.jac_fd = r->c.hmax > 0 ? jac_fd : true;
-    r->c.fd_polish = !jac_fd; // (--jacobian fd: forward differences throughout)
     tb_status st = base_model_fits(r);
     r->c.jac_fd = jac_fd;
-    r->c.fd_polish = false;
     return st;
 }
 

@@ -205,10 +205,7 @@ static int ident_start(dz_campaign *c, const int *idx, int nidx, dz_params *q, i
     for (int i = 0; i < c->n; i++) every[i] = i;
     int st = q->nu ? dz_scan_phases(c, every, c->n, q, DZ_PHASE_STARTS, 0) : TB_OK;
     free(every);
-    const bool polish = c->fd_polish; // (a stage on the way)
-    c->fd_polish = false;
     if (st == TB_OK) st = dz_fit(c, idx, nidx, q, 2, DZ_UNKNOWN_PD, max_iter, fr);
-    c->fd_polish = polish;
     if (st == TB_OK) st = dz_fit_base(c, idx, nidx, q, DZ_UNKNOWN_NP, DZ_UNKNOWN_PD, max_iter, fr);
     return st;
 }

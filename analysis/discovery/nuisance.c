@@ -78,12 +78,9 @@ int dz_fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *base, i
     int *all = malloc((size_t)c->n * sizeof *all);
     if (!all) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     for (int i = 0; i < c->n; i++) all[i] = i;
-    const bool polish = c->fd_polish; // (the last fit's alone: the first only leads to the refined phases)
-    c->fd_polish = false;
     int st = dz_scan_phases(c, all, c->n, base, DZ_PHASE_STARTS, 0);
     if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
     if (st == TB_OK) st = dz_scan_phases(c, all, c->n, base, DZ_PHASE_STARTS, DZ_PHASE_REFINE);
-    c->fd_polish = polish;
     if (st == TB_OK) st = dz_fit(c, train, ntrain, base, np, d, max_iter, fr);
     free(all);
     return st;

@@ -97,7 +97,6 @@ typedef struct dz_campaign {
     long nsim;           // simulations run (counted by dz_run_jobs)
     size_t nmax;         // largest trial
     bool jac_fd;         // fit Jacobians by forward differences of whole simulations instead of sensitivities
-    bool fd_polish;      // with jac_fd: a fit that forward differences leave unconverged goes on by sensitivities
     double prior_scale;  // widening of every measured-start prior (<= 1: none; set once by dz_fit, see trajfit.c)
     double speed_mps;    // typical speed over ground (median of the trials'), and the largest |bias| (rad):
     double bias_max_rad; // what the listed effects' physical ranges are judged against

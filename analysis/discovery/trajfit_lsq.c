@@ -647,14 +647,13 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     start_x(&f, p, x0);
     gsl_multifit_nlinear_fdf fdf = {.f = gsl_f, .df = gsl_df, .fvv = NULL, .n = f.ntot + (size_t)f.nprior, .p = nx, .params = &f};
     gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
-    // Powell's double dogleg in Moré's scaled trust region: the Gauss-Newton
-    // step where it is trusted, else the scaled gradient's Cauchy point, or
-    // between. Levenberg-Marquardt with the same scaling crawled down the
-    // valleys: on three synthetic trials it stood at 1.5 times the minimum's
-    // RSS after 300 iterations, where the double dogleg converged in 16, and
-    // on the real half 15, 25 deg the base fit ended at half LM's RSS
-    // (docs/design.md, "Trust regions").
-    prm.trs = gsl_multifit_nlinear_trs_ddogleg;
+    // Levenberg-Marquardt in Moré's scaled trust region. The double dogleg
+    // converged where LM crawled (three synthetic trials: 16 iterations
+    // against 300 at 1.5 times the minimum's RSS), but on campaigns whose
+    // truth is known it ended short of it (a hidden tail gain 0.714 +- 0.001
+    // for 0.7; a side force named sway: alpha^2 for sway: 1), where LM
+    // recovers them (docs/design.md, "Why the fits stopped short").
+    prm.trs = gsl_multifit_nlinear_trs_lm;
     prm.scale = gsl_multifit_nlinear_scale_more;
     prm.solver = dz_lsq_block_solver; // the Gauss-Newton steps, using the block-sparse nuisances
     w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, f.ntot + (size_t)f.nprior, nx);
@@ -670,19 +669,8 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     gsl_multifit_nlinear_init(x0, &fdf, w);
     f.max_iter = max_iter > 0 ? max_iter : 1;
     const double tol = DZ_FIT_DECREMENT;
-    int iter = 0, gs = iterate(&f, w, cov, JtJ, g, tol, f.max_iter, &iter);
-    // Forward differences (step 0.01) stall where the decrement they can
-    // resolve ends, short of the test (a decrement of 4 on a synthetic
-    // campaign): from there, sensitivities, which only polish.
-    if (gs != GSL_SUCCESS && c->jac_fd && c->fd_polish && !c->rss_only && np > 0) {
-        c->jac_fd = false;
-        gsl_vector_memcpy(x0, gsl_multifit_nlinear_position(w));
-        gsl_multifit_nlinear_init(x0, &fdf, w);
-        int more = 0;
-        gs = iterate(&f, w, cov, JtJ, g, tol, f.max_iter, &more);
-        iter += more;
-        c->jac_fd = true;
-    }
+    int iter = 0;
+    const int gs = iterate(&f, w, cov, JtJ, g, tol, f.max_iter, &iter);
     r->iterations = iter;
     get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
     fit_stats(&f, w, cov, JtJ, p, r);
