@@ -182,13 +182,14 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 	$(CC) $(CPPFLAGS) -Itests $(CFLAGS) -Wno-missing-prototypes $(LDFLAGS) -o $@ $(BUILD)/bench_main.c \
 	  $(BENCH_VIDEO_OBJ) $(LIB) $(GSL_FIRST) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
 
-# The real-robot discoveries (36 trials with the tail depth fitted, about 6 min;
-# 72 trials with no flags, about 9 min of CPU): too long for `make test`.
+# The real-robot discoveries (36 trials with the tail depth fitted; 72
+# trials with no flags; the halves; the invariance of a half's answer):
+# too long for `make test`.
 check-real: all $(TESTBIN)
-	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab
+	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab invariance_tanlab
 
-# Whether the real answer moves with threads and with a 1e-9 change of the
-# data (about 4 minutes; fails today, docs/real-robot.md).
+# The invariance check alone: whether the real half's answer moves with
+# threads, a 1e-9 change of the data or the candidates' order (about 4 min).
 check-invariance: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab
 

@@ -254,14 +254,14 @@ static int rr_answer_same(const rr_answer *a, const rr_answer *b, const char *wh
 }
 
 // The answer is the data's, not the arithmetic's: the amplitude half 15, 25
-// deg of the real trials, discovered with 2 threads, with 1, and with every
-// x and y multiplied by 1 +- 1e-9 (0.4 nm, against 0.85 mm of tracking
-// noise), names the same effect and steps, parameters within 0.1 SE. Not
-// yet true (docs/real-robot.md, "How firm the answer is"): `make
-// check-invariance` runs it, `make check-real` does not.
+// deg of the real trials, discovered with 2 threads, with 1, with every x
+// and y multiplied by 1 +- 1e-9 (0.4 nm, against 0.85 mm of tracking
+// noise) and with the candidates in reverse order, names the same effect
+// and steps, parameters within 0.1 SE (`make check-real` and `make
+// check-invariance`).
 static int test_slow_invariance_tanlab_half(void)
 {
-    if (tb_test_san()) SKIP("three discoveries of 36 real trials take minutes under the sanitizers");
+    if (tb_test_san()) SKIP("four discoveries of 36 real trials take minutes under the sanitizers");
     if (!getenv("TB_REAL_FULL")) SKIP("the real-robot discoveries run with `make check-real` (TB_REAL_FULL=1)");
     const char *sh = tb_test_shared(), *d = tb_test_tmpdir(), *bin = tb_test_bin();
     char root[1200];
