@@ -285,6 +285,18 @@ ext_model ext_with_step(const ext_model *m, const ext_cand *k)
     return e;
 }
 
+// Reverses n items of size sz in place (the candidates' order check).
+static void reverse_items(void *a, int n, size_t sz)
+{
+    unsigned char *p = a;
+    for (int i = 0; i < n / 2; i++)
+        for (size_t b = 0; b < sz; b++) {
+            unsigned char *x = p + (size_t)i * sz + b, *y = p + (size_t)(n - 1 - i) * sz + b, t = *x;
+            *x = *y;
+            *y = t;
+        }
+}
+
 int ext_list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
 {
     int n = 0;
@@ -295,24 +307,8 @@ int ext_list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
         if (ext_model_np(r, m) + ext_cand_np(&k) > DZ_MAXP) continue;
         out[n++] = k;
     }
-    if (r->x->o->reverse_order)
-        for (int i = 0; i < n / 2; i++) {
-            ext_cand t = out[i];
-            out[i] = out[n - 1 - i];
-            out[n - 1 - i] = t;
-        }
+    if (r->x->o->reverse_order) reverse_items(out, n, sizeof *out);
     return n;
-}
-
-// Reverses n items of size sz in place (the candidates' order check).
-static void reverse_items(void *a, int n, size_t sz)
-{
-    char *p = a, tmp[sizeof(tb_term) > 2 * sizeof(int) ? sizeof(tb_term) : 2 * sizeof(int)];
-    for (int i = 0; i < n / 2; i++) {
-        memcpy(tmp, p + (size_t)i * sz, sz);
-        memcpy(p + (size_t)i * sz, p + (size_t)(n - 1 - i) * sz, sz);
-        memcpy(p + (size_t)(n - 1 - i) * sz, tmp, sz);
-    }
 }
 
 static int cmp_screened(const void *a, const void *b)

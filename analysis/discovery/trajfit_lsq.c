@@ -591,28 +591,6 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
 
 // The decrement at the workspace's current point (its covariance into cov
 // and J^T J into JtJ, scratch here).
-static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g);
-
-// Iterations from the workspace's point until the decrement test passes
-// (GSL_SUCCESS), the cap (GSL_CONTINUE), or no step that lowers the cost
-// can be found (GSL_ENOPROG). GSL's own step test (a relative step below
-// xtol) passed after one damped step, far from the minimum: a fit stopped
-// there at a decrement of 5000, and its refit from the same point went 6
-// times lower in RSS. *iter counts the iterations.
-static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g, double tol,
-                   int cap, int *iter)
-{
-    int gs = decrement_now(f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE;
-    while (gs == GSL_CONTINUE && *iter < cap) {
-        f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
-        gs = gsl_multifit_nlinear_iterate(w);
-        if (gs != GSL_SUCCESS) break;
-        ++*iter;
-        gs = !f->skip_jac && decrement_now(f, w, cov, JtJ, g) <= tol ? GSL_SUCCESS : GSL_CONTINUE;
-    }
-    return gs;
-}
-
 static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g)
 {
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
@@ -620,6 +598,29 @@ static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, 
     for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
     if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) return INFINITY;
     return gn_decrement(f, w, cov, rss, g);
+}
+
+// Iterations from the workspace's point until the decrement test passes
+// (GSL_SUCCESS), the cap (GSL_CONTINUE), or no step that lowers the cost
+// can be found (GSL_ENOPROG). GSL's own step test (a relative step below
+// xtol) passed after one damped step, far from the minimum: a fit stopped
+// there at a decrement of 5000, and its refit from the same point went 6
+// times lower in RSS. *iter counts the iterations; *dec is the decrement
+// at the point they end on (INFINITY where its Jacobian was skipped).
+static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g, double tol,
+                   int cap, int *iter, double *dec)
+{
+    *dec = decrement_now(f, w, cov, JtJ, g);
+    int gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+    while (gs == GSL_CONTINUE && *iter < cap) {
+        f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
+        gs = gsl_multifit_nlinear_iterate(w);
+        if (gs != GSL_SUCCESS) break; // (the point is the last one's: *dec stands)
+        ++*iter;
+        *dec = f->skip_jac ? INFINITY : decrement_now(f, w, cov, JtJ, g);
+        gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+    }
+    return gs;
 }
 
 int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
@@ -668,16 +669,13 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     }
     gsl_multifit_nlinear_init(x0, &fdf, w);
     f.max_iter = max_iter > 0 ? max_iter : 1;
-    const double tol = DZ_FIT_DECREMENT;
     int iter = 0;
-    const int gs = iterate(&f, w, cov, JtJ, g, tol, f.max_iter, &iter);
+    const int gs = iterate(&f, w, cov, JtJ, g, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement);
+    free(g);
     r->iterations = iter;
     get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
     fit_stats(&f, w, cov, JtJ, p, r);
     store_solution(&f, p);
-    // With the last Jacobian skipped (rss_only) there is no decrement to test.
-    r->decrement = f.skip_jac ? INFINITY : gn_decrement(&f, w, cov, r->rss, g);
-    free(g);
     r->converged = r->decrement <= DZ_FIT_DECREMENT;
     r->status = r->converged ? GSL_SUCCESS : gs == GSL_SUCCESS ? GSL_CONTINUE : gs;
 done:
