@@ -316,6 +316,7 @@ static void print_text(FILE *f, const tb_discovery *d)
     print_nuisances(f, d);
     if (d->ident.done) fprintf(f, "\nunknown robot: %s\n", d->ident.summary);
     fprintf(f, "fits: %d of %d converged", d->fits_converged, d->fits);
+    if (d->fits_on_bound) fprintf(f, " (%d with a parameter on its bound)", d->fits_on_bound);
     if (d->fits_at_cap) fprintf(f, "; %d stopped at their iteration caps, not by their convergence tests", d->fits_at_cap);
     fprintf(f, "\n");
     fprintf(f, "\n%s\n", d->signature);

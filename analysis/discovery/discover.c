@@ -176,6 +176,7 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
         out->fits = conv.fits;
         out->fits_converged = conv.converged;
         out->fits_at_cap = conv.at_cap;
+        out->fits_on_bound = conv.on_bound;
         for (int k = 0; k < TB_FIT_KINDS; k++)
             for (int q = 0; q < 3; q++) out->fits_by_kind[k][q] = conv.by_kind[k][q];
         out->elapsed_s = dz_now_s() - r.t0;

@@ -401,6 +401,7 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     tb_json_int(&j, "fits", d->fits);
     tb_json_int(&j, "converged", d->fits_converged);
     tb_json_int(&j, "at_cap", d->fits_at_cap);
+    tb_json_int(&j, "on_bound", d->fits_on_bound);
     tb_json_num(&j, "fraction", d->fits > 0 ? (double)d->fits_converged / d->fits : 1.0);
     tb_json_obj(&j, "by_kind");
     for (int k = 0; k < TB_FIT_KINDS; k++) {

@@ -64,6 +64,7 @@ typedef struct fitctx {
     double *sjac;
     int max_iter;
     bool skip_jac;        // rss_only: the last iteration's Jacobian is not computed (J stays the one before)
+    bool held[DZ_MAXP];   // globals held on a bound (their Jacobian columns zero: the steps leave them there)
 } fitctx;
 
 double dz_param_upper(size_t off)
@@ -289,6 +290,17 @@ static int jacobian_sens(fitctx *f, gsl_matrix *J)
 // A nuisance moves its own trial only: every trial's nuisance of one kind
 // is stepped at once in set 1 + np + kind, and each trial's residuals there
 // give its own column.
+// A held global's column is zero: the damped steps then leave it where it
+// is (its J^T f is 0), on its bound.
+static void zero_held(const fitctx *f, gsl_matrix *J)
+{
+    for (int i = 0; i < f->np; i++)
+        if (f->held[i]) {
+            gsl_vector_view c = gsl_matrix_column(J, (size_t)i);
+            gsl_vector_set_zero(&c.vector);
+        }
+}
+
 static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
 {
     fitctx *f = arg;
@@ -297,6 +309,7 @@ static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
     get_x(f, x, f->xx);
     if (!f->c->jac_fd && jacobian_sens(f, J) == 0) {
         prior_jacobian(f, f->xx, J);
+        zero_held(f, J);
         memcpy(f->xlast, f->xx, (size_t)nx * sizeof(double)); // set 0 now holds this point's residuals
         f->have_last = true;
         return GSL_SUCCESS;
@@ -331,6 +344,7 @@ static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
         off += n2;
     }
     prior_jacobian(f, f->xx, J);
+    zero_held(f, J);
     return GSL_SUCCESS;
 }
 
@@ -557,19 +571,97 @@ static void store_solution(fitctx *f, dz_params *p)
 // Mahalanobis norm under the covariance s^2 (J^T J)^-1): converged when
 // delta <= DZ_FIT_DECREMENT, no parameter then being further than
 // sqrt(delta) of its SE from where the step would take it.
+//
+// A parameter with a bound (a drag coefficient's floor, the tail depth's
+// ceiling) whose Gauss-Newton step would take it past the bound is held
+// there, and the decrement is the one left to the others: the first-order
+// test of a minimum on the bound (a projected Newton step, Bertsekas). The
+// fits' coordinates reflect at the bounds, so such a step is reflected back
+// and the cost cannot fall: on the real trials most fits ended so, at their
+// caps or stalled, with C_D on its floor and a decrement of 400-700 in its
+// coordinate alone.
 
 #define DZ_FIT_DECREMENT 1e-2 // (0.1 SE)
 
+// d v / d x of a parameter at x: +1, or -1 on a reflected stretch (natural).
+static double natural_slope(const dz_pdesc *d, double x)
+{
+    const double v = x * d->scale, hi = dz_param_upper(d->off);
+    if (!(isfinite(hi) && hi > d->lo)) return v < d->lo ? -1 : 1;
+    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w);
+    if (q < 0) q += w;
+    return q <= w / 2 ? 1 : -1;
+}
+
+#define NEAR_BOUND 1e-3 // (of the parameter's scale): how near its bound a parameter is held on it
+
+// The bound (scaled coordinates) that the step dx of global parameter i at
+// x would cross, when i is within NEAR_BOUND of it; NAN otherwise.
+static double bound_crossed(const fitctx *f, int i, double x, double dx)
+{
+    const dz_pdesc *d = &f->d[i];
+    const double v = natural(d, x), dv = natural_slope(d, x) * dx * d->scale, hi = dz_param_upper(d->off);
+    if (dv < 0 && v + dv < d->lo && v - d->lo <= NEAR_BOUND * d->scale) return d->lo / d->scale;
+    if (dv > 0 && isfinite(hi) && v + dv > hi && hi - v <= NEAR_BOUND * d->scale) return hi / d->scale;
+    return NAN;
+}
+
+// The bound (scaled coordinates) within NEAR_BOUND of global parameter i at x.
+static double bound_near(const fitctx *f, int i, double x)
+{
+    const dz_pdesc *d = &f->d[i];
+    const double v = natural(d, x), hi = dz_param_upper(d->off);
+    return isfinite(hi) && hi - v < v - d->lo ? hi / d->scale : d->lo / d->scale;
+}
+
+// The Gauss-Newton step -s of the free coordinates when the globals marked
+// in held are held: s = C_FF g_F - C_FH C_HH^-1 C_HF g_F, C = (J^T J)^-1
+// (the inverse of J^T J's free block, by its partition). Into s[0..nx)
+// (0 at the held ones); false when C_HH is singular.
+static bool held_step(const gsl_matrix *cov, const double *g, const bool *held, int np, size_t nx, double *s)
+{
+    int hk[DZ_MAXP], k = 0;
+    for (int i = 0; i < np; i++)
+        if (held[i]) hk[k++] = i;
+    for (size_t i = 0; i < nx; i++) { // C g_F
+        const double *ci = cov->data + i * cov->tda;
+        double a = 0;
+        for (size_t m = 0; m < nx; m++)
+            if (!(m < (size_t)np && held[m])) a += ci[m] * g[m];
+        s[i] = a;
+    }
+    if (k == 0) return true;
+    double chh[DZ_MAXP * DZ_MAXP], y[DZ_MAXP];
+    for (int a = 0; a < k; a++) {
+        y[a] = s[hk[a]];
+        for (int b = 0; b < k; b++) chh[a * k + b] = gsl_matrix_get(cov, (size_t)hk[a], (size_t)hk[b]);
+    }
+    gsl_matrix_view m = gsl_matrix_view_array(chh, (size_t)k, (size_t)k);
+    gsl_vector_view yv = gsl_vector_view_array(y, (size_t)k);
+    if (gsl_linalg_cholesky_decomp1(&m.matrix) != GSL_SUCCESS || gsl_linalg_cholesky_svx(&m.matrix, &yv.vector) != GSL_SUCCESS)
+        return false;
+    for (size_t i = 0; i < nx; i++) {
+        double a = 0;
+        for (int b = 0; b < k; b++) a += gsl_matrix_get(cov, i, (size_t)hk[b]) * y[b];
+        s[i] -= a;
+    }
+    for (int a = 0; a < k; a++) s[hk[a]] = 0;
+    return true;
+}
+
 // The decrement at the workspace's point, from its J and f and the
-// covariance (J^T J)^-1 and position RSS that fit_stats computed there; g is
-// scratch for J^T f. INFINITY when it cannot be had.
+// covariance (J^T J)^-1 and position RSS that fit_stats computed there; g
+// and s are scratch (nx each). The globals held in the fit stay held, and
+// those on a bound that their step would cross are held too (above): hold
+// marks them all. INFINITY when it cannot be had.
 static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, const gsl_matrix *cov, double rss,
-                           double *g)
+                           double *g, double *s, bool *hold)
 {
     const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
-    const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
+    const gsl_vector *fv = gsl_multifit_nlinear_residual(w), *x = gsl_multifit_nlinear_position(w);
     const size_t nx = J->size2;
     const double dof = (double)f->ntot - (double)nx;
+    memcpy(hold, f->held, DZ_MAXP * sizeof *hold);
     if (!(dof > 0) || !(rss > 0) || !isfinite(rss)) return INFINITY;
     memset(g, 0, nx * sizeof *g);
     for (size_t r = 0; r < J->size1; r++) { // J^T f over J's non-zeros
@@ -578,26 +670,50 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
             for (size_t c = 0; c < nx; c++)
                 if (row[c] != 0) g[c] += row[c] * fr;
     }
-    double dec = 0;
-    for (size_t i = 0; i < nx; i++) {
-        const double *ci = cov->data + i * cov->tda;
-        double s = 0;
-        for (size_t k = 0; k < nx; k++) s += ci[k] * g[k];
-        dec += g[i] * s;
+    for (int round = 0; round <= f->np; round++) { // each round holds at least one more, or ends
+        if (!held_step(cov, g, hold, f->np, nx, s)) return INFINITY;
+        bool more = false;
+        for (int i = 0; i < f->np; i++)
+            if (!hold[i] && isfinite(bound_crossed(f, i, x->data[i], -s[i]))) hold[i] = more = true;
+        if (!more) break;
     }
+    double dec = 0;
+    for (size_t i = 0; i < nx; i++)
+        if (!(i < (size_t)f->np && hold[i])) dec += g[i] * s[i];
     dec /= rss / dof;
     return isfinite(dec) && dec >= 0 ? dec : INFINITY;
 }
 
 // The decrement at the workspace's current point (its covariance into cov
 // and J^T J into JtJ, scratch here).
-static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g)
+static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g,
+                            bool *hold)
 {
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
     double rss = 0;
     for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
+    memcpy(hold, f->held, DZ_MAXP * sizeof *hold);
     if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) return INFINITY;
-    return gn_decrement(f, w, cov, rss, g);
+    return gn_decrement(f, w, cov, rss, g, g + cov->size1, hold);
+}
+
+// Holds on their bounds the globals that the test holds and the fit does
+// not yet (the steps reflected at a bound cannot lower the cost, and LM
+// stalled there): they move onto it and the fit restarts from there, their
+// columns zero. False when there are none.
+static bool hold_more(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, const bool *hold,
+                      gsl_vector *xs)
+{
+    const gsl_vector *x = gsl_multifit_nlinear_position(w);
+    bool more = false;
+    gsl_vector_memcpy(xs, x);
+    for (int i = 0; i < f->np; i++)
+        if (hold[i] && !f->held[i]) {
+            xs->data[i] = bound_near(f, i, x->data[i]);
+            f->held[i] = more = true;
+        }
+    if (more) gsl_multifit_nlinear_init(xs, fdf, w);
+    return more;
 }
 
 // Iterations from the workspace's point until the decrement test passes
@@ -605,21 +721,30 @@ static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, 
 // can be found (GSL_ENOPROG). GSL's own step test (a relative step below
 // xtol) passed after one damped step, far from the minimum: a fit stopped
 // there at a decrement of 5000, and its refit from the same point went 6
-// times lower in RSS. *iter counts the iterations; *dec is the decrement
-// at the point they end on (INFINITY where its Jacobian was skipped).
-static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g, double tol,
-                   int cap, int *iter, double *dec)
+// times lower in RSS. *iter counts the iterations (a restart on a bound
+// counts as one); *dec is the decrement at the point they end on (INFINITY
+// where its Jacobian was skipped); xs is scratch of the position's size.
+static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, gsl_matrix *cov,
+                   gsl_matrix *JtJ, double *g, gsl_vector *xs, double tol, int cap, int *iter, double *dec)
 {
-    *dec = decrement_now(f, w, cov, JtJ, g);
+    bool hold[DZ_MAXP];
+    *dec = decrement_now(f, w, cov, JtJ, g, hold);
     int gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
-    while (gs == GSL_CONTINUE && *iter < cap) {
-        f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
-        gs = gsl_multifit_nlinear_iterate(w);
-        if (gs != GSL_SUCCESS) break; // (the point is the last one's: *dec stands)
-        ++*iter;
-        *dec = f->skip_jac ? INFINITY : decrement_now(f, w, cov, JtJ, g);
-        gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+    while (gs != GSL_SUCCESS && *iter < cap) {
+        if (hold_more(f, w, fdf, hold, xs)) {
+            ++*iter;
+        } else {
+            if (gs != GSL_CONTINUE) break; // stalled, nothing more to hold (the point is the last one's: *dec stands)
+            f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
+            gs = gsl_multifit_nlinear_iterate(w);
+            if (gs != GSL_SUCCESS && gs != GSL_ENOPROG) break;
+            ++*iter;
+            if (gs == GSL_ENOPROG && f->skip_jac) break;
+        }
+        *dec = f->skip_jac ? INFINITY : decrement_now(f, w, cov, JtJ, g, hold);
+        gs = *dec <= tol ? GSL_SUCCESS : gs == GSL_ENOPROG ? GSL_ENOPROG : GSL_CONTINUE;
     }
+    for (int i = 0; i < f->np; i++) f->held[i] = f->held[i] || (gs == GSL_SUCCESS && hold[i]);
     return gs;
 }
 
@@ -662,16 +787,21 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for the least-squares workspace");
         goto done;
     }
-    double *g = malloc(nx * sizeof *g);
-    if (!g) {
+    double *g = malloc(2 * nx * sizeof *g); // J^T f, then the step (gn_decrement)
+    gsl_vector *xs = gsl_vector_alloc(nx);
+    if (!g || !xs) {
+        free(g);
+        if (xs) gsl_vector_free(xs);
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
         goto done;
     }
     gsl_multifit_nlinear_init(x0, &fdf, w);
     f.max_iter = max_iter > 0 ? max_iter : 1;
     int iter = 0;
-    const int gs = iterate(&f, w, cov, JtJ, g, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement);
+    const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement);
+    for (int i = 0; i < np; i++) r->held_at_bound += f.held[i];
     free(g);
+    gsl_vector_free(xs);
     r->iterations = iter;
     get_x(&f, gsl_multifit_nlinear_position(w), f.xx);
     fit_stats(&f, w, cov, JtJ, p, r);

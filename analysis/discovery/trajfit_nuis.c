@@ -152,6 +152,7 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
         atomic_fetch_add(&k[0], 1);
         if (r->converged) {
             atomic_fetch_add(&c->conv->converged, 1);
+            if (r->held_at_bound) atomic_fetch_add(&c->conv->on_bound, 1);
             atomic_fetch_add(&k[1], 1);
         } else if (cap) {
             atomic_fetch_add(&c->conv->at_cap, 1);

@@ -386,6 +386,8 @@ typedef struct tb_discovery {
     /// The nonlinear fits the answer rests on (base model, candidates, steps, held-out nuisances, folds):
     /// how many ended by their convergence test, how many at an iteration cap (docs/formats.md "Convergence").
     int fits, fits_converged, fits_at_cap;
+    /// Of the converged: those with a global parameter on one of its bounds (held there by the test).
+    int fits_on_bound;
     /// The same by kind of fit (TB_FIT_KIND_*): fits, converged, at_cap.
     int fits_by_kind[TB_FIT_KINDS][3];
     tb_yardstick yardstick;    ///< EDMD yardstick (fitted false when it could not be fitted)
