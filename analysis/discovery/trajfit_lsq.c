@@ -800,6 +800,11 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     int iter = 0;
     const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement);
     for (int i = 0; i < np; i++) r->held_at_bound += f.held[i];
+    if (r->held_at_bound) { // the SEs from every column at the solution, the held ones too
+        memset(f.held, 0, sizeof f.held);
+        f.skip_jac = false;
+        gsl_df(gsl_multifit_nlinear_position(w), &f, (gsl_matrix *)gsl_multifit_nlinear_jac(w));
+    }
     free(g);
     gsl_vector_free(xs);
     r->iterations = iter;
