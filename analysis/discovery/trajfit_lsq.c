@@ -77,14 +77,26 @@ double dz_param_upper(size_t off)
 
 static double *slot(dz_params *p, const dz_pdesc *d) { return (double *)((char *)p + d->off); }
 
-static double natural(const dz_pdesc *d, double x)
+// The parameter's value at x, reflected at its bounds, and into *slope
+// d v / d x: +1, or -1 on a reflected stretch.
+static double reflect(const dz_pdesc *d, double x, double *slope)
 {
     double v = x * d->scale;
     const double hi = dz_param_upper(d->off);
-    if (!(isfinite(hi) && hi > d->lo)) return v < d->lo ? 2 * d->lo - v : v;
+    if (!(isfinite(hi) && hi > d->lo)) {
+        *slope = v < d->lo ? -1 : 1;
+        return v < d->lo ? 2 * d->lo - v : v;
+    }
     double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w); // reflections at both bounds: a triangle wave
     if (q < 0) q += w;
+    *slope = q <= w / 2 ? 1 : -1;
     return d->lo + (q <= w / 2 ? q : w - q);
+}
+
+static double natural(const dz_pdesc *d, double x)
+{
+    double slope;
+    return reflect(d, x, &slope);
 }
 
 // Parameter set s at x: globals into sets[s], nuisances into its own array.
@@ -286,10 +298,6 @@ static int jacobian_sens(fitctx *f, gsl_matrix *J)
     return 0;
 }
 
-// Forward differences. A global parameter moves every trial: one set each.
-// A nuisance moves its own trial only: every trial's nuisance of one kind
-// is stepped at once in set 1 + np + kind, and each trial's residuals there
-// give its own column.
 // A held global's column is zero: the damped steps then leave it where it
 // is (its J^T f is 0), on its bound.
 static void zero_held(const fitctx *f, gsl_matrix *J)
@@ -301,6 +309,10 @@ static void zero_held(const fitctx *f, gsl_matrix *J)
         }
 }
 
+// Forward differences. A global parameter moves every trial: one set each.
+// A nuisance moves its own trial only: every trial's nuisance of one kind
+// is stepped at once in set 1 + np + kind, and each trial's residuals there
+// give its own column.
 static int gsl_df(const gsl_vector *x, void *arg, gsl_matrix *J)
 {
     fitctx *f = arg;
@@ -583,16 +595,6 @@ static void store_solution(fitctx *f, dz_params *p)
 
 #define DZ_FIT_DECREMENT 1e-2 // (0.1 SE)
 
-// d v / d x of a parameter at x: +1, or -1 on a reflected stretch (natural).
-static double natural_slope(const dz_pdesc *d, double x)
-{
-    const double v = x * d->scale, hi = dz_param_upper(d->off);
-    if (!(isfinite(hi) && hi > d->lo)) return v < d->lo ? -1 : 1;
-    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w);
-    if (q < 0) q += w;
-    return q <= w / 2 ? 1 : -1;
-}
-
 #define NEAR_BOUND 1e-3 // (of the parameter's scale): how near its bound a parameter is held on it
 
 // The bound (scaled coordinates) that the step dx of global parameter i at
@@ -600,7 +602,8 @@ static double natural_slope(const dz_pdesc *d, double x)
 static double bound_crossed(const fitctx *f, int i, double x, double dx)
 {
     const dz_pdesc *d = &f->d[i];
-    const double v = natural(d, x), dv = natural_slope(d, x) * dx * d->scale, hi = dz_param_upper(d->off);
+    double slope;
+    const double v = reflect(d, x, &slope), dv = slope * dx * d->scale, hi = dz_param_upper(d->off);
     if (dv < 0 && v + dv < d->lo && v - d->lo <= NEAR_BOUND * d->scale) return d->lo / d->scale;
     if (dv > 0 && isfinite(hi) && v + dv > hi && hi - v <= NEAR_BOUND * d->scale) return hi / d->scale;
     return NAN;
@@ -651,9 +654,9 @@ static bool held_step(const gsl_matrix *cov, const double *g, const bool *held, 
 
 // The decrement at the workspace's point, from its J and f and the
 // covariance (J^T J)^-1 and position RSS that fit_stats computed there; g
-// and s are scratch (nx each). The globals held in the fit stay held, and
-// those on a bound that their step would cross are held too (above): hold
-// marks them all. INFINITY when it cannot be had.
+// and s are scratch (nx each). hold comes in with the globals held in the
+// fit, and those on a bound that their step would cross are held too
+// (above). INFINITY when it cannot be had.
 static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, const gsl_matrix *cov, double rss,
                            double *g, double *s, bool *hold)
 {
@@ -661,7 +664,6 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w), *x = gsl_multifit_nlinear_position(w);
     const size_t nx = J->size2;
     const double dof = (double)f->ntot - (double)nx;
-    memcpy(hold, f->held, DZ_MAXP * sizeof *hold);
     if (!(dof > 0) || !(rss > 0) || !isfinite(rss)) return INFINITY;
     memset(g, 0, nx * sizeof *g);
     for (size_t r = 0; r < J->size1; r++) { // J^T f over J's non-zeros
@@ -685,7 +687,7 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
 }
 
 // The decrement at the workspace's current point (its covariance into cov
-// and J^T J into JtJ, scratch here).
+// and J^T J into JtJ, scratch here); hold marks the globals it holds.
 static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g,
                             bool *hold)
 {
@@ -723,11 +725,11 @@ static bool hold_more(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit
 // there at a decrement of 5000, and its refit from the same point went 6
 // times lower in RSS. *iter counts the iterations (a restart on a bound
 // counts as one); *dec is the decrement at the point they end on (INFINITY
-// where its Jacobian was skipped); xs is scratch of the position's size.
+// where its Jacobian was skipped), and hold the globals its test held
+// there; xs is scratch of the position's size.
 static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, gsl_matrix *cov,
-                   gsl_matrix *JtJ, double *g, gsl_vector *xs, double tol, int cap, int *iter, double *dec)
+                   gsl_matrix *JtJ, double *g, gsl_vector *xs, double tol, int cap, int *iter, double *dec, bool *hold)
 {
-    bool hold[DZ_MAXP];
     *dec = decrement_now(f, w, cov, JtJ, g, hold);
     int gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
     while (gs != GSL_SUCCESS && *iter < cap) {
@@ -744,7 +746,6 @@ static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nl
         *dec = f->skip_jac ? INFINITY : decrement_now(f, w, cov, JtJ, g, hold);
         gs = *dec <= tol ? GSL_SUCCESS : gs == GSL_ENOPROG ? GSL_ENOPROG : GSL_CONTINUE;
     }
-    for (int i = 0; i < f->np; i++) f->held[i] = f->held[i] || (gs == GSL_SUCCESS && hold[i]);
     return gs;
 }
 
@@ -798,9 +799,14 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     gsl_multifit_nlinear_init(x0, &fdf, w);
     f.max_iter = max_iter > 0 ? max_iter : 1;
     int iter = 0;
-    const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement);
-    for (int i = 0; i < np; i++) r->held_at_bound += f.held[i];
-    if (r->held_at_bound) { // the SEs from every column at the solution, the held ones too
+    bool hold[DZ_MAXP];
+    const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement, hold);
+    bool zeroed = false;
+    for (int i = 0; i < np; i++) { // (hold includes the fit's own holds)
+        zeroed = zeroed || f.held[i];
+        r->held_at_bound += gs == GSL_SUCCESS ? hold[i] : f.held[i];
+    }
+    if (zeroed) { // the SEs from every column at the solution, the held ones too
         memset(f.held, 0, sizeof f.held);
         f.skip_jac = false;
         gsl_df(gsl_multifit_nlinear_position(w), &f, (gsl_matrix *)gsl_multifit_nlinear_jac(w));
