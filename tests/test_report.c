@@ -448,8 +448,10 @@ static int test_slow_report_real_tanlab_in_chromium(void)
     const char *groups = "$8==\"a15_b-40\" || $8==\"a15_b40\" || $8==\"a30_b-20\" || $8==\"a30_b50\"";
     CHECK(tb_test_sh("awk -F, '/^#/ || /^trial,/ || %s' %s/all/manifest.csv > %s/all/sub.csv", groups, d, d) == 0);
     CHECK(tb_test_sh("%s batch %s/all/sub.csv -j 2 -o %s/out --quiet", b, d, d) == 0);
-    // two candidates are enough to fill the page (and halve the time)
-    CHECK(tb_test_sh("%s discover %s/all/sub.csv --fit-tail-depth --threads 2 --effects current,tail_flex --json --plot %s/out/discover "
+    // two candidates are enough to fill the page (and halve the time); the
+    // resampled stability (three quarters of the time) is rendered by the
+    // synthetic report tests, and the real answers are check-real's
+    CHECK(tb_test_sh("%s discover %s/all/sub.csv --fit-tail-depth --threads 2 --effects current,tail_flex --no-stability --json --plot %s/out/discover "
                      "-o %s/out/discover/discover.json 2>%s/disc.log", b, d, d, d, d) == 0);
     CHECK(tb_test_sh("%s report %s/out && %s report %s/out -o %s/again.html && cmp -s %s/out/report.html %s/again.html", b, d, b,
                      d, d, d, d) == 0);
