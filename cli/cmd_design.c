@@ -37,9 +37,9 @@ static const char DESIGN_HELP[] =
     "  --from FILE         plan from a discovery already made (tailbeat discover --json;\n"
     "                      seconds instead of the discovery's minutes on a large campaign)\n"
     "  --compete A,B,...   plan to tell step A from each of the others instead (listed effects,\n"
-    "                      or EQ:TERM terms, each then fitted alone on the whole set: a\n"
-    "                      discovery of its own), e.g. the whole set's leading step and each\n"
-    "                      half's (discover --check-subset)\n"
+    "                      EQ:TERM terms or coefficient laws COEF~FACTOR, a term or law then\n"
+    "                      fitted alone on the whole set: a discovery of its own), e.g. the\n"
+    "                      whole set's leading step and each half's (discover --check-subset)\n"
     "  --robot FILE        robot INI for the discovery (with --from: the robot the result's\n"
     "                      fits start from, as given to discover)\n"
     "  --check-subset KEY=V,...  also name the leading cause on this subset; a subset naming\n"
@@ -82,6 +82,14 @@ static bool parse_range(const char *cmd, const char *arg, tb_design_opts *o)
 }
 
 // Samples per recorded second of the manifest's first trajectory (0: unknown).
+// A coefficient law by its step's name, COEF~FACTOR (tail_depth~abs(bias)).
+static bool law_name(const char *s)
+{
+    const char *t = strchr(s, '~');
+    int c, f;
+    return t && tb_law_lookup(s, (size_t)(t - s), t + 1, strlen(t + 1), &c, &f);
+}
+
 static double sampling_rate(const tb_manifest *man)
 {
     tb_traj tr;
@@ -154,7 +162,7 @@ int tb_cmd_design(int argc, char **argv)
             dopt.ncompete = 0;
             for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
                 if (dopt.ncompete >= TB_DESIGN_MAXQ) return tb_usage_error(cmd, "--compete: at most %d", TB_DESIGN_MAXQ);
-                if (tb_step_parse(tok)) return tb_usage_error(cmd, "--compete: %s", tb_last_error());
+                if (!law_name(tok) && tb_step_parse(tok)) return tb_usage_error(cmd, "--compete: %s (or a law COEF~FACTOR)", tb_last_error());
                 snprintf(dopt.compete[dopt.ncompete++], sizeof dopt.compete[0], "%s", tok);
             }
             if (dopt.ncompete < 2) return tb_usage_error(cmd, "--compete needs two or more steps, got '%s'", optarg);

@@ -390,8 +390,9 @@ static int test_slow_design_from_json(void)
     return 0;
 }
 
-// design --compete: named steps told apart, a term fitted alone on the whole
-// set; one competitor, or a name that is no step, is bad usage.
+// design --compete: named steps told apart, a term and a coefficient law each
+// fitted alone on the whole set; one competitor, or a name that is no step,
+// is bad usage.
 static int test_slow_design_compete(void)
 {
     const char *dir = tb_test_tmpdir();
@@ -400,22 +401,24 @@ static int test_slow_design_compete(void)
     CHECK(rc == 2 && strstr(out, "two or more"));
     rc = tb_test_capture(out, sizeof out, "'%s' design x.csv --compete current,wind 2>&1", tb_test_bin());
     CHECK(rc == 2 && strstr(out, "--compete"));
+    rc = tb_test_capture(out, sizeof out, "'%s' design x.csv --compete 'current,cd~wind' 2>&1", tb_test_bin());
+    CHECK(rc == 2 && strstr(out, "COEF~FACTOR"));
     rc = tb_test_capture(out, sizeof out, "'%s' synth --effect current --seed 1 --patterns 3 --duration 8 -o '%s/c' 2>&1 && "
-                         "'%s' design '%s/c' --compete 'current,yaw:r' -n 2 -o '%s/plan.csv' --json '%s/plan.json' 2>&1",
+                         "'%s' design '%s/c' --compete 'current,yaw:r,cd~abs(bias)' -n 2 -o '%s/plan.csv' --json '%s/plan.json' 2>&1",
                          tb_test_bin(), dir, tb_test_bin(), dir, dir, dir);
     fprintf(stderr, "%s", out);
     CHECK(rc == 0);
     snprintf(path, sizeof path, "%s/plan.json", dir);
     char *j = tb_test_slurp(path);
     CHECK(j != NULL);
-    int ok = strstr(j, "\"name\": \"current vs yaw:r\"") != NULL;
+    int ok = strstr(j, "\"name\": \"current vs yaw:r\"") && strstr(j, "\"name\": \"current vs cd~abs(bias)\"");
     free(j);
     CHECK(ok);
     tb_planned_trial *rows = NULL;
     int n = 0;
     snprintf(path, sizeof path, "%s/plan.csv", dir);
     CHECK_OK(tb_plan_read(path, &rows, &n));
-    ok = n == 2 && strstr(rows[0].reason, "separates current vs yaw:r") != NULL;
+    ok = n == 2 && strstr(rows[0].reason, "separates current vs") != NULL;
     free(rows);
     CHECK(ok);
     // The report shows a plan written beside the discovery (OUTDIR/discover/design.json).

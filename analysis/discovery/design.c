@@ -40,6 +40,7 @@
 #include "design_int.h"
 #include "effects.h"
 #include "json.h"
+#include "laws.h"
 #include "outfile.h"
 #include "parallel.h"
 #include "tailbeat/sim.h"
@@ -103,7 +104,9 @@ double dz_ncchisq_Q(double c, int k, double lambda)
 #define NPAR_MAX (TB_EFFECT_MAX_PARAMS + TB_BASE_NPARAMS)
 typedef struct dmodel {
     tb_effect_id e;
-    bool is_step;                     // a term fitted on the side: its coefficient is fx.term[0].coef, theta[0]
+    bool is_step;                     // a term or law fitted on the side: its coefficient (fx.term[0].coef, or the law's
+                                      // slope fx.law[0].c1) is theta[0]
+    bool step_law;                    // (is_step) a law
     tb_robot rb;
     tb_model_opts mo;
     double theta[TB_EFFECT_MAX_PARAMS];
@@ -152,7 +155,8 @@ static void model_moved(const dmodel *m, int k, double dv, tb_robot *rb, tb_mode
     *rb = m->rb;
     *mo = m->mo;
     if (m->base_idx[k] < 0 && m->is_step) {
-        mo->fx.term[0].coef += dv;
+        if (m->step_law) mo->fx.law[0].c1 += dv;
+        else mo->fx.term[0].coef += dv;
         return;
     }
     if (m->base_idx[k] < 0) {
@@ -417,7 +421,7 @@ static bool usable(const tb_candidate *ca)
 static int model_index(design_ctx *c, const tb_discovery *d, tb_effect_id e)
 {
     for (int i = 0; i < c->nmodel; i++)
-        if (c->model[i].e == e) return i;
+        if (c->model[i].e == e && !c->model[i].is_step) return i;
     model_of(d, e, &c->model[c->nmodel]);
     return c->nmodel++;
 }
@@ -464,8 +468,57 @@ static void add_question(design_ctx *c, tb_plan *p, const tb_discovery *d, tb_de
 
 static bool significant_usable(const tb_candidate *ca) { return usable(ca) && ca->significant; }
 
+static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const tb_design_opts *o, const char *step,
+                            dmodel *m);
+
+// A separation of models ia and ib of c (named a and b) as question p->nq.
+static void add_separation(design_ctx *c, tb_plan *p, int ia, int ib, const char *a, const char *b, const char *why)
+{
+    tb_design_question *q = &p->q[p->nq];
+    memset(q, 0, sizeof *q);
+    q->kind = TB_DESIGN_SEPARATE;
+    q->a = c->model[ia].e;
+    q->b = c->model[ib].e;
+    snprintf(q->name, sizeof q->name, "%.28s vs %.28s", a, b);
+    snprintf(q->why, sizeof q->why, "%s", why);
+    q->df = 1;
+    q->threshold = c->o->daicc_indist;
+    q->heldout_pct0 = q->heldout_pct = NAN;
+    c->qa[p->nq] = ia;
+    c->qb[p->nq] = ib;
+    p->nq++;
+}
+
+// A subset that names another cause than the whole set, where either is a
+// term or a law (or a listed effect the whole set did not fit): both fitted
+// alone on the whole set by name (competitor), then told apart. A step that
+// cannot be fitted so is left out of the plan, with the reason.
+static tb_status subset_question(design_ctx *c, const tb_manifest *man, const tb_discovery *d, tb_plan *p, const char *whole,
+                                 const tb_subset_answer *a, const char *why)
+{
+    if (p->nq >= TB_DESIGN_MAXQ || c->nmodel + 2 > TB_DESIGN_MAXQ * 2) return TB_OK;
+    char name[sizeof p->q[0].name];
+    snprintf(name, sizeof name, "%.28s vs %.28s", whole, a->effect);
+    for (int i = 0; i < p->nq; i++) // (both halves may name it)
+        if (strcmp(p->q[i].name, name) == 0) return TB_OK;
+    const int ia = c->nmodel, ib = c->nmodel + 1;
+    tb_status st = competitor(man, d, c->o, whole, &c->model[ia]);
+    if (st == TB_OK) st = competitor(man, d, c->o, a->effect, &c->model[ib]);
+    if (st == TB_OK) {
+        c->nmodel += 2;
+        add_separation(c, p, ia, ib, whole, a->effect, why);
+        return TB_OK;
+    }
+    if (st == TB_ERR_NOMEM) return st;
+    if (strlen(p->skipped) + 200 < sizeof p->skipped)
+        snprintf(p->skipped + strlen(p->skipped), sizeof p->skipped - strlen(p->skipped), "%s%.150s: %.150s",
+                 p->skipped[0] ? "; " : "", why, tb_last_error());
+    tb_clear_error();
+    return TB_OK;
+}
+
 // What the discovery leaves open (file comment): separations and confirmations.
-static void open_questions(design_ctx *c, const tb_discovery *d, tb_plan *p)
+static tb_status open_questions(design_ctx *c, const tb_manifest *man, const tb_discovery *d, tb_plan *p)
 {
     char why[256];
     int named = d->effect;
@@ -510,20 +563,26 @@ static void open_questions(design_ctx *c, const tb_discovery *d, tb_plan *p)
         tb_effect_id ew, es;
         bool ok = tb_effect_parse(whole, &ew) == TB_OK && tb_effect_parse(a->effect, &es) == TB_OK;
         tb_clear_error();
+        snprintf(why, sizeof why, "the whole set names %s, the subset '%.120s' %s", whole, a->subset, a->effect);
         if (ok && ew != TB_EFFECT_NONE && es != TB_EFFECT_NONE && usable(&d->cand[ew]) && usable(&d->cand[es])) {
-            snprintf(why, sizeof why, "the whole set names %s, the subset '%.120s' %s", whole, a->subset, a->effect);
             add_question(c, p, d, TB_DESIGN_SEPARATE, ew, es, why);
-        } else if (strlen(p->skipped) + 200 < sizeof p->skipped) {
-            snprintf(p->skipped + strlen(p->skipped), sizeof p->skipped - strlen(p->skipped),
-                     "%sthe whole set names %s, the subset '%.60s' %s: only listed effects fitted on the whole set can be "
-                     "planned for", p->skipped[0] ? "; " : "", whole[0] ? whole : "none", a->subset, a->effect);
+        } else if (!whole[0] || strcmp(whole, "none") == 0) {
+            if (strlen(p->skipped) + 200 < sizeof p->skipped)
+                snprintf(p->skipped + strlen(p->skipped), sizeof p->skipped - strlen(p->skipped),
+                         "%sthe whole set names none, the subset '%.60s' %s: a separation needs a step on each side",
+                         p->skipped[0] ? "; " : "", a->subset, a->effect);
+        } else {
+            tb_status st = subset_question(c, man, d, p, whole, a, why);
+            if (st) return st;
         }
     }
+    return TB_OK;
 }
 
 // A competitor given by name: a listed effect as the discovery fitted it,
-// or a term fitted alone on the base model by a side discovery of the
-// whole set (that term the only candidate, every test passed).
+// or a term (EQ:TERM) or a coefficient law (COEF~FACTOR) fitted alone on
+// the base model by a side discovery of the whole set (that step the only
+// candidate, every test passed).
 static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const tb_design_opts *o, const char *step,
                             dmodel *m)
 {
@@ -536,14 +595,21 @@ static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const
     }
     tb_clear_error();
     tb_discover_opts so = o->fit ? *o->fit : tb_discover_opts_default();
-    so.effects_mask = 1u; // the base model only: the term alone
-    if (tb_term_library_spec(step, so.terms, TB_DISCOVER_MAX_TERMS, &so.nterms) || so.nterms != 1)
-        return tb_fail(TB_ERR_INPUT, "design: competitor '%s' is neither a listed effect nor one EQ:TERM", step);
+    so.effects_mask = 1u; // the base model only: the step alone
+    int lc, lf;
+    const bool law = dz_law_parse(step, &lc, &lf) == TB_OK;
+    tb_clear_error();
+    if (law) {
+        so.one_law = lc * TB_LAW_NFACTOR + lf;
+    } else if (tb_term_library_spec(step, so.terms, TB_DISCOVER_MAX_TERMS, &so.nterms) || so.nterms != 1) {
+        return tb_fail(TB_ERR_INPUT, "design: competitor '%s' is neither a listed effect, one EQ:TERM nor a law COEF~FACTOR",
+                       step);
+    }
     so.alpha = 0.999999;
     so.min_gain_pct = -1e300;
     so.vif_max = 1e300; // fitted whatever the campaign says of it: the plan is to tell it apart
     so.max_steps = 1;
-    so.laws = false; // the term alone: no law may take its step
+    so.laws = law; // the term alone: no law may take its step
     so.per_pattern = false;
     so.stability = false;
     so.n_check_subsets = 0;
@@ -552,14 +618,19 @@ static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const
     tb_discovery sd;
     tb_status st = tb_discover(man, &so, &sd);
     if (st) return st;
-    if (sd.n_steps < 1 || sd.steps[0].kind != TB_STEP_TERM || sd.model.fx.nterms != 1) {
-        st = tb_fail(TB_ERR_SOLVER, "design: %s could not be fitted on the whole set (%s)", step, sd.extension_note);
+    if (sd.n_steps < 1 || sd.steps[0].kind != (law ? TB_STEP_LAW : TB_STEP_TERM) ||
+        (law ? sd.model.fx.nlaws != 1 || sd.model.fx.nterms != 0 : sd.model.fx.nterms != 1)) {
+        st = law ? tb_fail(TB_ERR_INPUT, "design: the law %s could not be fitted on the whole set (%s); a law is offered on a "
+                                         "fitted base coefficient in a factor that varies over the trials, and C_D in bias^2 "
+                                         "and K_D in |bias| are aoa_drag", step, sd.extension_note)
+                 : tb_fail(TB_ERR_SOLVER, "design: %s could not be fitted on the whole set (%s)", step, sd.extension_note);
         tb_discovery_free(&sd);
         return st;
     }
     memset(m, 0, sizeof *m);
     m->e = TB_EFFECT_NONE;
     m->is_step = true;
+    m->step_law = law;
     m->rb = sd.model_robot;
     m->mo = sd.model;
     m->np = 1;
@@ -597,19 +668,9 @@ static tb_status compete_questions(design_ctx *c, const tb_manifest *man, const 
         c->nmodel++;
     }
     for (int i = 1; i < o->ncompete && p->nq < TB_DESIGN_MAXQ; i++) {
-        tb_design_question *q = &p->q[p->nq];
-        memset(q, 0, sizeof *q);
-        q->kind = TB_DESIGN_SEPARATE;
-        q->a = c->model[0].e;
-        q->b = c->model[i].e;
-        snprintf(q->name, sizeof q->name, "%.28s vs %.28s", o->compete[0], o->compete[i]);
-        snprintf(q->why, sizeof q->why, "asked: tell %s from %s", o->compete[0], o->compete[i]);
-        q->df = 1;
-        q->threshold = o->daicc_indist;
-        q->heldout_pct0 = q->heldout_pct = NAN;
-        c->qa[p->nq] = 0;
-        c->qb[p->nq] = i;
-        p->nq++;
+        char why[256];
+        snprintf(why, sizeof why, "asked: tell %.100s from %.100s", o->compete[0], o->compete[i]);
+        add_separation(c, p, 0, i, o->compete[0], o->compete[i], why);
     }
     return TB_OK;
 }
@@ -962,7 +1023,7 @@ tb_status tb_design_plan(const tb_manifest *man, const tb_discovery *d, const tb
              "held-out reduction of %.3g %% (normal approximation)",
              c->fit_phase ? " and phase" : "", 1e3 * c->sigma, c->ratio, o->daicc_indist, o->alpha, o->min_gain_pct);
     if (o->ncompete > 0) st = compete_questions(c, man, d, out);
-    else open_questions(c, d, out);
+    else st = open_questions(c, man, d, out);
     if (st) {
         free(c);
         return st;

@@ -48,6 +48,7 @@ tb_discover_opts tb_discover_opts_default(void)
     o.stability = true;
     o.per_pattern = true;
     o.laws = true;
+    o.one_law = -1;
     return o;
 }
 

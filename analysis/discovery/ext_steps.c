@@ -430,7 +430,7 @@ tb_status ext_screen_terms(ext_run *r, const ext_model *m, screened *s, int *n, 
 {
     const dz_ext_ctx *x = r->x;
     *nlib_out = 0;
-    if (m->p.fx.nterms >= TB_MAX_TERMS || ext_model_np(r, m) + 1 > DZ_MAXP) return TB_OK;
+    if (m->p.fx.nterms >= TB_MAX_TERMS || ext_model_np(r, m) + 1 > DZ_MAXP || x->o->one_law >= 0) return TB_OK;
     tb_term lib[TB_DISCOVER_MAX_TERMS];
     dz_term_rank rank[TB_DISCOVER_MAX_TERMS];
     const int nlib = ext_term_library(x, lib);
@@ -523,6 +523,7 @@ static int law_list(const ext_run *r, const ext_model *m, int (*laws)[2])
             double lo, hi;
             factor_range(x->c, x->train, x->ntrain, f, &lo, &hi);
             if (dz_law_is_aoa(i, f) || !(hi - lo > 1e-9 * fmax(1, fabs(hi))) || m->p.law[i][f] != 0) continue;
+            if (x->o->one_law >= 0 && x->o->one_law != i * DZ_LAW_FACTORS + f) continue;
             laws[n][0] = i;
             laws[n][1] = f;
             n++;

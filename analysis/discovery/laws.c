@@ -19,10 +19,10 @@ double dz_law_g(int factor, const tb_pattern *pat) { return tb_law_g((tb_law_fac
 
 tb_status dz_law_parse(const char *s, int *coef, int *factor)
 {
-    const char *colon = strchr(s, ':');
-    if (colon && tb_law_lookup(s, (size_t)(colon - s), colon + 1, strlen(colon + 1), coef, factor)) return TB_OK;
-    return tb_fail(TB_ERR_INPUT, "law '%s': must be COEF:FACTOR with COEF one of cd, kd, cl_beta, tail_depth and FACTOR "
-                                 "one of abs(bias), bias^2, amp, amp^2, freq", s);
+    const char *sep = strpbrk(s, ":~");
+    if (sep && tb_law_lookup(s, (size_t)(sep - s), sep + 1, strlen(sep + 1), coef, factor)) return TB_OK;
+    return tb_fail(TB_ERR_INPUT, "law '%s': must be COEF:FACTOR or COEF~FACTOR (its step's name) with COEF one of cd, kd, "
+                                 "cl_beta, tail_depth and FACTOR one of abs(bias), bias^2, amp, amp^2, freq", s);
 }
 
 bool dz_law_is_aoa(int coef, int factor)

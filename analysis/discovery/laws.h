@@ -22,7 +22,8 @@ const char *dz_law_coef_name(int coef);
 const char *dz_law_factor_name(int factor);
 // The factor's value for a pattern (rad, rad^2 or Hz).
 double dz_law_g(int factor, const tb_pattern *pat);
-// Parses "COEF:FACTOR" (cd:amp, kd:bias^2, ...); TB_ERR_INPUT with the names listed when unknown.
+// Parses "COEF:FACTOR" or "COEF~FACTOR", the step's name (cd:amp, kd~bias^2, ...); TB_ERR_INPUT with the
+// names listed when unknown.
 tb_status dz_law_parse(const char *s, int *coef, int *factor);
 // Whether the law is half of aoa_drag (C_D in bias^2, K_D in |bias|: (29)-(30)), which is not offered again.
 bool dz_law_is_aoa(int coef, int factor);

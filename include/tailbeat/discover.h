@@ -104,6 +104,9 @@ typedef struct tb_discover_opts {
     /// whole set's leading step here: how far the subset is from naming it.
     char probe[64];
     bool laws;                 ///< offer coefficient laws as candidate steps (default true; --no-laws)
+    int one_law;               ///< with laws: the only step offered besides the listed effects of effects_mask, no
+                               ///< term: the law coef * TB_LAW_NFACTOR + factor (tb_law_coef, tb_law_factor); -1, the
+                               ///< default: the term library and every law
     bool per_pattern;          ///< fit the base coefficients pattern by pattern too (tb_discovery.per_pattern; default
                                ///< true; a declared subset's own discovery does not)
 } tb_discover_opts;
