@@ -22,16 +22,6 @@
 // held-out error would carry an error of its own near the 1 % gain that
 // names an effect.
 
-// A trial's nuisances alone are four numbers on one trial, a few
-// milliseconds per iteration: each such fit runs to its convergence test
-// whatever the caller's cap (the phase scan's refinements from each start
-// too: a multi-start whose starts end where they converge). In the long
-// valleys of a trial's starting velocities they crawl: on real trials up to
-// 76 iterations, where the callers' caps of 4 to 40 left most of them short.
-#define NUIS_MAX_ITER 150
-
-static int nuis_cap(int max_iter) { return max_iter > NUIS_MAX_ITER ? max_iter : NUIS_MAX_ITER; }
-
 typedef struct sep_fit {
     dz_campaign *c;
     const int *idx, *order;
@@ -51,7 +41,7 @@ static void sep_job(void *arg, int w, int k)
     const int nnu = dz_count_nuis(s->c, &tr, 1, &q);
     s->fitted[i] = nnu > 0 && 2 * s->c->tr[tr].n > (size_t)(nnu + 3);
     if (s->fitted[i]) {
-        s->st[i] = dz_fit_once(&s->cw[w], &tr, 1, &q, 0, NULL, nuis_cap(s->max_iter), &s->fr[i]);
+        s->st[i] = dz_fit_once(&s->cw[w], &tr, 1, &q, 0, NULL, s->max_iter, &s->fr[i]);
     } else { // nothing to fit (or too few samples for its nuisances): scored as it is
         memset(&s->fr[i], 0, sizeof s->fr[i]);
         s->fr[i].nobs = 2 * s->c->tr[tr].n;
@@ -156,7 +146,7 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
     }
     free(nu0);
     if (st == TB_OK && c->conv) {
-        const bool cap = !r->converged && (r->iterations >= (separate ? nuis_cap(max_iter) : max_iter) || r->status == GSL_EMAXITER);
+        const bool cap = !r->converged && (r->iterations >= max_iter || r->status == GSL_EMAXITER);
         _Atomic int *k = c->conv->by_kind[c->fit_kind >= 0 && c->fit_kind < TB_FIT_KINDS ? c->fit_kind : TB_FIT_KIND_OTHER];
         atomic_fetch_add(&c->conv->fits, 1);
         atomic_fetch_add(&k[0], 1);
@@ -198,6 +188,7 @@ static double phase_dist(double a, double b)
     return d > M_PI ? 2 * M_PI - d : d;
 }
 
+#define SCAN_REFINE_ITER 4     // LM iterations of the nuisances from each of them
 #define SCAN_MODE_RAD (M_PI / 4) // refined phases farther apart than this are distinct modes
 
 // Scratch of one phase scan.
@@ -275,7 +266,7 @@ static int scan_refine(dz_campaign *c, const dz_params *p, scan *sc, int k)
     for (int i = 0; i < sc->nph; i++)
         q.nu[sc->ph[i]].v[DZ_NU_PHASE] = start_phase(p, sc->ph[i], sc->rank[k * sc->nph + i], sc->nstart);
     dz_fit_result fr;
-    int st = dz_fit(c, sc->ph, sc->nph, &q, 0, NULL, NUIS_MAX_ITER, &fr);
+    int st = dz_fit(c, sc->ph, sc->nph, &q, 0, NULL, SCAN_REFINE_ITER, &fr);
     if (st) return st;
     for (int i = 0; i < sc->nph; i++) sc->jobs[i] = (dz_job){.p = &q, .trial = sc->ph[i]};
     dz_run_jobs(c, sc->jobs, sc->nph);
