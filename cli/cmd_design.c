@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "cli.h"
+#include "laws.h"
 #include "outfile.h"
 #include "tailbeat/design.h"
 
@@ -81,15 +82,17 @@ static bool parse_range(const char *cmd, const char *arg, tb_design_opts *o)
     return true;
 }
 
-// Samples per recorded second of the manifest's first trajectory (0: unknown).
-// A coefficient law by its step's name, COEF~FACTOR (tail_depth~abs(bias)).
-static bool law_name(const char *s)
+// A competitor design can fit: a listed effect, EQ:TERM, or a coefficient
+// law by its step's name (tail_depth~abs(bias)) as the design parses it.
+static bool competitor_name(const char *s)
 {
-    const char *t = strchr(s, '~');
     int c, f;
-    return t && tb_law_lookup(s, (size_t)(t - s), t + 1, strlen(t + 1), &c, &f);
+    if (dz_law_parse(s, &c, &f) == TB_OK) return true;
+    tb_clear_error();
+    return tb_step_parse(s) == TB_OK;
 }
 
+// Samples per recorded second of the manifest's first trajectory (0: unknown).
 static double sampling_rate(const tb_manifest *man)
 {
     tb_traj tr;
@@ -162,7 +165,7 @@ int tb_cmd_design(int argc, char **argv)
             dopt.ncompete = 0;
             for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
                 if (dopt.ncompete >= TB_DESIGN_MAXQ) return tb_usage_error(cmd, "--compete: at most %d", TB_DESIGN_MAXQ);
-                if (!law_name(tok) && tb_step_parse(tok)) return tb_usage_error(cmd, "--compete: %s (or a law COEF~FACTOR)", tb_last_error());
+                if (!competitor_name(tok)) return tb_usage_error(cmd, "--compete: %s (or a law COEF~FACTOR)", tb_last_error());
                 snprintf(dopt.compete[dopt.ncompete++], sizeof dopt.compete[0], "%s", tok);
             }
             if (dopt.ncompete < 2) return tb_usage_error(cmd, "--compete needs two or more steps, got '%s'", optarg);

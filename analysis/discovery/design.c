@@ -32,6 +32,7 @@
 #include <gsl/gsl_cdf.h>
 #include <gsl/gsl_randist.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -471,6 +472,20 @@ static bool significant_usable(const tb_candidate *ca) { return usable(ca) && ca
 static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const tb_design_opts *o, const char *step,
                             dmodel *m);
 
+// Appends a reason to the plan's not-planned notes ("; " between them),
+// while there is room for it.
+__attribute__((format(printf, 2, 3))) static void not_planned(tb_plan *p, const char *fmt, ...)
+{
+    const size_t n = strlen(p->skipped);
+    if (n + 200 >= sizeof p->skipped) return;
+    if (n) snprintf(p->skipped + n, sizeof p->skipped - n, "; ");
+    const size_t m = strlen(p->skipped);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(p->skipped + m, sizeof p->skipped - m, fmt, ap);
+    va_end(ap);
+}
+
 // A separation of models ia and ib of c (named a and b) as question p->nq.
 static void add_separation(design_ctx *c, tb_plan *p, int ia, int ib, const char *a, const char *b, const char *why)
 {
@@ -510,9 +525,7 @@ static tb_status subset_question(design_ctx *c, const tb_manifest *man, const tb
         return TB_OK;
     }
     if (st == TB_ERR_NOMEM) return st;
-    if (strlen(p->skipped) + 200 < sizeof p->skipped)
-        snprintf(p->skipped + strlen(p->skipped), sizeof p->skipped - strlen(p->skipped), "%s%.150s: %.150s",
-                 p->skipped[0] ? "; " : "", why, tb_last_error());
+    not_planned(p, "%.150s: %.150s", why, tb_last_error());
     tb_clear_error();
     return TB_OK;
 }
@@ -567,10 +580,8 @@ static tb_status open_questions(design_ctx *c, const tb_manifest *man, const tb_
         if (ok && ew != TB_EFFECT_NONE && es != TB_EFFECT_NONE && usable(&d->cand[ew]) && usable(&d->cand[es])) {
             add_question(c, p, d, TB_DESIGN_SEPARATE, ew, es, why);
         } else if (!whole[0] || strcmp(whole, "none") == 0) {
-            if (strlen(p->skipped) + 200 < sizeof p->skipped)
-                snprintf(p->skipped + strlen(p->skipped), sizeof p->skipped - strlen(p->skipped),
-                         "%sthe whole set names none, the subset '%.60s' %s: a separation needs a step on each side",
-                         p->skipped[0] ? "; " : "", a->subset, a->effect);
+            not_planned(p, "the whole set names none, the subset '%.60s' %s: a separation needs a step on each side",
+                        a->subset, a->effect);
         } else {
             tb_status st = subset_question(c, man, d, p, whole, a, why);
             if (st) return st;
@@ -609,7 +620,7 @@ static tb_status competitor(const tb_manifest *man, const tb_discovery *d, const
     so.min_gain_pct = -1e300;
     so.vif_max = 1e300; // fitted whatever the campaign says of it: the plan is to tell it apart
     so.max_steps = 1;
-    so.laws = law; // the term alone: no law may take its step
+    so.laws = law; // a term alone: no law may take its step; a law alone: that one only (one_law)
     so.per_pattern = false;
     so.stability = false;
     so.n_check_subsets = 0;
