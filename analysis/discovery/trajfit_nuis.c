@@ -22,6 +22,19 @@
 // held-out error would carry an error of its own near the 1 % gain that
 // names an effect.
 
+// A trial's nuisances alone are four numbers on one trial, a few
+// milliseconds per iteration: each such fit runs to its convergence test
+// whatever the caller's cap. In the long valleys of a trial's starting
+// velocities they crawl: on real trials up to 76 iterations, where the
+// callers' caps of 4 to 40 left most of them short. The phase scan's
+// refinements from each start are probes that rank the starts: they keep
+// their few iterations (run to convergence, they moved which start won and
+// lost a hidden term in real-shaped windows), and the best start is then
+// fitted to convergence.
+#define NUIS_MAX_ITER 150
+
+static int nuis_cap(int max_iter) { return max_iter > NUIS_MAX_ITER ? max_iter : NUIS_MAX_ITER; }
+
 typedef struct sep_fit {
     dz_campaign *c;
     const int *idx, *order;
@@ -130,14 +143,18 @@ done:
     return st;
 }
 
-int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
-           dz_fit_result *r)
+// dz_fit; a probe (the phase scan's, from each start) keeps its caller's
+// cap on the nuisances' fits and is not counted among the fits the answer
+// rests on.
+static int fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter, bool probe,
+               dz_fit_result *r)
 {
     // The starting point, to redo the fit from it if the priors are widened.
     const dz_params p0 = *p;
     dz_nuis *nu0 = p->nu && !(c->prior_scale > 1) ? malloc((size_t)c->n * sizeof *nu0) : NULL;
     if (nu0) memcpy(nu0, p->nu, (size_t)c->n * sizeof *nu0);
     const bool separate = np == 0 && nidx > 1 && p->nu;
+    if (np == 0 && p->nu && !probe) max_iter = nuis_cap(max_iter);
     int st = separate ? fit_separate(c, idx, nidx, p, max_iter, r) : dz_fit_once(c, idx, nidx, p, np, d, max_iter, r);
     if (st == TB_OK && nu0 && dz_widen_priors(c, r)) {
         *p = p0;
@@ -145,7 +162,7 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
         st = separate ? fit_separate(c, idx, nidx, p, max_iter, r) : dz_fit_once(c, idx, nidx, p, np, d, max_iter, r);
     }
     free(nu0);
-    if (st == TB_OK && c->conv) {
+    if (st == TB_OK && c->conv && !probe) {
         const bool cap = !r->converged && (r->iterations >= max_iter || r->status == GSL_EMAXITER);
         _Atomic int *k = c->conv->by_kind[c->fit_kind >= 0 && c->fit_kind < TB_FIT_KINDS ? c->fit_kind : TB_FIT_KIND_OTHER];
         atomic_fetch_add(&c->conv->fits, 1);
@@ -160,6 +177,12 @@ int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const
         }
     }
     return st;
+}
+
+int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
+           dz_fit_result *r)
+{
+    return fit(c, idx, nidx, p, np, d, max_iter, false, r);
 }
 
 bool dz_priors_agree(const dz_campaign *c, const dz_fit_result *r)
@@ -188,8 +211,9 @@ static double phase_dist(double a, double b)
     return d > M_PI ? 2 * M_PI - d : d;
 }
 
-#define SCAN_REFINE_ITER 4     // LM iterations of the nuisances from each of them
 #define SCAN_MODE_RAD (M_PI / 4) // refined phases farther apart than this are distinct modes
+
+#define SCAN_REFINE_ITER 4 // LM iterations of the nuisances from each start (a probe: the caller fits on from the best)
 
 // Scratch of one phase scan.
 typedef struct scan {
@@ -266,7 +290,7 @@ static int scan_refine(dz_campaign *c, const dz_params *p, scan *sc, int k)
     for (int i = 0; i < sc->nph; i++)
         q.nu[sc->ph[i]].v[DZ_NU_PHASE] = start_phase(p, sc->ph[i], sc->rank[k * sc->nph + i], sc->nstart);
     dz_fit_result fr;
-    int st = dz_fit(c, sc->ph, sc->nph, &q, 0, NULL, SCAN_REFINE_ITER, &fr);
+    int st = fit(c, sc->ph, sc->nph, &q, 0, NULL, SCAN_REFINE_ITER, true, &fr);
     if (st) return st;
     for (int i = 0; i < sc->nph; i++) sc->jobs[i] = (dz_job){.p = &q, .trial = sc->ph[i]};
     dz_run_jobs(c, sc->jobs, sc->nph);
