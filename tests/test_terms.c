@@ -664,6 +664,40 @@ static int test_terms_fit_rss_only_same_fit(void)
     return 0;
 }
 
+// A trial's starting velocities are bounded (ten times anything the robot
+// does), and a fit that a step takes past a bound comes back: the bound
+// reflects, its column never zero. The three trials start from rest (RK4
+// truth, the fitted robot the true one); one trial's u0 and r0 start beyond
+// their bounds (0.4 m/s, -6 rad/s). With a clamp there, its columns were
+// zero and the fit stayed on the bounds, an RMS far above the 2.5 mm noise.
+static int test_terms_fit_start_beyond_bound_returns(void)
+{
+    dz_campaign c;
+    dz_nuis nu[3], nu_se[3];
+    tb_status st = terms_nuisance_campaign(&c, nu);
+    CHECK_OK(st);
+    tb_robot rb = tb_robot_default();
+    for (int i = 0; i < 3; i++) nu[i] = (dz_nuis){{0, 0.02, 0, 0}};
+    nu[1].v[DZ_NU_U] = 0.4;
+    nu[1].v[DZ_NU_R] = -6;
+    for (int i = 0; i < 3; i++) c.tr[i].fit_nu = 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R; // the phase known (0)
+    dz_params p = {.cd = rb.cd, .kd = rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m, .fx = tb_effects_none(),
+                   .nu = nu, .nu_se = nu_se};
+    const int idx[3] = {0, 1, 2};
+    dz_fit_result fr;
+    c.rtol = 1e-8;
+    st = dz_fit(&c, idx, 3, &p, 0, NULL, 150, &fr);
+    terms_campaign_free(&c);
+    CHECK_OK(st);
+    const double rms = sqrt(fr.rss / (double)fr.nobs);
+    fprintf(stderr, "  trial 1 from u0 0.4 m/s, r0 -6 rad/s: u0 %.3g +- %.2g m/s, v0 %.3g +- %.2g m/s, r0 %.3g +- %.2g rad/s "
+                    "(truth 0); RMS %.3g mm (noise 2.5), %d iterations\n", nu[1].v[DZ_NU_U], nu_se[1].v[DZ_NU_U],
+            nu[1].v[DZ_NU_V], nu_se[1].v[DZ_NU_V], nu[1].v[DZ_NU_R], nu_se[1].v[DZ_NU_R], 1e3 * rms, fr.iterations);
+    for (int q = DZ_NU_U; q <= DZ_NU_R; q++) CHECK(fabs(nu[1].v[q]) < 3 * nu_se[1].v[q]);
+    CHECK(rms < 1.2 * 2.5e-3);
+    return 0;
+}
+
 // A fit counts as converged when its Gauss-Newton decrement is at most
 // 0.01 (the remaining step at most 0.1 SE), and it iterates until then
 // (or its cap, or a stall). Two iterations from 30 % off are not

@@ -26,13 +26,34 @@
 // forward-difference step (0.01 in x) is 0.6 deg, 0.1 mm/s or 0.06 deg/s.
 static const double NU_SCALE[DZ_NNU] = {1.0, 0.01, 0.01, 0.1};
 // Initial velocities are held within ten times anything the robot does
-// (m/s, m/s, rad/s): a step far outside makes the integrator stall.
+// (m/s, m/s, rad/s): a step far outside makes the integrator stall. The
+// coordinate reflects at these bounds, as the globals' do at theirs. A
+// clamp there was a trap: its column was zero, so a step that overshot it
+// (an early fit of the paper's robot bending a trial's start) never came
+// back, and the covariance of every later fit was singular. On synthetic
+// windows of a robot already swimming most campaigns had trials stuck at
+// u0 = -0.3 m/s, r0 = +-5 rad/s, and every candidate came out
+// "confounded" (docs/design.md).
 static const double NU_MAX[DZ_NNU] = {INFINITY, 0.3, 0.3, 5.0};
+
+// The nuisance's value at x, and into *slope d v / d (x scale): +1, or -1
+// on a reflected stretch.
+static double nu_value_slope(int kind, double x, double *slope)
+{
+    const double v = x * NU_SCALE[kind], m = NU_MAX[kind];
+    *slope = 1;
+    if (!isfinite(m) || fabs(v) <= m) return v;
+    double q = fmod(v + m, 4 * m); // reflections at both bounds: a triangle wave
+    if (q < 0) q += 4 * m;
+    if (q <= 2 * m) return q - m;
+    *slope = -1;
+    return 3 * m - q;
+}
 
 static double nu_value(int kind, double x)
 {
-    double v = x * NU_SCALE[kind];
-    return v > NU_MAX[kind] ? NU_MAX[kind] : v < -NU_MAX[kind] ? -NU_MAX[kind] : v;
+    double slope;
+    return nu_value_slope(kind, x, &slope);
 }
 
 typedef struct fitctx {
@@ -194,14 +215,15 @@ static void prior_residuals(const fitctx *f, const double *x, gsl_vector *fv)
     }
 }
 
-// Their Jacobian: each row moves with its own nuisance only (linear, except
-// where nu_value clamps).
+// Their Jacobian: each row moves with its own nuisance only (linear, its
+// sign turned where nu_value reflects).
 static void prior_jacobian(const fitctx *f, const double *x, gsl_matrix *J)
 {
     for (int i = 0; i < f->nprior; i++) {
         int m = f->pr_nu[i], q = f->nu_kind[m];
-        double v = x[f->np + m] * NU_SCALE[q];
-        double d = fabs(v) < NU_MAX[q] ? NU_SCALE[q] * prior_weight(f, m) : 0;
+        double slope;
+        nu_value_slope(q, x[f->np + m], &slope);
+        const double d = slope * NU_SCALE[q] * prior_weight(f, m);
         gsl_matrix_set(J, f->ntot + (size_t)i, (size_t)(f->np + m), d);
     }
 }
