@@ -1,8 +1,9 @@
 // The scorecard's independent generator (tests/scorecard/scorecard_gen.c: the
 // paper's model written again, integrated by RK4, nothing of tailbeat linked)
 // against discovery: a campaign with nothing planted must give no step, and
-// a strong water current must be found with its size. The whole scorecard
-// is `make scorecard`.
+// a strong water current must be found with its size, and windows recorded
+// 10 to 30 s into each trial must start where the robot was. The whole
+// scorecard is `make scorecard`.
 #include <libgen.h>
 
 // The generator built beside the binary under test (the Makefile's rule).
@@ -75,5 +76,54 @@ static int test_slow_scorecard_current(void)
     CHECK(sx > 0 && sy > 0);
     CHECK_NEAR(fx, vx, 4 * sx);
     CHECK_NEAR(fy, vy, 4 * sy);
+    return 0;
+}
+
+// Windows of a robot already swimming, recorded from 10 to 30 s after each
+// command began (t_start 0, the manifest's start `moving`): each trial's
+// fitted starting velocities against the generator's own at the first
+// sample (truth.ini's [starts]), and the fits' convergence. Simulated from
+// t_start, the velocities fitted there decayed before the first sample, a
+// spin or a surge there only turned or shifted the track as the pose does:
+// r0 came out at 2 to 4 rad/s for truths of 0.1 to 0.4, u0 below 0 for a
+// robot at 3 cm/s, and no fit converged.
+static int test_slow_scorecard_moving_window_starts(void)
+{
+    if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
+    char dir[700], path[800];
+    snprintf(dir, sizeof dir, "%s/moving", tb_test_tmpdir());
+    CHECK(tb_test_sh("%s gen --seed 7 --index 5 --out %s --truth none --trials-moving 8 --start moving --phase yes "
+                     "--window-s 8,8 --noise-mm 1",
+                     sc_gen(), dir) == 0);
+    CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability --max-steps 1 -o %s/r.json", tb_test_bin(),
+                     dir, dir) == 0);
+    snprintf(path, sizeof path, "%s/r.json", dir);
+    char *js = tb_test_slurp(path);
+    CHECK(js != NULL);
+    double su = 0, sr = 0;
+    int n = 0;
+    for (int i = 0; i < 8; i++) {
+        char id[40], key[64];
+        snprintf(id, sizeof id, "\"trial\": \"c05_t%02d\"", i);
+        const char *t = strstr(js, id);
+        if (!t) continue;
+        snprintf(key, sizeof key, "c05_t%02d.u0", i);
+        const double u = sc_truth(dir, key);
+        snprintf(key, sizeof key, "c05_t%02d.r0", i);
+        const double r = sc_truth(dir, key);
+        const double fu = tb_test_json_num(t, "u0"), fr = tb_test_json_num(t, "r0");
+        fprintf(stderr, "  %s: u0 %.4f (truth %.4f) m/s, r0 %.3f (truth %.3f) rad/s\n", id + 10, fu, u, fr, r);
+        su += (fu - u) * (fu - u);
+        sr += (fr - r) * (fr - r);
+        n++;
+    }
+    const char *cv = strstr(js, "\"convergence\"");
+    const double fits = cv ? tb_test_json_num(cv, "fits") : NAN, conv = cv ? tb_test_json_num(cv, "converged") : NAN;
+    free(js);
+    fprintf(stderr, "  RMS error u0 %.2g m/s, r0 %.2g rad/s over %d trials; %.0f of %.0f fits converged\n", sqrt(su / n),
+            sqrt(sr / n), n, conv, fits);
+    CHECK(n == 8);
+    CHECK(sqrt(su / n) < 0.005 && sqrt(sr / n) < 0.15);
+    CHECK(conv >= 0.8 * fits);
     return 0;
 }

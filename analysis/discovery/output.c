@@ -260,6 +260,7 @@ static void json_trials(tb_json *j, const tb_manifest *man, const tb_discovery *
         tb_json_arr(j, "sim_from");
         for (int q = 0; q < 6; q++) tb_json_num(j, NULL, r->sim_from[q]);
         tb_json_end(j, ']');
+        tb_json_num(j, "sim_from_t_s", r->sim_from_t_s);
         tb_json_end(j, '}');
     }
     tb_json_end(j, ']');
@@ -298,8 +299,10 @@ static void json_nuisances(tb_json *j, const tb_discovery *d)
     tb_json_str(j, "description",
                 "per trial, never counted as effects: the tail-beat phase at t_start when the manifest gives none "
                 "(multi-start over 8 phases, then fitted with the model); the initial body velocities u0, v0, r0 of a "
-                "track that begins at t_start (measured, then fitted with the measurement as a prior; else estimated "
-                "from its first tail beat, then fitted); counted in k for AICc, BIC and the F test");
+                "track recorded in motion, at its first sample (t_start, or later: sim_from_t_s) (measured, then "
+                "fitted with the measurement as a prior; else estimated from its first tail beat, then fitted with "
+                "the estimate as a prior, its SE from the beat's scatter and a sideslip of a fifth of the speed); "
+                "counted in k for AICc, BIC and the F test");
     tb_json_end(j, '}');
     tb_json_obj(j, "robust");
     tb_json_str(j, "loss", "least squares after outlier rejection: samples farther than max(8 robust SD, 15 mm) from the "

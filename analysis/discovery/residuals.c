@@ -426,6 +426,7 @@ static void start_state(resid_run *r, int i)
     tb_model m;
     double y0[TB_NSTATE_MAX];
     for (int q = 0; q < 6; q++) res->sim_from[q] = NAN;
+    res->sim_from_t_s = r->c->tr[i].t0_file_s;
     if (dz_trial_model(r->c, r->best, i, &m, y0) != TB_OK) return;
     const double cx = r->best->fx.current_vx_mps, cy = r->best->fx.current_vy_mps, c = cos(k->theta), s = sin(k->theta);
     res->sim_from[0] = k->px;

@@ -181,6 +181,9 @@ typedef struct tb_trial_residual {
     /// over the ground (m/s, m/s, rad/s). tailbeat sim --model FILE --from these --phase-deg phase_deg
     /// reproduces the fitted track (in true time: recorded time times a timebase's scale). NaN: unknown.
     double sim_from[6];
+    /// The file's time (s) of sim_from and of the simulation's start: t_start, or the first sample of a
+    /// trial recorded in motion from well after t_start (simulated from there, its phase_deg the phase there).
+    double sim_from_t_s;
 } tb_trial_residual;
 
 /// The data-driven yardstick beside the physics: an EDMD (Koopman with

@@ -283,6 +283,8 @@ static double sample_t(const trial_t *tr, int k) { return (tr->moving ? tr->rec_
 // start (the sizing's nuisances); xy[2k], xy[2k+1] the positions.
 static bool servo_from_command = true;
 
+static double first_uvr[3]; // the last simulation's body velocities at its first sample (truth.ini's [starts])
+
 static void simulate(const model_t *m, const double dvel[3], double h, double *xy)
 {
     const trial_t *tr = m->tr;
@@ -301,6 +303,8 @@ static void simulate(const model_t *m, const double dvel[3], double h, double *x
         t = tt;
         if (k == 0 && dvel)
             for (int i = 0; i < 3; i++) y[3 + i] += dvel[i];
+        if (k == 0)
+            for (int i = 0; i < 3; i++) first_uvr[i] = y[3 + i];
         xy[2 * k] = y[0];
         xy[2 * k + 1] = y[1];
     }
@@ -632,6 +636,7 @@ static void write_campaign(const char *dir, const design_t *d, const fx_t *f, ui
     mkdir(path, 0777);
     snprintf(path, sizeof path, "%s/manifest.csv", dir);
     FILE *man = xopen(path);
+    double *starts = xcalloc((size_t)(3 * d->ntr), sizeof(double));
     fprintf(man, "# synthetic: true (tests/scorecard/scorecard_gen.c: independent generator, seed %llu, campaign %d)\n",
             (unsigned long long)seed, index);
     fprintf(man, "trial,bias_deg,amp_deg,freq_hz,source,phase_deg,t_start,group%s\n", start_col ? ",start" : "");
@@ -647,6 +652,7 @@ static void write_campaign(const char *dir, const design_t *d, const fx_t *f, ui
         int n = nsamples(tr);
         double *xy = xcalloc((size_t)(2 * n), sizeof(double));
         simulate(&m, NULL, 1e-3, xy);
+        memcpy(starts + 3 * i, first_uvr, sizeof first_uvr);
         snprintf(path, sizeof path, "%s/traj/%s.csv", dir, id);
         FILE *o = xopen(path);
         fprintf(o, "# synthetic: true (independent scorecard generator; truth in ../truth.ini)\n");
@@ -670,7 +676,12 @@ static void write_campaign(const char *dir, const design_t *d, const fx_t *f, ui
             (unsigned long long)seed, index, d->ntr, d->moving ? "moving" : "rest", d->phase_rec ? "yes" : "no",
             d->noise * 1e3, total_samples(d));
     fprintf(t, "[truth]\nkind = %s\n%s", TKIND[d->kind], truth_lines);
+    fprintf(t, "[starts]\n; each trial's body velocities relative to the water at its first sample (m/s, m/s, rad/s)\n");
+    for (int i = 0; i < d->ntr; i++)
+        fprintf(t, "c%02d_t%02d.u0 = %.6g\nc%02d_t%02d.v0 = %.6g\nc%02d_t%02d.r0 = %.6g\n", index, i, starts[3 * i],
+                index, i, starts[3 * i + 1], index, i, starts[3 * i + 2]);
     fclose(t);
+    free(starts);
 }
 
 static void add_line(char *buf, size_t cap, const char *fmt, ...)
