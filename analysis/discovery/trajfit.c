@@ -119,18 +119,14 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
 // Measured ones (with a measured heading) are over ground per recorded
 // second, as the file's columns: the model's state is water-relative, so the
 // current, in body axes at the measured heading at t_start (its local fit,
-// not one noisy sample), is taken off, and the timebase divided out. Ones
-// estimated from the track are over ground too, as the track's first beat
-// shows them, with the heading the direction of motion (no sideslip): their
-// prior then holds whatever the current (water-relative, the estimate of a
-// robot swimming with a current of a third of its speed was off by that).
+// not one noisy sample), is taken off, and the timebase divided out.
 void dz_initial_state(const dz_trial *t, const double *uvr, double scale, double cx, double cy, double *y0)
 {
-    if (!((t->start == 'm' && t->psi) || t->start == 'e')) {
+    if (t->start != 'm' || !t->psi) {
         memcpy(y0 + 3, uvr, 3 * sizeof(double));
         return;
     }
-    const double psi0 = t->start == 'e' ? t->course0 : t->meas0_se[3] > 0 ? t->meas0[3] : t->psi[0];
+    const double psi0 = t->meas0_se[3] > 0 ? t->meas0[3] : t->psi[0];
     double c0 = cos(psi0), s0 = sin(psi0);
     y0[3] = uvr[0] / scale - (c0 * cx + s0 * cy);
     y0[4] = uvr[1] / scale - (-s0 * cx + c0 * cy);

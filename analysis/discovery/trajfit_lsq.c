@@ -172,7 +172,7 @@ static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
 // minimises the negative log posterior. The nuisance is then over ground
 // per recorded second, the measurement's own frame (initial_state converts).
 // A start estimated from the track's first beat has the same rows, the
-// estimate and its SE in meas0 (over ground too, as its nuisance).
+// estimate and its SE in meas0 (water-relative, as its nuisance).
 
 static int nu_prior_slot(const fitctx *f, int m)
 {

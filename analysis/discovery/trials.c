@@ -176,7 +176,6 @@ static void estimate_start(dz_trial *t)
         t->uvr0[0] = speed;
         t->uvr0[1] = 0;
         t->uvr0[2] = v2 > 1e-8 ? (vx * ay - vy * ax) / v2 : 0;
-        t->course0 = atan2(vy, vx);
         // The prior: r's SE is the curvature's across the speed (first order).
         const double se[3] = {sqrt(var_v), hypot(sqrt(var_v), 0.2 * speed), v2 > 1e-8 ? sqrt(var_a / v2) : 0};
         const double sx = column_sd(t, t->x), sy = column_sd(t, t->y); // the prior rows' unit
