@@ -300,8 +300,7 @@ static void json_nuisances(tb_json *j, const tb_discovery *d)
                 "per trial, never counted as effects: the tail-beat phase at t_start when the manifest gives none "
                 "(multi-start over 8 phases, then fitted with the model); the initial body velocities u0, v0, r0 of a "
                 "track recorded in motion, at its first sample (t_start, or later: sim_from_t_s) (measured, then "
-                "fitted with the measurement as a prior; else estimated from its first tail beat, then fitted with "
-                "the estimate as a prior, its SE from the beat's scatter and a sideslip of a fifth of the speed); "
+                "fitted with the measurement as a prior; else estimated from its first tail beat, then fitted); "
                 "counted in k for AICc, BIC and the F test");
     tb_json_end(j, '}');
     tb_json_obj(j, "robust");

@@ -63,7 +63,6 @@ typedef struct dz_trial {
     // over the first quarter beat) of u, v, r and the heading psi, their standard errors and the per-sample
     // scatter of each column about its smooth course. A fitted u0, v0, r0 has a prior row
     // (value - meas0) noise_m / meas0_se beside the position residuals.
-    // A start estimated from the track (start 'e') has its estimate and SE here too (trials.c), no psi.
     double meas0[4], meas0_se[4], meas_sd[4]; // u, v (m/s), r (rad/s), psi (rad); se 0: no prior
     double t0_file_s;    // the file's time of t = 0: t_start, or the first sample of a late window (trials.c)
     bool late;           // a window recorded in motion from well after t_start, simulated from its first sample
@@ -79,10 +78,6 @@ typedef struct dz_trial {
     int group;
     double fs_hz;        // median sampling rate
 } dz_trial;
-
-// Whether trial t's fitted starting velocities have prior rows (where their
-// meas0_se is positive): a measured start, or one estimated from its first beat.
-static inline bool dz_start_has_prior(const dz_trial *t) { return t->start == 'm' || t->start == 'e'; }
 
 // How the fits of a discovery ended (dz_fit counts each call): by their
 // convergence test, or at the iteration cap. Shared by the copies of a

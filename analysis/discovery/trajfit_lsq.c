@@ -163,7 +163,7 @@ static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
     for (int i = 0; i < f->np + f->nnu; i++) xx[i] = gsl_vector_get(x, (size_t)i);
 }
 
-// --- priors on the starts ------------------------------------------------------------
+// --- priors from measured columns ---------------------------------------------------
 //
 // A trial with a measured start (dz_trial.meas0) has, for each of its fitted
 // u0, v0, r0, one residual row (value - measurement) sigma_pos / se_meas
@@ -171,15 +171,13 @@ static void get_x(const fitctx *f, const gsl_vector *x, double *xx)
 // against positions of noise sigma_pos (the trial's noise_m), so that LM
 // minimises the negative log posterior. The nuisance is then over ground
 // per recorded second, the measurement's own frame (initial_state converts).
-// A start estimated from the track's first beat has the same rows, the
-// estimate and its SE in meas0 (water-relative, as its nuisance).
 
 static int nu_prior_slot(const fitctx *f, int m)
 {
     int q = f->nu_kind[m];
     if (q < DZ_NU_U || q > DZ_NU_R) return -1;
     const dz_trial *t = &f->c->tr[f->nu_trial[m]];
-    return dz_start_has_prior(t) && t->meas0_se[q - DZ_NU_U] > 0 && t->noise_m > 0 ? q - DZ_NU_U : -1;
+    return t->start == 'm' && t->meas0_se[q - DZ_NU_U] > 0 && t->noise_m > 0 ? q - DZ_NU_U : -1;
 }
 
 // The campaign's widening of every prior (1 until a fit finds the model

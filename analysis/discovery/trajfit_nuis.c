@@ -192,13 +192,13 @@ bool dz_priors_agree(const dz_campaign *c, const dz_fit_result *r)
 }
 
 // Squared prior rows of trial t's nuisances nu (the fit's objective beside
-// the positions; 0 without a prior on its start).
+// the positions; 0 without a measured start).
 static double prior_ss(const dz_campaign *c, const dz_trial *t, const dz_nuis *nu)
 {
     double ss = 0;
     for (int q = DZ_NU_U; q <= DZ_NU_R; q++) {
         const int k = q - DZ_NU_U;
-        if (!dz_start_has_prior(t) || !(t->fit_nu & 1u << q) || !(t->meas0_se[k] > 0) || !(t->noise_m > 0)) continue;
+        if (t->start != 'm' || !(t->fit_nu & 1u << q) || !(t->meas0_se[k] > 0) || !(t->noise_m > 0)) continue;
         ss += pow((nu->v[q] - t->meas0[k]) * t->noise_m / (t->meas0_se[k] * dz_prior_scale(c)), 2);
     }
     return ss;

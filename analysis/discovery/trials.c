@@ -135,65 +135,19 @@ static bool quad_fit(const double *t, const double *y, const bool *use, size_t n
 // Initial body velocities of a track that starts in motion, from the
 // positions of its first tail beat: a quadratic over one whole beat averages
 // the weave out; its slope and curvature at t = 0 give the speed and the turn
-// rate (no sideslip assumed). They are the fit's start and its prior: each
-// with the SE of the quadratic's own scatter over the beat (noise and the
-// weave about the smooth course), and beside it a sideslip of a fifth of
-// the speed (about what a swimming robot's weave reaches). Fitted freely, a
-// window's starting velocities ran down a flat valley where a spin or a
-// surge at the first sample that decays within the next few is the same
-// as a turn or a shift of the fitted pose: on the scorecard's windows (10
-// Hz) r0 ended at 2 to 4 rad/s for a truth of 0.1 to 0.4, and u0 below 0
-// for a robot swimming at 3 cm/s. In their place, they stood in for the
-// effects the held-out trials were to show.
-static double column_sd(const dz_trial *t, const double *y);
-
+// rate (no sideslip assumed: the per-trial fit then refines u0, v0, r0).
 static void estimate_start(dz_trial *t)
 {
     double T = t->pat.freq_hz > 0 ? 1 / t->pat.freq_hz : 1;
     size_t n = 0;
     while (n < t->n && t->t[n] <= T) n++;
-    if (n < 5) return;
-    gsl_matrix *X = gsl_matrix_alloc(n, 3), *cov = gsl_matrix_alloc(3, 3);
-    gsl_vector *yx = gsl_vector_alloc(n), *yy = gsl_vector_alloc(n), *cx = gsl_vector_alloc(3), *cy = gsl_vector_alloc(3);
-    gsl_matrix *covy = gsl_matrix_alloc(3, 3);
-    gsl_multifit_linear_workspace *ws = gsl_multifit_linear_alloc(n, 3);
-    double chi2;
-    bool ok = X && cov && covy && yx && yy && cx && cy && ws;
-    for (size_t k = 0; ok && k < n; k++) {
-        const double f[3] = {1, t->t[k], t->t[k] * t->t[k]};
-        for (int j = 0; j < 3; j++) gsl_matrix_set(X, k, (size_t)j, f[j]);
-        gsl_vector_set(yx, k, t->x[k]);
-        gsl_vector_set(yy, k, t->y[k]);
-    }
-    // (gsl_multifit_linear's covariance is scaled by the scatter about the fit.)
-    ok = ok && gsl_multifit_linear(X, yx, cx, cov, &chi2, ws) == GSL_SUCCESS &&
-         gsl_multifit_linear(X, yy, cy, covy, &chi2, ws) == GSL_SUCCESS;
-    if (ok) {
-        const double vx = gsl_vector_get(cx, 1), vy = gsl_vector_get(cy, 1), ax = 2 * gsl_vector_get(cx, 2),
-                     ay = 2 * gsl_vector_get(cy, 2), v2 = vx * vx + vy * vy, speed = sqrt(v2);
-        const double var_v = 0.5 * (gsl_matrix_get(cov, 1, 1) + gsl_matrix_get(covy, 1, 1));
-        const double var_a = 2 * (gsl_matrix_get(cov, 2, 2) + gsl_matrix_get(covy, 2, 2)); // (2 c2)^2, mean of x and y
-        t->uvr0[0] = speed;
-        t->uvr0[1] = 0;
-        t->uvr0[2] = v2 > 1e-8 ? (vx * ay - vy * ax) / v2 : 0;
-        // The prior: r's SE is the curvature's across the speed (first order).
-        const double se[3] = {sqrt(var_v), hypot(sqrt(var_v), 0.2 * speed), v2 > 1e-8 ? sqrt(var_a / v2) : 0};
-        const double sx = column_sd(t, t->x), sy = column_sd(t, t->y); // the prior rows' unit
-        t->noise_m = sqrt(0.5 * (sx * sx + sy * sy));
-        for (int q = 0; q < 3; q++) {
-            t->meas0[q] = t->uvr0[q];
-            t->meas0_se[q] = isfinite(se[q]) && se[q] > 0 && t->noise_m > 0 ? se[q] : 0;
-        }
-        t->meas0_se[3] = 0;
-    }
-    gsl_multifit_linear_free(ws);
-    gsl_matrix_free(X);
-    gsl_matrix_free(cov);
-    gsl_matrix_free(covy);
-    gsl_vector_free(yx);
-    gsl_vector_free(yy);
-    gsl_vector_free(cx);
-    gsl_vector_free(cy);
+    double cx[3], cy[3], inv00;
+    // (Cramer's rule is well conditioned over one beat of samples.)
+    if (!quad_fit(t->t, t->x, NULL, n, cx, &inv00) || !quad_fit(t->t, t->y, NULL, n, cy, &inv00)) return;
+    double vx = cx[1], vy = cy[1], ax = 2 * cx[2], ay = 2 * cy[2], v2 = vx * vx + vy * vy;
+    t->uvr0[0] = sqrt(v2);
+    t->uvr0[1] = 0;
+    t->uvr0[2] = v2 > 1e-8 ? (vx * ay - vy * ax) / v2 : 0;
 }
 
 // A track's typical speed over ground: the median of its displacements over
@@ -483,8 +437,8 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     t->fs_hz = 1.0 / dt[m / 2];
     free(dt);
     // A track that begins at t_start shows a robot already swimming: its
-    // initial body velocities are measured or estimated from the track, then
-    // fitted with the measurement or the estimate as a prior.
+    // initial body velocities are measured (then fitted with the measurement
+    // as a prior) or estimated from the track (then fitted freely).
     measured_start(t);
     // A manifest's `start` decides; else samples before t_start show the
     // robot standing before its tail starts; else the track's first beats.
