@@ -127,3 +127,32 @@ static int test_slow_scorecard_moving_window_starts(void)
     CHECK(conv >= 0.8 * fits);
     return 0;
 }
+
+// Nothing planted, and the linear drag's candidate fits its b to its floor
+// of 0 (on this campaign, seed 1 index 0 of the scorecard's draw): its
+// column is zero there (a reflected central difference), so its variance
+// inflation is infinite. The candidate says that it ends on its bound, not
+// that the campaign confounds it with the others.
+static int test_slow_scorecard_param_on_bound(void)
+{
+    if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
+    char dir[700], path[800];
+    snprintf(dir, sizeof dir, "%s/bound", tb_test_tmpdir());
+    CHECK(tb_test_sh("%s gen --seed 1 --index 0 --out %s --trials 10 --trials-moving 12 --rest-s 20,22 --window-s 8,10",
+                     sc_gen(), dir) == 0);
+    CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability -o %s/r.json", tb_test_bin(), dir, dir) == 0);
+    snprintf(path, sizeof path, "%s/r.json", dir);
+    char *js = tb_test_slurp(path);
+    CHECK(js != NULL);
+    const char *c = strstr(js, "\"candidates\"");
+    const char *ld = c ? strstr(c, "\"effect\": \"linear_drag\"") : NULL;
+    const char *next = ld ? strstr(ld + 1, "\"effect\": ") : NULL;
+    const char *why = ld ? strstr(ld, "\"reason\": ") : NULL;
+    const double b = ld ? tb_test_json_num(ld, "b") : NAN;
+    const char *bound = "\"reason\": \"parameter b ends on its bound";
+    int ok = ld && why && (!next || why < next) && b == 0 && strncmp(why, bound, strlen(bound)) == 0;
+    if (why) fprintf(stderr, "  linear_drag b = %g: %.90s\n", b, why);
+    free(js);
+    CHECK(ok);
+    return 0;
+}

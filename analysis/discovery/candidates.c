@@ -290,10 +290,19 @@ static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p
     r->nfit++;
     for (int i = 0; i < ca->np; i++)
         if (confounded(ca, e, i, r->o->vif_max)) {
+            // A parameter that ends on its bound (a drag of 0) has a zero
+            // column there (the reflected central difference): not a
+            // confusion with the others, but none of the effect shown.
+            const dz_pdesc *pd = dz_effect_pdesc(e, i);
+            const bool on_bound = isfinite(pd->lo) && fabs(ca->params[i] - pd->lo) <= 1e-3 * pd->scale;
             ca->identifiable = false;
-            snprintf(ca->reason, sizeof ca->reason,
-                     "parameter %s is confounded with the other fitted parameters (variance inflation %.3g): the "
-                     "campaign cannot separate it", dz_effect_pdesc(e, i)->name, ca->vif[i]);
+            if (on_bound)
+                snprintf(ca->reason, sizeof ca->reason, "parameter %s ends on its bound (%g): the campaign shows none "
+                         "of this effect", pd->name, pd->lo);
+            else
+                snprintf(ca->reason, sizeof ca->reason,
+                         "parameter %s is confounded with the other fitted parameters (variance inflation %.3g): the "
+                         "campaign cannot separate it", pd->name, ca->vif[i]);
         }
     const dz_phys_context ctx = {.speed_mps = r->c.speed_mps, .bias_max_rad = r->c.bias_max_rad};
     char why[200];
