@@ -95,8 +95,23 @@ static int test_slow_scorecard_moving_window_starts(void)
     CHECK(tb_test_sh("%s gen --seed 7 --index 5 --out %s --truth none --trials-moving 8 --start moving --phase yes "
                      "--window-s 8,8 --noise-mm 1",
                      sc_gen(), dir) == 0);
-    CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability --max-steps 1 -o %s/r.json", tb_test_bin(),
-                     dir, dir) == 0);
+    CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability --max-steps 1 -o %s/r.json --table %s/t.csv",
+                     tb_test_bin(), dir, dir, dir) == 0);
+    // The table's simulation start of the first trial is its file's first sample.
+    snprintf(path, sizeof path, "%s/t.csv", dir);
+    char *tab = tb_test_slurp(path);
+    snprintf(path, sizeof path, "%s/traj/c05_t00.csv", dir);
+    char *trj = tb_test_slurp(path);
+    const char *hdr = tab ? strstr(tab, ",from_r_radps,from_t_s\n") : NULL, *row = tab ? strstr(tab, "\nc05_t00,") : NULL;
+    const char *t0 = trj ? strstr(trj, "\nt,x,y,ok\n") : NULL, *eol = row ? strchr(row + 1, '\n') : NULL;
+    const char *last = row && eol ? eol : NULL;
+    while (last && last > row && last[-1] != ',') last--;
+    const double from_t = last ? strtod(last, NULL) : NAN, first = t0 ? strtod(t0 + 10, NULL) : NAN;
+    fprintf(stderr, "  c05_t00: simulated from %.4g s, its first sample at %.4g s\n", from_t, first);
+    free(tab);
+    free(trj);
+    CHECK(hdr != NULL);
+    CHECK(first > 5 && fabs(from_t - first) < 1e-6);
     snprintf(path, sizeof path, "%s/r.json", dir);
     char *js = tb_test_slurp(path);
     CHECK(js != NULL);

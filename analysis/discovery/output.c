@@ -439,7 +439,7 @@ tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, con
                "radius_meas_m,radius_model_m,period_meas_s,period_model_s,drift_meas_x_mps,drift_meas_y_mps,"
                "drift_model_x_mps,drift_model_y_mps,resid_drift_x_mps,resid_drift_y_mps,dist_meas_m,dist_model_m,"
                "turn_meas_deg,turn_model_deg,phase_deg,phase_se_deg,phase_identifiable,initial_state,u0_mps,v0_mps,r0_radps,"
-               "discounted,u0_meas_mps,u0_meas_se_mps,v0_meas_mps,v0_meas_se_mps,r0_meas_radps,r0_meas_se_radps,from_x_m,from_y_m,from_psi_rad,from_u_mps,from_v_mps,from_r_radps\n");
+               "discounted,u0_meas_mps,u0_meas_se_mps,v0_meas_mps,v0_meas_se_mps,r0_meas_radps,r0_meas_se_radps,from_x_m,from_y_m,from_psi_rad,from_u_mps,from_v_mps,from_r_radps,from_t_s\n");
     for (int i = 0; i < d->n_trials; i++) {
         const tb_trial_residual *r = &d->trials[i];
         const tb_trial *t = &man->trials[r->trial];
@@ -455,7 +455,7 @@ tb_status tb_discovery_write_table(const char *path, const tb_manifest *man, con
             if (r->start[0] == 'm') fprintf(f, ",%.5g,%.3g", r->meas_uvr0[q], r->meas_uvr0_se[q]);
             else fprintf(f, ",,");
         for (int q = 0; q < 6; q++) fprintf(f, ",%.10g", r->sim_from[q]);
-        fprintf(f, "\n");
+        fprintf(f, ",%.10g\n", r->sim_from_t_s);
     }
     return tb_out_commit(&of);
 }
