@@ -626,6 +626,15 @@ static tb_status terms_nuisance_campaign(dz_campaign *c, dz_nuis nu[3])
     return st;
 }
 
+// The paper's robot as a fit's parameter set, no effect, with the nuisances nu
+// (and their SEs' storage nu_se).
+static dz_params terms_robot_params(dz_nuis *nu, dz_nuis *nu_se)
+{
+    const tb_robot rb = tb_robot_default();
+    return (dz_params){.cd = rb.cd, .kd = rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m, .fx = tb_effects_none(),
+                       .nu = nu, .nu_se = nu_se};
+}
+
 // rss_only (the stability folds' refits) skips the Jacobian after the last
 // step and nothing else: the same parameters, nuisances and RSS to the bit,
 // one sensitivity solve per trial fewer.
@@ -676,13 +685,11 @@ static int test_terms_fit_start_beyond_bound_returns(void)
     dz_nuis nu[3], nu_se[3];
     tb_status st = terms_nuisance_campaign(&c, nu);
     CHECK_OK(st);
-    tb_robot rb = tb_robot_default();
     for (int i = 0; i < 3; i++) nu[i] = (dz_nuis){{0, 0.02, 0, 0}};
     nu[1].v[DZ_NU_U] = 0.4;
     nu[1].v[DZ_NU_R] = -6;
     for (int i = 0; i < 3; i++) c.tr[i].fit_nu = 1u << DZ_NU_U | 1u << DZ_NU_V | 1u << DZ_NU_R; // the phase known (0)
-    dz_params p = {.cd = rb.cd, .kd = rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m, .fx = tb_effects_none(),
-                   .nu = nu, .nu_se = nu_se};
+    dz_params p = terms_robot_params(nu, nu_se);
     const int idx[3] = {0, 1, 2};
     dz_fit_result fr;
     c.rtol = 1e-8;
@@ -760,9 +767,7 @@ static int test_terms_fit_jacobian_sensitivities(void)
     dz_nuis nu[3], nu_se[3];
     tb_status st = terms_nuisance_campaign(&c, nu);
     CHECK_OK(st);
-    tb_robot rb = tb_robot_default();
-    dz_params p = {.cd = rb.cd, .kd = rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m, .fx = tb_effects_none(),
-                   .nu = nu, .nu_se = nu_se};
+    dz_params p = terms_robot_params(nu, nu_se);
     p.fx.servo_tau_s = 0.06;
     p.fx.flex_gain = 0.9;
     p.fx.flex_lag_rad = 0.2;

@@ -64,8 +64,8 @@ typedef struct dz_trial {
     // scatter of each column about its smooth course. A fitted u0, v0, r0 has a prior row
     // (value - meas0) noise_m / meas0_se beside the position residuals.
     double meas0[4], meas0_se[4], meas_sd[4]; // u, v (m/s), r (rad/s), psi (rad); se 0: no prior
-    double t0_file_s;    // the file's time of t = 0: t_start, or the first sample of a late window (trials.c)
-    bool late;           // a window recorded in motion from well after t_start, simulated from its first sample
+    double t0_file_s;    // the file's time of t = 0: t_start, or the first sample of a window recorded in motion
+                         // from well after t_start, simulated from there (trials.c)
     double noise_m;      // this trial's position noise (m per coordinate, robust second differences)
     double phase_alt_dchi2; // the last phase scan: chi^2 of the best other mode (phase > 45 deg away) less the
                             // best's (inf: every start led to one mode)

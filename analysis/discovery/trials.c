@@ -406,12 +406,12 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     // singular. A manifest's `rest` keeps t_start: from rest the model is
     // exact over the unseen part.
     t->t0_file_s = row->t_start_s;
-    if (row->start != TB_START_REST && !pre && t->t[0] > 0.25 / row->freq_hz) {
+    const bool late = row->start != TB_START_REST && !pre && t->t[0] > 0.25 / row->freq_hz;
+    if (late) {
         const double lead = t->t[0];
         for (size_t k = 0; k < t->n; k++) t->t[k] -= lead;
         t->pat.phase_rad = fmod(t->pat.phase_rad + 2 * M_PI * row->freq_hz * lead, 2 * M_PI);
         t->t0_file_s += lead;
-        t->late = true;
     }
     double dur = t->t[t->n - 1] - t->t[0];
     if (!row->phase_given) {
@@ -442,7 +442,7 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
     measured_start(t);
     // A manifest's `start` decides; else samples before t_start show the
     // robot standing before its tail starts; else the track's first beats.
-    bool from_track = row->start == TB_START_UNKNOWN && !pre && !t->late && t->start != 'm' && starts_at_rest(t);
+    bool from_track = row->start == TB_START_UNKNOWN && !pre && !late && t->start != 'm' && starts_at_rest(t);
     bool rest = row->start == TB_START_REST || (row->start == TB_START_UNKNOWN && pre) || from_track;
     if (row->start == TB_START_REST && t->start == 'm') {
         t->start = 'r';
