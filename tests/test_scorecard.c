@@ -1,9 +1,10 @@
 // The scorecard's independent generator (tests/scorecard/scorecard_gen.c: the
 // paper's model written again, integrated by RK4, nothing of tailbeat linked)
 // against discovery: a campaign with nothing planted must give no step, and
-// a strong water current must be found with its size, and windows recorded
-// 10 to 30 s into each trial must start where the robot was. The whole
-// scorecard is `make scorecard`.
+// a strong water current must be found with its size, windows recorded 10
+// to 30 s into each trial must start where the robot was, and a parameter
+// fitted onto its bound must be reported so. The whole scorecard is `make
+// scorecard`.
 #include <libgen.h>
 
 // The generator built beside the binary under test (the Makefile's rule).
