@@ -351,6 +351,7 @@ static int test_user_help_examples(void)
 // that order: batch, then every other command's.
 static int test_slow_user_help_examples_chained(void)
 {
+    if (tb_test_san()) SKIP("the chained examples run in the normal build (each command runs under the sanitizers in its own test)");
     struct stat sb;
     if (stat("sample-data/campaign/manifest.csv", &sb) != 0) SKIP("not run from the repository root");
     int nrun = 0;

@@ -783,6 +783,7 @@ static int test_slow_discover_real_tanlab(void)
 // and a declared split; both must still find a hidden current on held-out data.
 static int test_slow_discover_holdout_modes(void)
 {
+    if (tb_test_san()) SKIP("two more discoveries for the hold-out modes: the normal build runs them");
     const char *modes[] = {"--holdout pattern", "--holdout split=p2"};
     for (int k = 0; k < 2; k++) {
         char *json = NULL, *truth = NULL, dargs[128];

@@ -93,6 +93,7 @@ static int test_forecast_kinematic_closed_form(void)
 // followed the model's rounding.
 static int test_slow_forecast_hidden_current(void)
 {
+    if (tb_test_san()) SKIP("a whole discovery of a moving-window campaign: the normal build runs it (every discovery under the sanitizers scores forecasts)");
     char dir[1024], out[4096], path[1200];
     snprintf(dir, sizeof dir, "%s/fc_current", tb_test_tmpdir());
     int rc = tb_test_capture(out, sizeof out,
