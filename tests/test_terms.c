@@ -465,9 +465,7 @@ static tb_status terms_campaign_load(const char *dir, dz_campaign *c)
 // The base coefficients fitted to the campaign, as discovery's first step.
 static tb_status terms_fit_base(dz_campaign *c, dz_params *p)
 {
-    const dz_pdesc d[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3},
-                           {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
-                           {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
+    const dz_pdesc d[3] = {*dz_base_pdesc(0), *dz_base_pdesc(1), *dz_base_pdesc(2)}; // discovery's own
     tb_robot rb = tb_robot_default();
     memset(p, 0, sizeof *p); // no nuisances: each trial's loaded phase and initial state
     p->cd = rb.cd;
@@ -509,9 +507,7 @@ static int terms_screen_finds(const char *hidden, double tol_rel)
     tb_term_library(lib, TB_TERM_LIBRARY_SIZE);
     if (st == TB_OK) st = dz_screen_terms_ex(&c, idx, c.n, &p, lib, TB_TERM_LIBRARY_SIZE, NULL, rk, &info);
     // The best few refitted nonlinearly (with the base), as discovery does.
-    const dz_pdesc bd[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3},
-                            {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
-                            {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
+    const dz_pdesc bd[3] = {*dz_base_pdesc(0), *dz_base_pdesc(1), *dz_base_pdesc(2)}; // discovery's own
     dz_fit_result fr[3];
     dz_params fp[3];
     int best = st == TB_OK ? dz_refit_terms(&c, idx, c.n, &p, 3, bd, rk, 3, 30, fr, fp) : st;
@@ -850,9 +846,7 @@ static int test_slow_terms_screen_nearest_to_outside_force(void)
     for (int i = 0; i < c.n; i++) idx[i] = i;
     tb_term_library(lib, TB_TERM_LIBRARY_SIZE);
     if (st == TB_OK) st = dz_screen_terms(&c, idx, c.n, &p, lib, TB_TERM_LIBRARY_SIZE, rk);
-    const dz_pdesc bd[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3},
-                            {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
-                            {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
+    const dz_pdesc bd[3] = {*dz_base_pdesc(0), *dz_base_pdesc(1), *dz_base_pdesc(2)}; // discovery's own
     dz_fit_result fr[3];
     dz_params fp[3];
     int best = st == TB_OK ? dz_refit_terms(&c, idx, c.n, &p, 3, bd, rk, 3, 30, fr, fp) : st;

@@ -104,7 +104,23 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
 
 // The base model: the paper's model with C_D, K_D, C_Lbeta (and the tail
 // depth) fitted to the training trials, or the robot's coefficients as given.
-static tb_status base_model_fits(discovery_run *r)
+// The coefficients are fitted in log coordinates (dz_pdesc.logc), where
+// the valleys along which thrust and drag, or lift and yaw drag, trade
+// against each other are nearly straight. An unknown robot's
+// identification takes the Jacobian every later fit takes (sensitivities by
+// default): on the 72 real trials and on the data x (1 +- 1e-9) it ends at
+// RSS 0.0923 and 0.0928 m^2, the coefficients within 0.15 SE; with forward
+// differences at 0.0890 and 0.0894, but C_D at 0.0094 in one and on its
+// floor in the other, and the rest up to 1 SE apart (finished with
+// sensitivities, the perturbed data's ended at 0.219). A known robot's base fit takes forward differences of step 0.01
+// (1 % of each coefficient) with adaptive steps, where exact derivatives
+// follow the integrator's ripples into another valley: on a synthetic
+// real-shaped campaign with a hidden surge term the sensitivities' fit
+// ended with C_Lbeta at 31 (1.04 mm RMS), the forward differences' at 1.09
+// (0.93 mm, 0.91 of noise), from either lift start (docs/design.md). At
+// fixed steps (--step) the objective is smooth and both take the exact
+// derivatives.
+tb_status dz_fit_base_model(discovery_run *r)
 {
     const tb_discover_opts *o = r->o;
     tb_discovery *out = r->out;
@@ -130,7 +146,12 @@ static tb_status base_model_fits(discovery_run *r)
         dz_fit_result fr;
         char vd[128];
         dz_progress_fit(&r->pg, "step 1", "base model");
-        if ((st = dz_fit_base(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr))) return st;
+        // Forward differences at adaptive steps (above).
+        const bool jac_fd = r->c.jac_fd;
+        r->c.jac_fd = r->c.hmax > 0 ? jac_fd : true;
+        st = dz_fit_base(&r->c, r->train, r->ntrain, &base, np, d, o->max_iter, &fr);
+        r->c.jac_fd = jac_fd;
+        if (st) return st;
         double se[TB_BASE_NPARAMS];
         for (int i = 0; i < TB_BASE_NPARAMS; i++) se[i] = i < r->nb ? fr.se[i] : 0;
         store_base(out, &base, se, &fr);
@@ -156,25 +177,6 @@ static tb_status base_model_fits(discovery_run *r)
                 1e3 * sqrt(cb->rss_m2 / (double)out->n_obs), 1e3 * out->noise_m, base.cd, base.kd, base.cl,
                 dz_now_s() - r->t0);
     return TB_OK;
-}
-
-// The base model's fits start far from their optimum (the paper's robot,
-// scanned phases). With adaptive steps they take forward differences,
-// whatever the Jacobian of the later fits: the objective then has ripples
-// of the integrator's tolerance that exact derivatives follow into another
-// valley, and the difference step of 0.01 steps over them. At fixed steps
-// (--step) the objective is smooth, the exact derivatives are its own, and
-// the fits take them from the start. (Sensitivities taking over where
-// forward differences stall, a decrement of 4 on a synthetic campaign, made
-// the base converge, and a hidden term in a real-shaped campaign was then
-// named in 1 seed of 3 instead of 2.)
-tb_status dz_fit_base_model(discovery_run *r)
-{
-    const bool jac_fd = r->c.jac_fd;
-    r->c.jac_fd = r->c.hmax > 0 ? jac_fd : true;
-    tb_status st = base_model_fits(r);
-    r->c.jac_fd = jac_fd;
-    return st;
 }
 
 // A fit of base + e that ends above the base model it extends lost its way

@@ -70,13 +70,13 @@ static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *n
     if (k->kind == TB_STEP_LAW) {
         if (*np < DZ_MAXP)
             d[(*np)++] = (dz_pdesc){"c1", offsetof(dz_params, law) + ((size_t)k->law_coef * DZ_LAW_FACTORS + (size_t)k->law_factor) * sizeof(double),
-                                    k->scale, -INFINITY};
+                                    k->scale, -INFINITY, false};
         return;
     }
     int j = term_slot(k, p);
     if (j < 0 || *np >= DZ_MAXP) return;
     d[(*np)++] = (dz_pdesc){"coef", offsetof(dz_params, fx.term) + (size_t)j * sizeof(tb_term) + offsetof(tb_term, coef),
-                            k->scale, -INFINITY};
+                            k->scale, -INFINITY, false};
 }
 
 void ext_cand_start(const ext_cand *k, dz_params *p)

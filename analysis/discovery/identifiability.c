@@ -21,13 +21,13 @@
 // is at least its surge added mass (m2/m1 >= 1); yaw inertia per mass of a
 // body of at least 5 cm; tail length 2 cm. Upper bounds: dz_param_upper.
 const dz_pdesc DZ_UNKNOWN_PD[DZ_UNKNOWN_NP] = {
-    {"cd", OFF(cd), 0.05, 1e-3},
-    {"kd", OFF(kd), 3e-4, 1e-6},
-    {"cl_beta", OFF(cl), 1.0, 0},
-    {"tail_depth", OFF(tail_d), 0.005, 1e-3},
-    {"m2_m1", OFF(m2_m1), 0.2, 1.0},
-    {"j3_m1", OFF(j3_m1), 5e-4, 2e-4},
-    {"tail_length", OFF(tail_l), 0.01, 0.02},
+    {"cd", OFF(cd), 0.05, 1e-3, true},
+    {"kd", OFF(kd), 3e-4, 1e-6, true},
+    {"cl_beta", OFF(cl), 1.0, 1e-3, true},
+    {"tail_depth", OFF(tail_d), 0.005, 1e-3, true},
+    {"m2_m1", OFF(m2_m1), 0.2, 1.0, true},
+    {"j3_m1", OFF(j3_m1), 5e-4, 2e-4, true},
+    {"tail_length", OFF(tail_l), 0.01, 0.02, true},
 };
 
 void dz_paper_params(const tb_robot *rb, dz_params *p)
@@ -159,7 +159,7 @@ void dz_identify(const dz_fit_result *fr, const dz_pdesc *d, int np, const dz_pa
     id->done = true;
     id->np = np;
     double F[DZ_MAXP * DZ_MAXP] = {0}, Dg[DZ_MAXP] = {0};
-    for (int i = 0; i < np; i++) Dg[i] = rel_unit(&d[i], fr->value[i]) / d[i].scale;
+    for (int i = 0; i < np; i++) Dg[i] = rel_unit(&d[i], fr->value[i]) / dz_pdesc_unit(&d[i], fr->value[i]);
     for (int i = 0; i < np; i++)
         for (int k = 0; k < np; k++) F[i * np + k] = Dg[i] * fr->jtj[i * np + k] * Dg[k] / fr->s2;
     double V[DZ_MAXP * DZ_MAXP], rse_full[DZ_MAXP], rse[DZ_MAXP];
@@ -198,63 +198,16 @@ void dz_identify(const dz_fit_result *fr, const dz_pdesc *d, int np, const dz_pa
 // fit, fit). From the paper's robot with every trial's phase at 0 the seven
 // moved at once, and a 1e-9 change of the data sent the fit to another
 // basin, 6 times higher in RSS.
-static int ident_start(dz_campaign *c, const int *idx, int nidx, dz_params *q, int max_iter, dz_fit_result *fr)
+static int ident_start(dz_campaign *c, const int *idx, int nidx, dz_params *q, int np, const dz_pdesc *d, int max_iter,
+                       dz_fit_result *fr)
 {
     int *every = malloc((size_t)c->n * sizeof *every);
     if (!every) return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
     for (int i = 0; i < c->n; i++) every[i] = i;
     int st = q->nu ? dz_scan_phases(c, every, c->n, q, DZ_PHASE_STARTS, 0) : TB_OK;
     free(every);
-    if (st == TB_OK) st = dz_fit(c, idx, nidx, q, 2, DZ_UNKNOWN_PD, max_iter, fr);
-    if (st == TB_OK) st = dz_fit_base(c, idx, nidx, q, DZ_UNKNOWN_NP, DZ_UNKNOWN_PD, max_iter, fr);
-    return st;
-}
-
-// The starts: the paper's robot, and the same with an eighth of its lift
-// slope. Lift and yaw drag trade against each other in a turn (a strong
-// lift with a weak K_D, or the reverse, turn alike), and a fit stays near
-// the valley it starts in: on the 72 real trials the paper's start ended at
-// RSS 0.093 m^2 and the other at 0.119, on the data x (1 +- 1e-9) at 0.157
-// and 0.099. The lowest RSS is taken; id->start_rss lists each start's.
-#define IDENT_STARTS 2
-static const double IDENT_CL_FACTOR[IDENT_STARTS] = {1.0, 0.125};
-
-static int ident_multistart(dz_campaign *c, const int *idx, int nidx, dz_params *q, int max_iter, tb_identifiability *id,
-                            dz_fit_result *fr)
-{
-    const dz_params q0 = *q;
-    dz_nuis *nu0 = q0.nu ? malloc((size_t)c->n * sizeof *nu0) : NULL, *best_nu = q0.nu ? malloc((size_t)c->n * sizeof *nu0) : NULL;
-    if (q0.nu && (!nu0 || !best_nu)) {
-        free(nu0);
-        free(best_nu);
-        return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
-    }
-    if (nu0) memcpy(nu0, q0.nu, (size_t)c->n * sizeof *nu0);
-    dz_params best = q0;
-    dz_fit_result fs;
-    int st = TB_OK, kbest = -1;
-    for (int k = 0; k < IDENT_STARTS && st == TB_OK; k++) {
-        dz_params s = q0;
-        s.cl = q0.cl * IDENT_CL_FACTOR[k];
-        if (nu0) memcpy(s.nu, nu0, (size_t)c->n * sizeof *nu0);
-        st = ident_start(c, idx, nidx, &s, max_iter, &fs);
-        if (st) break;
-        id->start_rss[k] = fs.rss;
-        if (kbest < 0 || fs.rss < fr->rss) {
-            kbest = k;
-            *fr = fs;
-            best = s;
-            if (best_nu) memcpy(best_nu, s.nu, (size_t)c->n * sizeof *best_nu);
-        }
-    }
-    id->nstarts = IDENT_STARTS;
-    id->start_taken = kbest;
-    if (st == TB_OK) {
-        *q = best;
-        if (best_nu) memcpy(q->nu, best_nu, (size_t)c->n * sizeof *best_nu);
-    }
-    free(nu0);
-    free(best_nu);
+    if (st == TB_OK) st = dz_fit(c, idx, nidx, q, 2, d, max_iter, fr);
+    if (st == TB_OK) st = dz_fit_base(c, idx, nidx, q, np, d, max_iter, fr);
     return st;
 }
 
@@ -266,8 +219,10 @@ int dz_fit_unknown_robot(dz_campaign *c, const int *idx, int nidx, dz_params *p,
     dz_robot_coefs(&c->robot, &c->model, &paper.cd, &paper.kd, &paper.cl);
     dz_params q = paper;
     q.fx = p->fx;
-    int st = ident_multistart(c, idx, nidx, &q, max_iter, id, fr);
+    int st = dz_fit_lift_starts(c, idx, nidx, &q, DZ_UNKNOWN_NP, DZ_UNKNOWN_PD, max_iter, ident_start, fr, id->start_rss,
+                                &id->start_taken);
     if (st) return st;
+    id->nstarts = DZ_LIFT_STARTS;
     const tb_identifiability starts = *id;
     dz_identify(fr, DZ_UNKNOWN_PD, DZ_UNKNOWN_NP, &paper, NULL, id);
     id->nstarts = starts.nstarts;
@@ -321,9 +276,9 @@ void dz_identifiability_json(tb_json *j, const tb_identifiability *id)
     for (int i = 0; i < id->np; i++) tb_json_num(j, NULL, id->weakest[i]);
     tb_json_end(j, ']');
     tb_json_arr(j, "starts");
-    for (int k = 0; k < id->nstarts && k < IDENT_STARTS; k++) {
+    for (int k = 0; k < id->nstarts && k < DZ_LIFT_STARTS; k++) {
         tb_json_obj(j, NULL);
-        tb_json_num(j, "cl_beta_factor", IDENT_CL_FACTOR[k]);
+        tb_json_num(j, "cl_beta_factor", DZ_LIFT_FACTOR[k]);
         tb_json_num(j, "rss_m2", id->start_rss[k]);
         tb_json_bool(j, "taken", k == id->start_taken);
         tb_json_end(j, '}');

@@ -86,6 +86,51 @@ int dz_fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *base, i
     return st;
 }
 
+// On the 72 real trials the paper's start ended at RSS 0.876 m^2 and the
+// other at 0.092 (the data x (1 +- 1e-9): 0.875 and 0.093); on a synthetic
+// real-shaped campaign of a known robot with a hidden surge term the
+// paper's ended with C_Lbeta at 31 (seven times the truth), 1.04 mm RMS
+// against 0.93.
+const double DZ_LIFT_FACTOR[DZ_LIFT_STARTS] = {1.0, 0.125};
+
+int dz_fit_lift_starts(dz_campaign *c, const int *idx, int nidx, dz_params *q, int np, const dz_pdesc *d, int max_iter,
+                       dz_start_fit fit, dz_fit_result *fr, double *start_rss, int *taken)
+{
+    const dz_params q0 = *q;
+    const size_t nb = (size_t)c->n * sizeof(dz_nuis);
+    dz_nuis *nu0 = q0.nu ? malloc(nb) : NULL, *best_nu = q0.nu ? malloc(nb) : NULL;
+    if (q0.nu && (!nu0 || !best_nu)) {
+        free(nu0);
+        free(best_nu);
+        return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    }
+    if (nu0) memcpy(nu0, q0.nu, nb);
+    dz_params best = q0;
+    dz_fit_result fs;
+    int st = TB_OK, kbest = -1;
+    for (int k = 0; k < DZ_LIFT_STARTS && st == TB_OK; k++) {
+        dz_params s = q0;
+        s.cl = q0.cl * DZ_LIFT_FACTOR[k];
+        if (nu0) memcpy(s.nu, nu0, nb);
+        if ((st = fit(c, idx, nidx, &s, np, d, max_iter, &fs))) break;
+        start_rss[k] = fs.rss;
+        if (kbest < 0 || fs.rss < fr->rss) {
+            kbest = k;
+            *fr = fs;
+            best = s;
+            if (best_nu) memcpy(best_nu, s.nu, nb);
+        }
+    }
+    *taken = kbest;
+    if (st == TB_OK) {
+        *q = best;
+        if (best_nu) memcpy(q->nu, best_nu, nb);
+    }
+    free(nu0);
+    free(best_nu);
+    return st;
+}
+
 // Median over the trials with a measured start of one of their figures.
 static double median_measured(const dz_campaign *c, size_t off, int q)
 {

@@ -39,6 +39,19 @@ bool dz_phases_all_free(const dz_campaign *c, const int *idx, int nidx);
 int dz_fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *base, int np, const dz_pdesc *d, int max_iter,
                 dz_fit_result *fr);
 
+// A fit of the base coefficients from several starts (fit, as dz_fit_base):
+// q's own, and the same with an eighth of its lift slope. Lift and yaw drag
+// trade against each other in a turn (a strong lift with a weak K_D, or the
+// reverse, turn alike), and a fit stays in the valley it starts in. The
+// lowest RSS is taken (into q, its nuisances and fr); start_rss[k] is each
+// start's, *taken the one taken.
+#define DZ_LIFT_STARTS 2
+extern const double DZ_LIFT_FACTOR[DZ_LIFT_STARTS]; // of the lift slope at each start
+typedef int (*dz_start_fit)(dz_campaign *c, const int *idx, int nidx, dz_params *q, int np, const dz_pdesc *d, int max_iter,
+                            dz_fit_result *fr);
+int dz_fit_lift_starts(dz_campaign *c, const int *idx, int nidx, dz_params *q, int np, const dz_pdesc *d, int max_iter,
+                       dz_start_fit fit, dz_fit_result *fr, double *start_rss, int *taken);
+
 // Where the nuisances come from (out->nu_phase, nu_start, priors), and the
 // samples the glitch rejection discounted.
 void dz_describe_nuisances(const dz_campaign *c, tb_discovery *out);

@@ -605,7 +605,7 @@ int dz_refit_terms(dz_campaign *c, const int *idx, int nidx, const dz_params *p,
         // The coefficient in units of its linearised size; no bound (either sign is physical).
         double sc = fmax(fabs(rank[i].coef_lin), isfinite(rank[i].se_lin) ? 3 * rank[i].se_lin : 0);
         d[nbase] = (dz_pdesc){"coef", offsetof(dz_params, fx.term) + (size_t)k * sizeof(tb_term) + offsetof(tb_term, coef),
-                              sc > 0 ? sc : 1e-3, -INFINITY};
+                              sc > 0 ? sc : 1e-3, -INFINITY, false};
         if ((st = dz_fit(c, idx, nidx, &q, nbase + 1, d, max_iter, &res[i]))) return st;
         fitted[i] = q;
         if (best < 0 || res[i].rss < res[best].rss) best = i;

@@ -160,18 +160,26 @@ void dz_rigid_align(const dz_trial *t, const double *ts, double cx, double cy, c
 void dz_run_jobs(dz_campaign *c, dz_job *jobs, int njobs);
 
 // A free parameter: a double inside dz_params, fitted as x = value / scale,
-// reflected at `lo` (value = 2 lo - v below it) and at the field's physical
-// upper bound, if it has one (dz_param_upper), to keep it physical.
+// or with `logc` (a positive coefficient, lo > 0) as x = ln(value / scale);
+// x reflects at `lo` and at the field's physical upper bound, if it has one
+// (dz_param_upper), to keep it physical.
 typedef struct dz_pdesc {
     const char *name;
     size_t off;
     double scale, lo;
+    bool logc;
 } dz_pdesc;
 
+// d value / d x of the parameter at `value`: its scale, or with logc the value.
+double dz_pdesc_unit(const dz_pdesc *d, double value);
+
 // Physical upper bound of the dz_params field at offset `off`, +inf when it
-// has none: tail depth 0.2 m, m2/m1 2.5 (a slender body's sway added mass is
-// at most its displaced mass again), J3/m1 0.01 m^2 (a body up to about 30 cm),
-// tail length 0.2 m.
+// has none: C_D 5 (a flat plate's is 2), K_D 0.1 kg m^2 (90 times the
+// paper's), C_Lbeta 100 (22 times), tail depth 0.2 m, m2/m1 2.5 (a slender
+// body's sway added mass is at most its displaced mass again), J3/m1 0.01
+// m^2 (a body up to about 30 cm), tail length 0.2 m. In log coordinates a
+// step of 10 multiplies a coefficient by 22000, and a simulation with such
+// a drag crawls for minutes: every coefficient fitted so has a ceiling.
 double dz_param_upper(size_t off);
 
 #define DZ_MAXP 12

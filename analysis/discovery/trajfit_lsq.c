@@ -86,10 +86,14 @@ typedef struct fitctx {
     int max_iter;
     bool skip_jac;        // rss_only: the last iteration's Jacobian is not computed (J stays the one before)
     bool held[DZ_MAXP];   // globals held on a bound (their Jacobian columns zero: the steps leave them there)
+    bool stalled;         // no step lowered the cost: bounds are held from farther (bound_crossed)
 } fitctx;
 
 double dz_param_upper(size_t off)
 {
+    if (off == offsetof(dz_params, cd)) return 5.0;
+    if (off == offsetof(dz_params, kd)) return 0.1;
+    if (off == offsetof(dz_params, cl)) return 100.0;
     if (off == offsetof(dz_params, tail_d) || off == offsetof(dz_params, tail_l)) return 0.2;
     if (off == offsetof(dz_params, m2_m1)) return 2.5;
     if (off == offsetof(dz_params, j3_m1)) return 1e-2;
@@ -98,26 +102,45 @@ double dz_param_upper(size_t off)
 
 static double *slot(dz_params *p, const dz_pdesc *d) { return (double *)((char *)p + d->off); }
 
-// The parameter's value at x, reflected at its bounds, and into *slope
-// d v / d x: +1, or -1 on a reflected stretch.
-static double reflect(const dz_pdesc *d, double x, double *slope)
+// The bounds of parameter d in its fit coordinate (the upper +inf when it has none).
+static double coord_lo(const dz_pdesc *d) { return d->logc ? log(d->lo / d->scale) : d->lo / d->scale; }
+
+static double coord_hi(const dz_pdesc *d)
 {
-    double v = x * d->scale;
     const double hi = dz_param_upper(d->off);
-    if (!(isfinite(hi) && hi > d->lo)) {
-        *slope = v < d->lo ? -1 : 1;
-        return v < d->lo ? 2 * d->lo - v : v;
+    if (!(isfinite(hi) && hi > d->lo)) return INFINITY;
+    return d->logc ? log(hi / d->scale) : hi / d->scale;
+}
+
+// The coordinate x reflected into the parameter's bounds, and into *slope
+// d fold / d x: +1, or -1 on a reflected stretch.
+static double fold(const dz_pdesc *d, double x, double *slope)
+{
+    const double lo = coord_lo(d), hi = coord_hi(d);
+    if (!isfinite(hi)) {
+        *slope = x < lo ? -1 : 1;
+        return x < lo ? 2 * lo - x : x;
     }
-    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w); // reflections at both bounds: a triangle wave
+    double w = 2 * (hi - lo), q = fmod(x - lo, w); // reflections at both bounds: a triangle wave
     if (q < 0) q += w;
     *slope = q <= w / 2 ? 1 : -1;
-    return d->lo + (q <= w / 2 ? q : w - q);
+    return lo + (q <= w / 2 ? q : w - q);
 }
+
+static double value_of(const dz_pdesc *d, double u) { return d->logc ? d->scale * exp(u) : u * d->scale; }
+
+static double coord_of(const dz_pdesc *d, double v)
+{
+    if (!d->logc) return v / d->scale;
+    return log((v > d->lo ? v : d->lo) / d->scale);
+}
+
+double dz_pdesc_unit(const dz_pdesc *d, double value) { return d->logc ? fabs(value) : d->scale; }
 
 static double natural(const dz_pdesc *d, double x)
 {
     double slope;
-    return reflect(d, x, &slope);
+    return value_of(d, fold(d, x, &slope));
 }
 
 // Parameter set s at x: globals into sets[s], nuisances into its own array.
@@ -153,7 +176,7 @@ static void eval_range(fitctx *f, int s0, int s1)
 // The fit's coordinates x of p: its free parameters and fitted nuisances, scaled.
 static void start_x(const fitctx *f, const dz_params *p, gsl_vector *x)
 {
-    for (int i = 0; i < f->np; i++) gsl_vector_set(x, (size_t)i, *(const double *)((const char *)p + f->d[i].off) / f->d[i].scale);
+    for (int i = 0; i < f->np; i++) gsl_vector_set(x, (size_t)i, coord_of(&f->d[i], *(const double *)((const char *)p + f->d[i].off)));
     for (int m = 0; m < f->nnu; m++)
         gsl_vector_set(x, (size_t)(f->np + m), p->nu[f->nu_trial[m]].v[f->nu_kind[m]] / NU_SCALE[f->nu_kind[m]]);
 }
@@ -562,7 +585,7 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
         double se = ci > 0 && isfinite(ci) ? sqrt(s2 * ci) : INFINITY;
         if (i < f->np) {
             r->value[i] = natural(&f->d[i], f->xx[i]);
-            r->se[i] = se * f->d[i].scale;
+            r->se[i] = se * dz_pdesc_unit(&f->d[i], r->value[i]);
             r->vif[i] = ci * gsl_matrix_get(JtJ, (size_t)i, (size_t)i);
             if (!(ci > 0) || !isfinite(ci)) r->vif[i] = INFINITY;
         } else if (p->nu_se) {
@@ -617,26 +640,31 @@ static void store_solution(fitctx *f, dz_params *p)
 
 #define DZ_FIT_DECREMENT 1e-2 // (0.1 SE)
 
-#define NEAR_BOUND 1e-3 // (of the parameter's scale): how near its bound a parameter is held on it
+#define NEAR_BOUND 1e-3 // (in the fit's coordinate: of the scale, or with logc relative): how near its bound a parameter is held on it
 
-// The bound (scaled coordinates) that the step dx of global parameter i at
-// x would cross, when i is within NEAR_BOUND of it; NAN otherwise.
+// The bound (the fit's coordinates) that the step dx of global parameter i
+// at x would cross, when i is within NEAR_BOUND of it, or, once the fit has
+// stalled (f->stalled), nearer to it than half the step: Levenberg-Marquardt
+// creeps up to a bound that its steps push against and stalls short of it
+// (C_D at 1.14 times its floor, its step worth 86 SE). NAN otherwise.
 static double bound_crossed(const fitctx *f, int i, double x, double dx)
 {
     const dz_pdesc *d = &f->d[i];
     double slope;
-    const double v = reflect(d, x, &slope), dv = slope * dx * d->scale, hi = dz_param_upper(d->off);
-    if (dv < 0 && v + dv < d->lo && v - d->lo <= NEAR_BOUND * d->scale) return d->lo / d->scale;
-    if (dv > 0 && isfinite(hi) && v + dv > hi && hi - v <= NEAR_BOUND * d->scale) return hi / d->scale;
+    const double u = fold(d, x, &slope), du = slope * dx, lo = coord_lo(d), hi = coord_hi(d);
+    const double near = f->stalled ? 0.5 * fabs(du) : NEAR_BOUND;
+    if (du < 0 && u + du < lo && u - lo <= near) return lo;
+    if (du > 0 && isfinite(hi) && u + du > hi && hi - u <= near) return hi;
     return NAN;
 }
 
-// The bound (scaled coordinates) within NEAR_BOUND of global parameter i at x.
+// The bound (the fit's coordinates) nearest global parameter i at x.
 static double bound_near(const fitctx *f, int i, double x)
 {
     const dz_pdesc *d = &f->d[i];
-    const double v = natural(d, x), hi = dz_param_upper(d->off);
-    return isfinite(hi) && hi - v < v - d->lo ? hi / d->scale : d->lo / d->scale;
+    double slope;
+    const double u = fold(d, x, &slope), lo = coord_lo(d), hi = coord_hi(d);
+    return isfinite(hi) && hi - u < u - lo ? hi : lo;
 }
 
 // The Gauss-Newton step -s of the free coordinates when the globals marked
@@ -758,6 +786,17 @@ static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nl
         if (hold_more(f, w, fdf, hold, xs)) {
             ++*iter;
         } else {
+            if (gs == GSL_ENOPROG) { // stalled: a bound it creeps up to, held from farther
+                f->stalled = true;
+                *dec = decrement_now(f, w, cov, JtJ, g, hold);
+                f->stalled = false;
+                if (hold_more(f, w, fdf, hold, xs)) {
+                    ++*iter;
+                    *dec = decrement_now(f, w, cov, JtJ, g, hold);
+                    gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+                    continue;
+                }
+            }
             if (gs != GSL_CONTINUE) break; // stalled, nothing more to hold (the point is the last one's: *dec stands)
             f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
             gs = gsl_multifit_nlinear_iterate(w);

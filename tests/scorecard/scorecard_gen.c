@@ -363,6 +363,7 @@ typedef struct {
     int kind, eff[2], neff;
     double size_k[3];     // drawn multiples of the detection limit
     double det_norm[3];   // the detection limit, in units of ESCALE (or of the term's scale)
+    int redraws;          // designs drawn before one could reveal the truth (DESIGN_REDRAWS)
 } design_t;
 
 // Whole design's positions for a model perturbation: xy of every trial.
@@ -495,7 +496,38 @@ static double projected_norm2(const design_t *d, double *dv)
     return r;
 }
 
-// Position change of the whole design when f replaces no effect.
+// Moves the track a (n points) by the rigid motion that brings it closest to
+// b (2-D Procrustes). The fitted pose of every trial absorbs a rotation and
+// a shift however large, where its linear columns below leave the square of
+// a large one: a servo lag's start kicks the robot seconds before a window
+// of a robot already swimming, and linearly projected that kick made a lag
+// of 0.45 ms look detectable in windows whose phase is fitted.
+static void align_rigid(double *a, const double *b, int n)
+{
+    double ax = 0, ay = 0, bx = 0, by = 0;
+    for (int k = 0; k < n; k++) {
+        ax += a[2 * k];
+        ay += a[2 * k + 1];
+        bx += b[2 * k];
+        by += b[2 * k + 1];
+    }
+    ax /= n, ay /= n, bx /= n, by /= n;
+    double sc = 0, ss = 0;
+    for (int k = 0; k < n; k++) {
+        const double px = a[2 * k] - ax, py = a[2 * k + 1] - ay, qx = b[2 * k] - bx, qy = b[2 * k + 1] - by;
+        sc += px * qx + py * qy;
+        ss += px * qy - py * qx;
+    }
+    const double th = atan2(ss, sc), c = cos(th), sn = sin(th);
+    for (int k = 0; k < n; k++) {
+        const double px = a[2 * k] - ax, py = a[2 * k + 1] - ay;
+        a[2 * k] = bx + c * px - sn * py;
+        a[2 * k + 1] = by + sn * px + c * py;
+    }
+}
+
+// Position change of the whole design when f replaces no effect, each
+// trial's track with the effect rigidly aligned on its track without.
 static double *effect_change(const design_t *d, const fx_t *f)
 {
     int N2 = 2 * total_samples(d), off = 0;
@@ -506,6 +538,7 @@ static double *effect_change(const design_t *d, const fx_t *f)
         int n2 = 2 * nsamples(&d->tr[i]);
         simulate(&m0, NULL, H_SIZE, yb);
         simulate(&m1, NULL, H_SIZE, dv + off);
+        align_rigid(dv + off, yb, n2 / 2);
         for (int q = 0; q < n2; q++) dv[off + q] -= yb[q];
         off += n2;
     }
@@ -520,6 +553,7 @@ static double *effect_change(const design_t *d, const fx_t *f)
 // the phase's linear column).
 #define S_PROBE 0.05
 #define SERVO_TAU_MIN 0.01 // s
+#define DESIGN_REDRAWS 8 // designs drawn at most for a truth the first cannot reveal
 
 // Detection limit along a unit direction (probe at size s0): the size whose
 // projected chi-square increase is CHI2_DETECT, assuming it grows as size^2.
@@ -672,9 +706,9 @@ static void write_campaign(const char *dir, const design_t *d, const fx_t *f, ui
     FILE *t = xopen(path);
     fprintf(t, "; synthetic campaign: what the independent generator planted (tests/scorecard)\n");
     fprintf(t, "[design]\nseed = %llu\nindex = %d\ntrials = %d\nstart = %s\nphase_recorded = %s\nnoise_mm = %.3f\n"
-               "samples = %d\n",
+               "samples = %d\nredrawn = %d\n",
             (unsigned long long)seed, index, d->ntr, d->moving ? "moving" : "rest", d->phase_rec ? "yes" : "no",
-            d->noise * 1e3, total_samples(d));
+            d->noise * 1e3, total_samples(d), d->redraws);
     fprintf(t, "[truth]\nkind = %s\n%s", TKIND[d->kind], truth_lines);
     fprintf(t, "[starts]\n; each trial's body velocities relative to the water at its first sample (m/s, m/s, rad/s)\n");
     for (int i = 0; i < d->ntr; i++)
@@ -750,22 +784,38 @@ static int cmd_gen(int argc, char **argv)
         else kind = T_UNLISTED;
     }
     d.kind = kind;
-    draw_design(&d, ntr, ntr_moving, start, phase, noise);
     fx_t f = fx_none();
     char lines[2048] = "";
+    draw_design(&d, ntr, ntr_moving, start, phase, noise);
     if (kind == T_EFFECT || kind == T_TWO) {
         d.neff = kind == T_TWO ? 2 : 1;
         d.eff[0] = forced_eff >= 0 ? forced_eff : irand(0, E_NEFF - 1);
         if (d.neff == 2) do d.eff[1] = irand(0, E_NEFF - 1); while (d.eff[1] == d.eff[0]);
-        for (int j = 0; j < d.neff; j++) {
-            eff_dir ed = {d.eff[j], {0, 0}};
-            double lim = INFINITY;
-            // A direction the design can reveal within the plausible size.
-            for (int tries = 0; tries < 6; tries++) {
-                draw_dir(ed.e, ed.dir);
-                lim = detect_limit(&d, apply_effect, &ed, S_PROBE);
-                if (lim * 3 <= EMAXNORM[ed.e]) break;
+        // A design that can reveal each effect at 3 times its detection limit
+        // within its plausible size, in some direction: a servo lag is
+        // beyond any in windows of a robot already swimming whose phase is
+        // fitted (the lag's phase shift is the phase's own), and such a
+        // design is drawn again (`redrawn` in truth.ini).
+        eff_dir eds[2];
+        double lims[2];
+        for (d.redraws = 0;; d.redraws++) {
+            if (d.redraws > 0) draw_design(&d, ntr, ntr_moving, start, phase, noise);
+            bool reach = true;
+            for (int j = 0; j < d.neff; j++) {
+                eds[j] = (eff_dir){d.eff[j], {0, 0}};
+                lims[j] = INFINITY;
+                for (int tries = 0; tries < 6; tries++) {
+                    draw_dir(eds[j].e, eds[j].dir);
+                    lims[j] = detect_limit(&d, apply_effect, &eds[j], S_PROBE);
+                    if (lims[j] * 3 <= EMAXNORM[eds[j].e]) break;
+                }
+                reach = reach && lims[j] * 3 <= EMAXNORM[eds[j].e];
             }
+            if (reach || d.redraws + 1 >= DESIGN_REDRAWS) break;
+        }
+        for (int j = 0; j < d.neff; j++) {
+            eff_dir ed = eds[j];
+            const double lim = lims[j];
             double k = size > 0 ? size : uni(3, 10);
             double s = k * lim;
             if (s > EMAXNORM[ed.e]) s = EMAXNORM[ed.e];
