@@ -113,22 +113,22 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
 
 // The base model: the paper's model with C_D, K_D, C_Lbeta (and the tail
 // depth) fitted to the training trials, or the robot's coefficients as given.
-// The coefficients are fitted in log coordinates (dz_pdesc.logc), where
-// the valleys along which thrust and drag, or lift and yaw drag, trade
-// against each other are nearly straight. An unknown robot's
+// An unknown robot's coefficients are fitted in log coordinates
+// (dz_pdesc.logc), where the valleys along which thrust and drag, or lift
+// and yaw drag, trade against each other are nearly straight, and its
 // identification takes the Jacobian every later fit takes (sensitivities by
 // default): on the 72 real trials and on the data x (1 +- 1e-9) it ends at
 // RSS 0.0923 and 0.0928 m^2, the coefficients within 0.15 SE; with forward
 // differences at 0.0890 and 0.0894, but C_D at 0.0094 in one and on its
-// floor in the other, and the rest up to 1 SE apart (finished with
-// sensitivities, the perturbed data's ended at 0.219). A known robot's base fit takes forward differences of step 0.01
-// (1 % of each coefficient) with adaptive steps, where exact derivatives
-// follow the integrator's ripples into another valley: on a synthetic
-// real-shaped campaign with a hidden surge term the sensitivities' fit
-// ended with C_Lbeta at 31 (1.04 mm RMS), the forward differences' at 1.09
-// (0.93 mm, 0.91 of noise), from either lift start (docs/design.md). At
-// fixed steps (--step) the objective is smooth and both take the exact
-// derivatives.
+// floor in the other, and the rest up to 1 SE apart. A known robot's base
+// fit keeps its values as coordinates and forward differences of step 0.01
+// at adaptive steps, where exact derivatives follow the integrator's
+// ripples into another valley: on a synthetic real-shaped campaign with a
+// hidden surge term, sensitivities in log coordinates ended with C_Lbeta at
+// 31 (1.04 mm RMS), forward differences at 1.09 (0.93 mm, 0.91 of noise),
+// and log coordinates there moved two of test_regime.c's answers
+// (docs/design.md). At fixed steps (--step) the objective is smooth and
+// both take the exact derivatives.
 tb_status dz_fit_base_model(discovery_run *r)
 {
     const tb_discover_opts *o = r->o;

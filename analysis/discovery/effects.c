@@ -42,10 +42,10 @@ static const effect_def EFFECTS[TB_EFFECT_COUNT] = {
 };
 
 static const dz_pdesc BASE_PD[TB_BASE_NPARAMS] = {
-    {"cd", OFF(cd), 0.05, 1e-3, true},
-    {"kd", OFF(kd), 3e-4, 1e-6, true},
-    {"cl_beta", OFF(cl), 1.0, 1e-3, true},
-    {"tail_depth", OFF(tail_d), 0.005, 1e-3, true},
+    {"cd", OFF(cd), 0.05, 1e-3, false},
+    {"kd", OFF(kd), 3e-4, 1e-6, false},
+    {"cl_beta", OFF(cl), 1.0, 0, false},
+    {"tail_depth", OFF(tail_d), 0.005, 1e-3, false},
 };
 
 static bool valid(tb_effect_id e) { return e >= 0 && e < TB_EFFECT_COUNT; }

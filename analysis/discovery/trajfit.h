@@ -174,12 +174,9 @@ typedef struct dz_pdesc {
 double dz_pdesc_unit(const dz_pdesc *d, double value);
 
 // Physical upper bound of the dz_params field at offset `off`, +inf when it
-// has none: C_D 5 (a flat plate's is 2), K_D 0.1 kg m^2 (90 times the
-// paper's), C_Lbeta 100 (22 times), tail depth 0.2 m, m2/m1 2.5 (a slender
-// body's sway added mass is at most its displaced mass again), J3/m1 0.01
-// m^2 (a body up to about 30 cm), tail length 0.2 m. In log coordinates a
-// step of 10 multiplies a coefficient by 22000, and a simulation with such
-// a drag crawls for minutes: every coefficient fitted so has a ceiling.
+// has none: tail depth 0.2 m, m2/m1 2.5 (a slender body's sway added mass is
+// at most its displaced mass again), J3/m1 0.01 m^2 (a body up to about 30 cm),
+// tail length 0.2 m.
 double dz_param_upper(size_t off);
 
 #define DZ_MAXP 12

@@ -91,9 +91,6 @@ typedef struct fitctx {
 
 double dz_param_upper(size_t off)
 {
-    if (off == offsetof(dz_params, cd)) return 5.0;
-    if (off == offsetof(dz_params, kd)) return 0.1;
-    if (off == offsetof(dz_params, cl)) return 100.0;
     if (off == offsetof(dz_params, tail_d) || off == offsetof(dz_params, tail_l)) return 0.2;
     if (off == offsetof(dz_params, m2_m1)) return 2.5;
     if (off == offsetof(dz_params, j3_m1)) return 1e-2;
