@@ -82,17 +82,8 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
     tb_status st = dz_fit_unknown_robot(&r->c, r->train, r->ntrain, base, r->o->max_iter, dfree, &nfree, &out->ident, &fr);
     if (st) return st;
     if (r->o->verbose) fprintf(stderr, "discover: unknown robot: %s\n", out->ident.summary);
-    // The base coefficients the later fits refit (and make laws of, and fit
-    // pattern by pattern): the four, when each is determined or on its
-    // floor. A coefficient on its floor (C_D on the real trials, the
-    // surge terms carrying the drag) is undetermined only in that its
-    // column is held there; refitted, it stays held unless a step lifts it.
     r->nb = 4;
-    for (int i = 0; i < 4; i++) {
-        const double lo = DZ_UNKNOWN_PD[i].lo;
-        const bool on_floor = fabs(out->ident.p[i].value - lo) <= 1e-6 * lo;
-        if (!out->ident.p[i].determined && !on_floor) r->nb = 0;
-    }
+    for (int i = 0; i < 4; i++) r->nb = out->ident.p[i].determined ? r->nb : 0;
     if (nfree == 0) { // nothing determined: the paper's robot, scored
         size_t ns;
         if ((st = dz_score(&r->c, r->train, r->ntrain, base, &fr.rss, &ns, &fr.rho1))) return st;

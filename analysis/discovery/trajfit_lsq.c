@@ -134,10 +134,29 @@ static double coord_of(const dz_pdesc *d, double v)
 
 double dz_pdesc_unit(const dz_pdesc *d, double value) { return d->logc ? fabs(value) : d->scale; }
 
+// A value's own reflection (coordinates that are values / scale), in the
+// value's units: the same arithmetic to the last bit as ever, where fold's,
+// in the coordinate, rounds otherwise below C_D's floor, and a real-shaped
+// synthetic campaign's current candidate followed that rounding to a
+// forecast of 2.04 instead of 2.56 mm (test_forecast.c).
+static double reflect_value(const dz_pdesc *d, double x, double *slope)
+{
+    double v = x * d->scale;
+    const double hi = dz_param_upper(d->off);
+    if (!(isfinite(hi) && hi > d->lo)) {
+        *slope = v < d->lo ? -1 : 1;
+        return v < d->lo ? 2 * d->lo - v : v;
+    }
+    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w); // reflections at both bounds: a triangle wave
+    if (q < 0) q += w;
+    *slope = q <= w / 2 ? 1 : -1;
+    return d->lo + (q <= w / 2 ? q : w - q);
+}
+
 static double natural(const dz_pdesc *d, double x)
 {
     double slope;
-    return value_of(d, fold(d, x, &slope));
+    return d->logc ? value_of(d, fold(d, x, &slope)) : reflect_value(d, x, &slope);
 }
 
 // Parameter set s at x: globals into sets[s], nuisances into its own array.
@@ -648,6 +667,13 @@ static double bound_crossed(const fitctx *f, int i, double x, double dx)
 {
     const dz_pdesc *d = &f->d[i];
     double slope;
+    if (!d->logc) { // in the value's units (reflect_value)
+        const double v = reflect_value(d, x, &slope), dv = slope * dx * d->scale, hi = dz_param_upper(d->off);
+        const double near = f->stalled ? 0.5 * fabs(dv) : NEAR_BOUND * d->scale;
+        if (dv < 0 && v + dv < d->lo && v - d->lo <= near) return d->lo / d->scale;
+        if (dv > 0 && isfinite(hi) && v + dv > hi && hi - v <= near) return hi / d->scale;
+        return NAN;
+    }
     const double u = fold(d, x, &slope), du = slope * dx, lo = coord_lo(d), hi = coord_hi(d);
     const double near = f->stalled ? 0.5 * fabs(du) : NEAR_BOUND;
     if (du < 0 && u + du < lo && u - lo <= near) return lo;
@@ -660,6 +686,10 @@ static double bound_near(const fitctx *f, int i, double x)
 {
     const dz_pdesc *d = &f->d[i];
     double slope;
+    if (!d->logc) {
+        const double v = natural(d, x), hi = dz_param_upper(d->off);
+        return isfinite(hi) && hi - v < v - d->lo ? hi / d->scale : d->lo / d->scale;
+    }
     const double u = fold(d, x, &slope), lo = coord_lo(d), hi = coord_hi(d);
     return isfinite(hi) && hi - u < u - lo ? hi : lo;
 }
