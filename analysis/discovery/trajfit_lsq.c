@@ -109,20 +109,22 @@ static double coord_hi(const dz_pdesc *d)
     return d->logc ? log(hi / d->scale) : hi / d->scale;
 }
 
-// The coordinate x reflected into the parameter's bounds, and into *slope
-// d fold / d x: +1, or -1 on a reflected stretch.
-static double fold(const dz_pdesc *d, double x, double *slope)
+// v reflected into [lo, hi] (hi +inf: at lo alone), and into *slope
+// d result / d v: +1, or -1 on a reflected stretch.
+static double triangle(double v, double lo, double hi, double *slope)
 {
-    const double lo = coord_lo(d), hi = coord_hi(d);
     if (!isfinite(hi)) {
-        *slope = x < lo ? -1 : 1;
-        return x < lo ? 2 * lo - x : x;
+        *slope = v < lo ? -1 : 1;
+        return v < lo ? 2 * lo - v : v;
     }
-    double w = 2 * (hi - lo), q = fmod(x - lo, w); // reflections at both bounds: a triangle wave
+    double w = 2 * (hi - lo), q = fmod(v - lo, w); // reflections at both bounds: a triangle wave
     if (q < 0) q += w;
     *slope = q <= w / 2 ? 1 : -1;
     return lo + (q <= w / 2 ? q : w - q);
 }
+
+// The coordinate x reflected into the parameter's bounds (in x).
+static double fold(const dz_pdesc *d, double x, double *slope) { return triangle(x, coord_lo(d), coord_hi(d), slope); }
 
 static double value_of(const dz_pdesc *d, double u) { return d->logc ? d->scale * exp(u) : u * d->scale; }
 
@@ -141,16 +143,8 @@ double dz_pdesc_unit(const dz_pdesc *d, double value) { return d->logc ? fabs(va
 // forecast of 2.04 instead of 2.56 mm (test_forecast.c).
 static double reflect_value(const dz_pdesc *d, double x, double *slope)
 {
-    double v = x * d->scale;
     const double hi = dz_param_upper(d->off);
-    if (!(isfinite(hi) && hi > d->lo)) {
-        *slope = v < d->lo ? -1 : 1;
-        return v < d->lo ? 2 * d->lo - v : v;
-    }
-    double w = 2 * (hi - d->lo), q = fmod(v - d->lo, w); // reflections at both bounds: a triangle wave
-    if (q < 0) q += w;
-    *slope = q <= w / 2 ? 1 : -1;
-    return d->lo + (q <= w / 2 ? q : w - q);
+    return triangle(x * d->scale, d->lo, isfinite(hi) && hi > d->lo ? hi : INFINITY, slope);
 }
 
 static double natural(const dz_pdesc *d, double x)
