@@ -109,7 +109,7 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
 // and yaw drag, trade against each other are nearly straight, and its
 // identification takes the Jacobian every later fit takes (sensitivities by
 // default): on the 72 real trials and on the data x (1 +- 1e-9) it ends at
-// RSS 0.0923 and 0.0928 m^2, the coefficients within 0.15 SE; with forward
+// RSS 0.0922 and 0.0930 m^2, the coefficients within 0.22 SE; with forward
 // differences at 0.0890 and 0.0894, but C_D at 0.0094 in one and on its
 // floor in the other, and the rest up to 1 SE apart. A known robot's base
 // fit keeps its values as coordinates and forward differences of step 0.01

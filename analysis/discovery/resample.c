@@ -47,7 +47,7 @@ void dz_subset_record(tb_subset_answer *a, tb_status st, const tb_discovery *d, 
 {
     if (st == TB_OK) {
         snprintf(a->effect, sizeof a->effect, "%s", dz_step_name(d, 0));
-        if (d->n_steps > 0) a->reduction_pct = d->steps[0].reduction_pct;
+        a->reduction_pct = d->n_steps > 0 ? d->steps[0].reduction_pct : 0; // none: no step, no gain
         if (strcmp(a->effect, probe)) a->whole = d->probe;
     } else {
         snprintf(a->effect, sizeof a->effect, "?");

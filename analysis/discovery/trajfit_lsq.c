@@ -653,17 +653,21 @@ static void store_solution(fitctx *f, dz_params *p)
 #define NEAR_BOUND 1e-3 // (in the fit's coordinate: of the scale, or with logc relative): how near its bound a parameter is held on it
 
 // The bound (the fit's coordinates) that the step dx of global parameter i
-// at x would cross, when i is within NEAR_BOUND of it, or, once the fit has
-// stalled (f->stalled), nearer to it than half the step: Levenberg-Marquardt
-// creeps up to a bound that its steps push against and stalls short of it
-// (C_D at 1.14 times its floor, its step worth 86 SE). NAN otherwise.
+// at x would cross, when i is within NEAR_BOUND of it, or, for a
+// coefficient in log coordinates once the fit has stalled (f->stalled),
+// nearer to it than half the step: Levenberg-Marquardt creeps up to a bound
+// that its steps push against and stalls short of it (an unknown robot's
+// C_D at 1.14 times its floor, its step worth 86 SE). In a value's own
+// coordinates half a step can be far (a known robot's K_D taken to its
+// floor from afar, and the simulations without yaw damping crawled for
+// minutes), so those are held from NEAR_BOUND alone. NAN otherwise.
 static double bound_crossed(const fitctx *f, int i, double x, double dx)
 {
     const dz_pdesc *d = &f->d[i];
     double slope;
     if (!d->logc) { // in the value's units (reflect_value)
         const double v = reflect_value(d, x, &slope), dv = slope * dx * d->scale, hi = dz_param_upper(d->off);
-        const double near = f->stalled ? 0.5 * fabs(dv) : NEAR_BOUND * d->scale;
+        const double near = NEAR_BOUND * d->scale; // (a stalled fit holds these no farther: below)
         if (dv < 0 && v + dv < d->lo && v - d->lo <= near) return d->lo / d->scale;
         if (dv > 0 && isfinite(hi) && v + dv > hi && hi - v <= near) return hi / d->scale;
         return NAN;
