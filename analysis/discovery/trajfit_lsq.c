@@ -658,8 +658,8 @@ static void store_solution(fitctx *f, dz_params *p)
 // nearer to it than half the step: Levenberg-Marquardt creeps up to a bound
 // that its steps push against and stalls short of it (an unknown robot's
 // C_D at 1.14 times its floor, its step worth 86 SE). In a value's own
-// coordinates half a step can be far (a known robot's K_D taken to its
-// floor from afar, and the simulations without yaw damping crawled for
+// coordinates half a step can be far (a known robot's small campaign went
+// to a coefficient's floor from afar, and its simulations crawled for
 // minutes), so those are held from NEAR_BOUND alone. NAN otherwise.
 static double bound_crossed(const fitctx *f, int i, double x, double dx)
 {
