@@ -86,11 +86,9 @@ int dz_fit_base(dz_campaign *c, const int *train, int ntrain, dz_params *base, i
     return st;
 }
 
-// On the 72 real trials the paper's start ended at RSS 0.876 m^2 and the
-// other at 0.092 (the data x (1 +- 1e-9): 0.875 and 0.093); on a synthetic
-// real-shaped campaign of a known robot with a hidden surge term the
-// paper's ended with C_Lbeta at 31 (seven times the truth), 1.04 mm RMS
-// against 0.93.
+// On the 72 real trials (an unknown robot, its identification) the paper's
+// start ended at RSS 0.876 m^2 and the other at 0.092 (the data x
+// (1 +- 1e-9): 0.875 and 0.093).
 const double DZ_LIFT_FACTOR[DZ_LIFT_STARTS] = {1.0, 0.125};
 
 int dz_fit_lift_starts(dz_campaign *c, const int *idx, int nidx, dz_params *q, int np, const dz_pdesc *d, int max_iter,
