@@ -223,6 +223,9 @@ static void print_extension(FILE *f, const tb_discovery *d)
         if (isfinite(s->stability)) fprintf(f, "%.2f\n", s->stability);
         else fprintf(f, "not computed\n");
         if ((term || law) && s->meaning[0]) fprintf(f, "     %s\n", s->meaning);
+        if (!s->converged && s->iterations > 0)
+            fprintf(f, "     its fit stopped unconverged after %d iterations (Gauss-Newton decrement %.3g; converged: <= 0.01)\n",
+                    s->iterations, s->decrement);
     }
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
     if (d->n_conf > 1) { // the data cannot rank the leading step's set: the answer is the set

@@ -7,8 +7,7 @@
 // The goal: a held-out error of at most 12 mm for the extended model,
 // below the yardstick's. With the unknown-robot fit, the per-trial phase and
 // initial-state nuisances (the measured u, v, r as priors) and the
-// extension, the run gives 3.57 mm (base 4.58 mm) against the yardstick's
-// 30.0 mm.
+// extension it is well below both (docs/real-robot.md has the figures).
 #include <sys/stat.h>
 
 #include "harness.h"
@@ -102,8 +101,38 @@ static int test_slow_realrobot_tanlab_no_flags(void)
             ok = 0;
         }
     }
-    free(json);
     CHECK(ok);
+    // The paper's Table 2 for this campaign (per_pattern): each base
+    // coefficient the identification determines, fitted pattern by pattern
+    // (with C_D undetermined the later fits hold the whole body, and the
+    // diagnostic once had nothing to fit), and only those.
+    tb_jv root;
+    char err[200];
+    CHECK(tb_jv_parse(json, &root, err, sizeof err) == 0);
+    free(json);
+    const tb_jv *pp = tb_jv_get(&root, "per_pattern"), *coefs = tb_jv_get(pp, "coefficients"),
+                *ip = tb_jv_get(tb_jv_get(&root, "identifiability"), "parameters");
+    CHECK(tb_jv_true(tb_jv_get(pp, "done")) && coefs && coefs->type == TB_JV_ARR && coefs->n >= 1);
+    CHECK(ip && ip->type == TB_JV_ARR);
+    int determined = 0, listed = 0, fitted_rows = 0;
+    for (int k = 0; k < ip->n; k++) {
+        const char *nm = tb_jv_str(tb_jv_get(&ip->items[k], "name"));
+        if (!nm || !(strcmp(nm, "cd") == 0 || strcmp(nm, "kd") == 0 || strcmp(nm, "cl_beta") == 0 || strcmp(nm, "tail_depth") == 0))
+            continue;
+        bool det = tb_jv_true(tb_jv_get(&ip->items[k], "determined")), in = false;
+        for (int m = 0; m < coefs->n; m++) in = in || strcmp(tb_jv_str(&coefs->items[m]), nm) == 0;
+        determined += det;
+        listed += in;
+        CHECK(in == det);
+    }
+    CHECK(listed == coefs->n && determined == coefs->n);
+    const tb_jv *pats = tb_jv_get(pp, "patterns");
+    CHECK(pats && pats->type == TB_JV_ARR && pats->n == 36);
+    for (int k = 0; k < pats->n; k++)
+        for (int m = 0; m < coefs->n; m++) fitted_rows += !tb_jv_true(tb_jv_get(tb_jv_get(&pats->items[k], tb_jv_str(&coefs->items[m])), "held"));
+    fprintf(stderr, "  per pattern: %d coefficients, %d of %d pattern values determined\n", coefs->n, fitted_rows, coefs->n * pats->n);
+    CHECK(fitted_rows > 0);
+    tb_jv_free(&root);
     return 0;
 }
 

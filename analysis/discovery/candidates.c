@@ -68,6 +68,8 @@ static void store_base(tb_discovery *out, const dz_params *base, const double *s
     cb->rho1 = fr->rho1;
     cb->n_eff = fr->n_eff;
     cb->iterations = fr->iterations;
+    cb->converged = fr->converged;
+    cb->decrement = fr->iterations > 0 ? fr->decrement : NAN;
     out->n_obs = fr->nobs;
 }
 
@@ -90,6 +92,7 @@ static tb_status fit_unknown_robot(discovery_run *r, dz_params *base)
         fr.nobs = 2 * ns;
         fr.n_eff = dz_n_eff(fr.nobs, fr.rho1, 3 * r->ntrain);
         fr.iterations = 0;
+        fr.converged = false; // (no fit ran)
     }
     double se[TB_BASE_NPARAMS];
     for (int i = 0; i < TB_BASE_NPARAMS; i++) se[i] = out->ident.p[i].se;
@@ -286,6 +289,8 @@ static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p
     ca->rho1 = fr->rho1;
     ca->n_eff = fr->n_eff;
     ca->iterations = fr->iterations;
+    ca->converged = fr->converged;
+    ca->decrement = fr->decrement;
     ca->k = nb + ca->np - nfixed + 1 + fr->n_nuis;
     ca->fitted = true;
     r->fitted[e] = *p;

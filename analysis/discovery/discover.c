@@ -171,7 +171,12 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     if (st == TB_OK) st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o->plot_dir);
     if (st == TB_OK) dz_report_nuisances(&r.c, &r.extended, out);
     // The coefficients pattern by pattern, a diagnostic beside the answer (per_pattern.c).
-    if (st == TB_OK && o->per_pattern) st = dz_per_pattern(&r.c, r.nb, &r.extended, o, &r.pg, &out->per_pattern);
+    // Those the base fit fits; for an unknown robot whose C_D is undetermined
+    // (the later fits then hold its whole body) those its identification determines.
+    bool pp_fit[TB_BASE_NPARAMS];
+    for (int i = 0; i < TB_BASE_NPARAMS; i++)
+        pp_fit[i] = r.nb > 0 ? i < r.nb : out->ident.done && o->fit_base && out->ident.p[i].determined;
+    if (st == TB_OK && o->per_pattern) st = dz_per_pattern(&r.c, pp_fit, &r.extended, o, &r.pg, &out->per_pattern);
     if (st == TB_OK) {
         out->simulations = r.c.nsim;
         out->fits = conv.fits;

@@ -39,6 +39,9 @@ static void seed_models(ext_run *r)
         m->fr.nobs = out->n_obs;
         m->fr.rho1 = ca->rho1;
         m->fr.n_eff = ca->n_eff;
+        m->fr.iterations = ca->iterations;
+        m->fr.converged = ca->converged;
+        m->fr.decrement = ca->decrement;
         m->heldout_rms_m = ca->heldout_rms_m;
         m->refit_rms_m = ca->refit_rms_m;
         m->forecast_rms_m = ca->forecast_rms_m;
@@ -547,6 +550,9 @@ static tb_status write_steps(ext_run *r)
         s->forecast_rms_m = r->m[k + 1].forecast_rms_m;
         s->reduction_pct = 100 * (1 - s->heldout_rms_m / r->m[0].heldout_rms_m);
         s->stability = NAN;
+        s->iterations = r->m[k + 1].fr.iterations;
+        s->converged = r->m[k + 1].fr.converged;
+        s->decrement = r->m[k + 1].fr.decrement;
         if (kc->kind == TB_STEP_TERM) {
             snprintf(s->equation, sizeof s->equation, "%s", tb_equation_name(kc->term.eq));
             tb_term_format_expr(&kc->term, s->term, sizeof s->term);

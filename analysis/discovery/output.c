@@ -74,6 +74,8 @@ static void json_candidate(tb_json *j, const tb_candidate *ca, const tb_candidat
         tb_json_bool(j, "significant", ca->significant);
         tb_json_bool(j, "improves_heldout", ca->improves);
         tb_json_int(j, "iterations", ca->iterations);
+        tb_json_bool(j, "converged", ca->converged);
+        tb_json_num(j, "decrement", ca->decrement);
     }
     tb_json_end(j, '}');
 }
@@ -171,6 +173,9 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     tb_json_num(j, "forecast_rms_m", s->forecast_rms_m);
     tb_json_num(j, "reduction_pct", s->reduction_pct);
     tb_json_num(j, "stability", s->stability);
+    tb_json_int(j, "iterations", s->iterations);
+    tb_json_bool(j, "converged", s->converged);
+    tb_json_num(j, "decrement", s->decrement);
     if (term || law) tb_json_str(j, "meaning", s->meaning);
     tb_json_end(j, '}');
 }
@@ -343,10 +348,10 @@ static void json_per_pattern(tb_json *j, const tb_per_pattern *pp)
     tb_json_bool(j, "done", pp->done);
     tb_json_str(j, "note", pp->note);
     tb_json_arr(j, "coefficients");
-    for (int i = 0; i < pp->nb; i++) tb_json_str(j, NULL, NAMES[i]);
+    for (int k = 0; k < pp->nb; k++) tb_json_str(j, NULL, NAMES[pp->coef[k]]);
     tb_json_end(j, ']');
     tb_json_obj(j, "campaign");
-    for (int i = 0; i < pp->nb; i++) tb_json_num(j, NAMES[i], pp->campaign[i]);
+    for (int k = 0; k < pp->nb; k++) tb_json_num(j, NAMES[pp->coef[k]], pp->campaign[pp->coef[k]]);
     tb_json_end(j, '}');
     tb_json_obj(j, "varies");
     tb_json_bool(j, "bias", pp->varies[0]);
@@ -364,7 +369,8 @@ static void json_per_pattern(tb_json *j, const tb_per_pattern *pp)
         tb_json_int(j, "trials", r->trials);
         tb_json_num(j, "rms_m", r->rms_m);
         tb_json_bool(j, "converged", r->converged);
-        for (int i = 0; i < pp->nb; i++) {
+        for (int m = 0; m < pp->nb; m++) {
+            const int i = pp->coef[m];
             tb_json_obj(j, NAMES[i]);
             tb_json_num(j, "value", r->value[i]);
             if (r->held[i]) tb_json_null(j, "se");

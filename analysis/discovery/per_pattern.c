@@ -36,9 +36,10 @@ static int number_patterns(const dz_campaign *c, int *pat_of, int *first)
 static double *coef_slot(dz_params *q, int i) { return i == 0 ? &q->cd : i == 1 ? &q->kd : i == 2 ? &q->cl : &q->tail_d; }
 static double coef_of(const dz_params *q, int i) { return i == 0 ? q->cd : i == 1 ? q->kd : i == 2 ? q->cl : q->tail_d; }
 
-// One pattern: the coefficients not held fitted, the undetermined held and the rest refitted, at most nb rounds.
-static tb_status fit_pattern(dz_campaign *c, int nb, const dz_params *p, const int *idx, int nidx, int max_iter, double vif_max,
-                             tb_pattern_coefs *row)
+// One pattern: the coefficients of fit[] not held fitted, the undetermined
+// held and the rest refitted, as many rounds as there are coefficients.
+static tb_status fit_pattern(dz_campaign *c, const bool *fit, const dz_params *p, const int *idx, int nidx, int max_iter,
+                             double vif_max, tb_pattern_coefs *row)
 {
     dz_params q = *p;
     // The laws folded into this pattern's coefficients: its own values, then no law.
@@ -47,22 +48,20 @@ static tb_status fit_pattern(dz_campaign *c, int nb, const dz_params *p, const i
     for (int i = 0; i < TB_BASE_NPARAMS; i++) {
         row->value[i] = *coef_slot(&q, i);
         row->se[i] = NAN;
-        row->held[i] = i < nb ? false : true;
+        row->held[i] = !fit[i];
     }
     const dz_params start = q;
     tb_status st = TB_OK;
-    for (int round = 0; round < nb && st == TB_OK; round++) {
+    for (int round = 0; round < TB_BASE_NPARAMS && st == TB_OK; round++) {
         dz_pdesc d[DZ_MAXP];
         int which[TB_BASE_NPARAMS], np = 0;
-        for (int i = 0; i < nb; i++)
+        for (int i = 0; i < TB_BASE_NPARAMS; i++)
             if (!row->held[i]) {
                 d[np] = *dz_base_pdesc(i);
                 which[np++] = i;
             }
         if (np == 0) break;
         dz_params f = start;
-        for (int i = 0; i < nb; i++)
-            if (row->held[i]) *coef_slot(&f, i) = coef_of(&start, i);
         dz_fit_result fr;
         if ((st = dz_fit(c, idx, nidx, &f, np, d, max_iter, &fr))) break;
         row->rms_m = fr.nobs ? sqrt(fr.rss / (double)fr.nobs) : NAN;
@@ -88,14 +87,15 @@ static tb_status fit_pattern(dz_campaign *c, int nb, const dz_params *p, const i
     return st;
 }
 
-tb_status dz_per_pattern(dz_campaign *c, int nb, const dz_params *p, const tb_discover_opts *o, dz_progress *pg,
+tb_status dz_per_pattern(dz_campaign *c, const bool *fit, const dz_params *p, const tb_discover_opts *o, dz_progress *pg,
                          tb_per_pattern *out)
 {
     memset(out, 0, sizeof *out);
-    out->nb = nb;
+    for (int i = 0; i < TB_BASE_NPARAMS; i++)
+        if (fit[i]) out->coef[out->nb++] = i;
     const double c0[TB_BASE_NPARAMS] = {p->cd, p->kd, p->cl, p->tail_d};
     memcpy(out->campaign, c0, sizeof c0);
-    if (nb == 0) {
+    if (out->nb == 0) {
         snprintf(out->note, sizeof out->note, "the base coefficients are not fitted (--no-fit-base or nothing determined)");
         return TB_OK;
     }
@@ -132,12 +132,14 @@ tb_status dz_per_pattern(dz_campaign *c, int nb, const dz_params *p, const tb_di
         char what[96];
         snprintf(what, sizeof what, "pattern %d of %d", k + 1, np);
         dz_progress_fit(pg, "per pattern", what);
-        st = fit_pattern(c, nb, &q, idx, nidx, o->max_iter / 2 + 2, o->vif_max, row);
+        st = fit_pattern(c, fit, &q, idx, nidx, o->max_iter / 2 + 2, o->vif_max, row);
         if (st == TB_OK && o->verbose) {
             fprintf(stderr, "discover: per pattern: bias %.3g amp %.3g freq %.3g (%d trials):", row->bias_deg, row->amp_deg,
                     row->freq_hz, nidx);
-            for (int i = 0; i < nb; i++)
+            for (int m = 0; m < out->nb; m++) {
+                const int i = out->coef[m];
                 fprintf(stderr, " %s %.4g%s", dz_law_coef_name(i), row->value[i], row->held[i] ? " (held)" : "");
+            }
             fprintf(stderr, "\n");
         }
     }

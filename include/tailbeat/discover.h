@@ -140,6 +140,8 @@ typedef struct tb_candidate {
     double forecast_rms_m;     ///< held-out RMS after the first part, nuisances and pose fitted on it alone
     bool significant, improves;
     int iterations;
+    bool converged;            ///< its training fit ended by its convergence test (docs/formats.md "Convergence")
+    double decrement;          ///< that fit's Gauss-Newton decrement at its end (NaN: no fit ran)
 } tb_candidate;
 
 /// Residual figures of one trial under the base model (and the chosen effect).
@@ -249,6 +251,9 @@ typedef struct tb_ext_step {
     double refit_rms_m;        ///< held-out RMS, each trial's nuisances and pose fitted on the whole trial
     double forecast_rms_m;     ///< held-out RMS after the forecast's first part (docs/formats.md "Forecast score")
     double stability;          ///< fraction of resamples that select this step (NaN: none could be made)
+    int iterations;            ///< the fit of the model up to this step, when the step was added
+    bool converged;            ///< that fit ended by its convergence test
+    double decrement;          ///< its Gauss-Newton decrement at its end (NaN: not known)
 } tb_ext_step;
 
 /// A step fitted on the side (tb_discover_opts.probe), alone on the base model.
@@ -304,7 +309,9 @@ typedef struct tb_pattern_coefs {
 /// fitted alone, with their own nuisances.
 typedef struct tb_per_pattern {
     bool done;                 ///< false: see note
-    int nb;                    ///< coefficients fitted per pattern (3: C_D, K_D, C_Lbeta; 4: also d)
+    int nb;                    ///< coefficients fitted per pattern, in coef
+    int coef[TB_BASE_NPARAMS]; ///< which (0 C_D, 1 K_D, 2 C_Lbeta, 3 d), ascending: the campaign's base fit's, or
+                               ///< for an unknown robot whose C_D is undetermined those its identification determines
     double campaign[TB_BASE_NPARAMS]; ///< the campaign's values (the extended model's c0)
     int n;
     tb_pattern_coefs *p;       ///< n rows (owned; freed by tb_discovery_free)

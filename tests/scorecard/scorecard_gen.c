@@ -1098,6 +1098,7 @@ typedef struct {
     const char *kind;
     bool is_none, found, false_alarm, spurious;
     int npar, npar_ok;
+    int fits, fits_converged; // the answer's fits (result.json convergence)
     double elapsed, cpu;
     char truth[160], got[320], pars[320];
 } score_t;
@@ -1174,6 +1175,11 @@ static score_t score_dir(const char *dir)
         return r;
     }
     r.ok = true;
+    const jval *conv = jget(root, "convergence"), *cf = jget(conv, "fits"), *cc = jget(conv, "converged");
+    if (cf && cf->t == J_NUM && cc && cc->t == J_NUM) {
+        r.fits = (int)cf->num;
+        r.fits_converged = (int)cc->num;
+    }
     for (int i = 0; i < ext->n; i++) {
         const jval *s = ext->items[i];
         char b[128];
@@ -1256,7 +1262,7 @@ static score_t score_dir(const char *dir)
 
 static int cmd_score(int argc, char **argv, bool table)
 {
-    int n = 0, nok = 0, causes = 0, causes_found = 0, nones = 0, fa = 0, spur = 0, np = 0, npok = 0;
+    int n = 0, nok = 0, causes = 0, causes_found = 0, nones = 0, fa = 0, spur = 0, np = 0, npok = 0, nf = 0, nfc = 0;
     double tsum = 0, tmax = 0, csum = 0, cmax = 0;
     int nt = 0, nc = 0;
     if (!table) printf("%-8s %-7s %-24s %-34s %-5s %6s %6s  %s\n", "campaign", "kind", "truth", "found", "ok", "wall_s", "cpu_s", "params (fit/true, z)");
@@ -1269,6 +1275,8 @@ static int cmd_score(int argc, char **argv, bool table)
         spur += r.spurious || (r.is_none && r.false_alarm);
         np += r.npar;
         npok += r.npar_ok;
+        nf += r.fits;
+        nfc += r.fits_converged;
         if (isfinite(r.elapsed)) { tsum += r.elapsed; nt++; if (r.elapsed > tmax) tmax = r.elapsed; }
         if (isfinite(r.cpu)) { csum += r.cpu; nc++; if (r.cpu > cmax) cmax = r.cpu; }
         if (!table) {
@@ -1285,6 +1293,7 @@ static int cmd_score(int argc, char **argv, bool table)
         printf("| false alarms on `none` | %d / %d | 0 |\n", fa, nones);
         printf("| campaigns with a spurious extra step | %d / %d (%.0f %%) | <= 5 %% |\n", spur, n, n ? 100.0 * spur / n : 0);
         printf("| parameters within 3 SE | %d / %d (%.0f %%) | >= 90 %% |\n", npok, np, np ? 100.0 * npok / np : 0);
+        printf("| fits converged (by their convergence test) | %d / %d (%.0f %%) | >= 95 %% |\n", nfc, nf, nf ? 100.0 * nfc / nf : 0);
         printf("| CPU time per campaign (mean, max) | %.0f s, %.0f s | 40 campaigns <= 30 min on 2 cores (<= 90 s) |\n",
                nc ? csum / nc : NAN, cmax);
         printf("| wall time per campaign (mean, max; machine shared) | %.0f s, %.0f s | |\n", nt ? tsum / nt : NAN, tmax);
