@@ -193,7 +193,7 @@ typedef struct dz_fit_result {
     int iterations;
     bool converged;      // ended by the decrement test (trajfit_lsq.c), not at a cap or stalled
     double decrement;    // the Gauss-Newton decrement at the solution (RSS decrease in residual variances)
-    int held_at_bound;   // globals the decrement test held on a bound their step would cross (trajfit_lsq.c)
+    int held_at_bound;   // coordinates (globals, nuisances) the decrement test held on a bound their step would cross (trajfit_lsq.c)
     int status;
     double jtj[DZ_MAXP * DZ_MAXP]; // J^T J at the solution, in the scaled coordinates x (np x np)
     double s2;           // residual variance behind the SEs (m^2, inflated by nobs / n_eff)

@@ -85,7 +85,8 @@ typedef struct fitctx {
     double *sjac;
     int max_iter;
     bool skip_jac;        // rss_only: the last iteration's Jacobian is not computed (J stays the one before)
-    bool held[DZ_MAXP];   // globals held on a bound (their Jacobian columns zero: the steps leave them there)
+    bool *held;           // coordinates (globals, then nuisances) held on a bound (their Jacobian columns
+                          // zero: the steps leave them there); NULL: none can be
     bool stalled;         // no step lowered the cost: bounds are held from farther (bound_crossed)
 } fitctx;
 
@@ -353,11 +354,11 @@ static int jacobian_sens(fitctx *f, gsl_matrix *J)
     return 0;
 }
 
-// A held global's column is zero: the damped steps then leave it where it
-// is (its J^T f is 0), on its bound.
+// A held coordinate's column is zero: the damped steps then leave it where
+// it is (its J^T f is 0), on its bound.
 static void zero_held(const fitctx *f, gsl_matrix *J)
 {
-    for (int i = 0; i < f->np; i++)
+    for (int i = 0; f->held && i < f->np + f->nnu; i++)
         if (f->held[i]) {
             gsl_vector_view c = gsl_matrix_column(J, (size_t)i);
             gsl_vector_set_zero(&c.vector);
@@ -459,6 +460,7 @@ static void fitctx_free(fitctx *f)
     free(f->blk_start);
     free(f->sjac);
     free(f->colp);
+    free(f->held);
 }
 
 // The Jacobian's column layout for the block solver: the globals, then one
@@ -488,7 +490,8 @@ static int fitctx_init(fitctx *f)
     f->xx = calloc(nx, sizeof(double));
     f->xp = calloc(nx, sizeof(double));
     f->xlast = calloc(nx, sizeof(double));
-    if (!f->sets || !f->jobs || !f->fd || !f->xx || !f->xp || !f->xlast)
+    f->held = calloc(nx, sizeof(bool));
+    if (!f->sets || !f->jobs || !f->fd || !f->xx || !f->xp || !f->xlast || !f->held)
         return tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f->ntot);
     return TB_OK;
 }
@@ -646,28 +649,48 @@ static void store_solution(fitctx *f, dz_params *p)
 // fits' coordinates reflect at the bounds, so such a step is reflected back
 // and the cost cannot fall: on the real trials most fits ended so, at their
 // caps or stalled, with C_D on its floor and a decrement of 400-700 in its
-// coordinate alone.
+// coordinate alone. A trial's starting velocities have bounds too (NU_MAX),
+// and the test holds them the same way: on the scorecard's windows of a
+// moving robot most nuisance fits that did not converge had a starting turn
+// rate on its bound of +-5 rad/s, the cost rising along their Gauss-Newton
+// step at every length from 1e-7 of it up (the reflection), the forecasts'
+// first parts crawling along it to their caps of 150 iterations. The fit
+// itself holds only globals (hold_more): held there too, a turn rate that
+// touched its bound early stayed on it, and a servo lag's fit on the
+// scorecard ended 8 % higher in RSS (tau 0.23 s for 0.3; 0.38 +- 0.06
+// without).
 
 #define DZ_FIT_DECREMENT 1e-2 // (0.1 SE)
 
 #define NEAR_BOUND 1e-3 // (in the fit's coordinate: of the scale, or with logc relative): how near its bound a parameter is held on it
 
-// The bound (the fit's coordinates) that the step dx of global parameter i
-// at x would cross, when i is within NEAR_BOUND of it, or, for a
-// coefficient in log coordinates once the fit has stalled (f->stalled),
+// The bound (the fit's coordinates) that the step dx of coordinate i at x
+// would cross, when i is within NEAR_BOUND of it, or, for a coefficient in
+// log coordinates or a nuisance once the fit has stalled (f->stalled),
 // nearer to it than half the step: Levenberg-Marquardt creeps up to a bound
 // that its steps push against and stalls short of it (an unknown robot's
-// C_D at 1.14 times its floor, its step worth 86 SE). In a value's own
-// coordinates half a step can be far (a known robot's small campaign went
-// to a coefficient's floor from afar, and its simulations crawled for
-// minutes), so those are held from NEAR_BOUND alone. NAN otherwise.
+// C_D at 1.14 times its floor, its step worth 86 SE). For a global in its
+// value's own coordinates half a step can be far (a known robot's small
+// campaign went to a coefficient's floor from afar, and its simulations
+// crawled for minutes), so those are held from NEAR_BOUND alone. A
+// nuisance's bounds are its starting velocities' (NU_MAX). NAN otherwise.
 static double bound_crossed(const fitctx *f, int i, double x, double dx)
 {
-    const dz_pdesc *d = &f->d[i];
     double slope;
+    if (i >= f->np) { // a nuisance
+        const int q = f->nu_kind[i - f->np];
+        const double m = NU_MAX[q];
+        if (!isfinite(m)) return NAN;
+        const double v = nu_value_slope(q, x, &slope), dv = slope * dx * NU_SCALE[q];
+        const double near = f->stalled ? 0.5 * fabs(dv) : NEAR_BOUND * NU_SCALE[q];
+        if (dv < 0 && v + dv < -m && v + m <= near) return -m / NU_SCALE[q];
+        if (dv > 0 && v + dv > m && m - v <= near) return m / NU_SCALE[q];
+        return NAN;
+    }
+    const dz_pdesc *d = &f->d[i];
     if (!d->logc) { // in the value's units (reflect_value)
         const double v = reflect_value(d, x, &slope), dv = slope * dx * d->scale, hi = dz_param_upper(d->off);
-        const double near = NEAR_BOUND * d->scale; // (a stalled fit holds these no farther: below)
+        const double near = NEAR_BOUND * d->scale; // (a stalled fit holds these no farther: above)
         if (dv < 0 && v + dv < d->lo && v - d->lo <= near) return d->lo / d->scale;
         if (dv > 0 && isfinite(hi) && v + dv > hi && hi - v <= near) return hi / d->scale;
         return NAN;
@@ -679,11 +702,15 @@ static double bound_crossed(const fitctx *f, int i, double x, double dx)
     return NAN;
 }
 
-// The bound (the fit's coordinates) nearest global parameter i at x.
+// The bound (the fit's coordinates) nearest coordinate i at x.
 static double bound_near(const fitctx *f, int i, double x)
 {
-    const dz_pdesc *d = &f->d[i];
     double slope;
+    if (i >= f->np) {
+        const int q = f->nu_kind[i - f->np];
+        return (nu_value_slope(q, x, &slope) < 0 ? -NU_MAX[q] : NU_MAX[q]) / NU_SCALE[q];
+    }
+    const dz_pdesc *d = &f->d[i];
     if (!d->logc) {
         const double v = natural(d, x), hi = dz_param_upper(d->off);
         return isfinite(hi) && hi - v < v - d->lo ? hi / d->scale : d->lo / d->scale;
@@ -692,45 +719,56 @@ static double bound_near(const fitctx *f, int i, double x)
     return isfinite(hi) && hi - u < u - lo ? hi : lo;
 }
 
-// The Gauss-Newton step -s of the free coordinates when the globals marked
-// in held are held: s = C_FF g_F - C_FH C_HH^-1 C_HF g_F, C = (J^T J)^-1
-// (the inverse of J^T J's free block, by its partition). Into s[0..nx)
-// (0 at the held ones); false when C_HH is singular.
-static bool held_step(const gsl_matrix *cov, const double *g, const bool *held, int np, size_t nx, double *s)
+// The Gauss-Newton step -s of the free coordinates when the coordinates
+// marked in held are held: s = C_FF g_F - C_FH C_HH^-1 C_HF g_F, C =
+// (J^T J)^-1 (the inverse of J^T J's free block, by its partition). A held
+// coordinate whose column the fit has zeroed is already out of C (its row
+// and column are 0: the covariance excludes a zero column), so only those
+// held by the test enter C_HH. Into s[0..nx) (0 at the held ones); false
+// when C_HH is singular or there is no memory for it.
+static bool held_step(const gsl_matrix *cov, const double *g, const bool *held, size_t nx, double *s)
 {
-    int hk[DZ_MAXP], k = 0;
-    for (int i = 0; i < np; i++)
-        if (held[i]) hk[k++] = i;
+    int *hk = malloc(nx * sizeof *hk), k = 0;
+    if (!hk) return false;
+    for (size_t i = 0; i < nx; i++)
+        if (held[i] && gsl_matrix_get(cov, i, i) != 0) hk[k++] = (int)i;
     for (size_t i = 0; i < nx; i++) { // C g_F
         const double *ci = cov->data + i * cov->tda;
         double a = 0;
         for (size_t m = 0; m < nx; m++)
-            if (!(m < (size_t)np && held[m])) a += ci[m] * g[m];
+            if (!held[m]) a += ci[m] * g[m];
         s[i] = a;
     }
-    if (k == 0) return true;
-    double chh[DZ_MAXP * DZ_MAXP], y[DZ_MAXP];
-    for (int a = 0; a < k; a++) {
-        y[a] = s[hk[a]];
-        for (int b = 0; b < k; b++) chh[a * k + b] = gsl_matrix_get(cov, (size_t)hk[a], (size_t)hk[b]);
+    bool ok = true;
+    if (k > 0) {
+        double *chh = malloc((size_t)k * (size_t)(k + 1) * sizeof *chh), *y = chh ? chh + (size_t)k * k : NULL;
+        ok = chh != NULL;
+        for (int a = 0; ok && a < k; a++) {
+            y[a] = s[hk[a]];
+            for (int b = 0; b < k; b++) chh[a * k + b] = gsl_matrix_get(cov, (size_t)hk[a], (size_t)hk[b]);
+        }
+        if (ok) {
+            gsl_matrix_view m = gsl_matrix_view_array(chh, (size_t)k, (size_t)k);
+            gsl_vector_view yv = gsl_vector_view_array(y, (size_t)k);
+            ok = gsl_linalg_cholesky_decomp1(&m.matrix) == GSL_SUCCESS && gsl_linalg_cholesky_svx(&m.matrix, &yv.vector) == GSL_SUCCESS;
+        }
+        for (size_t i = 0; ok && i < nx; i++) {
+            double a = 0;
+            for (int b = 0; b < k; b++) a += gsl_matrix_get(cov, i, (size_t)hk[b]) * y[b];
+            s[i] -= a;
+        }
+        free(chh);
     }
-    gsl_matrix_view m = gsl_matrix_view_array(chh, (size_t)k, (size_t)k);
-    gsl_vector_view yv = gsl_vector_view_array(y, (size_t)k);
-    if (gsl_linalg_cholesky_decomp1(&m.matrix) != GSL_SUCCESS || gsl_linalg_cholesky_svx(&m.matrix, &yv.vector) != GSL_SUCCESS)
-        return false;
-    for (size_t i = 0; i < nx; i++) {
-        double a = 0;
-        for (int b = 0; b < k; b++) a += gsl_matrix_get(cov, i, (size_t)hk[b]) * y[b];
-        s[i] -= a;
-    }
-    for (int a = 0; a < k; a++) s[hk[a]] = 0;
-    return true;
+    for (size_t i = 0; i < nx; i++)
+        if (held[i]) s[i] = 0;
+    free(hk);
+    return ok;
 }
 
 // The decrement at the workspace's point, from its J and f and the
 // covariance (J^T J)^-1 and position RSS that fit_stats computed there; g
-// and s are scratch (nx each). hold comes in with the globals held in the
-// fit, and those on a bound that their step would cross are held too
+// and s are scratch (nx each). hold (nx) comes in with the coordinates held
+// in the fit, and those on a bound that their step would cross are held too
 // (above). INFINITY when it cannot be had.
 static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, const gsl_matrix *cov, double rss,
                            double *g, double *s, bool *hold)
@@ -747,29 +785,29 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
             for (size_t c = 0; c < nx; c++)
                 if (row[c] != 0) g[c] += row[c] * fr;
     }
-    for (int round = 0; round <= f->np; round++) { // each round holds at least one more, or ends
-        if (!held_step(cov, g, hold, f->np, nx, s)) return INFINITY;
+    for (size_t round = 0; round <= nx; round++) { // each round holds at least one more, or ends
+        if (!held_step(cov, g, hold, nx, s)) return INFINITY;
         bool more = false;
-        for (int i = 0; i < f->np; i++)
-            if (!hold[i] && isfinite(bound_crossed(f, i, x->data[i], -s[i]))) hold[i] = more = true;
+        for (size_t i = 0; i < nx; i++)
+            if (!hold[i] && isfinite(bound_crossed(f, (int)i, x->data[i], -s[i]))) hold[i] = more = true;
         if (!more) break;
     }
     double dec = 0;
     for (size_t i = 0; i < nx; i++)
-        if (!(i < (size_t)f->np && hold[i])) dec += g[i] * s[i];
+        if (!hold[i]) dec += g[i] * s[i];
     dec /= rss / dof;
     return isfinite(dec) && dec >= 0 ? dec : INFINITY;
 }
 
 // The decrement at the workspace's current point (its covariance into cov
-// and J^T J into JtJ, scratch here); hold marks the globals it holds.
+// and J^T J into JtJ, scratch here); hold marks the coordinates it holds.
 static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g,
                             bool *hold)
 {
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
     double rss = 0;
     for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
-    memcpy(hold, f->held, DZ_MAXP * sizeof *hold);
+    memcpy(hold, f->held, (size_t)(f->np + f->nnu) * sizeof *hold);
     if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) return INFINITY;
     return gn_decrement(f, w, cov, rss, g, g + cov->size1, hold);
 }
@@ -777,7 +815,8 @@ static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, 
 // Holds on their bounds the globals that the test holds and the fit does
 // not yet (the steps reflected at a bound cannot lower the cost, and LM
 // stalled there): they move onto it and the fit restarts from there, their
-// columns zero. False when there are none.
+// columns zero. False when there are none. (Nuisances are held by the test
+// alone: above.)
 static bool hold_more(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, const bool *hold,
                       gsl_vector *xs)
 {
@@ -793,44 +832,90 @@ static bool hold_more(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit
     return more;
 }
 
+// Releases the globals the fit holds (their columns zero) whose
+// Gauss-Newton step, with every column at the point, no longer crosses
+// their bound: a coefficient held early, far from the minimum, can belong
+// inside its bounds at the end (an active set, as in projected Newton
+// methods). With none to release the columns are zeroed again and *dec is
+// the test's decrement (the same as with them zero). True when it released
+// any: the fit goes on from the same point. was is scratch (nx).
+static bool release_held(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, gsl_matrix *cov,
+                         gsl_matrix *JtJ, double *g, gsl_vector *xs, bool *hold, bool *was, double *dec)
+{
+    const size_t nx = (size_t)(f->np + f->nnu);
+    bool any = false;
+    for (size_t i = 0; i < nx; i++) any = any || f->held[i];
+    if (!any || f->skip_jac) return false;
+    gsl_matrix *J = (gsl_matrix *)gsl_multifit_nlinear_jac(w);
+    memcpy(was, f->held, nx * sizeof *was);
+    memset(f->held, 0, nx * sizeof *f->held);
+    gsl_df(gsl_multifit_nlinear_position(w), f, J);
+    const double d = decrement_now(f, w, cov, JtJ, g, hold); // holds from scratch
+    bool released = false;
+    for (size_t i = 0; i < nx; i++) released = released || (was[i] && !hold[i]);
+    if (!released || !isfinite(d)) {
+        memcpy(f->held, was, nx * sizeof *was);
+        zero_held(f, J);
+        *dec = decrement_now(f, w, cov, JtJ, g, hold);
+        return false;
+    }
+    for (size_t i = 0; i < nx; i++) f->held[i] = was[i] && hold[i];
+    gsl_vector_memcpy(xs, gsl_multifit_nlinear_position(w));
+    gsl_multifit_nlinear_init(xs, fdf, w);
+    return true;
+}
+
+#define MAX_RELEASES 3 // release rounds per fit
+
 // Iterations from the workspace's point until the decrement test passes
 // (GSL_SUCCESS), the cap (GSL_CONTINUE), or no step that lowers the cost
-// can be found (GSL_ENOPROG). GSL's own step test (a relative step below
-// xtol) passed after one damped step, far from the minimum: a fit stopped
-// there at a decrement of 5000, and its refit from the same point went 6
-// times lower in RSS. *iter counts the iterations (a restart on a bound
+// can be found (GSL_ENOPROG); at a pass or a stall with coordinates held,
+// those that belong inside their bounds are released and the fit goes on
+// (release_held). GSL's own step test (a relative step below xtol) passed
+// after one damped step, far from the minimum: a fit stopped there at a
+// decrement of 5000, and its refit from the same point went 6 times lower
+// in RSS. *iter counts the iterations (a restart on a bound or a release
 // counts as one); *dec is the decrement at the point they end on (INFINITY
-// where its Jacobian was skipped), and hold the globals its test held
-// there; xs is scratch of the position's size.
+// where its Jacobian was skipped), and hold the coordinates its test held
+// there; xs is scratch of the position's size, was of nx bools.
 static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, gsl_matrix *cov,
-                   gsl_matrix *JtJ, double *g, gsl_vector *xs, double tol, int cap, int *iter, double *dec, bool *hold)
+                   gsl_matrix *JtJ, double *g, gsl_vector *xs, double tol, int cap, int *iter, double *dec, bool *hold,
+                   bool *was)
 {
     *dec = decrement_now(f, w, cov, JtJ, g, hold);
     int gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
-    while (gs != GSL_SUCCESS && *iter < cap) {
-        if (hold_more(f, w, fdf, hold, xs)) {
-            ++*iter;
-        } else {
-            if (gs == GSL_ENOPROG) { // stalled: a bound it creeps up to, held from farther
-                f->stalled = true;
-                *dec = decrement_now(f, w, cov, JtJ, g, hold);
-                f->stalled = false;
-                if (hold_more(f, w, fdf, hold, xs)) {
-                    ++*iter;
+    for (int releases = 0;; releases++) {
+        while (gs != GSL_SUCCESS && *iter < cap) {
+            if (hold_more(f, w, fdf, hold, xs)) {
+                ++*iter;
+            } else {
+                if (gs == GSL_ENOPROG) { // stalled: a bound it creeps up to, held from farther
+                    f->stalled = true;
                     *dec = decrement_now(f, w, cov, JtJ, g, hold);
-                    gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
-                    continue;
+                    f->stalled = false;
+                    if (hold_more(f, w, fdf, hold, xs)) {
+                        ++*iter;
+                        *dec = decrement_now(f, w, cov, JtJ, g, hold);
+                        gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
+                        continue;
+                    }
                 }
+                if (gs != GSL_CONTINUE) break; // stalled, nothing more to hold (the point is the last one's: *dec stands)
+                f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
+                gs = gsl_multifit_nlinear_iterate(w);
+                if (gs != GSL_SUCCESS && gs != GSL_ENOPROG) break;
+                ++*iter;
+                if (gs == GSL_ENOPROG && f->skip_jac) break;
             }
-            if (gs != GSL_CONTINUE) break; // stalled, nothing more to hold (the point is the last one's: *dec stands)
-            f->skip_jac = f->c->rss_only && *iter + 1 >= cap; // the last Jacobian would serve only the SEs
-            gs = gsl_multifit_nlinear_iterate(w);
-            if (gs != GSL_SUCCESS && gs != GSL_ENOPROG) break;
-            ++*iter;
-            if (gs == GSL_ENOPROG && f->skip_jac) break;
+            *dec = f->skip_jac ? INFINITY : decrement_now(f, w, cov, JtJ, g, hold);
+            gs = *dec <= tol ? GSL_SUCCESS : gs == GSL_ENOPROG ? GSL_ENOPROG : GSL_CONTINUE;
         }
-        *dec = f->skip_jac ? INFINITY : decrement_now(f, w, cov, JtJ, g, hold);
-        gs = *dec <= tol ? GSL_SUCCESS : gs == GSL_ENOPROG ? GSL_ENOPROG : GSL_CONTINUE;
+        if (!(gs == GSL_SUCCESS || gs == GSL_ENOPROG) || *iter >= cap || releases >= MAX_RELEASES ||
+            !release_held(f, w, fdf, cov, JtJ, g, xs, hold, was, dec))
+            break;
+        ++*iter;
+        *dec = decrement_now(f, w, cov, JtJ, g, hold);
+        gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
     }
     return gs;
 }
@@ -885,15 +970,22 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     gsl_multifit_nlinear_init(x0, &fdf, w);
     f.max_iter = max_iter > 0 ? max_iter : 1;
     int iter = 0;
-    bool hold[DZ_MAXP];
-    const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement, hold);
+    bool *hold = calloc(2 * nx, sizeof *hold); // the test's holds, then release_held's scratch
+    if (!hold) {
+        free(g);
+        gsl_vector_free(xs);
+        st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
+        goto done;
+    }
+    const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement, hold, hold + nx);
     bool zeroed = false;
-    for (int i = 0; i < np; i++) { // (hold includes the fit's own holds)
+    for (size_t i = 0; i < nx; i++) { // (hold includes the fit's own holds)
         zeroed = zeroed || f.held[i];
         r->held_at_bound += gs == GSL_SUCCESS ? hold[i] : f.held[i];
     }
+    free(hold);
     if (zeroed) { // the SEs from every column at the solution, the held ones too
-        memset(f.held, 0, sizeof f.held);
+        memset(f.held, 0, nx * sizeof *f.held);
         f.skip_jac = false;
         gsl_df(gsl_multifit_nlinear_position(w), &f, (gsl_matrix *)gsl_multifit_nlinear_jac(w));
     }
