@@ -555,18 +555,32 @@ static double nuisance_s2(const fitctx *f, const double *res, int tr, double s2)
     return own > s2 ? own : s2;
 }
 
+// The residual variance behind the SEs, from the position residuals res
+// and their RSS: RSS / (n - p - 3 per trial for its pose), times n / n_eff
+// (the residuals' lag-1 autocorrelation into *rho1, the effective number of
+// independent residuals into *n_eff). NAN without degrees of freedom.
+static double sigma2(const fitctx *f, const double *res, double rss, double *rho1, double *n_eff)
+{
+    const int nx = f->np + f->nnu;
+    double s0 = 0, s1 = 0;
+    size_t off = 0;
+    for (int i = 0; i < f->nidx; i++) {
+        size_t n = f->c->tr[f->idx[i]].n;
+        dz_acf_accumulate(res + off, n, &s0, &s1);
+        off += 2 * n;
+    }
+    *rho1 = s0 > 0 ? s1 / s0 : 0;
+    *n_eff = dz_n_eff(f->ntot, *rho1, nx + 3 * f->nidx);
+    const double dof = (double)f->ntot - nx - 3.0 * f->nidx;
+    return dof > 0 ? rss / dof * ((double)f->ntot / *n_eff) : NAN;
+}
+
 static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, dz_params *p,
                       dz_fit_result *r)
 {
     const int nx = f->np + f->nnu;
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
-    double s0 = 0, s1 = 0, rss = 0;
-    size_t off = 0;
-    for (int i = 0; i < f->nidx; i++) {
-        size_t n = f->c->tr[f->idx[i]].n;
-        dz_acf_accumulate(fv->data + off, n, &s0, &s1);
-        off += 2 * n;
-    }
+    double rss = 0;
     // The RSS, nobs and the variance behind the SEs are the positions' alone:
     // the prior rows shape J (their information enters the covariance) but
     // are not observations of the model. So the RSS stays comparable with
@@ -581,16 +595,13 @@ static void fit_stats(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *
     }
     r->rss = rss;
     r->nobs = f->ntot;
-    r->rho1 = s0 > 0 ? s1 / s0 : 0;
-    r->n_eff = dz_n_eff(f->ntot, r->rho1, nx + 3 * f->nidx);
+    const double s2 = sigma2(f, fv->data, rss, &r->rho1, &r->n_eff);
     // J^T J and the covariance from J's non-zeros (the nuisance columns are
     // block-sparse): as gsl_multifit_nlinear_covar, without a QR of all of J.
     if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) {
         gsl_matrix_set_all(cov, NAN);
         gsl_matrix_set_zero(JtJ);
     }
-    double dof = (double)f->ntot - nx - 3.0 * f->nidx;
-    double s2 = rss / dof * ((double)f->ntot / r->n_eff);
     r->s2 = s2;
     global_fisher(cov, JtJ, f->np, r->jtj);
     for (int i = 0; i < nx; i++) {
@@ -634,13 +645,20 @@ static void store_solution(fitctx *f, dz_params *p)
 // Whether a fit has converged is judged here by the Gauss-Newton decrement
 // in the data's own units,
 //
-//     delta = g^T (J^T J)^-1 g / s^2,   g = J^T f,   s^2 = RSS / (n - p),
+//     delta = g^T (J^T J)^-1 g / s^2,   g = J^T f,
 //
-// the RSS decrease (in residual variances) that the full Gauss-Newton step
-// predicts, which is also that step's length in standard errors (its
-// Mahalanobis norm under the covariance s^2 (J^T J)^-1): converged when
-// delta <= DZ_FIT_DECREMENT, no parameter then being further than
-// sqrt(delta) of its SE from where the step would take it.
+// s^2 the residual variance behind the SEs the fit reports (sigma2: RSS /
+// (n - p - 3 per trial) times n / n_eff, the autocorrelation-corrected
+// sample size): the full Gauss-Newton step's length in those standard
+// errors (its Mahalanobis norm under the covariance s^2 (J^T J)^-1).
+// Converged when delta <= DZ_FIT_DECREMENT, no parameter then being further
+// than sqrt(delta) of its reported SE from where the step would take it. In
+// white-noise variances, RSS / (n - p), the test asked 0.1 of an SE that
+// the output does not report: on the real trials, whose residuals have a
+// lag-1 autocorrelation near 0.86 (n_eff / n = 0.08), it ran 6 of the 15
+// candidates' fits to their caps at decrements of 0.01-0.05. Measured
+// there: fits converged 120 -> 159 of 270, the same four steps with
+// coefficients within 0.03 SE, 13 % less CPU.
 //
 // A parameter with a bound (a drag coefficient's floor, the tail depth's
 // ceiling) whose Gauss-Newton step would take it past the bound is held
@@ -776,8 +794,9 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
     const gsl_matrix *J = gsl_multifit_nlinear_jac(w);
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w), *x = gsl_multifit_nlinear_position(w);
     const size_t nx = J->size2;
-    const double dof = (double)f->ntot - (double)nx;
-    if (!(dof > 0) || !(rss > 0) || !isfinite(rss)) return INFINITY;
+    double rho1, n_eff;
+    const double s2 = sigma2(f, fv->data, rss, &rho1, &n_eff);
+    if (!(s2 > 0) || !(rss > 0) || !isfinite(rss)) return INFINITY;
     memset(g, 0, nx * sizeof *g);
     for (size_t r = 0; r < J->size1; r++) { // J^T f over J's non-zeros
         const double *row = J->data + r * J->tda, fr = fv->data[r];
@@ -795,7 +814,7 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
     double dec = 0;
     for (size_t i = 0; i < nx; i++)
         if (!hold[i]) dec += g[i] * s[i];
-    dec /= rss / dof;
+    dec /= s2;
     return isfinite(dec) && dec >= 0 ? dec : INFINITY;
 }
 
