@@ -194,7 +194,7 @@ check-invariance: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab
 
 # Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
-# independent generator (libm only, nothing of tailbeat), about 30 min on 2
+# independent generator (libm only, nothing of tailbeat), about 10 min on 2
 # cores; the table goes to stdout and docs/discovery.md.
 $(SCORECARD_GEN): tests/scorecard/scorecard_gen.c
 	@mkdir -p $(dir $@)
