@@ -125,6 +125,9 @@ static void json_base_model(tb_json *j, const tb_discovery *d)
     tb_json_num(j, "heldout_rms", b0->heldout_rms_m);
     tb_json_num(j, "rho1", b0->rho1);
     tb_json_num(j, "n_eff", b0->n_eff);
+    tb_json_int(j, "iterations", b0->iterations);
+    tb_json_bool(j, "converged", b0->converged);
+    tb_json_num(j, "decrement", b0->decrement);
     tb_json_end(j, '}');
 }
 
