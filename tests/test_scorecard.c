@@ -148,7 +148,9 @@ static int test_slow_scorecard_moving_window_starts(void)
 // of 0 (on this campaign, seed 1 index 0 of the scorecard's draw): its
 // column is zero there (a reflected central difference), so its variance
 // inflation is infinite. The candidate says that it ends on its bound, not
-// that the campaign confounds it with the others.
+// that the campaign confounds it with the others, and its fit, with b held
+// there, ends by its convergence test (a held coefficient once made the
+// test's decrement infinite: every such fit ran to its cap).
 static int test_slow_scorecard_param_on_bound(void)
 {
     if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
@@ -168,6 +170,11 @@ static int test_slow_scorecard_param_on_bound(void)
     const char *bound = "\"reason\": \"parameter b ends on its bound";
     int ok = ld && why && (!next || why < next) && b == 0 && strncmp(why, bound, strlen(bound)) == 0;
     if (why) fprintf(stderr, "  linear_drag b = %g: %.90s\n", b, why);
+    const char *cv = ld ? strstr(ld, "\"converged\": ") : NULL;
+    const bool converged = cv && (!next || cv < next) && strncmp(cv + 13, "true", 4) == 0;
+    const double dec = cv ? tb_test_json_num(ld, "decrement") : NAN;
+    fprintf(stderr, "  its fit %s, decrement %g\n", converged ? "converged" : "did not converge", dec);
+    ok = ok && converged && dec <= 0.01;
     free(js);
     CHECK(ok);
     return 0;
