@@ -73,9 +73,9 @@ void bench_terms_screening(void)
         if (c.tr[i].n > c.nmax) c.nmax = c.tr[i].n;
         c.n++;
     }
-    const dz_pdesc bd[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3},
-                            {"kd", offsetof(dz_params, kd), 3e-4, 1e-6},
-                            {"cl_beta", offsetof(dz_params, cl), 1.0, 0}};
+    const dz_pdesc bd[3] = {{"cd", offsetof(dz_params, cd), 0.05, 1e-3, false},
+                            {"kd", offsetof(dz_params, kd), 3e-4, 1e-6, false},
+                            {"cl_beta", offsetof(dz_params, cl), 1.0, 0, false}};
     dz_params p = {.cd = c.robot.cd, .kd = c.robot.kd_kgm2, .cl = c.robot.cl_beta, .tail_d = c.robot.tail_depth_m,
                    .fx = tb_effects_none()};
     int idx[8] = {0, 1, 2, 3, 4, 5, 6, 7};

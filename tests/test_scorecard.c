@@ -149,8 +149,8 @@ static int test_slow_scorecard_moving_window_starts(void)
 // column is zero there (a reflected central difference), so its variance
 // inflation is infinite. The candidate says that it ends on its bound, not
 // that the campaign confounds it with the others, and its fit, with b held
-// there, ends by its convergence test (a held coefficient once made the
-// test's decrement infinite: every such fit ran to its cap).
+// there, ends by its convergence test (with the held column in the test's
+// partition the decrement is infinite, and every such fit runs to its cap).
 static int test_slow_scorecard_param_on_bound(void)
 {
     if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
