@@ -85,8 +85,7 @@ typedef struct fitctx {
     double *sjac;
     int max_iter;
     bool skip_jac;        // rss_only: the last iteration's Jacobian is not computed (J stays the one before)
-    bool *held;           // coordinates (globals, then nuisances) held on a bound (their Jacobian columns
-                          // zero: the steps leave them there); NULL: none can be
+    bool held[DZ_MAXP];   // globals held on a bound (their Jacobian columns zero: the steps leave them there)
     bool stalled;         // no step lowered the cost: bounds are held from farther (bound_crossed)
 } fitctx;
 
@@ -354,11 +353,11 @@ static int jacobian_sens(fitctx *f, gsl_matrix *J)
     return 0;
 }
 
-// A held coordinate's column is zero: the damped steps then leave it where
-// it is (its J^T f is 0), on its bound.
+// A held global's column is zero: the damped steps then leave it where it
+// is (its J^T f is 0), on its bound.
 static void zero_held(const fitctx *f, gsl_matrix *J)
 {
-    for (int i = 0; f->held && i < f->np + f->nnu; i++)
+    for (int i = 0; i < f->np; i++)
         if (f->held[i]) {
             gsl_vector_view c = gsl_matrix_column(J, (size_t)i);
             gsl_vector_set_zero(&c.vector);
@@ -460,7 +459,6 @@ static void fitctx_free(fitctx *f)
     free(f->blk_start);
     free(f->sjac);
     free(f->colp);
-    free(f->held);
 }
 
 // The Jacobian's column layout for the block solver: the globals, then one
@@ -490,8 +488,7 @@ static int fitctx_init(fitctx *f)
     f->xx = calloc(nx, sizeof(double));
     f->xp = calloc(nx, sizeof(double));
     f->xlast = calloc(nx, sizeof(double));
-    f->held = calloc(nx, sizeof(bool));
-    if (!f->sets || !f->jobs || !f->fd || !f->xx || !f->xp || !f->xlast || !f->held)
+    if (!f->sets || !f->jobs || !f->fd || !f->xx || !f->xp || !f->xlast)
         return tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f->ntot);
     return TB_OK;
 }
@@ -720,15 +717,11 @@ static double bound_crossed(const fitctx *f, int i, double x, double dx)
     return NAN;
 }
 
-// The bound (the fit's coordinates) nearest coordinate i at x.
+// The bound (the fit's coordinates) nearest global parameter i at x.
 static double bound_near(const fitctx *f, int i, double x)
 {
-    double slope;
-    if (i >= f->np) {
-        const int q = f->nu_kind[i - f->np];
-        return (nu_value_slope(q, x, &slope) < 0 ? -NU_MAX[q] : NU_MAX[q]) / NU_SCALE[q];
-    }
     const dz_pdesc *d = &f->d[i];
+    double slope;
     if (!d->logc) {
         const double v = natural(d, x), hi = dz_param_upper(d->off);
         return isfinite(hi) && hi - v < v - d->lo ? hi / d->scale : d->lo / d->scale;
@@ -819,14 +812,15 @@ static double gn_decrement(const fitctx *f, gsl_multifit_nlinear_workspace *w, c
 }
 
 // The decrement at the workspace's current point (its covariance into cov
-// and J^T J into JtJ, scratch here); hold marks the coordinates it holds.
+// and J^T J into JtJ, scratch here); hold (nx) marks the coordinates it holds.
 static double decrement_now(const fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_matrix *cov, gsl_matrix *JtJ, double *g,
                             bool *hold)
 {
     const gsl_vector *fv = gsl_multifit_nlinear_residual(w);
     double rss = 0;
     for (size_t k = 0; k < f->ntot; k++) rss += fv->data[k] * fv->data[k];
-    memcpy(hold, f->held, (size_t)(f->np + f->nnu) * sizeof *hold);
+    memset(hold, 0, (size_t)(f->np + f->nnu) * sizeof *hold);
+    memcpy(hold, f->held, (size_t)f->np * sizeof *hold);
     if (dz_lsq_covar(gsl_multifit_nlinear_jac(w), &f->lay, 1e-12, JtJ, cov) != GSL_SUCCESS) return INFINITY;
     return gn_decrement(f, w, cov, rss, g, g + cov->size1, hold);
 }
@@ -857,28 +851,27 @@ static bool hold_more(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit
 // inside its bounds at the end (an active set, as in projected Newton
 // methods). With none to release the columns are zeroed again and *dec is
 // the test's decrement (the same as with them zero). True when it released
-// any: the fit goes on from the same point. was is scratch (nx).
+// any: the fit goes on from the same point.
 static bool release_held(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, gsl_matrix *cov,
-                         gsl_matrix *JtJ, double *g, gsl_vector *xs, bool *hold, bool *was, double *dec)
+                         gsl_matrix *JtJ, double *g, gsl_vector *xs, bool *hold, double *dec)
 {
-    const size_t nx = (size_t)(f->np + f->nnu);
-    bool any = false;
-    for (size_t i = 0; i < nx; i++) any = any || f->held[i];
+    bool any = false, was[DZ_MAXP];
+    for (int i = 0; i < f->np; i++) any = any || f->held[i];
     if (!any || f->skip_jac) return false;
     gsl_matrix *J = (gsl_matrix *)gsl_multifit_nlinear_jac(w);
-    memcpy(was, f->held, nx * sizeof *was);
-    memset(f->held, 0, nx * sizeof *f->held);
+    memcpy(was, f->held, sizeof was);
+    memset(f->held, 0, sizeof f->held);
     gsl_df(gsl_multifit_nlinear_position(w), f, J);
     const double d = decrement_now(f, w, cov, JtJ, g, hold); // holds from scratch
     bool released = false;
-    for (size_t i = 0; i < nx; i++) released = released || (was[i] && !hold[i]);
+    for (int i = 0; i < f->np; i++) released = released || (was[i] && !hold[i]);
     if (!released || !isfinite(d)) {
-        memcpy(f->held, was, nx * sizeof *was);
+        memcpy(f->held, was, sizeof was);
         zero_held(f, J);
         *dec = decrement_now(f, w, cov, JtJ, g, hold);
         return false;
     }
-    for (size_t i = 0; i < nx; i++) f->held[i] = was[i] && hold[i];
+    for (int i = 0; i < f->np; i++) f->held[i] = was[i] && hold[i];
     gsl_vector_memcpy(xs, gsl_multifit_nlinear_position(w));
     gsl_multifit_nlinear_init(xs, fdf, w);
     return true;
@@ -896,10 +889,9 @@ static bool release_held(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multi
 // in RSS. *iter counts the iterations (a restart on a bound or a release
 // counts as one); *dec is the decrement at the point they end on (INFINITY
 // where its Jacobian was skipped), and hold the coordinates its test held
-// there; xs is scratch of the position's size, was of nx bools.
+// there (nx); xs is scratch of the position's size.
 static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nlinear_fdf *fdf, gsl_matrix *cov,
-                   gsl_matrix *JtJ, double *g, gsl_vector *xs, double tol, int cap, int *iter, double *dec, bool *hold,
-                   bool *was)
+                   gsl_matrix *JtJ, double *g, gsl_vector *xs, double tol, int cap, int *iter, double *dec, bool *hold)
 {
     *dec = decrement_now(f, w, cov, JtJ, g, hold);
     int gs = *dec <= tol ? GSL_SUCCESS : GSL_CONTINUE;
@@ -930,7 +922,7 @@ static int iterate(fitctx *f, gsl_multifit_nlinear_workspace *w, gsl_multifit_nl
             gs = *dec <= tol ? GSL_SUCCESS : gs == GSL_ENOPROG ? GSL_ENOPROG : GSL_CONTINUE;
         }
         if (!(gs == GSL_SUCCESS || gs == GSL_ENOPROG) || *iter >= cap || releases >= MAX_RELEASES ||
-            !release_held(f, w, fdf, cov, JtJ, g, xs, hold, was, dec))
+            !release_held(f, w, fdf, cov, JtJ, g, xs, hold, dec))
             break;
         ++*iter;
         *dec = decrement_now(f, w, cov, JtJ, g, hold);
@@ -989,22 +981,23 @@ int dz_fit_once(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, 
     gsl_multifit_nlinear_init(x0, &fdf, w);
     f.max_iter = max_iter > 0 ? max_iter : 1;
     int iter = 0;
-    bool *hold = calloc(2 * nx, sizeof *hold); // the test's holds, then release_held's scratch
+    bool *hold = calloc(nx, sizeof *hold); // the test's holds
     if (!hold) {
         free(g);
         gsl_vector_free(xs);
         st = tb_fail(TB_ERR_NOMEM, "discover: out of memory for a fit of %zu residuals", f.ntot);
         goto done;
     }
-    const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement, hold, hold + nx);
+    const int gs = iterate(&f, w, &fdf, cov, JtJ, g, xs, DZ_FIT_DECREMENT, f.max_iter, &iter, &r->decrement, hold);
     bool zeroed = false;
-    for (size_t i = 0; i < nx; i++) { // (hold includes the fit's own holds)
-        zeroed = zeroed || f.held[i];
-        r->held_at_bound += gs == GSL_SUCCESS ? hold[i] : f.held[i];
+    for (size_t i = 0; i < nx; i++) { // (hold includes the fit's own holds, which are globals)
+        const bool fit_held = i < (size_t)np && f.held[i];
+        zeroed = zeroed || fit_held;
+        r->held_at_bound += gs == GSL_SUCCESS ? hold[i] : fit_held;
     }
     free(hold);
     if (zeroed) { // the SEs from every column at the solution, the held ones too
-        memset(f.held, 0, nx * sizeof *f.held);
+        memset(f.held, 0, sizeof f.held);
         f.skip_jac = false;
         gsl_df(gsl_multifit_nlinear_position(w), &f, (gsl_matrix *)gsl_multifit_nlinear_jac(w));
     }
