@@ -8,6 +8,7 @@
 // manifest and the trajectories only.
 #include "harness.h"
 #include "jsonv.h"
+#include "extend_int.h"
 #include "laws.h"
 
 #define J(v, k) tb_jv_get((v), (k))
@@ -64,6 +65,28 @@ static int test_laws_names_and_meaning(void)
     dz_law_meaning(2, DZ_LAW_FREQ, 5, -1, 0.5, 1.5, s, sizeof s); // 5 - 0.5 = 4.5 to 3.5: falls by 22 %
     fprintf(stderr, "  %s\n", s);
     CHECK(strstr(s, "falls") && strstr(s, "by 22 %") && strstr(s, "0.5 to 1.5 Hz"));
+    return 0;
+}
+
+// A law on a coefficient the model holds (an unknown robot whose C_D is
+// undetermined: the fits hold its body) frees its c0 with its slope, and
+// taking the law off puts the coefficient back where the model holds it.
+static int test_laws_on_a_held_coefficient(void)
+{
+    dz_term_rank rk = {.coef_lin = -0.8, .se_lin = 0.1};
+    dz_params p = {.cd = 0.001, .kd = 1.5e-3, .cl = 0.48, .tail_d = 0.025};
+    ext_cand k = ext_law_cand(2, DZ_LAW_AMP, &rk, &p, true), k1 = ext_law_cand(2, DZ_LAW_AMP, &rk, &p, false);
+    CHECK(ext_cand_np(&k) == 2 && ext_cand_np(&k1) == 1);
+    CHECK(strcmp(ext_cand_name(&k), "cl_beta~amp") == 0);
+    ext_cand_start(&k, &p);
+    CHECK(p.law[2][DZ_LAW_AMP] == -0.8 && p.cl == 0.48);
+    p.cl = 0.9; // where a fit of c0 and c1 would take it
+    ext_cand_off(&k, &p);
+    CHECK(p.law[2][DZ_LAW_AMP] == 0 && p.cl == 0.48 && p.cd == 0.001 && p.kd == 1.5e-3 && p.tail_d == 0.025);
+    ext_cand_start(&k1, &p);
+    p.cl = 0.9; // a fitted coefficient stays where its fit left it
+    ext_cand_off(&k1, &p);
+    CHECK(p.law[2][DZ_LAW_AMP] == 0 && p.cl == 0.9);
     return 0;
 }
 

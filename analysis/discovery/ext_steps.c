@@ -33,16 +33,28 @@ ext_cand ext_term_cand(const dz_term_rank *rk)
     return k;
 }
 
-ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk)
+// The base coefficient a law is on (cd, kd, cl, tail_d: the order of the laws' coefficients).
+static double *law_coef_value(dz_params *p, int coef)
 {
-    ext_cand k = {.kind = TB_STEP_LAW, .law_coef = coef, .law_factor = factor, .law_c1 = rk->coef_lin};
+    double *v[DZ_LAW_COEFS] = {&p->cd, &p->kd, &p->cl, &p->tail_d};
+    return v[coef];
+}
+
+ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk, const dz_params *p, bool c0)
+{
+    ext_cand k = {.kind = TB_STEP_LAW, .law_coef = coef, .law_factor = factor, .law_c1 = rk->coef_lin, .law_c0 = c0};
+    const double held[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+    k.law_base = held[coef];
     double sc = fmax(fabs(rk->coef_lin), isfinite(rk->se_lin) ? 3 * rk->se_lin : 0);
     k.scale = sc > 0 ? sc : 1e-3;
     dz_law_name(coef, factor, k.name, sizeof k.name);
     return k;
 }
 
-int ext_cand_np(const ext_cand *k) { return k->kind == TB_STEP_EFFECT ? tb_effect_nparams(k->effect) : 1; }
+int ext_cand_np(const ext_cand *k)
+{
+    return k->kind == TB_STEP_EFFECT ? tb_effect_nparams(k->effect) : k->kind == TB_STEP_LAW ? 1 + k->law_c0 : 1;
+}
 
 const char *ext_cand_name(const ext_cand *k) { return k->name; }
 
@@ -71,6 +83,7 @@ static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *n
         if (*np < DZ_MAXP)
             d[(*np)++] = (dz_pdesc){"c1", offsetof(dz_params, law) + ((size_t)k->law_coef * DZ_LAW_FACTORS + (size_t)k->law_factor) * sizeof(double),
                                     k->scale, -INFINITY, false};
+        if (k->law_c0 && *np < DZ_MAXP) d[(*np)++] = *dz_base_pdesc(k->law_coef); // after c1: params[0] is the slope
         return;
     }
     int j = term_slot(k, p);
@@ -94,6 +107,7 @@ void ext_cand_off(const ext_cand *k, dz_params *p)
     }
     if (k->kind == TB_STEP_LAW) {
         p->law[k->law_coef][k->law_factor] = 0;
+        if (k->law_c0) *law_coef_value(p, k->law_coef) = k->law_base; // the held coefficient as the model holds it
         return;
     }
     int j = term_slot(k, p);
@@ -511,15 +525,19 @@ bool ext_step_physical(const ext_run *r, const ext_cand *k, const dz_params *p, 
                                      : true;
 }
 
-// The laws a step can add: on a fitted base coefficient, in a factor that
-// varies over the training trials, not half of aoa_drag (the listed form of
-// the paper's law, (29)-(30)) and not in the model yet.
+// The base coefficients a law can be on: the fitted ones, or with the body
+// held (nb 0) those the identification determines (x->law_held).
+static bool law_coef_ok(const dz_ext_ctx *x, int i) { return i < x->nb || (x->nb == 0 && x->law_held[i]); }
+
+// The laws a step can add: on a fitted or determined base coefficient, in a
+// factor that varies over the training trials, not half of aoa_drag (the
+// listed form of the paper's law, (29)-(30)) and not in the model yet.
 static int law_list(const ext_run *r, const ext_model *m, int (*laws)[2])
 {
     const dz_ext_ctx *x = r->x;
     int n = 0;
-    for (int i = 0; i < x->nb && i < DZ_LAW_COEFS; i++)
-        for (int f = 0; f < DZ_LAW_FACTORS; f++) {
+    for (int i = 0; i < DZ_LAW_COEFS; i++)
+        for (int f = 0; f < DZ_LAW_FACTORS && law_coef_ok(x, i); f++) {
             double lo, hi;
             factor_range(x->c, x->train, x->ntrain, f, &lo, &hi);
             if (dz_law_is_aoa(i, f) || !(hi - lo > 1e-9 * fmax(1, fabs(hi))) || m->p.law[i][f] != 0) continue;
@@ -559,13 +577,22 @@ tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, i
 {
     const dz_ext_ctx *x = r->x;
     *nlaw_out = 0;
-    if (!x->o->laws || ext_model_np(r, m) + 1 > DZ_MAXP || x->nb == 0) return TB_OK;
+    bool any = false;
+    for (int i = 0; i < DZ_LAW_COEFS; i++) any = any || law_coef_ok(x, i);
+    const bool held = x->nb == 0; // each law then fits its own c0 too
+    if (!x->o->laws || !any || ext_model_np(r, m) + 1 + held > DZ_MAXP) return TB_OK;
     int laws[DZ_LAW_COEFS * DZ_LAW_FACTORS][2];
     const int nl = law_list(r, m, laws);
     if (nl == 0) return TB_OK;
     dz_term_rank rank[DZ_LAW_COEFS * DZ_LAW_FACTORS];
     dz_screen_opts so = dz_screen_opts_default();
     so.fit_tail_depth = x->nb > 3;
+    if (held) { // the determined coefficients refitted linearly (a law's fit refits its own)
+        so.fit_cd = x->law_held[0];
+        so.fit_kd = x->law_held[1];
+        so.fit_cl = x->law_held[2];
+        so.fit_tail_depth = x->law_held[3];
+    }
     dz_screen_info info;
     dz_progress_fit(x->pg, stage, "the coefficient laws (screening)");
     ext_snap_use(r, m); // about the current model's own nuisances (as the terms)
@@ -589,15 +616,17 @@ tb_status ext_screen_laws(ext_run *r, const ext_model *m, screened *s, int *n, i
             fprintf(stderr, "discover: %s: law %s~%s linearised: c1 %.4g +- %.2g, p %.3g\n", stage, dz_law_coef_name(laws[best][0]),
                     dz_law_factor_name(laws[best][1]), rk.coef_lin, rk.se_lin, p);
         if (!(p < EXT_NEAR_MISS * thr)) break;
-        s[*n].k = ext_law_cand(laws[best][0], laws[best][1], &rk);
+        s[*n].k = ext_law_cand(laws[best][0], laws[best][1], &rk, &m->p, held);
         s[*n].rss = rk.rss_lin;
         s[*n].p = m->p;
         // The fit starts where the linearised one ended: the law's slope and the
         // coefficients' shifts with it (a falling law raises its c0), each
-        // coefficient kept positive.
-        double *cv[DZ_LAW_COEFS] = {&s[*n].p.cd, &s[*n].p.kd, &s[*n].p.cl, &s[*n].p.tail_d};
-        for (int i = 0; i < DZ_LAW_COEFS; i++)
-            if (*cv[i] + rk.dbase[i] > 0.1 * *cv[i]) *cv[i] += rk.dbase[i];
+        // coefficient kept positive. With the body held only the law's own
+        // coefficient moves.
+        for (int i = 0; i < DZ_LAW_COEFS; i++) {
+            double *v = law_coef_value(&s[*n].p, i);
+            if ((!held || i == laws[best][0]) && *v + rk.dbase[i] > 0.1 * *v) *v += rk.dbase[i];
+        }
         clip_law_start(x->c, &s[*n].p, &s[*n].k);
         s[*n].nu_snap = m->nu_snap;
         ext_cand_start(&s[*n].k, &s[*n].p);

@@ -21,9 +21,10 @@
 #define EXT_MAX_CONT 4     // contenders per step kept for the resamples
 #define EXT_MAX_FOLDS 6    // resamples at most (patterns are pooled into this many folds: the cost of
                            // the resampling grows with them, its stabilities barely)
-#define EXT_FOLD_ITER 2    // iterations of a warm refit in a resample (from the optimum on all the data;
-                           // more cost time and change no stability, one lets a hidden step's
-                           // stability fall)
+#define EXT_FOLD_ITER 6    // iterations of a warm refit in a resample at most (from the optimum on all
+                           // the data, to its convergence test; on the real trials 2 left 64 of 151
+                           // such fits unconverged, 6 left 47 for 10 % more CPU time; one
+                           // iteration lets a hidden step's stability fall)
 #define EXT_FOLD_SCORE_ITER 4 // iterations of a resample's held-out nuisances (from the full-data model's)
 
 // A candidate step: a listed effect, a library term (one more entry of
@@ -35,6 +36,8 @@ typedef struct ext_cand {
     tb_term term;           // TB_STEP_TERM; term.coef: the start value
     int law_coef, law_factor; // TB_STEP_LAW
     double law_c1;          // TB_STEP_LAW: the slope's start value
+    bool law_c0;            // TB_STEP_LAW on a coefficient the model holds: its c0 is fitted with c1
+    double law_base;        // law_c0: the held value of the coefficient, put back when the law is taken off
     double scale;           // TB_STEP_TERM, TB_STEP_LAW: typical size of the coefficient
     char name[48];          // "current", "sway:v*abs(v)", "cd~amp"
 } ext_cand;
@@ -84,8 +87,10 @@ typedef struct screened {
 // --- ext_steps.c: candidate steps ---
 ext_cand ext_effect_cand(tb_effect_id e);
 ext_cand ext_term_cand(const dz_term_rank *rk);
-// A law from its linearised screening (rk: its slope and SE in coef_lin, se_lin).
-ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk);
+// A law from its linearised screening (rk: its slope and SE in coef_lin,
+// se_lin); c0: the model holds the coefficient (at its value in p), and the
+// law's fit frees it with the slope.
+ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk, const dz_params *p, bool c0);
 int ext_cand_np(const ext_cand *k);
 const char *ext_cand_name(const ext_cand *k);
 bool ext_same_cand(const ext_cand *a, const ext_cand *b);

@@ -167,7 +167,7 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     for (int se = 0; se < 2; se++) {
         tb_json_obj(j, se ? "params_se" : "params");
         for (int i = 0; i < s->np; i++)
-            tb_json_num(j, law ? "c1" : term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
+            tb_json_num(j, law ? (i ? "c0" : "c1") : term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
         tb_json_end(j, '}');
     }
     tb_json_num(j, "p_value", s->p_value);

@@ -99,12 +99,10 @@ static tb_status fold_fit(ext_run *r, const ext_model *start, int ntr, ext_model
     *m = *start;
     dz_progress_fit(r->x->pg, "stability", m->nsteps ? ext_cand_name(&m->step[m->nsteps - 1]) : "base model");
     m->heldout_rms_m = NAN;
-    r->x->c->rss_only = true; // a fold reads its fits' RSS alone
     const int kind = r->x->c->fit_kind;
     r->x->c->fit_kind = TB_FIT_KIND_FOLD;
     tb_status st = ext_fit_model(r, m, r->idx_a, ntr, EXT_FOLD_ITER);
     r->x->c->fit_kind = kind;
-    r->x->c->rss_only = false;
     return st;
 }
 
@@ -191,7 +189,7 @@ tb_status ext_resample_stability(ext_run *r, bool fold_answers)
     }
     out->n_resamples = done;
     snprintf(out->resampling, sizeof out->resampling,
-             "%s: %d of %d folds run; each refitted warm from the full-data fit (%d Levenberg-Marquardt iteration%s), along "
+             "%s: %d of %d folds run; each refitted warm from the full-data fit (at most %d Levenberg-Marquardt iteration%s), along "
              "the full-data path, and scored on the left-out patterns' trials",
              nf == x->c->ngroups ? "leave one pattern out" : "leave a group of patterns out", done, nf, EXT_FOLD_ITER,
              EXT_FOLD_ITER == 1 ? "" : "s");
