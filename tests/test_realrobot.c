@@ -231,9 +231,15 @@ static int rr_answer_read(const char *path, rr_answer *a)
     for (int i = 0; ext && ext->type == TB_JV_ARR && i < ext->n && a->n < 8; i++) {
         const tb_jv *s = &ext->items[i];
         const char *kind = tb_jv_str(tb_jv_get(s, "kind")), *name = NULL;
-        static const char *const keys[] = {"effect", "term", "law", "name"};
-        for (int k = 0; k < 4 && !name; k++) name = tb_jv_str(tb_jv_get(s, keys[k]));
+        static const char *const keys[] = {"effect", "term", "name"};
+        for (int k = 0; k < 3 && !name; k++) name = tb_jv_str(tb_jv_get(s, keys[k]));
         const char *eq = tb_jv_str(tb_jv_get(s, "equation"));
+        char law[64];
+        if (!name && tb_jv_str(tb_jv_get(s, "coefficient"))) { // a law: coefficient~factor
+            snprintf(law, sizeof law, "%s~%s", tb_jv_str(tb_jv_get(s, "coefficient")),
+                     tb_jv_str(tb_jv_get(s, "factor")) ? tb_jv_str(tb_jv_get(s, "factor")) : "?");
+            name = law;
+        }
         snprintf(a->step[a->n], sizeof a->step[a->n], "%s %s%s%s", kind ? kind : "?", eq ? eq : "", eq ? ":" : "", name ? name : "?");
         if (i == 0 && cs && cs->type == TB_JV_ARR && cs->n > 1) { // the data cannot rank them: the step is the set
             char set[96] = "one of";

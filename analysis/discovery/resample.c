@@ -39,6 +39,8 @@ tb_discover_opts dz_subset_opts(const tb_discover_opts *o, int k, const tb_disco
         so.unknown_robot = false;
         so.fit_base = nb > 0;
         so.fit_tail_depth = nb == 4;
+        // The laws the whole set could offer on the held body, the subset too.
+        for (int i = 0; i < 4 && nb == 0 && whole->ident.done; i++) so.law_held[i] = whole->ident.p[i].determined;
     }
     return so;
 }
