@@ -224,6 +224,19 @@ void bench_discover_real_tanlab(void)
                1e3 * d.cand[0].heldout_rms_m,
                1e3 * (d.n_steps ? d.steps[d.n_steps - 1].heldout_rms_m : d.cand[0].heldout_rms_m),
                1e3 * d.yardstick.heldout_rms_m);
+    // The trials to run next from that discovery (`tailbeat design --from`): target 60 s.
+    if (st == TB_OK) {
+        tb_design_opts dopt = tb_design_opts_default();
+        tb_plan *plan = malloc(sizeof *plan);
+        double t0 = bench_discover_now(), c0 = bench_discover_cpu();
+        tb_status ds = plan ? tb_design_plan(&man, &d, &dopt, plan) : TB_ERR_NOMEM;
+        if (ds) printf("design bench (real): %s\n", plan ? tb_last_error() : "out of memory");
+        else
+            printf("design from that discovery, %d trials planned of %d candidates (%ld simulations, 2 threads): "
+                   "%.1f s wall, %.1f s CPU (target < 60 s)\n",
+                   plan->n, plan->candidates, plan->simulations, bench_discover_now() - t0, bench_discover_cpu() - c0);
+        free(plan);
+    }
     if (st == TB_OK) tb_discovery_free(&d);
     tb_manifest_free(&man);
     bench_discover_rmdir("discovery bench (real)", dir);
