@@ -318,6 +318,11 @@ static void print_text(FILE *f, const tb_discovery *d)
     print_extension(f, d);
     print_nuisances(f, d);
     if (d->ident.done) fprintf(f, "\nunknown robot: %s\n", d->ident.summary);
+    const tb_candidate *b0 = &d->cand[0];
+    if (!b0->converged && b0->iterations > 0)
+        fprintf(f, "the base model's fit%s stopped unconverged after %d iterations (Gauss-Newton decrement %.3g; "
+                   "converged: <= 0.01): every candidate and step starts from it\n",
+                d->ident.done ? " (the identification's last)" : "", b0->iterations, b0->decrement);
     fprintf(f, "fits: %d of %d converged", d->fits_converged, d->fits);
     if (d->fits_on_bound) fprintf(f, " (%d with a parameter on its bound)", d->fits_on_bound);
     if (d->fits_at_cap) fprintf(f, "; %d stopped at their iteration caps, not by their convergence tests", d->fits_at_cap);
