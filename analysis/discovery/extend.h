@@ -25,9 +25,9 @@ typedef struct dz_ext_ctx {
     int ntrain, ntest;
     bool by_pattern;           // no test trials: held-out errors by leave-one-pattern-out refits
     int nb;                    // fitted base coefficients
-    bool law_held[4];          // with nb 0, base coefficients (cd, kd, cl_beta, tail_depth) a law may take
-                               // all the same, its c0 refitted with its slope: those an unknown robot's
-                               // identification determines when it holds the body (C_D undetermined)
+    bool law_held[4];          // with nb 0 (the body held): the base coefficients (cd, kd, cl_beta,
+                               // tail_depth) a law may still be on, its c0 fitted with its slope: those
+                               // an unknown robot's identification determines
     int nfit;                  // candidates fitted at the leading step (its Bonferroni count)
     const dz_params *fitted;   // [TB_EFFECT_COUNT]: fitted[0] the base model, fitted[e] base + e
     dz_progress *pg;
