@@ -91,7 +91,7 @@ static tb_status extend_model(discovery_run *r)
                     .ntest = r->ntest, .by_pattern = r->mode == TB_HOLDOUT_PATTERN, .nb = r->nb, .nfit = r->nfit,
                     .fitted = r->fitted, .pg = &r->pg, .final_nu = dz_nu_block(&r->nus, DZ_NU_EXTENDED),
                     .final_nu_se = dz_se_block(&r->nus, DZ_NU_EXTENDED)};
-    for (int i = 0; i < 4 && r->nb == 0; i++)
+    for (int i = 0; i < DZ_LAW_COEFS && r->nb == 0; i++)
         x.law_held[i] = r->o->law_held[i] || (r->o->fit_base && r->out->ident.done && r->out->ident.p[i].determined);
     tb_subset_answer *all = dz_subset_answer_add(r->out, "all");
     // The folds answer for the leading cause unless subsets are declared.

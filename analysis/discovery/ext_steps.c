@@ -33,17 +33,14 @@ ext_cand ext_term_cand(const dz_term_rank *rk)
     return k;
 }
 
-// The base coefficient a law is on (cd, kd, cl, tail_d: the order of the laws' coefficients).
-static double *law_coef_value(dz_params *p, int coef)
-{
-    double *v[DZ_LAW_COEFS] = {&p->cd, &p->kd, &p->cl, &p->tail_d};
-    return v[coef];
-}
+// The base coefficient a law is on (the laws' coefficients are the first of dz_base_pdesc).
+static double *law_coef_value(dz_params *p, int coef) { return (double *)((char *)p + dz_base_pdesc(coef)->off); }
 
 ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk, const dz_params *p, bool c0)
 {
     ext_cand k = {.kind = TB_STEP_LAW, .law_coef = coef, .law_factor = factor, .law_c1 = rk->coef_lin, .law_c0 = c0};
-    const double held[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+    double held[TB_BASE_NPARAMS];
+    dz_base_values(p, held);
     k.law_base = held[coef];
     double sc = fmax(fabs(rk->coef_lin), isfinite(rk->se_lin) ? 3 * rk->se_lin : 0);
     k.scale = sc > 0 ? sc : 1e-3;
@@ -564,7 +561,8 @@ static void clip_law_start(const dz_campaign *c, const dz_params *p, ext_cand *k
         lo = fmin(lo, a);
         hi = fmax(hi, b);
     }
-    const double c0[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+    double c0[TB_BASE_NPARAMS];
+    dz_base_values(p, c0);
     const double v = c0[k->law_coef];
     if (!(v > 0) || !(hi > 0)) return;
     // (Every factor is >= 0: only a falling law can turn the coefficient negative, at the largest g.)

@@ -521,7 +521,8 @@ static void write_law(const ext_run *r, const ext_cand *kc, const dz_params *p, 
         lo = fmin(lo, g);
         hi = fmax(hi, g);
     }
-    const double c0[DZ_LAW_COEFS] = {p->cd, p->kd, p->cl, p->tail_d};
+    double c0[TB_BASE_NPARAMS];
+    dz_base_values(p, c0);
     dz_law_meaning(kc->law_coef, kc->law_factor, c0[kc->law_coef], p->law[kc->law_coef][kc->law_factor], lo, hi, s->meaning,
                    sizeof s->meaning);
 }
