@@ -25,7 +25,7 @@ typedef struct dz_ext_ctx {
     int ntrain, ntest;
     bool by_pattern;           // no test trials: held-out errors by leave-one-pattern-out refits
     int nb;                    // fitted base coefficients
-    bool law_held[4];          // with nb 0 (the body held): the base coefficients (cd, kd, cl_beta,
+    bool law_held[DZ_LAW_COEFS]; // with nb 0 (the body held): the base coefficients (cd, kd, cl_beta,
                                // tail_depth) a law may still be on, its c0 fitted with its slope: those
                                // an unknown robot's identification determines
     int nfit;                  // candidates fitted at the leading step (its Bonferroni count)

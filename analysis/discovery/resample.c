@@ -40,7 +40,7 @@ tb_discover_opts dz_subset_opts(const tb_discover_opts *o, int k, const tb_disco
         so.fit_base = nb > 0;
         so.fit_tail_depth = nb == 4;
         // The laws the whole set could offer on the held body, the subset too.
-        for (int i = 0; i < 4 && nb == 0 && whole->ident.done; i++) so.law_held[i] = whole->ident.p[i].determined;
+        for (int i = 0; i < TB_LAW_NCOEF && nb == 0 && whole->ident.done; i++) so.law_held[i] = whole->ident.p[i].determined;
     }
     return so;
 }

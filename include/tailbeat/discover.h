@@ -112,7 +112,7 @@ typedef struct tb_discover_opts {
     /// With the base held (fit_base false), the coefficients (C_D, K_D, C_Lbeta, the tail depth) a law may still
     /// take, its c0 fitted with its slope: a declared subset of an unknown robot gets those the whole set's
     /// identification determines (default none; an unknown robot's own run takes its identification's).
-    bool law_held[4];
+    bool law_held[TB_LAW_NCOEF];
 } tb_discover_opts;
 
 tb_discover_opts tb_discover_opts_default(void);
