@@ -183,15 +183,15 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 	  $(BENCH_VIDEO_OBJ) $(LIB) $(GSL_FIRST) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
 
 # The real-robot discoveries (36 trials with the tail depth fitted; 72
-# trials with no flags; the halves; the invariance of a half's answer):
-# too long for `make test`.
+# trials with no flags; the halves; the invariance of the answer of a half
+# and of the whole set): too long for `make test`.
 check-real: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab invariance_tanlab
 
 # The invariance check alone: whether the real half's answer moves with
 # threads, a 1e-9 change of the data or the candidates' order (about 4 min).
 check-invariance: all $(TESTBIN)
-	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab
+	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab_half
 
 # Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
 # independent generator (libm only, nothing of tailbeat), about 10 min on 2

@@ -199,6 +199,16 @@ static void extension_table(rp_page *pg)
         params_text(pars, sizeof pars, J(s, "params"), J(s, "params_se"), eq);
         fprintf(f, "<tr><td>%d</td><td class=\"t\">", k + 1);
         rp_esc(f, what);
+        // A step the data cannot rank against others is its set.
+        const tb_jv *cs = J(s, "confidence_set");
+        int others = 0;
+        for (int q = 0; cs && cs->type == TB_JV_ARR && cs->n > 1 && q < cs->n; q++) {
+            const tb_jv *t = J(&cs->items[q], "taken");
+            if (t && t->type == TB_JV_BOOL && t->b) continue;
+            fputs(others++ ? ", " : "<br><span class=\"note\">or, within the noise: ", f);
+            rp_esc(f, tb_jv_str(J(&cs->items[q], "step")) ? tb_jv_str(J(&cs->items[q], "step")) : "?");
+        }
+        if (others) fputs("</span>", f);
         fputs("</td><td class=\"t\">", f);
         rp_esc(f, pars);
         fputs("</td>", f);

@@ -226,16 +226,16 @@ static void print_extension(FILE *f, const tb_discovery *d)
         if (!s->converged && s->iterations > 0)
             fprintf(f, "     its fit stopped unconverged after %d iterations (Gauss-Newton decrement %.3g; converged: <= 0.01)\n",
                     s->iterations, s->decrement);
+        if (s->n_conf > 1) { // the data cannot rank the step's set: the step is the set
+            fprintf(f, "     one of a set the data cannot rank (AICc within the margin):");
+            for (int q = 0; q < s->n_conf; q++) {
+                const tb_conf_member *c = &s->conf[q];
+                fprintf(f, "%s %s (dAICc %.1f, weight %.2f)%s", q ? "," : "", c->name, c->daicc, c->weight, c->taken ? " taken" : "");
+            }
+            fprintf(f, "\n");
+        }
     }
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
-    if (d->n_conf > 1) { // the data cannot rank the leading step's set: the answer is the set
-        fprintf(f, "  step 1 is one of a set the data cannot rank (AICc within the margin):");
-        for (int k = 0; k < d->n_conf; k++) {
-            const tb_conf_member *c = &d->conf[k];
-            fprintf(f, "%s %s (dAICc %.1f, weight %.2f)%s", k ? "," : "", c->name, c->daicc, c->weight, c->taken ? " taken" : "");
-        }
-        fprintf(f, "\n");
-    }
     print_equations(f, d);
     fprintf(f, "leading cause %s:", d->leading_stable ? "stable" : "UNSTABLE");
     for (int k = 0; k < d->n_subsets; k++) {

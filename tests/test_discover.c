@@ -520,7 +520,7 @@ static const tb_jv *dz_ext_term(const tb_jv *ext, const char *eq, const char *te
 
 // Twins: a sway force in u|u| hidden in trials that swim forwards, where
 // u|u| and u^2 are the same function. The data cannot rank them, so the
-// leading step's confidence set holds both, their AICc within 1 and their
+// leading step's confidence set (the top level's and the step's own) holds both, their AICc within 1 and their
 // Akaike weights near a half each, both listed as indistinguishable; the
 // one taken is the extension's step, with the hidden coefficient.
 static int test_slow_discover_confidence_set_twins(void)
@@ -551,6 +551,9 @@ static int test_slow_discover_confidence_set_twins(void)
         double se = s0 && s0->n > 0 ? tb_jv_num(tb_jv_get(tb_jv_get(&s0->items[0], "params_se"), "coef")) : NAN;
         fprintf(stderr, "  step 1 coef %.4g +- %.2g (truth 2)\n", c, se);
         ok = ok && cs->n == 2 && uu && uabsu && fabs(c - 2) <= 3 * se;
+        // The step's own set is the same pair.
+        const tb_jv *scs = s0 && s0->n > 0 ? tb_jv_get(&s0->items[0], "confidence_set") : NULL;
+        ok = ok && scs && scs->type == TB_JV_ARR && scs->n == 2;
         tb_jv_free(&d);
     }
     free(json);
@@ -618,6 +621,10 @@ static int test_discover_backward_check_drops_proxy(void)
                 (v - c) / se, stab);
         ok &= se > 0 && fabs(v - c) <= 3 * se;
         ok &= stab >= 0.5; // the resamples after the drop, along the new path, select it
+        // Found against a path with the proxy in it, the forward pass's
+        // confidence sets no longer apply: none is reported.
+        const tb_jv *cs = tb_jv_get(s, "confidence_set");
+        ok &= cs && cs->type == TB_JV_ARR && cs->n == 0;
     }
     if (ext && ext->type == TB_JV_ARR && ext->n != 2) fprintf(stderr, "  %d steps in the extension, not 2\n", ext->n);
     tb_jv_free(&d);

@@ -205,15 +205,32 @@ static int test_slow_realrobot_tanlab_halves(void)
 }
 
 // A discovery's answer as the invariance test compares it: the named
-// effect, then each extension step's kind and name with its parameters and
-// their SEs, in order (n steps, at most 8 with 4 parameters each).
+// effect, then each extension step's kind and name with its parameters as
+// the step was added and their SEs, in order (n steps, at most 8 with 4
+// parameters each), and each step's model confidence set (its members'
+// names; one member: the data chose the step).
 typedef struct rr_answer {
     char effect[64];
     int n;
     char step[8][96];
+    char set[8][8][64];
+    int nset[8];
     int np[8];
     double val[8][4], se[8][4];
 } rr_answer;
+
+// A step's name as the confidence sets write it: "surge:v*v", "bias_offset",
+// "tail_depth~bias^2".
+static void rr_step_name(const tb_jv *s, char *buf, size_t cap)
+{
+    const char *kind = tb_jv_str(tb_jv_get(s, "kind")), *eq = tb_jv_str(tb_jv_get(s, "equation"));
+    if (kind && strcmp(kind, "law") == 0)
+        snprintf(buf, cap, "%s~%s", tb_jv_str(tb_jv_get(s, "coefficient")) ? tb_jv_str(tb_jv_get(s, "coefficient")) : "?",
+                 tb_jv_str(tb_jv_get(s, "factor")) ? tb_jv_str(tb_jv_get(s, "factor")) : "?");
+    else if (kind && strcmp(kind, "term") == 0)
+        snprintf(buf, cap, "%s:%s", eq ? eq : "?", tb_jv_str(tb_jv_get(s, "term")) ? tb_jv_str(tb_jv_get(s, "term")) : "?");
+    else snprintf(buf, cap, "%s", tb_jv_str(tb_jv_get(s, "effect")) ? tb_jv_str(tb_jv_get(s, "effect")) : "?");
+}
 
 static int rr_answer_read(const char *path, rr_answer *a)
 {
@@ -227,32 +244,15 @@ static int rr_answer_read(const char *path, rr_answer *a)
     }
     free(text);
     snprintf(a->effect, sizeof a->effect, "%s", tb_jv_str(tb_jv_get(&root, "effect")) ? tb_jv_str(tb_jv_get(&root, "effect")) : "?");
-    const tb_jv *ext = tb_jv_get(&root, "extension"), *cs = tb_jv_get(&root, "confidence_set");
+    const tb_jv *ext = tb_jv_get(&root, "extension");
     for (int i = 0; ext && ext->type == TB_JV_ARR && i < ext->n && a->n < 8; i++) {
-        const tb_jv *s = &ext->items[i];
-        const char *kind = tb_jv_str(tb_jv_get(s, "kind")), *name = NULL;
-        static const char *const keys[] = {"effect", "term", "name"};
-        for (int k = 0; k < 3 && !name; k++) name = tb_jv_str(tb_jv_get(s, keys[k]));
-        const char *eq = tb_jv_str(tb_jv_get(s, "equation"));
-        char law[64];
-        if (!name && tb_jv_str(tb_jv_get(s, "coefficient"))) { // a law: coefficient~factor
-            snprintf(law, sizeof law, "%s~%s", tb_jv_str(tb_jv_get(s, "coefficient")),
-                     tb_jv_str(tb_jv_get(s, "factor")) ? tb_jv_str(tb_jv_get(s, "factor")) : "?");
-            name = law;
+        const tb_jv *s = &ext->items[i], *cs = tb_jv_get(s, "confidence_set");
+        rr_step_name(s, a->step[a->n], sizeof a->step[a->n]);
+        for (int k = 0; cs && cs->type == TB_JV_ARR && k < cs->n && k < 8; k++) {
+            const char *m = tb_jv_str(tb_jv_get(&cs->items[k], "step"));
+            snprintf(a->set[a->n][a->nset[a->n]++], sizeof a->set[0][0], "%s", m ? m : "?");
         }
-        snprintf(a->step[a->n], sizeof a->step[a->n], "%s %s%s%s", kind ? kind : "?", eq ? eq : "", eq ? ":" : "", name ? name : "?");
-        if (i == 0 && cs && cs->type == TB_JV_ARR && cs->n > 1) { // the data cannot rank them: the step is the set
-            char set[96] = "one of";
-            for (int k = 0; k < cs->n; k++) {
-                const char *m = tb_jv_str(tb_jv_get(&cs->items[k], "step"));
-                size_t len = strlen(set);
-                snprintf(set + len, sizeof set - len, " %s", m ? m : "?");
-            }
-            snprintf(a->step[0], sizeof a->step[0], "%s", set);
-            a->n++;
-            continue; // (its members' parameters differ: not compared)
-        }
-        const tb_jv *pv = tb_jv_get(s, "params"), *ps = tb_jv_get(s, "params_se");
+        const tb_jv *pv = tb_jv_get(s, "params_at_step"), *ps = tb_jv_get(s, "params_at_step_se");
         for (int k = 0; pv && pv->type == TB_JV_OBJ && k < pv->n && k < 4; k++) {
             a->val[a->n][k] = tb_jv_num(&pv->items[k]);
             a->se[a->n][k] = tb_jv_num(tb_jv_get(ps, pv->keys[k]));
@@ -264,16 +264,28 @@ static int rr_answer_read(const char *path, rr_answer *a)
     return 0;
 }
 
-// Whether two answers are the same: the same effect and steps in the same
-// order, each parameter within 0.1 of its SE (the larger of the two); a
-// leading step the data cannot rank is its confidence set (members by AICc;
-// the same set in another order would count as different).
+static bool rr_in_set(const rr_answer *a, int i, const char *name)
+{
+    for (int k = 0; k < a->nset[i]; k++)
+        if (strcmp(a->set[i][k], name) == 0) return true;
+    return a->nset[i] == 0 && strcmp(a->step[i], name) == 0;
+}
+
+// Whether two answers are the same: the same effect and the same number of
+// steps; at each step, each run's step in the other's confidence set (a
+// step the data choose, a set of one, must be the same step), and where
+// both took the same step, each parameter as it was added within 0.1 of its
+// SE (the larger of the two). Steps after one where the runs took other
+// members of a set are compared by name only (their models differ).
 static int rr_answer_same(const rr_answer *a, const rr_answer *b, const char *what)
 {
     int same = strcmp(a->effect, b->effect) == 0 && a->n == b->n;
+    bool paths = true; // the runs took the same steps so far
     for (int i = 0; same && i < a->n; i++) {
-        same = strcmp(a->step[i], b->step[i]) == 0 && a->np[i] == b->np[i];
-        for (int k = 0; same && k < a->np[i]; k++) {
+        same = rr_in_set(a, i, b->step[i]) && rr_in_set(b, i, a->step[i]);
+        if (!same) fprintf(stderr, "  %s: step %d is %s, not in the set of %s\n", what, i + 1, b->step[i], a->step[i]);
+        paths &= strcmp(a->step[i], b->step[i]) == 0;
+        for (int k = 0; same && paths && k < a->np[i] && k < b->np[i]; k++) {
             double se = fmax(a->se[i][k], b->se[i][k]), d = fabs(a->val[i][k] - b->val[i][k]);
             if (!(d <= 0.1 * se)) {
                 fprintf(stderr, "  %s: step %d parameter %d moved %.3g SE (%.6g against %.6g)\n", what, i + 1, k + 1, d / se,
@@ -283,40 +295,43 @@ static int rr_answer_same(const rr_answer *a, const rr_answer *b, const char *wh
         }
     }
     fprintf(stderr, "  %s: %s, %d step%s", what, b->effect, b->n, b->n == 1 ? "" : "s");
-    for (int i = 0; i < b->n; i++) fprintf(stderr, "%s%s", i ? ", " : " (", b->step[i]);
+    for (int i = 0; i < b->n; i++) {
+        fprintf(stderr, "%s%s", i ? ", " : " (", b->step[i]);
+        for (int k = 0; b->nset[i] > 1 && k < b->nset[i]; k++) fprintf(stderr, "%s%s", k ? " | " : " {set: ", b->set[i][k]);
+        if (b->nset[i] > 1) fprintf(stderr, "}");
+    }
     fprintf(stderr, "%s: %s\n", b->n ? ")" : "", same ? "the same" : "DIFFERENT");
     return same;
 }
 
-// The answer is the data's, not the arithmetic's: the amplitude half 15, 25
-// deg of the real trials, discovered with 2 threads, with 1, with every x
-// and y multiplied by 1 +- 1e-9 (0.4 nm, against 0.85 mm of tracking
-// noise) and with the candidates in reverse order, names the same effect
-// and steps, parameters within 0.1 SE (`make check-real` and `make
-// check-invariance`).
-static int test_slow_invariance_tanlab_half(void)
+// The real trials imported (amp: "15,25" for that half, NULL for all 72)
+// into the test's folder inv/NAME/a, and a copy with every x and y
+// multiplied by 1 +- 1e-9 (0.4 nm, against 0.85 mm of tracking noise) in
+// inv/NAME/p; each discovered with 2 threads, with 1, perturbed, and with
+// the candidates in reverse order: the answers must be the same.
+static int rr_invariance(const char *name, const char *amp)
 {
-    if (tb_test_san()) SKIP("four discoveries of 36 real trials take minutes under the sanitizers");
+    if (tb_test_san()) SKIP("four discoveries of the real trials take minutes under the sanitizers");
     if (!getenv("TB_REAL_FULL")) SKIP("the real-robot discoveries run with `make check-real` (TB_REAL_FULL=1)");
     const char *sh = tb_test_shared(), *d = tb_test_tmpdir(), *bin = tb_test_bin();
     char root[1200];
     snprintf(root, sizeof root, "%s/real/tanlab-koopman/trainingData", sh ? sh : "");
     struct stat sb;
     if (!sh || stat(root, &sb) != 0) SKIP("../shared/real/tanlab-koopman/trainingData not found");
-    CHECK(tb_test_sh("mkdir -p '%s/inv/a' && '%s' import tanlab '%s' --amp 15,25 -o '%s/inv/a/manifest.csv' >/dev/null 2>&1", d, bin,
-                     root, d) == 0);
+    CHECK(tb_test_sh("mkdir -p '%s/inv/%s/a' && '%s' import tanlab '%s' %s %s -o '%s/inv/%s/a/manifest.csv' >/dev/null 2>&1", d, name,
+                     bin, root, amp ? "--amp" : "", amp ? amp : "", d, name) == 0);
     // The perturbed copy: x and y times 1 + 1e-9 on even rows, 1 - 1e-9 on odd ones.
-    CHECK(tb_test_sh("cp -r '%s/inv/a' '%s/inv/p' && cd '%s/inv/p' && for f in $(grep -rl '^t,x,y' .); do "
+    CHECK(tb_test_sh("cp -r '%s/inv/%s/a' '%s/inv/%s/p' && cd '%s/inv/%s/p' && for f in $(grep -rl '^t,x,y' .); do "
                      "awk -F, -v OFS=, '/^#/ || /^t,/ {print; next} {s = (NR %% 2) ? 1e-9 : -1e-9; "
                      "$2 = sprintf(\"%%.17g\", $2 * (1 + s)); $3 = sprintf(\"%%.17g\", $3 * (1 + s)); print}' \"$f\" > \"$f.tmp\" "
-                     "&& mv \"$f.tmp\" \"$f\"; done", d, d, d) == 0);
+                     "&& mv \"$f.tmp\" \"$f\"; done", d, name, d, name, d, name) == 0);
     const char *runs[4][3] = {{"a", "2", ""}, {"a", "1", ""}, {"p", "2", ""}, {"a", "2", "--reverse-order"}};
     rr_answer ans[4];
     for (int i = 0; i < 4; i++) {
-        CHECK(tb_test_sh("'%s' discover '%s/inv/%s/manifest.csv' --threads %s %s --json -o '%s/inv/r%d.json' 2>/dev/null", bin, d,
-                         runs[i][0], runs[i][1], runs[i][2], d, i) == 0);
+        CHECK(tb_test_sh("'%s' discover '%s/inv/%s/%s/manifest.csv' --threads %s %s --json -o '%s/inv/%s/r%d.json' 2>/dev/null", bin, d,
+                         name, runs[i][0], runs[i][1], runs[i][2], d, name, i) == 0);
         char path[1300];
-        snprintf(path, sizeof path, "%s/inv/r%d.json", d, i);
+        snprintf(path, sizeof path, "%s/inv/%s/r%d.json", d, name, i);
         CHECK(rr_answer_read(path, &ans[i]) == 0);
     }
     int ok = rr_answer_same(&ans[0], &ans[0], "2 threads");
@@ -326,3 +341,13 @@ static int test_slow_invariance_tanlab_half(void)
     CHECK(ok);
     return 0;
 }
+
+// The answer is the data's, not the arithmetic's: the amplitude half 15, 25
+// deg of the real trials, and the whole set, discovered with 2 threads,
+// with 1, with the data x (1 +- 1e-9) and with the candidates in reverse
+// order, name the same steps (or members of the same confidence sets),
+// parameters within 0.1 SE (`make check-real`; the half alone: `make
+// check-invariance`).
+static int test_slow_invariance_tanlab_half(void) { return rr_invariance("half", "15,25"); }
+
+static int test_slow_invariance_tanlab_all(void) { return rr_invariance("all", NULL); }

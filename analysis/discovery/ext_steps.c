@@ -366,28 +366,46 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
     *e = ext_with_step(m, k);
     e->p = sc->p;
     e->nu_snap = sc->nu_snap;
-    dz_progress_fit(x->pg, stage, ext_cand_name(k));
-    // Every parameter but the new ones starts at its optimum: fewer iterations.
-    tb_status st = ext_fit_model(r, e, x->train, x->ntrain, x->o->max_iter / 2 + 2);
+    // The warm start (a term's linearised coefficient, a law's linearised
+    // slope, or the screening's values) is scored before it is fitted from.
+    // One that predicts EXT_BLOWUP times worse than the model it extends (in
+    // RMS) has its simulations in a blow-up, where each costs 8 to 30 times
+    // the usual and the fit wanders (on the real trials a linearised
+    // sway:v*abs(v) started at 829 mm against the model's 2.2, and spent 72
+    // s before its refit from the model); it is fitted from the model's own
+    // start instead (the new step at its start value, a term at 0). A start
+    // that merely overshoots is kept: in real-shaped trials a hidden
+    // surge:alphadot^2 started at 31 times the model's RMS and converged in
+    // 17 iterations, below where the model's start got in 22.
+    ext_model e0 = ext_with_step(m, k);
+    if (k->kind == TB_STEP_TERM) {
+        int j = term_slot(k, &e0.p);
+        if (j >= 0) e0.p.fx.term[j].coef = 0;
+    }
+    // A law from a slope near 0 (at exactly 0 its column would vanish from the fit's scale).
+    if (k->kind == TB_STEP_LAW) e0.p.law[k->law_coef][k->law_factor] = 1e-3 * k->scale;
+    ext_snap_use(r, e);
+    double ss_warm;
+    size_t ns0;
+    tb_status st = dz_score(x->c, x->train, x->ntrain, &e->p, &ss_warm, &ns0, NULL);
     if (st) return st;
+    const bool warm = ss_warm <= EXT_BLOWUP * EXT_BLOWUP * m->fr.rss;
+    // Every parameter but the new ones starts at its optimum: fewer iterations.
+    if (warm) {
+        dz_progress_fit(x->pg, stage, ext_cand_name(k));
+        if ((st = ext_fit_model(r, e, x->train, x->ntrain, x->o->max_iter / 2 + 2))) return st;
+    }
     // A nested fit that ends above the model it extends lost its way from
-    // the warm start (a term's linearised coefficient, or the screening's
-    // values). It is refitted from the model itself, the new
-    // step at its start value (a term at 0), from where it can only go down.
-    if (e->fr.rss > m->fr.rss) {
-        ext_model e0 = ext_with_step(m, k);
-        if (k->kind == TB_STEP_TERM) {
-            int j = term_slot(k, &e0.p);
-            if (j >= 0) e0.p.fx.term[j].coef = 0;
-        }
-        // A law from a slope near 0 (at exactly 0 its column would vanish from the fit's scale).
-        if (k->kind == TB_STEP_LAW) e0.p.law[k->law_coef][k->law_factor] = 1e-3 * k->scale;
+    // the warm start; it is refitted from the model too.
+    if (!warm || e->fr.rss > m->fr.rss) {
         dz_progress_fit(x->pg, stage, ext_cand_name(k));
         if ((st = ext_fit_model(r, &e0, x->train, x->ntrain, x->o->max_iter / 2 + 2))) return st;
         if (x->o->verbose)
-            fprintf(stderr, "discover: %s + %-12s ended above the model it extends (RMS %.3f mm); refitted from it: %.3f mm\n",
-                    stage, ext_cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), 1e3 * sqrt(e0.fr.rss / (double)e0.fr.nobs));
-        if (e0.fr.rss < e->fr.rss) *e = e0;
+            fprintf(stderr, "discover: %s + %-12s %s (RMS %.3f mm, the model's %.3f); fitted from the model: %.3f mm\n", stage,
+                    ext_cand_name(k), warm ? "ended above the model it extends" : "starts in a blow-up",
+                    1e3 * sqrt((warm ? e->fr.rss : ss_warm) / (double)(warm ? e->fr.nobs : 2 * ns0)),
+                    1e3 * sqrt(m->fr.rss / (double)m->fr.nobs), 1e3 * sqrt(e0.fr.rss / (double)e0.fr.nobs));
+        if (!warm || e0.fr.rss < e->fr.rss) *e = e0;
     }
     int np1 = ext_model_np(r, e), q = ext_cand_np(k);
     e->p_value = dz_nested_p(m->fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, x->ntrain, NULL);

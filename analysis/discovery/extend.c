@@ -124,21 +124,15 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
     return win;
 }
 
-// The leading step's model confidence set (out->conf: the winner and the
-// passing fits near it, best AICc first, with their evidence) and its
-// indistinguishable terms (out->indist_terms): the passing fits near the
-// winner, with the winner when it is a term; a term near a listed winner
-// marks the winner too (as select_effect marks effects).
-static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool *near, const double *a, int n, int win)
+// A step's model confidence set (the winner and the passing fits near it,
+// best AICc first, with their evidence) into conf (cap members); returns
+// its size, 0 without a winner.
+static int conf_set(const ext_model *fit, const bool *near, const double *a, int n, int win, tb_conf_member *conf, int cap)
 {
-    tb_discovery *out = r->out;
-    const int cap = (int)(sizeof out->indist_terms / sizeof out->indist_terms[0]);
-    const int ccap = (int)(sizeof out->conf / sizeof out->conf[0]);
-    out->n_indist_terms = 0;
-    out->n_conf = 0;
-    if (win < 0) return;
-    int mem[sizeof out->conf / sizeof out->conf[0]], nm = 0;
-    for (int i = 0; i < n && nm < ccap; i++)
+    if (win < 0) return 0;
+    int mem[8], nm = 0;
+    if (cap > 8) cap = 8;
+    for (int i = 0; i < n && nm < cap; i++)
         if (i == win || near[i]) mem[nm++] = i;
     for (int i = 1; i < nm; i++) // by AICc, then name: the order does not follow the candidates'
         for (int j = i; j > 0; j--) {
@@ -153,7 +147,7 @@ static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool 
     for (int q = 0; q < nm; q++) {
         const int i = mem[q];
         const ext_cand *k = &fit[i].step[fit[i].nsteps - 1];
-        tb_conf_member *c = &out->conf[out->n_conf++];
+        tb_conf_member *c = &conf[q];
         snprintf(c->name, sizeof c->name, "%s", ext_cand_name(k));
         snprintf(c->kind, sizeof c->kind, "%s", k->kind == TB_STEP_EFFECT ? "effect" : k->kind == TB_STEP_TERM ? "term" : "law");
         c->daicc = a[i] - a[mem[0]];
@@ -162,6 +156,28 @@ static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool 
         c->p_value = fit[i].p_value;
         c->taken = i == win;
     }
+    return nm;
+}
+
+// Step k's winner, as the forward pass took it, and its confidence set.
+static void note_step(ext_run *r, int k, const ext_model *fit, const bool *near, const double *a, int n, int win)
+{
+    r->fwd[k] = fit[win].step[fit[win].nsteps - 1];
+    r->nconf[k] = conf_set(fit, near, a, n, win, r->conf[k], (int)(sizeof r->conf[k] / sizeof r->conf[k][0]));
+    if (r->nfwd < k + 1) r->nfwd = k + 1;
+}
+
+// The leading step's model confidence set (out->conf) and its
+// indistinguishable terms (out->indist_terms): the passing fits near the
+// winner, with the winner when it is a term; a term near a listed winner
+// marks the winner too (as select_effect marks effects).
+static void note_indistinguishable(ext_run *r, const ext_model *fit, const bool *near, const double *a, int n, int win)
+{
+    tb_discovery *out = r->out;
+    const int cap = (int)(sizeof out->indist_terms / sizeof out->indist_terms[0]);
+    out->n_indist_terms = 0;
+    out->n_conf = conf_set(fit, near, a, n, win, out->conf, (int)(sizeof out->conf / sizeof out->conf[0]));
+    const int nm = out->n_conf;
     if (nm < 2) return;
     for (int i = 0; i < n; i++) {
         if (!near[i] && i != win) continue;
@@ -258,6 +274,7 @@ static tb_status extend_once(ext_run *r, bool *added)
     double aicc[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
     int win = pick_winner(r, fit, pass, ntry, near, aicc);
     if (win >= 0 && k == 0) note_indistinguishable(r, fit, near, aicc, ntry, win);
+    if (win >= 0) note_step(r, k, fit, near, aicc, ntry, win);
     if (win < 0) {
         snprintf(r->why_stop, sizeof r->why_stop, "no further candidate passes the tests after step %d (best: %s, p %.2g)",
                  k, ext_cand_name(&s[0].k), fit[0].p_value);
@@ -306,6 +323,7 @@ static tb_status contest_leading(ext_run *r)
     int win = st == TB_OK ? pick_winner(r, fit, pass, 1 + ntry, near, aicc) : 0;
     if (st == TB_OK && win > 0) memset(r->out->indist, 0, sizeof r->out->indist); // the listed ones were near the effect
     if (st == TB_OK) note_indistinguishable(r, fit, near, aicc, 1 + ntry, win);
+    if (st == TB_OK && win >= 0) note_step(r, 0, fit, near, aicc, 1 + ntry, win);
     if (win <= 0) {
         ext_nu_restore(&m0->p, keep, n);
         free(keep);
@@ -532,6 +550,7 @@ static tb_status write_steps(ext_run *r)
     tb_discovery *out = r->out;
     const ext_model *fin = &r->m[r->nsteps];
     int off = r->x->nb;
+    bool fwd_same = true;
     out->n_steps = r->nsteps;
     for (int k = 0; k < r->nsteps; k++) {
         tb_ext_step *s = &out->steps[k];
@@ -543,8 +562,17 @@ static tb_status write_steps(ext_run *r)
         for (int i = 0; i < s->np; i++) {
             s->params[i] = fin->fr.value[off + i];
             s->params_se[i] = fin->fr.se[off + i];
+            s->params_at_step[i] = r->m[k + 1].fr.value[off + i]; // (the model up to step k shares the layout)
+            s->params_at_step_se[i] = r->m[k + 1].fr.se[off + i];
         }
         off += s->np;
+        // The forward pass's set, while every step up to this one is the
+        // forward pass's (the backward check drops and refits).
+        fwd_same &= k < r->nfwd && ext_same_cand(kc, &r->fwd[k]);
+        if (fwd_same) {
+            s->n_conf = r->nconf[k];
+            memcpy(s->conf, r->conf[k], (size_t)s->n_conf * sizeof s->conf[0]);
+        }
         s->p_value = r->m[k + 1].p_value;
         s->heldout_rms_m = r->m[k + 1].heldout_rms_m;
         s->refit_rms_m = r->m[k + 1].refit_rms_m;

@@ -16,6 +16,7 @@
 #define EXT_TOP_TERMS 3    // screened library terms refitted jointly at each step
 #define EXT_TOP_LAWS 2     // screened coefficient laws refitted jointly at each step (those a near miss at least)
 #define EXT_SCREEN_ITER 6  // iterations of a screening fit (the candidate's own parameters only)
+#define EXT_BLOWUP 100     // a warm start this many times the model's RMS is fitted from the model's start instead
 #define EXT_NEAR_MISS 10   // contenders in the resamples: p below this many thresholds and at least
                            // half the held-out gain required (others cannot win on less data)
 #define EXT_MAX_CONT 4     // contenders per step kept for the resamples
@@ -74,6 +75,10 @@ typedef struct ext_run {
     int nsnap, capsnap;
     bool snap_nomem;                 // a snapshot could not be taken
     dz_fc_acc *fc_acc;               // while ext_heldout_error runs: the held-out scores' parts (scores.h)
+    ext_cand fwd[TB_MAX_STEPS];      // the forward pass's steps, as taken (nfwd of them)
+    int nfwd;
+    tb_conf_member conf[TB_MAX_STEPS][8]; // each forward step's model confidence set (nconf[k] members)
+    int nconf[TB_MAX_STEPS];
 } ext_run;
 
 

@@ -80,16 +80,12 @@ static void json_candidate(tb_json *j, const tb_candidate *ca, const tb_candidat
     tb_json_end(j, '}');
 }
 
-static void json_verdicts(tb_json *j, const tb_discovery *d)
+// A model confidence set (`confidence_set`: formats.md).
+static void json_conf(tb_json *j, const tb_conf_member *conf, int n)
 {
-    tb_json_arr(j, "indistinguishable");
-    for (int e = 1; e < TB_EFFECT_COUNT; e++)
-        if (d->indist[e]) tb_json_str(j, NULL, tb_effect_name((tb_effect_id)e));
-    for (int k = 0; k < d->n_indist_terms; k++) tb_json_str(j, NULL, d->indist_terms[k]);
-    tb_json_end(j, ']');
     tb_json_arr(j, "confidence_set");
-    for (int k = 0; k < d->n_conf; k++) {
-        const tb_conf_member *c = &d->conf[k];
+    for (int k = 0; k < n; k++) {
+        const tb_conf_member *c = &conf[k];
         tb_json_obj(j, NULL);
         tb_json_str(j, "step", c->name);
         tb_json_str(j, "kind", c->kind);
@@ -101,6 +97,16 @@ static void json_verdicts(tb_json *j, const tb_discovery *d)
         tb_json_end(j, '}');
     }
     tb_json_end(j, ']');
+}
+
+static void json_verdicts(tb_json *j, const tb_discovery *d)
+{
+    tb_json_arr(j, "indistinguishable");
+    for (int e = 1; e < TB_EFFECT_COUNT; e++)
+        if (d->indist[e]) tb_json_str(j, NULL, tb_effect_name((tb_effect_id)e));
+    for (int k = 0; k < d->n_indist_terms; k++) tb_json_str(j, NULL, d->indist_terms[k]);
+    tb_json_end(j, ']');
+    json_conf(j, d->conf, d->n_conf);
     tb_json_arr(j, "not_identifiable");
     for (int e = 1; e < TB_EFFECT_COUNT; e++)
         if (!d->cand[e].identifiable) {
@@ -164,10 +170,11 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     } else {
         tb_json_str(j, "effect", tb_effect_name(s->effect));
     }
-    for (int se = 0; se < 2; se++) {
-        tb_json_obj(j, se ? "params_se" : "params");
-        for (int i = 0; i < s->np; i++)
-            tb_json_num(j, law ? (i ? "c0" : "c1") : term ? "coef" : tb_effect_param_name(s->effect, i), se ? s->params_se[i] : s->params[i]);
+    static const char *const keys[4] = {"params", "params_se", "params_at_step", "params_at_step_se"};
+    for (int q = 0; q < 4; q++) {
+        const double *v = q == 0 ? s->params : q == 1 ? s->params_se : q == 2 ? s->params_at_step : s->params_at_step_se;
+        tb_json_obj(j, keys[q]);
+        for (int i = 0; i < s->np; i++) tb_json_num(j, law ? (i ? "c0" : "c1") : term ? "coef" : tb_effect_param_name(s->effect, i), v[i]);
         tb_json_end(j, '}');
     }
     tb_json_num(j, "p_value", s->p_value);
@@ -180,6 +187,7 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     tb_json_bool(j, "converged", s->converged);
     tb_json_num(j, "decrement", s->decrement);
     if (term || law) tb_json_str(j, "meaning", s->meaning);
+    json_conf(j, s->conf, s->n_conf);
     tb_json_end(j, '}');
 }
 

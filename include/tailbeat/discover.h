@@ -238,6 +238,17 @@ typedef enum tb_step_kind {
     TB_STEP_LAW                ///< a base coefficient made a law in a pattern factor (coefficient = c0 + c1 g)
 } tb_step_kind;
 
+/// A member of a step's model confidence set (tb_ext_step.conf; the leading step's also tb_discovery.conf).
+typedef struct tb_conf_member {
+    char name[48];         ///< "current", "sway:v*abs(v)", "cd~amp"
+    char kind[8];          ///< "effect", "term" or "law"
+    double daicc;          ///< AICc above the set's best
+    double weight;         ///< Akaike weight within the set, exp(-daicc/2) normalised
+    double heldout_rms_m;  ///< held-out RMS with the step
+    double p_value;        ///< its nested test against the model before the step
+    bool taken;            ///< the step discovery took
+} tb_conf_member;
+
 /// One step of the extended model (docs/formats.md "Extension of the model").
 typedef struct tb_ext_step {
     tb_step_kind kind;
@@ -258,6 +269,16 @@ typedef struct tb_ext_step {
     int iterations;            ///< the fit of the model up to this step, when the step was added
     bool converged;            ///< that fit ended by its convergence test
     double decrement;          ///< its Gauss-Newton decrement at its end (NaN: not known)
+    /// Its parameters in the model up to this step, as it was added (params
+    /// are in the final model, which the later steps move).
+    double params_at_step[TB_EFFECT_MAX_PARAMS], params_at_step_se[TB_EFFECT_MAX_PARAMS];
+    /// The step's model confidence set: the step taken and every candidate
+    /// at this step that passed the same tests with an AICc within
+    /// daicc_indist of the best of them, best AICc first (`confidence_set`
+    /// of the step). One member: the data choose; more: the step is the set.
+    /// 0: not known (the backward check changed the steps before it).
+    tb_conf_member conf[8];
+    int n_conf;
 } tb_ext_step;
 
 /// A step fitted on the side (tb_discover_opts.probe), alone on the base model.
@@ -324,16 +345,6 @@ typedef struct tb_per_pattern {
     char note[256];
 } tb_per_pattern;
 
-/// A member of the leading step's model confidence set (tb_discovery.conf).
-typedef struct tb_conf_member {
-    char name[48];         ///< "current", "sway:v*abs(v)", "cd~amp"
-    char kind[8];          ///< "effect", "term" or "law"
-    double daicc;          ///< AICc above the set's best
-    double weight;         ///< Akaike weight within the set, exp(-daicc/2) normalised
-    double heldout_rms_m;  ///< held-out RMS with the step
-    double p_value;        ///< its nested test against the model before the step
-    bool taken;            ///< the step discovery took
-} tb_conf_member;
 
 /// Result of tb_discover.
 /// Kinds of discovery's fits, for the convergence counts (docs/formats.md
