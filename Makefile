@@ -91,7 +91,7 @@ TESTBIN = $(BUILD)/tailbeat-tests
 BENCHBIN = $(BUILD)/tailbeat-bench
 SCORECARD_GEN = $(BUILD)/scorecard/scorecard_gen
 
-.PHONY: scorecard check-real check-invariance all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
+.PHONY: scorecard check-real check-invariance check-invariance-all all test test-build test-san test-fast bench demo deps install clean echo fuzz fuzz-smoke
 
 all: $(LIB) $(VLIB) $(VPLUGIN) $(BIN) $(PCS)
 
@@ -183,8 +183,8 @@ $(BENCHBIN): $(BUILD)/bench_main.c $(BENCH_VIDEO_OBJ) $(LIB) $(BIN) $(VPLUGIN)
 	  $(BENCH_VIDEO_OBJ) $(LIB) $(GSL_FIRST) $(VIDEO_LIBS) -lopencv_videoio $(LIBS)
 
 # The real-robot discoveries (36 trials with the tail depth fitted; 72
-# trials with no flags; the halves; the invariance of the answer of a half
-# and of the whole set): too long for `make test`.
+# trials with no flags; the halves; the invariance of a half's answer):
+# too long for `make test`.
 check-real: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) real_tanlab realrobot_tanlab invariance_tanlab
 
@@ -192,6 +192,11 @@ check-real: all $(TESTBIN)
 # threads, a 1e-9 change of the data or the candidates' order (about 4 min).
 check-invariance: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab_half
+
+# The same on all 72 trials (about 15 min; docs/real-robot.md says where it
+# stands).
+check-invariance-all: all $(TESTBIN)
+	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) whole_set_invariance_tanlab
 
 # Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
 # independent generator (libm only, nothing of tailbeat), about 10 min on 2

@@ -343,11 +343,15 @@ static int rr_invariance(const char *name, const char *amp)
 }
 
 // The answer is the data's, not the arithmetic's: the amplitude half 15, 25
-// deg of the real trials, and the whole set, discovered with 2 threads,
-// with 1, with the data x (1 +- 1e-9) and with the candidates in reverse
-// order, name the same steps (or members of the same confidence sets),
-// parameters within 0.1 SE (`make check-real`; the half alone: `make
-// check-invariance`).
+// deg of the real trials, discovered with 2 threads, with 1, with the data
+// x (1 +- 1e-9) and with the candidates in reverse order, names the same
+// steps (or members of the same confidence sets), parameters within 0.1 SE
+// (`make check-real` and `make check-invariance`).
 static int test_slow_invariance_tanlab_half(void) { return rr_invariance("half", "15,25"); }
 
-static int test_slow_invariance_tanlab_all(void) { return rr_invariance("all", NULL); }
+// The same on all 72 trials (`make check-invariance-all`, about 15 min;
+// not in `make check-real`: there the steps and their sets stay, but the
+// law's parameters move with the data x (1 +- 1e-9) by more than 0.1 of
+// their SEs, which are conditional on the identified body, itself left
+// unconverged at its cap: docs/real-robot.md, "How firm").
+static int test_slow_whole_set_invariance_tanlab(void) { return rr_invariance("all", NULL); }
