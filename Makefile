@@ -196,7 +196,7 @@ check-invariance: all $(TESTBIN)
 # The same on all 72 trials (about 15 min; docs/real-robot.md says where it
 # stands).
 check-invariance-all: all $(TESTBIN)
-	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) whole_set_invariance_tanlab
+	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) tanlab_whole_set_invariance
 
 # Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
 # independent generator (libm only, nothing of tailbeat), about 10 min on 2

@@ -354,4 +354,4 @@ static int test_slow_invariance_tanlab_half(void) { return rr_invariance("half",
 // law's parameters move with the data x (1 +- 1e-9) by more than 0.1 of
 // their SEs, which are conditional on the identified body, itself left
 // unconverged at its cap: docs/real-robot.md, "How firm").
-static int test_slow_whole_set_invariance_tanlab(void) { return rr_invariance("all", NULL); }
+static int test_slow_tanlab_whole_set_invariance(void) { return rr_invariance("all", NULL); }
