@@ -371,7 +371,7 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
     // One that predicts EXT_BLOWUP times worse than the model it extends (in
     // RMS) has its simulations in a blow-up, where each costs 8 to 30 times
     // the usual and the fit wanders (on the real trials a linearised
-    // sway:v*abs(v) started at 829 mm against the model's 2.2, and spent 72
+    // sway:v*abs(v) started at about 800 mm against the model's 2.2, and spent 72
     // s before its refit from the model); it is fitted from the model's own
     // start instead (the new step at its start value, a term at 0). A start
     // that merely overshoots is kept: in real-shaped trials a hidden

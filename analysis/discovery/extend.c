@@ -130,8 +130,8 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
 static int conf_set(const ext_model *fit, const bool *near, const double *a, int n, int win, tb_conf_member *conf, int cap)
 {
     if (win < 0) return 0;
-    int mem[8], nm = 0;
-    if (cap > 8) cap = 8;
+    int mem[TB_MAX_CONF], nm = 0;
+    if (cap > TB_MAX_CONF) cap = TB_MAX_CONF;
     for (int i = 0; i < n && nm < cap; i++)
         if (i == win || near[i]) mem[nm++] = i;
     for (int i = 1; i < nm; i++) // by AICc, then name: the order does not follow the candidates'

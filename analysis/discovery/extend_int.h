@@ -77,7 +77,7 @@ typedef struct ext_run {
     dz_fc_acc *fc_acc;               // while ext_heldout_error runs: the held-out scores' parts (scores.h)
     ext_cand fwd[TB_MAX_STEPS];      // the forward pass's steps, as taken (nfwd of them)
     int nfwd;
-    tb_conf_member conf[TB_MAX_STEPS][8]; // each forward step's model confidence set (nconf[k] members)
+    tb_conf_member conf[TB_MAX_STEPS][TB_MAX_CONF]; // each forward step's model confidence set (nconf[k] members)
     int nconf[TB_MAX_STEPS];
 } ext_run;
 

@@ -39,6 +39,7 @@ extern "C" {
 #endif
 
 #define TB_MAX_STEPS 6       ///< steps of the extended model at most (--max-steps up to this)
+#define TB_MAX_CONF 8        ///< members of a step's model confidence set at most
 #define TB_DEFAULT_STEPS 4   ///< steps by default: 6 steps cost about twice the time of 4
 #define TB_MAX_SUBSETS 8     ///< declared subsets checked for the leading cause at most
 #define TB_DISCOVER_MAX_TERMS 128  ///< open-library terms a discovery screens at most
@@ -277,7 +278,7 @@ typedef struct tb_ext_step {
     /// daicc_indist of the best of them, best AICc first (`confidence_set`
     /// of the step). One member: the data choose; more: the step is the set.
     /// 0: not known (the backward check changed the steps before it).
-    tb_conf_member conf[8];
+    tb_conf_member conf[TB_MAX_CONF];
     int n_conf;
 } tb_ext_step;
 
@@ -375,7 +376,7 @@ typedef struct tb_discovery {
     /// daicc_indist of the best of them, best AICc first (`confidence_set`).
     /// One member: the data choose; more: the answer is the set, and the
     /// member taken is named by the rule in docs/discovery.md, not by the data.
-    tb_conf_member conf[8];
+    tb_conf_member conf[TB_MAX_CONF];
     int n_conf;
     int n_trials, n_train, n_heldout;
     size_t n_obs;              ///< training residuals (2 per sample)
