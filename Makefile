@@ -193,7 +193,7 @@ check-real: all $(TESTBIN)
 check-invariance: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) invariance_tanlab_half
 
-# The same on all 72 trials (about 15 min; docs/real-robot.md says where it
+# The same on all 72 trials (about 20 min; docs/real-robot.md says where it
 # stands).
 check-invariance-all: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) tanlab_whole_set_invariance

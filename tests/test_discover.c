@@ -520,9 +520,10 @@ static const tb_jv *dz_ext_term(const tb_jv *ext, const char *eq, const char *te
 
 // Twins: a sway force in u|u| hidden in trials that swim forwards, where
 // u|u| and u^2 are the same function. The data cannot rank them, so the
-// leading step's confidence set (the top level's and the step's own) holds both, their AICc within 1 and their
-// Akaike weights near a half each, both listed as indistinguishable; the
-// one taken is the extension's step, with the hidden coefficient.
+// leading step's confidence set (the top level's and the step's own) holds
+// both, their AICc within 1 and their Akaike weights near a half each, both
+// listed as indistinguishable; the one taken is the extension's step, with
+// the hidden coefficient.
 static int test_slow_discover_confidence_set_twins(void)
 {
     DZ_SAME_CODE_UNDER_SAN;

@@ -292,7 +292,7 @@ static int rg_discover_term(const char *name, const tb_term *term, unsigned long
     so.nterms = 1;
     so.term[0] = *term;
     tb_discover_opts o = tb_discover_opts_default();
-    o.stability = false; o.verbose = getenv("RG_VERBOSE") != NULL;
+    o.stability = false;
     tb_synth_truth tr;
     char *text = NULL;
     int rc = rg_discover(name, &so, &o, &tr, &text, man, d);

@@ -355,6 +355,20 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
     return TB_OK;
 }
 
+// The model m plus candidate k at its start from the model itself: a term
+// at 0, a law's slope near 0 (at exactly 0 its column would vanish from the
+// fit's scale), an effect at its start value.
+static ext_model from_model(const ext_model *m, const ext_cand *k)
+{
+    ext_model e0 = ext_with_step(m, k);
+    if (k->kind == TB_STEP_TERM) {
+        int j = term_slot(k, &e0.p);
+        if (j >= 0) e0.p.fx.term[j].coef = 0;
+    }
+    if (k->kind == TB_STEP_LAW) e0.p.law[k->law_coef][k->law_factor] = 1e-3 * k->scale;
+    return e0;
+}
+
 // Joint fit of the current model plus a screened candidate (from its
 // screening fit), its tests against the current model and its held-out
 // error. *pass: significant at thr, held-out gain, every new parameter determined.
@@ -377,13 +391,6 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
     // that merely overshoots is kept: in real-shaped trials a hidden
     // surge:alphadot^2 started at 31 times the model's RMS and converged in
     // 17 iterations, below where the model's start got in 22.
-    ext_model e0 = ext_with_step(m, k);
-    if (k->kind == TB_STEP_TERM) {
-        int j = term_slot(k, &e0.p);
-        if (j >= 0) e0.p.fx.term[j].coef = 0;
-    }
-    // A law from a slope near 0 (at exactly 0 its column would vanish from the fit's scale).
-    if (k->kind == TB_STEP_LAW) e0.p.law[k->law_coef][k->law_factor] = 1e-3 * k->scale;
     ext_snap_use(r, e);
     double ss_warm;
     size_t ns0;
@@ -398,6 +405,7 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
     // A nested fit that ends above the model it extends lost its way from
     // the warm start; it is refitted from the model too.
     if (!warm || e->fr.rss > m->fr.rss) {
+        ext_model e0 = from_model(m, k);
         dz_progress_fit(x->pg, stage, ext_cand_name(k));
         if ((st = ext_fit_model(r, &e0, x->train, x->ntrain, x->o->max_iter / 2 + 2))) return st;
         if (x->o->verbose)

@@ -594,7 +594,7 @@ static tb_status write_steps(ext_run *r)
     // What the data cannot tell from the leading step was found against the
     // forward pass's first step: it no longer applies when the backward
     // check dropped or moved that step.
-    if (r->nsteps == 0 || !ext_same_cand(&fin->step[0], &r->first)) {
+    if (r->nsteps == 0 || r->nfwd == 0 || !ext_same_cand(&fin->step[0], &r->fwd[0])) {
         memset(out->indist, 0, sizeof out->indist);
         out->n_indist_terms = 0;
         out->n_conf = 0;
@@ -732,7 +732,6 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     if (st == TB_OK) st = contest_leading(r);
     if (st == TB_OK && r->nsteps > 0) st = rescan_phases(r, 0);
     if (st == TB_OK) st = forward_steps(r);
-    if (st == TB_OK && r->nsteps > 0) r->first = r->m[1].step[0];
     if (st == TB_OK) st = backward_check(r);
     if (st == TB_OK) st = write_steps(r);
     if (st == TB_OK) ext_snap_use(r, &r->m[r->nsteps]); // the final model's own

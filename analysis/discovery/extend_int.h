@@ -68,7 +68,6 @@ typedef struct ext_run {
     ext_model cont[TB_MAX_STEPS][EXT_MAX_CONT]; // contenders at each step (cont[k][0] the winner)
     int ncont[TB_MAX_STEPS];
     double alpha_step[TB_MAX_STEPS]; // Bonferroni threshold of each step
-    ext_cand first;                  // the forward pass's first step (first.name "" when none)
     int *idx_a, *idx_b;              // scratch index lists (c->n)
     char why_stop[256];
     dz_nuis **snap;                  // the models' nuisance snapshots (ext_model.nu_snap)

@@ -171,8 +171,9 @@ static void json_step(tb_json *j, const tb_ext_step *s)
         tb_json_str(j, "effect", tb_effect_name(s->effect));
     }
     static const char *const keys[4] = {"params", "params_se", "params_at_step", "params_at_step_se"};
+    const double *const vals[4] = {s->params, s->params_se, s->params_at_step, s->params_at_step_se};
     for (int q = 0; q < 4; q++) {
-        const double *v = q == 0 ? s->params : q == 1 ? s->params_se : q == 2 ? s->params_at_step : s->params_at_step_se;
+        const double *v = vals[q];
         tb_json_obj(j, keys[q]);
         for (int i = 0; i < s->np; i++) tb_json_num(j, law ? (i ? "c0" : "c1") : term ? "coef" : tb_effect_param_name(s->effect, i), v[i]);
         tb_json_end(j, '}');
