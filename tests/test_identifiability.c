@@ -5,6 +5,7 @@
 // campaign of one pattern (one frequency, one amplitude, one bias) must leave
 // a combination undetermined and say so.
 #include "harness.h"
+#include "identifiability.h"
 
 // The robot that made the campaign: the paper's with other added masses and tail.
 static const char ID_ROBOT_INI[] = "[body]\nadded_mass_y = 0.40\nadded_inertia = 3.0e-4\n[tail]\nlength = 0.06\ndepth = 0.03\n";
@@ -144,5 +145,39 @@ static int test_manifest_robot_unknown_mark(void)
         tb_manifest_free(&man);
         CHECK(unknown == (k == 0));
     }
+    return 0;
+}
+
+// A parameter with no information at all (held on its bound, its column of
+// the Jacobian zero) is undetermined alone: the others, which the Fisher
+// information determines, stay determined (the zero eigenvalue is its own
+// direction). Built from a Fisher matrix whose relative SEs are known: the
+// first six coefficients uncorrelated, 2 % each, the tail length with none.
+static int test_identify_zero_information_alone(void)
+{
+    dz_fit_result fr;
+    memset(&fr, 0, sizeof fr);
+    fr.s2 = 1e-4;
+    const int np = DZ_UNKNOWN_NP;
+    for (int i = 0; i < np; i++) {
+        fr.value[i] = 2 * DZ_UNKNOWN_PD[i].lo + DZ_UNKNOWN_PD[i].scale; // inside the bounds
+        fr.se[i] = 0.02 * fr.value[i];
+    }
+    // In log coordinates x = ln(value / scale) a relative SE of 2 % is an SE
+    // of 0.02 in x: J^T J / s2 = 1 / 0.02^2 on the diagonal.
+    for (int i = 0; i < np - 1; i++) fr.jtj[i * np + i] = fr.s2 / (0.02 * 0.02);
+    dz_params paper;
+    memset(&paper, 0, sizeof paper);
+    tb_identifiability id;
+    dz_identify(&fr, DZ_UNKNOWN_PD, np, &paper, NULL, &id);
+    int ndet = 0;
+    for (int i = 0; i < np - 1; i++) {
+        ndet += id.p[i].determined;
+        if (id.p[i].determined) CHECK(fabs(id.p[i].rel_se - 0.02) < 1e-9);
+    }
+    fprintf(stderr, "  %d of %d informed parameters determined, the tail length %s\n", ndet, np - 1,
+            id.p[np - 1].determined ? "determined" : "not");
+    CHECK(ndet == np - 1);
+    CHECK(!id.p[np - 1].determined);
     return 0;
 }

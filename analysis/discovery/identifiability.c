@@ -99,7 +99,11 @@ static void rel_ses(const double *F, int np, const bool *active, double *rse)
     eigen(S, n, lam, V);
     for (int a = 0; a < n; a++) {
         double var = 0;
-        for (int k = 0; k < n; k++) var += lam[k] > 1e-12 * lam[0] ? V[a * n + k] * V[a * n + k] / lam[k] : INFINITY;
+        // A direction the data leave free makes only the parameters in it
+        // undetermined (one held on its bound, with no information, is such a
+        // direction alone: it must not take the others with it).
+        for (int k = 0; k < n; k++)
+            var += lam[k] > 1e-12 * lam[0] ? V[a * n + k] * V[a * n + k] / lam[k] : fabs(V[a * n + k]) > 1e-9 ? INFINITY : 0;
         rse[idx[a]] = sqrt(var);
     }
 }
