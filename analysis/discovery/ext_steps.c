@@ -2,6 +2,8 @@
 // nuisances, held-out errors, and the screening of listed effects and
 // library terms at each step.
 #include "extend_int.h"
+#include <gsl/gsl_matrix.h>
+#include <gsl/gsl_multifit_nlinear.h>
 
 #include <math.h>
 #include <stdio.h>
@@ -9,6 +11,7 @@
 #include <string.h>
 
 #include "effects.h"
+#include "identifiability.h"
 #include "laws.h"
 #include "scores.h"
 #include "tailbeat/terms.h"
@@ -128,6 +131,58 @@ static int model_desc(const ext_run *r, const ext_model *m, dz_pdesc *d)
     dz_desc_add_base(r->x->nb, d, &np);
     for (int i = 0; i < m->nsteps; i++) cand_desc(&m->step[i], &m->p, d, &np);
     return np;
+}
+
+bool ext_body_held(const ext_run *r) { return r->x->nb == 0 && r->out->ident.done && dz_ident_nfitted(&r->out->ident) > 0; }
+
+// An unknown robot's later fits hold its body where the identification left
+// it, and the SEs they report are the SEs were that body exact: on the real
+// trials the tail-depth law's c0 came out +- 0.21 mm where the
+// identification's own SE of the tail depth is 5.3 mm, and a 1e-9 change of
+// the data moved the body by a tenth of its SE and c0 by half of c0's. The
+// body is as uncertain as the identification says: each SE here is from the
+// joint information of the model's parameters, the coefficients the
+// identification determined and every trial's nuisances, at the model's own
+// fit (the SE were the body refitted with the model).
+tb_status ext_se_with_body(ext_run *r, const ext_model *m, double *se)
+{
+    const dz_ext_ctx *x = r->x;
+    const tb_identifiability *id = &r->out->ident;
+    dz_pdesc d[DZ_MAXP];
+    const int np = model_desc(r, m, d);
+    int n = np;
+    for (int i = 0; i < np; i++) se[i] = m->fr.se[i];
+    if (!ext_body_held(r) || np == 0) return TB_OK;
+    for (int i = 0; i < DZ_UNKNOWN_NP && n < DZ_MAXP; i++) {
+        bool in = false; // (a law's coefficient is free already, as its c0)
+        for (int k = 0; k < np; k++) in = in || d[k].off == DZ_UNKNOWN_PD[i].off;
+        if (id->p[i].determined && !in) d[n++] = DZ_UNKNOWN_PD[i];
+    }
+    ext_snap_use(r, m);
+    gsl_matrix *J = NULL;
+    tb_status st = dz_fit_jacobian(x->c, x->train, x->ntrain, &m->p, n, d, 0, &J);
+    if (st) return st;
+    // The same Jacobian without the body's columns gives the fit's own
+    // (conditional) variances: each SE is the fit's scaled by the ratio, so
+    // that the residual variance behind it is the fit's.
+    const size_t nr = J->size1, nj = J->size2, nc = nj - (size_t)(n - np);
+    gsl_matrix *Jc = gsl_matrix_alloc(nr, nc), *cov = gsl_matrix_alloc(nj, nj), *covc = gsl_matrix_alloc(nc, nc);
+    st = Jc && cov && covc ? TB_OK : tb_fail(TB_ERR_NOMEM, "discover: out of memory for a covariance");
+    if (st == TB_OK) {
+        for (size_t i = 0; i < nr; i++)
+            for (size_t k = 0, q = 0; k < nj; k++)
+                if (k < (size_t)np || k >= (size_t)n) gsl_matrix_set(Jc, i, q++, gsl_matrix_get(J, i, k));
+        bool ok = gsl_multifit_nlinear_covar(J, 1e-12, cov) == GSL_SUCCESS && gsl_multifit_nlinear_covar(Jc, 1e-12, covc) == GSL_SUCCESS;
+        for (int i = 0; i < np; i++) {
+            const double v = ok ? gsl_matrix_get(cov, (size_t)i, (size_t)i) : NAN, vc = ok ? gsl_matrix_get(covc, (size_t)i, (size_t)i) : NAN;
+            se[i] = v > 0 && vc > 0 && isfinite(v / vc) ? m->fr.se[i] * sqrt(fmax(v / vc, 1)) : INFINITY;
+        }
+    }
+    if (Jc) gsl_matrix_free(Jc);
+    if (cov) gsl_matrix_free(cov);
+    if (covc) gsl_matrix_free(covc);
+    gsl_matrix_free(J);
+    return st;
 }
 
 int ext_model_np(const ext_run *r, const ext_model *m)

@@ -118,6 +118,15 @@ void ext_nu_restore(const dz_params *p, const dz_nuis *keep, size_t n);
 // Snapshots of the shared nuisance arrays (owned by r), and their use.
 const dz_nuis *ext_snap_take(ext_run *r, const dz_params *p);
 void ext_snap_use(const ext_run *r, const ext_model *m);
+
+// Whether the extension's fits hold an identified body (a robot of unknown
+// mass): their SEs are then conditional on it.
+bool ext_body_held(const ext_run *r);
+
+// The SEs of m's free parameters (model_desc's order) into se: with the
+// identified body uncertain, where the fits hold it (ext_body_held); else
+// the fit's own. Moves the shared nuisances to m's.
+tb_status ext_se_with_body(ext_run *r, const ext_model *m, double *se);
 void ext_snap_free(ext_run *r);
 // Squared 2-D error of p on held-out trials, their nuisances refitted first.
 tb_status ext_heldout_on(ext_run *r, const dz_params *p, const int *idx, int nidx, int max_iter, double *ss, size_t *n,

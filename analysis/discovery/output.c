@@ -170,9 +170,11 @@ static void json_step(tb_json *j, const tb_ext_step *s)
     } else {
         tb_json_str(j, "effect", tb_effect_name(s->effect));
     }
-    static const char *const keys[4] = {"params", "params_se", "params_at_step", "params_at_step_se"};
-    const double *const vals[4] = {s->params, s->params_se, s->params_at_step, s->params_at_step_se};
-    for (int q = 0; q < 4; q++) {
+    static const char *const keys[6] = {"params", "params_se", "params_at_step", "params_at_step_se",
+                                        "params_se_given_body", "params_at_step_se_given_body"};
+    const double *const vals[6] = {s->params, s->params_se, s->params_at_step, s->params_at_step_se,
+                                   s->params_se_given_body, s->params_at_step_se_given_body};
+    for (int q = 0; q < (s->se_with_body ? 6 : 4); q++) {
         const double *v = vals[q];
         tb_json_obj(j, keys[q]);
         for (int i = 0; i < s->np; i++) tb_json_num(j, law ? (i ? "c0" : "c1") : term ? "coef" : tb_effect_param_name(s->effect, i), v[i]);

@@ -273,6 +273,13 @@ typedef struct tb_ext_step {
     /// Its parameters in the model up to this step, as it was added (params
     /// are in the final model, which the later steps move).
     double params_at_step[TB_EFFECT_MAX_PARAMS], params_at_step_se[TB_EFFECT_MAX_PARAMS];
+    /// A robot of unknown mass, whose later fits hold the identified body:
+    /// params_se and params_at_step_se count the body's uncertainty (the
+    /// joint information of the model's parameters, the coefficients the
+    /// identification determined and the nuisances); these are the SEs
+    /// with the body taken as exact, as the fits report them.
+    bool se_with_body;
+    double params_se_given_body[TB_EFFECT_MAX_PARAMS], params_at_step_se_given_body[TB_EFFECT_MAX_PARAMS];
     /// The step's model confidence set: the step taken and every candidate
     /// at this step that passed the same tests with an AICc within
     /// daicc_indist of the best of them, best AICc first (`confidence_set`
