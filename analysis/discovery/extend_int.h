@@ -27,6 +27,9 @@
                            // such fits unconverged, 6 left 47 for 10 % more CPU time; one
                            // iteration lets a hidden step's stability fall)
 #define EXT_FOLD_SCORE_ITER 4 // iterations of a resample's held-out nuisances (from the full-data model's)
+#define EXT_FOLD_HOPELESS 100 // a contender this far behind the step's winner in AICc on a fold's own
+                              // training trials (at both full-data fits, plus its own decrement) is not
+                              // refitted there: a warm refit of EXT_FOLD_ITER moves an AICc by a few
 
 // A candidate step: a listed effect, a library term (one more entry of
 // p->fx.term[] whose coefficient is the free parameter), or a coefficient

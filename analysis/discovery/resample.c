@@ -123,6 +123,32 @@ static tb_status fold_score(ext_run *r, int nte, ext_model *m)
     return st;
 }
 
+// Whether contender c of a step cannot win the fold (training trials
+// r->idx_a[0..ntr-1]) against the step's winner w: its AICc there, at its
+// full-data fit, is more than EXT_FOLD_HOPELESS plus its own decrement
+// (what its fit had left) behind w's. On 150 s trials from rest a hidden
+// servo lag leads with 2.99 mm against 14 to 22 mm for the listed effects
+// and terms that also pass: three of the five refits of each fold were
+// of contenders thousands behind. Moves the shared nuisances.
+static tb_status fold_hopeless(ext_run *r, const ext_model *w, const ext_model *c, int ntr, bool *hopeless)
+{
+    *hopeless = false;
+    if (!(isfinite(c->fr.decrement) && isfinite(w->fr.n_eff)) || w->fr.nobs == 0) return TB_OK;
+    double ss[2];
+    size_t n[2];
+    const ext_model *m[2] = {w, c};
+    for (int i = 0; i < 2; i++) {
+        ext_snap_use(r, m[i]);
+        tb_status st = dz_score(r->x->c, r->idx_a, ntr, &m[i]->p, &ss[i], &n[i], NULL);
+        if (st) return st;
+    }
+    const double nobs = 2.0 * (double)n[0], ne = w->fr.n_eff * nobs / (double)w->fr.nobs; // (the fold's share)
+    const double a_w = dz_aicc(ss[0], nobs, ne, ext_model_np(r, w) + 1);
+    const double a_c = dz_aicc(ss[1], nobs, ne, ext_model_np(r, c) + 1);
+    *hopeless = a_c - a_w > EXT_FOLD_HOPELESS + c->fr.decrement;
+    return TB_OK;
+}
+
 // Repeats the selection on one fold along the full-data path: at each step
 // the contenders are refitted and tested against the fold's model before it;
 // selected[k]: the fold picks step k's winner. `leading`: the fold's leading cause.
@@ -138,11 +164,15 @@ static tb_status run_fold(ext_run *r, int ntr, int nte, bool *selected, char *le
     for (int k = 0; k < nk && st == TB_OK; k++) {
         int best = -1;
         double ne = INFINITY, best_rss = INFINITY;
+        bool skip[EXT_MAX_CONT] = {false};
         for (int j = 0; j < r->ncont[k] && st == TB_OK; j++) {
+            if (j > 0 && (st = fold_hopeless(r, &r->cont[k][0], &r->cont[k][j], ntr, &skip[j]))) break;
+            if (skip[j]) continue;
             st = fold_fit(r, &r->cont[k][j], ntr, &fit[j]);
             if (fit[j].fr.rss < best_rss) { best_rss = fit[j].fr.rss; ne = fit[j].fr.n_eff; }
         }
         for (int j = 0; j < r->ncont[k] && st == TB_OK; j++) {
+            if (skip[j]) continue;
             ext_model *e = &fit[j];
             int np1 = ext_model_np(r, e), q = ext_cand_np(&e->step[e->nsteps - 1]);
             double p = dz_nested_p(prev.fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, ntr, NULL);
