@@ -222,7 +222,11 @@ static void extension_table(rp_page *pg)
         fputs("</td></tr>\n", f);
     }
     fputs("</tbody></table>\n<p class=\"note\">Stability: the share of resampled fits (for example leaving one pattern "
-          "out) that select the step (a dash: not computed).</p>\n", f);
+          "out) that select the step (a dash: not computed).", f);
+    if (J(&ext->items[0], "params_se_given_body"))
+        fputs(" The parameters' SEs count the identified body's uncertainty (the fits hold the body: with it taken as "
+              "exact, their SEs are the JSON's params_se_given_body).", f);
+    fputs("</p>\n", f);
     extended_equations(f, ext);
     const tb_jv *ls = J(&pg->disc, "leading_stable");
     if (ls && ls->type == TB_JV_BOOL) {

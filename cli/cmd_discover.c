@@ -235,6 +235,9 @@ static void print_extension(FILE *f, const tb_discovery *d)
             fprintf(f, "\n");
         }
     }
+    if (d->n_steps > 0 && d->steps[0].se_with_body)
+        fprintf(f, "  (+- SEs with the identified body uncertain; with it taken as exact, as the fits hold it, they are "
+                   "params_se_given_body in the JSON)\n");
     if (d->extension_note[0]) fprintf(f, "  %s\n", d->extension_note);
     print_equations(f, d);
     fprintf(f, "leading cause %s:", d->leading_stable ? "stable" : "UNSTABLE");

@@ -181,3 +181,42 @@ static int test_identify_zero_information_alone(void)
     CHECK(!id.p[np - 1].determined);
     return 0;
 }
+
+// A robot of unknown mass whose later fits hold the identified body: each
+// step's SEs count the body's uncertainty, so none is below the fit's own
+// (the body taken as exact, params_se_given_body: a Schur complement can
+// only add variance), and the steps that trade with the body (a current
+// or a drag law against the body's drag and thrust) grow.
+static int test_slow_identify_step_ses_with_body(void)
+{
+    const char *dir = tb_test_tmpdir();
+    char ini[1100], camp[1100], res[1200];
+    snprintf(ini, sizeof ini, "%s/robot.ini", dir);
+    snprintf(camp, sizeof camp, "%s/ses", dir);
+    snprintf(res, sizeof res, "%s/d.json", camp);
+    CHECK(tb_test_write(ini, ID_ROBOT_INI) == 0);
+    CHECK(tb_test_sh("'%s' synth --effect current --seed 7 --patterns 6 --reps 2 --duration %s --robot '%s' -o '%s' >/dev/null 2>&1",
+                     tb_test_bin(), tb_test_san() ? "6" : "10", ini, camp) == 0);
+    CHECK(tb_test_sh("rm -f '%s/truth.json'", camp) == 0); // discover never sees the truth
+    CHECK(tb_test_sh("'%s' discover '%s/manifest.csv' --unknown-robot --no-stability --no-per-pattern --json -o '%s'", tb_test_bin(),
+                     camp, res) == 0);
+    char *json = tb_test_slurp(res);
+    CHECK(json);
+    int nsteps = 0, grew = 0, ok = 1;
+    for (const char *q = strstr(json, "\"extension\""); q && (q = strstr(q + 1, "\"params_se\": {")); nsteps++) {
+        const char *g = strstr(q, "\"params_se_given_body\": {"), *a = strstr(q, "\"params_at_step_se\": {"),
+                   *ag = strstr(q, "\"params_at_step_se_given_body\": {");
+        if (!g || !a || !ag) { ok = 0; break; }
+        // the first parameter of each block (each step has at least one)
+        double se = strtod(strchr(strchr(q, '{'), ':') + 1, NULL), seg = strtod(strchr(strchr(g, '{'), ':') + 1, NULL);
+        double sa = strtod(strchr(strchr(a, '{'), ':') + 1, NULL), sag = strtod(strchr(strchr(ag, '{'), ':') + 1, NULL);
+        fprintf(stderr, "  step %d: SE %.3g with the body, %.3g given it; as added %.3g, %.3g\n", nsteps + 1, se, seg, sa, sag);
+        if (!(se >= seg * (1 - 1e-9) && sa >= sag * (1 - 1e-9))) ok = 0;
+        grew += se > 1.1 * seg;
+        q = ag;
+    }
+    free(json);
+    CHECK(nsteps >= 1 && ok);
+    CHECK(grew >= 1);
+    return 0;
+}
