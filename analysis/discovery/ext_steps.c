@@ -133,7 +133,20 @@ static int model_desc(const ext_run *r, const ext_model *m, dz_pdesc *d)
     return np;
 }
 
-bool ext_body_held(const ext_run *r) { return r->x->nb == 0 && r->out->ident.done && dz_ident_nfitted(&r->out->ident) > 0; }
+bool ext_body_held(const ext_run *r)
+{
+    const tb_identifiability *id = &r->out->ident;
+    if (!id->done) return false;
+    dz_pdesc d[DZ_MAXP];
+    int nb = 0;
+    dz_desc_add_base(r->x->nb, d, &nb); // the body coefficients the fits free
+    for (int i = 0; i < DZ_UNKNOWN_NP; i++) {
+        bool free = false;
+        for (int k = 0; k < nb; k++) free = free || d[k].off == DZ_UNKNOWN_PD[i].off;
+        if (id->p[i].determined && !free) return true;
+    }
+    return false;
+}
 
 // An unknown robot's later fits hold its body where the identification left
 // it, and the SEs they report are the SEs were that body exact: on the real
@@ -154,7 +167,7 @@ tb_status ext_se_with_body(ext_run *r, const ext_model *m, double *se)
     for (int i = 0; i < np; i++) se[i] = m->fr.se[i];
     if (!ext_body_held(r) || np == 0) return TB_OK;
     for (int i = 0; i < DZ_UNKNOWN_NP && n < DZ_MAXP; i++) {
-        bool in = false; // (a law's coefficient is free already, as its c0)
+        bool in = false; // (free already: a base coefficient the fits free, a law's as its c0)
         for (int k = 0; k < np; k++) in = in || d[k].off == DZ_UNKNOWN_PD[i].off;
         if (id->p[i].determined && !in) d[n++] = DZ_UNKNOWN_PD[i];
     }

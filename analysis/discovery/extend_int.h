@@ -122,8 +122,9 @@ void ext_nu_restore(const dz_params *p, const dz_nuis *keep, size_t n);
 const dz_nuis *ext_snap_take(ext_run *r, const dz_params *p);
 void ext_snap_use(const ext_run *r, const ext_model *m);
 
-// Whether the extension's fits hold an identified body (a robot of unknown
-// mass): their SEs are then conditional on it.
+// Whether the extension's fits hold part of an identified body (a robot of
+// unknown mass: a coefficient the identification determined that they do
+// not free): their SEs are then conditional on it.
 bool ext_body_held(const ext_run *r);
 
 // The SEs of m's free parameters (model_desc's order) into se: with the
