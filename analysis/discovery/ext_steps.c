@@ -133,6 +133,14 @@ static int model_desc(const ext_run *r, const ext_model *m, dz_pdesc *d)
     return np;
 }
 
+// Whether one of the n descriptors d is the field at offset off.
+static bool desc_has(const dz_pdesc *d, int n, size_t off)
+{
+    for (int k = 0; k < n; k++)
+        if (d[k].off == off) return true;
+    return false;
+}
+
 bool ext_body_held(const ext_run *r)
 {
     const tb_identifiability *id = &r->out->ident;
@@ -140,11 +148,8 @@ bool ext_body_held(const ext_run *r)
     dz_pdesc d[DZ_MAXP];
     int nb = 0;
     dz_desc_add_base(r->x->nb, d, &nb); // the body coefficients the fits free
-    for (int i = 0; i < DZ_UNKNOWN_NP; i++) {
-        bool free = false;
-        for (int k = 0; k < nb; k++) free = free || d[k].off == DZ_UNKNOWN_PD[i].off;
-        if (id->p[i].determined && !free) return true;
-    }
+    for (int i = 0; i < DZ_UNKNOWN_NP; i++)
+        if (id->p[i].determined && !desc_has(d, nb, DZ_UNKNOWN_PD[i].off)) return true;
     return false;
 }
 
@@ -166,14 +171,17 @@ tb_status ext_se_with_body(ext_run *r, const ext_model *m, double *se)
     int n = np;
     for (int i = 0; i < np; i++) se[i] = m->fr.se[i];
     if (!ext_body_held(r) || np == 0) return TB_OK;
-    for (int i = 0; i < DZ_UNKNOWN_NP && n < DZ_MAXP; i++) {
-        bool in = false; // (free already: a base coefficient the fits free, a law's as its c0)
-        for (int k = 0; k < np; k++) in = in || d[k].off == DZ_UNKNOWN_PD[i].off;
-        if (id->p[i].determined && !in) d[n++] = DZ_UNKNOWN_PD[i];
-    }
+    for (int i = 0; i < DZ_UNKNOWN_NP && n < DZ_MAXP; i++) // (not those free already: a base coefficient, a law's c0)
+        if (id->p[i].determined && !desc_has(d, np, DZ_UNKNOWN_PD[i].off)) d[n++] = DZ_UNKNOWN_PD[i];
+    if (n == np) return TB_OK;
+    tb_status st;
+    dz_nuis *keep = ext_nu_save(&m->p, (size_t)x->c->n, &st); // (the shared nuisances, put back below)
+    if (st) return st;
     ext_snap_use(r, m);
     gsl_matrix *J = NULL;
-    tb_status st = dz_fit_jacobian(x->c, x->train, x->ntrain, &m->p, n, d, 0, &J);
+    st = dz_fit_jacobian(x->c, x->train, x->ntrain, &m->p, n, d, 0, &J);
+    if (keep) ext_nu_restore(&m->p, keep, (size_t)x->c->n);
+    free(keep);
     if (st) return st;
     // The same Jacobian without the body's columns gives the fit's own
     // (conditional) variances: each SE is the fit's scaled by the ratio, so

@@ -552,17 +552,11 @@ static tb_status write_steps(ext_run *r)
     int off = r->x->nb;
     bool fwd_same = true;
     out->n_steps = r->nsteps;
-    // The SEs with the identified body uncertain (where the fits hold it);
-    // their Jacobians move the shared nuisances, which are put back.
+    // The SEs with the identified body uncertain, where the fits hold it.
+    const bool held = ext_body_held(r);
     double se_fin[DZ_MAXP], se_at[DZ_MAXP];
-    tb_status st = TB_OK;
-    dz_nuis *keep = r->nsteps > 0 && ext_body_held(r) ? ext_nu_save(&fin->p, (size_t)r->x->c->n, &st) : NULL;
-    if (st == TB_OK) st = ext_se_with_body(r, fin, se_fin);
-    if (keep) ext_nu_restore(&fin->p, keep, (size_t)r->x->c->n);
-    if (st) {
-        free(keep);
-        return st;
-    }
+    tb_status st = ext_se_with_body(r, fin, se_fin);
+    if (st) return st;
     for (int k = 0; k < r->nsteps; k++) {
         tb_ext_step *s = &out->steps[k];
         memset(s, 0, sizeof *s);
@@ -570,17 +564,9 @@ static tb_status write_steps(ext_run *r)
         s->kind = kc->kind;
         s->effect = kc->kind == TB_STEP_EFFECT ? kc->effect : TB_EFFECT_NONE;
         s->np = ext_cand_np(kc);
-        if (k + 1 < r->nsteps) {
-            st = ext_se_with_body(r, &r->m[k + 1], se_at);
-            if (keep) ext_nu_restore(&fin->p, keep, (size_t)r->x->c->n);
-            if (st) {
-                free(keep);
-                return st;
-            }
-        } else {
-            memcpy(se_at, se_fin, sizeof se_at);
-        }
-        s->se_with_body = ext_body_held(r);
+        if (k + 1 == r->nsteps) memcpy(se_at, se_fin, sizeof se_at); // (the final model)
+        else if ((st = ext_se_with_body(r, &r->m[k + 1], se_at))) return st;
+        s->se_with_body = held;
         for (int i = 0; i < s->np; i++) {
             s->params[i] = fin->fr.value[off + i];
             s->params_se[i] = se_fin[off + i];
@@ -611,14 +597,10 @@ static tb_status write_steps(ext_run *r)
             tb_term_format_expr(&kc->term, s->term, sizeof s->term);
             st = dz_term_meaning(r->x->c, r->x->train, r->x->ntrain, &fin->p, &kc->term, s->params[0], s->meaning,
                                  sizeof s->meaning);
-            if (st) {
-                free(keep);
-                return st;
-            }
+            if (st) return st;
         }
         if (kc->kind == TB_STEP_LAW) write_law(r, kc, &fin->p, s);
     }
-    free(keep);
     // What the data cannot tell from the leading step was found against the
     // forward pass's first step: it no longer applies when the backward
     // check dropped or moved that step.

@@ -129,7 +129,7 @@ bool ext_body_held(const ext_run *r);
 
 // The SEs of m's free parameters (model_desc's order) into se: with the
 // identified body uncertain, where the fits hold it (ext_body_held); else
-// the fit's own. Moves the shared nuisances to m's.
+// the fit's own. The shared nuisances are left as they were.
 tb_status ext_se_with_body(ext_run *r, const ext_model *m, double *se);
 void ext_snap_free(ext_run *r);
 // Squared 2-D error of p on held-out trials, their nuisances refitted first.

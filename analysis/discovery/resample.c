@@ -123,30 +123,39 @@ static tb_status fold_score(ext_run *r, int nte, ext_model *m)
     return st;
 }
 
-// Whether contender c of a step cannot win the fold (training trials
-// r->idx_a[0..ntr-1]) against the step's winner w: its AICc there, at its
-// full-data fit, is more than EXT_FOLD_HOPELESS plus its own decrement
-// (what its fit had left) behind w's. On 150 s trials from rest a hidden
-// servo lag leads with 2.99 mm against 14 to 22 mm for the listed effects
-// and terms that also pass: three of the five refits of each fold were
-// of contenders thousands behind. Moves the shared nuisances.
-static tb_status fold_hopeless(ext_run *r, const ext_model *w, const ext_model *c, int ntr, bool *hopeless)
+// AICc of m at its full-data fit on the fold's training trials
+// (r->idx_a[0..ntr-1]), with the effective share of the step's winner w
+// (NaN where w has none). Moves the shared nuisances.
+static tb_status fold_aicc(ext_run *r, const ext_model *m, const ext_model *w, int ntr, double *a)
+{
+    *a = NAN;
+    if (!isfinite(w->fr.n_eff) || w->fr.nobs == 0) return TB_OK;
+    double ss;
+    size_t n;
+    ext_snap_use(r, m);
+    tb_status st = dz_score(r->x->c, r->idx_a, ntr, &m->p, &ss, &n, NULL);
+    if (st) return st;
+    const double nobs = 2.0 * (double)n, ne = w->fr.n_eff * nobs / (double)w->fr.nobs; // (the fold's share)
+    *a = dz_aicc(ss, nobs, ne, ext_model_np(r, m) + 1);
+    return TB_OK;
+}
+
+// Whether contender c of a step cannot win the fold against the step's
+// winner w, whose fold AICc is *a_w (fold_aicc; computed here once, NaN
+// before): c's is more than EXT_FOLD_HOPELESS plus its own decrement (what
+// its fit had left) behind. On 150 s trials from rest a hidden servo lag
+// leads with 2.99 mm against 14 to 22 mm for the listed effects and terms
+// that also pass: three of the five refits of each fold were of contenders
+// thousands behind. Moves the shared nuisances.
+static tb_status fold_hopeless(ext_run *r, const ext_model *w, const ext_model *c, int ntr, double *a_w, bool *hopeless)
 {
     *hopeless = false;
-    if (!(isfinite(c->fr.decrement) && isfinite(w->fr.n_eff)) || w->fr.nobs == 0) return TB_OK;
-    double ss[2];
-    size_t n[2];
-    const ext_model *m[2] = {w, c};
-    for (int i = 0; i < 2; i++) {
-        ext_snap_use(r, m[i]);
-        tb_status st = dz_score(r->x->c, r->idx_a, ntr, &m[i]->p, &ss[i], &n[i], NULL);
-        if (st) return st;
-    }
-    const double nobs = 2.0 * (double)n[0], ne = w->fr.n_eff * nobs / (double)w->fr.nobs; // (the fold's share)
-    const double a_w = dz_aicc(ss[0], nobs, ne, ext_model_np(r, w) + 1);
-    const double a_c = dz_aicc(ss[1], nobs, ne, ext_model_np(r, c) + 1);
-    *hopeless = a_c - a_w > EXT_FOLD_HOPELESS + c->fr.decrement;
-    return TB_OK;
+    if (!isfinite(c->fr.decrement)) return TB_OK;
+    tb_status st = isnan(*a_w) ? fold_aicc(r, w, w, ntr, a_w) : TB_OK;
+    double a_c = NAN;
+    if (st == TB_OK && isfinite(*a_w)) st = fold_aicc(r, c, w, ntr, &a_c);
+    *hopeless = st == TB_OK && a_c - *a_w > EXT_FOLD_HOPELESS + c->fr.decrement;
+    return st;
 }
 
 // Repeats the selection on one fold along the full-data path: at each step
@@ -165,8 +174,9 @@ static tb_status run_fold(ext_run *r, int ntr, int nte, bool *selected, char *le
         int best = -1;
         double ne = INFINITY, best_rss = INFINITY;
         bool skip[EXT_MAX_CONT] = {false};
+        double a_win = NAN; // (the winner's full-data fit on the fold's trials, once)
         for (int j = 0; j < r->ncont[k] && st == TB_OK; j++) {
-            if (j > 0 && (st = fold_hopeless(r, &r->cont[k][0], &r->cont[k][j], ntr, &skip[j]))) break;
+            if (j > 0 && (st = fold_hopeless(r, &r->cont[k][0], &r->cont[k][j], ntr, &a_win, &skip[j]))) break;
             if (skip[j]) continue;
             st = fold_fit(r, &r->cont[k][j], ntr, &fit[j]);
             if (fit[j].fr.rss < best_rss) { best_rss = fit[j].fr.rss; ne = fit[j].fr.n_eff; }
