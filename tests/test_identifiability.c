@@ -25,8 +25,9 @@ static int id_param(const char *json, const char *name, double *v, double *se, i
     return 0;
 }
 
-// synth with the other robot, then discover --unknown-robot (one cheap candidate).
-static char *id_run(const char *name, const char *synth_args, char *truth, size_t cap)
+// synth with the other robot (synth_args name the effect), then discover
+// --unknown-robot with discover_args.
+static char *id_run(const char *name, const char *synth_args, const char *discover_args, char *truth, size_t cap)
 {
     const char *dir = tb_test_tmpdir();
     char camp[1024], ini[1100], res[1100];
@@ -34,7 +35,7 @@ static char *id_run(const char *name, const char *synth_args, char *truth, size_
     snprintf(ini, sizeof ini, "%s/ident_%s_robot.ini", dir, name);
     snprintf(res, sizeof res, "%s/result.json", camp);
     if (tb_test_write(ini, ID_ROBOT_INI)) return NULL;
-    if (tb_test_sh("'%s' synth --effect none %s --robot '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), synth_args, ini,
+    if (tb_test_sh("'%s' synth %s --robot '%s' -o '%s' >/dev/null 2>&1", tb_test_bin(), synth_args, ini,
                    camp) != 0)
         return NULL;
     char tp[1100], hidden[1200];
@@ -44,7 +45,7 @@ static char *id_run(const char *name, const char *synth_args, char *truth, size_
     char *t = tb_test_slurp(hidden);
     snprintf(truth, cap, "%s", t ? t : "");
     free(t);
-    if (tb_test_sh("'%s' discover '%s/manifest.csv' --unknown-robot --effects current --json -o '%s'", tb_test_bin(), camp,
+    if (tb_test_sh("'%s' discover '%s/manifest.csv' --unknown-robot %s --json -o '%s'", tb_test_bin(), camp, discover_args,
                    res) != 0)
         return NULL;
     return tb_test_slurp(res);
@@ -54,8 +55,9 @@ static int test_slow_identify_unknown_robot_mass_ratios(void)
 {
     char truth[4096];
     // Shorter trials under the sanitizers (the design still determines them).
-    char *json = id_run("rich", tb_test_san() ? "--seed 7 --patterns 6 --reps 2 --duration 6"
-                                              : "--seed 7 --patterns 6 --reps 2 --duration 10", truth, sizeof truth);
+    char *json = id_run("rich", tb_test_san() ? "--effect none --seed 7 --patterns 6 --reps 2 --duration 6"
+                                              : "--effect none --seed 7 --patterns 6 --reps 2 --duration 10",
+                        "--effects current", truth, sizeof truth);
     CHECK(json);
     tb_robot paper = tb_robot_default(); // the INI changes added_mass_y, added_inertia, tail length and depth
     double m1 = paper.mass_kg + paper.added_mass_x_kg;
@@ -91,8 +93,9 @@ static int test_slow_identify_unknown_robot_mass_ratios(void)
 static int test_slow_identify_single_pattern_undetermined(void)
 {
     char truth[4096];
-    char *json = id_run("single", tb_test_san() ? "--seed 8 --patterns 1 --reps 3 --duration 6"
-                                                : "--seed 8 --patterns 1 --reps 3 --duration 10", truth, sizeof truth);
+    char *json = id_run("single", tb_test_san() ? "--effect none --seed 8 --patterns 1 --reps 3 --duration 6"
+                                                : "--effect none --seed 8 --patterns 1 --reps 3 --duration 10",
+                        "--effects current", truth, sizeof truth);
     CHECK(json);
     const char *names[] = {"cd", "kd", "cl_beta", "tail_depth", "m2_m1", "j3_m1", "tail_length"};
     int nfixed = 0, npoor = 0, consistent = 1, nrefit = 0, ndet = 0;
@@ -189,18 +192,10 @@ static int test_identify_zero_information_alone(void)
 // or a drag law against the body's drag and thrust) grow.
 static int test_slow_identify_step_ses_with_body(void)
 {
-    const char *dir = tb_test_tmpdir();
-    char ini[1100], camp[1100], res[1200];
-    snprintf(ini, sizeof ini, "%s/robot.ini", dir);
-    snprintf(camp, sizeof camp, "%s/ses", dir);
-    snprintf(res, sizeof res, "%s/d.json", camp);
-    CHECK(tb_test_write(ini, ID_ROBOT_INI) == 0);
-    CHECK(tb_test_sh("'%s' synth --effect current --seed 7 --patterns 6 --reps 2 --duration %s --robot '%s' -o '%s' >/dev/null 2>&1",
-                     tb_test_bin(), tb_test_san() ? "6" : "10", ini, camp) == 0);
-    CHECK(tb_test_sh("rm -f '%s/truth.json'", camp) == 0); // discover never sees the truth
-    CHECK(tb_test_sh("'%s' discover '%s/manifest.csv' --unknown-robot --no-stability --no-per-pattern --json -o '%s'", tb_test_bin(),
-                     camp, res) == 0);
-    char *json = tb_test_slurp(res);
+    char truth[4096];
+    char *json = id_run("ses", tb_test_san() ? "--effect current --seed 7 --patterns 6 --reps 2 --duration 6"
+                                             : "--effect current --seed 7 --patterns 6 --reps 2 --duration 10",
+                        "--no-stability --no-per-pattern", truth, sizeof truth);
     CHECK(json);
     int nsteps = 0, grew = 0, ok = 1;
     for (const char *q = strstr(json, "\"extension\""); q && (q = strstr(q + 1, "\"params_se\": {")); nsteps++) {

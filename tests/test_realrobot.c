@@ -349,7 +349,7 @@ static int rr_invariance(const char *name, const char *amp)
 // (`make check-real` and `make check-invariance`).
 static int test_slow_invariance_tanlab_half(void) { return rr_invariance("half", "15,25"); }
 
-// The same on all 72 trials (`make check-invariance-all`, about 18 min;
+// The same on all 72 trials (`make check-invariance-all`, about 20 min;
 // not in `make check-real`: with the data x (1 +- 1e-9) the identified
 // body, left unconverged at its cap, moves by a third of K_D's SE, the
 // law's slope by 0.29 of its SE and the fourth step changes:
