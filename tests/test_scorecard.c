@@ -179,3 +179,42 @@ static int test_slow_scorecard_param_on_bound(void)
     CHECK(ok);
     return 0;
 }
+
+// A water current and an aoa_drag hidden together (seed 1, campaign 9 of the
+// scorecard's draw: ten trials from rest, phase not recorded), aoa_drag's
+// kd1 confounded with the other parameters there (a variance inflation of
+// about 5e3). The second step must be aoa_drag judged on its cd1, as the
+// leading step judges it, with kd1 held at 0 (SE 0) and cd1 within 3 SE of
+// the planted value; fitted with kd1 free it was not determined, and a law
+// of C_D in |bias| took the step instead.
+static int test_slow_scorecard_aoa_drag_second_step(void)
+{
+    if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
+    char dir[700], path[800];
+    snprintf(dir, sizeof dir, "%s/two", tb_test_tmpdir());
+    CHECK(tb_test_sh("%s gen --seed 1 --index 9 --out %s --trials 10 --trials-moving 12 --rest-s 20,22 --window-s 8,10",
+                     sc_gen(), dir) == 0);
+    const double cd1 = sc_truth(dir, "effect2.cd1");
+    char *ini = NULL;
+    snprintf(path, sizeof path, "%s/truth.ini", dir);
+    CHECK((ini = tb_test_slurp(path)) != NULL);
+    const int planted = strstr(ini, "effect1 = current") && strstr(ini, "effect2 = aoa_drag");
+    free(ini);
+    CHECK(planted && isfinite(cd1));
+    CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability -o %s/r.json", tb_test_bin(), dir, dir) == 0);
+    snprintf(path, sizeof path, "%s/r.json", dir);
+    char *js = tb_test_slurp(path);
+    CHECK(js != NULL);
+    const char *ext = strstr(js, "\"extension\"");
+    const char *cur = ext ? strstr(ext, "\"effect\": \"current\"") : NULL;
+    const char *aoa = ext ? strstr(ext, "\"effect\": \"aoa_drag\"") : NULL;
+    const char *se = aoa ? strstr(aoa, "\"params_se\"") : NULL;
+    const double f1 = aoa ? tb_test_json_num(aoa, "cd1") : NAN, k1 = aoa ? tb_test_json_num(aoa, "kd1") : NAN;
+    const double s1 = se ? tb_test_json_num(se, "cd1") : NAN, sk = se ? tb_test_json_num(se, "kd1") : NAN;
+    fprintf(stderr, "  steps: current %s, aoa_drag %s: cd1 %.4g +- %.2g (planted %.4g), kd1 %g +- %g\n", cur ? "yes" : "no",
+            aoa ? "yes" : "no", f1, s1, cd1, k1, sk);
+    const int ok = cur && aoa && k1 == 0 && sk == 0 && s1 > 0 && fabs(f1 - cd1) <= 3 * s1;
+    free(js);
+    CHECK(ok);
+    return 0;
+}

@@ -89,7 +89,7 @@ static tb_status extend_model(discovery_run *r)
 {
     dz_ext_ctx x = {.c = &r->c, .man = r->man, .o = r->o, .train = r->train, .test = r->test, .ntrain = r->ntrain,
                     .ntest = r->ntest, .by_pattern = r->mode == TB_HOLDOUT_PATTERN, .nb = r->nb, .nfit = r->nfit,
-                    .fitted = r->fitted, .pg = &r->pg, .final_nu = dz_nu_block(&r->nus, DZ_NU_EXTENDED),
+                    .fitted = r->fitted, .nfixed = r->nfixed, .pg = &r->pg, .final_nu = dz_nu_block(&r->nus, DZ_NU_EXTENDED),
                     .final_nu_se = dz_se_block(&r->nus, DZ_NU_EXTENDED)};
     for (int i = 0; i < DZ_LAW_COEFS && r->nb == 0; i++)
         x.law_held[i] = r->o->law_held[i] || (r->o->fit_base && r->out->ident.done && r->out->ident.p[i].determined);

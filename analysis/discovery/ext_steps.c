@@ -53,7 +53,7 @@ ext_cand ext_law_cand(int coef, int factor, const dz_term_rank *rk, const dz_par
 
 int ext_cand_np(const ext_cand *k)
 {
-    return k->kind == TB_STEP_EFFECT ? tb_effect_nparams(k->effect) : k->kind == TB_STEP_LAW ? 1 + k->law_c0 : 1;
+    return k->kind == TB_STEP_EFFECT ? tb_effect_nparams(k->effect) - k->hold_last : k->kind == TB_STEP_LAW ? 1 + k->law_c0 : 1;
 }
 
 const char *ext_cand_name(const ext_cand *k) { return k->name; }
@@ -76,7 +76,7 @@ static int term_slot(const ext_cand *k, const dz_params *p)
 static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *np)
 {
     if (k->kind == TB_STEP_EFFECT) {
-        dz_desc_add_effect(k->effect, d, np);
+        for (int i = 0; i < ext_cand_np(k) && *np < DZ_MAXP; i++) d[(*np)++] = *dz_effect_pdesc(k->effect, i);
         return;
     }
     if (k->kind == TB_STEP_LAW) {
@@ -94,8 +94,10 @@ static void cand_desc(const ext_cand *k, const dz_params *p, dz_pdesc *d, int *n
 
 void ext_cand_start(const ext_cand *k, dz_params *p)
 {
-    if (k->kind == TB_STEP_EFFECT) dz_effect_start(k->effect, p);
-    else if (k->kind == TB_STEP_LAW) p->law[k->law_coef][k->law_factor] = k->law_c1;
+    if (k->kind == TB_STEP_EFFECT) {
+        dz_effect_start(k->effect, p);
+        if (k->hold_last) dz_effect_hold_last(k->effect, p);
+    } else if (k->kind == TB_STEP_LAW) p->law[k->law_coef][k->law_factor] = k->law_c1;
     else tb_effects_add_term(&p->fx, &k->term); // room checked by the caller
 }
 
@@ -389,6 +391,9 @@ int ext_list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
     int n = 0;
     for (int e = 1; e < TB_EFFECT_COUNT && m->nsteps > 0; e++) { // without a leading step they failed already
         ext_cand k = ext_effect_cand((tb_effect_id)e);
+        // A tail's phase lag with every trial's phase fitted is a shift of
+        // every phase at any step (fit_effect): held at 0 here too.
+        k.hold_last = e == TB_EFFECT_TAIL_FLEX && r->x->nfixed && r->x->nfixed[e] > 0;
         const tb_candidate *ca = &r->out->cand[e];
         if (!ca->fitted || !ca->identifiable || in_model(m, &k)) continue;
         if (ext_model_np(r, m) + ext_cand_np(&k) > DZ_MAXP) continue;
@@ -499,10 +504,26 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
     e->heldout_rms_m = NAN;
     if ((x->by_pattern || e->p_value < EXT_NEAR_MISS * thr) && (st = ext_heldout_error(r, e))) return st;
     // Every new parameter determined, by the leading step's rule.
-    bool determined = true;
+    bool determined = true, last_only = q > 1;
     for (int i = np1 - q; i < np1; i++) {
         double off = k->kind == TB_STEP_EFFECT ? dz_effect_off_value(k->effect, i - (np1 - q)) : 0;
-        determined &= !dz_param_confounded(e->fr.value[i], e->fr.se[i], e->fr.vif[i], off, x->o->vif_max);
+        bool conf = dz_param_confounded(e->fr.value[i], e->fr.se[i], e->fr.vif[i], off, x->o->vif_max);
+        determined &= !conf;
+        last_only &= conf == (i == np1 - 1);
+    }
+    // A correction the campaign cannot separate (aoa_drag's kd1) is held at
+    // its "off" value and the effect judged on what the data determine, as
+    // at the leading step (fit_effect): a rival would otherwise take the
+    // credit for it (a hidden aoa_drag, kd1 confounded at a VIF of 5e3,
+    // came out as a law of C_D in |bias|).
+    if (!determined && last_only && k->kind == TB_STEP_EFFECT && !k->hold_last && dz_effect_can_hold_last(k->effect)) {
+        if (x->o->verbose)
+            fprintf(stderr, "discover: %s + %-12s %s confounded (VIF %.3g): refitted with it held at its off value\n", stage,
+                    ext_cand_name(k), dz_effect_pdesc(k->effect, q - 1)->name, e->fr.vif[np1 - 1]);
+        screened held = *sc;
+        held.k.hold_last = true;
+        dz_effect_hold_last(k->effect, &held.p);
+        return ext_try_candidate(r, m, &held, thr, stage, e, pass);
     }
     char why[200] = "";
     bool physical = ext_step_physical(r, k, &e->p, why, sizeof why);

@@ -16,6 +16,16 @@
 
 // --- the step loop -------------------------------------------------------------------------
 
+// Listed effect e as the leading-step discovery fitted it: its last
+// parameter held where that fit held it (a tail's lag with every phase
+// fitted, a correction the campaign cannot separate).
+static ext_cand leading_cand(const dz_ext_ctx *x, tb_effect_id e)
+{
+    ext_cand k = ext_effect_cand(e);
+    k.hold_last = x->nfixed && x->nfixed[e] > 0;
+    return k;
+}
+
 // The leading step and the base model, as the leading-step discovery fitted them.
 static void seed_models(ext_run *r)
 {
@@ -27,10 +37,11 @@ static void seed_models(ext_run *r)
         ext_model *m = &r->m[k];
         memset(m, 0, sizeof *m);
         m->p = r->x->fitted[e];
-        if (k) m->step[m->nsteps++] = ext_effect_cand(e);
-        m->fr.np = nb + ca->np;
+        if (k) m->step[m->nsteps++] = leading_cand(r->x, e);
+        const int npf = k ? ext_cand_np(&m->step[0]) : 0; // (a held last parameter is not the model's)
+        m->fr.np = nb + npf;
         for (int i = 0; i < nb; i++) { m->fr.value[i] = ca->base[i]; m->fr.se[i] = ca->base_se[i]; }
-        for (int i = 0; i < ca->np; i++) {
+        for (int i = 0; i < npf; i++) {
             m->fr.value[nb + i] = ca->params[i];
             m->fr.se[nb + i] = ca->params_se[i];
             m->fr.vif[nb + i] = ca->vif[i];
@@ -61,7 +72,7 @@ static void seed_models(ext_run *r)
             continue;
         ext_model *m = &r->cont[0][r->ncont[0]++];
         *m = r->m[0];
-        m->step[m->nsteps++] = ext_effect_cand((tb_effect_id)e);
+        m->step[m->nsteps++] = leading_cand(r->x, (tb_effect_id)e);
         m->p = r->x->fitted[e];
         m->nu_snap = ext_snap_take(r, &m->p);
     }
@@ -576,6 +587,10 @@ static tb_status write_steps(ext_run *r)
             s->params_at_step_se_given_body[i] = r->m[k + 1].fr.se[off + i];
         }
         off += s->np;
+        if (kc->kind == TB_STEP_EFFECT && kc->hold_last) { // the held parameter, at its value (SE 0)
+            s->params[s->np] = s->params_at_step[s->np] = dz_effect_off_value(kc->effect, s->np);
+            s->np++;
+        }
         // The forward pass's set, while every step up to this one is the
         // forward pass's (the backward check drops and refits).
         fwd_same &= k < r->nfwd && ext_same_cand(kc, &r->fwd[k]);

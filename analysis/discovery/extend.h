@@ -30,6 +30,7 @@ typedef struct dz_ext_ctx {
                                // an unknown robot's identification determines
     int nfit;                  // candidates fitted at the leading step (its Bonferroni count)
     const dz_params *fitted;   // [TB_EFFECT_COUNT]: fitted[0] the base model, fitted[e] base + e
+    const int *nfixed;         // [TB_EFFECT_COUNT]: the leading step's fit of e held its last parameter (1)
     dz_progress *pg;
     dz_nuis *final_nu, *final_nu_se; // c->n each: the extended model's own nuisances (NULL: none fitted)
 } dz_ext_ctx;

@@ -37,6 +37,7 @@
 typedef struct ext_cand {
     tb_step_kind kind;
     tb_effect_id effect;    // TB_STEP_EFFECT
+    bool hold_last;         // TB_STEP_EFFECT: its last parameter held at its "off" value (dz_effect_hold_last)
     tb_term term;           // TB_STEP_TERM; term.coef: the start value
     int law_coef, law_factor; // TB_STEP_LAW
     double law_c1;          // TB_STEP_LAW: the slope's start value

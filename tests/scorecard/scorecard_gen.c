@@ -1123,8 +1123,13 @@ static bool step_is(const jval *s, const char *effect, const char *term)
 static void score_param(score_t *r, const jval *step, const char *pname, const char *jname, double truth)
 {
     const jval *p = jget(jget(step, "params"), jname), *se = jget(jget(step, "params_se"), jname);
-    r->npar++;
     char b[96];
+    if (p && p->t == J_NUM && se && se->t == J_NUM && se->num == 0) { // held by the step (formats.md): not estimated
+        snprintf(b, sizeof b, " %s held at %.4g", pname, p->num);
+        strncat(r->pars, b, sizeof r->pars - strlen(r->pars) - 1);
+        return;
+    }
+    r->npar++;
     if (p && p->t == J_NUM && se && se->t == J_NUM && se->num > 0) {
         double z = (p->num - truth) / se->num;
         bool ok = fabs(z) <= 3;
