@@ -104,6 +104,34 @@ static void fx_set(fx_t *f, int e, const double *p)
 }
 
 static const double EOFF[E_NEFF][2] = {{0, 0}, {0, 0}, {0, 0}, {0, 0}, {0, 0}, {1, 0}, {1, 0}};
+// The physical ranges docs/formats.md states for the listed effects (a
+// current's, slower than the robot, is left to EMAXNORM): a planted effect
+// stays inside them by a tenth of their width, since discovery names no
+// effect outside its range or on its edge (a tail gain of 1.5 is some other
+// force's shape). {lo, hi} per parameter; lo > hi: no range.
+static const double EPHYS[E_NEFF][2][2] = {
+    {{1, 0}, {1, 0}},                 // current
+    {{0.005, 0.5}, {1, 0}},           // servo_lag tau (s)
+    {{-0.35, 0.35}, {1, 0}},          // bias_offset delta (rad)
+    {{1, 0}, {1, 0}},                 // aoa_drag
+    {{0, 1}, {1, 0}},                 // linear_drag b
+    {{0.3, 1.3}, {-0.3, M_PI / 2}},   // tail_flex gain, lag (rad)
+    {{0.9, 1.1}, {1, 0}},             // timebase scale
+};
+
+// The largest size along dir (units of ESCALE) that keeps effect e inside
+// its physical ranges, and at most EMAXNORM.
+static double phys_cap(int e, const double dir[2])
+{
+    double cap = EMAXNORM[e];
+    for (int i = 0; i < ENP[e]; i++) {
+        const double lo = EPHYS[e][i][0], hi = EPHYS[e][i][1], m = 0.1 * (hi - lo), v = dir[i] * ESCALE[e][i];
+        if (!(lo < hi) || v == 0) continue;
+        const double room = v > 0 ? hi - m - EOFF[e][i] : EOFF[e][i] - (lo + m);
+        if (room / fabs(v) < cap) cap = room / fabs(v);
+    }
+    return cap > 0 ? cap : 0;
+}
 
 // --- one trial ------------------------------------------------------------------------
 
@@ -807,9 +835,9 @@ static int cmd_gen(int argc, char **argv)
                 for (int tries = 0; tries < 6; tries++) {
                     draw_dir(eds[j].e, eds[j].dir);
                     lims[j] = detect_limit(&d, apply_effect, &eds[j], S_PROBE);
-                    if (lims[j] * 3 <= EMAXNORM[eds[j].e]) break;
+                    if (lims[j] * 3 <= phys_cap(eds[j].e, eds[j].dir)) break;
                 }
-                reach = reach && lims[j] * 3 <= EMAXNORM[eds[j].e];
+                reach = reach && lims[j] * 3 <= phys_cap(eds[j].e, eds[j].dir);
             }
             if (reach || d.redraws + 1 >= DESIGN_REDRAWS) break;
         }
@@ -818,7 +846,7 @@ static int cmd_gen(int argc, char **argv)
             const double lim = lims[j];
             double k = size > 0 ? size : uni(3, 10);
             double s = k * lim;
-            if (s > EMAXNORM[ed.e]) s = EMAXNORM[ed.e];
+            if (s > phys_cap(ed.e, ed.dir)) s = phys_cap(ed.e, ed.dir);
             // A lag shorter than a real servo's is no servo: its start would
             // reach the command with a kick that grows as 1/tau.
             if (ed.e == E_SERVO && s * ESCALE[E_SERVO][0] < SERVO_TAU_MIN) s = SERVO_TAU_MIN / ESCALE[E_SERVO][0];
