@@ -582,6 +582,7 @@ static double *effect_change(const design_t *d, const fx_t *f)
 #define S_PROBE 0.05
 #define SERVO_TAU_MIN 0.01 // s
 #define DESIGN_REDRAWS 8 // designs drawn at most for a truth the first cannot reveal
+#define TERM_MAXNORM 10.0 // a planted term's largest coefficient, in units of its typical size
 
 // Detection limit along a unit direction (probe at size s0): the size whose
 // projected chi-square increase is CHI2_DETECT, assuming it grows as size^2.
@@ -865,8 +866,18 @@ static int cmd_gen(int argc, char **argv)
         int kt[2] = {forced_term >= 0 ? forced_term : irand(0, (int)(sizeof TERMS / sizeof TERMS[0]) - 1),
                      urand() < 0.5};
         if (strcmp(TERMS[kt[0]].name, "r") == 0) kt[1] = 0; // damping
+        // As for an effect, a design that needs a coefficient beyond
+        // TERM_MAXNORM times the term's typical size to reveal it at 3 times
+        // its limit is drawn again (a quadratic sway damping of 109 N s^2/m^2,
+        // 200 times the typical, in windows of 8-10 s that it hardly moves).
         double lim = detect_limit(&d, apply_term, kt, S_PROBE);
+        for (d.redraws = 0; 3 * lim > TERM_MAXNORM && d.redraws + 1 < DESIGN_REDRAWS;) {
+            d.redraws++;
+            draw_design(&d, ntr, ntr_moving, start, phase, noise);
+            lim = detect_limit(&d, apply_term, kt, S_PROBE);
+        }
         double k = size > 0 ? size : uni(3, 10);
+        if (k * lim > TERM_MAXNORM && lim > 0) k = TERM_MAXNORM / lim;
         apply_term(&f, kt, k * lim);
         d.size_k[0] = k;
         add_line(lines, sizeof lines, "term = %s:%s\nterm.coef = %.9g\nterm.times_limit = %.3f\n", EQNAME[TERMS[kt[0]].eq],
