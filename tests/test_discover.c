@@ -379,23 +379,16 @@ static int test_discover_effective_sample_size(void)
 // too).
 static int test_discover_current_e2e(void) { return dz_check_effect("current", "--seed 21", ""); }
 
-// The other effects without the resampled stability: 40 % of the run, and it
-// changes no name or parameter (dz_check_two checks it). Under the
-// sanitizers, only those that add code of their own (a state, the time
-// base's Jacobian columns) run again.
+// Two effects that add code of their own (a state, the time base's
+// Jacobian columns), without the resampled stability (40 % of the run; it
+// changes no name or parameter: dz_check_two checks it), under the
+// sanitizers too. The other listed effects are hidden in the independent
+// generator's campaigns (test_scorecard.c: slow_scorecard_effect_*), not in
+// synth's, which shares discovery's model.
 #define DZ_SAME_CODE_UNDER_SAN \
     if (tb_test_san()) SKIP("under the sanitizers, discover_current_e2e runs the same code; the normal build runs this one")
-static int dz_check_other(const char *effect, const char *seed, bool code_of_its_own)
-{
-    if (!code_of_its_own) DZ_SAME_CODE_UNDER_SAN;
-    return dz_check_effect(effect, seed, "--no-stability");
-}
-static int test_slow_discover_servo_lag(void) { return dz_check_other("servo_lag", "--seed 22", true); }
-static int test_slow_discover_bias_offset(void) { return dz_check_other("bias_offset", "--seed 23", false); }
-static int test_slow_discover_aoa_drag(void) { return dz_check_other("aoa_drag", "--seed 24", false); }
-static int test_slow_discover_linear_drag(void) { return dz_check_other("linear_drag", "--seed 25", false); }
-static int test_slow_discover_tail_flex(void) { return dz_check_other("tail_flex", "--seed 26", false); }
-static int test_slow_discover_timebase(void) { return dz_check_other("timebase", "--seed 27", true); }
+static int test_slow_discover_servo_lag(void) { return dz_check_effect("servo_lag", "--seed 22", "--no-stability"); }
+static int test_slow_discover_timebase(void) { return dz_check_effect("timebase", "--seed 27", "--no-stability"); }
 
 // No hidden effect: `none` on every seed; the false-alarm rate is measured
 // and printed (through the library API, on the files the generator wrote).

@@ -218,3 +218,70 @@ static int test_slow_scorecard_aoa_drag_second_step(void)
     CHECK(ok);
     return 0;
 }
+
+// Each listed effect hidden in turn in the independent generator's campaign
+// (eight trials from rest, 15 s, the phase recorded, 2 mm of noise) at 8
+// times its detection limit (`size`): discovery names it (the leading
+// step or a later one), each parameter it estimates within 3 SE of the
+// planted one (a held parameter, SE 0, is not estimated), and the held-out
+// error falls. The data are not synth's: the paper's model written again,
+// integrated by RK4. (A servo lag there is the generator's floor of 10 ms
+// at any size, and its fit ends at 5 ms +- 17 ms: slow_discover_servo_lag
+// keeps synth's, and the scorecard's 20 s trials estimate it.)
+static int sc_effect(const char *effect, double size, const char *const *pnames, int np)
+{
+    if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
+    char dir[700], path[800], key[64];
+    snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), effect);
+    CHECK(tb_test_sh("%s gen --seed 7 --index 3 --out %s --truth %s --size %g --trials 8 --start rest --phase yes "
+                     "--rest-s 15,15 --noise-mm 2",
+                     sc_gen(), dir, effect, size) == 0);
+    CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability -o %s/r.json", tb_test_bin(), dir, dir) == 0);
+    snprintf(path, sizeof path, "%s/r.json", dir);
+    char *js = tb_test_slurp(path);
+    CHECK(js != NULL);
+    char mark[96];
+    snprintf(mark, sizeof mark, "\"effect\": \"%s\"", effect);
+    const char *ext = strstr(js, "\"extension\"");
+    const char *st = ext ? strstr(ext, mark) : NULL;
+    const char *se = st ? strstr(st, "\"params_se\"") : NULL;
+    const double before = tb_test_json_num(js, "heldout_rms_before"), after = tb_test_json_num(js, "heldout_rms_after");
+    int ok = st && se && after < before;
+    fprintf(stderr, "  %s: %s, held-out %.3f -> %.3f mm", effect, st ? "a step" : "NOT a step", 1e3 * before, 1e3 * after);
+    for (int i = 0; st && se && i < np; i++) {
+        snprintf(key, sizeof key, "effect1.%s", pnames[i]);
+        const double truth = sc_truth(dir, key), v = tb_test_json_num(st, pnames[i]), s = tb_test_json_num(se, pnames[i]);
+        fprintf(stderr, "; %s %.5g +- %.2g (planted %.5g)", pnames[i], v, s, truth);
+        ok = ok && isfinite(truth) && (s == 0 || (s > 0 && fabs(v - truth) <= 3 * s));
+    }
+    fprintf(stderr, "\n");
+    free(js);
+    CHECK(ok);
+    return 0;
+}
+
+static int test_slow_scorecard_effect_bias_offset(void)
+{
+    static const char *const p[] = {"delta"};
+    return sc_effect("bias_offset", 8, p, 1);
+}
+static int test_slow_scorecard_effect_aoa_drag(void)
+{
+    static const char *const p[] = {"cd1", "kd1"};
+    return sc_effect("aoa_drag", 8, p, 2);
+}
+static int test_slow_scorecard_effect_linear_drag(void)
+{
+    static const char *const p[] = {"b"};
+    return sc_effect("linear_drag", 8, p, 1);
+}
+static int test_slow_scorecard_effect_tail_flex(void)
+{
+    static const char *const p[] = {"gain", "lag"};
+    return sc_effect("tail_flex", 8, p, 2);
+}
+static int test_slow_scorecard_effect_timebase(void)
+{
+    static const char *const p[] = {"scale"};
+    return sc_effect("timebase", 8, p, 1);
+}
