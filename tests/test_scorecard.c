@@ -184,7 +184,7 @@ static int test_slow_scorecard_param_on_bound(void)
 // scorecard's draw: ten trials from rest, phase not recorded), aoa_drag's
 // kd1 confounded with the other parameters there (a variance inflation of
 // about 5e3). The second step must be aoa_drag judged on its cd1, as the
-// leading step judges it, with kd1 held at 0 (SE 0) and cd1 within 3 SE of
+// leading step judges it, with kd1 held at 0 (no SE) and cd1 within 3 SE of
 // the planted value; fitted with kd1 free it was not determined, and a law
 // of C_D in |bias| took the step instead.
 static int test_slow_scorecard_aoa_drag_second_step(void)
@@ -213,7 +213,7 @@ static int test_slow_scorecard_aoa_drag_second_step(void)
     const double s1 = se ? tb_test_json_num(se, "cd1") : NAN, sk = se ? tb_test_json_num(se, "kd1") : NAN;
     fprintf(stderr, "  steps: current %s, aoa_drag %s: cd1 %.4g +- %.2g (planted %.4g), kd1 %g +- %g\n", cur ? "yes" : "no",
             aoa ? "yes" : "no", f1, s1, cd1, k1, sk);
-    const int ok = cur && aoa && k1 == 0 && sk == 0 && s1 > 0 && fabs(f1 - cd1) <= 3 * s1;
+    const int ok = cur && aoa && k1 == 0 && isnan(sk) && s1 > 0 && fabs(f1 - cd1) <= 3 * s1;
     free(js);
     CHECK(ok);
     return 0;
@@ -223,7 +223,7 @@ static int test_slow_scorecard_aoa_drag_second_step(void)
 // (eight trials from rest, 15 s, the phase recorded, 2 mm of noise) at 8
 // times its detection limit (`size`): discovery names it (the leading
 // step or a later one), each parameter it estimates within 3 SE of the
-// planted one (a held parameter, SE 0, is not estimated), and the held-out
+// planted one (a held parameter, at 0 with no SE, is not estimated), and the held-out
 // error falls. The data are not synth's: the paper's model written again,
 // integrated by RK4. (A servo lag there is the generator's floor of 10 ms
 // at any size, and its fit ends at 5 ms +- 17 ms: slow_discover_servo_lag
@@ -252,7 +252,7 @@ static int sc_effect(const char *effect, double size, const char *const *pnames,
         snprintf(key, sizeof key, "effect1.%s", pnames[i]);
         const double truth = sc_truth(dir, key), v = tb_test_json_num(st, pnames[i]), s = tb_test_json_num(se, pnames[i]);
         fprintf(stderr, "; %s %.5g +- %.2g (planted %.5g)", pnames[i], v, s, truth);
-        ok = ok && isfinite(truth) && (s == 0 || (s > 0 && fabs(v - truth) <= 3 * s));
+        ok = ok && isfinite(truth) && ((isnan(s) && v == 0) || (s > 0 && fabs(v - truth) <= 3 * s));
     }
     fprintf(stderr, "\n");
     free(js);

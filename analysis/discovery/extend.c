@@ -587,9 +587,10 @@ static tb_status write_steps(ext_run *r)
             s->params_at_step_se_given_body[i] = r->m[k + 1].fr.se[off + i];
         }
         off += s->np;
-        if (kc->kind == TB_STEP_EFFECT && kc->hold_last) { // the held parameter, at its value (SE 0)
-            s->params[s->np] = s->params_at_step[s->np] = dz_effect_off_value(kc->effect, s->np);
-            s->np++;
+        if (kc->kind == TB_STEP_EFFECT && kc->hold_last) { // the held parameter, at its value, no SE (as a candidate's)
+            const int h = s->np++;
+            s->params[h] = s->params_at_step[h] = dz_effect_off_value(kc->effect, h);
+            s->params_se[h] = s->params_at_step_se[h] = s->params_se_given_body[h] = s->params_at_step_se_given_body[h] = NAN;
         }
         // The forward pass's set, while every step up to this one is the
         // forward pass's (the backward check drops and refits).

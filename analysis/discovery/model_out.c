@@ -2,6 +2,8 @@
 // docs/formats.md, "Model file"): the format itself is src/model_file.c's.
 #include "tailbeat/discover.h"
 
+#include <math.h>
+
 #include "outfile.h"
 #include "tailbeat/model_file.h"
 
@@ -22,9 +24,11 @@ tb_status tb_discovery_write_model(const char *path, const tb_discovery *d)
         }
         fprintf(of.f, "; step %d: %s%s%s", k + 1, term ? s->equation : tb_effect_name(s->effect), term ? ":" : "",
                 term ? s->term : "");
-        for (int i = 0; i < s->np; i++)
-            fprintf(of.f, " %s = %.6g +- %.2g", term ? "coef" : tb_effect_param_name(s->effect, i), s->params[i],
-                    s->params_se[i]);
+        for (int i = 0; i < s->np; i++) {
+            const char *name = term ? "coef" : tb_effect_param_name(s->effect, i);
+            if (isfinite(s->params_se[i])) fprintf(of.f, " %s = %.6g +- %.2g", name, s->params[i], s->params_se[i]);
+            else fprintf(of.f, " %s = %.6g (held)", name, s->params[i]);
+        }
         fprintf(of.f, " (SI units)\n");
     }
     if (d->n_steps == 0) fprintf(of.f, "; no step of the extension is supported: the base model alone\n");

@@ -1163,7 +1163,7 @@ static void score_param(score_t *r, const jval *step, const char *pname, const c
 {
     const jval *p = jget(jget(step, "params"), jname), *se = jget(jget(step, "params_se"), jname);
     char b[96];
-    if (p && p->t == J_NUM && se && se->t == J_NUM && se->num == 0) { // held by the step (formats.md): not estimated
+    if (p && p->t == J_NUM && p->num == 0 && se && se->t == J_NULL) { // held by the step at its off value (formats.md)
         snprintf(b, sizeof b, " %s held at %.4g", pname, p->num);
         strncat(r->pars, b, sizeof r->pars - strlen(r->pars) - 1);
         return;
