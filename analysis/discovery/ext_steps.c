@@ -391,8 +391,9 @@ int ext_list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
     int n = 0;
     for (int e = 1; e < TB_EFFECT_COUNT && m->nsteps > 0; e++) { // without a leading step they failed already
         ext_cand k = ext_effect_cand((tb_effect_id)e);
-        // A tail's phase lag with every trial's phase fitted is a shift of
-        // every phase at any step (fit_effect): held at 0 here too.
+        // A tail's phase lag held by the leading step (with every trial's
+        // phase fitted it is a shift of every phase, at any step) is held
+        // here too; a correction is tried free first (ext_try_candidate).
         k.hold_last = e == TB_EFFECT_TAIL_FLEX && r->x->nfixed && r->x->nfixed[e] > 0;
         const tb_candidate *ca = &r->out->cand[e];
         if (!ca->fitted || !ca->identifiable || in_model(m, &k)) continue;
