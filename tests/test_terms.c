@@ -981,3 +981,36 @@ static int test_slow_terms_discover_probe(void)
     CHECK(ok);
     return 0;
 }
+
+// A coefficient law whose line falls below 0 at one of the campaign's
+// patterns (C_D = 0.22 - 10 amp at 15 deg) gives that trial no drag, as the
+// model floors an adapted drag, instead of a robot that fails to validate:
+// a scorecard campaign stopped there, after its whole extension, its result
+// lost.
+static int test_law_below_zero_floored(void)
+{
+    dz_campaign c;
+    CHECK_OK(terms_campaign_new(&c, 1));
+    c.n = 1;
+    c.tr[0].pat = tb_pattern_deg(20, 15, 0.9);
+    c.model.drag_floor = true;
+    tb_robot rb = tb_robot_default();
+    dz_params p;
+    memset(&p, 0, sizeof p);
+    p.cd = rb.cd;
+    p.kd = rb.kd_kgm2;
+    p.cl = rb.cl_beta;
+    p.tail_d = rb.tail_depth_m;
+    p.fx = tb_effects_none();
+    p.law[0][DZ_LAW_AMP] = -10; // (coefficient 0: C_D)
+    tb_model m;
+    double y0[TB_NSTATE_MAX];
+    tb_status st = dz_trial_model(&c, &p, 0, &m, y0);
+    fprintf(stderr, "  C_D 0.22 - 10 x 0.26 rad: %s, model C_D %g\n", st ? tb_last_error() : "simulated", st ? NAN : m.cd);
+    int ok = st == TB_OK && m.cd == 0;
+    c.model.drag_floor = false; // without the floor the robot is refused, and says why
+    ok = ok && dz_trial_model(&c, &p, 0, &m, y0) == TB_ERR_INPUT && strstr(tb_last_error(), "cd must be >= 0");
+    terms_campaign_free(&c);
+    CHECK(ok);
+    return 0;
+}

@@ -97,6 +97,14 @@ static void model_for(const dz_campaign *c, const dz_params *p, const dz_trial *
     if (dz_law_any(p)) {
         q = *p;
         dz_law_apply(p, &t->pat, &q.cd, &q.kd, &q.cl, &q.tail_d);
+        // Floored at 0, as the model floors an adapted drag (drag_floor): a
+        // law's line below 0 at a pattern of the campaign's is no drag, and
+        // the robot would not validate (a discovery stopped there, its
+        // whole result lost).
+        if (c->model.drag_floor) {
+            q.cd = fmax(q.cd, 0.0);
+            q.kd = fmax(q.kd, 0.0);
+        }
         p = &q;
     }
     tb_robot rb = dz_robot_with(&c->robot, &c->model, p);
