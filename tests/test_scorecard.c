@@ -17,6 +17,10 @@ static const char *sc_gen(void)
     return path;
 }
 
+// The scorecard's own draw (tests/scorecard/run.sh, GENOPTS): with --seed
+// and --index, one of its campaigns.
+#define SC_DRAW "--trials 10 --trials-moving 12 --rest-s 20,22 --window-s 8,10"
+
 // One campaign of 10 trials from rest (20 s) with the phase recorded.
 static int sc_campaign(const char *dir, const char *truth, const char *size)
 {
@@ -156,8 +160,7 @@ static int test_slow_scorecard_param_on_bound(void)
     if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
     char dir[700], path[800];
     snprintf(dir, sizeof dir, "%s/bound", tb_test_tmpdir());
-    CHECK(tb_test_sh("%s gen --seed 1 --index 0 --out %s --trials 10 --trials-moving 12 --rest-s 20,22 --window-s 8,10",
-                     sc_gen(), dir) == 0);
+    CHECK(tb_test_sh("%s gen --seed 1 --index 0 --out %s " SC_DRAW, sc_gen(), dir) == 0);
     CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability -o %s/r.json", tb_test_bin(), dir, dir) == 0);
     snprintf(path, sizeof path, "%s/r.json", dir);
     char *js = tb_test_slurp(path);
@@ -192,8 +195,7 @@ static int test_slow_scorecard_aoa_drag_second_step(void)
     if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
     char dir[700], path[800];
     snprintf(dir, sizeof dir, "%s/two", tb_test_tmpdir());
-    CHECK(tb_test_sh("%s gen --seed 1 --index 9 --out %s --trials 10 --trials-moving 12 --rest-s 20,22 --window-s 8,10",
-                     sc_gen(), dir) == 0);
+    CHECK(tb_test_sh("%s gen --seed 1 --index 9 --out %s " SC_DRAW, sc_gen(), dir) == 0);
     const double cd1 = sc_truth(dir, "effect2.cd1");
     char *ini = NULL;
     snprintf(path, sizeof path, "%s/truth.ini", dir);
@@ -221,21 +223,22 @@ static int test_slow_scorecard_aoa_drag_second_step(void)
 
 // Each listed effect hidden in turn in the independent generator's campaign
 // (eight trials from rest, 15 s, the phase recorded, 2 mm of noise) at 8
-// times its detection limit (`size`): discovery names it (the leading
-// step or a later one), each parameter it estimates within 3 SE of the
-// planted one (a held parameter, at 0 with no SE, is not estimated), and the held-out
-// error falls. The data are not synth's: the paper's model written again,
-// integrated by RK4. (A servo lag there is the generator's floor of 10 ms
-// at any size, and its fit ends at 5 ms +- 17 ms: slow_discover_servo_lag
-// keeps synth's, and the scorecard's 20 s trials estimate it.)
-static int sc_effect(const char *effect, double size, const char *const *pnames, int np)
+// times its detection limit: discovery names it (the leading step or a
+// later one), each of its parameters (`params`, comma-separated) it
+// estimates within 3 SE of the planted one (a held parameter, at 0 with no
+// SE, is not estimated), and the held-out error falls. The data are not
+// synth's: the paper's model written again, integrated by RK4. (A servo lag
+// there is the generator's floor of 10 ms at any size, and its fit ends at
+// 5 ms +- 17 ms: slow_discover_servo_lag keeps synth's, and the
+// scorecard's 20 s trials estimate it.)
+static int sc_effect(const char *effect, const char *params)
 {
     if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
-    char dir[700], path[800], key[64];
+    char dir[700], path[800], key[64], names[64];
     snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), effect);
-    CHECK(tb_test_sh("%s gen --seed 7 --index 3 --out %s --truth %s --size %g --trials 8 --start rest --phase yes "
+    CHECK(tb_test_sh("%s gen --seed 7 --index 3 --out %s --truth %s --size 8 --trials 8 --start rest --phase yes "
                      "--rest-s 15,15 --noise-mm 2",
-                     sc_gen(), dir, effect, size) == 0);
+                     sc_gen(), dir, effect) == 0);
     CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability -o %s/r.json", tb_test_bin(), dir, dir) == 0);
     snprintf(path, sizeof path, "%s/r.json", dir);
     char *js = tb_test_slurp(path);
@@ -248,10 +251,11 @@ static int sc_effect(const char *effect, double size, const char *const *pnames,
     const double before = tb_test_json_num(js, "heldout_rms_before"), after = tb_test_json_num(js, "heldout_rms_after");
     int ok = st && se && after < before;
     fprintf(stderr, "  %s: %s, held-out %.3f -> %.3f mm", effect, st ? "a step" : "NOT a step", 1e3 * before, 1e3 * after);
-    for (int i = 0; st && se && i < np; i++) {
-        snprintf(key, sizeof key, "effect1.%s", pnames[i]);
-        const double truth = sc_truth(dir, key), v = tb_test_json_num(st, pnames[i]), s = tb_test_json_num(se, pnames[i]);
-        fprintf(stderr, "; %s %.5g +- %.2g (planted %.5g)", pnames[i], v, s, truth);
+    snprintf(names, sizeof names, "%s", params);
+    for (char *save = NULL, *pn = strtok_r(names, ",", &save); st && se && pn; pn = strtok_r(NULL, ",", &save)) {
+        snprintf(key, sizeof key, "effect1.%s", pn);
+        const double truth = sc_truth(dir, key), v = tb_test_json_num(st, pn), s = tb_test_json_num(se, pn);
+        fprintf(stderr, "; %s %.5g +- %.2g (planted %.5g)", pn, v, s, truth);
         ok = ok && isfinite(truth) && ((isnan(s) && v == 0) || (s > 0 && fabs(v - truth) <= 3 * s));
     }
     fprintf(stderr, "\n");
@@ -260,28 +264,8 @@ static int sc_effect(const char *effect, double size, const char *const *pnames,
     return 0;
 }
 
-static int test_slow_scorecard_effect_bias_offset(void)
-{
-    static const char *const p[] = {"delta"};
-    return sc_effect("bias_offset", 8, p, 1);
-}
-static int test_slow_scorecard_effect_aoa_drag(void)
-{
-    static const char *const p[] = {"cd1", "kd1"};
-    return sc_effect("aoa_drag", 8, p, 2);
-}
-static int test_slow_scorecard_effect_linear_drag(void)
-{
-    static const char *const p[] = {"b"};
-    return sc_effect("linear_drag", 8, p, 1);
-}
-static int test_slow_scorecard_effect_tail_flex(void)
-{
-    static const char *const p[] = {"gain", "lag"};
-    return sc_effect("tail_flex", 8, p, 2);
-}
-static int test_slow_scorecard_effect_timebase(void)
-{
-    static const char *const p[] = {"scale"};
-    return sc_effect("timebase", 8, p, 1);
-}
+static int test_slow_scorecard_effect_bias_offset(void) { return sc_effect("bias_offset", "delta"); }
+static int test_slow_scorecard_effect_aoa_drag(void) { return sc_effect("aoa_drag", "cd1,kd1"); }
+static int test_slow_scorecard_effect_linear_drag(void) { return sc_effect("linear_drag", "b"); }
+static int test_slow_scorecard_effect_tail_flex(void) { return sc_effect("tail_flex", "gain,lag"); }
+static int test_slow_scorecard_effect_timebase(void) { return sc_effect("timebase", "scale"); }

@@ -463,16 +463,23 @@ static tb_status terms_campaign_load(const char *dir, dz_campaign *c)
 }
 
 // The base coefficients fitted to the campaign, as discovery's first step.
-static tb_status terms_fit_base(dz_campaign *c, dz_params *p)
+// The paper robot's coefficients, no effect, no nuisances (each trial's
+// loaded phase and initial state).
+static void terms_params_paper(dz_params *p)
 {
-    const dz_pdesc d[3] = {*dz_base_pdesc(0), *dz_base_pdesc(1), *dz_base_pdesc(2)}; // discovery's own
     tb_robot rb = tb_robot_default();
-    memset(p, 0, sizeof *p); // no nuisances: each trial's loaded phase and initial state
+    memset(p, 0, sizeof *p);
     p->cd = rb.cd;
     p->kd = rb.kd_kgm2;
     p->cl = rb.cl_beta;
     p->tail_d = rb.tail_depth_m;
     p->fx = tb_effects_none();
+}
+
+static tb_status terms_fit_base(dz_campaign *c, dz_params *p)
+{
+    const dz_pdesc d[3] = {*dz_base_pdesc(0), *dz_base_pdesc(1), *dz_base_pdesc(2)}; // discovery's own
+    terms_params_paper(p);
     int idx[64];
     for (int i = 0; i < c->n; i++) idx[i] = i;
     dz_fit_result r;
@@ -994,14 +1001,8 @@ static int test_law_below_zero_floored(void)
     c.n = 1;
     c.tr[0].pat = tb_pattern_deg(20, 15, 0.9);
     c.model.drag_floor = true;
-    tb_robot rb = tb_robot_default();
     dz_params p;
-    memset(&p, 0, sizeof p);
-    p.cd = rb.cd;
-    p.kd = rb.kd_kgm2;
-    p.cl = rb.cl_beta;
-    p.tail_d = rb.tail_depth_m;
-    p.fx = tb_effects_none();
+    terms_params_paper(&p);
     p.law[0][DZ_LAW_AMP] = -10; // (coefficient 0: C_D)
     tb_model m;
     double y0[TB_NSTATE_MAX];
