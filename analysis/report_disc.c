@@ -675,6 +675,7 @@ static void per_pattern_section(rp_page *pg)
     fputs("<th>RMS</th></tr></thead><tbody>\n", f);
     for (int k = 0; k < pats->n; k++) {
         const tb_jv *pt = &pats->items[k];
+        if (tb_jv_true(J(pt, "failed"))) continue; // the note below says which failed
         char v[96];
         fputs("<tr>", f);
         rp_td_num(f, tb_jv_num(J(pt, "bias_deg")), rp_setting(v, sizeof v, tb_jv_num(J(pt, "bias_deg"))));
@@ -699,6 +700,8 @@ static void per_pattern_section(rp_page *pg)
         fputs("</tr>\n", f);
     }
     fputs("</tbody></table>\n", f);
+    const char *note = tb_jv_str(J(pp, "note"));
+    if (note && strstr(note, "failed")) { fputs("<p class=\"warn\">", f); rp_esc(f, note); fputs("</p>\n", f); }
     static const char *const QVARY[3] = {"bias", "amp", "freq"};
     const tb_jv *vary = J(pp, "varies"), *camp = J(pp, "campaign");
     for (int c = 0; c < coefs->n; c++) {
@@ -718,6 +721,14 @@ void rp_section_discovery(rp_page *pg)
         fputs(" (<code>tailbeat discover MANIFEST --json --plot OUTDIR/discover -o OUTDIR/discover/discover.json</code> "
               "adds it).</p>\n", f);
         return;
+    }
+    const tb_jv *inc = J(&pg->disc, "incomplete");
+    if (inc && inc->type == TB_JV_OBJ) { // a stage after the answer failed
+        fputs("<p class=\"warn\">Incomplete: the stage ", f);
+        rp_esc(f, tb_jv_str(J(inc, "stage")) ? tb_jv_str(J(inc, "stage")) : "?");
+        fputs(" failed (", f);
+        rp_esc(f, tb_jv_str(J(inc, "error")) ? tb_jv_str(J(inc, "error")) : "?");
+        fputs("); what it adds is missing below, the answer stands.</p>\n", f);
     }
     const char *sig = tb_jv_str(J(&pg->disc, "residual_signature"));
     if (sig) { fputs("<p>", f); rp_esc(f, sig); fputs("</p>\n", f); }

@@ -205,6 +205,9 @@ int tb_cmd_design(int argc, char **argv)
         tb_manifest_free(&man);
         return tb_report_error(cmd, st);
     }
+    if (d.failed_stage[0]) // a stage after the discovery's answer: the plan rests on the answer alone
+        fprintf(stderr, "tailbeat %s: warning: the discovery's %s failed (%s); the plan does not use it\n", cmd,
+                d.failed_stage, d.failed_error);
     tb_plan *plan = malloc(sizeof *plan);
     if (!plan) st = tb_fail(TB_ERR_NOMEM, "design: out of memory");
     dopt.fit = &o;

@@ -287,6 +287,7 @@ static void print_forecast(FILE *f, const tb_discovery *d)
 static void print_text(FILE *f, const tb_discovery *d)
 {
     const tb_candidate *b = &d->cand[0], *n = &d->cand[d->effect];
+    if (d->failed_stage[0]) fprintf(f, "INCOMPLETE: %s failed: %s\n", d->failed_stage, d->failed_error);
     fprintf(f, "split: %d trials, %s\n", d->n_trials, d->holdout_desc);
     fprintf(f, "effect: %s\n", tb_effect_name(d->effect));
     for (int i = 0; i < n->np; i++) {
@@ -523,10 +524,15 @@ int tb_cmd_discover(int argc, char **argv)
         dopt.threads = o.threads;
         if (!(d.design = malloc(sizeof *d.design))) st = tb_fail(TB_ERR_NOMEM, "discover: out of memory");
         if (st == TB_OK) st = tb_design_plan(&man, &d, &dopt, d.design);
-        if (st) {
-            tb_discovery_free(&d);
-            tb_manifest_free(&man);
-            return tb_report_error(cmd, st);
+        if (st) { // the discovery is still written, without its design, and the command fails
+            free(d.design);
+            d.design = NULL;
+            if (!d.failed_stage[0]) {
+                snprintf(d.failed_stage, sizeof d.failed_stage, "design");
+                snprintf(d.failed_error, sizeof d.failed_error, "%s", tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
+                d.failed_status = st;
+            }
+            st = TB_OK;
         }
     }
     tb_outfile of;
@@ -539,6 +545,10 @@ int tb_cmd_discover(int argc, char **argv)
     if (st == TB_OK && table) st = tb_discovery_write_table(table, &man, &d);
     if (st == TB_OK && model_out) st = tb_discovery_write_model(model_out, &d);
     int nerr = man.nerr;
+    if (st == TB_OK && d.failed_stage[0]) { // written without it; the command still fails
+        st = tb_fail(d.failed_status ? d.failed_status : TB_ERR_SOLVER, "%s failed: %s (the answer and the other stages "
+                     "are written%s%s)", d.failed_stage, d.failed_error, outpath ? " to " : "", outpath ? outpath : "");
+    }
     tb_discovery_free(&d);
     tb_manifest_free(&man);
     if (st) return tb_report_error(cmd, st);

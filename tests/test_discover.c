@@ -648,6 +648,50 @@ static int test_discover_small_campaign_refused(void)
     return 0;
 }
 
+// A stage after the answer that fails (here the residual plots, into a
+// folder that cannot be made) loses nothing already computed: the JSON,
+// the text and the report hold the answer and say which stage is missing,
+// and the command exits 1 naming the folder.
+static int test_discover_late_stage_failure_keeps_answer(void)
+{
+    const char *d = tb_test_tmpdir();
+    CHECK(tb_test_sh("%s synth --effect current --seed 61 --patterns 3 --duration 8 -o %s/c 2>/dev/null && touch %s/afile",
+                     tb_test_bin(), d, d) == 0);
+    const char *opts = "--effects current,servo_lag --max-steps 1 --no-stability";
+    CHECK(tb_test_sh("mkdir -p %s/out/discover && %s discover %s/c/manifest.csv %s --plot %s/afile/plots --json "
+                     "-o %s/out/discover/discover.json 2>%s/err", d, tb_test_bin(), d, opts, d, d, d) == 1);
+    char out[4096];
+    CHECK(tb_test_capture(out, sizeof out, "cat %s/err", d) == 0);
+    fprintf(stderr, "  %s", out);
+    CHECK(strstr(out, "residual analysis failed") && strstr(out, "afile/plots") && strstr(out, "are written to"));
+    char path[1200];
+    snprintf(path, sizeof path, "%s/out/discover/discover.json", d);
+    char *js = tb_test_slurp(path), perr[256];
+    tb_jv j;
+    CHECK(js != NULL);
+    int bad = tb_jv_parse(js, &j, perr, sizeof perr);
+    free(js);
+    CHECK(bad == 0);
+    const tb_jv *inc = tb_jv_get(&j, "incomplete");
+    const char *stage = tb_jv_str(tb_jv_get(inc, "stage")), *err = tb_jv_str(tb_jv_get(inc, "error"));
+    const char *eff = tb_jv_str(tb_jv_get(&j, "effect"));
+    const tb_jv *pats = tb_jv_get(tb_jv_get(&j, "per_pattern"), "patterns");
+    int ok = stage && strcmp(stage, "residual analysis") == 0 && err && strstr(err, "afile/plots");
+    ok &= eff && strcmp(eff, "current") == 0; // the hidden effect, found before the failing stage
+    ok &= pats && pats->type == TB_JV_ARR && pats->n == 3; // a stage after the failing one still ran
+    tb_jv_free(&j);
+    CHECK(ok);
+    // The text says so first; the report shows the answer with a warning.
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv %s --plot %s/afile/plots 2>/dev/null | head -1 | "
+                     "grep -q '^INCOMPLETE: residual analysis failed'", tb_test_bin(), d, opts, d) == 0);
+    CHECK(tb_test_sh("%s report %s/out 2>/dev/null && grep -q 'Incomplete: the stage residual analysis failed' %s/out/report.html "
+                     "&& grep -q 'Discovery: current' %s/out/report.html", tb_test_bin(), d, d, d) == 0);
+    // Without the failure: "incomplete" is null, exit 0.
+    CHECK(tb_test_sh("%s discover %s/c/manifest.csv %s --json -o %s/ok.json 2>/dev/null && grep -q '\"incomplete\": null' %s/ok.json",
+                     tb_test_bin(), d, opts, d, d) == 0);
+    return 0;
+}
+
 // Subsets: one pattern alone (two repetitions) is too small to fit on one
 // trial and test on the other: refused, saying what is needed; declared
 // subsets each name a leading cause; the progress line appears on a

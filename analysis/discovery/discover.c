@@ -103,6 +103,16 @@ static tb_status extend_model(discovery_run *r)
 
 static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out);
 
+// Records the first stage after the extension that failed; the answer and
+// the stages that did run stand (tb_discovery.failed_stage).
+static void late_stage(tb_discovery *out, const char *stage, tb_status st)
+{
+    if (st == TB_OK || out->failed_stage[0]) return;
+    snprintf(out->failed_stage, sizeof out->failed_stage, "%s", stage);
+    snprintf(out->failed_error, sizeof out->failed_error, "%s", tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
+    out->failed_status = st;
+}
+
 // The leading cause on each declared subset: the subset's own discovery
 // (resample.c says from where) through the same pipeline as the whole set.
 static void check_subsets(discovery_run *r)
@@ -164,13 +174,16 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
                         (tb_law){.coef = (tb_law_coef)i, .factor = (tb_law_factor)f, .c1 = r.extended.law[i][f]};
         out->model.servo_periodic = out->model.servo_from_rest = false;
     }
+    // The answer is complete here. What follows describes it: a stage that
+    // fails is recorded (late_stage) and the others still run.
     if (st == TB_OK) check_subsets(&r);
     if (st == TB_OK) dz_judge_leading(out);
     // The data-driven yardstick on the same split (EDMD, edmd.c).
     if (st == TB_OK) dz_yardstick(&r.c, man, r.mode == TB_HOLDOUT_PATTERN, &out->yardstick);
     // The forecast beside the held-out score (forecast.c), with its yardsticks.
     if (st == TB_OK) dz_fc_summary(&r.c, r.test, r.ntest, r.mode == TB_HOLDOUT_PATTERN, &r.extended, out);
-    if (st == TB_OK) st = dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o->plot_dir);
+    if (st == TB_OK)
+        late_stage(out, "residual analysis", dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o->plot_dir));
     if (st == TB_OK) dz_report_nuisances(&r.c, &r.extended, out);
     // The coefficients pattern by pattern, a diagnostic beside the answer (per_pattern.c).
     // Those the base fit fits; for an unknown robot whose C_D is undetermined
@@ -178,7 +191,8 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     bool pp_fit[TB_BASE_NPARAMS];
     for (int i = 0; i < TB_BASE_NPARAMS; i++)
         pp_fit[i] = r.nb > 0 ? i < r.nb : out->ident.done && o->fit_base && out->ident.p[i].determined;
-    if (st == TB_OK && o->per_pattern) st = dz_per_pattern(&r.c, pp_fit, &r.extended, o, &r.pg, &out->per_pattern);
+    if (st == TB_OK && o->per_pattern)
+        late_stage(out, "coefficients per pattern", dz_per_pattern(&r.c, pp_fit, &r.extended, o, &r.pg, &out->per_pattern));
     if (st == TB_OK) {
         out->simulations = r.c.nsim;
         out->fits = conv.fits;

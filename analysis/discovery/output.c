@@ -383,6 +383,7 @@ static void json_per_pattern(tb_json *j, const tb_per_pattern *pp)
         tb_json_int(j, "trials", r->trials);
         tb_json_num(j, "rms_m", r->rms_m);
         tb_json_bool(j, "converged", r->converged);
+        tb_json_bool(j, "failed", r->failed);
         for (int m = 0; m < pp->nb; m++) {
             const int i = pp->coef[m];
             tb_json_obj(j, NAMES[i]);
@@ -418,6 +419,12 @@ void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery
     for (int e = 1; e < TB_EFFECT_COUNT; e++) json_candidate(&j, &d->cand[e], b0);
     tb_json_end(&j, ']');
     json_extension(&j, d);
+    if (d->failed_stage[0]) { // a stage after the answer failed: what it would have added is missing
+        tb_json_obj(&j, "incomplete");
+        tb_json_str(&j, "stage", d->failed_stage);
+        tb_json_str(&j, "error", d->failed_error);
+        tb_json_end(&j, '}');
+    } else tb_json_null(&j, "incomplete");
     tb_json_str(&j, "residual_signature", d->signature);
     tb_json_obj(&j, "convergence");
     tb_json_int(&j, "fits", d->fits);

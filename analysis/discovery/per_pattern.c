@@ -111,6 +111,8 @@ tb_status dz_per_pattern(dz_campaign *c, const bool *fit, const dz_params *p, co
     const double prior_scale = c->prior_scale;
     c->conv = NULL;
     dz_progress_expect(pg, np);
+    int nfailed = 0;
+    char first_err[160] = "";
     for (int k = 0; k < np && st == TB_OK; k++) {
         int nidx = 0;
         for (int i = 0; i < c->n; i++)
@@ -133,6 +135,16 @@ tb_status dz_per_pattern(dz_campaign *c, const bool *fit, const dz_params *p, co
         snprintf(what, sizeof what, "pattern %d of %d", k + 1, np);
         dz_progress_fit(pg, "per pattern", what);
         st = fit_pattern(c, fit, &q, idx, nidx, o->max_iter / 2 + 2, o->vif_max, row);
+        if (st && st != TB_ERR_NOMEM) { // this pattern's row is missing; the others are still fitted
+            row->failed = true;
+            row->converged = false;
+            row->rms_m = NAN;
+            for (int i = 0; i < TB_BASE_NPARAMS; i++) row->value[i] = row->se[i] = NAN;
+            if (nfailed++ == 0) snprintf(first_err, sizeof first_err, "%s", tb_last_error());
+            if (o->verbose) fprintf(stderr, "discover: per pattern: %s failed: %s\n", what, tb_last_error());
+            st = TB_OK;
+            continue;
+        }
         if (st == TB_OK && o->verbose) {
             fprintf(stderr, "discover: per pattern: bias %.3g amp %.3g freq %.3g (%d trials):", row->bias_deg, row->amp_deg,
                     row->freq_hz, nidx);
@@ -154,7 +166,11 @@ tb_status dz_per_pattern(dz_campaign *c, const bool *fit, const dz_params *p, co
     c->conv = conv;
     c->prior_scale = prior_scale;
     out->done = st == TB_OK;
-    snprintf(out->note, sizeof out->note, "%d patterns; each fitted on its own trials with the model's effects held", out->n);
+    if (nfailed == 0)
+        snprintf(out->note, sizeof out->note, "%d patterns; each fitted on its own trials with the model's effects held", out->n);
+    else
+        snprintf(out->note, sizeof out->note, "%d patterns; each fitted on its own trials with the model's effects held; "
+                 "%d failed (first: %s)", out->n, nfailed, first_err);
     free(pat_of);
     free(first);
     free(idx);

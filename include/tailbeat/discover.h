@@ -334,6 +334,7 @@ typedef struct tb_pattern_coefs {
                                ///< the campaign's value, which `value` then is
     double rms_m;              ///< RMS position error per coordinate of the pattern's fit (m)
     bool converged;            ///< its fit ended by its convergence test
+    bool failed;               ///< its fit failed (values NaN; tb_per_pattern.note says why)
 } tb_pattern_coefs;
 
 /// The base coefficients fitted pattern by pattern (the paper's Table 2 for
@@ -419,6 +420,12 @@ typedef struct tb_discovery {
     long robust_discounted, robust_samples; ///< samples rejected as tracking glitches, of all samples read
     double elapsed_s;
     long simulations;
+    /// A stage after the extension that failed (its name, e.g. "residual analysis"; "" when every stage
+    /// ran), with its status and message. The answer and the other stages stand: tb_discover still
+    /// returns TB_OK, the outputs say which part is missing, and the command exits non-zero.
+    char failed_stage[48];
+    tb_status failed_status;
+    char failed_error[512];
     /// The nonlinear fits the answer rests on (base model, candidates, steps, held-out nuisances, folds):
     /// how many ended by their convergence test, how many at an iteration cap (docs/formats.md "Convergence").
     int fits, fits_converged, fits_at_cap;
@@ -441,7 +448,9 @@ typedef struct tb_discovery {
 } tb_discovery;
 
 /// Runs discovery on the manifest's trajectory trials (video sources are an
-/// error: track them first). `out` is freed with tb_discovery_free(). Turns
+/// error: track them first). `out` is freed with tb_discovery_free(). A
+/// failure before the answer is complete returns its status (out then holds
+/// nothing); one in a later stage returns TB_OK with out->failed_stage set. Turns
 /// GSL's abort-on-error handler off for its duration (restored on return), so
 /// do not run it concurrently with other code that sets GSL's handler.
 tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out);
