@@ -231,14 +231,12 @@ static int test_slow_scorecard_aoa_drag_second_step(void)
 // there is the generator's floor of 10 ms at any size, and its fit ends at
 // 5 ms +- 17 ms: slow_discover_servo_lag keeps synth's, and the
 // scorecard's 20 s trials estimate it.)
-static int sc_effect(const char *effect, const char *params)
+static int sc_effect_in(const char *effect, const char *params, const char *draw)
 {
     if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
     char dir[700], path[800], key[64], names[64];
     snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), effect);
-    CHECK(tb_test_sh("%s gen --seed 7 --index 3 --out %s --truth %s --size 8 --trials 8 --start rest --phase yes "
-                     "--rest-s 15,15 --noise-mm 2",
-                     sc_gen(), dir, effect) == 0);
+    CHECK(tb_test_sh("%s gen --out %s %s", sc_gen(), dir, draw) == 0);
     CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability -o %s/r.json", tb_test_bin(), dir, dir) == 0);
     snprintf(path, sizeof path, "%s/r.json", dir);
     char *js = tb_test_slurp(path);
@@ -264,8 +262,24 @@ static int sc_effect(const char *effect, const char *params)
     return 0;
 }
 
+static int sc_effect(const char *effect, const char *params)
+{
+    char draw[256];
+    snprintf(draw, sizeof draw, "--seed 7 --index 3 --truth %s --size 8 --trials 8 --start rest --phase yes --rest-s 15,15 "
+             "--noise-mm 2", effect);
+    return sc_effect_in(effect, params, draw);
+}
+
 static int test_slow_scorecard_effect_bias_offset(void) { return sc_effect("bias_offset", "delta"); }
 static int test_slow_scorecard_effect_aoa_drag(void) { return sc_effect("aoa_drag", "cd1,kd1"); }
 static int test_slow_scorecard_effect_linear_drag(void) { return sc_effect("linear_drag", "b"); }
 static int test_slow_scorecard_effect_tail_flex(void) { return sc_effect("tail_flex", "gain,lag"); }
 static int test_slow_scorecard_effect_timebase(void) { return sc_effect("timebase", "scale"); }
+// A time base in windows recorded 10-30 s after the command's start, whose
+// phase is recorded at that start: the phase runs `scale` times as long
+// before the window, and the cost in the scale has a valley every few
+// hundredths (the scorecard's campaign 31 of seed 1, planted 1.022).
+static int test_slow_scorecard_timebase_late_windows(void)
+{
+    return sc_effect_in("timebase", "scale", "--seed 1 --index 31 " SC_DRAW);
+}

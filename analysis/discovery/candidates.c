@@ -213,6 +213,42 @@ static tb_status refit_from_base(discovery_run *r, tb_effect_id e, bool hold, in
     return TB_OK;
 }
 
+// A time base whose cost has more than one valley (dz_timebase_scan)
+// starts from the valley where a few iterations of its fit end lowest; its
+// own nuisances start from the base model's all the same. (A scorecard
+// campaign of late windows with recorded phases, scale 1.022: the fit from
+// 1 ended at 0.988, from the scan's second valley at 1.022.)
+static tb_status timebase_start(discovery_run *r, int np, const dz_pdesc *d, dz_params *p)
+{
+    double lo, hi, starts[DZ_TIMEBASE_STARTS_MAX];
+    int ns = 0, ngrid = 0;
+    if (!dz_effect_range(TB_EFFECT_TIMEBASE, 0, &lo, &hi)) return TB_OK;
+    tb_status st = dz_timebase_scan(&r->c, r->train, r->ntrain, lo, hi, p, starts, DZ_TIMEBASE_STARTS, &ns, &ngrid);
+    if (st || ns == 0) return st;
+    const dz_params *base = &r->fitted[TB_EFFECT_NONE];
+    double best_rss = INFINITY, best = starts[0];
+    const int kind = r->c.fit_kind;
+    r->c.fit_kind = TB_FIT_KIND_SCREEN; // a few iterations to rank the starts
+    for (int k = 0; k < ns && ns > 1 && st == TB_OK; k++) { // one valley: its lowest point
+        dz_params q = *p;
+        q.fx.timebase_scale = starts[k];
+        dz_nu_attach(&r->nus, TB_EFFECT_COUNT, base, &q); // scratch nuisances
+        dz_fit_result fr;
+        if ((st = dz_fit(&r->c, r->train, r->ntrain, &q, np, d, DZ_TIMEBASE_START_ITER, &fr))) break;
+        if (fr.rss < best_rss) {
+            best_rss = fr.rss;
+            best = q.fx.timebase_scale;
+        }
+    }
+    r->c.fit_kind = kind;
+    if (st) return st;
+    if (r->o->verbose)
+        fprintf(stderr, "discover: timebase     %d valleys of the scale over %d points of %g to %g; the fit starts at %.5g\n",
+                ns, ngrid, lo, hi, best);
+    p->fx.timebase_scale = best;
+    return TB_OK;
+}
+
 // Fits base + effect e on the training trials from two starts: the fitted
 // base model, and the robot's own coefficients (the base fit may have bent
 // its coefficients to mimic the effect, a poor start for the extended model).
@@ -230,7 +266,9 @@ static tb_status fit_two_starts(discovery_run *r, tb_effect_id e, bool hold, dz_
     dz_nu_attach(&r->nus, e, base, p);
     r->nfixed[e] = hold ? 1 : 0;
     np -= r->nfixed[e];
-    tb_status st = dz_fit(&r->c, r->train, r->ntrain, p, np, d, r->o->max_iter, fr);
+    tb_status st = e == TB_EFFECT_TIMEBASE ? timebase_start(r, np, d, p) : TB_OK;
+    if (st) return st;
+    st = dz_fit(&r->c, r->train, r->ntrain, p, np, d, r->o->max_iter, fr);
     if (st) return st;
     // A fit already at the measurement noise needs no second start. The
     // margin is tight: in short windows at real-track noise (about 1 mm) a

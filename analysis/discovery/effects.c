@@ -171,6 +171,14 @@ static const phys_range RANGES[TB_EFFECT_COUNT][TB_EFFECT_MAX_PARAMS] = {
     [TB_EFFECT_TIMEBASE] = {{0.9, 1.1, "a clock within 10 %"}},
 };
 
+bool dz_effect_range(tb_effect_id e, int i, double *lo, double *hi)
+{
+    if (!valid(e) || i < 0 || i >= tb_effect_nparams(e) || !RANGES[e][i].what) return false;
+    *lo = RANGES[e][i].lo;
+    *hi = RANGES[e][i].hi;
+    return true;
+}
+
 bool dz_effect_physical(tb_effect_id e, const dz_params *p, const dz_phys_context *ctx, char *why, size_t cap)
 {
     why[0] = '\0';

@@ -62,6 +62,8 @@ typedef struct dz_phys_context {
 // effect can have (docs/formats.md), not on its edge; else false, with the
 // reason in why. An effect outside it is not named.
 bool dz_effect_physical(tb_effect_id e, const dz_params *p, const dz_phys_context *ctx, char *why, size_t cap);
+// The physical range of effect e's parameter i (false: none stated as numbers).
+bool dz_effect_range(tb_effect_id e, int i, double *lo, double *hi);
 
 // "a uniform water current", ... (for the summary paragraph).
 const char *dz_effect_phrase(tb_effect_id e);

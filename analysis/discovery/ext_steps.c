@@ -424,14 +424,36 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
         dz_fit_result fr;
         dz_progress_fit(x->pg, stage, ext_cand_name(&s[i].k));
         ext_snap_use(r, &e); // from the current model's nuisances, as every candidate
+        // A time base with several valleys (dz_timebase_scan) is screened
+        // from each of the lowest, and its best kept.
+        double lo, hi, starts[DZ_TIMEBASE_STARTS_MAX];
+        int nstart = 0, ngrid = 0;
+        if (s[i].k.kind == TB_STEP_EFFECT && s[i].k.effect == TB_EFFECT_TIMEBASE && dz_effect_range(TB_EFFECT_TIMEBASE, 0, &lo, &hi)) {
+            tb_status st = dz_timebase_scan(x->c, x->train, x->ntrain, lo, hi, &e.p, starts, DZ_TIMEBASE_STARTS, &nstart, &ngrid);
+            if (st) return st;
+            if (nstart && x->o->verbose)
+                fprintf(stderr, "discover: %s + %-12s %d valleys of the scale over %d points of %g to %g\n", stage,
+                        ext_cand_name(&s[i].k), nstart, ngrid, lo, hi);
+        }
         const int kind = x->c->fit_kind;
         x->c->fit_kind = TB_FIT_KIND_SCREEN;
-        tb_status st = dz_fit(x->c, x->train, x->ntrain, &e.p, np, d, EXT_SCREEN_ITER, &fr);
+        tb_status st = TB_OK;
+        const ext_model e0 = e;
+        for (int k = 0; k < (nstart > 1 ? nstart : 1) && st == TB_OK; k++) {
+            ext_model ek = e0;
+            if (nstart) {
+                ek.p.fx.timebase_scale = starts[k];
+                ext_snap_use(r, &ek);
+            }
+            if ((st = dz_fit(x->c, x->train, x->ntrain, &ek.p, np, d, EXT_SCREEN_ITER, &fr))) break;
+            if (k == 0 || fr.rss < s[i].rss) {
+                s[i].rss = fr.rss;
+                s[i].p = ek.p;
+                s[i].nu_snap = ext_snap_take(r, &ek.p);
+            }
+        }
         x->c->fit_kind = kind;
         if (st) return st;
-        s[i].rss = fr.rss;
-        s[i].p = e.p;
-        s[i].nu_snap = ext_snap_take(r, &e.p);
     }
     qsort(s, (size_t)n, sizeof *s, cmp_screened);
     return TB_OK;

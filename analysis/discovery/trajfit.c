@@ -146,7 +146,13 @@ tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb
     const dz_trial *t = &c->tr[trial];
     const dz_nuis *nu = p->nu ? &p->nu[trial] : NULL;
     tb_status st;
-    model_for(c, p, t, nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad, m, &st);
+    double phase = nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad;
+    // A recorded phase (of the command at t_start) advanced to a late
+    // window's first sample over its lead in recorded time: the tail ran
+    // `scale` times as long in true time (a fitted phase is the window's own).
+    if (!(t->fit_nu & 1u << DZ_NU_PHASE) && t->lead_s > 0)
+        phase += 2 * M_PI * t->pat.freq_hz * (p->fx.timebase_scale - 1) * t->lead_s;
+    model_for(c, p, t, phase, m, &st);
     if (st) return st;
     memset(y0, 0, TB_NSTATE_MAX * sizeof *y0);
     dz_initial_state(t, nu ? nu->v + DZ_NU_U : t->uvr0, p->fx.timebase_scale, p->fx.current_vx_mps, p->fx.current_vy_mps, y0);
@@ -439,6 +445,68 @@ void dz_acf_accumulate(const double *res, size_t n, double *s0, double *s1)
             if (k + 1 < n) *s1 += a * res[2 * (k + 1) + d];
         }
     }
+}
+
+int dz_timebase_scan(dz_campaign *c, const int *idx, int nidx, double lo, double hi, const dz_params *p, double *starts,
+                     int max_starts, int *nstarts, int *npoints)
+{
+    *nstarts = *npoints = 0;
+    // The phase a time base of scale s shifts by the end of each trial, per
+    // unit of s: over its window, and over a late window's lead where the
+    // phase is recorded at t_start (dz_trial_model).
+    double D = 0;
+    for (int i = 0; i < nidx; i++) {
+        const dz_trial *t = &c->tr[idx[i]];
+        double T = t->t[t->n - 1] + (t->fit_nu & 1u << DZ_NU_PHASE ? 0 : t->lead_s);
+        D = fmax(D, 2 * M_PI * t->pat.freq_hz * T);
+    }
+    // Less than a cycle over half the range: one valley, the fit finds it.
+    if (!(0.5 * D * (hi - lo) > 2 * M_PI)) return TB_OK;
+    int n = (int)ceil((hi - lo) * 2 * D) + 1; // steps of 1/(2D): a twelfth of a cycle
+    if (n > DZ_TIMEBASE_SCAN_MAX) n = DZ_TIMEBASE_SCAN_MAX;
+    dz_params *q = malloc((size_t)n * sizeof *q);
+    dz_job *jobs = calloc((size_t)n * (size_t)nidx, sizeof *jobs);
+    double *ss = malloc((size_t)n * sizeof *ss);
+    if (!q || !jobs || !ss) {
+        free(q);
+        free(jobs);
+        free(ss);
+        return tb_fail(TB_ERR_NOMEM, "discover: out of memory");
+    }
+    for (int g = 0; g < n; g++) {
+        q[g] = *p;
+        q[g].fx.timebase_scale = lo + (hi - lo) * (g + 0.5) / n;
+        for (int i = 0; i < nidx; i++) jobs[(size_t)g * nidx + i] = (dz_job){.p = &q[g], .trial = idx[i]};
+    }
+    dz_run_jobs(c, jobs, n * nidx);
+    int st = TB_OK;
+    for (int g = 0; g < n; g++) {
+        ss[g] = 0;
+        for (int i = 0; i < nidx; i++) {
+            const dz_job *j = &jobs[(size_t)g * nidx + i];
+            if (j->st && j->st != TB_ERR_SOLVER && !st) st = j->st;
+            ss[g] += j->ss;
+        }
+    }
+    // The grid's local minima, lowest first (ties by scale): an insertion
+    // into the max_starts best so far.
+    int best[DZ_TIMEBASE_STARTS_MAX];
+    if (max_starts > DZ_TIMEBASE_STARTS_MAX) max_starts = DZ_TIMEBASE_STARTS_MAX;
+    for (int g = 0; g < n && st == TB_OK; g++) {
+        if ((g > 0 && !(ss[g] < ss[g - 1])) || (g + 1 < n && !(ss[g] <= ss[g + 1]))) continue;
+        int k = *nstarts;
+        while (k > 0 && ss[g] < ss[best[k - 1]]) k--;
+        if (k >= max_starts) continue;
+        int last = *nstarts < max_starts ? (*nstarts)++ : max_starts - 1;
+        for (int m = last; m > k; m--) best[m] = best[m - 1];
+        best[k] = g;
+    }
+    for (int k = 0; k < *nstarts; k++) starts[k] = q[best[k]].fx.timebase_scale;
+    if (st == TB_OK) *npoints = n;
+    free(q);
+    free(jobs);
+    free(ss);
+    return st;
 }
 
 int dz_score(dz_campaign *c, const int *idx, int nidx, const dz_params *p, double *ss, size_t *nsamp, double *rho1)

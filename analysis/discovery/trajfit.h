@@ -66,6 +66,8 @@ typedef struct dz_trial {
     double meas0[4], meas0_se[4], meas_sd[4]; // u, v (m/s), r (rad/s), psi (rad); se 0: no prior
     double t0_file_s;    // the file's time of t = 0: t_start, or the first sample of a window recorded in motion
                          // from well after t_start, simulated from there (trials.c)
+    double lead_s;       // recorded seconds from t_start to that first sample (0 otherwise): a recorded phase was
+                         // advanced over them at the recorded rate, and a time base advances it further
     double noise_m;      // this trial's position noise (m per coordinate, robust second differences)
     double phase_alt_dchi2; // the last phase scan: chi^2 of the best other mode (phase > 45 deg away) less the
                             // best's (inf: every start led to one mode)
@@ -261,6 +263,24 @@ int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_param
 // integrator gives up on scores the failed simulation's penalty and is not an
 // error (TB_ERR_SOLVER is not returned).
 int dz_score(dz_campaign *c, const int *idx, int nidx, const dz_params *p, double *ss, size_t *nsamp, double *rho1);
+
+// Starts for a time base's fit on the trials idx. A recorded phase that
+// runs long (a long trial, or a window recorded late after the phase's
+// t_start) gives the cost in the scale a valley every 1/(f T), and a fit
+// from one start stays in the nearest. Where there is more than one, the
+// cost of p with each scale of a grid over (lo, hi), a twelfth of a cycle
+// apart, everything else held, gives the grid's local minima: the lowest
+// max_starts of them (at most DZ_TIMEBASE_STARTS_MAX) go to starts, lowest
+// first (*nstarts; 0 with one valley, nothing scanned). Held at p's other
+// values the minima's order is only a guide (on a scorecard campaign the
+// truth's valley was the second lowest): the caller fits a few iterations
+// from each. *npoints: the grid's size. Returns a tb_status.
+#define DZ_TIMEBASE_SCAN_MAX 400
+#define DZ_TIMEBASE_STARTS_MAX 8
+#define DZ_TIMEBASE_STARTS 8     // valleys a fit tries
+#define DZ_TIMEBASE_START_ITER 5 // iterations from each
+int dz_timebase_scan(dz_campaign *c, const int *idx, int nidx, double lo, double hi, const dz_params *p, double *starts,
+                     int max_starts, int *nstarts, int *npoints);
 
 // Effective sample size from lag-1 autocorrelation (AR(1)): n (1 - rho)/(1 + rho).
 double dz_n_eff(size_t n, double rho1, int k);

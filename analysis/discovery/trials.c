@@ -412,6 +412,7 @@ static tb_status load_trial(const tb_trial *row, int index, double max_dur, dz_t
         for (size_t k = 0; k < t->n; k++) t->t[k] -= lead;
         t->pat.phase_rad = fmod(t->pat.phase_rad + 2 * M_PI * row->freq_hz * lead, 2 * M_PI);
         t->t0_file_s += lead;
+        t->lead_s = lead;
     }
     double dur = t->t[t->n - 1] - t->t[0];
     if (!row->phase_given) {

@@ -391,6 +391,8 @@ typedef struct {
     int kind, eff[2], neff;
     double size_k[3];     // drawn multiples of the detection limit
     double det_norm[3];   // the detection limit, in units of ESCALE (or of the term's scale)
+    double size_nl[3];    // the planted size's own chi-square, in detection limits (sqrt(chi2 / CHI2_DETECT))
+    int redraws_nl;       // draws made again because the planted size revealed less than 3 limits
     int redraws;          // designs drawn before one could reveal the truth (DESIGN_REDRAWS)
 } design_t;
 
@@ -583,16 +585,24 @@ static double *effect_change(const design_t *d, const fx_t *f)
 #define SERVO_TAU_MIN 0.01 // s
 #define DESIGN_REDRAWS 8 // designs drawn at most for a truth the first cannot reveal
 #define TERM_MAXNORM 10.0 // a planted term's largest coefficient, in units of its typical size
+#define NONLINEAR_REDRAWS 6 // draws of an effect's design and size at most, for one its planted size reveals
 
 // Detection limit along a unit direction (probe at size s0): the size whose
 // projected chi-square increase is CHI2_DETECT, assuming it grows as size^2.
-static double detect_limit(const design_t *d, void (*apply)(fx_t *, const void *, double), const void *ctx, double s0)
+// Projected chi-square increase of the design with the effect at size s.
+static double chi2_at(const design_t *d, void (*apply)(fx_t *, const void *, double), const void *ctx, double s)
 {
     fx_t f = fx_none();
-    apply(&f, ctx, s0);
+    apply(&f, ctx, s);
     double *dv = effect_change(d, &f);
     double chi2 = projected_norm2(d, dv) / (d->noise * d->noise);
     free(dv);
+    return chi2;
+}
+
+static double detect_limit(const design_t *d, void (*apply)(fx_t *, const void *, double), const void *ctx, double s0)
+{
+    double chi2 = chi2_at(d, apply, ctx, s0);
     if (!(chi2 > 0)) return INFINITY;
     return s0 * sqrt(CHI2_DETECT / chi2);
 }
@@ -735,9 +745,9 @@ static void write_campaign(const char *dir, const design_t *d, const fx_t *f, ui
     FILE *t = xopen(path);
     fprintf(t, "; synthetic campaign: what the independent generator planted (tests/scorecard)\n");
     fprintf(t, "[design]\nseed = %llu\nindex = %d\ntrials = %d\nstart = %s\nphase_recorded = %s\nnoise_mm = %.3f\n"
-               "samples = %d\nredrawn = %d\n",
+               "samples = %d\nredrawn = %d\nredrawn_nonlinear = %d\n",
             (unsigned long long)seed, index, d->ntr, d->moving ? "moving" : "rest", d->phase_rec ? "yes" : "no",
-            d->noise * 1e3, total_samples(d), d->redraws);
+            d->noise * 1e3, total_samples(d), d->redraws, d->redraws_nl);
     fprintf(t, "[truth]\nkind = %s\n%s", TKIND[d->kind], truth_lines);
     fprintf(t, "[starts]\n; each trial's body velocities relative to the water at its first sample (m/s, m/s, rad/s)\n");
     for (int i = 0; i < d->ntr; i++)
@@ -816,7 +826,18 @@ static int cmd_gen(int argc, char **argv)
     fx_t f = fx_none();
     char lines[2048] = "";
     draw_design(&d, ntr, ntr_moving, start, phase, noise);
-    if (kind == T_EFFECT || kind == T_TWO) {
+    // An effect planted at k times its (linear) detection limit is checked
+    // at that size: its own chi-square there must be at least that of 3
+    // limits. A time base's phase, recorded at the command's start, wraps
+    // over a window 10-30 s later: planted at 5.7 limits, a scale of 1.063
+    // in such windows changed the fit's chi-square by 8, not by 980. Such a
+    // draw is made again, the design too (`redrawn_nonlinear` in truth.ini).
+    for (d.redraws_nl = 0; kind == T_EFFECT || kind == T_TWO; d.redraws_nl++) {
+        if (d.redraws_nl > 0) {
+            f = fx_none();
+            lines[0] = '\0';
+            draw_design(&d, ntr, ntr_moving, start, phase, noise);
+        }
         d.neff = kind == T_TWO ? 2 : 1;
         d.eff[0] = forced_eff >= 0 ? forced_eff : irand(0, E_NEFF - 1);
         if (d.neff == 2) do d.eff[1] = irand(0, E_NEFF - 1); while (d.eff[1] == d.eff[0]);
@@ -861,8 +882,14 @@ static int cmd_gen(int argc, char **argv)
                 add_line(lines, sizeof lines, "effect%d.%s = %.9g\n", j + 1, EPNAME[ed.e][i], p[i]);
             add_line(lines, sizeof lines, "effect%d.times_limit = %.3f\neffect%d.limit_norm = %.4g\n", j + 1,
                      d.size_k[j], j + 1, lim);
+            d.size_nl[j] = sqrt(chi2_at(&d, apply_effect, &ed, s) / CHI2_DETECT);
+            add_line(lines, sizeof lines, "effect%d.times_limit_planted = %.3f\n", j + 1, d.size_nl[j]);
         }
-    } else if (kind == T_TERM) {
+        bool ok = true;
+        for (int j = 0; j < d.neff; j++) ok = ok && d.size_nl[j] >= 3;
+        if (ok || d.redraws_nl + 1 >= NONLINEAR_REDRAWS) break;
+    }
+    if (kind == T_TERM) {
         int kt[2] = {forced_term >= 0 ? forced_term : irand(0, (int)(sizeof TERMS / sizeof TERMS[0]) - 1),
                      urand() < 0.5};
         if (strcmp(TERMS[kt[0]].name, "r") == 0) kt[1] = 0; // damping
