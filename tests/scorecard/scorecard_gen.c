@@ -896,24 +896,39 @@ static int cmd_gen(int argc, char **argv)
         // As for an effect, a design that needs a coefficient beyond
         // TERM_MAXNORM times the term's typical size to reveal it at 3 times
         // its limit is drawn again (a quadratic sway damping of 109 N s^2/m^2,
-        // 200 times the typical, in windows of 8-10 s that it hardly moves).
-        double lim = detect_limit(&d, apply_term, kt, S_PROBE);
-        for (d.redraws = 0; 3 * lim > TERM_MAXNORM && d.redraws + 1 < DESIGN_REDRAWS;) {
-            d.redraws++;
+        // 200 times the typical, in windows of 8-10 s that it hardly moves),
+        // and so is one whose planted size reveals less than 3 limits.
+        double lim = detect_limit(&d, apply_term, kt, S_PROBE), k = 0, knl = 0;
+        for (d.redraws = 0;;) {
+            for (; 3 * lim > TERM_MAXNORM && d.redraws + 1 < DESIGN_REDRAWS;) {
+                d.redraws++;
+                draw_design(&d, ntr, ntr_moving, start, phase, noise);
+                lim = detect_limit(&d, apply_term, kt, S_PROBE);
+            }
+            k = size > 0 ? size : uni(3, 10);
+            if (k * lim > TERM_MAXNORM && lim > 0) k = TERM_MAXNORM / lim;
+            knl = sqrt(chi2_at(&d, apply_term, kt, k * lim) / CHI2_DETECT);
+            if (knl >= 3 || d.redraws_nl + 1 >= NONLINEAR_REDRAWS) break;
+            d.redraws_nl++;
             draw_design(&d, ntr, ntr_moving, start, phase, noise);
             lim = detect_limit(&d, apply_term, kt, S_PROBE);
         }
-        double k = size > 0 ? size : uni(3, 10);
-        if (k * lim > TERM_MAXNORM && lim > 0) k = TERM_MAXNORM / lim;
         apply_term(&f, kt, k * lim);
         d.size_k[0] = k;
-        add_line(lines, sizeof lines, "term = %s:%s\nterm.coef = %.9g\nterm.times_limit = %.3f\n", EQNAME[TERMS[kt[0]].eq],
-                 TERMS[kt[0]].name, f.term_coef, k);
+        add_line(lines, sizeof lines, "term = %s:%s\nterm.coef = %.9g\nterm.times_limit = %.3f\nterm.times_limit_planted = %.3f\n",
+                 EQNAME[TERMS[kt[0]].eq], TERMS[kt[0]].name, f.term_coef, k, knl);
     } else if (kind == T_UNLISTED) {
-        double lim = detect_limit(&d, apply_k15, NULL, S_PROBE);
-        double k = size > 0 ? size : uni(3, 10);
+        double lim, k, knl;
+        for (;; d.redraws_nl++) {
+            if (d.redraws_nl > 0) draw_design(&d, ntr, ntr_moving, start, phase, noise);
+            lim = detect_limit(&d, apply_k15, NULL, S_PROBE);
+            k = size > 0 ? size : uni(3, 10);
+            knl = sqrt(chi2_at(&d, apply_k15, NULL, k * lim) / CHI2_DETECT);
+            if (knl >= 3 || d.redraws_nl + 1 >= NONLINEAR_REDRAWS) break;
+        }
         apply_k15(&f, NULL, k * lim);
-        add_line(lines, sizeof lines, "law = surge force -k u |u|^1.5\nk15 = %.9g\nk15.times_limit = %.3f\n", f.k15, k);
+        add_line(lines, sizeof lines, "law = surge force -k u |u|^1.5\nk15 = %.9g\nk15.times_limit = %.3f\n"
+                 "k15.times_limit_planted = %.3f\n", f.k15, k, knl);
     }
     write_campaign(out, &d, &f, seed, index, start_col, lines);
     return 0;
