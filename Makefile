@@ -199,11 +199,11 @@ check-invariance-all: all $(TESTBIN)
 	TB_REAL_FULL=1 TB_BIN=$(abspath $(BIN)) $(TESTBIN) tanlab_whole_set_invariance
 
 # Discovery's scorecard (tests/scorecard): 40 synthetic campaigns from an
-# independent generator (libm only, nothing of tailbeat), about 10 min on 2
+# independent generator (GSL and libm, nothing of tailbeat), about 10 min on 2
 # cores; the table goes to stdout and docs/discovery.md.
 $(SCORECARD_GEN): tests/scorecard/scorecard_gen.c
 	@mkdir -p $(dir $@)
-	$(CC) -std=c11 $(WARN) -O2 -ffp-contract=off -D_POSIX_C_SOURCE=200809L $(SANLD) -o $@ $< -lm
+	$(CC) -std=c11 $(WARN) -O2 -ffp-contract=off -D_POSIX_C_SOURCE=200809L $(PKG_CFLAGS) $(SANLD) -o $@ $< $(GSL_LIBS) -lm
 scorecard: all $(SCORECARD_GEN)
 	TB_BIN=$(abspath $(BIN)) SCORECARD_GEN=$(abspath $(SCORECARD_GEN)) sh tests/scorecard/run.sh
 

@@ -34,6 +34,10 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include <gsl/gsl_blas.h>
+#include <gsl/gsl_multifit_nlinear.h>
+#include <gsl/gsl_vector.h>
+
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
 #endif
@@ -576,6 +580,126 @@ static double *effect_change(const design_t *d, const fx_t *f)
     return dv;
 }
 
+// --- the planted size, refitted ----------------------------------------------------------
+//
+// The chi-square the planted effect leaves after the base model is fitted
+// to its tracks, nonlinearly (GSL's trust-region Levenberg-Marquardt): C_D,
+// K_D, C_Lbeta over the design, per trial the body velocities at the
+// recording's start (moving windows) and the phase (when not recorded), the
+// pose by Procrustes. The linear projection above takes these columns at
+// the truth; a fit can move the coefficients far from it (in moving
+// windows without phases a base fit tripled K_D and absorbed an aoa_drag
+// and a bias offset planted at 6.8 and 6.4 linear limits to the noise).
+
+// RK4 step of the refit: the chi-squares agree with 4 ms to 4 digits, 16 ms can diverge.
+#define H_REFIT 8e-3
+typedef struct {
+    const design_t *d;
+    const double *target; // the tracks with the effect (2 * total samples)
+    double *track;        // scratch, one trial's
+    int np;               // 3 + per-trial nuisances
+    int nu;               // nuisances per trial (0-4)
+} refit_t;
+
+// The design's base model at parameters x (each trial's own nuisances after
+// the three coefficients): residuals (target - aligned track) / noise into r.
+static void refit_residuals(const refit_t *w, const double *x, double *r)
+{
+    const design_t *d = w->d;
+    int off = 0;
+    for (int i = 0; i < d->ntr; i++) {
+        trial_t tr = d->tr[i];
+        const double *nu = x + 3 + (size_t)i * w->nu;
+        double dvel[3] = {0, 0, 0};
+        int q = 0;
+        if (d->moving)
+            for (int c = 0; c < 3; c++) dvel[c] = nu[q++];
+        if (!d->phase_rec) tr.phase += nu[q++];
+        model_t m = base_model(&tr, fx_none());
+        m.cd = x[0];
+        m.kd = x[1];
+        m.clb = x[2];
+        const int n = nsamples(&tr);
+        simulate(&m, d->moving ? dvel : NULL, H_REFIT, w->track);
+        align_rigid(w->track, w->target + off, n);
+        for (int k = 0; k < 2 * n; k++) r[off + k] = (w->target[off + k] - w->track[k]) / d->noise;
+        off += 2 * n;
+    }
+}
+
+static int refit_f(const gsl_vector *x, void *data, gsl_vector *f)
+{
+    refit_residuals(data, x->data, f->data);
+    return GSL_SUCCESS;
+}
+
+// Forward differences by blocks: a coefficient's column from one design
+// simulation; a nuisance's from one simulation with every trial's moved,
+// each trial's rows going to its own column.
+static int refit_df(const gsl_vector *x, void *data, gsl_matrix *J)
+{
+    const refit_t *w = data;
+    const design_t *d = w->d;
+    const size_t n = J->size1;
+    static const double H3[3] = {0.005, 3e-5, 0.05}, HVEL[3] = {0.002, 0.002, 0.01}, HPHASE = 0.01;
+    double *r0 = xcalloc(n, sizeof(double)), *r1 = xcalloc(n, sizeof(double)), *x1 = xcalloc((size_t)w->np, sizeof(double));
+    refit_residuals(w, x->data, r0);
+    gsl_matrix_set_zero(J);
+    for (int c = 0; c < 3 + w->nu; c++) {
+        memcpy(x1, x->data, (size_t)w->np * sizeof(double));
+        const int slot = c - 3; // a nuisance: velocities first (moving windows), then the phase
+        const double h = c < 3 ? H3[c] : d->moving && slot < 3 ? HVEL[slot] : HPHASE;
+        if (c < 3) x1[c] += h;
+        else
+            for (int i = 0; i < d->ntr; i++) x1[3 + i * w->nu + slot] += h;
+        refit_residuals(w, x1, r1);
+        int off = 0;
+        for (int i = 0; i < d->ntr; i++) {
+            const int n2 = 2 * nsamples(&d->tr[i]);
+            const int col = c < 3 ? c : 3 + i * w->nu + slot;
+            for (int k = 0; k < n2; k++) gsl_matrix_set(J, (size_t)(off + k), (size_t)col, (r1[off + k] - r0[off + k]) / h);
+            off += n2;
+        }
+    }
+    free(r0);
+    free(r1);
+    free(x1);
+    return GSL_SUCCESS;
+}
+
+static double chi2_refit(const design_t *d, const fx_t *f)
+{
+    const int N2 = 2 * total_samples(d);
+    double *target = xcalloc((size_t)N2, sizeof(double));
+    int off = 0, maxn = 0;
+    for (int i = 0; i < d->ntr; i++) {
+        model_t m1 = base_model(&d->tr[i], *f);
+        simulate(&m1, NULL, H_REFIT, target + off);
+        off += 2 * nsamples(&d->tr[i]);
+        if (nsamples(&d->tr[i]) > maxn) maxn = nsamples(&d->tr[i]);
+    }
+    refit_t w = {d, target, xcalloc(2 * (size_t)maxn, sizeof(double)), 0, 0};
+    w.nu = (d->moving ? 3 : 0) + (d->phase_rec ? 0 : 1);
+    w.np = 3 + d->ntr * w.nu;
+    gsl_vector *x = gsl_vector_calloc((size_t)w.np);
+    gsl_vector_set(x, 0, CD0);
+    gsl_vector_set(x, 1, KD0);
+    gsl_vector_set(x, 2, CLB0);
+    gsl_multifit_nlinear_fdf fdf = {refit_f, refit_df, NULL, (size_t)N2, (size_t)w.np, &w, 0, 0, 0};
+    gsl_multifit_nlinear_parameters par = gsl_multifit_nlinear_default_parameters();
+    gsl_multifit_nlinear_workspace *ws = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &par, (size_t)N2, (size_t)w.np);
+    int info;
+    gsl_multifit_nlinear_init(x, &fdf, ws);
+    gsl_multifit_nlinear_driver(25, 1e-4, 1e-5, 1e-4, NULL, NULL, &info, ws);
+    double chi2;
+    gsl_blas_ddot(gsl_multifit_nlinear_residual(ws), gsl_multifit_nlinear_residual(ws), &chi2);
+    gsl_multifit_nlinear_free(ws);
+    gsl_vector_free(x);
+    free(w.track);
+    free(target);
+    return chi2;
+}
+
 #define CHI2_DETECT 30.0 // chi-square increase that defines the detection limit
 // The probe's size, in units of the effect's typical scale: small, so that
 // the change is linear in the size (a time base of 1.005 already moves the
@@ -605,6 +729,19 @@ static double detect_limit(const design_t *d, void (*apply)(fx_t *, const void *
     double chi2 = chi2_at(d, apply, ctx, s0);
     if (!(chi2 > 0)) return INFINITY;
     return s0 * sqrt(CHI2_DETECT / chi2);
+}
+
+// The planted size's own chi-square in detection limits, sqrt(chi2 /
+// CHI2_DETECT), after the base model's nonlinear refit (chi2_refit); a
+// size whose linear projection already shows less than 3 limits is not
+// refitted (a refit only lowers it).
+static double planted_limits(const design_t *d, void (*apply)(fx_t *, const void *, double), const void *ctx, double s)
+{
+    double lin = sqrt(chi2_at(d, apply, ctx, s) / CHI2_DETECT);
+    if (!(lin >= 3)) return lin;
+    fx_t f = fx_none();
+    apply(&f, ctx, s);
+    return sqrt(chi2_refit(d, &f) / CHI2_DETECT);
 }
 
 typedef struct { int e; double dir[2]; } eff_dir;
@@ -882,7 +1019,7 @@ static int cmd_gen(int argc, char **argv)
                 add_line(lines, sizeof lines, "effect%d.%s = %.9g\n", j + 1, EPNAME[ed.e][i], p[i]);
             add_line(lines, sizeof lines, "effect%d.times_limit = %.3f\neffect%d.limit_norm = %.4g\n", j + 1,
                      d.size_k[j], j + 1, lim);
-            d.size_nl[j] = sqrt(chi2_at(&d, apply_effect, &ed, s) / CHI2_DETECT);
+            d.size_nl[j] = planted_limits(&d, apply_effect, &ed, s);
             add_line(lines, sizeof lines, "effect%d.times_limit_planted = %.3f\n", j + 1, d.size_nl[j]);
         }
         bool ok = true;
@@ -907,7 +1044,7 @@ static int cmd_gen(int argc, char **argv)
             }
             k = size > 0 ? size : uni(3, 10);
             if (k * lim > TERM_MAXNORM && lim > 0) k = TERM_MAXNORM / lim;
-            knl = sqrt(chi2_at(&d, apply_term, kt, k * lim) / CHI2_DETECT);
+            knl = planted_limits(&d, apply_term, kt, k * lim);
             if (knl >= 3 || d.redraws_nl + 1 >= NONLINEAR_REDRAWS) break;
             d.redraws_nl++;
             draw_design(&d, ntr, ntr_moving, start, phase, noise);
@@ -923,7 +1060,7 @@ static int cmd_gen(int argc, char **argv)
             if (d.redraws_nl > 0) draw_design(&d, ntr, ntr_moving, start, phase, noise);
             lim = detect_limit(&d, apply_k15, NULL, S_PROBE);
             k = size > 0 ? size : uni(3, 10);
-            knl = sqrt(chi2_at(&d, apply_k15, NULL, k * lim) / CHI2_DETECT);
+            knl = planted_limits(&d, apply_k15, NULL, k * lim);
             if (knl >= 3 || d.redraws_nl + 1 >= NONLINEAR_REDRAWS) break;
         }
         apply_k15(&f, NULL, k * lim);
