@@ -231,32 +231,51 @@ static int test_slow_scorecard_aoa_drag_second_step(void)
 // there is the generator's floor of 10 ms at any size, and its fit ends at
 // 5 ms +- 17 ms: slow_discover_servo_lag keeps synth's, and the
 // scorecard's 20 s trials estimate it.)
-static int sc_effect_in(const char *effect, const char *params, const char *draw)
+// Discovery on the generator's campaign `draw` must make each effect of
+// `spec` ("effect=param,param;effect=param", in truth.ini's order) a step
+// of the extension, every estimated parameter within 3 SE of the planted,
+// the held-out error lower; with `exact`, no other step.
+static int sc_effects_in(const char *spec, const char *draw, bool exact)
 {
     if (tb_test_san()) SKIP("a whole discovery: the normal build runs it");
-    char dir[700], path[800], key[64], names[64];
-    snprintf(dir, sizeof dir, "%s/%s", tb_test_tmpdir(), effect);
+    char dir[700], path[800], key[96], list[256];
+    snprintf(dir, sizeof dir, "%s/c", tb_test_tmpdir());
     CHECK(tb_test_sh("%s gen --out %s %s", sc_gen(), dir, draw) == 0);
     CHECK(tb_test_sh("%s discover %s/manifest.csv --json --quiet --no-stability -o %s/r.json", tb_test_bin(), dir, dir) == 0);
     snprintf(path, sizeof path, "%s/r.json", dir);
     char *js = tb_test_slurp(path);
     CHECK(js != NULL);
-    char mark[96];
-    snprintf(mark, sizeof mark, "\"effect\": \"%s\"", effect);
     const char *ext = strstr(js, "\"extension\"");
-    const char *st = ext ? strstr(ext, mark) : NULL;
-    const char *se = st ? strstr(st, "\"params_se\"") : NULL;
     const double before = tb_test_json_num(js, "heldout_rms_before"), after = tb_test_json_num(js, "heldout_rms_after");
-    int ok = st && se && after < before;
-    fprintf(stderr, "  %s: %s, held-out %.3f -> %.3f mm", effect, st ? "a step" : "NOT a step", 1e3 * before, 1e3 * after);
-    snprintf(names, sizeof names, "%s", params);
-    for (char *save = NULL, *pn = strtok_r(names, ",", &save); st && se && pn; pn = strtok_r(NULL, ",", &save)) {
-        snprintf(key, sizeof key, "effect1.%s", pn);
-        const double truth = sc_truth(dir, key), v = tb_test_json_num(st, pn), s = tb_test_json_num(se, pn);
-        fprintf(stderr, "; %s %.5g +- %.2g (planted %.5g)", pn, v, s, truth);
-        ok = ok && isfinite(truth) && ((isnan(s) && v == 0) || (s > 0 && fabs(v - truth) <= 3 * s));
+    int ok = ext && after < before, n_eff = 0;
+    fprintf(stderr, "  held-out %.3f -> %.3f mm\n", 1e3 * before, 1e3 * after);
+    snprintf(list, sizeof list, "%s", spec);
+    for (char *s1 = NULL, *item = strtok_r(list, ";", &s1); item; item = strtok_r(NULL, ";", &s1)) {
+        char *eq = strchr(item, '=');
+        if (!eq) break;
+        *eq = '\0';
+        n_eff++;
+        char mark[96];
+        snprintf(mark, sizeof mark, "\"effect\": \"%s\"", item);
+        const char *st = ext ? strstr(ext, mark) : NULL;
+        const char *se = st ? strstr(st, "\"params_se\"") : NULL;
+        ok = ok && st && se;
+        fprintf(stderr, "  %s: %s", item, st ? "a step" : "NOT a step");
+        for (char *s2 = NULL, *pn = strtok_r(eq + 1, ",", &s2); st && se && pn; pn = strtok_r(NULL, ",", &s2)) {
+            snprintf(key, sizeof key, "effect%d.%s", n_eff, pn);
+            const double truth = sc_truth(dir, key), v = tb_test_json_num(st, pn), s = tb_test_json_num(se, pn);
+            fprintf(stderr, "; %s %.5g +- %.2g (planted %.5g)", pn, v, s, truth);
+            ok = ok && isfinite(truth) && ((isnan(s) && v == 0) || (s > 0 && fabs(v - truth) <= 3 * s));
+        }
+        fprintf(stderr, "\n");
     }
-    fprintf(stderr, "\n");
+    if (exact) { // as many steps as effects: each step has one "params_at_step"
+        int steps = 0;
+        const char *end = ext ? strstr(ext, "\"residual_signature\"") : NULL;
+        for (const char *q = ext; q && end && (q = strstr(q + 1, "\"params_at_step\":")) && q < end;) steps++;
+        fprintf(stderr, "  %d steps for %d effects\n", steps, n_eff);
+        ok = ok && steps == n_eff;
+    }
     free(js);
     CHECK(ok);
     return 0;
@@ -264,10 +283,11 @@ static int sc_effect_in(const char *effect, const char *params, const char *draw
 
 static int sc_effect(const char *effect, const char *params)
 {
-    char draw[256];
+    char draw[256], spec[128];
     snprintf(draw, sizeof draw, "--seed 7 --index 3 --truth %s --size 8 --trials 8 --start rest --phase yes --rest-s 15,15 "
              "--noise-mm 2", effect);
-    return sc_effect_in(effect, params, draw);
+    snprintf(spec, sizeof spec, "%s=%s", effect, params);
+    return sc_effects_in(spec, draw, false);
 }
 
 static int test_slow_scorecard_effect_bias_offset(void) { return sc_effect("bias_offset", "delta"); }
@@ -281,5 +301,15 @@ static int test_slow_scorecard_effect_timebase(void) { return sc_effect("timebas
 // hundredths (the scorecard's campaign 31 of seed 1, planted 1.022).
 static int test_slow_scorecard_timebase_late_windows(void)
 {
-    return sc_effect_in("timebase", "scale", "--seed 1 --index 31 " SC_DRAW);
+    return sc_effects_in("timebase=scale", "--seed 1 --index 31 " SC_DRAW, false);
+}
+
+// A bias offset and a tail gain hidden together, from rest, phases not
+// recorded: each has a library term nearly its twin (yaw:u*abs(u), the
+// offset's moment; surge:alphadot*alphadot, the gain's thrust). Both
+// listed effects, with their parameters, and nothing else (the
+// scorecard's campaign 33 of seed 1).
+static int test_slow_scorecard_two_listed_over_terms(void)
+{
+    return sc_effects_in("bias_offset=delta;tail_flex=gain", "--seed 1 --index 33 " SC_DRAW, true);
 }

@@ -119,7 +119,7 @@ void ext_cand_off(const ext_cand *k, dz_params *p)
 }
 
 
-static bool in_model(const ext_model *m, const ext_cand *k)
+bool ext_in_model(const ext_model *m, const ext_cand *k)
 {
     for (int i = 0; i < m->nsteps; i++)
         if (ext_same_cand(&m->step[i], k)) return true;
@@ -396,7 +396,7 @@ int ext_list_candidates(const ext_run *r, const ext_model *m, ext_cand *out)
         // here too; a correction is tried free first (ext_try_candidate).
         k.hold_last = e == TB_EFFECT_TAIL_FLEX && r->x->nfixed && r->x->nfixed[e] > 0;
         const tb_candidate *ca = &r->out->cand[e];
-        if (!ca->fitted || !ca->identifiable || in_model(m, &k)) continue;
+        if (!ca->fitted || !ca->identifiable || ext_in_model(m, &k)) continue;
         if (ext_model_np(r, m) + ext_cand_np(&k) > DZ_MAXP) continue;
         out[n++] = k;
     }
@@ -411,8 +411,13 @@ static int cmp_screened(const void *a, const void *b)
     return strcmp(ext_cand_name(&((const screened *)a)->k), ext_cand_name(&((const screened *)b)->k)); // ties by name, not list order
 }
 
-// A cheap ranking: each candidate's own parameters fitted with everything
-// else held at the current model's values (a few iterations).
+// A cheap ranking: each candidate's own parameters and the base
+// coefficients the model fits, everything else held at the current model's
+// values (a few iterations). The base coefficients move with it, as the
+// terms' linear screening refits them: held, a tail gain of 0.975 hidden
+// beside a bias offset screened as the fifth of six listed effects (the
+// base fit had bent C_D and C_Lbeta to the weaker thrust) and a library
+// term took its place, where its joint fit was the best of all.
 tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const char *stage)
 {
     const dz_ext_ctx *x = r->x;
@@ -420,6 +425,7 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
         dz_pdesc d[DZ_MAXP];
         int np = 0;
         ext_model e = ext_with_step(m, &s[i].k);
+        dz_desc_add_base(x->nb, d, &np);
         cand_desc(&s[i].k, &e.p, d, &np);
         dz_fit_result fr;
         dz_progress_fit(x->pg, stage, ext_cand_name(&s[i].k));
@@ -456,6 +462,11 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
         if (st) return st;
     }
     qsort(s, (size_t)n, sizeof *s, cmp_screened);
+    if (x->o->verbose && n > 0) {
+        fprintf(stderr, "discover: %s: screened (own parameters, RMS mm):", stage);
+        for (int i = 0; i < n; i++) fprintf(stderr, " %s %.4g", ext_cand_name(&s[i].k), 1e3 * sqrt(s[i].rss / (double)m->fr.nobs));
+        fprintf(stderr, "\n");
+    }
     return TB_OK;
 }
 

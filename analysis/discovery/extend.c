@@ -535,6 +535,107 @@ static tb_status backward_check(ext_run *r)
     return st;
 }
 
+// --- a listed effect's preference, in the final model -----------------------------------
+
+// The final model with its step j (a term or a law) replaced by the listed
+// effect of contender cm, fitted warm (the effect at its values there).
+static tb_status with_listed(ext_run *r, const ext_model *fin, int j, const ext_model *cm, ext_model *sw)
+{
+    const ext_cand *kc = &cm->step[cm->nsteps - 1];
+    *sw = *fin;
+    ext_cand_off(&fin->step[j], &sw->p);
+    sw->step[j] = *kc;
+    ext_cand_start(kc, &sw->p);
+    for (int i = 0; i < tb_effect_nparams(kc->effect); i++) {
+        const size_t off = dz_effect_pdesc(kc->effect, i)->off;
+        *(double *)((char *)&sw->p + off) = *(const double *)((const char *)&cm->p + off);
+    }
+    dz_progress_fit(r->x->pg, "listed check", ext_cand_name(kc));
+    tb_status st = ext_fit_model(r, sw, r->x->train, r->x->ntrain, r->x->o->max_iter / 2 + 2);
+    return st ? st : ext_heldout_error(r, sw);
+}
+
+// A term or a law that took its step from a listed effect among that
+// step's contenders gives way to it where, in the final model, the listed
+// effect fits as well (AICc within daicc_indist, the near tie at which
+// pick_winner prefers a listed effect), determined and physical, and the
+// held-out error is no worse by min_gain: the preference judged on the
+// whole model, not on the order the steps came in. (A bias offset and a
+// tail gain hidden together came out as yaw:u*abs(u), which led the
+// bias offset by 12 in AICc before the tail gain was in, then the tail gain.)
+// The models of the first k steps are refitted on the new path and the
+// backward check run again. *swapped: whether any step gave way.
+static tb_status listed_swaps(ext_run *r, bool *swapped)
+{
+    const dz_ext_ctx *x = r->x;
+    *swapped = false;
+    ext_model *fin = &r->m[r->nsteps];
+    for (int j = 0; j < fin->nsteps; j++) {
+        if (fin->step[j].kind == TB_STEP_EFFECT) continue;
+        ext_model best;
+        double a_best = INFINITY, a_fin = NAN;
+        for (int c = 0; c < r->ncont[j]; c++) {
+            const ext_model *cm = &r->cont[j][c];
+            const ext_cand *kc = &cm->step[cm->nsteps - 1];
+            if (kc->kind != TB_STEP_EFFECT || ext_in_model(fin, kc)) continue;
+            // One far behind at its own step is not refitted: on the real
+            // trials the listed rivals of the terms and the law were 130 to
+            // 520 behind in the final model too (c == 0: the step's winner).
+            const ext_model *w = &r->cont[j][0];
+            const double ne0 = cm->fr.rss < w->fr.rss ? cm->fr.n_eff : w->fr.n_eff;
+            if (c > 0 && ext_aicc(&cm->fr, ne0, ext_model_np(r, cm)) - ext_aicc(&w->fr, ne0, ext_model_np(r, w)) >
+                             EXT_SWAP_BEHIND * x->o->daicc_indist)
+                continue;
+            ext_model sw;
+            tb_status st = with_listed(r, fin, j, cm, &sw);
+            if (st) return st;
+            // Its parameters determined (by the steps' rule) and every step physical.
+            const int q = ext_cand_np(kc);
+            bool ok = true;
+            int off = x->nb; // the effect's first parameter in the fit (the steps before it, in order)
+            for (int i = 0; i < j; i++) off += ext_cand_np(&sw.step[i]);
+            for (int i = 0; i < q && ok; i++)
+                ok = !dz_param_confounded(sw.fr.value[off + i], sw.fr.se[off + i], sw.fr.vif[off + i],
+                                          dz_effect_off_value(kc->effect, i), x->o->vif_max);
+            char why[200];
+            for (int i = 0; i < sw.nsteps && ok; i++) ok = ext_step_physical(r, &sw.step[i], &sw.p, why, sizeof why);
+            ok = ok && sw.heldout_rms_m <= fin->heldout_rms_m * (1 + 0.01 * x->o->min_gain_pct);
+            const double ne = sw.fr.rss < fin->fr.rss ? sw.fr.n_eff : fin->fr.n_eff;
+            const double a_sw = ext_aicc(&sw.fr, ne, ext_model_np(r, &sw));
+            a_fin = ext_aicc(&fin->fr, ne, ext_model_np(r, fin));
+            if (x->o->verbose)
+                fprintf(stderr, "discover: listed check: %s in place of %s: RMS %.3f mm (the final model's %.3f), AICc %+.3g%s\n",
+                        ext_cand_name(kc), ext_cand_name(&fin->step[j]), 1e3 * sqrt(sw.fr.rss / (double)sw.fr.nobs),
+                        1e3 * sqrt(fin->fr.rss / (double)fin->fr.nobs), a_sw - a_fin, ok ? "" : " (not determined, not physical or worse held out)");
+            if (ok && a_sw - a_fin < x->o->daicc_indist && a_sw < a_best) {
+                a_best = a_sw;
+                best = sw;
+            }
+        }
+        if (!isfinite(a_best)) continue;
+        size_t len = strlen(r->out->extension_note);
+        snprintf(r->out->extension_note + len, sizeof r->out->extension_note - len,
+                 "%s gave way to the listed %s, which fits the final model as well (AICc %+.2g). ",
+                 ext_cand_name(&fin->step[j]), ext_cand_name(&best.step[j]), a_best - a_fin);
+        *fin = best;
+        *swapped = true;
+    }
+    return TB_OK;
+}
+
+static tb_status listed_check(ext_run *r)
+{
+    bool swapped = false;
+    tb_status st = r->nsteps > 0 ? listed_swaps(r, &swapped) : TB_OK;
+    if (st || r->nsteps == 0 || !swapped) return st;
+    // The new path: its models refitted, its contenders its own steps (as
+    // after a drop), and the backward check again.
+    for (int k = 0; k < r->nsteps; k++) r->ncont[k] = 0;
+    st = refit_prefixes(r);
+    for (int k = 0; k < r->nsteps; k++) r->cont[k][r->ncont[k]++] = r->m[k + 1];
+    return st ? st : backward_check(r);
+}
+
 // --- the result ----------------------------------------------------------------------------
 
 
@@ -759,6 +860,7 @@ int dz_extend(const dz_ext_ctx *x, tb_discovery *out, bool fold_answers, dz_para
     if (st == TB_OK && r->nsteps > 0) st = rescan_phases(r, 0);
     if (st == TB_OK) st = forward_steps(r);
     if (st == TB_OK) st = backward_check(r);
+    if (st == TB_OK) st = listed_check(r);
     if (st == TB_OK) st = write_steps(r);
     if (st == TB_OK) ext_snap_use(r, &r->m[r->nsteps]); // the final model's own
     dz_nuis *pre = st == TB_OK ? ext_nu_save(&r->m[r->nsteps].p, (size_t)x->c->n, &st) : NULL; // before the folds move them

@@ -17,6 +17,7 @@
 #define EXT_TOP_LAWS 2     // screened coefficient laws refitted jointly at each step (those a near miss at least)
 #define EXT_SCREEN_ITER 6  // iterations of a screening fit (the candidate's own parameters only)
 #define EXT_BLOWUP 100     // a warm start this many times the model's RMS is fitted from the model's start instead
+#define EXT_SWAP_BEHIND 10 // a listed contender this many near ties (AICc) behind at its step is not tried in the final model
 #define EXT_NEAR_MISS 10   // contenders in the resamples: p below this many thresholds and at least
                            // half the held-out gain required (others cannot win on less data)
 #define EXT_MAX_CONT 4     // contenders per step kept for the resamples
@@ -109,6 +110,8 @@ void ext_cand_off(const ext_cand *k, dz_params *p);
 int ext_model_np(const ext_run *r, const ext_model *m);
 // AICc of a model of the extension (dz_aicc with its parameters counted).
 double ext_aicc(const dz_fit_result *fr, double n_eff, int np);
+// Whether step k is in model m.
+bool ext_in_model(const ext_model *m, const ext_cand *k);
 // m with step k added (not fitted).
 ext_model ext_with_step(const ext_model *m, const ext_cand *k);
 
