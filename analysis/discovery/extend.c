@@ -588,6 +588,7 @@ static tb_status listed_swaps(ext_run *r, bool *swapped)
                 continue;
             ext_model sw;
             tb_status st = with_listed(r, fin, j, cm, &sw);
+            ext_snap_use(r, fin); // the shared nuisances back to the final model's (its fit moved them)
             if (st) return st;
             // Its parameters determined (by the steps' rule) and every step physical.
             const int q = ext_cand_np(kc);
@@ -618,6 +619,7 @@ static tb_status listed_swaps(ext_run *r, bool *swapped)
                  "%s gave way to the listed %s, which fits the final model as well (AICc %+.2g). ",
                  ext_cand_name(&fin->step[j]), ext_cand_name(&best.step[j]), a_best - a_fin);
         *fin = best;
+        ext_snap_use(r, fin);
         *swapped = true;
     }
     return TB_OK;
