@@ -665,6 +665,9 @@ static tb_status write_steps(ext_run *r)
     const ext_model *fin = &r->m[r->nsteps];
     int off = r->x->nb;
     bool fwd_same = true;
+    // The final model's own nuisances for its terms' meanings (the backward
+    // check's and the listed check's fits moved the shared arrays).
+    ext_snap_use(r, fin);
     out->n_steps = r->nsteps;
     // The SEs with the identified body uncertain, where the fits hold it.
     const bool held = ext_body_held(r);
