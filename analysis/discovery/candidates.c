@@ -227,8 +227,10 @@ static tb_status timebase_start(discovery_run *r, int np, const dz_pdesc *d, dz_
     if (st || ns == 0) return st;
     const dz_params *base = &r->fitted[TB_EFFECT_NONE];
     double best_rss = INFINITY, best = starts[0];
-    const int kind = r->c.fit_kind;
-    r->c.fit_kind = TB_FIT_KIND_SCREEN; // a few iterations to rank the starts
+    // A multi-start's trial fits choose a start and are not counted (as the
+    // phase scan's refinements): the fit from the start they choose is.
+    dz_convergence *conv = r->c.conv;
+    r->c.conv = NULL;
     for (int k = 0; k < ns && ns > 1 && st == TB_OK; k++) { // one valley: its lowest point
         dz_params q = *p;
         q.fx.timebase_scale = starts[k];
@@ -240,7 +242,7 @@ static tb_status timebase_start(discovery_run *r, int np, const dz_pdesc *d, dz_
             best = q.fx.timebase_scale;
         }
     }
-    r->c.fit_kind = kind;
+    r->c.conv = conv;
     if (st) return st;
     if (r->o->verbose)
         fprintf(stderr, "discover: timebase     %d valleys of the scale over %d points of %g to %g; the fit starts at %.5g\n",

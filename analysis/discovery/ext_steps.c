@@ -443,6 +443,10 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
         }
         const int kind = x->c->fit_kind;
         x->c->fit_kind = TB_FIT_KIND_SCREEN;
+        // (From several valleys these are a multi-start's trial fits, not
+        // counted, as the phase scan's refinements are not.)
+        dz_convergence *conv = x->c->conv;
+        if (nstart > 1) x->c->conv = NULL;
         tb_status st = TB_OK;
         const ext_model e0 = e;
         for (int k = 0; k < (nstart > 1 ? nstart : 1) && st == TB_OK; k++) {
@@ -459,6 +463,7 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
             }
         }
         x->c->fit_kind = kind;
+        x->c->conv = conv;
         if (st) return st;
     }
     qsort(s, (size_t)n, sizeof *s, cmp_screened);
