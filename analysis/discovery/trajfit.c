@@ -451,17 +451,21 @@ int dz_timebase_scan(dz_campaign *c, const int *idx, int nidx, double lo, double
                      int max_starts, int *nstarts, int *npoints)
 {
     *nstarts = *npoints = 0;
-    // The phase a time base of scale s shifts by the end of each trial, per
-    // unit of s: over its window, and over a late window's lead where the
-    // phase is recorded at t_start (dz_trial_model).
-    double D = 0;
+    // The phase a time base of scale s shifts per unit of s over a late
+    // window's lead, where the phase is recorded at t_start
+    // (dz_trial_model), and by the window's end. Over a trial from its
+    // start the shift grows from 0 and the cost has one valley with
+    // ripples (the fit from 1 finds it: a 150 s trial is not scanned);
+    // over a lead it jumps, and the cost has a valley every 1/(f lead).
+    double D = 0, Dlead = 0;
     for (int i = 0; i < nidx; i++) {
         const dz_trial *t = &c->tr[idx[i]];
-        double T = t->t[t->n - 1] + (t->fit_nu & 1u << DZ_NU_PHASE ? 0 : t->lead_s);
-        D = fmax(D, 2 * M_PI * t->pat.freq_hz * T);
+        const double lead = t->fit_nu & 1u << DZ_NU_PHASE ? 0 : t->lead_s;
+        D = fmax(D, 2 * M_PI * t->pat.freq_hz * (t->t[t->n - 1] + lead));
+        Dlead = fmax(Dlead, 2 * M_PI * t->pat.freq_hz * lead);
     }
-    // Less than a cycle over half the range: one valley, the fit finds it.
-    if (!(0.5 * D * (hi - lo) > 2 * M_PI)) return TB_OK;
+    // Less than a cycle of the lead over half the range: one valley.
+    if (!(0.5 * Dlead * (hi - lo) > 2 * M_PI)) return TB_OK;
     int n = (int)ceil((hi - lo) * 2 * D) + 1; // steps of 1/(2D): a twelfth of a cycle
     if (n > DZ_TIMEBASE_SCAN_MAX) n = DZ_TIMEBASE_SCAN_MAX;
     dz_params *q = malloc((size_t)n * sizeof *q);

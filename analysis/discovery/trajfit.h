@@ -264,10 +264,10 @@ int dz_count_nuis(const dz_campaign *c, const int *idx, int nidx, const dz_param
 // error (TB_ERR_SOLVER is not returned).
 int dz_score(dz_campaign *c, const int *idx, int nidx, const dz_params *p, double *ss, size_t *nsamp, double *rho1);
 
-// Starts for a time base's fit on the trials idx. A recorded phase that
-// runs long (a long trial, or a window recorded late after the phase's
-// t_start) gives the cost in the scale a valley every 1/(f T), and a fit
-// from one start stays in the nearest. Where there is more than one, the
+// Starts for a time base's fit on the trials idx. A window recorded late
+// after its recorded phase's t_start gives the cost in the scale a valley
+// every 1/(f lead), and a fit from one start stays in the nearest. Where
+// half of (lo, hi) spans more than one, the
 // cost of p with each scale of a grid over (lo, hi), a twelfth of a cycle
 // apart, everything else held, gives the grid's local minima: the lowest
 // max_starts of them (at most DZ_TIMEBASE_STARTS_MAX) go to starts, lowest
