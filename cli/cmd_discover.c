@@ -527,11 +527,7 @@ int tb_cmd_discover(int argc, char **argv)
         if (st) { // the discovery is still written, without its design, and the command fails
             free(d.design);
             d.design = NULL;
-            if (!d.failed_stage[0]) {
-                snprintf(d.failed_stage, sizeof d.failed_stage, "design");
-                snprintf(d.failed_error, sizeof d.failed_error, "%s", tb_last_error()[0] ? tb_last_error() : tb_status_str(st));
-                d.failed_status = st;
-            }
+            tb_discovery_stage_failed(&d, "design", st);
             st = TB_OK;
         }
     }

@@ -103,9 +103,7 @@ static tb_status extend_model(discovery_run *r)
 
 static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out);
 
-// Records the first stage after the extension that failed; the answer and
-// the stages that did run stand (tb_discovery.failed_stage).
-static void late_stage(tb_discovery *out, const char *stage, tb_status st)
+void tb_discovery_stage_failed(tb_discovery *out, const char *stage, tb_status st)
 {
     if (st == TB_OK || out->failed_stage[0]) return;
     snprintf(out->failed_stage, sizeof out->failed_stage, "%s", stage);
@@ -175,7 +173,7 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
         out->model.servo_periodic = out->model.servo_from_rest = false;
     }
     // The answer is complete here. What follows describes it: a stage that
-    // fails is recorded (late_stage) and the others still run.
+    // fails is recorded (tb_discovery_stage_failed) and the others still run.
     if (st == TB_OK) check_subsets(&r);
     if (st == TB_OK) dz_judge_leading(out);
     // The data-driven yardstick on the same split (EDMD, edmd.c).
@@ -183,7 +181,7 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     // The forecast beside the held-out score (forecast.c), with its yardsticks.
     if (st == TB_OK) dz_fc_summary(&r.c, r.test, r.ntest, r.mode == TB_HOLDOUT_PATTERN, &r.extended, out);
     if (st == TB_OK)
-        late_stage(out, "residual analysis", dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o->plot_dir));
+        tb_discovery_stage_failed(out, "residual analysis", dz_residual_analysis(&r.c, man, &r.fitted[0], &r.extended, out, r.o->plot_dir));
     if (st == TB_OK) dz_report_nuisances(&r.c, &r.extended, out);
     // The coefficients pattern by pattern, a diagnostic beside the answer (per_pattern.c).
     // Those the base fit fits; for an unknown robot whose C_D is undetermined
@@ -192,7 +190,7 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     for (int i = 0; i < TB_BASE_NPARAMS; i++)
         pp_fit[i] = r.nb > 0 ? i < r.nb : out->ident.done && o->fit_base && out->ident.p[i].determined;
     if (st == TB_OK && o->per_pattern)
-        late_stage(out, "coefficients per pattern", dz_per_pattern(&r.c, pp_fit, &r.extended, o, &r.pg, &out->per_pattern));
+        tb_discovery_stage_failed(out, "coefficients per pattern", dz_per_pattern(&r.c, pp_fit, &r.extended, o, &r.pg, &out->per_pattern));
     if (st == TB_OK) {
         out->simulations = r.c.nsim;
         out->fits = conv.fits;

@@ -448,9 +448,8 @@ tb_status ext_screen(ext_run *r, const ext_model *m, screened *s, int n, const c
         dz_convergence *conv = x->c->conv;
         if (nstart > 1) x->c->conv = NULL;
         tb_status st = TB_OK;
-        const ext_model e0 = e;
         for (int k = 0; k < (nstart > 1 ? nstart : 1) && st == TB_OK; k++) {
-            ext_model ek = e0;
+            ext_model ek = e;
             if (nstart) {
                 ek.p.fx.timebase_scale = starts[k];
                 ext_snap_use(r, &ek);

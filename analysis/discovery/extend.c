@@ -545,7 +545,6 @@ static tb_status with_listed(ext_run *r, const ext_model *fin, int j, const ext_
     *sw = *fin;
     ext_cand_off(&fin->step[j], &sw->p);
     sw->step[j] = *kc;
-    ext_cand_start(kc, &sw->p);
     for (int i = 0; i < tb_effect_nparams(kc->effect); i++) {
         const size_t off = dz_effect_pdesc(kc->effect, i)->off;
         *(double *)((char *)&sw->p + off) = *(const double *)((const char *)&cm->p + off);

@@ -455,6 +455,10 @@ typedef struct tb_discovery {
 /// do not run it concurrently with other code that sets GSL's handler.
 tb_status tb_discover(const tb_manifest *man, const tb_discover_opts *o, tb_discovery *out);
 void tb_discovery_free(tb_discovery *d);
+/// Records that `stage`, after the answer, failed with st (its message from
+/// tb_last_error()): the first such stage only, none when st is TB_OK
+/// (tb_discovery.failed_stage).
+void tb_discovery_stage_failed(tb_discovery *d, const char *stage, tb_status st);
 
 /// Writes the Discovery result JSON of docs/formats.md (and more fields).
 void tb_discovery_write_json(FILE *f, const tb_manifest *man, const tb_discovery *d);
