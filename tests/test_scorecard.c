@@ -299,9 +299,37 @@ static int test_slow_scorecard_effect_timebase(void) { return sc_effect("timebas
 // phase is recorded at that start: the phase runs `scale` times as long
 // before the window, and the cost in the scale has a valley every few
 // hundredths (the scorecard's campaign 31 of seed 1, planted 1.022).
+// Each trial's phase in the output is the one the model starts it from:
+// the generator's command phase at the first sample, in true time, to
+// within 45 deg (the time base's 3 SE over the leads; carried over a 10-30
+// s lead at the recorded rate instead, it is 80-230 deg off).
 static int test_slow_scorecard_timebase_late_windows(void)
 {
-    return sc_effects_in("timebase=scale", "--seed 1 --index 31 " SC_DRAW, false);
+    if (sc_effects_in("timebase=scale", "--seed 1 --index 31 " SC_DRAW, false)) return 1;
+    if (tb_test_san()) return 0;
+    char dir[700], path[800], key[96], err[256];
+    snprintf(dir, sizeof dir, "%s/c", tb_test_tmpdir());
+    snprintf(path, sizeof path, "%s/r.json", dir);
+    char *js = tb_test_slurp(path);
+    tb_jv root;
+    CHECK(js && tb_jv_parse(js, &root, err, sizeof err) == 0);
+    free(js);
+    const tb_jv *trials = tb_jv_get(&root, "trials");
+    int ok = trials && trials->type == TB_JV_ARR && trials->n > 0, near = 0;
+    for (int i = 0; ok && i < trials->n; i++) {
+        const char *id = tb_jv_str(tb_jv_get(&trials->items[i], "trial"));
+        const double ph = tb_jv_num(tb_jv_get(&trials->items[i], "phase_deg"));
+        snprintf(key, sizeof key, "%s.phase0_deg", id ? id : "?");
+        const double truth = sc_truth(dir, key), dd = fabs(remainder(ph - truth, 360));
+        ok = isfinite(truth) && isfinite(ph);
+        near += dd <= 45;
+        if (dd > 45) fprintf(stderr, "  %s: phase %.1f deg, the generator's %.1f\n", id ? id : "?", ph, truth);
+    }
+    fprintf(stderr, "  %d of %d trials' phases within 45 deg of the generator's\n", near, trials ? trials->n : 0);
+    ok = ok && near == trials->n;
+    tb_jv_free(&root);
+    CHECK(ok);
+    return 0;
 }
 
 // A bias offset and a tail gain hidden together, from rest, phases not

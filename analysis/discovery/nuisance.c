@@ -171,9 +171,9 @@ void dz_report_nuisances(const dz_campaign *c, const dz_params *p, tb_discovery 
     for (int k = 0; k < out->n_trials; k++) {
         tb_trial_residual *r = &out->trials[k];
         const dz_trial *t = &c->tr[r->trial];
-        const dz_nuis *nu = p->nu ? &p->nu[r->trial] : NULL, *se = p->nu_se ? &p->nu_se[r->trial] : NULL;
+        const dz_nuis *se = p->nu_se ? &p->nu_se[r->trial] : NULL;
         r->phase_fitted = (t->fit_nu >> DZ_NU_PHASE) & 1u;
-        r->phase_deg = (nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad) * 180 / M_PI;
+        r->phase_deg = dz_trial_phase(c, p, r->trial) * 180 / M_PI; // the phase simulated
         r->phase_se_deg = r->phase_fitted && se ? se->v[DZ_NU_PHASE] * 180 / M_PI : 0;
         r->phase_alt_dchi2 = r->phase_fitted ? t->phase_alt_dchi2 : INFINITY;
         r->phase_identifiable = !r->phase_fitted || (r->phase_se_deg < 30 && !(r->phase_alt_dchi2 < 4));

@@ -141,18 +141,24 @@ void dz_initial_state(const dz_trial *t, const double *uvr, double scale, double
     y0[5] = uvr[2] / scale;
 }
 
-tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb_model *m, double *y0)
+double dz_trial_phase(const dz_campaign *c, const dz_params *p, int trial)
 {
     const dz_trial *t = &c->tr[trial];
-    const dz_nuis *nu = p->nu ? &p->nu[trial] : NULL;
-    tb_status st;
-    double phase = nu ? nu->v[DZ_NU_PHASE] : t->pat.phase_rad;
+    double phase = p->nu ? p->nu[trial].v[DZ_NU_PHASE] : t->pat.phase_rad;
     // A recorded phase (of the command at t_start) advanced to a late
     // window's first sample over its lead in recorded time: the tail ran
     // `scale` times as long in true time (a fitted phase is the window's own).
     if (!(t->fit_nu & 1u << DZ_NU_PHASE) && t->lead_s > 0)
         phase += 2 * M_PI * t->pat.freq_hz * (p->fx.timebase_scale - 1) * t->lead_s;
-    model_for(c, p, t, phase, m, &st);
+    return phase;
+}
+
+tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb_model *m, double *y0)
+{
+    const dz_trial *t = &c->tr[trial];
+    const dz_nuis *nu = p->nu ? &p->nu[trial] : NULL;
+    tb_status st;
+    model_for(c, p, t, dz_trial_phase(c, p, trial), m, &st);
     if (st) return st;
     memset(y0, 0, TB_NSTATE_MAX * sizeof *y0);
     dz_initial_state(t, nu ? nu->v + DZ_NU_U : t->uvr0, p->fx.timebase_scale, p->fx.current_vx_mps, p->fx.current_vy_mps, y0);

@@ -150,6 +150,11 @@ typedef struct dz_job {
 // when set), exactly as the evaluator simulates it.
 tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb_model *m, double *y0);
 
+// The tail command's phase (rad) at trial `trial`'s first sample under p,
+// as dz_trial_model simulates it: the fitted phase, else the recorded one
+// carried over a late window's lead at the time base's rate.
+double dz_trial_phase(const dz_campaign *c, const dz_params *p, int trial);
+
 // Closed-form rigid alignment (2-D Procrustes) of a model track in the
 // water's frame, X[k stride], Y[k stride] at the trial's samples, to its
 // measured positions less a current's drift (cx, cy) ts[k]: the rotation th

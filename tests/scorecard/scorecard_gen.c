@@ -886,10 +886,15 @@ static void write_campaign(const char *dir, const design_t *d, const fx_t *f, ui
             (unsigned long long)seed, index, d->ntr, d->moving ? "moving" : "rest", d->phase_rec ? "yes" : "no",
             d->noise * 1e3, total_samples(d), d->redraws, d->redraws_nl);
     fprintf(t, "[truth]\nkind = %s\n%s", TKIND[d->kind], truth_lines);
-    fprintf(t, "[starts]\n; each trial's body velocities relative to the water at its first sample (m/s, m/s, rad/s)\n");
-    for (int i = 0; i < d->ntr; i++)
-        fprintf(t, "c%02d_t%02d.u0 = %.6g\nc%02d_t%02d.v0 = %.6g\nc%02d_t%02d.r0 = %.6g\n", index, i, starts[3 * i],
-                index, i, starts[3 * i + 1], index, i, starts[3 * i + 2]);
+    fprintf(t, "[starts]\n; each trial's body velocities relative to the water at its first sample (m/s, m/s, rad/s)\n"
+               "; and the command's phase there (deg, 0-360; true time = scale x recorded time)\n");
+    for (int i = 0; i < d->ntr; i++) {
+        const trial_t *tr = &d->tr[i];
+        const double ph0 = fmod(tr->phase + 2 * M_PI * tr->freq * f->scale * sample_t(tr, 0), 2 * M_PI);
+        fprintf(t, "c%02d_t%02d.u0 = %.6g\nc%02d_t%02d.v0 = %.6g\nc%02d_t%02d.r0 = %.6g\nc%02d_t%02d.phase0_deg = %.6f\n",
+                index, i, starts[3 * i], index, i, starts[3 * i + 1], index, i, starts[3 * i + 2], index, i,
+                ph0 * 180 / M_PI);
+    }
     fclose(t);
     free(starts);
 }
