@@ -42,6 +42,7 @@ struct tb_integrator {
     N_Vector y;
     SUNNonlinearSolver NLS;
     double rtol, atol;
+    double budget_per_s; // internal steps per simulated second a run may take (0: CVODE's cap per output time)
     int initialised;
     long steps;
     int n;
@@ -156,6 +157,30 @@ tb_status tb_integrator_set_tolerances(tb_integrator *it, double rtol, double at
                                                                  : tb_fail(TB_ERR_SOLVER, "integrator: CVodeSStolerances failed");
 }
 
+tb_status tb_integrator_set_step_budget(tb_integrator *it, double per_s)
+{
+    if (!(per_s >= 0) || !isfinite(per_s)) return tb_fail(TB_ERR_INPUT, "integrator: step budget must be >= 0");
+    it->budget_per_s = per_s;
+    if (per_s == 0) CVodeSetMaxNumSteps(it->cvode, 100000);
+    return TB_OK;
+}
+
+#define BUDGET_BASE 1000 // steps every run may take whatever its length
+
+// Before each CVode call of a run from t0 to t1 under a step budget: the
+// steps left (CVODE counts those since the run's ReInit) as the call's cap.
+// False when none are left.
+static bool budget_next(tb_integrator *it, double t0, double t1)
+{
+    if (!(it->budget_per_s > 0)) return true;
+    long used = 0;
+    CVodeGetNumSteps(it->cvode, &used);
+    const long left = BUDGET_BASE + (long)(it->budget_per_s * (t1 - t0)) - used;
+    if (left <= 0) return false;
+    CVodeSetMaxNumSteps(it->cvode, left);
+    return true;
+}
+
 tb_status tb_integrator_set_model(tb_integrator *it, const tb_model *m)
 {
     if (m->nstate != it->n) return tb_fail(TB_ERR_USAGE, "integrator: model has %d states, integrator %d", m->nstate, it->n);
@@ -192,7 +217,7 @@ tb_status tb_integrator_run(tb_integrator *it, double t0, const double *y0, doub
         double target = k < nsamp ? ts[k] : t1;
         if (target > t1) target = t1;
         if (target > t) {
-            int flag = CVode(it->cvode, target, it->y, &t, CV_NORMAL);
+            int flag = budget_next(it, t0, t1) ? CVode(it->cvode, target, it->y, &t, CV_NORMAL) : CV_TOO_MUCH_WORK;
             if (flag < 0) {
                 long ns = 0;
                 CVodeGetNumSteps(it->cvode, &ns);
@@ -533,7 +558,7 @@ tb_status tb_integrator_run_sens0(tb_integrator *it, double t0, const double *y0
     const size_t blk = (size_t)npar * (size_t)n;
     for (int k = 0; k < nsamp && st == TB_OK; k++) {
         if (ts[k] > t) {
-            int flag = CVode(it->cvode, ts[k], it->y, &t, CV_NORMAL);
+            int flag = budget_next(it, t0, t1) ? CVode(it->cvode, ts[k], it->y, &t, CV_NORMAL) : CV_TOO_MUCH_WORK;
             if (flag >= 0) flag = CVodeGetSens(it->cvode, &t, it->yS);
             if (flag < 0) {
                 char *name = CVodeGetReturnFlagName(flag); // malloc'd by SUNDIALS: ours to free

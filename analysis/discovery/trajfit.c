@@ -165,9 +165,19 @@ tb_status dz_trial_model(const dz_campaign *c, const dz_params *p, int trial, tb
     return TB_OK;
 }
 
+// Internal steps a fit's simulation may take per simulated second. A
+// simulation takes 20-200 a second (25-1000 over a real trial's window, at
+// most 4000 in a 5 s window, on the 72 real trials and the bench's
+// campaigns); one whose parameters make the robot stiff or blow up ran to
+// CVODE's cap of 1e5 steps at one output time and failed there, scored the
+// penalty: on the 72 real trials 375 simulations of 187 000 took a fifth of
+// the CPU that way. The budget fails them sooner, with the same score.
+#define DZ_STEP_BUDGET 3000.0
+
 tb_status dz_integrator(const dz_campaign *c, const tb_model *m, tb_integrator **out)
 {
     tb_status st = tb_integrator_create(m, c->rtol, c->rtol * 1e-3, out);
+    if (st == TB_OK) st = tb_integrator_set_step_budget(*out, DZ_STEP_BUDGET);
     if (st == TB_OK && (st = tb_integrator_set_fixed_step(*out, c->hmax))) {
         tb_integrator_destroy(*out);
         *out = NULL;

@@ -93,6 +93,13 @@ void tb_integrator_set_sens_errcon(tb_integrator *it, bool on);
 /// The tolerances are not used.
 tb_status tb_integrator_set_fixed_step(tb_integrator *it, double hmax);
 
+/// At most 1000 + `per_s` internal steps per second of simulated time in a
+/// run (tb_integrator_run, _run_sens, _run_sens0), 0 (the default) for
+/// CVODE's cap of 100000 per output time. A run beyond it fails
+/// (TB_ERR_SOLVER, CV_TOO_MUCH_WORK) as it would at the cap: a budget ends
+/// sooner the runs that go stiff, and those fail anyway. Adaptive steps only.
+tb_status tb_integrator_set_step_budget(tb_integrator *it, double per_s);
+
 /// Number of internal steps taken since creation (for benchmarks).
 long tb_integrator_steps(const tb_integrator *it);
 
