@@ -305,8 +305,8 @@ static int test_slow_scorecard_effect_timebase(void) { return sc_effect("timebas
 // s lead at the recorded rate instead, it is 80-230 deg off).
 static int test_slow_scorecard_timebase_late_windows(void)
 {
-    if (sc_effects_in("timebase=scale", "--seed 1 --index 31 " SC_DRAW, false)) return 1;
-    if (tb_test_san()) return 0;
+    const int rc = sc_effects_in("timebase=scale", "--seed 1 --index 31 " SC_DRAW, false);
+    if (rc || tb_test_san()) return rc; // (a failure, or the sanitizers' skip)
     char dir[700], path[800], key[96], err[256];
     snprintf(dir, sizeof dir, "%s/c", tb_test_tmpdir());
     snprintf(path, sizeof path, "%s/r.json", dir);

@@ -764,6 +764,43 @@ static int test_terms_fit_converged_by_decrement(void)
     return 0;
 }
 
+// A fit stopped at its cap and fitted on (dz_fit_more) is one fit in the
+// convergence counts: the continuation's, with both fits' iterations.
+static int test_terms_fit_more_counts_once(void)
+{
+    dz_campaign c;
+    dz_nuis nu0[3], nu_se[3];
+    tb_status st = terms_nuisance_campaign(&c, nu0);
+    tb_robot rb = tb_robot_default();
+    dz_pdesc d[DZ_MAXP];
+    int np = 0;
+    dz_desc_add_base(3, d, &np);
+    const int idx[3] = {0, 1, 2};
+    dz_params p = {.cd = 1.3 * rb.cd, .kd = 0.8 * rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m,
+                   .fx = tb_effects_none(), .nu = nu0, .nu_se = nu_se};
+    dz_convergence conv;
+    memset(&conv, 0, sizeof conv);
+    c.rtol = 1e-9;
+    c.conv = &conv;
+    c.fit_kind = TB_FIT_KIND_STEP;
+    dz_fit_result fr;
+    if (st == TB_OK) st = dz_fit(&c, idx, 3, &p, np, d, 2, &fr);
+    const dz_fit_result first = fr;
+    const int fits1 = conv.fits, cap1 = conv.at_cap;
+    if (st == TB_OK) st = dz_fit_more(&c, idx, 3, &p, np, d, 60, &fr);
+    terms_campaign_free(&c);
+    CHECK_OK(st);
+    fprintf(stderr, "  capped at 2: decrement %.3g (at cap %d); on: %d iterations in all, decrement %.3g, converged %d; "
+                    "counted %d fits, %d converged, %d at cap\n", first.decrement, first.at_cap, fr.iterations, fr.decrement,
+            fr.converged, conv.fits, conv.converged, conv.at_cap);
+    CHECK(fits1 == 1 && cap1 == 1 && first.at_cap && !first.converged && first.iterations == 2);
+    CHECK(conv.fits == 1 && fr.iterations > 2 && fr.rss < first.rss);
+    CHECK(conv.by_kind[TB_FIT_KIND_STEP][0] == 1);
+    CHECK(conv.converged == (fr.converged ? 1 : 0) && conv.at_cap == (fr.at_cap ? 1 : 0));
+    CHECK(fr.converged); // 60 more iterations are enough here (the test above: converged within 60 from the start)
+    return 0;
+}
+
 static int test_terms_fit_jacobian_sensitivities(void)
 {
     dz_campaign c;

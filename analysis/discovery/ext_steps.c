@@ -491,6 +491,9 @@ static ext_model from_model(const ext_model *m, const ext_cand *k)
 // Joint fit of the current model plus a screened candidate (from its
 // screening fit), its tests against the current model and its held-out
 // error. *pass: significant at thr, held-out gain, every new parameter determined.
+static tb_status judge_candidate(ext_run *r, const ext_model *m, const screened *sc, double thr, const char *stage,
+                                 ext_model *e, bool *pass);
+
 tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, double thr, const char *stage,
                                ext_model *e, bool *pass)
 {
@@ -534,6 +537,18 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
                     1e3 * sqrt(m->fr.rss / (double)m->fr.nobs), 1e3 * sqrt(e0.fr.rss / (double)e0.fr.nobs));
         if (!warm || e0.fr.rss < e->fr.rss) *e = e0;
     }
+    return judge_candidate(r, m, sc, thr, stage, e, pass);
+}
+
+// A candidate's fit e of step sc->k on model m judged: its nested p-value,
+// held-out error, whether its new parameters are determined and physical,
+// and whether it passes (ext_try_candidate).
+static tb_status judge_candidate(ext_run *r, const ext_model *m, const screened *sc, double thr, const char *stage,
+                                 ext_model *e, bool *pass)
+{
+    const dz_ext_ctx *x = r->x;
+    const ext_cand *k = &sc->k;
+    tb_status st;
     int np1 = ext_model_np(r, e), q = ext_cand_np(k);
     e->p_value = dz_nested_p(m->fr.rss, e->fr.rss, (double)e->fr.nobs, e->fr.n_eff, q, np1, x->ntrain, NULL);
     // The held-out error matters only to a candidate that can pass or be a
@@ -569,10 +584,27 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
     *pass = e->p_value < thr && gain >= x->o->min_gain_pct && determined && physical;
     if (!physical && x->o->verbose) fprintf(stderr, "discover: %s + %-12s is not that effect: %s\n", stage, ext_cand_name(k), why);
     if (x->o->verbose)
-        fprintf(stderr, "discover: %s + %-12s RMS %.3f mm, p %.3g, held-out gain %.1f %%, VIF %.3g%s (%d iterations, %ld simulations)\n",
+        fprintf(stderr, "discover: %s + %-12s RMS %.3f mm, p %.3g, held-out gain %.1f %%, VIF %.3g%s (%d iterations, %s%.2g, %ld simulations)\n",
                 stage, ext_cand_name(k), 1e3 * sqrt(e->fr.rss / (double)e->fr.nobs), e->p_value, gain, e->fr.vif[np1 - 1],
-                *pass ? " (passes)" : "", e->fr.iterations, x->c->nsim);
+                *pass ? " (passes)" : "", e->fr.iterations, e->fr.converged ? "converged, decrement " : "decrement ",
+                e->fr.decrement, x->c->nsim);
     return TB_OK;
+}
+
+tb_status ext_settle_candidate(ext_run *r, const ext_model *m, const screened *sc, double thr, const char *stage,
+                               ext_model *e, bool *pass)
+{
+    const dz_ext_ctx *x = r->x;
+    dz_pdesc d[DZ_MAXP];
+    const int np = model_desc(r, e, d);
+    if (np == 0 || e->fr.converged) return TB_OK;
+    dz_progress_fit(x->pg, stage, ext_cand_name(&sc->k));
+    ext_snap_use(r, e);
+    tb_status st = dz_fit_more(x->c, x->train, x->ntrain, &e->p, np, d, EXT_SETTLE_ITER, &e->fr);
+    e->nu_snap = ext_snap_take(r, &e->p);
+    if (st) return st;
+    if (x->o->verbose) fprintf(stderr, "discover: %s + %-12s fitted on to settle the step:\n", stage, ext_cand_name(&sc->k));
+    return judge_candidate(r, m, sc, thr, stage, e, pass);
 }
 
 // Whether a library term is a listed effect that discovery fits (the

@@ -135,6 +135,46 @@ static int pick_winner(const ext_run *r, const ext_model *fit, const bool *pass,
     return win;
 }
 
+// The fits a step's choice rests on, fitted on where they stopped short of
+// converging (ext_settle_candidate): each passing fit (fit[i] of
+// candidate s[i - first]; the first `first` are not refitted) whose AICc,
+// less what its fit and the best one's may still lose (a fit's
+// Gauss-Newton decrement is about the AICc it can still fall by), comes
+// within the margin (daicc_indist) of the best passing fit's. Which
+// candidates form the step's confidence set, and which is taken, then
+// turns on converged fits, not on how far each got within its cap: on the
+// 72 real trials a 1e-9 change of the data moved the fourth step's
+// bias_offset, stopped at its cap, from 5.8 to beyond 6 of sway: v*abs(v).
+static tb_status settle_step(ext_run *r, const ext_model *m, const screened *s, int first, ext_model *fit, bool *pass,
+                             int n, double thr, const char *stage)
+{
+    bool done[1 + EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS] = {false};
+    for (int round = 0; round < n; round++) {
+        double ne = INFINITY, best_rss = INFINITY, a[1 + EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
+        for (int i = 0; i < n; i++)
+            if (fit[i].fr.rss < best_rss) { best_rss = fit[i].fr.rss; ne = fit[i].fr.n_eff; }
+        int best = -1;
+        for (int i = 0; i < n; i++) {
+            a[i] = ext_aicc(&fit[i].fr, ne, ext_model_np(r, &fit[i]));
+            if (pass[i] && (best < 0 || a[i] < a[best])) best = i;
+        }
+        if (best < 0) return TB_OK;
+        const double slack_best = fit[best].fr.converged ? 0 : fit[best].fr.decrement;
+        int next = -1;
+        for (int i = first; i < n; i++) {
+            const double reach = r->x->o->daicc_indist + (fit[i].fr.converged ? 0 : fit[i].fr.decrement) + slack_best;
+            if (pass[i] && !done[i] && !fit[i].fr.converged && a[i] - a[best] < reach && (next < 0 || a[i] < a[next])) next = i;
+        }
+        if (next < 0) return TB_OK;
+        done[next] = true;
+        screened sc = s[next - first];
+        sc.k = fit[next].step[fit[next].nsteps - 1]; // (with a hold its fit took: ext_try_candidate)
+        tb_status st = ext_settle_candidate(r, m, &sc, thr, stage, &fit[next], &pass[next]);
+        if (st) return st;
+    }
+    return TB_OK;
+}
+
 // A step's model confidence set (the winner and the passing fits near it,
 // best AICc first, with their evidence) into conf (cap members); returns
 // its size, 0 without a winner.
@@ -281,6 +321,7 @@ static tb_status extend_once(ext_run *r, bool *added)
     bool pass[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS] = {false};
     for (int i = 0; i < ntry; i++)
         if ((st = ext_try_candidate(r, m, &s[i], thr, stage, &fit[i], &pass[i]))) return st;
+    if ((st = settle_step(r, m, s, 0, fit, pass, ntry, thr, stage))) return st;
     bool near[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
     double aicc[EXT_TOP + EXT_TOP_TERMS + EXT_TOP_LAWS];
     int win = pick_winner(r, fit, pass, ntry, near, aicc);
@@ -329,6 +370,7 @@ static tb_status contest_leading(ext_run *r)
     // Bonferroni over the listed effects fitted, the terms and the laws screened.
     double thr = r->x->o->alpha / (r->x->nfit + nlib + nlaw);
     for (int i = 0; i < ntry && st == TB_OK; i++) st = ext_try_candidate(r, m0, &s[i], thr, "step 1", &fit[1 + i], &pass[1 + i]);
+    if (st == TB_OK) st = settle_step(r, m0, s, 1, fit, pass, 1 + ntry, thr, "step 1");
     bool near[1 + EXT_TOP_TERMS + EXT_TOP_LAWS];
     double aicc[1 + EXT_TOP_TERMS + EXT_TOP_LAWS];
     int win = st == TB_OK ? pick_winner(r, fit, pass, 1 + ntry, near, aicc) : 0;

@@ -199,6 +199,7 @@ typedef struct dz_fit_result {
     double rho1, n_eff;
     int iterations;
     bool converged;      // ended by the decrement test (trajfit_lsq.c), not at a cap or stalled
+    bool at_cap;         // not converged, and ended at its iteration cap
     double decrement;    // the Gauss-Newton decrement at the solution (RSS decrease in residual variances)
     int held_at_bound;   // coordinates (globals, nuisances) the decrement test held on a bound their step would cross (trajfit_lsq.c)
     int status;
@@ -231,6 +232,13 @@ void dz_robot_set_coefs(tb_robot *rb, const tb_model_opts *mo, double cd, double
 // max_iter then bounds each trial's fit, and r pools the trials'.
 int dz_fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int max_iter,
            dz_fit_result *r);
+
+// The fit r, which dz_fit ended at p without converging, fitted on from p
+// for at most more_iter iterations: r is then the continuation's (its
+// iterations the two fits' together), and c->conv counts the two as the
+// one fit they are.
+int dz_fit_more(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int more_iter,
+                dz_fit_result *r);
 
 // The fit's Jacobian at p (rows: the position residuals, then the prior
 // rows; columns: the np parameters d, then the fitted nuisances, in dz_fit's

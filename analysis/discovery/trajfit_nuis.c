@@ -143,6 +143,23 @@ done:
     return st;
 }
 
+// Fit r counted among c's fits (sign 1), or its count taken back (-1).
+static void conv_count(dz_campaign *c, const dz_fit_result *r, int sign)
+{
+    if (!c->conv) return;
+    _Atomic int *k = c->conv->by_kind[c->fit_kind >= 0 && c->fit_kind < TB_FIT_KINDS ? c->fit_kind : TB_FIT_KIND_OTHER];
+    atomic_fetch_add(&c->conv->fits, sign);
+    atomic_fetch_add(&k[0], sign);
+    if (r->converged) {
+        atomic_fetch_add(&c->conv->converged, sign);
+        if (r->held_at_bound) atomic_fetch_add(&c->conv->on_bound, sign);
+        atomic_fetch_add(&k[1], sign);
+    } else if (r->at_cap) {
+        atomic_fetch_add(&c->conv->at_cap, sign);
+        atomic_fetch_add(&k[2], sign);
+    }
+}
+
 // dz_fit; a probe (the phase scan's, from each start) keeps its caller's
 // cap on the nuisances' fits and is not counted among the fits the answer
 // rests on.
@@ -162,19 +179,19 @@ static int fit(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, c
         st = separate ? fit_separate(c, idx, nidx, p, max_iter, r) : dz_fit_once(c, idx, nidx, p, np, d, max_iter, r);
     }
     free(nu0);
-    if (st == TB_OK && c->conv && !probe) {
-        const bool cap = !r->converged && (r->iterations >= max_iter || r->status == GSL_EMAXITER);
-        _Atomic int *k = c->conv->by_kind[c->fit_kind >= 0 && c->fit_kind < TB_FIT_KINDS ? c->fit_kind : TB_FIT_KIND_OTHER];
-        atomic_fetch_add(&c->conv->fits, 1);
-        atomic_fetch_add(&k[0], 1);
-        if (r->converged) {
-            atomic_fetch_add(&c->conv->converged, 1);
-            if (r->held_at_bound) atomic_fetch_add(&c->conv->on_bound, 1);
-            atomic_fetch_add(&k[1], 1);
-        } else if (cap) {
-            atomic_fetch_add(&c->conv->at_cap, 1);
-            atomic_fetch_add(&k[2], 1);
-        }
+    if (st == TB_OK) r->at_cap = !r->converged && (r->iterations >= max_iter || r->status == GSL_EMAXITER);
+    if (st == TB_OK && !probe) conv_count(c, r, 1);
+    return st;
+}
+
+int dz_fit_more(dz_campaign *c, const int *idx, int nidx, dz_params *p, int np, const dz_pdesc *d, int more_iter,
+                dz_fit_result *r)
+{
+    const dz_fit_result before = *r;
+    int st = fit(c, idx, nidx, p, np, d, more_iter, false, r);
+    if (st == TB_OK) {
+        conv_count(c, &before, -1);
+        r->iterations += before.iterations;
     }
     return st;
 }
