@@ -600,7 +600,7 @@ tb_status ext_settle_candidate(ext_run *r, const ext_model *m, const screened *s
     if (np == 0 || e->fr.converged) return TB_OK;
     dz_progress_fit(x->pg, stage, ext_cand_name(&sc->k));
     ext_snap_use(r, e);
-    tb_status st = dz_fit_more(x->c, x->train, x->ntrain, &e->p, np, d, EXT_SETTLE_ITER, &e->fr);
+    tb_status st = dz_fit_more(x->c, x->train, x->ntrain, &e->p, np, d, x->o->max_iter, &e->fr);
     e->nu_snap = ext_snap_take(r, &e->p);
     if (st) return st;
     if (x->o->verbose) fprintf(stderr, "discover: %s + %-12s fitted on to settle the step:\n", stage, ext_cand_name(&sc->k));

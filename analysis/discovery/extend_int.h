@@ -15,7 +15,6 @@
 #define EXT_TOP 2          // screened listed effects refitted jointly at each step
 #define EXT_TOP_TERMS 3    // screened library terms refitted jointly at each step
 #define EXT_TOP_LAWS 2     // screened coefficient laws refitted jointly at each step (those a near miss at least)
-#define EXT_SETTLE_ITER 40 // more iterations for a step's fit its choice rests on (ext_settle_candidate)
 #define EXT_SCREEN_ITER 6  // iterations of a screening fit (the candidate's own parameters only)
 #define EXT_BLOWUP 100     // a warm start this many times the model's RMS is fitted from the model's start instead
 #define EXT_SWAP_BEHIND 10 // a listed contender this many near ties (AICc) behind at its step is not tried in the final model
@@ -153,7 +152,7 @@ tb_status ext_try_candidate(ext_run *r, const ext_model *m, const screened *sc, 
                             ext_model *e, bool *pass);
 
 // A candidate's fit that stopped short of converging, fitted on for up to
-// EXT_SETTLE_ITER more iterations and judged again (ext_try_candidate's
+// max_iter (tb_discover_opts) more iterations and judged again (ext_try_candidate's
 // tests): for the fits a step's choice rests on (extend.c, settle_step).
 tb_status ext_settle_candidate(ext_run *r, const ext_model *m, const screened *sc, double thr, const char *stage,
                                ext_model *e, bool *pass);
