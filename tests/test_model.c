@@ -303,6 +303,48 @@ static int test_steady_servo_lag_converges(void)
     return 0;
 }
 
+// A step budget fails a run that needs more steps than it allows, with the
+// solver's status, and changes nothing in one that needs fewer: the same
+// states to the bit. The steps a run takes are counted by the integrator
+// itself (tb_integrator_steps).
+static int test_model_step_budget(void)
+{
+    tb_robot rb = tb_robot_default();
+    tb_pattern p = tb_pattern_deg(20, 15, 0.9);
+    tb_model m;
+    CHECK_OK(tb_model_init(&m, &rb, &p, NULL));
+    enum { NS = 40 };
+    double ts[NS], y0[TB_NSTATE_MAX] = {0}, y1[TB_NSTATE_MAX], a[NS * TB_NSTATE_MAX], b[NS * TB_NSTATE_MAX];
+    for (int k = 0; k < NS; k++) ts[k] = 0.5 * (k + 1); // 20 s
+    tb_integrator *free_it = NULL, *tight = NULL, *loose = NULL;
+    CHECK_OK(tb_integrator_create(&m, 1e-10, 1e-13, &free_it));
+    CHECK_OK(tb_integrator_create(&m, 1e-10, 1e-13, &tight));
+    CHECK_OK(tb_integrator_create(&m, 1e-10, 1e-13, &loose));
+    tb_status st = tb_integrator_run(free_it, 0, y0, ts[NS - 1], y1, NS, ts, a);
+    const long need = tb_integrator_steps(free_it);
+    // A budget of 1000 + 20 s x rate: below the run's need it fails, above it the run is the same.
+    const double below = (double)(need - 1000) / 20 - 30, above = (double)(need - 1000) / 20 + 30;
+    tb_status st_tight = TB_OK, st_loose = TB_OK;
+    if (st == TB_OK && need > 1200) {
+        CHECK_OK(tb_integrator_set_step_budget(tight, below > 0 ? below : 0.5));
+        CHECK_OK(tb_integrator_set_step_budget(loose, above));
+        st_tight = tb_integrator_run(tight, 0, y0, ts[NS - 1], y1, NS, ts, b);
+        st_loose = tb_integrator_run(loose, 0, y0, ts[NS - 1], y1, NS, ts, b);
+    }
+    fprintf(stderr, "  the run takes %ld steps; a budget below: %s; above: %s\n", need, tb_status_str(st_tight),
+            tb_status_str(st_loose));
+    tb_integrator_destroy(free_it);
+    tb_integrator_destroy(tight);
+    tb_integrator_destroy(loose);
+    CHECK_OK(st);
+    CHECK(need > 1200); // (at rtol 1e-10 over 20 s: the budget's base of 1000 steps is not enough)
+    CHECK(st_tight == TB_ERR_SOLVER);
+    CHECK_OK(st_loose);
+    CHECK(memcmp(a, b, (size_t)NS * (size_t)m.nstate * sizeof *a) == 0); // (the rows hold m.nstate states)
+    CHECK(tb_integrator_set_step_budget(loose, -1) == TB_ERR_INPUT);
+    return 0;
+}
+
 // The servo lag in closed form against its lag state: on the periodic
 // response from the start (a window of a swimming robot) and from rest, the
 // servo standing at the command's start angle (a trial from rest), where the
