@@ -475,20 +475,15 @@ static tb_status heldout_by_pattern(discovery_run *r)
 }
 
 // Held-out RMS error of every fitted candidate.
+static tb_status heldout_one(discovery_run *r, int e);
+
 tb_status dz_heldout_errors(discovery_run *r)
 {
     if (r->mode == TB_HOLDOUT_PATTERN) return heldout_by_pattern(r);
     for (int e = 0; e < TB_EFFECT_COUNT; e++) {
-        tb_candidate *ca = &r->out->cand[e];
-        if (!ca->fitted) continue;
-        double s;
-        size_t n;
-        dz_fc_acc acc = {0};
-        tb_status st = dz_heldout_score(&r->c, r->test, r->ntest, &r->fitted[e], DZ_HELDOUT_ITER, &s, &n, &acc);
+        if (!r->out->cand[e].fitted) continue;
+        tb_status st = heldout_one(r, e);
         if (st) return st;
-        ca->heldout_rms_m = sqrt(s / (double)n);
-        ca->refit_rms_m = dz_fc_rms(acc.ss_refit, acc.n_refit);
-        ca->forecast_rms_m = dz_fc_rms(acc.ss_fc, acc.n_fc);
     }
     return TB_OK;
 }
@@ -530,6 +525,69 @@ void dz_score_candidates(discovery_run *r)
 static bool supported(const tb_candidate *ca)
 {
     return ca->fitted && ca->identifiable && ca->physical && ca->significant && ca->improves;
+}
+
+// Candidate e's held-out error, its whole-trial refit and its forecast.
+static tb_status heldout_one(discovery_run *r, int e)
+{
+    tb_candidate *ca = &r->out->cand[e];
+    double s;
+    size_t n;
+    dz_fc_acc acc = {0};
+    tb_status st = dz_heldout_score(&r->c, r->test, r->ntest, &r->fitted[e], DZ_HELDOUT_ITER, &s, &n, &acc);
+    if (st) return st;
+    ca->heldout_rms_m = sqrt(s / (double)n);
+    ca->refit_rms_m = dz_fc_rms(acc.ss_refit, acc.n_refit);
+    ca->forecast_rms_m = dz_fc_rms(acc.ss_fc, acc.n_fc);
+    return TB_OK;
+}
+
+tb_status dz_settle_candidates(discovery_run *r)
+{
+    if (r->mode == TB_HOLDOUT_PATTERN) return TB_OK; // (held out pattern by pattern, from refits of their own)
+    tb_discovery *out = r->out;
+    bool done[TB_EFFECT_COUNT] = {false};
+    for (int round = 0; round < TB_EFFECT_COUNT; round++) {
+        int best = 0, next = 0;
+        for (int e = 1; e < TB_EFFECT_COUNT; e++)
+            if (supported(&out->cand[e]) && (best == 0 || out->cand[e].aicc < out->cand[best].aicc)) best = e;
+        if (!best) return TB_OK;
+        const tb_candidate *cb = &out->cand[best];
+        const double slack_best = cb->converged ? 0 : cb->decrement;
+        for (int e = 1; e < TB_EFFECT_COUNT; e++) {
+            const tb_candidate *ca = &out->cand[e];
+            if (!supported(ca) || done[e] || ca->converged || !isfinite(ca->decrement)) continue;
+            const double reach = r->o->daicc_indist + ca->decrement + slack_best;
+            if (ca->aicc - cb->aicc < reach && (next == 0 || ca->aicc < out->cand[next].aicc)) next = e;
+        }
+        if (!next) return TB_OK;
+        done[next] = true;
+        tb_candidate *ca = &out->cand[next];
+        dz_pdesc d[DZ_MAXP];
+        int np;
+        candidate_desc(r, (tb_effect_id)next, d, &np);
+        np -= r->nfixed[next];
+        dz_params p = r->fitted[next];
+        dz_fit_result fr = {.iterations = ca->iterations, .converged = false, .at_cap = ca->iterations >= r->o->max_iter};
+        dz_progress_fit(&r->pg, "step 1", tb_effect_name((tb_effect_id)next));
+        tb_status st = dz_fit_more(&r->c, r->train, r->ntrain, &p, np, d, r->o->max_iter, &fr);
+        if (st) return st;
+        r->nfit--; // the same candidate, stored again
+        store_candidate(r, (tb_effect_id)next, &p, &fr);
+        // Scored held out again, in place of its first scoring, whose fits
+        // stay counted: one scoring per candidate.
+        dz_convergence *conv = r->c.conv;
+        r->c.conv = NULL;
+        st = heldout_one(r, next);
+        r->c.conv = conv;
+        if (st) return st;
+        dz_score_candidates(r);
+        if (r->o->verbose)
+            fprintf(stderr, "discover: %-12s fitted on to settle the leading step: RMS %.3f mm, p %.3g, held-out %.3f mm "
+                    "(%d iterations, %s %.2g)\n", tb_effect_name((tb_effect_id)next), 1e3 * ca->rms_m, ca->p_value,
+                    1e3 * ca->heldout_rms_m, ca->iterations, ca->converged ? "converged, decrement" : "decrement", ca->decrement);
+    }
+    return TB_OK;
 }
 
 // Names the supported candidate (significant, held-out improvement,

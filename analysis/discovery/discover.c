@@ -157,6 +157,7 @@ static tb_status discover_run(const tb_manifest *man, const tb_discover_opts *o,
     if (st == TB_OK) st = dz_fit_candidates(&r);
     if (st == TB_OK) st = dz_heldout_errors(&r);
     if (st == TB_OK) dz_score_candidates(&r);
+    if (st == TB_OK) st = dz_settle_candidates(&r);
     if (st == TB_OK) dz_select_effect(&r);
     r.c.fit_kind = TB_FIT_KIND_STEP;
     if (st == TB_OK) st = extend_model(&r);
