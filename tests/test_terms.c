@@ -638,6 +638,15 @@ static dz_params terms_robot_params(dz_nuis *nu, dz_nuis *nu_se)
                        .nu = nu, .nu_se = nu_se};
 }
 
+// The fits' start off the robot's coefficients: C_D 30 % high, K_D 20 % low.
+static dz_params terms_off_start(dz_nuis *nu, dz_nuis *nu_se)
+{
+    dz_params p = terms_robot_params(nu, nu_se);
+    p.cd *= 1.3;
+    p.kd *= 0.8;
+    return p;
+}
+
 // rss_only (the stability folds' refits) skips the Jacobian after the last
 // step and nothing else: the same parameters, nuisances and RSS to the bit,
 // one sensitivity solve per trial fewer.
@@ -646,7 +655,6 @@ static int test_terms_fit_rss_only_same_fit(void)
     dz_campaign c;
     dz_nuis nu0[3], nu[2][3], nu_se[3];
     tb_status st = terms_nuisance_campaign(&c, nu0);
-    tb_robot rb = tb_robot_default();
     dz_pdesc d[DZ_MAXP];
     int np = 0;
     dz_desc_add_base(3, d, &np);
@@ -657,8 +665,7 @@ static int test_terms_fit_rss_only_same_fit(void)
     c.rtol = 1e-6;
     for (int k = 0; k < 2 && st == TB_OK; k++) {
         memcpy(nu[k], nu0, sizeof nu0);
-        p[k] = (dz_params){.cd = 1.3 * rb.cd, .kd = 0.8 * rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m,
-                           .fx = tb_effects_none(), .nu = nu[k], .nu_se = nu_se};
+        p[k] = terms_off_start(nu[k], nu_se);
         c.rss_only = k == 1;
         const long n0 = c.nsim;
         st = dz_fit(&c, idx, 3, &p[k], np, d, 2, &fr[k]);
@@ -722,7 +729,6 @@ static int test_terms_fit_converged_by_decrement(void)
     dz_campaign c;
     dz_nuis nu0[3], nu[3][3], nu_se[3];
     tb_status st = terms_nuisance_campaign(&c, nu0);
-    tb_robot rb = tb_robot_default();
     dz_pdesc d[DZ_MAXP];
     int np = 0;
     dz_desc_add_base(3, d, &np);
@@ -733,8 +739,7 @@ static int test_terms_fit_converged_by_decrement(void)
     for (int k = 0; k < 3 && st == TB_OK; k++) {
         if (k < 2) {
             memcpy(nu[k], nu0, sizeof nu0);
-            p[k] = (dz_params){.cd = 1.3 * rb.cd, .kd = 0.8 * rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m,
-                               .fx = tb_effects_none(), .nu = nu[k], .nu_se = nu_se};
+            p[k] = terms_off_start(nu[k], nu_se);
         } else { // on from where GSL stopped
             memcpy(nu[2], nu[1], sizeof nu[1]);
             p[2] = p[1];
@@ -771,13 +776,11 @@ static int test_terms_fit_more_counts_once(void)
     dz_campaign c;
     dz_nuis nu0[3], nu_se[3];
     tb_status st = terms_nuisance_campaign(&c, nu0);
-    tb_robot rb = tb_robot_default();
     dz_pdesc d[DZ_MAXP];
     int np = 0;
     dz_desc_add_base(3, d, &np);
     const int idx[3] = {0, 1, 2};
-    dz_params p = {.cd = 1.3 * rb.cd, .kd = 0.8 * rb.kd_kgm2, .cl = rb.cl_beta, .tail_d = rb.tail_depth_m,
-                   .fx = tb_effects_none(), .nu = nu0, .nu_se = nu_se};
+    dz_params p = terms_off_start(nu0, nu_se);
     dz_convergence conv;
     memset(&conv, 0, sizeof conv);
     c.rtol = 1e-9;
