@@ -330,6 +330,7 @@ static void store_candidate(discovery_run *r, tb_effect_id e, const dz_params *p
     ca->n_eff = fr->n_eff;
     ca->iterations = fr->iterations;
     ca->converged = fr->converged;
+    ca->at_cap = fr->at_cap;
     ca->decrement = fr->decrement;
     ca->k = nb + ca->np - nfixed + 1 + fr->n_nuis;
     ca->fitted = true;
@@ -553,12 +554,12 @@ tb_status dz_settle_candidates(discovery_run *r)
             if (supported(&out->cand[e]) && (best == 0 || out->cand[e].aicc < out->cand[best].aicc)) best = e;
         if (!best) return TB_OK;
         const tb_candidate *cb = &out->cand[best];
-        const double slack_best = cb->converged ? 0 : cb->decrement;
         for (int e = 1; e < TB_EFFECT_COUNT; e++) {
             const tb_candidate *ca = &out->cand[e];
-            if (!supported(ca) || done[e] || ca->converged || !isfinite(ca->decrement)) continue;
-            const double reach = r->o->daicc_indist + ca->decrement + slack_best;
-            if (ca->aicc - cb->aicc < reach && (next == 0 || ca->aicc < out->cand[next].aicc)) next = e;
+            if (supported(ca) && !done[e] && !ca->converged && isfinite(ca->decrement) &&
+                (next == 0 || ca->aicc < out->cand[next].aicc) &&
+                dz_within_reach(ca->aicc, false, ca->decrement, cb->aicc, cb->converged, cb->decrement, r->o->daicc_indist))
+                next = e;
         }
         if (!next) return TB_OK;
         done[next] = true;
@@ -568,7 +569,7 @@ tb_status dz_settle_candidates(discovery_run *r)
         candidate_desc(r, (tb_effect_id)next, d, &np);
         np -= r->nfixed[next];
         dz_params p = r->fitted[next];
-        dz_fit_result fr = {.iterations = ca->iterations, .converged = false, .at_cap = ca->iterations >= r->o->max_iter};
+        dz_fit_result fr = {.iterations = ca->iterations, .converged = false, .at_cap = ca->at_cap}; // its counted record
         dz_progress_fit(&r->pg, "step 1", tb_effect_name((tb_effect_id)next));
         tb_status st = dz_fit_more(&r->c, r->train, r->ntrain, &p, np, d, r->o->max_iter, &fr);
         if (st) return st;

@@ -15,13 +15,13 @@ tb_status dz_fit_candidates(discovery_run *r);
 tb_status dz_heldout_errors(discovery_run *r);
 // AICc, BIC, the nested F and likelihood-ratio tests, the held-out reduction.
 void dz_score_candidates(discovery_run *r);
-// Names the supported candidate with the best AICc, and the indistinguishable.
 // The supported candidates the leading step's choice rests on, fitted on
 // where they stopped short of converging (up to max_iter more iterations)
 // and scored again: each whose AICc, less its own and the best supported
 // one's remaining decrements, lies within the margin (daicc_indist) of the
-// best's, as a later step's candidates are (extend.c).
+// best's (dz_within_reach), as a later step's candidates are (extend.c).
 tb_status dz_settle_candidates(discovery_run *r);
+// Names the supported candidate with the best AICc, and the indistinguishable.
 void dz_select_effect(discovery_run *r);
 
 #endif

@@ -159,12 +159,12 @@ static tb_status settle_step(ext_run *r, const ext_model *m, const screened *s, 
             if (pass[i] && (best < 0 || a[i] < a[best])) best = i;
         }
         if (best < 0) return TB_OK;
-        const double slack_best = fit[best].fr.converged ? 0 : fit[best].fr.decrement;
+        const dz_fit_result *fb = &fit[best].fr;
         int next = -1;
-        for (int i = first; i < n; i++) {
-            const double reach = r->x->o->daicc_indist + (fit[i].fr.converged ? 0 : fit[i].fr.decrement) + slack_best;
-            if (pass[i] && !done[i] && !fit[i].fr.converged && a[i] - a[best] < reach && (next < 0 || a[i] < a[next])) next = i;
-        }
+        for (int i = first; i < n; i++)
+            if (pass[i] && !done[i] && !fit[i].fr.converged && (next < 0 || a[i] < a[next]) &&
+                dz_within_reach(a[i], false, fit[i].fr.decrement, a[best], fb->converged, fb->decrement, r->x->o->daicc_indist))
+                next = i;
         if (next < 0) return TB_OK;
         done[next] = true;
         screened sc = s[next - first];

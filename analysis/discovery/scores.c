@@ -112,6 +112,12 @@ int dz_heldout_score(dz_campaign *c, const int *idx, int nidx, dz_params *p, int
     return st;
 }
 
+bool dz_within_reach(double a, bool converged, double dec, double a_best, bool converged_best, double dec_best,
+                     double margin)
+{
+    return a - a_best < margin + (converged ? 0 : dec) + (converged_best ? 0 : dec_best);
+}
+
 double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, int np1, int ntrain, double *f_stat)
 {
     double dof = nobs - np1 - 3.0 * ntrain;

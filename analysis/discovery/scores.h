@@ -46,6 +46,14 @@ double dz_nested_p(double rss0, double rss1, double nobs, double n_eff1, int q, 
 // leaves no degrees of freedom).
 double dz_aicc(double rss, double nobs, double n_eff, double k);
 
+// Whether a fit with AICc a could, fitted on to convergence, come within
+// `margin` of the best fit's a_best: a fit that stopped short can still
+// lose about its Gauss-Newton decrement in AICc, and so can the best one
+// (dec, dec_best; a converged fit's counts as 0). What the fits a step's
+// choice rests on must settle (extend.c, candidates.c).
+bool dz_within_reach(double a, bool converged, double dec, double a_best, bool converged_best, double dec_best,
+                     double margin);
+
 // A new entry of out->leading_by_subset for `subset` (no cause named yet,
 // no reduction, no probe of the whole set's step), or NULL when it is full.
 tb_subset_answer *dz_subset_answer_add(tb_discovery *out, const char *subset);

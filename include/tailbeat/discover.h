@@ -146,6 +146,7 @@ typedef struct tb_candidate {
     bool significant, improves;
     int iterations;
     bool converged;            ///< its training fit ended by its convergence test (docs/formats.md "Convergence")
+    bool at_cap;               ///< not converged: it stopped at its iteration cap
     double decrement;          ///< that fit's Gauss-Newton decrement at its end (NaN: no fit ran)
 } tb_candidate;
 
