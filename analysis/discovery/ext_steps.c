@@ -225,15 +225,17 @@ double ext_aicc(const dz_fit_result *fr, double n_eff, int np)
 
 // --- fits and held-out errors ------------------------------------------------------------
 
-// Fits every free parameter of m on the trials idx, from m->p and m's own
-// nuisances; m keeps a snapshot of the nuisances it ends with.
-tb_status ext_fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, int max_iter)
+// ext_fit_model; `more`: m->fr is a fit that stopped short, fitted on
+// from m->p (dz_fit_more).
+static tb_status fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, int max_iter, bool more)
 {
     dz_pdesc d[DZ_MAXP];
     int np = model_desc(r, m, d);
     ext_snap_use(r, m);
     tb_status st;
-    if (np == 0) {
+    if (more) {
+        st = np > 0 ? dz_fit_more(r->x->c, idx, nidx, &m->p, np, d, max_iter, &m->fr) : TB_OK;
+    } else if (np == 0) {
         memset(&m->fr, 0, sizeof m->fr);
         size_t ns;
         st = dz_score(r->x->c, idx, nidx, &m->p, &m->fr.rss, &ns, &m->fr.rho1);
@@ -244,6 +246,13 @@ tb_status ext_fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, int 
     }
     m->nu_snap = ext_snap_take(r, &m->p);
     return st;
+}
+
+// Fits every free parameter of m on the trials idx, from m->p and m's own
+// nuisances; m keeps a snapshot of the nuisances it ends with.
+tb_status ext_fit_model(ext_run *r, ext_model *m, const int *idx, int nidx, int max_iter)
+{
+    return fit_model(r, m, idx, nidx, max_iter, false);
 }
 
 // The models of the extension share one set of nuisances: a copy of p's
@@ -596,12 +605,9 @@ tb_status ext_settle_candidate(ext_run *r, const ext_model *m, const screened *s
 {
     const dz_ext_ctx *x = r->x;
     dz_pdesc d[DZ_MAXP];
-    const int np = model_desc(r, e, d);
-    if (np == 0 || e->fr.converged) return TB_OK;
+    if (e->fr.converged || model_desc(r, e, d) == 0) return TB_OK;
     dz_progress_fit(x->pg, stage, ext_cand_name(&sc->k));
-    ext_snap_use(r, e);
-    tb_status st = dz_fit_more(x->c, x->train, x->ntrain, &e->p, np, d, x->o->max_iter, &e->fr);
-    e->nu_snap = ext_snap_take(r, &e->p);
+    tb_status st = fit_model(r, e, x->train, x->ntrain, x->o->max_iter, true);
     if (st) return st;
     if (x->o->verbose) fprintf(stderr, "discover: %s + %-12s fitted on to settle the step:\n", stage, ext_cand_name(&sc->k));
     return judge_candidate(r, m, sc, thr, stage, e, pass);
